@@ -1,0 +1,707 @@
+"""Write a simulation to a Rerun ``.rrd`` file (and optionally a live viewer), and read it back.
+
+Checked against rerun-sdk 0.41.0.
+
+Layout of a recording (timeline ``sim_time``, a duration in seconds, stored in integer ns)::
+
+    state/position/x, state/position/y     X1, position error          [position_unit]
+    state/velocity/x, state/velocity/y     X2, velocity                [position_unit/s]
+    c_hat/c11 .. c_hat/c22                 adaptive estimate of C      [c_unit]
+    c_hat/c11_true .. c_hat/c22_true       true C, constant reference  [c_unit]
+    tau/tau1 .. tau/tauk                   actuator torques            [tau_unit]
+    lyapunov/V, lyapunov/W                 CLF V and Lyapunov function W of the theorem
+    sontag/a, sontag/beta                  inputs of Sontag's formula
+    events                                 rr.TextLog (divergence messages, early stops, ...)
+
+and, with ``mechanism=True`` (all in absolute plane coordinates [position_unit])::
+
+    mechanism/world                        static Transform3D(scale=(1, -1, 1)): y points up
+    mechanism/world/chains                 LineStrips2D, 3 strips (A_i -> B_i -> tip) per time
+    mechanism/world/joints                 Points2D, the 9 points of the chains per time
+    mechanism/world/ee                     Points2D, current end-effector position
+    mechanism/world/ee_trail               Points2D, same positions; the blueprint shows this
+                                           entity over [-inf, cursor] -> the path so far
+    mechanism/world/target                 Points2D, static target position
+
+Every scalar channel is its own entity with one scalar per row; names and units are in the
+static ``rr.SeriesLines`` of each entity (legend). The true C entries are logged as a column at
+the first and last time of every chunk: a constant line over the logged time range (SeriesLines
+has no dash style in 0.41, so the reference lines are thinner and lighter than the estimates).
+
+Rerun's 2-D views draw y downwards (rerun-io/rerun#1387: ViewCoordinates are ignored in 2-D
+views), hence the mirror transform on ``mechanism/world``; the data themselves are stored
+unmodified.
+
+Bulk logging: everything goes through ``RecordingStream.send_columns``, one call per entity and
+per :meth:`Recorder.log_columns` call. Line strips are sent as a partitioned column (3 strips
+per row), so per-time mechanism data cost about as much as the scalars. The cost is dominated
+by the fixed cost of each call (~0.15 ms per entity), so call :meth:`Recorder.log_columns`
+with chunks of many steps (>= 500); see :func:`bench_recording` for numbers.
+
+Durability (measured with 0.41.0): the file sink writes chunks continuously from a background
+thread. :meth:`Recorder.close` (also run by ``with``) flushes and writes the RRD footer; the file
+then passes ``rerun rrd verify``. If ``close`` is never called but the interpreter exits normally,
+Rerun's own finalizer still flushes and writes the footer. If the process dies hard (SIGKILL,
+``os._exit``, a segfault) the file holds whatever the background thread had written so far (each
+``log_columns`` starts a non-blocking flush to keep that window short) and has no footer:
+:func:`read_recording` and the viewer still read it (with a warning), ``rerun rrd verify`` rejects
+it, and ``rerun rrd optimize FILE > FIXED.rrd`` rewrites it with a footer.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import tempfile
+import time
+import uuid
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+
+from clfadapt.errors import ConfigurationError, ShapeError
+
+__all__ = [
+    "TIMELINE",
+    "Recorder",
+    "bench_recording",
+    "read_component",
+    "read_recording",
+    "scalar_entity_paths",
+]
+
+_log = logging.getLogger(__name__)
+
+TIMELINE = "sim_time"
+"""Name of the (duration) timeline every temporal entity is logged on."""
+
+APPLICATION_ID = "clfadapt"
+APPLICATION_ID_MECHANISM = "clfadapt_mechanism"
+
+_SCALARS_DESCRIPTOR = rr.Scalars.descriptor_scalars()
+_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
+
+# Colors (RGB): a qualitative palette (matplotlib tab10) for series, lighter variants for the
+# true-C reference lines.
+_TAB = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+]
+_TAB_LIGHT = [(174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150)]
+_CHAIN_COLORS = [(230, 85, 13), (49, 130, 189), (49, 163, 84)]
+
+_C_ENTRIES = ("c11", "c12", "c21", "c22")
+
+
+def scalar_entity_paths(n_act: int) -> list[str]:
+    """All scalar entity paths a :class:`Recorder` with ``n_act`` actuators writes, in order."""
+    return (
+        ["state/position/x", "state/position/y", "state/velocity/x", "state/velocity/y"]
+        + [f"c_hat/{c}" for c in _C_ENTRIES]
+        + [f"c_hat/{c}_true" for c in _C_ENTRIES]
+        + [f"tau/tau{j + 1}" for j in range(n_act)]
+        + ["lyapunov/V", "lyapunov/W", "sontag/a", "sontag/beta"]
+    )
+
+
+def _unit_suffix(unit: str) -> str:
+    return f" [{unit}]" if unit else ""
+
+
+def _time_column(t: np.ndarray) -> rr.TimeColumn:
+    """Seconds -> ``sim_time`` column, rounded to integer ns.
+
+    (rerun's own float conversion truncates, so e.g. 0.003 s would become 2_999_999 ns.)
+    """
+    ns = np.round(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
+def _scalar_column(values: np.ndarray) -> list[rr.ComponentColumn]:
+    """One scalar per row, without the attrs/validation overhead of ``rr.Scalars.columns``."""
+    return [rr.components.ScalarBatch(values).described(_SCALARS_DESCRIPTOR).partition()]
+
+
+class Recorder:
+    """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
+
+    Parameters
+    ----------
+    path:
+        Output ``.rrd`` file (overwritten; parent directories are created).
+    recording_name:
+        Name shown in the viewer's recording list.
+    c_true:
+        (2, 2) true damping matrix C, drawn as constant reference lines next to ``c_hat``.
+    n_act:
+        Number of actuators k (2 or 3): ``tau`` has shape (N, k).
+    position_unit:
+        Unit of positions, e.g. ``"m"``; ``""`` for the dimensionless paper example. Velocities
+        are labelled ``position_unit/s``.
+    mechanism:
+        Also record and lay out the 2-D mechanism view (chains, end-effector, target).
+    spawn:
+        Also stream to a live viewer started with ``rerun`` (in addition to the file). If the
+        viewer cannot be started, a warning is issued and only the file is written.
+    tau_unit, c_unit:
+        Units for the legend; default (None): ``"N·m"`` and ``"N·s/m"`` when ``position_unit`` is
+        ``"m"``, else no unit.
+    mechanism_every:
+        Log the mechanism every this many steps (counted over the whole run, across chunks);
+        1 (default) logs every step, which is cheap enough at 20k steps (see module docstring).
+    port:
+        Port of the spawned viewer's gRPC server (only with ``spawn=True``).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        recording_name: str,
+        c_true: np.ndarray,
+        n_act: int,
+        position_unit: str = "",
+        mechanism: bool = False,
+        spawn: bool = False,
+        tau_unit: str | None = None,
+        c_unit: str | None = None,
+        mechanism_every: int = 1,
+        port: int = 9876,
+    ) -> None:
+        c_true = np.asarray(c_true, dtype=np.float64)
+        if c_true.shape != (2, 2):
+            raise ConfigurationError(f"Recorder: c_true must have shape (2, 2), got {c_true.shape}")
+        if n_act not in (2, 3):
+            raise ConfigurationError(f"Recorder: n_act must be 2 or 3, got {n_act}")
+        if int(mechanism_every) < 1:
+            raise ConfigurationError(
+                f"Recorder: mechanism_every must be >= 1, got {mechanism_every}"
+            )
+
+        self.path = Path(path)
+        self.recording_name = recording_name
+        self.c_true = c_true
+        self.n_act = int(n_act)
+        self.position_unit = position_unit
+        self.mechanism = bool(mechanism)
+        self.mechanism_every = int(mechanism_every)
+        metric = position_unit == "m"
+        self.tau_unit = tau_unit if tau_unit is not None else ("N·m" if metric else "")
+        self.c_unit = c_unit if c_unit is not None else ("N·s/m" if metric else "")
+        self.velocity_unit = f"{position_unit}/s" if position_unit else ""
+
+        self._closed = False
+        self._n_logged = 0  # steps logged so far (for mechanism decimation)
+        self._last_t: float | None = None
+        self._target_logged: np.ndarray | None = None
+        self._streaming = False
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
+        self._rec = rr.RecordingStream(app_id, recording_id=uuid.uuid4())
+        # Only sim_time: no wall-clock log_time timeline that the viewer could pick by default.
+        self._rec.set_log_time_enabled(False)
+        self._rec.set_log_tick_enabled(False)
+
+        if spawn:
+            self._streaming = self._start_tee(port)
+        if not self._streaming:
+            self._rec.save(self.path)
+
+        self._rec.send_recording_name(recording_name)
+        self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+        self._log_static()
+
+    # ------------------------------------------------------------------ setup
+
+    def _start_tee(self, port: int) -> bool:
+        """Spawn a viewer and send to it *and* the file (``set_sinks``). False if it failed."""
+        try:
+            exe = Path(sys.executable).parent / "rerun"  # the venv's viewer, even if not on PATH
+            rr.spawn(
+                port=port,
+                connect=False,
+                executable_path=str(exe) if exe.is_file() else None,
+                recording=self._rec,
+            )
+            self._rec.set_sinks(
+                rr.FileSink(self.path), rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy")
+            )
+        except Exception as exc:
+            warnings.warn(
+                f"Recorder: could not spawn a Rerun viewer ({exc}); writing {self.path} only",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return False
+        return True
+
+    def blueprint(self) -> rrb.Blueprint:
+        """The default layout: 2-D mechanism (if any) left, six time-series panels, event log."""
+        pos_u = _unit_suffix(self.position_unit)
+        vel_u = _unit_suffix(self.velocity_unit)
+        series = [
+            rrb.TimeSeriesView(origin="state/position", name=f"Position error X1{pos_u}"),
+            rrb.TimeSeriesView(origin="state/velocity", name=f"Velocity X2{vel_u}"),
+            rrb.TimeSeriesView(
+                origin="c_hat", name=f"C estimate (thin: true C){_unit_suffix(self.c_unit)}"
+            ),
+            rrb.TimeSeriesView(origin="tau", name=f"Torques τ{_unit_suffix(self.tau_unit)}"),
+            rrb.TimeSeriesView(origin="lyapunov", name="Lyapunov functions V, W"),
+            rrb.TimeSeriesView(origin="sontag", name="Sontag inputs a, β"),
+        ]
+        plots = rrb.Grid(*series, grid_columns=2, name="Time series")
+        events = rrb.TextLogView(origin="events", name="Events")
+        if self.mechanism:
+            trail_range = rrb.VisibleTimeRanges(
+                timeline=TIMELINE,
+                start=rrb.TimeRangeBoundary.infinite(),
+                end=rrb.TimeRangeBoundary.cursor_relative(),
+            )
+            mech = rrb.Spatial2DView(
+                origin="mechanism",
+                name=f"Mechanism{pos_u}",
+                overrides={"mechanism/world/ee_trail": trail_range},
+            )
+            left = rrb.Vertical(mech, events, row_shares=[5, 1])
+            root: rrb.Container = rrb.Horizontal(left, plots, column_shares=[2, 3])
+        else:
+            root = rrb.Vertical(plots, events, row_shares=[6, 1])
+        return rrb.Blueprint(
+            root,
+            rrb.TimePanel(timeline=TIMELINE),
+            rrb.SelectionPanel(state="collapsed"),
+            rrb.BlueprintPanel(state="collapsed"),
+        )
+
+    def _log_static(self) -> None:
+        rec = self._rec
+        pos_u = _unit_suffix(self.position_unit)
+        vel_u = _unit_suffix(self.velocity_unit)
+        c_u = _unit_suffix(self.c_unit)
+        tau_u = _unit_suffix(self.tau_unit)
+
+        def style(path: str, name: str, color: tuple[int, int, int], width: float = 1.5) -> None:
+            rec.log(path, rr.SeriesLines(names=name, colors=[color], widths=width), static=True)
+
+        for i, axis in enumerate("xy"):
+            style(f"state/position/{axis}", f"{axis}{pos_u}", _TAB[i])
+            style(f"state/velocity/{axis}", f"v{axis}{vel_u}", _TAB[i])
+        for i, c in enumerate(_C_ENTRIES):
+            style(f"c_hat/{c}", f"{c} estimate{c_u}", _TAB[i], 2.0)
+            style(f"c_hat/{c}_true", f"{c} true{c_u}", _TAB_LIGHT[i], 1.0)
+        for j in range(self.n_act):
+            style(f"tau/tau{j + 1}", f"τ{j + 1}{tau_u}", _TAB[j])
+        style("lyapunov/V", "V", _TAB[0])
+        style("lyapunov/W", "W", _TAB[1])
+        style("sontag/a", "a", _TAB[0])
+        style("sontag/beta", "β", _TAB[1])
+
+        if self.mechanism:
+            rec.log("mechanism/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+            rec.log(
+                "mechanism/world/chains",
+                rr.LineStrips2D.from_fields(
+                    colors=_CHAIN_COLORS,
+                    radii=rr.Radius.ui_points(2.5),
+                    labels=["chain 1", "chain 2", "chain 3"],
+                    show_labels=False,
+                    draw_order=20.0,
+                ),
+                static=True,
+            )
+            rec.log(
+                "mechanism/world/joints",
+                rr.Points2D.from_fields(
+                    colors=[(230, 230, 230)], radii=rr.Radius.ui_points(3.5), draw_order=30.0
+                ),
+                static=True,
+            )
+            rec.log(
+                "mechanism/world/ee",
+                rr.Points2D.from_fields(
+                    colors=[(255, 255, 255)],
+                    radii=rr.Radius.ui_points(5.0),
+                    labels=["end-effector"],
+                    show_labels=False,
+                    draw_order=40.0,
+                ),
+                static=True,
+            )
+            rec.log(
+                "mechanism/world/ee_trail",
+                rr.Points2D.from_fields(
+                    colors=[(150, 150, 150)], radii=rr.Radius.ui_points(1.0), draw_order=10.0
+                ),
+                static=True,
+            )
+
+    # ---------------------------------------------------------------- logging
+
+    def log_columns(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        c_hat: np.ndarray,
+        tau: np.ndarray,
+        V: np.ndarray,
+        W: np.ndarray,
+        a: np.ndarray,
+        beta: np.ndarray,
+        *,
+        chains: np.ndarray | None = None,
+        ee: np.ndarray | None = None,
+        target: np.ndarray | None = None,
+    ) -> None:
+        """Log one chunk of n consecutive steps (one ``send_columns`` per entity).
+
+        Parameters
+        ----------
+        t: (n,) sim time [s].
+        x: (n, 4) state (X1 x, X1 y [position_unit]; X2 x, X2 y [position_unit/s]).
+        c_hat: (n, 2, 2) estimate of C.
+        tau: (n, k) actuator torques, k = ``n_act``.
+        V, W, a, beta: (n,) CLF, Lyapunov function, Sontag inputs.
+        chains: (n, 3, 3, 2) per chain the points A_i, B_i, tip [position_unit] (mechanism only).
+        ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
+        target: (2,) absolute target position [position_unit] (mechanism only; static, re-logged
+            only when it changes).
+
+        An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a shape
+        mismatch (nothing of the chunk is logged then).
+        """
+        if self._closed:
+            raise ConfigurationError("Recorder.log_columns called after close()")
+        t = np.asarray(t, dtype=np.float64)
+        if t.ndim != 1:
+            raise ShapeError(f"Recorder.log_columns: t must have shape (n,), got {t.shape}")
+        n = t.shape[0]
+        x = self._check("x", x, (n, 4))
+        c_hat = self._check("c_hat", c_hat, (n, 2, 2))
+        tau = self._check("tau", tau, (n, self.n_act))
+        V = self._check("V", V, (n,))
+        W = self._check("W", W, (n,))
+        a = self._check("a", a, (n,))
+        beta = self._check("beta", beta, (n,))
+        if not self.mechanism and any(v is not None for v in (chains, ee, target)):
+            raise ConfigurationError(
+                "Recorder.log_columns: mechanism data given to a Recorder made with mechanism=False"
+            )
+        chains_a = None if chains is None else self._check("chains", chains, (n, 3, 3, 2))
+        ee_a = None if ee is None else self._check("ee", ee, (n, 2))
+        target_a = None if target is None else self._check("target", target, (2,))
+        if n == 0:
+            return
+
+        rec = self._rec
+        idx = [_time_column(t)]
+        send = rec.send_columns
+        send("state/position/x", indexes=idx, columns=_scalar_column(x[:, 0]))
+        send("state/position/y", indexes=idx, columns=_scalar_column(x[:, 1]))
+        send("state/velocity/x", indexes=idx, columns=_scalar_column(x[:, 2]))
+        send("state/velocity/y", indexes=idx, columns=_scalar_column(x[:, 3]))
+        ends = [_time_column(t[[0, -1]])]
+        for k, c in enumerate(_C_ENTRIES):
+            i, j = divmod(k, 2)
+            send(f"c_hat/{c}", indexes=idx, columns=_scalar_column(c_hat[:, i, j]))
+            true = np.full(2, self.c_true[i, j])
+            send(f"c_hat/{c}_true", indexes=ends, columns=_scalar_column(true))
+        for j in range(self.n_act):
+            send(f"tau/tau{j + 1}", indexes=idx, columns=_scalar_column(tau[:, j]))
+        send("lyapunov/V", indexes=idx, columns=_scalar_column(V))
+        send("lyapunov/W", indexes=idx, columns=_scalar_column(W))
+        send("sontag/a", indexes=idx, columns=_scalar_column(a))
+        send("sontag/beta", indexes=idx, columns=_scalar_column(beta))
+
+        if self.mechanism:
+            self._log_mechanism(t, chains_a, ee_a, target_a)
+        self._n_logged += n
+        self._last_t = float(t[-1])
+        rec.flush(timeout_sec=0.0)  # start writing now; don't wait
+
+    def _log_mechanism(
+        self,
+        t: np.ndarray,
+        chains: np.ndarray | None,
+        ee: np.ndarray | None,
+        target: np.ndarray | None,
+    ) -> None:
+        rec = self._rec
+        if target is not None and (
+            self._target_logged is None or not np.array_equal(target, self._target_logged)
+        ):
+            rec.log(
+                "mechanism/world/target",
+                rr.Points2D(
+                    [target],
+                    colors=[(255, 215, 0)],
+                    radii=rr.Radius.ui_points(6.0),
+                    labels=["target"],
+                    draw_order=35.0,
+                ),
+                static=True,
+            )
+            self._target_logged = target.copy()
+        if chains is None and ee is None:
+            return
+        n = t.shape[0]
+        every = self.mechanism_every
+        first = (-self._n_logged) % every  # first local index whose global index % every == 0
+        sel = slice(first, n, every)
+        m = len(range(first, n, every))
+        if m == 0:
+            return
+        idx = [_time_column(t[sel])]
+        if chains is not None:
+            pts = np.ascontiguousarray(chains[sel], dtype=np.float32)
+            strips = rr.LineStrips2D.columns(strips=pts.reshape(m * 3, 3, 2)).partition([3] * m)
+            rec.send_columns("mechanism/world/chains", indexes=idx, columns=strips)
+            joints = rr.Points2D.columns(positions=pts.reshape(m * 9, 2)).partition([9] * m)
+            rec.send_columns("mechanism/world/joints", indexes=idx, columns=joints)
+        if ee is not None:
+            e = np.ascontiguousarray(ee[sel], dtype=np.float32)
+            rec.send_columns(
+                "mechanism/world/ee", indexes=idx, columns=rr.Points2D.columns(positions=e)
+            )
+            rec.send_columns(
+                "mechanism/world/ee_trail", indexes=idx, columns=rr.Points2D.columns(positions=e)
+            )
+
+    @staticmethod
+    def _check(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != shape:
+            raise ShapeError(
+                f"Recorder.log_columns: {name} must have shape {shape}, got {arr.shape}"
+            )
+        return arr
+
+    def log_event(self, t: float, text: str, level: str = "warn") -> None:
+        """Log a text message (``rr.TextLog`` on entity ``events``) at sim time ``t`` [s].
+
+        ``level`` is one of trace, debug, info, warn, error, critical (case-insensitive).
+        """
+        if self._closed:
+            raise ConfigurationError("Recorder.log_event called after close()")
+        lvl = level.upper()
+        if lvl == "WARNING":
+            lvl = "WARN"
+        if lvl not in _LEVELS:
+            raise ConfigurationError(f"Recorder.log_event: unknown level {level!r}")
+        self._rec.send_columns(
+            "events",
+            indexes=[_time_column(np.array([t], dtype=np.float64))],
+            columns=rr.TextLog.columns(text=[text], level=[lvl]),
+        )
+        self._rec.flush(timeout_sec=0.0)
+
+    # ---------------------------------------------------------------- closing
+
+    @property
+    def last_time(self) -> float | None:
+        """Sim time [s] of the last step logged, None before the first chunk."""
+        return self._last_t
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    def close(self, *, timeout_s: float = 10.0) -> None:
+        """Flush everything, write the RRD footer and release the sinks. Idempotent.
+
+        ``timeout_s`` bounds the wait for a live viewer (``spawn=True``) that does not take the
+        data; the file is finalized in any case.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._rec.flush(timeout_sec=timeout_s if self._streaming else 1e38)
+        except Exception as exc:
+            _log.warning("Recorder.close: flush did not complete (%s)", exc)
+        finally:
+            self._rec.disconnect()
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close; on an exception also log it as an ``error`` event at the last logged time."""
+        try:
+            if exc_type is not None and not self._closed:
+                t = self._last_t if self._last_t is not None else 0.0
+                self.log_event(t, f"recording stopped early: {exc_type.__name__}: {exc}", "error")
+        finally:
+            self.close()
+
+
+# ------------------------------------------------------------------------ reading
+
+
+def _chunks(path: str | Path) -> list[rr.chunk.Chunk]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such recording: {path}")
+    with warnings.catch_warnings():
+        # A file without footer (hard-killed writer) reads fine but warns.
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        store = rr.chunk.RrdReader(path).stream().collect()
+    return list(store.stream())
+
+
+def _times_s(batch: pa.RecordBatch) -> np.ndarray:
+    col = batch.column(TIMELINE)
+    return col.cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
+
+
+def read_recording(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read every temporal scalar entity of an ``.rrd`` file.
+
+    Returns ``{entity_path: (times, values)}`` with the path without leading slash (e.g.
+    ``"state/position/x"``), ``times`` (n,) in seconds on ``sim_time`` (ns resolution) and
+    ``values`` (n,) float64 (or (n, m) for entities with m scalars per row), sorted by time.
+    Static scalars and entities not on ``sim_time`` are left out.
+    """
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for chunk in _chunks(path):
+        if chunk.is_static or TIMELINE not in chunk.timeline_names:
+            continue
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" not in batch.schema.names:
+            continue
+        col = batch.column("Scalars:scalars")
+        times = _times_s(batch)
+        valid = ~np.asarray(col.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+        lengths = np.diff(np.asarray(col.offsets.to_numpy()))
+        flat = col.flatten().to_numpy(zero_copy_only=False).astype(np.float64)
+        lengths = lengths[valid]
+        times = times[valid]
+        if lengths.size and np.all(lengths == lengths[0]) and lengths[0] > 1:
+            values = flat.reshape(-1, int(lengths[0]))
+        elif np.all(lengths == 1):
+            values = flat
+        else:  # ragged rows: keep the first scalar of each non-empty row
+            keep = lengths > 0
+            starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])[keep]
+            values, times = flat[starts], times[keep]
+        parts.setdefault(chunk.entity_path.lstrip("/"), []).append((times, values))
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for key, pieces in parts.items():
+        times = np.concatenate([p[0] for p in pieces])
+        values = np.concatenate([p[1] for p in pieces])
+        order = np.argsort(times, kind="stable")
+        out[key] = (times[order], values[order])
+    return out
+
+
+def read_component(
+    path: str | Path, entity_path: str, component: str
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Read one component of one temporal entity, e.g. ``("mechanism/world/chains",
+    "LineStrips2D:strips")`` or ``("mechanism/world/ee", "Points2D:positions")``.
+
+    Returns (times (n,) [s], values: one array per row, e.g. float (3, 3, 2) for the chains,
+    a string array for ``("events", "TextLog:text")``),
+    sorted by time. Slow-ish (goes through Python lists): meant for tests and inspection.
+    """
+    want = "/" + entity_path.lstrip("/")
+    rows: list[tuple[float, np.ndarray]] = []
+    for chunk in _chunks(path):
+        if chunk.entity_path != want or chunk.is_static or TIMELINE not in chunk.timeline_names:
+            continue
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        times = _times_s(batch)
+        for ti, v in zip(times, batch.column(component).to_pylist(), strict=True):
+            if v is not None:
+                rows.append((float(ti), np.asarray(v)))
+    rows.sort(key=lambda r: r[0])
+    return np.array([r[0] for r in rows]), [r[1] for r in rows]
+
+
+# ---------------------------------------------------------------------- benchmark
+
+
+def bench_recording(
+    n_steps: int = 20_000,
+    *,
+    mechanism: bool = False,
+    chunk_steps: int = 1000,
+    dt: float = 1e-3,
+    path: str | Path | None = None,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Time recording ``n_steps`` synthetic steps (k = 3) in chunks of ``chunk_steps``.
+
+    Returns seconds: ``log`` (all ``log_columns`` calls), ``close`` (final flush + footer),
+    ``total`` (construction to closed file), and ``file_mb``. Writes to a temporary file unless
+    ``path`` is given.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(n_steps)
+    t = np.arange(n) * dt
+    data = {
+        "x": rng.standard_normal((n, 4)),
+        "c_hat": rng.standard_normal((n, 2, 2)),
+        "tau": rng.standard_normal((n, 3)),
+        "V": rng.random(n),
+        "W": rng.random(n),
+        "a": rng.standard_normal(n),
+        "beta": rng.random(n),
+    }
+    chains = rng.standard_normal((n, 3, 3, 2)) if mechanism else None
+    ee = rng.standard_normal((n, 2)) if mechanism else None
+    target = np.array([0.1, 0.2]) if mechanism else None
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(path) if path is not None else Path(tmp) / "bench.rrd"
+        t0 = time.perf_counter()
+        rec = Recorder(out, recording_name="bench", c_true=np.eye(2), n_act=3, mechanism=mechanism)
+        t1 = time.perf_counter()
+        for s in range(0, n, chunk_steps):
+            sl = slice(s, s + chunk_steps)
+            rec.log_columns(
+                t[sl],
+                *(data[k][sl] for k in ("x", "c_hat", "tau", "V", "W", "a", "beta")),
+                chains=None if chains is None else chains[sl],
+                ee=None if ee is None else ee[sl],
+                target=target,
+            )
+        t2 = time.perf_counter()
+        rec.close()
+        t3 = time.perf_counter()
+        size = out.stat().st_size / 1e6
+    return {"setup": t1 - t0, "log": t2 - t1, "close": t3 - t2, "total": t3 - t0, "file_mb": size}
+
+
+def _main(argv: Sequence[str] | None = None) -> None:  # pragma: no cover - manual benchmark
+    import argparse
+
+    p = argparse.ArgumentParser(description="Benchmark clfadapt.recording")
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--chunk", type=int, default=1000)
+    args = p.parse_args(argv)
+    bench_recording(200)  # warm-up (imports, first-call costs)
+    for mech in (False, True):
+        r = bench_recording(args.steps, mechanism=mech, chunk_steps=args.chunk)
+        print(f"mechanism={mech}: " + ", ".join(f"{k}={v:.4f}" for k, v in r.items()))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _main()

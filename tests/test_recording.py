@@ -1,0 +1,239 @@
+"""Tests of clfadapt.recording: .rrd round trips, CLI verification, interrupted runs."""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.recording import Recorder, read_component, read_recording, scalar_entity_paths
+
+C_TRUE = np.array([[2.0, 0.5], [-0.3, 1.5]])
+RERUN_CLI = Path(sys.executable).parent / "rerun"
+
+
+@pytest.fixture(autouse=True)
+def _strict_rerun() -> Iterator[None]:
+    """Make rerun raise instead of logging a warning on bad input, so tests fail loudly."""
+    old = rr.strict_mode()
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(old)
+
+
+def _synth(n: int, n_act: int, seed: int = 1, dt: float = 1e-3) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {
+        "t": np.arange(n) * dt,
+        "x": rng.standard_normal((n, 4)),
+        "c_hat": rng.standard_normal((n, 2, 2)),
+        "tau": rng.standard_normal((n, n_act)),
+        "V": rng.random(n),
+        "W": rng.random(n) + 1.0,
+        "a": rng.standard_normal(n),
+        "beta": rng.random(n),
+        "chains": rng.standard_normal((n, 3, 3, 2)),
+        "ee": rng.standard_normal((n, 2)),
+    }
+
+
+_SCALAR_KEYS = ("t", "x", "c_hat", "tau", "V", "W", "a", "beta")
+
+
+def _log(rec: Recorder, d: dict[str, np.ndarray], sl: slice, *, mechanism: bool = False) -> None:
+    args = [d[k][sl] for k in _SCALAR_KEYS]
+    if mechanism:
+        rec.log_columns(*args, chains=d["chains"][sl], ee=d["ee"][sl], target=np.array([0.1, 0.2]))
+    else:
+        rec.log_columns(*args)
+
+
+def _expected(d: dict[str, np.ndarray], n_act: int) -> dict[str, np.ndarray]:
+    exp = {
+        "state/position/x": d["x"][:, 0],
+        "state/position/y": d["x"][:, 1],
+        "state/velocity/x": d["x"][:, 2],
+        "state/velocity/y": d["x"][:, 3],
+        "c_hat/c11": d["c_hat"][:, 0, 0],
+        "c_hat/c12": d["c_hat"][:, 0, 1],
+        "c_hat/c21": d["c_hat"][:, 1, 0],
+        "c_hat/c22": d["c_hat"][:, 1, 1],
+        "lyapunov/V": d["V"],
+        "lyapunov/W": d["W"],
+        "sontag/a": d["a"],
+        "sontag/beta": d["beta"],
+    }
+    for j in range(n_act):
+        exp[f"tau/tau{j + 1}"] = d["tau"][:, j]
+    return exp
+
+
+@pytest.mark.parametrize("n_act", [2, 3])
+def test_round_trip_scalars(tmp_path: Path, n_act: int) -> None:
+    n = 2000
+    d = _synth(n, n_act)
+    path = tmp_path / "run.rrd"
+    bounds = [0, 437, 1000, 1611, n]  # 4 chunks of unequal size
+    with Recorder(path, recording_name="rt", c_true=C_TRUE, n_act=n_act, position_unit="m") as rec:
+        for lo, hi in itertools.pairwise(bounds):
+            _log(rec, d, slice(lo, hi))
+    data = read_recording(path)
+
+    assert set(data) == set(scalar_entity_paths(n_act))
+    for key, want in _expected(d, n_act).items():
+        times, values = data[key]
+        np.testing.assert_allclose(times, d["t"], rtol=0, atol=1e-9, err_msg=key)  # ns resolution
+        np.testing.assert_array_equal(values, want, err_msg=key)
+    # true C: constant reference lines spanning the logged range
+    for k, name in enumerate(("c11", "c12", "c21", "c22")):
+        times, values = data[f"c_hat/{name}_true"]
+        np.testing.assert_array_equal(values, C_TRUE.flat[k])
+        assert times[0] == pytest.approx(d["t"][0]) and times[-1] == pytest.approx(d["t"][-1])
+
+
+def test_times_are_rounded_to_ns_not_truncated(tmp_path: Path) -> None:
+    n = 100
+    d = _synth(n, 2)
+    path = tmp_path / "ns.rrd"
+    with Recorder(path, recording_name="ns", c_true=C_TRUE, n_act=2) as rec:
+        _log(rec, d, slice(0, n))
+    times, _ = read_recording(path)["lyapunov/V"]
+    ns = np.round(times * 1e9).astype(np.int64)
+    np.testing.assert_array_equal(ns, np.arange(n) * 1_000_000)
+
+
+def test_rerun_cli_verifies_file(tmp_path: Path) -> None:
+    if not RERUN_CLI.is_file():
+        pytest.skip(f"rerun CLI not found next to the interpreter ({RERUN_CLI})")
+    d = _synth(500, 3)
+    path = tmp_path / "verify.rrd"
+    with Recorder(path, recording_name="v", c_true=C_TRUE, n_act=3, mechanism=True) as rec:
+        _log(rec, d, slice(0, 250), mechanism=True)
+        rec.log_event(0.2, "a warning", "warn")
+        _log(rec, d, slice(250, 500), mechanism=True)
+    proc = subprocess.run(
+        [str(RERUN_CLI), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_recording_contains_blueprint_and_name(tmp_path: Path) -> None:
+    d = _synth(50, 2)
+    path = tmp_path / "bp.rrd"
+    with Recorder(path, recording_name="my run", c_true=C_TRUE, n_act=2) as rec:
+        _log(rec, d, slice(0, 50))
+    reader = rr.chunk.RrdReader(path)
+    assert len(reader.recordings()) == 1
+    assert len(reader.blueprints()) == 1
+    summary = reader.stream().collect().summary()
+    assert "RecordingInfo:name" in summary
+
+
+def test_interrupted_run_keeps_data_up_to_the_exception(tmp_path: Path) -> None:
+    n = 3000  # 3 s at dt = 1e-3; the "simulation" dies after 1 s
+    d = _synth(n, 2)
+    path = tmp_path / "interrupted.rrd"
+    with pytest.raises(RuntimeError, match="boom"):
+        with Recorder(path, recording_name="int", c_true=C_TRUE, n_act=2) as rec:
+            _log(rec, d, slice(0, 400))
+            _log(rec, d, slice(400, 1001))  # up to and including t = 1.000 s
+            raise RuntimeError("boom")
+    assert rec.closed
+    data = read_recording(path)
+    for key, want in _expected(d, 2).items():
+        times, values = data[key]
+        assert times[-1] == pytest.approx(1.0), key
+        assert times.size == 1001, key
+        np.testing.assert_array_equal(values, want[:1001], err_msg=key)
+    assert max(times.max() for times, _ in data.values()) <= 1.0 + 1e-12
+    # the early stop is recorded as an error event at the last logged time
+    times, texts = read_component(path, "events", "TextLog:text")
+    assert times.tolist() == pytest.approx([1.0])
+    assert "boom" in str(texts[0])
+
+
+def test_keyboard_interrupt_also_leaves_a_readable_file(tmp_path: Path) -> None:
+    d = _synth(200, 2)
+    path = tmp_path / "kbd.rrd"
+    with pytest.raises(KeyboardInterrupt):
+        with Recorder(path, recording_name="kbd", c_true=C_TRUE, n_act=2) as rec:
+            _log(rec, d, slice(0, 120))
+            raise KeyboardInterrupt
+    times, _ = read_recording(path)["state/position/x"]
+    assert times.size == 120
+
+
+def test_mechanism_round_trip(tmp_path: Path) -> None:
+    n = 1000
+    d = _synth(n, 3, seed=7)
+    path = tmp_path / "mech.rrd"
+    with Recorder(
+        path, recording_name="mech", c_true=C_TRUE, n_act=3, position_unit="m", mechanism=True
+    ) as rec:
+        for lo in range(0, n, 300):
+            _log(rec, d, slice(lo, lo + 300), mechanism=True)
+
+    times, strips = read_component(path, "mechanism/world/chains", "LineStrips2D:strips")
+    np.testing.assert_allclose(times, d["t"], atol=1e-9)
+    got = np.stack(strips)
+    assert got.shape == (n, 3, 3, 2)
+    np.testing.assert_allclose(got, d["chains"].astype(np.float32), rtol=0, atol=0)
+
+    times, joints = read_component(path, "mechanism/world/joints", "Points2D:positions")
+    assert times.size == n and np.stack(joints).shape == (n, 9, 2)
+
+    times, ee = read_component(path, "mechanism/world/ee_trail", "Points2D:positions")
+    np.testing.assert_allclose(times, d["t"], atol=1e-9)
+    np.testing.assert_allclose(np.concatenate(ee), d["ee"].astype(np.float32), rtol=0, atol=0)
+
+    # scalar channels are still all there
+    assert read_recording(path)["lyapunov/W"][0].size == n
+
+
+def test_mechanism_decimation_is_global_across_chunks(tmp_path: Path) -> None:
+    n = 1000
+    d = _synth(n, 2)
+    path = tmp_path / "dec.rrd"
+    with Recorder(
+        path, recording_name="dec", c_true=C_TRUE, n_act=2, mechanism=True, mechanism_every=10
+    ) as rec:
+        for lo in range(0, n, 333):  # chunk size not a multiple of 10
+            _log(rec, d, slice(lo, lo + 333), mechanism=True)
+    times, strips = read_component(path, "mechanism/world/chains", "LineStrips2D:strips")
+    np.testing.assert_allclose(times, d["t"][::10], atol=1e-9)
+    np.testing.assert_allclose(np.stack(strips), d["chains"][::10].astype(np.float32))
+
+
+def test_bad_shapes_and_config_raise(tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError):
+        Recorder(tmp_path / "a.rrd", recording_name="a", c_true=np.eye(3), n_act=2)
+    with pytest.raises(ConfigurationError):
+        Recorder(tmp_path / "b.rrd", recording_name="b", c_true=C_TRUE, n_act=4)
+    d = _synth(10, 2)
+    with Recorder(tmp_path / "c.rrd", recording_name="c", c_true=C_TRUE, n_act=2) as rec:
+        args = [d[k] for k in _SCALAR_KEYS]
+        bad = list(args)
+        bad[3] = np.zeros((10, 3))  # tau with k = 3 on an n_act = 2 recorder
+        with pytest.raises(ShapeError, match="tau"):
+            rec.log_columns(*bad)
+        with pytest.raises(ConfigurationError):
+            rec.log_columns(*args, chains=d["chains"])  # mechanism=False
+        with pytest.raises(ConfigurationError):
+            rec.log_event(0.0, "x", level="loud")
+    with pytest.raises(ConfigurationError):
+        rec.log_columns(*args)  # after close
+
+
+def test_read_recording_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        read_recording(tmp_path / "nope.rrd")
