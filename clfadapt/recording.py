@@ -237,7 +237,7 @@ class Recorder:
             self._rec.set_sinks(
                 rr.FileSink(self.path), rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy")
             )
-        except Exception as exc:
+        except Exception as exc:  # any failure: fall back to writing the file only
             warnings.warn(
                 f"Recorder: could not spawn a Rerun viewer ({exc}); writing {self.path} only",
                 RuntimeWarning,
@@ -528,7 +528,7 @@ class Recorder:
         self._closed = True
         try:
             self._rec.flush(timeout_sec=timeout_s if self._streaming else 1e38)
-        except Exception as exc:
+        except Exception as exc:  # a stuck viewer must not cost the file
             _log.warning("Recorder.close: flush did not complete (%s)", exc)
         finally:
             self._rec.disconnect()

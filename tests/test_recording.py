@@ -237,3 +237,30 @@ def test_bad_shapes_and_config_raise(tmp_path: Path) -> None:
 def test_read_recording_missing_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError):
         read_recording(tmp_path / "nope.rrd")
+
+
+def test_plot_paper_reads_a_recording(tmp_path: Path) -> None:
+    """scripts/plot_paper.py, the consumer of read_recording, turns an .rrd into a PNG."""
+    pytest.importorskip("matplotlib", reason="matplotlib (the 'plot' extra) is not installed")
+    d = _synth(300, 2)
+    path = tmp_path / "fig_run.rrd"
+    with Recorder(path, recording_name="fig", c_true=C_TRUE, n_act=2, position_unit="m") as rec:
+        _log(rec, d, slice(0, 300))
+    script = Path(__file__).resolve().parents[1] / "scripts" / "plot_paper.py"
+    out = tmp_path / "figs"
+    proc = subprocess.run(
+        [sys.executable, str(script), str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    png = out / "fig_run.png"
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "missing.npz"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
