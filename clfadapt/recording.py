@@ -38,19 +38,26 @@ per row), so per-time mechanism data cost about as much as the scalars. The cost
 by the fixed cost of each call (~0.15 ms per entity), so call :meth:`Recorder.log_columns`
 with chunks of many steps (>= 500); see :func:`bench_recording` for numbers.
 
-Durability (measured with 0.41.0): the file sink writes chunks continuously from a background
-thread. :meth:`Recorder.close` (also run by ``with``) flushes and writes the RRD footer; the file
-then passes ``rerun rrd verify``. If ``close`` is never called but the interpreter exits normally,
-Rerun's own finalizer still flushes and writes the footer. If the process dies hard (SIGKILL,
-``os._exit``, a segfault) the file holds whatever the background thread had written so far (each
-``log_columns`` starts a non-blocking flush to keep that window short) and has no footer:
-:func:`read_recording` and the viewer still read it (with a warning), ``rerun rrd verify`` rejects
-it, and ``rerun rrd optimize FILE > FIXED.rrd`` rewrites it with a footer.
+Durability (measured with 0.41.0): the file sink writes from a background thread, and every
+:meth:`Recorder.log_columns` / :meth:`Recorder.log_event` returns only after a blocking flush, so
+what was logged is in the file (OS page cache) even if the process is then killed. (When teeing to
+a live viewer the flush is only started, never waited for, so a stuck viewer cannot stall the
+run.) :meth:`Recorder.close` (also run by ``with``, exception or not) flushes and writes the RRD
+footer; the file then passes ``rerun rrd verify``. If ``close`` is never called but the
+interpreter exits normally, Rerun's own finalizer still flushes and writes the footer. If the
+process dies hard (SIGKILL, ``os._exit``, a segfault in the engine), the file has no footer:
+:func:`read_recording` and the viewer read it anyway (RrdReader warns "no footer"), but
+``rerun rrd verify`` rejects it; ``rerun rrd optimize -o FIXED.rrd FILE`` rewrites it with a
+footer. If the kill hits in the middle of a write, the last message is partial and
+``RrdReader`` refuses the whole file; :func:`read_recording` then salvages the complete messages
+through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
 """
 
 from __future__ import annotations
 
 import logging
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -73,6 +80,8 @@ __all__ = [
     "bench_recording",
     "read_component",
     "read_recording",
+    "repair_recording",
+    "rerun_cli",
     "scalar_entity_paths",
 ]
 
@@ -427,7 +436,7 @@ class Recorder:
             self._log_mechanism(t, chains_a, ee_a, target_a)
         self._n_logged += n
         self._last_t = float(t[-1])
-        rec.flush(timeout_sec=0.0)  # start writing now; don't wait
+        self._flush_chunk()
 
     def _log_mechanism(
         self,
@@ -503,7 +512,23 @@ class Recorder:
             indexes=[_time_column(np.array([t], dtype=np.float64))],
             columns=rr.TextLog.columns(text=[text], level=[lvl]),
         )
-        self._rec.flush(timeout_sec=0.0)
+        self._flush_chunk()
+
+    def _flush_chunk(self) -> None:
+        """Make what was just logged durable before returning.
+
+        File only: a blocking flush (the data are in the file, i.e. survive a hard kill of the
+        process, once this returns; costs about as much as the logging itself is noisy, ~1 ms
+        per chunk). Teeing to a viewer: only start the flush, so that a slow or vanished viewer
+        never stalls the simulation.
+        """
+        if not self._streaming:
+            self._rec.flush()
+            return
+        try:
+            self._rec.flush(timeout_sec=0.0)
+        except Exception as exc:  # a viewer that went away must not stop the run
+            _log.debug("Recorder: non-blocking flush failed: %s", exc)
 
     # ---------------------------------------------------------------- closing
 
@@ -554,14 +579,63 @@ class Recorder:
 # ------------------------------------------------------------------------ reading
 
 
-def _chunks(path: str | Path) -> list[rr.chunk.Chunk]:
+def rerun_cli() -> Path | None:
+    """The ``rerun`` executable next to the interpreter (the venv's), else on PATH, else None."""
+    exe = Path(sys.executable).parent / "rerun"
+    if exe.is_file():
+        return exe
+    found = shutil.which("rerun")
+    return Path(found) if found else None
+
+
+def repair_recording(path: str | Path, out: str | Path) -> Path:
+    """Rewrite a truncated/footerless ``.rrd`` (writer killed hard) into a complete file ``out``.
+
+    Runs ``rerun rrd optimize --continue-on-error``, which keeps every complete message and
+    drops a partially written last one. Raises FileNotFoundError if the CLI is missing and
+    RuntimeError if it fails.
+    """
+    cli = rerun_cli()
+    if cli is None:
+        raise FileNotFoundError("the rerun CLI is needed to repair a recording, none found")
+    out = Path(out)
+    proc = subprocess.run(
+        [str(cli), "rrd", "optimize", "-o", str(out), "--continue-on-error", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    if proc.returncode != 0 or not out.is_file():
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["?"]
+        raise RuntimeError(f"rerun rrd optimize could not repair {path}: {tail[0]}")
+    return out
+
+
+def _chunks(path: str | Path, *, repair: bool = True) -> list[rr.chunk.Chunk]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such recording: {path}")
     with warnings.catch_warnings():
         # A file without footer (hard-killed writer) reads fine but warns.
         warnings.filterwarnings("ignore", message="RRD file has no footer")
-        store = rr.chunk.RrdReader(path).stream().collect()
+        try:
+            store = rr.chunk.RrdReader(path).stream().collect()
+        except RuntimeError as exc:
+            # A hard-killed writer can leave a partial last message, which makes the whole
+            # file unreadable for RrdReader; salvage the complete messages.
+            if not repair or rerun_cli() is None:
+                raise
+            with tempfile.TemporaryDirectory() as tmp:
+                fixed = repair_recording(path, Path(tmp) / "repaired.rrd")
+                store = rr.chunk.RrdReader(fixed).stream().collect()
+                chunks = list(store.stream())
+            warnings.warn(
+                f"{path} is truncated ({exc}); read the complete part via rerun rrd optimize",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return chunks
     return list(store.stream())
 
 
@@ -570,16 +644,22 @@ def _times_s(batch: pa.RecordBatch) -> np.ndarray:
     return col.cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
 
 
-def read_recording(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_recording(
+    path: str | Path, *, repair: bool = True
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Read every temporal scalar entity of an ``.rrd`` file.
 
     Returns ``{entity_path: (times, values)}`` with the path without leading slash (e.g.
     ``"state/position/x"``), ``times`` (n,) in seconds on ``sim_time`` (ns resolution) and
     ``values`` (n,) float64 (or (n, m) for entities with m scalars per row), sorted by time.
     Static scalars and entities not on ``sim_time`` are left out.
+
+    A file cut off mid-message by a hard kill is unreadable for ``RrdReader``; with ``repair``
+    (default) it is then read through :func:`repair_recording` (needs the ``rerun`` CLI), with a
+    RuntimeWarning. Channels of such a file may end at slightly different times.
     """
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for chunk in _chunks(path):
+    for chunk in _chunks(path, repair=repair):
         if chunk.is_static or TIMELINE not in chunk.timeline_names:
             continue
         batch = chunk.to_record_batch()

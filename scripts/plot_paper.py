@@ -122,12 +122,15 @@ def load_rrd(path: Path) -> Run:
     missing = [k for k in x_keys + c_keys if k not in data]
     if missing:
         raise InputError(f"{path}: missing channel(s) {', '.join(missing)}")
-    t = data[x_keys[0]][0]
+    # A salvaged (hard-killed) file may end at slightly different steps per channel: plot the
+    # common prefix.
+    n = min(data[k][0].size for k in x_keys + c_keys)
+    t = data[x_keys[0]][0][:n]
     for k in x_keys + c_keys:
-        if data[k][0].shape != t.shape or not np.allclose(data[k][0], t, rtol=0, atol=1e-9):
+        if not np.allclose(data[k][0][:n], t, rtol=0, atol=1e-9):
             raise InputError(f"{path}: channel {k} is not on the same time steps as {x_keys[0]}")
-    x = np.stack([data[k][1] for k in x_keys], axis=1)
-    c_hat = np.stack([data[k][1] for k in c_keys], axis=1).reshape(-1, 2, 2)
+    x = np.stack([data[k][1][:n] for k in x_keys], axis=1)
+    c_hat = np.stack([data[k][1][:n] for k in c_keys], axis=1).reshape(-1, 2, 2)
     true_keys = [f"{k}_true" for k in c_keys]
     c_true = None
     if all(k in data and data[k][1].size for k in true_keys):

@@ -99,7 +99,7 @@ def test_round_trip_scalars(tmp_path: Path, n_act: int) -> None:
 
 
 def test_times_are_rounded_to_ns_not_truncated(tmp_path: Path) -> None:
-    n = 100
+    n = 2000  # with dt = 1e-3, truncating i * dt * 1e9 first goes wrong at i = 1025
     d = _synth(n, 2)
     path = tmp_path / "ns.rrd"
     with Recorder(path, recording_name="ns", c_true=C_TRUE, n_act=2) as rec:
@@ -264,3 +264,68 @@ def test_plot_paper_reads_a_recording(tmp_path: Path) -> None:
         timeout=120,
     )
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+_UNCLOSED = """
+import os, sys
+import numpy as np
+sys.path.insert(0, {root!r})
+from clfadapt.recording import Recorder
+n = 1500
+t = np.arange(n) * 1e-3
+rng = np.random.default_rng(0)
+rec = Recorder({path!r}, recording_name="unclosed", c_true=np.eye(2), n_act=2)
+for lo in range(0, n, 500):
+    sl = slice(lo, lo + 500)
+    rec.log_columns(t[sl], rng.standard_normal((500, 4)), np.zeros((500, 2, 2)),
+                    np.zeros((500, 2)), t[sl], t[sl], t[sl], t[sl])
+if {hard!r}:
+    os._exit(0)  # like SIGKILL / a segfault: no finalizers
+"""
+
+
+@pytest.mark.parametrize("hard", [False, True], ids=["normal-exit", "hard-kill"])
+def test_unclosed_recorder(tmp_path: Path, hard: bool) -> None:
+    """close() never called: a normal exit still finalizes; a hard kill keeps all logged data."""
+    path = tmp_path / "unclosed.rrd"
+    root = str(Path(__file__).resolve().parents[1])
+    code = _UNCLOSED.format(root=root, path=str(path), hard=hard)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    # log_columns flushes to the file before returning: even a hard kill loses nothing logged
+    # (only the footer is missing then); no repair needed.
+    times, values = read_recording(path, repair=False)["lyapunov/V"]
+    t = np.arange(1500) * 1e-3
+    np.testing.assert_allclose(times, t, atol=1e-9)
+    np.testing.assert_array_equal(values, t)
+    if not hard and RERUN_CLI.is_file():  # (after a hard kill the footer is missing)
+        verify = subprocess.run(
+            [str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True, timeout=60
+        )
+        assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+def test_truncated_file_is_salvaged(tmp_path: Path) -> None:
+    """A file cut mid-message (writer killed during a write) still yields a correct prefix."""
+    if not RERUN_CLI.is_file():
+        pytest.skip(f"repair needs the rerun CLI, not found at {RERUN_CLI}")
+    n = 4000
+    d = _synth(n, 2)
+    path = tmp_path / "full.rrd"
+    with Recorder(path, recording_name="cut", c_true=C_TRUE, n_act=2) as rec:
+        for lo in range(0, n, 500):
+            _log(rec, d, slice(lo, lo + 500))
+    blob = path.read_bytes()
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(blob[: int(len(blob) * 0.6) + 7])  # surely not on a message boundary
+    with pytest.warns(RuntimeWarning, match="truncated"):
+        data = read_recording(cut)
+    with pytest.raises(RuntimeError):
+        read_recording(cut, repair=False)
+    sizes = []
+    for key, want in _expected(d, 2).items():
+        times, values = data[key]
+        sizes.append(times.size)
+        np.testing.assert_allclose(times, d["t"][: times.size], atol=1e-9, err_msg=key)
+        np.testing.assert_array_equal(values, want[: times.size], err_msg=key)
+    assert 0 < min(sizes) and max(sizes) < n
