@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import logging
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -139,6 +140,15 @@ def _time_column(t: np.ndarray) -> rr.TimeColumn:
 def _scalar_column(values: np.ndarray) -> list[rr.ComponentColumn]:
     """One scalar per row, without the attrs/validation overhead of ``rr.Scalars.columns``."""
     return [rr.components.ScalarBatch(values).described(_SCALARS_DESCRIPTOR).partition()]
+
+
+def _port_open(port: int, timeout_s: float = 1.0) -> bool:
+    """True if something accepts TCP connections on 127.0.0.1:port."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
 
 
 class Recorder:
@@ -243,6 +253,8 @@ class Recorder:
                 executable_path=str(exe) if exe.is_file() else None,
                 recording=self._rec,
             )
+            if not _port_open(port):  # e.g. no display: the viewer exited right away
+                raise RuntimeError(f"no viewer is listening on port {port}")
             self._rec.set_sinks(
                 rr.FileSink(self.path), rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy")
             )
@@ -282,10 +294,10 @@ class Recorder:
                 name=f"Mechanism{pos_u}",
                 overrides={"mechanism/world/ee_trail": trail_range},
             )
-            left = rrb.Vertical(mech, events, row_shares=[5, 1])
+            left = rrb.Vertical(mech, events, row_shares=[4, 1])
             root: rrb.Container = rrb.Horizontal(left, plots, column_shares=[2, 3])
         else:
-            root = rrb.Vertical(plots, events, row_shares=[6, 1])
+            root = rrb.Vertical(plots, events, row_shares=[5, 1])
         return rrb.Blueprint(
             root,
             rrb.TimePanel(timeline=TIMELINE),
