@@ -68,15 +68,17 @@ MODELS_DIR: Path = Path(__file__).resolve().parent.parent / "models"
 PAPER_PLANT_XML: Path = MODELS_DIR / "paper_plant" / "scene.xml"
 PLANAR_PM_XML: Path = MODELS_DIR / "planar_pm" / "scene.xml"
 
-DEFAULT_COND_MAX: float = 100.0
+DEFAULT_COND_MAX: float = 10.0
 """Default bound on cond(J) [-] above which ``state()`` raises SingularConfigurationError.
 
-cond(J) = 1 at the planar manipulator's home pose and stays below 1.3 within 5 cm of it.
-It is 100 where a chain is within about 1 degree of stretched or folded, or where the
-distal links are within about 1 degree of the type-2 (all-parallel) alignment; there the
-controller needs 100x the joint speed in one task direction than in the other and the soft
-loop closure is no longer a rigid mechanism (see models/planar_pm/README.md for the measured
-residual against cond). Pass ``cond_max=math.inf`` to disable the check.
+Measured on models/planar_pm (README there): cond(J) = 1 at home, <= 1.34 within 5 cm of it,
+<= 2 within 11 cm and <= 5 on 97.5% of the reachable workspace. The workspace is bounded by
+stretched chains (serial singularity), and there cond grows like 1/sqrt(distance): cond 10 is
+0.4-0.7 mm from the singular boundary, cond 100 only 4-7 um and cond 1000 0.05 um. The
+soft loop closure reaches 0.02-0.2 mm near that boundary, and random-torque runs that cross it
+flip elbow branches (the mechanism changes assembly mode). cond 10 keeps a margin of at least
+twice that residual while giving up only 0.5% of the workspace area. Pass ``cond_max=math.inf``
+to disable the check (e.g. to study the boundary itself).
 """
 
 PAPER_PLANT_NAMES: dict[str, tuple[str, ...]] = {
@@ -117,7 +119,8 @@ def _one_line(text: str, limit: int = 300) -> str:
 
 
 def _model_name(model: mujoco.MjModel) -> str:
-    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MODEL, 0) or "<unnamed>"
+    """The ``<mujoco model=...>`` name (the first entry of the names buffer)."""
+    return bytes(model.names[:64]).split(b"\0", 1)[0].decode(errors="replace") or "<unnamed>"
 
 
 def require_names(model: mujoco.MjModel, required: Mapping[str, Iterable[str]]) -> None:
@@ -503,6 +506,11 @@ def _check_slides(view: TaskSpaceView, jx: int, jy: int) -> list[int]:
     for j in (jx, jy):
         if int(m.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_SLIDE):
             raise ModelError(f"model '{view.name}': joint '{m.joint(j).name}' must be a slide")
+    bx, by = int(m.jnt_bodyid[jx]), int(m.jnt_bodyid[jy])
+    if bx != by or int(m.body_parentid[bx]) != 0 or int(m.body_jntnum[bx]) != 2:
+        raise ModelError(
+            f"model '{view.name}': ee_x and ee_y must be the only joints of one child of the world"
+        )
     d = view._scratch_positions(view._home_qpos())
     if not (np.allclose(d.xaxis[jx], (1, 0, 0)) and np.allclose(d.xaxis[jy], (0, 1, 0))):
         raise ModelError(f"model '{view.name}': ee_x/ee_y must slide along world x and y")
@@ -535,36 +543,56 @@ class PaperPlantView(TaskSpaceView):
                 m, aid, int(mujoco.mjtTrn.mjTRN_TENDON), tid, f"tendon '{m.tendon(tid).name}'"
             )
         dx, dy = self._ee_dofs
-        # Positions of J's entries in the CSR ten_J, and of M's in the CSR data.M (-1: zero).
-        self._jidx = [
-            _csr_index(m.ten_J_rowadr, m.ten_J_rownnz, m.ten_J_colind, t, c)
-            for t in self._tendon_ids
-            for c in (dx, dy)
-        ]
-        mxy = _csr_index(m.M_rowadr, m.M_rownnz, m.M_colind, max(dx, dy), min(dx, dy))
-        self._midx = [
-            _csr_index(m.M_rowadr, m.M_rownnz, m.M_colind, dx, dx),
-            mxy,
-            _csr_index(m.M_rowadr, m.M_rownnz, m.M_colind, dy, dy),
-        ]
-        self._site_idx = np.array([3 * self._ee_site, 3 * self._ee_site + 1], dtype=np.intp)
-        self._dof_idx = np.array(self._ee_dofs, dtype=np.intp)
+        csr_m = (m.M_rowadr, m.M_rownnz, m.M_colind)
+        csr_t = (m.ten_J_rowadr, m.ten_J_rownnz, m.ten_J_colind)
         qhome = self._home_qpos()
         self._eeqpos = [int(m.jnt_qposadr[j]) for j in (jx, jy)]
         self._home_ee = self._scratch_positions(qhome).site_xpos[self._ee_site, :2].copy()
         self._ee_off = self._home_ee - qhome[self._eeqpos]  # EE position = qpos + offset
+        # Hot-path indices into the .tolist() of ten_J, data.M (CSR; -1 = structural zero,
+        # served by a 0.0 appended to the list), qpos and qvel/qfrc_bias.
+        self._idx = (
+            *(_csr_index(*csr_t, t, c) for t in self._tendon_ids for c in (dx, dy)),
+            _csr_index(*csr_m, dx, dx),
+            _csr_index(*csr_m, max(dx, dy), min(dx, dy)),
+            _csr_index(*csr_m, dy, dy),
+            *self._eeqpos,
+            dx,
+            dy,
+        )
+        self._off = (float(self._ee_off[0]), float(self._ee_off[1]))
 
     def _update(self) -> float:
         d = self.data
+        i00, i01, i10, i11, kxx, kxy, kyy, qx, qy, dx, dy = self._idx
         t = d.ten_J.tolist()
-        j00, j01, j10, j11 = (t[i] if i >= 0 else 0.0 for i in self._jidx)
+        t.append(0.0)
         mv = d.M.tolist()
-        mxx, mxy, myy = (mv[i] if i >= 0 else 0.0 for i in self._midx)
-        px, py = d.site_xpos.take(self._site_idx).tolist()
-        vx, vy = d.qvel.take(self._dof_idx).tolist()
-        bx, by = d.qfrc_bias.take(self._dof_idx).tolist()
+        mv.append(0.0)
+        qp = d.qpos.tolist()
+        qv = d.qvel.tolist()
+        qb = d.qfrc_bias.tolist()
+        j00 = t[i00]
+        j01 = t[i01]
+        j10 = t[i10]
+        j11 = t[i11]
+        mxy = mv[kxy]
+        ox, oy = self._off
         self._buf[:] = (
-            px - self._tx, py - self._ty, vx, vy, mxx, mxy, mxy, myy, j00, j01, j10, j11, bx, by
+            qp[qx] + ox - self._tx,
+            qp[qy] + oy - self._ty,
+            qv[dx],
+            qv[dy],
+            mv[kxx],
+            mxy,
+            mxy,
+            mv[kyy],
+            j00,
+            j01,
+            j10,
+            j11,
+            qb[dx],
+            qb[dy],
         )
         return cond_2col(j00 * j00 + j10 * j10, j00 * j01 + j10 * j11, j01 * j01 + j11 * j11)
 
@@ -713,10 +741,8 @@ class ManipulatorView(TaskSpaceView):
             ],
             dtype=np.intp,
         )
-        self._gsign = [
-            1.0 if int(m.eq_obj1id[e]) in self._tip_sites else -1.0 for e in self._eq_ids
-        ]
-        # Mass-matrix gather: per chain (aa, pa, pp), then EE (xx, yx, yy); -1 = structural 0.
+        gsign = [1.0 if int(m.eq_obj1id[e]) in self._tip_sites else -1.0 for e in self._eq_ids]
+        # Mass matrix: the chains must be independent subtrees (block-diagonal M).
         for a, p in zip(self._adofs, self._pdofs, strict=True):
             cols_a = set(m.M_colind[m.M_rowadr[a] : m.M_rowadr[a] + m.M_rownnz[a]].tolist())
             cols_p = set(m.M_colind[m.M_rowadr[p] : m.M_rowadr[p] + m.M_rownnz[p]].tolist())
@@ -724,25 +750,29 @@ class ManipulatorView(TaskSpaceView):
                 raise ModelError(f"model '{name}': mass matrix of the chains is not block diagonal")
         csr = (m.M_rowadr, m.M_rownnz, m.M_colind)
         dx, dy = self._ee_dofs
-        midx = [
-            _csr_index(*csr, r, c)
-            for a, p in zip(self._adofs, self._pdofs, strict=True)
-            for r, c in ((a, a), (p, a), (p, p))
-        ]
-        midx += [
+        # Hot-path indices: per chain (offset in the G gather, theta dof, phi dof, M_aa, M_pa,
+        # M_pp positions in data.M, sign); then the EE (M_xx, M_yx, M_yy, qpos x, qpos y, dof
+        # x, dof y). -1 = structural zero, served by a 0.0 appended to the M list.
+        self._chains = tuple(
+            (
+                4 * i,
+                a,
+                p,
+                _csr_index(*csr, a, a),
+                _csr_index(*csr, p, a),
+                _csr_index(*csr, p, p),
+                gsign[i],
+            )
+            for i, (a, p) in enumerate(zip(self._adofs, self._pdofs, strict=True))
+        )
+        self._ee_idx = (
             _csr_index(*csr, dx, dx),
             _csr_index(*csr, max(dx, dy), min(dx, dy)),
             _csr_index(*csr, dy, dy),
-        ]
-        self._midx_fast = np.array([i if i >= 0 else 0 for i in midx], dtype=np.intp)
-        self._mmask = [i >= 0 for i in midx]
-        self._has_mxy = midx[10] >= 0
-        # qvel / qfrc_bias gather: theta_1, phi_1, theta_2, phi_2, theta_3, phi_3, x, y.
-        self._vidx = np.array(
-            [q for a, p in zip(self._adofs, self._pdofs, strict=True) for q in (a, p)] + [dx, dy],
-            dtype=np.intp,
+            *self._eeqpos,
+            dx,
+            dy,
         )
-        self._site_idx = np.array([3 * self._ee_site, 3 * self._ee_site + 1], dtype=np.intp)
         # Geometry at home: bases A_i, link lengths, elbow branches, joint-angle offsets.
         anchors_a = d.xanchor[ja, :2]
         anchors_p = d.xanchor[jp, :2]
@@ -760,61 +790,60 @@ class ManipulatorView(TaskSpaceView):
         self._off_p = self._qp_home - phi_rel
         self._home_ee = d.site_xpos[self._ee_site, :2].copy()
         self._ee_off = self._home_ee - qhome[self._eeqpos]  # EE position = qpos + offset
+        self._off = (float(self._ee_off[0]), float(self._ee_off[1]))
 
     def _update(self) -> float:
         d = self.data
+        kxx, kxy, kyy, qx, qy, dx, dy = self._ee_idx
         g = d.efc_J.take(self._gidx).tolist()
-        mv = d.M.take(self._midx_fast).tolist()
-        qv = d.qvel.take(self._vidx).tolist()
-        qb = d.qfrc_bias.take(self._vidx).tolist()
-        px, py = d.site_xpos.take(self._site_idx).tolist()
-        gs = self._gsign
-        mxx = mv[9]
-        mxy = mv[10] if self._has_mxy else 0.0
-        myy = mv[11]
-        m00 = mxx
+        mv = d.M.tolist()
+        mv.append(0.0)
+        qv = d.qvel.tolist()
+        qb = d.qfrc_bias.tolist()
+        qp = d.qpos.tolist()
+        mxy = mv[kxy]
+        m00 = mv[kxx]  # task-space mass, starting from the EE's own
         m01 = mxy
-        m11 = myy
-        bx = qb[6]
-        by = qb[7]
+        m11 = mv[kyy]
+        bx = qb[dx]
+        by = qb[dy]
         a00 = a01 = a11 = 0.0  # J^T J
         jrows = []
         try:
-            for i in range(3):
-                s = gs[i]
-                o = 4 * i
+            for o, ia, ip, ka, kb, kc, sg in self._chains:
                 # G_i of the tip (site1 = tip): rows x, y; cols theta_i, phi_i.
-                ga = g[o] * s
-                gb = g[o + 1] * s
-                gc = g[o + 2] * s
-                gd = g[o + 3] * s
+                ga = g[o] * sg
+                gb = g[o + 1] * sg
+                gc = g[o + 2] * sg
+                gd = g[o + 3] * sg
                 det = ga * gd - gb * gc
-                # S_i = G_i^-1 (since J_ind = -I for the EE site): (theta', phi') = S_i xd.
+                # S_i = G_i^-1 (J_ind = -I for the EE site): (theta', phi') = S_i xd.
                 s00 = gd / det
                 s01 = -gb / det
                 s10 = -gc / det
                 s11 = ga / det
-                # Centripetal tip acceleration from the G columns: z x r -> r = (g_y, -g_x).
-                w1 = qv[2 * i]
-                w2 = w1 + qv[2 * i + 1]
+                # Centripetal tip acceleration; the G columns are z x (tip - anchor), so
+                # r = (g_y, -g_x): c = theta'^2 (B - A) + (theta' + phi')^2 (C - B).
+                w1 = qv[ia]
+                w2 = w1 + qv[ip]
                 w1 *= w1
                 w2 *= w2
-                cx = w1 * (gc - gd) + w2 * gd  # theta'^2 (B - A) + (theta'+phi')^2 (C - B)
+                cx = w1 * (gc - gd) + w2 * gd
                 cy = -(w1 * (ga - gb) + w2 * gb)
                 v0 = s00 * cx + s01 * cy  # (Sdot xd)_i = S_i c_i
                 v1 = s10 * cx + s11 * cy
-                maa = mv[3 * i]
-                mpa = mv[3 * i + 1]
-                mpp = mv[3 * i + 2]
+                maa = mv[ka]
+                mpa = mv[kb]
+                mpp = mv[kc]
                 u00 = maa * s00 + mpa * s10  # M_i S_i
                 u01 = maa * s01 + mpa * s11
                 u10 = mpa * s00 + mpp * s10
                 u11 = mpa * s01 + mpp * s11
-                m00 += s00 * u00 + s10 * u10  # S_i^T M_i S_i
+                m00 += s00 * u00 + s10 * u10  # + S_i^T M_i S_i
                 m01 += s00 * u01 + s10 * u11
                 m11 += s01 * u01 + s11 * u11
-                h0 = qb[2 * i] + maa * v0 + mpa * v1  # qfrc_bias + M Sdot xd
-                h1 = qb[2 * i + 1] + mpa * v0 + mpp * v1
+                h0 = qb[ia] + maa * v0 + mpa * v1  # qfrc_bias + M Sdot xd
+                h1 = qb[ip] + mpa * v0 + mpp * v1
                 bx += s00 * h0 + s10 * h1
                 by += s01 * h0 + s11 * h1
                 a00 += s00 * s00
@@ -823,12 +852,15 @@ class ManipulatorView(TaskSpaceView):
                 jrows.append(s00)
                 jrows.append(s01)
         except ZeroDivisionError:
+            ox, oy = self._off
             raise SingularConfigurationError(
-                f"{self.name}: singular configuration at EE ({px:.6g}, {py:.6g}) m: chain "
-                f"{i + 1} is exactly stretched or folded (det G_{i + 1} = 0)"
+                f"{self.name}: singular configuration at EE ({qp[qx] + ox:.6g}, "
+                f"{qp[qy] + oy:.6g}) m: chain {o // 4 + 1} is exactly stretched or folded"
             ) from None
+        ox, oy = self._off
         self._buf[:] = (
-            px - self._tx, py - self._ty, qv[6], qv[7], m00, m01, m01, m11, *jrows, bx, by
+            qp[qx] + ox - self._tx, qp[qy] + oy - self._ty, qv[dx], qv[dy],
+            m00, m01, m01, m11, *jrows, bx, by,
         )
         return cond_2col(a00, a01, a11)
 

@@ -16,7 +16,7 @@
       <geom contype="0" conaffinity="0" group="2"/>
       <site group="3" rgba="0.9 0.1 0.1 1"/>
       <!-- Loop closure: a near-hard connect (solref at the 2*timestep floor). -->
-      <equality solref="0.002 1" solimp="0.99 0.999 0.001"/>
+      <equality solref="0.002 1" solimp="0.999 0.9999 0.001"/>
       <default class="active">
         <!-- Actuated base hinge: motor+gearbox rotor inertia, viscous and Coulomb friction.
              solreffriction/solimpfriction make MuJoCo's soft dry friction stick harder. -->
