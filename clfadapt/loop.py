@@ -1,0 +1,210 @@
+"""Closed-loop runners. Plant-agnostic where they can be; they stop cleanly on divergence.
+
+- :func:`simulate_ode`: fixed-step RK4 over the plant and adaptation states together.
+- The engine loop (sample-and-hold, one torque per physics step) lives in :mod:`clfadapt.sim`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.plant import TaskSpaceState
+from clfadapt.result import SimulationResult
+from clfadapt.taskspace import TaskSpaceController, TaskSpaceOutput
+
+
+class Sink(Protocol):
+    """Receives the run in chunks of consecutive samples (e.g. a Rerun recorder)."""
+
+    def log_columns(
+        self,
+        t: np.ndarray,
+        x: np.ndarray,
+        c_hat: np.ndarray,
+        tau: np.ndarray,
+        V: np.ndarray,
+        W: np.ndarray,
+        a: np.ndarray,
+        beta: np.ndarray,
+        **extras: Any,
+    ) -> None: ...
+
+
+def check_timing(duration: float, dt: float) -> int:
+    """Number of steps for ``duration`` [s] at ``dt`` [s]; non-positive values raise."""
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise ConfigurationError(f"time step dt must be positive, got {dt}")
+    if not np.isfinite(duration) or duration <= 0.0:
+        raise ConfigurationError(f"duration must be positive, got {duration}")
+    return round(duration / dt)
+
+
+SINK_EXTRAS = ("chains", "ee")  # per-sample extras a sink is given (the rest stay in memory)
+
+
+class Buffers:
+    """Preallocated per-sample logs, flushed to a sink in chunks."""
+
+    def __init__(
+        self, n: int, k: int, c_true: np.ndarray, sink: Sink | None, chunk: int,
+        extras: dict[str, tuple[int, ...]] | None = None,
+        sink_static: dict[str, Any] | None = None,
+    ) -> None:
+        self.t = np.zeros(n)
+        self.x = np.zeros((n, 4))
+        self.tau = np.zeros((n, k))
+        self.c_hat = np.zeros((n, 2, 2))
+        self.V = np.zeros(n)
+        self.W = np.zeros(n)
+        self.a = np.zeros(n)
+        self.beta = np.zeros(n)
+        self.saturated = np.zeros(n, dtype=bool)
+        self.extras = {name: np.zeros((n, *shape)) for name, shape in (extras or {}).items()}
+        self.c_true = c_true
+        self.sink = sink
+        self.sink_static = sink_static or {}
+        self.chunk = chunk
+        self.count = 0
+        self.flushed = 0
+
+    def record(
+        self, i: int, t: float, x: np.ndarray, c_hat: np.ndarray, out: TaskSpaceOutput, W: float
+    ) -> None:
+        self.t[i] = t
+        self.x[i] = x
+        self.c_hat[i] = c_hat
+        self.tau[i] = out.tau
+        self.V[i] = out.V
+        self.W[i] = W
+        self.a[i] = out.a
+        self.beta[i] = out.beta
+        self.saturated[i] = out.saturated
+        self.count = i + 1
+        if self.sink is not None and self.count - self.flushed >= self.chunk:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.sink is None or self.count <= self.flushed:
+            return
+        s = slice(self.flushed, self.count)
+        self.sink.log_columns(
+            self.t[s], self.x[s], self.c_hat[s], self.tau[s], self.V[s], self.W[s],
+            self.a[s], self.beta[s],
+            **{k: v[s] for k, v in self.extras.items() if k in SINK_EXTRAS},
+            **self.sink_static,
+        )
+        self.flushed = self.count
+
+    def result(self, status: str, message: str, meta: dict[str, Any]) -> SimulationResult:
+        n = self.count
+        return SimulationResult(
+            t=self.t[:n].copy(), x=self.x[:n].copy(), tau=self.tau[:n].copy(),
+            c_hat=self.c_hat[:n].copy(), V=self.V[:n].copy(), W=self.W[:n].copy(),
+            a=self.a[:n].copy(), beta=self.beta[:n].copy(),
+            saturated=self.saturated[:n].copy(), c_true=self.c_true, status=status,
+            message=message, extras={k: v[:n].copy() for k, v in self.extras.items()},
+            meta=meta,
+        )
+
+
+def divergence_message(x: np.ndarray, t: float, limit: float) -> str | None:
+    """None while x is finite and |x| <= limit, else what happened at time t [s]."""
+    if not np.all(np.isfinite(x)):
+        return f"state became non-finite (NaN/Inf) at t = {t:.4f} s"
+    norm = float(np.linalg.norm(x))
+    if norm > limit:
+        return f"state diverged: |x| = {norm:.3g} > {limit:.3g} at t = {t:.4f} s"
+    return None
+
+
+class ODEPlant(Protocol):
+    def state(self, x: np.ndarray) -> TaskSpaceState: ...
+    def rhs(self, t: float, x: np.ndarray, tau: np.ndarray) -> np.ndarray: ...
+
+
+def simulate_ode(
+    plant: ODEPlant,
+    controller: TaskSpaceController | Callable[[TaskSpaceState, np.ndarray], TaskSpaceOutput],
+    x0: np.ndarray,
+    c_true: np.ndarray,
+    *,
+    duration: float = 20.0,
+    dt: float = 1e-3,
+    c_hat0: np.ndarray | None = None,
+    W_fn: Callable[[float, np.ndarray], float] | None = None,
+    sink: Sink | None = None,
+    chunk: int = 1000,
+    limit: float | None = None,
+    error_estimate: bool = False,
+    guard: float = 0.0,
+    meta: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Classical RK4 at fixed ``dt`` [s] over z = (X, vec Chat), for ``duration`` [s].
+
+    With ``error_estimate``, every step on which W fell by less than ``guard * max(1, |W|)``
+    (by default: every step on which W rose) is also taken as two half steps; the difference
+    of W, times 16/15 (Richardson), estimates the local integration error of W and is kept in
+    ``extras["w_err"]``: the tolerance of the check W(t+dt) <= W(t) + tol. On the other steps
+    W fell, the check holds for any tol >= 0, and the estimate is left 0.
+    """
+    steps = check_timing(duration, dt)
+    x0 = np.asarray(x0, dtype=float)
+    c0 = np.zeros((2, 2)) if c_hat0 is None else np.asarray(c_hat0, dtype=float)
+    if W_fn is None:
+        if not isinstance(controller, TaskSpaceController):
+            raise ConfigurationError("W_fn is required for a controller without W()")
+        W_fn = lambda V, c: controller.W(V, c, c_true)  # noqa: E731
+    limit = 1e6 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
+    k = plant.state(x0).J.shape[0]
+    buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk,
+                  {"w_err": ()} if error_estimate else None)
+
+    def field(t: float, z: np.ndarray) -> tuple[np.ndarray, TaskSpaceOutput]:
+        x, c = z[:4], z[4:].reshape(2, 2)
+        out = controller(plant.state(x), c)
+        return np.concatenate((plant.rhs(t, x, out.tau), out.c_hat_dot.reshape(-1))), out
+
+    def rk4(t: float, z: np.ndarray, h: float, k1: np.ndarray) -> np.ndarray:
+        k2 = field(t + 0.5 * h, z + 0.5 * h * k1)[0]
+        k3 = field(t + 0.5 * h, z + 0.5 * h * k2)[0]
+        k4 = field(t + h, z + h * k3)[0]
+        return z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def W_of(t: float, z: np.ndarray) -> float:
+        return W_fn(field(t, z)[1].V, z[4:].reshape(2, 2))
+
+    z = np.concatenate((x0, c0.reshape(-1)))
+    status, message = "completed", ""
+    t = 0.0
+    k1, out = field(0.0, z)
+    W_i = W_fn(out.V, c0)
+    try:
+        for i in range(steps + 1):
+            t = i * dt
+            buf.record(i, t, z[:4], z[4:].reshape(2, 2), out, W_i)
+            if i == steps:
+                break
+            z_next = rk4(t, z, dt, k1)
+            msg = divergence_message(z_next, t + dt, limit)
+            if msg is not None:
+                status, message = "diverged", msg
+                break
+            k1_next, out_next = field(t + dt, z_next)
+            W_next = W_fn(out_next.V, z_next[4:].reshape(2, 2))
+            if error_estimate and W_next - W_i > -guard * max(1.0, abs(W_i)):
+                z_half = rk4(t, z, 0.5 * dt, k1)
+                z_half = rk4(t + 0.5 * dt, z_half, 0.5 * dt, field(t + 0.5 * dt, z_half)[0])
+                buf.extras["w_err"][i] = (16.0 / 15.0) * abs(W_next - W_of(t + dt, z_half))
+            z, k1, out, W_i = z_next, k1_next, out_next, W_next
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted by the user at t = {t:.4f} s"
+    except FloatingPointError as exc:
+        status, message = "diverged", f"floating-point error at t = {t:.4f} s: {exc}"
+    finally:
+        buf.flush()
+    info = {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})}
+    return buf.result(status, message, info)

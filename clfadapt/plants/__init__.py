@@ -1,0 +1,1 @@
+"""Plants that produce a TaskSpaceState."""

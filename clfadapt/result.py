@@ -1,0 +1,109 @@
+"""Simulation results (python-control style: arrays t, x, u) and their metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+class Metrics(NamedTuple):
+    """Scalar figures of one run."""
+
+    settle_2pct_s: float  # first time after which |x| < 2% |x(0)| for good [s]; nan if never
+    iae: float  # integral of |x| dt (Euclidean norm of the full state)
+    effort: float  # integral of |tau|^2 dt
+    peak_tau: float  # max over t of the Euclidean norm |tau(t)|
+    final_norm: float  # |x(t_end)|
+    max_w_rise: float  # largest W(t_{i+1}) - W(t_i); <= 0 means W never rose
+    saturated_fraction: float  # share of samples where the torque bound scaled tau down
+
+
+def settling_time(t: np.ndarray, norm: np.ndarray, fraction: float = 0.02) -> float:
+    """First time after which ``norm`` stays below ``fraction * norm[0]``; nan if it never does."""
+    above = np.flatnonzero(norm >= fraction * norm[0])
+    if above.size == 0:
+        return float(t[0])
+    last = int(above[-1])
+    return float("nan") if last == t.size - 1 else float(t[last + 1])
+
+
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    return float(np.trapezoid(y, t)) if t.size > 1 else 0.0
+
+
+@dataclass
+class SimulationResult:
+    """What happened in one run. Sample i holds the state at t[i] and the controller's output
+    computed from it (the torque applied over [t[i], t[i+1]) on sample-and-hold plants).
+
+    Attributes:
+        t: sample times [s]  # (N,)
+        x: state (X1, X2)  # (N, 4)
+        tau: actuator torques  # (N, k)
+        c_hat: estimate of C  # (N, 2, 2)
+        V, W, a, beta: CLF, Lyapunov function of Theorem 1, Sontag's a and beta  # (N,)
+        saturated: the torque bound was active  # (N,) bool
+        c_true: the true C  # (2, 2)
+        status: "completed", "diverged", "error" or "interrupted".
+        message: what happened and when, for any status but "completed".
+        extras: plant-specific per-sample arrays (e.g. loop-closure residual, chain points).
+        meta: the run's settings.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    tau: np.ndarray
+    c_hat: np.ndarray
+    V: np.ndarray
+    W: np.ndarray
+    a: np.ndarray
+    beta: np.ndarray
+    saturated: np.ndarray
+    c_true: np.ndarray
+    status: str = "completed"
+    message: str = ""
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def u(self) -> np.ndarray:
+        """Alias of tau (python-control's name for the input)."""
+        return self.tau
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    def metrics(self) -> Metrics:
+        norm = np.linalg.norm(self.x, axis=1)
+        tau_norm = np.linalg.norm(self.tau, axis=1)
+        rise = float(np.max(np.diff(self.W))) if self.W.size > 1 else 0.0
+        return Metrics(
+            settle_2pct_s=settling_time(self.t, norm),
+            iae=_trapezoid(norm, self.t),
+            effort=_trapezoid(tau_norm**2, self.t),
+            peak_tau=float(np.max(tau_norm)) if tau_norm.size else 0.0,
+            final_norm=float(norm[-1]),
+            max_w_rise=rise,
+            saturated_fraction=float(np.mean(self.saturated)) if self.saturated.size else 0.0,
+        )
+
+    def save_npz(self, path: str | Path) -> None:
+        """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest."""
+        np.savez(
+            path,
+            t=self.t,
+            x=self.x,
+            c_hat=self.c_hat,
+            tau=self.tau,
+            V=self.V,
+            W=self.W,
+            a=self.a,
+            beta=self.beta,
+            saturated=self.saturated,
+            c_true=self.c_true,
+            **self.extras,
+        )

@@ -1,0 +1,128 @@
+"""The paper's section-4 scenarios, assembled from names (shared by sims/, scripts/, tests/)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.loop import Sink, check_timing, simulate_ode
+from clfadapt.plants.paper_ode import (
+    AdversarialDelta,
+    ConstantDelta,
+    DeltaProfile,
+    PaperODEPlant,
+    SinusoidDelta,
+)
+from clfadapt.plant import TaskSpaceState
+from clfadapt.result import SimulationResult
+from clfadapt.taskspace import PAPER_C, PAPER_N, PAPER_X0, TaskSpaceController
+
+PLANTS = ("ode", "mujoco", "manipulator")
+DEFAULT_PAPER_B_BOUND = 50.0  # [N m] torque bound used for paper-B when none is given
+
+
+def parse_case(name: str) -> np.ndarray:
+    """The true C of case ``C1`` or ``C2``  # (2, 2)."""
+    try:
+        return PAPER_C[name].copy()
+    except KeyError:
+        raise ConfigurationError(
+            f"unknown case {name!r} (choose from {', '.join(PAPER_C)})"
+        ) from None
+
+
+def parse_delta(spec: str, N: np.ndarray = PAPER_N) -> DeltaProfile:
+    """``d1,d2`` (constant), ``adversarial`` or ``sin`` (time-varying at the full bounds)."""
+    if spec == "adversarial":
+        return AdversarialDelta(N)
+    if spec == "sin":
+        return SinusoidDelta(N.copy())
+    parts = spec.split(",")
+    try:
+        d = np.array([float(p) for p in parts])
+    except ValueError:
+        raise ConfigurationError(
+            f"malformed delta {spec!r}: expected 'd1,d2', 'adversarial' or 'sin'"
+        ) from None
+    if d.shape != (2,) or not np.all(np.isfinite(d)):
+        raise ConfigurationError(f"malformed delta {spec!r}: expected two numbers 'd1,d2'")
+    if np.any(np.abs(d) > N):
+        raise ConfigurationError(
+            f"delta {spec} is outside the bounds |d1| <= {N[0]}, |d2| <= {N[1]}"
+        )
+    return ConstantDelta(d)
+
+
+@dataclass
+class Scenario:
+    """Everything that defines one run of the paper's example."""
+
+    case: str = "C1"
+    plant: str = "ode"
+    law: str = "prop1"
+    robust: str = "worst-case"
+    delta: str = "0,0"
+    duration: float = 20.0  # [s]
+    dt: float = 1e-3  # [s]
+    gamma: float = 1.0
+    torque_bound: float | None = None  # [N m]
+    x0: np.ndarray | None = None  # (4,); None = the paper's (5, -2, 0, 0)
+    fault_nan_at: float | None = None  # [s] inject a NaN into the plant (tests recovery)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def c_true(self) -> np.ndarray:
+        """The true C of this case  # (2, 2)."""
+        return parse_case(self.case)
+
+    def validate(self) -> None:
+        parse_case(self.case)
+        if self.plant not in PLANTS:
+            raise ConfigurationError(
+                f"unknown plant {self.plant!r} (choose from {', '.join(PLANTS)})"
+            )
+        check_timing(self.duration, self.dt)
+        if not self.gamma > 0:
+            raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
+        if self.torque_bound is not None and not self.torque_bound > 0:
+            raise ConfigurationError(f"torque bound must be positive, got {self.torque_bound}")
+
+    def controller(self, **kwargs: Any) -> TaskSpaceController:
+        bound = self.torque_bound
+        if self.law == "paper-B" and bound is None:
+            bound = DEFAULT_PAPER_B_BOUND
+        return TaskSpaceController(
+            gamma=self.gamma, law=self.law, robust=self.robust, torque_bound=bound, **kwargs
+        )
+
+
+@dataclass
+class NaNFault:
+    """Wraps an ODE plant so that its X' is NaN from ``t_fault`` [s] on (fault injection)."""
+
+    plant: PaperODEPlant
+    t_fault: float
+
+    def state(self, x: np.ndarray) -> TaskSpaceState:
+        return self.plant.state(x)
+
+    def rhs(self, t: float, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        xdot = self.plant.rhs(t, x, tau)
+        return xdot * np.nan if t >= self.t_fault else xdot
+
+
+def run_ode(sc: Scenario, sink: Sink | None = None, **kwargs: Any) -> SimulationResult:
+    """The paper's example on the exact ODE plant (eq. (31))."""
+    sc.validate()
+    C = parse_case(sc.case)
+    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=parse_delta(sc.delta))
+    if sc.fault_nan_at is not None:
+        plant = NaNFault(plant, sc.fault_nan_at)
+    ctrl = sc.controller()
+    x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
+    meta = {"case": sc.case, "law": sc.law, "robust": sc.robust, "delta": sc.delta,
+            "torque_bound": ctrl.torque_bound, "gamma": sc.gamma}
+    return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
+                        meta=meta, **kwargs)

@@ -1,0 +1,264 @@
+"""The paper's section-4 controller in task space, for any plant that yields a TaskSpaceState.
+
+The plant (eq. (30)-(31)) with X1 = q - q_d, X2 = qdot:
+
+    X1' = X2
+    X2' = M^-1 ( -bias - C X2 - J^T f_fric + J^T tau + delta X2 ),  delta = diag(d), |d_i| <= N_i
+
+In the form of eq. (3): f = (X2 ; M^-1 (-bias - J^T f_nom)), Theta F = (0 ; -M^-1 C X2),
+e delta = (0 ; M^-1 delta X2) with n(X) = N X2 (box of eq. (17)), g = (0 ; M^-1 J^T).
+``bias`` is the known task-space Coriolis/centrifugal force (0 for the paper's reduced plant)
+and ``f_nom`` the nominal friction model of the active joints (0 unless given).
+
+For V = X^T P X with V_x = (v1, v2) and w = M^-1 v2 (so L_e V = w^T):
+
+    L_f V = v1 . X2 + w . (-bias - J^T f_nom)
+    L_{Chat} V = -w . (Chat X2)                   (L_{Thetahat F} V in C coordinates)
+    L_g V = (J w)^T                               # (k,)
+    rho   = sum_i |w_i| N_i |X2_i|  (worst-case)   or   w . (N X2)  (paper)
+    a     = L_f V + L_{Chat} V + rho  [+ V_x B X  for paper-B]
+    tau   = -p_s(a, beta) J w,   beta = |J w|^2   (eq. (10)-(11))
+    Chat' = -Gamma w X2^T                          (= -2 Gamma M^-1 s X2^T for the paper's P)
+
+Redundancy: tau lies along (L_g V)^T = J w, i.e. in the range of J. Among all tau giving the
+same task-space force J^T tau it is the minimum-norm one (the minimum-norm solution of
+J^T tau = F is J (J^T J)^-1 F, also in range(J)); Sontag's formula needs no extra allocation.
+
+The arithmetic is written out on Python floats: for 2x2 blocks that is several times faster
+than numpy calls, and this runs every physics step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from clfadapt.clf import check_spd
+from clfadapt.controller import Law, check_torque_bound
+from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.feedback import sontag_gain
+from clfadapt.plant import TaskSpaceState
+from clfadapt.robust import RobustTerm
+from clfadapt.system import DeltaSet, UncertainSystem
+
+PAPER_P = np.kron(np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(2))  # (4, 4), the paper's P
+PAPER_B = np.kron(np.array([[3.0, -1.0], [-1.0, 2.0]]), np.eye(2))  # (4, 4), the paper's B
+PAPER_N = np.array([0.5, 1.0])  # (2,) bounds N_1, N_2 on delta
+PAPER_J = np.array([[0.5, 0.2], [0.3, 0.5]])  # (2, 2)
+PAPER_C = {
+    "C1": np.array([[1.0, 2.0], [3.0, 4.0]]),
+    "C2": np.array([[5.0, 10.0], [15.0, 20.0]]),
+}
+PAPER_X0 = np.array([5.0, -2.0, 0.0, 0.0])  # (4,) initial state of the paper's simulations
+
+
+@dataclass(frozen=True)
+class FrictionModel:
+    """Nominal active-joint friction f_nom = fc tanh(qd / v_eps) + b qd, with qd = J X2.
+
+    Attributes:
+        coulomb: Coulomb friction per active joint [N m]  # (k,)
+        viscous: viscous coefficient per active joint [N m s/rad]  # (k,)
+        v_eps: velocity scale of the smooth sign [rad/s]; tanh keeps f(x) smooth (Theorem 1).
+    """
+
+    coulomb: np.ndarray
+    viscous: np.ndarray
+    v_eps: float = 1e-3
+
+    def __post_init__(self) -> None:
+        c = np.atleast_1d(np.asarray(self.coulomb, dtype=float))
+        b = np.atleast_1d(np.asarray(self.viscous, dtype=float))
+        if c.shape != b.shape or c.ndim != 1:
+            raise ShapeError(f"coulomb has shape {c.shape} but viscous has shape {b.shape}")
+        if np.any(c < 0) or np.any(b < 0) or not self.v_eps > 0:
+            raise ConfigurationError("friction coefficients must be >= 0 and v_eps > 0")
+        object.__setattr__(self, "coulomb", c)
+        object.__setattr__(self, "viscous", b)
+
+    def torque(self, qd: np.ndarray) -> np.ndarray:
+        """Friction torque at active-joint velocities qd [rad/s]  # (k,) -> (k,) [N m]."""
+        return self.coulomb * np.tanh(qd / self.v_eps) + self.viscous * qd
+
+
+class TaskSpaceOutput(NamedTuple):
+    """One evaluation of the task-space controller."""
+
+    tau: np.ndarray  # (k,) actuator torques
+    c_hat_dot: np.ndarray  # (2, 2) adaptation rate Chat'
+    V: float  # CLF value
+    a: float  # Sontag's a
+    beta: float  # |L_g V|^2
+    saturated: bool  # the torque bound scaled tau down
+
+
+@dataclass
+class TaskSpaceController:
+    """CLF robust adaptive controller for the task-space plant of eq. (31).
+
+    Args:
+        P: SPD matrix of V = X^T P X  # (4, 4); default the paper's [[2I, I], [I, 3I]].
+        N: box bounds on delta  # (2,).
+        gamma: adaptation gain Gamma, scalar or SPD (2, 2).
+        law: ``prop1`` (default) or ``paper-B`` (needs B and torque_bound).
+        robust: ``worst-case`` (default), ``paper`` or ``none``.
+        B: margin matrix of paper-B  # (4, 4); default the paper's.
+        torque_bound: per-actuator bound [N m], scalar or (k,); None = unbounded.
+        friction: nominal friction model for compensation in f(x); None = none.
+    """
+
+    P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
+    N: np.ndarray = field(default_factory=lambda: PAPER_N.copy())
+    gamma: float | np.ndarray = 1.0
+    law: str | Law = Law.PROP1
+    robust: str | RobustTerm = RobustTerm.WORST_CASE
+    B: np.ndarray | None = None
+    torque_bound: float | np.ndarray | None = None
+    friction: FrictionModel | None = None
+
+    def __post_init__(self) -> None:
+        self.P = check_spd(self.P)
+        if self.P.shape != (4, 4):
+            raise ShapeError(f"P has shape {self.P.shape}, expected (4, 4)")
+        self.N = np.asarray(self.N, dtype=float)
+        if self.N.shape != (2,) or np.any(self.N < 0):
+            raise ConfigurationError(f"N must be two non-negative bounds, got {self.N}")
+        self.law = Law.parse(self.law)
+        self.robust = RobustTerm.parse(self.robust)
+        G = np.asarray(self.gamma, dtype=float)
+        G = G * np.eye(2) if G.ndim == 0 else G
+        self.gamma_matrix = check_spd(G, "Gamma")
+        if self.gamma_matrix.shape != (2, 2):
+            raise ShapeError(f"Gamma has shape {G.shape}, expected () or (2, 2)")
+        self.gamma_inv = np.linalg.inv(self.gamma_matrix)
+        if self.law is Law.PAPER_B:
+            self.B = PAPER_B.copy() if self.B is None else np.asarray(self.B, dtype=float)
+            if self.B.shape != (4, 4):
+                raise ShapeError(f"B has shape {self.B.shape}, expected (4, 4)")
+            if self.torque_bound is None:
+                raise ConfigurationError(
+                    "law paper-B needs an explicit torque bound: its a > 0 on {L_g V = 0} "
+                    "commands unbounded torque near that set"
+                )
+        self._bound: np.ndarray | None = None
+        self._bound_list: list[float] | None = None
+        if self.torque_bound is not None:
+            b = np.asarray(self.torque_bound, dtype=float)
+            if b.ndim == 0 or b.size == 1:
+                self._scalar_bound = float(b.reshape(-1)[0])
+                if not self._scalar_bound > 0:
+                    raise ConfigurationError("torque bound must be positive")
+            else:
+                self._bound = check_torque_bound(b, b.size)
+                self._bound_list = self._bound.tolist()
+        # float copies for the hot path
+        self._P = self.P.tolist()
+        self._PB2 = None if self.law is not Law.PAPER_B else (self.P @ self.B).tolist()
+        self._N1, self._N2 = (float(v) for v in self.N)
+        self._G = self.gamma_matrix.tolist()
+
+    # -- the law ------------------------------------------------------------------------
+    def __call__(self, st: TaskSpaceState, c_hat: np.ndarray) -> TaskSpaceOutput:
+        """tau and Chat' for the task-space state ``st`` and the estimate ``c_hat``  # (2, 2)."""
+        x1x, x1y = st.x1.tolist()
+        x2x, x2y = st.x2.tolist()
+        X = (x1x, x1y, x2x, x2y)
+        P = self._P
+        v = [2.0 * (r[0] * x1x + r[1] * x1y + r[2] * x2x + r[3] * x2y) for r in P]  # V_x
+        V = 0.5 * (v[0] * x1x + v[1] * x1y + v[2] * x2x + v[3] * x2y)
+        (m11, m12), (_, m22) = st.M.tolist()
+        det = m11 * m22 - m12 * m12
+        w1 = (m22 * v[2] - m12 * v[3]) / det  # w = M^-1 v2 = (L_e V)^T
+        w2 = (m11 * v[3] - m12 * v[2]) / det
+        J = st.J.tolist()
+        lgv = [r[0] * w1 + r[1] * w2 for r in J]  # L_g V = (J w)^T, (k,)
+        beta = 0.0
+        for g in lgv:
+            beta += g * g
+        bx, by = st.bias.tolist()
+        fx, fy = -bx, -by  # known task-space force
+        if self.friction is not None:
+            qd = st.J @ st.x2
+            tf = self.friction.torque(qd).tolist()
+            for r, t in zip(J, tf, strict=True):
+                fx -= r[0] * t
+                fy -= r[1] * t
+        (c11, c12), (c21, c22) = c_hat.tolist()
+        a = v[0] * x2x + v[1] * x2y + w1 * fx + w2 * fy  # L_f V
+        a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
+        robust = self.robust
+        if robust is RobustTerm.WORST_CASE:
+            a += self._N1 * abs(w1 * x2x) + self._N2 * abs(w2 * x2y)
+        elif robust is RobustTerm.PAPER:
+            a += self._N1 * w1 * x2x + self._N2 * w2 * x2y
+        if self._PB2 is not None:  # paper-B margin V_x B X = 2 X^T P B X
+            a += 2.0 * sum(X[i] * sum(self._PB2[i][j] * X[j] for j in range(4)) for i in range(4))
+        p = sontag_gain(a, beta)
+        tau = [-p * g for g in lgv]
+        saturated = False
+        if self.torque_bound is not None:
+            if self._bound_list is None:
+                ratio = max(abs(t) for t in tau) / self._scalar_bound
+            else:
+                ratio = max(abs(t) / b for t, b in zip(tau, self._bound_list, strict=True))
+            if ratio > 1.0:
+                tau = [t / ratio for t in tau]
+                saturated = True
+        (g11, g12), (g21, g22) = self._G
+        r1 = -(g11 * w1 + g12 * w2)  # -Gamma w
+        r2 = -(g21 * w1 + g22 * w2)
+        c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])
+        return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
+
+    # -- what the theory says about it --------------------------------------------------
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
+        """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13) with the gain)."""
+        E = c_hat - c_true
+        return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+
+    def terms(
+        self, x: np.ndarray, M: np.ndarray, J: np.ndarray, c_hat: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray, float]:
+        """(a, L_g V, V) at the full state x  # (4,) for fixed M, J: what the checker samples."""
+        st = TaskSpaceState(x[:2], x[2:], M, J, np.zeros(2))
+        out = self(st, np.zeros((2, 2)) if c_hat is None else c_hat)
+        v2 = 2.0 * (self.P[2:] @ x)
+        lgv = J @ np.linalg.solve(M, v2)
+        return out.a, lgv, out.V
+
+
+def paper_uncertain_system(
+    C: np.ndarray,
+    M: np.ndarray | None = None,
+    J: np.ndarray | None = None,
+    N: np.ndarray | None = None,
+) -> UncertainSystem:
+    """The example of eq. (31) in the general form of eq. (3), for constant M and J.
+
+    f = (X2; 0), F = X, Theta = [[0, 0], [0, -M^-1 C]] with the lower-right block unknown,
+    g = (0; M^-1 J^T), e = (0; M^-1), n(X) = N X2 on the box of eq. (17).
+    """
+    M = np.eye(2) if M is None else np.asarray(M, dtype=float)
+    J = PAPER_J if J is None else np.asarray(J, dtype=float)
+    Nv = PAPER_N if N is None else np.asarray(N, dtype=float)
+    Minv = np.linalg.inv(M)
+    theta = np.zeros((4, 4))
+    theta[2:, 2:] = -Minv @ np.asarray(C, dtype=float)
+    unknown = np.zeros((4, 4), dtype=bool)
+    unknown[2:, 2:] = True
+    g = np.vstack((np.zeros((2, J.shape[0])), Minv @ J.T))
+    e = np.vstack((np.zeros((2, 2)), Minv))
+    return UncertainSystem(
+        f=lambda x: np.concatenate((x[2:], np.zeros(2))),
+        F=lambda x: x,
+        g=lambda x: g,
+        e=lambda x: e,
+        n=lambda x: Nv * x[2:],
+        theta=theta,
+        unknown=unknown,
+        n_states=4,
+        n_inputs=J.shape[0],
+        delta_set=DeltaSet.BOX,
+    )
