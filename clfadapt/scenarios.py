@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -9,6 +10,7 @@ import numpy as np
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.loop import Sink, check_timing, simulate_ode
+from clfadapt.plant import TaskSpaceState
 from clfadapt.plants.paper_ode import (
     AdversarialDelta,
     ConstantDelta,
@@ -16,7 +18,6 @@ from clfadapt.plants.paper_ode import (
     PaperODEPlant,
     SinusoidDelta,
 )
-from clfadapt.plant import TaskSpaceState
 from clfadapt.result import SimulationResult
 from clfadapt.taskspace import PAPER_C, PAPER_N, PAPER_X0, TaskSpaceController
 
@@ -113,16 +114,41 @@ class NaNFault:
         return xdot * np.nan if t >= self.t_fault else xdot
 
 
-def run_ode(sc: Scenario, sink: Sink | None = None, **kwargs: Any) -> SimulationResult:
-    """The paper's example on the exact ODE plant (eq. (31))."""
+def run_ode(
+    sc: Scenario, sink: Sink | None = None, controller: Any = None, **kwargs: Any
+) -> SimulationResult:
+    """The paper's example on the exact ODE plant (eq. (31)).
+
+    ``controller`` replaces the scenario's CLF controller (any callable
+    (TaskSpaceState, (2, 2) estimate) -> TaskSpaceOutput); W is then computed only if it has a
+    ``W(V, c_hat, c_true)`` method, else it is NaN.
+    """
     sc.validate()
     C = parse_case(sc.case)
     plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=parse_delta(sc.delta))
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
-    ctrl = sc.controller()
+    ctrl = sc.controller() if controller is None else controller
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "law": sc.law, "robust": sc.robust, "delta": sc.delta,
-            "torque_bound": ctrl.torque_bound, "gamma": sc.gamma}
+            "torque_bound": getattr(ctrl, "torque_bound", None), "gamma": sc.gamma}
+    if "W_fn" not in kwargs:
+        kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
                         meta=meta, **kwargs)
+
+
+def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]:
+    """(V, c_hat) -> W for controllers that have a W, else NaN."""
+    if hasattr(ctrl, "W"):
+        return lambda V, c: ctrl.W(V, c, C)
+    return lambda V, c: float("nan")
+
+
+def run(sc: Scenario, sink: Sink | None = None, controller: Any = None,
+        **kwargs: Any) -> SimulationResult:
+    """Run a scenario on its plant (``ode``, ``mujoco`` or ``manipulator``)."""
+    sc.validate()
+    if sc.plant == "ode":
+        return run_ode(sc, sink=sink, controller=controller, **kwargs)
+    raise ConfigurationError(f"plant {sc.plant!r} is not available yet")

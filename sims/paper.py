@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from clfadapt.errors import ClfadaptError  # noqa: E402
-from clfadapt.result import SimulationResult  # noqa: E402
-from clfadapt.scenarios import PLANTS, Scenario, parse_delta, run_ode  # noqa: E402
+from clfadapt.errors import ClfadaptError
+from clfadapt.result import SimulationResult
+from clfadapt.scenarios import PLANTS, Scenario, parse_delta, run_ode
 
 
 class _Parser(argparse.ArgumentParser):

@@ -41,14 +41,14 @@ def test_runs_and_writes_npz(tmp_path: Path) -> None:
     [
         (["--case", "C3"], "unknown case 'C3'"),
         (["--dt", "0"], "time step dt must be positive"),
-        (["--dt", "-1e-3"], "time step dt must be positive"),
+        (["--dt=-1e-3"], "time step dt must be positive"),
         (["--dt", "abc"], "malformed number 'abc'"),
         (["--delta", "0.6,0"], "outside the bounds"),
         (["--delta", "1,2,3"], "malformed delta"),
         (["--delta", "x,y"], "malformed delta"),
         (["--plant", "foo"], "unknown plant 'foo'"),
         (["--law", "paper-C"], "invalid choice"),
-        (["--duration", "-5"], "duration must be positive"),
+        (["--duration=-5"], "duration must be positive"),
     ],
 )
 def test_bad_arguments_get_one_line_and_exit_2(args: list[str], match: str) -> None:
