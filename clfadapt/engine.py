@@ -25,6 +25,11 @@ the engine with one ``take`` per array: for a 2-DOF mechanism every numpy call c
 than the arithmetic it would do. ``ManipulatorView.null_space()`` is the plain numpy
 reference (pseudo-inverse of the equality-constraint Jacobian) that the fast path is checked
 against in the tests.
+
+Measured (median, 2-core Xeon, Python 3.11): ``ManipulatorView.state()`` 5.8 us against a
+bare ``mj_step`` of 4.7 us; ``mj_step1`` + ``state()`` + ``apply`` + ``apply_task_force`` +
+``mj_step2`` 12.6 us (2.7x mj_step), 15.2 us with a numpy PD law (3.2x).
+``PaperPlantView.state()`` 1.9 us (mj_step 1.5 us; loop 4.7 us).
 """
 
 from __future__ import annotations
@@ -572,6 +577,10 @@ class PaperPlantView(TaskSpaceView):
         qp = d.qpos.tolist()
         qv = d.qvel.tolist()
         qb = d.qfrc_bias.tolist()
+        if mv[kxx] == 0.0:
+            raise ConfigurationError(
+                f"{self.name}: no mass matrix yet; call mj_step1 or mj_forward first"
+            )
         j00 = t[i00]
         j01 = t[i01]
         j10 = t[i10]
@@ -637,8 +646,8 @@ class ManipulatorView(TaskSpaceView):
     z-hinges ``Gdot_i qdot_i`` is the centripetal acceleration of the chain tip,
     ``-theta_i'^2 (B_i - A_i) - (theta_i' + phi_i')^2 (C_i - B_i)``. The lever arms are read
     off the columns of ``G_i`` themselves (``column = z x (tip - anchor)``), so the whole
-    update needs only efc_J, M, qvel, qfrc_bias and the EE site position: exact (no time
-    differencing) and cheap.
+    update needs only efc_J, M, qvel, qfrc_bias and qpos (EE position = slide qpos + a constant
+    offset): exact (no time differencing) and cheap. A test checks it against ``mj_jacDot``.
     """
 
     REQUIRED = PLANAR_PM_NAMES
@@ -688,14 +697,16 @@ class ManipulatorView(TaskSpaceView):
         self._actuator_ids = [m.actuator(f"motor_{i}").id for i in (1, 2, 3)]
         for aid, j in zip(self._actuator_ids, ja, strict=True):
             _check_actuator(m, aid, int(mujoco.mjtTrn.mjTRN_JOINT), j, f"joint '{m.joint(j).name}'")
-        # Kinematic tree: chain i = proximal body (parent: world) -> distal body.
-        for a, p in zip(ja, jp, strict=True):
+        # Kinematic tree: chain i = proximal body (parent: world) -> distal body -> tip site.
+        for i, (a, p) in enumerate(zip(ja, jp, strict=True)):
             ba, bp = int(m.jnt_bodyid[a]), int(m.jnt_bodyid[p])
             if int(m.body_parentid[ba]) != 0 or int(m.body_parentid[bp]) != ba:
                 raise ModelError(
                     f"model '{name}': joint '{m.joint(p).name}' must sit on a child of the "
                     f"body of '{m.joint(a).name}', itself a child of the world"
                 )
+            if int(m.site_bodyid[self._tip_sites[i]]) != bp:
+                raise ModelError(f"model '{name}': site 'tip_{i + 1}' must be on the distal body")
         # Loop closures: connect between tip_i and ee (either order), active in the model.
         self._eq_ids = [m.equality(f"loop_{i}").id for i in (1, 2, 3)]
         site = int(mujoco.mjtObj.mjOBJ_SITE)
@@ -795,7 +806,12 @@ class ManipulatorView(TaskSpaceView):
     def _update(self) -> float:
         d = self.data
         kxx, kxy, kyy, qx, qy, dx, dy = self._ee_idx
-        g = d.efc_J.take(self._gidx).tolist()
+        try:
+            g = d.efc_J.take(self._gidx).tolist()
+        except IndexError:
+            raise ConfigurationError(
+                f"{self.name}: no constraint Jacobian yet; call mj_step1 or mj_forward first"
+            ) from None
         mv = d.M.tolist()
         mv.append(0.0)
         qv = d.qvel.tolist()

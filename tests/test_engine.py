@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
 from clfadapt import engine as E
-from clfadapt.errors import ModelError, ShapeError, SingularConfigurationError
+from clfadapt.errors import (
+    ConfigurationError,
+    ModelError,
+    ShapeError,
+    SingularConfigurationError,
+)
 
 # EE positions [m] (absolute; home is the origin) spread over the well-conditioned workspace.
 CONFIGS = [(0.0, 0.0), (0.05, -0.02), (0.10, 0.05), (-0.08, -0.10), (0.02, 0.14)]
@@ -312,12 +318,12 @@ def _robot_xml() -> str:
     return (E.MODELS_DIR / "planar_pm" / "planar_pm.xml").read_text()
 
 
-def test_missing_file_raises(tmp_path) -> None:
+def test_missing_file_raises(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match=r"MJCF file not found: .*nope\.xml"):
         E.load_model(tmp_path / "nope.xml")
 
 
-def test_malformed_xml_raises_one_line(tmp_path) -> None:
+def test_malformed_xml_raises_one_line(tmp_path: Path) -> None:
     p = tmp_path / "bad.xml"
     p.write_text(_robot_xml().replace("</worldbody>", ""))
     with pytest.raises(ModelError, match=r"cannot load MJCF .*bad\.xml") as exc:
@@ -338,7 +344,7 @@ def test_malformed_xml_raises_one_line(tmp_path) -> None:
         ('name="loop_1"', 'name="closure_1"', "equality 'loop_1'"),
     ],
 )
-def test_model_lacking_names_raises(tmp_path, old: str, new: str, missing: str) -> None:
+def test_model_lacking_names_raises(tmp_path: Path, old: str, new: str, missing: str) -> None:
     text = _robot_xml()
     assert old in text
     p = tmp_path / "robot.xml"
@@ -350,7 +356,7 @@ def test_model_lacking_names_raises(tmp_path, old: str, new: str, missing: str) 
         E.ManipulatorView(m, mujoco.MjData(m))
 
 
-def test_paper_plant_lacking_tendon_raises(tmp_path) -> None:
+def test_paper_plant_lacking_tendon_raises(tmp_path: Path) -> None:
     text = (E.MODELS_DIR / "paper_plant" / "paper_plant.xml").read_text()
     p = tmp_path / "pp.xml"
     p.write_text(text.replace('"tendon_2"', '"cable_2"'))
@@ -359,9 +365,17 @@ def test_paper_plant_lacking_tendon_raises(tmp_path) -> None:
         E.PaperPlantView(m, mujoco.MjData(m))
 
 
-def test_sparse_jacobian_is_rejected(tmp_path) -> None:
+def test_sparse_jacobian_is_rejected(tmp_path: Path) -> None:
     p = tmp_path / "sparse.xml"
     p.write_text(_robot_xml().replace('jacobian="dense"', 'jacobian="sparse"'))
     m = E.load_model(p)
     with pytest.raises(ModelError, match=r"dense constraint Jacobian"):
         E.ManipulatorView(m, mujoco.MjData(m))
+
+
+def test_state_before_forward_raises() -> None:
+    for path, cls in ((E.PLANAR_PM_XML, E.ManipulatorView), (E.PAPER_PLANT_XML, E.PaperPlantView)):
+        m = E.load_model(path)
+        view = cls(m, mujoco.MjData(m))
+        with pytest.raises(ConfigurationError, match=r"call mj_step1 or mj_forward first"):
+            view.state()

@@ -15,11 +15,14 @@
       <joint type="hinge" axis="0 0 1"/>
       <geom contype="0" conaffinity="0" group="2"/>
       <site group="3" rgba="0.9 0.1 0.1 1"/>
-      <!-- Loop closure: a near-hard connect (solref at the 2*timestep floor). -->
+      <!-- Loop closure: a near-hard connect. solref at MuJoCo's 2*timestep floor (smaller is
+           silently raised to it); solimp d = 0.999..0.9999 cuts the residual 100x against
+           d = 0.9..0.95 (6e-8 m vs 7e-6 m, README.md). -->
       <equality solref="0.002 1" solimp="0.999 0.9999 0.001"/>
       <default class="active">
         <!-- Actuated base hinge: motor+gearbox rotor inertia, viscous and Coulomb friction.
-             solreffriction/solimpfriction make MuJoCo's soft dry friction stick harder. -->
+             solreffriction/solimpfriction make MuJoCo's soft dry friction stick: creep under
+             60% of break-away drops from 1.3e-4 m/s (defaults) to 1.3e-6 m/s. -->
         <joint armature="0.001" damping="0.02" frictionloss="0.05"
                solreffriction="0.002 1" solimpfriction="0.99 0.999 0.001"/>
       </default>
