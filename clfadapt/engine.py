@@ -436,6 +436,11 @@ class TaskSpaceView(ABC):
             raise ShapeError(f"target must have shape (2,), got {t.shape}")
         self._tx, self._ty = float(t[0]), float(t[1])
 
+    @property
+    def ee_dofs(self) -> list[int]:
+        """Dof addresses of the EE's x and y slides (where apply_task_force writes); a copy."""
+        return list(self._ee_dofs)
+
     def ee_position(self) -> np.ndarray:
         """(2,) absolute EE position [m] (a copy; valid after kinematics)."""
         return self.data.site_xpos[self._ee_site, :2].copy()
@@ -879,6 +884,16 @@ class ManipulatorView(TaskSpaceView):
             m00, m01, m01, m11, *jrows, bx, by,
         )
         return cond_2col(a00, a01, a11)
+
+    @property
+    def active_dofs(self) -> list[int]:
+        """Dof addresses of active_1..3 (rows of J; where the motors act); a copy."""
+        return list(self._adofs)
+
+    @property
+    def passive_dofs(self) -> list[int]:
+        """Dof addresses of passive_1..3; a copy."""
+        return list(self._pdofs)
 
     # ----- kinematics helpers -----------------------------------------------------------
     def inverse_kinematics(

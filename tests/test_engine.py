@@ -99,7 +99,7 @@ def test_J_matches_central_fd_of_analytic_ik(pm: E.ManipulatorView, pos: tuple) 
     err = np.abs(J - fd).max() / np.abs(J).max()
     assert err < 1e-8, f"J vs FD of IK: relative error {err:.2e} at {pos}"
     # the fast path agrees with the generic pseudo-inverse null space
-    np.testing.assert_allclose(J, pm.null_space()[pm._adofs], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(J, pm.null_space()[pm.active_dofs], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("pos", CONFIGS)
@@ -143,7 +143,7 @@ def test_bias_matches_mj_jacDot_reference(pm: E.ManipulatorView) -> None:
             jdot_qd[2 * i : 2 * i + 2] = (jp @ d.qvel)[:2]
             mujoco.mj_jacDot(m, d, jp, None, d.site_xpos[ee], m.site_bodyid[ee])
             jdot_qd[2 * i : 2 * i + 2] -= (jp @ d.qvel)[:2]
-        dep = [q for q in range(nv) if q not in pm._ee_dofs]
+        dep = [q for q in range(nv) if q not in pm.ee_dofs]
         sdx = np.zeros(nv)
         sdx[dep] = -np.linalg.solve(jc[:, dep], jdot_qd)
         Mfull = np.zeros((nv, nv))
@@ -200,7 +200,7 @@ def test_acceleration_prediction_under_random_inputs() -> None:
         view.apply(tau)
         view.apply_task_force(f)
         mujoco.mj_step2(m, d)
-        sim = (d.qvel[view._ee_dofs] - v0) / dt
+        sim = (d.qvel[view.ee_dofs] - v0) / dt
         errs.append(np.linalg.norm(pred - sim) / np.linalg.norm(sim))
     e = np.array(errs)
     assert np.median(e) < 1e-3, f"median relative error {np.median(e):.2e}"
@@ -219,7 +219,7 @@ def test_velocity_terms_need_sdot() -> None:
         pred = np.linalg.solve(s.M, -s.bias)
         no_sdot = np.linalg.solve(s.M, -view.null_space().T @ d.qfrc_bias)
         mujoco.mj_step2(m, d)
-        sim = d.qacc[view._ee_dofs]
+        sim = d.qacc[view.ee_dofs]
         assert np.linalg.norm(pred - sim) < 1e-2 * np.linalg.norm(sim)
         assert np.linalg.norm(no_sdot - sim) > 0.5 * np.linalg.norm(sim)
 
@@ -282,7 +282,7 @@ def test_apply_and_task_force(pm: E.ManipulatorView) -> None:
     np.testing.assert_array_equal(d.ctrl, [0.1, -0.2, 0.3])
     pm.apply_task_force([1.0, 2.0])
     pm.apply_task_force([0.5, -0.5])  # replaces, does not accumulate
-    np.testing.assert_array_equal(d.qfrc_applied[pm._ee_dofs], [0.5, -0.5])
+    np.testing.assert_array_equal(d.qfrc_applied[pm.ee_dofs], [0.5, -0.5])
     assert np.count_nonzero(d.qfrc_applied) == 2
     with pytest.raises(ShapeError, match=r"tau must have shape \(3,\)"):
         pm.apply([1.0, 2.0])
@@ -297,7 +297,7 @@ def test_friction_params_and_task_friction(pm: E.ManipulatorView) -> None:
     pm.set_task_state((0.05, -0.02), (0.1, 0.2))
     s = pm.state()
     qa = s.J @ s.x2
-    np.testing.assert_allclose(qa, pm.data.qvel[pm._adofs], atol=1e-12)
+    np.testing.assert_allclose(qa, pm.data.qvel[pm.active_dofs], atol=1e-12)
     F = pm.task_friction()
     np.testing.assert_allclose(F, s.J.T @ (0.05 * np.sign(qa) + 0.02 * qa), atol=1e-15)
     pp = E.PaperPlantView(*(lambda m: (m, mujoco.MjData(m)))(E.load_model(E.PAPER_PLANT_XML)))

@@ -61,8 +61,8 @@ def test_planar_pm_stated_values() -> None:
         assert mass[f"chain_{i}_proximal"] == pytest.approx(0.6)
         assert mass[f"chain_{i}_distal"] == pytest.approx(0.5)
     assert mass["end_effector"] == pytest.approx(0.1)
-    act = view._adofs
-    pas = view._pdofs
+    act = view.active_dofs
+    pas = view.passive_dofs
     np.testing.assert_array_equal(m.dof_frictionloss[act], 0.05)
     np.testing.assert_array_equal(m.dof_damping[act], 0.02)
     np.testing.assert_array_equal(m.dof_armature[act], 1e-3)
