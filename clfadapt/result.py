@@ -78,6 +78,9 @@ class SimulationResult:
         return self.status == "completed"
 
     def metrics(self) -> Metrics:
+        if self.t.size == 0:
+            nan = float("nan")
+            return Metrics(nan, nan, nan, nan, nan, nan, nan)
         norm = np.linalg.norm(self.x, axis=1)
         tau_norm = np.linalg.norm(self.tau, axis=1)
         rise = float(np.max(np.diff(self.W))) if self.W.size > 1 else 0.0

@@ -72,6 +72,9 @@ class Scenario:
     torque_bound: float | None = None  # [N m]
     x0: np.ndarray | None = None  # (4,); None = the paper's (5, -2, 0, 0)
     fault_nan_at: float | None = None  # [s] inject a NaN into the plant (tests recovery)
+    friction: bool = True  # manipulator: keep the model's joint friction
+    compensate: bool = True  # manipulator: nominal friction compensation in f(x)
+    v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     extra: dict[str, Any] = field(default_factory=dict)
 
     def c_true(self) -> np.ndarray:
@@ -130,7 +133,7 @@ def run_ode(
         plant = NaNFault(plant, sc.fault_nan_at)
     ctrl = sc.controller() if controller is None else controller
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
-    meta = {"case": sc.case, "law": sc.law, "robust": sc.robust, "delta": sc.delta,
+    meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust, "delta": sc.delta,
             "torque_bound": getattr(ctrl, "torque_bound", None), "gamma": sc.gamma}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
@@ -151,4 +154,65 @@ def run(sc: Scenario, sink: Sink | None = None, controller: Any = None,
     sc.validate()
     if sc.plant == "ode":
         return run_ode(sc, sink=sink, controller=controller, **kwargs)
-    raise ConfigurationError(f"plant {sc.plant!r} is not available yet")
+    return run_engine(sc, sink=sink, controller=controller, **kwargs)
+
+
+MANIPULATOR_X0 = np.array([0.05, -0.02, 0.0, 0.0])  # (4,) home + (5, -2) cm, at rest
+
+
+def default_x0(plant: str) -> np.ndarray:
+    """The paper's (5, -2, 0, 0), in metres (centimetres on the manipulator)."""
+    return (MANIPULATOR_X0 if plant == "manipulator" else PAPER_X0).copy()
+
+
+def make_view(plant: str, model_path: str | None = None) -> Any:
+    """A fresh model, data and task-space view for ``mujoco`` or ``manipulator``."""
+    import mujoco
+
+    from clfadapt.engine import (
+        PAPER_PLANT_XML,
+        PLANAR_PM_XML,
+        ManipulatorView,
+        PaperPlantView,
+        load_model,
+    )
+
+    if plant == "mujoco":
+        model = load_model(model_path or PAPER_PLANT_XML)
+        return PaperPlantView(model, mujoco.MjData(model))
+    if plant == "manipulator":
+        model = load_model(model_path or PLANAR_PM_XML)
+        return ManipulatorView(model, mujoco.MjData(model))
+    raise ConfigurationError(f"plant {plant!r} has no engine model")
+
+
+def run_engine(
+    sc: Scenario, sink: Sink | None = None, controller: Any = None,
+    model_path: str | None = None, **kwargs: Any,
+) -> SimulationResult:
+    """The paper's example on a MuJoCo plant: the reduced plant or the manipulator."""
+    from clfadapt.engine_loop import simulate_engine
+    from clfadapt.taskspace import FrictionModel
+
+    sc.validate()
+    C = parse_case(sc.case)
+    view = make_view(sc.plant, model_path)
+    if sc.plant == "manipulator" and not sc.friction:
+        ids = view.active_dofs
+        view.model.dof_frictionloss[ids] = 0.0
+        view.model.dof_damping[ids] = 0.0
+    friction = None
+    if sc.plant == "manipulator" and sc.compensate:
+        fp = view.friction_params()
+        if np.any(fp.coulomb > 0) or np.any(fp.viscous > 0):
+            friction = FrictionModel(fp.coulomb, fp.viscous, sc.v_eps)
+    ctrl = sc.controller(friction=friction) if controller is None else controller
+    x0 = default_x0(sc.plant) if sc.x0 is None else np.asarray(sc.x0, dtype=float)
+    meta = {"case": sc.case, "plant": sc.plant, "law": sc.law, "robust": sc.robust,
+            "delta": sc.delta, "torque_bound": getattr(ctrl, "torque_bound", None),
+            "gamma": sc.gamma, "friction": sc.friction, "compensate": sc.compensate}
+    if "W_fn" not in kwargs:
+        kwargs["W_fn"] = W_function(ctrl, C)
+    return simulate_engine(view, ctrl, C, parse_delta(sc.delta), x0, duration=sc.duration,
+                           dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
+                           **kwargs)

@@ -30,6 +30,7 @@ than numpy calls, and this runs every physics step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -58,6 +59,12 @@ PAPER_X0 = np.array([5.0, -2.0, 0.0, 0.0])  # (4,) initial state of the paper's 
 class FrictionModel:
     """Nominal active-joint friction f_nom = fc tanh(qd / v_eps) + b qd, with qd = J X2.
 
+    The true friction fc sgn(qd) + b qd (stiction in [-fc, fc] at rest) differs from f_nom by
+    at most fc (1 - |tanh(qd / v_eps)|) per joint. That mismatch enters through J^T, the input
+    channel (it is matched), so the worst-case robust term covers it with
+    rho_f = sum_j |(L_g V)_j| fc_j (1 - |tanh(qd_j / v_eps)|), which vanishes where L_g V = 0:
+    condition (8) is untouched, and W' <= -sqrt(a^2 + beta^2) holds for the true friction.
+
     Attributes:
         coulomb: Coulomb friction per active joint [N m]  # (k,)
         viscous: viscous coefficient per active joint [N m s/rad]  # (k,)
@@ -77,6 +84,8 @@ class FrictionModel:
             raise ConfigurationError("friction coefficients must be >= 0 and v_eps > 0")
         object.__setattr__(self, "coulomb", c)
         object.__setattr__(self, "viscous", b)
+        object.__setattr__(self, "_coulomb", c.tolist())
+        object.__setattr__(self, "_viscous", b.tolist())
 
     def torque(self, qd: np.ndarray) -> np.ndarray:
         """Friction torque at active-joint velocities qd [rad/s]  # (k,) -> (k,) [N m]."""
@@ -179,18 +188,22 @@ class TaskSpaceController:
             beta += g * g
         bx, by = st.bias.tolist()
         fx, fy = -bx, -by  # known task-space force
+        rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
         if self.friction is not None:
-            qd = st.J @ st.x2
-            tf = self.friction.torque(qd).tolist()
-            for r, t in zip(J, tf, strict=True):
+            fr = self.friction
+            for r, g, fc, b in zip(J, lgv, fr._coulomb, fr._viscous, strict=True):
+                qd = r[0] * x2x + r[1] * x2y
+                th = math.tanh(qd / fr.v_eps)
+                t = fc * th + b * qd
                 fx -= r[0] * t
                 fy -= r[1] * t
+                rho_f += abs(g) * fc * (1.0 - abs(th))
         (c11, c12), (c21, c22) = c_hat.tolist()
         a = v[0] * x2x + v[1] * x2y + w1 * fx + w2 * fy  # L_f V
         a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
         robust = self.robust
         if robust is RobustTerm.WORST_CASE:
-            a += self._N1 * abs(w1 * x2x) + self._N2 * abs(w2 * x2y)
+            a += self._N1 * abs(w1 * x2x) + self._N2 * abs(w2 * x2y) + rho_f
         elif robust is RobustTerm.PAPER:
             a += self._N1 * w1 * x2x + self._N2 * w2 * x2y
         if self._PB2 is not None:  # paper-B margin V_x B X = 2 X^T P B X

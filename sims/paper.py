@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from clfadapt.errors import ClfadaptError
+from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.result import SimulationResult
-from clfadapt.scenarios import PLANTS, Scenario, parse_delta, run_ode
+from clfadapt.scenarios import PLANTS, Scenario, parse_delta, run_engine, run_ode
 
 
 class _Parser(argparse.ArgumentParser):
@@ -56,6 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recording path (default runs/paper_<case>_<plant>.rrd)")
     p.add_argument("--no-record", action="store_true", help="write no .rrd recording")
     p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
+    p.add_argument("--x0", default=None, metavar="X,Y,VX,VY",
+                   help="initial error and velocity (default 5,-2,0,0; manipulator "
+                        "0.05,-0.02,0,0 m)")
+    p.add_argument("--model", default=None, metavar="MJCF",
+                   help="use this MJCF file instead of the shipped model (engine plants)")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="manipulator: no nominal friction compensation")
+    p.add_argument("--no-friction", action="store_true",
+                   help="manipulator: switch the joint friction off")
     p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
                    help="inject a NaN into the plant at sim time S (tests clean stops)")
     return p
@@ -99,19 +108,38 @@ def _record_path(args: argparse.Namespace, sc: Scenario, n_runs: int) -> Path:
     return args.out.with_name(f"{args.out.stem}_{sc.case}{args.out.suffix or '.rrd'}")
 
 
+def parse_x0(text: str | None) -> np.ndarray | None:
+    """``x,y,vx,vy`` -> (4,) array; ConfigurationError if malformed."""
+    if text is None:
+        return None
+    try:
+        x0 = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise ConfigurationError(f"malformed --x0 {text!r}: expected 'x,y,vx,vy'") from None
+    if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+        raise ConfigurationError(f"malformed --x0 {text!r}: expected four numbers x,y,vx,vy")
+    return x0
+
+
 def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
     from clfadapt.recording import Recorder
 
-    if sc.plant != "ode":
-        sys.stderr.write(f"paper.py: error: plant {sc.plant!r} is not available yet\n")
-        return 2
     rec = None
+    pm = sc.plant == "manipulator"
+    runner = run_ode if sc.plant == "ode" else run_engine
+    kwargs = {} if sc.plant == "ode" else {"model_path": args.model}
+    if sc.plant != "ode":
+        from clfadapt.scenarios import make_view
+
+        make_view(sc.plant, args.model)  # a bad model fails here, before a file is written
     if not args.no_record:
         path = _record_path(args, sc, n_runs)
         rec = Recorder(path, recording_name=f"paper {sc.case} {sc.plant} {sc.law}",
-                       c_true=np.asarray(sc.c_true()), n_act=2, spawn=args.spawn)
+                       c_true=np.asarray(sc.c_true()), n_act=3 if pm else 2,
+                       position_unit="m" if pm else "", mechanism=pm, mechanism_every=10,
+                       spawn=args.spawn)
     try:
-        res = run_ode(sc, sink=rec)
+        res = runner(sc, sink=rec, **kwargs)
         if rec is not None and not res.completed:
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
     finally:
@@ -145,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
             sc = Scenario(case=case, plant=args.plant, law=args.law, robust=args.robust,
                           delta=args.delta, duration=args.duration, dt=args.dt,
                           gamma=args.gamma, torque_bound=args.torque_bound,
-                          fault_nan_at=args.fault_nan_at)
+                          fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
+                          compensate=not args.no_compensation, friction=not args.no_friction)
             sc.validate()
             parse_delta(sc.delta)
             runs.append(sc)
