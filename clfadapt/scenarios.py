@@ -65,7 +65,7 @@ class Scenario:
     plant: str = "ode"
     law: str = "prop1"
     robust: str = "worst-case"
-    delta: str = "0,0"
+    delta: str | DeltaProfile = "0,0"  # a spec for parse_delta, or a profile object
     duration: float = 20.0  # [s]
     dt: float = 1e-3  # [s]
     gamma: float = 1.0
@@ -75,14 +75,24 @@ class Scenario:
     friction: bool = True  # manipulator: keep the model's joint friction
     compensate: bool = True  # manipulator: nominal friction compensation in f(x)
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
+    C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def c_true(self) -> np.ndarray:
-        """The true C of this case  # (2, 2)."""
+        """The true C of this case  # (2, 2), or the override ``C``."""
+        if self.C is not None:
+            return np.asarray(self.C, dtype=float)
         return parse_case(self.case)
 
+    def delta_profile(self) -> DeltaProfile:
+        return self.delta if isinstance(self.delta, DeltaProfile) else parse_delta(self.delta)
+
     def validate(self) -> None:
-        parse_case(self.case)
+        if self.C is None:
+            parse_case(self.case)
+        elif np.shape(self.C) != (2, 2) or not np.all(np.isfinite(self.C)):
+            raise ConfigurationError(f"C must be a finite (2, 2) matrix, got {self.C!r}")
+        self.delta_profile()
         if self.plant not in PLANTS:
             raise ConfigurationError(
                 f"unknown plant {self.plant!r} (choose from {', '.join(PLANTS)})"
@@ -127,13 +137,14 @@ def run_ode(
     ``W(V, c_hat, c_true)`` method, else it is NaN.
     """
     sc.validate()
-    C = parse_case(sc.case)
-    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=parse_delta(sc.delta))
+    C = sc.c_true()
+    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile())
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
     ctrl = sc.controller() if controller is None else controller
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
-    meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust, "delta": sc.delta,
+    meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust,
+            "delta": str(sc.delta),
             "torque_bound": getattr(ctrl, "torque_bound", None), "gamma": sc.gamma}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
@@ -195,7 +206,7 @@ def run_engine(
     from clfadapt.taskspace import FrictionModel
 
     sc.validate()
-    C = parse_case(sc.case)
+    C = sc.c_true()
     view = make_view(sc.plant, model_path)
     if sc.plant == "manipulator" and not sc.friction:
         ids = view.active_dofs
@@ -209,10 +220,10 @@ def run_engine(
     ctrl = sc.controller(friction=friction) if controller is None else controller
     x0 = default_x0(sc.plant) if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": sc.plant, "law": sc.law, "robust": sc.robust,
-            "delta": sc.delta, "torque_bound": getattr(ctrl, "torque_bound", None),
+            "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.gamma, "friction": sc.friction, "compensate": sc.compensate}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    return simulate_engine(view, ctrl, C, parse_delta(sc.delta), x0, duration=sc.duration,
+    return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
                            dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
                            **kwargs)
