@@ -108,6 +108,33 @@ def _record_path(args: argparse.Namespace, sc: Scenario, n_runs: int) -> Path:
     return args.out.with_name(f"{args.out.stem}_{sc.case}{args.out.suffix or '.rrd'}")
 
 
+class Progress:
+    """A sink that shows progress on a terminal (stderr) and forwards chunks to ``inner``.
+
+    Quiet when stderr is not a terminal. Updated once per chunk of samples.
+    """
+
+    def __init__(self, inner: object | None, duration: float, label: str) -> None:
+        self.inner = inner
+        self.duration = duration
+        self.label = label
+        self.tty = sys.stderr.isatty()
+
+    def log_columns(self, t: np.ndarray, *args: object, **kwargs: object) -> None:
+        if self.inner is not None:
+            self.inner.log_columns(t, *args, **kwargs)  # type: ignore[attr-defined]
+        if self.tty and len(t):
+            frac = min(1.0, float(t[-1]) / self.duration)
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r  {self.label} [{bar:<30}] {t[-1]:6.2f} / {self.duration:g} s")
+            sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.tty:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+            sys.stderr.flush()
+
+
 def parse_x0(text: str | None) -> np.ndarray | None:
     """``x,y,vx,vy`` -> (4,) array; ConfigurationError if malformed."""
     if text is None:
@@ -138,11 +165,14 @@ def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
                        c_true=np.asarray(sc.c_true()), n_act=3 if pm else 2,
                        position_unit="m" if pm else "", mechanism=pm, mechanism_every=10,
                        spawn=args.spawn)
+    progress = Progress(rec, sc.duration, f"{sc.case} {sc.plant}")
     try:
-        res = runner(sc, sink=rec, **kwargs)
+        res = runner(sc, sink=progress if (rec is not None or progress.tty) else None,
+                     **kwargs)
         if rec is not None and not res.completed:
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
     finally:
+        progress.done()
         if rec is not None:
             rec.close()
     print(f"clfadapt: paper example, {sc.case} on the {sc.plant} plant")
