@@ -68,7 +68,7 @@ class Scenario:
     delta: str | DeltaProfile = "0,0"  # a spec for parse_delta, or a profile object
     duration: float = 20.0  # [s]
     dt: float = 1e-3  # [s]
-    gamma: float = 1.0
+    gamma: float | None = None  # adaptation gain; None = default_gamma(plant)
     torque_bound: float | None = None  # [N m]
     x0: np.ndarray | None = None  # (4,); None = the paper's (5, -2, 0, 0)
     fault_nan_at: float | None = None  # [s] inject a NaN into the plant (tests recovery)
@@ -77,6 +77,17 @@ class Scenario:
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def adaptation_gain(self) -> float:
+        """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
+
+        Chat' = -2 Gamma M^-1 s X2^T scales with length^2. The manipulator runs the paper's
+        (5, -2) in centimetres, but in metres, so Gamma = 1 in the paper's units is
+        Gamma = 1e4 in SI units.
+        """
+        if self.gamma is not None:
+            return float(self.gamma)
+        return 1e4 if self.plant == "manipulator" else 1.0
 
     def c_true(self) -> np.ndarray:
         """The true C of this case  # (2, 2), or the override ``C``."""
@@ -98,7 +109,7 @@ class Scenario:
                 f"unknown plant {self.plant!r} (choose from {', '.join(PLANTS)})"
             )
         check_timing(self.duration, self.dt)
-        if not self.gamma > 0:
+        if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         if self.torque_bound is not None and not self.torque_bound > 0:
             raise ConfigurationError(f"torque bound must be positive, got {self.torque_bound}")
@@ -108,7 +119,8 @@ class Scenario:
         if self.law == "paper-B" and bound is None:
             bound = DEFAULT_PAPER_B_BOUND
         return TaskSpaceController(
-            gamma=self.gamma, law=self.law, robust=self.robust, torque_bound=bound, **kwargs
+            gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
+            torque_bound=bound, **kwargs,
         )
 
 
@@ -145,7 +157,8 @@ def run_ode(
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust,
             "delta": str(sc.delta),
-            "torque_bound": getattr(ctrl, "torque_bound", None), "gamma": sc.gamma}
+            "torque_bound": getattr(ctrl, "torque_bound", None),
+            "gamma": sc.adaptation_gain()}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
@@ -221,7 +234,8 @@ def run_engine(
     x0 = default_x0(sc.plant) if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": sc.plant, "law": sc.law, "robust": sc.robust,
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
-            "gamma": sc.gamma, "friction": sc.friction, "compensate": sc.compensate}
+            "gamma": sc.adaptation_gain(), "friction": sc.friction,
+            "compensate": sc.compensate}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,

@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delta", default="0,0", help="d1,d2 | adversarial | sin (default 0,0)")
     p.add_argument("--duration", type=_float, default=20.0, help="[s] (default 20)")
     p.add_argument("--dt", type=_float, default=1e-3, help="[s] (default 1e-3)")
-    p.add_argument("--gamma", type=_float, default=1.0, help="adaptation gain (default 1)")
+    p.add_argument("--gamma", type=_float, default=None,
+                   help="adaptation gain (default 1; 1e4 on the manipulator, i.e. 1 in cm)")
     p.add_argument("--torque-bound", type=_float, default=None,
                    help="per-actuator bound [N m]; paper-B defaults to 50")
     p.add_argument("--npz", type=Path, default=None, help="write the arrays to this .npz")
@@ -82,6 +83,7 @@ def summary(res: SimulationResult) -> str:
         ("law / robust", f"{meta.get('law')} / {meta.get('robust')}"),
         ("delta", str(meta.get("delta"))),
         ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
+        ("gamma", f"{meta.get('gamma'):g}"),
         ("torque bound", "none" if bound is None else
          f"{np.max(bound):g} (saturated {100 * m.saturated_fraction:.1f}% of samples)"),
         ("status", res.status + (f": {res.message}" if res.message else "")),
