@@ -77,7 +77,7 @@ def summary(res: SimulationResult) -> str:
     meta = res.meta
     bound = meta.get("torque_bound")
     settle = "not reached" if np.isnan(m.settle_2pct_s) else f"{m.settle_2pct_s:.3f} s"
-    rise = f"{m.max_w_rise:.3e}" + (" (W never rose)" if m.max_w_rise <= 0 else "")
+    rise = f"{m.max_w_rise:.3e}" + (" (W fell on every step)" if m.max_w_rise < 0 else "")
     rows = [
         ("case / plant", f"{meta.get('case')} / {meta.get('plant')}"),
         ("law / robust", f"{meta.get('law')} / {meta.get('robust')}"),
