@@ -39,7 +39,6 @@ import numpy as np
 from clfadapt.clf import check_spd
 from clfadapt.controller import Law, check_torque_bound
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.feedback import sontag_gain
 from clfadapt.plant import TaskSpaceState
 from clfadapt.robust import RobustTerm
 from clfadapt.system import DeltaSet, UncertainSystem
@@ -164,42 +163,71 @@ class TaskSpaceController:
                 self._bound_list = self._bound.tolist()
         # float copies for the hot path
         self._P = self.P.tolist()
+        self._Pf = tuple(float(v) for v in self.P.reshape(-1))
         self._PB2 = None if self.law is not Law.PAPER_B else (self.P @ self.B).tolist()
+        self._PB2f = None if self._PB2 is None else tuple(v for r in self._PB2 for v in r)
         self._N1, self._N2 = (float(v) for v in self.N)
         self._G = self.gamma_matrix.tolist()
+        self._Gf = tuple(float(v) for v in self.gamma_matrix.reshape(-1))
+        self._Gif = tuple(float(v) for v in self.gamma_inv.reshape(-1))
 
     # -- the law ------------------------------------------------------------------------
     def __call__(self, st: TaskSpaceState, c_hat: np.ndarray) -> TaskSpaceOutput:
         """tau and Chat' for the task-space state ``st`` and the estimate ``c_hat``  # (2, 2)."""
         x1x, x1y = st.x1.tolist()
         x2x, x2y = st.x2.tolist()
-        X = (x1x, x1y, x2x, x2y)
-        P = self._P
-        v = [2.0 * (r[0] * x1x + r[1] * x1y + r[2] * x2x + r[3] * x2y) for r in P]  # V_x
-        V = 0.5 * (v[0] * x1x + v[1] * x1y + v[2] * x2x + v[3] * x2y)
-        (m11, m12), (_, m22) = st.M.tolist()
-        det = m11 * m22 - m12 * m12
-        w1 = (m22 * v[2] - m12 * v[3]) / det  # w = M^-1 v2 = (L_e V)^T
-        w2 = (m11 * v[3] - m12 * v[2]) / det
-        J = st.J.tolist()
-        lgv = [r[0] * w1 + r[1] * w2 for r in J]  # L_g V = (J w)^T, (k,)
-        beta = 0.0
-        for g in lgv:
-            beta += g * g
-        bx, by = st.bias.tolist()
-        fx, fy = -bx, -by  # known task-space force
-        rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
-        if self.friction is not None:
-            fr = self.friction
-            for r, g, fc, b in zip(J, lgv, fr._coulomb, fr._viscous, strict=True):
-                qd = r[0] * x2x + r[1] * x2y
-                th = math.tanh(qd / fr.v_eps)
-                t = fc * th + b * qd
-                fx -= r[0] * t
-                fy -= r[1] * t
-                rho_f += abs(g) * fc * (1.0 - abs(th))
         (c11, c12), (c21, c22) = c_hat.tolist()
-        a = v[0] * x2x + v[1] * x2y + w1 * fx + w2 * fy  # L_f V
+        tau, r1, r2, V, a, beta, saturated = self._law(
+            x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+            c11, c12, c21, c22,
+        )
+        c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])
+        return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
+
+    def _law(
+        self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
+        J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
+    ) -> tuple[list[float], float, float, float, float, float, bool]:
+        """The law on floats: (tau (k,), r1, r2, V, a, beta, saturated), Chat' = r X2^T.
+
+        ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists. ``__call__`` wraps it;
+        the engine loop calls it directly (same arithmetic, so the same bits).
+        """
+        p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = self._Pf
+        v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)  # V_x = 2 P X
+        v1 = 2.0 * (p10 * x1x + p11 * x1y + p12 * x2x + p13 * x2y)
+        v2 = 2.0 * (p20 * x1x + p21 * x1y + p22 * x2x + p23 * x2y)
+        v3 = 2.0 * (p30 * x1x + p31 * x1y + p32 * x2x + p33 * x2y)
+        V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y)
+        (m11, m12), (_, m22) = M
+        det = m11 * m22 - m12 * m12
+        w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
+        w2 = (m11 * v3 - m12 * v2) / det
+        bx, by = bias
+        fx, fy = -bx, -by  # known task-space force
+        lgv = []  # L_g V = (J w)^T, (k,)
+        beta = 0.0
+        rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
+        fr = self.friction
+        if fr is None:
+            for jx, jy in J:
+                g = jx * w1 + jy * w2
+                lgv.append(g)
+                beta += g * g
+        else:
+            v_eps = fr.v_eps
+            tanh = math.tanh
+            for (jx, jy), fc, b in zip(J, fr._coulomb, fr._viscous, strict=True):
+                g = jx * w1 + jy * w2
+                lgv.append(g)
+                beta += g * g
+                qd = jx * x2x + jy * x2y
+                th = tanh(qd / v_eps)
+                t = fc * th + b * qd
+                fx -= jx * t
+                fy -= jy * t
+                rho_f += abs(g) * fc * (1.0 - abs(th))
+        a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
         a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
         robust = self.robust
         if robust is RobustTerm.WORST_CASE:
@@ -207,8 +235,18 @@ class TaskSpaceController:
         elif robust is RobustTerm.PAPER:
             a += self._N1 * w1 * x2x + self._N2 * w2 * x2y
         if self._PB2 is not None:  # paper-B margin V_x B X = 2 X^T P B X
-            a += 2.0 * sum(X[i] * sum(self._PB2[i][j] * X[j] for j in range(4)) for i in range(4))
-        p = sontag_gain(a, beta)
+            q = self._PB2f
+            s0 = q[0] * x1x + q[1] * x1y + q[2] * x2x + q[3] * x2y
+            s1 = q[4] * x1x + q[5] * x1y + q[6] * x2x + q[7] * x2y
+            s2 = q[8] * x1x + q[9] * x1y + q[10] * x2x + q[11] * x2y
+            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y
+            a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
+        # p = sontag_gain(a, beta), inlined (same arithmetic)
+        if beta <= 0.0:
+            p = 0.0
+        else:
+            rr = math.hypot(a, beta)
+            p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
         tau = [-p * g for g in lgv]
         saturated = False
         if self.torque_bound is not None:
@@ -219,17 +257,24 @@ class TaskSpaceController:
             if ratio > 1.0:
                 tau = [t / ratio for t in tau]
                 saturated = True
-        (g11, g12), (g21, g22) = self._G
+        g11, g12, g21, g22 = self._Gf
         r1 = -(g11 * w1 + g12 * w2)  # -Gamma w
         r2 = -(g21 * w1 + g22 * w2)
-        c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])
-        return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
+        return tau, r1, r2, V, a, beta, saturated
 
     # -- what the theory says about it --------------------------------------------------
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
         """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13) with the gain)."""
-        E = c_hat - c_true
-        return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        try:  # on floats for (2, 2) arrays (every step of a run); numpy otherwise
+            (h11, h12), (h21, h22) = c_hat.tolist()
+            (t11, t12), (t21, t22) = c_true.tolist()
+        except (AttributeError, TypeError, ValueError):
+            E = c_hat - c_true
+            return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        e11, e12, e21, e22 = h11 - t11, h12 - t12, h21 - t21, h22 - t22
+        g11, g12, g21, g22 = self._Gif
+        return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)
+                          + e21 * (g21 * e11 + g22 * e21) + e22 * (g21 * e12 + g22 * e22))
 
     def terms(
         self, x: np.ndarray, M: np.ndarray, J: np.ndarray, c_hat: np.ndarray | None = None
