@@ -47,7 +47,7 @@ ZERO_RATE = np.zeros((2, 2))
 ZERO_RATE.setflags(write=False)
 
 REF10_P = np.kron(np.array([[14.0, 5.0], [5.0, 3.0]]), np.eye(2))  # (4, 4), section 4, 2)
-REF10_LAMBDAS = (0.0, 1.0, 3.0)  # (Lambda1, Lambda2, Lambda3) / I: the default reading
+REF10_LAMBDAS = (-0.25, 2.0, 3.0)  # (Lambda1, Lambda2, Lambda3) / I: the default reading
 REF10_LAMBDAS_LYAP_Q10 = (5.0 / 3.0, -11.0 / 3.0, 10.0 / 3.0)  # the Q = 10 I reconstruction
 
 
@@ -320,14 +320,18 @@ class Ref10:
       for every admissible delta (the worst-case reading of (5) with (7)): the LMI
       A_s(d)^T P + P A_s(d) <= 0 at the vertices d = (+-N1, +-N2) of the box.
     - **Condition (8)**: on {L_g V = 0}, i.e. v2 = 0, a = 2 X1^T S L1 X1 with S = P11 - P12
-      P22^-1 P21 > 0 (the Schur complement), whatever Chat is. So (8) needs L1 < 0; with
-      L1 = 0 it holds with a = 0 (not strictly), which keeps u bounded (|u| = O(|X|(1 +
-      |Chat|)) because a vanishes linearly in L_g V), and W' <= V_x f_s < 0 still holds on
-      that set by (5) strictly. With L1 > 0 a > 0 on that set and u is unbounded near it,
-      exactly as for paper-B.
-    - **The Lambdas** are not given. Default (0, 1, 3) (times I): L1 = 0 is the boundary of
-      (8), and (L2, L3) = (1, 3) satisfy (5) for every admissible delta with the printed P
-      and the paper's N (the worst-case decay of V along f_s is sigma = 0.30 at M = I).
+      P22^-1 P21 > 0 (the Schur complement; 17/3 I here), whatever Chat is. So (8) holds
+      strictly iff L1 < 0 (for L1 = l1 I: a = -sigma_8 V there with sigma_8 = -2 l1). With
+      L1 = 0 it holds only with a = 0: u stays bounded near the set (a vanishes linearly in
+      L_g V) but is discontinuous across it, and W' <= V_x f_s < 0 there comes from (5)
+      alone. With L1 > 0, a > 0 on the set and u is unbounded near it, exactly as for paper-B.
+    - **The Lambdas** are not given. Default (-1/4, 2, 3) (times I): (5) holds for every
+      admissible delta with the printed P and the paper's N with decay margin sigma_5 = 0.50
+      (V_x f_s <= -sigma_5 V, at M = I), and (8) strictly with sigma_8 = 0.5: both margins
+      equal. Strict (5) forces a > 0 wherever the drift vanishes (a = -V_x f_s at X2 = 0), so
+      from rest ref10 must spend |tau(0)| >= 2 a / |L_g V| whatever the scale of P
+      (:func:`ref10_torque_floor`); the settling time hardly depends on the choice (2.74-2.86
+      s on C1 for the feasible Lambdas tried by scripts/check_paper_claims.py).
       The other reading that ties the given P to the Lambdas -- P solves the Lyapunov equation
       A_s^T P + P A_s = -Q with the paper's Q = 10 I, as in the first example -- gives
       (5/3, -11/3, 10/3) (``REF10_LAMBDAS_LYAP_Q10``): (5) holds (sigma = 0.11 over the box)
@@ -465,8 +469,9 @@ def ref10_torque_floor(x0: np.ndarray, J: np.ndarray, lambdas: tuple[Any, Any, A
     """|tau(0)| of Ref10 from rest at X1 = x0 with M = I, Chat = 0, in the limit of V -> k V,
     k -> 0: the least initial torque any scale of P gives (2 a / |L_g V| for a > 0).
 
-    With X2 = 0, a = v2 . Lambda2 X1 > 0 for Lambda2 > 0, and |tau| = A + sqrt(A^2 + k^2 L^2)
-    with A = a / L, L = |L_g V|, so |tau(0)| >= 2A whatever k is.
+    With X2 = 0 the drift vanishes, so a = -V_x f_s >= sigma_5 V > 0 where (5) holds
+    strictly, and |tau| = A + sqrt(A^2 + k^2 L^2) with A = a / L, L = |L_g V|: |tau(0)| >= 2A
+    whatever k is.
     """
     x = np.concatenate((np.asarray(x0, dtype=float)[:2], np.zeros(2)))
     ctrl = Ref10(P=P, lambdas=lambdas)
@@ -475,25 +480,27 @@ def ref10_torque_floor(x0: np.ndarray, J: np.ndarray, lambdas: tuple[Any, Any, A
 
 
 def make_peer(name: str, scale: float | None = None, c_true: np.ndarray | None = None,
-              friction: FrictionModel | None = None) -> Any:
+              friction: FrictionModel | None = None, gamma: float = 1.0) -> Any:
     """The peer ``name`` at gain scale ``scale`` (see SCALE_RULES; None = DEFAULT_SCALES).
 
     ``c_true`` is needed by ``computed-torque`` only (it is the known-model oracle);
-    ``friction`` is the nominal friction model every peer compensates (None = none).
+    ``friction`` is the nominal friction model every peer compensates (None = none);
+    ``gamma`` the adaptation gain of the adaptive ones (1 in the paper's units; the
+    manipulator's scenarios use 1e4, the same gain in metres).
     """
     if name == "prop1":
-        return TaskSpaceController(friction=friction)
+        return TaskSpaceController(gamma=gamma, friction=friction)
     if name == "ref10-raw":
-        return Ref10(friction=friction)
+        return Ref10(gamma=gamma, friction=friction)
     if name not in PEERS:
         raise ConfigurationError(f"unknown peer {name!r} (choose from {', '.join(PEERS)})")
     k = DEFAULT_SCALES[name] if scale is None else float(scale)
     if not k > 0:
         raise ConfigurationError(f"gain scale must be positive, got {scale}")
     if name == "paper-B":
-        return TaskSpaceController(law="paper-B", torque_bound=k, friction=friction)
+        return TaskSpaceController(law="paper-B", torque_bound=k, gamma=gamma, friction=friction)
     if name in ("slotine-li", "slotine-li-x2"):
-        return SlotineLi(lam=k, kd=k, gamma=1.0, friction=friction,
+        return SlotineLi(lam=k, kd=k, gamma=gamma, friction=friction,
                          regressor="qr" if name == "slotine-li" else "x2")
     if name == "pd":
         return PDFriction(kp=k * k, kd=2.0 * k, friction=friction)
@@ -501,23 +508,24 @@ def make_peer(name: str, scale: float | None = None, c_true: np.ndarray | None =
         if c_true is None:
             raise ConfigurationError("computed-torque needs c_true (the known-model oracle)")
         return ComputedTorque(c_true=c_true, kp=k * k, kd=2.0 * k, friction=friction)
-    return Ref10(torque_bound=k, friction=friction)
+    return Ref10(torque_bound=k, gamma=gamma, friction=friction)
 
 
-def gains_text(name: str, scale: float | None) -> str:
-    """The gains ``make_peer(name, scale)`` uses, in words."""
+def gains_text(name: str, scale: float | None, gamma: float = 1.0) -> str:
+    """The gains ``make_peer(name, scale, gamma=gamma)`` uses, in words."""
     k = DEFAULT_SCALES.get(name, 1.0) if scale is None else float(scale)
+    g = "I" if gamma == 1.0 else f"{gamma:.4g} I"
     if name == "prop1":
-        return "P = [[2I, I], [I, 3I]], Gamma = I, worst-case rho (defaults)"
+        return f"P = [[2I, I], [I, 3I]], Gamma = {g}, worst-case rho (defaults)"
     if name == "paper-B":
-        return f"torque bound b = {k:.4g} N m per actuator, B = paper's, Gamma = I"
+        return f"torque bound b = {k:.4g} N m per actuator, B = paper's, Gamma = {g}"
     if name in ("slotine-li", "slotine-li-x2"):
-        return f"Lambda = {k:.4g} I, K_D = {k:.4g} I, Gamma = I"
+        return f"Lambda = {k:.4g} I, K_D = {k:.4g} I, Gamma = {g}"
     if name in ("pd", "computed-torque"):
         return f"Kp = {k * k:.4g} I, Kd = {2 * k:.4g} I"
     if name == "ref10":
         return (f"torque bound b = {k:.4g} N m per actuator, P = [[14I, 5I], [5I, 3I]], "
-                f"Gamma = I, Lambdas = {REF10_LAMBDAS} I")
+                f"Gamma = {g}, Lambdas = {REF10_LAMBDAS} I")
     if name == "ref10-raw":
-        return f"P = [[14I, 5I], [5I, 3I]], Gamma = I, Lambdas = {REF10_LAMBDAS} I, no bound"
+        return f"P = [[14I, 5I], [5I, 3I]], Gamma = {g}, Lambdas = {REF10_LAMBDAS} I, no bound"
     raise ConfigurationError(f"unknown peer {name!r}")

@@ -14,7 +14,10 @@ peer's peak |tau| (``metrics().peak_tau``, the Euclidean norm over time) on the 
 scenario (delta = 0, x0 = (5, -2, 0, 0), 20 s) equals prop1's there: to 1% at dt = 2e-3 during
 the bisection, then verified at dt = 1e-3 and refined there if it is off by more than 5%.
 prop1 itself is not tuned (it is the reference, at its defaults). The oracle computed torque
-uses the true C: it is a known-model bound, not a competitor.
+uses the true C: it is a known-model bound, not a competitor. prop1 and paper-B are run as the
+scenario's own controller (``Scenario.controller()``, what sims/paper.py runs); the other peers
+get the scenario's adaptation gain (``Scenario.adaptation_gain()``: 1 on ode and mujoco, 1e4 on
+the manipulator, which works in metres) and the plant's nominal friction model, as prop1 does.
 
 On the engine plants the seed is the same case on that plant (its default x0); with
 ``--tune-on each`` (default) each plant gets its own tuning (the manipulator works in
@@ -41,6 +44,7 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -95,8 +99,16 @@ def simulate(name: str, scale: float | None, plant: str, case: str, delta: str,
     """Metrics of one run as a dict (NaN for undefined); raises Skip for unsupported ones."""
     sc = Scenario(case=case, plant=plant, delta=delta, duration=duration, dt=dt)
     try:
-        ctrl = make_peer(name, scale, c_true=sc.c_true(), friction=plant_friction(plant))
-        res = run(sc, controller=ctrl)
+        if name in ("prop1", "paper-B"):  # the scenario's own controller, as sims/paper.py runs
+            if name == "paper-B":
+                sc = replace(sc, law="paper-B", torque_bound=scale)
+            ctrl = sc.controller()
+            res = run(sc)
+        else:
+            gamma = sc.adaptation_gain() if hasattr(sc, "adaptation_gain") else 1.0
+            ctrl = make_peer(name, scale, c_true=sc.c_true(), friction=plant_friction(plant),
+                             gamma=gamma)
+            res = run(sc, controller=ctrl)
     except ConfigurationError as exc:
         raise Skip(f"{plant}: {exc}") from None
     except ImportError as exc:
@@ -180,8 +192,10 @@ def tune(name: str, plant: str, target: float) -> dict[str, Any]:
     fine = peak(scale, 1e-3)
     if off(fine) > RTOL_FINE:  # the coarse step misled: search again at the fine step
         scale, fine = search(scale, 1e-3, RTOL_COARSE)
-    return {"scale": scale, "peak": fine, "ratio": fine / target, "gains": gains_text(name, scale),
-            "history": history}
+    sc = Scenario(plant=plant)
+    gamma = sc.adaptation_gain() if hasattr(sc, "adaptation_gain") else 1.0
+    return {"scale": scale, "peak": fine, "ratio": fine / target,
+            "gains": gains_text(name, scale, gamma), "history": history}
 
 
 def _tune_task(args: tuple[str, str, float]) -> tuple[str, str, dict[str, Any] | str]:
@@ -332,7 +346,7 @@ def losses(rows: list[dict[str, Any]]) -> list[str]:
     """
     out = ["## Where prop1 loses (ratio prop1 / peer; > 1 means prop1 is worse)", "",
            f"Only ratios above {1 + LOSS_MARGIN:g} count; a peer run that did not complete wins "
-           "nothing; `ref10-raw` is not torque-matched (its peak |tau| is about 40x prop1's).",
+           "nothing; `ref10-raw` is not torque-matched (ref10 as specified: see its peak |tau|).",
            ""]
     ok = [r for r in rows if "iae" in r]
     ref = {(r["plant"], r["case"], r["delta"]): r for r in ok if r["controller"] == "prop1"}

@@ -193,18 +193,24 @@ def test_pd_cannot_stabilise_C2_with_small_damping() -> None:
 
 # -- the controller of reference [10] ------------------------------------------------------------
 def test_ref10_default_reading_satisfies_assumption_1(rng: np.random.Generator) -> None:
-    """(5): V_x f_s <= -sigma V for every admissible delta, sampled; (8) holds non-strictly
-    (a = 0 on {L_g V = 0}); the Q = 10 I reconstruction satisfies (5) but violates (8)."""
+    """(5): V_x f_s <= -sigma V for every admissible delta, sampled; (8) holds strictly with
+    a = -0.5 V on {L_g V = 0}; with Lambda1 = 0 only with a = 0; the Q = 10 I reconstruction
+    satisfies (5) but violates (8)."""
     ctrl = Ref10()
     cond = ctrl.conditions()
-    assert cond["sigma_5"] > 0.25 and cond["schur_a8"] == 0.0
+    assert cond["sigma_5"] > 0.45 and cond["schur_a8"] < 0
     for _ in range(300):
         x = rng.normal(size=4)
         d = rng.uniform(-1, 1, 2) * PAPER_N
         xs = ctrl.f_s_matrix(d) @ x
         assert 2 * x @ ctrl.P @ xs <= -cond["sigma_5"] * (x @ ctrl.P @ x) + 1e-12
     chk = check_clf_conditions(lambda x: ctrl.terms(x, np.eye(2), PAPER_J), 4, n_samples=60)
-    assert chk.n_samples > 30 and abs(chk.worst_a) < 1e-9
+    assert chk.n_samples > 30 and chk.satisfied
+    assert chk.sigma_max == pytest.approx(0.5, rel=1e-6)  # sigma_8 = -2 Lambda1
+    edge = Ref10(lambdas=(0.0, 1.0, 3.0))
+    assert edge.conditions()["sigma_5"] > 0 and edge.conditions()["schur_a8"] == 0
+    chk = check_clf_conditions(lambda x: edge.terms(x, np.eye(2), PAPER_J), 4, n_samples=60)
+    assert chk.n_samples > 30 and abs(chk.worst_a) < 1e-9 and not chk.satisfied
     q10 = Ref10(lambdas=REF10_LAMBDAS_LYAP_Q10)
     A = q10.f_s_matrix(np.zeros(2))
     np.testing.assert_allclose(A.T @ q10.P + q10.P @ A, -10 * np.eye(4), atol=1e-12)
@@ -231,17 +237,20 @@ def test_ref10_W_non_increasing_for_every_admissible_delta(
 def test_ref10_torque_stays_bounded_near_LgV_zero_only_without_the_Q10_reading(
     rng: np.random.Generator,
 ) -> None:
-    """|tau| / |X| stays bounded as s' = 5 X1 + 3 X2 -> 0 for Lambda1 = 0, grows like 1/|s'|
-    for the Q = 10 I reading (Lambda1 = 5/3 I)."""
+    """As s' = 5 X1 + 3 X2 -> 0, |tau| / |X| goes to 0 for the default (Lambda1 < 0), stays
+    bounded for Lambda1 = 0 and grows like 1/|s'| for the Q = 10 I reading (Lambda1 = 5/3 I)."""
     c_hat = rng.normal(size=(2, 2))
     x1 = np.array([1.0, -0.5])
     x2_on = -5.0 / 3.0 * x1
-    ratios = {"default": [], "q10": []}
+    ratios: dict[str, list[float]] = {"default": [], "edge": [], "q10": []}
+    ctrls = {"default": Ref10(), "edge": Ref10(lambdas=(0.0, 1.0, 3.0)),
+             "q10": Ref10(lambdas=REF10_LAMBDAS_LYAP_Q10)}
     for eps in (1e-2, 1e-4, 1e-6):
         x = np.concatenate((x1, x2_on + eps * np.array([0.3, 1.0])))
-        for key, ctrl in (("default", Ref10()), ("q10", Ref10(lambdas=REF10_LAMBDAS_LYAP_Q10))):
+        for key, ctrl in ctrls.items():
             ratios[key].append(np.linalg.norm(ctrl(_state(x), c_hat).tau) / np.linalg.norm(x))
-    assert max(ratios["default"]) < 50 and ratios["default"][-1] < 2 * ratios["default"][0]
+    assert ratios["default"][-1] < 1e-3  # strict (8): p_s -> 0 on the set
+    assert max(ratios["edge"]) < 50 and ratios["edge"][-1] < 2 * ratios["edge"][0]
     assert ratios["q10"][-1] > 1e3 * ratios["q10"][0]
 
 
