@@ -4,7 +4,8 @@ Usage::
 
     python scripts/sweep.py [--n 100] [--seed 0] [--workers K] [--plant {ode,mujoco,manipulator}]
                             [--duration 20] [--dt 1e-3] [--delta {mix,sin,const,adversarial}]
-                            [--x0-radius R] [--c-range 20] [--worst 5] [--json PATH]
+                            [--x0-radius R] [--c-range 20] [--gamma G] [--worst 5]
+                            [--json PATH]
     python scripts/sweep.py --replay SEED [same plant/duration/dt/delta/x0-radius/c-range]
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
@@ -25,12 +26,13 @@ What a case is (drawn from ``numpy.random.default_rng(case_seed)``, in this orde
   cond(J) <= 2). The same seed gives the same C, delta and direction on every plant.
 
 The controller is the default of :class:`clfadapt.scenarios.Scenario`: law ``prop1``, robust
-term ``worst-case``, Gamma = I, C_hat(0) = 0, no torque bound.
+term ``worst-case``, Gamma = 1 (1e4 on the manipulator, whose lengths are in metres rather than
+the paper's centimetres; ``--gamma`` overrides it), C_hat(0) = 0, no torque bound.
 
 Determinism: case i of master seed S has the seed ``SeedSequence([S, i]).generate_state(1)[0]``
 (a uint32, printed with each worst case); its parameters depend on nothing else, and results are
 collected by index, so the output does not depend on ``--workers``. The only keys of the JSON
-that do are ``workers``, ``chunksize`` and ``wall_s``.
+that do are ``workers``, ``chunksize``, ``wall_s`` and ``cpu_s``.
 
 Success = the run completed and |x(t)| stayed below 2% of |x(0)| from some t <= T on
 (``SimulationResult.metrics().settle_2pct_s``). Failures are ``not_settled`` (completed, still
@@ -47,6 +49,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -71,6 +74,7 @@ PLANTS = ("ode", "mujoco", "manipulator")
 DELTA_MODES = ("mix", "sin", "const", "adversarial")
 DEFAULT_RADIUS = {"ode": 10.0, "mujoco": 10.0, "manipulator": 0.08}
 PERCENTILES = (5, 25, 50, 75, 95)
+RUN_KEYS = ("workers", "chunksize", "wall_s", "cpu_s")  # the only keys that depend on the run
 OMEGA_RANGE = (0.1, 10.0)  # [rad/s] log-uniform range of the sinusoid frequencies
 RADIUS_MIN_FRACTION = 0.1  # r in [R/10, R]: the 2% criterion is relative to |x0| > 0
 
@@ -85,6 +89,7 @@ class Config:
     delta: str = "mix"
     x0_radius: float = 10.0  # [m] (or [m] relative to home on the manipulator)
     c_range: float = 20.0
+    gamma: float | None = None  # adaptation gain; None = the Scenario's default for the plant
 
 
 def case_seed(master: int, index: int) -> int:
@@ -132,6 +137,32 @@ def delta_profile(spec: dict[str, Any]) -> Any:
     return AdversarialDelta(PAPER_N.copy())
 
 
+def scenario(params: dict[str, Any], cfg: Config) -> Any:
+    """The Scenario of a case (the controller is the Scenario's default)."""
+    from clfadapt.scenarios import Scenario
+
+    return Scenario(plant=cfg.plant, duration=cfg.duration, dt=cfg.dt, gamma=cfg.gamma,
+                    C=np.array(params["C"]), delta=delta_profile(params["delta"]),
+                    x0=np.array(params["x0"]))
+
+
+def adaptation_gain(cfg: Config) -> float:
+    """The Gamma the cases run with."""
+    from clfadapt.scenarios import Scenario
+
+    return float(Scenario(plant=cfg.plant, gamma=cfg.gamma).adaptation_gain())
+
+
+def error_message(exc: BaseException) -> str:
+    """``Type: message (at file:line)`` of the innermost frame, on one line."""
+    import traceback
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}{where}"
+
+
 def _num(v: float) -> float | None:
     """JSON has no NaN: None stands for it."""
     return float(v) if math.isfinite(v) else None
@@ -139,17 +170,15 @@ def _num(v: float) -> float | None:
 
 def simulate_case(index: int, seed: int, cfg: Config) -> tuple[dict[str, Any], Any]:
     """Run one case; (its record, the SimulationResult or None if it raised)."""
-    from clfadapt.scenarios import Scenario, run
+    from clfadapt.scenarios import run
 
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
-    sc = Scenario(plant=cfg.plant, duration=cfg.duration, dt=cfg.dt,
-                  C=np.array(params["C"]), delta=delta_profile(params["delta"]),
-                  x0=np.array(params["x0"]))
+    sc = scenario(params, cfg)
     try:
         res = run(sc)
     except Exception as exc:  # one bad case must not end the sweep
-        rec.update(status="error", message=f"{type(exc).__name__}: {exc}", settled=False,
+        rec.update(status="error", message=error_message(exc), settled=False,
                    settle_2pct_s=None, t_end_s=None, final_norm=None, final_ratio=None,
                    iae=None, effort=None, peak_tau=None, max_w_rise=None,
                    saturated_fraction=None)
@@ -175,11 +204,35 @@ def category(rec: dict[str, Any]) -> str:
     return {"completed": "not_settled"}.get(rec["status"], rec["status"])
 
 
+_STOP: Any = None  # in a worker: the pool's stop event (set by the parent on Ctrl-C)
+_IN_CASE = False  # in a worker: a case is running
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    """Worker SIGINT: interrupt a running case (it stops cleanly); idle, wait for _STOP."""
+    if _IN_CASE:
+        raise KeyboardInterrupt
+
+
+def _init_worker(stop: Any) -> None:
+    global _STOP
+    _STOP = stop
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # e.g. started with nohup, &
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
 def run_chunk(cfg: Config, items: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
     """Worker entry: the records of the (index, seed) cases in ``items``, in order."""
+    global _IN_CASE
     out = []
     for index, seed in items:
-        rec, _ = simulate_case(index, seed, cfg)
+        if _STOP is not None and _STOP.is_set():
+            break
+        _IN_CASE = True
+        try:
+            rec, _ = simulate_case(index, seed, cfg)
+        finally:
+            _IN_CASE = False
         out.append(rec)
         if rec["status"] == "interrupted":  # Ctrl-C: hand back what is done
             break
@@ -242,8 +295,10 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
         else:
             import multiprocessing as mp
 
-            ctx = mp.get_context("fork") if sys.platform == "linux" else None
-            with ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+            ctx = mp.get_context("fork" if sys.platform == "linux" else None)
+            stop = ctx.Event()
+            with ProcessPoolExecutor(min(workers, n), mp_context=ctx, initializer=_init_worker,
+                                     initargs=(stop,)) as ex:
                 pending: set[Future[list[dict[str, Any]]]] = {
                     ex.submit(run_chunk, cfg, chunk) for chunk in _chunks(items, size)
                 }
@@ -255,7 +310,8 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
                             for rec in recs:
                                 records[rec["index"]] = rec
                             bar.update(len(recs))
-                except BaseException:
+                except BaseException:  # Ctrl-C: queued chunks return at once
+                    stop.set()
                     ex.shutdown(wait=False, cancel_futures=True)
                     raise
     finally:
@@ -287,6 +343,8 @@ def replay_command(seed: int, cfg: Config) -> str:
         flags.append(f"--x0-radius {cfg.x0_radius:g}")
     if cfg.c_range != default.c_range:
         flags.append(f"--c-range {cfg.c_range:g}")
+    if cfg.gamma is not None:
+        flags.append(f"--gamma {cfg.gamma:g}")
     return f"python scripts/sweep.py {' '.join(flags)} --replay {seed}"
 
 
@@ -310,8 +368,8 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
         "n": n,
         "seed": seed,
         "config": asdict(cfg),
-        "controller": {"law": "prop1", "robust": "worst-case", "gamma": 1.0, "c_hat0": 0.0,
-                       "torque_bound": None},
+        "controller": {"law": "prop1", "robust": "worst-case", "gamma": adaptation_gain(cfg),
+                       "c_hat0": 0.0, "torque_bound": None},
         "sampling": {
             "C": f"entries uniform in [-{cfg.c_range:g}, {cfg.c_range:g}]",
             "delta": {"mix": "p=1/2 constant d_i ~ U[-N_i, N_i], else A_i sin(w_i t + phi_i), "
@@ -331,6 +389,9 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
         "failed": n - counts["settled"],
         "settle_2pct_s_percentiles": pct,
         "settle_2pct_s_max": float(times.max()) if times.size else None,
+        # Theorem 1: W never rises (up to the integration error); the largest rise of any case
+        "max_w_rise": max((r["max_w_rise"] for r in records if r["max_w_rise"] is not None),
+                          default=None),
         "worst_cases": {
             "slowest": [_brief(r, cfg) for r in slowest[:worst]],
             "not_settled": [_brief(r, cfg) for r in not_settled[:worst]],
@@ -349,7 +410,7 @@ def print_summary(rep: dict[str, Any], out: Any = sys.stdout) -> None:
     cfg, c = rep["config"], rep["counts"]
     print(f"plant {cfg['plant']}, T = {cfg['duration']:g} s, dt = {cfg['dt']:g} s, "
           f"delta {cfg['delta']}, |x0| <= {cfg['x0_radius']:g}, |C_ij| <= {cfg['c_range']:g}, "
-          f"seed {rep['seed']}", file=out)
+          f"Gamma {rep['controller']['gamma']:g}, seed {rep['seed']}", file=out)
     print(f"n = {rep['n']}: settled within 2% by T: {c['settled']} "
           f"({100 * rep['success_rate']:.1f}%); failed {rep['failed']} "
           f"(not settled {c['not_settled']}, diverged {c['diverged']}, error {c['error']})",
@@ -358,6 +419,7 @@ def print_summary(rep: dict[str, Any], out: Any = sys.stdout) -> None:
     print("settle_2pct_s percentiles over the settled runs: "
           + ", ".join(f"p{p} {_fmt(pct[str(p)])}" for p in PERCENTILES)
           + f"; max {_fmt(rep['settle_2pct_s_max'])} [s]", file=out)
+    print(f"largest one-step rise of W over all cases: {_fmt(rep['max_w_rise'], '.3g')}", file=out)
     labels = {"slowest": "slowest settled", "not_settled": "not settled (largest |x(T)|/|x0|)",
               "diverged": "diverged", "error": "error"}
     for key, label in labels.items():
@@ -382,8 +444,8 @@ def print_summary(rep: dict[str, Any], out: Any = sys.stdout) -> None:
                   f"|x0| {np.linalg.norm(p['x0']):.3g}, C={np.round(C, 2).tolist()} "
                   f"(min eig sym(C) {eig:.1f}), {dtxt}", file=out)
     if "wall_s" in rep:
-        print(f"wall {rep['wall_s']:.2f} s with {rep['workers']} worker(s), "
-              f"chunksize {rep['chunksize']}", file=out)
+        print(f"wall {rep['wall_s']:.2f} s (cpu {rep['cpu_s']:.2f} s) with "
+              f"{rep['workers']} worker(s), chunksize {rep['chunksize']}", file=out)
 
 
 class ArgError(Exception):
@@ -454,6 +516,9 @@ def build_parser() -> Parser:
                    help="largest |x0| (10; 0.08 m on the manipulator)")
     p.add_argument("--c-range", type=_positive_float, default=20.0,
                    help="C entries uniform in [-c, c] (20)")
+    p.add_argument("--gamma", type=_positive_float, default=None,
+                   help="adaptation gain Gamma (default: 1, or 1e4 on the manipulator: "
+                        "Scenario.adaptation_gain)")
     p.add_argument("--worst", type=_nonneg_int, default=5,
                    help="worst cases listed per category (5)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report")
@@ -478,7 +543,7 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, Config]:
     if args.replay is not None and args.bench_workers is not None:
         raise ArgError("--replay and --bench-workers do not go together")
     cfg = Config(plant=args.plant, duration=args.duration, dt=args.dt, delta=args.delta,
-                 x0_radius=radius, c_range=args.c_range)
+                 x0_radius=radius, c_range=args.c_range, gamma=args.gamma)
     return args, cfg
 
 
@@ -493,7 +558,7 @@ def do_replay(args: argparse.Namespace, cfg: Config) -> int:
     wall = time.perf_counter() - t0
     p = rec["params"]
     print(f"case seed {args.replay}: plant {cfg.plant}, T = {cfg.duration:g} s, "
-          f"dt = {cfg.dt:g} s")
+          f"dt = {cfg.dt:g} s, Gamma {adaptation_gain(cfg):g}")
     print(f"  C = {p['C']}")
     print(f"  delta = {p['delta']}")
     print(f"  x0 = {p['x0']}  (|x0| = {np.linalg.norm(p['x0']):.6g})")
@@ -510,19 +575,25 @@ def do_replay(args: argparse.Namespace, cfg: Config) -> int:
     return 0
 
 
+def _cpu_s() -> float:
+    """CPU time of this process and its reaped children [s]."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def do_sweep(args: argparse.Namespace, cfg: Config, workers: int) -> dict[str, Any]:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     records, size = run_cases(cfg, args.n, args.seed, workers, args.chunksize,
                               False if args.no_progress else None)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
     rep = summarize(records, cfg, args.seed, args.worst)
-    rep.update(workers=workers, chunksize=size, wall_s=wall)
+    rep.update(workers=workers, chunksize=size, wall_s=wall, cpu_s=cpu)
     return rep
 
 
 def deterministic_part(rep: dict[str, Any]) -> dict[str, Any]:
     """The report without the keys that depend on how it was run."""
-    return {k: v for k, v in rep.items() if k not in ("workers", "chunksize", "wall_s")}
+    return {k: v for k, v in rep.items() if k not in RUN_KEYS}
 
 
 def do_bench(args: argparse.Namespace, cfg: Config) -> int:
@@ -530,18 +601,19 @@ def do_bench(args: argparse.Namespace, cfg: Config) -> int:
     for k in args.bench_workers:
         rep = do_sweep(args, cfg, k)
         reps.append(rep)
-        print(f"workers {k}: wall {rep['wall_s']:.2f} s (chunksize {rep['chunksize']})",
-              flush=True)
+        print(f"workers {k}: wall {rep['wall_s']:.2f} s, cpu {rep['cpu_s']:.2f} s "
+              f"(chunksize {rep['chunksize']})", flush=True)
     base = reps[0]
     same = all(deterministic_part(r) == deterministic_part(base) for r in reps[1:])
     for r in reps[1:]:
         print(f"speedup {base['workers']} -> {r['workers']} workers: "
-              f"{base['wall_s'] / r['wall_s']:.2f}x")
+              f"{base['wall_s'] / r['wall_s']:.2f}x (cpu ratio {r['cpu_s'] / base['cpu_s']:.2f}; "
+              "on a shared machine other load lowers the wall speedup)")
     print(f"results identical across worker counts: {same}")
     print_summary(base)
     if args.json is not None:
         write_json(args.json, {**base, "bench": [
-            {"workers": r["workers"], "chunksize": r["chunksize"], "wall_s": r["wall_s"]}
+            {k: r[k] for k in RUN_KEYS}
             for r in reps], "bench_identical": same})
     return 0 if same else 1
 

@@ -36,7 +36,7 @@ def sweeps(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], di
 def test_identical_across_worker_counts(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
     one, two = sweeps
     assert (one["workers"], two["workers"]) == (1, 2)
-    strip = ("workers", "chunksize", "wall_s")
+    strip = ("workers", "chunksize", "wall_s", "cpu_s")
     assert {k: v for k, v in one.items() if k not in strip} == {
         k: v for k, v in two.items() if k not in strip
     }
@@ -54,6 +54,7 @@ def test_report_keys(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
     assert set(rep["settle_2pct_s_percentiles"]) == {"5", "25", "50", "75", "95"}
     assert sum(rep["counts"].values()) == 4
     assert rep["failed"] == 4 - rep["counts"]["settled"]
+    assert rep["counts"]["error"] == 0, rep["worst_cases"]["error"]
     worst = [r for rows in rep["worst_cases"].values() for r in rows]
     assert worst, "every case is listed in some category when n <= --worst"
     for r in worst:
@@ -83,6 +84,19 @@ def test_replay_reproduces_the_sweep(sweeps: tuple[dict[str, Any], dict[str, Any
     for key in ("params", "status", "settled", "settle_2pct_s", "final_norm", "iae", "effort",
                 "peak_tau", "max_w_rise"):
         assert rep[key] == case[key], key
+
+
+def test_manipulator_cases_in_metres(tmp_path: Path) -> None:
+    out = tmp_path / "m.json"
+    proc = _run("--plant", "manipulator", "--n", "2", "--duration", "0.5", "--workers", "2",
+                "--no-progress", "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads(out.read_text())
+    assert rep["counts"]["error"] == 0, rep["worst_cases"]["error"]
+    assert rep["controller"]["gamma"] == 1e4
+    for c in rep["cases"]:
+        r = sum(v * v for v in c["params"]["x0"]) ** 0.5
+        assert 0.008 - 1e-12 <= r <= 0.08
 
 
 @pytest.mark.parametrize(
