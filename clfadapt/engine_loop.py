@@ -17,6 +17,7 @@ step; against the exact RK4 plant the trajectories agree to O(dt) (measured in t
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -27,9 +28,9 @@ from clfadapt.engine import ManipulatorView, TaskSpaceView
 from clfadapt.errors import ClfadaptError
 from clfadapt.loop import Buffers, Sink, check_timing, divergence_message
 from clfadapt.plant import TaskSpaceState
-from clfadapt.plants.paper_ode import DeltaProfile
+from clfadapt.plants.paper_ode import ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.result import SimulationResult
-from clfadapt.taskspace import TaskSpaceOutput
+from clfadapt.taskspace import TaskSpaceController, TaskSpaceOutput
 
 _BAD = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -37,10 +38,57 @@ _BAD = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+_BAD_IDX = tuple(int(w) for w in _BAD)
 
 
 def _bad_warnings(data: mujoco.MjData) -> int:
     return sum(int(data.warning[w].number) for w in _BAD)
+
+
+def _as_row(value: Any, shape: tuple[int, ...]) -> list[float]:
+    """``value`` as flat floats; raises what writing it into a float array of ``shape`` (the
+    sample's slot in a log) raises."""
+    if type(value) is np.ndarray and value.shape == shape and value.dtype == np.float64:
+        return value.reshape(-1).tolist()
+    row = np.empty(shape)
+    row[...] = value
+    return row.reshape(-1).tolist()
+
+
+def _fast_delta(delta: DeltaProfile) -> Callable[[float], tuple[float, float]] | None:
+    """d(t) on floats for the profiles that ignore x and M^-1 (same values); None otherwise."""
+    if type(delta) is ConstantDelta:
+        return lambda t: delta.d.tolist()  # type: ignore[return-value]
+    if type(delta) is SinusoidDelta:
+        parts = (delta.amplitude, delta.omega, delta.phase)
+        if all(isinstance(p, np.ndarray) and p.shape == (2,) and p.dtype == np.float64
+               for p in parts):
+            (a1, a2), (o1, o2), (p1, p2) = (p.tolist() for p in parts)
+            sin = math.sin  # == np.sin on float64 (checked in tests/test_hot_path.py)
+            return lambda t: (a1 * sin(o1 * t + p1), a2 * sin(o2 * t + p2))
+    return None
+
+
+class _TipSites:
+    """The manipulator's loop-closure residual from site positions kept per step.
+
+    Per step one slice copy (``rows[i] = src``) of the site positions that cover tips 1-3 and
+    the EE; the residual (max over chains of |tip_i - EE|, as ``ManipulatorView.loop_residual``)
+    of all samples is computed at once at the end.
+    """
+
+    def __init__(self, view: ManipulatorView, n: int) -> None:
+        m = view.model
+        ids = [m.site(f"tip_{i}").id for i in (1, 2, 3)] + [m.site("ee").id]
+        lo, hi = min(ids), max(ids) + 1
+        self.src = view.data.site_xpos[lo:hi].reshape(-1)  # a live view of data.site_xpos
+        self.rows = np.zeros((n, 3 * (hi - lo)))
+        self._ids = [s - lo for s in ids]
+
+    def residual(self, n: int) -> np.ndarray:
+        p = self.rows[:n].reshape(n, self.rows.shape[1] // 3, 3)[:, self._ids]  # tips, EE
+        d = p[:, :3] - p[:, 3:]
+        return np.sqrt(np.max((d * d).sum(axis=-1), axis=-1))
 
 
 def simulate_engine(
@@ -77,6 +125,13 @@ def simulate_engine(
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
         sample for the manipulator. A NaN, a runaway state, a MuJoCo bad-state warning, a
         singular configuration or any exception stops the run cleanly with a message.
+
+    The step is written on Python floats (see the module docstring of
+    :mod:`clfadapt.taskspace`): a :class:`TaskSpaceController` is evaluated through its float
+    core (``_law``, the arithmetic of its ``__call__``), samples are appended as one flat row
+    (:class:`~clfadapt.loop.Buffers`), the divergence test is a sum of squares, the MuJoCo
+    warning counters are read as one list. Results are the same bits as the plain numpy
+    formulation (``tests/test_hot_path.py``).
     """
     m, d = view.model, view.data
     if dt is not None:
@@ -92,6 +147,9 @@ def simulate_engine(
     if W_fn is None:
         W_fn = lambda V, c: float("nan")  # noqa: E731
     limit = 1e3 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
+    # |x|^2 below lim2 proves |x| <= limit and x finite (margin >> round-off); anything else
+    # (also NaN) goes to divergence_message, which decides exactly as before.
+    lim2 = limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0
     is_pm = isinstance(view, ManipulatorView)
     extras: dict[str, tuple[int, ...]] = {"loop_residual": ()}
     static: dict[str, Any] = {}
@@ -101,52 +159,124 @@ def simulate_engine(
         static["target"] = view.target
     buf = Buffers(steps + 1, view.k, C, sink, chunk, extras, static)
     residual = buf.extras["loop_residual"]
+    pack, table, row_bytes = buf.writer()
+    commit_at = buf.commit(0)
+    n_rows = 0
     chains = buf.extras.get("chains")
     ee = buf.extras.get("ee")
-    (c11, c12), (c21, c22) = C.tolist()
-    warn0 = _bad_warnings(d)
-    x = np.zeros(4)
-    force = np.zeros(2)
+    k = view.k
+    (k11, k12), (k21, k22) = C.tolist()
+    # the controller's float core, where its __call__ is TaskSpaceController's
+    law = (controller._law if isinstance(controller, TaskSpaceController)
+           and type(controller).__call__ is TaskSpaceController.__call__
+           and c_hat.shape == (2, 2) else None)
+    fast_delta = _fast_delta(delta)
+    # the residual from kept site positions, unless a subclass computes it differently
+    tips = (_TipSites(view, steps + 1) if is_pm and type(view).loop_residual
+            is ManipulatorView.loop_residual else None)
+    tip_rows, tip_src = (tips.rows, tips.src) if tips is not None else (None, None)
+    pm_slow = is_pm and tips is None
+    c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
+    c11 = c12 = c21 = c22 = math.nan  # the floats of c_hat (read per step without law)
+    if law is not None:
+        (c11, c12), (c21, c22) = c_hat.tolist()
+    warnings = d.warning.number  # a live view of MuJoCo's warning counters
+    warn_list = warnings.tolist()
+    warn0 = sum(warn_list[w] for w in _BAD_IDX)
+    nan_from = math.inf if fault_nan_at is None else fault_nan_at
+    step1, step2, state = mujoco.mj_step1, mujoco.mj_step2, view.state
+    apply, apply_force = view.apply, view.apply_task_force
+    # TaskSpaceView.apply_task_force writes data.qfrc_applied[view.ee_dofs]: do it in place
+    qfrc = None
+    if type(view).apply_task_force is TaskSpaceView.apply_task_force:
+        qfrc_arr = d.qfrc_applied  # a live view; keep it referenced while qfrc is used
+        qfrc = memoryview(qfrc_arr)
+        dof_x, dof_y = view.ee_dofs
     status, message = "completed", ""
     t = 0.0
     try:
         for i in range(steps + 1):
-            mujoco.mj_step1(m, d)
+            step1(m, d)
             t = i * dt  # d.time accumulates round-off; the sample grid is exact
-            st = view.state()
-            x[:2] = st.x1
-            x[2:] = st.x2
-            msg = divergence_message(x, t, limit)
-            if msg is not None:
-                status, message = "diverged", msg
-                break
-            out = controller(st, c_hat)
-            buf.record(i, t, x, c_hat, out, W_fn(out.V, c_hat))
-            if is_pm:
+            st = state()
+            x1x, x1y = st.x1.tolist()
+            x2x, x2y = st.x2.tolist()
+            if not x1x * x1x + x1y * x1y + x2x * x2x + x2y * x2y < lim2:
+                msg = divergence_message(np.array((x1x, x1y, x2x, x2y)), t, limit)
+                if msg is not None:
+                    status, message = "diverged", msg
+                    break
+            if law is not None:
+                tau, r1, r2, V, a, beta, sat = law(
+                    x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+                    c11, c12, c21, c22,
+                )
+                W = float(W_fn(V, c_hat))
+                u = tau
+            else:
+                out = controller(st, c_hat)
+                W = float(W_fn(out.V, c_hat))
+                u = out.tau
+                c11, c12, c21, c22 = _as_row(c_hat, (2, 2))
+                tau = _as_row(u, (k,))
+                V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
+            if tip_rows is not None:
+                tip_rows[i] = tip_src
+            elif pm_slow:
                 residual[i] = view.loop_residual()
-                if draw and i % mechanism_every == 0:
-                    chains[i] = view.chain_points()
-                    ee[i] = view.ee_position()
+            pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, c11, c12, c21, c22, *tau, V, W,
+                 a, beta, 1.0 if sat else 0.0)
+            n_rows = i + 1
+            if draw and i % mechanism_every == 0:
+                chains[i] = view.chain_points()
+                ee[i] = view.ee_position()
+            if i == commit_at:
+                commit_at = buf.commit(n_rows)
             if i == steps:
                 break
-            if not np.all(np.isfinite(out.tau)):
+            finite = True
+            for v in tau:
+                if v - v != 0.0:  # NaN or +-Inf
+                    finite = False
+            if not finite:
                 status, message = "diverged", f"controller returned non-finite tau at t = {t:.4f} s"
                 break
-            v1, v2 = x[2], x[3]
-            d1, d2 = delta(t, x, np.linalg.inv(st.M)).tolist()
-            force[0] = -(c11 * v1 + c12 * v2) + d1 * v1
-            force[1] = -(c21 * v1 + c22 * v2) + d2 * v2
-            if fault_nan_at is not None and t >= fault_nan_at:
-                force[:] = np.nan
-            view.apply(out.tau)
-            view.apply_task_force(force)
-            mujoco.mj_step2(m, d)
-            if _bad_warnings(d) != warn0:
-                status = "diverged"
-                message = (f"MuJoCo reported a bad state (NaN/Inf or huge qacc) and reset the "
-                           f"simulation at t = {t + dt:.4f} s")
-                break
-            c_hat += dt * out.c_hat_dot
+            if fast_delta is not None:
+                d1, d2 = fast_delta(t)
+            else:
+                x = np.array((x1x, x1y, x2x, x2y))
+                d1, d2 = delta(t, x, np.linalg.inv(st.M)).tolist()
+            if t >= nan_from:
+                fx = fy = math.nan
+            else:
+                fx = -(k11 * x2x + k12 * x2y) + d1 * x2x
+                fy = -(k21 * x2x + k22 * x2y) + d2 * x2y
+            apply(u)
+            if qfrc is not None:
+                qfrc[dof_x] = fx
+                qfrc[dof_y] = fy
+            else:
+                apply_force((fx, fy))
+            step2(m, d)
+            wl = warnings.tolist()
+            if wl != warn_list:
+                if sum(wl[w] for w in _BAD_IDX) != warn0:
+                    status = "diverged"
+                    message = (f"MuJoCo reported a bad state (NaN/Inf or huge qacc) and reset "
+                               f"the simulation at t = {t + dt:.4f} s")
+                    break
+                warn_list = wl
+            if law is not None:
+                c11 += dt * (r1 * x2x)
+                c12 += dt * (r1 * x2y)
+                c21 += dt * (r2 * x2x)
+                c22 += dt * (r2 * x2y)
+                c_flat[0] = c11
+                c_flat[1] = c12
+                c_flat[2] = c21
+                c_flat[3] = c22
+            else:
+                c_hat += dt * out.c_hat_dot
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted by the user at t = {t:.4f} s"
     except ClfadaptError as exc:
@@ -154,6 +284,9 @@ def simulate_engine(
     except Exception as exc:  # a controller bug must not lose the recording
         status, message = "error", f"{type(exc).__name__}: {exc} (at t = {t:.4f} s)"
     finally:
+        buf.commit(n_rows)
         buf.flush()
+        if tips is not None:
+            residual[: buf.count] = tips.residual(buf.count)
     info = {"dt": dt, "duration": duration, **(meta or {})}
     return buf.result(status, message, info)

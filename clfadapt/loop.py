@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -47,29 +48,59 @@ SINK_EXTRAS = ("chains", "ee")  # per-sample extras a sink is given (the rest st
 
 
 class Buffers:
-    """Preallocated per-sample logs, flushed to a sink in chunks."""
+    """Preallocated per-sample logs, flushed to a sink in chunks.
+
+    Every scalar of a sample sits in one row of a single C-contiguous ``(n, ncols)`` float
+    table, columns ``t | x (4) | c_hat (4) | tau (k) | V | W | a | beta | saturated``; the
+    attributes ``t``, ``x``, ``c_hat``, ``tau``, ... are views of its columns. A sample is
+    written either field by field with :meth:`record`, or (the hot loops) as one row of
+    Python floats with the :meth:`writer` (``struct.pack_into`` straight into the table's
+    memory: one call per step instead of nine numpy writes), followed by :meth:`commit`.
+    Extras are separate arrays, written by index.
+    """
 
     def __init__(
         self, n: int, k: int, c_true: np.ndarray, sink: Sink | None, chunk: int,
         extras: dict[str, tuple[int, ...]] | None = None,
         sink_static: dict[str, Any] | None = None,
     ) -> None:
-        self.t = np.zeros(n)
-        self.x = np.zeros((n, 4))
-        self.tau = np.zeros((n, k))
-        self.c_hat = np.zeros((n, 2, 2))
-        self.V = np.zeros(n)
-        self.W = np.zeros(n)
-        self.a = np.zeros(n)
-        self.beta = np.zeros(n)
-        self.saturated = np.zeros(n, dtype=bool)
+        ncols = 14 + k
+        self.table = np.zeros((n, ncols))
+        tab = self.table
+        self.t = tab[:, 0]
+        self.x = tab[:, 1:5]
+        self.c_hat = tab[:, 5:9].reshape(n, 2, 2)  # a view: only the last axis is split
+        self.tau = tab[:, 9 : 9 + k]
+        self.V, self.W, self.a, self.beta = (tab[:, 9 + k + j] for j in range(4))
+        self.saturated = tab[:, 13 + k]  # 0 / 1 here; bool in the result
         self.extras = {name: np.zeros((n, *shape)) for name, shape in (extras or {}).items()}
+        self.ncols = ncols
         self.c_true = c_true
         self.sink = sink
         self.sink_static = sink_static or {}
         self.chunk = chunk
         self.count = 0
         self.flushed = 0
+
+    def writer(self) -> tuple[Callable[..., None], memoryview, int]:
+        """(pack, memory, row_bytes): ``pack(memory, i * row_bytes, *row)`` writes row i, the
+        ``ncols`` floats in column order (saturated as 0.0 / 1.0). Then :meth:`commit`."""
+        fmt = struct.Struct(f"{self.ncols}d")
+        return fmt.pack_into, memoryview(self.table).cast("B"), fmt.size
+
+    def commit(self, count: int) -> int:
+        """Rows below ``count`` are written; flush a full chunk to the sink.
+
+        Returns the index of the sample after whose row ``commit`` is due next (the last one
+        of the current chunk, so the sink gets the same chunks as with :meth:`record`), -1
+        without a sink (then only the final ``commit`` before :meth:`result` is needed).
+        """
+        self.count = count
+        if self.sink is None:
+            return -1
+        if count - self.flushed >= self.chunk:
+            self.flush()
+        return self.flushed + max(1, self.chunk) - 1
 
     def record(
         self, i: int, t: float, x: np.ndarray, c_hat: np.ndarray, out: TaskSpaceOutput, W: float
@@ -82,7 +113,7 @@ class Buffers:
         self.W[i] = W
         self.a[i] = out.a
         self.beta[i] = out.beta
-        self.saturated[i] = out.saturated
+        self.saturated[i] = bool(out.saturated)
         self.count = i + 1
         if self.sink is not None and self.count - self.flushed >= self.chunk:
             self.flush()
@@ -105,7 +136,7 @@ class Buffers:
             t=self.t[:n].copy(), x=self.x[:n].copy(), tau=self.tau[:n].copy(),
             c_hat=self.c_hat[:n].copy(), V=self.V[:n].copy(), W=self.W[:n].copy(),
             a=self.a[:n].copy(), beta=self.beta[:n].copy(),
-            saturated=self.saturated[:n].copy(), c_true=self.c_true, status=status,
+            saturated=self.saturated[:n] != 0.0, c_true=self.c_true, status=status,
             message=message, extras={k: v[:n].copy() for k, v in self.extras.items()},
             meta=meta,
         )

@@ -43,6 +43,8 @@ from clfadapt.plant import TaskSpaceState
 from clfadapt.robust import RobustTerm
 from clfadapt.system import DeltaSet, UncertainSystem
 
+_WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
+
 PAPER_P = np.kron(np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(2))  # (4, 4), the paper's P
 PAPER_B = np.kron(np.array([[3.0, -1.0], [-1.0, 2.0]]), np.eye(2))  # (4, 4), the paper's B
 PAPER_N = np.array([0.5, 1.0])  # (2,) bounds N_1, N_2 on delta
@@ -203,8 +205,9 @@ class TaskSpaceController:
         det = m11 * m22 - m12 * m12
         w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
         w2 = (m11 * v3 - m12 * v2) / det
-        bx, by = bias
-        fx, fy = -bx, -by  # known task-space force
+        fx, fy = bias
+        fx = -fx  # known task-space force
+        fy = -fy
         lgv = []  # L_g V = (J w)^T, (k,)
         beta = 0.0
         rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
@@ -226,16 +229,19 @@ class TaskSpaceController:
                 t = fc * th + b * qd
                 fx -= jx * t
                 fy -= jy * t
-                rho_f += abs(g) * fc * (1.0 - abs(th))
+                rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
         a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
         a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
         robust = self.robust
-        if robust is RobustTerm.WORST_CASE:
-            a += self._N1 * abs(w1 * x2x) + self._N2 * abs(w2 * x2y) + rho_f
-        elif robust is RobustTerm.PAPER:
+        if robust is _WORST_CASE:
+            u1 = w1 * x2x
+            u2 = w2 * x2y
+            a += (self._N1 * (u1 if u1 >= 0.0 else -u1) + self._N2 * (u2 if u2 >= 0.0 else -u2)
+                  + rho_f)
+        elif robust is _PAPER:
             a += self._N1 * w1 * x2x + self._N2 * w2 * x2y
-        if self._PB2 is not None:  # paper-B margin V_x B X = 2 X^T P B X
-            q = self._PB2f
+        q = self._PB2f
+        if q is not None:  # paper-B margin V_x B X = 2 X^T P B X
             s0 = q[0] * x1x + q[1] * x1y + q[2] * x2x + q[3] * x2y
             s1 = q[4] * x1x + q[5] * x1y + q[6] * x2x + q[7] * x2y
             s2 = q[8] * x1x + q[9] * x1y + q[10] * x2x + q[11] * x2y
@@ -247,7 +253,8 @@ class TaskSpaceController:
         else:
             rr = math.hypot(a, beta)
             p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
-        tau = [-p * g for g in lgv]
+        p = -p
+        tau = [p * g for g in lgv]  # -p_s L_g V
         saturated = False
         if self.torque_bound is not None:
             if self._bound_list is None:
@@ -258,9 +265,7 @@ class TaskSpaceController:
                 tau = [t / ratio for t in tau]
                 saturated = True
         g11, g12, g21, g22 = self._Gf
-        r1 = -(g11 * w1 + g12 * w2)  # -Gamma w
-        r2 = -(g21 * w1 + g22 * w2)
-        return tau, r1, r2, V, a, beta, saturated
+        return tau, -(g11 * w1 + g12 * w2), -(g21 * w1 + g22 * w2), V, a, beta, saturated  # -Gw
 
     # -- what the theory says about it --------------------------------------------------
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
