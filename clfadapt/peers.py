@@ -18,11 +18,18 @@ Peers (``make_peer`` builds each at a scalar gain scale, for the fair comparison
 
 1. ``prop1``: :class:`TaskSpaceController` at its defaults (Proposition 1, worst-case rho).
 2. ``paper-B``: ``TaskSpaceController(law="paper-B", torque_bound=b)``.
-3. :class:`SlotineLi`: Slotine-Li adaptive control in task space.
-4. :class:`PDFriction`: PD with nominal friction and bias compensation.
-5. :class:`ComputedTorque`: computed torque with the exact C (a known-model bound).
+3. :class:`SlotineLi`: Slotine-Li adaptive control in task space (``slotine-li``: the
+   Slotine-Li regressor qr'; ``slotine-li-x2``: certainty equivalence on C X2).
+4. :class:`PDFriction`: PD with nominal friction and bias compensation (``pd``).
+5. :class:`ComputedTorque`: computed torque with the exact C, a known-model bound
+   (``computed-torque``).
 6. :class:`Ref10`: the controller of the paper's reference [10], the closest well-defined
-   reading of section 4's partial specification (see its docstring for every assumption).
+   reading of section 4's partial specification (see its docstring for every assumption):
+   ``ref10-raw`` as specified (unbounded), ``ref10`` with a per-actuator torque bound (its
+   torque cannot be brought down to prop1's by any scale of its P, see
+   :func:`ref10_torque_floor`).
+
+``SCALE_RULES`` says what the scalar scale of each is; ``DEFAULT_SCALES`` its default.
 
 Written on Python floats, like the task-space controller: these run four times per RK4 step.
 """
