@@ -69,26 +69,52 @@ def _fast_delta(delta: DeltaProfile) -> Callable[[float], tuple[float, float]] |
     return None
 
 
-class _TipSites:
-    """The manipulator's loop-closure residual from site positions kept per step.
+class _Sites:
+    """The manipulator's per-step geometry, kept raw and turned into results in bulk.
 
-    Per step one slice copy (``rows[i] = src``) of the site positions that cover tips 1-3 and
-    the EE; the residual (max over chains of |tip_i - EE|, as ``ManipulatorView.loop_residual``)
-    of all samples is computed at once at the end.
+    Per step one slice copy (``tip_rows[i] = tip_src``) of the site positions that cover tips
+    1-3 and the EE; per mechanism step (with a sink) one of the joint anchors. From them, the
+    loop-closure residual (max over chains of |tip_i - EE|, as
+    ``ManipulatorView.loop_residual``) and the chain points and EE position (as
+    ``chain_points`` / ``ee_position``) of many samples at once.
     """
 
-    def __init__(self, view: ManipulatorView, n: int) -> None:
-        m = view.model
+    def __init__(self, view: ManipulatorView, n: int, every: int) -> None:
+        m, d = view.model, view.data
         ids = [m.site(f"tip_{i}").id for i in (1, 2, 3)] + [m.site("ee").id]
         lo, hi = min(ids), max(ids) + 1
-        self.src = view.data.site_xpos[lo:hi].reshape(-1)  # a live view of data.site_xpos
-        self.rows = np.zeros((n, 3 * (hi - lo)))
-        self._ids = [s - lo for s in ids]
+        self.tip_src = d.site_xpos[lo:hi].reshape(-1)  # live views of the engine's arrays
+        self.tip_rows = np.zeros((n, 3 * (hi - lo)))
+        self._tips = [s - lo for s in ids]
+        jnt = [int(m.dof_jntid[q]) for q in (*view.active_dofs, *view.passive_dofs)]
+        lo, hi = min(jnt), max(jnt) + 1
+        self.anchor_src = d.xanchor[lo:hi].reshape(-1)
+        self.anchor_rows = np.zeros((n // every + 1, 3 * (hi - lo)))
+        self._anchors = [j - lo for j in jnt]  # A_1..3 (active), B_1..3 (passive)
+        self.every = every
+
+    def _tip_points(self, rows: slice | np.ndarray) -> np.ndarray:
+        r = self.tip_rows[rows]
+        return r.reshape(len(r), r.shape[1] // 3, 3)[:, self._tips]  # (n, 4, 3): tips, EE
 
     def residual(self, n: int) -> np.ndarray:
-        p = self.rows[:n].reshape(n, self.rows.shape[1] // 3, 3)[:, self._ids]  # tips, EE
-        d = p[:, :3] - p[:, 3:]
-        return np.sqrt(np.max((d * d).sum(axis=-1), axis=-1))
+        p = self._tip_points(slice(0, n))
+        dd = p[:, :3] - p[:, 3:]
+        return np.sqrt(np.max((dd * dd).sum(axis=-1), axis=-1))
+
+    def fill(self, chains: np.ndarray, ee: np.ndarray, lo: int, hi: int) -> None:
+        """chains[i] and ee[i] for the mechanism samples i in [lo, hi)."""
+        every = self.every
+        idx = np.arange(lo + (-lo) % every, hi, every)
+        if idx.size == 0:
+            return
+        tips = self._tip_points(idx)
+        a = self.anchor_rows[idx // every]
+        anchors = a.reshape(idx.size, a.shape[1] // 3, 3)[:, self._anchors]  # A_1..3, B_1..3
+        chains[idx, :, 0] = anchors[:, :3, :2]
+        chains[idx, :, 1] = anchors[:, 3:, :2]
+        chains[idx, :, 2] = tips[:, :3, :2]
+        ee[idx] = tips[:, 3, :2]
 
 
 def simulate_engine(
@@ -103,7 +129,7 @@ def simulate_engine(
     c_hat0: np.ndarray | None = None,
     W_fn: Callable[[float, np.ndarray], float] | None = None,
     sink: Sink | None = None,
-    chunk: int = 2000,
+    chunk: int = 10_000,
     limit: float | None = None,
     mechanism_every: int = 10,
     fault_nan_at: float | None = None,
@@ -171,11 +197,21 @@ def simulate_engine(
            and type(controller).__call__ is TaskSpaceController.__call__
            and c_hat.shape == (2, 2) else None)
     fast_delta = _fast_delta(delta)
-    # the residual from kept site positions, unless a subclass computes it differently
-    tips = (_TipSites(view, steps + 1) if is_pm and type(view).loop_residual
-            is ManipulatorView.loop_residual else None)
-    tip_rows, tip_src = (tips.rows, tips.src) if tips is not None else (None, None)
-    pm_slow = is_pm and tips is None
+    # residual, chain points and EE from kept site positions (unless a subclass computes
+    # them differently)
+    sites = (_Sites(view, steps + 1, mechanism_every) if is_pm
+             and type(view).loop_residual is ManipulatorView.loop_residual else None)
+    tip_rows = tip_src = anchor_rows = anchor_src = None
+    if sites is not None:
+        tip_rows, tip_src = sites.tip_rows, sites.tip_src
+    pm_slow = is_pm and sites is None
+    fast_draw = (draw and sites is not None
+                 and type(view).chain_points is ManipulatorView.chain_points
+                 and type(view).ee_position is TaskSpaceView.ee_position)
+    if fast_draw:
+        anchor_rows, anchor_src = sites.anchor_rows, sites.anchor_src
+    slow_draw = draw and not fast_draw
+    filled = 0  # chains / ee are filled for the samples below this
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
     c11 = c12 = c21 = c22 = math.nan  # the floats of c_hat (read per step without law)
     if law is not None:
@@ -227,10 +263,16 @@ def simulate_engine(
             pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, c11, c12, c21, c22, *tau, V, W,
                  a, beta, 1.0 if sat else 0.0)
             n_rows = i + 1
-            if draw and i % mechanism_every == 0:
-                chains[i] = view.chain_points()
-                ee[i] = view.ee_position()
+            if i % mechanism_every == 0:
+                if anchor_rows is not None:
+                    anchor_rows[i // mechanism_every] = anchor_src
+                elif slow_draw:
+                    chains[i] = view.chain_points()
+                    ee[i] = view.ee_position()
             if i == commit_at:
+                if fast_draw:
+                    sites.fill(chains, ee, filled, n_rows)
+                    filled = n_rows
                 commit_at = buf.commit(n_rows)
             if i == steps:
                 break
@@ -284,9 +326,11 @@ def simulate_engine(
     except Exception as exc:  # a controller bug must not lose the recording
         status, message = "error", f"{type(exc).__name__}: {exc} (at t = {t:.4f} s)"
     finally:
+        if fast_draw:
+            sites.fill(chains, ee, filled, n_rows)
         buf.commit(n_rows)
         buf.flush()
-        if tips is not None:
-            residual[: buf.count] = tips.residual(buf.count)
+        if sites is not None:
+            residual[: buf.count] = sites.residual(buf.count)
     info = {"dt": dt, "duration": duration, **(meta or {})}
     return buf.result(status, message, info)

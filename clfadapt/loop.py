@@ -98,9 +98,16 @@ class Buffers:
         self.count = count
         if self.sink is None:
             return -1
-        if count - self.flushed >= self.chunk:
+        if self._chunk_full():
             self.flush()
         return self.flushed + max(1, self.chunk) - 1
+
+    def _chunk_full(self) -> bool:
+        """A chunk is due; a tail of less than half a chunk is left to the final one (it is
+        sent with the last full chunk: every sink call has a fixed cost)."""
+        chunk = max(1, self.chunk)
+        return (self.count - self.flushed >= chunk
+                and self.table.shape[0] - self.count >= (chunk + 1) // 2)
 
     def record(
         self, i: int, t: float, x: np.ndarray, c_hat: np.ndarray, out: TaskSpaceOutput, W: float
@@ -115,7 +122,7 @@ class Buffers:
         self.beta[i] = out.beta
         self.saturated[i] = bool(out.saturated)
         self.count = i + 1
-        if self.sink is not None and self.count - self.flushed >= self.chunk:
+        if self.sink is not None and self._chunk_full():
             self.flush()
 
     def flush(self) -> None:
@@ -168,7 +175,7 @@ def simulate_ode(
     c_hat0: np.ndarray | None = None,
     W_fn: Callable[[float, np.ndarray], float] | None = None,
     sink: Sink | None = None,
-    chunk: int = 1000,
+    chunk: int = 5000,
     limit: float | None = None,
     error_estimate: bool = False,
     guard: float = 0.0,

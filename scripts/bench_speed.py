@@ -1,0 +1,342 @@
+"""Per-step cost of the closed loop against a bare ``mj_step`` (issue 4, part 4).
+
+Usage::
+
+    python scripts/bench_speed.py [--steps 20000] [--block 1000] [--loop-block 2000]
+                                  [--clock {wall,cpu}] [--json PATH]
+
+Every figure is the median, over interleaved blocks, of (block time) / (steps in the block), in
+microseconds: all items run one block each in turn (round robin), and the round is repeated
+until every item has run at least ``--steps`` steps, so that slow phases of a shared machine
+hit every item alike and the ratios hold. Items:
+
+- ``mj_step``: bare ``mujoco.mj_step`` from the run's initial state (the reference).
+- ``mj_step1+mj_step2``: the split step the closed loop needs (sample-and-hold).
+- ``view.state()``: the task-space quantities alone (after ``mj_forward``).
+- ``controller()``: ``TaskSpaceController.__call__`` as ``scenarios.run_engine`` builds it
+  (with the manipulator's friction model), on a fixed state.
+- ``controller._law()``: its float core, which ``simulate_engine`` calls.
+- ``hand-written step``: mj_step1, view.state(), controller, view.apply,
+  view.apply_task_force, mj_step2, Chat += dt Chat' (numpy), nothing recorded.
+- ``simulate_engine``: the real loop, total time of ``simulate_engine`` over a block / steps
+  (no sink; includes its per-call setup, reported separately as ``simulate_engine setup``).
+- ``simulate_engine + Recorder``: the same with a ``clfadapt.recording.Recorder`` sink (as
+  ``sims/paper.py`` builds it; recorder construction and ``close`` not timed, see
+  ``scripts/bench_recording.py`` for whole runs).
+- ``simulate_ode (RK4)``: one RK4 step of the exact ODE plant (four controller calls).
+
+The key figure, ``closed_loop_over_bare_step``, is ``simulate_engine`` / ``mj_step`` on the
+manipulator. ``--clock cpu`` times with ``time.thread_time`` (excludes time the OS gives other
+processes; not for the Recorder's writer thread, so its row uses the wall clock).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # 2x2 algebra: threads only compete
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from clfadapt.engine_loop import simulate_engine
+from clfadapt.loop import simulate_ode
+from clfadapt.plants.paper_ode import PaperODEPlant
+from clfadapt.scenarios import Scenario, W_function, default_x0, make_view
+from clfadapt.taskspace import PAPER_X0, FrictionModel
+
+Block = Callable[[], int]  # runs one block, returns the number of steps it ran
+SETUP_CALLS = 20
+
+
+def _controller(sc: Scenario, view: Any) -> Any:
+    """The controller exactly as scenarios.run_engine builds it."""
+    friction = None
+    if sc.plant == "manipulator" and sc.compensate:
+        fp = view.friction_params()
+        if np.any(fp.coulomb > 0) or np.any(fp.viscous > 0):
+            friction = FrictionModel(fp.coulomb, fp.viscous, sc.v_eps)
+    return sc.controller(friction=friction)
+
+
+def engine_items(plant: str, block: int, loop_block: int, tmp: Path) -> dict[str, Block]:
+    sc = Scenario(plant=plant)
+    C = sc.c_true()
+    x0 = default_x0(plant)
+    dt = sc.dt
+
+    def fresh() -> tuple[Any, Any, Any]:
+        view = make_view(plant)
+        view.model.opt.timestep = dt
+        return view, view.model, view.data
+
+    def start(view: Any) -> None:
+        view.reset("home")
+        view.set_task_state(view.target + x0[:2], x0[2:])
+
+    items: dict[str, Block] = {}
+
+    v_bare, m_bare, d_bare = fresh()
+
+    def bare() -> int:
+        start(v_bare)
+        step = mujoco.mj_step
+        for _ in range(block):
+            step(m_bare, d_bare)
+        return block
+
+    v_split, m_split, d_split = fresh()
+
+    def split() -> int:
+        start(v_split)
+        s1, s2 = mujoco.mj_step1, mujoco.mj_step2
+        for _ in range(block):
+            s1(m_split, d_split)
+            s2(m_split, d_split)
+        return block
+
+    v_st, m_st, d_st = fresh()
+    start(v_st)
+    mujoco.mj_forward(m_st, d_st)
+
+    def state() -> int:
+        f = v_st.state
+        for _ in range(block):
+            f()
+        return block
+
+    ctrl = _controller(sc, v_st)
+    st = v_st.state()
+    # a copy of a state away from the target, moving (the friction branch is exercised)
+    st = type(st)(st.x1.copy() + 0.01, st.x2.copy() + 0.05, st.M.copy(), st.J.copy(),
+                  st.bias.copy())
+    c_fixed = np.array([[0.5, 0.1], [0.2, 0.7]])
+
+    def controller() -> int:
+        for _ in range(block):
+            ctrl(st, c_fixed)
+        return block
+
+    args = (*st.x1.tolist(), *st.x2.tolist())
+
+    def law() -> int:
+        f = ctrl._law
+        x1x, x1y, x2x, x2y = args
+        for _ in range(block):
+            f(x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+              0.5, 0.1, 0.2, 0.7)
+        return block
+
+    v_hw, m_hw, d_hw = fresh()
+    ctrl_hw = _controller(sc, v_hw)
+    (k11, k12), (k21, k22) = C.tolist()
+
+    def hand_written() -> int:
+        start(v_hw)
+        s1, s2, state_, apply, force = (mujoco.mj_step1, mujoco.mj_step2, v_hw.state,
+                                        v_hw.apply, v_hw.apply_task_force)
+        c_hat = np.zeros((2, 2))
+        for _ in range(block):
+            s1(m_hw, d_hw)
+            s = state_()
+            out = ctrl_hw(s, c_hat)
+            apply(out.tau)
+            v1, v2 = s.x2.tolist()
+            force((-(k11 * v1 + k12 * v2), -(k21 * v1 + k22 * v2)))
+            s2(m_hw, d_hw)
+            c_hat += dt * out.c_hat_dot
+        return block
+
+    v_loop, _, _ = fresh()
+    ctrl_loop = _controller(sc, v_loop)
+    W_fn = W_function(ctrl_loop, C)
+    delta = sc.delta_profile()
+    duration = loop_block * dt
+
+    def loop() -> int:
+        res = simulate_engine(v_loop, ctrl_loop, C, delta, x0, duration=duration, dt=dt,
+                              W_fn=W_fn)
+        assert res.completed, res.message
+        return loop_block
+
+    def setup() -> int:
+        # one-step runs: the fixed cost of a simulate_engine call (reported per call)
+        for _ in range(SETUP_CALLS):
+            simulate_engine(v_loop, ctrl_loop, C, delta, x0, duration=dt, dt=dt, W_fn=W_fn)
+        return SETUP_CALLS
+
+    setup.budget = loop_block  # type: ignore[attr-defined]  # counts as one loop block
+
+    items.update({
+        "mj_step": bare,
+        "mj_step1+mj_step2": split,
+        "view.state()": state,
+        "controller()": controller,
+        "controller._law()": law,
+        "hand-written step": hand_written,
+        "simulate_engine": loop,
+        "simulate_engine setup": setup,
+    })
+
+    from clfadapt.recording import Recorder
+
+    v_rec, _, _ = fresh()
+    ctrl_rec = _controller(sc, v_rec)
+    W_rec = W_function(ctrl_rec, C)
+    pm = plant == "manipulator"
+    count = [0]
+
+    def recorded() -> int:
+        count[0] += 1
+        rec = Recorder(tmp / f"{plant}_{count[0] % 2}.rrd", recording_name="bench",
+                       c_true=C, n_act=3 if pm else 2, position_unit="m" if pm else "",
+                       mechanism=pm, mechanism_every=10)
+        try:
+            t0 = time.perf_counter()
+            res = simulate_engine(v_rec, ctrl_rec, C, delta, x0, duration=duration, dt=dt,
+                                  W_fn=W_rec, sink=rec)
+            wall[0] = time.perf_counter() - t0
+        finally:
+            rec.close()
+        assert res.completed, res.message
+        return loop_block
+
+    wall = [0.0]
+    recorded.wall = wall  # type: ignore[attr-defined]  # timed inside (wall clock)
+    items["simulate_engine + Recorder"] = recorded
+    return items
+
+
+def ode_items(loop_block: int) -> dict[str, Block]:
+    sc = Scenario(plant="ode")
+    C = sc.c_true()
+    plant = PaperODEPlant(C=C, delta=sc.delta_profile())
+    ctrl = sc.controller()
+    W_fn = W_function(ctrl, C)
+    duration = loop_block * sc.dt
+
+    def rk4() -> int:
+        res = simulate_ode(plant, ctrl, PAPER_X0, C, duration=duration, dt=sc.dt, W_fn=W_fn)
+        assert res.completed, res.message
+        return loop_block
+
+    return {"simulate_ode (RK4)": rk4}
+
+
+def measure(items: dict[str, Block], steps: int, clock: Callable[[], float]) -> dict[str, Any]:
+    """Round robin over the items until each ran >= steps steps; per-step medians [us]."""
+    samples: dict[str, list[float]] = {k: [] for k in items}
+    done = dict.fromkeys(items, 0)
+    for f in items.values():  # warm-up: imports, caches, first-call costs
+        f()
+    while min(done.values()) < steps:
+        for name, f in items.items():
+            if done[name] >= steps:
+                continue
+            t0 = clock()
+            n = f()
+            elapsed = clock() - t0
+            wall = getattr(f, "wall", None)
+            if wall is not None:
+                elapsed = wall[0]
+            samples[name].append(elapsed / n * 1e6)
+            done[name] += getattr(f, "budget", n)
+    return {k: {"median_us": float(np.median(v)), "min_us": float(np.min(v)),
+                "blocks": len(v)} for k, v in samples.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=20_000, help="steps per item (>= 10000)")
+    p.add_argument("--block", type=int, default=1000, help="calls per block (micro items)")
+    p.add_argument("--loop-block", type=int, default=2000, help="steps per simulate_* call")
+    p.add_argument("--clock", choices=["wall", "cpu"], default="wall")
+    p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    args = p.parse_args(argv)
+    if args.steps < 10_000:
+        p.error("--steps must be >= 10000")
+    clock = time.perf_counter if args.clock == "wall" else time.thread_time
+    out: dict[str, Any] = {
+        "steps": args.steps, "block": args.block, "loop_block": args.loop_block,
+        "clock": args.clock, "python": platform.python_version(),
+        "mujoco": mujoco.__version__, "numpy": np.__version__, "machine": platform.machine(),
+        "cpu_count": os.cpu_count(), "plants": {},
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        items: dict[str, Block] = {}
+        for plant in ("manipulator", "mujoco"):
+            items.update({f"{plant}|{k}": f for k, f in
+                          engine_items(plant, args.block, args.loop_block, Path(tmp)).items()})
+        items.update({f"ode|{k}": f for k, f in ode_items(args.loop_block).items()})
+        res = measure(items, args.steps, clock)
+    for key, r in res.items():
+        plant, name = key.split("|")
+        out["plants"].setdefault(plant, {})[name] = r
+    for rows in out["plants"].values():
+        if "simulate_engine setup" in rows:
+            r = rows["simulate_engine setup"]
+            r["per_call_us"] = r.pop("median_us")
+            r["min_per_call_us"] = r.pop("min_us")
+        bare = rows.get("mj_step", {}).get("median_us")
+        for r in rows.values():
+            if bare and "median_us" in r:
+                r["over_bare_step"] = r["median_us"] / bare
+        if "simulate_engine + Recorder" in rows and "simulate_engine" in rows:
+            a = rows["simulate_engine + Recorder"]["median_us"]
+            b = rows["simulate_engine"]["median_us"]
+            rows["recording_overhead_pct"] = 100.0 * (a - b) / b
+    pm = out["plants"]["manipulator"]
+    out["closed_loop_over_bare_step"] = pm["simulate_engine"]["median_us"] / pm["mj_step"][
+        "median_us"]
+    print(table(out))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+def table(out: dict[str, Any]) -> str:
+    lines = [
+        f"closed_loop_over_bare_step (manipulator, simulate_engine / mj_step): "
+        f"**{out['closed_loop_over_bare_step']:.2f}**",
+        "",
+        f"medians over interleaved blocks, {out['steps']} steps per item, clock {out['clock']}, "
+        f"Python {out['python']}, MuJoCo {out['mujoco']}, {out['cpu_count']} CPUs",
+        "",
+        "| plant | item | us/step | min | x mj_step |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for plant, rows in out["plants"].items():
+        for name, r in rows.items():
+            if not isinstance(r, dict):
+                continue
+            if "per_call_us" in r:
+                lines.append(f"| {plant} | {name} (per call) | {r['per_call_us']:.1f} | "
+                             f"{r['min_per_call_us']:.1f} | |")
+                continue
+            ratio = r.get("over_bare_step")
+            rs = "" if ratio is None or not math.isfinite(ratio) else f"{ratio:.2f}"
+            lines.append(f"| {plant} | {name} | {r['median_us']:.2f} | {r['min_us']:.2f} | {rs} |")
+        if "recording_overhead_pct" in rows:
+            lines.append(f"| {plant} | recording overhead | {rows['recording_overhead_pct']:.1f}% "
+                         f"| | |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
