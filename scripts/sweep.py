@@ -581,7 +581,17 @@ def _cpu_s() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+def preload(cfg: Config) -> None:
+    """Import what a case needs once in the parent: forked workers inherit it, and the timings
+    leave the imports out."""
+    import clfadapt.scenarios
+
+    if cfg.plant != "ode":
+        import clfadapt.engine_loop  # noqa: F401
+
+
 def do_sweep(args: argparse.Namespace, cfg: Config, workers: int) -> dict[str, Any]:
+    preload(cfg)
     t0, c0 = time.perf_counter(), _cpu_s()
     records, size = run_cases(cfg, args.n, args.seed, workers, args.chunksize,
                               False if args.no_progress else None)
@@ -597,24 +607,29 @@ def deterministic_part(rep: dict[str, Any]) -> dict[str, Any]:
 
 
 def do_bench(args: argparse.Namespace, cfg: Config) -> int:
+    """One sweep per entry of --bench-workers (repeat entries, e.g. 1,2,1,2, against noise)."""
     reps = []
     for k in args.bench_workers:
         rep = do_sweep(args, cfg, k)
         reps.append(rep)
-        print(f"workers {k}: wall {rep['wall_s']:.2f} s, cpu {rep['cpu_s']:.2f} s "
-              f"(chunksize {rep['chunksize']})", flush=True)
+        print(f"workers {k}: wall {rep['wall_s']:.2f} s, cpu {rep['cpu_s']:.2f} s, "
+              f"cores used {rep['cpu_s'] / rep['wall_s']:.2f} (chunksize {rep['chunksize']})",
+              flush=True)
     base = reps[0]
     same = all(deterministic_part(r) == deterministic_part(base) for r in reps[1:])
-    for r in reps[1:]:
-        print(f"speedup {base['workers']} -> {r['workers']} workers: "
-              f"{base['wall_s'] / r['wall_s']:.2f}x (cpu ratio {r['cpu_s'] / base['cpu_s']:.2f}; "
-              "on a shared machine other load lowers the wall speedup)")
-    print(f"results identical across worker counts: {same}")
+    best = {k: min(r["wall_s"] for r in reps if r["workers"] == k)
+            for k in dict.fromkeys(args.bench_workers)}
+    k0 = next(iter(best))
+    for k, wall in best.items():
+        if k != k0:
+            print(f"speedup {k0} -> {k} workers (best walls {best[k0]:.2f} s / {wall:.2f} s): "
+                  f"{best[k0] / wall:.2f}x")
+    print(f"results identical across all runs: {same}")
     print_summary(base)
     if args.json is not None:
-        write_json(args.json, {**base, "bench": [
-            {k: r[k] for k in RUN_KEYS}
-            for r in reps], "bench_identical": same})
+        write_json(args.json, {**base, "bench": [{k: r[k] for k in RUN_KEYS} for r in reps],
+                               "bench_best_wall_s": {str(k): v for k, v in best.items()},
+                               "bench_identical": same})
     return 0 if same else 1
 
 
@@ -638,6 +653,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sweep.py: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. piped into head: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":
