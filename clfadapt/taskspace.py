@@ -270,12 +270,13 @@ class TaskSpaceController:
     # -- what the theory says about it --------------------------------------------------
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
         """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13) with the gain)."""
-        try:  # on floats for (2, 2) arrays (every step of a run); numpy otherwise
-            (h11, h12), (h21, h22) = c_hat.tolist()
-            (t11, t12), (t21, t22) = c_true.tolist()
-        except (AttributeError, TypeError, ValueError):
+        if (type(c_hat) is not np.ndarray or c_hat.shape != (2, 2)
+                or type(c_true) is not np.ndarray or c_true.shape != (2, 2)):
             E = c_hat - c_true
             return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        # on floats (every step of a run)
+        (h11, h12), (h21, h22) = c_hat.tolist()
+        (t11, t12), (t21, t22) = c_true.tolist()
         e11, e12, e21, e22 = h11 - t11, h12 - t12, h21 - t21, h22 - t22
         g11, g12, g21, g22 = self._Gif
         return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)

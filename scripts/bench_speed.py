@@ -26,8 +26,8 @@ hit every item alike and the ratios hold. Items:
 - ``simulate_ode (RK4)``: one RK4 step of the exact ODE plant (four controller calls).
 
 The key figure, ``closed_loop_over_bare_step``, is ``simulate_engine`` / ``mj_step`` on the
-manipulator. ``--clock cpu`` times with ``time.thread_time`` (excludes time the OS gives other
-processes; not for the Recorder's writer thread, so its row uses the wall clock).
+manipulator. ``--clock cpu`` times with ``time.process_time`` (CPU time of this process, all
+threads: excludes the time the OS gives other processes, which a shared machine has plenty of).
 """
 
 from __future__ import annotations
@@ -73,7 +73,8 @@ def _controller(sc: Scenario, view: Any) -> Any:
     return sc.controller(friction=friction)
 
 
-def engine_items(plant: str, block: int, loop_block: int, tmp: Path) -> dict[str, Block]:
+def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
+                 clock: Callable[[], float]) -> dict[str, Block]:
     sc = Scenario(plant=plant)
     C = sc.c_true()
     x0 = default_x0(plant)
@@ -206,17 +207,17 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path) -> dict[str
                        c_true=C, n_act=3 if pm else 2, position_unit="m" if pm else "",
                        mechanism=pm, mechanism_every=10)
         try:
-            t0 = time.perf_counter()
+            t0 = clock()
             res = simulate_engine(v_rec, ctrl_rec, C, delta, x0, duration=duration, dt=dt,
                                   W_fn=W_rec, sink=rec)
-            wall[0] = time.perf_counter() - t0
+            wall[0] = clock() - t0
         finally:
             rec.close()
         assert res.completed, res.message
         return loop_block
 
     wall = [0.0]
-    recorded.wall = wall  # type: ignore[attr-defined]  # timed inside (wall clock)
+    recorded.wall = wall  # type: ignore[attr-defined]  # timed inside: not the Recorder's setup
     items["simulate_engine + Recorder"] = recorded
     return items
 
@@ -269,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.steps < 10_000:
         p.error("--steps must be >= 10000")
-    clock = time.perf_counter if args.clock == "wall" else time.thread_time
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
     out: dict[str, Any] = {
         "steps": args.steps, "block": args.block, "loop_block": args.loop_block,
         "clock": args.clock, "python": platform.python_version(),
@@ -280,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
         items: dict[str, Block] = {}
         for plant in ("manipulator", "mujoco"):
             items.update({f"{plant}|{k}": f for k, f in
-                          engine_items(plant, args.block, args.loop_block, Path(tmp)).items()})
+                          engine_items(plant, args.block, args.loop_block, Path(tmp),
+                                       clock).items()})
         items.update({f"ode|{k}": f for k, f in ode_items(args.loop_block).items()})
         res = measure(items, args.steps, clock)
     for key, r in res.items():
