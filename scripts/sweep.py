@@ -6,7 +6,7 @@ Usage::
                             [--duration 20] [--dt 1e-3] [--delta {mix,sin,const,adversarial}]
                             [--x0-radius R] [--c-range 20] [--gamma G] [--worst 5]
                             [--json PATH]
-    python scripts/sweep.py --replay SEED [same plant/duration/dt/delta/x0-radius/c-range]
+    python scripts/sweep.py --replay SEED [the sweep's --plant/--duration/--dt/--delta/...]
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
 
