@@ -216,6 +216,11 @@ def simulate_ode(
         return W_fn(field(t, z)[1].V, z[4:].reshape(2, 2))
 
     z = np.concatenate((x0, c0.reshape(-1)))
+    if (isinstance(controller, TaskSpaceController) and z.shape == (8,)
+            and type(controller).__call__ is TaskSpaceController.__call__):
+        return _ode_floats(plant, controller._law, z.tolist(), c0, steps, dt, W_fn, buf, limit,
+                           guard, {"plant": "ode", "dt": dt, "duration": duration,
+                                   **(meta or {})})
     status, message = "completed", ""
     t = 0.0
     k1, out = field(0.0, z)
@@ -245,4 +250,87 @@ def simulate_ode(
     finally:
         buf.flush()
     info = {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})}
+    return buf.result(status, message, info)
+
+
+def _ode_floats(
+    plant: ODEPlant, law: Callable[..., Any], z: list[float], c0: np.ndarray, steps: int,
+    dt: float, W_fn: Callable[[float, np.ndarray], float], buf: Buffers, limit: float,
+    guard: float, info: dict[str, Any],
+) -> SimulationResult:
+    """simulate_ode for a TaskSpaceController: the same RK4, with z as 8 Python floats.
+
+    The controller's float core (``_law``) replaces ``__call__`` and the RK4 combinations are
+    written out per component, in numpy's order of operations, so every number is the one the
+    numpy formulation gives (``tests/test_hot_path.py``); the plant is called as before. The
+    error estimate is on iff ``buf`` has the ``w_err`` extra.
+    """
+    asarray = np.array
+
+    def field(t: float, z: list[float]) -> tuple[list[float], tuple[Any, ...]]:
+        x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
+        x = asarray(z[:4])
+        st = plant.state(x)
+        out = law(x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+                  c11, c12, c21, c22)
+        tau, r1, r2 = out[0], out[1], out[2]
+        xd = plant.rhs(t, x, asarray(tau)).tolist()
+        xd += (r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y)
+        return xd, out
+
+    def rk4(t: float, z: list[float], h: float, k1: list[float]) -> list[float]:
+        hh = 0.5 * h
+        k2 = field(t + hh, [a + hh * b for a, b in zip(z, k1, strict=True)])[0]
+        k3 = field(t + hh, [a + hh * b for a, b in zip(z, k2, strict=True)])[0]
+        k4 = field(t + h, [a + h * b for a, b in zip(z, k3, strict=True)])[0]
+        h6 = h / 6.0
+        return [a + h6 * (((p + 2.0 * q) + 2.0 * r) + s)
+                for a, p, q, r, s in zip(z, k1, k2, k3, k4, strict=True)]
+
+    def c_of(z: list[float]) -> np.ndarray:
+        return asarray(z[4:]).reshape(2, 2)
+
+    lim2 = limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0  # as in simulate_engine
+    pack, table, row_bytes = buf.writer()
+    commit_at = buf.commit(0)
+    n_rows = 0
+    w_err = buf.extras.get("w_err")
+    status, message = "completed", ""
+    t = 0.0
+    k1, out = field(0.0, z)
+    W_i = W_fn(out[3], c0)
+    try:
+        for i in range(steps + 1):
+            t = i * dt
+            tau, _, _, V, a, beta, sat = out
+            pack(table, i * row_bytes, t, *z, *tau, V, W_i, a, beta, 1.0 if sat else 0.0)
+            n_rows = i + 1
+            if i == commit_at:
+                commit_at = buf.commit(n_rows)
+            if i == steps:
+                break
+            z_next = rk4(t, z, dt, k1)
+            ss = 0.0
+            for v in z_next:
+                ss += v * v
+            if not ss < lim2:
+                msg = divergence_message(asarray(z_next), t + dt, limit)
+                if msg is not None:
+                    status, message = "diverged", msg
+                    break
+            k1_next, out_next = field(t + dt, z_next)
+            W_next = W_fn(out_next[3], c_of(z_next))
+            if w_err is not None and W_next - W_i > -guard * max(1.0, abs(W_i)):
+                z_half = rk4(t, z, 0.5 * dt, k1)
+                z_half = rk4(t + 0.5 * dt, z_half, 0.5 * dt, field(t + 0.5 * dt, z_half)[0])
+                W_half = W_fn(field(t + dt, z_half)[1][3], c_of(z_half))
+                w_err[i] = (16.0 / 15.0) * abs(W_next - W_half)
+            z, k1, out, W_i = z_next, k1_next, out_next, W_next
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted by the user at t = {t:.4f} s"
+    except FloatingPointError as exc:
+        status, message = "diverged", f"floating-point error at t = {t:.4f} s: {exc}"
+    finally:
+        buf.commit(n_rows)
+        buf.flush()
     return buf.result(status, message, info)

@@ -253,6 +253,46 @@ class _Out:
         self.tau, self.V, self.a, self.beta, self.saturated = tau, V, a, beta, sat
 
 
+@pytest.mark.parametrize(
+    ("delta", "kw", "ode_kw"),
+    [
+        ("adversarial", {}, {"error_estimate": True}),
+        ("sin", {"law": "paper-B", "torque_bound": 5.0}, {"error_estimate": True, "guard": 1e-3}),
+        ("0.3,-0.5", {"robust": "paper", "gamma": 2.0}, {"chunk": 77}),
+        ("0,0", {}, {"fault": 0.5}),
+        ("0,0", {"robust": "none"}, {"limit": 5.5}),
+    ],
+)
+def test_ode_float_path_equals_the_controller_call(
+    delta: str, kw: dict[str, Any], ode_kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from clfadapt.scenarios import NaNFault, parse_delta
+
+    sc = Scenario(delta=delta, **kw)
+    C = sc.c_true()
+    plant: Any = PaperODEPlant(C=C, delta=parse_delta(delta))
+    fault = ode_kw.pop("fault", None)
+    if fault is not None:
+        plant = NaNFault(plant, fault)
+    ctrl = sc.controller()
+    W_fn = W_function(ctrl, C)
+    sinks = Capture(), Capture()
+
+    def go(c: Any, sink: Capture) -> Any:
+        return simulate_ode(plant, c, PAPER_X0, C, duration=1.0, dt=1e-3, W_fn=W_fn, sink=sink,
+                            **ode_kw)
+
+    slow = go(lambda st, c: ctrl(st, c), sinks[1])
+    monkeypatch.setattr(TaskSpaceController, "__call__", _unused)  # the fast path skips it
+    fast = go(ctrl, sinks[0])
+    _assert_same(fast, slow)
+    assert len(sinks[0].calls) == len(sinks[1].calls) >= 1
+    for j in range(8):
+        np.testing.assert_array_equal(sinks[0].joined(j), sinks[1].joined(j))
+    if "guard" in ode_kw:  # the half steps ran
+        assert np.any(fast.extras["w_err"] > 0.0)
+
+
 def test_ode_adversarial_runs_and_stops() -> None:
     """simulate_ode with the shared Buffers: W from the controller, a clean divergence stop."""
     C = np.array([[1.0, 2.0], [3.0, 4.0]])
