@@ -13,6 +13,15 @@ One step::
 
 The state MuJoCo integrates and the adaptation state are thus advanced by the same first-order
 step; against the exact RK4 plant the trajectories agree to O(dt) (measured in the tests).
+
+The step runs on Python floats: for a 2-DOF task space every numpy call costs more than the
+arithmetic it would do. A :class:`~clfadapt.taskspace.TaskSpaceController` is evaluated through
+its float core (``_law``, the arithmetic of its ``__call__``); any other controller is called
+as above. Measured with ``scripts/bench_speed.py`` (CPU time, 2-core Xeon, Python 3.11,
+MuJoCo 4.0.1), manipulator: mj_step 5.5 us, mj_step1 + mj_step2 5.2, view.state() 5.8 (more
+inside the loop, ~6.8, after mj_step1), the float core 3.2 (~4.5 inside the loop), this loop
+20 us = 3.6x mj_step (the original numpy formulation: 76 us); the same step without any
+bookkeeping (recording, W, checks, residual) 17.6 us = 3.2x.
 """
 
 from __future__ import annotations
@@ -39,10 +48,6 @@ _BAD = (
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
 _BAD_IDX = tuple(int(w) for w in _BAD)
-
-
-def _bad_warnings(data: mujoco.MjData) -> int:
-    return sum(int(data.warning[w].number) for w in _BAD)
 
 
 def _as_row(value: Any, shape: tuple[int, ...]) -> list[float]:
@@ -79,7 +84,7 @@ class _Sites:
     ``chain_points`` / ``ee_position``) of many samples at once.
     """
 
-    def __init__(self, view: ManipulatorView, n: int, every: int) -> None:
+    def __init__(self, view: ManipulatorView, n: int, every: int, anchors: bool) -> None:
         m, d = view.model, view.data
         ids = [m.site(f"tip_{i}").id for i in (1, 2, 3)] + [m.site("ee").id]
         lo, hi = min(ids), max(ids) + 1
@@ -89,7 +94,7 @@ class _Sites:
         jnt = [int(m.dof_jntid[q]) for q in (*view.active_dofs, *view.passive_dofs)]
         lo, hi = min(jnt), max(jnt) + 1
         self.anchor_src = d.xanchor[lo:hi].reshape(-1)
-        self.anchor_rows = np.zeros((n // every + 1, 3 * (hi - lo)))
+        self.anchor_rows = np.zeros((n // every + 1 if anchors else 0, 3 * (hi - lo)))
         self._anchors = [j - lo for j in jnt]  # A_1..3 (active), B_1..3 (passive)
         self.every = every
 
@@ -199,15 +204,16 @@ def simulate_engine(
     fast_delta = _fast_delta(delta)
     # residual, chain points and EE from kept site positions (unless a subclass computes
     # them differently)
-    sites = (_Sites(view, steps + 1, mechanism_every) if is_pm
-             and type(view).loop_residual is ManipulatorView.loop_residual else None)
+    raw = is_pm and type(view).loop_residual is ManipulatorView.loop_residual
+    fast_draw = (raw and draw and type(mechanism_every) is int and mechanism_every >= 1
+                 and type(view).chain_points is ManipulatorView.chain_points
+                 and type(view).ee_position is TaskSpaceView.ee_position)
+    sites = (_Sites(view, steps + 1, mechanism_every if fast_draw else 1, fast_draw) if raw
+             else None)
     tip_rows = tip_src = anchor_rows = anchor_src = None
     if sites is not None:
         tip_rows, tip_src = sites.tip_rows, sites.tip_src
     pm_slow = is_pm and sites is None
-    fast_draw = (draw and sites is not None
-                 and type(view).chain_points is ManipulatorView.chain_points
-                 and type(view).ee_position is TaskSpaceView.ee_position)
     if fast_draw:
         anchor_rows, anchor_src = sites.anchor_rows, sites.anchor_src
     slow_draw = draw and not fast_draw
@@ -263,7 +269,7 @@ def simulate_engine(
             pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, c11, c12, c21, c22, *tau, V, W,
                  a, beta, 1.0 if sat else 0.0)
             n_rows = i + 1
-            if i % mechanism_every == 0:
+            if draw and i % mechanism_every == 0:
                 if anchor_rows is not None:
                     anchor_rows[i // mechanism_every] = anchor_src
                 elif slow_draw:

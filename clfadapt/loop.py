@@ -1,7 +1,8 @@
 """Closed-loop runners. Plant-agnostic where they can be; they stop cleanly on divergence.
 
 - :func:`simulate_ode`: fixed-step RK4 over the plant and adaptation states together.
-- The engine loop (sample-and-hold, one torque per physics step) lives in :mod:`clfadapt.sim`.
+- The engine loop (sample-and-hold, one torque per physics step) lives in
+  :mod:`clfadapt.engine_loop`.
 """
 
 from __future__ import annotations

@@ -18,11 +18,15 @@ hit every item alike and the ratios hold. Items:
 - ``controller._law()``: its float core, which ``simulate_engine`` calls.
 - ``hand-written step``: mj_step1, view.state(), controller, view.apply,
   view.apply_task_force, mj_step2, Chat += dt Chat' (numpy), nothing recorded.
+- ``hand-written step, float core``: the same with ``controller._law`` and Chat on floats:
+  what ``simulate_engine`` does per step minus its bookkeeping (recording, W, the divergence
+  and MuJoCo-warning checks, the loop residual).
 - ``simulate_engine``: the real loop, total time of ``simulate_engine`` over a block / steps
   (no sink; includes its per-call setup, reported separately as ``simulate_engine setup``).
-- ``simulate_engine + Recorder``: the same with a ``clfadapt.recording.Recorder`` sink (as
-  ``sims/paper.py`` builds it; recorder construction and ``close`` not timed, see
-  ``scripts/bench_recording.py`` for whole runs).
+- ``simulate_engine, 20 s run`` and ``simulate_engine + Recorder, 20 s run``: whole runs of the
+  seed scenario's length (20001 samples), without and with a ``clfadapt.recording.Recorder``
+  sink as ``sims/paper.py`` builds it (its construction and ``close`` not timed; see
+  ``scripts/bench_recording.py`` for whole runs end to end), five of each.
 - ``simulate_ode (RK4)``: one RK4 step of the exact ODE plant (four controller calls).
 
 The key figure, ``closed_loop_over_bare_step``, is ``simulate_engine`` / ``mj_step`` on the
@@ -74,7 +78,8 @@ def _controller(sc: Scenario, view: Any) -> Any:
 
 
 def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
-                 clock: Callable[[], float]) -> dict[str, Block]:
+                 clock: Callable[[], float], steps: int, rec_steps: int = 20_001,
+                 rec_repeats: int = 5) -> dict[str, Block]:
     sc = Scenario(plant=plant)
     C = sc.c_true()
     x0 = default_x0(plant)
@@ -162,6 +167,33 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
             c_hat += dt * out.c_hat_dot
         return block
 
+    def hand_written_floats() -> int:
+        # the same step with the controller's float core and Chat on floats: simulate_engine
+        # minus its bookkeeping (recording, W, divergence / warning checks, residual)
+        start(v_hw)
+        s1, s2, state_, apply, force = (mujoco.mj_step1, mujoco.mj_step2, v_hw.state,
+                                        v_hw.apply, v_hw.apply_task_force)
+        law_ = ctrl_hw._law
+        c_hat = np.zeros((2, 2))
+        c_flat = memoryview(c_hat.reshape(-1))
+        c11 = c12 = c21 = c22 = 0.0
+        for _ in range(block):
+            s1(m_hw, d_hw)
+            s = state_()
+            x1x, x1y = s.x1.tolist()
+            v1, v2 = s.x2.tolist()
+            tau, r1, r2, *_ = law_(x1x, x1y, v1, v2, s.M.tolist(), s.J.tolist(),
+                                   s.bias.tolist(), c11, c12, c21, c22)
+            apply(tau)
+            force((-(k11 * v1 + k12 * v2), -(k21 * v1 + k22 * v2)))
+            s2(m_hw, d_hw)
+            c11 += dt * (r1 * v1)
+            c12 += dt * (r1 * v2)
+            c21 += dt * (r2 * v1)
+            c22 += dt * (r2 * v2)
+            c_flat[0], c_flat[1], c_flat[2], c_flat[3] = c11, c12, c21, c22
+        return block
+
     v_loop, _, _ = fresh()
     ctrl_loop = _controller(sc, v_loop)
     W_fn = W_function(ctrl_loop, C)
@@ -189,36 +221,48 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
         "controller()": controller,
         "controller._law()": law,
         "hand-written step": hand_written,
+        "hand-written step, float core": hand_written_floats,
         "simulate_engine": loop,
         "simulate_engine setup": setup,
     })
 
     from clfadapt.recording import Recorder
 
+    # recording: whole runs of rec_steps steps (the seed scenario's 20 s), with and without a
+    # Recorder sink as sims/paper.py builds it; its construction and close() are not timed
+    # here (scripts/bench_recording.py times whole runs)
     v_rec, _, _ = fresh()
     ctrl_rec = _controller(sc, v_rec)
     W_rec = W_function(ctrl_rec, C)
     pm = plant == "manipulator"
-    count = [0]
+    rec_duration = (rec_steps - 1) * dt
+
+    def run_20s() -> int:
+        res = simulate_engine(v_rec, ctrl_rec, C, delta, x0, duration=rec_duration, dt=dt,
+                              W_fn=W_rec)
+        assert res.completed, res.message
+        return rec_steps
 
     def recorded() -> int:
-        count[0] += 1
-        rec = Recorder(tmp / f"{plant}_{count[0] % 2}.rrd", recording_name="bench",
-                       c_true=C, n_act=3 if pm else 2, position_unit="m" if pm else "",
-                       mechanism=pm, mechanism_every=10)
+        rec = Recorder(tmp / f"{plant}.rrd", recording_name="bench", c_true=C,
+                       n_act=3 if pm else 2, position_unit="m" if pm else "", mechanism=pm,
+                       mechanism_every=10)
         try:
             t0 = clock()
-            res = simulate_engine(v_rec, ctrl_rec, C, delta, x0, duration=duration, dt=dt,
+            res = simulate_engine(v_rec, ctrl_rec, C, delta, x0, duration=rec_duration, dt=dt,
                                   W_fn=W_rec, sink=rec)
-            wall[0] = clock() - t0
+            inner[0] = clock() - t0
         finally:
             rec.close()
         assert res.completed, res.message
-        return loop_block
+        return rec_steps
 
-    wall = [0.0]
-    recorded.wall = wall  # type: ignore[attr-defined]  # timed inside: not the Recorder's setup
-    items["simulate_engine + Recorder"] = recorded
+    inner = [0.0]
+    recorded.wall = inner  # type: ignore[attr-defined]  # timed inside: not the Recorder's setup
+    for f in (run_20s, recorded):
+        f.budget = -(-steps // rec_repeats)  # type: ignore[attr-defined]  # rec_repeats runs
+    items["simulate_engine, 20 s run"] = run_20s
+    items["simulate_engine + Recorder, 20 s run"] = recorded
     return items
 
 
@@ -282,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         for plant in ("manipulator", "mujoco"):
             items.update({f"{plant}|{k}": f for k, f in
                           engine_items(plant, args.block, args.loop_block, Path(tmp),
-                                       clock).items()})
+                                       clock, args.steps).items()})
         items.update({f"ode|{k}": f for k, f in ode_items(args.loop_block).items()})
         res = measure(items, args.steps, clock)
     for key, r in res.items():
@@ -297,9 +341,9 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows.values():
             if bare and "median_us" in r:
                 r["over_bare_step"] = r["median_us"] / bare
-        if "simulate_engine + Recorder" in rows and "simulate_engine" in rows:
-            a = rows["simulate_engine + Recorder"]["median_us"]
-            b = rows["simulate_engine"]["median_us"]
+        if "simulate_engine + Recorder, 20 s run" in rows:
+            a = rows["simulate_engine + Recorder, 20 s run"]["median_us"]
+            b = rows["simulate_engine, 20 s run"]["median_us"]
             rows["recording_overhead_pct"] = 100.0 * (a - b) / b
     pm = out["plants"]["manipulator"]
     out["closed_loop_over_bare_step"] = pm["simulate_engine"]["median_us"] / pm["mj_step"][
@@ -335,8 +379,8 @@ def table(out: dict[str, Any]) -> str:
             rs = "" if ratio is None or not math.isfinite(ratio) else f"{ratio:.2f}"
             lines.append(f"| {plant} | {name} | {r['median_us']:.2f} | {r['min_us']:.2f} | {rs} |")
         if "recording_overhead_pct" in rows:
-            lines.append(f"| {plant} | recording overhead | {rows['recording_overhead_pct']:.1f}% "
-                         f"| | |")
+            lines.append(f"| {plant} | recording overhead (in the loop, 20 s run) | "
+                         f"{rows['recording_overhead_pct']:.1f}% | | |")
     return "\n".join(lines)
 
 
