@@ -22,12 +22,18 @@ class Metrics(NamedTuple):
 
 
 def settling_time(t: np.ndarray, norm: np.ndarray, fraction: float = 0.02) -> float:
-    """First time after which ``norm`` stays below ``fraction * norm[0]``; nan if it never does."""
+    """First time after which ``norm`` stays below ``fraction * norm[0]``.
+
+    nan if it never gets there, or only at the final sample (nothing shows that it stays).
+    """
+    if norm[0] == 0.0:
+        return float(t[0])  # started at the origin
     above = np.flatnonzero(norm >= fraction * norm[0])
     if above.size == 0:
         return float(t[0])
     last = int(above[-1])
-    return float("nan") if last == t.size - 1 else float(t[last + 1])
+    # below the band only at the final sample (or never): no evidence that it stays there
+    return float("nan") if last >= t.size - 2 else float(t[last + 1])
 
 
 def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
