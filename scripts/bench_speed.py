@@ -8,7 +8,8 @@ Usage::
 Every figure is the median, over interleaved blocks, of (block time) / (steps in the block), in
 microseconds: all items run one block each in turn (round robin), and the round is repeated
 until every item has run at least ``--steps`` steps, so that slow phases of a shared machine
-hit every item alike and the ratios hold. Items:
+hit every item alike. A ratio "x mj_step" is the median over rounds of (item / mj_step of the
+same round). Items:
 
 - ``mj_step``: bare ``mujoco.mj_step`` from the run's initial state (the reference).
 - ``mj_step1+mj_step2``: the split step the closed loop needs (sample-and-hold).
@@ -29,8 +30,8 @@ hit every item alike and the ratios hold. Items:
   ``scripts/bench_recording.py`` for whole runs end to end), five of each.
 - ``simulate_ode (RK4)``: one RK4 step of the exact ODE plant (four controller calls).
 
-The key figure, ``closed_loop_over_bare_step``, is ``simulate_engine`` / ``mj_step`` on the
-manipulator. ``--clock cpu`` times with ``time.process_time`` (CPU time of this process, all
+The key figure, ``closed_loop_over_bare_step``, is ``simulate_engine, 20 s run`` / ``mj_step``
+on the manipulator. ``--clock cpu`` times with ``time.process_time`` (CPU time of this process, all
 threads: excludes the time the OS gives other processes, which a shared machine has plenty of).
 """
 
@@ -99,7 +100,6 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
     v_bare, m_bare, d_bare = fresh()
 
     def bare() -> int:
-        start(v_bare)
         step = mujoco.mj_step
         for _ in range(block):
             step(m_bare, d_bare)
@@ -108,7 +108,6 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
     v_split, m_split, d_split = fresh()
 
     def split() -> int:
-        start(v_split)
         s1, s2 = mujoco.mj_step1, mujoco.mj_step2
         for _ in range(block):
             s1(m_split, d_split)
@@ -152,7 +151,6 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
     (k11, k12), (k21, k22) = C.tolist()
 
     def hand_written() -> int:
-        start(v_hw)
         s1, s2, state_, apply, force = (mujoco.mj_step1, mujoco.mj_step2, v_hw.state,
                                         v_hw.apply, v_hw.apply_task_force)
         c_hat = np.zeros((2, 2))
@@ -170,7 +168,6 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
     def hand_written_floats() -> int:
         # the same step with the controller's float core and Chat on floats: simulate_engine
         # minus its bookkeeping (recording, W, divergence / warning checks, residual)
-        start(v_hw)
         s1, s2, state_, apply, force = (mujoco.mj_step1, mujoco.mj_step2, v_hw.state,
                                         v_hw.apply, v_hw.apply_task_force)
         law_ = ctrl_hw._law
@@ -214,6 +211,11 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
 
     setup.budget = loop_block  # type: ignore[attr-defined]  # counts as one loop block
 
+    # every block of these starts from the run's initial state, set up outside the timing
+    bare.prepare = lambda: start(v_bare)  # type: ignore[attr-defined]
+    split.prepare = lambda: start(v_split)  # type: ignore[attr-defined]
+    hand_written.prepare = lambda: start(v_hw)  # type: ignore[attr-defined]
+    hand_written_floats.prepare = lambda: start(v_hw)  # type: ignore[attr-defined]
     items.update({
         "mj_step": bare,
         "mj_step1+mj_step2": split,
@@ -283,25 +285,43 @@ def ode_items(loop_block: int) -> dict[str, Block]:
 
 
 def measure(items: dict[str, Block], steps: int, clock: Callable[[], float]) -> dict[str, Any]:
-    """Round robin over the items until each ran >= steps steps; per-step medians [us]."""
-    samples: dict[str, list[float]] = {k: [] for k in items}
+    """Round robin over the items until each ran >= steps steps; per-step medians [us].
+
+    Each item's ``samples`` are (round, us per step): blocks of one round ran back to back.
+    """
+    samples: dict[str, list[tuple[int, float]]] = {k: [] for k in items}
     done = dict.fromkeys(items, 0)
     for f in items.values():  # warm-up: imports, caches, first-call costs
         f()
+    rnd = 0
     while min(done.values()) < steps:
         for name, f in items.items():
             if done[name] >= steps:
                 continue
+            prepare = getattr(f, "prepare", None)
+            if prepare is not None:
+                prepare()  # not timed
             t0 = clock()
             n = f()
             elapsed = clock() - t0
             wall = getattr(f, "wall", None)
             if wall is not None:
                 elapsed = wall[0]
-            samples[name].append(elapsed / n * 1e6)
+            samples[name].append((rnd, elapsed / n * 1e6))
             done[name] += getattr(f, "budget", n)
-    return {k: {"median_us": float(np.median(v)), "min_us": float(np.min(v)),
-                "blocks": len(v)} for k, v in samples.items()}
+        rnd += 1
+    out = {}
+    for k, v in samples.items():
+        us = [u for _, u in v]
+        out[k] = {"median_us": float(np.median(us)), "min_us": float(np.min(us)),
+                  "blocks": len(v), "samples": v}
+    return out
+
+
+def paired_ratio(item: list[tuple[int, float]], ref: list[tuple[int, float]]) -> float:
+    """Median over rounds of item / ref, each pair from the same round (both ran in it)."""
+    by_round = dict(ref)
+    return float(np.median([u / by_round[r] for r, u in item if r in by_round]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -337,17 +357,19 @@ def main(argv: list[str] | None = None) -> int:
             r = rows["simulate_engine setup"]
             r["per_call_us"] = r.pop("median_us")
             r["min_per_call_us"] = r.pop("min_us")
-        bare = rows.get("mj_step", {}).get("median_us")
+        bare = rows.get("mj_step")
         for r in rows.values():
-            if bare and "median_us" in r:
-                r["over_bare_step"] = r["median_us"] / bare
+            if bare is not None and "median_us" in r:
+                r["over_bare_step"] = paired_ratio(r["samples"], bare["samples"])
         if "simulate_engine + Recorder, 20 s run" in rows:
-            a = rows["simulate_engine + Recorder, 20 s run"]["median_us"]
-            b = rows["simulate_engine, 20 s run"]["median_us"]
-            rows["recording_overhead_pct"] = 100.0 * (a - b) / b
+            rows["recording_overhead_pct"] = 100.0 * (paired_ratio(
+                rows["simulate_engine + Recorder, 20 s run"]["samples"],
+                rows["simulate_engine, 20 s run"]["samples"]) - 1.0)
     pm = out["plants"]["manipulator"]
-    out["closed_loop_over_bare_step"] = pm["simulate_engine"]["median_us"] / pm["mj_step"][
-        "median_us"]
+    # the real loop on the seed scenario's run (20 s, setup amortized), and in blocks of
+    # loop_block steps; ratios are medians over rounds of same-round pairs
+    out["closed_loop_over_bare_step"] = pm["simulate_engine, 20 s run"]["over_bare_step"]
+    out["closed_loop_over_bare_step_blocks"] = pm["simulate_engine"]["over_bare_step"]
     print(table(out))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -358,8 +380,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def table(out: dict[str, Any]) -> str:
     lines = [
-        f"closed_loop_over_bare_step (manipulator, simulate_engine / mj_step): "
-        f"**{out['closed_loop_over_bare_step']:.2f}**",
+        f"closed_loop_over_bare_step (manipulator, simulate_engine per step on a 20 s run / "
+        f"mj_step): **{out['closed_loop_over_bare_step']:.2f}** "
+        f"({out['closed_loop_over_bare_step_blocks']:.2f} in blocks of {out['loop_block']})",
         "",
         f"medians over interleaved blocks, {out['steps']} steps per item, clock {out['clock']}, "
         f"Python {out['python']}, MuJoCo {out['mujoco']}, {out['cpu_count']} CPUs",
