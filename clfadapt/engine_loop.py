@@ -17,11 +17,11 @@ step; against the exact RK4 plant the trajectories agree to O(dt) (measured in t
 The step runs on Python floats: for a 2-DOF task space every numpy call costs more than the
 arithmetic it would do. A :class:`~clfadapt.taskspace.TaskSpaceController` is evaluated through
 its float core (``_law``, the arithmetic of its ``__call__``); any other controller is called
-as above. Measured with ``scripts/bench_speed.py`` (CPU time, 2-core Xeon, Python 3.11,
-MuJoCo 4.0.1), manipulator: mj_step 5.5 us, mj_step1 + mj_step2 5.2, view.state() 5.8 (more
-inside the loop, ~6.8, after mj_step1), the float core 3.2 (~4.5 inside the loop), this loop
-20 us = 3.6x mj_step (the original numpy formulation: 76 us); the same step without any
-bookkeeping (recording, W, checks, residual) 17.6 us = 3.2x.
+as above. Measured with ``scripts/bench_speed.py --clock cpu`` (2-core Xeon VM, Python 3.11,
+MuJoCo 4.0.1), manipulator, per step: mj_step 4.7-5.1 us, mj_step1 + mj_step2 the same,
+view.state() 5.5-5.9 (~6.8 inside the loop, after mj_step1), the float core 3.0-3.4 (~4.5 inside
+the loop); the same step without any bookkeeping (recording, W, checks, residual) 17 us = 3.7x
+mj_step, this loop 20 us = ~4.2x (the former numpy formulation: 68-76 us, ~15x).
 """
 
 from __future__ import annotations
