@@ -310,8 +310,8 @@ def simulate_engine(
             if wl != warn_list:
                 if sum(wl[w] for w in _BAD_IDX) != warn0:
                     status = "diverged"
-                    message = (f"MuJoCo reported a bad state (NaN/Inf or huge qacc) and reset "
-                               f"the simulation at t = {t + dt:.4f} s")
+                    message = (f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the step "
+                               f"from t = {t:.4f} s and reset it; stopped there")
                     break
                 warn_list = wl
             if law is not None:
