@@ -92,8 +92,9 @@ def test_ctrl_c_keeps_the_recording(tmp_path: Path) -> None:
     while time.time() < deadline and (not rrd.exists() or rrd.stat().st_size < 200_000):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     times, values = read_recording(rrd)["state/position/x"]
     assert times.size > 1000 and np.all(np.diff(times) > 0)
+    assert np.all(np.isfinite(values))
