@@ -14,6 +14,7 @@ happened and when, and exits 1 (130 for Ctrl-C).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -66,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="manipulator: no nominal friction compensation")
     p.add_argument("--no-friction", action="store_true",
                    help="manipulator: switch the joint friction off")
+    p.add_argument("--peer", default=None, metavar="NAME",
+                   help="run a peer controller instead of --law (slotine-li, pd, "
+                        "computed-torque, ref10, ref10-raw, ...; see clfadapt.peers)")
     p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
                    help="inject a NaN into the plant at sim time S (tests clean stops)")
     return p
@@ -80,7 +84,8 @@ def summary(res: SimulationResult) -> str:
     rise = f"{m.max_w_rise:.3e}" + (" (W fell on every step)" if m.max_w_rise < 0 else "")
     rows = [
         ("case / plant", f"{meta.get('case')} / {meta.get('plant')}"),
-        ("law / robust", f"{meta.get('law')} / {meta.get('robust')}"),
+        ("law / robust", f"{meta.get('law')} / {meta.get('robust')}" if not meta.get("peer")
+         else f"peer {meta['peer']}"),
         ("delta", str(meta.get("delta"))),
         ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
         ("gamma", f"{meta.get('gamma'):g}"),
@@ -150,6 +155,20 @@ def parse_x0(text: str | None) -> np.ndarray | None:
     return x0
 
 
+def _peer(name: str, sc: Scenario) -> object:
+    """A peer controller at its default gains, with the scenario's friction model and gain."""
+    from clfadapt.peers import make_peer
+
+    friction = None
+    if sc.plant == "manipulator" and sc.compensate:
+        from clfadapt.scenarios import make_view
+        from clfadapt.taskspace import FrictionModel
+
+        fp = make_view(sc.plant).friction_params()
+        friction = FrictionModel(fp.coulomb, fp.viscous, sc.v_eps)
+    return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
+
+
 def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
     from clfadapt.recording import Recorder
 
@@ -163,14 +182,17 @@ def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
         make_view(sc.plant, args.model)  # a bad model fails here, before a file is written
     if not args.no_record:
         path = _record_path(args, sc, n_runs)
-        rec = Recorder(path, recording_name=f"paper {sc.case} {sc.plant} {sc.law}",
+        rec = Recorder(path, recording_name=f"paper {sc.case} {sc.plant} {args.peer or sc.law}",
                        c_true=np.asarray(sc.c_true()), n_act=3 if pm else 2,
                        position_unit="m" if pm else "", mechanism=pm, mechanism_every=10,
                        spawn=args.spawn)
     progress = Progress(rec, sc.duration, f"{sc.case} {sc.plant}")
+    if args.peer is not None:
+        kwargs["controller"] = _peer(args.peer, sc)
     try:
         res = runner(sc, sink=progress if (rec is not None or progress.tty) else None,
                      **kwargs)
+        res.meta["peer"] = args.peer
         if rec is not None and not res.completed:
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
     finally:
@@ -209,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
                           compensate=not args.no_compensation, friction=not args.no_friction)
             sc.validate()
             parse_delta(sc.delta)
+            if args.peer is not None:
+                _peer(args.peer, sc)  # an unknown name fails here, before any file is written
             runs.append(sc)
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")
@@ -224,4 +248,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        exit_code = main()
+    except BrokenPipeError:  # e.g. piped into `head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        exit_code = 1
+    raise SystemExit(exit_code)

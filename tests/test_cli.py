@@ -49,6 +49,9 @@ def test_runs_and_writes_npz(tmp_path: Path) -> None:
         (["--plant", "foo"], "unknown plant 'foo'"),
         (["--law", "paper-C"], "invalid choice"),
         (["--duration=-5"], "duration must be positive"),
+        (["--peer", "foo"], "unknown peer 'foo'"),
+        (["--x0", "1,2,3"], "malformed --x0"),
+        (["--gamma=-1"], "gamma must be positive"),
     ],
 )
 def test_bad_arguments_get_one_line_and_exit_2(args: list[str], match: str) -> None:
@@ -57,3 +60,12 @@ def test_bad_arguments_get_one_line_and_exit_2(args: list[str], match: str) -> N
     assert match in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert "Traceback" not in p.stderr
+
+
+def test_peer_runs(tmp_path: Path) -> None:
+    out = tmp_path / "pd.npz"
+    p = _run("--peer", "pd", "--duration", "1", "--no-record", "--npz", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "peer pd" in p.stdout
+    with np.load(out) as z:
+        assert np.all(np.isnan(z["W"]))  # PD has no Lyapunov function W
