@@ -21,7 +21,7 @@ from clfadapt.adaptation import as_gain, theta_gradient_rate
 from clfadapt.clf import CLF
 from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.feedback import sontag_gain
-from clfadapt.robust import RobustTerm, robust_term
+from clfadapt.robust import RobustTerm, parse_enum, robust_term
 from clfadapt.system import UncertainSystem
 
 
@@ -37,13 +37,7 @@ class Law(Enum):
     @classmethod
     def parse(cls, name: str | Law) -> Law:
         """Look a law up by name; unknown names raise ConfigurationError."""
-        if isinstance(name, Law):
-            return name
-        for member in cls:
-            if member.value == name:
-                return member
-        choices = ", ".join(m.value for m in cls)
-        raise ConfigurationError(f"unknown law {name!r} (choose from {choices})")
+        return parse_enum(cls, name, "law")
 
 
 class ControlOutput(NamedTuple):

@@ -248,6 +248,8 @@ def simulate_ode(
         status, message = "interrupted", f"interrupted by the user at t = {t:.4f} s"
     except FloatingPointError as exc:
         status, message = "diverged", f"floating-point error at t = {t:.4f} s: {exc}"
+    except Exception as exc:  # a controller or plant bug must not lose what was recorded
+        status, message = "error", f"{type(exc).__name__}: {exc} (at t = {t:.4f} s)"
     finally:
         buf.flush()
     info = {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})}
@@ -331,6 +333,8 @@ def _ode_floats(
         status, message = "interrupted", f"interrupted by the user at t = {t:.4f} s"
     except FloatingPointError as exc:
         status, message = "diverged", f"floating-point error at t = {t:.4f} s: {exc}"
+    except Exception as exc:  # a controller or plant bug must not lose what was recorded
+        status, message = "error", f"{type(exc).__name__}: {exc} (at t = {t:.4f} s)"
     finally:
         buf.commit(n_rows)
         buf.flush()

@@ -13,11 +13,25 @@ from __future__ import annotations
 
 import math
 from enum import Enum
+from typing import TypeVar
 
 import numpy as np
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.system import DeltaSet
+
+E = TypeVar("E", bound=Enum)
+
+
+def parse_enum(cls: type[E], name: str | E, what: str) -> E:
+    """The member of ``cls`` whose value is ``name``; unknown names raise ConfigurationError."""
+    if isinstance(name, cls):
+        return name
+    for member in cls:
+        if member.value == name:
+            return member
+    choices = ", ".join(str(m.value) for m in cls)
+    raise ConfigurationError(f"unknown {what} {name!r} (choose from {choices})")
 
 
 class RobustTerm(Enum):
@@ -30,13 +44,7 @@ class RobustTerm(Enum):
     @classmethod
     def parse(cls, name: str | RobustTerm) -> RobustTerm:
         """Look a variant up by name; unknown names raise ConfigurationError."""
-        if isinstance(name, RobustTerm):
-            return name
-        for member in cls:
-            if member.value == name:
-                return member
-        choices = ", ".join(m.value for m in cls)
-        raise ConfigurationError(f"unknown robust term {name!r} (choose from {choices})")
+        return parse_enum(cls, name, "robust term")
 
 
 def robust_term(kind: RobustTerm, LeV: np.ndarray, nx: np.ndarray, delta_set: DeltaSet) -> float:

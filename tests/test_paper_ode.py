@@ -115,3 +115,33 @@ def test_divergence_stops_cleanly_with_time() -> None:
     assert "diverged" in res.message and "t = " in res.message
     assert res.t[-1] < 20.0
     assert np.all(np.isfinite(res.x))
+
+
+def test_controller_exception_stops_cleanly_and_keeps_the_run() -> None:
+    """An exception inside the controller ends the run with status 'error' and its time;
+    everything before it is kept (and was flushed to the sink)."""
+    from clfadapt.loop import simulate_ode
+
+    C = PAPER_C["C1"]
+    plant = PaperODEPlant(C=C, delta=ConstantDelta(np.zeros(2)))
+    inner = TaskSpaceController()
+    calls = {"n": 0}
+
+    def flaky(st, c):  # type: ignore[no-untyped-def]
+        calls["n"] += 1
+        if calls["n"] > 4 * 500:  # four RK4 stages per step: fails during step 500
+            raise RuntimeError("boom")
+        return inner(st, c)
+
+    class Sink:
+        n = 0
+
+        def log_columns(self, t, *args, **kwargs):  # type: ignore[no-untyped-def]
+            Sink.n += len(t)
+
+    res = simulate_ode(plant, flaky, PAPER_X0, C, duration=5.0, dt=1e-3,
+                       W_fn=lambda V, c: inner.W(V, c, C), sink=Sink())
+    assert res.status == "error"
+    assert "RuntimeError: boom" in res.message and "t = 0.49" in res.message
+    assert res.t.size == 500 and Sink.n == 500
+    assert np.all(np.isfinite(res.x))
