@@ -164,12 +164,10 @@ class TaskSpaceController:
                 self._bound = check_torque_bound(b, b.size)
                 self._bound_list = self._bound.tolist()
         # float copies for the hot path
-        self._P = self.P.tolist()
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
-        self._PB2 = None if self.law is not Law.PAPER_B else (self.P @ self.B).tolist()
-        self._PB2f = None if self._PB2 is None else tuple(v for r in self._PB2 for v in r)
+        self._PB2f = (None if self.law is not Law.PAPER_B
+                      else tuple(float(v) for v in (self.P @ self.B).reshape(-1)))
         self._N1, self._N2 = (float(v) for v in self.N)
-        self._G = self.gamma_matrix.tolist()
         self._Gf = tuple(float(v) for v in self.gamma_matrix.reshape(-1))
         self._Gif = tuple(float(v) for v in self.gamma_inv.reshape(-1))
 
