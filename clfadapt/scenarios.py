@@ -22,7 +22,8 @@ from clfadapt.result import SimulationResult
 from clfadapt.taskspace import PAPER_C, PAPER_N, PAPER_X0, TaskSpaceController
 
 PLANTS = ("ode", "mujoco", "manipulator")
-DEFAULT_PAPER_B_BOUND = 50.0  # [N m] torque bound used for paper-B when none is given
+DEFAULT_PAPER_B_BOUND = 50.0  # torque bound for paper-B when none is given (paper's units)
+MANIPULATOR_PAPER_B_BOUND = 1.0  # [N m] the same on the manipulator: 2x prop1's peak there
 
 
 def parse_case(name: str) -> np.ndarray:
@@ -117,7 +118,8 @@ class Scenario:
     def controller(self, **kwargs: Any) -> TaskSpaceController:
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
-            bound = DEFAULT_PAPER_B_BOUND
+            bound = (MANIPULATOR_PAPER_B_BOUND if self.plant == "manipulator"
+                     else DEFAULT_PAPER_B_BOUND)
         return TaskSpaceController(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
             torque_bound=bound, **kwargs,

@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gamma", type=_float, default=None,
                    help="adaptation gain (default 1; 1e4 on the manipulator, i.e. 1 in cm)")
     p.add_argument("--torque-bound", type=_float, default=None,
-                   help="per-actuator bound [N m]; paper-B defaults to 50")
+                   help="per-actuator bound [N m]; paper-B defaults to 50 (1 N m on the "
+                        "manipulator)")
     p.add_argument("--npz", type=Path, default=None, help="write the arrays to this .npz")
     p.add_argument("--out", type=Path, default=None,
                    help="recording path (default runs/paper_<case>_<plant>.rrd)")
