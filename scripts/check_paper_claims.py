@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -330,16 +331,24 @@ def main(argv: list[str] | None = None) -> int:
             "so the Sontag formula of eq. (11) commands unbounded torque near that set.", ""]
 
     summary = ["## Summary", "", "| claim | verdict | numbers |", "|---|---|---|"]
-    summary += [f"| {c} | **{v}** | {n.replace('|', chr(92) + '|')} |" for c, v, n in verdicts]
+    summary += [f"| {c} | **{v}** | {norm_bars(n)} |" for c, v, n in verdicts]
     out[2:2] = [*summary, ""]
     out.append(f"_Wall time {time.time() - t0:.0f} s with {args.workers} workers._")
-    text = "\n".join(out) + "\n"
+    text = "\n".join(norm_bars(line) if line.startswith("|") else line for line in out) + "\n"
     print(text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     if str(args.readme):
         update_readme(args.readme, summary[2:])
     return 0
+
+
+_BARS = re.compile(r"\|([A-Za-z](?:[^|\n]*?[A-Za-z0-9)])?)\|")
+
+
+def norm_bars(text: str) -> str:
+    """|x| -> ‖x‖, so that norms do not split markdown table cells."""
+    return _BARS.sub(lambda m: f"\u2016{m.group(1)}\u2016", text)
 
 
 START, END = "<!-- paper-claims:start -->", "<!-- paper-claims:end -->"
