@@ -236,6 +236,10 @@ def simulate_engine(
         dof_x, dof_y = view.ee_dofs
     status, message = "completed", ""
     t = 0.0
+    # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
+    engine_said: list[str] = []
+    previous_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(engine_said.append)
     try:
         for i in range(steps + 1):
             step1(m, d)
@@ -310,8 +314,9 @@ def simulate_engine(
             if wl != warn_list:
                 if sum(wl[w] for w in _BAD_IDX) != warn0:
                     status = "diverged"
+                    said = f" ({engine_said[-1]})" if engine_said else ""
                     message = (f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the step "
-                               f"from t = {t:.4f} s and reset it; stopped there")
+                               f"from t = {t:.4f} s and reset it; stopped there{said}")
                     break
                 warn_list = wl
             if law is not None:
@@ -332,6 +337,7 @@ def simulate_engine(
     except Exception as exc:  # a controller bug must not lose the recording
         status, message = "error", f"{type(exc).__name__}: {exc} (at t = {t:.4f} s)"
     finally:
+        mujoco.set_mju_user_warning(previous_handler)
         if fast_draw:
             sites.fill(chains, ee, filled, n_rows)
         buf.commit(n_rows)
