@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.result import SimulationResult
-from clfadapt.scenarios import PLANTS, Scenario, parse_delta, run_engine, run_ode
+from clfadapt.scenarios import PLANTS, Scenario, run_engine, run_ode
 
 
 class _Parser(argparse.ArgumentParser):
@@ -170,7 +170,7 @@ def _peer(name: str, sc: Scenario) -> object:
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
-def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
+def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int, peer: object = None) -> int:
     from clfadapt.recording import Recorder
 
     rec = None
@@ -188,8 +188,8 @@ def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int) -> int:
                        position_unit="m" if pm else "", mechanism=pm, mechanism_every=10,
                        spawn=args.spawn)
     progress = Progress(rec, sc.duration, f"{sc.case} {sc.plant}")
-    if args.peer is not None:
-        kwargs["controller"] = _peer(args.peer, sc)
+    if peer is not None:
+        kwargs["controller"] = peer
     try:
         res = runner(sc, sink=progress if (rec is not None or progress.tty) else None,
                      **kwargs)
@@ -230,18 +230,17 @@ def main(argv: list[str] | None = None) -> int:
                           gamma=args.gamma, torque_bound=args.torque_bound,
                           fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
                           compensate=not args.no_compensation, friction=not args.no_friction)
-            sc.validate()
-            parse_delta(sc.delta)
-            if args.peer is not None:
-                _peer(args.peer, sc)  # an unknown name fails here, before any file is written
-            runs.append(sc)
+            sc.validate()  # also parses the delta spec
+            # an unknown peer fails here, before any file is written
+            peer = None if args.peer is None else _peer(args.peer, sc)
+            runs.append((sc, peer))
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")
         return 2
     code = 0
-    for sc in runs:
+    for sc, peer in runs:
         try:
-            code = max(code, run_one(sc, args, len(runs)))
+            code = max(code, run_one(sc, args, len(runs), peer))
         except ClfadaptError as exc:
             sys.stderr.write(f"paper.py: error: {exc}\n")
             return 2
