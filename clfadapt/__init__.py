@@ -5,8 +5,17 @@ Control Lyapunov Method", with the paper's section-4 example on an exact ODE pla
 MuJoCo models of a redundantly actuated planar parallel manipulator.
 """
 
-from clfadapt.clf import CLF, FunctionCLF, LieDerivatives, QuadraticCLF, lie_derivatives
-from clfadapt.controller import CLFAdaptiveController, ControlOutput, Law
+from clfadapt.control.clf import CLF, FunctionCLF, LieDerivatives, QuadraticCLF, lie_derivatives
+from clfadapt.control.controller import CLFAdaptiveController, ControlOutput, Law
+from clfadapt.control.feedback import sontag_feedback, sontag_gain
+from clfadapt.control.robust import RobustTerm
+from clfadapt.control.synthesis import (
+    CLFCheck,
+    check_clf_conditions,
+    lyapunov_solve,
+    synthesize_prop2,
+)
+from clfadapt.control.system import DeltaSet, UncertainSystem
 from clfadapt.errors import (
     ClfadaptError,
     ConfigurationError,
@@ -17,13 +26,10 @@ from clfadapt.errors import (
     SingularConfigurationError,
     SynthesisError,
 )
-from clfadapt.feedback import sontag_feedback, sontag_gain
-from clfadapt.plant import TaskSpaceState
-from clfadapt.result import Metrics, SimulationResult
-from clfadapt.robust import RobustTerm
-from clfadapt.synthesis import CLFCheck, check_clf_conditions, lyapunov_solve, synthesize_prop2
-from clfadapt.system import DeltaSet, UncertainSystem
-from clfadapt.taskspace import FrictionModel, TaskSpaceController, TaskSpaceOutput
+from clfadapt.io.result import Metrics, SimulationResult
+from clfadapt.taskspace.controller import TaskSpaceController, TaskSpaceOutput
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.state import TaskSpaceState
 
 __all__ = [
     "CLF",

@@ -6,7 +6,7 @@ Usage::
                                       [--duration 20] [--dt 1e-3] [--case C1] [--json PATH]
 
 For each plant, ``scenarios.run`` on the seed scenario (case C1, 20 s at dt = 1e-3 by
-default) with a :class:`clfadapt.recording.Recorder` sink built exactly as ``sims/paper.py``
+default) with a :class:`clfadapt.io.recording.Recorder` sink built exactly as ``sims/paper.py``
 builds it (``mechanism`` and ``mechanism_every=10`` on the manipulator), against the same run
 with ``sink=None``. The recorded run is timed from the Recorder's construction to its
 ``close()`` (blueprint, static entities, every chunk, the final flush and footer), the plain run
@@ -28,7 +28,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -36,10 +35,8 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from clfadapt.recording import Recorder
-from clfadapt.scenarios import PLANTS, Scenario, run
+from clfadapt.io.recording import Recorder
+from clfadapt.paper.scenarios import PLANTS, Scenario, run
 
 TARGET_PCT = 15.0
 

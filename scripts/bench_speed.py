@@ -16,16 +16,16 @@ same round). Items:
 - ``view.state()``: the task-space quantities alone (after ``mj_forward``).
 - ``controller()``: ``TaskSpaceController.__call__`` as ``scenarios.run_engine`` builds it
   (with the manipulator's friction model), on a fixed state.
-- ``controller._law()``: its float core, which ``simulate_engine`` calls.
+- ``controller.law_floats()``: its float core, which ``simulate_engine`` calls.
 - ``hand-written step``: mj_step1, view.state(), controller, view.apply,
   view.apply_task_force, mj_step2, Chat += dt Chat' (numpy), nothing recorded.
-- ``hand-written step, float core``: the same with ``controller._law`` and Chat on floats:
+- ``hand-written step, float core``: the same with ``controller.law_floats`` and Chat on floats:
   what ``simulate_engine`` does per step minus its bookkeeping (recording, W, the divergence
   and MuJoCo-warning checks, the loop residual).
 - ``simulate_engine``: the real loop, total time of ``simulate_engine`` over a block / steps
   (no sink; includes its per-call setup, reported separately as ``simulate_engine setup``).
 - ``simulate_engine, 20 s run`` and ``simulate_engine + Recorder, 20 s run``: whole runs of the
-  seed scenario's length (20001 samples), without and with a ``clfadapt.recording.Recorder``
+  seed scenario's length (20001 samples), without and with a ``clfadapt.io.recording.Recorder``
   sink as ``sims/paper.py`` builds it (its construction and ``close`` not timed; see
   ``scripts/bench_recording.py`` for whole runs end to end), five of each.
 - ``simulate_ode (RK4)``: one RK4 step of the exact ODE plant (four controller calls).
@@ -46,7 +46,6 @@ import argparse
 import json
 import math
 import platform
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -56,13 +55,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from clfadapt.engine_loop import simulate_engine
-from clfadapt.loop import simulate_ode
-from clfadapt.plants.paper_ode import PaperODEPlant
-from clfadapt.scenarios import Scenario, W_function, default_x0, make_view
-from clfadapt.taskspace import PAPER_X0, FrictionModel
+from clfadapt.paper.constants import PAPER_X0
+from clfadapt.paper.ode_plant import PaperODEPlant
+from clfadapt.paper.scenarios import Scenario, W_function, default_x0, make_view
+from clfadapt.sim.engine_loop import simulate_engine
+from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.taskspace.friction import FrictionModel
 
 Block = Callable[[], int]  # runs one block, returns the number of steps it ran
 SETUP_CALLS = 20
@@ -139,7 +137,7 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
     args = (*st.x1.tolist(), *st.x2.tolist())
 
     def law() -> int:
-        f = ctrl._law
+        f = ctrl.law_floats
         x1x, x1y, x2x, x2y = args
         for _ in range(block):
             f(x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
@@ -170,7 +168,7 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
         # minus its bookkeeping (recording, W, divergence / warning checks, residual)
         s1, s2, state_, apply, force = (mujoco.mj_step1, mujoco.mj_step2, v_hw.state,
                                         v_hw.apply, v_hw.apply_task_force)
-        law_ = ctrl_hw._law
+        law_ = ctrl_hw.law_floats
         c_hat = np.zeros((2, 2))
         c_flat = memoryview(c_hat.reshape(-1))
         c11 = c12 = c21 = c22 = 0.0
@@ -221,14 +219,14 @@ def engine_items(plant: str, block: int, loop_block: int, tmp: Path,
         "mj_step1+mj_step2": split,
         "view.state()": state,
         "controller()": controller,
-        "controller._law()": law,
+        "controller.law_floats()": law,
         "hand-written step": hand_written,
         "hand-written step, float core": hand_written_floats,
         "simulate_engine": loop,
         "simulate_engine setup": setup,
     })
 
-    from clfadapt.recording import Recorder
+    from clfadapt.io.recording import Recorder
 
     # recording: whole runs of rec_steps steps (the seed scenario's 20 s), with and without a
     # Recorder sink as sims/paper.py builds it; its construction and close() are not timed

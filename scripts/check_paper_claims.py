@@ -31,17 +31,17 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from clfadapt.peers import (  # noqa: E402
+from clfadapt.control.synthesis import check_clf_conditions  # noqa: E402
+from clfadapt.paper.constants import PAPER_J, PAPER_X0  # noqa: E402
+from clfadapt.paper.scenarios import DEFAULT_PAPER_B_BOUND, Scenario, run_ode  # noqa: E402
+from clfadapt.taskspace.baselines import (
     REF10_LAMBDAS,
     REF10_LAMBDAS_LYAP_Q10,
     Ref10,
     ref10_torque_floor,
 )
-from clfadapt.scenarios import DEFAULT_PAPER_B_BOUND, Scenario, run_ode  # noqa: E402
-from clfadapt.synthesis import check_clf_conditions  # noqa: E402
-from clfadapt.taskspace import PAPER_J, PAPER_X0, TaskSpaceController  # noqa: E402
+from clfadapt.taskspace.controller import TaskSpaceController  # noqa: E402
 
 DELTAS = ("0,0", "0.5,1", "-0.5,-1", "adversarial")
 CASES = ("C1", "C2")
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                "not within the run). prop1 = Proposition 1 with the worst-case robust term "
                f"(the default); paper-B = the printed law with its B margin and a per-actuator "
                f"torque bound (b = {DEFAULT_PAPER_B_BOUND:g} N m unless stated); ref10 = "
-               "`clfadapt.peers.Ref10`, the closest well-defined reading of reference [10] "
+               "`clfadapt.taskspace.baselines.Ref10`, the closest well-defined reading of reference [10] "
                "(see its docstring), Lambdas = (-I/4, 2I, 3I) unless stated.")
     out.append("")
     verdicts: list[tuple[str, str, str]] = []

@@ -1,12 +1,12 @@
 #!/usr/bin/env python
-"""A fair comparison of the paper's controller (prop1) with its peers (clfadapt.peers).
+"""A fair comparison of the paper's controller (prop1) with its peers (clfadapt.taskspace.baselines).
 
     python scripts/compare_controllers.py [--plants ode,mujoco,manipulator] [--cases C1,C2]
         [--deltas "0,0;0.5,1;adversarial"] [--json PATH] [--retune] [--gains PATH]
         [--workers 2] [--duration 20] [--dt 1e-3] [--tune-on {each,ode}]
 
 Fairness rule (tuning, not a common torque bound): every peer has one scalar gain scale with
-fixed gain shapes (``clfadapt.peers.SCALE_RULES``): omega for PD and computed torque
+fixed gain shapes (``clfadapt.taskspace.baselines.SCALE_RULES``): omega for PD and computed torque
 (Kp = omega^2 I, Kd = 2 omega I: zeta = 1 at every omega), omega for Slotine-Li
 (Lambda = K_D = omega I, Gamma = I), the factor k of V for ref-[10] (P = k P10, Gamma = I/k),
 and the torque bound b for paper-B. The scale is set by geometric bisection so that the
@@ -49,11 +49,10 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from clfadapt.errors import ClfadaptError, ConfigurationError  # noqa: E402
-from clfadapt.peers import PEERS, SCALE_RULES, UNTUNED, gains_text, make_peer  # noqa: E402
-from clfadapt.scenarios import Scenario, run  # noqa: E402
+from clfadapt.paper.scenarios import Scenario, run  # noqa: E402
+from clfadapt.taskspace.baselines import PEERS, SCALE_RULES, UNTUNED, gains_text, make_peer  # noqa: E402
 
 DEFAULT_GAINS = ROOT / "scripts" / "tuned_gains.json"
 DEFAULT_DELTAS = ("0,0", "0.5,1", "adversarial")
@@ -82,8 +81,8 @@ def plant_friction(plant: str) -> Any:
     if plant != "manipulator":
         return None
     if plant not in _FRICTION:
-        from clfadapt.scenarios import make_view
-        from clfadapt.taskspace import FrictionModel
+        from clfadapt.paper.scenarios import make_view
+        from clfadapt.taskspace.friction import FrictionModel
 
         sc = Scenario(plant=plant)
         fp = make_view(plant).friction_params()

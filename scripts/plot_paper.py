@@ -7,7 +7,7 @@ Usage::
 
 Each INPUT is a ``.npz`` (keys ``t`` (N,), ``x`` (N, 4), ``c_hat`` (N, 2, 2); optional
 ``c_true`` (2, 2); ``tau``, ``V``, ``W`` may be present and are not plotted) or a ``.rrd`` written
-by :class:`clfadapt.recording.Recorder` (read with :func:`clfadapt.recording.read_recording`; the
+by :class:`clfadapt.io.recording.Recorder` (read with :func:`clfadapt.io.recording.read_recording`; the
 true C comes from its ``c_hat/cij_true`` channels and the position unit from its legend names).
 One PNG per input, ``DIR/<input stem>.png`` (``<stem>_<ext>.png`` if two inputs share a stem).
 
@@ -84,11 +84,8 @@ def load_npz(path: Path) -> Run:
 
 
 def _import_recording() -> ModuleType:
-    try:
-        from clfadapt import recording
-    except ImportError:  # run from a checkout without installing: add the repo root
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        from clfadapt import recording
+    from clfadapt.io import recording
+
     return recording
 
 
@@ -111,7 +108,7 @@ def _rrd_position_unit(path: Path) -> str:
 
 
 def load_rrd(path: Path) -> Run:
-    """Read an ``.rrd`` written by :class:`clfadapt.recording.Recorder`."""
+    """Read an ``.rrd`` written by :class:`clfadapt.io.recording.Recorder`."""
     recording = _import_recording()
     try:
         data = recording.read_recording(path)

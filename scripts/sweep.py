@@ -25,7 +25,7 @@ What a case is (drawn from ``numpy.random.default_rng(case_seed)``, in this orde
   ``manipulator`` (relative to home; its reachable workspace there is >= 11 cm with
   cond(J) <= 2). The same seed gives the same C, delta and direction on every plant.
 
-The controller is the default of :class:`clfadapt.scenarios.Scenario`: law ``prop1``, robust
+The controller is the default of :class:`clfadapt.paper.scenarios.Scenario`: law ``prop1``, robust
 term ``worst-case``, Gamma = 1 (1e4 on the manipulator, whose lengths are in metres rather than
 the paper's centimetres; ``--gamma`` overrides it), C_hat(0) = 0, no torque bound.
 
@@ -65,11 +65,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-try:
-    import clfadapt  # noqa: F401
-except ImportError:  # run from a checkout without installing: add the repo root
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 PLANTS = ("ode", "mujoco", "manipulator")
 DELTA_MODES = ("mix", "sin", "const", "adversarial")
 DEFAULT_RADIUS = {"ode": 10.0, "mujoco": 10.0, "manipulator": 0.08}
@@ -99,7 +94,7 @@ def case_seed(master: int, index: int) -> int:
 
 def draw_params(seed: int, cfg: Config) -> dict[str, Any]:
     """C, delta and x0 of the case with this seed (JSON-ready lists)."""
-    from clfadapt.taskspace import PAPER_N
+    from clfadapt.paper.constants import PAPER_N
 
     rng = np.random.default_rng(seed)
     C = rng.uniform(-cfg.c_range, cfg.c_range, size=(2, 2))
@@ -126,8 +121,8 @@ def draw_params(seed: int, cfg: Config) -> dict[str, Any]:
 
 def delta_profile(spec: dict[str, Any]) -> Any:
     """The DeltaProfile of a case's ``delta`` parameters."""
-    from clfadapt.plants.paper_ode import AdversarialDelta, ConstantDelta, SinusoidDelta
-    from clfadapt.taskspace import PAPER_N
+    from clfadapt.paper.constants import PAPER_N
+    from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, SinusoidDelta
 
     if spec["kind"] == "const":
         return ConstantDelta(np.array(spec["d"]))
@@ -139,7 +134,7 @@ def delta_profile(spec: dict[str, Any]) -> Any:
 
 def scenario(params: dict[str, Any], cfg: Config) -> Any:
     """The Scenario of a case (the controller is the Scenario's default)."""
-    from clfadapt.scenarios import Scenario
+    from clfadapt.paper.scenarios import Scenario
 
     return Scenario(plant=cfg.plant, duration=cfg.duration, dt=cfg.dt, gamma=cfg.gamma,
                     C=np.array(params["C"]), delta=delta_profile(params["delta"]),
@@ -148,7 +143,7 @@ def scenario(params: dict[str, Any], cfg: Config) -> Any:
 
 def adaptation_gain(cfg: Config) -> float:
     """The Gamma the cases run with."""
-    from clfadapt.scenarios import Scenario
+    from clfadapt.paper.scenarios import Scenario
 
     return float(Scenario(plant=cfg.plant, gamma=cfg.gamma).adaptation_gain())
 
@@ -170,7 +165,7 @@ def _num(v: float) -> float | None:
 
 def simulate_case(index: int, seed: int, cfg: Config) -> tuple[dict[str, Any], Any]:
     """Run one case; (its record, the SimulationResult or None if it raised)."""
-    from clfadapt.scenarios import run
+    from clfadapt.paper.scenarios import run
 
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
@@ -584,10 +579,10 @@ def _cpu_s() -> float:
 def preload(cfg: Config) -> None:
     """Import what a case needs once in the parent: forked workers inherit it, and the timings
     leave the imports out."""
-    import clfadapt.scenarios
+    import clfadapt.paper.scenarios
 
     if cfg.plant != "ode":
-        import clfadapt.engine_loop  # noqa: F401
+        import clfadapt.sim.engine_loop  # noqa: F401
 
 
 def do_sweep(args: argparse.Namespace, cfg: Config, workers: int) -> dict[str, Any]:

@@ -20,11 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 from clfadapt.errors import ClfadaptError, ConfigurationError
-from clfadapt.result import SimulationResult
-from clfadapt.scenarios import PLANTS, Scenario, run_engine, run_ode
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.scenarios import PLANTS, Scenario, run_engine, run_ode
 
 
 class _Parser(argparse.ArgumentParser):
@@ -70,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="manipulator: switch the joint friction off")
     p.add_argument("--peer", default=None, metavar="NAME",
                    help="run a peer controller instead of --law (slotine-li, pd, "
-                        "computed-torque, ref10, ref10-raw, ...; see clfadapt.peers)")
+                        "computed-torque, ref10, ref10-raw, ...; see clfadapt.taskspace.baselines)")
     p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
                    help="inject a NaN into the plant at sim time S (tests clean stops)")
     return p
@@ -158,12 +156,12 @@ def parse_x0(text: str | None) -> np.ndarray | None:
 
 def _peer(name: str, sc: Scenario) -> object:
     """A peer controller at its default gains, with the scenario's friction model and gain."""
-    from clfadapt.peers import make_peer
+    from clfadapt.taskspace.baselines import make_peer
 
     friction = None
     if sc.plant == "manipulator" and sc.compensate:
-        from clfadapt.scenarios import make_view
-        from clfadapt.taskspace import FrictionModel
+        from clfadapt.paper.scenarios import make_view
+        from clfadapt.taskspace.friction import FrictionModel
 
         fp = make_view(sc.plant).friction_params()
         friction = FrictionModel(fp.coulomb, fp.viscous, sc.v_eps)
@@ -171,14 +169,14 @@ def _peer(name: str, sc: Scenario) -> object:
 
 
 def run_one(sc: Scenario, args: argparse.Namespace, n_runs: int, peer: object = None) -> int:
-    from clfadapt.recording import Recorder
+    from clfadapt.io.recording import Recorder
 
     rec = None
     pm = sc.plant == "manipulator"
     runner = run_ode if sc.plant == "ode" else run_engine
     kwargs = {} if sc.plant == "ode" else {"model_path": args.model}
     if sc.plant != "ode":
-        from clfadapt.scenarios import make_view
+        from clfadapt.paper.scenarios import make_view
 
         make_view(sc.plant, args.model)  # a bad model fails here, before a file is written
     if not args.no_record:

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clfadapt.clf import FunctionCLF, QuadraticCLF, lie_derivatives
+from clfadapt.control.clf import FunctionCLF, QuadraticCLF, lie_derivatives
+from clfadapt.control.system import UncertainSystem
 from clfadapt.errors import NotPositiveDefiniteError, ShapeError
-from clfadapt.system import UncertainSystem
-from clfadapt.taskspace import PAPER_C, PAPER_P, paper_uncertain_system
+from clfadapt.paper.constants import PAPER_C, PAPER_P
+from clfadapt.paper.uncertain_system import paper_uncertain_system
 
 
 def _fd_grad(fun, x: np.ndarray, h: float = 1e-6) -> np.ndarray:

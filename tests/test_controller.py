@@ -7,22 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from clfadapt.clf import QuadraticCLF
-from clfadapt.controller import CLFAdaptiveController
+from clfadapt.control.clf import QuadraticCLF
+from clfadapt.control.controller import CLFAdaptiveController
+from clfadapt.control.robust import RobustTerm, robust_term, worst_case_delta
+from clfadapt.control.system import DeltaSet
 from clfadapt.errors import ConfigurationError, NotPositiveDefiniteError
-from clfadapt.plant import TaskSpaceState
-from clfadapt.robust import RobustTerm, robust_term, worst_case_delta
-from clfadapt.system import DeltaSet
-from clfadapt.taskspace import (
-    PAPER_B,
-    PAPER_C,
-    PAPER_J,
-    PAPER_N,
-    PAPER_P,
-    FrictionModel,
-    TaskSpaceController,
-    paper_uncertain_system,
-)
+from clfadapt.paper.constants import PAPER_B, PAPER_C, PAPER_J, PAPER_N, PAPER_P
+from clfadapt.paper.uncertain_system import paper_uncertain_system
+from clfadapt.taskspace.controller import TaskSpaceController
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.state import TaskSpaceState
 
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])  # a 3x2 Jacobian (redundant)
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])

@@ -1,4 +1,4 @@
-"""Tests of clfadapt.engine: task-space quantities against independent references."""
+"""Tests of clfadapt.robots: task-space quantities against independent references."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from clfadapt import engine as E
+from clfadapt import robots as E
 from clfadapt.errors import (
     ConfigurationError,
     ModelError,

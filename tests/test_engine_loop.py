@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clfadapt.result import SimulationResult
-from clfadapt.scenarios import Scenario, run
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.scenarios import Scenario, run
 
 ROOT = Path(__file__).resolve().parents[1]
 _cache: dict[tuple, SimulationResult] = {}

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from clfadapt.feedback import sontag_feedback, sontag_gain, sontag_gain_naive
+from clfadapt.control.feedback import sontag_feedback, sontag_gain, sontag_gain_naive
 
 
 def test_stable_matches_naive_where_naive_is_accurate(rng: np.random.Generator) -> None:

@@ -1,7 +1,7 @@
 """The fast paths of the loops give the same bits as the plain formulation.
 
 ``simulate_engine`` evaluates a :class:`TaskSpaceController` through its float core
-(``_law``), computes the hidden force on floats, writes it, the loop residual, chain points and
+(``law_floats``), computes the hidden force on floats, writes it, the loop residual, chain points and
 EE positions from raw engine arrays, and records one struct row per sample. Any other
 controller, or a view subclass that overrides what the fast path replicates, takes the generic
 path (``controller(st, c_hat)``, ``view.apply_task_force``, ``view.loop_residual()``, ...). The
@@ -16,13 +16,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-from clfadapt.engine import ManipulatorView, TaskSpaceView
-from clfadapt.engine_loop import simulate_engine
-from clfadapt.loop import Buffers, simulate_ode
-from clfadapt.plant import TaskSpaceState
-from clfadapt.plants.paper_ode import AdversarialDelta, PaperODEPlant, SinusoidDelta
-from clfadapt.scenarios import Scenario, W_function, default_x0, make_view
-from clfadapt.taskspace import PAPER_N, PAPER_X0, FrictionModel, TaskSpaceController
+from clfadapt.paper.constants import PAPER_N, PAPER_X0
+from clfadapt.paper.deltas import AdversarialDelta, SinusoidDelta
+from clfadapt.paper.ode_plant import PaperODEPlant
+from clfadapt.paper.scenarios import Scenario, W_function, default_x0, make_view
+from clfadapt.robots.base import TaskSpaceView
+from clfadapt.robots.planar_pm import ManipulatorView
+from clfadapt.sim.buffers import Buffers
+from clfadapt.sim.engine_loop import simulate_engine
+from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.taskspace.controller import TaskSpaceController
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.state import TaskSpaceState
 
 FIELDS = ("t", "x", "tau", "c_hat", "V", "W", "a", "beta", "saturated")
 
@@ -109,7 +114,7 @@ def _assert_same(a: Any, b: Any) -> None:
 def test_float_core_equals_the_controller_call(
     plant: str, kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """TaskSpaceController through _law vs the same controller behind a plain callable."""
+    """TaskSpaceController through law_floats vs the same controller behind a plain callable."""
     fault = kw.pop("fault_nan_at", None)
     s = _setup(plant, duration=1.0, **kw)
     ctrl = s["ctrl"]
@@ -163,7 +168,7 @@ def test_law_matches_call_and_W_matches_numpy(rng: np.random.Generator) -> None:
                                 rng.normal(size=2))
             c_hat = rng.normal(size=(2, 2))
             out = ctrl(st, c_hat)
-            tau, r1, r2, V, a, beta, sat = ctrl._law(
+            tau, r1, r2, V, a, beta, sat = ctrl.law_floats(
                 *x.tolist(), st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                 *c_hat.reshape(-1).tolist())
             assert out.tau.tolist() == tau
@@ -266,7 +271,7 @@ class _Out:
 def test_ode_float_path_equals_the_controller_call(
     delta: str, kw: dict[str, Any], ode_kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from clfadapt.scenarios import NaNFault, parse_delta
+    from clfadapt.paper.scenarios import NaNFault, parse_delta
 
     sc = Scenario(delta=delta, **kw)
     C = sc.c_true()

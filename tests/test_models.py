@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from clfadapt import engine as E
+from clfadapt import robots as E
 
 PM_ROBOT = E.MODELS_DIR / "planar_pm" / "planar_pm.xml"
 PP_ROBOT = E.MODELS_DIR / "paper_plant" / "paper_plant.xml"

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from clfadapt.plants.paper_ode import ConstantDelta, PaperODEPlant
-from clfadapt.result import SimulationResult
-from clfadapt.scenarios import Scenario, run_ode
-from clfadapt.taskspace import PAPER_C, PAPER_X0, TaskSpaceController
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.constants import PAPER_C, PAPER_X0
+from clfadapt.paper.deltas import ConstantDelta
+from clfadapt.paper.ode_plant import PaperODEPlant
+from clfadapt.paper.scenarios import Scenario, run_ode
+from clfadapt.taskspace.controller import TaskSpaceController
 
 EPS = np.finfo(float).eps
 FAST = {"0,0": 20.0, "0.5,1": 20.0}  # delta = 0 and delta = +N: within 20 s
@@ -108,7 +110,7 @@ def test_divergence_stops_cleanly_with_time() -> None:
     C = PAPER_C["C1"]
     plant = PaperODEPlant(C=-50 * np.eye(2), delta=ConstantDelta(np.zeros(2)))
     ctrl = TaskSpaceController()
-    from clfadapt.loop import simulate_ode
+    from clfadapt.sim.ode_loop import simulate_ode
 
     res = simulate_ode(plant, ctrl, PAPER_X0, C, duration=20.0, dt=1e-2, limit=1e3)
     assert res.status == "diverged"
@@ -120,7 +122,7 @@ def test_divergence_stops_cleanly_with_time() -> None:
 def test_controller_exception_stops_cleanly_and_keeps_the_run() -> None:
     """An exception inside the controller ends the run with status 'error' and its time;
     everything before it is kept (and was flushed to the sink)."""
-    from clfadapt.loop import simulate_ode
+    from clfadapt.sim.ode_loop import simulate_ode
 
     C = PAPER_C["C1"]
     plant = PaperODEPlant(C=C, delta=ConstantDelta(np.zeros(2)))

@@ -1,4 +1,4 @@
-"""Peer controllers (clfadapt.peers): the interface, and what each one's analysis claims."""
+"""Peer controllers (clfadapt.taskspace.baselines): the interface, and what each one's analysis claims."""
 
 from __future__ import annotations
 
@@ -7,7 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from clfadapt.peers import (
+from clfadapt.control.synthesis import check_clf_conditions
+from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_N, PAPER_X0
+from clfadapt.paper.scenarios import Scenario, run_ode
+from clfadapt.taskspace.baselines import (
     PEERS,
     REF10_LAMBDAS_LYAP_Q10,
     ComputedTorque,
@@ -18,10 +21,8 @@ from clfadapt.peers import (
     min_norm_torque,
     ref10_torque_floor,
 )
-from clfadapt.plant import TaskSpaceState
-from clfadapt.scenarios import Scenario, run_ode
-from clfadapt.synthesis import check_clf_conditions
-from clfadapt.taskspace import PAPER_C, PAPER_J, PAPER_N, PAPER_X0, TaskSpaceOutput
+from clfadapt.taskspace.controller import TaskSpaceOutput
+from clfadapt.taskspace.state import TaskSpaceState
 
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])  # a 3x2 Jacobian (redundant)
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])

@@ -1,4 +1,4 @@
-"""Tests of clfadapt.recording: .rrd round trips, CLI verification, interrupted runs."""
+"""Tests of clfadapt.io.recording: .rrd round trips, CLI verification, interrupted runs."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 import rerun as rr
 
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.recording import Recorder, read_component, read_recording, scalar_entity_paths
+from clfadapt.io.recording import Recorder, read_component, read_recording, scalar_entity_paths
 
 C_TRUE = np.array([[2.0, 0.5], [-0.3, 1.5]])
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -269,8 +269,7 @@ def test_plot_paper_reads_a_recording(tmp_path: Path) -> None:
 _UNCLOSED = """
 import os, sys
 import numpy as np
-sys.path.insert(0, {root!r})
-from clfadapt.recording import Recorder
+from clfadapt.io.recording import Recorder
 n = 1500
 t = np.arange(n) * 1e-3
 rng = np.random.default_rng(0)

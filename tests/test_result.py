@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from clfadapt.result import settling_time
+from clfadapt.io.result import settling_time
 
 
 def test_settling_time() -> None:

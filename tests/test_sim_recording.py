@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clfadapt.recording import read_component, read_recording, rerun_cli
+from clfadapt.io.recording import read_component, read_recording, rerun_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "sims" / "paper.py"

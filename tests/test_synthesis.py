@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from clfadapt.control.synthesis import check_clf_conditions, lyapunov_solve, synthesize_prop2
 from clfadapt.errors import ShapeError, SynthesisError
-from clfadapt.synthesis import check_clf_conditions, lyapunov_solve, synthesize_prop2
-from clfadapt.taskspace import PAPER_B, PAPER_J, PAPER_P, TaskSpaceController
+from clfadapt.paper.constants import PAPER_B, PAPER_J, PAPER_P
+from clfadapt.taskspace.controller import TaskSpaceController
 
 
 def test_lyapunov_sign_convention_reproduces_the_papers_P() -> None:

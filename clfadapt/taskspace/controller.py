@@ -31,66 +31,23 @@ than numpy calls, and this runs every physics step.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from clfadapt.clf import check_spd
-from clfadapt.controller import Law, check_torque_bound
+from clfadapt.control.clf import check_spd
+from clfadapt.control.controller import Law
+from clfadapt.control.robust import RobustTerm
+from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.plant import TaskSpaceState
-from clfadapt.robust import RobustTerm
-from clfadapt.system import DeltaSet, UncertainSystem
+from clfadapt.taskspace.state import TaskSpaceState
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
-PAPER_P = np.kron(np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(2))  # (4, 4), the paper's P
-PAPER_B = np.kron(np.array([[3.0, -1.0], [-1.0, 2.0]]), np.eye(2))  # (4, 4), the paper's B
-PAPER_N = np.array([0.5, 1.0])  # (2,) bounds N_1, N_2 on delta
-PAPER_J = np.array([[0.5, 0.2], [0.3, 0.5]])  # (2, 2)
-PAPER_C = {
-    "C1": np.array([[1.0, 2.0], [3.0, 4.0]]),
-    "C2": np.array([[5.0, 10.0], [15.0, 20.0]]),
-}
-PAPER_X0 = np.array([5.0, -2.0, 0.0, 0.0])  # (4,) initial state of the paper's simulations
-
-
-@dataclass(frozen=True)
-class FrictionModel:
-    """Nominal active-joint friction f_nom = fc tanh(qd / v_eps) + b qd, with qd = J X2.
-
-    The true friction fc sgn(qd) + b qd (stiction in [-fc, fc] at rest) differs from f_nom by
-    at most fc (1 - |tanh(qd / v_eps)|) per joint. That mismatch enters through J^T, the input
-    channel (it is matched), so the worst-case robust term covers it with
-    rho_f = sum_j |(L_g V)_j| fc_j (1 - |tanh(qd_j / v_eps)|), which vanishes where L_g V = 0:
-    condition (8) is untouched, and W' <= -sqrt(a^2 + beta^2) holds for the true friction.
-
-    Attributes:
-        coulomb: Coulomb friction per active joint [N m]  # (k,)
-        viscous: viscous coefficient per active joint [N m s/rad]  # (k,)
-        v_eps: velocity scale of the smooth sign [rad/s]; tanh keeps f(x) smooth (Theorem 1).
-    """
-
-    coulomb: np.ndarray
-    viscous: np.ndarray
-    v_eps: float = 1e-3
-
-    def __post_init__(self) -> None:
-        c = np.atleast_1d(np.asarray(self.coulomb, dtype=float))
-        b = np.atleast_1d(np.asarray(self.viscous, dtype=float))
-        if c.shape != b.shape or c.ndim != 1:
-            raise ShapeError(f"coulomb has shape {c.shape} but viscous has shape {b.shape}")
-        if np.any(c < 0) or np.any(b < 0) or not self.v_eps > 0:
-            raise ConfigurationError("friction coefficients must be >= 0 and v_eps > 0")
-        object.__setattr__(self, "coulomb", c)
-        object.__setattr__(self, "viscous", b)
-        object.__setattr__(self, "_coulomb", c.tolist())
-        object.__setattr__(self, "_viscous", b.tolist())
-
-    def torque(self, qd: np.ndarray) -> np.ndarray:
-        """Friction torque at active-joint velocities qd [rad/s]  # (k,) -> (k,) [N m]."""
-        return self.coulomb * np.tanh(qd / self.v_eps) + self.viscous * qd
+from clfadapt.paper.constants import PAPER_B, PAPER_N, PAPER_P
+from clfadapt.taskspace.friction import FrictionModel
 
 
 class TaskSpaceOutput(NamedTuple):
@@ -102,6 +59,33 @@ class TaskSpaceOutput(NamedTuple):
     a: float  # Sontag's a
     beta: float  # |L_g V|^2
     saturated: bool  # the torque bound scaled tau down
+
+
+LawFloats = Callable[..., tuple[list[float], float, float, float, float, float, bool]]
+"""(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22) -> (tau, r1, r2, V, a, beta, saturated)."""
+
+
+@runtime_checkable
+class FloatKernel(Protocol):
+    """A controller whose law can also run on Python floats, for the hot loops.
+
+    ``law_floats(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)`` takes the state,
+    ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists and Chat's entries, and returns
+    ``(tau (k,), r1, r2, V, a, beta, saturated)`` with ``Chat' = r X2^T``, i.e.
+    ``Chat'_ij = r_i X2_j``. A class that implements it promises that ``__call__`` gives the
+    same numbers (``tests/test_hot_path.py`` checks it bit for bit for
+    :class:`TaskSpaceController`). The loops choose it through :func:`float_kernel`, never by
+    looking at which methods a class overrides: a subclass that changes ``__call__`` must
+    change ``law_floats`` too, or set ``law_floats = None`` to opt out.
+    """
+
+    law_floats: LawFloats
+
+
+def float_kernel(controller: object) -> LawFloats | None:
+    """The controller's float kernel (:class:`FloatKernel`), or None if it offers none."""
+    law = getattr(controller, "law_floats", None)
+    return law if callable(law) else None
 
 
 @dataclass
@@ -152,17 +136,7 @@ class TaskSpaceController:
                     "law paper-B needs an explicit torque bound: its a > 0 on {L_g V = 0} "
                     "commands unbounded torque near that set"
                 )
-        self._bound: np.ndarray | None = None
-        self._bound_list: list[float] | None = None
-        if self.torque_bound is not None:
-            b = np.asarray(self.torque_bound, dtype=float)
-            if b.ndim == 0 or b.size == 1:
-                self._scalar_bound = float(b.reshape(-1)[0])
-                if not self._scalar_bound > 0:
-                    raise ConfigurationError("torque bound must be positive")
-            else:
-                self._bound = check_torque_bound(b, b.size)
-                self._bound_list = self._bound.tolist()
+        self._bound = TorqueBound.parse(self.torque_bound)
         # float copies for the hot path
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
         self._PB2f = (None if self.law is not Law.PAPER_B
@@ -177,21 +151,22 @@ class TaskSpaceController:
         x1x, x1y = st.x1.tolist()
         x2x, x2y = st.x2.tolist()
         (c11, c12), (c21, c22) = c_hat.tolist()
-        tau, r1, r2, V, a, beta, saturated = self._law(
+        tau, r1, r2, V, a, beta, saturated = self.law_floats(
             x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
             c11, c12, c21, c22,
         )
         c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])
         return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
 
-    def _law(
+    def law_floats(
         self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
         J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
     ) -> tuple[list[float], float, float, float, float, float, bool]:
         """The law on floats: (tau (k,), r1, r2, V, a, beta, saturated), Chat' = r X2^T.
 
-        ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists. ``__call__`` wraps it;
-        the engine loop calls it directly (same arithmetic, so the same bits).
+        ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists: the
+        :class:`FloatKernel` protocol. ``__call__`` wraps it; the loops call it directly
+        (same arithmetic, so the same bits).
         """
         p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = self._Pf
         v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)  # V_x = 2 P X
@@ -254,14 +229,8 @@ class TaskSpaceController:
         p = -p
         tau = [p * g for g in lgv]  # -p_s L_g V
         saturated = False
-        if self.torque_bound is not None:
-            if self._bound_list is None:
-                ratio = max(abs(t) for t in tau) / self._scalar_bound
-            else:
-                ratio = max(abs(t) / b for t, b in zip(tau, self._bound_list, strict=True))
-            if ratio > 1.0:
-                tau = [t / ratio for t in tau]
-                saturated = True
+        if self._bound is not None:
+            tau, saturated = self._bound.scale(tau)
         g11, g12, g21, g22 = self._Gf
         return tau, -(g11 * w1 + g12 * w2), -(g21 * w1 + g22 * w2), V, a, beta, saturated  # -Gw
 
@@ -289,38 +258,3 @@ class TaskSpaceController:
         v2 = 2.0 * (self.P[2:] @ x)
         lgv = J @ np.linalg.solve(M, v2)
         return out.a, lgv, out.V
-
-
-def paper_uncertain_system(
-    C: np.ndarray,
-    M: np.ndarray | None = None,
-    J: np.ndarray | None = None,
-    N: np.ndarray | None = None,
-) -> UncertainSystem:
-    """The example of eq. (31) in the general form of eq. (3), for constant M and J.
-
-    f = (X2; 0), F = X, Theta = [[0, 0], [0, -M^-1 C]] with the lower-right block unknown,
-    g = (0; M^-1 J^T), e = (0; M^-1), n(X) = N X2 on the box of eq. (17).
-    """
-    M = np.eye(2) if M is None else np.asarray(M, dtype=float)
-    J = PAPER_J if J is None else np.asarray(J, dtype=float)
-    Nv = PAPER_N if N is None else np.asarray(N, dtype=float)
-    Minv = np.linalg.inv(M)
-    theta = np.zeros((4, 4))
-    theta[2:, 2:] = -Minv @ np.asarray(C, dtype=float)
-    unknown = np.zeros((4, 4), dtype=bool)
-    unknown[2:, 2:] = True
-    g = np.vstack((np.zeros((2, J.shape[0])), Minv @ J.T))
-    e = np.vstack((np.zeros((2, 2)), Minv))
-    return UncertainSystem(
-        f=lambda x: np.concatenate((x[2:], np.zeros(2))),
-        F=lambda x: x,
-        g=lambda x: g,
-        e=lambda x: e,
-        n=lambda x: Nv * x[2:],
-        theta=theta,
-        unknown=unknown,
-        n_states=4,
-        n_inputs=J.shape[0],
-        delta_set=DeltaSet.BOX,
-    )

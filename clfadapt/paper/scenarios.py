@@ -8,22 +8,28 @@ from typing import Any
 
 import numpy as np
 
+from clfadapt import robots
+from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
-from clfadapt.loop import Sink, check_timing, simulate_ode
-from clfadapt.plant import TaskSpaceState
-from clfadapt.plants.paper_ode import (
-    AdversarialDelta,
-    ConstantDelta,
-    DeltaProfile,
-    PaperODEPlant,
-    SinusoidDelta,
-)
-from clfadapt.result import SimulationResult
-from clfadapt.taskspace import PAPER_C, PAPER_N, PAPER_X0, TaskSpaceController
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
+from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
+from clfadapt.paper.ode_plant import PaperODEPlant
+from clfadapt.sim.buffers import Sink, check_timing
+from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.taskspace.controller import TaskSpaceController
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.state import TaskSpaceState
 
-PLANTS = ("ode", "mujoco", "manipulator")
 DEFAULT_PAPER_B_BOUND = 50.0  # torque bound for paper-B when none is given (paper's units)
-MANIPULATOR_PAPER_B_BOUND = 1.0  # [N m] the same on the manipulator: 2x prop1's peak there
+
+
+def plants() -> tuple[str, ...]:
+    """Every plant a scenario can run on: the exact ODE, then the registered robots."""
+    return ("ode", *robots.names())
+
+
+PLANTS = plants()  # at import time; robots registered later are found by plants()
 
 
 def parse_case(name: str) -> np.ndarray:
@@ -88,7 +94,12 @@ class Scenario:
         """
         if self.gamma is not None:
             return float(self.gamma)
-        return 1e4 if self.plant == "manipulator" else 1.0
+        spec = self.robot()
+        return 1.0 if spec is None else spec.gamma
+
+    def robot(self) -> robots.RobotSpec | None:
+        """The registered robot this scenario runs on; None for the exact ODE."""
+        return None if self.plant == "ode" else robots.get(self.plant)
 
     def c_true(self) -> np.ndarray:
         """The true C of this case  # (2, 2), or the override ``C``."""
@@ -105,21 +116,20 @@ class Scenario:
         elif np.shape(self.C) != (2, 2) or not np.all(np.isfinite(self.C)):
             raise ConfigurationError(f"C must be a finite (2, 2) matrix, got {self.C!r}")
         self.delta_profile()
-        if self.plant not in PLANTS:
+        if self.plant not in plants():
             raise ConfigurationError(
-                f"unknown plant {self.plant!r} (choose from {', '.join(PLANTS)})"
+                f"unknown plant {self.plant!r} (choose from {', '.join(plants())})"
             )
         check_timing(self.duration, self.dt)
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
-        if self.torque_bound is not None and not self.torque_bound > 0:
-            raise ConfigurationError(f"torque bound must be positive, got {self.torque_bound}")
+        TorqueBound.parse(self.torque_bound)
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
-            bound = (MANIPULATOR_PAPER_B_BOUND if self.plant == "manipulator"
-                     else DEFAULT_PAPER_B_BOUND)
+            spec = self.robot()
+            bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
         return TaskSpaceController(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
             torque_bound=bound, **kwargs,
@@ -176,63 +186,52 @@ def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]
 
 def run(sc: Scenario, sink: Sink | None = None, controller: Any = None,
         **kwargs: Any) -> SimulationResult:
-    """Run a scenario on its plant (``ode``, ``mujoco`` or ``manipulator``)."""
+    """Run a scenario on its plant: the exact ODE or a registered robot."""
     sc.validate()
     if sc.plant == "ode":
         return run_ode(sc, sink=sink, controller=controller, **kwargs)
     return run_engine(sc, sink=sink, controller=controller, **kwargs)
 
 
-MANIPULATOR_X0 = np.array([0.05, -0.02, 0.0, 0.0])  # (4,) home + (5, -2) cm, at rest
-
-
 def default_x0(plant: str) -> np.ndarray:
-    """The paper's (5, -2, 0, 0), in metres (centimetres on the manipulator)."""
-    return (MANIPULATOR_X0 if plant == "manipulator" else PAPER_X0).copy()
+    """The paper's (5, -2, 0, 0), in the plant's units (centimetres on the manipulator)."""
+    return PAPER_X0.copy() if plant == "ode" else robots.get(plant).default_x0()
 
 
 def make_view(plant: str, model_path: str | None = None) -> Any:
-    """A fresh model, data and task-space view for ``mujoco`` or ``manipulator``."""
-    import mujoco
+    """A fresh model, data and task-space view for a registered robot."""
+    if plant == "ode":
+        raise ConfigurationError("plant 'ode' has no engine model")
+    return robots.get(plant).make_view(model_path)
 
-    from clfadapt.engine import (
-        PAPER_PLANT_XML,
-        PLANAR_PM_XML,
-        ManipulatorView,
-        PaperPlantView,
-        load_model,
-    )
 
-    if plant == "mujoco":
-        model = load_model(model_path or PAPER_PLANT_XML)
-        return PaperPlantView(model, mujoco.MjData(model))
-    if plant == "manipulator":
-        model = load_model(model_path or PLANAR_PM_XML)
-        return ManipulatorView(model, mujoco.MjData(model))
-    raise ConfigurationError(f"plant {plant!r} has no engine model")
+def friction_model(sc: Scenario, view: Any) -> FrictionModel | None:
+    """The nominal friction the controller compensates on ``view``: the model's own Coulomb
+    and viscous coefficients (None when it has none, or with ``compensate`` off)."""
+    if not sc.compensate:
+        return None
+    return FrictionModel.from_params(view.friction_params(), sc.v_eps)
+
+
+def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
+    """The scenario's view: the robot's model (or ``model_path``), friction off if asked."""
+    view = make_view(sc.plant, model_path)
+    if not sc.friction:
+        view.remove_friction()
+    return view
 
 
 def run_engine(
     sc: Scenario, sink: Sink | None = None, controller: Any = None,
-    model_path: str | None = None, **kwargs: Any,
+    model_path: str | None = None, view: Any = None, **kwargs: Any,
 ) -> SimulationResult:
     """The paper's example on a MuJoCo plant: the reduced plant or the manipulator."""
-    from clfadapt.engine_loop import simulate_engine
-    from clfadapt.taskspace import FrictionModel
+    from clfadapt.sim.engine_loop import simulate_engine
 
     sc.validate()
     C = sc.c_true()
-    view = make_view(sc.plant, model_path)
-    if sc.plant == "manipulator" and not sc.friction:
-        ids = view.active_dofs
-        view.model.dof_frictionloss[ids] = 0.0
-        view.model.dof_damping[ids] = 0.0
-    friction = None
-    if sc.plant == "manipulator" and sc.compensate:
-        fp = view.friction_params()
-        if np.any(fp.coulomb > 0) or np.any(fp.viscous > 0):
-            friction = FrictionModel(fp.coulomb, fp.viscous, sc.v_eps)
-    ctrl = sc.controller(friction=friction) if controller is None else controller
+    view = prepare_view(sc, model_path) if view is None else view
+    ctrl = sc.controller(friction=friction_model(sc, view)) if controller is None else controller
     x0 = default_x0(sc.plant) if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": sc.plant, "law": sc.law, "robust": sc.robust,
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from clfadapt.clf import QuadraticCLF, check_spd
+from clfadapt.control.clf import QuadraticCLF, check_spd
 from clfadapt.errors import NotPositiveDefiniteError, ShapeError, SynthesisError
 
 

@@ -17,12 +17,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from clfadapt.adaptation import as_gain, theta_gradient_rate
-from clfadapt.clf import CLF
+from clfadapt.control.adaptation import as_gain, theta_gradient_rate
+from clfadapt.control.clf import CLF
+from clfadapt.control.feedback import sontag_gain
+from clfadapt.control.robust import RobustTerm, parse_enum, robust_term
+from clfadapt.control.saturation import apply_torque_bound, check_torque_bound
+from clfadapt.control.system import UncertainSystem
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.feedback import sontag_gain
-from clfadapt.robust import RobustTerm, parse_enum, robust_term
-from clfadapt.system import UncertainSystem
 
 
 class Law(Enum):
@@ -49,30 +50,6 @@ class ControlOutput(NamedTuple):
     a: float  # Sontag's a
     beta: float  # Sontag's beta = |L_g V|^2
     saturated: bool  # the torque bound scaled u down
-
-
-def apply_torque_bound(u: np.ndarray, bound: np.ndarray | None) -> tuple[np.ndarray, bool]:
-    """Scale u uniformly so that |u_i| <= bound_i; keeps u's direction along -(L_g V)^T.
-
-    Keeping the direction keeps L_g V u <= 0 (only its size shrinks), unlike clipping each
-    entry. Returns (u, saturated).
-    """
-    if bound is None:
-        return u, False
-    ratio = float(np.max(np.abs(u) / bound))
-    if ratio > 1.0:
-        return u / ratio, True
-    return u, False
-
-
-def check_torque_bound(bound: float | np.ndarray | None, m: int) -> np.ndarray | None:
-    """Validate a per-actuator torque bound (scalar or (m,)); None means unbounded."""
-    if bound is None:
-        return None
-    b = np.broadcast_to(np.asarray(bound, dtype=float), (m,)).copy()
-    if not np.all(b > 0.0):
-        raise ConfigurationError("torque bound must be positive")
-    return b
 
 
 class CLFAdaptiveController:

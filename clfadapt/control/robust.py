@@ -17,8 +17,8 @@ from typing import TypeVar
 
 import numpy as np
 
+from clfadapt.control.system import DeltaSet
 from clfadapt.errors import ConfigurationError
-from clfadapt.system import DeltaSet
 
 E = TypeVar("E", bound=Enum)
 

@@ -42,12 +42,15 @@ from typing import Any
 
 import numpy as np
 
-from clfadapt.clf import check_spd
+from clfadapt.control.clf import check_spd
+from clfadapt.control.feedback import sontag_gain
+from clfadapt.control.saturation import TorqueBound
+from clfadapt.control.synthesis import lyapunov_solve
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.feedback import sontag_gain
-from clfadapt.plant import TaskSpaceState
-from clfadapt.synthesis import lyapunov_solve
-from clfadapt.taskspace import PAPER_N, FrictionModel, TaskSpaceController, TaskSpaceOutput
+from clfadapt.paper.constants import PAPER_N
+from clfadapt.taskspace.controller import TaskSpaceController, TaskSpaceOutput
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.state import TaskSpaceState
 
 NAN = float("nan")
 ZERO_RATE = np.zeros((2, 2))
@@ -100,25 +103,6 @@ def _known_force(st: TaskSpaceState, J: list[list[float]],
             bx += r0 * t
             by += r1 * t
     return bx, by
-
-
-def _apply_bound(tau: list[float], bound: float | None) -> tuple[list[float], bool]:
-    """Uniform scaling so that max |tau_i| <= bound (keeps the direction)."""
-    if bound is None:
-        return tau, False
-    ratio = max(abs(t) for t in tau) / bound
-    if ratio > 1.0:
-        return [t / ratio for t in tau], True
-    return tau, False
-
-
-def _check_bound(bound: float | None) -> float | None:
-    if bound is None:
-        return None
-    b = float(bound)
-    if not b > 0.0:
-        raise ConfigurationError(f"torque bound must be positive, got {bound}")
-    return b
 
 
 # -- 3. Slotine-Li -----------------------------------------------------------------------------
@@ -374,7 +358,7 @@ class Ref10:
         self.gamma_inv = np.linalg.inv(self.gamma_matrix)
         self._G = self.gamma_matrix.tolist()
         self._P = self.P.tolist()
-        self._bound = _check_bound(self.torque_bound)
+        self._bound = TorqueBound.parse(self.torque_bound)
         self.N = np.asarray(self.N, dtype=float)
 
     def __call__(self, st: TaskSpaceState, c_hat: np.ndarray) -> TaskSpaceOutput:
@@ -402,7 +386,7 @@ class Ref10:
         a = v[0] * g1x + v[1] * g1y + v[2] * g2x + v[3] * g2y
         a -= w1 * (c11 * x2x + c12 * x2y + bx) + w2 * (c21 * x2x + c22 * x2y + by)
         p = sontag_gain(a, beta)
-        tau, saturated = _apply_bound([-p * g for g in lgv], self._bound)
+        tau, saturated = ([-p * g for g in lgv], False) if self._bound is None else self._bound.scale([-p * g for g in lgv])
         (g11, g12), (g21, g22) = self._G
         r1, r2 = -(g11 * w1 + g12 * w2), -(g21 * w1 + g22 * w2)
         c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])

@@ -8,8 +8,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from clfadapt.control.system import UncertainSystem
 from clfadapt.errors import NotPositiveDefiniteError, ShapeError
-from clfadapt.system import UncertainSystem
 
 
 class CLF(ABC):

@@ -785,7 +785,7 @@ def bench_recording(
 def _main(argv: Sequence[str] | None = None) -> None:  # pragma: no cover - manual benchmark
     import argparse
 
-    p = argparse.ArgumentParser(description="Benchmark clfadapt.recording")
+    p = argparse.ArgumentParser(description="Benchmark clfadapt.io.recording")
     p.add_argument("--steps", type=int, default=20_000)
     p.add_argument("--chunk", type=int, default=1000)
     args = p.parse_args(argv)

@@ -1,1 +1,0 @@
-"""Plants that produce a TaskSpaceState."""

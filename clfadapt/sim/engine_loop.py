@@ -1,0 +1,243 @@
+"""The closed loop with MuJoCo in it: the controller reads M, J and bias from the engine at
+every step and computes tau (sample-and-hold over one physics step).
+
+One step, stage by stage (:mod:`clfadapt.sim.stages`)::
+
+    mj_step1                        positions, velocities, M, constraint Jacobian, bias
+    st = view.state()               the true TaskSpaceState (clfadapt.robots)
+    sensors, reference              what the controller sees: X1 - x_d, X2 - xdot_d
+    controller(st, Chat)            tau and Chat' (a FloatKernel runs on floats)
+    actuators                       what the motors deliver -> data.ctrl
+    plant                           the hidden truth, e.g. -C X2 + delta X2 -> qfrc_applied
+    mj_step2                        actuation, constraint solve, integration
+    Chat += dt Chat'                explicit Euler, the same sample-and-hold as the torque
+    log                             one flat row per sample (Buffers), the geometry probe
+
+The state MuJoCo integrates and the adaptation state are thus advanced by the same first-order
+step; against the exact RK4 plant the trajectories agree to O(dt) (measured in the tests).
+
+The step runs on Python floats: for a 2-DOF task space every numpy call costs more than the
+arithmetic it would do. A controller that offers a float kernel
+(:class:`~clfadapt.taskspace.controller.FloatKernel`) is evaluated through it; any other
+controller is called with a TaskSpaceState. Either way the results are the same bits
+(``tests/test_hot_path.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.deltas import DeltaProfile
+from clfadapt.robots.base import TaskSpaceView
+from clfadapt.sim.buffers import Buffers, Sink, check_timing, divergence_message
+from clfadapt.sim.epilogue import RunEnd
+from clfadapt.sim.stages import HiddenForce, Stages
+from clfadapt.taskspace.controller import TaskSpaceOutput, float_kernel
+from clfadapt.taskspace.state import TaskSpaceState
+
+_BAD_IDX = tuple(int(w) for w in (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+))
+
+
+def _as_row(value: Any, shape: tuple[int, ...]) -> list[float]:
+    """``value`` as flat floats; raises what writing it into a float array of ``shape`` (the
+    sample's slot in a log) raises."""
+    if type(value) is np.ndarray and value.shape == shape and value.dtype == np.float64:
+        return value.reshape(-1).tolist()
+    row = np.empty(shape)
+    row[...] = value
+    return row.reshape(-1).tolist()
+
+
+def simulate_engine(
+    view: TaskSpaceView,
+    controller: Callable[[TaskSpaceState, np.ndarray], TaskSpaceOutput],
+    c_true: np.ndarray,
+    delta: DeltaProfile | None,
+    x0: np.ndarray,
+    *,
+    duration: float = 20.0,
+    dt: float | None = None,
+    c_hat0: np.ndarray | None = None,
+    W_fn: Callable[[float, np.ndarray], float] | None = None,
+    sink: Sink | None = None,
+    chunk: int = 10_000,
+    limit: float | None = None,
+    mechanism_every: int = 10,
+    draw: bool | None = None,
+    fault_nan_at: float | None = None,
+    stages: Stages | None = None,
+    meta: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Run ``controller`` on the engine plant behind ``view`` for ``duration`` [s].
+
+    Args:
+        view: task-space view of the model (its target defines X1 = 0).
+        controller: (TaskSpaceState, Chat (2, 2)) -> TaskSpaceOutput, or a FloatKernel.
+        c_true: the true C  # (2, 2), for W and the log (and the default plant stage).
+        delta: the hidden delta profile of the default plant stage (None with ``stages``).
+        x0: initial (X1, X2)  # (4,), relative to the target, in [m] and [m/s].
+        dt: physics and control step [s]; None keeps the model's timestep.
+        mechanism_every: keep chain points every this many steps (when drawing).
+        draw: keep chain points for the sink; default: with a sink, if the view has chains.
+        fault_nan_at: from this sim time [s] on, the hidden force is NaN (fault injection).
+        stages: the step's pipeline; default :class:`HiddenForce` (C, delta) and nothing else.
+
+    Returns:
+        SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
+        sample. A NaN, a runaway state, a MuJoCo bad-state warning, a singular configuration
+        or any exception stops the run cleanly with a message (:class:`RunEnd`).
+    """
+    m = view.model
+    if dt is not None:
+        check_timing(duration, dt)
+        m.opt.timestep = dt
+    dt = float(m.opt.timestep)
+    steps = check_timing(duration, dt)
+    if type(mechanism_every) is not int or mechanism_every < 1:
+        raise ConfigurationError(f"mechanism_every must be an integer >= 1, got {mechanism_every!r}")
+    C = np.asarray(c_true, dtype=float)
+    if stages is None:
+        if delta is None:
+            raise ConfigurationError("simulate_engine needs a delta profile or stages")
+        nan_from = np.inf if fault_nan_at is None else float(fault_nan_at)
+        stages = Stages(plant=HiddenForce(C, delta, nan_from))
+    x0 = np.asarray(x0, dtype=float)
+    view.reset("home")
+    view.set_task_state(view.target + x0[:2], x0[2:])
+    limit = 1e3 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
+    draw = (sink is not None and view.n_chains > 0) if draw is None else draw
+    probe = view.geometry_probe(steps + 1, mechanism_every, draw)
+    buf = Buffers(steps + 1, view.k, C, sink, chunk, probe.shapes,
+                  {"target": view.target} if draw else None)
+    probe.bind(buf.extras)
+    end = RunEnd()
+    # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
+    engine_said: list[str] = []
+    previous_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(engine_said.append)
+    try:
+        with end:
+            _steps(view, controller, stages, buf, probe, end, engine_said, steps, dt, limit,
+                   c_hat0, W_fn)
+    finally:
+        mujoco.set_mju_user_warning(previous_handler)
+        probe.sync(end.samples)
+        buf.commit(end.samples)
+        buf.flush()
+        probe.finish(buf.count)
+    info = {"dt": dt, "duration": duration, **(meta or {})}
+    return buf.result(end.status, end.message, info)
+
+
+def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, probe: Any,
+           end: RunEnd, engine_said: list[str], steps: int, dt: float, limit: float,
+           c_hat0: np.ndarray | None, W_fn: Callable[[float, np.ndarray], float] | None,
+           ) -> None:
+    """The hot loop of :func:`simulate_engine`.
+
+    ``end.samples`` counts the rows written; ``buf.count`` only moves at commits, and the
+    caller commits the rest however the loop ends.
+    """
+    m, d = view.model, view.data
+    c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
+    if W_fn is None:
+        W_fn = lambda V, c: float("nan")  # noqa: E731
+    # |x|^2 below lim2 proves |x| <= limit and x finite (margin >> round-off); anything else
+    # (also NaN) goes to divergence_message, which decides exactly.
+    lim2 = limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0
+    pack, table, row_bytes = buf.writer()
+    commit_at = buf.commit(0)
+    k = view.k
+    kernel = float_kernel(controller) if c_hat.shape == (2, 2) else None
+    c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
+    (c11, c12), (c21, c22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
+    sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
+    hidden = stages.plant.force
+    probe_step = probe.step
+    warnings = d.warning.number  # a live view of MuJoCo's warning counters
+    warn_list = warnings.tolist()
+    warn0 = sum(warn_list[w] for w in _BAD_IDX)
+    step1, step2, state, apply = mujoco.mj_step1, mujoco.mj_step2, view.state, view.apply
+    qfrc, dof_x, dof_y = view.force_slots()
+    for i in range(steps + 1):
+        step1(m, d)
+        t = end.t = i * dt  # d.time accumulates round-off; the sample grid is exact
+        st = state()
+        x1x, x1y = st.x1.tolist()
+        x2x, x2y = st.x2.tolist()
+        if not x1x * x1x + x1y * x1y + x2x * x2x + x2y * x2y < lim2:
+            msg = divergence_message(np.array((x1x, x1y, x2x, x2y)), t, limit)
+            if msg is not None:
+                end.stop("diverged", msg)
+                return
+        e1x, e1y, e2x, e2y = x1x, x1y, x2x, x2y  # what the controller sees
+        if sensor is not None:
+            e1x, e1y, e2x, e2y = sensor.measure(t, e1x, e1y, e2x, e2y)
+        if reference is not None:
+            rx, ry, rvx, rvy = reference.at(t)
+            e1x, e1y, e2x, e2y = e1x - rx, e1y - ry, e2x - rvx, e2y - rvy
+        if kernel is not None:
+            tau, r1, r2, V, a, beta, sat = kernel(
+                e1x, e1y, e2x, e2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+                c11, c12, c21, c22,
+            )
+            W = float(W_fn(V, c_hat))
+        else:
+            seen = st if (sensor is None and reference is None) else st._replace(
+                x1=np.array((e1x, e1y)), x2=np.array((e2x, e2y)))
+            out = controller(seen, c_hat)
+            W = float(W_fn(out.V, c_hat))
+            c11, c12, c21, c22 = _as_row(c_hat, (2, 2))
+            tau = _as_row(out.tau, (k,))
+            V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
+        if actuator is not None:
+            tau = actuator.deliver(t, tau)
+        if probe_step is not None:
+            probe_step(i)
+        pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, c11, c12, c21, c22, *tau, V, W,
+             a, beta, 1.0 if sat else 0.0)
+        end.samples = i + 1
+        if i == commit_at:
+            probe.sync(i + 1)
+            commit_at = buf.commit(i + 1)
+        if i == steps:
+            return
+        for v in tau:
+            if v - v != 0.0:  # NaN or +-Inf
+                end.stop("diverged", f"controller returned non-finite tau at t = {t:.4f} s")
+                return
+        fx, fy = hidden(t, x1x, x1y, x2x, x2y, st)
+        apply(tau)
+        qfrc[dof_x] = fx
+        qfrc[dof_y] = fy
+        step2(m, d)
+        wl = warnings.tolist()
+        if wl != warn_list:
+            if sum(wl[w] for w in _BAD_IDX) != warn0:
+                said = f" ({engine_said[-1]})" if engine_said else ""
+                end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
+                         f"step from t = {t:.4f} s and reset it; stopped there{said}")
+                return
+            warn_list = wl
+        if kernel is not None:
+            c11 += dt * (r1 * e2x)
+            c12 += dt * (r1 * e2y)
+            c21 += dt * (r2 * e2x)
+            c22 += dt * (r2 * e2y)
+            c_flat[0] = c11
+            c_flat[1] = c12
+            c_flat[2] = c21
+            c_flat[3] = c22
+        else:
+            c_hat += dt * out.c_hat_dot
