@@ -1,0 +1,70 @@
+"""Text for people: the one-screen summary of a run, number formatting, markdown tables."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from clfadapt.io.result import SimulationResult
+
+__all__ = ["fmt", "markdown_table", "summary"]
+
+
+def fmt(v: Any, nd: int = 3, nan: str = "never") -> str:
+    """A number for a table: ``-`` for None, ``nan`` (default "never": a time not reached)
+    for NaN, ``inf``, scientific outside [1e-3, 1e4), else ``nd`` decimals. Strings pass."""
+    if v is None:
+        return "-"
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    if not math.isfinite(v):
+        return nan if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if v != 0 and (abs(v) >= 1e4 or abs(v) < 1e-3):
+        return f"{v:.2e}"
+    return f"{v:.{nd}f}"
+
+
+def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A markdown table; cells that are not strings go through :func:`fmt`."""
+    def cell(v: Any) -> str:
+        return v if isinstance(v, str) else fmt(v)
+
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def summary(res: SimulationResult) -> str:
+    """The one-screen table."""
+    m = res.metrics()
+    meta = res.meta
+    bound = meta.get("torque_bound")
+    settle = "not reached" if np.isnan(m.settle_2pct_s) else f"{m.settle_2pct_s:.3f} s"
+    rise = f"{m.max_w_rise:.3e}" + (" (W fell on every step)" if m.max_w_rise < 0 else "")
+    rows = [
+        ("case / plant", f"{meta.get('case')} / {meta.get('plant')}"),
+        ("law / robust", f"{meta.get('law')} / {meta.get('robust')}" if not meta.get("peer")
+         else f"peer {meta['peer']}"),
+        ("delta", str(meta.get("delta"))),
+        ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
+        ("gamma", f"{meta.get('gamma'):g}"),
+        ("torque bound", "none" if bound is None else
+         f"{np.max(bound):g} (saturated {100 * m.saturated_fraction:.1f}% of samples)"),
+        ("status", res.status + (f": {res.message}" if res.message else "")),
+        ("2% settling time", settle),
+        ("final |x|", f"{m.final_norm:.3e}"),
+        ("IAE of |x|", f"{m.iae:.4f}"),
+        ("integral |tau|^2", f"{m.effort:.4f}"),
+        ("peak |tau|", f"{m.peak_tau:.4f}"),
+        ("largest rise of W", rise),
+        (f"Chat at {res.t[-1]:g} s", np.array2string(res.c_hat[-1], precision=3)
+         .replace("\n", "")),
+        ("true C", np.array2string(res.c_true, precision=3).replace("\n", "")),
+        ("V, W at end", f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

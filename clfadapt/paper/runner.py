@@ -1,0 +1,114 @@
+"""One run of the paper's example as ``sims/paper.py`` does it: the scenario, its recording, its
+npz and its summary, and the exit code that says how it ended.
+
+The command line is a thin wrapper over :func:`run_case`; tests and scripts call it directly.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.io.progress import ProgressSink
+from clfadapt.io.result import SimulationResult
+from clfadapt.io.summary import summary
+from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run_engine, run_ode
+
+__all__ = ["Outputs", "make_peer_for", "parse_x0", "run_case"]
+
+EXIT_OK, EXIT_STOPPED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where one run writes: the recording (None: none) and the npz (None: none)."""
+
+    rrd: Path | None = None
+    npz: Path | None = None
+    spawn: bool = False  # also stream to a live viewer
+
+
+def parse_x0(text: str | None) -> np.ndarray | None:
+    """``x,y,vx,vy`` -> (4,) array; ConfigurationError if malformed."""
+    if text is None:
+        return None
+    try:
+        x0 = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise ConfigurationError(f"malformed --x0 {text!r}: expected 'x,y,vx,vy'") from None
+    if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+        raise ConfigurationError(f"malformed --x0 {text!r}: expected four numbers x,y,vx,vy")
+    return x0
+
+
+def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any:
+    """A peer controller at its default gains, with the scenario's gain and the friction
+    model of the plant it runs on (read from ``model_path`` when given)."""
+    from clfadapt.taskspace.baselines import make_peer
+
+    friction = None
+    if sc.plant != "ode":
+        friction = friction_model(sc, prepare_view(sc, model_path))
+    return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
+
+
+def _recorder(sc: Scenario, out: Outputs, label: str) -> Any:
+    from clfadapt.io.recording import Recorder
+
+    spec = sc.robot()
+    k = 2 if spec is None else spec.view.k
+    return Recorder(out.rrd, recording_name=f"paper {sc.case} {sc.plant} {label}",
+                    c_true=np.asarray(sc.c_true()), n_act=k,
+                    position_unit="" if spec is None else spec.position_unit,
+                    mechanism=spec is not None and spec.mechanism, mechanism_every=10,
+                    spawn=out.spawn)
+
+
+def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
+             model_path: str | None = None, stdout: TextIO | None = None,
+             stderr: TextIO | None = None) -> tuple[SimulationResult, int]:
+    """Run one scenario, record it, print its summary; returns (result, exit code).
+
+    Exit codes: 0 completed, 1 stopped early (divergence, NaN, singular, error), 130
+    interrupted. A bad model raises :class:`~clfadapt.errors.ModelError` before any file is
+    written.
+    """
+    stdout = sys.stdout if stdout is None else stdout
+    stderr = sys.stderr if stderr is None else stderr
+    kwargs: dict[str, Any] = {}
+    if sc.plant != "ode":
+        kwargs["view"] = prepare_view(sc, model_path)  # a bad model fails before any file
+    if peer is not None:
+        kwargs["controller"] = peer
+    rec = None if out.rrd is None else _recorder(sc, out, peer_name or sc.law)
+    progress = ProgressSink(rec, sc.duration, f"{sc.case} {sc.plant}")
+    runner = run_ode if sc.plant == "ode" else run_engine
+    try:
+        res = runner(sc, sink=progress if progress.active else None, **kwargs)
+        res.meta["peer"] = peer_name
+        if rec is not None and not res.completed:
+            rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
+    finally:
+        progress.done()
+        if rec is not None:
+            rec.close()
+    print(f"clfadapt: paper example, {sc.case} on the {sc.plant} plant", file=stdout)
+    print(summary(res), file=stdout)
+    if rec is not None:
+        print(f"  recording          {rec.path}  (view: rerun {rec.path})", file=stdout)
+    if out.npz is not None:
+        out.npz.parent.mkdir(parents=True, exist_ok=True)
+        res.save_npz(out.npz)
+        print(f"  npz                {out.npz}", file=stdout)
+    if res.status == "interrupted":
+        stderr.write(f"paper.py: {sc.case}: {res.message}\n")
+        return res, EXIT_INTERRUPTED
+    if not res.completed:
+        stderr.write(f"paper.py: {sc.case}: {res.status}: {res.message}\n")
+        return res, EXIT_STOPPED
+    return res, EXIT_OK
