@@ -8,7 +8,6 @@ and need no edits (the pattern of mujoco_playground's per-robot folders).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,6 +50,7 @@ __all__ = [
     "planar_pm_ik",
     "register",
     "require_names",
+    "unregister",
 ]
 
 
@@ -108,6 +108,14 @@ def register(spec: RobotSpec) -> RobotSpec:
     return spec
 
 
+def unregister(name: str) -> RobotSpec:
+    """Remove a robot (for tests and plug-ins that replace one); returns its spec."""
+    try:
+        return _REGISTRY.pop(name)
+    except KeyError:
+        raise ConfigurationError(f"unknown robot {name!r}") from None
+
+
 def get(name: str) -> RobotSpec:
     """The registered robot ``name``; a one-line ConfigurationError if unknown."""
     try:
@@ -133,5 +141,3 @@ register(RobotSpec(
     sweep_radius=0.08,
     description="the three-chain RRR planar parallel manipulator (2 DOF, 3 motors, friction)",
 ))
-
-Factory = Callable[[], TaskSpaceView]

@@ -163,7 +163,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
     (c11, c12), (c21, c22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
     sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
-    hidden = stages.plant.force
+    hidden = stages.plant.hot()
     probe_step = probe.step
     warnings = d.warning.number  # a live view of MuJoCo's warning counters
     warn_list = warnings.tolist()

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +78,12 @@ class PlantStage(ABC):
               st: TaskSpaceState) -> tuple[float, float]:
         """(f_x, f_y) [N] at sim time t [s] and the true state."""
 
+    def hot(self) -> Callable[[float, float, float, float, float, TaskSpaceState],
+                              tuple[float, float]]:
+        """The function the loop calls every step: :meth:`force` unless a stage has a faster
+        closure that gives the same numbers."""
+        return self.force
+
 
 @dataclass(frozen=True)
 class HiddenForce(PlantStage):
@@ -110,6 +117,25 @@ class HiddenForce(PlantStage):
             d1, d2 = self.delta(t, x, np.linalg.inv(st.M)).tolist()
         k11, k12, k21, k22 = self._k  # type: ignore[attr-defined]
         return (-(k11 * x2x + k12 * x2y) + d1 * x2x, -(k21 * x2x + k22 * x2y) + d2 * x2y)
+
+    def hot(self) -> Callable[[float, float, float, float, float, TaskSpaceState],
+                              tuple[float, float]]:
+        """A closure over C and d(t) (same arithmetic as :meth:`force`)."""
+        d_of_t = self._d_of_t  # type: ignore[attr-defined]
+        if d_of_t is None:
+            return self.force
+        k11, k12, k21, k22 = self._k  # type: ignore[attr-defined]
+        nan_from = self.nan_from
+        nan = math.nan
+
+        def force(t: float, x1x: float, x1y: float, x2x: float, x2y: float,
+                  st: TaskSpaceState) -> tuple[float, float]:
+            if t >= nan_from:
+                return nan, nan
+            d1, d2 = d_of_t(t)
+            return (-(k11 * x2x + k12 * x2y) + d1 * x2x, -(k21 * x2x + k22 * x2y) + d2 * x2y)
+
+        return force
 
 
 @dataclass(frozen=True)
