@@ -158,10 +158,10 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     lim2 = limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0
     pack, table, row_bytes = buf.writer()
     commit_at = buf.commit(0)
-    k = view.k
+    n_act = view.k
     kernel = float_kernel(controller) if c_hat.shape == (2, 2) else None
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
-    (c11, c12), (c21, c22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
+    (h11, h12), (h21, h22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
     sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
     hidden = stages.plant.hot()
     probe_step = probe.step
@@ -190,7 +190,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         if kernel is not None:
             tau, r1, r2, V, a, beta, sat = kernel(
                 e1x, e1y, e2x, e2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
-                c11, c12, c21, c22,
+                h11, h12, h21, h22,
             )
             W = float(W_fn(V, c_hat))
         else:
@@ -198,14 +198,14 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
                 x1=np.array((e1x, e1y)), x2=np.array((e2x, e2y)))
             out = controller(seen, c_hat)
             W = float(W_fn(out.V, c_hat))
-            c11, c12, c21, c22 = _as_row(c_hat, (2, 2))
-            tau = _as_row(out.tau, (k,))
+            h11, h12, h21, h22 = _as_row(c_hat, (2, 2))
+            tau = _as_row(out.tau, (n_act,))
             V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
         if actuator is not None:
             tau = actuator.deliver(t, tau)
         if probe_step is not None:
             probe_step(i)
-        pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, c11, c12, c21, c22, *tau, V, W,
+        pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, h11, h12, h21, h22, *tau, V, W,
              a, beta, 1.0 if sat else 0.0)
         end.samples = i + 1
         if i == commit_at:
@@ -231,13 +231,13 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
                 return
             warn_list = wl
         if kernel is not None:
-            c11 += dt * (r1 * e2x)
-            c12 += dt * (r1 * e2y)
-            c21 += dt * (r2 * e2x)
-            c22 += dt * (r2 * e2y)
-            c_flat[0] = c11
-            c_flat[1] = c12
-            c_flat[2] = c21
-            c_flat[3] = c22
+            h11 += dt * (r1 * e2x)
+            h12 += dt * (r1 * e2y)
+            h21 += dt * (r2 * e2x)
+            h22 += dt * (r2 * e2y)
+            c_flat[0] = h11
+            c_flat[1] = h12
+            c_flat[2] = h21
+            c_flat[3] = h22
         else:
             c_hat += dt * out.c_hat_dot

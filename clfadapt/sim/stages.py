@@ -101,8 +101,8 @@ class HiddenForce(PlantStage):
     nan_from: float = math.inf
 
     def __post_init__(self) -> None:
-        (k11, k12), (k21, k22) = np.asarray(self.C, dtype=float).reshape(2, 2).tolist()
-        object.__setattr__(self, "_k", (k11, k12, k21, k22))
+        (C11, C12), (C21, C22) = np.asarray(self.C, dtype=float).reshape(2, 2).tolist()
+        object.__setattr__(self, "_k", (C11, C12, C21, C22))
         object.__setattr__(self, "_d_of_t", self.delta.time_only())
 
     def force(self, t: float, x1x: float, x1y: float, x2x: float, x2y: float,
@@ -115,8 +115,8 @@ class HiddenForce(PlantStage):
         else:
             x = np.array((x1x, x1y, x2x, x2y))
             d1, d2 = self.delta(t, x, np.linalg.inv(st.M)).tolist()
-        k11, k12, k21, k22 = self._k  # type: ignore[attr-defined]
-        return (-(k11 * x2x + k12 * x2y) + d1 * x2x, -(k21 * x2x + k22 * x2y) + d2 * x2y)
+        C11, C12, C21, C22 = self._k  # type: ignore[attr-defined]
+        return (-(C11 * x2x + C12 * x2y) + d1 * x2x, -(C21 * x2x + C22 * x2y) + d2 * x2y)
 
     def hot(self) -> Callable[[float, float, float, float, float, TaskSpaceState],
                               tuple[float, float]]:
@@ -124,7 +124,7 @@ class HiddenForce(PlantStage):
         d_of_t = self._d_of_t  # type: ignore[attr-defined]
         if d_of_t is None:
             return self.force
-        k11, k12, k21, k22 = self._k  # type: ignore[attr-defined]
+        C11, C12, C21, C22 = self._k  # type: ignore[attr-defined]
         nan_from = self.nan_from
         nan = math.nan
 
@@ -133,7 +133,7 @@ class HiddenForce(PlantStage):
             if t >= nan_from:
                 return nan, nan
             d1, d2 = d_of_t(t)
-            return (-(k11 * x2x + k12 * x2y) + d1 * x2x, -(k21 * x2x + k22 * x2y) + d2 * x2y)
+            return (-(C11 * x2x + C12 * x2y) + d1 * x2x, -(C21 * x2x + C22 * x2y) + d2 * x2y)
 
         return force
 
