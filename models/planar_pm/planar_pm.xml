@@ -4,7 +4,7 @@
   <compiler angle="radian" autolimits="true"/>
 
   <!-- Euler: its joint damping is integrated implicitly, and implicitfast gave the same
-       trajectories on this model. Dense Jacobian: clfadapt.engine reads efc_J as a dense
+       trajectories on this model. Dense Jacobian: clfadapt.robots reads efc_J as a dense
        (nefc, nv) block. Planar mechanism: no gravity, no contacts. -->
   <option timestep="0.001" integrator="Euler" gravity="0 0 0" jacobian="dense">
     <flag contact="disable"/>
