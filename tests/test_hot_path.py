@@ -168,11 +168,14 @@ def test_law_matches_call_and_W_matches_numpy(rng: np.random.Generator) -> None:
                                 rng.normal(size=2))
             c_hat = rng.normal(size=(2, 2))
             out = ctrl(st, c_hat)
-            tau, r1, r2, V, a, beta, sat = ctrl.law_floats(
+            tau, d11, d12, d21, d22, V, a, beta, sat = ctrl.law_floats(
                 *x.tolist(), st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                 *c_hat.reshape(-1).tolist())
             assert out.tau.tolist() == tau
-            assert out.c_hat_dot.tolist() == [[r1 * x[2], r1 * x[3]], [r2 * x[2], r2 * x[3]]]
+            assert out.c_hat_dot.tolist() == [[d11, d12], [d21, d22]]
+            r1, r2 = -ctrl.gamma_matrix @ np.linalg.solve(st.M, 2.0 * (ctrl.P[2:] @ x))
+            np.testing.assert_allclose([[d11, d12], [d21, d22]], np.outer([r1, r2], x[2:]),
+                                       rtol=1e-12, atol=1e-14)
             assert (out.V, out.a, out.beta, out.saturated) == (V, a, beta, sat)
             E = c_hat - C
             ref = V + 0.5 * float(np.sum(E * (ctrl.gamma_inv @ E)))

@@ -188,7 +188,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             rx, ry, rvx, rvy = reference.at(t)
             e1x, e1y, e2x, e2y = e1x - rx, e1y - ry, e2x - rvx, e2y - rvy
         if kernel is not None:
-            tau, r1, r2, V, a, beta, sat = kernel(
+            tau, d11, d12, d21, d22, V, a, beta, sat = kernel(
                 e1x, e1y, e2x, e2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                 h11, h12, h21, h22,
             )
@@ -231,10 +231,10 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
                 return
             warn_list = wl
         if kernel is not None:
-            h11 += dt * (r1 * e2x)
-            h12 += dt * (r1 * e2y)
-            h21 += dt * (r2 * e2x)
-            h22 += dt * (r2 * e2y)
+            h11 += dt * d11
+            h12 += dt * d12
+            h21 += dt * d21
+            h22 += dt * d22
             c_flat[0] = h11
             c_flat[1] = h12
             c_flat[2] = h21

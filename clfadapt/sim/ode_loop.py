@@ -126,9 +126,9 @@ def _ode_floats(
         st = plant.state(x)
         out = law(x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                   c11, c12, c21, c22)
-        tau, r1, r2 = out[0], out[1], out[2]
+        tau = out[0]
         xd = plant.rhs(t, x, asarray(tau)).tolist()
-        xd += (r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y)
+        xd += out[1:5]  # Chat'
         return xd, out
 
     def rk4(t: float, z: list[float], h: float, k1: list[float]) -> list[float]:
@@ -150,12 +150,12 @@ def _ode_floats(
     w_err = buf.extras.get("w_err")
     end = RunEnd()
     k1, out = field(0.0, z)
-    W_i = W_fn(out[3], c0)
+    W_i = W_fn(out[5], c0)
     try:
         with end:
             for i in range(steps + 1):
                 t = end.t = i * dt
-                tau, _, _, V, a, beta, sat = out
+                tau, _, _, _, _, V, a, beta, sat = out
                 pack(table, i * row_bytes, t, *z, *tau, V, W_i, a, beta, 1.0 if sat else 0.0)
                 n_rows = i + 1
                 if i == commit_at:
@@ -172,11 +172,11 @@ def _ode_floats(
                         end.stop("diverged", msg)
                         break
                 k1_next, out_next = field(t + dt, z_next)
-                W_next = W_fn(out_next[3], c_of(z_next))
+                W_next = W_fn(out_next[5], c_of(z_next))
                 if w_err is not None and W_next - W_i > -guard * max(1.0, abs(W_i)):
                     z_half = rk4(t, z, 0.5 * dt, k1)
                     z_half = rk4(t + 0.5 * dt, z_half, 0.5 * dt, field(t + 0.5 * dt, z_half)[0])
-                    W_half = W_fn(field(t + dt, z_half)[1][3], c_of(z_half))
+                    W_half = W_fn(field(t + dt, z_half)[1][5], c_of(z_half))
                     w_err[i] = (16.0 / 15.0) * abs(W_next - W_half)
                 z, k1, out, W_i = z_next, k1_next, out_next, W_next
     finally:

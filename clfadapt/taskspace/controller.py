@@ -61,8 +61,10 @@ class TaskSpaceOutput(NamedTuple):
     saturated: bool  # the torque bound scaled tau down
 
 
-LawFloats = Callable[..., tuple[list[float], float, float, float, float, float, bool]]
-"""(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22) -> (tau, r1, r2, V, a, beta, saturated)."""
+LawFloats = Callable[..., tuple[list[float], float, float, float, float, float, float, float,
+                                bool]]
+"""(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)
+-> (tau, d11, d12, d21, d22, V, a, beta, saturated), with Chat' = [[d11, d12], [d21, d22]]."""
 
 
 @runtime_checkable
@@ -71,8 +73,8 @@ class FloatKernel(Protocol):
 
     ``law_floats(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)`` takes the state,
     ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists and Chat's entries, and returns
-    ``(tau (k,), r1, r2, V, a, beta, saturated)`` with ``Chat' = r X2^T``, i.e.
-    ``Chat'_ij = r_i X2_j``. A class that implements it promises that ``__call__`` gives the
+    ``(tau (k,), d11, d12, d21, d22, V, a, beta, saturated)`` with
+    ``Chat' = [[d11, d12], [d21, d22]]`` (for the paper's law ``Chat' = r X2^T``). A class that implements it promises that ``__call__`` gives the
     same numbers (``tests/test_hot_path.py`` checks it bit for bit for
     :class:`TaskSpaceController`). The loops choose it through :func:`float_kernel`, never by
     looking at which methods a class overrides: a subclass that changes ``__call__`` must
@@ -151,18 +153,20 @@ class TaskSpaceController:
         x1x, x1y = st.x1.tolist()
         x2x, x2y = st.x2.tolist()
         (c11, c12), (c21, c22) = c_hat.tolist()
-        tau, r1, r2, V, a, beta, saturated = self.law_floats(
+        tau, d11, d12, d21, d22, V, a, beta, saturated = self.law_floats(
             x1x, x1y, x2x, x2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
             c11, c12, c21, c22,
         )
-        c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])
+        c_dot = np.array([[d11, d12], [d21, d22]])
         return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
 
     def law_floats(
         self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
         J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
-    ) -> tuple[list[float], float, float, float, float, float, bool]:
-        """The law on floats: (tau (k,), r1, r2, V, a, beta, saturated), Chat' = r X2^T.
+    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
+        """The law on floats: (tau (k,), Chat' (4 floats, row-major), V, a, beta, saturated).
+
+        Chat' = -Gamma w X2^T = r X2^T with r = -Gamma w.
 
         ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists: the
         :class:`FloatKernel` protocol. ``__call__`` wraps it; the loops call it directly
@@ -232,7 +236,9 @@ class TaskSpaceController:
         if self._bound is not None:
             tau, saturated = self._bound.scale(tau)
         g11, g12, g21, g22 = self._Gf
-        return tau, -(g11 * w1 + g12 * w2), -(g21 * w1 + g22 * w2), V, a, beta, saturated  # -Gw
+        r1 = -(g11 * w1 + g12 * w2)  # r = -Gamma w
+        r2 = -(g21 * w1 + g22 * w2)
+        return (tau, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated)
 
     # -- what the theory says about it --------------------------------------------------
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
