@@ -1,47 +1,42 @@
-"""scripts/sweep.py: determinism across worker counts, the report's keys, replay, bad arguments."""
+"""The sweep: determinism across worker counts, the report's keys, replay, the manipulator in
+metres (through clfadapt.experiments.sweep), and scripts/sweep.py's command line (bad arguments
+in process, one end-to-end run in a subprocess)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pytest
 
+from clfadapt.experiments import sweep as S
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "sweep.py"
-SHORT = ("--n", "4", "--duration", "3", "--seed", "7", "--no-progress")
-
-
-def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
-
-
-def _sweep(tmp_path: Path, workers: int) -> dict[str, Any]:
-    out = tmp_path / f"w{workers}.json"
-    proc = _run(*SHORT, "--workers", str(workers), "--json", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(out.read_text())
+CFG = S.make_config("ode", duration=3.0)
+SEED = 7
+# the case seeds of master seed 7: SeedSequence([7, i]).generate_state(1)[0]
+SEEDS_7 = [2083679832, 369571992, 1009178997, 3466196061]
 
 
 @pytest.fixture(scope="module")
-def sweeps(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], dict[str, Any]]:
-    tmp = tmp_path_factory.mktemp("sweep")
-    return _sweep(tmp, 1), _sweep(tmp, 2)
+def sweeps() -> tuple[dict[str, Any], dict[str, Any]]:
+    return tuple(S.run_sweep(CFG, 4, SEED, workers=k, progress=False)  # type: ignore[return-value]
+                 for k in (1, 2))
 
 
 def test_identical_across_worker_counts(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
     one, two = sweeps
     assert (one["workers"], two["workers"]) == (1, 2)
-    strip = ("workers", "chunksize", "wall_s", "cpu_s")
-    assert {k: v for k, v in one.items() if k not in strip} == {
-        k: v for k, v in two.items() if k not in strip
-    }
+    assert S.deterministic_part(one) == S.deterministic_part(two)
+    assert set(one) - set(S.deterministic_part(one)) == set(S.RUN_KEYS)
     assert [c["index"] for c in two["cases"]] == [0, 1, 2, 3]
-    assert len({c["seed"] for c in two["cases"]}) == 4
+    assert [c["seed"] for c in two["cases"]] == SEEDS_7
 
 
 def test_report_keys(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
@@ -50,16 +45,20 @@ def test_report_keys(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
                 "wall_s", "counts", "failed", "cases"):
         assert key in rep
     assert rep["n"] == 4
-    assert 0.0 <= rep["success_rate"] <= 1.0
-    assert set(rep["settle_2pct_s_percentiles"]) == {"5", "25", "50", "75", "95"}
-    assert sum(rep["counts"].values()) == 4
-    assert rep["failed"] == 4 - rep["counts"]["settled"]
-    assert rep["counts"]["error"] == 0, rep["worst_cases"]["error"]
+    # 3 s is far too short to settle within 2% (the random plants take 10 s and more)
+    assert rep["counts"] == {"settled": 0, "not_settled": 4, "diverged": 0, "error": 0}
+    assert rep["success_rate"] == 0.0 and rep["failed"] == 4
+    assert rep["settle_2pct_s_percentiles"] == {"5": None, "25": None, "50": None, "75": None,
+                                                "95": None}
     worst = [r for rows in rep["worst_cases"].values() for r in rows]
-    assert worst, "every case is listed in some category when n <= --worst"
+    assert sorted(r["index"] for r in worst) == [0, 1, 2, 3], "n <= worst: all are listed"
     for r in worst:
         assert {"seed", "params", "status", "replay"} <= set(r)
         assert set(r["params"]) == {"C", "delta", "x0"}
+        assert r["replay"] == (
+            f"python scripts/sweep.py --plant ode --duration 3 --replay {r['seed']}")
+    # Theorem 1: W does not rise (up to the integration error)
+    assert rep["max_w_rise"] == max(c["max_w_rise"] for c in rep["cases"]) < 1e-6
 
 
 def test_parameters_inside_the_box(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
@@ -73,25 +72,18 @@ def test_parameters_inside_the_box(sweeps: tuple[dict[str, Any], dict[str, Any]]
         assert abs(bound[0]) <= 0.5 and abs(bound[1]) <= 1.0
 
 
-def test_replay_reproduces_the_sweep(sweeps: tuple[dict[str, Any], dict[str, Any]],
-                                     tmp_path: Path) -> None:
-    case = sweeps[1]["cases"][2]
-    out = tmp_path / "replay.json"
-    proc = _run("--duration", "3", "--replay", str(case["seed"]), "--json", str(out))
-    assert proc.returncode == 0, proc.stderr
-    assert str(case["seed"]) in proc.stdout and "settle_2pct_s" in proc.stdout
-    rep = json.loads(out.read_text())
+def test_replay_reproduces_the_sweep(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    case = sweeps[1]["cases"][2]  # run in a worker process; replayed here
+    rec, _, _ = S.replay(case["seed"], CFG)
     for key in ("params", "status", "settled", "settle_2pct_s", "final_norm", "iae", "effort",
                 "peak_tau", "max_w_rise"):
-        assert rep[key] == case[key], key
+        assert rec[key] == case[key], key
 
 
-def test_manipulator_cases_in_metres(tmp_path: Path) -> None:
-    out = tmp_path / "m.json"
-    proc = _run("--plant", "manipulator", "--n", "2", "--duration", "0.5", "--workers", "2",
-                "--no-progress", "--json", str(out))
-    assert proc.returncode == 0, proc.stderr
-    rep = json.loads(out.read_text())
+def test_manipulator_cases_in_metres() -> None:
+    cfg = S.make_config("manipulator", duration=0.5)
+    assert cfg.x0_radius == 0.08
+    rep = S.run_sweep(cfg, 2, 0, workers=1, progress=False)
     assert rep["counts"]["error"] == 0, rep["worst_cases"]["error"]
     assert rep["controller"]["gamma"] == 1e4
     for c in rep["cases"]:
@@ -99,15 +91,54 @@ def test_manipulator_cases_in_metres(tmp_path: Path) -> None:
         assert 0.008 - 1e-12 <= r <= 0.08
 
 
+def _script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("sweep_script", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 @pytest.mark.parametrize(
     "args",
     [("--n", "0"), ("--n", "-3"), ("--workers", "0"), ("--plant", "pendulum"),
-     ("--duration", "0"), ("--dt", "nan"), ("--seed", "-1"), ("--n", "two")],
+     ("--duration", "0"), ("--dt", "nan"), ("--seed", "-1"), ("--n", "two"),
+     ("--dt", "2", "--duration", "1"), ("--npz", "x.npz"),
+     ("--replay", "1", "--bench-workers", "1")],
 )
-def test_bad_arguments(args: tuple[str, ...]) -> None:
-    proc = _run(*args)
-    assert proc.returncode == 2
-    assert proc.stdout == ""
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("sweep.py: error:"), proc.stderr
-    assert "Traceback" not in proc.stderr
+def test_bad_arguments(args: tuple[str, ...], capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script().main(list(args)) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sweep.py: error:"), err
+
+
+def test_plant_choices_are_the_registry() -> None:
+    action = next(a for a in _script().build_parser()._actions if a.dest == "plant")
+    assert tuple(action.choices) == S.plants()
+
+
+def test_cli_end_to_end(sweeps: tuple[dict[str, Any], dict[str, Any]], tmp_path: Path) -> None:
+    """The script in a subprocess writes what the library reports, and prints its summary."""
+    out = tmp_path / "s.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--n", "2", "--duration", "3", "--seed", str(SEED),
+         "--workers", "1", "--no-progress", "--json", str(out)],
+        capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    rep = json.loads(out.read_text())
+    assert [c["seed"] for c in rep["cases"]] == SEEDS_7[:2]
+    assert rep["counts"] == {"settled": 0, "not_settled": 2, "diverged": 0, "error": 0}
+    assert rep["workers"] == 1 and rep["chunksize"] == 1
+    assert rep["cases"] == sweeps[0]["cases"][:2]  # case i does not depend on n
+    lib = S.summarize(sweeps[0]["cases"][:2], CFG, SEED, worst=5)
+    assert S.deterministic_part(rep) == lib
+    lines = proc.stdout.splitlines()
+    assert lines[0] == ("plant ode, T = 3 s, dt = 0.001 s, delta mix, |x0| <= 10, "
+                        "|C_ij| <= 20, Gamma 1, seed 7")
+    assert lines[1] == ("n = 2: settled within 2% by T: 0 (0.0%); failed 2 "
+                        "(not settled 2, diverged 0, error 0)")
+    assert lines[:-1] == S.format_summary(lib).splitlines()  # and the wall time
+    assert lines[-1].startswith("wall ") and lines[-1].endswith("with 1 worker(s), chunksize 1")
