@@ -217,8 +217,9 @@ def test_mechanism_decimation_is_global_across_chunks(tmp_path: Path) -> None:
 def test_bad_shapes_and_config_raise(tmp_path: Path) -> None:
     with pytest.raises(ConfigurationError):
         Recorder(tmp_path / "a.rrd", recording_name="a", c_true=np.eye(3), n_act=2)
-    with pytest.raises(ConfigurationError):
-        Recorder(tmp_path / "b.rrd", recording_name="b", c_true=C_TRUE, n_act=4)
+    for bad_n_act in (0, -1, 2.0, True):  # any integer >= 1 is fine (see test_view.py)
+        with pytest.raises(ConfigurationError, match="n_act"):
+            Recorder(tmp_path / "b.rrd", recording_name="b", c_true=C_TRUE, n_act=bad_n_act)
     d = _synth(10, 2)
     with Recorder(tmp_path / "c.rrd", recording_name="c", c_true=C_TRUE, n_act=2) as rec:
         args = [d[k] for k in _SCALAR_KEYS]

@@ -8,16 +8,19 @@ Layout of a recording (timeline ``sim_time``, a duration in seconds, stored in i
     state/velocity/x, state/velocity/y     X2, velocity                [position_unit/s]
     c_hat/c11 .. c_hat/c22                 adaptive estimate of C      [c_unit]
     c_hat/c11_true .. c_hat/c22_true       true C, constant reference  [c_unit]
-    tau/tau1 .. tau/tauk                   actuator torques            [tau_unit]
+    tau/tau1 .. tau/tauk                   actuator torques, any k >= 1 [tau_unit]
     lyapunov/V, lyapunov/W                 CLF V and Lyapunov function W of the theorem
-    sontag/a, sontag/beta                  inputs of Sontag's formula
+    sontag/a, sontag/beta                  inputs of Sontag's formula, raw
+    sontag/symlog/a, sontag/symlog/beta    the same through symlog10 (see :func:`symlog10`);
+                                           these are what the a, β panel plots
     events                                 rr.TextLog (divergence messages, early stops, ...)
 
 and, with ``mechanism=True`` (all in absolute plane coordinates [position_unit])::
 
     mechanism/world                        static Transform3D(scale=(1, -1, 1)): y points up
-    mechanism/world/chains                 LineStrips2D, 3 strips (A_i -> B_i -> tip) per time
-    mechanism/world/joints                 Points2D, the 9 points of the chains per time
+    mechanism/world/chains                 LineStrips2D, m strips (A_i -> B_i -> tip) per time,
+                                           m = number of kinematic chains (any m >= 1)
+    mechanism/world/joints                 Points2D, the 3 m points of the chains per time
     mechanism/world/ee                     Points2D, current end-effector position
     mechanism/world/ee_trail               Points2D, same positions; the blueprint shows this
                                            entity over [-inf, cursor] -> the path so far
@@ -27,13 +30,22 @@ Every scalar channel is its own entity with one scalar per row; names and units 
 static ``rr.SeriesLines`` of each entity (legend). The true C entries are logged as a column at
 the first and last time of every chunk: a constant line over the logged time range (SeriesLines
 has no dash style in 0.41, so the reference lines are thinner and lighter than the estimates).
+All four share the series name "true C", which the viewer's legend merges into one entry
+(an empty name would still give a blank entry); the estimates are named just ``c11`` ..
+``c22`` (the unit is in the panel title), so the legend has 5 short entries, not 8 long ones.
+
+Viewer layout (:meth:`Recorder.blueprint`): the mechanism (if any) left, a 2-column grid of the
+time series right (3 x 2 without the mechanism); the a, β panel plots the symlog10 series (raw
+a, β one tab away); the Events log is added (the blueprint is sent again) only once an event is
+logged, so an uneventful run gives all the room to the plots. The time panel starts collapsed
+(play controls and time slider only).
 
 Rerun's 2-D views draw y downwards (rerun-io/rerun#1387: ViewCoordinates are ignored in 2-D
 views), hence the mirror transform on ``mechanism/world``; the data themselves are stored
 unmodified.
 
 Bulk logging: everything goes through ``RecordingStream.send_columns``, one call per entity and
-per :meth:`Recorder.log_columns` call. Line strips are sent as a partitioned column (3 strips
+per :meth:`Recorder.log_columns` call. Line strips are sent as a partitioned column (m strips
 per row), so per-time mechanism data cost about as much as the scalars. The cost is dominated
 by the fixed cost of each call (~0.15 ms per entity), so call :meth:`Recorder.log_columns`
 with chunks of many steps (>= 500); see :func:`bench_recording` for numbers.
@@ -97,8 +109,8 @@ APPLICATION_ID_MECHANISM = "clfadapt_mechanism"
 _SCALARS_DESCRIPTOR = rr.Scalars.descriptor_scalars()
 _LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 
-# Colors (RGB): a qualitative palette (matplotlib tab10) for series, lighter variants for the
-# true-C reference lines.
+# Colors (RGB): a qualitative palette (matplotlib tab10) for series, cycled for any number of
+# series (_color), lighter variants for the true-C reference lines; chain colours, also cycled.
 _TAB = [
     (31, 119, 180),
     (255, 127, 14),
@@ -106,9 +118,34 @@ _TAB = [
     (214, 39, 40),
     (148, 103, 189),
     (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 ]
 _TAB_LIGHT = [(174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150)]
-_CHAIN_COLORS = [(230, 85, 13), (49, 130, 189), (49, 163, 84)]
+_CHAIN_COLORS = [
+    (230, 85, 13),
+    (49, 130, 189),
+    (49, 163, 84),
+    (117, 107, 177),
+    (214, 97, 107),
+    (231, 186, 82),
+]
+
+
+def _color(palette: Sequence[tuple[int, int, int]], i: int) -> tuple[int, int, int]:
+    """The i-th colour of ``palette``, cycling: any number of series or chains gets a colour."""
+    return palette[i % len(palette)]
+
+
+_TRUE_C_NAME = "true C"
+"""Series name shared by the four true-C lines: the legend merges equal names into one entry."""
+
+_SYMLOG_DECADES = 6
+"""Auto ``sontag_floor``: this many decades below the first chunk's peak of |a|, β."""
+
+_SYMLOG_PATHS = ("sontag/symlog/a", "sontag/symlog/beta")
 
 _C_ENTRIES = ("c11", "c12", "c21", "c22")
 
@@ -120,8 +157,36 @@ def scalar_entity_paths(n_act: int) -> list[str]:
         + [f"c_hat/{c}" for c in _C_ENTRIES]
         + [f"c_hat/{c}_true" for c in _C_ENTRIES]
         + [f"tau/tau{j + 1}" for j in range(n_act)]
-        + ["lyapunov/V", "lyapunov/W", "sontag/a", "sontag/beta"]
+        + ["lyapunov/V", "lyapunov/W", "sontag/a", "sontag/beta", *_SYMLOG_PATHS]
     )
+
+
+def symlog10(x: np.ndarray, floor: float) -> np.ndarray:
+    """Signed log: ``sign(x) * log10(1 + |x| / floor)``, elementwise; NaN stays NaN.
+
+    ``floor`` > 0 (same unit as ``x``) is where the scale turns linear: for |x| >> floor the
+    result is ``sign(x) * (log10|x| - log10 floor)``, i.e. y = ±k means |x| ≈ floor * 10**k
+    (k >= 1), and y = 0 means x = 0. Monotonic and odd, so sign changes and ordering survive.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.sign(x) * np.log10(1.0 + np.abs(x) / floor)
+
+
+def _auto_floor(a: np.ndarray, beta: np.ndarray) -> float:
+    """``_SYMLOG_DECADES`` decades below the peak of the finite |a|, |β|, a power of ten.
+
+    Falls back to 1e-6 when there is no finite non-zero value (e.g. a first chunk of zeros).
+    """
+    v = np.abs(np.concatenate([np.ravel(a), np.ravel(beta)]))
+    v = v[np.isfinite(v) & (v > 0)]
+    if v.size == 0:
+        return 1e-6
+    return float(10.0 ** (np.floor(np.log10(v.max())) - _SYMLOG_DECADES))
+
+
+def _floor_label(floor: float) -> str:
+    return f"{floor:.0e}".replace("e-0", "e-").replace("e+0", "e")
 
 
 def _unit_suffix(unit: str) -> str:
@@ -140,6 +205,11 @@ def _time_column(t: np.ndarray) -> rr.TimeColumn:
 def _scalar_column(values: np.ndarray) -> list[rr.ComponentColumn]:
     """One scalar per row, without the attrs/validation overhead of ``rr.Scalars.columns``."""
     return [rr.components.ScalarBatch(values).described(_SCALARS_DESCRIPTOR).partition()]
+
+
+def _is_count(v: object) -> bool:
+    """True for an integer >= 1 (bool excluded)."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1
 
 
 def _port_open(port: int, timeout_s: float = 1.0) -> bool:
@@ -163,7 +233,7 @@ class Recorder:
     c_true:
         (2, 2) true damping matrix C, drawn as constant reference lines next to ``c_hat``.
     n_act:
-        Number of actuators k (2 or 3): ``tau`` has shape (N, k).
+        Number of actuators k >= 1: ``tau`` has shape (N, k).
     position_unit:
         Unit of positions, e.g. ``"m"``; ``""`` for the dimensionless paper example. Velocities
         are labelled ``position_unit/s``.
@@ -180,6 +250,14 @@ class Recorder:
         1 (default) logs every step, which is cheap enough at 20k steps (see module docstring).
     port:
         Port of the spawned viewer's gRPC server (only with ``spawn=True``).
+    n_chains:
+        Number m >= 1 of kinematic chains drawn in the mechanism view (``chains`` has shape
+        (N, m, 3, 2)); default (None): taken from the first ``chains`` logged. Later chunks
+        must keep it.
+    sontag_floor:
+        Linear threshold s > 0 of the symlog10 series of a and β (same unit as a, β); default
+        (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of |a|, |β|,
+        rounded down to a power of ten. See :meth:`blueprint` for why.
     """
 
     def __init__(
@@ -196,12 +274,22 @@ class Recorder:
         c_unit: str | None = None,
         mechanism_every: int = 1,
         port: int = 9876,
+        n_chains: int | None = None,
+        sontag_floor: float | None = None,
     ) -> None:
         c_true = np.asarray(c_true, dtype=np.float64)
         if c_true.shape != (2, 2):
             raise ConfigurationError(f"Recorder: c_true must have shape (2, 2), got {c_true.shape}")
-        if n_act not in (2, 3):
-            raise ConfigurationError(f"Recorder: n_act must be 2 or 3, got {n_act}")
+        if not _is_count(n_act):
+            raise ConfigurationError(f"Recorder: n_act must be an integer >= 1, got {n_act!r}")
+        if n_chains is not None and not _is_count(n_chains):
+            raise ConfigurationError(
+                f"Recorder: n_chains must be an integer >= 1 or None, got {n_chains!r}"
+            )
+        if sontag_floor is not None and not (np.isfinite(sontag_floor) and sontag_floor > 0):
+            raise ConfigurationError(
+                f"Recorder: sontag_floor must be finite and > 0 or None, got {sontag_floor!r}"
+            )
         if int(mechanism_every) < 1:
             raise ConfigurationError(
                 f"Recorder: mechanism_every must be >= 1, got {mechanism_every}"
@@ -214,6 +302,8 @@ class Recorder:
         self.position_unit = position_unit
         self.mechanism = bool(mechanism)
         self.mechanism_every = int(mechanism_every)
+        self.n_chains: int | None = None if n_chains is None else int(n_chains)
+        self.sontag_floor: float | None = None if sontag_floor is None else float(sontag_floor)
         metric = position_unit == "m"
         self.tau_unit = tau_unit if tau_unit is not None else ("N·m" if metric else "")
         self.c_unit = c_unit if c_unit is not None else ("N·s/m" if metric else "")
@@ -224,6 +314,9 @@ class Recorder:
         self._last_t: float | None = None
         self._target_logged: np.ndarray | None = None
         self._streaming = False
+        self._has_events = False  # the blueprint shows the Events panel only once this is True
+        self._chains_styled = False
+        self._symlog_styled = False
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -238,8 +331,13 @@ class Recorder:
             self._rec.save(self.path)
 
         self._rec.send_recording_name(recording_name)
-        self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+        self._send_blueprint()
         self._log_static()
+
+    @property
+    def has_events(self) -> bool:
+        """True once :meth:`log_event` logged something (the layout then has the Events log)."""
+        return self._has_events
 
     # ------------------------------------------------------------------ setup
 
@@ -267,22 +365,62 @@ class Recorder:
             return False
         return True
 
-    def blueprint(self) -> rrb.Blueprint:
-        """The default layout: 2-D mechanism (if any) left, six time-series panels, event log."""
+    def blueprint(self, *, events: bool | None = None) -> rrb.Blueprint:
+        """The default layout: 2-D mechanism (if any) left, a grid of time-series panels right.
+
+        ``events`` (default: :attr:`has_events`) adds the Events log (below the mechanism, or
+        below the plots); without events it is left out, so it takes no room.
+
+        The a, β panel is a pair of tabs. The first (shown) plots ``sontag/symlog/{a,beta}``,
+        i.e. :func:`symlog10` of a and β with floor s = ``sontag_floor``: a and β fall by 3 to
+        7 decades over a run (peak at t = 0, e.g. β: 0.17 -> 3e-8 in the manipulator run), so
+        on a linear axis the whole run is one spike at t = 0 and a flat line after it. A
+        clipped Y range (robust percentiles) was the other option; it only moves the problem
+        (the tail, decades below the clip, is still flat, and the range is known only at the
+        end of a run, too late for a live viewer). symlog10 shows every decade down to s at
+        once, works live from the first chunk, keeps the sign of a (a < 0: the drift already
+        decreases V), and reads simply: y = ±k means |value| ≈ s·10^k, y = 0 means 0; the
+        legend names s. The second tab plots the raw a, β (linear, as stored).
+
+        The C panel's legend has five short entries (c11 .. c22 and one merged "true C" for the
+        four thin reference lines), top right: over the steady state, not over the transient.
+        Without the mechanism the grid is 3 x 2 (tall enough panels keep their Y tick labels);
+        the time panel starts collapsed (play controls and slider only).
+        """
+        events = self._has_events if events is None else bool(events)
         pos_u = _unit_suffix(self.position_unit)
         vel_u = _unit_suffix(self.velocity_unit)
+        sontag = rrb.Tabs(
+            rrb.TimeSeriesView(
+                origin="sontag/symlog",
+                name="Sontag a, β (symlog₁₀)",
+                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop),
+            ),
+            rrb.TimeSeriesView(
+                origin="sontag",
+                contents=["+ sontag/a", "+ sontag/beta"],
+                name="a, β raw",
+            ),
+            active_tab=0,
+            name="Sontag inputs a, β",
+        )
         series = [
             rrb.TimeSeriesView(origin="state/position", name=f"Position error X1{pos_u}"),
             rrb.TimeSeriesView(origin="state/velocity", name=f"Velocity X2{vel_u}"),
             rrb.TimeSeriesView(
-                origin="c_hat", name=f"C estimate (thin: true C){_unit_suffix(self.c_unit)}"
+                origin="c_hat",
+                name=f"C estimate (thin: true C){_unit_suffix(self.c_unit)}",
+                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop),
             ),
             rrb.TimeSeriesView(origin="tau", name=f"Torques τ{_unit_suffix(self.tau_unit)}"),
             rrb.TimeSeriesView(origin="lyapunov", name="Lyapunov functions V, W"),
-            rrb.TimeSeriesView(origin="sontag", name="Sontag inputs a, β"),
+            sontag,
         ]
-        plots = rrb.Grid(*series, grid_columns=2, name="Time series")
-        events = rrb.TextLogView(origin="events", name="Events")
+        # Without the mechanism the plots have the whole window: 3 x 2 keeps them tall enough
+        # for Y tick labels (the viewer drops them below ~20 px per tick).
+        cols = 2 if self.mechanism else 3
+        plots: rrb.Container = rrb.Grid(*series, grid_columns=cols, name="Time series")
+        log = rrb.TextLogView(origin="events", name="Events")
         if self.mechanism:
             trail_range = rrb.VisibleTimeRanges(
                 timeline=TIMELINE,
@@ -294,22 +432,26 @@ class Recorder:
                 name=f"Mechanism{pos_u}",
                 overrides={"mechanism/world/ee_trail": trail_range},
             )
-            left = rrb.Vertical(mech, events, row_shares=[4, 1])
+            left: rrb.Container | rrb.View = (
+                rrb.Vertical(mech, log, row_shares=[4, 1]) if events else mech
+            )
             root: rrb.Container = rrb.Horizontal(left, plots, column_shares=[2, 3])
         else:
-            root = rrb.Vertical(plots, events, row_shares=[5, 1])
+            root = rrb.Vertical(plots, log, row_shares=[5, 1]) if events else plots
         return rrb.Blueprint(
             root,
-            rrb.TimePanel(timeline=TIMELINE),
+            rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
             rrb.SelectionPanel(state="collapsed"),
             rrb.BlueprintPanel(state="collapsed"),
         )
+
+    def _send_blueprint(self) -> None:
+        self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
 
     def _log_static(self) -> None:
         rec = self._rec
         pos_u = _unit_suffix(self.position_unit)
         vel_u = _unit_suffix(self.velocity_unit)
-        c_u = _unit_suffix(self.c_unit)
         tau_u = _unit_suffix(self.tau_unit)
 
         def style(path: str, name: str, color: tuple[int, int, int], width: float = 1.5) -> None:
@@ -319,28 +461,21 @@ class Recorder:
             style(f"state/position/{axis}", f"{axis}{pos_u}", _TAB[i])
             style(f"state/velocity/{axis}", f"v{axis}{vel_u}", _TAB[i])
         for i, c in enumerate(_C_ENTRIES):
-            style(f"c_hat/{c}", f"{c} estimate{c_u}", _TAB[i], 2.0)
-            style(f"c_hat/{c}_true", f"{c} true{c_u}", _TAB_LIGHT[i], 1.0)
+            style(f"c_hat/{c}", c, _TAB[i], 2.0)
+            style(f"c_hat/{c}_true", _TRUE_C_NAME, _TAB_LIGHT[i], 1.0)  # one legend entry
         for j in range(self.n_act):
-            style(f"tau/tau{j + 1}", f"τ{j + 1}{tau_u}", _TAB[j])
+            style(f"tau/tau{j + 1}", f"τ{j + 1}{tau_u}", _color(_TAB, j))
         style("lyapunov/V", "V", _TAB[0])
         style("lyapunov/W", "W", _TAB[1])
         style("sontag/a", "a", _TAB[0])
         style("sontag/beta", "β", _TAB[1])
+        if self.sontag_floor is not None:
+            self._style_symlog()
 
         if self.mechanism:
             rec.log("mechanism/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
-            rec.log(
-                "mechanism/world/chains",
-                rr.LineStrips2D.from_fields(
-                    colors=_CHAIN_COLORS,
-                    radii=rr.Radius.ui_points(2.5),
-                    labels=["chain 1", "chain 2", "chain 3"],
-                    show_labels=False,
-                    draw_order=20.0,
-                ),
-                static=True,
-            )
+            if self.n_chains is not None:
+                self._style_chains()
             rec.log(
                 "mechanism/world/joints",
                 rr.Points2D.from_fields(
@@ -367,6 +502,35 @@ class Recorder:
                 static=True,
             )
 
+    def _style_chains(self) -> None:
+        """Static colours (cycled) and labels of the ``n_chains`` strips, once it is known."""
+        m = self.n_chains
+        assert m is not None
+        self._rec.log(
+            "mechanism/world/chains",
+            rr.LineStrips2D.from_fields(
+                colors=[_color(_CHAIN_COLORS, i) for i in range(m)],
+                radii=rr.Radius.ui_points(2.5),
+                labels=[f"chain {i + 1}" for i in range(m)],
+                show_labels=False,
+                draw_order=20.0,
+            ),
+            static=True,
+        )
+        self._chains_styled = True
+
+    def _style_symlog(self) -> None:
+        """Static legend of the symlog10 a, β series; names carry the floor s."""
+        floor = self.sontag_floor
+        assert floor is not None
+        s = _floor_label(floor)
+        for path, name, color in (
+            (_SYMLOG_PATHS[0], f"±log₁₀(1+|a|/{s})", _TAB[0]),
+            (_SYMLOG_PATHS[1], f"log₁₀(1+β/{s})", _TAB[1]),
+        ):
+            self._rec.log(path, rr.SeriesLines(names=name, colors=[color], widths=1.5), static=True)
+        self._symlog_styled = True
+
     # ---------------------------------------------------------------- logging
 
     def log_columns(
@@ -392,8 +556,10 @@ class Recorder:
         x: (n, 4) state (X1 x, X1 y [position_unit]; X2 x, X2 y [position_unit/s]).
         c_hat: (n, 2, 2) estimate of C.
         tau: (n, k) actuator torques, k = ``n_act``.
-        V, W, a, beta: (n,) CLF, Lyapunov function, Sontag inputs.
-        chains: (n, 3, 3, 2) per chain the points A_i, B_i, tip [position_unit] (mechanism only).
+        V, W, a, beta: (n,) CLF, Lyapunov function, Sontag inputs (a and beta are also logged
+            through :func:`symlog10`, as ``sontag/symlog/*``).
+        chains: (n, m, 3, 2) per chain i < m the points A_i, B_i, tip [position_unit] (mechanism
+            only); m = ``n_chains``, fixed by the constructor or by the first chains logged.
         ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
         target: (2,) absolute target position [position_unit] (mechanism only; static, re-logged
             only when it changes).
@@ -418,9 +584,11 @@ class Recorder:
             raise ConfigurationError(
                 "Recorder.log_columns: mechanism data given to a Recorder made with mechanism=False"
             )
-        chains_a = None if chains is None else self._check("chains", chains, (n, 3, 3, 2))
+        chains_a = None if chains is None else self._check_chains(chains, n)
         ee_a = None if ee is None else self._check("ee", ee, (n, 2))
         target_a = None if target is None else self._check("target", target, (2,))
+        if chains_a is not None and self.n_chains is None:
+            self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
             return
 
@@ -443,6 +611,13 @@ class Recorder:
         send("lyapunov/W", indexes=idx, columns=_scalar_column(W))
         send("sontag/a", indexes=idx, columns=_scalar_column(a))
         send("sontag/beta", indexes=idx, columns=_scalar_column(beta))
+        if self.sontag_floor is None:
+            self.sontag_floor = _auto_floor(a, beta)
+        if not self._symlog_styled:
+            self._style_symlog()
+        s = self.sontag_floor
+        send(_SYMLOG_PATHS[0], indexes=idx, columns=_scalar_column(symlog10(a, s)))
+        send(_SYMLOG_PATHS[1], indexes=idx, columns=_scalar_column(symlog10(beta, s)))
 
         if self.mechanism:
             self._log_mechanism(t, chains_a, ee_a, target_a)
@@ -484,11 +659,16 @@ class Recorder:
             return
         idx = [_time_column(t[sel])]
         if chains is not None:
+            if not self._chains_styled:
+                self._style_chains()
+            k = chains.shape[1]  # chains per row
             pts = np.ascontiguousarray(chains[sel], dtype=np.float32)
-            strips = rr.LineStrips2D.columns(strips=pts.reshape(m * 3, 3, 2)).partition([3] * m)
+            strips = rr.LineStrips2D.columns(strips=pts.reshape(m * k, 3, 2)).partition([k] * m)
             rec.send_columns("mechanism/world/chains", indexes=idx, columns=strips)
-            joints = rr.Points2D.columns(positions=pts.reshape(m * 9, 2)).partition([9] * m)
-            rec.send_columns("mechanism/world/joints", indexes=idx, columns=joints)
+            joints = rr.Points2D.columns(positions=pts.reshape(m * k * 3, 2))
+            rec.send_columns(
+                "mechanism/world/joints", indexes=idx, columns=joints.partition([k * 3] * m)
+            )
         if ee is not None:
             e = np.ascontiguousarray(ee[sel], dtype=np.float32)
             rec.send_columns(
@@ -507,10 +687,24 @@ class Recorder:
             )
         return arr
 
+    def _check_chains(self, chains: np.ndarray, n: int) -> np.ndarray:
+        """(n, m, 3, 2) float64, m = ``n_chains`` if fixed, else any m >= 1."""
+        arr = np.asarray(chains, dtype=np.float64)
+        if self.n_chains is not None:
+            return self._check("chains", arr, (n, self.n_chains, 3, 2))
+        if arr.ndim != 4 or arr.shape[0] != n or arr.shape[1] < 1 or arr.shape[2:] != (3, 2):
+            raise ShapeError(
+                f"Recorder.log_columns: chains must have shape ({n}, m, 3, 2) with m >= 1, "
+                f"got {arr.shape}"
+            )
+        return arr
+
     def log_event(self, t: float, text: str, level: str = "warn") -> None:
         """Log a text message (``rr.TextLog`` on entity ``events``) at sim time ``t`` [s].
 
         ``level`` is one of trace, debug, info, warn, error, critical (case-insensitive).
+        The first event also re-sends the blueprint, now with the Events panel (which is
+        left out of the layout until then).
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_event called after close()")
@@ -519,6 +713,9 @@ class Recorder:
             lvl = "WARN"
         if lvl not in _LEVELS:
             raise ConfigurationError(f"Recorder.log_event: unknown level {level!r}")
+        if not self._has_events:
+            self._has_events = True
+            self._send_blueprint()
         self._rec.send_columns(
             "events",
             indexes=[_time_column(np.array([t], dtype=np.float64))],
