@@ -63,11 +63,29 @@ process dies hard (SIGKILL, ``os._exit``, a segfault in the engine), the file ha
 footer. If the kill hits in the middle of a write, the last message is partial and
 ``RrdReader`` refuses the whole file; :func:`read_recording` then salvages the complete messages
 through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
+
+Write errors (measured with 0.41.0 on a full tmpfs): when the file sink's write fails (ENOSPC,
+EIO), Rerun logs the error, its writer thread ends, and a flush without a timeout then waits for
+ever (this hung runs for good). So every flush has a timeout (``flush_timeout_s``, 5 s): a dead
+writer makes it raise at once, a stuck one after the timeout. Before each chunk the free space
+is checked as well (``os.statvfs``, ~2 us), and a chunk that would not fit stops the recording
+before it is written. Either way :meth:`Recorder.log_columns` raises
+:class:`RecordingWriteError` (an OSError naming the errno, found by a probe write beside the
+file, and the last sim time the file holds), cuts the file back to the end of the last chunk
+that was written whole (so ``RrdReader`` reads it without repair), and ignores every later call:
+the loop stops with status ``error`` and the rest of the run (npz, summary) goes on. The
+environment variable ``CLFADAPT_FAULT_WRITE=ERRNO@K`` (e.g. ``ENOSPC@3``) makes the K-th chunk
+fail with that error, for tests.
+
+Signals: a chunk is logged inside :func:`clfadapt.io.signals.critical`, so Ctrl-C or SIGTERM
+never leaves half a chunk (some entities logged, others not) that a retry would duplicate.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
+import os
 import shutil
 import socket
 import subprocess
@@ -86,10 +104,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.io import signals
+from clfadapt.io.outputs import free_bytes, write_error
 
 __all__ = [
     "TIMELINE",
     "Recorder",
+    "RecordingWriteError",
     "bench_recording",
     "read_component",
     "read_recording",
@@ -221,6 +242,38 @@ def _port_open(port: int, timeout_s: float = 1.0) -> bool:
         return False
 
 
+FAULT_ENV = "CLFADAPT_FAULT_WRITE"
+"""``ERRNO@K``: the K-th chunk logged fails with that errno (tests of the write-error path)."""
+
+
+def _parse_fault(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        name, _, k = text.partition("@")
+        code = getattr(errno, name.strip().upper()) if not name.strip().isdigit() else int(name)
+        return int(code), max(1, int(k or 1))
+    except (AttributeError, ValueError):
+        raise ConfigurationError(f"{FAULT_ENV}={text!r}: expected ERRNO@K, e.g. ENOSPC@3"
+                                 ) from None
+
+
+class RecordingWriteError(OSError):
+    """The recording could not be written (ENOSPC, EIO, a writer that stopped or timed out).
+
+    ``t_saved`` is the last sim time [s] the file holds (None: no chunk was saved)."""
+
+    def __init__(self, code: int, text: str, path: str, t_saved: float | None) -> None:
+        super().__init__(code, text, path)
+        self.t_saved = t_saved
+
+    def __str__(self) -> str:
+        name = errno.errorcode.get(self.errno or 0, "error")
+        held = ("nothing of the run" if self.t_saved is None
+                else f"the run up to t = {self.t_saved:.4f} s")
+        return (f"{name} ({self.strerror}) writing {self.filename}; the recording holds {held}")
+
+
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
 
@@ -258,6 +311,9 @@ class Recorder:
         Linear threshold s > 0 of the symlog10 series of a and β (same unit as a, β); default
         (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of |a|, |β|,
         rounded down to a power of ten. See :meth:`blueprint` for why.
+    flush_timeout_s:
+        The longest wait for a chunk to reach the file (and for the footer at close); a
+        writer that takes longer is a write error (see the module docstring).
     """
 
     def __init__(
@@ -276,6 +332,7 @@ class Recorder:
         port: int = 9876,
         n_chains: int | None = None,
         sontag_floor: float | None = None,
+        flush_timeout_s: float = 5.0,
     ) -> None:
         c_true = np.asarray(c_true, dtype=np.float64)
         if c_true.shape != (2, 2):
@@ -317,6 +374,13 @@ class Recorder:
         self._has_events = False  # the blueprint shows the Events panel only once this is True
         self._chains_styled = False
         self._symlog_styled = False
+        self.flush_timeout_s = float(flush_timeout_s)
+        self.error: RecordingWriteError | None = None  # set once a write failed
+        self._fault = _parse_fault(os.environ.get(FAULT_ENV))
+        self._chunk_count = 0
+        self._good_size = 0  # file size after the last chunk that reached the file whole
+        self._good_t: float | None = None
+        self._chunk_bytes = 0  # size of the largest chunk so far
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -569,6 +633,8 @@ class Recorder:
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_columns called after close()")
+        if self.error is not None:  # the file is cut off already: the run is stopping
+            return
         t = np.asarray(t, dtype=np.float64)
         if t.ndim != 1:
             raise ShapeError(f"Recorder.log_columns: t must have shape (n,), got {t.shape}")
@@ -591,7 +657,15 @@ class Recorder:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
             return
+        self._check_space(float(t[0]))
+        with signals.critical():  # a chunk goes out whole: a signal waits until it is written
+            self._send_chunk(t, x, c_hat, tau, V, W, a, beta, chains_a, ee_a, target_a)
 
+    def _send_chunk(self, t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, tau: np.ndarray,
+                    V: np.ndarray, W: np.ndarray, a: np.ndarray, beta: np.ndarray,
+                    chains_a: np.ndarray | None, ee_a: np.ndarray | None,
+                    target_a: np.ndarray | None) -> None:
+        n = t.shape[0]
         rec = self._rec
         idx = [_time_column(t)]
         send = rec.send_columns
@@ -623,7 +697,7 @@ class Recorder:
             self._log_mechanism(t, chains_a, ee_a, target_a)
         self._n_logged += n
         self._last_t = float(t[-1])
-        self._flush_chunk()
+        self._flush_chunk(float(t[-1]))
 
     def _log_mechanism(
         self,
@@ -708,6 +782,8 @@ class Recorder:
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_event called after close()")
+        if self.error is not None:
+            return
         lvl = level.upper()
         if lvl == "WARNING":
             lvl = "WARN"
@@ -716,28 +792,71 @@ class Recorder:
         if not self._has_events:
             self._has_events = True
             self._send_blueprint()
-        self._rec.send_columns(
-            "events",
-            indexes=[_time_column(np.array([t], dtype=np.float64))],
-            columns=rr.TextLog.columns(text=[text], level=[lvl]),
-        )
-        self._flush_chunk()
+        with signals.critical():
+            self._rec.send_columns(
+                "events",
+                indexes=[_time_column(np.array([t], dtype=np.float64))],
+                columns=rr.TextLog.columns(text=[text], level=[lvl]),
+            )
+            self._flush_chunk(self._good_t)
 
-    def _flush_chunk(self) -> None:
+    def _check_space(self, t: float) -> None:
+        """Stop before a chunk that would not fit: less free space than twice the largest
+        chunk so far (and 1 MiB) left on the file's filesystem."""
+        try:
+            free = free_bytes(self.path)
+        except OSError:
+            return
+        if free < max(1 << 20, 2 * self._chunk_bytes):
+            self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)))
+
+    def _flush_chunk(self, t: float | None = None) -> None:
         """Make what was just logged durable before returning.
 
-        File only: a blocking flush (the data are in the file, i.e. survive a hard kill of the
-        process, once this returns; costs about as much as the logging itself is noisy, ~1 ms
-        per chunk). Teeing to a viewer: only start the flush, so that a slow or vanished viewer
-        never stalls the simulation.
+        File only: a blocking flush with a timeout (the data are in the file, i.e. survive a
+        hard kill of the process, once this returns; ~1 ms per chunk); a writer that failed or
+        does not finish in ``flush_timeout_s`` raises :class:`RecordingWriteError`. Teeing to
+        a viewer: only start the flush, so that a slow or vanished viewer never stalls the
+        simulation (the free-space check still guards the file).
         """
+        self._chunk_count += 1
+        if self._fault is not None and self._chunk_count >= self._fault[1]:
+            code = self._fault[0]
+            self._fail(OSError(code, os.strerror(code), str(self.path)))
         if not self._streaming:
-            self._rec.flush()
-            return
+            try:
+                self._rec.flush(timeout_sec=self.flush_timeout_s)
+            except Exception as exc:  # a dead writer raises at once, a stuck one on timeout
+                self._fail(exc)
+        else:
+            try:
+                self._rec.flush(timeout_sec=0.0)
+            except Exception as exc:  # a viewer that went away must not stop the run
+                _log.debug("Recorder: non-blocking flush failed: %s", exc)
         try:
-            self._rec.flush(timeout_sec=0.0)
-        except Exception as exc:  # a viewer that went away must not stop the run
-            _log.debug("Recorder: non-blocking flush failed: %s", exc)
+            size = os.path.getsize(self.path)
+        except OSError:
+            return
+        self._chunk_bytes = max(self._chunk_bytes, size - self._good_size)
+        self._good_size = size
+        if t is not None:
+            self._good_t = t
+
+    def _fail(self, cause: BaseException) -> None:
+        """A write failed: keep the file up to the last whole chunk, stop writing, raise."""
+        err = cause if isinstance(cause, OSError) else write_error(self.path, cause)
+        self.error = RecordingWriteError(err.errno or errno.EIO, err.strerror or str(err),
+                                         str(self.path), self._good_t)
+        self._truncate()
+        raise self.error
+
+    def _truncate(self) -> None:
+        """Cut the file back to the end of the last chunk that reached it whole."""
+        try:
+            if os.path.getsize(self.path) > self._good_size:
+                os.truncate(self.path, self._good_size)
+        except OSError as exc:  # pragma: no cover
+            _log.warning("Recorder: could not cut %s back: %s", self.path, exc)
 
     # ---------------------------------------------------------------- closing
 
@@ -760,12 +879,30 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
-        try:
-            self._rec.flush(timeout_sec=timeout_s if self._streaming else 1e38)
-        except Exception as exc:  # a stuck viewer must not cost the file
-            _log.warning("Recorder.close: flush did not complete (%s)", exc)
-        finally:
-            self._rec.disconnect()
+        if self.error is not None:  # no footer: the file ends with the last whole chunk
+            with signals.critical():
+                try:
+                    self._rec.flush(timeout_sec=0.0)
+                except Exception:  # the writer is gone already
+                    pass
+                self._rec.disconnect()
+                self._truncate()
+            return
+        with signals.critical():
+            try:
+                self._rec.flush(timeout_sec=timeout_s if self._streaming
+                                else self.flush_timeout_s)
+            except Exception as exc:  # a stuck viewer or a dead file writer must not hang us
+                _log.warning("Recorder.close: flush did not complete (%s)", exc)
+                if not self._streaming:
+                    err = write_error(self.path, exc)
+                    self.error = RecordingWriteError(err.errno or errno.EIO,
+                                                     err.strerror or str(err), str(self.path),
+                                                     self._good_t)
+            finally:
+                self._rec.disconnect()
+            if self.error is not None:
+                self._truncate()
 
     def __enter__(self) -> Recorder:
         return self

@@ -57,6 +57,8 @@ class SimulationResult:
         message: what happened and when, for any status but "completed".
         extras: plant-specific per-sample arrays (e.g. loop-closure residual, chain points).
         meta: the run's settings.
+        precomputed: the run's metrics, when the arrays hold only part of it (a streamed run:
+            ``clfadapt.sim.buffers.RunningMetrics``); None: computed from the arrays.
     """
 
     t: np.ndarray
@@ -73,6 +75,7 @@ class SimulationResult:
     message: str = ""
     extras: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    precomputed: Metrics | None = None
 
     @property
     def u(self) -> np.ndarray:
@@ -84,6 +87,8 @@ class SimulationResult:
         return self.status == "completed"
 
     def metrics(self) -> Metrics:
+        if self.precomputed is not None:
+            return self.precomputed
         if self.t.size == 0:
             nan = float("nan")
             return Metrics(nan, nan, nan, nan, nan, nan, nan)
@@ -101,9 +106,20 @@ class SimulationResult:
         )
 
     def save_npz(self, path: str | Path) -> None:
-        """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest."""
+        """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest.
+
+        Atomically: to a temporary file beside ``path``, renamed onto it once complete (an
+        existing file stays as it was if the write fails). Like ``numpy.savez``, a name that
+        does not end in ``.npz`` gets it appended (:func:`clfadapt.io.outputs.npz_path`).
+        """
+        from clfadapt.io.outputs import atomic_write, npz_path
+
+        with atomic_write(npz_path(path)) as f:
+            self._savez(f)
+
+    def _savez(self, f: Any) -> None:
         np.savez(
-            path,
+            f,
             t=self.t,
             x=self.x,
             c_hat=self.c_hat,

@@ -39,6 +39,7 @@ import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -211,6 +212,10 @@ class TaskSpaceView(ABC):
     k: int = 0
     #: the mechanism has closed kinematic loops (loop_residual is worth measuring)
     closed_loops: bool = False
+    #: [m] a loop-closure residual above this means the loop constraint broke: the run stops
+    #: there as diverged and the samples from there on are not data (normal runs of the
+    #: manipulator stay below 1.6e-8 m; a broken loop shows 0.2 m and more)
+    loop_tolerance: float = 1e-3
     #: number of kinematic chains drawn by chain_points (0: nothing to draw)
     n_chains: int = 0
 
@@ -447,9 +452,14 @@ class GeometryProbe:
     nothing to keep), ``sync(n)`` before it hands samples below n to a sink, and ``finish(n)``
     at the end.
 
+    The loop-closure check: ``sync(n)`` also looks at the residuals of the new samples; the
+    first one above the view's ``loop_tolerance`` (or not finite) sets ``broken``, and
+    :meth:`cut` ends the run there (the samples from it on are dropped).
+
     Attributes:
         shapes: per-sample arrays this probe fills, name -> shape of one sample; the loop
             allocates them (``loop_residual`` always, ``chains`` and ``ee`` when drawing).
+        broken: the first sample whose loop-closure residual is above the tolerance, or None.
     """
 
     def __init__(self, view: TaskSpaceView, n: int, every: int, draw: bool) -> None:
@@ -462,6 +472,9 @@ class GeometryProbe:
             self.shapes.update(chains=(view.n_chains, 3, 2), ee=(2,))
         self.arrays: dict[str, np.ndarray] = {}
         self.step = self._step if (view.closed_loops or draw) else None
+        self.tolerance = float(getattr(view, "loop_tolerance", 1e-3))
+        self.broken: int | None = None
+        self._checked = 0
 
     def bind(self, arrays: Mapping[str, np.ndarray]) -> None:
         """Receive the arrays named in ``shapes`` (n samples each)."""
@@ -477,6 +490,38 @@ class GeometryProbe:
 
     def sync(self, n: int) -> None:
         """Samples below n are complete (the generic probe writes them as it goes)."""
+        self._check(n)
+
+    def private(self) -> list[tuple[np.ndarray, int]]:
+        """Per-sample arrays of its own, as (array, samples per row), for a streamed run to give
+        back once they are used."""
+        return []
+
+    def _check(self, n: int) -> None:
+        """Look for the first broken loop among the samples ``_checked``..n-1."""
+        lo = self._checked
+        if n <= lo or self.broken is not None:
+            return
+        self._checked = n
+        if not self.view.closed_loops:
+            return
+        r = self.arrays["loop_residual"][lo:n]
+        bad = np.flatnonzero(~(r <= self.tolerance))
+        if bad.size:
+            self.broken = lo + int(bad[0])
+
+    def cut(self, end: Any, dt: float) -> bool:
+        """If a loop broke, end the run at its first broken sample (``end.samples``), as
+        diverged; True if it did."""
+        b = self.broken
+        if b is None or b >= end.samples:
+            return False
+        r = float(self.arrays["loop_residual"][b])
+        end.samples = b
+        end.stop("diverged", f"the loop constraint broke: loop-closure residual {r:.3g} m > "
+                 f"{self.tolerance:g} m at t = {b * dt:.4f} s; the samples from there on are "
+                 "dropped")
+        return True
 
     def finish(self, n: int) -> None:
         """The run ended after n samples."""

@@ -16,6 +16,7 @@ from clfadapt.errors import (
     ShapeError,
     SingularConfigurationError,
 )
+from clfadapt.io.memory import lazy_zeros
 from clfadapt.robots.base import (
     DEFAULT_COND_MAX,
     MODELS_DIR,
@@ -507,12 +508,12 @@ class PlanarPMProbe(GeometryProbe):
         ids = [m.site(f"tip_{i}").id for i in (1, 2, 3)] + [m.site("ee").id]
         lo, hi = min(ids), max(ids) + 1
         self.tip_src = d.site_xpos[lo:hi].reshape(-1)  # live views of the engine's arrays
-        self.tip_rows = np.zeros((n, 3 * (hi - lo)))
+        self.tip_rows = lazy_zeros((n, 3 * (hi - lo)))
         self._tips = [s - lo for s in ids]
         jnt = [int(m.dof_jntid[q]) for q in (*view.active_dofs, *view.passive_dofs)]
         lo, hi = min(jnt), max(jnt) + 1
         self.anchor_src = d.xanchor[lo:hi].reshape(-1)
-        self.anchor_rows = np.zeros((n // every + 1 if draw else 0, 3 * (hi - lo)))
+        self.anchor_rows = lazy_zeros((n // every + 1 if draw else 0, 3 * (hi - lo)))
         self._anchors = [j - lo for j in jnt]  # A_1..3 (active), B_1..3 (passive)
         self._filled = 0
         tip_rows, tip_src = self.tip_rows, self.tip_src
@@ -532,17 +533,28 @@ class PlanarPMProbe(GeometryProbe):
         r = self.tip_rows[rows]
         return r.reshape(len(r), r.shape[1] // 3, 3)[:, self._tips]  # (n, 4, 3): tips, EE
 
-    def residual(self, n: int) -> np.ndarray:
-        """(n,) loop-closure residual [m] of the samples below n."""
-        p = self._tip_points(slice(0, n))
+    def residual(self, n: int, lo: int = 0) -> np.ndarray:
+        """(n - lo,) loop-closure residual [m] of the samples lo..n-1."""
+        p = self._tip_points(slice(lo, n))
         dd = p[:, :3] - p[:, 3:]
         return np.sqrt(np.max((dd * dd).sum(axis=-1), axis=-1))
 
+    def private(self) -> list[tuple[np.ndarray, int]]:
+        return [(self.tip_rows, 1), (self.anchor_rows, self.every)]
+
     def sync(self, n: int) -> None:
-        """chains[i] and ee[i] for the drawn samples below n."""
-        lo, self._filled = self._filled, n
-        if not self.draw:
+        """loop_residual[i] for the samples below n, chains[i] and ee[i] for the drawn ones;
+        then the loop-closure check."""
+        lo = self._filled
+        if n <= lo:
             return
+        self.arrays["loop_residual"][lo:n] = self.residual(n, lo)
+        if self.draw:
+            self._draw(lo, n)
+        self._filled = n
+        self._check(n)
+
+    def _draw(self, lo: int, n: int) -> None:
         every = self.every
         idx = np.arange(lo + (-lo) % every, n, every)
         if idx.size == 0:
@@ -558,4 +570,3 @@ class PlanarPMProbe(GeometryProbe):
 
     def finish(self, n: int) -> None:
         self.sync(n)
-        self.arrays["loop_residual"][:n] = self.residual(n)

@@ -10,7 +10,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.io.result import SimulationResult
+from clfadapt.io import signals
+from clfadapt.io.memory import lazy_zeros, release_rows
+from clfadapt.io.result import Metrics, SimulationResult
 from clfadapt.taskspace.controller import TaskSpaceOutput
 
 
@@ -53,15 +55,29 @@ class Buffers:
     Python floats with the :meth:`writer` (``struct.pack_into`` straight into the table's
     memory: one call per step instead of nine numpy writes), followed by :meth:`commit`.
     Extras are separate arrays, written by index.
+
+    Streaming (``keep=False``, or ``every`` > 1): the run is handed out chunk by chunk even
+    without a sink, its metrics are accumulated per chunk (:class:`RunningMetrics`, on every
+    sample), and the pages of rows already handed out are given back
+    (:func:`~clfadapt.io.memory.release_rows`): memory stays bounded however long the run. The
+    sink then gets, and the result keeps (with ``keep``), only samples 0, every, 2 every, ...
+    and the last one; without ``keep`` the result holds the last sample and the metrics only.
+
+    A chunk is handed to the sink at most once: ``flushed`` moves before the sink is called,
+    so a sink that raises (a write error) or a signal cannot make it go out twice.
     """
 
     def __init__(
         self, n: int, k: int, c_true: np.ndarray, sink: Sink | None, chunk: int,
         extras: dict[str, tuple[int, ...]] | None = None,
-        sink_static: dict[str, Any] | None = None,
+        sink_static: dict[str, Any] | None = None, *, keep: bool = True, every: int = 1,
     ) -> None:
+        if type(every) is not int or every < 1:
+            raise ConfigurationError(f"log every must be an integer >= 1, got {every!r}")
         ncols = 14 + k
-        self.table = np.zeros((n, ncols))
+        self.stream = (not keep) or every > 1
+        zeros = lazy_zeros if self.stream else np.zeros
+        self.table = zeros((n, ncols))
         tab = self.table
         self.t = tab[:, 0]
         self.x = tab[:, 1:5]
@@ -69,8 +85,17 @@ class Buffers:
         self.tau = tab[:, 9 : 9 + k]
         self.V, self.W, self.a, self.beta = (tab[:, 9 + k + j] for j in range(4))
         self.saturated = tab[:, 13 + k]  # 0 / 1 here; bool in the result
-        self.extras = {name: np.zeros((n, *shape)) for name, shape in (extras or {}).items()}
+        self.extras = {name: zeros((n, *shape)) for name, shape in (extras or {}).items()}
         self.ncols = ncols
+        self.k = k
+        self.keep = keep
+        self.every = every
+        self._kept: list[np.ndarray] = []  # streaming with keep: the kept rows, per chunk
+        self._kept_extras: dict[str, list[np.ndarray]] = {name: [] for name in self.extras}
+        self.running = RunningMetrics(k) if self.stream else None
+        self._tracked: list[tuple[np.ndarray, int]] = [(tab, 1)] + [
+            (v, 1) for v in self.extras.values()]
+        self._released = 0  # rows below this are given back (streaming)
         self.c_true = c_true
         self.sink = sink
         self.sink_static = sink_static or {}
@@ -88,14 +113,17 @@ class Buffers:
         """Rows below ``count`` are written; flush a full chunk to the sink.
 
         Returns the index of the sample after whose row ``commit`` is due next (the last one
-        of the current chunk, so the sink gets the same chunks as with :meth:`record`), -1
-        without a sink (then only the final ``commit`` before :meth:`result` is needed).
+        of the current chunk, so the sink gets the same chunks as with :meth:`record`). Each
+        commit is also where a signal that was held (:mod:`clfadapt.io.signals`) stops the
+        loop.
         """
         self.count = count
-        if self.sink is None:
-            return -1
+        if self.sink is None and not self.stream:
+            signals.checkpoint()
+            return self.count + max(1, self.chunk) - 1
         if self._chunk_full():
             self.flush()
+        signals.checkpoint()
         return self.flushed + max(1, self.chunk) - 1
 
     def _chunk_full(self) -> bool:
@@ -118,22 +146,76 @@ class Buffers:
         self.beta[i] = out.beta
         self.saturated[i] = bool(out.saturated)
         self.count = i + 1
-        if self.sink is not None and self._chunk_full():
+        if (self.sink is not None or self.stream) and self._chunk_full():
             self.flush()
 
-    def flush(self) -> None:
-        if self.sink is None or self.count <= self.flushed:
+    def track(self, arr: np.ndarray, per: int = 1) -> None:
+        """Also give back rows of ``arr`` (row j holds sample j * per) once streamed."""
+        self._tracked.append((arr, per))
+
+    def flush(self, final: bool = False) -> None:
+        """Hand rows flushed..count-1 to the sink (each row at most once); ``final``: this is
+        the last call of the run (streaming: the last sample goes out even off the grid)."""
+        if self.count <= self.flushed:
             return
-        s = slice(self.flushed, self.count)
+        with signals.critical():  # the bookkeeping and the sink call are one step
+            lo, hi = self.flushed, self.count
+            self.flushed = hi
+            if not self.stream:
+                if self.sink is not None:
+                    self._send(slice(lo, hi))
+                return
+            try:
+                assert self.running is not None
+                self.running.add(self.table[lo:hi])
+                e = self.every
+                sel: slice | np.ndarray = slice(lo + (-lo) % e, hi, e)
+                if final and (hi - 1) % e:
+                    sel = np.r_[np.arange(hi)[sel], hi - 1]
+                if self.keep:
+                    self._kept.append(self.table[sel].copy())
+                    for name, v in self.extras.items():
+                        self._kept_extras[name].append(v[sel].copy())
+                if self.sink is not None:
+                    self._send(sel)
+            finally:
+                self._release(hi - 1)
+
+    def _send(self, s: slice | np.ndarray) -> None:
+        assert self.sink is not None
+        if isinstance(s, slice) and len(range(*s.indices(self.count))) == 0:
+            return
         self.sink.log_columns(
             self.t[s], self.x[s], self.c_hat[s], self.tau[s], self.V[s], self.W[s],
             self.a[s], self.beta[s],
             **{k: v[s] for k, v in self.extras.items() if k in SINK_EXTRAS},
             **self.sink_static,
         )
-        self.flushed = self.count
+
+    def _release(self, upto: int) -> None:
+        """Give back the pages of rows below ``upto`` (the last row stays: the next chunk's
+        metrics start from it, and the result ends with it)."""
+        lo = self._released
+        if upto <= lo:
+            return
+        for arr, per in self._tracked:
+            release_rows(arr, lo // per, upto // per)
+        self._released = upto
+
+    def finish(self, end: Any, n: int | None = None) -> None:
+        """The loop ended after ``n`` samples (default ``end.samples``): hand out the rest.
+        A sink that fails here (a write error) or a signal becomes part of the run's end
+        (``end.absorb``), so the result is still returned."""
+        self.count = end.samples if n is None else n
+        try:
+            self.flush(final=True)
+        except BaseException as exc:
+            if not end.absorb(exc):
+                raise
 
     def result(self, status: str, message: str, meta: dict[str, Any]) -> SimulationResult:
+        if self.stream:
+            return self._streamed_result(status, message, meta)
         n = self.count
         return SimulationResult(
             t=self.t[:n].copy(), x=self.x[:n].copy(), tau=self.tau[:n].copy(),
@@ -143,6 +225,98 @@ class Buffers:
             message=message, extras={k: v[:n].copy() for k, v in self.extras.items()},
             meta=meta,
         )
+
+    def _streamed_result(self, status: str, message: str,
+                         meta: dict[str, Any]) -> SimulationResult:
+        n, k = self.count, self.k
+        if self.keep and self._kept:
+            rows = np.concatenate(self._kept)
+            extras = {name: np.concatenate(v) for name, v in self._kept_extras.items()}
+        else:
+            rows = self.table[n - 1:n].copy() if n else self.table[:0].copy()
+            extras = {name: v[n - 1:n].copy() if n else v[:0].copy()
+                      for name, v in self.extras.items()}
+        m = len(rows)
+        assert self.running is not None
+        info = {**meta, "samples": n, "log_every": self.every, "kept": m}
+        return SimulationResult(
+            t=rows[:, 0].copy(), x=rows[:, 1:5].copy(), c_hat=rows[:, 5:9].reshape(m, 2, 2),
+            tau=rows[:, 9:9 + k].copy(), V=rows[:, 9 + k].copy(), W=rows[:, 10 + k].copy(),
+            a=rows[:, 11 + k].copy(), beta=rows[:, 12 + k].copy(),
+            saturated=rows[:, 13 + k] != 0.0, c_true=self.c_true, status=status,
+            message=message, extras=extras, meta=info, precomputed=self.running.metrics(),
+        )
+
+
+class RunningMetrics:
+    """:meth:`SimulationResult.metrics` accumulated chunk by chunk over table rows (every
+    sample, whatever is kept), for runs that are not kept in memory. Equal to the metrics of
+    the whole run up to the rounding of the sums (the integrals are summed per chunk)."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.n = 0
+        self.t0 = self.norm0 = float("nan")
+        self.last_above: int | None = None  # last sample with |x| >= 2% |x(0)|
+        self.t_after = float("nan")  # the time of the sample after it
+        self._after_pending = False
+        self.iae = self.effort = 0.0
+        self.peak = float("-inf")
+        self.rise: float | None = None
+        self.sat = 0
+        self.final = float("nan")
+        self._prev: tuple[float, float, float, float] | None = None  # t, |x|, |tau|^2, W
+
+    def add(self, rows: np.ndarray) -> None:
+        if len(rows) == 0:
+            return
+        k = self.k
+        t = rows[:, 0]
+        norm = np.linalg.norm(rows[:, 1:5], axis=1)
+        tau_norm = np.linalg.norm(rows[:, 9:9 + k], axis=1)
+        W = rows[:, 10 + k]
+        if self.n == 0:
+            self.t0, self.norm0 = float(t[0]), float(norm[0])
+        if self._after_pending:
+            self.t_after, self._after_pending = float(t[0]), False
+        above = np.flatnonzero(norm >= 0.02 * self.norm0)
+        if above.size:
+            j = int(above[-1])
+            self.last_above = self.n + j
+            if j + 1 < len(t):
+                self.t_after = float(t[j + 1])
+            else:
+                self._after_pending = True
+        tt, nn, ee, ww = t, norm, tau_norm**2, W
+        if self._prev is not None:
+            p = self._prev
+            tt, nn = np.r_[p[0], t], np.r_[p[1], norm]
+            ee, ww = np.r_[p[2], tau_norm**2], np.r_[p[3], W]
+        if len(tt) > 1:
+            self.iae += float(np.trapezoid(nn, tt))
+            self.effort += float(np.trapezoid(ee, tt))
+            d = float(np.max(np.diff(ww)))
+            self.rise = d if self.rise is None else float(np.max([self.rise, d]))
+        self.peak = float(np.max([self.peak, float(np.max(tau_norm))]))
+        self.sat += int(np.count_nonzero(rows[:, 13 + k]))
+        self.final = float(norm[-1])
+        self.n += len(rows)
+        self._prev = (float(t[-1]), float(norm[-1]), float(tau_norm[-1] ** 2), float(W[-1]))
+
+    def metrics(self) -> Metrics:
+        nan = float("nan")
+        if self.n == 0:
+            return Metrics(nan, nan, nan, nan, nan, nan, nan)
+        if self.norm0 == 0.0 or self.last_above is None:
+            settle = self.t0
+        elif self.last_above >= self.n - 2:
+            settle = nan
+        else:
+            settle = self.t_after
+        return Metrics(settle_2pct_s=settle, iae=self.iae, effort=self.effort,
+                       peak_tau=self.peak, final_norm=self.final,
+                       max_w_rise=self.rise if self.rise is not None else 0.0,
+                       saturated_fraction=self.sat / self.n)
 
 
 def divergence_message(x: np.ndarray, t: float, limit: float) -> str | None:

@@ -78,6 +78,8 @@ def simulate_engine(
     fault_nan_at: float | None = None,
     stages: Stages | None = None,
     meta: dict[str, Any] | None = None,
+    keep: bool = True,
+    log_every: int = 1,
 ) -> SimulationResult:
     """Run ``controller`` on the engine plant behind ``view`` for ``duration`` [s].
 
@@ -92,11 +94,15 @@ def simulate_engine(
         draw: keep chain points for the sink; default: with a sink, if the view has chains.
         fault_nan_at: from this sim time [s] on, the hidden force is NaN (fault injection).
         stages: the step's pipeline; default :class:`HiddenForce` (C, delta) and nothing else.
+        keep, log_every: what the result and the sink get (:class:`Buffers`): ``keep=False``
+            streams the run in bounded memory, ``log_every`` N keeps every N-th sample.
 
     Returns:
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
         sample. A NaN, a runaway state, a MuJoCo bad-state warning, a singular configuration
-        or any exception stops the run cleanly with a message (:class:`RunEnd`).
+        or any exception stops the run cleanly with a message (:class:`RunEnd`), and so does
+        a loop-closure residual above the view's ``loop_tolerance`` (checked at each chunk;
+        the samples from the break on are dropped).
     """
     m = view.model
     if dt is not None:
@@ -119,8 +125,10 @@ def simulate_engine(
     draw = (sink is not None and view.n_chains > 0) if draw is None else draw
     probe = view.geometry_probe(steps + 1, mechanism_every, draw)
     buf = Buffers(steps + 1, view.k, C, sink, chunk, probe.shapes,
-                  {"target": view.target} if draw else None)
+                  {"target": view.target} if draw else None, keep=keep, every=log_every)
     probe.bind(buf.extras)
+    for arr, per in probe.private():
+        buf.track(arr, per)
     end = RunEnd()
     # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
     engine_said: list[str] = []
@@ -133,8 +141,8 @@ def simulate_engine(
     finally:
         mujoco.set_mju_user_warning(previous_handler)
         probe.sync(end.samples)
-        buf.commit(end.samples)
-        buf.flush()
+        probe.cut(end, dt)
+        buf.finish(end)
         probe.finish(buf.count)
     info = {"dt": dt, "duration": duration, **(meta or {})}
     return buf.result(end.status, end.message, info)
@@ -210,6 +218,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         end.samples = i + 1
         if i == commit_at:
             probe.sync(i + 1)
+            if probe.cut(end, dt):
+                return
             commit_at = buf.commit(i + 1)
         if i == steps:
             return

@@ -5,9 +5,11 @@ calls :meth:`RunEnd.stop` for a stop it detects itself (a divergence, a bad engi
 An exception ends the run too, with a status the result keeps; nothing recorded is lost,
 because the loop's own ``finally`` flushes its buffers after the ``with`` block:
 
-- ``KeyboardInterrupt`` -> ``interrupted``;
+- ``KeyboardInterrupt`` -> ``interrupted`` (also SIGTERM and SIGHUP, through
+  :mod:`clfadapt.io.signals`, which RunEnd arms for the length of the loop);
 - ``FloatingPointError`` -> ``diverged``;
 - a :class:`~clfadapt.errors.ClfadaptError` (e.g. a singular configuration) -> ``error``;
+- an ``OSError`` (the recording could not be written: ENOSPC, EIO) -> ``error``, naming it;
 - any other ``Exception`` (a controller bug) -> ``error``, naming the exception type.
 
 ``SystemExit`` and other ``BaseException`` pass through.
@@ -18,6 +20,7 @@ from __future__ import annotations
 from types import TracebackType
 
 from clfadapt.errors import ClfadaptError
+from clfadapt.io import signals
 
 __all__ = ["RunEnd"]
 
@@ -45,19 +48,38 @@ class RunEnd:
         self.status, self.message = status, message
 
     def __enter__(self) -> RunEnd:
+        signals.arm()
         return self
 
     def __exit__(self, et: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> bool:
+        signals.disarm()
         if et is None or exc is None:
             return False
+        return self.absorb(exc)
+
+    def absorb(self, exc: BaseException) -> bool:
+        """Turn ``exc`` into the run's end (True), or leave it to propagate (False). A stop
+        that came first keeps its status; the new cause is added to its message."""
+        first = (self.status, self.message) if self.status != "completed" else None
+        if not self._classify(exc):
+            return False
+        if first is not None:
+            self.status, self.message = first[0], f"{first[1]}; then {self.message}"
+        return True
+
+    def _classify(self, exc: BaseException) -> bool:
         at = f"at t = {self.t:.4f} s"
-        if isinstance(exc, KeyboardInterrupt):
+        if isinstance(exc, signals.Interrupted) and exc.signum != signals.signal.SIGINT:
+            self.stop("interrupted", f"interrupted by {signals.signal_name(exc.signum)} {at}")
+        elif isinstance(exc, KeyboardInterrupt):
             self.stop("interrupted", f"interrupted by the user {at}")
         elif isinstance(exc, FloatingPointError):
             self.stop("diverged", f"floating-point error {at}: {exc}")
         elif isinstance(exc, ClfadaptError):
             self.stop("error", f"{exc} ({at})")
+        elif isinstance(exc, OSError):
+            self.stop("error", f"write error {at}: {exc}")
         elif isinstance(exc, Exception):  # a controller or plant bug must not lose the log
             self.stop("error", f"{type(exc).__name__}: {exc} ({at})")
         else:

@@ -37,6 +37,8 @@ def simulate_ode(
     error_estimate: bool = False,
     guard: float = 0.0,
     meta: dict[str, Any] | None = None,
+    keep: bool = True,
+    log_every: int = 1,
 ) -> SimulationResult:
     """Classical RK4 at fixed ``dt`` [s] over z = (X, vec Chat), for ``duration`` [s].
 
@@ -45,6 +47,9 @@ def simulate_ode(
     of W, times 16/15 (Richardson), estimates the local integration error of W and is kept in
     ``extras["w_err"]``: the tolerance of the check W(t+dt) <= W(t) + tol. On the other steps
     W fell, the check holds for any tol >= 0, and the estimate is left 0.
+
+    ``keep=False`` streams the run in bounded memory, ``log_every`` N keeps every N-th sample
+    (:class:`~clfadapt.sim.buffers.Buffers`).
     """
     steps = check_timing(duration, dt)
     x0 = np.asarray(x0, dtype=float)
@@ -56,7 +61,7 @@ def simulate_ode(
     limit = 1e6 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
     k = plant.state(x0).J.shape[0]
     buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk,
-                  {"w_err": ()} if error_estimate else None)
+                  {"w_err": ()} if error_estimate else None, keep=keep, every=log_every)
 
     def field(t: float, z: np.ndarray) -> tuple[np.ndarray, TaskSpaceOutput]:
         x, c = z[:4], z[4:].reshape(2, 2)
@@ -101,7 +106,7 @@ def simulate_ode(
                     buf.extras["w_err"][i] = (16.0 / 15.0) * abs(W_next - W_of(t + dt, z_half))
                 z, k1, out, W_i = z_next, k1_next, out_next, W_next
     finally:
-        buf.flush()
+        buf.finish(end, buf.count)
     info = {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})}
     return buf.result(end.status, end.message, info)
 
@@ -180,6 +185,5 @@ def _ode_floats(
                     w_err[i] = (16.0 / 15.0) * abs(W_next - W_half)
                 z, k1, out, W_i = z_next, k1_next, out_next, W_next
     finally:
-        buf.commit(n_rows)
-        buf.flush()
+        buf.finish(end, n_rows)
     return buf.result(end.status, end.message, info)
