@@ -13,13 +13,16 @@ Usage::
 What a case is, the controller, determinism and success: see :mod:`clfadapt.experiments.sweep`
 (this is its command line). The output does not depend on ``--workers``; the only JSON keys that
 do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
-the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
-stderr), 130 when interrupted.
+the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments or a bad
+``--json``/``--npz`` path (one line on stderr, before any case runs), 130 / 143 / 129 when
+interrupted by Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the
+CPUs available is capped there, with a note.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -31,7 +34,11 @@ from typing import NoReturn
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from clfadapt.errors import ClfadaptError  # noqa: E402
 from clfadapt.experiments import sweep  # noqa: E402
+from clfadapt.io import signals  # noqa: E402
+from clfadapt.io.cli import join_negative_values  # noqa: E402
+from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
 
 
 class ArgError(Exception):
@@ -99,13 +106,24 @@ def build_parser() -> Parser:
 
 
 def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Config]:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
+                                                  else argv))
     if args.dt > args.duration:
         raise ArgError(f"--dt {args.dt:g} is longer than --duration {args.duration:g}")
     if args.npz is not None and args.replay is None:
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
         raise ArgError("--replay and --bench-workers do not go together")
+    try:  # the outputs, before any case runs
+        if args.json is not None:
+            args.json = check_output(args.json, "--json")
+        if args.npz is not None:
+            check_output(args.npz, "--npz")
+            args.npz = check_output(npz_path(args.npz), "--npz")
+        check_distinct({"--json": args.json, "--npz": args.npz})
+    except ClfadaptError as exc:
+        raise ArgError(str(exc)) from None
     return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
                                    delta=args.delta, x0_radius=args.x0_radius,
                                    c_range=args.c_range, gamma=args.gamma)
@@ -119,6 +137,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sweep.py: error: {exc}", file=sys.stderr)
         return 2
     progress = False if args.no_progress else None
+    cpus = sweep.default_workers()
+    if args.workers is not None and args.workers > cpus:
+        print(f"sweep.py: note: --workers {args.workers} capped at {cpus}, the CPUs available",
+              file=sys.stderr)
+        args.workers = cpus
+    with signals.handling(), contextlib.ExitStack() as locks:
+        try:
+            claim([args.json, args.npz], locks)
+        except ClfadaptError as exc:
+            print(f"sweep.py: error: {exc}", file=sys.stderr)
+            return 2
+        return _run(args, cfg, progress)
+
+
+def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> int:
     try:
         if args.replay is not None:
             rec, res, wall = sweep.replay(args.replay, cfg)
@@ -137,8 +170,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             sweep.write_json(args.json, rep)
         return 0 if same else 1
     except KeyboardInterrupt:
-        print("sweep.py: interrupted", file=sys.stderr)
-        return 130
+        sig = signals.received()
+        name = "" if sig is None else f" by {signals.signal_name(sig)}"
+        print(f"sweep.py: interrupted{name}", file=sys.stderr)
+        return 130 if sig is None else signals.exit_code(sig)
     except BrokenPipeError:  # e.g. piped into head: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

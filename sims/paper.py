@@ -6,19 +6,30 @@
         --duration S --dt S --npz PATH --out PATH.rrd
 
 Prints a one-screen summary and records the run to runs/paper_<case>_<plant>.rrd (open it with
-``rerun FILE.rrd``). Bad arguments get a one-line message and exit code 2. A run that stops
-early (divergence, NaN, an exception, Ctrl-C) keeps everything recorded up to then, says what
-happened and when, and exits 1 (130 for Ctrl-C).
+``rerun FILE.rrd``). Bad arguments, bad output paths, a second writer and a run that cannot fit
+in memory or on disk get a one-line message and exit code 2 before anything is written
+(clfadapt.paper.preflight). A run that stops early (divergence, NaN, a broken loop, a write
+error, an exception) keeps everything recorded up to then, says what happened and when, and
+exits 1; Ctrl-C, SIGTERM and SIGHUP stop it the same way and exit 130, 143 and 129.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
 
+# Rerun's own log lines about a failed file write (ANSI, several per error) would repeat the
+# one-line message the run prints; RUST_LOG set by the user wins.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
+
 from clfadapt.errors import ClfadaptError
+from clfadapt.io import signals
+from clfadapt.io.cli import join_negative_values
+from clfadapt.io.outputs import claim
+from clfadapt.paper import preflight
 from clfadapt.paper.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.paper.scenarios import Scenario, plants
 
@@ -34,6 +45,16 @@ def _float(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"malformed number {text!r}") from None
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="recording path (default runs/paper_<case>_<plant>.rrd)")
     p.add_argument("--no-record", action="store_true", help="write no .rrd recording")
+    p.add_argument("--log-every", type=_count, default=1, metavar="N",
+                   help="record (and keep for --npz) every N-th sample and the last one; the "
+                        "summary still uses every sample (default 1)")
     p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
     p.add_argument("--x0", default=None, metavar="X,Y,VX,VY",
                    help="initial error and velocity (default 5,-2,0,0; manipulator "
@@ -88,13 +112,22 @@ def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
     if not args.no_record:
         rrd = (Path("runs") / f"paper_{sc.case}_{sc.plant}.rrd" if args.out is None
                else one(args.out, ".rrd"))
-    return Outputs(rrd=rrd, npz=one(args.npz, ".npz"), spawn=args.spawn)
+    return Outputs(rrd=rrd, npz=one(args.npz, ".npz"), spawn=args.spawn,
+                   log_every=args.log_every, keep=args.npz is not None)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
+                                                  else argv))
     cases = ["C1", "C2"] if args.case == "all" else [args.case]
     args.plants = [p.strip() for p in args.plant.split(",")]
+    if args.model is not None and all(p == "ode" for p in args.plants):
+        sys.stderr.write("paper.py: error: --model is for the MuJoCo plants; the ode plant has "
+                         "no model\n")
+        return EXIT_USAGE
+    if args.model is not None and "ode" in args.plants:
+        sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
     runs = []
     try:
         for plant in args.plants:
@@ -109,19 +142,35 @@ def main(argv: list[str] | None = None) -> int:
                 # an unknown peer or a bad model fails here, before any file is written
                 peer = None if args.peer is None else make_peer_for(args.peer, sc, args.model)
                 runs.append((sc, peer))
+        # every path, the disk and the memory of every run, before any run writes a byte
+        outs = preflight.check_runs([(sc, _paths(args, sc, len(runs) > 1)) for sc, _ in runs],
+                                    args.model)
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")
         return EXIT_USAGE
     code = 0
-    for sc, peer in runs:
-        try:
-            _, rc = run_case(sc, _paths(args, sc, len(runs) > 1), peer=peer,
-                             peer_name=args.peer, model_path=args.model)
+    with signals.handling(defer=True), contextlib.ExitStack() as locks:
+        try:  # a second writer to any of these paths is refused
+            claim([p for o in outs for p in (o.rrd, o.npz)], locks)
         except ClfadaptError as exc:
             sys.stderr.write(f"paper.py: error: {exc}\n")
             return EXIT_USAGE
-        code = max(code, rc)
-    return code
+        for (sc, peer), out in zip(runs, outs, strict=True):
+            if signals.received() is not None:
+                break
+            try:
+                _, rc = run_case(sc, out, peer=peer, peer_name=args.peer,
+                                 model_path=args.model)
+            except ClfadaptError as exc:
+                sys.stderr.write(f"paper.py: error: {exc}\n")
+                return EXIT_USAGE
+            except MemoryError:
+                sys.stderr.write(f"paper.py: error: {sc.case}: out of memory setting up the "
+                                 "run; use --log-every N or a shorter --duration\n")
+                return EXIT_USAGE
+            code = max(code, rc)
+        sig = signals.received()
+    return code if sig is None else signals.exit_code(sig)
 
 
 if __name__ == "__main__":
@@ -130,4 +179,7 @@ if __name__ == "__main__":
     except BrokenPipeError:  # e.g. piped into `head`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         exit_code = 1
+    except KeyboardInterrupt:  # Ctrl-C before the handlers were up (imports, model loading)
+        sys.stderr.write("paper.py: interrupted\n")
+        exit_code = 130
     raise SystemExit(exit_code)

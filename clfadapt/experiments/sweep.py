@@ -252,6 +252,9 @@ def _init_worker(stop: Any) -> None:
     _STOP = stop
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # e.g. started with nohup, &
         signal.signal(signal.SIGINT, _on_sigint)
+    from clfadapt.experiments.workers import end_with_parent
+
+    end_with_parent(lambda: _IN_CASE)  # SIGTERM: stop the case; parent gone: exit
 
 
 def run_chunk(cfg: Config, items: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
@@ -328,9 +331,12 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
                             for rec in recs:
                                 records[rec["index"]] = rec
                             bar.add(len(recs))
-                except BaseException:  # Ctrl-C: queued chunks return at once
+                except BaseException:  # Ctrl-C, SIGTERM: queued chunks return at once
                     stop.set()
                     ex.shutdown(wait=False, cancel_futures=True)
+                    from clfadapt.experiments.workers import stop_workers
+
+                    stop_workers(ex)  # running cases stop too (SIGTERM reaches the parent only)
                     raise
     finally:
         bar.close()
@@ -487,9 +493,13 @@ def print_summary(rep: dict[str, Any], out: TextIO | None = None) -> None:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` as JSON (no NaN: they are None already), making the folder."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(obj, indent=1, allow_nan=False) + "\n")
+    """Write ``obj`` as JSON (no NaN: they are None already), making the folder; atomically
+    (a temporary file renamed onto ``path``)."""
+    from clfadapt.io.outputs import atomic_write
+
+    text = json.dumps(obj, indent=1, allow_nan=False) + "\n"
+    with atomic_write(path, "w") as f:
+        f.write(text)
 
 
 # ------------------------------------------------------------------ whole sweeps
@@ -592,5 +602,4 @@ def save_replay(cfg: Config, rec: dict[str, Any], res: SimulationResult | None, 
     if json_path is not None:
         write_json(json_path, replay_report(cfg, rec, wall))
     if npz_path is not None and res is not None:
-        npz_path.parent.mkdir(parents=True, exist_ok=True)
         res.save_npz(npz_path)

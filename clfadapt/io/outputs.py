@@ -146,11 +146,13 @@ def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path
     return p
 
 
-def check_distinct(outputs: Mapping[str, Path | None]) -> None:
-    """OutputError if two outputs (``{label: path}``) are one file, counting the ``.partial``
-    and ``.lock`` files beside them."""
+def check_distinct(outputs: Mapping[str, Path | None] | Iterable[tuple[str, Path | None]]
+                   ) -> None:
+    """OutputError if two outputs (``{label: path}`` or (label, path) pairs) are one file,
+    counting the ``.partial`` and ``.lock`` files beside them."""
     seen: dict[Path, str] = {}
-    for label, path in outputs.items():
+    pairs = outputs.items() if isinstance(outputs, Mapping) else outputs
+    for label, path in pairs:
         if path is None:
             continue
         p = Path(os.path.realpath(path))
@@ -184,7 +186,7 @@ def check_space(needs: Iterable[tuple[str, Path, float]]) -> None:
         free = free_bytes(top)
         if total > free:
             raise OutputError(
-                f"{' and '.join(labels)} need about {fmt_bytes(total)} on {top}, which has "
+                f"{' and '.join(labels)} need{'s' if len(labels) == 1 else ''} about {fmt_bytes(total)} on {top}, which has "
                 f"{fmt_bytes(free)} free; shorten --duration, use --log-every N, or write "
                 "elsewhere"
             )

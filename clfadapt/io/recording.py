@@ -381,6 +381,7 @@ class Recorder:
         self._good_size = 0  # file size after the last chunk that reached the file whole
         self._good_t: float | None = None
         self._chunk_bytes = 0  # size of the largest chunk so far
+        self._whole = False  # after an error: the file is still consistent (footer possible)
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -397,6 +398,7 @@ class Recorder:
         self._rec.send_recording_name(recording_name)
         self._send_blueprint()
         self._log_static()
+        self._flush_chunk(None, count=False)  # the header, layout and styles: what a cut keeps
 
     @property
     def has_events(self) -> bool:
@@ -808,9 +810,10 @@ class Recorder:
         except OSError:
             return
         if free < max(1 << 20, 2 * self._chunk_bytes):
-            self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)))
+            self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)),
+                       whole=True)
 
-    def _flush_chunk(self, t: float | None = None) -> None:
+    def _flush_chunk(self, t: float | None = None, count: bool = True) -> None:
         """Make what was just logged durable before returning.
 
         File only: a blocking flush with a timeout (the data are in the file, i.e. survive a
@@ -819,8 +822,8 @@ class Recorder:
         a viewer: only start the flush, so that a slow or vanished viewer never stalls the
         simulation (the free-space check still guards the file).
         """
-        self._chunk_count += 1
-        if self._fault is not None and self._chunk_count >= self._fault[1]:
+        self._chunk_count += count
+        if count and self._fault is not None and self._chunk_count >= self._fault[1]:
             code = self._fault[0]
             self._fail(OSError(code, os.strerror(code), str(self.path)))
         if not self._streaming:
@@ -842,12 +845,16 @@ class Recorder:
         if t is not None:
             self._good_t = t
 
-    def _fail(self, cause: BaseException) -> None:
-        """A write failed: keep the file up to the last whole chunk, stop writing, raise."""
+    def _fail(self, cause: BaseException, whole: bool = False) -> None:
+        """A write failed: keep the file up to the last whole chunk, stop writing, raise.
+        ``whole``: nothing was lost yet (stopped before the write), so :meth:`close` may still
+        write the footer."""
         err = cause if isinstance(cause, OSError) else write_error(self.path, cause)
         self.error = RecordingWriteError(err.errno or errno.EIO, err.strerror or str(err),
                                          str(self.path), self._good_t)
-        self._truncate()
+        self._whole = whole
+        if not whole:
+            self._truncate()
         raise self.error
 
     def _truncate(self) -> None:
@@ -879,6 +886,21 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
+        if self.error is not None and self._whole:  # stopped in time: try the footer
+            try:  # the footer takes ~2.4 kB per chunk: leave it out unless it surely fits
+                self._whole = free_bytes(self.path) > (64 << 10) + (8 << 10) * self._chunk_count
+            except OSError:
+                self._whole = False
+        if self.error is not None and self._whole:
+            with signals.critical():
+                try:
+                    self._rec.flush(timeout_sec=self.flush_timeout_s)
+                except Exception:  # then without it
+                    self._whole = False
+                self._rec.disconnect()
+                if not self._whole:
+                    self._truncate()
+            return
         if self.error is not None:  # no footer: the file ends with the last whole chunk
             with signals.critical():
                 try:

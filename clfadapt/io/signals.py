@@ -91,9 +91,10 @@ def received() -> int | None:
 
 @contextlib.contextmanager
 def handling(defer: bool = False) -> Iterator[None]:
-    """Handle SIGINT, SIGTERM and SIGHUP for the length of the block (then restore).
+    """Handle SIGINT, SIGTERM and SIGHUP for the length of the block (then restore, and
+    forget what was received: read :func:`received` inside the block).
 
-    ``defer``: raise only inside :func:`armed`; elsewhere just record the signal."""
+    ``defer``: raise only while a loop is armed; elsewhere just record the signal."""
     if threading.current_thread() is not threading.main_thread():  # pragma: no cover
         yield
         return
@@ -108,7 +109,7 @@ def handling(defer: bool = False) -> Iterator[None]:
     finally:
         for s, h in previous.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
-        _S.installed = False
+        _S.__init__()
 
 
 def arm() -> None:

@@ -41,9 +41,12 @@ def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str
 def summary(res: SimulationResult) -> str:
     """The one-screen table."""
     m = res.metrics()
+    empty = res.t.size == 0  # stopped before its first sample
     meta = res.meta
     bound = meta.get("torque_bound")
     settle = "not reached" if np.isnan(m.settle_2pct_s) else f"{m.settle_2pct_s:.3f} s"
+    if empty:
+        settle = "- (no sample)"
     rise = f"{m.max_w_rise:.3e}" + (" (W fell on every step)" if m.max_w_rise < 0 else "")
     rows = [
         ("case / plant", f"{meta.get('case')} / {meta.get('plant')}"),
@@ -61,10 +64,11 @@ def summary(res: SimulationResult) -> str:
         ("integral |tau|^2", f"{m.effort:.4f}"),
         ("peak |tau|", f"{m.peak_tau:.4f}"),
         ("largest rise of W", rise),
+        ("Chat at end", "-") if empty else
         (f"Chat at {res.t[-1]:g} s", np.array2string(res.c_hat[-1], precision=3)
          .replace("\n", "")),
         ("true C", np.array2string(res.c_true, precision=3).replace("\n", "")),
-        ("V, W at end", f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
+        ("V, W at end", "-" if empty else f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

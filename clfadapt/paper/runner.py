@@ -6,6 +6,8 @@ The command line is a thin wrapper over :func:`run_case`; tests and scripts call
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,6 +16,8 @@ from typing import Any, TextIO
 import numpy as np
 
 from clfadapt.errors import ConfigurationError
+from clfadapt.io import signals
+from clfadapt.io.outputs import OutputError, commit_partial, partial_path
 from clfadapt.io.progress import ProgressSink
 from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import summary
@@ -31,6 +35,8 @@ class Outputs:
     rrd: Path | None = None
     npz: Path | None = None
     spawn: bool = False  # also stream to a live viewer
+    log_every: int = 1  # record (and keep) every N-th sample only, and the last one
+    keep: bool = True  # keep the run in memory (for the npz and the result); False: stream
 
 
 def parse_x0(text: str | None) -> np.ndarray | None:
@@ -57,16 +63,23 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
-def _recorder(sc: Scenario, out: Outputs, label: str) -> Any:
+def draw_every(log_every: int) -> tuple[int, int]:
+    """(the loop's mechanism_every, the recorder's): the mechanism is drawn about every 10
+    samples, on samples the recording keeps."""
+    engine = log_every * max(1, round(10 / log_every))
+    return engine, engine // log_every
+
+
+def _recorder(sc: Scenario, out: Outputs, label: str, path: Path) -> Any:
     from clfadapt.io.recording import Recorder
 
     spec = sc.robot()
     k = 2 if spec is None else spec.view.k
-    return Recorder(out.rrd, recording_name=f"paper {sc.case} {sc.plant} {label}",
+    return Recorder(path, recording_name=f"paper {sc.case} {sc.plant} {label}",
                     c_true=np.asarray(sc.c_true()), n_act=k,
                     position_unit="" if spec is None else spec.position_unit,
-                    mechanism=spec is not None and spec.mechanism, mechanism_every=10,
-                    spawn=out.spawn)
+                    mechanism=spec is not None and spec.mechanism,
+                    mechanism_every=draw_every(out.log_every)[1], spawn=out.spawn)
 
 
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
@@ -74,9 +87,13 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
              stderr: TextIO | None = None) -> tuple[SimulationResult, int]:
     """Run one scenario, record it, print its summary; returns (result, exit code).
 
-    Exit codes: 0 completed, 1 stopped early (divergence, NaN, singular, error), 130
-    interrupted. A bad model raises :class:`~clfadapt.errors.ModelError` before any file is
-    written.
+    Exit codes: 0 completed, 1 stopped early (divergence, NaN, singular, a write error),
+    128 + the signal when interrupted (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP). A bad model
+    raises :class:`~clfadapt.errors.ModelError` before any file is written.
+
+    The recording is written to ``PATH.partial`` and renamed onto ``PATH`` when the run ends,
+    however it ends; a run that raises before it starts removes the partial file, so an
+    existing ``PATH`` stays as it was. The npz is written atomically.
     """
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
@@ -85,30 +102,59 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         kwargs["view"] = prepare_view(sc, model_path)  # a bad model fails before any file
     if peer is not None:
         kwargs["controller"] = peer
-    rec = None if out.rrd is None else _recorder(sc, out, peer_name or sc.law)
+    if out.log_every != 1 or not out.keep:
+        kwargs.update(keep=out.keep, log_every=out.log_every)
+    if sc.plant != "ode" and out.log_every != 1:
+        kwargs["mechanism_every"] = draw_every(out.log_every)[0]
+    partial = None if out.rrd is None else partial_path(out.rrd)
+    try:
+        rec = None if partial is None else _recorder(sc, out, peer_name or sc.law, partial)
+    except OSError as exc:  # e.g. the disk is full already: nothing started
+        if partial is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(partial)
+        raise OutputError(f"--out {out.rrd}: cannot write the recording: {exc}") from None
     progress = ProgressSink(rec, sc.duration, f"{sc.case} {sc.plant}")
     runner = run_ode if sc.plant == "ode" else run_engine
+    started = False
     try:
         res = runner(sc, sink=progress if progress.active else None, **kwargs)
+        started = True
         res.meta["peer"] = peer_name
         if rec is not None and not res.completed:
-            rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
+            t_end = float(res.t[-1]) if res.t.size else 0.0
+            rec.log_event(t_end, f"{res.status}: {res.message}", level="error")
     finally:
         progress.done()
         if rec is not None:
             rec.close()
+            assert partial is not None and out.rrd is not None
+            if started:  # however the run ended: the file is what it recorded
+                commit_partial(partial, out.rrd)
+            else:  # it never started: leave PATH as it was
+                with contextlib.suppress(OSError):
+                    os.unlink(partial)
+    failed: list[str] = []
+    if rec is not None and rec.error is not None and res.completed:
+        res.status, res.message = "error", f"write error: {rec.error}"
     print(f"clfadapt: paper example, {sc.case} on the {sc.plant} plant", file=stdout)
     print(summary(res), file=stdout)
     if rec is not None:
-        print(f"  recording          {rec.path}  (view: rerun {rec.path})", file=stdout)
+        print(f"  recording          {out.rrd}  (view: rerun {out.rrd})", file=stdout)
     if out.npz is not None:
-        out.npz.parent.mkdir(parents=True, exist_ok=True)
-        res.save_npz(out.npz)
-        print(f"  npz                {out.npz}", file=stdout)
-    if res.status == "interrupted":
-        stderr.write(f"paper.py: {sc.case}: {res.message}\n")
-        return res, EXIT_INTERRUPTED
-    if not res.completed:
-        stderr.write(f"paper.py: {sc.case}: {res.status}: {res.message}\n")
+        try:
+            res.save_npz(out.npz)
+            print(f"  npz                {out.npz}", file=stdout)
+        except OSError as exc:
+            failed.append(f"could not write the npz: {exc}")
+    sig = signals.received()
+    if res.status == "interrupted" or sig is not None:
+        why = res.message if res.status == "interrupted" else (
+            f"{signals.signal_name(sig or 2)} received; the run had ended ({res.status})")
+        stderr.write(f"paper.py: {sc.case}: {'; '.join([why, *failed])}\n")
+        return res, EXIT_INTERRUPTED if sig is None else signals.exit_code(sig)
+    if not res.completed or failed:
+        what = [f"{res.status}: {res.message}"] if not res.completed else []
+        stderr.write(f"paper.py: {sc.case}: {'; '.join(what + failed)}\n")
         return res, EXIT_STOPPED
     return res, EXIT_OK

@@ -3,6 +3,7 @@ what every loop shares."""
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Callable
 from typing import Any, Protocol
@@ -34,12 +35,21 @@ class Sink(Protocol):
 
 
 def check_timing(duration: float, dt: float) -> int:
-    """Number of steps for ``duration`` [s] at ``dt`` [s]; non-positive values raise."""
+    """Number of steps for ``duration`` [s] at ``dt`` [s]; non-positive values raise, and so
+    does a dt that does not divide the duration (to 1e-9 of the step count): rounding it
+    silently ran ``--dt 0.4 --duration 1`` for 0.8 s."""
     if not np.isfinite(dt) or dt <= 0.0:
         raise ConfigurationError(f"time step dt must be positive, got {dt}")
     if not np.isfinite(duration) or duration <= 0.0:
         raise ConfigurationError(f"duration must be positive, got {duration}")
-    return round(duration / dt)
+    ratio = duration / dt
+    steps = round(ratio)
+    if steps < 1 or abs(ratio - steps) > 1e-9 * max(1.0, ratio):
+        lo, hi = max(1, math.floor(ratio)), max(1, math.floor(ratio)) + 1
+        raise ConfigurationError(
+            f"duration {duration:g} s is not a whole number of steps of dt {dt:g} s "
+            f"({ratio:.6g} steps); use e.g. duration {lo * dt:g} or {hi * dt:g} s")
+    return steps
 
 
 SINK_EXTRAS = ("chains", "ee")  # per-sample extras a sink is given (the rest stay in memory)

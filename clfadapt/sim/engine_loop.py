@@ -41,6 +41,8 @@ from clfadapt.sim.stages import HiddenForce, Stages
 from clfadapt.taskspace.controller import TaskSpaceOutput, float_kernel
 from clfadapt.taskspace.state import TaskSpaceState
 
+# mj_step1 checks qpos and qvel (and resets a bad one before the sample is read)
+_STEP1_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
 _BAD_IDX = tuple(int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -235,6 +237,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         wl = warnings.tolist()
         if wl != warn_list:
             if sum(wl[w] for w in _BAD_IDX) != warn0:
+                if any(wl[w] != warn_list[w] for w in _STEP1_BAD):
+                    end.samples = i  # sample i is MuJoCo's reset state, not the run's
                 said = f" ({engine_said[-1]})" if engine_said else ""
                 end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
                          f"step from t = {t:.4f} s and reset it; stopped there{said}")

@@ -1,0 +1,58 @@
+"""Worker processes that end with their parent (sweeps, comparisons).
+
+A cluster scheduler or ``timeout`` sends SIGTERM to the parent only; before, the pool's workers
+were then orphaned (PPID 1) and slept for good on their task queue. Now:
+
+- :func:`end_with_parent` (in the worker initializer): the kernel sends the worker SIGTERM when
+  its parent dies, however it dies (``prctl(PR_SET_PDEATHSIG)``, Linux), and the worker's
+  SIGTERM handler interrupts a running case (KeyboardInterrupt: it stops cleanly and is handed
+  back) while the parent lives, and exits at once when it is gone or the worker is idle.
+- :func:`stop_workers` (in the parent, on a signal): SIGTERM to every worker of the pool.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["end_with_parent", "stop_workers"]
+
+_PR_SET_PDEATHSIG = 1
+_PARENT: int | None = None
+_BUSY: Callable[[], bool] = lambda: False  # noqa: E731
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    if os.getppid() == _PARENT and _BUSY():
+        raise KeyboardInterrupt  # the case stops cleanly and goes back to the parent
+    os._exit(128 + signum)  # idle, or the parent is gone: nothing to hand back
+
+
+def end_with_parent(busy: Callable[[], bool]) -> None:
+    """In a worker: die with the parent, and stop a running case on SIGTERM (``busy()``:
+    a case is running and can be interrupted)."""
+    global _PARENT, _BUSY
+    _PARENT, _BUSY = os.getppid(), busy
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    with contextlib.suppress(OSError, ValueError):
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # a hang-up is the parent's to handle
+    if sys.platform == "linux":
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != _PARENT:  # pragma: no cover - the parent died before prctl
+        os._exit(128 + signal.SIGTERM)
+
+
+def stop_workers(executor: Any, signum: int = signal.SIGTERM) -> None:
+    """In the parent: send ``signum`` to every live worker of a ProcessPoolExecutor."""
+    procs = getattr(executor, "_processes", None) or {}
+    for proc in list(procs.values()):
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            if proc.is_alive() and proc.pid:
+                os.kill(proc.pid, signum)
