@@ -23,6 +23,7 @@ import json
 from pathlib import Path
 
 from clfadapt.experiments import bench_recording as bench
+from clfadapt.io.outputs import check_cli, write_text
 from clfadapt.paper.scenarios import plants
 
 
@@ -37,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="samples per sink call (default: simulate_ode's / simulate_engine's)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
+    if not check_cli("bench_recording.py", [("--json", args.json)]):
+        return 2
     try:
         out = bench.run_overhead(args.repeats, [s for s in args.plants.split(",") if s],
                                  args.duration, args.dt, args.case, args.chunk)
@@ -44,8 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(str(exc)) from None
     print(bench.table(out))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_text(args.json, json.dumps(out, indent=2) + "\n")
         print(f"\nwrote {args.json}")
     return 0
 

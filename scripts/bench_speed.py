@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 
 from clfadapt.experiments import bench
+from clfadapt.io.outputs import check_cli, write_text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,13 +35,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--clock", choices=list(bench.CLOCKS), default="wall")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = p.parse_args(argv)
+    if not check_cli("bench_speed.py", [("--json", args.json)]):
+        return 2
     if args.steps < 10_000:
         p.error("--steps must be >= 10000")
     out = bench.run_speed(args.steps, args.block, args.loop_block, args.clock)
     print(bench.table(out))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_text(args.json, json.dumps(out, indent=2) + "\n")
         print(f"\nwrote {args.json}")
     return 0
 

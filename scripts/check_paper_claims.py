@@ -113,6 +113,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="rewrite this file's 'What we found about the paper' section "
                          "(between its paper-claims markers); --readme '' to skip")
     args = ap.parse_args(argv)
+    from clfadapt.io.outputs import check_cli, write_text
+
+    if not check_cli("check_paper_claims.py", [("--out", args.out),
+                                               ("--readme", args.readme if str(args.readme)
+                                                else None)]):
+        return 2
     t0 = time.time()
 
     prop1 = ("prop1",)
@@ -336,8 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     out.append(f"_Wall time {time.time() - t0:.0f} s with {args.workers} workers._")
     text = "\n".join(norm_bars(line) if line.startswith("|") else line for line in out) + "\n"
     print(text)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
+    write_text(args.out, text)
     if str(args.readme):
         update_readme(args.readme, summary[2:])
     return 0

@@ -206,9 +206,13 @@ def plot_run(run: Run, out: Path, *, title: str, dpi: int = 150) -> None:
         ax.legend(loc="best", ncol=ncol, fontsize=9, framealpha=0.85)
     ax_c.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1.0)
     fig.suptitle(title, fontsize=11)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+    from clfadapt.io.outputs import atomic_write
+
+    try:
+        with atomic_write(out) as f:  # a temporary file renamed onto out: never half a PNG
+            fig.savefig(f, dpi=dpi, format=out.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
 
 
 def _out_names(inputs: list[Path], out_dir: Path) -> list[Path]:
@@ -252,8 +256,19 @@ def main(argv: list[str] | None = None) -> int:
         print(MISSING_MPL, file=sys.stderr)
         return 2
 
+    from clfadapt.errors import ClfadaptError
+    from clfadapt.io.outputs import check_distinct, check_output
+
+    names = _out_names(args.inputs, args.out)
+    try:  # every figure's path, before the first is drawn
+        for out in names:
+            check_output(out, "--out")
+        check_distinct([(str(p), out) for p, out in zip(args.inputs, names, strict=True)])
+    except ClfadaptError as exc:
+        print(f"plot_paper: error: {exc}", file=sys.stderr)
+        return 2
     status = 0
-    for path, out in zip(args.inputs, _out_names(args.inputs, args.out), strict=True):
+    for path, out in zip(args.inputs, names, strict=True):
         try:
             run = load(path)
         except InputError as exc:

@@ -88,8 +88,9 @@ def test_ctrl_c_keeps_the_recording(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--duration", "600", "--out",
                              str(rrd)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+    partial = tmp_path / "int.rrd.partial"  # where the recording goes until the run ends
     deadline = time.time() + 60
-    while time.time() < deadline and (not rrd.exists() or rrd.stat().st_size < 200_000):
+    while time.time() < deadline and (not partial.exists() or partial.stat().st_size < 200_000):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

@@ -36,6 +36,7 @@ __all__ = [
     "OutputInUse",
     "PathLock",
     "atomic_write",
+    "check_cli",
     "check_distinct",
     "check_output",
     "check_space",
@@ -47,6 +48,7 @@ __all__ = [
     "partial_path",
     "probe_write",
     "write_error",
+    "write_text",
 ]
 
 
@@ -156,7 +158,8 @@ def check_distinct(outputs: Mapping[str, Path | None] | Iterable[tuple[str, Path
         if path is None:
             continue
         p = Path(os.path.realpath(path))
-        for q, tag in ((p, ""), (partial_path(p), " (its .partial)"), (_lock_path(p), " (its .lock)")):
+        for q, tag in ((p, ""), (partial_path(p), " (its .partial)"),
+                       (_lock_path(p), " (its .lock)")):
             if q in seen:
                 other = seen[q]
                 raise OutputError(f"{label} and {other} are the same file: {path}"
@@ -164,6 +167,29 @@ def check_distinct(outputs: Mapping[str, Path | None] | Iterable[tuple[str, Path
         seen[p] = label
         seen[partial_path(p)] = label
         seen[_lock_path(p)] = label
+
+
+def check_cli(prog: str, outputs: Iterable[tuple[str, Path | None]]) -> bool:
+    """For a script: check every output (label, path; None skipped) and that they are
+    distinct; on the first problem print ``prog: error: ...`` (one line) and return False."""
+    pairs = list(outputs)
+    try:
+        for label, path in pairs:
+            if path is not None:
+                check_output(path, label)
+        check_distinct(pairs)
+    except OutputError as exc:
+        import sys
+
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """``Path.write_text``, atomically (:func:`atomic_write`)."""
+    with atomic_write(path, "w") as f:
+        f.write(text)
 
 
 def free_bytes(path: str | Path) -> int:
@@ -186,7 +212,8 @@ def check_space(needs: Iterable[tuple[str, Path, float]]) -> None:
         free = free_bytes(top)
         if total > free:
             raise OutputError(
-                f"{' and '.join(labels)} need{'s' if len(labels) == 1 else ''} about {fmt_bytes(total)} on {top}, which has "
+                f"{' and '.join(labels)} need{'s' if len(labels) == 1 else ''} about "
+                f"{fmt_bytes(total)} on {top}, which has "
                 f"{fmt_bytes(free)} free; shorten --duration, use --log-every N, or write "
                 "elsewhere"
             )
