@@ -24,7 +24,8 @@ __all__ = ["available_bytes", "lazy_zeros", "release_rows", "rss_bytes"]
 _PAGE = mmap.PAGESIZE
 _MAP_NORESERVE = getattr(mmap, "MAP_NORESERVE", 0x4000 if sys.platform == "linux" else 0)
 _MADV_DONTNEED = getattr(mmap, "MADV_DONTNEED", 4)
-_LAZY_MIN = 1 << 26  # below 64 MiB, plain numpy (calloc) is as lazy and simpler
+_LAZY_MIN = 1 << 20  # below 1 MiB plain numpy; above, always a mapping of its own: glibc may
+# serve a large calloc from the heap (its mmap threshold grows up to 32 MiB) and zero it all
 
 _libc = None
 if sys.platform == "linux":

@@ -1,0 +1,519 @@
+"""Issue 9, "nothing lost, nothing hung": one test per defect found.
+
+Outputs checked before the run, atomic outputs and locks, full disks and write errors, signals,
+bounded memory, garbage flagged, bad input anywhere. Full-disk tests mount a small tmpfs (root
+only, as on CI) and skip with the reason where mounting is not permitted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clfadapt.io.recording import read_recording, rerun_cli
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "sims" / "paper.py"
+SWEEP = ROOT / "scripts" / "sweep.py"
+PLOT = ROOT / "scripts" / "plot_paper.py"
+
+
+def _load(path: Path, name: str):  # noqa: ANN202 - a script as a module, for in-process runs
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+paper_cli = _load(PAPER, "paper_cli")
+
+
+def _main(argv: list[str]) -> int:
+    """sims/paper.py in this process (argparse errors raise SystemExit(2))."""
+    try:
+        return paper_cli.main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def _paper(*args: str, env: dict[str, str] | None = None, **kw: object
+           ) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(PAPER), *args], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT, env={**os.environ, **(env or {})}, **kw)
+
+
+def _verify(path: Path) -> subprocess.CompletedProcess[str]:
+    cli = rerun_cli()
+    if cli is None:
+        pytest.skip("the rerun CLI is not installed next to this Python")
+    return subprocess.run([str(cli), "rrd", "verify", str(path)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def _wait_for(path: Path, size: int, proc: subprocess.Popen[str], timeout: float = 60) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if path.exists() and path.stat().st_size >= size:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} did not reach {size} bytes (rc {proc.poll()})")
+
+
+def _times(path: Path) -> np.ndarray:
+    return read_recording(path, repair=False)["state/position/x"][0]
+
+
+@pytest.fixture
+def tmpfs(tmp_path: Path) -> Iterator[object]:
+    """``mount(size, ro=False)`` -> a fresh tmpfs folder, unmounted afterwards."""
+    mounted: list[Path] = []
+
+    def mount(size: str = "2m", ro: bool = False) -> Path:
+        d = tmp_path / f"mnt{len(mounted)}"
+        d.mkdir()
+        opts = f"size={size}" + (",ro" if ro else "")
+        p = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(d)],
+                           capture_output=True, text=True, check=False)
+        if p.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here ({p.stderr.strip() or 'not root'})")
+        mounted.append(d)
+        return d
+
+    if shutil.which("mount") is None or os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root and mount(8)")
+    try:
+        yield mount
+    finally:
+        for d in mounted:
+            subprocess.run(["umount", "-l", str(d)], check=False, capture_output=True)
+
+
+def _one_error_line(err: str) -> None:
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+
+
+# ------------------------------------------------------------------ bad paths and input
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--npz", "{plain}/x.npz"], "is not a directory"),
+    (["--out", "{plain}/x.rrd"], "is not a directory"),
+    (["--out", "/proc/clfadapt-x.rrd"], "cannot write in /proc"),
+    (["--npz", "/proc/clfadapt-x.npz"], "cannot write in /proc"),
+    (["--out", "{dir}"], "is a directory"),
+    (["--npz", "/dev/full"], "not a regular file"),
+    (["--out", "{tmp}/x.txt"], "must end in .rrd"),
+    (["--out", "{tmp}/a.npz", "--npz", "{tmp}/a.npz"], "must end in .rrd"),
+    (["--plant", "ode,ode", "--out", "{tmp}/q.rrd"], "are the same file"),
+    (["--case", "all", "--out", "{tmp}/r.rrd", "--npz", "{plain}/x"], "is not a directory"),
+    (["--plant", "ode", "--model", "X.xml"], "--model is for the MuJoCo plants"),
+    (["--dt", "0.4", "--duration", "1"], "not a whole number of steps"),
+    (["--dt", "1e-9", "--duration", "1", "--no-record", "--npz", "{tmp}/m"], "of memory"),
+    (["--duration", "1e7", "--out", "{tmp}/big.rrd"], "free"),
+    (["--plant", "mujoco", "--x0", "1e308,0,0,0"], "mjMAXVAL"),
+    (["--log-every", "0"], "expected an integer >= 1"),
+])
+def test_bad_input_fails_before_anything_is_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], match: str) -> None:
+    (tmp_path / "plain").write_text("a plain file\n")
+    (tmp_path / "d.rrd").mkdir()
+    argv = [a.format(plain=tmp_path / "plain", tmp=tmp_path, dir=tmp_path / "d.rrd")
+            for a in args]
+    before = sorted(tmp_path.rglob("*"))
+    t0 = time.perf_counter()
+    assert _main(argv) == 2
+    assert time.perf_counter() - t0 < 10
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert match in err
+    assert sorted(tmp_path.rglob("*")) == before  # nothing written
+
+
+def test_read_only_filesystem_is_refused(tmpfs, capsys: pytest.CaptureFixture[str]) -> None:
+    ro = tmpfs("1m", ro=True)
+    assert _main(["--out", str(ro / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "Read-only file system" in err
+
+
+def test_negative_values_need_no_equals_sign(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["--delta", "-0.5,-1", "--x0", "-5,2,0,0", "--duration", "0.2",
+                           "--no-record"]) == 0
+    out = capsys.readouterr().out
+    assert "-0.5,-1" in out
+
+
+def test_npz_without_suffix_prints_the_file_written(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["--duration", "0.2", "--no-record", "--npz",
+                           str(tmp_path / "noext")]) == 0
+    assert (tmp_path / "noext.npz").is_file() and not (tmp_path / "noext").exists()
+    assert f"{tmp_path / 'noext.npz'}" in capsys.readouterr().out
+
+
+def test_model_on_ode_among_engine_plants_is_a_note(capsys: pytest.CaptureFixture[str],
+                                                    tmp_path: Path) -> None:
+    model = ROOT / "models" / "paper_plant" / "paper_plant.xml"
+    assert _main(["--plant", "ode,mujoco", "--model", str(model), "--duration", "0.1",
+                           "--no-record"]) == 0
+    assert "--model is not used on the ode plant" in capsys.readouterr().err
+
+
+def test_sweep_refuses_a_bad_json_path_and_caps_workers(tmp_path: Path) -> None:
+    (tmp_path / "plain").write_text("x")
+    p = subprocess.run([sys.executable, str(SWEEP), "--json", str(tmp_path / "plain" / "r.json"),
+                        "--n", "2"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2
+    _one_error_line(p.stderr)
+    p = subprocess.run([sys.executable, str(SWEEP), "--n", "2", "--workers", "1000",
+                        "--duration", "0.2", "--no-progress", "--json", str(tmp_path / "r.json")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "capped at" in p.stderr and "worker(s)" in p.stdout
+    assert (tmp_path / "r.json").is_file()
+
+
+def test_plot_paper_refuses_an_output_folder_that_is_a_file(tmp_path: Path) -> None:
+    npz = tmp_path / "r.npz"
+    assert _main(["--duration", "0.2", "--no-record", "--npz", str(npz)]) == 0
+    (tmp_path / "plain").write_text("x")
+    p = subprocess.run([sys.executable, str(PLOT), str(npz), "--out", str(tmp_path / "plain")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    _one_error_line(p.stderr)
+
+
+# ------------------------------------------------------------------ atomic outputs, locks
+
+def test_a_failed_run_leaves_an_existing_recording_byte_identical(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    good = tmp_path / "c.rrd"
+    assert _main(["--duration", "0.2", "--out", str(good)]) == 0
+    data = good.read_bytes()
+    for bad in (["--plant", "manipulator", "--x0", "0.2,0,0,0"], ["--dt", "1e-9"]):
+        assert _main([*bad, "--out", str(good)]) == 2
+        assert good.read_bytes() == data
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.rrd"]  # no .partial, no .lock
+    # the library: a run that raises before it starts removes its partial file
+    from clfadapt.paper.runner import Outputs, run_case
+    from clfadapt.paper.scenarios import Scenario
+
+    with pytest.raises(ValueError, match="unreachable"):
+        run_case(Scenario(plant="manipulator", x0=np.array([0.2, 0, 0, 0]), duration=0.1),
+                 Outputs(rrd=good))
+    assert good.read_bytes() == data and not (tmp_path / "c.rrd.partial").exists()
+    capsys.readouterr()
+
+
+def test_npz_is_written_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.paper.scenarios import Scenario, run
+
+    res = run(Scenario(duration=0.05))
+    path = tmp_path / "r.npz"
+    res.save_npz(path)
+    data = path.read_bytes()
+
+    def broken(f: object, **arrays: object) -> None:
+        f.write(b"PK\x03\x04 half a zip")  # type: ignore[attr-defined]
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", broken)
+    with pytest.raises(OSError):
+        res.save_npz(path)
+    assert path.read_bytes() == data
+    assert [p.name for p in tmp_path.iterdir()] == ["r.npz"]
+
+
+def test_a_second_writer_is_refused_and_the_first_file_verifies(tmp_path: Path) -> None:
+    rrd = tmp_path / "shared.rrd"
+    first = subprocess.Popen([sys.executable, str(PAPER), "--plant", "manipulator",
+                              "--duration", "60", "--out", str(rrd)], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(tmp_path / "shared.rrd.partial", 100_000, first)
+        second = _paper("--case", "C2", "--duration", "1", "--out", str(rrd))
+        assert second.returncode == 2
+        _one_error_line(second.stderr)
+        assert f"in use by pid {first.pid}" in second.stderr
+    finally:
+        first.send_signal(signal.SIGTERM)
+        first.communicate(timeout=60)
+    assert first.returncode == 143
+    assert _verify(rrd).returncode == 0
+    assert not (tmp_path / "shared.rrd.lock").exists()
+
+
+def test_a_stale_lock_is_taken_over(tmp_path: Path) -> None:
+    from clfadapt.io.outputs import OutputInUse, PathLock
+
+    target = tmp_path / "r.npz"
+    (tmp_path / "r.npz.lock").write_text("999999999\n")  # its process is gone
+    with PathLock(target):
+        assert (tmp_path / "r.npz.lock").read_text().strip() == str(os.getpid())
+        holder = subprocess.run(
+            [sys.executable, "-c", "import sys; from clfadapt.io.outputs import PathLock;"
+             f"PathLock({str(target)!r}).acquire()"], capture_output=True, text=True, timeout=60)
+        assert holder.returncode != 0 and OutputInUse.__name__ in holder.stderr
+        assert f"in use by pid {os.getpid()}" in holder.stderr
+    assert not (tmp_path / "r.npz.lock").exists()
+
+
+# ------------------------------------------------------------------ full disks, write errors
+
+def test_full_disk_stops_the_run_within_seconds(tmpfs, tmp_path: Path) -> None:
+    disk = tmpfs("16m")
+    rrd, npz = disk / "full.rrd", tmp_path / "full.npz"
+    proc = subprocess.Popen([sys.executable, str(PAPER), "--duration", "30", "--out", str(rrd),
+                             "--npz", str(npz)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _wait_for(disk / "full.rrd.partial", 300_000, proc)
+    with open(disk / "filler", "wb") as f, contextlib.suppress(OSError):  # the disk fills up
+        while True:
+            f.write(b"\0" * (1 << 16))
+    t_full = time.perf_counter()
+    out, err = proc.communicate(timeout=60)
+    took = time.perf_counter() - t_full
+    assert proc.returncode == 1, err
+    assert "ENOSPC" in err and "t = " in err and "Traceback" not in err
+    assert took < 5, took
+    t = _times(rrd)  # readable as it is, without repair
+    assert t.size >= 5000 and np.all(np.diff(t) > 0)
+    with np.load(npz) as z:  # the npz (on another disk) holds the run up to the stop
+        assert z["t"][-1] >= t[-1]
+    assert "status             error: write error" in out
+
+
+def test_rerun_writer_failure_does_not_hang(tmpfs, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the free-space check, Rerun's own writer hits ENOSPC: a flush with a timeout
+    raises at once (without one it waited for ever)."""
+    from clfadapt.io.recording import Recorder, RecordingWriteError
+
+    disk = tmpfs("2m")
+    monkeypatch.setattr(Recorder, "_check_space", lambda self, t: None)
+    rng = np.random.default_rng(0)
+    rec = Recorder(disk / "r.rrd", recording_name="x", c_true=np.eye(2), n_act=3)
+    n = 2000
+    t0 = time.perf_counter()
+    with pytest.raises(RecordingWriteError) as info:
+        for c in range(40):
+            t = (np.arange(n) + c * n) * 1e-3
+            rec.log_columns(t, rng.standard_normal((n, 4)), rng.standard_normal((n, 2, 2)),
+                            rng.standard_normal((n, 3)), *(rng.random(n) for _ in range(4)))
+    assert time.perf_counter() - t0 < 10
+    assert info.value.errno == 28 and "ENOSPC" in str(info.value)
+    rec.log_columns(np.array([1e3]), np.zeros((1, 4)), np.zeros((1, 2, 2)), np.zeros((1, 3)),
+                    *(np.zeros(1) for _ in range(4)))  # ignored, no raise, no hang
+    rec.close()
+    t = read_recording(disk / "r.rrd", repair=False)["state/position/x"][0]
+    assert t.size >= n and t[-1] == pytest.approx(info.value.t_saved)
+
+
+@pytest.mark.parametrize("code", ["ENOSPC", "EIO"])
+def test_write_error_hook_stops_the_run(tmp_path: Path, code: str) -> None:
+    rrd, npz = tmp_path / "f.rrd", tmp_path / "f.npz"
+    t0 = time.perf_counter()
+    p = _paper("--plant", "manipulator", "--duration", "40", "--out", str(rrd), "--npz",
+               str(npz), env={"CLFADAPT_FAULT_WRITE": f"{code}@2"})
+    assert time.perf_counter() - t0 < 30
+    assert p.returncode == 1, p.stderr
+    _one_error_line(p.stderr)
+    assert code in p.stderr and "at t = 19.9990 s" in p.stderr
+    assert "holds the run up to t = 9.9990 s" in p.stderr
+    t = _times(rrd)
+    assert t[-1] == pytest.approx(9.999) and np.unique(t).size == t.size
+    with np.load(npz) as z:
+        assert z["t"].size == 20_000
+
+
+# ------------------------------------------------------------------ signals
+
+@pytest.mark.parametrize(("sig", "rc"), [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_sigterm_and_sighup_stop_cleanly(tmp_path: Path, sig: int, rc: int) -> None:
+    rrd, npz = tmp_path / "s.rrd", tmp_path / "s.npz"
+    proc = subprocess.Popen([sys.executable, str(PAPER), "--plant", "manipulator",
+                             "--duration", "60", "--out", str(rrd), "--npz", str(npz)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(tmp_path / "s.rrd.partial", 1_000_000, proc)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == rc, err
+    _one_error_line(err)
+    assert f"interrupted by {signal.Signals(sig).name}" in err
+    assert "2% settling time" in out  # the summary
+    assert _verify(rrd).returncode == 0
+    t = _times(rrd)
+    with np.load(npz) as z:
+        np.testing.assert_allclose(z["t"], t, atol=1e-9)  # everything up to the stop, once
+
+
+def _group(pgid: int) -> list[int]:
+    alive = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{d}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat.rsplit(")", 1)[1].split()
+        if int(fields[2]) == pgid and fields[0] != "Z":  # zombies are dead, not yet reaped
+            alive.append(int(d))
+    return alive
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_sweep_leaves_no_process(sig: int) -> None:
+    proc = subprocess.Popen([sys.executable, str(SWEEP), "--n", "40", "--workers", "2",
+                             "--plant", "manipulator", "--no-progress"], cwd=ROOT,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while len(_group(proc.pid)) < 3 and time.time() < deadline:
+        time.sleep(0.1)
+    assert len(_group(proc.pid)) >= 3, "the workers did not start"
+    time.sleep(1.0)  # cases are running
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143 and "interrupted by SIGTERM" in err, err
+    deadline = time.time() + 10
+    while _group(proc.pid) and time.time() < deadline:
+        time.sleep(0.05)
+    assert _group(proc.pid) == []
+
+
+@pytest.mark.parametrize("cli_handlers", [False, True])
+def test_ctrl_c_during_a_chunk_write_duplicates_nothing(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cli_handlers: bool) -> None:
+    """SIGINT in the middle of a chunk (after 30 of its entities were sent): the chunk is
+    written whole, once; the run stops after it (issue: 40,000 rows, 30,000 unique times)."""
+    import clfadapt.io.recording as recording
+    from clfadapt.io import signals
+    from clfadapt.paper.runner import Outputs, run_case
+    from clfadapt.paper.scenarios import Scenario
+
+    calls = [0]
+    real = recording._scalar_column
+
+    def column(values: np.ndarray) -> list[object]:
+        calls[0] += 1
+        if calls[0] == 28:  # second chunk, mid-way (20 scalar entities per chunk)
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(values)
+
+    monkeypatch.setattr(recording, "_scalar_column", column)
+    rrd = tmp_path / "i.rrd"
+    with signals.handling(defer=True) if cli_handlers else contextlib.nullcontext():
+        res, code = run_case(Scenario(plant="mujoco", duration=40.0), Outputs(rrd=rrd),
+                             stdout=open(os.devnull, "w"), stderr=open(os.devnull, "w"))
+    assert res.status == "interrupted" and code == 130
+    rec = read_recording(rrd, repair=False)
+    for name in ("state/position/x", "tau/tau2", "sontag/symlog/beta"):
+        t = rec[name][0]
+        assert t.size == 20_000 and np.unique(t).size == t.size, name
+    np.testing.assert_array_equal(rec["state/position/x"][1], res.x[:, 0])
+
+
+def test_signals_are_held_in_critical_sections() -> None:
+    from clfadapt.io import signals
+
+    with pytest.raises(KeyboardInterrupt):  # Python's default handler, held then raised
+        with signals.critical():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+            done = True
+    assert done
+    with signals.handling(defer=True):  # outside a loop: recorded, not raised
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        assert signals.received() == signal.SIGTERM
+        with pytest.raises(signals.Interrupted):  # a loop raises it at its first checkpoint
+            with signals.armed():
+                signals.checkpoint()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+# ------------------------------------------------------------------ memory, garbage
+
+def test_streamed_runs_match_kept_runs_and_decimate() -> None:
+    from clfadapt.paper.scenarios import Scenario, run
+
+    sc = Scenario(plant="mujoco", duration=20.0)
+    full = run(sc)
+    streamed = run(sc, keep=False)
+    assert streamed.t.size == 1 and streamed.t[-1] == full.t[-1]
+    np.testing.assert_allclose(np.array(streamed.metrics()), np.array(full.metrics()),
+                               rtol=1e-9, equal_nan=True)
+    every = run(sc, keep=True, log_every=7)
+    assert every.t.size == 20_001 // 7 + 2  # 0, 7, ..., 19999 and the last, 20000
+    np.testing.assert_array_equal(every.x[:-1], full.x[::7])
+    np.testing.assert_array_equal(every.x[-1], full.x[-1])
+    assert every.metrics().settle_2pct_s == full.metrics().settle_2pct_s
+
+
+def test_log_every_thins_the_recording_and_the_npz(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    rrd, npz = tmp_path / "e.rrd", tmp_path / "e.npz"
+    assert _main(["--duration", "2", "--log-every", "10", "--out", str(rrd), "--npz",
+                           str(npz)]) == 0
+    with np.load(npz) as z:
+        assert z["t"].size == 201
+        np.testing.assert_allclose(_times(rrd), z["t"], atol=1e-9)
+    capsys.readouterr()
+
+
+def test_a_streamed_run_holds_bounded_memory() -> None:
+    code = """
+from clfadapt.paper.scenarios import Scenario, run
+def hwm():
+    for line in open('/proc/self/status'):
+        if line.startswith('VmHWM'):
+            return int(line.split()[1]) * 1024
+run(Scenario(plant='mujoco', duration=1.0), keep=False)
+a = hwm(); run(Scenario(plant='mujoco', duration=100.0), keep=False); b = hwm()
+run(Scenario(plant='mujoco', duration=100.0)); c = hwm()
+print(b - a, c - b)
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    streamed, kept = (int(v) for v in p.stdout.split())
+    assert streamed < 10e6  # measured 2-4 MB, whatever the duration
+    assert kept > 18e6  # 100,001 samples kept: 2 x 13.6 MB (table + result)
+
+
+def test_a_broken_loop_stops_the_run_and_drops_the_garbage(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    npz = tmp_path / "d.npz"
+    assert _main(["--plant", "manipulator", "--x0", "0.05,-0.02,5,5", "--duration",
+                           "1", "--no-record", "--npz", str(npz)]) == 1
+    err = capsys.readouterr().err
+    assert "diverged: the loop constraint broke" in err
+    with np.load(npz) as z:
+        assert z["loop_residual"].max() <= 1e-3  # before: 0.2-6.9 m on the last two samples
+
+
+def test_a_reset_state_is_not_reported_as_data() -> None:
+    from clfadapt.paper.scenarios import Scenario, run
+
+    res = run(Scenario(plant="mujoco", x0=np.array([1e308, 0, 0, 0]), duration=1.0))
+    assert res.status == "diverged" and res.t.size == 0  # MuJoCo's reset state is not x(0)
+    assert np.isnan(res.metrics().settle_2pct_s)  # before: "settling 0.000 s"
+    from clfadapt.io.summary import summary
+
+    assert "- (no sample)" in summary(res)
+
