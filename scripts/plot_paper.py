@@ -7,217 +7,36 @@ Usage::
 
 Each INPUT is a ``.npz`` (keys ``t`` (N,), ``x`` (N, 4), ``c_hat`` (N, 2, 2); optional
 ``c_true`` (2, 2); ``tau``, ``V``, ``W`` may be present and are not plotted) or a ``.rrd`` written
-by :class:`clfadapt.io.recording.Recorder` (read with :func:`clfadapt.io.recording.read_recording`; the
-true C comes from its ``c_hat/cij_true`` channels and the position unit from its legend names).
+by :class:`clfadapt.io.recording.Recorder` (read with
+:func:`clfadapt.io.recording.read_recording`; the true C comes from its ``c_hat/cij_true``
+channels and the position unit from its legend names).
 One PNG per input, ``DIR/<input stem>.png`` (``<stem>_<ext>.png`` if two inputs share a stem).
 
 Figure: three stacked panels over time [s]: (a) X1 = position error x, y; (b) X2 = velocity x, y;
 (c) the four entries of C_hat (solid) with the true C (dashed, same color).
 
 Exit status: 0 on success, 2 on bad input (one line on stderr per bad input; the others are still
-plotted) or when matplotlib is missing.
+plotted) or when matplotlib is missing. The figure code lives in :mod:`clfadapt.io.plots`.
 """
 
 from __future__ import annotations
 
 import argparse
-import re
 import sys
-import zipfile
-from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
-MISSING_MPL = "matplotlib is not installed: pip install 'clfadapt[plot]'"
-
-
-class InputError(Exception):
-    """A bad input file (missing, unreadable, wrong keys or shapes); message is one line."""
-
-
-@dataclass
-class Run:
-    """What a figure needs. Shapes: t (N,) [s], x (N, 4), c_hat (N, 2, 2), c_true (2, 2)|None."""
-
-    t: np.ndarray
-    x: np.ndarray
-    c_hat: np.ndarray
-    c_true: np.ndarray | None
-    position_unit: str = ""
-
-
-def _check_shapes(t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, where: str) -> None:
-    n = t.shape[0] if t.ndim == 1 else -1
-    if t.ndim != 1 or n < 1:
-        raise InputError(f"{where}: 't' must have shape (N,) with N >= 1, got {t.shape}")
-    if x.shape != (n, 4):
-        raise InputError(f"{where}: 'x' must have shape ({n}, 4), got {x.shape}")
-    if c_hat.shape != (n, 2, 2):
-        raise InputError(f"{where}: 'c_hat' must have shape ({n}, 2, 2), got {c_hat.shape}")
-
-
-def load_npz(path: Path) -> Run:
-    """Read an ``.npz`` run (see module docstring for the keys)."""
-    if not zipfile.is_zipfile(path):
-        raise InputError(f"{path}: not a .npz archive")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("t", "x", "c_hat") if k not in z.files]
-            if missing:
-                raise InputError(
-                    f"{path}: missing key(s) {', '.join(missing)} (has: {', '.join(z.files)})"
-                )
-            t = np.asarray(z["t"], dtype=float)
-            x = np.asarray(z["x"], dtype=float)
-            c_hat = np.asarray(z["c_hat"], dtype=float)
-            c_true = np.asarray(z["c_true"], dtype=float) if "c_true" in z.files else None
-    except InputError:
-        raise
-    except Exception as exc:  # any unreadable file is a bad input
-        raise InputError(f"{path}: not a readable .npz ({type(exc).__name__}: {exc})") from exc
-    _check_shapes(t, x, c_hat, str(path))
-    if c_true is not None and c_true.size != 4:
-        raise InputError(f"{path}: 'c_true' must have 4 entries, got shape {c_true.shape}")
-    return Run(t, x, c_hat, None if c_true is None else c_true.reshape(2, 2))
-
-
-def _import_recording() -> ModuleType:
-    from clfadapt.io import recording
-
-    return recording
-
-
-def _rrd_position_unit(path: Path) -> str:
-    """Unit from the legend name of ``state/position/x`` (e.g. "x [m]" -> "m"), or ""."""
-    try:
-        import rerun as rr
-
-        store = rr.chunk.RrdReader(path).stream().collect()
-        for chunk in store.stream():
-            if chunk.entity_path == "/state/position/x" and chunk.is_static:
-                batch = chunk.to_record_batch()
-                if "SeriesLines:names" in batch.schema.names:
-                    names = batch.column("SeriesLines:names").to_pylist()[0] or []
-                    m = re.search(r"\[(.+)\]", str(names[0])) if names else None
-                    return m.group(1) if m else ""
-    except Exception:  # the unit is cosmetic
-        return ""
-    return ""
-
-
-def load_rrd(path: Path) -> Run:
-    """Read an ``.rrd`` written by :class:`clfadapt.io.recording.Recorder`."""
-    recording = _import_recording()
-    try:
-        data = recording.read_recording(path)
-    except Exception as exc:  # any unreadable file is a bad input
-        raise InputError(f"{path}: not a readable .rrd ({type(exc).__name__}: {exc})") from exc
-    x_keys = ["state/position/x", "state/position/y", "state/velocity/x", "state/velocity/y"]
-    c_keys = ["c_hat/c11", "c_hat/c12", "c_hat/c21", "c_hat/c22"]
-    missing = [k for k in x_keys + c_keys if k not in data]
-    if missing:
-        raise InputError(f"{path}: missing channel(s) {', '.join(missing)}")
-    # A salvaged (hard-killed) file may end at slightly different steps per channel: plot the
-    # common prefix.
-    n = min(data[k][0].size for k in x_keys + c_keys)
-    t = data[x_keys[0]][0][:n]
-    for k in x_keys + c_keys:
-        if not np.allclose(data[k][0][:n], t, rtol=0, atol=1e-9):
-            raise InputError(f"{path}: channel {k} is not on the same time steps as {x_keys[0]}")
-    x = np.stack([data[k][1][:n] for k in x_keys], axis=1)
-    c_hat = np.stack([data[k][1][:n] for k in c_keys], axis=1).reshape(-1, 2, 2)
-    true_keys = [f"{k}_true" for k in c_keys]
-    c_true = None
-    if all(k in data and data[k][1].size for k in true_keys):
-        c_true = np.array([data[k][1][0] for k in true_keys]).reshape(2, 2)
-    _check_shapes(t, x, c_hat, str(path))
-    return Run(t, x, c_hat, c_true, _rrd_position_unit(path))
-
-
-def load(path: Path) -> Run:
-    """Dispatch on the suffix (``.npz`` or ``.rrd``)."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        return load_npz(path)
-    if suffix == ".rrd":
-        return load_rrd(path)
-    raise InputError(f"{path}: unsupported file type {suffix!r} (expected .npz or .rrd)")
+from clfadapt.io.plots import MISSING_MPL, plot_inputs, use_agg
+from clfadapt.io.plots import parse_c_true as _parse_c_true
 
 
 def parse_c_true(text: str) -> np.ndarray:
-    """``"c11,c12,c21,c22"`` -> (2, 2) array (row-major)."""
+    """``"c11,c12,c21,c22"`` -> (2, 2) array (row-major), for argparse."""
     try:
-        vals = [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
+        return _parse_c_true(text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--c-true: not numbers: {text!r}") from exc
-    if len(vals) != 4:
-        raise argparse.ArgumentTypeError(f"--c-true needs 4 numbers c11,c12,c21,c22: {text!r}")
-    return np.array(vals).reshape(2, 2)
-
-
-def plot_run(run: Run, out: Path, *, title: str, dpi: int = 150) -> None:
-    """Write the three-panel figure of ``run`` to ``out`` (PNG)."""
-    import matplotlib.pyplot as plt
-
-    def finite(a: np.ndarray) -> np.ndarray:
-        return np.where(np.isfinite(a), a, np.nan)  # a diverged run may hold inf
-
-    colors = ["tab:blue", "tab:orange", "tab:green", "tab:red"]
-    u = run.position_unit
-    pos_u = f" [{u}]" if u else ""
-    vel_u = f" [{u}/s]" if u else ""
-    t = run.t
-    fig, axes = plt.subplots(3, 1, figsize=(7.0, 8.0), sharex=True, constrained_layout=True)
-    ax_p, ax_v, ax_c = axes
-    for i, lab in enumerate(("x", "y")):
-        ax_p.plot(t, finite(run.x[:, i]), color=colors[i], lw=1.4, label=f"${lab}$")
-        ax_v.plot(t, finite(run.x[:, 2 + i]), color=colors[i], lw=1.4, label=f"$\\dot {lab}$")
-    ax_p.set_ylabel(f"position error $X_1${pos_u}")
-    ax_p.set_title("(a) position error", loc="left", fontsize=10)
-    ax_v.set_ylabel(f"velocity $X_2${vel_u}")
-    ax_v.set_title("(b) velocity", loc="left", fontsize=10)
-    for k, (i, j) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-        ax_c.plot(
-            t,
-            finite(run.c_hat[:, i, j]),
-            color=colors[k],
-            lw=1.4,
-            label=f"$\\hat c_{{{i + 1}{j + 1}}}$",
-        )
-        if run.c_true is not None:
-            ax_c.axhline(
-                run.c_true[i, j],
-                color=colors[k],
-                lw=1.1,
-                ls="--",
-                label=f"$c_{{{i + 1}{j + 1}}}$",
-            )
-    note = "" if run.c_true is not None else " (true C unknown)"
-    ax_c.set_title(f"(c) estimate of C (solid) and true C (dashed){note}", loc="left", fontsize=10)
-    ax_c.set_ylabel("$\\hat C$ entries")
-    ax_c.set_xlabel("time [s]")
-    for ax, ncol in ((ax_p, 2), (ax_v, 2), (ax_c, 4)):
-        ax.grid(True, alpha=0.3)
-        ax.axhline(0.0, color="0.6", lw=0.6, zorder=0)
-        ax.legend(loc="best", ncol=ncol, fontsize=9, framealpha=0.85)
-    ax_c.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1.0)
-    fig.suptitle(title, fontsize=11)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-
-
-def _out_names(inputs: list[Path], out_dir: Path) -> list[Path]:
-    stems = [p.stem for p in inputs]
-    names = []
-    for p in inputs:
-        stem = p.stem if stems.count(p.stem) == 1 else f"{p.stem}_{p.suffix.lstrip('.')}"
-        names.append(out_dir / f"{stem}.png")
-    return names
+        raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -227,51 +46,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help=".npz or .rrd")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--c-true", type=parse_c_true, default=None, metavar="C11,C12,C21,C22",
+                        help="true C (row-major); overrides what the input holds")
     parser.add_argument(
-        "--c-true",
-        type=parse_c_true,
-        default=None,
-        metavar="C11,C12,C21,C22",
-        help="true C (row-major); overrides what the input holds",
-    )
-    parser.add_argument(
-        "--position-unit",
-        default=None,
-        metavar="UNIT",
+        "--position-unit", default=None, metavar="UNIT",
         help='position unit for the axis labels, e.g. "m" (default: from the .rrd, else none)',
     )
     parser.add_argument("--dpi", type=int, default=150)
     args = parser.parse_args(argv)
-
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot
+        use_agg()
     except ImportError:
         print(MISSING_MPL, file=sys.stderr)
         return 2
-
-    status = 0
-    for path, out in zip(args.inputs, _out_names(args.inputs, args.out), strict=True):
-        try:
-            run = load(path)
-        except InputError as exc:
-            print(f"plot_paper: {exc}", file=sys.stderr)
-            status = 2
-            continue
-        if args.position_unit is not None:
-            run.position_unit = args.position_unit
-        if args.c_true is not None:
-            run.c_true = args.c_true
-        elif run.c_true is None:
-            print(
-                f"plot_paper: {path}: no true C (use --c-true); plotting without it",
-                file=sys.stderr,
-            )
-        plot_run(run, out, title=path.stem, dpi=args.dpi)
-        print(out)
-    return status
+    return plot_inputs(args.inputs, args.out, c_true=args.c_true,
+                       position_unit=args.position_unit, dpi=args.dpi)
 
 
 if __name__ == "__main__":

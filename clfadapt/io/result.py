@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -101,7 +102,14 @@ class SimulationResult:
         )
 
     def save_npz(self, path: str | Path) -> None:
-        """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest."""
+        """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest.
+
+        Besides the arrays (and ``extras`` under their own names) it stores ``status``,
+        ``message`` and ``meta`` (as JSON text), so that :meth:`load_npz` gives the result back.
+        """
+        clash = sorted(set(self.extras) & set(NPZ_KEYS))
+        if clash:
+            raise ValueError(f"extras may not be named {', '.join(clash)} (reserved npz keys)")
         np.savez(
             path,
             t=self.t,
@@ -114,5 +122,48 @@ class SimulationResult:
             beta=self.beta,
             saturated=self.saturated,
             c_true=self.c_true,
+            status=np.array(self.status),
+            message=np.array(self.message),
+            meta=np.array(json.dumps(self.meta, default=_json_default)),
             **self.extras,
         )
+
+    @classmethod
+    def load_npz(cls, path: str | Path) -> SimulationResult:
+        """The result that :meth:`save_npz` wrote to ``path`` (see :func:`load_npz`)."""
+        return load_npz(path)
+
+
+ARRAY_KEYS = ("t", "x", "c_hat", "tau", "V", "W", "a", "beta", "saturated", "c_true")
+NPZ_KEYS = (*ARRAY_KEYS, "status", "message", "meta")
+
+
+def _json_default(v: Any) -> Any:
+    """meta values JSON cannot hold: arrays as lists, NumPy scalars as numbers, else str."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return str(v)
+
+
+def load_npz(path: str | Path) -> SimulationResult:
+    """Read a :meth:`SimulationResult.save_npz` file back: the inverse of ``save_npz``.
+
+    Every array comes back as it was saved (dtype and shape), the keys that are not
+    SimulationResult fields as ``extras``. ``status``, ``message`` and ``meta`` come back when
+    the file has them (files written before they were stored get "completed", "" and {});
+    meta went through JSON, so arrays in it come back as lists and other objects as their str.
+    Raises KeyError naming the missing arrays if the file lacks any of ``ARRAY_KEYS``.
+    """
+    with np.load(path, allow_pickle=False) as z:
+        missing = [k for k in ARRAY_KEYS if k not in z.files]
+        if missing:
+            raise KeyError(f"{path}: missing key(s) {', '.join(missing)} (has: "
+                           f"{', '.join(z.files)})")
+        arrays = {k: z[k] for k in ARRAY_KEYS}
+        extras = {k: z[k] for k in z.files if k not in NPZ_KEYS}
+        status = str(z["status"]) if "status" in z.files else "completed"
+        message = str(z["message"]) if "message" in z.files else ""
+        meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
+    return SimulationResult(**arrays, status=status, message=message, extras=extras, meta=meta)
