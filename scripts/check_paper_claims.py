@@ -4,13 +4,7 @@
     python scripts/check_paper_claims.py [--out docs/paper_claims.md] [--workers 2]
         [--readme README.md]
 
-Claims (from the paper's prose about Fig. 1-3 and its section-4 text):
-
-1. All states converge to 0 for C1 and C2 (prop1; also paper-B).
-2. Chat stays bounded but does not converge to the true C.
-3. C1 converges faster than C2.
-4. The proposed law converges faster than the controller of reference [10].
-5. V = X^T P X is a CLF for the printed a (condition (8)).
+The claims and the verdict rules are listed in :mod:`clfadapt.experiments.claims`.
 
 Every verdict is ``holds``, ``fails`` or ``depends`` (on the law, delta, reading or torque
 budget), with the numbers behind it. All runs are on the exact ODE plant (eq. (31)) from the

@@ -5,7 +5,6 @@ from __future__ import annotations
 import itertools
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +18,7 @@ C_TRUE = np.array([[2.0, 0.5], [-0.3, 1.5]])
 RERUN_CLI = Path(sys.executable).parent / "rerun"
 
 
-@pytest.fixture(autouse=True)
-def _strict_rerun() -> Iterator[None]:
-    """Make rerun raise instead of logging a warning on bad input, so tests fail loudly."""
-    old = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(old)
+pytestmark = pytest.mark.usefixtures("strict_rerun")
 
 
 def _synth(n: int, n_act: int, seed: int = 1, dt: float = 1e-3) -> dict[str, np.ndarray]:

@@ -29,12 +29,7 @@ from clfadapt.io.recording import (
 C_TRUE = np.array([[1.0, 2.0], [3.0, 4.0]])
 
 
-@pytest.fixture(autouse=True)
-def _strict_rerun() -> Iterator[None]:
-    old = rr.strict_mode()
-    rr.set_strict_mode(True)
-    yield
-    rr.set_strict_mode(old)
+pytestmark = pytest.mark.usefixtures("strict_rerun")
 
 
 def _run(n: int, n_act: int, *, n_chains: int = 3, seed: int = 0) -> dict[str, np.ndarray]:

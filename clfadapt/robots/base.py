@@ -314,13 +314,7 @@ class TaskSpaceView(ABC):
 
     def apply(self, tau: Sequence[float] | np.ndarray) -> None:
         """Write the actuator torques/forces ``tau`` (k,) [N m] or [N] into ``data.ctrl``."""
-        try:
-            self.data.ctrl[self._ctrl_idx] = tau
-        except ValueError as exc:
-            raise ShapeError(
-                f"{type(self).__name__}.apply: tau must have shape ({self.k},), got "
-                f"{np.shape(tau)}"
-            ) from exc
+        self._write(self.data.ctrl, self._ctrl_idx, tau, "apply: tau", self.k)
 
     def apply_task_force(self, f: Sequence[float] | np.ndarray) -> None:
         """Set a task-space force ``f`` (2,) [N] on the end effector for the coming step.
@@ -330,15 +324,18 @@ class TaskSpaceView(ABC):
         ``qfrc_applied`` between steps: call it once per step with the sum of all task-space
         forces (e.g. the hidden ``-C X2 + delta X2``), or with zeros to clear it. Since the EE
         rows of the null-space map are the identity, it enters the task-space plant as
-        ``M xdd = ... + f``.
+        ``M xdd = ... + f``. The engine loop writes the same slots through
+        :meth:`force_slots`.
         """
+        self._write(self.data.qfrc_applied, self._ee_dof_idx, f, "apply_task_force: f", 2)
+
+    def _write(self, dst: np.ndarray, idx: slice | np.ndarray, value: object, what: str,
+               n: int) -> None:
         try:
-            self.data.qfrc_applied[self._ee_dof_idx] = f
+            dst[idx] = value
         except ValueError as exc:
-            raise ShapeError(
-                f"{type(self).__name__}.apply_task_force: f must have shape (2,), got "
-                f"{np.shape(f)}"
-            ) from exc
+            raise ShapeError(f"{type(self).__name__}.{what} must have shape ({n},), got "
+                             f"{np.shape(value)}") from exc
 
     # ----- convenience ------------------------------------------------------------------
     @property

@@ -17,7 +17,6 @@ from clfadapt.errors import (
     SingularConfigurationError,
 )
 from clfadapt.robots.base import (
-    DEFAULT_COND_MAX,
     MODELS_DIR,
     GeometryProbe,
     TaskSpaceView,
@@ -131,17 +130,8 @@ class ManipulatorView(TaskSpaceView):
     closed_loops = True
     n_chains = 3
 
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        target: Sequence[float] | np.ndarray | None = None,
-        cond_max: float = DEFAULT_COND_MAX,
-    ) -> None:
-        super().__init__(model, data, target=target, cond_max=cond_max)
-        self._points = np.zeros((3, 3, 2))
-
     def _bind(self) -> None:
+        self._points = np.zeros((3, 3, 2))  # chain_points' buffer
         m = self.model
         name = self.name
         if mujoco.mj_isSparse(m):
