@@ -26,6 +26,10 @@ class DeltaProfile(ABC):
         must change this too (the base returns None: always correct, only slower)."""
         return None
 
+    def constant(self) -> tuple[float, float] | None:
+        """(d1, d2) when the profile is a constant (same values as ``__call__``), else None."""
+        return None
+
 
 @dataclass(frozen=True)
 class ConstantDelta(DeltaProfile):
@@ -41,6 +45,12 @@ class ConstantDelta(DeltaProfile):
             return None
         d1, d2 = (float(v) for v in np.asarray(self.d, dtype=float).reshape(2))
         return lambda t: (d1, d2)
+
+    def constant(self) -> tuple[float, float] | None:
+        if type(self).__call__ is not ConstantDelta.__call__:
+            return None
+        d1, d2 = (float(v) for v in np.asarray(self.d, dtype=float).reshape(2))
+        return d1, d2
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import mujoco
@@ -442,7 +442,8 @@ class GeometryProbe:
     :meth:`TaskSpaceView.geometry_probe` (see :mod:`clfadapt.robots.planar_pm`). The loop
     calls ``step(i)`` after the state of sample i is read (``step`` is None when there is
     nothing to keep), ``sync(n)`` before it hands samples below n to a sink, and ``finish(n)``
-    at the end.
+    at the end. A probe that only needs an engine array copied every step sets ``snapshot =
+    (rows, src)`` instead: the loop then does ``rows[i] = src`` itself, without a call.
 
     Attributes:
         shapes: per-sample arrays this probe fills, name -> shape of one sample; the loop
@@ -458,7 +459,9 @@ class GeometryProbe:
         if draw:
             self.shapes.update(chains=(view.n_chains, 3, 2), ee=(2,))
         self.arrays: dict[str, np.ndarray] = {}
-        self.step = self._step if (view.closed_loops or draw) else None
+        self.step: Callable[[int], None] | None = (
+            self._step if (view.closed_loops or draw) else None)
+        self.snapshot: tuple[np.ndarray, np.ndarray] | None = None
 
     def bind(self, arrays: Mapping[str, np.ndarray]) -> None:
         """Receive the arrays named in ``shapes`` (n samples each)."""

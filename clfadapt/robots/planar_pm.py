@@ -505,18 +505,14 @@ class PlanarPMProbe(GeometryProbe):
         self.anchor_rows = np.zeros((n // every + 1 if draw else 0, 3 * (hi - lo)))
         self._anchors = [j - lo for j in jnt]  # A_1..3 (active), B_1..3 (passive)
         self._filled = 0
-        tip_rows, tip_src = self.tip_rows, self.tip_src
+        self.snapshot = (self.tip_rows, self.tip_src)  # the loop copies these every step
         anchor_rows, anchor_src = self.anchor_rows, self.anchor_src
 
-        def step(i: int) -> None:
-            tip_rows[i] = tip_src
-
         def step_draw(i: int) -> None:
-            tip_rows[i] = tip_src
             if i % every == 0:
                 anchor_rows[i // every] = anchor_src
 
-        self.step = step_draw if draw else step
+        self.step = step_draw if draw else None
 
     def _tip_points(self, rows: slice | np.ndarray) -> np.ndarray:
         r = self.tip_rows[rows]

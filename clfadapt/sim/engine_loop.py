@@ -165,6 +165,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
     hidden = stages.plant.hot()
     probe_step = probe.step
+    snap_rows, snap_src = probe.snapshot or (None, None)
     warnings = d.warning.number  # a live view of MuJoCo's warning counters
     warn_list = warnings.tolist()
     warn0 = sum(warn_list[w] for w in _BAD_IDX)
@@ -203,6 +204,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
         if actuator is not None:
             tau = actuator.deliver(t, tau)
+        if snap_rows is not None:
+            snap_rows[i] = snap_src
         if probe_step is not None:
             probe_step(i)
         pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, h11, h12, h21, h22, *tau, V, W,

@@ -127,6 +127,18 @@ class HiddenForce(PlantStage):
         C11, C12, C21, C22 = self._k  # type: ignore[attr-defined]
         nan_from = self.nan_from
         nan = math.nan
+        const = self.delta.constant()
+        if const is not None:  # no call for d at all
+            d1, d2 = const
+
+            def force_const(t: float, x1x: float, x1y: float, x2x: float, x2y: float,
+                            st: TaskSpaceState) -> tuple[float, float]:
+                if t >= nan_from:
+                    return nan, nan
+                return (-(C11 * x2x + C12 * x2y) + d1 * x2x,
+                        -(C21 * x2x + C22 * x2y) + d2 * x2y)
+
+            return force_const
 
         def force(t: float, x1x: float, x1y: float, x2x: float, x2y: float,
                   st: TaskSpaceState) -> tuple[float, float]:
