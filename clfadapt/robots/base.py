@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -319,13 +319,7 @@ class TaskSpaceView(ABC):
 
     def apply(self, tau: Sequence[float] | np.ndarray) -> None:
         """Write the actuator torques/forces ``tau`` (k,) [N m] or [N] into ``data.ctrl``."""
-        try:
-            self.data.ctrl[self._ctrl_idx] = tau
-        except ValueError as exc:
-            raise ShapeError(
-                f"{type(self).__name__}.apply: tau must have shape ({self.k},), got "
-                f"{np.shape(tau)}"
-            ) from exc
+        self._write(self.data.ctrl, self._ctrl_idx, tau, "apply: tau", self.k)
 
     def apply_task_force(self, f: Sequence[float] | np.ndarray) -> None:
         """Set a task-space force ``f`` (2,) [N] on the end effector for the coming step.
@@ -335,15 +329,18 @@ class TaskSpaceView(ABC):
         ``qfrc_applied`` between steps: call it once per step with the sum of all task-space
         forces (e.g. the hidden ``-C X2 + delta X2``), or with zeros to clear it. Since the EE
         rows of the null-space map are the identity, it enters the task-space plant as
-        ``M xdd = ... + f``.
+        ``M xdd = ... + f``. The engine loop writes the same slots through
+        :meth:`force_slots`.
         """
+        self._write(self.data.qfrc_applied, self._ee_dof_idx, f, "apply_task_force: f", 2)
+
+    def _write(self, dst: np.ndarray, idx: slice | np.ndarray, value: object, what: str,
+               n: int) -> None:
         try:
-            self.data.qfrc_applied[self._ee_dof_idx] = f
+            dst[idx] = value
         except ValueError as exc:
-            raise ShapeError(
-                f"{type(self).__name__}.apply_task_force: f must have shape (2,), got "
-                f"{np.shape(f)}"
-            ) from exc
+            raise ShapeError(f"{type(self).__name__}.{what} must have shape ({n},), got "
+                             f"{np.shape(value)}") from exc
 
     # ----- convenience ------------------------------------------------------------------
     @property
@@ -450,7 +447,8 @@ class GeometryProbe:
     :meth:`TaskSpaceView.geometry_probe` (see :mod:`clfadapt.robots.planar_pm`). The loop
     calls ``step(i)`` after the state of sample i is read (``step`` is None when there is
     nothing to keep), ``sync(n)`` before it hands samples below n to a sink, and ``finish(n)``
-    at the end.
+    at the end. A probe that only needs an engine array copied every step sets ``snapshot =
+    (rows, src)`` instead: the loop then does ``rows[i] = src`` itself, without a call.
 
     The loop-closure check: ``sync(n)`` also looks at the residuals of the new samples; the
     first one above the view's ``loop_tolerance`` (or not finite) sets ``broken``, and
@@ -471,7 +469,9 @@ class GeometryProbe:
         if draw:
             self.shapes.update(chains=(view.n_chains, 3, 2), ee=(2,))
         self.arrays: dict[str, np.ndarray] = {}
-        self.step = self._step if (view.closed_loops or draw) else None
+        self.step: Callable[[int], None] | None = (
+            self._step if (view.closed_loops or draw) else None)
+        self.snapshot: tuple[np.ndarray, np.ndarray] | None = None
         self.tolerance = float(getattr(view, "loop_tolerance", 1e-3))
         self.broken: int | None = None
         self._checked = 0

@@ -18,7 +18,6 @@ from clfadapt.errors import (
 )
 from clfadapt.io.memory import lazy_zeros
 from clfadapt.robots.base import (
-    DEFAULT_COND_MAX,
     MODELS_DIR,
     GeometryProbe,
     TaskSpaceView,
@@ -132,17 +131,8 @@ class ManipulatorView(TaskSpaceView):
     closed_loops = True
     n_chains = 3
 
-    def __init__(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        target: Sequence[float] | np.ndarray | None = None,
-        cond_max: float = DEFAULT_COND_MAX,
-    ) -> None:
-        super().__init__(model, data, target=target, cond_max=cond_max)
-        self._points = np.zeros((3, 3, 2))
-
     def _bind(self) -> None:
+        self._points = np.zeros((3, 3, 2))  # chain_points' buffer
         m = self.model
         name = self.name
         if mujoco.mj_isSparse(m):
@@ -516,18 +506,14 @@ class PlanarPMProbe(GeometryProbe):
         self.anchor_rows = lazy_zeros((n // every + 1 if draw else 0, 3 * (hi - lo)))
         self._anchors = [j - lo for j in jnt]  # A_1..3 (active), B_1..3 (passive)
         self._filled = 0
-        tip_rows, tip_src = self.tip_rows, self.tip_src
+        self.snapshot = (self.tip_rows, self.tip_src)  # the loop copies these every step
         anchor_rows, anchor_src = self.anchor_rows, self.anchor_src
 
-        def step(i: int) -> None:
-            tip_rows[i] = tip_src
-
         def step_draw(i: int) -> None:
-            tip_rows[i] = tip_src
             if i % every == 0:
                 anchor_rows[i // every] = anchor_src
 
-        self.step = step_draw if draw else step
+        self.step = step_draw if draw else None
 
     def _tip_points(self, rows: slice | np.ndarray) -> np.ndarray:
         r = self.tip_rows[rows]
