@@ -11,8 +11,14 @@ peak |tau| on the C1 seed scenario equals prop1's (the fairness rule, the engine
 gains cache are described in :mod:`clfadapt.experiments.compare`, which holds the logic). A
 plant or delta that cannot be run is skipped with a one-line note.
 
-The tuned scales are cached in ``scripts/tuned_gains.json`` (``--gains``) with a fingerprint of
-the source files they depend on; a mismatch, a missing entry or ``--retune`` recomputes them.
+The tuned scales are cached in the user's cache folder (``$XDG_CACHE_HOME/clfadapt``, else
+``~/.cache/clfadapt``; ``--gains PATH`` to choose), keyed on a fingerprint of the source files
+they depend on; a mismatch, a missing entry or ``--retune`` recomputes them. Nothing in the
+repository is written.
+
+Exit status: 0; 2 with one line on stderr for bad input (an unknown plant, case, controller or
+delta, a bad duration, dt or --workers, a bad --json or --gains path), before anything runs;
+130 / 143 / 129 when interrupted by Ctrl-C / SIGTERM / SIGHUP (the workers end with it).
 
 Output: the tuning table and one markdown table per plant on stdout, then where prop1 loses
 and by how much (ratios prop1 / peer of each metric, > 1 = prop1 worse). ``--json PATH``
@@ -24,16 +30,42 @@ settle_2pct_s null = never settled within the run).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
+from typing import NoReturn
 
-from clfadapt.experiments.compare import DEFAULT_DELTAS, compare
+from clfadapt.errors import ClfadaptError
+from clfadapt.experiments.compare import (
+    DEFAULT_DELTAS,
+    check_request,
+    compare,
+    default_gains_path,
+)
+from clfadapt.experiments.sweep import default_workers
+from clfadapt.io import signals
+from clfadapt.io.cli import join_negative_values
+from clfadapt.io.outputs import check_cli, claim, write_text
 from clfadapt.paper.scenarios import plants
 from clfadapt.taskspace.baselines import PEERS
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_GAINS = ROOT / "scripts" / "tuned_gains.json"
+PROG = "compare_controllers.py"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
+        sys.stderr.write(f"{PROG}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _number(kind: type) -> object:
+    def parse(text: str) -> object:
+        try:
+            return kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"malformed number {text!r}") from None
+    return parse
 
 
 def _split(text: str, sep: str = ",") -> list[str]:
@@ -41,7 +73,7 @@ def _split(text: str, sep: str = ",") -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = _Parser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--plants", default="ode",
                     help=f"comma-separated, from {', '.join(plants())}")
     ap.add_argument("--cases", default="C1,C2")
@@ -49,23 +81,46 @@ def main(argv: list[str] | None = None) -> int:
                     help="';'-separated delta specs (d1,d2 | adversarial | sin)")
     ap.add_argument("--controllers", default=",".join(PEERS))
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--gains", type=Path, default=DEFAULT_GAINS)
+    ap.add_argument("--gains", type=Path, default=None,
+                    help="the tuned-gains cache (default: the user's cache folder)")
     ap.add_argument("--retune", action="store_true")
     ap.add_argument("--tune-on", choices=("each", "ode"), default="each")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--duration", type=float, default=20.0)
-    ap.add_argument("--dt", type=float, default=1e-3)
-    args = ap.parse_args(argv)
+    ap.add_argument("--workers", type=_number(int), default=2)
+    ap.add_argument("--duration", type=_number(float), default=20.0)
+    ap.add_argument("--dt", type=_number(float), default=1e-3)
+    args = ap.parse_args(join_negative_values(ap, sys.argv[1:] if argv is None else argv))
     names = _split(args.controllers)
-    for n in names:
-        if n not in PEERS:
-            ap.error(f"unknown controller {n!r} (choose from {', '.join(PEERS)})")
-    result = compare(_split(args.plants), _split(args.cases), _split(args.deltas, ";"), names,
-                     gains_path=args.gains, retune=args.retune, tune_on=args.tune_on,
-                     workers=args.workers, duration=args.duration, dt=args.dt)
-    print(result.report())
-    if args.json:
-        args.json.write_text(json.dumps(result.json_rows(), indent=1) + "\n")
+    plants_, cases, deltas = _split(args.plants), _split(args.cases), _split(args.deltas, ";")
+    try:
+        check_request(plants_, cases, deltas, names, args.duration, args.dt, args.workers)
+        gains = default_gains_path() if args.gains is None else args.gains
+    except ClfadaptError as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return 2
+    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)]):
+        return 2
+    cpus = default_workers()
+    if args.workers > cpus:
+        sys.stderr.write(f"{PROG}: note: --workers {args.workers} capped at {cpus}, the CPUs "
+                         "available\n")
+        args.workers = cpus
+    with signals.handling(), contextlib.ExitStack() as locks:
+        try:
+            claim([args.json, gains], locks)
+            result = compare(plants_, cases, deltas, names, gains_path=gains,
+                             retune=args.retune, tune_on=args.tune_on, workers=args.workers,
+                             duration=args.duration, dt=args.dt)
+        except ClfadaptError as exc:
+            sys.stderr.write(f"{PROG}: error: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            sig = signals.received()
+            name = "" if sig is None else f" by {signals.signal_name(sig)}"
+            sys.stderr.write(f"{PROG}: interrupted{name}\n")
+            return 130 if sig is None else signals.exit_code(sig)
+        print(result.report())
+        if args.json:
+            write_text(args.json, json.dumps(result.json_rows(), indent=1) + "\n")
     return 0
 
 

@@ -517,3 +517,80 @@ def test_a_reset_state_is_not_reported_as_data() -> None:
 
     assert "- (no sample)" in summary(res)
 
+
+
+# ------------------------------------------------------------------ the comparison
+
+COMPARE = ROOT / "scripts" / "compare_controllers.py"
+compare_cli = _load(COMPARE, "compare_cli")
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--plants", "foo"], "unknown plant 'foo'"),
+    (["--cases", "C9"], "unknown case 'C9'"),
+    (["--duration", "-1"], "duration must be positive"),
+    (["--workers", "0"], "workers must be an integer >= 1"),
+    (["--deltas", "-0.6,-1"], "outside the bounds"),
+    (["--json", "{plain}/x.json"], "is not a directory"),
+])
+def test_compare_bad_input_is_refused_and_keeps_the_cache(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        args: list[str], match: str) -> None:
+    from clfadapt.experiments import compare
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    cache = compare.default_gains_path()
+    cache.parent.mkdir(parents=True)
+    cache.write_text('{"fingerprint": "x", "plants": {"ode": {}}}\n')
+    (tmp_path / "plain").write_text("x")
+    argv = [a.format(plain=tmp_path / "plain") for a in args]
+    try:
+        code = compare_cli.main(argv)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    assert code == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert match in err
+    assert cache.read_text() == '{"fingerprint": "x", "plants": {"ode": {}}}\n'
+
+
+def test_tuned_gains_go_to_the_user_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                          ) -> None:
+    from clfadapt.experiments import compare
+    from clfadapt.experiments.compare import TuneSettings
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(compare, "TUNED", ("pd",))
+    short = TuneSettings(duration=2.0)
+    path = compare.default_gains_path(short)
+    assert path.parent == tmp_path / "cache" / "clfadapt"
+    assert compare.fingerprint() in path.name  # keyed on the sources it depends on
+    assert compare.default_gains_path() != path  # and on the tuning rule
+    compare.tuned_gains(["ode"], path, settings=short)
+    assert path.is_file() and not (ROOT / "scripts" / "tuned_gains.json").exists()
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert compare.cache_dir() == tmp_path / "home" / ".cache" / "clfadapt"
+
+
+def test_a_killed_comparison_leaves_no_process(tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, str(COMPARE), "--workers", "2"], cwd=ROOT,
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "XDG_CACHE_HOME": str(tmp_path)})
+    deadline = time.time() + 60
+    while len(_group(proc.pid)) < 3 and time.time() < deadline:
+        time.sleep(0.1)
+    assert len(_group(proc.pid)) >= 3, "the workers did not start"
+    time.sleep(0.5)
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "interrupted by SIGTERM" in err, err
+    assert "Traceback" not in err
+    deadline = time.time() + 10
+    while _group(proc.pid) and time.time() < deadline:
+        time.sleep(0.05)
+    assert _group(proc.pid) == []
+    assert time.perf_counter() - t0 < 10

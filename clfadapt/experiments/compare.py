@@ -23,6 +23,14 @@ tuning (the manipulator works in metres and real masses, so ode gains mean nothi
 
 The tuned scales are cached (:func:`tuned_gains`) with a fingerprint of the source files they
 depend on (:func:`fingerprint_files`); a mismatch, a missing entry or ``retune`` recomputes them.
+The cache is a file of the user's (:func:`default_gains_path`: ``$XDG_CACHE_HOME/clfadapt``, else
+``~/.cache/clfadapt``, named after the fingerprint and the tuning rule), never a tracked file of
+the repository; it is written atomically, and only when something was tuned.
+
+Every request is checked before a process starts (:func:`check_request`): an unknown plant,
+case, controller or delta, a bad duration or dt, or fewer than one worker is a
+ConfigurationError (exit 2 in the script), and cannot wipe the cache with an empty tuning. The
+pool's workers end with the parent (:mod:`clfadapt.experiments.workers`).
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -46,8 +55,8 @@ from clfadapt.taskspace.baselines import PEERS, SCALE_RULES, UNTUNED, gains_text
 
 __all__ = [
     "DEFAULT_DELTAS", "METRICS", "TUNED", "Comparison", "Skip", "TuneSettings",
-    "compare", "fingerprint", "json_rows", "losses", "report", "simulate", "tune",
-    "tuned_gains",
+    "check_request", "compare", "default_gains_path", "fingerprint", "json_rows", "losses",
+    "report", "simulate", "tune", "tuned_gains",
 ]
 
 DEFAULT_DELTAS = ("0,0", "0.5,1", "adversarial")
@@ -103,6 +112,8 @@ def simulate(name: str, scale: float | None, plant: str, case: str, delta: str,
             res = run(sc, controller=ctrl, **kwargs)
     except (ConfigurationError, ImportError) as exc:
         raise Skip(f"{plant}: {exc}") from None
+    if res.status == "interrupted":  # Ctrl-C or SIGTERM stopped the run: stop the comparison
+        raise KeyboardInterrupt(res.message)
     m = res.metrics()._asdict()
     row = {k: float(m[k]) for k in METRICS}
     if hasattr(ctrl, "W"):
@@ -245,6 +256,52 @@ def tuning_rule(settings: TuneSettings = DEFAULT_TUNING) -> str:
             f"{settings.rtol_fine:.0%} at dt {fine}")
 
 
+def cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/clfadapt``, else ``~/.cache/clfadapt``."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "clfadapt"
+
+
+def default_gains_path(settings: TuneSettings = DEFAULT_TUNING) -> Path:
+    """The user's cache file for the tuned gains of these sources and this tuning rule."""
+    rule = hashlib.sha256(repr(settings).encode()).hexdigest()[:8]  # all of the rule
+    return cache_dir() / f"tuned_gains-{fingerprint()}-{rule}.json"
+
+
+def check_request(plants_: list[str], cases: list[str], deltas: list[str], names: list[str],
+                  duration: float, dt: float, workers: int) -> None:
+    """ConfigurationError (one line) for anything :func:`compare` cannot run."""
+    from clfadapt.paper.scenarios import parse_case, parse_delta
+    from clfadapt.sim.buffers import check_timing
+
+    for what, given in (("plants", plants_), ("cases", cases), ("deltas", deltas),
+                        ("controllers", names)):
+        if not given:
+            raise ConfigurationError(f"no {what} given")
+    for p in plants_:
+        if p not in plants():
+            raise ConfigurationError(f"unknown plant {p!r} (choose from {', '.join(plants())})")
+    for c in cases:
+        parse_case(c)
+    for d in deltas:
+        parse_delta(d)
+    for n in names:
+        if n not in PEERS:
+            raise ConfigurationError(f"unknown controller {n!r} (choose from {', '.join(PEERS)})")
+    check_timing(duration, dt)
+    if type(workers) is not int or workers < 1:
+        raise ConfigurationError(f"workers must be an integer >= 1, got {workers!r}")
+
+
+def _write_cache(path: Path, cache: dict[str, Any], notes: list[str]) -> None:
+    from clfadapt.io.outputs import write_text
+
+    try:
+        write_text(path, json.dumps(cache, indent=1) + "\n")
+    except OSError as exc:  # the gains are still used; only the cache is lost
+        notes.append(f"could not write the gains cache {path}: {exc.strerror or exc}")
+
+
 def tuned_gains(plants_: list[str], path: Path | None, retune: bool = False,
                 notes: list[str] | None = None, mapper: Mapper = map,
                 settings: TuneSettings = DEFAULT_TUNING) -> dict[str, dict[str, Any]]:
@@ -284,8 +341,8 @@ def tuned_gains(plants_: list[str], path: Path | None, retune: bool = False,
             notes.append(f"tuning {name} on {plant} skipped: {out}")
             continue
         cache["plants"][plant]["peers"][name] = out
-    if todo and path is not None:
-        path.write_text(json.dumps(cache, indent=1) + "\n")
+    if targets and path is not None:
+        _write_cache(path, cache, notes)
     return cache["plants"]
 
 
@@ -330,18 +387,27 @@ def compare(plants_: list[str], cases: list[str], deltas: list[str], names: list
             workers: int = 2, duration: float = 20.0, dt: float = 1e-3,
             settings: TuneSettings = DEFAULT_TUNING) -> Comparison:
     """Tune (or read the cached gains), run every (plant, peer, case, delta), check the cached
-    gains still meet the rule. ``tune_on``: "each" (every plant its own gains) or "ode"."""
-    for n in names:
-        if n not in PEERS:
-            raise ConfigurationError(f"unknown controller {n!r} (choose from {', '.join(PEERS)})")
+    gains still meet the rule. ``tune_on``: "each" (every plant its own gains) or "ode".
+    Everything is checked first (:func:`check_request`)."""
+    check_request(plants_, cases, deltas, names, duration, dt, workers)
+    if tune_on not in ("each", "ode"):
+        raise ConfigurationError(f"tune_on must be 'each' or 'ode', got {tune_on!r}")
+    from clfadapt.experiments.workers import end_with_parent, stop_workers
+
     notes: list[str] = []
     t0 = time.time()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        tune_plants = ["ode"] if tune_on == "ode" else plants_
-        gains = tuned_gains(tune_plants, gains_path, retune, notes, pool.map, settings)
-        gain_plant = {p: ("ode" if tune_on == "ode" else p) for p in plants_}
-        rows = list(pool.map(run_task, tasks(plants_, names, cases, deltas, gains, gain_plant,
-                                             duration, dt)))
+    with ProcessPoolExecutor(max_workers=workers, initializer=end_with_parent,
+                             initargs=(None,)) as pool:
+        try:
+            tune_plants = ["ode"] if tune_on == "ode" else plants_
+            gains = tuned_gains(tune_plants, gains_path, retune, notes, pool.map, settings)
+            gain_plant = {p: ("ode" if tune_on == "ode" else p) for p in plants_}
+            rows = list(pool.map(run_task, tasks(plants_, names, cases, deltas, gains,
+                                                 gain_plant, duration, dt)))
+        except BaseException:  # Ctrl-C, SIGTERM: the workers go too, at once
+            stop_workers(pool)  # before shutdown, which forgets the processes
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
     skipped = sorted({r["skip"] for r in rows if "skip" in r})
     notes.extend(f"skipped: {s}" for s in skipped)
     notes.extend(check_gains(rows, gains, duration, dt, settings))

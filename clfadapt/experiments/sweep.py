@@ -333,10 +333,10 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
                             bar.add(len(recs))
                 except BaseException:  # Ctrl-C, SIGTERM: queued chunks return at once
                     stop.set()
-                    ex.shutdown(wait=False, cancel_futures=True)
                     from clfadapt.experiments.workers import stop_workers
 
                     stop_workers(ex)  # running cases stop too (SIGTERM reaches the parent only)
+                    ex.shutdown(wait=False, cancel_futures=True)
                     raise
     finally:
         bar.close()

@@ -24,18 +24,18 @@ __all__ = ["end_with_parent", "stop_workers"]
 
 _PR_SET_PDEATHSIG = 1
 _PARENT: int | None = None
-_BUSY: Callable[[], bool] = lambda: False  # noqa: E731
+_BUSY: Callable[[], bool] | None = None
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:
-    if os.getppid() == _PARENT and _BUSY():
+    if _BUSY is not None and os.getppid() == _PARENT and _BUSY():
         raise KeyboardInterrupt  # the case stops cleanly and goes back to the parent
     os._exit(128 + signum)  # idle, or the parent is gone: nothing to hand back
 
 
-def end_with_parent(busy: Callable[[], bool]) -> None:
+def end_with_parent(busy: Callable[[], bool] | None = None) -> None:
     """In a worker: die with the parent, and stop a running case on SIGTERM (``busy()``:
-    a case is running and can be interrupted)."""
+    a case is running and can be interrupted; None: SIGTERM always exits at once)."""
     global _PARENT, _BUSY
     _PARENT, _BUSY = os.getppid(), busy
     signal.signal(signal.SIGTERM, _on_sigterm)
