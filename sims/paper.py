@@ -182,4 +182,8 @@ if __name__ == "__main__":
     except KeyboardInterrupt:  # Ctrl-C before the handlers were up (imports, model loading)
         sys.stderr.write("paper.py: interrupted\n")
         exit_code = 130
+    if "clfadapt.io.recording" in sys.modules and sys.modules["clfadapt.io.recording"].stuck():
+        sys.stdout.flush()  # a recording's writer died and its close hung: Rerun's exit
+        sys.stderr.flush()  # handling would hang the same way
+        os._exit(exit_code)
     raise SystemExit(exit_code)

@@ -14,7 +14,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
+import types
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -29,7 +31,8 @@ SWEEP = ROOT / "scripts" / "sweep.py"
 PLOT = ROOT / "scripts" / "plot_paper.py"
 
 
-def _load(path: Path, name: str):  # noqa: ANN202 - a script as a module, for in-process runs
+def _load(path: Path, name: str) -> types.ModuleType:
+    """A script as a module, for in-process runs."""
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
@@ -594,3 +597,31 @@ def test_a_killed_comparison_leaves_no_process(tmp_path: Path) -> None:
         time.sleep(0.05)
     assert _group(proc.pid) == []
     assert time.perf_counter() - t0 < 10
+
+
+def test_a_close_that_hangs_is_bounded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Rerun's disconnect can wait for ever on a dead file writer: close gives up after the
+    flush timeout and says so (the command line then ends with os._exit)."""
+    import rerun as rr
+
+    import clfadapt.io.recording as recording
+
+    rec = recording.Recorder(tmp_path / "h.rrd", recording_name="x", c_true=np.eye(2), n_act=2,
+                             flush_timeout_s=0.5)
+    real, release = rec._rec, threading.Event()
+
+    class Stuck:
+        def flush(self, timeout_sec: float = 0.0) -> None:
+            pass
+
+        def disconnect(self) -> None:
+            release.wait(30)
+
+    monkeypatch.setattr(rr, "unregister_shutdown", lambda: None)
+    monkeypatch.setattr(recording, "_STUCK", [])
+    rec._rec = Stuck()  # type: ignore[assignment]
+    t0 = time.perf_counter()
+    rec.close()
+    assert time.perf_counter() - t0 < 3 and recording.stuck()
+    release.set()
+    real.disconnect()

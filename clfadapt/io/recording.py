@@ -83,6 +83,7 @@ never leaves half a chunk (some entities logged, others not) that a retry would 
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import os
@@ -91,6 +92,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 import warnings
@@ -117,6 +119,7 @@ __all__ = [
     "repair_recording",
     "rerun_cli",
     "scalar_entity_paths",
+    "stuck",
 ]
 
 _log = logging.getLogger(__name__)
@@ -256,6 +259,15 @@ def _parse_fault(text: str | None) -> tuple[int, int] | None:
     except (AttributeError, ValueError):
         raise ConfigurationError(f"{FAULT_ENV}={text!r}: expected ERRNO@K, e.g. ENOSPC@3"
                                  ) from None
+
+
+_STUCK: list[rr.RecordingStream] = []  # streams whose close did not finish (see _disconnect)
+
+
+def stuck() -> bool:
+    """True if a recording's close did not finish (a dead writer): the process should then end
+    with ``os._exit`` after flushing its output, or Rerun's exit handling may wait for ever."""
+    return bool(_STUCK)
 
 
 class RecordingWriteError(OSError):
@@ -857,6 +869,30 @@ class Recorder:
             self._truncate()
         raise self.error
 
+    def _disconnect(self) -> None:
+        """``disconnect`` (footer, close the file) with a timeout. After a write error Rerun's
+        disconnect can wait for ever on its dead file writer (seen with 0.41.0 on a full
+        tmpfs); then the stream is left behind (:func:`stuck`), Rerun's exit handler is
+        unregistered (it would wait the same way), and the command line ends with
+        ``os._exit`` once its output is flushed."""
+        done = threading.Event()
+
+        def run() -> None:
+            try:
+                self._rec.disconnect()
+            except Exception as exc:  # pragma: no cover
+                _log.warning("Recorder: disconnect failed: %s", exc)
+            finally:
+                done.set()
+
+        threading.Thread(target=run, name="clfadapt-rrd-close", daemon=True).start()
+        if not done.wait(self.flush_timeout_s):
+            _STUCK.append(self._rec)  # never dropped: its destructor would block too
+            with contextlib.suppress(Exception):
+                rr.unregister_shutdown()
+            _log.warning("Recorder: closing %s did not finish in %g s; left behind",
+                         self.path, self.flush_timeout_s)
+
     def _truncate(self) -> None:
         """Cut the file back to the end of the last chunk that reached it whole."""
         try:
@@ -897,7 +933,7 @@ class Recorder:
                     self._rec.flush(timeout_sec=self.flush_timeout_s)
                 except Exception:  # then without it
                     self._whole = False
-                self._rec.disconnect()
+                self._disconnect()
                 if not self._whole:
                     self._truncate()
             return
@@ -907,7 +943,7 @@ class Recorder:
                     self._rec.flush(timeout_sec=0.0)
                 except Exception:  # the writer is gone already
                     pass
-                self._rec.disconnect()
+                self._disconnect()
                 self._truncate()
             return
         with signals.critical():
@@ -922,7 +958,7 @@ class Recorder:
                                                      err.strerror or str(err), str(self.path),
                                                      self._good_t)
             finally:
-                self._rec.disconnect()
+                self._disconnect()
             if self.error is not None:
                 self._truncate()
 
