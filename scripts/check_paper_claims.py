@@ -36,7 +36,19 @@ def main(argv: list[str] | None = None) -> int:
     if not check_cli("check_paper_claims.py", [("--out", args.out), ("--readme", Path(
             args.readme) if args.readme else None)]):
         return 2
-    text, table = run_report(args.workers)
+    if args.workers < 1:
+        print(f"check_paper_claims.py: error: --workers must be >= 1, got {args.workers}",
+              file=sys.stderr)
+        return 2
+    from clfadapt.io import signals
+
+    with signals.handling():
+        try:
+            text, table = run_report(args.workers)
+        except KeyboardInterrupt:
+            sig = signals.received()
+            print("check_paper_claims.py: interrupted", file=sys.stderr)
+            return 130 if sig is None else signals.exit_code(sig)
     print(text)
     write_text(args.out, text)
     if args.readme and not update_readme(Path(args.readme), table):

@@ -59,8 +59,12 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print(MISSING_MPL, file=sys.stderr)
         return 2
-    return plot_inputs(args.inputs, args.out, c_true=args.c_true,
-                       position_unit=args.position_unit, dpi=args.dpi)
+    try:
+        return plot_inputs(args.inputs, args.out, c_true=args.c_true,
+                           position_unit=args.position_unit, dpi=args.dpi)
+    except KeyboardInterrupt:  # the figures written so far are whole (atomic writes)
+        print("plot_paper: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

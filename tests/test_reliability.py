@@ -510,6 +510,7 @@ def test_a_broken_loop_stops_the_run_and_drops_the_garbage(
         assert z["loop_residual"].max() <= 1e-3  # before: 0.2-6.9 m on the last two samples
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_a_reset_state_is_not_reported_as_data() -> None:
     from clfadapt.paper.scenarios import Scenario, run
 

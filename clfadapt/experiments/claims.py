@@ -158,8 +158,16 @@ def measure_all(workers: int = 2, mapper: Mapper | None = None) -> Results:
 
     if mapper is not None:
         return go(mapper)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return go(pool.map)
+    from clfadapt.experiments.workers import end_with_parent, stop_workers
+
+    with ProcessPoolExecutor(max_workers=workers, initializer=end_with_parent,
+                             initargs=(None,)) as pool:
+        try:
+            return go(pool.map)
+        except BaseException:  # Ctrl-C, SIGTERM: the workers go too, at once
+            stop_workers(pool)
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
 # -- the verdicts ------------------------------------------------------------------------------
