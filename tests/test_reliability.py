@@ -626,3 +626,30 @@ def test_a_close_that_hangs_is_bounded(tmp_path: Path, monkeypatch: pytest.Monke
     assert time.perf_counter() - t0 < 3 and recording.stuck()
     release.set()
     real.disconnect()
+
+
+def test_a_stalled_writer_is_an_error(tmp_path: Path) -> None:
+    """A writer that writes nothing for the flush timeout (a stuck disk) stops the run with
+    ETIMEDOUT; a dead one raises at once (above)."""
+    import clfadapt.io.recording as recording
+
+    rec = recording.Recorder(tmp_path / "s.rrd", recording_name="x", c_true=np.eye(2),
+                             n_act=2, flush_timeout_s=0.2)
+    real = rec._rec
+
+    class Stalled:
+        def __getattr__(self, name: str) -> object:
+            return getattr(real, name)
+
+        def flush(self, timeout_sec: float = 0.0) -> None:
+            if timeout_sec > 0:
+                time.sleep(timeout_sec)
+                raise RuntimeError("Flush timed out - not all log messages were sent")
+
+    rec._rec = Stalled()  # type: ignore[assignment]
+    n = 10
+    with pytest.raises(recording.RecordingWriteError, match="ETIMEDOUT"):
+        rec.log_columns(np.arange(n) * 1e-3, np.zeros((n, 4)), np.zeros((n, 2, 2)),
+                        np.zeros((n, 2)), *(np.zeros(n) for _ in range(4)))
+    rec._rec = real
+    rec.close()

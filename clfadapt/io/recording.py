@@ -67,7 +67,8 @@ through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
 Write errors (measured with 0.41.0 on a full tmpfs): when the file sink's write fails (ENOSPC,
 EIO), Rerun logs the error, its writer thread ends, and a flush without a timeout then waits for
 ever (this hung runs for good). So every flush has a timeout (``flush_timeout_s``, 5 s): a dead
-writer makes it raise at once, a stuck one after the timeout. Before each chunk the free space
+writer makes it raise at once; a slow one is waited for while the file grows, and one that
+writes nothing for the timeout is an error (ETIMEDOUT). Before each chunk the free space
 is checked as well (``os.statvfs``, ~2 us), and a chunk that would not fit stops the recording
 before it is written. Either way :meth:`Recorder.log_columns` raises
 :class:`RecordingWriteError` (an OSError naming the errno, found by a probe write beside the
@@ -839,10 +840,7 @@ class Recorder:
             code = self._fault[0]
             self._fail(OSError(code, os.strerror(code), str(self.path)))
         if not self._streaming:
-            try:
-                self._rec.flush(timeout_sec=self.flush_timeout_s)
-            except Exception as exc:  # a dead writer raises at once, a stuck one on timeout
-                self._fail(exc)
+            self._flush_or_fail()
         else:
             try:
                 self._rec.flush(timeout_sec=0.0)
@@ -856,6 +854,30 @@ class Recorder:
         self._good_size = size
         if t is not None:
             self._good_t = t
+
+    def _flush_or_fail(self) -> None:
+        """Wait for the writer: a dead one raises at once; a slow one is waited for as long as
+        the file keeps growing, a stalled one (no byte in ``flush_timeout_s``) is an error."""
+        size = self._size()
+        while True:
+            try:
+                self._rec.flush(timeout_sec=self.flush_timeout_s)
+                return
+            except Exception as exc:
+                if "timed out" not in str(exc).lower():
+                    self._fail(exc)  # the writer is gone (ENOSPC, EIO, ...)
+                now = self._size()
+                if now <= size:  # no progress at all: a stuck disk or mount
+                    self._fail(OSError(errno.ETIMEDOUT, f"the recording's writer made no "
+                                       f"progress in {self.flush_timeout_s:g} s",
+                                       str(self.path)))
+                size = now
+
+    def _size(self) -> int:
+        try:
+            return os.path.getsize(self.path)
+        except OSError:
+            return -1
 
     def _fail(self, cause: BaseException, whole: bool = False) -> None:
         """A write failed: keep the file up to the last whole chunk, stop writing, raise.
