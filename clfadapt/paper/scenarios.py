@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,9 +17,11 @@ from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile,
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.sim.references import Trajectory, check_path, parse_reference
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.tracking import TrackingController
 
 DEFAULT_PAPER_B_BOUND = 50.0  # torque bound for paper-B when none is given (paper's units)
 
@@ -84,6 +86,9 @@ class Scenario:
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
+    # x_d(t) to track: "point" (regulation), "circle:R,F", "lissajous:AX,AY,FX,FY",
+    # "minjerk:DX,DY,T" (clfadapt.sim.references) or a Trajectory; x0 is then the error
+    reference: str | Trajectory = "point"
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -110,6 +115,20 @@ class Scenario:
     def delta_profile(self) -> DeltaProfile:
         return self.delta if isinstance(self.delta, DeltaProfile) else parse_delta(self.delta)
 
+    def reference_profile(self) -> Trajectory | None:
+        """The trajectory to track; None for ``point`` (regulation, today's runs)."""
+        return parse_reference(self.reference)
+
+    def check_reference(self, view: Any = None, model_path: str | None = None) -> None:
+        """ConfigurationError unless the whole reference path stays in the workspace, away
+        from singularities (:func:`~clfadapt.sim.references.check_path`), on ``view`` or on
+        a fresh view of the plant (its shipped model, or ``model_path``)."""
+        ref = self.reference_profile()
+        if ref is None or self.plant == "ode":
+            return
+        check_path(ref, self.duration, self.dt,
+                   prepare_view(self, model_path) if view is None else view)
+
     def validate(self) -> None:
         if self.C is None:
             parse_case(self.case)
@@ -124,13 +143,15 @@ class Scenario:
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
+        self.reference_profile()
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
             bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
-        return TaskSpaceController(
+        cls = TaskSpaceController if self.reference_profile() is None else TrackingController
+        return cls(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
             torque_bound=bound, **kwargs,
         )
@@ -162,7 +183,9 @@ def run_ode(
     """
     sc.validate()
     C = sc.c_true()
-    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile())
+    ref = sc.reference_profile()
+    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile(),
+                                                    reference=ref)
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
     ctrl = sc.controller() if controller is None else controller
@@ -171,6 +194,9 @@ def run_ode(
             "delta": str(sc.delta),
             "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain()}
+    if ref is not None:
+        meta["reference"] = ref.spec
+        kwargs["reference"] = ref
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
@@ -237,8 +263,31 @@ def run_engine(
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain(), "friction": sc.friction,
             "compensate": sc.compensate}
+    ref = sc.reference_profile()
+    if ref is not None:
+        _track(sc, view, ctrl, ref, C, meta, kwargs)
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
                            dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
                            **kwargs)
+
+
+def _track(sc: Scenario, view: Any, ctrl: Any, ref: Trajectory, C: np.ndarray,
+           meta: dict[str, Any], kwargs: dict[str, Any]) -> None:
+    """A tracking run on an engine plant: the path checked against the workspace, the
+    trajectory as the reference stage, and the controller bound to the engine when it asks
+    (``bind_engine(view)``: the peers that need the task-space Coriolis matrix)."""
+    check_path(ref, sc.duration, sc.dt, view)
+    from clfadapt.sim.stages import HiddenForce, Stages
+
+    stages = kwargs.get("stages")
+    if stages is None:
+        nan_from = np.inf if sc.fault_nan_at is None else float(sc.fault_nan_at)
+        stages = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from))
+    if stages.reference is None:
+        kwargs["stages"] = replace(stages, reference=ref)
+    bind = getattr(ctrl, "bind_engine", None)
+    if bind is not None:
+        bind(view)
+    meta["reference"] = ref.spec

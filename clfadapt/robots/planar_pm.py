@@ -432,6 +432,20 @@ class ManipulatorView(TaskSpaceView):
         S[dep] = -np.linalg.pinv(jc[:, dep]) @ jc[:, ind]
         return S
 
+    def velocity_map(self) -> np.ndarray:
+        """(nv, 2) S from the closed-form 2x2 blocks G_i^-1 (as ``state()`` forms them): the
+        same matrix as :meth:`null_space` without its pseudo-inverse (valid after kinematics
+        and the constraint Jacobian, e.g. mj_fwdPosition)."""
+        g = self.data.efc_J.take(self._gidx).tolist()
+        S = np.zeros((self.model.nv, 2))
+        S[self._ee_dofs, [0, 1]] = 1.0
+        for o, ia, ip, _, _, _, sg in self._chains:
+            ga, gb, gc, gd = (sg * v for v in g[o:o + 4])
+            det = ga * gd - gb * gc
+            S[ia] = (gd / det, -gb / det)
+            S[ip] = (-gc / det, ga / det)
+        return S
+
     def loop_residual(self) -> float:
         """Max distance [m] between each chain tip site and the EE site (after kinematics)."""
         x = self.data.site_xpos
@@ -478,6 +492,37 @@ class ManipulatorView(TaskSpaceView):
         J = u / den[:, None]
         G = J.T @ J
         return cond_2col(G[0, 0], G[0, 1], G[1, 1])
+
+    def cond_path(self, points: np.ndarray) -> np.ndarray:
+        """cond(J) [-] at each EE position of ``points`` (n, 2) [m]  # -> (n,).
+
+        :meth:`cond_at` on arrays (the same IK and formula, home elbow branches), for
+        checking a whole reference path before a run; inf where a chain cannot reach or is
+        stretched or folded.
+        """
+        p = np.asarray(points, dtype=float).reshape(-1, 1, 2)
+        d = p - self.bases[None]  # (n, 3, 2)
+        dist = np.hypot(d[..., 0], d[..., 1])  # (n, 3)
+        l1, l2 = self.l1[None], self.l2[None]
+        tol = 1e-12
+        ok = np.all((dist < l1 + l2 - tol) & (dist > np.abs(l1 - l2) + tol), axis=1)
+        dist = np.where(dist > 0.0, dist, 1.0)
+        cos_alpha = (l1 * l1 + dist * dist - l2 * l2) / (2.0 * l1 * dist)
+        theta = np.arctan2(d[..., 1], d[..., 0]) + self.branch[None] * np.arccos(
+            np.clip(cos_alpha, -1.0, 1.0))
+        e = p - (self.bases[None] + l1[..., None] * np.stack((np.cos(theta), np.sin(theta)),
+                                                              axis=-1))
+        phi = np.arctan2(e[..., 1], e[..., 0]) - theta
+        u = np.stack((np.cos(theta + phi), np.sin(theta + phi)), axis=-1)  # (n, 3, 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            J = u / (l1 * np.sin(phi))[..., None]
+            a = np.sum(J[..., 0] ** 2, axis=1)
+            b = np.sum(J[..., 0] * J[..., 1], axis=1)
+            c = np.sum(J[..., 1] ** 2, axis=1)
+            lmax = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+            lmin = (a * c - b * b) / lmax
+            cond = np.sqrt(lmax / lmin)
+        return np.where(ok & (lmin > 0.0) & np.isfinite(cond), cond, np.inf)
 
     def _friction_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         ids = self._adofs

@@ -37,9 +37,11 @@ from clfadapt.paper.deltas import DeltaProfile
 from clfadapt.robots.base import TaskSpaceView
 from clfadapt.sim.buffers import Buffers, Sink, check_timing, divergence_message
 from clfadapt.sim.epilogue import RunEnd
+from clfadapt.sim.references import Trajectory
 from clfadapt.sim.stages import HiddenForce, Stages
 from clfadapt.taskspace.controller import TaskSpaceOutput, float_kernel
 from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.tracking import tracking_kernel
 
 _BAD_IDX = tuple(int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -92,6 +94,12 @@ def simulate_engine(
         draw: keep chain points for the sink; default: with a sink, if the view has chains.
         fault_nan_at: from this sim time [s] on, the hidden force is NaN (fault injection).
         stages: the step's pipeline; default :class:`HiddenForce` (C, delta) and nothing else.
+            A :class:`~clfadapt.sim.references.Trajectory` as the reference stage makes the
+            run track it: ``x0`` and the logged ``x`` are then the error (x - x_d,
+            xdot - xdot_d), the controller must be a
+            :class:`~clfadapt.taskspace.tracking.TrackingKernel` (it gets xdot_d, xddot_d
+            every step), the plant stage still sees the true state, and
+            ``extras["x_ref"]`` (N, 4) holds x_d, xdot_d relative to the target.
 
     Returns:
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
@@ -113,13 +121,23 @@ def simulate_engine(
         nan_from = np.inf if fault_nan_at is None else float(fault_nan_at)
         stages = Stages(plant=HiddenForce(C, delta, nan_from))
     x0 = np.asarray(x0, dtype=float)
+    track_ref = stages.reference if isinstance(stages.reference, Trajectory) else None
+    x_start = x0
+    if track_ref is not None:
+        if tracking_kernel(controller) is None:
+            raise ConfigurationError(
+                f"{type(controller).__name__} cannot track a reference: it has no track_floats")
+        x_start = x0 + np.array(track_ref.at(0.0))  # x0 is the error at t = 0
     view.reset("home")
-    view.set_task_state(view.target + x0[:2], x0[2:])
+    view.set_task_state(view.target + x_start[:2], x_start[2:])
     limit = 1e3 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
     draw = (sink is not None and view.n_chains > 0) if draw is None else draw
     probe = view.geometry_probe(steps + 1, mechanism_every, draw)
-    buf = Buffers(steps + 1, view.k, C, sink, chunk, probe.shapes,
+    shapes = probe.shapes if track_ref is None else {**probe.shapes, "x_ref": (4,)}
+    buf = Buffers(steps + 1, view.k, C, sink, chunk, shapes,
                   {"target": view.target} if draw else None)
+    if track_ref is not None:
+        buf.extras["x_ref"][:] = track_ref.sample(np.arange(steps + 1) * dt)[:, :4]
     probe.bind(buf.extras)
     end = RunEnd()
     # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
@@ -160,10 +178,15 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     commit_at = buf.commit(0)
     n_act = view.k
     kernel = float_kernel(controller) if c_hat.shape == (2, 2) else None
-    c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
-    (h11, h12), (h21, h22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
     sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
     hidden = stages.plant.hot()
+    track = full = None  # tracking: a Trajectory handed to a TrackingKernel
+    if isinstance(reference, Trajectory) and c_hat.shape == (2, 2):
+        track, full = tracking_kernel(controller), reference.full
+        hidden = _on_true_state(hidden)
+    on_floats = kernel is not None or track is not None
+    c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
+    (h11, h12), (h21, h22) = c_hat.tolist() if on_floats else ((0.0, 0.0), (0.0, 0.0))
     probe_step = probe.step
     warnings = d.warning.number  # a live view of MuJoCo's warning counters
     warn_list = warnings.tolist()
@@ -185,12 +208,22 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         if sensor is not None:
             e1x, e1y, e2x, e2y = sensor.measure(t, e1x, e1y, e2x, e2y)
         if reference is not None:
-            rx, ry, rvx, rvy = reference.at(t)
+            if track is None:
+                rx, ry, rvx, rvy = reference.at(t)
+            else:
+                rx, ry, rvx, rvy, rax, ray = full(t)
+                x1x, x1y, x2x, x2y = x1x - rx, x1y - ry, x2x - rvx, x2y - rvy  # logged: X
             e1x, e1y, e2x, e2y = e1x - rx, e1y - ry, e2x - rvx, e2y - rvy
         if kernel is not None:
             tau, d11, d12, d21, d22, V, a, beta, sat = kernel(
                 e1x, e1y, e2x, e2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                 h11, h12, h21, h22,
+            )
+            W = float(W_fn(V, c_hat))
+        elif track is not None:
+            tau, d11, d12, d21, d22, V, a, beta, sat = track(
+                e1x, e1y, e2x, e2y, rvx, rvy, rax, ray, st.M.tolist(), st.J.tolist(),
+                st.bias.tolist(), h11, h12, h21, h22,
             )
             W = float(W_fn(V, c_hat))
         else:
@@ -230,7 +263,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
                          f"step from t = {t:.4f} s and reset it; stopped there{said}")
                 return
             warn_list = wl
-        if kernel is not None:
+        if on_floats:
             h11 += dt * d11
             h12 += dt * d12
             h21 += dt * d21
@@ -241,3 +274,15 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             c_flat[3] = h22
         else:
             c_hat += dt * out.c_hat_dot
+
+
+def _on_true_state(hidden: Callable[..., tuple[float, float]]) -> Callable[..., tuple[float, float]]:
+    """The plant stage's force from the true state in ``st``: a tracking run hands the loop's
+    error coordinates on, and the hidden -C xdot + delta xdot acts on the true velocity."""
+
+    def force(t: float, x1x: float, x1y: float, x2x: float, x2y: float,
+              st: TaskSpaceState) -> tuple[float, float]:
+        (a, b), (c, d) = st.x1.tolist(), st.x2.tolist()
+        return hidden(t, a, b, c, d, st)
+
+    return force

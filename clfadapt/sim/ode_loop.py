@@ -4,7 +4,7 @@ states together. It stops cleanly on divergence."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -14,6 +14,10 @@ from clfadapt.sim.buffers import Buffers, Sink, check_timing, divergence_message
 from clfadapt.sim.epilogue import RunEnd
 from clfadapt.taskspace.controller import TaskSpaceController, TaskSpaceOutput, float_kernel
 from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.tracking import tracking_kernel
+
+if TYPE_CHECKING:
+    from clfadapt.sim.references import Trajectory
 
 
 class ODEPlant(Protocol):
@@ -37,6 +41,7 @@ def simulate_ode(
     error_estimate: bool = False,
     guard: float = 0.0,
     meta: dict[str, Any] | None = None,
+    reference: Trajectory | None = None,
 ) -> SimulationResult:
     """Classical RK4 at fixed ``dt`` [s] over z = (X, vec Chat), for ``duration`` [s].
 
@@ -45,6 +50,12 @@ def simulate_ode(
     of W, times 16/15 (Richardson), estimates the local integration error of W and is kept in
     ``extras["w_err"]``: the tolerance of the check W(t+dt) <= W(t) + tol. On the other steps
     W fell, the check holds for any tol >= 0, and the estimate is left 0.
+
+    With a ``reference`` (the plant must integrate the error dynamics of the same one, as
+    :class:`~clfadapt.paper.ode_plant.PaperODEPlant` does with it), the state is the error
+    X = (x - x_d, xdot - xdot_d), the controller must be a
+    :class:`~clfadapt.taskspace.tracking.TrackingKernel` (it gets xdot_d, xddot_d at each RK4
+    stage's time), and ``extras["x_ref"]`` (N, 4) holds x_d, xdot_d at the samples.
     """
     steps = check_timing(duration, dt)
     x0 = np.asarray(x0, dtype=float)
@@ -55,8 +66,20 @@ def simulate_ode(
         W_fn = lambda V, c: controller.W(V, c, c_true)  # noqa: E731
     limit = 1e6 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
     k = plant.state(x0).J.shape[0]
-    buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk,
-                  {"w_err": ()} if error_estimate else None)
+    extras: dict[str, tuple[int, ...]] = {"w_err": ()} if error_estimate else {}
+    if reference is not None:
+        extras["x_ref"] = (4,)
+    buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk, extras or None)
+    if reference is not None:
+        track = tracking_kernel(controller)
+        if track is None:
+            raise ConfigurationError(
+                f"{type(controller).__name__} cannot track a reference: it has no track_floats")
+        buf.extras["x_ref"][:] = reference.sample(np.arange(steps + 1) * dt)[:, :4]
+        return _ode_floats(plant, track, np.concatenate((x0, c0.reshape(-1))).tolist(), c0,
+                           steps, dt, W_fn, buf, limit, guard,
+                           {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})},
+                           reference)
 
     def field(t: float, z: np.ndarray) -> tuple[np.ndarray, TaskSpaceOutput]:
         x, c = z[:4], z[4:].reshape(2, 2)
@@ -109,14 +132,15 @@ def simulate_ode(
 def _ode_floats(
     plant: ODEPlant, law: Callable[..., Any], z: list[float], c0: np.ndarray, steps: int,
     dt: float, W_fn: Callable[[float, np.ndarray], float], buf: Buffers, limit: float,
-    guard: float, info: dict[str, Any],
+    guard: float, info: dict[str, Any], reference: Trajectory | None = None,
 ) -> SimulationResult:
     """simulate_ode for a TaskSpaceController: the same RK4, with z as 8 Python floats.
 
     The controller's float core (``law_floats``) replaces ``__call__`` and the RK4 combinations are
     written out per component, in numpy's order of operations, so every number is the one the
     numpy formulation gives (``tests/test_hot_path.py``); the plant is called as before. The
-    error estimate is on iff ``buf`` has the ``w_err`` extra.
+    error estimate is on iff ``buf`` has the ``w_err`` extra. With a ``reference``, ``law``
+    is a tracking kernel and gets the reference's xdot_d, xddot_d at each stage's time.
     """
     asarray = np.array
 
@@ -130,6 +154,20 @@ def _ode_floats(
         xd = plant.rhs(t, x, asarray(tau)).tolist()
         xd += out[1:5]  # Chat'
         return xd, out
+
+    if reference is not None:
+        full = reference.full
+
+        def field(t: float, z: list[float]) -> tuple[list[float], tuple[Any, ...]]:
+            x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
+            x = asarray(z[:4])
+            st = plant.state(x)
+            _, _, vdx, vdy, adx, ady = full(t)
+            out = law(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, st.M.tolist(), st.J.tolist(),
+                      st.bias.tolist(), c11, c12, c21, c22)
+            xd = plant.rhs(t, x, asarray(out[0])).tolist()
+            xd += out[1:5]  # Chat'
+            return xd, out
 
     def rk4(t: float, z: list[float], h: float, k1: list[float]) -> list[float]:
         hh = 0.5 * h
