@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--law", default="prop1", choices=["prop1", "paper-B"])
     p.add_argument("--robust", default="worst-case", choices=["worst-case", "paper", "none"])
     p.add_argument("--delta", default="0,0", help="d1,d2 | adversarial | sin (default 0,0)")
+    p.add_argument("--reference", default="point", metavar="SPEC",
+                   help="x_d(t) to track: point (regulation, default), circle:R,F, "
+                        "lissajous:AX,AY,FX,FY or minjerk:DX,DY,T (R, A, D in m on the "
+                        "manipulator; --x0 is then the error at t = 0)")
     p.add_argument("--duration", type=_float, default=20.0, help="[s] (default 20)")
     p.add_argument("--dt", type=_float, default=1e-3, help="[s] (default 1e-3)")
     p.add_argument("--gamma", type=_float, default=None,
@@ -104,8 +108,9 @@ def main(argv: list[str] | None = None) -> int:
                               gamma=args.gamma, torque_bound=args.torque_bound,
                               fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
                               compensate=not args.no_compensation,
-                              friction=not args.no_friction)
-                sc.validate()  # also parses the delta spec
+                              friction=not args.no_friction, reference=args.reference)
+                sc.validate()  # also parses the delta and reference specs
+                sc.check_reference(model_path=args.model)  # the whole path, before any file
                 # an unknown peer or a bad model fails here, before any file is written
                 peer = None if args.peer is None else make_peer_for(args.peer, sc, args.model)
                 runs.append((sc, peer))

@@ -66,5 +66,8 @@ def summary(res: SimulationResult) -> str:
         ("true C", np.array2string(res.c_true, precision=3).replace("\n", "")),
         ("V, W at end", f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
     ]
+    from clfadapt.io.tracking_metrics import summary_rows
+
+    rows += summary_rows(res)  # tracking runs only
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

@@ -54,6 +54,11 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
     friction = None
     if sc.plant != "ode":
         friction = friction_model(sc, prepare_view(sc, model_path))
+    if sc.reference_profile() is not None:  # tracking: the peers' tracking forms
+        from clfadapt.taskspace.tracking_peers import make_tracking_peer
+
+        return make_tracking_peer(name, c_true=sc.c_true(), friction=friction,
+                                  gamma=sc.adaptation_gain())
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
@@ -83,6 +88,7 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     kwargs: dict[str, Any] = {}
     if sc.plant != "ode":
         kwargs["view"] = prepare_view(sc, model_path)  # a bad model fails before any file
+        sc.check_reference(kwargs["view"])  # so does a reference path out of the workspace
     if peer is not None:
         kwargs["controller"] = peer
     rec = None if out.rrd is None else _recorder(sc, out, peer_name or sc.law)

@@ -270,7 +270,7 @@ def check_path(ref: Trajectory | None, duration: float, dt: float, view: Any,
 
     Raises:
         ConfigurationError: one line, at the first sample where the path is out of reach
-            (cond = inf) or where cond(J) > ``cond_max``.
+            (cond = inf), else at the first where cond(J) > ``cond_max``.
     """
     if ref is None or view is None:
         return
@@ -285,12 +285,13 @@ def check_path(ref: Trajectory | None, duration: float, dt: float, view: Any,
         cond = np.asarray(cond_path(pts), dtype=float)
     else:
         cond = np.array([cond_at(p) for p in pts])
-    bad = np.flatnonzero(~(cond <= cond_max))
+    out = np.flatnonzero(~np.isfinite(cond))  # out of reach (or NaN): say so first
+    bad = out if out.size else np.flatnonzero(~(cond <= cond_max))
     if bad.size == 0:
         return
     i = int(bad[0])
     where = f"at t = {t[i]:.3f} s, x_d = ({pts[i, 0]:.4g}, {pts[i, 1]:.4g})"
-    if not np.isfinite(cond[i]):
+    if out.size:
         raise ConfigurationError(f"reference {ref.spec!r} leaves the workspace {where}")
     raise ConfigurationError(
         f"reference {ref.spec!r} comes near a singularity {where}: cond(J) = {cond[i]:.3g} "
