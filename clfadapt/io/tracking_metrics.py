@@ -45,7 +45,7 @@ def summary_rows(res: SimulationResult) -> list[tuple[str, str]]:
     half = 0.5 * float(res.t[-1]) if res.t.size else float("nan")
     return [
         ("reference", str(spec)),
-        (f"RMS |X1|, t >= {half:g} s", f"{m.rms_x1:.3e}"),
-        (f"max |X1|, t >= {half:g} s", f"{m.max_x1:.3e}"),
-        ("|Chat - C|_F at end", f"{m.c_err:.3e} ({100 * m.c_err_rel:.2f}% of |C|_F)"),
+        ("RMS |X1| 2nd half", f"{m.rms_x1:.3e} (t >= {half:g} s)"),
+        ("max |X1| 2nd half", f"{m.max_x1:.3e}"),
+        ("|Chat - C| at end", f"{m.c_err:.3e} ({100 * m.c_err_rel:.2f}% of |C|, Frobenius)"),
     ]
