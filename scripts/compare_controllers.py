@@ -19,7 +19,14 @@ and by how much (ratios prop1 / peer of each metric, > 1 = prop1 worse). ``--jso
 writes a list of rows with keys controller, case, plant, delta, settle_2pct_s, iae, effort,
 peak_tau, final_norm, max_w_rise (only for controllers with a W), status, scale (NaN -> null;
 settle_2pct_s null = never settled within the run).
+
+``--reference "SPEC[;SPEC...]"`` (circle:R,F, lissajous:AX,AY,FX,FY, minjerk:DX,DY,T) runs the
+tracking comparison instead (:mod:`clfadapt.experiments.tracking`): prop1's tracking law
+against the tracking forms of Slotine-Li, PD+ and computed torque, each tuned on each reference
+to prop1's peak |tau|, with RMS and max of |X1| over the second half; ``--deltas``, the gains
+cache and ``--tune-on`` do not apply there.
 """
+
 
 from __future__ import annotations
 
@@ -55,7 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--dt", type=float, default=1e-3)
+    ap.add_argument("--reference", default="point",
+                    help="';'-separated references to track (default point: regulation)")
     args = ap.parse_args(argv)
+    if args.reference != "point":
+        return _tracking(ap, args)
     names = _split(args.controllers)
     for n in names:
         if n not in PEERS:
@@ -63,6 +74,24 @@ def main(argv: list[str] | None = None) -> int:
     result = compare(_split(args.plants), _split(args.cases), _split(args.deltas, ";"), names,
                      gains_path=args.gains, retune=args.retune, tune_on=args.tune_on,
                      workers=args.workers, duration=args.duration, dt=args.dt)
+    print(result.report())
+    if args.json:
+        args.json.write_text(json.dumps(result.json_rows(), indent=1) + "\n")
+    return 0
+
+
+def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from clfadapt.errors import ClfadaptError
+    from clfadapt.experiments.tracking import compare_tracking
+    from clfadapt.taskspace.tracking_peers import TRACKING_PEERS
+
+    names = [n for n in _split(args.controllers) if n in TRACKING_PEERS]
+    try:
+        result = compare_tracking(_split(args.reference, ";"), _split(args.plants),
+                                  _split(args.cases), names, workers=args.workers,
+                                  duration=args.duration, dt=args.dt)
+    except ClfadaptError as exc:
+        ap.error(str(exc))
     print(result.report())
     if args.json:
         args.json.write_text(json.dumps(result.json_rows(), indent=1) + "\n")

@@ -136,17 +136,19 @@ def seed_peak(name: str, scale: float | None, plant: str, dt: float,
 
 
 def tune(name: str, plant: str, target: float,
-         settings: TuneSettings = DEFAULT_TUNING) -> dict[str, Any]:
+         settings: TuneSettings = DEFAULT_TUNING,
+         seed: Callable[[float, float], float] | None = None) -> dict[str, Any]:
     """Geometric bisection of the gain scale so that peak |tau| on the seed = target.
 
     Assumes the peak grows with the scale (it does pointwise in tau for every peer); the
     history of (scale, dt, peak) is kept so that this can be checked. Returns scale, peak (at
-    ``dt_fine``), ratio (peak / target), gains (in words) and history.
+    ``dt_fine``), ratio (peak / target), gains (in words) and history. ``seed(scale, dt)``
+    replaces the seed run's peak (:func:`seed_peak`), e.g. for a tracking comparison.
     """
     history: list[list[float]] = []  # (scale, dt, peak)
 
     def peak(s: float, dt: float) -> float:
-        p = seed_peak(name, s, plant, dt, settings)
+        p = seed_peak(name, s, plant, dt, settings) if seed is None else seed(s, dt)
         history.append([s, dt, p])
         return p
 
