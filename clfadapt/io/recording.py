@@ -25,6 +25,13 @@ and, with ``mechanism=True`` (all in absolute plane coordinates [position_unit])
     mechanism/world/ee_trail               Points2D, same positions; the blueprint shows this
                                            entity over [-inf, cursor] -> the path so far
     mechanism/world/target                 Points2D, static target position
+    mechanism/world/reference              LineStrips2D, static: the whole reference path
+                                           (tracking runs, ``reference_path``)
+
+and, for a tracking run (``tracking=True``; positions relative to the target)::
+
+    tracking/x, tracking/y                 x = X1 + x_d, the position      [position_unit]
+    tracking/x_d, tracking/y_d             x_d, the reference, thin lines  [position_unit]
 
 Every scalar channel is its own entity with one scalar per row; names and units are in the
 static ``rr.SeriesLines`` of each entity (legend). The true C entries are logged as a column at
@@ -258,6 +265,12 @@ class Recorder:
         Linear threshold s > 0 of the symlog10 series of a and β (same unit as a, β); default
         (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of |a|, |β|,
         rounded down to a power of ten. See :meth:`blueprint` for why.
+    tracking:
+        The run tracks a reference: log x and x_d (``x_ref`` of :meth:`log_columns`) in a
+        "Position x, reference x_d" panel (under the mechanism, or in the grid).
+    reference_path:
+        (n, 2) absolute points of the whole reference path [position_unit], drawn as a static
+        line in the mechanism view (mechanism only).
     """
 
     def __init__(
@@ -276,6 +289,8 @@ class Recorder:
         port: int = 9876,
         n_chains: int | None = None,
         sontag_floor: float | None = None,
+        tracking: bool = False,
+        reference_path: np.ndarray | None = None,
     ) -> None:
         c_true = np.asarray(c_true, dtype=np.float64)
         if c_true.shape != (2, 2):
@@ -308,6 +323,13 @@ class Recorder:
         self.tau_unit = tau_unit if tau_unit is not None else ("N·m" if metric else "")
         self.c_unit = c_unit if c_unit is not None else ("N·s/m" if metric else "")
         self.velocity_unit = f"{position_unit}/s" if position_unit else ""
+        self.tracking = bool(tracking)
+        self.reference_path = (None if reference_path is None
+                               else np.asarray(reference_path, dtype=np.float64))
+        if self.reference_path is not None and (
+                self.reference_path.ndim != 2 or self.reference_path.shape[1] != 2):
+            raise ShapeError(f"Recorder: reference_path must have shape (n, 2), got "
+                             f"{self.reference_path.shape}")
 
         self._closed = False
         self._n_logged = 0  # steps logged so far (for mechanism decimation)
@@ -419,6 +441,11 @@ class Recorder:
         # Without the mechanism the plots have the whole window: 3 x 2 keeps them tall enough
         # for Y tick labels (the viewer drops them below ~20 px per tick).
         cols = 2 if self.mechanism else 3
+        track = (rrb.TimeSeriesView(origin="tracking",
+                                    name=f"Position x, reference x_d (thin){pos_u}")
+                 if self.tracking else None)
+        if track is not None and not self.mechanism:
+            series.insert(0, track)
         plots: rrb.Container = rrb.Grid(*series, grid_columns=cols, name="Time series")
         log = rrb.TextLogView(origin="events", name="Events")
         if self.mechanism:
@@ -435,6 +462,8 @@ class Recorder:
             left: rrb.Container | rrb.View = (
                 rrb.Vertical(mech, log, row_shares=[4, 1]) if events else mech
             )
+            if track is not None:
+                left = rrb.Vertical(left, track, row_shares=[2, 1])
             root: rrb.Container = rrb.Horizontal(left, plots, column_shares=[2, 3])
         else:
             root = rrb.Vertical(plots, log, row_shares=[5, 1]) if events else plots
@@ -471,6 +500,23 @@ class Recorder:
         style("sontag/beta", "β", _TAB[1])
         if self.sontag_floor is not None:
             self._style_symlog()
+        if self.tracking:
+            for i, axis in enumerate("xy"):
+                style(f"tracking/{axis}", f"{axis}{pos_u}", _TAB[i], 2.0)
+                style(f"tracking/{axis}_d", f"{axis}_d{pos_u}", _TAB_LIGHT[i], 1.0)
+        if self.mechanism and self.reference_path is not None:
+            rec.log(
+                "mechanism/world/reference",
+                rr.LineStrips2D(
+                    [self.reference_path.astype(np.float32)],
+                    colors=[(255, 215, 0, 140)],
+                    radii=rr.Radius.ui_points(1.0),
+                    labels=["reference"],
+                    show_labels=False,
+                    draw_order=15.0,
+                ),
+                static=True,
+            )
 
         if self.mechanism:
             rec.log("mechanism/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
@@ -547,6 +593,7 @@ class Recorder:
         chains: np.ndarray | None = None,
         ee: np.ndarray | None = None,
         target: np.ndarray | None = None,
+        x_ref: np.ndarray | None = None,
     ) -> None:
         """Log one chunk of n consecutive steps (one ``send_columns`` per entity).
 
@@ -563,6 +610,8 @@ class Recorder:
         ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
         target: (2,) absolute target position [position_unit] (mechanism only; static, re-logged
             only when it changes).
+        x_ref: (n, 4) x_d, xdot_d relative to the target (tracking runs): logged as
+            ``tracking/{x,y}_d`` beside x = X1 + x_d (``tracking/{x,y}``).
 
         An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a shape
         mismatch (nothing of the chunk is logged then).
@@ -587,6 +636,7 @@ class Recorder:
         chains_a = None if chains is None else self._check_chains(chains, n)
         ee_a = None if ee is None else self._check("ee", ee, (n, 2))
         target_a = None if target is None else self._check("target", target, (2,))
+        x_ref_a = None if x_ref is None else self._check("x_ref", x_ref, (n, 4))
         if chains_a is not None and self.n_chains is None:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
@@ -619,6 +669,11 @@ class Recorder:
         send(_SYMLOG_PATHS[0], indexes=idx, columns=_scalar_column(symlog10(a, s)))
         send(_SYMLOG_PATHS[1], indexes=idx, columns=_scalar_column(symlog10(beta, s)))
 
+        if x_ref_a is not None:
+            for j, axis in enumerate("xy"):
+                send(f"tracking/{axis}", indexes=idx,
+                     columns=_scalar_column(x[:, j] + x_ref_a[:, j]))
+                send(f"tracking/{axis}_d", indexes=idx, columns=_scalar_column(x_ref_a[:, j]))
         if self.mechanism:
             self._log_mechanism(t, chains_a, ee_a, target_a)
         self._n_logged += n

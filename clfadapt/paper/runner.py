@@ -62,16 +62,22 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
-def _recorder(sc: Scenario, out: Outputs, label: str) -> Any:
+def _recorder(sc: Scenario, out: Outputs, label: str, view: Any = None) -> Any:
     from clfadapt.io.recording import Recorder
 
     spec = sc.robot()
     k = 2 if spec is None else spec.view.k
+    ref = sc.reference_profile()
+    path = None
+    if ref is not None and view is not None:  # the whole path, for the mechanism view
+        t = np.linspace(0.0, sc.duration, min(4001, round(sc.duration / sc.dt) + 1))
+        path = view.target + ref.sample(t)[:, :2]
     return Recorder(out.rrd, recording_name=f"paper {sc.case} {sc.plant} {label}",
                     c_true=np.asarray(sc.c_true()), n_act=k,
                     position_unit="" if spec is None else spec.position_unit,
                     mechanism=spec is not None and spec.mechanism, mechanism_every=10,
-                    spawn=out.spawn)
+                    spawn=out.spawn, tracking=ref is not None,
+                    reference_path=path if spec is not None and spec.mechanism else None)
 
 
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
@@ -91,7 +97,8 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         sc.check_reference(kwargs["view"])  # so does a reference path out of the workspace
     if peer is not None:
         kwargs["controller"] = peer
-    rec = None if out.rrd is None else _recorder(sc, out, peer_name or sc.law)
+    rec = None if out.rrd is None else _recorder(sc, out, peer_name or sc.law,
+                                                 kwargs.get("view"))
     progress = ProgressSink(rec, sc.duration, f"{sc.case} {sc.plant}")
     runner = run_ode if sc.plant == "ode" else run_engine
     try:
