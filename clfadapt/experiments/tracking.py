@@ -8,7 +8,13 @@ The fairness rule is the regulation comparison's (:mod:`clfadapt.experiments.com
 peer's one scalar gain scale is bisected so that its peak |tau| on the seed run equals
 prop1's, where the seed is C1, delta 0, the plant's default x0 (today's initial error: the
 peak then measures how hard each controller pulls onto the path), 20 s, on the SAME
-reference. Each reference gets its own tuning. The metrics are those of
+reference. Each reference gets its own tuning. A peer whose peak stays above prop1's at
+every gain (Slotine-Li at 1 Hz: with Gamma = 1e4 its adaptation transient alone exceeds the
+budget) is reported as not matched and left out.
+
+The comparison runs then start ON the reference (``x0`` = 0 by default: what "how well does it
+track" asks; the seed's initial error would dominate the second half of a 20 s run, prop1's
+CLF feedback being slow). The metrics are those of
 :func:`~clfadapt.io.tracking_metrics.tracking_metrics` over the second half of the run: the
 RMS and max of |X1| and ||Chat - C||_F / ||C||_F at the end, with the peak |tau|.
 """
@@ -70,11 +76,12 @@ def simulate_tracking(name: str, scale: float | None, plant: str, case: str, ref
 
 
 def _row(args: tuple[Any, ...]) -> dict[str, Any]:
-    name, scale, plant, case, reference, duration, dt = args
+    name, scale, plant, case, reference, duration, dt, *x0 = args
     base = {"controller": name, "case": case, "plant": plant, "reference": reference,
             "scale": scale}
     try:
-        return {**base, **simulate_tracking(name, scale, plant, case, reference, duration, dt)}
+        return {**base, **simulate_tracking(name, scale, plant, case, reference, duration, dt,
+                                            x0=x0[0] if x0 else None)}
     except ClfadaptError as exc:
         return {**base, "status": "error", "message": str(exc)}
 
@@ -125,8 +132,10 @@ class TrackingComparison:
 def compare_tracking(references: list[str], plants_: list[str], cases: list[str],
                      names: list[str] | None = None, *, workers: int = 2,
                      duration: float = 20.0, dt: float = 1e-3,
+                     x0: np.ndarray | None = np.zeros(4),  # noqa: B008 (read only)
                      settings: TuneSettings = DEFAULT_TUNING) -> TrackingComparison:
-    """Tune every peer on every (plant, reference), then run every controller on every case."""
+    """Tune every peer on every (plant, reference), then run every controller on every case
+    from ``x0`` (the error at t = 0; default 0, on the reference; None: the plant's default)."""
     names = list(TRACKING_PEERS) if names is None else names
     for n in names:
         if n not in TRACKING_PEERS:
@@ -158,8 +167,10 @@ def compare_tracking(references: list[str], plants_: list[str], cases: list[str]
                 if n != "prop1" and n not in g["peers"]:
                     continue
                 scale = None if n == "prop1" else g["peers"][n]["scale"]
-                runs += [(n, scale, plant, case, ref, duration, dt) for case in cases]
+                runs += [(n, scale, plant, case, ref, duration, dt, x0) for case in cases]
         rows = list(pool.map(_row, runs))
+    start = "the plant's default x0" if x0 is None else f"x0 = {np.asarray(x0).tolist()}"
+    notes.append(f"the comparison runs start from {start} (the tuning seed from the default x0)")
     notes.append(f"wall time {time.time() - t0:.1f} s with {workers} workers")
     return TrackingComparison(rows, gains, notes)
 
@@ -175,8 +186,9 @@ def report(c: TrackingComparison) -> str:
     out = ["# Tracking comparison", "",
            "Each peer's scalar gain scale is bisected so that its peak |tau| on the seed "
            f"({DEFAULT_TUNING.case}, delta 0, default x0, 20 s, the same reference) equals "
-           "prop1's. RMS and max of |X1| over the second half of each run; ||Chat - C|| / ||C|| "
-           "(Frobenius) at the end. Gain shapes:", ""]
+           "prop1's. The runs below start on the reference (see the notes). RMS and max of "
+           "|X1| over the second half of each run; ||Chat - C|| / ||C|| (Frobenius) at the end. "
+           "Gain shapes:", ""]
     out += [f"- `{n}`: {SCALE_RULES[n]}" for n in TRACKING_TUNED if n in SCALE_RULES]
     out.append("")
     for (plant, ref), g in c.gains.items():
@@ -227,7 +239,9 @@ def compact_table(rows: list[dict[str, Any]], plant: str) -> str:
         line: list[str] = [case, f"`{ref}`"]
         for n in names:
             r = cell.get((case, ref, n))
-            if r is None or "rms_x1" not in r:
+            if r is None:
+                line.append("not matched")
+            elif "rms_x1" not in r:
                 line.append("-")
             elif r["status"] != "completed":
                 line.append(r["status"])
