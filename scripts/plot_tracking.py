@@ -16,8 +16,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from clfadapt.errors import ClfadaptError
 from clfadapt.io.plots import MISSING_MPL, use_agg
 from clfadapt.io.tracking_metrics import tracking_metrics

@@ -176,4 +176,5 @@ def test_the_real_command_line_tracks_and_writes_x_ref(tmp_path: Path) -> None:
                           "circle:-1,1"], capture_output=True, text=True, timeout=300,
                          cwd=tmp_path)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
-    assert bad.stderr.strip() == "paper.py: error: reference 'circle:-1,1': R must be positive, got -1"
+    assert bad.stderr.strip() == ("paper.py: error: reference 'circle:-1,1': R must be "
+                                  "positive, got -1")

@@ -40,7 +40,7 @@ def check_timing(duration: float, dt: float) -> int:
     return round(duration / dt)
 
 
-SINK_EXTRAS = ("chains", "ee", "x_ref")  # per-sample extras a sink is given (the rest stay in memory)
+SINK_EXTRAS = ("chains", "ee", "x_ref")  # per-sample extras a sink is given (the rest stay)
 
 
 class Buffers:

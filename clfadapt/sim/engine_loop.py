@@ -276,7 +276,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             c_hat += dt * out.c_hat_dot
 
 
-def _on_true_state(hidden: Callable[..., tuple[float, float]]) -> Callable[..., tuple[float, float]]:
+def _on_true_state(hidden: Callable[..., tuple[float, float]],
+                   ) -> Callable[..., tuple[float, float]]:
     """The plant stage's force from the true state in ``st``: a tracking run hands the loop's
     error coordinates on, and the hidden -C xdot + delta xdot acts on the true velocity."""
 

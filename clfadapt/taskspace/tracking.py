@@ -36,7 +36,8 @@ L_g V = (J w)^T and beta = |J w|^2. The robust term bounds the uncertain part as
 (7) requires, now with xdot in place of X2 (box of eq. (17), worst case):
 
     w . delta xdot <= rho_d = sum_i N_i |w_i xdot_i|
-    -(J w) . (f_fric - f_nom) <= rho_f = sum_j |(J w)_j| fc_j (1 - |tanh(qd_j / v_eps)|),  qd = J xdot
+    -(J w) . (f_fric - f_nom) <= rho_f = sum_j |(J w)_j| fc_j (1 - |tanh(qd_j / v_eps)|)
+                                                                    (qd = J xdot)
     a     = v1 . X2 + rho_d + rho_f  [+ V_x B X for paper-B]                             (T4)
     tau_fb = -p_s(a, beta) J w                                                  (eq. (10)-(11))
 
