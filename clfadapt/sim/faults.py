@@ -1,0 +1,208 @@
+"""Motor faults and torque limits: the specs, and the actuator stage that delivers them.
+
+A fault is one of (``--fault SPEC`` on ``sims/paper.py``, repeatable)::
+
+    motorK:off@T        from sim time T [s] on, motor K (1..k) gives zero torque
+    motorK:stuck@T      motor K holds the torque it delivered over the last step before T
+                        (0 when T falls on the first sample)
+    motorK:gain=G@T     loss of effectiveness: motor K delivers G * command, G in [0, 1]
+
+The joint of a failed motor keeps its friction and armature: only the motor's torque changes
+(the MJCF is untouched). A fault starts at the first sample t_i = i dt >= T (the loops run on
+an exact sample grid). One fault per motor.
+
+:class:`MotorStage` is the actuators stage (:class:`clfadapt.sim.stages.Actuator`): it turns
+the commanded torques into the delivered ones (faults first, then the per-motor limit
+``|tau_j| <= B``, ``min(max(tau, -B), B)``, the clamp MuJoCo applies to a ``ctrllimited``
+actuator), keeps the commanded torques of every sample when asked (cheap: one list append a
+step), and the loop logs the delivered ones. With no fault and no limit there is no stage at
+all: the default loop does no extra work.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.sim.stages import Actuator
+
+__all__ = ["FaultKind", "FaultMode", "MotorFault", "MotorStage", "health_series",
+           "parse_fault", "parse_faults", "parse_fault_mode", "parse_torque_limit"]
+
+
+class FaultKind(Enum):
+    """What a failed motor delivers."""
+
+    OFF = "off"  # zero torque
+    STUCK = "stuck"  # the torque of the last step before T, for ever
+    GAIN = "gain"  # G * command
+
+
+class FaultMode(Enum):
+    """What the controller knows about the faults."""
+
+    NONE = "none"  # not told: the healthy law keeps commanding every motor
+    KNOWN = "known"  # told at the fault time (kind, motor, G; a stuck torque is its own command)
+    DETECT = "detect"  # finds the fault from its own residual (clfadapt.taskspace.fault_detect)
+
+
+@dataclass(frozen=True)
+class MotorFault:
+    """One motor fault.
+
+    Attributes:
+        motor: the motor, 1-based (motor_1 .. motor_k; row K of J).
+        kind: off, stuck or gain.
+        t: sim time [s] from which it acts (>= 0).
+        gain: the effectiveness G in [0, 1] of a ``gain`` fault (0 for off, nan for stuck).
+    """
+
+    motor: int
+    kind: FaultKind
+    t: float
+    gain: float = 0.0
+
+    @property
+    def index(self) -> int:
+        """0-based row of J."""
+        return self.motor - 1
+
+    def spec(self) -> str:
+        """The spec this fault was parsed from (normalised)."""
+        what = f"gain={self.gain:g}" if self.kind is FaultKind.GAIN else self.kind.value
+        return f"motor{self.motor}:{what}@{self.t:g}"
+
+
+_SPEC = re.compile(r"^motor(\d+):(off|stuck|gain=([^@]*))@(.*)$")
+
+
+def parse_fault(spec: str, k: int = 3) -> MotorFault:
+    """``motorK:off@T``, ``motorK:stuck@T`` or ``motorK:gain=G@T`` -> MotorFault.
+
+    Raises:
+        ConfigurationError: malformed spec, motor outside 1..k, T negative or not finite,
+            G outside [0, 1].
+    """
+    m = _SPEC.match(spec.strip())
+    if m is None:
+        raise ConfigurationError(
+            f"malformed fault {spec!r}: expected motorK:off@T, motorK:stuck@T or "
+            "motorK:gain=G@T"
+        )
+    motor = int(m.group(1))
+    if not 1 <= motor <= k:
+        raise ConfigurationError(f"fault {spec!r}: no motor {motor} (the plant has motors 1..{k})")
+    try:
+        t = float(m.group(4))
+    except ValueError:
+        raise ConfigurationError(f"fault {spec!r}: malformed time {m.group(4)!r}") from None
+    if not math.isfinite(t) or t < 0.0:
+        raise ConfigurationError(f"fault {spec!r}: the time must be >= 0 s, got {m.group(4)}")
+    word = m.group(2)
+    if word.startswith("gain"):
+        try:
+            g = float(m.group(3))
+        except ValueError:
+            raise ConfigurationError(f"fault {spec!r}: malformed gain {m.group(3)!r}") from None
+        if not 0.0 <= g <= 1.0:
+            raise ConfigurationError(f"fault {spec!r}: the gain must be in [0, 1], got {m.group(3)}")
+        return MotorFault(motor, FaultKind.GAIN, t, g)
+    if word == "off":
+        return MotorFault(motor, FaultKind.OFF, t, 0.0)
+    return MotorFault(motor, FaultKind.STUCK, t, math.nan)
+
+
+def parse_faults(specs: list[str] | tuple[str, ...] | None, k: int = 3) -> tuple[MotorFault, ...]:
+    """Several specs; also rejects two faults on one motor. Sorted by time, then motor."""
+    faults = [parse_fault(s, k) for s in (specs or ())]
+    seen: set[int] = set()
+    for f in faults:
+        if f.motor in seen:
+            raise ConfigurationError(f"motor {f.motor} has two faults (one per motor)")
+        seen.add(f.motor)
+    return tuple(sorted(faults, key=lambda f: (f.t, f.motor)))
+
+
+def parse_fault_mode(name: str | FaultMode) -> FaultMode:
+    """none, known or detect."""
+    if isinstance(name, FaultMode):
+        return name
+    try:
+        return FaultMode(name)
+    except ValueError:
+        raise ConfigurationError(
+            f"unknown fault mode {name!r} (choose from none, known, detect)"
+        ) from None
+
+
+def parse_torque_limit(value: float | None) -> float | None:
+    """A per-motor limit B [N m]: None, or positive and finite."""
+    if value is None:
+        return None
+    b = float(value)
+    if not (math.isfinite(b) and b > 0.0):
+        raise ConfigurationError(f"torque limit must be positive [N m], got {value:g}")
+    return b
+
+
+class MotorStage(Actuator):
+    """The motors: faults, then the per-motor limit; delivered torques (k,) [N m].
+
+    Args:
+        k: number of motors.
+        faults: the faults (at most one per motor).
+        limit: per-motor limit B [N m]; None = unlimited.
+        keep_commands: keep every commanded tau (``commanded()``, the npz's ``tau_cmd``).
+    """
+
+    def __init__(self, k: int, faults: tuple[MotorFault, ...] = (), limit: float | None = None,
+                 keep_commands: bool = True) -> None:
+        for f in faults:
+            if not 1 <= f.motor <= k:
+                raise ConfigurationError(f"fault {f.spec()}: no motor {f.motor} (1..{k})")
+        self.k = k
+        self.faults = tuple(faults)
+        self.limit = limit
+        self._pending = sorted(self.faults, key=lambda f: f.t)
+        self._active: list[tuple[int, FaultKind, float]] = []  # (index, kind, gain or held)
+        self._last = [0.0] * k  # delivered over the previous step
+        self._cmds: list[tuple[float, ...]] | None = [] if keep_commands else None
+
+    def deliver(self, t: float, tau: list[float]) -> list[float]:
+        if self._cmds is not None:
+            self._cmds.append(tuple(tau))
+        pending = self._pending
+        while pending and t >= pending[0].t:
+            f = pending.pop(0)
+            j = f.index
+            held = self._last[j] if f.kind is FaultKind.STUCK else f.gain
+            self._active.append((j, f.kind, held))
+        out = list(tau)
+        for j, kind, v in self._active:
+            out[j] = v if kind is FaultKind.STUCK else (0.0 if kind is FaultKind.OFF
+                                                        else v * out[j])
+        b = self.limit
+        if b is not None:
+            out = [min(max(v, -b), b) for v in out]
+        self._last = out
+        return out
+
+    def commanded(self, n: int | None = None) -> np.ndarray:
+        """The commanded torques of the first n samples  # (n, k) [N m]."""
+        rows = self._cmds or []
+        a = np.array(rows[:n] if n is not None else rows, dtype=float)
+        return a.reshape(-1, self.k)
+
+
+def health_series(t: np.ndarray, faults: tuple[MotorFault, ...], k: int) -> np.ndarray:
+    """Each motor's true health per sample  # (N, k): 1 healthy, G under a gain fault, 0 off
+    or stuck (its torque no longer follows the command)."""
+    h = np.ones((t.size, k))
+    for f in faults:
+        h[t >= f.t, f.index] = f.gain if f.kind is FaultKind.GAIN else 0.0
+    return h
