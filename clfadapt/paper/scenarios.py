@@ -13,10 +13,12 @@ from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
+from clfadapt.paper import fault_runs
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.sim.stages import HiddenForce, Stages
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
@@ -84,6 +86,9 @@ class Scenario:
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
+    faults: tuple[Any, ...] = ()  # motor fault specs or MotorFaults (clfadapt.sim.faults)
+    fault_mode: str = "none"  # none | known | detect (clfadapt.paper.fault_runs)
+    torque_limit: float | None = None  # [N m] per motor, enforced by the plant (ctrlrange)
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -124,8 +129,12 @@ class Scenario:
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
+        fault_runs.validate(self)
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
+        special = fault_runs.controller(self, **kwargs)
+        if special is not None:  # faults, fault modes, the bounded law
+            return special
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
@@ -165,6 +174,8 @@ def run_ode(
     plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile())
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
+    if sc.torque_limit is not None:
+        plant = fault_runs.TorqueLimitedODE(plant, sc.torque_limit)
     ctrl = sc.controller() if controller is None else controller
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust,
@@ -173,8 +184,10 @@ def run_ode(
             "gamma": sc.adaptation_gain()}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
-                        meta=meta, **kwargs)
+    res = simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
+                       meta=meta, **kwargs)
+    fault_runs.annotate(res, sc, None, ctrl)
+    return res
 
 
 def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]:
@@ -218,6 +231,8 @@ def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
     view = make_view(sc.plant, model_path)
     if not sc.friction:
         view.remove_friction()
+    if sc.torque_limit is not None:
+        fault_runs.set_torque_limit(view, sc.torque_limit)
     return view
 
 
@@ -239,6 +254,13 @@ def run_engine(
             "compensate": sc.compensate}
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
-                           dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
-                           **kwargs)
+    motors = fault_runs.motor_stage(sc, view.k)
+    if motors is not None and "stages" not in kwargs:
+        nan_from = np.inf if sc.fault_nan_at is None else float(sc.fault_nan_at)
+        kwargs["stages"] = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from),
+                                  actuator=motors)
+    res = simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
+                          dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
+                          **kwargs)
+    fault_runs.annotate(res, sc, motors, ctrl)
+    return res

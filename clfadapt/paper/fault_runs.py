@@ -1,0 +1,167 @@
+"""Faults, fault modes, the torque limit and the bounded law in a scenario: validation, the
+controller, the motors stage, and what a run adds to its result.
+
+:class:`~clfadapt.paper.scenarios.Scenario` calls these (``faults``, ``fault_mode``,
+``torque_limit`` and the law ``prop1-bounded``); with none of them set they do nothing and
+the run is today's, bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.io.result import SimulationResult
+from clfadapt.sim.faults import (
+    FaultKind,
+    FaultMode,
+    MotorFault,
+    MotorStage,
+    health_series,
+    parse_fault_mode,
+    parse_faults,
+    parse_torque_limit,
+)
+
+if TYPE_CHECKING:
+    from clfadapt.paper.scenarios import Scenario
+
+__all__ = ["BOUNDED_LAW", "annotate", "controller", "motor_stage", "motors_of",
+           "set_torque_limit", "validate", "TorqueLimitedODE"]
+
+BOUNDED_LAW = "prop1-bounded"
+
+
+def motors_of(plant: str) -> int:
+    """Number of motors of a plant (2 on the ode and the reduced plant, 3 on the manipulator)."""
+    if plant == "ode":
+        return 2
+    from clfadapt import robots
+
+    return int(robots.get(plant).view.k)
+
+
+def _faults(sc: Scenario) -> tuple[MotorFault, ...]:
+    f = sc.faults
+    if f and isinstance(f[0], MotorFault):
+        return tuple(f)  # type: ignore[arg-type]
+    return parse_faults(list(f), motors_of(sc.plant)) if f else ()
+
+
+def active(sc: Scenario) -> bool:
+    """Any of this module's features is on."""
+    return bool(sc.faults) or sc.torque_limit is not None or sc.law == BOUNDED_LAW or \
+        sc.fault_mode != "none"
+
+
+def validate(sc: Scenario) -> None:
+    """ConfigurationError for a bad spec, mode or limit, or one the plant cannot take."""
+    if not active(sc):
+        return
+    k = motors_of(sc.plant)
+    faults = _faults(sc)
+    mode = parse_fault_mode(sc.fault_mode)
+    parse_torque_limit(sc.torque_limit)
+    if faults and sc.plant == "ode":
+        raise ConfigurationError("faults need an engine plant (mujoco or manipulator), not ode")
+    if mode is not FaultMode.NONE:
+        if not faults and mode is FaultMode.KNOWN:
+            raise ConfigurationError("fault mode known needs at least one --fault to be told of")
+        if sc.law != "prop1":
+            raise ConfigurationError(f"fault mode {mode.value} runs the law prop1, not {sc.law}")
+        dead = {f.motor for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0}
+        if k - len(dead) < 2:
+            raise ConfigurationError(
+                f"fault mode {mode.value}: {len(dead)} of the {k} motors fail, the law needs "
+                "two healthy ones (condition (8))")
+    if sc.law == BOUNDED_LAW and sc.torque_limit is None:
+        raise ConfigurationError("law prop1-bounded needs --torque-limit B [N m]")
+
+
+def controller(sc: Scenario, **kwargs: Any) -> Any:
+    """The scenario's controller when this module decides it, else None (the usual one)."""
+    if not active(sc):
+        return None
+    mode = parse_fault_mode(sc.fault_mode)
+    bound = sc.torque_limit if sc.law == BOUNDED_LAW else None
+    common = dict(gamma=sc.adaptation_gain(), robust=sc.robust, bound=bound,
+                  torque_bound=sc.torque_bound, **kwargs)
+    if mode is not FaultMode.NONE:
+        from clfadapt.taskspace.fault_aware import FaultAwareController
+
+        return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc),
+                                    limit=sc.torque_limit, **common)
+    if sc.law == BOUNDED_LAW:
+        from clfadapt.taskspace.fault_tolerant import FaultTolerantController
+
+        return FaultTolerantController(**common)
+    return None
+
+
+def motor_stage(sc: Scenario, k: int) -> MotorStage | None:
+    """The actuators stage for faults and a limit; None when there are neither."""
+    faults = _faults(sc)
+    if not faults and sc.torque_limit is None:
+        return None
+    return MotorStage(k, faults, sc.torque_limit)
+
+
+def set_torque_limit(view: Any, B: float) -> None:
+    """|tau_j| <= B [N m] on every motor of ``view``'s model, enforced by MuJoCo: ctrlrange and
+    forcerange [-B, B] with ctrllimited and forcelimited on."""
+    m = view.model
+    for aid in view._actuator_ids:
+        m.actuator_ctrlrange[aid] = (-B, B)
+        m.actuator_ctrllimited[aid] = True
+        m.actuator_forcerange[aid] = (-B, B)
+        m.actuator_forcelimited[aid] = True
+
+
+@dataclass
+class TorqueLimitedODE:
+    """The ODE plant with its torques clamped to [-B, B] per motor (what MuJoCo's ctrlrange
+    does on the engine plants)."""
+
+    plant: Any
+    B: float
+
+    def state(self, x: np.ndarray) -> Any:
+        return self.plant.state(x)
+
+    def rhs(self, t: float, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        return self.plant.rhs(t, x, np.clip(tau, -self.B, self.B))
+
+
+def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl: Any) -> None:
+    """Add the commanded torque, the motors' health, the events and the detector's figures."""
+    if not active(sc):
+        return
+    faults = _faults(sc)
+    n = res.t.size
+    meta = res.meta
+    meta["faults"] = [f.spec() for f in faults]
+    meta["fault_mode"] = parse_fault_mode(sc.fault_mode).value
+    meta["torque_limit"] = sc.torque_limit
+    if stage is not None:
+        res.extras["tau_cmd"] = stage.commanded(n)
+    if faults:
+        res.extras["health"] = health_series(res.t, faults, stage.k if stage else 3)
+    events = list(getattr(ctrl, "events", []) or [])
+    meta["fault_events"] = [tuple(e) for e in events]
+    det = getattr(ctrl, "detector", None)
+    if det is not None:
+        meta["detections"] = [(t, j + 1) for t, j in det.declared]
+        meta["detector_max_ratio"] = det.max_ratio
+        meta["detector_inconsistent"] = det.inconsistent
+    if faults:
+        believed = np.ones((n, stage.k if stage else 3))
+        for e in events:
+            if e.kind in ("told", "detected") and e.motor > 0:
+                f = next((f for f in faults if f.motor == e.motor), None)
+                g = f.gain if (f is not None and f.kind is FaultKind.GAIN
+                               and e.kind == "told") else 0.0
+                believed[res.t >= e.t, e.motor - 1] = g
+        res.extras["health_believed"] = believed

@@ -1,0 +1,183 @@
+"""The fault-aware controller: the post-fault law, its knowledge of the faults, its events.
+
+It is a :class:`~clfadapt.taskspace.fault_tolerant.FaultTolerantController` whose health (D, s)
+changes during a run:
+
+- ``known``: it is given the fault schedule and is told of each fault at its time T: from the
+  first sample t_i >= T it uses d_j = 0 (off), G (gain), or d_j = 0 with s_j = its own command
+  of the previous sample, clamped to the motors' limit (stuck: that is what the motor holds).
+- ``detect``: it starts healthy and runs the residual detector
+  (:mod:`clfadapt.taskspace.fault_detect`) on what it sees. A motor it isolates is treated as
+  off from then on (d_j = 0, s_j = 0): a dead or weakened motor is then modelled exactly; a
+  stuck one leaves its held torque as an unmodelled input.
+
+It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
+n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records
+events (:class:`FaultEvent`): when it is told, when it detects, and when cond(D J) crosses
+:data:`~clfadapt.taskspace.fault_tolerant.HEALTHY_COND_WARN` (a warning, with hysteresis: it
+clears below 0.9 of it). It runs on floats (the :class:`FloatKernel` protocol).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.sim.faults import FaultKind, FaultMode, MotorFault, parse_fault_mode
+from clfadapt.taskspace.fault_detect import ResidualDetector
+from clfadapt.taskspace.fault_tolerant import (
+    HEALTHY_COND_WARN,
+    FaultTolerantController,
+    effective_cond,
+)
+
+__all__ = ["FaultAwareController", "FaultEvent"]
+
+
+class FaultEvent(NamedTuple):
+    """Something the controller learnt or warns about."""
+
+    t: float  # sim time [s]
+    kind: str  # "told", "detected", "cond-warning", "cond-clear"
+    motor: int  # 1-based motor (0: none in particular)
+    message: str
+
+
+@dataclass
+class FaultAwareController(FaultTolerantController):
+    """Args (beyond :class:`FaultTolerantController`'s):
+        dt: the control period [s] (its clock and the detector's difference quotient).
+        mode: ``known`` or ``detect``.
+        faults: the schedule it is told of (``known``; ignored by ``detect``).
+        limit: the motors' per-motor limit [N m] (a known stuck torque is clamped to it).
+        cond_warn: cond(D J) above which it warns [-].
+        detector: the residual detector (``detect``); default one for dt and N.
+    """
+
+    dt: float = 1e-3
+    mode: Any = "known"
+    faults: tuple[MotorFault, ...] = ()
+    limit: float | None = None
+    cond_warn: float = HEALTHY_COND_WARN
+    detector: ResidualDetector | None = None
+    events: list[FaultEvent] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.mode = parse_fault_mode(self.mode)
+        if self.mode is FaultMode.NONE:
+            raise ConfigurationError("fault mode none needs no fault-aware controller")
+        if not self.dt > 0.0:
+            raise ConfigurationError(f"dt must be positive, got {self.dt}")
+        if self.mode is FaultMode.DETECT and self.detector is None:
+            fc = () if self.friction is None else tuple(self.friction._coulomb)
+            self.detector = ResidualDetector(self.dt, (self._N1, self._N2), coulomb=fc)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to sample 0, healthy, no events (a fresh detector state)."""
+        self._n = 0
+        self._pending = sorted(self.faults, key=lambda f: f.t) if self.mode is FaultMode.KNOWN \
+            else []
+        self._k: int | None = None
+        self._last_cmd: list[float] | None = None
+        self._warned = False
+        self.events = []
+        self.set_health(None, None)
+        if self.detector is not None:
+            d = self.detector
+            self.detector = ResidualDetector(d.dt, d.N, c_bound=d.c_bound, floor=d.floor,
+                                             persist=d.persist, coulomb=d.coulomb,
+                                             v_creep=d.v_creep)
+
+    # -- what it learns -----------------------------------------------------------------
+    def _health_lists(self, k: int) -> tuple[list[float], list[float]]:
+        eff = list(self._eff) if self._eff is not None else [1.0] * k
+        st = list(self._stuck) if self._stuck is not None else [0.0] * k
+        return eff, st
+
+    def _told(self, t: float, k: int) -> None:
+        eff, st = self._health_lists(k)
+        while self._pending and t >= self._pending[0].t:
+            f = self._pending.pop(0)
+            j = f.index
+            if j >= k:
+                raise ConfigurationError(f"fault {f.spec()}: no motor {f.motor} (1..{k})")
+            if f.kind is FaultKind.STUCK:
+                held = 0.0 if self._last_cmd is None else self._last_cmd[j]
+                if self.limit is not None:
+                    held = min(max(held, -self.limit), self.limit)
+                eff[j], st[j] = 0.0, held
+                what = f"stuck at {held:.4g} N m"
+            elif f.kind is FaultKind.OFF:
+                eff[j], st[j] = 0.0, 0.0
+                what = "off"
+            else:
+                eff[j], st[j] = f.gain, 0.0
+                what = f"gain {f.gain:g}"
+            self.events.append(FaultEvent(t, "told", f.motor,
+                                          f"controller told: motor {f.motor} {what}"))
+        self.set_health(eff, st)
+
+    def _isolate(self, t: float, j: int, k: int) -> None:
+        eff, st = self._health_lists(k)
+        eff[j], st[j] = 0.0, 0.0
+        self.set_health(eff, st)
+        self.events.append(FaultEvent(t, "detected", j + 1,
+                                      f"detector: motor {j + 1} isolated, treated as off"))
+
+    # -- the law --------------------------------------------------------------------------
+    def law_floats(
+        self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
+        J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
+    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
+        """One control sample: learn (told / detect), then the post-fault law, then the
+        cond(D J) check and the detector's prediction for the next sample."""
+        n = self._n
+        self._n = n + 1
+        t = n * self.dt
+        k = len(J)
+        if self._pending and t >= self._pending[0].t:
+            self._told(t, k)
+        det = self.detector
+        if det is not None:
+            eff = self._eff
+            excl = [False] * k if eff is None else [e == 0.0 for e in eff]
+            j = det.check(t, x2x, x2y, excl)
+            if j is not None:
+                self._isolate(t, j, k)
+        out = super().law_floats(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)
+        tau = out[0]
+        eff = self._eff
+        if eff is not None:
+            c = effective_cond(J, eff)
+            if not self._warned and c > self.cond_warn:
+                self._warned = True
+                self.events.append(FaultEvent(
+                    t, "cond-warning", 0, f"healthy Jacobian near singular: cond(D J) = "
+                    f"{c:.3g} > {self.cond_warn:g}; the healthy motors are near their limit"))
+            elif self._warned and c < 0.9 * self.cond_warn:
+                self._warned = False
+                self.events.append(FaultEvent(t, "cond-clear", 0,
+                                              f"healthy Jacobian well conditioned again: "
+                                              f"cond(D J) = {c:.3g}"))
+        if det is not None:
+            fx, fy = self.last_known
+            eff_l = eff or [1.0] * k
+            for (jx, jy), e, u in zip(J, eff_l, tau, strict=True):
+                d = e * u
+                fx += jx * d
+                fy += jy * d
+            fx -= c11 * x2x + c12 * x2y
+            fy -= c21 * x2x + c22 * x2y
+            cn = math.sqrt(c11 * c11 + c12 * c12 + c21 * c21 + c22 * c22)
+            det.store(M, J, fx, fy, x2x, x2y, cn, self.last_mismatch)
+        self._last_cmd = tau
+        return out
+
+    # -- what it reports -----------------------------------------------------------------
+    def detections(self) -> list[tuple[float, int]]:
+        """(t [s], 1-based motor) of every fault the detector declared."""
+        return [(e.t, e.motor) for e in self.events if e.kind == "detected"]

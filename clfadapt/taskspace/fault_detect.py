@@ -1,0 +1,190 @@
+"""Motor-fault detection and isolation from the controller's own residual (set membership).
+
+**The residual.** At sample n-1 the controller knows M, J, bias, its nominal friction f_nom,
+its estimate Chat, the health it believes (D, s) and its command tau. Its model predicts the
+task force::
+
+    F_pred = J^T (D tau + s) - bias - J^T f_nom(J X2) - Chat X2          [N]
+
+It measures the acceleration over the step by a finite difference of what it sees,
+a_meas = (X2_n - X2_{n-1}) / dt (exact for MuJoCo's Euler integrator, whose velocity update
+is X2_n = X2_{n-1} + dt X2'_{n-1}), and forms r = M a_meas - F_pred. For the true plant
+(:mod:`clfadapt.taskspace.fault_tolerant`)::
+
+    r = (Chat - C) X2 + delta X2 - J^T (f_true - f_nom)  [healthy]
+        + J^T e_j (delivered_j - believed_j)            [a fault on motor j]
+
+**The bound on a healthy residual** (the threshold)::
+
+    rbar = (c_bound + |Chat|_F) |X2| + |N X2| + sum_j |J_j| fc_j (1 - |tanh(qd_j / v_eps)|) + floor
+
+term by term: |(Chat - C) X2| <= (|C|_F + |Chat|_F) |X2| with the *assumption* |C|_F <=
+``c_bound`` (default :data:`DETECT_C_BOUND` = 50 N s/m: C1 has 5.5, C2 27.4, the sweeps' random
+C at most 40); |delta X2| <= |N X2| (the box of eq. (17)); the friction mismatch is the robust
+term's own bound per joint (:class:`~clfadapt.taskspace.friction.FrictionModel`) mapped by the
+row norms |J_j|; ``floor`` (:data:`DETECT_FLOOR`, 0.02 N) covers what the model leaves out:
+the O(dt) of the difference quotient, the implicit damping of the integrator and the soft loop
+closure. Measured on the manipulator's healthy runs (C1, C2 x delta 0, +N, sin, and random
+plants: ``tests/test_fault_detect.py``), |r| stays below 0.72 rbar.
+
+**The rule** (consistency of hypotheses, set membership). The healthy hypothesis is consistent
+with a sample when |r| <= rbar. "Motor j has lost torque" is consistent when some scalar
+eps makes |r - J_j eps| <= rbar, i.e. when the part of r perpendicular to J's row j is at most
+rbar: |r x J_j| / |J_j| <= rbar. A fault is declared on motor j when, for
+:data:`DETECT_PERSIST` consecutive samples (10 ms at 1 kHz), the healthy hypothesis is
+inconsistent and j is the only consistent single-motor hypothesis. The direction of r isolates
+the motor because the three rows J_j point in three different directions (about 120 degrees
+apart at home). Since rbar bounds every healthy residual, a healthy run can never raise an
+alarm while the assumptions hold (|C|_F <= c_bound, delta in the box, exact measurements);
+the persistence is a guard against single-sample artefacts, not part of that argument. A
+fault whose effect stays inside rbar (a small torque on the dead motor, a gain close to 1) is
+not detected, and need not be: its effect is no larger than the uncertainty the law already
+covers. The detector sees what the controller sees: with measurement noise, the difference
+quotient's noise (about sqrt(2) sigma_v |M| / dt) must be added to ``floor``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+__all__ = ["DETECT_C_BOUND", "DETECT_FLOOR", "DETECT_PERSIST", "DETECT_V_CREEP",
+           "ResidualDetector"]
+
+DETECT_C_BOUND: float = 50.0
+"""Assumed bound on |C|_F [N s/m] in the detector's threshold (contains C1, C2 and the sweeps'
+random C)."""
+
+DETECT_FLOOR: float = 0.02
+"""Floor of the threshold [N]: discretisation, implicit damping, soft loop closure."""
+
+DETECT_V_CREEP: float = 1e-4
+"""Joint speed [rad/s] below which a joint's dry friction counts as creeping (any force in
+[-fc, fc]). MuJoCo's soft friction on models/planar_pm stays below fc only under 2.3e-5 rad/s
+(measured); 1e-4 keeps a margin of four."""
+
+DETECT_PERSIST: int = 10
+"""Consecutive samples of the same unique consistent motor before a fault is declared."""
+
+
+@dataclass
+class ResidualDetector:
+    """The set-membership detector of the module docstring; one :meth:`check` and one
+    :meth:`store` per control sample (the fault-aware controller calls both).
+
+    Attributes:
+        dt: the control period [s].
+        N: box bounds of delta (2,).
+        coulomb: the nominal Coulomb friction per joint (k,) [N m]; () = none.
+        v_creep: joint speed below which friction may creep [rad/s].
+        c_bound: assumed |C|_F bound [N s/m].
+        floor: threshold floor [N].
+        persist: samples of persistence.
+        max_ratio: largest |r| / rbar seen while no fault was declared (the healthy margin).
+        inconsistent: samples where the healthy hypothesis failed (before any declaration).
+    """
+
+    dt: float
+    N: tuple[float, float] = (0.5, 1.0)
+    c_bound: float = DETECT_C_BOUND
+    floor: float = DETECT_FLOOR
+    persist: int = DETECT_PERSIST
+    coulomb: tuple[float, ...] = ()
+    v_creep: float = DETECT_V_CREEP
+    max_ratio: float = 0.0
+    inconsistent: int = 0
+    declared: list[tuple[float, int]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.dt > 0.0:
+            raise ValueError(f"dt must be positive, got {self.dt}")
+        self._prev: tuple | None = None
+        self._cand = -1
+        self._count = 0
+        self._inv_dt = 1.0 / self.dt
+
+    def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
+        """The 0-based motor newly isolated at sample time t [s], or None.
+
+        ``excluded``: motors already believed failed (they remain hypotheses, so a residual
+        they explain, e.g. a stuck torque, isolates nothing new).
+        """
+        prev = self._prev
+        if prev is None:
+            return None
+        m00, m01, m11, fpx, fpy, px, py, rho, J, mism0 = prev
+        ax = (x2x - px) * self._inv_dt
+        ay = (x2y - py) * self._inv_dt
+        rx = m00 * ax + m01 * ay - fpx
+        ry = m01 * ax + m11 * ay - fpy
+        # friction mismatch per joint over the step: fc (1 - |tanh|) while the joint keeps
+        # its direction, fc (1 + |tanh|) where it reverses or creeps (module docstring)
+        mism = list(mism0)
+        vc = self.v_creep
+        for j, ((jx, jy), fc) in enumerate(zip(J, self.coulomb or [0.0] * len(J),
+                                               strict=True)):
+            if fc > 0.0:
+                qa = jx * px + jy * py
+                qb = jx * x2x + jy * x2y
+                if not (qa * qb > 0.0 and (qb if qb >= 0.0 else -qb) > vc):
+                    mism[j] = 2.0 * fc - mism0[j]
+        # the disc test: |r| <= rho + sum_j |J_j| m_j
+        rdisc = rho
+        norms = []
+        for (jx, jy), m in zip(J, mism, strict=True):
+            nj = math.sqrt(jx * jx + jy * jy)
+            norms.append(nj)
+            rdisc += nj * m
+        ratio = math.sqrt(rx * rx + ry * ry) / rdisc
+        outside = ratio > 1.0
+        # the strip tests: |n_i . r| <= rho + sum_{j != i} |n_i . J_j| m_j
+        cand = -1
+        for i, (jx, jy) in enumerate(J):
+            ni = norms[i]
+            thr = rho
+            for j, ((kx, ky), m) in enumerate(zip(J, mism, strict=True)):
+                if j != i and m != 0.0:
+                    c = jx * ky - jy * kx
+                    thr += (c if c >= 0.0 else -c) / ni * m
+            c = rx * jy - ry * jx
+            proj = (c if c >= 0.0 else -c) / ni
+            q = proj / thr
+            if q > ratio:
+                ratio = q
+            if q > 1.0:
+                outside = True
+            elif cand == -1:
+                cand = i
+            else:
+                cand = -2  # two consistent hypotheses: ambiguous
+        if not self.declared and ratio > self.max_ratio:
+            self.max_ratio = ratio
+        if not outside:
+            self._count = 0
+            return None
+        if not self.declared:
+            self.inconsistent += 1
+        if cand < 0:
+            self._count = 0
+            return None
+        if cand != self._cand:
+            self._cand = cand
+            self._count = 0
+        self._count += 1
+        if self._count >= self.persist and not excluded[cand]:
+            self._count = 0
+            self.declared.append((t, cand))
+            return cand
+        return None
+
+    def store(self, M: list[list[float]], J: list[list[float]], fpx: float, fpy: float,
+              x2x: float, x2y: float, chat_norm: float, mismatch: list[float]) -> None:
+        """What sample n-1 predicts: M (2, 2), J (k, 2), F_pred (2,) [N], X2 (2,) [m/s],
+        |Chat|_F and the friction mismatch bound per joint (k,) [N m]."""
+        n1, n2 = self.N
+        ux = n1 * x2x
+        uy = n2 * x2y
+        rho = ((self.c_bound + chat_norm) * math.sqrt(x2x * x2x + x2y * x2y)
+               + math.sqrt(ux * ux + uy * uy) + self.floor)
+        (m00, m01), (_, m11) = M
+        self._prev = (m00, m01, m11, fpx, fpy, x2x, x2y, rho, J, mismatch)
