@@ -42,7 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", default="ode",
                    help=f"one of {', '.join(plants())}, or several joined by commas "
                         "(default ode)")
-    p.add_argument("--law", default="prop1", choices=["prop1", "paper-B"])
+    p.add_argument("--law", default="prop1", choices=["prop1", "paper-B", "prop1-bounded"],
+                   help="prop1-bounded: Lin and Sontag's bounded formula, |tau_j| <= "
+                        "--torque-limit")
     p.add_argument("--robust", default="worst-case", choices=["worst-case", "paper", "none"])
     p.add_argument("--delta", default="0,0", help="d1,d2 | adversarial | sin (default 0,0)")
     p.add_argument("--duration", type=_float, default=20.0, help="[s] (default 20)")
@@ -71,6 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "computed-torque, ref10, ref10-raw, ...; see clfadapt.taskspace.baselines)")
     p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
                    help="inject a NaN into the plant at sim time S (tests clean stops)")
+    p.add_argument("--fault", action="append", default=None, metavar="SPEC",
+                   help="motor fault (repeatable): motorK:off@T, motorK:stuck@T or "
+                        "motorK:gain=G@T, T in s, G in [0, 1] (engine plants)")
+    p.add_argument("--fault-mode", default="none", metavar="MODE",
+                   help="what the controller knows: none (not told, default), known (told at "
+                        "T) or detect (finds it from its residual)")
+    p.add_argument("--torque-limit", type=_float, default=None, metavar="B",
+                   help="per-motor limit |tau_j| <= B [N m], enforced by the plant (MuJoCo "
+                        "ctrlrange/forcerange); the bound of --law prop1-bounded")
     return p
 
 
@@ -104,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
                               gamma=args.gamma, torque_bound=args.torque_bound,
                               fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
                               compensate=not args.no_compensation,
-                              friction=not args.no_friction)
+                              friction=not args.no_friction, faults=tuple(args.fault or ()),
+                              fault_mode=args.fault_mode, torque_limit=args.torque_limit)
                 sc.validate()  # also parses the delta spec
                 # an unknown peer or a bad model fails here, before any file is written
                 peer = None if args.peer is None else make_peer_for(args.peer, sc, args.model)

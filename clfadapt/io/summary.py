@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from clfadapt.io.fault_summary import fault_rows
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["fmt", "markdown_table", "summary"]
@@ -66,5 +67,6 @@ def summary(res: SimulationResult) -> str:
         ("true C", np.array2string(res.c_true, precision=3).replace("\n", "")),
         ("V, W at end", f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
     ]
+    rows += fault_rows(res)  # faults, fault modes, torque limit: nothing for other runs
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

@@ -91,6 +91,11 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     try:
         res = runner(sc, sink=progress if progress.active else None, **kwargs)
         res.meta["peer"] = peer_name
+        if sc.law == "prop1-bounded" and peer is None:  # where (8) holds under the bound
+            from clfadapt.paper.bounded_region import estimate_region
+
+            res.meta["bounded_region"] = estimate_region(
+                sc, None if sc.plant == "ode" else prepare_view(sc, model_path)).describe()
         if rec is not None and not res.completed:
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
     finally:
