@@ -171,9 +171,12 @@ def test_lin_sontag_formula_is_bounded_and_decreases_V(rng: np.random.Generator)
             hits += 1
             assert not sat
             assert vdot < 0.0
-            b = B * nb  # the printed formula, in the ball's own scale
-            p = (a + math.sqrt(a * a + b**4)) / (b * b * (1 + math.sqrt(1 + b * b)))
-            assert lin_sontag_gain(a, nb * nb, B) == pytest.approx(B * B * p, rel=1e-9)
+            for kappa in (None, 1.0, 7.0):  # the printed formula for kappa V, unit ball
+                kap = 1.0 / B**2 if kappa is None else kappa
+                ab, b = kap * a, kap * B * nb
+                p = (ab + math.sqrt(ab * ab + b**4)) / (b * b * (1 + math.sqrt(1 + b * b)))
+                assert lin_sontag_gain(a, nb * nb, B, kappa) == pytest.approx(
+                    kap * B * B * p, rel=1e-7)
         else:
             assert sat  # outside the set where (8) holds under the bound
     assert hits > 500

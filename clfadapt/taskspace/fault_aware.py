@@ -20,7 +20,6 @@ clears below 0.9 of it). It runs on floats (the :class:`FloatKernel` protocol).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -89,7 +88,7 @@ class FaultAwareController(FaultTolerantController):
         if self.detector is not None:
             d = self.detector
             self.detector = ResidualDetector(d.dt, d.N, c_bound=d.c_bound, floor=d.floor,
-                                             persist=d.persist, coulomb=d.coulomb,
+                                             persist=d.persist, lag=d.lag, coulomb=d.coulomb,
                                              v_creep=d.v_creep)
 
     # -- what it learns -----------------------------------------------------------------
@@ -172,8 +171,7 @@ class FaultAwareController(FaultTolerantController):
                 fy += jy * d
             fx -= c11 * x2x + c12 * x2y
             fy -= c21 * x2x + c22 * x2y
-            cn = math.sqrt(c11 * c11 + c12 * c12 + c21 * c21 + c22 * c22)
-            det.store(M, J, fx, fy, x2x, x2y, cn, self.last_mismatch)
+            det.store(M, J, fx, fy, x2x, x2y, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
 

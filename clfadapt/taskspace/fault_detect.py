@@ -46,10 +46,11 @@ quotient's noise (about sqrt(2) sigma_v |M| / dt) must be added to ``floor``.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
-__all__ = ["DETECT_C_BOUND", "DETECT_FLOOR", "DETECT_PERSIST", "DETECT_V_CREEP",
-           "ResidualDetector"]
+__all__ = ["DETECT_C_BOUND", "DETECT_FLOOR", "DETECT_LAG", "DETECT_PERSIST",
+           "DETECT_V_CREEP", "ResidualDetector"]
 
 DETECT_C_BOUND: float = 50.0
 """Assumed bound on |C|_F [N s/m] in the detector's threshold (contains C1, C2 and the sweeps'
@@ -66,6 +67,34 @@ DETECT_V_CREEP: float = 1e-4
 DETECT_PERSIST: int = 10
 """Consecutive samples of the same unique consistent motor before a fault is declared."""
 
+DETECT_LAG: int = 15
+"""Samples between the two residuals of the change test (>= DETECT_PERSIST: a jump stays in
+view for this many samples)."""
+
+
+def _strips(rx: float, ry: float, rho: float, J: list[list[float]],
+            gens: list[tuple[float, float, float]]) -> tuple[float, int]:
+    """The strip tests of one residual r against the healthy set Z + B(rho), Z the zonotope
+    of the friction generators ``gens`` (g_x, g_y, m): returns (the largest
+    |n_i . r| / threshold_i over the hypotheses i (> 1: the healthy hypothesis fails),
+    the unique consistent hypothesis, or -1 for none, -2 for several)."""
+    worst = 0.0
+    cand = -1
+    for i, (jx, jy) in enumerate(J):
+        ni = math.sqrt(jx * jx + jy * jy)
+        thr = rho
+        for gx, gy, m in gens:
+            if m != 0.0:
+                c = jx * gy - jy * gx
+                thr += (c if c >= 0.0 else -c) / ni * m
+        c = rx * jy - ry * jx
+        q = (c if c >= 0.0 else -c) / ni / thr
+        if q > worst:
+            worst = q
+        if q <= 1.0:
+            cand = i if cand == -1 else -2
+    return worst, cand
+
 
 @dataclass
 class ResidualDetector:
@@ -75,13 +104,16 @@ class ResidualDetector:
     Attributes:
         dt: the control period [s].
         N: box bounds of delta (2,).
-        coulomb: the nominal Coulomb friction per joint (k,) [N m]; () = none.
-        v_creep: joint speed below which friction may creep [rad/s].
         c_bound: assumed |C|_F bound [N s/m].
         floor: threshold floor [N].
         persist: samples of persistence.
-        max_ratio: largest |r| / rbar seen while no fault was declared (the healthy margin).
+        lag: samples between the two residuals of the change test.
+        coulomb: the nominal Coulomb friction per joint (k,) [N m]; () = none.
+        v_creep: joint speed below which friction may creep [rad/s].
+        max_ratio: largest (residual / its healthy bound) seen before any declaration, over
+            both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
+        declared: (t [s], 0-based motor) of every declaration.
     """
 
     dt: float
@@ -89,6 +121,7 @@ class ResidualDetector:
     c_bound: float = DETECT_C_BOUND
     floor: float = DETECT_FLOOR
     persist: int = DETECT_PERSIST
+    lag: int = DETECT_LAG
     coulomb: tuple[float, ...] = ()
     v_creep: float = DETECT_V_CREEP
     max_ratio: float = 0.0
@@ -98,9 +131,12 @@ class ResidualDetector:
     def __post_init__(self) -> None:
         if not self.dt > 0.0:
             raise ValueError(f"dt must be positive, got {self.dt}")
+        if not 1 <= self.persist <= self.lag:
+            raise ValueError(f"need 1 <= persist <= lag, got {self.persist}, {self.lag}")
         self._prev: tuple | None = None
-        self._cand = -1
-        self._count = 0
+        self._hist: deque[tuple] = deque(maxlen=self.lag)
+        self._cand = [-1, -1]  # per test: static, change
+        self._count = [0, 0]
         self._inv_dt = 1.0 / self.dt
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
@@ -112,7 +148,7 @@ class ResidualDetector:
         prev = self._prev
         if prev is None:
             return None
-        m00, m01, m11, fpx, fpy, px, py, rho, J, mism0 = prev
+        m00, m01, m11, fpx, fpy, px, py, chat, J, mism0 = prev
         ax = (x2x - px) * self._inv_dt
         ay = (x2y - py) * self._inv_dt
         rx = m00 * ax + m01 * ay - fpx
@@ -128,63 +164,58 @@ class ResidualDetector:
                 qb = jx * x2x + jy * x2y
                 if not (qa * qb > 0.0 and (qb if qb >= 0.0 else -qb) > vc):
                     mism[j] = 2.0 * fc - mism0[j]
-        # the disc test: |r| <= rho + sum_j |J_j| m_j
-        rdisc = rho
-        norms = []
-        for (jx, jy), m in zip(J, mism, strict=True):
-            nj = math.sqrt(jx * jx + jy * jy)
-            norms.append(nj)
-            rdisc += nj * m
-        ratio = math.sqrt(rx * rx + ry * ry) / rdisc
-        outside = ratio > 1.0
-        # the strip tests: |n_i . r| <= rho + sum_{j != i} |n_i . J_j| m_j
-        cand = -1
-        for i, (jx, jy) in enumerate(J):
-            ni = norms[i]
-            thr = rho
-            for j, ((kx, ky), m) in enumerate(zip(J, mism, strict=True)):
-                if j != i and m != 0.0:
-                    c = jx * ky - jy * kx
-                    thr += (c if c >= 0.0 else -c) / ni * m
-            c = rx * jy - ry * jx
-            proj = (c if c >= 0.0 else -c) / ni
-            q = proj / thr
-            if q > ratio:
-                ratio = q
-            if q > 1.0:
-                outside = True
-            elif cand == -1:
-                cand = i
-            else:
-                cand = -2  # two consistent hypotheses: ambiguous
-        if not self.declared and ratio > self.max_ratio:
-            self.max_ratio = ratio
-        if not outside:
-            self._count = 0
+        n1, n2 = self.N
+        c11, c12, c21, c22 = chat
+        cn = math.sqrt(c11 * c11 + c12 * c12 + c21 * c21 + c22 * c22)
+        ux = n1 * px
+        uy = n2 * py
+        nd = math.sqrt(ux * ux + uy * uy)  # |N X2|
+        rho = (self.c_bound + cn) * math.sqrt(px * px + py * py) + nd + self.floor
+        gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
+        # the static test: r against the healthy set
+        ratio, cand0 = _strips(rx, ry, rho, J, gens)
+        # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
+        rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+        ratio = max(ratio, math.sqrt(rx * rx + ry * ry) / rdisc)
+        # the change test: r_n - r_{n-lag} against the healthy change
+        hist = self._hist
+        cand1, ratio1 = -1, 0.0
+        if len(hist) == self.lag:
+            brx, bry, bpx, bpy, bchat, bgens, bnd = hist[0]
+            b11, b12, b21, b22 = bchat
+            e11, e12, e21, e22 = c11 - b11, c12 - b12, c21 - b21, c22 - b22
+            dvx, dvy = px - bpx, py - bpy
+            rho1 = ((self.c_bound + cn) * math.sqrt(dvx * dvx + dvy * dvy)
+                    + math.sqrt(e11 * e11 + e12 * e12 + e21 * e21 + e22 * e22)
+                    * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
+            ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+        hist.append((rx, ry, px, py, chat, gens, nd))
+        if not self.declared and max(ratio, ratio1) > self.max_ratio:
+            self.max_ratio = max(ratio, ratio1)
+        outside = (ratio > 1.0, ratio1 > 1.0)
+        if not (outside[0] or outside[1]):
+            self._count[0] = self._count[1] = 0
             return None
         if not self.declared:
             self.inconsistent += 1
-        if cand < 0:
-            self._count = 0
-            return None
-        if cand != self._cand:
-            self._cand = cand
-            self._count = 0
-        self._count += 1
-        if self._count >= self.persist and not excluded[cand]:
-            self._count = 0
-            self.declared.append((t, cand))
-            return cand
+        for test, cand in ((0, cand0), (1, cand1)):
+            if not outside[test] or cand < 0:
+                self._count[test] = 0
+                continue
+            if cand != self._cand[test]:
+                self._cand[test] = cand
+                self._count[test] = 0
+            self._count[test] += 1
+            if self._count[test] >= self.persist and not excluded[cand]:
+                self._count[0] = self._count[1] = 0
+                self.declared.append((t, cand))
+                return cand
         return None
 
     def store(self, M: list[list[float]], J: list[list[float]], fpx: float, fpy: float,
-              x2x: float, x2y: float, chat_norm: float, mismatch: list[float]) -> None:
+              x2x: float, x2y: float, chat: tuple[float, float, float, float],
+              mismatch: list[float]) -> None:
         """What sample n-1 predicts: M (2, 2), J (k, 2), F_pred (2,) [N], X2 (2,) [m/s],
-        |Chat|_F and the friction mismatch bound per joint (k,) [N m]."""
-        n1, n2 = self.N
-        ux = n1 * x2x
-        uy = n2 * x2y
-        rho = ((self.c_bound + chat_norm) * math.sqrt(x2x * x2x + x2y * x2y)
-               + math.sqrt(ux * ux + uy * uy) + self.floor)
+        Chat's entries (row-major) and the friction mismatch bound per joint (k,) [N m]."""
         (m00, m01), (_, m11) = M
-        self._prev = (m00, m01, m11, fpx, fpy, x2x, x2y, rho, J, mismatch)
+        self._prev = (m00, m01, m11, fpx, fpy, x2x, x2y, chat, J, mismatch)
