@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["lin_sontag_gain", "lin_sontag_ball"]
+__all__ = ["lin_sontag_ball", "lin_sontag_gain"]
 
 
 def lin_sontag_gain(a: float, beta: float, B: float, kappa: float | None = None) -> float:

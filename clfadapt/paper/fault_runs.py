@@ -29,8 +29,16 @@ from clfadapt.sim.faults import (
 if TYPE_CHECKING:
     from clfadapt.paper.scenarios import Scenario
 
-__all__ = ["BOUNDED_LAW", "annotate", "controller", "motor_stage", "motors_of",
-           "set_torque_limit", "validate", "TorqueLimitedODE"]
+__all__ = [
+    "BOUNDED_LAW",
+    "TorqueLimitedODE",
+    "annotate",
+    "controller",
+    "motor_stage",
+    "motors_of",
+    "set_torque_limit",
+    "validate",
+]
 
 BOUNDED_LAW = "prop1-bounded"
 

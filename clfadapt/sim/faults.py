@@ -31,8 +31,17 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.sim.stages import Actuator
 
-__all__ = ["FaultKind", "FaultMode", "MotorFault", "MotorStage", "health_series",
-           "parse_fault", "parse_faults", "parse_fault_mode", "parse_torque_limit"]
+__all__ = [
+    "FaultKind",
+    "FaultMode",
+    "MotorFault",
+    "MotorStage",
+    "health_series",
+    "parse_fault",
+    "parse_fault_mode",
+    "parse_faults",
+    "parse_torque_limit",
+]
 
 
 class FaultKind(Enum):
@@ -110,7 +119,8 @@ def parse_fault(spec: str, k: int = 3) -> MotorFault:
         except ValueError:
             raise ConfigurationError(f"fault {spec!r}: malformed gain {m.group(3)!r}") from None
         if not 0.0 <= g <= 1.0:
-            raise ConfigurationError(f"fault {spec!r}: the gain must be in [0, 1], got {m.group(3)}")
+            raise ConfigurationError(
+                f"fault {spec!r}: the gain must be in [0, 1], got {m.group(3)}")
         return MotorFault(motor, FaultKind.GAIN, t, g)
     if word == "off":
         return MotorFault(motor, FaultKind.OFF, t, 0.0)

@@ -14,33 +14,50 @@ is X2_n = X2_{n-1} + dt X2'_{n-1}), and forms r = M a_meas - F_pred. For the tru
     r = (Chat - C) X2 + delta X2 - J^T (f_true - f_nom)  [healthy]
         + J^T e_j (delivered_j - believed_j)            [a fault on motor j]
 
-**The bound on a healthy residual** (the threshold)::
+**The healthy set.** A healthy residual lies in Z + B(rho), with
 
-    rbar = (c_bound + |Chat|_F) |X2| + |N X2| + sum_j |J_j| fc_j (1 - |tanh(qd_j / v_eps)|) + floor
+    rho = (c_bound + |Chat|_F) |X2| + |N X2| + floor                         [N]
+    Z   = { sum_j J_j m_j : |m_j| <= mbar_j }   (J_j = row j of J, as a task-space vector)
 
 term by term: |(Chat - C) X2| <= (|C|_F + |Chat|_F) |X2| with the *assumption* |C|_F <=
-``c_bound`` (default :data:`DETECT_C_BOUND` = 50 N s/m: C1 has 5.5, C2 27.4, the sweeps' random
-C at most 40); |delta X2| <= |N X2| (the box of eq. (17)); the friction mismatch is the robust
-term's own bound per joint (:class:`~clfadapt.taskspace.friction.FrictionModel`) mapped by the
-row norms |J_j|; ``floor`` (:data:`DETECT_FLOOR`, 0.02 N) covers what the model leaves out:
-the O(dt) of the difference quotient, the implicit damping of the integrator and the soft loop
-closure. Measured on the manipulator's healthy runs (C1, C2 x delta 0, +N, sin, and random
-plants: ``tests/test_fault_detect.py``), |r| stays below 0.72 rbar.
+``c_bound`` (default :data:`DETECT_C_BOUND` = 50 N s/m: C1 has 5.5, C2 27.4, the sweeps'
+random C at most 40); |delta X2| <= |N X2| (the box of eq. (17)); the friction mismatch of
+joint j acts along J_j, with mbar_j = fc_j (1 - |tanh(qd_j / v_eps)|) while the joint keeps its
+direction over the step, and fc_j (1 + |tanh|) where it reverses or creeps (end-of-step
+speed below :data:`DETECT_V_CREEP`): MuJoCo's dry friction is implicit, it acts with the sign
+of the velocity at the *end* of the step, which the law's robust term (written for the
+sampled velocity) does not see; ``floor`` (:data:`DETECT_FLOOR`, 0.02 N) covers the rest:
+the O(dt) of the difference quotient, the implicit damping and the soft loop closure
+(measured: at most 4e-3 N once the friction is accounted exactly, on C1).
 
-**The rule** (consistency of hypotheses, set membership). The healthy hypothesis is consistent
-with a sample when |r| <= rbar. "Motor j has lost torque" is consistent when some scalar
-eps makes |r - J_j eps| <= rbar, i.e. when the part of r perpendicular to J's row j is at most
-rbar: |r x J_j| / |J_j| <= rbar. A fault is declared on motor j when, for
-:data:`DETECT_PERSIST` consecutive samples (10 ms at 1 kHz), the healthy hypothesis is
-inconsistent and j is the only consistent single-motor hypothesis. The direction of r isolates
-the motor because the three rows J_j point in three different directions (about 120 degrees
-apart at home). Since rbar bounds every healthy residual, a healthy run can never raise an
-alarm while the assumptions hold (|C|_F <= c_bound, delta in the box, exact measurements);
-the persistence is a guard against single-sample artefacts, not part of that argument. A
-fault whose effect stays inside rbar (a small torque on the dead motor, a gain close to 1) is
-not detected, and need not be: its effect is no larger than the uncertainty the law already
-covers. The detector sees what the controller sees: with measurement noise, the difference
-quotient's noise (about sqrt(2) sigma_v |M| / dt) must be added to ``floor``.
+**The hypotheses.** "Motor j lost torque" adds J_j eps for an unknown scalar eps: the set
+line(J_j) + Z + B(rho) is the strip |n_j . r| <= rho + sum_{i != j} |n_j . J_i| mbar_i
+(n_j the unit normal of J_j). The healthy set lies in the intersection of the three strips,
+so: the healthy hypothesis fails when r leaves some strip, and motor j is isolated when r is
+in strip j and outside the other two. The direction of r isolates the motor because the rows
+J_j point three different ways (about 60 degrees apart as lines, at home).
+
+**Two tests, one rule.** The *static test* applies the strips to r_n. The *change test*
+applies them to r_n - r_{n-L} (L = :data:`DETECT_LAG` samples) with the healthy change
+bounded by (c_bound + |Chat_n|_F) |X2_n - X2_{n-L}| + |Chat_n - Chat_{n-L}|_F |X2_{n-L}| +
+|N X2_n| + |N X2_{n-L}| + 2 floor and the friction generators of both samples: the part of r
+that (Chat - C) X2 contributes moves only as fast as X2 does, while a fault is a jump. The
+static test finds faults at rest or slow ones; the change test finds them while the mechanism
+moves, when (c_bound + |Chat|) |X2| makes the static bound large. A fault is declared on
+motor j when one test isolates j on :data:`DETECT_PERSIST` consecutive samples (10 ms at
+1 kHz; the change test sees a jump for L >= that many samples).
+
+**Why a healthy run never raises an alarm.** Both bounds hold for every healthy residual
+while the assumptions hold (|C|_F <= c_bound, delta in the box, exact measurements), so the
+healthy hypothesis never fails; the persistence is a guard against single-sample artefacts,
+not part of that argument. Measured on the manipulator's healthy runs (C1, C2 x delta 0, +N,
+sin, adversarial, -N, and random plants: ``tests/test_faults.py``): the largest ratio of
+residual to bound is 0.956-0.963, at stiction, where the friction of two joints sits at
++-fc, a vertex of Z. A fault whose effect stays inside the bounds (a small torque on the dead
+motor, a gain close to 1) is not detected, and need not be: its effect is no larger than the
+uncertainty the law already covers. The detector sees what the controller sees: with
+measurement noise, the difference quotient's noise (about sqrt(2) sigma_v |M| / dt) must be
+added to ``floor``.
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ A stuck torque is a known input. The healthy motors cancel it with the least-nor
 tau_c = -D J (J^T D^2 J)^-1 J^T s (so J^T D tau_c = -J^T s) and the CLF law gives the rest,
 tau = tau_c + v. (Leaving J^T s in f instead gives f(0) != 0: the origin is no equilibrium
 of the drift, the holding torque must then come from Sontag's u, which vanishes with L_g V,
-and with motor 1 stuck at 2 s (C1) |X1| is 0.34 mm at 30 s instead of 0.0003 mm.) With the cancellation,
-in the form of eq. (3), for a controller that knows D and s (``--fault-mode known``):
+and with motor 1 stuck at 2 s (C1) |X1| is 0.34 mm at 30 s instead of 0.0003 mm.) With the
+cancellation, in the form of eq. (3), for a controller that knows D and s (``--fault-mode known``):
 
     f       = (X2 ; M^-1 (-bias - J^T f_nom))             f + g tau_c, the drift with J^T s gone
     Theta F = (0 ; -M^-1 C X2)
