@@ -17,11 +17,12 @@ invariant and every run that starts with W(0) <= c converges, with |tau_j| < B a
 (the formula never saturates there). The state stays in {V <= c}: that is the printed set.
 
 **The estimate.** c* is the largest c of a log-spaced grid, refined by bisection, such that
-the condition holds on ``n`` points of {V <= c} (random directions of R^4 at random fractions of the level, the same
-points scaled for every c). On the engine plants M, J and bias are those of the model at each
-point (the view placed there); a point where the mechanism is out of reach or cond(J) > its
-bound counts as a violation: the certified set stays in the well-conditioned workspace. It
-is a sampled estimate, not a proof: a violation between the samples would be missed.
+the condition holds on ``n`` points of {V <= c} (random directions of R^4 at random
+fractions of the level, the same points scaled for every c). On the engine plants M, J and
+bias are those of the model at each point (the view placed there); a point where the
+mechanism is out of reach or cond(J) > its bound counts as a violation: the certified set
+stays in the well-conditioned workspace. It is a sampled estimate, not a proof: a violation
+between the samples would be missed.
 """
 
 from __future__ import annotations
