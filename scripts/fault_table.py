@@ -44,13 +44,13 @@ def main(argv: list[str] | None = None) -> int:
         out["faults"] = rows
         print(f"motor off at 2 s, {args.duration:g} s runs, home + (5, -2) cm\n")
         print(markdown_table(
-            ["case", "motor off", "mode", "abs(X1) at end", "detection", "peak abs(tau_j)",
-             "largest rise of W after"],
+            ["case", "motor off", "mode", "abs(X1) at end", "detection",
+             "peak abs(tau_j) after the fault", "largest rise of W after"],
             [(r["case"], str(r["motor"]), r["mode"], f"{r['x1_end_mm']:.4g} mm",
               "-" if r["mode"] != "detect" else (
                   "not detected" if r["detected_motor"] is None else
                   f"{r['detection_s']:.3f} s (motor {r['detected_motor']})"),
-              f"{r['peak_tau_j']:.3f} N m", fmt(r["max_w_rise_after"])) for r in rows]))
+              f"{r['peak_tau_j_after']:.3f} N m", fmt(r["max_w_rise_after"])) for r in rows]))
         print()
     if "bounded" in only:
         rows = bounded_table(duration=args.duration, workers=args.workers)

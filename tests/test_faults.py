@@ -226,3 +226,30 @@ def test_bounded_law_keeps_every_torque_within_the_limit_and_converges() -> None
     plain = run(Scenario(case="C1", plant="manipulator", torque_limit=B, duration=1.0))
     assert np.max(np.abs(plain.extras["tau_cmd"])) > B  # prop1 alone would ask for more
     assert np.max(np.abs(plain.tau)) <= B  # (what the motors deliver is clamped)
+
+
+# -- the recording -------------------------------------------------------------------------
+def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) -> None:
+    import io
+
+    from clfadapt.io.recording import read_component, read_recording
+    from clfadapt.paper.runner import Outputs, run_case
+
+    sc = Scenario(case="C1", plant="manipulator", duration=1.0, faults=("motor2:off@0.5",),
+                  fault_mode="known")
+    out = tmp_path / "f.rrd"
+    res, rc = run_case(sc, Outputs(rrd=out), stdout=io.StringIO(), stderr=io.StringIO())
+    assert rc == 0
+    t_ev, texts = read_component(out, "events", "TextLog:text")
+    assert [str(x[0]) for x in texts] == ["fault: motor2:off@0.5 (injected)",
+                                          "controller told: motor 2 off"]
+    np.testing.assert_allclose(t_ev, [0.5, 0.5])
+    series = read_recording(out)
+    t, h = series["health/motor2"]
+    np.testing.assert_array_equal(h.ravel(), (t < 0.5).astype(float))
+    assert np.all(series["health/motor1"][1] == 1.0)
+    t_dead, strips = read_component(out, "mechanism/world/dead_chains", "LineStrips2D:strips")
+    assert t_dead[0] == 0.5 and t_dead[-1] == 1.0
+    np.testing.assert_allclose(strips[0][0], res.extras["chains"][500, 1])  # chain 2 at 0.5 s
+    _, marks = read_component(out, "mechanism/world/dead_motors", "Points2D:positions")
+    np.testing.assert_allclose(marks[0][0], res.extras["chains"][0, 1, 0])  # its base A_2

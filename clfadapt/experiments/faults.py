@@ -37,6 +37,7 @@ def _fault_task(args: tuple[str, int, str, float]) -> dict[str, Any]:
         "x1_end_mm": 1e3 * f.x1_final, "detection_s": f.detection_time,
         "detected_motor": f.detected_motor, "false_alarms": f.false_alarms,
         "peak_tau_j": float(np.max(np.abs(res.tau))),
+        "peak_tau_j_after": float(np.max(np.abs(res.tau[after]))),
         "peak_x1_after_mm": 1e3 * f.peak_x1_after,
         "max_w_rise_after": float(np.max(np.diff(res.W[after]))) if after.sum() > 1 else 0.0,
     }

@@ -317,6 +317,7 @@ class Recorder:
         self._has_events = False  # the blueprint shows the Events panel only once this is True
         self._chains_styled = False
         self._symlog_styled = False
+        self._extra_panels: list[tuple[str, str]] = []  # (origin, name): add_series_panel
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -416,6 +417,7 @@ class Recorder:
             rrb.TimeSeriesView(origin="lyapunov", name="Lyapunov functions V, W"),
             sontag,
         ]
+        series += [rrb.TimeSeriesView(origin=o, name=n) for o, n in self._extra_panels]
         # Without the mechanism the plots have the whole window: 3 x 2 keeps them tall enough
         # for Y tick labels (the viewer drops them below ~20 px per tick).
         cols = 2 if self.mechanism else 3
@@ -530,6 +532,27 @@ class Recorder:
         ):
             self._rec.log(path, rr.SeriesLines(names=name, colors=[color], widths=1.5), static=True)
         self._symlog_styled = True
+
+    # ------------------------------------------------------- extra entities
+
+    def add_series_panel(self, origin: str, name: str) -> None:
+        """One more time-series panel in the grid (entities under ``origin``); re-sends the
+        layout."""
+        self._extra_panels.append((origin, name))
+        self._send_blueprint()
+
+    def log_static(self, path: str, archetype: object) -> None:
+        """A static archetype (a style, a legend) on ``path``."""
+        self._rec.log(path, archetype, static=True)  # type: ignore[arg-type]
+
+    def send_columns(self, path: str, t: np.ndarray, columns: object) -> None:
+        """Columns (e.g. ``rr.Scalars.columns(...)``) of n rows at sim times ``t`` (n,) [s] on
+        ``path``, one ``send_columns``; made durable like :meth:`log_columns`."""
+        if self._closed:
+            raise ConfigurationError("Recorder.send_columns called after close()")
+        self._rec.send_columns(path, indexes=[_time_column(np.asarray(t, dtype=np.float64))],
+                               columns=columns)  # type: ignore[arg-type]
+        self._flush_chunk()
 
     # ---------------------------------------------------------------- logging
 

@@ -98,6 +98,10 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
                 sc, None if sc.plant == "ode" else prepare_view(sc, model_path)).describe()
         if rec is not None and not res.completed:
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
+        if rec is not None and "faults" in res.meta:  # faults, health, the dead chain
+            from clfadapt.io.fault_recording import log_faults
+
+            log_faults(rec, res)
     finally:
         progress.done()
         if rec is not None:

@@ -1,0 +1,98 @@
+"""What a run with motor faults adds to its Rerun recording (after the run, from its result).
+
+Entities (timeline ``sim_time``)::
+
+    events                                  the fault (error), the controller told / the
+                                            detector's declaration / cond warnings (warn, info)
+    health/motorK                           motor K's true health: 1 healthy, G under a gain
+                                            fault, 0 off or stuck (its torque no longer follows)
+    health/believed/motorK                  what the controller believes (thin line)
+    mechanism/world/dead_chains             the chain of a failed motor from its fault time on:
+                                            dark grey, thicker, drawn over its normal colour
+    mechanism/world/dead_motors             a red mark on the base joint of a failed motor
+
+The time-series grid gets a "Motor health" panel (``Recorder.add_series_panel``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from clfadapt.io.result import SimulationResult
+
+__all__ = ["log_faults"]
+
+_MOTOR_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)]
+_EVENT_LEVEL = {"told": "info", "detected": "warn", "cond-warning": "warn", "cond-clear": "info"}
+
+
+def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> None:
+    """Log the fault entities of ``res`` into the open ``rec`` (a Recorder); nothing when the
+    run had no faults, fault mode or limit. ``mechanism_every``: the engine loop's drawing
+    decimation (rows of ``extras["chains"]`` with i % every == 0 hold the chains)."""
+    from clfadapt.sim.faults import FaultKind, parse_fault
+
+    meta = res.meta
+    if "faults" not in meta or res.t.size == 0:
+        return
+    faults = [parse_fault(s, 99) for s in meta.get("faults") or []]
+    for f in faults:
+        rec.log_event(f.t, f"fault: {f.spec()} (injected)", "error")
+    for e in meta.get("fault_events") or []:
+        rec.log_event(float(e[0]), str(e[3]), _EVENT_LEVEL.get(str(e[1]), "info"))
+    t = res.t
+    health = res.extras.get("health")
+    believed = res.extras.get("health_believed")
+    if health is not None:
+        rec.add_series_panel("health", "Motor health (1 healthy, 0 dead; thin: believed)")
+        for j in range(health.shape[1]):
+            color = _MOTOR_COLORS[j % len(_MOTOR_COLORS)]
+            path = f"health/motor{j + 1}"
+            rec.log_static(path, rr.SeriesLines(names=f"motor {j + 1}", colors=[color],
+                                                widths=2.5))
+            rec.send_columns(path, t, rr.Scalars.columns(scalars=health[:, j]))
+            if believed is not None:
+                bpath = f"health/believed/motor{j + 1}"
+                rec.log_static(bpath, rr.SeriesLines(names=f"motor {j + 1}, believed",
+                                                     colors=[color], widths=1.0))
+                rec.send_columns(bpath, t, rr.Scalars.columns(scalars=believed[:, j]))
+    chains = res.extras.get("chains")
+    if chains is None or not getattr(rec, "mechanism", False):
+        return
+    dead = [f for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0]
+    if not dead:
+        return
+    every = max(1, int(mechanism_every))
+    drawn = np.arange(0, t.size, every)
+    rec.log_static("mechanism/world/dead_chains", rr.LineStrips2D.from_fields(
+        colors=[(70, 70, 70)], radii=rr.Radius.ui_points(4.0), draw_order=25.0,
+        labels=[f"chain {f.motor}: motor {f.motor} {f.kind.value}" for f in dead],
+        show_labels=True))
+    rows, times = [], []
+    for i in drawn:
+        on = [f for f in dead if t[i] >= f.t]
+        if on:
+            rows.append(np.stack([chains[i, f.index] for f in on]).astype(np.float32))
+            times.append(t[i])
+    if rows:
+        sizes = [r.shape[0] for r in rows]
+        strips = rr.LineStrips2D.columns(strips=np.concatenate(rows)).partition(sizes)
+        rec.send_columns("mechanism/world/dead_chains", np.array(times), strips)
+        rec.log_static("mechanism/world/dead_motors", rr.Points2D.from_fields(
+            colors=[(220, 30, 30)], radii=rr.Radius.ui_points(7.0), draw_order=45.0))
+        k0 = drawn[0]  # the bases A_j do not move: any drawn row has them
+        mt, marks = [], []
+        for T in sorted({f.t for f in dead}):
+            after = drawn[t[drawn] >= T]
+            if after.size == 0:
+                continue
+            mt.append(t[after[0]])
+            marks.append(np.stack([chains[k0, f.index, 0] for f in dead if f.t <= T]))
+        if marks:
+            pts = np.concatenate(marks).astype(np.float32)
+            rec.send_columns("mechanism/world/dead_motors", np.array(mt),
+                             rr.Points2D.columns(positions=pts).partition(
+                                 [m.shape[0] for m in marks]))
