@@ -12,8 +12,8 @@ from clfadapt import robots
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper import fault_runs
+from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.buffers import Sink, check_timing

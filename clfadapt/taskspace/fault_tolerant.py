@@ -96,12 +96,12 @@ _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 HEALTHY_COND_WARN: float = 10.0
 """cond(D J) [-] above which a fault-aware controller warns (an event, not a stop).
 
-Measured on models/planar_pm (``scripts/fault_table.py --cond``): with any one motor off, the
-healthy 2x2 J has cond 1.7-2.0 within 5 cm of home. For the same task force in the weak
-direction the minimum-norm torque grows like cond, so 10 means about 5x the torque that the
-home pose needs: the point where the surviving motors run out of margin well before the
-mechanism reaches the singularity itself (cond = inf). The view's own stop, cond(J) > 10 for
-all three rows (``DEFAULT_COND_MAX``), uses the same number for the same reason."""
+Measured on models/planar_pm (``scripts/fault_table.py --only cond``): with any one motor off,
+the healthy 2x2 J has cond 1.73 at home, at most 2.1 within 2 cm, 3.1 within 5 cm, 5.5 within
+8 cm and 24 at 11 cm. For the same task force in the weak direction the minimum-norm torque
+grows like cond, so 10 means about 6x what the home pose needs: the surviving motors run out
+of margin well before the singularity itself (cond = inf). The view's own stop, cond(J) > 10
+for all three rows (``DEFAULT_COND_MAX``), uses the same number."""
 
 
 def effective_cond(J: list[list[float]], eff: list[float]) -> float:
