@@ -253,3 +253,20 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     np.testing.assert_allclose(strips[0][0], res.extras["chains"][500, 1])  # chain 2 at 0.5 s
     _, marks = read_component(out, "mechanism/world/dead_motors", "Points2D:positions")
     np.testing.assert_allclose(marks[0][0], res.extras["chains"][0, 1, 0])  # its base A_2
+
+
+@pytest.mark.parametrize("mode", ["known", "detect"])
+def test_fault_aware_kernel_and_call_paths_give_the_same_bits(mode: str) -> None:
+    """The loop through the float kernel and through __call__ (a wrapper without law_floats)."""
+    from clfadapt.paper.scenarios import friction_model, run_engine
+
+    sc = Scenario(case="C2", plant="manipulator", duration=1.0, delta="sin",
+                  faults=("motor3:off@0.4",), fault_mode=mode)
+    fast = run(sc)
+    view = prepare_view(sc)
+    ctrl = sc.controller(friction=friction_model(sc, view))
+    slow = run_engine(sc, view=view, controller=lambda st, c: ctrl(st, c),
+                      W_fn=lambda V, c: ctrl.W(V, c, sc.c_true()))
+    for name in ("x", "tau", "c_hat", "V", "W", "a", "beta"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    assert fast.meta["fault_events"] == [tuple(e) for e in ctrl.events]
