@@ -99,6 +99,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
             frac = float(np.mean(np.any(np.abs(cmd) > limit, axis=1)))
             over = f" (commanded beyond it {100 * frac:.1f}% of samples)"
         rows.append(("torque limit", f"{limit:g} N m per motor, enforced by the plant{over}"))
+    if meta.get("law") == "prop1-bounded" and res.t.size:
+        rows.append(("bounded law", f"Lin-Sontag, saturated (outside the certified set) "
+                     f"{100 * float(np.mean(res.saturated)):.1f}% of samples"))
     if meta.get("bounded_region"):
         rows.append(("bounded region", str(meta["bounded_region"])))
     if specs or mode != "none":
