@@ -22,7 +22,8 @@ fractions of the level, the same points scaled for every c). On the engine plant
 bias are those of the model at each point (the view placed there); a point where the
 mechanism is out of reach or cond(J) > its bound counts as a violation: the certified set
 stays in the well-conditioned workspace. It is a sampled estimate, not a proof: a violation
-between the samples would be missed.
+between the samples would be missed. It is the set of the motors as they are at t = 0: a fault
+removes rows of L_g V, so after one the certified set is smaller.
 """
 
 from __future__ import annotations

@@ -78,8 +78,9 @@ def validate(sc: Scenario) -> None:
     if mode is not FaultMode.NONE:
         if not faults and mode is FaultMode.KNOWN:
             raise ConfigurationError("fault mode known needs at least one --fault to be told of")
-        if sc.law != "prop1":
-            raise ConfigurationError(f"fault mode {mode.value} runs the law prop1, not {sc.law}")
+        if sc.law not in ("prop1", BOUNDED_LAW):
+            raise ConfigurationError(
+                f"fault mode {mode.value} runs the law prop1 or prop1-bounded, not {sc.law}")
         dead = {f.motor for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0}
         if k - len(dead) < 2:
             raise ConfigurationError(
