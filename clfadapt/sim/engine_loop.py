@@ -188,6 +188,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
     (h11, h12), (h21, h22) = c_hat.tolist() if on_floats else ((0.0, 0.0), (0.0, 0.0))
     probe_step = probe.step
+    snap_rows, snap_src = probe.snapshot or (None, None)
     warnings = d.warning.number  # a live view of MuJoCo's warning counters
     warn_list = warnings.tolist()
     warn0 = sum(warn_list[w] for w in _BAD_IDX)
@@ -236,6 +237,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
         if actuator is not None:
             tau = actuator.deliver(t, tau)
+        if snap_rows is not None:
+            snap_rows[i] = snap_src
         if probe_step is not None:
             probe_step(i)
         pack(table, i * row_bytes, t, x1x, x1y, x2x, x2y, h11, h12, h21, h22, *tau, V, W,
