@@ -46,6 +46,10 @@ __all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch"]
 _BLOCK = 128  # steps per partial sum of the integrals (IAE, effort): error ~ 300 eps
 
 
+def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.hypot(a, b)
+
+
 @dataclass(frozen=True)
 class BatchCase:
     """One case of a batch: what ``scenarios.run`` takes for the ``ode`` plant.
@@ -245,205 +249,206 @@ def _prepare(cases: Sequence[BatchCase]) -> list[tuple[_Key, list[int], _Setup]]
 
 # ------------------------------------------------------------------ one group
 
+def _lin(coefs: Sequence[float], rows: Sequence[np.ndarray]) -> np.ndarray:
+    """sum_k c_k x_k from the left, as the scalar code writes it, without the terms whose
+    coefficient is 0.0 and with x for c = 1.0 (the same value wherever it is finite: see the
+    module docstring)."""
+    out = None
+    for c, x in zip(coefs, rows, strict=True):
+        if c == 0.0:
+            continue
+        term = x if c == 1.0 else c * x
+        out = term if out is None else out + term
+    if out is None:
+        return np.zeros_like(rows[0])
+    return out
+
+
 def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
                ) -> tuple[list[BatchOutcome], list[BatchTrajectory] | None]:
     """Advance the cases of one group to the end; their outcomes in the group's order."""
-    cols = dict(setup.cols)
-    n0 = cols["x0"].shape[0]
-    p = setup.P
-    (p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33) = p
+    par = dict(setup.cols)  # per-case numbers of the active cases (compacted as cases leave)
+    n0 = par["x0"].shape[0]
+    P = [setup.P[4 * r:4 * r + 4] for r in range(4)]
+    q = None if setup.PB2 is None else [setup.PB2[4 * r:4 * r + 4] for r in range(4)]
     (j1x, j1y), (j2x, j2y) = setup.J
-    a11, a12, a21, a22 = setup.Minv
-    q = setup.PB2
-    robust, dkind, bkind = key.robust, key.delta, key.bound
-    wc, paper_rt = robust == RobustTerm.WORST_CASE.value, robust == RobustTerm.PAPER.value
-    paper_b = key.law == Law.PAPER_B.value
-    if key.adv_P is not None:
-        ap20, ap21, ap22, ap23, ap30, ap31, ap32, ap33 = key.adv_P
-    sqrt, hypot, where, absolute, copysign = np.sqrt, np.hypot, np.where, np.abs, np.copysign
-    maximum = np.maximum
-    nan = math.nan
+    if setup.Minv != (1.0, 0.0, 0.0, 1.0):
+        raise ConfigurationError("the batched loop expects the ODE plant's M = I")
+    wc = key.robust == RobustTerm.WORST_CASE.value
+    paper_rt = key.robust == RobustTerm.PAPER.value
+    dkind, bkind = key.delta, key.bound
+    # Gamma (and its inverse) diagonal in every case: the off-diagonal products are 0.0
+    diag_g = not (np.any(par["g12"]) or np.any(par["g21"]))
+    diag_gi = not (np.any(par["gi12"]) or np.any(par["gi21"]))
+    adv = None if key.adv_P is None else (key.adv_P[:4], key.adv_P[4:])
+    sqrt, where, absolute, maximum = np.sqrt, np.where, np.abs, np.maximum
 
-    # per-case parameters of the active cases (compacted when cases leave)
-    par = cols
-
-    def law(x1x: np.ndarray, x1y: np.ndarray, x2x: np.ndarray, x2y: np.ndarray,
-            c11: np.ndarray, c12: np.ndarray, c21: np.ndarray, c22: np.ndarray,
-            full: bool) -> tuple[np.ndarray, ...]:
-        """law_floats for M = I (the plant's), J the paper's, no bias and no friction."""
-        v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)
-        v1 = 2.0 * (p10 * x1x + p11 * x1y + p12 * x2x + p13 * x2y)
-        v2 = 2.0 * (p20 * x1x + p21 * x1y + p22 * x2x + p23 * x2y)
-        v3 = 2.0 * (p30 * x1x + p31 * x1y + p32 * x2x + p33 * x2y)
-        V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y) if full else None
-        # M = [[m11, m12], [m12, m22]] = I: det = 1.0 and w = M^-1 v2 on the same floats
-        w1 = (m22 * v2 - m12 * v3) / det
-        w2 = (m11 * v3 - m12 * v2) / det
-        g1 = j1x * w1 + j1y * w2
+    def law(z: np.ndarray, full: bool) -> tuple[np.ndarray | None, ...]:
+        """law_floats with the ODE plant's M = I (w = M^-1 v2 is v2 itself), the paper's J, no
+        bias and no friction: (tau1, tau2, Chat' (4 rows), V, a, beta, saturated)."""
+        x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
+        xs = (x1x, x1y, x2x, x2y)
+        v0 = 2.0 * _lin(P[0], xs)  # V_x = 2 P X
+        v1 = 2.0 * _lin(P[1], xs)
+        w1 = 2.0 * _lin(P[2], xs)  # w = M^-1 (v2, v3) = (v2, v3)
+        w2 = 2.0 * _lin(P[3], xs)
+        V = 0.5 * (v0 * x1x + v1 * x1y + w1 * x2x + w2 * x2y) if full else None
+        g1 = j1x * w1 + j1y * w2  # L_g V = (J w)^T
         g2 = j2x * w1 + j2y * w2
-        beta = g1 * g1 + g2 * g2  # 0.0 + g1 g1 == g1 g1
-        a = v0 * x2x + v1 * x2y + w1 * fx0 + w2 * fy0  # L_f V, bias 0 (-0.0)
-        a = a - (w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y))
+        beta = g1 * g1 + g2 * g2
+        a = v0 * x2x + v1 * x2y  # L_f V (no bias, no friction)
+        a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_Chat V
         if wc:
-            a = a + ((par["N1"] * absolute(w1 * x2x) + par["N2"] * absolute(w2 * x2y)) + 0.0)
+            a += par["N1"] * absolute(w1 * x2x) + par["N2"] * absolute(w2 * x2y)
         elif paper_rt:
-            a = a + (par["N1"] * w1 * x2x + par["N2"] * w2 * x2y)
-        if paper_b:
-            s0 = q[0] * x1x + q[1] * x1y + q[2] * x2x + q[3] * x2y
-            s1 = q[4] * x1x + q[5] * x1y + q[6] * x2x + q[7] * x2y
-            s2 = q[8] * x1x + q[9] * x1y + q[10] * x2x + q[11] * x2y
-            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y
-            a = a + 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
-        rr = hypot(a, beta)
+            a += par["N1"] * w1 * x2x + par["N2"] * w2 * x2y
+        if q is not None:  # paper-B: V_x B X = 2 X^T P B X
+            a += 2.0 * (x1x * _lin(q[0], xs) + x1y * _lin(q[1], xs) + x2x * _lin(q[2], xs)
+                        + x2y * _lin(q[3], xs))
+        rr = _hypot(a, beta)  # Sontag's p_s(a, beta)
         ps = where(a >= 0.0, (a + rr) / beta, beta / (rr - a))
-        ps = -where(beta <= 0.0, 0.0, ps)
-        t1 = ps * g1
-        t2 = ps * g2
+        zero = beta <= 0.0
+        if zero.any():
+            ps[zero] = 0.0
+        t1 = -ps * g1  # tau = -p_s L_g V
+        t2 = -ps * g2
         sat = None
-        if bkind == "scalar":
-            ratio = maximum(absolute(t1), absolute(t2)) / par["b"]
+        if bkind != "none":  # TorqueBound.scale
+            if bkind == "scalar":
+                ratio = maximum(absolute(t1), absolute(t2)) / par["b"]
+            else:
+                ratio = maximum(absolute(t1) / par["b1"], absolute(t2) / par["b2"])
             sat = ratio > 1.0
-            t1 = where(sat, t1 / ratio, t1)
-            t2 = where(sat, t2 / ratio, t2)
-        elif bkind == "vector":
-            ratio = maximum(absolute(t1) / par["b1"], absolute(t2) / par["b2"])
-            sat = ratio > 1.0
-            t1 = where(sat, t1 / ratio, t1)
-            t2 = where(sat, t2 / ratio, t2)
-        r1 = -(par["g11"] * w1 + par["g12"] * w2)
-        r2 = -(par["g21"] * w1 + par["g22"] * w2)
+            if sat.any():
+                t1 = where(sat, t1 / ratio, t1)
+                t2 = where(sat, t2 / ratio, t2)
+        if diag_g:  # r = -Gamma w
+            r1 = -(par["g11"] * w1)
+            r2 = -(par["g22"] * w2)
+        else:
+            r1 = -(par["g11"] * w1 + par["g12"] * w2)
+            r2 = -(par["g21"] * w1 + par["g22"] * w2)
         return t1, t2, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, sat
 
-    m11, m12, m22 = 1.0, 0.0, 1.0  # the ODE plant's M (checked against its M^-1 below)
-    det = m11 * m22 - m12 * m12
-    if (a11, a12, a21, a22) != (1.0, 0.0, 0.0, 1.0):
-        raise ConfigurationError("the batched loop expects M = I")
-    fx0, fy0 = -0.0, -0.0  # -bias
-
-    def delta(t: float, x1x: np.ndarray, x1y: np.ndarray, x2x: np.ndarray,
-              x2y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def delta(t: float, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d(t, X) of the cases' profiles (DeltaProfile.__call__)."""
         if dkind == "const":
             return par["d1"], par["d2"]
         if dkind == "sin":
             return (par["a1"] * np.sin(par["o1"] * t + par["p1"]),
                     par["a2"] * np.sin(par["o2"] * t + par["p2"]))
-        # AdversarialDelta.__call__: sum() starts from 0, then M^-1 (= I) v
-        u1 = 2.0 * (ap20 * x1x + ap21 * x1y + ap22 * x2x + ap23 * x2y)
-        u2 = 2.0 * (ap30 * x1x + ap31 * x1y + ap32 * x2x + ap33 * x2y)
-        w1 = a11 * u1 + a12 * u2
-        w2 = a21 * u1 + a22 * u2
-        s1 = w1 * x2x
-        s2 = w2 * x2y
-        return (where(s1 != 0.0, copysign(par["n1"], s1), 0.0),
-                where(s2 != 0.0, copysign(par["n2"], s2), 0.0))
+        assert adv is not None  # AdversarialDelta: N_i sign(w_i X2_i), w = M^-1 v = v
+        xs = tuple(z[:4])
+        s1 = (2.0 * _lin(adv[0], xs)) * z[2]
+        s2 = (2.0 * _lin(adv[1], xs)) * z[3]
+        return (where(s1 != 0.0, np.copysign(par["n1"], s1), 0.0),
+                where(s2 != 0.0, np.copysign(par["n2"], s2), 0.0))
 
-    def field(t: float, z: np.ndarray, full: bool) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-        x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
-        out = law(x1x, x1y, x2x, x2y, c11, c12, c21, c22, full)
+    def field(t: float, z: np.ndarray, full: bool) -> tuple[np.ndarray, tuple[object, ...]]:
+        """(z', the law's output) at time t: PaperODEPlant.rhs (M^-1 = I) and Chat'."""
+        out = law(z, full)
         t1, t2 = out[0], out[1]
-        d1, d2 = delta(t, x1x, x1y, x2x, x2y)
-        fx = d1 * x2x - par["C11"] * x2x - par["C12"] * x2y
-        fy = d2 * x2y - par["C21"] * x2x - par["C22"] * x2y
-        fx = fx + j1x * t1
-        fy = fy + j1y * t1
-        fx = fx + j2x * t2
-        fy = fy + j2y * t2
+        x2x, x2y = z[2], z[3]
+        d1, d2 = delta(t, z)
         k = np.empty_like(z)
         k[0] = x2x
         k[1] = x2y
-        k[2] = a11 * fx + a12 * fy
-        k[3] = a21 * fx + a22 * fy
+        fx = d1 * x2x - par["C11"] * x2x - par["C12"] * x2y
+        fy = d2 * x2y - par["C21"] * x2x - par["C22"] * x2y
+        fx += j1x * t1
+        fy += j1y * t1
+        np.add(fx, j2x * t2, out=k[2])
+        np.add(fy, j2y * t2, out=k[3])
         if key.fault:
             hit = t >= par["tf"]
             if hit.any():
-                k[:4, hit] = nan  # NaNFault: X' * nan
+                k[:4, hit] = np.nan  # NaNFault: X' * nan
         k[4], k[5], k[6], k[7] = out[2], out[3], out[4], out[5]
         return k, out
 
     def W_of(V: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """TaskSpaceController.W on floats."""
+        """TaskSpaceController.W on floats: V + 1/2 tr(E^T Gamma^-1 E), E = Chat - C."""
         e11 = z[4] - par["C11"]
         e12 = z[5] - par["C12"]
         e21 = z[6] - par["C21"]
         e22 = z[7] - par["C22"]
-        g11, g12, g21, g22 = par["gi11"], par["gi12"], par["gi21"], par["gi22"]
+        g11, g22 = par["gi11"], par["gi22"]
+        if diag_gi:
+            return V + 0.5 * (e11 * (g11 * e11) + e12 * (g11 * e12) + e21 * (g22 * e21)
+                              + e22 * (g22 * e22))
+        g12, g21 = par["gi12"], par["gi21"]
         return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)
                           + e21 * (g21 * e11 + g22 * e21) + e22 * (g21 * e12 + g22 * e22))
 
-    # state and metric accumulators of the active cases
     z = np.zeros((8, n0))
     for j in range(4):
-        z[j] = cols[f"x{j}"]
-    ids = np.arange(n0)
-    acc = {
-        "norm0": np.zeros(n0), "last_above": np.full(n0, -1, dtype=np.int64),
+        z[j] = par[f"x{j}"]
+    ids = np.arange(n0)  # group index of each active case
+    acc = {  # metric accumulators of the active cases
         "iae": np.zeros(n0), "iae_part": np.zeros(n0), "eff": np.zeros(n0),
         "eff_part": np.zeros(n0), "peak": np.zeros(n0), "rise": np.full(n0, -math.inf),
-        "nsat": np.zeros(n0, dtype=np.int64), "prev_norm": np.zeros(n0),
-        "prev_tn2": np.zeros(n0), "prev_W": np.zeros(n0),
+        "nsat": np.zeros(n0), "last_above": np.full(n0, -1.0), "norm0": np.zeros(n0),
+        "thr": np.zeros(n0),
     }
     results: list[BatchOutcome | None] = [None] * n0
     traj: list[np.ndarray] | None = [] if want_traj else None
 
-    k1, out = field(0.0, z, True)
-    W_i = W_of(out[6], z)
-    x1 = z[:4]
-    acc["norm0"] = sqrt(((x1[0] * x1[0] + x1[1] * x1[1]) + x1[2] * x1[2]) + x1[3] * x1[3])
-    thr = 0.02 * acc["norm0"]
-    t_prev = 0.0
-
-    def finish(sel: np.ndarray, i: int, status: str, messages: list[str] | None) -> None:
-        """Write the outcomes of the active cases ``sel`` (a bool mask), last sample i."""
-        n_samples = i + 1
-        t_last = i * dt
+    def finish(sel: np.ndarray, i: int, status: str, messages: list[str] | None,
+               norm: np.ndarray) -> None:
+        """The outcomes of the active cases ``sel`` (a bool mask) whose last sample is i."""
+        n = i + 1
         for j in np.flatnonzero(sel):
-            norm0 = float(acc["norm0"][j])
-            last = int(acc["last_above"][j])
-            if norm0 == 0.0 or last < 0:
+            norm0, last = float(acc["norm0"][j]), int(acc["last_above"][j])
+            if norm0 == 0.0 or last < 0:  # settling_time
                 settle = 0.0
             else:
-                settle = math.nan if last >= n_samples - 2 else (last + 1) * dt
+                settle = math.nan if last >= n - 2 else (last + 1) * dt
             m = Metrics(
                 settle_2pct_s=settle,
-                iae=float(acc["iae"][j] + acc["iae_part"][j]) if n_samples > 1 else 0.0,
-                effort=float(acc["eff"][j] + acc["eff_part"][j]) if n_samples > 1 else 0.0,
+                iae=float(acc["iae"][j] + acc["iae_part"][j]),
+                effort=float(acc["eff"][j] + acc["eff_part"][j]),
                 peak_tau=float(acc["peak"][j]),
-                final_norm=float(acc["prev_norm"][j]),
-                max_w_rise=float(acc["rise"][j]) if n_samples > 1 else 0.0,
-                saturated_fraction=float(acc["nsat"][j]) / n_samples,
+                final_norm=float(norm[j]),
+                max_w_rise=float(acc["rise"][j]) if n > 1 else 0.0,
+                saturated_fraction=float(acc["nsat"][j]) / n,
             )
             msg = "" if messages is None else messages.pop(0)
-            results[int(ids[j])] = BatchOutcome(status, msg, n_samples, t_last, m,
-                                                tuple(z[:, j].tolist()))
+            results[int(ids[j])] = BatchOutcome(status, msg, n, i * dt, m, tuple(z[:, j].tolist()))
 
     with np.errstate(all="ignore"):
+        k1, out = field(0.0, z, True)
+        W_i = W_of(out[6], z)  # type: ignore[arg-type]
+        x = z[:4]
+        nsq = ((x[0] * x[0] + x[1] * x[1]) + x[2] * x[2]) + x[3] * x[3]
+        acc["norm0"] = sqrt(nsq)
+        acc["thr"] = 0.02 * acc["norm0"]
+        prev_norm = prev_tn2 = prev_W = None
+        t_prev = 0.0
         for i in range(steps + 1):
             t = i * dt
-            # --- the sample i: metrics as SimulationResult.metrics computes them
-            x1 = z[:4]
-            norm = sqrt(((x1[0] * x1[0] + x1[1] * x1[1]) + x1[2] * x1[2]) + x1[3] * x1[3])
+            # --- sample i, into the metrics as SimulationResult.metrics computes them
+            norm = sqrt(nsq)  # np.linalg.norm(x, axis=1): ((x0^2 + x1^2) + x2^2) + x3^2
             t1, t2 = out[0], out[1]
-            tn = sqrt(t1 * t1 + t2 * t2)
+            tn = sqrt(t1 * t1 + t2 * t2)  # type: ignore[operator]
             tn2 = tn * tn
             if i > 0:
-                h = t - t_prev
-                acc["iae_part"] += h * (norm + acc["prev_norm"]) / 2.0
-                acc["eff_part"] += h * (tn2 + acc["prev_tn2"]) / 2.0
+                h = t - t_prev  # np.diff(t)
+                acc["iae_part"] += h * (norm + prev_norm) / 2.0  # np.trapezoid
+                acc["eff_part"] += h * (tn2 + prev_tn2) / 2.0
                 if i % _BLOCK == 0:
                     acc["iae"] += acc["iae_part"]
                     acc["eff"] += acc["eff_part"]
-                    acc["iae_part"][:] = 0.0
-                    acc["eff_part"][:] = 0.0
-                acc["rise"] = maximum(acc["rise"], W_i - acc["prev_W"])
-            acc["peak"] = maximum(acc["peak"], tn)
-            above = norm >= thr
+                    acc["iae_part"].fill(0.0)
+                    acc["eff_part"].fill(0.0)
+                np.maximum(acc["rise"], W_i - prev_W, out=acc["rise"])
+            np.maximum(acc["peak"], tn, out=acc["peak"])
+            above = norm >= acc["thr"]
             acc["last_above"][above] = i
             if out[9] is not None:
                 acc["nsat"] += out[9]
-            acc["prev_norm"], acc["prev_tn2"], acc["prev_W"] = norm, tn2, W_i
-            t_prev = t
+            prev_norm, prev_tn2, prev_W, t_prev = norm, tn2, W_i, t
             if traj is not None:
-                snap = np.full((16, n0), nan)
+                snap = np.full((16, n0), np.nan)
                 snap[0] = t
                 snap[1:9, ids] = z
                 snap[9, ids], snap[10, ids] = t1, t2
@@ -452,18 +457,23 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
                 snap[15, ids] = 0.0 if out[9] is None else out[9]
                 traj.append(snap)
             if i == steps:
-                finish(np.ones(ids.size, dtype=bool), i, "completed", None)
+                finish(np.ones(ids.size, dtype=bool), i, "completed", None, norm)
                 break
             # --- one RK4 step (ode_loop._ode_floats.rk4)
             hh = 0.5 * dt
             k2 = field(t + hh, z + hh * k1, False)[0]
             k3 = field(t + hh, z + hh * k2, False)[0]
             k4 = field(t + dt, z + dt * k3, False)[0]
-            h6 = dt / 6.0
-            z_next = z + h6 * (((k1 + 2.0 * k2) + 2.0 * k3) + k4)
-            ss = z_next[0] * z_next[0]
-            for r in range(1, 8):
-                ss = ss + z_next[r] * z_next[r]
+            k2 *= 2.0
+            k3 *= 2.0
+            k1 += k2
+            k1 += k3
+            k1 += k4
+            k1 *= dt / 6.0
+            z_next = z + k1
+            sq = z_next * z_next  # the divergence test: sum of squares from the left
+            nsq = ((sq[0] + sq[1]) + sq[2]) + sq[3]
+            ss = ((((nsq + sq[4]) + sq[5]) + sq[6]) + sq[7])
             cand = ~(ss < par["lim2"])
             if cand.any():
                 dead = np.zeros(ids.size, dtype=bool)
@@ -474,17 +484,17 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
                         dead[j] = True
                         msgs.append(msg)
                 if dead.any():
-                    finish(dead, i, "diverged", msgs)
+                    finish(dead, i, "diverged", msgs, norm)
                     keep = ~dead
                     ids = ids[keep]
                     if ids.size == 0:
                         break
-                    par = {k_: v[keep] for k_, v in par.items()}
-                    acc = {k_: v[keep] for k_, v in acc.items()}
-                    thr = thr[keep]
-                    z_next = z_next[:, keep]
+                    par = {name: v[keep] for name, v in par.items()}
+                    acc = {name: v[keep] for name, v in acc.items()}
+                    z_next, nsq = z_next[:, keep], nsq[keep]
+                    prev_norm, prev_tn2, prev_W = prev_norm[keep], prev_tn2[keep], prev_W[keep]
             k1, out = field(t + dt, z_next, True)
-            W_i = W_of(out[6], z_next)
+            W_i = W_of(out[6], z_next)  # type: ignore[arg-type]
             z = z_next
 
     outcomes = [r for r in results if r is not None]
