@@ -177,6 +177,8 @@ def _prepare(cases: Sequence[BatchCase]) -> list[tuple[_Key, list[int], _Setup]]
     from clfadapt.paper.ode_plant import PaperODEPlant
 
     cache: dict[tuple[object, ...], tuple[object, ...]] = {}
+    plant = PaperODEPlant(C=np.zeros((2, 2)), delta=ConstantDelta(np.zeros(2)))
+    box = plant.N
     groups: dict[_Key, list[int]] = {}
     rows: list[dict[str, float]] = []
     consts: dict[_Key, tuple[tuple[float, ...], tuple[float, ...] | None]] = {}
@@ -187,7 +189,11 @@ def _prepare(cases: Sequence[BatchCase]) -> list[tuple[_Key, list[int], _Setup]]
         x0 = np.asarray(case.x0, dtype=float)
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
             raise ConfigurationError(f"case {i}: x0 must be four finite numbers")
-        PaperODEPlant(C=C, delta=case.delta)  # validates a constant delta against the box
+        if isinstance(case.delta, ConstantDelta):  # PaperODEPlant's check of the box
+            d = np.asarray(case.delta.d, dtype=float)
+            if d.shape != (2,) or np.any(np.abs(d) > box + 1e-12):
+                raise ConfigurationError(
+                    f"delta {d.tolist()} is outside the bounds |d_i| <= {box.tolist()}")
         ckey = (case.law, case.robust, float(case.gamma),
                 None if case.torque_bound is None else np.asarray(case.torque_bound).tobytes())
         if ckey not in cache:
@@ -234,7 +240,6 @@ def _prepare(cases: Sequence[BatchCase]) -> list[tuple[_Key, list[int], _Setup]]
         groups.setdefault(key, []).append(i)
         consts[key] = (Pf, PB2f)  # type: ignore[assignment]
         rows.append(row)
-    plant = PaperODEPlant(C=np.zeros((2, 2)), delta=ConstantDelta(np.zeros(2)))
     J = tuple((float(a), float(b)) for a, b in np.asarray(plant.J, dtype=float).tolist())
     if J != tuple((float(a), float(b)) for a, b in PAPER_J.tolist()) or len(J) != 2:
         raise ConfigurationError("the batched loop expects the paper's J")
