@@ -1,0 +1,250 @@
+"""Where a sweep's tasks run: in this process, in a process pool on this machine, or on a Dask
+cluster (one machine or many).
+
+A task is ``fn(cfg, items)`` with ``items`` a list of (index, seed) cases; it returns their
+records. An engine runs a list of tasks and yields each task's records as it finishes, in any
+order: the sweep files them by index, so its table does not depend on the engine.
+
+- :class:`InProcess`: one task after the other, here (the honest 1-worker baseline).
+- :class:`ProcessPool`: ``workers`` forked processes; Ctrl-C interrupts the running cases.
+- :class:`DaskEngine`: a ``distributed`` cluster: ``"local"`` starts a LocalCluster of
+  ``workers`` single-threaded worker processes here; an address (``tcp://host:port``) joins a
+  running scheduler (``dask scheduler`` and ``dask worker tcp://host:port`` on the machines).
+  The workers need clfadapt installed. A worker that dies is Dask's to handle: the scheduler
+  gives the tasks it held to the other workers (up to ``distributed.scheduler.allowed-failures``
+  deaths per task), so nothing is lost. Needs the extra ``[cluster]``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.experiments import sweep
+
+__all__ = ["DASK_ENV", "CONNECT_TIMEOUT_S", "DaskEngine", "Engine", "InProcess", "ProcessPool",
+           "check_scheduler", "make_engine"]
+
+Task = Callable[[Any, Sequence[tuple[int, int]]], list[dict[str, Any]]]
+DASK_ENV = "DASK_SCHEDULER_ADDRESS"
+CONNECT_TIMEOUT_S = 5.0  # an unreachable scheduler is reported after this long
+_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://[^\s/:]+:\d{1,5}/?$")
+
+
+def _cpu_s() -> float:
+    """CPU time of this process and its reaped children [s]."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+class Engine:
+    """Runs tasks; a context manager (``close`` frees its processes)."""
+
+    name = "engine"
+    workers = 1
+
+    def run(self, fn: Task, cfg: Any,
+            tasks: Sequence[Sequence[tuple[int, int]]]) -> Iterator[list[dict[str, Any]]]:
+        raise NotImplementedError
+
+    def cpu_s(self) -> float:
+        """CPU time spent so far by this process and the engine's workers [s] (as far as the
+        engine can see them)."""
+        return _cpu_s()
+
+    def describe(self) -> str:
+        return f"{self.name}, {self.workers} worker(s)"
+
+    def close(self) -> None:
+        """Free the engine's resources."""
+
+    def __enter__(self) -> Engine:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class InProcess(Engine):
+    """Every task here, in order."""
+
+    name = "in-process"
+
+    def run(self, fn: Task, cfg: Any,
+            tasks: Sequence[Sequence[tuple[int, int]]]) -> Iterator[list[dict[str, Any]]]:
+        for items in tasks:
+            yield fn(cfg, items)
+
+
+# ------------------------------------------------------------------ process pool
+
+_IN_TASK = False  # in a pool worker: a task is running (its SIGINT interrupts it)
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    if _IN_TASK or sweep._IN_CASE:
+        raise KeyboardInterrupt
+
+
+def _init_pool_worker(stop: Any) -> None:
+    sweep._init_worker(stop)  # the sweep's stop event (run_chunk reads it)
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def _pool_task(fn: Task, cfg: Any, items: Sequence[tuple[int, int]]) -> list[dict[str, Any]]:
+    global _IN_TASK
+    _IN_TASK = fn is not sweep.run_chunk  # run_chunk guards its own cases
+    try:
+        return fn(cfg, items)
+    finally:
+        _IN_TASK = False
+
+
+class ProcessPool(Engine):
+    """``workers`` forked processes on this machine (the sweep's default for workers > 1)."""
+
+    name = "process pool"
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+
+    def run(self, fn: Task, cfg: Any,
+            tasks: Sequence[Sequence[tuple[int, int]]]) -> Iterator[list[dict[str, Any]]]:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork" if sys.platform == "linux" else None)
+        stop = ctx.Event()
+        with ProcessPoolExecutor(max(1, min(self.workers, len(tasks))), mp_context=ctx,
+                                 initializer=_init_pool_worker, initargs=(stop,)) as ex:
+            pending: set[Future[list[dict[str, Any]]]] = {
+                ex.submit(_pool_task, fn, cfg, items) for items in tasks}
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        yield fut.result()
+            except BaseException:  # Ctrl-C (or the consumer stopped): queued tasks end at once
+                stop.set()
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+
+
+# ------------------------------------------------------------------ Dask
+
+def check_scheduler(spec: str | None) -> str:
+    """The scheduler to use for ``--scheduler [spec]``: ``local``, an address, or (no spec)
+    the address in ``$DASK_SCHEDULER_ADDRESS``; ConfigurationError when malformed or unset."""
+    if spec is None or spec == "":
+        spec = os.environ.get(DASK_ENV, "")
+        if not spec:
+            raise ConfigurationError(f"--scheduler without an address needs ${DASK_ENV}")
+    if spec == "local" or _ADDRESS.match(spec):
+        port = None if spec == "local" else int(spec.rstrip("/").rsplit(":", 1)[1])
+        if port is not None and not 0 < port < 65536:
+            raise ConfigurationError(f"scheduler address {spec!r}: port {port} is out of range")
+        return spec
+    raise ConfigurationError(
+        f"scheduler {spec!r}: expected 'local' or an address like tcp://HOST:PORT")
+
+
+def _import_distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise ConfigurationError(
+            "--scheduler needs Dask: pip install 'clfadapt[cluster]'") from None
+    return distributed
+
+
+def _worker_cpu_s() -> float:
+    """On a worker: its process's CPU time [s]."""
+    return time.process_time()
+
+
+class DaskEngine(Engine):
+    """A Dask cluster: ``"local"`` (a LocalCluster of ``workers`` processes, one thread each)
+    or the address of a running scheduler."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str, workers: int = 1,
+                 connect_timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+        distributed = _import_distributed()
+        import logging
+
+        self.scheduler = scheduler
+        self.cluster = None
+        if scheduler == "local":
+            self.cluster = distributed.LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, silence_logs=logging.ERROR)
+            address = self.cluster.scheduler_address
+        else:
+            address = scheduler
+        try:
+            self.client = distributed.Client(address, timeout=connect_timeout_s,
+                                             set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            self.close()
+            raise ConfigurationError(
+                f"cannot reach the Dask scheduler at {address} within "
+                f"{connect_timeout_s:g} s ({type(exc).__name__})") from None
+        info = self.client.scheduler_info()
+        self.workers = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()) or 1
+        self._cpu0 = self._workers_cpu()
+
+    def _workers_cpu(self) -> dict[str, float]:
+        try:
+            return self.client.run(_worker_cpu_s)  # type: ignore[no-any-return]
+        except Exception:  # a worker on its way out: its time is lost, nothing else
+            return {}
+
+    def cpu_s(self) -> float:
+        now = self._workers_cpu()
+        return _cpu_s() + sum(v - self._cpu0.get(k, 0.0) for k, v in now.items())
+
+    def describe(self) -> str:
+        where = "LocalCluster" if self.cluster is not None else self.scheduler
+        return f"dask ({where}), {self.workers} worker thread(s)"
+
+    def worker_pids(self) -> dict[str, int]:
+        """The process id of each worker (the tests kill one)."""
+        return self.client.run(os.getpid)  # type: ignore[no-any-return]
+
+    def run(self, fn: Task, cfg: Any,
+            tasks: Sequence[Sequence[tuple[int, int]]]) -> Iterator[list[dict[str, Any]]]:
+        distributed = _import_distributed()
+        tag = uuid.uuid4().hex[:8]
+        futures = [self.client.submit(fn, cfg, list(items), key=f"clfadapt-sweep-{tag}-{i}",
+                                      pure=False, retries=0)
+                   for i, items in enumerate(tasks)]
+        try:
+            for fut in distributed.as_completed(futures, loop=self.client.loop):
+                yield fut.result()
+        except BaseException:
+            self.client.cancel(futures)
+            raise
+
+    def close(self) -> None:
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+
+
+def make_engine(workers: int, scheduler: str | None = None) -> Engine:
+    """The engine for ``--workers`` and ``--scheduler`` (None: this machine's processes)."""
+    if scheduler is not None:
+        return DaskEngine(check_scheduler(scheduler), workers)
+    return InProcess() if workers == 1 else ProcessPool(workers)

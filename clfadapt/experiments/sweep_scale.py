@@ -1,0 +1,155 @@
+"""Sweeps at scale: the batched ODE loop, any engine (this process, a process pool, Dask), a
+Parquet table that is checkpointed while the sweep runs and that ``resume`` goes on from.
+
+:func:`run` returns the same report as :func:`clfadapt.experiments.sweep.run_sweep` (the
+summary of every case's record, plus the ``RUN_KEYS``). What a case is and the records do not
+depend on any of :class:`Plan`'s fields except ``batch``: the single-run and the batched loop
+agree to rounding (about 1e-15), not bit for bit, so a table remembers which loop made it and
+is only resumed by the same one. Every engine gives the same table for the same seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.experiments import engines, sweep, sweep_batch, sweep_table
+from clfadapt.io.progress import ProgressBar
+
+__all__ = ["Plan", "check", "loop_name", "run", "split_tasks"]
+
+CHECKPOINT_S = 10.0  # [s] the table is rewritten at most this often while the sweep runs
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How a sweep is run.
+
+    Attributes:
+        workers: processes (or, on ``scheduler="local"``, LocalCluster workers).
+        scheduler: None (this machine: in-process for 1 worker, else a process pool),
+            ``"local"``, an address such as ``tcp://host:port``, or ``""`` for the address in
+            ``$DASK_SCHEDULER_ADDRESS``.
+        batch: run the cases on the batched ODE loop.
+        chunksize: cases per task; default n // (16 workers) single, up to 4096 batched.
+        parquet: write the table here (checkpointed every ``checkpoint_s`` seconds).
+        resume: skip the cases already in ``parquet``.
+        checkpoint_s: [s] the least time between two checkpoints (0: after every task).
+    """
+
+    workers: int = 1
+    scheduler: str | None = None
+    batch: bool = False
+    chunksize: int | None = None
+    parquet: Path | None = None
+    resume: bool = False
+    checkpoint_s: float = CHECKPOINT_S
+
+
+def loop_name(plan: Plan) -> str:
+    return "batch" if plan.batch else "single"
+
+
+def check(cfg: sweep.Config, n: int, plan: Plan) -> None:
+    """ConfigurationError (one line) for settings that cannot run."""
+    if n < 1:
+        raise ConfigurationError(f"the number of cases must be positive, got {n}")
+    if plan.workers < 1:
+        raise ConfigurationError(f"the number of workers must be positive, got {plan.workers}")
+    if plan.chunksize is not None and plan.chunksize < 1:
+        raise ConfigurationError(f"chunksize must be positive, got {plan.chunksize}")
+    if not plan.checkpoint_s >= 0.0:
+        raise ConfigurationError(f"checkpoint interval must be >= 0, got {plan.checkpoint_s}")
+    if plan.batch:
+        sweep_batch.check_plant(cfg)
+    if plan.resume and plan.parquet is None:
+        raise ConfigurationError("--resume needs --parquet PATH (the table to go on from)")
+    if plan.parquet is not None:
+        sweep_table.check_path(plan.parquet)
+    if plan.scheduler is not None:
+        engines.check_scheduler(plan.scheduler)
+
+
+def split_tasks(items: Sequence[tuple[int, int]], plan: Plan,
+                workers: int) -> tuple[list[list[tuple[int, int]]], int]:
+    """(the tasks, the cases per task): about 16 tasks per worker on the single-run loop; on the
+    batched one as few as keep every worker busy with at most ``DEFAULT_BATCH`` cases each."""
+    n = len(items)
+    if n == 0:
+        return [], plan.chunksize or 1
+    if plan.chunksize is not None:
+        size = plan.chunksize
+    elif plan.batch:
+        per_worker = math.ceil(n / workers)
+        size = math.ceil(per_worker / math.ceil(per_worker / sweep_batch.DEFAULT_BATCH))
+    else:
+        size = sweep.default_chunksize(n, workers)
+    return [list(items[i:i + size]) for i in range(0, n, size)], size
+
+
+def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
+        progress: bool | None = None,
+        on_task: Callable[[list[dict[str, Any]], engines.Engine], None] | None = None,
+        ) -> dict[str, Any]:
+    """Run cases 0..n-1 of master seed ``seed`` as ``plan`` says; the report of
+    :func:`sweep.summarize` plus the ``RUN_KEYS``.
+
+    ``on_task(records, engine)`` is called after each finished task (the tests kill a Dask
+    worker from it). Raises KeyboardInterrupt when interrupted, after saving the table of the
+    cases done so far.
+    """
+    check(cfg, n, plan)
+    sweep.preload(cfg)
+    meta = sweep_table.settings(cfg, n, seed, loop_name(plan))
+    done: dict[int, dict[str, Any]] = {}
+    if plan.resume:
+        assert plan.parquet is not None
+        done = {r["index"]: r for r in sweep_table.resume_records(plan.parquet, meta)}
+    todo = [(i, s) for i, s in enumerate(sweep.case_seeds(seed, n)) if i not in done]
+    fn = sweep_batch.run_batch_chunk if plan.batch else sweep.run_chunk
+    t0 = time.perf_counter()
+    with engines.make_engine(plan.workers, plan.scheduler) as engine:
+        c0 = engine.cpu_s()
+        tasks, size = split_tasks(todo, plan, engine.workers)
+        bar = ProgressBar(n, "sweep", " cases", progress)
+        bar.set(len(done))
+        last_save = time.perf_counter()
+        try:
+            interrupted = False
+            for recs in engine.run(fn, cfg, tasks):
+                for rec in recs:
+                    if rec["status"] == "interrupted":
+                        interrupted = True
+                    else:
+                        done[rec["index"]] = rec
+                bar.set(len(done))
+                if interrupted:
+                    raise KeyboardInterrupt
+                if on_task is not None:
+                    on_task(recs, engine)
+                if (plan.parquet is not None and len(done) < n
+                        and time.perf_counter() - last_save >= plan.checkpoint_s):
+                    sweep_table.write_table(plan.parquet, done.values(), meta)
+                    last_save = time.perf_counter()
+        except BaseException:
+            if plan.parquet is not None and done:
+                sweep_table.write_table(plan.parquet, done.values(), meta)
+            raise
+        finally:
+            bar.close()
+        cpu = engine.cpu_s() - c0
+        workers = engine.workers
+    wall = time.perf_counter() - t0
+    if len(done) != n:  # pragma: no cover - every task returns all its cases or raises
+        raise RuntimeError(f"{n - len(done)} case(s) of the sweep came back from no task")
+    records = [done[i] for i in range(n)]
+    if plan.parquet is not None:
+        sweep_table.write_table(plan.parquet, records, meta)
+    rep = sweep.summarize(records, cfg, seed, worst)
+    rep.update(workers=workers, chunksize=size, wall_s=wall, cpu_s=cpu)
+    return rep

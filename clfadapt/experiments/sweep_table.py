@@ -1,0 +1,198 @@
+"""A sweep's results as a Parquet table: one row per case, written atomically, read back into
+the sweep's records (so an interrupted sweep can go on where it stopped).
+
+Columns (NaN where a value does not apply or does not exist):
+
+- ``index`` (int64), ``seed`` (int64, the case seed that ``--replay`` takes);
+- the drawn parameters: ``C11 C12 C21 C22``; ``delta_kind`` (const, sin, adversarial) with
+  ``d1 d2`` (const) or ``amplitude1 amplitude2 omega1 omega2 phase1 phase2`` (sin);
+  ``x0_x x0_y x0_vx x0_vy``; and two derived from them for maps: ``min_eig_sym_C`` (the
+  smallest eigenvalue of (C + C^T) / 2) and ``x0_norm`` (|x0|);
+- how it ended: ``status``, ``message``, ``settled`` (bool);
+- its figures: ``settle_2pct_s`` (NaN if it never settled within 2%), ``t_end_s``,
+  ``final_norm`` (|x| at the end), ``final_ratio``, ``iae``, ``effort``, ``peak_tau``,
+  ``max_w_rise`` (the largest one-step rise of W), ``saturated_fraction``.
+
+The schema's metadata key ``clfadapt.sweep`` holds the settings (JSON): the sweep's Config,
+master seed, n and loop (``single`` or ``batch``). A table is only resumed with the same
+settings. Rows are sorted by index; a table written after an interruption holds the cases done
+so far. Writes go to a temporary file in the same folder, then ``os.replace``: a reader (or a
+sweep killed mid-write) never sees half a table.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.experiments import sweep
+
+__all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "read_table",
+           "resume_records", "settings", "to_table", "write_table"]
+
+META_KEY = b"clfadapt.sweep"
+FORMAT = 1
+PARAMS = ("C11", "C12", "C21", "C22", "delta_kind", "d1", "d2", "amplitude1", "amplitude2",
+          "omega1", "omega2", "phase1", "phase2", "x0_x", "x0_y", "x0_vx", "x0_vy",
+          "min_eig_sym_C", "x0_norm")
+METRICS = sweep.METRIC_KEYS[1:]  # settle_2pct_s ... saturated_fraction (floats, NaN = None)
+_NAN = math.nan
+
+
+def settings(cfg: sweep.Config, n: int, seed: int, loop: str) -> dict[str, Any]:
+    """What makes two runs of a sweep the same: a table is resumed only under these."""
+    return {"format": FORMAT, "config": asdict(cfg), "seed": int(seed), "n": int(n),
+            "loop": loop}
+
+
+def check_path(path: Path) -> None:
+    """ConfigurationError if a table cannot be written at ``path``: it is a folder, a folder
+    on its way is a plain file, or the nearest existing folder is not writable."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigurationError(f"--parquet {path}: is a folder, not a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigurationError(
+                    f"--parquet {path}: {parent} is a plain file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigurationError(f"--parquet {path}: cannot write in {parent}")
+            return
+
+
+def _row(rec: dict[str, Any]) -> dict[str, Any]:
+    p = rec["params"]
+    (c11, c12), (c21, c22) = p["C"]
+    d = p["delta"]
+    row: dict[str, Any] = {"index": rec["index"], "seed": rec["seed"], "C11": c11, "C12": c12,
+                           "C21": c21, "C22": c22, "delta_kind": d["kind"]}
+    const = d["d"] if d["kind"] == "const" else (_NAN, _NAN)
+    row["d1"], row["d2"] = const
+    sin = d["kind"] == "sin"
+    for name in ("amplitude", "omega", "phase"):
+        row[f"{name}1"], row[f"{name}2"] = d[name] if sin else (_NAN, _NAN)
+    row["x0_x"], row["x0_y"], row["x0_vx"], row["x0_vy"] = p["x0"]
+    C = np.array(p["C"])
+    row["min_eig_sym_C"] = float(np.linalg.eigvalsh(0.5 * (C + C.T))[0])
+    row["x0_norm"] = float(np.linalg.norm(p["x0"]))
+    row["status"], row["message"], row["settled"] = rec["status"], rec["message"], rec["settled"]
+    for k in METRICS:
+        v = rec[k]
+        row[k] = _NAN if v is None else float(v)
+    return row
+
+
+def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
+    """The records (any order) as a pyarrow Table, sorted by index, with ``meta`` attached."""
+    import pyarrow as pa
+
+    rows = [_row(r) for r in sorted(records, key=lambda r: r["index"])]
+    fields = [pa.field("index", pa.int64()), pa.field("seed", pa.int64())]
+    fields += [pa.field(k, pa.string() if k == "delta_kind" else pa.float64()) for k in PARAMS]
+    fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
+               pa.field("settled", pa.bool_())]
+    fields += [pa.field(k, pa.float64()) for k in METRICS]
+    schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
+    cols = {f.name: [r[f.name] for r in rows] for f in fields}
+    return pa.Table.from_pydict(cols, schema=schema)
+
+
+def _num(v: float) -> float | None:
+    return None if math.isnan(v) else v
+
+
+def from_table(table: Any) -> list[dict[str, Any]]:
+    """The sweep records of a table (the inverse of :func:`to_table`), key for key as
+    :func:`clfadapt.experiments.sweep.simulate_case` makes them."""
+    cols = table.to_pydict()
+    out = []
+    for i in range(table.num_rows):
+        c = {k: v[i] for k, v in cols.items()}
+        kind = c["delta_kind"]
+        if kind == "const":
+            delta: dict[str, Any] = {"kind": "const", "d": [c["d1"], c["d2"]]}
+        elif kind == "sin":
+            delta = {"kind": "sin", "amplitude": [c["amplitude1"], c["amplitude2"]],
+                     "omega": [c["omega1"], c["omega2"]], "phase": [c["phase1"], c["phase2"]]}
+        else:
+            delta = {"kind": kind}
+        params = {"C": [[c["C11"], c["C12"]], [c["C21"], c["C22"]]], "delta": delta,
+                  "x0": [c["x0_x"], c["x0_y"], c["x0_vx"], c["x0_vy"]]}
+        rec = {"index": int(c["index"]), "seed": int(c["seed"]), "params": params,
+               "status": c["status"], "message": c["message"], "settled": bool(c["settled"])}
+        rec.update({k: _num(c[k]) for k in METRICS})
+        out.append(rec)
+    return out
+
+
+def write_table(path: Path, records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> None:
+    """Write the table atomically (a temporary file beside it, then a rename)."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        pq.write_table(to_table(records, meta), tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_table(path: Path) -> tuple[dict[str, Any], Any]:
+    """(settings, table) of a sweep table; ConfigurationError if it is not one."""
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # pyarrow raises its own kinds for a file that is not Parquet
+        raise ConfigurationError(f"{path} is not a readable Parquet table "
+                                 f"({type(exc).__name__})") from None
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    if raw is None:
+        raise ConfigurationError(f"{path} is not a sweep table (no {META_KEY.decode()} "
+                                 "metadata)")
+    return json.loads(raw), table
+
+
+def resume_records(path: Path, meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """The records already in the table at ``path`` (none if there is no file), after checking
+    that it was written with the settings ``meta`` and that its rows are the sweep's cases."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    old, table = read_table(path)
+    if old != meta:
+        diff = sorted(k for k in set(old) | set(meta) if old.get(k) != meta.get(k))
+        if "config" in diff:
+            cfg_old, cfg_new = old.get("config") or {}, meta["config"]
+            diff.remove("config")
+            diff += [f"config.{k}" for k in sorted(set(cfg_old) | set(cfg_new))
+                     if cfg_old.get(k) != cfg_new.get(k)]
+        parts = ", ".join(f"{k} {_get(old, k)!r} (now {_get(meta, k)!r})" for k in diff)
+        raise ConfigurationError(f"--resume: {path} was written with other settings: {parts}")
+    recs = from_table(table)
+    seeds = sweep.case_seeds(meta["seed"], meta["n"])
+    seen: set[int] = set()
+    for r in recs:
+        i = r["index"]
+        if not 0 <= i < meta["n"] or i in seen or seeds[i] != r["seed"]:
+            raise ConfigurationError(f"--resume: {path} has a row (index {i}, seed "
+                                     f"{r['seed']}) that is not a case of this sweep")
+        seen.add(i)
+    return recs
+
+
+def _get(d: dict[str, Any], key: str) -> Any:
+    if key.startswith("config."):
+        return (d.get("config") or {}).get(key[7:])
+    return d.get(key)
