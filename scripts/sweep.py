@@ -9,12 +9,24 @@ Usage::
     python scripts/sweep.py --replay SEED [the sweep's --plant/--duration/--dt/--delta/...]
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
+    python scripts/sweep.py [--batch] [--scheduler [local|tcp://HOST:PORT]]
+                            [--parquet PATH [--resume]] [the sweep's flags]
+    python scripts/sweep.py --replay SEED --out FILE.rrd [the sweep's flags]
+
+At scale (:mod:`clfadapt.experiments.sweep_scale`): ``--batch`` runs the ode plant's cases on
+the batched loop (many cases per numpy operation; within rounding of the single runs);
+``--scheduler local`` runs the tasks on a Dask LocalCluster of ``--workers`` processes,
+``--scheduler tcp://HOST:PORT`` on a running Dask cluster, a bare ``--scheduler`` on the one
+in $DASK_SCHEDULER_ADDRESS (without ``--scheduler`` the process pool stays the engine);
+``--parquet PATH`` writes one row per case (checkpointed while it runs), and ``--resume`` goes
+on from the cases already in that table.
 
 What a case is, the controller, determinism and success: see :mod:`clfadapt.experiments.sweep`
 (this is its command line). The output does not depend on ``--workers``; the only JSON keys that
 do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
 the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
-stderr), 130 when interrupted.
+stderr; also an unreachable scheduler, a --parquet path under a plain file, --resume on a
+table from other settings), 130 when interrupted.
 """
 
 from __future__ import annotations
@@ -31,6 +43,7 @@ from typing import NoReturn
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from clfadapt.errors import ConfigurationError  # noqa: E402
 from clfadapt.experiments import sweep  # noqa: E402
 
 
@@ -95,7 +108,30 @@ def build_parser() -> Parser:
                    default=None, metavar="K1,K2,...", help="run the sweep once per worker "
                    "count, report times, speedups and whether the results are identical")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    g = p.add_argument_group("at scale")
+    g.add_argument("--batch", action="store_true",
+                   help="run the cases on the batched ODE loop (--plant ode only)")
+    g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run on Dask: 'local' (a LocalCluster of --workers processes), "
+                   "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
+    g.add_argument("--parquet", type=Path, default=None, metavar="PATH",
+                   help="write one row per case to this Parquet table")
+    g.add_argument("--resume", action="store_true",
+                   help="with --parquet: skip the cases already in the table")
+    g.add_argument("--checkpoint-s", type=_number(float, "a number",
+                                                  lambda v: math.isfinite(v) and v >= 0,
+                                                  "must be >= 0"),
+                   default=None, metavar="S", help="rewrite the table at most every S "
+                   "seconds while the sweep runs (10)")
+    g.add_argument("--out", type=Path, default=None, metavar="FILE.rrd",
+                   help="with --replay: record the case to this Rerun file")
     return p
+
+
+def _at_scale(args: argparse.Namespace) -> bool:
+    """Whether the sweep needs clfadapt.experiments.sweep_scale (else: today's run_sweep)."""
+    return (args.batch or args.scheduler is not None or args.parquet is not None
+            or args.resume or args.checkpoint_s is not None)
 
 
 def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Config]:
@@ -106,6 +142,16 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
         raise ArgError("--replay and --bench-workers do not go together")
+    if args.out is not None and args.replay is None:
+        raise ArgError("--out needs --replay SEED")
+    if _at_scale(args) and (args.replay is not None or args.bench_workers is not None):
+        raise ArgError("--batch, --scheduler, --parquet and --resume are for a sweep, "
+                       "not --replay or --bench-workers")
+    if args.resume and args.parquet is None:
+        raise ArgError("--resume needs --parquet PATH")
+    if args.batch and args.plant != "ode":
+        raise ArgError(f"--batch runs the ode plant only, not {args.plant!r} (the engine "
+                       "plants keep the process pool)")
     return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
                                    delta=args.delta, x0_radius=args.x0_radius,
                                    c_range=args.c_range, gamma=args.gamma)
@@ -121,12 +167,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = False if args.no_progress else None
     try:
         if args.replay is not None:
-            rec, res, wall = sweep.replay(args.replay, cfg)
+            if args.out is not None:
+                from clfadapt.experiments import sweep_replay
+
+                rec, res, wall = sweep_replay.replay_recorded(args.replay, cfg, args.out)
+            else:
+                rec, res, wall = sweep.replay(args.replay, cfg)
             print(sweep.format_replay(args.replay, cfg, rec, wall))
+            if args.out is not None:
+                print(f"  recording {args.out}  (view: rerun {args.out})")
             sweep.save_replay(cfg, rec, res, wall, json_path=args.json, npz_path=args.npz)
             return 0
         same = True
-        if args.bench_workers is not None:
+        if _at_scale(args):
+            from clfadapt.experiments import sweep_scale
+
+            plan = sweep_scale.Plan(
+                workers=args.workers or sweep.default_workers(), scheduler=args.scheduler,
+                batch=args.batch, chunksize=args.chunksize, parquet=args.parquet,
+                resume=args.resume, checkpoint_s=(sweep_scale.CHECKPOINT_S
+                                                  if args.checkpoint_s is None
+                                                  else args.checkpoint_s))
+            rep = sweep_scale.run(cfg, args.n, args.seed, plan, args.worst, progress)
+        elif args.bench_workers is not None:
             rep, same = sweep.bench_workers(cfg, args.n, args.seed, args.bench_workers,
                                             args.chunksize, args.worst, progress)
         else:
@@ -136,6 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.json is not None:
             sweep.write_json(args.json, rep)
         return 0 if same else 1
+    except ConfigurationError as exc:  # found once running: a scheduler, a table
+        print(f"sweep.py: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("sweep.py: interrupted", file=sys.stderr)
         return 130

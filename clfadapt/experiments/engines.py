@@ -35,7 +35,7 @@ __all__ = ["DASK_ENV", "CONNECT_TIMEOUT_S", "DaskEngine", "Engine", "InProcess",
 
 Task = Callable[[Any, Sequence[tuple[int, int]]], list[dict[str, Any]]]
 DASK_ENV = "DASK_SCHEDULER_ADDRESS"
-CONNECT_TIMEOUT_S = 5.0  # an unreachable scheduler is reported after this long
+CONNECT_TIMEOUT_S = 3.0  # [s] an unreachable scheduler is reported after this long
 _ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://[^\s/:]+:\d{1,5}/?$")
 
 

@@ -202,14 +202,15 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def simulate_case(index: int, seed: int,
-                  cfg: Config) -> tuple[dict[str, Any], SimulationResult | None]:
-    """Run one case; (its record, the SimulationResult or None if it raised)."""
+def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
+                  ) -> tuple[dict[str, Any], SimulationResult | None]:
+    """Run one case; (its record, the SimulationResult or None if it raised). ``sink``
+    (e.g. a Recorder) receives the run as it goes."""
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
     sc = scenario(params, cfg)
     try:
-        res = scenarios.run(sc)
+        res = scenarios.run(sc, sink=sink)
     except Exception as exc:  # one bad case must not end the sweep
         rec.update(status="error", message=error_message(exc), settled=False,
                    **{k: None for k in METRIC_KEYS[1:]})
@@ -558,10 +559,11 @@ def bench_workers(cfg: Config, n: int, seed: int, worker_counts: Sequence[int],
 
 # ------------------------------------------------------------------ one case again
 
-def replay(seed: int, cfg: Config) -> tuple[dict[str, Any], SimulationResult | None, float]:
+def replay(seed: int, cfg: Config,
+           sink: Any = None) -> tuple[dict[str, Any], SimulationResult | None, float]:
     """Run the one case with this case seed: (its record, its result or None, wall [s])."""
     t0 = time.perf_counter()
-    rec, res = simulate_case(-1, seed, cfg)
+    rec, res = simulate_case(-1, seed, cfg, sink)
     return rec, res, time.perf_counter() - t0
 
 

@@ -1,0 +1,40 @@
+"""One case of a sweep again, recorded to a Rerun ``.rrd`` file (``sweep.py --replay SEED
+--out FILE.rrd``): the worst cases of a table, seen step by step in the viewer.
+
+The case runs on the single-run loop, exactly as :func:`clfadapt.experiments.sweep.replay`
+runs it (the recorder only watches), so its record is the sweep's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clfadapt import robots
+from clfadapt.experiments import sweep
+from clfadapt.io.result import SimulationResult
+
+__all__ = ["replay_recorded"]
+
+
+def replay_recorded(seed: int, cfg: sweep.Config, out: Path
+                    ) -> tuple[dict[str, Any], SimulationResult | None, float]:
+    """Run the case with this case seed into the recording ``out``; (record, result or None,
+    wall [s]). A run that stopped early gets an error event at its last sample."""
+    from clfadapt.io.recording import Recorder
+
+    params = sweep.draw_params(seed, cfg)
+    spec = None if cfg.plant == "ode" else robots.get(cfg.plant)
+    rec = Recorder(out, recording_name=f"sweep case {seed} on {cfg.plant}",
+                   c_true=np.array(params["C"]), n_act=2 if spec is None else spec.view.k,
+                   position_unit="" if spec is None else spec.position_unit,
+                   mechanism=spec is not None and spec.mechanism, mechanism_every=10)
+    try:
+        record, res, wall = sweep.replay(seed, cfg, sink=rec)
+        if res is not None and not res.completed and res.t.size:
+            rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
+    finally:
+        rec.close()
+    return record, res, wall
