@@ -335,13 +335,20 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
             r2 = -(par["g21"] * w1 + par["g22"] * w2)
         return t1, t2, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, sat
 
+    memo: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # sin: d at the step's two times
+
     def delta(t: float, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d(t, X) of the cases' profiles (DeltaProfile.__call__)."""
         if dkind == "const":
             return par["d1"], par["d2"]
-        if dkind == "sin":
-            return (par["a1"] * np.sin(par["o1"] * t + par["p1"]),
-                    par["a2"] * np.sin(par["o2"] * t + par["p2"]))
+        if dkind == "sin":  # time only: RK4 asks twice for t + h/2 and t + h
+            d = memo.get(t)
+            if d is None:
+                if len(memo) > 2:
+                    memo.clear()
+                d = memo[t] = (par["a1"] * np.sin(par["o1"] * t + par["p1"]),
+                               par["a2"] * np.sin(par["o2"] * t + par["p2"]))
+            return d
         assert adv is not None  # AdversarialDelta: N_i sign(w_i X2_i), w = M^-1 v = v
         xs = tuple(z[:4])
         s1 = (2.0 * _lin(adv[0], xs)) * z[2]
@@ -495,6 +502,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
                     if ids.size == 0:
                         break
                     par = {name: v[keep] for name, v in par.items()}
+                    memo.clear()
                     acc = {name: v[keep] for name, v in acc.items()}
                     z_next, nsq = z_next[:, keep], nsq[keep]
                     prev_norm, prev_tn2, prev_W = prev_norm[keep], prev_tn2[keep], prev_W[keep]
