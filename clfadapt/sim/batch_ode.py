@@ -27,9 +27,10 @@ no per-sample log unless asked for ``trajectories``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -269,9 +270,24 @@ def _lin(coefs: Sequence[float], rows: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
+def _timed(fn: Callable[..., Any], clock: dict[str, float], name: str) -> Callable[..., Any]:
+    """``fn`` adding its wall time [s] to ``clock[name]``."""
+    perf = time.perf_counter
+
+    def timed(*args: Any) -> Any:
+        t0 = perf()
+        try:
+            return fn(*args)
+        finally:
+            clock[name] = clock.get(name, 0.0) + perf() - t0
+    return timed
+
+
+def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
+               clock: dict[str, float] | None = None,
                ) -> tuple[list[BatchOutcome], list[BatchTrajectory] | None]:
-    """Advance the cases of one group to the end; their outcomes in the group's order."""
+    """Advance the cases of one group to the end; their outcomes in the group's order.
+    ``clock`` (a dict) collects the wall time of the law, delta, the whole field and W."""
     par = dict(setup.cols)  # per-case numbers of the active cases (compacted as cases leave)
     n0 = par["x0"].shape[0]
     P = [setup.P[4 * r:4 * r + 4] for r in range(4)]
@@ -315,8 +331,9 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
         zero = beta <= 0.0
         if zero.any():
             ps[zero] = 0.0
-        t1 = -ps * g1  # tau = -p_s L_g V
-        t2 = -ps * g2
+        ps = -ps
+        t1 = ps * g1  # tau = -p_s L_g V
+        t2 = ps * g2
         sat = None
         if bkind != "none":  # TorqueBound.scale
             if bkind == "scalar":
@@ -391,6 +408,12 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool
         g12, g21 = par["gi12"], par["gi21"]
         return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)
                           + e21 * (g21 * e11 + g22 * e21) + e22 * (g21 * e12 + g22 * e22))
+
+    if clock is not None:  # rebinding the names: field and the loop look them up per call
+        law = _timed(law, clock, "law")
+        delta = _timed(delta, clock, "delta")
+        field = _timed(field, clock, "field")
+        W_of = _timed(W_of, clock, "W")
 
     z = np.zeros((8, n0))
     for j in range(4):
@@ -530,25 +553,34 @@ def _trajectory(traj: list[np.ndarray], j: int, n: int) -> BatchTrajectory:
 # ------------------------------------------------------------------ the entry point
 
 def simulate_batch(cases: Sequence[BatchCase], *, duration: float = 20.0, dt: float = 1e-3,
-                   trajectories: bool = False
+                   trajectories: bool = False, clock: dict[str, float] | None = None,
                    ) -> tuple[list[BatchOutcome], list[BatchTrajectory] | None]:
     """Run every case for ``duration`` [s] at the fixed step ``dt`` [s]; (the outcomes in the
     order of ``cases``, their per-sample logs or None).
 
-    ``trajectories`` keeps every sample of every case (memory ~ 100 bytes x cases x steps:
-    for tests and small batches).
+    ``trajectories`` keeps every sample of every case (memory ~ 130 bytes x cases x steps:
+    for tests and small batches). ``clock`` (a dict) receives where the wall time went [s]:
+    ``setup``, ``total`` (the loops), and inside it ``field`` (the 4 evaluations a step, of
+    which ``law`` and ``delta``) and ``W``; the rest of ``total`` is the RK4 sums, the metrics
+    and the divergence test.
     """
+    t0 = time.perf_counter()
     steps = check_timing(duration, dt)
     if not cases:
         return [], [] if trajectories else None
     outcomes: list[BatchOutcome | None] = [None] * len(cases)
     trajs: list[BatchTrajectory | None] = [None] * len(cases)
-    for key, idx, setup in _prepare(cases):
-        outs, tr = _run_group(key, setup, steps, dt, trajectories)
+    groups = _prepare(cases)
+    t1 = time.perf_counter()
+    for key, idx, setup in groups:
+        outs, tr = _run_group(key, setup, steps, dt, trajectories, clock)
         for j, o in zip(idx, outs, strict=True):
             outcomes[j] = o
         if tr is not None:
             for j, o in zip(idx, tr, strict=True):
                 trajs[j] = o
+    if clock is not None:
+        clock["setup"] = clock.get("setup", 0.0) + t1 - t0
+        clock["total"] = clock.get("total", 0.0) + time.perf_counter() - t1
     return ([o for o in outcomes if o is not None],
             [o for o in trajs if o is not None] if trajectories else None)
