@@ -1,0 +1,61 @@
+"""Batched against single-run sweep cases, with python-control as the peer row.
+
+Usage::
+
+    python scripts/bench_sweep.py [--n-batch 8192] [--n-single 20] [--n-peer 3] [--seed 0]
+                                  [--workers K] [--duration 20] [--dt 1e-3] [--json PATH]
+
+What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`.
+The JSON has ``batched_runs_per_min``, ``single_runs_per_min``, ``ratio`` and
+``python_control_runs_per_min`` (None without the extra ``[control]``), and the details.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # elementwise numpy and 2x2 algebra: threads only compete
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+
+def _positive(kind: type) -> object:
+    def parse(s: str) -> float:
+        try:
+            v = kind(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"must be positive, got {s}")
+        return v
+    return parse
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n-batch", type=_positive(int), default=8192)
+    p.add_argument("--n-single", type=_positive(int), default=20)
+    p.add_argument("--n-peer", type=_positive(int), default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=_positive(int), default=None)
+    p.add_argument("--duration", type=_positive(float), default=20.0)
+    p.add_argument("--dt", type=_positive(float), default=1e-3)
+    p.add_argument("--json", type=Path, default=None, metavar="PATH")
+    args = p.parse_args(argv)
+    from clfadapt.experiments import bench_sweep
+
+    rep = bench_sweep.run_bench(args.n_batch, args.n_single, args.n_peer, args.seed,
+                                args.workers, args.duration, args.dt, out=sys.stdout)
+    print(bench_sweep.format_report(rep))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rep, indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
