@@ -8,11 +8,18 @@ bound, dt, number of steps) run in separate groups; inside a group every operati
 elementwise over the cases.
 
 Agreement with the single-run loop: each formula is written as the same sequence of
-elementwise float operations as ``law_floats``, ``PaperODEPlant.rhs`` and ``_ode_floats`` (in
-the same order, with no reductions), so every case follows the single run to rounding: the
-only operation that can differ is ``np.hypot`` against ``math.hypot`` (in 1 of about 1,000
-calls, by one unit in the last place). ``tests/test_batch_ode.py`` holds each case to 1e-12 of
-``clfadapt.paper.scenarios.run``.
+elementwise float operations as ``law_floats``, ``PaperODEPlant.rhs`` and ``_ode_floats``, in
+the same order and with no reductions, and ``math.hypot`` is matched bit for bit by
+:func:`clfadapt.sim.float_exact.hypot` (``np.sin`` is the C library's ``sin``, as
+``math.sin``). So every sample of every case (state, Chat, tau, V, W, a, beta) is the single
+run's to the last bit. Two liberties leave every finite value unchanged: products with a
+coefficient of exactly 0.0 are left out and products with 1.0 taken as the factor itself (the
+ODE plant's M = I, the zeros of P and Gamma); they can change only the sign of a zero, and
+what a NaN or an infinity turns into once the state is no longer finite, when the step is
+stopped as diverged either way. Of the metrics, the integrals (IAE, effort) are summed in
+another order than ``np.trapezoid``'s pairwise sum (partial sums of 128 steps): they agree to
+about 1e-15 relative; the others are the same numbers. ``tests/test_batch_ode.py`` compares
+each case with ``clfadapt.paper.scenarios.run``.
 
 Divergence is per case, with the single loop's test and message
 (:func:`~clfadapt.sim.buffers.divergence_message` on the step's new z): a case that diverges
@@ -40,6 +47,7 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import Metrics
 from clfadapt.paper.constants import PAPER_J, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
+from clfadapt.sim import float_exact
 from clfadapt.sim.buffers import check_timing, divergence_message
 
 __all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch"]
@@ -47,8 +55,7 @@ __all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch"]
 _BLOCK = 128  # steps per partial sum of the integrals (IAE, effort): error ~ 300 eps
 
 
-def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.hypot(a, b)
+_hypot = float_exact.hypot  # math.hypot bit for bit (np.hypot is the C library's)
 
 
 @dataclass(frozen=True)

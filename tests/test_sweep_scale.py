@@ -1,0 +1,306 @@
+"""Sweeps at scale: the batched loop inside a sweep, the Parquet table (round trip, atomic
+writes, resume after an interruption, in process and through the command line), Dask (the same
+table as the process pool on a 2-worker LocalCluster; a killed worker loses nothing), the
+replay to .rrd, the pictures, and the command line's bad input."""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.experiments import sweep as S
+from clfadapt.experiments import sweep_scale as SS
+from clfadapt.experiments import sweep_table as ST
+
+pq = pytest.importorskip("pyarrow.parquet")
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "sweep.py"
+CFG = S.make_config("ode", duration=2.0, dt=0.01)  # 200 RK4 steps a case
+SEED = 11
+
+
+@pytest.fixture(scope="module")
+def reference() -> dict[str, Any]:
+    """Today's sweep (run_sweep, in process) of 24 cases: what every engine must give."""
+    return S.run_sweep(CFG, 24, SEED, workers=1, progress=False)
+
+
+def _script() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("sweep_script_scale", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# ------------------------------------------------------------------ the batched loop
+
+def test_batched_sweep_matches_the_single_runs(reference: dict[str, Any]) -> None:
+    cfg = S.make_config("ode", duration=13.0, dt=0.01)  # long enough for some to settle
+    single = S.run_sweep(cfg, 8, 0, workers=1, progress=False)
+    batch = SS.run(cfg, 8, 0, SS.Plan(workers=2, batch=True), progress=False)
+    assert batch["counts"] == single["counts"] and single["counts"]["settled"] > 0
+    for a, b in zip(single["cases"], batch["cases"], strict=True):
+        assert set(a) == set(b)
+        for k, v in a.items():
+            if isinstance(v, float):
+                assert abs(b[k] - v) <= 1e-12 * max(1.0, abs(v)), (a["index"], k)
+            else:
+                assert b[k] == v, (a["index"], k)
+
+
+def test_batch_splits_into_tasks() -> None:
+    items = list(enumerate(range(10_000)))
+    tasks, size = SS.split_tasks(items, SS.Plan(batch=True), workers=2)
+    assert size == 2500 and [len(t) for t in tasks] == [2500] * 4  # <= 4096, all busy
+    tasks, size = SS.split_tasks(items[:300], SS.Plan(batch=True), workers=2)
+    assert [len(t) for t in tasks] == [150, 150]
+    assert sum(tasks, []) == items[:300]
+
+
+# ------------------------------------------------------------------ Parquet
+
+def _mixed_records(reference: dict[str, Any]) -> list[dict[str, Any]]:
+    """Real records, with one made settled, one an error and one diverged."""
+    recs = [dict(r) for r in reference["cases"][:5]]
+    recs[1].update(settled=True, settle_2pct_s=1.5)
+    recs[2].update(status="error", message="SingularConfigurationError: near (at x.py:1)",
+                   settled=False, **{k: None for k in S.METRIC_KEYS[1:]})
+    recs[3].update(status="diverged", message="state diverged at t = 1.2 s", final_norm=None)
+    return recs
+
+
+def test_the_table_round_trips(reference: dict[str, Any], tmp_path: Path) -> None:
+    recs = _mixed_records(reference)
+    meta = ST.settings(CFG, 5, SEED, "single")
+    path = tmp_path / "sub" / "t.parquet"
+    ST.write_table(path, reversed(recs), meta)
+    assert sorted(p.name for p in path.parent.iterdir()) == ["t.parquet"]  # no temp file left
+    got_meta, table = ST.read_table(path)
+    assert got_meta == meta
+    assert ST.from_table(table) == recs
+    cols = table.to_pydict()
+    assert cols["index"] == [0, 1, 2, 3, 4]
+    assert cols["seed"] == S.case_seeds(SEED, 5)
+    assert cols["settle_2pct_s"][1] == 1.5
+    assert all(math.isnan(v) for i, v in enumerate(cols["settle_2pct_s"]) if i != 1)
+    assert cols["status"] == ["completed", "completed", "error", "diverged", "completed"]
+    for i, r in enumerate(recs):
+        C = np.array(r["params"]["C"])
+        eig = min(np.linalg.eigvals((C + C.T) / 2).real)  # independent of eigvalsh
+        assert cols["min_eig_sym_C"][i] == pytest.approx(eig, abs=1e-12)
+        assert cols["x0_norm"][i] == pytest.approx(math.hypot(*r["params"]["x0"]), rel=1e-15)
+        kind = r["params"]["delta"]["kind"]
+        assert cols["delta_kind"][i] == kind
+        assert math.isnan(cols["d1"][i]) == (kind != "const")
+        assert math.isnan(cols["omega1"][i]) == (kind != "sin")
+
+
+def test_a_failed_write_keeps_the_old_table(reference: dict[str, Any], tmp_path: Path) -> None:
+    path = tmp_path / "t.parquet"
+    meta = ST.settings(CFG, 5, SEED, "single")
+    ST.write_table(path, reference["cases"][:2], meta)
+    before = path.read_bytes()
+    bad = dict(reference["cases"][2], iae="not a number")
+    with pytest.raises(ValueError):
+        ST.write_table(path, [*reference["cases"][:2], bad], meta)
+    assert path.read_bytes() == before and len(list(tmp_path.iterdir())) == 1
+
+
+def test_resume_after_an_interruption_ends_with_the_same_table(
+        reference: dict[str, Any], tmp_path: Path) -> None:
+    full, part = tmp_path / "full.parquet", tmp_path / "part.parquet"
+    rep = SS.run(CFG, 24, SEED, SS.Plan(workers=1, chunksize=3, parquet=full), progress=False)
+    assert S.deterministic_part(rep) == S.deterministic_part(reference)
+    seen: list[int] = []
+
+    def ctrl_c(recs: list[dict[str, Any]], engine: object) -> None:
+        seen.extend(r["index"] for r in recs)
+        if len(seen) == 9:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        SS.run(CFG, 24, SEED, SS.Plan(workers=1, chunksize=3, parquet=part,
+                                      checkpoint_s=1e9), progress=False, on_task=ctrl_c)
+    assert pq.read_table(part).column("index").to_pylist() == list(range(9))
+    seen.clear()
+    again = SS.run(CFG, 24, SEED, SS.Plan(workers=2, chunksize=3, parquet=part, resume=True),
+                   progress=False, on_task=lambda recs, e: seen.extend(r["index"] for r in recs))
+    assert sorted(seen) == list(range(9, 24))  # the done cases were skipped
+    assert pq.read_table(part).equals(pq.read_table(full), check_metadata=True)
+    assert S.deterministic_part(again) == S.deterministic_part(reference)
+    with pytest.raises(ConfigurationError, match=r"other settings: config.duration 2.0"):
+        SS.run(S.make_config("ode", duration=3.0, dt=0.01), 24, SEED,
+               SS.Plan(parquet=part, resume=True), progress=False)
+    with pytest.raises(ConfigurationError, match=r"other settings: loop 'single'"):
+        SS.run(CFG, 24, SEED, SS.Plan(parquet=part, resume=True, batch=True), progress=False)
+
+
+def test_ctrl_c_then_resume_on_the_command_line(reference: dict[str, Any],
+                                                tmp_path: Path) -> None:
+    table = tmp_path / "cli.parquet"
+    args = [sys.executable, str(SCRIPT), "--n", "24", "--seed", str(SEED), "--duration", "2",
+            "--dt", "0.01", "--workers", "1", "--chunksize", "1", "--no-progress",
+            "--parquet", str(table), "--checkpoint-s", "0"]
+    slow = [*args[:3], "400", *args[4:]]  # the same first cases; n differs, so not resumable
+    proc = subprocess.Popen(slow, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            cwd=ROOT)
+    deadline = time.monotonic() + 60
+    while not table.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    rows = pq.read_table(table).column("index").to_pylist()
+    assert 0 < len(rows) < 400 and rows == list(range(len(rows)))
+    done = subprocess.run([*slow, "--resume", "--n", "24"], capture_output=True, text=True,
+                          cwd=ROOT, timeout=60)
+    assert done.returncode == 2 and "other settings: n 400 (now 24)" in done.stderr
+    first = pq.read_table(table).slice(0, min(len(rows), 24))
+    expect = ST.to_table(reference["cases"][:first.num_rows], {})
+    assert first.drop(["index"]).to_pydict() == expect.drop(["index"]).to_pydict()
+    table.unlink()
+    ok = subprocess.run([*args, "--resume"], capture_output=True, text=True, cwd=ROOT,
+                        timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    assert ST.from_table(pq.read_table(table)) == reference["cases"]
+
+
+# ------------------------------------------------------------------ Dask
+
+def test_dask_local_cluster_gives_the_same_table(reference: dict[str, Any],
+                                                 tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    pool, dask = tmp_path / "pool.parquet", tmp_path / "dask.parquet"
+    a = SS.run(CFG, 24, SEED, SS.Plan(workers=2, parquet=pool), progress=False)
+    b = SS.run(CFG, 24, SEED, SS.Plan(workers=2, scheduler="local", parquet=dask),
+               progress=False)
+    assert b["workers"] == 2
+    assert S.deterministic_part(a) == S.deterministic_part(b) == S.deterministic_part(reference)
+    assert pq.read_table(pool).equals(pq.read_table(dask), check_metadata=True)
+
+
+def test_a_killed_dask_worker_loses_nothing(reference: dict[str, Any]) -> None:
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.CRITICAL)
+    killed: list[int] = []
+
+    def kill_one(recs: list[dict[str, Any]], engine: Any) -> None:
+        if killed:
+            return
+        pids = engine.worker_pids()
+        busy = [a for a, keys in engine.client.processing().items() if keys and a in pids]
+        victim = pids[busy[0] if busy else next(iter(pids))]
+        os.kill(victim, signal.SIGKILL)
+        killed.append(victim)
+
+    try:
+        rep = SS.run(CFG, 24, SEED, SS.Plan(workers=2, scheduler=cluster.scheduler_address,
+                                            chunksize=1), progress=False, on_task=kill_one)
+    finally:
+        cluster.close()
+    assert killed
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed[0], 0)
+    assert [c["index"] for c in rep["cases"]] == list(range(24))
+    assert S.deterministic_part(rep) == S.deterministic_part(reference)
+
+
+# ------------------------------------------------------------------ replay, pictures
+
+def test_replay_records_one_case(reference: dict[str, Any], tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    from clfadapt.io.recording import read_recording
+
+    case = reference["cases"][4]
+    out = tmp_path / "case.rrd"
+    assert _script().main(["--replay", str(case["seed"]), "--duration", "2", "--dt", "0.01",
+                           "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"recording {out}" in text and f"peak_tau = {case['peak_tau']}" in text
+    chans = read_recording(out)
+    t, x = chans["state/position/x"]
+    assert t.size == 201 and x[0] == pytest.approx(case["params"]["x0"][0])
+
+
+def test_plot_sweep_draws_the_pictures(reference: dict[str, Any], tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    table = tmp_path / "t.parquet"
+    recs = _mixed_records(reference) + reference["cases"][5:]
+    ST.write_table(table, recs, ST.settings(CFG, 24, SEED, "single"))
+    spec = importlib.util.spec_from_file_location("plot_sweep", ROOT / "scripts" /
+                                                  "plot_sweep.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main([str(table), "--out", str(tmp_path / "figs"), "--bins", "4x3"]) == 0
+    for name in ("settle_hist.png", "robustness_map.png", "worst_cases.md"):
+        assert (tmp_path / "figs" / name).stat().st_size > 500, name
+    md = (tmp_path / "figs" / "worst_cases.md").read_text()
+    assert f"| slowest | {recs[1]['seed']} | 1 | settles in 1.500 s |" in md
+    assert f"--replay {recs[2]['seed']} --out" in md and "diverged" in md
+    from clfadapt.experiments.sweep_plots import bin_map
+
+    m = bin_map(pq.read_table(table), bins=(4, 3))
+    assert m.count.sum() == 24 and np.nansum(m.success * m.count) == 1  # one settled
+    assert mod.main([str(table), "--out", str(tmp_path), "--x", "nope"]) == 2
+
+
+# ------------------------------------------------------------------ bad input
+
+@pytest.mark.parametrize("args", [
+    ("--n", "0"), ("--n", "-1"), ("--workers", "0"), ("--resume",),
+    ("--batch", "--plant", "manipulator"), ("--scheduler", "nowhere"),
+    ("--scheduler", "tcp://127.0.0.1:99999"), ("--out", "x.rrd"),
+    ("--batch", "--replay", "3"),
+])
+def test_bad_input_exits_2_with_one_line(args: tuple[str, ...],
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert _script().main([*args, "--duration", "1"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("sweep.py: error:")
+
+
+def test_bad_places_and_schedulers_exit_2_fast(tmp_path: Path, reference: dict[str, Any],
+                                               capsys: pytest.CaptureFixture[str],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    other = tmp_path / "other.parquet"
+    ST.write_table(other, reference["cases"][:2], ST.settings(CFG, 24, SEED + 1, "single"))
+    monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
+    cases = [
+        (["--parquet", str(plain / "t.parquet")], "is a plain file"),
+        (["--parquet", str(tmp_path)], "is a folder"),
+        (["--parquet", str(other), "--resume", "--n", "24", "--seed", str(SEED), "--dt",
+          "0.01", "--duration", "2"], "other settings: seed 12 (now 11)"),
+        (["--scheduler"], "needs $DASK_SCHEDULER_ADDRESS"),
+    ]
+    if importlib.util.find_spec("distributed") is not None:
+        cases.append((["--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"))
+    for args, what in cases:
+        t0 = time.monotonic()
+        assert _script().main([*args, "--no-progress"]) == 2, args
+        assert time.monotonic() - t0 < 10.0, args
+        out, err = capsys.readouterr()
+        assert out == "" and len(err.strip().splitlines()) == 1 and what in err, (args, err)
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1")
+    from clfadapt.experiments.engines import check_scheduler
+
+    assert check_scheduler("") == "tcp://127.0.0.1:1"
