@@ -69,7 +69,7 @@ def test_batch_splits_into_tasks() -> None:
     assert size == 2500 and [len(t) for t in tasks] == [2500] * 4  # <= 4096, all busy
     tasks, size = SS.split_tasks(items[:300], SS.Plan(batch=True), workers=2)
     assert [len(t) for t in tasks] == [150, 150]
-    assert sum(tasks, []) == items[:300]
+    assert [item for t in tasks for item in t] == items[:300]
 
 
 # ------------------------------------------------------------------ Parquet

@@ -30,7 +30,7 @@ from typing import Any
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
-__all__ = ["DASK_ENV", "CONNECT_TIMEOUT_S", "DaskEngine", "Engine", "InProcess", "ProcessPool",
+__all__ = ["CONNECT_TIMEOUT_S", "DASK_ENV", "DaskEngine", "Engine", "InProcess", "ProcessPool",
            "check_scheduler", "make_engine"]
 
 Task = Callable[[Any, Sequence[tuple[int, int]]], list[dict[str, Any]]]

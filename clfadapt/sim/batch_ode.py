@@ -502,6 +502,8 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
                 finish(np.ones(ids.size, dtype=bool), i, "completed", None, norm)
                 break
             # --- one RK4 step (ode_loop._ode_floats.rk4)
+            if clock is not None:
+                clock["case_steps"] = clock.get("case_steps", 0) + ids.size
             hh = 0.5 * dt
             k2 = field(t + hh, z + hh * k1, False)[0]
             k3 = field(t + hh, z + hh * k2, False)[0]
@@ -569,7 +571,8 @@ def simulate_batch(cases: Sequence[BatchCase], *, duration: float = 20.0, dt: fl
     for tests and small batches). ``clock`` (a dict) receives where the wall time went [s]:
     ``setup``, ``total`` (the loops), and inside it ``field`` (the 4 evaluations a step, of
     which ``law`` and ``delta``) and ``W``; the rest of ``total`` is the RK4 sums, the metrics
-    and the divergence test.
+    and the divergence test; ``case_steps``, the RK4 steps taken summed over the cases (a case
+    that has left the batch takes none).
     """
     t0 = time.perf_counter()
     steps = check_timing(duration, dt)
