@@ -39,6 +39,18 @@ def reference() -> dict[str, Any]:
     return S.run_sweep(CFG, 24, SEED, workers=1, progress=False)
 
 
+def _same_table(a_path: Path, b_path: Path) -> bool:
+    """Two Parquet files hold the same table: schema with metadata, and every value (NaN
+    equal to NaN, which pyarrow's Table.equals does not grant)."""
+    a, b = pq.read_table(a_path), pq.read_table(b_path)
+
+    def norm(t: Any) -> dict[str, list[Any]]:
+        return {k: [None if isinstance(v, float) and math.isnan(v) else v for v in col]
+                for k, col in t.to_pydict().items()}
+
+    return a.schema.equals(b.schema, check_metadata=True) and norm(a) == norm(b)
+
+
 def _script() -> ModuleType:
     spec = importlib.util.spec_from_file_location("sweep_script_scale", SCRIPT)
     assert spec is not None and spec.loader is not None
@@ -141,7 +153,7 @@ def test_resume_after_an_interruption_ends_with_the_same_table(
     again = SS.run(CFG, 24, SEED, SS.Plan(workers=2, chunksize=3, parquet=part, resume=True),
                    progress=False, on_task=lambda recs, e: seen.extend(r["index"] for r in recs))
     assert sorted(seen) == list(range(9, 24))  # the done cases were skipped
-    assert pq.read_table(part).equals(pq.read_table(full), check_metadata=True)
+    assert _same_table(part, full)
     assert S.deterministic_part(again) == S.deterministic_part(reference)
     with pytest.raises(ConfigurationError, match=r"other settings: config.duration 2.0"):
         SS.run(S.make_config("ode", duration=3.0, dt=0.01), 24, SEED,
@@ -170,9 +182,8 @@ def test_ctrl_c_then_resume_on_the_command_line(reference: dict[str, Any],
     done = subprocess.run([*slow, "--resume", "--n", "24"], capture_output=True, text=True,
                           cwd=ROOT, timeout=60)
     assert done.returncode == 2 and "other settings: n 400 (now 24)" in done.stderr
-    first = pq.read_table(table).slice(0, min(len(rows), 24))
-    expect = ST.to_table(reference["cases"][:first.num_rows], {})
-    assert first.drop(["index"]).to_pydict() == expect.drop(["index"]).to_pydict()
+    first = ST.from_table(pq.read_table(table))[:24]  # n is not in a case: the same cases
+    assert first == reference["cases"][:len(first)]
     table.unlink()
     ok = subprocess.run([*args, "--resume"], capture_output=True, text=True, cwd=ROOT,
                         timeout=120)
@@ -191,7 +202,7 @@ def test_dask_local_cluster_gives_the_same_table(reference: dict[str, Any],
                progress=False)
     assert b["workers"] == 2
     assert S.deterministic_part(a) == S.deterministic_part(b) == S.deterministic_part(reference)
-    assert pq.read_table(pool).equals(pq.read_table(dask), check_metadata=True)
+    assert _same_table(pool, dask)
 
 
 def test_a_killed_dask_worker_loses_nothing(reference: dict[str, Any]) -> None:
