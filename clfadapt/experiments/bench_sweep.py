@@ -110,7 +110,7 @@ def run_bench(n_batch: int = 8192, n_single: int = 20, n_peer: int = 3, seed: in
     load1 = _load()
     agree = 0.0
     for a, b in zip(single["cases"], batched["cases"][:n_single], strict=True):
-        for k in sweep_batch.sweep.METRIC_KEYS[1:]:
+        for k in sweep.METRIC_KEYS[1:]:
             if a[k] is None or b[k] is None:
                 if a[k] is not b[k]:
                     agree = math.inf

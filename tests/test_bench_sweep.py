@@ -1,0 +1,47 @@
+"""bench_sweep as a library, tiny: the JSON keys, the ratio, and the errors against the
+reference (the two RK4 loops give the same numbers, python-control its own)."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from clfadapt.experiments import bench_sweep as B
+from clfadapt.experiments import sweep as S
+
+
+def test_the_closed_loop_field_is_the_single_runs() -> None:
+    """Integrated tightly, the vector field ends where the RK4 loop ends (to its error)."""
+    cfg = S.make_config("ode", duration=2.0, dt=1e-3)
+    f, z0 = B.closed_loop(B.PAPER_C1, cfg)
+    ref = solve_ivp(f, (0.0, 2.0), z0, method="DOP853", rtol=1e-11, atol=1e-11)
+    res = S.scenarios.run(S.scenario(B.PAPER_C1, cfg))
+    end = np.concatenate((res.x[-1], res.c_hat[-1].reshape(-1)))
+    assert np.max(np.abs(ref.y[:, -1] - end)) < 1e-7
+    assert np.max(np.abs(ref.y[:, -1] - z0)) > 1.0  # it moved
+
+
+def test_bench_report() -> None:
+    pytest.importorskip("control")
+    out = io.StringIO()
+    rep = B.run_bench(n_batch=6, n_single=2, n_peer=1, workers=1, duration=0.3, dt=1e-3,
+                      out=out)
+    for key in ("batched_runs_per_min", "single_runs_per_min", "ratio",
+                "python_control_runs_per_min"):
+        assert rep[key] > 0, key
+    assert rep["ratio"] == pytest.approx(rep["batched_runs_per_min"]
+                                         / rep["single_runs_per_min"])
+    assert rep["batch_vs_single_max_rel_diff"] <= 1e-12
+    rows = rep["errors_vs_reference"]
+    assert [r["case"] for r in rows] == ["C1", "sweep"]
+    for r in rows:
+        assert r["err_batched"] == r["err_single"] < 1e-5  # the same numbers
+        assert 0 < r["err_python_control_tight"] < 1e-3 and math.isfinite(
+            r["err_python_control"])
+    assert sum(rep["batched_time_shares"].values()) == pytest.approx(1.0)
+    text = B.format_report(rep)
+    assert "ratio batched / single" in text and "python-control" in text
