@@ -311,9 +311,9 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
     adv = None if key.adv_P is None else (key.adv_P[:4], key.adv_P[4:])
     sqrt, where, absolute, maximum = np.sqrt, np.where, np.abs, np.maximum
 
-    def law(z: np.ndarray, full: bool) -> tuple[np.ndarray | None, ...]:
+    def law(z: np.ndarray, full: bool, k: np.ndarray) -> tuple[np.ndarray | None, ...]:
         """law_floats with the ODE plant's M = I (w = M^-1 v2 is v2 itself), the paper's J, no
-        bias and no friction: (tau1, tau2, Chat' (4 rows), V, a, beta, saturated)."""
+        bias and no friction: (tau1, tau2, V, a, beta, saturated); Chat' goes to k[4:8]."""
         x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
         xs = (x1x, x1y, x2x, x2y)
         v0 = 2.0 * _lin(P[0], xs)  # V_x = 2 P X
@@ -357,7 +357,11 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
         else:
             r1 = -(par["g11"] * w1 + par["g12"] * w2)
             r2 = -(par["g21"] * w1 + par["g22"] * w2)
-        return t1, t2, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, sat
+        np.multiply(r1, x2x, out=k[4])  # Chat' = r X2^T
+        np.multiply(r1, x2y, out=k[5])
+        np.multiply(r2, x2x, out=k[6])
+        np.multiply(r2, x2y, out=k[7])
+        return t1, t2, V, a, beta, sat
 
     memo: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # sin: d at the step's two times
 
@@ -382,11 +386,11 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
 
     def field(t: float, z: np.ndarray, full: bool) -> tuple[np.ndarray, tuple[object, ...]]:
         """(z', the law's output) at time t: PaperODEPlant.rhs (M^-1 = I) and Chat'."""
-        out = law(z, full)
+        k = np.empty_like(z)
+        out = law(z, full, k)
         t1, t2 = out[0], out[1]
         x2x, x2y = z[2], z[3]
         d1, d2 = delta(t, z)
-        k = np.empty_like(z)
         k[0] = x2x
         k[1] = x2y
         fx = d1 * x2x - par["C11"] * x2x - par["C12"] * x2y
@@ -399,7 +403,6 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
             hit = t >= par["tf"]
             if hit.any():
                 k[:4, hit] = np.nan  # NaNFault: X' * nan
-        k[4], k[5], k[6], k[7] = out[2], out[3], out[4], out[5]
         return k, out
 
     def W_of(V: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -459,7 +462,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
 
     with np.errstate(all="ignore"):
         k1, out = field(0.0, z, True)
-        W_i = W_of(out[6], z)  # type: ignore[arg-type]
+        W_i = W_of(out[2], z)  # type: ignore[arg-type]
         x = z[:4]
         nsq = ((x[0] * x[0] + x[1] * x[1]) + x[2] * x[2]) + x[3] * x[3]
         acc["norm0"] = sqrt(nsq)
@@ -486,17 +489,17 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
             np.maximum(acc["peak"], tn, out=acc["peak"])
             above = norm >= acc["thr"]
             acc["last_above"][above] = i
-            if out[9] is not None:
-                acc["nsat"] += out[9]
+            if out[5] is not None:
+                acc["nsat"] += out[5]
             prev_norm, prev_tn2, prev_W, t_prev = norm, tn2, W_i, t
             if traj is not None:
                 snap = np.full((16, n0), np.nan)
                 snap[0] = t
                 snap[1:9, ids] = z
                 snap[9, ids], snap[10, ids] = t1, t2
-                snap[11, ids], snap[12, ids], snap[13, ids] = out[6], W_i, out[7]
-                snap[14, ids] = out[8]
-                snap[15, ids] = 0.0 if out[9] is None else out[9]
+                snap[11, ids], snap[12, ids], snap[13, ids] = out[2], W_i, out[3]
+                snap[14, ids] = out[4]
+                snap[15, ids] = 0.0 if out[5] is None else out[5]
                 traj.append(snap)
             if i == steps:
                 finish(np.ones(ids.size, dtype=bool), i, "completed", None, norm)
@@ -539,7 +542,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
                     z_next, nsq = z_next[:, keep], nsq[keep]
                     prev_norm, prev_tn2, prev_W = prev_norm[keep], prev_tn2[keep], prev_W[keep]
             k1, out = field(t + dt, z_next, True)
-            W_i = W_of(out[6], z_next)  # type: ignore[arg-type]
+            W_i = W_of(out[2], z_next)  # type: ignore[arg-type]
             z = z_next
 
     outcomes = [r for r in results if r is not None]

@@ -87,7 +87,8 @@ def hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         x /= 2.0 * h
         h += x  # the differential correction
         h /= scale
-        odd = ~((mx > 0.0) & (biased > 2) & (biased < 2039))  # 0, inf, nan, extremes
+        # 0, inf, nan and the extremes: mx outside [2**-1020, 2**1016), biased outside [3, 2039)
+        odd = (biased - 3).view(np.uint64) >= 2036
     if odd.any():
         h[odd] = [math.hypot(u, v) for u, v in zip(a[odd].tolist(), b[odd].tolist(),
                                                     strict=True)]
