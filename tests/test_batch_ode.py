@@ -15,7 +15,7 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep as S
 from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
 from clfadapt.paper.scenarios import Scenario, run
-from clfadapt.sim.batch_ode import BatchCase, simulate_batch
+from clfadapt.sim.batch_ode import BatchCase, simulate_batch, simulate_scenarios
 
 T, DT = 5.0, 5e-3  # 1,000 RK4 steps: paper-B on C2 at b = 10.2 diverges at 4.8 s
 UNSTABLE = np.array([[-20.0, 5.0], [3.0, -20.0]])  # negative damping
@@ -42,8 +42,7 @@ def _scenarios() -> list[Scenario]:
 def both() -> tuple[list[Scenario], list, list, list]:
     scs = _scenarios()
     singles = [run(sc) for sc in scs]
-    outs, trajs = simulate_batch([BatchCase.from_scenario(sc) for sc in scs], duration=T,
-                                 dt=DT, trajectories=True)
+    outs, trajs = simulate_scenarios(scs, trajectories=True)
     return scs, singles, outs, trajs  # type: ignore[return-value]
 
 
@@ -112,6 +111,10 @@ def test_a_diverging_case_leaves_the_others_untouched() -> None:
 def test_what_the_batch_refuses() -> None:
     with pytest.raises(ConfigurationError, match="ode plant only"):
         BatchCase.from_scenario(Scenario(plant="manipulator"))
+    with pytest.raises(ConfigurationError, match=r"does not support Scenario.extra"):
+        BatchCase.from_scenario(Scenario(extra={"noise": 0.1}))
+    with pytest.raises(ConfigurationError, match="share duration and dt"):
+        simulate_scenarios([Scenario(duration=1.0), Scenario(duration=2.0)])
 
     @dataclass(frozen=True)
     class Doubled(SinusoidDelta):

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -50,12 +50,26 @@ from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile,
 from clfadapt.sim import float_exact
 from clfadapt.sim.buffers import check_timing, divergence_message
 
-__all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch"]
+__all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch",
+           "simulate_scenarios"]
 
 _BLOCK = 128  # steps per partial sum of the integrals (IAE, effort): error ~ 300 eps
 
 
 _hypot = float_exact.hypot  # math.hypot bit for bit (np.hypot is the C library's)
+
+
+# the Scenario fields a BatchCase carries, and those the ode plant ignores (engine plants only)
+_SCENARIO_FIELDS = frozenset({"case", "plant", "law", "robust", "delta", "duration", "dt",
+                              "gamma", "torque_bound", "x0", "fault_nan_at", "C", "friction",
+                              "compensate", "v_eps"})
+
+
+def _same(a: object, b: object) -> bool:
+    try:
+        return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) else bool(a == b)
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass(frozen=True)
@@ -93,6 +107,12 @@ class BatchCase:
         if sc.plant != "ode":
             raise ConfigurationError(
                 f"the batched loop runs the ode plant only, not {sc.plant!r}")
+        default = Scenario()
+        for f in fields(Scenario):  # a setting this loop does not know must not be dropped
+            if f.name not in _SCENARIO_FIELDS and not _same(getattr(sc, f.name),
+                                                            getattr(default, f.name)):
+                raise ConfigurationError(
+                    f"the batched loop does not support Scenario.{f.name} (run it alone)")
         sc.validate()
         ctrl = sc.controller()
         bound = ctrl._bound
@@ -597,3 +617,17 @@ def simulate_batch(cases: Sequence[BatchCase], *, duration: float = 20.0, dt: fl
         clock["total"] = clock.get("total", 0.0) + time.perf_counter() - t1
     return ([o for o in outcomes if o is not None],
             [o for o in trajs if o is not None] if trajectories else None)
+
+
+def simulate_scenarios(scenarios: Sequence[object], trajectories: bool = False
+                       ) -> tuple[list[BatchOutcome], list[BatchTrajectory] | None]:
+    """:func:`simulate_batch` of ``ode`` Scenarios, which must share duration and dt."""
+    cases = [BatchCase.from_scenario(sc) for sc in scenarios]
+    timing = {(sc.duration, sc.dt) for sc in scenarios}  # type: ignore[attr-defined]
+    if len(timing) > 1:
+        raise ConfigurationError(f"the scenarios of one batch must share duration and dt, "
+                                 f"got {sorted(timing)}")
+    if not cases:
+        return [], [] if trajectories else None
+    duration, dt = timing.pop()
+    return simulate_batch(cases, duration=duration, dt=dt, trajectories=trajectories)
