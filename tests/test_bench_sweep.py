@@ -42,6 +42,8 @@ def test_bench_report() -> None:
         assert r["err_batched"] == r["err_single"] < 1e-5  # the same numbers
         assert 0 < r["err_python_control_tight"] < 1e-3 and math.isfinite(
             r["err_python_control"])
-    assert sum(rep["batched_time_shares"].values()) == pytest.approx(1.0)
+    shares = dict(rep["batched_time_shares"])
+    assert 0 < shares.pop("of_which_hypot") < shares["law"]
+    assert sum(shares.values()) == pytest.approx(1.0)
     text = B.format_report(rep)
     assert "ratio batched / single" in text and "python-control" in text

@@ -130,6 +130,7 @@ def run_bench(n_batch: int = 8192, n_single: int = 20, n_peer: int = 3, seed: in
     total = clock["total"]
     shares = {
         "law": clock.get("law", 0.0) / total,
+        "of_which_hypot": clock.get("hypot", 0.0) / total,
         "delta": clock.get("delta", 0.0) / total,
         "plant_and_field_rest": (clock.get("field", 0.0) - clock.get("law", 0.0)
                                  - clock.get("delta", 0.0)) / total,

@@ -330,6 +330,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
     diag_gi = not (np.any(par["gi12"]) or np.any(par["gi21"]))
     adv = None if key.adv_P is None else (key.adv_P[:4], key.adv_P[4:])
     sqrt, where, absolute, maximum = np.sqrt, np.where, np.abs, np.maximum
+    hypot = _hypot
 
     def law(z: np.ndarray, full: bool, k: np.ndarray) -> tuple[np.ndarray | None, ...]:
         """law_floats with the ODE plant's M = I (w = M^-1 v2 is v2 itself), the paper's J, no
@@ -353,7 +354,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
         if q is not None:  # paper-B: V_x B X = 2 X^T P B X
             a += 2.0 * (x1x * _lin(q[0], xs) + x1y * _lin(q[1], xs) + x2x * _lin(q[2], xs)
                         + x2y * _lin(q[3], xs))
-        rr = _hypot(a, beta)  # Sontag's p_s(a, beta)
+        rr = hypot(a, beta)  # Sontag's p_s(a, beta)
         ps = where(a >= 0.0, (a + rr) / beta, beta / (rr - a))
         zero = beta <= 0.0
         if zero.any():
@@ -441,6 +442,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
 
     if clock is not None:  # rebinding the names: field and the loop look them up per call
         law = _timed(law, clock, "law")
+        hypot = _timed(hypot, clock, "hypot")
         delta = _timed(delta, clock, "delta")
         field = _timed(field, clock, "field")
         W_of = _timed(W_of, clock, "W")
@@ -593,7 +595,7 @@ def simulate_batch(cases: Sequence[BatchCase], *, duration: float = 20.0, dt: fl
     ``trajectories`` keeps every sample of every case (memory ~ 130 bytes x cases x steps:
     for tests and small batches). ``clock`` (a dict) receives where the wall time went [s]:
     ``setup``, ``total`` (the loops), and inside it ``field`` (the 4 evaluations a step, of
-    which ``law`` and ``delta``) and ``W``; the rest of ``total`` is the RK4 sums, the metrics
+    which ``law``, with its ``hypot``, and ``delta``) and ``W``; the rest of ``total`` is the RK4 sums, the metrics
     and the divergence test; ``case_steps``, the RK4 steps taken summed over the cases (a case
     that has left the batch takes none).
     """
