@@ -25,7 +25,14 @@ and by how much (ratios prop1 / peer of each metric, > 1 = prop1 worse). ``--jso
 writes a list of rows with keys controller, case, plant, delta, settle_2pct_s, iae, effort,
 peak_tau, final_norm, max_w_rise (only for controllers with a W), status, scale (NaN -> null;
 settle_2pct_s null = never settled within the run).
+
+``--reference "SPEC[;SPEC...]"`` (circle:R,F, lissajous:AX,AY,FX,FY, minjerk:DX,DY,T) runs the
+tracking comparison instead (:mod:`clfadapt.experiments.tracking`): prop1's tracking law
+against the tracking forms of Slotine-Li, PD+ and computed torque, each tuned on each reference
+to prop1's peak |tau|, with RMS and max of |X1| over the second half; ``--deltas``, the gains
+cache and ``--tune-on`` do not apply there.
 """
+
 
 from __future__ import annotations
 
@@ -88,7 +95,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=_number(int), default=2)
     ap.add_argument("--duration", type=_number(float), default=20.0)
     ap.add_argument("--dt", type=_number(float), default=1e-3)
+    ap.add_argument("--reference", default="point",
+                    help="';'-separated references to track (default point: regulation)")
     args = ap.parse_args(join_negative_values(ap, sys.argv[1:] if argv is None else argv))
+    if args.reference != "point":
+        return _tracking(ap, args)
     names = _split(args.controllers)
     plants_, cases, deltas = _split(args.plants), _split(args.cases), _split(args.deltas, ";")
     try:
@@ -121,6 +132,32 @@ def main(argv: list[str] | None = None) -> int:
         print(result.report())
         if args.json:
             write_text(args.json, json.dumps(result.json_rows(), indent=1) + "\n")
+    return 0
+
+
+def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from clfadapt.experiments.tracking import compare_tracking
+    from clfadapt.taskspace.tracking_peers import TRACKING_PEERS
+
+    names = [n for n in _split(args.controllers) if n in TRACKING_PEERS]
+    if args.workers < 1:
+        ap.error(f"--workers must be >= 1, got {args.workers}")
+    if not check_cli(PROG, [("--json", args.json)]):
+        return 2
+    with signals.handling():
+        try:
+            result = compare_tracking(_split(args.reference, ";"), _split(args.plants),
+                                      _split(args.cases), names, workers=args.workers,
+                                      duration=args.duration, dt=args.dt)
+        except ClfadaptError as exc:
+            ap.error(" ".join(str(exc).split()))
+        except KeyboardInterrupt:
+            sig = signals.received()
+            sys.stderr.write(f"{PROG}: interrupted\n")
+            return 130 if sig is None else signals.exit_code(sig)
+    print(result.report())
+    if args.json:
+        write_text(args.json, json.dumps(result.json_rows(), indent=1) + "\n")
     return 0
 
 

@@ -60,6 +60,11 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
     friction = None
     if sc.plant != "ode":
         friction = friction_model(sc, prepare_view(sc, model_path))
+    if sc.reference_profile() is not None:  # tracking: the peers' tracking forms
+        from clfadapt.taskspace.tracking_peers import make_tracking_peer
+
+        return make_tracking_peer(name, c_true=sc.c_true(), friction=friction,
+                                  gamma=sc.adaptation_gain())
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
@@ -70,16 +75,23 @@ def draw_every(log_every: int) -> tuple[int, int]:
     return engine, engine // log_every
 
 
-def _recorder(sc: Scenario, out: Outputs, label: str, path: Path) -> Any:
+def _recorder(sc: Scenario, out: Outputs, label: str, rrd: Path, view: Any = None) -> Any:
     from clfadapt.io.recording import Recorder
 
     spec = sc.robot()
     k = 2 if spec is None else spec.view.k
-    return Recorder(path, recording_name=f"paper {sc.case} {sc.plant} {label}",
+    ref = sc.reference_profile()
+    path = None
+    if ref is not None and view is not None:  # the whole path, for the mechanism view
+        t = np.linspace(0.0, sc.duration, min(4001, round(sc.duration / sc.dt) + 1))
+        path = view.target + ref.sample(t)[:, :2]
+    return Recorder(rrd, recording_name=f"paper {sc.case} {sc.plant} {label}",
                     c_true=np.asarray(sc.c_true()), n_act=k,
                     position_unit="" if spec is None else spec.position_unit,
                     mechanism=spec is not None and spec.mechanism,
-                    mechanism_every=draw_every(out.log_every)[1], spawn=out.spawn)
+                    mechanism_every=draw_every(out.log_every)[1], spawn=out.spawn,
+                    tracking=ref is not None,
+                    reference_path=path if spec is not None and spec.mechanism else None)
 
 
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
@@ -100,6 +112,7 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     kwargs: dict[str, Any] = {}
     if sc.plant != "ode":
         kwargs["view"] = prepare_view(sc, model_path)  # a bad model fails before any file
+        sc.check_reference(kwargs["view"])  # so does a reference path out of the workspace
     if peer is not None:
         kwargs["controller"] = peer
     if out.log_every != 1 or not out.keep:
@@ -108,7 +121,8 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         kwargs["mechanism_every"] = draw_every(out.log_every)[0]
     partial = None if out.rrd is None else partial_path(out.rrd)
     try:
-        rec = None if partial is None else _recorder(sc, out, peer_name or sc.law, partial)
+        rec = None if partial is None else _recorder(sc, out, peer_name or sc.law, partial,
+                                                     kwargs.get("view"))
     except OSError as exc:  # e.g. the disk is full already: nothing started
         if partial is not None:
             with contextlib.suppress(OSError):
@@ -121,9 +135,18 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         res = runner(sc, sink=progress if progress.active else None, **kwargs)
         started = True
         res.meta["peer"] = peer_name
+        if sc.law == "prop1-bounded" and peer is None:  # where (8) holds under the bound
+            from clfadapt.paper.bounded_region import estimate_region
+
+            res.meta["bounded_region"] = estimate_region(
+                sc, None if sc.plant == "ode" else prepare_view(sc, model_path)).describe()
         if rec is not None and not res.completed:
             t_end = float(res.t[-1]) if res.t.size else 0.0
             rec.log_event(t_end, f"{res.status}: {res.message}", level="error")
+        if rec is not None and "faults" in res.meta:  # faults, health, the dead chain
+            from clfadapt.io.fault_recording import log_faults
+
+            log_faults(rec, res)
     finally:
         progress.done()
         if rec is not None:

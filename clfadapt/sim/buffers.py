@@ -52,7 +52,7 @@ def check_timing(duration: float, dt: float) -> int:
     return steps
 
 
-SINK_EXTRAS = ("chains", "ee")  # per-sample extras a sink is given (the rest stay in memory)
+SINK_EXTRAS = ("chains", "ee", "x_ref")  # per-sample extras a sink is given (the rest stay)
 
 
 class Buffers:
