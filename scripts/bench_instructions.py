@@ -22,6 +22,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--against", type=Path, default=None, help="another source tree")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
+    from clfadapt.io.outputs import check_cli, write_text
+
+    if not check_cli("bench_instructions.py", [("--json", args.json)]):
+        return 2
     roots = {"this tree": ""}
     if args.against is not None:
         roots = {"against": str(args.against.resolve()), **roots}
@@ -33,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in out.items()]
     print(markdown_table(["tree", "mj_step [Ir/step]", "closed loop [Ir/step]", "ratio"], rows))
     if args.json is not None:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_text(args.json, json.dumps(out, indent=2) + "\n")
     return 0
 
 

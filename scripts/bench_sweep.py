@@ -46,14 +46,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dt", type=_positive(float), default=1e-3)
     p.add_argument("--json", type=Path, default=None, metavar="PATH")
     args = p.parse_args(argv)
+    from clfadapt.io.outputs import check_cli, write_text
+
+    if not check_cli("bench_sweep.py", [("--json", args.json)]):
+        return 2
     from clfadapt.experiments import bench_sweep
 
     rep = bench_sweep.run_bench(args.n_batch, args.n_single, args.n_peer, args.seed,
                                 args.workers, args.duration, args.dt, out=sys.stdout)
     print(bench_sweep.format_report(rep))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rep, indent=1, default=float) + "\n")
+        write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
     return 0
 
 

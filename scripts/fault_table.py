@@ -37,6 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--healthy-n", type=int, default=20)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
+    from clfadapt.io.outputs import check_cli, write_text
+
+    if not check_cli("fault_table.py", [("--json", args.json)]):
+        return 2
     only = set(args.only.split(","))
     out: dict[str, list[dict[str, object]]] = {}
     if "faults" in only:
@@ -78,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             [(f"{100 * r['radius_m']:g} cm", *(fmt(r[f"motor{k}_off"]) for k in (1, 2, 3)))
              for r in rows]))
     if args.json is not None:
-        args.json.write_text(json.dumps(
+        write_text(args.json, json.dumps(
             {k: [{kk: _clean(vv) for kk, vv in r.items()} for r in v] for k, v in out.items()},
             indent=1))
     return 0

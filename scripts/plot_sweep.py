@@ -51,6 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.table.is_file():
             raise ConfigurationError(f"{args.table}: no such file")
         from clfadapt.experiments import sweep_plots
+        from clfadapt.io.outputs import check_output
+
+        check_output(args.out / "settle_hist.png", "--out")  # a folder we can write, up front
 
         res = sweep_plots.draw_all(args.table, args.out, args.x, args.y, args.bins, args.worst)
     except ConfigurationError as exc:

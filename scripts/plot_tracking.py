@@ -33,6 +33,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "tracking_circle_C1.png")
     args = ap.parse_args(argv)
+    from clfadapt.io.outputs import check_cli
+
+    if not check_cli("plot_tracking.py", [("--out", args.out)]):
+        return 2
     try:
         use_agg()
     except ImportError:

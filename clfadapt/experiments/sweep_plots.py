@@ -22,6 +22,7 @@ import numpy as np
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep, sweep_table
+from clfadapt.io.outputs import save_figure, write_text
 
 __all__ = ["MapBins", "bin_map", "config_of", "draw_all", "robustness_map", "settle_histogram",
            "worst_cases"]
@@ -124,9 +125,10 @@ def settle_histogram(table: Any, path: Path, bins: int = 40) -> Path:
     ax.set_xlabel(LABELS["settle_2pct_s"])
     ax.set_ylabel("cases")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=120)  # atomically: never half a PNG
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -158,9 +160,10 @@ def robustness_map(table: Any, path: Path, x: str = "min_eig_sym_C", y: str = "x
     fig.suptitle(f"{table.num_rows} cases, {bins[0]}x{bins[1]} bins "
                  f"(hatched: fewer than {min_count} cases)", fontsize=9)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=120)  # atomically: never half a PNG
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -189,8 +192,7 @@ def worst_cases(table: Any, meta: dict[str, Any], worst: int = 10, out: Path | N
                  "|---|---|---|---|---|"]
         lines += [f"| {r['category']} | {r['seed']} | {r['index']} | {r['what']} | "
                   f"`{r['replay']}` |" for r in rows]
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text("\n".join(lines) + "\n")
+        write_text(out, "\n".join(lines) + "\n")
     return rows
 
 

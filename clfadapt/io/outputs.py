@@ -47,6 +47,7 @@ __all__ = [
     "npz_path",
     "partial_path",
     "probe_write",
+    "save_figure",
     "write_error",
     "write_text",
 ]
@@ -190,6 +191,13 @@ def write_text(path: str | Path, text: str) -> None:
     """``Path.write_text``, atomically (:func:`atomic_write`)."""
     with atomic_write(path, "w") as f:
         f.write(text)
+
+
+def save_figure(fig: Any, path: str | Path, **kwargs: Any) -> None:
+    """``fig.savefig(path)``, atomically (the format from the suffix; png by default)."""
+    path = Path(path)
+    with atomic_write(path) as f:
+        fig.savefig(f, format=path.suffix.lstrip(".") or "png", **kwargs)
 
 
 def free_bytes(path: str | Path) -> int:

@@ -63,6 +63,9 @@ def plot_tracking(runs: Mapping[str, SimulationResult], out: Path, *, title: str
         ax.legend(loc="best", fontsize=8, framealpha=0.85)
     ax_c.set_xlim(first.t[0], first.t[-1])
     fig.suptitle(title, fontsize=11)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+    from clfadapt.io.outputs import save_figure
+
+    try:
+        save_figure(fig, out, dpi=dpi)  # atomically: never half a PNG
+    finally:
+        plt.close(fig)

@@ -35,7 +35,7 @@ from clfadapt.io.outputs import (
     fmt_bytes,
     npz_path,
 )
-from clfadapt.paper.runner import Outputs
+from clfadapt.paper.runner import Outputs, needs_all_samples
 from clfadapt.paper.scenarios import Scenario, default_x0, prepare_view
 from clfadapt.sim.buffers import check_timing
 
@@ -155,14 +155,19 @@ def check_runs(runs: Sequence[tuple[Scenario, Outputs]], model_path: str | None 
             probe = _probe_bytes(view, draw)
         if rrd is not None:
             space.append((f"--out{tag}", rrd, rrd_bytes(sc, n, every)))
+        if every > 1 and needs_all_samples(sc):
+            raise ConfigurationError("--log-every does not go with --fault, --fault-mode, "
+                                     "--torque-limit or the bounded law (their figures need "
+                                     "every sample)")
         if npz is not None:
             space.append((f"--npz{tag}", npz, npz_bytes(sc, n, every, draw)))
+        if npz is not None or needs_all_samples(sc):
             need = memory_bytes(sc, n, every, draw, probe)
             if avail is not None and need > MEMORY_MARGIN * avail:
                 rows = max(1.0, MEMORY_MARGIN * avail / max(need / n, 1.0))
                 hint = max(2, math.ceil(n / rows) * 2)
                 raise ConfigurationError(
-                    f"{sc.case} on {sc.plant}: keeping {n} samples for --npz needs about "
+                    f"{sc.case} on {sc.plant}: keeping {n} samples in memory needs about "
                     f"{fmt_bytes(need)} of memory, {fmt_bytes(avail)} is available; use "
                     f"--log-every {hint} or more, a shorter --duration, or no --npz (the "
                     "recording alone streams in bounded memory)")

@@ -68,6 +68,15 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
     return make_peer(name, c_true=sc.c_true(), friction=friction, gamma=sc.adaptation_gain())
 
 
+def needs_all_samples(sc: Scenario) -> bool:
+    """Faults, fault modes, a torque limit and the bounded law annotate the result from its
+    whole arrays after the run (``clfadapt.paper.fault_runs.annotate``): such a run is kept in
+    memory, and takes no ``--log-every``."""
+    from clfadapt.paper import fault_runs
+
+    return fault_runs.active(sc)
+
+
 def draw_every(log_every: int) -> tuple[int, int]:
     """(the loop's mechanism_every, the recorder's): the mechanism is drawn about every 10
     samples, on samples the recording keeps."""
@@ -115,8 +124,9 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         sc.check_reference(kwargs["view"])  # so does a reference path out of the workspace
     if peer is not None:
         kwargs["controller"] = peer
-    if out.log_every != 1 or not out.keep:
-        kwargs.update(keep=out.keep, log_every=out.log_every)
+    keep = out.keep or needs_all_samples(sc)
+    if out.log_every != 1 or not keep:
+        kwargs.update(keep=keep, log_every=out.log_every)
     if sc.plant != "ode" and out.log_every != 1:
         kwargs["mechanism_every"] = draw_every(out.log_every)[0]
     partial = None if out.rrd is None else partial_path(out.rrd)
