@@ -300,29 +300,49 @@ def test_full_disk_stops_the_run_within_seconds(tmpfs, tmp_path: Path) -> None:
     assert "status             error: write error" in out
 
 
-def test_rerun_writer_failure_does_not_hang(tmpfs, monkeypatch: pytest.MonkeyPatch) -> None:
+_WRITER_DIES = """
+import json, os, sys, time
+import numpy as np
+from clfadapt.io import recording
+from clfadapt.io.recording import Recorder, RecordingWriteError, read_recording
+Recorder._check_space = lambda self, t: None  # let Rerun's own writer hit the full disk
+rng = np.random.default_rng(0)
+rec = Recorder(sys.argv[1], recording_name="x", c_true=np.eye(2), n_act=3)
+n, out, t0 = 2000, {}, time.perf_counter()
+try:
+    for c in range(40):
+        t = (np.arange(n) + c * n) * 1e-3
+        rec.log_columns(t, rng.standard_normal((n, 4)), rng.standard_normal((n, 2, 2)),
+                        rng.standard_normal((n, 3)), *(rng.random(n) for _ in range(4)))
+except RecordingWriteError as exc:
+    out.update(errno=exc.errno, text=str(exc), t_saved=exc.t_saved)
+out["raised_s"] = time.perf_counter() - t0
+rec.log_columns(np.array([1e3]), np.zeros((1, 4)), np.zeros((1, 2, 2)), np.zeros((1, 3)),
+                *(np.zeros(1) for _ in range(4)))  # ignored: no raise, no hang
+rec.close()
+out["closed_s"] = time.perf_counter() - t0
+t = read_recording(sys.argv[1], repair=False)["state/position/x"][0]
+out.update(n=int(t.size), last=float(t[-1]), stuck=recording.stuck())
+print(json.dumps(out), flush=True)
+os._exit(0)  # as sims/paper.py does when a close was left behind
+"""
+
+
+def test_rerun_writer_failure_does_not_hang(tmpfs) -> None:
     """Without the free-space check, Rerun's own writer hits ENOSPC: a flush with a timeout
-    raises at once (without one it waited for ever)."""
-    from clfadapt.io.recording import Recorder, RecordingWriteError
+    raises at once (without one it waited for ever), and closing is bounded. In a process of
+    its own: a Rerun stream whose writer died can block any later one in the same process."""
+    import json
 
     disk = tmpfs("2m")
-    monkeypatch.setattr(Recorder, "_check_space", lambda self, t: None)
-    rng = np.random.default_rng(0)
-    rec = Recorder(disk / "r.rrd", recording_name="x", c_true=np.eye(2), n_act=3)
-    n = 2000
-    t0 = time.perf_counter()
-    with pytest.raises(RecordingWriteError) as info:
-        for c in range(40):
-            t = (np.arange(n) + c * n) * 1e-3
-            rec.log_columns(t, rng.standard_normal((n, 4)), rng.standard_normal((n, 2, 2)),
-                            rng.standard_normal((n, 3)), *(rng.random(n) for _ in range(4)))
-    assert time.perf_counter() - t0 < 10
-    assert info.value.errno == 28 and "ENOSPC" in str(info.value)
-    rec.log_columns(np.array([1e3]), np.zeros((1, 4)), np.zeros((1, 2, 2)), np.zeros((1, 3)),
-                    *(np.zeros(1) for _ in range(4)))  # ignored, no raise, no hang
-    rec.close()
-    t = read_recording(disk / "r.rrd", repair=False)["state/position/x"][0]
-    assert t.size >= n and t[-1] == pytest.approx(info.value.t_saved)
+    p = subprocess.run([sys.executable, "-c", _WRITER_DIES, str(disk / "r.rrd")],
+                       capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "RUST_LOG": "off"})
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["errno"] == 28 and "ENOSPC" in out["text"]
+    assert out["raised_s"] < 5 and out["closed_s"] < 10  # measured 0.02-2.0 s and 0.02-4.0 s
+    assert out["n"] >= 2000 and out["last"] == pytest.approx(out["t_saved"])
 
 
 @pytest.mark.parametrize("code", ["ENOSPC", "EIO"])

@@ -73,11 +73,13 @@ through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
 
 Write errors (measured with 0.41.0 on a full tmpfs): when the file sink's write fails (ENOSPC,
 EIO), Rerun logs the error, its writer thread ends, and a flush without a timeout then waits for
-ever (this hung runs for good). So every flush has a timeout (``flush_timeout_s``, 5 s): a dead
-writer makes it raise at once; a slow one is waited for while the file grows, and one that
-writes nothing for the timeout is an error (ETIMEDOUT). Before each chunk the free space
-is checked as well (``os.statvfs``, ~2 us), and a chunk that would not fit stops the recording
-before it is written. Either way :meth:`Recorder.log_columns` raises
+ever (this hung runs for good); sometimes the writer hangs instead, and ``disconnect`` then waits
+for ever too. So every flush waits at most 2 s at a time: a dead writer makes it raise at once;
+after each wait the free space is checked (ENOSPC when the chunk cannot fit); a slow writer is
+waited for while the file grows, and one that writes nothing for ``flush_timeout_s`` (5 s) is an
+error (ETIMEDOUT). Closing is bounded the same way (:func:`stuck`). Before each chunk the free
+space is checked as well (``os.statvfs``, ~2 us), and a chunk that would not fit stops the
+recording before it is written. Either way :meth:`Recorder.log_columns` raises
 :class:`RecordingWriteError` (an OSError naming the errno, found by a probe write beside the
 file, and the last sim time the file holds), cuts the file back to the end of the last chunk
 that was written whole (so ``RrdReader`` reads it without repair), and ignores every later call:
@@ -417,6 +419,7 @@ class Recorder:
         self._good_t: float | None = None
         self._chunk_bytes = 0  # size of the largest chunk so far
         self._whole = False  # after an error: the file is still consistent (footer possible)
+        self._pending_bytes = 0  # about the size of the chunk being written
         self._extra_panels: list[tuple[str, str]] = []  # (origin, name): add_series_panel
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -745,6 +748,8 @@ class Recorder:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
             return
+        # about what the chunk takes in the file (21 B per scalar and row, measured)
+        self._pending_bytes = 21 * n * (16 + self.n_act + (4 if self.mechanism else 0))
         self._check_space(float(t[0]))
         with signals.critical():  # a chunk goes out whole: a signal waits until it is written
             self._send_chunk(t, x, c_hat, tau, V, W, a, beta, chains_a, ee_a, target_a,
@@ -935,22 +940,32 @@ class Recorder:
             self._good_t = t
 
     def _flush_or_fail(self) -> None:
-        """Wait for the writer: a dead one raises at once; a slow one is waited for as long as
-        the file keeps growing, a stalled one (no byte in ``flush_timeout_s``) is an error."""
-        size = self._size()
+        """Wait for the writer: a dead one raises at once; a stuck one on a full disk is
+        caught at the first 2 s wait (the free space is checked then); a slow one is waited
+        for as long as the file keeps growing, and one that writes nothing for
+        ``flush_timeout_s`` is an error (ETIMEDOUT)."""
+        step = min(self.flush_timeout_s, 2.0)
+        size, stalled = self._size(), 0.0
         while True:
             try:
-                self._rec.flush(timeout_sec=self.flush_timeout_s)
+                self._rec.flush(timeout_sec=step)
                 return
             except Exception as exc:
                 if "timed out" not in str(exc).lower():
                     self._fail(exc)  # the writer is gone (ENOSPC, EIO, ...)
-                now = self._size()
-                if now <= size:  # no progress at all: a stuck disk or mount
-                    self._fail(OSError(errno.ETIMEDOUT, f"the recording's writer made no "
-                                       f"progress in {self.flush_timeout_s:g} s",
-                                       str(self.path)))
-                size = now
+            free = None
+            with contextlib.suppress(OSError):  # Rerun 0.41's writer may hang on ENOSPC
+                free = free_bytes(self.path)
+            if free is not None and free < max(1 << 16, self._pending_bytes):
+                self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)))
+            now = self._size()
+            if now > size:
+                size, stalled = now, 0.0
+                continue
+            stalled += step
+            if stalled >= self.flush_timeout_s:  # no progress at all: a stuck disk or mount
+                self._fail(OSError(errno.ETIMEDOUT, f"the recording's writer made no "
+                                   f"progress in {stalled:g} s", str(self.path)))
 
     def _size(self) -> int:
         try:
@@ -987,12 +1002,13 @@ class Recorder:
                 done.set()
 
         threading.Thread(target=run, name="clfadapt-rrd-close", daemon=True).start()
-        if not done.wait(self.flush_timeout_s):
+        wait = self.flush_timeout_s if self.error is None else min(2.0, self.flush_timeout_s)
+        if not done.wait(wait):
             _STUCK.append(self._rec)  # never dropped: its destructor would block too
             with contextlib.suppress(Exception):
                 rr.unregister_shutdown()
             _log.warning("Recorder: closing %s did not finish in %g s; left behind",
-                         self.path, self.flush_timeout_s)
+                         self.path, wait)
 
     def _truncate(self) -> None:
         """Cut the file back to the end of the last chunk that reached it whole."""
