@@ -168,8 +168,7 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
             args.npz = check_output(npz_path(args.npz), "--npz")
         if args.out is not None:
             args.out = check_output(args.out, "--out", ".rrd")
-        if args.parquet is not None:
-            check_output(args.parquet, "--parquet")
+        # --parquet: clfadapt.experiments.sweep_table checks its place, before any case runs
         check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:

@@ -134,6 +134,9 @@ class ProcessPool(Engine):
                         yield fut.result()
             except BaseException:  # Ctrl-C (or the consumer stopped): queued tasks end at once
                 stop.set()
+                from clfadapt.experiments.workers import stop_workers
+
+                stop_workers(ex)  # running tasks stop too (SIGTERM reaches the parent only)
                 ex.shutdown(wait=False, cancel_futures=True)
                 raise
 

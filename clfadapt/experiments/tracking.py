@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +31,7 @@ import numpy as np
 from clfadapt import robots
 from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.experiments.compare import DEFAULT_TUNING, TuneSettings, tune
+from clfadapt.experiments.workers import WorkerPool
 from clfadapt.io.summary import fmt, markdown_table
 from clfadapt.io.tracking_metrics import tracking_metrics
 from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run
@@ -149,7 +149,7 @@ def compare_tracking(references: list[str], plants_: list[str], cases: list[str]
     t0 = time.time()
     notes: list[str] = []
     gains: dict[tuple[str, str], dict[str, Any]] = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with WorkerPool(max_workers=workers) as pool:  # its workers end with this process
         seeds = [("prop1", None, plant, settings.case, ref, settings.duration, settings.dt_fine)
                  for plant in plants_ for ref in references]
         for (_, _, plant, _, ref, _, _), r in zip(seeds, pool.map(_row, seeds), strict=True):

@@ -18,9 +18,10 @@ import os
 import signal
 import sys
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-__all__ = ["end_with_parent", "stop_workers"]
+__all__ = ["WorkerPool", "end_with_parent", "stop_workers"]
 
 _PR_SET_PDEATHSIG = 1
 _PARENT: int | None = None
@@ -56,3 +57,19 @@ def stop_workers(executor: Any, signum: int = signal.SIGTERM) -> None:
         with contextlib.suppress(OSError, AttributeError, ValueError):
             if proc.is_alive() and proc.pid:
                 os.kill(proc.pid, signum)
+
+
+class WorkerPool(ProcessPoolExecutor):
+    """A ProcessPoolExecutor whose workers end with their parent (:func:`end_with_parent`),
+    and which, left by an exception (Ctrl-C, SIGTERM), stops its running workers at once
+    instead of waiting for their tasks."""
+
+    def __init__(self, max_workers: int | None = None, **kwargs: Any) -> None:
+        super().__init__(max_workers=max_workers, initializer=end_with_parent, initargs=(None,),
+                         **kwargs)
+
+    def __exit__(self, et: Any, exc: Any, tb: Any) -> Any:
+        if et is not None:
+            stop_workers(self)
+            self.shutdown(wait=False, cancel_futures=True)
+        return super().__exit__(et, exc, tb)
