@@ -100,6 +100,70 @@ def planar_pm_ik(
     return _wrap(theta), _wrap(phi)
 
 
+def planar_pm_fk(
+    theta: Sequence[float],
+    bases: Sequence[tuple[float, float]],
+    l1: Sequence[float],
+    l2: Sequence[float],
+    guess: tuple[float, float],
+    tol: float = 1e-13,
+    max_iter: int = 30,
+) -> tuple[float, float]:
+    """Forward kinematics of the 3-chain RRR manipulator from its active angles alone.
+
+    Three chains over-determine the two EE coordinates; with exact angles the three circles
+    |C - B_i| = l2_i meet in one point, with quantized (or noisy) angles they do not, and the
+    EE is taken as the least-squares point::
+
+        C = argmin sum_i r_i(C)^2,   r_i = |C - B_i| - l2_i,   B_i = A_i + l1_i (cos, sin)(theta_i)
+
+    by Gauss-Newton: with u_i = (C - B_i) / |C - B_i| (the Jacobian of r_i),
+    (sum u_i u_i^T) dC = -sum u_i r_i, from ``guess`` (the previous estimate in a loop: a warm
+    start converges in one or two steps), until |dC| <= tol [m] or ``max_iter`` steps. Pure
+    Python floats (it runs every step of a sensor stage).
+
+    Args:
+        theta: (3,) world angles of the proximal links [rad].
+        bases: (3, 2) base hinges A_i [m]; l1, l2: (3,) link lengths [m].
+        guess: (2,) start [m], near the answer (it picks the assembly mode of the guess).
+
+    Returns:
+        (x, y) [m].
+
+    Raises:
+        SingularConfigurationError: the normal matrix is singular (all distal links parallel)
+            or a distal link has zero length at the iterate.
+    """
+    bx = [ax + a * math.cos(t) for (ax, _), a, t in zip(bases, l1, theta, strict=True)]
+    by = [ay + a * math.sin(t) for (_, ay), a, t in zip(bases, l1, theta, strict=True)]
+    cx, cy = guess
+    for _ in range(max_iter):
+        s00 = s01 = s11 = g0 = g1 = 0.0
+        for ex, ey, b in zip(bx, by, l2, strict=True):
+            ux = cx - ex
+            uy = cy - ey
+            d = math.hypot(ux, uy)
+            if d == 0.0:
+                raise SingularConfigurationError("forward kinematics: an elbow is on the EE")
+            ux /= d
+            uy /= d
+            r = d - b
+            s00 += ux * ux
+            s01 += ux * uy
+            s11 += uy * uy
+            g0 += ux * r
+            g1 += uy * r
+        det = s00 * s11 - s01 * s01
+        if not det > 1e-12:
+            raise SingularConfigurationError("forward kinematics: the distal links are parallel")
+        dx = -(s11 * g0 - s01 * g1) / det
+        dy = -(s00 * g1 - s01 * g0) / det
+        cx += dx
+        cy += dy
+        if dx * dx + dy * dy <= tol * tol:
+            break
+    return cx, cy
+
 
 
 class ManipulatorView(TaskSpaceView):
@@ -357,6 +421,10 @@ class ManipulatorView(TaskSpaceView):
             m00, m01, m01, m11, *jrows, bx, by,
         )
         return cond_2col(a00, a01, a11)
+
+    def active_angle_offsets(self) -> np.ndarray:
+        """(3,) o_i [rad] with qpos(active_i) = world angle of proximal link i + o_i; a copy."""
+        return self._off_a.copy()
 
     @property
     def active_dofs(self) -> list[int]:

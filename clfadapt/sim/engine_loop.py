@@ -5,6 +5,7 @@ One step, stage by stage (:mod:`clfadapt.sim.stages`)::
 
     mj_step1                        positions, velocities, M, constraint Jacobian, bias
     st = view.state()               the true TaskSpaceState (clfadapt.robots)
+    [controller model]              M, J, bias from the controller's own model (default: st)
     sensors, reference              what the controller sees: X1 - x_d, X2 - xdot_d
     controller(st, Chat)            tau and Chat' (a FloatKernel runs on floats)
     actuators                       what the motors deliver -> data.ctrl
@@ -25,6 +26,7 @@ controller is called with a TaskSpaceState. Either way the results are the same 
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -95,8 +97,12 @@ def simulate_engine(
 
     Returns:
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
-        sample. A NaN, a runaway state, a MuJoCo bad-state warning, a singular configuration
-        or any exception stops the run cleanly with a message (:class:`RunEnd`).
+        sample, and with a sensor stage ``extras["x_meas"]`` (N, 4) what the controller saw
+        (``x`` is always the true state). With a controller model (``stages.model``) the
+        controller gets M, J and bias from it; the log, the divergence check and the plant
+        stage keep the true state. A NaN, a runaway state, a MuJoCo bad-state warning, a
+        singular configuration or any exception stops the run cleanly with a message
+        (:class:`RunEnd`).
     """
     m = view.model
     if dt is not None:
@@ -118,7 +124,8 @@ def simulate_engine(
     limit = 1e3 * max(1.0, float(np.linalg.norm(x0))) if limit is None else limit
     draw = (sink is not None and view.n_chains > 0) if draw is None else draw
     probe = view.geometry_probe(steps + 1, mechanism_every, draw)
-    buf = Buffers(steps + 1, view.k, C, sink, chunk, probe.shapes,
+    shapes = probe.shapes if stages.sensor is None else {**probe.shapes, "x_meas": (4,)}
+    buf = Buffers(steps + 1, view.k, C, sink, chunk, shapes,
                   {"target": view.target} if draw else None)
     probe.bind(buf.extras)
     end = RunEnd()
@@ -163,6 +170,10 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
     (h11, h12), (h21, h22) = c_hat.tolist() if kernel is not None else ((0.0, 0.0), (0.0, 0.0))
     sensor, reference, actuator = stages.sensor, stages.reference, stages.actuator
+    if sensor is not None:  # what the controller saw, one struct row per sample
+        xm_pack = struct.Struct("4d").pack_into
+        xm_mem = memoryview(buf.extras["x_meas"]).cast("B")
+    model_state = None if stages.model is None else stages.model.hot()
     hidden = stages.plant.hot()
     probe_step = probe.step
     warnings = d.warning.number  # a live view of MuJoCo's warning counters
@@ -184,17 +195,19 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         e1x, e1y, e2x, e2y = x1x, x1y, x2x, x2y  # what the controller sees
         if sensor is not None:
             e1x, e1y, e2x, e2y = sensor.measure(t, e1x, e1y, e2x, e2y)
+            xm_pack(xm_mem, 32 * i, e1x, e1y, e2x, e2y)
+        cst = st if model_state is None else model_state()  # what the controller's model says
         if reference is not None:
             rx, ry, rvx, rvy = reference.at(t)
             e1x, e1y, e2x, e2y = e1x - rx, e1y - ry, e2x - rvx, e2y - rvy
         if kernel is not None:
             tau, d11, d12, d21, d22, V, a, beta, sat = kernel(
-                e1x, e1y, e2x, e2y, st.M.tolist(), st.J.tolist(), st.bias.tolist(),
+                e1x, e1y, e2x, e2y, cst.M.tolist(), cst.J.tolist(), cst.bias.tolist(),
                 h11, h12, h21, h22,
             )
             W = float(W_fn(V, c_hat))
         else:
-            seen = st if (sensor is None and reference is None) else st._replace(
+            seen = cst if (sensor is None and reference is None) else cst._replace(
                 x1=np.array((e1x, e1y)), x2=np.array((e2x, e2y)))
             out = controller(seen, c_hat)
             W = float(W_fn(out.V, c_hat))

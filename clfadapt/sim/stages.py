@@ -32,7 +32,8 @@ import numpy as np
 from clfadapt.paper.deltas import DeltaProfile
 from clfadapt.taskspace.state import TaskSpaceState
 
-__all__ = ["Actuator", "HiddenForce", "PlantStage", "Reference", "Sensor", "Stages"]
+__all__ = ["Actuator", "ControllerModel", "HiddenForce", "PlantStage", "Reference", "Sensor",
+           "Stages"]
 
 State4 = tuple[float, float, float, float]
 
@@ -138,6 +139,22 @@ class HiddenForce(PlantStage):
         return force
 
 
+class ControllerModel(ABC):
+    """Where the controller reads M, J and bias: a model of the robot of its own.
+
+    The default (``None``) is the plant's own MjData: the controller knows the plant exactly
+    but for C and delta. A controller model (e.g. :class:`clfadapt.sim.controller_model.
+    NominalModel`, a perturbed copy of the MJCF) is kept at the plant's joint positions and
+    velocities; the loop keeps the true state for the log, the divergence check and the plant
+    stage.
+    """
+
+    @abstractmethod
+    def hot(self) -> Callable[[], TaskSpaceState]:
+        """The function the loop calls every step, after ``mj_step1`` and the true
+        ``state()``: syncs the model to the plant and returns its TaskSpaceState."""
+
+
 @dataclass(frozen=True)
 class Stages:
     """The pipeline of one step. ``None`` = the default that costs nothing."""
@@ -146,3 +163,4 @@ class Stages:
     sensor: Sensor | None = None
     reference: Reference | None = None
     actuator: Actuator | None = None
+    model: ControllerModel | None = None  # the controller's M, J, bias (None: the plant's)
