@@ -18,7 +18,7 @@ import os
 import sys
 from pathlib import Path
 
-from clfadapt.errors import ClfadaptError
+from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.paper.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.paper.scenarios import Scenario, plants
 
@@ -71,7 +71,62 @@ def build_parser() -> argparse.ArgumentParser:
                         "computed-torque, ref10, ref10-raw, ...; see clfadapt.taskspace.baselines)")
     p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
                    help="inject a NaN into the plant at sim time S (tests clean stops)")
+    _add_realism(p)
     return p
+
+
+def _add_realism(p: argparse.ArgumentParser) -> None:
+    """Sensing and model of a real robot (clfadapt.paper.imperfections; README section
+    "Noise, model error and payload")."""
+    p.add_argument("--noise", default=None, metavar="P,V",
+                   help="Gaussian noise, std P [m] on X1 and V [m/s] on X2, in what the "
+                        "controller sees (engine plants)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the noise and of the model error (default 0)")
+    p.add_argument("--encoder", default=None, metavar="CPR[,TAU]",
+                   help="encoders of CPR counts/rev on the active joints; velocity from "
+                        "differences filtered with time constant TAU [s] (default 0.05); "
+                        "manipulator")
+    p.add_argument("--adapt-guard", default="none",
+                   choices=["none", "projection", "sigma", "deadzone"],
+                   help="guard of the adaptation against drift (default none)")
+    p.add_argument("--chat-bound", type=_float, default=50.0, metavar="B",
+                   help="projection: ||Chat||_F <= B (default 50, contains C2)")
+    p.add_argument("--sigma", type=_float, default=0.05, metavar="S",
+                   help="sigma-modification leak rate [1/s] (default 0.05)")
+    p.add_argument("--deadzone", type=_float, default=None, metavar="D",
+                   help="dead zone on |X| (default: 3 x the rms noise of the sensor)")
+    p.add_argument("--payload", default=None, metavar="KG@T",
+                   help="point mass KG [kg] rigidly attached to the EE at sim time T [s], "
+                        "unknown to the controller (engine plants)")
+    p.add_argument("--model-error", type=_float, default=0.0, metavar="P",
+                   help="the controller's model: link masses and inertias off by up to P %% "
+                        "(seeded; engine plants; default 0)")
+    p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
+                   help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2, "
+                        "against the chatter at rest (default: the exact term)")
+
+
+def _realism(args: argparse.Namespace) -> dict[str, object]:
+    """The Scenario fields of the flags above; ConfigurationError for a bad spec."""
+    from clfadapt.paper.imperfections import parse_encoder, parse_noise
+    from clfadapt.sim.payload import parse_payload
+
+    kw: dict[str, object] = {
+        "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
+        "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
+        "boundary_layer": args.boundary_layer,
+    }
+    if args.noise is not None:
+        kw["noise"] = parse_noise(args.noise)
+    if args.encoder is not None:
+        cpr, tau = parse_encoder(args.encoder)
+        kw["encoder"] = cpr
+        if tau is not None:
+            kw["encoder_tau"] = tau
+    if args.payload is not None:
+        kw["payload"] = parse_payload(args.payload)
+    return kw
 
 
 def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
@@ -104,10 +159,13 @@ def main(argv: list[str] | None = None) -> int:
                               gamma=args.gamma, torque_bound=args.torque_bound,
                               fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
                               compensate=not args.no_compensation,
-                              friction=not args.no_friction)
+                              friction=not args.no_friction, **_realism(args))
                 sc.validate()  # also parses the delta spec
                 # an unknown peer or a bad model fails here, before any file is written
                 peer = None if args.peer is None else make_peer_for(args.peer, sc, args.model)
+                if peer is not None and args.adapt_guard != "none":
+                    raise ConfigurationError("--adapt-guard guards the CLF law's adaptation, "
+                                             "not a peer's")
                 runs.append((sc, peer))
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")

@@ -38,6 +38,27 @@ def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str
     return "\n".join(lines)
 
 
+def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
+    """Settling on the position, torque chatter, Chat's size, and the sensing and model
+    settings when a run has them (clfadapt.io.smoothness, clfadapt.paper.imperfections)."""
+    from clfadapt.io.smoothness import largest_chat_norm, settle_position_2pct, torque_tv_per_s
+
+    ts = settle_position_2pct(res)
+    rows = [("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s"),
+            ("torque TV", f"{torque_tv_per_s(res):.4g} N m/s (total variation of tau per s)")]
+    meta = res.meta
+    for key, label in (("sensor", "sensor"), ("adapt_guard", "adapt guard"),
+                       ("payload", "payload"), ("model_error", "model error")):
+        if meta.get(key) not in (None, "none"):
+            v = meta[key]
+            rows.append((label, f"{v:g}% (masses, inertias)" if key == "model_error" else str(v)))
+    if meta.get("boundary_layer") is not None:
+        rows.append(("boundary layer", f"{meta['boundary_layer']:g} m on s = X1 + 3 X2"))
+    if meta.get("sensor") or meta.get("adapt_guard") not in (None, "none"):
+        rows.append(("largest |Chat|_F", f"{largest_chat_norm(res):.4g}"))
+    return rows
+
+
 def summary(res: SimulationResult) -> str:
     """The one-screen table."""
     m = res.metrics()
@@ -56,6 +77,7 @@ def summary(res: SimulationResult) -> str:
          f"{np.max(bound):g} (saturated {100 * m.saturated_fraction:.1f}% of samples)"),
         ("status", res.status + (f": {res.message}" if res.message else "")),
         ("2% settling time", settle),
+        *_realism_rows(res),
         ("final |x|", f"{m.final_norm:.3e}"),
         ("IAE of |x|", f"{m.iae:.4f}"),
         ("integral |tau|^2", f"{m.effort:.4f}"),

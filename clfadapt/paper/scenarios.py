@@ -12,11 +12,13 @@ from clfadapt import robots
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
+from clfadapt.paper import imperfections
 from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
+from clfadapt.sim.stages import HiddenForce
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
@@ -84,6 +86,18 @@ class Scenario:
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
+    # sensing and model of a real robot (clfadapt.paper.imperfections); defaults = ideal world
+    noise: tuple[float, float] | None = None  # (P [m], V [m/s]) std on what the controller sees
+    encoder: int | None = None  # counts per revolution on the active joints (manipulator)
+    encoder_tau: float = 0.05  # [s] time constant of the encoder's velocity filter
+    seed: int = 0  # seeds the noise and the model error
+    adapt_guard: str = "none"  # none | projection | sigma | deadzone (clfadapt.taskspace.guard)
+    chat_bound: float = 50.0  # projection: ||Chat||_F <= chat_bound
+    sigma: float = 0.05  # [1/s] sigma-modification
+    deadzone: float | None = None  # dead zone on |X|; None = the rule from the noise level
+    payload: tuple[float, float] | None = None  # (kg, pick-up time [s]), unknown to the controller
+    model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
+    boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -124,12 +138,15 @@ class Scenario:
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
+        imperfections.validate(self)
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
             bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
+        if self.boundary_layer is not None:
+            kwargs.setdefault("boundary_layer", self.boundary_layer)
         return TaskSpaceController(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
             torque_bound=bound, **kwargs,
@@ -166,11 +183,15 @@ def run_ode(
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
     ctrl = sc.controller() if controller is None else controller
+    if controller is None:
+        ctrl = imperfections.guard_controller(sc, ctrl)  # the ODE's RK4: no Euler projection
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust,
             "delta": str(sc.delta),
             "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain()}
+    if sc.adapt_guard != "none" and controller is None:
+        meta["adapt_guard"] = ctrl.guard.describe()
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
@@ -221,6 +242,10 @@ def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
     return view
 
 
+def _nan_from(t: float | None) -> float:
+    return np.inf if t is None else float(t)
+
+
 def run_engine(
     sc: Scenario, sink: Sink | None = None, controller: Any = None,
     model_path: str | None = None, view: Any = None, **kwargs: Any,
@@ -237,6 +262,15 @@ def run_engine(
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain(), "friction": sc.friction,
             "compensate": sc.compensate}
+    if imperfections.active(sc) and "stages" not in kwargs:
+        sensor, stages, more = imperfections.engine_stages(
+            sc, view, HiddenForce(C, sc.delta_profile(), _nan_from(sc.fault_nan_at)))
+        if stages is not None:
+            kwargs["stages"] = stages
+        if controller is None:
+            ctrl = imperfections.guard_controller(sc, ctrl, sensor, sc.dt)
+        meta.update(more, adapt_guard=getattr(getattr(ctrl, "guard", None), "describe",
+                                               lambda: "none")())
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
     return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,

@@ -117,7 +117,9 @@ def planar_pm_fk(
 
         C = argmin sum_i r_i(C)^2,   r_i = |C - B_i| - l2_i,   B_i = A_i + l1_i (cos, sin)(theta_i)
 
-    by Gauss-Newton: with u_i = (C - B_i) / |C - B_i| (the Jacobian of r_i),
+    (distances in metres: to first order r_i = (J_i dC - dq_i) / |J_i|, the joint-angle
+    residuals weighted by l1_i sin(phi_i) = 1 / |J_i|), by Gauss-Newton: with
+    u_i = (C - B_i) / |C - B_i| (the Jacobian of r_i),
     (sum u_i u_i^T) dC = -sum u_i r_i, from ``guess`` (the previous estimate in a loop: a warm
     start converges in one or two steps), until |dC| <= tol [m] or ``max_iter`` steps. Pure
     Python floats (it runs every step of a sensor stage).

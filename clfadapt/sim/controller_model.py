@@ -37,10 +37,10 @@ def perturb_inertia(model: mujoco.MjModel, percent: float, seed: int) -> np.ndar
     triangle inequalities of a physical inertia). The world body is left alone; the joints'
     armature (rotor inertia), friction, the geometry and the centres of mass are exact.
     Drawn from ``numpy.random.default_rng([seed, 1])`` (a stream apart from the noise's).
-    No ``mj_setConst``: MuJoCo builds M from ``body_mass`` and ``body_inertia`` at every
-    ``mj_step1``, and what it derives from them once (subtree masses for gravity, the
-    constraint regularisation's inverse weights) is either unused (no gravity) or only the
-    softness of the loop closure.
+    Ends with ``mj_setConst`` (on a scratch MjData): MuJoCo rebuilds M from ``body_mass`` and
+    ``body_inertia`` at every step only for bodies that are not "simple"; the EE body (slides
+    only, ``body_simple = 2``) keeps its mass in the constant ``dof_M0``, which only
+    ``mj_setConst`` updates (see :mod:`clfadapt.sim.payload`).
 
     Returns:
         (nbody - 1, 2) the factors (mass, inertia) per body, in body order.
@@ -52,6 +52,7 @@ def perturb_inertia(model: mujoco.MjModel, percent: float, seed: int) -> np.ndar
     f = rng.uniform(1.0 - p, 1.0 + p, size=(model.nbody - 1, 2))
     model.body_mass[1:] *= f[:, 0]
     model.body_inertia[1:] *= f[:, 1:2]
+    mujoco.mj_setConst(model, mujoco.MjData(model))
     return f
 
 

@@ -9,9 +9,15 @@ centre of mass of a translating body does not enter its dynamics. In task space
 M_true = M_nominal + KG I2 from then on (tested in ``tests/test_payload.py``).
 
 Realisation: :class:`Payload` wraps the plant stage (the hidden C and delta) and, at the first
-step with t >= T, adds ``KG`` to ``model.body_mass`` of the EE body. That step's ``mj_step2``
-still uses the mass matrix factored in its ``mj_step1``, so the engine feels the payload from
-the next step on (t = T + dt, one step late). The velocity is kept: the payload is picked up
+step with t >= T, adds ``KG`` to ``model.body_mass`` of the EE body and calls ``mj_setConst``
+(on a scratch MjData). That call is needed: MuJoCo reads ``body_mass`` at every step only for
+bodies that are not "simple"; the EE body of both models is simple (``body_simple = 2``: slide
+joints only), and its mass matrix entries are the constants ``dof_M0`` that ``mj_setConst``
+computes (without it the mass change has no effect at all: measured, and pinned in the tests).
+It also recomputes what the compiler derives from the masses (subtree masses, the constraint
+regularisation's inverse weights), as if the model had been compiled with the payload. That
+step's ``mj_step2`` still uses the mass matrix factored in its ``mj_step1``, so the engine
+feels the payload from the next step on (t = T + dt, one step late). The velocity is kept: the payload is picked up
 moving with the end effector (no impact). The controller must not see it: with a payload the
 scenario gives the controller a :class:`~clfadapt.sim.controller_model.NominalModel`, a copy
 of the model taken before the payload is added.
@@ -23,6 +29,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+import mujoco
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.sim.stages import PlantStage
@@ -72,16 +80,23 @@ class Payload(PlantStage):
 
     def force(self, t: float, x1x: float, x1y: float, x2x: float, x2y: float,
               st: TaskSpaceState) -> tuple[float, float]:
-        """Sets the body's mass for time t (idempotent), then the inner force."""
+        """Sets the body's mass for time t (and mj_setConst when it changes), then the inner
+        force."""
         m0 = self._m0  # type: ignore[attr-defined]
-        self.model.body_mass[self.body] = m0 + self.mass if t >= self.t_on else m0
+        mass = m0 + self.mass if t >= self.t_on else m0
+        if self.model.body_mass[self.body] != mass:
+            self.model.body_mass[self.body] = mass
+            mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
         return self.inner.force(t, x1x, x1y, x2x, x2y, st)
 
     def hot(self) -> Callable[[float, float, float, float, float, TaskSpaceState],
                               tuple[float, float]]:
         """The inner stage's hot closure behind one comparison until the pick-up."""
         inner = self.inner.hot()
-        masses, body = self.model.body_mass, self.body
+        model = self.model
+        scratch = mujoco.MjData(model)  # for mj_setConst at the pick-up
+        set_const = mujoco.mj_setConst
+        masses, body = model.body_mass, self.body
         loaded = self._m0 + self.mass  # type: ignore[attr-defined]
         t_on = self.t_on
         pending = [True]
@@ -90,6 +105,7 @@ class Payload(PlantStage):
                   st: TaskSpaceState) -> tuple[float, float]:
             if pending[0] and t >= t_on:
                 masses[body] = loaded
+                set_const(model, scratch)
                 pending[0] = False
             return inner(t, x1x, x1y, x2x, x2y, st)
 

@@ -101,11 +101,14 @@ class EncoderSensor(Sensor):
         view: the manipulator's view (:class:`~clfadapt.robots.planar_pm.ManipulatorView`):
             its geometry, target and the live joint positions of its ``data``.
         cpr: counts per revolution, an integer >= 4.
-        tau: time constant of the velocity filter [s], >= 0 (default 5 ms).
+        tau: time constant of the velocity filter [s], >= 0 (default 50 ms: the best of
+            0, 2, 20 and 50 ms in the README's measurements; the loop's bandwidth, about
+            0.5 rad/s, hardly sees its lag, while the one-count velocity spikes it smooths
+            shake the friction robust term).
         dt: the sample time [s] the noise level is stated for (the run's dt).
     """
 
-    def __init__(self, view: Any, cpr: int, tau: float = 5e-3, dt: float = 1e-3) -> None:
+    def __init__(self, view: Any, cpr: int, tau: float = 0.05, dt: float = 1e-3) -> None:
         from clfadapt.robots.planar_pm import ManipulatorView
 
         if not isinstance(view, ManipulatorView):

@@ -103,6 +103,9 @@ class TaskSpaceController:
         B: margin matrix of paper-B  # (4, 4); default the paper's.
         torque_bound: per-actuator bound [N m], scalar or (k,); None = unbounded.
         friction: nominal friction model for compensation in f(x); None = none.
+        boundary_layer: width eps [m] of a smooth friction robust term (against chatter); None
+            = the exact term. See :mod:`clfadapt.taskspace.boundary_layer` for the law and its
+            ultimate bound.
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -113,6 +116,7 @@ class TaskSpaceController:
     B: np.ndarray | None = None
     torque_bound: float | np.ndarray | None = None
     friction: FrictionModel | None = None
+    boundary_layer: float | None = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -139,6 +143,12 @@ class TaskSpaceController:
                     "commands unbounded torque near that set"
                 )
         self._bound = TorqueBound.parse(self.torque_bound)
+        self._bl2 = None  # 2 eps: eps_j = 2 eps |row_j(J M^-1)|
+        if self.boundary_layer is not None:
+            if not (math.isfinite(self.boundary_layer) and self.boundary_layer > 0.0):
+                raise ConfigurationError(
+                    f"boundary layer must be a positive width [m], got {self.boundary_layer}")
+            self._bl2 = 2.0 * float(self.boundary_layer)
         # float copies for the hot path
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
         self._PB2f = (None if self.law is not Law.PAPER_B
@@ -194,6 +204,22 @@ class TaskSpaceController:
                 g = jx * w1 + jy * w2
                 lgv.append(g)
                 beta += g * g
+        elif self._bl2 is not None:  # the smooth robust term (taskspace.boundary_layer)
+            v_eps = fr.v_eps
+            tanh = math.tanh
+            bl2 = self._bl2
+            for (jx, jy), fc, b in zip(J, fr._coulomb, fr._viscous, strict=True):
+                g = jx * w1 + jy * w2
+                lgv.append(g)
+                beta += g * g
+                qd = jx * x2x + jy * x2y
+                th = tanh(qd / v_eps)
+                t = fc * th + b * qd
+                fx -= jx * t
+                fy -= jy * t
+                e = bl2 * math.hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
+                if e > 0.0:
+                    rho_f += g * tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
         else:
             v_eps = fr.v_eps
             tanh = math.tanh

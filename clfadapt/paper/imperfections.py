@@ -1,0 +1,190 @@
+"""The sensing and model side of a real robot, for a :class:`~clfadapt.paper.scenarios.Scenario`:
+parse the specs, check them, and assemble the stages and the controller wrapper they need.
+
+What each scenario field turns into (all off by default: the paper's ideal world, bit for bit):
+
+=====================  ===============================================================
+``noise=(P, V)``       :class:`~clfadapt.sim.sensors.GaussianNoise` sensor, seeded by ``seed``
+``encoder=CPR``        :class:`~clfadapt.sim.sensors.EncoderSensor` (manipulator only)
+``adapt_guard``        :class:`~clfadapt.taskspace.guard.GuardedController` around the law
+``payload=(KG, T)``    :class:`~clfadapt.sim.payload.Payload` plant stage, and a nominal
+                       controller model taken before it (the controller does not see it)
+``model_error=P``      :class:`~clfadapt.sim.controller_model.NominalModel`, masses and
+                       inertias off by up to P % (seeded by ``seed``)
+``boundary_layer``     the smooth friction robust term (:mod:`clfadapt.taskspace.boundary_layer`)
+=====================  ===============================================================
+
+Noise, encoders, payload and model error need an engine plant (``mujoco`` or
+``manipulator``); the guards and the boundary layer work on every plant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from clfadapt.errors import ConfigurationError
+
+__all__ = ["active", "engine_stages", "guard_controller", "parse_encoder", "parse_noise",
+           "validate"]
+
+
+def parse_noise(text: str) -> tuple[float, float]:
+    """``P,V`` -> (P [m], V [m/s]), both finite and >= 0."""
+    parts = str(text).split(",")
+    try:
+        p, v = (float(s) for s in parts)
+    except ValueError:
+        raise ConfigurationError(
+            f"malformed --noise {text!r}: expected 'P,V' (std on X1 [m], on X2 [m/s])") from None
+    return check_noise((p, v))
+
+
+def check_noise(noise: Any) -> tuple[float, float]:
+    try:
+        p, v = (float(s) for s in noise)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"noise must be two stds (P, V), got {noise!r}") from None
+    if not (math.isfinite(p) and math.isfinite(v)):
+        raise ConfigurationError(f"noise stds must be finite, got {p:g},{v:g}")
+    if p < 0.0 or v < 0.0:
+        raise ConfigurationError(f"noise stds must be >= 0, got {p:g},{v:g}")
+    return p, v
+
+
+def parse_encoder(text: str) -> tuple[int, float | None]:
+    """``CPR`` or ``CPR,TAU`` -> (counts per revolution >= 4, velocity filter [s] or None)."""
+    parts = str(text).split(",")
+    try:
+        if len(parts) > 2 or float(parts[0]) != int(parts[0]):
+            raise ValueError
+        cpr = int(parts[0])
+        tau = float(parts[1]) if len(parts) == 2 else None
+    except ValueError:
+        raise ConfigurationError(
+            f"malformed --encoder {text!r}: expected CPR (an integer) or CPR,TAU [s]") from None
+    if cpr < 4:
+        raise ConfigurationError(f"encoder counts per revolution must be >= 4, got {cpr}")
+    if tau is not None and not (math.isfinite(tau) and tau >= 0.0):
+        raise ConfigurationError(f"encoder velocity filter TAU must be >= 0 s, got {tau:g}")
+    return cpr, tau
+
+
+def active(sc: Any) -> bool:
+    """Whether the scenario asks for any of this module's imperfections or remedies."""
+    return (sc.noise is not None or sc.encoder is not None or sc.adapt_guard != "none"
+            or sc.payload is not None or bool(sc.model_error) or sc.boundary_layer is not None)
+
+
+def validate(sc: Any) -> None:
+    """ConfigurationError (one line) for a bad or inapplicable spec."""
+    from clfadapt.sim.controller_model import perturb_inertia  # noqa: F401 (import check)
+    from clfadapt.sim.payload import parse_payload
+    from clfadapt.taskspace.guard import GUARDS
+
+    if sc.noise is not None:
+        check_noise(sc.noise)
+    if sc.encoder is not None and (type(sc.encoder) is not int or sc.encoder < 4):
+        raise ConfigurationError(f"encoder counts per revolution must be an integer >= 4, "
+                                 f"got {sc.encoder!r}")
+    if not (math.isfinite(sc.encoder_tau) and sc.encoder_tau >= 0.0):
+        raise ConfigurationError(f"encoder velocity filter must be >= 0 s, got {sc.encoder_tau}")
+    if sc.noise is not None and sc.encoder is not None:
+        raise ConfigurationError("--noise and --encoder are two sensor models: give one")
+    if sc.adapt_guard not in GUARDS:
+        raise ConfigurationError(
+            f"unknown --adapt-guard {sc.adapt_guard!r} (choose from {', '.join(GUARDS)})")
+    for name in ("chat_bound", "sigma"):
+        v = getattr(sc, name)
+        if not (math.isfinite(v) and v > 0.0):
+            raise ConfigurationError(f"--{name.replace('_', '-')} must be positive, got {v:g}")
+    if sc.deadzone is not None and not (math.isfinite(sc.deadzone) and sc.deadzone > 0.0):
+        raise ConfigurationError(f"--deadzone must be positive, got {sc.deadzone:g}")
+    if (sc.adapt_guard == "deadzone" and sc.deadzone is None and sc.noise is None
+            and sc.encoder is None):
+        raise ConfigurationError("--adapt-guard deadzone sets its threshold from the noise "
+                                 "level: give --noise, --encoder or --deadzone D")
+    if sc.payload is not None:
+        kg, t = sc.payload
+        parse_payload(f"{kg!r}@{t!r}")
+    p = float(sc.model_error)
+    if not (math.isfinite(p) and 0.0 <= p < 100.0):
+        raise ConfigurationError(f"--model-error must be in [0, 100) percent, got {p:g}")
+    if sc.boundary_layer is not None and not (math.isfinite(sc.boundary_layer)
+                                              and sc.boundary_layer > 0.0):
+        raise ConfigurationError(f"--boundary-layer must be positive [m], got "
+                                 f"{sc.boundary_layer:g}")
+    if sc.plant == "ode":
+        for flag, on in (("--noise", sc.noise is not None), ("--encoder", sc.encoder is not None),
+                         ("--payload", sc.payload is not None),
+                         ("--model-error", bool(sc.model_error))):
+            if on:
+                raise ConfigurationError(f"{flag} needs an engine plant (mujoco, manipulator), "
+                                         "not ode")
+    elif sc.encoder is not None and sc.plant != "manipulator":
+        raise ConfigurationError("--encoder needs revolute active joints: plant manipulator")
+
+
+def noise_level(sc: Any, sensor: Any) -> tuple[float, float] | None:
+    """(sigma_p [m], sigma_v [m/s]) of the scenario's sensor; None without one."""
+    return None if sensor is None else sensor.noise_level()
+
+
+def guard_controller(sc: Any, ctrl: Any, sensor: Any = None, dt: float | None = None) -> Any:
+    """``ctrl`` behind the scenario's adapt guard (``ctrl`` itself for ``none``)."""
+    from clfadapt.taskspace.guard import AdaptGuard, GuardedController, deadzone_threshold
+
+    if sc.adapt_guard == "none":
+        return ctrl
+    d0 = sc.deadzone
+    if sc.adapt_guard == "deadzone" and d0 is None:
+        d0 = deadzone_threshold(*sensor.noise_level())
+    guard = AdaptGuard(sc.adapt_guard, gamma=ctrl.gamma_matrix, bound=sc.chat_bound,
+                       sigma=sc.sigma, deadzone=0.0 if d0 is None else d0, dt=dt)
+    return GuardedController(ctrl, guard)
+
+
+def sensor_for(sc: Any, view: Any) -> Any:
+    """The scenario's sensor stage on ``view`` (None: the controller sees the true state)."""
+    from clfadapt.sim.sensors import EncoderSensor, GaussianNoise
+
+    if sc.noise is not None:
+        return GaussianNoise(*check_noise(sc.noise), seed=sc.seed)
+    if sc.encoder is not None:
+        return EncoderSensor(view, sc.encoder, tau=sc.encoder_tau, dt=sc.dt)
+    return None
+
+
+def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[str, Any]]:
+    """(sensor, Stages or None, meta) for an engine run of ``sc`` on ``view``.
+
+    ``plant_stage`` is the default hidden force (C, delta). None for Stages when nothing
+    changes the default pipeline (the loop then builds its own, as today).
+    """
+    from clfadapt.sim.controller_model import NominalModel
+    from clfadapt.sim.payload import Payload
+    from clfadapt.sim.stages import Stages
+
+    meta: dict[str, Any] = {}
+    if sc.boundary_layer is not None:
+        meta["boundary_layer"] = float(sc.boundary_layer)
+    sensor = sensor_for(sc, view)
+    model = None
+    if sc.payload is not None or sc.model_error:
+        model = NominalModel.copy_of(view, sc.model_error, sc.seed)  # before the payload
+        if sc.model_error:
+            meta["model_error"] = float(sc.model_error)
+    plant = plant_stage
+    if sc.payload is not None:
+        kg, t_on = sc.payload
+        body = int(view.model.dof_bodyid[view.ee_dofs[0]])
+        plant = Payload(plant_stage, view.model, body, float(kg), float(t_on))
+        meta["payload"] = f"{kg:g} kg at {t_on:g} s"
+    if sensor is not None:
+        meta["sensor"] = (f"noise P={sc.noise[0]:g} m, V={sc.noise[1]:g} m/s, seed {sc.seed}"
+                          if sc.noise is not None else
+                          f"encoders {sc.encoder} CPR, velocity filter {sc.encoder_tau:g} s")
+        meta["noise_level"] = sensor.noise_level()
+    if sensor is None and model is None and plant is plant_stage:
+        return None, None, meta
+    return sensor, Stages(plant=plant, sensor=sensor, model=model), meta
