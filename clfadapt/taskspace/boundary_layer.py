@@ -3,9 +3,10 @@
 The exact robust term for the Coulomb-friction mismatch (:mod:`clfadapt.taskspace.friction`)
 is rho_f = sum_j |g_j| fc_j m_j, with g = L_g V = J w (k,), m_j = 1 - |tanh(qd_j / v_eps)|.
 At rest m_j = 1, so rho_f = sum_j fc_j |g_j|: of first order in X while beta = |g|^2 is of
-second, and Sontag's formula turns it into tau_j ~ -2 fc sign-like(g) / ...: a switching
-torque of the order of fc that does not vanish as X -> 0. Held for a 1 ms step, it makes the
-limit cycle of about 3e-4 m/s that the issue measured.
+second. Sontag's gain is then p ~ 2 a / beta ~ 2 sum fc_j |g_j| / |g|^2, and tau = -p g has a
+size of the order of fc that does not vanish as X -> 0, with the direction of g: a switching
+(sliding-mode) torque. Held for a 1 ms step it makes the limit cycle the issue measured: the
+velocity flips between about 3e-4 and 2e-6 m/s from one step to the next.
 
 Smooth term. With the paper's P, w = M^-1 v2, v2 = 2 s, s = P21 X1 + P22 X2 (= X1 + 3 X2)
 [m], so g_j = 2 r_j . s with r_j the j-th row of J M^-1. For a width eps [m] on s, let
@@ -29,9 +30,10 @@ shrinks to the origin with eps: near it a and beta are quadratic forms of X, and
 beta = 0 (condition (8)), so sqrt(a^2 + beta^2) >= c |X|^2 for some c > 0 and the set lies
 within |X| <= sqrt(eps_b / c) ~ sqrt(eps). Integrating, the mean of c |X|^2 over [0, T] is at
 most eps_b + W(0) / T: the ultimate bound (in the mean) is |X|_rms <= sqrt(eps_b / c).
-Measured on the manipulator (README): at home with the shipped friction,
-eps_b = 2 kappa eps sum_j fc_j |r_j| = 0.4 eps [W units / s]; the tests check the vector-field
-bound by finite differences and that W rises only inside the set along a run.
+On the manipulator at home (fc_j = 0.05 N m, |r_j| = 3.14 /kg): eps_b = 0.262 eps [1/s, W's
+units per second, eps in m] at rest. The tests check the vector-field bound by finite
+differences with the worst admissible friction (and that it is reached to within a factor 2,
+so it is not loose), and that along a run W never rises by more than eps_b dt per step.
 
 What it gives up: inside the layer the robust term no longer dominates the worst stiction, so
 the mechanism may rest where the torque the law spends, about 2 fc |s| / eps per joint, is
