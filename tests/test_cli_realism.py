@@ -93,3 +93,23 @@ def test_the_default_run_has_no_x_meas(paper: Any, tmp_path: Path,
     assert "sensor" not in out and "adapt guard" not in out
     with np.load(npz) as z:
         assert "x_meas" not in z.files
+
+
+def test_the_recording_draws_x_meas_beside_x(paper: Any, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    from clfadapt.io.recording import read_recording
+
+    rrd, npz = tmp_path / "r.rrd", tmp_path / "r.npz"
+    assert _main(paper, ["--plant", "mujoco", "--duration", "0.3", "--noise", "0.01,0.05",
+                         "--out", str(rrd), "--npz", str(npz)]) == 0
+    capsys.readouterr()
+    data = read_recording(rrd)
+    with np.load(npz) as z:
+        xm, x = z["x_meas"], z["x"]
+    for k, path in enumerate(("state/position/x", "state/position/y", "state/velocity/x",
+                              "state/velocity/y")):
+        np.testing.assert_array_equal(data[path][1], x[:, k])
+        np.testing.assert_array_equal(data[path + "_meas"][1], xm[:, k])
+    # without a sensor there is no such entity
+    assert _main(paper, ["--plant", "mujoco", "--duration", "0.05", "--out", str(rrd)]) == 0
+    assert "state/position/x_meas" not in read_recording(rrd)

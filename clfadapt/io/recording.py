@@ -6,6 +6,8 @@ Layout of a recording (timeline ``sim_time``, a duration in seconds, stored in i
 
     state/position/x, state/position/y     X1, position error          [position_unit]
     state/velocity/x, state/velocity/y     X2, velocity                [position_unit/s]
+    state/position/x_meas, .../y_meas      X1 as the controller saw it (sensor stage only)
+    state/velocity/x_meas, .../y_meas      X2 as the controller saw it (sensor stage only)
     c_hat/c11 .. c_hat/c22                 adaptive estimate of C      [c_unit]
     c_hat/c11_true .. c_hat/c22_true       true C, constant reference  [c_unit]
     tau/tau1 .. tau/tauk                   actuator torques, any k >= 1 [tau_unit]
@@ -317,6 +319,7 @@ class Recorder:
         self._has_events = False  # the blueprint shows the Events panel only once this is True
         self._chains_styled = False
         self._symlog_styled = False
+        self._x_meas_styled = False
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -547,6 +550,7 @@ class Recorder:
         chains: np.ndarray | None = None,
         ee: np.ndarray | None = None,
         target: np.ndarray | None = None,
+        x_meas: np.ndarray | None = None,
     ) -> None:
         """Log one chunk of n consecutive steps (one ``send_columns`` per entity).
 
@@ -563,6 +567,8 @@ class Recorder:
         ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
         target: (2,) absolute target position [position_unit] (mechanism only; static, re-logged
             only when it changes).
+        x_meas: (n, 4) what the controller saw (a sensor stage), drawn thin and light beside
+            x in the position and velocity panels; None (no sensor): nothing.
 
         An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a shape
         mismatch (nothing of the chunk is logged then).
@@ -587,6 +593,7 @@ class Recorder:
         chains_a = None if chains is None else self._check_chains(chains, n)
         ee_a = None if ee is None else self._check("ee", ee, (n, 2))
         target_a = None if target is None else self._check("target", target, (2,))
+        xm = None if x_meas is None else self._check("x_meas", x_meas, (n, 4))
         if chains_a is not None and self.n_chains is None:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
@@ -599,6 +606,8 @@ class Recorder:
         send("state/position/y", indexes=idx, columns=_scalar_column(x[:, 1]))
         send("state/velocity/x", indexes=idx, columns=_scalar_column(x[:, 2]))
         send("state/velocity/y", indexes=idx, columns=_scalar_column(x[:, 3]))
+        if xm is not None:
+            self._log_x_meas(idx, xm)
         ends = [_time_column(t[[0, -1]])]
         for k, c in enumerate(_C_ENTRIES):
             i, j = divmod(k, 2)
@@ -624,6 +633,21 @@ class Recorder:
         self._n_logged += n
         self._last_t = float(t[-1])
         self._flush_chunk()
+
+    def _log_x_meas(self, idx: list[rr.TimeColumn], xm: np.ndarray) -> None:
+        """``state/{position,velocity}/{x,y}_meas``: styled (thin, light, "x seen") once."""
+        paths = ("state/position/x_meas", "state/position/y_meas", "state/velocity/x_meas",
+                 "state/velocity/y_meas")
+        if not self._x_meas_styled:
+            pos_u = _unit_suffix(self.position_unit)
+            vel_u = _unit_suffix(self.velocity_unit)
+            names = (f"x seen{pos_u}", f"y seen{pos_u}", f"vx seen{vel_u}", f"vy seen{vel_u}")
+            for k, (path, name) in enumerate(zip(paths, names, strict=True)):
+                self._rec.log(path, rr.SeriesLines(names=name, colors=[_TAB_LIGHT[k % 2]],
+                                                   widths=1.0), static=True)
+            self._x_meas_styled = True
+        for k, path in enumerate(paths):
+            self._rec.send_columns(path, indexes=idx, columns=_scalar_column(xm[:, k]))
 
     def _log_mechanism(
         self,

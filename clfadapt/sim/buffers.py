@@ -40,7 +40,8 @@ def check_timing(duration: float, dt: float) -> int:
     return round(duration / dt)
 
 
-SINK_EXTRAS = ("chains", "ee")  # per-sample extras a sink is given (the rest stay in memory)
+SINK_EXTRAS = ("chains", "ee", "x_meas")  # per-sample extras a sink is given (the rest stay in
+# memory); x_meas only exists with a sensor stage
 
 
 class Buffers:
