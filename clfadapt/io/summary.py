@@ -45,7 +45,7 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
 
     ts = settle_position_2pct(res)
     rows = [("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s"),
-            ("torque TV", f"{torque_tv_per_s(res):.4g} N m/s (total variation of tau per s)")]
+            ("torque TV", f"{torque_tv_per_s(res):.4g} per s (total variation of tau)")]
     meta = res.meta
     for key, label in (("sensor", "sensor"), ("adapt_guard", "adapt guard"),
                        ("payload", "payload"), ("model_error", "model error")):
