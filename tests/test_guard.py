@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.paper.constants import PAPER_C, PAPER_J
+from clfadapt.paper.constants import PAPER_C
 from clfadapt.paper.scenarios import Scenario, make_view, run_engine, run_ode
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.guard import AdaptGuard, GuardedController, deadzone_threshold

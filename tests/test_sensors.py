@@ -83,7 +83,7 @@ def test_forward_kinematics_inverts_the_ik_and_is_least_squares(rng: np.random.G
 
 
 def test_encoder_quantizes_and_its_velocity_is_the_stated_filter() -> None:
-    view = _view_at(make_view("manipulator").home_position() + [0.03, -0.01])
+    view = _view_at(make_view("manipulator").home_position() + np.array([0.03, -0.01]))
     s = EncoderSensor(view, 4096, tau=0.02)
     x1x, x1y, vx, vy = s.measure(0.0, 0.0, 0.0, 0.0, 0.0)
     assert (vx, vy) == (0.0, 0.0)  # v_0 = 0
@@ -93,7 +93,7 @@ def test_encoder_quantizes_and_its_velocity_is_the_stated_filter() -> None:
     assert 0.0 < err < 2 * step  # quantized (not exact), by about a count
     # the filter: move the EE by d and read again at h = 1 ms
     sp, sv = s.noise_level()
-    view2 = _view_at(view.ee_position() + [2e-3, 0.0])
+    view2 = _view_at(view.ee_position() + np.array([2e-3, 0.0]))
     s.view = view2  # same sensor state, new joint angles
     p2x, p2y, vx, vy = s.measure(1e-3, 0.0, 0.0, 0.0, 0.0)
     k = 1e-3 / (0.02 + 1e-3)

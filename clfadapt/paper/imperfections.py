@@ -78,7 +78,6 @@ def active(sc: Any) -> bool:
 
 def validate(sc: Any) -> None:
     """ConfigurationError (one line) for a bad or inapplicable spec."""
-    from clfadapt.sim.controller_model import perturb_inertia  # noqa: F401 (import check)
     from clfadapt.sim.payload import parse_payload
     from clfadapt.taskspace.guard import GUARDS
 
@@ -125,13 +124,11 @@ def validate(sc: Any) -> None:
         raise ConfigurationError("--encoder needs revolute active joints: plant manipulator")
 
 
-def noise_level(sc: Any, sensor: Any) -> tuple[float, float] | None:
-    """(sigma_p [m], sigma_v [m/s]) of the scenario's sensor; None without one."""
-    return None if sensor is None else sensor.noise_level()
-
-
 def guard_controller(sc: Any, ctrl: Any, sensor: Any = None, dt: float | None = None) -> Any:
-    """``ctrl`` behind the scenario's adapt guard (``ctrl`` itself for ``none``)."""
+    """``ctrl`` behind the scenario's adapt guard (``ctrl`` itself for ``none``).
+
+    The runs wrap the scenario's own CLF controller only: a controller passed to ``run_engine``
+    or ``run_ode`` is used as it is (sims/paper.py refuses a guard with ``--peer``)."""
     from clfadapt.taskspace.guard import AdaptGuard, GuardedController, deadzone_threshold
 
     if sc.adapt_guard == "none":

@@ -17,10 +17,11 @@ computes (without it the mass change has no effect at all: measured, and pinned 
 It also recomputes what the compiler derives from the masses (subtree masses, the constraint
 regularisation's inverse weights), as if the model had been compiled with the payload. That
 step's ``mj_step2`` still uses the mass matrix factored in its ``mj_step1``, so the engine
-feels the payload from the next step on (t = T + dt, one step late). The velocity is kept: the payload is picked up
-moving with the end effector (no impact). The controller must not see it: with a payload the
-scenario gives the controller a :class:`~clfadapt.sim.controller_model.NominalModel`, a copy
-of the model taken before the payload is added.
+feels the payload from the next step on (t = T + dt, one step late). The velocity is kept:
+the payload is picked up moving with the end effector (no impact). The controller must not see
+it: with a payload the scenario gives the controller a
+:class:`~clfadapt.sim.controller_model.NominalModel`, a copy of the model taken before the
+payload is added.
 """
 
 from __future__ import annotations

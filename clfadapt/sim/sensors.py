@@ -154,7 +154,7 @@ class EncoderSensor(Sensor):
         """The EE position [m] (absolute) from the quantized joints, warm-started."""
         from clfadapt.robots.planar_pm import planar_pm_fk
 
-        qp = self.view.data.qpos
+        qp = self.view.data.qpos.tolist()
         dq = self.dq
         q = [round(qp[a] / dq) * dq - o for a, o in zip(self._qadr, self._off, strict=True)]
         bases, l1, l2 = self._geom

@@ -78,7 +78,7 @@ __all__ = ["DEADZONE_KAPPA", "GUARDS", "AdaptGuard", "GuardedController", "deadz
 GUARDS = ("none", "projection", "sigma", "deadzone")
 DEADZONE_KAPPA = 3.0  # d0 = kappa * rms of the noise vector (module docstring)
 DEFAULT_CHAT_BOUND = 50.0  # ||Chat||_F <= B; contains C1 and C2
-DEFAULT_SIGMA = 0.05  # [1/s] sigma-modification leak (README: measured choice)
+DEFAULT_SIGMA = 0.05  # [1/s] leak time 20 s, longer than the 14 s settling (README)
 
 
 def deadzone_threshold(p_std: float, v_std: float, kappa: float = DEADZONE_KAPPA) -> float:
@@ -226,7 +226,8 @@ class GuardedController:
         kernel = float_kernel(inner)
         if kernel is None:
             raise ConfigurationError(
-                f"an adapt guard needs a controller with a float kernel, got {type(inner).__name__}")
+                "an adapt guard needs a controller with a float kernel, got "
+                f"{type(inner).__name__}")
         self.inner, self.guard = inner, guard
         rates = guard.rates
 
