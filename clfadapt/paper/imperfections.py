@@ -113,6 +113,15 @@ def validate(sc: Any) -> None:
                                               and sc.boundary_layer > 0.0):
         raise ConfigurationError(f"--boundary-layer must be positive [m], got "
                                  f"{sc.boundary_layer:g}")
+    tracking = getattr(sc, "reference", "point") != "point"
+    special_law = (getattr(sc, "fault_mode", "none") != "none"
+                   or sc.law == "prop1-bounded")
+    if sc.boundary_layer is not None and (tracking or special_law):
+        raise ConfigurationError("--boundary-layer is a term of the regulation laws prop1 and "
+                                 "paper-B; not with --reference, --fault-mode or prop1-bounded yet")
+    if sc.adapt_guard != "none" and tracking:
+        raise ConfigurationError("--adapt-guard guards the regulation laws' adaptation; not with "
+                                 "--reference yet")
     if sc.plant == "ode":
         for flag, on in (("--noise", sc.noise is not None), ("--encoder", sc.encoder is not None),
                          ("--payload", sc.payload is not None),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -12,16 +12,18 @@ from clfadapt import robots
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper import imperfections
+from clfadapt.paper import fault_runs, imperfections
 from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
-from clfadapt.sim.stages import HiddenForce
+from clfadapt.sim.references import Trajectory, check_path, parse_reference
+from clfadapt.sim.stages import HiddenForce, Stages
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.tracking import TrackingController
 
 DEFAULT_PAPER_B_BOUND = 50.0  # torque bound for paper-B when none is given (paper's units)
 
@@ -86,6 +88,12 @@ class Scenario:
     v_eps: float = 1e-2  # [rad/s] smooth-sign scale of the friction compensation
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
+    faults: tuple[Any, ...] = ()  # motor fault specs or MotorFaults (clfadapt.sim.faults)
+    fault_mode: str = "none"  # none | known | detect (clfadapt.paper.fault_runs)
+    torque_limit: float | None = None  # [N m] per motor, enforced by the plant (ctrlrange)
+    # x_d(t) to track: "point" (regulation), "circle:R,F", "lissajous:AX,AY,FX,FY",
+    # "minjerk:DX,DY,T" (clfadapt.sim.references) or a Trajectory; x0 is then the error
+    reference: str | Trajectory = "point"
     # sensing and model of a real robot (clfadapt.paper.imperfections); defaults = ideal world
     noise: tuple[float, float] | None = None  # (P [m], V [m/s]) std on what the controller sees
     encoder: int | None = None  # counts per revolution on the active joints (manipulator)
@@ -124,6 +132,20 @@ class Scenario:
     def delta_profile(self) -> DeltaProfile:
         return self.delta if isinstance(self.delta, DeltaProfile) else parse_delta(self.delta)
 
+    def reference_profile(self) -> Trajectory | None:
+        """The trajectory to track; None for ``point`` (regulation, today's runs)."""
+        return parse_reference(self.reference)
+
+    def check_reference(self, view: Any = None, model_path: str | None = None) -> None:
+        """ConfigurationError unless the whole reference path stays in the workspace, away
+        from singularities (:func:`~clfadapt.sim.references.check_path`), on ``view`` or on
+        a fresh view of the plant (its shipped model, or ``model_path``)."""
+        ref = self.reference_profile()
+        if ref is None or self.plant == "ode":
+            return
+        check_path(ref, self.duration, self.dt,
+                   prepare_view(self, model_path) if view is None else view)
+
     def validate(self) -> None:
         if self.C is None:
             parse_case(self.case)
@@ -138,16 +160,27 @@ class Scenario:
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
+        fault_runs.validate(self)
+        self.reference_profile()
+        if self.reference_profile() is not None and (
+                self.faults or self.fault_mode != "none" or self.law == fault_runs.BOUNDED_LAW):
+            raise ConfigurationError(
+                "tracking (--reference) does not take motor faults, --fault-mode or the "
+                "bounded law yet")
         imperfections.validate(self)
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
+        special = fault_runs.controller(self, **kwargs)
+        if special is not None:  # faults, fault modes, the bounded law
+            return special
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
             bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
         if self.boundary_layer is not None:
             kwargs.setdefault("boundary_layer", self.boundary_layer)
-        return TaskSpaceController(
+        cls = TaskSpaceController if self.reference_profile() is None else TrackingController
+        return cls(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
             torque_bound=bound, **kwargs,
         )
@@ -179,9 +212,13 @@ def run_ode(
     """
     sc.validate()
     C = sc.c_true()
-    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile())
+    ref = sc.reference_profile()
+    plant: PaperODEPlant | NaNFault = PaperODEPlant(C=C, delta=sc.delta_profile(),
+                                                    reference=ref)
     if sc.fault_nan_at is not None:
         plant = NaNFault(plant, sc.fault_nan_at)
+    if sc.torque_limit is not None:
+        plant = fault_runs.TorqueLimitedODE(plant, sc.torque_limit)
     ctrl = sc.controller() if controller is None else controller
     if controller is None:
         ctrl = imperfections.guard_controller(sc, ctrl)  # the ODE's RK4: no Euler projection
@@ -192,10 +229,15 @@ def run_ode(
             "gamma": sc.adaptation_gain()}
     if sc.adapt_guard != "none" and controller is None:
         meta["adapt_guard"] = ctrl.guard.describe()
+    if ref is not None:
+        meta["reference"] = ref.spec
+        kwargs["reference"] = ref
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    return simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
-                        meta=meta, **kwargs)
+    res = simulate_ode(plant, ctrl, x0, C, duration=sc.duration, dt=sc.dt, sink=sink,
+                       meta=meta, **kwargs)
+    fault_runs.annotate(res, sc, None, ctrl)
+    return res
 
 
 def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]:
@@ -239,6 +281,8 @@ def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
     view = make_view(sc.plant, model_path)
     if not sc.friction:
         view.remove_friction()
+    if sc.torque_limit is not None:
+        fault_runs.set_torque_limit(view, sc.torque_limit)
     return view
 
 
@@ -262,17 +306,45 @@ def run_engine(
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain(), "friction": sc.friction,
             "compensate": sc.compensate}
+    motors = fault_runs.motor_stage(sc, view.k)
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(
             sc, view, HiddenForce(C, sc.delta_profile(), _nan_from(sc.fault_nan_at)))
         if stages is not None:
-            kwargs["stages"] = stages
+            kwargs["stages"] = stages if motors is None else replace(stages, actuator=motors)
         if controller is None:
             ctrl = imperfections.guard_controller(sc, ctrl, sensor, sc.dt)
         meta.update(more, adapt_guard=getattr(getattr(ctrl, "guard", None), "describe",
                                                lambda: "none")())
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    return simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
-                           dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
-                           **kwargs)
+    if motors is not None and "stages" not in kwargs:
+        nan_from = np.inf if sc.fault_nan_at is None else float(sc.fault_nan_at)
+        kwargs["stages"] = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from),
+                                  actuator=motors)
+    ref = sc.reference_profile()
+    if ref is not None:
+        _track(sc, view, ctrl, ref, C, meta, kwargs)
+    res = simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
+                          dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
+                          **kwargs)
+    fault_runs.annotate(res, sc, motors, ctrl)
+    return res
+
+
+def _track(sc: Scenario, view: Any, ctrl: Any, ref: Trajectory, C: np.ndarray,
+           meta: dict[str, Any], kwargs: dict[str, Any]) -> None:
+    """A tracking run on an engine plant: the path checked against the workspace, the
+    trajectory as the reference stage, and the controller bound to the engine when it asks
+    (``bind_engine(view)``: the peers that need the task-space Coriolis matrix)."""
+    check_path(ref, sc.duration, sc.dt, view)
+    stages = kwargs.get("stages")
+    if stages is None:
+        nan_from = np.inf if sc.fault_nan_at is None else float(sc.fault_nan_at)
+        stages = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from))
+    if stages.reference is None:
+        kwargs["stages"] = replace(stages, reference=ref)
+    bind = getattr(ctrl, "bind_engine", None)
+    if bind is not None:
+        bind(view)
+    meta["reference"] = ref.spec
