@@ -51,6 +51,9 @@ def _main(paper: Any, argv: list[str]) -> int:
     (["--boundary-layer", "0"], "--boundary-layer must be positive"),
     (["--seed", "x"], "invalid int value"),
     (["--adapt-guard", "sigma", "--peer", "pd"], "not a peer's"),
+    (["--adapt-guard", "sigma", "--reference", "circle:0.01,0.1"], "not with --reference"),
+    (["--boundary-layer", "1e-3", "--fault", "motor1:off@1", "--fault-mode", "known"],
+     "not with --reference, --fault-mode or prop1-bounded"),
 ])
 def test_bad_specs_exit_2_with_one_line_and_no_file(
         paper: Any, args: list[str], match: str, tmp_path: Path,
@@ -113,3 +116,18 @@ def test_the_recording_draws_x_meas_beside_x(paper: Any, tmp_path: Path,
     # without a sensor there is no such entity
     assert _main(paper, ["--plant", "mujoco", "--duration", "0.05", "--out", str(rrd)]) == 0
     assert "state/position/x_meas" not in read_recording(rrd)
+
+
+def test_sensing_stages_combine_with_a_motor_fault(paper: Any, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """A dead motor (the motors stage of the fault work) and noise (the sensor stage) in one
+    run: both act, and x_meas is logged."""
+    npz = tmp_path / "r.npz"
+    assert _main(paper, ["--plant", "manipulator", "--duration", "1.5", "--noise", "1e-5,1e-3",
+                         "--fault", "motor1:off@1", "--model-error", "5", "--no-record",
+                         "--npz", str(npz)]) == 0
+    capsys.readouterr()
+    with np.load(npz) as z:
+        t, tau, noise = z["t"], z["tau"], z["x_meas"] - z["x"]
+    assert np.all(tau[t > 1.0 + 1e-9, 0] == 0.0) and np.any(tau[t < 1.0, 0] != 0.0)
+    assert 5e-4 < noise[:, 2:].std() < 2e-3
