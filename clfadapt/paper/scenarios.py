@@ -12,7 +12,7 @@ from clfadapt import robots
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper import fault_runs
+from clfadapt.paper import fault_runs, imperfections
 from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
@@ -94,6 +94,18 @@ class Scenario:
     # x_d(t) to track: "point" (regulation), "circle:R,F", "lissajous:AX,AY,FX,FY",
     # "minjerk:DX,DY,T" (clfadapt.sim.references) or a Trajectory; x0 is then the error
     reference: str | Trajectory = "point"
+    # sensing and model of a real robot (clfadapt.paper.imperfections); defaults = ideal world
+    noise: tuple[float, float] | None = None  # (P [m], V [m/s]) std on what the controller sees
+    encoder: int | None = None  # counts per revolution on the active joints (manipulator)
+    encoder_tau: float = 0.05  # [s] time constant of the encoder's velocity filter
+    seed: int = 0  # seeds the noise and the model error
+    adapt_guard: str = "none"  # none | projection | sigma | deadzone (clfadapt.taskspace.guard)
+    chat_bound: float = 50.0  # projection: ||Chat||_F <= chat_bound
+    sigma: float = 0.05  # [1/s] sigma-modification
+    deadzone: float | None = None  # dead zone on |X|; None = the rule from the noise level
+    payload: tuple[float, float] | None = None  # (kg, pick-up time [s]), unknown to the controller
+    model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
+    boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -155,6 +167,7 @@ class Scenario:
             raise ConfigurationError(
                 "tracking (--reference) does not take motor faults, --fault-mode or the "
                 "bounded law yet")
+        imperfections.validate(self)
 
     def controller(self, **kwargs: Any) -> TaskSpaceController:
         special = fault_runs.controller(self, **kwargs)
@@ -164,6 +177,8 @@ class Scenario:
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
             bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
+        if self.boundary_layer is not None:
+            kwargs.setdefault("boundary_layer", self.boundary_layer)
         cls = TaskSpaceController if self.reference_profile() is None else TrackingController
         return cls(
             gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
@@ -205,11 +220,15 @@ def run_ode(
     if sc.torque_limit is not None:
         plant = fault_runs.TorqueLimitedODE(plant, sc.torque_limit)
     ctrl = sc.controller() if controller is None else controller
+    if controller is None:
+        ctrl = imperfections.guard_controller(sc, ctrl)  # the ODE's RK4: no Euler projection
     x0 = PAPER_X0 if sc.x0 is None else np.asarray(sc.x0, dtype=float)
     meta = {"case": sc.case, "plant": "ode", "law": sc.law, "robust": sc.robust,
             "delta": str(sc.delta),
             "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain()}
+    if sc.adapt_guard != "none" and controller is None:
+        meta["adapt_guard"] = ctrl.guard.describe()
     if ref is not None:
         meta["reference"] = ref.spec
         kwargs["reference"] = ref
@@ -267,6 +286,10 @@ def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
     return view
 
 
+def _nan_from(t: float | None) -> float:
+    return np.inf if t is None else float(t)
+
+
 def run_engine(
     sc: Scenario, sink: Sink | None = None, controller: Any = None,
     model_path: str | None = None, view: Any = None, **kwargs: Any,
@@ -283,9 +306,18 @@ def run_engine(
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain(), "friction": sc.friction,
             "compensate": sc.compensate}
+    motors = fault_runs.motor_stage(sc, view.k)
+    if imperfections.active(sc) and "stages" not in kwargs:
+        sensor, stages, more = imperfections.engine_stages(
+            sc, view, HiddenForce(C, sc.delta_profile(), _nan_from(sc.fault_nan_at)))
+        if stages is not None:
+            kwargs["stages"] = stages if motors is None else replace(stages, actuator=motors)
+        if controller is None:
+            ctrl = imperfections.guard_controller(sc, ctrl, sensor, sc.dt)
+        meta.update(more, adapt_guard=getattr(getattr(ctrl, "guard", None), "describe",
+                                               lambda: "none")())
     if "W_fn" not in kwargs:
         kwargs["W_fn"] = W_function(ctrl, C)
-    motors = fault_runs.motor_stage(sc, view.k)
     if motors is not None and "stages" not in kwargs:
         nan_from = np.inf if sc.fault_nan_at is None else float(sc.fault_nan_at)
         kwargs["stages"] = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from),
