@@ -83,11 +83,19 @@ def test_nan_at_one_second_stops_cleanly(tmp_path: Path, plant: str, t_last: flo
     assert any("diverged" in str(e) for e in events)
 
 
+def _default_sigint() -> None:
+    """In the child, before exec: SIGINT back to its default (Python then raises
+    KeyboardInterrupt on it), whatever the test process inherited."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_the_recording(tmp_path: Path) -> None:
     rrd = tmp_path / "int.rrd"
+    # A process started with SIGINT ignored (a background job, nohup) passes that on to its
+    # children, and a child that ignores SIGINT would never see the Ctrl-C: restore the default.
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--duration", "600", "--out",
                              str(rrd)], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     deadline = time.time() + 60
     while time.time() < deadline and (not rrd.exists() or rrd.stat().st_size < 200_000):
         time.sleep(0.2)
