@@ -28,6 +28,7 @@ from clfadapt.sim.ode_loop import simulate_ode
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
+from independent import GeneralLaw, numpy_law
 
 FIELDS = ("t", "x", "tau", "c_hat", "V", "W", "a", "beta", "saturated")
 
@@ -89,6 +90,40 @@ def _run(s: dict[str, Any], controller: Any = None, **kw: Any) -> Any:
                            dt=s["dt"], W_fn=s["W_fn"], **kw)
 
 
+class Shadow:
+    """Calls the controller, and beside it the independent numpy law on the same input; keeps
+    the largest gap (a plain callable: the loops take their generic path with it)."""
+
+    def __init__(self, ctrl: TaskSpaceController) -> None:
+        self.ctrl, self.calls, self.gap, self.sat_diff = ctrl, 0, 0.0, 0
+
+    def __call__(self, st: TaskSpaceState, c_hat: np.ndarray) -> Any:
+        out = TaskSpaceController.__call__(self.ctrl, st, c_hat)
+        ref = numpy_law(self.ctrl, st, c_hat)
+        self.calls += 1
+        for got, want in zip(out[:5], ref[:5], strict=True):
+            want = np.asarray(want)
+            gap = np.max(np.abs(np.asarray(got) - want) / (1e-3 + np.abs(want)))
+            self.gap = max(self.gap, float(gap))
+        self.sat_diff += out.saturated != ref.saturated
+        return out
+
+    def check(self) -> None:
+        assert self.calls > 0 and self.gap < 1e-9 and self.sat_diff == 0, (self.gap,
+                                                                            self.sat_diff)
+
+
+def _assert_close(a: Any, b: Any, rtol: float = 1e-9, atol: float = 1e-11) -> None:
+    """The same run up to round-off: an independent reference gives other last bits."""
+    assert (a.status, a.message) == (b.status, b.message)
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=rtol, atol=atol,
+                                   err_msg=f)
+    assert a.extras.keys() == b.extras.keys()
+    for k in a.extras:
+        np.testing.assert_allclose(a.extras[k], b.extras[k], rtol=rtol, atol=atol, err_msg=k)
+
+
 def _assert_same(a: Any, b: Any) -> None:
     assert (a.status, a.message) == (b.status, b.message)
     for f in FIELDS:
@@ -114,14 +149,19 @@ def _assert_same(a: Any, b: Any) -> None:
 def test_float_core_equals_the_controller_call(
     plant: str, kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """TaskSpaceController through law_floats vs the same controller behind a plain callable."""
+    """TaskSpaceController through law_floats vs the same controller behind a plain callable
+    (the same bits); along that run, every output is checked against the law written out
+    again in numpy (tests/independent.py), which does not run the kernel at all."""
     fault = kw.pop("fault_nan_at", None)
     s = _setup(plant, duration=1.0, **kw)
     ctrl = s["ctrl"]
-    slow = _run(s, lambda st, c: ctrl(st, c), fault_nan_at=fault)
+    shadow = Shadow(ctrl)
+    slow = _run(s, shadow, fault_nan_at=fault)
     monkeypatch.setattr(TaskSpaceController, "__call__", _unused)  # the fast path skips it
     fast = _run(s, fault_nan_at=fault)
     _assert_same(fast, slow)
+    assert shadow.calls == fast.t.size
+    shadow.check()
     if fault is None:
         assert fast.completed, fast.message
     else:
@@ -155,10 +195,15 @@ def test_raw_geometry_equals_the_view_methods(monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_law_matches_call_and_W_matches_numpy(rng: np.random.Generator) -> None:
+    """law_floats against the law written out in numpy (tests/independent.py: M != I, a 3x2
+    J, a random bias, friction, each robust term, paper-B, a torque bound), and __call__
+    against law_floats bit for bit (the FloatKernel promise)."""
     fr = FrictionModel(np.array([0.05, 0.02, 0.0]), np.array([0.01, 0.0, 0.03]), 1e-2)
     ctrls = [TaskSpaceController(gamma=np.array([[2.0, 0.5], [0.5, 1.0]]), friction=fr),
              TaskSpaceController(robust="paper"),
+             TaskSpaceController(robust="none", torque_bound=3.0, friction=fr),
              TaskSpaceController(law="paper-B", torque_bound=[1.0, 2.0, 0.5])]
+    n_saturated = 0
     C = np.array([[1.0, 2.0], [3.0, 4.0]])
     for ctrl in ctrls:
         for _ in range(200):
@@ -171,6 +216,15 @@ def test_law_matches_call_and_W_matches_numpy(rng: np.random.Generator) -> None:
             tau, d11, d12, d21, d22, V, a, beta, sat = ctrl.law_floats(
                 *x.tolist(), st.M.tolist(), st.J.tolist(), st.bias.tolist(),
                 *c_hat.reshape(-1).tolist())
+            ref = numpy_law(ctrl, st, c_hat)
+            np.testing.assert_allclose(tau, ref.tau, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose([[d11, d12], [d21, d22]], ref.c_hat_dot, rtol=1e-12,
+                                       atol=1e-14)
+            assert V == pytest.approx(ref.V, rel=1e-12, abs=1e-14)
+            assert a == pytest.approx(ref.a, rel=1e-10, abs=1e-12)
+            assert beta == pytest.approx(ref.beta, rel=1e-12, abs=1e-14)
+            assert sat == ref.saturated
+            n_saturated += sat
             assert out.tau.tolist() == tau
             assert out.c_hat_dot.tolist() == [[d11, d12], [d21, d22]]
             r1, r2 = -ctrl.gamma_matrix @ np.linalg.solve(st.M, 2.0 * (ctrl.P[2:] @ x))
@@ -184,6 +238,7 @@ def test_law_matches_call_and_W_matches_numpy(rng: np.random.Generator) -> None:
         E = np.ones((2, 2, 1))
         assert ctrl.W(0.0, E, np.zeros((2, 2, 1))) == pytest.approx(
             0.5 * float(np.sum(E * (ctrl.gamma_inv @ E))))
+    assert 50 < n_saturated < 350  # both branches of the bound were taken
 
 
 def test_math_sin_equals_numpy_sin(rng: np.random.Generator) -> None:
@@ -291,9 +346,13 @@ def test_ode_float_path_equals_the_controller_call(
                             **ode_kw)
 
     slow = go(lambda st, c: ctrl(st, c), sinks[1])
+    # Theorem 1 in its general form (CLFAdaptiveController on paper_uncertain_system, M = I,
+    # the paper's J): an independent reference for the whole run
+    ref = go(GeneralLaw(ctrl, plant.state(PAPER_X0).J), Capture())
     monkeypatch.setattr(TaskSpaceController, "__call__", _unused)  # the fast path skips it
     fast = go(ctrl, sinks[0])
     _assert_same(fast, slow)
+    _assert_close(fast, ref, atol=1e-10)
     assert len(sinks[0].calls) == len(sinks[1].calls) >= 1
     for j in range(8):
         np.testing.assert_array_equal(sinks[0].joined(j), sinks[1].joined(j))
