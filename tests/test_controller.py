@@ -185,3 +185,125 @@ def test_friction_compensation_enters_L_f_V() -> None:
     a1 = TaskSpaceController(robust="none", friction=fr)(st, np.zeros((2, 2))).a
     w = 2 * (PAPER_P[2:] @ x)
     assert a1 - a0 == pytest.approx(float(w @ (-PAPER_J.T @ fr.torque(PAPER_J @ x[2:]))))
+
+
+# -- independent references (issue 13): each of these fails for a one-line bug that the
+#    comparisons of the code with itself let through -----------------------------------------
+def _w(x: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """w = M^-1 v2 = (L_e V)^T for V = X^T P X, in numpy."""
+    return np.linalg.solve(M, 2.0 * (PAPER_P[2:] @ x))
+
+
+@pytest.mark.parametrize("coulomb", [0.0, 0.15])
+def test_theorem1_bound_with_a_bias_and_true_friction(
+    coulomb: float, rng: np.random.Generator
+) -> None:
+    """W' <= -sqrt(a^2 + beta^2) on a plant that has a Coriolis bias, M != I, a 3x2 J, every
+    corner of the delta box and (second case) the true Coulomb friction fc sgn(qd) + b qd,
+    which the law knows only through its smooth nominal model. W' is the central difference
+    of W along the true vector field (exact for a quadratic V up to round-off).
+
+    Catches: the bias dropped from the law (``fx, fy = 0.0, 0.0``), its sign, the friction
+    compensation or its robust cover rho_f dropped, w = M v2 instead of M^-1 v2."""
+    fc = np.array([coulomb, 0.5 * coulomb, coulomb])
+    b = np.array([0.02, 0.0, 0.05])
+    fr = FrictionModel(fc, b, 0.05)
+    ctrl = TaskSpaceController(gamma=np.array([[2.0, 0.5], [0.5, 1.0]]), friction=fr)
+    C = PAPER_C["C1"]
+    worst = -np.inf
+    for _ in range(150):
+        x = rng.normal(size=4)
+        c_hat = rng.normal(size=(2, 2)) * 3
+        bias = rng.normal(size=2) * 3
+        st = TaskSpaceState(x[:2], x[2:], M2, J3, bias)
+        out = ctrl(st, c_hat)
+        qd = J3 @ x[2:]
+        f_true = fc * np.sign(qd) + b * qd
+        for d in _box_corners(PAPER_N):
+            acc = np.linalg.solve(M2, J3.T @ (out.tau - f_true) - bias - C @ x[2:]
+                                  + d * x[2:])
+            xdot = np.concatenate((x[2:], acc))
+            h = 1e-6
+
+            def W(xx: np.ndarray, cc: np.ndarray) -> float:
+                return ctrl.W(float(xx @ PAPER_P @ xx), cc, C)
+
+            wdot = (W(x + h * xdot, c_hat + h * out.c_hat_dot)
+                    - W(x - h * xdot, c_hat - h * out.c_hat_dot)) / (2 * h)
+            bound = -math.hypot(out.a, out.beta)
+            assert wdot <= bound + 1e-6 * (1 + abs(bound))
+            worst = max(worst, wdot - bound)
+    assert worst > -0.5  # the worst corner comes close: the bound is tight, not vacuous
+
+
+def test_a_moves_by_minus_w_dot_bias(rng: np.random.Generator) -> None:
+    """a(bias) - a(0) = -w . bias with w = M^-1 v2 computed in numpy (L_f V has -M^-1 bias in
+    X2'); tau and beta do not depend on the bias except through p_s(a, beta)."""
+    for robust in ("worst-case", "paper", "none"):
+        ctrl = TaskSpaceController(robust=robust)
+        for _ in range(50):
+            x = rng.normal(size=4)
+            bias = rng.normal(size=2) * 2
+            c_hat = rng.normal(size=(2, 2))
+            st0 = TaskSpaceState(x[:2], x[2:], M2, J3, np.zeros(2))
+            a0 = ctrl(st0, c_hat).a
+            out = ctrl(st0._replace(bias=bias), c_hat)
+            assert out.a - a0 == pytest.approx(-float(_w(x, M2) @ bias), rel=1e-9, abs=1e-12)
+            assert out.beta == pytest.approx(float(np.sum((J3 @ _w(x, M2)) ** 2)), rel=1e-12)
+
+
+def test_w_is_M_inverse_v2_with_M_not_identity(rng: np.random.Generator) -> None:
+    """w = M^-1 v2 (numpy) enters L_g V = J w (so beta = |J w|^2), Chat' = -Gamma w X2^T, and
+    L_{Chat} V = -w . (Chat X2): a(Chat) - a(0) with robust = none."""
+    G = np.array([[1.5, -0.2], [-0.2, 0.7]])
+    ctrl = TaskSpaceController(gamma=G, robust="none")
+    for _ in range(50):
+        x = rng.normal(size=4)
+        A = rng.normal(size=(2, 2))
+        M = A @ A.T + 0.3 * np.eye(2)
+        w = _w(x, M)
+        st = TaskSpaceState(x[:2], x[2:], M, J3, np.zeros(2))
+        c_hat = rng.normal(size=(2, 2))
+        out = ctrl(st, c_hat)
+        assert out.beta == pytest.approx(float(np.sum((J3 @ w) ** 2)), rel=1e-10)
+        np.testing.assert_allclose(out.c_hat_dot, -np.outer(G @ w, x[2:]), rtol=1e-10,
+                                   atol=1e-13)
+        a0 = ctrl(st, np.zeros((2, 2))).a
+        assert out.a - a0 == pytest.approx(-float(w @ (c_hat @ x[2:])), rel=1e-9, abs=1e-12)
+        # L_f V = v1 . X2 when bias = 0: a(0) with robust none
+        v1 = 2.0 * (PAPER_P[:2] @ x)
+        assert a0 == pytest.approx(float(v1 @ x[2:]), rel=1e-12, abs=1e-12)
+        # tau = -p_s J w with Sontag's p_s (eq. (11) as printed, fine for a >= 0)
+        beta = float(np.sum((J3 @ w) ** 2))
+        p = (out.a + math.sqrt(out.a**2 + beta**2)) / beta
+        if out.a >= 0:
+            np.testing.assert_allclose(out.tau, -p * (J3 @ w), rtol=1e-9)
+
+
+def test_the_adversary_attains_the_worst_case_robust_term(rng: np.random.Generator) -> None:
+    """AdversarialDelta's d gives L_e V delta = w . (d X2) equal to the worst-case rho at the
+    same state (and the paper term for d = +N is w . (N X2)). With M != I; rho read off the
+    controller as a(worst-case) - a(none)."""
+    from clfadapt.paper.deltas import AdversarialDelta
+
+    adv = AdversarialDelta(PAPER_N)
+    worst = TaskSpaceController(robust="worst-case")
+    none = TaskSpaceController(robust="none")
+    paper = TaskSpaceController(robust="paper")
+    signs = set()
+    for _ in range(200):
+        x = rng.normal(size=4)
+        A = rng.normal(size=(2, 2))
+        M = A @ A.T + 0.3 * np.eye(2)
+        st = TaskSpaceState(x[:2], x[2:], M, J3, np.zeros(2))
+        c_hat = rng.normal(size=(2, 2))
+        rho = worst(st, c_hat).a - none(st, c_hat).a
+        w = _w(x, M)
+        d = adv(0.0, x, np.linalg.inv(M))
+        assert np.all(np.abs(d) == PAPER_N)
+        signs.add(tuple(np.sign(d)))
+        assert float(w @ (d * x[2:])) == pytest.approx(rho, rel=1e-9, abs=1e-12)
+        assert rho == pytest.approx(float(np.abs(w) @ (PAPER_N * np.abs(x[2:]))), rel=1e-9)
+        assert paper(st, c_hat).a - none(st, c_hat).a == pytest.approx(
+            float(w @ (PAPER_N * x[2:])), rel=1e-9, abs=1e-12)
+    assert len(signs) == 4  # every corner of the box was the worst somewhere
