@@ -1,0 +1,77 @@
+"""Mutation score of the test suite: apply each curated mutant to a temporary copy of the
+repository, run the tests that cover the mutated module, report killed / survived / timed out.
+
+Usage::
+
+    python scripts/mutation.py [--json PATH] [--only NAME[,NAME...]] [--timeout S] [--list]
+                               [--self-check]
+
+A benchmark, run by hand (not in CI): the full list takes about half an hour on a 2-core
+machine. The mutants, the runner and what "stale" means: :mod:`clfadapt.experiments.mutation`.
+The working tree is never modified. Exit status: 0 when every mutant that ran was killed, 1 if
+one survived, timed out, is stale or ambiguous, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from clfadapt.experiments import mutation as MU
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mutation.py", description=__doc__.splitlines()[0])
+    p.add_argument("--json", type=Path, help="write every outcome and the score here")
+    p.add_argument("--only", help="comma-separated mutant names (default: all)")
+    p.add_argument("--timeout", type=float, default=600.0,
+                   help="seconds per mutant before it counts as timed out (default 600)")
+    p.add_argument("--list", action="store_true", help="list the mutants and exit")
+    p.add_argument("--self-check", action="store_true",
+                   help="show that the copy is what gets tested, then exit")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        for m in MU.MUTANTS:
+            n = MU.count(m)
+            state = "ok" if n == 1 else ("stale" if n <= 0 else f"ambiguous ({n})")
+            print(f"{m.name:28s} {m.file.removeprefix('clfadapt/'):28s} {state:10s} "
+                  f"{m.description}")
+        return 0
+    if args.self_check:
+        res = MU.self_check()
+        print(res)
+        return 0 if res["ok"] else 1
+    try:
+        mutants = MU.select(args.only.split(",") if args.only else None)
+    except KeyError as exc:
+        print(f"mutation.py: error: unknown mutant(s): {exc.args[0]}", file=sys.stderr)
+        return 2
+    if not args.timeout > 0:
+        print("mutation.py: error: --timeout must be positive", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    print(f"{len(mutants)} mutants, each in a temporary copy of {MU.ROOT}", flush=True)
+    outcomes = MU.run_all(mutants, timeout_s=args.timeout,
+                          report=lambda o: print(MU.format_line(o), flush=True))
+    wall = time.perf_counter() - t0
+    print()
+    print(MU.format_table(outcomes))
+    print(f"\nwall {wall:.0f} s")
+    if args.json is not None:
+        MU.write_json(args.json, outcomes, {"wall_s": round(wall, 1),
+                                            "python": platform.python_version(),
+                                            "timeout_s": args.timeout})
+    s = MU.score(outcomes)["counts"]
+    return 0 if s["killed"] == len(outcomes) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
