@@ -90,6 +90,32 @@ def test_tiny_sweep_counts_and_settled_flags(tiny: dict[str, Any]) -> None:
     assert tiny["config"]["x0_radius"] == 10.0 and tiny["controller"]["gamma"] == 1.0
 
 
+# Seed 0, TINY: the outcomes computed once (commit after 71134bb, by this code) and pinned to
+# a few digits. Each number is also recomputed from a single run of its case in
+# test_each_case_is_its_own_run, so a change here means the law, the plant, the integrator,
+# the metric or the case draw changed, not the sweep's bookkeeping. (At dt = 10 ms the RK4
+# error is large: W rises by 128 on case 0; the pins are about the pipeline, not accuracy.)
+TINY_SETTLE = [12.45, None, None, 11.6]  # on the 10 ms grid
+TINY_FINAL_RATIO = [0.016681, 0.46482, 0.021539, 0.011466]
+TINY_PEAK_TAU = [2279.89, 60.480, 78.153, 454.62]
+TINY_IAE = [23.316, 50.274, 31.873, 20.554]
+
+
+def test_tiny_sweep_outcomes_have_their_values(tiny: dict[str, Any]) -> None:
+    cases = tiny["cases"]
+    assert [c["settle_2pct_s"] for c in cases] == [
+        None if v is None else pytest.approx(v, abs=1e-9) for v in TINY_SETTLE]
+    assert [c["final_ratio"] for c in cases] == pytest.approx(TINY_FINAL_RATIO, rel=1e-4)
+    assert [c["peak_tau"] for c in cases] == pytest.approx(TINY_PEAK_TAU, rel=1e-4)
+    assert [c["iae"] for c in cases] == pytest.approx(TINY_IAE, rel=1e-4)
+    # case 2 ends at 2.15% of |x0|: just outside the 2% band (not settled, but close)
+    assert 0.02 < cases[2]["final_ratio"] < 0.022
+    assert [c["params"]["delta"]["kind"] for c in cases] == ["const", "sin", "sin", "const"]
+    assert tiny["settle_2pct_s_percentiles"] == pytest.approx(
+        {"5": 11.6425, "25": 11.8125, "50": 12.025, "75": 12.2375, "95": 12.4075})
+    assert tiny["settle_2pct_s_max"] == pytest.approx(12.45)
+
+
 def test_each_case_is_its_own_run(tiny: dict[str, Any]) -> None:
     """The records are what scenarios.run gives on the case alone, and the settled flag is the
     2% settling time of |x| recomputed from that run."""

@@ -61,6 +61,25 @@ def test_report_keys(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
     assert rep["max_w_rise"] == max(c["max_w_rise"] for c in rep["cases"]) < 1e-6
 
 
+# Seed 7, 3 s at 1 ms: the outcomes computed once and pinned (none settles in 3 s; each case
+# has fallen to 36-66% of |x0|). A change means the law, the plant, the integrator or the
+# case draw changed.
+FINAL_RATIO_7 = [0.36384, 0.58560, 0.51045, 0.65512]
+PEAK_TAU_7 = [55.677, 76.280, 86.933, 42.517]
+IAE_7 = [4.0608, 17.649, 21.885, 12.686]
+
+
+def test_outcomes_have_their_values(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
+    cases = sweeps[1]["cases"]
+    assert [c["final_ratio"] for c in cases] == pytest.approx(FINAL_RATIO_7, rel=1e-4)
+    assert [c["peak_tau"] for c in cases] == pytest.approx(PEAK_TAU_7, rel=1e-4)
+    assert [c["iae"] for c in cases] == pytest.approx(IAE_7, rel=1e-4)
+    assert all(c["max_w_rise"] < 0 for c in cases)  # W fell on every step
+    assert [c["params"]["delta"]["kind"] for c in cases] == ["const", "const", "sin", "const"]
+    worst = [r["index"] for r in sweeps[1]["worst_cases"]["not_settled"]]
+    assert worst == [3, 1, 2, 0]  # largest |x(T)| / |x0| first
+
+
 def test_parameters_inside_the_box(sweeps: tuple[dict[str, Any], dict[str, Any]]) -> None:
     for c in sweeps[0]["cases"]:
         p = c["params"]
