@@ -6,13 +6,15 @@ import math
 
 import numpy as np
 import pytest
+from scipy.linalg import solve_continuous_lyapunov
 
 from clfadapt.control.synthesis import check_clf_conditions
-from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_N, PAPER_X0
+from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_N, PAPER_P, PAPER_X0
 from clfadapt.paper.scenarios import Scenario, run_ode
 from clfadapt.taskspace.baselines import (
     PEERS,
     REF10_LAMBDAS_LYAP_Q10,
+    REF10_P,
     ComputedTorque,
     PDFriction,
     Ref10,
@@ -23,6 +25,7 @@ from clfadapt.taskspace.baselines import (
 )
 from clfadapt.taskspace.controller import TaskSpaceOutput
 from clfadapt.taskspace.state import TaskSpaceState
+from independent import numpy_law
 
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])  # a 3x2 Jacobian (redundant)
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])
@@ -59,17 +62,66 @@ def _W_dot(ctrl, x: np.ndarray, c_hat: np.ndarray, C: np.ndarray, d: np.ndarray,
 @pytest.mark.parametrize("name", PEERS)
 @pytest.mark.parametrize(("M", "J"), [(np.eye(2), PAPER_J), (M2, J3)])
 def test_one_interface(name: str, M: np.ndarray, J: np.ndarray, rng: np.random.Generator) -> None:
+    """Every peer takes a TaskSpaceState and returns a TaskSpaceOutput, with the values its
+    definition gives: V (by the peer's own P or s), the Sontag relation |tau| = (a + hypot(a,
+    beta)) / sqrt(beta) where unsaturated (CLF peers), the task force J^T tau (force laws),
+    W = V + 1/2 |Chat - C|^2 (Gamma = I), and for prop1 / paper-B the whole output against
+    the law written out in numpy (tests/independent.py)."""
     ctrl = make_peer(name, None, c_true=C1)
     assert hasattr(ctrl, "torque_bound")
     if name not in ("paper-B", "ref10"):
         assert ctrl.torque_bound is None
+    else:
+        assert ctrl.torque_bound == 50.0
+    sontag = name in ("prop1", "paper-B", "ref10", "ref10-raw")
     for _ in range(5):
         x = rng.normal(size=4)
-        out = ctrl(_state(x, M, J, rng.normal(size=2)), rng.normal(size=(2, 2)))
+        bias = rng.normal(size=2)
+        c_hat = rng.normal(size=(2, 2))
+        st = _state(x, M, J, bias)
+        out = ctrl(st, c_hat)
         assert isinstance(out, TaskSpaceOutput)
         assert out.tau.shape == (J.shape[0],) and np.all(np.isfinite(out.tau))
         assert out.c_hat_dot.shape == (2, 2)
         assert isinstance(out.saturated, bool)
+        x1, x2 = x[:2], x[2:]
+        if name in ("prop1", "paper-B"):
+            ref = numpy_law(ctrl, st, c_hat)
+            np.testing.assert_allclose(out.tau, ref.tau, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(out.c_hat_dot, ref.c_hat_dot, rtol=1e-10, atol=1e-12)
+            assert (out.a, out.beta) == pytest.approx((ref.a, ref.beta), rel=1e-10, abs=1e-12)
+        if sontag:
+            P = REF10_P if name.startswith("ref10") else PAPER_P
+            assert out.V == pytest.approx(float(x @ P @ x), rel=1e-12)
+            norm = np.linalg.norm(out.tau)
+            free = (out.a + math.hypot(out.a, out.beta)) / math.sqrt(out.beta)
+            if out.saturated:
+                assert np.max(np.abs(out.tau)) == pytest.approx(50.0) and norm < free
+            else:
+                assert norm == pytest.approx(free, rel=1e-9)
+        elif name.startswith("slotine-li"):
+            s = x2 + x1  # Lambda = I
+            assert out.V == pytest.approx(0.5 * float(s @ M @ s), rel=1e-12)
+            r = -x1 if name == "slotine-li" else x2
+            F = M @ (-x2) + bias + c_hat @ r - s
+            np.testing.assert_allclose(J.T @ out.tau, F, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(out.c_hat_dot, -np.outer(s, r), rtol=1e-12)
+        elif name == "computed-torque":
+            F = M @ (-x1 - 2 * x2) + bias + C1 @ x2
+            np.testing.assert_allclose(J.T @ out.tau, F, rtol=1e-9, atol=1e-12)
+            A = np.block([[np.zeros((2, 2)), I2], [-I2, -2 * I2]])
+            P = solve_continuous_lyapunov(A.T, -np.eye(4))
+            assert out.V == pytest.approx(float(x @ P @ x), rel=1e-10)
+        else:  # pd
+            np.testing.assert_allclose(J.T @ out.tau, -x1 - 2 * x2 + bias, rtol=1e-9,
+                                       atol=1e-12)
+        if name not in ("pd", "computed-torque"):
+            E = c_hat - C1
+            assert ctrl.W(out.V, c_hat, C1) == pytest.approx(out.V + 0.5 * float(np.sum(E * E)),
+                                                            rel=1e-12)
+        if name not in ("prop1", "paper-B", "ref10", "ref10-raw", "slotine-li",
+                        "slotine-li-x2"):
+            assert np.all(out.c_hat_dot == 0)
     has_W = name not in ("pd",)
     assert hasattr(ctrl, "W") == has_W
     if name == "pd":
