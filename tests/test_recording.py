@@ -191,6 +191,13 @@ def test_mechanism_round_trip(tmp_path: Path) -> None:
 
     times, joints = read_component(path, "mechanism/world/joints", "Points2D:positions")
     assert times.size == n and np.stack(joints).shape == (n, 9, 2)
+    # the joints are the chains' points, chain by chain (A_1, B_1, tip_1, A_2, ...)
+    np.testing.assert_array_equal(np.stack(joints),
+                                  d["chains"].reshape(n, 9, 2).astype(np.float32))
+
+    times, ee_now = read_component(path, "mechanism/world/ee", "Points2D:positions")
+    np.testing.assert_allclose(times, d["t"], atol=1e-9)
+    np.testing.assert_array_equal(np.concatenate(ee_now), d["ee"].astype(np.float32))
 
     times, ee = read_component(path, "mechanism/world/ee_trail", "Points2D:positions")
     np.testing.assert_allclose(times, d["t"], atol=1e-9)
@@ -212,6 +219,9 @@ def test_mechanism_decimation_is_global_across_chunks(tmp_path: Path) -> None:
     times, strips = read_component(path, "mechanism/world/chains", "LineStrips2D:strips")
     np.testing.assert_allclose(times, d["t"][::10], atol=1e-9)
     np.testing.assert_allclose(np.stack(strips), d["chains"][::10].astype(np.float32))
+    times, ee = read_component(path, "mechanism/world/ee_trail", "Points2D:positions")
+    np.testing.assert_allclose(times, d["t"][::10], atol=1e-9)
+    np.testing.assert_array_equal(np.concatenate(ee), d["ee"][::10].astype(np.float32))
 
 
 def test_bad_shapes_and_config_raise(tmp_path: Path) -> None:

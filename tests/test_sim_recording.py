@@ -51,6 +51,32 @@ def test_recording_equals_the_simulated_arrays(tmp_path: Path, plant: str, k: in
         times, strips = read_component(rrd, "mechanism/world/chains", "LineStrips2D:strips")
         assert len(times) == 301  # every 10th of 3001 samples
         assert len(strips[0]) == 3  # three chains
+        _check_mechanism(rrd, times, np.stack(strips))
+
+
+def _check_mechanism(rrd: Path, times: np.ndarray, strips: np.ndarray) -> None:
+    """The drawn chains against the geometry, not against the run's own arrays: A_i are the
+    bases, each tip is the EE at target + X1 (X1 from the state channels at the same sim
+    time, so a drawing shifted by a sample shows), B_i = A_i + l1 (cos theta_i, sin theta_i)
+    with theta_i from the analytic IK of that EE position."""
+    from clfadapt.paper.scenarios import make_view
+    from clfadapt.robots.planar_pm import planar_pm_ik
+
+    view = make_view("manipulator")
+    rec = read_recording(rrd)
+    t_state = rec["state/position/x"][0]
+    rows = np.searchsorted(t_state, times - 1e-9)
+    np.testing.assert_allclose(t_state[rows], times, atol=1e-9)
+    x1 = np.column_stack((rec["state/position/x"][1][rows], rec["state/position/y"][1][rows]))
+    ee = view.target + x1
+    assert np.ptp(ee, axis=0).max() > 0.01  # the EE moved (over 1 cm): the check has teeth
+    for k in range(len(times)):
+        np.testing.assert_allclose(strips[k, :, 0], view.bases, atol=1e-7)
+        np.testing.assert_allclose(strips[k, :, 2], np.tile(ee[k], (3, 1)), atol=1e-7)
+        th, _ = planar_pm_ik(ee[k], view.bases, view.l1, view.l2, view.branch)
+        elbow = view.bases + np.asarray(view.l1).reshape(-1, 1) * np.column_stack(
+            (np.cos(th), np.sin(th)))
+        np.testing.assert_allclose(strips[k, :, 1], elbow, atol=1e-6)
 
 
 def test_rerun_verify_accepts_the_file(tmp_path: Path) -> None:
