@@ -75,6 +75,21 @@ def test_chain_points_are_the_analytic_ik(pm) -> None:  # type: ignore[no-untype
     np.testing.assert_allclose(pm.ee_position(), ee, atol=1e-9)
 
 
+def test_set_task_state_at_home_is_the_home_keyframe() -> None:
+    """The IK's elbow branches are the model's: placing the EE at home reproduces the MJCF's
+    home keyframe joint angles (an independent reference: the model file), and a point 1 cm
+    away moves every joint by less than 0.2 rad (the same assembly mode)."""
+    view = make_view("manipulator")
+    view.reset("home")
+    home = view.data.qpos.copy()
+    key = view.model.key("home").qpos
+    np.testing.assert_allclose(home, key, atol=1e-12)
+    view.set_task_state(view.home_position(), np.zeros(2))
+    np.testing.assert_allclose(view.data.qpos, key, atol=1e-9)
+    view.set_task_state(view.home_position() + np.array([0.01, 0.0]), np.zeros(2))
+    assert np.max(np.abs(view.data.qpos - key)) < 0.2
+
+
 # -- a recording against a closed-form solution ----------------------------------------------
 def test_recording_follows_the_closed_form(tmp_path: Path) -> None:
     """Computed torque with the true C on the ode plant (delta = 0) makes each axis

@@ -52,3 +52,35 @@ def test_metrics_of_a_hand_made_result() -> None:
     assert m.final_norm == pytest.approx(0.06)
     assert m.max_w_rise == 0.5
     assert m.saturated_fraction == pytest.approx(1 / 3)
+
+
+def test_summary_says_W_fell_only_if_it_fell_on_every_step() -> None:
+    """'W fell on every step' needs max_w_rise < 0: a step on which W stayed equal is not a
+    fall."""
+    from clfadapt.io.summary import summary
+
+    def res(W: list[float]) -> SimulationResult:
+        n = len(W)
+        return SimulationResult(t=np.arange(n) * 0.1, x=np.ones((n, 4)), tau=np.zeros((n, 2)),
+                                c_hat=np.zeros((n, 2, 2)), V=np.array(W), W=np.array(W),
+                                a=np.zeros(n), beta=np.zeros(n), saturated=np.zeros(n, bool),
+                                c_true=np.eye(2), meta={"dt": 0.1, "duration": 0.2,
+                                                        "gamma": 1.0})
+
+    def rise_line(W: list[float]) -> str:
+        return next(x for x in summary(res(W)).splitlines() if "largest rise of W" in x)
+
+    assert rise_line([3.0, 2.0, 1.0]).endswith("-1.000e+00 (W fell on every step)")
+    assert rise_line([3.0, 3.0, 1.0]).endswith("0.000e+00")
+    assert rise_line([3.0, 3.5, 1.0]).endswith("5.000e-01")
+
+
+def test_step_count_is_rounded_not_truncated() -> None:
+    """0.7 / 1e-3 = 699.9999999999999 in floats: 700 steps, 701 samples ending at 0.7 s."""
+    from clfadapt.paper.scenarios import Scenario, run_ode
+    from clfadapt.sim.buffers import check_timing
+
+    assert 0.7 / 1e-3 < 700
+    assert check_timing(0.7, 1e-3) == 700 and check_timing(0.3, 0.1) == 3
+    r = run_ode(Scenario(duration=0.7))
+    assert r.t.size == 701 and r.t[-1] == pytest.approx(0.7, abs=1e-12)

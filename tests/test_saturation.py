@@ -43,3 +43,16 @@ def test_scalar_bound_equals_the_same_vector_bound(rng: np.random.Generator) -> 
     u = rng.normal(scale=4.0, size=3).tolist()
     assert TorqueBound.parse(1.5).scale(u) == TorqueBound.parse([1.5] * 3).scale(u)
     assert TorqueBound.parse(2.0).max() == 2.0 and TorqueBound.parse([1.0, 4.0]).max() == 4.0
+
+
+def test_a_torque_on_the_bound_is_not_saturated() -> None:
+    """'saturated' means the bound scaled tau down: a torque exactly on the bound is left as it
+    is and not reported (both the float path and the numpy path)."""
+    tau = [0.75, -2.0, 1.25]
+    for bound in (2.0, [0.75, 2.0, 1.25], [1.0, 2.0, 2.0]):
+        tb = TorqueBound.parse(bound, k=3)
+        assert tb.scale(list(tau)) == (tau, False)
+        v, sat = apply_torque_bound(np.array(tau), tb)
+        assert not sat and v.tolist() == tau
+    assert TorqueBound.parse(1.999).scale(list(tau))[1]
+    assert apply_torque_bound(np.array(tau), TorqueBound.parse([0.75, 2.0, 1.2]))[1]
