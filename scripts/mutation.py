@@ -9,7 +9,8 @@ Usage::
 A benchmark, run by hand (not in CI): the full list takes about half an hour on a 2-core
 machine. The mutants, the runner and what "stale" means: :mod:`clfadapt.experiments.mutation`.
 The working tree is never modified. Exit status: 0 when every mutant that ran was killed, 1 if
-one survived, timed out, is stale or ambiguous, 2 on bad arguments.
+one survived, timed out, is stale or ambiguous, 2 on bad arguments, 3 when the unmutated tests
+fail (the control run).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the mutants and exit")
     p.add_argument("--self-check", action="store_true",
                    help="show that the copy is what gets tested, then exit")
+    p.add_argument("--no-control", action="store_true",
+                   help="skip the control run (the mutants' test files on an unmutated copy)")
     return p
 
 
@@ -58,6 +61,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("mutation.py: error: --timeout must be positive", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
+    if not args.no_control:
+        status, failed, secs = MU.control_run(mutants)
+        if status != "passed":
+            print(f"mutation.py: the unmutated tests do not pass ({status}: {failed}); "
+                  "fix that first", file=sys.stderr)
+            return 3
+        print(f"control run: the unmutated tests pass ({secs:.0f} s)", flush=True)
     print(f"{len(mutants)} mutants, each in a temporary copy of {MU.ROOT}", flush=True)
     outcomes = MU.run_all(mutants, timeout_s=args.timeout,
                           report=lambda o: print(MU.format_line(o), flush=True))

@@ -368,7 +368,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("summary-fell-strict", _C + "io/summary.py",
            '(" (W fell on every step)" if m.max_w_rise < 0 else "")',
            '(" (W fell on every step)" if m.max_w_rise <= 0 else "")',
-           ("tests/test_cli.py", "tests/test_readme.py", "tests/test_paper_ode.py"),
+           ("tests/test_result.py", "tests/test_cli.py"),
            "'W fell on every step' also when W stayed constant on a step"),
 )
 
@@ -416,14 +416,16 @@ def first_failure(output: str) -> str | None:
 
 
 def run_pytest(copy: Path, tests: Sequence[str], timeout_s: float,
-               python: str = sys.executable) -> tuple[str, int | None, str, float]:
+               python: str = sys.executable, pytest_args: Sequence[str] = (),
+               ) -> tuple[str, int | None, str, float]:
     """pytest -x on ``tests`` in ``copy``; (status, returncode, output, seconds).
 
     status is ``passed``, ``failed`` or ``timeout``. The run gets its own process group, so a
     timeout kills the subprocesses the tests started too.
     """
     cmd = [python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--rootdir",
-           str(copy), "-c", str(copy / "pyproject.toml"), *[str(copy / t) for t in tests]]
+           str(copy), "-c", str(copy / "pyproject.toml"), *pytest_args,
+           *[str(copy / t) for t in tests]]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=copy, env=_env(copy), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
@@ -438,7 +440,7 @@ def run_pytest(copy: Path, tests: Sequence[str], timeout_s: float,
 
 
 def run_mutant(mutant: Mutant, root: Path = ROOT, timeout_s: float = 600.0,
-               python: str = sys.executable) -> Outcome:
+               python: str = sys.executable, pytest_args: Sequence[str] = ()) -> Outcome:
     """Apply ``mutant`` to a temporary copy of ``root`` and run its tests there."""
     out = Outcome(mutant.name, mutant.file, "error", description=mutant.description,
                   origin=mutant.origin, tests=list(mutant.tests))
@@ -459,7 +461,7 @@ def run_mutant(mutant: Mutant, root: Path = ROOT, timeout_s: float = 600.0,
         path = copy / mutant.file
         text = path.read_text()
         path.write_text(text.replace(mutant.original, mutant.replacement, 1))
-        status, rc, log, secs = run_pytest(copy, mutant.tests, timeout_s, python)
+        status, rc, log, secs = run_pytest(copy, mutant.tests, timeout_s, python, pytest_args)
     out.seconds = round(secs, 1)
     if status == "timeout":
         out.status = "timeout"
@@ -496,6 +498,19 @@ def self_check(root: Path = ROOT, python: str = sys.executable,
                 and broken[0] == "failed"}
 
 
+def control_run(mutants: Sequence[Mutant], root: Path = ROOT, timeout_s: float = 1800.0,
+                python: str = sys.executable, pytest_args: Sequence[str] = (),
+                ) -> tuple[str, str | None, float]:
+    """Every test file the mutants use, once, on an unmutated copy: a kill only means
+    something if these pass. (status, first failing test, seconds)."""
+    files = sorted({t for m in mutants for t in m.tests if (root / t).is_file()})
+    with tempfile.TemporaryDirectory(prefix="mutant-control-") as tmp:
+        copy = Path(tmp)
+        copy_tree(root, copy)
+        status, _, log, secs = run_pytest(copy, files, timeout_s, python, pytest_args)
+    return status, first_failure(log), secs
+
+
 def select(names: Iterable[str] | None) -> list[Mutant]:
     """The mutants named (all for None); unknown names raise KeyError."""
     if not names:
@@ -508,11 +523,12 @@ def select(names: Iterable[str] | None) -> list[Mutant]:
 
 
 def run_all(mutants: Sequence[Mutant], root: Path = ROOT, timeout_s: float = 600.0,
-            report: Callable[[Outcome], None] | None = None) -> list[Outcome]:
+            report: Callable[[Outcome], None] | None = None,
+            pytest_args: Sequence[str] = ()) -> list[Outcome]:
     """Each mutant in turn (one at a time: the tests are CPU-bound)."""
     outcomes = []
     for m in mutants:
-        o = run_mutant(m, root, timeout_s)
+        o = run_mutant(m, root, timeout_s, pytest_args=pytest_args)
         outcomes.append(o)
         if report is not None:
             report(o)
