@@ -17,6 +17,8 @@ def test_settling_time() -> None:
     assert math.isnan(settling_time(t, np.array([1.0, 0.5, 0.4, 0.3, 0.2, 0.01])))
     assert math.isnan(settling_time(t, np.array([1.0, 0.5, 0.4, 0.3, 0.2, 0.1])))
     assert settling_time(t, np.zeros(6)) == 0.0
+    # 3% of |x(0)| is outside the 2% band (inside a 5% one): the band matters
+    assert settling_time(t, np.array([1.0, 0.5, 0.03, 0.01, 0.01, 0.01])) == 3.0
 
 
 def test_settling_time_is_band_sensitive() -> None:
