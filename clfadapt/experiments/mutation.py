@@ -81,7 +81,9 @@ _GENERAL = ("tests/test_controller.py", "tests/test_clf.py", "tests/test_synthes
 _DELTAS = ("tests/test_controller.py", "tests/test_stages.py", "tests/test_hot_path.py",
            "tests/test_paper_ode.py")
 _ODE = ("tests/test_paper_ode.py", "tests/test_hot_path.py", "tests/test_peers.py")
+_ODE_PLANT = ("tests/test_peers.py", "tests/test_paper_ode.py", "tests/test_hot_path.py")
 _ENGINE = ("tests/test_hot_path.py", "tests/test_engine_loop.py", "tests/test_stages.py")
+_STAGES = ("tests/test_stages.py", "tests/test_hot_path.py", "tests/test_engine_loop.py")
 _RESULT = ("tests/test_result.py", "tests/test_experiments_sweep.py")
 _RECORDING = ("tests/test_recording.py", "tests/test_sim_recording.py")
 _PM = ("tests/test_engine.py", "tests/test_independent.py", "tests/test_hot_path.py",
@@ -208,13 +210,13 @@ MUTANTS: tuple[Mutant, ...] = (
            "a2 * sin(o2 * t + p2))", "a2 * sin(o2 * t + p1))", _DELTAS,
            "SinusoidDelta's float fast path uses phase 1 for d2"),
     Mutant("ode-C-transposed", _C + "paper/ode_plant.py",
-           "fx = d1 * v1 - c11 * v1 - c12 * v2", "fx = d1 * v1 - c11 * v1 - c21 * v2", _ODE,
+           "fx = d1 * v1 - c11 * v1 - c12 * v2", "fx = d1 * v1 - c11 * v1 - c21 * v2", _ODE_PLANT,
            "the ode plant's C X2 with C_21 in the x row"),
     Mutant("ode-JT-index", _C + "paper/ode_plant.py",
-           "            fy += jy * tj\n", "            fy += jx * tj\n", _ODE,
+           "            fy += jy * tj\n", "            fy += jx * tj\n", _ODE_PLANT,
            "the ode plant's J^T tau with the wrong column of J"),
     Mutant("ode-delta-index", _C + "paper/ode_plant.py",
-           "fy = d2 * v2 - c21 * v1", "fy = d2 * v1 - c21 * v1", _ODE,
+           "fy = d2 * v2 - c21 * v1", "fy = d2 * v1 - c21 * v1", _ODE_PLANT,
            "the ode plant's delta X2 with the wrong component"),
     # -- the loops (sim/) ---------------------------------------------------------------------
     Mutant("rk4-weight", _C + "sim/ode_loop.py",
@@ -247,7 +249,7 @@ MUTANTS: tuple[Mutant, ...] = (
     Mutant("hidden-force-fast-C", _C + "sim/stages.py",
            "            d1, d2 = d_of_t(t)\n            return (-(C11 * x2x + C12 * x2y) + d1 * x2x,",
            "            d1, d2 = d_of_t(t)\n            return (-(C11 * x2x + C21 * x2y) + d1 * x2x,",
-           _ENGINE, "HiddenForce's fast closure with C_21 for C_12"),
+           _STAGES, "HiddenForce's fast closure with C_21 for C_12"),
     Mutant("buffers-chunk-tail", _C + "sim/buffers.py",
            "and self.table.shape[0] - self.count >= (chunk + 1) // 2)",
            "and self.table.shape[0] - self.count >= chunk)", _ENGINE,
@@ -347,10 +349,10 @@ MUTANTS: tuple[Mutant, ...] = (
            "self._k  # type: ignore[attr-defined]\n"
            "        return (-(C11 * x2x + C12 * x2y) + d1 * x2x,",
            "self._k  # type: ignore[attr-defined]\n"
-           "        return (-(C11 * x2x + C12 * x2y) - d1 * x2x,", _ENGINE,
+           "        return (-(C11 * x2x + C12 * x2y) - d1 * x2x,", _STAGES,
            "HiddenForce.force (state-dependent deltas) applies -d1 X2_1"),
     Mutant("hidden-force-nan-late", _C + "sim/stages.py",
-           "        if t >= self.nan_from:\n", "        if t > self.nan_from:\n", _ENGINE,
+           "        if t >= self.nan_from:\n", "        if t > self.nan_from:\n", _STAGES,
            "the NaN fault starts one sample late on the slow path"),
     Mutant("ik-elbow-branch", _C + "robots/planar_pm.py",
            "theta = np.arctan2(d[:, 1], d[:, 0]) + br * alpha",
