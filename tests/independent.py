@@ -16,7 +16,6 @@ docstring of ``clfadapt/taskspace/controller.py`` and of ``/work/shared/paper-no
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from clfadapt.control.clf import QuadraticCLF

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from independent import GeneralLaw
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_P, PAPER_X0
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.state import TaskSpaceState
-from independent import GeneralLaw
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "sims" / "paper.py"

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from independent import GeneralLaw, numpy_law
 
 from clfadapt.paper.constants import PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, SinusoidDelta
@@ -28,7 +29,6 @@ from clfadapt.sim.ode_loop import simulate_ode
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
-from independent import GeneralLaw, numpy_law
 
 FIELDS = ("t", "x", "tau", "c_hat", "V", "W", "a", "beta", "saturated")
 

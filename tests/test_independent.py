@@ -137,7 +137,7 @@ def test_recording_of_prop1_satisfies_its_own_definitions(tmp_path: Path) -> Non
     of the paper notes, evaluated on the recorded channels."""
     rrd = tmp_path / "p1.rrd"
     C = PAPER_C["C1"]
-    res, code = run_case(Scenario(duration=1.0), Outputs(rrd=rrd), stdout=io.StringIO(),
+    _, code = run_case(Scenario(duration=1.0), Outputs(rrd=rrd), stdout=io.StringIO(),
                          stderr=io.StringIO())
     assert code == 0
     rec = read_recording(rrd)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from independent import numpy_law
 from scipy.linalg import solve_continuous_lyapunov
 
 from clfadapt.control.synthesis import check_clf_conditions
@@ -25,7 +26,6 @@ from clfadapt.taskspace.baselines import (
 )
 from clfadapt.taskspace.controller import TaskSpaceOutput
 from clfadapt.taskspace.state import TaskSpaceState
-from independent import numpy_law
 
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])  # a 3x2 Jacobian (redundant)
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])
