@@ -24,6 +24,8 @@ from pathlib import Path
 
 from clfadapt.experiments import mutation as MU
 
+ROOT = Path(__file__).resolve().parents[1]  # the checkout this script belongs to
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mutation.py", description=__doc__.splitlines()[0])
@@ -43,13 +45,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         for m in MU.MUTANTS:
-            n = MU.count(m)
+            n = MU.count(m, ROOT)
             state = "ok" if n == 1 else ("stale" if n <= 0 else f"ambiguous ({n})")
             print(f"{m.name:28s} {m.file.removeprefix('clfadapt/'):28s} {state:10s} "
                   f"{m.description}")
         return 0
     if args.self_check:
-        res = MU.self_check()
+        res = MU.self_check(ROOT)
         print(res)
         return 0 if res["ok"] else 1
     try:
@@ -62,14 +64,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     t0 = time.perf_counter()
     if not args.no_control:
-        status, failed, secs = MU.control_run(mutants)
+        status, failed, secs = MU.control_run(mutants, ROOT)
         if status != "passed":
             print(f"mutation.py: the unmutated tests do not pass ({status}: {failed}); "
                   "fix that first", file=sys.stderr)
             return 3
         print(f"control run: the unmutated tests pass ({secs:.0f} s)", flush=True)
-    print(f"{len(mutants)} mutants, each in a temporary copy of {MU.ROOT}", flush=True)
-    outcomes = MU.run_all(mutants, timeout_s=args.timeout,
+    print(f"{len(mutants)} mutants, each in a temporary copy of {ROOT}", flush=True)
+    outcomes = MU.run_all(mutants, ROOT, timeout_s=args.timeout,
                           report=lambda o: print(MU.format_line(o), flush=True))
     wall = time.perf_counter() - t0
     print()
