@@ -90,7 +90,7 @@ def test_tiny_sweep_counts_and_settled_flags(tiny: dict[str, Any]) -> None:
     assert tiny["config"]["x0_radius"] == 10.0 and tiny["controller"]["gamma"] == 1.0
 
 
-# Seed 0, TINY: the outcomes computed once (commit after 71134bb, by this code) and pinned to
+# Seed 0, TINY: the outcomes computed once (issue 13, on the code of c0306c7) and pinned to
 # a few digits. Each number is also recomputed from a single run of its case in
 # test_each_case_is_its_own_run, so a change here means the law, the plant, the integrator,
 # the metric or the case draw changed, not the sweep's bookkeeping. (At dt = 10 ms the RK4
