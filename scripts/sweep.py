@@ -5,7 +5,7 @@ Usage::
     python scripts/sweep.py [--n 100] [--seed 0] [--workers K] [--plant {ode,mujoco,manipulator}]
                             [--duration 20] [--dt 1e-3] [--delta {mix,sin,const,adversarial}]
                             [--x0-radius R] [--c-range 20] [--gamma G] [--worst 5]
-                            [--json PATH]
+                            [--realism] [--json PATH]
     python scripts/sweep.py --replay SEED [the sweep's --plant/--duration/--dt/--delta/...]
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
@@ -20,6 +20,9 @@ the batched loop (many cases per numpy operation; within rounding of the single 
 in $DASK_SCHEDULER_ADDRESS (without ``--scheduler`` the process pool stays the engine);
 ``--parquet PATH`` writes one row per case (checkpointed while it runs), and ``--resume`` goes
 on from the cases already in that table.
+
+``--realism`` (manipulator only) also draws, per case and from its seed, a motor fault, sensor
+noise, a payload and a model error, and reports each knob's success rate with and without it.
 
 What a case is, the controller, determinism and success: see :mod:`clfadapt.experiments.sweep`
 (this is its command line). The output does not depend on ``--workers``; the only JSON keys that
@@ -97,6 +100,10 @@ def build_parser() -> Parser:
     gammas = ", ".join(f"{pl} {sweep.adaptation_gain(c):g}" for pl, c in per_plant.items())
     p.add_argument("--gamma", type=_positive_float, default=None,
                    help=f"adaptation gain Gamma (default per plant: {gammas})")
+    p.add_argument("--realism", action="store_true",
+                   help="manipulator: per case draw a motor fault (p 1/2), noise (1/2), a "
+                   "payload (1/3) and a model error (1/3); the report gives each knob's "
+                   "success rate with and without it")
     p.add_argument("--worst", type=_nonneg_int, default=5,
                    help="worst cases listed per category (5)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report")
@@ -152,9 +159,16 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if args.batch and args.plant != "ode":
         raise ArgError(f"--batch runs the ode plant only, not {args.plant!r} (the engine "
                        "plants keep the process pool)")
+    if args.realism and args.plant != "manipulator":
+        raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
+                       f"manipulator only, not {args.plant!r}")
+    if args.realism and args.parquet is not None:
+        raise ArgError("--realism does not go with --parquet yet (the table has no realism "
+                       "columns)")
+    extra = {"realism": True} if args.realism else {}
     return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
                                    delta=args.delta, x0_radius=args.x0_radius,
-                                   c_range=args.c_range, gamma=args.gamma)
+                                   c_range=args.c_range, gamma=args.gamma, **extra)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

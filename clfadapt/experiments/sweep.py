@@ -28,6 +28,22 @@ Determinism: case i of master seed S has the seed ``SeedSequence([S, i]).generat
 collected by index, so the report does not depend on the number of workers. The only keys of
 the report that do are ``RUN_KEYS`` (``workers``, ``chunksize``, ``wall_s``, ``cpu_s``).
 
+Realism (``Config.realism``, ``--realism``; opt-in, manipulator only): per case, from its own
+stream ``default_rng(SeedSequence([case_seed, REALISM_STREAM]))`` (so C, delta and x0 are those
+of the plain sweep), in this order, every number drawn whatever is used:
+
+- a motor fault with probability 1/2: motor K off (K uniform in 1..3) at a time uniform in
+  [2, T/2] s (``min(2, T/2)`` for the lower end when T < 4), the controller not told
+  (fault mode none);
+- sensor noise with probability 1/2: std ``REALISM_NOISE`` (1e-5 m, 1e-3 m/s), seeded from the
+  case seed;
+- a payload with probability 1/3: uniform in [0, 1] kg, picked up at a time uniform in [0, T];
+- a model error with probability 1/3: uniform in [0, 20] %, seeded from the case seed.
+
+Each record then has ``realism`` (the knobs drawn), and the report ``realism`` (per knob, the
+cases with it and without it: n, settled, success rate). Off (the default), the report is that
+of the sweep before the flag, key for key (``config`` has no ``realism`` key then).
+
 Success = the run completed and |x(t)| stayed below 2% of |x(0)| from some t <= T on
 (``SimulationResult.metrics().settle_2pct_s``). Failures are ``not_settled`` (completed, still
 above 2% at T), ``diverged`` (|x| ran away or became non-finite) or ``error`` (e.g. the
@@ -70,6 +86,8 @@ __all__ = [
     "case_seed",
     "case_seeds",
     "category",
+    "config_dict",
+    "draw_realism",
     "default_radius",
     "default_workers",
     "deterministic_part",
@@ -98,6 +116,9 @@ RUN_KEYS = ("workers", "chunksize", "wall_s", "cpu_s")  # the only keys that dep
 OMEGA_RANGE = (0.1, 10.0)  # [rad/s] log-uniform range of the sinusoid frequencies
 RADIUS_MIN_FRACTION = 0.1  # r in [R/10, R]: the 2% criterion is relative to |x0| > 0
 ODE_RADIUS = 10.0  # default radius on the exact ODE plant (the paper's units)
+REALISM_STREAM = 0x7265616C  # "real": the realism draws' stream of a case seed
+REALISM_NOISE = (1e-5, 1e-3)  # (P [m], V [m/s]) std of the drawn noise
+REALISM_KNOBS = ("fault", "noise", "payload", "model_error")
 METRIC_KEYS = ("settled", "settle_2pct_s", "t_end_s", "final_norm", "final_ratio", "iae",
                "effort", "peak_tau", "max_w_rise", "saturated_fraction")
 
@@ -123,12 +144,26 @@ class Config:
     x0_radius: float = ODE_RADIUS  # [m] (or [m] relative to home on the robots in metres)
     c_range: float = 20.0
     gamma: float | None = None  # adaptation gain; None = the Scenario's default for the plant
+    realism: bool = False  # draw faults, noise, payloads and model errors (manipulator only)
+
+
+def config_dict(cfg: Config) -> dict[str, Any]:
+    """``asdict(cfg)``, without ``realism`` when it is off (the reports of before the flag)."""
+    d = asdict(cfg)
+    if not cfg.realism:
+        del d["realism"]
+    return d
 
 
 def make_config(plant: str = "ode", *, x0_radius: float | None = None,
                 **kwargs: Any) -> Config:
     """A Config whose radius defaults to the plant's (:func:`default_radius`)."""
+    from clfadapt.errors import ConfigurationError
+
     radius = default_radius(plant) if x0_radius is None else x0_radius
+    if kwargs.get("realism") and plant != "manipulator":
+        raise ConfigurationError(f"--realism draws motor faults, noise, payloads and model "
+                                 f"errors on the manipulator only, not {plant!r}")
     return Config(plant=plant, x0_radius=radius, **kwargs)
 
 
@@ -165,6 +200,50 @@ def draw_params(seed: int, cfg: Config) -> dict[str, Any]:
         delta = {"kind": "adversarial"}
     x0 = [r * math.cos(theta), r * math.sin(theta), 0.0, 0.0]
     return {"C": C.tolist(), "delta": delta, "x0": x0}
+
+
+def draw_realism(seed: int, cfg: Config) -> dict[str, Any]:
+    """The realism knobs of the case with this seed (module docstring; JSON-ready, None = off)."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, REALISM_STREAM]))
+    T = cfg.duration
+    u = rng.uniform(size=4)
+    motor = int(rng.integers(1, 4))
+    t_fault = float(rng.uniform(min(2.0, T / 2.0), T / 2.0))
+    kg, t_payload = float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, T))
+    percent = float(rng.uniform(0.0, 20.0))
+    return {
+        "fault": f"motor{motor}:off@{t_fault!r}" if u[0] < 1 / 2 else None,
+        "noise": list(REALISM_NOISE) if u[1] < 1 / 2 else None,
+        "payload": [kg, t_payload] if u[2] < 1 / 3 else None,
+        "model_error": percent if u[3] < 1 / 3 else None,
+    }
+
+
+def apply_realism(sc: scenarios.Scenario, knobs: dict[str, Any], seed: int) -> None:
+    """Set the drawn knobs on the case's Scenario (noise and model error seeded by ``seed``)."""
+    sc.seed = seed
+    if knobs["fault"] is not None:
+        sc.faults = (knobs["fault"],)
+    if knobs["noise"] is not None:
+        sc.noise = (float(knobs["noise"][0]), float(knobs["noise"][1]))
+    if knobs["payload"] is not None:
+        sc.payload = (float(knobs["payload"][0]), float(knobs["payload"][1]))
+    if knobs["model_error"] is not None:
+        sc.model_error = float(knobs["model_error"])
+
+
+def realism_rates(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per knob: the cases with it and without it (n, settled, success rate)."""
+    out: dict[str, Any] = {}
+    for knob in REALISM_KNOBS:
+        groups: dict[str, list[dict[str, Any]]] = {"with": [], "without": []}
+        for r in records:
+            groups["with" if r["realism"][knob] is not None else "without"].append(r)
+        out[knob] = {k: {"n": len(g), "settled": sum(bool(r["settled"]) for r in g),
+                         "success_rate": (sum(bool(r["settled"]) for r in g) / len(g)
+                                          if g else None)}
+                     for k, g in groups.items()}
+    return out
 
 
 def delta_profile(spec: dict[str, Any]) -> DeltaProfile:
@@ -209,6 +288,9 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
     sc = scenario(params, cfg)
+    if cfg.realism:
+        rec["realism"] = draw_realism(seed, cfg)
+        apply_realism(sc, rec["realism"], seed)
     try:
         res = scenarios.run(sc, sink=sink)
     except Exception as exc:  # one bad case must not end the sweep
@@ -359,6 +441,8 @@ def replay_command(seed: int, cfg: Config) -> str:
         flags.append(f"--c-range {cfg.c_range:g}")
     if cfg.gamma is not None:
         flags.append(f"--gamma {cfg.gamma:g}")
+    if cfg.realism:
+        flags.append("--realism")
     return f"python scripts/sweep.py {' '.join(flags)} --replay {seed}"
 
 
@@ -366,6 +450,8 @@ def _brief(rec: dict[str, Any], cfg: Config) -> dict[str, Any]:
     keys = ("index", "seed", "status", "message", "settle_2pct_s", "t_end_s", "final_norm",
             "final_ratio", "peak_tau", "params")
     out = {k: rec[k] for k in keys}
+    if "realism" in rec:
+        out["realism"] = rec["realism"]
     out["replay"] = replay_command(rec["seed"], cfg)
     return out
 
@@ -396,10 +482,10 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
     slowest = sorted(by_cat["settled"], key=lambda r: (-r["settle_2pct_s"], r["index"]))
     not_settled = sorted(by_cat["not_settled"],
                          key=lambda r: (-(r["final_ratio"] or math.inf), r["index"]))
-    return {
+    rep = {
         "n": n,
         "seed": seed,
-        "config": asdict(cfg),
+        "config": config_dict(cfg),
         "controller": {"law": "prop1", "robust": "worst-case", "gamma": adaptation_gain(cfg),
                        "c_hat0": 0.0, "torque_bound": None},
         "sampling": {
@@ -426,6 +512,9 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
         },
         "cases": records,
     }
+    if cfg.realism:
+        rep["realism"] = realism_rates(records)
+    return rep
 
 
 def _g3(v: float | None) -> str:
@@ -458,6 +547,11 @@ def format_summary(rep: dict[str, Any]) -> str:
                  + ", ".join(f"p{p} {fmt(pct[str(p)])}" for p in PERCENTILES)
                  + f"; max {fmt(rep['settle_2pct_s_max'])} [s]")
     lines.append(f"largest one-step rise of W over all cases: {_g3(rep['max_w_rise'])}")
+    for knob, g in (rep.get("realism") or {}).items():
+        w, wo = g["with"], g["without"]
+        lines.append(f"realism {knob}: with it {w['settled']}/{w['n']} settled "
+                     f"({_pct(w['success_rate'])}), without {wo['settled']}/{wo['n']} "
+                     f"({_pct(wo['success_rate'])})")
     labels = {"slowest": "slowest settled", "not_settled": "not settled (largest |x(T)|/|x0|)",
               "diverged": "diverged", "error": "error"}
     for key, label in labels.items():
@@ -481,6 +575,10 @@ def format_summary(rep: dict[str, Any]) -> str:
         lines.append(f"wall {rep['wall_s']:.2f} s (cpu {rep['cpu_s']:.2f} s) with "
                      f"{rep['workers']} worker(s), chunksize {rep['chunksize']}")
     return "\n".join(lines)
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f}%"
 
 
 def print_summary(rep: dict[str, Any], out: TextIO | None = None) -> None:
@@ -575,6 +673,7 @@ def format_replay(seed: int, cfg: Config, rec: dict[str, Any], wall: float) -> s
         f"  C = {p['C']}",
         f"  delta = {p['delta']}",
         f"  x0 = {p['x0']}  (|x0| = {np.linalg.norm(p['x0']):.6g})",
+        *([f"  realism = {rec['realism']}"] if "realism" in rec else []),
         f"  status {rec['status']}{': ' + rec['message'] if rec['message'] else ''}",
     ]
     lines += [f"  {k} = {rec[k]}" for k in METRIC_KEYS]
@@ -584,7 +683,7 @@ def format_replay(seed: int, cfg: Config, rec: dict[str, Any], wall: float) -> s
 
 def replay_report(cfg: Config, rec: dict[str, Any], wall: float) -> dict[str, Any]:
     """The JSON of a replay: the config, the case's record and the wall time."""
-    return {"config": asdict(cfg), **rec, "wall_s": wall}
+    return {"config": config_dict(cfg), **rec, "wall_s": wall}
 
 
 def save_replay(cfg: Config, rec: dict[str, Any], res: SimulationResult | None, wall: float,

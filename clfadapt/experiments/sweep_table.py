@@ -26,7 +26,6 @@ import json
 import math
 import os
 from collections.abc import Iterable
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +48,7 @@ _NAN = math.nan
 
 def settings(cfg: sweep.Config, n: int, seed: int, loop: str) -> dict[str, Any]:
     """What makes two runs of a sweep the same: a table is resumed only under these."""
-    return {"format": FORMAT, "config": asdict(cfg), "seed": int(seed), "n": int(n),
+    return {"format": FORMAT, "config": sweep.config_dict(cfg), "seed": int(seed), "n": int(n),
             "loop": loop}
 
 
