@@ -685,7 +685,7 @@ def format_replay(seed: int, cfg: Config, rec: dict[str, Any], wall: float) -> s
 
 def replay_report(cfg: Config, rec: dict[str, Any], wall: float) -> dict[str, Any]:
     """The JSON of a replay: the config, the case's record and the wall time."""
-    return {"config": config_dict(cfg), **rec, "wall_s": wall}
+    return {"config": asdict(cfg), **rec, "wall_s": wall}
 
 
 def save_replay(cfg: Config, rec: dict[str, Any], res: SimulationResult | None, wall: float,
