@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from clfadapt.experiments.claims import run_report, update_readme
+from clfadapt.io.outputs import check_cli, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,10 +33,24 @@ def main(argv: list[str] | None = None) -> int:
                     help="rewrite this file's 'What we found about the paper' section "
                          "(between its paper-claims markers); --readme '' to skip")
     args = ap.parse_args(argv)
-    text, table = run_report(args.workers)
+    if not check_cli("check_paper_claims.py", [("--out", args.out), ("--readme", Path(
+            args.readme) if args.readme else None)]):
+        return 2
+    if args.workers < 1:
+        print(f"check_paper_claims.py: error: --workers must be >= 1, got {args.workers}",
+              file=sys.stderr)
+        return 2
+    from clfadapt.io import signals
+
+    with signals.handling():
+        try:
+            text, table = run_report(args.workers)
+        except KeyboardInterrupt:
+            sig = signals.received()
+            print("check_paper_claims.py: interrupted", file=sys.stderr)
+            return 130 if sig is None else signals.exit_code(sig)
     print(text)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
+    write_text(args.out, text)
     if args.readme and not update_readme(Path(args.readme), table):
         print(f"check_paper_claims.py: {args.readme} has no paper-claims markers; left alone")
     return 0

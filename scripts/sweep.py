@@ -28,13 +28,16 @@ What a case is, the controller, determinism and success: see :mod:`clfadapt.expe
 (this is its command line). The output does not depend on ``--workers``; the only JSON keys that
 do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
 the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
-stderr; also an unreachable scheduler, a --parquet path under a plain file, --resume on a
-table from other settings), 130 when interrupted.
+stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
+any case runs, --resume on a table from other settings), 130 / 143 / 129 when interrupted by
+Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
+capped there, with a note.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -46,8 +49,11 @@ from typing import NoReturn
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from clfadapt.errors import ConfigurationError  # noqa: E402
+from clfadapt.errors import ClfadaptError, ConfigurationError  # noqa: E402
 from clfadapt.experiments import sweep  # noqa: E402
+from clfadapt.io import signals  # noqa: E402
+from clfadapt.io.cli import join_negative_values  # noqa: E402
+from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
 
 
 class ArgError(Exception):
@@ -142,7 +148,9 @@ def _at_scale(args: argparse.Namespace) -> bool:
 
 
 def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Config]:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
+                                                  else argv))
     if args.dt > args.duration:
         raise ArgError(f"--dt {args.dt:g} is longer than --duration {args.duration:g}")
     if args.npz is not None and args.replay is None:
@@ -166,6 +174,20 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
         raise ArgError("--realism does not go with --parquet yet (the table has no realism "
                        "columns)")
     extra = {"realism": True} if args.realism else {}
+    try:  # the outputs, before any case runs
+        if args.json is not None:
+            args.json = check_output(args.json, "--json")
+        if args.npz is not None:
+            check_output(args.npz, "--npz")
+            args.npz = check_output(npz_path(args.npz), "--npz")
+        if args.out is not None:
+            args.out = check_output(args.out, "--out", ".rrd")
+        if args.parquet is not None:
+            check_output(args.parquet, "--parquet")
+        check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
+                        ("--parquet", args.parquet)])
+    except ClfadaptError as exc:
+        raise ArgError(str(exc)) from None
     return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
                                    delta=args.delta, x0_radius=args.x0_radius,
                                    c_range=args.c_range, gamma=args.gamma, **extra)
@@ -179,6 +201,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sweep.py: error: {exc}", file=sys.stderr)
         return 2
     progress = False if args.no_progress else None
+    cpus = sweep.default_workers()
+    if args.workers is not None and args.workers > cpus and args.scheduler is None:
+        print(f"sweep.py: note: --workers {args.workers} capped at {cpus}, the CPUs available",
+              file=sys.stderr)
+        args.workers = cpus
+    with signals.handling(), contextlib.ExitStack() as locks:
+        try:  # a second sweep writing the same files is refused
+            claim([args.json, args.npz, args.out], locks)
+        except ClfadaptError as exc:
+            print(f"sweep.py: error: {exc}", file=sys.stderr)
+            return 2
+        return _run(args, cfg, progress)
+
+
+def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> int:
     try:
         if args.replay is not None:
             if args.out is not None:
@@ -217,8 +254,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sweep.py: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("sweep.py: interrupted", file=sys.stderr)
-        return 130
+        sig = signals.received()
+        name = "" if sig is None else f" by {signals.signal_name(sig)}"
+        print(f"sweep.py: interrupted{name}", file=sys.stderr)
+        return 130 if sig is None else signals.exit_code(sig)
     except BrokenPipeError:  # e.g. piped into head: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

@@ -122,8 +122,9 @@ def test_ctrl_c_keeps_the_recording(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--duration", "600", "--out",
                              str(rrd)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    partial = tmp_path / "int.rrd.partial"  # where the recording goes until the run ends
     deadline = time.time() + 60
-    while time.time() < deadline and (not rrd.exists() or rrd.stat().st_size < 200_000):
+    while time.time() < deadline and (not partial.exists() or partial.stat().st_size < 200_000):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -135,9 +136,7 @@ def test_ctrl_c_keeps_the_recording(tmp_path: Path) -> None:
     assert grid.size > 1000
     np.testing.assert_allclose(grid, np.arange(grid.size) * 1e-3, rtol=0, atol=1e-9)
     dup = times.size - grid.size
-    if dup:
-        # Known bug, left to the reliability issue (signals and outputs): a Ctrl-C that lands
-        # after the sink took a chunk but before Buffers.flush marked it flushed makes the
-        # final flush send that chunk again (seen: rows 0..4999 twice, in 1 of 6 runs).
-        pytest.xfail(f"Ctrl-C during a chunk write duplicated {dup} rows (known bug)")
+    # a Ctrl-C that lands while a chunk is written must not send that chunk twice (the sink
+    # takes each chunk at most once: Buffers.flush marks it before the sink call returns)
+    assert dup == 0, f"Ctrl-C during a chunk write duplicated {dup} rows"
     assert np.all(np.diff(times) > 0)

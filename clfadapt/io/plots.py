@@ -209,9 +209,13 @@ def plot_run(run: Run, out: Path, *, title: str, dpi: int = 150) -> None:
         ax.legend(loc="best", ncol=ncol, fontsize=9, framealpha=0.85)
     ax_c.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1.0)
     fig.suptitle(title, fontsize=11)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
+    from clfadapt.io.outputs import atomic_write
+
+    try:
+        with atomic_write(out) as f:  # a temporary file renamed onto out: never half a PNG
+            fig.savefig(f, dpi=dpi, format=out.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
 
 
 def out_names(inputs: Sequence[Path], out_dir: Path) -> list[Path]:
@@ -230,10 +234,20 @@ def plot_inputs(inputs: Sequence[Path], out_dir: Path, *, c_true: np.ndarray | N
     """One figure per input (:func:`out_names`); prints each written path on ``stdout`` and
     one line per bad input on ``stderr`` (the others are still plotted). ``c_true`` and
     ``position_unit`` override what the inputs hold. Returns 0, or 2 if any input was bad."""
+    from clfadapt.io.outputs import OutputError, check_distinct, check_output
+
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
+    names = out_names(inputs, out_dir)
+    try:  # every figure's path, before the first is drawn (e.g. --out is a plain file)
+        for out in names:
+            check_output(out, "--out")
+        check_distinct([(str(p), out) for p, out in zip(inputs, names, strict=True)])
+    except OutputError as exc:
+        print(f"{prog}: error: {exc}", file=stderr)
+        return 2
     status = 0
-    for path, out in zip(inputs, out_names(inputs, out_dir), strict=True):
+    for path, out in zip(inputs, names, strict=True):
         try:
             run = load(path)
         except InputError as exc:

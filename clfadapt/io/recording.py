@@ -72,16 +72,37 @@ process dies hard (SIGKILL, ``os._exit``, a segfault in the engine), the file ha
 footer. If the kill hits in the middle of a write, the last message is partial and
 ``RrdReader`` refuses the whole file; :func:`read_recording` then salvages the complete messages
 through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
+
+Write errors (measured with 0.41.0 on a full tmpfs): when the file sink's write fails (ENOSPC,
+EIO), Rerun logs the error, its writer thread ends, and a flush without a timeout then waits for
+ever (this hung runs for good). So every flush has a timeout (``flush_timeout_s``, 5 s): a dead
+writer makes it raise at once; a slow one is waited for while the file grows, and one that
+writes nothing for the timeout is an error (ETIMEDOUT). Before each chunk the free space
+is checked as well (``os.statvfs``, ~2 us), and a chunk that would not fit stops the recording
+before it is written. Either way :meth:`Recorder.log_columns` raises
+:class:`RecordingWriteError` (an OSError naming the errno, found by a probe write beside the
+file, and the last sim time the file holds), cuts the file back to the end of the last chunk
+that was written whole (so ``RrdReader`` reads it without repair), and ignores every later call:
+the loop stops with status ``error`` and the rest of the run (npz, summary) goes on. The
+environment variable ``CLFADAPT_FAULT_WRITE=ERRNO@K`` (e.g. ``ENOSPC@3``) makes the K-th chunk
+fail with that error, for tests.
+
+Signals: a chunk is logged inside :func:`clfadapt.io.signals.critical`, so Ctrl-C or SIGTERM
+never leaves half a chunk (some entities logged, others not) that a retry would duplicate.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import logging
+import os
 import shutil
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 import warnings
@@ -95,16 +116,20 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.io import signals
+from clfadapt.io.outputs import free_bytes, write_error
 
 __all__ = [
     "TIMELINE",
     "Recorder",
+    "RecordingWriteError",
     "bench_recording",
     "read_component",
     "read_recording",
     "repair_recording",
     "rerun_cli",
     "scalar_entity_paths",
+    "stuck",
 ]
 
 _log = logging.getLogger(__name__)
@@ -230,6 +255,47 @@ def _port_open(port: int, timeout_s: float = 1.0) -> bool:
         return False
 
 
+FAULT_ENV = "CLFADAPT_FAULT_WRITE"
+"""``ERRNO@K``: the K-th chunk logged fails with that errno (tests of the write-error path)."""
+
+
+def _parse_fault(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        name, _, k = text.partition("@")
+        code = getattr(errno, name.strip().upper()) if not name.strip().isdigit() else int(name)
+        return int(code), max(1, int(k or 1))
+    except (AttributeError, ValueError):
+        raise ConfigurationError(f"{FAULT_ENV}={text!r}: expected ERRNO@K, e.g. ENOSPC@3"
+                                 ) from None
+
+
+_STUCK: list[rr.RecordingStream] = []  # streams whose close did not finish (see _disconnect)
+
+
+def stuck() -> bool:
+    """True if a recording's close did not finish (a dead writer): the process should then end
+    with ``os._exit`` after flushing its output, or Rerun's exit handling may wait for ever."""
+    return bool(_STUCK)
+
+
+class RecordingWriteError(OSError):
+    """The recording could not be written (ENOSPC, EIO, a writer that stopped or timed out).
+
+    ``t_saved`` is the last sim time [s] the file holds (None: no chunk was saved)."""
+
+    def __init__(self, code: int, text: str, path: str, t_saved: float | None) -> None:
+        super().__init__(code, text, path)
+        self.t_saved = t_saved
+
+    def __str__(self) -> str:
+        name = errno.errorcode.get(self.errno or 0, "error")
+        held = ("nothing of the run" if self.t_saved is None
+                else f"the run up to t = {self.t_saved:.4f} s")
+        return (f"{name} ({self.strerror}) writing {self.filename}; the recording holds {held}")
+
+
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
 
@@ -267,6 +333,9 @@ class Recorder:
         Linear threshold s > 0 of the symlog10 series of a and β (same unit as a, β); default
         (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of |a|, |β|,
         rounded down to a power of ten. See :meth:`blueprint` for why.
+    flush_timeout_s:
+        The longest wait for a chunk to reach the file (and for the footer at close); a
+        writer that takes longer is a write error (see the module docstring).
     tracking:
         The run tracks a reference: log x and x_d (``x_ref`` of :meth:`log_columns`) in a
         "Position x, reference x_d" panel (under the mechanism, or in the grid).
@@ -291,6 +360,7 @@ class Recorder:
         port: int = 9876,
         n_chains: int | None = None,
         sontag_floor: float | None = None,
+        flush_timeout_s: float = 5.0,
         tracking: bool = False,
         reference_path: np.ndarray | None = None,
     ) -> None:
@@ -341,6 +411,14 @@ class Recorder:
         self._has_events = False  # the blueprint shows the Events panel only once this is True
         self._chains_styled = False
         self._symlog_styled = False
+        self.flush_timeout_s = float(flush_timeout_s)
+        self.error: RecordingWriteError | None = None  # set once a write failed
+        self._fault = _parse_fault(os.environ.get(FAULT_ENV))
+        self._chunk_count = 0
+        self._good_size = 0  # file size after the last chunk that reached the file whole
+        self._good_t: float | None = None
+        self._chunk_bytes = 0  # size of the largest chunk so far
+        self._whole = False  # after an error: the file is still consistent (footer possible)
         self._extra_panels: list[tuple[str, str]] = []  # (origin, name): add_series_panel
         self._x_meas_styled = False
 
@@ -359,6 +437,7 @@ class Recorder:
         self._rec.send_recording_name(recording_name)
         self._send_blueprint()
         self._log_static()
+        self._flush_chunk(None, count=False)  # the header, layout and styles: what a cut keeps
 
     @property
     def has_events(self) -> bool:
@@ -647,6 +726,8 @@ class Recorder:
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_columns called after close()")
+        if self.error is not None:  # the file is cut off already: the run is stopping
+            return
         t = np.asarray(t, dtype=np.float64)
         if t.ndim != 1:
             raise ShapeError(f"Recorder.log_columns: t must have shape (n,), got {t.shape}")
@@ -671,7 +752,16 @@ class Recorder:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
             return
+        self._check_space(float(t[0]))
+        with signals.critical():  # a chunk goes out whole: a signal waits until it is written
+            self._send_chunk(t, x, c_hat, tau, V, W, a, beta, chains_a, ee_a, target_a,
+                             x_ref_a)
 
+    def _send_chunk(self, t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, tau: np.ndarray,
+                    V: np.ndarray, W: np.ndarray, a: np.ndarray, beta: np.ndarray,
+                    chains_a: np.ndarray | None, ee_a: np.ndarray | None,
+                    target_a: np.ndarray | None, x_ref_a: np.ndarray | None) -> None:
+        n = t.shape[0]
         rec = self._rec
         idx = [_time_column(t)]
         send = rec.send_columns
@@ -710,7 +800,7 @@ class Recorder:
             self._log_mechanism(t, chains_a, ee_a, target_a)
         self._n_logged += n
         self._last_t = float(t[-1])
-        self._flush_chunk()
+        self._flush_chunk(float(t[-1]))
 
     def _log_x_meas(self, idx: list[rr.TimeColumn], xm: np.ndarray) -> None:
         """``state/{position,velocity}/{x,y}_meas``: styled (thin, light, "x seen") once."""
@@ -810,6 +900,8 @@ class Recorder:
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_event called after close()")
+        if self.error is not None:
+            return
         lvl = level.upper()
         if lvl == "WARNING":
             lvl = "WARN"
@@ -818,28 +910,121 @@ class Recorder:
         if not self._has_events:
             self._has_events = True
             self._send_blueprint()
-        self._rec.send_columns(
-            "events",
-            indexes=[_time_column(np.array([t], dtype=np.float64))],
-            columns=rr.TextLog.columns(text=[text], level=[lvl]),
-        )
-        self._flush_chunk()
+        with signals.critical():
+            self._rec.send_columns(
+                "events",
+                indexes=[_time_column(np.array([t], dtype=np.float64))],
+                columns=rr.TextLog.columns(text=[text], level=[lvl]),
+            )
+            self._flush_chunk(self._good_t)
 
-    def _flush_chunk(self) -> None:
+    def _check_space(self, t: float) -> None:
+        """Stop before a chunk that would not fit: less free space than twice the largest
+        chunk so far (and 1 MiB) left on the file's filesystem."""
+        try:
+            free = free_bytes(self.path)
+        except OSError:
+            return
+        if free < max(1 << 20, 2 * self._chunk_bytes):
+            self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)),
+                       whole=True)
+
+    def _flush_chunk(self, t: float | None = None, count: bool = True) -> None:
         """Make what was just logged durable before returning.
 
-        File only: a blocking flush (the data are in the file, i.e. survive a hard kill of the
-        process, once this returns; costs about as much as the logging itself is noisy, ~1 ms
-        per chunk). Teeing to a viewer: only start the flush, so that a slow or vanished viewer
-        never stalls the simulation.
+        File only: a blocking flush with a timeout (the data are in the file, i.e. survive a
+        hard kill of the process, once this returns; ~1 ms per chunk); a writer that failed or
+        does not finish in ``flush_timeout_s`` raises :class:`RecordingWriteError`. Teeing to
+        a viewer: only start the flush, so that a slow or vanished viewer never stalls the
+        simulation (the free-space check still guards the file).
         """
+        self._chunk_count += count
+        if count and self._fault is not None and self._chunk_count >= self._fault[1]:
+            code = self._fault[0]
+            self._fail(OSError(code, os.strerror(code), str(self.path)))
         if not self._streaming:
-            self._rec.flush()
-            return
+            self._flush_or_fail()
+        else:
+            try:
+                self._rec.flush(timeout_sec=0.0)
+            except Exception as exc:  # a viewer that went away must not stop the run
+                _log.debug("Recorder: non-blocking flush failed: %s", exc)
         try:
-            self._rec.flush(timeout_sec=0.0)
-        except Exception as exc:  # a viewer that went away must not stop the run
-            _log.debug("Recorder: non-blocking flush failed: %s", exc)
+            size = os.path.getsize(self.path)
+        except OSError:
+            return
+        self._chunk_bytes = max(self._chunk_bytes, size - self._good_size)
+        self._good_size = size
+        if t is not None:
+            self._good_t = t
+
+    def _flush_or_fail(self) -> None:
+        """Wait for the writer: a dead one raises at once; a slow one is waited for as long as
+        the file keeps growing, a stalled one (no byte in ``flush_timeout_s``) is an error."""
+        size = self._size()
+        while True:
+            try:
+                self._rec.flush(timeout_sec=self.flush_timeout_s)
+                return
+            except Exception as exc:
+                if "timed out" not in str(exc).lower():
+                    self._fail(exc)  # the writer is gone (ENOSPC, EIO, ...)
+                now = self._size()
+                if now <= size:  # no progress at all: a stuck disk or mount
+                    self._fail(OSError(errno.ETIMEDOUT, f"the recording's writer made no "
+                                       f"progress in {self.flush_timeout_s:g} s",
+                                       str(self.path)))
+                size = now
+
+    def _size(self) -> int:
+        try:
+            return os.path.getsize(self.path)
+        except OSError:
+            return -1
+
+    def _fail(self, cause: BaseException, whole: bool = False) -> None:
+        """A write failed: keep the file up to the last whole chunk, stop writing, raise.
+        ``whole``: nothing was lost yet (stopped before the write), so :meth:`close` may still
+        write the footer."""
+        err = cause if isinstance(cause, OSError) else write_error(self.path, cause)
+        self.error = RecordingWriteError(err.errno or errno.EIO, err.strerror or str(err),
+                                         str(self.path), self._good_t)
+        self._whole = whole
+        if not whole:
+            self._truncate()
+        raise self.error
+
+    def _disconnect(self) -> None:
+        """``disconnect`` (footer, close the file) with a timeout. After a write error Rerun's
+        disconnect can wait for ever on its dead file writer (seen with 0.41.0 on a full
+        tmpfs); then the stream is left behind (:func:`stuck`), Rerun's exit handler is
+        unregistered (it would wait the same way), and the command line ends with
+        ``os._exit`` once its output is flushed."""
+        done = threading.Event()
+
+        def run() -> None:
+            try:
+                self._rec.disconnect()
+            except Exception as exc:  # pragma: no cover
+                _log.warning("Recorder: disconnect failed: %s", exc)
+            finally:
+                done.set()
+
+        threading.Thread(target=run, name="clfadapt-rrd-close", daemon=True).start()
+        if not done.wait(self.flush_timeout_s):
+            _STUCK.append(self._rec)  # never dropped: its destructor would block too
+            with contextlib.suppress(Exception):
+                rr.unregister_shutdown()
+            _log.warning("Recorder: closing %s did not finish in %g s; left behind",
+                         self.path, self.flush_timeout_s)
+
+    def _truncate(self) -> None:
+        """Cut the file back to the end of the last chunk that reached it whole."""
+        try:
+            if os.path.getsize(self.path) > self._good_size:
+                os.truncate(self.path, self._good_size)
+        except OSError as exc:  # pragma: no cover
+            _log.warning("Recorder: could not cut %s back: %s", self.path, exc)
 
     # ---------------------------------------------------------------- closing
 
@@ -862,12 +1047,45 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
-        try:
-            self._rec.flush(timeout_sec=timeout_s if self._streaming else 1e38)
-        except Exception as exc:  # a stuck viewer must not cost the file
-            _log.warning("Recorder.close: flush did not complete (%s)", exc)
-        finally:
-            self._rec.disconnect()
+        if self.error is not None and self._whole:  # stopped in time: try the footer
+            try:  # the footer takes ~2.4 kB per chunk: leave it out unless it surely fits
+                self._whole = free_bytes(self.path) > (64 << 10) + (8 << 10) * self._chunk_count
+            except OSError:
+                self._whole = False
+        if self.error is not None and self._whole:
+            with signals.critical():
+                try:
+                    self._rec.flush(timeout_sec=self.flush_timeout_s)
+                except Exception:  # then without it
+                    self._whole = False
+                self._disconnect()
+                if not self._whole:
+                    self._truncate()
+            return
+        if self.error is not None:  # no footer: the file ends with the last whole chunk
+            with signals.critical():
+                try:
+                    self._rec.flush(timeout_sec=0.0)
+                except Exception:  # the writer is gone already
+                    pass
+                self._disconnect()
+                self._truncate()
+            return
+        with signals.critical():
+            try:
+                self._rec.flush(timeout_sec=timeout_s if self._streaming
+                                else self.flush_timeout_s)
+            except Exception as exc:  # a stuck viewer or a dead file writer must not hang us
+                _log.warning("Recorder.close: flush did not complete (%s)", exc)
+                if not self._streaming:
+                    err = write_error(self.path, exc)
+                    self.error = RecordingWriteError(err.errno or errno.EIO,
+                                                     err.strerror or str(err), str(self.path),
+                                                     self._good_t)
+            finally:
+                self._disconnect()
+            if self.error is not None:
+                self._truncate()
 
     def __enter__(self) -> Recorder:
         return self

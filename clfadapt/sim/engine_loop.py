@@ -45,6 +45,8 @@ from clfadapt.taskspace.controller import TaskSpaceOutput, float_kernel
 from clfadapt.taskspace.state import TaskSpaceState
 from clfadapt.taskspace.tracking import tracking_kernel
 
+# mj_step1 checks qpos and qvel (and resets a bad one before the sample is read)
+_STEP1_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
 _BAD_IDX = tuple(int(w) for w in (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -82,6 +84,8 @@ def simulate_engine(
     fault_nan_at: float | None = None,
     stages: Stages | None = None,
     meta: dict[str, Any] | None = None,
+    keep: bool = True,
+    log_every: int = 1,
 ) -> SimulationResult:
     """Run ``controller`` on the engine plant behind ``view`` for ``duration`` [s].
 
@@ -102,6 +106,8 @@ def simulate_engine(
             :class:`~clfadapt.taskspace.tracking.TrackingKernel` (it gets xdot_d, xddot_d
             every step), the plant stage still sees the true state, and
             ``extras["x_ref"]`` (N, 4) holds x_d, xdot_d relative to the target.
+        keep, log_every: what the result and the sink get (:class:`Buffers`): ``keep=False``
+            streams the run in bounded memory, ``log_every`` N keeps every N-th sample.
 
     Returns:
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per
@@ -110,7 +116,8 @@ def simulate_engine(
         controller gets M, J and bias from it; the log, the divergence check and the plant
         stage keep the true state. A NaN, a runaway state, a MuJoCo bad-state warning, a
         singular configuration or any exception stops the run cleanly with a message
-        (:class:`RunEnd`).
+        (:class:`RunEnd`), and so does a loop-closure residual above the view's
+        ``loop_tolerance`` (checked at each chunk; the samples from the break on are dropped).
     """
     m = view.model
     if dt is not None:
@@ -143,10 +150,12 @@ def simulate_engine(
     if stages.sensor is not None:
         shapes = {**shapes, "x_meas": (4,)}
     buf = Buffers(steps + 1, view.k, C, sink, chunk, shapes,
-                  {"target": view.target} if draw else None)
+                  {"target": view.target} if draw else None, keep=keep, every=log_every)
     if track_ref is not None:
         buf.extras["x_ref"][:] = track_ref.sample(np.arange(steps + 1) * dt)[:, :4]
     probe.bind(buf.extras)
+    for arr, per in probe.private():
+        buf.track(arr, per)
     end = RunEnd()
     # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
     engine_said: list[str] = []
@@ -159,8 +168,8 @@ def simulate_engine(
     finally:
         mujoco.set_mju_user_warning(previous_handler)
         probe.sync(end.samples)
-        buf.commit(end.samples)
-        buf.flush()
+        probe.cut(end, dt)
+        buf.finish(end)
         probe.finish(buf.count)
     info = {"dt": dt, "duration": duration, **(meta or {})}
     return buf.result(end.status, end.message, info)
@@ -260,6 +269,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         end.samples = i + 1
         if i == commit_at:
             probe.sync(i + 1)
+            if probe.cut(end, dt):
+                return
             commit_at = buf.commit(i + 1)
         if i == steps:
             return
@@ -275,6 +286,8 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         wl = warnings.tolist()
         if wl != warn_list:
             if sum(wl[w] for w in _BAD_IDX) != warn0:
+                if any(wl[w] != warn_list[w] for w in _STEP1_BAD):
+                    end.samples = i  # sample i is MuJoCo's reset state, not the run's
                 said = f" ({engine_said[-1]})" if engine_said else ""
                 end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
                          f"step from t = {t:.4f} s and reset it; stopped there{said}")

@@ -42,6 +42,8 @@ def simulate_ode(
     guard: float = 0.0,
     meta: dict[str, Any] | None = None,
     reference: Trajectory | None = None,
+    keep: bool = True,
+    log_every: int = 1,
 ) -> SimulationResult:
     """Classical RK4 at fixed ``dt`` [s] over z = (X, vec Chat), for ``duration`` [s].
 
@@ -56,6 +58,9 @@ def simulate_ode(
     X = (x - x_d, xdot - xdot_d), the controller must be a
     :class:`~clfadapt.taskspace.tracking.TrackingKernel` (it gets xdot_d, xddot_d at each RK4
     stage's time), and ``extras["x_ref"]`` (N, 4) holds x_d, xdot_d at the samples.
+
+    ``keep=False`` streams the run in bounded memory, ``log_every`` N keeps every N-th sample
+    (:class:`~clfadapt.sim.buffers.Buffers`).
     """
     steps = check_timing(duration, dt)
     x0 = np.asarray(x0, dtype=float)
@@ -69,7 +74,8 @@ def simulate_ode(
     extras: dict[str, tuple[int, ...]] = {"w_err": ()} if error_estimate else {}
     if reference is not None:
         extras["x_ref"] = (4,)
-    buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk, extras or None)
+    buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk, extras or None,
+                  keep=keep, every=log_every)
     if reference is not None:
         track = tracking_kernel(controller)
         if track is None:
@@ -124,7 +130,7 @@ def simulate_ode(
                     buf.extras["w_err"][i] = (16.0 / 15.0) * abs(W_next - W_of(t + dt, z_half))
                 z, k1, out, W_i = z_next, k1_next, out_next, W_next
     finally:
-        buf.flush()
+        buf.finish(end, buf.count)
     info = {"plant": "ode", "dt": dt, "duration": duration, **(meta or {})}
     return buf.result(end.status, end.message, info)
 
@@ -218,6 +224,5 @@ def _ode_floats(
                     w_err[i] = (16.0 / 15.0) * abs(W_next - W_half)
                 z, k1, out, W_i = z_next, k1_next, out_next, W_next
     finally:
-        buf.commit(n_rows)
-        buf.flush()
+        buf.finish(end, n_rows)
     return buf.result(end.status, end.message, info)
