@@ -755,12 +755,13 @@ class Recorder:
         self._check_space(float(t[0]))
         with signals.critical():  # a chunk goes out whole: a signal waits until it is written
             self._send_chunk(t, x, c_hat, tau, V, W, a, beta, chains_a, ee_a, target_a,
-                             x_ref_a)
+                             x_ref_a, xm)
 
     def _send_chunk(self, t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, tau: np.ndarray,
                     V: np.ndarray, W: np.ndarray, a: np.ndarray, beta: np.ndarray,
                     chains_a: np.ndarray | None, ee_a: np.ndarray | None,
-                    target_a: np.ndarray | None, x_ref_a: np.ndarray | None) -> None:
+                    target_a: np.ndarray | None, x_ref_a: np.ndarray | None,
+                    xm: np.ndarray | None = None) -> None:
         n = t.shape[0]
         rec = self._rec
         idx = [_time_column(t)]
