@@ -1,7 +1,8 @@
 """The fast paths of the loops give the same bits as the plain formulation.
 
 ``simulate_engine`` evaluates a :class:`TaskSpaceController` through its float core
-(``law_floats``), computes the hidden force on floats, writes it, the loop residual, chain points and
+(``law_floats``), computes the hidden force on floats, writes it, the loop residual, chain
+points and
 EE positions from raw engine arrays, and records one struct row per sample. Any other
 controller, or a view subclass that overrides what the fast path replicates, takes the generic
 path (``controller(st, c_hat)``, ``view.apply_task_force``, ``view.loop_residual()``, ...). The

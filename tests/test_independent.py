@@ -44,16 +44,24 @@ def test_loop_residual_is_the_largest_tip_gap(pm) -> None:  # type: ignore[no-un
         probe = PlanarPMProbe(pm, 4, 1, False)
         arr = {"loop_residual": np.zeros(4)}
         probe.bind(arr)
-        probe.step(0)
+
+        def record(i: int) -> None:  # what the engine loop does with a probe, per step
+            if probe.snapshot is not None:
+                rows, src = probe.snapshot
+                rows[i] = src
+            if probe.step is not None:
+                probe.step(i)
+
+        record(0)
         xpos[_site(pm, "tip_2")] += np.array([3e-4, -4e-4, 0.0])
         assert pm.loop_residual() == pytest.approx(5e-4, abs=2e-7)
-        probe.step(1)
+        record(1)
         xpos[_site(pm, "tip_1")] += np.array([1e-4, 0.0, 0.0])
         assert pm.loop_residual() == pytest.approx(5e-4, abs=2e-7)
-        probe.step(2)
+        record(2)
         xpos[_site(pm, "tip_3")] += np.array([0.0, 0.0, -2e-3])  # out of the plane counts too
         assert pm.loop_residual() == pytest.approx(2e-3, abs=2e-7)
-        probe.step(3)
+        record(3)
         probe.finish(4)
         np.testing.assert_allclose(arr["loop_residual"], [closed, 5e-4, 5e-4, 2e-3],
                                    rtol=0, atol=2e-7)

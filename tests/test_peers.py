@@ -1,4 +1,5 @@
-"""Peer controllers (clfadapt.taskspace.baselines): the interface, and what each one's analysis claims."""
+"""Peer controllers (clfadapt.taskspace.baselines): the interface, and what each one's
+analysis claims."""
 
 from __future__ import annotations
 

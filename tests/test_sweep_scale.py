@@ -297,8 +297,8 @@ def test_bad_places_and_schedulers_exit_2_fast(tmp_path: Path, reference: dict[s
     ST.write_table(other, reference["cases"][:2], ST.settings(CFG, 24, SEED + 1, "single"))
     monkeypatch.delenv("DASK_SCHEDULER_ADDRESS", raising=False)
     cases = [
-        (["--parquet", str(plain / "t.parquet")], "is a plain file"),
-        (["--parquet", str(tmp_path)], "is a folder"),
+        (["--parquet", str(plain / "t.parquet")], "is not a directory"),
+        (["--parquet", str(tmp_path)], "is a directory"),
         (["--parquet", str(other), "--resume", "--n", "24", "--seed", str(SEED), "--dt",
           "0.01", "--duration", "2"], "other settings: seed 12 (now 11)"),
         (["--scheduler"], "needs $DASK_SCHEDULER_ADDRESS"),

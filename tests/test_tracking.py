@@ -263,7 +263,7 @@ def test_minjerk_move_ends_within_a_tenth_of_a_millimetre() -> None:
 
 
 def test_tracking_with_faults_is_refused_and_a_torque_limit_is_kept() -> None:
-    with pytest.raises(ConfigurationError, match="tracking .* does not take motor faults"):
+    with pytest.raises(ConfigurationError, match=r"tracking .* does not take motor faults"):
         Scenario(plant="manipulator", reference="circle:0.03,0.5", fault_mode="detect").validate()
     res = run(Scenario(plant="manipulator", reference="circle:0.03,0.5", x0=ZERO4,
                        duration=1.0, torque_limit=0.2))
