@@ -595,7 +595,8 @@ def simulate_batch(cases: Sequence[BatchCase], *, duration: float = 20.0, dt: fl
     ``trajectories`` keeps every sample of every case (memory ~ 130 bytes x cases x steps:
     for tests and small batches). ``clock`` (a dict) receives where the wall time went [s]:
     ``setup``, ``total`` (the loops), and inside it ``field`` (the 4 evaluations a step, of
-    which ``law``, with its ``hypot``, and ``delta``) and ``W``; the rest of ``total`` is the RK4 sums, the metrics
+    which ``law``, with its ``hypot``, and ``delta``) and ``W``; the rest of ``total`` is the
+    RK4 sums, the metrics
     and the divergence test; ``case_steps``, the RK4 steps taken summed over the cases (a case
     that has left the batch takes none).
     """

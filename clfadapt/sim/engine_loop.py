@@ -126,7 +126,8 @@ def simulate_engine(
     dt = float(m.opt.timestep)
     steps = check_timing(duration, dt)
     if type(mechanism_every) is not int or mechanism_every < 1:
-        raise ConfigurationError(f"mechanism_every must be an integer >= 1, got {mechanism_every!r}")
+        raise ConfigurationError(
+            f"mechanism_every must be an integer >= 1, got {mechanism_every!r}")
     C = np.asarray(c_true, dtype=float)
     if stages is None:
         if delta is None:

@@ -386,7 +386,8 @@ class Ref10:
         a = v[0] * g1x + v[1] * g1y + v[2] * g2x + v[3] * g2y
         a -= w1 * (c11 * x2x + c12 * x2y + bx) + w2 * (c21 * x2x + c22 * x2y + by)
         p = sontag_gain(a, beta)
-        tau, saturated = ([-p * g for g in lgv], False) if self._bound is None else self._bound.scale([-p * g for g in lgv])
+        tau = [-p * g for g in lgv]
+        tau, saturated = (tau, False) if self._bound is None else self._bound.scale(tau)
         (g11, g12), (g21, g22) = self._G
         r1, r2 = -(g11 * w1 + g12 * w2), -(g21 * w1 + g22 * w2)
         c_dot = np.array([[r1 * x2x, r1 * x2y], [r2 * x2x, r2 * x2y]])

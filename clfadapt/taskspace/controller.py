@@ -42,12 +42,11 @@ from clfadapt.control.controller import Law
 from clfadapt.control.robust import RobustTerm
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.paper.constants import PAPER_B, PAPER_N, PAPER_P
+from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
-
-from clfadapt.paper.constants import PAPER_B, PAPER_N, PAPER_P
-from clfadapt.taskspace.friction import FrictionModel
 
 
 class TaskSpaceOutput(NamedTuple):
@@ -74,7 +73,8 @@ class FloatKernel(Protocol):
     ``law_floats(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)`` takes the state,
     ``M`` (2, 2), ``J`` (k, 2) and ``bias`` (2,) as nested lists and Chat's entries, and returns
     ``(tau (k,), d11, d12, d21, d22, V, a, beta, saturated)`` with
-    ``Chat' = [[d11, d12], [d21, d22]]`` (for the paper's law ``Chat' = r X2^T``). A class that implements it promises that ``__call__`` gives the
+    ``Chat' = [[d11, d12], [d21, d22]]`` (for the paper's law ``Chat' = r X2^T``). A class
+    that implements it promises that ``__call__`` gives the
     same numbers (``tests/test_hot_path.py`` checks it bit for bit for
     :class:`TaskSpaceController`). The loops choose it through :func:`float_kernel`, never by
     looking at which methods a class overrides: a subclass that changes ``__call__`` must
