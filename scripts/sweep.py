@@ -182,7 +182,8 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
             args.npz = check_output(npz_path(args.npz), "--npz")
         if args.out is not None:
             args.out = check_output(args.out, "--out", ".rrd")
-        # --parquet: clfadapt.experiments.sweep_table checks its place, before any case runs
+        if args.parquet is not None:
+            check_output(args.parquet, "--parquet")
         check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
