@@ -11,7 +11,8 @@ hashing, which otherwise moves the start-up count by more than the steps' differ
 
 The ratio ``closed loop / mj_step`` is the instruction-count twin of bench_speed's
 ``closed_loop_over_bare_step``. A source tree other than the installed one can be measured
-with ``root`` (it is put first on ``sys.path``; both the old flat layout and this one work).
+with ``root`` (it goes first on the child's ``PYTHONPATH``; both the old flat layout and this
+one work).
 """
 
 from __future__ import annotations
@@ -28,9 +29,7 @@ __all__ = ["measure", "per_step"]
 
 _CHILD = r"""
 import sys
-root, what, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
-if root:
-    sys.path.insert(0, root)
+what, n = sys.argv[1], int(sys.argv[2])
 if what == "mj_step":
     import mujoco
     try:
@@ -52,6 +51,14 @@ else:
 """
 
 
+def _child_env(root: str) -> dict[str, str]:
+    """The child's environment: fixed string hashing, and ``root`` first on its path."""
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    if root:
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    return env
+
+
 def _instructions(what: str, n: int, root: str) -> int:
     valgrind = shutil.which("valgrind")
     if valgrind is None:
@@ -59,9 +66,9 @@ def _instructions(what: str, n: int, root: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         p = subprocess.run([valgrind, "--tool=callgrind", f"--callgrind-out-file={out}",
-                            sys.executable, "-c", _CHILD, root, what, str(n)],
+                            sys.executable, "-c", _CHILD, what, str(n)],
                            capture_output=True, text=True, timeout=3600, check=False,
-                           env={**os.environ, "PYTHONHASHSEED": "0"})
+                           env=_child_env(root))
     m = re.search(r"Collected : (\d+)", p.stderr)
     if p.returncode != 0 or m is None:
         raise RuntimeError(f"callgrind run failed: {p.stderr.strip().splitlines()[-1:]}")

@@ -1,0 +1,264 @@
+"""The command line of ``scripts/sweep.py``: a Monte-Carlo robustness sweep of the CLF robust
+adaptive law on N random uncertain plants.
+
+Usage::
+
+    python scripts/sweep.py [--n 100] [--seed 0] [--workers K] [--plant {ode,mujoco,manipulator}]
+                            [--duration 20] [--dt 1e-3] [--delta {mix,sin,const,adversarial}]
+                            [--x0-radius R] [--c-range 20] [--gamma G] [--worst 5]
+                            [--realism] [--json PATH]
+    python scripts/sweep.py --replay SEED [the sweep's --plant/--duration/--dt/--delta/...]
+                            [--json PATH] [--npz PATH]
+    python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
+    python scripts/sweep.py [--batch] [--scheduler [local|tcp://HOST:PORT]]
+                            [--parquet PATH [--resume]] [the sweep's flags]
+    python scripts/sweep.py --replay SEED --out FILE.rrd [the sweep's flags]
+
+At scale (:mod:`clfadapt.experiments.sweep_scale`): ``--batch`` runs the ode plant's cases on
+the batched loop (many cases per numpy operation; within rounding of the single runs);
+``--scheduler local`` runs the tasks on a Dask LocalCluster of ``--workers`` processes,
+``--scheduler tcp://HOST:PORT`` on a running Dask cluster, a bare ``--scheduler`` on the one
+in $DASK_SCHEDULER_ADDRESS (without ``--scheduler`` the process pool stays the engine);
+``--parquet PATH`` writes one row per case (checkpointed while it runs), and ``--resume`` goes
+on from the cases already in that table.
+
+``--realism`` (manipulator only) also draws, per case and from its seed, a motor fault, sensor
+noise, a payload and a model error, and reports each knob's success rate with and without it.
+
+What a case is, the controller, determinism and success: see :mod:`clfadapt.experiments.sweep`
+(this is its command line). The output does not depend on ``--workers``; the only JSON keys that
+do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
+the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
+stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
+any case runs, --resume on a table from other settings), 130 / 143 / 129 when interrupted by
+Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
+capped there, with a note.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NoReturn
+
+# Scalar loops and 2x2 algebra: BLAS threads only compete with the workers (before numpy loads)
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from clfadapt.errors import ClfadaptError, ConfigurationError  # noqa: E402
+from clfadapt.experiments import sweep  # noqa: E402
+from clfadapt.io import signals  # noqa: E402
+from clfadapt.io.cli import join_negative_values  # noqa: E402
+from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
+
+
+class ArgError(Exception):
+    """A bad command-line argument (one line)."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit status 2 (see main)
+        raise ArgError(message)
+
+
+def _number(kind: type, what: str, ok: Callable[[float], bool], bad: str) -> Callable[[str], float]:
+    def parse(s: str) -> float:
+        try:
+            v = kind(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{bad}, got {v if kind is int else s}")
+        return v
+    return parse
+
+
+_positive_int = _number(int, "an integer", lambda v: v > 0, "must be positive")
+_nonneg_int = _number(int, "an integer", lambda v: v >= 0, "must be >= 0")
+_positive_float = _number(float, "a number", lambda v: math.isfinite(v) and v > 0,
+                          "must be a positive finite number")
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="sweep.py", description="Monte-Carlo robustness sweep of the CLF adaptive "
+               "law over random C, delta(t) and x0 (see clfadapt.experiments.sweep).")
+    p.add_argument("--n", type=_positive_int, default=100, help="number of cases (100)")
+    p.add_argument("--seed", type=_nonneg_int, default=0, help="master seed (0)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="worker processes (default: the CPUs available)")
+    p.add_argument("--chunksize", type=_positive_int, default=None,
+                   help="cases per submitted task (default n // (16 workers), >= 1)")
+    p.add_argument("--plant", choices=sweep.plants(), default="ode")
+    p.add_argument("--duration", type=_positive_float, default=20.0, help="horizon T [s] (20)")
+    p.add_argument("--dt", type=_positive_float, default=1e-3, help="step [s] (1e-3)")
+    p.add_argument("--delta", choices=sweep.DELTA_MODES, default="mix",
+                   help="how delta(t) is drawn (mix)")
+    per_plant = {pl: sweep.make_config(pl) for pl in sweep.plants()}
+    radii = ", ".join(f"{pl} {c.x0_radius:g}" for pl, c in per_plant.items())
+    p.add_argument("--x0-radius", type=_positive_float, default=None,
+                   help=f"largest |x0| (default per plant: {radii})")
+    p.add_argument("--c-range", type=_positive_float, default=20.0,
+                   help="C entries uniform in [-c, c] (20)")
+    gammas = ", ".join(f"{pl} {sweep.adaptation_gain(c):g}" for pl, c in per_plant.items())
+    p.add_argument("--gamma", type=_positive_float, default=None,
+                   help=f"adaptation gain Gamma (default per plant: {gammas})")
+    p.add_argument("--realism", action="store_true",
+                   help="manipulator: per case draw a motor fault (p 1/2), noise (1/2), a "
+                   "payload (1/3) and a model error (1/3); the report gives each knob's "
+                   "success rate with and without it")
+    p.add_argument("--worst", type=_nonneg_int, default=5,
+                   help="worst cases listed per category (5)")
+    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report")
+    p.add_argument("--replay", type=_nonneg_int, default=None, metavar="SEED",
+                   help="run the one case with this case seed and print it")
+    p.add_argument("--npz", type=Path, default=None, metavar="PATH",
+                   help="with --replay: save the run (scripts/plot_paper.py reads it)")
+    p.add_argument("--bench-workers", type=lambda s: [_positive_int(v) for v in s.split(",")],
+                   default=None, metavar="K1,K2,...", help="run the sweep once per worker "
+                   "count, report times, speedups and whether the results are identical")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    g = p.add_argument_group("at scale")
+    g.add_argument("--batch", action="store_true",
+                   help="run the cases on the batched ODE loop (--plant ode only)")
+    g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run on Dask: 'local' (a LocalCluster of --workers processes), "
+                   "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
+    g.add_argument("--parquet", type=Path, default=None, metavar="PATH",
+                   help="write one row per case to this Parquet table")
+    g.add_argument("--resume", action="store_true",
+                   help="with --parquet: skip the cases already in the table")
+    g.add_argument("--checkpoint-s", type=_number(float, "a number",
+                                                  lambda v: math.isfinite(v) and v >= 0,
+                                                  "must be >= 0"),
+                   default=None, metavar="S", help="rewrite the table at most every S "
+                   "seconds while the sweep runs (10)")
+    g.add_argument("--out", type=Path, default=None, metavar="FILE.rrd",
+                   help="with --replay: record the case to this Rerun file")
+    return p
+
+
+def _at_scale(args: argparse.Namespace) -> bool:
+    """Whether the sweep needs clfadapt.experiments.sweep_scale (else: today's run_sweep)."""
+    return (args.batch or args.scheduler is not None or args.parquet is not None
+            or args.resume or args.checkpoint_s is not None)
+
+
+def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Config]:
+    parser = build_parser()
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
+                                                  else argv))
+    if args.dt > args.duration:
+        raise ArgError(f"--dt {args.dt:g} is longer than --duration {args.duration:g}")
+    if args.npz is not None and args.replay is None:
+        raise ArgError("--npz needs --replay SEED")
+    if args.replay is not None and args.bench_workers is not None:
+        raise ArgError("--replay and --bench-workers do not go together")
+    if args.out is not None and args.replay is None:
+        raise ArgError("--out needs --replay SEED")
+    if _at_scale(args) and (args.replay is not None or args.bench_workers is not None):
+        raise ArgError("--batch, --scheduler, --parquet and --resume are for a sweep, "
+                       "not --replay or --bench-workers")
+    if args.resume and args.parquet is None:
+        raise ArgError("--resume needs --parquet PATH")
+    if args.batch and args.plant != "ode":
+        raise ArgError(f"--batch runs the ode plant only, not {args.plant!r} (the engine "
+                       "plants keep the process pool)")
+    if args.realism and args.plant != "manipulator":
+        raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
+                       f"manipulator only, not {args.plant!r}")
+    if args.realism and args.parquet is not None:
+        raise ArgError("--realism does not go with --parquet yet (the table has no realism "
+                       "columns)")
+    extra = {"realism": True} if args.realism else {}
+    try:  # the outputs, before any case runs
+        if args.json is not None:
+            args.json = check_output(args.json, "--json")
+        if args.npz is not None:
+            check_output(args.npz, "--npz")
+            args.npz = check_output(npz_path(args.npz), "--npz")
+        if args.out is not None:
+            args.out = check_output(args.out, "--out", ".rrd")
+        if args.parquet is not None:
+            check_output(args.parquet, "--parquet")
+        check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
+                        ("--parquet", args.parquet)])
+    except ClfadaptError as exc:
+        raise ArgError(str(exc)) from None
+    return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
+                                   delta=args.delta, x0_radius=args.x0_radius,
+                                   c_range=args.c_range, gamma=args.gamma, **extra)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI entry point; returns the exit status."""
+    try:
+        args, cfg = parse_args(argv)
+    except ArgError as exc:
+        print(f"sweep.py: error: {exc}", file=sys.stderr)
+        return 2
+    progress = False if args.no_progress else None
+    cpus = sweep.default_workers()
+    if args.workers is not None and args.workers > cpus and args.scheduler is None:
+        print(f"sweep.py: note: --workers {args.workers} capped at {cpus}, the CPUs available",
+              file=sys.stderr)
+        args.workers = cpus
+    with signals.handling(), contextlib.ExitStack() as locks:
+        try:  # a second sweep writing the same files is refused
+            claim([args.json, args.npz, args.out], locks)
+        except ClfadaptError as exc:
+            print(f"sweep.py: error: {exc}", file=sys.stderr)
+            return 2
+        return _run(args, cfg, progress)
+
+
+def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> int:
+    try:
+        if args.replay is not None:
+            if args.out is not None:
+                from clfadapt.experiments import sweep_replay
+
+                rec, res, wall = sweep_replay.replay_recorded(args.replay, cfg, args.out)
+            else:
+                rec, res, wall = sweep.replay(args.replay, cfg)
+            print(sweep.format_replay(args.replay, cfg, rec, wall))
+            if args.out is not None:
+                print(f"  recording {args.out}  (view: rerun {args.out})")
+            sweep.save_replay(cfg, rec, res, wall, json_path=args.json, npz_path=args.npz)
+            return 0
+        same = True
+        if _at_scale(args):
+            from clfadapt.experiments import sweep_scale
+
+            plan = sweep_scale.Plan(
+                workers=args.workers or sweep.default_workers(), scheduler=args.scheduler,
+                batch=args.batch, chunksize=args.chunksize, parquet=args.parquet,
+                resume=args.resume, checkpoint_s=(sweep_scale.CHECKPOINT_S
+                                                  if args.checkpoint_s is None
+                                                  else args.checkpoint_s))
+            rep = sweep_scale.run(cfg, args.n, args.seed, plan, args.worst, progress)
+        elif args.bench_workers is not None:
+            rep, same = sweep.bench_workers(cfg, args.n, args.seed, args.bench_workers,
+                                            args.chunksize, args.worst, progress)
+        else:
+            rep = sweep.run_sweep(cfg, args.n, args.seed, args.workers or sweep.default_workers(),
+                                  args.chunksize, args.worst, progress)
+        sweep.print_summary(rep)
+        if args.json is not None:
+            sweep.write_json(args.json, rep)
+        return 0 if same else 1
+    except ConfigurationError as exc:  # found once running: a scheduler, a table
+        print(f"sweep.py: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        sig = signals.received()
+        name = "" if sig is None else f" by {signals.signal_name(sig)}"
+        print(f"sweep.py: interrupted{name}", file=sys.stderr)
+        return 130 if sig is None else signals.exit_code(sig)
+    except BrokenPipeError:  # e.g. piped into head: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1

@@ -1,0 +1,267 @@
+"""The command line of ``sims/paper.py``: the paper's section-4 example, headless.
+
+    python sims/paper.py --case {C1,C2,all} --plant {ode,mujoco,manipulator}
+        --law {prop1,paper-B} --robust {worst-case,paper,none} --delta d1,d2
+        --duration S --dt S --npz PATH --out PATH.rrd
+
+Prints a one-screen summary and records the run to runs/paper_<case>_<plant>.rrd (open it with
+``rerun FILE.rrd``). Bad arguments, bad output paths, a second writer and a run that cannot fit
+in memory or on disk get a one-line message and exit code 2 before anything is written
+(clfadapt.paper.preflight). A run that stops early (divergence, NaN, a broken loop, a write
+error, an exception) keeps everything recorded up to then, says what happened and when, and
+exits 1; Ctrl-C, SIGTERM and SIGHUP stop it the same way and exit 130, 143 and 129.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+# Rerun's own log lines about a failed file write (ANSI, several per error) would repeat the
+# one-line message the run prints; RUST_LOG set by the user wins.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
+
+from clfadapt.errors import ClfadaptError, ConfigurationError
+from clfadapt.io import signals
+from clfadapt.io.cli import join_negative_values
+from clfadapt.io.outputs import claim
+from clfadapt.paper import preflight
+from clfadapt.paper.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
+from clfadapt.paper.scenarios import Scenario, plants
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        sys.stderr.write(f"paper.py: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"malformed number {text!r}") from None
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(description="The paper's section-4 example, headless.", allow_abbrev=False)
+    p.add_argument("--case", default="C1", help="C1, C2 or all (default C1)")
+    p.add_argument("--plant", default="ode",
+                   help=f"one of {', '.join(plants())}, or several joined by commas "
+                        "(default ode)")
+    p.add_argument("--law", default="prop1", choices=["prop1", "paper-B", "prop1-bounded"],
+                   help="prop1-bounded: Lin and Sontag's bounded formula, |tau_j| <= "
+                        "--torque-limit")
+    p.add_argument("--robust", default="worst-case", choices=["worst-case", "paper", "none"])
+    p.add_argument("--delta", default="0,0", help="d1,d2 | adversarial | sin (default 0,0)")
+    p.add_argument("--reference", default="point", metavar="SPEC",
+                   help="x_d(t) to track: point (regulation, default), circle:R,F, "
+                        "lissajous:AX,AY,FX,FY or minjerk:DX,DY,T (R, A, D in m on the "
+                        "manipulator; --x0 is then the error at t = 0)")
+    p.add_argument("--duration", type=_float, default=20.0, help="[s] (default 20)")
+    p.add_argument("--dt", type=_float, default=1e-3, help="[s] (default 1e-3)")
+    p.add_argument("--gamma", type=_float, default=None,
+                   help="adaptation gain (default 1; 1e4 on the manipulator, i.e. 1 in cm)")
+    p.add_argument("--torque-bound", type=_float, default=None,
+                   help="per-actuator bound [N m]; paper-B defaults to 50 (1 N m on the "
+                        "manipulator)")
+    p.add_argument("--npz", type=Path, default=None, help="write the arrays to this .npz")
+    p.add_argument("--out", type=Path, default=None,
+                   help="recording path (default runs/paper_<case>_<plant>.rrd)")
+    p.add_argument("--no-record", action="store_true", help="write no .rrd recording")
+    p.add_argument("--log-every", type=_count, default=1, metavar="N",
+                   help="record (and keep for --npz) every N-th sample and the last one; the "
+                        "summary still uses every sample (default 1)")
+    p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
+    p.add_argument("--x0", default=None, metavar="X,Y,VX,VY",
+                   help="initial error and velocity (default 5,-2,0,0; manipulator "
+                        "0.05,-0.02,0,0 m)")
+    p.add_argument("--model", default=None, metavar="MJCF",
+                   help="use this MJCF file instead of the shipped model (engine plants)")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="manipulator: no nominal friction compensation")
+    p.add_argument("--no-friction", action="store_true",
+                   help="manipulator: switch the joint friction off")
+    p.add_argument("--peer", default=None, metavar="NAME",
+                   help="run a peer controller instead of --law (slotine-li, pd, "
+                        "computed-torque, ref10, ref10-raw, ...; see clfadapt.taskspace.baselines)")
+    p.add_argument("--fault-nan-at", type=_float, default=None, metavar="S",
+                   help="inject a NaN into the plant at sim time S (tests clean stops)")
+    p.add_argument("--fault", action="append", default=None, metavar="SPEC",
+                   help="motor fault (repeatable): motorK:off@T, motorK:stuck@T or "
+                        "motorK:gain=G@T, T in s, G in [0, 1] (engine plants)")
+    p.add_argument("--fault-mode", default="none", metavar="MODE",
+                   help="what the controller knows: none (not told, default), known (told at "
+                        "T) or detect (finds it from its residual)")
+    p.add_argument("--torque-limit", type=_float, default=None, metavar="B",
+                   help="per-motor limit |tau_j| <= B [N m], enforced by the plant (MuJoCo "
+                        "ctrlrange/forcerange); the bound of --law prop1-bounded")
+    _add_realism(p)
+    return p
+
+
+def _add_realism(p: argparse.ArgumentParser) -> None:
+    """Sensing and model of a real robot (clfadapt.paper.imperfections; README section
+    "Noise, model error and payload")."""
+    p.add_argument("--noise", default=None, metavar="P,V",
+                   help="Gaussian noise, std P [m] on X1 and V [m/s] on X2, in what the "
+                        "controller sees (engine plants)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the noise and of the model error (default 0)")
+    p.add_argument("--encoder", default=None, metavar="CPR[,TAU]",
+                   help="encoders of CPR counts/rev on the active joints; velocity from "
+                        "differences filtered with time constant TAU [s] (default 0.05); "
+                        "manipulator")
+    p.add_argument("--adapt-guard", default="none",
+                   choices=["none", "projection", "sigma", "deadzone"],
+                   help="guard of the adaptation against drift (default none)")
+    p.add_argument("--chat-bound", type=_float, default=50.0, metavar="B",
+                   help="projection: ||Chat||_F <= B (default 50, contains C2)")
+    p.add_argument("--sigma", type=_float, default=0.05, metavar="S",
+                   help="sigma-modification leak rate [1/s] (default 0.05)")
+    p.add_argument("--deadzone", type=_float, default=None, metavar="D",
+                   help="dead zone on |X| (default: 3 x the rms noise of the sensor)")
+    p.add_argument("--payload", default=None, metavar="KG@T",
+                   help="point mass KG [kg] rigidly attached to the EE at sim time T [s], "
+                        "unknown to the controller (engine plants)")
+    p.add_argument("--model-error", type=_float, default=0.0, metavar="P",
+                   help="the controller's model: link masses and inertias off by up to P %% "
+                        "(seeded; engine plants; default 0)")
+    p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
+                   help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2, "
+                        "against the chatter at rest (default: the exact term)")
+
+
+def _realism(args: argparse.Namespace) -> dict[str, object]:
+    """The Scenario fields of the flags above; ConfigurationError for a bad spec."""
+    from clfadapt.paper.imperfections import parse_encoder, parse_noise
+    from clfadapt.sim.payload import parse_payload
+
+    kw: dict[str, object] = {
+        "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
+        "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
+        "boundary_layer": args.boundary_layer,
+    }
+    if args.noise is not None:
+        kw["noise"] = parse_noise(args.noise)
+    if args.encoder is not None:
+        cpr, tau = parse_encoder(args.encoder)
+        kw["encoder"] = cpr
+        if tau is not None:
+            kw["encoder_tau"] = tau
+    if args.payload is not None:
+        kw["payload"] = parse_payload(args.payload)
+    return kw
+
+
+def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
+    """Where one of the runs writes: runs/paper_<case>_<plant>.rrd unless --out; with several
+    runs, --out and --npz get _<case>[_<plant>] before their suffix."""
+    tag = f"_{sc.case}" + (f"_{sc.plant}" if len(args.plants) > 1 else "")
+
+    def one(path: Path | None, suffix: str) -> Path | None:
+        if path is None or not many:
+            return path
+        return path.with_name(f"{path.stem}{tag}{path.suffix or suffix}")
+
+    rrd = None
+    if not args.no_record:
+        rrd = (Path("runs") / f"paper_{sc.case}_{sc.plant}.rrd" if args.out is None
+               else one(args.out, ".rrd"))
+    return Outputs(rrd=rrd, npz=one(args.npz, ".npz"), spawn=args.spawn,
+                   log_every=args.log_every, keep=args.npz is not None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
+                                                  else argv))
+    cases = ["C1", "C2"] if args.case == "all" else [args.case]
+    args.plants = [p.strip() for p in args.plant.split(",")]
+    if args.model is not None and all(p == "ode" for p in args.plants):
+        sys.stderr.write("paper.py: error: --model is for the MuJoCo plants; the ode plant has "
+                         "no model\n")
+        return EXIT_USAGE
+    if args.model is not None and "ode" in args.plants:
+        sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
+    runs = []
+    try:
+        for plant in args.plants:
+            for case in cases:
+                sc = Scenario(case=case, plant=plant, law=args.law, robust=args.robust,
+                              delta=args.delta, duration=args.duration, dt=args.dt,
+                              gamma=args.gamma, torque_bound=args.torque_bound,
+                              fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
+                              compensate=not args.no_compensation,
+                              friction=not args.no_friction, faults=tuple(args.fault or ()),
+                              fault_mode=args.fault_mode, torque_limit=args.torque_limit,
+                              reference=args.reference, **_realism(args))
+                sc.validate()  # also parses the delta and reference specs
+                sc.check_reference(model_path=args.model)  # the whole path, before any file
+                # an unknown peer or a bad model fails here, before any file is written
+                peer = None if args.peer is None else make_peer_for(args.peer, sc, args.model)
+                if peer is not None and args.adapt_guard != "none":
+                    raise ConfigurationError("--adapt-guard guards the CLF law's adaptation, "
+                                             "not a peer's")
+                runs.append((sc, peer))
+        # every path, the disk and the memory of every run, before any run writes a byte
+        outs = preflight.check_runs([(sc, _paths(args, sc, len(runs) > 1)) for sc, _ in runs],
+                                    args.model)
+    except ClfadaptError as exc:
+        sys.stderr.write(f"paper.py: error: {exc}\n")
+        return EXIT_USAGE
+    code = 0
+    with signals.handling(defer=True), contextlib.ExitStack() as locks:
+        try:  # a second writer to any of these paths is refused
+            claim([p for o in outs for p in (o.rrd, o.npz)], locks)
+        except ClfadaptError as exc:
+            sys.stderr.write(f"paper.py: error: {exc}\n")
+            return EXIT_USAGE
+        for (sc, peer), out in zip(runs, outs, strict=True):
+            if signals.received() is not None:
+                break
+            try:
+                _, rc = run_case(sc, out, peer=peer, peer_name=args.peer,
+                                 model_path=args.model)
+            except ClfadaptError as exc:
+                sys.stderr.write(f"paper.py: error: {exc}\n")
+                return EXIT_USAGE
+            except MemoryError:
+                sys.stderr.write(f"paper.py: error: {sc.case}: out of memory setting up the "
+                                 "run; use --log-every N or a shorter --duration\n")
+                return EXIT_USAGE
+            code = max(code, rc)
+        sig = signals.received()
+    return code if sig is None else signals.exit_code(sig)
+
+
+def run_as_script() -> NoReturn:
+    """``sims/paper.py``'s entry point: main(), a quiet broken pipe, Ctrl-C before the handlers
+    were up, and an exit that cannot hang on a recording whose writer died."""
+    try:
+        exit_code = main()
+    except BrokenPipeError:  # e.g. piped into `head`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        exit_code = 1
+    except KeyboardInterrupt:  # Ctrl-C before the handlers were up (imports, model loading)
+        sys.stderr.write("paper.py: interrupted\n")
+        exit_code = 130
+    if "clfadapt.io.recording" in sys.modules and sys.modules["clfadapt.io.recording"].stuck():
+        sys.stdout.flush()  # a recording's writer died and its close hung: Rerun's exit
+        sys.stderr.flush()  # handling would hang the same way
+        os._exit(exit_code)
+    raise SystemExit(exit_code)
