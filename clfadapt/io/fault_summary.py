@@ -48,38 +48,24 @@ def _first_fault(meta: dict[str, Any]) -> tuple[float, int] | None:
 
 
 def fault_figures(res: SimulationResult) -> FaultFigures:
-    """The figures of the module docstring."""
+    """The figures of the module docstring; the |X1| and Chat figures are the run's own, over
+    every sample (:func:`clfadapt.io.metrics.figures_of`)."""
+    from clfadapt.io.metrics import figures_of
     from clfadapt.sim.faults import parse_fault
 
-    t = res.t
-    x1 = np.linalg.norm(res.x[:, :2], axis=1) if t.size else np.zeros(0)
-    chat = float(np.max(np.linalg.norm(res.c_hat.reshape(-1, 4), axis=1))) if t.size else math.nan
-    first = _first_fault(res.meta)
-    faults = {f.motor: f for f in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
+    f = figures_of(res)
+    faults = {g.motor: g for g in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
     det_t, det_m, false = math.nan, None, 0
     for td, motor in res.meta.get("detections") or []:
-        f = faults.get(motor)
-        if f is None or td < f.t:
+        g = faults.get(motor)
+        if g is None or td < g.t:
             false += 1
         elif det_m is None:
             det_t, det_m = float(td), motor
-    if first is None or not t.size:
-        return FaultFigures(math.nan, det_t, det_m, false, math.nan, math.nan, chat,
-                            float(x1[-1]) if t.size else math.nan)
-    T = first[0]
-    after = t >= T
-    peak = float(np.max(x1[after])) if np.any(after) else math.nan
-    band = 0.02 * x1[0]
-    above = np.flatnonzero(after & (x1 >= band))
-    if not np.any(after):
-        resettle = math.nan
-    elif above.size == 0:
-        resettle = 0.0
-    elif above[-1] >= t.size - 2:
-        resettle = math.nan
-    else:
-        resettle = float(t[above[-1] + 1] - T)
-    return FaultFigures(T, det_t, det_m, false, peak, resettle, chat, float(x1[-1]))
+    first = _first_fault(res.meta)
+    T = math.nan if first is None or not res.t.size else first[0]
+    return FaultFigures(T, det_t, det_m, false, f.peak_x1_after, f.resettle_s,
+                        f.max_chat_fro, f.x1_final)
 
 
 def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:

@@ -59,7 +59,11 @@ class SimulationResult:
         extras: plant-specific per-sample arrays (e.g. loop-closure residual, chain points).
         meta: the run's settings.
         precomputed: the run's metrics, when the arrays hold only part of it (a streamed run:
-            ``clfadapt.sim.buffers.RunningMetrics``); None: computed from the arrays.
+            ``clfadapt.io.metrics.RunningMetrics``, over every sample); None: computed from
+            the arrays.
+        figures: the summary's other figures over every sample
+            (:class:`clfadapt.io.metrics.Figures`); None: :func:`clfadapt.io.metrics.figures_of`
+            computes them from the arrays.
     """
 
     t: np.ndarray
@@ -77,6 +81,7 @@ class SimulationResult:
     extras: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     precomputed: Metrics | None = None
+    figures: Any = None  # clfadapt.io.metrics.Figures the loop accumulated, or None
 
     @property
     def u(self) -> np.ndarray:

@@ -20,20 +20,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from clfadapt.io.metrics import figures_of
 from clfadapt.io.result import SimulationResult, settling_time
 
 __all__ = ["largest_chat_norm", "settle_position_2pct", "torque_tv_per_s"]
 
 
 def torque_tv_per_s(res: SimulationResult) -> float:
-    """Total variation of tau per second of sim time [N m / s] (nan for < 2 samples)."""
-    if res.t.size < 2 or res.t[-1] <= res.t[0]:
-        return float("nan")
-    return float(np.sum(np.abs(np.diff(res.tau, axis=0))) / (res.t[-1] - res.t[0]))
+    """Total variation of tau per second of sim time [N m / s] (nan for < 2 samples), over
+    every sample of the run (:func:`clfadapt.io.metrics.figures_of`)."""
+    return figures_of(res).torque_tv
 
 
 def settle_position_2pct(res: SimulationResult, fraction: float = 0.02) -> float:
-    """First time [s] after which |X1| < fraction |X1(0)| for good; nan if never or X1(0) = 0."""
+    """First time [s] after which |X1| < fraction |X1(0)| for good; nan if never or X1(0) = 0.
+    The 2% band is the run's own figure (every sample); another fraction reads the arrays."""
+    if fraction == 0.02:
+        return figures_of(res).settle_x1_s
     if res.t.size == 0:
         return float("nan")
     norm = np.linalg.norm(res.x[:, :2], axis=1)
@@ -43,7 +46,5 @@ def settle_position_2pct(res: SimulationResult, fraction: float = 0.02) -> float
 
 
 def largest_chat_norm(res: SimulationResult) -> float:
-    """max over the run of ||Chat||_F."""
-    if res.t.size == 0:
-        return float("nan")
-    return float(np.max(np.linalg.norm(res.c_hat.reshape(len(res.c_hat), -1), axis=1)))
+    """max over the run of ||Chat||_F (every sample)."""
+    return figures_of(res).max_chat_fro

@@ -40,13 +40,14 @@ def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str
 
 
 def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
-    """Settling on the position, torque chatter, Chat's size, and the sensing and model
-    settings when a run has them (clfadapt.io.smoothness, clfadapt.paper.imperfections)."""
-    from clfadapt.io.smoothness import largest_chat_norm, settle_position_2pct, torque_tv_per_s
+    """Settling on the position, torque chatter, Chat's size (over every sample:
+    :mod:`clfadapt.io.metrics`), and the sensing and model settings when a run has them."""
+    from clfadapt.io.metrics import figures_of
 
-    ts = settle_position_2pct(res)
+    f = figures_of(res)
+    ts = f.settle_x1_s
     rows = [("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s"),
-            ("torque TV", f"{torque_tv_per_s(res):.4g} per s (total variation of tau)")]
+            ("torque TV", f"{f.torque_tv:.4g} per s (total variation of tau)")]
     meta = res.meta
     for key, label in (("sensor", "sensor"), ("adapt_guard", "adapt guard"),
                        ("payload", "payload"), ("model_error", "model error")):
@@ -56,7 +57,7 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
     if meta.get("boundary_layer") is not None:
         rows.append(("boundary layer", f"{meta['boundary_layer']:g} m on s = X1 + 3 X2"))
     if meta.get("sensor") or meta.get("adapt_guard") not in (None, "none"):
-        rows.append(("largest |Chat|_F", f"{largest_chat_norm(res):.4g}"))
+        rows.append(("largest |Chat|_F", f"{f.max_chat_fro:.4g}"))
     return rows
 
 

@@ -1,5 +1,5 @@
-"""How well a run tracked its reference: RMS and max of |X1| over the second half of the run,
-and how far the estimate ended from the true C."""
+"""How well a run tracked its reference: RMS and max of |X1| over its RMS window (default the
+second half of the run), and how far the estimate ended from the true C."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from clfadapt.io.metrics import figures_of
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["TrackingMetrics", "summary_rows", "tracking_metrics"]
@@ -22,18 +23,22 @@ class TrackingMetrics(NamedTuple):
 
 
 def tracking_metrics(res: SimulationResult, since: float | None = None) -> TrackingMetrics:
-    """The figures of ``res`` over t >= ``since`` [s] (default: the second half, t_end / 2)."""
+    """The figures of ``res`` over t >= ``since`` [s]; by default over the run's RMS window
+    (``--rms-window``, else the second half of its duration), from every sample
+    (:func:`clfadapt.io.metrics.figures_of`). An explicit ``since`` reads the kept arrays."""
     if res.t.size == 0:
         nan = float("nan")
         return TrackingMetrics(nan, nan, nan, nan)
-    t0 = 0.5 * float(res.t[-1]) if since is None else float(since)
-    e = np.linalg.norm(res.x[res.t >= t0, :2], axis=1)
     c_err = float(np.linalg.norm(res.c_hat[-1] - res.c_true))
     c_norm = float(np.linalg.norm(res.c_true))
+    c_rel = c_err / c_norm if c_norm > 0 else float("nan")
+    if since is None:
+        f = figures_of(res)
+        return TrackingMetrics(f.rms_x1, f.max_x1, c_err, c_rel)
+    e = np.linalg.norm(res.x[res.t >= float(since), :2], axis=1)
     return TrackingMetrics(
         rms_x1=float(np.sqrt(np.mean(e * e))) if e.size else float("nan"),
-        max_x1=float(np.max(e)) if e.size else float("nan"),
-        c_err=c_err, c_err_rel=c_err / c_norm if c_norm > 0 else float("nan"))
+        max_x1=float(np.max(e)) if e.size else float("nan"), c_err=c_err, c_err_rel=c_rel)
 
 
 def summary_rows(res: SimulationResult) -> list[tuple[str, str]]:
@@ -42,10 +47,13 @@ def summary_rows(res: SimulationResult) -> list[tuple[str, str]]:
     if not spec:
         return []
     m = tracking_metrics(res)
-    half = 0.5 * float(res.t[-1]) if res.t.size else float("nan")
+    t0, t1 = figures_of(res).window
+    half = res.meta.get("rms_window") is None  # the default window: the second half
+    where = f"t >= {t0:g} s" if half else f"{t0:g} s <= t <= {t1:g} s"
+    name = "2nd half" if half else "window"
     return [
         ("reference", str(spec)),
-        ("RMS |X1| 2nd half", f"{m.rms_x1:.3e} (t >= {half:g} s)"),
-        ("max |X1| 2nd half", f"{m.max_x1:.3e}"),
+        (f"RMS |X1| {name}", f"{m.rms_x1:.3e} ({where})"),
+        (f"max |X1| {name}", f"{m.max_x1:.3e}"),
         ("|Chat - C| at end", f"{m.c_err:.3e} ({100 * m.c_err_rel:.2f}% of |C|, Frobenius)"),
     ]

@@ -227,6 +227,8 @@ def run_ode(
             "delta": str(sc.delta),
             "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain()}
+    if sc.faults:  # the figures of the run follow the first fault (clfadapt.io.metrics)
+        meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
     if sc.adapt_guard != "none" and controller is None:
         meta["adapt_guard"] = ctrl.guard.describe()
     if ref is not None:
@@ -306,6 +308,8 @@ def run_engine(
             "delta": str(sc.delta), "torque_bound": getattr(ctrl, "torque_bound", None),
             "gamma": sc.adaptation_gain(), "friction": sc.friction,
             "compensate": sc.compensate}
+    if sc.faults:  # the figures of the run follow the first fault (clfadapt.io.metrics)
+        meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
     motors = fault_runs.motor_stage(sc, view.k)
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(

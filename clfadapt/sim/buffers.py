@@ -13,7 +13,8 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.io import signals
 from clfadapt.io.memory import lazy_zeros, release_rows
-from clfadapt.io.result import Metrics, SimulationResult
+from clfadapt.io.metrics import FigureSpec, RunningFigures, RunningMetrics
+from clfadapt.io.result import SimulationResult
 from clfadapt.taskspace.controller import TaskSpaceOutput
 
 
@@ -82,6 +83,7 @@ class Buffers:
         self, n: int, k: int, c_true: np.ndarray, sink: Sink | None, chunk: int,
         extras: dict[str, tuple[int, ...]] | None = None,
         sink_static: dict[str, Any] | None = None, *, keep: bool = True, every: int = 1,
+        figures: FigureSpec | None = None,
     ) -> None:
         if type(every) is not int or every < 1:
             raise ConfigurationError(f"log every must be an integer >= 1, got {every!r}")
@@ -103,7 +105,9 @@ class Buffers:
         self.every = every
         self._kept: list[np.ndarray] = []  # streaming with keep: the kept rows, per chunk
         self._kept_extras: dict[str, list[np.ndarray]] = {name: [] for name in self.extras}
-        self.running = RunningMetrics(k) if self.stream else None
+        # every sample goes through both, at the same chunk boundaries in every mode
+        self.running = RunningMetrics(k)
+        self.figures = RunningFigures(k, figures or FigureSpec((float("nan"),) * 2))
         self._tracked: list[tuple[np.ndarray, int]] = [(tab, 1)] + [
             (v, 1) for v in self.extras.values()]
         self._released = 0  # rows below this are given back (streaming)
@@ -129,9 +133,6 @@ class Buffers:
         loop.
         """
         self.count = count
-        if self.sink is None and not self.stream:
-            signals.checkpoint()
-            return self.count + max(1, self.chunk) - 1
         if self._chunk_full():
             self.flush()
         signals.checkpoint()
@@ -157,7 +158,7 @@ class Buffers:
         self.beta[i] = out.beta
         self.saturated[i] = bool(out.saturated)
         self.count = i + 1
-        if (self.sink is not None or self.stream) and self._chunk_full():
+        if self._chunk_full():
             self.flush()
 
     def track(self, arr: np.ndarray, per: int = 1) -> None:
@@ -172,13 +173,14 @@ class Buffers:
         with signals.critical():  # the bookkeeping and the sink call are one step
             lo, hi = self.flushed, self.count
             self.flushed = hi
+            rows = self.table[lo:hi]
+            self.running.add(rows)
+            self.figures.add(rows)
             if not self.stream:
                 if self.sink is not None:
                     self._send(slice(lo, hi))
                 return
             try:
-                assert self.running is not None
-                self.running.add(self.table[lo:hi])
                 e = self.every
                 sel: slice | np.ndarray = slice(lo + (-lo) % e, hi, e)
                 if final and (hi - 1) % e:
@@ -234,7 +236,7 @@ class Buffers:
             a=self.a[:n].copy(), beta=self.beta[:n].copy(),
             saturated=self.saturated[:n] != 0.0, c_true=self.c_true, status=status,
             message=message, extras={k: v[:n].copy() for k, v in self.extras.items()},
-            meta=meta,
+            meta=meta, precomputed=self.running.metrics(), figures=self.figures.figures(),
         )
 
     def _streamed_result(self, status: str, message: str,
@@ -248,7 +250,6 @@ class Buffers:
             extras = {name: v[n - 1:n].copy() if n else v[:0].copy()
                       for name, v in self.extras.items()}
         m = len(rows)
-        assert self.running is not None
         info = {**meta, "samples": n, "log_every": self.every, "kept": m}
         return SimulationResult(
             t=rows[:, 0].copy(), x=rows[:, 1:5].copy(), c_hat=rows[:, 5:9].reshape(m, 2, 2),
@@ -256,78 +257,8 @@ class Buffers:
             a=rows[:, 11 + k].copy(), beta=rows[:, 12 + k].copy(),
             saturated=rows[:, 13 + k] != 0.0, c_true=self.c_true, status=status,
             message=message, extras=extras, meta=info, precomputed=self.running.metrics(),
+            figures=self.figures.figures(),
         )
-
-
-class RunningMetrics:
-    """:meth:`SimulationResult.metrics` accumulated chunk by chunk over table rows (every
-    sample, whatever is kept), for runs that are not kept in memory. Equal to the metrics of
-    the whole run up to the rounding of the sums (the integrals are summed per chunk)."""
-
-    def __init__(self, k: int) -> None:
-        self.k = k
-        self.n = 0
-        self.t0 = self.norm0 = float("nan")
-        self.last_above: int | None = None  # last sample with |x| >= 2% |x(0)|
-        self.t_after = float("nan")  # the time of the sample after it
-        self._after_pending = False
-        self.iae = self.effort = 0.0
-        self.peak = float("-inf")
-        self.rise: float | None = None
-        self.sat = 0
-        self.final = float("nan")
-        self._prev: tuple[float, float, float, float] | None = None  # t, |x|, |tau|^2, W
-
-    def add(self, rows: np.ndarray) -> None:
-        if len(rows) == 0:
-            return
-        k = self.k
-        t = rows[:, 0]
-        norm = np.linalg.norm(rows[:, 1:5], axis=1)
-        tau_norm = np.linalg.norm(rows[:, 9:9 + k], axis=1)
-        W = rows[:, 10 + k]
-        if self.n == 0:
-            self.t0, self.norm0 = float(t[0]), float(norm[0])
-        if self._after_pending:
-            self.t_after, self._after_pending = float(t[0]), False
-        above = np.flatnonzero(norm >= 0.02 * self.norm0)
-        if above.size:
-            j = int(above[-1])
-            self.last_above = self.n + j
-            if j + 1 < len(t):
-                self.t_after = float(t[j + 1])
-            else:
-                self._after_pending = True
-        tt, nn, ee, ww = t, norm, tau_norm**2, W
-        if self._prev is not None:
-            p = self._prev
-            tt, nn = np.r_[p[0], t], np.r_[p[1], norm]
-            ee, ww = np.r_[p[2], tau_norm**2], np.r_[p[3], W]
-        if len(tt) > 1:
-            self.iae += float(np.trapezoid(nn, tt))
-            self.effort += float(np.trapezoid(ee, tt))
-            d = float(np.max(np.diff(ww)))
-            self.rise = d if self.rise is None else float(np.max([self.rise, d]))
-        self.peak = float(np.max([self.peak, float(np.max(tau_norm))]))
-        self.sat += int(np.count_nonzero(rows[:, 13 + k]))
-        self.final = float(norm[-1])
-        self.n += len(rows)
-        self._prev = (float(t[-1]), float(norm[-1]), float(tau_norm[-1] ** 2), float(W[-1]))
-
-    def metrics(self) -> Metrics:
-        nan = float("nan")
-        if self.n == 0:
-            return Metrics(nan, nan, nan, nan, nan, nan, nan)
-        if self.norm0 == 0.0 or self.last_above is None:
-            settle = self.t0
-        elif self.last_above >= self.n - 2:
-            settle = nan
-        else:
-            settle = self.t_after
-        return Metrics(settle_2pct_s=settle, iae=self.iae, effort=self.effort,
-                       peak_tau=self.peak, final_norm=self.final,
-                       max_w_rise=self.rise if self.rise is not None else 0.0,
-                       saturated_fraction=self.sat / self.n)
 
 
 def divergence_message(x: np.ndarray, t: float, limit: float) -> str | None:

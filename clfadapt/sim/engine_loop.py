@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from clfadapt.errors import ConfigurationError
+from clfadapt.io.metrics import spec_from_meta
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.deltas import DeltaProfile
 from clfadapt.robots.base import TaskSpaceView
@@ -151,7 +152,8 @@ def simulate_engine(
     if stages.sensor is not None:
         shapes = {**shapes, "x_meas": (4,)}
     buf = Buffers(steps + 1, view.k, C, sink, chunk, shapes,
-                  {"target": view.target} if draw else None, keep=keep, every=log_every)
+                  {"target": view.target} if draw else None, keep=keep, every=log_every,
+                  figures=spec_from_meta(meta or {}, duration))
     if track_ref is not None:
         buf.extras["x_ref"][:] = track_ref.sample(np.arange(steps + 1) * dt)[:, :4]
     probe.bind(buf.extras)

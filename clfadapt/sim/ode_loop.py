@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from clfadapt.errors import ConfigurationError
+from clfadapt.io.metrics import spec_from_meta
 from clfadapt.io.result import SimulationResult
 from clfadapt.sim.buffers import Buffers, Sink, check_timing, divergence_message
 from clfadapt.sim.epilogue import RunEnd
@@ -75,7 +76,7 @@ def simulate_ode(
     if reference is not None:
         extras["x_ref"] = (4,)
     buf = Buffers(steps + 1, k, np.asarray(c_true, dtype=float), sink, chunk, extras or None,
-                  keep=keep, every=log_every)
+                  keep=keep, every=log_every, figures=spec_from_meta(meta or {}, duration))
     if reference is not None:
         track = tracking_kernel(controller)
         if track is None:
