@@ -209,9 +209,21 @@ def test_known_mode_is_told_at_the_fault_sample() -> None:
     assert [e.t for e in ctrl.events] == [0.003]
 
 
+def test_paper_b_composes_with_faults() -> None:
+    """paper-B is a configuration of the one law too: with a motor off its a is Proposition 1's
+    plus the margin V_x B X = 2 X^T P B X (computed here in numpy)."""
+    from clfadapt.paper.constants import PAPER_B, PAPER_P
+
+    x = np.array([0.01, -0.02, 0.003, 0.004])
+    M = np.array([[1.4, 0.1], [0.1, 1.2]])
+    J = np.array([[3.0, 1.0], [-1.0, 2.5], [0.5, -3.0]])
+    kw = dict(effectiveness=(0.0, 1.0, 1.0), torque_bound=100.0)
+    a_b, _, _ = FaultTolerantController(law="paper-B", **kw).terms(x, M, J)
+    a_1, _, _ = FaultTolerantController(**kw).terms(x, M, J)
+    assert a_b - a_1 == pytest.approx(2.0 * x @ PAPER_P @ PAPER_B @ x, rel=1e-12)
+
+
 def test_bad_law_settings_raise() -> None:
-    with pytest.raises(ConfigurationError, match="Proposition 1"):
-        FaultTolerantController(law="paper-B", torque_bound=1.0)
     with pytest.raises(ConfigurationError, match="bound must be positive"):
         FaultTolerantController(bound=-1.0)
     with pytest.raises(ConfigurationError, match=r"effectiveness must be in \[0, 1\]"):

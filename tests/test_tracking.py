@@ -213,7 +213,7 @@ def test_a_regulation_controller_cannot_track() -> None:
     view = make_view("mujoco")
     ref = parse_reference("circle:1,0.5")
     stages = Stages(plant=HiddenForce(PAPER_C["C1"], ConstantDelta(np.zeros(2))), reference=ref)
-    with pytest.raises(ConfigurationError, match="TaskSpaceController cannot track"):
+    with pytest.raises(ConfigurationError, match="TaskSpaceLaw cannot track"):
         simulate_engine(view, TaskSpaceController(), PAPER_C["C1"], None, ZERO4,
                         duration=0.1, stages=stages)
     with pytest.raises(ConfigurationError, match="cannot track a reference"):

@@ -141,7 +141,9 @@ def simulate_engine(
     if track_ref is not None:
         if tracking_kernel(controller) is None:
             raise ConfigurationError(
-                f"{type(controller).__name__} cannot track a reference: it has no track_floats")
+                f"{type(controller).__name__} cannot track a reference: it has no track_floats "
+                "(a TaskSpaceLaw needs feedforward=True: the error system's drift does not "
+                "vanish at X = 0)")
         x_start = x0 + np.array(track_ref.at(0.0))  # x0 is the error at t = 0
     view.reset("home")
     view.set_task_state(view.target + x_start[:2], x_start[2:])
@@ -208,6 +210,7 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     if isinstance(reference, Trajectory) and c_hat.shape == (2, 2):
         track, full = tracking_kernel(controller), reference.full
         hidden = _on_true_state(hidden)
+        kernel = None  # a law with both entries tracks through the full one
     on_floats = kernel is not None or track is not None
     c_flat = memoryview(c_hat.reshape(-1))  # writes go to c_hat (C-contiguous)
     (h11, h12), (h21, h22) = c_hat.tolist() if on_floats else ((0.0, 0.0), (0.0, 0.0))

@@ -81,7 +81,9 @@ def simulate_ode(
         track = tracking_kernel(controller)
         if track is None:
             raise ConfigurationError(
-                f"{type(controller).__name__} cannot track a reference: it has no track_floats")
+                f"{type(controller).__name__} cannot track a reference: it has no track_floats "
+                "(a TaskSpaceLaw needs feedforward=True: the error system's drift does not "
+                "vanish at X = 0)")
         buf.extras["x_ref"][:] = reference.sample(np.arange(steps + 1) * dt)[:, :4]
         return _ode_floats(plant, track, np.concatenate((x0, c0.reshape(-1))).tolist(), c0,
                            steps, dt, W_fn, buf, limit, guard,

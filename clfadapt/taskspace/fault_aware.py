@@ -128,12 +128,18 @@ class FaultAwareController(FaultTolerantController):
                                       f"detector: motor {j + 1} isolated, treated as off"))
 
     # -- the law --------------------------------------------------------------------------
-    def law_floats(
-        self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
-        J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
+    def track_floats(
+        self, x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
+        adx: float, ady: float, M: list[list[float]], J: list[list[float]], bias: list[float],
+        c11: float, c12: float, c21: float, c22: float,
     ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
-        """One control sample: learn (told / detect), then the post-fault law, then the
-        cond(D J) check and the detector's prediction for the next sample."""
+        """One control sample: learn (told / detect), then the one law (regulation or
+        tracking, :mod:`clfadapt.taskspace.law`), then the cond(D J) check and the
+        detector's prediction for the next sample.
+
+        The detector works in true coordinates: its velocity is xdot = X2 + xdot_d (the
+        regressor of C), its prediction F_pred = J^T (D tau + s) - bias - J^T f_nom - Chat xdot
+        of M xdd, so regulation (xdot_d = 0) and tracking share it."""
         n = self._n
         self._n = n + 1
         t = n * self.dt
@@ -141,13 +147,16 @@ class FaultAwareController(FaultTolerantController):
         if self._pending and t >= self._pending[0].t:
             self._told(t, k)
         det = self.detector
+        ux = x2x + vdx
+        uy = x2y + vdy
         if det is not None:
             eff = self._eff
             excl = [False] * k if eff is None else [e == 0.0 for e in eff]
-            j = det.check(t, x2x, x2y, excl)
+            j = det.check(t, ux, uy, excl)
             if j is not None:
                 self._isolate(t, j, k)
-        out = super().law_floats(x1x, x1y, x2x, x2y, M, J, bias, c11, c12, c21, c22)
+        out = super().track_floats(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, M, J, bias,
+                                   c11, c12, c21, c22)
         tau = out[0]
         eff = self._eff
         if eff is not None:
@@ -163,15 +172,8 @@ class FaultAwareController(FaultTolerantController):
                                               f"healthy Jacobian well conditioned again: "
                                               f"cond(D J) = {c:.3g}"))
         if det is not None:
-            fx, fy = self.last_known
-            eff_l = eff or [1.0] * k
-            for (jx, jy), e, u in zip(J, eff_l, tau, strict=True):
-                d = e * u
-                fx += jx * d
-                fy += jy * d
-            fx -= c11 * x2x + c12 * x2y
-            fy -= c21 * x2x + c22 * x2y
-            det.store(M, J, fx, fy, x2x, x2y, (c11, c12, c21, c22), self.last_mismatch)
+            fx, fy = self.predicted_force(tau, c11, c12, c21, c22)
+            det.store(M, J, fx, fy, ux, uy, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
 

@@ -75,23 +75,14 @@ With d = 1, s = 0 and no bound the arithmetic is that of
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from clfadapt.control.bounded import lin_sontag_ball
-from clfadapt.control.controller import Law
-from clfadapt.control.robust import RobustTerm
-from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.robots.base import cond_2col
-from clfadapt.taskspace.controller import TaskSpaceController, TaskSpaceOutput
-from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.law import TaskSpaceLaw
 
 __all__ = ["HEALTHY_COND_WARN", "FaultTolerantController", "effective_cond", "reference_law"]
-
-_WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
 HEALTHY_COND_WARN: float = 10.0
 """cond(D J) [-] above which a fault-aware controller warns (an event, not a stop).
@@ -116,170 +107,23 @@ def effective_cond(J: list[list[float]], eff: list[float]) -> float:
 
 
 @dataclass
-class FaultTolerantController(TaskSpaceController):
-    """Proposition 1 for the post-fault plant (module docstring), optionally bounded.
+class FaultTolerantController(TaskSpaceLaw):
+    """Proposition 1 for the post-fault plant (module docstring), optionally bounded: the one
+    law (:class:`~clfadapt.taskspace.law.TaskSpaceLaw`) with its health and ball set.
 
-    Args (beyond :class:`TaskSpaceController`'s; ``law`` must be ``prop1``):
+    Args (beyond :class:`TaskSpaceController`'s):
         effectiveness: d_j per motor (k,) in [0, 1]; None = all 1 (healthy).
         stuck: known stuck torques s_j (k,) [N m]; None = all 0.
         bound: per-motor bound B [N m] for Lin and Sontag's formula; None = eq. (11).
 
     ``effectiveness`` and ``stuck`` may be changed between calls with :meth:`set_health`
-    (the supervisor does, when it is told or detects a fault).
+    (the supervisor does, when it is told or detects a fault). It keeps the friction mismatch
+    bounds and the known force of every call for a supervisor (``keep_mismatch``).
     """
-
-    effectiveness: Any = None
-    stuck: Any = None
-    bound: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.law is not Law.PROP1:
-            raise ConfigurationError("the fault-tolerant law is Proposition 1 (law prop1)")
-        if self.bound is not None and not (math.isfinite(self.bound) and self.bound > 0.0):
-            raise ConfigurationError(f"bound must be positive [N m], got {self.bound}")
-        self._eff: list[float] | None = None
-        self._stuck: list[float] | None = None
-        self.set_health(self.effectiveness, self.stuck)
-        # filled by every law_floats call, for the supervisor (detector, cond check)
-        self.last_known = (0.0, 0.0)  # -bias - J^T f_nom + J^T s [N]
-        self.last_mismatch: list[float] = []  # fc_j (1 - |tanh|) per joint [N m]
-
-    def set_health(self, effectiveness: Any, stuck: Any) -> None:
-        """New d (k,) in [0, 1] and s (k,) [N m]; None = healthy / no stuck torque."""
-        eff = None if effectiveness is None else [float(v) for v in effectiveness]
-        st = None if stuck is None else [float(v) for v in stuck]
-        if eff is not None and not all(0.0 <= v <= 1.0 for v in eff):
-            raise ConfigurationError(f"effectiveness must be in [0, 1], got {eff}")
-        if st is not None and not all(math.isfinite(v) for v in st):
-            raise ConfigurationError(f"stuck torques must be finite, got {st}")
-        if eff is not None and st is not None and len(eff) != len(st):
-            raise ShapeError(f"effectiveness has {len(eff)} entries, stuck {len(st)}")
-        self.effectiveness = None if eff is None else tuple(eff)
-        self.stuck = None if st is None else tuple(st)
-        self._eff = eff
-        self._stuck = st
-
-    def __call__(self, st: TaskSpaceState, c_hat: np.ndarray) -> TaskSpaceOutput:
-        return super().__call__(st, c_hat)
-
-    def law_floats(
-        self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
-        J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
-    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
-        """The law on floats (the :class:`FloatKernel` protocol); see the module docstring."""
-        p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = self._Pf
-        v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)  # V_x = 2 P X
-        v1 = 2.0 * (p10 * x1x + p11 * x1y + p12 * x2x + p13 * x2y)
-        v2 = 2.0 * (p20 * x1x + p21 * x1y + p22 * x2x + p23 * x2y)
-        v3 = 2.0 * (p30 * x1x + p31 * x1y + p32 * x2x + p33 * x2y)
-        V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y)
-        (m11, m12), (_, m22) = M
-        det = m11 * m22 - m12 * m12
-        w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
-        w2 = (m11 * v3 - m12 * v2) / det
-        fx, fy = bias
-        fx = -fx  # known task-space force
-        fy = -fy
-        k = len(J)
-        eff = self._eff or [1.0] * k
-        if len(eff) != k:
-            raise ShapeError(f"effectiveness has {len(eff)} entries, J has {k} rows")
-        lgv = []  # L_g V = (D J w)^T, (k,)
-        beta = 0.0
-        rho_f = 0.0  # robust bound on the friction mismatch of every joint
-        mism: list[float] = []
-        fr = self.friction
-        if fr is None:
-            for (jx, jy), e in zip(J, eff, strict=True):
-                g = e * (jx * w1 + jy * w2)
-                lgv.append(g)
-                beta += g * g
-                mism.append(0.0)
-        else:
-            v_eps = fr.v_eps
-            tanh = math.tanh
-            for (jx, jy), fc, b, e in zip(J, fr._coulomb, fr._viscous, eff, strict=True):
-                gj = jx * w1 + jy * w2  # (J w)_j, the full row
-                g = e * gj
-                lgv.append(g)
-                beta += g * g
-                qd = jx * x2x + jy * x2y
-                th = tanh(qd / v_eps)
-                t = fc * th + b * qd
-                fx -= jx * t
-                fy -= jy * t
-                ath = th if th >= 0.0 else -th
-                rho_f += (gj if gj >= 0.0 else -gj) * fc * (1.0 - ath)  # as the base law
-                mism.append(fc * (1.0 - ath))
-        self.last_mismatch = mism
-        stuck = self._stuck
-        tau_c = None
-        if stuck is not None and any(sj != 0.0 for sj in stuck):
-            tau_c, sx, sy = _cancel_stuck(J, eff, stuck)
-            self.last_known = (fx + sx, fy + sy)
-        else:
-            self.last_known = (fx, fy)
-        a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
-        a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
-        robust = self.robust
-        if robust is _WORST_CASE:
-            u1 = w1 * x2x
-            u2 = w2 * x2y
-            a += (self._N1 * (u1 if u1 >= 0.0 else -u1) + self._N2 * (u2 if u2 >= 0.0 else -u2)
-                  + rho_f)
-        elif robust is _PAPER:
-            a += self._N1 * w1 * x2x + self._N2 * w2 * x2y
-        saturated = False
-        if self.bound is None:
-            # p = sontag_gain(a, beta), inlined (same arithmetic as TaskSpaceController)
-            if beta <= 0.0:
-                p = 0.0
-            else:
-                rr = math.hypot(a, beta)
-                p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
-            p = -p
-            tau = [p * g for g in lgv]  # -p_s L_g V
-        elif tau_c is None:
-            tau, saturated = lin_sontag_ball(a, lgv, self.bound)
-        else:  # the cancelling torque takes its share of the ball first
-            room = self.bound - math.sqrt(sum(v * v for v in tau_c))
-            if room > 0.0:
-                tau, saturated = lin_sontag_ball(a, lgv, room)
-            else:
-                tau, saturated = [0.0] * k, True
-        if tau_c is not None:
-            tau = [u + c for u, c in zip(tau, tau_c, strict=True)]
-        if self._bound is not None:
-            tau, sat2 = self._bound.scale(tau)
-            saturated = saturated or sat2
-        g11, g12, g21, g22 = self._Gf
-        r1 = -(g11 * w1 + g12 * w2)  # r = -Gamma w
-        r2 = -(g21 * w1 + g22 * w2)
-        return (tau, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated)
-
-
-def _cancel_stuck(J: list[list[float]], eff: list[float], stuck: list[float],
-                  ) -> tuple[list[float] | None, float, float]:
-    """(tau_c (k,), F_s (2,)): the least-norm command with J^T D tau_c = -F_s, F_s = J^T s.
-
-    tau_c = -D J (J^T D^2 J)^-1 F_s; None (no cancellation) where J^T D^2 J is singular.
-    """
-    sx = sy = 0.0
-    a00 = a01 = a11 = 0.0
-    for (jx, jy), e, sj in zip(J, eff, stuck, strict=True):
-        sx += jx * sj
-        sy += jy * sj
-        e2 = e * e
-        a00 += e2 * jx * jx
-        a01 += e2 * jx * jy
-        a11 += e2 * jy * jy
-    det = a00 * a11 - a01 * a01
-    if not det > 0.0:
-        return None, sx, sy
-    yx = -(a11 * sx - a01 * sy) / det  # y = -(J^T D^2 J)^-1 F_s
-    yy = -(a00 * sy - a01 * sx) / det
-    return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)], sx, sy
+        self.keep_mismatch = True
 
 
 def reference_law(ctrl: FaultTolerantController, x: np.ndarray, M: np.ndarray, J: np.ndarray,

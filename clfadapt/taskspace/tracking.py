@@ -74,25 +74,19 @@ so tau is the minimum-norm torque for its task force J^T tau. A torque bound sca
 tau (:class:`~clfadapt.control.saturation.TorqueBound`), feedforward included; the
 guarantee above then holds only while it is inactive (``saturated`` says when it is not).
 
-The arithmetic is written out on Python floats, like the regulation kernel.
+The arithmetic is the one law's float kernel (:mod:`clfadapt.taskspace.law`, ``feedforward``
+form), shared with regulation, faults, guards and bounds.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-import numpy as np
-
-from clfadapt.control.robust import RobustTerm
-from clfadapt.taskspace.controller import TaskSpaceController, TaskSpaceOutput
-from clfadapt.taskspace.state import TaskSpaceState
+from clfadapt.taskspace.law import TaskSpaceLaw
 
 __all__ = ["TrackFloats", "TrackingController", "TrackingKernel", "tracking_kernel"]
-
-_WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
 TrackFloats = Callable[..., tuple[list[float], float, float, float, float, float, float, float,
                                   bool]]
@@ -121,125 +115,20 @@ class TrackingKernel(Protocol):
 def tracking_kernel(controller: object) -> TrackFloats | None:
     """The controller's tracking kernel (:class:`TrackingKernel`), or None if it has none."""
     law = getattr(controller, "track_floats", None)
+    if getattr(controller, "feedforward", True) is False:
+        return None  # the regulation form: its drift keeps the known terms (see law.py)
     return law if callable(law) else None
 
 
 @dataclass
-class TrackingController(TaskSpaceController):
-    """The CLF robust adaptive tracking law (module docstring, (T2)-(T5)).
+class TrackingController(TaskSpaceLaw):
+    """The CLF robust adaptive tracking law (module docstring, (T2)-(T5)):
+    :class:`~clfadapt.taskspace.law.TaskSpaceLaw` with ``feedforward=True``.
 
-    The same arguments as :class:`TaskSpaceController` (P, N, Gamma, law, robust, B, torque
-    bound, friction) and the same W (eq. (13)). It is a :class:`TrackingKernel`, not a
-    regulation :class:`~clfadapt.taskspace.controller.FloatKernel` (``law_floats`` is None):
-    called as ``ctrl(st, c_hat)`` it tracks the fixed reference x_d = 0.
+    The same arguments as :class:`~clfadapt.taskspace.controller.TaskSpaceController` (P, N,
+    Gamma, law, robust, B, torque bound, friction, and the health, bound and guard of the one
+    law) and the same W (eq. (13)). Called as ``ctrl(st, c_hat)`` it tracks the fixed
+    reference x_d = 0; the loops call its :meth:`track_floats` with the reference.
     """
 
-    law_floats = None  # type: ignore[assignment]  # not the regulation kernel
-
-    def __call__(self, st: TaskSpaceState, c_hat: np.ndarray,  # type: ignore[override]
-                 xdot_d: tuple[float, float] = (0.0, 0.0),
-                 xdd_d: tuple[float, float] = (0.0, 0.0)) -> TaskSpaceOutput:
-        """tau and Chat' at the error state ``st`` for the reference velocity ``xdot_d`` (2,)
-        and acceleration ``xdd_d`` (2,)."""
-        x1x, x1y = st.x1.tolist()
-        x2x, x2y = st.x2.tolist()
-        (c11, c12), (c21, c22) = np.asarray(c_hat, dtype=float).tolist()
-        vdx, vdy = (float(v) for v in xdot_d)
-        adx, ady = (float(v) for v in xdd_d)
-        tau, d11, d12, d21, d22, V, a, beta, sat = self.track_floats(
-            x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, st.M.tolist(), st.J.tolist(),
-            st.bias.tolist(), c11, c12, c21, c22)
-        return TaskSpaceOutput(np.array(tau), np.array([[d11, d12], [d21, d22]]), V, a, beta,
-                               sat)
-
-    def track_floats(
-        self, x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
-        adx: float, ady: float, M: list[list[float]], J: list[list[float]], bias: list[float],
-        c11: float, c12: float, c21: float, c22: float,
-    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
-        """(T2)-(T5) on floats: (tau (k,), Chat' (4 floats), V, a, beta, saturated)."""
-        p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = self._Pf
-        v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)  # V_x = 2 P X
-        v1 = 2.0 * (p10 * x1x + p11 * x1y + p12 * x2x + p13 * x2y)
-        v2 = 2.0 * (p20 * x1x + p21 * x1y + p22 * x2x + p23 * x2y)
-        v3 = 2.0 * (p30 * x1x + p31 * x1y + p32 * x2x + p33 * x2y)
-        V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y)
-        (m11, m12), (m21, m22) = M
-        det = m11 * m22 - m12 * m12
-        w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2
-        w2 = (m11 * v3 - m12 * v2) / det
-        ux = x2x + vdx  # xdot, the regressor of C
-        uy = x2y + vdy
-        bx, by = bias
-        fx = m11 * adx + m12 * ady + bx + c11 * ux + c12 * uy  # F_ff (T2)
-        fy = m21 * adx + m22 * ady + by + c21 * ux + c22 * uy
-        lgv = []
-        beta = 0.0
-        rho_f = 0.0
-        g11 = g12 = g22 = 0.0  # J^T J
-        fr = self.friction
-        if fr is None:
-            for jx, jy in J:
-                g = jx * w1 + jy * w2
-                lgv.append(g)
-                beta += g * g
-                g11 += jx * jx
-                g12 += jx * jy
-                g22 += jy * jy
-        else:
-            v_eps = fr.v_eps
-            tanh = math.tanh
-            for (jx, jy), fc, b in zip(J, fr._coulomb, fr._viscous, strict=True):
-                g = jx * w1 + jy * w2
-                lgv.append(g)
-                beta += g * g
-                g11 += jx * jx
-                g12 += jx * jy
-                g22 += jy * jy
-                qd = jx * ux + jy * uy
-                th = tanh(qd / v_eps)
-                t = fc * th + b * qd
-                fx += jx * t
-                fy += jy * t
-                rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
-        a = v0 * x2x + v1 * x2y  # L_f V, f = (X2 ; 0)
-        robust = self.robust
-        u1 = w1 * ux
-        u2 = w2 * uy
-        if robust is _WORST_CASE:
-            a += (self._N1 * (u1 if u1 >= 0.0 else -u1) + self._N2 * (u2 if u2 >= 0.0 else -u2)
-                  + rho_f)
-        elif robust is _PAPER:
-            a += self._N1 * u1 + self._N2 * u2
-        q = self._PB2f
-        if q is not None:  # paper-B margin V_x B X = 2 X^T P B X
-            s0 = q[0] * x1x + q[1] * x1y + q[2] * x2x + q[3] * x2y
-            s1 = q[4] * x1x + q[5] * x1y + q[6] * x2x + q[7] * x2y
-            s2 = q[8] * x1x + q[9] * x1y + q[10] * x2x + q[11] * x2y
-            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y
-            a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
-        if beta <= 0.0:  # Sontag's p_s (eq. (11)), without cancellation
-            p = 0.0
-        else:
-            rr = math.hypot(a, beta)
-            p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
-        gdet = g11 * g22 - g12 * g12  # tau_ff = J (J^T J)^-1 F_ff
-        y1 = (g22 * fx - g12 * fy) / gdet
-        y2 = (g11 * fy - g12 * fx) / gdet
-        tau = [jx * y1 + jy * y2 - p * g for (jx, jy), g in zip(J, lgv, strict=True)]
-        saturated = False
-        if self._bound is not None:
-            tau, saturated = self._bound.scale(tau)
-        h11, h12, h21, h22 = self._Gf
-        r1 = -(h11 * w1 + h12 * w2)  # r = -Gamma w; Chat' = r xdot^T (T5)
-        r2 = -(h21 * w1 + h22 * w2)
-        return (tau, r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated)
-
-    def terms(self, x: np.ndarray, M: np.ndarray, J: np.ndarray,
-              c_hat: np.ndarray | None = None) -> tuple[float, np.ndarray, float]:
-        """(a, L_g V, V) at the error x  # (4,) for fixed M, J and x_d = 0."""
-        st = TaskSpaceState(x[:2], x[2:], M, J, np.zeros(2))
-        out = self(st, np.zeros((2, 2)) if c_hat is None else c_hat)
-        lgv = J @ np.linalg.solve(M, 2.0 * (self.P[2:] @ x))
-        return out.a, lgv, out.V
-
+    feedforward: bool = True

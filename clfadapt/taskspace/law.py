@@ -1,0 +1,455 @@
+"""ONE task-space CLF robust adaptive law. Proposition 1, paper-B, the fault-tolerant law, the
+bounded law and the tracking law are configurations of :class:`TaskSpaceLaw`, and
+:meth:`TaskSpaceLaw.track_floats` is the one float kernel every loop calls.
+
+**The plant** (eq. (30)-(31), EE position x, M, J, bias known; C, delta, the friction
+mismatch unknown), with motor j delivering d_j tau_j + s_j (health D = diag(d), stuck
+torques s; D = I, s = 0 when healthy)::
+
+    M xdd = J^T (D tau + s) - bias - C xdot + delta xdot - J^T f_fric(J xdot),  |delta_i| <= N_i
+
+Error coordinates for a reference x_d(t) (regulation: x_d = the target, xdot_d = xdd_d = 0):
+X1 = x - x_d, X2 = xdot - xdot_d, so xdot = X2 + xdot_d (``u`` below, the regressor of C).
+
+**The CLF.** V = X^T P X, V_x = 2 X^T P = (v1, v2), w = M^-1 v2^T (L_e V = w^T), the health-
+weighted input direction L_g V = (D J w)^T (k,), beta = |D J w|^2, and the box robust term
+(eq. (17), worst case) with the friction cover of every joint (the failed ones too)::
+
+    rho = sum_i N_i |w_i u_i| + sum_j phi_j((J w)_j) fc_j (1 - |tanh(qd_j / v_eps)|),  qd = J u
+
+with phi(g) = |g| (exact cover) or, with a boundary layer eps, phi(g) = g tanh(g / e_j),
+e_j = 2 eps |row_j(J M^-1)| (:mod:`clfadapt.taskspace.boundary_layer`).
+
+**Where the known terms go** (``feedforward``):
+
+- ``False`` (Proposition 1, regulation): they stay in the drift, a = L_f V + L_{Chat} V + rho
+  with L_f V = v1 . X2 + w . (-bias - J^T f_nom), L_{Chat} V = -w . (Chat X2); a stuck torque
+  is cancelled by tau_ff = -D J (J^T D^2 J)^-1 J^T s (its drift would not vanish at X = 0).
+- ``True`` (tracking): the drift of the error system does not vanish at X = 0 (it holds
+  M xdd_d + bias + C xdot_d), which Sontag's formula needs; so the known force is cancelled
+  by a minimum-norm feedforward over the healthy motors,
+  F_ff = M xdd_d + bias + Chat u + J^T f_nom(J u) - J^T s,
+  tau_ff = D J (J^T D^2 J)^-1 F_ff (so J^T D tau_ff = F_ff), and a = v1 . X2 + rho.
+
+Either way tau = tau_ff + tau_fb with the CLF feedback tau_fb = -p (L_g V)^T, p = p_s(a, beta)
+(eq. (10)-(11)), or, with ``bound`` B, Lin and Sontag's formula for the ball of radius
+B - |tau_ff| (:mod:`clfadapt.control.bounded`: the feedforward takes its share first); paper-B
+adds V_x B X to a. The adaptation is Chat' = -Gamma w u^T (eq. (16) in C coordinates), then
+the guard (:mod:`clfadapt.taskspace.guard`) maps it; the per-motor torque bound
+(:class:`~clfadapt.control.saturation.TorqueBound`) is applied last.
+
+**What Theorem 1 still gives.** With W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde), Ctilde = Chat - C,
+along the true plant and for either form (the feedforward cancels exactly what it models,
+J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancelled by Chat')::
+
+    W' = a + L_g V tau_fb + [w . delta u - rho_d] + [-(J w) . (f_fric - f_nom) - rho_f]
+       <= a - p beta = -sqrt(a^2 + beta^2)                                          (1)
+
+1. (1) holds, W' <= -sqrt(a^2 + beta^2), for: every P, Gamma, N, delta in the box; regulation
+   and tracking; any known health (D, s) with two healthy motors whose rows of J are not
+   parallel (then L_g V = 0 iff w = 0, where a = v1 . X2 = -(10/9)|X1|^2 < 0 for the paper's P:
+   condition (8)); the exact friction cover; paper-B where it is a CLF; the projection guard
+   with ||C||_F <= its bound (it only adds tr(Ctilde^T Gamma^-1 D) <= 0); and as long as no bound
+   is active (a torque bound that scales tau, Lin-Sontag's ball outside a < B |L_g V|).
+2. Only ultimate boundedness (W' <= -sqrt(a^2 + beta^2) + c, c >= 0, so W decreases outside a
+   set whose size grows with c) under: measurement noise and the estimator (the law is
+   evaluated at the estimate X^ = X + e, and a, w, u carry O(|e|) errors; c = O(|e|) times
+   the Lipschitz constants of a, w); the controller's model error and an unmodelled payload
+   (M, bias wrong: c = O(|M - M^| |xdd| + |bias - bias^|)); the boundary layer (c is its
+   violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); the sigma and dead-zone
+   guards (their own bounds in :mod:`~clfadapt.taskspace.guard`); a fault not yet detected
+   (the post-fault plant's L_g V differs from the believed one until the health is updated).
+   The runs show this: the ``.rrd`` and the summary report the largest rise of W.
+
+With every feature off (D = I, s = 0, no guard, no bound, no layer) the arithmetic of
+:meth:`track_floats` is that of the former kernels, operation for operation: Proposition 1's
+(``feedforward=False``), the fault-tolerant law's (``effectiveness``/``stuck``/``bound``) and the
+tracking law's (``feedforward=True``), so their numbers are kept (``tests/test_law.py`` checks
+each against an independent numpy form of the formulas above).
+
+Redundancy: tau_ff and tau_fb lie in range(D J): for its task force J^T D tau the command is
+the one of least norm, zero on the failed motors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from clfadapt.control.bounded import lin_sontag_ball
+from clfadapt.control.clf import check_spd
+from clfadapt.control.controller import Law
+from clfadapt.control.robust import RobustTerm
+from clfadapt.control.saturation import TorqueBound
+from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.paper.constants import PAPER_B, PAPER_N, PAPER_P
+from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.kernel import TaskSpaceOutput
+from clfadapt.taskspace.state import TaskSpaceState
+
+__all__ = ["TaskSpaceLaw"]
+
+_WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
+
+
+@dataclass
+class TaskSpaceLaw:
+    """The task-space CLF robust adaptive law of the module docstring.
+
+    Args:
+        P: SPD matrix of V = X^T P X  # (4, 4); default the paper's [[2I, I], [I, 3I]].
+        N: box bounds on delta  # (2,).
+        gamma: adaptation gain Gamma, scalar or SPD (2, 2).
+        law: ``prop1`` (default) or ``paper-B`` (needs B and torque_bound).
+        robust: ``worst-case`` (default), ``paper`` or ``none``.
+        B: margin matrix of paper-B  # (4, 4); default the paper's.
+        torque_bound: per-actuator bound [N m], scalar or (k,), applied last; None = none.
+        friction: nominal friction model for compensation; None = none.
+        boundary_layer: width eps [m] of the smooth friction cover; None = the exact cover.
+        feedforward: the known terms as a minimum-norm feedforward (tracking) instead of in
+            the drift (Proposition 1); see the module docstring.
+        effectiveness: health d_j per motor (k,) in [0, 1]; None = all 1.
+        stuck: known stuck torques s_j (k,) [N m]; None = all 0.
+        bound: per-motor ball radius B [N m] of Lin and Sontag's formula; None = eq. (11).
+        guard: an :class:`~clfadapt.taskspace.guard.AdaptGuard` on Chat'; None = none.
+    """
+
+    P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
+    N: np.ndarray = field(default_factory=lambda: PAPER_N.copy())
+    gamma: float | np.ndarray = 1.0
+    law: str | Law = Law.PROP1
+    robust: str | RobustTerm = RobustTerm.WORST_CASE
+    B: np.ndarray | None = None
+    torque_bound: float | np.ndarray | None = None
+    friction: FrictionModel | None = None
+    boundary_layer: float | None = None
+    feedforward: bool = False
+    effectiveness: Any = None
+    stuck: Any = None
+    bound: float | None = None
+    guard: Any = None
+
+    def __post_init__(self) -> None:
+        self.P = check_spd(self.P)
+        if self.P.shape != (4, 4):
+            raise ShapeError(f"P has shape {self.P.shape}, expected (4, 4)")
+        self.N = np.asarray(self.N, dtype=float)
+        if self.N.shape != (2,) or np.any(self.N < 0):
+            raise ConfigurationError(f"N must be two non-negative bounds, got {self.N}")
+        self.law = Law.parse(self.law)
+        self.robust = RobustTerm.parse(self.robust)
+        G = np.asarray(self.gamma, dtype=float)
+        G = G * np.eye(2) if G.ndim == 0 else G
+        self.gamma_matrix = check_spd(G, "Gamma")
+        if self.gamma_matrix.shape != (2, 2):
+            raise ShapeError(f"Gamma has shape {G.shape}, expected () or (2, 2)")
+        self.gamma_inv = np.linalg.inv(self.gamma_matrix)
+        if self.law is Law.PAPER_B:
+            self.B = PAPER_B.copy() if self.B is None else np.asarray(self.B, dtype=float)
+            if self.B.shape != (4, 4):
+                raise ShapeError(f"B has shape {self.B.shape}, expected (4, 4)")
+            if self.torque_bound is None and self.bound is None:
+                raise ConfigurationError(
+                    "law paper-B needs an explicit torque bound: its a > 0 on {L_g V = 0} "
+                    "commands unbounded torque near that set"
+                )
+        self._bound = TorqueBound.parse(self.torque_bound)
+        self._bl2 = None  # 2 eps: e_j = 2 eps |row_j(J M^-1)|
+        if self.boundary_layer is not None:
+            if not (math.isfinite(self.boundary_layer) and self.boundary_layer > 0.0):
+                raise ConfigurationError(
+                    f"boundary layer must be a positive width [m], got {self.boundary_layer}")
+            self._bl2 = 2.0 * float(self.boundary_layer)
+        if self.bound is not None and not (math.isfinite(self.bound) and self.bound > 0.0):
+            raise ConfigurationError(f"bound must be positive [N m], got {self.bound}")
+        self.feedforward = bool(self.feedforward)
+        # float copies for the hot path
+        self._Pf = tuple(float(v) for v in self.P.reshape(-1))
+        self._PB2f = (None if self.law is not Law.PAPER_B
+                      else tuple(float(v) for v in (self.P @ self.B).reshape(-1)))
+        self._N1, self._N2 = (float(v) for v in self.N)
+        self._Gf = tuple(float(v) for v in self.gamma_matrix.reshape(-1))
+        self._Gif = tuple(float(v) for v in self.gamma_inv.reshape(-1))
+        self._rates = None if self.guard is None or self.guard.kind == "none" \
+            else self.guard.rates
+        self._eff: list[float] | None = None
+        self._stuck: list[float] | None = None
+        self.set_health(self.effectiveness, self.stuck)
+        self.keep_mismatch = False  # a supervisor (the detector) asks for last_mismatch
+        # filled by every call, for a supervisor: the known force -bias - J^T f_nom (+ J^T s
+        # for the regulation form) [N], the regressor u = xdot [m/s], the mismatch bounds
+        self.last_known = (0.0, 0.0)
+        self.last_u = (0.0, 0.0)
+        self.last_mismatch: list[float] = []
+        self.last_J: list[list[float]] = []
+
+    # -- health (the fault-aware supervisor changes it during a run) ------------------------
+    def set_health(self, effectiveness: Any, stuck: Any) -> None:
+        """New d (k,) in [0, 1] and s (k,) [N m]; None = healthy / no stuck torque."""
+        eff = None if effectiveness is None else [float(v) for v in effectiveness]
+        st = None if stuck is None else [float(v) for v in stuck]
+        if eff is not None and not all(0.0 <= v <= 1.0 for v in eff):
+            raise ConfigurationError(f"effectiveness must be in [0, 1], got {eff}")
+        if st is not None and not all(math.isfinite(v) for v in st):
+            raise ConfigurationError(f"stuck torques must be finite, got {st}")
+        if eff is not None and st is not None and len(eff) != len(st):
+            raise ShapeError(f"effectiveness has {len(eff)} entries, stuck {len(st)}")
+        self.effectiveness = None if eff is None else tuple(eff)
+        self.stuck = None if st is None else tuple(st)
+        self._eff = eff
+        self._stuck = st
+
+    # -- the law ------------------------------------------------------------------------
+    def __call__(self, st: TaskSpaceState, c_hat: np.ndarray,
+                 xdot_d: tuple[float, float] = (0.0, 0.0),
+                 xdd_d: tuple[float, float] = (0.0, 0.0)) -> TaskSpaceOutput:
+        """tau and Chat' for the (error) state ``st``, the estimate ``c_hat`` (2, 2) and the
+        reference's velocity ``xdot_d`` and acceleration ``xdd_d`` (2,) (zero: regulation)."""
+        x1x, x1y = st.x1.tolist()
+        x2x, x2y = st.x2.tolist()
+        (c11, c12), (c21, c22) = np.asarray(c_hat, dtype=float).tolist()
+        vdx, vdy = (float(v) for v in xdot_d)
+        adx, ady = (float(v) for v in xdd_d)
+        tau, d11, d12, d21, d22, V, a, beta, saturated = self.track_floats(
+            x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, st.M.tolist(), st.J.tolist(),
+            st.bias.tolist(), c11, c12, c21, c22,
+        )
+        c_dot = np.array([[d11, d12], [d21, d22]])
+        return TaskSpaceOutput(np.array(tau), c_dot, V, a, beta, saturated)
+
+    def law_floats(
+        self, x1x: float, x1y: float, x2x: float, x2y: float, M: list[list[float]],
+        J: list[list[float]], bias: list[float], c11: float, c12: float, c21: float, c22: float,
+    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
+        """The regulation entry (:class:`~clfadapt.taskspace.kernel.FloatKernel`): the kernel
+        with xdot_d = xdd_d = 0."""
+        return self.track_floats(x1x, x1y, x2x, x2y, 0.0, 0.0, 0.0, 0.0, M, J, bias,
+                                 c11, c12, c21, c22)
+
+    def track_floats(
+        self, x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
+        adx: float, ady: float, M: list[list[float]], J: list[list[float]], bias: list[float],
+        c11: float, c12: float, c21: float, c22: float,
+    ) -> tuple[list[float], float, float, float, float, float, float, float, bool]:
+        """The one float kernel: (tau (k,), Chat' (4 floats, row-major), V, a, beta, saturated)
+        at the error state X, for the reference velocity (vdx, vdy) [m/s] and acceleration
+        (adx, ady) [m/s^2]; ``M`` (2, 2), ``J`` (k, 2), ``bias`` (2,) as nested lists."""
+        p00, p01, p02, p03, p10, p11, p12, p13, p20, p21, p22, p23, p30, p31, p32, p33 = self._Pf
+        v0 = 2.0 * (p00 * x1x + p01 * x1y + p02 * x2x + p03 * x2y)  # V_x = 2 P X
+        v1 = 2.0 * (p10 * x1x + p11 * x1y + p12 * x2x + p13 * x2y)
+        v2 = 2.0 * (p20 * x1x + p21 * x1y + p22 * x2x + p23 * x2y)
+        v3 = 2.0 * (p30 * x1x + p31 * x1y + p32 * x2x + p33 * x2y)
+        V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y)
+        (m11, m12), (m21, m22) = M
+        det = m11 * m22 - m12 * m12
+        w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
+        w2 = (m11 * v3 - m12 * v2) / det
+        ff = self.feedforward
+        ux = x2x + vdx  # u = xdot, the regressor of C (X2 in regulation)
+        uy = x2y + vdy
+        bx, by = bias
+        kx = -bx  # the known force -bias - J^T f_nom
+        ky = -by
+        k = len(J)
+        eff = self._eff
+        if eff is not None and len(eff) != k:
+            raise ShapeError(f"effectiveness has {len(eff)} entries, J has {k} rows")
+        lgv = []  # L_g V = (D J w)^T, (k,)
+        beta = 0.0
+        rho_f = 0.0  # the friction cover, over every joint
+        keep = self.keep_mismatch
+        mism: list[float] = []
+        g11 = g12 = g22 = 0.0  # J^T D^2 J (the feedforward's allocation)
+        if ff:  # F_ff = M xdd_d + bias + Chat u (+ J^T f_nom in the loop, - J^T s below)
+            fx = m11 * adx + m12 * ady + bx + c11 * ux + c12 * uy
+            fy = m21 * adx + m22 * ady + by + c21 * ux + c22 * uy
+        fr = self.friction
+        bl2 = self._bl2
+        tanh = math.tanh
+        for j, (jx, jy) in enumerate(J):
+            gj = jx * w1 + jy * w2  # (J w)_j, the full row
+            if eff is None:
+                g = gj
+                g11 += jx * jx
+                g12 += jx * jy
+                g22 += jy * jy
+            else:
+                e = eff[j]
+                g = e * gj
+                e2 = e * e
+                g11 += e2 * jx * jx
+                g12 += e2 * jx * jy
+                g22 += e2 * jy * jy
+            lgv.append(g)
+            beta += g * g
+            if fr is None:
+                if keep:
+                    mism.append(0.0)
+                continue
+            fc, b = fr._coulomb[j], fr._viscous[j]
+            qd = jx * ux + jy * uy
+            th = tanh(qd / fr.v_eps)
+            t = fc * th + b * qd
+            kx -= jx * t
+            ky -= jy * t
+            if ff:
+                fx += jx * t
+                fy += jy * t
+            ath = th if th >= 0.0 else -th
+            if bl2 is not None:
+                ej = bl2 * math.hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
+                if ej > 0.0:
+                    rho_f += gj * tanh(gj / ej) * fc * (1.0 - ath)
+            else:
+                rho_f += (gj if gj >= 0.0 else -gj) * fc * (1.0 - ath)
+            if keep:
+                mism.append(fc * (1.0 - ath))
+        if keep:
+            self.last_mismatch = mism
+            self.last_J = J
+        stuck = self._stuck
+        sx = sy = 0.0
+        has_stuck = stuck is not None and any(sj != 0.0 for sj in stuck)
+        if has_stuck:
+            for (jx, jy), sj in zip(J, stuck, strict=True):  # type: ignore[arg-type]
+                sx += jx * sj
+                sy += jy * sj
+        self.last_u = (ux, uy)
+        robust = self.robust
+        tau_ff: list[float] | None = None
+        if ff:  # tracking: cancel the known force and Chat u by a feedforward
+            if has_stuck:
+                fx -= sx
+                fy -= sy
+            gdet = g11 * g22 - g12 * g12
+            if gdet > 0.0:
+                y1 = (g22 * fx - g12 * fy) / gdet
+                y2 = (g11 * fy - g12 * fx) / gdet
+                if eff is None:
+                    tau_ff = [jx * y1 + jy * y2 for jx, jy in J]
+                else:
+                    tau_ff = [e * (jx * y1 + jy * y2) for (jx, jy), e in zip(J, eff, strict=True)]
+            self.last_known = (kx + sx, ky + sy)
+            a = v0 * x2x + v1 * x2y  # L_f V, f = (X2 ; 0)
+            if robust is _WORST_CASE:
+                u1 = w1 * ux
+                u2 = w2 * uy
+                a += (self._N1 * (u1 if u1 >= 0.0 else -u1)
+                      + self._N2 * (u2 if u2 >= 0.0 else -u2) + rho_f)
+            elif robust is _PAPER:
+                a += self._N1 * (w1 * ux) + self._N2 * (w2 * uy)
+        else:  # Proposition 1: the known terms in the drift
+            if has_stuck:
+                tau_ff = _cancel_stuck(J, eff or [1.0] * k, sx, sy)
+            self.last_known = (kx + sx, ky + sy) if has_stuck else (kx, ky)
+            a = v0 * x2x + v1 * x2y + w1 * kx + w2 * ky  # L_f V
+            a -= w1 * (c11 * ux + c12 * uy) + w2 * (c21 * ux + c22 * uy)  # L_{Chat} V
+            if robust is _WORST_CASE:
+                u1 = w1 * ux
+                u2 = w2 * uy
+                a += (self._N1 * (u1 if u1 >= 0.0 else -u1)
+                      + self._N2 * (u2 if u2 >= 0.0 else -u2) + rho_f)
+            elif robust is _PAPER:
+                a += self._N1 * w1 * ux + self._N2 * w2 * uy
+        q = self._PB2f
+        if q is not None:  # paper-B margin V_x B X = 2 X^T P B X
+            s0 = q[0] * x1x + q[1] * x1y + q[2] * x2x + q[3] * x2y
+            s1 = q[4] * x1x + q[5] * x1y + q[6] * x2x + q[7] * x2y
+            s2 = q[8] * x1x + q[9] * x1y + q[10] * x2x + q[11] * x2y
+            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y
+            a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
+        saturated = False
+        if self.bound is None:
+            if beta <= 0.0:  # Sontag's p_s (eq. (11)), without cancellation
+                p = 0.0
+            else:
+                rr = math.hypot(a, beta)
+                p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+            p = -p
+            tau = [p * g for g in lgv]  # -p_s L_g V
+        elif tau_ff is None:
+            tau, saturated = lin_sontag_ball(a, lgv, self.bound)
+        else:  # the feedforward takes its share of the ball first
+            room = self.bound - math.sqrt(sum(v * v for v in tau_ff))
+            if room > 0.0:
+                tau, saturated = lin_sontag_ball(a, lgv, room)
+            else:
+                tau, saturated = [0.0] * k, True
+        if tau_ff is not None:
+            tau = [c + u for u, c in zip(tau, tau_ff, strict=True)]
+        if self._bound is not None:
+            tau, sat2 = self._bound.scale(tau)
+            saturated = saturated or sat2
+        h11, h12, h21, h22 = self._Gf
+        r1 = -(h11 * w1 + h12 * w2)  # r = -Gamma w; Chat' = r u^T
+        r2 = -(h21 * w1 + h22 * w2)
+        d11, d12, d21, d22 = r1 * ux, r1 * uy, r2 * ux, r2 * uy
+        rates = self._rates
+        if rates is not None:
+            d11, d12, d21, d22 = rates(x1x, x1y, x2x, x2y, c11, c12, c21, c22,
+                                       d11, d12, d21, d22)
+        return (tau, d11, d12, d21, d22, V, a, beta, saturated)
+
+    def predicted_force(self, tau: list[float], c11: float, c12: float, c21: float,
+                        c22: float) -> tuple[float, float]:
+        """What the law's model predicts for M xdd after its last call, for the command
+        ``tau`` (k,): J^T (D tau + s) - bias - J^T f_nom(J u) - Chat u [N] (true coordinates;
+        the detector's F_pred and the estimator's prediction). Needs ``keep_mismatch`` on
+        (the call then keeps its ``J``)."""
+        fx, fy = self.last_known
+        eff = self._eff
+        for j, ((jx, jy), u) in enumerate(zip(self.last_J, tau, strict=True)):
+            d = u if eff is None else eff[j] * u
+            fx += jx * d
+            fy += jy * d
+        ux, uy = self.last_u
+        fx -= c11 * ux + c12 * uy
+        fy -= c21 * ux + c22 * uy
+        return fx, fy
+
+    # -- what the theory says about it --------------------------------------------------
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
+        """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13) with the gain)."""
+        if (type(c_hat) is not np.ndarray or c_hat.shape != (2, 2)
+                or type(c_true) is not np.ndarray or c_true.shape != (2, 2)):
+            E = c_hat - c_true
+            return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        (h11, h12), (h21, h22) = c_hat.tolist()
+        (t11, t12), (t21, t22) = c_true.tolist()
+        e11, e12, e21, e22 = h11 - t11, h12 - t12, h21 - t21, h22 - t22
+        g11, g12, g21, g22 = self._Gif
+        return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)
+                          + e21 * (g21 * e11 + g22 * e21) + e22 * (g21 * e12 + g22 * e22))
+
+    def terms(
+        self, x: np.ndarray, M: np.ndarray, J: np.ndarray, c_hat: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray, float]:
+        """(a, L_g V, V) at the (error) state x  # (4,) for fixed M, J, x_d = const."""
+        st = TaskSpaceState(x[:2], x[2:], M, J, np.zeros(2))
+        out = self(st, np.zeros((2, 2)) if c_hat is None else c_hat)
+        v2 = 2.0 * (self.P[2:] @ x)
+        lgv = J @ np.linalg.solve(M, v2)
+        return out.a, lgv, out.V
+
+
+def _cancel_stuck(J: list[list[float]], eff: list[float], sx: float, sy: float,
+                  ) -> list[float] | None:
+    """tau_c (k,): the least-norm command with J^T D tau_c = -F_s, F_s = J^T s = (sx, sy).
+
+    tau_c = -D J (J^T D^2 J)^-1 F_s; None (no cancellation) where J^T D^2 J is singular.
+    """
+    a00 = a01 = a11 = 0.0
+    for (jx, jy), e in zip(J, eff, strict=True):
+        e2 = e * e
+        a00 += e2 * jx * jx
+        a01 += e2 * jx * jy
+        a11 += e2 * jy * jy
+    det = a00 * a11 - a01 * a01
+    if not det > 0.0:
+        return None
+    yx = -(a11 * sx - a01 * sy) / det  # y = -(J^T D^2 J)^-1 F_s
+    yy = -(a00 * sy - a01 * sx) / det
+    return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]
