@@ -78,9 +78,11 @@ def validate(sc: Scenario) -> None:
     if mode is not FaultMode.NONE:
         if not faults and mode is FaultMode.KNOWN:
             raise ConfigurationError("fault mode known needs at least one --fault to be told of")
-        if sc.law not in ("prop1", BOUNDED_LAW):
+        if sc.plant == "ode":
             raise ConfigurationError(
-                f"fault mode {mode.value} runs the law prop1 or prop1-bounded, not {sc.law}")
+                f"fault mode {mode.value} is a sampled-data supervisor (its detector differences "
+                "the sampled velocity, once per control sample); the ode plant integrates the "
+                "continuous law by RK4: use an engine plant")
         dead = {f.motor for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0}
         if k - len(dead) < 2:
             raise ConfigurationError(
@@ -90,24 +92,16 @@ def validate(sc: Scenario) -> None:
         raise ConfigurationError("law prop1-bounded needs --torque-limit B [N m]")
 
 
-def controller(sc: Scenario, **kwargs: Any) -> Any:
-    """The scenario's controller when this module decides it, else None (the usual one)."""
-    if not active(sc):
-        return None
+def controller(sc: Scenario, common: dict[str, Any]) -> Any:
+    """The fault-aware supervisor of the one law (``--fault-mode known|detect``), with the
+    scenario's law settings ``common``; None for any other run (the plain law)."""
     mode = parse_fault_mode(sc.fault_mode)
-    bound = sc.torque_limit if sc.law == BOUNDED_LAW else None
-    common = dict(gamma=sc.adaptation_gain(), robust=sc.robust, bound=bound,
-                  torque_bound=sc.torque_bound, **kwargs)
-    if mode is not FaultMode.NONE:
-        from clfadapt.taskspace.fault_aware import FaultAwareController
+    if mode is FaultMode.NONE:
+        return None
+    from clfadapt.taskspace.fault_aware import FaultAwareController
 
-        return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc),
-                                    limit=sc.torque_limit, **common)
-    if sc.law == BOUNDED_LAW:
-        from clfadapt.taskspace.fault_tolerant import FaultTolerantController
-
-        return FaultTolerantController(**common)
-    return None
+    return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc), limit=sc.torque_limit,
+                                **common)
 
 
 def motor_stage(sc: Scenario, k: int) -> MotorStage | None:

@@ -113,15 +113,6 @@ def validate(sc: Any) -> None:
                                               and sc.boundary_layer > 0.0):
         raise ConfigurationError(f"--boundary-layer must be positive [m], got "
                                  f"{sc.boundary_layer:g}")
-    tracking = getattr(sc, "reference", "point") != "point"
-    special_law = (getattr(sc, "fault_mode", "none") != "none"
-                   or sc.law == "prop1-bounded")
-    if sc.boundary_layer is not None and (tracking or special_law):
-        raise ConfigurationError("--boundary-layer is a term of the regulation laws prop1 and "
-                                 "paper-B; not with --reference, --fault-mode or prop1-bounded yet")
-    if sc.adapt_guard != "none" and tracking:
-        raise ConfigurationError("--adapt-guard guards the regulation laws' adaptation; not with "
-                                 "--reference yet")
     if sc.plant == "ode":
         for flag, on in (("--noise", sc.noise is not None), ("--encoder", sc.encoder is not None),
                          ("--payload", sc.payload is not None),
@@ -134,11 +125,14 @@ def validate(sc: Any) -> None:
 
 
 def guard_controller(sc: Any, ctrl: Any, sensor: Any = None, dt: float | None = None) -> Any:
-    """``ctrl`` behind the scenario's adapt guard (``ctrl`` itself for ``none``).
+    """``ctrl`` with the scenario's adapt guard on its Chat' (``ctrl`` itself for ``none``).
 
-    The runs wrap the scenario's own CLF controller only: a controller passed to ``run_engine``
-    or ``run_ode`` is used as it is (sims/paper.py refuses a guard with ``--peer``)."""
+    The one law takes the guard as a stage of its kernel (:meth:`TaskSpaceLaw.set_guard`), so
+    it acts in every configuration (tracking, faults, bounds); any other controller with a
+    float kernel is wrapped (:class:`~clfadapt.taskspace.guard.GuardedController`). The runs
+    guard the scenario's own CLF law only: sims/paper.py refuses a guard with ``--peer``."""
     from clfadapt.taskspace.guard import AdaptGuard, GuardedController, deadzone_threshold
+    from clfadapt.taskspace.law import TaskSpaceLaw
 
     if sc.adapt_guard == "none":
         return ctrl
@@ -147,6 +141,9 @@ def guard_controller(sc: Any, ctrl: Any, sensor: Any = None, dt: float | None = 
         d0 = deadzone_threshold(*sensor.noise_level())
     guard = AdaptGuard(sc.adapt_guard, gamma=ctrl.gamma_matrix, bound=sc.chat_bound,
                        sigma=sc.sigma, deadzone=0.0 if d0 is None else d0, dt=dt)
+    if isinstance(ctrl, TaskSpaceLaw):
+        ctrl.set_guard(guard)
+        return ctrl
     return GuardedController(ctrl, guard)
 
 

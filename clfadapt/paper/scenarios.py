@@ -20,10 +20,9 @@ from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
 from clfadapt.sim.references import Trajectory, check_path, parse_reference
 from clfadapt.sim.stages import HiddenForce, Stages
-from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.law import TaskSpaceLaw
 from clfadapt.taskspace.state import TaskSpaceState
-from clfadapt.taskspace.tracking import TrackingController
 
 DEFAULT_PAPER_B_BOUND = 50.0  # torque bound for paper-B when none is given (paper's units)
 
@@ -162,28 +161,27 @@ class Scenario:
         TorqueBound.parse(self.torque_bound)
         fault_runs.validate(self)
         self.reference_profile()
-        if self.reference_profile() is not None and (
-                self.faults or self.fault_mode != "none" or self.law == fault_runs.BOUNDED_LAW):
-            raise ConfigurationError(
-                "tracking (--reference) does not take motor faults, --fault-mode or the "
-                "bounded law yet")
         imperfections.validate(self)
 
-    def controller(self, **kwargs: Any) -> TaskSpaceController:
-        special = fault_runs.controller(self, **kwargs)
-        if special is not None:  # faults, fault modes, the bounded law
-            return special
+    def controller(self, **kwargs: Any) -> TaskSpaceLaw:
+        """The scenario's configuration of the one law (:mod:`clfadapt.taskspace.law`):
+        the feedforward form for a reference, the ball of ``prop1-bounded``, the boundary
+        layer, and the fault-aware supervisor for ``--fault-mode known|detect``. The adapt
+        guard is set by the run once its sensor is known
+        (:func:`clfadapt.paper.imperfections.guard_controller`)."""
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()
             bound = DEFAULT_PAPER_B_BOUND if spec is None else spec.paper_b_bound
         if self.boundary_layer is not None:
             kwargs.setdefault("boundary_layer", self.boundary_layer)
-        cls = TaskSpaceController if self.reference_profile() is None else TrackingController
-        return cls(
-            gamma=self.adaptation_gain(), law=self.law, robust=self.robust,
-            torque_bound=bound, **kwargs,
-        )
+        bounded = self.law == fault_runs.BOUNDED_LAW
+        common = dict(gamma=self.adaptation_gain(), law="prop1" if bounded else self.law,
+                      robust=self.robust, torque_bound=bound,
+                      bound=self.torque_limit if bounded else None,
+                      feedforward=self.reference_profile() is not None, **kwargs)
+        special = fault_runs.controller(self, common)
+        return TaskSpaceLaw(**common) if special is None else special
 
 
 @dataclass

@@ -186,6 +186,11 @@ class TaskSpaceLaw:
         self.last_mismatch: list[float] = []
         self.last_J: list[list[float]] = []
 
+    def set_guard(self, guard: Any) -> None:
+        """Put an :class:`~clfadapt.taskspace.guard.AdaptGuard` on Chat' (None: none)."""
+        self.guard = guard
+        self._rates = None if guard is None or guard.kind == "none" else guard.rates
+
     # -- health (the fault-aware supervisor changes it during a run) ------------------------
     def set_health(self, effectiveness: Any, stuck: Any) -> None:
         """New d (k,) in [0, 1] and s (k,) [N m]; None = healthy / no stuck torque."""
