@@ -39,9 +39,12 @@ the least noisy. q follows from the sensor's noise and dt by bisection (monotone
 response speeds up with q). Measured at dt = 1 ms (``tests/test_estimator.py`` pins the
 rule, not these numbers)::
 
-    sensor                     q [m^2/s^5]  std p [m]  std v [m/s]  std d [m/s^2]
-    noise 1e-5 m, 1e-3 m/s     ~0.1         3.0e-6     3.3e-4       0.037
-    encoder 65536 (p only)     ~0.1         2.3e-6     3.5e-4       0.039
+    sensor                     q [m^2/s^5]  std p [m]  std v [m/s]  std d [m/s^2]  (noise part)
+    noise 1e-5 m, 1e-3 m/s     0.084        3.0e-6     3.2e-4       0.034          0.017
+    encoder 65536 (p only)     0.099        2.3e-6     3.5e-4       0.039          0.016
+
+    the Gaussian sensor at other settling times (the price of speed):
+    settle 50 ms: q 0.0034, std v 1.9e-4, d 0.0099;  10 ms: q 3.7, std v 5.3e-4, d 0.15
 
 (against the raw sensors' 1e-5 m, 1e-3 m/s; the encoder's 50 ms dirty derivative has a
 smaller std but 50 ms of lag, the filter's v has none: it is predicted from the model.)
@@ -167,7 +170,7 @@ def bandwidth_q(dt: float, noise: tuple[float, float], velocity_measured: bool,
     """The q [m^2/s^5] whose d estimate reaches 90 % of a step in exactly ``settle`` [s]
     (the rule of the module docstring: any smaller q is slower), by Brent's method on
     log10 q; ConfigurationError when no q in [1e-8, 1e12] reaches it."""
-    horizon = int(math.ceil(4.0 * settle / dt)) + 2
+    horizon = math.ceil(4.0 * settle / dt) + 2
 
     def late(logq: float) -> float:
         A = _doubling_gain(dt, noise, velocity_measured, 10.0 ** logq)
