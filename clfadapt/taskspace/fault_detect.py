@@ -56,18 +56,74 @@ residual to bound is 0.956-0.963, at stiction, where the friction of two joints 
 +-fc, a vertex of Z. A fault whose effect stays inside the bounds (a small torque on the dead
 motor, a gain close to 1) is not detected, and need not be: its effect is no larger than the
 uncertainty the law already covers. The detector sees what the controller sees: with
-measurement noise, the difference quotient's noise (about sqrt(2) sigma_v |M| / dt) must be
-added to ``floor``.
+measurement noise the bounds above no longer hold (the difference quotient's noise is about
+sqrt(2) sigma_v |M| / dt: with ``--noise 1e-5,1e-3`` the healthy residual is 70-83x its
+bound). Hence the noise terms below.
+
+**Through noise** (``noise``: :class:`DetectorNoise`; None keeps everything above, bit for
+bit). With a state estimator (:mod:`clfadapt.taskspace.estimator`) between the sensor and the
+controller, the residual is taken from it: its d_hat is the unmodelled acceleration, so
+r = M d_hat (:meth:`ResidualDetector.check_residual`) is the residual above, seen through the
+filter, plus the filter's noise. Split d_hat = G * d + n_d: G the filter's response from the
+true d to d_hat (no noise), n_d the part the measurement noise makes (Gaussian, zero mean,
+covariance S_dd per axis, from the Lyapunov equation of the steady-state error dynamics A,
+:meth:`~clfadapt.taskspace.estimator.TaskSpaceKalman.noise_cov`). The thresholds grow by:
+
+- *the filter's spread*: |G * r| <= |G|_1 max |r| over the filter's memory; the healthy
+  bounds (rho and the friction generators) are multiplied by ``spread`` = |G|_1 (1.13 for the
+  Gaussian sensor, 1.20 for encoders: the step response overshoots by a few percent).
+  Assumption: the bounds move little over the filter's memory (~25 ms).
+- *the residual's noise*: n . r has std d_std |M n| on strip n (M the model's M, symmetric;
+  per-axis noise independent and equal: isotropic sensors); strip j gains
+  k d_std |M n_j|, the disc k d_std |M|_2 sqrt(2) (both axes within k stds). The change
+  test's noise is n_d(n) - n_d(n - lag), of std dchange_std = sqrt(2 (S - (A^lag S))_dd).
+- *the velocity's noise*: the bounds use the X2 the detector sees, X2_hat = X2 + e_v. The
+  healthy residual gains C e_v - delta e_v, so rho gains (c_bound + max N) sqrt(2) k v_std
+  (the change test twice, once per sample); and a joint counts as creeping unless both
+  end speeds exceed v_creep + k v_std |J_j| (the sign of a joint speed is known only beyond
+  its noise).
+
+**The false-alarm rate.** Healthy, the residual leaves its bound only if one of 13 scalar
+Gaussian noise events exceeds k of its stds at some sample: the 3 strips and the 2 disc
+axes of the static test, the 3 strips of the change test, the 2 axes of e_v and the 3 joint
+speeds. Every alarm needs an excursion of at least one of them to begin (it then needs
+``persist`` samples of the same motor), so (union bound) the rate of false alarms is at
+most 3600 / dt sum_events 2 P(X_n > k, X_{n-1} <= k) per hour, X_n the event's normalised
+noise with lag-1 correlation rho1 (from A and S: 0.85 for d, 0.87 for its change, 0.89 for
+v, Gaussian sensor), two-sided (:func:`false_alarm_rate`). k is set so that this is
+:data:`DETECT_FALSE_ALARMS_PER_HOUR` = 0.01 per hour (:func:`noise_k`): k = 6.34 at 1 kHz for
+both sensors. The persistence is credited only through that "begin" (a correlated excursion
+counts once, not once per sample); an excursion must also *last* ``persist`` = 10 samples,
+and the noise's correlation at lag 9 is ~0 (d_hat forgets in ~10 ms), so a lasting one is
+about as rare as two independent ones: the true rate is far below the stated bound.
+Assumptions: the healthy part stays inside the exact-measurement bounds above (the same
+|C|_F <= c_bound, delta in the box); the noise is Gaussian with the covariance the sensor
+states (true for ``--noise``; for encoders, only while the joints move by many counts per
+sample, see :mod:`clfadapt.sim.sensors`).
+
+Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
+k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
+its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
+(change test).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, NamedTuple
 
-__all__ = ["DETECT_C_BOUND", "DETECT_FLOOR", "DETECT_LAG", "DETECT_PERSIST",
-           "DETECT_V_CREEP", "ResidualDetector"]
+from clfadapt.errors import ConfigurationError
+
+if TYPE_CHECKING:
+    from clfadapt.taskspace.estimator import TaskSpaceKalman
+
+__all__ = ["DETECT_C_BOUND", "DETECT_FALSE_ALARMS_PER_HOUR", "DETECT_FLOOR", "DETECT_LAG",
+           "DETECT_PERSIST", "DETECT_V_CREEP", "DetectorNoise", "ResidualDetector",
+           "estimator_noise", "false_alarm_rate", "noise_k"]
+
+_SQRT2 = math.sqrt(2.0)
 
 DETECT_C_BOUND: float = 50.0
 """Assumed bound on |C|_F [N s/m] in the detector's threshold (contains C1, C2 and the sweeps'
@@ -89,17 +145,119 @@ DETECT_LAG: int = 15
 view for this many samples)."""
 
 
+DETECT_FALSE_ALARMS_PER_HOUR: float = 1e-2
+"""The stated false-alarm rate [1/h] the noise margin k is set for (at most one false alarm
+in 100 hours of healthy running; an upper bound, see the module docstring)."""
+
+
+class DetectorNoise(NamedTuple):
+    """The noise terms of the thresholds (module docstring, "Through noise").
+
+    Attributes:
+        d_std: std per axis of the noise part of the residual's acceleration [m/s^2]
+            (the residual is M times it).
+        dchange_std: the same for its change over ``lag`` samples [m/s^2].
+        v_std: std per axis of the noise in the X2 the detector sees [m/s].
+        k: the margin in stds (:func:`noise_k`).
+        spread: the l1 gain from the true residual to the one seen (>= 1; 1 = unfiltered).
+        rho1: lag-1 correlations (d, its change, v) the rate was computed with.
+        rate: the false-alarm bound [1/h] at this k.
+    """
+
+    d_std: float
+    dchange_std: float
+    v_std: float
+    k: float
+    spread: float = 1.0
+    rho1: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate: float = math.nan
+
+
+def _both_above(k: float, rho: float) -> float:
+    """P(X > k, Y > k) for standard normals of correlation rho (a 1-D integral, accurate
+    in relative terms far in the tail, where bivariate CDF routines are not)."""
+    from scipy import integrate
+
+    if rho >= 1.0 - 1e-12:
+        return _sf(k)
+    s = math.sqrt(1.0 - rho * rho)
+    c = 1.0 / math.sqrt(2.0 * math.pi)
+    val, _ = integrate.quad(lambda x: c * math.exp(-0.5 * x * x) * _sf((k - rho * x) / s),
+                            k, k + 12.0, epsabs=0.0, epsrel=1e-10, limit=200)
+    return float(val)
+
+
+def _sf(x: float) -> float:
+    """P(X > x), X standard normal."""
+    return 0.5 * math.erfc(x / _SQRT2)
+
+
+# the scalar noise events of one sample and which correlation each has (module docstring)
+_EVENTS = ((5, 0), (3, 1), (2, 2), (3, 2))
+
+
+def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float]) -> float:
+    """The bound on false alarms per hour at margin k [stds], sample time dt [s] and the
+    lag-1 correlations (d, its change, v) of the noise: 3600 / dt times the sum over the
+    13 scalar events of one sample of 2 P(X_n > k, X_{n-1} <= k), the probability that
+    an excursion of |X| beyond k starts at sample n (module docstring)."""
+    tail = _sf(k)
+    per = sum(n * 2.0 * max(tail - _both_above(k, rho1[i]), 0.0) for n, i in _EVENTS)
+    return 3600.0 / dt * per
+
+
+def noise_k(dt: float, rho1: tuple[float, float, float],
+            per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR) -> float:
+    """The margin k [stds] whose :func:`false_alarm_rate` is ``per_hour``."""
+    from scipy import optimize
+
+    if not (math.isfinite(per_hour) and per_hour > 0.0):
+        raise ConfigurationError(f"the false-alarm rate must be > 0 per hour, got {per_hour}")
+    target = math.log(per_hour)
+    return float(optimize.brentq(lambda k: math.log(false_alarm_rate(k, dt, rho1)) - target,
+                                 0.5, 30.0, xtol=1e-9))
+
+
+def estimator_noise(kf: TaskSpaceKalman, lag: int = DETECT_LAG,
+                    per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR) -> DetectorNoise:
+    """The noise terms for a detector that sees the estimator ``kf``: r = M d_hat and its X2.
+
+    From the measurement noise's part of the estimation error (its covariance S and
+    autocovariance A^l S, :meth:`~clfadapt.taskspace.estimator.TaskSpaceKalman.noise_cov`):
+    d_std = sqrt(S_dd), dchange_std = sqrt(2 (S_dd - (A^lag S)_dd)), v_std = sqrt(S_vv);
+    the lag-1 correlations of the three; k for ``per_hour``; spread = the l1 gain of the
+    filter from the true d to d_hat.
+    """
+    import numpy as np
+
+    S, A = kf.noise_cov(), kf.gain.A
+
+    def c(m: int, i: int) -> float:
+        return float((np.linalg.matrix_power(A, m) @ S)[i, i])
+
+    L = int(lag)
+    c0 = c(0, 2)
+    var_ch = 2.0 * (c0 - c(L, 2))
+    rho_ch = (2.0 * c(1, 2) - c(L + 1, 2) - c(L - 1, 2)) / var_ch
+    rho1 = (c(1, 2) / c0, rho_ch, c(1, 1) / c(0, 1))
+    k = noise_k(kf.dt, rho1, per_hour)
+    return DetectorNoise(math.sqrt(c0), math.sqrt(var_ch), math.sqrt(c(0, 1)), k,
+                         kf.disturbance_l1(), rho1, false_alarm_rate(k, kf.dt, rho1))
+
+
 def _strips(rx: float, ry: float, rho: float, J: list[list[float]],
-            gens: list[tuple[float, float, float]]) -> tuple[float, int]:
+            gens: list[tuple[float, float, float]],
+            extra: list[float] | None = None) -> tuple[float, int]:
     """The strip tests of one residual r against the healthy set Z + B(rho), Z the zonotope
     of the friction generators ``gens`` (g_x, g_y, m): returns (the largest
     |n_i . r| / threshold_i over the hypotheses i (> 1: the healthy hypothesis fails),
-    the unique consistent hypothesis, or -1 for none, -2 for several)."""
+    the unique consistent hypothesis, or -1 for none, -2 for several). ``extra``: a
+    margin per strip added to its threshold (the noise term)."""
     worst = 0.0
     cand = -1
     for i, (jx, jy) in enumerate(J):
         ni = math.sqrt(jx * jx + jy * jy)
-        thr = rho
+        thr = rho if extra is None else rho + extra[i]
         for gx, gy, m in gens:
             if m != 0.0:
                 c = jx * gy - jy * gx
@@ -127,6 +285,9 @@ class ResidualDetector:
         lag: samples between the two residuals of the change test.
         coulomb: the nominal Coulomb friction per joint (k,) [N m]; () = none.
         v_creep: joint speed below which friction may creep [rad/s].
+        noise: the noise terms of the thresholds (:class:`DetectorNoise`,
+            :func:`estimator_noise`); None = exact measurements (the thresholds as before,
+            bit for bit).
         max_ratio: largest (residual / its healthy bound) seen before any declaration, over
             both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
@@ -141,6 +302,7 @@ class ResidualDetector:
     lag: int = DETECT_LAG
     coulomb: tuple[float, ...] = ()
     v_creep: float = DETECT_V_CREEP
+    noise: DetectorNoise | None = None
     max_ratio: float = 0.0
     inconsistent: int = 0
     declared: list[tuple[float, int]] = field(default_factory=list)
@@ -157,7 +319,8 @@ class ResidualDetector:
         self._inv_dt = 1.0 / self.dt
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
-        """The 0-based motor newly isolated at sample time t [s], or None.
+        """The 0-based motor newly isolated at sample time t [s], or None, from the
+        difference quotient of what the controller sees (X2 at this sample [m/s]).
 
         ``excluded``: motors already believed failed (they remain hypotheses, so a residual
         they explain, e.g. a stuck torque, isolates nothing new).
@@ -165,21 +328,45 @@ class ResidualDetector:
         prev = self._prev
         if prev is None:
             return None
-        m00, m01, m11, fpx, fpy, px, py, chat, J, mism0 = prev
-        ax = (x2x - px) * self._inv_dt
-        ay = (x2y - py) * self._inv_dt
+        m00, m01, m11, fpx, fpy = prev[:5]
+        ax = (x2x - prev[5]) * self._inv_dt
+        ay = (x2y - prev[6]) * self._inv_dt
         rx = m00 * ax + m01 * ay - fpx
         ry = m01 * ax + m11 * ay - fpy
+        return self._test(t, rx, ry, x2x, x2y, excluded, prev)
+
+    def check_residual(self, t: float, rx: float, ry: float, x2x: float, x2y: float,
+                       excluded: list[bool]) -> int | None:
+        """As :meth:`check`, for a residual r = (rx, ry) [N] given directly: with a state
+        estimator, r = M d_hat (the model's M of the previous sample times the estimate of
+        the unmodelled acceleration at this one) and X2 its estimate [m/s]. The prediction
+        of :meth:`store` still supplies M, J, Chat, X2 and the friction bounds of the
+        previous sample (its F_pred is not used: the estimator has it already)."""
+        prev = self._prev
+        if prev is None:
+            return None
+        return self._test(t, rx, ry, x2x, x2y, excluded, prev)
+
+    def _test(self, t: float, rx: float, ry: float, x2x: float, x2y: float,
+              excluded: list[bool], prev: tuple) -> int | None:
+        m00, m01, m11, _, _, px, py, chat, J, mism0 = prev
+        nz = self.noise
         # friction mismatch per joint over the step: fc (1 - |tanh|) while the joint keeps
         # its direction, fc (1 + |tanh|) where it reverses or creeps (module docstring)
         mism = list(mism0)
         vc = self.v_creep
+        kv = 0.0 if nz is None else nz.k * nz.v_std  # joint speed noise margin per |J_j|
         for j, ((jx, jy), fc) in enumerate(zip(J, self.coulomb or [0.0] * len(J),
                                                strict=True)):
             if fc > 0.0:
                 qa = jx * px + jy * py
                 qb = jx * x2x + jy * x2y
-                if not (qa * qb > 0.0 and (qb if qb >= 0.0 else -qb) > vc):
+                if nz is not None:
+                    vc = self.v_creep + kv * math.sqrt(jx * jx + jy * jy)
+                    if not (qa * qb > 0.0 and (qa if qa >= 0.0 else -qa) > vc
+                            and (qb if qb >= 0.0 else -qb) > vc):
+                        mism[j] = 2.0 * fc - mism0[j]
+                elif not (qa * qb > 0.0 and (qb if qb >= 0.0 else -qb) > vc):
                     mism[j] = 2.0 * fc - mism0[j]
         n1, n2 = self.N
         c11, c12, c21, c22 = chat
@@ -189,10 +376,24 @@ class ResidualDetector:
         nd = math.sqrt(ux * ux + uy * uy)  # |N X2|
         rho = (self.c_bound + cn) * math.sqrt(px * px + py * py) + nd + self.floor
         gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
-        # the static test: r against the healthy set
-        ratio, cand0 = _strips(rx, ry, rho, J, gens)
-        # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
-        rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+        if nz is None:
+            # the static test: r against the healthy set
+            ratio, cand0 = _strips(rx, ry, rho, J, gens)
+            # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
+            rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+        else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
+            sp = nz.spread
+            vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
+            rho = sp * rho + vmar
+            gens = [(gx, gy, sp * m) for gx, gy, m in gens]
+            mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
+                     / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
+            ks = nz.k * nz.d_std
+            ratio, cand0 = _strips(rx, ry, rho, J, gens, [ks * v for v in mnorm])
+            h = 0.5 * (m00 + m11)
+            m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
+            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+                     + ks * m2 * _SQRT2)
         ratio = max(ratio, math.sqrt(rx * rx + ry * ry) / rdisc)
         # the change test: r_n - r_{n-lag} against the healthy change
         hist = self._hist
@@ -205,7 +406,12 @@ class ResidualDetector:
             rho1 = ((self.c_bound + cn) * math.sqrt(dvx * dvx + dvy * dvy)
                     + math.sqrt(e11 * e11 + e12 * e12 + e21 * e21 + e22 * e22)
                     * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
-            ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+            if nz is None:
+                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+            else:
+                kc = nz.k * nz.dchange_std
+                ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,
+                                        J, gens + bgens, [kc * v for v in mnorm])
         hist.append((rx, ry, px, py, chat, gens, nd))
         if not self.declared and max(ratio, ratio1) > self.max_ratio:
             self.max_ratio = max(ratio, ratio1)
@@ -228,6 +434,10 @@ class ResidualDetector:
                 self.declared.append((t, cand))
                 return cand
         return None
+
+    def fresh(self) -> ResidualDetector:
+        """The same detector (every setting, the noise terms included), with no history."""
+        return replace(self, max_ratio=0.0, inconsistent=0, declared=[])
 
     def store(self, M: list[list[float]], J: list[list[float]], fpx: float, fpy: float,
               x2x: float, x2y: float, chat: tuple[float, float, float, float],
