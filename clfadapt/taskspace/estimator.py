@@ -304,6 +304,11 @@ class TaskSpaceKalman:
         h = np.diff(np.concatenate(([0.0], s)))
         return float(np.sum(np.abs(h)))
 
+    def settle_time(self) -> float:
+        """[s] when the estimate of d first reaches 90 % of a step in d (exact model, no
+        noise; KALMAN_SETTLE under the bandwidth rule)."""
+        return _settle_time(self.gain.A, self.dt, math.ceil(40.0 * KALMAN_SETTLE / self.dt))
+
     def describe(self) -> str:
         sp, sv = self.noise
         what = (f"p, v measured (sigma_p {sp:.3g} m, sigma_v {sv:.3g} m/s)"

@@ -83,6 +83,16 @@ covariance S_dd per axis, from the Lyapunov equation of the steady-state error d
   end speeds exceed v_creep + k v_std |J_j| (the sign of a joint speed is known only beyond
   its noise).
 
+*The change test's lag.* The filter spreads a jump of the residual over its settling time
+(90 % after KALMAN_SETTLE = 25 ms), so the exact-measurement lag (15 samples, for a jump
+that is there at once) would see it for fewer than ``persist`` samples. With the estimator
+the lag is the filter's 90 % time plus ``persist`` (:func:`estimator_noise`: 35 samples):
+from 25 ms after a jump until the lag runs out, r_n - r_{n-lag} holds >= 90 % of it, for
+``persist`` samples. A jump along J_j is thus isolated within 35 ms when 0.9 times its
+component across each other row exceeds that row's change threshold. The healthy change
+bound grows with the lag ((c_bound + |Chat|) |X2_n - X2_{n-lag}|), the price of seeing
+through the filter.
+
 **The false-alarm rate.** Healthy, the residual leaves its bound only if one of 13 scalar
 Gaussian noise events exceeds k of its stds at some sample: the 3 strips and the 2 disc
 axes of the static test, the 3 strips of the change test, the 2 axes of e_v and the 3 joint
@@ -121,7 +131,7 @@ if TYPE_CHECKING:
 
 __all__ = ["DETECT_C_BOUND", "DETECT_FALSE_ALARMS_PER_HOUR", "DETECT_FLOOR", "DETECT_LAG",
            "DETECT_PERSIST", "DETECT_V_CREEP", "DetectorNoise", "ResidualDetector",
-           "estimator_noise", "false_alarm_rate", "noise_k"]
+           "estimator_noise", "false_alarm_rate", "noise_k", "noisy_detector"]
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -162,6 +172,7 @@ class DetectorNoise(NamedTuple):
         spread: the l1 gain from the true residual to the one seen (>= 1; 1 = unfiltered).
         rho1: lag-1 correlations (d, its change, v) the rate was computed with.
         rate: the false-alarm bound [1/h] at this k.
+        lag: the change test's lag [samples] these terms are for (the detector's ``lag``).
     """
 
     d_std: float
@@ -171,6 +182,7 @@ class DetectorNoise(NamedTuple):
     spread: float = 1.0
     rho1: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rate: float = math.nan
+    lag: int = DETECT_LAG
 
 
 def _both_above(k: float, rho: float) -> float:
@@ -218,9 +230,13 @@ def noise_k(dt: float, rho1: tuple[float, float, float],
                                  0.5, 30.0, xtol=1e-9))
 
 
-def estimator_noise(kf: TaskSpaceKalman, lag: int = DETECT_LAG,
+def estimator_noise(kf: TaskSpaceKalman, lag: int | None = None,
                     per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR) -> DetectorNoise:
     """The noise terms for a detector that sees the estimator ``kf``: r = M d_hat and its X2.
+
+    ``lag`` [samples]: None = the filter's settling time (90 %) in samples plus
+    DETECT_PERSIST (35 at 1 ms under the bandwidth rule): then r_n - r_{n-lag} holds at
+    least 90 % of a jump for ``persist`` samples (module docstring).
 
     From the measurement noise's part of the estimation error (its covariance S and
     autocovariance A^l S, :meth:`~clfadapt.taskspace.estimator.TaskSpaceKalman.noise_cov`):
@@ -235,14 +251,25 @@ def estimator_noise(kf: TaskSpaceKalman, lag: int = DETECT_LAG,
     def c(m: int, i: int) -> float:
         return float((np.linalg.matrix_power(A, m) @ S)[i, i])
 
-    L = int(lag)
+    L = math.ceil(kf.settle_time() / kf.dt - 1e-9) + DETECT_PERSIST if lag is None else int(lag)
     c0 = c(0, 2)
     var_ch = 2.0 * (c0 - c(L, 2))
     rho_ch = (2.0 * c(1, 2) - c(L + 1, 2) - c(L - 1, 2)) / var_ch
     rho1 = (c(1, 2) / c0, rho_ch, c(1, 1) / c(0, 1))
     k = noise_k(kf.dt, rho1, per_hour)
     return DetectorNoise(math.sqrt(c0), math.sqrt(var_ch), math.sqrt(c(0, 1)), k,
-                         kf.disturbance_l1(), rho1, false_alarm_rate(k, kf.dt, rho1))
+                         kf.disturbance_l1(), rho1, false_alarm_rate(k, kf.dt, rho1), L)
+
+
+def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
+                   coulomb: tuple[float, ...] = (), *,
+                   per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR, **kw: object,
+                   ) -> ResidualDetector:
+    """A detector for the residual r = M d_hat of ``kf`` (:meth:`ResidualDetector.
+    check_residual`): the noise terms of :func:`estimator_noise` and their lag; ``kw``: any
+    other :class:`ResidualDetector` setting."""
+    nz = estimator_noise(kf, kw.pop("lag", None), per_hour)  # type: ignore[arg-type]
+    return ResidualDetector(kf.dt, N, coulomb=coulomb, lag=nz.lag, noise=nz, **kw)
 
 
 def _strips(rx: float, ry: float, rho: float, J: list[list[float]],
@@ -310,6 +337,9 @@ class ResidualDetector:
     def __post_init__(self) -> None:
         if not self.dt > 0.0:
             raise ValueError(f"dt must be positive, got {self.dt}")
+        if self.noise is not None and self.noise.lag != self.lag:
+            raise ValueError(f"the noise terms are for lag {self.noise.lag}, the detector's "
+                             f"is {self.lag}")
         if not 1 <= self.persist <= self.lag:
             raise ValueError(f"need 1 <= persist <= lag, got {self.persist}, {self.lag}")
         self._prev: tuple | None = None
