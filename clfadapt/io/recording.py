@@ -703,6 +703,7 @@ class Recorder:
         target: np.ndarray | None = None,
         x_ref: np.ndarray | None = None,
         x_meas: np.ndarray | None = None,
+        x_est: np.ndarray | None = None,
     ) -> None:
         """Log one chunk of n consecutive steps (one ``send_columns`` per entity).
 
@@ -751,6 +752,7 @@ class Recorder:
         target_a = None if target is None else self._check("target", target, (2,))
         x_ref_a = None if x_ref is None else self._check("x_ref", x_ref, (n, 4))
         xm = None if x_meas is None else self._check("x_meas", x_meas, (n, 4))
+        xe = None if x_est is None else self._check("x_est", x_est, (n, 4))
         if chains_a is not None and self.n_chains is None:
             self.n_chains = int(chains_a.shape[1])  # fixed from now on
         if n == 0:
@@ -760,13 +762,13 @@ class Recorder:
         self._check_space(float(t[0]))
         with signals.critical():  # a chunk goes out whole: a signal waits until it is written
             self._send_chunk(t, x, c_hat, tau, V, W, a, beta, chains_a, ee_a, target_a,
-                             x_ref_a, xm)
+                             x_ref_a, xm, xe)
 
     def _send_chunk(self, t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, tau: np.ndarray,
                     V: np.ndarray, W: np.ndarray, a: np.ndarray, beta: np.ndarray,
                     chains_a: np.ndarray | None, ee_a: np.ndarray | None,
                     target_a: np.ndarray | None, x_ref_a: np.ndarray | None,
-                    xm: np.ndarray | None = None) -> None:
+                    xm: np.ndarray | None = None, xe: np.ndarray | None = None) -> None:
         n = t.shape[0]
         rec = self._rec
         idx = [_time_column(t)]
@@ -777,6 +779,8 @@ class Recorder:
         send("state/velocity/y", indexes=idx, columns=_scalar_column(x[:, 3]))
         if xm is not None:
             self._log_x_meas(idx, xm)
+        if xe is not None:
+            self._log_x_meas(idx, xe, "est", "estimate")
         ends = [_time_column(t[[0, -1]])]
         for k, c in enumerate(_C_ENTRIES):
             i, j = divmod(k, 2)
@@ -808,18 +812,23 @@ class Recorder:
         self._last_t = float(t[-1])
         self._flush_chunk(float(t[-1]))
 
-    def _log_x_meas(self, idx: list[rr.TimeColumn], xm: np.ndarray) -> None:
-        """``state/{position,velocity}/{x,y}_meas``: styled (thin, light, "x seen") once."""
-        paths = ("state/position/x_meas", "state/position/y_meas", "state/velocity/x_meas",
-                 "state/velocity/y_meas")
-        if not self._x_meas_styled:
+    def _log_x_meas(self, idx: list[rr.TimeColumn], xm: np.ndarray, tag: str = "meas",
+                    word: str = "seen") -> None:
+        """``state/{position,velocity}/{x,y}_meas`` (what the sensor gave; ``tag`` "est":
+        the estimator's output): styled (thin, light, "x seen" / "x estimate") once."""
+        paths = (f"state/position/x_{tag}", f"state/position/y_{tag}",
+                 f"state/velocity/x_{tag}", f"state/velocity/y_{tag}")
+        styled = getattr(self, f"_x_{tag}_styled", False)
+        if not styled:
             pos_u = _unit_suffix(self.position_unit)
             vel_u = _unit_suffix(self.velocity_unit)
-            names = (f"x seen{pos_u}", f"y seen{pos_u}", f"vx seen{vel_u}", f"vy seen{vel_u}")
+            names = (f"x {word}{pos_u}", f"y {word}{pos_u}", f"vx {word}{vel_u}",
+                     f"vy {word}{vel_u}")
             for k, (path, name) in enumerate(zip(paths, names, strict=True)):
                 self._rec.log(path, rr.SeriesLines(names=name, colors=[_TAB_LIGHT[k % 2]],
-                                                   widths=1.0), static=True)
-            self._x_meas_styled = True
+                                                   widths=1.0 if tag == "meas" else 1.5),
+                              static=True)
+            setattr(self, f"_x_{tag}_styled", True)
         for k, path in enumerate(paths):
             self._rec.send_columns(path, indexes=idx, columns=_scalar_column(xm[:, k]))
 

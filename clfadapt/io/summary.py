@@ -49,7 +49,8 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
     rows = [("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s"),
             ("torque TV", f"{f.torque_tv:.4g} per s (total variation of tau)")]
     meta = res.meta
-    for key, label in (("sensor", "sensor"), ("adapt_guard", "adapt guard"),
+    for key, label in (("sensor", "sensor"), ("estimator", "estimator"),
+                       ("adapt_guard", "adapt guard"),
                        ("payload", "payload"), ("model_error", "model error")):
         if meta.get(key) not in (None, "none"):
             v = meta[key]

@@ -141,6 +141,12 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model-error", type=_float, default=0.0, metavar="P",
                    help="the controller's model: link masses and inertias off by up to P %% "
                         "(seeded; engine plants; default 0)")
+    p.add_argument("--estimator", default="none", choices=["none", "kalman"],
+                   help="a model-based filter between the sensor and the controller (and the "
+                        "detector); needs --noise or --encoder (default none)")
+    p.add_argument("--rms-window", default=None, metavar="T0,T1",
+                   help="window [s] of the summary's RMS and max of |X1| (default: the second "
+                        "half of the run)")
     p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2, "
                         "against the chatter at rest (default: the exact term)")
@@ -154,8 +160,15 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
     kw: dict[str, object] = {
         "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
-        "boundary_layer": args.boundary_layer,
+        "boundary_layer": args.boundary_layer, "estimator": args.estimator,
     }
+    if args.rms_window is not None:
+        try:
+            t0, t1 = (float(v) for v in args.rms_window.split(","))
+        except ValueError:
+            raise ConfigurationError(f"malformed --rms-window {args.rms_window!r}: expected "
+                                     "T0,T1 in s") from None
+        kw["rms_window"] = (t0, t1)
     if args.noise is not None:
         kw["noise"] = parse_noise(args.noise)
     if args.encoder is not None:

@@ -70,10 +70,14 @@ def parse_encoder(text: str) -> tuple[int, float | None]:
     return cpr, tau
 
 
+ESTIMATORS = ("none", "kalman")
+
+
 def active(sc: Any) -> bool:
     """Whether the scenario asks for any of this module's imperfections or remedies."""
     return (sc.noise is not None or sc.encoder is not None or sc.adapt_guard != "none"
-            or sc.payload is not None or bool(sc.model_error) or sc.boundary_layer is not None)
+            or sc.payload is not None or bool(sc.model_error) or sc.boundary_layer is not None
+            or getattr(sc, "estimator", "none") != "none")
 
 
 def validate(sc: Any) -> None:
@@ -113,8 +117,27 @@ def validate(sc: Any) -> None:
                                               and sc.boundary_layer > 0.0):
         raise ConfigurationError(f"--boundary-layer must be positive [m], got "
                                  f"{sc.boundary_layer:g}")
+    est = getattr(sc, "estimator", "none")
+    if est not in ESTIMATORS:
+        raise ConfigurationError(
+            f"unknown --estimator {est!r} (choose from {', '.join(ESTIMATORS)})")
+    if est != "none" and sc.noise is None and sc.encoder is None and sc.plant != "ode":
+        raise ConfigurationError("--estimator filters a sensor: give --noise or --encoder (with "
+                                 "exact measurements the filter's gain is the identity)")
+    if est != "none" and sc.noise is not None and min(sc.noise) <= 0.0:
+        raise ConfigurationError("--estimator kalman needs both noise stds > 0 (a zero std makes "
+                                 "that measurement exact: its covariance is singular)")
+    win = getattr(sc, "rms_window", None)
+    if win is not None:
+        t0, t1 = (float(v) for v in win)
+        if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+            raise ConfigurationError(f"--rms-window T0,T1 needs 0 <= T0 < T1, got {t0:g},{t1:g}")
+        if t0 >= sc.duration:
+            raise ConfigurationError(f"--rms-window starts at {t0:g} s, after the run's end "
+                                     f"({sc.duration:g} s): it would hold no sample")
     if sc.plant == "ode":
         for flag, on in (("--noise", sc.noise is not None), ("--encoder", sc.encoder is not None),
+                         ("--estimator", est != "none"),
                          ("--payload", sc.payload is not None),
                          ("--model-error", bool(sc.model_error))):
             if on:
@@ -188,6 +211,31 @@ def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[
                           if sc.noise is not None else
                           f"encoders {sc.encoder} CPR, velocity filter {sc.encoder_tau:g} s")
         meta["noise_level"] = sensor.noise_level()
+    estimator = None
+    if getattr(sc, "estimator", "none") == "kalman":
+        from clfadapt.sim.estimator_stage import make_estimator
+        from clfadapt.sim.sensors import GaussianNoise
+
+        estimator = make_estimator(sc.dt, sensor.noise_level(),
+                                   isinstance(sensor, GaussianNoise), sc.torque_limit,
+                                   detect=getattr(sc, "fault_mode", "none") == "detect")
+        meta["estimator"] = estimator.describe()
     if sensor is None and model is None and plant is plant_stage:
         return None, None, meta
-    return sensor, Stages(plant=plant, sensor=sensor, model=model), meta
+    return sensor, Stages(plant=plant, sensor=sensor, model=model, estimator=estimator), meta
+
+
+def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
+    """Let the scenario's law feed the estimator its model (``predicted_force``), and let a
+    detecting supervisor test the estimator's residual M d^ with thresholds from the
+    estimator's noise (:func:`clfadapt.taskspace.fault_detect.noisy_detector`). ``own``:
+    the scenario's own law (a peer keeps its rigid-body prediction J^T tau - bias)."""
+    from clfadapt.taskspace.fault_detect import noisy_detector
+
+    if not own or not hasattr(ctrl, "predicted_force"):
+        return
+    ctrl.keep_mismatch = True
+    det = getattr(ctrl, "detector", None)
+    if det is not None:
+        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb)
+        ctrl.residual_source = stage

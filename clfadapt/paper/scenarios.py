@@ -105,6 +105,8 @@ class Scenario:
     payload: tuple[float, float] | None = None  # (kg, pick-up time [s]), unknown to the controller
     model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
     boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
+    estimator: str = "none"  # none | kalman: a filter between sensor and controller
+    rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -227,6 +229,8 @@ def run_ode(
             "gamma": sc.adaptation_gain()}
     if sc.faults:  # the figures of the run follow the first fault (clfadapt.io.metrics)
         meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
+    if sc.rms_window is not None:
+        meta["rms_window"] = tuple(float(v) for v in sc.rms_window)
     if sc.adapt_guard != "none" and controller is None:
         meta["adapt_guard"] = ctrl.guard.describe()
     if ref is not None:
@@ -308,14 +312,20 @@ def run_engine(
             "compensate": sc.compensate}
     if sc.faults:  # the figures of the run follow the first fault (clfadapt.io.metrics)
         meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
+    if sc.rms_window is not None:
+        meta["rms_window"] = tuple(float(v) for v in sc.rms_window)
     motors = fault_runs.motor_stage(sc, view.k)
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(
             sc, view, HiddenForce(C, sc.delta_profile(), _nan_from(sc.fault_nan_at)))
         if stages is not None:
             kwargs["stages"] = stages if motors is None else replace(stages, actuator=motors)
+        if stages is not None and stages.estimator is not None:
+            imperfections.attach_estimator(ctrl, stages.estimator, controller is None)
         if controller is None:
-            ctrl = imperfections.guard_controller(sc, ctrl, sensor, sc.dt)
+            ctrl = imperfections.guard_controller(
+                sc, ctrl, sensor if stages is None or stages.estimator is None
+                else stages.estimator, sc.dt)
         meta.update(more, adapt_guard=getattr(getattr(ctrl, "guard", None), "describe",
                                                lambda: "none")())
     if "W_fn" not in kwargs:

@@ -53,7 +53,7 @@ def check_timing(duration: float, dt: float) -> int:
     return steps
 
 
-SINK_EXTRAS = ("chains", "ee", "x_ref", "x_meas")  # per-sample extras a sink is given (the
+SINK_EXTRAS = ("chains", "ee", "x_ref", "x_meas", "x_est")  # per-sample extras a sink is given (the
 # rest stay in memory); x_meas only exists with a sensor stage
 
 

@@ -153,6 +153,12 @@ def simulate_engine(
     shapes = probe.shapes if track_ref is None else {**probe.shapes, "x_ref": (4,)}
     if stages.sensor is not None:
         shapes = {**shapes, "x_meas": (4,)}
+    if stages.estimator is not None:
+        if stages.sensor is None:
+            raise ConfigurationError("an estimator needs a sensor stage: with exact "
+                                     "measurements its gain is the identity")
+        shapes = {**shapes, "x_est": (4,)}
+        stages.estimator.reset()
     buf = Buffers(steps + 1, view.k, C, sink, chunk, shapes,
                   {"target": view.target} if draw else None, keep=keep, every=log_every,
                   figures=spec_from_meta(meta or {}, duration))
@@ -204,6 +210,10 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
     if sensor is not None:  # what the controller saw, one struct row per sample
         xm_pack = struct.Struct("4d").pack_into
         xm_mem = memoryview(buf.extras["x_meas"]).cast("B")
+    est = stages.estimator
+    if est is not None:
+        est_step, est_predict = est.estimate, est.predict
+        xe_mem = memoryview(buf.extras["x_est"]).cast("B")
     model_state = None if stages.model is None else stages.model.hot()
     hidden = stages.plant.hot()
     track = full = None  # tracking: a Trajectory handed to a TrackingKernel
@@ -236,6 +246,9 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         if sensor is not None:
             e1x, e1y, e2x, e2y = sensor.measure(t, e1x, e1y, e2x, e2y)
             xm_pack(xm_mem, 32 * i, e1x, e1y, e2x, e2y)
+            if est is not None:
+                e1x, e1y, e2x, e2y = est_step(e1x, e1y, e2x, e2y)
+                xm_pack(xe_mem, 32 * i, e1x, e1y, e2x, e2y)
         cst = st if model_state is None else model_state()  # what the controller's model says
         if reference is not None:
             if track is None:
@@ -264,6 +277,9 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             h11, h12, h21, h22 = _as_row(c_hat, (2, 2))
             tau = _as_row(out.tau, (n_act,))
             V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
+        if est is not None:  # the model's acceleration over the coming step
+            est_predict(controller, tau, cst.M.tolist(), cst.J.tolist(), cst.bias.tolist(),
+                        (h11, h12, h21, h22))
         if actuator is not None:
             tau = actuator.deliver(t, tau)
         if snap_rows is not None:

@@ -4,6 +4,7 @@ The path of the data through one step of :func:`clfadapt.sim.engine_loop.simulat
 
     engine state (true x, M, J, bias)
       -> sensors      what the controller sees                   (default: the true state)
+      -> estimator    a model-based filter of what it sees        (default: none)
       -> reference    x_d(t): the error the controller regulates  (default: a fixed target)
       -> controller   tau and Chat' (the theorem, in task space)
       -> actuators    what the motors deliver                    (default: the command)
@@ -26,6 +27,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -176,3 +178,4 @@ class Stages:
     reference: Reference | None = None
     actuator: Actuator | None = None
     model: ControllerModel | None = None  # the controller's M, J, bias (None: the plant's)
+    estimator: Any = None  # between sensor and controller (clfadapt.sim.estimator_stage)

@@ -48,6 +48,9 @@ class FaultEvent(NamedTuple):
 class FaultAwareController(FaultTolerantController):
     """Args (beyond :class:`FaultTolerantController`'s):
         dt: the control period [s] (its clock and the detector's difference quotient).
+        residual_source: where the detector's residual comes from: None = the difference
+            quotient of the velocity it sees; an object with ``residual()`` -> (rx, ry) [N]
+            (the state estimator's M d^, :class:`~clfadapt.sim.estimator_stage.EstimatorStage`).
         mode: ``known`` or ``detect``.
         faults: the schedule it is told of (``known``; ignored by ``detect``).
         limit: the motors' per-motor limit [N m] (a known stuck torque is clamped to it).
@@ -61,6 +64,7 @@ class FaultAwareController(FaultTolerantController):
     limit: float | None = None
     cond_warn: float = HEALTHY_COND_WARN
     detector: ResidualDetector | None = None
+    residual_source: Any = None
     events: list[FaultEvent] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -83,13 +87,11 @@ class FaultAwareController(FaultTolerantController):
         self._k: int | None = None
         self._last_cmd: list[float] | None = None
         self._warned = False
+        self._refused: set[int] = set()
         self.events = []
         self.set_health(None, None)
         if self.detector is not None:
-            d = self.detector
-            self.detector = ResidualDetector(d.dt, d.N, c_bound=d.c_bound, floor=d.floor,
-                                             persist=d.persist, lag=d.lag, coulomb=d.coulomb,
-                                             v_creep=d.v_creep)
+            self.detector = self.detector.fresh()
 
     # -- what it learns -----------------------------------------------------------------
     def _health_lists(self, k: int) -> tuple[list[float], list[float]]:
@@ -152,7 +154,19 @@ class FaultAwareController(FaultTolerantController):
         if det is not None:
             eff = self._eff
             excl = [False] * k if eff is None else [e == 0.0 for e in eff]
-            j = det.check(t, ux, uy, excl)
+            src = self.residual_source
+            if src is None:  # the difference quotient of what it sees
+                j = det.check(t, ux, uy, excl)
+            else:  # M d^ of the state estimator (clfadapt.sim.estimator_stage)
+                rx, ry = src.residual()
+                j = det.check_residual(t, rx, ry, ux, uy, excl)
+            if j is not None and sum(1 for e in excl if not e) <= 2:
+                if j not in self._refused:
+                    self._refused.add(j)
+                    self.events.append(FaultEvent(
+                        t, "not-isolated", j + 1, f"detector: motor {j + 1} inconsistent, "
+                        "not isolated: the law needs two healthy motors (condition (8))"))
+                j = None
             if j is not None:
                 self._isolate(t, j, k)
         out = super().track_floats(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, M, J, bias,

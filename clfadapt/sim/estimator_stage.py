@@ -1,0 +1,132 @@
+"""The estimator stage: a model-based filter between the sensor and the controller.
+
+One step of :func:`clfadapt.sim.engine_loop.simulate_engine` with this stage::
+
+    sensor    z_n = what the sensor reports at t_n (X1, X2 relative to the target)
+    estimate  X^_n = kalman.step(z_n, a_{n-1})             (clfadapt.taskspace.estimator)
+    reference, controller on X^_n -> tau_n
+    predict   a_n = M^-1 F_pred(tau_n)                      the model's acceleration over the step
+
+F_pred is what the controller's own model predicts for M xdd under the command (clamped to the
+motors' known limit): for the CLF law its
+:meth:`~clfadapt.taskspace.law.TaskSpaceLaw.predicted_force`, J^T (D tau + s) - bias -
+J^T f_nom - Chat xdot, with the health it believes; for any other controller (the peers) the
+rigid-body part J^T tau - bias. What the model leaves out (the rest of C xdot, delta, the
+friction mismatch, a payload, a fault not yet known) is the filter's disturbance state d, and
+M d is the residual the detector tests (:mod:`clfadapt.taskspace.fault_detect`).
+
+The estimate is logged as ``x_est`` (N, 4) beside ``x_meas``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from clfadapt.taskspace.estimator import TaskSpaceKalman, bandwidth_q
+
+__all__ = ["KALMAN_SETTLE_CONTROL", "EstimatorStage", "make_estimator"]
+
+KALMAN_SETTLE_CONTROL: float = 0.05
+"""[s] the bandwidth rule of the controller's filter: its d estimate reaches 90 % of a step in
+50 ms (the detector's filter: :data:`~clfadapt.taskspace.estimator.KALMAN_SETTLE`, 25 ms).
+
+Measured on the manipulator (C1, 30 s, mean |X1| over the last 5 s / torque TV; the rule's
+q scaled by a factor): encoders 65536 CPR, factor 1 (25 ms) 0.134 mm / 199 N m/s, 0.1 (37 ms)
+0.028 / 241, 0.03 (46 ms) 0.012 / 256, 0.003 0.012 / 267; noise 1e-5, 1e-3: factor 0.1 (42 ms)
+0.020 / 272, 0.01 (66 ms) 0.018 / 265. A slow d lets the velocity estimate follow the model
+(the torque) instead of the noise; the detector needs the fast one, to see a fault's jump within
+its deadline. Two filters on the same measurement and prediction cost a few multiply-adds."""
+
+
+def make_estimator(dt: float, noise: tuple[float, float], velocity_measured: bool,
+                   limit: float | None = None, detect: bool = False) -> EstimatorStage:
+    """The stage for a sensor of stated ``noise`` (sigma_p, sigma_v): the controller's filter
+    at :data:`KALMAN_SETTLE_CONTROL`, and with ``detect`` the detector's at the estimator's
+    default rule (25 ms)."""
+    q = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_CONTROL)
+    kf = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=q)
+    fast = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured) if detect else None
+    return EstimatorStage(kf, limit, fast)
+
+
+class EstimatorStage:
+    """A :class:`TaskSpaceKalman` fed by the loop.
+
+    Args:
+        kalman: the controller's filter (its noise from the sensor's ``noise_level()``).
+        limit: the motors' known per-motor limit [N m] (the prediction clamps the command to
+            it); None = none.
+        detect_kalman: a faster filter for the detector's residual (None: the residual comes
+            from ``kalman``).
+    """
+
+    def __init__(self, kalman: TaskSpaceKalman, limit: float | None = None,
+                 detect_kalman: TaskSpaceKalman | None = None) -> None:
+        self.kalman = kalman
+        self.detect_kalman = detect_kalman
+        self.limit = None if limit is None else float(limit)
+        self.ax = self.ay = 0.0
+        self.M: list[list[float]] = [[1.0, 0.0], [0.0, 1.0]]  # the model's M at the last step
+
+    def reset(self) -> None:
+        self.kalman.reset()
+        if self.detect_kalman is not None:
+            self.detect_kalman.reset()
+        self.ax = self.ay = 0.0
+
+    def estimate(self, z1x: float, z1y: float, z2x: float, z2y: float,
+                 ) -> tuple[float, float, float, float]:
+        """The estimate at this sample from the measurement and the last prediction."""
+        fast = self.detect_kalman
+        if fast is not None:
+            fast.step(z1x, z1y, z2x, z2y, self.ax, self.ay)
+        return self.kalman.step(z1x, z1y, z2x, z2y, self.ax, self.ay)
+
+    def predict(self, controller: Any, tau: list[float], M: list[list[float]],
+                J: list[list[float]], bias: list[float], c: tuple[float, float, float, float],
+                ) -> None:
+        """The model's acceleration over the coming step for the command ``tau`` (k,)."""
+        lim = self.limit
+        if lim is not None:
+            tau = [lim if u > lim else (-lim if u < -lim else u) for u in tau]
+        pf = getattr(controller, "predicted_force", None)
+        if pf is not None and getattr(controller, "keep_mismatch", False):
+            fx, fy = pf(tau, *c)
+        else:
+            fx, fy = -bias[0], -bias[1]
+            for (jx, jy), u in zip(J, tau, strict=True):
+                fx += jx * u
+                fy += jy * u
+        (m11, m12), (m21, m22) = M
+        det = m11 * m22 - m12 * m21
+        self.ax = (m22 * fx - m12 * fy) / det
+        self.ay = (m11 * fy - m21 * fx) / det
+        self.M = M
+
+    def residual(self) -> tuple[float, float]:
+        """M d^ [N]: the force the model misses, as the (detector's) filter estimates it."""
+        dx, dy = (self.kalman if self.detect_kalman is None else self.detect_kalman
+                  ).disturbance()
+        (m11, m12), (m21, m22) = self.M
+        return m11 * dx + m12 * dy, m21 * dx + m22 * dy
+
+    def noise_level(self) -> tuple[float, float]:
+        """(sigma_p [m], sigma_v [m/s]) of the estimate per axis (its steady-state posterior
+        std): what the controller sees, for the dead-zone rule."""
+        sp, sv, _ = self.kalman.std()
+        return sp, sv
+
+    def residual_filter(self) -> TaskSpaceKalman:
+        """The filter whose d^ the detector tests."""
+        return self.kalman if self.detect_kalman is None else self.detect_kalman
+
+    def describe(self) -> str:
+        sp, sv, _ = self.kalman.std()
+        d = self.kalman.noise
+        what = (f"p, v measured ({d[0]:.3g} m, {d[1]:.3g} m/s)" if self.kalman.velocity_measured
+                else f"p measured ({d[0]:.3g} m)")
+        out = (f"kalman on {what}, d settles in {1e3 * KALMAN_SETTLE_CONTROL:g} ms; std of "
+               f"the estimate {sp:.2g} m, {sv:.2g} m/s")
+        if self.detect_kalman is not None:
+            out += "; detector's filter 25 ms"
+        return out
