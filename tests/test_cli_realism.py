@@ -51,9 +51,12 @@ def _main(paper: Any, argv: list[str]) -> int:
     (["--boundary-layer", "0"], "--boundary-layer must be positive"),
     (["--seed", "x"], "invalid int value"),
     (["--adapt-guard", "sigma", "--peer", "pd"], "not a peer's"),
-    (["--adapt-guard", "sigma", "--reference", "circle:0.01,0.1"], "not with --reference"),
-    (["--boundary-layer", "1e-3", "--fault", "motor1:off@1", "--fault-mode", "known"],
-     "not with --reference, --fault-mode or prop1-bounded"),
+    (["--estimator", "kalman"], "give --noise or --encoder"),
+    (["--estimator", "kalman", "--noise", "0,1e-3"], "both noise stds > 0"),
+    (["--estimator", "ukf"], "invalid choice"),
+    (["--rms-window", "5"], "malformed --rms-window"),
+    (["--rms-window", "5,2"], "0 <= T0 < T1"),
+    (["--fault-mode", "detect", "--plant", "ode"], "sampled-data supervisor"),
 ])
 def test_bad_specs_exit_2_with_one_line_and_no_file(
         paper: Any, args: list[str], match: str, tmp_path: Path,

@@ -153,6 +153,11 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         if rec is not None and not res.completed:
             t_end = float(res.t[-1]) if res.t.size else 0.0
             rec.log_event(t_end, f"{res.status}: {res.message}", level="error")
+        if rec is not None and res.t.size:  # Theorem 1's promise, checked on this run
+            rise = res.metrics().max_w_rise
+            rec.log_event(float(res.t[-1]), f"largest rise of W over the run: {rise:.3e}"
+                          + (" (W fell on every step)" if rise < 0 else
+                             " (W rose: see the summary for why)"), level="info")
         if rec is not None and "faults" in res.meta:  # faults, health, the dead chain
             from clfadapt.io.fault_recording import log_faults
 
