@@ -102,3 +102,32 @@ def test_cli_replay_of_a_realism_case(four: tuple[dict, dict], tmp_path: Path) -
     js = json.loads(out.read_text())
     assert js["realism"] == case["realism"] and js["final_norm"] == case["final_norm"]
     assert "realism = " in p.stdout
+
+
+def test_sweep_reference_and_remedies_records() -> None:
+    """--reference adds the position's figures to each record (RMS and max of |X1| over the
+    second half, from every sample), --remedies turns on what answers the drawn
+    imperfections; the records equal a plain-numpy computation over the kept run."""
+    import numpy as np
+
+    from clfadapt.experiments import sweep
+    from clfadapt.paper import scenarios
+
+    cfg = sweep.make_config("manipulator", duration=1.0, reference="circle:0.01,0.5",
+                            realism=True, remedies=True)
+    seed = sweep.case_seed(0, 1)
+    rec, res = sweep.simulate_case(1, seed, cfg)
+    assert res is not None and rec["status"] == "completed"
+    e = np.hypot(res.x[:, 0], res.x[:, 1])
+    sel = res.t >= 0.5
+    assert rec["rms_x1_mm"] == pytest.approx(1e3 * np.sqrt(np.mean(e[sel] ** 2)), rel=1e-12)
+    assert rec["max_x1_mm"] == pytest.approx(1e3 * e[sel].max(), rel=1e-12)
+    knobs = rec["realism"]
+    sc = sweep.scenario(rec["params"], cfg)
+    sweep.apply_realism(sc, knobs, seed, remedies=True)
+    assert sc.adapt_guard == "projection"
+    assert sc.estimator == ("kalman" if knobs["noise"] is not None else "none")
+    assert sc.fault_mode == ("detect" if knobs["fault"] is not None else "none")
+    assert isinstance(sc, scenarios.Scenario)
+    with pytest.raises(Exception, match="give --realism"):
+        sweep.make_config("manipulator", remedies=True)

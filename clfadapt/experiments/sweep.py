@@ -147,13 +147,20 @@ class Config:
     c_range: float = 20.0
     gamma: float | None = None  # adaptation gain; None = the Scenario's default for the plant
     realism: bool = False  # draw faults, noise, payloads and model errors (manipulator only)
+    reference: str = "point"  # x_d(t) every case tracks (x0 is then the error at t = 0)
+    remedies: bool = False  # with realism: the estimator, detection, the projection guard
 
 
 def config_dict(cfg: Config) -> dict[str, Any]:
-    """``asdict(cfg)``, without ``realism`` when it is off (the reports of before the flag)."""
+    """``asdict(cfg)``, without ``realism``, ``reference`` and ``remedies`` when they are off
+    (the reports of before the flags, key for key)."""
     d = asdict(cfg)
     if not cfg.realism:
         del d["realism"]
+    if cfg.reference == "point":
+        del d["reference"]
+    if not cfg.remedies:
+        del d["remedies"]
     return d
 
 
@@ -163,6 +170,8 @@ def make_config(plant: str = "ode", *, x0_radius: float | None = None,
     from clfadapt.errors import ConfigurationError
 
     radius = default_radius(plant) if x0_radius is None else x0_radius
+    if kwargs.get("remedies") and not kwargs.get("realism"):
+        raise ConfigurationError("--remedies answers the drawn imperfections: give --realism")
     if kwargs.get("realism") and plant != "manipulator":
         raise ConfigurationError(f"--realism draws motor faults, noise, payloads and model "
                                  f"errors on the manipulator only, not {plant!r}")
@@ -221,13 +230,22 @@ def draw_realism(seed: int, cfg: Config) -> dict[str, Any]:
     }
 
 
-def apply_realism(sc: scenarios.Scenario, knobs: dict[str, Any], seed: int) -> None:
-    """Set the drawn knobs on the case's Scenario (noise and model error seeded by ``seed``)."""
+def apply_realism(sc: scenarios.Scenario, knobs: dict[str, Any], seed: int,
+                  remedies: bool = False) -> None:
+    """Set the drawn knobs on the case's Scenario (noise and model error seeded by ``seed``);
+    with ``remedies`` also what answers them: the Kalman filter for the noise, detection for
+    a fault, the projection guard on the adaptation (always)."""
     sc.seed = seed
     if knobs["fault"] is not None:
         sc.faults = (knobs["fault"],)
+        if remedies:
+            sc.fault_mode = "detect"
     if knobs["noise"] is not None:
         sc.noise = (float(knobs["noise"][0]), float(knobs["noise"][1]))
+        if remedies:
+            sc.estimator = "kalman"
+    if remedies:
+        sc.adapt_guard = "projection"
     if knobs["payload"] is not None:
         sc.payload = (float(knobs["payload"][0]), float(knobs["payload"][1]))
     if knobs["model_error"] is not None:
@@ -262,7 +280,8 @@ def scenario(params: dict[str, Any], cfg: Config) -> scenarios.Scenario:
     """The Scenario of a case (the controller is the Scenario's default)."""
     return scenarios.Scenario(plant=cfg.plant, duration=cfg.duration, dt=cfg.dt,
                               gamma=cfg.gamma, C=np.array(params["C"]),
-                              delta=delta_profile(params["delta"]), x0=np.array(params["x0"]))
+                              delta=delta_profile(params["delta"]), x0=np.array(params["x0"]),
+                              reference=cfg.reference)
 
 
 def adaptation_gain(cfg: Config) -> float:
@@ -292,7 +311,7 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
     sc = scenario(params, cfg)
     if cfg.realism:
         rec["realism"] = draw_realism(seed, cfg)
-        apply_realism(sc, rec["realism"], seed)
+        apply_realism(sc, rec["realism"], seed, cfg.remedies)
     try:
         res = scenarios.run(sc, sink=sink)
     except Exception as exc:  # one bad case must not end the sweep
@@ -310,6 +329,15 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
         iae=_num(m.iae), effort=_num(m.effort), peak_tau=_num(m.peak_tau),
         max_w_rise=_num(m.max_w_rise), saturated_fraction=_num(m.saturated_fraction),
     )
+    if cfg.realism or cfg.reference != "point":  # the position's own figures (every sample)
+        from clfadapt.io.metrics import figures_of
+
+        f = figures_of(res)
+        scale = 1e3 if cfg.plant == "manipulator" else 1.0  # mm on the robot in metres
+        rec["settle_x1_2pct_s"] = _num(f.settle_x1_s) if res.completed else None
+        if cfg.reference != "point":
+            rec["rms_x1_mm"] = _num(scale * f.rms_x1)
+            rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
 
 
@@ -522,6 +550,14 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
     }
     if cfg.realism:
         rep["realism"] = realism_rates(records)
+    if cfg.realism or cfg.reference != "point":  # the share whose |X1| settles (2 %)
+        ok = [r for r in records if r.get("settle_x1_2pct_s") is not None]
+        rep["settled_x1"] = {"n": n, "settled": len(ok), "share": len(ok) / n if n else None}
+    if cfg.reference != "point":
+        rms = [r["rms_x1_mm"] for r in records if r.get("rms_x1_mm") is not None]
+        rep["rms_x1_mm_percentiles"] = (
+            {str(p): float(v) for p, v in zip(PERCENTILES, np.percentile(rms, PERCENTILES),
+                                              strict=True)} if rms else None)
     return rep
 
 
@@ -555,6 +591,14 @@ def format_summary(rep: dict[str, Any]) -> str:
                  + ", ".join(f"p{p} {fmt(pct[str(p)])}" for p in PERCENTILES)
                  + f"; max {fmt(rep['settle_2pct_s_max'])} [s]")
     lines.append(f"largest one-step rise of W over all cases: {_g3(rep['max_w_rise'])}")
+    sx = rep.get("settled_x1")
+    if sx is not None:
+        lines.append(f"|X1| settled (2% of |X1(0)|): {sx['settled']}/{sx['n']} "
+                     f"({_pct(sx['share'])})")
+    rp = rep.get("rms_x1_mm_percentiles")
+    if rp:
+        lines.append("RMS |X1| over the 2nd half [mm], percentiles 5/25/50/75/95: "
+                     + " / ".join(f"{rp[str(p)]:.4g}" for p in PERCENTILES))
     for knob, g in (rep.get("realism") or {}).items():
         w, wo = g["with"], g["without"]
         lines.append(f"realism {knob}: with it {w['settled']}/{w['n']} settled "

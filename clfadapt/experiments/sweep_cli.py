@@ -44,7 +44,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 # Scalar loops and 2x2 algebra: BLAS threads only compete with the workers (before numpy loads)
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -111,6 +111,12 @@ def build_parser() -> Parser:
                    help="manipulator: per case draw a motor fault (p 1/2), noise (1/2), a "
                    "payload (1/3) and a model error (1/3); the report gives each knob's "
                    "success rate with and without it")
+    p.add_argument("--reference", default="point", metavar="SPEC",
+                   help="every case tracks x_d(t) (circle:R,F, ...; x0 is then the error at "
+                   "t = 0); the report adds the RMS and max of |X1| over the second half")
+    p.add_argument("--remedies", action="store_true",
+                   help="with --realism: the Kalman filter for drawn noise, detection for a "
+                   "drawn fault, the projection guard on every case")
     p.add_argument("--worst", type=_nonneg_int, default=5,
                    help="worst cases listed per category (5)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report")
@@ -174,7 +180,22 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if args.realism and args.parquet is not None:
         raise ArgError("--realism does not go with --parquet yet (the table has no realism "
                        "columns)")
-    extra = {"realism": True} if args.realism else {}
+    if args.remedies and not args.realism:
+        raise ArgError("--remedies answers the drawn imperfections: give --realism")
+    extra: dict[str, Any] = {"realism": True} if args.realism else {}
+    if args.remedies:
+        extra["remedies"] = True
+    if args.reference != "point":
+        from clfadapt.sim.references import parse_reference
+
+        try:
+            parse_reference(args.reference)
+        except ClfadaptError as exc:
+            raise ArgError(str(exc)) from None
+        if args.batch:
+            raise ArgError("--batch runs the ode plant's regulation loop; --reference runs on "
+                           "the process pool or Dask")
+        extra["reference"] = args.reference
     try:  # the outputs, before any case runs
         if args.json is not None:
             args.json = check_output(args.json, "--json")

@@ -38,6 +38,7 @@ __all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "read_ta
            "resume_records", "settings", "to_table", "write_table"]
 
 META_KEY = b"clfadapt.sweep"
+OPTIONAL = ("settle_x1_2pct_s", "rms_x1_mm", "max_x1_mm")  # realism / --reference sweeps
 FORMAT = 1
 PARAMS = ("C11", "C12", "C21", "C22", "delta_kind", "d1", "d2", "amplitude1", "amplitude2",
           "omega1", "omega2", "phase1", "phase2", "x0_x", "x0_y", "x0_vx", "x0_vy",
@@ -87,6 +88,9 @@ def _row(rec: dict[str, Any]) -> dict[str, Any]:
     for k in METRICS:
         v = rec[k]
         row[k] = _NAN if v is None else float(v)
+    for k in OPTIONAL:
+        if k in rec:
+            row[k] = _NAN if rec[k] is None else float(rec[k])
     return row
 
 
@@ -100,6 +104,7 @@ def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
                pa.field("settled", pa.bool_())]
     fields += [pa.field(k, pa.float64()) for k in METRICS]
+    fields += [pa.field(k, pa.float64()) for k in OPTIONAL if rows and k in rows[0]]
     schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
     cols = {f.name: [r[f.name] for r in rows] for f in fields}
     return pa.Table.from_pydict(cols, schema=schema)
@@ -129,6 +134,7 @@ def from_table(table: Any) -> list[dict[str, Any]]:
         rec = {"index": int(c["index"]), "seed": int(c["seed"]), "params": params,
                "status": c["status"], "message": c["message"], "settled": bool(c["settled"])}
         rec.update({k: _num(c[k]) for k in METRICS})
+        rec.update({k: _num(c[k]) for k in OPTIONAL if k in c})
         out.append(rec)
     return out
 

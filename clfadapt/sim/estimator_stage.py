@@ -38,6 +38,11 @@ q scaled by a factor): encoders 65536 CPR, factor 1 (25 ms) 0.134 mm / 199 N m/s
 its deadline. Two filters on the same measurement and prediction cost a few multiply-adds."""
 
 
+KALMAN_SETTLE_DETECT: float = 0.025
+"""[s] the bandwidth rule of the detector's filter (:data:`~clfadapt.taskspace.estimator.
+KALMAN_SETTLE`)."""
+
+
 def make_estimator(dt: float, noise: tuple[float, float], velocity_measured: bool,
                    limit: float | None = None, detect: bool = False) -> EstimatorStage:
     """The stage for a sensor of stated ``noise`` (sigma_p, sigma_v): the controller's filter
@@ -45,7 +50,10 @@ def make_estimator(dt: float, noise: tuple[float, float], velocity_measured: boo
     default rule (25 ms)."""
     q = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_CONTROL)
     kf = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=q)
-    fast = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured) if detect else None
+    fast = None
+    if detect:
+        qd = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_DETECT)
+        fast = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=qd)
     return EstimatorStage(kf, limit, fast)
 
 
@@ -128,5 +136,5 @@ class EstimatorStage:
         out = (f"kalman on {what}, d settles in {1e3 * KALMAN_SETTLE_CONTROL:g} ms; std of "
                f"the estimate {sp:.2g} m, {sv:.2g} m/s")
         if self.detect_kalman is not None:
-            out += "; detector's filter 25 ms"
+            out += f"; detector's filter {1e3 * KALMAN_SETTLE_DETECT:g} ms"
         return out

@@ -1,0 +1,150 @@
+"""The real robot, all at once: the measurements of the real-robot issue's target table, on the
+manipulator at dt = 1 ms, each row a set of runs of the one law (``scripts/real_robot.py``
+prints the table; ``--quick`` shortens every run for a smoke test).
+
+Rows (:func:`rows`): tracking with a motor that dies and is detected; the whole robot (the
+same plus encoders, the Kalman filter, model error, a payload, a torque limit and the
+projection guard) with the peers beside it (computed torque with the true C, PD+ and
+Slotine-Li, the same sensors and filter, not told of the fault); noise and encoders with the
+filter; each motor off at 5 s; a stuck motor while tracking; healthy runs over 20 seeds.
+Each figure comes from the run's own figures over every sample
+(:mod:`clfadapt.io.metrics`, :mod:`clfadapt.io.fault_summary`).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, NamedTuple
+
+import numpy as np
+
+__all__ = ["BASE_TRACK", "WHOLE", "Row", "measure", "rows", "table"]
+
+BASE_TRACK: dict[str, Any] = {"reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 0.0, 0.0),
+                              "faults": ("motor1:off@5",), "fault_mode": "detect",
+                              "duration": 20.0, "rms_window": (6.0, 20.0)}
+WHOLE: dict[str, Any] = {**BASE_TRACK, "encoder": 65536, "estimator": "kalman",
+                         "model_error": 20.0, "seed": 3, "payload": (0.5, 3.0),
+                         "torque_limit": 0.5, "adapt_guard": "projection"}
+PEERS = ("computed-torque", "pd", "slotine-li")
+
+
+class Row(NamedTuple):
+    """One row of the table: its label, the issue's target, and the runs to make."""
+
+    label: str
+    target: str
+    runs: list[dict[str, Any]]  # Scenario keyword arguments (+ "peer")
+
+
+def rows(quick: bool = False) -> list[Row]:
+    """The table's rows; ``quick`` divides every duration (and the seeds) for a smoke test."""
+    f = 0.1 if quick else 1.0
+
+    def d(kw: dict[str, Any], T: float | None = None) -> dict[str, Any]:
+        T = kw.get("duration", 20.0) if T is None else T
+        out = {**kw, "duration": round(T * f, 3)}
+        if "rms_window" in kw:
+            out["rms_window"] = (kw["rms_window"][0] * f, kw["rms_window"][1] * f)
+        if "faults" in kw and quick:
+            out["faults"] = tuple(s.replace("@5", f"@{5 * f:g}") for s in kw["faults"])
+        if "payload" in kw and quick:
+            out["payload"] = (kw["payload"][0], kw["payload"][1] * f)
+        return out
+
+    seeds = range(2 if quick else 20)
+    return [
+        Row("tracking, motor 1 off at 5 s, detect: RMS |X1| 6-20 s", "<= 0.3 mm",
+            [d(BASE_TRACK)]),
+        Row("the whole robot: RMS |X1| 6-20 s; detection", "<= 0.3 mm; motor 1 within 50 ms",
+            [d(WHOLE)]),
+        *[Row(f"  peer {p}, same sensors and filter, not told", "-",
+              [d({**WHOLE, "fault_mode": "none", "adapt_guard": "none", "peer": p})])
+          for p in PEERS],
+        Row("noise 1e-5,1e-3 + kalman, 30 s: |X1| at the end; 2% settling", "<= 0.02 mm; <= 20 s",
+            [d({"noise": (1e-5, 1e-3), "estimator": "kalman"}, 30.0)]),
+        Row("encoder 65536 + kalman, 30 s: mean |X1| over the last 5 s; torque TV",
+            "<= 0.02 mm; <= 200 N m/s",
+            [d({"encoder": 65536, "estimator": "kalman", "rms_window": (25.0, 30.0)}, 30.0)]),
+        *[Row(f"encoder + kalman, motor {k} off at 5 s, detect", "motor right, within 50 ms",
+              [d({"encoder": 65536, "estimator": "kalman", "faults": (f"motor{k}:off@5",),
+                  "fault_mode": "detect"}, 8.0)]) for k in (1, 2, 3)],
+        Row("encoder + kalman, tracking, motor 1 stuck at 5 s, detect", "within 0.5 s",
+            [d({"encoder": 65536, "estimator": "kalman", "reference": "circle:0.03,0.5",
+                "x0": (0.0, 0.0, 0.0, 0.0), "faults": ("motor1:stuck@5",),
+                "fault_mode": "detect"}, 8.0)]),
+        Row(f"healthy, noise and encoder, kalman, detect, seeds 0-{len(seeds) - 1}, 30 s",
+            "no false alarm",
+            [d({"noise": (1e-5, 1e-3), "estimator": "kalman", "fault_mode": "detect",
+                "seed": s}, 30.0) for s in seeds]
+            + [d({"encoder": 65536, "estimator": "kalman", "fault_mode": "detect", "seed": s,
+                  "x0": _x0(s)}, 30.0) for s in seeds]),
+    ]
+
+
+def _x0(seed: int) -> tuple[float, float, float, float]:
+    """A start for the encoder's seeds (the encoder itself has no randomness): up to 5 cm."""
+    r = np.random.default_rng(seed).uniform(-0.05, 0.05, 2)
+    return (float(r[0]), float(r[1]), 0.0, 0.0)
+
+
+def measure(kw: dict[str, Any]) -> dict[str, float]:
+    """One run's figures: rms / max / final / mean-window |X1| [mm], the 2% settling [s], TV,
+    the detection (time after the fault [ms], motor) and the false alarms."""
+    from clfadapt.io.fault_summary import fault_figures
+    from clfadapt.io.metrics import figures_of
+    from clfadapt.paper.runner import make_peer_for
+    from clfadapt.paper.scenarios import Scenario, run
+
+    kw = dict(kw)
+    peer_name = kw.pop("peer", None)
+    if "x0" in kw:
+        kw["x0"] = np.asarray(kw["x0"], dtype=float)
+    sc = Scenario(plant="manipulator", **kw)
+    sc.validate()
+    peer = None if peer_name is None else make_peer_for(peer_name, sc)
+    res = run(sc, controller=peer) if peer is not None else run(sc)
+    f = figures_of(res)
+    ff = fault_figures(res)
+    win = sc.rms_window or (0.5 * sc.duration, sc.duration)
+    e = np.hypot(res.x[:, 0], res.x[:, 1])
+    sel = (res.t >= win[0]) & (res.t <= win[1])
+    return {"status": res.status, "rms_mm": 1e3 * f.rms_x1, "max_mm": 1e3 * f.max_x1,
+            "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
+            "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
+            "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
+            "false_alarms": ff.false_alarms}
+
+
+def _cell(label: str, ms: list[dict[str, Any]]) -> str:
+    m = ms[0]
+    det = ("not detected" if m["det_motor"] is None else
+           f"motor {m['det_motor']} at +{m['det_ms']:.0f} ms")
+    if label.startswith("the whole") or label.startswith("tracking"):
+        return f"{m['rms_mm']:.3f} mm; {det}; {m['status']}"
+    if label.startswith("  peer"):
+        return f"{m['rms_mm']:.3f} mm; {m['status']}"
+    if label.startswith("noise"):
+        return f"{m['final_mm']:.4f} mm; {m['settle_s']:.2f} s"
+    if label.startswith("encoder 65536"):
+        return f"{m['mean_mm']:.4f} mm; {m['tv']:.0f} N m/s"
+    if label.startswith("healthy"):
+        alarms = sum(x["false_alarms"] for x in ms)
+        return f"{alarms} false alarms in {len(ms)} runs"
+    return det
+
+
+def table(quick: bool = False, workers: int = 2) -> str:
+    """The markdown table: row, target, measured."""
+    rs = rows(quick)
+    jobs = [kw for r in rs for kw in r.runs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        got = list(pool.map(measure, jobs))
+    lines = ["| scenario | target | measured |", "|---|---|---|"]
+    i = 0
+    for r in rs:
+        ms = got[i:i + len(r.runs)]
+        i += len(r.runs)
+        lines.append(f"| {r.label} | {r.target} | {_cell(r.label, ms)} |")
+    return "\n".join(lines)
