@@ -182,9 +182,10 @@ def test_theorem_1_along_the_true_plant_tracking(name: str) -> None:
         X2dot = xdd - ad
         Gi = np.linalg.inv(law.gamma_matrix)
 
-        def W(h: float) -> float:
+        def W(h: float, x=x, X2dot=X2dot, Chat=Chat, rate=out.c_hat_dot, C=C_true,
+              Gi=Gi) -> float:
             xx = np.concatenate((x[:2] + h * x[2:], x[2:] + h * X2dot))
-            E = Chat + h * out.c_hat_dot - C_true
+            E = Chat + h * rate - C
             return float(xx @ PAPER_P @ xx) + 0.5 * float(np.sum(E * (Gi @ E)))
 
         h = 1e-6
