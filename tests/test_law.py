@@ -60,6 +60,8 @@ def reference(law: TaskSpaceLaw, x: np.ndarray, vd: np.ndarray, ad: np.ndarray,
     tau_ff = np.zeros(k)
     if law.feedforward:
         F = M @ ad + bias + C @ u + J.T @ f_nom - J.T @ s
+        if law.disturbance is not None:
+            F = F - M @ np.array(law.disturbance())
         tau_ff = G @ np.linalg.solve(G.T @ G, F)
         a = Vx[:2] @ x[2:] + rho
     else:
@@ -115,6 +117,8 @@ CONFIGS = {
     "guard-projection": {"guard": AdaptGuard("projection", bound=0.5, dt=1e-3)},
     "guard-sigma": {"guard": AdaptGuard("sigma", sigma=0.3)},
     "torque-bound": {"torque_bound": 0.2},
+    "disturbance": {"friction": FRICTION, "disturbance": lambda: (0.3, -0.2),
+                    "effectiveness": (1.0, 0.0, 1.0)},
 }
 
 

@@ -235,6 +235,8 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
     if not own or not hasattr(ctrl, "predicted_force"):
         return
     ctrl.keep_mismatch = True
+    if ctrl.feedforward:  # tracking: cancel the force the model misses (law.py)
+        ctrl.disturbance = stage.kalman.disturbance
     det = getattr(ctrl, "detector", None)
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb)

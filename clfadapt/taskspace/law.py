@@ -28,7 +28,7 @@ e_j = 2 eps |row_j(J M^-1)| (:mod:`clfadapt.taskspace.boundary_layer`).
 - ``True`` (tracking): the drift of the error system does not vanish at X = 0 (it holds
   M xdd_d + bias + C xdot_d), which Sontag's formula needs; so the known force is cancelled
   by a minimum-norm feedforward over the healthy motors,
-  F_ff = M xdd_d + bias + Chat u + J^T f_nom(J u) - J^T s,
+  F_ff = M xdd_d + bias + Chat u + J^T f_nom(J u) - J^T s [- M d^],
   tau_ff = D J (J^T D^2 J)^-1 F_ff (so J^T D tau_ff = F_ff), and a = v1 . X2 + rho.
 
 Either way tau = tau_ff + tau_fb with the CLF feedback tau_fb = -p (L_g V)^T, p = p_s(a, beta)
@@ -55,7 +55,10 @@ J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancell
    set whose size grows with c) under: measurement noise and the estimator (the law is
    evaluated at the estimate X^ = X + e, and a, w, u carry O(|e|) errors; c = O(|e|) times
    the Lipschitz constants of a, w); the controller's model error and an unmodelled payload
-   (M, bias wrong: c = O(|M - M^| |xdd| + |bias - bias^|)); the boundary layer (c is its
+   (M, bias wrong: c = O(|M - M^| |xdd| + |bias - bias^|)), which the estimator's disturbance
+  d^ cancels in the feedforward form (F_ff - M d^: c then shrinks to the estimation error of
+  d, at the price of the exact cross-term cancellation, since d^ also holds part of
+  (C - Chat) u); the boundary layer (c is its
    violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); the sigma and dead-zone
    guards (their own bounds in :mod:`~clfadapt.taskspace.guard`); a fault not yet detected
    (the post-fault plant's L_g V differs from the believed one until the health is updated).
@@ -115,6 +118,10 @@ class TaskSpaceLaw:
         stuck: known stuck torques s_j (k,) [N m]; None = all 0.
         bound: per-motor ball radius B [N m] of Lin and Sontag's formula; None = eq. (11).
         guard: an :class:`~clfadapt.taskspace.guard.AdaptGuard` on Chat'; None = none.
+        disturbance: a callable () -> (dx, dy) [m/s^2], the estimated unmodelled acceleration
+            (a state estimator's d^); in the feedforward form its force -M d^ joins F_ff (a
+            disturbance observer; the Proposition-1 form dominates its known terms instead of
+            cancelling them, and ignores it); None = none.
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -131,6 +138,7 @@ class TaskSpaceLaw:
     stuck: Any = None
     bound: float | None = None
     guard: Any = None
+    disturbance: Any = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -325,10 +333,18 @@ class TaskSpaceLaw:
         self.last_u = (ux, uy)
         robust = self.robust
         tau_ff: list[float] | None = None
+        dob = self.disturbance if ff else None
+        if dob is not None:  # the estimated unmodelled force, cancelled: F_d = -M d^
+            dhx, dhy = dob()
+            fdx = -(m11 * dhx + m12 * dhy)
+            fdy = -(m21 * dhx + m22 * dhy)
         if ff:  # tracking: cancel the known force and Chat u by a feedforward
             if has_stuck:
                 fx -= sx
                 fy -= sy
+            if dob is not None:
+                fx += fdx
+                fy += fdy
             gdet = g11 * g22 - g12 * g12
             if gdet > 0.0:
                 y1 = (g22 * fx - g12 * fy) / gdet
