@@ -218,7 +218,8 @@ def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[
 
         estimator = make_estimator(sc.dt, sensor.noise_level(),
                                    isinstance(sensor, GaussianNoise), sc.torque_limit,
-                                   detect=getattr(sc, "fault_mode", "none") == "detect")
+                                   detect=getattr(sc, "fault_mode", "none") == "detect"
+                                   or getattr(sc, "reference", "point") != "point")
         meta["estimator"] = estimator.describe()
     if sensor is None and model is None and plant is plant_stage:
         return None, None, meta
@@ -235,8 +236,9 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
     if not own or not hasattr(ctrl, "predicted_force"):
         return
     ctrl.keep_mismatch = True
-    if ctrl.feedforward:  # tracking: cancel the force the model misses (law.py)
-        ctrl.disturbance = stage.kalman.disturbance
+    if ctrl.feedforward:  # tracking: cancel the force the model misses (law.py), seen by
+        # the fast filter (25 ms): a payload or a dead motor is a step
+        ctrl.disturbance = stage.residual_filter().disturbance
     det = getattr(ctrl, "detector", None)
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb)
