@@ -24,7 +24,7 @@ from pathlib import Path
 
 from clfadapt.experiments import bench_recording as bench
 from clfadapt.io.outputs import check_cli, write_text
-from clfadapt.paper.scenarios import plants
+from clfadapt.run.scenarios import plants
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -54,7 +54,7 @@ from clfadapt.experiments.sweep import default_workers
 from clfadapt.io import signals
 from clfadapt.io.cli import join_negative_values
 from clfadapt.io.outputs import check_cli, claim, write_text
-from clfadapt.paper.scenarios import plants
+from clfadapt.run.scenarios import plants
 from clfadapt.taskspace.baselines import PEERS
 
 PROG = "compare_controllers.py"

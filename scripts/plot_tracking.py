@@ -19,8 +19,8 @@ from pathlib import Path
 from clfadapt.errors import ClfadaptError
 from clfadapt.io.plots import MISSING_MPL, use_agg
 from clfadapt.io.tracking_metrics import tracking_metrics
-from clfadapt.paper.runner import parse_x0
-from clfadapt.paper.scenarios import Scenario, run
+from clfadapt.run.runner import parse_x0
+from clfadapt.run.scenarios import Scenario, run
 
 ROOT = Path(__file__).resolve().parents[1]
 

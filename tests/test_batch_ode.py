@@ -14,7 +14,7 @@ import pytest
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep as S
 from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
-from clfadapt.paper.scenarios import Scenario, run
+from clfadapt.run.scenarios import Scenario, run
 from clfadapt.sim.batch_ode import BatchCase, simulate_batch, simulate_scenarios
 
 T, DT = 5.0, 5e-3  # 1,000 RK4 steps: paper-B on C2 at b = 10.2 diverges at 4.8 s

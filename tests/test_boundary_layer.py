@@ -10,7 +10,7 @@ import pytest
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.smoothness import settle_position_2pct, torque_tv_per_s
-from clfadapt.paper.scenarios import Scenario, make_view, run_engine
+from clfadapt.run.scenarios import Scenario, make_view, run_engine
 from clfadapt.taskspace.boundary_layer import KAPPA, _kappa, violation_bound
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.friction import FrictionModel

@@ -18,7 +18,7 @@ import random
 
 import pytest
 
-from clfadapt.paper import cli
+from clfadapt.run import cli
 
 FACTORS: dict[str, list[str]] = {
     "reference": ["point", "circle:0.01,0.5"],

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper.scenarios import Scenario, run
+from clfadapt.run.scenarios import Scenario, run
 
 ROOT = Path(__file__).resolve().parents[1]
 _cache: dict[tuple, SimulationResult] = {}

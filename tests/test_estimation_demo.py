@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from clfadapt.experiments.estimation import filter_run, model_accel
-from clfadapt.paper.scenarios import Scenario, prepare_view, run
+from clfadapt.run.scenarios import Scenario, prepare_view, run
 from clfadapt.taskspace.estimator import TaskSpaceKalman
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,7 +11,7 @@ import pytest
 
 from clfadapt import robots
 from clfadapt.experiments import bench, bench_recording
-from clfadapt.paper.scenarios import Scenario, plants
+from clfadapt.run.scenarios import Scenario, plants
 
 ENGINE_ITEMS = ("mj_step", "mj_step1+mj_step2", "view.state()", "controller()",
                 "controller.law_floats()", "hand-written step", "hand-written step, float core",

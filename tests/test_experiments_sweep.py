@@ -16,7 +16,7 @@ import pytest
 from clfadapt import robots
 from clfadapt.experiments import sweep as S
 from clfadapt.io.result import settling_time
-from clfadapt.paper import scenarios
+from clfadapt.run import scenarios
 
 # dt = 10 ms and T = 13 s cost what 1.3 s at 1 ms would, and cases 0..3 of seed 0 then end
 # both ways: 0 and 3 settle, 1 and 2 do not

@@ -14,10 +14,10 @@ import pytest
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.fault_summary import fault_figures
 from clfadapt.io.summary import summary
-from clfadapt.paper.bounded_region import estimate_region
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
-from clfadapt.paper.scenarios import Scenario, prepare_view, run
+from clfadapt.run.bounded_region import estimate_region
+from clfadapt.run.scenarios import Scenario, prepare_view, run
 from clfadapt.sim.faults import FaultKind, MotorStage, parse_fault, parse_faults
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,7 +233,7 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     import io
 
     from clfadapt.io.recording import read_component, read_recording
-    from clfadapt.paper.runner import Outputs, run_case
+    from clfadapt.run.runner import Outputs, run_case
 
     sc = Scenario(case="C1", plant="manipulator", duration=1.0, faults=("motor2:off@0.5",),
                   fault_mode="known")
@@ -258,7 +258,7 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
 @pytest.mark.parametrize("mode", ["known", "detect"])
 def test_fault_aware_kernel_and_call_paths_give_the_same_bits(mode: str) -> None:
     """The loop through the float kernel and through __call__ (a wrapper without law_floats)."""
-    from clfadapt.paper.scenarios import friction_model, run_engine
+    from clfadapt.run.scenarios import friction_model, run_engine
 
     sc = Scenario(case="C2", plant="manipulator", duration=1.0, delta="sin",
                   faults=("motor3:off@0.4",), fault_mode=mode)

@@ -11,7 +11,7 @@ import pytest
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.paper.constants import PAPER_C
-from clfadapt.paper.scenarios import Scenario, make_view, run_engine, run_ode
+from clfadapt.run.scenarios import Scenario, make_view, run_engine, run_ode
 from clfadapt.taskspace.controller import TaskSpaceController
 from clfadapt.taskspace.guard import AdaptGuard, GuardedController, deadzone_threshold
 from clfadapt.taskspace.state import TaskSpaceState
@@ -48,7 +48,7 @@ def test_guarded_loop_float_path_equals_the_call_path(kind: str) -> None:
     sc = Scenario(plant="mujoco", duration=1.5, noise=(0.01, 0.05), seed=2, adapt_guard=kind,
                   **kw)
     fast = run_engine(sc)
-    from clfadapt.paper import imperfections
+    from clfadapt.run import imperfections
     from clfadapt.sim.sensors import GaussianNoise
 
     guarded = imperfections.guard_controller(sc, sc.controller(), GaussianNoise(0.01, 0.05),

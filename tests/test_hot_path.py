@@ -21,9 +21,9 @@ from independent import GeneralLaw, numpy_law
 from clfadapt.paper.constants import PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
-from clfadapt.paper.scenarios import Scenario, W_function, default_x0, make_view
 from clfadapt.robots.base import TaskSpaceView
 from clfadapt.robots.planar_pm import ManipulatorView
+from clfadapt.run.scenarios import Scenario, W_function, default_x0, make_view
 from clfadapt.sim.buffers import Buffers
 from clfadapt.sim.engine_loop import simulate_engine
 from clfadapt.sim.ode_loop import simulate_ode
@@ -330,7 +330,7 @@ class _Out:
 def test_ode_float_path_equals_the_controller_call(
     delta: str, kw: dict[str, Any], ode_kw: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from clfadapt.paper.scenarios import NaNFault, parse_delta
+    from clfadapt.run.scenarios import NaNFault, parse_delta
 
     sc = Scenario(delta=delta, **kw)
     C = sc.c_true()

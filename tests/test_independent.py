@@ -13,9 +13,9 @@ from scipy.linalg import solve_continuous_lyapunov
 
 from clfadapt.io.recording import read_recording
 from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_P
-from clfadapt.paper.runner import Outputs, run_case
-from clfadapt.paper.scenarios import Scenario, make_view
 from clfadapt.robots.planar_pm import PlanarPMProbe, planar_pm_ik
+from clfadapt.run.runner import Outputs, run_case
+from clfadapt.run.scenarios import Scenario, make_view
 from clfadapt.taskspace.baselines import ComputedTorque
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.paper.deltas import ConstantDelta
-from clfadapt.paper.scenarios import Scenario, make_view, run_engine
+from clfadapt.run.scenarios import Scenario, make_view, run_engine
 from clfadapt.sim.controller_model import NominalModel, perturb_inertia
 from clfadapt.sim.payload import Payload, parse_payload
 from clfadapt.sim.stages import HiddenForce

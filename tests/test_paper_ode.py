@@ -10,7 +10,7 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C, PAPER_X0
 from clfadapt.paper.deltas import ConstantDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
-from clfadapt.paper.scenarios import Scenario, run_ode
+from clfadapt.run.scenarios import Scenario, run_ode
 from clfadapt.taskspace.controller import TaskSpaceController
 
 EPS = np.finfo(float).eps

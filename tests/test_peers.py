@@ -12,7 +12,7 @@ from scipy.linalg import solve_continuous_lyapunov
 
 from clfadapt.control.synthesis import check_clf_conditions
 from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_N, PAPER_P, PAPER_X0
-from clfadapt.paper.scenarios import Scenario, run_ode
+from clfadapt.run.scenarios import Scenario, run_ode
 from clfadapt.taskspace.baselines import (
     PEERS,
     REF10_LAMBDAS_LYAP_Q10,

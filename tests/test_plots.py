@@ -12,7 +12,7 @@ import pytest
 from clfadapt.io import plots
 from clfadapt.io.plots import InputError, Run
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper.scenarios import Scenario, run
+from clfadapt.run.scenarios import Scenario, run
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.paper.scenarios import Scenario, make_view
+from clfadapt.run.scenarios import Scenario, make_view
 from clfadapt.sim.references import (
     REFERENCE_COND_MAX,
     Circle,

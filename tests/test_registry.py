@@ -12,8 +12,8 @@ import pytest
 from clfadapt import robots
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.recording import read_recording
-from clfadapt.paper.runner import Outputs, run_case
-from clfadapt.paper.scenarios import Scenario, default_x0, plants, run
+from clfadapt.run.runner import Outputs, run_case
+from clfadapt.run.scenarios import Scenario, default_x0, plants, run
 
 
 @pytest.fixture

@@ -212,8 +212,8 @@ def test_a_failed_run_leaves_an_existing_recording_byte_identical(
         assert good.read_bytes() == data
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.rrd"]  # no .partial, no .lock
     # the library: a run that raises before it starts removes its partial file
-    from clfadapt.paper.runner import Outputs, run_case
-    from clfadapt.paper.scenarios import Scenario
+    from clfadapt.run.runner import Outputs, run_case
+    from clfadapt.run.scenarios import Scenario
 
     with pytest.raises(ValueError, match="unreachable"):
         run_case(Scenario(plant="manipulator", x0=np.array([0.2, 0, 0, 0]), duration=0.1),
@@ -223,7 +223,7 @@ def test_a_failed_run_leaves_an_existing_recording_byte_identical(
 
 
 def test_npz_is_written_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     res = run(Scenario(duration=0.05))
     path = tmp_path / "r.npz"
@@ -426,8 +426,8 @@ def test_ctrl_c_during_a_chunk_write_duplicates_nothing(
     written whole, once; the run stops after it (issue: 40,000 rows, 30,000 unique times)."""
     import clfadapt.io.recording as recording
     from clfadapt.io import signals
-    from clfadapt.paper.runner import Outputs, run_case
-    from clfadapt.paper.scenarios import Scenario
+    from clfadapt.run.runner import Outputs, run_case
+    from clfadapt.run.scenarios import Scenario
 
     calls = [0]
     real = recording._scalar_column
@@ -473,7 +473,7 @@ def test_signals_are_held_in_critical_sections() -> None:
 # ------------------------------------------------------------------ memory, garbage
 
 def test_streamed_runs_match_kept_runs_and_decimate() -> None:
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     sc = Scenario(plant="mujoco", duration=20.0)
     full = run(sc)
@@ -501,7 +501,7 @@ def test_log_every_thins_the_recording_and_the_npz(tmp_path: Path,
 
 def test_a_streamed_run_holds_bounded_memory() -> None:
     code = """
-from clfadapt.paper.scenarios import Scenario, run
+from clfadapt.run.scenarios import Scenario, run
 def hwm():
     for line in open('/proc/self/status'):
         if line.startswith('VmHWM'):
@@ -532,7 +532,7 @@ def test_a_broken_loop_stops_the_run_and_drops_the_garbage(
 
 @pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_a_reset_state_is_not_reported_as_data() -> None:
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     res = run(Scenario(plant="mujoco", x0=np.array([1e308, 0, 0, 0]), duration=1.0))
     assert res.status == "diverged" and res.t.size == 0  # MuJoCo's reset state is not x(0)

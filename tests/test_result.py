@@ -55,7 +55,7 @@ def test_load_npz_round_trip(tmp_path: Path) -> None:
 
 
 def test_load_npz_of_a_run(tmp_path: Path) -> None:
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     res = run(Scenario(case="C2", delta="0.5,1", duration=0.2, torque_bound=np.array([3.0, 4.0])))
     res.save_npz(tmp_path / "run.npz")
@@ -141,7 +141,7 @@ def test_summary_says_W_fell_only_if_it_fell_on_every_step() -> None:
 
 def test_step_count_is_rounded_not_truncated() -> None:
     """0.7 / 1e-3 = 699.9999999999999 in floats: 700 steps, 701 samples ending at 0.7 s."""
-    from clfadapt.paper.scenarios import Scenario, run_ode
+    from clfadapt.run.scenarios import Scenario, run_ode
     from clfadapt.sim.buffers import check_timing
 
     assert 0.7 / 1e-3 < 700

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.paper.scenarios import Scenario, make_view, run_engine
 from clfadapt.robots.planar_pm import planar_pm_fk, planar_pm_ik
+from clfadapt.run.scenarios import Scenario, make_view, run_engine
 from clfadapt.sim.sensors import EncoderSensor, GaussianNoise
 from clfadapt.taskspace.state import TaskSpaceState
 

@@ -59,8 +59,8 @@ def _check_mechanism(rrd: Path, times: np.ndarray, strips: np.ndarray) -> None:
     bases, each tip is the EE at target + X1 (X1 from the state channels at the same sim
     time, so a drawing shifted by a sample shows), B_i = A_i + l1 (cos theta_i, sin theta_i)
     with theta_i from the analytic IK of that EE position."""
-    from clfadapt.paper.scenarios import make_view
     from clfadapt.robots.planar_pm import planar_pm_ik
+    from clfadapt.run.scenarios import make_view
 
     view = make_view("manipulator")
     rec = read_recording(rrd)

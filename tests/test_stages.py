@@ -10,7 +10,7 @@ import pytest
 
 from clfadapt.errors import ClfadaptError, SingularConfigurationError
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, SinusoidDelta
-from clfadapt.paper.scenarios import Scenario, run_engine
+from clfadapt.run.scenarios import Scenario, run_engine
 from clfadapt.sim.epilogue import RunEnd
 from clfadapt.sim.stages import Actuator, HiddenForce, Reference, Sensor, Stages
 from clfadapt.taskspace.state import TaskSpaceState

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from clfadapt.io.metrics import FigureSpec, RunningFigures, figures_of
-from clfadapt.paper import cli
+from clfadapt.run import cli
 
 RUNS = {
     "regulation-ode": ["--case", "C1", "--duration", "12"],

@@ -111,7 +111,7 @@ def test_sweep_reference_and_remedies_records() -> None:
     import numpy as np
 
     from clfadapt.experiments import sweep
-    from clfadapt.paper import scenarios
+    from clfadapt.run import scenarios
 
     cfg = sweep.make_config("manipulator", duration=1.0, reference="circle:0.01,0.5",
                             realism=True, remedies=True)

@@ -15,7 +15,7 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.io.tracking_metrics import tracking_metrics
 from clfadapt.paper.constants import PAPER_C, PAPER_J, PAPER_N
 from clfadapt.paper.deltas import ConstantDelta
-from clfadapt.paper.scenarios import Scenario, make_view, run, run_engine, run_ode
+from clfadapt.run.scenarios import Scenario, make_view, run, run_engine, run_ode
 from clfadapt.sim.engine_loop import simulate_engine
 from clfadapt.sim.references import parse_reference
 from clfadapt.sim.stages import HiddenForce, Stages

@@ -8,8 +8,8 @@ import pytest
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.tracking_metrics import tracking_metrics
-from clfadapt.paper.scenarios import Scenario, friction_model, make_view, run, run_ode
 from clfadapt.robots.coriolis import CoriolisProbe, coriolis_matrix
+from clfadapt.run.scenarios import Scenario, friction_model, make_view, run, run_ode
 from clfadapt.taskspace.tracking_peers import (
     AugmentedPD,
     TrackingComputedTorque,

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from clfadapt.io.recording import Recorder, _chunks, read_recording
-from clfadapt.paper.runner import Outputs, run_case
-from clfadapt.paper.scenarios import Scenario
+from clfadapt.run.runner import Outputs, run_case
+from clfadapt.run.scenarios import Scenario
 
 
 def _origins(container: object) -> list[str]:

@@ -12,7 +12,7 @@ same round). Items, per registered robot (:func:`engine_items`):
 - ``mj_step1+mj_step2``: the split step the closed loop needs (sample-and-hold).
 - ``view.state()``: the task-space quantities alone (after ``mj_forward``).
 - ``controller()``: ``TaskSpaceController.__call__`` as ``scenarios.run_engine`` builds it
-  (with the plant's friction model, :func:`clfadapt.paper.scenarios.friction_model`), on a
+  (with the plant's friction model, :func:`clfadapt.run.scenarios.friction_model`), on a
   fixed state.
 - ``controller.law_floats()``: its float kernel (chosen by ``float_kernel(controller)``),
   which ``simulate_engine`` calls.
@@ -54,7 +54,7 @@ from clfadapt import robots
 from clfadapt.io.summary import fmt, markdown_table
 from clfadapt.paper.constants import PAPER_X0
 from clfadapt.paper.ode_plant import PaperODEPlant
-from clfadapt.paper.scenarios import (
+from clfadapt.run.scenarios import (
     Scenario,
     W_function,
     default_x0,

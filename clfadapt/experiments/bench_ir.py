@@ -43,7 +43,7 @@ if what == "mj_step":
         mujoco.mj_step(m, d)
 else:
     try:
-        from clfadapt.paper.scenarios import Scenario, run_engine
+        from clfadapt.run.scenarios import Scenario, run_engine
     except ImportError:
         from clfadapt.scenarios import Scenario, run_engine
     res = run_engine(Scenario(plant="manipulator", duration=n * 1e-3))

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from clfadapt.paper.scenarios import Scenario, prepare_view, run_engine
+from clfadapt.run.scenarios import Scenario, prepare_view, run_engine
 
 ITEMS: dict[str, dict[str, Any]] = {
     "off (today)": {},

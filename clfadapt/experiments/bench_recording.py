@@ -32,7 +32,7 @@ import numpy as np
 from clfadapt.errors import ClfadaptError
 from clfadapt.io.recording import Recorder
 from clfadapt.io.summary import markdown_table
-from clfadapt.paper.scenarios import Scenario, plants, run
+from clfadapt.run.scenarios import Scenario, plants, run
 
 __all__ = ["TARGET_PCT", "BenchError", "plain", "recorded", "recorder_for", "run_overhead",
            "table"]

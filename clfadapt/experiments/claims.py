@@ -35,7 +35,7 @@ import numpy as np
 from clfadapt.control.synthesis import check_clf_conditions
 from clfadapt.io.summary import fmt, markdown_table
 from clfadapt.paper.constants import PAPER_J, PAPER_X0
-from clfadapt.paper.scenarios import DEFAULT_PAPER_B_BOUND, Scenario, run_ode
+from clfadapt.run.scenarios import DEFAULT_PAPER_B_BOUND, Scenario, run_ode
 from clfadapt.taskspace.baselines import (
     REF10_LAMBDAS,
     REF10_LAMBDAS_LYAP_Q10,

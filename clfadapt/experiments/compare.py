@@ -12,10 +12,10 @@ bisection, then verified at dt = 1e-3 and refined there if it is off by more tha
 prop1 and paper-B run as the scenario's own controller (``Scenario.controller()``); the other
 peers get the scenario's adaptation gain (the robot's ``gamma``: 1e4 on the manipulator, which
 works in metres) and the plant's nominal friction model
-(:func:`clfadapt.paper.scenarios.friction_model` of the view the run uses), as prop1 does. The
+(:func:`clfadapt.run.scenarios.friction_model` of the view the run uses), as prop1 does. The
 oracle computed torque uses the true C: it is a known-model bound, not a competitor.
 
-On the engine plants (the registered robots, :func:`clfadapt.paper.scenarios.plants`) the seed is
+On the engine plants (the registered robots, :func:`clfadapt.run.scenarios.plants`) the seed is
 the same case on that plant (its default x0); with ``tune_on="each"`` each plant gets its own
 tuning (the manipulator works in metres and real masses, so ode gains mean nothing there), with
 ``"ode"`` the ode gains are used everywhere. A plant that ``scenarios.run`` cannot run
@@ -50,7 +50,7 @@ from typing import Any
 from clfadapt import robots
 from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.io.summary import fmt, markdown_table
-from clfadapt.paper.scenarios import Scenario, friction_model, plants, prepare_view, run
+from clfadapt.run.scenarios import Scenario, friction_model, plants, prepare_view, run
 from clfadapt.taskspace.baselines import PEERS, SCALE_RULES, UNTUNED, gains_text, make_peer
 
 __all__ = [
@@ -220,8 +220,8 @@ def fingerprint_files() -> list[Path]:
     import clfadapt.control.controller as m_controller
     import clfadapt.io.result as m_result
     import clfadapt.paper.ode_plant as m_ode_plant
-    import clfadapt.paper.scenarios as m_scenarios
     import clfadapt.robots.base as m_base
+    import clfadapt.run.scenarios as m_scenarios
     import clfadapt.sim.engine_loop as m_engine_loop
     import clfadapt.sim.ode_loop as m_ode_loop
     import clfadapt.taskspace.baselines as m_baselines
@@ -273,7 +273,7 @@ def default_gains_path(settings: TuneSettings = DEFAULT_TUNING) -> Path:
 def check_request(plants_: list[str], cases: list[str], deltas: list[str], names: list[str],
                   duration: float, dt: float, workers: int) -> None:
     """ConfigurationError (one line) for anything :func:`compare` cannot run."""
-    from clfadapt.paper.scenarios import parse_case, parse_delta
+    from clfadapt.run.scenarios import parse_case, parse_delta
     from clfadapt.sim.buffers import check_timing
 
     for what, given in (("plants", plants_), ("cases", cases), ("deltas", deltas),

@@ -86,7 +86,7 @@ def estimation_table(duration: float = 10.0, seed: int = 1, warmup: float = 0.5,
     """The manipulator (C1, default start) with ``--noise 1e-5,1e-3`` and with
     ``--encoder 65536``: RMS errors of the raw sensor and of the filter (with the model's
     acceleration and with a = 0) over [warmup, duration] s, per component of X1 and X2."""
-    from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run
+    from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run
     from clfadapt.taskspace.estimator import TaskSpaceKalman
 
     rows: list[EstimationRow] = []

@@ -25,7 +25,7 @@ __all__ = ["bounded_table", "cond_survey", "fault_table", "healthy_alarms"]
 
 def _fault_task(args: tuple[str, int, str, float]) -> dict[str, Any]:
     from clfadapt.io.fault_summary import fault_figures
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     case, motor, mode, duration = args
     res = run(Scenario(case=case, plant="manipulator", duration=duration,
@@ -59,8 +59,8 @@ def fault_table(cases: tuple[str, ...] = ("C1", "C2"), motors: tuple[int, ...] =
 
 
 def _bounded_task(args: tuple[str, float, str, float]) -> dict[str, Any]:
-    from clfadapt.paper.bounded_region import estimate_region
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.bounded_region import estimate_region
+    from clfadapt.run.scenarios import Scenario, run
 
     case, B, variant, duration = args
     kw: dict[str, Any] = {"torque_limit": B}
@@ -94,7 +94,7 @@ def bounded_table(cases: tuple[str, ...] = ("C1", "C2"), bounds: tuple[float, ..
 
 def _healthy_task(args: tuple[int, float]) -> dict[str, Any]:
     from clfadapt.experiments.sweep import Config, draw_params, scenario
-    from clfadapt.paper.scenarios import run
+    from clfadapt.run.scenarios import run
 
     seed, duration = args
     cfg = Config(plant="manipulator", duration=duration, x0_radius=0.08)
@@ -119,9 +119,9 @@ def cond_survey(radii: tuple[float, ...] = (0.0, 0.02, 0.05, 0.08, 0.11), n: int
     """Largest cond of the healthy 2x2 J on circles of these radii [m] around home, per dead
     motor (rows J_i = u_i / (l1_i sin phi_i), the analytic IK; inf where out of reach)."""
     from clfadapt.errors import SingularConfigurationError
-    from clfadapt.paper.scenarios import make_view
     from clfadapt.robots import planar_pm_ik
     from clfadapt.robots.base import cond_2col
+    from clfadapt.run.scenarios import make_view
 
     view = make_view("manipulator")
     home = view.home_position()

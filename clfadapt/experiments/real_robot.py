@@ -94,8 +94,8 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
     the detection (time after the fault [ms], motor) and the false alarms."""
     from clfadapt.io.fault_summary import fault_figures
     from clfadapt.io.metrics import figures_of
-    from clfadapt.paper.runner import make_peer_for
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.runner import make_peer_for
+    from clfadapt.run.scenarios import Scenario, run
 
     kw = dict(kw)
     peer_name = kw.pop("peer", None)

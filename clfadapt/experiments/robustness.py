@@ -67,7 +67,7 @@ def run_situation(args: tuple[Situation, float]) -> dict[str, Any]:
     """The row of one situation over ``duration`` x its factor [s] (a pool task)."""
     from clfadapt.io.fault_summary import fault_figures
     from clfadapt.io.smoothness import largest_chat_norm, settle_position_2pct
-    from clfadapt.paper.scenarios import Scenario, run
+    from clfadapt.run.scenarios import Scenario, run
 
     (name, remedy, kw, factor), duration = args
     T = duration * factor

@@ -18,7 +18,7 @@ What a case is (drawn from ``numpy.random.default_rng(case_seed)``, in this orde
   0.08 m on ``manipulator``, relative to home; its reachable workspace there is >= 11 cm with
   cond(J) <= 2). The same seed gives the same C, delta and direction on every plant.
 
-The controller is the default of :class:`clfadapt.paper.scenarios.Scenario`: law ``prop1``,
+The controller is the default of :class:`clfadapt.run.scenarios.Scenario`: law ``prop1``,
 robust term ``worst-case``, Gamma = the robot's ``gamma`` (1; 1e4 on the manipulator, whose
 lengths are in metres rather than the paper's centimetres; ``Config.gamma`` overrides it),
 C_hat(0) = 0, no torque bound.
@@ -71,9 +71,9 @@ from clfadapt import robots
 from clfadapt.io.progress import ProgressBar
 from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import fmt
-from clfadapt.paper import scenarios
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
+from clfadapt.run import scenarios
 
 __all__ = [
     "CATEGORIES",

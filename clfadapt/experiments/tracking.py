@@ -34,7 +34,7 @@ from clfadapt.experiments.compare import DEFAULT_TUNING, TuneSettings, tune
 from clfadapt.experiments.workers import WorkerPool
 from clfadapt.io.summary import fmt, markdown_table
 from clfadapt.io.tracking_metrics import tracking_metrics
-from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run
+from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace.baselines import SCALE_RULES
 from clfadapt.taskspace.tracking_peers import TRACKING_PEERS, make_tracking_peer

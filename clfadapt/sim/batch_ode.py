@@ -19,7 +19,7 @@ what a NaN or an infinity turns into once the state is no longer finite, when th
 stopped as diverged either way. Of the metrics, the integrals (IAE, effort) are summed in
 another order than ``np.trapezoid``'s pairwise sum (partial sums of 128 steps): they agree to
 about 1e-15 relative; the others are the same numbers. ``tests/test_batch_ode.py`` compares
-each case with ``clfadapt.paper.scenarios.run``.
+each case with ``clfadapt.run.scenarios.run``.
 
 Divergence is per case, with the single loop's test and message
 (:func:`~clfadapt.sim.buffers.divergence_message` on the step's new z): a case that diverges
@@ -98,9 +98,9 @@ class BatchCase:
 
     @classmethod
     def from_scenario(cls, sc: object) -> BatchCase:
-        """The case of a :class:`clfadapt.paper.scenarios.Scenario` on the ``ode`` plant
+        """The case of a :class:`clfadapt.run.scenarios.Scenario` on the ``ode`` plant
         (its controller's defaults included: paper-B's default bound)."""
-        from clfadapt.paper.scenarios import Scenario
+        from clfadapt.run.scenarios import Scenario
 
         if not isinstance(sc, Scenario):
             raise ConfigurationError(f"expected a Scenario, got {type(sc).__name__}")

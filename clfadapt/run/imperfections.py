@@ -1,4 +1,4 @@
-"""The sensing and model side of a real robot, for a :class:`~clfadapt.paper.scenarios.Scenario`:
+"""The sensing and model side of a real robot, for a :class:`~clfadapt.run.scenarios.Scenario`:
 parse the specs, check them, and assemble the stages and the controller wrapper they need.
 
 What each scenario field turns into (all off by default: the paper's ideal world, bit for bit):

@@ -86,7 +86,7 @@ def estimate_region(sc: Any, view: Any = None, n: int = 400, levels: int = 40,
     The view's state is changed (placed at each sample point) and reset to home afterwards.
     """
     from clfadapt.paper.constants import PAPER_J
-    from clfadapt.paper.scenarios import default_x0, friction_model, prepare_view
+    from clfadapt.run.scenarios import default_x0, friction_model, prepare_view
 
     ode = sc.plant == "ode"
     if not ode and view is None:

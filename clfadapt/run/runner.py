@@ -21,7 +21,7 @@ from clfadapt.io.outputs import OutputError, commit_partial, partial_path
 from clfadapt.io.progress import ProgressSink
 from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import summary
-from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run_engine, run_ode
+from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine, run_ode
 
 __all__ = ["Outputs", "make_peer_for", "parse_x0", "run_case"]
 
@@ -70,9 +70,9 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
 
 def needs_all_samples(sc: Scenario) -> bool:
     """Faults, fault modes, a torque limit and the bounded law annotate the result from its
-    whole arrays after the run (``clfadapt.paper.fault_runs.annotate``): such a run is kept in
+    whole arrays after the run (``clfadapt.run.fault_runs.annotate``): such a run is kept in
     memory, and takes no ``--log-every``."""
-    from clfadapt.paper import fault_runs
+    from clfadapt.run import fault_runs
 
     return fault_runs.active(sc)
 
@@ -146,7 +146,7 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         started = True
         res.meta["peer"] = peer_name
         if sc.law == "prop1-bounded" and peer is None:  # where (8) holds under the bound
-            from clfadapt.paper.bounded_region import estimate_region
+            from clfadapt.run.bounded_region import estimate_region
 
             res.meta["bounded_region"] = estimate_region(
                 sc, None if sc.plant == "ode" else prepare_view(sc, model_path)).describe()

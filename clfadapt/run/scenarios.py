@@ -12,10 +12,10 @@ from clfadapt import robots
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError
 from clfadapt.io.result import SimulationResult
-from clfadapt.paper import fault_runs, imperfections
 from clfadapt.paper.constants import PAPER_C, PAPER_N, PAPER_X0
 from clfadapt.paper.deltas import AdversarialDelta, ConstantDelta, DeltaProfile, SinusoidDelta
 from clfadapt.paper.ode_plant import PaperODEPlant
+from clfadapt.run import fault_runs, imperfections
 from clfadapt.sim.buffers import Sink, check_timing
 from clfadapt.sim.ode_loop import simulate_ode
 from clfadapt.sim.references import Trajectory, check_path, parse_reference
@@ -88,12 +88,12 @@ class Scenario:
     C: np.ndarray | None = None  # (2, 2) true C overriding the case's (e.g. random plants)
     extra: dict[str, Any] = field(default_factory=dict)
     faults: tuple[Any, ...] = ()  # motor fault specs or MotorFaults (clfadapt.sim.faults)
-    fault_mode: str = "none"  # none | known | detect (clfadapt.paper.fault_runs)
+    fault_mode: str = "none"  # none | known | detect (clfadapt.run.fault_runs)
     torque_limit: float | None = None  # [N m] per motor, enforced by the plant (ctrlrange)
     # x_d(t) to track: "point" (regulation), "circle:R,F", "lissajous:AX,AY,FX,FY",
     # "minjerk:DX,DY,T" (clfadapt.sim.references) or a Trajectory; x0 is then the error
     reference: str | Trajectory = "point"
-    # sensing and model of a real robot (clfadapt.paper.imperfections); defaults = ideal world
+    # sensing and model of a real robot (clfadapt.run.imperfections); defaults = ideal world
     noise: tuple[float, float] | None = None  # (P [m], V [m/s]) std on what the controller sees
     encoder: int | None = None  # counts per revolution on the active joints (manipulator)
     encoder_tau: float = 0.05  # [s] time constant of the encoder's velocity filter
@@ -170,7 +170,7 @@ class Scenario:
         the feedforward form for a reference, the ball of ``prop1-bounded``, the boundary
         layer, and the fault-aware supervisor for ``--fault-mode known|detect``. The adapt
         guard is set by the run once its sensor is known
-        (:func:`clfadapt.paper.imperfections.guard_controller`)."""
+        (:func:`clfadapt.run.imperfections.guard_controller`)."""
         bound = self.torque_bound
         if self.law == "paper-B" and bound is None:
             spec = self.robot()

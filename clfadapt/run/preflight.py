@@ -35,8 +35,8 @@ from clfadapt.io.outputs import (
     fmt_bytes,
     npz_path,
 )
-from clfadapt.paper.runner import Outputs, needs_all_samples
-from clfadapt.paper.scenarios import Scenario, default_x0, prepare_view
+from clfadapt.run.runner import Outputs, needs_all_samples
+from clfadapt.run.scenarios import Scenario, default_x0, prepare_view
 from clfadapt.sim.buffers import check_timing
 
 __all__ = ["MUJOCO_MAX", "check_runs", "check_x0", "memory_bytes", "npz_bytes", "rrd_bytes"]

@@ -7,7 +7,7 @@
 Prints a one-screen summary and records the run to runs/paper_<case>_<plant>.rrd (open it with
 ``rerun FILE.rrd``). Bad arguments, bad output paths, a second writer and a run that cannot fit
 in memory or on disk get a one-line message and exit code 2 before anything is written
-(clfadapt.paper.preflight). A run that stops early (divergence, NaN, a broken loop, a write
+(clfadapt.run.preflight). A run that stops early (divergence, NaN, a broken loop, a write
 error, an exception) keeps everything recorded up to then, says what happened and when, and
 exits 1; Ctrl-C, SIGTERM and SIGHUP stop it the same way and exit 130, 143 and 129.
 """
@@ -29,9 +29,9 @@ from clfadapt.errors import ClfadaptError, ConfigurationError
 from clfadapt.io import signals
 from clfadapt.io.cli import join_negative_values
 from clfadapt.io.outputs import claim
-from clfadapt.paper import preflight
-from clfadapt.paper.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
-from clfadapt.paper.scenarios import Scenario, plants
+from clfadapt.run import preflight
+from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
+from clfadapt.run.scenarios import Scenario, plants
 
 
 class _Parser(argparse.ArgumentParser):
@@ -115,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_realism(p: argparse.ArgumentParser) -> None:
-    """Sensing and model of a real robot (clfadapt.paper.imperfections; README section
+    """Sensing and model of a real robot (clfadapt.run.imperfections; README section
     "Noise, model error and payload")."""
     p.add_argument("--noise", default=None, metavar="P,V",
                    help="Gaussian noise, std P [m] on X1 and V [m/s] on X2, in what the "
@@ -154,7 +154,7 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
 
 def _realism(args: argparse.Namespace) -> dict[str, object]:
     """The Scenario fields of the flags above; ConfigurationError for a bad spec."""
-    from clfadapt.paper.imperfections import parse_encoder, parse_noise
+    from clfadapt.run.imperfections import parse_encoder, parse_noise
     from clfadapt.sim.payload import parse_payload
 
     kw: dict[str, object] = {

@@ -1,7 +1,7 @@
 """Faults, fault modes, the torque limit and the bounded law in a scenario: validation, the
 controller, the motors stage, and what a run adds to its result.
 
-:class:`~clfadapt.paper.scenarios.Scenario` calls these (``faults``, ``fault_mode``,
+:class:`~clfadapt.run.scenarios.Scenario` calls these (``faults``, ``fault_mode``,
 ``torque_limit`` and the law ``prop1-bounded``); with none of them set they do nothing and
 the run is today's, bit for bit.
 """
@@ -27,7 +27,7 @@ from clfadapt.sim.faults import (
 )
 
 if TYPE_CHECKING:
-    from clfadapt.paper.scenarios import Scenario
+    from clfadapt.run.scenarios import Scenario
 
 __all__ = [
     "BOUNDED_LAW",
