@@ -241,9 +241,12 @@ def run_ode(
 
 
 def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]:
-    """(V, c_hat) -> W for controllers that have a W, else NaN."""
+    """(V, c_hat) -> W for controllers that have a W, else NaN (a
+    :class:`~clfadapt.sim.compiled.ControllerW`: the compiled step computes it itself)."""
     if hasattr(ctrl, "W"):
-        return lambda V, c: ctrl.W(V, c, C)
+        from clfadapt.sim.compiled import ControllerW
+
+        return ControllerW(ctrl, C)
     return lambda V, c: float("nan")
 
 

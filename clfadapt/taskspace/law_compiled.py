@@ -1,0 +1,264 @@
+"""The task-space law of :class:`~clfadapt.taskspace.controller.TaskSpaceController`, compiled
+(numba ``@njit``) for :mod:`clfadapt.sim.compiled`.
+
+The readable reference is ``TaskSpaceController.law_floats``; this module is the same
+arithmetic, term by term and in the same order (so the same bits wherever libm agrees with
+CPython's ``math``), on a flat parameter vector instead of the controller's attributes:
+
+=====================  =======================================================================
+``LP_P``    16         P, row-major (V = X^T P X)
+``LP_PB``   16         P B (paper-B's margin V_x B X = 2 X^T P B X); used when ``LP_HAS_B``
+``LP_N``    2          the box bounds N_1, N_2
+``LP_G``    4          Gamma, row-major (Chat' = -Gamma w X2^T)
+``LP_GI``   4          Gamma^-1 (for W)
+``LP_ROBUST``          0 none, 1 worst-case, 2 paper
+``LP_HAS_B``           1 with paper-B's margin
+``LP_BOUND``           0 unbounded, 1 one bound for every actuator, 2 one each
+``LP_FRICTION``        0 no compensation, 1 the exact robust cover, 2 the boundary layer
+``LP_VEPS``, ``LP_BL2``  the friction's v_eps [rad/s] and 2 eps [m] of the boundary layer
+``LP_K``               k, the number of actuators
+``LP_VEC``  3 k        from here on: the bound (k), Coulomb (k), viscous (k)
+=====================  =======================================================================
+
+A new feature is a new slot (or flag) here, its packing in :func:`pack_law` and its term in
+:func:`law`, in the same place as in ``law_floats``. :func:`pack_law` refuses a controller it
+cannot reproduce (:class:`Unsupported`, with the reason the loop's note gives).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from clfadapt.control.controller import Law
+from clfadapt.control.robust import RobustTerm
+
+__all__ = ["Unsupported", "law", "pack_law", "py_hypot", "w_value"]
+
+LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
+LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
+LP_VEC = 49
+
+_ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
+
+
+class Unsupported(Exception):  # noqa: N818 - a reason, not an error: the loop falls back
+    """The compiled step cannot reproduce this run; ``str()`` says what it lacks."""
+
+
+def pack_law(controller: object, k: int) -> np.ndarray:
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (49 + 3k,).
+
+    Raises:
+        Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
+            an option the compiled law does not have.
+    """
+    from clfadapt.taskspace.controller import TaskSpaceController
+
+    if type(controller) is not TaskSpaceController:
+        raise Unsupported(f"the controller {type(controller).__name__}")
+    c = controller
+    lp = np.zeros(LP_VEC + 3 * k)
+    lp[LP_P:LP_P + 16] = c._Pf
+    if c._PB2f is not None:
+        lp[LP_PB:LP_PB + 16] = c._PB2f
+        lp[LP_HAS_B] = 1.0
+    lp[LP_N], lp[LP_N + 1] = c._N1, c._N2
+    lp[LP_G:LP_G + 4] = c._Gf
+    lp[LP_GI:LP_GI + 4] = c._Gif
+    lp[LP_ROBUST] = _ROBUST_CODE[c.robust]
+    lp[LP_K] = k
+    bound = c._bound
+    if bound is not None:
+        if bound.is_scalar:
+            lp[LP_BOUND] = 1.0
+            lp[LP_VEC] = bound.limits
+        else:
+            if len(bound.limits) != k:
+                raise Unsupported(f"a torque bound of {len(bound.limits)} entries for {k} motors")
+            lp[LP_BOUND] = 2.0
+            lp[LP_VEC:LP_VEC + k] = bound.limits
+    fr = c.friction
+    if fr is not None:
+        if len(fr._coulomb) != k or len(fr._viscous) != k:
+            raise Unsupported(f"a friction model of {len(fr._coulomb)} joints for {k} motors")
+        lp[LP_FRICTION] = 1.0 if c._bl2 is None else 2.0
+        lp[LP_VEPS] = fr.v_eps
+        lp[LP_BL2] = 0.0 if c._bl2 is None else c._bl2
+        lp[LP_VEC + k:LP_VEC + 2 * k] = fr._coulomb
+        lp[LP_VEC + 2 * k:LP_VEC + 3 * k] = fr._viscous
+    if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
+        raise Unsupported(f"law {c.law.value}")
+    return lp
+
+
+@intrinsic
+def _fma(typingctx: object, a: object, b: object, c: object) -> object:
+    """a b + c with one rounding (llvm.fma)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: object, builder: object, signature: object, args: object) -> object:
+        d = ir.DoubleType()
+        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                           "llvm.fma.f64")
+        return builder.call(f, args)
+
+    return sig, codegen
+
+
+_DBL_MIN = 2.2250738585072014e-308
+
+
+@njit(cache=True)
+def py_hypot(a: float, b: float) -> float:
+    """CPython's ``math.hypot(a, b)`` bit for bit (``vector_norm`` of Modules/mathmodule.c:
+    power-of-two scaling, exact squares, compensated sum, a corrected square root); libm's
+    hypot differs from it in the last bit for about 0.2% of arguments."""
+    x = abs(a)
+    y = abs(b)
+    mx = 0.0
+    if x > mx:
+        mx = x
+    if y > mx:
+        mx = y
+    if math.isinf(mx):
+        return mx
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    e = math.frexp(mx)[1]
+    pre = 1.0
+    if e < -1023:  # subnormals to normals
+        x /= _DBL_MIN
+        y /= _DBL_MIN
+        pre = _DBL_MIN
+        e = math.frexp(mx / _DBL_MIN)[1]
+    scale = math.ldexp(1.0, -e)
+    csum = 1.0
+    f1 = 0.0
+    f2 = 0.0
+    for v in (x * scale, y * scale):
+        hi = v * v
+        lo = _fma(v, v, -hi)
+        s = csum + hi
+        f2 += hi - (s - csum)
+        csum = s
+        f1 += lo
+    h = math.sqrt(csum - 1.0 + (f1 + f2))
+    hi = -h * h
+    lo = _fma(-h, h, -hi)
+    s = csum + hi
+    f2 += hi - (s - csum)
+    csum = s
+    f1 += lo
+    h += (csum - 1.0 + (f1 + f2)) / (2.0 * h)
+    return pre * (h / scale)
+
+
+@njit(cache=True)
+def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, m22: float,
+        J: np.ndarray, bx: float, by: float, c11: float, c12: float, c21: float, c22: float,
+        lp: np.ndarray, tau: np.ndarray) -> tuple:
+    """``law_floats`` compiled: writes tau (k,) [N m] and returns
+    (d11, d12, d21, d22, V, a, beta, saturated, ok); M = [[m11, m12], [m12, m22]] [kg],
+    J (k, 2), bias (bx, by) [N]. ``ok`` is False where ``law_floats`` raises (det M = 0):
+    the caller lets the reference raise it."""
+    k = J.shape[0]
+    v0 = 2.0 * (lp[0] * x1x + lp[1] * x1y + lp[2] * x2x + lp[3] * x2y)  # V_x = 2 P X
+    v1 = 2.0 * (lp[4] * x1x + lp[5] * x1y + lp[6] * x2x + lp[7] * x2y)
+    v2 = 2.0 * (lp[8] * x1x + lp[9] * x1y + lp[10] * x2x + lp[11] * x2y)
+    v3 = 2.0 * (lp[12] * x1x + lp[13] * x1y + lp[14] * x2x + lp[15] * x2y)
+    V = 0.5 * (v0 * x1x + v1 * x1y + v2 * x2x + v3 * x2y)
+    det = m11 * m22 - m12 * m12
+    if det == 0.0:
+        return 0.0, 0.0, 0.0, 0.0, V, 0.0, 0.0, False, False
+    w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
+    w2 = (m11 * v3 - m12 * v2) / det
+    fx = -bx  # known task-space force
+    fy = -by
+    beta = 0.0
+    rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
+    friction = lp[LP_FRICTION]
+    v_eps = lp[LP_VEPS]
+    bl2 = lp[LP_BL2]
+    fc0 = LP_VEC + k
+    vi0 = LP_VEC + 2 * k
+    for j in range(k):  # tau holds L_g V = (J w)^T until the gain
+        jx = J[j, 0]
+        jy = J[j, 1]
+        g = jx * w1 + jy * w2
+        tau[j] = g
+        beta += g * g
+        if friction != 0.0:
+            fc = lp[fc0 + j]
+            qd = jx * x2x + jy * x2y
+            th = math.tanh(qd / v_eps)
+            t = fc * th + lp[vi0 + j] * qd
+            fx -= jx * t
+            fy -= jy * t
+            if friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
+                e = bl2 * py_hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
+                if e > 0.0:
+                    rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
+            else:
+                rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
+    a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
+    a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
+    robust = lp[LP_ROBUST]
+    if robust == 1.0:
+        u1 = w1 * x2x
+        u2 = w2 * x2y
+        a += (lp[LP_N] * (u1 if u1 >= 0.0 else -u1) + lp[LP_N + 1] * (u2 if u2 >= 0.0 else -u2)
+              + rho_f)
+    elif robust == 2.0:
+        a += lp[LP_N] * w1 * x2x + lp[LP_N + 1] * w2 * x2y
+    if lp[LP_HAS_B] != 0.0:  # paper-B margin V_x B X = 2 X^T P B X
+        q = LP_PB
+        s0 = lp[q] * x1x + lp[q + 1] * x1y + lp[q + 2] * x2x + lp[q + 3] * x2y
+        s1 = lp[q + 4] * x1x + lp[q + 5] * x1y + lp[q + 6] * x2x + lp[q + 7] * x2y
+        s2 = lp[q + 8] * x1x + lp[q + 9] * x1y + lp[q + 10] * x2x + lp[q + 11] * x2y
+        s3 = lp[q + 12] * x1x + lp[q + 13] * x1y + lp[q + 14] * x2x + lp[q + 15] * x2y
+        a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
+    if beta <= 0.0:  # Sontag's gain
+        p = 0.0
+    else:
+        rr = py_hypot(a, beta)
+        p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+    p = -p
+    for j in range(k):
+        tau[j] = p * tau[j]  # -p_s L_g V
+    saturated = False
+    bound = lp[LP_BOUND]
+    if bound != 0.0:  # TorqueBound.scale: max() keeps the first of equals, as Python's
+        ratio = 0.0
+        for j in range(k):
+            r = abs(tau[j])
+            if bound == 2.0:
+                r = r / lp[LP_VEC + j]
+            if j == 0 or r > ratio:
+                ratio = r
+        if bound == 1.0:
+            ratio = ratio / lp[LP_VEC]
+        if ratio > 1.0:
+            for j in range(k):
+                tau[j] = tau[j] / ratio
+            saturated = True
+    r1 = -(lp[LP_G] * w1 + lp[LP_G + 1] * w2)  # r = -Gamma w
+    r2 = -(lp[LP_G + 2] * w1 + lp[LP_G + 3] * w2)
+    return r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated, True
+
+
+@njit(cache=True)
+def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: np.ndarray,
+            lp: np.ndarray) -> float:
+    """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)), as ``TaskSpaceController.W``."""
+    e11, e12, e21, e22 = h11 - C[0], h12 - C[1], h21 - C[2], h22 - C[3]
+    g11, g12, g21, g22 = lp[LP_GI], lp[LP_GI + 1], lp[LP_GI + 2], lp[LP_GI + 3]
+    return V + 0.5 * (e11 * (g11 * e11 + g12 * e21) + e12 * (g11 * e12 + g12 * e22)
+                      + e21 * (g21 * e11 + g22 * e21) + e22 * (g21 * e12 + g22 * e22))
