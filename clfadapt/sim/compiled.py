@@ -1,5 +1,5 @@
-"""The engine loop's step, compiled: one numba ``@njit`` loop that calls MuJoCo's ``mj_step1``
-and ``mj_step2`` through their C addresses and does everything between them in machine code.
+"""The engine loop's step, compiled: one loop in machine code that calls MuJoCo's ``mj_step1``
+and ``mj_step2`` through their C addresses and does everything between them itself.
 
 It is :func:`clfadapt.sim.engine_loop._steps` for the runs it supports (:func:`unsupported`
 says which), step for step and in the same order::
@@ -17,43 +17,207 @@ raised by ``view.state()`` itself on the same engine state), so the statuses, th
 the messages are the Python loop's. Why this mechanism and what it measures:
 ``docs/compiled.md``.
 
-numba is a dependency on the platforms it has wheels for; where it cannot be imported the
-engine loop runs the Python step and says so in ``meta["loop"]``. The compiled code is
-cached (numba's ``cache=True``: next to the package, or in the user's cache directory when
-the package's is read-only).
+Building and loading. numba compiles the loop (:mod:`clfadapt.sim.compiled_kernel`, several
+seconds) into object code, which is kept in the user's cache folder (:func:`cache_dir`),
+keyed by the sources, the versions and the CPU. A run loads it with llvmlite alone (tens of
+milliseconds; numba is not imported) and calls it through ctypes. Where there is no built
+kernel yet, a run takes the Python step and starts the build in a background process
+(:func:`warm_up_in_background`), so the first run is not slower than the Python loop; the
+next runs are compiled. ``compiled="wait"`` builds it in the calling process instead.
+Where numba or llvmlite cannot be imported, the engine loop runs the Python step and says
+why in ``meta["loop"]``.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
-from typing import Any
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["available", "run_steps", "unsupported"]
+__all__ = ["ControllerW", "Prepared", "available", "prepare", "ready", "run_steps", "unsupported",
+           "warm_up"]
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
 
-_KERNEL: list[Any] = []  # the compiled loop, imported on first use (numba takes ~0.3 s)
+
+class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
+    step1: int
+    step2: int
+    model: int
+    data: int
+    efc: int  # the offset of the efc_J pointer in mjData
+    M: int
+    qvel: int
+    qpos: int
+    bias: int
+    ctrl: int
+    qfrc: int
+    warn: int
+    wl: int
+    masks: int
+    gi: int
+    gf: int
+    lp: int
+    hp: int
+    Cw: int
+    table: int
+    st: int
+    snap_rows: int
+    snap_src: int
+    anchor_rows: int
+    anchor_src: int
 
 
-def _kernel() -> Any:
-    """clfadapt.sim.compiled_kernel.run; ImportError where numba is missing."""
-    if not _KERNEL:
-        from clfadapt.sim.compiled_kernel import run
+class _IP(NamedTuple):  # its integers
+    i: int
+    stop_at: int
+    resume: int
+    steps: int
+    warn0: int
+    has_w: int
+    every: int
+    nw: int
+    wstride: int
+    ncols: int
+    snap_w: int
+    anchor_w: int
 
-        _KERNEL.append(run)
-    return _KERNEL[0]
+
+class _FP(NamedTuple):  # its floats
+    dt: int
+    lim2: int
+    limit: int
+
+
+PP, IP, FP = _PP(*range(len(_PP._fields))), _IP(*range(len(_IP._fields))), _FP(0, 1, 2)
+KERNEL_SOURCES = ("compiled.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
+_LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
+
+
+def cache_dir() -> str:
+    """Where built kernels are kept: ``$CLFADAPT_CACHE_DIR``, else ``$XDG_CACHE_HOME/clfadapt``,
+    else ``~/.cache/clfadapt`` (a read-only package folder needs nothing written next to it)."""
+    env = os.environ.get("CLFADAPT_CACHE_DIR")
+    if env:
+        return env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "clfadapt")
+
+
+def _key() -> str:
+    """The cache key: the kernel's sources, llvmlite's and numba's versions, the CPU."""
+    import hashlib
+    from importlib import metadata
+
+    import llvmlite.binding as llvm
+
+    h = hashlib.sha256()
+    here = os.path.dirname(os.path.abspath(__file__))
+    for rel in KERNEL_SOURCES:
+        with open(os.path.normpath(os.path.join(here, rel)), "rb") as fh:
+            h.update(fh.read())
+    for dist in ("numba", "llvmlite"):
+        try:
+            h.update(metadata.version(dist).encode())
+        except metadata.PackageNotFoundError:
+            h.update(b"?")
+    h.update(llvm.get_host_cpu_name().encode())
+    h.update(llvm.get_host_cpu_features().flatten().encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()[:24]
+
+
+def _paths() -> tuple[str, str]:
+    key = _key()
+    d = cache_dir()
+    return os.path.join(d, f"kernel-{key}.o"), os.path.join(d, f"kernel-{key}.json")
+
+
+# symbols the kernel's object code may use: libm's, and those of numba's cfunc wrapper on
+# its exception path, the CPython API's (resolved) and numba's own (stubbed: no-ops). The
+# path is dead: the kernel raises nothing (no raise, numpy's error model: IEEE division, no
+# bounds checks, no allocation), so its status is always OK.
+_LIBM = ("sin", "tanh", "fma", "sqrt")
+_STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
+          "numba_runtime_build_excinfo_struct", "NRT_Free")
+
+
+def build(write: bool = True) -> tuple[bytes, str, list[str]]:
+    """Compile the kernel with numba (seconds) and keep it in :func:`cache_dir`."""
+    import json
+
+    from clfadapt.sim import compiled_kernel
+
+    obj, name, declared = compiled_kernel.build()
+    bad = [s for s in declared
+           if s not in _LIBM and s not in _STUBS and not s.startswith(("Py", "_Py"))]
+    if bad:
+        raise LookupError(f"the kernel needs symbols a loaded kernel lacks: {bad}")
+    if write:
+        obj_path, meta_path = _paths()
+        os.makedirs(os.path.dirname(obj_path), exist_ok=True)
+        for path, data in ((obj_path, obj),
+                           (meta_path, json.dumps({"name": name, "declared": declared}).encode())):
+            tmp = f"{path}.{os.getpid()}.tmp"
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)  # atomic: a reader sees all or nothing
+    return obj, name, declared
+
+
+def _load() -> Any:
+    """The built kernel as a ctypes function, from the cache; None where none is built."""
+    if _LOADED:
+        return _LOADED[0]
+    import json
+
+    import llvmlite.binding as llvm
+
+    obj_path, meta_path = _paths()
+    try:
+        with open(meta_path, "rb") as fh:
+            meta = json.loads(fh.read())
+        with open(obj_path, "rb") as fh:
+            obj = fh.read()
+    except (OSError, ValueError):
+        return None
+    for sym in meta["declared"]:  # every symbol resolves here, or the kernel is not loaded
+        if sym in _STUBS:
+            continue
+        lib = ctypes.pythonapi if sym.startswith(("Py", "_Py")) else ctypes.CDLL(None)
+        try:
+            llvm.add_symbol(sym, ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value)
+        except AttributeError:
+            return None
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    tm = llvm.Target.from_default_triple().create_target_machine()
+    stubs = "".join(f"define void @{s}(ptr %p) {{\n  ret void\n}}\n" for s in _STUBS)
+    engine = llvm.create_mcjit_compiler(llvm.parse_assembly(stubs), tm)
+    engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+    engine.finalize_object()
+    addr = engine.get_function_address(meta["name"])
+    if not addr:
+        return None
+    # PYFUNCTYPE keeps the GIL: MuJoCo's warning callback is a Python function
+    fn = ctypes.PYFUNCTYPE(ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(addr)
+    _LOADED[:] = [fn, engine]
+    return fn
 
 
 def available() -> str | None:
-    """None when the compiled step can run here, else why not."""
+    """None when the compiled step can run here (built or not), else why not."""
     try:
-        _kernel()
-    except ImportError as exc:  # pragma: no cover - numba has wheels where the package runs
-        return f"numba cannot be imported ({exc})"
+        import llvmlite.binding  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - llvmlite has wheels where numba has
+        return f"llvmlite cannot be imported ({exc})"
     try:
         _engine()
     except (OSError, LookupError) as exc:
@@ -183,18 +347,27 @@ def _geometry(view: Any) -> tuple[np.ndarray, np.ndarray]:
     return gi, gf
 
 
-def run_steps(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, end: Any,
-              engine_said: list[str], steps: int, dt: float, limit: float,
-              c_hat0: np.ndarray | None, W_fn: Any, bad_idx: tuple[int, ...],
-              step1_bad: tuple[int, ...]) -> None:
-    """:func:`clfadapt.sim.engine_loop._steps` compiled (for a run :func:`unsupported`
-    accepts): the same rows, commits, stops and messages."""
-    from clfadapt.sim.buffers import divergence_message
+class Prepared(NamedTuple):
+    """A run's arguments for the kernel: its three argument arrays and what they point to
+    (kept alive with them)."""
+
+    pp: np.ndarray  # int64 addresses (PP)
+    ip: np.ndarray  # int64 integers (IP); ip[IP.i] is the sample the kernel stopped at
+    fp: np.ndarray  # float64 (FP)
+    st: np.ndarray  # carried: [Chat (4), x (4), cond, Chat' (4), tau (k), J (2 k)]
+    wl: np.ndarray  # the warning counters last seen
+    masks: np.ndarray  # [bad, bad in mj_step1] over the counters
+    keep: tuple[Any, ...]  # the arrays the addresses point into
+
+
+def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
+            dt: float, limit: float, c_hat0: np.ndarray | None, W_fn: Any,
+            bad_idx: tuple[int, ...], step1_bad: tuple[int, ...]) -> Prepared:
+    """The kernel's arguments for a run :func:`unsupported` accepts (before its loop)."""
     from clfadapt.taskspace.law_compiled import pack_law
 
     m, d = view.model, view.data
     c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
-    lim2 = limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0
     k = view.k
     lp = pack_law(controller, k)
     has_w = W_fn is not None
@@ -202,29 +375,86 @@ def run_steps(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, end
     hp = _hidden_params(stages.plant)
     gi, gf = _geometry(view)
     fn1, fn2 = _engine()
-    efc = _efc_offset(d)
-    st = np.zeros(13 + k)
+    st = np.zeros(13 + 3 * k)
     st[0:4] = c_hat.reshape(-1)
-    warnings = d.warning.number  # live view of the counters
+    warnings = d.warning.number  # live view of the counters (int32, strided)
     wl = warnings.astype(np.int64)
-    masks = np.zeros((2, wl.size), dtype=np.int64)  # [bad, step1 bad]
+    masks = np.zeros((2, wl.size), dtype=np.int64)
     masks[0, list(bad_idx)] = 1
     masks[1, list(step1_bad)] = 1
-    warn0 = int(np.sum(wl * masks[0]))
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
     anchor_src = probe.anchor_src if draw else np.zeros(1)
-    every = probe.every if draw else 0
-    commit_at = buf.commit(0)
-    table = buf.table
-    run = _kernel()
-    i, resume = 0, False
+    arrays = {"M": d.M, "qvel": d.qvel, "qpos": d.qpos, "bias": d.qfrc_bias, "ctrl": d.ctrl,
+              "qfrc": d.qfrc_applied, "wl": wl, "masks": masks, "gi": gi, "gf": gf,
+              "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
+              "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
+              "anchor_src": anchor_src}
+    for name, arr in arrays.items():
+        want = np.int64 if name in ("wl", "masks", "gi") else np.float64
+        if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
+            raise ValueError(f"compiled step: {name} is not a writable C {want.__name__} array")
+    if warnings.dtype != np.int32 or warnings.strides[0] % 4:
+        raise ValueError("compiled step: unexpected layout of mjData.warning")
+    pp = np.zeros(len(PP), dtype=np.int64)
+    pp[PP.step1], pp[PP.step2], pp[PP.model], pp[PP.data] = fn1, fn2, m._address, d._address
+    pp[PP.efc] = _efc_offset(d)
+    pp[PP.warn] = warnings.ctypes.data
+    for name, arr in arrays.items():
+        pp[getattr(PP, name)] = arr.ctypes.data
+    ip = np.zeros(len(IP), dtype=np.int64)
+    ip[IP.steps] = steps
+    ip[IP.warn0] = int(np.sum(wl * masks[0]))
+    ip[IP.has_w] = has_w
+    ip[IP.every] = probe.every if draw else 0
+    ip[IP.nw] = wl.size
+    ip[IP.wstride] = warnings.strides[0] // 4
+    ip[IP.ncols] = buf.table.shape[1]
+    ip[IP.snap_w] = snap_src.size
+    ip[IP.anchor_w] = anchor_src.size
+    if snap_rows.shape[1:] != (snap_src.size,) or (draw and anchor_rows.shape[1:] != (
+            anchor_src.size,)):
+        raise ValueError("compiled step: the probe's rows do not match its sources")
+    fp = np.array([dt, limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0, float(limit)])
+    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()))
+
+
+def ready(wait: bool) -> str | None:
+    """None when the built kernel is loaded (from the cache; with ``wait``, built now if
+    need be), else why not; a warm-up process then builds it for the next runs."""
+    try:
+        if _load() is not None:
+            return None
+        if wait:
+            build()
+            if _load() is not None:
+                return None
+            return "the built kernel could not be loaded"  # pragma: no cover
+    except ImportError as exc:  # pragma: no cover - numba has wheels where the package runs
+        return f"numba cannot be imported ({exc})"
+    except (OSError, LookupError, RuntimeError) as exc:  # pragma: no cover
+        return f"the kernel could not be built or loaded ({exc})"
+    warm_up_in_background()
+    return "the compiled step is being built for the next runs"
+
+
+def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
+              engine_said: list[str]) -> None:
+    """:func:`clfadapt.sim.engine_loop._steps` compiled (for a run :func:`unsupported`
+    accepts and :func:`ready` found ready): the same rows, commits, stops and messages."""
+    from clfadapt.sim.buffers import divergence_message
+
+    steps, dt, limit = int(prep.ip[IP.steps]), float(prep.fp[FP.dt]), float(prep.fp[FP.limit])
+    warnings = view.data.warning.number
+    st, wl, masks, ip = prep.st, prep.wl, prep.masks, prep.ip
+    run = _load()
+    pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
+    ip[IP.stop_at] = buf.commit(0)
+    ip[IP.i] = ip[IP.resume] = 0
     while True:
-        code, i = run(fn1, fn2, m._address, d._address, efc, i, commit_at, resume, steps, dt,
-                       lim2, limit, d.M, d.qvel, d.qpos, d.qfrc_bias, d.ctrl, d.qfrc_applied,
-                       warnings, wl, masks, warn0, gi, gf, lp, hp, Cw, has_w, table,
-                       snap_rows, snap_src, anchor_rows, anchor_src, every, st)
+        code = run(pp_a, ip_a, fp_a)
+        i = int(ip[IP.i])
         t = end.t = i * dt
         view.last_cond = float(st[8])
         if code == COMMIT:
@@ -232,8 +462,8 @@ def run_steps(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, end
             probe.sync(i + 1)
             if probe.cut(end, dt):
                 return
-            commit_at = buf.commit(i + 1)
-            resume = True
+            ip[IP.stop_at] = buf.commit(i + 1)
+            ip[IP.resume] = 1
             continue
         if code == DONE:
             end.samples = steps + 1
@@ -270,3 +500,44 @@ def run_steps(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, end
                      f"step from t = {t:.4f} s and reset it; stopped there{said}")
             return
         raise RuntimeError(f"compiled step: unknown code {code}")  # pragma: no cover
+
+
+WARM_LOCK_S = 600.0  # a warm-up started this recently is still running (or failed: retry later)
+
+
+def warm_up() -> float:
+    """Compile the kernel into numba's cache now (a short run of the manipulator, compiled);
+    returns the seconds it took."""
+    from clfadapt.paper.scenarios import Scenario, run_engine
+
+    t0 = time.perf_counter()
+    res = run_engine(Scenario(plant="manipulator", duration=0.002), compiled="wait")
+    if res.meta.get("loop") != "compiled":
+        raise RuntimeError(f"warm-up did not run compiled: {res.meta.get('loop')}")
+    return time.perf_counter() - t0
+
+
+def warm_up_in_background() -> bool:
+    """Start :func:`warm_up` in a detached process, unless one started in the last
+    ``WARM_LOCK_S`` seconds (a lock file in the temp directory); True if it started one."""
+    lock = os.path.join(tempfile.gettempdir(), f"clfadapt-warm-{os.getuid()}.lock")
+    try:
+        if time.time() - os.stat(lock).st_mtime < WARM_LOCK_S:
+            return False
+        os.unlink(lock)
+    except FileNotFoundError:
+        pass
+    except OSError:
+        return False
+    try:
+        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+    except OSError:
+        return False
+    code = "from clfadapt.sim.compiled import warm_up; warm_up()"
+    try:
+        subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True, close_fds=True)
+    except OSError:
+        return False
+    return True

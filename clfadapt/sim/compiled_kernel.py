@@ -1,32 +1,35 @@
-"""The compiled loop of :mod:`clfadapt.sim.compiled` (numba; imported only where numba is).
+"""Builds the compiled loop of :mod:`clfadapt.sim.compiled` with numba (imported only to build
+it: a run loads the built object code with llvmlite alone, see :func:`build`).
 
-Three low-level helpers (numba intrinsics: a call through a C address, two loads from an
-address), the manipulator's task-space state (``ManipulatorView._update``, same order of
-operations) and the loop itself, :func:`run`.
+Low-level helpers (numba intrinsics: a call through a C address, loads from an address,
+bitcasts, fma), the law of :mod:`clfadapt.taskspace.law_compiled` jitted, the manipulator's
+task-space state (``ManipulatorView._update``, in the same order of operations) and the loop,
+``kernel(pp, ip, fp) -> code``, a C function over three arrays of its arguments (addresses,
+integers, floats: :data:`clfadapt.sim.compiled.PP` ...). No Python object, allocation or
+exception is in it (``error_model="numpy"``, pointers instead of arrays), so its object code
+needs nothing of numba's at run time.
 """
 
 from __future__ import annotations
 
 import math
+import types as pytypes
 from typing import Any
 
-import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import cfunc, njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
-from clfadapt.sim.compiled import (
-    COMMIT,
-    DIVERGED,
-    DONE,
-    ENGINE_BAD,
-    LAW_FAIL,
-    STATE_FAIL,
-    TAU_BAD,
-)
-from clfadapt.taskspace.law_compiled import LP_K, law, py_hypot, w_value
+from clfadapt.sim import compiled as c
+from clfadapt.taskspace import law_compiled
 
-__all__ = ["pm_state", "run"]
+__all__ = ["build"]
+
+_JIT = {"error_model": "numpy"}
+_F64P = types.CPointer(types.float64)
+_I64P = types.CPointer(types.int64)
+_I32P = types.CPointer(types.int32)
 
 
 @intrinsic
@@ -43,46 +46,90 @@ def _call2(typingctx: Any, fn: Any, a: Any, b: Any) -> Any:
     return sig, codegen
 
 
+def _pointer(kind: Any, llty: Any) -> Any:
+    @intrinsic
+    def cast(typingctx: Any, addr: Any) -> Any:
+        sig = types.CPointer(kind)(types.intp)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], llty.as_pointer())
+
+        return sig, codegen
+
+    return cast
+
+
+_f64p = _pointer(types.float64, ir.DoubleType())  # address -> float64*
+_i64p = _pointer(types.int64, ir.IntType(64))
+_i32p = _pointer(types.int32, ir.IntType(32))
+
+
 @intrinsic
-def _load_intp(typingctx: Any, addr: Any) -> Any:
-    """The pointer-sized integer stored at address ``addr``."""
-    sig = types.intp(types.intp)
+def _fma(typingctx: Any, a: Any, b: Any, cc: Any) -> Any:
+    sig = types.float64(types.float64, types.float64, types.float64)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.load(builder.inttoptr(args[0], ir.IntType(64).as_pointer()))
+        d = ir.DoubleType()
+        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                           "llvm.fma.f64")
+        return builder.call(f, args)
 
     return sig, codegen
 
 
 @intrinsic
-def _load_f64(typingctx: Any, addr: Any) -> Any:
-    """The float64 stored at address ``addr``."""
-    sig = types.float64(types.intp)
+def _f64_bits(typingctx: Any, x: Any) -> Any:
+    sig = types.int64(types.float64)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.load(builder.inttoptr(args[0], ir.DoubleType().as_pointer()))
+        return builder.bitcast(args[0], ir.IntType(64))
 
     return sig, codegen
 
 
-@njit(cache=True)
-def _cond_2col(a: float, b: float, c: float) -> float:
+@intrinsic
+def _bits_f64(typingctx: Any, b: Any) -> Any:
+    sig = types.float64(types.int64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return sig, codegen
+
+
+def _jit_law() -> dict[str, Any]:
+    """law_compiled's functions jitted, over a copy of its globals in which the primitives
+    are the intrinsics above and each name of ``COMPILED`` is its jitted self."""
+    ns = dict(vars(law_compiled))
+    ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64)
+    for name in law_compiled.COMPILED:
+        f = vars(law_compiled)[name]
+        ns[name] = njit(**_JIT)(pytypes.FunctionType(f.__code__, ns, name, f.__defaults__))
+    return ns
+
+
+_LAW = _jit_law()
+_law, _w_value, _py_hypot = _LAW["law"], _LAW["w_value"], _LAW["py_hypot"]
+
+
+@njit(**_JIT)
+def _cond_2col(a: float, b: float, cc: float) -> float:
     """clfadapt.robots.base.cond_2col."""
-    lmax = 0.5 * (a + c) + py_hypot(0.5 * (a - c), b)
+    lmax = 0.5 * (a + cc) + _py_hypot(0.5 * (a - cc), b)
     if lmax <= 0.0:
         return math.inf
-    lmin = (a * c - b * b) / lmax
+    lmin = (a * cc - b * b) / lmax
     if lmin <= 0.0:
         return math.inf
     return math.sqrt(lmax / lmin)
 
 
-@njit(cache=True)
-def pm_state(efc: int, Mv: np.ndarray, qv: np.ndarray, qp: np.ndarray, qb: np.ndarray,
-             gi: np.ndarray, gf: np.ndarray, J: np.ndarray) -> tuple:
-    """ManipulatorView._update: fills J (3, 2), returns (x1x, x1y, x2x, x2y, m00, m01, m11,
-    bx, by, cond, ok); efc = the address of efc_J. ``ok`` is False where the view raises
-    (a chain exactly stretched or folded)."""
+@njit(**_JIT)
+def _pm_state(efc: Any, Mv: Any, qv: Any, qp: Any, qb: Any, gi: Any, gf: Any,
+              J: Any) -> tuple:
+    """ManipulatorView._update: fills J (3, 2) row-major, returns (x1x, x1y, x2x, x2y, m00,
+    m01, m11, bx, by, cond, ok). ``ok`` is False where the view raises (a chain exactly
+    stretched or folded)."""
     kxx, kxy, kyy, qx, qy, dx, dy = gi[30], gi[31], gi[32], gi[33], gi[34], gi[35], gi[36]
     m00 = Mv[kxx] if kxx >= 0 else 0.0  # task-space mass, starting from the EE's own
     m01 = Mv[kxy] if kxy >= 0 else 0.0
@@ -92,14 +139,14 @@ def pm_state(efc: int, Mv: np.ndarray, qv: np.ndarray, qp: np.ndarray, qb: np.nd
     a00 = 0.0  # J^T J
     a01 = 0.0
     a11 = 0.0
-    for c in range(3):
-        b = 12 + 6 * c
+    for ch in range(3):
+        b = 12 + 6 * ch
         o, ia, ip, ka, kb, kc = gi[b], gi[b + 1], gi[b + 2], gi[b + 3], gi[b + 4], gi[b + 5]
-        sg = gf[c]
-        ga = _load_f64(efc + 8 * gi[o]) * sg
-        gb = _load_f64(efc + 8 * gi[o + 1]) * sg
-        gc = _load_f64(efc + 8 * gi[o + 2]) * sg
-        gd = _load_f64(efc + 8 * gi[o + 3]) * sg
+        sg = gf[ch]
+        ga = efc[gi[o]] * sg  # G_i of the tip: rows x, y; cols theta_i, phi_i
+        gb = efc[gi[o + 1]] * sg
+        gc = efc[gi[o + 2]] * sg
+        gd = efc[gi[o + 3]] * sg
         det = ga * gd - gb * gc
         if det == 0.0:
             return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, False
@@ -132,98 +179,115 @@ def pm_state(efc: int, Mv: np.ndarray, qv: np.ndarray, qp: np.ndarray, qb: np.nd
         a00 += s00 * s00
         a01 += s00 * s01
         a11 += s01 * s01
-        J[c, 0] = s00
-        J[c, 1] = s01
+        J[2 * ch] = s00
+        J[2 * ch + 1] = s01
     x1x = qp[qx] + gf[3] - gf[5]
     x1y = qp[qy] + gf[4] - gf[6]
     return (x1x, x1y, qv[dx], qv[dy], m00, m01, m11, bx, by, _cond_2col(a00, a01, a11), True)
 
 
-@njit(cache=True)
-def run(fn1: int, fn2: int, mp: int, dp: int, efc_off: int, i: int, stop_at: int,
-        resume: bool, steps: int, dt: float, lim2: float, limit: float, Mv: np.ndarray, qv: np.ndarray,
-        qp: np.ndarray, qb: np.ndarray, ctrl: np.ndarray, qfrc: np.ndarray,
-        warn: np.ndarray, wl: np.ndarray, masks: np.ndarray, warn0: int, gi: np.ndarray,
-        gf: np.ndarray, lp: np.ndarray, hp: np.ndarray, Cw: np.ndarray, has_w: bool,
-        table: np.ndarray, snap_rows: np.ndarray, snap_src: np.ndarray,
-        anchor_rows: np.ndarray, anchor_src: np.ndarray, every: int,
-        st: np.ndarray) -> tuple:
-    """Steps from sample ``i`` (``resume``: its row is written, go on after the commit) until
-    a stop or the row of ``stop_at`` (a commit); returns (code, sample).
+P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 
-    ``st``: [Chat (4), x of the sample (4), cond (1), Chat' (4), tau (k)], carried between
-    calls; ``wl`` the warning counters last seen; ``masks`` [bad, bad in mj_step1] over them.
-    """
-    k = int(lp[LP_K])
-    J = np.empty((k, 2))
-    tau = st[13:13 + k]
+
+@cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
+def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
+    """Steps from sample ``ip[I.i]`` (``ip[I.resume]``: its row is written, go on after the
+    commit) until a stop or the row of ``ip[I.stop_at]``; returns the code, the sample is
+    left in ``ip[I.i]``. ``st``: [Chat (4), x (4), cond, Chat' (4), tau (k), J (2 k)]."""
+    pp = _i64p(pp_addr)
+    ip = _i64p(ip_addr)
+    fp = _f64p(fp_addr)
+    fn1, fn2, mp, dp, efc_off = pp[P.step1], pp[P.step2], pp[P.model], pp[P.data], pp[P.efc]
+    Mv, qv, qp, qb = _f64p(pp[P.M]), _f64p(pp[P.qvel]), _f64p(pp[P.qpos]), _f64p(pp[P.bias])
+    ctrl, qfrc = _f64p(pp[P.ctrl]), _f64p(pp[P.qfrc])
+    warn, wl, masks = _i32p(pp[P.warn]), _i64p(pp[P.wl]), _i64p(pp[P.masks])
+    gi, gf, lp, hp = _i64p(pp[P.gi]), _f64p(pp[P.gf]), _f64p(pp[P.lp]), _f64p(pp[P.hp])
+    Cw, table, st = _f64p(pp[P.Cw]), _f64p(pp[P.table]), _f64p(pp[P.st])
+    snap_rows, snap_src = _f64p(pp[P.snap_rows]), _f64p(pp[P.snap_src])
+    anchor_rows, anchor_src = _f64p(pp[P.anchor_rows]), _f64p(pp[P.anchor_src])
+    i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume] != 0, ip[I.steps]
+    warn0, has_w, every = ip[I.warn0], ip[I.has_w] != 0, ip[I.every]
+    nw, wstride, ncols = ip[I.nw], ip[I.wstride], ip[I.ncols]
+    snap_w, anchor_w = ip[I.snap_w], ip[I.anchor_w]
+    dt, lim2, limit = fp[F.dt], fp[F.lim2], fp[F.limit]
+    k = int(lp[law_compiled.LP_K])
+    tau_at = 13
+    J = _f64p(pp[P.st] + 8 * (13 + k))
+    tau = _f64p(pp[P.st] + 8 * tau_at)
     cond_max = gf[7]
     nan_from = hp[11]
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
     sinus = hp[0] != 0.0
-    ncols = table.shape[1]
-    nw = wl.shape[0]
     while True:
         if not resume:
             _call2(fn1, mp, dp)
             t = i * dt
-            efc = _load_intp(dp + efc_off)
-            (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = pm_state(
+            efc = _f64p(_i64p(dp + efc_off)[0])  # efc_J lives in the arena: read it each step
+            (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
                 efc, Mv, qv, qp, qb, gi, gf, J)
             st[8] = cond
             if not ok or cond > cond_max:
-                return STATE_FAIL, i
+                ip[I.i] = i
+                return c.STATE_FAIL
             st[4] = x1x
             st[5] = x1y
             st[6] = x2x
             st[7] = x2y
             ss = x1x * x1x + x1y * x1y + x2x * x2x + x2y * x2y
-            if not ss < lim2:
-                if not math.isfinite(ss) or math.sqrt(ss) > limit:  # divergence_message
-                    return DIVERGED, i
+            if not ss < lim2:  # divergence_message decides exactly
+                if not math.isfinite(ss) or math.sqrt(ss) > limit:
+                    ip[I.i] = i
+                    return c.DIVERGED
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
-            d11, d12, d21, d22, V, a, beta, sat, ok = law(
+            d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 x1x, x1y, x2x, x2y, m00, m01, m11, J, bx, by, h11, h12, h21, h22, lp, tau)
             if not ok:
-                return LAW_FAIL, i
-            W = w_value(V, h11, h12, h21, h22, Cw, lp) if has_w else math.nan
+                ip[I.i] = i
+                return c.LAW_FAIL
+            W = _w_value(V, h11, h12, h21, h22, Cw, lp) if has_w else math.nan
             st[9] = d11
             st[10] = d12
             st[11] = d21
             st[12] = d22
-            snap_rows[i, :] = snap_src
+            for j in range(snap_w):  # the probe's per-step copy of the sites
+                snap_rows[i * snap_w + j] = snap_src[j]
             if every > 0 and i % every == 0:
-                anchor_rows[i // every, :] = anchor_src
-            row = table[i]
-            row[0] = t
-            row[1] = x1x
-            row[2] = x1y
-            row[3] = x2x
-            row[4] = x2y
-            row[5] = h11
-            row[6] = h12
-            row[7] = h21
-            row[8] = h22
+                r = (i // every) * anchor_w
+                for j in range(anchor_w):
+                    anchor_rows[r + j] = anchor_src[j]
+            r = i * ncols  # the sample's row: t | x | c_hat | tau | V | W | a | beta | sat
+            table[r] = t
+            table[r + 1] = x1x
+            table[r + 2] = x1y
+            table[r + 3] = x2x
+            table[r + 4] = x2y
+            table[r + 5] = h11
+            table[r + 6] = h12
+            table[r + 7] = h21
+            table[r + 8] = h22
             for j in range(k):
-                row[9 + j] = tau[j]
-            row[9 + k] = V
-            row[10 + k] = W
-            row[11 + k] = a
-            row[12 + k] = beta
-            row[ncols - 1] = 1.0 if sat else 0.0
+                table[r + 9 + j] = tau[j]
+            table[r + 9 + k] = V
+            table[r + 10 + k] = W
+            table[r + 11 + k] = a
+            table[r + 12 + k] = beta
+            table[r + ncols - 1] = 1.0 if sat else 0.0
             if i == stop_at:
-                return COMMIT, i
+                ip[I.i] = i
+                return c.COMMIT
         resume = False
         if i == steps:
-            return DONE, i
+            ip[I.i] = i
+            return c.DONE
         for j in range(k):
             v = tau[j]
             if v - v != 0.0:  # NaN or +-Inf
-                return TAU_BAD, i
+                ip[I.i] = i
+                return c.TAU_BAD
         t = i * dt
         x2x = st[6]
         x2y = st[7]
-        if t >= nan_from:
+        if t >= nan_from:  # the hidden force: -C X2 + diag(d(t)) X2
             fx = math.nan
             fy = math.nan
         else:
@@ -242,18 +306,31 @@ def run(fn1: int, fn2: int, mp: int, dp: int, efc_off: int, i: int, stop_at: int
         _call2(fn2, mp, dp)
         changed = False
         for w in range(nw):
-            if warn[w] != wl[w]:
+            if warn[w * wstride] != wl[w]:
                 changed = True
         if changed:
             total = 0
             for w in range(nw):
-                total += warn[w] * masks[0, w]
+                total += warn[w * wstride] * masks[w]
             if total != warn0:
-                return ENGINE_BAD, i
+                ip[I.i] = i
+                return c.ENGINE_BAD
             for w in range(nw):
-                wl[w] = warn[w]
-        st[0] += dt * st[9]
+                wl[w] = warn[w * wstride]
+        st[0] += dt * st[9]  # Chat += dt Chat'
         st[1] += dt * st[10]
         st[2] += dt * st[11]
         st[3] += dt * st[12]
         i += 1
+
+
+def build() -> tuple[bytes, str, list[str]]:
+    """(the kernel's object code, its symbol, the external symbols it declares)."""
+    lib = kernel._library
+    declared = []
+    for line in lib.get_llvm_str().splitlines():
+        if line.startswith("declare "):
+            name = line.split("@", 1)[1].split("(", 1)[0].strip('"')
+            if not name.startswith("llvm."):
+                declared.append(name)
+    return lib._get_compiled_object(), kernel.native_name, sorted(set(declared))

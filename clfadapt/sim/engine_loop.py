@@ -86,7 +86,7 @@ def simulate_engine(
     meta: dict[str, Any] | None = None,
     keep: bool = True,
     log_every: int = 1,
-    compiled: bool = False,
+    compiled: bool | str = False,
 ) -> SimulationResult:
     """Run ``controller`` on the engine plant behind ``view`` for ``duration`` [s].
 
@@ -107,9 +107,11 @@ def simulate_engine(
             :class:`~clfadapt.taskspace.tracking.TrackingKernel` (it gets xdot_d, xddot_d
             every step), the plant stage still sees the true state, and
             ``extras["x_ref"]`` (N, 4) holds x_d, xdot_d relative to the target.
-        compiled: run the step compiled (:mod:`clfadapt.sim.compiled`) where it supports the
-            run, else the Python step; ``meta["loop"]`` then says which ran, and why not
-            compiled. Both give the same rows to round-off (``tests/test_compiled.py``).
+        compiled: True: run the step compiled (:mod:`clfadapt.sim.compiled`) where it
+            supports the run and is in numba's cache (else the Python step, and a background
+            process compiles it for the next runs); ``"wait"``: compile it now if need be.
+            ``meta["loop"]`` then says which ran, and why not compiled. Both give the same
+            rows (``tests/test_compiled.py``).
         keep, log_every: what the result and the sink get (:class:`Buffers`): ``keep=False``
             streams the run in bounded memory, ``log_every`` N keeps every N-th sample.
 
@@ -162,7 +164,7 @@ def simulate_engine(
     for arr, per in probe.private():
         buf.track(arr, per)
     end = RunEnd()
-    loop = None  # the compiled step, where it takes this run
+    prepared = None  # the compiled step's arguments, where it takes this run
     info_loop: dict[str, str] = {}
     if compiled:
         from clfadapt.sim import compiled as compiled_step
@@ -170,19 +172,23 @@ def simulate_engine(
         why = compiled_step.unsupported(view, controller, stages, W_fn, probe,
                                         np.zeros((2, 2)) if c_hat0 is None
                                         else np.asarray(c_hat0, dtype=float))
-        info_loop["loop"] = "compiled" if why is None else (
-            f"python (compiled step does not take {why} yet)")
+        note = None if why is None else f"compiled step does not take {why} yet"
         if why is None:
-            loop = compiled_step.run_steps
+            prepared = compiled_step.prepare(view, controller, stages, buf, probe, steps, dt,
+                                             limit, c_hat0, W_fn, _BAD_IDX, _STEP1_BAD)
+            note = compiled_step.ready(wait=compiled == "wait")
+            if note is not None:
+                prepared = None
+        info_loop["loop"] = "compiled" if note is None else f"python ({note})"
     # MuJoCo's warnings go into the run's message instead of stderr and MUJOCO_LOG.TXT
     engine_said: list[str] = []
     previous_handler = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(engine_said.append)
     try:
         with end:
-            if loop is not None:
-                loop(view, controller, stages, buf, probe, end, engine_said, steps, dt, limit,
-                     c_hat0, W_fn, _BAD_IDX, _STEP1_BAD)
+            if prepared is not None:
+                compiled_step.run_steps(prepared, view, controller, buf, probe, end,
+                                        engine_said)
             else:
                 _steps(view, controller, stages, buf, probe, end, engine_said, steps, dt,
                        limit, c_hat0, W_fn)

@@ -1,9 +1,11 @@
-"""The task-space law of :class:`~clfadapt.taskspace.controller.TaskSpaceController`, compiled
-(numba ``@njit``) for :mod:`clfadapt.sim.compiled`.
+"""The task-space law of :class:`~clfadapt.taskspace.controller.TaskSpaceController`, in the
+form :mod:`clfadapt.sim.compiled_kernel` compiles (numba, ``error_model="numpy"``).
 
-The readable reference is ``TaskSpaceController.law_floats``; this module is the same
-arithmetic, term by term and in the same order (so the same bits wherever libm agrees with
-CPython's ``math``), on a flat parameter vector instead of the controller's attributes:
+The readable reference is ``TaskSpaceController.law_floats``; :func:`law` is the same
+arithmetic, term by term and in the same order (so the same bits: ``math.hypot`` is CPython's
+own algorithm, reproduced by :func:`py_hypot`), on a flat parameter vector instead of the
+controller's attributes, and on pointers (``J[2 j + c]``, ``lp[i]``: a C pointer in the
+compiled code, any indexable in Python):
 
 =====================  =======================================================================
 ``LP_P``    16         P, row-major (V = X^T P X)
@@ -23,22 +25,27 @@ CPython's ``math``), on a flat parameter vector instead of the controller's attr
 A new feature is a new slot (or flag) here, its packing in :func:`pack_law` and its term in
 :func:`law`, in the same place as in ``law_floats``. :func:`pack_law` refuses a controller it
 cannot reproduce (:class:`Unsupported`, with the reason the loop's note gives).
+
+This module imports no numba: the functions are plain Python source that the kernel module
+jits (:data:`COMPILED` names them), so a run that loads the cached kernel never imports it.
+No division here can be by zero where ``law_floats`` does not raise (``det == 0`` is
+returned as ``ok = False``): the compiled code has no Python exceptions.
 """
 
 from __future__ import annotations
 
 import math
+import struct
+from typing import Any
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from clfadapt.control.controller import Law
 from clfadapt.control.robust import RobustTerm
 
-__all__ = ["Unsupported", "law", "pack_law", "py_hypot", "w_value"]
+__all__ = ["COMPILED", "Unsupported", "law", "pack_law", "py_hypot", "w_value"]
+
+COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")  # jitted by clfadapt.sim.compiled_kernel, in order
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
@@ -97,24 +104,41 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     return lp
 
 
-@intrinsic
-def _fma(typingctx: object, a: object, b: object, c: object) -> object:
-    """a b + c with one rounding (llvm.fma)."""
-    sig = types.float64(types.float64, types.float64, types.float64)
+# Three primitives the kernel module binds to LLVM instructions; here their Python meaning.
+def _fma(a: float, b: float, c: float) -> float:
+    """a b + c with one rounding (``llvm.fma``; compiled only: Python 3.11 has no fma)."""
+    raise NotImplementedError("_fma exists compiled only")
 
-    def codegen(context: object, builder: object, signature: object, args: object) -> object:
-        d = ir.DoubleType()
-        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
-                                           "llvm.fma.f64")
-        return builder.call(f, args)
 
-    return sig, codegen
+def _f64_bits(x: float) -> int:
+    """The IEEE-754 bits of x as a signed 64-bit integer (a bitcast)."""
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def _bits_f64(b: int) -> float:
+    """The float64 with bits b (a bitcast)."""
+    return struct.unpack("<d", struct.pack("<q", b))[0]
 
 
 _DBL_MIN = 2.2250738585072014e-308
 
 
-@njit(cache=True)
+def _frexp_exp(x: float) -> int:
+    """``math.frexp(x)[1]`` for a finite x > 0, from the bits (numba's frexp calls a helper
+    of its own library, which a loaded kernel does not have)."""
+    e = (_f64_bits(x) >> 52) & 0x7FF
+    if e == 0:  # subnormal: scale by 2^64 (exact) first
+        e = ((_f64_bits(x * 18446744073709551616.0) >> 52) & 0x7FF) - 64
+    return e - 1022
+
+
+def _pow2(n: int) -> float:
+    """``math.ldexp(1.0, n)`` for -1074 <= n <= 1023 (exact)."""
+    if n >= -1022:
+        return _bits_f64((n + 1023) << 52)
+    return _bits_f64((n + 2045) << 52) * _DBL_MIN
+
+
 def py_hypot(a: float, b: float) -> float:
     """CPython's ``math.hypot(a, b)`` bit for bit (``vector_norm`` of Modules/mathmodule.c:
     power-of-two scaling, exact squares, compensated sum, a corrected square root); libm's
@@ -132,14 +156,14 @@ def py_hypot(a: float, b: float) -> float:
         return math.nan
     if mx == 0.0:
         return mx
-    e = math.frexp(mx)[1]
+    e = _frexp_exp(mx)
     pre = 1.0
     if e < -1023:  # subnormals to normals
         x /= _DBL_MIN
         y /= _DBL_MIN
         pre = _DBL_MIN
-        e = math.frexp(mx / _DBL_MIN)[1]
-    scale = math.ldexp(1.0, -e)
+        e = _frexp_exp(mx / _DBL_MIN)
+    scale = _pow2(-e)
     csum = 1.0
     f1 = 0.0
     f2 = 0.0
@@ -161,15 +185,14 @@ def py_hypot(a: float, b: float) -> float:
     return pre * (h / scale)
 
 
-@njit(cache=True)
 def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, m22: float,
-        J: np.ndarray, bx: float, by: float, c11: float, c12: float, c21: float, c22: float,
-        lp: np.ndarray, tau: np.ndarray) -> tuple:
+        J: Any, bx: float, by: float, c11: float, c12: float, c21: float, c22: float,
+        lp: Any, tau: Any) -> tuple:
     """``law_floats`` compiled: writes tau (k,) [N m] and returns
     (d11, d12, d21, d22, V, a, beta, saturated, ok); M = [[m11, m12], [m12, m22]] [kg],
-    J (k, 2), bias (bx, by) [N]. ``ok`` is False where ``law_floats`` raises (det M = 0):
-    the caller lets the reference raise it."""
-    k = J.shape[0]
+    J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is False where ``law_floats`` raises
+    (det M = 0): the caller lets the reference raise it."""
+    k = int(lp[LP_K])
     v0 = 2.0 * (lp[0] * x1x + lp[1] * x1y + lp[2] * x2x + lp[3] * x2y)  # V_x = 2 P X
     v1 = 2.0 * (lp[4] * x1x + lp[5] * x1y + lp[6] * x2x + lp[7] * x2y)
     v2 = 2.0 * (lp[8] * x1x + lp[9] * x1y + lp[10] * x2x + lp[11] * x2y)
@@ -190,8 +213,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
     fc0 = LP_VEC + k
     vi0 = LP_VEC + 2 * k
     for j in range(k):  # tau holds L_g V = (J w)^T until the gain
-        jx = J[j, 0]
-        jy = J[j, 1]
+        jx = J[2 * j]
+        jy = J[2 * j + 1]
         g = jx * w1 + jy * w2
         tau[j] = g
         beta += g * g
@@ -254,9 +277,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
     return r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated, True
 
 
-@njit(cache=True)
-def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: np.ndarray,
-            lp: np.ndarray) -> float:
+def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: Any,
+            lp: Any) -> float:
     """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)), as ``TaskSpaceController.W``."""
     e11, e12, e21, e22 = h11 - C[0], h12 - C[1], h21 - C[2], h22 - C[3]
     g11, g12, g21, g22 = lp[LP_GI], lp[LP_GI + 1], lp[LP_GI + 2], lp[LP_GI + 3]
