@@ -276,7 +276,7 @@ def test_plot_sweep_draws_the_pictures(reference: dict[str, Any], tmp_path: Path
 
 @pytest.mark.parametrize("args", [
     ("--n", "0"), ("--n", "-1"), ("--workers", "0"), ("--resume",),
-    ("--batch", "--plant", "manipulator"), ("--scheduler", "nowhere"),
+    ("--batch", "--plant", "mujoco"), ("--scheduler", "nowhere"),
     ("--scheduler", "tcp://127.0.0.1:99999"), ("--out", "x.rrd"),
     ("--batch", "--replay", "3"),
 ])

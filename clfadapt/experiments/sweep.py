@@ -284,9 +284,11 @@ def _num(v: float) -> float | None:
 
 
 def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
+                  compiled: bool | str = False,
                   ) -> tuple[dict[str, Any], SimulationResult | None]:
     """Run one case; (its record, the SimulationResult or None if it raised). ``sink``
-    (e.g. a Recorder) receives the run as it goes."""
+    (e.g. a Recorder) receives the run as it goes; ``compiled``: the engine loop's
+    (:func:`clfadapt.sim.engine_loop.simulate_engine`), for an engine plant."""
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
     sc = scenario(params, cfg)
@@ -294,7 +296,7 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
         rec["realism"] = draw_realism(seed, cfg)
         apply_realism(sc, rec["realism"], seed)
     try:
-        res = scenarios.run(sc, sink=sink)
+        res = scenarios.run(sc, sink=sink, **({"compiled": compiled} if compiled else {}))
     except Exception as exc:  # one bad case must not end the sweep
         rec.update(status="error", message=error_message(exc), settled=False,
                    **{k: None for k in METRIC_KEYS[1:]})

@@ -1,5 +1,8 @@
 """The sweep's cases on the batched ODE loop (:mod:`clfadapt.sim.batch_ode`): the same records
-as :func:`clfadapt.experiments.sweep.simulate_case`, many cases per numpy operation.
+as :func:`clfadapt.experiments.sweep.simulate_case`, many cases per numpy operation. On the
+manipulator, ``--batch`` runs the cases one by one on the compiled step
+(:mod:`clfadapt.sim.compiled`) on the same process pool: faster there than MuJoCo's own
+batch (``docs/compiled.md``), and the same records as the Python loop, case by case.
 
 A case here is the Scenario that :func:`clfadapt.experiments.sweep.scenario` builds (law
 ``prop1``, robust term ``worst-case``, no torque bound, the plant's Gamma), handed to the batch
@@ -25,12 +28,24 @@ __all__ = ["DEFAULT_BATCH", "batch_case", "check_plant", "record_of", "run_batch
 DEFAULT_BATCH = 4096  # cases per batch: numpy's per-call cost is amortised, arrays stay in cache
 
 
+BATCH_PLANTS = ("ode", "manipulator")
+
+
 def check_plant(cfg: sweep.Config) -> None:
-    """ConfigurationError unless the batched loop can run this sweep (the ``ode`` plant)."""
-    if cfg.plant != "ode":
+    """ConfigurationError unless the batched loop can run this sweep (``BATCH_PLANTS``)."""
+    if cfg.plant not in BATCH_PLANTS:
         raise ConfigurationError(
-            f"--batch runs the ode plant only (the engine plants step MuJoCo one case at a "
-            f"time), not {cfg.plant!r}")
+            f"--batch runs the ode plant (the batched loop) or the manipulator (the compiled "
+            f"step), not {cfg.plant!r}")
+
+
+def prepare(cfg: sweep.Config) -> None:
+    """Before the workers start: build the compiled step once, for the manipulator (the
+    workers then load it)."""
+    if cfg.plant == "manipulator":
+        from clfadapt.sim import compiled
+
+        compiled.ready(wait=True)
 
 
 def batch_case(params: dict[str, Any], cfg: sweep.Config, gamma: float) -> BatchCase:
@@ -61,6 +76,8 @@ def run_batch_chunk(cfg: sweep.Config, items: Sequence[tuple[int, int]]) -> list
     """Worker entry (like :func:`sweep.run_chunk`): the records of the (index, seed) cases in
     ``items``, in order, run as one batch."""
     check_plant(cfg)
+    if cfg.plant == "manipulator":  # compiled single runs
+        return [sweep.simulate_case(i, s, cfg, compiled="wait")[0] for i, s in items]
     gamma = sweep.adaptation_gain(cfg)
     params = [sweep.draw_params(seed, cfg) for _, seed in items]
     cases = [batch_case(p, cfg, gamma) for p in params]

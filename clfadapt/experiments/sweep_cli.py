@@ -124,7 +124,8 @@ def build_parser() -> Parser:
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     g = p.add_argument_group("at scale")
     g.add_argument("--batch", action="store_true",
-                   help="run the cases on the batched ODE loop (--plant ode only)")
+                   help="run the cases on the batched ODE loop (--plant ode) or on the "
+                   "compiled step (--plant manipulator)")
     g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Dask: 'local' (a LocalCluster of --workers processes), "
                    "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
@@ -165,9 +166,9 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                        "not --replay or --bench-workers")
     if args.resume and args.parquet is None:
         raise ArgError("--resume needs --parquet PATH")
-    if args.batch and args.plant != "ode":
-        raise ArgError(f"--batch runs the ode plant only, not {args.plant!r} (the engine "
-                       "plants keep the process pool)")
+    if args.batch and args.plant not in ("ode", "manipulator"):
+        raise ArgError(f"--batch runs the ode plant (batched loop) or the manipulator "
+                       f"(compiled step), not {args.plant!r}")
     if args.realism and args.plant != "manipulator":
         raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
                        f"manipulator only, not {args.plant!r}")

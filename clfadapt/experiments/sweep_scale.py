@@ -105,6 +105,8 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     """
     check(cfg, n, plan)
     sweep.preload(cfg)
+    if plan.batch:
+        sweep_batch.prepare(cfg)
     meta = sweep_table.settings(cfg, n, seed, loop_name(plan))
     done: dict[int, dict[str, Any]] = {}
     if plan.resume:

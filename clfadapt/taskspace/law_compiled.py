@@ -45,7 +45,8 @@ from clfadapt.control.robust import RobustTerm
 
 __all__ = ["COMPILED", "Unsupported", "law", "pack_law", "py_hypot", "w_value"]
 
-COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")  # jitted by clfadapt.sim.compiled_kernel, in order
+# jitted by clfadapt.sim.compiled_kernel, in this order
+COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
@@ -54,7 +55,7 @@ LP_VEC = 49
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
 
-class Unsupported(Exception):  # noqa: N818 - a reason, not an error: the loop falls back
+class Unsupported(Exception):
     """The compiled step cannot reproduce this run; ``str()`` says what it lacks."""
 
 

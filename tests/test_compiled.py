@@ -1,0 +1,210 @@
+"""The compiled step (clfadapt.sim.compiled) against the Python loop, its reference: the same
+rows (X1 to 1e-9 m at every sample), statuses, times and messages, on the paper's cases, on
+50 random sweep-like cases with and without each feature it takes, at stops of every kind;
+the fallback notes; CPython's hypot."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.paper.constants import PAPER_N
+from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
+from clfadapt.paper.scenarios import Scenario, run_engine
+from clfadapt.sim import compiled
+
+TOL_X1 = 1e-9  # [m]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def built() -> None:
+    """The kernel, built once into the user's cache (seconds, the first time only)."""
+    why = compiled.available() or compiled.ready(wait=True)
+    if why is not None:
+        pytest.skip(f"no compiled step here: {why}")
+
+
+def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:
+    py = run_engine(sc, **kw)
+    cc = run_engine(sc, compiled="wait", **kw)
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    return py, cc
+
+
+def _same(py: Any, cc: Any) -> float:
+    """Asserts the two runs agree; returns max |X1| difference [m]."""
+    assert (cc.status, cc.message) == (py.status, py.message)
+    assert cc.t.shape == py.t.shape and np.array_equal(cc.t, py.t)
+    err = float(np.max(np.abs(cc.x[:, :2] - py.x[:, :2]), initial=0.0))
+    assert err <= TOL_X1
+    for name in ("x", "c_hat", "tau", "V", "a", "beta"):
+        np.testing.assert_allclose(getattr(cc, name), getattr(py, name), rtol=1e-9,
+                                   atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(cc.W, py.W, rtol=1e-9, atol=1e-12, equal_nan=True)
+    assert np.array_equal(cc.saturated, py.saturated)
+    np.testing.assert_allclose(cc.extras["loop_residual"], py.extras["loop_residual"],
+                               rtol=1e-6, atol=1e-15)
+    return err
+
+
+@pytest.mark.parametrize("case", ["C1", "C2"])
+def test_paper_cases(case: str) -> None:
+    py, cc = _pair(Scenario(case=case, plant="manipulator", duration=3.0))
+    assert py.status == "completed"
+    _same(py, cc)
+    assert np.array_equal(cc.x, py.x)  # in fact the same bits: same operations, same order
+
+
+def _random_case(rng: np.random.Generator) -> Scenario:
+    """A sweep-like case (C, delta, x0 as scripts/sweep.py draws them, and Gamma), with the
+    compiled step's features switched on or off at random."""
+    C = rng.uniform(-20.0, 20.0, size=(2, 2))
+    if rng.uniform() < 0.5:
+        delta: Any = ConstantDelta(rng.uniform(-PAPER_N, PAPER_N))
+    else:
+        delta = SinusoidDelta(rng.uniform(0.0, PAPER_N),
+                              np.exp(rng.uniform(np.log(0.1), np.log(10.0), size=2)),
+                              rng.uniform(0.0, 2.0 * np.pi, size=2))
+    th, r = rng.uniform(0.0, 2.0 * np.pi), 0.08 * math.sqrt(rng.uniform(0.01, 1.0))
+    law = "paper-B" if rng.uniform() < 0.25 else "prop1"
+    bound = None if law == "prop1" and rng.uniform() < 0.6 else float(rng.uniform(0.2, 2.0))
+    return Scenario(
+        plant="manipulator", duration=0.4, C=C, delta=delta,
+        x0=np.array([r * math.cos(th), r * math.sin(th), *rng.uniform(-0.05, 0.05, 2)]),
+        gamma=float(10.0 ** rng.uniform(2.0, 5.0)), law=law,
+        robust=str(rng.choice(["worst-case", "paper", "none"])), torque_bound=bound,
+        compensate=bool(rng.uniform() < 0.7), friction=bool(rng.uniform() < 0.85),
+        boundary_layer=float(rng.uniform(1e-4, 1e-2)) if rng.uniform() < 0.25 else None,
+        fault_nan_at=0.25 if rng.uniform() < 0.1 else None)
+
+
+@pytest.mark.parametrize("block", range(10))
+def test_fifty_random_cases(block: int) -> None:
+    rng = np.random.default_rng(2026 + block)
+    statuses = set()
+    for _ in range(5):
+        sc = _random_case(rng)
+        py, cc = _pair(sc)
+        _same(py, cc)
+        statuses.add(py.status)
+    assert "completed" in statuses
+
+
+def test_the_features_switch_something() -> None:
+    """Each feature changes the run (so the random cases test it on and off)."""
+    base = Scenario(plant="manipulator", duration=0.3, x0=np.array([0.05, -0.02, 0.1, 0.0]))
+    ref = run_engine(base, compiled="wait")
+    for change in ({"law": "paper-B"}, {"robust": "paper"}, {"robust": "none"},
+                   {"torque_bound": 0.05}, {"compensate": False}, {"boundary_layer": 1e-3},
+                   {"delta": "0.5,-1"}, {"delta": "sin"}, {"gamma": 10.0}):
+        sc = Scenario(**{**base.__dict__, **change})
+        py, cc = _pair(sc)
+        _same(py, cc)
+        assert not np.array_equal(cc.tau, ref.tau), change
+
+
+def test_divergence_stops_alike() -> None:
+    sc = Scenario(plant="manipulator", duration=1.0, x0=np.array([0.05, -0.02, 0.0, 0.0]))
+    py, cc = _pair(sc, limit=0.055)  # |x| peaks at 0.0557 m at t = 26 ms
+    assert py.status == "diverged" and "state diverged" in py.message
+    assert 0.0 < py.t[-1] < 1.0
+    _same(py, cc)
+
+
+def test_nan_fault_stops_alike() -> None:
+    py, cc = _pair(Scenario(plant="manipulator", duration=0.5, fault_nan_at=0.2))
+    assert py.status == "diverged" and py.t[-1] < 0.25
+    _same(py, cc)
+
+
+def test_singular_stops_alike() -> None:
+    from clfadapt.paper.scenarios import prepare_view
+
+    runs = []
+    for how in (False, "wait"):  # from home (cond(J) = 1) outwards, past cond_max = 1.002
+        sc = Scenario(plant="manipulator", duration=1.0, x0=np.array([0.0, 0.0, 0.2, 0.1]))
+        view = prepare_view(sc)
+        view.cond_max = 1.002
+        runs.append(run_engine(sc, view=view, compiled=how))
+    py, cc = runs
+    assert py.status == "error" and "cond(J)" in py.message, py.message
+    _same(py, cc)
+
+
+class _Sink:
+    def __init__(self) -> None:
+        self.calls: list[dict[str, np.ndarray]] = []
+
+    def log_columns(self, t: np.ndarray, x: np.ndarray, c_hat: np.ndarray, tau: np.ndarray,
+                    V: np.ndarray, W: np.ndarray, a: np.ndarray, beta: np.ndarray,
+                    **extras: Any) -> None:
+        self.calls.append({"t": t.copy(), "x": x.copy(), **{k: np.array(v) for k, v in
+                                                             extras.items()}})
+
+
+def test_chunks_sink_and_streaming_alike() -> None:
+    sc = Scenario(plant="manipulator", duration=0.6)
+    sinks = [_Sink(), _Sink()]
+    py = run_engine(sc, sink=sinks[0], chunk=97)
+    cc = run_engine(sc, sink=sinks[1], chunk=97, compiled="wait")
+    assert cc.meta["loop"] == "compiled"
+    _same(py, cc)
+    assert [len(c["t"]) for c in sinks[0].calls] == [len(c["t"]) for c in sinks[1].calls]
+    assert len(sinks[0].calls) > 3
+    for a, b in zip(*(s.calls for s in sinks), strict=True):
+        assert a.keys() == b.keys() and {"chains", "ee"} <= a.keys()  # the mechanism, drawn
+        for k in a:
+            np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=1e-15, err_msg=k)
+    py, cc = _pair(sc, keep=False, log_every=7)
+    assert cc.meta["samples"] == py.meta["samples"] == 601
+    np.testing.assert_equal(tuple(cc.metrics()), tuple(py.metrics()))  # NaN == NaN here
+
+
+def test_what_it_does_not_take_falls_back_with_a_note() -> None:
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, noise=(1e-4, 1e-3)),
+                     compiled="wait")
+    assert res.meta["loop"].startswith("python (compiled step does not take a sensor stage")
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
+                     compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
+                                "AdversarialDelta yet)")
+    res = run_engine(Scenario(plant="manipulator", duration=0.05))
+    assert "loop" not in res.meta  # not asked
+
+
+def test_not_built_yet_runs_python_and_builds_in_the_background(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    started = []
+    monkeypatch.setattr(compiled, "_load", lambda: None)
+    monkeypatch.setattr(compiled, "warm_up_in_background", lambda: started.append(1))
+    res = run_engine(Scenario(plant="manipulator", duration=0.05), compiled=True)
+    assert res.meta["loop"].startswith("python (the compiled step is being built")
+    assert res.completed and started == [1]
+
+
+def test_the_paper_command_runs_compiled() -> None:
+    import io
+
+    from clfadapt.paper.runner import Outputs, run_case
+
+    res, code = run_case(Scenario(plant="manipulator", duration=0.2), Outputs(),
+                         stdout=io.StringIO(), stderr=io.StringIO())
+    assert code == 0 and res.meta["loop"] == "compiled"
+
+
+def test_cpython_hypot_bit_for_bit() -> None:
+    from clfadapt.sim.compiled_kernel import _py_hypot
+
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=4000) * np.exp(rng.uniform(-700.0, 700.0, 4000))
+    b = a * rng.normal(size=4000) * np.exp(rng.uniform(-5.0, 5.0, 4000))
+    edge = [0.0, -0.0, 5e-324, 2.2250738585072014e-308, 1e-310, 1.7976931348623157e308,
+            math.inf, -math.inf, math.nan, 3.0, 4.0, 1e-300]
+    pairs = [*zip(a.tolist(), b.tolist(), strict=True), *((x, y) for x in edge for y in edge)]
+    bad = [(x, y) for x, y in pairs
+           if not (_py_hypot(x, y) == math.hypot(x, y)
+                   or (math.isnan(_py_hypot(x, y)) and math.isnan(math.hypot(x, y))))]
+    assert bad == []
