@@ -2,12 +2,17 @@
 
 Usage::
 
-    python scripts/bench_sweep.py [--n-batch 8192] [--n-single 20] [--n-peer 3] [--seed 0]
-                                  [--workers K] [--duration 20] [--dt 1e-3] [--json PATH]
+    python scripts/bench_sweep.py [--plant ode|manipulator] [--n-batch N] [--n-single N]
+                                  [--n-peer 3] [--seed 0] [--workers K] [--duration 20]
+                                  [--dt 1e-3] [--json PATH]
 
-What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`.
-The JSON has ``batched_runs_per_min``, ``single_runs_per_min``, ``ratio`` and
-``python_control_runs_per_min`` (None without the extra ``[control]``), and the details.
+What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`
+(ode: 8192 batched cases, 20 single ones by default). The JSON has ``batched_runs_per_min``,
+``single_runs_per_min``, ``ratio`` and ``python_control_runs_per_min`` (None without the
+extra ``[control]``), and the details. ``--plant manipulator``
+(:mod:`clfadapt.experiments.bench_manipulator`; 40 batched, 6 single cases by default):
+``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
+``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``.
 """
 
 from __future__ import annotations
@@ -37,8 +42,9 @@ def _positive(kind: type) -> object:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--n-batch", type=_positive(int), default=8192)
-    p.add_argument("--n-single", type=_positive(int), default=20)
+    p.add_argument("--plant", choices=("ode", "manipulator"), default="ode")
+    p.add_argument("--n-batch", type=_positive(int), default=None)
+    p.add_argument("--n-single", type=_positive(int), default=None)
     p.add_argument("--n-peer", type=_positive(int), default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=_positive(int), default=None)
@@ -52,9 +58,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from clfadapt.experiments import bench_sweep
 
-    rep = bench_sweep.run_bench(args.n_batch, args.n_single, args.n_peer, args.seed,
-                                args.workers, args.duration, args.dt, out=sys.stdout)
-    print(bench_sweep.format_report(rep))
+    rep = bench_sweep.run_any(args.plant, args.n_batch, args.n_single, args.n_peer, args.seed,
+                              args.workers, args.duration, args.dt, out=sys.stdout)
+    print(bench_sweep.format_any(rep))
     if args.json is not None:
         write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
     return 0

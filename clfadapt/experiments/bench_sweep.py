@@ -32,7 +32,7 @@ from clfadapt.experiments import sweep, sweep_batch, sweep_scale
 from clfadapt.paper.ode_plant import PaperODEPlant
 from clfadapt.sim.batch_ode import simulate_batch
 
-__all__ = ["closed_loop", "format_report", "run_bench"]
+__all__ = ["PLANTS", "closed_loop", "format_any", "format_report", "run_any", "run_bench"]
 
 GRID_DT = 0.01  # [s] the grid the errors are taken on
 # the paper's example (C1, x0 = (5, -2, 0, 0), delta = 0) as a sweep case: the first peer row
@@ -80,6 +80,32 @@ def _load() -> float:
         return os.getloadavg()[0]
     except OSError:  # pragma: no cover - not on Linux
         return math.nan
+
+
+PLANTS = ("ode", "manipulator")  # --plant: the ODE's batched loop, the robot's compiled step
+
+
+def run_any(plant: str, n_batch: int | None, n_single: int | None, n_peer: int, seed: int,
+            workers: int | None, duration: float, dt: float,
+            out: TextIO | None = None) -> dict[str, Any]:
+    """:func:`run_bench` for ``ode``, :func:`clfadapt.experiments.bench_manipulator.run_bench`
+    for ``manipulator`` (None: each one's default number of cases)."""
+    if plant == "manipulator":
+        from clfadapt.experiments import bench_manipulator
+
+        return bench_manipulator.run_bench(n_batch or 40, n_single or 6, seed, workers,
+                                           duration, dt, out=out)
+    return run_bench(n_batch or 8192, n_single or 20, n_peer, seed, workers, duration, dt,
+                     out=out)
+
+
+def format_any(rep: dict[str, Any]) -> str:
+    """The table of either report."""
+    if rep.get("plant") == "manipulator":
+        from clfadapt.experiments import bench_manipulator
+
+        return bench_manipulator.format_report(rep)
+    return format_report(rep)
 
 
 def run_bench(n_batch: int = 8192, n_single: int = 20, n_peer: int = 3, seed: int = 0,

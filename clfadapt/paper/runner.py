@@ -129,8 +129,8 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         kwargs.update(keep=keep, log_every=out.log_every)
     if sc.plant != "ode" and out.log_every != 1:
         kwargs["mechanism_every"] = draw_every(out.log_every)[0]
-    if sc.plant == "manipulator":  # the compiled step where it takes the run (meta["loop"])
-        kwargs["compiled"] = True
+    if sc.plant == "manipulator" and os.environ.get("CLFADAPT_COMPILED", "1") != "0":
+        kwargs["compiled"] = True  # the compiled step where it takes the run (meta["loop"])
     partial = None if out.rrd is None else partial_path(out.rrd)
     try:
         rec = None if partial is None else _recorder(sc, out, peer_name or sc.law, partial,

@@ -519,7 +519,10 @@ def warm_up() -> float:
 
 def warm_up_in_background() -> bool:
     """Start :func:`warm_up` in a detached process, unless one started in the last
-    ``WARM_LOCK_S`` seconds (a lock file in the temp directory); True if it started one."""
+    ``WARM_LOCK_S`` seconds (a lock file in the temp directory) or ``$CLFADAPT_NO_BUILD`` is
+    set; True if it started one."""
+    if os.environ.get("CLFADAPT_NO_BUILD"):
+        return False
     lock = os.path.join(tempfile.gettempdir(), f"clfadapt-warm-{os.getuid()}.lock")
     try:
         if time.time() - os.stat(lock).st_mtime < WARM_LOCK_S:

@@ -1,0 +1,252 @@
+"""How fast the manipulator's sweep cases run (``scripts/bench_sweep.py --plant manipulator``):
+the Python single-run loop, the compiled single run, the sweep's batch (compiled runs on the
+process pool) and the bare engine, on the same cases, in one run.
+
+- **single**: the Python loop (:func:`clfadapt.sim.engine_loop._steps`), the first
+  ``n_single`` cases one after the other in this process.
+- **compiled**: the same cases on the compiled step (:mod:`clfadapt.sim.compiled`), in this
+  process; ``max_x1_error_m`` is the largest |X1| difference to the single runs, over every
+  sample of every case.
+- **batched**: all ``n_batch`` cases as ``scripts/sweep.py --plant manipulator --batch`` runs
+  them (compiled runs on ``workers`` processes); its records are compared with the Python
+  pool's (``scripts/sweep.py --plant manipulator``) on the first ``n_single`` cases.
+- **bare**: the same model and number of steps with zero torque (``mj_step`` in a loop: the
+  engine alone), on the same ``workers`` processes; and for comparison MuJoCo's own
+  ``mujoco.batch.Batch`` on ``workers`` threads.
+- **closed loop over bare step**: whole processes, side by side: a compiled run (no recording)
+  and a bare ``mj_step`` loop of the same model, each at two durations; the per-step cost is
+  the slope of the process CPU time (startup cancels), the ratio is compiled over bare.
+- **the paper's command**: wall time of ``sims/paper.py --plant manipulator --no-record``
+  with the Python loop (``CLFADAPT_COMPILED=0``), compiled with the kernel built, and the
+  first run with none built (it runs the Python loop and starts the build).
+
+Rates are 20-s cases per minute of wall time; on a shared machine compare the ratios, which
+are measured side by side (the JSON keeps the load average before and after).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TextIO
+
+import numpy as np
+
+from clfadapt.experiments import sweep, sweep_scale
+
+__all__ = ["bare_steps", "format_report", "run_bench"]
+
+_BARE = """
+import sys, mujoco
+from clfadapt import robots
+v = robots.get("manipulator").make_view(None)
+v.reset("home")
+mujoco.mj_step(v.model, v.data, nstep=int(sys.argv[1]))
+"""
+_COMPILED = """
+import sys
+from clfadapt.paper.scenarios import Scenario, run_engine
+res = run_engine(Scenario(plant="manipulator", duration=float(sys.argv[1])), compiled=True)
+assert res.meta["loop"] == "compiled", res.meta["loop"]
+"""
+
+
+def bare_steps(steps: int) -> float:
+    """Step the manipulator's model ``steps`` times with zero torque; the wall seconds."""
+    import mujoco
+
+    from clfadapt import robots
+
+    view = robots.get("manipulator").make_view(None)
+    view.reset("home")
+    t0 = time.perf_counter()
+    mujoco.mj_step(view.model, view.data, nstep=steps)
+    return time.perf_counter() - t0
+
+
+def _cpu_of(code: str, arg: str, env: dict[str, str] | None = None) -> float:
+    """CPU seconds (user + system) of a whole child process running ``code``."""
+    p = subprocess.Popen([sys.executable, "-c", code, arg], env=env)
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark child failed ({p.returncode}): {code[:60]!r}")
+    return ru.ru_utime + ru.ru_stime
+
+
+def _wall_of(args: list[str], env: dict[str, str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(args, env=env, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def _load() -> float:
+    try:
+        return os.getloadavg()[0]
+    except OSError:  # pragma: no cover - not on Linux
+        return math.nan
+
+
+def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int | None = None,
+              duration: float = 20.0, dt: float = 1e-3, rounds: int = 3,
+              long_factor: int = 10, out: TextIO | None = None) -> dict[str, Any]:
+    """Measure the rows; the report (the JSON of ``bench_sweep.py --plant manipulator``)."""
+    from clfadapt.sim import compiled
+
+    def say(text: str) -> None:
+        if out is not None:
+            print(text, file=out, flush=True)
+
+    workers = workers or sweep.default_workers()
+    n_single = min(n_single, n_batch)
+    cfg = sweep.make_config("manipulator", duration=duration, dt=dt)
+    steps = round(duration / dt)
+    why = compiled.available() or compiled.ready(wait=True)
+    if why is not None:
+        raise RuntimeError(f"no compiled step here: {why}")
+    load0 = _load()
+    seeds = sweep.case_seeds(seed, n_batch)
+
+    # single (Python) and compiled, case by case in this process, interleaved
+    single_wall = compiled_wall = 0.0
+    max_err = 0.0
+    same_status = True
+    for i, s in enumerate(seeds[:n_single]):
+        t0 = time.perf_counter()
+        _, py = sweep.simulate_case(i, s, cfg)
+        single_wall += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        _, cc = sweep.simulate_case(i, s, cfg, compiled=True)
+        compiled_wall += time.perf_counter() - t0
+        assert py is not None and cc is not None and cc.meta["loop"] == "compiled"
+        same_status &= (py.status, py.message, len(py.t)) == (cc.status, cc.message, len(cc.t))
+        if len(py.t) == len(cc.t):
+            max_err = max(max_err, float(np.max(np.abs(py.x[:, :2] - cc.x[:, :2]))))
+        else:
+            max_err = math.inf
+    say(f"single (Python) {n_single} cases: {single_wall:.2f} s; compiled: {compiled_wall:.2f} s;"
+        f" max |X1| difference {max_err:.1e} m")
+
+    # the sweep: Python pool (first n_single cases), batch = compiled on the pool (all)
+    pool = sweep_scale.run(cfg, n_single, seed, sweep_scale.Plan(workers=workers),
+                           progress=False)
+    t0 = time.perf_counter()
+    batched = sweep_scale.run(cfg, n_batch, seed, sweep_scale.Plan(workers=workers, batch=True),
+                              progress=False)
+    batch_wall = time.perf_counter() - t0
+    keys = ("status", "message", "settled", *sweep.METRIC_KEYS[1:])
+    table_rel = 0.0
+    for a, b in zip(pool["cases"], batched["cases"][:n_single], strict=True):
+        for k in keys:
+            va, vb = a.get(k), b.get(k)
+            if isinstance(va, float) and isinstance(vb, float):
+                table_rel = max(table_rel, abs(va - vb) / max(1.0, abs(va)))
+            elif va != vb:
+                table_rel = math.inf
+    say(f"batched (compiled on {workers} processes): {n_batch} cases in {batch_wall:.2f} s; "
+        f"table vs the Python pool: max relative difference {table_rel:.1e}")
+
+    # bare engine on the same processes, and MuJoCo's Batch on as many threads
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as ex:
+        list(ex.map(bare_steps, [steps] * n_batch))
+    bare_wall = time.perf_counter() - t0
+    import mujoco
+    import mujoco.batch
+
+    from clfadapt import robots
+
+    view = robots.get("manipulator").make_view(None)
+    view.reset("home")
+    b = mujoco.batch.Batch(view.model, nsim=n_batch, nthread=workers)
+    b.qpos = np.tile(view.data.qpos, (n_batch, 1))
+    t0 = time.perf_counter()
+    b.step(nstep=steps)
+    bare_batch_wall = time.perf_counter() - t0
+    say(f"bare engine: {n_batch} cases in {bare_wall:.2f} s on {workers} processes, "
+        f"{bare_batch_wall:.2f} s on mujoco.batch.Batch ({workers} threads)")
+
+    # whole processes: compiled run vs bare mj_step, per step from the slope
+    short, long = duration, duration * long_factor
+    per: dict[str, list[float]] = {"compiled": [], "bare": []}
+    for _ in range(rounds):
+        for name, code in (("compiled", _COMPILED), ("bare", _BARE)):
+            arg = (lambda T: str(T)) if name == "compiled" else (lambda T: str(round(T / dt)))
+            c_short = _cpu_of(code, arg(short))
+            c_long = _cpu_of(code, arg(long))
+            per[name].append((c_long - c_short) / (round(long / dt) - round(short / dt)))
+    ratios = [c / b for c, b in zip(per["compiled"], per["bare"], strict=True)]
+    say(f"per step, whole process: compiled {1e6 * min(per['compiled']):.2f} us, bare "
+        f"{1e6 * min(per['bare']):.2f} us (best of {rounds}); ratio median "
+        f"{float(np.median(ratios)):.2f}")
+
+    # the paper's command: Python loop, compiled (built), first run (none built)
+    cmd = [sys.executable, "sims/paper.py", "--plant", "manipulator", "--no-record"]
+    env = dict(os.environ)
+    walls: dict[str, list[float]] = {"python": [], "compiled": [], "first": []}
+    for _ in range(rounds):
+        walls["python"].append(_wall_of(cmd, {**env, "CLFADAPT_COMPILED": "0"}))
+        walls["compiled"].append(_wall_of(cmd, env))
+        with tempfile.TemporaryDirectory() as empty:
+            walls["first"].append(_wall_of(cmd, {**env, "CLFADAPT_CACHE_DIR": empty,
+                                                 "CLFADAPT_NO_BUILD": "1"}))
+    say("sims/paper.py --plant manipulator --no-record, wall (median): " + ", ".join(
+        f"{k} {float(np.median(v)):.2f} s" for k, v in walls.items()))
+    load1 = _load()
+
+    def rate(n: int, wall: float) -> float:
+        return n / wall * 60.0
+
+    bare_rate = rate(n_batch, bare_wall)
+    return {
+        "plant": "manipulator", "duration_s": duration, "dt_s": dt, "seed": seed,
+        "workers": workers, "n_batch": n_batch, "n_single": n_single,
+        "single_runs_per_min": rate(n_single, single_wall),
+        "compiled_runs_per_min": rate(n_single, compiled_wall),
+        "batched_runs_per_min": rate(n_batch, batch_wall),
+        "bare_runs_per_min": bare_rate,
+        "bare_mujoco_batch_runs_per_min": rate(n_batch, bare_batch_wall),
+        "batched_over_bare": rate(n_batch, batch_wall) / bare_rate,
+        "compiled_over_single": single_wall / compiled_wall,
+        "closed_loop_over_bare_step": float(np.median(ratios)),
+        "closed_loop_over_bare_step_rounds": ratios,
+        "compiled_step_us": [1e6 * v for v in per["compiled"]],
+        "bare_step_us": [1e6 * v for v in per["bare"]],
+        "max_x1_error_m": max_err, "same_statuses": bool(same_status),
+        "batch_table_vs_pool_max_rel_diff": table_rel,
+        "paper_command_wall_s": {k: float(np.median(v)) for k, v in walls.items()},
+        "paper_command_wall_s_rounds": walls,
+        "load_avg_before": load0, "load_avg_after": load1,
+    }
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    """The table people read."""
+    w = rep["paper_command_wall_s"]
+    return "\n".join([
+        f"{rep['duration_s']:g}-s manipulator cases of the sweep, seed {rep['seed']}, "
+        f"load average {rep['load_avg_before']:.2f} -> {rep['load_avg_after']:.2f}",
+        "| loop | cases | processes | runs/min |",
+        "|---|---|---|---|",
+        f"| Python single run | {rep['n_single']} | 1 | {rep['single_runs_per_min']:.0f} |",
+        f"| compiled single run | {rep['n_single']} | 1 | {rep['compiled_runs_per_min']:.0f} |",
+        f"| batch (compiled, process pool) | {rep['n_batch']} | {rep['workers']} | "
+        f"{rep['batched_runs_per_min']:.0f} |",
+        f"| bare engine (zero torque) | {rep['n_batch']} | {rep['workers']} | "
+        f"{rep['bare_runs_per_min']:.0f} |",
+        f"| bare engine, mujoco.batch.Batch | {rep['n_batch']} | {rep['workers']} threads | "
+        f"{rep['bare_mujoco_batch_runs_per_min']:.0f} |",
+        f"closed loop over bare mj_step, per step, whole process: "
+        f"{rep['closed_loop_over_bare_step']:.2f}x (rounds: "
+        + ", ".join(f"{r:.2f}" for r in rep["closed_loop_over_bare_step_rounds"]) + ")",
+        f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
+        f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
+        f"; batch table vs the Python pool: {rep['batch_table_vs_pool_max_rel_diff']:.1e}",
+        f"sims/paper.py --plant manipulator --no-record: Python loop {w['python']:.2f} s, "
+        f"compiled {w['compiled']:.2f} s, first run with no kernel built {w['first']:.2f} s",
+    ])
