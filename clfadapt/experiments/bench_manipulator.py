@@ -32,7 +32,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TextIO
 
 import numpy as np
@@ -69,6 +68,27 @@ def bare_steps(steps: int) -> float:
     return time.perf_counter() - t0
 
 
+def bare_chunk(cfg: sweep.Config, items: list[tuple[int, int]]) -> list[dict[str, Any]]:
+    """A sweep task's worth of bare cases (a fresh model each, as a sweep case has; zero
+    torque), for the engines of :mod:`clfadapt.experiments.engines`."""
+    steps = round(cfg.duration / cfg.dt)
+    return [{"index": i, "status": "completed", "wall_s": bare_steps(steps)} for i, _ in items]
+
+
+def _bare_pool(cfg: sweep.Config, n: int, seed: int, workers: int) -> float:
+    """Wall seconds of n bare cases on the sweep's engine, split into tasks as the sweep."""
+    from clfadapt.experiments import engines
+
+    items = list(enumerate(sweep.case_seeds(seed, n)))
+    plan = sweep_scale.Plan(workers=workers, batch=True)
+    t0 = time.perf_counter()
+    with engines.make_engine(workers, None) as engine:
+        tasks, _ = sweep_scale.split_tasks(items, plan, engine.workers)
+        for _ in engine.run(bare_chunk, cfg, tasks):
+            pass
+    return time.perf_counter() - t0
+
+
 def _cpu_of(code: str, arg: str, env: dict[str, str] | None = None) -> float:
     """CPU seconds (user + system) of a whole child process running ``code``."""
     p = subprocess.Popen([sys.executable, "-c", code, arg], env=env)
@@ -94,7 +114,8 @@ def _load() -> float:
 
 def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int | None = None,
               duration: float = 20.0, dt: float = 1e-3, rounds: int = 3,
-              long_factor: int = 10, out: TextIO | None = None) -> dict[str, Any]:
+              long_factor: int = 10, batch_rounds: int = 2,
+              out: TextIO | None = None) -> dict[str, Any]:
     """Measure the rows; the report (the JSON of ``bench_sweep.py --plant manipulator``)."""
     from clfadapt.sim import compiled
 
@@ -132,13 +153,18 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
     say(f"single (Python) {n_single} cases: {single_wall:.2f} s; compiled: {compiled_wall:.2f} s;"
         f" max |X1| difference {max_err:.1e} m")
 
-    # the sweep: Python pool (first n_single cases), batch = compiled on the pool (all)
+    # the sweep: Python pool (first n_single cases); batch = compiled on the pool (all) and
+    # the bare engine on the same pool, interleaved; MuJoCo's Batch on as many threads
     pool = sweep_scale.run(cfg, n_single, seed, sweep_scale.Plan(workers=workers),
                            progress=False)
-    t0 = time.perf_counter()
-    batched = sweep_scale.run(cfg, n_batch, seed, sweep_scale.Plan(workers=workers, batch=True),
-                              progress=False)
-    batch_wall = time.perf_counter() - t0
+    batch_walls, bare_walls = [], []
+    for _ in range(batch_rounds):
+        t0 = time.perf_counter()
+        batched = sweep_scale.run(cfg, n_batch, seed,
+                                  sweep_scale.Plan(workers=workers, batch=True), progress=False)
+        batch_walls.append(time.perf_counter() - t0)
+        bare_walls.append(_bare_pool(cfg, n_batch, seed, workers))
+    batch_wall, bare_wall = float(np.median(batch_walls)), float(np.median(bare_walls))
     keys = ("status", "message", "settled", *sweep.METRIC_KEYS[1:])
     table_rel = 0.0
     for a, b in zip(pool["cases"], batched["cases"][:n_single], strict=True):
@@ -148,14 +174,6 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
                 table_rel = max(table_rel, abs(va - vb) / max(1.0, abs(va)))
             elif va != vb:
                 table_rel = math.inf
-    say(f"batched (compiled on {workers} processes): {n_batch} cases in {batch_wall:.2f} s; "
-        f"table vs the Python pool: max relative difference {table_rel:.1e}")
-
-    # bare engine on the same processes, and MuJoCo's Batch on as many threads
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(workers) as ex:
-        list(ex.map(bare_steps, [steps] * n_batch))
-    bare_wall = time.perf_counter() - t0
     import mujoco
     import mujoco.batch
 
@@ -163,13 +181,15 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
 
     view = robots.get("manipulator").make_view(None)
     view.reset("home")
-    b = mujoco.batch.Batch(view.model, nsim=n_batch, nthread=workers)
-    b.qpos = np.tile(view.data.qpos, (n_batch, 1))
+    mb = mujoco.batch.Batch(view.model, nsim=n_batch, nthread=workers)
+    mb.qpos = np.tile(view.data.qpos, (n_batch, 1))
     t0 = time.perf_counter()
-    b.step(nstep=steps)
+    mb.step(nstep=steps)
     bare_batch_wall = time.perf_counter() - t0
-    say(f"bare engine: {n_batch} cases in {bare_wall:.2f} s on {workers} processes, "
-        f"{bare_batch_wall:.2f} s on mujoco.batch.Batch ({workers} threads)")
+    say(f"{n_batch} cases on {workers} processes (median of {batch_rounds}): batch (compiled) "
+        f"{batch_wall:.2f} s, bare engine {bare_wall:.2f} s; mujoco.batch.Batch bare "
+        f"({workers} threads) {bare_batch_wall:.2f} s; the batch's table vs the Python "
+        f"pool's: max relative difference {table_rel:.1e}")
 
     # whole processes: compiled run vs bare mj_step, per step from the slope
     short, long = duration, duration * long_factor
@@ -211,6 +231,7 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
         "batched_runs_per_min": rate(n_batch, batch_wall),
         "bare_runs_per_min": bare_rate,
         "bare_mujoco_batch_runs_per_min": rate(n_batch, bare_batch_wall),
+        "batched_wall_s_rounds": batch_walls, "bare_wall_s_rounds": bare_walls,
         "batched_over_bare": rate(n_batch, batch_wall) / bare_rate,
         "compiled_over_single": single_wall / compiled_wall,
         "closed_loop_over_bare_step": float(np.median(ratios)),
