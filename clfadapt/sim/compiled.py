@@ -40,64 +40,23 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["ControllerW", "Prepared", "available", "prepare", "ready", "run_steps", "unsupported",
-           "warm_up"]
+from clfadapt.sim.compiled_abi import (
+    COMMIT,
+    DIVERGED,
+    DONE,
+    ENGINE_BAD,
+    FP,
+    IP,
+    LAW_FAIL,
+    PP,
+    STATE_FAIL,
+    TAU_BAD,
+)
 
-# codes the kernel returns with
-DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
+__all__ = ["ControllerW", "Prepared", "available", "build", "cache_dir", "prepare", "ready",
+           "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
-
-class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
-    step1: int
-    step2: int
-    model: int
-    data: int
-    efc: int  # the offset of the efc_J pointer in mjData
-    M: int
-    qvel: int
-    qpos: int
-    bias: int
-    ctrl: int
-    qfrc: int
-    warn: int
-    wl: int
-    masks: int
-    gi: int
-    gf: int
-    lp: int
-    hp: int
-    Cw: int
-    table: int
-    st: int
-    snap_rows: int
-    snap_src: int
-    anchor_rows: int
-    anchor_src: int
-
-
-class _IP(NamedTuple):  # its integers
-    i: int
-    stop_at: int
-    resume: int
-    steps: int
-    warn0: int
-    has_w: int
-    every: int
-    nw: int
-    wstride: int
-    ncols: int
-    snap_w: int
-    anchor_w: int
-
-
-class _FP(NamedTuple):  # its floats
-    dt: int
-    lim2: int
-    limit: int
-
-
-PP, IP, FP = _PP(*range(len(_PP._fields))), _IP(*range(len(_IP._fields))), _FP(0, 1, 2)
-KERNEL_SOURCES = ("compiled.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
+KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -248,19 +207,28 @@ def _engine() -> tuple[int, int]:
 def _efc_offset(d: Any) -> int:
     """Offset [bytes] of the ``efc_J`` pointer inside the ``mjData`` struct.
 
-    The constraint arrays live in the arena and are placed by each step, so the kernel reads
-    the pointer every step. Its place in the struct is where the struct holds the address of
-    ``d.efc_J``'s memory (found once per process, checked for uniqueness).
+    The constraint arrays live in the arena, placed anew by each step, so the kernel reads
+    the pointer every step. Its place in the struct is the first word that holds the address
+    of ``d.efc_J``'s memory and is followed by that of ``d.efc_pos`` (their order in
+    ``mjData``), read front to back in small blocks (the ``efc_`` pointers are followed by
+    more fields, so nothing past the struct is read); once per process.
     """
     key = id(type(d))
     if key not in _EFC_OFFSET:
-        p = d.efc_J.ctypes.data
-        size = 1 << 18
-        words = np.frombuffer(ctypes.string_at(d._address, size), dtype=np.uint64)
-        hits = np.flatnonzero(words == np.uint64(p))
-        if hits.size != 1:
-            raise LookupError(f"efc_J's pointer found {hits.size} times in mjData")
-        _EFC_OFFSET[key] = int(hits[0]) * 8
+        if d.nefc == 0 or d.efc_J.size == 0 or d.efc_pos.size == 0:
+            raise LookupError("no constraint rows yet (mj_forward first)")
+        p = np.uint64(d.efc_J.ctypes.data)
+        after = np.uint64(d.efc_pos.ctypes.data)
+        block = 256
+        for start in range(0, 1 << 19, block):
+            words = np.frombuffer(ctypes.string_at(d._address + start, block), dtype=np.uint64)
+            for h in np.flatnonzero(words == p).tolist():
+                at = start + 8 * h
+                pair = np.frombuffer(ctypes.string_at(d._address + at, 16), dtype=np.uint64)
+                if pair[1] == after:
+                    _EFC_OFFSET[key] = at
+                    return at
+        raise LookupError("efc_J's pointer is not in mjData")  # pragma: no cover
     return _EFC_OFFSET[key]
 
 

@@ -5,7 +5,7 @@ Low-level helpers (numba intrinsics: a call through a C address, loads from an a
 bitcasts, fma), the law of :mod:`clfadapt.taskspace.law_compiled` jitted, the manipulator's
 task-space state (``ManipulatorView._update``, in the same order of operations) and the loop,
 ``kernel(pp, ip, fp) -> code``, a C function over three arrays of its arguments (addresses,
-integers, floats: :data:`clfadapt.sim.compiled.PP` ...). No Python object, allocation or
+integers, floats: :data:`clfadapt.sim.compiled_abi.PP` ...). No Python object, allocation or
 exception is in it (``error_model="numpy"``, pointers instead of arrays), so its object code
 needs nothing of numba's at run time.
 """
@@ -21,7 +21,7 @@ from numba import cfunc, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from clfadapt.sim import compiled as c
+from clfadapt.sim import compiled_abi as c
 from clfadapt.taskspace import law_compiled
 
 __all__ = ["build"]

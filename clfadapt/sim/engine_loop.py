@@ -174,9 +174,12 @@ def simulate_engine(
                                         else np.asarray(c_hat0, dtype=float))
         note = None if why is None else f"compiled step does not take {why} yet"
         if why is None:
-            prepared = compiled_step.prepare(view, controller, stages, buf, probe, steps, dt,
-                                             limit, c_hat0, W_fn, _BAD_IDX, _STEP1_BAD)
-            note = compiled_step.ready(wait=compiled == "wait")
+            try:
+                prepared = compiled_step.prepare(view, controller, stages, buf, probe, steps,
+                                                 dt, limit, c_hat0, W_fn, _BAD_IDX, _STEP1_BAD)
+                note = compiled_step.ready(wait=compiled == "wait")
+            except (LookupError, ValueError) as exc:  # an engine it cannot bind
+                note = f"compiled step cannot bind this run: {exc}"
             if note is not None:
                 prepared = None
         info_loop["loop"] = "compiled" if note is None else f"python ({note})"

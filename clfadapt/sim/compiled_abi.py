@@ -1,0 +1,65 @@
+"""The compiled kernel's interface (:mod:`clfadapt.sim.compiled_kernel`): the codes it returns
+and the slots of its three argument arrays. Part of the built kernel's cache key: a change
+here rebuilds it (:func:`clfadapt.sim.compiled.build`)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "FP", "IP", "LAW_FAIL", "PP",
+           "STATE_FAIL", "TAU_BAD"]
+
+# codes the kernel returns with
+DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
+
+
+class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
+    step1: int
+    step2: int
+    model: int
+    data: int
+    efc: int  # the offset of the efc_J pointer in mjData
+    M: int
+    qvel: int
+    qpos: int
+    bias: int
+    ctrl: int
+    qfrc: int
+    warn: int
+    wl: int
+    masks: int
+    gi: int
+    gf: int
+    lp: int
+    hp: int
+    Cw: int
+    table: int
+    st: int
+    snap_rows: int
+    snap_src: int
+    anchor_rows: int
+    anchor_src: int
+
+
+class _IP(NamedTuple):  # its integers
+    i: int
+    stop_at: int
+    resume: int
+    steps: int
+    warn0: int
+    has_w: int
+    every: int
+    nw: int
+    wstride: int
+    ncols: int
+    snap_w: int
+    anchor_w: int
+
+
+class _FP(NamedTuple):  # its floats
+    dt: int
+    lim2: int
+    limit: int
+
+
+PP, IP, FP = _PP(*range(len(_PP._fields))), _IP(*range(len(_IP._fields))), _FP(0, 1, 2)
