@@ -208,3 +208,14 @@ def test_cpython_hypot_bit_for_bit() -> None:
            if not (_py_hypot(x, y) == math.hypot(x, y)
                    or (math.isnan(_py_hypot(x, y)) and math.isnan(math.hypot(x, y))))]
     assert bad == []
+
+
+def test_sweep_batch_on_the_manipulator_equals_the_pool() -> None:
+    from clfadapt.experiments import sweep, sweep_batch
+
+    cfg = sweep.make_config("manipulator", duration=0.3)
+    items = list(enumerate(sweep.case_seeds(11, 3)))
+    ref = sweep.run_chunk(cfg, items)
+    got = sweep_batch.run_batch_chunk(cfg, items)
+    assert got == ref and len(got) == 3
+    assert {r["status"] for r in ref} == {"completed"}
