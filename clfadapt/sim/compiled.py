@@ -404,7 +404,8 @@ def ready(wait: bool) -> str | None:
     except (OSError, LookupError, RuntimeError) as exc:  # pragma: no cover
         return f"the kernel could not be built or loaded ({exc})"
     warm_up_in_background()
-    return "the compiled step is being built for the next runs"
+    return (f"the compiled step is being built for the next runs; "
+            f"log {os.path.join(cache_dir(), 'build.log')}")
 
 
 def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -506,9 +507,24 @@ def warm_up_in_background() -> bool:
         return False
     code = "from clfadapt.sim.compiled import warm_up; warm_up()"
     try:
+        log = open(build_log(), "wb")  # the child writes it; closed below
+    except OSError:
+        log = None
+    try:
         subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL if log is None else log,
                          start_new_session=True, close_fds=True)
     except OSError:
         return False
+    finally:
+        if log is not None:
+            log.close()
     return True
+
+
+def build_log() -> str:
+    """Where the background build writes what went wrong (empty when it went well)."""
+    d = cache_dir()
+    os.makedirs(d, exist_ok=True)
+    return os.path.join(d, "build.log")
