@@ -1,0 +1,530 @@
+"""The engine loop's step, compiled: one loop in machine code that calls MuJoCo's ``mj_step1``
+and ``mj_step2`` through their C addresses and does everything between them itself.
+
+It is :func:`clfadapt.sim.engine_loop._steps` for the runs it supports (:func:`unsupported`
+says which), step for step and in the same order::
+
+    mj_step1 -> the manipulator's task-space state (ManipulatorView._update's arithmetic)
+    -> cond(J) and divergence checks -> the law (clfadapt.taskspace.law_compiled) -> W
+    -> the geometry probe's rows -> one row of the Buffers table -> [chunk: back to Python]
+    -> non-finite tau check -> the hidden force (C, delta(t), NaN fault) -> ctrl,
+    qfrc_applied -> mj_step2 -> MuJoCo's warning counters -> Chat += dt Chat'
+
+It returns to Python at every chunk boundary of the table (where the Python loop commits:
+the probe's loop-closure check, the sink, the signals) and at every stop; the stop's message
+is then worded by the same Python code as in the Python loop (a singular configuration is
+raised by ``view.state()`` itself on the same engine state), so the statuses, the times and
+the messages are the Python loop's. Why this mechanism and what it measures:
+``docs/compiled.md``.
+
+Building and loading. numba compiles the loop (:mod:`clfadapt.sim.compiled_kernel`, several
+seconds) into object code, which is kept in the user's cache folder (:func:`cache_dir`),
+keyed by the sources, the versions and the CPU. A run loads it with llvmlite alone (tens of
+milliseconds; numba is not imported) and calls it through ctypes. Where there is no built
+kernel yet, a run takes the Python step and starts the build in a background process
+(:func:`warm_up_in_background`), so the first run is not slower than the Python loop; the
+next runs are compiled. ``compiled="wait"`` builds it in the calling process instead.
+Where numba or llvmlite cannot be imported, the engine loop runs the Python step and says
+why in ``meta["loop"]``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from clfadapt.sim.compiled_abi import (
+    COMMIT,
+    DIVERGED,
+    DONE,
+    ENGINE_BAD,
+    FP,
+    IP,
+    LAW_FAIL,
+    PP,
+    STATE_FAIL,
+    TAU_BAD,
+)
+
+__all__ = ["ControllerW", "Prepared", "available", "build", "cache_dir", "prepare", "ready",
+           "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
+
+KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
+_LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
+
+
+def cache_dir() -> str:
+    """Where built kernels are kept: ``$CLFADAPT_CACHE_DIR``, else ``$XDG_CACHE_HOME/clfadapt``,
+    else ``~/.cache/clfadapt`` (a read-only package folder needs nothing written next to it)."""
+    env = os.environ.get("CLFADAPT_CACHE_DIR")
+    if env:
+        return env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "clfadapt")
+
+
+def _key() -> str:
+    """The cache key: the kernel's sources, llvmlite's and numba's versions, the CPU."""
+    import hashlib
+    from importlib import metadata
+
+    import llvmlite.binding as llvm
+
+    h = hashlib.sha256()
+    here = os.path.dirname(os.path.abspath(__file__))
+    for rel in KERNEL_SOURCES:
+        with open(os.path.normpath(os.path.join(here, rel)), "rb") as fh:
+            h.update(fh.read())
+    for dist in ("numba", "llvmlite"):
+        try:
+            h.update(metadata.version(dist).encode())
+        except metadata.PackageNotFoundError:
+            h.update(b"?")
+    h.update(llvm.get_host_cpu_name().encode())
+    h.update(llvm.get_host_cpu_features().flatten().encode())
+    h.update(sys.version.encode())
+    return h.hexdigest()[:24]
+
+
+def _paths() -> tuple[str, str]:
+    key = _key()
+    d = cache_dir()
+    return os.path.join(d, f"kernel-{key}.o"), os.path.join(d, f"kernel-{key}.json")
+
+
+# symbols the kernel's object code may use: libm's, and those of numba's cfunc wrapper on
+# its exception path, the CPython API's (resolved) and numba's own (stubbed: no-ops). The
+# path is dead: the kernel raises nothing (no raise, numpy's error model: IEEE division, no
+# bounds checks, no allocation), so its status is always OK.
+_LIBM = ("sin", "tanh", "fma", "sqrt")
+_STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
+          "numba_runtime_build_excinfo_struct", "NRT_Free")
+
+
+def build(write: bool = True) -> tuple[bytes, str, list[str]]:
+    """Compile the kernel with numba (seconds) and keep it in :func:`cache_dir`."""
+    import json
+
+    from clfadapt.sim import compiled_kernel
+
+    obj, name, declared = compiled_kernel.build()
+    bad = [s for s in declared
+           if s not in _LIBM and s not in _STUBS and not s.startswith(("Py", "_Py"))]
+    if bad:
+        raise LookupError(f"the kernel needs symbols a loaded kernel lacks: {bad}")
+    if write:
+        obj_path, meta_path = _paths()
+        os.makedirs(os.path.dirname(obj_path), exist_ok=True)
+        for path, data in ((obj_path, obj),
+                           (meta_path, json.dumps({"name": name, "declared": declared}).encode())):
+            tmp = f"{path}.{os.getpid()}.tmp"
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)  # atomic: a reader sees all or nothing
+    return obj, name, declared
+
+
+def _load() -> Any:
+    """The built kernel as a ctypes function, from the cache; None where none is built."""
+    if _LOADED:
+        return _LOADED[0]
+    import json
+
+    import llvmlite.binding as llvm
+
+    obj_path, meta_path = _paths()
+    try:
+        with open(meta_path, "rb") as fh:
+            meta = json.loads(fh.read())
+        with open(obj_path, "rb") as fh:
+            obj = fh.read()
+    except (OSError, ValueError):
+        return None
+    for sym in meta["declared"]:  # every symbol resolves here, or the kernel is not loaded
+        if sym in _STUBS:
+            continue
+        lib = ctypes.pythonapi if sym.startswith(("Py", "_Py")) else ctypes.CDLL(None)
+        try:
+            llvm.add_symbol(sym, ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value)
+        except AttributeError:
+            return None
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    tm = llvm.Target.from_default_triple().create_target_machine()
+    stubs = "".join(f"define void @{s}(ptr %p) {{\n  ret void\n}}\n" for s in _STUBS)
+    engine = llvm.create_mcjit_compiler(llvm.parse_assembly(stubs), tm)
+    engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+    engine.finalize_object()
+    addr = engine.get_function_address(meta["name"])
+    if not addr:
+        return None
+    # PYFUNCTYPE keeps the GIL: MuJoCo's warning callback is a Python function
+    fn = ctypes.PYFUNCTYPE(ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(addr)
+    _LOADED[:] = [fn, engine]
+    return fn
+
+
+def available() -> str | None:
+    """None when the compiled step can run here (built or not), else why not."""
+    try:
+        import llvmlite.binding  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - llvmlite has wheels where numba has
+        return f"llvmlite cannot be imported ({exc})"
+    try:
+        _engine()
+    except (OSError, LookupError) as exc:
+        return f"libmujoco is not usable from ctypes ({exc})"
+    return None
+
+
+_ENGINE: tuple[int, int] | None = None
+_EFC_OFFSET: dict[int, int] = {}
+
+
+def _engine() -> tuple[int, int]:
+    """(address of mj_step1, of mj_step2) in the libmujoco the bindings use."""
+    global _ENGINE
+    if _ENGINE is None:
+        import mujoco
+
+        folder = os.path.dirname(mujoco.__file__)
+        names = sorted(n for n in os.listdir(folder) if n.startswith("libmujoco.so"))
+        if not names:
+            raise LookupError(f"no libmujoco.so in {folder}")
+        lib = ctypes.CDLL(os.path.join(folder, names[-1]))
+        _ENGINE = (ctypes.cast(lib.mj_step1, ctypes.c_void_p).value or 0,
+                   ctypes.cast(lib.mj_step2, ctypes.c_void_p).value or 0)
+    return _ENGINE
+
+
+def _efc_offset(d: Any) -> int:
+    """Offset [bytes] of the ``efc_J`` pointer inside the ``mjData`` struct.
+
+    The constraint arrays live in the arena, placed anew by each step, so the kernel reads
+    the pointer every step. Its place in the struct is the first word that holds the address
+    of ``d.efc_J``'s memory and is followed by that of ``d.efc_pos`` (their order in
+    ``mjData``), read front to back in small blocks (the ``efc_`` pointers are followed by
+    more fields, so nothing past the struct is read); once per process.
+    """
+    key = id(type(d))
+    if key not in _EFC_OFFSET:
+        if d.nefc == 0 or d.efc_J.size == 0 or d.efc_pos.size == 0:
+            raise LookupError("no constraint rows yet (mj_forward first)")
+        p = np.uint64(d.efc_J.ctypes.data)
+        after = np.uint64(d.efc_pos.ctypes.data)
+        block = 256
+        for start in range(0, 1 << 19, block):
+            words = np.frombuffer(ctypes.string_at(d._address + start, block), dtype=np.uint64)
+            for h in np.flatnonzero(words == p).tolist():
+                at = start + 8 * h
+                pair = np.frombuffer(ctypes.string_at(d._address + at, 16), dtype=np.uint64)
+                if pair[1] == after:
+                    _EFC_OFFSET[key] = at
+                    return at
+        raise LookupError("efc_J's pointer is not in mjData")  # pragma: no cover
+    return _EFC_OFFSET[key]
+
+
+def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
+                c_hat: np.ndarray) -> str | None:
+    """None when :func:`run_steps` reproduces this run, else what it does not take yet
+    (the words of ``meta["loop"]``'s note)."""
+    from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
+    from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
+    from clfadapt.sim.stages import HiddenForce
+    from clfadapt.taskspace.law_compiled import Unsupported, pack_law
+
+    why = available()
+    if why is not None:
+        return why
+    if type(view) is not ManipulatorView:
+        return f"the {type(view).__name__} view"
+    if type(probe) is not PlanarPMProbe:
+        return "this geometry probe"
+    for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),
+                       ("reference", "a reference (--reference)"),
+                       ("actuator", "an actuator stage (--fault, --torque-limit)"),
+                       ("model", "a controller model (--model-error, --payload)")):
+        if getattr(stages, name) is not None:
+            return what
+    if type(stages.plant) is not HiddenForce:
+        return f"the plant stage {type(stages.plant).__name__}"
+    delta = stages.plant.delta
+    if type(delta) not in (ConstantDelta, SinusoidDelta) or delta.time_only() is None:
+        return f"the delta profile {type(delta).__name__}"
+    if c_hat.shape != (2, 2):
+        return f"an estimate of shape {c_hat.shape}"
+    if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
+        return "this W function"
+    try:
+        pack_law(controller, view.k)
+    except Unsupported as exc:
+        return str(exc)
+    return None
+
+
+class ControllerW:
+    """``(V, Chat) -> ctrl.W(V, Chat, C)``: a W the compiled step can compute itself."""
+
+    __slots__ = ("C", "ctrl")
+
+    def __init__(self, ctrl: Any, C: np.ndarray) -> None:
+        self.ctrl, self.C = ctrl, C
+
+    def __call__(self, V: float, c_hat: np.ndarray) -> float:
+        return float(self.ctrl.W(V, c_hat, self.C))
+
+
+def _hidden_params(plant: Any) -> np.ndarray:
+    """[kind (0 constant, 1 sinusoid), C (4), a (2), omega (2), phase (2), nan_from]."""
+    from clfadapt.paper.deltas import ConstantDelta
+
+    hp = np.zeros(12)
+    hp[1:5] = plant._k
+    delta = plant.delta
+    if type(delta) is ConstantDelta:
+        hp[5:7] = delta.constant()
+    else:
+        hp[0] = 1.0
+        hp[5:7], hp[7:9], hp[9:11] = delta.amplitude, delta.omega, delta.phase
+    hp[11] = plant.nan_from
+    return hp
+
+
+def _geometry(view: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The view's hot-path indices (int64) and constants (float64) for the kernel."""
+    gi = np.zeros(42, dtype=np.int64)
+    gf = np.zeros(8)
+    gi[0:12] = view._gidx
+    for c, (o, ia, ip, ka, kb, kc, sg) in enumerate(view._chains):
+        gi[12 + 6 * c:18 + 6 * c] = (o, ia, ip, ka, kb, kc)
+        gf[c] = sg
+    gi[30:37] = view._ee_idx
+    gi[37:40] = view._actuator_ids
+    gi[40:42] = view._ee_dofs
+    gf[3:5] = view._off
+    gf[5], gf[6] = view._tx, view._ty
+    gf[7] = view.cond_max
+    return gi, gf
+
+
+class Prepared(NamedTuple):
+    """A run's arguments for the kernel: its three argument arrays and what they point to
+    (kept alive with them)."""
+
+    pp: np.ndarray  # int64 addresses (PP)
+    ip: np.ndarray  # int64 integers (IP); ip[IP.i] is the sample the kernel stopped at
+    fp: np.ndarray  # float64 (FP)
+    st: np.ndarray  # carried: [Chat (4), x (4), cond, Chat' (4), tau (k), J (2 k)]
+    wl: np.ndarray  # the warning counters last seen
+    masks: np.ndarray  # [bad, bad in mj_step1] over the counters
+    keep: tuple[Any, ...]  # the arrays the addresses point into
+
+
+def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
+            dt: float, limit: float, c_hat0: np.ndarray | None, W_fn: Any,
+            bad_idx: tuple[int, ...], step1_bad: tuple[int, ...]) -> Prepared:
+    """The kernel's arguments for a run :func:`unsupported` accepts (before its loop)."""
+    from clfadapt.taskspace.law_compiled import pack_law
+
+    m, d = view.model, view.data
+    c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
+    k = view.k
+    lp = pack_law(controller, k)
+    has_w = W_fn is not None
+    Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
+    hp = _hidden_params(stages.plant)
+    gi, gf = _geometry(view)
+    fn1, fn2 = _engine()
+    st = np.zeros(13 + 3 * k)
+    st[0:4] = c_hat.reshape(-1)
+    warnings = d.warning.number  # live view of the counters (int32, strided)
+    wl = warnings.astype(np.int64)
+    masks = np.zeros((2, wl.size), dtype=np.int64)
+    masks[0, list(bad_idx)] = 1
+    masks[1, list(step1_bad)] = 1
+    snap_rows, snap_src = probe.snapshot
+    draw = probe.step is not None
+    anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
+    anchor_src = probe.anchor_src if draw else np.zeros(1)
+    arrays = {"M": d.M, "qvel": d.qvel, "qpos": d.qpos, "bias": d.qfrc_bias, "ctrl": d.ctrl,
+              "qfrc": d.qfrc_applied, "wl": wl, "masks": masks, "gi": gi, "gf": gf,
+              "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
+              "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
+              "anchor_src": anchor_src}
+    for name, arr in arrays.items():
+        want = np.int64 if name in ("wl", "masks", "gi") else np.float64
+        if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
+            raise ValueError(f"compiled step: {name} is not a writable C {want.__name__} array")
+    if warnings.dtype != np.int32 or warnings.strides[0] % 4:
+        raise ValueError("compiled step: unexpected layout of mjData.warning")
+    pp = np.zeros(len(PP), dtype=np.int64)
+    pp[PP.step1], pp[PP.step2], pp[PP.model], pp[PP.data] = fn1, fn2, m._address, d._address
+    pp[PP.efc] = _efc_offset(d)
+    pp[PP.warn] = warnings.ctypes.data
+    for name, arr in arrays.items():
+        pp[getattr(PP, name)] = arr.ctypes.data
+    ip = np.zeros(len(IP), dtype=np.int64)
+    ip[IP.steps] = steps
+    ip[IP.warn0] = int(np.sum(wl * masks[0]))
+    ip[IP.has_w] = has_w
+    ip[IP.every] = probe.every if draw else 0
+    ip[IP.nw] = wl.size
+    ip[IP.wstride] = warnings.strides[0] // 4
+    ip[IP.ncols] = buf.table.shape[1]
+    ip[IP.snap_w] = snap_src.size
+    ip[IP.anchor_w] = anchor_src.size
+    if snap_rows.shape[1:] != (snap_src.size,) or (draw and anchor_rows.shape[1:] != (
+            anchor_src.size,)):
+        raise ValueError("compiled step: the probe's rows do not match its sources")
+    fp = np.array([dt, limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0, float(limit)])
+    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()))
+
+
+def ready(wait: bool) -> str | None:
+    """None when the built kernel is loaded (from the cache; with ``wait``, built now if
+    need be), else why not; a warm-up process then builds it for the next runs."""
+    try:
+        if _load() is not None:
+            return None
+        if wait:
+            build()
+            if _load() is not None:
+                return None
+            return "the built kernel could not be loaded"  # pragma: no cover
+    except ImportError as exc:  # pragma: no cover - numba has wheels where the package runs
+        return f"numba cannot be imported ({exc})"
+    except (OSError, LookupError, RuntimeError) as exc:  # pragma: no cover
+        return f"the kernel could not be built or loaded ({exc})"
+    warm_up_in_background()
+    return (f"the compiled step is being built for the next runs; "
+            f"log {os.path.join(cache_dir(), 'build.log')}")
+
+
+def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
+              engine_said: list[str]) -> None:
+    """:func:`clfadapt.sim.engine_loop._steps` compiled (for a run :func:`unsupported`
+    accepts and :func:`ready` found ready): the same rows, commits, stops and messages."""
+    from clfadapt.sim.buffers import divergence_message
+
+    steps, dt, limit = int(prep.ip[IP.steps]), float(prep.fp[FP.dt]), float(prep.fp[FP.limit])
+    warnings = view.data.warning.number
+    st, wl, masks, ip = prep.st, prep.wl, prep.masks, prep.ip
+    run = _load()
+    pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
+    ip[IP.stop_at] = buf.commit(0)
+    ip[IP.i] = ip[IP.resume] = 0
+    while True:
+        code = run(pp_a, ip_a, fp_a)
+        i = int(ip[IP.i])
+        t = end.t = i * dt
+        view.last_cond = float(st[8])
+        if code == COMMIT:
+            end.samples = i + 1
+            probe.sync(i + 1)
+            if probe.cut(end, dt):
+                return
+            ip[IP.stop_at] = buf.commit(i + 1)
+            ip[IP.resume] = 1
+            continue
+        if code == DONE:
+            end.samples = steps + 1
+            return
+        if code == STATE_FAIL:  # the view raises it itself, in its own words
+            end.samples = i
+            view.state()
+            raise RuntimeError(f"compiled step: state() at t = {t:.4f} s did not fail")
+        x = st[4:8].copy()
+        if code == DIVERGED:
+            end.samples = i
+            msg = divergence_message(x, t, limit) or (
+                f"state diverged: |x| = {float(np.sqrt(x @ x)):.3g} > {limit:.3g} at "
+                f"t = {t:.4f} s")
+            end.stop("diverged", msg)
+            return
+        if code == LAW_FAIL:  # the reference raises it (det M = 0)
+            end.samples = i
+            s = view.state()
+            controller.law_floats(*x.tolist(), s.M.tolist(), s.J.tolist(), s.bias.tolist(),
+                                  *st[0:4].tolist())
+            raise RuntimeError(f"compiled step: the law at t = {t:.4f} s did not fail")
+        if code == TAU_BAD:
+            end.samples = i + 1
+            end.stop("diverged", f"controller returned non-finite tau at t = {t:.4f} s")
+            return
+        if code == ENGINE_BAD:
+            end.samples = i + 1
+            new = warnings.astype(np.int64)
+            if np.any((new != wl) * masks[1]):
+                end.samples = i  # sample i is MuJoCo's reset state, not the run's
+            said = f" ({engine_said[-1]})" if engine_said else ""
+            end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
+                     f"step from t = {t:.4f} s and reset it; stopped there{said}")
+            return
+        raise RuntimeError(f"compiled step: unknown code {code}")  # pragma: no cover
+
+
+WARM_LOCK_S = 600.0  # a warm-up started this recently is still running (or failed: retry later)
+
+
+def warm_up() -> float:
+    """Compile the kernel into numba's cache now (a short run of the manipulator, compiled);
+    returns the seconds it took."""
+    from clfadapt.paper.scenarios import Scenario, run_engine
+
+    t0 = time.perf_counter()
+    res = run_engine(Scenario(plant="manipulator", duration=0.002), compiled="wait")
+    if res.meta.get("loop") != "compiled":
+        raise RuntimeError(f"warm-up did not run compiled: {res.meta.get('loop')}")
+    return time.perf_counter() - t0
+
+
+def warm_up_in_background() -> bool:
+    """Start :func:`warm_up` in a detached process, unless one started in the last
+    ``WARM_LOCK_S`` seconds (a lock file in the temp directory) or ``$CLFADAPT_NO_BUILD`` is
+    set; True if it started one."""
+    if os.environ.get("CLFADAPT_NO_BUILD"):
+        return False
+    lock = os.path.join(tempfile.gettempdir(), f"clfadapt-warm-{os.getuid()}.lock")
+    try:
+        if time.time() - os.stat(lock).st_mtime < WARM_LOCK_S:
+            return False
+        os.unlink(lock)
+    except FileNotFoundError:
+        pass
+    except OSError:
+        return False
+    try:
+        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+    except OSError:
+        return False
+    code = "from clfadapt.sim.compiled import warm_up; warm_up()"
+    try:
+        log = open(build_log(), "wb")  # the child writes it; closed below
+    except OSError:
+        log = None
+    try:
+        subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL if log is None else log,
+                         start_new_session=True, close_fds=True)
+    except OSError:
+        return False
+    finally:
+        if log is not None:
+            log.close()
+    return True
+
+
+def build_log() -> str:
+    """Where the background build writes what went wrong (empty when it went well)."""
+    d = cache_dir()
+    os.makedirs(d, exist_ok=True)
+    return os.path.join(d, "build.log")
