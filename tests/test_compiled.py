@@ -13,7 +13,7 @@ import pytest
 
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
-from clfadapt.paper.scenarios import Scenario, run_engine
+from clfadapt.run.scenarios import Scenario, run_engine
 from clfadapt.sim import compiled
 
 TOL_X1 = 1e-9  # [m]
@@ -121,7 +121,7 @@ def test_nan_fault_stops_alike() -> None:
 
 
 def test_singular_stops_alike() -> None:
-    from clfadapt.paper.scenarios import prepare_view
+    from clfadapt.run.scenarios import prepare_view
 
     runs = []
     for how in (False, "wait"):  # from home (cond(J) = 1) outwards, past cond_max = 1.002
@@ -171,8 +171,24 @@ def test_what_it_does_not_take_falls_back_with_a_note() -> None:
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
                                 "AdversarialDelta yet)")
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, adapt_guard="sigma"),
+                     compiled="wait")
+    assert res.meta["loop"] == "python (compiled step does not take an adapt guard yet)"
     res = run_engine(Scenario(plant="manipulator", duration=0.05))
     assert "loop" not in res.meta  # not asked
+
+
+@pytest.mark.parametrize(("kw", "what"), [
+    ({"feedforward": True}, "the feedforward form"), ({"bound": 0.3}, "the bounded law"),
+    ({"effectiveness": (1.0, 0.0, 1.0)}, "a health vector"),
+    ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
+def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import Unsupported, pack_law
+
+    pack_law(TaskSpaceLaw(), 3)  # Proposition 1 is
+    with pytest.raises(Unsupported, match=what):
+        pack_law(TaskSpaceLaw(**kw), 3)
 
 
 def test_not_built_yet_runs_python_and_builds_in_the_background(
@@ -188,7 +204,7 @@ def test_not_built_yet_runs_python_and_builds_in_the_background(
 def test_the_paper_command_runs_compiled() -> None:
     import io
 
-    from clfadapt.paper.runner import Outputs, run_case
+    from clfadapt.run.runner import Outputs, run_case
 
     res, code = run_case(Scenario(plant="manipulator", duration=0.2), Outputs(),
                          stdout=io.StringIO(), stderr=io.StringIO())

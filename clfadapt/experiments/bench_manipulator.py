@@ -49,7 +49,7 @@ mujoco.mj_step(v.model, v.data, nstep=int(sys.argv[1]))
 """
 _COMPILED = """
 import sys
-from clfadapt.paper.scenarios import Scenario, run_engine
+from clfadapt.run.scenarios import Scenario, run_engine
 res = run_engine(Scenario(plant="manipulator", duration=float(sys.argv[1])), compiled=True)
 assert res.meta["loop"] == "compiled", res.meta["loop"]
 """

@@ -95,6 +95,8 @@ def summary(res: SimulationResult) -> str:
         ("true C", np.array2string(res.c_true, precision=3).replace("\n", "")),
         ("V, W at end", "-" if empty else f"{res.V[-1]:.3e}, {res.W[-1]:.4f}"),
     ]
+    if meta.get("loop"):  # the compiled step, or why the Python loop ran instead
+        rows.append(("loop", str(meta["loop"])))
     rows += fault_rows(res)  # faults, fault modes, torque limit: nothing for other runs
     from clfadapt.io.tracking_metrics import summary_rows
 

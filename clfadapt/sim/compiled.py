@@ -477,7 +477,7 @@ WARM_LOCK_S = 600.0  # a warm-up started this recently is still running (or fail
 def warm_up() -> float:
     """Compile the kernel into numba's cache now (a short run of the manipulator, compiled);
     returns the seconds it took."""
-    from clfadapt.paper.scenarios import Scenario, run_engine
+    from clfadapt.run.scenarios import Scenario, run_engine
 
     t0 = time.perf_counter()
     res = run_engine(Scenario(plant="manipulator", duration=0.002), compiled="wait")

@@ -71,6 +71,14 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     if type(controller) is not TaskSpaceController:
         raise Unsupported(f"the controller {type(controller).__name__}")
     c = controller
+    # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
+    for on, what in ((c.feedforward, "the feedforward form (--reference)"),
+                     (c._eff is not None or c._stuck is not None, "a health vector"),
+                     (c.bound is not None, "the bounded law"),
+                     (c._rates is not None, "an adapt guard"),
+                     (c.disturbance is not None, "the disturbance feedforward")):
+        if on:
+            raise Unsupported(what)
     lp = np.zeros(LP_VEC + 3 * k)
     lp[LP_P:LP_P + 16] = c._Pf
     if c._PB2f is not None:
