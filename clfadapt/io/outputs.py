@@ -7,6 +7,14 @@ A run's outputs (``.rrd``, npz, json, png, ...) go through three steps:
   directory, proved by creating and removing a probe file there; no two outputs share a path;
   the free space covers what the run will write. A bad path raises :class:`OutputError` (a
   :class:`~clfadapt.errors.ConfigurationError`: exit 2, one line) before anything is written.
+- **Names and links**: a name must be UTF-8 and short enough that ``PATH.partial`` fits the
+  file system (255 bytes a name); a file that exists and is not what the command writes (a
+  ``.json`` that is not JSON, an ``.rrd`` that is not a recording, ``--gains notes.txt``) is
+  refused unless ``force``. A link named as the output is followed: the file it points to is
+  what gets replaced, and the files made beside it (``.lock``, ``.partial``, the temporary
+  file) go into the target's folder. Those files themselves are never followed: they are
+  opened with ``O_NOFOLLOW`` or made with ``O_EXCL``, and a link or a directory in their place
+  is refused.
 - **While it runs**, :class:`PathLock` holds an advisory lock (``fcntl.flock`` on
   ``PATH.lock``): a second writer to the same path gets :class:`OutputInUse` ("in use by pid
   N"). The kernel drops the lock when its process dies, however it dies, so a lock file left by
@@ -20,10 +28,13 @@ A run's outputs (``.rrd``, npz, json, png, ...) go through three steps:
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import fcntl
+import json
 import os
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -44,10 +55,13 @@ __all__ = [
     "commit_partial",
     "fmt_bytes",
     "free_bytes",
+    "fresh_file",
+    "hold",
     "npz_path",
     "partial_path",
     "probe_write",
     "save_figure",
+    "show",
     "write_error",
     "write_text",
 ]
@@ -87,6 +101,100 @@ def _lock_path(path: Path) -> Path:
     return path.with_name(path.name + ".lock")
 
 
+def show(path: str | Path) -> str:
+    """``path`` as text that can always be printed (bytes that are not UTF-8 as ``\\xff``)."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+AUX_SUFFIXES = (".partial", ".lock")  # the files made beside an output
+_MAGIC = {  # what an existing file must start with to be replaced without --force
+    "rrd": ((b"RRF",), "a Rerun recording"),
+    "npz": ((b"PK\x03\x04", b"PK\x05\x06"), "an npz archive"),
+    "png": ((b"\x89PNG",), "a PNG image"),
+    "pdf": ((b"%PDF",), "a PDF"),
+    "parquet": ((b"PAR1",), "a Parquet table"),
+}
+_KINDS = {".rrd": "rrd", ".npz": "npz", ".png": "png", ".pdf": "pdf", ".parquet": "parquet",
+          ".json": "json"}
+
+
+def _is_json(path: Path) -> bool:
+    with open(path, "rb") as f:
+        head = f.read(1 << 20)
+    if not head.strip():
+        return True
+    if len(head) < (1 << 20):
+        try:
+            json.loads(head)
+        except ValueError:
+            return False
+        return True
+    return head.lstrip()[:1] in (b"{", b"[")  # a big file: its start
+
+
+def _check_kind(p: Path, raw: Path, what: str, kind: str | None) -> None:
+    """OutputError if ``p`` exists, is not empty and is not a ``kind`` file."""
+    kind = kind or _KINDS.get(p.suffix.lower())
+    if kind is None or not p.is_file() or p.stat().st_size == 0:
+        return
+    try:
+        if kind == "json":
+            ok, desc = _is_json(p), "JSON"
+        else:
+            magics, desc = _MAGIC[kind]
+            with open(p, "rb") as f:
+                head = f.read(8)
+            ok = any(head.startswith(m) for m in magics)
+    except OSError:
+        return  # unreadable: the probe and the write will tell
+    if not ok:
+        raise OutputError(f"{what} {show(raw)}: exists and is not {desc}, which is what it "
+                          "would be replaced with (use --force to replace it)")
+
+
+def _check_name(p: Path, raw: Path, what: str) -> None:
+    """OutputError for a name the file system cannot hold: not UTF-8 (Rerun and the messages
+    need text), or too long once ``.partial`` is appended."""
+    try:
+        str(p).encode("utf-8")
+    except UnicodeEncodeError:
+        raise OutputError(f"{what} {show(raw)}: the file name is not valid UTF-8") from None
+    top = _existing_ancestor(p.parent)
+    try:
+        name_max = os.pathconf(top, "PC_NAME_MAX")
+        path_max = os.pathconf(top, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    longest = max(len(s) for s in AUX_SUFFIXES)
+    for part in p.relative_to(top).parts[:-1]:
+        if len(os.fsencode(part)) > name_max:
+            raise OutputError(f"{what} {show(raw)}: the folder name {show(part)[:40]}... is "
+                              f"longer than the {name_max} bytes the file system allows")
+    n = len(os.fsencode(p.name))
+    if n + longest > name_max:
+        raise OutputError(f"{what} {show(raw)[:60]}...: the file name has {n} bytes; with "
+                          f"{AUX_SUFFIXES[0]} it must fit in {name_max} (use a shorter name)")
+    if len(os.fsencode(p)) + longest >= path_max:
+        raise OutputError(f"{what}: the path is longer than the {path_max} bytes the file "
+                          "system allows")
+
+
+def _check_aux(p: Path, raw: Path, what: str) -> None:
+    """OutputError if a file made beside ``p`` (``.partial``, ``.lock``) is a link or not a
+    regular file: it is never followed."""
+    for q in (p.with_name(p.name + s) for s in AUX_SUFFIXES):
+        try:
+            st = os.lstat(q)
+        except OSError:
+            continue
+        if stat.S_ISLNK(st.st_mode):
+            raise OutputError(f"{what} {show(raw)}: {show(q)} is a symbolic link, and the files "
+                              "made beside an output are never followed; remove it")
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise OutputError(f"{what} {show(raw)}: {show(q)} is {kind}; remove it")
+
+
 def _existing_ancestor(path: Path) -> Path:
     p = path
     while not os.path.lexists(p) and p != p.parent:
@@ -117,25 +225,38 @@ def probe_write(folder: str | Path, size: int = 0) -> OSError | None:
                 os.unlink(name)
 
 
-def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path:
+def check_output(path: str | Path, what: str, suffix: str | None = None, *,
+                 kind: str | None = None, force: bool = False) -> Path:
     """The absolute path of an output after checking it can be written; OutputError if not.
 
     ``what`` names the output in the message (e.g. ``--npz``); with ``suffix`` the name must
-    end in it. A symlink is followed (the file it points to is what gets replaced).
+    end in it. A symlink is followed (the file it points to is what gets replaced); the
+    ``.partial`` and ``.lock`` beside that file must not be links or directories. The name
+    must be UTF-8 and fit the file system with ``.partial`` appended. An existing file that
+    is not a ``kind`` file (default: from the suffix, e.g. ``.json``, ``.rrd``, ``.png``) is
+    refused unless ``force``.
     """
     raw = Path(path)
     if str(path) == "" or raw.name in ("", ".", ".."):
-        raise OutputError(f"{what} {str(path)!r}: not a file name")
-    p = Path(os.path.realpath(raw))
+        raise OutputError(f"{what} {show(path)!r}: not a file name")
+    try:
+        p = Path(os.path.realpath(raw))
+    except (OSError, ValueError) as exc:  # a loop of links, a NUL byte
+        raise OutputError(f"{what} {show(raw)}: {getattr(exc, 'strerror', None) or exc}"
+                          ) from None
+    _check_name(p, raw, what)
     if suffix is not None and p.suffix != suffix:
-        raise OutputError(f"{what} {raw}: the file name must end in {suffix}")
+        raise OutputError(f"{what} {show(raw)}: the file name must end in {suffix}")
     if p.is_dir():
-        raise OutputError(f"{what} {raw}: is a directory")
+        raise OutputError(f"{what} {show(raw)}: is a directory")
     if os.path.lexists(p) and not p.is_file():
-        raise OutputError(f"{what} {raw}: exists and is not a regular file")
+        raise OutputError(f"{what} {show(raw)}: exists and is not a regular file")
     top = _existing_ancestor(p.parent)
     if not top.is_dir():
-        raise OutputError(f"{what} {raw}: {top} is not a directory")
+        raise OutputError(f"{what} {show(raw)}: {show(top)} is not a directory")
+    _check_aux(p, raw, what)
+    if not force:
+        _check_kind(p, raw, what, kind)
     if top == p.parent:
         err = probe_write(top)
     else:  # the folders will be made: try making one
@@ -145,7 +266,8 @@ def check_output(path: str | Path, what: str, suffix: str | None = None) -> Path
         except OSError as exc:
             err = exc
     if err is not None:
-        raise OutputError(f"{what} {raw}: cannot write in {top}: {err.strerror or err}")
+        raise OutputError(f"{what} {show(raw)}: cannot write in {show(top)}: "
+                          f"{err.strerror or err}")
     return p
 
 
@@ -163,28 +285,45 @@ def check_distinct(outputs: Mapping[str, Path | None] | Iterable[tuple[str, Path
                        (_lock_path(p), " (its .lock)")):
             if q in seen:
                 other = seen[q]
-                raise OutputError(f"{label} and {other} are the same file: {path}"
-                                  if not tag else f"{label} {path} collides with {other}{tag}")
+                raise OutputError(f"{label} and {other} are the same file: {show(path)}"
+                                  if not tag else
+                                  f"{label} {show(path)} collides with {other}{tag}")
         seen[p] = label
         seen[partial_path(p)] = label
         seen[_lock_path(p)] = label
 
 
-def check_cli(prog: str, outputs: Iterable[tuple[str, Path | None]]) -> bool:
+_HELD = contextlib.ExitStack()  # the locks check_cli takes, for the life of the command
+atexit.register(_HELD.close)
+
+
+def check_cli(prog: str, outputs: Iterable[tuple[str, Path | None]], *, force: bool = False,
+              lock: bool = True, kinds: Mapping[str, str] | None = None) -> bool:
     """For a script: check every output (label, path; None skipped) and that they are
-    distinct; on the first problem print ``prog: error: ...`` (one line) and return False."""
+    distinct, then (``lock``) lock them for the rest of the command (:func:`hold`); on the
+    first problem print ``prog: error: ...`` (one line) and return False. ``kinds``: the file
+    kind of a label whose suffix does not say it (e.g. ``{"--gains": "json"}``)."""
     pairs = list(outputs)
+    kinds = kinds or {}
     try:
         for label, path in pairs:
             if path is not None:
-                check_output(path, label)
+                check_output(path, label, kind=kinds.get(label), force=force)
         check_distinct(pairs)
+        if lock:
+            hold(p for _, p in pairs)
     except OutputError as exc:
         import sys
 
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return False
     return True
+
+
+def hold(paths: Iterable[Path | None]) -> None:
+    """Lock every path (None skipped) until the process exits; OutputInUse when another
+    process holds one."""
+    claim(paths, _HELD)
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -247,8 +386,11 @@ def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on a clean exit it is fsynced and renamed onto
     ``path`` (an existing file is replaced in one step), on an exception it is removed."""
     path = Path(path)
+    if os.path.islink(path):  # the user named a link: its target is what gets replaced
+        path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # a short name of its own (O_EXCL: never a link): a long output name still fits
+    fd, tmp = tempfile.mkstemp(prefix=".clfadapt-", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, mode) as f:
             yield f
@@ -266,6 +408,29 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def fresh_file(path: str | Path) -> Path:
+    """Make ``path`` an empty regular file of this process, never through a link: a stale
+    regular file is removed, then the file is created with ``O_EXCL | O_NOFOLLOW``. A link,
+    a directory or another file in its place is an OutputError."""
+    path = Path(path)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        st = None
+    if st is not None:
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a symbolic link" if stat.S_ISLNK(st.st_mode) else "not a regular file"
+            raise OutputError(f"{show(path)} is {kind}, and it is never followed; remove it")
+        os.unlink(path)
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                     0o666)
+    except FileExistsError:
+        raise OutputError(f"{show(path)} was made by another process meanwhile") from None
+    os.close(fd)
+    return path
 
 
 def commit_partial(partial: str | Path, path: str | Path) -> None:
@@ -290,21 +455,32 @@ class PathLock:
     def acquire(self) -> PathLock:
         self.lock_path.parent.mkdir(parents=True, exist_ok=True)
         for _ in range(100):
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:  # never through a link (a link to README.md would be truncated to a pid)
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC
+                             | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+            except OSError as exc:
+                why = {errno.ELOOP: "is a symbolic link, which is never followed",
+                       errno.EISDIR: "is a directory"}.get(exc.errno or 0, exc.strerror)
+                raise OutputError(f"{show(self.path)}: cannot lock {show(self.lock_path)}: "
+                                  f"{why}; remove it") from None
+            if not stat.S_ISREG(os.fstat(fd).st_mode):  # a fifo or a device
+                os.close(fd)
+                raise OutputError(f"{show(self.path)}: {show(self.lock_path)} is not a regular "
+                                  "file; remove it")
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = os.read(fd, 32).decode(errors="replace").strip()
                 os.close(fd)
                 who = f"pid {holder}" if holder.isdigit() else "another process"
-                raise OutputInUse(f"{self.path} is in use by {who} (lock {self.lock_path})"
-                                  ) from None
+                raise OutputInUse(f"{show(self.path)} is in use by {who} (lock "
+                                  f"{show(self.lock_path)})") from None
             except OSError as exc:
                 os.close(fd)
-                raise OutputError(f"{self.path}: cannot lock {self.lock_path}: {exc.strerror}"
-                                  ) from None
+                raise OutputError(f"{show(self.path)}: cannot lock {show(self.lock_path)}: "
+                                  f"{exc.strerror}") from None
             try:  # the file may have been removed by its last holder after we opened it
-                same = os.path.samestat(os.fstat(fd), os.stat(self.lock_path))
+                same = os.path.samestat(os.fstat(fd), os.lstat(self.lock_path))
             except FileNotFoundError:
                 same = False
             if same:

@@ -106,7 +106,7 @@ class SimulationResult:
             saturated_fraction=float(np.mean(self.saturated)) if self.saturated.size else 0.0,
         )
 
-    def save_npz(self, path: str | Path) -> None:
+    def save_npz(self, path: str | Path, *, exact: bool = False) -> None:
         """Write t (N,), x (N,4), c_hat (N,2,2), tau (N,k), V (N,), W (N,) and the rest.
 
         Besides the arrays (and ``extras`` under their own names) it stores ``status``,
@@ -114,14 +114,15 @@ class SimulationResult:
 
         Atomically: to a temporary file beside ``path``, renamed onto it once complete (an
         existing file stays as it was if the write fails). Like ``numpy.savez``, a name that
-        does not end in ``.npz`` gets it appended (:func:`clfadapt.io.outputs.npz_path`).
+        does not end in ``.npz`` gets it appended (:func:`clfadapt.io.outputs.npz_path`),
+        unless ``exact`` (the path a preflight resolved, e.g. the target of a link).
         """
         from clfadapt.io.outputs import atomic_write, npz_path
 
         clash = sorted(set(self.extras) & set(NPZ_KEYS))
         if clash:
             raise ValueError(f"extras may not be named {', '.join(clash)} (reserved npz keys)")
-        with atomic_write(npz_path(path)) as f:
+        with atomic_write(path if exact else npz_path(path)) as f:
             self._savez(f)
 
     def _savez(self, f: Any) -> None:

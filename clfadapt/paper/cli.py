@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import sys
 from pathlib import Path
@@ -83,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="recording path (default runs/paper_<case>_<plant>.rrd)")
     p.add_argument("--no-record", action="store_true", help="write no .rrd recording")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --out or --npz that is not a recording (npz)")
     p.add_argument("--log-every", type=_count, default=1, metavar="N",
                    help="record (and keep for --npz) every N-th sample and the last one; the "
                         "summary still uses every sample (default 1)")
@@ -186,6 +189,20 @@ def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
                    log_every=args.log_every, keep=args.npz is not None)
 
 
+def _note_late_payload(args: argparse.Namespace) -> None:
+    """A note when ``--payload KG@T`` comes at or after the end of the run: it never acts."""
+    from clfadapt.sim.payload import parse_payload
+
+    try:
+        _, t_on = parse_payload(args.payload)
+    except ClfadaptError:
+        return  # the scenario's check says what is wrong with it
+    if math.isfinite(args.duration) and t_on >= args.duration:
+        sys.stderr.write(f"paper.py: note: --payload {args.payload}: the payload would be "
+                         f"attached at t = {t_on:g} s, after the run's end "
+                         f"({args.duration:g} s); it is never attached\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
@@ -199,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.model is not None and "ode" in args.plants:
         sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
     runs = []
+    if args.payload is not None:
+        _note_late_payload(args)
     try:
         for plant in args.plants:
             for case in cases:
@@ -220,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
                 runs.append((sc, peer))
         # every path, the disk and the memory of every run, before any run writes a byte
         outs = preflight.check_runs([(sc, _paths(args, sc, len(runs) > 1)) for sc, _ in runs],
-                                    args.model)
+                                    args.model, force=args.force)
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")
         return EXIT_USAGE

@@ -36,8 +36,7 @@ from clfadapt.io.outputs import (
     npz_path,
 )
 from clfadapt.paper.runner import Outputs, needs_all_samples
-from clfadapt.paper.scenarios import Scenario, default_x0, prepare_view
-from clfadapt.sim.buffers import check_timing
+from clfadapt.paper.scenarios import Scenario, count_steps, default_x0, prepare_view
 
 __all__ = ["MUJOCO_MAX", "check_runs", "check_x0", "memory_bytes", "npz_bytes", "rrd_bytes"]
 
@@ -121,30 +120,35 @@ def check_x0(sc: Scenario, view: Any) -> None:
 
 
 def _as_given(path: Path, what: str, suffix: str | None = None,
-              given: Path | None = None) -> Path:
-    """The checked path as the user wrote it (the file it points to if it is a symlink).
-    ``given``: the name before numpy's ``.npz`` was appended, which must not be a device."""
+              given: Path | None = None, kind: str | None = None, force: bool = False) -> Path:
+    """The checked path as the user wrote it (the file it points to if it is a symlink: that
+    file is written, under its own name). ``given``: the name before numpy's ``.npz`` was
+    appended, which must not be a device. ``kind``: what the file holds (an existing file
+    that is not one is refused unless ``force``)."""
     if given is not None and given != path:
-        check_output(given, what)  # e.g. --npz /dev/full: not /dev/full.npz
-    real = check_output(path, what, suffix)
+        check_output(given, what, force=True)  # e.g. --npz /dev/full: not /dev/full.npz
+    real = check_output(path, what, suffix, kind=kind, force=force)
     return real if path.is_symlink() else path
 
 
 def check_runs(runs: Sequence[tuple[Scenario, Outputs]], model_path: str | None = None,
-               ) -> list[Outputs]:
+               force: bool = False) -> list[Outputs]:
     """Check every run's outputs, time grid, start, disk and memory; the outputs with their
-    real paths (absolute, ``.npz`` appended). Raises ConfigurationError (OutputError) on the
-    first problem."""
+    real paths (absolute, ``.npz`` appended to a name that lacks it; a link's target as it
+    is). Raises ConfigurationError (OutputError) on the first problem; ``force``: replace an
+    existing file that is not a recording (npz) too."""
     outs: list[Outputs] = []
     labels: list[tuple[str, Any]] = []
     space: list[tuple[str, Any, float]] = []
     avail = available_bytes()
     for sc, out in runs:
-        n = check_timing(sc.duration, sc.dt) + 1
+        n = count_steps(sc.duration, sc.dt) + 1
         every = out.log_every
         tag = f" ({sc.case} on {sc.plant})" if len(runs) > 1 else ""
-        rrd = None if out.rrd is None else _as_given(out.rrd, "--out", ".rrd")
-        npz = None if out.npz is None else _as_given(npz_path(out.npz), "--npz", None, out.npz)
+        rrd = None if out.rrd is None else _as_given(out.rrd, "--out", ".rrd", kind="rrd",
+                                                     force=force)
+        npz = None if out.npz is None else _as_given(npz_path(out.npz), "--npz", None, out.npz,
+                                                     kind="npz", force=force)
         outs.append(replace(out, rrd=rrd, npz=npz))
         labels += [(f"--out{tag}", rrd), (f"--npz{tag}", npz)]
         draw = rrd is not None

@@ -17,7 +17,7 @@ import numpy as np
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.io import signals
-from clfadapt.io.outputs import OutputError, commit_partial, partial_path
+from clfadapt.io.outputs import OutputError, commit_partial, fresh_file, partial_path
 from clfadapt.io.progress import ProgressSink
 from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import summary
@@ -131,6 +131,8 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         kwargs["mechanism_every"] = draw_every(out.log_every)[0]
     partial = None if out.rrd is None else partial_path(out.rrd)
     try:
+        if partial is not None:  # never through a link left in its place
+            fresh_file(partial)
         rec = None if partial is None else _recorder(sc, out, peer_name or sc.law, partial,
                                                      kwargs.get("view"))
     except OSError as exc:  # e.g. the disk is full already: nothing started
@@ -176,7 +178,7 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         print(f"  recording          {out.rrd}  (view: rerun {out.rrd})", file=stdout)
     if out.npz is not None:
         try:
-            res.save_npz(out.npz)
+            res.save_npz(out.npz, exact=True)  # the path the preflight resolved
             print(f"  npz                {out.npz}", file=stdout)
         except OSError as exc:
             failed.append(f"could not write the npz: {exc}")

@@ -68,6 +68,24 @@ def parse_delta(spec: str, N: np.ndarray = PAPER_N) -> DeltaProfile:
     return ConstantDelta(d)
 
 
+MAX_STEPS = 2**53  # step indices and times stay exact in a float64 (and fit an int64)
+
+
+def count_steps(duration: float, dt: float) -> int:
+    """The run's number of steps (:func:`~clfadapt.sim.buffers.check_timing`);
+    ConfigurationError beyond :data:`MAX_STEPS` (``--duration 1e308`` raised OverflowError,
+    ``--duration 1e17`` overflowed numpy's integers)."""
+    try:
+        n = check_timing(duration, dt)
+    except OverflowError:
+        n = MAX_STEPS + 1
+    if n > MAX_STEPS:
+        raise ConfigurationError(f"--duration {duration:g} at --dt {dt:g} is "
+                                 f"{duration / dt:.3g} steps, more than the {MAX_STEPS:.3g} "
+                                 "a run can count")
+    return n
+
+
 @dataclass
 class Scenario:
     """Everything that defines one run of the paper's example."""
@@ -156,7 +174,7 @@ class Scenario:
             raise ConfigurationError(
                 f"unknown plant {self.plant!r} (choose from {', '.join(plants())})"
             )
-        check_timing(self.duration, self.dt)
+        count_steps(self.duration, self.dt)
         if self.gamma is not None and not self.gamma > 0:
             raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
