@@ -13,6 +13,12 @@ order: the sweep files them by index, so its table does not depend on the engine
   The workers need clfadapt installed. A worker that dies is Dask's to handle: the scheduler
   gives the tasks it held to the other workers (up to ``distributed.scheduler.allowed-failures``
   deaths per task), so nothing is lost. Needs the extra ``[cluster]``.
+
+Deadlines: connecting to a scheduler, and each exchange with it, takes at most
+``timeout_s`` (``--scheduler-timeout``, 3 s by default). Before Dask connects, a ``tcp://``
+address is probed (:func:`probe_scheduler`): a server that accepts and says nothing (it hung
+for good before) or one that speaks another protocol (an HTTP server: Dask read its reply as a
+3 EiB length and raised MemoryError) is a ConfigurationError, one line.
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from __future__ import annotations
 import os
 import re
 import signal
+import socket
+import struct
 import sys
 import time
 import uuid
@@ -31,7 +39,7 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
 __all__ = ["CONNECT_TIMEOUT_S", "DASK_ENV", "DaskEngine", "Engine", "InProcess", "ProcessPool",
-           "check_scheduler", "make_engine"]
+           "check_scheduler", "make_engine", "probe_scheduler"]
 
 Task = Callable[[Any, Sequence[tuple[int, int]]], list[dict[str, Any]]]
 DASK_ENV = "DASK_SCHEDULER_ADDRESS"
@@ -159,6 +167,45 @@ def check_scheduler(spec: str | None) -> str:
         f"scheduler {spec!r}: expected 'local' or an address like tcp://HOST:PORT")
 
 
+_MAX_HANDSHAKE = 1 << 24  # [B] a Dask handshake is a few hundred bytes
+
+
+def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """ConfigurationError unless a Dask scheduler answers at ``tcp://HOST:PORT`` within
+    ``timeout_s``: it must accept, and send the start of its handshake (a Dask server writes
+    first: an 8-byte length, then the frames). Other schemes are left to Dask's timeouts."""
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://"):].rstrip("/").rpartition(":")
+    where = f"the Dask scheduler at {address}"
+    try:
+        sock = socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s)
+    except OSError as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else type(exc).__name__
+        raise ConfigurationError(f"cannot reach {where} within {timeout_s:g} s ({why})"
+                                 ) from None
+    with sock:
+        head = b""
+        try:
+            while len(head) < 8:
+                got = sock.recv(8 - len(head))
+                if not got:
+                    break
+                head += got
+        except TimeoutError:
+            raise ConfigurationError(
+                f"{where} accepted the connection but sent nothing in {timeout_s:g} s: not a "
+                "Dask scheduler, or a hung one (--scheduler-timeout S waits longer)") from None
+        except OSError as exc:
+            raise ConfigurationError(f"{where}: {exc.strerror or type(exc).__name__}") from None
+    if len(head) < 8:
+        raise ConfigurationError(f"{where} closed the connection without a Dask handshake")
+    (size,) = struct.unpack("<Q", head)
+    if not 0 < size <= _MAX_HANDSHAKE:
+        raise ConfigurationError(f"{where} does not speak Dask's protocol (it sent "
+                                 f"{head!r}: an HTTP or other server?)")
+
+
 def _import_distributed() -> Any:
     try:
         import distributed
@@ -184,6 +231,14 @@ class DaskEngine(Engine):
         distributed = _import_distributed()
         import logging
 
+        import dask
+
+        if scheduler != "local":
+            probe_scheduler(scheduler, connect_timeout_s)
+        t = f"{connect_timeout_s:g}s"
+        self._config = dask.config.set({"distributed.comm.timeouts.connect": t,
+                                        "distributed.comm.retry.count": 0})
+        self.timeout_s = connect_timeout_s
         self.scheduler = scheduler
         self.cluster = None
         if scheduler == "local":
@@ -196,12 +251,19 @@ class DaskEngine(Engine):
         try:
             self.client = distributed.Client(address, timeout=connect_timeout_s,
                                              set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, MemoryError, ValueError) as exc:
             self.close()
             raise ConfigurationError(
                 f"cannot reach the Dask scheduler at {address} within "
                 f"{connect_timeout_s:g} s ({type(exc).__name__})") from None
-        info = self.client.scheduler_info()
+        try:
+            info = self.client.sync(self.client._update_scheduler_info, n_workers=-1,
+                                    callback_timeout=connect_timeout_s)
+        except (OSError, TimeoutError) as exc:
+            self.close()
+            raise ConfigurationError(
+                f"the Dask scheduler at {address} did not answer within "
+                f"{connect_timeout_s:g} s ({type(exc).__name__})") from None
         self.workers = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()) or 1
         self._cpu0 = self._workers_cpu()
 
@@ -240,14 +302,20 @@ class DaskEngine(Engine):
     def close(self) -> None:
         client = getattr(self, "client", None)
         if client is not None:
-            client.close()
+            client.close(timeout=max(1.0, self.timeout_s))
         if self.cluster is not None:
-            self.cluster.close()
+            self.cluster.close(timeout=max(1.0, self.timeout_s))
             self.cluster = None
+        config = getattr(self, "_config", None)
+        if config is not None:
+            config.__exit__(None, None, None)
+            self._config = None
 
 
-def make_engine(workers: int, scheduler: str | None = None) -> Engine:
-    """The engine for ``--workers`` and ``--scheduler`` (None: this machine's processes)."""
+def make_engine(workers: int, scheduler: str | None = None,
+                timeout_s: float = CONNECT_TIMEOUT_S) -> Engine:
+    """The engine for ``--workers`` and ``--scheduler`` (None: this machine's processes);
+    ``timeout_s``: the deadline of each exchange with a scheduler."""
     if scheduler is not None:
-        return DaskEngine(check_scheduler(scheduler), workers)
+        return DaskEngine(check_scheduler(scheduler), workers, timeout_s)
     return InProcess() if workers == 1 else ProcessPool(workers)

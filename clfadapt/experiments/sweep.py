@@ -705,4 +705,4 @@ def save_replay(cfg: Config, rec: dict[str, Any], res: SimulationResult | None, 
     if json_path is not None:
         write_json(json_path, replay_report(cfg, rec, wall))
     if npz_path is not None and res is not None:
-        res.save_npz(npz_path)
+        res.save_npz(npz_path, exact=True)  # the path the command line resolved

@@ -55,6 +55,9 @@ from clfadapt.experiments import sweep  # noqa: E402
 from clfadapt.io import signals  # noqa: E402
 from clfadapt.io.cli import join_negative_values  # noqa: E402
 from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
+from clfadapt.sim.buffers import check_timing  # noqa: E402
+
+MAX_STEPS = 2**53  # as sims/paper.py (clfadapt.paper.scenarios.MAX_STEPS)
 
 
 class ArgError(Exception):
@@ -128,6 +131,9 @@ def build_parser() -> Parser:
     g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Dask: 'local' (a LocalCluster of --workers processes), "
                    "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
+    g.add_argument("--scheduler-timeout", type=_positive_float, default=3.0, metavar="S",
+                   help="[s] the deadline of connecting to the scheduler and of each exchange "
+                   "with it (3)")
     g.add_argument("--parquet", type=Path, default=None, metavar="PATH",
                    help="write one row per case to this Parquet table")
     g.add_argument("--resume", action="store_true",
@@ -139,6 +145,8 @@ def build_parser() -> Parser:
                    "seconds while the sweep runs (10)")
     g.add_argument("--out", type=Path, default=None, metavar="FILE.rrd",
                    help="with --replay: record the case to this Rerun file")
+    p.add_argument("--force", action="store_true", help="replace an existing output that is "
+                   "not what sweep.py writes (e.g. a --json that is not JSON)")
     return p
 
 
@@ -154,6 +162,15 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                                                   else argv))
     if args.dt > args.duration:
         raise ArgError(f"--dt {args.dt:g} is longer than --duration {args.duration:g}")
+    try:  # every engine, before any case runs (the pool reported each case as an error)
+        steps = check_timing(args.duration, args.dt)
+    except ConfigurationError as exc:
+        raise ArgError(str(exc)) from None
+    except OverflowError:
+        steps = MAX_STEPS + 1
+    if steps > MAX_STEPS:
+        raise ArgError(f"--duration {args.duration:g} at --dt {args.dt:g} is "
+                       f"{args.duration / args.dt:.3g} steps, more than a run can count")
     if args.npz is not None and args.replay is None:
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
@@ -175,16 +192,18 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
         raise ArgError("--realism does not go with --parquet yet (the table has no realism "
                        "columns)")
     extra = {"realism": True} if args.realism else {}
+    force = args.force
     try:  # the outputs, before any case runs
         if args.json is not None:
-            args.json = check_output(args.json, "--json")
+            args.json = check_output(args.json, "--json", kind="json", force=force)
         if args.npz is not None:
-            check_output(args.npz, "--npz")
-            args.npz = check_output(npz_path(args.npz), "--npz")
+            check_output(args.npz, "--npz", force=True)
+            args.npz = check_output(npz_path(args.npz), "--npz", kind="npz", force=force)
         if args.out is not None:
-            args.out = check_output(args.out, "--out", ".rrd")
-        if args.parquet is not None:
-            check_output(args.parquet, "--parquet")
+            args.out = check_output(args.out, "--out", ".rrd", kind="rrd", force=force)
+        if args.parquet is not None:  # --resume reads it: a table is checked there
+            args.parquet = check_output(args.parquet, "--parquet", kind="parquet",
+                                        force=force)
         check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
@@ -209,7 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.workers = cpus
     with signals.handling(), contextlib.ExitStack() as locks:
         try:  # a second sweep writing the same files is refused
-            claim([args.json, args.npz, args.out], locks)
+            claim([args.json, args.npz, args.out, args.parquet], locks)
         except ClfadaptError as exc:
             print(f"sweep.py: error: {exc}", file=sys.stderr)
             return 2
@@ -239,7 +258,8 @@ def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> 
                 batch=args.batch, chunksize=args.chunksize, parquet=args.parquet,
                 resume=args.resume, checkpoint_s=(sweep_scale.CHECKPOINT_S
                                                   if args.checkpoint_s is None
-                                                  else args.checkpoint_s))
+                                                  else args.checkpoint_s),
+                scheduler_timeout_s=args.scheduler_timeout)
             rep = sweep_scale.run(cfg, args.n, args.seed, plan, args.worst, progress)
         elif args.bench_workers is not None:
             rep, same = sweep.bench_workers(cfg, args.n, args.seed, args.bench_workers,

@@ -21,13 +21,16 @@ __all__ = ["replay_recorded"]
 
 def replay_recorded(seed: int, cfg: sweep.Config, out: Path
                     ) -> tuple[dict[str, Any], SimulationResult | None, float]:
-    """Run the case with this case seed into the recording ``out``; (record, result or None,
-    wall [s]). A run that stopped early gets an error event at its last sample."""
+    """Run the case with this case seed into the recording ``out`` (written to
+    ``out.partial``, renamed onto ``out`` at the end); (record, result or None, wall [s]). A
+    run that stopped early gets an error event at its last sample."""
+    from clfadapt.io.outputs import commit_partial, fresh_file, partial_path
     from clfadapt.io.recording import Recorder
 
     params = sweep.draw_params(seed, cfg)
     spec = None if cfg.plant == "ode" else robots.get(cfg.plant)
-    rec = Recorder(out, recording_name=f"sweep case {seed} on {cfg.plant}",
+    partial = fresh_file(partial_path(out))  # never through a link; renamed onto out at the end
+    rec = Recorder(partial, recording_name=f"sweep case {seed} on {cfg.plant}",
                    c_true=np.array(params["C"]), n_act=2 if spec is None else spec.view.k,
                    position_unit="" if spec is None else spec.position_unit,
                    mechanism=spec is not None and spec.mechanism, mechanism_every=10)
@@ -37,4 +40,5 @@ def replay_recorded(seed: int, cfg: sweep.Config, out: Path
             rec.log_event(float(res.t[-1]), f"{res.status}: {res.message}", level="error")
     finally:
         rec.close()
+        commit_partial(partial, out)
     return record, res, wall

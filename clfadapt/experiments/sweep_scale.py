@@ -40,6 +40,8 @@ class Plan:
         parquet: write the table here (checkpointed every ``checkpoint_s`` seconds).
         resume: skip the cases already in ``parquet``.
         checkpoint_s: [s] the least time between two checkpoints (0: after every task).
+        scheduler_timeout_s: [s] the deadline of connecting to a scheduler and of each
+            exchange with it.
     """
 
     workers: int = 1
@@ -49,6 +51,7 @@ class Plan:
     parquet: Path | None = None
     resume: bool = False
     checkpoint_s: float = CHECKPOINT_S
+    scheduler_timeout_s: float = engines.CONNECT_TIMEOUT_S
 
 
 def loop_name(plan: Plan) -> str:
@@ -113,7 +116,8 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     todo = [(i, s) for i, s in enumerate(sweep.case_seeds(seed, n)) if i not in done]
     fn = sweep_batch.run_batch_chunk if plan.batch else sweep.run_chunk
     t0 = time.perf_counter()
-    with engines.make_engine(plan.workers, plan.scheduler) as engine:
+    with engines.make_engine(plan.workers, plan.scheduler,
+                             plan.scheduler_timeout_s) as engine:
         c0 = engine.cpu_s()
         tasks, size = split_tasks(todo, plan, engine.workers)
         bar = ProgressBar(n, "sweep", " cases", progress)

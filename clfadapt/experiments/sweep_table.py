@@ -137,14 +137,11 @@ def write_table(path: Path, records: Iterable[dict[str, Any]], meta: dict[str, A
     """Write the table atomically (a temporary file beside it, then a rename)."""
     import pyarrow.parquet as pq
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        pq.write_table(to_table(records, meta), tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    from clfadapt.io.outputs import atomic_write
+
+    table = to_table(records, meta)
+    with atomic_write(path) as f:  # never through a link: clfadapt.io.outputs
+        pq.write_table(table, f)
 
 
 def read_table(path: Path) -> tuple[dict[str, Any], Any]:
@@ -179,6 +176,11 @@ def resume_records(path: Path, meta: dict[str, Any]) -> list[dict[str, Any]]:
                      if cfg_old.get(k) != cfg_new.get(k)]
         parts = ", ".join(f"{k} {_get(old, k)!r} (now {_get(meta, k)!r})" for k in diff)
         raise ConfigurationError(f"--resume: {path} was written with other settings: {parts}")
+    missing = [c for c in to_table([], meta).schema.names if c not in table.column_names]
+    if missing:
+        raise ConfigurationError(f"--resume: {path} lacks the column{'s' * (len(missing) > 1)} "
+                                 f"{', '.join(missing)}; it cannot be resumed (remove it, or "
+                                 "write to another --parquet)")
     recs = from_table(table)
     seeds = sweep.case_seeds(meta["seed"], meta["n"])
     seen: set[int] = set()
