@@ -37,7 +37,6 @@ cache and ``--tune-on`` do not apply there.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import sys
 from pathlib import Path
@@ -53,7 +52,7 @@ from clfadapt.experiments.compare import (
 from clfadapt.experiments.sweep import default_workers
 from clfadapt.io import signals
 from clfadapt.io.cli import join_negative_values
-from clfadapt.io.outputs import check_cli, claim, write_text
+from clfadapt.io.outputs import check_cli, write_text
 from clfadapt.paper.scenarios import plants
 from clfadapt.taskspace.baselines import PEERS
 
@@ -91,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gains", type=Path, default=None,
                     help="the tuned-gains cache (default: the user's cache folder)")
     ap.add_argument("--retune", action="store_true")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --json or --gains that is not JSON")
     ap.add_argument("--tune-on", choices=("each", "ode"), default="each")
     ap.add_argument("--workers", type=_number(int), default=2)
     ap.add_argument("--duration", type=_number(float), default=20.0)
@@ -108,16 +109,16 @@ def main(argv: list[str] | None = None) -> int:
     except ClfadaptError as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
-    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)]):
-        return 2
+    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)], force=args.force,
+                     kinds={"--json": "json", "--gains": "json"}):
+        return 2  # checked, then locked for the whole command
     cpus = default_workers()
     if args.workers > cpus:
         sys.stderr.write(f"{PROG}: note: --workers {args.workers} capped at {cpus}, the CPUs "
                          "available\n")
         args.workers = cpus
-    with signals.handling(), contextlib.ExitStack() as locks:
+    with signals.handling():
         try:
-            claim([args.json, gains], locks)
             result = compare(plants_, cases, deltas, names, gains_path=gains,
                              retune=args.retune, tune_on=args.tune_on, workers=args.workers,
                              duration=args.duration, dt=args.dt)
@@ -142,7 +143,7 @@ def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     names = [n for n in _split(args.controllers) if n in TRACKING_PEERS]
     if args.workers < 1:
         ap.error(f"--workers must be >= 1, got {args.workers}")
-    if not check_cli(PROG, [("--json", args.json)]):
+    if not check_cli(PROG, [("--json", args.json)], force=args.force, kinds={"--json": "json"}):
         return 2
     with signals.handling():
         try:

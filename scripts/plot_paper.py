@@ -24,10 +24,11 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
-from clfadapt.io.plots import MISSING_MPL, plot_inputs, use_agg
+from clfadapt.io.plots import DPI_MAX, DPI_MIN, MISSING_MPL, plot_inputs, use_agg
 from clfadapt.io.plots import parse_c_true as _parse_c_true
 
 
@@ -39,10 +40,27 @@ def parse_c_true(text: str) -> np.ndarray:
         raise argparse.ArgumentTypeError(str(exc)) from exc
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def parse_dpi(text: str) -> int:
+    """``--dpi``: an integer in [DPI_MIN, DPI_MAX] (0 raised ValueError, 100000 MemoryError)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not DPI_MIN <= v <= DPI_MAX:
+        raise argparse.ArgumentTypeError(f"must be in {DPI_MIN}..{DPI_MAX}, got {v}")
+    return v
+
+
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(
-        description="Paper-style figures (position, velocity, C estimates) from .npz/.rrd runs."
+    parser = _Parser(
+        prog="plot_paper.py", description="Paper-style figures (position, velocity, C estimates) from .npz/.rrd runs."
     )
     parser.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help=".npz or .rrd")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
@@ -52,7 +70,10 @@ def main(argv: list[str] | None = None) -> int:
         "--position-unit", default=None, metavar="UNIT",
         help='position unit for the axis labels, e.g. "m" (default: from the .rrd, else none)',
     )
-    parser.add_argument("--dpi", type=int, default=150)
+    parser.add_argument("--dpi", type=parse_dpi, default=150,
+                        help=f"resolution, {DPI_MIN}..{DPI_MAX} (default 150)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing figure that is not a PNG")
     args = parser.parse_args(argv)
     try:
         use_agg()
@@ -61,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return plot_inputs(args.inputs, args.out, c_true=args.c_true,
-                           position_unit=args.position_unit, dpi=args.dpi)
+                           position_unit=args.position_unit, dpi=args.dpi, force=args.force)
     except KeyboardInterrupt:  # the figures written so far are whole (atomic writes)
         print("plot_paper: interrupted", file=sys.stderr)
         return 130

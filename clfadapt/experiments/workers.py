@@ -50,8 +50,23 @@ def end_with_parent(busy: Callable[[], bool] | None = None) -> None:
         os._exit(128 + signal.SIGTERM)
 
 
+def _ignore(exc: BaseException) -> None:
+    """``set_exception`` of a cancelled future (see :func:`stop_workers`)."""
+
+
 def stop_workers(executor: Any, signum: int = signal.SIGTERM) -> None:
-    """In the parent: send ``signum`` to every live worker of a ProcessPoolExecutor."""
+    """In the parent: cancel the tasks not started yet, then send ``signum`` to every live
+    worker of a ProcessPoolExecutor.
+
+    The pool's manager thread marks every pending task failed once a worker dies; on a task
+    that was cancelled (by ``Executor.map`` when Ctrl-C or SIGTERM interrupted it) Python
+    3.11 then raised InvalidStateError in that thread, a traceback after the one-line
+    message. A cancelled future's ``set_exception`` is made a no-op first."""
+    pending = getattr(executor, "_pending_work_items", None) or {}
+    for item in list(pending.values()):
+        fut = getattr(item, "future", None)
+        if fut is not None and (fut.cancel() or fut.cancelled()):
+            fut.set_exception = _ignore
     procs = getattr(executor, "_processes", None) or {}
     for proc in list(procs.values()):
         with contextlib.suppress(OSError, AttributeError, ValueError):

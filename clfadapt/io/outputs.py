@@ -320,10 +320,19 @@ def check_cli(prog: str, outputs: Iterable[tuple[str, Path | None]], *, force: b
     return True
 
 
+_HELD_PATHS: set[Path] = set()
+
+
 def hold(paths: Iterable[Path | None]) -> None:
     """Lock every path (None skipped) until the process exits; OutputInUse when another
-    process holds one."""
-    claim(paths, _HELD)
+    process holds one (a path this process holds already is skipped)."""
+    for p in paths:
+        if p is None:
+            continue
+        key = Path(os.path.realpath(p))
+        if key not in _HELD_PATHS:
+            _HELD.enter_context(PathLock(key))
+            _HELD_PATHS.add(key)
 
 
 def write_text(path: str | Path, text: str) -> None:

@@ -12,6 +12,7 @@ draw. ``scripts/plot_paper.py`` is the command line over this module.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import sys
 import zipfile
@@ -228,24 +229,42 @@ def out_names(inputs: Sequence[Path], out_dir: Path) -> list[Path]:
     return names
 
 
+DPI_MIN, DPI_MAX = 10, 2400  # a figure of 10 x 10.5 in: 24k x 25k pixels at most (1.8 GB)
+
+
 def plot_inputs(inputs: Sequence[Path], out_dir: Path, *, c_true: np.ndarray | None = None,
                 position_unit: str | None = None, dpi: int = 150, prog: str = "plot_paper",
-                stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
+                stdout: TextIO | None = None, stderr: TextIO | None = None,
+                force: bool = False) -> int:
     """One figure per input (:func:`out_names`); prints each written path on ``stdout`` and
     one line per bad input on ``stderr`` (the others are still plotted). ``c_true`` and
     ``position_unit`` override what the inputs hold. Returns 0, or 2 if any input was bad."""
-    from clfadapt.io.outputs import OutputError, check_distinct, check_output
+    from clfadapt.io.outputs import OutputError, check_distinct, check_output, claim
 
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
     names = out_names(inputs, out_dir)
     try:  # every figure's path, before the first is drawn (e.g. --out is a plain file)
+        if not (isinstance(dpi, int) and DPI_MIN <= dpi <= DPI_MAX):
+            raise OutputError(f"--dpi must be in {DPI_MIN}..{DPI_MAX}, got {dpi!r}")
         for out in names:
-            check_output(out, "--out")
+            check_output(out, "--out", kind="png", force=force)
         check_distinct([(str(p), out) for p, out in zip(inputs, names, strict=True)])
     except OutputError as exc:
         print(f"{prog}: error: {exc}", file=stderr)
         return 2
+    with contextlib.ExitStack() as locks:
+        try:  # a second plot_paper on the same figures is refused
+            claim(names, locks)
+        except OutputError as exc:
+            print(f"{prog}: error: {exc}", file=stderr)
+            return 2
+        return _plot_all(inputs, names, c_true, position_unit, dpi, prog, stdout, stderr)
+
+
+def _plot_all(inputs: Sequence[Path], names: Sequence[Path], c_true: np.ndarray | None,
+              position_unit: str | None, dpi: int, prog: str, stdout: TextIO,
+              stderr: TextIO) -> int:
     status = 0
     for path, out in zip(inputs, names, strict=True):
         try:
