@@ -60,7 +60,8 @@ def parse_dpi(text: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; returns the exit status."""
     parser = _Parser(
-        prog="plot_paper.py", description="Paper-style figures (position, velocity, C estimates) from .npz/.rrd runs."
+        prog="plot_paper.py",
+        description="Paper-style figures (position, velocity, C estimates) from .npz/.rrd runs."
     )
     parser.add_argument("inputs", nargs="+", type=Path, metavar="INPUT", help=".npz or .rrd")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
