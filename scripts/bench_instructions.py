@@ -21,10 +21,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--against", type=Path, default=None, help="another source tree")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --json that is not JSON")
     args = p.parse_args(argv)
     from clfadapt.io.outputs import check_cli, write_text
 
-    if not check_cli("bench_instructions.py", [("--json", args.json)]):
+    if not check_cli("bench_instructions.py", [("--json", args.json)], force=args.force,
+                     kinds={"--json": "json"}):
         return 2
     roots = {"this tree": ""}
     if args.against is not None:

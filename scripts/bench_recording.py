@@ -37,8 +37,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--chunk", type=int, default=None,
                    help="samples per sink call (default: simulate_ode's / simulate_engine's)")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --json that is not JSON")
     args = p.parse_args(argv)
-    if not check_cli("bench_recording.py", [("--json", args.json)]):
+    if not check_cli("bench_recording.py", [("--json", args.json)], force=args.force,
+                     kinds={"--json": "json"}):
         return 2
     try:
         out = bench.run_overhead(args.repeats, [s for s in args.plants.split(",") if s],

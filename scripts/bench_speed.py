@@ -34,8 +34,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--loop-block", type=int, default=2000, help="steps per simulate_* call")
     p.add_argument("--clock", choices=list(bench.CLOCKS), default="wall")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --json that is not JSON")
     args = p.parse_args(argv)
-    if not check_cli("bench_speed.py", [("--json", args.json)]):
+    if not check_cli("bench_speed.py", [("--json", args.json)], force=args.force,
+                     kinds={"--json": "json"}):
         return 2
     if args.steps < 10_000:
         p.error("--steps must be >= 10000")

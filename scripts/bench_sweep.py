@@ -45,10 +45,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=_positive(float), default=20.0)
     p.add_argument("--dt", type=_positive(float), default=1e-3)
     p.add_argument("--json", type=Path, default=None, metavar="PATH")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --json that is not JSON")
     args = p.parse_args(argv)
     from clfadapt.io.outputs import check_cli, write_text
 
-    if not check_cli("bench_sweep.py", [("--json", args.json)]):
+    if not check_cli("bench_sweep.py", [("--json", args.json)], force=args.force,
+                     kinds={"--json": "json"}):
         return 2
     from clfadapt.experiments import bench_sweep
 

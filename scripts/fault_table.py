@@ -36,10 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="faults,bounded,healthy,cond")
     ap.add_argument("--healthy-n", type=int, default=20)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --json that is not JSON")
     args = ap.parse_args(argv)
     from clfadapt.io.outputs import check_cli, write_text
 
-    if not check_cli("fault_table.py", [("--json", args.json)]):
+    if not check_cli("fault_table.py", [("--json", args.json)], force=args.force,
+                     kinds={"--json": "json"}):
         return 2
     only = set(args.only.split(","))
     out: dict[str, list[dict[str, object]]] = {}

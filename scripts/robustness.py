@@ -22,6 +22,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from clfadapt.experiments import robustness  # noqa: E402
+from clfadapt.io.outputs import check_cli, write_text  # noqa: E402
 
 
 class ArgError(Exception):
@@ -54,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, metavar="PATH")
     ap.add_argument("--readme", type=Path, default=None, metavar="PATH",
                     help="write the table between the robustness markers of this file")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --json that is not JSON")
     try:
         args = ap.parse_args(argv)
         if args.readme is not None and not args.readme.is_file():
@@ -63,12 +66,14 @@ def main(argv: list[str] | None = None) -> int:
     except ArgError as exc:
         print(f"robustness.py: error: {exc}", file=sys.stderr)
         return 2
+    if not check_cli("robustness.py", [("--json", args.json), ("--readme", args.readme)],
+                     force=args.force, kinds={"--json": "json"}):
+        return 2
     rows = robustness.robustness_table(duration=args.duration, workers=args.workers)
     table = robustness.markdown(rows)
     print("\n".join(table))
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
+        write_text(args.json, json.dumps(rows, indent=1, allow_nan=False) + "\n")
     if args.readme is not None:
         cmd = "python scripts/robustness.py --readme README.md"
         if args.duration != 30.0:
