@@ -13,9 +13,14 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from clfadapt.experiments.sweep_cli import build_parser, main, parse_args  # noqa: E402
+from clfadapt.experiments.sweep_cli import (  # noqa: E402
+    build_parser,
+    main,
+    parse_args,
+    run_as_script,
+)
 
 __all__ = ["build_parser", "main", "parse_args"]
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run_as_script()

@@ -23,6 +23,7 @@ for good before) or one that speaks another protocol (an HTTP server: Dask read 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -242,9 +243,19 @@ class DaskEngine(Engine):
         self.scheduler = scheduler
         self.cluster = None
         if scheduler == "local":
-            self.cluster = distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=logging.ERROR)
+            # its semaphores are the tracker's to clean up after a kill (abort): quietly
+            warn = "ignore::UserWarning:multiprocessing.resource_tracker"
+            if warn not in sys.warnoptions:
+                sys.warnoptions.append(warn)
+            try:
+                self.cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=logging.ERROR)
+            except BaseException:  # e.g. SIGTERM while the workers start: none is left
+                from clfadapt.experiments.workers import kill_descendants
+
+                kill_descendants()
+                raise
             address = self.cluster.scheduler_address
         else:
             address = scheduler
@@ -296,15 +307,42 @@ class DaskEngine(Engine):
             for fut in distributed.as_completed(futures, loop=self.client.loop):
                 yield fut.result()
         except BaseException:
-            self.client.cancel(futures)
+            if self.cluster is None:  # a LocalCluster's workers are killed (abort) instead
+                with contextlib.suppress(Exception):
+                    self.client.cancel(futures)
             raise
 
-    def close(self) -> None:
+    def __exit__(self, et: object, exc: object, tb: object) -> None:
+        if et is not None and self.cluster is not None:  # Ctrl-C, SIGTERM: at once
+            self.abort()
+        else:
+            self.close()
+
+    def abort(self) -> None:
+        """Kill the LocalCluster's processes at once (Ctrl-C, SIGTERM): its nannies are told
+        not to restart them, then they get SIGKILL (nothing of theirs is kept: the results
+        came back already). Closing them the polite way took 2-3 s."""
+        from distributed.core import Status
+
+        from clfadapt.experiments.workers import kill_descendants
+
+        for nanny in list(getattr(self.cluster, "workers", {}).values()):
+            with contextlib.suppress(Exception):
+                nanny.status = Status.closed  # a nanny restarts a worker that died
+        kill_descendants()
+        self.close(0.05)
+
+    def close(self, timeout_s: float | None = None) -> None:
+        """Close the client (and the LocalCluster), each within ``timeout_s`` (default: the
+        scheduler timeout, at least 1 s)."""
+        wait = max(1.0, getattr(self, "timeout_s", 1.0)) if timeout_s is None else timeout_s
         client = getattr(self, "client", None)
         if client is not None:
-            client.close(timeout=max(1.0, self.timeout_s))
+            with contextlib.suppress(Exception):  # a scheduler that went away meanwhile
+                client.close(timeout=wait)
         if self.cluster is not None:
-            self.cluster.close(timeout=max(1.0, self.timeout_s))
+            with contextlib.suppress(Exception):
+                self.cluster.close(timeout=wait)
             self.cluster = None
         config = getattr(self, "_config", None)
         if config is not None:

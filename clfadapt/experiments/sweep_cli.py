@@ -235,6 +235,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(args, cfg, progress)
 
 
+def run_as_script() -> NoReturn:
+    """``scripts/sweep.py``'s entry point: :func:`main`, then an exit that does not wait for
+    Dask. Interrupted on a Dask engine, its workers are killed and the table saved already;
+    Dask's exit handlers then took 2-3 s more (closing the gone cluster, joining its
+    threads), so the process ends with ``os._exit`` once its output is flushed."""
+    code = main()
+    if code in (129, 130, 143) and "distributed" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    raise SystemExit(code)
+
+
 def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> int:
     try:
         if args.replay is not None:

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-__all__ = ["WorkerPool", "end_with_parent", "stop_workers"]
+__all__ = ["WorkerPool", "descendants", "end_with_parent", "kill_descendants", "stop_workers"]
 
 _PR_SET_PDEATHSIG = 1
 _PARENT: int | None = None
@@ -72,6 +72,50 @@ def stop_workers(executor: Any, signum: int = signal.SIGTERM) -> None:
         with contextlib.suppress(OSError, AttributeError, ValueError):
             if proc.is_alive() and proc.pid:
                 os.kill(proc.pid, signum)
+
+
+def descendants(pid: int | None = None) -> list[int]:
+    """The process ids of every descendant of ``pid`` (default: this process), from /proc
+    (Linux; elsewhere none)."""
+    pid = os.getpid() if pid is None else pid
+    children: dict[int, list[int]] = {}
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return []
+    for name in entries:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat", "rb") as f:
+                ppid = int(f.read().rsplit(b")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(name))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _is_tracker(pid: int) -> bool:
+    """multiprocessing's resource tracker: killed, it is relaunched and prints tracebacks."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return b"resource_tracker" in f.read()
+    except OSError:
+        return False
+
+
+def kill_descendants(signum: int = signal.SIGKILL) -> None:
+    """Send ``signum`` to every descendant of this process but multiprocessing's resource
+    tracker (a LocalCluster's workers on SIGTERM: their own shutdown took 2-3 s)."""
+    for pid in descendants():
+        if not _is_tracker(pid):
+            with contextlib.suppress(OSError):
+                os.kill(pid, signum)
 
 
 class WorkerPool(ProcessPoolExecutor):
