@@ -87,7 +87,16 @@ file, and the last sim time the file holds), cuts the file back to the end of th
 that was written whole (so ``RrdReader`` reads it without repair), and ignores every later call:
 the loop stops with status ``error`` and the rest of the run (npz, summary) goes on. The
 environment variable ``CLFADAPT_FAULT_WRITE=ERRNO@K`` (e.g. ``ENOSPC@3``) makes the K-th chunk
-fail with that error, for tests.
+fail with that error, for tests: ``ENOSPC`` as the free-space check finds a full disk (the
+chunk is not written, the footer is), any other errno as a write that failed (the file is cut
+back to the last whole chunk, without a footer).
+
+The footer (measured with 0.46.1: about 80 kB plus 0.5-2.5 kB per chunk) is written whenever
+the disk lets it: the room it needs is reserved when the file is opened (:class:`_Reserve`,
+an unlinked file of :func:`footer_reserve` bytes, grown as chunks are added) and given back
+just before it is written, so a run stopped by a full disk ends with a file that ``rerun rrd
+verify`` passes. Only a write that Rerun's own writer meets (the disk filled by another
+process during the millisecond a chunk is written) still ends the file without one.
 
 Signals: a chunk is logged inside :func:`clfadapt.io.signals.critical`, so Ctrl-C or SIGTERM
 never leaves half a chunk (some entities logged, others not) that a retry would duplicate.
@@ -298,6 +307,52 @@ class RecordingWriteError(OSError):
         return (f"{name} ({self.strerror}) writing {self.filename}; the recording holds {held}")
 
 
+def footer_reserve(chunks: int) -> int:
+    """Bytes [B] kept free for the footer of a file of ``chunks`` chunks (measured: 80 kB plus
+    0.5-2.5 kB per chunk; twice that)."""
+    return (256 << 10) + (8 << 10) * max(0, chunks)
+
+
+class _Reserve:
+    """Room held on the file system of ``folder``: an unlinked temporary file (``O_EXCL``:
+    never a link) of ``size`` bytes allocated with ``posix_fallocate``. :meth:`grow` asks
+    for more (False: the disk is full), :meth:`release` gives it back. A killed process
+    gives it back too (the kernel frees an unlinked file with its last descriptor)."""
+
+    def __init__(self, folder: Path, size: int) -> None:
+        fd, name = tempfile.mkstemp(prefix=".clfadapt-reserve-", dir=folder)
+        os.unlink(name)
+        self._fd: int | None = fd
+        self.size = 0
+        if not self.grow(size):
+            self.release()
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(folder))
+
+    def grow(self, size: int) -> bool:
+        if self._fd is None:
+            return False
+        if size <= self.size:
+            return True
+        try:
+            os.posix_fallocate(self._fd, 0, size)
+        except OSError as exc:
+            if exc.errno in (errno.EOPNOTSUPP, errno.EINVAL):  # no fallocate: write zeros
+                try:
+                    os.pwrite(self._fd, b"\0" * (size - self.size), self.size)
+                except OSError:
+                    return False
+            else:
+                return False
+        self.size = size
+        return True
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+            self.size = 0
+
+
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
 
@@ -426,6 +481,7 @@ class Recorder:
         self._x_meas_styled = False
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._reserve: _Reserve | None = _Reserve(self.path.parent, footer_reserve(1))
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
         self._rec = rr.RecordingStream(app_id, recording_id=uuid.uuid4())
         # Only sim_time: no wall-clock log_time timeline that the viewer could pick by default.
@@ -931,7 +987,12 @@ class Recorder:
             free = free_bytes(self.path)
         except OSError:
             return
-        if free < max(1 << 20, 2 * self._chunk_bytes):
+        fault = self._fault is not None and self._fault[0] == errno.ENOSPC and (
+            self._chunk_count + 1 >= self._fault[1])  # as if this check found the disk full
+        grown = self._reserve is not None and self._reserve.grow(
+            footer_reserve(self._chunk_count + 1))
+        if (fault or not grown
+                or free < max(1 << 20, 2 * self._chunk_bytes, 2 * self._pending_bytes)):
             self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)),
                        whole=True)
 
@@ -945,7 +1006,8 @@ class Recorder:
         simulation (the free-space check still guards the file).
         """
         self._chunk_count += count
-        if count and self._fault is not None and self._chunk_count >= self._fault[1]:
+        if (count and self._fault is not None and self._fault[0] != errno.ENOSPC
+                and self._chunk_count >= self._fault[1]):
             code = self._fault[0]
             self._fail(OSError(code, os.strerror(code), str(self.path)))
         if not self._streaming:
@@ -1064,6 +1126,9 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
+        if self._reserve is not None:  # the room kept for the footer: now it is needed
+            self._reserve.release()
+            self._reserve = None
         if self.error is not None and self._whole:  # stopped in time: try the footer
             try:  # the footer takes ~2.4 kB per chunk: leave it out unless it surely fits
                 self._whole = free_bytes(self.path) > (64 << 10) + (8 << 10) * self._chunk_count

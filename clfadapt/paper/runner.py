@@ -23,7 +23,7 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import summary
 from clfadapt.paper.scenarios import Scenario, friction_model, prepare_view, run_engine, run_ode
 
-__all__ = ["Outputs", "make_peer_for", "parse_x0", "run_case"]
+__all__ = ["Outputs", "make_peer_for", "parse_x0", "recording_chunk", "run_case"]
 
 EXIT_OK, EXIT_STOPPED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -103,6 +103,17 @@ def _recorder(sc: Scenario, out: Outputs, label: str, rrd: Path, view: Any = Non
                     reference_path=path if spec is not None and spec.mechanism else None)
 
 
+ODE_CHUNK, ENGINE_CHUNK = 5000, 10_000  # steps per chunk of the loops (their defaults)
+MIN_CHUNK = 500  # each chunk has a fixed cost (one send per entity, a flush)
+
+
+def recording_chunk(steps: int, default: int) -> int:
+    """Steps per chunk of a recorded run: the loop's ``default``, but at least 4 chunks for a
+    short run (a 7 s run was one chunk: a full disk kept nothing of it) and not below
+    :data:`MIN_CHUNK`."""
+    return max(MIN_CHUNK, min(default, -(-steps // 4)))
+
+
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
              model_path: str | None = None, stdout: TextIO | None = None,
              stderr: TextIO | None = None) -> tuple[SimulationResult, int]:
@@ -130,6 +141,9 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     if sc.plant != "ode" and out.log_every != 1:
         kwargs["mechanism_every"] = draw_every(out.log_every)[0]
     partial = None if out.rrd is None else partial_path(out.rrd)
+    if partial is not None and out.log_every == 1:  # a short run in several chunks too
+        kwargs["chunk"] = recording_chunk(round(sc.duration / sc.dt),
+                                          ODE_CHUNK if sc.plant == "ode" else ENGINE_CHUNK)
     try:
         if partial is not None:  # never through a link left in its place
             fresh_file(partial)
