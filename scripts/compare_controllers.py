@@ -37,6 +37,7 @@ cache and ``--tune-on`` do not apply there.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -52,7 +53,7 @@ from clfadapt.experiments.compare import (
 from clfadapt.experiments.sweep import default_workers
 from clfadapt.io import signals
 from clfadapt.io.cli import join_negative_values
-from clfadapt.io.outputs import check_cli, write_text
+from clfadapt.io.outputs import check_cli, claim, write_text
 from clfadapt.paper.scenarios import plants
 from clfadapt.taskspace.baselines import PEERS
 
@@ -110,15 +111,16 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
     if not check_cli(PROG, [("--json", args.json), ("--gains", gains)], force=args.force,
-                     kinds={"--json": "json", "--gains": "json"}):
-        return 2  # checked, then locked for the whole command
+                     lock=False, kinds={"--json": "json", "--gains": "json"}):
+        return 2
     cpus = default_workers()
     if args.workers > cpus:
         sys.stderr.write(f"{PROG}: note: --workers {args.workers} capped at {cpus}, the CPUs "
                          "available\n")
         args.workers = cpus
-    with signals.handling():
+    with signals.handling(), contextlib.ExitStack() as locks:
         try:
+            claim([args.json, gains], locks)  # a second comparison on these files is refused
             result = compare(plants_, cases, deltas, names, gains_path=gains,
                              retune=args.retune, tune_on=args.tune_on, workers=args.workers,
                              duration=args.duration, dt=args.dt)
