@@ -19,6 +19,7 @@ import time
 import types
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -673,3 +674,352 @@ def test_a_stalled_writer_is_an_error(tmp_path: Path) -> None:
                         np.zeros((n, 2)), *(np.zeros(n) for _ in range(4)))
     rec._rec = real
     rec.close()
+
+
+# ================================================================== issue 18
+# "Nothing lost, round 2": links, shared tables, silent schedulers and the last tracebacks.
+# One test per defect; each failed on the code before the fix.
+
+sweep_cli = _load(SWEEP, "sweep_cli_script")
+plot_cli = _load(PLOT, "plot_cli")
+
+
+def _sweep(argv: list[str]) -> int:
+    try:
+        return int(sweep_cli.main(argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+@pytest.mark.parametrize("aux", [".lock", ".partial"])
+def test_a_link_beside_the_output_is_never_followed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], aux: str) -> None:
+    """``ln -s README.md O/x.rrd.lock``: README.md was truncated to a pid (or replaced by
+    the recording), exit 0. Now the preflight refuses, and the lock opens with O_NOFOLLOW."""
+    from clfadapt.io.outputs import OutputError, PathLock
+
+    tracked = tmp_path / "README.md"
+    tracked.write_text("tracked\n")
+    link = tmp_path / f"x.rrd{aux}"
+    link.symlink_to(tracked)
+    assert _main(["--duration", "0.1", "--out", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "symbolic link" in err
+    if aux == ".lock":  # the lock itself, past the preflight (a link made meanwhile)
+        with pytest.raises(OutputError, match="symbolic link"):
+            PathLock(tmp_path / "x.rrd").acquire()
+    assert tracked.read_text() == "tracked\n" and not (tmp_path / "x.rrd").exists()
+
+
+def test_a_second_sweep_on_one_parquet_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Two sweeps on one --parquet both exited 0 and the last one's table won."""
+    from clfadapt.io.outputs import PathLock
+
+    table = tmp_path / "t.parquet"
+    with PathLock(table):  # the first sweep, still running
+        code = _sweep(["--n", "2", "--duration", "0.1", "--workers", "1", "--no-progress",
+                       "--parquet", str(table)])
+    assert code == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "in use by pid" in err and not table.exists()
+
+
+def test_gains_that_are_not_json_are_not_overwritten(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``compare_controllers.py --gains notes.txt`` overwrote the notes with the gains."""
+    notes = tmp_path / "notes.txt"
+    notes.write_text("my notes, not JSON\n")
+    try:
+        code = compare_cli.main(["--gains", str(notes), "--plants", "ode", "--duration", "0.1"])
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    assert code == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "not JSON" in err and "--force" in err
+    assert notes.read_text() == "my notes, not JSON\n"
+
+
+def _server(kind: str) -> tuple[int, threading.Thread, Any]:
+    """A server on 127.0.0.1 that accepts and says nothing (``silent``) or answers any bytes
+    with an HTTP 400 (``http``); it takes at most 8 connections and 20 s."""
+    import socket
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    srv.settimeout(20)
+    conns = []
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):
+            for _ in range(8):
+                conn, _ = srv.accept()
+                conns.append(conn)
+                if kind == "http":
+                    conn.settimeout(5)
+                    with contextlib.suppress(OSError):
+                        if conn.recv(65536):
+                            conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+
+    def close() -> None:
+        srv.close()
+        for c in conns:
+            c.close()
+    return srv.getsockname()[1], th, close
+
+
+@pytest.mark.parametrize("kind", ["silent", "http"])
+def test_a_scheduler_that_does_not_answer_is_one_line(
+        capsys: pytest.CaptureFixture[str], kind: str) -> None:
+    """A scheduler that accepts and never answers hung for > 90 s; an HTTP server raised a
+    MemoryError (a 3.07 EiB allocation). Now: one line, exit 2, within the deadline."""
+    pytest.importorskip("distributed")
+    port, th, close = _server(kind)
+    try:
+        t0 = time.perf_counter()
+        code = _sweep(["--n", "2", "--duration", "0.1", "--no-progress", "--scheduler",
+                       f"tcp://127.0.0.1:{port}", "--scheduler-timeout", "0.5"])
+        took = time.perf_counter() - t0
+    finally:
+        close()
+        th.join(5)
+    assert code == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert f"127.0.0.1:{port}" in err and "0.5 s" in err
+    assert took < 5, took
+
+
+def test_enospc_keeps_the_whole_chunks_and_the_footer(tmp_path: Path) -> None:
+    """ENOSPC@3 on a 7 s run: the file read but failed ``rerun rrd verify``, and a 7 s run
+    was one chunk. Now it is 4 chunks, 2 of which are kept, with the footer."""
+    rrd = tmp_path / "f.rrd"
+    p = _paper("--duration", "7", "--out", str(rrd), env={"CLFADAPT_FAULT_WRITE": "ENOSPC@3"})
+    assert p.returncode == 1, p.stderr
+    _one_error_line(p.stderr)
+    assert "ENOSPC" in p.stderr and "holds the run up to t = 3.4990 s" in p.stderr
+    v = _verify(rrd)
+    assert v.returncode == 0, v.stderr
+    t = _times(rrd)
+    assert t[-1] == pytest.approx(3.499) and t.size == 3500  # two chunks of 1750 steps
+
+
+_FILL_BETWEEN_CHUNKS = """
+import json, os, sys
+import numpy as np
+from clfadapt.io.recording import Recorder, RecordingWriteError
+folder, n = sys.argv[1], 20_000
+rec = Recorder(os.path.join(folder, "r.rrd"), recording_name="x", c_true=np.eye(2), n_act=3)
+out = {}
+for c in range(4):
+    t = (np.arange(n) + c * n) * 1e-3
+    try:
+        rec.log_columns(t, np.ones((n, 4)), np.ones((n, 2, 2)), np.ones((n, 3)),
+                        *(np.ones(n) for _ in range(4)))
+    except RecordingWriteError as exc:
+        out.update(errno=exc.errno, t_saved=exc.t_saved, chunk=c)
+        break
+    if c == 1:  # another process fills the disk
+        fd = os.open(os.path.join(folder, "filler"), os.O_WRONLY | os.O_CREAT)
+        try:
+            while True:
+                os.write(fd, b"\\0" * (1 << 16))
+        except OSError:
+            os.close(fd)
+rec.close()
+print(json.dumps(out))
+"""
+
+
+def test_a_disk_filled_by_another_process_keeps_the_footer(tmpfs) -> None:
+    """The disk fills between two chunks: the next one stops the recording before it is
+    written, and the room reserved at the start takes the footer."""
+    import json
+
+    disk = tmpfs("6m")
+    p = subprocess.run([sys.executable, "-c", _FILL_BETWEEN_CHUNKS, str(disk)],
+                       capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "RUST_LOG": "off"})
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["errno"] == 28 and out["chunk"] == 2 and out["t_saved"] == pytest.approx(39.999)
+    assert _verify(disk / "r.rrd").returncode == 0
+    assert _times(disk / "r.rrd").size == 40_000
+
+
+def test_sweep_checks_the_time_grid_on_the_process_pool(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """``--duration 2 --dt 0.3`` exited 0 with every case "error: ConfigurationError"."""
+    assert _sweep(["--n", "2", "--duration", "2", "--dt", "0.3", "--workers", "2",
+                   "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "not a whole number of steps" in err
+
+
+@pytest.mark.parametrize("args", [["--duration", "1e308"],
+                                  ["--duration", "1e17", "--no-record"]])
+def test_huge_durations_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     args: list[str]) -> None:
+    """OverflowError tracebacks before."""
+    assert _main([*args, "--out", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "steps" in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_name_that_is_not_utf8_is_refused(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """``--out $'O/\\xff\\xfe.rrd'`` passed the preflight, then raised UnicodeEncodeError."""
+    name = os.fsdecode(bytes(tmp_path) + b"/\xff\xfe.rrd")
+    assert _main(["--duration", "0.1", "--out", name]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "not valid UTF-8" in err and "\\xff\\xfe" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("length", [250, 260])
+def test_a_name_too_long_for_the_file_system_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], length: int) -> None:
+    """250 characters failed on ``.partial`` ("File name too long"), 260 in the preflight."""
+    assert _main(["--duration", "0.1", "--out",
+                  str(tmp_path / ("a" * (length - 4) + ".rrd"))]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert f"has {length} bytes" in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_lock_that_is_a_directory_is_refused(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """``PATH.lock`` a directory: IsADirectoryError before."""
+    (tmp_path / "x.rrd.lock").mkdir()
+    assert _main(["--duration", "0.1", "--out", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "is a directory" in err
+    assert [p.name for p in tmp_path.iterdir()] == ["x.rrd.lock"]
+
+
+def test_resume_on_a_table_that_lost_columns(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """A table that kept its metadata but lost columns: KeyError 'delta_kind' before."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    table = tmp_path / "t.parquet"
+    args = ["--n", "2", "--duration", "0.1", "--workers", "1", "--no-progress",
+            "--parquet", str(table)]
+    assert _sweep(args) == 0
+    full = pq.read_table(table)
+    pq.write_table(full.drop(["delta_kind"]).replace_schema_metadata(full.schema.metadata),
+                   table)
+    before = table.read_bytes()
+    capsys.readouterr()
+    assert _sweep([*args, "--resume"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "delta_kind" in err and table.read_bytes() == before
+
+
+@pytest.mark.parametrize("dpi", ["0", "100000"])
+def test_plot_paper_refuses_a_dpi_out_of_bounds(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], dpi: str) -> None:
+    """``--dpi 0``: ValueError, ``--dpi 100000``: MemoryError, and an empty folder left."""
+    npz = tmp_path / "r.npz"
+    assert _main(["--duration", "0.1", "--no-record", "--npz", str(npz)]) == 0
+    capsys.readouterr()
+    try:
+        code = plot_cli.main([str(npz), "--out", str(tmp_path / "figs"), "--dpi", dpi])
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    assert code == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "--dpi" in err and not (tmp_path / "figs").exists()
+
+
+def test_stopping_a_pool_leaves_no_thread_traceback() -> None:
+    """SIGTERM to ``compare_controllers.py --workers 2``: an InvalidStateError traceback from
+    the pool's manager thread (it marked the tasks that ``map`` had cancelled failed)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from clfadapt.experiments.workers import stop_workers
+
+    caught: list[BaseException] = []
+    old = threading.excepthook
+    threading.excepthook = lambda a: caught.append(a.exc_value)  # type: ignore[assignment]
+    try:
+        pool = ProcessPoolExecutor(2)
+        it = pool.map(time.sleep, [0.3] * 12)
+        next(it)  # the first is done: the others are running or queued
+        it.close()  # as a KeyboardInterrupt in map does: the queued ones are cancelled
+        stop_workers(pool)
+        pool.shutdown(wait=True)
+    finally:
+        threading.excepthook = old
+    assert caught == []
+
+
+def test_npz_through_a_link_writes_the_file_it_names(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--npz O/link.npz`` -> real.dat printed real.dat and wrote real.dat.npz."""
+    real = tmp_path / "real.dat"
+    with open(real, "wb") as f:
+        np.savez(f, old=np.zeros(1))
+    (tmp_path / "link.npz").symlink_to(real)
+    assert _main(["--duration", "0.1", "--no-record", "--npz", str(tmp_path / "link.npz")]) == 0
+    assert f"npz                {real}" in capsys.readouterr().out
+    assert not (tmp_path / "real.dat.npz").exists() and (tmp_path / "link.npz").is_symlink()
+    with np.load(real) as z:
+        assert z["t"][-1] == pytest.approx(0.1) and "old" not in z
+
+
+def test_a_payload_after_the_end_of_the_run_is_a_note(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """``--payload 1@99`` on a short run silently did nothing."""
+    assert _main(["--plant", "mujoco", "--duration", "0.1", "--no-record",
+                  "--payload", "1@99"]) == 0
+    err = capsys.readouterr().err
+    assert "note: --payload 1@99" in err and "never attached" in err
+
+
+def test_an_existing_file_that_is_not_an_output_needs_force(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A file that exists and is not what the command writes is refused unless --force."""
+    rrd = tmp_path / "x.rrd"
+    rrd.write_text("not a recording\n")
+    assert _main(["--duration", "0.1", "--out", str(rrd)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert "--force" in err and rrd.read_text() == "not a recording\n"
+    assert _main(["--duration", "0.1", "--out", str(rrd), "--force"]) == 0
+    assert rrd.read_bytes()[:3] == b"RRF"
+
+
+def test_scheduler_local_stops_at_once_on_sigterm() -> None:
+    """``--scheduler local`` took 2.3-3.4 s to stop on SIGTERM (and a SIGTERM while the
+    cluster started left its workers behind)."""
+    pytest.importorskip("distributed")
+    proc = subprocess.Popen([sys.executable, str(SWEEP), "--n", "400", "--duration", "2",
+                             "--scheduler", "local", "--workers", "2", "--no-progress"],
+                            cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while len(_group(proc.pid)) < 4 and time.time() < deadline:  # parent, tracker, 2 workers
+        time.sleep(0.1)
+    assert len(_group(proc.pid)) >= 4, "the cluster did not start"
+    time.sleep(1.5)  # cases are running
+    t0 = time.perf_counter()
+    os.kill(proc.pid, signal.SIGTERM)
+    while _group(proc.pid) and time.perf_counter() - t0 < 20:
+        time.sleep(0.01)
+    took = time.perf_counter() - t0
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143 and err.strip() == "sweep.py: interrupted by SIGTERM", err
+    assert took < 1.0, took  # measured 0.34-0.6 s on 2 busy cores
