@@ -815,7 +815,7 @@ _FILL_BETWEEN_CHUNKS = """
 import json, os, sys
 import numpy as np
 from clfadapt.io.recording import Recorder, RecordingWriteError
-folder, n = sys.argv[1], 20_000
+folder, n = sys.argv[1], 2000
 rec = Recorder(os.path.join(folder, "r.rrd"), recording_name="x", c_true=np.eye(2), n_act=3)
 out = {}
 for c in range(4):
@@ -843,15 +843,15 @@ def test_a_disk_filled_by_another_process_keeps_the_footer(tmpfs) -> None:
     written, and the room reserved at the start takes the footer."""
     import json
 
-    disk = tmpfs("6m")
+    disk = tmpfs("4m")
     p = subprocess.run([sys.executable, "-c", _FILL_BETWEEN_CHUNKS, str(disk)],
                        capture_output=True, text=True, timeout=60,
                        env={**os.environ, "RUST_LOG": "off"})
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert out["errno"] == 28 and out["chunk"] == 2 and out["t_saved"] == pytest.approx(39.999)
+    assert out["errno"] == 28 and out["chunk"] == 2 and out["t_saved"] == pytest.approx(3.999)
     assert _verify(disk / "r.rrd").returncode == 0
-    assert _times(disk / "r.rrd").size == 40_000
+    assert _times(disk / "r.rrd").size == 4000
 
 
 def test_sweep_checks_the_time_grid_on_the_process_pool(
@@ -1002,19 +1002,21 @@ def test_an_existing_file_that_is_not_an_output_needs_force(
     assert rrd.read_bytes()[:3] == b"RRF"
 
 
-def test_scheduler_local_stops_at_once_on_sigterm() -> None:
+def test_scheduler_local_stops_at_once_on_sigterm(tmp_path: Path) -> None:
     """``--scheduler local`` took 2.3-3.4 s to stop on SIGTERM (and a SIGTERM while the
     cluster started left its workers behind)."""
     pytest.importorskip("distributed")
+    table = tmp_path / "t.parquet"
     proc = subprocess.Popen([sys.executable, str(SWEEP), "--n", "400", "--duration", "2",
-                             "--scheduler", "local", "--workers", "2", "--no-progress"],
+                             "--scheduler", "local", "--workers", "2", "--no-progress",
+                             "--parquet", str(table), "--checkpoint-s", "0"],
                             cwd=ROOT, start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while len(_group(proc.pid)) < 4 and time.time() < deadline:  # parent, tracker, 2 workers
-        time.sleep(0.1)
-    assert len(_group(proc.pid)) >= 4, "the cluster did not start"
-    time.sleep(1.5)  # cases are running
+    while not table.exists() and time.time() < deadline:  # the first task is done
+        time.sleep(0.05)
+    assert table.exists(), "the cluster did not start"
+    time.sleep(0.5)  # cases are running
     t0 = time.perf_counter()
     os.kill(proc.pid, signal.SIGTERM)
     while _group(proc.pid) and time.perf_counter() - t0 < 20:

@@ -230,8 +230,6 @@ class DaskEngine(Engine):
     def __init__(self, scheduler: str, workers: int = 1,
                  connect_timeout_s: float = CONNECT_TIMEOUT_S) -> None:
         distributed = _import_distributed()
-        import logging
-
         import dask
 
         if scheduler != "local":
@@ -242,20 +240,32 @@ class DaskEngine(Engine):
         self.timeout_s = connect_timeout_s
         self.scheduler = scheduler
         self.cluster = None
+        try:
+            self._connect(distributed, workers, connect_timeout_s)
+        except KeyboardInterrupt:  # Ctrl-C, SIGTERM while it starts: no process is left
+            if self.cluster is not None:
+                self.abort()
+            else:
+                from clfadapt.experiments.workers import kill_descendants
+
+                kill_descendants()
+            raise
+
+    def _connect(self, distributed: Any, workers: int, connect_timeout_s: float) -> None:
+        import logging
+
+        from clfadapt.io import signals
+
+        scheduler = self.scheduler
         if scheduler == "local":
             # its semaphores are the tracker's to clean up after a kill (abort): quietly
             warn = "ignore::UserWarning:multiprocessing.resource_tracker"
             if warn not in sys.warnoptions:
                 sys.warnoptions.append(warn)
-            try:
+            with signals.critical():  # a signal waits until the cluster is there to kill
                 self.cluster = distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None, silence_logs=logging.ERROR)
-            except BaseException:  # e.g. SIGTERM while the workers start: none is left
-                from clfadapt.experiments.workers import kill_descendants
-
-                kill_descendants()
-                raise
             address = self.cluster.scheduler_address
         else:
             address = scheduler
@@ -330,6 +340,9 @@ class DaskEngine(Engine):
             with contextlib.suppress(Exception):
                 nanny.status = Status.closed  # a nanny restarts a worker that died
         kill_descendants()
+        import logging
+
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)  # its news of the close
         self.close(0.05)
 
     def close(self, timeout_s: float | None = None) -> None:
