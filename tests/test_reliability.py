@@ -1025,3 +1025,15 @@ def test_scheduler_local_stops_at_once_on_sigterm(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143 and err.strip() == "sweep.py: interrupted by SIGTERM", err
     assert took < 1.0, took  # measured 0.34-0.6 s on 2 busy cores
+
+
+def test_a_run_that_diverges_replaces_the_recording_of_the_same_name(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """What docs/reliability.md states: a run that starts and then stops early (here a NaN at
+    0.1 s) replaces an existing recording of the same name with what it recorded."""
+    rrd = tmp_path / "c.rrd"
+    assert _main(["--duration", "0.4", "--out", str(rrd)]) == 0
+    assert _times(rrd)[-1] == pytest.approx(0.4)
+    assert _main(["--duration", "0.4", "--fault-nan-at", "0.1", "--out", str(rrd)]) == 1
+    assert _times(rrd)[-1] < 0.11 and sorted(p.name for p in tmp_path.iterdir()) == ["c.rrd"]
+    capsys.readouterr()
