@@ -11,7 +11,8 @@ Usage::
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
     python scripts/sweep.py [--batch] [--scheduler [local|tcp://HOST:PORT]]
-                            [--parquet PATH [--resume]] [the sweep's flags]
+                            [--scheduler-timeout S] [--parquet PATH [--resume]] [--force]
+                            [the sweep's flags]
     python scripts/sweep.py --replay SEED --out FILE.rrd [the sweep's flags]
 
 At scale (:mod:`clfadapt.experiments.sweep_scale`): ``--batch`` runs the ode plant's cases on
@@ -30,7 +31,9 @@ What a case is, the controller, determinism and success: see :mod:`clfadapt.expe
 do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
 the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
 stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
-any case runs, --resume on a table from other settings), 130 / 143 / 129 when interrupted by
+any case runs, --resume on a table from other settings or one that lost columns, a scheduler
+that does not answer within --scheduler-timeout (3 s), an existing output that is not what
+sweep.py writes, unless --force), 130 / 143 / 129 when interrupted by
 Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
 capped there, with a note.
 """

@@ -2,12 +2,13 @@
 
     python sims/paper.py --case {C1,C2,all} --plant {ode,mujoco,manipulator}
         --law {prop1,paper-B} --robust {worst-case,paper,none} --delta d1,d2
-        --duration S --dt S --npz PATH --out PATH.rrd
+        --duration S --dt S --npz PATH --out PATH.rrd [--force]
 
 Prints a one-screen summary and records the run to runs/paper_<case>_<plant>.rrd (open it with
 ``rerun FILE.rrd``). Bad arguments, bad output paths, a second writer and a run that cannot fit
 in memory or on disk get a one-line message and exit code 2 before anything is written
-(clfadapt.paper.preflight). A run that stops early (divergence, NaN, a broken loop, a write
+(clfadapt.paper.preflight); so does an existing --out or --npz that is not a recording (an npz)
+unless --force. A run that stops early (divergence, NaN, a broken loop, a write
 error, an exception) keeps everything recorded up to then, says what happened and when, and
 exits 1; Ctrl-C, SIGTERM and SIGHUP stop it the same way and exit 130, 143 and 129.
 """
