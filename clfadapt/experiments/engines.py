@@ -265,7 +265,7 @@ class DaskEngine(Engine):
             with signals.critical():  # a signal waits until the cluster is there to kill
                 self.cluster = distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR)
+                    dashboard_address=":0", silence_logs=logging.ERROR)  # no clash on 8787
             address = self.cluster.scheduler_address
         else:
             address = scheduler
