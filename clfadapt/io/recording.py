@@ -352,6 +352,10 @@ class _Reserve:
             self._fd = None
             self.size = 0
 
+    def __del__(self) -> None:  # a Recorder whose setup failed after the reserve was made
+        with contextlib.suppress(Exception):
+            self.release()
+
 
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
@@ -992,7 +996,7 @@ class Recorder:
         grown = self._reserve is not None and self._reserve.grow(
             footer_reserve(self._chunk_count + 1))
         if (fault or not grown
-                or free < max(1 << 20, 2 * self._chunk_bytes, 2 * self._pending_bytes)):
+                or free < max(1 << 20, 2 * self._chunk_bytes, self._pending_bytes)):
             self._fail(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)),
                        whole=True)
 
