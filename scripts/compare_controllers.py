@@ -91,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gains", type=Path, default=None,
                     help="the tuned-gains cache (default: the user's cache folder)")
     ap.add_argument("--retune", action="store_true")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --json or --gains that is not JSON")
     ap.add_argument("--tune-on", choices=("each", "ode"), default="each")
     ap.add_argument("--workers", type=_number(int), default=2)
     ap.add_argument("--duration", type=_number(float), default=20.0)
@@ -108,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     except ClfadaptError as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
-    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)]):
+    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)], force=args.force,
+                     lock=False, kinds={"--json": "json", "--gains": "json"}):
         return 2
     cpus = default_workers()
     if args.workers > cpus:
@@ -117,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         args.workers = cpus
     with signals.handling(), contextlib.ExitStack() as locks:
         try:
-            claim([args.json, gains], locks)
+            claim([args.json, gains], locks)  # a second comparison on these files is refused
             result = compare(plants_, cases, deltas, names, gains_path=gains,
                              retune=args.retune, tune_on=args.tune_on, workers=args.workers,
                              duration=args.duration, dt=args.dt)
@@ -142,7 +145,7 @@ def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     names = [n for n in _split(args.controllers) if n in TRACKING_PEERS]
     if args.workers < 1:
         ap.error(f"--workers must be >= 1, got {args.workers}")
-    if not check_cli(PROG, [("--json", args.json)]):
+    if not check_cli(PROG, [("--json", args.json)], force=args.force, kinds={"--json": "json"}):
         return 2
     with signals.handling():
         try:

@@ -11,7 +11,8 @@ Usage::
                             [--json PATH] [--npz PATH]
     python scripts/sweep.py --bench-workers 1,2 [--n 40 ...]
     python scripts/sweep.py [--batch] [--scheduler [local|tcp://HOST:PORT]]
-                            [--parquet PATH [--resume]] [the sweep's flags]
+                            [--scheduler-timeout S] [--parquet PATH [--resume]] [--force]
+                            [the sweep's flags]
     python scripts/sweep.py --replay SEED --out FILE.rrd [the sweep's flags]
 
 At scale (:mod:`clfadapt.experiments.sweep_scale`): ``--batch`` runs the ode plant's cases on
@@ -30,7 +31,9 @@ What a case is, the controller, determinism and success: see :mod:`clfadapt.expe
 do are ``workers``, ``chunksize``, ``wall_s``, ``cpu_s``. Exit status: 0 on success (whatever
 the success rate; with --bench-workers, 1 if the runs differ), 2 on bad arguments (one line on
 stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
-any case runs, --resume on a table from other settings), 130 / 143 / 129 when interrupted by
+any case runs, --resume on a table from other settings or one that lost columns, a scheduler
+that does not answer within --scheduler-timeout (3 s), an existing output that is not what
+sweep.py writes, unless --force), 130 / 143 / 129 when interrupted by
 Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
 capped there, with a note.
 """
@@ -55,6 +58,9 @@ from clfadapt.experiments import sweep  # noqa: E402
 from clfadapt.io import signals  # noqa: E402
 from clfadapt.io.cli import join_negative_values  # noqa: E402
 from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
+from clfadapt.sim.buffers import check_timing  # noqa: E402
+
+MAX_STEPS = 2**53  # as sims/paper.py (clfadapt.run.scenarios.MAX_STEPS)
 
 
 class ArgError(Exception):
@@ -135,6 +141,9 @@ def build_parser() -> Parser:
     g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Dask: 'local' (a LocalCluster of --workers processes), "
                    "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
+    g.add_argument("--scheduler-timeout", type=_positive_float, default=3.0, metavar="S",
+                   help="[s] the deadline of connecting to the scheduler and of each exchange "
+                   "with it (3)")
     g.add_argument("--parquet", type=Path, default=None, metavar="PATH",
                    help="write one row per case to this Parquet table")
     g.add_argument("--resume", action="store_true",
@@ -146,6 +155,8 @@ def build_parser() -> Parser:
                    "seconds while the sweep runs (10)")
     g.add_argument("--out", type=Path, default=None, metavar="FILE.rrd",
                    help="with --replay: record the case to this Rerun file")
+    p.add_argument("--force", action="store_true", help="replace an existing output that is "
+                   "not what sweep.py writes (e.g. a --json that is not JSON)")
     return p
 
 
@@ -161,6 +172,15 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                                                   else argv))
     if args.dt > args.duration:
         raise ArgError(f"--dt {args.dt:g} is longer than --duration {args.duration:g}")
+    try:  # every engine, before any case runs (the pool reported each case as an error)
+        steps = check_timing(args.duration, args.dt)
+    except ConfigurationError as exc:
+        raise ArgError(str(exc)) from None
+    except OverflowError:
+        steps = MAX_STEPS + 1
+    if steps > MAX_STEPS:
+        raise ArgError(f"--duration {args.duration:g} at --dt {args.dt:g} is "
+                       f"{args.duration / args.dt:.3g} steps, more than a run can count")
     if args.npz is not None and args.replay is None:
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
@@ -197,16 +217,18 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
             raise ArgError("--batch runs the ode plant's regulation loop; --reference runs on "
                            "the process pool or Dask")
         extra["reference"] = args.reference
+    force = args.force
     try:  # the outputs, before any case runs
         if args.json is not None:
-            args.json = check_output(args.json, "--json")
+            args.json = check_output(args.json, "--json", kind="json", force=force)
         if args.npz is not None:
-            check_output(args.npz, "--npz")
-            args.npz = check_output(npz_path(args.npz), "--npz")
+            check_output(args.npz, "--npz", force=True)
+            args.npz = check_output(npz_path(args.npz), "--npz", kind="npz", force=force)
         if args.out is not None:
-            args.out = check_output(args.out, "--out", ".rrd")
-        if args.parquet is not None:
-            check_output(args.parquet, "--parquet")
+            args.out = check_output(args.out, "--out", ".rrd", kind="rrd", force=force)
+        if args.parquet is not None:  # --resume reads it: a table is checked there
+            args.parquet = check_output(args.parquet, "--parquet", kind="parquet",
+                                        force=force)
         check_distinct([("--json", args.json), ("--npz", args.npz), ("--out", args.out),
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
@@ -231,11 +253,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.workers = cpus
     with signals.handling(), contextlib.ExitStack() as locks:
         try:  # a second sweep writing the same files is refused
-            claim([args.json, args.npz, args.out], locks)
+            claim([args.json, args.npz, args.out, args.parquet], locks)
         except ClfadaptError as exc:
             print(f"sweep.py: error: {exc}", file=sys.stderr)
             return 2
         return _run(args, cfg, progress)
+
+
+def run_as_script() -> NoReturn:
+    """``scripts/sweep.py``'s entry point: :func:`main`, then an exit that does not wait for
+    Dask. Interrupted on a Dask engine, its workers are killed and the table saved already;
+    Dask's exit handlers then took 2-3 s more (closing the gone cluster, joining its
+    threads), so the process ends with ``os._exit`` once its output is flushed."""
+    code = main()
+    if code in (129, 130, 143) and "distributed" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    raise SystemExit(code)
 
 
 def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> int:
@@ -261,7 +296,8 @@ def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> 
                 batch=args.batch, chunksize=args.chunksize, parquet=args.parquet,
                 resume=args.resume, checkpoint_s=(sweep_scale.CHECKPOINT_S
                                                   if args.checkpoint_s is None
-                                                  else args.checkpoint_s))
+                                                  else args.checkpoint_s),
+                scheduler_timeout_s=args.scheduler_timeout)
             rep = sweep_scale.run(cfg, args.n, args.seed, plan, args.worst, progress)
         elif args.bench_workers is not None:
             rep, same = sweep.bench_workers(cfg, args.n, args.seed, args.bench_workers,
