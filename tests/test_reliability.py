@@ -246,7 +246,8 @@ def test_a_second_writer_is_refused_and_the_first_file_verifies(tmp_path: Path) 
     rrd = tmp_path / "shared.rrd"
     first = subprocess.Popen([sys.executable, str(PAPER), "--plant", "manipulator",
                               "--duration", "60", "--out", str(rrd)], cwd=ROOT,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env={**os.environ, "CLFADAPT_COMPILED": "0"})  # a slow writer
     try:
         _wait_for(tmp_path / "shared.rrd.partial", 100_000, first)
         second = _paper("--case", "C2", "--duration", "1", "--out", str(rrd))
