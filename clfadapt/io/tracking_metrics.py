@@ -45,7 +45,12 @@ def summary_rows(res: SimulationResult) -> list[tuple[str, str]]:
     """The summary's tracking rows; none for a run without a reference (regulation)."""
     spec = res.meta.get("reference")
     if not spec:
-        return []
+        if res.meta.get("rms_window") is None:
+            return []
+        f = figures_of(res)  # regulation with an explicit window
+        t0, t1 = f.window
+        return [("RMS |X1| window", f"{f.rms_x1:.3e} ({t0:g} s <= t <= {t1:g} s)"),
+                ("max |X1| window", f"{f.max_x1:.3e}")]
     m = tracking_metrics(res)
     t0, t1 = figures_of(res).window
     half = res.meta.get("rms_window") is None  # the default window: the second half
