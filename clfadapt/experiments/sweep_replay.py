@@ -30,7 +30,9 @@ def replay_recorded(seed: int, cfg: sweep.Config, out: Path
     rec = Recorder(out, recording_name=f"sweep case {seed} on {cfg.plant}",
                    c_true=np.array(params["C"]), n_act=2 if spec is None else spec.view.k,
                    position_unit="" if spec is None else spec.position_unit,
-                   mechanism=spec is not None and spec.mechanism, mechanism_every=10)
+                   mechanism=spec is not None and spec.mechanism, mechanism_every=10,
+                   plot_position_unit="mm" if spec is not None and spec.position_unit == "m"
+                   else None)
     try:
         record, res, wall = sweep.replay(seed, cfg, sink=rec)
         if res is not None and not res.completed and res.t.size:

@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
+from clfadapt.io.recording import motor_color
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["log_faults"]
 
-_MOTOR_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)]
 _EVENT_LEVEL = {"told": "info", "detected": "warn", "cond-warning": "warn", "cond-clear": "info"}
 
 
@@ -47,16 +48,19 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
     health = res.extras.get("health")
     believed = res.extras.get("health_believed")
     if health is not None:
-        rec.add_series_panel("health", "Motor health (1 healthy, 0 dead; thin: believed)")
+        # legend bottom left: empty until the first fault (every motor healthy at 1 before)
+        rec.add_series_panel("health", "Motor health (1 healthy, 0 dead; thin: believed)",
+                             rrb.Corner2D.LeftBottom)
         for j in range(health.shape[1]):
-            color = _MOTOR_COLORS[j % len(_MOTOR_COLORS)]
+            color = motor_color(j)  # chain j's and tau_j's colour
             path = f"health/motor{j + 1}"
             rec.log_static(path, rr.SeriesLines(names=f"motor {j + 1}", colors=[color],
                                                 widths=2.5))
             rec.send_columns(path, t, rr.Scalars.columns(scalars=health[:, j]))
             if believed is not None:
                 bpath = f"health/believed/motor{j + 1}"
-                rec.log_static(bpath, rr.SeriesLines(names=f"motor {j + 1}, believed",
+                # the same name and colour: one legend entry per motor, not two
+                rec.log_static(bpath, rr.SeriesLines(names=f"motor {j + 1}",
                                                      colors=[color], widths=1.0))
                 rec.send_columns(bpath, t, rr.Scalars.columns(scalars=believed[:, j]))
     chains = res.extras.get("chains")

@@ -7,6 +7,8 @@ Layout of a recording (timeline ``sim_time``, a duration in seconds, stored in i
     state/position/x, state/position/y     X1, position error          [position_unit]
     state/velocity/x, state/velocity/y     X2, velocity                [position_unit/s]
     state/position/x_meas, .../y_meas      X1 as the controller saw it (sensor stage only)
+    state/position_mm/{x,y}[_meas]         the same scaled for the X1 panel, with
+                                           ``plot_position_unit="mm"`` (e.g.)
     state/velocity/x_meas, .../y_meas      X2 as the controller saw it (sensor stage only)
     c_hat/c11 .. c_hat/c22                 adaptive estimate of C      [c_unit]
     c_hat/c11_true .. c_hat/c22_true       true C, constant reference  [c_unit]
@@ -27,6 +29,10 @@ and, with ``mechanism=True`` (all in absolute plane coordinates [position_unit])
     mechanism/world/ee_trail               Points2D, same positions; the blueprint shows this
                                            entity over [-inf, cursor] -> the path so far
     mechanism/world/target                 Points2D, static target position
+    mechanism/world/target_label           Points2D, static: the word "target" just below it
+    mechanism/world/motors                 Points2D, static: each base A_i, motor i's colour
+    mechanism/world/motor_labels           Points2D, static: "motor i", outwards of A_i
+    mechanism/world/scale                  LineStrips2D, static: a scale bar and its length
     mechanism/world/reference              LineStrips2D, static: the whole reference path
                                            (tracking runs, ``reference_path``)
 
@@ -126,11 +132,13 @@ __all__ = [
     "Recorder",
     "RecordingWriteError",
     "bench_recording",
+    "motor_color",
     "read_component",
     "read_recording",
     "repair_recording",
     "rerun_cli",
     "scalar_entity_paths",
+    "scale_bar",
     "stuck",
 ]
 
@@ -146,7 +154,8 @@ _SCALARS_DESCRIPTOR = rr.Scalars.descriptor_scalars()
 _LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 
 # Colors (RGB): a qualitative palette (matplotlib tab10) for series, cycled for any number of
-# series (_color), lighter variants for the true-C reference lines; chain colours, also cycled.
+# series (_color), lighter variants for the measured (sensor) lines. Chain i, its motor's torque
+# tau_i and its motor's health share colour i of this palette (_chain_color).
 _TAB = [
     (31, 119, 180),
     (255, 127, 14),
@@ -160,14 +169,6 @@ _TAB = [
     (23, 190, 207),
 ]
 _TAB_LIGHT = [(174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150)]
-_CHAIN_COLORS = [
-    (230, 85, 13),
-    (49, 130, 189),
-    (49, 163, 84),
-    (117, 107, 177),
-    (214, 97, 107),
-    (231, 186, 82),
-]
 
 
 def _color(palette: Sequence[tuple[int, int, int]], i: int) -> tuple[int, int, int]:
@@ -175,8 +176,17 @@ def _color(palette: Sequence[tuple[int, int, int]], i: int) -> tuple[int, int, i
     return palette[i % len(palette)]
 
 
-_TRUE_C_NAME = "true C"
-"""Series name shared by the four true-C lines: the legend merges equal names into one entry."""
+def motor_color(i: int) -> tuple[int, int, int]:
+    """Colour of motor i (0-based): its chain in the mechanism view, its torque tau_{i+1} and its
+    health line all use it."""
+    return _color(_TAB, i)
+
+
+_PLOT_UNITS = {("m", "mm"): 1e3, ("m", "cm"): 1e2, ("m", "um"): 1e6}
+"""(position_unit, plot_position_unit) -> factor of the X1 series the viewer plots."""
+
+_SCALE_BARS = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1, 0.2, 0.5, 1.0)
+"""Lengths [m] a mechanism scale bar may have: the largest at most a quarter of the span."""
 
 _SYMLOG_DECADES = 6
 """Auto ``sontag_floor``: this many decades below the first chunk's peak of |a|, β."""
@@ -298,6 +308,29 @@ class RecordingWriteError(OSError):
         return (f"{name} ({self.strerror}) writing {self.filename}; the recording holds {held}")
 
 
+def scale_bar(span: float, unit: str) -> tuple[float, str]:
+    """A round scale-bar length for a drawing ``span`` wide (same unit) and its label: the
+    largest of 1, 2, 5 x 10^k at most a quarter of the span; in mm when ``unit`` is "m"."""
+    if unit == "m":
+        fits = [b for b in _SCALE_BARS if b <= 0.25 * span] or [_SCALE_BARS[0]]
+        b = fits[-1]
+        return b, f"{b * 1e3:g} mm"
+    k = np.floor(np.log10(max(0.25 * span, 1e-300)))
+    cands = [m * 10.0 ** k for m in (1, 2, 5) if m * 10.0 ** k <= 0.25 * span] or [10.0 ** k]
+    b = float(cands[-1])
+    return b, f"{b:g}{(' ' + unit) if unit else ''}"
+
+
+def _panels(views: list[rrb.View | rrb.Container], cols: int) -> rrb.Container:
+    """``views`` in rows of ``cols``: a Grid when they fill it, else rows (a Vertical of
+    Horizontals) whose last, shorter row shares the whole width: no empty cell."""
+    if len(views) % cols == 0:
+        return rrb.Grid(*views, grid_columns=cols, name="Time series")
+    rows = [views[i:i + cols] for i in range(0, len(views), cols)]
+    return rrb.Vertical(*[r[0] if len(r) == 1 else rrb.Horizontal(*r) for r in rows],
+                        name="Time series")
+
+
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
 
@@ -344,6 +377,11 @@ class Recorder:
     reference_path:
         (n, 2) absolute points of the whole reference path [position_unit], drawn as a static
         line in the mechanism view (mechanism only).
+    plot_position_unit:
+        Unit the viewer plots X1 in, e.g. ``"mm"`` with ``position_unit="m"``: X1 (and what the
+        sensor saw of it) is then also logged, scaled, as ``state/position_<unit>/{x,y}``, and
+        the X1 panel plots those. ``state/position`` keeps ``position_unit`` (what
+        :func:`read_recording` and the npz give stays SI). None (default): X1 is plotted as is.
     """
 
     def __init__(
@@ -365,6 +403,7 @@ class Recorder:
         flush_timeout_s: float = 5.0,
         tracking: bool = False,
         reference_path: np.ndarray | None = None,
+        plot_position_unit: str | None = None,
     ) -> None:
         c_true = np.asarray(c_true, dtype=np.float64)
         if c_true.shape != (2, 2):
@@ -379,6 +418,10 @@ class Recorder:
             raise ConfigurationError(
                 f"Recorder: sontag_floor must be finite and > 0 or None, got {sontag_floor!r}"
             )
+        if plot_position_unit not in (None, position_unit) and (
+                (position_unit, plot_position_unit) not in _PLOT_UNITS):
+            raise ConfigurationError(f"Recorder: cannot plot {position_unit!r} positions in "
+                                     f"{plot_position_unit!r}")
         if int(mechanism_every) < 1:
             raise ConfigurationError(
                 f"Recorder: mechanism_every must be >= 1, got {mechanism_every}"
@@ -393,10 +436,16 @@ class Recorder:
         self.mechanism_every = int(mechanism_every)
         self.n_chains: int | None = None if n_chains is None else int(n_chains)
         self.sontag_floor: float | None = None if sontag_floor is None else float(sontag_floor)
+        self._floor_auto = sontag_floor is None
         metric = position_unit == "m"
         self.tau_unit = tau_unit if tau_unit is not None else ("N·m" if metric else "")
         self.c_unit = c_unit if c_unit is not None else ("N·s/m" if metric else "")
         self.velocity_unit = f"{position_unit}/s" if position_unit else ""
+        self.plot_position_unit = (position_unit if plot_position_unit is None
+                                   else plot_position_unit)
+        self._pos_factor = _PLOT_UNITS.get((position_unit, self.plot_position_unit))
+        self._pos_origin = ("state/position" if self._pos_factor is None
+                            else f"state/position_{self.plot_position_unit}")
         self.tracking = bool(tracking)
         self.reference_path = (None if reference_path is None
                                else np.asarray(reference_path, dtype=np.float64))
@@ -422,8 +471,11 @@ class Recorder:
         self._chunk_bytes = 0  # size of the largest chunk so far
         self._whole = False  # after an error: the file is still consistent (footer possible)
         self._pending_bytes = 0  # about the size of the chunk being written
-        self._extra_panels: list[tuple[str, str]] = []  # (origin, name): add_series_panel
+        # (origin, name, legend corner): add_series_panel
+        self._extra_panels: list[tuple[str, str, rrb.Corner2D | None]] = []
         self._x_meas_styled = False
+        self._x_meas_styled_plot = False
+        self._span: float | None = None  # the mechanism's size, from its first chains [unit]
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         app_id = APPLICATION_ID_MECHANISM if self.mechanism else APPLICATION_ID
@@ -490,19 +542,27 @@ class Recorder:
         decreases V), and reads simply: y = ±k means |value| ≈ s·10^k, y = 0 means 0; the
         legend names s. The second tab plots the raw a, β (linear, as stored).
 
-        The C panel's legend has five short entries (c11 .. c22 and one merged "true C" for the
-        four thin reference lines), top right: over the steady state, not over the transient.
-        Without the mechanism the grid is 3 x 2 (tall enough panels keep their Y tick labels);
-        the time panel starts collapsed (play controls and slider only).
+        The title of the symlog tab says what s is (its value when given, else the rule: 6
+        decades below the first chunk's peak, with the value in the legend entries).
+
+        The C panel's legend has four entries, c11 .. c22, each in its own colour: the thin
+        true-C line of an entry has the estimate's name and colour, and the viewer's legend
+        merges equal names into one entry. The legends of X1 and X2 sit top right (over the
+        settled part of a regulation run, not over the transient or the sensor's noise).
+        Panels fill rows of 2 (3 without the mechanism; tall enough panels keep their Y tick
+        labels); a last row with fewer panels shares the whole width, so no cell stays empty.
+        The time panel starts collapsed (play controls and slider only).
         """
         events = self._has_events if events is None else bool(events)
-        pos_u = _unit_suffix(self.position_unit)
+        pos_u = _unit_suffix(self.plot_position_unit)
         vel_u = _unit_suffix(self.velocity_unit)
+        top_right = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
+        seen = " (light: as seen)" if self._x_meas_styled else ""
         sontag = rrb.Tabs(
             rrb.TimeSeriesView(
                 origin="sontag/symlog",
-                name="Sontag a, β (symlog₁₀)",
-                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop),
+                name=self._sontag_title(),
+                plot_legend=top_right,
             ),
             rrb.TimeSeriesView(
                 origin="sontag",
@@ -513,27 +573,33 @@ class Recorder:
             name="Sontag inputs a, β",
         )
         series = [
-            rrb.TimeSeriesView(origin="state/position", name=f"Position error X1{pos_u}"),
-            rrb.TimeSeriesView(origin="state/velocity", name=f"Velocity X2{vel_u}"),
+            rrb.TimeSeriesView(origin=self._pos_origin, name=f"Position error X1{pos_u}{seen}",
+                               plot_legend=top_right),
+            rrb.TimeSeriesView(origin="state/velocity", name=f"Velocity X2{vel_u}{seen}",
+                               plot_legend=top_right),
             rrb.TimeSeriesView(
                 origin="c_hat",
-                name=f"C estimate (thin: true C){_unit_suffix(self.c_unit)}",
-                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop),
+                name=f"C estimate (thin: true C, same colour){_unit_suffix(self.c_unit)}",
+                plot_legend=top_right,
             ),
-            rrb.TimeSeriesView(origin="tau", name=f"Torques τ{_unit_suffix(self.tau_unit)}"),
+            rrb.TimeSeriesView(origin="tau", name=f"Torques τ{_unit_suffix(self.tau_unit)}",
+                               plot_legend=top_right),
             rrb.TimeSeriesView(origin="lyapunov", name="Lyapunov functions V, W"),
             sontag,
         ]
-        series += [rrb.TimeSeriesView(origin=o, name=n) for o, n in self._extra_panels]
+        series += [rrb.TimeSeriesView(origin=o, name=n, plot_legend=None if c is None else
+                                      rrb.PlotLegend(corner=c))
+                   for o, n, c in self._extra_panels]
         # Without the mechanism the plots have the whole window: 3 x 2 keeps them tall enough
         # for Y tick labels (the viewer drops them below ~20 px per tick).
         cols = 2 if self.mechanism else 3
         track = (rrb.TimeSeriesView(origin="tracking",
-                                    name=f"Position x, reference x_d (thin){pos_u}")
+                                    name="Position x, reference x_d (thin)"
+                                         f"{_unit_suffix(self.position_unit)}")
                  if self.tracking else None)
         if track is not None and not self.mechanism:
             series.insert(0, track)
-        plots: rrb.Container = rrb.Grid(*series, grid_columns=cols, name="Time series")
+        plots = _panels(series, cols)
         log = rrb.TextLogView(origin="events", name="Events")
         if self.mechanism:
             trail_range = rrb.VisibleTimeRanges(
@@ -543,7 +609,7 @@ class Recorder:
             )
             mech = rrb.Spatial2DView(
                 origin="mechanism",
-                name=f"Mechanism{pos_u}",
+                name=f"Mechanism{_unit_suffix(self.position_unit)}, scale bar below",
                 overrides={"mechanism/world/ee_trail": trail_range},
             )
             left: rrb.Container | rrb.View = (
@@ -561,6 +627,16 @@ class Recorder:
             rrb.BlueprintPanel(state="collapsed"),
         )
 
+    def _sontag_title(self) -> str:
+        """Title of the symlog a, β tab: it names the floor s, and for an automatic floor
+        (known from the first chunk on) its rule: the first chunk's peak x 1e-6, rounded
+        down to a power of ten."""
+        s = self.sontag_floor
+        if s is None:
+            return f"Sontag a, β: symlog₁₀(1+|·|/s), s = peak × 1e-{_SYMLOG_DECADES}"
+        rule = f" (peak × 1e-{_SYMLOG_DECADES})" if self._floor_auto else ""
+        return f"Sontag a, β: symlog₁₀(1+|·|/s), s = {_floor_label(s)}{rule}"
+
     def _send_blueprint(self) -> None:
         self._rec.send_blueprint(self.blueprint(), make_active=True, make_default=True)
 
@@ -576,11 +652,14 @@ class Recorder:
         for i, axis in enumerate("xy"):
             style(f"state/position/{axis}", f"{axis}{pos_u}", _TAB[i])
             style(f"state/velocity/{axis}", f"v{axis}{vel_u}", _TAB[i])
+            if self._pos_factor is not None:
+                style(f"{self._pos_origin}/{axis}",
+                      f"{axis}{_unit_suffix(self.plot_position_unit)}", _TAB[i])
         for i, c in enumerate(_C_ENTRIES):
-            style(f"c_hat/{c}", c, _TAB[i], 2.0)
-            style(f"c_hat/{c}_true", _TRUE_C_NAME, _TAB_LIGHT[i], 1.0)  # one legend entry
+            style(f"c_hat/{c}", c, _TAB[i], 2.5)
+            style(f"c_hat/{c}_true", c, _TAB[i], 1.0)  # same name: one legend entry per entry
         for j in range(self.n_act):
-            style(f"tau/tau{j + 1}", f"τ{j + 1}{tau_u}", _color(_TAB, j))
+            style(f"tau/tau{j + 1}", f"τ{j + 1}{tau_u}", motor_color(j))
         style("lyapunov/V", "V", _TAB[0])
         style("lyapunov/W", "W", _TAB[1])
         style("sontag/a", "a", _TAB[0])
@@ -636,13 +715,14 @@ class Recorder:
             )
 
     def _style_chains(self) -> None:
-        """Static colours (cycled) and labels of the ``n_chains`` strips, once it is known."""
+        """Static colours (cycled; chain i in motor i's colour, as tau_i) and labels of the
+        ``n_chains`` strips, once it is known."""
         m = self.n_chains
         assert m is not None
         self._rec.log(
             "mechanism/world/chains",
             rr.LineStrips2D.from_fields(
-                colors=[_color(_CHAIN_COLORS, i) for i in range(m)],
+                colors=[motor_color(i) for i in range(m)],
                 radii=rr.Radius.ui_points(2.5),
                 labels=[f"chain {i + 1}" for i in range(m)],
                 show_labels=False,
@@ -652,24 +732,78 @@ class Recorder:
         )
         self._chains_styled = True
 
+    def _log_target_label(self, target: np.ndarray) -> None:
+        """The word "target" on a dot-less point below the target, so that it never covers the
+        end effector sitting on the target (its own label is hidden)."""
+        span = self._span if self._span is not None else 0.1 * _SCALE_BARS[-1]
+        self._rec.log(
+            "mechanism/world/target_label",
+            rr.Points2D([target - np.array([0.0, 0.12 * span])], colors=[(255, 215, 0)],
+                        radii=rr.Radius.ui_points(0.5), labels=["target"], show_labels=True,
+                        draw_order=36.0),
+            static=True,
+        )
+
+    def _log_bases(self, chains0: np.ndarray) -> None:
+        """Static from one row of chains (m, 3, 2): a label "motor i" at each base A_i (in
+        chain i's colour) and a scale bar with its length, below the mechanism."""
+        bases = np.asarray(chains0[:, 0], dtype=np.float64)
+        pts = np.asarray(chains0, dtype=np.float64).reshape(-1, 2)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        span = float(max(hi - lo))
+        self._span = span
+        m = bases.shape[0]
+        colors = [motor_color(i) for i in range(m)]
+        self._rec.log(
+            "mechanism/world/motors",
+            rr.Points2D(bases.astype(np.float32), colors=colors, radii=rr.Radius.ui_points(4.5),
+                        labels=[f"motor {i + 1}" for i in range(m)], show_labels=False,
+                        draw_order=32.0),
+            static=True,
+        )
+        # the labels sit outwards of the bases (away from their centroid), off the chains
+        out = bases - bases.mean(axis=0)
+        norm = np.linalg.norm(out, axis=1, keepdims=True)
+        out = np.where(norm > 0, out / np.where(norm > 0, norm, 1.0), [[0.0, -1.0]])
+        self._rec.log(
+            "mechanism/world/motor_labels",
+            rr.Points2D((bases + 0.07 * span * out).astype(np.float32), colors=colors,
+                        radii=rr.Radius.ui_points(0.5),
+                        labels=[f"motor {i + 1}" for i in range(m)], show_labels=True,
+                        draw_order=33.0),
+            static=True,
+        )
+        length, label = scale_bar(span, self.position_unit)
+        y = lo[1] - 0.08 * span
+        bar = np.array([[lo[0], y], [lo[0] + length, y]], dtype=np.float32)
+        self._rec.log(
+            "mechanism/world/scale",
+            rr.LineStrips2D([bar], colors=[(230, 230, 230)], radii=rr.Radius.ui_points(1.5),
+                            labels=[label], show_labels=True, draw_order=50.0),
+            static=True,
+        )
+        if self._target_logged is not None:
+            self._log_target_label(self._target_logged)
+
     def _style_symlog(self) -> None:
-        """Static legend of the symlog10 a, β series; names carry the floor s."""
+        """Static legend of the symlog10 a, β series (short names: a small legend); the
+        panel's title names the floor s, so an automatic floor re-sends the layout once."""
         floor = self.sontag_floor
         assert floor is not None
-        s = _floor_label(floor)
-        for path, name, color in (
-            (_SYMLOG_PATHS[0], f"±log₁₀(1+|a|/{s})", _TAB[0]),
-            (_SYMLOG_PATHS[1], f"log₁₀(1+β/{s})", _TAB[1]),
-        ):
+        for path, name, color in ((_SYMLOG_PATHS[0], "a", _TAB[0]),
+                                  (_SYMLOG_PATHS[1], "β", _TAB[1])):
             self._rec.log(path, rr.SeriesLines(names=name, colors=[color], widths=1.5), static=True)
+        if self._floor_auto:
+            self._send_blueprint()  # the title now names the floor chosen from this chunk
         self._symlog_styled = True
 
     # ------------------------------------------------------- extra entities
 
-    def add_series_panel(self, origin: str, name: str) -> None:
-        """One more time-series panel in the grid (entities under ``origin``); re-sends the
-        layout."""
-        self._extra_panels.append((origin, name))
+    def add_series_panel(self, origin: str, name: str,
+                         legend_corner: rrb.Corner2D | None = None) -> None:
+        """One more time-series panel in the grid (entities under ``origin``, its legend in
+        ``legend_corner``, default the viewer's); re-sends the layout."""
+        self._extra_panels.append((origin, name, legend_corner))
         self._send_blueprint()
 
     def log_static(self, path: str, archetype: object) -> None:
@@ -775,6 +909,10 @@ class Recorder:
         send("state/position/y", indexes=idx, columns=_scalar_column(x[:, 1]))
         send("state/velocity/x", indexes=idx, columns=_scalar_column(x[:, 2]))
         send("state/velocity/y", indexes=idx, columns=_scalar_column(x[:, 3]))
+        if self._pos_factor is not None:  # what the X1 panel plots, e.g. in mm
+            for j, axis in enumerate("xy"):
+                send(f"{self._pos_origin}/{axis}", indexes=idx,
+                     columns=_scalar_column(x[:, j] * self._pos_factor))
         if xm is not None:
             self._log_x_meas(idx, xm)
         ends = [_time_column(t[[0, -1]])]
@@ -809,19 +947,33 @@ class Recorder:
         self._flush_chunk(float(t[-1]))
 
     def _log_x_meas(self, idx: list[rr.TimeColumn], xm: np.ndarray) -> None:
-        """``state/{position,velocity}/{x,y}_meas``: styled (thin, light, "x seen") once."""
+        """``state/{position,velocity}/{x,y}_meas``: styled once (thin, light, named as x: one
+        legend entry per axis; the panel titles say "light: as seen")."""
         paths = ("state/position/x_meas", "state/position/y_meas", "state/velocity/x_meas",
                  "state/velocity/y_meas")
         if not self._x_meas_styled:
             pos_u = _unit_suffix(self.position_unit)
             vel_u = _unit_suffix(self.velocity_unit)
-            names = (f"x seen{pos_u}", f"y seen{pos_u}", f"vx seen{vel_u}", f"vy seen{vel_u}")
+            # the names of x: one legend entry per axis (the light line is what was seen)
+            names = (f"x{pos_u}", f"y{pos_u}", f"vx{vel_u}", f"vy{vel_u}")
             for k, (path, name) in enumerate(zip(paths, names, strict=True)):
                 self._rec.log(path, rr.SeriesLines(names=name, colors=[_TAB_LIGHT[k % 2]],
                                                    widths=1.0), static=True)
             self._x_meas_styled = True
+            self._send_blueprint()  # the X1, X2 titles now say what the light lines are
         for k, path in enumerate(paths):
             self._rec.send_columns(path, indexes=idx, columns=_scalar_column(xm[:, k]))
+        f = self._pos_factor
+        if f is not None:
+            if not self._x_meas_styled_plot:
+                for k, axis in enumerate("xy"):
+                    self._rec.log(f"{self._pos_origin}/{axis}_meas", rr.SeriesLines(
+                        names=f"{axis}{_unit_suffix(self.plot_position_unit)}",
+                        colors=[_TAB_LIGHT[k]], widths=1.0), static=True)
+                self._x_meas_styled_plot = True
+            for k, axis in enumerate("xy"):
+                self._rec.send_columns(f"{self._pos_origin}/{axis}_meas", indexes=idx,
+                                       columns=_scalar_column(xm[:, k] * f))
 
     def _log_mechanism(
         self,
@@ -841,11 +993,13 @@ class Recorder:
                     colors=[(255, 215, 0)],
                     radii=rr.Radius.ui_points(6.0),
                     labels=["target"],
+                    show_labels=False,
                     draw_order=35.0,
                 ),
                 static=True,
             )
             self._target_logged = target.copy()
+            self._log_target_label(target)
         if chains is None and ee is None:
             return
         n = t.shape[0]
@@ -859,6 +1013,7 @@ class Recorder:
         if chains is not None:
             if not self._chains_styled:
                 self._style_chains()
+                self._log_bases(chains[0])
             k = chains.shape[1]  # chains per row
             pts = np.ascontiguousarray(chains[sel], dtype=np.float32)
             strips = rr.LineStrips2D.columns(strips=pts.reshape(m * k, 3, 2)).partition([k] * m)

@@ -100,7 +100,9 @@ def _recorder(sc: Scenario, out: Outputs, label: str, rrd: Path, view: Any = Non
                     mechanism=spec is not None and spec.mechanism,
                     mechanism_every=draw_every(out.log_every)[1], spawn=out.spawn,
                     tracking=ref is not None,
-                    reference_path=path if spec is not None and spec.mechanism else None)
+                    reference_path=path if spec is not None and spec.mechanism else None,
+                    plot_position_unit="mm" if spec is not None and spec.position_unit == "m"
+                    else None)
 
 
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
