@@ -253,6 +253,22 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     np.testing.assert_allclose(strips[0][0], res.extras["chains"][500, 1])  # chain 2 at 0.5 s
     _, marks = read_component(out, "mechanism/world/dead_motors", "Points2D:positions")
     np.testing.assert_allclose(marks[0][0], res.extras["chains"][0, 1, 0])  # its base A_2
+    # motor j's health in the colour of tau_j and chain j; believed merged into one entry
+    import rerun as rr
+
+    static = {}
+    for chunk in rr.chunk.RrdReader(out).stream().collect().stream():
+        b = chunk.to_record_batch()
+        if chunk.is_static:
+            for comp in ("SeriesLines:colors", "SeriesLines:names", "LineStrips2D:colors"):
+                if comp in b.schema.names:
+                    static[(chunk.entity_path.lstrip("/"), comp)] = b.column(comp).to_pylist()[-1]
+    chains = static[("mechanism/world/chains", "LineStrips2D:colors")]
+    for j in (1, 2, 3):
+        color = static[(f"health/motor{j}", "SeriesLines:colors")]
+        assert color == static[(f"tau/tau{j}", "SeriesLines:colors")] == [chains[j - 1]]
+        assert static[(f"health/believed/motor{j}", "SeriesLines:colors")] == color
+        assert static[(f"health/believed/motor{j}", "SeriesLines:names")] == [f"motor {j}"]
 
 
 @pytest.mark.parametrize("mode", ["known", "detect"])

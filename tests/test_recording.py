@@ -12,7 +12,14 @@ import pytest
 import rerun as rr
 
 from clfadapt.errors import ConfigurationError, ShapeError
-from clfadapt.io.recording import Recorder, read_component, read_recording, scalar_entity_paths
+from clfadapt.io.recording import (
+    Recorder,
+    motor_color,
+    read_component,
+    read_recording,
+    scalar_entity_paths,
+    scale_bar,
+)
 
 C_TRUE = np.array([[2.0, 0.5], [-0.3, 1.5]])
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -127,7 +134,7 @@ def test_recording_contains_blueprint_and_name(tmp_path: Path) -> None:
         _log(rec, d, slice(0, 50))
     reader = rr.chunk.RrdReader(path)
     assert len(reader.recordings()) == 1
-    assert len(reader.blueprints()) == 1
+    assert len(reader.blueprints()) == 2  # the layout, re-sent once with the Sontag floor
     summary = reader.stream().collect().summary()
     assert "RecordingInfo:name" in summary
 
@@ -332,3 +339,111 @@ def test_truncated_file_is_salvaged(tmp_path: Path) -> None:
         np.testing.assert_allclose(times, d["t"][: times.size], atol=1e-9, err_msg=key)
         np.testing.assert_array_equal(values, want[: times.size], err_msg=key)
     assert 0 < min(sizes) and max(sizes) < n
+
+
+# -------------------------------------------------------------- the viewer's items (issue 17)
+
+
+def _static_of(path: Path, entity: str, component: str) -> list:
+    for chunk in rr.chunk.RrdReader(path).stream().collect().stream():
+        if chunk.is_static and chunk.entity_path == "/" + entity:
+            batch = chunk.to_record_batch()
+            if component in batch.schema.names:
+                return batch.column(component).to_pylist()[-1]
+    raise KeyError(entity)
+
+
+def _view_names(part: object) -> dict[str, str]:
+    """{origin: title} of every view under a blueprint container."""
+    out = {}
+    for c in getattr(part, "contents", None) or ():
+        if hasattr(c, "origin"):
+            out[str(c.origin)] = str(c.name)
+        out.update(_view_names(c))
+    return out
+
+
+def test_x1_is_plotted_in_mm_and_stays_in_m(tmp_path: Path) -> None:
+    """Bug seen: X1 in m on the manipulator (0.05 ... 1e-7). The panel plots a mm copy; the
+    entities read back (and the npz) stay SI."""
+    n = 300
+    d = _synth(n, 3)
+    path = tmp_path / "mm.rrd"
+    xm = d["x"] + 0.01
+    with Recorder(path, recording_name="mm", c_true=C_TRUE, n_act=3, position_unit="m",
+                  plot_position_unit="mm") as rec:
+        rec.log_columns(*(d[k] for k in _SCALAR_KEYS), x_meas=xm)
+        views = _view_names(rec.blueprint().root_container)
+    data = read_recording(path)
+    for j, axis in enumerate("xy"):
+        np.testing.assert_array_equal(data[f"state/position/{axis}"][1], d["x"][:, j])
+        np.testing.assert_allclose(data[f"state/position_mm/{axis}"][1], 1e3 * d["x"][:, j])
+        np.testing.assert_allclose(data[f"state/position_mm/{axis}_meas"][1], 1e3 * xm[:, j])
+        assert _static_of(path, f"state/position_mm/{axis}", "SeriesLines:names") == [
+            f"{axis} [mm]"]
+    assert views["state/position_mm"] == "Position error X1 [mm] (light: as seen)"
+    assert "state/position" not in views
+    with pytest.raises(ConfigurationError, match="cannot plot"):
+        Recorder(tmp_path / "bad.rrd", recording_name="b", c_true=C_TRUE, n_act=2,
+                 position_unit="", plot_position_unit="mm")
+
+
+@pytest.mark.parametrize(("span", "unit", "length", "label"), [
+    (0.40, "m", 0.1, "100 mm"), (0.39, "m", 0.05, "50 mm"), (0.05, "m", 0.01, "10 mm"),
+    (8.0, "", 2.0, "2"), (30.0, "cm", 5.0, "5 cm")])
+def test_scale_bar_is_round_and_at_most_a_quarter(span: float, unit: str, length: float,
+                                                  label: str) -> None:
+    assert scale_bar(span, unit) == pytest.approx((length, label))
+
+
+def test_mechanism_has_motor_labels_a_scale_and_the_target_label_off_the_ee(
+        tmp_path: Path) -> None:
+    """Bugs seen: no scale, no motor labels, "target" drawn over the end effector."""
+    n = 50
+    d = _synth(n, 3)
+    path = tmp_path / "mech.rrd"
+    target = np.array([0.1, 0.2])
+    d["ee"][:] = target  # the end effector sits on the target
+    with Recorder(path, recording_name="m", c_true=C_TRUE, n_act=3, position_unit="m",
+                  mechanism=True) as rec:
+        _log(rec, d, slice(0, n), mechanism=True)
+    chains0 = d["chains"][0]
+    bases = _static_of(path, "mechanism/world/motors", "Points2D:positions")
+    np.testing.assert_allclose(bases, chains0[:, 0], atol=1e-6)
+    labels = _static_of(path, "mechanism/world/motor_labels", "Points2D:labels")
+    assert labels == ["motor 1", "motor 2", "motor 3"]
+    label_colors = _static_of(path, "mechanism/world/motor_labels", "Points2D:colors")
+    chain_colors = _static_of(path, "mechanism/world/chains", "LineStrips2D:colors")
+    assert label_colors == chain_colors[:3]
+    tau_colors = [_static_of(path, f"tau/tau{j}", "SeriesLines:colors")[0] for j in (1, 2, 3)]
+    assert chain_colors == tau_colors  # chain i and tau_i: one colour
+    r, g, b = motor_color(0)
+    assert tau_colors[0] == (r << 24) | (g << 16) | (b << 8) | 0xFF
+    span = float(np.ptp(chains0.reshape(-1, 2), axis=0).max())
+    (bar,) = _static_of(path, "mechanism/world/scale", "LineStrips2D:strips")
+    length, text = scale_bar(span, "m")
+    assert np.linalg.norm(np.subtract(bar[1], bar[0])) == pytest.approx(length, rel=1e-6)
+    assert _static_of(path, "mechanism/world/scale", "LineStrips2D:labels") == [text]
+    assert max(np.asarray(bar)[:, 1]) < chains0[:, :, 1].min()  # below the mechanism
+    assert _static_of(path, "mechanism/world/target", "Points2D:show_labels") == [False]
+    (where,) = _static_of(path, "mechanism/world/target_label", "Points2D:positions")
+    assert _static_of(path, "mechanism/world/target_label", "Points2D:labels") == ["target"]
+    assert np.linalg.norm(np.subtract(where, target)) > 0.1 * span  # not on the ee
+
+
+def test_no_grid_cell_stays_empty(tmp_path: Path) -> None:
+    """Bug seen: with a 7th panel (Motor health) the cell beside it stayed empty. An odd last
+    panel now takes the whole width of its row."""
+    import rerun.blueprint as rrb
+
+    for mech, cols in ((True, 2), (False, 3)):
+        with Recorder(tmp_path / f"g{mech}.rrd", recording_name="g", c_true=C_TRUE, n_act=3,
+                      mechanism=mech) as rec:
+            rec.add_series_panel("health", "Motor health", rrb.Corner2D.LeftBottom)
+            root = rec.blueprint().root_container
+        plots = root.contents[-1] if mech else root
+        assert plots.kind == rrb.components.ContainerKind.Vertical
+        rows = list(plots.contents)
+        sizes = [len(r.contents) if isinstance(r, rrb.Container) else 1 for r in rows]
+        assert sum(sizes) == 7 and sizes[:-1] == [cols] * (len(sizes) - 1)
+        assert isinstance(rows[-1], rrb.View) and str(rows[-1].origin) == "health"

@@ -186,7 +186,11 @@ def test_symlog_series_values_floor_and_legend(tmp_path: Path) -> None:
     np.testing.assert_allclose(data["sontag/symlog/beta"][1], symlog10(d["beta"], 1e-7))
     assert set(data) == set(scalar_entity_paths(2))
     names = _static(path, "SeriesLines:names")
-    assert "1e-7" in names["sontag/symlog/a"][0] and "1e-7" in names["sontag/symlog/beta"][0]
+    assert (names["sontag/symlog/a"][0], names["sontag/symlog/beta"][0]) == ("a", "β")
+    # bug seen: s changed from run to run (1e-7, 1e-9, 1e-5) without a word; the shown tab's
+    # title names it and its rule
+    title = str(_shown_sontag_view(rec.blueprint()).name)
+    assert "s = 1e-7" in title and "peak × 1e-6" in title, title
 
     path2 = tmp_path / "fixed.rrd"
     with Recorder(path2, recording_name="f", c_true=C_TRUE, n_act=2, sontag_floor=1e-3) as rec2:
@@ -217,9 +221,10 @@ def test_raw_a_beta_view_is_one_tab_away(tmp_path: Path) -> None:
 
 
 def test_c_hat_legend_is_small(tmp_path: Path) -> None:
-    """Bug seen: 8 long legend entries (c11 estimate [N·s/m], c11 true [N·s/m], ...) covered a
-    quarter of the plot and were cut off. Now: 4 short estimate names plus one shared name for
-    the four true-C lines (the legend merges equal names into one entry)."""
+    """Bugs seen: 8 long legend entries (c11 estimate [N·s/m], c11 true [N·s/m], ...) covered a
+    quarter of the plot; then one "true C" swatch stood for four lines of four colours. Now:
+    4 short entries, each true-C line with its estimate's name and colour (the legend merges
+    equal names into one entry), thinner."""
     d = _run(100, 3)
     path = tmp_path / "legend.rrd"
     with Recorder(path, recording_name="l", c_true=C_TRUE, n_act=3, position_unit="m") as rec:
@@ -230,15 +235,15 @@ def test_c_hat_legend_is_small(tmp_path: Path) -> None:
     }
     assert len(names) == 8
     entries = set(names.values())
-    assert len(entries) <= 5, entries
+    assert len(entries) == 4, entries
     assert max(len(e) for e in entries) <= 8, entries
-    true_names = {names[f"c_hat/{c}_true"] for c in ("c11", "c12", "c21", "c22")}
-    assert len(true_names) == 1 and "" not in true_names  # "" would still be a (blank) entry
-    # the estimates keep distinct names and colours
     est = [f"c_hat/{c}" for c in ("c11", "c12", "c21", "c22")]
-    assert len({names[k] for k in est}) == 4
     colors = _static(path, "SeriesLines:colors")
-    assert len({colors[k][0] for k in est}) == 4
+    widths = _static(path, "SeriesLines:widths")
+    assert len({names[k] for k in est}) == 4 and len({colors[k][0] for k in est}) == 4
+    for k in est:  # one entry, one colour per entry: the true line is thinner
+        assert names[k + "_true"] == names[k] and colors[k + "_true"] == colors[k]
+        assert widths[k + "_true"][0] < widths[k][0]
     # the view puts the legend in a corner (not hidden)
     (c_view,) = [v for v in _views(bp) if str(v.origin) == "c_hat"]
     legend = c_view.properties["PlotLegend"]
@@ -259,9 +264,10 @@ def test_events_panel_only_after_an_event(tmp_path: Path, mechanism: bool) -> No
         _log(rec, d, mechanism=mechanism)
         assert not any(isinstance(v, rrb.TextLogView) for v in _views(rec.blueprint()))
         assert not rec.has_events
-    (views,) = _file_views(quiet)  # one blueprint, without a TextLog view
-    assert all(cls != "TextLog" for cls, _ in views), views
-    assert ("TimeSeries", "sontag/symlog") in views
+    per_bp = _file_views(quiet)  # the layout, re-sent once with the auto Sontag floor
+    assert len(per_bp) == 2
+    assert all(cls != "TextLog" for views in per_bp for cls, _ in views), per_bp
+    assert ("TimeSeries", "sontag/symlog") in per_bp[-1]
 
     with Recorder(loud, recording_name="l", **kw) as rec:
         _log(rec, d, slice(0, 100), mechanism=mechanism)
@@ -270,7 +276,7 @@ def test_events_panel_only_after_an_event(tmp_path: Path, mechanism: bool) -> No
         assert any(isinstance(v, rrb.TextLogView) for v in _views(rec.blueprint()))
         assert rec.has_events
     per_bp = _file_views(loud)
-    assert len(per_bp) == 2  # re-sent once, at the first event
+    assert len(per_bp) == 3  # re-sent with the Sontag floor, then once at the first event
     assert sum(("TextLog", "events") in views for views in per_bp) == 1
     times, texts = read_component(loud, "events", "TextLog:text")
     assert times.tolist() == [0.5] and "happened" in str(texts[0])
@@ -329,9 +335,11 @@ def test_any_number_of_chains(tmp_path: Path, n_chains: int) -> None:
     colors = _static(path, "LineStrips2D:colors")["mechanism/world/chains"]
     labels = _static(path, "LineStrips2D:labels")["mechanism/world/chains"]
     assert len(colors) == n_chains and labels == [f"chain {i + 1}" for i in range(n_chains)]
-    if n_chains > 6:  # six chain colours, cycled
-        assert colors[6] == colors[0]
-    assert len(set(colors[: min(n_chains, 6)])) == min(n_chains, 6)
+    tau = _static(path, "SeriesLines:colors")
+    # chain i in motor i's colour: the colour of tau_i (bug seen: chain 1 orange, tau1 blue)
+    for i in range(min(n_chains, 3)):
+        assert colors[i] == tau[f"tau/tau{i + 1}"][0]
+    assert len(set(colors[: min(n_chains, 10)])) == min(n_chains, 10)
 
 
 def test_n_chains_fixed_by_constructor_or_first_chunk(tmp_path: Path) -> None:
