@@ -739,7 +739,7 @@ class Recorder:
         self._rec.log(
             "mechanism/world/target_label",
             rr.Points2D([target - np.array([0.0, 0.12 * span])], colors=[(255, 215, 0)],
-                        radii=rr.Radius.ui_points(0.5), labels=["target"], show_labels=True,
+                        radii=0.0, labels=["target"], show_labels=True,
                         draw_order=36.0),
             static=True,
         )
@@ -768,7 +768,7 @@ class Recorder:
         self._rec.log(
             "mechanism/world/motor_labels",
             rr.Points2D((bases + 0.07 * span * out).astype(np.float32), colors=colors,
-                        radii=rr.Radius.ui_points(0.5),
+                        radii=0.0,
                         labels=[f"motor {i + 1}" for i in range(m)], show_labels=True,
                         draw_order=33.0),
             static=True,
