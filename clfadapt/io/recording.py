@@ -840,6 +840,9 @@ class Recorder:
     ) -> None:
         """Log one chunk of n consecutive steps (one ``send_columns`` per entity).
 
+        An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a
+        shape mismatch (nothing of the chunk is logged then).
+
         Parameters
         ----------
         t: (n,) sim time [s].
@@ -857,9 +860,6 @@ class Recorder:
             ``tracking/{x,y}_d`` beside x = X1 + x_d (``tracking/{x,y}``).
         x_meas: (n, 4) what the controller saw (a sensor stage), drawn thin and light beside
             x in the position and velocity panels; None (no sensor): nothing.
-
-        An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a shape
-        mismatch (nothing of the chunk is logged then).
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_columns called after close()")
