@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """The manipulator's robustness table: one row per situation, with and without each remedy.
 
-    python scripts/robustness.py [--duration 30] [--workers 2] [--json PATH] [--readme README.md]
+    python scripts/robustness.py [--duration 30] [--workers 2] [--json PATH]
+        [--readme docs/robustness.md]
 
 Situations and columns: see :mod:`clfadapt.experiments.robustness` (the logic is there).
 Prints the markdown table; ``--readme PATH`` also writes it between the robustness markers of
@@ -70,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1, allow_nan=False) + "\n")
     if args.readme is not None:
-        cmd = "python scripts/robustness.py --readme README.md"
+        cmd = "python scripts/robustness.py --readme docs/robustness.md"
         if args.duration != 30.0:
             cmd += f" --duration {args.duration:g}"
         if not robustness.update_readme(args.readme, table, cmd):

@@ -54,11 +54,11 @@ def test_update_readme_between_markers(tmp_path: Path) -> None:
 
 
 def test_the_readme_holds_the_generated_table() -> None:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "robustness.md").read_text()
     block = text.split(robustness.START, 1)[1].split(robustness.END, 1)[0]
     lines = [ln for ln in block.splitlines() if ln.startswith("| ")]
     assert len(lines) == 1 + len(robustness.situations())  # header + one row per situation
-    assert "scripts/robustness.py --readme README.md" in block
+    assert "scripts/robustness.py --readme docs/robustness.md" in block
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

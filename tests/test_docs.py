@@ -1,0 +1,135 @@
+"""The documentation pages: generated blocks are what the code prints, every module has an API
+entry, every page is in the navigation.
+
+Bug seen (issue 17): the README's "What you will see" block looked like program output, but
+nothing printed it. Now such blocks are written by ``scripts/docs_snippets.py``
+(:mod:`clfadapt.io.docs`), and these tests rerun the cheap commands and compare.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from clfadapt.io import docs
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+_BLOCK = re.compile(r"<!-- snippet:([a-z0-9-]+):start -->")
+_PENDING = {"reliability.md"}  # written on another branch (issue 17): in the nav already
+
+
+def _snippet(name: str) -> docs.Snippet:
+    (s,) = [s for s in docs.SNIPPETS if s.name == name]
+    return s
+
+
+def _page_block(s: docs.Snippet) -> str:
+    block = docs.block_of((ROOT / s.page).read_text(), s.name)
+    assert block is not None, f"{s.page} has no block {s.name}"
+    return block
+
+
+def test_replace_block_round_trip_and_errors() -> None:
+    start, end = docs.markers("x")
+    text = f"head\n{start}\nold\n{end}\ntail\n"
+    body = docs.render("python a.py --b", "line 1\nline 2\n", 2)
+    new = docs.replace_block(text, "x", body)
+    assert new.startswith("head\n") and new.endswith(f"{end}\ntail\n") and "old" not in new
+    assert docs.block_of(new, "x") == body
+    assert "$ python a.py --b\nline 1\nline 2\n[exit code 2]\n```" in body  # the exit code shows
+    assert "[exit code" not in docs.render("python a.py", "ok\n", 0)
+    with pytest.raises(KeyError, match="no block 'y'"):
+        docs.replace_block(text, "y", body)
+    with pytest.raises(ValueError, match="starts with 'python SCRIPT'"):
+        docs.run_snippet("sims/paper.py --case C1")
+
+
+def test_every_block_is_a_snippet_and_every_snippet_has_its_block() -> None:
+    names = [s.name for s in docs.SNIPPETS]
+    assert len(set(names)) == len(names)
+    found = {}
+    for page in DOCS.rglob("*.md"):
+        for name in _BLOCK.findall(page.read_text()):
+            found[name] = str(page.relative_to(ROOT))
+    assert found == {s.name: s.page for s in docs.SNIPPETS}
+    for s in docs.SNIPPETS:  # each block was written from the registered command
+        block = _page_block(s)
+        assert f"```text\n$ {s.command}\n" in block, s.name
+        assert block.rstrip().endswith(f"[exit code {s.rc}]\n```") == (s.rc != 0), s.name
+
+
+@pytest.mark.parametrize("name", ["cli-help", "cli-bad-dt", "fault-bad-motor",
+                                  pytest.param("first-c1-ode", marks=pytest.mark.slow)])
+def test_the_page_shows_what_the_code_prints(name: str) -> None:
+    """The blocks that are cheap to rerun: the page must hold exactly what the command prints
+    today. first-c1-ode is the 'What you will see' block: a whole 20 s ODE run (1.7 s of CPU)."""
+    s = _snippet(name)
+    out, rc = docs.run_snippet(s.command, timeout_s=120)
+    assert rc == s.rc, out
+    assert _page_block(s) == docs.render(s.command, out, rc), (
+        f"{s.page} is stale: run python scripts/docs_snippets.py --only {name}")
+
+
+def test_a_short_run_is_written_as_printed(tmp_path: Path) -> None:
+    """The generator on a short run: the block holds the command's own output, line for
+    line, as a second, plain subprocess prints it."""
+    cmd = "python sims/paper.py --case C2 --no-record"
+    out, rc = docs.run_snippet(cmd, extra=("--duration", "0.2"), timeout_s=120)
+    plain = subprocess.run([sys.executable, str(ROOT / "sims" / "paper.py"), "--case", "C2",
+                            "--no-record", "--duration", "0.2"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=120)
+    assert rc == plain.returncode == 0 and out == plain.stdout + plain.stderr
+    assert "status             completed" in out and "dt / duration      0.001 s / 0.2 s" in out
+    start, end = docs.markers("short")
+    page = tmp_path / "p.md"
+    page.write_text(f"# p\n\n{start}\n{end}\n")
+    page.write_text(docs.replace_block(page.read_text(), "short", docs.render(cmd, out, rc)))
+    block = docs.block_of(page.read_text(), "short")
+    assert block is not None
+    shown = block.split("```text\n", 1)[1].rsplit("```", 1)[0]
+    assert shown == f"$ {cmd}\n{out}"
+
+
+def test_every_fault_example_names_an_engine_plant() -> None:
+    """Bug seen: the fault examples left out --plant manipulator (the ODE has no motors)."""
+    lines = [ln for page in [ROOT / "README.md", *DOCS.rglob("*.md")]
+             for ln in page.read_text().splitlines()
+             if "sims/paper.py" in ln and "--fault " in ln]
+    assert len(lines) >= 3, lines
+    assert all(re.search(r"--plant (manipulator|mujoco)", ln) for ln in lines), lines
+
+
+def test_every_module_has_an_api_entry() -> None:
+    for pkg in sorted(p for p in (ROOT / "clfadapt").iterdir()
+                      if p.is_dir() and (p / "__init__.py").is_file()):
+        page = DOCS / "api" / f"{pkg.name}.md"
+        assert page.is_file(), page
+        text = page.read_text()
+        for mod in sorted(pkg.glob("*.py")):
+            if mod.stem != "__init__":
+                assert f"::: clfadapt.{pkg.name}.{mod.stem}\n" in text, (page, mod.stem)
+
+
+def test_every_page_is_in_the_nav_and_every_nav_entry_exists() -> None:
+    yaml = pytest.importorskip("yaml")
+    cfg = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+
+    def entries(nav: object) -> list[str]:
+        if isinstance(nav, str):
+            return [nav]
+        if isinstance(nav, dict):
+            return [e for v in nav.values() for e in entries(v)]
+        return [e for v in nav for e in entries(v)] if isinstance(nav, list) else []
+
+    nav = entries(cfg["nav"])
+    pages = {str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md")}
+    assert pages - set(nav) == set(), "pages missing from the nav"
+    assert set(nav) - pages <= _PENDING, "nav entries without a page"
+    assert cfg["theme"]["name"] == "material"
+    assert any("mkdocstrings" in (p if isinstance(p, str) else next(iter(p)))
+               for p in cfg["plugins"])
