@@ -7,8 +7,9 @@
 # Records the four manipulator runs (C1; a circle; motor 1 off at 5 s, detected; noise),
 # opens each in the viewer on a virtual display (Xvfb :99, 1600x1000), pauses it, drags the
 # time cursor to about the middle of the run, and saves the screen, 1200 px wide. WAIT_S
-# (default 60) is how long it waits for the viewer to load a file (the fault run's dead
-# chain, logged last, is missing from a screenshot taken too early).
+# (default 60; 150 for the fault run) is how long it waits for the viewer to load a file: on
+# a software rasterizer it loads about 10 MB in two minutes, and the fault run's dead chain,
+# logged last, is missing from a screenshot taken too early. ONLY=NAME makes one picture.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-docs}
@@ -26,11 +27,14 @@ trap 'kill $xvfb 2>/dev/null || true; rm -rf "$tmp"' EXIT
 sleep 2
 for r in "${runs[@]}"; do
   name=${r%%|*}; args=${r#*|}
+  if [ -n "${ONLY:-}" ] && [ "$ONLY" != "$name" ]; then continue; fi
   # shellcheck disable=SC2086
   $py sims/paper.py --plant manipulator --duration 20 --out "$tmp/$name.rrd" $args >/dev/null
   DISPLAY=:99 WGPU_BACKEND=vulkan setsid .venv/bin/rerun "$tmp/$name.rrd" >/dev/null 2>&1 &
   viewer=$!
-  sleep "${WAIT_S:-60}"   # the viewer loads a 10 MB file slowly on a software rasterizer
+  wait_s=${WAIT_S:-60}
+  if [ "$name" = view_fault_motor1 ]; then wait_s=${WAIT_S:-150}; fi
+  sleep "$wait_s"
   DISPLAY=:99 xdotool mousemove 27 985 click 1            # pause
   sleep 1
   x=$([ "$name" = view_fault_motor1 ] && echo 1000 || echo 850)

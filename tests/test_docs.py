@@ -43,6 +43,8 @@ def test_replace_block_round_trip_and_errors() -> None:
     assert docs.block_of(new, "x") == body
     assert "$ python a.py --b\nline 1\nline 2\n[exit code 2]\n```" in body  # the exit code shows
     assert "[exit code" not in docs.render("python a.py", "ok\n", 0)
+    table = docs.render("python t.py", "| a |\n|---|\n| 1 |\n", 0, markdown=True)
+    assert "Printed by `python t.py`:\n\n| a |\n|---|\n| 1 |\n" in table and "```" not in table
     with pytest.raises(KeyError, match="no block 'y'"):
         docs.replace_block(text, "y", body)
     with pytest.raises(ValueError, match="starts with 'python SCRIPT'"):
@@ -59,6 +61,9 @@ def test_every_block_is_a_snippet_and_every_snippet_has_its_block() -> None:
     assert found == {s.name: s.page for s in docs.SNIPPETS}
     for s in docs.SNIPPETS:  # each block was written from the registered command
         block = _page_block(s)
+        if s.markdown:
+            assert f"Printed by `{s.command}`:\n" in block, s.name
+            continue
         assert f"```text\n$ {s.command}\n" in block, s.name
         assert block.rstrip().endswith(f"[exit code {s.rc}]\n```") == (s.rc != 0), s.name
 

@@ -72,7 +72,7 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
     every = max(1, int(mechanism_every))
     drawn = np.arange(0, t.size, every)
     rec.log_static("mechanism/world/dead_chains", rr.LineStrips2D.from_fields(
-        colors=[(70, 70, 70)], radii=rr.Radius.ui_points(4.0), draw_order=25.0,
+        colors=[(115, 115, 115)], radii=rr.Radius.ui_points(4.0), draw_order=25.0,
         labels=[f"chain {f.motor}: motor {f.motor} {f.kind.value}" for f in dead],
         show_labels=True))
     rows, times = [], []
