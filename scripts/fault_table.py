@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Faults and torque limits on the manipulator, measured (the README's tables).
+"""Faults and torque limits on the manipulator, measured (the tables of docs/faults.md).
 
     python scripts/fault_table.py [--duration 30] [--workers 2] [--json PATH]
         [--only faults,bounded,healthy,cond] [--healthy-n 20]

@@ -1,6 +1,6 @@
 #!/usr/bin/env python
-"""The README's tracking figure: a circle on the manipulator, tracked by prop1's tracking law
-with Gamma = 1 (C not learned) and with the default Gamma (1e4 in metres).
+"""The tracking figure of docs/tracking.md: a circle on the manipulator, tracked by prop1's
+tracking law with Gamma = 1 (C not learned) and with the default Gamma (1e4 in metres).
 
     python scripts/plot_tracking.py [--reference circle:0.03,0.5] [--case C1]
         [--x0 X,Y,VX,VY] [--duration 20] [--out docs/tracking_circle_C1.png]

@@ -1,5 +1,5 @@
-"""Faults and torque limits on the manipulator, measured: the tables of the README's "Faults
-and torque limits" section. ``scripts/fault_table.py`` is the command line over this module.
+"""Faults and torque limits on the manipulator, measured: the tables of docs/faults.md
+("Faults and torque limits"). ``scripts/fault_table.py`` is the command line over this module.
 
 - :func:`fault_table`: each motor off at 2 s x fault mode (none, known, detect) x case, from
   the default start (home + (5, -2) cm): |X1| at the end, the detection time, the peak

@@ -1,5 +1,5 @@
-"""The README's robustness table: the manipulator, C1, one row per situation, with and without
-each remedy. ``scripts/robustness.py`` is the command line over this module.
+"""The robustness table of docs/robustness.md: the manipulator, C1, one row per situation,
+with and without each remedy. ``scripts/robustness.py`` is the command line over this module.
 
 Situations (:func:`situations`), from the default start (home + (5, -2) cm), dt = 1 ms:
 
