@@ -52,7 +52,9 @@ def recorder_for(sc: Scenario, path: Path) -> Recorder:
                     c_true=np.asarray(sc.c_true()), n_act=2 if spec is None else spec.view.k,
                     position_unit="" if spec is None else spec.position_unit,
                     mechanism=spec is not None and spec.mechanism, mechanism_every=10,
-                    spawn=False)
+                    spawn=False,
+                    plot_position_unit="mm" if spec is not None and spec.position_unit == "m"
+                    else None)
 
 
 def _check(sc: Scenario, res: Any) -> None:

@@ -44,16 +44,23 @@ and, for a tracking run (``tracking=True``; positions relative to the target)::
 Every scalar channel is its own entity with one scalar per row; names and units are in the
 static ``rr.SeriesLines`` of each entity (legend). The true C entries are logged as a column at
 the first and last time of every chunk: a constant line over the logged time range (SeriesLines
-has no dash style in 0.41, so the reference lines are thinner and lighter than the estimates).
-All four share the series name "true C", which the viewer's legend merges into one entry
-(an empty name would still give a blank entry); the estimates are named just ``c11`` ..
-``c22`` (the unit is in the panel title), so the legend has 5 short entries, not 8 long ones.
+has no dash style, so the reference lines are thinner than the estimates). Each true line
+has the name and colour of its estimate (``c11`` .. ``c22``; the unit is in the panel title):
+the viewer's legend merges equal names into one entry, so it has 4 short entries, each in its
+own colour (one "true C" entry for four lines of four colours was a bug). The same holds for
+what a sensor saw (named as its axis, lighter) and for the believed motor health.
 
-Viewer layout (:meth:`Recorder.blueprint`): the mechanism (if any) left, a 2-column grid of the
-time series right (3 x 2 without the mechanism); the a, β panel plots the symlog10 series (raw
-a, β one tab away); the Events log is added (the blueprint is sent again) only once an event is
-logged, so an uneventful run gives all the room to the plots. The time panel starts collapsed
-(play controls and time slider only).
+Colours: motor i's colour (:func:`motor_color`, tab10) is that of chain i in the mechanism
+view, of tau_i and of its health line.
+
+Viewer layout (:meth:`Recorder.blueprint`): the mechanism (if any) left, the time series right
+in rows of 2 (3 without the mechanism; a last, shorter row shares the width, so no grid cell
+stays empty); the a, β panel plots the symlog10 series (raw a, β one tab away) and its title
+names the floor s; the Events log is added (the blueprint is sent again) only once an event is
+logged, so an uneventful run gives all the room to the plots. The blueprint is also sent again
+once the automatic floor is known (first chunk) and at the first sensor sample (the X1, X2
+titles then say "light: as seen"). The time panel starts collapsed (play controls and time
+slider only).
 
 Rerun's 2-D views draw y downwards (rerun-io/rerun#1387: ViewCoordinates are ignored in 2-D
 views), hence the mirror transform on ``mechanism/world``; the data themselves are stored
