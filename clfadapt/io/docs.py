@@ -68,6 +68,8 @@ SNIPPETS: tuple[Snippet, ...] = (
             "python scripts/fault_table.py --only faults --workers 2", markdown=True),
     Snippet("fault-cond", "docs/faults.md", "python scripts/fault_table.py --only cond",
             markdown=True),
+    Snippet("fault-bounded", "docs/faults.md",
+            "python scripts/fault_table.py --only bounded --workers 2", markdown=True),
 )
 
 
