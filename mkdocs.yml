@@ -32,15 +32,17 @@ nav:
   - Mutation score: mutation.md
   - Code layout and dependencies: layout.md
   - API reference:
+      # api:start
       - api/index.md
       - clfadapt.control: api/control.md
-      - clfadapt.taskspace: api/taskspace.md
-      - clfadapt.robots: api/robots.md
-      - clfadapt.paper: api/paper.md
-      - clfadapt.sim: api/sim.md
-      - clfadapt.io: api/io.md
       - clfadapt.experiments: api/experiments.md
+      - clfadapt.io: api/io.md
+      - clfadapt.paper: api/paper.md
+      - clfadapt.robots: api/robots.md
+      - clfadapt.sim: api/sim.md
+      - clfadapt.taskspace: api/taskspace.md
       - clfadapt.errors: api/errors.md
+      # api:end
 
 validation:
   # docs/reliability.md is written on another branch: until it lands, its nav entry is a note

@@ -1,11 +1,13 @@
 """Rewrite the generated blocks of the documentation pages with what their commands print.
 
-    python scripts/docs_snippets.py [--only NAME,...] [--list]
+    python scripts/docs_snippets.py [--only NAME,...] [--list] [--api]
 
 Each block (``<!-- snippet:NAME:start -->`` ... ``end``) of a page under ``docs/`` shows a
 command and its real output; the commands and pages are listed in
 :data:`clfadapt.io.docs.SNIPPETS`. Run it after changing what a command prints;
-``tests/test_docs.py`` fails while a page shows output the code no longer prints.
+``tests/test_docs.py`` fails while a page shows output the code no longer prints. ``--api``
+only rewrites the API reference (``docs/api/``, one page per subpackage, and its nav entries
+in mkdocs.yml) from the package tree: run it after adding, moving or removing a module.
 """
 
 from __future__ import annotations
@@ -21,7 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default=None, metavar="NAME,...",
                     help="only these snippets (default: all)")
     ap.add_argument("--list", action="store_true", help="list the snippets and exit")
+    ap.add_argument("--api", action="store_true",
+                    help="only rewrite the API pages and their nav entries, from the package tree")
     args = ap.parse_args(argv)
+    if args.api:
+        pages = docs.write_api()
+        print(f"docs_snippets.py: wrote {len(pages)} API page(s) and their nav entries")
+        return 0
     if args.list:
         for s in docs.SNIPPETS:
             print(f"{s.name:24s} {s.page:28s} {s.command}")

@@ -109,15 +109,41 @@ def test_every_fault_example_names_an_engine_plant() -> None:
     assert all(re.search(r"--plant (manipulator|mujoco)", ln) for ln in lines), lines
 
 
-def test_every_module_has_an_api_entry() -> None:
-    for pkg in sorted(p for p in (ROOT / "clfadapt").iterdir()
-                      if p.is_dir() and (p / "__init__.py").is_file()):
-        page = DOCS / "api" / f"{pkg.name}.md"
-        assert page.is_file(), page
-        text = page.read_text()
-        for mod in sorted(pkg.glob("*.py")):
+def test_the_api_pages_and_their_nav_are_those_of_the_package_tree() -> None:
+    """Every module has its entry (a module added or moved: python scripts/docs_snippets.py
+    --api)."""
+    for rel, text in docs.api_pages().items():
+        assert (DOCS / rel).read_text() == text, f"docs/{rel} is stale"
+    assert {f"api/{p.name}" for p in (DOCS / "api").glob("*.md")} == set(docs.api_pages())
+    nav = (ROOT / "mkdocs.yml").read_text()
+    assert "\n".join(docs.api_nav()) in nav.split(docs.NAV_START, 1)[1].split(docs.NAV_END)[0]
+    for pkg in ("control", "io", "sim"):  # by hand: the tree is what the pages name
+        page = (DOCS / "api" / f"{pkg}.md").read_text()
+        for mod in (ROOT / "clfadapt" / pkg).glob("*.py"):
             if mod.stem != "__init__":
-                assert f"::: clfadapt.{pkg.name}.{mod.stem}\n" in text, (page, mod.stem)
+                assert f"::: clfadapt.{pkg}.{mod.stem}\n" in page
+
+
+def test_write_api_follows_a_moved_module(tmp_path: Path) -> None:
+    for f in ("clfadapt/__init__.py", "clfadapt/errors.py", "clfadapt/a/__init__.py",
+              "clfadapt/a/x.py", "clfadapt/b/__init__.py", "clfadapt/b/y.py"):
+        (tmp_path / f).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / f).write_text('"""doc"""\n')
+    (tmp_path / "docs" / "api").mkdir(parents=True)
+    (tmp_path / "docs" / "api" / "gone.md").write_text("old\n")
+    (tmp_path / "mkdocs.yml").write_text(
+        f"nav:\n  - Home: index.md\n  - API:\n      {docs.NAV_START}\n      - old.md\n"
+        f"      {docs.NAV_END}\nplugins: []\n")
+    written = docs.write_api(tmp_path)
+    assert written == ["api/a.md", "api/b.md", "api/errors.md", "api/index.md"]
+    assert not (tmp_path / "docs" / "api" / "gone.md").exists()
+    assert "::: clfadapt.a.x\n" in (tmp_path / "docs" / "api" / "a.md").read_text()
+    cfg = (tmp_path / "mkdocs.yml").read_text()
+    assert "old.md" not in cfg and "      - clfadapt.b: api/b.md\n" in cfg
+    assert cfg.startswith("nav:\n  - Home: index.md\n") and cfg.endswith("plugins: []\n")
+    (tmp_path / "mkdocs.yml").write_text("nav: []\n")
+    with pytest.raises(RuntimeError, match="api:start"):
+        docs.write_api(tmp_path)
 
 
 def test_every_page_is_in_the_nav_and_every_nav_entry_exists() -> None:
