@@ -8,7 +8,7 @@ Entities (timeline ``sim_time``)::
                                             fault, 0 off or stuck (its torque no longer follows)
     health/believed/motorK                  what the controller believes (thin line)
     mechanism/world/dead_chains             the chain of a failed motor from its fault time on:
-                                            dark grey, thicker, drawn over its normal colour
+                                            grey, thicker, drawn over its normal colour
     mechanism/world/dead_motors             a red mark on the base joint of a failed motor
 
 The time-series grid gets a "Motor health" panel (``Recorder.add_series_panel``).
