@@ -1,0 +1,214 @@
+"""Generated blocks of the documentation pages: a command and what it really prints.
+
+A page holds, for each snippet ``NAME`` of :data:`SNIPPETS` on it, a block between the markers
+``<!-- snippet:NAME:start -->`` and ``<!-- snippet:NAME:end -->``: a line naming the script
+that wrote it, then the command and its output (stdout and stderr together, as a terminal
+shows them; a non-zero exit code on a last line). :func:`update_pages` (the script
+``scripts/docs_snippets.py``) runs every command from a fresh temporary folder and rewrites
+the blocks; ``tests/test_docs.py`` checks that a page's block is what the code prints, so
+that no page shows output that nothing prints.
+
+Commands are written as a user types them from the repository root (``python sims/...``);
+they run with this interpreter, the script taken from the repository, the working directory a
+temporary folder (what they write goes there: the paths they print stay relative), and
+``COLUMNS=100`` (argparse wraps ``--help`` to it).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import NamedTuple
+
+__all__ = ["GENERATOR", "SNIPPETS", "Snippet", "api_nav", "api_pages", "block_of", "markers",
+           "render", "replace_block", "run_snippet", "update_pages", "write_api"]
+
+ROOT = Path(__file__).resolve().parents[2]
+NAV_START, NAV_END = "# api:start", "# api:end"
+"""Comment lines around the API entries of mkdocs.yml's nav (written by :func:`write_api`)."""
+GENERATOR = "python scripts/docs_snippets.py"
+"""The command that writes the blocks (named in each block)."""
+
+
+class Snippet(NamedTuple):
+    """One generated block: ``name`` (its markers), the ``page`` it is on (relative to the
+    repository root), the ``command`` as a user types it, the exit code it must end with (a
+    block that shows an error shows its exit code), and ``markdown``: the output is markdown
+    (tables) and goes into the page as it is, under a line naming the command."""
+
+    name: str
+    page: str
+    command: str
+    rc: int = 0
+    markdown: bool = False
+
+
+_PM = "python sims/paper.py"
+SNIPPETS: tuple[Snippet, ...] = (
+    Snippet("first-c1-ode", "docs/getting-started.md", f"{_PM} --case C1"),
+    Snippet("first-c2-ode", "docs/getting-started.md", f"{_PM} --case C2"),
+    Snippet("first-c1-manipulator", "docs/getting-started.md",
+            f"{_PM} --case C1 --plant manipulator"),
+    Snippet("cli-help", "docs/cli.md", f"{_PM} --help"),
+    Snippet("cli-bad-dt", "docs/cli.md", f"{_PM} --dt 0.3", rc=2),
+    Snippet("tracking-circle", "docs/tracking.md",
+            f"{_PM} --plant manipulator --reference circle:0.03,0.5 --x0 0,0,0,0"),
+    Snippet("fault-detect", "docs/faults.md",
+            f"{_PM} --plant manipulator --fault motor1:off@5 --fault-mode detect"),
+    Snippet("fault-known-stuck", "docs/faults.md",
+            f"{_PM} --plant manipulator --fault motor2:stuck@3 --fault-mode known"),
+    Snippet("fault-bad-motor", "docs/faults.md",
+            f"{_PM} --plant manipulator --fault motor4:off@1", rc=2),
+    Snippet("noise-sigma", "docs/noise.md",
+            f"{_PM} --plant manipulator --noise 1e-5,1e-3 --adapt-guard sigma"),
+    Snippet("fault-table", "docs/faults.md",
+            "python scripts/fault_table.py --only faults --workers 2", markdown=True),
+    Snippet("fault-cond", "docs/faults.md", "python scripts/fault_table.py --only cond",
+            markdown=True),
+    Snippet("fault-bounded", "docs/faults.md",
+            "python scripts/fault_table.py --only bounded --workers 2", markdown=True),
+)
+
+
+def markers(name: str) -> tuple[str, str]:
+    """The start and end markers of block ``name``."""
+    return f"<!-- snippet:{name}:start -->", f"<!-- snippet:{name}:end -->"
+
+
+def run_snippet(command: str, *, extra: tuple[str, ...] = (), timeout_s: float = 600.0,
+                root: Path = ROOT) -> tuple[str, int]:
+    """Run ``command`` (``python SCRIPT ARGS``, SCRIPT relative to ``root``) plus ``extra``
+    arguments from a fresh temporary folder; returns (stdout and stderr, as printed; the exit
+    code). Raises ValueError for a command that does not start with ``python``."""
+    argv = shlex.split(command)
+    if len(argv) < 2 or argv[0] != "python":
+        raise ValueError(f"a snippet command starts with 'python SCRIPT', got {command!r}")
+    env = dict(os.environ, COLUMNS="100", PYTHONUNBUFFERED="1")
+    with tempfile.TemporaryDirectory(prefix="clfadapt-snippet-") as tmp:
+        p = subprocess.run([sys.executable, str(root / argv[1]), *argv[2:], *extra], cwd=tmp,
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True, timeout=timeout_s)
+    return p.stdout, p.returncode
+
+
+def render(command: str, output: str, rc: int, markdown: bool = False) -> str:
+    """The block's body: who wrote it, then the command and its output in one text block (or,
+    ``markdown``, a line naming the command and the output as it is)."""
+    if markdown:
+        return "\n".join(["", f"<!-- generated by `{GENERATOR}`: do not edit -->",
+                          f"Printed by `{command}`:", "", output.strip("\n"), ""])
+    lines = [f"$ {command}", *output.rstrip("\n").splitlines()]
+    if rc != 0:
+        lines.append(f"[exit code {rc}]")
+    return "\n".join(["", f"<!-- generated by `{GENERATOR}`: do not edit -->", "```text",
+                      *lines, "```", ""])
+
+
+def block_of(text: str, name: str) -> str | None:
+    """The body between the markers of ``name`` in ``text``; None if they are not there."""
+    start, end = markers(name)
+    m = re.search(re.escape(start) + r"(.*?)" + re.escape(end), text, re.S)
+    return None if m is None else m.group(1)
+
+
+def replace_block(text: str, name: str, body: str) -> str:
+    """``text`` with the body of block ``name`` replaced; KeyError if it has no such block."""
+    start, end = markers(name)
+    if block_of(text, name) is None:
+        raise KeyError(f"no block {name!r} (markers {start} ... {end})")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return head + start + body + end + tail
+
+
+def update_pages(names: list[str] | None = None, *, root: Path = ROOT,
+                 log: object = None) -> list[str]:
+    """Run the snippets (all, or those named) and rewrite their blocks in their pages under
+    ``root``; returns the names written. A snippet whose exit code is not the one it must have,
+    or whose page has no block for it, raises RuntimeError (nothing of it is written)."""
+    chosen = [s for s in SNIPPETS if names is None or s.name in names]
+    unknown = set(names or ()) - {s.name for s in SNIPPETS}
+    if unknown:
+        raise KeyError(f"unknown snippet(s): {', '.join(sorted(unknown))}")
+    done = []
+    for s in chosen:
+        page = root / s.page
+        text = page.read_text()
+        if block_of(text, s.name) is None:
+            raise RuntimeError(f"{s.page} has no block {s.name!r}")
+        if log is not None:
+            print(f"docs_snippets: {s.name}: {s.command}", file=log)  # type: ignore[arg-type]
+        out, rc = run_snippet(s.command, root=root)
+        if rc != s.rc:
+            raise RuntimeError(f"{s.name}: {s.command!r} exited {rc}, expected {s.rc}:\n{out}")
+        page.write_text(replace_block(text, s.name, render(s.command, out, rc, s.markdown)))
+        done.append(s.name)
+    return done
+
+
+# ------------------------------------------------------------------- the API reference
+
+
+def _packages(root: Path) -> list[Path]:
+    return sorted(p for p in (root / "clfadapt").iterdir()
+                  if p.is_dir() and (p / "__init__.py").is_file())
+
+
+def api_pages(root: Path = ROOT) -> dict[str, str]:
+    """The API reference's pages, ``{path under docs/: text}``: one per subpackage of
+    ``clfadapt`` (its docstring, then every module, by mkdocstrings), one per top-level module
+    (``clfadapt.errors``) and an index. Derived from the package tree, so that a module or
+    subpackage added or moved gets its entry by rerunning :func:`write_api`."""
+    pkgs = _packages(root)
+    tops = sorted(p.stem for p in (root / "clfadapt").glob("*.py") if p.stem != "__init__")
+    pages: dict[str, str] = {}
+    index = ["# API reference", "", f"<!-- generated by `{GENERATOR} --api`: do not edit -->", "",
+             "Generated from the docstrings by mkdocstrings (python handler):", ""]
+    for pkg in pkgs:
+        mods = sorted(m.stem for m in pkg.glob("*.py") if m.stem != "__init__")
+        lines = [f"# clfadapt.{pkg.name}", "", f"<!-- generated by `{GENERATOR} --api` -->", "",
+                 f"::: clfadapt.{pkg.name}", "    options:", "      members: false",
+                 "      show_root_heading: false", ""]
+        lines += [ln for m in mods for ln in (f"::: clfadapt.{pkg.name}.{m}", "")]
+        pages[f"api/{pkg.name}.md"] = "\n".join(lines)
+        index.append(f"- [clfadapt.{pkg.name}]({pkg.name}.md)")
+    for top in tops:
+        pages[f"api/{top}.md"] = f"# clfadapt.{top}\n\n::: clfadapt.{top}\n"
+        index.append(f"- [clfadapt.{top}]({top}.md)")
+    pages["api/index.md"] = "\n".join([*index, ""])
+    return pages
+
+
+def api_nav(root: Path = ROOT, indent: int = 6) -> list[str]:
+    """The nav lines (YAML, ``indent`` spaces) of the API pages, index first."""
+    pad = " " * indent
+    names = [*(p.name for p in _packages(root)),
+             *sorted(p.stem for p in (root / "clfadapt").glob("*.py") if p.stem != "__init__")]
+    return [f"{pad}- api/index.md", *(f"{pad}- clfadapt.{n}: api/{n}.md" for n in names)]
+
+
+def write_api(root: Path = ROOT) -> list[str]:
+    """Write :func:`api_pages` under ``root/docs``, remove API pages of modules that are gone,
+    and rewrite the nav lines between :data:`NAV_START` and :data:`NAV_END` of mkdocs.yml;
+    returns the pages written. RuntimeError if mkdocs.yml has no such lines."""
+    cfg = root / "mkdocs.yml"
+    text = cfg.read_text()
+    m = re.search(rf"^( *){re.escape(NAV_START)}\n.*?^ *{re.escape(NAV_END)}$", text, re.S | re.M)
+    if m is None:
+        raise RuntimeError(f"{cfg} has no '{NAV_START}' ... '{NAV_END}' lines in its nav")
+    pad = m.group(1)
+    block = "\n".join([f"{pad}{NAV_START}", *api_nav(root, len(pad)), f"{pad}{NAV_END}"])
+    pages = api_pages(root)
+    for old in (root / "docs" / "api").glob("*.md"):
+        if f"api/{old.name}" not in pages:
+            old.unlink()
+    for rel, page in pages.items():
+        (root / "docs" / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / "docs" / rel).write_text(page)
+    cfg.write_text(text[:m.start()] + block + text[m.end():])
+    return sorted(pages)
