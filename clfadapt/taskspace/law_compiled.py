@@ -198,7 +198,7 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
         J: Any, bx: float, by: float, c11: float, c12: float, c21: float, c22: float,
         lp: Any, tau: Any) -> tuple:
     """``law_floats`` compiled: writes tau (k,) [N m] and returns
-    (d11, d12, d21, d22, V, a, beta, saturated, ok); M = [[m11, m12], [m12, m22]] [kg],
+    (d11, d12, d21, d22, V, a, beta, saturated, ok); M = [[m11, m12], [m12, m22]] (kg),
     J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is False where ``law_floats`` raises
     (det M = 0): the caller lets the reference raise it."""
     k = int(lp[LP_K])
