@@ -69,9 +69,12 @@ interpreter exits normally, Rerun's own finalizer still flushes and writes the f
 process dies hard (SIGKILL, ``os._exit``, a segfault in the engine), the file has no footer:
 :func:`read_recording` and the viewer read it anyway (RrdReader warns "no footer"), but
 ``rerun rrd verify`` rejects it; ``rerun rrd optimize -o FIXED.rrd FILE`` rewrites it with a
-footer. If the kill hits in the middle of a write, the last message is partial and
-``RrdReader`` refuses the whole file; :func:`read_recording` then salvages the complete messages
-through ``rerun rrd optimize --continue-on-error`` (:func:`repair_recording`).
+footer. If the kill hits in the middle of a write, the last message is partial: rerun-sdk 0.41's
+``RrdReader`` refuses the whole file, 0.46's drops the partial message with only a log line.
+:func:`read_recording` finds the cut from the message framing (:mod:`clfadapt.io.rrd_frames`),
+warns, and reads the complete messages before it (or raises with ``repair=False``); any other
+file ``RrdReader`` refuses is salvaged through ``rerun rrd optimize --continue-on-error``
+(:func:`repair_recording`).
 
 Write errors (measured with 0.41.0 on a full tmpfs): when the file sink's write fails (ENOSPC,
 EIO), Rerun logs the error, its writer thread ends, and a flush without a timeout then waits for
@@ -120,6 +123,7 @@ import rerun.blueprint as rrb
 from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.io import signals
 from clfadapt.io.outputs import free_bytes, write_error
+from clfadapt.io.rrd_frames import incomplete_tail
 
 __all__ = [
     "TIMELINE",
@@ -1162,6 +1166,26 @@ def _chunks(path: str | Path, *, repair: bool = True) -> list[rr.chunk.Chunk]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such recording: {path}")
+    cut = incomplete_tail(path)
+    if cut is not None:
+        # The last message is incomplete (writer killed during a write). rerun-sdk 0.41 refused
+        # such a file, 0.46 drops the partial message with only a log line from Rust: find the
+        # cut from the framing and read the whole messages before it, the same with both.
+        if not repair:
+            raise RuntimeError(f"{path} is truncated: its last message (from byte {cut} of "
+                               f"{path.stat().st_size}) is incomplete")
+        with tempfile.TemporaryDirectory() as tmp:
+            head = Path(tmp) / "complete_part.rrd"
+            with path.open("rb") as src, head.open("wb") as dst:
+                dst.write(src.read(cut))
+            chunks = _chunks(head, repair=False)
+        warnings.warn(
+            f"{path} is truncated (an incomplete message from byte {cut} on); read the "
+            f"complete part before it",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return chunks
     with warnings.catch_warnings():
         # A file without footer (hard-killed writer) reads fine but warns.
         warnings.filterwarnings("ignore", message="RRD file has no footer")
@@ -1200,9 +1224,10 @@ def read_recording(
     ``values`` (n,) float64 (or (n, m) for entities with m scalars per row), sorted by time.
     Static scalars and entities not on ``sim_time`` are left out.
 
-    A file cut off mid-message by a hard kill is unreadable for ``RrdReader``; with ``repair``
-    (default) it is then read through :func:`repair_recording` (needs the ``rerun`` CLI), with a
-    RuntimeWarning. Channels of such a file may end at slightly different times.
+    A file cut off mid-message by a hard kill: with ``repair`` (default) the complete messages
+    before the cut are read, with a RuntimeWarning; without, RuntimeError. Another file that
+    ``RrdReader`` refuses is read through :func:`repair_recording` (needs the ``rerun`` CLI).
+    Channels of a cut file may end at slightly different times.
     """
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for chunk in _chunks(path, repair=repair):

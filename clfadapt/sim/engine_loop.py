@@ -287,11 +287,19 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
         wl = warnings.tolist()
         if wl != warn_list:
             if sum(wl[w] for w in _BAD_IDX) != warn0:
+                t_bad = t
                 if any(wl[w] != warn_list[w] for w in _STEP1_BAD):
-                    end.samples = i  # sample i is MuJoCo's reset state, not the run's
+                    # mj_step1 of this step found a bad qpos/qvel: the previous step made it,
+                    # and sample i is MuJoCo's reset state, not the run's. (MuJoCo 4.1's
+                    # constraint solver returns a finite qacc for a NaN applied force, so
+                    # mj_step2's qacc check no longer fires in the step that took the NaN, as
+                    # it did in 4.0; the NaN reaches qvel/qpos and the next mj_step1 finds it.)
+                    end.samples = i
+                    t_bad = max(i - 1, 0) * dt
                 said = f" ({engine_said[-1]})" if engine_said else ""
-                end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
-                         f"step from t = {t:.4f} s and reset it; stopped there{said}")
+                end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qpos, qvel or "
+                         f"qacc) in the step from t = {t_bad:.4f} s and reset it; stopped "
+                         f"there{said}")
                 return
             warn_list = wl
         if on_floats:
