@@ -4,7 +4,8 @@
         --law {prop1,paper-B} --robust {worst-case,paper,none} --delta d1,d2
         --duration S --dt S --npz PATH --out PATH.rrd
 
-Prints a one-screen summary and records the run to runs/paper_<case>_<plant>.rrd (open it with
+Prints a one-screen summary and records the run to runs/paper_<case>_<plant>[_<options>].rrd,
+named after every option that changes the run (clfadapt.paper.names; open it with
 ``rerun FILE.rrd``). Bad arguments, bad output paths, a second writer and a run that cannot fit
 in memory or on disk get a one-line message and exit code 2 before anything is written
 (clfadapt.paper.preflight). A run that stops early (divergence, NaN, a broken loop, a write
@@ -30,6 +31,7 @@ from clfadapt.io import signals
 from clfadapt.io.cli import join_negative_values
 from clfadapt.io.outputs import claim
 from clfadapt.paper import preflight
+from clfadapt.paper.names import default_recording
 from clfadapt.paper.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.paper.scenarios import Scenario, plants
 
@@ -81,7 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "manipulator)")
     p.add_argument("--npz", type=Path, default=None, help="write the arrays to this .npz")
     p.add_argument("--out", type=Path, default=None,
-                   help="recording path (default runs/paper_<case>_<plant>.rrd)")
+                   help="recording path (default runs/paper_<case>_<plant>[_<options>].rrd, "
+                        "named after every option that changes the run)")
     p.add_argument("--no-record", action="store_true", help="write no .rrd recording")
     p.add_argument("--log-every", type=_count, default=1, metavar="N",
                    help="record (and keep for --npz) every N-th sample and the last one; the "
@@ -168,8 +171,35 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
     return kw
 
 
+def scenario_of(args: argparse.Namespace, case: str, plant: str) -> Scenario:
+    """The Scenario of one run of the parsed command line (not validated yet);
+    ConfigurationError for a malformed --x0, --noise, --encoder or --payload."""
+    return Scenario(case=case, plant=plant, law=args.law, robust=args.robust,
+                    delta=args.delta, duration=args.duration, dt=args.dt,
+                    gamma=args.gamma, torque_bound=args.torque_bound,
+                    fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
+                    compensate=not args.no_compensation,
+                    friction=not args.no_friction, faults=tuple(args.fault or ()),
+                    fault_mode=args.fault_mode, torque_limit=args.torque_limit,
+                    reference=args.reference, **_realism(args))
+
+
+def default_paths(argv: list[str], parser: argparse.ArgumentParser | None = None,
+                  ) -> list[Path | None]:
+    """The recording path of each run of ``sims/paper.py ARGV`` (None: --no-record), without
+    running or checking anything; what the tests of the default names call (``parser``: a
+    :func:`build_parser` to reuse)."""
+    parser = build_parser() if parser is None else parser
+    args = parser.parse_args(join_negative_values(parser, argv))
+    args.plants = [p.strip() for p in args.plant.split(",")]
+    cases = ["C1", "C2"] if args.case == "all" else [args.case]
+    scs = [scenario_of(args, case, plant) for plant in args.plants for case in cases]
+    return [_paths(args, sc, len(scs) > 1).rrd for sc in scs]
+
+
 def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
-    """Where one of the runs writes: runs/paper_<case>_<plant>.rrd unless --out; with several
+    """Where one of the runs writes: runs/paper_<case>_<plant>[_<options>].rrd unless --out
+    (clfadapt.paper.names: every option that changes the run is in the name); with several
     runs, --out and --npz get _<case>[_<plant>] before their suffix."""
     tag = f"_{sc.case}" + (f"_{sc.plant}" if len(args.plants) > 1 else "")
 
@@ -180,8 +210,8 @@ def _paths(args: argparse.Namespace, sc: Scenario, many: bool) -> Outputs:
 
     rrd = None
     if not args.no_record:
-        rrd = (Path("runs") / f"paper_{sc.case}_{sc.plant}.rrd" if args.out is None
-               else one(args.out, ".rrd"))
+        rrd = (default_recording(sc, peer=args.peer, model=args.model, log_every=args.log_every)
+               if args.out is None else one(args.out, ".rrd"))
     return Outputs(rrd=rrd, npz=one(args.npz, ".npz"), spawn=args.spawn,
                    log_every=args.log_every, keep=args.npz is not None)
 
@@ -202,14 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for plant in args.plants:
             for case in cases:
-                sc = Scenario(case=case, plant=plant, law=args.law, robust=args.robust,
-                              delta=args.delta, duration=args.duration, dt=args.dt,
-                              gamma=args.gamma, torque_bound=args.torque_bound,
-                              fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
-                              compensate=not args.no_compensation,
-                              friction=not args.no_friction, faults=tuple(args.fault or ()),
-                              fault_mode=args.fault_mode, torque_limit=args.torque_limit,
-                              reference=args.reference, **_realism(args))
+                sc = scenario_of(args, case, plant)
                 sc.validate()  # also parses the delta and reference specs
                 sc.check_reference(model_path=args.model)  # the whole path, before any file
                 # an unknown peer or a bad model fails here, before any file is written
