@@ -9,14 +9,20 @@ elementwise over the cases.
 
 Agreement with the single-run loop: each formula is written as the same sequence of
 elementwise float operations as ``law_floats``, ``PaperODEPlant.rhs`` and ``_ode_floats``, in
-the same order and with no reductions, and ``math.hypot`` is matched bit for bit by
-:func:`clfadapt.sim.float_exact.hypot` (``np.sin`` is the C library's ``sin``, as
-``math.sin``). So every sample of every case (state, Chat, tau, V, W, a, beta) is the single
-run's to the last bit. Two liberties leave every finite value unchanged: products with a
-coefficient of exactly 0.0 are left out and products with 1.0 taken as the factor itself (the
-ODE plant's M = I, the zeros of P and Gamma); they can change only the sign of a zero, and
-what a NaN or an infinity turns into once the state is no longer finite, when the step is
-stopped as diverged either way. Of the metrics, the integrals (IAE, effort) are summed in
+the same order and with no reductions, and ``math.hypot`` is ``math.hypot`` itself for a few
+cases and :func:`clfadapt.sim.float_exact.hypot` (the same bits) for many (``np.sin`` is the
+C library's ``sin``, as ``math.sin``). So every sample of every case (state, Chat, tau, V, W,
+a, beta) is the single run's to the last bit. The two rows of a pair (X2's x and y, tau1 and
+tau2, d1 and d2, the rows of 2 P X) go through one numpy operation on a (2, n) or (4, n)
+array, each row with its own scalar operations: the per-step cost that does not grow with
+the number of cases (numpy's per-call overhead) is about half. A constant delta runs as a
+sinusoid of frequency 0 and phase pi/2 (the same bits; checked at import), so a sweep's
+constant and sinusoidal cases share one group. Three liberties leave every finite value
+unchanged: products with a coefficient of exactly 0.0 are left out (or, in the rows of 2 P X,
+kept as an exact 0.0 x_c where another row needs column c), products with 1.0 taken as the
+factor itself (the ODE plant's M = I, the zeros of P and Gamma); they can change only the
+sign of a zero, and what a NaN or an infinity turns into once the state is no longer finite,
+when the step is stopped as diverged either way. Of the metrics, the integrals (IAE, effort) are summed in
 another order than ``np.trapezoid``'s pairwise sum (partial sums of 128 steps): they agree to
 about 1e-15 relative; the others are the same numbers. ``tests/test_batch_ode.py`` compares
 each case with ``clfadapt.paper.scenarios.run``.
@@ -56,7 +62,24 @@ __all__ = ["BatchCase", "BatchOutcome", "BatchTrajectory", "simulate_batch",
 _BLOCK = 128  # steps per partial sum of the integrals (IAE, effort): error ~ 300 eps
 
 
-_hypot = float_exact.hypot  # math.hypot bit for bit (np.hypot is the C library's)
+_SMALL = 384  # below this many cases math.hypot case by case beats float_exact.hypot's ~50 ops
+
+
+def _hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``math.hypot`` of each pair (np.hypot is the C library's, which differs): by
+    ``math.hypot`` itself for a few cases (~0.4 us a pair, against ~60 us a call of the ~50
+    numpy operations of :func:`float_exact.hypot`), by the latter for many. The same bits."""
+    if a.size < _SMALL:
+        return np.array(list(map(math.hypot, a.tolist(), b.tolist())), dtype=np.float64)
+    return float_exact.hypot(a, b)
+
+
+# A constant delta d runs as the sinusoid d sin(0 t + pi/2): 0 t + pi/2 is pi/2 and sin of it
+# is 1.0 exactly (the double nearest pi/2 is within 1e-16 of it, and 1 - 1e-33 rounds to 1),
+# so d sin(.) is d to the bit, and the constant and sinusoidal cases of a sweep share one
+# group: half the steps' fixed cost. Checked here, on numpy's vector path, not assumed.
+_HALF_PI = math.pi / 2.0
+_CONST_AS_SIN = bool(np.all(np.sin(0.0 * np.arange(64.0) + np.full(64, _HALF_PI)) == 1.0))
 
 
 # the Scenario fields a BatchCase carries, and those the ode plant ignores (engine plants only)
@@ -238,7 +261,12 @@ def _prepare(cases: Sequence[BatchCase]) -> list[tuple[_Key, list[int], _Setup]]
         limit = 1e6 * max(1.0, float(np.linalg.norm(x0)))  # as simulate_ode
         row["limit"] = limit
         row["lim2"] = limit * limit * (1.0 - 1e-9)
-        if kind == "const":
+        if kind == "const" and _CONST_AS_SIN:
+            kind = "sin"
+            row["a1"], row["a2"] = _vec2(case.delta.d, "delta d")  # type: ignore[attr-defined]
+            row["o1"] = row["o2"] = 0.0
+            row["p1"] = row["p2"] = _HALF_PI
+        elif kind == "const":
             row["d1"], row["d2"] = _vec2(case.delta.d, "delta d")  # type: ignore[attr-defined]
         elif kind == "sin":
             dl = case.delta
@@ -297,6 +325,25 @@ def _lin(coefs: Sequence[float], rows: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+def _columns(rows: Sequence[Sequence[float]]) -> list[tuple[int, np.ndarray]]:
+    """The columns c of a 4x4 matrix that are not all 0.0, each as a (4, 1) array."""
+    return [(c, np.array([[r[c]] for r in rows])) for c in range(4)
+            if any(r[c] != 0.0 for r in rows)]
+
+
+def _stacked_lin(cols: list[tuple[int, np.ndarray]], X: np.ndarray) -> np.ndarray:
+    """The four rows ``_lin(rows[r], X)`` at once (4, n): the same sums from the left, with a
+    product 0.0 x_c where row r has a 0.0 in a column another row needs (adding it changes no
+    finite sum, only, at most, the sign of a zero; see the module docstring)."""
+    if not cols:
+        return np.zeros((4, X.shape[1]))
+    c, col = cols[0]
+    out = col * X[c]
+    for c, col in cols[1:]:
+        out += col * X[c]
+    return out
+
+
 def _timed(fn: Callable[..., Any], clock: dict[str, float], name: str) -> Callable[..., Any]:
     """``fn`` adding its wall time [s] to ``clock[name]``."""
     perf = time.perf_counter
@@ -329,39 +376,72 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
     diag_g = not (np.any(par["g12"]) or np.any(par["g21"]))
     diag_gi = not (np.any(par["gi12"]) or np.any(par["gi21"]))
     adv = None if key.adv_P is None else (key.adv_P[:4], key.adv_P[4:])
-    sqrt, where, absolute, maximum = np.sqrt, np.where, np.abs, np.maximum
+    sqrt, where, absolute, maximum, multiply = np.sqrt, np.where, np.abs, np.maximum, np.multiply
     hypot = _hypot
+
+    # The two rows of one quantity (X2's x and y, tau1 and tau2, ...) go through one numpy
+    # operation on a (2, n) array, each row with the same float operations, in the same order,
+    # as the scalar code: per step about half the operations of writing the rows out one by one.
+    def pair(a: str, b: str) -> None:
+        par[a + b] = np.stack((par[a], par[b]))
+
+    pair("N1", "N2")
+    pair("g11", "g22")
+    for a, b in (("C11", "C21"), ("C12", "C22")):
+        pair(a, b)
+    for name in ("d", "a", "o", "p", "n"):
+        if f"{name}1" in par:
+            pair(f"{name}1", f"{name}2")
+    pcols = _columns(P)  # 2 P X, the four rows at once
+    qcols = None if q is None else _columns(q)
+    jx = np.array([[j1x], [j2x]])  # L_g V = J w: column 0 of J (times w1), column 1 (w2)
+    jy = np.array([[j1y], [j2y]])
+    jt1 = np.array([[j1x], [j1y]])  # J^T tau: row 0 of J (times tau1), row 1 (tau2)
+    jt2 = np.array([[j2x], [j2y]])
 
     def law(z: np.ndarray, full: bool, k: np.ndarray) -> tuple[np.ndarray | None, ...]:
         """law_floats with the ODE plant's M = I (w = M^-1 v2 is v2 itself), the paper's J, no
         bias and no friction: (tau1, tau2, V, a, beta, saturated); Chat' goes to k[4:8]."""
-        x1x, x1y, x2x, x2y, c11, c12, c21, c22 = z
-        xs = (x1x, x1y, x2x, x2y)
-        v0 = 2.0 * _lin(P[0], xs)  # V_x = 2 P X
-        v1 = 2.0 * _lin(P[1], xs)
-        w1 = 2.0 * _lin(P[2], xs)  # w = M^-1 (v2, v3) = (v2, v3)
-        w2 = 2.0 * _lin(P[3], xs)
-        V = 0.5 * (v0 * x1x + v1 * x1y + w1 * x2x + w2 * x2y) if full else None
-        g1 = j1x * w1 + j1y * w2  # L_g V = (J w)^T
-        g2 = j2x * w1 + j2y * w2
-        beta = g1 * g1 + g2 * g2
-        a = v0 * x2x + v1 * x2y  # L_f V (no bias, no friction)
-        a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_Chat V
+        X = z[:4]
+        x2 = z[2:4]
+        vw = _stacked_lin(pcols, X)
+        vw *= 2.0  # rows v0, v1, w1, w2: V_x = 2 P X, w = M^-1 (v2, v3) = (v2, v3)
+        w = vw[2:4]
+        V = None
+        if full:
+            m = vw * X
+            V = 0.5 * (((m[0] + m[1]) + m[2]) + m[3])
+        G = jx * w[0]  # rows g1 = j1x w1 + j1y w2, g2 = j2x w1 + j2y w2
+        G += jy * w[1]
+        GG = G * G
+        beta = GG[0] + GG[1]
+        a = vw[0] * z[2]  # L_f V (no bias, no friction)
+        a += vw[1] * z[3]
+        cx = z[4:8:2] * z[2]  # rows c11 x2x + c12 x2y, c21 x2x + c22 x2y
+        cx += z[5:8:2] * z[3]
+        cx *= w
+        a -= cx[0] + cx[1]  # L_Chat V
         if wc:
-            a += par["N1"] * absolute(w1 * x2x) + par["N2"] * absolute(w2 * x2y)
+            r = w * x2
+            absolute(r, out=r)
+            r *= par["N1N2"]
+            a += r[0] + r[1]
         elif paper_rt:
-            a += par["N1"] * w1 * x2x + par["N2"] * w2 * x2y
-        if q is not None:  # paper-B: V_x B X = 2 X^T P B X
-            a += 2.0 * (x1x * _lin(q[0], xs) + x1y * _lin(q[1], xs) + x2x * _lin(q[2], xs)
-                        + x2y * _lin(q[3], xs))
+            r = par["N1N2"] * w
+            r *= x2
+            a += r[0] + r[1]
+        if qcols is not None:  # paper-B: V_x B X = 2 X^T P B X
+            m = _stacked_lin(qcols, X)
+            m *= X
+            a += 2.0 * (((m[0] + m[1]) + m[2]) + m[3])
         rr = hypot(a, beta)  # Sontag's p_s(a, beta)
         ps = where(a >= 0.0, (a + rr) / beta, beta / (rr - a))
         zero = beta <= 0.0
         if zero.any():
             ps[zero] = 0.0
         ps = -ps
-        t1 = ps * g1  # tau = -p_s L_g V
-        t2 = ps * g2
+        tau = G * ps  # tau = -p_s L_g V
+        t1, t2 = tau[0], tau[1]
         sat = None
         if bkind != "none":  # TorqueBound.scale
             if bkind == "scalar":
@@ -373,53 +453,50 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
                 t1 = where(sat, t1 / ratio, t1)
                 t2 = where(sat, t2 / ratio, t2)
         if diag_g:  # r = -Gamma w
-            r1 = -(par["g11"] * w1)
-            r2 = -(par["g22"] * w2)
+            rg = par["g11g22"] * w
+            np.negative(rg, out=rg)
         else:
-            r1 = -(par["g11"] * w1 + par["g12"] * w2)
-            r2 = -(par["g21"] * w1 + par["g22"] * w2)
-        np.multiply(r1, x2x, out=k[4])  # Chat' = r X2^T
-        np.multiply(r1, x2y, out=k[5])
-        np.multiply(r2, x2x, out=k[6])
-        np.multiply(r2, x2y, out=k[7])
+            rg = np.stack((-(par["g11"] * w[0] + par["g12"] * w[1]),
+                           -(par["g21"] * w[0] + par["g22"] * w[1])))
+        multiply(rg[:, None, :], x2[None, :, :], out=k[4:8].reshape(2, 2, -1))  # Chat' = r X2^T
         return t1, t2, V, a, beta, sat
 
-    memo: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # sin: d at the step's two times
+    memo: dict[float, np.ndarray] = {}  # sin: d at the step's two times
 
-    def delta(t: float, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d(t, X) of the cases' profiles (DeltaProfile.__call__)."""
+    def delta(t: float, z: np.ndarray) -> np.ndarray:
+        """d(t, X) of the cases' profiles (DeltaProfile.__call__), rows d1, d2."""
         if dkind == "const":
-            return par["d1"], par["d2"]
+            return par["d1d2"]
         if dkind == "sin":  # time only: RK4 asks twice for t + h/2 and t + h
             d = memo.get(t)
             if d is None:
                 if len(memo) > 2:
                     memo.clear()
-                d = memo[t] = (par["a1"] * np.sin(par["o1"] * t + par["p1"]),
-                               par["a2"] * np.sin(par["o2"] * t + par["p2"]))
+                d = par["o1o2"] * t
+                d += par["p1p2"]
+                np.sin(d, out=d)
+                d *= par["a1a2"]
+                memo[t] = d
             return d
         assert adv is not None  # AdversarialDelta: N_i sign(w_i X2_i), w = M^-1 v = v
         xs = tuple(z[:4])
         s1 = (2.0 * _lin(adv[0], xs)) * z[2]
         s2 = (2.0 * _lin(adv[1], xs)) * z[3]
-        return (where(s1 != 0.0, np.copysign(par["n1"], s1), 0.0),
-                where(s2 != 0.0, np.copysign(par["n2"], s2), 0.0))
+        return np.stack((where(s1 != 0.0, np.copysign(par["n1"], s1), 0.0),
+                         where(s2 != 0.0, np.copysign(par["n2"], s2), 0.0)))
 
     def field(t: float, z: np.ndarray, full: bool) -> tuple[np.ndarray, tuple[object, ...]]:
         """(z', the law's output) at time t: PaperODEPlant.rhs (M^-1 = I) and Chat'."""
         k = np.empty_like(z)
         out = law(z, full, k)
-        t1, t2 = out[0], out[1]
-        x2x, x2y = z[2], z[3]
-        d1, d2 = delta(t, z)
-        k[0] = x2x
-        k[1] = x2y
-        fx = d1 * x2x - par["C11"] * x2x - par["C12"] * x2y
-        fy = d2 * x2y - par["C21"] * x2x - par["C22"] * x2y
-        fx += j1x * t1
-        fy += j1y * t1
-        np.add(fx, j2x * t2, out=k[2])
-        np.add(fy, j2y * t2, out=k[3])
+        x2 = z[2:4]
+        d = delta(t, z)
+        k[0:2] = x2
+        f = d * x2  # rows fx = d1 x2x - C11 x2x - C12 x2y, fy = d2 x2y - C21 x2x - C22 x2y
+        f -= par["C11C21"] * z[2]
+        f -= par["C12C22"] * z[3]
+        f += jt1 * out[0]  # + J^T tau
+        np.add(f, jt2 * out[1], out=k[2:4])
         if key.fault:
             hit = t >= par["tf"]
             if hit.any():
@@ -558,7 +635,7 @@ def _run_group(key: _Key, setup: _Setup, steps: int, dt: float, want_traj: bool,
                     ids = ids[keep]
                     if ids.size == 0:
                         break
-                    par = {name: v[keep] for name, v in par.items()}
+                    par = {name: v[..., keep] for name, v in par.items()}
                     memo.clear()
                     acc = {name: v[keep] for name, v in acc.items()}
                     z_next, nsq = z_next[:, keep], nsq[keep]
