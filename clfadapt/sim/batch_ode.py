@@ -22,10 +22,10 @@ unchanged: products with a coefficient of exactly 0.0 are left out (or, in the r
 kept as an exact 0.0 x_c where another row needs column c), products with 1.0 taken as the
 factor itself (the ODE plant's M = I, the zeros of P and Gamma); they can change only the
 sign of a zero, and what a NaN or an infinity turns into once the state is no longer finite,
-when the step is stopped as diverged either way. Of the metrics, the integrals (IAE, effort) are summed in
-another order than ``np.trapezoid``'s pairwise sum (partial sums of 128 steps): they agree to
-about 1e-15 relative; the others are the same numbers. ``tests/test_batch_ode.py`` compares
-each case with ``clfadapt.paper.scenarios.run``.
+when the step is stopped as diverged either way. Of the metrics, the integrals (IAE, effort)
+are summed in another order than ``np.trapezoid``'s pairwise sum (partial sums of 128 steps):
+they agree to about 1e-15 relative; the others are the same numbers.
+``tests/test_batch_ode.py`` compares each case with ``clfadapt.paper.scenarios.run``.
 
 Divergence is per case, with the single loop's test and message
 (:func:`~clfadapt.sim.buffers.divergence_message` on the step's new z): a case that diverges
