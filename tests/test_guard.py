@@ -163,19 +163,26 @@ def test_deadzone_rule_and_bad_guards() -> None:
 # -- the noisy 300 s runs of issue 10 (std 1e-5 m on X1, 1e-3 m/s on X2) ------------------
 
 NOISE = (1e-5, 1e-3)
-STEPS_PER_S = 1000
+# The runs step at 2 ms, not the manipulator's 1 ms: half the steps (and half of what was the
+# suite's costliest fixture) for the same test. The drift E[R] = -6 Gamma sigma_v^2 M^-1 is a
+# rate per second whatever the step (each step adds dt times the per-sample mean), and every
+# figure below agrees with the 1 ms runs to about 1 % (drift -0.0410 against -0.0407 per s
+# predicted, Chat(300 s) -9.70 and -12.03 against -9.6 and -11.9, sigma's equilibrium -0.818
+# against -0.814, the projection at its bound 44 % of the time).
+DT = 2e-3
+STEPS_PER_S = round(1 / DT)
 
 
 @pytest.fixture(scope="module")
 def noisy() -> dict[str, Any]:
-    """One 300 s run per guard on the manipulator (C1), the same noise stream (seed 1).
+    """One 300 s run per guard on the manipulator (C1), the same noise stream (seed 1), at 2 ms.
 
     The projection runs with B = 8: the default B = 50 is never reached in 300 s (the drift
     takes the unguarded |Chat|_F to 15.3), so it would test nothing."""
     runs = {}
     for kind, kw in (("none", {}), ("projection", {"chat_bound": 8.0}), ("sigma", {}),
                      ("deadzone", {})):
-        sc = Scenario(plant="manipulator", duration=300.0, noise=NOISE, seed=1,
+        sc = Scenario(plant="manipulator", duration=300.0, dt=DT, noise=NOISE, seed=1,
                       adapt_guard=kind, **kw)
         runs[kind] = run_engine(sc)
         assert runs[kind].completed, runs[kind].message

@@ -61,10 +61,15 @@ def _script() -> ModuleType:
 
 # ------------------------------------------------------------------ the batched loop
 
-def test_batched_sweep_matches_the_single_runs(reference: dict[str, Any]) -> None:
+def test_batched_sweep_matches_the_single_runs(reference: dict[str, Any],
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
     cfg = S.make_config("ode", duration=13.0, dt=0.01)  # long enough for some to settle
     single = S.run_sweep(cfg, 8, 0, workers=1, progress=False)
+    small = SS.run(cfg, 8, 0, SS.Plan(workers=2, batch=True), progress=False)
+    assert small["workers"] == 1  # 8 cases: a second worker would only repeat the fixed cost
+    monkeypatch.setattr(SS, "MIN_BATCH_PER_WORKER", 4)  # the pool's path, on 8 cases
     batch = SS.run(cfg, 8, 0, SS.Plan(workers=2, batch=True), progress=False)
+    assert batch["workers"] == 2 and small["cases"] == batch["cases"]
     assert batch["counts"] == single["counts"] and single["counts"]["settled"] > 0
     for a, b in zip(single["cases"], batch["cases"], strict=True):
         assert set(a) == set(b)

@@ -24,6 +24,10 @@ from clfadapt.io.progress import ProgressBar
 __all__ = ["Plan", "check", "loop_name", "run", "split_tasks"]
 
 CHECKPOINT_S = 10.0  # [s] the table is rewritten at most this often while the sweep runs
+# A batch's per-step cost hardly grows with its size (numpy's per-call overhead): below about
+# this many cases a second worker on this machine only pays the same fixed cost again (and a
+# process pool's start-up), so a small batched sweep runs in this process.
+MIN_BATCH_PER_WORKER = 256
 
 
 @dataclass(frozen=True)
@@ -31,7 +35,8 @@ class Plan:
     """How a sweep is run.
 
     Attributes:
-        workers: processes (or, on ``scheduler="local"``, LocalCluster workers).
+        workers: processes (or, on ``scheduler="local"``, LocalCluster workers); a batched
+            sweep on this machine uses one per ``MIN_BATCH_PER_WORKER`` cases at most.
         scheduler: None (this machine: in-process for 1 worker, else a process pool),
             ``"local"``, an address such as ``tcp://host:port``, or ``""`` for the address in
             ``$DASK_SCHEDULER_ADDRESS``.
@@ -113,7 +118,10 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     todo = [(i, s) for i, s in enumerate(sweep.case_seeds(seed, n)) if i not in done]
     fn = sweep_batch.run_batch_chunk if plan.batch else sweep.run_chunk
     t0 = time.perf_counter()
-    with engines.make_engine(plan.workers, plan.scheduler) as engine:
+    workers = plan.workers
+    if plan.batch and plan.scheduler is None:
+        workers = max(1, min(workers, -(-len(todo) // MIN_BATCH_PER_WORKER)))
+    with engines.make_engine(workers, plan.scheduler) as engine:
         c0 = engine.cpu_s()
         tasks, size = split_tasks(todo, plan, engine.workers)
         bar = ProgressBar(n, "sweep", " cases", progress)
