@@ -241,9 +241,12 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     res, rc = run_case(sc, Outputs(rrd=out), stdout=io.StringIO(), stderr=io.StringIO())
     assert rc == 0
     t_ev, texts = read_component(out, "events", "TextLog:text")
-    assert [str(x[0]) for x in texts] == ["fault: motor2:off@0.5 (injected)",
-                                          "controller told: motor 2 off"]
-    np.testing.assert_allclose(t_ev, [0.5, 0.5])
+    rise = res.metrics().max_w_rise  # every run ends with Theorem 1's check
+    assert [str(x[0]) for x in texts] == [
+        "fault: motor2:off@0.5 (injected)", "controller told: motor 2 off",
+        f"largest rise of W over the run: {rise:.3e}"
+        + (" (W fell on every step)" if rise < 0 else " (W rose: see the summary for why)")]
+    np.testing.assert_allclose(t_ev, [0.5, 0.5, 1.0])
     series = read_recording(out)
     t, h = series["health/motor2"]
     np.testing.assert_array_equal(h.ravel(), (t < 0.5).astype(float))

@@ -41,8 +41,8 @@ def test_float_map_equals_the_numpy_reference(kind: str, gamma: Any, dt: float |
 
 @pytest.mark.parametrize("kind", ["projection", "sigma", "deadzone"])
 def test_guarded_loop_float_path_equals_the_call_path(kind: str) -> None:
-    """simulate_engine through GuardedController.law_floats vs through its __call__ (the numpy
-    reference), with noise and a guard that acts: the same bits."""
+    """simulate_engine through the law's kernel with its guard vs through GuardedController's
+    __call__ (the guard's numpy reference), with noise and a guard that acts: the same bits."""
     kw = {"projection": {"chat_bound": 0.05}, "sigma": {"sigma": 2.0},
           "deadzone": {"deadzone": 5.0}}[kind]  # |x0| = 5.39: it enters the zone
     sc = Scenario(plant="mujoco", duration=1.5, noise=(0.01, 0.05), seed=2, adapt_guard=kind,
@@ -51,9 +51,11 @@ def test_guarded_loop_float_path_equals_the_call_path(kind: str) -> None:
     from clfadapt.run import imperfections
     from clfadapt.sim.sensors import GaussianNoise
 
-    guarded = imperfections.guard_controller(sc, sc.controller(), GaussianNoise(0.01, 0.05),
-                                             sc.dt)
-    assert isinstance(guarded, GuardedController)
+    # the one law carries the guard in its kernel; the reference wraps the same law, without
+    # it, in GuardedController, whose __call__ applies the guard's numpy map
+    law = imperfections.guard_controller(sc, sc.controller(), GaussianNoise(0.01, 0.05), sc.dt)
+    assert law.guard is not None and not isinstance(law, GuardedController)
+    guarded = GuardedController(sc.controller(), law.guard)
     slow = run_engine(sc, controller=lambda st, c: guarded(st, c))
     for f in ("x", "tau", "c_hat", "V", "a", "beta"):
         np.testing.assert_array_equal(getattr(fast, f), getattr(slow, f), err_msg=f)

@@ -285,7 +285,8 @@ def test_full_disk_stops_the_run_within_seconds(tmpfs, tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, str(PAPER), "--duration", "30", "--out", str(rrd),
                              "--npz", str(npz)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    _wait_for(disk / "full.rrd.partial", 300_000, proc)
+    # past the layouts and static data (several blueprints, ~0.5 MB): a data chunk is in
+    _wait_for(disk / "full.rrd.partial", 2_000_000, proc)
     with open(disk / "filler", "wb") as f, contextlib.suppress(OSError):  # the disk fills up
         while True:
             f.write(b"\0" * (1 << 16))

@@ -262,10 +262,12 @@ def test_minjerk_move_ends_within_a_tenth_of_a_millimetre() -> None:
     assert np.linalg.norm(res.x[-1, :2]) < 1e-4
 
 
-def test_tracking_with_faults_is_refused_and_a_torque_limit_is_kept() -> None:
-    with pytest.raises(ConfigurationError, match=r"tracking .* does not take motor faults"):
-        Scenario(plant="manipulator", reference="circle:0.03,0.5", fault_mode="detect").validate()
-    res = run(Scenario(plant="manipulator", reference="circle:0.03,0.5", x0=ZERO4,
-                       duration=1.0, torque_limit=0.2))
+def test_tracking_takes_faults_and_a_torque_limit_is_kept() -> None:
+    """Tracking composes with a detected fault (the one law) and the plant's torque limit."""
+    sc = Scenario(plant="manipulator", reference="circle:0.03,0.5", x0=ZERO4, duration=1.0,
+                  faults=("motor1:off@0.5",), fault_mode="detect", torque_limit=0.2)
+    sc.validate()
+    res = run(sc)
     assert res.completed and "x_ref" in res.extras
     assert np.max(np.abs(res.tau)) <= 0.2 + 1e-12
+    assert res.meta["fault_mode"] == "detect"

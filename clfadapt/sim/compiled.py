@@ -158,8 +158,17 @@ def _load() -> Any:
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
     tm = llvm.Target.from_default_triple().create_target_machine()
-    stubs = "".join(f"define void @{s}(ptr %p) {{\n  ret void\n}}\n" for s in _STUBS)
-    engine = llvm.create_mcjit_compiler(llvm.parse_assembly(stubs), tm)
+    module = None
+    for ptr in ("ptr", "i8*"):  # opaque pointers (LLVM >= 15), else typed ones (llvmlite 0.4x)
+        stubs = "".join(f"define void @{s}({ptr} %p) {{\n  ret void\n}}\n" for s in _STUBS)
+        try:
+            module = llvm.parse_assembly(stubs)
+            break
+        except RuntimeError:
+            continue
+    if module is None:
+        return None
+    engine = llvm.create_mcjit_compiler(module, tm)
     engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
     engine.finalize_object()
     addr = engine.get_function_address(meta["name"])
@@ -462,11 +471,14 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
         if code == ENGINE_BAD:
             end.samples = i + 1
             new = warnings.astype(np.int64)
+            t_bad = t
             if np.any((new != wl) * masks[1]):
                 end.samples = i  # sample i is MuJoCo's reset state, not the run's
+                t_bad = max(i - 1, 0) * dt  # the previous step made it (engine_loop.py)
             said = f" ({engine_said[-1]})" if engine_said else ""
-            end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qacc) in the "
-                     f"step from t = {t:.4f} s and reset it; stopped there{said}")
+            end.stop("diverged", f"MuJoCo found a bad state (NaN/Inf or huge qpos, qvel or "
+                     f"qacc) in the step from t = {t_bad:.4f} s and reset it; stopped "
+                     f"there{said}")
             return
         raise RuntimeError(f"compiled step: unknown code {code}")  # pragma: no cover
 
