@@ -1,0 +1,116 @@
+"""Outputs and signals pinned (issue 19): an atomically written file gets the mode a plain
+open() would (0o666 & ~umask) and leaves the umask as it was, the distinct-outputs check counts
+each output's .lock and .partial files, and a signal the caller ignored (nohup, a background
+job) stays ignored while the handlers are installed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from clfadapt.io import outputs as O
+from clfadapt.io import signals as SG
+
+
+@pytest.fixture
+def umask() -> Iterator[None]:
+    old = os.umask(0o022)
+    os.umask(old)
+    yield
+    os.umask(old)
+
+
+@pytest.mark.parametrize("mask", [0o027, 0o002, 0o077])
+def test_an_atomic_write_has_the_mode_of_a_plain_open(mask: int, tmp_path: Path,
+                                                      umask: None) -> None:
+    os.umask(mask)
+    with O.atomic_write(tmp_path / "a.bin") as f:
+        f.write(b"x")
+    with open(tmp_path / "plain.bin", "wb") as f:  # what open() gives under this umask
+        f.write(b"x")
+    got = stat.S_IMODE(os.stat(tmp_path / "a.bin").st_mode)
+    assert got == 0o666 & ~mask == stat.S_IMODE(os.stat(tmp_path / "plain.bin").st_mode)
+    assert os.umask(mask) == mask  # the umask is unchanged by the write
+    O.write_text(tmp_path / "t.txt", "hello")
+    assert stat.S_IMODE(os.stat(tmp_path / "t.txt").st_mode) == 0o666 & ~mask
+    assert (tmp_path / "t.txt").read_text() == "hello"
+
+
+def test_a_failed_atomic_write_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> None:
+    path = tmp_path / "a.bin"
+    path.write_bytes(b"old")
+    with pytest.raises(RuntimeError), O.atomic_write(path) as f:
+        f.write(b"new")
+        raise RuntimeError
+    assert path.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["a.bin"]
+
+
+@pytest.mark.parametrize("other", [".lock", ".partial", ""])
+@pytest.mark.parametrize("first", [True, False])
+def test_distinct_outputs_count_the_lock_and_partial_files(other: str, first: bool,
+                                                           tmp_path: Path) -> None:
+    p = tmp_path / "run.rrd"
+    q = tmp_path / ("run.rrd" + other)
+    pairs = [("--rrd", p), ("--json", q)] if first else [("--json", q), ("--rrd", p)]
+    with pytest.raises(O.OutputError):
+        O.check_distinct(pairs)
+    O.check_distinct([("--rrd", p), ("--json", tmp_path / "run.json"), ("--npz", None)])
+
+
+def test_distinct_outputs_see_through_a_symlink(tmp_path: Path) -> None:
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with pytest.raises(O.OutputError, match="same file"):
+        O.check_distinct({"a": tmp_path / "real" / "x.json", "b": tmp_path / "link" / "x.json"})
+
+
+def test_the_lock_file_is_beside_the_output_and_blocks_a_second_writer(tmp_path: Path) -> None:
+    p = tmp_path / "out.json"
+    with O.PathLock(p) as lock:
+        assert lock.lock_path == tmp_path / "out.json.lock" and lock.lock_path.exists()
+        with pytest.raises(O.OutputInUse, match=f"in use by pid {os.getpid()}|in use by"):
+            O.PathLock(p).acquire()
+    assert not (tmp_path / "out.json.lock").exists()
+
+
+def test_an_ignored_signal_stays_ignored() -> None:
+    before = {s: signal.getsignal(s) for s in SG.HANDLED}
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with SG.handling():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            assert signal.getsignal(signal.SIGTERM) is SG._handler
+            assert signal.getsignal(signal.SIGINT) is SG._handler
+            os.kill(os.getpid(), signal.SIGHUP)  # ignored: nothing is raised nor recorded
+            assert SG.received() is None
+            with pytest.raises(SG.Interrupted):
+                os.kill(os.getpid(), signal.SIGTERM)
+                signal.pthread_sigmask(signal.SIG_SETMASK, [])  # let it be delivered here
+            assert SG.received() == signal.SIGTERM
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is before[signal.SIGTERM]
+        assert signal.getsignal(signal.SIGINT) is before[signal.SIGINT]
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
+
+
+def test_a_deferred_signal_is_raised_at_the_armed_checkpoint() -> None:
+    before = {s: signal.getsignal(s) for s in SG.HANDLED}
+    try:
+        with SG.handling(defer=True):
+            os.kill(os.getpid(), signal.SIGTERM)
+            signal.pthread_sigmask(signal.SIG_SETMASK, [])
+            assert SG.received() == signal.SIGTERM  # recorded, not raised (not armed)
+            SG.checkpoint()
+            with pytest.raises(SG.Interrupted), SG.armed():
+                SG.checkpoint()
+            assert SG.exit_code(signal.SIGTERM) == 128 + signal.SIGTERM
+    finally:
+        for s, h in before.items():
+            signal.signal(s, h)
