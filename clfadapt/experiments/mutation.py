@@ -39,6 +39,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from clfadapt.experiments.mutants_modules import MODULE_MUTANTS
+
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
           "docs")
@@ -92,7 +94,7 @@ _SWEEP = ("tests/test_experiments_sweep.py", "tests/test_sweep.py")
 _PEERS = ("tests/test_peers.py", "tests/test_cli.py")
 
 _C = "clfadapt/"
-MUTANTS: tuple[Mutant, ...] = (
+FIRST_ROUND: tuple[Mutant, ...] = (
     # -- the task-space law (taskspace/controller.py, law_floats) --------------------------
     Mutant("law-bias-dropped", _C + "taskspace/controller.py",
            "        fx, fy = bias\n", "        fx, fy = 0.0, 0.0\n", _LAW,
@@ -376,6 +378,9 @@ MUTANTS: tuple[Mutant, ...] = (
            ("tests/test_result.py", "tests/test_cli.py"),
            "'W fell on every step' also when W stayed constant on a step"),
 )
+
+# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
+MUTANTS: tuple[Mutant, ...] = FIRST_ROUND + tuple(Mutant(*row) for row in MODULE_MUTANTS)
 
 
 # -- running ------------------------------------------------------------------------------------
