@@ -114,3 +114,54 @@ def test_a_deferred_signal_is_raised_at_the_armed_checkpoint() -> None:
     finally:
         for s, h in before.items():
             signal.signal(s, h)
+
+
+# -- the summary's numbers and the tracking metrics ------------------------------------------
+def test_fmt_and_markdown_table_by_hand() -> None:
+    from clfadapt.io.summary import fmt, markdown_table
+
+    assert [fmt(v) for v in (1e4, 9999.0, 1e-3, 9.99e-4, 0.0, None, "x", float("nan"),
+                             float("inf"), -float("inf"))] == [
+        "1.00e+04", "9999.000", "0.001", "9.99e-04", "0.000", "-", "x", "never", "inf", "-inf"]
+    assert fmt(float("nan"), nan="nan") == "nan" and fmt(2.0, nd=1) == "2.0"
+    assert markdown_table(["a", "b"], [(1.5, "s")]) == "| a | b |\n|---|---|\n| 1.500 | s |"
+
+
+def _result(t: list[float], x1: list[tuple[float, float]], c_hat_end: list[list[float]],
+            c_true: list[list[float]], reference: str | None = "circle:1,1") -> object:
+    import numpy as np
+
+    from clfadapt.io.result import SimulationResult
+
+    n = len(t)
+    x = np.zeros((n, 4))
+    x[:, :2] = x1
+    c_hat = np.zeros((n, 2, 2))
+    c_hat[-1] = c_hat_end
+    z = np.zeros(n)
+    return SimulationResult(np.array(t), x, np.zeros((n, 2)), c_hat, z, z, z, z,
+                            np.zeros(n, dtype=bool), np.array(c_true),
+                            meta={"reference": reference} if reference else {})
+
+
+def test_tracking_metrics_by_hand() -> None:
+    """Second half t >= 2 of t = 0..4: |X1| = 5, 0, 1 -> RMS sqrt(26 / 3), max 5;
+    |Chat - C|_F = |(3, 4)| = 5, |C|_F = 10."""
+    import math
+
+    from clfadapt.io.tracking_metrics import summary_rows, tracking_metrics
+
+    res = _result([0.0, 1.0, 2.0, 3.0, 4.0],
+                  [(9.0, 9.0), (9.0, 9.0), (3.0, 4.0), (0.0, 0.0), (1.0, 0.0)],
+                  [[3.0, 0.0], [0.0, 4.0]], [[0.0, 0.0], [0.0, 0.0]])
+    res.c_true[:] = [[6.0, 8.0], [0.0, 0.0]]
+    res.c_hat[-1] = [[9.0, 12.0], [0.0, 0.0]]
+    m = tracking_metrics(res)
+    assert m.rms_x1 == pytest.approx(math.sqrt(26.0 / 3.0), rel=1e-15)
+    assert m.max_x1 == 5.0 and m.c_err == 5.0 and m.c_err_rel == 0.5
+    assert tracking_metrics(res, since=4.0).rms_x1 == 1.0
+    rows = dict(summary_rows(res))
+    assert rows["reference"] == "circle:1,1" and "(t >= 2 s)" in rows["RMS |X1| 2nd half"]
+    assert "50.00% of |C|" in rows["|Chat - C| at end"]
+    assert summary_rows(_result([0.0], [(1.0, 0.0)], [[0, 0], [0, 0]], [[0, 0], [0, 0]],
+                                reference=None)) == []

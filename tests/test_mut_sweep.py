@@ -157,3 +157,126 @@ def test_realism_draws_and_seeds_come_from_the_case_seed(monkeypatch: pytest.Mon
         assert sc.model_error == (k["model_error"] or 0.0)
         kinds.update(name for name, v in k.items() if v is not None)
     assert kinds == {"fault", "noise", "payload", "model_error"}  # every knob was exercised
+
+
+# -- tasks, the batched records, the table's derived columns, the map ------------------------
+def test_tasks_by_hand() -> None:
+    items = [(i, 100 + i) for i in range(10)]
+    tasks, size = SS.split_tasks(items, SS.Plan(batch=True), 3)
+    assert size == 4 and [len(t) for t in tasks] == [4, 4, 2]  # ceil(10 / 3) = 4 per worker
+    tasks, size = SS.split_tasks(items, SS.Plan(), 1)
+    assert size == 1 and len(tasks) == 10  # max(1, 10 // 16)
+    assert S.default_chunksize(640, 2) == 20
+    tasks, size = SS.split_tasks(items, SS.Plan(chunksize=3), 2)
+    assert [t[0][0] for t in tasks] == [0, 3, 6, 9] and size == 3
+    assert SS.split_tasks([], SS.Plan(), 2) == ([], 1)
+
+
+def test_batched_records_are_the_single_runs_with_the_sweeps_gamma() -> None:
+    from clfadapt.experiments import sweep_batch as SB
+
+    cfg = S.make_config("ode", duration=0.05, dt=5e-3, gamma=3.0)
+    items = list(enumerate(S.case_seeds(4, 3)))
+    got = SB.run_batch_chunk(cfg, items)
+    for rec, (i, s) in zip(got, items, strict=True):
+        ref = S.simulate_case(i, s, cfg)[0]
+        assert rec.keys() == ref.keys()
+        for k, v in ref.items():
+            if k in ("iae", "effort"):
+                assert rec[k] == pytest.approx(v, rel=1e-12)
+            else:
+                assert rec[k] == v, k
+    with pytest.raises(ConfigurationError, match="ode plant only"):
+        SB.check_plant(S.make_config("mujoco"))
+
+
+def test_the_tables_derived_columns_by_hand(tmp_path: Path) -> None:
+    rec = dict(_records(1)[0])
+    rec["params"] = dict(rec["params"], C=[[1.0, 4.0], [0.0, 3.0]], x0=[3.0, 4.0, 0.0, 0.0])
+    table = ST.to_table([rec], ST.settings(CFG, 1, SEED, "single"))
+    row = {k: v[0] for k, v in table.to_pydict().items()}
+    # sym(C) = [[1, 2], [2, 3]]: eigenvalues 2 -+ sqrt(5)
+    assert row["min_eig_sym_C"] == pytest.approx(2.0 - 5.0**0.5, rel=1e-12)
+    assert row["x0_norm"] == 5.0
+    assert (row["C12"], row["C21"]) == (4.0, 0.0)
+    back = ST.from_table(table)[0]
+    assert back["params"]["C"] == [[1.0, 4.0], [0.0, 3.0]]
+    assert back["params"]["x0"] == [3.0, 4.0, 0.0, 0.0]
+    assert back["params"]["delta"] == rec["params"]["delta"]
+
+
+def test_bin_map_by_hand() -> None:
+    """x in [0, 2], y in [0, 1], 2 x 2 bins with edges 0, 1, 2 and 0, 0.5, 1; a point on an
+    inner edge goes to the upper bin, the maxima to the last."""
+    import pyarrow as pa
+
+    from clfadapt.experiments import sweep_plots as SP
+
+    t = pa.table({"min_eig_sym_C": [0.0, 1.0, 2.0, 0.5, 1.5],
+                  "x0_norm": [0.0, 0.5, 1.0, 0.2, 0.1],
+                  "settled": [True, False, True, True, True],
+                  "settle_2pct_s": [1.0, float("nan"), 3.0, 2.0, 5.0]})
+    m = SP.bin_map(t, bins=(2, 2))
+    np.testing.assert_array_equal(m.x_edges, [0.0, 1.0, 2.0])
+    np.testing.assert_array_equal(m.y_edges, [0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(m.count, [[2, 1], [0, 2]])  # rows y, columns x
+    np.testing.assert_array_equal(m.success[0], [1.0, 1.0])
+    assert m.success[1, 1] == 0.5 and np.isnan(m.success[1, 0])
+    assert m.median_settle[0, 0] == 1.5 and m.median_settle[0, 1] == 5.0
+    assert m.median_settle[1, 1] == 3.0  # the unsettled case is left out of the median
+    with pytest.raises(ConfigurationError, match="bins must be positive"):
+        SP.bin_map(t, bins=(0, 2))
+
+
+# -- the command line's checks, and the recorded replay --------------------------------------
+def test_sweep_cli_checks(tmp_path: Path) -> None:
+    from clfadapt.experiments import sweep_cli as CLI
+
+    args, cfg = CLI.parse_args(["--seed", "0", "--dt", "1", "--duration", "1"])
+    assert args.seed == 0 and cfg.dt == cfg.duration == 1.0
+    for argv, words in [(["--dt", "2", "--duration", "1"], "longer than"),
+                        (["--resume"], "--resume needs --parquet"),
+                        (["--seed", "-1"], "must be >= 0"), (["--n", "0"], "must be positive"),
+                        (["--json", str(tmp_path / "a"), "--parquet", str(tmp_path / "a")],
+                         "same file"),
+                        (["--batch", "--plant", "mujoco"], "ode plant only")]:
+        with pytest.raises(CLI.ArgError, match=words):
+            CLI.parse_args(argv)
+
+
+@pytest.mark.parametrize("status", ["completed", "diverged"])
+def test_replay_recorded_logs_the_case_and_its_end(status: str, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.experiments import sweep_replay as SR
+    from clfadapt.io import recording
+
+    made: list[Any] = []
+
+    class FakeRecorder:
+        def __init__(self, path: Path, **kw: Any) -> None:
+            self.path, self.kw, self.events, self.closed = path, kw, [], False
+            made.append(self)
+
+        def log_event(self, t: float, text: str, level: str = "info") -> None:
+            self.events.append((t, text, level))
+
+        def close(self) -> None:
+            self.closed = True
+
+    class Res:
+        completed = status == "completed"
+        t = np.array([0.0, 0.5])
+        message = "state diverged"
+
+    Res.status = status
+    monkeypatch.setattr(recording, "Recorder", FakeRecorder)
+    monkeypatch.setattr(S, "replay", lambda seed, cfg, sink=None: ({"seed": seed}, Res(), 0.1))
+    cfg = S.make_config("ode", duration=1.0)
+    seed = S.case_seed(3, 2)
+    rec, _, _ = SR.replay_recorded(seed, cfg, tmp_path / "r.rrd")
+    r = made[0]
+    assert rec == {"seed": seed} and r.closed
+    np.testing.assert_array_equal(r.kw["c_true"], S.draw_params(seed, cfg)["C"])
+    assert r.kw["n_act"] == 2 and f"sweep case {seed} on ode" == r.kw["recording_name"]
+    expect = [] if status == "completed" else [(0.5, "diverged: state diverged", "error")]
+    assert r.events == expect
