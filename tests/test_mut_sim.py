@@ -62,7 +62,7 @@ class _Inner:
         self.calls.append(t)
         return 1.5, -2.5
 
-    def hot(self):  # noqa: ANN201
+    def hot(self) -> object:
         def f(t: float, *args: object) -> tuple[float, float]:
             self.calls.append(t)
             return 1.5, -2.5
