@@ -73,7 +73,7 @@ def test_the_lock_file_is_beside_the_output_and_blocks_a_second_writer(tmp_path:
     p = tmp_path / "out.json"
     with O.PathLock(p) as lock:
         assert lock.lock_path == tmp_path / "out.json.lock" and lock.lock_path.exists()
-        with pytest.raises(O.OutputInUse, match=f"in use by pid {os.getpid()}|in use by"):
+        with pytest.raises(O.OutputInUse, match=f"in use by pid {os.getpid()} "):
             O.PathLock(p).acquire()
     assert not (tmp_path / "out.json.lock").exists()
 
