@@ -133,13 +133,22 @@ FIRST_ROUND: tuple[Mutant, ...] = (
            "                  + rho_f)\n", "                  )\n", _LAW,
            "the robust cover rho_f of the friction mismatch dropped"),
     Mutant("law-rho-friction-th", _C + "taskspace/controller.py",
-           "fc * (1.0 - (th if th >= 0.0 else -th))", "fc * (th if th >= 0.0 else -th)", _LAW,
+           "(g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))",
+           "(g if g >= 0.0 else -g) * fc * (th if th >= 0.0 else -th)", _LAW,
            "rho_f uses |tanh| instead of 1 - |tanh| (covers the wrong velocities)"),
     Mutant("law-friction-comp-sign", _C + "taskspace/controller.py",
-           "                fx -= jx * t\n", "                fx += jx * t\n", _LAW,
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           "                fx += jx * t\n                fy -= jy * t\n                rho_f +=",
+           _LAW,
            "the friction compensation's x component with the wrong sign"),
     Mutant("law-friction-qd", _C + "taskspace/controller.py",
-           "qd = jx * x2x + jy * x2y", "qd = jx * x2x - jy * x2y", _LAW,
+           "                beta += g * g\n                qd = jx * x2x + jy * x2y\n"
+           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           "                beta += g * g\n                qd = jx * x2x - jy * x2y\n"
+           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           _LAW,
            "joint velocity qd = J X2 with a wrong sign"),
     Mutant("law-paper-rho-sign", _C + "taskspace/controller.py",
            "a += self._N1 * w1 * x2x + self._N2 * w2 * x2y",
@@ -213,13 +222,24 @@ FIRST_ROUND: tuple[Mutant, ...] = (
            "a2 * sin(o2 * t + p2))", "a2 * sin(o2 * t + p1))", _DELTAS,
            "SinusoidDelta's float fast path uses phase 1 for d2"),
     Mutant("ode-C-transposed", _C + "paper/ode_plant.py",
-           "fx = d1 * v1 - c11 * v1 - c12 * v2", "fx = d1 * v1 - c11 * v1 - c21 * v2", _ODE_PLANT,
+           "(c21, c22) = self._C\n        fx = d1 * v1 - c11 * v1 - c12 * v2\n"
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)",
+           "(c21, c22) = self._C\n        fx = d1 * v1 - c11 * v1 - c21 * v2\n"
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)", _ODE_PLANT,
            "the ode plant's C X2 with C_21 in the x row"),
     Mutant("ode-JT-index", _C + "paper/ode_plant.py",
-           "            fy += jy * tj\n", "            fy += jx * tj\n", _ODE_PLANT,
+           "            fy += jy * tj\n        (a11, a12), (a21, a22) = self._Minv\n"
+           "        return np.array((v1, v2,",
+           "            fy += jx * tj\n        (a11, a12), (a21, a22) = self._Minv\n"
+           "        return np.array((v1, v2,", _ODE_PLANT,
            "the ode plant's J^T tau with the wrong column of J"),
     Mutant("ode-delta-index", _C + "paper/ode_plant.py",
-           "fy = d2 * v2 - c21 * v1", "fy = d2 * v1 - c21 * v1", _ODE_PLANT,
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)",
+           "        fy = d2 * v1 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)", _ODE_PLANT,
            "the ode plant's delta X2 with the wrong component"),
     # -- the loops (sim/) ---------------------------------------------------------------------
     Mutant("rk4-weight", _C + "sim/ode_loop.py",
@@ -338,7 +358,7 @@ FIRST_ROUND: tuple[Mutant, ...] = (
            "lim2 = limit * limit * (1.0 + 1e-9) if limit > 0.0 else -1.0", _ENGINE,
            "the engine's quick divergence test lets |x| slightly above the limit through"),
     Mutant("timing-truncates", _C + "sim/buffers.py",
-           "    return round(duration / dt)\n", "    return int(duration / dt)\n",
+           "    steps = round(ratio)\n", "    steps = int(ratio)\n",
            ("tests/test_result.py", "tests/test_hot_path.py", "tests/test_paper_ode.py"),
            "the step count truncated (0.7 / 1e-3 = 699.99... -> 699 steps)"),
     Mutant("ode-generic-rk4-weight", _C + "sim/ode_loop.py",
