@@ -324,3 +324,26 @@ def test_the_detectors_prediction_weights_each_command_by_its_effectiveness() ->
     prev = ctrl.detector._prev
     np.testing.assert_allclose(prev[3:5], fp, atol=1e-13)
     np.testing.assert_allclose(prev[9], FR.mismatch_bound(qd), atol=1e-15)
+
+
+@pytest.mark.parametrize("eff", [(1.0, 0.0, 1.0), (0.4, 1.0, 1.0)])
+def test_without_friction_the_law_is_sontag_on_D_J_w(eff: tuple) -> None:
+    """No friction model: tau = -p_s(a, |D J w|^2) D J w with a = v1 . X2 + w . (-bias)
+    - w . Chat X2 + sum N_i |w_i X2_i| (numpy, by the module docstring)."""
+    from clfadapt.paper.constants import PAPER_N, PAPER_P
+
+    rng = np.random.default_rng(3)
+    ctrl = FaultTolerantController(effectiveness=eff)
+    D = np.diag(eff)
+    for _ in range(20):
+        X = rng.normal(size=4) * 0.2
+        bias, chat = rng.normal(size=2), rng.normal(size=(2, 2))
+        out = ctrl(TaskSpaceState(X[:2], X[2:], M2, J3, bias), chat)
+        Vx = 2.0 * PAPER_P @ X
+        w = np.linalg.solve(M2, Vx[2:])
+        a = Vx[:2] @ X[2:] - w @ bias - w @ (chat @ X[2:]) + PAPER_N @ np.abs(w * X[2:])
+        g = D @ J3 @ w
+        beta = float(g @ g)
+        p = (a + math.hypot(a, beta)) / beta
+        assert out.a == pytest.approx(a, rel=1e-10, abs=1e-13)
+        np.testing.assert_allclose(out.tau, -p * g, rtol=1e-9, atol=1e-12)
