@@ -157,7 +157,8 @@ class _Reference:
         self.prev = (M, J, fp, x2, chat, mism)
 
 
-def _drive(seed: int, lag: int, samples: int) -> tuple[ResidualDetector, _Reference, list]:
+def _drive(seed: int, lag: int, samples: int, creep: bool = True
+           ) -> tuple[ResidualDetector, _Reference, list]:
     rng = np.random.default_rng(seed)
     dt, N, cb, floor = 1e-3, (0.05, 0.08), 50.0, 0.02
     fc = np.array([0.05, 0.0, 0.08])
@@ -167,7 +168,8 @@ def _drive(seed: int, lag: int, samples: int) -> tuple[ResidualDetector, _Refere
     # velocities near a base, with a creeping sample every 5 (the friction generators flip)
     x2s = [np.array([0.3, -0.2]) + 2e-4 * rng.normal(size=2) for _ in range(samples + 1)]
     for n in range(3, samples + 1, 5):
-        x2s[n] = np.array([0.4, 0.9]) * 1e-5
+        if creep:
+            x2s[n] = np.array([0.4, 0.9]) * 1e-5
     chat = rng.normal(size=(2, 2))
     maxima = []
     for n in range(samples):
@@ -180,7 +182,8 @@ def _drive(seed: int, lag: int, samples: int) -> tuple[ResidualDetector, _Refere
         chat = chat + 1e-3 * rng.normal(size=(2, 2))
         mism = fc * rng.uniform(size=3)
         # F_pred chosen so that the next residual is a small r: M a - F_pred = r
-        r = 0.004 * rng.normal(size=2)
+        r = (0.004 * rng.normal(size=2) if creep else  # else: a growing, turning residual
+             0.02 * ((n + 1) / samples) ** 2 * np.array([math.cos(0.7 * n), math.sin(0.7 * n)]))
         fp = M @ ((x2s[n + 1] - x2) / dt) - r
         det.store(M.tolist(), J.tolist(), float(fp[0]), float(fp[1]), float(x2[0]),
                   float(x2[1]), tuple(float(v) for v in chat.reshape(-1)), mism.tolist())
@@ -201,6 +204,20 @@ def test_the_detector_ratios_are_the_bounds_of_its_docstring(seed: int) -> None:
     assert np.sum(np.array(ref.change) > np.array(ref.static)) >= 5
     assert ref.flips >= 5
     assert max(both) < 1.0  # a healthy residual, within its bound
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_the_change_test_bound_term_by_term(seed: int) -> None:
+    """Moving, no creep: the static bound is large ((c_bound + |Chat|) |X2| ~ 18 N) and the
+    change test's bound small, so its ratio sets max_ratio at many samples (a growing
+    residual change): each of its terms is compared there."""
+    det, ref, maxima = _drive(seed, lag=3, samples=60, creep=False)
+    assert not det.declared and ref.flips == 0
+    assert max(ref.static) < 0.01 < max(ref.change) < 1.0
+    both = np.maximum(ref.static, ref.change)
+    expect = np.maximum.accumulate(np.concatenate(([0.0], both)))[1:]
+    np.testing.assert_allclose(maxima[1:], expect, rtol=1e-11)
+    assert len(set(expect[10:].tolist())) >= 8  # the maximum moved at many samples
 
 
 @given(st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2),
