@@ -3,11 +3,12 @@ repository, run the tests that cover the mutated module, report killed / survive
 
 Usage::
 
-    python scripts/mutation.py [--json PATH] [--only NAME[,NAME...]] [--timeout S] [--list]
-                               [--self-check]
+    python scripts/mutation.py [--json PATH] [--only NAME[,NAME...]] [--module PREFIX]
+                               [--timeout S] [--list] [--self-check] [--no-control]
 
-A benchmark, run by hand (not in CI): the full list takes about half an hour on a 2-core
-machine. The mutants, the runner and what "stale" means: :mod:`clfadapt.experiments.mutation`.
+A benchmark, run by hand (not in CI); run it by module (``--module sim/``) on a busy machine.
+The scores per batch: docs/mutation.md. The mutants, the runner and what "stale" means:
+:mod:`clfadapt.experiments.mutation` (and :mod:`clfadapt.experiments.mutants_modules`).
 The working tree is never modified. Exit status: 0 when every mutant that ran was killed, 1 if
 one survived, timed out, is stale or ambiguous, 2 on bad arguments, 3 when the unmutated tests
 fail (the control run).
@@ -31,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mutation.py", description=__doc__.splitlines()[0])
     p.add_argument("--json", type=Path, help="write every outcome and the score here")
     p.add_argument("--only", help="comma-separated mutant names (default: all)")
+    p.add_argument("--module", help="only the mutants of files under clfadapt/ that start with "
+                   "this (e.g. taskspace/fault, sim/, io/outputs.py): a batch by module")
     p.add_argument("--timeout", type=float, default=600.0,
                    help="seconds per mutant before it counts as timed out (default 600)")
     p.add_argument("--list", action="store_true", help="list the mutants and exit")
@@ -59,6 +62,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyError as exc:
         print(f"mutation.py: error: unknown mutant(s): {exc.args[0]}", file=sys.stderr)
         return 2
+    if args.module:
+        mutants = [m for m in mutants if m.file.startswith("clfadapt/" + args.module)]
+        if not mutants:
+            print(f"mutation.py: error: no mutant under clfadapt/{args.module}", file=sys.stderr)
+            return 2
     if not args.timeout > 0:
         print("mutation.py: error: --timeout must be positive", file=sys.stderr)
         return 2

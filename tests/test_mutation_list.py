@@ -1,0 +1,48 @@
+"""The mutant list (scripts/mutation.py) stays applicable: every snippet occurs exactly once in
+its file, every mutant changes its file and names test files that exist, names are unique, and
+each module of taskspace/, sim/, control/, experiments/sweep* and io/ (outputs, signals,
+summary, metrics) has at least three mutants (issue 19)."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from clfadapt.experiments import mutation as MU
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_mutant_applies_exactly_once() -> None:
+    bad = {m.name: MU.count(m, ROOT) for m in MU.MUTANTS if MU.count(m, ROOT) != 1}
+    assert not bad, f"stale (0, -1) or ambiguous (> 1) snippets: {bad}"
+
+
+def test_mutants_are_distinct_and_name_existing_tests() -> None:
+    names = Counter(m.name for m in MU.MUTANTS)
+    assert [n for n, c in names.items() if c > 1] == []
+    for m in MU.MUTANTS:
+        assert m.original != m.replacement, m.name
+        assert m.tests and all((ROOT / t).is_file() for t in m.tests), m.name
+        assert m.description, m.name
+    assert len(MU.MUTANTS) >= 150
+
+
+def _modules() -> list[str]:
+    out = []
+    for pkg in ("taskspace", "sim", "control"):
+        out += [f"{pkg}/{p.name}" for p in sorted((ROOT / "clfadapt" / pkg).glob("*.py"))
+                if p.name != "__init__.py"]
+    out += [f"experiments/{p.name}" for p in sorted((ROOT / "clfadapt/experiments")
+                                                      .glob("sweep*.py"))]
+    out += [f"io/{n}" for n in ("outputs.py", "signals.py", "summary.py", "result.py",
+                                "tracking_metrics.py")]
+    return out
+
+
+@pytest.mark.parametrize("module", _modules())
+def test_each_module_has_three_mutants(module: str) -> None:
+    n = sum(m.file == "clfadapt/" + module for m in MU.MUTANTS)
+    assert n >= 3, f"{module} has {n} mutants"
