@@ -29,15 +29,16 @@ def test_the_encoder_rounds_each_joint_to_the_nearest_count(frac: float) -> None
     0.4 -> n, -0.6 -> n - 1, -0.45 -> n, 0.51 -> n + 1 (n = 3 on each joint; the sign of the
     reading is that of the joint's, not truncated towards zero)."""
     s = _sensor()
+    dq = 2.0 * math.pi / 1024
     by_hand = {0.9: 1, 0.4: 0, -0.6: -1, -0.45: 0, 0.51: 1}[frac]
     qpos = s.view.data.qpos
     counts = []
     for i, a in enumerate(s._qadr):
         n = (3, -5, 7)[i]
-        qpos[a] = (n + frac) * s.dq
+        qpos[a] = (n + frac) * dq
         counts.append(n + by_hand)
     bases, l1, l2 = s._geom
-    q = [c * s.dq - o for c, o in zip(counts, s._off, strict=True)]
+    q = [c * dq - o for c, o in zip(counts, s._off, strict=True)]
     expect = planar_pm_fk(q, bases, l1, l2, s._home)
     assert s.position() == pytest.approx(expect, abs=1e-13)
 

@@ -79,6 +79,8 @@ def test_faults_are_sorted_by_time_then_motor_and_one_per_motor(order: list[int]
     assert [(f.t, f.motor) for f in got] == sorted(zip(ts, order, strict=True))
     with pytest.raises(ConfigurationError, match="two faults"):
         parse_faults([*specs, f"motor{order[0]}:stuck@0"])
+    same = parse_faults([f"motor{m}:off@1" for m in order])  # one time: by motor
+    assert [f.motor for f in same] == [1, 2, 3]
 
 
 # -- noise, encoder, payload ------------------------------------------------------------------
@@ -154,7 +156,8 @@ def test_a_reference_spec_round_trips(ref: Any) -> None:
 
 @given(st.one_of(
     st.sampled_from(["circle", "circle:1", "circle:1,2,3", "square:1,2", "circle:a,1",
-                     "lissajous:1,1,1", "minjerk:1,1", "circle:nan,1", "minjerk:1,1,inf"]),
+                     "lissajous:1,1,1", "minjerk:1,1", "circle:nan,1", "minjerk:1,1,inf",
+                     "circle:0,1", "minjerk:1,1,0", "lissajous:1,0,1,1"]),
     st.builds(lambda r: f"circle:{r!r},1", st.floats(-1e3, 0.0)),
     st.builds(lambda t: f"minjerk:1,1,{t!r}", st.floats(-1e3, 0.0)),
     st.builds(lambda f: f"lissajous:1,1,1,{f!r}", st.floats(-1e3, 0.0))))
