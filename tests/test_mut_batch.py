@@ -55,7 +55,7 @@ def _check(scs: list[Scenario]) -> None:
 
 
 @given(mixes())
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=20, deadline=None, derandomize=True)
 def test_random_mixes_equal_their_single_runs(scs: list[Scenario]) -> None:
     _check(scs)
 

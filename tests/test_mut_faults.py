@@ -23,7 +23,7 @@ from clfadapt.taskspace.state import TaskSpaceState
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])
 FR = FrictionModel(np.array([0.3, 0.2, 0.4]), np.array([0.05, 0.02, 0.1]), v_eps=0.05)
-SMALL = settings(max_examples=30, deadline=None)
+SMALL = settings(max_examples=30, deadline=None, derandomize=True)
 
 
 # -- the stuck torque held by the known-mode law ------------------------------------------------

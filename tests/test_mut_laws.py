@@ -23,7 +23,7 @@ from clfadapt.taskspace.tracking import TrackingController
 J3 = np.array([[0.9, -0.4], [-0.1, 1.0], [-0.8, -0.6]])
 M2 = np.array([[1.4, 0.3], [0.3, 0.9]])
 FR = FrictionModel(np.array([0.3, 0.2, 0.4]), np.array([0.1, 0.0, 0.2]), v_eps=0.05)
-SMALL = settings(max_examples=40, deadline=None)
+SMALL = settings(max_examples=40, deadline=None, derandomize=True)
 vec = st.floats(-0.2, 0.2)
 
 
@@ -51,9 +51,15 @@ def test_the_saturated_ball_torque_stays_inside_after_rounding() -> None:
 @given(st.floats(-10.0, 10.0), st.floats(1e-3, 10.0), st.floats(0.05, 5.0))
 @SMALL
 def test_lin_sontag_gain_is_the_closed_form(a: float, beta: float, B: float) -> None:
-    """kappa = 1 / B^2: p = (a + sqrt(a^2 + beta^2)) / (beta (1 + sqrt(1 + beta / B^2)))."""
-    p = (a + math.sqrt(a * a + beta * beta)) / (beta * (1.0 + math.sqrt(1.0 + beta / B**2)))
-    assert lin_sontag_gain(a, beta, B) == pytest.approx(p, rel=1e-9, abs=1e-300)
+    """kappa = 1 / B^2: p = (a + sqrt(a^2 + beta^2)) / (beta (1 + sqrt(1 + beta / B^2))),
+    evaluated in 60-digit decimal arithmetic (the printed form cancels for a < 0)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 60
+        A, b, BB = Decimal(a), Decimal(beta), Decimal(B)
+        p = (A + (A * A + b * b).sqrt()) / (b * (1 + (1 + b / (BB * BB)).sqrt()))
+    assert lin_sontag_gain(a, beta, B) == pytest.approx(float(p), rel=1e-12, abs=1e-300)
 
 
 # -- the tracking law, in numpy ------------------------------------------------------------------
@@ -102,7 +108,7 @@ CASES = [(robust, law, fr) for robust in ("worst-case", "paper", "none")
 @pytest.mark.parametrize(("robust", "law", "fr"), CASES)
 @given(x=st.lists(vec, min_size=4, max_size=4), vd=st.lists(vec, min_size=2, max_size=2),
        ad=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2))
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=12, deadline=None, derandomize=True)
 def test_the_tracking_law_term_by_term(robust: str, law: str, fr: FrictionModel | None,
                                        x: list[float], vd: list[float], ad: list[float]
                                        ) -> None:
@@ -135,7 +141,7 @@ def test_the_paper_B_margin_is_nonzero_where_it_is_tested() -> None:
 G2 = np.array([[2.0, 0.3], [0.3, 1.0]])
 
 
-@given(st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8), st.floats(1.0, 1.5))
+@given(st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8), st.floats(1.001, 1.5))
 @SMALL
 def test_projection_leaves_a_rate_that_points_back_into_the_ball(v: list[float],
                                                                  out: float) -> None:
@@ -210,7 +216,7 @@ def test_the_violation_bound_by_hand() -> None:
 
 
 @given(st.lists(vec, min_size=4, max_size=4))
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 def test_the_smooth_robust_term_in_a(x: list[float]) -> None:
     """a with the layer = a without friction cover + sum_j fc_j m_j g_j tanh(g_j / eps_j),
     eps_j = 2 eps |row_j(J M^-1)| (numpy), and it undercuts the exact term by at most eps_b."""

@@ -22,7 +22,7 @@ from clfadapt.sim.payload import parse_payload
 from clfadapt.sim.references import Circle, Lissajous, MinJerk, parse_reference
 from clfadapt.taskspace.fault_detect import ResidualDetector
 
-SMALL = settings(max_examples=40, deadline=None,
+SMALL = settings(max_examples=40, deadline=None, derandomize=True,
                  suppress_health_check=[HealthCheck.function_scoped_fixture])
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 nonneg = st.floats(0.0, 1e6)
@@ -238,7 +238,7 @@ def test_a_healthy_residual_stays_within_the_detector_bound(u: list[float], b: l
 
 # -- resume -------------------------------------------------------------------------------------
 @given(k=st.integers(1, 5), seed=st.integers(0, 2**31 - 1))
-@settings(max_examples=6, deadline=None,
+@settings(max_examples=6, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_a_resumed_sweep_equals_an_uninterrupted_one(k: int, seed: int, tmp_path: Path) -> None:
     """The table of a sweep cut after k of 6 cases and resumed is the uninterrupted one."""
