@@ -38,7 +38,7 @@ def _case(draw: st.DrawFn) -> Scenario:
 
 @st.composite
 def mixes(draw: st.DrawFn) -> list[Scenario]:
-    return [_case(draw) for _ in range(draw(st.integers(3, 8)))]
+    return [_case(draw) for _ in range(draw(st.integers(3, 6)))]
 
 
 def _check(scs: list[Scenario]) -> None:

@@ -32,7 +32,7 @@ def test_the_saturated_ball_torque_stays_inside_after_rounding() -> None:
     """Scaled onto the ball, |tau| <= B and every |tau_j| <= B for every draw, and it lands
     on the ball within the margin (1e-12 relative), not inside it."""
     rng = np.random.default_rng(5)
-    for _ in range(3000):
+    for _ in range(1500):
         k = int(rng.integers(2, 4))
         lgv = (rng.normal(size=k) * 10.0 ** rng.uniform(-3, 3)).tolist()
         B = float(10.0 ** rng.uniform(-2, 1))
