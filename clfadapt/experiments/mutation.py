@@ -35,7 +35,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -399,8 +399,32 @@ FIRST_ROUND: tuple[Mutant, ...] = (
            "'W fell on every step' also when W stayed constant on a step"),
 )
 
+# the file that killed each of these in the last full run (docs/mutation.md) goes first, so
+# that -x stops there instead of after the slower files before it
+_KILLER_FIRST: dict[str, str] = {
+    "law-beta-threshold": "tests/test_hot_path.py",
+    "sinusoid-fast-phase": "tests/test_stages.py",
+    "rk4-k4-time": "tests/test_hot_path.py",
+    "engine-steps-off-by-one": "tests/test_engine_loop.py",
+    "engine-force-swapped": "tests/test_engine_loop.py",
+    "residual-max-to-min": "tests/test_independent.py",
+    "probe-residual-max-to-min": "tests/test_independent.py",
+    "probe-chain-elbow": "tests/test_hot_path.py",
+    "ode-generic-rk4-weight": "tests/test_hot_path.py",
+    "ik-elbow-branch": "tests/test_independent.py",
+}
+
+
+def _killer_first(m: Mutant) -> Mutant:
+    first = _KILLER_FIRST.get(m.name)
+    if first is None or first not in m.tests:
+        return m
+    return replace(m, tests=(first, *[t for t in m.tests if t != first]))
+
+
 # the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
-MUTANTS: tuple[Mutant, ...] = FIRST_ROUND + tuple(Mutant(*row) for row in MODULE_MUTANTS)
+MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
+                               + tuple(Mutant(*row) for row in MODULE_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
