@@ -235,3 +235,16 @@ def test_the_smooth_robust_term_in_a(x: list[float]) -> None:
     smooth = float(np.sum(mis * g * np.tanh(g / e)))
     assert a_l - a_e == pytest.approx(smooth - exact_term, rel=1e-9, abs=1e-14)
     assert 0.0 <= exact_term - smooth <= violation_bound(layer, M2, J3, X[2:]) + 1e-15
+
+
+def test_the_ideal_friction_law_is_the_sign_by_hand() -> None:
+    """v_eps = 0: fc sign(qd) + b qd, 0 Coulomb at rest; v_eps > 0: fc tanh(qd / v_eps)."""
+    from clfadapt.taskspace.friction import friction_torque
+
+    fc, b = np.array([0.3, 0.2, 0.4]), np.array([0.1, 0.0, 0.2])
+    qd = np.array([0.0, 1.5, -2.0])
+    np.testing.assert_array_equal(friction_torque(fc, b, qd, 0.0), [0.0, 0.2, -0.8])
+    np.testing.assert_allclose(friction_torque(fc, b, qd, 0.5),
+                               [0.0, 0.2 * math.tanh(3.0), -0.4 * math.tanh(4.0) - 0.4])
+    np.testing.assert_allclose(FR.mismatch_bound(np.array([0.0, 0.05, -0.1])),
+                               [0.3, 0.2 * (1 - math.tanh(1.0)), 0.4 * (1 - math.tanh(2.0))])
