@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import Phase
+from hypothesis import settings as hypothesis_settings
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# scripts/mutation.py sets CLFADAPT_MUTATION=1: a failing example is a kill, shrinking it to
+# the smallest one would only cost time
+hypothesis_settings.register_profile(
+    "mutation", phases=(Phase.explicit, Phase.reuse, Phase.generate), database=None)
+if os.environ.get("CLFADAPT_MUTATION") == "1":
+    hypothesis_settings.load_profile("mutation")
 
 
 @pytest.fixture

@@ -453,6 +453,7 @@ def _env(copy: Path) -> dict[str, str]:
     env["PYTHONPATH"] = str(copy) + (os.pathsep + env["PYTHONPATH"]
                                      if env.get("PYTHONPATH") else "")
     env["PYTHONDONTWRITEBYTECODE"] = "1"
+    env["CLFADAPT_MUTATION"] = "1"  # tests/conftest.py: Hypothesis without shrinking
     env.setdefault("MPLBACKEND", "Agg")
     return env
 
