@@ -129,7 +129,7 @@ def test_payload_round_trips(kg: float, t: float) -> None:
     st.builds(lambda t: f"1@{t!r}", st.floats(-1e6, -1e-12)),
     st.builds(lambda s: f"{s}@1", bad_number),
     st.builds(lambda s: f"1@{s}", bad_number),
-    st.sampled_from(["1", "1@", "@1", "1@2@3"])))
+    st.sampled_from(["1", "1@", "@1", "1@2@3", "-0.5@1", "1@-0.5", "-1e-9@0"])))
 @SMALL
 def test_bad_payload_is_refused_in_one_line(text: str) -> None:
     with pytest.raises(ConfigurationError) as exc:
@@ -185,6 +185,20 @@ def test_reference_derivatives_are_finite_differences(ref: Any, t: float) -> Non
     np.testing.assert_allclose((p[2:4] - m[2:4]) / (2 * h), c[4:6], atol=1e-5 * scale)
     np.testing.assert_allclose(ref.sample(np.array([t]))[0], c, rtol=1e-12, atol=1e-12 * scale)
     assert ref.at(t) == tuple(c[:4])
+
+
+@pytest.mark.parametrize("ref", [Circle(0.5, 0.4), Lissajous(0.3, 0.2, 0.25, 0.6),
+                                 MinJerk(0.2, -0.1, 2.5)])
+def test_derivatives_inside_the_ramp(ref: Any) -> None:
+    """The same finite differences at times inside the ramps (phase acceleration != 0) and
+    with frequencies and a duration away from 1 (a missing factor F or T shows)."""
+    h = 1e-6
+    for t in np.linspace(0.1, 2.3, 12):
+        p, m, c = (np.array(ref.full(float(u))) for u in (t + h, t - h, t))
+        scale = 1.0 + np.max(np.abs(c))
+        np.testing.assert_allclose((p[:2] - m[:2]) / (2 * h), c[2:4], atol=1e-7 * scale)
+        np.testing.assert_allclose((p[2:4] - m[2:4]) / (2 * h), c[4:6], atol=1e-6 * scale)
+    assert np.max(np.abs([ref.full(float(t))[4:] for t in np.linspace(0.1, 2.3, 12)])) > 1e-3
 
 
 @given(refs, st.floats(0.0, 20.0))

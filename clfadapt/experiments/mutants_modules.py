@@ -408,9 +408,9 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "            u * (60.0 + u * (-180.0 + 100.0 * u)))\n\n\ndef _s_arr", _PROPS,
      "s'' of the scalar smoothstep with a wrong coefficient"),
     # == sim/float_exact.py ====================================================================
-    ("hypot-split", _C + "sim/float_exact.py",
-     "_SPLIT = 134217729.0", "_SPLIT = 134217728.0", (_T + "test_float_exact.py",),
-     "Veltkamp's split by 2**27 instead of 2**27 + 1 (products no longer exact)"),
+    ("hypot-unscale", _C + "sim/float_exact.py",
+     "        h /= scale\n", "        h *= scale\n", (_T + "test_float_exact.py",),
+     "the result scaled back the wrong way"),
     ("hypot-newton", _C + "sim/float_exact.py",
      "        x /= 2.0 * h\n", "        x /= h\n", (_T + "test_float_exact.py",),
      "the Newton correction twice too large"),
