@@ -27,7 +27,8 @@ _BATCH = (_T + "test_mut_batch.py", _T + "test_batch_ode.py")
 _SWT = (_T + "test_mut_sweep.py", _T + "test_properties.py")
 _IO = (_T + "test_mut_io.py",)
 _PROPS = (_T + "test_properties.py",)
-_GENERAL_T = (_T + "test_controller.py", _T + "test_clf.py", _T + "test_synthesis.py")
+_GENERAL_T = (_T + "test_mut_control.py", _T + "test_controller.py", _T + "test_clf.py",
+              _T + "test_synthesis.py")
 _FEEDBACK_T = (_T + "test_feedback.py", _T + "test_controller.py")
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -450,14 +451,15 @@ MODULE_MUTANTS: tuple[Row, ...] = (
     # == control/controller.py (the general form) =============================================
     ("general-paperB-sign", _C + "control/controller.py",
      "            a += float(Vx @ (self.B @ x))\n", "            a -= float(Vx @ (self.B @ x))\n",
-     (_T + "test_controller.py",), "the general paper-B margin subtracted"),
+     (_T + "test_mut_control.py", _T + "test_controller.py"),
+     "the general paper-B margin subtracted"),
     ("general-feedback-sign", _C + "control/controller.py",
      "apply_torque_bound(-sontag_gain(a, beta) * LgV,",
      "apply_torque_bound(sontag_gain(a, beta) * LgV,",
      (_T + "test_controller.py",), "the general law's u = +p_s L_g V"),
     ("general-W-gain", _C + "control/controller.py",
      "0.5 * float(np.sum(err * err / self.gamma))", "0.5 * float(np.sum(err * err * self.gamma))",
-     (_T + "test_controller.py",), "W with Gamma instead of Gamma^-1"),
+     (_T + "test_mut_control.py", _T + "test_controller.py"), "W with Gamma instead of Gamma^-1"),
     ("general-adaptive-term", _C + "control/controller.py",
      "a = float(Vx @ sys_.f(x)) + float(Vx @ (theta_hat @ sys_.F(x)))",
      "a = float(Vx @ sys_.f(x)) - float(Vx @ (theta_hat @ sys_.F(x)))",
