@@ -107,9 +107,13 @@ def test_a_deferred_signal_is_raised_at_the_armed_checkpoint() -> None:
             os.kill(os.getpid(), signal.SIGTERM)
             signal.pthread_sigmask(signal.SIG_SETMASK, [])
             assert SG.received() == signal.SIGTERM  # recorded, not raised (not armed)
+            os.kill(os.getpid(), signal.SIGINT)  # a second one: the first is what counts
+            signal.pthread_sigmask(signal.SIG_SETMASK, [])
+            assert SG.received() == signal.SIGTERM
             SG.checkpoint()
-            with pytest.raises(SG.Interrupted), SG.armed():
+            with pytest.raises(SG.Interrupted) as exc, SG.armed():
                 SG.checkpoint()
+            assert exc.value.signum == signal.SIGTERM
             assert SG.exit_code(signal.SIGTERM) == 128 + signal.SIGTERM
     finally:
         for s, h in before.items():
@@ -145,23 +149,23 @@ def _result(t: list[float], x1: list[tuple[float, float]], c_hat_end: list[list[
 
 
 def test_tracking_metrics_by_hand() -> None:
-    """Second half t >= 2 of t = 0..4: |X1| = 5, 0, 1 -> RMS sqrt(26 / 3), max 5;
-    |Chat - C|_F = |(3, 4)| = 5, |C|_F = 10."""
+    """Second half t >= 3 of t = 0, 1, 2, 3, 4, 6: |X1| = 5, 0, 1 -> RMS sqrt(26 / 3),
+    max 5; |Chat - C|_F = |(3, 4)| = 5, |C|_F = 10."""
     import math
 
     from clfadapt.io.tracking_metrics import summary_rows, tracking_metrics
 
-    res = _result([0.0, 1.0, 2.0, 3.0, 4.0],
-                  [(9.0, 9.0), (9.0, 9.0), (3.0, 4.0), (0.0, 0.0), (1.0, 0.0)],
+    res = _result([0.0, 1.0, 2.0, 3.0, 4.0, 6.0],
+                  [(9.0, 9.0), (9.0, 9.0), (9.0, 9.0), (3.0, 4.0), (0.0, 0.0), (1.0, 0.0)],
                   [[3.0, 0.0], [0.0, 4.0]], [[0.0, 0.0], [0.0, 0.0]])
     res.c_true[:] = [[6.0, 8.0], [0.0, 0.0]]
     res.c_hat[-1] = [[9.0, 12.0], [0.0, 0.0]]
     m = tracking_metrics(res)
     assert m.rms_x1 == pytest.approx(math.sqrt(26.0 / 3.0), rel=1e-15)
     assert m.max_x1 == 5.0 and m.c_err == 5.0 and m.c_err_rel == 0.5
-    assert tracking_metrics(res, since=4.0).rms_x1 == 1.0
+    assert tracking_metrics(res, since=4.0).rms_x1 == pytest.approx(math.sqrt(0.5))
     rows = dict(summary_rows(res))
-    assert rows["reference"] == "circle:1,1" and "(t >= 2 s)" in rows["RMS |X1| 2nd half"]
+    assert rows["reference"] == "circle:1,1" and "(t >= 3 s)" in rows["RMS |X1| 2nd half"]
     assert "50.00% of |C|" in rows["|Chat - C| at end"]
     assert summary_rows(_result([0.0], [(1.0, 0.0)], [[0, 0], [0, 0]], [[0, 0], [0, 0]],
                                 reference=None)) == []
