@@ -280,3 +280,31 @@ def test_replay_recorded_logs_the_case_and_its_end(status: str, tmp_path: Path,
     assert r.kw["n_act"] == 2 and f"sweep case {seed} on ode" == r.kw["recording_name"]
     expect = [] if status == "completed" else [(0.5, "diverged: state diverged", "error")]
     assert r.events == expect
+
+
+def test_a_resume_runs_only_the_missing_cases(tmp_path: Path) -> None:
+    path = tmp_path / "t.parquet"
+    n = 4
+    ST.write_table(path, _records(2), ST.settings(CFG, n, SEED, "single"))
+    ran: list[int] = []
+    plan = SS.Plan(workers=1, chunksize=1, parquet=path, resume=True)
+    SS.run(CFG, n, SEED, plan, progress=False,
+           on_task=lambda recs, engine: ran.extend(r["index"] for r in recs))
+    assert ran == [2, 3]
+    assert [r["index"] for r in ST.from_table(pq.read_table(path))] == [0, 1, 2, 3]
+
+
+def test_a_diverged_batched_case_is_not_settled() -> None:
+    from clfadapt.experiments import sweep_batch as SB
+    from clfadapt.io.result import Metrics
+    from clfadapt.sim.batch_ode import BatchOutcome
+
+    params = S.draw_params(S.case_seed(1, 0), CFG)
+    m = Metrics(0.5, 1.0, 2.0, 3.0, 0.25, -1.0, 0.0)
+    x0 = float(np.linalg.norm(params["x0"]))
+    for status, settled in (("diverged", False), ("completed", True)):
+        rec = SB.record_of(0, 1, params, BatchOutcome(status, "", 10, 0.9, m, (0.0,) * 8))
+        assert rec["settled"] is settled
+        assert rec["settle_2pct_s"] == (0.5 if settled else None)
+        assert rec["final_ratio"] == pytest.approx(0.25 / x0, rel=1e-15)
+        assert rec["t_end_s"] == 0.9

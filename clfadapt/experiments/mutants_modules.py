@@ -563,7 +563,7 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      _SWT, "the batched record's final_ratio not divided by |x0|"),
     ("batch-settled-status", _C + "experiments/sweep_batch.py",
      "settled = outcome.status == \"completed\" and math.isfinite(m.settle_2pct_s)",
-     "settled = math.isfinite(m.settle_2pct_s)", (*_SWT, _T + "test_sweep_scale.py"),
+     "settled = math.isfinite(m.settle_2pct_s)", _SWT,
      "a diverged batched case with a finite settling time counts as settled"),
     # == experiments/sweep_plots.py ===========================================================
     ("map-edge-side", _C + "experiments/sweep_plots.py",
