@@ -4,7 +4,7 @@ repository, run the tests that cover the mutated module, report killed / survive
 Usage::
 
     python scripts/mutation.py [--json PATH] [--only NAME[,NAME...]] [--module PREFIX]
-                               [--timeout S] [--list] [--self-check] [--no-control]
+                               [--jobs N] [--timeout S] [--list] [--self-check] [--no-control]
 
 A benchmark, run by hand (not in CI); run it by module (``--module sim/``) on a busy machine.
 The scores per batch: docs/mutation.md. The mutants, the runner and what "stale" means:
@@ -36,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "this (e.g. taskspace/fault, sim/, io/outputs.py): a batch by module")
     p.add_argument("--timeout", type=float, default=600.0,
                    help="seconds per mutant before it counts as timed out (default 600)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="mutants run at once (default 1; at most the free cores)")
     p.add_argument("--list", action="store_true", help="list the mutants and exit")
     p.add_argument("--self-check", action="store_true",
                    help="show that the copy is what gets tested, then exit")
@@ -70,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.timeout > 0:
         print("mutation.py: error: --timeout must be positive", file=sys.stderr)
         return 2
+    if args.jobs < 1:
+        print("mutation.py: error: --jobs must be positive", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     if not args.no_control:
         status, failed, secs = MU.control_run(mutants, ROOT)
@@ -79,14 +84,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 3
         print(f"control run: the unmutated tests pass ({secs:.0f} s)", flush=True)
     print(f"{len(mutants)} mutants, each in a temporary copy of {ROOT}", flush=True)
-    outcomes = MU.run_all(mutants, ROOT, timeout_s=args.timeout,
+    outcomes = MU.run_all(mutants, ROOT, timeout_s=args.timeout, jobs=args.jobs,
                           report=lambda o: print(MU.format_line(o), flush=True))
     wall = time.perf_counter() - t0
     print()
     print(MU.format_table(outcomes))
     print(f"\nwall {wall:.0f} s")
     if args.json is not None:
-        MU.write_json(args.json, outcomes, {"wall_s": round(wall, 1),
+        MU.write_json(args.json, outcomes, {"wall_s": round(wall, 1), "jobs": args.jobs,
                                             "python": platform.python_version(),
                                             "timeout_s": args.timeout})
     s = MU.score(outcomes)["counts"]

@@ -579,15 +579,29 @@ def select(names: Iterable[str] | None) -> list[Mutant]:
 
 def run_all(mutants: Sequence[Mutant], root: Path = ROOT, timeout_s: float = 600.0,
             report: Callable[[Outcome], None] | None = None,
-            pytest_args: Sequence[str] = ()) -> list[Outcome]:
-    """Each mutant in turn (one at a time: the tests are CPU-bound)."""
-    outcomes = []
-    for m in mutants:
-        o = run_mutant(m, root, timeout_s, pytest_args=pytest_args)
-        outcomes.append(o)
-        if report is not None:
-            report(o)
-    return outcomes
+            pytest_args: Sequence[str] = (), jobs: int = 1) -> list[Outcome]:
+    """Every mutant, ``jobs`` at a time (each in its own copy and pytest process; the tests
+    are CPU-bound, so no more jobs than free cores). Outcomes in the order of ``mutants``;
+    ``report`` sees each as it ends."""
+    if jobs <= 1:
+        outcomes = []
+        for m in mutants:
+            o = run_mutant(m, root, timeout_s, pytest_args=pytest_args)
+            outcomes.append(o)
+            if report is not None:
+                report(o)
+        return outcomes
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(run_mutant, m, root, timeout_s, pytest_args=pytest_args): i
+                   for i, m in enumerate(mutants)}
+        done: dict[int, Outcome] = {}
+        for fut in as_completed(futures):
+            done[futures[fut]] = o = fut.result()
+            if report is not None:
+                report(o)
+    return [done[i] for i in range(len(mutants))]
 
 
 def score(outcomes: Sequence[Outcome]) -> dict[str, Any]:
