@@ -78,9 +78,9 @@ def test_a_group_of_sinusoids_with_own_gammas_and_bounds_loses_cases_midway() ->
 
 
 def test_cases_that_settle_have_their_single_runs_settling_times() -> None:
-    """A long, coarse run (20 s at 0.05 s: 400 steps) in which the cases settle, so the 2%
+    """A long, coarse run (15 s at 0.05 s: 300 steps) in which the cases settle, so the 2%
     band and the settling time are compared too."""
-    scs = [Scenario(case=c, delta=d, gamma=g, duration=20.0, dt=0.05)
+    scs = [Scenario(case=c, delta=d, gamma=g, duration=15.0, dt=0.05)
            for c, d, g in (("C1", "0,0", 1.0), ("C1", "0.3,-0.5", 2.0), ("C1", "sin", 0.5))]
     outs, _ = simulate_scenarios(scs)
     assert all(math.isfinite(o.metrics.settle_2pct_s) for o in outs)
