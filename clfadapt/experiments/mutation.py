@@ -35,9 +35,11 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+from clfadapt.experiments.mutants_modules import MODULE_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
@@ -92,7 +94,7 @@ _SWEEP = ("tests/test_experiments_sweep.py", "tests/test_sweep.py")
 _PEERS = ("tests/test_peers.py", "tests/test_cli.py")
 
 _C = "clfadapt/"
-MUTANTS: tuple[Mutant, ...] = (
+FIRST_ROUND: tuple[Mutant, ...] = (
     # -- the task-space law (taskspace/controller.py, law_floats) --------------------------
     Mutant("law-bias-dropped", _C + "taskspace/controller.py",
            "        fx, fy = bias\n", "        fx, fy = 0.0, 0.0\n", _LAW,
@@ -131,13 +133,22 @@ MUTANTS: tuple[Mutant, ...] = (
            "                  + rho_f)\n", "                  )\n", _LAW,
            "the robust cover rho_f of the friction mismatch dropped"),
     Mutant("law-rho-friction-th", _C + "taskspace/controller.py",
-           "fc * (1.0 - (th if th >= 0.0 else -th))", "fc * (th if th >= 0.0 else -th)", _LAW,
+           "(g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))",
+           "(g if g >= 0.0 else -g) * fc * (th if th >= 0.0 else -th)", _LAW,
            "rho_f uses |tanh| instead of 1 - |tanh| (covers the wrong velocities)"),
     Mutant("law-friction-comp-sign", _C + "taskspace/controller.py",
-           "                fx -= jx * t\n", "                fx += jx * t\n", _LAW,
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           "                fx += jx * t\n                fy -= jy * t\n                rho_f +=",
+           _LAW,
            "the friction compensation's x component with the wrong sign"),
     Mutant("law-friction-qd", _C + "taskspace/controller.py",
-           "qd = jx * x2x + jy * x2y", "qd = jx * x2x - jy * x2y", _LAW,
+           "                beta += g * g\n                qd = jx * x2x + jy * x2y\n"
+           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           "                beta += g * g\n                qd = jx * x2x - jy * x2y\n"
+           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
+           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
+           _LAW,
            "joint velocity qd = J X2 with a wrong sign"),
     Mutant("law-paper-rho-sign", _C + "taskspace/controller.py",
            "a += self._N1 * w1 * x2x + self._N2 * w2 * x2y",
@@ -211,13 +222,24 @@ MUTANTS: tuple[Mutant, ...] = (
            "a2 * sin(o2 * t + p2))", "a2 * sin(o2 * t + p1))", _DELTAS,
            "SinusoidDelta's float fast path uses phase 1 for d2"),
     Mutant("ode-C-transposed", _C + "paper/ode_plant.py",
-           "fx = d1 * v1 - c11 * v1 - c12 * v2", "fx = d1 * v1 - c11 * v1 - c21 * v2", _ODE_PLANT,
+           "(c21, c22) = self._C\n        fx = d1 * v1 - c11 * v1 - c12 * v2\n"
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)",
+           "(c21, c22) = self._C\n        fx = d1 * v1 - c11 * v1 - c21 * v2\n"
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)", _ODE_PLANT,
            "the ode plant's C X2 with C_21 in the x row"),
     Mutant("ode-JT-index", _C + "paper/ode_plant.py",
-           "            fy += jy * tj\n", "            fy += jx * tj\n", _ODE_PLANT,
+           "            fy += jy * tj\n        (a11, a12), (a21, a22) = self._Minv\n"
+           "        return np.array((v1, v2,",
+           "            fy += jx * tj\n        (a11, a12), (a21, a22) = self._Minv\n"
+           "        return np.array((v1, v2,", _ODE_PLANT,
            "the ode plant's J^T tau with the wrong column of J"),
     Mutant("ode-delta-index", _C + "paper/ode_plant.py",
-           "fy = d2 * v2 - c21 * v1", "fy = d2 * v1 - c21 * v1", _ODE_PLANT,
+           "        fy = d2 * v2 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)",
+           "        fy = d2 * v1 - c21 * v1 - c22 * v2\n        if self.friction is not None:\n"
+           "            tau = tau - self.friction.torque(self.J @ x2)", _ODE_PLANT,
            "the ode plant's delta X2 with the wrong component"),
     # -- the loops (sim/) ---------------------------------------------------------------------
     Mutant("rk4-weight", _C + "sim/ode_loop.py",
@@ -336,7 +358,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "lim2 = limit * limit * (1.0 + 1e-9) if limit > 0.0 else -1.0", _ENGINE,
            "the engine's quick divergence test lets |x| slightly above the limit through"),
     Mutant("timing-truncates", _C + "sim/buffers.py",
-           "    return round(duration / dt)\n", "    return int(duration / dt)\n",
+           "    steps = round(ratio)\n", "    steps = int(ratio)\n",
            ("tests/test_result.py", "tests/test_hot_path.py", "tests/test_paper_ode.py"),
            "the step count truncated (0.7 / 1e-3 = 699.99... -> 699 steps)"),
     Mutant("ode-generic-rk4-weight", _C + "sim/ode_loop.py",
@@ -377,6 +399,33 @@ MUTANTS: tuple[Mutant, ...] = (
            "'W fell on every step' also when W stayed constant on a step"),
 )
 
+# the file that killed each of these in the last full run (docs/mutation.md) goes first, so
+# that -x stops there instead of after the slower files before it
+_KILLER_FIRST: dict[str, str] = {
+    "law-beta-threshold": "tests/test_hot_path.py",
+    "sinusoid-fast-phase": "tests/test_stages.py",
+    "rk4-k4-time": "tests/test_hot_path.py",
+    "engine-steps-off-by-one": "tests/test_engine_loop.py",
+    "engine-force-swapped": "tests/test_engine_loop.py",
+    "residual-max-to-min": "tests/test_independent.py",
+    "probe-residual-max-to-min": "tests/test_independent.py",
+    "probe-chain-elbow": "tests/test_hot_path.py",
+    "ode-generic-rk4-weight": "tests/test_hot_path.py",
+    "ik-elbow-branch": "tests/test_independent.py",
+}
+
+
+def _killer_first(m: Mutant) -> Mutant:
+    first = _KILLER_FIRST.get(m.name)
+    if first is None or first not in m.tests:
+        return m
+    return replace(m, tests=(first, *[t for t in m.tests if t != first]))
+
+
+# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
+MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
+                               + tuple(Mutant(*row) for row in MODULE_MUTANTS))
+
 
 # -- running ------------------------------------------------------------------------------------
 def count(mutant: Mutant, root: Path = ROOT) -> int:
@@ -404,6 +453,7 @@ def _env(copy: Path) -> dict[str, str]:
     env["PYTHONPATH"] = str(copy) + (os.pathsep + env["PYTHONPATH"]
                                      if env.get("PYTHONPATH") else "")
     env["PYTHONDONTWRITEBYTECODE"] = "1"
+    env["CLFADAPT_MUTATION"] = "1"  # tests/conftest.py: Hypothesis without shrinking
     env.setdefault("MPLBACKEND", "Agg")
     return env
 
@@ -529,15 +579,29 @@ def select(names: Iterable[str] | None) -> list[Mutant]:
 
 def run_all(mutants: Sequence[Mutant], root: Path = ROOT, timeout_s: float = 600.0,
             report: Callable[[Outcome], None] | None = None,
-            pytest_args: Sequence[str] = ()) -> list[Outcome]:
-    """Each mutant in turn (one at a time: the tests are CPU-bound)."""
-    outcomes = []
-    for m in mutants:
-        o = run_mutant(m, root, timeout_s, pytest_args=pytest_args)
-        outcomes.append(o)
-        if report is not None:
-            report(o)
-    return outcomes
+            pytest_args: Sequence[str] = (), jobs: int = 1) -> list[Outcome]:
+    """Every mutant, ``jobs`` at a time (each in its own copy and pytest process; the tests
+    are CPU-bound, so no more jobs than free cores). Outcomes in the order of ``mutants``;
+    ``report`` sees each as it ends."""
+    if jobs <= 1:
+        outcomes = []
+        for m in mutants:
+            o = run_mutant(m, root, timeout_s, pytest_args=pytest_args)
+            outcomes.append(o)
+            if report is not None:
+                report(o)
+        return outcomes
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(run_mutant, m, root, timeout_s, pytest_args=pytest_args): i
+                   for i, m in enumerate(mutants)}
+        done: dict[int, Outcome] = {}
+        for fut in as_completed(futures):
+            done[futures[fut]] = o = fut.result()
+            if report is not None:
+                report(o)
+    return [done[i] for i in range(len(mutants))]
 
 
 def score(outcomes: Sequence[Outcome]) -> dict[str, Any]:
