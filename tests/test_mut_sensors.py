@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from clfadapt.run.scenarios import make_view
 from clfadapt.robots.planar_pm import planar_pm_fk
+from clfadapt.run.scenarios import make_view
 from clfadapt.sim.controller_model import NominalModel, perturb_inertia
 from clfadapt.sim.sensors import EncoderSensor, GaussianNoise
 
