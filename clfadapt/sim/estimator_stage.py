@@ -50,7 +50,8 @@ def make_estimator(dt: float, noise: tuple[float, float], velocity_measured: boo
     :data:`KALMAN_SETTLE_DETECT` (25 ms), for the detector's residual and the tracking
     law's disturbance feedforward. Measured on the whole-robot run (tracking, motor 1 off,
     encoders, 20 % model error, 0.5 kg payload; RMS |X1| over 6-20 s): feedforward of the
-    50 ms filter's d^ 0.387 mm, of the 25 ms filter's 0.284 mm, none 1.53 mm."""
+    50 ms filter's d^ 0.387 mm, of the 25 ms filter's 0.308 mm (15 ms: 0.299, 35 ms:
+    0.336), none 1.53 mm."""
     q = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_CONTROL)
     kf = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=q)
     fast = None
