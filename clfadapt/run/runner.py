@@ -166,10 +166,18 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
         started = True
         res.meta["peer"] = peer_name
         if sc.law == "prop1-bounded" and peer is None:  # where (8) holds under the bound
-            from clfadapt.run.bounded_region import estimate_region
+            if sc.reference_profile() is not None:
+                res.meta["bounded_region"] = ("not estimated for tracking (the feedforward "
+                                              "takes a share of the ball that moves with x_d)")
+            else:  # the healthy law's set (a supervisor's health changes during the run)
+                from dataclasses import replace
 
-            res.meta["bounded_region"] = estimate_region(
-                sc, None if sc.plant == "ode" else prepare_view(sc, model_path)).describe()
+                from clfadapt.run.bounded_region import estimate_region
+
+                healthy = replace(sc, faults=(), fault_mode="none")
+                res.meta["bounded_region"] = estimate_region(
+                    healthy, None if sc.plant == "ode" else prepare_view(healthy, model_path)
+                ).describe() + (" (the healthy law)" if sc.faults else "")
         if rec is not None and not res.completed:
             t_end = float(res.t[-1]) if res.t.size else 0.0
             rec.log_event(t_end, f"{res.status}: {res.message}", level="error")
