@@ -1,0 +1,41 @@
+"""The real-robot table's library (scripts/real_robot.py is a thin wrapper): its rows are the
+issue's scenarios, unchanged in quick mode but for the times, and its page writer replaces
+exactly its own block."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from clfadapt.experiments import real_robot as rr
+
+
+def test_rows_are_the_issues_scenarios() -> None:
+    full, quick = rr.rows(), rr.rows(quick=True)
+    assert [r.label for r in full] == [r.label.replace("0-1,", "0-19,") for r in quick]
+    whole = full[1].runs[0]
+    assert whole["encoder"] == 65536 and whole["estimator"] == "kalman"
+    assert whole["model_error"] == 20.0 and whole["payload"] == (0.5, 3.0)
+    assert whole["torque_limit"] == 0.5 and whole["adapt_guard"] == "projection"
+    assert whole["faults"] == ("motor1:off@5",) and whole["fault_mode"] == "detect"
+    assert whole["rms_window"] == (6.0, 20.0) and whole["duration"] == 20.0
+    q = quick[1].runs[0]
+    assert q["duration"] == 2.0 and q["faults"] == ("motor1:off@0.5",)
+    assert q["rms_window"] == pytest.approx((0.6, 2.0)) and q["payload"] == pytest.approx((0.5, 0.3))
+    peers = [r.runs[0] for r in full if r.label.startswith("  peer")]
+    assert [p["peer"] for p in peers] == list(rr.PEERS)
+    assert all(p["fault_mode"] == "none" and p["adapt_guard"] == "none" for p in peers)
+    assert len(full[-1].runs) == 40  # 20 seeds x 2 sensors
+
+
+def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:
+    page = tmp_path / "p.md"
+    page.write_text(f"head\n{rr.START}\nold\n{rr.END}\ntail\n")
+    rr.write_page(page, "| a |\n|---|\n| 1 |\n")
+    text = page.read_text()
+    assert text.startswith("head\n") and text.endswith("tail\n") and "old" not in text
+    assert "| 1 |" in text and text.count(rr.START) == 1
+    (tmp_path / "q.md").write_text("no markers\n")
+    with pytest.raises(ValueError, match="no"):
+        rr.write_page(tmp_path / "q.md", "x")
