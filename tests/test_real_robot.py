@@ -22,7 +22,8 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert whole["rms_window"] == (6.0, 20.0) and whole["duration"] == 20.0
     q = quick[1].runs[0]
     assert q["duration"] == 2.0 and q["faults"] == ("motor1:off@0.5",)
-    assert q["rms_window"] == pytest.approx((0.6, 2.0)) and q["payload"] == pytest.approx((0.5, 0.3))
+    assert q["rms_window"] == pytest.approx((0.6, 2.0))
+    assert q["payload"] == pytest.approx((0.5, 0.3))
     peers = [r.runs[0] for r in full if r.label.startswith("  peer")]
     assert [p["peer"] for p in peers] == list(rr.PEERS)
     assert all(p["fault_mode"] == "none" and p["adapt_guard"] == "none" for p in peers)
