@@ -35,12 +35,16 @@ def test_a_crash_inside_the_writer_keeps_the_old_table(tmp_path: Path,
     meta = ST.settings(CFG, 4, SEED, "single")
     ST.write_table(path, _records(2), meta)
     before = path.read_bytes()
-    seen: list[Path] = []
+    seen: list[Any] = []
     real = pq.write_table
 
     def crash(table: Any, where: Any, *a: Any, **kw: Any) -> None:
-        seen.append(Path(where))
-        Path(where).write_bytes(b"half a table")
+        # the writer gets an open temporary file (clfadapt.io.outputs.atomic_write)
+        seen.append(where)
+        if hasattr(where, "write"):
+            where.write(b"half a table")
+        else:
+            Path(where).write_bytes(b"half a table")
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(pq, "write_table", crash)
@@ -48,7 +52,8 @@ def test_a_crash_inside_the_writer_keeps_the_old_table(tmp_path: Path,
         ST.write_table(path, _records(4), meta)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
-    assert seen[0] != path and seen[0].parent == path.parent  # a temporary file beside it
+    # never the table itself: a temporary file (beside it, now gone)
+    assert seen and not (isinstance(seen[0], (str, Path)) and Path(seen[0]) == path)
     monkeypatch.setattr(pq, "write_table", real)
     ST.write_table(path, _records(4), meta)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
@@ -186,7 +191,7 @@ def test_batched_records_are_the_single_runs_with_the_sweeps_gamma() -> None:
                 assert rec[k] == pytest.approx(v, rel=1e-12)
             else:
                 assert rec[k] == v, k
-    with pytest.raises(ConfigurationError, match="ode plant only"):
+    with pytest.raises(ConfigurationError, match=r"the ode plant .* or the manipulator"):
         SB.check_plant(S.make_config("mujoco"))
 
 
@@ -239,7 +244,7 @@ def test_sweep_cli_checks(tmp_path: Path) -> None:
                         (["--seed", "-1"], "must be >= 0"), (["--n", "0"], "must be positive"),
                         (["--json", str(tmp_path / "a"), "--parquet", str(tmp_path / "a")],
                          "same file"),
-                        (["--batch", "--plant", "mujoco"], "ode plant only")]:
+                        (["--batch", "--plant", "mujoco"], "the ode plant .* or the manipulator")]:
         with pytest.raises(CLI.ArgError, match=words):
             CLI.parse_args(argv)
 
