@@ -265,7 +265,10 @@ class DaskEngine(Engine):
             with signals.critical():  # a signal waits until the cluster is there to kill
                 self.cluster = distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
-                    dashboard_address=":0", silence_logs=logging.ERROR)  # no clash on 8787
+                    dashboard_address=":0",  # no clash on 8787
+                    # a worker that outlives its killed scheduler by a heartbeat logs an
+                    # ERROR of it; task errors still come back to the client as exceptions
+                    silence_logs=logging.CRITICAL)
             address = self.cluster.scheduler_address
         else:
             address = scheduler
