@@ -10,7 +10,7 @@ exactly once in its file; ``scripts/mutation.py --list`` shows the ones that wen
 
 from __future__ import annotations
 
-__all__ = ["MODULE_MUTANTS"]
+__all__ = ["LAW_REG_WC", "LAW_TRK_WC", "MODULE_MUTANTS"]
 
 _C = "clfadapt/"
 _T = "tests/"
@@ -32,6 +32,18 @@ _GENERAL_T = (_T + "test_mut_control.py", _T + "test_controller.py", _T + "test_
 _FEEDBACK_T = (_T + "test_feedback.py", _T + "test_controller.py")
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
+
+_LAWF = _C + "taskspace/law.py"
+_LAWT = (_T + "test_law.py",)  # the one law against its numpy reference, every configuration
+_WC = ("            if robust is _WORST_CASE:\n"
+       "                u1 = w1 * ux\n"
+       "                u2 = w2 * uy\n"
+       "                a += (self._N1 * (u1 if u1 >= 0.0 else -u1)\n"
+       "                      + self._N2 * (u2 if u2 >= 0.0 else -u2) + rho_f)\n")
+# the worst-case rho of each form of law.py (the same lines twice, told apart by the line before)
+LAW_REG_WC = ("            a -= w1 * (c11 * ux + c12 * uy) + w2 * (c21 * ux + c22 * uy)"
+              "  # L_{Chat} V\n" + _WC)
+LAW_TRK_WC = "            a = v0 * x2x + v1 * x2y  # L_f V, f = (X2 ; 0)\n" + _WC
 
 MODULE_MUTANTS: tuple[Row, ...] = (
     # == taskspace/fault_aware.py =============================================================
@@ -55,12 +67,14 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "elif self._warned and c < 0.9 * self.cond_warn:",
      "elif self._warned and c < 0.8 * self.cond_warn:", _FAULTS,
      "the cond warning clears below 0.8 of the threshold, not 0.9"),
-    ("fa-detect-pred-eff", _C + "taskspace/fault_aware.py",
-     "                d = e * u\n", "                d = u\n", _FAULTS,
+    ("fa-detect-pred-eff", _LAWF,
+     "            d = u if eff is None else eff[j] * u\n", "            d = u\n",
+     (*_LAWT, *_FAULTS),
      "the detector's prediction ignores the believed effectiveness"),
-    ("fa-detect-pred-chat", _C + "taskspace/fault_aware.py",
-     "            fy -= c21 * x2x + c22 * x2y\n", "            fy -= c12 * x2x + c22 * x2y\n",
-     _FAULTS, "the detector's prediction with Chat transposed in y"),
+    ("fa-detect-pred-chat", _LAWF,
+     "        fy -= c21 * ux + c22 * uy\n", "        fy -= c12 * ux + c22 * uy\n",
+     (*_LAWT, *_FAULTS), "the detector's prediction (TaskSpaceLaw.predicted_force) with Chat "
+     "transposed in y"),
     ("fa-isolate-index", _C + "taskspace/fault_aware.py",
      "        eff[j], st[j] = 0.0, 0.0\n        self.set_health(eff, st)\n"
      "        self.events.append(FaultEvent(t, \"detected\", j + 1,",
@@ -100,8 +114,9 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "if not (qa * qb > 0.0):", _DETECT,
      "a creeping joint keeps the moving joint's friction generator"),
     ("fd-flip-value", _C + "taskspace/fault_detect.py",
-     "mism[j] = 2.0 * fc - mism0[j]", "mism[j] = fc - mism0[j]", _DETECT,
-     "a reversing joint's generator fc - m instead of 2 fc - m"),
+     "vc):\n                    mism[j] = 2.0 * fc - mism0[j]",
+     "vc):\n                    mism[j] = fc - mism0[j]", _DETECT,
+     "a reversing joint's generator fc - m instead of 2 fc - m (the noise-free branch)"),
     ("fd-strip-ambiguous", _C + "taskspace/fault_detect.py",
      "cand = i if cand == -1 else -2", "cand = i", _DETECT,
      "a residual that fits several motors isolates the last of them"),
@@ -119,32 +134,28 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "if self._count[test] >= self.persist and not excluded[cand]:",
      "if self._count[test] > self.persist and not excluded[cand]:", _DETECT,
      "a fault declared one sample late"),
-    # == taskspace/fault_tolerant.py ==========================================================
-    ("ft-cancel-weight", _C + "taskspace/fault_tolerant.py",
-     "        e2 = e * e\n        a00 += e2 * jx * jx\n        a01 += e2 * jx * jy\n"
-     "        a11 += e2 * jy * jy\n    det = a00 * a11 - a01 * a01\n    if not det > 0.0:\n"
-     "        return None, sx, sy",
-     "        e2 = e\n        a00 += e2 * jx * jx\n        a01 += e2 * jx * jy\n"
-     "        a11 += e2 * jy * jy\n    det = a00 * a11 - a01 * a01\n    if not det > 0.0:\n"
-     "        return None, sx, sy", _FAULTS,
-     "the cancellation's J^T D^2 J with D instead of D^2"),
-    ("ft-cancel-eff-dropped", _C + "taskspace/fault_tolerant.py",
-     "return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)], sx, sy",
-     "return [(jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)], sx, sy",
-     _FAULTS, "the cancelling torque not weighted by D (the stuck motor is commanded)"),
-    ("ft-cancel-offdiag", _C + "taskspace/fault_tolerant.py",
+    # == taskspace/fault_tolerant.py -> law.py (health _eff/_stuck, _cancel_stuck, the ball) ==
+    ("ft-cancel-weight", _LAWF,
+     "        e2 = e * e\n        a00 += e2 * jx * jx\n", "        e2 = e\n        a00 += e2 * jx * jx\n",
+     (*_LAWT, *_FAULTS), "the stuck cancellation's J^T D^2 J with D instead of D^2 (regulation)"),
+    ("ft-cancel-eff-dropped", _LAWF,
+     "    return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]",
+     "    return [(jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]",
+     (*_LAWT, *_FAULTS), "the cancelling torque not weighted by D (the stuck motor is commanded)"),
+    ("ft-cancel-offdiag", _LAWF,
      "    yy = -(a00 * sy - a01 * sx) / det\n", "    yy = -(a00 * sy + a01 * sx) / det\n",
-     _FAULTS, "(J^T D^2 J)^-1 with the wrong off-diagonal sign"),
-    ("ft-known-stuck-dropped", _C + "taskspace/fault_tolerant.py",
-     "            self.last_known = (fx + sx, fy + sy)\n",
-     "            self.last_known = (fx, fy)\n", _FAULTS,
-     "the detector's known force without J^T s"),
-    ("ft-lgv-eff", _C + "taskspace/fault_tolerant.py",
-     "                g = e * (jx * w1 + jy * w2)\n", "                g = jx * w1 + jy * w2\n",
-     _FAULTS, "L_g V without D (a dead motor is still commanded), no friction model"),
-    ("ft-bound-room", _C + "taskspace/fault_tolerant.py",
-     "room = self.bound - math.sqrt(sum(v * v for v in tau_c))", "room = self.bound",
-     _FAULTS, "the bounded law gives v the whole ball, ignoring tau_c's share"),
+     (*_LAWT, *_FAULTS), "(J^T D^2 J)^-1 with the wrong off-diagonal sign"),
+    ("ft-known-stuck-dropped", _LAWF,
+     "            self.last_known = (kx + sx, ky + sy) if has_stuck else (kx, ky)\n",
+     "            self.last_known = (kx, ky)\n", (*_FAULTS, *_LAWT),
+     "the detector's known force without J^T s (regulation form)"),
+    ("ft-lgv-eff", _LAWF,
+     "                g = e * gj\n", "                g = gj\n", (*_LAWT, *_FAULTS),
+     "L_g V without D (a dead motor is still commanded)"),
+    ("ft-bound-room", _LAWF,
+     "room = self.bound - math.sqrt(sum(v * v for v in tau_ff))", "room = self.bound",
+     (*_LAWT, *_FAULTS), "the bounded law gives the feedback the whole ball, ignoring the "
+     "feedforward's (tau_c's) share"),
     # == taskspace/guard.py ===================================================================
     ("guard-inward-projected", _C + "taskspace/guard.py",
      "        if n2 >= B * B and cr > 0.0:\n", "        if n2 >= B * B:\n", _GUARD,
@@ -177,43 +188,44 @@ MODULE_MUTANTS: tuple[Row, ...] = (
     ("bl-kappa-constant", _C + "taskspace/boundary_layer.py",
      "KAPPA = 0.27846454276107374", "KAPPA = 0.2785", _BL,
      "kappa rounded to four digits"),
-    ("bl-law-width", _C + "taskspace/controller.py",
+    ("bl-law-width", _LAWF,
      "            self._bl2 = 2.0 * float(self.boundary_layer)\n",
-     "            self._bl2 = float(self.boundary_layer)\n", _BL,
+     "            self._bl2 = float(self.boundary_layer)\n", (*_LAWT, *_BL),
      "the law's smooth term with eps_j = eps |r_j|"),
-    # == taskspace/tracking.py ================================================================
-    ("track-paper-sign", _C + "taskspace/tracking.py",
-     "            a += self._N1 * u1 + self._N2 * u2\n",
-     "            a -= self._N1 * u1 + self._N2 * u2\n", _TRACK,
+    # == taskspace/tracking.py -> law.py (feedforward=True) ===================================
+    ("track-paper-sign", _LAWF,
+     "            a += self._N1 * (w1 * ux) + self._N2 * (w2 * uy)\n",
+     "            a -= self._N1 * (w1 * ux) + self._N2 * (w2 * uy)\n", (*_LAWT, *_TRACK),
      "--robust paper's term subtracted in tracking"),
-    ("track-paper-xdot", _C + "taskspace/tracking.py",
-     "        u1 = w1 * ux\n", "        u1 = w1 * x2x\n", _TRACK,
-     "the robust term on X2_1 instead of xdot_1"),
-    ("track-paper-B-factor", _C + "taskspace/tracking.py",
-     "a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)",
-     "a += 1.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)", _TRACK,
-     "tracking paper-B margin X^T P B X instead of 2 X^T P B X"),
-    ("track-paper-B-term", _C + "taskspace/tracking.py",
+    ("track-paper-xdot", _LAWF, LAW_TRK_WC,
+     LAW_TRK_WC.replace("u1 = w1 * ux", "u1 = w1 * x2x"), (*_LAWT, *_TRACK),
+     "the tracking form's robust term on X2_1 instead of xdot_1"),
+    ("track-paper-B-factor", _LAWF,
+     "s0 = q[0] * x1x + q[1] * x1y", "s0 = q[0] * x1x + q[1] * x1x", (*_LAWT, *_TRACK),
+     "a term of (P B X)_1 on the wrong component (the paper-B margin is one code for both "
+     "forms now: its factor is law-paper-B-factor; this is the nearest other bug in it)"),
+    ("track-paper-B-term", _LAWF,
      "            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y\n",
-     "            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2x\n", _TRACK,
+     "            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2x\n", (*_LAWT, *_TRACK),
      "a term of (P B X)_4 on the wrong component"),
-    ("track-ff-accel", _C + "taskspace/tracking.py",
+    ("track-ff-accel", _LAWF,
      "fy = m21 * adx + m22 * ady + by + c21 * ux + c22 * uy",
-     "fy = m21 * ady + m22 * adx + by + c21 * ux + c22 * uy", _TRACK,
+     "fy = m21 * ady + m22 * adx + by + c21 * ux + c22 * uy", (*_LAWT, *_TRACK),
      "the feedforward M xdd_d with the accelerations swapped in y"),
-    ("track-ff-friction-sign", _C + "taskspace/tracking.py",
-     "                fy += jy * t\n", "                fy -= jy * t\n", _TRACK,
+    ("track-ff-friction-sign", _LAWF,
+     "                fy += jy * t\n", "                fy -= jy * t\n", (*_LAWT, *_TRACK),
      "the feedforward's friction compensation with the wrong sign in y"),
-    ("track-rhof-dropped", _C + "taskspace/tracking.py",
-     "                  + rho_f)\n", "                  )\n", _TRACK,
+    ("track-rhof-dropped", _LAWF, LAW_TRK_WC,
+     LAW_TRK_WC.replace(" + rho_f)\n", ")\n"), (*_LAWT, *_TRACK),
      "the tracking law's friction cover dropped"),
-    ("track-chat-regressor", _C + "taskspace/tracking.py",
-     "return (tau, r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated)",
-     "return (tau, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated)", _TRACK,
+    ("track-chat-regressor", _LAWF,
+     "d11, d12, d21, d22 = r1 * ux, r1 * uy, r2 * ux, r2 * uy",
+     "d11, d12, d21, d22 = r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y", (*_LAWT, *_TRACK),
      "Chat' = -Gamma w X2^T instead of -Gamma w xdot^T"),
-    ("track-alloc-offdiag", _C + "taskspace/tracking.py",
-     "        y2 = (g11 * fy - g12 * fx) / gdet\n", "        y2 = (g11 * fy + g12 * fx) / gdet\n",
-     _TRACK, "tau_ff = J (J^T J)^-1 F with the wrong off-diagonal sign"),
+    ("track-alloc-offdiag", _LAWF,
+     "                y2 = (g11 * fy - g12 * fx) / gdet\n",
+     "                y2 = (g11 * fy + g12 * fx) / gdet\n", (*_LAWT, *_TRACK),
+     "tau_ff = D J (J^T D^2 J)^-1 F with the wrong off-diagonal sign"),
     # == taskspace/tracking_peers.py ==========================================================
     ("peer-alloc-offdiag", _C + "taskspace/tracking_peers.py",
      "    y1 = (g22 * fx - g12 * fy) / det\n", "    y1 = (g22 * fx + g12 * fy) / det\n",
@@ -514,12 +526,13 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "g checked against (n, n) (every system with m < n refused)"),
     # == experiments/sweep_table.py ===========================================================
     ("table-direct-write", _C + "experiments/sweep_table.py",
-     "        pq.write_table(to_table(records, meta), tmp)\n        os.replace(tmp, path)\n",
-     "        pq.write_table(to_table(records, meta), path)\n", _SWT,
-     "the Parquet table written in place (a crash leaves half a table)"),
-    ("table-tmp-kept", _C + "experiments/sweep_table.py",
-     "    finally:\n        tmp.unlink(missing_ok=True)\n", "    finally:\n        pass\n", _SWT,
-     "a failed write leaves its temporary file behind"),
+     "    with atomic_write(path) as f:", "    with open(path, \"wb\") as f:", _SWT,
+     "the Parquet table written in place (a crash leaves half a table; a link is followed)"),
+    ("table-tmp-kept", _C + "io/outputs.py",
+     "        with contextlib.suppress(OSError):\n            os.unlink(tmp)\n        raise\n",
+     "        raise\n", (*_SWT, *_IO),
+     "a failed write leaves its temporary file behind (the table's temporary file is "
+     "io/outputs.atomic_write's now)"),
     ("resume-index-n", _C + "experiments/sweep_table.py",
      "if not 0 <= i < meta[\"n\"] or i in seen or seeds[i] != r[\"seed\"]:",
      "if not 0 <= i <= meta[\"n\"] or i in seen or seeds[i] != r[\"seed\"]:", _SWT,
@@ -663,18 +676,19 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "if v != 0 and (abs(v) >= 1e4 or abs(v) <= 1e-3):", _IO,
      "1e-3 printed in scientific notation"),
     ("track-second-half", _C + "io/tracking_metrics.py",
-     "    e = np.linalg.norm(res.x[res.t >= t0, :2], axis=1)\n",
-     "    e = np.linalg.norm(res.x[res.t > t0, :2], axis=1)\n", _IO,
-     "the second half without its first sample"),
+     "    e = np.linalg.norm(res.x[res.t >= float(since), :2], axis=1)\n",
+     "    e = np.linalg.norm(res.x[res.t > float(since), :2], axis=1)\n", _IO,
+     "an explicit window's start without its first sample (the default window is "
+     "io/metrics.py's: metrics-window-start)"),
     ("track-rms-mean", _C + "io/tracking_metrics.py",
      "rms_x1=float(np.sqrt(np.mean(e * e))) if e.size", "rms_x1=float(np.mean(e)) if e.size",
      _IO, "the RMS of |X1| replaced by its mean"),
     ("track-c-rel", _C + "io/tracking_metrics.py",
-     "c_err=c_err, c_err_rel=c_err / c_norm if c_norm > 0",
-     "c_err=c_err, c_err_rel=c_err if c_norm > 0",
+     "    c_rel = c_err / c_norm if c_norm > 0", "    c_rel = c_err if c_norm > 0",
      _IO, "the relative C error not divided by |C|_F"),
-    ("track-half-time", _C + "io/tracking_metrics.py",
-     "    t0 = 0.5 * float(res.t[-1]) if since is None else float(since)\n",
-     "    t0 = 0.5 * float(res.t[-2]) if since is None else float(since)\n", _IO,
-     "the second half measured from the last sample but one"),
+    ("track-half-time", _C + "io/metrics.py",
+     "    return float(res.t[-1]) if res.t.size else _NAN\n",
+     "    return float(res.t[-2]) if res.t.size else _NAN\n", _IO,
+     "the second half measured from the last sample but one (a result without a planned "
+     "duration; the half moved from io/tracking_metrics.py to io/metrics.py)"),
 )
