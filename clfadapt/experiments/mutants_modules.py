@@ -136,8 +136,9 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "a fault declared one sample late"),
     # == taskspace/fault_tolerant.py -> law.py (health _eff/_stuck, _cancel_stuck, the ball) ==
     ("ft-cancel-weight", _LAWF,
-     "        e2 = e * e\n        a00 += e2 * jx * jx\n", "        e2 = e\n        a00 += e2 * jx * jx\n",
-     (*_LAWT, *_FAULTS), "the stuck cancellation's J^T D^2 J with D instead of D^2 (regulation)"),
+     "        e2 = e * e\n        a00 += e2 * jx * jx\n",
+     "        e2 = e\n        a00 += e2 * jx * jx\n", (*_LAWT, *_FAULTS),
+     "the stuck cancellation's J^T D^2 J with D instead of D^2 (regulation)"),
     ("ft-cancel-eff-dropped", _LAWF,
      "    return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]",
      "    return [(jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]",
