@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from clfadapt.experiments.mutants_modules import LAW_REG_WC, MODULE_MUTANTS
+from clfadapt.experiments.mutants_round3 import ROUND3_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
@@ -416,9 +417,11 @@ def _killer_first(m: Mutant) -> Mutant:
     return replace(m, tests=(first, *[t for t in m.tests if t != first]))
 
 
-# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
+# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/; the
+# third: the modules of the one law (law.py, io/metrics.py, the estimator, the run builder)
 MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
-                               + tuple(Mutant(*row) for row in MODULE_MUTANTS))
+                               + tuple(Mutant(*row) for row in MODULE_MUTANTS)
+                               + tuple(Mutant(*row) for row in ROUND3_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
