@@ -13,6 +13,8 @@ import pytest
 from clfadapt.experiments import mutation as MU
 
 ROOT = Path(__file__).resolve().parents[1]
+# names kept for old imports, with no code of their own (the law is taskspace/law.py)
+SHIMS = ("taskspace/controller.py",)
 
 
 def test_every_mutant_applies_exactly_once() -> None:
@@ -34,7 +36,7 @@ def _modules() -> list[str]:
     out = []
     for pkg in ("taskspace", "sim", "control"):
         out += [f"{pkg}/{p.name}" for p in sorted((ROOT / "clfadapt" / pkg).glob("*.py"))
-                if p.name != "__init__.py"]
+                if p.name != "__init__.py" and f"{pkg}/{p.name}" not in SHIMS]
     out += [f"experiments/{p.name}" for p in sorted((ROOT / "clfadapt/experiments")
                                                       .glob("sweep*.py"))]
     out += [f"io/{n}" for n in ("outputs.py", "signals.py", "summary.py", "result.py",
