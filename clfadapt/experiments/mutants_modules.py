@@ -202,9 +202,10 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      LAW_TRK_WC.replace("u1 = w1 * ux", "u1 = w1 * x2x"), (*_LAWT, *_TRACK),
      "the tracking form's robust term on X2_1 instead of xdot_1"),
     ("track-paper-B-factor", _LAWF,
-     "s0 = q[0] * x1x + q[1] * x1y", "s0 = q[0] * x1x + q[1] * x1x", (*_LAWT, *_TRACK),
-     "a term of (P B X)_1 on the wrong component (the paper-B margin is one code for both "
-     "forms now: its factor is law-paper-B-factor; this is the nearest other bug in it)"),
+     "s1 = q[4] * x1x + q[5] * x1y", "s1 = q[4] * x1x + q[5] * x1x", (*_LAWT, *_TRACK),
+     "the diagonal term of (P B X)_2 on the wrong component (the paper-B margin is one code "
+     "for both forms now: its factor is law-paper-B-factor; this is the nearest other bug in "
+     "it; an off-diagonal term would be equivalent for the paper's P B = 5 I)"),
     ("track-paper-B-term", _LAWF,
      "            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2y\n",
      "            s3 = q[12] * x1x + q[13] * x1y + q[14] * x2x + q[15] * x2x\n", (*_LAWT, *_TRACK),
