@@ -69,11 +69,11 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "the cond warning clears below 0.8 of the threshold, not 0.9"),
     ("fa-detect-pred-eff", _LAWF,
      "            d = u if eff is None else eff[j] * u\n", "            d = u\n",
-     (*_LAWT, *_FAULTS),
+     (*_FAULTS, *_LAWT),
      "the detector's prediction ignores the believed effectiveness"),
     ("fa-detect-pred-chat", _LAWF,
      "        fy -= c21 * ux + c22 * uy\n", "        fy -= c12 * ux + c22 * uy\n",
-     (*_LAWT, *_FAULTS), "the detector's prediction (TaskSpaceLaw.predicted_force) with Chat "
+     (*_FAULTS, *_LAWT), "the detector's prediction (TaskSpaceLaw.predicted_force) with Chat "
      "transposed in y"),
     ("fa-isolate-index", _C + "taskspace/fault_aware.py",
      "        eff[j], st[j] = 0.0, 0.0\n        self.set_health(eff, st)\n"
@@ -137,7 +137,7 @@ MODULE_MUTANTS: tuple[Row, ...] = (
     # == taskspace/fault_tolerant.py -> law.py (health _eff/_stuck, _cancel_stuck, the ball) ==
     ("ft-cancel-weight", _LAWF,
      "        e2 = e * e\n        a00 += e2 * jx * jx\n",
-     "        e2 = e\n        a00 += e2 * jx * jx\n", (*_LAWT, *_FAULTS),
+     "        e2 = e\n        a00 += e2 * jx * jx\n", (*_FAULTS, *_LAWT),
      "the stuck cancellation's J^T D^2 J with D instead of D^2 (regulation)"),
     ("ft-cancel-eff-dropped", _LAWF,
      "    return [e * (jx * yx + jy * yy) for (jx, jy), e in zip(J, eff, strict=True)]",

@@ -170,10 +170,11 @@ FIRST_ROUND: tuple[Mutant, ...] = (
            "d11, d12, d21, d22 = r1 * ux, r2 * ux, r1 * uy, r2 * uy", _LAWK,
            "Chat' = (r u^T)^T: the outer product transposed"),
     Mutant("law-V-factor", _LAWF,
-           "V = 0.5 * (v0 * x1x", "V = 0.25 * (v0 * x1x", _LAWK,
+           "V = 0.5 * (v0 * x1x", "V = 0.25 * (v0 * x1x", (*_LAW, "tests/test_law.py"),
            "V = X^T P X / 2 (a factor)"),
     Mutant("law-W-factor", _LAWF,
-           "return V + 0.5 * (e11 * (g11 * e11", "return V + 1.0 * (e11 * (g11 * e11", _LAWK,
+           "return V + 0.5 * (e11 * (g11 * e11", "return V + 1.0 * (e11 * (g11 * e11",
+           (*_LAW, "tests/test_law.py"),
            "W = V + tr(E^T Gamma^-1 E) without the 1/2"),
     # -- the general form (control/) ----------------------------------------------------------
     Mutant("sontag-negative-branch", _C + "control/feedback.py",
@@ -397,7 +398,6 @@ FIRST_ROUND: tuple[Mutant, ...] = (
 # the file that killed each of these in the last full run (docs/mutation.md) goes first, so
 # that -x stops there instead of after the slower files before it
 _KILLER_FIRST: dict[str, str] = {
-    "law-beta-threshold": "tests/test_hot_path.py",
     "sinusoid-fast-phase": "tests/test_stages.py",
     "rk4-k4-time": "tests/test_hot_path.py",
     "engine-steps-off-by-one": "tests/test_engine_loop.py",
