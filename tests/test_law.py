@@ -157,6 +157,23 @@ def test_regulation_entry_is_the_kernel_at_rest_reference() -> None:
         assert a == b
 
 
+def test_a_guard_set_later_reaches_the_kernel() -> None:
+    """The run sets the guard once its sensor is known (set_guard); the kernel then maps
+    Chat' through it, and set_guard(None) takes it off again."""
+    rng = np.random.default_rng(2)
+    for guard in (AdaptGuard("projection", bound=0.5, dt=1e-3), AdaptGuard("sigma", sigma=0.3),
+                  None):
+        law = TaskSpaceLaw(friction=FRICTION, guard=AdaptGuard("sigma", sigma=5.0))
+        law.set_guard(guard)
+        for _ in range(5):
+            z = _sample(rng)
+            st = TaskSpaceState(z["x"][:2], z["x"][2:], z["M"], z["J"], z["bias"])
+            out = law(st, z["C"])
+            _, rate, _ = reference(law, z["x"], np.zeros(2), np.zeros(2), z["M"], z["J"],
+                                   z["bias"], z["C"])
+            np.testing.assert_allclose(out.c_hat_dot, rate, rtol=1e-10, atol=1e-14)
+
+
 @pytest.mark.parametrize("name", ["prop1", "motor-off", "stuck", "friction"])
 def test_theorem_1_along_the_true_plant_tracking(name: str) -> None:
     """W' <= -sqrt(a^2 + beta^2) for the tracking form with faults and friction: W' by a
