@@ -458,6 +458,15 @@ def _env(copy: Path) -> dict[str, str]:
 _FIRST_FAIL = re.compile(r"^(FAILED|ERROR) (\S+)", re.MULTILINE)
 
 
+def _default_signals() -> None:
+    """In the test process, before exec: SIGINT and SIGQUIT back to their defaults. A shell
+    starts a background job (``scripts/mutation.py ... &``) with both ignored, the children
+    inherit that, and the tests of :mod:`clfadapt.io.signals` (an ignored signal stays
+    ignored) then fail on every copy: every mutant of their files would count as killed."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
 def first_failure(output: str) -> str | None:
     """The node id of the first FAILED / ERROR line of pytest's short summary."""
     m = _FIRST_FAIL.search(output)
@@ -480,7 +489,8 @@ def run_pytest(copy: Path, tests: Sequence[str], timeout_s: float,
            *[str(copy / t) for t in tests]]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=copy, env=_env(copy), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=_default_signals)
     try:
         out, _ = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
