@@ -228,3 +228,11 @@ def test_bad_law_settings_raise() -> None:
         FaultTolerantController(bound=-1.0)
     with pytest.raises(ConfigurationError, match=r"effectiveness must be in \[0, 1\]"):
         FaultTolerantController(effectiveness=(1.0, 1.5, 1.0))
+
+
+def test_effective_cond_of_partly_effective_motors_is_numpys() -> None:
+    """cond(D J) with fractional d (not just 0/1, where D = D^2) is numpy's 2-norm cond."""
+    J = [[1.0, 0.3], [-0.5, 1.2], [0.8, -0.9]]
+    for d in ([1.0, 0.5, 0.3], [0.2, 1.0, 0.7]):
+        ref = np.linalg.cond(np.diag(d) @ np.array(J))
+        assert effective_cond(J, d) == pytest.approx(ref, rel=1e-12)

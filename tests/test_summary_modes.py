@@ -11,6 +11,7 @@ the time span, the RMS over the samples inside the window.
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 import pytest
@@ -168,3 +169,31 @@ def test_kept_result_figures_equal_arrays(tmp_path) -> None:
     sel = res.t >= 0.5
     assert f.rms_x1 == pytest.approx(float(np.sqrt(np.mean(e[sel] ** 2))), rel=1e-12)
     assert f"{f.rms_x1:.3e}" in out.getvalue()
+
+
+def _ref_resettle(t: np.ndarray, e: np.ndarray, T: float) -> float:
+    """The settling rule on the samples from T on: the time after the last one at or above
+    2% |X1(0)|, nan when that is the last sample or the one before it; 0 if none is."""
+    after = [i for i in range(len(t)) if t[i] >= T]
+    above = [i for i in after if e[i] >= 0.02 * e[0]]
+    if not above:
+        return 0.0
+    if above[-1] >= len(t) - 2:
+        return float("nan")
+    return float(t[above[-1] + 1] - T)
+
+
+@pytest.mark.parametrize("inside", [1, 2, 3])
+def test_resettle_needs_more_than_the_final_sample_inside(inside: int) -> None:
+    """After the fault |X1| stays above the band until only the last ``inside`` samples."""
+    n, T = 20, 0.55
+    t = np.arange(n) * 0.1
+    x = np.zeros((n, 4))
+    x[:, 0] = 1.0
+    x[n - inside:, 0] = 0.0
+    acc = RunningFigures(2, FigureSpec((0.0, 2.0), T))
+    acc.add(_rows(t, x, np.zeros((n, 2, 2)), np.zeros((n, 2))))
+    ref = _ref_resettle(t, np.abs(x[:, 0]), T)
+    got = acc.figures().resettle_s
+    assert (math.isnan(got) and math.isnan(ref)) or got == pytest.approx(ref, rel=1e-12)
+    assert math.isnan(ref) == (inside == 1)
