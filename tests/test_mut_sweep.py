@@ -39,8 +39,14 @@ def test_a_crash_inside_the_writer_keeps_the_old_table(tmp_path: Path,
     real = pq.write_table
 
     def crash(table: Any, where: Any, *a: Any, **kw: Any) -> None:
-        seen.append(Path(where))
-        Path(where).write_bytes(b"half a table")
+        # the writer hands pyarrow a path or an open file (io/outputs.atomic_write's)
+        if hasattr(where, "write"):
+            seen.extend(p for p in tmp_path.iterdir() if p.name != "t.parquet")
+            where.write(b"half a table")
+            where.flush()
+        else:
+            seen.append(Path(where))
+            Path(where).write_bytes(b"half a table")
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(pq, "write_table", crash)
@@ -186,7 +192,7 @@ def test_batched_records_are_the_single_runs_with_the_sweeps_gamma() -> None:
                 assert rec[k] == pytest.approx(v, rel=1e-12)
             else:
                 assert rec[k] == v, k
-    with pytest.raises(ConfigurationError, match="ode plant only"):
+    with pytest.raises(ConfigurationError, match=r"runs the ode plant .* not 'mujoco'"):
         SB.check_plant(S.make_config("mujoco"))
 
 
@@ -239,7 +245,7 @@ def test_sweep_cli_checks(tmp_path: Path) -> None:
                         (["--seed", "-1"], "must be >= 0"), (["--n", "0"], "must be positive"),
                         (["--json", str(tmp_path / "a"), "--parquet", str(tmp_path / "a")],
                          "same file"),
-                        (["--batch", "--plant", "mujoco"], "ode plant only")]:
+                        (["--batch", "--plant", "mujoco"], "runs the ode plant")]:
         with pytest.raises(CLI.ArgError, match=words):
             CLI.parse_args(argv)
 
