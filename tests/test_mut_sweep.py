@@ -35,15 +35,17 @@ def test_a_crash_inside_the_writer_keeps_the_old_table(tmp_path: Path,
     meta = ST.settings(CFG, 4, SEED, "single")
     ST.write_table(path, _records(2), meta)
     before = path.read_bytes()
-    seen: list[Any] = []
+    seen: list[Path] = []
     real = pq.write_table
 
     def crash(table: Any, where: Any, *a: Any, **kw: Any) -> None:
-        # the writer gets an open temporary file (clfadapt.io.outputs.atomic_write)
-        seen.append(where)
+        # the writer hands pyarrow a path or an open file (io/outputs.atomic_write's)
         if hasattr(where, "write"):
+            seen.extend(p for p in tmp_path.iterdir() if p.name != "t.parquet")
             where.write(b"half a table")
+            where.flush()
         else:
+            seen.append(Path(where))
             Path(where).write_bytes(b"half a table")
         raise OSError(28, "No space left on device")
 
@@ -52,8 +54,7 @@ def test_a_crash_inside_the_writer_keeps_the_old_table(tmp_path: Path,
         ST.write_table(path, _records(4), meta)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
-    # never the table itself: a temporary file (beside it, now gone)
-    assert seen and not (isinstance(seen[0], (str, Path)) and Path(seen[0]) == path)
+    assert seen[0] != path and seen[0].parent == path.parent  # a temporary file beside it
     monkeypatch.setattr(pq, "write_table", real)
     ST.write_table(path, _records(4), meta)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
@@ -191,7 +192,7 @@ def test_batched_records_are_the_single_runs_with_the_sweeps_gamma() -> None:
                 assert rec[k] == pytest.approx(v, rel=1e-12)
             else:
                 assert rec[k] == v, k
-    with pytest.raises(ConfigurationError, match=r"the ode plant .* or the manipulator"):
+    with pytest.raises(ConfigurationError, match=r"runs the ode plant .* not 'mujoco'"):
         SB.check_plant(S.make_config("mujoco"))
 
 
@@ -244,7 +245,7 @@ def test_sweep_cli_checks(tmp_path: Path) -> None:
                         (["--seed", "-1"], "must be >= 0"), (["--n", "0"], "must be positive"),
                         (["--json", str(tmp_path / "a"), "--parquet", str(tmp_path / "a")],
                          "same file"),
-                        (["--batch", "--plant", "mujoco"], "the ode plant .* or the manipulator")]:
+                        (["--batch", "--plant", "mujoco"], "runs the ode plant")]:
         with pytest.raises(CLI.ArgError, match=words):
             CLI.parse_args(argv)
 

@@ -39,7 +39,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from clfadapt.experiments.mutants_modules import MODULE_MUTANTS
+from clfadapt.experiments.mutants_modules import LAW_REG_WC, MODULE_MUTANTS
+from clfadapt.experiments.mutants_round3 import ROUND3_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
@@ -77,6 +78,7 @@ class Outcome:
 
 # -- the test files per module ----------------------------------------------------------------
 _LAW = ("tests/test_controller.py", "tests/test_hot_path.py", "tests/test_paper_ode.py")
+_LAWK = ("tests/test_law.py", *_LAW)  # the one law against its numpy reference first
 _FEEDBACK = ("tests/test_feedback.py", "tests/test_controller.py")
 _SAT = ("tests/test_saturation.py", "tests/test_controller.py")
 _GENERAL = ("tests/test_controller.py", "tests/test_clf.py", "tests/test_synthesis.py")
@@ -94,91 +96,85 @@ _SWEEP = ("tests/test_experiments_sweep.py", "tests/test_sweep.py")
 _PEERS = ("tests/test_peers.py", "tests/test_cli.py")
 
 _C = "clfadapt/"
+_LAWF = _C + "taskspace/law.py"
 FIRST_ROUND: tuple[Mutant, ...] = (
-    # -- the task-space law (taskspace/controller.py, law_floats) --------------------------
-    Mutant("law-bias-dropped", _C + "taskspace/controller.py",
-           "        fx, fy = bias\n", "        fx, fy = 0.0, 0.0\n", _LAW,
-           "the Coriolis bias dropped from L_f V", "study"),
-    Mutant("law-bias-sign-x", _C + "taskspace/controller.py",
-           "        fx = -fx  # known task-space force\n",
-           "        fx = fx  # known task-space force\n", _LAW,
+    # -- the task-space law (taskspace/law.py, track_floats; the regulation form unless named)
+    Mutant("law-bias-dropped", _LAWF,
+           "        kx = -bx  # the known force -bias - J^T f_nom\n        ky = -by\n",
+           "        kx = 0.0  # the known force -bias - J^T f_nom\n        ky = 0.0\n", _LAWK,
+           "the Coriolis bias dropped from L_f V (and from the detector's known force)",
+           "study"),
+    Mutant("law-bias-sign-x", _LAWF,
+           "        kx = -bx  # the known force", "        kx = bx  # the known force", _LAWK,
            "the x component of the bias enters with the wrong sign"),
-    Mutant("law-w-is-M-v2", _C + "taskspace/controller.py",
+    Mutant("law-w-is-M-v2", _LAWF,
            "        w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T\n"
            "        w2 = (m11 * v3 - m12 * v2) / det\n",
            "        w1 = m11 * v2 + m12 * v3  # w = M^-1 v2 = (L_e V)^T\n"
-           "        w2 = m12 * v2 + m22 * v3\n", _LAW,
+           "        w2 = m12 * v2 + m22 * v3\n", _LAWK,
            "w = M v2 instead of M^-1 v2", "study"),
-    Mutant("law-Minv-offdiag-sign", _C + "taskspace/controller.py",
+    Mutant("law-Minv-offdiag-sign", _LAWF,
            "        w1 = (m22 * v2 - m12 * v3) / det", "        w1 = (m22 * v2 + m12 * v3) / det",
-           _LAW, "the off-diagonal of M^-1 with the wrong sign in w1"),
-    Mutant("law-LfV-swapped", _C + "taskspace/controller.py",
-           "a = v0 * x2x + v1 * x2y + w1 * fx", "a = v0 * x2y + v1 * x2x + w1 * fx", _LAW,
+           _LAWK, "the off-diagonal of M^-1 with the wrong sign in w1"),
+    Mutant("law-LfV-swapped", _LAWF,
+           "a = v0 * x2x + v1 * x2y + w1 * kx", "a = v0 * x2y + v1 * x2x + w1 * kx", _LAWK,
            "L_f V: v1 . X2 with the components of X2 swapped"),
-    Mutant("law-LChatV-sign", _C + "taskspace/controller.py",
-           "        a -= w1 * (c11 * x2x", "        a += w1 * (c11 * x2x", _LAW,
-           "L_{Chat} V with the wrong sign (+w . Chat X2)"),
-    Mutant("law-Chat-transposed", _C + "taskspace/controller.py",
-           "(c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)",
-           "(c11 * x2x + c21 * x2y) + w2 * (c12 * x2x + c22 * x2y)", _LAW,
-           "Chat^T X2 instead of Chat X2 in L_{Chat} V"),
-    Mutant("law-robust-N-swapped", _C + "taskspace/controller.py",
-           "a += (self._N1 * (u1 if u1 >= 0.0 else -u1) + self._N2 * (u2",
-           "a += (self._N2 * (u1 if u1 >= 0.0 else -u1) + self._N1 * (u2", _LAW,
+    Mutant("law-LChatV-sign", _LAWF,
+           "            a -= w1 * (c11 * ux", "            a += w1 * (c11 * ux", _LAWK,
+           "L_{Chat} V with the wrong sign (+w . Chat u)"),
+    Mutant("law-Chat-transposed", _LAWF,
+           "(c11 * ux + c12 * uy) + w2 * (c21 * ux + c22 * uy)",
+           "(c11 * ux + c21 * uy) + w2 * (c12 * ux + c22 * uy)", _LAWK,
+           "Chat^T u instead of Chat u in L_{Chat} V"),
+    Mutant("law-robust-N-swapped", _LAWF, LAW_REG_WC,
+           LAW_REG_WC.replace("(self._N1 * (u1", "(self._N2 * (u1").replace(
+               "+ self._N2 * (u2", "+ self._N1 * (u2"), _LAWK,
            "worst-case rho with N_1 and N_2 swapped"),
-    Mutant("law-robust-abs-dropped", _C + "taskspace/controller.py",
-           "self._N1 * (u1 if u1 >= 0.0 else -u1)", "self._N1 * u1", _LAW,
-           "worst-case rho: |w_1 X2_1| replaced by w_1 X2_1 (not a supremum)"),
-    Mutant("law-rho-friction-dropped", _C + "taskspace/controller.py",
-           "                  + rho_f)\n", "                  )\n", _LAW,
+    Mutant("law-robust-abs-dropped", _LAWF, LAW_REG_WC,
+           LAW_REG_WC.replace("self._N1 * (u1 if u1 >= 0.0 else -u1)", "self._N1 * u1"), _LAWK,
+           "worst-case rho: |w_1 u_1| replaced by w_1 u_1 (not a supremum)"),
+    Mutant("law-rho-friction-dropped", _LAWF, LAW_REG_WC,
+           LAW_REG_WC.replace(" + rho_f)\n", ")\n"), _LAWK,
            "the robust cover rho_f of the friction mismatch dropped"),
-    Mutant("law-rho-friction-th", _C + "taskspace/controller.py",
-           "(g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))",
-           "(g if g >= 0.0 else -g) * fc * (th if th >= 0.0 else -th)", _LAW,
-           "rho_f uses |tanh| instead of 1 - |tanh| (covers the wrong velocities)"),
-    Mutant("law-friction-comp-sign", _C + "taskspace/controller.py",
-           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
-           "                fx += jx * t\n                fy -= jy * t\n                rho_f +=",
-           _LAW,
+    Mutant("law-rho-friction-th", _LAWF,
+           "(gj if gj >= 0.0 else -gj) * fc * (1.0 - ath)", "(gj if gj >= 0.0 else -gj) * fc * ath",
+           _LAWK, "rho_f uses |tanh| instead of 1 - |tanh| (covers the wrong velocities)"),
+    Mutant("law-friction-comp-sign", _LAWF,
+           "            kx -= jx * t\n", "            kx += jx * t\n", _LAWK,
            "the friction compensation's x component with the wrong sign"),
-    Mutant("law-friction-qd", _C + "taskspace/controller.py",
-           "                beta += g * g\n                qd = jx * x2x + jy * x2y\n"
-           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
-           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
-           "                beta += g * g\n                qd = jx * x2x - jy * x2y\n"
-           "                th = tanh(qd / v_eps)\n                t = fc * th + b * qd\n"
-           "                fx -= jx * t\n                fy -= jy * t\n                rho_f +=",
-           _LAW,
-           "joint velocity qd = J X2 with a wrong sign"),
-    Mutant("law-paper-rho-sign", _C + "taskspace/controller.py",
-           "a += self._N1 * w1 * x2x + self._N2 * w2 * x2y",
-           "a -= self._N1 * w1 * x2x + self._N2 * w2 * x2y", _LAW,
+    Mutant("law-friction-qd", _LAWF,
+           "qd = jx * ux + jy * uy", "qd = jx * ux - jy * uy", _LAWK,
+           "joint velocity qd = J u with a wrong sign (both forms)"),
+    Mutant("law-paper-rho-sign", _LAWF,
+           "a += self._N1 * w1 * ux + self._N2 * w2 * uy",
+           "a -= self._N1 * w1 * ux + self._N2 * w2 * uy", _LAWK,
            "the paper's robust term subtracted"),
-    Mutant("law-paper-B-factor", _C + "taskspace/controller.py",
+    Mutant("law-paper-B-factor", _LAWF,
            "a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)",
-           "a += 1.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)", _LAW,
-           "paper-B margin X^T P B X instead of 2 X^T P B X"),
-    Mutant("law-sontag-branch", _C + "taskspace/controller.py",
+           "a += 1.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)", _LAWK,
+           "paper-B margin X^T P B X instead of 2 X^T P B X (both forms)"),
+    Mutant("law-sontag-branch", _LAWF,
            "p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)",
-           "p = (a + rr) / beta if a >= 0.0 else beta / (rr + a)", _LAW,
+           "p = (a + rr) / beta if a >= 0.0 else beta / (rr + a)", _LAWK,
            "the inlined Sontag gain's a < 0 branch: beta / (r + a)"),
-    Mutant("law-beta-threshold", _C + "taskspace/controller.py",
-           "        if beta <= 0.0:\n            p = 0.0\n",
-           "        if beta <= 1e-3:\n            p = 0.0\n", _LAW,
-           "no torque wherever beta < 1e-3 (a wrong threshold)"),
-    Mutant("law-Chat-rate-sign", _C + "taskspace/controller.py",
-           "r1 = -(g11 * w1 + g12 * w2)  # r = -Gamma w",
-           "r1 = (g11 * w1 + g12 * w2)  # r = -Gamma w", _LAW,
+    Mutant("law-beta-threshold", _LAWF,
+           "            if beta <= 0.0:  # Sontag's p_s",
+           "            if beta <= 1e-3:  # Sontag's p_s",
+           _LAWK, "no torque wherever beta < 1e-3 (a wrong threshold)"),
+    Mutant("law-Chat-rate-sign", _LAWF,
+           "r1 = -(h11 * w1 + h12 * w2)  # r = -Gamma w",
+           "r1 = (h11 * w1 + h12 * w2)  # r = -Gamma w", _LAWK,
            "Chat' first row with the wrong sign"),
-    Mutant("law-Chat-rate-transposed", _C + "taskspace/controller.py",
-           "return (tau, r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y,",
-           "return (tau, r1 * x2x, r2 * x2x, r1 * x2y, r2 * x2y,", _LAW,
-           "Chat' = (r X2^T)^T: the outer product transposed"),
-    Mutant("law-V-factor", _C + "taskspace/controller.py",
-           "V = 0.5 * (v0 * x1x", "V = 0.25 * (v0 * x1x", _LAW,
+    Mutant("law-Chat-rate-transposed", _LAWF,
+           "d11, d12, d21, d22 = r1 * ux, r1 * uy, r2 * ux, r2 * uy",
+           "d11, d12, d21, d22 = r1 * ux, r2 * ux, r1 * uy, r2 * uy", _LAWK,
+           "Chat' = (r u^T)^T: the outer product transposed"),
+    Mutant("law-V-factor", _LAWF,
+           "V = 0.5 * (v0 * x1x", "V = 0.25 * (v0 * x1x", (*_LAW, "tests/test_law.py"),
            "V = X^T P X / 2 (a factor)"),
-    Mutant("law-W-factor", _C + "taskspace/controller.py",
-           "return V + 0.5 * (e11 * (g11 * e11", "return V + 1.0 * (e11 * (g11 * e11", _LAW,
+    Mutant("law-W-factor", _LAWF,
+           "return V + 0.5 * (e11 * (g11 * e11", "return V + 1.0 * (e11 * (g11 * e11",
+           (*_LAW, "tests/test_law.py"),
            "W = V + tr(E^T Gamma^-1 E) without the 1/2"),
     # -- the general form (control/) ----------------------------------------------------------
     Mutant("sontag-negative-branch", _C + "control/feedback.py",
@@ -402,7 +398,6 @@ FIRST_ROUND: tuple[Mutant, ...] = (
 # the file that killed each of these in the last full run (docs/mutation.md) goes first, so
 # that -x stops there instead of after the slower files before it
 _KILLER_FIRST: dict[str, str] = {
-    "law-beta-threshold": "tests/test_hot_path.py",
     "sinusoid-fast-phase": "tests/test_stages.py",
     "rk4-k4-time": "tests/test_hot_path.py",
     "engine-steps-off-by-one": "tests/test_engine_loop.py",
@@ -422,9 +417,11 @@ def _killer_first(m: Mutant) -> Mutant:
     return replace(m, tests=(first, *[t for t in m.tests if t != first]))
 
 
-# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
+# the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/; the
+# third: the modules of the one law (law.py, io/metrics.py, the estimator, the run builder)
 MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
-                               + tuple(Mutant(*row) for row in MODULE_MUTANTS))
+                               + tuple(Mutant(*row) for row in MODULE_MUTANTS)
+                               + tuple(Mutant(*row) for row in ROUND3_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
@@ -461,6 +458,15 @@ def _env(copy: Path) -> dict[str, str]:
 _FIRST_FAIL = re.compile(r"^(FAILED|ERROR) (\S+)", re.MULTILINE)
 
 
+def _default_signals() -> None:
+    """In the test process, before exec: SIGINT and SIGQUIT back to their defaults. A shell
+    starts a background job (``scripts/mutation.py ... &``) with both ignored, the children
+    inherit that, and the tests of :mod:`clfadapt.io.signals` (an ignored signal stays
+    ignored) then fail on every copy: every mutant of their files would count as killed."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGQUIT, signal.SIG_DFL)
+
+
 def first_failure(output: str) -> str | None:
     """The node id of the first FAILED / ERROR line of pytest's short summary."""
     m = _FIRST_FAIL.search(output)
@@ -483,7 +489,8 @@ def run_pytest(copy: Path, tests: Sequence[str], timeout_s: float,
            *[str(copy / t) for t in tests]]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=copy, env=_env(copy), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=_default_signals)
     try:
         out, _ = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
