@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from clfadapt.experiments.mutants_compiled import COMPILED_MUTANTS
 from clfadapt.experiments.mutants_modules import MODULE_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -424,7 +425,7 @@ def _killer_first(m: Mutant) -> Mutant:
 
 # the second round (issue 19): every module of taskspace/, sim/, control/, sweep*, io/
 MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
-                               + tuple(Mutant(*row) for row in MODULE_MUTANTS))
+                               + tuple(Mutant(*row) for row in MODULE_MUTANTS + COMPILED_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
