@@ -13,7 +13,7 @@ import pytest
 
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
-from clfadapt.run.scenarios import Scenario, run_engine
+from clfadapt.run.scenarios import Scenario, prepare_view, run_engine
 from clfadapt.sim import compiled
 
 TOL_X1 = 1e-9  # [m]
@@ -121,8 +121,6 @@ def test_nan_fault_stops_alike() -> None:
 
 
 def test_singular_stops_alike() -> None:
-    from clfadapt.run.scenarios import prepare_view
-
     runs = []
     for how in (False, "wait"):  # from home (cond(J) = 1) outwards, past cond_max = 1.002
         sc = Scenario(plant="manipulator", duration=1.0, x0=np.array([0.0, 0.0, 0.2, 0.1]))
@@ -132,6 +130,38 @@ def test_singular_stops_alike() -> None:
     py, cc = runs
     assert py.status == "error" and "cond(J)" in py.message, py.message
     _same(py, cc)
+
+
+def test_bad_acceleration_stops_alike() -> None:
+    """MuJoCo's bad qacc, found in mj_step2 (the NaN fault's bad qpos is found in the next
+    mj_step1): the step's own time, the sample before it kept."""
+    sc = Scenario(plant="manipulator", duration=0.05, delta=ConstantDelta(np.array([1e15, 1e15])),
+                  x0=np.array([0.01, 0.0, 0.0, 0.0]))  # X2(0) = 0: the force comes in step 1
+    py, cc = _pair(sc)
+    assert py.status == "diverged" and "QACC" in py.message, py.message
+    assert "from t = 0.0010 s" in py.message and py.t.size == 2
+    _same(py, cc)
+
+
+def test_initial_estimate_target_and_last_cond_alike() -> None:
+    """A non-symmetric Chat(0) enters as itself, a target off the origin as itself; the view's
+    cond(J) after the run is that of its final J (numpy's SVD), as after the Python loop."""
+    sc = Scenario(plant="manipulator", duration=0.05, x0=np.array([0.05, -0.02, 0.1, 0.0]))
+    conds = []
+    runs = []
+    for how in (False, "wait"):
+        view = prepare_view(sc)
+        view.target = (0.01, -0.02)  # [m]
+        runs.append(run_engine(sc, view=view, compiled=how,
+                               c_hat0=np.array([[1.0, 2.0], [-3.0, 4.0]])))
+        conds.append(view.last_cond)
+        ref = float(np.linalg.cond(view.state().J))
+        assert conds[-1] == pytest.approx(ref, rel=1e-9) and conds[-1] > 1.0 + 1e-3
+    py, cc = runs
+    assert cc.meta["loop"] == "compiled"
+    np.testing.assert_allclose(py.c_hat[0], [[1.0, 2.0], [-3.0, 4.0]])
+    _same(py, cc)
+    assert conds[1] == conds[0]
 
 
 class _Sink:
