@@ -221,6 +221,23 @@ def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
         pack_law(TaskSpaceLaw(**kw), 3)
 
 
+def test_a_subclass_of_the_law_is_not_compiled() -> None:
+    """A subclass may change the law (its __call__ and law_floats): the compiled step refuses
+    it, and the run takes the Python step with the note."""
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import Unsupported, pack_law
+
+    class Tweaked(TaskSpaceLaw):
+        pass
+
+    with pytest.raises(Unsupported, match="the controller Tweaked"):
+        pack_law(Tweaked(), 3)
+    sc = Scenario(plant="manipulator", duration=0.02)
+    res = run_engine(sc, controller=Tweaked(), compiled="wait")
+    assert res.meta["loop"].startswith("python (compiled step does not take the controller "
+                                       "Tweaked"), res.meta["loop"]
+
+
 def test_not_built_yet_runs_python_and_builds_in_the_background(
         monkeypatch: pytest.MonkeyPatch) -> None:
     started = []
