@@ -370,3 +370,22 @@ def test_ode_adversarial_runs_and_stops() -> None:
     assert res.completed and np.all(np.diff(res.W) < 1e-9)
     res = simulate_ode(plant, ctrl, PAPER_X0, C, duration=1.0, dt=1e-3, limit=1.0)
     assert res.status == "diverged" and res.t.size == 1
+
+
+def test_float_kernel_is_the_bound_law_floats_or_none() -> None:
+    """float_kernel: the controller's own bound law_floats; None where it offers none, opts
+    out (law_floats = None) or has a law_floats that cannot be called."""
+    from clfadapt.taskspace.kernel import float_kernel
+
+    ctrl = TaskSpaceController()
+    law = float_kernel(ctrl)
+    assert law is not None and law.__self__ is ctrl
+    assert law.__func__ is type(ctrl).law_floats
+
+    class OptsOut(TaskSpaceController):
+        law_floats = None
+
+    class NotCallable:
+        law_floats = 3.0
+
+    assert [float_kernel(c) for c in (OptsOut(), NotCallable(), object())] == [None] * 3
