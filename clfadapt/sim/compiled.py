@@ -158,15 +158,13 @@ def _load() -> Any:
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
     tm = llvm.Target.from_default_triple().create_target_machine()
-    module = None
-    for ptr in ("ptr", "i8*"):  # opaque pointers (LLVM >= 15), else typed ones (llvmlite 0.4x)
-        stubs = "".join(f"define void @{s}({ptr} %p) {{\n  ret void\n}}\n" for s in _STUBS)
-        try:
-            module = llvm.parse_assembly(stubs)
-            break
-        except RuntimeError:
-            continue
-    if module is None:
+    # opaque pointers from LLVM 15 on (typed ones are gone from 17), typed ones before (the
+    # llvmlite 0.43 of numba 0.60 is LLVM 14, which warns on "ptr" on stderr)
+    ptr = "ptr" if int(llvm.llvm_version_info[0]) >= 15 else "i8*"
+    stubs = "".join(f"define void @{s}({ptr} %p) {{\n  ret void\n}}\n" for s in _STUBS)
+    try:
+        module = llvm.parse_assembly(stubs)
+    except RuntimeError:
         return None
     engine = llvm.create_mcjit_compiler(module, tm)
     engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
