@@ -79,9 +79,12 @@ class EstimatorStage:
         self.limit = None if limit is None else float(limit)
         self.ax = self.ay = 0.0
         self.M: list[list[float]] = [[1.0, 0.0], [0.0, 1.0]]  # the model's M at the last step
+        self._ctrl: Any = None  # the controller whose model predicts, and its predicted_force
+        self._pf: Any = None
 
     def reset(self) -> None:
         self.kalman.reset()
+        self._ctrl = self._pf = None
         if self.detect_kalman is not None:
             self.detect_kalman.reset()
         self.ax = self.ay = 0.0
@@ -101,8 +104,13 @@ class EstimatorStage:
         lim = self.limit
         if lim is not None:
             tau = [lim if u > lim else (-lim if u < -lim else u) for u in tau]
-        pf = getattr(controller, "predicted_force", None)
-        if pf is not None and getattr(controller, "keep_mismatch", False):
+        if controller is not self._ctrl:  # resolved once per controller, not every step
+            pf = getattr(controller, "predicted_force", None)
+            self._ctrl = controller
+            self._pf = pf if pf is not None and getattr(controller, "keep_mismatch", False) \
+                else None
+        pf = self._pf
+        if pf is not None:
             fx, fy = pf(tau, *c)
         else:
             fx, fy = -bias[0], -bias[1]
