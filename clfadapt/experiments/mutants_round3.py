@@ -156,4 +156,17 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "    feedforward: bool = True\n", "    feedforward: bool = False\n",
      (_T + "test_tracking.py", _T + "test_mut_laws.py"),
      "TrackingController is the Proposition-1 form"),
+    # == the detector's |C|_F bound from the scenario (--chat-bound) ==
+    ("cb-estimator-dropped", _C + "run/imperfections.py",
+     "                                       c_bound=det.c_bound)\n",
+     "                                       )\n", (_T + "test_detect_c_bound.py",),
+     "the detector seen through the estimator falls back to the default |C|_F bound"),
+    ("cb-scenario-dropped", _C + "run/fault_runs.py",
+     "                                c_bound=sc.chat_bound, **common)\n",
+     "                                **common)\n", (_T + "test_detect_c_bound.py",),
+     "the scenario's --chat-bound never reaches the fault-aware controller's detector"),
+    ("cb-default-detector", _C + "taskspace/fault_aware.py",
+     "                                             c_bound=float(self.c_bound))\n",
+     "                                             )\n", (_T + "test_detect_c_bound.py",),
+     "the controller's own detector ignores its c_bound"),
 )

@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["BASE_TRACK", "END", "START", "WHOLE", "Row", "measure", "rows", "table",
+__all__ = ["BASE_TRACK", "END", "START", "TOLD_C_BOUND", "WHOLE", "Row", "measure", "rows", "table",
            "write_page"]
 
 START, END = "<!-- real-robot:start -->", "<!-- real-robot:end -->"
@@ -31,6 +31,9 @@ WHOLE: dict[str, Any] = {**BASE_TRACK, "encoder": 65536, "estimator": "kalman",
                          "model_error": 20.0, "seed": 3, "payload": (0.5, 3.0),
                          "torque_limit": 0.5, "adapt_guard": "projection"}
 PEERS = ("computed-torque", "pd", "slotine-li")
+TOLD_C_BOUND: float = 10.0
+"""[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
+default 50 holds any C the sweeps draw)."""
 
 
 class Row(NamedTuple):
@@ -65,6 +68,12 @@ def rows(quick: bool = False) -> list[Row]:
         *[Row(f"  peer {p}, same sensors and filter, not told", "-",
               [d({**WHOLE, "fault_mode": "none", "adapt_guard": "none", "peer": p})])
           for p in PEERS],
+        Row(f"  the same, detector told |C|_F <= {TOLD_C_BOUND:g} N s/m (--chat-bound; "
+            "|C1|_F = 5.5)", "-", [d({**WHOLE, "chat_bound": TOLD_C_BOUND})]),
+        Row(f"healthy whole robot (no fault), --chat-bound {TOLD_C_BOUND:g}, model-error seeds",
+            "no false alarm",
+            [d({**WHOLE, "faults": (), "chat_bound": TOLD_C_BOUND, "seed": s})
+             for s in range(2 if quick else 10)]),
         Row("noise 1e-5,1e-3 + kalman, 30 s: |X1| at the end; 2% settling", "<= 0.02 mm; <= 20 s",
             [d({"noise": (1e-5, 1e-3), "estimator": "kalman"}, 30.0)]),
         Row("encoder 65536 + kalman, 30 s: mean |X1| over the last 5 s; torque TV",
@@ -124,7 +133,7 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     m = ms[0]
     det = ("not detected" if m["det_motor"] is None else
            f"motor {m['det_motor']} at +{m['det_ms']:.0f} ms")
-    if label.startswith("the whole") or label.startswith("tracking"):
+    if label.startswith(("the whole", "tracking", "  the same")):
         return f"{m['rms_mm']:.3f} mm; {det}; {m['status']}"
     if label.startswith("  peer"):
         return f"{m['rms_mm']:.3f} mm; {m['status']}"

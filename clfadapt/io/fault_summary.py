@@ -112,6 +112,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     if mode == "detect":
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
                      f"declaration: {meta.get('detector_max_ratio', math.nan):.3f})"))
+        if "detector_c_bound" in meta:
+            rows.append(("assumed |C|_F", f"<= {meta['detector_c_bound']:g} (--chat-bound: "
+                         "the detector's thresholds)"))
     rows.append(("largest |Chat|_F", f"{f.max_chat_fro:.4g}"))
     for e in meta.get("fault_events") or []:
         rows.append(("event", f"t = {e[0]:.3f} s: {e[3]}"))

@@ -137,7 +137,9 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    choices=["none", "projection", "sigma", "deadzone"],
                    help="guard of the adaptation against drift (default none)")
     p.add_argument("--chat-bound", type=_float, default=50.0, metavar="B",
-                   help="projection: ||Chat||_F <= B (default 50, contains C2)")
+                   help="the assumed bound on ||C||_F: the projection keeps ||Chat||_F <= B, "
+                        "the fault detector's thresholds assume ||C||_F <= B (default 50, "
+                        "contains C2)")
     p.add_argument("--sigma", type=_float, default=0.05, metavar="S",
                    help="sigma-modification leak rate [1/s] (default 0.05)")
     p.add_argument("--deadzone", type=_float, default=None, metavar="D",

@@ -101,7 +101,7 @@ def controller(sc: Scenario, common: dict[str, Any]) -> Any:
     from clfadapt.taskspace.fault_aware import FaultAwareController
 
     return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc), limit=sc.torque_limit,
-                                **common)
+                                c_bound=sc.chat_bound, **common)
 
 
 def motor_stage(sc: Scenario, k: int) -> MotorStage | None:
@@ -159,6 +159,7 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
         meta["detections"] = [(t, j + 1) for t, j in det.declared]
         meta["detector_max_ratio"] = det.max_ratio
         meta["detector_inconsistent"] = det.inconsistent
+        meta["detector_c_bound"] = det.c_bound
     if faults:
         believed = np.ones((n, stage.k if stage else 3))
         for e in events:

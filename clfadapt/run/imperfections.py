@@ -241,5 +241,6 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
         ctrl.disturbance = stage.residual_filter().disturbance
     det = getattr(ctrl, "detector", None)
     if det is not None:
-        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb)
+        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,
+                                       c_bound=det.c_bound)
         ctrl.residual_source = stage

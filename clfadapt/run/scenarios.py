@@ -117,7 +117,7 @@ class Scenario:
     encoder_tau: float = 0.05  # [s] time constant of the encoder's velocity filter
     seed: int = 0  # seeds the noise and the model error
     adapt_guard: str = "none"  # none | projection | sigma | deadzone (clfadapt.taskspace.guard)
-    chat_bound: float = 50.0  # projection: ||Chat||_F <= chat_bound
+    chat_bound: float = 50.0  # assumed ||C||_F bound: the projection's ball, the detector's
     sigma: float = 0.05  # [1/s] sigma-modification
     deadzone: float | None = None  # dead zone on |X|; None = the rule from the noise level
     payload: tuple[float, float] | None = None  # (kg, pick-up time [s]), unknown to the controller

@@ -20,12 +20,13 @@ clears below 0.9 of it). It runs on floats (the :class:`FloatKernel` protocol).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.sim.faults import FaultKind, FaultMode, MotorFault, parse_fault_mode
-from clfadapt.taskspace.fault_detect import ResidualDetector
+from clfadapt.taskspace.fault_detect import DETECT_C_BOUND, ResidualDetector
 from clfadapt.taskspace.fault_tolerant import (
     HEALTHY_COND_WARN,
     FaultTolerantController,
@@ -55,7 +56,10 @@ class FaultAwareController(FaultTolerantController):
         faults: the schedule it is told of (``known``; ignored by ``detect``).
         limit: the motors' per-motor limit [N m] (a known stuck torque is clamped to it).
         cond_warn: cond(D J) above which it warns [-].
-        detector: the residual detector (``detect``); default one for dt and N.
+        detector: the residual detector (``detect``); default one for dt, N and ``c_bound``.
+        c_bound: the detector's assumed bound on |C|_F [N s/m] (its default detector's
+            thresholds; the run layer passes the scenario's ``chat_bound``, the same
+            assumption the projection guard makes).
     """
 
     dt: float = 1e-3
@@ -64,6 +68,7 @@ class FaultAwareController(FaultTolerantController):
     limit: float | None = None
     cond_warn: float = HEALTHY_COND_WARN
     detector: ResidualDetector | None = None
+    c_bound: float = DETECT_C_BOUND
     residual_source: Any = None
     events: list[FaultEvent] = field(default_factory=list)
 
@@ -76,7 +81,11 @@ class FaultAwareController(FaultTolerantController):
             raise ConfigurationError(f"dt must be positive, got {self.dt}")
         if self.mode is FaultMode.DETECT and self.detector is None:
             fc = () if self.friction is None else tuple(self.friction._coulomb)
-            self.detector = ResidualDetector(self.dt, (self._N1, self._N2), coulomb=fc)
+            if not (math.isfinite(self.c_bound) and self.c_bound > 0.0):
+                raise ConfigurationError(
+                    f"the detector's bound on |C|_F must be positive, got {self.c_bound:g}")
+            self.detector = ResidualDetector(self.dt, (self._N1, self._N2), coulomb=fc,
+                                             c_bound=float(self.c_bound))
         self.reset()
 
     def reset(self) -> None:
