@@ -92,3 +92,21 @@ def test_the_whole_robot_is_detected_when_told_the_bound() -> None:
     assert len(dets[TOLD_C_BOUND]) == 1
     t, motor = dets[TOLD_C_BOUND][0]
     assert motor == 1 and 5.0 < t < 5.3
+
+
+@pytest.mark.parametrize("fault", [(), ("motor1:off@0.3",)], ids=["healthy", "motor1-off"])
+def test_a_saturating_command_is_not_a_fault(fault: tuple[str, ...]) -> None:
+    """With --torque-limit the plant delivers the command clamped to it: the detector predicts
+    with that clamp. It used to predict with the raw command, and a healthy run that starts
+    saturated (0.1 N m, from the default start) isolated motor 1 at 10 ms."""
+    sc = Scenario(plant="manipulator", duration=0.5, torque_limit=0.1, fault_mode="detect",
+                  faults=fault)
+    res = run(sc)
+    cmd = res.extras["tau_cmd"]  # (N, 3): the share counted by the motors, against numpy
+    assert res.meta["commanded_over_limit"] == pytest.approx(
+        float(np.mean(np.any(np.abs(cmd) > 0.1, axis=1))), abs=1e-12)
+    assert res.meta["commanded_over_limit"] > 0.0  # it does saturate
+    want = [] if not fault else [1]
+    assert [m for _, m in res.meta["detections"]] == want
+    if fault:
+        assert 0.3 < res.meta["detections"][0][0] < 0.35

@@ -10,6 +10,7 @@ the time span, the RMS over the samples inside the window.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 
@@ -26,6 +27,15 @@ RUNS = {
                  "--duration", "2"],
     "fault-detect": ["--plant", "manipulator", "--fault", "motor1:off@1", "--fault-mode",
                      "detect", "--duration", "2"],
+    "fault-known-stuck-limit": ["--plant", "manipulator", "--fault", "motor2:stuck@0.5",
+                                "--fault-mode", "known", "--torque-limit", "0.1",
+                                "--duration", "2"],
+    "fault-detect-kalman": ["--plant", "manipulator", "--encoder", "65536", "--estimator",
+                            "kalman", "--fault", "motor1:off@0.5", "--fault-mode", "detect",
+                            "--reference", "circle:0.03,0.5", "--x0", "0,0,0,0",
+                            "--duration", "1.5"],
+    "bounded-law": ["--plant", "manipulator", "--law", "prop1-bounded", "--torque-limit", "0.2",
+                    "--duration", "1"],
     "noise-projection": ["--plant", "manipulator", "--noise", "1e-5,1e-3", "--adapt-guard",
                          "projection", "--duration", "2"],
     "noise-sigma": ["--plant", "manipulator", "--noise", "1e-5,1e-3", "--adapt-guard",
@@ -54,9 +64,26 @@ def test_summary_same_with_and_without_npz(kind: str, tmp_path) -> None:
     assert streamed == kept
     text = "\n".join(kept)
     assert "nan per s" not in text
-    if "--log-every" not in argv and "fault" not in kind:
-        every = _summary([*argv, "--log-every", "10"], tmp_path, "stream")
-        assert every == kept
+    every = _summary([*argv, "--log-every", "10"], tmp_path, "stream")
+    assert every == kept
+
+
+def test_a_thinned_fault_log_keeps_its_samples_commands(tmp_path) -> None:
+    """--log-every 10 on a faulted run: the npz's tau_cmd, health and believed health are the
+    full run's at the kept samples (every 10th and the last)."""
+    argv = [*RUNS["fault-known-stuck-limit"], "--duration", "1.995"]  # the last is no 10th
+    full, thin = tmp_path / "full.npz", tmp_path / "thin.npz"
+    for extra, path in (([], full), (["--log-every", "10"], thin)):
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert cli.main([*argv, *extra, "--no-record", "--npz", str(path)]) == 0
+    a, b = np.load(full, allow_pickle=True), np.load(thin, allow_pickle=True)
+    n = a["t"].size
+    idx = np.r_[np.arange(0, n - 1, 10), n - 1]
+    assert (n - 1) % 10 != 0
+    np.testing.assert_array_equal(b["t"], a["t"][idx])
+    for key in ("tau_cmd", "health", "health_believed", "tau"):
+        np.testing.assert_array_equal(b[key], a[key][idx], err_msg=key)
+    assert not np.array_equal(a["tau_cmd"], a["tau"])  # stuck and clamped: they differ
 
 
 def test_log_every_keeps_the_settling_time(tmp_path) -> None:

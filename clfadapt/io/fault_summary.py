@@ -80,14 +80,16 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     limit = meta.get("torque_limit")
     if limit is not None:
         over = ""
+        frac = meta.get("commanded_over_limit")  # counted at every sample by the motors
         cmd = res.extras.get("tau_cmd")
-        if cmd is not None and cmd.size:
+        if frac is None and cmd is not None and cmd.size:  # a result saved before that
             frac = float(np.mean(np.any(np.abs(cmd) > limit, axis=1)))
+        if frac is not None and frac == frac:
             over = f" (commanded beyond it {100 * frac:.1f}% of samples)"
         rows.append(("torque limit", f"{limit:g} N m per motor, enforced by the plant{over}"))
     if meta.get("law") == "prop1-bounded" and res.t.size:
         rows.append(("bounded law", f"Lin-Sontag, saturated (outside the certified set) "
-                     f"{100 * float(np.mean(res.saturated)):.1f}% of samples"))
+                     f"{100 * res.metrics().saturated_fraction:.1f}% of samples"))
     if meta.get("bounded_region"):
         rows.append(("bounded region", str(meta["bounded_region"])))
     if specs or mode != "none":

@@ -104,12 +104,13 @@ def controller(sc: Scenario, common: dict[str, Any]) -> Any:
                                 c_bound=sc.chat_bound, **common)
 
 
-def motor_stage(sc: Scenario, k: int) -> MotorStage | None:
-    """The actuators stage for faults and a limit; None when there are neither."""
+def motor_stage(sc: Scenario, k: int, log_every: int = 1) -> MotorStage | None:
+    """The actuators stage for faults and a limit; None when there are neither. It keeps the
+    commands of the samples a log of every ``log_every``-th sample holds."""
     faults = _faults(sc)
     if not faults and sc.torque_limit is None:
         return None
-    return MotorStage(k, faults, sc.torque_limit)
+    return MotorStage(k, faults, sc.torque_limit, keep_every=int(log_every))
 
 
 def set_torque_limit(view: Any, B: float) -> None:
@@ -148,8 +149,12 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
     meta["faults"] = [f.spec() for f in faults]
     meta["fault_mode"] = parse_fault_mode(sc.fault_mode).value
     meta["torque_limit"] = sc.torque_limit
-    if stage is not None:
-        res.extras["tau_cmd"] = stage.commanded(n)
+    if stage is not None:  # a log of every N-th sample (--log-every) keeps their commands
+        idx = np.rint(res.t / sc.dt).astype(int)
+        res.extras["tau_cmd"] = (stage.commanded(n) if stage.keep_every == 1
+                                 else stage.commanded(at=idx))
+        if stage.limit is not None:
+            meta["commanded_over_limit"] = stage.over_fraction()
     if faults:
         res.extras["health"] = health_series(res.t, faults, stage.k if stage else 3)
     events = list(getattr(ctrl, "events", []) or [])

@@ -159,10 +159,6 @@ def check_runs(runs: Sequence[tuple[Scenario, Outputs]], model_path: str | None 
             probe = _probe_bytes(view, draw)
         if rrd is not None:
             space.append((f"--out{tag}", rrd, rrd_bytes(sc, n, every)))
-        if every > 1 and needs_all_samples(sc):
-            raise ConfigurationError("--log-every does not go with --fault, --fault-mode, "
-                                     "--torque-limit or the bounded law (their figures need "
-                                     "every sample)")
         if npz is not None:
             space.append((f"--npz{tag}", npz, npz_bytes(sc, n, every, draw)))
         if npz is not None or needs_all_samples(sc):

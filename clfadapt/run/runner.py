@@ -70,8 +70,9 @@ def make_peer_for(name: str, sc: Scenario, model_path: str | None = None) -> Any
 
 def needs_all_samples(sc: Scenario) -> bool:
     """Faults, fault modes, a torque limit and the bounded law annotate the result from its
-    whole arrays after the run (``clfadapt.run.fault_runs.annotate``): such a run is kept in
-    memory, and takes no ``--log-every``."""
+    arrays after the run (``clfadapt.run.fault_runs.annotate``): such a run is kept in memory
+    (with ``--log-every N``, its every N-th sample; the summary's figures still come from every
+    sample)."""
     from clfadapt.run import fault_runs
 
     return fault_runs.active(sc)

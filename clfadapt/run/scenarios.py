@@ -335,7 +335,7 @@ def run_engine(
         meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
     if sc.rms_window is not None:
         meta["rms_window"] = tuple(float(v) for v in sc.rms_window)
-    motors = fault_runs.motor_stage(sc, view.k)
+    motors = fault_runs.motor_stage(sc, view.k, kwargs.get("log_every", 1))
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(
             sc, view, HiddenForce(C, sc.delta_profile(), _nan_from(sc.fault_nan_at)))

@@ -167,11 +167,15 @@ class MotorStage(Actuator):
         k: number of motors.
         faults: the faults (at most one per motor).
         limit: per-motor limit B [N m]; None = unlimited.
-        keep_commands: keep every commanded tau (``commanded()``, the npz's ``tau_cmd``).
+        keep_commands: keep the commanded tau (``commanded()``, the npz's ``tau_cmd``).
+        keep_every: keep it at every N-th sample only (and the latest): what a log of
+            every N-th sample (``--log-every``) holds.
     """
 
     def __init__(self, k: int, faults: tuple[MotorFault, ...] = (), limit: float | None = None,
-                 keep_commands: bool = True) -> None:
+                 keep_commands: bool = True, keep_every: int = 1) -> None:
+        if not (isinstance(keep_every, int) and keep_every >= 1):
+            raise ConfigurationError(f"keep_every must be an integer >= 1, got {keep_every!r}")
         for f in faults:
             if not 1 <= f.motor <= k:
                 raise ConfigurationError(f"fault {f.spec()}: no motor {f.motor} (1..{k})")
@@ -182,10 +186,24 @@ class MotorStage(Actuator):
         self._active: list[tuple[int, FaultKind, float]] = []  # (index, kind, gain or held)
         self._last = [0.0] * k  # delivered over the previous step
         self._cmds: list[tuple[float, ...]] | None = [] if keep_commands else None
+        self.keep_every = keep_every
+        self._latest: tuple[float, ...] | None = None
+        self.n_commands = 0  # commands delivered, and how many asked beyond the limit
+        self.n_over = 0
 
     def deliver(self, t: float, tau: list[float]) -> list[float]:
         if self._cmds is not None:
-            self._cmds.append(tuple(tau))
+            cmd = tuple(tau)
+            if self.n_commands % self.keep_every == 0:
+                self._cmds.append(cmd)
+            self._latest = cmd
+        self.n_commands += 1
+        lim = self.limit
+        if lim is not None:
+            for v in tau:
+                if v > lim or v < -lim:
+                    self.n_over += 1
+                    break
         pending = self._pending
         while pending and t >= pending[0].t:
             f = pending.pop(0)
@@ -202,10 +220,27 @@ class MotorStage(Actuator):
         self._last = out
         return out
 
-    def commanded(self, n: int | None = None) -> np.ndarray:
-        """The commanded torques of the first n samples  # (n, k) [N m]."""
+    def over_fraction(self) -> float:
+        """The share of the commands so far with some motor asked beyond the limit (nan
+        without a limit or a command): counted at every sample, whatever the log keeps."""
+        if self.limit is None or self.n_commands == 0:
+            return float("nan")
+        return self.n_over / self.n_commands
+
+    def commanded(self, n: int | None = None, at: np.ndarray | None = None) -> np.ndarray:
+        """The commanded torques of the first n samples  # (n, k) [N m]; with ``at``, of
+        the samples of those indices (a log that keeps every N-th sample)  # (len(at), k)."""
         rows = self._cmds or []
-        a = np.array(rows[:n] if n is not None else rows, dtype=float)
+        if at is not None:
+            e, last = self.keep_every, self.n_commands - 1
+            a = np.array([rows[i // e] if i % e == 0 and i // e < len(rows) else self._latest
+                          for i in np.asarray(at, dtype=int).tolist()
+                          if 0 <= i <= last and (i % e == 0 or i == last)], dtype=float)
+        elif self.keep_every != 1:
+            raise ConfigurationError("the commands were kept every "
+                                     f"{self.keep_every} samples: ask for them by index (at=)")
+        else:
+            a = np.array(rows[:n] if n is not None else rows, dtype=float)
         return a.reshape(-1, self.k)
 
 
