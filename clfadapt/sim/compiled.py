@@ -245,8 +245,10 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     (the words of ``meta["loop"]``'s note)."""
     from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
+    from clfadapt.sim.references import Trajectory
     from clfadapt.sim.stages import HiddenForce
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
+    from clfadapt.taskspace.tracking import tracking_kernel
 
     why = available()
     if why is not None:
@@ -255,8 +257,12 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return f"the {type(view).__name__} view"
     if type(probe) is not PlanarPMProbe:
         return "this geometry probe"
+    ref = stages.reference
+    if ref is not None and not isinstance(ref, Trajectory):
+        return f"the reference {type(ref).__name__} (a Trajectory is taken)"
+    if ref is not None and tracking_kernel(controller) is None:
+        return "a reference without the feedforward form"
     for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),
-                       ("reference", "a reference (--reference)"),
                        ("actuator", "an actuator stage (--fault, --torque-limit)"),
                        ("model", "a controller model (--model-error, --payload)")):
         if getattr(stages, name) is not None:
@@ -333,6 +339,8 @@ class Prepared(NamedTuple):
     wl: np.ndarray  # the warning counters last seen
     masks: np.ndarray  # [bad, bad in mj_step1] over the counters
     keep: tuple[Any, ...]  # the arrays the addresses point into
+    track: Any  # tracking: the Trajectory, else None
+    ref_rows: list[np.ndarray]  # tracking: [the reference's rows the kernel reads now]
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
@@ -392,7 +400,24 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
             anchor_src.size,)):
         raise ValueError("compiled step: the probe's rows do not match its sources")
     fp = np.array([dt, limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0, float(limit)])
-    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()))
+    track = stages.reference
+    ref_rows = [np.zeros((1, 6))]
+    pp[PP.ref] = ref_rows[0].ctypes.data
+    ip[IP.track] = track is not None
+    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()), track,
+                    ref_rows)
+
+
+def _fill_reference(prep: Prepared, lo: int, hi: int, dt: float) -> None:
+    """The reference's rows (x_d, xdot_d, xddot_d) of samples lo..hi for the kernel: the
+    same ``full(i dt)`` floats the Python loop takes, one chunk at a time (bounded memory)."""
+    full = prep.track.full
+    rows = np.array([full(i * dt) for i in range(lo, hi + 1)], dtype=np.float64)
+    if rows.shape != (hi - lo + 1, 6):  # pragma: no cover - a Trajectory gives 6 floats
+        raise ValueError(f"compiled step: the reference gave rows of shape {rows.shape}")
+    prep.ref_rows[0] = rows
+    prep.pp[PP.ref] = rows.ctypes.data
+    prep.ip[IP.ref0] = lo
 
 
 def ready(wait: bool) -> str | None:
@@ -428,7 +453,10 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
     pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
     ip[IP.stop_at] = buf.commit(0)
     ip[IP.i] = ip[IP.resume] = 0
+    track = prep.track
     while True:
+        if track is not None:  # the rows the kernel reads up to its next stop
+            _fill_reference(prep, int(ip[IP.i]), min(int(ip[IP.stop_at]), steps), dt)
         code = run(pp_a, ip_a, fp_a)
         i = int(ip[IP.i])
         t = end.t = i * dt
@@ -459,8 +487,10 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
         if code == LAW_FAIL:  # the reference raises it (det M = 0)
             end.samples = i
             s = view.state()
-            controller.law_floats(*x.tolist(), s.M.tolist(), s.J.tolist(), s.bias.tolist(),
-                                  *st[0:4].tolist())
+            r = (0.0,) * 6 if track is None else track.full(t)
+            controller.track_floats(x[0] - r[0], x[1] - r[1], x[2] - r[2], x[3] - r[3],
+                                    *r[2:], s.M.tolist(), s.J.tolist(), s.bias.tolist(),
+                                    *st[0:4].tolist())
             raise RuntimeError(f"compiled step: the law at t = {t:.4f} s did not fail")
         if code == TAU_BAD:
             end.samples = i + 1

@@ -39,6 +39,7 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     snap_src: int
     anchor_rows: int
     anchor_src: int
+    ref: int  # tracking: the reference's rows (x_d, xdot_d, xddot_d) from sample ip[ref0] on
 
 
 class _IP(NamedTuple):  # its integers
@@ -54,6 +55,8 @@ class _IP(NamedTuple):  # its integers
     ncols: int
     snap_w: int
     anchor_w: int
+    track: int  # 1: a reference (the law sees X - x_d and gets xdot_d, xddot_d)
+    ref0: int  # the sample of the reference's first row
 
 
 class _FP(NamedTuple):  # its floats

@@ -193,7 +193,10 @@ P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (``ip[I.resume]``: its row is written, go on after the
     commit) until a stop or the row of ``ip[I.stop_at]``; returns the code, the sample is
-    left in ``ip[I.i]``. ``st``: [Chat (4), x (4), cond, Chat' (4), tau (k), J (2 k)]."""
+    left in ``ip[I.i]``. ``st``: [Chat (4), x (4), cond, Chat' (4), tau (k), J (2 k)] (x the
+    true state: the hidden force acts on it). With ``ip[I.track]`` the law and the row get
+    X - x_d and the reference's xdot_d, xddot_d from ``ref`` (6 floats a sample, from sample
+    ``ip[I.ref0]`` on; the caller fills them up to ``stop_at`` before each call)."""
     pp = _i64p(pp_addr)
     ip = _i64p(ip_addr)
     fp = _f64p(fp_addr)
@@ -205,6 +208,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     Cw, table, st = _f64p(pp[P.Cw]), _f64p(pp[P.table]), _f64p(pp[P.st])
     snap_rows, snap_src = _f64p(pp[P.snap_rows]), _f64p(pp[P.snap_src])
     anchor_rows, anchor_src = _f64p(pp[P.anchor_rows]), _f64p(pp[P.anchor_src])
+    ref = _f64p(pp[P.ref])
+    track, ref0 = ip[I.track] != 0, ip[I.ref0]
     i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume] != 0, ip[I.steps]
     warn0, has_w, every = ip[I.warn0], ip[I.has_w] != 0, ip[I.every]
     nw, wstride, ncols = ip[I.nw], ip[I.wstride], ip[I.ncols]
@@ -238,9 +243,18 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if not math.isfinite(ss) or math.sqrt(ss) > limit:
                     ip[I.i] = i
                     return c.DIVERGED
+            vdx = vdy = adx = ady = 0.0
+            if track:  # the error state, logged: X = x - x_d (st keeps the true x)
+                q = 6 * (i - ref0)
+                x1x -= ref[q]
+                x1y -= ref[q + 1]
+                x2x -= ref[q + 2]
+                x2y -= ref[q + 3]
+                vdx, vdy, adx, ady = ref[q + 2], ref[q + 3], ref[q + 4], ref[q + 5]
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
-                x1x, x1y, x2x, x2y, m00, m01, m11, J, bx, by, h11, h12, h21, h22, lp, tau)
+                x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                h11, h12, h21, h22, lp, tau)
             if not ok:
                 ip[I.i] = i
                 return c.LAW_FAIL

@@ -1,7 +1,7 @@
 """The task-space law of :class:`~clfadapt.taskspace.controller.TaskSpaceController`, in the
 form :mod:`clfadapt.sim.compiled_kernel` compiles (numba, ``error_model="numpy"``).
 
-The readable reference is ``TaskSpaceController.law_floats``; :func:`law` is the same
+The readable reference is ``TaskSpaceLaw.track_floats``; :func:`law` is the same
 arithmetic, term by term and in the same order (so the same bits: ``math.hypot`` is CPython's
 own algorithm, reproduced by :func:`py_hypot`), on a flat parameter vector instead of the
 controller's attributes, and on pointers (``J[2 j + c]``, ``lp[i]``: a C pointer in the
@@ -19,16 +19,17 @@ compiled code, any indexable in Python):
 ``LP_FRICTION``        0 no compensation, 1 the exact robust cover, 2 the boundary layer
 ``LP_VEPS``, ``LP_BL2``  the friction's v_eps [rad/s] and 2 eps [m] of the boundary layer
 ``LP_K``               k, the number of actuators
+``LP_FF``              1 with the feedforward (tracking) form, 0 Proposition 1's
 ``LP_VEC``  3 k        from here on: the bound (k), Coulomb (k), viscous (k)
 =====================  =======================================================================
 
 A new feature is a new slot (or flag) here, its packing in :func:`pack_law` and its term in
-:func:`law`, in the same place as in ``law_floats``. :func:`pack_law` refuses a controller it
+:func:`law`, in the same place as in ``track_floats``. :func:`pack_law` refuses a controller it
 cannot reproduce (:class:`Unsupported`, with the reason the loop's note gives).
 
 This module imports no numba: the functions are plain Python source that the kernel module
 jits (:data:`COMPILED` names them), so a run that loads the cached kernel never imports it.
-No division here can be by zero where ``law_floats`` does not raise (``det == 0`` is
+No division here can be by zero where ``track_floats`` does not raise (``det == 0`` is
 returned as ``ok = False``): the compiled code has no Python exceptions.
 """
 
@@ -50,7 +51,8 @@ COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
-LP_VEC = 49
+LP_FF = 49
+LP_VEC = 50
 
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
@@ -60,7 +62,7 @@ class Unsupported(Exception):
 
 
 def pack_law(controller: object, k: int) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (49 + 3k,).
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (50 + 3k,).
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -72,8 +74,7 @@ def pack_law(controller: object, k: int) -> np.ndarray:
         raise Unsupported(f"the controller {type(controller).__name__}")
     c = controller
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
-    for on, what in ((c.feedforward, "the feedforward form (--reference)"),
-                     (c._eff is not None or c._stuck is not None, "a health vector"),
+    for on, what in ((c._eff is not None or c._stuck is not None, "a health vector"),
                      (c.bound is not None, "the bounded law"),
                      (c._rates is not None, "an adapt guard"),
                      (c.disturbance is not None, "the disturbance feedforward")):
@@ -89,6 +90,7 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     lp[LP_GI:LP_GI + 4] = c._Gif
     lp[LP_ROBUST] = _ROBUST_CODE[c.robust]
     lp[LP_K] = k
+    lp[LP_FF] = 1.0 if c.feedforward else 0.0
     bound = c._bound
     if bound is not None:
         if bound.is_scalar:
@@ -194,13 +196,14 @@ def py_hypot(a: float, b: float) -> float:
     return pre * (h / scale)
 
 
-def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, m22: float,
-        J: Any, bx: float, by: float, c11: float, c12: float, c21: float, c22: float,
-        lp: Any, tau: Any) -> tuple:
-    """``law_floats`` compiled: writes tau (k,) [N m] and returns
-    (d11, d12, d21, d22, V, a, beta, saturated, ok); M = [[m11, m12], [m12, m22]] (kg),
-    J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is False where ``law_floats`` raises
-    (det M = 0): the caller lets the reference raise it."""
+def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, adx: float,
+        ady: float, m11: float, m12: float, m22: float, J: Any, bx: float, by: float,
+        c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any) -> tuple:
+    """``track_floats`` compiled: writes tau (k,) [N m] and returns
+    (d11, d12, d21, d22, V, a, beta, saturated, ok) at the error state X for the reference
+    velocity (vdx, vdy) [m/s] and acceleration (adx, ady) [m/s^2] (zero: regulation);
+    M = [[m11, m12], [m12, m22]] (kg), J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is
+    False where ``track_floats`` raises (det M = 0): the caller lets the reference raise it."""
     k = int(lp[LP_K])
     v0 = 2.0 * (lp[0] * x1x + lp[1] * x1y + lp[2] * x2x + lp[3] * x2y)  # V_x = 2 P X
     v1 = 2.0 * (lp[4] * x1x + lp[5] * x1y + lp[6] * x2x + lp[7] * x2y)
@@ -212,10 +215,20 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
         return 0.0, 0.0, 0.0, 0.0, V, 0.0, 0.0, False, False
     w1 = (m22 * v2 - m12 * v3) / det  # w = M^-1 v2 = (L_e V)^T
     w2 = (m11 * v3 - m12 * v2) / det
-    fx = -bx  # known task-space force
-    fy = -by
+    ff = lp[LP_FF] != 0.0
+    ux = x2x + vdx  # u = xdot, the regressor of C (X2 in regulation)
+    uy = x2y + vdy
+    if ff:  # F_ff = M xdd_d + bias + Chat u (+ J^T f_nom in the loop)
+        fx = m11 * adx + m12 * ady + bx + c11 * ux + c12 * uy
+        fy = m12 * adx + m22 * ady + by + c21 * ux + c22 * uy
+    else:  # the known force -bias - J^T f_nom
+        fx = -bx
+        fy = -by
     beta = 0.0
     rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
+    g11 = 0.0  # J^T J (the feedforward's allocation)
+    g12 = 0.0
+    g22 = 0.0
     friction = lp[LP_FRICTION]
     v_eps = lp[LP_VEPS]
     bl2 = lp[LP_BL2]
@@ -225,31 +238,56 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
         jx = J[2 * j]
         jy = J[2 * j + 1]
         g = jx * w1 + jy * w2
+        g11 += jx * jx
+        g12 += jx * jy
+        g22 += jy * jy
         tau[j] = g
         beta += g * g
         if friction != 0.0:
             fc = lp[fc0 + j]
-            qd = jx * x2x + jy * x2y
+            qd = jx * ux + jy * uy
             th = math.tanh(qd / v_eps)
             t = fc * th + lp[vi0 + j] * qd
-            fx -= jx * t
-            fy -= jy * t
+            if ff:
+                fx += jx * t
+                fy += jy * t
+            else:
+                fx -= jx * t
+                fy -= jy * t
             if friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
                 e = bl2 * py_hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
                 if e > 0.0:
                     rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
             else:
                 rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
-    a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
-    a -= w1 * (c11 * x2x + c12 * x2y) + w2 * (c21 * x2x + c22 * x2y)  # L_{Chat} V
     robust = lp[LP_ROBUST]
-    if robust == 1.0:
-        u1 = w1 * x2x
-        u2 = w2 * x2y
-        a += (lp[LP_N] * (u1 if u1 >= 0.0 else -u1) + lp[LP_N + 1] * (u2 if u2 >= 0.0 else -u2)
-              + rho_f)
-    elif robust == 2.0:
-        a += lp[LP_N] * w1 * x2x + lp[LP_N + 1] * w2 * x2y
+    has_ff = False
+    y1 = 0.0
+    y2 = 0.0
+    if ff:  # tracking: the known force and Chat u cancelled by a minimum-norm feedforward
+        gdet = g11 * g22 - g12 * g12
+        if gdet > 0.0:
+            has_ff = True
+            y1 = (g22 * fx - g12 * fy) / gdet
+            y2 = (g11 * fy - g12 * fx) / gdet
+        a = v0 * x2x + v1 * x2y  # L_f V, f = (X2 ; 0)
+        if robust == 1.0:
+            u1 = w1 * ux
+            u2 = w2 * uy
+            a += (lp[LP_N] * (u1 if u1 >= 0.0 else -u1)
+                  + lp[LP_N + 1] * (u2 if u2 >= 0.0 else -u2) + rho_f)
+        elif robust == 2.0:
+            a += lp[LP_N] * (w1 * ux) + lp[LP_N + 1] * (w2 * uy)
+    else:  # Proposition 1: the known terms in the drift
+        a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
+        a -= w1 * (c11 * ux + c12 * uy) + w2 * (c21 * ux + c22 * uy)  # L_{Chat} V
+        if robust == 1.0:
+            u1 = w1 * ux
+            u2 = w2 * uy
+            a += (lp[LP_N] * (u1 if u1 >= 0.0 else -u1)
+                  + lp[LP_N + 1] * (u2 if u2 >= 0.0 else -u2) + rho_f)
+        elif robust == 2.0:
+            a += lp[LP_N] * w1 * ux + lp[LP_N + 1] * w2 * uy
     if lp[LP_HAS_B] != 0.0:  # paper-B margin V_x B X = 2 X^T P B X
         q = LP_PB
         s0 = lp[q] * x1x + lp[q + 1] * x1y + lp[q + 2] * x2x + lp[q + 3] * x2y
@@ -265,6 +303,9 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
     p = -p
     for j in range(k):
         tau[j] = p * tau[j]  # -p_s L_g V
+    if has_ff:
+        for j in range(k):  # tau_ff + tau_fb, tau_ff = J (J^T J)^-1 F_ff
+            tau[j] = (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
     saturated = False
     bound = lp[LP_BOUND]
     if bound != 0.0:  # TorqueBound.scale: max() keeps the first of equals, as Python's
@@ -281,9 +322,9 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, m11: float, m12: float, 
             for j in range(k):
                 tau[j] = tau[j] / ratio
             saturated = True
-    r1 = -(lp[LP_G] * w1 + lp[LP_G + 1] * w2)  # r = -Gamma w
+    r1 = -(lp[LP_G] * w1 + lp[LP_G + 1] * w2)  # r = -Gamma w; Chat' = r u^T
     r2 = -(lp[LP_G + 2] * w1 + lp[LP_G + 3] * w2)
-    return r1 * x2x, r1 * x2y, r2 * x2x, r2 * x2y, V, a, beta, saturated, True
+    return r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True
 
 
 def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: Any,
