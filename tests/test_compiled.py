@@ -1,7 +1,8 @@
 """The compiled step (clfadapt.sim.compiled) against the Python loop, its reference: the same
 rows (X1 to 1e-9 m at every sample), statuses, times and messages, on the paper's cases, on
 50 random sweep-like cases with and without each feature it takes, at stops of every kind;
-the fallback notes; CPython's hypot."""
+tracking (the feedforward form with a reference) on each reference shape and 10 random
+cases, bit for bit; the fallback notes; CPython's hypot; the cache key."""
 
 from __future__ import annotations
 
@@ -209,14 +210,15 @@ def test_what_it_does_not_take_falls_back_with_a_note() -> None:
 
 
 @pytest.mark.parametrize(("kw", "what"), [
-    ({"feedforward": True}, "the feedforward form"), ({"bound": 0.3}, "the bounded law"),
+    ({"bound": 0.3}, "the bounded law"),
     ({"effectiveness": (1.0, 0.0, 1.0)}, "a health vector"),
     ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
 def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
     from clfadapt.taskspace.law import TaskSpaceLaw
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
 
-    pack_law(TaskSpaceLaw(), 3)  # Proposition 1 is
+    pack_law(TaskSpaceLaw(), 3)  # Proposition 1 is, and the feedforward form
+    assert pack_law(TaskSpaceLaw(feedforward=True), 3)[49] == 1.0 != pack_law(TaskSpaceLaw(), 3)[49]
     with pytest.raises(Unsupported, match=what):
         pack_law(TaskSpaceLaw(**kw), 3)
 
@@ -282,3 +284,132 @@ def test_sweep_batch_on_the_manipulator_equals_the_pool() -> None:
     got = sweep_batch.run_batch_chunk(cfg, items)
     assert got == ref and len(got) == 3
     assert {r["status"] for r in ref} == {"completed"}
+
+
+def _same_bits(py: Any, cc: Any) -> None:
+    """The two runs are the same bits (x, Chat, tau, W, status and message)."""
+    _same(py, cc)
+    for name in ("x", "c_hat", "tau", "V", "a", "beta"):
+        assert np.array_equal(getattr(cc, name), getattr(py, name)), name
+    assert np.array_equal(cc.W, py.W, equal_nan=True)
+
+
+@pytest.mark.parametrize("ref", ["circle:0.02,1", "lissajous:0.02,0.015,1,2",
+                                 "minjerk:0.03,-0.02,0.5"])
+def test_tracking_runs_alike(ref: str) -> None:
+    sc = Scenario(plant="manipulator", duration=1.0, reference=ref,
+                  x0=np.array([0.004, -0.003, 0.0, 0.0]))
+    py, cc = _pair(sc, chunk=293)  # several chunks: the reference is filled chunk by chunk
+    assert py.status == "completed" and py.meta["reference"] == ref
+    _same_bits(py, cc)
+    x_ref = cc.extras["x_ref"]
+    assert np.max(np.abs(x_ref[:, :2])) > 0.01  # it moved: the error is not the state
+    assert not np.allclose(cc.x[:, :2] + x_ref[:, :2], cc.x[:, :2], atol=1e-3)
+    assert np.max(np.abs(cc.x[:, :2])) < 8e-3  # and it followed (x0's error is 5 mm)
+
+
+def _random_reference(rng: np.random.Generator) -> str:
+    kind = rng.integers(3)
+    if kind == 0:
+        return f"circle:{rng.uniform(0.005, 0.03):.4f},{rng.uniform(0.3, 2.0):.3f}"
+    if kind == 1:
+        a = rng.uniform(0.005, 0.025, 2)
+        f = rng.uniform(0.3, 2.0, 2)
+        return f"lissajous:{a[0]:.4f},{a[1]:.4f},{f[0]:.3f},{f[1]:.3f}"
+    d = rng.uniform(-0.03, 0.03, 2)
+    return f"minjerk:{d[0]:.4f},{d[1]:.4f},{rng.uniform(0.2, 0.8):.3f}"
+
+
+def test_ten_random_tracking_cases() -> None:
+    """Random C, delta, x0, Gamma, law, robust term, bound, friction, boundary layer and NaN
+    fault (as the regulation cases) with a random reference: the same bits."""
+    rng = np.random.default_rng(4242)
+    shapes = set()
+    for _ in range(10):
+        ref = _random_reference(rng)
+        sc = Scenario(**{**_random_case(rng).__dict__, "reference": ref, "duration": 0.5})
+        py, cc = _pair(sc)
+        _same_bits(py, cc)
+        shapes.add(ref.split(":")[0])
+    assert shapes == {"circle", "lissajous", "minjerk"}
+
+
+def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
+                              noise=(1e-4, 1e-3)), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take a sensor stage "
+                                "(--noise, --encoder) yet)")
+    assert res.completed
+
+
+def test_a_plain_reference_is_not_compiled() -> None:
+    """A Reference without the acceleration (not a Trajectory): the Python loop, with why."""
+    from clfadapt.sim.stages import HiddenForce, Reference, Stages
+
+    class Still(Reference):
+        def at(self, t: float) -> tuple[float, float, float, float]:
+            return 0.0, 0.0, 0.0, 0.0
+
+    sc = Scenario(plant="manipulator", duration=0.02)
+    stages = Stages(plant=HiddenForce(sc.c_true(), sc.delta_profile(), math.inf),
+                    reference=Still())
+    res = run_engine(sc, stages=stages, compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the reference Still "
+                                "(a Trajectory is taken) yet)")
+
+
+def test_the_tracking_command_runs_compiled_and_says_so() -> None:
+    import io
+
+    from clfadapt.run.runner import Outputs, run_case
+
+    text = io.StringIO()
+    res, code = run_case(Scenario(plant="manipulator", duration=0.2, reference="circle:0.02,1"),
+                         Outputs(), stdout=text, stderr=io.StringIO())
+    assert code == 0 and res.meta["loop"] == "compiled"
+    rows = [line.split() for line in text.getvalue().splitlines()]
+    assert ["loop", "compiled"] in [r[:2] for r in rows if r[:1] == ["loop"]], text.getvalue()
+
+
+def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
+    from clfadapt.experiments import sweep, sweep_batch
+
+    cfg = sweep.make_config("manipulator", duration=0.3, reference="circle:0.01,1")
+    items = list(enumerate(sweep.case_seeds(5, 2)))
+    ref = sweep.run_chunk(cfg, items)
+    got = sweep_batch.run_batch_chunk(cfg, items)
+    assert got == ref and len(got) == 2
+    _, cc = sweep.simulate_case(*items[0], cfg, compiled="wait")
+    assert cc is not None and cc.meta["loop"] == "compiled" and "reference" in cc.meta
+
+
+def test_the_cache_key_follows_every_kernel_source(tmp_path: Any,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kernel built from other sources is never loaded: the key hashes each file the kernel
+    is compiled from (the law, the kernel, the ABI), and those are all of them."""
+    import importlib.util
+    import os
+    import shutil
+
+    here = os.path.dirname(compiled.__file__)
+    srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
+    mods = {importlib.util.find_spec(f"clfadapt.{m}").origin
+            for m in ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")}
+    assert srcs == {os.path.normpath(m) for m in mods}
+    (tmp_path / "sim").mkdir()
+    (tmp_path / "taskspace").mkdir()
+    for rel in compiled.KERNEL_SOURCES:
+        shutil.copy(os.path.join(here, rel), os.path.normpath(tmp_path / "sim" / rel))
+    real = compiled._key()
+    monkeypatch.setattr(compiled, "__file__", str(tmp_path / "sim" / "compiled.py"))
+    key = compiled._key()
+    assert key == real  # the copies are read, and hash as the package's own files
+    for rel in compiled.KERNEL_SOURCES:
+        path = os.path.normpath(tmp_path / "sim" / rel)
+        body = open(path).read()
+        with open(path, "w") as fh:
+            fh.write(body + "#\n")  # one byte more
+        assert compiled._key() != key, rel
+        with open(path, "w") as fh:
+            fh.write(body)
+        assert compiled._key() == key

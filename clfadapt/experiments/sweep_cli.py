@@ -213,9 +213,10 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
             parse_reference(args.reference)
         except ClfadaptError as exc:
             raise ArgError(str(exc)) from None
-        if args.batch:
+        if args.batch and args.plant == "ode":
             raise ArgError("--batch runs the ode plant's regulation loop; --reference runs on "
-                           "the process pool or Dask")
+                           "the process pool or Dask (or --batch on the manipulator: the "
+                           "compiled step tracks)")
         extra["reference"] = args.reference
     force = args.force
     try:  # the outputs, before any case runs

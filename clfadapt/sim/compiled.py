@@ -455,8 +455,10 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
     ip[IP.i] = ip[IP.resume] = 0
     track = prep.track
     while True:
-        if track is not None:  # the rows the kernel reads up to its next stop
-            _fill_reference(prep, int(ip[IP.i]), min(int(ip[IP.stop_at]), steps), dt)
+        if track is not None:  # the rows the kernel reads up to its next stop (a commit
+            i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # due at or before a resumed row
+            ahead = stop > i or (stop == i and not ip[IP.resume])  # is none: to the end)
+            _fill_reference(prep, i, min(stop, steps) if ahead else steps, dt)
         code = run(pp_a, ip_a, fp_a)
         i = int(ip[IP.i])
         t = end.t = i * dt
