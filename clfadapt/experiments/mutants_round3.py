@@ -1,7 +1,8 @@
 """The third mutant list: one-line bugs in the modules the one-law unification brought
 (``taskspace/law.py`` beyond the retargeted first-round ones, ``io/metrics.py``,
 ``sim/estimator_stage.py``, ``taskspace/estimator.py``, the run layer's builder in
-``run/scenarios.py`` and ``run/imperfections.py``), each run against its own fast killers.
+``run/scenarios.py`` and ``run/imperfections.py``, the compiled law's feedforward form in
+``taskspace/law_compiled.py``), each run against its own fast killers.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` like
 :mod:`clfadapt.experiments.mutants_modules`; a snippet must occur exactly once in its file
@@ -20,10 +21,24 @@ _MET = (_T + "test_summary_modes.py",)
 _STAGE = (_T + "test_estimator_stage.py",)
 _KF = (_T + "test_estimator.py",)
 _RUN = (_T + "test_estimator_stage.py", _T + "test_cli_realism.py")
+_LAWC = _C + "taskspace/law_compiled.py"
+_COMP = (_T + "test_compiled.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
 ROUND3_MUTANTS: tuple[Row, ...] = (
+    # == taskspace/law_compiled.py: the feedforward (tracking) form (rebuilds the kernel) ==
+    ("lc-ff-alloc-sign", _LAWC,
+     "            y2 = (g11 * fy - g12 * fx) / gdet\n",
+     "            y2 = (g11 * fy + g12 * fx) / gdet\n", _COMP,
+     "the compiled feedforward's (J^T J)^-1 with its off-diagonal sign flipped in y2"),
+    ("lc-ff-friction-sign", _LAWC,
+     "                fx += jx * t\n", "                fx -= jx * t\n", _COMP,
+     "the compiled feedforward subtracts the nominal friction in x instead of adding it"),
+    ("lc-ff-regressor-x2", _LAWC,
+     "return r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True",
+     "return r1 * x2x, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True", _COMP,
+     "the compiled Chat'_11 with the regression X2 (regulation's) instead of xdot = X2 + xdot_d"),
     # == taskspace/law.py: the disturbance feedforward, the stuck term, the ball, the guard ==
     ("law-dob-sign", _LAWF,
      "            fdx = -(m11 * dhx + m12 * dhy)\n", "            fdx = (m11 * dhx + m12 * dhy)\n",
@@ -91,8 +106,10 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        self.ay = (m11 * fy + m21 * fx) / det\n",
      _STAGE, "a = M^-1 F_pred with the wrong off-diagonal sign in y"),
     ("stage-model-ignored", _C + "sim/estimator_stage.py",
-     "            self._pf = pf if pf is not None and getattr(controller, \"keep_mismatch\", False) \\\n",
-     "            self._pf = pf if False and getattr(controller, \"keep_mismatch\", False) \\\n", _STAGE,
+     "            self._pf = pf if pf is not None and getattr(controller, "
+     "\"keep_mismatch\", False) \\\n",
+     "            self._pf = pf if False and getattr(controller, \"keep_mismatch\", False) "
+     "\\\n", _STAGE,
      "the CLF law's model (friction, Chat, health) left out: the rigid-body prediction only"),
     ("stage-residual-M-dropped", _C + "sim/estimator_stage.py",
      "        return m11 * dx + m12 * dy, m21 * dx + m22 * dy\n", "        return dx, dy\n",
