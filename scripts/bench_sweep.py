@@ -5,6 +5,8 @@ Usage::
     python scripts/bench_sweep.py [--plant ode|manipulator] [--n-batch N] [--n-single N]
                                   [--n-peer 3] [--seed 0] [--workers K] [--duration 20]
                                   [--dt 1e-3] [--json PATH]
+    python scripts/bench_sweep.py --plant manipulator --reference circle:0.02,0.5
+                                  [--duration 20] [--json PATH]
 
 What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`
 (ode: 8192 batched cases, 20 single ones by default). The JSON has ``batched_runs_per_min``,
@@ -13,6 +15,10 @@ extra ``[control]``), and the details. ``--plant manipulator``
 (:mod:`clfadapt.experiments.bench_manipulator`; 40 batched, 6 single cases by default):
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
 ``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``.
+``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare
+``mj_step`` instead, compiled and Python side by side
+(:func:`clfadapt.experiments.bench_manipulator.run_tracking`): ``over_bare_step``,
+``compiled_over_python``, ``max_x1_error_m``.
 """
 
 from __future__ import annotations
@@ -50,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=_positive(int), default=None)
     p.add_argument("--duration", type=_positive(float), default=20.0)
     p.add_argument("--dt", type=_positive(float), default=1e-3)
+    p.add_argument("--reference", default=None, metavar="SPEC",
+                   help="manipulator: time a tracking run's loop (circle:R,F, ...)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH")
     p.add_argument("--force", action="store_true",
                    help="replace an existing --json that is not JSON")
@@ -59,11 +67,32 @@ def main(argv: list[str] | None = None) -> int:
     if not check_cli("bench_sweep.py", [("--json", args.json)], force=args.force,
                      kinds={"--json": "json"}):
         return 2
+    if args.reference is not None:
+        return _tracking(args)
     from clfadapt.experiments import bench_sweep
 
     rep = bench_sweep.run_any(args.plant, args.n_batch, args.n_single, args.n_peer, args.seed,
                               args.workers, args.duration, args.dt, out=sys.stdout)
     print(bench_sweep.format_any(rep))
+    if args.json is not None:
+        write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
+    return 0
+
+
+def _tracking(args: argparse.Namespace) -> int:
+    from clfadapt.errors import ClfadaptError
+    from clfadapt.experiments import bench_manipulator
+    from clfadapt.io.outputs import write_text
+    from clfadapt.sim.references import parse_reference
+
+    try:
+        if parse_reference(args.reference) is None or args.plant != "manipulator":
+            raise ClfadaptError("--reference needs --plant manipulator and a trajectory")
+    except ClfadaptError as exc:
+        print(f"bench_sweep.py: error: {exc}", file=sys.stderr)
+        return 2
+    rep = bench_manipulator.run_tracking(args.reference, args.duration, args.dt, out=sys.stdout)
+    print(bench_manipulator.format_tracking(rep))
     if args.json is not None:
         write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
     return 0

@@ -38,7 +38,7 @@ import numpy as np
 
 from clfadapt.experiments import sweep, sweep_scale
 
-__all__ = ["bare_steps", "format_report", "run_bench"]
+__all__ = ["bare_steps", "format_report", "format_tracking", "run_bench", "run_tracking"]
 
 _BARE = """
 import sys, mujoco
@@ -52,6 +52,17 @@ import sys
 from clfadapt.run.scenarios import Scenario, run_engine
 res = run_engine(Scenario(plant="manipulator", duration=float(sys.argv[1])), compiled=True)
 assert res.meta["loop"] == "compiled", res.meta["loop"]
+"""
+
+_TRACK = """
+import sys
+from clfadapt.run.scenarios import Scenario, run_engine
+how = sys.argv[3]
+sc = Scenario(plant="manipulator", duration=float(sys.argv[1]),
+              reference=None if sys.argv[2] == "point" else sys.argv[2])
+res = run_engine(sc, compiled=how == "compiled")
+assert res.meta.get("loop") == ("compiled" if how == "compiled" else None), res.meta.get("loop")
+assert res.status == "completed", res.message
 """
 
 
@@ -89,9 +100,9 @@ def _bare_pool(cfg: sweep.Config, n: int, seed: int, workers: int) -> float:
     return time.perf_counter() - t0
 
 
-def _cpu_of(code: str, arg: str, env: dict[str, str] | None = None) -> float:
-    """CPU seconds (user + system) of a whole child process running ``code``."""
-    p = subprocess.Popen([sys.executable, "-c", code, arg], env=env)
+def _cpu_of(code: str, *args: str, env: dict[str, str] | None = None) -> float:
+    """CPU seconds (user + system) of a whole child process running ``code`` with ``args``."""
+    p = subprocess.Popen([sys.executable, "-c", code, *args], env=env)
     _, status, ru = os.wait4(p.pid, 0)
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
@@ -271,3 +282,78 @@ def format_report(rep: dict[str, Any]) -> str:
         f"sims/paper.py --plant manipulator --no-record: Python loop {w['python']:.2f} s, "
         f"compiled {w['compiled']:.2f} s, first run with no kernel built {w['first']:.2f} s",
     ])
+
+
+def run_tracking(reference: str, duration: float = 20.0, dt: float = 1e-3, rounds: int = 3,
+                 long_factor: int = 10, check_s: float = 2.0,
+                 out: TextIO | None = None) -> dict[str, Any]:
+    """A tracking run's closed loop over a bare ``mj_step``, side by side, whole processes
+    (``bench_sweep.py --plant manipulator --reference SPEC``): per round, the compiled and the
+    Python loop tracking ``reference``, the compiled regulation run (the default scenario) and
+    the bare step, each at ``duration`` and ``long_factor`` times it; the per-step cost is the
+    slope of the process CPU time (startup, the path check and the kernel's load cancel). Also
+    the largest |X1| difference of the two loops over a ``check_s`` run, every sample."""
+    from clfadapt.run.scenarios import Scenario, run_engine
+    from clfadapt.sim import compiled
+
+    def say(text: str) -> None:
+        if out is not None:
+            print(text, file=out, flush=True)
+
+    if abs(dt - 1e-3) > 1e-15:
+        raise ValueError("the tracking bench runs the scenario's dt of 1 ms")
+    why = compiled.available() or compiled.ready(wait=True)
+    if why is not None:
+        raise RuntimeError(f"no compiled step here: {why}")
+    load0 = _load()
+    sc = Scenario(plant="manipulator", duration=check_s, reference=reference)
+    py, cc = run_engine(sc), run_engine(sc, compiled="wait")
+    if cc.meta.get("loop") != "compiled":
+        raise RuntimeError(f"the tracking run did not run compiled: {cc.meta.get('loop')}")
+    same = (py.status, py.message, len(py.t)) == (cc.status, cc.message, len(cc.t))
+    max_err = float(np.max(np.abs(py.x[:, :2] - cc.x[:, :2]))) if same else math.inf
+    bits = bool(same and np.array_equal(py.x, cc.x) and np.array_equal(py.tau, cc.tau))
+    say(f"{reference}, {check_s:g} s: max |X1| difference {max_err:.1e} m, same bits {bits}")
+    short, long = duration, duration * long_factor
+    runs = {"compiled": (_TRACK, reference, "compiled"), "python": (_TRACK, reference, "python"),
+            "regulation_compiled": (_TRACK, "point", "compiled"), "bare": (_BARE,)}
+    per: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(rounds):
+        for name, (code, *rest) in runs.items():
+            cpu = []
+            for T in (short, long):
+                first = str(round(T / dt)) if name == "bare" else str(T)
+                cpu.append(_cpu_of(code, first, *rest))
+            per[name].append((cpu[1] - cpu[0]) / (round(long / dt) - round(short / dt)))
+    ratio = {name: [v / b for v, b in zip(per[name], per["bare"], strict=True)]
+             for name in runs if name != "bare"}
+    say("per step over bare mj_step (median of " + str(rounds) + "): " + ", ".join(
+        f"{name} {float(np.median(r)):.2f}x" for name, r in ratio.items()))
+    return {
+        "plant": "manipulator", "reference": reference, "duration_s": duration, "dt_s": dt,
+        "long_factor": long_factor, "rounds": rounds,
+        "step_us": {name: [1e6 * v for v in vals] for name, vals in per.items()},
+        "over_bare_step": {name: float(np.median(r)) for name, r in ratio.items()},
+        "over_bare_step_rounds": ratio,
+        "compiled_over_python": float(np.median(per["python"]) / np.median(per["compiled"])),
+        "max_x1_error_m": max_err, "same_bits": bits, "check_s": check_s,
+        "load_avg_before": load0, "load_avg_after": _load(),
+    }
+
+
+def format_tracking(rep: dict[str, Any]) -> str:
+    """The table of :func:`run_tracking`."""
+    us, over = rep["step_us"], rep["over_bare_step"]
+    rows = [f"tracking {rep['reference']} on the manipulator, {rep['duration_s']:g}-s and "
+            f"{rep['duration_s'] * rep['long_factor']:g}-s runs, load average "
+            f"{rep['load_avg_before']:.2f} -> {rep['load_avg_after']:.2f}",
+            "| loop | us per step (best) | over bare mj_step (median) | rounds |",
+            "|---|---|---|---|"]
+    for name in ("compiled", "python", "regulation_compiled"):
+        rows.append(f"| {name} | {min(us[name]):.2f} | {over[name]:.2f}x | "
+                    + ", ".join(f"{r:.2f}" for r in rep["over_bare_step_rounds"][name]) + " |")
+    rows.append(f"| bare mj_step | {min(us['bare']):.2f} | 1 | |")
+    rows.append(f"compiled over Python: {rep['compiled_over_python']:.1f}x; max |X1| "
+                f"difference {rep['max_x1_error_m']:.1e} m over {rep['check_s']:g} s "
+                f"(same bits: {rep['same_bits']})")
+    return "\n".join(rows)
