@@ -47,3 +47,29 @@ def test_bench_report() -> None:
     assert sum(shares.values()) == pytest.approx(1.0)
     text = B.format_report(rep)
     assert "ratio batched / single" in text and "python-control" in text
+
+
+def test_tracking_bench_slopes_and_report(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The per-step costs are slopes of whole-process CPU (startup cancels): with children
+    whose CPU is startup + steps x a known cost, the ratios are those costs' ratios; the two
+    loops' runs over check_s are compared sample by sample."""
+    from clfadapt.experiments import bench_manipulator as BM
+
+    cost = {"compiled": 8e-6, "python": 40e-6, "point": 6e-6, "bare": 5e-6}  # [s per step]
+
+    def cpu_of(code: str, first: str, *rest: str, env: object = None) -> float:
+        if code == BM._BARE:
+            return 0.3 + int(first) * cost["bare"]
+        ref, how = rest
+        kind = "point" if ref == "point" else how
+        return 0.9 + round(float(first) / 1e-3) * cost[kind]
+
+    monkeypatch.setattr(BM, "_cpu_of", cpu_of)
+    rep = BM.run_tracking("circle:0.02,1", duration=0.5, rounds=2, long_factor=3, check_s=0.05)
+    assert rep["over_bare_step"]["compiled"] == pytest.approx(8 / 5)
+    assert rep["over_bare_step"]["python"] == pytest.approx(40 / 5)
+    assert rep["over_bare_step"]["regulation_compiled"] == pytest.approx(6 / 5)
+    assert rep["compiled_over_python"] == pytest.approx(5.0)
+    assert rep["max_x1_error_m"] == 0.0 and rep["same_bits"] is True
+    text = BM.format_tracking(rep)
+    assert "| compiled | 8.00 | 1.60x |" in text and "compiled over Python: 5.0x" in text
