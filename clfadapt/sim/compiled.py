@@ -36,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from itertools import chain
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -411,10 +412,10 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
 def _fill_reference(prep: Prepared, lo: int, hi: int, dt: float) -> None:
     """The reference's rows (x_d, xdot_d, xddot_d) of samples lo..hi for the kernel: the
     same ``full(i dt)`` floats the Python loop takes, one chunk at a time (bounded memory)."""
-    full = prep.track.full
-    rows = np.array([full(i * dt) for i in range(lo, hi + 1)], dtype=np.float64)
-    if rows.shape != (hi - lo + 1, 6):  # pragma: no cover - a Trajectory gives 6 floats
-        raise ValueError(f"compiled step: the reference gave rows of shape {rows.shape}")
+    n = hi - lo + 1
+    times = [i * dt for i in range(lo, hi + 1)]
+    rows = np.fromiter(chain.from_iterable(map(prep.track.full, times)), np.float64,
+                       count=6 * n).reshape(n, 6)  # raises unless 6 floats a sample
     prep.ref_rows[0] = rows
     prep.pp[PP.ref] = rows.ctypes.data
     prep.ip[IP.ref0] = lo
