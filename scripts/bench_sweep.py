@@ -6,7 +6,7 @@ Usage::
                                   [--n-peer 3] [--seed 0] [--workers K] [--duration 20]
                                   [--dt 1e-3] [--json PATH]
     python scripts/bench_sweep.py --plant manipulator --reference circle:0.02,0.5
-                                  [--duration 20] [--json PATH]
+                                  [--duration 20] [--rounds 3] [--json PATH]
 
 What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`
 (ode: 8192 batched cases, 20 single ones by default). The JSON has ``batched_runs_per_min``,
@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dt", type=_positive(float), default=1e-3)
     p.add_argument("--reference", default=None, metavar="SPEC",
                    help="manipulator: time a tracking run's loop (circle:R,F, ...)")
+    p.add_argument("--rounds", type=_positive(int), default=3,
+                   help="with --reference: rounds of the side-by-side processes")
     p.add_argument("--json", type=Path, default=None, metavar="PATH")
     p.add_argument("--force", action="store_true",
                    help="replace an existing --json that is not JSON")
@@ -91,7 +93,8 @@ def _tracking(args: argparse.Namespace) -> int:
     except ClfadaptError as exc:
         print(f"bench_sweep.py: error: {exc}", file=sys.stderr)
         return 2
-    rep = bench_manipulator.run_tracking(args.reference, args.duration, args.dt, out=sys.stdout)
+    rep = bench_manipulator.run_tracking(args.reference, args.duration, args.dt, args.rounds,
+                                         out=sys.stdout)
     print(bench_manipulator.format_tracking(rep))
     if args.json is not None:
         write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
