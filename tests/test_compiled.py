@@ -413,3 +413,13 @@ def test_the_cache_key_follows_every_kernel_source(tmp_path: Any,
         with open(path, "w") as fh:
             fh.write(body)
         assert compiled._key() == key
+
+
+def test_the_sweep_cli_takes_batch_with_a_reference_on_the_manipulator_only() -> None:
+    from clfadapt.experiments import sweep_cli
+
+    args, cfg = sweep_cli.parse_args(["--plant", "manipulator", "--batch", "--reference",
+                                      "circle:0.01,1", "--n", "2"])
+    assert args.batch and cfg.reference == "circle:0.01,1"
+    with pytest.raises(sweep_cli.ArgError, match="ode plant's regulation loop"):
+        sweep_cli.parse_args(["--plant", "ode", "--batch", "--reference", "circle:0.1,1"])
