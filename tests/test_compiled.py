@@ -423,3 +423,16 @@ def test_the_sweep_cli_takes_batch_with_a_reference_on_the_manipulator_only() ->
     assert args.batch and cfg.reference == "circle:0.01,1"
     with pytest.raises(sweep_cli.ArgError, match="ode plant's regulation loop"):
         sweep_cli.parse_args(["--plant", "ode", "--batch", "--reference", "circle:0.1,1"])
+
+
+def test_the_feedforward_form_regulating_alike() -> None:
+    """The feedforward form without a reference (x_d = 0: the law gets zeros) is compiled too,
+    and differs from Proposition 1's run."""
+    from clfadapt.taskspace.law import TaskSpaceLaw
+
+    sc = Scenario(plant="manipulator", duration=0.3, x0=np.array([0.03, -0.02, 0.05, 0.0]))
+    gamma = sc.adaptation_gain()
+    py, cc = _pair(sc, controller=TaskSpaceLaw(feedforward=True, gamma=gamma))
+    _same_bits(py, cc)
+    _, prop1 = _pair(sc, controller=TaskSpaceLaw(gamma=gamma))
+    assert not np.array_equal(cc.tau, prop1.tau)

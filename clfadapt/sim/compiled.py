@@ -5,13 +5,15 @@ It is :func:`clfadapt.sim.engine_loop._steps` for the runs it supports (:func:`u
 says which), step for step and in the same order::
 
     mj_step1 -> the manipulator's task-space state (ManipulatorView._update's arithmetic)
-    -> cond(J) and divergence checks -> the law (clfadapt.taskspace.law_compiled) -> W
+    -> cond(J) and divergence checks -> [tracking: X = x - x_d] -> the law
+    (clfadapt.taskspace.law_compiled; xdot_d, xddot_d when tracking) -> W
     -> the geometry probe's rows -> one row of the Buffers table -> [chunk: back to Python]
     -> non-finite tau check -> the hidden force (C, delta(t), NaN fault) -> ctrl,
     qfrc_applied -> mj_step2 -> MuJoCo's warning counters -> Chat += dt Chat'
 
 It returns to Python at every chunk boundary of the table (where the Python loop commits:
-the probe's loop-closure check, the sink, the signals) and at every stop; the stop's message
+the probe's loop-closure check, the sink, the signals; a reference's rows for the next chunk,
+evaluated by its own ``full(t)`` as in the Python loop) and at every stop; the stop's message
 is then worded by the same Python code as in the Python loop (a singular configuration is
 raised by ``view.state()`` itself on the same engine state), so the statuses, the times and
 the messages are the Python loop's. Why this mechanism and what it measures:
