@@ -286,16 +286,16 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
                 rx, ry, rvx, rvy, rax, ray = full(t)
                 x1x, x1y, x2x, x2y = x1x - rx, x1y - ry, x2x - rvx, x2y - rvy  # logged: X
             e1x, e1y, e2x, e2y = e1x - rx, e1y - ry, e2x - rvx, e2y - rvy
+        if kernel is not None or track is not None:  # the engine's quantities as floats,
+            Ml, Jl, bl = cst.M.tolist(), cst.J.tolist(), cst.bias.tolist()  # once a step
         if kernel is not None:
             tau, d11, d12, d21, d22, V, a, beta, sat = kernel(
-                e1x, e1y, e2x, e2y, cst.M.tolist(), cst.J.tolist(), cst.bias.tolist(),
-                h11, h12, h21, h22,
+                e1x, e1y, e2x, e2y, Ml, Jl, bl, h11, h12, h21, h22,
             )
             W = float(W_fn(V, c_hat))
         elif track is not None:
             tau, d11, d12, d21, d22, V, a, beta, sat = track(
-                e1x, e1y, e2x, e2y, rvx, rvy, rax, ray, cst.M.tolist(), cst.J.tolist(),
-                cst.bias.tolist(), h11, h12, h21, h22,
+                e1x, e1y, e2x, e2y, rvx, rvy, rax, ray, Ml, Jl, bl, h11, h12, h21, h22,
             )
             W = float(W_fn(V, c_hat))
         else:
@@ -307,8 +307,9 @@ def _steps(view: TaskSpaceView, controller: Any, stages: Stages, buf: Buffers, p
             tau = _as_row(out.tau, (n_act,))
             V, a, beta, sat = float(out.V), float(out.a), float(out.beta), out.saturated
         if est is not None:  # the model's acceleration over the coming step
-            est_predict(controller, tau, cst.M.tolist(), cst.J.tolist(), cst.bias.tolist(),
-                        (h11, h12, h21, h22))
+            if kernel is None and track is None:
+                Ml, Jl, bl = cst.M.tolist(), cst.J.tolist(), cst.bias.tolist()
+            est_predict(controller, tau, Ml, Jl, bl, (h11, h12, h21, h22))
         if actuator is not None:
             tau = actuator.deliver(t, tau)
         if snap_rows is not None:
