@@ -46,7 +46,7 @@ def home() -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(home, sensor, n: int, *, seed: int = 0, v_amp: float = 0.02,
-        extra=None, noise: bool = True) -> tuple[ResidualDetector, list[float]]:
+        extra=None, noise: bool = True, det_kw=None) -> tuple[ResidualDetector, list[float]]:
     """A prescribed motion from rest, X2 = v_amp (sin 2t, sin 1.5t) [m/s] (the truth), the healthy
     unknown force -C X2 + delta X2 + a bounded 0.015 N wobble, plus ``extra(t)`` (2,) [N];
     the model predicts a_true - M^-1 F_unknown. The filter sees the sensor; the detector
@@ -54,7 +54,7 @@ def run(home, sensor, n: int, *, seed: int = 0, v_amp: float = 0.02,
     M, J = home
     noise_lvl, vel = sensor
     kf = TaskSpaceKalman(DT, noise_lvl, velocity_measured=vel)
-    det = noisy_detector(kf) if noise else ResidualDetector(DT)
+    det = noisy_detector(kf, **(det_kw or {})) if noise else ResidualDetector(DT)
     t = np.arange(n + 1) * DT
     v = v_amp * np.column_stack((np.sin(2 * t), np.sin(1.5 * t)))
     p = np.vstack((np.zeros(2), DT * np.cumsum(v[1:], axis=0)))

@@ -155,6 +155,9 @@ DETECT_LAG: int = 15
 view for this many samples)."""
 
 
+DETECT_IDENT_PERIOD: int = 2000
+"""Samples between restarts of each identified polygon (:mod:`clfadapt.taskspace.c_ident`)."""
+
 DETECT_FALSE_ALARMS_PER_HOUR: float = 1e-2
 """The stated false-alarm rate [1/h] the noise margin k is set for (at most one false alarm
 in 100 hours of healthy running; an upper bound, see the module docstring)."""
@@ -269,6 +272,8 @@ def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
     check_residual`): the noise terms of :func:`estimator_noise` and their lag; ``kw``: any
     other :class:`ResidualDetector` setting."""
     nz = estimator_noise(kf, kw.pop("lag", None), per_hour)  # type: ignore[arg-type]
+    if kw.get("identify"):
+        kw.setdefault("filter_A", tuple(tuple(float(v) for v in row) for row in kf.gain.A))
     return ResidualDetector(kf.dt, N, coulomb=coulomb, lag=nz.lag, noise=nz, **kw)
 
 
@@ -330,6 +335,11 @@ class ResidualDetector:
     coulomb: tuple[float, ...] = ()
     v_creep: float = DETECT_V_CREEP
     noise: DetectorNoise | None = None
+    identify: bool = False
+    filter_A: tuple[tuple[float, float, float], ...] | None = None
+    ident_period: int = DETECT_IDENT_PERIOD
+    ident_delay: int | None = None
+    ident_every: int = 1
     max_ratio: float = 0.0
     inconsistent: int = 0
     declared: list[tuple[float, int]] = field(default_factory=list)
@@ -347,6 +357,17 @@ class ResidualDetector:
         self._cand = [-1, -1]  # per test: static, change
         self._count = [0, 0]
         self._inv_dt = 1.0 / self.dt
+        self._ident = None
+        if self.identify:
+            from clfadapt.taskspace.c_ident import CIdentifier
+
+            if self.noise is None or self.filter_A is None:
+                raise ValueError("identify needs the noise terms and the filter's A "
+                                 "(noisy_detector(..., identify=True))")
+            delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay
+            self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
+                                      self.ident_every)
+            self._fhist: deque[list[float]] = deque(maxlen=self.lag)
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
         """The 0-based motor newly isolated at sample time t [s], or None, from the
@@ -406,11 +427,54 @@ class ResidualDetector:
         nd = math.sqrt(ux * ux + uy * uy)  # |N X2|
         rho = (self.c_bound + cn) * math.sqrt(px * px + py * py) + nd + self.floor
         gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
+        ident = None
         if nz is None:
             # the static test: r against the healthy set
             ratio, cand0 = _strips(rx, ry, rho, J, gens)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
             rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+        elif self._ident is not None:  # noise, and C from the identified set (c_ident)
+            sp = nz.spread
+            idn = self._ident
+            fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)
+            ufx, ufy = fl[0], fl[1]
+            cen, rad, cmax = [], [], []
+            for verts in idn.current().rows:
+                nv = len(verts)
+                ccx = sum(v[0] for v in verts) / nv
+                ccy = sum(v[1] for v in verts) / nv
+                cen.append((ccx, ccy))
+                rad.append(max(abs((vx - ccx) * ufx + (vy - ccy) * ufy) for vx, vy in verts))
+                cmax.append(max(math.sqrt(vx * vx + vy * vy) for vx, vy in verts))
+            ke = nz.k * nz.v_std
+            vmar = (math.sqrt(cmax[0] ** 2 + cmax[1] ** 2) + (n1 if n1 >= n2 else n2)) \
+                * _SQRT2 * ke
+            rho = sp * (nd + self.floor) + vmar
+            mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
+                     / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
+            ks = nz.k * nz.d_std
+            unit = [(abs(jy) / math.sqrt(jx * jx + jy * jy), abs(jx) / math.sqrt(jx * jx + jy * jy))
+                    for jx, jy in J]  # |n_j| per axis, n_j the unit normal of J_j
+            # the slabs of this sample (clip later): w_a covers e_a (module c_ident)
+            fx_ = sum((gx if gx >= 0.0 else -gx) * m for gx, gy, m in gens)
+            fy_ = sum((gy if gy >= 0.0 else -gy) * m for gx, gy, m in gens)
+            wx = (sp * (n1 * abs(px) + fx_ + self.floor) + (cmax[0] * _SQRT2 + n1) * ke
+                  + ks * math.sqrt(m00 * m00 + m01 * m01))
+            wy = (sp * (n2 * abs(py) + fy_ + self.floor) + (cmax[1] * _SQRT2 + n2) * ke
+                  + ks * math.sqrt(m01 * m01 + m11 * m11))
+            gens = [(gx, gy, sp * m) for gx, gy, m in gens]
+            cx = fl[2] - cen[0][0] * ufx - cen[0][1] * ufy
+            cy = fl[3] - cen[1][0] * ufx - cen[1][1] * ufy
+            ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, gens,
+                                   [ks * v + rad[0] * ax + rad[1] * ay
+                                    for v, (ax, ay) in zip(mnorm, unit, strict=True)])
+            h = 0.5 * (m00 + m11)
+            m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
+            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+                     + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
+            qx, qy = rx - cx, ry - cy
+            idn.push(fl, rx, ry, wx, wy)
+            ident = (fl, cen, mnorm, unit, vmar)
         else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
             sp = nz.spread
             vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
@@ -424,7 +488,9 @@ class ResidualDetector:
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
             rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
                      + ks * m2 * _SQRT2)
-        ratio = max(ratio, math.sqrt(rx * rx + ry * ry) / rdisc)
+        if ident is None:
+            qx, qy = rx, ry
+        ratio = max(ratio, math.sqrt(qx * qx + qy * qy) / rdisc)
         # the change test: r_n - r_{n-lag} against the healthy change
         hist = self._hist
         cand1, ratio1 = -1, 0.0
@@ -438,11 +504,27 @@ class ResidualDetector:
                     * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
             if nz is None:
                 ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+            elif ident is not None:  # the change of the identified prediction
+                fl, cen, mnorm, unit, vmar = ident
+                bf = self._fhist[0]
+                dux, duy = fl[0] - bf[0], fl[1] - bf[1]
+                dcx = fl[2] - bf[2] - cen[0][0] * dux - cen[0][1] * duy
+                dcy = fl[3] - bf[3] - cen[1][0] * dux - cen[1][1] * duy
+                rad1 = [max(abs((vx - cc[0]) * dux + (vy - cc[1]) * duy) for vx, vy in verts)
+                        for cc, verts in zip(cen, self._ident.current().rows, strict=True)]
+                kc = nz.k * nz.dchange_std
+                ratio1, cand1 = _strips(
+                    rx - brx - dcx, ry - bry - dcy,
+                    nz.spread * (nd + bnd + 2.0 * self.floor) + 2.0 * vmar, J, gens + bgens,
+                    [kc * v + rad1[0] * ax + rad1[1] * ay
+                     for v, (ax, ay) in zip(mnorm, unit, strict=True)])
             else:
                 kc = nz.k * nz.dchange_std
                 ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,
                                         J, gens + bgens, [kc * v for v in mnorm])
         hist.append((rx, ry, px, py, chat, gens, nd))
+        if ident is not None:
+            self._fhist.append(ident[0])
         if not self.declared and max(ratio, ratio1) > self.max_ratio:
             self.max_ratio = max(ratio, ratio1)
         outside = (ratio > 1.0, ratio1 > 1.0)
