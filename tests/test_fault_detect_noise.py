@@ -209,3 +209,38 @@ def test_check_residual_is_check_with_the_quotient(home):
             d.store(Ml, Jl, *fp, *v, (0.0, 0.0, 0.0, 0.0), [0.0] * 3)
         v_prev = v
     assert a.max_ratio == b.max_ratio and a.inconsistent == b.inconsistent > 0
+
+
+@pytest.mark.parametrize("sensor", [GAUSS, ENC], ids=["gauss", "encoder"])
+def test_identified_c_sees_a_jump_the_ball_cannot(home, sensor):
+    """Moving at 0.1 m/s (|C|_F 48 of 50: (c_bound + |Chat|) |X2| ~ 5 N), a motor losing
+    0.2 N m at 2.5 s: with C identified (identify=True) the detector names it within 50
+    samples, without it never; and the healthy run stays inside its bounds."""
+    _, J = home
+    t0, motor = 2.5, 1
+    lost = -0.2 * J[motor]
+
+    def extra(t):
+        return lost if t >= t0 - 1e-12 else np.zeros(2)
+
+    det, _ = run(home, sensor, 2600, v_amp=0.1, extra=extra, det_kw={"identify": True})
+    assert det.declared and det.declared[0][1] == motor, det.declared
+    assert t0 < det.declared[0][0] <= t0 + 50 * DT
+    ball, _ = run(home, sensor, 2600, v_amp=0.1, extra=extra)
+    assert ball.declared == []
+    healthy, _ = run(home, sensor, 2600, v_amp=0.1, det_kw={"identify": True})
+    assert healthy.declared == [] and healthy.inconsistent == 0
+    assert healthy.max_ratio < 1.0 and healthy._ident.emptied == 0
+
+
+def test_identify_off_is_the_detector_bit_for_bit(home):
+    """identify=False (the default) gives the same residual ratios as before: the same run
+    twice, once with the field given explicitly, agree exactly."""
+    a, _ = run(home, GAUSS, 800, v_amp=0.05)
+    b, _ = run(home, GAUSS, 800, v_amp=0.05, det_kw={"identify": False})
+    assert a.max_ratio == b.max_ratio and a.inconsistent == b.inconsistent
+
+
+def test_identify_needs_the_noise_terms():
+    with pytest.raises(ValueError, match="identify"):
+        ResidualDetector(DT, identify=True)

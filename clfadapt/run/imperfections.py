@@ -127,6 +127,10 @@ def validate(sc: Any) -> None:
     if est != "none" and sc.noise is not None and min(sc.noise) <= 0.0:
         raise ConfigurationError("--estimator kalman needs both noise stds > 0 (a zero std makes "
                                  "that measurement exact: its covariance is singular)")
+    if getattr(sc, "detect_identify", False) and (est != "kalman"
+                                                  or getattr(sc, "fault_mode", "") != "detect"):
+        raise ConfigurationError("the detector's identification of C tests the estimator's "
+                                 "residual: it needs --estimator kalman and --fault-mode detect")
     win = getattr(sc, "rms_window", None)
     if win is not None:
         t0, t1 = (float(v) for v in win)
@@ -226,11 +230,12 @@ def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[
     return sensor, Stages(plant=plant, sensor=sensor, model=model, estimator=estimator), meta
 
 
-def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
+def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -> None:
     """Let the scenario's law feed the estimator its model (``predicted_force``), and let a
     detecting supervisor test the estimator's residual M d^ with thresholds from the
     estimator's noise (:func:`clfadapt.taskspace.fault_detect.noisy_detector`). ``own``:
-    the scenario's own law (a peer keeps its rigid-body prediction J^T tau - bias)."""
+    the scenario's own law (a peer keeps its rigid-body prediction J^T tau - bias).
+    ``identify``: the detector identifies C (:mod:`clfadapt.taskspace.c_ident`)."""
     from clfadapt.taskspace.fault_detect import noisy_detector
 
     if not own or not hasattr(ctrl, "predicted_force"):
@@ -242,5 +247,5 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool) -> None:
     det = getattr(ctrl, "detector", None)
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,
-                                       c_bound=det.c_bound)
+                                       c_bound=det.c_bound, identify=identify)
         ctrl.residual_source = stage

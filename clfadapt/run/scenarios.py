@@ -124,6 +124,9 @@ class Scenario:
     model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
     boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
     estimator: str = "none"  # none | kalman: a filter between sensor and controller
+    # the detector identifies C by set membership instead of |C|_F <= chat_bound (needs
+    # estimator kalman and fault_mode detect; clfadapt.taskspace.c_ident)
+    detect_identify: bool = False
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
 
     def adaptation_gain(self) -> float:
@@ -342,7 +345,8 @@ def run_engine(
         if stages is not None:
             kwargs["stages"] = stages if motors is None else replace(stages, actuator=motors)
         if stages is not None and stages.estimator is not None:
-            imperfections.attach_estimator(ctrl, stages.estimator, controller is None)
+            imperfections.attach_estimator(ctrl, stages.estimator, controller is None,
+                                           identify=sc.detect_identify)
         if controller is None:
             ctrl = imperfections.guard_controller(
                 sc, ctrl, sensor if stages is None or stages.estimator is None

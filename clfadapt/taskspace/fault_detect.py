@@ -445,10 +445,11 @@ class ResidualDetector:
                 ccy = sum(v[1] for v in verts) / nv
                 cen.append((ccx, ccy))
                 rad.append(max(abs((vx - ccx) * ufx + (vy - ccy) * ufy) for vx, vy in verts))
-                cmax.append(max(math.sqrt(vx * vx + vy * vy) for vx, vy in verts))
+                cmax.append(min(max(math.sqrt(vx * vx + vy * vy) for vx, vy in verts),
+                                self.c_bound))  # the set lies in |C|_F <= c_bound too
             ke = nz.k * nz.v_std
-            vmar = (math.sqrt(cmax[0] ** 2 + cmax[1] ** 2) + (n1 if n1 >= n2 else n2)) \
-                * _SQRT2 * ke
+            vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)
+                    + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
             rho = sp * (nd + self.floor) + vmar
             mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
                      / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
