@@ -139,3 +139,19 @@ def test_too_narrow_slabs_exclude_c(kf):
         idn.push(idn.filtered(u[0], u[1], 0.0, 0.0), r[0], r[1], 0.005, 0.005)
     rows = idn.current().rows
     assert idn.emptied > 0 or not (_inside(rows[0], C[0]) and _inside(rows[1], C[1]))
+
+
+def test_scenario_field_is_named_and_validated():
+    """detect_identify adds the token "ident" to the run's name, and is refused (one-line
+    ConfigurationError) without the estimator and the detecting supervisor."""
+    from clfadapt.errors import ConfigurationError
+    from clfadapt.run.names import scenario_tag
+    from clfadapt.run.scenarios import Scenario
+
+    on = Scenario(plant="manipulator", encoder=65536, estimator="kalman", fault_mode="detect",
+                  detect_identify=True)
+    on.validate()
+    assert "_ident" in scenario_tag(on) and "ident" not in scenario_tag(Scenario())
+    with pytest.raises(ConfigurationError, match="identification"):
+        Scenario(plant="manipulator", encoder=65536, estimator="kalman",
+                 detect_identify=True).validate()

@@ -165,6 +165,8 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
         meta["detector_max_ratio"] = det.max_ratio
         meta["detector_inconsistent"] = det.inconsistent
         meta["detector_c_bound"] = det.c_bound
+        if getattr(det, "ident_emptied", None) is not None:  # C identified (c_ident)
+            meta["detector_ident_emptied"] = det.ident_emptied
     if faults:
         believed = np.ones((n, stage.k if stage else 3))
         for e in events:

@@ -111,6 +111,24 @@ Assumptions: the healthy part stays inside the exact-measurement bounds above (t
 states (true for ``--noise``; for encoders, only while the joints move by many counts per
 sample, see :mod:`clfadapt.sim.sensors`).
 
+**Identifying C** (``identify``, through the estimator only; off by default:
+:mod:`clfadapt.taskspace.c_ident`). While the mechanism moves, (c_bound + |Chat|_F) |X2|
+dominates both tests. With ``identify`` the detector identifies C by set membership from
+the same residual (per row of C a polygon, clipped by one slab per sample, ``ident_delay``
+samples late, default lag + persist, so that a fault is in view before its data reach the
+set) and replaces the ball: the predicted healthy residual is h~ - C_c u~ (u~ = G * X2 and
+h~ = G * (Chat X2) filtered as the filter filters, C_c the polygon's vertex mean), the
+term (Chat - C) X2 becomes the box max over the polygon of |(C_a - C_c,a) . u~| per axis
+(the change test: the same with u~_n - u~_{n-lag}, and h~ absorbs Chat's change), and
+the velocity margin uses the largest |C_a| over the polygon (at most c_bound) instead of
+c_bound. Two staggered polygons per row restart from the box every ``ident_period``
+samples (the older is used): the apparent C moves with a payload or model error. An empty
+polygon means the healthy model failed; it restarts from the box (counted in
+``ident_emptied``). The assumption |C|_F <= c_bound stays (the start box holds the ball);
+the slabs add two noise events per sample (each at k stds), which the stated false-alarm
+rate does not count (15 events instead of 13: about 15 % more). Measured on the whole-robot
+run (default c_bound 50): motor 1 isolated at +47 ms, where without it is not detected.
+
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
 its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
@@ -320,6 +338,13 @@ class ResidualDetector:
         noise: the noise terms of the thresholds (:class:`DetectorNoise`,
             :func:`estimator_noise`); None = exact measurements (the thresholds as before,
             bit for bit).
+        identify: identify C by set membership (module docstring; needs ``noise`` and
+            ``filter_A``; False = the ball |C|_F <= c_bound, bit for bit).
+        filter_A: the residual filter's error dynamics (3, 3) (``kf.gain.A``;
+            :func:`noisy_detector` fills it in).
+        ident_period: samples between restarts of each polygon.
+        ident_delay: samples a slab waits before it clips; None = lag + persist.
+        ident_every: clip with one slab in this many.
         max_ratio: largest (residual / its healthy bound) seen before any declaration, over
             both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
@@ -547,6 +572,12 @@ class ResidualDetector:
                 self.declared.append((t, cand))
                 return cand
         return None
+
+    @property
+    def ident_emptied(self) -> int | None:
+        """How often an identified polygon of C came out empty (the healthy model failed,
+        :mod:`clfadapt.taskspace.c_ident`); None without identification."""
+        return None if self._ident is None else self._ident.emptied
 
     def fresh(self) -> ResidualDetector:
         """The same detector (every setting, the noise terms included), with no history."""
