@@ -464,14 +464,30 @@ class ResidualDetector:
             fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)
             ufx, ufy = fl[0], fl[1]
             cen, rad, cmax = [], [], []
-            for verts in idn.current().rows:
-                nv = len(verts)
-                ccx = sum(v[0] for v in verts) / nv
-                ccy = sum(v[1] for v in verts) / nv
+            crows = idn.current().rows  # the polygons' vertex lists (clip makes new ones)
+            for verts in crows:
+                ccx = ccy = 0.0
+                for vx, vy in verts:
+                    ccx += vx
+                    ccy += vy
+                ccx /= len(verts)
+                ccy /= len(verts)
+                hi = lo = ccx * ufx + ccy * ufy
+                big = 0.0
+                for vx, vy in verts:
+                    q = vx * ufx + vy * ufy
+                    if q > hi:
+                        hi = q
+                    elif q < lo:
+                        lo = q
+                    q = vx * vx + vy * vy
+                    if q > big:
+                        big = q
+                c0 = ccx * ufx + ccy * ufy
                 cen.append((ccx, ccy))
-                rad.append(max(abs((vx - ccx) * ufx + (vy - ccy) * ufy) for vx, vy in verts))
-                cmax.append(min(max(math.sqrt(vx * vx + vy * vy) for vx, vy in verts),
-                                self.c_bound))  # the set lies in |C|_F <= c_bound too
+                rad.append(max(hi - c0, c0 - lo))
+                # the set lies in |C|_F <= c_bound too
+                cmax.append(min(math.sqrt(big), self.c_bound))
             ke = nz.k * nz.v_std
             vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)
                     + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
@@ -500,7 +516,7 @@ class ResidualDetector:
                      + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
             qx, qy = rx - cx, ry - cy
             idn.push(fl, rx, ry, wx, wy)
-            ident = (fl, cen, mnorm, unit, vmar)
+            ident = (fl, cen, mnorm, unit, vmar, crows)
         else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
             sp = nz.spread
             vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
@@ -531,13 +547,21 @@ class ResidualDetector:
             if nz is None:
                 ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
             elif ident is not None:  # the change of the identified prediction
-                fl, cen, mnorm, unit, vmar = ident
+                fl, cen, mnorm, unit, vmar, crows = ident
                 bf = self._fhist[0]
                 dux, duy = fl[0] - bf[0], fl[1] - bf[1]
                 dcx = fl[2] - bf[2] - cen[0][0] * dux - cen[0][1] * duy
                 dcy = fl[3] - bf[3] - cen[1][0] * dux - cen[1][1] * duy
-                rad1 = [max(abs((vx - cc[0]) * dux + (vy - cc[1]) * duy) for vx, vy in verts)
-                        for cc, verts in zip(cen, self._ident.current().rows, strict=True)]
+                rad1 = []
+                for (ccx, ccy), verts in zip(cen, crows, strict=True):
+                    big = 0.0
+                    for vx, vy in verts:
+                        q = (vx - ccx) * dux + (vy - ccy) * duy
+                        if q < 0.0:
+                            q = -q
+                        if q > big:
+                            big = q
+                    rad1.append(big)
                 kc = nz.k * nz.dchange_std
                 ratio1, cand1 = _strips(
                     rx - brx - dcx, ry - bry - dcy,
