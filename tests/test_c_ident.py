@@ -141,17 +141,22 @@ def test_too_narrow_slabs_exclude_c(kf):
     assert idn.emptied > 0 or not (_inside(rows[0], C[0]) and _inside(rows[1], C[1]))
 
 
-def test_scenario_field_is_named_and_validated():
-    """detect_identify adds the token "ident" to the run's name, and is refused (one-line
-    ConfigurationError) without the estimator and the detecting supervisor."""
-    from clfadapt.errors import ConfigurationError
-    from clfadapt.run.names import scenario_tag
-    from clfadapt.run.scenarios import Scenario
+def test_scenario_field_is_named_and_reaches_the_detector():
+    """detect_identify (default on) reaches the detector of a kalman + detect run; off, it
+    adds the token "noident" to the run's name; the CLI's --detect-identify sets it."""
+    import dataclasses
 
-    on = Scenario(plant="manipulator", encoder=65536, estimator="kalman", fault_mode="detect",
-                  detect_identify=True)
-    on.validate()
-    assert "_ident" in scenario_tag(on) and "ident" not in scenario_tag(Scenario())
-    with pytest.raises(ConfigurationError, match="identification"):
-        Scenario(plant="manipulator", encoder=65536, estimator="kalman",
-                 detect_identify=True).validate()
+    from clfadapt.run.cli import build_parser, scenario_of
+    from clfadapt.run.names import scenario_tag
+    from clfadapt.run.scenarios import Scenario, run
+
+    base = Scenario(plant="manipulator", encoder=65536, estimator="kalman", fault_mode="detect",
+                    duration=0.05)
+    assert base.detect_identify and "ident" not in scenario_tag(base)
+    off = dataclasses.replace(base, detect_identify=False)
+    assert "_noident" in scenario_tag(off)
+    assert run(base).meta["detector_ident_emptied"] == 0
+    assert "detector_ident_emptied" not in run(off).meta
+    for flag, want in ((["--detect-identify", "off"], False), ([], True)):
+        args = build_parser().parse_args(["--plant", "manipulator", *flag])
+        assert scenario_of(args, "C1", "manipulator").detect_identify is want

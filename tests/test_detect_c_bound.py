@@ -69,7 +69,7 @@ def test_the_scenario_bound_reaches_the_detector(sensor: dict, bound: float | No
 
 
 def test_a_bound_that_is_not_positive_is_refused() -> None:
-    with pytest.raises(ConfigurationError, match="bound on |C|_F must be positive"):
+    with pytest.raises(ConfigurationError, match=r"bound on \|C\|_F must be positive"):
         FaultAwareController(dt=DT, mode="detect", c_bound=0.0)
     with pytest.raises(ConfigurationError, match="--chat-bound must be positive"):
         Scenario(plant="manipulator", chat_bound=-1.0, fault_mode="detect",
@@ -78,20 +78,25 @@ def test_a_bound_that_is_not_positive_is_refused() -> None:
 
 def test_the_whole_robot_is_detected_when_told_the_bound() -> None:
     """The real-robot table's extra row, shortened to 5.3 s: motor 1 dies at 5 s while the
-    robot tracks a circle through encoders, model error, a payload and a torque limit. The
-    default bound (50 N s/m) sees nothing by 5.3 s; told |C|_F <= 10 (C1's is 5.5) it isolates
-    motor 1, and no other, after the fault and not before."""
+    robot tracks a circle through encoders, model error, a payload and a torque limit. With
+    the ball alone (detect_identify off) the default bound (50 N s/m) sees nothing by 5.3 s;
+    told |C|_F <= 10 (C1's is 5.5) it isolates motor 1, and no other, after the fault and not
+    before; with C identified (the default) the default bound isolates it within 50 ms."""
     from clfadapt.experiments.real_robot import TOLD_C_BOUND, WHOLE
 
     kw = {**WHOLE, "duration": 5.3, "rms_window": None, "x0": np.asarray(WHOLE["x0"], float)}
     dets = {}
-    for b in (DETECT_C_BOUND, TOLD_C_BOUND):
-        res = run(Scenario(plant="manipulator", **{**kw, "chat_bound": b}))
-        dets[b] = res.meta["detections"]
-    assert dets[DETECT_C_BOUND] == []
-    assert len(dets[TOLD_C_BOUND]) == 1
-    t, motor = dets[TOLD_C_BOUND][0]
+    for b, ident in ((DETECT_C_BOUND, False), (TOLD_C_BOUND, False), (DETECT_C_BOUND, True)):
+        res = run(Scenario(plant="manipulator", **{**kw, "chat_bound": b,
+                                                   "detect_identify": ident}))
+        dets[b, ident] = res.meta["detections"]
+    assert dets[DETECT_C_BOUND, False] == []
+    assert len(dets[TOLD_C_BOUND, False]) == 1
+    t, motor = dets[TOLD_C_BOUND, False][0]
     assert motor == 1 and 5.0 < t < 5.3
+    assert len(dets[DETECT_C_BOUND, True]) == 1
+    t, motor = dets[DETECT_C_BOUND, True][0]
+    assert motor == 1 and 5.0 < t <= 5.05
 
 
 @pytest.mark.parametrize("fault", [(), ("motor1:off@0.3",)], ids=["healthy", "motor1-off"])

@@ -153,6 +153,10 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", default="none", choices=["none", "kalman"],
                    help="a model-based filter between the sensor and the controller (and the "
                         "detector); needs --noise or --encoder (default none)")
+    p.add_argument("--detect-identify", default="on", choices=["on", "off"],
+                   help="with --estimator kalman and --fault-mode detect: the detector "
+                        "identifies C by set membership (on) or assumes only ||C||_F <= B "
+                        "(off) (default on)")
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
@@ -170,6 +174,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
+        "detect_identify": args.detect_identify == "on",
     }
     if args.rms_window is not None:
         try:

@@ -127,10 +127,6 @@ def validate(sc: Any) -> None:
     if est != "none" and sc.noise is not None and min(sc.noise) <= 0.0:
         raise ConfigurationError("--estimator kalman needs both noise stds > 0 (a zero std makes "
                                  "that measurement exact: its covariance is singular)")
-    if getattr(sc, "detect_identify", False) and (est != "kalman"
-                                                  or getattr(sc, "fault_mode", "") != "detect"):
-        raise ConfigurationError("the detector's identification of C tests the estimator's "
-                                 "residual: it needs --estimator kalman and --fault-mode detect")
     win = getattr(sc, "rms_window", None)
     if win is not None:
         t0, t1 = (float(v) for v in win)

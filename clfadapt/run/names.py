@@ -117,7 +117,7 @@ _TOKENS: dict[str, Any] = {
     "payload": lambda v: ["pay" + _nums(v)],
     "model_error": lambda v: ["me" + _num(v)],
     "boundary_layer": lambda v: ["bl" + _num(v)],
-    "detect_identify": lambda v: ["ident"],
+    "detect_identify": lambda v: ["noident"],
 }
 
 

@@ -124,9 +124,10 @@ class Scenario:
     model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
     boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
     estimator: str = "none"  # none | kalman: a filter between sensor and controller
-    # the detector identifies C by set membership instead of |C|_F <= chat_bound (needs
-    # estimator kalman and fault_mode detect; clfadapt.taskspace.c_ident)
-    detect_identify: bool = False
+    # where the detector tests the estimator's residual (estimator kalman, fault_mode
+    # detect): identify C by set membership instead of the ball |C|_F <= chat_bound
+    # (clfadapt.taskspace.c_ident); no effect elsewhere
+    detect_identify: bool = True
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
 
     def adaptation_gain(self) -> float:
