@@ -17,6 +17,7 @@ _T = "tests/"
 # -- the test files per area (the fast, targeted file first) --------------------------------
 _FAULTS = (_T + "test_mut_faults.py", _T + "test_fault_tolerant.py")
 _DETECT = (_T + "test_mut_faults.py", _T + "test_properties.py")
+_IDENT = (_T + "test_c_ident.py", _T + "test_fault_detect_noise.py")
 _LAWS = (_T + "test_mut_laws.py",)
 _TRACK = (_T + "test_mut_laws.py", _T + "test_tracking.py")
 _GUARD = (_T + "test_mut_laws.py", _T + "test_guard.py")
@@ -124,8 +125,17 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "                c = jx * gy - jy * gx\n", "                c = jx * gx - jy * gy\n",
      _DETECT, "the generator's width across strip i: a dot product instead of the cross"),
     ("fd-disc-dropped", _C + "taskspace/fault_detect.py",
-     "ratio = max(ratio, math.sqrt(rx * rx + ry * ry) / rdisc)", "ratio = ratio", _DETECT,
+     "ratio = max(ratio, math.sqrt(qx * qx + qy * qy) / rdisc)", "ratio = ratio", _DETECT,
      "the disc test dropped from the reported ratio"),
+    ("ci-filter-unfiltered", _C + "taskspace/c_ident.py",
+     "out.append(v - f2)", "out.append(v)", _IDENT,
+     "the regressor is not filtered as the residual is"),
+    ("ci-slab-low-sign", _C + "taskspace/c_ident.py",
+     "self.clip(-ax, -ay, -lo)", "self.clip(-ax, -ay, lo)", _IDENT,
+     "the slab's lower side at -lo instead of lo"),
+    ("ci-no-delay", _C + "taskspace/c_ident.py",
+     "if len(self._pend) > self.delay:", "if self._pend:", _IDENT,
+     "a slab clips at once: the fault's data enter the set before the tests see it"),
     ("fd-excluded-inverted", _C + "taskspace/fault_detect.py",
      "if self._count[test] >= self.persist and not excluded[cand]:",
      "if self._count[test] >= self.persist and excluded[cand]:", _DETECT,

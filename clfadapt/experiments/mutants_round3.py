@@ -175,8 +175,9 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "TrackingController is the Proposition-1 form"),
     # == the detector's |C|_F bound from the scenario (--chat-bound) ==
     ("cb-estimator-dropped", _C + "run/imperfections.py",
-     "                                       c_bound=det.c_bound)\n",
-     "                                       )\n", (_T + "test_detect_c_bound.py",),
+     "                                       c_bound=det.c_bound, identify=identify)\n",
+     "                                       identify=identify)\n",
+     (_T + "test_detect_c_bound.py",),
      "the detector seen through the estimator falls back to the default |C|_F bound"),
     ("cb-scenario-dropped", _C + "run/fault_runs.py",
      "                                c_bound=sc.chat_bound, **common)\n",
