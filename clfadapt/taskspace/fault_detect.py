@@ -111,23 +111,29 @@ Assumptions: the healthy part stays inside the exact-measurement bounds above (t
 states (true for ``--noise``; for encoders, only while the joints move by many counts per
 sample, see :mod:`clfadapt.sim.sensors`).
 
-**Identifying C** (``identify``, through the estimator only; off by default:
-:mod:`clfadapt.taskspace.c_ident`). While the mechanism moves, (c_bound + |Chat|_F) |X2|
-dominates both tests. With ``identify`` the detector identifies C by set membership from
-the same residual (per row of C a polygon, clipped by one slab per sample, ``ident_delay``
-samples late, default lag + persist, so that a fault is in view before its data reach the
-set) and replaces the ball: the predicted healthy residual is h~ - C_c u~ (u~ = G * X2 and
-h~ = G * (Chat X2) filtered as the filter filters, C_c the polygon's vertex mean), the
-term (Chat - C) X2 becomes the box max over the polygon of |(C_a - C_c,a) . u~| per axis
-(the change test: the same with u~_n - u~_{n-lag}, and h~ absorbs Chat's change), and
-the velocity margin uses the largest |C_a| over the polygon (at most c_bound) instead of
-c_bound. Two staggered polygons per row restart from the box every ``ident_period``
-samples (the older is used): the apparent C moves with a payload or model error. An empty
-polygon means the healthy model failed; it restarts from the box (counted in
-``ident_emptied``). The assumption |C|_F <= c_bound stays (the start box holds the ball);
-the slabs add two noise events per sample (each at k stds), which the stated false-alarm
-rate does not count (15 events instead of 13: about 15 % more). Measured on the whole-robot
-run (default c_bound 50): motor 1 isolated at +47 ms, where without it is not detected.
+**Identifying C** (``identify``, through the estimator only,
+:mod:`clfadapt.taskspace.c_ident`; the field's default False keeps the ball, and the
+scenarios turn it on by default on the estimator path: ``Scenario.detect_identify``). While
+the mechanism moves, (c_bound + |Chat|_F) |X2| dominates both tests. With ``identify`` the
+detector identifies C by set membership from the same residual (per row of C a polygon,
+clipped by one slab per sample, ``ident_delay`` samples late, default lag + persist, so that
+a fault is in view before its data reach the set) and replaces the ball: the predicted
+healthy residual is h~ - C_c u~ (u~ = G * X2 and h~ = G * (Chat X2) filtered as the filter
+filters, C_c the polygon's vertex mean), the term (Chat - C) X2 becomes the box max over the
+polygon of |(C_a - C_c,a) . u~| per axis (the change test: the same with u~_n - u~_{n-lag},
+and h~ absorbs Chat's change), and the velocity margin uses the largest |C_a| over the
+polygon (at most c_bound) instead of c_bound. Two staggered polygons per row restart from
+the box every ``ident_period`` samples (the older is used): the apparent C moves with a
+payload or model error. An empty polygon means the healthy model failed; it restarts from
+the box (counted in ``ident_emptied``). The assumption |C|_F <= c_bound stays (the start box
+holds the ball); the slabs add two noise events per sample (each at k stds), which the
+stated false-alarm rate does not count (15 events instead of 13: about 15 % more). Measured
+on the whole-robot run (default c_bound 50): motor 1 isolated at +44 to +48 ms over
+model-error seeds 0-9 (the ball alone: not detected), no false alarm on 10 healthy
+whole-robot runs (largest ratio to the bound 0.43) nor on the 40 healthy noise / encoder
+runs of 30 s; 125 us per sample against 29 us without. A slow fault whose effect on a
+periodic motion looks like C X2 can be learnt into the set once the polygons restart after
+it.
 
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
