@@ -124,6 +124,10 @@ class Scenario:
     model_error: float = 0.0  # [%] the controller's model: masses and inertias off by up to this
     boundary_layer: float | None = None  # [m] smooth friction robust term (against chatter)
     estimator: str = "none"  # none | kalman: a filter between sensor and controller
+    # where the detector tests the estimator's residual (estimator kalman, fault_mode
+    # detect): identify C by set membership instead of the ball |C|_F <= chat_bound
+    # (clfadapt.taskspace.c_ident); no effect elsewhere
+    detect_identify: bool = True
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
 
     def adaptation_gain(self) -> float:
@@ -342,7 +346,8 @@ def run_engine(
         if stages is not None:
             kwargs["stages"] = stages if motors is None else replace(stages, actuator=motors)
         if stages is not None and stages.estimator is not None:
-            imperfections.attach_estimator(ctrl, stages.estimator, controller is None)
+            imperfections.attach_estimator(ctrl, stages.estimator, controller is None,
+                                           identify=sc.detect_identify)
         if controller is None:
             ctrl = imperfections.guard_controller(
                 sc, ctrl, sensor if stages is None or stages.estimator is None

@@ -111,6 +111,30 @@ Assumptions: the healthy part stays inside the exact-measurement bounds above (t
 states (true for ``--noise``; for encoders, only while the joints move by many counts per
 sample, see :mod:`clfadapt.sim.sensors`).
 
+**Identifying C** (``identify``, through the estimator only,
+:mod:`clfadapt.taskspace.c_ident`; the field's default False keeps the ball, and the
+scenarios turn it on by default on the estimator path: ``Scenario.detect_identify``). While
+the mechanism moves, (c_bound + |Chat|_F) |X2| dominates both tests. With ``identify`` the
+detector identifies C by set membership from the same residual (per row of C a polygon,
+clipped by one slab per sample, ``ident_delay`` samples late, default lag + persist, so that
+a fault is in view before its data reach the set) and replaces the ball: the predicted
+healthy residual is h~ - C_c u~ (u~ = G * X2 and h~ = G * (Chat X2) filtered as the filter
+filters, C_c the polygon's vertex mean), the term (Chat - C) X2 becomes the box max over the
+polygon of |(C_a - C_c,a) . u~| per axis (the change test: the same with u~_n - u~_{n-lag},
+and h~ absorbs Chat's change), and the velocity margin uses the largest |C_a| over the
+polygon (at most c_bound) instead of c_bound. Two staggered polygons per row restart from
+the box every ``ident_period`` samples (the older is used): the apparent C moves with a
+payload or model error. An empty polygon means the healthy model failed; it restarts from
+the box (counted in ``ident_emptied``). The assumption |C|_F <= c_bound stays (the start box
+holds the ball); the slabs add two noise events per sample (each at k stds), which the
+stated false-alarm rate does not count (15 events instead of 13: about 15 % more). Measured
+on the whole-robot run (default c_bound 50): motor 1 isolated at +44 to +48 ms over
+model-error seeds 0-9 (the ball alone: not detected), no false alarm on 10 healthy
+whole-robot runs (largest ratio to the bound 0.43) nor on the 40 healthy noise / encoder
+runs of 30 s; 125 us per sample against 29 us without. A slow fault whose effect on a
+periodic motion looks like C X2 can be learnt into the set once the polygons restart after
+it.
+
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
 its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
@@ -154,6 +178,9 @@ DETECT_LAG: int = 15
 """Samples between the two residuals of the change test (>= DETECT_PERSIST: a jump stays in
 view for this many samples)."""
 
+
+DETECT_IDENT_PERIOD: int = 2000
+"""Samples between restarts of each identified polygon (:mod:`clfadapt.taskspace.c_ident`)."""
 
 DETECT_FALSE_ALARMS_PER_HOUR: float = 1e-2
 """The stated false-alarm rate [1/h] the noise margin k is set for (at most one false alarm
@@ -269,6 +296,8 @@ def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
     check_residual`): the noise terms of :func:`estimator_noise` and their lag; ``kw``: any
     other :class:`ResidualDetector` setting."""
     nz = estimator_noise(kf, kw.pop("lag", None), per_hour)  # type: ignore[arg-type]
+    if kw.get("identify"):
+        kw.setdefault("filter_A", tuple(tuple(float(v) for v in row) for row in kf.gain.A))
     return ResidualDetector(kf.dt, N, coulomb=coulomb, lag=nz.lag, noise=nz, **kw)
 
 
@@ -315,6 +344,13 @@ class ResidualDetector:
         noise: the noise terms of the thresholds (:class:`DetectorNoise`,
             :func:`estimator_noise`); None = exact measurements (the thresholds as before,
             bit for bit).
+        identify: identify C by set membership (module docstring; needs ``noise`` and
+            ``filter_A``; False = the ball |C|_F <= c_bound, bit for bit).
+        filter_A: the residual filter's error dynamics (3, 3) (``kf.gain.A``;
+            :func:`noisy_detector` fills it in).
+        ident_period: samples between restarts of each polygon.
+        ident_delay: samples a slab waits before it clips; None = lag + persist.
+        ident_every: clip with one slab in this many.
         max_ratio: largest (residual / its healthy bound) seen before any declaration, over
             both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
@@ -330,6 +366,11 @@ class ResidualDetector:
     coulomb: tuple[float, ...] = ()
     v_creep: float = DETECT_V_CREEP
     noise: DetectorNoise | None = None
+    identify: bool = False
+    filter_A: tuple[tuple[float, float, float], ...] | None = None
+    ident_period: int = DETECT_IDENT_PERIOD
+    ident_delay: int | None = None
+    ident_every: int = 1
     max_ratio: float = 0.0
     inconsistent: int = 0
     declared: list[tuple[float, int]] = field(default_factory=list)
@@ -347,6 +388,17 @@ class ResidualDetector:
         self._cand = [-1, -1]  # per test: static, change
         self._count = [0, 0]
         self._inv_dt = 1.0 / self.dt
+        self._ident = None
+        if self.identify:
+            from clfadapt.taskspace.c_ident import CIdentifier
+
+            if self.noise is None or self.filter_A is None:
+                raise ValueError("identify needs the noise terms and the filter's A "
+                                 "(noisy_detector(..., identify=True))")
+            delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay
+            self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
+                                      self.ident_every)
+            self._fhist: deque[list[float]] = deque(maxlen=self.lag)
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
         """The 0-based motor newly isolated at sample time t [s], or None, from the
@@ -406,11 +458,71 @@ class ResidualDetector:
         nd = math.sqrt(ux * ux + uy * uy)  # |N X2|
         rho = (self.c_bound + cn) * math.sqrt(px * px + py * py) + nd + self.floor
         gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
+        ident = None
         if nz is None:
             # the static test: r against the healthy set
             ratio, cand0 = _strips(rx, ry, rho, J, gens)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
             rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+        elif self._ident is not None:  # noise, and C from the identified set (c_ident)
+            sp = nz.spread
+            idn = self._ident
+            fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)
+            ufx, ufy = fl[0], fl[1]
+            cen, rad, cmax = [], [], []
+            crows = idn.current().rows  # the polygons' vertex lists (clip makes new ones)
+            for verts in crows:
+                ccx = ccy = 0.0
+                for vx, vy in verts:
+                    ccx += vx
+                    ccy += vy
+                ccx /= len(verts)
+                ccy /= len(verts)
+                hi = lo = ccx * ufx + ccy * ufy
+                big = 0.0
+                for vx, vy in verts:
+                    q = vx * ufx + vy * ufy
+                    if q > hi:
+                        hi = q
+                    elif q < lo:
+                        lo = q
+                    q = vx * vx + vy * vy
+                    if q > big:
+                        big = q
+                c0 = ccx * ufx + ccy * ufy
+                cen.append((ccx, ccy))
+                rad.append(max(hi - c0, c0 - lo))
+                # the set lies in |C|_F <= c_bound too
+                cmax.append(min(math.sqrt(big), self.c_bound))
+            ke = nz.k * nz.v_std
+            vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)
+                    + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
+            rho = sp * (nd + self.floor) + vmar
+            mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
+                     / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
+            ks = nz.k * nz.d_std
+            unit = [(abs(jy) / math.sqrt(jx * jx + jy * jy), abs(jx) / math.sqrt(jx * jx + jy * jy))
+                    for jx, jy in J]  # |n_j| per axis, n_j the unit normal of J_j
+            # the slabs of this sample (clip later): w_a covers e_a (module c_ident)
+            fx_ = sum((gx if gx >= 0.0 else -gx) * m for gx, gy, m in gens)
+            fy_ = sum((gy if gy >= 0.0 else -gy) * m for gx, gy, m in gens)
+            wx = (sp * (n1 * abs(px) + fx_ + self.floor) + (cmax[0] * _SQRT2 + n1) * ke
+                  + ks * math.sqrt(m00 * m00 + m01 * m01))
+            wy = (sp * (n2 * abs(py) + fy_ + self.floor) + (cmax[1] * _SQRT2 + n2) * ke
+                  + ks * math.sqrt(m01 * m01 + m11 * m11))
+            gens = [(gx, gy, sp * m) for gx, gy, m in gens]
+            cx = fl[2] - cen[0][0] * ufx - cen[0][1] * ufy
+            cy = fl[3] - cen[1][0] * ufx - cen[1][1] * ufy
+            ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, gens,
+                                   [ks * v + rad[0] * ax + rad[1] * ay
+                                    for v, (ax, ay) in zip(mnorm, unit, strict=True)])
+            h = 0.5 * (m00 + m11)
+            m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
+            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+                     + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
+            qx, qy = rx - cx, ry - cy
+            idn.push(fl, rx, ry, wx, wy)
+            ident = (fl, cen, mnorm, unit, vmar, crows)
         else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
             sp = nz.spread
             vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
@@ -424,7 +536,9 @@ class ResidualDetector:
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
             rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
                      + ks * m2 * _SQRT2)
-        ratio = max(ratio, math.sqrt(rx * rx + ry * ry) / rdisc)
+        if ident is None:
+            qx, qy = rx, ry
+        ratio = max(ratio, math.sqrt(qx * qx + qy * qy) / rdisc)
         # the change test: r_n - r_{n-lag} against the healthy change
         hist = self._hist
         cand1, ratio1 = -1, 0.0
@@ -438,11 +552,35 @@ class ResidualDetector:
                     * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
             if nz is None:
                 ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+            elif ident is not None:  # the change of the identified prediction
+                fl, cen, mnorm, unit, vmar, crows = ident
+                bf = self._fhist[0]
+                dux, duy = fl[0] - bf[0], fl[1] - bf[1]
+                dcx = fl[2] - bf[2] - cen[0][0] * dux - cen[0][1] * duy
+                dcy = fl[3] - bf[3] - cen[1][0] * dux - cen[1][1] * duy
+                rad1 = []
+                for (ccx, ccy), verts in zip(cen, crows, strict=True):
+                    big = 0.0
+                    for vx, vy in verts:
+                        q = (vx - ccx) * dux + (vy - ccy) * duy
+                        if q < 0.0:
+                            q = -q
+                        if q > big:
+                            big = q
+                    rad1.append(big)
+                kc = nz.k * nz.dchange_std
+                ratio1, cand1 = _strips(
+                    rx - brx - dcx, ry - bry - dcy,
+                    nz.spread * (nd + bnd + 2.0 * self.floor) + 2.0 * vmar, J, gens + bgens,
+                    [kc * v + rad1[0] * ax + rad1[1] * ay
+                     for v, (ax, ay) in zip(mnorm, unit, strict=True)])
             else:
                 kc = nz.k * nz.dchange_std
                 ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,
                                         J, gens + bgens, [kc * v for v in mnorm])
         hist.append((rx, ry, px, py, chat, gens, nd))
+        if ident is not None:
+            self._fhist.append(ident[0])
         if not self.declared and max(ratio, ratio1) > self.max_ratio:
             self.max_ratio = max(ratio, ratio1)
         outside = (ratio > 1.0, ratio1 > 1.0)
@@ -464,6 +602,12 @@ class ResidualDetector:
                 self.declared.append((t, cand))
                 return cand
         return None
+
+    @property
+    def ident_emptied(self) -> int | None:
+        """How often an identified polygon of C came out empty (the healthy model failed,
+        :mod:`clfadapt.taskspace.c_ident`); None without identification."""
+        return None if self._ident is None else self._ident.emptied
 
     def fresh(self) -> ResidualDetector:
         """The same detector (every setting, the noise terms included), with no history."""
