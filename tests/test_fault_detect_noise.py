@@ -244,3 +244,24 @@ def test_identify_off_is_the_detector_bit_for_bit(home):
 def test_identify_needs_the_noise_terms():
     with pytest.raises(ValueError, match="identify"):
         ResidualDetector(DT, identify=True)
+
+
+@pytest.mark.parametrize("sensor", [GAUSS, ENC], ids=["gauss", "encoder"])
+def test_identifying_c_counts_its_two_slabs_in_the_rate(sensor):
+    """With identification the union bound runs over 15 events (the two slabs' d noise) and
+    k is set for the same stated rate: checked against the bivariate normal CDF (scipy) at
+    a k where it is accurate, and on the detector the scenarios build."""
+    lvl, vel = sensor
+    kf = TaskSpaceKalman(DT, lvl, velocity_measured=vel)
+    plain, ident = estimator_noise(kf), estimator_noise(kf, identify=True)
+    assert ident.k > plain.k
+    assert ident.rate == pytest.approx(DETECT_FALSE_ALARMS_PER_HOUR, rel=1e-6)
+    assert false_alarm_rate(ident.k, DT, ident.rho1) < DETECT_FALSE_ALARMS_PER_HOUR
+    # the two extra events at k = 3: 3600 / dt * 2 * 2 P(X_n > k, X_{n-1} <= k), rho = rho_d
+    k, rho = 3.0, ident.rho1[0]
+    both = stats.multivariate_normal([0.0, 0.0], [[1.0, rho], [rho, 1.0]]).cdf([k, k])
+    p_up = stats.norm.sf(k) - (1.0 - 2.0 * stats.norm.cdf(k) + both)
+    extra = false_alarm_rate(k, DT, ident.rho1, True) - false_alarm_rate(k, DT, ident.rho1)
+    assert extra == pytest.approx(3600.0 / DT * 2 * 2.0 * p_up, rel=1e-4)
+    det = noisy_detector(kf, identify=True)
+    assert det.noise.k == ident.k and noisy_detector(kf).noise.k == plain.k

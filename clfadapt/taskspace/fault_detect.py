@@ -126,8 +126,10 @@ polygon (at most c_bound) instead of c_bound. Two staggered polygons per row res
 the box every ``ident_period`` samples (the older is used): the apparent C moves with a
 payload or model error. An empty polygon means the healthy model failed; it restarts from
 the box (counted in ``ident_emptied``). The assumption |C|_F <= c_bound stays (the start box
-holds the ball); the slabs add two noise events per sample (each at k stds), which the
-stated false-alarm rate does not count (15 events instead of 13: about 15 % more). Measured
+holds the ball); the slabs add two noise events per sample (each at k stds of d), and
+the stated rate counts them: k is set over 15 events instead of 13 (6.36 instead of 6.34
+for the Gaussian sensor, 6.37 instead of 6.34 for encoders, at 1 kHz: :func:`estimator_noise`
+with ``identify``). Measured
 on the whole-robot run (default c_bound 50): motor 1 isolated at +44 to +48 ms over
 model-error seeds 0-9 (the ball alone: not detected), no false alarm on 10 healthy
 whole-robot runs (largest ratio to the bound 0.43) nor on the 40 healthy noise / encoder
@@ -231,34 +233,41 @@ def _sf(x: float) -> float:
     return 0.5 * math.erfc(x / _SQRT2)
 
 
-# the scalar noise events of one sample and which correlation each has (module docstring)
+# the scalar noise events of one sample and which correlation each has (module docstring):
+# (how many, 0 = d / 1 = its change / 2 = v); identifying C adds the two slabs' d noise
 _EVENTS = ((5, 0), (3, 1), (2, 2), (3, 2))
+_EVENTS_IDENT = ((7, 0), (3, 1), (2, 2), (3, 2))
 
 
-def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float]) -> float:
+def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float],
+                     identify: bool = False) -> float:
     """The bound on false alarms per hour at margin k [stds], sample time dt [s] and the
     lag-1 correlations (d, its change, v) of the noise: 3600 / dt times the sum over the
-    13 scalar events of one sample of 2 P(X_n > k, X_{n-1} <= k), the probability that
-    an excursion of |X| beyond k starts at sample n (module docstring)."""
+    13 scalar events of one sample (15 with ``identify``: the two slabs of the identified C,
+    each at k stds of d) of 2 P(X_n > k, X_{n-1} <= k), the probability that an excursion of
+    |X| beyond k starts at sample n (module docstring)."""
     tail = _sf(k)
-    per = sum(n * 2.0 * max(tail - _both_above(k, rho1[i]), 0.0) for n, i in _EVENTS)
+    events = _EVENTS_IDENT if identify else _EVENTS
+    per = sum(n * 2.0 * max(tail - _both_above(k, rho1[i]), 0.0) for n, i in events)
     return 3600.0 / dt * per
 
 
 def noise_k(dt: float, rho1: tuple[float, float, float],
-            per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR) -> float:
+            per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR, identify: bool = False) -> float:
     """The margin k [stds] whose :func:`false_alarm_rate` is ``per_hour``."""
     from scipy import optimize
 
     if not (math.isfinite(per_hour) and per_hour > 0.0):
         raise ConfigurationError(f"the false-alarm rate must be > 0 per hour, got {per_hour}")
     target = math.log(per_hour)
-    return float(optimize.brentq(lambda k: math.log(false_alarm_rate(k, dt, rho1)) - target,
-                                 0.5, 30.0, xtol=1e-9))
+    return float(optimize.brentq(
+        lambda k: math.log(false_alarm_rate(k, dt, rho1, identify)) - target, 0.5, 30.0,
+        xtol=1e-9))
 
 
 def estimator_noise(kf: TaskSpaceKalman, lag: int | None = None,
-                    per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR) -> DetectorNoise:
+                    per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR,
+                    identify: bool = False) -> DetectorNoise:
     """The noise terms for a detector that sees the estimator ``kf``: r = M d_hat and its X2.
 
     ``lag`` [samples]: None = the filter's settling time (90 %) in samples plus
@@ -268,8 +277,9 @@ def estimator_noise(kf: TaskSpaceKalman, lag: int | None = None,
     From the measurement noise's part of the estimation error (its covariance S and
     autocovariance A^l S, :meth:`~clfadapt.taskspace.estimator.TaskSpaceKalman.noise_cov`):
     d_std = sqrt(S_dd), dchange_std = sqrt(2 (S_dd - (A^lag S)_dd)), v_std = sqrt(S_vv);
-    the lag-1 correlations of the three; k for ``per_hour``; spread = the l1 gain of the
-    filter from the true d to d_hat.
+    the lag-1 correlations of the three; k for ``per_hour`` (with ``identify``, over the 15
+    events that identifying C makes); spread = the l1 gain of the filter from the true d to
+    d_hat.
     """
     import numpy as np
 
@@ -283,9 +293,10 @@ def estimator_noise(kf: TaskSpaceKalman, lag: int | None = None,
     var_ch = 2.0 * (c0 - c(L, 2))
     rho_ch = (2.0 * c(1, 2) - c(L + 1, 2) - c(L - 1, 2)) / var_ch
     rho1 = (c(1, 2) / c0, rho_ch, c(1, 1) / c(0, 1))
-    k = noise_k(kf.dt, rho1, per_hour)
+    k = noise_k(kf.dt, rho1, per_hour, identify)
     return DetectorNoise(math.sqrt(c0), math.sqrt(var_ch), math.sqrt(c(0, 1)), k,
-                         kf.disturbance_l1(), rho1, false_alarm_rate(k, kf.dt, rho1), L)
+                         kf.disturbance_l1(), rho1, false_alarm_rate(k, kf.dt, rho1, identify),
+                         L)
 
 
 def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
@@ -295,7 +306,8 @@ def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
     """A detector for the residual r = M d_hat of ``kf`` (:meth:`ResidualDetector.
     check_residual`): the noise terms of :func:`estimator_noise` and their lag; ``kw``: any
     other :class:`ResidualDetector` setting."""
-    nz = estimator_noise(kf, kw.pop("lag", None), per_hour)  # type: ignore[arg-type]
+    nz = estimator_noise(kf, kw.pop("lag", None), per_hour,  # type: ignore[arg-type]
+                         bool(kw.get("identify")))
     if kw.get("identify"):
         kw.setdefault("filter_A", tuple(tuple(float(v) for v in row) for row in kf.gain.A))
     return ResidualDetector(kf.dt, N, coulomb=coulomb, lag=nz.lag, noise=nz, **kw)
