@@ -28,11 +28,12 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert [p["peer"] for p in peers] == list(rr.PEERS)
     assert all(p["fault_mode"] == "none" and p["adapt_guard"] == "none" for p in peers)
     assert len(full[-1].runs) == 40  # 20 seeds x 2 sensors
-    told = [r for r in full if "--chat-bound" in r.label]
-    assert [len(r.runs) for r in told] == [1, 10]
-    assert told[0].runs[0] == {**whole, "chat_bound": rr.TOLD_C_BOUND}
-    assert all(kw["faults"] == () and kw["chat_bound"] == rr.TOLD_C_BOUND for kw in told[1].runs)
-    assert sorted(kw["seed"] for kw in told[1].runs) == list(range(10))
+    ball = [r.runs for r in full if "ball alone" in r.label]
+    assert ball == [[{**whole, "detect_identify": False}],
+                    [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
+    healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
+    assert [kw["seed"] for kw in healthy] == list(range(10))
+    assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)
 
 
 def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:

@@ -68,12 +68,14 @@ def rows(quick: bool = False) -> list[Row]:
         *[Row(f"  peer {p}, same sensors and filter, not told", "-",
               [d({**WHOLE, "fault_mode": "none", "adapt_guard": "none", "peer": p})])
           for p in PEERS],
-        Row(f"  the same, detector told |C|_F <= {TOLD_C_BOUND:g} N s/m (--chat-bound; "
-            "|C1|_F = 5.5)", "-", [d({**WHOLE, "chat_bound": TOLD_C_BOUND})]),
-        Row(f"healthy whole robot (no fault), --chat-bound {TOLD_C_BOUND:g}, model-error seeds",
+        Row("  the same, the detector's ball alone (--detect-identify off)", "-",
+            [d({**WHOLE, "detect_identify": False})]),
+        Row(f"  the same, the ball alone, told |C|_F <= {TOLD_C_BOUND:g} N s/m (--chat-bound; "
+            "|C1|_F = 5.5)", "-",
+            [d({**WHOLE, "detect_identify": False, "chat_bound": TOLD_C_BOUND})]),
+        Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
-            [d({**WHOLE, "faults": (), "chat_bound": TOLD_C_BOUND, "seed": s})
-             for s in range(2 if quick else 10)]),
+            [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
         Row("noise 1e-5,1e-3 + kalman, 30 s: |X1| at the end; 2% settling", "<= 0.02 mm; <= 20 s",
             [d({"noise": (1e-5, 1e-3), "estimator": "kalman"}, 30.0)]),
         Row("encoder 65536 + kalman, 30 s: mean |X1| over the last 5 s; torque TV",
