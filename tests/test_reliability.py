@@ -991,6 +991,18 @@ def test_a_payload_after_the_end_of_the_run_is_a_note(
     assert "note: --payload 1@99" in err and "never attached" in err
 
 
+@pytest.mark.parametrize("extra, noted", [
+    ([], True), (["--fault-mode", "detect", "--fault", "motor1:off@1"], True),
+    (["--encoder", "65536", "--estimator", "kalman", "--fault-mode", "detect"], False)])
+def test_detect_identify_off_where_it_does_nothing_is_a_note(
+        extra: list[str], noted: bool, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--detect-identify off`` acts only on the detector seen through the estimator."""
+    assert _main(["--plant", "manipulator", "--duration", "0.05", "--no-record",
+                  "--detect-identify", "off", *extra]) == 0
+    err = capsys.readouterr().err
+    assert ("note: --detect-identify off changes nothing" in err) is noted
+
+
 def test_an_existing_file_that_is_not_an_output_needs_force(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A file that exists and is not what the command writes is refused unless --force."""

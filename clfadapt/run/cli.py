@@ -269,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     if args.payload is not None:
         _note_late_payload(args)
+    if args.detect_identify == "off" and not (args.estimator == "kalman"
+                                              and args.fault_mode == "detect"):
+        sys.stderr.write("paper.py: note: --detect-identify off changes nothing here: only "
+                         "the detector seen through the estimator identifies C (--estimator "
+                         "kalman --fault-mode detect)\n")
     try:
         for plant in args.plants:
             for case in cases:
