@@ -150,9 +150,8 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
     meta["fault_mode"] = parse_fault_mode(sc.fault_mode).value
     meta["torque_limit"] = sc.torque_limit
     if stage is not None:  # a log of every N-th sample (--log-every) keeps their commands
-        idx = np.rint(res.t / sc.dt).astype(int)
-        res.extras["tau_cmd"] = (stage.commanded(n) if stage.keep_every == 1
-                                 else stage.commanded(at=idx))
+        res.extras["tau_cmd"] = (stage.commanded(n) if stage.keep_every == 1 else
+                                 stage.commanded(at=np.rint(res.t / sc.dt).astype(int)))
         if stage.limit is not None:
             meta["commanded_over_limit"] = stage.over_fraction()
     if faults:

@@ -194,11 +194,13 @@ class FaultAwareController(FaultTolerantController):
                 self.events.append(FaultEvent(t, "cond-clear", 0,
                                               f"healthy Jacobian well conditioned again: "
                                               f"cond(D J) = {c:.3g}"))
-        if det is not None:  # the motors deliver the command clamped to their known limit
-            lim = self.limit
-            fx, fy = self.predicted_force(
-                tau if lim is None else [lim if u > lim else (-lim if u < -lim else u)
-                                         for u in tau], c11, c12, c21, c22)
+        if det is not None:
+            fx = fy = 0.0  # through the estimator: its residual has F_pred already
+            if self.residual_source is None:  # the motors deliver the command clamped
+                lim = self.limit  # to their known limit
+                fx, fy = self.predicted_force(
+                    tau if lim is None else [lim if u > lim else (-lim if u < -lim else u)
+                                             for u in tau], c11, c12, c21, c22)
             det.store(M, J, fx, fy, ux, uy, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
