@@ -1,0 +1,433 @@
+"""The closed loop on any robot read from MJCF (:mod:`clfadapt.robots.mjcf`), in m task axes.
+
+Each step of the engine (dt = the model's timestep):
+
+1. the controller reads the sensed (q, qd) into its own MjData (its own MjModel: the model
+   error and the payload it does not know live in the plant's), and the task-space plant
+   (Lambda, J_u, bias, Jbar) from it;
+2. the law (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`) gives the normalised command
+   u (k,) and Chat'; a redundant arm adds a posture command in the null space of J_u^T
+   (the task force J_u^T u is unchanged), then the actuators' limit |u_j| <= 1 scales u;
+3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
+   its stuck force), the hidden force -C xdot at the end effector, and steps;
+4. Chat is integrated (Euler), W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) recorded.
+
+**The CLF scale rule** (why the paper's P does not carry over to an arm in its own units).
+Near the target the law is, to first order, u = -p L_g V with p -> 1 where beta dominates a
+(the feedback regime): the task acceleration is then ``xdd = -2 sigma G (P0_21 X1 + P0_22 X2)``,
+``G = Lambda^-1 J_u^T J_u Lambda^-1`` (m, m) [1/(kg^2) N^2 = m^2/s^4 per unit X], for
+P = sigma P0. Held over a sample of length dt, the velocity error obeys
+``X2+ = (I - 2 sigma P0_22 dt G) X2 + ...``, which decreases every mode (the sampled V, so W,
+does not rise from the feedback's own delay) iff ``2 sigma P0_22 dt lambda_max(G) < 1``, and
+keeps a margin with::
+
+    sigma = kappa / (2 P0_22 dt lambda_max(G)),   kappa = 0.5 (default)
+
+G is taken at the start pose. sigma has the units that make V = sigma X^T P0 X
+dimensionless in the law's (normalised) inputs: multiplying every length by s multiplies
+G by s^2 / s^4... precisely, G scales as 1/s^2 times the X scaling, so sigma X^2 is unit-free:
+the same run in metres and in millimetres, and with any gear (J_u does not see the gear).
+The largest sigma that the sample rate allows is also the most accurate: the tracking error
+under a model error scales as 1/sigma.
+
+**The adaptation gain** (scale-free as well): with the same first-order feedback, a
+parameter error Ctilde settles by ``Ctilde' = -Gamma (J_u^T J_u)^-1 Ctilde u u^T`` (sigma
+cancels), so ``Gamma = g (J_u^T J_u) / v^2`` gives the rate g [1/s] at the speed v [m/s]:
+``g = 1`` and v the reference's top speed (regulation: |offset| per second).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from clfadapt.errors import ConfigurationError, DivergenceError, SingularConfigurationError
+from clfadapt.io.result import SimulationResult
+from clfadapt.paper.constants import PAPER_C
+from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
+from clfadapt.taskspace.law_nd import TaskSpaceLawND
+
+__all__ = ["ArmFault", "ArmSettings", "DEFAULT_OFFSET", "arm_c_true", "clf_scale",
+           "gamma_rule", "parse_arm_fault", "simulate_arm"]
+
+DEFAULT_OFFSET = (0.05, -0.02, 0.0)
+"""The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
+
+P0_22 = 3.0  # the paper's P: [[2, 1], [1, 3]] per axis
+
+
+def arm_c_true(m: int) -> np.ndarray:
+    """The hidden C on an arm  # (m, m) [N s/m]: the paper's C1 in (x, y), and on z the
+    mean of C1's diagonal, 2.5."""
+    C = np.zeros((m, m))
+    C[:2, :2] = PAPER_C["C1"]
+    if m == 3:
+        C[2, 2] = 2.5
+    return C
+
+
+def clf_scale(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
+    """sigma = kappa / (2 P0_22 dt lambda_max(G)) (module docstring)."""
+    lam = float(np.max(np.linalg.eigvalsh(0.5 * (G + G.T))))
+    if not (lam > 0.0 and math.isfinite(lam)):
+        raise SingularConfigurationError("the task cannot be driven at the start (G = 0)")
+    return kappa / (2.0 * P0_22 * dt * lam)
+
+
+def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
+    """Gamma = rate (J_u^T J_u) / v^2  # (m, m) (module docstring)."""
+    G = Ju.T @ Ju
+    return rate * 0.5 * (G + G.T) / (v * v)
+
+
+@dataclass(frozen=True)
+class ArmFault:
+    """Actuator ``index`` (0-based among the driven ones) from time ``t`` [s]: ``off`` (no
+    force) or ``stuck`` at the normalised command ``value``."""
+
+    index: int
+    kind: str
+    t: float
+    value: float = 0.0
+
+
+def parse_arm_fault(spec: str, names: list[str]) -> ArmFault:
+    """``motorN:off@T`` or ``motorN:stuck=U@T`` (N 1-based, or an actuator's name; U the
+    stuck command as a share of the range, in [-1, 1])."""
+    try:
+        who, rest = spec.split(":", 1)
+        what, t = rest.split("@", 1)
+        tt = float(t)
+    except ValueError:
+        raise ConfigurationError(f"bad fault {spec!r}: expected motorN:off@T or "
+                                 f"motorN:stuck=U@T") from None
+    if who in names:
+        i = names.index(who)
+    elif who.startswith("motor") and who[5:].isdigit():
+        i = int(who[5:]) - 1
+    else:
+        raise ConfigurationError(f"bad fault {spec!r}: no actuator {who!r} "
+                                 f"(motor1..motor{len(names)} or {', '.join(names)})")
+    if not 0 <= i < len(names):
+        raise ConfigurationError(f"bad fault {spec!r}: motor{i + 1} does not exist "
+                                 f"(motor1..motor{len(names)})")
+    if not (math.isfinite(tt) and tt >= 0.0):
+        raise ConfigurationError(f"bad fault {spec!r}: the time must be >= 0")
+    if what == "off":
+        return ArmFault(i, "off", tt)
+    if what.startswith("stuck="):
+        v = float(what[6:])
+        if not (math.isfinite(v) and abs(v) <= 1.0):
+            raise ConfigurationError(f"bad fault {spec!r}: the stuck command is a share of "
+                                     f"the range, in [-1, 1]")
+        return ArmFault(i, "stuck", tt, v)
+    raise ConfigurationError(f"bad fault {spec!r}: the kind is off or stuck=U")
+
+
+@dataclass
+class ArmSettings:
+    """One run on an arm.
+
+    Attributes:
+        duration: [s]. target_offset: (m,) [model length unit]; None: DEFAULT_OFFSET.
+        reference: a :class:`~clfadapt.sim.references.Trajectory` (its (x, y) in the
+            horizontal plane through the start), or an m-D one with ``full_nd(t)``; None:
+            regulation to the target.
+        c_true: hidden C (m, m); None: :func:`arm_c_true`.
+        kappa: the CLF scale rule's margin; sigma: a fixed scale instead of the rule.
+        gamma: Gamma (scalar or (m, m)); None: :func:`gamma_rule`.
+        gamma_rate: g of :func:`gamma_rule` [1/s].
+        robust: the law's robust term; friction_cover: cover the joints' frictionloss.
+        torque_limit: the actuators' limit |u| <= 1 (only the actuators that have one).
+        posture: null-space posture stiffness omega [rad/s] (0: none); its damping is
+            critical.
+        faults: list of :class:`ArmFault`; fault_mode ``known`` (the controller is told at
+            the fault's time) or ``ignore``.
+        payload: a point mass [kg] at the end effector that the controller does not know.
+        model_error: relative error of every mass and inertia in the controller's model
+            (drawn with ``seed``, uniform in +-model_error).
+        encoder_counts: counts per turn of every joint's encoder (0: exact); noise: std of
+            a white noise on each joint position [rad].
+        chat_bound: projection guard radius on ||Chat||_F.
+        stop_error: a run whose |X1| exceeds this [model length] stops as diverged.
+    """
+
+    duration: float = 10.0
+    target_offset: Any = None
+    reference: Any = None
+    c_true: Any = None
+    kappa: float = 0.5
+    sigma: float | None = None
+    gamma: Any = None
+    gamma_rate: float = 1.0
+    robust: str = "worst-case"
+    friction_cover: bool = True
+    torque_limit: bool = True
+    posture: float = 5.0
+    faults: list[ArmFault] = field(default_factory=list)
+    fault_mode: str = "known"
+    payload: float = 0.0
+    model_error: float = 0.0
+    seed: int = 0
+    encoder_counts: int = 0
+    noise: float = 0.0
+    chat_bound: float | None = None
+    stop_error: float = 1.0
+
+
+def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
+    if ref is None:
+        return None
+    if hasattr(ref, "full_nd"):
+        return ref.full_nd  # type: ignore[no-any-return]
+
+    def full(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x, y, vx, vy, ax, ay = ref.full(t)
+        z = (0.0,) if m == 3 else ()
+        return (np.array((x, y, *z)), np.array((vx, vy, *z)), np.array((ax, ay, *z)))
+    return full
+
+
+def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
+    """The controller's copy of the model: masses and inertias off by +-model_error."""
+    cm = mujoco.MjModel.from_xml_path(str(robot.path))
+    if s.model_error > 0.0:
+        rng = np.random.default_rng(s.seed)
+        f = 1.0 + rng.uniform(-s.model_error, s.model_error, cm.nbody)
+        f[0] = 1.0
+        cm.body_mass[:] *= f
+        cm.body_inertia[:] *= f[:, None]
+    return cm
+
+
+def _plant_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
+    """The plant: the file's model, plus the payload at the end effector."""
+    pm = mujoco.MjModel.from_xml_path(str(robot.path))
+    if s.payload > 0.0:
+        b = robot._ee_body_id()
+        # a point mass at the EE point, in the body's frame: shift the body's COM
+        p_local = (robot.ee_offset if robot.ee_site < 0 else pm.site_pos[robot.ee_site])
+        m0 = pm.body_mass[b]
+        c0 = pm.body_ipos[b].copy()
+        mt = m0 + s.payload
+        c = (m0 * c0 + s.payload * p_local) / mt
+        # inertia about the new COM (principal axes kept: the shift's parallel-axis terms
+        # are added on the diagonal of the body's inertial frame, a conservative payload)
+        d0, d1 = c0 - c, p_local - c
+        add = m0 * (d0 @ d0) + s.payload * (d1 @ d1)
+        pm.body_mass[b] = mt
+        pm.body_ipos[b] = c
+        pm.body_inertia[b] += add
+    return pm
+
+
+def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
+                 progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Run the loop of the module docstring; a :class:`SimulationResult` with x (N, 2m),
+    tau = u (N, k) (normalised), c_hat (N, m, m) and extras ``ee`` (N, 3), ``x_ref`` (N, m),
+    ``qpos`` (N, n), ``force`` (N, k) [actuator force units], ``cond`` (N,)."""
+    s = s or ArmSettings()
+    m, k = robot.m, robot.k
+    pm = _plant_model(robot, s)
+    cm = _controller_model(robot, s)
+    pd, cd = mujoco.MjData(pm), mujoco.MjData(cm)
+    dt = float(pm.opt.timestep)
+    if not (dt > 0.0):
+        raise ConfigurationError(f"the model's timestep must be positive, got {dt}")
+    robot.set_start(pd)
+    # the controller's readout works on its own model
+    ctl = MjcfRobot.__new__(MjcfRobot)
+    ctl.__dict__.update(robot.__dict__)
+    ctl.model = cm
+    ctl._kv = cm.actuator_biasprm[robot.actuators, 2].copy()
+    ctl._damp = cm.dof_damping.copy()
+    adr, dofs = robot.qpos_adr, robot.dofs
+    x_start = robot.ee_point(pd)[list(robot.axes)]
+    off = np.asarray(DEFAULT_OFFSET[:m] if s.target_offset is None else s.target_offset,
+                     dtype=float)
+    if off.shape != (m,):
+        raise ConfigurationError(f"the target offset needs {m} numbers, got {off.size}")
+    ref = _reference_nd(s.reference, m)
+    target = x_start + (0.0 if ref is not None else off)
+    cd.qpos[:] = pd.qpos
+    st0 = ctl.state(cd)
+    Linv = np.linalg.inv(st0.M)
+    G = Linv @ st0.J.T @ st0.J @ Linv
+    sigma = s.sigma if s.sigma is not None else clf_scale(G, dt, s.kappa)
+    if s.gamma is None:
+        if ref is not None:
+            tt = np.linspace(0.0, s.duration, 2001)
+            v = max(float(np.max([np.linalg.norm(ref(float(t))[1]) for t in tt])), 1e-9)
+        else:
+            v = float(np.linalg.norm(off))
+        v = max(v, 1e-6)
+        gamma: Any = gamma_rule(st0.J, v, s.gamma_rate)
+    else:
+        gamma = s.gamma
+    C = arm_c_true(m) if s.c_true is None else np.asarray(s.c_true, dtype=float)
+    law = TaskSpaceLawND(m=m, scale=sigma, gamma=gamma, robust=s.robust,
+                         chat_bound=s.chat_bound)
+    lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
+    n_steps = int(round(s.duration / dt))
+    N = n_steps + 1
+    nq = len(adr)
+    T = np.zeros(N)
+    X = np.zeros((N, 2 * m))
+    U = np.zeros((N, k))
+    F = np.zeros((N, k))
+    CH = np.zeros((N, m, m))
+    V = np.zeros(N)
+    W = np.zeros(N)
+    A = np.zeros(N)
+    BE = np.zeros(N)
+    SAT = np.zeros(N, dtype=bool)
+    EE = np.zeros((N, 3))
+    XR = np.zeros((N, m))
+    QP = np.zeros((N, nq))
+    CO = np.zeros(N)
+    c_hat = np.zeros((m, m))
+    eff_true, stuck_true = np.ones(k), np.zeros(k)
+    eff_bel = np.ones(k)
+    stuck_bel = np.zeros(k)
+    events: list[tuple[float, str, str]] = []
+    faults = sorted(s.faults, key=lambda f: f.t)
+    fi = 0
+    rng = np.random.default_rng(s.seed + 1)
+    q_post = robot.q_start.copy()
+    limit_seen: set[int] = set()
+    jac3 = np.zeros((3, pm.nv))
+    jr = np.zeros((3, pm.nv))
+    ax = list(robot.axes)
+    status, message = "completed", ""
+    qres = (2.0 * math.pi / s.encoder_counts) if s.encoder_counts else 0.0
+    i = 0
+    t0 = time.perf_counter()
+    for i in range(N):
+        t = i * dt
+        while fi < len(faults) and faults[fi].t <= t + 1e-12:
+            f = faults[fi]
+            nm = robot.actuator_names()[f.index]
+            if f.kind == "off":
+                eff_true[f.index], stuck_true[f.index] = 0.0, 0.0
+            else:
+                eff_true[f.index], stuck_true[f.index] = 0.0, f.value
+            events.append((t, "fault", f"actuator {nm} {f.kind}"
+                           + (f" at {f.value:g}" if f.kind == "stuck" else "")))
+            if s.fault_mode == "known":
+                eff_bel[f.index] = 0.0
+                stuck_bel[f.index] = f.value if f.kind == "stuck" else 0.0
+            fi += 1
+        mujoco.mj_step1(pm, pd)
+        # sensing
+        q = pd.qpos[adr].copy()
+        if qres:
+            q = np.round(q / qres) * qres
+        if s.noise:
+            q = q + rng.normal(0.0, s.noise, nq)
+        cd.qpos[adr] = q
+        cd.qvel[dofs] = pd.qvel[dofs]
+        try:
+            st = ctl.state(cd)
+        except SingularConfigurationError as exc:
+            status, message = "diverged", f"stopped at t = {t:.4f} s: {exc}"
+            break
+        x_true = robot.ee_point(pd)
+        if ref is not None:
+            xr, vr, ar = ref(t)
+            xr = xr + x_start
+        else:
+            xr, vr, ar = target, np.zeros(m), np.zeros(m)
+        X1 = st.x - xr
+        X2 = st.xd - vr
+        law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
+                       stuck_bel if np.any(stuck_bel != 0.0) else None)
+        fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
+        out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+        u = out.tau
+        if s.posture > 0.0 and k > m:
+            u = u + _posture(ctl, cd, st, q_post, s.posture, eff_bel)
+        sat = out.saturated
+        if np.any(lim):
+            ratio = float(np.max(np.abs(u[lim])))
+            if ratio > 1.0:
+                u = u / ratio
+                sat = True
+        cw = law.W(out.V, c_hat, C)
+        # actuation: what the motors really give
+        u_act = eff_true * u + stuck_true
+        pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
+        # hidden force -C xdot at the end effector
+        mujoco.mj_jac(pm, pd, jac3, jr, x_true, robot._ee_body_id())
+        xdot_true = (jac3 @ pd.qvel)[ax]
+        fh = np.zeros(3)
+        fh[ax] = -C @ xdot_true
+        pd.qfrc_applied[:] = jac3.T @ fh
+        T[i], X[i, :m], X[i, m:] = t, X1, X2
+        U[i], F[i], CH[i] = u, robot.force_range * u_act, c_hat
+        V[i], W[i], A[i], BE[i], SAT[i] = out.V, cw, out.a, out.beta, sat
+        EE[i], XR[i], QP[i], CO[i] = x_true, xr, pd.qpos[adr], st.cond
+        if not np.all(np.isfinite(u)) or not np.all(np.isfinite(X1)):
+            status, message = "diverged", f"NaN in the state or command at t = {t:.4f} s"
+            break
+        if float(np.linalg.norm(X1)) > s.stop_error:
+            status, message = ("diverged", f"runaway: |x - x_d| = {np.linalg.norm(X1):.4g} > "
+                               f"{s.stop_error:g} at t = {t:.4f} s")
+            break
+        if st.cond > 10.0 * ARM_COND_MAX:
+            status, message = ("diverged", f"near a singularity: cond(J) = {st.cond:.3g} at "
+                               f"t = {t:.4f} s")
+            break
+        for j in robot.joint_limit_hits(pd):
+            if j not in limit_seen:
+                limit_seen.add(j)
+                events.append((t, "joint-limit", f"joint {robot.joint_name(j)} reached its "
+                               f"limit"))
+        if i == N - 1:
+            break
+        mujoco.mj_step2(pm, pd)
+        c_hat = c_hat + dt * out.c_hat_dot
+        if progress is not None and i % 1000 == 0:
+            progress(t)
+    n = i + 1
+    wall = time.perf_counter() - t0
+    meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee,
+            "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
+            "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa,
+            "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
+            "start": robot.start_source, "q_start": robot.q_start.tolist(),
+            "x_start": x_start.tolist(), "target": target.tolist(),
+            "reference": getattr(s.reference, "spec", None), "events": events,
+            "payload": s.payload, "model_error": s.model_error,
+            "encoder_counts": s.encoder_counts, "noise": s.noise,
+            "faults": [f"{robot.actuator_names()[f.index]}:{f.kind}@{f.t:g}" for f in faults],
+            "fault_mode": s.fault_mode, "wall_s": wall}
+    cut = slice(0, n)
+    return SimulationResult(
+        t=T[cut], x=X[cut], tau=U[cut], c_hat=CH[cut], V=V[cut], W=W[cut], a=A[cut],
+        beta=BE[cut], saturated=SAT[cut], c_true=C, status=status, message=message,
+        extras={"ee": EE[cut], "x_ref": XR[cut], "qpos": QP[cut], "force": F[cut],
+                "cond": CO[cut]}, meta=meta)
+
+
+def _posture(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, q_post: np.ndarray, omega: float,
+             eff: np.ndarray) -> np.ndarray:
+    """A joint-space PD to the start pose, mapped to the normalised inputs and projected onto
+    null((D J_u)^T): it changes no task force  # (k,)."""
+    cm = ctl.model
+    nv = cm.nv
+    Mq = np.zeros((nv, nv))
+    mujoco.mj_fullM(cm, cd, Mq)
+    e = np.zeros(nv)
+    e[ctl.dofs] = q_post - cd.qpos[ctl.qpos_adr]
+    tau_q = Mq @ (omega * omega * e - 2.0 * omega * cd.qvel)
+    B = ctl.moment(cd) * ctl.force_range[:, None] * eff[:, None]  # (k, nv)
+    up = np.linalg.lstsq(B.T, tau_q, rcond=None)[0]
+    DJ = eff[:, None] * st.J
+    Q, _ = np.linalg.qr(DJ)
+    return (up - Q @ (Q.T @ up)) * eff

@@ -1,0 +1,228 @@
+"""The task-space CLF robust adaptive law in m task axes (m = 2 or 3), for any robot.
+
+This is :class:`clfadapt.taskspace.law.TaskSpaceLaw`'s law, stage for stage and in the same
+order, written once in numpy for m axes (the 2-D class keeps its unrolled float kernel, which
+is the planar manipulator's measured-faster path; ``tests/test_law_nd.py`` checks that both
+give the same tau, Chat', V, a and beta to 1e-12 on random 2-D inputs):
+
+1. **feedforward** (``feedforward=True``, every generic arm): the known force and Chat u are
+   cancelled by the least-norm command over the healthy motors,
+   ``F_ff = M xdd_d + bias + Chat u - J^T s [- M d^]``, ``tau_ff = D J (J^T D^2 J)^-1 F_ff``,
+   so ``J^T D tau_ff = F_ff``; or (Proposition 1, ``feedforward=False``) they stay in the drift,
+   ``a = v1 . X2 + w . (-bias) - w . (Chat u)`` and a stuck torque is cancelled;
+2. **health**: ``L_g V = (D J w)^T`` with ``w = M^-1 v2``, ``V_x = 2 P X = (v1, v2)``;
+3. **robust term** (eq. (17)): ``sum_i N_i |w_i u_i|`` (worst case), ``N_i w_i u_i`` (paper);
+4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
+   ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
+5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
+6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the projection guard;
+7. **torque bound**: the command scaled radially so that every ``|tau_j| <= torque_bound_j``.
+
+Shapes (m axes, k motors): X1, X2, xdot_d, xdd_d (m,); M (m, m) SPD; J (k, m) with
+``qdot_active = J xdot`` (for an arm with normalised inputs: ``J^T u`` is the task force of the
+normalised command u); bias (m,); Chat (m, m). Theorem 1's W' <= -sqrt(a^2 + beta^2) holds for
+this law exactly as for the 2-D one (the derivation in :mod:`clfadapt.taskspace.law` never
+uses m = 2): W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from clfadapt.control.bounded import lin_sontag_ball
+from clfadapt.control.clf import check_spd
+from clfadapt.control.robust import RobustTerm
+from clfadapt.control.saturation import TorqueBound
+from clfadapt.errors import ConfigurationError, ShapeError
+from clfadapt.paper.constants import PAPER_N
+
+__all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P"]
+
+
+def paper_P(m: int) -> np.ndarray:
+    """The paper's P = [[2 I, I], [I, 3 I]] in m axes  # (2m, 2m)."""
+    return np.kron(np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(m))
+
+
+class LawOutputND(NamedTuple):
+    """One evaluation of the law."""
+
+    tau: np.ndarray  # (k,) command [the input's units]
+    c_hat_dot: np.ndarray  # (m, m) Chat'
+    V: float
+    a: float
+    beta: float
+    saturated: bool
+
+
+@dataclass
+class TaskSpaceLawND:
+    """The law of the module docstring in m axes.
+
+    Args:
+        m: task axes (2 or 3).
+        P: SPD (2m, 2m) of V = X^T P X; default ``scale * paper_P(m)``.
+        scale: the CLF scale sigma (P = sigma P0); see :func:`clfadapt.robots.mjcf.clf_scale`.
+        N: box bounds on delta  # (m,); default the paper's (0.5, 1) continued with 1.
+        gamma: adaptation gain, scalar or SPD (m, m).
+        robust: ``worst-case`` (default), ``paper`` or ``none``.
+        feedforward: the known terms as a least-norm feedforward (default, and what gravity
+            needs: the Proposition-1 form leaves it in the drift, which Sontag's formula can
+            only dominate, not cancel).
+        effectiveness, stuck: health d (k,) in [0, 1] and stuck torques s (k,); None: healthy.
+        bound: radius of Lin and Sontag's ball; None: eq. (11).
+        torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
+        chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
+        disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
+    """
+
+    m: int = 3
+    P: np.ndarray | None = None
+    scale: float = 1.0
+    N: np.ndarray | None = None
+    gamma: float | np.ndarray = 1.0
+    robust: str | RobustTerm = RobustTerm.WORST_CASE
+    feedforward: bool = True
+    effectiveness: Any = None
+    stuck: Any = None
+    bound: float | None = None
+    torque_bound: float | np.ndarray | None = None
+    chat_bound: float | None = None
+    disturbance: Any = None
+
+    def __post_init__(self) -> None:
+        m = int(self.m)
+        if m not in (2, 3):
+            raise ConfigurationError(f"the law takes 2 or 3 task axes, got {self.m!r}")
+        self.m = m
+        if not (math.isfinite(self.scale) and self.scale > 0.0):
+            raise ConfigurationError(f"the CLF scale must be positive, got {self.scale!r}")
+        P = self.scale * paper_P(m) if self.P is None else np.asarray(self.P, dtype=float)
+        if P.shape != (2 * m, 2 * m):
+            raise ShapeError(f"P has shape {P.shape}, expected ({2 * m}, {2 * m})")
+        self.P = check_spd(P)
+        N = (np.concatenate([PAPER_N, np.ones(max(0, m - 2))])[:m] if self.N is None
+             else np.asarray(self.N, dtype=float))
+        if N.shape != (m,) or not np.all(N >= 0) or not np.all(np.isfinite(N)):
+            raise ConfigurationError(f"N must be {m} non-negative bounds, got {N}")
+        self.N = N
+        G = np.asarray(self.gamma, dtype=float)
+        G = G * np.eye(m) if G.ndim == 0 else G
+        if G.shape != (m, m):
+            raise ShapeError(f"Gamma has shape {G.shape}, expected () or ({m}, {m})")
+        self.gamma_matrix = check_spd(G, "Gamma")
+        self.gamma_inv = np.linalg.inv(self.gamma_matrix)
+        self.robust = RobustTerm.parse(self.robust)
+        self._bound = TorqueBound.parse(self.torque_bound)
+        if self.bound is not None and not (math.isfinite(self.bound) and self.bound > 0.0):
+            raise ConfigurationError(f"bound must be positive, got {self.bound}")
+        if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
+                                                and self.chat_bound > 0.0):
+            raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        self.set_health(self.effectiveness, self.stuck)
+
+    def set_health(self, effectiveness: Any, stuck: Any) -> None:
+        """New d (k,) in [0, 1] and s (k,); None = healthy / no stuck torque."""
+        eff = None if effectiveness is None else np.asarray(effectiveness, dtype=float)
+        st = None if stuck is None else np.asarray(stuck, dtype=float)
+        if eff is not None and not np.all((eff >= 0.0) & (eff <= 1.0)):
+            raise ConfigurationError(f"effectiveness must be in [0, 1], got {eff}")
+        if st is not None and not np.all(np.isfinite(st)):
+            raise ConfigurationError(f"stuck torques must be finite, got {st}")
+        self.effectiveness, self.stuck = eff, st
+
+    def __call__(self, X1: np.ndarray, X2: np.ndarray, xdot_d: np.ndarray, xdd_d: np.ndarray,
+                 M: np.ndarray, J: np.ndarray, bias: np.ndarray, c_hat: np.ndarray,
+                 friction: tuple[np.ndarray, np.ndarray] | None = None) -> LawOutputND:
+        """One evaluation (shapes in the module docstring).
+
+        ``friction``: (F (nf, m), fl (nf,)): a dry friction force ``F^T tau_f`` with
+        |tau_f,i| <= fl_i acts on the task (an arm's joints: F = Jbar); the robust term then
+        covers it exactly, ``sum_i fl_i |(F w)_i|`` (w . F^T tau_f is at most that).
+        """
+        m = self.m
+        X = np.concatenate((X1, X2))  # (2m,)
+        vx = 2.0 * (self.P @ X)
+        V = 0.5 * float(vx @ X)
+        v1, v2 = vx[:m], vx[m:]
+        w = np.linalg.solve(M, v2)  # (L_e V)^T
+        u = X2 + xdot_d  # the regressor of C
+        k = J.shape[0]
+        eff = self.effectiveness
+        if eff is not None and eff.shape != (k,):
+            raise ShapeError(f"effectiveness has {eff.shape[0]} entries, J has {k} rows")
+        DJ = J if eff is None else eff[:, None] * J  # (k, m)
+        lgv = DJ @ w  # L_g V (k,)
+        beta = float(lgv @ lgv)
+        s = self.stuck
+        Fs = None if s is None or not np.any(s != 0.0) else J.T @ s  # (m,)
+        ch_u = c_hat @ u
+        Nw = w * u
+        if self.robust is RobustTerm.WORST_CASE:
+            rob = float(self.N @ np.abs(Nw))
+        elif self.robust is RobustTerm.PAPER:
+            rob = float(self.N @ Nw)
+        else:
+            rob = 0.0
+        if friction is not None:
+            F, fl = friction
+            rob += float(fl @ np.abs(F @ w))
+        tau_ff = None
+        G = DJ.T @ DJ  # J^T D^2 J (m, m)
+        if self.feedforward:
+            F = M @ xdd_d + bias + ch_u
+            if Fs is not None:
+                F = F - Fs
+            if self.disturbance is not None:
+                F = F - M @ np.asarray(self.disturbance(), dtype=float)
+            try:
+                tau_ff = DJ @ np.linalg.solve(G, F)
+            except np.linalg.LinAlgError:
+                tau_ff = None
+            a = float(v1 @ X2) + rob
+        else:
+            if Fs is not None:
+                try:
+                    tau_ff = -(DJ @ np.linalg.solve(G, Fs))
+                except np.linalg.LinAlgError:
+                    tau_ff = None
+            known = -bias if Fs is None else -bias + Fs
+            a = float(v1 @ X2 + w @ known - w @ ch_u) + rob
+        saturated = False
+        if self.bound is None:
+            if beta <= 0.0:
+                p = 0.0
+            else:
+                rr = math.hypot(a, beta)
+                p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+            tau = -p * lgv
+        else:
+            room = self.bound if tau_ff is None else self.bound - float(np.linalg.norm(tau_ff))
+            if room > 0.0:
+                t, saturated = lin_sontag_ball(a, lgv.tolist(), room)
+                tau = np.array(t)
+            else:
+                tau, saturated = np.zeros(k), True
+        if tau_ff is not None:
+            tau = tau + tau_ff
+        if self._bound is not None:
+            tau, sat2 = self._bound.apply(tau)
+            saturated = saturated or sat2
+        c_dot = -np.outer(self.gamma_matrix @ w, u)  # Chat' = -Gamma w u^T
+        cb = self.chat_bound
+        if cb is not None:  # projection: no growth of ||Chat||_F past its bound
+            nrm = float(np.linalg.norm(c_hat))
+            if nrm >= cb:
+                radial = float(np.sum(c_hat * c_dot))
+                if radial > 0.0:
+                    c_dot = c_dot - radial / (nrm * nrm) * c_hat
+        return LawOutputND(tau, c_dot, V, a, beta, saturated)
+
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
+        """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13))."""
+        E = np.asarray(c_hat, dtype=float) - np.asarray(c_true, dtype=float)
+        return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
