@@ -133,7 +133,7 @@ def load_model(
     """Load an MJCF file; every failure is a one-line :class:`ModelError`.
 
     Args:
-        path: MJCF file (``scene.xml`` or the robot file itself).
+        path: MJCF file (``scene.xml`` or the robot file itself), or a compiled ``.mjb``.
         required: optional object names that must exist (see :func:`require_names`), e.g.
             ``PLANAR_PM_NAMES``.
 
@@ -145,7 +145,10 @@ def load_model(
     if not p.is_file():
         raise ModelError(f"MJCF file not found: {p}")
     try:
-        model = mujoco.MjModel.from_xml_path(str(p))
+        if p.suffix.lower() == ".mjb":  # a compiled model (mj_saveModel)
+            model = mujoco.MjModel.from_binary_path(str(p))
+        else:
+            model = mujoco.MjModel.from_xml_path(str(p))
     except ValueError as exc:
         raise ModelError(f"cannot load MJCF {p}: {_one_line(str(exc))}") from exc
     if required:

@@ -34,9 +34,12 @@ is the actuator's limit: the law's numbers do not depend on the actuators' units
 The engine is then given ``ctrl = (r u - f_bias(q, qd)) / gain`` (a position servo's bias
 -kp q - kv qd is undone this way: the servo becomes a force source).
 
-**Sampled prediction.** With an implicit integrator the engine steps the velocity with
-``(M_q + dt D)^-1``, D the joints' damping and the actuators' velocity gains; the readout
-uses M_q + dt D (``implicit_mass``) so that the predicted velocity step is the engine's.
+**Sampled prediction.** The engine steps the velocity with ``(M_q + dt D)^-1`` where it
+integrates a velocity force implicitly: D holds the joints' damping under every integrator
+(Euler integrates it implicitly unless ``eulerdamp`` is disabled) and, under ``implicit``
+and ``implicitfast``, the driven actuators' velocity gains (a servo's kv). The readout uses
+M_q + dt D, so that the predicted velocity step is the engine's (``implicit`` also
+differentiates the Coriolis force, which is quadratic in qd: left out, O(dt |qd|^2)).
 
 Refused at load, with one line (:class:`~clfadapt.errors.ModelError`): a free or ball joint
 on the chain, chain dofs that no actuator drives and no loop closes, activation dynamics,
@@ -88,7 +91,7 @@ class ArmState(NamedTuple):
 
     x: np.ndarray  # (m,) end-effector position [model length unit]
     xd: np.ndarray  # (m,) its velocity
-    M: np.ndarray  # (m, m) task inertia Lambda (with dt D when implicit)
+    M: np.ndarray  # (m, m) task inertia Lambda (of M_q + dt D: module docstring)
     J: np.ndarray  # (k, m) normalised: J^T u is the task force of the command u
     bias: np.ndarray  # (m,) task bias force (gravity, Coriolis, damping, loops)
     Jbar: np.ndarray  # (nv, m) dynamically consistent inverse (friction cover, null space)
@@ -144,6 +147,8 @@ class MjcfRobot:
         self.data = mujoco.MjData(model)
         self.implicit = int(model.opt.integrator) in (
             int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
+        self.implicit_damping = self.implicit or not (
+            int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
         nv = model.nv
         self._others = np.array([a for a in range(model.nu) if a not in set(actuators)],
                                 dtype=int)
@@ -233,7 +238,7 @@ class MjcfRobot:
         nv = m.nv
         Mq = np.zeros((nv, nv))
         mujoco.mj_fullM(m, data, Mq)
-        if self.implicit:
+        if self.implicit_damping:
             Mq[np.diag_indices(nv)] += m.opt.timestep * self._damp
         B = self.moment(data)  # (k, nv)
         if self.implicit and np.any(self._kv != 0.0):

@@ -38,6 +38,7 @@ cancels), so ``Gamma = g (J_u^T J_u) / v^2`` gives the rate g [1/s] at the speed
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -196,7 +197,7 @@ def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]]
 
 def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
     """The controller's copy of the model: masses and inertias off by +-model_error."""
-    cm = mujoco.MjModel.from_xml_path(str(robot.path))
+    cm = copy.copy(robot.model)  # a deep copy (mj_copyModel)
     if s.model_error > 0.0:
         rng = np.random.default_rng(s.seed)
         f = 1.0 + rng.uniform(-s.model_error, s.model_error, cm.nbody)
@@ -208,7 +209,7 @@ def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
 
 def _plant_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
     """The plant: the file's model, plus the payload at the end effector."""
-    pm = mujoco.MjModel.from_xml_path(str(robot.path))
+    pm = copy.copy(robot.model)
     if s.payload > 0.0:
         b = robot._ee_body_id()
         # a point mass at the EE point, in the body's frame: shift the body's COM

@@ -185,12 +185,12 @@ class TaskSpaceLawND:
                 tau_ff = None
             a = float(v1 @ X2) + rob
         else:
-            if Fs is not None:
+            if Fs is not None:  # a stuck torque is cancelled (its drift would not vanish)
                 try:
                     tau_ff = -(DJ @ np.linalg.solve(G, Fs))
                 except np.linalg.LinAlgError:
                     tau_ff = None
-            known = -bias if Fs is None else -bias + Fs
+            known = -bias if (Fs is None or tau_ff is not None) else -bias + Fs
             a = float(v1 @ X2 + w @ known - w @ ch_u) + rob
         saturated = False
         if self.bound is None:

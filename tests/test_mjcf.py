@@ -1,0 +1,368 @@
+"""Any MJCF robot as the task-space plant (:mod:`clfadapt.robots.mjcf`), checked against the
+engine itself: random serial arms generated here, the planar manipulator's dedicated view,
+finite differences, invariance to units and gears, and one test per refusal."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+import clfadapt.robots.planar_pm as PPM
+from clfadapt.errors import ConfigurationError, ModelError, SingularConfigurationError
+from clfadapt.robots.base import load_model
+from clfadapt.robots.planar_pm import PLANAR_PM_XML
+from clfadapt.robots.mjcf import from_mjcf, parse_axes
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM7 = ROOT / "models" / "arm7" / "scene.xml"
+
+
+def random_arm(rng: np.random.Generator, n: int, integrator: str = "Euler",
+               actuator: str = "motor", gravity: bool = True, extra: str = "",
+               joint_extra: str = "", act_extra: str = "", ctrlrange: str | None = None) -> str:
+    """An n-dof serial arm of capsules with hinges about random axes (and, on dof 2 of
+    arms with n >= 4, a slide), motors of random gear and ctrlrange (or ``ctrlrange``)."""
+    body = ""
+    close = ""
+    for i in range(n):
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        L = rng.uniform(0.1, 0.3)
+        kind = "slide" if (i == 2 and n >= 4) else "hinge"
+        pos = "0 0 0.1" if i == 0 else f"0 0 {prev:.4f}"  # noqa: F821
+        body += (f'<body name="b{i}" pos="{pos}">'
+                 f'<joint name="j{i}" type="{kind}" axis="{ax[0]:.4f} {ax[1]:.4f} {ax[2]:.4f}" '
+                 f'damping="{rng.uniform(0, 0.3):.3f}" {joint_extra}/>'
+                 f'<geom type="capsule" fromto="0 0 0 0 0 {L:.4f}" size="0.03" '
+                 f'mass="{rng.uniform(0.3, 2.0):.3f}"/>')
+        close += "</body>"
+        prev = L  # noqa: F841
+    body += f'<site name="tip" pos="0 0 {prev:.4f}"/>'
+    acts = "".join(
+        f'<{actuator} name="a{i}" joint="j{i}" gear="{rng.uniform(0.5, 20):.3f}" '
+        f'ctrlrange="{ctrlrange or f"-{rng.uniform(1, 10):.3f} {rng.uniform(1, 10):.3f}"}" '
+        f'{act_extra}/>'
+        for i in range(n))
+    g = "0 0 -9.81" if gravity else "0 0 0"
+    return (f'<mujoco><option timestep="0.002" integrator="{integrator}" gravity="{g}"/>'
+            f'{extra}<worldbody>{body}{close}</worldbody><actuator>{acts}</actuator></mujoco>')
+
+
+def _write(tmp_path: Path, xml: str, name: str = "arm.xml") -> Path:
+    p = tmp_path / name
+    p.write_text(xml)
+    return p
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7])
+@pytest.mark.parametrize("axes", ["xyz", "xy"])
+def test_random_serial_arm_predicts_the_engines_task_acceleration(
+        tmp_path: Path, n: int, axes: str) -> None:
+    if axes == "xyz" and n < 3:
+        pytest.skip("a 2-dof arm has no 3-D task")
+    rng = np.random.default_rng(100 * n + len(axes))
+    p = _write(tmp_path, random_arm(rng, n))
+    model = load_model(p)
+    robot = None
+    for _ in range(50):  # a well-posed start (from_mjcf refuses a singular one)
+        try:
+            robot = from_mjcf(p, ee="tip", axes=axes, q0=rng.uniform(-1.2, 1.2, n))
+            break
+        except SingularConfigurationError:
+            continue
+    assert robot is not None
+    d = mujoco.MjData(model)
+    ax = list(parse_axes(axes))
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip")
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    jpd = np.zeros((3, model.nv))
+    for _ in range(5):
+        d.qpos[robot.qpos_adr] = robot.q_start + rng.normal(0, 0.05, n)
+        d.qvel[:] = rng.normal(0, 1.0, model.nv)
+        st = robot.state(d)
+        u = rng.uniform(-1, 1, robot.k)
+        d.ctrl[robot.actuators] = robot.ctrl_for(d, u)
+        mujoco.mj_forward(model, d)
+        mujoco.mj_jacSite(model, d, jp, jr, sid)
+        mujoco.mj_jacDot(model, d, jpd, jr, d.site_xpos[sid], int(model.site_bodyid[sid]))
+        np.testing.assert_allclose(st.x, d.site_xpos[sid][ax], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(st.xd, (jp @ d.qvel)[ax], rtol=0, atol=1e-12)
+        # the task acceleration of the engine's step (Euler: damping implicit)
+        qv0 = d.qvel.copy()
+        mujoco.mj_step(model, d)
+        xdd_engine = (jp @ (d.qvel - qv0) / model.opt.timestep + jpd @ qv0)[ax]
+        xdd_pred = np.linalg.solve(st.M, st.J.T @ u - st.bias)
+        scale = max(1.0, float(np.abs(xdd_engine).max()))
+        np.testing.assert_allclose(xdd_pred, xdd_engine, rtol=0, atol=1e-9 * scale)
+
+
+def test_engine_jacobian_matches_finite_differences(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    p = _write(tmp_path, random_arm(rng, 5))
+    robot = None
+    for _ in range(50):
+        try:
+            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 5))
+            break
+        except SingularConfigurationError:
+            continue
+    assert robot is not None
+    d = robot.data
+    robot.set_start(d)
+    st = robot.state(d)
+    h = 1e-6
+    for j, adr in enumerate(robot.qpos_adr):
+        dp = []
+        for sgn in (1, -1):
+            d.qpos[robot.qpos_adr] = robot.q_start
+            d.qpos[adr] += sgn * h
+            mujoco.mj_kinematics(robot.model, d)
+            dp.append(robot.ee_point(d).copy())
+        np.testing.assert_allclose((dp[0] - dp[1]) / (2 * h), st.Jx[:, robot.dofs[j]],
+                                   atol=1e-8)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "implicitfast"])
+def test_implicit_integrator_velocity_step_is_predicted(tmp_path: Path, integrator: str) -> None:
+    """Under an implicit integrator the engine steps qvel with (M + dt D)^-1, D the damping and
+    the servos' kv; the readout (with M + dt D) predicts that step:
+    Jx (qvel+ - qvel) = dt (Lambda_dt^-1 (J^T u - bias) - Jdot qd), to rounding. ``implicit``
+    also differentiates the Coriolis force, which is quadratic in qd: exact at qd = 0."""
+    rng = np.random.default_rng(11)
+    p = _write(tmp_path, random_arm(rng, 4, integrator=integrator, actuator="position",
+                                    act_extra='kp="30" kv="3" forcerange="-20 20"',
+                                    ctrlrange="-100 100"))
+    robot = None
+    for _ in range(50):
+        try:
+            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 4))
+            break
+        except SingularConfigurationError:
+            continue
+    assert robot is not None
+    model = robot.model
+    d = mujoco.MjData(model)
+    robot.set_start(d)
+    if integrator == "implicitfast":
+        d.qvel[:] = rng.normal(0, 0.5, model.nv)
+    st = robot.state(d)
+    u = rng.uniform(-1, 1, robot.k)
+    d.ctrl[robot.actuators] = robot.ctrl_for(d, u)
+    Jx, jdq = robot.jacobians(d)
+    qv0 = d.qvel.copy()
+    mujoco.mj_step(model, d)
+    dv = Jx @ (d.qvel - qv0)
+    dv_pred = model.opt.timestep * (np.linalg.solve(st.M, st.J.T @ u - st.bias) - jdq)
+    np.testing.assert_allclose(dv_pred, dv, rtol=0, atol=1e-10 * max(1.0, np.abs(dv).max()))
+
+
+def test_closed_chain_equals_the_planar_manipulators_view() -> None:
+    """The generic reduction of the planar manipulator's connect loops is ManipulatorView's
+    S^T M S, S[active] and bias (friction and damping off, as that view leaves them to its
+    friction model)."""
+    robot = from_mjcf(ROOT / "models" / "planar_pm" / "scene.xml", ee="ee", axes="xy")
+    assert robot.k == 3 and len(robot.loops) == 3
+    robot.model.dof_damping[:] = 0.0
+    robot.model.dof_frictionloss[:] = 0.0
+    robot._damp = robot.model.dof_damping.copy()
+    m = load_model(PLANAR_PM_XML)
+    m.dof_damping[:] = 0.0
+    m.dof_frictionloss[:] = 0.0
+    view = PPM.ManipulatorView(m, mujoco.MjData(m), cond_max=math.inf)
+    rng = np.random.default_rng(2)
+    for pos in [(0.0, 0.0), (0.05, -0.02), (0.10, 0.05), (-0.08, -0.10)]:
+        view.set_task_state(pos, rng.normal(0, 0.3, 2))
+        ref = view.state()
+        d = mujoco.MjData(robot.model)
+        d.qpos[:] = view.data.qpos
+        d.qvel[:] = view.data.qvel
+        st = robot.state(d)
+        np.testing.assert_allclose(st.M, ref.M, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(st.J, ref.J, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(st.bias, ref.bias, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(st.x - robot.ee_point(d)[:2], 0.0, atol=0)
+
+
+def test_gear_and_ctrlrange_do_not_change_the_run(tmp_path: Path) -> None:
+    """gear x 8 and ctrlrange / 8 (powers of two: exact): the same normalised plant, bit for
+    bit; x 10 / 10: to rounding."""
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    rng = np.random.default_rng(21)
+    xml = random_arm(rng, 4)
+    q0 = None
+    for _ in range(50):
+        q = rng.uniform(-1.2, 1.2, 4)
+        try:
+            from_mjcf(_write(tmp_path, xml), ee="tip", q0=q)
+            q0 = q
+            break
+        except SingularConfigurationError:
+            continue
+    assert q0 is not None
+
+    def scaled(f: float) -> str:
+        import re
+
+        def g(mt: re.Match) -> str:
+            return f'gear="{float(mt.group(1)) * f!r}"'
+
+        def c(mt: re.Match) -> str:
+            return f'ctrlrange="{float(mt.group(1)) / f!r} {float(mt.group(2)) / f!r}"'
+        out = re.sub(r'gear="([-0-9.e]+)"', g, xml)
+        return re.sub(r'ctrlrange="([-0-9.e]+) ([-0-9.e]+)"', c, out)
+
+    s = ArmSettings(duration=0.3, posture=5.0)
+    runs = {}
+    for f in (1.0, 8.0, 10.0):
+        r = from_mjcf(_write(tmp_path, scaled(f), f"arm{f}.xml"), ee="tip", q0=q0)
+        runs[f] = simulate_arm(r, s)
+    assert runs[1.0].status == "completed"
+    np.testing.assert_array_equal(runs[8.0].x, runs[1.0].x)
+    np.testing.assert_array_equal(runs[8.0].tau, runs[1.0].tau)
+    np.testing.assert_allclose(runs[10.0].x, runs[1.0].x, rtol=0, atol=1e-9)
+
+
+def test_metres_to_millimetres_gives_the_same_trajectory(tmp_path: Path) -> None:
+    """Every length x 1000 (geometry, gravity, the offset; masses kept, so inertias x 1e6
+    and torques x 1e6 through ctrlrange): the same run in scaled units."""
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    xml_m = (ROOT / "models" / "arm7" / "arm7.xml").read_text()
+    robot_m = from_mjcf(ARM7, ee="ee", axes="xyz")
+    # the joints' frictionloss is solved iteratively: solve it to rounding in both units
+    robot_m.model.opt.tolerance = 0.0
+    robot_m.model.opt.iterations = 200
+    mm = _millimetre_model(robot_m.model)
+    p = tmp_path / "arm7_mm.mjb"
+    mujoco.mj_saveModel(mm, str(p))
+    assert xml_m  # the source exists
+    robot_mm = from_mjcf(p, ee="ee", axes="xyz")
+    s_m = ArmSettings(duration=0.5, target_offset=(0.05, -0.02, 0.0))
+    s_mm = ArmSettings(duration=0.5, target_offset=(50.0, -20.0, 0.0), stop_error=1000.0)
+    a, b = simulate_arm(robot_m, s_m), simulate_arm(robot_mm, s_mm)
+    assert a.status == b.status == "completed"
+    err = np.abs(b.x / 1000.0 - a.x) / np.abs(a.x).max(axis=0)
+    assert err.max() <= 1e-9, err.max()
+    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=2e-5)
+    assert b.meta["sigma"] == pytest.approx(a.meta["sigma"] * 1e-6, rel=1e-9)
+
+
+def _millimetre_model(m: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``m`` with every length x 1000 (an mjModel edit: what a model written in
+    millimetres compiles to)."""
+    mm = copy_model(m)
+    s = 1000.0
+    mm.body_pos[:] *= s
+    mm.body_ipos[:] *= s
+    mm.body_inertia[:] *= s * s
+    mm.geom_pos[:] *= s
+    mm.geom_size[:] *= s
+    mm.geom_rbound[:] *= s
+    mm.geom_aabb[:] *= s
+    mm.site_pos[:] *= s
+    mm.site_size[:] *= s
+    mm.jnt_pos[:] *= s
+    mm.opt.gravity[:] *= s
+    # torques [N mm] = 1000 [N m]; armature [kg mm^2]; damping [N mm s]
+    mm.dof_armature[:] *= s * s
+    mm.dof_damping[:] *= s * s
+    mm.dof_frictionloss[:] *= s * s
+    mm.jnt_stiffness[:] *= s * s
+    mm.actuator_gear[:, 0] *= s * s  # moment of a joint motor: N mm per unit force
+    mm.eq_data[:, :6] *= s
+    mujoco.mj_setConst(mm, mujoco.MjData(mm))  # invweight0 etc. of the scaled model
+    return mm
+
+
+def copy_model(m: mujoco.MjModel) -> mujoco.MjModel:
+    import copy
+    return copy.copy(m)
+
+
+# ----- refusals: one line, a package error -----------------------------------------------
+def _arm_with(tmp_path: Path, **kw) -> Path:
+    rng = np.random.default_rng(1)
+    return _write(tmp_path, random_arm(rng, 3, **kw))
+
+
+def test_refuses_a_free_joint_on_the_chain(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3).replace(
+        '<body name="b0" pos="0 0 0.1">', '<body name="base"><freejoint/><geom size="0.05" '
+        'mass="1"/><body name="b0" pos="0 0 0.1">').replace("</worldbody>", "</body></worldbody>")
+    with pytest.raises(ModelError, match="free joint"):
+        from_mjcf(_write(tmp_path, xml), ee="tip")
+
+
+def test_refuses_a_ball_joint_on_the_chain(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3).replace(
+        'type="hinge"', 'type="ball"', 1)
+    with pytest.raises(ModelError, match="ball joint"):
+        from_mjcf(_write(tmp_path, xml), ee="tip")
+
+
+def test_refuses_undriven_dofs(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3)
+    import re
+    xml = re.sub(r'<motor name="a1"[^>]*/>', "", xml)
+    with pytest.raises(ModelError, match="not driven"):
+        from_mjcf(_write(tmp_path, xml), ee="tip", q0=[0.3, 0.5, -0.4])
+
+
+def test_refuses_activation_dynamics(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3, actuator="general",
+                     act_extra='dyntype="filter" dynprm="0.05"')
+    with pytest.raises(ModelError, match="activation dynamics"):
+        from_mjcf(_write(tmp_path, xml), ee="tip")
+
+
+def test_refuses_an_equality_other_than_connect(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3).replace(
+        "</mujoco>", '<equality><joint joint1="j0" joint2="j1"/></equality></mujoco>')
+    with pytest.raises(ModelError, match="only connect"):
+        from_mjcf(_write(tmp_path, xml), ee="tip")
+
+
+def test_refuses_rk4(tmp_path: Path) -> None:
+    with pytest.raises(ModelError, match="RK4"):
+        from_mjcf(_arm_with(tmp_path, integrator="RK4"), ee="tip")
+
+
+def test_refuses_a_singular_start(tmp_path: Path) -> None:
+    # qpos0 of a straight chain of z-capsules with parallel hinge axes: stretched
+    xml = random_arm(np.random.default_rng(1), 3)
+    import re
+    xml = re.sub(r'axis="[^"]*"', 'axis="0 1 0"', xml)
+    with pytest.raises(SingularConfigurationError, match="singular"):
+        from_mjcf(_write(tmp_path, xml), ee="tip", axes="xz")
+
+
+def test_refuses_a_start_on_a_joint_limit(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 3, joint_extra='range="-0.5 0.5" limited="true"')
+    with pytest.raises(SingularConfigurationError, match="presses the limit"):
+        from_mjcf(_write(tmp_path, xml), ee="tip", q0=[0.5, 0.2, -0.3])
+
+
+def test_refuses_unknown_names_and_bad_q0(tmp_path: Path) -> None:
+    p = _arm_with(tmp_path)
+    with pytest.raises(ModelError, match="no site or body named 'hand'"):
+        from_mjcf(p, ee="hand")
+    with pytest.raises(ConfigurationError, match="needs 3 finite joint positions"):
+        from_mjcf(p, ee="tip", q0=[0.1, 0.2])
+    with pytest.raises(ConfigurationError, match="task axes"):
+        from_mjcf(p, ee="tip", axes="xw")
+    with pytest.raises(ModelError, match="no actuator named"):
+        from_mjcf(p, ee="tip", actuators=["nope"])
+
+
+def test_refuses_more_axes_than_freedoms(tmp_path: Path) -> None:
+    xml = random_arm(np.random.default_rng(1), 2)
+    with pytest.raises(ModelError, match="fewer than"):
+        from_mjcf(_write(tmp_path, xml), ee="tip", axes="xyz", q0=[0.4, 0.7])
+
+
+def test_refuses_a_malformed_file(tmp_path: Path) -> None:
+    with pytest.raises(ModelError):
+        from_mjcf(_write(tmp_path, "<mujoco><worldbody><body>"), ee="tip")
