@@ -168,7 +168,6 @@ def test_closed_chain_equals_the_planar_manipulators_view() -> None:
     assert robot.k == 3 and len(robot.loops) == 3
     robot.model.dof_damping[:] = 0.0
     robot.model.dof_frictionloss[:] = 0.0
-    robot._damp = robot.model.dof_damping.copy()
     m = load_model(PLANAR_PM_XML)
     m.dof_damping[:] = 0.0
     m.dof_frictionloss[:] = 0.0
@@ -226,15 +225,20 @@ def test_gear_and_ctrlrange_do_not_change_the_run(tmp_path: Path) -> None:
     np.testing.assert_allclose(runs[10.0].x, runs[1.0].x, rtol=0, atol=1e-9)
 
 
-def test_metres_to_millimetres_gives_the_same_trajectory(tmp_path: Path) -> None:
-    """Every length x 1000 (geometry, gravity, the offset; masses kept, so inertias x 1e6
-    and torques x 1e6 through ctrlrange): the same run in scaled units."""
+@pytest.mark.parametrize("friction", [False, True])
+def test_metres_to_millimetres_gives_the_same_trajectory(tmp_path: Path, friction: bool) -> None:
+    """Every length x 1000 (geometry, gravity, the offset; masses kept, so inertias and
+    torques x 1e6): the same run in scaled units, to 1e-9 of each signal's range. With the
+    joints' frictionloss on, to 5e-6: MuJoCo's soft friction constraint is regularised by
+    an impedance that is not unit-free (measured: 1.2e-6 with the solver run to rounding)."""
     from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
     xml_m = (ROOT / "models" / "arm7" / "arm7.xml").read_text()
     robot_m = from_mjcf(ARM7, ee="ee", axes="xyz")
     # the joints' frictionloss is solved iteratively: solve it to rounding in both units
     robot_m.model.opt.tolerance = 0.0
     robot_m.model.opt.iterations = 200
+    if not friction:
+        robot_m.model.dof_frictionloss[:] = 0.0
     mm = _millimetre_model(robot_m.model)
     p = tmp_path / "arm7_mm.mjb"
     mujoco.mj_saveModel(mm, str(p))
@@ -245,7 +249,7 @@ def test_metres_to_millimetres_gives_the_same_trajectory(tmp_path: Path) -> None
     a, b = simulate_arm(robot_m, s_m), simulate_arm(robot_mm, s_mm)
     assert a.status == b.status == "completed"
     err = np.abs(b.x / 1000.0 - a.x) / np.abs(a.x).max(axis=0)
-    assert err.max() <= 1e-9, err.max()
+    assert err.max() <= (5e-6 if friction else 1e-9), err.max()
     np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=2e-5)
     assert b.meta["sigma"] == pytest.approx(a.meta["sigma"] * 1e-6, rel=1e-9)
 

@@ -161,16 +161,27 @@ class MjcfRobot:
         for i, a in enumerate(self.actuators):
             r[i], lim[i] = _force_range(model, int(a), path.name)
         self.force_range, self.limited = r, lim
-        self.fric = model.dof_frictionloss.copy()  # (nv,)
-        # velocity gains of the driven actuators (servo kv): integrated implicitly too
-        self._kv = model.actuator_biasprm[self.actuators, 2].copy()
-        self._damp = model.dof_damping.copy()
         self._jp = np.zeros((3, nv))
         self._jpd = np.zeros((3, nv))
         self._jr = np.zeros((3, nv))
         self._Bfull = np.zeros((model.nu, nv))
         self.q_start = np.zeros(len(self.qpos_adr))
         self.start_source = "qpos0"  # or the keyframe's name, or "q0"
+
+    # read from the model at each use: a copy with edited values (model error) sees its own
+    @property
+    def fric(self) -> np.ndarray:
+        """The dofs' dry friction bounds fl (nv,) [N m or N] (``frictionloss``)."""
+        return self.model.dof_frictionloss
+
+    @property
+    def _kv(self) -> np.ndarray:
+        """Velocity gains of the driven actuators (k,) (a servo's -kv): implicit too."""
+        return self.model.actuator_biasprm[self.actuators, 2]
+
+    @property
+    def _damp(self) -> np.ndarray:
+        return self.model.dof_damping
 
     # -- geometry -------------------------------------------------------------------------
     def ee_point(self, data: mujoco.MjData) -> np.ndarray:

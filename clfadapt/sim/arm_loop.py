@@ -246,8 +246,6 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     ctl = MjcfRobot.__new__(MjcfRobot)
     ctl.__dict__.update(robot.__dict__)
     ctl.model = cm
-    ctl._kv = cm.actuator_biasprm[robot.actuators, 2].copy()
-    ctl._damp = cm.dof_damping.copy()
     adr, dofs = robot.qpos_adr, robot.dofs
     x_start = robot.ee_point(pd)[list(robot.axes)]
     off = np.asarray(DEFAULT_OFFSET[:m] if s.target_offset is None else s.target_offset,
