@@ -97,6 +97,9 @@ class ArmState(NamedTuple):
     Jbar: np.ndarray  # (nv, m) dynamically consistent inverse (friction cover, null space)
     Jx: np.ndarray  # (m, nv) end-effector Jacobian
     cond: float  # cond(J) [-]
+    Minv: np.ndarray  # (nv, nv) Minv_c, the constrained mechanism's inverse inertia
+    B: np.ndarray  # (k, nv) normalised moment diag(r) B: the joint torque of u is B^T u
+    bq: np.ndarray  # (nv,) the joint-space bias b_q (gravity, Coriolis, springs, damping)
 
 
 @dataclass(frozen=True)
@@ -287,7 +290,8 @@ class MjcfRobot:
         bias = Jbar.T @ bq - Lam @ acc0
         sv = np.linalg.svd(J, compute_uv=False)
         cond = math.inf if sv[-1] <= 0.0 else float(sv[0] / sv[-1])
-        return ArmState(self.ee_point(data)[ax], Jx @ qv, Lam, J, bias, Jbar, Jx, cond)
+        return ArmState(self.ee_point(data)[ax], Jx @ qv, Lam, J, bias, Jbar, Jx, cond, Minv_c,
+                        B * self.force_range[:, None], bq)
 
     def _other_force(self, data: mujoco.MjData) -> np.ndarray:
         """qfrc of the actuators not driven here, at their current ctrl  # (nv,)."""

@@ -55,7 +55,7 @@ from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.taskspace.law_nd import TaskSpaceLawND
 
 __all__ = ["ArmFault", "ArmSettings", "DEFAULT_OFFSET", "arm_c_true", "clf_scale",
-           "gamma_rule", "parse_arm_fault", "simulate_arm"]
+           "gamma_rule", "omega_rule", "parse_arm_fault", "simulate_arm"]
 
 DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 """The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
@@ -79,6 +79,14 @@ def clf_scale(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
     if not (lam > 0.0 and math.isfinite(lam)):
         raise SingularConfigurationError("the task cannot be driven at the start (G = 0)")
     return kappa / (2.0 * P0_22 * dt * lam)
+
+
+def omega_rule(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
+    """omega = 3/10 k_v,min [1/s]: the sliding mode's pole omega/3 a decade below the
+    slowest velocity pole k_v,min = kappa lambda_min(G) / (dt lambda_max(G)) (module
+    docstring)."""
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    return 0.3 * kappa * float(ev[0] / ev[-1]) / dt
 
 
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
@@ -165,6 +173,7 @@ class ArmSettings:
     c_true: Any = None
     kappa: float = 0.5
     sigma: float | None = None
+    omega: float | None = None
     gamma: Any = None
     gamma_rate: float = 1.0
     robust: str = "worst-case"
@@ -259,18 +268,19 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     Linv = np.linalg.inv(st0.M)
     G = Linv @ st0.J.T @ st0.J @ Linv
     sigma = s.sigma if s.sigma is not None else clf_scale(G, dt, s.kappa)
+    omega = s.omega if s.omega is not None else omega_rule(G, dt, s.kappa)
     if s.gamma is None:
         if ref is not None:
             tt = np.linspace(0.0, s.duration, 2001)
             v = max(float(np.max([np.linalg.norm(ref(float(t))[1]) for t in tt])), 1e-9)
-        else:
-            v = float(np.linalg.norm(off))
+        else:  # regulation: the sliding mode's speed omega/3 |X1(0)|
+            v = omega / 3.0 * float(np.linalg.norm(off))
         v = max(v, 1e-6)
         gamma: Any = gamma_rule(st0.J, v, s.gamma_rate)
     else:
         gamma = s.gamma
     C = arm_c_true(m) if s.c_true is None else np.asarray(s.c_true, dtype=float)
-    law = TaskSpaceLawND(m=m, scale=sigma, gamma=gamma, robust=s.robust,
+    law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
                          chat_bound=s.chat_bound)
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
     n_steps = int(round(s.duration / dt))
@@ -350,7 +360,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
         u = out.tau
         if s.posture > 0.0 and k > m:
-            u = u + _posture(ctl, cd, st, q_post, s.posture, eff_bel)
+            u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         sat = out.saturated
         if np.any(lim):
             ratio = float(np.max(np.abs(u[lim])))
@@ -397,7 +407,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     wall = time.perf_counter() - t0
     meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
-            "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa,
+            "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa, "omega": omega,
             "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
@@ -414,19 +424,37 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 "cond": CO[cut]}, meta=meta)
 
 
-def _posture(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, q_post: np.ndarray, omega: float,
-             eff: np.ndarray) -> np.ndarray:
-    """A joint-space PD to the start pose, mapped to the normalised inputs and projected onto
-    null((D J_u)^T): it changes no task force  # (k,)."""
-    cm = ctl.model
-    nv = cm.nv
-    Mq = np.zeros((nv, nv))
-    mujoco.mj_fullM(cm, cd, Mq)
+def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_post: np.ndarray,
+                omega: float, eff: np.ndarray) -> np.ndarray:
+    """The command with the law's task force and a chosen null-space motion  # (k,).
+
+    The law fixes only the task force J_u^T D u (Theorem 1 sees nothing else). Of the
+    commands that give it, u + Z y with Z a basis of null((D J_u)^T), this one makes the
+    null-space acceleration ``N qdd`` (N = I - Jbar Jx, which changes no task acceleration)
+    follow a joint-space PD to the start pose with gravity and the other joint forces
+    cancelled, in least squares::
+
+        N Minv_c (B_u^T D u - b_q) = N (omega^2 (q_0 - q) - 2 omega qd)
+
+    (the operational-space controllers' null-space posture, here with the law's own
+    allocation kept in the task). Without it, the null-space share of gravity and of the
+    least-norm command drifts the joints of a redundant arm to their limits. Directions of
+    null((D J_u)^T) that move nothing (a redundantly actuated closed chain's internal force)
+    keep the law's least-norm command (the pseudo-inverse's cut-off)."""
+    nv = ctl.model.nv
+    DJ = eff[:, None] * st.J  # (k, m)
+    q_full, _ = np.linalg.qr(DJ, mode="complete")
+    rank = np.linalg.matrix_rank(DJ)
+    Z = q_full[:, rank:]  # (k, k - rank): null((D J_u)^T)
+    if Z.shape[1] == 0:
+        return u
+    Nn = np.eye(nv) - st.Jbar @ st.Jx  # (nv, nv)
+    A = Nn @ st.Minv  # (nv, nv)
     e = np.zeros(nv)
     e[ctl.dofs] = q_post - cd.qpos[ctl.qpos_adr]
-    tau_q = Mq @ (omega * omega * e - 2.0 * omega * cd.qvel)
-    B = ctl.moment(cd) * ctl.force_range[:, None] * eff[:, None]  # (k, nv)
-    up = np.linalg.lstsq(B.T, tau_q, rcond=None)[0]
-    DJ = eff[:, None] * st.J
-    Q, _ = np.linalg.qr(DJ)
-    return (up - Q @ (Q.T @ up)) * eff
+    a_post = omega * omega * e - 2.0 * omega * cd.qvel
+    BD = st.B.T * eff  # (nv, k): joint torque of D u
+    lhs = A @ BD @ Z  # (nv, k - rank)
+    rhs = Nn @ a_post + A @ st.bq - A @ BD @ u
+    y = np.linalg.lstsq(lhs, rhs, rcond=1e-9)[0]
+    return (u + Z @ y) * np.where(eff > 0.0, 1.0, 0.0)

@@ -43,9 +43,19 @@ from clfadapt.paper.constants import PAPER_N
 __all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P"]
 
 
-def paper_P(m: int) -> np.ndarray:
-    """The paper's P = [[2 I, I], [I, 3 I]] in m axes  # (2m, 2m)."""
-    return np.kron(np.array([[2.0, 1.0], [1.0, 3.0]]), np.eye(m))
+def paper_P(m: int, omega: float = 1.0) -> np.ndarray:
+    """The paper's P = [[2 I, I], [I, 3 I]] in m axes, time-scaled by omega  # (2m, 2m).
+
+    ``P_omega = [[2 omega^2 I, omega I], [omega I, 3 I]]`` is the paper's P for the error
+    (omega X1, X2), i.e. in time units of 1/omega: omega = 1 is the paper's P. It is SPD for
+    every omega > 0 (det per axis 5 omega^2) and keeps condition (8): where L_g V = 0,
+    v2 = 0 gives X2 = -omega X1 / 3, and there a = v1 . X2 = -(10/9) omega^3 |X1|^2 < 0
+    (times the CLF scale). Its sliding mode X2 = -omega X1 / 3 relaxes at omega / 3 [1/s]
+    (the paper's: a 3 s time constant), which a robot's sample rate can make much faster.
+    """
+    if not (math.isfinite(omega) and omega > 0.0):
+        raise ConfigurationError(f"the CLF time scale omega must be positive, got {omega!r}")
+    return np.kron(np.array([[2.0 * omega * omega, omega], [omega, 3.0]]), np.eye(m))
 
 
 class LawOutputND(NamedTuple):
@@ -65,8 +75,9 @@ class TaskSpaceLawND:
 
     Args:
         m: task axes (2 or 3).
-        P: SPD (2m, 2m) of V = X^T P X; default ``scale * paper_P(m)``.
-        scale: the CLF scale sigma (P = sigma P0); see :func:`clfadapt.robots.mjcf.clf_scale`.
+        P: SPD (2m, 2m) of V = X^T P X; default ``scale * paper_P(m, omega)``.
+        scale: the CLF scale sigma (P = sigma P0); see :func:`clfadapt.sim.arm_loop.clf_scale`.
+        omega: the time scale of :func:`paper_P` [1/s] (1: the paper's P).
         N: box bounds on delta  # (m,); default the paper's (0.5, 1) continued with 1.
         gamma: adaptation gain, scalar or SPD (m, m).
         robust: ``worst-case`` (default), ``paper`` or ``none``.
@@ -83,6 +94,7 @@ class TaskSpaceLawND:
     m: int = 3
     P: np.ndarray | None = None
     scale: float = 1.0
+    omega: float = 1.0
     N: np.ndarray | None = None
     gamma: float | np.ndarray = 1.0
     robust: str | RobustTerm = RobustTerm.WORST_CASE
@@ -101,7 +113,7 @@ class TaskSpaceLawND:
         self.m = m
         if not (math.isfinite(self.scale) and self.scale > 0.0):
             raise ConfigurationError(f"the CLF scale must be positive, got {self.scale!r}")
-        P = self.scale * paper_P(m) if self.P is None else np.asarray(self.P, dtype=float)
+        P = self.scale * paper_P(m, self.omega) if self.P is None else np.asarray(self.P, dtype=float)
         if P.shape != (2 * m, 2 * m):
             raise ShapeError(f"P has shape {P.shape}, expected ({2 * m}, {2 * m})")
         self.P = check_spd(P)
