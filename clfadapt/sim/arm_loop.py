@@ -42,7 +42,7 @@ import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -52,10 +52,11 @@ from clfadapt.errors import ConfigurationError, DivergenceError, SingularConfigu
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
+from clfadapt.sim.faults import FaultKind, MotorFault
 from clfadapt.taskspace.law_nd import TaskSpaceLawND
 
-__all__ = ["ArmFault", "ArmSettings", "DEFAULT_OFFSET", "arm_c_true", "clf_scale",
-           "gamma_rule", "omega_rule", "parse_arm_fault", "simulate_arm"]
+__all__ = ["ArmSettings", "DEFAULT_OFFSET", "arm_c_true", "clf_scale",
+           "gamma_rule", "omega_rule", "simulate_arm"]
 
 DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 """The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
@@ -63,13 +64,15 @@ DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 P0_22 = 3.0  # the paper's P: [[2, 1], [1, 3]] per axis
 
 
-def arm_c_true(m: int) -> np.ndarray:
-    """The hidden C on an arm  # (m, m) [N s/m]: the paper's C1 in (x, y), and on z the
-    mean of C1's diagonal, 2.5."""
+def arm_c_true(m: int, case: str = "C1") -> np.ndarray:
+    """The hidden C on an arm  # (m, m) [N s/m]: the paper's C1 or C2 in (x, y), and on z
+    the mean of its diagonal."""
+    if case not in PAPER_C:
+        raise ConfigurationError(f"unknown case {case!r}: C1 or C2")
     C = np.zeros((m, m))
-    C[:2, :2] = PAPER_C["C1"]
+    C[:2, :2] = PAPER_C[case]
     if m == 3:
-        C[2, 2] = 2.5
+        C[2, 2] = 0.5 * float(PAPER_C[case][0, 0] + PAPER_C[case][1, 1])
     return C
 
 
@@ -95,50 +98,6 @@ def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
     return rate * 0.5 * (G + G.T) / (v * v)
 
 
-@dataclass(frozen=True)
-class ArmFault:
-    """Actuator ``index`` (0-based among the driven ones) from time ``t`` [s]: ``off`` (no
-    force) or ``stuck`` at the normalised command ``value``."""
-
-    index: int
-    kind: str
-    t: float
-    value: float = 0.0
-
-
-def parse_arm_fault(spec: str, names: list[str]) -> ArmFault:
-    """``motorN:off@T`` or ``motorN:stuck=U@T`` (N 1-based, or an actuator's name; U the
-    stuck command as a share of the range, in [-1, 1])."""
-    try:
-        who, rest = spec.split(":", 1)
-        what, t = rest.split("@", 1)
-        tt = float(t)
-    except ValueError:
-        raise ConfigurationError(f"bad fault {spec!r}: expected motorN:off@T or "
-                                 f"motorN:stuck=U@T") from None
-    if who in names:
-        i = names.index(who)
-    elif who.startswith("motor") and who[5:].isdigit():
-        i = int(who[5:]) - 1
-    else:
-        raise ConfigurationError(f"bad fault {spec!r}: no actuator {who!r} "
-                                 f"(motor1..motor{len(names)} or {', '.join(names)})")
-    if not 0 <= i < len(names):
-        raise ConfigurationError(f"bad fault {spec!r}: motor{i + 1} does not exist "
-                                 f"(motor1..motor{len(names)})")
-    if not (math.isfinite(tt) and tt >= 0.0):
-        raise ConfigurationError(f"bad fault {spec!r}: the time must be >= 0")
-    if what == "off":
-        return ArmFault(i, "off", tt)
-    if what.startswith("stuck="):
-        v = float(what[6:])
-        if not (math.isfinite(v) and abs(v) <= 1.0):
-            raise ConfigurationError(f"bad fault {spec!r}: the stuck command is a share of "
-                                     f"the range, in [-1, 1]")
-        return ArmFault(i, "stuck", tt, v)
-    raise ConfigurationError(f"bad fault {spec!r}: the kind is off or stuck=U")
-
-
 @dataclass
 class ArmSettings:
     """One run on an arm.
@@ -148,7 +107,7 @@ class ArmSettings:
         reference: a :class:`~clfadapt.sim.references.Trajectory` (its (x, y) in the
             horizontal plane through the start), or an m-D one with ``full_nd(t)``; None:
             regulation to the target.
-        c_true: hidden C (m, m); None: :func:`arm_c_true`.
+        case: the paper's C1 or C2 (:func:`arm_c_true`); c_true: a hidden C (m, m) instead.
         kappa: the CLF scale rule's margin; sigma: a fixed scale instead of the rule.
         gamma: Gamma (scalar or (m, m)); None: :func:`gamma_rule`.
         gamma_rate: g of :func:`gamma_rule` [1/s].
@@ -156,18 +115,26 @@ class ArmSettings:
         torque_limit: the actuators' limit |u| <= 1 (only the actuators that have one).
         posture: null-space posture stiffness omega [rad/s] (0: none); its damping is
             critical.
-        faults: list of :class:`ArmFault`; fault_mode ``known`` (the controller is told at
-            the fault's time) or ``ignore``.
-        payload: a point mass [kg] at the end effector that the controller does not know.
+        faults: :class:`~clfadapt.sim.faults.MotorFault` s (``motorK:off@T``, ``stuck@T``:
+            the command of the step before T, for ever, ``gain=G@T``), K 1-based among the
+            driven actuators; fault_mode ``none`` (the controller is not told) or ``known``
+            (told at T).
+        payload: (kg, t_on): a point mass at the end effector from t_on [s] on, unknown to
+            the controller.
         model_error: relative error of every mass and inertia in the controller's model
             (drawn with ``seed``, uniform in +-model_error).
-        encoder_counts: counts per turn of every joint's encoder (0: exact); noise: std of
-            a white noise on each joint position [rad].
+        noise: (P, V): std of a white noise on each joint position [rad or m] and velocity
+            [rad/s or m/s] (drawn with ``seed``).
+        encoder: (CPR, tau): every joint position quantised to CPR counts per turn
+            (0: exact), and its velocity then the quantised positions' difference through a
+            first-order filter of time constant tau [s] (None: the engine's velocity).
+        torque_share: the actuators' limit |u_j| <= torque_share (1: their range).
         chat_bound: projection guard radius on ||Chat||_F.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged.
     """
 
     duration: float = 10.0
+    case: str = "C1"
     target_offset: Any = None
     reference: Any = None
     c_true: Any = None
@@ -180,13 +147,14 @@ class ArmSettings:
     friction_cover: bool = True
     torque_limit: bool = True
     posture: float = 5.0
-    faults: list[ArmFault] = field(default_factory=list)
+    faults: tuple[MotorFault, ...] = ()
     fault_mode: str = "known"
-    payload: float = 0.0
+    payload: tuple[float, float] = (0.0, 0.0)
     model_error: float = 0.0
     seed: int = 0
-    encoder_counts: int = 0
-    noise: float = 0.0
+    noise: tuple[float, float] = (0.0, 0.0)
+    encoder: tuple[int, float | None] = (0, None)
+    torque_share: float = 1.0
     chat_bound: float | None = None
     stop_error: float = 1.0
 
@@ -216,25 +184,20 @@ def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
     return cm
 
 
-def _plant_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
-    """The plant: the file's model, plus the payload at the end effector."""
-    pm = copy.copy(robot.model)
-    if s.payload > 0.0:
-        b = robot._ee_body_id()
-        # a point mass at the EE point, in the body's frame: shift the body's COM
-        p_local = (robot.ee_offset if robot.ee_site < 0 else pm.site_pos[robot.ee_site])
-        m0 = pm.body_mass[b]
-        c0 = pm.body_ipos[b].copy()
-        mt = m0 + s.payload
-        c = (m0 * c0 + s.payload * p_local) / mt
-        # inertia about the new COM (principal axes kept: the shift's parallel-axis terms
-        # are added on the diagonal of the body's inertial frame, a conservative payload)
-        d0, d1 = c0 - c, p_local - c
-        add = m0 * (d0 @ d0) + s.payload * (d1 @ d1)
-        pm.body_mass[b] = mt
-        pm.body_ipos[b] = c
-        pm.body_inertia[b] += add
-    return pm
+def _attach_payload(pm: mujoco.MjModel, robot: MjcfRobot, kg: float) -> None:
+    """A point mass ``kg`` at the end-effector point, added to its body in ``pm``: the body's
+    mass, centre of mass and (parallel-axis, on the principal diagonal: a conservative
+    payload) inertia."""
+    b = robot._ee_body_id()
+    p_local = robot.ee_offset if robot.ee_site < 0 else pm.site_pos[robot.ee_site]
+    m0 = float(pm.body_mass[b])
+    c0 = pm.body_ipos[b].copy()
+    mt = m0 + kg
+    c = (m0 * c0 + kg * p_local) / mt
+    d0, d1 = c0 - c, p_local - c
+    pm.body_mass[b] = mt
+    pm.body_ipos[b] = c
+    pm.body_inertia[b] += m0 * (d0 @ d0) + kg * (d1 @ d1)
 
 
 def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
@@ -244,7 +207,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     ``qpos`` (N, n), ``force`` (N, k) [actuator force units], ``cond`` (N,)."""
     s = s or ArmSettings()
     m, k = robot.m, robot.k
-    pm = _plant_model(robot, s)
+    pm = copy.copy(robot.model)  # the plant: the file's model (+ the payload at t_on)
     cm = _controller_model(robot, s)
     pd, cd = mujoco.MjData(pm), mujoco.MjData(cm)
     dt = float(pm.opt.timestep)
@@ -279,10 +242,13 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         gamma: Any = gamma_rule(st0.J, v, s.gamma_rate)
     else:
         gamma = s.gamma
-    C = arm_c_true(m) if s.c_true is None else np.asarray(s.c_true, dtype=float)
+    C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
                          chat_bound=s.chat_bound)
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
+    share = float(s.torque_share)
+    if not (math.isfinite(share) and 0.0 < share <= 1.0):
+        raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
     n_steps = int(round(s.duration / dt))
     N = n_steps + 1
     nq = len(adr)
@@ -305,42 +271,71 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     eff_bel = np.ones(k)
     stuck_bel = np.zeros(k)
     events: list[tuple[float, str, str]] = []
-    faults = sorted(s.faults, key=lambda f: f.t)
+    faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
+    for f in faults:
+        if not 1 <= f.motor <= k:
+            raise ConfigurationError(f"fault {f.spec()}: no motor {f.motor} (the arm drives "
+                                     f"motors 1..{k}: {', '.join(robot.actuator_names())})")
+    if s.fault_mode not in ("none", "known"):
+        raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none or known")
     fi = 0
-    rng = np.random.default_rng(s.seed + 1)
+    kg, t_pay = (float(s.payload[0]), float(s.payload[1]))
+    pay_on = False
+    rng = np.random.default_rng(s.seed)
+    noise_q, noise_v = (float(v) for v in s.noise)
+    cpr, tau_f = int(s.encoder[0]), s.encoder[1]
+    q_prev: np.ndarray | None = None
+    v_filt = np.zeros(len(adr))
+    u_last = np.zeros(k)
     q_post = robot.q_start.copy()
     limit_seen: set[int] = set()
     jac3 = np.zeros((3, pm.nv))
     jr = np.zeros((3, pm.nv))
     ax = list(robot.axes)
     status, message = "completed", ""
-    qres = (2.0 * math.pi / s.encoder_counts) if s.encoder_counts else 0.0
+    qres = (2.0 * math.pi / cpr) if cpr else 0.0
     i = 0
     t0 = time.perf_counter()
     for i in range(N):
         t = i * dt
         while fi < len(faults) and faults[fi].t <= t + 1e-12:
             f = faults[fi]
-            nm = robot.actuator_names()[f.index]
-            if f.kind == "off":
-                eff_true[f.index], stuck_true[f.index] = 0.0, 0.0
+            j = f.index
+            nm = robot.actuator_names()[j]
+            if f.kind is FaultKind.OFF:
+                eff_true[j], stuck_true[j] = 0.0, 0.0
+            elif f.kind is FaultKind.STUCK:
+                eff_true[j], stuck_true[j] = 0.0, float(u_last[j])
             else:
-                eff_true[f.index], stuck_true[f.index] = 0.0, f.value
-            events.append((t, "fault", f"actuator {nm} {f.kind}"
-                           + (f" at {f.value:g}" if f.kind == "stuck" else "")))
+                eff_true[j], stuck_true[j] = f.gain, 0.0
+            events.append((t, "fault", f"motor{f.motor} ({nm}) {f.kind.value}"
+                           + (f" at u = {stuck_true[j]:.4g}" if f.kind is FaultKind.STUCK
+                              else f" G = {f.gain:g}" if f.kind is FaultKind.GAIN else "")))
             if s.fault_mode == "known":
-                eff_bel[f.index] = 0.0
-                stuck_bel[f.index] = f.value if f.kind == "stuck" else 0.0
+                eff_bel[j], stuck_bel[j] = eff_true[j], stuck_true[j]
             fi += 1
+        if kg > 0.0 and not pay_on and t >= t_pay - 1e-12:
+            _attach_payload(pm, robot, kg)
+            pay_on = True
+            events.append((t, "payload", f"{kg:g} kg attached at the end effector"))
         mujoco.mj_step1(pm, pd)
-        # sensing
+        # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
+        qd = pd.qvel[dofs].copy()
         if qres:
             q = np.round(q / qres) * qres
-        if s.noise:
-            q = q + rng.normal(0.0, s.noise, nq)
+            if tau_f is not None:  # the quantised positions' difference, filtered
+                raw = np.zeros_like(q) if q_prev is None else (q - q_prev) / dt
+                a_f = dt / (tau_f + dt)
+                v_filt = v_filt + a_f * (raw - v_filt)
+                qd = v_filt.copy()
+            q_prev = q.copy()
+        if noise_q:
+            q = q + rng.normal(0.0, noise_q, nq)
+        if noise_v:
+            qd = qd + rng.normal(0.0, noise_v, len(dofs))
         cd.qpos[adr] = q
-        cd.qvel[dofs] = pd.qvel[dofs]
+        cd.qvel[dofs] = qd
         try:
             st = ctl.state(cd)
         except SingularConfigurationError as exc:
@@ -363,13 +358,14 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         sat = out.saturated
         if np.any(lim):
-            ratio = float(np.max(np.abs(u[lim])))
+            ratio = float(np.max(np.abs(u[lim]))) / share
             if ratio > 1.0:
                 u = u / ratio
                 sat = True
         cw = law.W(out.V, c_hat, C)
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
+        u_last = u
         pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
         # hidden force -C xdot at the end effector
         mujoco.mj_jac(pm, pd, jac3, jr, x_true, robot._ee_body_id())
@@ -412,10 +408,12 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
-            "payload": s.payload, "model_error": s.model_error,
-            "encoder_counts": s.encoder_counts, "noise": s.noise,
-            "faults": [f"{robot.actuator_names()[f.index]}:{f.kind}@{f.t:g}" for f in faults],
-            "fault_mode": s.fault_mode, "wall_s": wall}
+            "payload": list(s.payload), "model_error": s.model_error,
+            "noise": list(s.noise), "encoder": list(s.encoder),
+            "faults": [f.spec() for f in faults], "torque_share": share,
+            "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
+            "joint_names": [robot.joint_name(int(j)) for j in robot.joints],
+            "wall_s": wall}
     cut = slice(0, n)
     return SimulationResult(
         t=T[cut], x=X[cut], tau=U[cut], c_hat=CH[cut], V=V[cut], W=W[cut], a=A[cut],
