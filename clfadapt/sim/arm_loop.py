@@ -130,7 +130,8 @@ class ArmSettings:
             first-order filter of time constant tau [s] (None: the engine's velocity).
         torque_share: the actuators' limit |u_j| <= torque_share (1: their range).
         chat_bound: projection guard radius on ||Chat||_F.
-        stop_error: a run whose |X1| exceeds this [model length] stops as diverged.
+        stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
+            5 times the task's size (|offset|, or the reference's largest excursion).
     """
 
     duration: float = 10.0
@@ -156,7 +157,7 @@ class ArmSettings:
     encoder: tuple[int, float | None] = (0, None)
     torque_share: float = 1.0
     chat_bound: float | None = None
-    stop_error: float = 1.0
+    stop_error: float | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -232,10 +233,14 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     G = Linv @ st0.J.T @ st0.J @ Linv
     sigma = s.sigma if s.sigma is not None else clf_scale(G, dt, s.kappa)
     omega = s.omega if s.omega is not None else omega_rule(G, dt, s.kappa)
+    tt = np.linspace(0.0, s.duration, 2001)
+    path = [ref(float(t)) for t in tt] if ref is not None else []
+    size = (max(float(np.max([np.linalg.norm(p[0]) for p in path])), 1e-12) if path
+            else float(np.linalg.norm(off)))
+    stop_error = 5.0 * size if s.stop_error is None else float(s.stop_error)
     if s.gamma is None:
         if ref is not None:
-            tt = np.linspace(0.0, s.duration, 2001)
-            v = max(float(np.max([np.linalg.norm(ref(float(t))[1]) for t in tt])), 1e-9)
+            v = max(float(np.max([np.linalg.norm(p[1]) for p in path])), 1e-9)
         else:  # regulation: the sliding mode's speed omega/3 |X1(0)|
             v = omega / 3.0 * float(np.linalg.norm(off))
         v = max(v, 1e-6)
@@ -380,9 +385,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if not np.all(np.isfinite(u)) or not np.all(np.isfinite(X1)):
             status, message = "diverged", f"NaN in the state or command at t = {t:.4f} s"
             break
-        if float(np.linalg.norm(X1)) > s.stop_error:
+        if float(np.linalg.norm(X1)) > stop_error:
             status, message = ("diverged", f"runaway: |x - x_d| = {np.linalg.norm(X1):.4g} > "
-                               f"{s.stop_error:g} at t = {t:.4f} s")
+                               f"{stop_error:.4g} at t = {t:.4f} s")
             break
         if st.cond > 10.0 * ARM_COND_MAX:
             status, message = ("diverged", f"near a singularity: cond(J) = {st.cond:.3g} at "
