@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "lissajous:AX,AY,FX,FY or minjerk:DX,DY,T (R, A, D in m on the "
                         "manipulator; --x0 is then the error at t = 0)")
     p.add_argument("--duration", type=_float, default=20.0, help="[s] (default 20)")
-    p.add_argument("--dt", type=_float, default=1e-3, help="[s] (default 1e-3)")
+    p.add_argument("--dt", type=_float, default=None,
+                   help="[s] (default 1e-3; a --model arm: the model's timestep)")
     p.add_argument("--gamma", type=_float, default=None,
                    help="adaptation gain (default 1; 1e4 on the manipulator, i.e. 1 in cm)")
     p.add_argument("--torque-bound", type=_float, default=None,
@@ -118,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per-motor limit |tau_j| <= B [N m], enforced by the plant (MuJoCo "
                         "ctrlrange/forcerange); the bound of --law prop1-bounded")
     _add_realism(p)
+    from clfadapt.run.arm_cli import add_arm_arguments
+
+    add_arm_arguments(p)
     return p
 
 
@@ -199,7 +203,8 @@ def scenario_of(args: argparse.Namespace, case: str, plant: str) -> Scenario:
     """The Scenario of one run of the parsed command line (not validated yet);
     ConfigurationError for a malformed --x0, --noise, --encoder or --payload."""
     return Scenario(case=case, plant=plant, law=args.law, robust=args.robust,
-                    delta=args.delta, duration=args.duration, dt=args.dt,
+                    delta=args.delta, duration=args.duration,
+                    dt=1e-3 if args.dt is None else args.dt,
                     gamma=args.gamma, torque_bound=args.torque_bound,
                     fault_nan_at=args.fault_nan_at, x0=parse_x0(args.x0),
                     compensate=not args.no_compensation,
@@ -258,6 +263,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
                                                   else argv))
+    if args.ee is not None:  # your own robot: --model PATH --ee NAME
+        if args.model is None:
+            sys.stderr.write("paper.py: error: --ee names the end effector of a --model "
+                             "robot: give --model PATH\n")
+            return EXIT_USAGE
+        from clfadapt.run.arm_cli import run_arm
+
+        return run_arm(args, list(sys.argv[1:] if argv is None else argv))
     cases = ["C1", "C2"] if args.case == "all" else [args.case]
     args.plants = [p.strip() for p in args.plant.split(",")]
     if args.model is not None and all(p == "ode" for p in args.plants):

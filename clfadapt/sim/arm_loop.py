@@ -49,6 +49,7 @@ import mujoco
 import numpy as np
 
 from clfadapt.errors import ConfigurationError, DivergenceError, SingularConfigurationError
+from clfadapt.io.arm_recording import body_ids
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
@@ -271,6 +272,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     XR = np.zeros((N, m))
     QP = np.zeros((N, nq))
     CO = np.zeros(N)
+    bids = body_ids(pm)
+    BPOS = np.zeros((N, len(bids), 3))
+    BQ = np.zeros((N, len(bids), 4))
+    XR3 = np.zeros((N, 3))
     c_hat = np.zeros((m, m))
     eff_true, stuck_true = np.ones(k), np.zeros(k)
     eff_bel = np.ones(k)
@@ -382,6 +387,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         U[i], F[i], CH[i] = u, robot.force_range * u_act, c_hat
         V[i], W[i], A[i], BE[i], SAT[i] = out.V, cw, out.a, out.beta, sat
         EE[i], XR[i], QP[i], CO[i] = x_true, xr, pd.qpos[adr], st.cond
+        BPOS[i], BQ[i] = pd.xpos[bids], pd.xquat[bids]
+        XR3[i] = x_true
+        XR3[i, ax] = xr
         if not np.all(np.isfinite(u)) or not np.all(np.isfinite(X1)):
             status, message = "diverged", f"NaN in the state or command at t = {t:.4f} s"
             break
@@ -406,7 +414,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             progress(t)
     n = i + 1
     wall = time.perf_counter() - t0
-    meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee,
+    meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee, "m": m, "k": k,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
             "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa, "omega": omega,
             "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
@@ -424,7 +432,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         t=T[cut], x=X[cut], tau=U[cut], c_hat=CH[cut], V=V[cut], W=W[cut], a=A[cut],
         beta=BE[cut], saturated=SAT[cut], c_true=C, status=status, message=message,
         extras={"ee": EE[cut], "x_ref": XR[cut], "qpos": QP[cut], "force": F[cut],
-                "cond": CO[cut]}, meta=meta)
+                "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
+                "body_quat": BQ[cut], "x_ref3": XR3[cut]}, meta=meta)
 
 
 def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_post: np.ndarray,

@@ -1,0 +1,348 @@
+"""``sims/paper.py --model PATH --ee NAME``: the paper's example on any MJCF robot.
+
+    python sims/paper.py --model ROBOT.xml --ee NAME [--axes xy|xyz] [--q0 Q1,...,Qn]
+        [--target-offset DX,DY[,DZ]] [--reference SPEC] [--case C1|C2|all]
+        [--fault motorK:off@T ...] [--fault-mode none|known] [--noise P,V] [--encoder CPR[,TAU]]
+        [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--duration S] [--dt S]
+
+The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
+:func:`clfadapt.sim.arm_loop.simulate_arm`. The start is ``--q0`` (the chain's joint
+positions in the model's joint order), else the keyframe ``home``, else qpos0; the target is
+the start plus ``--target-offset`` (default (0.05, -0.02, 0) m, after the paper's (5, -2));
+references start at the start and lie in the horizontal plane through it.
+
+On an arm, the units follow the robot: ``--noise P,V`` is per joint [rad, rad/s],
+``--encoder`` quantises every joint, ``--torque-limit S`` is a share in (0, 1] of each
+actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the adaptation rate
+[1/s] of the scale-free gain rule. ``--dt`` replaces the model's timestep when given.
+
+Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
+joint on the chain, undriven dofs, activation dynamics, an equality other than connect, a
+singular start or one on a joint limit), options that have no meaning on an arm, bad values,
+and outputs that cannot be written or would not fit (memory and disk checked first).
+A run that diverges stops, is recorded up to then, says what happened and when, and exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clfadapt.errors import ClfadaptError, ConfigurationError
+
+__all__ = ["add_arm_arguments", "arm_recording_name", "arm_settings", "arm_summary",
+           "estimate_bytes", "run_arm"]
+
+PROG = "paper.py"
+
+
+def add_arm_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("your own robot (with --model PATH --ee NAME)")
+    g.add_argument("--ee", default=None, metavar="NAME",
+                   help="the end effector: a site, or a body (its origin plus --ee-offset); "
+                        "runs the robot of --model in task space")
+    g.add_argument("--axes", default="xyz", metavar="xy|xyz",
+                   help="the task axes (default xyz; xy: a planar task)")
+    g.add_argument("--q0", default=None, metavar="Q1,...,Qn",
+                   help="start pose: the chain's joint positions in the model's joint order "
+                        "(default: keyframe 'home', else qpos0)")
+    g.add_argument("--target-offset", default=None, metavar="DX,DY[,DZ]",
+                   help="target = start + offset [model length unit] (default 0.05,-0.02,0)")
+    g.add_argument("--ee-offset", default=None, metavar="DX,DY,DZ",
+                   help="the EE point in the EE body's frame (an --ee body only)")
+    g.add_argument("--posture", type=float, default=5.0, metavar="OMEGA",
+                   help="null-space posture bandwidth [rad/s] of a redundant arm (default 5)")
+    g.add_argument("--clf-kappa", type=float, default=0.5, metavar="K",
+                   help="margin of the sampled CLF scale rule, in (0, 1) (default 0.5)")
+
+
+_NOT_ON_ARMS = {
+    "peer": ("--peer", None, "the peer controllers are written for the planar manipulator"),
+    "law": ("--law", "prop1", "the arm runs the feedforward form of the law (gravity must be "
+            "cancelled, not dominated)"),
+    "delta": ("--delta", "0,0", "delta is the paper's (x, y) perturbation"),
+    "x0": ("--x0", None, "an arm starts at --q0 or its keyframe; use --target-offset"),
+    "estimator": ("--estimator", "none", "the Kalman filter is not yet generalised to arms"),
+    "torque_bound": ("--torque-bound", None, "an arm's bound is --torque-limit SHARE of each "
+                     "actuator's range"),
+    "fault_nan_at": ("--fault-nan-at", None, "not on arms"),
+    "deadzone": ("--deadzone", None, "not on arms"),
+    "boundary_layer": ("--boundary-layer", None, "not on arms"),
+    "rms_window": ("--rms-window", None, "not on arms (the summary uses the second half)"),
+    "spawn": ("--spawn", False, "not on arms: open the .rrd with rerun"),
+    "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
+}
+
+
+def _floats(text: str | None, what: str, n: tuple[int, ...] | None = None) -> np.ndarray | None:
+    if text is None:
+        return None
+    try:
+        v = np.array([float(s) for s in str(text).split(",")])
+    except ValueError:
+        raise ConfigurationError(f"malformed {what} {text!r}: expected numbers separated by "
+                                 f"commas") from None
+    if not np.all(np.isfinite(v)):
+        raise ConfigurationError(f"{what} {text!r}: the numbers must be finite")
+    if n is not None and v.size not in n:
+        raise ConfigurationError(f"{what} {text!r}: expected {' or '.join(map(str, n))} "
+                                 f"numbers, got {v.size}")
+    return v
+
+
+def check_arm_args(args: argparse.Namespace) -> None:
+    """ConfigurationError for an option that has no meaning on an arm (a table above)."""
+    for attr, (flag, default, why) in _NOT_ON_ARMS.items():
+        if getattr(args, attr, default) != default:
+            raise ConfigurationError(f"{flag} does not apply to a --model arm: {why}")
+    if args.plant != "ode":
+        raise ConfigurationError("--plant does not apply to a --model arm (the robot is the "
+                                 "model)")
+    if args.fault_mode not in ("none", "known"):
+        raise ConfigurationError(f"--fault-mode {args.fault_mode} on an arm: none or known "
+                                 "(the detector is not yet generalised to arms)")
+    if args.adapt_guard not in ("none", "projection"):
+        raise ConfigurationError(f"--adapt-guard {args.adapt_guard} on an arm: none or "
+                                 "projection")
+    if args.duration is None or not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise ConfigurationError(f"--duration must be positive and finite, got {args.duration}")
+    if args.duration > 3600.0:
+        raise ConfigurationError(f"--duration {args.duration:g} s: at most 3600 s on an arm")
+    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0.0):
+        raise ConfigurationError(f"--dt must be positive, got {args.dt}")
+    if not 0.0 < args.clf_kappa < 1.0:
+        raise ConfigurationError(f"--clf-kappa must be in (0, 1), got {args.clf_kappa}")
+    if not (math.isfinite(args.posture) and args.posture >= 0.0):
+        raise ConfigurationError(f"--posture must be >= 0, got {args.posture}")
+
+
+def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
+    """The :class:`~clfadapt.sim.arm_loop.ArmSettings` of the parsed command line."""
+    from clfadapt.run.imperfections import parse_encoder, parse_noise
+    from clfadapt.sim.arm_loop import ArmSettings
+    from clfadapt.sim.faults import parse_faults
+    from clfadapt.sim.payload import parse_payload
+    from clfadapt.sim.references import parse_reference
+
+    m = robot.m
+    off = _floats(args.target_offset, "--target-offset", (m,) if m == 2 else (2, 3))
+    if off is not None and off.size == 2 and m == 3:
+        off = np.append(off, 0.0)
+    ref = parse_reference(args.reference)
+    if ref is not None and m == 2 and robot.axes != (0, 1):
+        raise ConfigurationError("--reference lies in the horizontal (x, y) plane: use "
+                                 "--axes xy or xyz")
+    enc = (0, None)
+    if args.encoder is not None:
+        cpr, tau = parse_encoder(args.encoder)
+        enc = (cpr, 0.005 if tau is None else tau)
+    noise = (0.0, 0.0) if args.noise is None else parse_noise(args.noise)
+    payload = (0.0, 0.0) if args.payload is None else parse_payload(args.payload)
+    if not (math.isfinite(args.model_error) and 0.0 <= args.model_error < 100.0):
+        raise ConfigurationError(f"--model-error must be in [0, 100) %, got {args.model_error}")
+    share = 1.0 if args.torque_limit is None else float(args.torque_limit)
+    if not (math.isfinite(share) and 0.0 < share <= 1.0):
+        raise ConfigurationError(f"--torque-limit on an arm is a share of each actuator's "
+                                 f"range, in (0, 1]; got {args.torque_limit}")
+    if args.gamma is not None and not (math.isfinite(args.gamma) and args.gamma > 0.0):
+        raise ConfigurationError(f"--gamma must be a positive rate [1/s], got {args.gamma}")
+    chat_bound = args.chat_bound if args.adapt_guard == "projection" else None
+    return ArmSettings(
+        duration=float(args.duration), case=case, target_offset=off, reference=ref,
+        kappa=float(args.clf_kappa), gamma_rate=1.0 if args.gamma is None else args.gamma,
+        robust=args.robust, posture=float(args.posture),
+        faults=parse_faults(args.fault, robot.k), fault_mode=args.fault_mode,
+        payload=payload, model_error=args.model_error / 100.0, seed=args.seed,
+        noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound)
+
+
+def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
+    """Memory [bytes] of the run's arrays (every sample is kept; the recording's share is
+    about the same again)."""
+    from clfadapt.io.arm_recording import body_ids
+
+    m, k, n = robot.m, robot.k, len(robot.qpos_adr)
+    nb = len(body_ids(robot.model))
+    per = 2 * m + 2 * k + m * m + 6 + m + 3 + n + nb * 7 + 3 + 1
+    return 8.0 * per * (duration / dt + 2)
+
+
+def arm_recording_name(args: argparse.Namespace, robot: Any, case: str, many: bool) -> Path:
+    """runs/arm_<model>_<ee>_<axes>_<case>_<digest>.rrd: the digest is of the model file's
+    content and of every option that changes the run (an edited model gets a new name)."""
+    h = hashlib.sha256()
+    try:
+        h.update(Path(robot.path).read_bytes())
+    except OSError:
+        h.update(str(robot.path).encode())
+    skip = {"out", "npz", "no_record", "force", "log_every", "case"}
+    for key in sorted(vars(args)):
+        if key not in skip:
+            h.update(f"{key}={getattr(args, key)!r};".encode())
+    stem = Path(robot.path).stem
+    if stem == "scene":
+        stem = Path(robot.path).parent.name or stem
+    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in f"{stem}_{robot.ee}")
+    axes = "".join("xyz"[a] for a in robot.axes)
+    return Path("runs") / f"arm_{safe[:40]}_{axes}_{case}_{h.hexdigest()[:10]}.rrd"
+
+
+def _fmt_mm(v: float, unit_mm: float) -> str:
+    return f"{v * unit_mm:.4g} mm"
+
+
+def arm_summary(res: Any, argv: list[str] | None = None) -> str:
+    """The one-screen table of an arm run."""
+    from clfadapt.io.summary import markdown_table
+
+    meta = res.meta
+    m = int(meta["m"])
+    t = np.asarray(res.t)
+    x = np.asarray(res.x)
+    e = np.linalg.norm(x[:, :m], axis=1) if t.size else np.zeros(0)
+    tracking = bool(meta.get("reference"))
+    unit = 1000.0  # model length unit (m) -> mm
+    rows: list[tuple[str, str]] = [
+        ("model / end effector", f"{meta['model']} / {meta['ee']} ({meta['axes']})"),
+        ("actuators", f"{meta['k']}: {', '.join(meta['actuators'])}"),
+        ("start", f"{meta['start']}: q = {np.array2string(np.asarray(meta['q_start']), precision=3)}"),
+        ("case / reference", f"{meta['case']} / {meta.get('reference') or 'point (regulation)'}"),
+        ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
+        ("CLF scale sigma / omega", f"{meta['sigma']:.4g} / {meta['omega']:.4g} 1/s "
+                                    f"(kappa {meta['kappa']:g})"),
+        ("status", res.status + (f": {res.message}" if res.message else "")),
+    ]
+    if t.size:
+        half = t >= 0.5 * t[-1]
+        if not tracking:
+            band = 0.02 * e[0] if e[0] > 0 else 0.0
+            out = np.nonzero(e > band)[0]
+            if out.size == 0:
+                settle = "0.000 s (inside the band from the start)"
+            elif out[-1] + 1 < e.size and res.status == "completed":
+                settle = f"{t[out[-1] + 1]:.3f} s"
+            else:
+                settle = "not reached"
+            rows.append(("2% settling time", settle))
+        rows += [
+            ("final ‖X1‖", _fmt_mm(float(e[-1]), unit)),
+            ("RMS ‖X1‖, second half", _fmt_mm(float(np.sqrt(np.mean(e[half] ** 2))), unit)),
+            ("max ‖X1‖, second half", _fmt_mm(float(e[half].max()), unit)),
+        ]
+        W = np.asarray(res.W)
+        dW = np.diff(W)
+        if dW.size:
+            top = float(np.max(dW))
+            rows.append(("largest rise of W", "none (W fell or held on every step)"
+                         if top <= 0 else f"{top:.2e} = {top / max(float(W.max()), 1e-300):.1e}"
+                         f" of max W ({int((dW > 0).sum())} of {dW.size} steps)"))
+        u = np.abs(np.asarray(res.tau))
+        j = int(np.argmax(u.max(axis=0)))
+        rows.append(("peak ‖u_j‖ (1 = limit)", f"{u.max():.3f} (motor{j + 1} "
+                     f"{meta['actuators'][j]})"))
+        rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"))
+        C = np.asarray(res.c_true)
+        err = float(np.linalg.norm(res.c_hat[-1] - C) / max(np.linalg.norm(C), 1e-300))
+        rows.append(("‖Chat - C‖ / ‖C‖ at end", f"{100 * err:.1f}%"))
+    for te, kind, txt in meta.get("events", []):
+        rows.append((f"event at {te:.3f} s", f"{kind}: {txt}"))
+    if meta.get("wall_s") and t.size:
+        rows.append(("wall time", f"{meta['wall_s']:.2f} s ({meta['wall_s'] / max(t[-1], 1e-9):.2f}"
+                                  f" s per simulated s)"))
+    text = markdown_table(["", ""], rows)
+    if argv is not None:
+        text = f"`{shlex.join(['sims/paper.py', *argv])}`\n\n{text}"
+    return text
+
+
+def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
+    """The arm mode of ``sims/paper.py`` (module docstring); the exit code."""
+    from clfadapt.io import memory
+    from clfadapt.io.outputs import check_cli, check_space, fmt_bytes
+    from clfadapt.robots.mjcf import from_mjcf
+
+    cases = ["C1", "C2"] if args.case == "all" else [args.case]
+    try:
+        check_arm_args(args)
+        for c in cases:
+            if c not in ("C1", "C2"):
+                raise ConfigurationError(f"unknown case {c!r}: C1, C2 or all")
+        q0 = _floats(args.q0, "--q0")
+        ee_off = _floats(args.ee_offset, "--ee-offset", (3,))
+        robot = from_mjcf(args.model, ee=args.ee, axes=args.axes, q0=q0,
+                          ee_offset=None if ee_off is None else tuple(ee_off))
+        if args.dt is not None:
+            robot.model.opt.timestep = float(args.dt)
+        if args.no_friction:
+            robot.model.dof_frictionloss[:] = 0.0
+        dt = float(robot.model.opt.timestep)
+        settings = [arm_settings(args, robot, c) for c in cases]
+        need = estimate_bytes(robot, args.duration, dt)
+        avail = memory.available_bytes()
+        if avail is not None and 2.0 * need > avail:
+            raise ConfigurationError(f"the run needs about {fmt_bytes(2 * need)} of memory, "
+                                     f"{fmt_bytes(avail)} is available: shorten --duration")
+        outs = []
+        for c in cases:
+            rrd = None
+            if not args.no_record:
+                rrd = args.out if args.out is not None else arm_recording_name(
+                    args, robot, c, len(cases) > 1)
+                if args.out is not None and len(cases) > 1:
+                    rrd = rrd.with_name(f"{rrd.stem}_{c}{rrd.suffix or '.rrd'}")
+            npz = args.npz
+            if npz is not None and len(cases) > 1:
+                npz = npz.with_name(f"{npz.stem}_{c}{npz.suffix or '.npz'}")
+            outs.append((rrd, npz))
+    except ClfadaptError as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return 2
+    pairs = [(f"--out ({c})" if len(cases) > 1 else "--out", o[0]) for c, o in zip(cases, outs)]
+    pairs += [(f"--npz ({c})" if len(cases) > 1 else "--npz", o[1]) for c, o in zip(cases, outs)]
+    if not check_cli(PROG, pairs, force=args.force):
+        return 2
+    try:
+        check_space([(lbl, p, need) for lbl, p in pairs if p is not None])
+    except ClfadaptError as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        return 2
+    from clfadapt.io.arm_recording import write_arm_recording
+    from clfadapt.sim.arm_loop import simulate_arm
+
+    code = 0
+    for s, (rrd, npz) in zip(settings, outs):
+        try:
+            res = simulate_arm(robot, s)
+        except ClfadaptError as exc:
+            sys.stderr.write(f"{PROG}: error: {exc}\n")
+            return 2
+        text = arm_summary(res, argv)
+        print(text)
+        if rrd is not None:
+            write_arm_recording(rrd, robot.model, res, text)
+            print(f"\nrecording: {rrd}  (view: python -m rerun {rrd})")
+        if npz is not None:
+            _write_npz(npz, res)
+            print(f"arrays: {npz}")
+        if res.status != "completed":
+            sys.stderr.write(f"{PROG}: {s.case}: {res.message}\n")
+            code = 1
+    return code
+
+
+def _write_npz(path: Path, res: Any) -> None:
+    from clfadapt.io.outputs import atomic_write
+
+    arrays = {"t": res.t, "x": res.x, "u": res.tau, "c_hat": res.c_hat, "V": res.V,
+              "W": res.W, "c_true": res.c_true}
+    for k in ("ee", "x_ref", "qpos", "force", "cond"):
+        arrays[k] = res.extras[k]
+    with atomic_write(path) as f:
+        np.savez(f, **arrays)
