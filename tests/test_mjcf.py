@@ -329,9 +329,23 @@ def test_refuses_an_equality_other_than_connect(tmp_path: Path) -> None:
         from_mjcf(_write(tmp_path, xml), ee="tip")
 
 
-def test_refuses_rk4(tmp_path: Path) -> None:
-    with pytest.raises(ModelError, match="RK4"):
-        from_mjcf(_arm_with(tmp_path, integrator="RK4"), ee="tip")
+def test_rk4_runs_with_a_held_command(tmp_path: Path) -> None:
+    """RK4 (gymnasium's arms use it): the loop calls mj_forward then mj_step; the command is
+    held over the step and the readout has no implicit damping."""
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    rng = np.random.default_rng(8)
+    p = _write(tmp_path, random_arm(rng, 3, integrator="RK4"))
+    robot = None
+    for _ in range(50):
+        try:
+            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 3))
+            break
+        except SingularConfigurationError:
+            continue
+    assert robot is not None and robot.rk4 and not robot.implicit_damping
+    res = simulate_arm(robot, ArmSettings(duration=6.0))
+    e = np.linalg.norm(res.x[:, :3], axis=1)
+    assert res.status == "completed" and e[-1] < 0.02 * e[0]
 
 
 def test_refuses_a_singular_start(tmp_path: Path) -> None:

@@ -94,7 +94,7 @@ def _geom_archetype(model: mujoco.MjModel, g: int) -> Any:
     if typ == int(T.mjGEOM_CAPSULE):  # MuJoCo: centred, along z; Rerun: from its origin
         r, h = float(size[0]), float(size[1])
         return rr.Capsules3D(lengths=[2 * h], radii=[r], translations=[[0.0, 0.0, -h]],
-                             colors=col)
+                             colors=col, fill_mode="solid")
     if typ == int(T.mjGEOM_CYLINDER):
         r, h = float(size[0]), float(size[1])
         return rr.Cylinders3D(lengths=[2 * h], radii=[r], colors=col, fill_mode="solid")
@@ -113,22 +113,31 @@ def _scalars(rec: rr.RecordingStream, path: str, t: rr.TimeColumn, v: np.ndarray
 
 
 def blueprint(m: int, events: bool = True) -> rrb.Blueprint:
-    """3-D view and text on the left, the time series on the right."""
+    """3-D view and text on the left, the time series on the right (legends in a corner,
+    off the curves where the panel has few series)."""
+    corner = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
+    hidden = rrb.PlotLegend(visible=False)
     series = rrb.Grid(
-        rrb.TimeSeriesView(origin="error", name="Position error X1 [mm]"),
-        rrb.TimeSeriesView(origin="velocity", name="Velocity error X2 [unit/s]"),
-        rrb.TimeSeriesView(origin="u", name="Normalised command u (1 = limit)"),
-        rrb.TimeSeriesView(origin="chat", name="Chat (solid) and C (level)"),
-        rrb.TimeSeriesView(origin="lyapunov", name="V, W"),
-        rrb.TimeSeriesView(origin="cond", name="cond(J_u)"),
+        rrb.TimeSeriesView(origin="error", name="Position error X1 [mm] (black: norm)",
+                           plot_legend=corner),
+        rrb.TimeSeriesView(origin="velocity", name="Velocity error X2 [unit/s]",
+                           plot_legend=corner),
+        rrb.TimeSeriesView(origin="u", name="Normalised command u (grey: the limit)",
+                           plot_legend=hidden),
+        rrb.TimeSeriesView(origin="chat", name="Chat entries (grey: the true C)",
+                           plot_legend=hidden),
+        rrb.TimeSeriesView(origin="lyapunov", name="V, W", plot_legend=corner),
+        rrb.TimeSeriesView(origin="cond", name="cond(J_u)", plot_legend=hidden),
         grid_columns=2, name="Time series")
     left: list[Any] = [rrb.Spatial3DView(origin="world", name="Robot")]
+    shares = [5]
     if events:
         left.append(rrb.TextLogView(origin="events", name="Events"))
+        shares.append(1)
     left.append(rrb.TextDocumentView(origin="run", name="Run"))
-    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*left, row_shares=[5, 1, 2][:len(left)]),
-                                        series, column_shares=[2, 3]),
-                         collapse_panels=True)
+    shares.append(2)
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*left, row_shares=shares), series,
+                                        column_shares=[2, 3]), collapse_panels=True)
 
 
 def write_arm_recording(path: str | os.PathLike[str], model: mujoco.MjModel, res: Any,
@@ -141,7 +150,8 @@ def write_arm_recording(path: str | os.PathLike[str], model: mujoco.MjModel, res
     names = res.meta["actuators"]
     rec = rr.RecordingStream("clfadapt-arm")
     rec.save(str(part))
-    rec.send_blueprint(blueprint(m))
+    has_events = bool(res.meta.get("events")) or res.status != "completed"
+    rec.send_blueprint(blueprint(m, events=has_events))
     t = np.asarray(res.t)
     tc = _time(t)
     # the robot: static geoms per body, moving body frames

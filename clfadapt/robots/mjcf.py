@@ -40,11 +40,13 @@ integrates a velocity force implicitly: D holds the joints' damping under every 
 and ``implicitfast``, the driven actuators' velocity gains (a servo's kv). The readout uses
 M_q + dt D, so that the predicted velocity step is the engine's (``implicit`` also
 differentiates the Coriolis force, which is quadratic in qd: left out, O(dt |qd|^2)).
+Under RK4 nothing is implicit; the command is held over the step's four stages (the loop
+calls mj_forward, then mj_step: RK4 has no step1/step2 split), so the prediction is
+first order in dt.
 
 Refused at load, with one line (:class:`~clfadapt.errors.ModelError`): a free or ball joint
 on the chain, chain dofs that no actuator drives and no loop closes, activation dynamics,
-an equality other than ``connect``, the RK4 integrator (it has no step1/step2 split for a
-controller to act between), a task with more axes than the mechanism has freedoms, and
+an equality other than ``connect``, a task with more axes than the mechanism has freedoms, and
 (:class:`~clfadapt.errors.SingularConfigurationError`) a start that is singular or that
 presses a joint limit.
 """
@@ -150,8 +152,9 @@ class MjcfRobot:
         self.data = mujoco.MjData(model)
         self.implicit = int(model.opt.integrator) in (
             int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
-        self.implicit_damping = self.implicit or not (
-            int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
+        self.rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+        self.implicit_damping = self.implicit or (not self.rk4 and not (
+            int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)))
         nv = model.nv
         self._others = np.array([a for a in range(model.nu) if a not in set(actuators)],
                                 dtype=int)
@@ -402,10 +405,6 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
     model = load_model(p)
     fname = p.name
     ax = parse_axes(axes)
-    if int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4):
-        raise ModelError(f"{fname}: the RK4 integrator is not supported (a controller acts "
-                         f"between mj_step1 and mj_step2, which RK4 lacks): use Euler, "
-                         f"implicit or implicitfast")
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, ee)
     body = -1
     if site >= 0:

@@ -328,7 +328,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             _attach_payload(pm, robot, kg)
             pay_on = True
             events.append((t, "payload", f"{kg:g} kg attached at the end effector"))
-        mujoco.mj_step1(pm, pd)
+        if robot.rk4:  # no step1/step2 split: the command is held over the RK4 step
+            mujoco.mj_forward(pm, pd)
+        else:
+            mujoco.mj_step1(pm, pd)
         # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
         qd = pd.qvel[dofs].copy()
@@ -408,7 +411,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                                f"limit"))
         if i == N - 1:
             break
-        mujoco.mj_step2(pm, pd)
+        if robot.rk4:
+            mujoco.mj_step(pm, pd)
+        else:
+            mujoco.mj_step2(pm, pd)
         c_hat = c_hat + dt * out.c_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
