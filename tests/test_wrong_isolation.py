@@ -1,0 +1,203 @@
+"""A wrong isolation is taken back, and reported (issue 24).
+
+The supervisor re-tests what it believes: with motor i believed off the law commands it
+nothing, so "motor i off" and "motor i healthy" predict the same force, and a residual that
+then implicates motor j says, under the single-fault hypotheses {motor m off}, "motor j
+failed instead of i": motor i is restored and motor j isolated (a swap keeps two healthy
+motors). The summary names the motor isolated first and flags a wrong one, from the run's
+events."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.io.fault_summary import fault_figures, fault_rows, isolations
+from clfadapt.io.result import SimulationResult
+from clfadapt.taskspace.fault_aware import FaultAwareController
+from clfadapt.taskspace.fault_detect import ResidualDetector
+
+J60 = [[1.0, 0.0], [0.5, math.sqrt(3) / 2], [-0.5, math.sqrt(3) / 2]]  # lines 60 degrees apart
+EYE = [[1.0, 0.0], [0.0, 1.0]]
+
+
+class _Residuals:
+    """A residual source (the estimator's role): the given residual at each sample."""
+
+    def __init__(self, seq: list[tuple[float, float]]) -> None:
+        self.seq, self.i = seq, 0
+
+    def residual(self) -> tuple[float, float]:
+        r = self.seq[min(self.i, len(self.seq) - 1)]
+        self.i += 1
+        return r
+
+
+def _along(j: int, n: int, a: float = 0.5) -> list[tuple[float, float]]:
+    return [(a * J60[j][0], a * J60[j][1])] * n
+
+
+def _supervise(seq: list[tuple[float, float]], persist: int = 3) -> FaultAwareController:
+    """The supervisor at rest (X = 0: no command, no friction), its detector's threshold
+    0.1 N, fed ``seq``: one residual per sample (the first sample has no prediction yet)."""
+    det = ResidualDetector(1e-3, (0.0, 0.0), c_bound=0.0, floor=0.1, persist=persist,
+                           lag=persist)
+    ctrl = FaultAwareController(dt=1e-3, mode="detect", detector=det,
+                                residual_source=_Residuals(seq))
+    for _ in seq:
+        ctrl.track_floats(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, EYE, J60, [0.0, 0.0],
+                          0.0, 0.0, 0.0, 0.0)
+    return ctrl
+
+
+def _kinds(ctrl: FaultAwareController) -> list[tuple[float, str, int]]:
+    return [(round(e.t, 6), e.kind, e.motor) for e in ctrl.events]
+
+
+def test_residual_for_motor_2_then_motor_1_reverses_and_swaps() -> None:
+    """Samples 1-5 along row 2: motor 2 isolated at the 3rd (3 ms). Samples 6- along row 1:
+    with motor 2 believed off, 3 samples in a row say motor 1 (8 ms): motor 2 is taken back
+    and motor 1 isolated, at the same sample; the data then fit the belief."""
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 10))
+    assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
+                            (0.008, "detected", 1)]
+    assert ctrl.effectiveness == (0.0, 1.0, 1.0) and ctrl.stuck == (0.0, 0.0, 0.0)
+    assert "taken back" in ctrl.events[1].message
+    assert ctrl.detections() == [(0.003, 2), (0.008, 1)]
+    assert ctrl.reversals() == [(0.008, 2)]
+
+
+def test_a_reversal_needs_the_persistence_of_an_isolation() -> None:
+    """Two samples for motor 1 (persist 3) change nothing; the detector's windows restart
+    after a swap, so the next decision needs persist samples again."""
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 4) + _along(0, 2) + [(0.0, 0.0)] * 3)
+    assert _kinds(ctrl) == [(0.003, "detected", 2)]
+    assert ctrl.effectiveness == (1.0, 0.0, 1.0)
+    # after the swap (8 ms): two samples for motor 2 then healthy data: no swap back
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 3) + _along(1, 2)
+                      + [(0.0, 0.0)] * 3)
+    assert [k for _, k, _ in _kinds(ctrl)] == ["detected", "reversed", "detected"]
+    assert ctrl.effectiveness == (0.0, 1.0, 1.0)
+    assert ctrl.detector is not None and ctrl.detector._count == [0, 0]
+
+
+def test_each_motor_is_taken_back_at_most_once() -> None:
+    """Motor 2, then 1 (swap), then 2 again (motor 1 taken back: swap), then 1 again: motor 2
+    was taken back already, so both have been contradicted: not isolated (two healthy motors
+    needed), one event, the belief kept. No oscillation."""
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5) + _along(1, 5)
+                      + _along(0, 20))
+    assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
+                            (0.008, "detected", 1), (0.013, "reversed", 1),
+                            (0.013, "detected", 2), (0.018, "not-isolated", 1)]
+    assert ctrl.effectiveness == (1.0, 0.0, 1.0)
+    assert "two healthy motors" in ctrl.events[-1].message
+
+
+def test_a_swap_that_leaves_parallel_rows_is_refused() -> None:
+    """Condition (8): the two motors left must have rows that are not parallel. Rows 2 and 3
+    parallel: with motor 3 isolated, a motor-1 residual cannot be a swap (it would leave
+    rows 2 and 3)."""
+    ctrl = FaultAwareController(dt=1e-3, mode="detect")
+    J = [[1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
+    ctrl._isolate(0.1, 2, 3)
+    ctrl._decide(0.2, 0, J, [False, False, True])
+    assert ctrl.effectiveness == (1.0, 1.0, 0.0)
+    assert [e.kind for e in ctrl.events] == ["detected", "not-isolated"]
+    assert "parallel" in ctrl.events[-1].message
+
+
+# -- the report, from the run's events ------------------------------------------------------
+def _result(events: list[tuple], faults: list[str], detections: list[tuple] | None = None,
+            ) -> SimulationResult:
+    """A result built by hand: only its meta matters here (the x rows: a small error)."""
+    t = np.arange(0.0, 6.0, 0.5)
+    x = np.zeros((t.size, 4))
+    x[:, 0] = 1e-4
+    meta: dict[str, Any] = {"plant": "manipulator", "faults": faults, "fault_mode": "detect",
+                            "torque_limit": None, "fault_events": events,
+                            "detections": detections or []}
+    z = np.zeros(t.size)
+    return SimulationResult(t=t, x=x, tau=np.zeros((t.size, 3)), c_hat=np.zeros((t.size, 2, 2)),
+                            V=z, W=z, a=z, beta=z, saturated=np.zeros(t.size, bool),
+                            c_true=np.eye(2), meta=meta)
+
+
+WRONG = [(5.13, "detected", 2, "detector: motor 2 isolated, treated as off"),
+         (5.149, "reversed", 2, "detector: motor 2 taken back"),
+         (5.149, "detected", 1, "detector: motor 1 isolated, treated as off")]
+
+
+def test_the_row_names_the_wrong_motor_and_the_reversal() -> None:
+    res = _result(WRONG, ["motor1:off@5"], detections=[(5.13, 2), (5.149, 1)])
+    f = fault_figures(res)
+    assert (f.detection_time, f.detected_motor) == (5.13, 2)
+    assert f.wrong_isolation and f.correct_time == 5.149 and f.reversals == 1
+    assert f.false_alarms == 1
+    rows = dict(fault_rows(res))
+    assert rows["detection time"] == (
+        "5.130 s (motor 2 isolated: WRONG, the fault was motor 1; reversed at 5.149 s, "
+        "motor 1 isolated at 5.149 s, 149 ms after the fault)")
+    assert rows["isolations"] == "motor 2 at 5.130 s, reversed at 5.149 s; motor 1 at 5.149 s"
+    assert [(i.t, i.motor, i.reversed_at) for i in isolations(res.meta)] == [
+        (5.13, 2, 5.149), (5.149, 1, None)]
+
+
+def test_a_wrong_isolation_never_reversed_says_so() -> None:
+    res = _result(WRONG[:1] + [(5.149, "not-isolated", 1, "detector: motor 1 inconsistent, "
+                               "not isolated")], ["motor1:off@5"],
+                  detections=[(5.13, 2), (5.149, 1)])
+    rows = dict(fault_rows(res))
+    assert rows["detection time"] == ("5.130 s (motor 2 isolated: WRONG, the fault was motor "
+                                      "1; never reversed, motor 1 never isolated)")
+    f = fault_figures(res)
+    assert f.detected_motor == 2 and math.isnan(f.correct_time) and f.reversals == 0
+
+
+def test_a_right_isolation_keeps_its_row() -> None:
+    res = _result([(5.047, "detected", 1, "detector: motor 1 isolated, treated as off")],
+                  ["motor1:off@5"], detections=[(5.047, 1)])
+    rows = dict(fault_rows(res))
+    assert rows["detection time"] == "5.047 s (motor 1, 47 ms after the fault)"
+    assert rows["isolations"] == "motor 1 at 5.047 s"
+    f = fault_figures(res)
+    assert not f.wrong_isolation and f.correct_time == 5.047 and f.false_alarms == 0
+
+
+def test_a_refused_declaration_is_no_detection() -> None:
+    """The detector's raw declarations are not what the supervisor did: a declaration it
+    refused names no isolated motor (the issue's summary named it)."""
+    res = _result([(5.149, "not-isolated", 1, "detector: motor 1 inconsistent")],
+                  ["motor1:off@5"], detections=[(5.149, 1)])
+    f = fault_figures(res)
+    assert f.detected_motor is None and math.isnan(f.detection_time)
+    assert dict(fault_rows(res))["detection time"] == "not detected"
+
+
+# -- end to end: the issue's reproduction -------------------------------------------------------
+@pytest.mark.slow
+def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> None:
+    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 1 off at 5 s: before, motor 2 was
+    isolated at 5.114 s, motor 1 refused at 5.239 s and the arm ended 68 mm off at 6 s. Now
+    motor 2 is taken back and motor 1 isolated, and the arm tracks again."""
+    from clfadapt.experiments.real_robot import WHOLE
+    from clfadapt.run.scenarios import Scenario, run
+
+    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "duration": 6.0,
+          "rms_window": (5.0, 6.0), "x0": np.zeros(4)}
+    res = run(Scenario(plant="manipulator", **kw))
+    iso = isolations(res.meta)
+    assert iso[-1].motor == 1 and iso[-1].reversed_at is None  # motor 1, in force at the end
+    assert [i.motor for i in iso] == [2, 1] and iso[0].reversed_at == iso[1].t
+    assert res.extras["health_believed"][-1].tolist() == [0.0, 1.0, 1.0]
+    f = fault_figures(res)
+    assert f.wrong_isolation and f.reversals == 1 and f.correct_time - 5.0 < 0.3
+    text = dict(fault_rows(res))["detection time"]
+    assert "motor 2 isolated: WRONG, the fault was motor 1; reversed at" in text
+    e = np.hypot(res.x[:, 0], res.x[:, 1])
+    after = e[res.t >= f.correct_time + 0.2]
+    assert math.sqrt(float(np.mean(after ** 2))) < 1e-3  # RMS from 0.2 s after the swap
+    assert e[-1] < 1e-3
