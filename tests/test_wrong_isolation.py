@@ -76,9 +76,11 @@ def test_a_reversal_needs_the_persistence_of_an_isolation() -> None:
     ctrl = _supervise([(0.0, 0.0)] + _along(1, 4) + _along(0, 2) + [(0.0, 0.0)] * 3)
     assert _kinds(ctrl) == [(0.003, "detected", 2)]
     assert ctrl.effectiveness == (1.0, 0.0, 1.0)
-    # after the swap (8 ms): two samples for motor 2 then healthy data: no swap back
+    # after the swap (8 ms): two samples for motor 2 then healthy data: no swap back. The
+    # change test (r_n - r_{n-lag}) sees the return to zero as a jump for lag samples, so
+    # both windows are at zero only lag samples into the healthy data: 6 of them, not 3
     ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 3) + _along(1, 2)
-                      + [(0.0, 0.0)] * 3)
+                      + [(0.0, 0.0)] * 6)
     assert [k for _, k, _ in _kinds(ctrl)] == ["detected", "reversed", "detected"]
     assert ctrl.effectiveness == (0.0, 1.0, 1.0)
     assert ctrl.detector is not None and ctrl.detector._count == [0, 0]

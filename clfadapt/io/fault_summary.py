@@ -3,9 +3,13 @@
 Figures (:func:`fault_figures`), from the result alone:
 
 - fault time: the first fault's T [s] (each fault is listed by its spec);
-- detection time: the first declaration of the faulty motor at or after its T, or
-  "not detected"; a declaration of a motor without a fault, or before its fault, is a false
-  alarm (counted);
+- detection time: the supervisor's first isolation at or after T (:func:`isolations`, from
+  the run's events: a declaration the supervisor refused isolates nothing), the motor it
+  isolated, and whether that was the wrong one (a motor without a fault, or before its
+  fault); then when it was reversed and when a faulty motor was isolated (the correct time);
+  "not detected" without an isolation. A declaration of the detector (refused or not) that
+  names a motor without a fault, or comes before its fault, is a false alarm (counted);
+- isolations: every isolation with its time, and its reversal's (a motor taken back);
 - peak |X1| after the fault [m]: the largest position error from T on;
 - re-settle time [s after T]: from when on |X1| stays below 2% of |X1(0)| (the position part
   of the 2% criterion), nan if never;
@@ -21,7 +25,7 @@ import numpy as np
 
 from clfadapt.io.result import SimulationResult
 
-__all__ = ["FaultFigures", "fault_figures", "fault_rows"]
+__all__ = ["FaultFigures", "Isolation", "fault_figures", "fault_rows", "isolations"]
 
 
 class FaultFigures(NamedTuple):
@@ -35,6 +39,37 @@ class FaultFigures(NamedTuple):
     resettle_s: float  # [s after the fault]; nan if never
     max_chat_fro: float  # max over t of |Chat|_F
     x1_final: float  # |X1| at the end [m]
+    wrong_isolation: bool = False  # the first isolation named a motor without a fault
+    correct_time: float = math.nan  # [s] first isolation of a faulty motor; nan if none
+    reversals: int = 0  # motors taken back (the supervisor's "reversed" events)
+
+
+class Isolation(NamedTuple):
+    """One isolation of the supervisor: when, which motor, and when it was taken back."""
+
+    t: float  # [s]
+    motor: int  # 1-based
+    reversed_at: float | None  # [s]; None: in force at the end
+
+
+def isolations(meta: dict[str, Any]) -> list[Isolation]:
+    """Every isolation of a run, in order, from its events (``meta["fault_events"]``: each
+    "detected" one, closed by a later "reversed" one of its motor); a result without events
+    (saved before they were kept) has the detector's declarations instead."""
+    events = meta.get("fault_events")
+    if events is None:
+        return [Isolation(float(t), int(m), None) for t, m in meta.get("detections") or []]
+    out: list[Isolation] = []
+    for e in events:
+        t, kind, motor = float(e[0]), str(e[1]), int(e[2])
+        if kind == "detected":
+            out.append(Isolation(t, motor, None))
+        elif kind == "reversed":
+            for i in range(len(out) - 1, -1, -1):
+                if out[i].motor == motor and out[i].reversed_at is None:
+                    out[i] = out[i]._replace(reversed_at=t)
+                    break
+    return out
 
 
 def _first_fault(meta: dict[str, Any]) -> tuple[float, int] | None:
@@ -55,17 +90,63 @@ def fault_figures(res: SimulationResult) -> FaultFigures:
 
     f = figures_of(res)
     faults = {g.motor: g for g in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
-    det_t, det_m, false = math.nan, None, 0
+    false = 0
     for td, motor in res.meta.get("detections") or []:
         g = faults.get(motor)
         if g is None or td < g.t:
             false += 1
-        elif det_m is None:
-            det_t, det_m = float(td), motor
     first = _first_fault(res.meta)
     T = math.nan if first is None or not res.t.size else first[0]
+    det_t, det_m, wrong, correct = math.nan, None, False, math.nan
+    iso = isolations(res.meta)
+    for i in iso:
+        if first is None or i.t < first[0]:
+            continue  # before any fault: a false alarm, no detection
+        g = faults.get(i.motor)
+        right = g is not None and i.t >= g.t
+        if det_m is None:
+            det_t, det_m, wrong = i.t, i.motor, not right
+        if right:
+            correct = i.t
+            break
     return FaultFigures(T, det_t, det_m, false, f.peak_x1_after, f.resettle_s,
-                        f.max_chat_fro, f.x1_final)
+                        f.max_chat_fro, f.x1_final, wrong, correct,
+                        sum(1 for i in iso if i.reversed_at is not None))
+
+
+def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
+    """The "detection time" row of a detect run: the motor isolated first, and when that was
+    the wrong one, what became of it (module docstring)."""
+    if f.detected_motor is None:
+        return "not detected"
+    ms = 1e3 * (f.correct_time - f.fault_time)
+    if not f.wrong_isolation:
+        return f"{f.detection_time:.3f} s (motor {f.detected_motor}, {ms:.0f} ms after the fault)"
+    from clfadapt.sim.faults import parse_fault
+
+    faulty = sorted({parse_fault(s, 99).motor for s in res.meta.get("faults") or []})
+    was = (f"the fault was motor {faulty[0]}" if len(faulty) == 1 else
+           "the faults were motors " + ", ".join(str(m) for m in faulty))
+    first = next(i for i in isolations(res.meta) if i.t == f.detection_time
+                 and i.motor == f.detected_motor)
+    rev = ("never reversed" if first.reversed_at is None else
+           f"reversed at {first.reversed_at:.3f} s")
+    if math.isnan(f.correct_time):
+        then = (f"motor {faulty[0]} never isolated" if len(faulty) == 1 else
+                "no faulty motor isolated")
+    else:
+        m = next(i.motor for i in isolations(res.meta) if i.t == f.correct_time
+                 and i.motor in faulty)
+        then = f"motor {m} isolated at {f.correct_time:.3f} s, {ms:.0f} ms after the fault"
+    return (f"{f.detection_time:.3f} s (motor {f.detected_motor} isolated: WRONG, {was}; "
+            f"{rev}, {then})")
+
+
+def _isolations_row(meta: dict[str, Any]) -> str:
+    """Every isolation and reversal with its time ("none" without one)."""
+    return "; ".join(f"motor {i.motor} at {i.t:.3f} s" + (
+        "" if i.reversed_at is None else f", reversed at {i.reversed_at:.3f} s")
+        for i in isolations(meta)) or "none"
 
 
 def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
@@ -97,9 +178,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     if specs:
         rows.append(("fault time", f"{f.fault_time:g} s"))
         if mode == "detect":
-            det = ("not detected" if f.detected_motor is None else
-                   f"{f.detection_time:.3f} s (motor {f.detected_motor}, "
-                   f"{1e3 * (f.detection_time - f.fault_time):.0f} ms after the fault)")
+            det = _detection_row(res, f)
         elif mode == "known":
             det = f"told at {f.fault_time:g} s"
         else:
@@ -112,6 +191,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         rows.append(("re-settle time", "not re-settled" if math.isnan(f.resettle_s)
                      else f"{f.resettle_s:.3f} s after the fault (|X1| < 2% of |X1(0)|)"))
     if mode == "detect":
+        rows.append(("isolations", _isolations_row(meta)))
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
                      f"declaration: {meta.get('detector_max_ratio', math.nan):.3f})"))
         if "detector_c_bound" in meta:

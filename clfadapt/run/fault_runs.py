@@ -168,8 +168,10 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
             meta["detector_ident_emptied"] = det.ident_emptied
     if faults:
         believed = np.ones((n, stage.k if stage else 3))
-        for e in events:
-            if e.kind in ("told", "detected") and e.motor > 0:
+        for e in events:  # in time order; a motor taken back is believed healthy again
+            if e.kind == "reversed" and e.motor > 0:
+                believed[res.t >= e.t, e.motor - 1] = 1.0
+            elif e.kind in ("told", "detected") and e.motor > 0:
                 f = next((f for f in faults if f.motor == e.motor), None)
                 g = f.gain if (f is not None and f.kind is FaultKind.GAIN
                                and e.kind == "told") else 0.0

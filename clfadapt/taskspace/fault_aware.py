@@ -11,6 +11,21 @@ changes during a run:
   off from then on (d_j = 0, s_j = 0): a dead or weakened motor is then modelled exactly; a
   stuck one leaves its held torque as an unmodelled input.
 
+**It re-tests what it believes** (``detect``). With motor i believed off the law commands it
+nothing, so "motor i off" and "motor i healthy" predict the same force: the isolation is no
+longer tested by the data, and a residual that then implicates another motor j (``persist``
+samples in a row, as any declaration) says, under the single-fault hypotheses {motor m off},
+"j failed instead of i". Where isolating j would leave fewer than two healthy motors
+(condition (8)), the supervisor *swaps*: motor i is taken back (a ``reversed`` event, d_i = 1
+again), motor j is isolated (``detected``), and the detector's windows restart
+(:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.restart`: the change test compares
+no residual of the old belief with one of the new). It refuses (a ``not-isolated`` event, once
+per motor, the belief kept) where the two motors left would have parallel rows (cond(D J) =
+inf), or where motor i was taken back once already: each motor is taken back at most once, so
+a residual that contradicts every belief cannot make it oscillate. With more than three motors
+the one taken back is the most recent isolation that may be. A run without a swap is the same,
+bit for bit, as before this rule.
+
 It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
 n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records
 events (:class:`FaultEvent`): when it is told, when it detects, and when cond(D J) crosses
@@ -40,7 +55,7 @@ class FaultEvent(NamedTuple):
     """Something the controller learnt or warns about."""
 
     t: float  # sim time [s]
-    kind: str  # "told", "detected", "cond-warning", "cond-clear"
+    kind: str  # "told", "detected", "reversed", "not-isolated", "cond-warning", "cond-clear"
     motor: int  # 1-based motor (0: none in particular)
     message: str
 
@@ -97,6 +112,7 @@ class FaultAwareController(FaultTolerantController):
         self._last_cmd: list[float] | None = None
         self._warned = False
         self._refused: set[int] = set()
+        self._taken_back: set[int] = set()
         self.events = []
         self.set_health(None, None)
         if self.detector is not None:
@@ -138,6 +154,53 @@ class FaultAwareController(FaultTolerantController):
         self.events.append(FaultEvent(t, "detected", j + 1,
                                       f"detector: motor {j + 1} isolated, treated as off"))
 
+    def _decide(self, t: float, j: int, J: list[list[float]], excl: list[bool]) -> None:
+        """What a declaration of motor j (0-based) at t [s] does, ``excl`` the motors believed
+        off: isolate it while two healthy motors remain, else swap it for the motor believed
+        off, or refuse (module docstring)."""
+        k = len(J)
+        if sum(1 for e in excl if not e) > 2:
+            self._isolate(t, j, k)
+            return
+        why = "the law needs two healthy motors (condition (8))"
+        order = [e.motor - 1 for e in reversed(self.events) if e.kind == "detected"]
+        cands = [i for i in dict.fromkeys(order) if 0 <= i < k and excl[i]]
+        back = None
+        for i in cands:
+            if i in self._taken_back:
+                why += f", and motor {i + 1} was taken back once already"
+                continue
+            eff, _ = self._health_lists(k)
+            eff[i], eff[j] = 1.0, 0.0
+            if not effective_cond(J, eff) < 1e8:
+                left = " and ".join(str(m + 1) for m in range(k) if eff[m] != 0.0)
+                why = (f"taking motor {i + 1} back for it would leave motors {left}, whose "
+                       "rows are parallel (condition (8))")
+                continue
+            back = i
+            break
+        if back is None:
+            if j not in self._refused:
+                self._refused.add(j)
+                self.events.append(FaultEvent(
+                    t, "not-isolated", j + 1,
+                    f"detector: motor {j + 1} inconsistent, not isolated: {why}"))
+            return
+        i = back
+        since = next(e.t for e in reversed(self.events) if e.kind == "detected"
+                     and e.motor == i + 1)
+        self._taken_back.add(i)
+        eff, st = self._health_lists(k)
+        eff[i], st[i] = 1.0, 0.0
+        self.set_health(eff, st)
+        self.events.append(FaultEvent(
+            t, "reversed", i + 1, f"detector: motor {i + 1} taken back (isolated at "
+            f"{since:.3f} s): with it believed off the data implicate motor {j + 1}, which "
+            "failed instead"))
+        self._isolate(t, j, k)
+        if self.detector is not None:
+            self.detector.restart()
+
     # -- the law --------------------------------------------------------------------------
     def track_floats(
         self, x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
@@ -169,15 +232,8 @@ class FaultAwareController(FaultTolerantController):
             else:  # M d^ of the state estimator (clfadapt.sim.estimator_stage)
                 rx, ry = src.residual()
                 j = det.check_residual(t, rx, ry, ux, uy, excl)
-            if j is not None and sum(1 for e in excl if not e) <= 2:
-                if j not in self._refused:
-                    self._refused.add(j)
-                    self.events.append(FaultEvent(
-                        t, "not-isolated", j + 1, f"detector: motor {j + 1} inconsistent, "
-                        "not isolated: the law needs two healthy motors (condition (8))"))
-                j = None
             if j is not None:
-                self._isolate(t, j, k)
+                self._decide(t, j, J, excl)
         out = super().track_floats(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, M, J, bias,
                                    c11, c12, c21, c22)
         tau = out[0]
@@ -207,5 +263,10 @@ class FaultAwareController(FaultTolerantController):
 
     # -- what it reports -----------------------------------------------------------------
     def detections(self) -> list[tuple[float, int]]:
-        """(t [s], 1-based motor) of every fault the detector declared."""
+        """(t [s], 1-based motor) of every isolation (a swap's included; a declaration the
+        supervisor refused is none: the detector's own list is ``detector.declared``)."""
         return [(e.t, e.motor) for e in self.events if e.kind == "detected"]
+
+    def reversals(self) -> list[tuple[float, int]]:
+        """(t [s], 1-based motor) of every motor taken back (module docstring)."""
+        return [(e.t, e.motor) for e in self.events if e.kind == "reversed"]

@@ -621,6 +621,19 @@ class ResidualDetector:
         :mod:`clfadapt.taskspace.c_ident`); None without identification."""
         return None if self._ident is None else self._ident.emptied
 
+    def restart(self) -> None:
+        """Restart the windows (the supervisor's belief changed under them: a swap,
+        :mod:`clfadapt.taskspace.fault_aware`): the change test's history and both tests'
+        persistence counts start again, so the next declaration needs ``persist`` samples of
+        the new belief and the change test compares no residual of the old belief with one
+        of the new. The last prediction (:meth:`store`), the identified set of C and the
+        figures (``max_ratio``, ``inconsistent``, ``declared``) are kept."""
+        self._hist.clear()
+        if self._ident is not None:
+            self._fhist.clear()
+        self._cand = [-1, -1]
+        self._count = [0, 0]
+
     def fresh(self) -> ResidualDetector:
         """The same detector (every setting, the noise terms included), with no history."""
         return replace(self, max_ratio=0.0, inconsistent=0, declared=[])
