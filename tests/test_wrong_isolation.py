@@ -86,17 +86,44 @@ def test_a_reversal_needs_the_persistence_of_an_isolation() -> None:
     assert ctrl.detector is not None and ctrl.detector._count == [0, 0]
 
 
-def test_each_motor_is_taken_back_at_most_once() -> None:
-    """Motor 2, then 1 (swap), then 2 again (motor 1 taken back: swap), then 1 again: motor 2
-    was taken back already, so both have been contradicted: not isolated (two healthy motors
-    needed), one event, the belief kept. No oscillation."""
+def test_a_motor_taken_back_is_never_isolated_again() -> None:
+    """Motor 2, then 1 (swap), then 2 again: motor 2 was cleared by the data at 8 ms, and now
+    the data contradict motor 1's isolation too, so no single-motor belief fits the run: the
+    declaration is refused and the belief kept from then on. The change test's view of the
+    residual's return to row 1 (r_n - r_{n-3} along row 3, 16-18 ms) then declares motor 3:
+    refused too (one event each), motor 1 stays isolated. No oscillation: the issue's
+    whole-robot run had motor 2 declared again 1 s after the swap, from a residual its healthy
+    run has too, and swapping back ran the arm on one motor."""
     ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5) + _along(1, 5)
                       + _along(0, 20))
     assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
-                            (0.008, "detected", 1), (0.013, "reversed", 1),
-                            (0.013, "detected", 2), (0.018, "not-isolated", 1)]
-    assert ctrl.effectiveness == (1.0, 0.0, 1.0)
-    assert "two healthy motors" in ctrl.events[-1].message
+                            (0.008, "detected", 1), (0.013, "not-isolated", 2),
+                            (0.018, "not-isolated", 3)]
+    assert ctrl.effectiveness == (0.0, 1.0, 1.0)
+    assert "taken back at 0.008 s" in ctrl.events[3].message
+    assert "kept since 0.013 s" in ctrl.events[4].message
+    assert ctrl.reversals() == [(0.008, 2)]
+    assert ctrl.detector is not None  # the detector's raw declarations, every one
+    assert [(round(t, 6), j) for t, j in ctrl.detector.declared] == [
+        (0.003, 1), (0.008, 0), (0.013, 1), (0.018, 2)]
+    # the same residuals over and over: still no second swap
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5) + (_along(1, 5)
+                      + _along(0, 5)) * 4)
+    assert [k for _, k, _ in _kinds(ctrl)] == ["detected", "reversed", "detected",
+                                               "not-isolated", "not-isolated"]
+    assert ctrl.effectiveness == (0.0, 1.0, 1.0)
+
+
+def test_reset_forgets_what_was_taken_back() -> None:
+    """A reused supervisor (:meth:`reset`) starts with no motor taken back."""
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5))
+    assert ctrl.reversals() == [(0.008, 2)]
+    ctrl.reset()
+    ctrl.residual_source = _Residuals([(0.0, 0.0)] + _along(1, 5))
+    for _ in range(6):
+        ctrl.track_floats(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, EYE, J60, [0.0, 0.0],
+                          0.0, 0.0, 0.0, 0.0)
+    assert _kinds(ctrl) == [(0.003, "detected", 2)]
 
 
 def test_a_swap_that_leaves_parallel_rows_is_refused() -> None:

@@ -21,10 +21,18 @@ again), motor j is isolated (``detected``), and the detector's windows restart
 (:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.restart`: the change test compares
 no residual of the old belief with one of the new). It refuses (a ``not-isolated`` event, once
 per motor, the belief kept) where the two motors left would have parallel rows (cond(D J) =
-inf), or where motor i was taken back once already: each motor is taken back at most once, so
-a residual that contradicts every belief cannot make it oscillate. With more than three motors
-the one taken back is the most recent isolation that may be. A run without a swap is the same,
-bit for bit, as before this rule.
+inf), or where the motor declared was taken back before: the data cleared it once, and now
+contradict the belief that replaced it, so no single-motor belief fits the whole run (the
+detector's assumptions fail there). It then keeps the belief it has *from then on* (every
+later declaration refused, one event per motor) rather than go back to a belief the data
+refuted, or on to one that a residual of that same failure suggests. So a motor taken back is
+never isolated again, there are at most k - 1 swaps, and a residual that contradicts every
+belief cannot make it oscillate. (The whole robot on ``lissajous:0.02,0.02,0.5,1``, motor 1 off at 5 s: motor 2 at
+5.130 s, swapped for motor 1 at 5.149 s; at 6.125 s a static residual of 0.44 N along row 2,
+which the healthy run has too at that time (ratio to its bound up to 1.08 there), declares
+motor 2 again, refused: 0.144 mm RMS over 6-20 s. Swapping back there ran the arm on one
+motor: 41 mm RMS.) With more than three motors the one taken back is the most recent isolation that may
+be. A run without a swap is the same, bit for bit, as before this rule.
 
 It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
 n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records
@@ -112,7 +120,8 @@ class FaultAwareController(FaultTolerantController):
         self._last_cmd: list[float] | None = None
         self._warned = False
         self._refused: set[int] = set()
-        self._taken_back: set[int] = set()
+        self._taken_back: dict[int, float] = {}  # motor (0-based): when [s]
+        self._kept: float | None = None  # when the belief was frozen [s]
         self.events = []
         self.set_health(None, None)
         if self.detector is not None:
@@ -154,11 +163,30 @@ class FaultAwareController(FaultTolerantController):
         self.events.append(FaultEvent(t, "detected", j + 1,
                                       f"detector: motor {j + 1} isolated, treated as off"))
 
+    def _refuse(self, t: float, j: int, why: str) -> None:
+        """A declaration of motor j (0-based) the supervisor does not act on: one
+        ``not-isolated`` event per motor."""
+        if j not in self._refused:
+            self._refused.add(j)
+            self.events.append(FaultEvent(
+                t, "not-isolated", j + 1,
+                f"detector: motor {j + 1} inconsistent, not isolated: {why}"))
+
     def _decide(self, t: float, j: int, J: list[list[float]], excl: list[bool]) -> None:
         """What a declaration of motor j (0-based) at t [s] does, ``excl`` the motors believed
         off: isolate it while two healthy motors remain, else swap it for the motor believed
         off, or refuse (module docstring)."""
         k = len(J)
+        if self._kept is not None:
+            self._refuse(t, j, f"the belief is kept since {self._kept:.3f} s, when the data "
+                         "contradicted every belief held")
+            return
+        if j in self._taken_back:  # cleared by the data once: the data contradict both
+            self._kept = t
+            self._refuse(t, j, f"motor {j + 1} was taken back at "
+                         f"{self._taken_back[j]:.3f} s, so the data have contradicted every "
+                         "belief held; the belief is kept from now on")
+            return
         if sum(1 for e in excl if not e) > 2:
             self._isolate(t, j, k)
             return
@@ -167,9 +195,6 @@ class FaultAwareController(FaultTolerantController):
         cands = [i for i in dict.fromkeys(order) if 0 <= i < k and excl[i]]
         back = None
         for i in cands:
-            if i in self._taken_back:
-                why += f", and motor {i + 1} was taken back once already"
-                continue
             eff, _ = self._health_lists(k)
             eff[i], eff[j] = 1.0, 0.0
             if not effective_cond(J, eff) < 1e8:
@@ -180,16 +205,12 @@ class FaultAwareController(FaultTolerantController):
             back = i
             break
         if back is None:
-            if j not in self._refused:
-                self._refused.add(j)
-                self.events.append(FaultEvent(
-                    t, "not-isolated", j + 1,
-                    f"detector: motor {j + 1} inconsistent, not isolated: {why}"))
+            self._refuse(t, j, why)
             return
         i = back
         since = next(e.t for e in reversed(self.events) if e.kind == "detected"
                      and e.motor == i + 1)
-        self._taken_back.add(i)
+        self._taken_back[i] = t
         eff, st = self._health_lists(k)
         eff[i], st[i] = 1.0, 0.0
         self.set_health(eff, st)
