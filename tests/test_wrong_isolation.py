@@ -206,27 +206,78 @@ def test_a_refused_declaration_is_no_detection() -> None:
     assert dict(fault_rows(res))["detection time"] == "not detected"
 
 
+def test_a_right_isolation_taken_back_says_wrongly() -> None:
+    res = _result([(5.047, "detected", 1, "detector: motor 1 isolated, treated as off"),
+                   (5.5, "reversed", 1, "detector: motor 1 taken back"),
+                   (5.5, "detected", 2, "detector: motor 2 isolated, treated as off")],
+                  ["motor1:off@5"], detections=[(5.047, 1), (5.5, 2)])
+    rows = dict(fault_rows(res))
+    assert rows["detection time"] == ("5.047 s (motor 1, 47 ms after the fault; WRONGLY "
+                                      "reversed at 5.500 s)")
+    assert rows["isolations"] == "motor 1 at 5.047 s, reversed at 5.500 s; motor 2 at 5.500 s"
+    f = fault_figures(res)
+    assert not f.wrong_isolation and f.reversals == 1 and f.false_alarms == 1
+
+
+class _Rec:
+    """What log_faults calls on a Recorder, kept (no file)."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[float, str, str]] = []
+
+    def log_event(self, t: float, text: str, level: str = "warn") -> None:
+        self.events.append((t, text, level))
+
+
+def test_the_recording_lists_each_isolation_and_reversal_and_flags_the_wrong_one() -> None:
+    from clfadapt.io.fault_recording import log_faults
+
+    rec = _Rec()
+    log_faults(rec, _result(WRONG, ["motor1:off@5"], detections=[(5.13, 2), (5.149, 1)]))
+    assert rec.events == [
+        (5.0, "fault: motor1:off@5 (injected)", "error"),
+        (5.13, WRONG[0][3], "warn"),
+        (5.13, "summary: the isolation of motor 2 at 5.130 s was WRONG (injected: "
+         "motor1:off@5); reversed at 5.149 s", "error"),
+        (5.149, WRONG[1][3], "warn"),
+        (5.149, WRONG[2][3], "warn")]  # motor 1's, right: not flagged
+    # a healthy run's isolation is wrong too; a refusal is logged, not flagged
+    rec = _Rec()
+    log_faults(rec, _result([(3.0, "detected", 3, "detector: motor 3 isolated"),
+                             (4.0, "not-isolated", 1, "detector: motor 1 inconsistent")], []))
+    assert [(t, lv) for t, _, lv in rec.events] == [(3.0, "warn"), (3.0, "error"),
+                                                   (4.0, "warn")]
+    assert rec.events[1][1].endswith("WRONG (injected: none); never reversed")
+
+
 # -- end to end: the issue's reproduction -------------------------------------------------------
 @pytest.mark.slow
 def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> None:
-    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 1 off at 5 s: before, motor 2 was
-    isolated at 5.114 s, motor 1 refused at 5.239 s and the arm ended 68 mm off at 6 s. Now
-    motor 2 is taken back and motor 1 isolated, and the arm tracks again."""
+    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 1 off at 5 s, 20 s: before, motor 2
+    was isolated at 5.130 s, motor 1 refused at 5.149 s and the arm ran on one motor (80 mm
+    RMS). Now motor 2 is taken back and motor 1 isolated at 5.149 s; motor 2's declaration at
+    6.125 s (a residual the healthy run has too) is refused, not swapped back (that ran the
+    arm on one motor again, 41 mm RMS), and the arm tracks: 0.144 mm RMS over 6-20 s."""
     from clfadapt.experiments.real_robot import WHOLE
     from clfadapt.run.scenarios import Scenario, run
 
-    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "duration": 6.0,
-          "rms_window": (5.0, 6.0), "x0": np.zeros(4)}
+    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "duration": 20.0,
+          "rms_window": (6.0, 20.0)}
     res = run(Scenario(plant="manipulator", **kw))
     iso = isolations(res.meta)
-    assert iso[-1].motor == 1 and iso[-1].reversed_at is None  # motor 1, in force at the end
     assert [i.motor for i in iso] == [2, 1] and iso[0].reversed_at == iso[1].t
+    assert iso[-1].reversed_at is None  # motor 1, in force at the end
     assert res.extras["health_believed"][-1].tolist() == [0.0, 1.0, 1.0]
     f = fault_figures(res)
     assert f.wrong_isolation and f.reversals == 1 and f.correct_time - 5.0 < 0.3
     text = dict(fault_rows(res))["detection time"]
     assert "motor 2 isolated: WRONG, the fault was motor 1; reversed at" in text
+    kinds = [e[1] for e in res.meta["fault_events"]]
+    assert kinds[:3] == ["detected", "reversed", "detected"]
+    assert set(kinds[3:]) <= {"not-isolated"}  # later declarations refused, the belief kept
     e = np.hypot(res.x[:, 0], res.x[:, 1])
     after = e[res.t >= f.correct_time + 0.2]
-    assert math.sqrt(float(np.mean(after ** 2))) < 1e-3  # RMS from 0.2 s after the swap
-    assert e[-1] < 1e-3
+    assert math.sqrt(float(np.mean(after ** 2))) < 0.3e-3  # the whole robot's target
+    win = e[res.t >= 6.0]
+    assert math.sqrt(float(np.mean(win ** 2))) < 0.3e-3  # the row's window, 6-20 s
+    assert e[-1] < 1e-3 and f.max_chat_fro < 10.0  # no wind-up to the guard's bound (50)

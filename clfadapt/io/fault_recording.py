@@ -2,8 +2,11 @@
 
 Entities (timeline ``sim_time``)::
 
-    events                                  the fault (error), the controller told / the
-                                            detector's declaration / cond warnings (warn, info)
+    events                                  the fault (error), the controller told / an
+                                            isolation / a motor taken back / a declaration
+                                            refused / cond warnings (warn, info); an isolation
+                                            of a motor without an injected fault (or before
+                                            it), flagged WRONG right after it (error)
     health/motorK                           motor K's true health: 1 healthy, G under a gain
                                             fault, 0 off or stuck (its torque no longer follows)
     health/believed/motorK                  what the controller believes (thin line)
@@ -22,12 +25,14 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from clfadapt.io.fault_summary import isolations, wrong
 from clfadapt.io.recording import motor_color
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["log_faults"]
 
-_EVENT_LEVEL = {"told": "info", "detected": "warn", "cond-warning": "warn", "cond-clear": "info"}
+_EVENT_LEVEL = {"told": "info", "detected": "warn", "reversed": "warn", "not-isolated": "warn",
+                "cond-warning": "warn", "cond-clear": "info"}
 
 
 def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> None:
@@ -42,8 +47,17 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
     faults = [parse_fault(s, 99) for s in meta.get("faults") or []]
     for f in faults:
         rec.log_event(f.t, f"fault: {f.spec()} (injected)", "error")
+    iso = iter(isolations(meta))  # one per "detected" event, in the same order
     for e in meta.get("fault_events") or []:
         rec.log_event(float(e[0]), str(e[3]), _EVENT_LEVEL.get(str(e[1]), "info"))
+        if str(e[1]) == "detected":
+            i = next(iso)
+            if wrong(i, meta):  # judged against the injected faults
+                was = ", ".join(f.spec() for f in faults) or "none"
+                fate = ("never reversed" if i.reversed_at is None else
+                        f"reversed at {i.reversed_at:.3f} s")
+                rec.log_event(i.t, f"summary: the isolation of motor {i.motor} at {i.t:.3f} s "
+                              f"was WRONG (injected: {was}); {fate}", "error")
     t = res.t
     health = res.extras.get("health")
     believed = res.extras.get("health_believed")

@@ -6,9 +6,10 @@ Figures (:func:`fault_figures`), from the result alone:
 - detection time: the supervisor's first isolation at or after T (:func:`isolations`, from
   the run's events: a declaration the supervisor refused isolates nothing), the motor it
   isolated, and whether that was the wrong one (a motor without a fault, or before its
-  fault); then when it was reversed and when a faulty motor was isolated (the correct time);
-  "not detected" without an isolation. A declaration of the detector (refused or not) that
-  names a motor without a fault, or comes before its fault, is a false alarm (counted);
+  fault); then when it was reversed and when a faulty motor was isolated (the correct time),
+  and whether that one was taken back later (WRONGLY); "not detected" without an
+  isolation. A declaration of the detector (refused or not) that names a motor without a
+  fault, or comes before its fault, is a false alarm (counted);
 - isolations: every isolation with its time, and its reversal's (a motor taken back);
 - peak |X1| after the fault [m]: the largest position error from T on;
 - re-settle time [s after T]: from when on |X1| stays below 2% of |X1(0)| (the position part
@@ -25,7 +26,8 @@ import numpy as np
 
 from clfadapt.io.result import SimulationResult
 
-__all__ = ["FaultFigures", "Isolation", "fault_figures", "fault_rows", "isolations"]
+__all__ = ["FaultFigures", "Isolation", "fault_figures", "fault_rows", "isolations",
+           "wrong"]
 
 
 class FaultFigures(NamedTuple):
@@ -72,6 +74,16 @@ def isolations(meta: dict[str, Any]) -> list[Isolation]:
     return out
 
 
+def wrong(i: Isolation, meta: dict[str, Any]) -> bool:
+    """Whether isolation ``i`` named a motor with no injected fault, or came before its fault
+    (``meta["faults"]``: the run's fault specs)."""
+    from clfadapt.sim.faults import parse_fault
+
+    g = {f.motor: f for f in (parse_fault(s, 99) for s in meta.get("faults") or [])}.get(
+        i.motor)
+    return g is None or i.t < g.t
+
+
 def _first_fault(meta: dict[str, Any]) -> tuple[float, int] | None:
     from clfadapt.sim.faults import parse_fault
 
@@ -116,28 +128,34 @@ def fault_figures(res: SimulationResult) -> FaultFigures:
 
 def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
     """The "detection time" row of a detect run: the motor isolated first, and when that was
-    the wrong one, what became of it (module docstring)."""
+    the wrong one, what became of it; a right isolation taken back later says so (module
+    docstring)."""
     if f.detected_motor is None:
         return "not detected"
-    ms = 1e3 * (f.correct_time - f.fault_time)
-    if not f.wrong_isolation:
-        return f"{f.detection_time:.3f} s (motor {f.detected_motor}, {ms:.0f} ms after the fault)"
     from clfadapt.sim.faults import parse_fault
 
-    faulty = sorted({parse_fault(s, 99).motor for s in res.meta.get("faults") or []})
+    faults = {g.motor: g for g in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
+    iso = isolations(res.meta)
+    ms = 1e3 * (f.correct_time - f.fault_time)
+    right = next((i for i in iso if i.t == f.correct_time and i.motor in faults
+                  and i.t >= faults[i.motor].t), None)
+    undone = ("" if right is None or right.reversed_at is None else
+              f"; WRONGLY reversed at {right.reversed_at:.3f} s")
+    if not f.wrong_isolation:
+        return (f"{f.detection_time:.3f} s (motor {f.detected_motor}, {ms:.0f} ms after the "
+                f"fault{undone})")
+    faulty = sorted(faults)
     was = (f"the fault was motor {faulty[0]}" if len(faulty) == 1 else
            "the faults were motors " + ", ".join(str(m) for m in faulty))
-    first = next(i for i in isolations(res.meta) if i.t == f.detection_time
-                 and i.motor == f.detected_motor)
+    first = next(i for i in iso if i.t == f.detection_time and i.motor == f.detected_motor)
     rev = ("never reversed" if first.reversed_at is None else
            f"reversed at {first.reversed_at:.3f} s")
-    if math.isnan(f.correct_time):
+    if right is None:
         then = (f"motor {faulty[0]} never isolated" if len(faulty) == 1 else
                 "no faulty motor isolated")
     else:
-        m = next(i.motor for i in isolations(res.meta) if i.t == f.correct_time
-                 and i.motor in faulty)
-        then = f"motor {m} isolated at {f.correct_time:.3f} s, {ms:.0f} ms after the fault"
+        then = (f"motor {right.motor} isolated at {f.correct_time:.3f} s, {ms:.0f} ms after "
+                f"the fault{undone}")
     return (f"{f.detection_time:.3f} s (motor {f.detected_motor} isolated: WRONG, {was}; "
             f"{rev}, {then})")
 
