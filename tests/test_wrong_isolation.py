@@ -219,6 +219,16 @@ def test_a_right_isolation_taken_back_says_wrongly() -> None:
     assert not f.wrong_isolation and f.reversals == 1 and f.false_alarms == 1
 
 
+def test_a_reversal_closes_its_own_motors_isolation() -> None:
+    """Four motors: 1 then 2 isolated, 1 taken back: motor 2's isolation stays in force; the
+    isolations row lists them in the order they were made."""
+    meta = {"fault_events": [(5.1, "detected", 1, ""), (5.2, "detected", 2, ""),
+                             (5.3, "reversed", 1, ""), (5.3, "detected", 4, "")]}
+    assert isolations(meta) == [(5.1, 1, 5.3), (5.2, 2, None), (5.3, 4, None)]
+    # a result saved before the events were kept: the declarations, none reversed
+    assert isolations({"detections": [(5.1, 1)]}) == [(5.1, 1, None)]
+
+
 class _Rec:
     """What log_faults calls on a Recorder, kept (no file)."""
 

@@ -23,6 +23,7 @@ _KF = (_T + "test_estimator.py",)
 _RUN = (_T + "test_estimator_stage.py", _T + "test_cli_realism.py")
 _LAWC = _C + "taskspace/law_compiled.py"
 _COMP = (_T + "test_compiled.py",)
+_WI = (_T + "test_wrong_isolation.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -201,4 +202,43 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "            if self.n_commands % self.keep_every == 1:\n",
      (_T + "test_summary_modes.py",),
      "a thinned log's commands are those of the samples after the kept ones"),
+    # == issue 24: a wrong isolation taken back, and reported ==
+    ("wi-taken-back-reisolated", _C + "taskspace/fault_aware.py",
+     "        if j in self._taken_back:  # cleared by the data once: the data contradict both\n",
+     "        if False:  # cleared by the data once: the data contradict both\n", _WI,
+     "a motor taken back is swapped in again (the lissajous run's swap back to motor 2)"),
+    ("wi-belief-not-kept", _C + "taskspace/fault_aware.py",
+     "            self._kept = t\n", "            pass\n", _WI,
+     "after the data contradicted every belief held, a later declaration still swaps"),
+    ("wi-swap-keeps-old-off", _C + "taskspace/fault_aware.py",
+     "        eff[i], st[i] = 1.0, 0.0\n        self.set_health(eff, st)\n",
+     "        eff[i], st[i] = 0.0, 0.0\n        self.set_health(eff, st)\n", _WI,
+     "a swap reports the motor taken back but leaves it off (one healthy motor left)"),
+    ("wi-swap-parallel-unchecked", _C + "taskspace/fault_aware.py",
+     "            if not effective_cond(J, eff) < 1e8:\n", "            if False:\n", _WI,
+     "a swap that leaves two parallel rows (cond(D J) = inf) is made"),
+    ("wi-swap-no-restart", _C + "taskspace/fault_aware.py",
+     "        if self.detector is not None:\n            self.detector.restart()\n",
+     "        if False:\n            self.detector.restart()\n", _WI,
+     "the detector's windows are not restarted after a swap"),
+    ("wi-row-rev-inverted", _C + "io/fault_summary.py",
+     "    rev = (\"never reversed\" if first.reversed_at is None else\n",
+     "    rev = (\"never reversed\" if first.reversed_at is not None else\n", _WI,
+     "the detection row says never reversed for a wrong isolation that was"),
+    ("wi-row-undone-dropped", _C + "io/fault_summary.py",
+     "    undone = (\"\" if right is None or right.reversed_at is None else\n",
+     "    undone = (\"\" if True else\n", _WI,
+     "a right isolation taken back later is not reported as WRONGLY reversed"),
+    ("wi-reversal-any-motor", _C + "io/fault_summary.py",
+     "                if out[i].motor == motor and out[i].reversed_at is None:\n",
+     "                if out[i].reversed_at is None:\n", _WI,
+     "a reversal closes the latest open isolation whatever its motor"),
+    ("wi-rrd-flag-inverted", _C + "io/fault_recording.py",
+     "            if wrong(i, meta):  # judged against the injected faults\n",
+     "            if not wrong(i, meta):  # judged against the injected faults\n", _WI,
+     "the recording flags the right isolations as wrong, and not the wrong ones"),
+    ("wi-believed-not-restored", _C + "run/fault_runs.py",
+     "                believed[res.t >= e.t, e.motor - 1] = 1.0\n",
+     "                believed[res.t >= e.t, e.motor - 1] = 0.0\n", _WI,
+     "the believed health keeps a motor taken back at 0 (the slow end-to-end test)"),
 )
