@@ -40,11 +40,13 @@ def _along(j: int, n: int, a: float = 0.5) -> list[tuple[float, float]]:
     return [(a * J60[j][0], a * J60[j][1])] * n
 
 
-def _supervise(seq: list[tuple[float, float]], persist: int = 3) -> FaultAwareController:
+def _supervise(seq: list[tuple[float, float]], persist: int = 3,
+              lag: int | None = None) -> FaultAwareController:
     """The supervisor at rest (X = 0: no command, no friction), its detector's threshold
-    0.1 N, fed ``seq``: one residual per sample (the first sample has no prediction yet)."""
+    0.1 N, fed ``seq``: one residual per sample (the first sample has no prediction yet);
+    the change test's lag is ``persist`` unless given."""
     det = ResidualDetector(1e-3, (0.0, 0.0), c_bound=0.0, floor=0.1, persist=persist,
-                           lag=persist)
+                           lag=persist if lag is None else lag)
     ctrl = FaultAwareController(dt=1e-3, mode="detect", detector=det,
                                 residual_source=_Residuals(seq))
     for _ in seq:
@@ -84,6 +86,17 @@ def test_a_reversal_needs_the_persistence_of_an_isolation() -> None:
     assert [k for _, k, _ in _kinds(ctrl)] == ["detected", "reversed", "detected"]
     assert ctrl.effectiveness == (0.0, 1.0, 1.0)
     assert ctrl.detector is not None and ctrl.detector._count == [0, 0]
+
+
+def test_the_change_test_compares_no_residual_of_the_old_belief() -> None:
+    """Lag 6: at the swap (8 ms) the change test's window holds three residuals along row 2
+    (3-5 ms, motor 2 believed healthy). The data then fit the new belief (r = 0), and
+    r_n - r_{n-6} = -row 2 for 9-11 ms would declare motor 2 again: the swap restarts the
+    windows, so nothing happens."""
+    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 3) + [(0.0, 0.0)] * 10, lag=6)
+    assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
+                            (0.008, "detected", 1)]
+    assert ctrl.detector is not None and len(ctrl.detector.declared) == 2
 
 
 def test_a_motor_taken_back_is_never_isolated_again() -> None:
