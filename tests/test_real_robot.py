@@ -31,6 +31,8 @@ def test_rows_are_the_issues_scenarios() -> None:
     ball = [r.runs for r in full if "ball alone" in r.label]
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
+    liss = [r.runs for r in full if "lissajous" in r.label]
+    assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)
@@ -46,3 +48,15 @@ def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:
     (tmp_path / "q.md").write_text("no markers\n")
     with pytest.raises(ValueError, match="no"):
         rr.write_page(tmp_path / "q.md", "x")
+
+
+def test_a_wrong_isolation_is_flagged_in_its_cell() -> None:
+    m = {"status": "completed", "rms_mm": 0.1441, "det_motor": 2, "det_ms": 130.0,
+         "wrong": True, "correct_ms": 149.0}
+    label = "  the same on lissajous"
+    assert rr._cell(label, [m]) == ("0.144 mm; motor 2 at +130 ms (WRONG; the faulty motor "
+                                    "at +149 ms); completed")
+    assert rr._cell(label, [{**m, "correct_ms": float("nan")}]) == (
+        "0.144 mm; motor 2 at +130 ms (WRONG; the faulty motor never isolated); completed")
+    assert rr._cell(label, [{**m, "wrong": False, "det_motor": 1}]) == (
+        "0.144 mm; motor 1 at +130 ms; completed")

@@ -73,6 +73,9 @@ def rows(quick: bool = False) -> list[Row]:
         Row(f"  the same, the ball alone, told |C|_F <= {TOLD_C_BOUND:g} N s/m (--chat-bound; "
             "|C1|_F = 5.5)", "-",
             [d({**WHOLE, "detect_identify": False, "chat_bound": TOLD_C_BOUND})]),
+        Row("  the same on lissajous:0.02,0.02,0.5,1 (issue 24: a wrong isolation taken back)",
+            "the faulty motor isolated in the end",
+            [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1"})]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -105,7 +108,8 @@ def _x0(seed: int) -> tuple[float, float, float, float]:
 
 def measure(kw: dict[str, Any]) -> dict[str, float]:
     """One run's figures: rms / max / final / mean-window |X1| [mm], the 2% settling [s], TV,
-    the detection (time after the fault [ms], motor) and the false alarms."""
+    the detection (time after the fault [ms], motor; whether it was the wrong motor, and when
+    the faulty one was isolated) and the false alarms."""
     from clfadapt.io.fault_summary import fault_figures
     from clfadapt.io.metrics import figures_of
     from clfadapt.run.runner import make_peer_for
@@ -128,13 +132,17 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
             "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
             "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
-            "false_alarms": ff.false_alarms}
+            "false_alarms": ff.false_alarms, "wrong": ff.wrong_isolation,
+            "correct_ms": 1e3 * (ff.correct_time - ff.fault_time)}
 
 
 def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     m = ms[0]
     det = ("not detected" if m["det_motor"] is None else
            f"motor {m['det_motor']} at +{m['det_ms']:.0f} ms")
+    if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
+        det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
+                else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
     if label.startswith(("the whole", "tracking", "  the same")):
         return f"{m['rms_mm']:.3f} mm; {det}; {m['status']}"
     if label.startswith("  peer"):
