@@ -63,7 +63,7 @@ def test_residual_for_motor_2_then_motor_1_reverses_and_swaps() -> None:
     """Samples 1-5 along row 2: motor 2 isolated at the 3rd (3 ms). Samples 6- along row 1:
     with motor 2 believed off, 3 samples in a row say motor 1 (8 ms): motor 2 is taken back
     and motor 1 isolated, at the same sample; the data then fit the belief."""
-    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 10))
+    ctrl = _supervise([(0.0, 0.0), *_along(1, 5), *_along(0, 10)])
     assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
                             (0.008, "detected", 1)]
     assert ctrl.effectiveness == (0.0, 1.0, 1.0) and ctrl.stuck == (0.0, 0.0, 0.0)
@@ -107,8 +107,8 @@ def test_a_motor_taken_back_is_never_isolated_again() -> None:
     refused too (one event each), motor 1 stays isolated. No oscillation: the issue's
     whole-robot run had motor 2 declared again 1 s after the swap, from a residual its healthy
     run has too, and swapping back ran the arm on one motor."""
-    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5) + _along(1, 5)
-                      + _along(0, 20))
+    ctrl = _supervise([(0.0, 0.0), *_along(1, 5), *_along(0, 5), *_along(1, 5),
+                       *_along(0, 20)])
     assert _kinds(ctrl) == [(0.003, "detected", 2), (0.008, "reversed", 2),
                             (0.008, "detected", 1), (0.013, "not-isolated", 2),
                             (0.018, "not-isolated", 3)]
@@ -129,10 +129,10 @@ def test_a_motor_taken_back_is_never_isolated_again() -> None:
 
 def test_reset_forgets_what_was_taken_back() -> None:
     """A reused supervisor (:meth:`reset`) starts with no motor taken back."""
-    ctrl = _supervise([(0.0, 0.0)] + _along(1, 5) + _along(0, 5))
+    ctrl = _supervise([(0.0, 0.0), *_along(1, 5), *_along(0, 5)])
     assert ctrl.reversals() == [(0.008, 2)]
     ctrl.reset()
-    ctrl.residual_source = _Residuals([(0.0, 0.0)] + _along(1, 5))
+    ctrl.residual_source = _Residuals([(0.0, 0.0), *_along(1, 5)])
     for _ in range(6):
         ctrl.track_floats(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, EYE, J60, [0.0, 0.0],
                           0.0, 0.0, 0.0, 0.0)
@@ -189,9 +189,8 @@ def test_the_row_names_the_wrong_motor_and_the_reversal() -> None:
 
 
 def test_a_wrong_isolation_never_reversed_says_so() -> None:
-    res = _result(WRONG[:1] + [(5.149, "not-isolated", 1, "detector: motor 1 inconsistent, "
-                               "not isolated")], ["motor1:off@5"],
-                  detections=[(5.13, 2), (5.149, 1)])
+    refused = (5.149, "not-isolated", 1, "detector: motor 1 inconsistent, not isolated")
+    res = _result([*WRONG[:1], refused], ["motor1:off@5"], detections=[(5.13, 2), (5.149, 1)])
     rows = dict(fault_rows(res))
     assert rows["detection time"] == ("5.130 s (motor 2 isolated: WRONG, the fault was motor "
                                       "1; never reversed, motor 1 never isolated)")
@@ -277,7 +276,7 @@ def test_the_recording_lists_each_isolation_and_reversal_and_flags_the_wrong_one
 @pytest.mark.slow
 def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> None:
     """The whole robot on lissajous:0.02,0.02,0.5,1, motor 1 off at 5 s, 20 s: before, motor 2
-    was isolated at 5.130 s, motor 1 refused at 5.149 s and the arm ran on one motor (80 mm
+    was isolated at 5.130 s, motor 1 refused at 5.149 s and the arm ran on one motor (78 mm
     RMS). Now motor 2 is taken back and motor 1 isolated at 5.149 s; motor 2's declaration at
     6.125 s (a residual the healthy run has too) is refused, not swapped back (that ran the
     arm on one motor again, 41 mm RMS), and the arm tracks: 0.144 mm RMS over 6-20 s."""

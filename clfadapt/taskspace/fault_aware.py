@@ -14,25 +14,25 @@ changes during a run:
 **It re-tests what it believes** (``detect``). With motor i believed off the law commands it
 nothing, so "motor i off" and "motor i healthy" predict the same force: the isolation is no
 longer tested by the data, and a residual that then implicates another motor j (``persist``
-samples in a row, as any declaration) says, under the single-fault hypotheses {motor m off},
-"j failed instead of i". Where isolating j would leave fewer than two healthy motors
-(condition (8)), the supervisor *swaps*: motor i is taken back (a ``reversed`` event, d_i = 1
-again), motor j is isolated (``detected``), and the detector's windows restart
-(:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.restart`: the change test compares
-no residual of the old belief with one of the new). It refuses (a ``not-isolated`` event, once
-per motor, the belief kept) where the two motors left would have parallel rows (cond(D J) =
-inf), or where the motor declared was taken back before: the data cleared it once, and now
-contradict the belief that replaced it, so no single-motor belief fits the whole run (the
-detector's assumptions fail there). It then keeps the belief it has *from then on* (every
-later declaration refused, one event per motor) rather than go back to a belief the data
-refuted, or on to one that a residual of that same failure suggests. So a motor taken back is
-never isolated again, there are at most k - 1 swaps, and a residual that contradicts every
-belief cannot make it oscillate. (The whole robot on ``lissajous:0.02,0.02,0.5,1``, motor 1 off at 5 s: motor 2 at
-5.130 s, swapped for motor 1 at 5.149 s; at 6.125 s a static residual of 0.44 N along row 2,
-which the healthy run has too at that time (ratio to its bound up to 1.08 there), declares
-motor 2 again, refused: 0.144 mm RMS over 6-20 s. Swapping back there ran the arm on one
-motor: 41 mm RMS.) With more than three motors the one taken back is the most recent isolation that may
-be. A run without a swap is the same, bit for bit, as before this rule.
+samples in a row, as any declaration) says, under the single-fault hypotheses {motor m off}, "j
+failed instead of i". Where isolating j would leave fewer than two healthy motors (condition
+(8)), the supervisor *swaps*: motor i is taken back (a ``reversed`` event, d_i = 1 again),
+motor j is isolated (``detected``), and the detector's windows restart
+(:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.restart`: the change test compares no
+residual of the old belief with one of the new). It refuses (a ``not-isolated`` event, once per
+motor, the belief kept) where the two motors left would have parallel rows (cond(D J) = inf),
+or where the motor declared was taken back before: the data cleared it once, and now contradict
+the belief that replaced it, so no single-motor belief fits the whole run (the detector's
+assumptions fail there). It then keeps the belief it has *from then on* (every later
+declaration refused, one event per motor) rather than go back to a belief the data refuted, or
+on to one that a residual of that same failure suggests. So a motor taken back is never
+isolated again, there are at most k - 1 swaps, and a residual that contradicts every belief
+cannot make it oscillate. (The whole robot on ``lissajous:0.02,0.02,0.5,1``, motor 1 off at 5
+s: motor 2 at 5.130 s, swapped for motor 1 at 5.149 s; at 6.125 s a static residual of 0.44 N
+along row 2, which the healthy run has too at that time (ratio to its bound up to 1.08 there),
+declares motor 2 again, refused: 0.144 mm RMS over 6-20 s. Swapping back there ran the arm on
+one motor: 41 mm RMS.) With more than three motors the one taken back is the most recent
+isolation that may be. A run without a swap is the same, bit for bit, as before this rule.
 
 It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
 n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records
