@@ -29,11 +29,14 @@ from clfadapt.robots.planar_pm import (
     ManipulatorView,
     planar_pm_ik,
 )
+from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
 from clfadapt.taskspace.friction import FrictionParams
 
 __all__ = [
+    "ARM7_XML",
     "DEFAULT_COND_MAX",
     "MODELS_DIR",
+    "MjcfRobot",
     "PAPER_PLANT_NAMES",
     "PAPER_PLANT_XML",
     "PLANAR_PM_NAMES",
@@ -44,6 +47,7 @@ __all__ = [
     "RobotSpec",
     "TaskSpaceView",
     "cond_2col",
+    "from_mjcf",
     "get",
     "load_model",
     "names",

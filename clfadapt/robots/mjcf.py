@@ -63,9 +63,12 @@ import mujoco
 import numpy as np
 
 from clfadapt.errors import ConfigurationError, ModelError, SingularConfigurationError
-from clfadapt.robots.base import load_model
+from clfadapt.robots.base import MODELS_DIR, load_model
 
-__all__ = ["ARM_COND_MAX", "ArmState", "MjcfRobot", "from_mjcf", "parse_axes"]
+ARM7_XML: Path = MODELS_DIR / "arm7" / "scene.xml"
+"""The project's 7-DOF arm (models/arm7): ``from_mjcf(ARM7_XML, ee="ee")``."""
+
+__all__ = ["ARM7_XML", "ARM_COND_MAX", "ArmState", "MjcfRobot", "from_mjcf", "parse_axes"]
 
 ARM_COND_MAX = 100.0
 """Largest cond(J_u) [-] of a start pose: beyond it the least-norm command of a small task

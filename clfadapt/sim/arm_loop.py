@@ -238,12 +238,13 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     path = [ref(float(t)) for t in tt] if ref is not None else []
     size = (max(float(np.max([np.linalg.norm(p[0]) for p in path])), 1e-12) if path
             else float(np.linalg.norm(off)))
+    size = max(size, 0.05 * float(pm.stat.extent))  # a task of zero size: the robot's
     stop_error = 5.0 * size if s.stop_error is None else float(s.stop_error)
     if s.gamma is None:
         if ref is not None:
             v = max(float(np.max([np.linalg.norm(p[1]) for p in path])), 1e-9)
         else:  # regulation: the sliding mode's speed omega/3 |X1(0)|
-            v = omega / 3.0 * float(np.linalg.norm(off))
+            v = omega / 3.0 * size
         v = max(v, 1e-6)
         gamma: Any = gamma_rule(st0.J, v, s.gamma_rate)
     else:

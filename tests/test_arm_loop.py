@@ -1,0 +1,231 @@
+"""The closed loop on MJCF arms (:mod:`clfadapt.sim.arm_loop`): regulation and tracking on
+every shipped and pip-available arm, Theorem 1 along the sampled trajectories, the scale
+rules, faults, payload, sensors and the recording."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim.arm_loop import (
+    ArmSettings,
+    arm_c_true,
+    clf_scale,
+    gamma_rule,
+    omega_rule,
+    simulate_arm,
+)
+from clfadapt.sim.faults import parse_faults
+from clfadapt.sim.references import parse_reference
+from clfadapt.taskspace.law_nd import paper_P
+
+
+def _gym(name: str) -> Path:
+    gym = pytest.importorskip("gymnasium")
+    return Path(gym.__file__).parent / "envs" / "mujoco" / "assets" / name
+
+
+def _err(res) -> np.ndarray:
+    return np.linalg.norm(res.x[:, : res.meta["m"]], axis=1)
+
+
+def _settle(res) -> float:
+    e = _err(res)
+    out = np.nonzero(e > 0.02 * e[0])[0]
+    return 0.0 if out.size == 0 else float(res.t[min(out[-1] + 1, e.size - 1)])
+
+
+@pytest.fixture(scope="module")
+def arm7():
+    return from_mjcf(ARM7_XML, ee="ee")
+
+
+# arms: (path, ee, axes, q0); the gymnasium arms start off their stretched qpos0
+ARMS = {
+    "arm7": (ARM7_XML, "ee", "xyz", None),
+    "reacher": ("reacher.xml", "fingertip", "xy", [0.3, 1.5]),
+    "pusher": ("pusher_v5.xml", "tips_arm", "xyz", [0.3, 0.4, -0.5, -1.2, 0.3, -0.5, 0.2]),
+}
+
+
+def _robot(name: str):
+    path, ee, axes, q0 = ARMS[name]
+    if not os.path.isabs(str(path)):
+        path = _gym(str(path))
+    return from_mjcf(path, ee=ee, axes=axes, q0=q0)
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_regulation_settles_and_w_never_rises_without_dry_friction(name: str) -> None:
+    """From the 5 cm offset: 2% settling within 20 s and, with the joints' frictionloss off
+    (MuJoCo's dry friction is a soft constraint the sampled cover cannot bound exactly),
+    W non-increasing on every step: Theorem 1 along the sampled trajectory."""
+    robot = _robot(name)
+    robot.model.dof_frictionloss[:] = 0.0
+    res = simulate_arm(robot, ArmSettings(duration=20.0))
+    assert res.status == "completed", res.message
+    assert _settle(res) < 20.0
+    dW = np.diff(res.W)
+    assert dW.max() <= 1e-12 * res.W.max(), (dW.max(), res.W.max())
+
+
+def test_regulation_with_friction_settles_fast_on_arm7(arm7) -> None:
+    res = simulate_arm(arm7, ArmSettings(duration=4.0))
+    assert res.status == "completed"
+    assert _settle(res) < 1.0  # the time-scaled CLF: omega / 3 ~ 9 1/s on arm7
+    assert _err(res)[-1] < 1e-4  # 0.1 mm
+
+
+def test_circle_on_arm7_tracks_within_target(arm7) -> None:
+    """A 3 cm circle at 0.5 Hz, gravity on: <= 0.3 mm RMS over the second half."""
+    res = simulate_arm(arm7, ArmSettings(duration=8.0,
+                                         reference=parse_reference("circle:0.03,0.5")))
+    e = _err(res)
+    half = res.t >= 4.0
+    assert res.status == "completed"
+    assert np.sqrt(np.mean(e[half] ** 2)) <= 0.3e-3
+    # the reference lies in the horizontal plane through the start
+    xr = res.extras["x_ref"]
+    assert np.ptp(xr[:, 2]) == 0.0 and np.ptp(xr[:, 0]) > 0.05
+
+
+def test_reacher_tracks_a_circle() -> None:
+    robot = _robot("reacher")
+    res = simulate_arm(robot, ArmSettings(duration=8.0,
+                                          reference=parse_reference("circle:0.02,0.25")))
+    e = _err(res)
+    assert res.status == "completed"
+    assert np.sqrt(np.mean(e[res.t >= 4.0] ** 2)) <= 2e-3
+
+
+def test_without_null_space_posture_the_redundant_arm_drifts(arm7) -> None:
+    """The posture is what holds a 7-DOF arm's null space: without it the joints drift
+    (a test that the null-space allocation does something)."""
+    a = simulate_arm(arm7, ArmSettings(duration=2.0))
+    b = simulate_arm(arm7, ArmSettings(duration=2.0, posture=0.0))
+    qa = np.abs(a.extras["qpos"][-1] - arm7.q_start).max()
+    qb = np.abs(b.extras["qpos"][-1] - arm7.q_start).max()
+    assert qb > 3 * qa
+
+
+def test_roll_motor_off_is_survived_when_known(arm7) -> None:
+    """Motor 7 (the flange roll, no gravity torque) off mid-circle, told: the remaining
+    six motors track; not told, the least-norm command still uses it."""
+    ref = parse_reference("circle:0.03,0.5")
+    s = ArmSettings(duration=8.0, reference=ref, faults=parse_faults(["motor7:off@4"], 7),
+                    fault_mode="known")
+    res = simulate_arm(arm7, s)
+    e = _err(res)
+    assert res.status == "completed"
+    assert np.sqrt(np.mean(e[res.t >= 5.0] ** 2)) <= 0.5e-3
+    assert np.all(res.extras["force"][res.t >= 4.0, 6] == 0.0)  # it delivers nothing
+    assert any(kind == "fault" and abs(t - 4.0) < 1e-9 for t, kind, _ in res.meta["events"])
+
+
+def test_stuck_motor_delivers_its_last_command(arm7) -> None:
+    s = ArmSettings(duration=1.0, faults=parse_faults(["motor2:stuck@0.5"], 7),
+                    fault_mode="known")
+    res = simulate_arm(arm7, s)
+    i = int(np.searchsorted(res.t, 0.5))
+    f = res.extras["force"][:, 1]
+    assert np.all(f[i:] == f[i])
+    assert f[i] == pytest.approx(arm7.force_range[1] * res.tau[i - 1, 1], rel=1e-12)
+
+
+def test_whole_robot_on_arm7(arm7) -> None:
+    """Encoders of 2^16 counts, 20% model error, a 0.5 kg payload and motor 1 off
+    mid-circle (told): <= 1 mm RMS after the fault."""
+    s = ArmSettings(duration=8.0, reference=parse_reference("circle:0.03,0.5"),
+                    encoder=(2 ** 16, 0.005), model_error=0.2, payload=(0.5, 0.0),
+                    faults=parse_faults(["motor1:off@4"], 7), fault_mode="known")
+    res = simulate_arm(arm7, s)
+    e = _err(res)
+    assert res.status == "completed"
+    assert np.sqrt(np.mean(e[res.t >= 4.5] ** 2)) <= 1e-3
+    kinds = [k for _, k, _ in res.meta["events"]]
+    assert kinds[:2] == ["payload", "fault"]
+
+
+def test_payload_is_felt_by_the_plant_only(arm7) -> None:
+    """A payload the controller does not know pulls the end effector down at first."""
+    a = simulate_arm(arm7, ArmSettings(duration=0.3, target_offset=(0, 0, 0)))
+    b = simulate_arm(arm7, ArmSettings(duration=0.3, target_offset=(0, 0, 0),
+                                       payload=(2.0, 0.1)))
+    i = int(np.searchsorted(b.t, 0.1))
+    np.testing.assert_array_equal(a.x[:i], b.x[:i])
+    assert b.x[-1, 2] < a.x[-1, 2] - 1e-5  # z: down
+
+
+def test_encoder_quantises_what_the_controller_sees(arm7) -> None:
+    """A coarse encoder (256 counts) makes the start error the quantised pose's."""
+    a = simulate_arm(arm7, ArmSettings(duration=0.01))
+    b = simulate_arm(arm7, ArmSettings(duration=0.01, encoder=(256, 0.005)))
+    assert not np.allclose(a.x[0], b.x[0])
+    np.testing.assert_allclose(a.x[0], b.x[0], atol=0.05)
+
+
+def test_joint_limit_reached_is_an_event(tmp_path: Path) -> None:
+    """A joint limit inside the motion is reported once, with its time."""
+    xml = ARM7_XML.parent.joinpath("arm7.xml").read_text()
+    assert 'range="-3.0718 -0.0698"' in xml
+    p = tmp_path / "arm7_limited.xml"
+    p.write_text(xml.replace('range="-3.0718 -0.0698"', 'range="-1.62 -1.45"'))
+    robot = from_mjcf(p, ee="ee")
+    res = simulate_arm(robot, ArmSettings(duration=1.0, target_offset=(0.05, 0, -0.1)))
+    hits = [(t, txt) for t, kind, txt in res.meta["events"] if kind == "joint-limit"]
+    assert hits and "joint4" in hits[0][1]
+    assert len(hits) == len({txt for _, txt in hits})
+
+
+def test_runaway_stops_cleanly_with_its_time(arm7) -> None:
+    """Motor 4 (the elbow, under gravity) off: the arm falls; the run stops with the time."""
+    s = ArmSettings(duration=3.0, faults=parse_faults(["motor4:off@0.2"], 7),
+                    fault_mode="known")
+    res = simulate_arm(arm7, s)
+    assert res.status == "diverged" and "runaway" in res.message and "t = " in res.message
+    assert res.t[-1] < 3.0
+
+
+# ----- the scale rules ------------------------------------------------------------------
+def test_clf_scale_keeps_the_velocity_step_contractive() -> None:
+    """2 sigma P0_22 dt lambda_max(G) = kappa."""
+    G = np.diag([4.0, 1.0, 0.25])
+    s = clf_scale(G, 0.002, 0.5)
+    assert 2 * s * 3.0 * 0.002 * 4.0 == pytest.approx(0.5)
+    w = omega_rule(G, 0.002, 0.5)
+    assert w == pytest.approx(0.3 * 0.5 * (0.25 / 4.0) / 0.002)
+
+
+def test_gamma_rule_is_scale_free() -> None:
+    Ju = np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0], [1.0, 0.0, 1.0], [2.0, 1.0, 1.0]])
+    a = gamma_rule(Ju, 0.1)
+    b = gamma_rule(1000.0 * Ju, 100.0)  # force x1000 per unit, speed x1000
+    np.testing.assert_allclose(a, b)
+
+
+def test_time_scaled_P_is_a_clf_for_every_omega() -> None:
+    for w in (0.1, 1.0, 7.0, 300.0):
+        P = paper_P(3, w)
+        assert np.linalg.eigvalsh(P).min() > 0
+    np.testing.assert_array_equal(paper_P(2, 1.0), np.kron([[2, 1], [1, 3]], np.eye(2)))
+
+
+def test_c_true_of_the_cases() -> None:
+    np.testing.assert_array_equal(arm_c_true(2, "C2"), [[5, 10], [15, 20]])
+    assert arm_c_true(3, "C1")[2, 2] == 2.5
+    with pytest.raises(ConfigurationError, match="unknown case"):
+        arm_c_true(3, "C3")
+
+
+def test_bad_settings_are_refused(arm7) -> None:
+    with pytest.raises(ConfigurationError, match="target offset needs 3"):
+        simulate_arm(arm7, ArmSettings(duration=0.1, target_offset=(0.1, 0.0)))
+    with pytest.raises(ConfigurationError, match="no motor 9"):
+        simulate_arm(arm7, ArmSettings(duration=0.1, faults=parse_faults(["motor9:off@0"], 9)))
+    with pytest.raises(ConfigurationError, match="torque share"):
+        simulate_arm(arm7, ArmSettings(duration=0.1, torque_share=1.5))
