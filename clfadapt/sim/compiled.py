@@ -32,8 +32,10 @@ why in ``meta["loop"]``.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
+import stat
 import subprocess
 import sys
 import tempfile
@@ -73,8 +75,12 @@ def cache_dir() -> str:
     return os.path.join(base, "clfadapt")
 
 
-def _key() -> str:
-    """The cache key: the kernel's sources, llvmlite's and numba's versions, the CPU."""
+CACHE_FORMAT = 2  # of kernel-KEY.json: 2 records the object's size and sha256 digest
+
+
+def _fingerprint() -> dict[str, str]:
+    """What a built kernel is bound to: its sources' digest, llvmlite's and numba's versions,
+    the CPU and its features, the Python version (the key hashes it; the .json repeats it)."""
     import hashlib
     from importlib import metadata
 
@@ -85,19 +91,29 @@ def _key() -> str:
     for rel in KERNEL_SOURCES:
         with open(os.path.normpath(os.path.join(here, rel)), "rb") as fh:
             h.update(fh.read())
+    fp = {"sources": h.hexdigest()}
     for dist in ("numba", "llvmlite"):
         try:
-            h.update(metadata.version(dist).encode())
+            fp[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
-            h.update(b"?")
-    h.update(llvm.get_host_cpu_name().encode())
-    h.update(llvm.get_host_cpu_features().flatten().encode())
-    h.update(sys.version.encode())
-    return h.hexdigest()[:24]
+            fp[dist] = "?"
+    fp["cpu"] = llvm.get_host_cpu_name()
+    fp["features"] = llvm.get_host_cpu_features().flatten()
+    fp["python"] = sys.version
+    return fp
 
 
-def _paths() -> tuple[str, str]:
-    key = _key()
+def _key(fp: dict[str, str] | None = None) -> str:
+    """The cache key: a digest of :func:`_fingerprint` and the cache's format."""
+    import hashlib
+    import json
+
+    text = json.dumps({"format": CACHE_FORMAT, **(fp or _fingerprint())}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def _paths(key: str | None = None) -> tuple[str, str]:
+    key = key or _key()
     d = cache_dir()
     return os.path.join(d, f"kernel-{key}.o"), os.path.join(d, f"kernel-{key}.json")
 
@@ -109,10 +125,45 @@ def _paths() -> tuple[str, str]:
 _LIBM = ("sin", "tanh", "fma", "sqrt")
 _STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
           "numba_runtime_build_excinfo_struct", "NRT_Free")
+_O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_O_READ = (os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+           | getattr(os, "O_BINARY", 0))
+_O_WRITE = (os.O_WRONLY | os.O_CREAT | os.O_TRUNC | _O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+            | getattr(os, "O_BINARY", 0))
+_MAX_META = 1 << 20  # bytes: a kernel's .json is under 1 kB
+_MAX_OBJ = 64 << 20  # bytes: its object code is about 22 kB
+
+
+def _fsync_dir(folder: str) -> None:
+    """Make the renames in ``folder`` durable (where directories can be opened)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # pragma: no cover - Windows opens no directory
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - a file system without directory fsync
+        pass
+    finally:
+        os.close(fd)
+
+
+def _write_durably(path: str, data: bytes) -> str:
+    """``data`` into ``path.PID.tmp``, fsynced; returns that name (renamed by the caller)."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    fd = os.open(tmp, _O_WRITE, 0o644)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return tmp
 
 
 def build(write: bool = True) -> tuple[bytes, str, list[str]]:
-    """Compile the kernel with numba (seconds) and keep it in :func:`cache_dir`."""
+    """Compile the kernel with numba (seconds) and keep it in :func:`cache_dir`: the object
+    code and a .json with its symbols, its size and sha256 digest and what it was built for,
+    each written to a temporary file, fsynced, renamed (the .json last) and the folder fsynced."""
+    import hashlib
     import json
 
     from clfadapt.sim import compiled_kernel
@@ -123,33 +174,177 @@ def build(write: bool = True) -> tuple[bytes, str, list[str]]:
     if bad:
         raise LookupError(f"the kernel needs symbols a loaded kernel lacks: {bad}")
     if write:
-        obj_path, meta_path = _paths()
-        os.makedirs(os.path.dirname(obj_path), exist_ok=True)
-        for path, data in ((obj_path, obj),
-                           (meta_path, json.dumps({"name": name, "declared": declared}).encode())):
-            tmp = f"{path}.{os.getpid()}.tmp"
-            with open(tmp, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, path)  # atomic: a reader sees all or nothing
+        fp = _fingerprint()
+        key = _key(fp)
+        obj_path, meta_path = _paths(key)
+        folder = os.path.dirname(obj_path)
+        os.makedirs(folder, exist_ok=True)
+        meta = {"format": CACHE_FORMAT, "key": key, **fp, "name": name, "declared": declared,
+                "size": len(obj), "sha256": hashlib.sha256(obj).hexdigest()}
+        tmps: list[str] = []
+        try:
+            tmps.append(_write_durably(obj_path, obj))
+            tmps.append(_write_durably(meta_path, json.dumps(meta).encode()))
+            os.replace(tmps[0], obj_path)  # atomic: a reader sees all or nothing, and the
+            os.replace(tmps[1], meta_path)  # .json that vouches for it only after the .o
+            tmps.clear()
+            _fsync_dir(folder)
+        finally:
+            for tmp in tmps:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
     return obj, name, declared
 
 
-def _load() -> Any:
-    """The built kernel as a ctypes function, from the cache; None where none is built."""
-    if _LOADED:
-        return _LOADED[0]
+class _Damaged(Exception):
+    """A cached kernel that fails a check (the message says which)."""
+
+
+def _kind(mode: int) -> str:
+    """What a file that is not a regular one is, in words."""
+    for test, words in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a directory"),
+                        (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+                        (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device")):
+        if test(mode):
+            return words
+    return "a special file"  # pragma: no cover
+
+
+def _read_untrusted(path: str, limit: int, what: str) -> bytes | None:
+    """The bytes of ``path``, None where it does not exist; _Damaged unless it is a regular
+    file (not followed where it is a link, not blocked on where it is a FIFO) of at most
+    ``limit`` bytes."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise _Damaged(f"{what} cannot be inspected: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise _Damaged(f"{what} is {_kind(st.st_mode)}, not a regular file")
+    try:
+        fd = os.open(path, _O_READ)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:  # ELOOP: a link put in its place since the lstat
+        raise _Damaged(f"{what} cannot be opened: {exc.strerror or exc}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise _Damaged(f"{what} is {_kind(st.st_mode)}, not a regular file")
+        if st.st_size > limit:
+            raise _Damaged(f"{what} is {st.st_size} bytes, more than {limit}")
+        chunks, left = [], limit + 1
+        while left > 0:
+            chunk = os.read(fd, min(left, 1 << 20))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+    except OSError as exc:
+        raise _Damaged(f"{what} cannot be read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    if len(data) > limit:
+        raise _Damaged(f"{what} is more than {limit} bytes")
+    return data
+
+
+def _checked_meta(raw: bytes, fp: dict[str, str], key: str) -> dict[str, Any]:
+    """The kernel's .json, parsed and checked field by field, else _Damaged."""
     import json
 
+    try:
+        meta = json.loads(raw)
+    except (ValueError, RecursionError):
+        raise _Damaged("its .json is not valid JSON") from None
+    if not isinstance(meta, dict):
+        raise _Damaged(f"its .json is a {type(meta).__name__}, not an object")
+    fields: dict[str, type] = {"format": int, "key": str, **{k: str for k in fp},
+                               "name": str, "declared": list, "size": int, "sha256": str}
+    for field, kind in fields.items():
+        value = meta.get(field)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise _Damaged(f"its .json has no valid {field!r}")
+    if not all(isinstance(s, str) for s in meta["declared"]):
+        raise _Damaged("its .json has no valid 'declared'")
+    if meta["format"] != CACHE_FORMAT:
+        raise _Damaged(f"its .json is of format {meta['format']}, not {CACHE_FORMAT}")
+    for field, want in (("key", key), *fp.items()):
+        if meta[field] != want:
+            raise _Damaged(f"its .json was written for another {field}")
+    return meta
+
+
+def _verified() -> tuple[dict[str, Any], bytes] | None:
+    """The cached kernel's checked .json and object code; None where none is built; else
+    _Damaged, with the files it names in ``args[1]``."""
+    import hashlib
+
+    fp = _fingerprint()
+    key = _key(fp)
+    obj_path, meta_path = _paths(key)
+    try:
+        raw = _read_untrusted(meta_path, _MAX_META, "its .json")
+        if raw is None:  # not built (or a build between its two renames): built anew
+            return None
+        meta = _checked_meta(raw, fp, key)
+        obj = _read_untrusted(obj_path, _MAX_OBJ, "the kernel")
+        if obj is None:
+            raise _Damaged("the kernel is missing")
+        if len(obj) != meta["size"]:
+            raise _Damaged(f"size mismatch: {len(obj)} bytes, {meta['size']} written")
+        if hashlib.sha256(obj).hexdigest() != meta["sha256"]:
+            raise _Damaged("digest mismatch")
+    except _Damaged as exc:
+        raise _Damaged(str(exc), (obj_path, meta_path)) from None
+    return meta, obj
+
+
+def _discard(paths: tuple[str, ...]) -> str | None:
+    """Remove the damaged cache files (a link, not what it names; an empty directory); None
+    when none is left, else why not."""
+    for path in paths:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            if os.path.isdir(path) and not os.path.islink(path):
+                try:
+                    os.rmdir(path)
+                    continue
+                except OSError as exc2:
+                    exc = exc2
+            return f"{path} cannot be removed ({exc.strerror or exc})"
+    return None
+
+
+_DAMAGE: list[str] = []  # [why the cached kernel was refused, why it stays] after _load()
+
+
+def _load() -> Any:
+    """The built kernel as a ctypes function, from the cache; None where none is built, or
+    where the cached one fails a check (:func:`_verified`; it is then removed and ``_DAMAGE``
+    says why)."""
+    if _LOADED:
+        return _LOADED[0]
     import llvmlite.binding as llvm
 
-    obj_path, meta_path = _paths()
+    _DAMAGE.clear()
     try:
-        with open(meta_path, "rb") as fh:
-            meta = json.loads(fh.read())
-        with open(obj_path, "rb") as fh:
-            obj = fh.read()
-    except (OSError, ValueError):
+        try:
+            found = _verified()
+        except _Damaged:  # a build may have renamed its .o, not yet its .json: once more
+            time.sleep(0.05)
+            found = _verified()
+    except _Damaged as exc:
+        _DAMAGE[:] = [exc.args[0], _discard(exc.args[1]) or ""]
         return None
+    if found is None:
+        return None
+    meta, obj = found
     for sym in meta["declared"]:  # every symbol resolves here, or the kernel is not loaded
         if sym in _STUBS:
             continue
@@ -438,6 +633,13 @@ def ready(wait: bool) -> str | None:
         return f"numba cannot be imported ({exc})"
     except (OSError, LookupError, RuntimeError) as exc:  # pragma: no cover
         return f"the kernel could not be built or loaded ({exc})"
+    if _DAMAGE:
+        why, stays = _DAMAGE
+        if stays:  # a build could not replace it either
+            return f"compiled kernel cache damaged ({why}): {stays}; remove it to rebuild"
+        warm_up_in_background()
+        return (f"compiled kernel cache damaged ({why}): removed; the compiled step is being "
+                f"rebuilt for the next runs; log {os.path.join(cache_dir(), 'build.log')}")
     warm_up_in_background()
     return (f"the compiled step is being built for the next runs; "
             f"log {os.path.join(cache_dir(), 'build.log')}")
