@@ -244,7 +244,8 @@ def test_not_built_yet_runs_python_and_builds_in_the_background(
         monkeypatch: pytest.MonkeyPatch) -> None:
     started = []
     monkeypatch.setattr(compiled, "_load", lambda: None)
-    monkeypatch.setattr(compiled, "warm_up_in_background", lambda: started.append(1))
+    monkeypatch.setattr(compiled, "warm_up_in_background", lambda: (
+        started.append(1), "the compiled step is being built for the next runs; log L")[1])
     res = run_engine(Scenario(plant="manipulator", duration=0.05), compiled=True)
     assert res.meta["loop"].startswith("python (the compiled step is being built")
     assert res.completed and started == [1]

@@ -1,4 +1,5 @@
-"""Issue 27, item 1: the compiled kernel's cache is untrusted input.
+"""Issue 27, items 1 and 12: the compiled kernel's cache is untrusted input, and the build's
+state is told as it is.
 
 A damaged ``kernel-KEY.o`` or ``kernel-KEY.json`` (empty, truncated, random bytes, one flipped
 byte, a FIFO, a directory, a link, a .json of the wrong shape) is never loaded: the run takes
@@ -6,6 +7,11 @@ the Python loop with a one-line note, gives the Python loop's numbers, removes t
 and the next run after the rebuild is compiled again. Each case runs ``sims/paper.py`` in a
 subprocess (a bad load would be a segfault, a FIFO a hang) on a copy of a kernel built once
 into a temporary ``CLFADAPT_CACHE_DIR``.
+
+The background build's lock (one per cache folder, holding the builder's pid): "being built"
+only where a build runs; not with ``CLFADAPT_NO_BUILD``, not for a lock whose process is gone
+(taken over), not for another folder's build, and no ``build.log`` named where the cache
+cannot be written. These run in-process with the build's process faked.
 """
 
 from __future__ import annotations
@@ -135,6 +141,11 @@ def test_a_damaged_kernel_is_refused_removed_and_the_python_loop_runs(
     note = _loop(p.stdout)
     assert note.startswith("python (compiled kernel cache damaged ("), note
     assert why in note and ": removed;" in note, note
+    assert "being built" not in note and "CLFADAPT_NO_BUILD is set" in note, note
+    said = p.stderr.splitlines()  # one line on stderr, as the summary's loop row
+    assert len(said) == 1 and said[0].startswith("clfadapt: note: compiled kernel cache "
+                                                 "damaged ("), p.stderr
+    assert why in said[0] and said[0].endswith("this run takes the Python loop"), said
     assert _same(_arrays(tmp_path / "run.npz"), ref)  # the Python loop's numbers, exactly
     assert not os.path.lexists(obj) and not os.path.lexists(meta)
     if case == "link":
@@ -151,7 +162,8 @@ def test_the_next_run_after_the_rebuild_is_compiled(
     DAMAGE[case][0](obj, meta)
     p = _paper(cache, tmp_path / "run.npz")  # the background build starts
     assert p.returncode == 0, p.stderr
-    assert "being rebuilt for the next runs" in _loop(p.stdout)
+    assert ": removed; the compiled step is being built for the next runs" in _loop(p.stdout)
+    assert len(p.stderr.splitlines()) == 1, p.stderr
     assert _same(_arrays(tmp_path / "run.npz"), ref)
     deadline = time.time() + 240
     while time.time() < deadline and not (meta.is_file() and obj.is_file()
@@ -184,6 +196,8 @@ def test_a_directory_that_cannot_be_removed_is_named(
     note = _loop(p.stdout)
     assert "the kernel is a directory" in note and "cannot be removed" in note, note
     assert "being" not in note  # no build can replace it: none is said to run
+    assert not (cache / "build.lock").exists()
+    assert len(p.stderr.splitlines()) == 1 and "cannot be removed" in p.stderr, p.stderr
     assert (obj / "keep").exists()
     assert _same(_arrays(tmp_path / "run.npz"), ref)
 
@@ -218,3 +232,166 @@ def test_build_fsyncs_each_file_before_the_rename_and_the_folder_after(
     m = json.loads((tmp_path / meta).read_text())
     assert m["size"] == len(b"\x7fELF-object") and len(m["sha256"]) == 64
     assert not list(tmp_path.glob("*.tmp"))
+
+
+# == issue 27, item 12: the build's state, told as it is ==========================================
+
+
+@pytest.fixture
+def spawned(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
+    """An empty cache folder in ``tmp_path/cache``, no kernel loaded, and the build's process
+    faked (its argv recorded; its pid this live process's parent's)."""
+    from clfadapt.sim import compiled
+
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("CLFADAPT_NO_BUILD", raising=False)
+    monkeypatch.setattr(compiled, "_LOADED", [])
+    started: list[list[str]] = []
+
+    class Child:
+        def __init__(self, argv: list[str], log: int | None) -> None:
+            started.append(argv)
+            self.pid = os.getppid()  # alive while the tests run
+
+    monkeypatch.setattr(compiled, "_spawn", Child)
+    return started
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def _lock_words() -> list[str]:
+    from clfadapt.sim import compiled
+
+    return Path(compiled.build_lock()).read_text().split()
+
+
+def test_no_build_says_the_compiled_step_is_disabled(
+        spawned: list[list[str]], monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.sim import compiled
+
+    monkeypatch.setenv("CLFADAPT_NO_BUILD", "1")
+    note = compiled.ready(wait=False)
+    assert note is not None and "disabled" in note and "CLFADAPT_NO_BUILD" in note, note
+    assert "being built" not in note and "build.log" not in note
+    assert spawned == [] and not os.path.lexists(compiled.build_lock())
+
+
+def test_a_build_starts_and_its_lock_names_it(spawned: list[list[str]]) -> None:
+    from clfadapt.sim import compiled
+
+    note = compiled.ready(wait=False)
+    assert note == ("the compiled step is being built for the next runs; log "
+                    + os.path.join(compiled.cache_dir(), "build.log"))
+    assert len(spawned) == 1 and os.path.isfile(os.path.join(compiled.cache_dir(), "build.log"))
+    assert _lock_words() == [str(os.getppid()), "building"]  # the build's pid, not ours
+    assert os.path.dirname(compiled.build_lock()) == compiled.cache_dir()
+    again = compiled.ready(wait=False)  # that build still runs: none is started twice
+    assert again is not None and again.startswith(
+        f"the compiled step is being built for the next runs (by process {os.getppid()})")
+    assert len(spawned) == 1
+
+
+def test_a_killed_builds_lock_is_taken_over(spawned: list[list[str]]) -> None:
+    from clfadapt.sim import compiled
+
+    os.makedirs(compiled.cache_dir())
+    Path(compiled.build_lock()).write_text(f"{_dead_pid()} building\n")  # fresh, its pid gone
+    note = compiled.ready(wait=False)
+    assert note is not None and note.startswith("the compiled step is being built"), note
+    assert len(spawned) == 1 and _lock_words() == [str(os.getppid()), "building"]
+
+
+@pytest.mark.parametrize("body, young, held", [
+    ("", True, True),  # being written: holds a moment
+    ("", False, False),
+    ("garbage \xff\n", False, False),
+    ("12 building extra\n", False, False),
+    ("{live} building\n", False, True),
+    ("{live} building\n", None, False),  # older than WARM_LOCK_S: whoever that pid is now
+    ("{live} failed\n", False, True),
+    ("{live} failed\n", None, False),  # a failed build is tried again after WARM_LOCK_S
+])
+def test_what_a_lock_holds(spawned: list[list[str]], body: str, young: bool | None,
+                           held: bool) -> None:
+    from clfadapt.sim import compiled
+
+    os.makedirs(compiled.cache_dir())
+    lock = compiled.build_lock()
+    Path(lock).write_text(body.format(live=os.getpid()))
+    if not young:
+        age = compiled.WARM_LOCK_S + 5 if young is None else compiled._LOCK_YOUNG_S + 5
+        os.utime(lock, (time.time() - age, time.time() - age))
+    note = compiled.ready(wait=False)
+    assert note is not None
+    assert (spawned == []) is held, note
+    if "failed" in body and held:
+        assert "last build failed" in note and "being built" not in note, note
+
+
+def test_the_lock_is_per_cache_folder(spawned: list[list[str]], tmp_path: Path,
+                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.sim import compiled
+
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "build.lock").write_text(f"{os.getpid()} building\n")  # a build there runs
+    note = compiled.ready(wait=False)  # does not hold this folder's
+    assert note is not None and note.startswith("the compiled step is being built"), note
+    assert len(spawned) == 1 and (tmp_path / "cache" / "build.lock").is_file()
+    assert (other / "build.lock").read_text() == f"{os.getpid()} building\n"
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(other))
+    assert "(by process" in (compiled.ready(wait=False) or "")
+    assert len(spawned) == 1
+
+
+def test_an_unwritable_cache_names_no_log(spawned: list[list[str]], tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.sim import compiled
+
+    (tmp_path / "file").write_text("not a folder\n")  # root writes any folder: a file's child
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(tmp_path / "file" / "cache"))
+    note = compiled.ready(wait=False)
+    assert note is not None and note.startswith("the compiled step cannot be built: the cache "
+                                                "folder "), note
+    assert "being built" not in note and "build.log" not in note and spawned == []
+
+
+def test_a_lock_that_is_not_a_file_is_refused(spawned: list[list[str]]) -> None:
+    from clfadapt.sim import compiled
+
+    os.makedirs(compiled.build_lock())
+    note = compiled.ready(wait=False)
+    assert note is not None and "cannot be built" in note and "a directory" in note, note
+    assert spawned == []
+
+
+@pytest.mark.parametrize("fails", [False, True])
+def test_the_build_process_clears_its_lock_or_marks_it_failed(
+        spawned: list[list[str]], monkeypatch: pytest.MonkeyPatch, fails: bool,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from clfadapt.sim import compiled
+
+    def warm_up() -> float:
+        if fails:
+            raise RuntimeError("no compiler today")
+        return 0.0
+
+    monkeypatch.setattr(compiled, "warm_up", warm_up)
+    os.makedirs(compiled.cache_dir())
+    lock = Path(compiled.build_lock())
+    lock.write_text("1 building\n")  # the parent's (pid 1), before it wrote the build's
+    assert compiled._build_in_background(str(lock), 1) == int(fails)
+    if fails:
+        assert lock.read_text() == f"{os.getpid()} failed\n"
+        assert "no compiler today" in capsys.readouterr().err  # into build.log
+        note = compiled.ready(wait=False)
+        assert note is not None and "last build failed" in note and spawned == [], note
+    else:
+        assert not lock.exists()
+    lock.write_text("7 building\n")  # another build's: left alone
+    compiled._build_in_background(str(lock), 1)
+    assert lock.read_text() == "7 building\n"

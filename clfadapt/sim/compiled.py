@@ -35,10 +35,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import platform
 import stat
 import subprocess
 import sys
-import tempfile
+import sysconfig
 import time
 from itertools import chain
 from typing import Any, NamedTuple
@@ -80,7 +81,8 @@ CACHE_FORMAT = 2  # of kernel-KEY.json: 2 records the object's size and sha256 d
 
 def _fingerprint() -> dict[str, str]:
     """What a built kernel is bound to: its sources' digest, llvmlite's and numba's versions,
-    the CPU and its features, the Python version (the key hashes it; the .json repeats it)."""
+    the CPU and its features, the target triple and platform, the Python version and ABI (the
+    key hashes it; the .json repeats it, and a load compares each)."""
     import hashlib
     from importlib import metadata
 
@@ -99,7 +101,10 @@ def _fingerprint() -> dict[str, str]:
             fp[dist] = "?"
     fp["cpu"] = llvm.get_host_cpu_name()
     fp["features"] = llvm.get_host_cpu_features().flatten()
+    fp["triple"] = llvm.get_process_triple()
+    fp["platform"] = f"{sys.platform} {platform.machine()} {sys.byteorder}"
     fp["python"] = sys.version
+    fp["abi"] = f"{sys.implementation.cache_tag} {sysconfig.get_config_var('SOABI')}"
     return fp
 
 
@@ -216,7 +221,7 @@ def _read_untrusted(path: str, limit: int, what: str) -> bytes | None:
     ``limit`` bytes."""
     try:
         st = os.lstat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # none there (nor a folder for it)
         return None
     except OSError as exc:
         raise _Damaged(f"{what} cannot be inspected: {exc.strerror or exc}") from None
@@ -267,7 +272,8 @@ def _checked_meta(raw: bytes, fp: dict[str, str], key: str) -> dict[str, Any]:
         value = meta.get(field)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise _Damaged(f"its .json has no valid {field!r}")
-    if not all(isinstance(s, str) for s in meta["declared"]):
+    if not all(isinstance(s, str) and (s in _LIBM or s in _STUBS or s.startswith(("Py", "_Py")))
+               for s in meta["declared"]):  # a symbol that build() would refuse
         raise _Damaged("its .json has no valid 'declared'")
     if meta["format"] != CACHE_FORMAT:
         raise _Damaged(f"its .json is of format {meta['format']}, not {CACHE_FORMAT}")
@@ -307,18 +313,51 @@ def _discard(paths: tuple[str, ...]) -> str | None:
     when none is left, else why not."""
     for path in paths:
         try:
-            os.unlink(path)
+            try:
+                os.unlink(path)
+            except IsADirectoryError:
+                os.rmdir(path)
+            except PermissionError:  # what unlink says of a directory on macOS
+                if not (os.path.isdir(path) and not os.path.islink(path)):
+                    raise
+                os.rmdir(path)
         except FileNotFoundError:
             pass
         except OSError as exc:
-            if os.path.isdir(path) and not os.path.islink(path):
-                try:
-                    os.rmdir(path)
-                    continue
-                except OSError as exc2:
-                    exc = exc2
             return f"{path} cannot be removed ({exc.strerror or exc})"
     return None
+
+
+def _link(meta: dict[str, Any], obj: bytes) -> tuple[int, Any]:
+    """(the kernel's address, the llvmlite engine that holds its code) for a checked
+    :func:`_verified` kernel; _Damaged where it does not link here."""
+    import llvmlite.binding as llvm
+
+    for sym in meta["declared"]:  # every symbol resolves here, or the kernel is not loaded
+        if sym in _STUBS:
+            continue
+        lib = ctypes.pythonapi if sym.startswith(("Py", "_Py")) else ctypes.CDLL(None)
+        try:
+            llvm.add_symbol(sym, ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value)
+        except AttributeError:  # pragma: no cover - libm and the CPython API have them all
+            raise _Damaged(f"its symbol {sym} does not resolve here") from None
+    llvm.initialize_native_target()
+    llvm.initialize_native_asmprinter()
+    tm = llvm.Target.from_default_triple().create_target_machine()
+    # opaque pointers from LLVM 15 on (typed ones are gone from 17), typed ones before (the
+    # llvmlite 0.43 of numba 0.60 is LLVM 14, which warns on "ptr" on stderr)
+    ptr = "ptr" if int(llvm.llvm_version_info[0]) >= 15 else "i8*"
+    stubs = "".join(f"define void @{s}({ptr} %p) {{\n  ret void\n}}\n" for s in _STUBS)
+    try:
+        engine = llvm.create_mcjit_compiler(llvm.parse_assembly(stubs), tm)
+        engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
+        engine.finalize_object()
+        addr = engine.get_function_address(meta["name"])
+    except RuntimeError as exc:  # pragma: no cover - the digest vouches for the object
+        raise _Damaged(f"it does not link ({exc})") from None
+    if not addr:
+        raise _Damaged(f"its object code has no function {meta['name']!r}")
+    return addr, engine
 
 
 _DAMAGE: list[str] = []  # [why the cached kernel was refused, why it stays] after _load()
@@ -330,8 +369,6 @@ def _load() -> Any:
     says why)."""
     if _LOADED:
         return _LOADED[0]
-    import llvmlite.binding as llvm
-
     _DAMAGE.clear()
     try:
         try:
@@ -339,36 +376,12 @@ def _load() -> Any:
         except _Damaged:  # a build may have renamed its .o, not yet its .json: once more
             time.sleep(0.05)
             found = _verified()
-    except _Damaged as exc:
-        _DAMAGE[:] = [exc.args[0], _discard(exc.args[1]) or ""]
-        return None
-    if found is None:
-        return None
-    meta, obj = found
-    for sym in meta["declared"]:  # every symbol resolves here, or the kernel is not loaded
-        if sym in _STUBS:
-            continue
-        lib = ctypes.pythonapi if sym.startswith(("Py", "_Py")) else ctypes.CDLL(None)
-        try:
-            llvm.add_symbol(sym, ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value)
-        except AttributeError:
+        if found is None:
             return None
-    llvm.initialize_native_target()
-    llvm.initialize_native_asmprinter()
-    tm = llvm.Target.from_default_triple().create_target_machine()
-    # opaque pointers from LLVM 15 on (typed ones are gone from 17), typed ones before (the
-    # llvmlite 0.43 of numba 0.60 is LLVM 14, which warns on "ptr" on stderr)
-    ptr = "ptr" if int(llvm.llvm_version_info[0]) >= 15 else "i8*"
-    stubs = "".join(f"define void @{s}({ptr} %p) {{\n  ret void\n}}\n" for s in _STUBS)
-    try:
-        module = llvm.parse_assembly(stubs)
-    except RuntimeError:
-        return None
-    engine = llvm.create_mcjit_compiler(module, tm)
-    engine.add_object_file(llvm.ObjectFileRef.from_data(obj))
-    engine.finalize_object()
-    addr = engine.get_function_address(meta["name"])
-    if not addr:
+        addr, engine = _link(*found)
+    except _Damaged as exc:
+        paths = exc.args[1] if len(exc.args) > 1 else _paths()
+        _DAMAGE[:] = [exc.args[0], _discard(paths) or ""]
         return None
     # PYFUNCTYPE keeps the GIL: MuJoCo's warning callback is a Python function
     fn = ctypes.PYFUNCTYPE(ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(addr)
@@ -618,31 +631,48 @@ def _fill_reference(prep: Prepared, lo: int, hi: int, dt: float) -> None:
     prep.ip[IP.ref0] = lo
 
 
+def _say(note: str) -> None:
+    """One line on stderr: what a damaged cache made this process do (printed once: the bad
+    files are gone after it)."""
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.write(f"clfadapt: note: {note}\n")
+        sys.stderr.flush()
+
+
 def ready(wait: bool) -> str | None:
     """None when the built kernel is loaded (from the cache; with ``wait``, built now if
-    need be), else why not; a warm-up process then builds it for the next runs."""
+    need be), else why not (the words of ``meta["loop"]``'s note); a warm-up process then
+    builds it for the next runs, where one can (:func:`warm_up_in_background`). A damaged
+    cached kernel is removed, and said in one line on stderr too."""
+    damage: list[str] = []
     try:
         if _load() is not None:
             return None
-        if wait:
+        damage = list(_DAMAGE)
+        if wait and not (damage and damage[1]):
             build()
             if _load() is not None:
+                if damage:
+                    _say(f"compiled kernel cache damaged ({damage[0]}): removed and rebuilt")
                 return None
             return "the built kernel could not be loaded"  # pragma: no cover
     except ImportError as exc:  # pragma: no cover - numba has wheels where the package runs
         return f"numba cannot be imported ({exc})"
     except (OSError, LookupError, RuntimeError) as exc:  # pragma: no cover
-        return f"the kernel could not be built or loaded ({exc})"
-    if _DAMAGE:
-        why, stays = _DAMAGE
-        if stays:  # a build could not replace it either
-            return f"compiled kernel cache damaged ({why}): {stays}; remove it to rebuild"
-        warm_up_in_background()
-        return (f"compiled kernel cache damaged ({why}): removed; the compiled step is being "
-                f"rebuilt for the next runs; log {os.path.join(cache_dir(), 'build.log')}")
-    warm_up_in_background()
-    return (f"the compiled step is being built for the next runs; "
-            f"log {os.path.join(cache_dir(), 'build.log')}")
+        note = f"the kernel could not be built or loaded ({exc})"
+        if damage:
+            note = f"compiled kernel cache damaged ({damage[0]}): removed; {note}"
+            _say(f"{note}; this run takes the Python loop")
+        return note
+    if damage:
+        why, stays = damage
+        if stays:  # a build could not replace it either: none is started
+            note = f"compiled kernel cache damaged ({why}): {stays}; remove it to rebuild"
+        else:
+            note = f"compiled kernel cache damaged ({why}): removed; {warm_up_in_background()}"
+        _say(f"{note}; this run takes the Python loop")
+        return note
+    return warm_up_in_background()
 
 
 def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -718,7 +748,8 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
         raise RuntimeError(f"compiled step: unknown code {code}")  # pragma: no cover
 
 
-WARM_LOCK_S = 600.0  # a warm-up started this recently is still running (or failed: retry later)
+WARM_LOCK_S = 600.0  # a failed build is tried again after this; an older lock holds nothing
+_LOCK_YOUNG_S = 10.0  # a lock without its pid yet (being written) holds for this long
 
 
 def warm_up() -> float:
@@ -733,41 +764,195 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def warm_up_in_background() -> bool:
-    """Start :func:`warm_up` in a detached process, unless one started in the last
-    ``WARM_LOCK_S`` seconds (a lock file in the temp directory) or ``$CLFADAPT_NO_BUILD`` is
-    set; True if it started one."""
-    if os.environ.get("CLFADAPT_NO_BUILD"):
-        return False
-    lock = os.path.join(tempfile.gettempdir(), f"clfadapt-warm-{os.getuid()}.lock")
+def build_lock() -> str:
+    """The background build's lock, one per cache folder: ``PID building`` while process PID
+    builds (removed when it is done), ``PID failed`` after it failed (tried again after
+    ``WARM_LOCK_S``)."""
+    return os.path.join(cache_dir(), "build.lock")
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
     try:
-        if time.time() - os.stat(lock).st_mtime < WARM_LOCK_S:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    except OSError:  # pragma: no cover
+        return False
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[-1].split()[:1] != [b"Z"]
+    except (OSError, IndexError):  # no /proc (macOS): kill's answer
+        return True
+
+
+def _lock_state(lock: str) -> tuple[str, int]:
+    """(state, pid) of the lock: ("free", 0) where there is none or it holds nothing any more
+    (its process is gone, it is older than ``WARM_LOCK_S``, unreadable and not young), else
+    ("building", pid) or ("failed", pid); OSError where something not a regular file is in
+    its place."""
+    try:
+        st = os.lstat(lock)
+    except FileNotFoundError:
+        return "free", 0
+    if not stat.S_ISREG(st.st_mode):
+        raise IsADirectoryError(f"{lock} is {_kind(st.st_mode)}, not a lock file")
+    age = time.time() - st.st_mtime
+    try:
+        raw = _read_untrusted(lock, 256, "the build lock") or b""
+    except _Damaged:
+        raw = b""
+    words = raw.decode("ascii", "replace").split()
+    if len(words) != 2 or not words[0].isdigit() or words[1] not in ("building", "failed"):
+        return ("building", 0) if 0 <= age < _LOCK_YOUNG_S else ("free", 0)
+    pid, state = int(words[0]), words[1]
+    if not 0 <= age < WARM_LOCK_S:
+        return "free", 0
+    if state == "building" and not _alive(pid):  # killed: its lock holds nothing
+        return "free", 0
+    return state, pid
+
+
+def _write_lock(lock: str, pid: int, state: str, *, exclusive: bool) -> bool:
+    """``PID STATE`` into the lock: created only where there is none (``exclusive``; False
+    where one is there), else replaced atomically."""
+    data = f"{pid} {state}\n".encode()
+    if exclusive:
+        try:
+            fd = os.open(lock, _O_WRITE | os.O_EXCL, 0o644)
+        except FileExistsError:
             return False
-        os.unlink(lock)
+        try:
+            os.write(fd, data)
+        finally:
+            os.close(fd)
+        return True
+    tmp = _write_durably(lock, data)
+    try:
+        os.replace(tmp, lock)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return True
+
+
+def _take_lock(lock: str) -> tuple[str, int]:
+    """("taken", 0) where this process now holds the lock, else the state that holds it."""
+    for _ in range(3):
+        if _write_lock(lock, os.getpid(), "building", exclusive=True):
+            return "taken", 0
+        state, pid = _lock_state(lock)
+        if state != "free":
+            return state, pid
+        with contextlib.suppress(FileNotFoundError):  # a stale lock: taken over
+            os.unlink(lock)
+    return "building", 0  # pragma: no cover - three others took it in between
+
+
+def _open_log() -> int | None:
+    """build.log, truncated, for the build's stderr (never through a link, never a FIFO);
+    None where it cannot be written."""
+    path = os.path.join(cache_dir(), "build.log")
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode):
+            return None
     except FileNotFoundError:
         pass
     except OSError:
-        return False
+        return None
     try:
-        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+        return os.open(path, _O_WRITE | getattr(os, "O_NONBLOCK", 0), 0o644)
     except OSError:
-        return False
-    code = "from clfadapt.sim.compiled import warm_up; warm_up()"
+        return None
+
+
+def _log_words() -> str:
+    path = os.path.join(cache_dir(), "build.log")
     try:
-        log = open(build_log(), "wb")  # the child writes it; closed below
+        return f"log {path}" if stat.S_ISREG(os.lstat(path).st_mode) else "no log"
     except OSError:
-        log = None
+        return "no log"
+
+
+def warm_up_in_background() -> str:
+    """Start :func:`warm_up` in a detached process where no build holds this cache folder's
+    :func:`build_lock`, ``$CLFADAPT_NO_BUILD`` is unset and the folder can be written;
+    returns what happens, in the words of ``meta["loop"]``'s note: "being built" only where
+    a build runs."""
+    if os.environ.get("CLFADAPT_NO_BUILD"):
+        return ("the compiled step is disabled: no kernel is built here and "
+                "CLFADAPT_NO_BUILD is set")
+    folder = cache_dir()
+    lock = build_lock()
     try:
-        subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL if log is None else log,
-                         start_new_session=True, close_fds=True)
-    except OSError:
-        return False
+        os.makedirs(folder, exist_ok=True)
+        state, pid = _take_lock(lock)
+    except OSError as exc:
+        return (f"the compiled step cannot be built: the cache folder {folder} cannot be "
+                f"written ({exc.strerror or exc})")
+    if state == "building":
+        by = f" (by process {pid})" if pid else ""
+        return f"the compiled step is being built for the next runs{by}; {_log_words()}"
+    if state == "failed":
+        return (f"the compiled step's last build failed ({_log_words()}); it is tried again "
+                f"{WARM_LOCK_S / 60:.0f} min after")
+    log = _open_log()
+    code = ("import sys; from clfadapt.sim.compiled import _build_in_background; "
+            "sys.exit(_build_in_background(sys.argv[1], int(sys.argv[2])))")
+    try:
+        child = _spawn([sys.executable, "-c", code, lock, str(os.getpid())], log)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        return f"the compiled step cannot be built: its build did not start ({exc})"
     finally:
         if log is not None:
-            log.close()
-    return True
+            os.close(log)
+    try:  # the lock now names the build, which outlives this process
+        _write_lock(lock, child.pid, "building", exclusive=False)
+    except OSError:  # pragma: no cover - written a moment ago
+        pass
+    where = (f"log {os.path.join(folder, 'build.log')}" if log is not None
+             else "its log cannot be written")
+    return f"the compiled step is being built for the next runs; {where}"
+
+
+def _spawn(argv: list[str], log: int | None) -> Any:
+    """The build's detached process (its stderr into ``log``)."""
+    return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL if log is None else log,
+                            start_new_session=True, close_fds=True)
+
+
+def _build_in_background(lock: str, parent: int) -> int:
+    """The background build's process: :func:`warm_up`, then its lock removed; where it
+    fails, the traceback on stderr (build.log) and the lock marked failed. The lock is only
+    touched while it is this build's (this pid, or the parent's before it wrote this one)."""
+    import traceback
+
+    def ours() -> bool:
+        try:
+            words = (_read_untrusted(lock, 256, "the build lock") or b"").split()
+        except _Damaged:
+            return False
+        return bool(words) and words[0] in (str(os.getpid()).encode(), str(parent).encode())
+
+    try:
+        warm_up()
+    except BaseException:
+        traceback.print_exc()
+        if ours():
+            with contextlib.suppress(OSError):
+                _write_lock(lock, os.getpid(), "failed", exclusive=False)
+        return 1
+    if ours():
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+    return 0
 
 
 def build_log() -> str:
