@@ -182,6 +182,24 @@ def test_the_next_run_after_the_rebuild_is_compiled(
             assert np.array_equal(got[k], ref[k]), k
 
 
+def test_waiting_for_the_kernel_replaces_a_damaged_one_at_once(
+        built: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
+    """``compiled="wait"`` (the sweep's --batch parent): removed, rebuilt, loaded, said."""
+    pristine, _ = built
+    cache = tmp_path / "cache"
+    shutil.copytree(pristine, cache)
+    obj, meta = _files(cache)
+    good = obj.read_bytes()
+    _flip(obj)
+    p = subprocess.run([sys.executable, "-c",
+                        "from clfadapt.sim import compiled; print(compiled.ready(wait=True))"],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT, env=_env(cache))
+    assert p.returncode == 0 and p.stdout == "None\n", p.stdout + p.stderr
+    assert p.stderr == ("clfadapt: note: compiled kernel cache damaged (digest mismatch): "
+                        "removed and rebuilt\n")
+    assert obj.read_bytes() == good and not (cache / "build.lock").exists()
+
+
 def test_a_directory_that_cannot_be_removed_is_named(
         built: tuple[Path, dict[str, np.ndarray]], tmp_path: Path) -> None:
     pristine, ref = built

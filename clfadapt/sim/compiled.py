@@ -773,6 +773,8 @@ def build_lock() -> str:
 
 def _alive(pid: int) -> bool:
     """Whether process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
+    if os.name == "nt":  # pragma: no cover - os.kill(pid, 0) would send it CTRL_C_EVENT
+        return True  # the lock's age decides there
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
