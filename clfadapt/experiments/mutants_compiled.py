@@ -16,6 +16,7 @@ __all__ = ["COMPILED_MUTANTS"]
 _C = "clfadapt/"
 _T = "tests/"
 _COMP = (_T + "test_compiled.py",)
+_CACHE = (_T + "test_kernel_cache.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -62,6 +63,28 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("comp-last-cond-slot", _C + "sim/compiled.py",
      "view.last_cond = float(st[8])", "view.last_cond = float(st[9])", _COMP,
      "the view's cond(J) read from Chat'_11's slot"),
+    # == sim/compiled.py: the kernel cache as untrusted input, the build lock (issue 27) ========
+    ("comp-cache-no-digest", _C + "sim/compiled.py",
+     'if hashlib.sha256(obj).hexdigest() != meta["sha256"]:',
+     'if hashlib.sha256(obj).hexdigest() == "":', _CACHE,
+     "the digest not compared: a kernel with one flipped byte is loaded and run"),
+    ("comp-cache-json-shape", _C + "sim/compiled.py",
+     "    if not isinstance(meta, dict):\n", "    if isinstance(meta, bool):\n", _CACHE,
+     "a kernel .json that is a list or a string is read as an object (a traceback)"),
+    ("comp-cache-no-fsync", _C + "sim/compiled.py",
+     "        os.fsync(fh.fileno())\n", "", _CACHE,
+     "the build renames files that were never fsynced (a power loss: an empty kernel)"),
+    ("comp-lock-dead-pid-holds", _C + "sim/compiled.py",
+     'if state == "building" and not _alive(pid):',
+     'if state == "building" and _alive(pid) is None:', _CACHE,
+     "a killed build's lock holds for 10 minutes: 'being built' while nothing builds"),
+    ("comp-lock-shared-folder", _C + "sim/compiled.py",
+     'return os.path.join(cache_dir(), "build.lock")',
+     'return os.path.join(os.path.dirname(cache_dir()), "build.lock")', _CACHE,
+     "one lock for every cache folder beside another: a second folder's build is not started"),
+    ("comp-no-build-ignored", _C + "sim/compiled.py",
+     'if os.environ.get("CLFADAPT_NO_BUILD"):', 'if os.environ.get("CLFADAPT_NO_BUILDS"):',
+     _CACHE, "CLFADAPT_NO_BUILD=1 still starts a build (and says 'being built')"),
     # == sim/compiled_kernel.py (rebuilds the kernel) =========================================
     ("ck-cond-lmin-sign", _C + "sim/compiled_kernel.py",
      "lmin = (a * cc - b * b) / lmax", "lmin = (a * cc + b * b) / lmax", _COMP,
