@@ -188,7 +188,7 @@ def test_waiting_for_the_kernel_replaces_a_damaged_one_at_once(
     pristine, _ = built
     cache = tmp_path / "cache"
     shutil.copytree(pristine, cache)
-    obj, meta = _files(cache)
+    obj, _ = _files(cache)
     good = obj.read_bytes()
     _flip(obj)
     p = subprocess.run([sys.executable, "-c",
