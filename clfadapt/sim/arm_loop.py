@@ -377,6 +377,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 u = u / ratio
                 sat = True
         cw = law.W(out.V, c_hat, C)
+        if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
+            status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
+            break
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
         u_last = u
@@ -473,7 +476,15 @@ def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_pos
     e[ctl.dofs] = q_post - cd.qpos[ctl.qpos_adr]
     a_post = omega * omega * e - 2.0 * omega * cd.qvel
     BD = st.B.T * eff  # (nv, k): joint torque of D u
-    lhs = A @ BD @ Z  # (nv, k - rank)
-    rhs = Nn @ a_post + A @ st.bq - A @ BD @ u
-    y = np.linalg.lstsq(lhs, rhs, rcond=1e-9)[0]
+    ABD = A @ BD  # (nv, k): the null-space acceleration of a command
+    lhs = ABD @ Z  # (nv, k - rank)
+    rhs = Nn @ a_post + A @ st.bq - ABD @ u
+    # directions that move nothing are cut against the scale of Minv_c B^T D, not of lhs (a
+    # closed chain's internal force, or a mechanism without redundancy: lhs is then rounding)
+    U, S, Vt = np.linalg.svd(lhs, full_matrices=False)
+    ref = float(np.linalg.norm(st.Minv @ BD, 2))
+    keep = S > 1e-9 * ref
+    if not np.any(keep):
+        return u * np.where(eff > 0.0, 1.0, 0.0)
+    y = Vt[keep].T @ ((U[:, keep].T @ rhs) / S[keep])
     return (u + Z @ y) * np.where(eff > 0.0, 1.0, 0.0)
