@@ -93,6 +93,9 @@ def test_settling_of_x1_and_of_the_state_near_the_end(case) -> None:
     ref = _ref_settle(t, e)
     assert _same(fig.figures().settle_x1_s, ref), (above, cuts)
     assert _same(met.metrics().settle_2pct_s, ref), (above, cuts)
+    # and the same rule over the kept arrays (SimulationResult.metrics)
+    res = _result(n, np.zeros(n, dtype=bool), None, x=x)
+    assert _same(res.metrics().settle_2pct_s, ref), (above, cuts)
 
 
 def test_settling_at_the_last_three_samples_by_hand() -> None:
@@ -205,10 +208,11 @@ def test_saturated_share_is_the_mean_over_every_sample(sat, cuts) -> None:
     assert acc.metrics().saturated_fraction == pytest.approx(sum(sat) / n, rel=1e-15)
 
 
-def _result(n: int, sat: np.ndarray, bound, precomputed=None) -> SimulationResult:
+def _result(n: int, sat: np.ndarray, bound, precomputed=None,
+            x: np.ndarray | None = None) -> SimulationResult:
     t = 0.1 * np.arange(n)
     return SimulationResult(
-        t=t, x=np.ones((n, 4)), tau=np.zeros((n, K)), c_hat=np.zeros((n, 2, 2)),
+        t=t, x=np.ones((n, 4)) if x is None else x, tau=np.zeros((n, K)), c_hat=np.zeros((n, 2, 2)),
         V=np.zeros(n), W=np.zeros(n), a=np.zeros(n), beta=np.zeros(n), saturated=sat,
         c_true=np.zeros((2, 2)), precomputed=precomputed,
         meta={"case": "C1", "plant": "ode", "law": "prop1", "robust": "on", "dt": 0.1,
@@ -259,3 +263,32 @@ def test_metrics_of_a_streamed_run_equal_the_arrays() -> None:
         assert m.peak_tau == pytest.approx(math.sqrt(max(tn2)), rel=1e-14)
         assert m.final_norm == pytest.approx(norm[-1], rel=1e-14)
         assert m.max_w_rise == pytest.approx(max(W[i + 1] - W[i] for i in range(n - 1)))
+
+
+def test_fault_rows_print_the_shares_and_the_first_fault() -> None:
+    """The rows a faulty, bounded, torque-limited run adds, by hand: 3 of 8 samples saturated
+    (37.5%); commanded beyond the 1 N m limit by some motor at 2 of 8 samples (25.0%, from the
+    commands kept, one motor over at each); two faults, the first at 0.2 s; the run never
+    leaves the band after it: re-settled at once (0.000 s)."""
+    from clfadapt.io.fault_summary import fault_rows
+
+    n = 8
+    sat = np.array([0, 1, 1, 0, 0, 1, 0, 0], dtype=bool)
+    x = np.zeros((n, 4))
+    x[:, 0] = 0.001
+    x[0, 0] = 1.0
+    x[1, 0] = 0.5  # before the first fault (t = 0.1)
+    res = _result(n, sat, 5.0, x=x)
+    cmd = np.zeros((n, K))
+    cmd[2, 0], cmd[6, 1], cmd[4, 0] = 1.5, -2.0, 1.0  # 1.0 is at the limit, not beyond
+    res.extras["tau_cmd"] = cmd
+    res.meta.update(law="prop1-bounded", torque_limit=1.0, fault_mode="known",
+                    faults=["motor2:off@0.5", "motor1:off@0.2"])
+    rows = dict(fault_rows(res))
+    assert rows["bounded law"].endswith("saturated (outside the certified set) 37.5% of samples")
+    assert rows["torque limit"] == ("1 N m per motor, enforced by the plant (commanded beyond "
+                                    "it 25.0% of samples)")
+    assert rows["fault time"] == "0.2 s"
+    assert rows["detection time"] == "told at 0.2 s"
+    assert rows["peak |X1| after it"] == "0.001"
+    assert rows["re-settle time"].startswith("0.000 s after the fault")
