@@ -24,6 +24,7 @@ _RUN = (_T + "test_estimator_stage.py", _T + "test_cli_realism.py")
 _LAWC = _C + "taskspace/law_compiled.py"
 _COMP = (_T + "test_compiled.py",)
 _R3MET = (_T + "test_r3_metrics.py",)
+_R3LAW = (_T + "test_r3_law.py", _T + "test_law.py")
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -257,4 +258,19 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        if self._prev is not None:\n            p = self._prev\n",
      "        if False:\n            p = self._prev\n", _R3MET,
      "IAE, effort and the rise of W drop the interval across each chunk boundary"),
+    # == issue 28: the law's saturation flag when the feedforward takes its share of the ball ==
+    ("r3t-law-full-ball-unflagged", _LAWF,
+     "                tau, saturated = [0.0] * k, True\n",
+     "                tau, saturated = [0.0] * k, False\n", _R3LAW,
+     "a feedforward that takes the whole ball leaves the saturation flag down"),
+    ("r3t-law-room-flag-dropped", _LAWF,
+     "                tau, saturated = lin_sontag_ball(a, lgv, room)\n",
+     "                tau = lin_sontag_ball(a, lgv, room)[0]\n", _R3LAW,
+     "the ball's flag is dropped when the feedback works in the room left by the feedforward"),
+    ("r3t-law-room-zero", _LAWF,
+     "            if room > 0.0:\n", "            if room >= 0.0:\n", _R3LAW,
+     "a feedforward exactly as large as the ball hands the feedback a ball of radius 0"),
+    ("r3t-law-bound-flag-overwritten", _LAWF,
+     "            saturated = saturated or sat2\n", "            saturated = sat2\n", _R3LAW,
+     "a per-motor torque bound that does not bind clears the ball's saturation flag"),
 )
