@@ -25,6 +25,7 @@ _LAWC = _C + "taskspace/law_compiled.py"
 _COMP = (_T + "test_compiled.py",)
 _R3MET = (_T + "test_r3_metrics.py",)
 _R3LAW = (_T + "test_r3_law.py", _T + "test_law.py")
+_R3SUP = (_T + "test_r3_supervisor.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -273,4 +274,21 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
     ("r3t-law-bound-flag-overwritten", _LAWF,
      "            saturated = saturated or sat2\n", "            saturated = sat2\n", _R3LAW,
      "a per-motor torque bound that does not bind clears the ball's saturation flag"),
+    # == issue 28: the supervisor: an isolation must leave two healthy motors ================
+    ("r3t-sup-leave-one", _C + "taskspace/fault_aware.py",
+     "sum(1 for e in excl if not e) <= 2:", "sum(1 for e in excl if not e) < 2:", _R3SUP,
+     "an isolation may leave a single healthy motor (condition (8) fails)"),
+    ("r3t-sup-leave-three", _C + "taskspace/fault_aware.py",
+     "sum(1 for e in excl if not e) <= 2:", "sum(1 for e in excl if not e) <= 3:", _R3SUP,
+     "an isolation must leave three healthy motors (the three-motor robot never isolates)"),
+    ("r3t-sup-count-excluded", _C + "taskspace/fault_aware.py",
+     "sum(1 for e in excl if not e) <= 2:", "sum(1 for e in excl if e) >= 2:", _R3SUP,
+     "the rule counts the motors already out instead of those still healthy"),
+    ("r3t-sup-refused-every-sample", _C + "taskspace/fault_aware.py",
+     "                if j not in self._refused:\n", "                if True:\n", _R3SUP,
+     "a refused isolation is reported again at every sample it is declared"),
+    ("r3t-sup-excluded-forgotten", _C + "taskspace/fault_aware.py",
+     "            excl = [False] * k if eff is None else [e == 0.0 for e in eff]\n",
+     "            excl = [False] * k\n", _R3SUP,
+     "the detector and the rule are never told which motors are already out"),
 )
