@@ -16,6 +16,7 @@ __all__ = ["COMPILED_MUTANTS"]
 _C = "clfadapt/"
 _T = "tests/"
 _COMP = (_T + "test_compiled.py",)
+_R3COMP = (_T + "test_r3_compiled.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -136,4 +137,43 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      'law = getattr(controller, "law_floats", None)',
      'law = getattr(type(controller), "law_floats", None)', _KER,
      "float_kernel returns the unbound function of the class"),
+    # == issue 28: the per-motor bound with unequal entries; the runs sent back to Python ====
+    ("r3t-lc-bound-first-entry", _C + "taskspace/law_compiled.py",
+     "                r = r / lp[LP_VEC + j]\n", "                r = r / lp[LP_VEC]\n", _R3COMP,
+     "the compiled per-motor bound divides every motor by the first motor's entry"),
+    ("r3t-lc-bound-min-ratio", _C + "taskspace/law_compiled.py",
+     "            if j == 0 or r > ratio:\n", "            if j == 0 or r < ratio:\n", _R3COMP,
+     "the compiled bound scales by the smallest ratio |tau_j| / b_j, not the largest"),
+    ("r3t-lc-bound-reversed", _C + "taskspace/law_compiled.py",
+     "            lp[LP_VEC:LP_VEC + k] = bound.limits\n",
+     "            lp[LP_VEC:LP_VEC + k] = bound.limits[::-1]\n", _R3COMP,
+     "the per-motor entries packed in reverse order"),
+    ("r3t-lc-bound-as-scalar", _C + "taskspace/law_compiled.py",
+     "            lp[LP_BOUND] = 2.0\n", "            lp[LP_BOUND] = 1.0\n", _R3COMP,
+     "a per-motor bound packed as one bound for every motor (the first entry)"),
+    ("r3t-bound-vector-by-max", _C + "control/saturation.py",
+     "            ratio = max(abs(t) / b for t, b in zip(tau, lim, strict=True))",
+     "            ratio = max(abs(t) for t in tau) / max(lim)", _R3COMP,
+     "the one law's per-motor bound as one ball of the largest entry"),
+    ("r3t-comp-takes-actuator", _C + "sim/compiled.py",
+     '                       ("actuator", "an actuator stage (--fault, --torque-limit)"),\n',
+     "", _R3COMP, "a run with a fault or a torque limit taken by the compiled loop (ignored)"),
+    ("r3t-comp-takes-model", _C + "sim/compiled.py",
+     '                       ("model", "a controller model (--model-error, --payload)")):\n',
+     "                       ):\n", _R3COMP,
+     "a run with a controller model taken by the compiled loop (the true model used)"),
+    ("r3t-comp-takes-sensor", _C + "sim/compiled.py",
+     '    for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),\n',
+     "    for name, what in (\n", _R3COMP,
+     "a run with noise or an encoder taken by the compiled loop (exact measurements)"),
+    ("r3t-comp-takes-plant", _C + "sim/compiled.py",
+     "    if type(stages.plant) is not HiddenForce:\n", "    if False:\n", _R3COMP,
+     "a plant stage other than the hidden force (a payload) taken by the compiled loop"),
+    ("r3t-comp-takes-w", _C + "sim/compiled.py",
+     "    if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is "
+     "controller):\n", "    if False:\n", _R3COMP,
+     "a W function of the caller's own replaced by the controller's W"),
+    ("r3t-lc-takes-guard", _C + "taskspace/law_compiled.py",
+     '                     (c._rates is not None, "an adapt guard"),\n', "", _R3COMP,
+     "an adapt guard compiled away (the compiled law adapts unguarded)"),
 )
