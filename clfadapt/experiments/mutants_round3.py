@@ -27,6 +27,7 @@ _R3MET = (_T + "test_r3_metrics.py",)
 _R3LAW = (_T + "test_r3_law.py", _T + "test_law.py")
 _R3SUP = (_T + "test_r3_supervisor.py",)
 _R3RUN = (_T + "test_r3_run.py",)
+_R3EST = (_T + "test_r3_estimator.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -345,4 +346,34 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "            code = max(code, rc)", "            code = rc", _R3RUN,
      "--case all and several plants exit with the last run's code (a first run that stopped "
      "early exits 0)"),
+    # == issue 28: the estimator's spread, the l1 gain that scales the detector's bounds =====
+    ("r3t-l1-signed", _C + "taskspace/estimator.py",
+     "        return float(np.sum(np.abs(h)))\n", "        return float(np.sum(h))\n", _R3EST,
+     "the spread the sum of the impulse response (1: the overshoot ignored)"),
+    ("r3t-l1-first-sample", _C + "taskspace/estimator.py",
+     "        h = np.diff(np.concatenate(([0.0], s)))\n", "        h = np.diff(s)\n", _R3EST,
+     "the impulse response without its first sample"),
+    ("r3t-l1-short-horizon", _C + "taskspace/estimator.py",
+     "        n = int(horizon or math.ceil(40.0 * KALMAN_SETTLE / self.dt))\n",
+     "        n = int(horizon or math.ceil(4.0 * KALMAN_SETTLE / self.dt))\n", _R3EST,
+     "the l1 gain summed over 4 settling times only (the tail of the response cut)"),
+    ("r3t-spread-one", _C + "taskspace/fault_detect.py",
+     "                         kf.disturbance_l1(), rho1,", "                         1.0, rho1,",
+     _R3EST, "the detector behind the estimator with spread 1 (the filter's overshoot unbounded)"),
+    ("r3t-spread-rho-dropped", _C + "taskspace/fault_detect.py",
+     "            rho = sp * rho + vmar\n", "            rho = rho + vmar\n", _R3EST,
+     "the static test's rho not grown by the spread"),
+    ("r3t-spread-gens-dropped", _C + "taskspace/fault_detect.py",
+     "            rho = sp * rho + vmar\n            gens = [(gx, gy, sp * m) for gx, gy, m in "
+     "gens]\n",
+     "            rho = sp * rho + vmar\n            gens = [(gx, gy, m) for gx, gy, m in gens]\n",
+     _R3EST, "the friction generators not grown by the spread"),
+    ("r3t-spread-change-dropped", _C + "taskspace/fault_detect.py",
+     "                ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,",
+     "                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1 + 2.0 * vmar,", _R3EST,
+     "the change test's bound not grown by the spread"),
+    ("r3t-spread-slow-filter", _C + "run/imperfections.py",
+     "        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,",
+     "        ctrl.detector = noisy_detector(stage.kalman, det.N, det.coulomb,", _R3EST,
+     "the detector's noise terms and spread from the controller's filter, not its residual's"),
 )
