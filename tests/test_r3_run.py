@@ -1,6 +1,6 @@
 """Issue 28, the run layer: default names of long scenarios, the preflight's sample and memory
-estimates for runs that keep every sample, and the exit code when one of several runs stops
-early.
+estimates for runs that keep every sample, the exit code when one of several runs stops
+early, and when a run streams and when it must keep its arrays.
 
 References:
 
@@ -13,7 +13,8 @@ References:
   one float64 per scalar of a sample; the extras; the geometry probe's rows; the result's
   copy): the estimate must not be below them and not far above;
 - exit codes: a real pair of runs, one that stops early on the manipulator and one that
-  completes on the ode plant, in both orders, and ``--case all`` with run_case scripted.
+  completes on the ode plant, in both orders, and ``--case all`` with run_case scripted;
+- streaming: the same run kept in memory (its sample count, its printed summary).
 """
 
 from __future__ import annotations
@@ -201,3 +202,31 @@ def test_case_all_of_real_runs_exits_1_when_the_first_stops(monkeypatch) -> None
     monkeypatch.setattr(cli, "run_case", nan_in_c1)
     assert cli.main(["--case", "all", "--plant", "ode", "--duration", "0.02",
                      "--no-record"]) == 1
+
+
+# -- when a run streams and when it keeps its arrays -----------------------------------------
+
+KEPT_ANYWAY = [{"faults": ("motor2:off@0.05",)}, {"torque_limit": 0.05},
+               {"law": "prop1-bounded", "torque_limit": 0.3}, {"fault_mode": "detect"}]
+
+
+@pytest.mark.parametrize("change", [{}, *KEPT_ANYWAY], ids=["plain", *(
+    ",".join(c) for c in KEPT_ANYWAY)])
+def test_a_run_streams_unless_its_summary_needs_the_arrays(change: dict) -> None:
+    """Asked to stream (no --npz), a plain run keeps only its last sample; a run with faults,
+    a fault mode, a torque limit or the bounded law keeps all of them (its rows are read from
+    the arrays after the run). Either way it prints what the same run kept in memory prints."""
+    from clfadapt.run.runner import Outputs, run_case
+
+    sc = Scenario(plant="manipulator", duration=0.1, **change)
+    n = count_steps(sc.duration, sc.dt) + 1
+    texts, sizes = [], []
+    for keep in (True, False):
+        buf = io.StringIO()
+        res, code = run_case(sc, Outputs(keep=keep), stdout=buf, stderr=io.StringIO())
+        assert code == 0
+        texts.append(buf.getvalue())
+        sizes.append(res.t.size)
+    assert sizes[0] == n
+    assert sizes[1] == (1 if not change else n)
+    assert texts[1] == texts[0]

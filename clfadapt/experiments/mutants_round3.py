@@ -346,6 +346,20 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "            code = max(code, rc)", "            code = rc", _R3RUN,
      "--case all and several plants exit with the last run's code (a first run that stopped "
      "early exits 0)"),
+    ("r3t-keep-ignores-faults", _C + "run/runner.py",
+     "    keep = out.keep or needs_all_samples(sc)\n", "    keep = out.keep\n", _R3RUN,
+     "a fault, limit or bounded run without --npz streams (its annotations lack the arrays)"),
+    ("r3t-keep-faults-only", _C + "run/runner.py",
+     "    return fault_runs.active(sc)\n", "    return bool(sc.faults)\n", _R3RUN,
+     "only a run with faults keeps its arrays (a torque limit or the bounded law streams)"),
+    ("r3t-active-no-mode", _C + "run/fault_runs.py",
+     "    return bool(sc.faults) or sc.torque_limit is not None or sc.law == BOUNDED_LAW or \\\n"
+     "        sc.fault_mode != \"none\"",
+     "    return bool(sc.faults) or sc.torque_limit is not None or sc.law == BOUNDED_LAW",
+     _R3RUN, "a fault mode without faults is not a fault run (it streams)"),
+    ("r3t-stream-never", _C + "run/runner.py",
+     "    if out.log_every != 1 or not keep:\n", "    if out.log_every != 1:\n", _R3RUN,
+     "a run asked to stream keeps every sample all the same"),
     # == issue 28: the estimator's spread, the l1 gain that scales the detector's bounds =====
     ("r3t-l1-signed", _C + "taskspace/estimator.py",
      "        return float(np.sum(np.abs(h)))\n", "        return float(np.sum(h))\n", _R3EST,
