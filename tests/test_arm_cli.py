@@ -144,3 +144,13 @@ def test_script_entry_point(tmp_path: Path) -> None:
 def test_parser_keeps_the_planar_default_dt() -> None:
     args = build_parser().parse_args([])
     assert isinstance(args, argparse.Namespace) and args.dt is None
+
+
+def test_dt_replaces_the_models_timestep(tmp_path: Path, capsys) -> None:
+    npz = tmp_path / "d.npz"
+    code, out, err = _run(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.1",
+                           "--dt", "0.001", "--no-record", "--npz", str(npz)], capsys)
+    assert code == 0, err
+    t = np.load(npz)["t"]
+    assert t.size == 101 and t[1] == pytest.approx(0.001)
+    assert "0.001 s / 0.1 s" in out

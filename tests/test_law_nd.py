@@ -119,3 +119,17 @@ def test_refusals() -> None:
         TaskSpaceLawND(m=3, scale=0.0)
     with pytest.raises(ConfigurationError, match="N must be 3"):
         TaskSpaceLawND(m=3, N=np.array([1.0, 1.0]))
+
+
+def test_time_scaled_P_is_the_papers_P_of_omega_X1() -> None:
+    """X^T P_omega X = (omega X1, X2)^T P0 (omega X1, X2) for any X (its definition)."""
+    rng = np.random.default_rng(4)
+    for m in (2, 3):
+        P0 = paper_P(m)
+        for w in (0.3, 2.0, 27.0):
+            X1, X2 = rng.normal(size=m), rng.normal(size=m)
+            Y = np.concatenate((w * X1, X2))
+            X = np.concatenate((X1, X2))
+            assert X @ paper_P(m, w) @ X == pytest.approx(Y @ P0 @ Y, rel=1e-12)
+    with pytest.raises(ConfigurationError, match="omega must be positive"):
+        paper_P(3, 0.0)

@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from clfadapt.experiments.mutants_arms import ARM_MUTANTS
 from clfadapt.experiments.mutants_compiled import COMPILED_MUTANTS
 from clfadapt.experiments.mutants_modules import LAW_REG_WC, MODULE_MUTANTS
 from clfadapt.experiments.mutants_round3 import ROUND3_MUTANTS
@@ -423,7 +424,8 @@ def _killer_first(m: Mutant) -> Mutant:
 MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in MODULE_MUTANTS)
                                + tuple(Mutant(*row) for row in ROUND3_MUTANTS)
-                               + tuple(Mutant(*row) for row in COMPILED_MUTANTS))
+                               + tuple(Mutant(*row) for row in COMPILED_MUTANTS)
+                               + tuple(Mutant(*row) for row in ARM_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
