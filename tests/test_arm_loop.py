@@ -229,3 +229,50 @@ def test_bad_settings_are_refused(arm7) -> None:
         simulate_arm(arm7, ArmSettings(duration=0.1, faults=parse_faults(["motor9:off@0"], 9)))
     with pytest.raises(ConfigurationError, match="torque share"):
         simulate_arm(arm7, ArmSettings(duration=0.1, torque_share=1.5))
+
+
+# ----- 3-D references --------------------------------------------------------------------
+def test_tilted_circle_lies_in_its_plane_and_starts_at_rest() -> None:
+    from clfadapt.sim.references_3d import parse_reference_nd
+    ref = parse_reference_nd("circle3:0.03,0.5,60", 3)
+    x0, v0, a0 = ref.full_nd(0.0)
+    assert np.all(x0 == 0) and np.all(v0 == 0) and np.all(a0 == 0)
+    n = np.array([0.0, -np.sin(np.radians(60)), np.cos(np.radians(60))])  # the plane's normal
+    h = 1e-6
+    for t in np.linspace(0.1, 5.0, 23):
+        x, v, a = ref.full_nd(t)
+        assert abs(x @ n) < 1e-15 and abs(v @ n) < 1e-15
+        xp, vp, _ = ref.full_nd(t + h)
+        xm, vm, _ = ref.full_nd(t - h)
+        np.testing.assert_allclose((xp - xm) / (2 * h), v, atol=1e-8)
+        np.testing.assert_allclose((vp - vm) / (2 * h), a, atol=1e-6)
+    # TILT = 0 is the planar circle
+    c2 = parse_reference("circle:0.03,0.5")
+    x, v, a = parse_reference_nd("circle3:0.03,0.5,0", 3).full_nd(1.7)
+    np.testing.assert_allclose(x[:2], c2.full(1.7)[:2], atol=1e-15)
+
+
+def test_minjerk3_moves_by_its_offset_and_refusals() -> None:
+    from clfadapt.sim.references_3d import parse_reference_nd
+    ref = parse_reference_nd("minjerk3:0.05,-0.05,0.1,1", 3)
+    x, v, a = ref.full_nd(1.0)
+    np.testing.assert_allclose(x, [0.05, -0.05, 0.1])
+    assert np.all(v == 0) and np.all(a == 0)
+    with pytest.raises(ConfigurationError, match="needs --axes xyz"):
+        parse_reference_nd("circle3:0.03,0.5,60", 2)
+    with pytest.raises(ConfigurationError, match="expected minjerk3:DX,DY,DZ,T"):
+        parse_reference_nd("minjerk3:1,2,3", 3)
+    with pytest.raises(ConfigurationError, match="at least 1 ms"):
+        parse_reference_nd("minjerk3:0.01,0,0,1e-300", 3)
+    with pytest.raises(ConfigurationError, match="on a 3-D task also"):
+        parse_reference_nd("spiral:1", 3)
+
+
+def test_arm7_tracks_a_tilted_circle(arm7) -> None:
+    from clfadapt.sim.references_3d import parse_reference_nd
+    res = simulate_arm(arm7, ArmSettings(duration=6.0,
+                                         reference=parse_reference_nd("circle3:0.03,0.5,60", 3)))
+    e = _err(res)
+    assert res.status == "completed"
+    assert np.sqrt(np.mean(e[res.t >= 3.0] ** 2)) <= 0.3e-3
+    assert np.ptp(res.extras["x_ref"][:, 2]) > 0.04  # it does leave the horizontal plane

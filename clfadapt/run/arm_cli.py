@@ -129,14 +129,14 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
     from clfadapt.sim.arm_loop import ArmSettings
     from clfadapt.sim.faults import parse_faults
     from clfadapt.sim.payload import parse_payload
-    from clfadapt.sim.references import parse_reference
+    from clfadapt.sim.references_3d import parse_reference_nd
 
     m = robot.m
     off = _floats(args.target_offset, "--target-offset", (m,) if m == 2 else (2, 3))
     if off is not None and off.size == 2 and m == 3:
         off = np.append(off, 0.0)
-    ref = parse_reference(args.reference)
-    if ref is not None and m == 2 and robot.axes != (0, 1):
+    ref = parse_reference_nd(args.reference, m)
+    if ref is not None and not hasattr(ref, "full_nd") and m == 2 and robot.axes != (0, 1):
         raise ConfigurationError("--reference lies in the horizontal (x, y) plane: use "
                                  "--axes xy or xyz")
     enc = (0, None)

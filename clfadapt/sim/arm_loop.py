@@ -238,7 +238,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     path = [ref(float(t)) for t in tt] if ref is not None else []
     size = (max(float(np.max([np.linalg.norm(p[0]) for p in path])), 1e-12) if path
             else float(np.linalg.norm(off)))
-    size = max(size, 0.05 * float(pm.stat.extent))  # a task of zero size: the robot's
+    if size < 1e-6 * float(pm.stat.extent):  # a task of zero size: the robot's scale
+        size = 0.05 * float(pm.stat.extent)
     stop_error = 5.0 * size if s.stop_error is None else float(s.stop_error)
     if s.gamma is None:
         if ref is not None:
