@@ -16,6 +16,7 @@ nav:
   - Getting started: getting-started.md
   - The command line: cli.md
   - The plants: plants.md
+  - Your own robot: own-robot.md
   - The Rerun view: viewer.md
   - Tracking a path: tracking.md
   - Faults and torque limits: faults.md

@@ -276,3 +276,21 @@ def test_arm7_tracks_a_tilted_circle(arm7) -> None:
     assert res.status == "completed"
     assert np.sqrt(np.mean(e[res.t >= 3.0] ** 2)) <= 0.3e-3
     assert np.ptp(res.extras["x_ref"][:, 2]) > 0.04  # it does leave the horizontal plane
+
+
+def test_the_null_space_returns_to_the_posture_on_a_periodic_path(arm7) -> None:
+    """On the circle the task is periodic; the null-space posture pulls the self-motion back,
+    so the joints are periodic too (without the pull-back they drift by ~0.15 rad in 6 s)."""
+    res = simulate_arm(arm7, ArmSettings(duration=10.0,
+                                         reference=parse_reference("circle:0.03,0.5")))
+    q, t = res.extras["qpos"], res.t
+    i4, i10 = np.searchsorted(t, 4.0), np.searchsorted(t, 10.0)
+    assert np.abs(q[i10] - q[i4]).max() < 0.01
+
+
+def test_a_dead_motor_not_told_is_still_commanded_and_delivers_nothing(arm7) -> None:
+    s = ArmSettings(duration=1.0, faults=parse_faults(["motor7:off@0.5"], 7), fault_mode="none")
+    res = simulate_arm(arm7, s)
+    i = int(np.searchsorted(res.t, 0.5))
+    assert np.abs(res.tau[i:, 6]).max() > 0.0  # the law still uses it
+    assert np.all(res.extras["force"][i:, 6] == 0.0)
