@@ -384,3 +384,24 @@ def test_refuses_more_axes_than_freedoms(tmp_path: Path) -> None:
 def test_refuses_a_malformed_file(tmp_path: Path) -> None:
     with pytest.raises(ModelError):
         from_mjcf(_write(tmp_path, "<mujoco><worldbody><body>"), ee="tip")
+
+
+def test_the_papers_reduced_plant_through_the_generic_path() -> None:
+    """models/paper_plant (two tendon motors on the EE slides): from_mjcf reads the printed
+    J = [[0.5, 0.2], [0.3, 0.5]] and M = I, as its dedicated view does, exactly."""
+    from clfadapt.robots.paper_plant import PAPER_PLANT_XML, PaperPlantView
+    robot = from_mjcf(PAPER_PLANT_XML, ee="ee", axes="xy", q0=[5.0, -2.0])
+    d = mujoco.MjData(robot.model)
+    robot.set_start(d)
+    d.qvel[:] = [0.3, -0.1]
+    st = robot.state(d)
+    m = load_model(PAPER_PLANT_XML)
+    view = PaperPlantView(m, mujoco.MjData(m))
+    view.set_task_state((5.0, -2.0), (0.3, -0.1))
+    mujoco.mj_step1(m, view.data)
+    ref = view.state()
+    np.testing.assert_array_equal(st.J, ref.J)
+    np.testing.assert_array_equal(st.J, [[0.5, 0.2], [0.3, 0.5]])
+    np.testing.assert_allclose(st.M, ref.M, atol=1e-15)
+    np.testing.assert_allclose(st.bias, ref.bias, atol=1e-15)
+    np.testing.assert_allclose(st.x, [5.0, -2.0], atol=1e-15)
