@@ -58,22 +58,24 @@ def _write(tmp_path: Path, xml: str, name: str = "arm.xml") -> Path:
     return p
 
 
-@pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7])
-@pytest.mark.parametrize("axes", ["xyz", "xy"])
+def well_posed(path: Path, rng: np.random.Generator, n: int, axes: str = "xyz"):
+    """from_mjcf at the first random start (|q_i| <= 1.2) that is not refused as singular."""
+    for _ in range(50):
+        try:
+            return from_mjcf(path, ee="tip", axes=axes, q0=rng.uniform(-1.2, 1.2, n))
+        except SingularConfigurationError:
+            continue
+    raise AssertionError("no well-posed start in 50 draws")
+
+
+@pytest.mark.parametrize(("n", "axes"), [(n, a) for n in range(2, 8) for a in ("xy", "xyz")
+                                          if not (a == "xyz" and n < 3)])
 def test_random_serial_arm_predicts_the_engines_task_acceleration(
         tmp_path: Path, n: int, axes: str) -> None:
-    if axes == "xyz" and n < 3:
-        pytest.skip("a 2-dof arm has no 3-D task")
     rng = np.random.default_rng(100 * n + len(axes))
     p = _write(tmp_path, random_arm(rng, n))
     model = load_model(p)
-    robot = None
-    for _ in range(50):  # a well-posed start (from_mjcf refuses a singular one)
-        try:
-            robot = from_mjcf(p, ee="tip", axes=axes, q0=rng.uniform(-1.2, 1.2, n))
-            break
-        except SingularConfigurationError:
-            continue
+    robot = well_posed(p, rng, n, axes)
     assert robot is not None
     d = mujoco.MjData(model)
     ax = list(parse_axes(axes))
@@ -103,13 +105,7 @@ def test_random_serial_arm_predicts_the_engines_task_acceleration(
 def test_engine_jacobian_matches_finite_differences(tmp_path: Path) -> None:
     rng = np.random.default_rng(5)
     p = _write(tmp_path, random_arm(rng, 5))
-    robot = None
-    for _ in range(50):
-        try:
-            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 5))
-            break
-        except SingularConfigurationError:
-            continue
+    robot = well_posed(p, rng, 5)
     assert robot is not None
     d = robot.data
     robot.set_start(d)
@@ -136,13 +132,7 @@ def test_implicit_integrator_velocity_step_is_predicted(tmp_path: Path, integrat
     p = _write(tmp_path, random_arm(rng, 4, integrator=integrator, actuator="position",
                                     act_extra='kp="30" kv="3" forcerange="-20 20"',
                                     ctrlrange="-100 100"))
-    robot = None
-    for _ in range(50):
-        try:
-            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 4))
-            break
-        except SingularConfigurationError:
-            continue
+    robot = well_posed(p, rng, 4)
     assert robot is not None
     model = robot.model
     d = mujoco.MjData(model)
@@ -192,16 +182,7 @@ def test_gear_and_ctrlrange_do_not_change_the_run(tmp_path: Path) -> None:
     from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
     rng = np.random.default_rng(21)
     xml = random_arm(rng, 4)
-    q0 = None
-    for _ in range(50):
-        q = rng.uniform(-1.2, 1.2, 4)
-        try:
-            from_mjcf(_write(tmp_path, xml), ee="tip", q0=q)
-            q0 = q
-            break
-        except SingularConfigurationError:
-            continue
-    assert q0 is not None
+    q0 = well_posed(_write(tmp_path, xml), rng, 4).q_start
 
     def scaled(f: float) -> str:
         import re
@@ -335,13 +316,7 @@ def test_rk4_runs_with_a_held_command(tmp_path: Path) -> None:
     from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
     rng = np.random.default_rng(8)
     p = _write(tmp_path, random_arm(rng, 3, integrator="RK4"))
-    robot = None
-    for _ in range(50):
-        try:
-            robot = from_mjcf(p, ee="tip", q0=rng.uniform(-1.2, 1.2, 3))
-            break
-        except SingularConfigurationError:
-            continue
+    robot = well_posed(p, rng, 3)
     assert robot is not None and robot.rk4 and not robot.implicit_damping
     res = simulate_arm(robot, ArmSettings(duration=6.0))
     e = np.linalg.norm(res.x[:, :3], axis=1)
