@@ -258,6 +258,13 @@ def test_minjerk3_moves_by_its_offset_and_refusals() -> None:
     x, v, a = ref.full_nd(1.0)
     np.testing.assert_allclose(x, [0.05, -0.05, 0.1])
     assert np.all(v == 0) and np.all(a == 0)
+    h = 1e-6
+    for t in (0.2, 0.5, 0.8):
+        xp, vp, _ = ref.full_nd(t + h)
+        xm, vm, _ = ref.full_nd(t - h)
+        _, v, a = ref.full_nd(t)
+        np.testing.assert_allclose((xp - xm) / (2 * h), v, atol=1e-8)
+        np.testing.assert_allclose((vp - vm) / (2 * h), a, atol=1e-6)
     with pytest.raises(ConfigurationError, match="needs --axes xyz"):
         parse_reference_nd("circle3:0.03,0.5,60", 2)
     with pytest.raises(ConfigurationError, match="expected minjerk3:DX,DY,DZ,T"):

@@ -106,7 +106,8 @@ def test_every_fault_example_names_an_engine_plant() -> None:
              for ln in page.read_text().splitlines()
              if "sims/paper.py" in ln and "--fault " in ln]
     assert len(lines) >= 3, lines
-    assert all(re.search(r"--plant (manipulator|mujoco)", ln) for ln in lines), lines
+    # an engine plant, or a --model arm (its motors are the model's actuators)
+    assert all(re.search(r"--plant (manipulator|mujoco)|--model ", ln) for ln in lines), lines
 
 
 def test_the_api_pages_and_their_nav_are_those_of_the_package_tree() -> None:
