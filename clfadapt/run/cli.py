@@ -1,5 +1,9 @@
 """The command line of ``sims/paper.py``: the paper's section-4 example, headless.
 
+The same program runs as ``python -m clfadapt`` and as the installed ``clfadapt`` command
+(pyproject's ``[project.scripts]``: :func:`run_as_script`); ``sims/paper.py`` is a thin
+wrapper over it.
+
     python sims/paper.py --case {C1,C2,all} --plant {ode,mujoco,manipulator}
         --law {prop1,paper-B} --robust {worst-case,paper,none} --delta d1,d2
         --duration S --dt S --npz PATH --out PATH.rrd [--force]
@@ -38,6 +42,10 @@ from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, ru
 from clfadapt.run.scenarios import Scenario, plants
 
 
+PROG = "paper.py"
+"""The program name of the usage line and of every message, whichever way it was started."""
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         sys.stderr.write(f"paper.py: error: {message}\n")
@@ -62,7 +70,10 @@ def _count(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(description="The paper's section-4 example, headless.", allow_abbrev=False)
+    # prog: the same usage and messages whether it runs as sims/paper.py, python -m clfadapt
+    # or the installed clfadapt command (argparse would take each one's argv[0])
+    p = _Parser(prog=PROG, description="The paper's section-4 example, headless.",
+                allow_abbrev=False)
     p.add_argument("--case", default="C1", help="C1, C2 or all (default C1)")
     p.add_argument("--plant", default="ode",
                    help=f"one of {', '.join(plants())}, or several joined by commas "
@@ -331,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_as_script() -> NoReturn:
-    """``sims/paper.py``'s entry point: main(), a quiet broken pipe, Ctrl-C before the handlers
+    """The entry point of ``sims/paper.py``, ``python -m clfadapt`` and ``clfadapt``: main(), a quiet broken pipe, Ctrl-C before the handlers
     were up, and an exit that cannot hang on a recording whose writer died."""
     try:
         exit_code = main()
