@@ -4,6 +4,7 @@ file is written; a good run writes x_meas and says what it ran with."""
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 from typing import Any
 
@@ -82,8 +83,9 @@ def test_a_noisy_guarded_run_writes_x_meas(paper: Any, tmp_path: Path,
     assert rc == 0
     for words in ("2% settling |X1|", "torque TV", "noise P=1e-05 m, V=0.001 m/s, seed 4",
                   "dead zone, |X| < 0.00424", "0.2 kg at 0.1 s", "10% (masses, inertias)",
-                  "0.001 m on s = X1 + 3 X2", "largest |Chat|_F", "status             completed"):
+                  "0.001 m on s = X1 + 3 X2", "largest |Chat|_F"):
         assert words in out, words
+    assert re.search(r"^  status +completed$", out, re.M)
     with np.load(npz) as z:
         assert z["x_meas"].shape == z["x"].shape == (501, 4)
         noise = z["x_meas"] - z["x"]

@@ -15,6 +15,7 @@ import contextlib
 import io
 import itertools
 import random
+import re
 
 import pytest
 
@@ -132,7 +133,7 @@ def test_pairwise_manipulator(row: int, tmp_path) -> None:
     args = [*argv(c), "--npz", str(tmp_path / "r.npz")]
     rc, out, err = _run(args)
     assert rc == 0, f"{' '.join(args)}\n{err}{out}"
-    assert "status             completed" in out or "status              completed" in out
+    assert re.search(r"^  status +completed$", out, re.M)
     for line in out.splitlines():
         if "nan" in line.split():
             raise AssertionError(f"nan in the summary of {' '.join(args)}: {line}")

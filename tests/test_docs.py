@@ -89,7 +89,8 @@ def test_a_short_run_is_written_as_printed(tmp_path: Path) -> None:
                             "--no-record", "--duration", "0.2"], cwd=tmp_path,
                            capture_output=True, text=True, timeout=120)
     assert rc == plain.returncode == 0 and out == plain.stdout + plain.stderr
-    assert "status             completed" in out and "dt / duration      0.001 s / 0.2 s" in out
+    assert re.search(r"^  status +completed$", out, re.M)
+    assert re.search(r"^  dt / duration +0.001 s / 0.2 s$", out, re.M)
     start, end = docs.markers("short")
     page = tmp_path / "p.md"
     page.write_text(f"# p\n\n{start}\n{end}\n")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -88,7 +89,7 @@ def test_a_short_run_prints_and_writes_the_same(way: str, tmp_path: Path) -> Non
     got = _run(WAYS[way](argv), tmp_path / "b")
     assert want[0] == 0, want
     assert got == want
-    assert "status             completed" in want[1] and "C2 / ode" in want[1]
+    assert re.search(r"^  status +completed$", want[1], re.M) and "C2 / ode" in want[1]
     for d in ("a", "b"):
         assert (tmp_path / d / "a.npz").is_file()
         assert (tmp_path / d / "runs" / "paper_C2_ode_d0.1-m0.2_dur0.2.rrd").is_file()

@@ -194,8 +194,10 @@ def test_detector_never_fires_on_healthy_runs(case: str, delta: Any, random: Any
 def test_summary_reports_the_fault() -> None:
     res = _fault_run("C1", 1, "detect", duration=3.0)
     text = summary(res)
-    assert "detection time      2.010 s (motor 1, 10 ms after the fault)" in text
-    assert "false alarms        0" in text and "largest |Chat|_F" in text
+    rows = {ln[2:].split("  ", 1)[0]: ln[2:].split("  ", 1)[1].strip()
+            for ln in text.splitlines() if "  " in ln[2:]}
+    assert rows["detection time"] == "2.010 s (motor 1, 10 ms after the fault)"
+    assert rows["false alarms"].startswith("0 ") and "largest |Chat|_F" in rows
     assert "peak |X1| after it" in text and "re-settle time" in text
 
 

@@ -235,9 +235,8 @@ def test_printed_saturated_share() -> None:
     # 1 of 3: 33.3%; none: 0.0%
     assert "(saturated 33.3% of samples)" in summary(_result(3, np.array([0, 1, 0], bool), 1.0))
     assert "(saturated 0.0% of samples)" in summary(_result(3, np.zeros(3, bool), 1.0))
-    assert "torque bound        none" in summary(_result(3, np.zeros(3, bool), None)) or \
-        any(ln.split() == ["torque", "bound", "none"]
-            for ln in summary(_result(3, np.zeros(3, bool), None)).splitlines())
+    # no bound: no row (issue 26: "torque bound none" beside a plant's "torque limit" misled)
+    assert "bound" not in summary(_result(3, np.zeros(3, bool), None))
 
 
 def test_metrics_of_a_streamed_run_equal_the_arrays() -> None:

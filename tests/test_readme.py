@@ -66,7 +66,7 @@ def test_the_main_job_runs_the_ode_and_the_manipulator(tmp_path: Path) -> None:
         assert f is not None and f.name.endswith("_dur0.2.rrd"), f
         assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 1000, f
         assert str(f) in p.stdout  # the run prints its name
-    assert p.stdout.count("status             completed") == 4
+    assert len(re.findall(r"^  status +completed$", p.stdout, re.M)) == 4
     plants = re.findall(r"paper example, (C\d) on the (\w+) plant", p.stdout)
     assert sorted(plants) == [("C1", "manipulator"), ("C1", "ode"), ("C2", "manipulator"),
                               ("C2", "ode")]

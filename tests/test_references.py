@@ -4,6 +4,7 @@ workspace check, and the command line's one-line errors before any file is writt
 from __future__ import annotations
 
 import importlib.util
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -166,8 +167,8 @@ def test_the_real_command_line_tracks_and_writes_x_ref(tmp_path: Path) -> None:
                         "--duration", "1", "--no-record", "--npz", str(out)],
                        capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert p.returncode == 0, p.stderr
-    assert "  case / plant       C1 / manipulator" in p.stdout  # the same layout
-    assert "  reference          circle:0.03,0.5" in p.stdout
+    assert re.search(r"^  case / plant +C1 / manipulator$", p.stdout, re.M)  # the same layout
+    assert re.search(r"^  reference +circle:0.03,0.5$", p.stdout, re.M)
     assert "(t >= 0.5 s)" in p.stdout and "|Chat - C| at end" in p.stdout
     with np.load(out) as z:
         assert z["x_ref"].shape == (1001, 4) and z["x"].shape == (1001, 4)

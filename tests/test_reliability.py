@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -300,7 +301,7 @@ def test_full_disk_stops_the_run_within_seconds(tmpfs, tmp_path: Path) -> None:
     assert t.size >= 5000 and np.all(np.diff(t) > 0)
     with np.load(npz) as z:  # the npz (on another disk) holds the run up to the stop
         assert z["t"][-1] >= t[-1]
-    assert "status             error: write error" in out
+    assert re.search(r"^  status +error: write error", out, re.M)
 
 
 _WRITER_DIES = """
@@ -976,7 +977,8 @@ def test_npz_through_a_link_writes_the_file_it_names(
         np.savez(f, old=np.zeros(1))
     (tmp_path / "link.npz").symlink_to(real)
     assert _main(["--duration", "0.1", "--no-record", "--npz", str(tmp_path / "link.npz")]) == 0
-    assert f"npz                {real}" in capsys.readouterr().out
+    assert re.search(rf"^  npz +{re.escape(str(real))}$", capsys.readouterr().out,
+                     re.M)
     assert not (tmp_path / "real.dat.npz").exists() and (tmp_path / "link.npz").is_symlink()
     with np.load(real) as z:
         assert z["t"][-1] == pytest.approx(0.1) and "old" not in z

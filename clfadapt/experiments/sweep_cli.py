@@ -57,7 +57,13 @@ from clfadapt.errors import ClfadaptError, ConfigurationError  # noqa: E402
 from clfadapt.experiments import sweep  # noqa: E402
 from clfadapt.io import signals  # noqa: E402
 from clfadapt.io.cli import join_negative_values  # noqa: E402
-from clfadapt.io.outputs import check_distinct, check_output, claim, npz_path  # noqa: E402
+from clfadapt.io.outputs import (  # noqa: E402
+    check_distinct,
+    check_output,
+    claim,
+    npz_path,
+    view_command,
+)
 from clfadapt.sim.buffers import check_timing  # noqa: E402
 
 MAX_STEPS = 2**53  # as sims/paper.py (clfadapt.run.scenarios.MAX_STEPS)
@@ -285,7 +291,7 @@ def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> 
                 rec, res, wall = sweep.replay(args.replay, cfg)
             print(sweep.format_replay(args.replay, cfg, rec, wall))
             if args.out is not None:
-                print(f"  recording {args.out}  (view: rerun {args.out})")
+                print(f"  recording {args.out}  (view: {view_command(args.out)})")
             sweep.save_replay(cfg, rec, res, wall, json_path=args.json, npz_path=args.npz)
             return 0
         same = True

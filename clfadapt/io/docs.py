@@ -11,7 +11,8 @@ that no page shows output that nothing prints.
 Commands are written as a user types them from the repository root (``python sims/...``);
 they run with this interpreter, the script taken from the repository, the working directory a
 temporary folder (what they write goes there: the paths they print stay relative), and
-``COLUMNS=100`` (argparse wraps ``--help`` to it).
+``COLUMNS=100`` (argparse wraps ``--help`` to it). The interpreter's path in a printed view
+command is written ``python`` (:func:`as_typed`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
-__all__ = ["GENERATOR", "SNIPPETS", "Snippet", "api_nav", "api_pages", "block_of", "markers",
-           "render", "replace_block", "run_snippet", "update_pages", "write_api"]
+__all__ = ["GENERATOR", "SNIPPETS", "Snippet", "api_nav", "api_pages", "as_typed", "block_of",
+           "markers", "render", "replace_block", "run_snippet", "update_pages", "write_api"]
 
 ROOT = Path(__file__).resolve().parents[2]
 NAV_START, NAV_END = "# api:start", "# api:end"
@@ -93,7 +94,15 @@ def run_snippet(command: str, *, extra: tuple[str, ...] = (), timeout_s: float =
         p = subprocess.run([sys.executable, str(root / argv[1]), *argv[2:], *extra], cwd=tmp,
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True, timeout=timeout_s)
-    return p.stdout, p.returncode
+    return as_typed(p.stdout), p.returncode
+
+
+def as_typed(output: str) -> str:
+    """``output`` with this interpreter's path, where a command prints it in a view command
+    (``/path/to/venv/bin/python -m rerun FILE``, :func:`clfadapt.io.outputs.view_command`),
+    written ``python`` as the commands are: the pages hold no machine's paths, and the
+    ``python`` the reader typed is the one that opens the file."""
+    return output.replace(f"{shlex.quote(sys.executable)} -m rerun ", "python -m rerun ")
 
 
 def render(command: str, output: str, rc: int, markdown: bool = False) -> str:

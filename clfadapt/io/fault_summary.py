@@ -14,7 +14,10 @@ Figures (:func:`fault_figures`), from the result alone:
 - peak |X1| after the fault [m]: the largest position error from T on;
 - re-settle time [s after T]: from when on |X1| stays below 2% of |X1(0)| (the position part
   of the 2% criterion), nan if never;
-- largest |Chat|_F over the run.
+- largest |Chat|_F over the run (printed once, by :mod:`clfadapt.io.summary` with the
+  other realism rows).
+
+A tracking run (a reference) gets no re-settle row, as it gets no settling row.
 """
 
 from __future__ import annotations
@@ -206,8 +209,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
                      if meta.get("plant") == "manipulator" else f"{f.peak_x1_after:.4g}"))
         rows.append(("|X1| at end", f"{1e3 * f.x1_final:.4g} mm"
                      if meta.get("plant") == "manipulator" else f"{f.x1_final:.4g}"))
-        rows.append(("re-settle time", "not re-settled" if math.isnan(f.resettle_s)
-                     else f"{f.resettle_s:.3f} s after the fault (|X1| < 2% of |X1(0)|)"))
+        if not meta.get("reference"):  # a tracking run: no settling row (its RMS rows)
+            rows.append(("re-settle time", "not re-settled" if math.isnan(f.resettle_s)
+                         else f"{f.resettle_s:.3f} s after the fault (|X1| < 2% of |X1(0)|)"))
     if mode == "detect":
         rows.append(("isolations", _isolations_row(meta)))
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
@@ -215,7 +219,6 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         if "detector_c_bound" in meta:
             rows.append(("assumed |C|_F", f"<= {meta['detector_c_bound']:g} (--chat-bound: "
                          "the detector's thresholds)"))
-    rows.append(("largest |Chat|_F", f"{f.max_chat_fro:.4g}"))
     for e in meta.get("fault_events") or []:
         rows.append(("event", f"t = {e[0]:.3f} s: {e[3]}"))
     return rows

@@ -18,7 +18,10 @@ a | beta | saturated``, :class:`clfadapt.sim.buffers.Buffers`):
     (:attr:`FigureSpec.window`; default the second half of the planned duration) [m];
   - ``peak_x1_after``, ``resettle_s``: the largest |X1| from the first fault's time T on, and
     from when on (in s after T) |X1| stays below 2% |X1(0)| (nan: never, or no fault);
-  - ``x1_final``: |X1| at the last sample.
+  - ``x1_final``: |X1| at the last sample;
+  - ``peak_tau_motor``: max over the run and the motors of |tau_j| [N m] (the figure to hold
+    against a per-motor limit; :attr:`~clfadapt.io.result.Metrics.peak_tau` is the largest
+    Euclidean norm |tau|).
 
 The loop feeds both at the same chunk boundaries in every mode (:meth:`Buffers.commit`), so a
 streamed run and a kept one print the same digits. A result that holds all its samples and no
@@ -60,6 +63,7 @@ class Figures(NamedTuple):
     resettle_s: float  # [s after the first fault]
     x1_final: float  # [m]
     window: tuple[float, float]  # [s] the window of rms_x1 and max_x1
+    peak_tau_motor: float = _NAN  # [N m] max over t and j of |tau_j|; nan without a sample
 
 
 def spec_from_meta(meta: dict[str, Any], duration: float | None = None) -> FigureSpec:
@@ -181,6 +185,7 @@ class RunningFigures:
         self.wmax = _NAN
         self.peak_after = _NAN
         self.final = _NAN
+        self.tau_max = _NAN
         self._tau_prev: np.ndarray | None = None
 
     def add(self, rows: np.ndarray) -> None:
@@ -202,6 +207,8 @@ class RunningFigures:
                 self.n_after += int(ta.size)
                 self.peak_after = _nanmax(self.peak_after, float(np.max(xa)))
         tau = rows[:, 9:9 + k]
+        if k:
+            self.tau_max = _nanmax(self.tau_max, float(np.max(np.abs(tau))))
         if self._tau_prev is not None:
             tau = np.vstack((self._tau_prev, tau))
         if len(tau) > 1:
@@ -234,7 +241,8 @@ class RunningFigures:
         return Figures(settle_x1_s=settle, torque_tv=tv, max_chat_fro=self.chat, rms_x1=rms,
                        max_x1=self.wmax if self.count else _NAN,
                        peak_x1_after=self.peak_after, resettle_s=resettle,
-                       x1_final=self.final, window=self.spec.window)
+                       x1_final=self.final, window=self.spec.window,
+                       peak_tau_motor=self.tau_max)
 
 
 def _nanmax(a: float, b: float) -> float:

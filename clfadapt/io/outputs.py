@@ -62,6 +62,7 @@ __all__ = [
     "probe_write",
     "save_figure",
     "show",
+    "view_command",
     "write_error",
     "write_text",
 ]
@@ -104,6 +105,17 @@ def _lock_path(path: Path) -> Path:
 def show(path: str | Path) -> str:
     """``path`` as text that can always be printed (bytes that are not UTF-8 as ``\\xff``)."""
     return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def view_command(path: str | Path) -> str:
+    """The shell command that opens recording ``path`` in the Rerun viewer from a fresh shell:
+    this interpreter (``sys.executable``, the one that has rerun-sdk) with ``-m rerun``, so it
+    works without the virtual environment activated (a bare ``rerun`` is on the PATH only
+    then). Quoted for a POSIX shell."""
+    import shlex
+    import sys
+
+    return shlex.join([sys.executable or "python", "-m", "rerun", show(path)])
 
 
 AUX_SUFFIXES = (".partial", ".lock")  # the files made beside an output

@@ -39,6 +39,12 @@ def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str
     return "\n".join(lines)
 
 
+def _tracking(res: SimulationResult) -> bool:
+    """Whether the run tracks a reference x_d(t) (then no settling row: its error starts at
+    --x0, often 0, and 2% of it says nothing; the RMS and max rows say how well it tracks)."""
+    return bool(res.meta.get("reference"))
+
+
 def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
     """Settling on the position, torque chatter, Chat's size (over every sample:
     :mod:`clfadapt.io.metrics`), and the sensing and model settings when a run has them."""
@@ -46,8 +52,9 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
 
     f = figures_of(res)
     ts = f.settle_x1_s
-    rows = [("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s"),
-            ("torque TV", f"{f.torque_tv:.4g} per s (total variation of tau)")]
+    rows = [] if _tracking(res) else [
+        ("2% settling |X1|", "not reached" if np.isnan(ts) else f"{ts:.3f} s")]
+    rows.append(("torque TV", f"{f.torque_tv:.4g} per s (total variation of tau)"))
     meta = res.meta
     for key, label in (("sensor", "sensor"), ("estimator", "estimator"),
                        ("adapt_guard", "adapt guard"),
@@ -57,13 +64,26 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
             rows.append((label, f"{v:g}% (masses, inertias)" if key == "model_error" else str(v)))
     if meta.get("boundary_layer") is not None:
         rows.append(("boundary layer", f"{meta['boundary_layer']:g} m on s = X1 + 3 X2"))
-    if meta.get("sensor") or meta.get("adapt_guard") not in (None, "none"):
+    if (meta.get("sensor") or meta.get("adapt_guard") not in (None, "none")
+            or "faults" in meta):  # one row, also for the runs with fault rows
         rows.append(("largest |Chat|_F", f"{f.max_chat_fro:.4g}"))
     return rows
 
 
-def summary(res: SimulationResult) -> str:
-    """The one-screen table."""
+def _torque_rows(res: SimulationResult) -> list[tuple[str, str]]:
+    """The size of the command: its largest Euclidean norm over the run, and the largest
+    single motor torque (what a per-motor limit or bound is held against)."""
+    from clfadapt.io.metrics import figures_of
+
+    m = res.metrics()
+    return [("peak |tau| (2-norm)", f"{m.peak_tau:.4f} (Euclidean norm over the motors)"),
+            ("largest motor |tau_j|", f"{figures_of(res).peak_tau_motor:.4f}")]
+
+
+def summary(res: SimulationResult, extra: Sequence[tuple[str, str]] = ()) -> str:
+    """The one-screen table: one row per quantity; the law's torque bound only when it has
+    one; no settling rows on a tracking run (:func:`_tracking`). ``extra`` rows (where the
+    run was written) go last, aligned with the rest."""
     m = res.metrics()
     empty = res.t.size == 0  # stopped before its first sample
     meta = res.meta
@@ -79,15 +99,16 @@ def summary(res: SimulationResult) -> str:
         ("delta", str(meta.get("delta"))),
         ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
         ("gamma", f"{meta.get('gamma'):g}"),
-        ("torque bound", "none" if bound is None else
-         f"{np.max(bound):g} (saturated {100 * m.saturated_fraction:.1f}% of samples)"),
+        # the law's own bound, only when it has one (a plant's limit: the "torque limit" row)
+        *([] if bound is None else [("law torque bound", f"{np.max(bound):g} (saturated "
+                                     f"{100 * m.saturated_fraction:.1f}% of samples)")]),
         ("status", res.status + (f": {res.message}" if res.message else "")),
-        ("2% settling time", settle),
+        *([] if _tracking(res) else [("2% settling time", settle)]),
         *_realism_rows(res),
         ("final |x|", f"{m.final_norm:.3e}"),
         ("IAE of |x|", f"{m.iae:.4f}"),
         ("integral |tau|^2", f"{m.effort:.4f}"),
-        ("peak |tau|", f"{m.peak_tau:.4f}"),
+        *_torque_rows(res),
         ("largest rise of W", rise),
         ("Chat at end", "-") if empty else
         (f"Chat at {res.t[-1]:g} s", np.array2string(res.c_hat[-1], precision=3)
@@ -101,5 +122,6 @@ def summary(res: SimulationResult) -> str:
     from clfadapt.io.tracking_metrics import summary_rows
 
     rows += summary_rows(res)  # tracking runs only
+    rows += list(extra)
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from clfadapt.errors import ClfadaptError, ConfigurationError
+from clfadapt.io.outputs import view_command
 
 __all__ = ["add_arm_arguments", "arm_recording_name", "arm_settings", "arm_summary",
            "estimate_bytes", "run_arm"]
@@ -327,7 +328,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         print(text)
         if rrd is not None:
             write_arm_recording(rrd, robot.model, res, text)
-            print(f"\nrecording: {rrd}  (view: python -m rerun {rrd})")
+            print(f"\nrecording: {rrd}  (view: {view_command(rrd)})")
         if npz is not None:
             _write_npz(npz, res)
             print(f"arrays: {npz}")

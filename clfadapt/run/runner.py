@@ -17,7 +17,13 @@ import numpy as np
 
 from clfadapt.errors import ConfigurationError
 from clfadapt.io import signals
-from clfadapt.io.outputs import OutputError, commit_partial, fresh_file, partial_path
+from clfadapt.io.outputs import (
+    OutputError,
+    commit_partial,
+    fresh_file,
+    partial_path,
+    view_command,
+)
 from clfadapt.io.progress import ProgressSink
 from clfadapt.io.result import SimulationResult
 from clfadapt.io.summary import summary
@@ -205,15 +211,15 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     if rec is not None and rec.error is not None and res.completed:
         res.status, res.message = "error", f"write error: {rec.error}"
     print(f"clfadapt: paper example, {sc.case} on the {sc.plant} plant", file=stdout)
-    print(summary(res), file=stdout)
-    if rec is not None:
-        print(f"  recording          {out.rrd}  (view: rerun {out.rrd})", file=stdout)
+    where = [] if rec is None else [("recording",
+                                     f"{out.rrd}  (view: {view_command(out.rrd)})")]
     if out.npz is not None:
         try:
             res.save_npz(out.npz, exact=True)  # the path the preflight resolved
-            print(f"  npz                {out.npz}", file=stdout)
+            where.append(("npz", str(out.npz)))
         except OSError as exc:
             failed.append(f"could not write the npz: {exc}")
+    print(summary(res, where), file=stdout)  # the rows of where it was written aligned
     sig = signals.received()
     if res.status == "interrupted" or sig is not None:
         why = res.message if res.status == "interrupted" else (
