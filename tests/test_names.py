@@ -1,4 +1,6 @@
-"""Default output names of sims/paper.py: two different scenarios never share one."""
+"""Default output names of sims/paper.py: two different scenarios never share one, and none is
+longer than 80 characters (issue 26: names of 141 characters with hashes such as
+``estimator766db21d_rmswindow9e6e7b99``); a long one reads as what it runs."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from clfadapt.run.cli import build_parser, default_paths, main
-from clfadapt.run.names import MAX_NAME
+from clfadapt.run.names import DIGEST, MAX_NAME
 
 # A few values that print alike at low precision (0.1 and 0.1000001, 1e-4 and 1e-04): a name
 # that rounded would give two of them one name.
@@ -119,6 +121,14 @@ def _identity(opts: dict[str, Any]) -> dict[str, Any]:
 PARSER = build_parser()
 DEFAULTS = {"--case": "C1", "--plant": "ode", "--seed": 0, "--sigma": 0.05}  # parser defaults
 SAFE = re.compile(r"^paper_[A-Za-z0-9.\-_]+\.rrd$")
+SHORTENED = re.compile(rf"_h[0-9a-f]{{{DIGEST}}}\.rrd$")
+# options that make any name long: the shortened form (readable head + digest) is then tested
+LONG = {"--reference": ("lissajous", 0.1000001, 12.5, 1e-4, 1e-6),
+        "--x0": (0.05, -0.05, 0.02, -0.02), "--noise": (1e-4, 0.1000001)}
+
+
+def test_the_limit_is_80() -> None:
+    assert MAX_NAME == 80 and DIGEST >= 10  # 40 bits: no two of 10^5 runs share a digest
 
 
 @settings(max_examples=200, deadline=None, derandomize=True, database=None,
@@ -152,6 +162,61 @@ def test_changing_one_option_changes_the_name(a: dict[str, Any], data: Any) -> N
         b[key] = new
     if _identity(a) != _identity(b):
         assert _name(a).name.lower() != _name(b).name.lower(), (a, b)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(scenarios(), scenarios())
+def test_two_different_long_scenarios_never_share_a_name(a: dict[str, Any],
+                                                         b: dict[str, Any]) -> None:
+    """Both names shortened (the digest path): still apart, still at most 80 characters."""
+    a, b = {**a, **LONG}, {**b, **LONG}
+    pa, pb = _name(a), _name(b)
+    for p in (pa, pb):
+        assert SHORTENED.search(p.name) and SAFE.match(p.name) and len(p.name) <= MAX_NAME, p
+    if _identity(a) != _identity(b):
+        assert pa.name.lower() != pb.name.lower(), (a, b)
+    else:
+        assert pa == pb
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(scenarios(), st.data())
+def test_changing_one_option_of_a_long_scenario_changes_the_name(a: dict[str, Any],
+                                                                 data: Any) -> None:
+    a = {**a, **LONG}
+    key = data.draw(st.sampled_from([k for k in [*OPTIONS, *FLAGS, "--fault"]
+                                     if k not in LONG]))
+    b = dict(a)
+    if key in b and data.draw(st.booleans()):
+        del b[key]
+    elif key in FLAGS:
+        b[key] = True
+    else:
+        new = frozenset(_fault(data.draw)) if key == "--fault" else data.draw(OPTIONS[key])
+        if not new or new == a.get(key):
+            return
+        b[key] = new
+    if _identity(a) != _identity(b):
+        assert _name(a).name.lower() != _name(b).name.lower(), (a, b)
+
+
+def test_the_whole_robot_reads_as_what_it_runs() -> None:
+    """The real-robot page's whole-robot row (docs/real-robot.md, 12 options: 141 characters
+    before issue 26): the tokens a reader looks for, in a name of at most 80 characters that
+    is the same on every machine (the digest pinned)."""
+    whole = ["--plant", "manipulator", "--reference", "circle:0.03,0.5", "--x0", "0,0,0,0",
+             "--fault", "motor1:off@5", "--fault-mode", "detect", "--rms-window", "6,20",
+             "--encoder", "65536", "--estimator", "kalman", "--model-error", "20", "--seed",
+             "3", "--payload", "0.5@3", "--torque-limit", "0.5", "--adapt-guard", "projection"]
+    (p,) = default_paths(whole)
+    assert len(p.name) <= 80
+    assert p.name == ("paper_C1_manipulator_circle_m1off5_detect_kalman_enc65536_gproj_"
+                      "h652f446c95.rrd")
+    assert default_paths(whole) == [p]  # stable within a process too
+    # a peer among them: named first
+    (q,) = default_paths([*whole, "--peer", "pd"])
+    assert q.name.startswith("paper_C1_manipulator_peer-pd_circle_m1off5_") and len(q.name) <= 80
 
 
 def test_plain_runs_keep_their_names_and_outputs_do_not_count() -> None:

@@ -4,9 +4,10 @@ early, and when a run streams and when it must keep its arrays.
 
 References:
 
-- names: the rule of :mod:`clfadapt.run.names`' docstring applied by hand (a name longer than
-  200 characters keeps its first 160 and ends ``_h`` + 16 hex digits of the SHA-256 of the
-  whole name), on names whose length is set exactly by a seed with many digits;
+- names: the rule of :mod:`clfadapt.run.names`' docstring applied by hand (an exact name
+  longer than 80 characters is written ``paper_<case>_<plant>``, its readable tokens, and
+  ``_h`` + 10 hex digits of the SHA-256 of the whole exact name), on names whose length is
+  set exactly by a seed with many digits;
 - samples: the indices a ``--log-every N`` log keeps, listed by a set comprehension, and
   the sample count of a real run;
 - memory: the bytes a real kept run holds, counted from its own arrays (the loop's table,
@@ -38,37 +39,39 @@ BASE = "paper_C1_manipulator_seed"  # + digits + ".rrd"
 
 
 def _long(total: int, last: str = "1") -> Scenario:
-    """The manipulator with a seed of as many digits as make the plain name ``total``
+    """The manipulator with a seed of as many digits as make the exact name ``total``
     characters long (the seed is the only option, so the name is BASE + digits + .rrd)."""
     digits = total - len(BASE) - len(".rrd")
     return Scenario(plant="manipulator", seed=int("9" * (digits - 1) + last))
 
 
-@pytest.mark.parametrize("total", [199, 200])
-def test_a_name_of_up_to_200_characters_is_kept_whole(total: int) -> None:
+@pytest.mark.parametrize("total", [79, 80])
+def test_a_name_of_up_to_80_characters_is_kept_whole(total: int) -> None:
     sc = _long(total)
     name = default_recording(sc).name
     assert name == f"{BASE}{sc.seed}.rrd"
     assert len(name) == total
 
 
-@pytest.mark.parametrize("total", [201, 260, 900])
-def test_a_longer_name_keeps_160_characters_and_the_hash_of_the_whole(total: int) -> None:
+@pytest.mark.parametrize("total", [81, 100, 101, 260, 900])
+def test_a_longer_name_is_its_readable_head_and_the_digest_of_the_whole(total: int) -> None:
+    """The seed's token (longer than 12 characters) is left to the digest: the name is
+    paper_<case>_<plant>_h + 10 hex digits of the SHA-256 of the whole exact name."""
     sc = _long(total)
     whole = f"{BASE}{sc.seed}.rrd"
     assert len(whole) == total
     name = default_recording(sc).name
-    want = whole[:160] + "_h" + hashlib.sha256(whole.encode()).hexdigest()[:16] + ".rrd"
+    want = "paper_C1_manipulator_h" + hashlib.sha256(whole.encode()).hexdigest()[:10] + ".rrd"
     assert name == want
-    assert len(name) == 182 <= 200
+    assert len(name) == 36 <= 80
 
 
 def test_long_names_that_differ_only_past_the_cut_differ() -> None:
-    """Two seeds equal in their first 600 digits: the kept 160 characters agree, the hash of
-    the whole tells them apart."""
+    """Two seeds equal in their first 600 digits: the readable heads agree, the digest of the
+    whole tells them apart."""
     a, b = _long(700, "1"), _long(700, "2")
     na, nb = default_recording(a).name, default_recording(b).name
-    assert na[:160] == nb[:160] and na != nb
+    assert na[:-15] == nb[:-15] and na != nb
     assert default_recording(a).parent.name == "runs"
 
 
