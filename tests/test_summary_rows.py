@@ -94,6 +94,9 @@ def test_each_quantity_has_one_row() -> None:
     assert labels["largest |Chat|_F"] == 1
     assert [k for k, c in labels.items() if c > 1] == []
     assert dict(_rows(summary(_result(meta))))["largest |Chat|_F"] == "2"
+    exact = Counter(k for k, _ in _rows(summary(_result({"faults": ["motor1:off@0.1"],
+                                                         "fault_mode": "known"}))))
+    assert exact["largest |Chat|_F"] == 1  # exact sensing: the fault rows' figure, once
 
 
 @pytest.mark.parametrize("faults", [[], ["motor1:off@0.1"]])

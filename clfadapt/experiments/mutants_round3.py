@@ -29,6 +29,7 @@ _R3LAW = (_T + "test_r3_law.py", _T + "test_law.py")
 _R3SUP = (_T + "test_r3_supervisor.py",)
 _R3RUN = (_T + "test_r3_run.py",)
 _R3EST = (_T + "test_r3_estimator.py",)
+_ROWS = (_T + "test_summary_rows.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -430,4 +431,20 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,",
      "        ctrl.detector = noisy_detector(stage.kalman, det.N, det.coulomb,", _R3EST,
      "the detector's noise terms and spread from the controller's filter, not its residual's"),
+    # == issue 26: summary rows that say what they are ======================================
+    ("r26-motor-peak-signed", _C + "io/metrics.py",
+     "self.tau_max = _nanmax(self.tau_max, float(np.max(np.abs(tau))))",
+     "self.tau_max = _nanmax(self.tau_max, float(np.max(tau)))", _ROWS,
+     "the largest motor torque of the signed torques (a negative peak missed)"),
+    ("r26-tracking-settles", _C + "io/summary.py",
+     '    return bool(res.meta.get("reference"))\n', "    return False\n", _ROWS,
+     "a tracking run prints its settling rows again"),
+    ("r26-view-bare-rerun", _C + "io/outputs.py",
+     'shlex.join([sys.executable or "python", "-m", "rerun", show(path)])',
+     'shlex.join(["rerun", show(path)])', _ROWS,
+     "the view command a bare rerun, found only with the venv activated"),
+    ("r26-chat-row-lost", _C + "io/summary.py",
+     '            or "faults" in meta):  # one row, also for the runs with fault rows\n',
+     "            ):\n", _ROWS,
+     "a run with faults and exact sensing loses its Chat row (it moved from the fault rows)"),
 )
