@@ -29,6 +29,7 @@ _R3LAW = (_T + "test_r3_law.py", _T + "test_law.py")
 _R3SUP = (_T + "test_r3_supervisor.py",)
 _R3RUN = (_T + "test_r3_run.py",)
 _R3EST = (_T + "test_r3_estimator.py",)
+_ROWS = (_T + "test_summary_rows.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -335,18 +336,18 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "the detector and the rule are never told which motors are already out"),
     # == issue 28: the run layer: long names, the preflight's estimates, exit codes ==========
     ("r3t-name-at-limit-cut", _C + "run/names.py",
-     "    if len(name) > MAX_NAME:\n", "    if len(name) >= MAX_NAME:\n", _R3RUN,
-     "a name of exactly 200 characters is cut and hashed"),
+     "    if len(name) <= MAX_NAME:\n", "    if len(name) < MAX_NAME:\n", _R3RUN,
+     "a name of exactly 80 characters is shortened and hashed"),
     ("r3t-name-hash-of-kept", _C + "run/names.py",
-     'name = f"{name[:_KEEP]}_h{_hash(name, 16)}.rrd"',
-     'name = f"{name[:_KEEP]}_h{_hash(name[:_KEEP], 16)}.rrd"', _R3RUN,
-     "a long name's hash of its kept 160 characters: names differing past them collide"),
-    ("r3t-name-keep-150", _C + "run/names.py",
-     "_KEEP = 160 ", "_KEEP = 150 ", _R3RUN,
-     "a long name keeps 150 characters, not the 160 the docstring states"),
-    ("r3t-name-limit-255", _C + "run/names.py",
-     "MAX_NAME = 200 ", "MAX_NAME = 255 ", _R3RUN,
-     "names up to 255 characters kept whole (the 200 the docstring promises exceeded)"),
+     'tail = f"_h{_hash(name, DIGEST)}.rrd"',
+     'tail = f"_h{_hash(name[:MAX_NAME], DIGEST)}.rrd"', _R3RUN,
+     "a long name's digest of its first 80 characters: names differing past them collide"),
+    ("r3t-name-digest-8", _C + "run/names.py",
+     "DIGEST = 10 ", "DIGEST = 8 ", _R3RUN,
+     "a long name's digest of 8 hex digits, not the 10 the docstring states"),
+    ("r3t-name-limit-100", _C + "run/names.py",
+     "MAX_NAME = 80 ", "MAX_NAME = 100 ", _R3RUN,
+     "names up to 100 characters kept whole (the 80 the docstring promises exceeded)"),
     ("r3t-logged-last-always", _C + "run/preflight.py",
      "    return n if every <= 1 else -(-n // every) + (1 if (n - 1) % every else 0)",
      "    return n if every <= 1 else -(-n // every) + 1", _R3RUN,
@@ -430,4 +431,20 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,",
      "        ctrl.detector = noisy_detector(stage.kalman, det.N, det.coulomb,", _R3EST,
      "the detector's noise terms and spread from the controller's filter, not its residual's"),
+    # == issue 26: summary rows that say what they are ======================================
+    ("r26-motor-peak-signed", _C + "io/metrics.py",
+     "self.tau_max = _nanmax(self.tau_max, float(np.max(np.abs(tau))))",
+     "self.tau_max = _nanmax(self.tau_max, float(np.max(tau)))", _ROWS,
+     "the largest motor torque of the signed torques (a negative peak missed)"),
+    ("r26-tracking-settles", _C + "io/summary.py",
+     '    return bool(res.meta.get("reference"))\n', "    return False\n", _ROWS,
+     "a tracking run prints its settling rows again"),
+    ("r26-view-bare-rerun", _C + "io/outputs.py",
+     'shlex.join([sys.executable or "python", "-m", "rerun", show(path)])',
+     'shlex.join(["rerun", show(path)])', _ROWS,
+     "the view command a bare rerun, found only with the venv activated"),
+    ("r26-chat-row-lost", _C + "io/summary.py",
+     '            or "faults" in meta):  # one row, also for the runs with fault rows\n',
+     "            ):\n", _ROWS,
+     "a run with faults and exact sensing loses its Chat row (it moved from the fault rows)"),
 )
