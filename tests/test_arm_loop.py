@@ -162,11 +162,23 @@ def test_payload_is_felt_by_the_plant_only(arm7) -> None:
 
 
 def test_encoder_quantises_what_the_controller_sees(arm7) -> None:
-    """A coarse encoder (256 counts) makes the start error the quantised pose's."""
+    """A coarse encoder (256 counts) makes the measured start error the quantised pose's;
+    the logged x is the true error, the same in both runs at t = 0."""
     a = simulate_arm(arm7, ArmSettings(duration=0.01))
     b = simulate_arm(arm7, ArmSettings(duration=0.01, encoder=(256, 0.005)))
-    assert not np.allclose(a.x[0], b.x[0])
-    np.testing.assert_allclose(a.x[0], b.x[0], atol=0.05)
+    np.testing.assert_array_equal(a.x[0], b.x[0])
+    np.testing.assert_array_equal(a.extras["x_meas"][0], a.x[0])
+    xm = b.extras["x_meas"][0]
+    assert not np.allclose(xm, b.x[0])
+    np.testing.assert_allclose(xm[:3], b.x[0, :3], atol=0.05)
+    # the quantised pose, through the kinematics, by hand
+    import mujoco
+    d = mujoco.MjData(arm7.model)
+    res = 2 * np.pi / 256
+    d.qpos[arm7.qpos_adr] = np.round(arm7.q_start / res) * res
+    mujoco.mj_kinematics(arm7.model, d)
+    target = arm7.ee_point(d)  # the quantised EE point
+    np.testing.assert_allclose(xm[:3], target - (b.extras["x_ref"][0]), atol=1e-12)
 
 
 def test_joint_limit_reached_is_an_event(tmp_path: Path) -> None:
@@ -301,3 +313,25 @@ def test_a_dead_motor_not_told_is_still_commanded_and_delivers_nothing(arm7) -> 
     i = int(np.searchsorted(res.t, 0.5))
     assert np.abs(res.tau[i:, 6]).max() > 0.0  # the law still uses it
     assert np.all(res.extras["force"][i:, 6] == 0.0)
+
+
+def test_the_estimator_on_the_whole_robot(arm7) -> None:
+    """Encoders, 20% model error and a payload: the filter's d^ in the feedforward lowers
+    the tracking error (0.48 -> 0.38 mm measured), and its estimate follows the truth."""
+    base = dict(duration=8.0, reference=parse_reference("circle:0.03,0.5"),
+                encoder=(2 ** 16, 0.005), model_error=0.2, payload=(0.5, 0.0))
+    a = simulate_arm(arm7, ArmSettings(**base))
+    b = simulate_arm(arm7, ArmSettings(**base, estimator=True))
+    h = a.t >= 4.0
+    ra = np.sqrt(np.mean(_err(a)[h] ** 2))
+    rb = np.sqrt(np.mean(_err(b)[h] ** 2))
+    assert b.status == "completed" and rb < ra and rb <= 1e-3
+    est = b.extras["x_est"]
+    # within about two encoder counts at the tool (2 pi / 65536 rad x ~0.6 m = 0.06 mm)
+    assert np.abs(est[h, :3] - b.x[h, :3]).max() < 1.5e-4
+    assert "kalman (p measured" in b.meta["estimator"]
+
+
+def test_the_estimator_needs_a_sensor(arm7) -> None:
+    with pytest.raises(ConfigurationError, match="needs a sensor"):
+        simulate_arm(arm7, ArmSettings(duration=0.1, estimator=True))

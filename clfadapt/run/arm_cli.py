@@ -70,7 +70,6 @@ _NOT_ON_ARMS = {
             "cancelled, not dominated)"),
     "delta": ("--delta", "0,0", "delta is the paper's (x, y) perturbation"),
     "x0": ("--x0", None, "an arm starts at --q0 or its keyframe; use --target-offset"),
-    "estimator": ("--estimator", "none", "the Kalman filter is not yet generalised to arms"),
     "torque_bound": ("--torque-bound", None, "an arm's bound is --torque-limit SHARE of each "
                      "actuator's range"),
     "fault_nan_at": ("--fault-nan-at", None, "not on arms"),
@@ -155,13 +154,19 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
     if args.gamma is not None and not (math.isfinite(args.gamma) and args.gamma > 0.0):
         raise ConfigurationError(f"--gamma must be a positive rate [1/s], got {args.gamma}")
     chat_bound = args.chat_bound if args.adapt_guard == "projection" else None
+    estimator = args.estimator == "kalman"
+    if estimator and enc[0] == 0 and not noise[0] > 0.0:
+        raise ConfigurationError("--estimator kalman needs --noise P,V with P > 0 or "
+                                 "--encoder: with exact measurements the filter has nothing "
+                                 "to filter")
     return ArmSettings(
         duration=float(args.duration), case=case, target_offset=off, reference=ref,
         kappa=float(args.clf_kappa), gamma_rate=1.0 if args.gamma is None else args.gamma,
         robust=args.robust, posture=float(args.posture),
         faults=parse_faults(args.fault, robot.k), fault_mode=args.fault_mode,
         payload=payload, model_error=args.model_error / 100.0, seed=args.seed,
-        noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound)
+        noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
+        estimator=estimator)
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -220,6 +225,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                                     f"(kappa {meta['kappa']:g})"),
         ("status", res.status + (f": {res.message}" if res.message else "")),
     ]
+    if meta.get("estimator"):
+        rows.insert(-1, ("estimator", str(meta["estimator"])))
     if t.size:
         half = t >= 0.5 * t[-1]
         if not tracking:

@@ -130,6 +130,9 @@ class ArmSettings:
             (0: exact), and its velocity then the quantised positions' difference through a
             first-order filter of time constant tau [s] (None: the engine's velocity).
         torque_share: the actuators' limit |u_j| <= torque_share (1: their range).
+        estimator: a Kalman filter (:class:`~clfadapt.taskspace.estimator_nd.KalmanND`)
+            between the sensed task state and the law, whose disturbance estimate d^ the
+            law's feedforward cancels (-Lambda d^); needs noise or an encoder.
         chat_bound: projection guard radius on ||Chat||_F.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
@@ -157,6 +160,7 @@ class ArmSettings:
     noise: tuple[float, float] = (0.0, 0.0)
     encoder: tuple[int, float | None] = (0, None)
     torque_share: float = 1.0
+    estimator: bool = False
     chat_bound: float | None = None
     stop_error: float | None = None
 
@@ -184,6 +188,28 @@ def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
         cm.body_mass[:] *= f
         cm.body_inertia[:] *= f[:, None]
     return cm
+
+
+def _make_estimator(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any:
+    """The filter for the sensors of ``s``, their joint noise seen in task space at the
+    start (:func:`~clfadapt.taskspace.estimator_nd.task_noise`): an encoder's rounding
+    (uniform, std = resolution / sqrt 12) plus the position noise; the velocity is measured
+    only by the Gaussian sensor without an encoder."""
+    from clfadapt.sim.estimator_stage import KALMAN_SETTLE_CONTROL
+    from clfadapt.taskspace.estimator_nd import KalmanND, task_noise
+
+    cpr = int(s.encoder[0])
+    nq, nv = (float(v) for v in s.noise)
+    if not cpr and nq <= 0.0:
+        raise ConfigurationError("the estimator needs a sensor with stated noise (noise or "
+                                 "encoder): with exact measurements run without it")
+    sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
+    Jx = st0.Jx[:, robot.dofs]
+    sp = task_noise(Jx, sq)
+    vel = not cpr and nv > 0.0
+    sv = task_noise(Jx, nv) if vel else 0.0
+    return KalmanND(robot.m, dt, (sp, sv), velocity_measured=vel,
+                    settle=KALMAN_SETTLE_CONTROL)
 
 
 def _attach_payload(pm: mujoco.MjModel, robot: MjcfRobot, kg: float) -> None:
@@ -251,8 +277,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     else:
         gamma = s.gamma
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
+    kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound)
+                         chat_bound=s.chat_bound,
+                         disturbance=None if kf is None else kf.disturbance)
+    a_prev = np.zeros(m)
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
@@ -278,6 +307,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     BPOS = np.zeros((N, len(bids), 3))
     BQ = np.zeros((N, len(bids), 4))
     XR3 = np.zeros((N, 3))
+    XM = np.zeros((N, 2 * m))  # the measured error (X1, X2)
+    XE = np.zeros((N, 2 * m)) if kf is not None else None
     c_hat = np.zeros((m, m))
     eff_true, stuck_true = np.ones(k), np.zeros(k)
     eff_bel = np.ones(k)
@@ -362,8 +393,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             xr = xr + x_start
         else:
             xr, vr, ar = target, np.zeros(m), np.zeros(m)
-        X1 = st.x - xr
-        X2 = st.xd - vr
+        X1m, X2m = st.x - xr, st.xd - vr  # what the sensors say
+        if kf is not None:
+            X1, X2 = kf.step(X1m, X2m, a_prev)
+        else:
+            X1, X2 = X1m, X2m
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
         fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
@@ -381,6 +415,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
             break
+        if kf is not None:  # the model's error acceleration over the coming step
+            Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+            a_prev = np.linalg.solve(st.M, Fc) - ar
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
         u_last = u
@@ -391,7 +428,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
         pd.qfrc_applied[:] = jac3.T @ fh
-        T[i], X[i, :m], X[i, m:] = t, X1, X2
+        T[i], X[i, :m], X[i, m:] = t, x_true[ax] - xr, xdot_true - vr  # the true error
+        XM[i, :m], XM[i, m:] = X1m, X2m
+        if XE is not None:
+            XE[i, :m], XE[i, m:] = X1, X2
         U[i], F[i], CH[i] = u, robot.force_range * u_act, c_hat
         V[i], W[i], A[i], BE[i], SAT[i] = out.V, cw, out.a, out.beta, sat
         EE[i], XR[i], QP[i], CO[i] = x_true, xr, pd.qpos[adr], st.cond
@@ -436,6 +476,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
+            "estimator": None if kf is None else
+            f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
+            f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
             "joint_names": [robot.joint_name(int(j)) for j in robot.joints],
             "wall_s": wall}
     cut = slice(0, n)
@@ -444,7 +487,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         beta=BE[cut], saturated=SAT[cut], c_true=C, status=status, message=message,
         extras={"ee": EE[cut], "x_ref": XR[cut], "qpos": QP[cut], "force": F[cut],
                 "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
-                "body_quat": BQ[cut], "x_ref3": XR3[cut]}, meta=meta)
+                "body_quat": BQ[cut], "x_ref3": XR3[cut], "x_meas": XM[cut],
+                **({} if XE is None else {"x_est": XE[cut]})}, meta=meta)
 
 
 def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_post: np.ndarray,
