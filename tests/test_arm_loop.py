@@ -271,7 +271,8 @@ def test_minjerk3_moves_by_its_offset_and_refusals() -> None:
     np.testing.assert_allclose(x, [0.05, -0.05, 0.1])
     assert np.all(v == 0) and np.all(a == 0)
     h = 1e-6
-    for t in (0.2, 0.5, 0.8):
+    ref = parse_reference_nd("minjerk3:0.05,-0.05,0.1,0.5", 3)  # T != 1: its time scale
+    for t in (0.1, 0.25, 0.4):
         xp, vp, _ = ref.full_nd(t + h)
         xm, vm, _ = ref.full_nd(t - h)
         _, v, a = ref.full_nd(t)
