@@ -56,8 +56,16 @@ class KalmanND:
             raise ConfigurationError(f"the Kalman filter needs dt > 0, got {dt}")
         self.m, self.dt = int(m), float(dt)
         self.noise, self.velocity_measured = (sp, sv), bool(velocity_measured)
-        self.q = (bandwidth_q(self.dt, (sp, sv), self.velocity_measured, settle=settle)
-                  if q is None else float(q))
+        if q is None:
+            # the gain depends on q / sigma_p^2 only (R and Q scale together): the rule is
+            # solved on the noise scaled to sigma_p = 1, away from the search's range limits
+            try:
+                q = sp * sp * bandwidth_q(self.dt, (1.0, sv / sp), self.velocity_measured,
+                                          settle=settle)
+            except np.linalg.LinAlgError:
+                raise ConfigurationError(f"no Kalman filter settles in {settle:g} s at dt = "
+                                         f"{self.dt:g} s") from None
+        self.q = float(q)
         self.gain = steady_gain(self.dt, (sp, sv), self.velocity_measured, self.q)
         self.K = np.asarray(self.gain.K, dtype=float)  # (3, 1 or 2)
         self.reset()
