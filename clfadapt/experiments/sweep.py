@@ -97,6 +97,7 @@ __all__ = [
     "format_summary",
     "make_config",
     "plants",
+    "preflight",
     "print_summary",
     "realism_rates",
     "replay",
@@ -341,6 +342,53 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
             rec["rms_x1_mm"] = _num(scale * f.rms_x1)
             rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
+
+
+PREFLIGHT_CASES = 64  # the cases checked before a sweep starts (:func:`preflight`)
+
+
+def preflight(cfg: Config, seeds: Sequence[int], total: int | None = None) -> None:
+    """What ``sims/paper.py`` checks before a run, on the sweep: the reference path against
+    the workspace (once: every case shares it), then each case's scenario and start (x0
+    reachable, within what MuJoCo keeps), for the cases with these seeds (the first
+    :data:`PREFLIGHT_CASES` of a sweep of ``total`` cases). Returns as soon as one case can
+    start.
+
+    Raises:
+        ConfigurationError: one line, when the shared reference cannot be run, or when none
+            of the cases checked can start (the message of the first one's failure).
+    """
+    from clfadapt.errors import ClfadaptError, ConfigurationError
+    from clfadapt.run.preflight import check_x0
+
+    if not seeds:
+        return
+    view: Any = None
+    if cfg.plant != "ode":  # the reference path is every case's: checked once
+        sc0 = scenario(draw_params(seeds[0], cfg), cfg)
+        view = scenarios.prepare_view(sc0)
+        sc0.check_reference(view=view)
+    first: tuple[int, int, BaseException] | None = None
+    for i, seed in enumerate(seeds):
+        sc = scenario(draw_params(seed, cfg), cfg)
+        if cfg.realism:
+            apply_realism(sc, draw_realism(seed, cfg), seed, cfg.remedies)
+        try:
+            sc.validate()
+            if view is not None:
+                check_x0(sc, view)
+        except ClfadaptError as exc:
+            first = first or (i, seed, exc)
+            continue
+        return
+    assert first is not None
+    i, seed, exc = first
+    text = " ".join(str(exc).split())
+    if len(seeds) == 1:
+        raise ConfigurationError(f"case seed {seed} cannot start: {text}")
+    which = (f"the {len(seeds)} cases" if total in (None, len(seeds))
+             else f"the first {len(seeds)} of {total} cases")
+    raise ConfigurationError(f"none of {which} can start; case {i} (seed {seed}): {text}")
 
 
 def category(rec: dict[str, Any]) -> str:

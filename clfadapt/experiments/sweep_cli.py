@@ -234,9 +234,16 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
         raise ArgError(str(exc)) from None
-    return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
-                                   delta=args.delta, x0_radius=args.x0_radius,
-                                   c_range=args.c_range, gamma=args.gamma, **extra)
+    cfg = sweep.make_config(args.plant, duration=args.duration, dt=args.dt, delta=args.delta,
+                            x0_radius=args.x0_radius, c_range=args.c_range, gamma=args.gamma,
+                            **extra)
+    try:  # what sims/paper.py refuses, before any case runs (each was reported as an error)
+        sweep.preflight(cfg, [args.replay] if args.replay is not None else
+                        sweep.case_seeds(args.seed, min(args.n, sweep.PREFLIGHT_CASES)),
+                        total=None if args.replay is not None else args.n)
+    except ClfadaptError as exc:
+        raise ArgError(" ".join(str(exc).split())) from None
+    return args, cfg
 
 
 def main(argv: Sequence[str] | None = None) -> int:

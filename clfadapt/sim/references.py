@@ -256,7 +256,27 @@ def parse_reference(spec: str | Trajectory | None) -> Trajectory | None:
     for name, v in zip(names, values, strict=True):
         if name in _POSITIVE and not v > 0.0:
             raise ConfigurationError(f"reference {text!r}: {name} must be positive, got {v:g}")
-    return cls(*values)
+    traj = cls(*values)
+    if not math.isfinite(_accel_bound(traj)):  # minjerk T = 1e-300: ZeroDivisionError
+        raise ConfigurationError(f"reference {text!r}: too fast to compute, its acceleration "
+                                 "overflows a float")
+    return traj
+
+
+ACCEL_FACTOR = 50.0  # > (2 pi)^2 + 2 pi 1.875 and > 5.78 (max s''): bounds |xddot_d| / (A f^2)
+
+
+def _accel_bound(traj: Trajectory) -> float:
+    """A bound on every intermediate of :meth:`Trajectory.full` (A f^2 x ACCEL_FACTOR, A and
+    f at least 1): finite, no step of the formulas overflows or divides by zero."""
+    if isinstance(traj, MinJerk):
+        terms = [(max(abs(traj.DX), abs(traj.DY)), 1.0 / traj.T)]
+    elif isinstance(traj, Circle):
+        terms = [(traj.R, traj.F)]
+    else:
+        assert isinstance(traj, Lissajous)
+        terms = [(traj.AX, traj.FX), (traj.AY, traj.FY)]
+    return max(max(1.0, a) * max(1.0, f) * max(1.0, f) * ACCEL_FACTOR for a, f in terms)
 
 
 def check_path(ref: Trajectory | None, duration: float, dt: float, view: Any,

@@ -1,0 +1,105 @@
+"""Issue 27, "nothing lost, round 3": one test per defect found; each failed on the code
+before its fix.
+
+Refusals are one line ``prog: error: ...`` with exit status 2 and nothing written; an option
+that does nothing gets a note; an early Ctrl-C is one line and exit status 130.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "sims" / "paper.py"
+SWEEP = ROOT / "scripts" / "sweep.py"
+PLOT = ROOT / "scripts" / "plot_paper.py"
+COMPARE = ROOT / "scripts" / "compare_controllers.py"
+
+
+def _load(path: Path, name: str) -> types.ModuleType:
+    """A script as a module, for in-process runs."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+paper_cli = _load(PAPER, "paper_cli_r3")
+sweep_cli = _load(SWEEP, "sweep_cli_r3")
+
+
+def _call(main: object, argv: list[str]) -> int:
+    try:
+        return int(main(argv))  # type: ignore[operator]
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def _paper(argv: list[str]) -> int:
+    return _call(paper_cli.main, argv)
+
+
+def _sweep(argv: list[str]) -> int:
+    return _call(sweep_cli.main, argv)
+
+
+def _one_error_line(err: str, prog: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and "Warning" not in err, err
+    assert lines[0].startswith(f"{prog}: error: "), err
+    return lines[0]
+
+
+# ================================================================== item 6
+# A sweep of cases that cannot run exited 0, every case reported as an error.
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--plant", "manipulator", "--reference", "circle:5,1"], "leaves the workspace"),
+    (["--plant", "manipulator", "--reference", "minjerk:0.02,0.01,1e-300"], "too fast"),
+    (["--reference", "minjerk:0.02,0.01,1e-300"], "too fast"),
+    (["--plant", "manipulator", "--x0-radius", "10"], "none of the 3 cases can start"),
+    (["--plant", "manipulator", "--x0-radius", "10", "--n", "100"],
+     "none of the first 64 of 100 cases can start"),
+    (["--plant", "manipulator", "--x0-radius", "10", "--replay", "5"],
+     "case seed 5 cannot start"),
+])
+def test_a_sweep_whose_every_case_cannot_run_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], match: str
+) -> None:
+    """``--reference circle:5,1`` on the manipulator: a ConfigurationError per case, exit 0;
+    sims/paper.py refused the same spec with exit 2."""
+    out = tmp_path / "r.json"
+    assert _sweep(["--n", "3", "--duration", "1", "--no-progress", *args,
+                   "--json", str(out)]) == 2
+    line = _one_error_line(capsys.readouterr().err, "sweep.py")
+    assert match in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_sweep_refuses_with_the_message_of_paper_py(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--plant", "manipulator", "--reference", "circle:5,1", "--duration", "1"]
+    assert _paper([*argv, "--no-record"]) == 2
+    paper = capsys.readouterr().err.split("error: ", 1)[1]
+    assert _sweep([*argv, "--n", "2", "--no-progress"]) == 2
+    assert capsys.readouterr().err.split("error: ", 1)[1] == paper
+
+
+def test_a_sweep_with_some_cases_out_of_reach_still_runs(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The preflight refuses only when no case can start: the others are still errors."""
+    assert _sweep(["--plant", "manipulator", "--x0-radius", "0.3", "--n", "6",
+                   "--duration", "0.2", "--no-progress", "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "error" in out and "SingularConfigurationError" in out
