@@ -49,7 +49,7 @@ def _main(paper: Any, argv: list[str]) -> int:
     (["--adapt-guard", "projection", "--chat-bound", "0"], "--chat-bound must be positive"),
     (["--sigma=-0.1"], "--sigma must be positive"),
     (["--boundary-layer", "0"], "--boundary-layer must be positive"),
-    (["--seed", "x"], "invalid int value"),
+    (["--seed", "x"], "--seed: expected an integer >= 0"),
     (["--adapt-guard", "sigma", "--peer", "pd"], "not a peer's"),
     (["--estimator", "kalman"], "give --noise or --encoder"),
     (["--estimator", "kalman", "--noise", "0,1e-3"], "both noise stds > 0"),

@@ -103,3 +103,67 @@ def test_a_sweep_with_some_cases_out_of_reach_still_runs(
                    "--duration", "0.2", "--no-progress", "--workers", "1"]) == 0
     out = capsys.readouterr().out
     assert "error" in out and "SingularConfigurationError" in out
+
+
+# ================================================================== item 9
+# Tracebacks or internal errors on numbers that were accepted.
+
+def _script(path: Path, *args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--plant", "manipulator", "--seed", "-1", "--noise", "1e-5,1e-3"], "--seed"),
+    (["--plant", "manipulator", "--seed", "-1", "--model-error", "5"], "--seed"),
+    (["--reference", "minjerk:0.02,0.01,1e-300"], "too fast to compute"),
+    (["--plant", "manipulator", "--reference", "minjerk:0.02,0.01,1e-300"], "too fast"),
+    (["--reference", "circle:1,1e200"], "too fast to compute"),
+    (["--plant", "manipulator", "--chat-bound", "1e-300", "--adapt-guard", "projection"],
+     "--chat-bound 1e-300 is too small"),
+    (["--gamma", "inf"], "gamma must be positive and finite"),
+    (["--plant", "manipulator", "--gamma", "inf"], "gamma must be positive and finite"),
+])
+def test_paper_numbers_that_cannot_run_are_one_line(tmp_path: Path, args: list[str],
+                                                    match: str) -> None:
+    """ValueError (numpy's seed), ZeroDivisionError (minjerk T, the projection's
+    <Chat, Gamma Chat>), a RuntimeWarning before the error line (Gamma inf)."""
+    p = _script(PAPER, *args, "--duration", "0.2", "--out", str(tmp_path / "r.rrd"))
+    assert p.returncode == 2, p.stderr
+    assert match in _one_error_line(p.stderr, "paper.py")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_projection_bound_that_still_computes_runs() -> None:
+    p = _script(PAPER, "--plant", "manipulator", "--chat-bound", "1e-150", "--adapt-guard",
+                "projection", "--duration", "0.05", "--no-record")
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_seed_refused_on_an_arm_of_ones_own(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    arm = ROOT / "models" / "arm7" / "arm7.xml"
+    assert _paper(["--model", str(arm), "--ee", "ee", "--seed", "-1", "--model-error", "5",
+                   "--duration", "0.1", "--out", str(tmp_path / "a.rrd")]) == 2
+    assert "--seed" in _one_error_line(capsys.readouterr().err, "paper.py")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("extra", [[], ["--reference", "circle:1,1"]])
+def test_compare_refuses_a_duration_it_cannot_count(tmp_path: Path, extra: list[str]) -> None:
+    """``compare_controllers.py --duration 1e308``: OverflowError; with --reference every
+    run was an error row after the whole tuning."""
+    p = _script(COMPARE, "--duration", "1e308", "--gains", str(tmp_path / "g.json"),
+                "--json", str(tmp_path / "r.json"), *extra)
+    assert p.returncode == 2, p.stderr
+    assert "steps" in _one_error_line(p.stderr, "compare_controllers.py")
+    assert p.stdout == "" and list(tmp_path.iterdir()) == []
+
+
+def test_sweep_refuses_a_c_range_numpy_cannot_draw(capsys: pytest.CaptureFixture[str]) -> None:
+    """``sweep.py --c-range 1e308``: OverflowError "high - low range exceeds valid bounds"."""
+    assert _sweep(["--c-range", "1e308", "--n", "2", "--duration", "0.1",
+                   "--no-progress"]) == 2
+    assert "--c-range" in _one_error_line(capsys.readouterr().err, "sweep.py")

@@ -273,8 +273,7 @@ def default_gains_path(settings: TuneSettings = DEFAULT_TUNING) -> Path:
 def check_request(plants_: list[str], cases: list[str], deltas: list[str], names: list[str],
                   duration: float, dt: float, workers: int) -> None:
     """ConfigurationError (one line) for anything :func:`compare` cannot run."""
-    from clfadapt.run.scenarios import parse_case, parse_delta
-    from clfadapt.sim.buffers import check_timing
+    from clfadapt.run.scenarios import count_steps, parse_case, parse_delta
 
     for what, given in (("plants", plants_), ("cases", cases), ("deltas", deltas),
                         ("controllers", names)):
@@ -290,7 +289,7 @@ def check_request(plants_: list[str], cases: list[str], deltas: list[str], names
     for n in names:
         if n not in PEERS:
             raise ConfigurationError(f"unknown controller {n!r} (choose from {', '.join(PEERS)})")
-    check_timing(duration, dt)
+    count_steps(duration, dt)  # --duration 1e308: OverflowError before
     if type(workers) is not int or workers < 1:
         raise ConfigurationError(f"workers must be an integer >= 1, got {workers!r}")
 

@@ -89,6 +89,10 @@ _nonneg_int = _number(int, "an integer", lambda v: v >= 0, "must be >= 0")
 _positive_float = _number(float, "a number", lambda v: math.isfinite(v) and v > 0,
                           "must be a positive finite number")
 
+# C entries are drawn uniform in [-c, c]: numpy needs the width 2c finite (1e308 overflowed)
+_c_range = _number(float, "a number", lambda v: math.isfinite(2.0 * v) and v > 0,
+                   f"must be a positive number of at most {sys.float_info.max / 2:.4g}")
+
 
 def build_parser() -> Parser:
     p = Parser(prog="sweep.py", description="Monte-Carlo robustness sweep of the CLF adaptive "
@@ -108,7 +112,7 @@ def build_parser() -> Parser:
     radii = ", ".join(f"{pl} {c.x0_radius:g}" for pl, c in per_plant.items())
     p.add_argument("--x0-radius", type=_positive_float, default=None,
                    help=f"largest |x0| (default per plant: {radii})")
-    p.add_argument("--c-range", type=_positive_float, default=20.0,
+    p.add_argument("--c-range", type=_c_range, default=20.0,
                    help="C entries uniform in [-c, c] (20)")
     gammas = ", ".join(f"{pl} {sweep.adaptation_gain(c):g}" for pl, c in per_plant.items())
     p.add_argument("--gamma", type=_positive_float, default=None,

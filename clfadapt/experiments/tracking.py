@@ -34,7 +34,7 @@ from clfadapt.experiments.compare import DEFAULT_TUNING, TuneSettings, tune
 from clfadapt.experiments.workers import WorkerPool
 from clfadapt.io.summary import fmt, markdown_table
 from clfadapt.io.tracking_metrics import tracking_metrics
-from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run
+from clfadapt.run.scenarios import Scenario, count_steps, friction_model, prepare_view, run
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace.baselines import SCALE_RULES
 from clfadapt.taskspace.tracking_peers import TRACKING_PEERS, make_tracking_peer
@@ -141,6 +141,7 @@ def compare_tracking(references: list[str], plants_: list[str], cases: list[str]
         if n not in TRACKING_PEERS:
             raise ConfigurationError(
                 f"controller {n!r} has no tracking form (choose from {', '.join(TRACKING_PEERS)})")
+    count_steps(duration, dt)  # --duration 1e308: every run an error, after the tuning
     for ref in references:
         if parse_reference(ref) is None:
             raise ConfigurationError("the tracking comparison needs references other than point")

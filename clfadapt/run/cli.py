@@ -61,6 +61,17 @@ def _count(text: str) -> int:
     return v
 
 
+def _seed(text: str) -> int:
+    """``--seed``: an integer >= 0 (numpy's seeds; -1 was a ValueError traceback)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(description="The paper's section-4 example, headless.", allow_abbrev=False)
     p.add_argument("--case", default="C1", help="C1, C2 or all (default C1)")
@@ -131,7 +142,7 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", default=None, metavar="P,V",
                    help="Gaussian noise, std P [m] on X1 and V [m/s] on X2, in what the "
                         "controller sees (engine plants)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=_seed, default=0, metavar="S",
                    help="seed of the noise and of the model error (default 0)")
     p.add_argument("--encoder", default=None, metavar="CPR[,TAU]",
                    help="encoders of CPR counts/rev on the active joints; velocity from "

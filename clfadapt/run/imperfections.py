@@ -21,12 +21,15 @@ Noise, encoders, payload and model error need an engine plant (``mujoco`` or
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 from clfadapt.errors import ConfigurationError
 
 __all__ = ["active", "engine_stages", "guard_controller", "parse_encoder", "parse_noise",
            "validate"]
+
+FLOAT_MIN = sys.float_info.min  # the smallest normal float
 
 
 def parse_noise(text: str) -> tuple[float, float]:
@@ -101,6 +104,12 @@ def validate(sc: Any) -> None:
         v = getattr(sc, name)
         if not (math.isfinite(v) and v > 0.0):
             raise ConfigurationError(f"--{name.replace('_', '-')} must be positive, got {v:g}")
+    if isinstance(sc.seed, bool) or not hasattr(sc.seed, "__index__") or sc.seed < 0:
+        raise ConfigurationError(f"--seed must be an integer >= 0, got {sc.seed!r}")
+    if sc.adapt_guard == "projection" and not (  # <Chat, Gamma Chat> at the ball: > 0
+            sc.chat_bound * sc.chat_bound * min(1.0, sc.adaptation_gain()) >= FLOAT_MIN):
+        raise ConfigurationError(f"--chat-bound {sc.chat_bound:g} is too small for the "
+                                 "projection: ||Chat||_F^2 Gamma underflows a float")
     if sc.deadzone is not None and not (math.isfinite(sc.deadzone) and sc.deadzone > 0.0):
         raise ConfigurationError(f"--deadzone must be positive, got {sc.deadzone:g}")
     if (sc.adapt_guard == "deadzone" and sc.deadzone is None and sc.noise is None

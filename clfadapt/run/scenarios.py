@@ -180,8 +180,8 @@ class Scenario:
                 f"unknown plant {self.plant!r} (choose from {', '.join(plants())})"
             )
         count_steps(self.duration, self.dt)
-        if self.gamma is not None and not self.gamma > 0:
-            raise ConfigurationError(f"gamma must be positive, got {self.gamma}")
+        if self.gamma is not None and not (np.isfinite(self.gamma) and self.gamma > 0):
+            raise ConfigurationError(f"gamma must be positive and finite, got {self.gamma}")
         TorqueBound.parse(self.torque_bound)
         fault_runs.validate(self)
         self.reference_profile()
