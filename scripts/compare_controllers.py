@@ -36,26 +36,39 @@ cache and ``--tune-on`` do not apply there.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import json
-import sys
-from pathlib import Path
-from typing import NoReturn
+import os
+import signal
 
-from clfadapt.errors import ClfadaptError
-from clfadapt.experiments.compare import (
+
+def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing: one line
+    os.write(2, b"compare_controllers.py: interrupted\n")
+    os._exit(130)
+
+
+signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import NoReturn  # noqa: E402
+
+from clfadapt.errors import ClfadaptError  # noqa: E402
+from clfadapt.experiments.compare import (  # noqa: E402
     DEFAULT_DELTAS,
     check_request,
     compare,
     default_gains_path,
 )
-from clfadapt.experiments.sweep import default_workers
-from clfadapt.io import signals
-from clfadapt.io.cli import join_negative_values
-from clfadapt.io.outputs import check_cli, claim, write_text
-from clfadapt.run.scenarios import plants
-from clfadapt.taskspace.baselines import PEERS
+from clfadapt.experiments.sweep import default_workers  # noqa: E402
+from clfadapt.io import signals  # noqa: E402
+from clfadapt.io.cli import join_negative_values  # noqa: E402
+from clfadapt.io.outputs import check_cli, claim, write_text  # noqa: E402
+from clfadapt.run.scenarios import plants  # noqa: E402
+from clfadapt.taskspace.baselines import PEERS  # noqa: E402
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # run_as_script says it from here
 
 PROG = "compare_controllers.py"
 
@@ -164,5 +177,16 @@ def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
+def run_as_script() -> None:
+    """The script's entry point: :func:`main`; a Ctrl-C before its handlers are up (the
+    parsing, the checks, the imports they make) is one line and exit status 130."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted\n")
+        code = 130
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run_as_script()

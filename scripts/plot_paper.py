@@ -21,15 +21,28 @@ plotted) or when matplotlib is missing. The figure code lives in :mod:`clfadapt.
 
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
-from typing import NoReturn
+import os
+import signal
 
-import numpy as np
 
-from clfadapt.io.plots import DPI_MAX, DPI_MIN, MISSING_MPL, plot_inputs, use_agg
-from clfadapt.io.plots import parse_c_true as _parse_c_true
+def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing: one line
+    os.write(2, b"plot_paper: interrupted\n")
+    os._exit(130)
+
+
+signal.signal(signal.SIGINT, _interrupted)  # before the imports (numpy, then matplotlib)
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import NoReturn  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from clfadapt.io.plots import DPI_MAX, DPI_MIN, MISSING_MPL, plot_inputs, use_agg  # noqa: E402
+from clfadapt.io.plots import parse_c_true as _parse_c_true  # noqa: E402
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # run_as_script says it from here
 
 
 def parse_c_true(text: str) -> np.ndarray:
@@ -77,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="replace an existing figure that is not a PNG")
     args = parser.parse_args(argv)
     try:
-        use_agg()
+        use_agg()  # imports matplotlib
     except ImportError:
         print(MISSING_MPL, file=sys.stderr)
         return 2
@@ -89,5 +102,16 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run_as_script() -> None:
+    """The script's entry point: :func:`main`; a Ctrl-C outside the plotting (the parsing,
+    matplotlib's import) is one line and exit status 130 too."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        sys.stderr.write("plot_paper: interrupted\n")
+        code = 130
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run_as_script()

@@ -8,6 +8,15 @@
 """
 
 import os
+import signal
+
+
+def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing: one line
+    os.write(2, b"sweep.py: interrupted\n")
+    os._exit(130)
+
+
+signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
 
 # Scalar loops and 2x2 algebra: BLAS threads only compete with the workers (before numpy loads)
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -19,6 +28,8 @@ from clfadapt.experiments.sweep_cli import (  # noqa: E402
     parse_args,
     run_as_script,
 )
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # run_as_script says it from here
 
 __all__ = ["build_parser", "main", "parse_args"]
 

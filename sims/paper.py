@@ -6,7 +6,20 @@
         --duration S --dt S --npz PATH --out PATH.rrd   (``--help`` lists every option)
 """
 
-from clfadapt.run.cli import build_parser, main, run_as_script
+import os
+import signal
+
+
+def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing: one line
+    os.write(2, b"paper.py: interrupted\n")
+    os._exit(130)
+
+
+signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
+
+from clfadapt.run.cli import build_parser, main, run_as_script  # noqa: E402
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # run_as_script says it from here
 
 __all__ = ["build_parser", "main"]
 

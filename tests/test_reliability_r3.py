@@ -167,3 +167,61 @@ def test_sweep_refuses_a_c_range_numpy_cannot_draw(capsys: pytest.CaptureFixture
     assert _sweep(["--c-range", "1e308", "--n", "2", "--duration", "0.1",
                    "--no-progress"]) == 2
     assert "--c-range" in _one_error_line(capsys.readouterr().err, "sweep.py")
+
+
+# ================================================================== item 11
+# Ctrl-C in the first 0.3 s printed a 16-82 line KeyboardInterrupt traceback (the imports).
+
+def _big_npz(path: Path) -> Path:
+    import numpy as np
+
+    n = 20_001
+    t = np.linspace(0.0, 20.0, n)
+    x = np.zeros((n, 4))
+    x[:, 0] = np.exp(-t)
+    np.savez(path, t=t, x=x, c_hat=np.zeros((n, 2, 2)), c_true=np.eye(2))
+    return path
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.2, 0.3])
+@pytest.mark.parametrize("script", ["paper", "sweep", "compare", "plot"])
+def test_an_early_ctrl_c_is_one_line(tmp_path: Path, script: str, delay: float) -> None:
+    prog, args = {
+        "paper": (PAPER, ["--duration", "60", "--no-record"]),
+        "sweep": (SWEEP, ["--n", "500", "--no-progress"]),
+        "compare": (COMPARE, ["--gains", str(tmp_path / "g.json")]),
+        "plot": (PLOT, [str(_big_npz(tmp_path / "in.npz")), "--out", str(tmp_path / "o")]),
+    }[script]
+    p = subprocess.Popen([sys.executable, str(prog), *args], cwd=ROOT, text=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln and "no true C" not in ln]
+    assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("script", ["sweep", "compare", "plot"])
+def test_a_ctrl_c_before_the_handlers_is_one_line(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], script: str
+) -> None:
+    """After the imports and before the run's handlers (the parsing, the preflight)."""
+    mod = {"sweep": sweep_cli, "compare": _load(COMPARE, "compare_r3"),
+           "plot": _load(PLOT, "plot_r3")}[script]
+    target = sys.modules["clfadapt.experiments.sweep_cli"] if script == "sweep" else mod
+
+    def interrupted() -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(target, "main", interrupted)
+    with pytest.raises(SystemExit) as exc:
+        mod.run_as_script()
+    assert exc.value.code == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err

@@ -276,8 +276,13 @@ def run_as_script() -> NoReturn:
     """``scripts/sweep.py``'s entry point: :func:`main`, then an exit that does not wait for
     Dask. Interrupted on a Dask engine, its workers are killed and the table saved already;
     Dask's exit handlers then took 2-3 s more (closing the gone cluster, joining its
-    threads), so the process ends with ``os._exit`` once its output is flushed."""
-    code = main()
+    threads), so the process ends with ``os._exit`` once its output is flushed. A Ctrl-C
+    before the handlers are up (the parsing, the preflight's model) is one line, 130."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        print("sweep.py: interrupted", file=sys.stderr)
+        code = 130
     if code in (129, 130, 143) and "distributed" in sys.modules:
         sys.stdout.flush()
         sys.stderr.flush()
