@@ -225,3 +225,40 @@ def test_a_ctrl_c_before_the_handlers_is_one_line(
     assert exc.value.code == 130
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err
+
+
+# ================================================================== item 4
+# ``sweep.py --n 1000000000000`` was accepted: 8.7 MB/s more memory, nothing printed.
+
+def _limited() -> None:
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
+
+
+@pytest.mark.parametrize("extra", [[], ["--parquet", "t.parquet"], ["--bench-workers", "1,2"]])
+def test_a_sweep_too_big_for_memory_is_refused_before_allocating(
+        tmp_path: Path, extra: list[str]) -> None:
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, str(SWEEP), "--n", "1000000000000",
+                            "--no-progress", *extra], capture_output=True, text=True,
+                           timeout=60, cwd=tmp_path, preexec_fn=_limited,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+    except subprocess.TimeoutExpired:
+        pytest.fail("still running after 60 s")
+    assert p.returncode == 2, p.stderr[-2000:]
+    line = _one_error_line(p.stderr, "sweep.py")
+    assert "--n 1000000000000" in line and "memory" in line and "use --n" in line
+    assert time.perf_counter() - t0 < 30 and list(tmp_path.iterdir()) == []
+
+
+def test_the_size_check_uses_the_available_memory(monkeypatch: pytest.MonkeyPatch) -> None:
+    import clfadapt.io.memory as memory
+    from clfadapt.errors import ConfigurationError
+    from clfadapt.experiments import sweep as S
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 1e9)
+    S.check_size(100_000)  # 600 MB of 1 GB
+    with pytest.raises(ConfigurationError, match=r"use --n 150000 or less"):
+        S.check_size(200_000)

@@ -87,6 +87,7 @@ __all__ = [
     "case_seed",
     "case_seeds",
     "category",
+    "check_size",
     "config_dict",
     "default_radius",
     "default_workers",
@@ -342,6 +343,29 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
             rec["rms_x1_mm"] = _num(scale * f.rms_x1)
             rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
+
+
+CASE_BYTES = 6000.0  # [B] kept per case: its record (measured 3.0-3.7 kB with the realism
+# knobs), its seed and its share of the summary, the table and the queued tasks
+MEMORY_MARGIN = 0.9  # a sweep may plan on this share of the available memory
+
+
+def check_size(n: int) -> None:
+    """ConfigurationError (one line) when the records of ``n`` cases, all kept until the
+    report, cannot fit in the available memory: checked before anything is allocated
+    (``--n 1000000000000`` grew by 8.7 MB/s, to 5 GB in 10 minutes, before any case ran)."""
+    from clfadapt.errors import ConfigurationError
+    from clfadapt.io.memory import available_bytes
+    from clfadapt.io.outputs import fmt_bytes
+
+    avail = available_bytes()
+    need = n * CASE_BYTES
+    if avail is not None and need > MEMORY_MARGIN * avail:
+        most = int(MEMORY_MARGIN * avail // CASE_BYTES)
+        raise ConfigurationError(f"--n {n}: the sweep keeps every case's record, about "
+                                 f"{fmt_bytes(need)} of memory, and {fmt_bytes(avail)} is "
+                                 f"available; use --n {most} or less (several sweeps of "
+                                 "other --seed values for more cases)")
 
 
 PREFLIGHT_CASES = 64  # the cases checked before a sweep starts (:func:`preflight`)

@@ -33,7 +33,9 @@ the success rate; with --bench-workers, 1 if the runs differ), 2 on bad argument
 stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
 any case runs, --resume on a table from other settings or one that lost columns, a scheduler
 that does not answer within --scheduler-timeout (3 s), an existing output that is not what
-sweep.py writes, unless --force), 130 / 143 / 129 when interrupted by
+sweep.py writes, unless --force; an --n whose records would not fit in the available memory;
+a sweep none of whose first 64 cases can start, with the message sims/paper.py gives),
+130 / 143 / 129 when interrupted by
 Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
 capped there, with a note.
 """
@@ -185,6 +187,11 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if steps > MAX_STEPS:
         raise ArgError(f"--duration {args.duration:g} at --dt {args.dt:g} is "
                        f"{args.duration / args.dt:.3g} steps, more than a run can count")
+    if args.replay is None:
+        try:  # before the seeds or the records are allocated
+            sweep.check_size(args.n)
+        except ClfadaptError as exc:
+            raise ArgError(str(exc)) from None
     if args.npz is not None and args.replay is None:
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
