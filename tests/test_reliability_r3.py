@@ -8,6 +8,7 @@ that does nothing gets a note; an early Ctrl-C is one line and exit status 130.
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import signal
 import subprocess
@@ -262,3 +263,83 @@ def test_the_size_check_uses_the_available_memory(monkeypatch: pytest.MonkeyPatc
     S.check_size(100_000)  # 600 MB of 1 GB
     with pytest.raises(ConfigurationError, match=r"use --n 150000 or less"):
         S.check_size(200_000)
+
+
+# ================================================================== items 5 and 10
+# ``--resume`` dropped columns; a resumed table with a null seed was a traceback.
+
+def _reference_table(tmp_path: Path) -> tuple[Path, list[str]]:
+    table = tmp_path / "t.parquet"
+    args = ["--n", "3", "--duration", "1", "--workers", "1", "--no-progress",
+            "--reference", "circle:1,1", "--parquet", str(table)]
+    assert _sweep(args) == 0
+    return table, args
+
+
+def test_resume_refuses_a_table_that_lost_the_reference_columns(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The resumed table lacked rms_x1_mm, max_x1_mm and settle_x1_2pct_s for every row, the
+    new ones included (36 columns became 33), with exit 0."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    table, args = _reference_table(tmp_path)
+    full = pq.read_table(table)
+    assert full.num_columns == 36
+    lost = ["rms_x1_mm", "max_x1_mm", "settle_x1_2pct_s"]
+    part = full.drop(lost).slice(0, 2).replace_schema_metadata(full.schema.metadata)
+    pq.write_table(part, table)
+    before = table.read_bytes()
+    capsys.readouterr()
+    assert _sweep([*args, "--resume"]) == 2
+    line = _one_error_line(capsys.readouterr().err, "sweep.py")
+    assert all(c in line for c in lost) and table.read_bytes() == before
+
+
+def test_resume_keeps_every_column(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    table, args = _reference_table(tmp_path)
+    full = pq.read_table(table)
+    pq.write_table(full.slice(0, 1).replace_schema_metadata(full.schema.metadata), table)
+    assert _sweep([*args, "--resume"]) == 0
+    again = pq.read_table(table)
+    assert again.schema == full.schema and str(again.to_pydict()) == str(full.to_pydict())
+
+
+def test_a_first_case_that_raised_keeps_the_reference_columns() -> None:
+    """The optional columns came from the first row: a case that raised (no figures of the
+    position) dropped them for every row."""
+    pytest.importorskip("pyarrow")
+    from clfadapt.experiments import sweep as S
+    from clfadapt.experiments import sweep_table as ST
+
+    cfg = S.make_config("ode", duration=0.2, reference="circle:1,1")
+    good, _ = S.simulate_case(1, S.case_seed(0, 1), cfg)
+    bad = {**good, "index": 0, "seed": S.case_seed(0, 0), "status": "error",
+           "message": "boom", "settled": False}
+    for k in ("rms_x1_mm", "max_x1_mm", "settle_x1_2pct_s"):
+        del bad[k]
+    table = ST.to_table([good, bad], ST.settings(cfg, 2, 0, "single"))
+    cols = table.to_pydict()
+    assert cols["rms_x1_mm"][1] == good["rms_x1_mm"]
+    assert math.isnan(cols["rms_x1_mm"][0])  # the case that raised
+
+
+@pytest.mark.parametrize("col", ["seed", "index", "status"])
+def test_resume_refuses_a_table_with_a_null_key(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], col: str) -> None:
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+    table = tmp_path / "t.parquet"
+    args = ["--n", "2", "--duration", "0.1", "--workers", "1", "--no-progress",
+            "--parquet", str(table)]
+    assert _sweep(args) == 0
+    full = pq.read_table(table)
+    i = full.schema.get_field_index(col)
+    values = full.column(col).to_pylist()
+    values[0] = None
+    pq.write_table(full.set_column(i, full.schema.field(col),
+                                   pa.array(values, full.schema.field(col).type)), table)
+    before = table.read_bytes()
+    capsys.readouterr()
+    assert _sweep([*args, "--resume"]) == 2
+    line = _one_error_line(capsys.readouterr().err, "sweep.py")
+    assert f"without a {col}" in line and table.read_bytes() == before

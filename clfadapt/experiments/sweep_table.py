@@ -34,8 +34,8 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
-__all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "read_table",
-           "resume_records", "settings", "to_table", "write_table"]
+__all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "optional_columns",
+           "read_table", "resume_records", "settings", "to_table", "write_table"]
 
 META_KEY = b"clfadapt.sweep"
 OPTIONAL = ("settle_x1_2pct_s", "rms_x1_mm", "max_x1_mm")  # realism / --reference sweeps
@@ -51,6 +51,18 @@ def settings(cfg: sweep.Config, n: int, seed: int, loop: str) -> dict[str, Any]:
     """What makes two runs of a sweep the same: a table is resumed only under these."""
     return {"format": FORMAT, "config": sweep.config_dict(cfg), "seed": int(seed), "n": int(n),
             "loop": loop}
+
+
+def optional_columns(meta: dict[str, Any]) -> tuple[str, ...]:
+    """The columns of :data:`OPTIONAL` a table of these settings has, as
+    :func:`~clfadapt.experiments.sweep.simulate_case` gives them: all three with a
+    ``--reference``, ``settle_x1_2pct_s`` alone with realism. From the settings, not from the
+    rows: a first row without them (a case that raised, a resumed table that lost them)
+    dropped them for every row."""
+    cfg = meta.get("config") or {}
+    if cfg.get("reference", "point") != "point":
+        return OPTIONAL
+    return ("settle_x1_2pct_s",) if cfg.get("realism") else ()
 
 
 def check_path(path: Path) -> None:
@@ -98,13 +110,17 @@ def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
     """The records (any order) as a pyarrow Table, sorted by index, with ``meta`` attached."""
     import pyarrow as pa
 
+    optional = optional_columns(meta)
     rows = [_row(r) for r in sorted(records, key=lambda r: r["index"])]
+    for row in rows:  # a case that raised has no figures of the position: NaN
+        for k in optional:
+            row.setdefault(k, _NAN)
     fields = [pa.field("index", pa.int64()), pa.field("seed", pa.int64())]
     fields += [pa.field(k, pa.string() if k == "delta_kind" else pa.float64()) for k in PARAMS]
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
                pa.field("settled", pa.bool_())]
     fields += [pa.field(k, pa.float64()) for k in METRICS]
-    fields += [pa.field(k, pa.float64()) for k in OPTIONAL if rows and k in rows[0]]
+    fields += [pa.field(k, pa.float64()) for k in optional]
     schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
     cols = {f.name: [r[f.name] for r in rows] for f in fields}
     return pa.Table.from_pydict(cols, schema=schema)
@@ -187,6 +203,12 @@ def resume_records(path: Path, meta: dict[str, Any]) -> list[dict[str, Any]]:
         raise ConfigurationError(f"--resume: {path} lacks the column{'s' * (len(missing) > 1)} "
                                  f"{', '.join(missing)}; it cannot be resumed (remove it, or "
                                  "write to another --parquet)")
+    for col in ("index", "seed", "status", "settled", "delta_kind"):
+        nulls = table.column(col).null_count
+        if nulls:
+            raise ConfigurationError(f"--resume: {path} has {nulls} row"
+                                     f"{'s' * (nulls > 1)} without a {col}; it cannot be "
+                                     "resumed (remove it, or write to another --parquet)")
     recs = from_table(table)
     seeds = sweep.case_seeds(meta["seed"], meta["n"])
     seen: set[int] = set()
