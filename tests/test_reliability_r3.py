@@ -343,3 +343,75 @@ def test_resume_refuses_a_table_with_a_null_key(
     assert _sweep([*args, "--resume"]) == 2
     line = _one_error_line(capsys.readouterr().err, "sweep.py")
     assert f"without a {col}" in line and table.read_bytes() == before
+
+
+# ================================================================== item 13
+# Silent no-ops and misleading lines.
+
+@pytest.mark.parametrize(("args", "what"), [
+    (["--plant", "manipulator", "--fault", "motor1:off@99"], "--fault motor1:off@99"),
+    (["--fault-nan-at", "99"], "--fault-nan-at 99"),
+    (["--plant", "manipulator", "--fault", "motor2:gain=0.5@1"], "--fault motor2:gain=0.5@1"),
+])
+def test_a_fault_after_the_end_of_the_run_is_a_note(
+        capsys: pytest.CaptureFixture[str], args: list[str], what: str) -> None:
+    assert _paper([*args, "--duration", "1", "--no-record"]) == 0
+    err = capsys.readouterr().err
+    notes = [ln for ln in err.splitlines() if ln.startswith("paper.py: note: ")]
+    assert len(notes) == 1 and what in notes[0] and "never acts" in notes[0], err
+
+
+def test_a_fault_within_the_run_has_no_note(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _paper(["--plant", "manipulator", "--fault", "motor1:off@0.05",
+                   "--duration", "0.1", "--no-record"]) == 0
+    assert "note" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--rms-window", "0.0001,0.0002"], "holds no sample"),
+    (["--plant", "manipulator", "--fault", "motor1:off@0.5", "--fault", "motor2:off@0.6"],
+     "2 of the 3 motors fail"),
+    (["--plant", "manipulator", "--fault", "motor1:off@0.5", "--fault", "motor2:stuck@0.1",
+      "--fault", "motor3:off@0.2"], "3 of the 3 motors fail"),
+    (["--plant", "mujoco", "--fault", "motor1:off@0.5"], "1 of the 2 motors fail"),
+    (["--plant", "manipulator", "--encoder", "9223372036854775807"], "at most 2**53"),
+])
+def test_runs_that_would_mislead_are_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], match: str
+) -> None:
+    """A nan RMS; faults leaving fewer than two healthy motors under --fault-mode none ran
+    to exit 0 (the README refuses them); 2**63 - 1 counts were "malformed"."""
+    assert _paper([*args, "--duration", "1", "--out", str(tmp_path / "r.rrd")]) == 2
+    assert match in _one_error_line(capsys.readouterr().err, "paper.py")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_window_with_one_sample_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _paper(["--rms-window", "0.0005,0.001", "--duration", "0.1", "--no-record"]) == 0
+    assert "nan" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("plant", ["manipulator", "mujoco"])
+def test_an_rk4_model_on_a_registered_plant_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], plant: str) -> None:
+    """It ran as Euler (mj_step1/mj_step2), without a note: the same final |x| as Euler."""
+    name = {"manipulator": "planar_pm", "mujoco": "paper_plant"}[plant]
+    xml = (ROOT / "models" / name / f"{name}.xml").read_text()
+    assert 'integrator="Euler"' in xml
+    model = tmp_path / f"{name}.xml"
+    model.write_text(xml.replace('integrator="Euler"', 'integrator="RK4"'))
+    assert _paper(["--plant", plant, "--model", str(model), "--duration", "0.1",
+                   "--out", str(tmp_path / "r.rrd")]) == 2
+    line = _one_error_line(capsys.readouterr().err, "paper.py")
+    assert "integrator RK4" in line and "Euler" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == [model.name]
+
+
+@pytest.mark.parametrize("c_true", ["nan,1,2,3", "1,inf,2,3"])
+def test_plot_paper_refuses_a_true_c_that_is_not_finite(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], c_true: str) -> None:
+    plot = _load(PLOT, "plot_r3_c")
+    src = _big_npz(tmp_path / "in.npz")
+    assert _call(plot.main, [str(src), "--out", str(tmp_path / "o"), "--c-true", c_true]) == 2
+    assert "finite" in _one_error_line(capsys.readouterr().err, "plot_paper.py")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.npz"]

@@ -161,6 +161,8 @@ def parse_c_true(text: str) -> np.ndarray:
         raise ValueError(f"--c-true: not numbers: {text!r}") from exc
     if len(vals) != 4:
         raise ValueError(f"--c-true needs 4 numbers c11,c12,c21,c22: {text!r}")
+    if not np.all(np.isfinite(vals)):  # nan was accepted and drawn as nothing
+        raise ValueError(f"--c-true needs 4 finite numbers c11,c12,c21,c22: {text!r}")
     return np.array(vals).reshape(2, 2)
 
 

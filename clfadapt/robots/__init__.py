@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clfadapt.errors import ConfigurationError
+from clfadapt.errors import ConfigurationError, ModelError
 from clfadapt.robots.base import (
     DEFAULT_COND_MAX,
     MODELS_DIR,
@@ -97,7 +97,14 @@ class RobotSpec:
         """A fresh model, data and view (``model_path`` replaces the shipped MJCF)."""
         import mujoco
 
-        model = load_model(model_path or self.xml)
+        path = model_path or self.xml
+        model = load_model(path)
+        if int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4):
+            # mj_step1/mj_step2 integrate an RK4 model by Euler: it ran as Euler, silently
+            raise ModelError(f"{path}: integrator RK4: the {self.name} loop steps the model "
+                             "with mj_step1/mj_step2, which integrate it by Euler; set "
+                             "integrator=\"Euler\" (or run it as your own arm, --ee, whose "
+                             "loop steps RK4)")
         return self.view(model, mujoco.MjData(model))
 
 

@@ -270,6 +270,29 @@ def _note_late_payload(args: argparse.Namespace) -> None:
                          f"({args.duration:g} s); it is never attached\n")
 
 
+def _note_late_faults(args: argparse.Namespace) -> None:
+    """A note for each ``--fault ...@T`` and ``--fault-nan-at T`` at or after the end of the
+    run: it never acts (they did nothing, silently)."""
+    from clfadapt.sim.faults import parse_fault
+
+    if not math.isfinite(args.duration):
+        return
+    late = []
+    for spec in args.fault or ():
+        try:
+            t = parse_fault(spec, k=sys.maxsize).t  # its time only: the motor is checked later
+        except (ClfadaptError, ValueError):
+            continue  # the scenario's check says what is wrong with it
+        late.append((f"--fault {spec}", "the fault would start", t))
+    if args.fault_nan_at is not None:
+        late.append((f"--fault-nan-at {args.fault_nan_at:g}", "the NaN would be injected",
+                     args.fault_nan_at))
+    for what, happens, t in late:
+        if t >= args.duration:
+            sys.stderr.write(f"paper.py: note: {what}: {happens} at t = {t:g} s, after the "
+                             f"run's end ({args.duration:g} s); it never acts\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(join_negative_values(parser, sys.argv[1:] if argv is None
@@ -316,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     except ClfadaptError as exc:
         sys.stderr.write(f"paper.py: error: {exc}\n")
         return EXIT_USAGE
+    _note_late_faults(args)
     code = 0
     with signals.handling(defer=True), contextlib.ExitStack() as locks:
         try:  # a second writer to any of these paths is refused

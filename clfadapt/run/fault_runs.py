@@ -83,11 +83,13 @@ def validate(sc: Scenario) -> None:
                 f"fault mode {mode.value} is a sampled-data supervisor (its detector differences "
                 "the sampled velocity, once per control sample); the ode plant integrates the "
                 "continuous law by RK4: use an engine plant")
-        dead = {f.motor for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0}
-        if k - len(dead) < 2:
-            raise ConfigurationError(
-                f"fault mode {mode.value}: {len(dead)} of the {k} motors fail, the law needs "
-                "two healthy ones (condition (8))")
+    # in every mode (README, "Combinations that are refused"): fault mode none ran two or
+    # three motors off to exit 0
+    dead = {f.motor for f in faults if f.kind is not FaultKind.GAIN or f.gain == 0.0}
+    if k - len(dead) < 2:
+        raise ConfigurationError(
+            f"fault mode {mode.value}: {len(dead)} of the {k} motors fail, the law needs "
+            "two healthy ones (condition (8))")
     if sc.law == BOUNDED_LAW and sc.torque_limit is None:
         raise ConfigurationError("law prop1-bounded needs --torque-limit B [N m]")
 

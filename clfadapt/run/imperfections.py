@@ -30,6 +30,7 @@ __all__ = ["active", "engine_stages", "guard_controller", "parse_encoder", "pars
            "validate"]
 
 FLOAT_MIN = sys.float_info.min  # the smallest normal float
+ENCODER_CPR_MAX = 2**53  # counts per revolution: a float64 holds every count up to there
 
 
 def parse_noise(text: str) -> tuple[float, float]:
@@ -59,15 +60,19 @@ def parse_encoder(text: str) -> tuple[int, float | None]:
     """``CPR`` or ``CPR,TAU`` -> (counts per revolution >= 4, velocity filter [s] or None)."""
     parts = str(text).split(",")
     try:
-        if len(parts) > 2 or float(parts[0]) != int(parts[0]):
+        if len(parts) > 2:
             raise ValueError
-        cpr = int(parts[0])
+        cpr = int(parts[0])  # (a float round trip called 2**63 - 1 "malformed")
         tau = float(parts[1]) if len(parts) == 2 else None
     except ValueError:
         raise ConfigurationError(
             f"malformed --encoder {text!r}: expected CPR (an integer) or CPR,TAU [s]") from None
     if cpr < 4:
         raise ConfigurationError(f"encoder counts per revolution must be >= 4, got {cpr}")
+    if cpr > ENCODER_CPR_MAX:
+        raise ConfigurationError(f"encoder counts per revolution must be at most 2**53 = "
+                                 f"{ENCODER_CPR_MAX} (a float64 counts exactly up to there), "
+                                 f"got {cpr}")
     if tau is not None and not (math.isfinite(tau) and tau >= 0.0):
         raise ConfigurationError(f"encoder velocity filter TAU must be >= 0 s, got {tau:g}")
     return cpr, tau
@@ -144,6 +149,10 @@ def validate(sc: Any) -> None:
         if t0 >= sc.duration:
             raise ConfigurationError(f"--rms-window starts at {t0:g} s, after the run's end "
                                      f"({sc.duration:g} s): it would hold no sample")
+        k0 = math.ceil(t0 / sc.dt - 1e-9)  # the first sample k dt >= T0 (0.0001,0.0002: nan)
+        if k0 * sc.dt > min(t1, sc.duration) + 1e-9 * sc.dt:
+            raise ConfigurationError(f"--rms-window {t0:g},{t1:g} holds no sample of the run "
+                                     f"(one every dt = {sc.dt:g} s): its RMS would be nan")
     if sc.plant == "ode":
         for flag, on in (("--noise", sc.noise is not None), ("--encoder", sc.encoder is not None),
                          ("--estimator", est != "none"),
