@@ -46,6 +46,10 @@ def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing:
 
 
 signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
+# No OpenGL context: `import mujoco` would otherwise start pyGLFW's library probe, a child
+# Python that a Ctrl-C (its process group's) or this process's exit ends with a traceback of
+# its own; nothing here renders. MUJOCO_GL set by the user wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
@@ -60,6 +64,7 @@ from clfadapt.experiments.compare import (  # noqa: E402
     check_request,
     compare,
     default_gains_path,
+    gains_file_problem,
 )
 from clfadapt.experiments.sweep import default_workers  # noqa: E402
 from clfadapt.io import signals  # noqa: E402
@@ -125,6 +130,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if not check_cli(PROG, [("--json", args.json), ("--gains", gains)], force=args.force,
                      lock=False, kinds={"--json": "json", "--gains": "json"}):
+        return 2
+    problem = None if args.force else gains_file_problem(gains)
+    if problem is not None:  # JSON, but not the gains cache: a traceback once read
+        sys.stderr.write(f"{PROG}: error: --gains {gains}: not a gains cache ({problem}); "
+                         "use --force to replace it, or another --gains\n")
         return 2
     cpus = default_workers()
     if args.workers > cpus:

@@ -17,6 +17,10 @@ def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing:
 
 
 signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
+# No OpenGL context: `import mujoco` would otherwise start pyGLFW's library probe, a child
+# Python that a Ctrl-C (its process group's) or this process's exit ends with a traceback of
+# its own; nothing here renders. MUJOCO_GL set by the user wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 # Scalar loops and 2x2 algebra: BLAS threads only compete with the workers (before numpy loads)
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -16,6 +16,10 @@ def _interrupted(signum: int, frame: object) -> None:  # Ctrl-C while importing:
 
 
 signal.signal(signal.SIGINT, _interrupted)  # before the imports (0.3 s of them)
+# No OpenGL context: `import mujoco` would otherwise start pyGLFW's library probe, a child
+# Python that a Ctrl-C (its process group's) or this process's exit ends with a traceback of
+# its own; nothing here renders. MUJOCO_GL set by the user wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 from clfadapt.run.cli import build_parser, main, run_as_script  # noqa: E402
 

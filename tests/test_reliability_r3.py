@@ -415,3 +415,48 @@ def test_plot_paper_refuses_a_true_c_that_is_not_finite(
     assert _call(plot.main, [str(src), "--out", str(tmp_path / "o"), "--c-true", c_true]) == 2
     assert "finite" in _one_error_line(capsys.readouterr().err, "plot_paper.py")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.npz"]
+
+
+# ================================================================== item 10: --gains files
+# A --gains file that is JSON of the wrong shape was a traceback.
+
+def _gains_with(fix: dict[str, object]) -> dict[str, object]:
+    from clfadapt.experiments import compare as CMP
+
+    peer = {"scale": 1.0, "peak": 1.0, "ratio": 1.0, "gains": "g", **fix}
+    return {"fingerprint": CMP.fingerprint(),
+            "plants": {"ode": {"target_peak": 1.0, "peers": {n: peer for n in CMP.TUNED}}}}
+
+
+@pytest.mark.parametrize(("content", "match"), [
+    ([1, 2], "a JSON list"),
+    ({"plants": {"ode": []}}, "plants.ode is not an object"),
+    ("scale", "a JSON str"),
+    (None, ".scale is not a number"),
+])
+def test_compare_refuses_gains_of_the_wrong_shape(tmp_path: Path, content: object,
+                                                  match: str) -> None:
+    import json
+
+    gains = tmp_path / "g.json"
+    text = json.dumps(_gains_with({"scale": "big"}) if content is None else content)
+    gains.write_text(text)
+    p = _script(COMPARE, "--plants", "ode", "--cases", "C1", "--deltas", "0,0",
+                "--duration", "0.1", "--gains", str(gains), timeout=300)
+    assert p.returncode == 2, p.stderr[-3000:]
+    line = _one_error_line(p.stderr, "compare_controllers.py")
+    assert match in line and "--force" in line
+    assert gains.read_text() == text and sorted(tmp_path.iterdir()) == [gains]
+
+
+def test_gains_of_the_wrong_shape_are_retuned_when_read(tmp_path: Path) -> None:
+    import json
+
+    from clfadapt.experiments import compare as CMP
+
+    gains = tmp_path / "g.json"
+    gains.write_text(json.dumps({"plants": {"ode": []}}))
+    notes: list[str] = []
+    assert CMP.tuned_gains([], gains, notes=notes) == {}
+    assert any("was not one" in n for n in notes)
+    assert CMP.cache_problem(_gains_with({})) is None

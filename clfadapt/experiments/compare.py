@@ -55,8 +55,8 @@ from clfadapt.taskspace.baselines import PEERS, SCALE_RULES, UNTUNED, gains_text
 
 __all__ = [
     "DEFAULT_DELTAS", "METRICS", "TUNED", "Comparison", "Skip", "TuneSettings",
-    "check_request", "compare", "default_gains_path", "fingerprint", "json_rows", "losses",
-    "report", "simulate", "tune", "tuned_gains",
+    "cache_problem", "check_request", "compare", "default_gains_path", "fingerprint",
+    "gains_file_problem", "json_rows", "losses", "report", "simulate", "tune", "tuned_gains",
 ]
 
 DEFAULT_DELTAS = ("0,0", "0.5,1", "adversarial")
@@ -294,6 +294,49 @@ def check_request(plants_: list[str], cases: list[str], deltas: list[str], names
         raise ConfigurationError(f"workers must be an integer >= 1, got {workers!r}")
 
 
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def cache_problem(cache: Any) -> str | None:
+    """What makes ``cache`` (a parsed ``--gains`` file) not the shape :func:`tuned_gains`
+    writes, in a few words; None when it is that shape. A JSON list, ``plants.ode = []`` or a
+    string scale were tracebacks."""
+    if not isinstance(cache, dict):
+        return f"a JSON {type(cache).__name__}, not an object"
+    plants_ = cache.get("plants", {})
+    if not isinstance(plants_, dict):
+        return "its plants is not an object"
+    for plant, g in plants_.items():
+        where = f"plants.{plant}"
+        if not isinstance(g, dict):
+            return f"{where} is not an object"
+        if not _number(g.get("target_peak")):
+            return f"{where}.target_peak is not a number"
+        peers = g.get("peers", {})
+        if not isinstance(peers, dict):
+            return f"{where}.peers is not an object"
+        for name, t in peers.items():
+            if not isinstance(t, dict):
+                return f"{where}.peers.{name} is not an object"
+            for key in ("scale", "peak", "ratio"):
+                if not _number(t.get(key)):
+                    return f"{where}.peers.{name}.{key} is not a number"
+            if not isinstance(t.get("gains"), str):
+                return f"{where}.peers.{name}.gains is not a string"
+    return None
+
+
+def gains_file_problem(path: Path) -> str | None:
+    """:func:`cache_problem` of the JSON file at ``path``; None when there is no such file or
+    it is not JSON (that is :func:`clfadapt.io.outputs.check_cli`'s to say)."""
+    try:
+        cache = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    return cache_problem(cache)
+
+
 def _write_cache(path: Path, cache: dict[str, Any], notes: list[str]) -> None:
     from clfadapt.io.outputs import write_text
 
@@ -320,6 +363,10 @@ def tuned_gains(plants_: list[str], path: Path | None, retune: bool = False,
         try:
             cache = json.loads(path.read_text())
         except (OSError, ValueError):
+            cache = {}
+        problem = cache_problem(cache)
+        if problem is not None:  # replaced (the command line refuses it without --force)
+            notes.append(f"the gains cache {path} was not one ({problem}): retuned")
             cache = {}
     if cache.get("fingerprint") != fp:
         cache = {"fingerprint": fp, "plants": {}}
