@@ -87,6 +87,7 @@ __all__ = [
     "case_seed",
     "case_seeds",
     "category",
+    "check_size",
     "config_dict",
     "default_radius",
     "default_workers",
@@ -97,6 +98,7 @@ __all__ = [
     "format_summary",
     "make_config",
     "plants",
+    "preflight",
     "print_summary",
     "realism_rates",
     "replay",
@@ -341,6 +343,76 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
             rec["rms_x1_mm"] = _num(scale * f.rms_x1)
             rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
+
+
+CASE_BYTES = 6000.0  # [B] kept per case: its record (measured 3.0-3.7 kB with the realism
+# knobs), its seed and its share of the summary, the table and the queued tasks
+MEMORY_MARGIN = 0.9  # a sweep may plan on this share of the available memory
+
+
+def check_size(n: int) -> None:
+    """ConfigurationError (one line) when the records of ``n`` cases, all kept until the
+    report, cannot fit in the available memory: checked before anything is allocated
+    (``--n 1000000000000`` grew by 8.7 MB/s, to 5 GB in 10 minutes, before any case ran)."""
+    from clfadapt.errors import ConfigurationError
+    from clfadapt.io.memory import available_bytes
+    from clfadapt.io.outputs import fmt_bytes
+
+    avail = available_bytes()
+    need = n * CASE_BYTES
+    if avail is not None and need > MEMORY_MARGIN * avail:
+        most = int(MEMORY_MARGIN * avail // CASE_BYTES)
+        raise ConfigurationError(f"--n {n}: the sweep keeps every case's record, about "
+                                 f"{fmt_bytes(need)} of memory, and {fmt_bytes(avail)} is "
+                                 f"available; use --n {most} or less (several sweeps of "
+                                 "other --seed values for more cases)")
+
+
+PREFLIGHT_CASES = 64  # the cases checked before a sweep starts (:func:`preflight`)
+
+
+def preflight(cfg: Config, seeds: Sequence[int], total: int | None = None) -> None:
+    """What ``sims/paper.py`` checks before a run, on the sweep: the reference path against
+    the workspace (once: every case shares it), then each case's scenario and start (x0
+    reachable, within what MuJoCo keeps), for the cases with these seeds (the first
+    :data:`PREFLIGHT_CASES` of a sweep of ``total`` cases). Returns as soon as one case can
+    start.
+
+    Raises:
+        ConfigurationError: one line, when the shared reference cannot be run, or when none
+            of the cases checked can start (the message of the first one's failure).
+    """
+    from clfadapt.errors import ClfadaptError, ConfigurationError
+    from clfadapt.run.preflight import check_x0
+
+    if not seeds:
+        return
+    view: Any = None
+    if cfg.plant != "ode":  # the reference path is every case's: checked once
+        sc0 = scenario(draw_params(seeds[0], cfg), cfg)
+        view = scenarios.prepare_view(sc0)
+        sc0.check_reference(view=view)
+    first: tuple[int, int, BaseException] | None = None
+    for i, seed in enumerate(seeds):
+        sc = scenario(draw_params(seed, cfg), cfg)
+        if cfg.realism:
+            apply_realism(sc, draw_realism(seed, cfg), seed, cfg.remedies)
+        try:
+            sc.validate()
+            if view is not None:
+                check_x0(sc, view)
+        except ClfadaptError as exc:
+            first = first or (i, seed, exc)
+            continue
+        return
+    assert first is not None
+    i, seed, exc = first
+    text = " ".join(str(exc).split())
+    if len(seeds) == 1:
+        raise ConfigurationError(f"case seed {seed} cannot start: {text}")
+    which = (f"the {len(seeds)} cases" if total in (None, len(seeds))
+             else f"the first {len(seeds)} of {total} cases")
+    raise ConfigurationError(f"none of {which} can start; case {i} (seed {seed}): {text}")
 
 
 def category(rec: dict[str, Any]) -> str:

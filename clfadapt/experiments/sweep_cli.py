@@ -33,7 +33,9 @@ the success rate; with --bench-workers, 1 if the runs differ), 2 on bad argument
 stderr; also an unreachable scheduler, a bad --json/--npz/--out/--parquet path, checked before
 any case runs, --resume on a table from other settings or one that lost columns, a scheduler
 that does not answer within --scheduler-timeout (3 s), an existing output that is not what
-sweep.py writes, unless --force), 130 / 143 / 129 when interrupted by
+sweep.py writes, unless --force; an --n whose records would not fit in the available memory;
+a sweep none of whose first 64 cases can start, with the message sims/paper.py gives),
+130 / 143 / 129 when interrupted by
 Ctrl-C / SIGTERM / SIGHUP (the workers end with it). ``--workers`` above the CPUs available is
 capped there, with a note.
 """
@@ -95,6 +97,10 @@ _nonneg_int = _number(int, "an integer", lambda v: v >= 0, "must be >= 0")
 _positive_float = _number(float, "a number", lambda v: math.isfinite(v) and v > 0,
                           "must be a positive finite number")
 
+# C entries are drawn uniform in [-c, c]: numpy needs the width 2c finite (1e308 overflowed)
+_c_range = _number(float, "a number", lambda v: math.isfinite(2.0 * v) and v > 0,
+                   f"must be a positive number of at most {sys.float_info.max / 2:.4g}")
+
 
 def build_parser() -> Parser:
     p = Parser(prog="sweep.py", description="Monte-Carlo robustness sweep of the CLF adaptive "
@@ -114,7 +120,7 @@ def build_parser() -> Parser:
     radii = ", ".join(f"{pl} {c.x0_radius:g}" for pl, c in per_plant.items())
     p.add_argument("--x0-radius", type=_positive_float, default=None,
                    help=f"largest |x0| (default per plant: {radii})")
-    p.add_argument("--c-range", type=_positive_float, default=20.0,
+    p.add_argument("--c-range", type=_c_range, default=20.0,
                    help="C entries uniform in [-c, c] (20)")
     gammas = ", ".join(f"{pl} {sweep.adaptation_gain(c):g}" for pl, c in per_plant.items())
     p.add_argument("--gamma", type=_positive_float, default=None,
@@ -187,6 +193,11 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if steps > MAX_STEPS:
         raise ArgError(f"--duration {args.duration:g} at --dt {args.dt:g} is "
                        f"{args.duration / args.dt:.3g} steps, more than a run can count")
+    if args.replay is None:
+        try:  # before the seeds or the records are allocated
+            sweep.check_size(args.n)
+        except ClfadaptError as exc:
+            raise ArgError(str(exc)) from None
     if args.npz is not None and args.replay is None:
         raise ArgError("--npz needs --replay SEED")
     if args.replay is not None and args.bench_workers is not None:
@@ -240,9 +251,16 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
         raise ArgError(str(exc)) from None
-    return args, sweep.make_config(args.plant, duration=args.duration, dt=args.dt,
-                                   delta=args.delta, x0_radius=args.x0_radius,
-                                   c_range=args.c_range, gamma=args.gamma, **extra)
+    cfg = sweep.make_config(args.plant, duration=args.duration, dt=args.dt, delta=args.delta,
+                            x0_radius=args.x0_radius, c_range=args.c_range, gamma=args.gamma,
+                            **extra)
+    try:  # what sims/paper.py refuses, before any case runs (each was reported as an error)
+        sweep.preflight(cfg, [args.replay] if args.replay is not None else
+                        sweep.case_seeds(args.seed, min(args.n, sweep.PREFLIGHT_CASES)),
+                        total=None if args.replay is not None else args.n)
+    except ClfadaptError as exc:
+        raise ArgError(" ".join(str(exc).split())) from None
+    return args, cfg
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -271,8 +289,13 @@ def run_as_script() -> NoReturn:
     """``scripts/sweep.py``'s entry point: :func:`main`, then an exit that does not wait for
     Dask. Interrupted on a Dask engine, its workers are killed and the table saved already;
     Dask's exit handlers then took 2-3 s more (closing the gone cluster, joining its
-    threads), so the process ends with ``os._exit`` once its output is flushed."""
-    code = main()
+    threads), so the process ends with ``os._exit`` once its output is flushed. A Ctrl-C
+    before the handlers are up (the parsing, the preflight's model) is one line, 130."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        print("sweep.py: interrupted", file=sys.stderr)
+        code = 130
     if code in (129, 130, 143) and "distributed" in sys.modules:
         sys.stdout.flush()
         sys.stderr.flush()
