@@ -242,3 +242,16 @@ def test_the_run_writes_and_prints_its_name(tmp_path: Path, monkeypatch: pytest.
     assert main(argv) == 0
     assert (tmp_path / want).is_file() and not (tmp_path / "runs/paper_C1_ode.rrd").exists()
     assert str(want) in capsys.readouterr().out
+
+
+def test_an_edited_model_gets_a_new_default_name(tmp_path) -> None:
+    """Issue 27 item 7: the name follows the --model file's content, not only its path."""
+    from clfadapt.robots.planar_pm import PLANAR_PM_XML
+    from clfadapt.run.cli import default_paths
+    p = tmp_path / "pm.xml"
+    text = PLANAR_PM_XML.parent.joinpath("planar_pm.xml").read_text()
+    p.write_text(text)
+    a = default_paths(["--plant", "manipulator", "--model", str(p)])
+    p.write_text(text.replace('damping="0.02"', 'damping="0.03"', 1))
+    b = default_paths(["--plant", "manipulator", "--model", str(p)])
+    assert a != b and a[0] is not None and "model-pm" in a[0].name

@@ -13,7 +13,7 @@ differ), with ``m`` for a minus sign and ``-`` between the numbers of one option
 never holds ``_``, and no key followed by a value reads as another key's token. Names are
 lowercase apart from the case (``C1``), the plant and ``paperB`` (so they differ on
 case-insensitive file systems too) and use only ``[A-Za-z0-9.-]`` and ``_``. An MJCF
-``--model`` is named by its stem and a hash of its resolved path. ``--npz``, ``--out``,
+``--model`` is named by its stem and a hash of its resolved path and its content. ``--npz``, ``--out``,
 ``--no-record`` and ``--spawn`` change no run and are not in the name; ``--log-every``
 changes the recording and is.
 
@@ -71,6 +71,17 @@ def _word(text: str) -> str:
     character had to go (so two names that differ only there stay apart)."""
     safe = _SAFE.sub("", text)[:24]
     return safe if safe == text else f"{safe}-{_hash(text, 6)}"
+
+
+def _model_key(model: str | Path) -> str:
+    """The model's resolved path and the digest of its content: an edited file gets a new
+    name (its ``<include>`` files are not read; the path alone if it cannot be read)."""
+    p = Path(model).resolve()
+    try:
+        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        digest = ""
+    return f"{p}:{digest}"
 
 
 def _reference(spec: Any) -> str:
@@ -192,7 +203,7 @@ def _options(sc: Any, peer: str | None, model: str | Path | None,
         out.append(("peer", peer, ["peer-" + _word(peer)]))
     if model is not None:
         out.append(("model", model,
-                    [f"model-{_word(Path(model).stem)}-{_hash(str(Path(model).resolve()))}"]))
+                    [f"model-{_word(Path(model).stem)}-{_hash(_model_key(model))}"]))
     if log_every != 1:
         out.append(("log_every", log_every, [f"every{int(log_every)}"]))
     return out
