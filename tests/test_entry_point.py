@@ -62,7 +62,11 @@ def test_the_entry_point_is_the_scripts_own() -> None:
     for path in (ROOT / "sims" / "paper.py", ROOT / "clfadapt" / "__main__.py"):
         src = path.read_text()
         assert "from clfadapt.run.cli import" in src and "run_as_script()" in src, path
-        assert "argparse" not in src and "def " not in src, f"{path} is not a thin wrapper"
+        # no second copy of the program: no parser, and no function but the early Ctrl-C
+        # stub (issue 27: one line while the imports run, before the package can say it)
+        defs = re.findall(r"^def (\w+)", src, re.MULTILINE)
+        assert "argparse" not in src and set(defs) <= {"_interrupted"}, \
+            f"{path} is not a thin wrapper"
 
 
 @pytest.mark.parametrize("way", list(WAYS))
