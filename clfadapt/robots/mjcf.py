@@ -25,7 +25,7 @@ xdd = Jx qdd + Jdot qd gives the paper's plant (eq. (30))::
 
 For a serial arm this is Khatib's operational-space form; for a non-redundant closed chain
 (r = m) it equals the reduction ``qd = S xd``, S = Nc (Jx Nc)^-1, of ``ManipulatorView``:
-Lambda = S^T M_q S and J = B S (``tests/test_mjcf.py`` checks the two to 1e-12).
+Lambda = S^T M_q S and J = B S (``tests/test_mjcf.py`` checks the two to 1e-10 relative).
 
 **Normalised inputs.** The law commands u = f / r with r_j the actuator's force range (its
 ``ctrlrange`` times its gain, within its ``forcerange``), so ``J_u = diag(r) J`` and |u_j| <= 1

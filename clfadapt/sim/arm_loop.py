@@ -2,38 +2,50 @@
 
 Each step of the engine (dt = the model's timestep):
 
-1. the controller reads the sensed (q, qd) into its own MjData (its own MjModel: the model
-   error and the payload it does not know live in the plant's), and the task-space plant
-   (Lambda, J_u, bias, Jbar) from it;
-2. the law (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`) gives the normalised command
-   u (k,) and Chat'; a redundant arm adds a posture command in the null space of J_u^T
-   (the task force J_u^T u is unchanged), then the actuators' limit |u_j| <= 1 scales u;
+1. the sensors (encoders, noise, the encoders' filtered velocity) give the joints (q, qd)
+   to the controller's own MjData (its own MjModel: the model error lives there, the payload
+   only in the plant's), and the task-space plant (Lambda, J_u, bias, Jbar) is read from it;
+   with ``estimator`` a Kalman filter turns the sensed task error into the law's (X1, X2);
+2. the law (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`, feedforward form) gives the
+   normalised command u (k,) and Chat'; a redundant arm's null space is then set
+   (:func:`_null_space`: the task force J_u^T D u is unchanged) and the actuators' limit
+   |u_j| <= share scales u radially;
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
-   its stuck force), the hidden force -C xdot at the end effector, and steps;
-4. Chat is integrated (Euler), W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) recorded.
+   its last command), the hidden force -C xdot at the end effector, and steps;
+4. Chat is integrated (Euler); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
 
-**The CLF scale rule** (why the paper's P does not carry over to an arm in its own units).
-Near the target the law is, to first order, u = -p L_g V with p -> 1 where beta dominates a
-(the feedback regime): the task acceleration is then ``xdd = -2 sigma G (P0_21 X1 + P0_22 X2)``,
-``G = Lambda^-1 J_u^T J_u Lambda^-1`` (m, m) [1/(kg^2) N^2 = m^2/s^4 per unit X], for
-P = sigma P0. Held over a sample of length dt, the velocity error obeys
-``X2+ = (I - 2 sigma P0_22 dt G) X2 + ...``, which decreases every mode (the sampled V, so W,
-does not rise from the feedback's own delay) iff ``2 sigma P0_22 dt lambda_max(G) < 1``, and
-keeps a margin with::
+**The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
+gain depends on the units and on dt (on the planar example it happens to fit). Near the
+target the law is, to first order, u = -p L_g V with p -> 1 where beta dominates a (the
+feedback regime), so the task acceleration is ``xdd = -2 sigma G (P0_21 X1 + P0_22 X2)``,
+G = Lambda^-1 J_u^T J_u Lambda^-1 (m, m), for P = sigma P0. Held over a sample dt, the
+velocity error obeys ``X2+ = (I - 2 sigma P0_22 dt G) X2 + ...``, which contracts every mode
+iff ``2 sigma P0_22 dt lambda_max(G) < 1``; with a margin::
 
-    sigma = kappa / (2 P0_22 dt lambda_max(G)),   kappa = 0.5 (default)
+    sigma = kappa / (2 P0_22 dt lambda_max(G)),   kappa = 0.5 (default), G at the start.
 
-G is taken at the start pose. sigma has the units that make V = sigma X^T P0 X
-dimensionless in the law's (normalised) inputs: multiplying every length by s multiplies
-G by s^2 / s^4... precisely, G scales as 1/s^2 times the X scaling, so sigma X^2 is unit-free:
-the same run in metres and in millimetres, and with any gear (J_u does not see the gear).
-The largest sigma that the sample rate allows is also the most accurate: the tracking error
-under a model error scales as 1/sigma.
+**The time scale** omega of P0 = P_omega (:func:`~clfadapt.taskspace.law_nd.paper_P`): its
+sliding mode X2 = -omega X1 / 3 relaxes at omega / 3, and the slowest sampled velocity pole
+is k_v,min = kappa lambda_min(G) / (dt lambda_max(G)); ``omega = 0.3 k_v,min`` puts the
+sliding mode a decade below it (the paper's omega = 1 is a 3 s time constant).
 
-**The adaptation gain** (scale-free as well): with the same first-order feedback, a
-parameter error Ctilde settles by ``Ctilde' = -Gamma (J_u^T J_u)^-1 Ctilde u u^T`` (sigma
-cancels), so ``Gamma = g (J_u^T J_u) / v^2`` gives the rate g [1/s] at the speed v [m/s]:
-``g = 1`` and v the reference's top speed (regulation: |offset| per second).
+**Units.** Scale every length by s with the masses kept: Lambda [kg] is unchanged, J_u (the
+task force of a unit command) scales by s, G by s^2, so sigma scales by 1/s^2 and V = sigma
+X^T P0 X (X scales by s) is unchanged; omega depends on a ratio of eigenvalues of G only.
+The normalised input u does not see the gears: the same run in metres and millimetres and
+with any gear (``tests/test_mjcf.py``).
+
+**The adaptation gain** (scale-free as well): with the same first-order feedback a
+parameter error Ctilde obeys ``Ctilde' = -Gamma (J_u^T J_u)^-1 Ctilde u u^T`` (sigma
+cancels), so ``Gamma = g (J_u^T J_u) / v^2`` learns at the rate g [1/s] at the speed v:
+g = 1 (``gamma_rate``), v the reference's top speed, or in regulation the sliding mode's
+speed omega / 3 |X1(0)|.
+
+**What Theorem 1 gives here.** Every stage is the planar law's, so W' <= -sqrt(a^2 +
+beta^2) holds along the continuous-time plant with the exact friction cover; sampled, W
+never rises in regulation without dry friction (the tests run three arms for 20 s); MuJoCo's
+soft dry friction and tracking (a reference that moves within a held sample) add rises of
+1e-6 to 1e-2 of W's largest value (``docs/own-robot.md`` has the measured figures).
 """
 
 from __future__ import annotations

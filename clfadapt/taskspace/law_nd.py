@@ -3,7 +3,7 @@
 This is :class:`clfadapt.taskspace.law.TaskSpaceLaw`'s law, stage for stage and in the same
 order, written once in numpy for m axes (the 2-D class keeps its unrolled float kernel, which
 is the planar manipulator's measured-faster path; ``tests/test_law_nd.py`` checks that both
-give the same tau, Chat', V, a and beta to 1e-12 on random 2-D inputs):
+give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D inputs):
 
 1. **feedforward** (``feedforward=True``, every generic arm): the known force and Chat u are
    cancelled by the least-norm command over the healthy motors,
