@@ -46,7 +46,7 @@ def test_a_run_prints_its_summary_and_writes_its_outputs(tmp_path: Path, capsys)
 def test_target_offset_q0_and_axes(tmp_path: Path, capsys) -> None:
     npz = tmp_path / "b.npz"
     q0 = "0,0.4,0,-1.5,0,1.3,0.785"
-    code, out, err = _run(["--model", str(ARM7_XML), "--ee", "ee", "--axes", "xy",
+    code, _, err = _run(["--model", str(ARM7_XML), "--ee", "ee", "--axes", "xy",
                            "--q0", q0, "--target-offset", "0.02,0.01", "--duration", "0.5",
                            "--no-record", "--npz", str(npz)], capsys)
     assert code == 0, err
@@ -57,7 +57,7 @@ def test_target_offset_q0_and_axes(tmp_path: Path, capsys) -> None:
 
 def test_a_runaway_exits_1_and_keeps_its_recording(tmp_path: Path, capsys) -> None:
     rrd = tmp_path / "c.rrd"
-    code, out, err = _run(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "3",
+    code, _, err = _run(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "3",
                            "--fault", "motor4:off@0.2", "--fault-mode", "known",
                            "--out", str(rrd)], capsys)
     assert code == 1

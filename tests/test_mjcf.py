@@ -14,8 +14,8 @@ import pytest
 import clfadapt.robots.planar_pm as PPM
 from clfadapt.errors import ConfigurationError, ModelError, SingularConfigurationError
 from clfadapt.robots.base import load_model
-from clfadapt.robots.planar_pm import PLANAR_PM_XML
 from clfadapt.robots.mjcf import from_mjcf, parse_axes
+from clfadapt.robots.planar_pm import PLANAR_PM_XML
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM7 = ROOT / "models" / "arm7" / "scene.xml"
@@ -40,7 +40,7 @@ def random_arm(rng: np.random.Generator, n: int, integrator: str = "Euler",
                  f'<geom type="capsule" fromto="0 0 0 0 0 {L:.4f}" size="0.03" '
                  f'mass="{rng.uniform(0.3, 2.0):.3f}"/>')
         close += "</body>"
-        prev = L  # noqa: F841
+        prev = L
     body += f'<site name="tip" pos="0 0 {prev:.4f}"/>'
     acts = "".join(
         f'<{actuator} name="a{i}" joint="j{i}" gear="{rng.uniform(0.5, 20):.3f}" '

@@ -75,7 +75,7 @@ def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:
 def _rgba(model: mujoco.MjModel, g: int) -> list[int]:
     mat = int(model.geom_matid[g])
     c = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
-    return [int(round(255 * float(v))) for v in c]
+    return [round(255 * float(v)) for v in c]
 
 
 def _geom_archetype(model: mujoco.MjModel, g: int) -> Any:

@@ -22,6 +22,7 @@ from clfadapt.robots.base import (
     load_model,
     require_names,
 )
+from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
 from clfadapt.robots.paper_plant import PAPER_PLANT_NAMES, PAPER_PLANT_XML, PaperPlantView
 from clfadapt.robots.planar_pm import (
     PLANAR_PM_NAMES,
@@ -29,20 +30,19 @@ from clfadapt.robots.planar_pm import (
     ManipulatorView,
     planar_pm_ik,
 )
-from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
 from clfadapt.taskspace.friction import FrictionParams
 
 __all__ = [
     "ARM7_XML",
     "DEFAULT_COND_MAX",
     "MODELS_DIR",
-    "MjcfRobot",
     "PAPER_PLANT_NAMES",
     "PAPER_PLANT_XML",
     "PLANAR_PM_NAMES",
     "PLANAR_PM_XML",
     "FrictionParams",
     "ManipulatorView",
+    "MjcfRobot",
     "PaperPlantView",
     "RobotSpec",
     "TaskSpaceView",

@@ -232,7 +232,6 @@ class MjcfRobot:
 
     def moment(self, data: mujoco.MjData) -> np.ndarray:
         """B: the driven actuators' moment (k, nv), dense (after mj_fwdPosition)."""
-        m = self.model
         mujoco.mju_sparse2dense(self._Bfull, data.actuator_moment, data.moment_rownnz,
                                 data.moment_rowadr, data.moment_colind)
         return self._Bfull[self.actuators]
@@ -476,14 +475,16 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
         raise ModelError(f"{fname}: no actuator drives the chain to {ee!r}")
     for a in acts:
         nm = _name(model, "actuator", a)
-        if int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE) or model.actuator_actnum[a]:
+        if (int(model.actuator_dyntype[a]) != int(mujoco.mjtDyn.mjDYN_NONE)
+                or model.actuator_actnum[a]):
             raise ModelError(f"{fname}: actuator {nm} has activation dynamics (dyntype "
                              f"{mujoco.mjtDyn(model.actuator_dyntype[a]).name}); only direct "
                              f"force actuators (motor, general or position without dyn) are "
                              f"supported")
         if int(model.actuator_gaintype[a]) != int(mujoco.mjtGain.mjGAIN_FIXED):
-            raise ModelError(f"{fname}: actuator {nm} has a {mujoco.mjtGain(model.actuator_gaintype[a]).name} "
-                             f"gain; only fixed gains are supported")
+            gt = mujoco.mjtGain(model.actuator_gaintype[a]).name
+            raise ModelError(f"{fname}: actuator {nm} has a {gt} gain; only fixed gains are "
+                             f"supported")
         if int(model.actuator_biastype[a]) not in (int(mujoco.mjtBias.mjBIAS_NONE),
                                                    int(mujoco.mjtBias.mjBIAS_AFFINE)):
             raise ModelError(f"{fname}: actuator {nm} has a non-affine bias")

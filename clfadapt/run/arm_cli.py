@@ -218,7 +218,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
     rows: list[tuple[str, str]] = [
         ("model / end effector", f"{meta['model']} / {meta['ee']} ({meta['axes']})"),
         ("actuators", f"{meta['k']}: {', '.join(meta['actuators'])}"),
-        ("start", f"{meta['start']}: q = {np.array2string(np.asarray(meta['q_start']), precision=3)}"),
+        ("start", f"{meta['start']}: q = "
+                  f"{np.array2string(np.asarray(meta['q_start']), precision=3)}"),
         ("case / reference", f"{meta['case']} / {meta.get('reference') or 'point (regulation)'}"),
         ("dt / duration", f"{meta['dt']:g} s / {meta['duration']:g} s"),
         ("CLF scale sigma / omega", f"{meta['sigma']:.4g} / {meta['omega']:.4g} 1/s "
@@ -312,8 +313,10 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
     except ClfadaptError as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
-    pairs = [(f"--out ({c})" if len(cases) > 1 else "--out", o[0]) for c, o in zip(cases, outs)]
-    pairs += [(f"--npz ({c})" if len(cases) > 1 else "--npz", o[1]) for c, o in zip(cases, outs)]
+    pairs = [(f"--out ({c})" if len(cases) > 1 else "--out", o[0])
+             for c, o in zip(cases, outs, strict=True)]
+    pairs += [(f"--npz ({c})" if len(cases) > 1 else "--npz", o[1])
+              for c, o in zip(cases, outs, strict=True)]
     if not check_cli(PROG, pairs, force=args.force):
         return 2
     try:
@@ -325,7 +328,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
     from clfadapt.sim.arm_loop import simulate_arm
 
     code = 0
-    for s, (rrd, npz) in zip(settings, outs):
+    for s, (rrd, npz) in zip(settings, outs, strict=True):
         try:
             res = simulate_arm(robot, s)
         except ClfadaptError as exc:

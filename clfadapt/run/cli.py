@@ -41,7 +41,6 @@ from clfadapt.run.names import default_recording
 from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.run.scenarios import Scenario, plants
 
-
 PROG = "paper.py"
 """The program name of the usage line and of every message, whichever way it was started."""
 
@@ -377,8 +376,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run_as_script() -> NoReturn:
-    """The entry point of ``sims/paper.py``, ``python -m clfadapt`` and ``clfadapt``: main(), a quiet broken pipe, Ctrl-C before the handlers
-    were up, and an exit that cannot hang on a recording whose writer died."""
+    """The entry point of ``sims/paper.py``, ``python -m clfadapt`` and ``clfadapt``: main(),
+    a quiet broken pipe, Ctrl-C before the handlers were up, and an exit that cannot hang on
+    a recording whose writer died."""
     try:
         exit_code = main()
     except BrokenPipeError:  # e.g. piped into `head`: stop quietly

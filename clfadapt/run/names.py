@@ -13,8 +13,8 @@ differ), with ``m`` for a minus sign and ``-`` between the numbers of one option
 never holds ``_``, and no key followed by a value reads as another key's token. Names are
 lowercase apart from the case (``C1``), the plant and ``paperB`` (so they differ on
 case-insensitive file systems too) and use only ``[A-Za-z0-9.-]`` and ``_``. An MJCF
-``--model`` is named by its stem and a hash of its resolved path and its content. ``--npz``, ``--out``,
-``--no-record`` and ``--spawn`` change no run and are not in the name; ``--log-every``
+``--model`` is named by its stem and a hash of its resolved path and its content. ``--npz``,
+``--out``, ``--no-record`` and ``--spawn`` change no run and are not in the name; ``--log-every``
 changes the recording and is.
 
 A longer exact name is written short: ``paper_<case>_<plant>``, then readable tokens of the

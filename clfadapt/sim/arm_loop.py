@@ -60,7 +60,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from clfadapt.errors import ConfigurationError, DivergenceError, SingularConfigurationError
+from clfadapt.errors import ConfigurationError, SingularConfigurationError
 from clfadapt.io.arm_recording import body_ids
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
@@ -68,8 +68,15 @@ from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
 from clfadapt.taskspace.law_nd import TaskSpaceLawND
 
-__all__ = ["ArmSettings", "DEFAULT_OFFSET", "arm_c_true", "clf_scale",
-           "gamma_rule", "omega_rule", "simulate_arm"]
+__all__ = [
+    "DEFAULT_OFFSET",
+    "ArmSettings",
+    "arm_c_true",
+    "clf_scale",
+    "gamma_rule",
+    "omega_rule",
+    "simulate_arm",
+]
 
 DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 """The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
@@ -298,7 +305,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
         raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
-    n_steps = int(round(s.duration / dt))
+    n_steps = round(s.duration / dt)
     N = n_steps + 1
     nq = len(adr)
     T = np.zeros(N)

@@ -113,7 +113,8 @@ class TaskSpaceLawND:
         self.m = m
         if not (math.isfinite(self.scale) and self.scale > 0.0):
             raise ConfigurationError(f"the CLF scale must be positive, got {self.scale!r}")
-        P = self.scale * paper_P(m, self.omega) if self.P is None else np.asarray(self.P, dtype=float)
+        P = (self.scale * paper_P(m, self.omega) if self.P is None
+             else np.asarray(self.P, dtype=float))
         if P.shape != (2 * m, 2 * m):
             raise ShapeError(f"P has shape {P.shape}, expected ({2 * m}, {2 * m})")
         self.P = check_spd(P)
