@@ -16,7 +16,8 @@ order: the sweep files them by index, so its table does not depend on the engine
 
 Deadlines: connecting to a scheduler, and each exchange with it, takes at most
 ``timeout_s`` (``--scheduler-timeout``, 3 s by default). Before Dask connects, a ``tcp://``
-address is probed (:func:`probe_scheduler`): a server that accepts and says nothing (it hung
+address is probed (:func:`probe_scheduler`), its whole handshake read within the deadline
+and its frame table checked: a server that accepts and says nothing (it hung
 for good before) or one that speaks another protocol (an HTTP server: Dask read its reply as a
 3 EiB length and raised MemoryError) is a ConfigurationError, one line.
 """
@@ -159,6 +160,11 @@ def check_scheduler(spec: str | None) -> str:
         spec = os.environ.get(DASK_ENV, "")
         if not spec:
             raise ConfigurationError(f"--scheduler without an address needs ${DASK_ENV}")
+    if spec.startswith(("tls://", "wss://")):
+        raise ConfigurationError(
+            f"scheduler {spec!r}: TLS needs a Dask security configuration (certificates), "
+            "which --scheduler does not take; use tcp:// (over an SSH tunnel for a remote "
+            "machine)")
     if spec == "local" or _ADDRESS.match(spec):
         port = None if spec == "local" else int(spec.rstrip("/").rsplit(":", 1)[1])
         if port is not None and not 0 < port < 65536:
@@ -199,12 +205,55 @@ def probe_scheduler(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
                 "Dask scheduler, or a hung one (--scheduler-timeout S waits longer)") from None
         except OSError as exc:
             raise ConfigurationError(f"{where}: {exc.strerror or type(exc).__name__}") from None
-    if len(head) < 8:
-        raise ConfigurationError(f"{where} closed the connection without a Dask handshake")
-    (size,) = struct.unpack("<Q", head)
-    if not 0 < size <= _MAX_HANDSHAKE:
-        raise ConfigurationError(f"{where} does not speak Dask's protocol (it sent "
-                                 f"{head!r}: an HTTP or other server?)")
+        if len(head) < 8:
+            raise ConfigurationError(f"{where} closed the connection without a Dask "
+                                     "handshake")
+        (size,) = struct.unpack("<Q", head)
+        if not 16 <= size <= _MAX_HANDSHAKE:
+            raise ConfigurationError(f"{where} does not speak Dask's protocol (it sent "
+                                     f"{head!r}: an HTTP or other server?)")
+        # the whole handshake within the same deadline (Dask's own read of it has none):
+        # a server that sends a valid length and then nothing, or garbage, is refused here
+        body = b""
+        deadline = time.monotonic() + timeout_s
+        try:
+            while len(body) < size:
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    raise TimeoutError
+                sock.settimeout(left)
+                got = sock.recv(min(65536, size - len(body)))
+                if not got:
+                    break
+                body += got
+        except TimeoutError:
+            raise ConfigurationError(
+                f"{where} sent the start of a handshake and then stopped: {len(body)} of "
+                f"{size} bytes in {timeout_s:g} s (a hung scheduler, or not Dask; "
+                "--scheduler-timeout S waits longer)") from None
+        except OSError as exc:
+            raise ConfigurationError(f"{where}: {exc.strerror or type(exc).__name__}") from None
+    if len(body) < size or not _frames_ok(body):
+        raise ConfigurationError(f"{where} sent {len(body)} bytes that are not a Dask "
+                                 "handshake (its frame table does not add up)")
+
+
+def _frames_ok(body: bytes) -> bool:
+    """Dask's framing (``distributed.protocol.utils.unpack_frames``, partial): an 8-byte
+    frame count n, n 8-byte frame lengths, then the first frames whole; the block ends on a
+    frame boundary (large frames may follow it separately)."""
+    if len(body) < 8:
+        return False
+    (n,) = struct.unpack_from("<Q", body, 0)
+    if not 0 < n <= 1024 or len(body) < 8 + 8 * n:
+        return False
+    rest = len(body) - 8 - 8 * n
+    total = 0
+    for length in struct.unpack_from(f"<{n}Q", body, 8):
+        if total == rest:
+            return True
+        total += length
+    return total == rest
 
 
 def _import_distributed() -> Any:
@@ -275,7 +324,8 @@ class DaskEngine(Engine):
         try:
             self.client = distributed.Client(address, timeout=connect_timeout_s,
                                              set_as_default=False)
-        except (OSError, TimeoutError, MemoryError, ValueError) as exc:
+        except (OSError, TimeoutError, MemoryError, ValueError, TypeError,
+                struct.error) as exc:  # garbage past the probe, a scheme Dask refuses
             self.close()
             raise ConfigurationError(
                 f"cannot reach the Dask scheduler at {address} within "

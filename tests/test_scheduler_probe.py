@@ -1,0 +1,99 @@
+"""Issue 27 items 2 and 8: every exchange with a scheduler has a deadline, the handshake
+included, and a TLS address or garbage is one line (exit 2 from the sweep)."""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import struct
+import threading
+import time
+
+import pytest
+
+from clfadapt.errors import ConfigurationError
+from clfadapt.experiments.engines import check_scheduler, probe_scheduler
+
+
+def _server(payload: bytes) -> tuple[str, callable]:
+    """A server on 127.0.0.1 that sends ``payload`` to each connection and then keeps it
+    open, silent (for 20 s at most)."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(4)
+    srv.settimeout(20)
+    conns: list[socket.socket] = []
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):
+            for _ in range(4):
+                conn, _ = srv.accept()
+                conns.append(conn)
+                conn.sendall(payload)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+
+    def close() -> None:
+        srv.close()
+        for c in conns:
+            c.close()
+        th.join(5)
+    return f"tcp://127.0.0.1:{srv.getsockname()[1]}", close
+
+
+def _framed(frames: list[bytes]) -> bytes:
+    body = struct.pack("<Q", len(frames)) + struct.pack(f"<{len(frames)}Q",
+                                                        *map(len, frames)) + b"".join(frames)
+    return struct.pack("<Q", len(body)) + body
+
+
+def test_a_valid_length_then_nothing_is_refused_within_the_deadline() -> None:
+    """The issue's server: an 8-byte length of 200, then silence (Dask's read hung)."""
+    addr, close = _server(struct.pack("<Q", 200))
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(ConfigurationError, match=r"sent the start of a handshake and then "
+                                                     r"stopped: 0 of 200 bytes in 0.5 s"):
+            probe_scheduler(addr, 0.5)
+        assert time.perf_counter() - t0 < 2.0
+    finally:
+        close()
+
+
+def test_a_valid_length_then_garbage_is_refused() -> None:
+    addr, close = _server(struct.pack("<Q", 24) + b"\xff" * 24)
+    try:
+        with pytest.raises(ConfigurationError, match="not a Dask handshake"):
+            probe_scheduler(addr, 0.5)
+    finally:
+        close()
+
+
+def test_a_well_framed_handshake_passes_and_a_short_one_does_not() -> None:
+    addr, close = _server(_framed([b"abc", b"defgh"]))
+    try:
+        probe_scheduler(addr, 0.5)  # accepted: the frame table adds up
+    finally:
+        close()
+    good = _framed([b"abc", b"defgh"])
+    bad = good[:8] + good[8:16] + struct.pack("<2Q", 3, 99) + b"abcdefgh"  # lengths lie
+    addr, close = _server(bad)
+    try:
+        with pytest.raises(ConfigurationError, match="not a Dask handshake"):
+            probe_scheduler(addr, 0.5)
+    finally:
+        close()
+
+
+def test_a_real_scheduler_passes_the_probe() -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://",
+                                  dashboard_address=":0") as cluster:
+        probe_scheduler(cluster.scheduler_address, 3.0)
+
+
+@pytest.mark.parametrize("spec", ["tls://127.0.0.1:8786", "wss://host:443"])
+def test_tls_addresses_are_one_line(spec: str) -> None:
+    with pytest.raises(ConfigurationError, match="TLS needs a Dask security configuration"):
+        check_scheduler(spec)
