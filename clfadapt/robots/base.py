@@ -144,6 +144,8 @@ def load_model(
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"MJCF file not found: {p}")
+    if p.suffix.lower() != ".mjb":
+        _check_included_files(p)
     try:
         if p.suffix.lower() == ".mjb":  # a compiled model (mj_saveModel)
             model = mujoco.MjModel.from_binary_path(str(p))
@@ -154,6 +156,46 @@ def load_model(
     if required:
         require_names(model, required)
     return model
+
+
+_FILE_ELEMENTS = ("include", "mesh", "texture", "hfield", "skin", "model")
+
+
+def _check_included_files(path: Path, depth: int = 0) -> None:
+    """ModelError for a file the MJCF names (``<include>``, a mesh, a texture, ...) that
+    exists and is not a regular file: MuJoCo would block reading a FIFO, for ever. Missing
+    files are left to MuJoCo's own message; a file that is not XML, too."""
+    import stat
+    import xml.etree.ElementTree as ET
+
+    if depth > 16:
+        return
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return
+    base = path.parent
+    comp = root.find("compiler")
+    dirs = {k: base / comp.get(k, "") if comp is not None else base
+            for k in ("meshdir", "texturedir", "assetdir")}
+    for el in root.iter():
+        if el.tag not in _FILE_ELEMENTS or not el.get("file"):
+            continue
+        name = el.get("file", "")
+        where = (base if el.tag in ("include", "model")
+                 else dirs["meshdir"] if el.tag in ("mesh", "skin", "hfield")
+                 else dirs["texturedir"])
+        for cand in dict.fromkeys((where / name, dirs["assetdir"] / name, base / name)):
+            try:
+                st = os.stat(cand)
+            except OSError:
+                continue
+            if not stat.S_ISREG(st.st_mode):
+                raise ModelError(f"cannot load MJCF {path}: <{el.tag} file={name!r}> is not "
+                                 f"a regular file ({cand})")
+            if el.tag == "include":
+                _check_included_files(cand, depth + 1)
+            break
 
 
 def cond_2col(a: float, b: float, c: float) -> float:

@@ -1,5 +1,6 @@
-"""Issue 27 items 2 and 8: every exchange with a scheduler has a deadline, the handshake
-included, and a TLS address or garbage is one line (exit 2 from the sweep)."""
+"""Nothing hangs (issue 27 items 2, 8 and 13): every exchange with a scheduler has a
+deadline, the handshake included; a TLS address or garbage is one line; a model that
+includes a FIFO is refused instead of blocking the load."""
 
 from __future__ import annotations
 
@@ -97,3 +98,23 @@ def test_a_real_scheduler_passes_the_probe() -> None:
 def test_tls_addresses_are_one_line(spec: str) -> None:
     with pytest.raises(ConfigurationError, match="TLS needs a Dask security configuration"):
         check_scheduler(spec)
+
+
+def test_an_mjcf_include_of_a_fifo_is_refused_not_hung(tmp_path) -> None:
+    """Issue 27 item 13: an <include> of a FIFO hung every load (MuJoCo blocks on it)."""
+    import os
+
+    from clfadapt.errors import ModelError
+    from clfadapt.robots.base import load_model
+    fifo = tmp_path / "part.xml"
+    os.mkfifo(fifo)
+    main = tmp_path / "robot.xml"
+    main.write_text('<mujoco><include file="part.xml"/><worldbody/></mujoco>')
+    t0 = time.perf_counter()
+    with pytest.raises(ModelError, match="is not a regular file"):
+        load_model(main)
+    assert time.perf_counter() - t0 < 5.0
+    # a regular include still loads
+    fifo.unlink()
+    fifo.write_text('<mujoco><worldbody><body><geom size="0.1"/></body></worldbody></mujoco>')
+    assert load_model(main).ngeom == 1
