@@ -118,3 +118,13 @@ def test_an_mjcf_include_of_a_fifo_is_refused_not_hung(tmp_path) -> None:
     fifo.unlink()
     fifo.write_text('<mujoco><worldbody><body><geom size="0.1"/></body></worldbody></mujoco>')
     assert load_model(main).ngeom == 1
+
+
+def test_a_peer_with_the_detector_is_refused(capsys) -> None:
+    """Issue 27 item 13: --peer with --fault-mode detect printed the rows of a detector that
+    never ran."""
+    from clfadapt.run.cli import main
+    code = main(["--plant", "manipulator", "--peer", "pd", "--fault", "motor1:off@0.5",
+                 "--fault-mode", "detect", "--duration", "1", "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 2 and "a peer has no detector" in err and err.count("\n") == 1

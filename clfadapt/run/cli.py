@@ -342,6 +342,10 @@ def main(argv: list[str] | None = None) -> int:
                 if peer is not None and args.adapt_guard != "none":
                     raise ConfigurationError("--adapt-guard guards the CLF law's adaptation, "
                                              "not a peer's")
+                if peer is not None and args.fault_mode == "detect":
+                    raise ConfigurationError("--fault-mode detect is the CLF law's "
+                                             "supervisor (its residual and its health); a "
+                                             "peer has no detector: use --fault-mode none")
                 runs.append((sc, peer))
         # every path, the disk and the memory of every run, before any run writes a byte
         outs = preflight.check_runs([(sc, _paths(args, sc, len(runs) > 1)) for sc, _ in runs],
