@@ -128,10 +128,19 @@ def main(argv: list[str] | None = None) -> int:
     except ClfadaptError as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         return 2
-    if not check_cli(PROG, [("--json", args.json), ("--gains", gains)], force=args.force,
+    cache = [("--gains", gains)]
+    if args.gains is None:  # the default cache: a folder we cannot write loses only the cache
+        from clfadapt.io.outputs import OutputError, check_output
+        try:
+            check_output(gains, "the gains cache", kind="json", force=args.force)
+        except OutputError as exc:
+            sys.stderr.write(f"{PROG}: note: {exc}; the gains are tuned for this run and not "
+                             "kept\n")
+            cache = []
+    if not check_cli(PROG, [("--json", args.json), *cache], force=args.force,
                      lock=False, kinds={"--json": "json", "--gains": "json"}):
         return 2
-    problem = None if args.force else gains_file_problem(gains)
+    problem = None if args.force or not cache else gains_file_problem(gains)
     if problem is not None:  # JSON, but not the gains cache: a traceback once read
         sys.stderr.write(f"{PROG}: error: --gains {gains}: not a gains cache ({problem}); "
                          "use --force to replace it, or another --gains\n")
@@ -143,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         args.workers = cpus
     with signals.handling(), contextlib.ExitStack() as locks:
         try:
-            claim([args.json, gains], locks)  # a second comparison on these files is refused
+            # a second comparison on these files is refused
+            claim([args.json, gains if cache else None], locks)
             result = compare(plants_, cases, deltas, names, gains_path=gains,
                              retune=args.retune, tune_on=args.tune_on, workers=args.workers,
                              duration=args.duration, dt=args.dt)

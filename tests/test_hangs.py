@@ -128,3 +128,22 @@ def test_a_peer_with_the_detector_is_refused(capsys) -> None:
                  "--fault-mode", "detect", "--duration", "1", "--no-record"])
     err = capsys.readouterr().err
     assert code == 2 and "a peer has no detector" in err and err.count("\n") == 1
+
+
+def test_compare_runs_when_the_default_gains_folder_cannot_be_written(tmp_path) -> None:
+    """Issue 27 item 13: its code says only the cache is lost, but an unwritable default
+    folder made compare_controllers.py refuse to run; now a note, and the run."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    blocker = tmp_path / "notadir"
+    blocker.write_text("a file where the cache folder would be\n")
+    env = {**os.environ, "XDG_CACHE_HOME": str(blocker)}
+    r = subprocess.run([sys.executable, str(root / "scripts" / "compare_controllers.py"),
+                        "--plants", "ode", "--cases", "C1", "--controllers", "prop1",
+                        "--duration", "0.5"], capture_output=True, text=True, env=env,
+                       timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "note:" in r.stderr and "not kept" in r.stderr and "prop1" in r.stdout
