@@ -16,6 +16,7 @@ cannot be written. These run in-process with the build's process faked.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -197,7 +198,14 @@ def test_waiting_for_the_kernel_replaces_a_damaged_one_at_once(
     assert p.returncode == 0 and p.stdout == "None\n", p.stdout + p.stderr
     assert p.stderr == ("clfadapt: note: compiled kernel cache damaged (digest mismatch): "
                         "removed and rebuilt\n")
-    assert obj.read_bytes() == good and not (cache / "build.lock").exists()
+    # rebuilt: a valid kernel again (numba's objects need not be byte-identical from one
+    # build to the next: numba 0.60 embeds a build-specific name), recorded with its digest
+    _, meta = _files(cache)
+    new = obj.read_bytes()
+    m = json.loads(meta.read_text())
+    assert new != b"" and hashlib.sha256(new).hexdigest() == m["sha256"]
+    assert m["size"] == len(new) and len(good) > 0
+    assert not (cache / "build.lock").exists()
 
 
 def test_a_directory_that_cannot_be_removed_is_named(
