@@ -106,10 +106,21 @@ def _held(res) -> tuple[float, float, float]:
     return 8.0 * scalars, extras, copy
 
 
-@pytest.mark.parametrize(("plant", "draw"), [("ode", False), ("manipulator", False),
-                                             ("manipulator", True)])
-def test_memory_estimate_of_a_run_that_keeps_every_sample(plant: str, draw: bool) -> None:
-    sc = Scenario(plant=plant, duration=0.3)
+_EXTRA = {"": {}, "faults": {"faults": ("motor1:off@0.1",), "fault_mode": "known"},
+          "limit": {"torque_limit": 0.5}, "bounded": {"law": "prop1-bounded",
+                                                      "torque_limit": 0.5}}
+
+
+@pytest.mark.parametrize(("plant", "draw", "extra"),
+                         [("ode", False, ""), ("manipulator", False, ""),
+                          ("manipulator", True, ""), ("manipulator", False, "faults"),
+                          ("manipulator", True, "faults"), ("manipulator", False, "limit"),
+                          ("manipulator", False, "bounded")])
+def test_memory_estimate_of_a_run_that_keeps_every_sample(plant: str, draw: bool,
+                                                          extra: str) -> None:
+    """Issue 28's finding: the runs that carry extras (a fault run's commanded torque and
+    health, a limit's commanded torque) were underestimated (0.74-0.95 of what they hold)."""
+    sc = Scenario(plant=plant, duration=0.3, **_EXTRA[extra])
     n = count_steps(sc.duration, sc.dt) + 1
     if plant == "ode":
         res, probe = run_ode(sc, keep=True), 0.0

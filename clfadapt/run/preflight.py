@@ -72,6 +72,10 @@ def _row_bytes(sc: Scenario, draw: bool) -> float:
     """Bytes of one kept sample: the table row and the per-sample extras."""
     k = _k(sc)
     extra = 0.0
+    if sc.faults:  # the commanded torque, the true and the believed health
+        extra += 8.0 * 3 * k
+    elif sc.torque_limit is not None or sc.law == "prop1-bounded":  # the commanded torque
+        extra += 8.0 * k
     spec = sc.robot()
     if spec is not None:
         extra += 8.0  # loop_residual
