@@ -336,3 +336,14 @@ def test_the_estimator_on_the_whole_robot(arm7) -> None:
 def test_the_estimator_needs_a_sensor(arm7) -> None:
     with pytest.raises(ConfigurationError, match="needs a sensor"):
         simulate_arm(arm7, ArmSettings(duration=0.1, estimator=True))
+
+
+@pytest.mark.parametrize("name", ["arm7 regulation", "arm7 circle 3 cm, 0.5 Hz"])
+def test_the_own_robot_page_holds_what_the_table_measures(name: str) -> None:
+    """docs/own-robot.md's table rows (all but the speed column) are what
+    scripts/arm_table.py measures on these versions."""
+    from clfadapt.experiments.arm_table import PAGE, arm_cases, measure, render
+    case = next(c for c in arm_cases() if c.name == name)
+    row = render([measure(case)]).splitlines()[2]
+    page = next(ln for ln in PAGE.read_text().splitlines() if ln.startswith(f"| {name} |"))
+    assert row.rsplit("|", 2)[0] == page.rsplit("|", 2)[0]
