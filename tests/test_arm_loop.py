@@ -341,9 +341,24 @@ def test_the_estimator_needs_a_sensor(arm7) -> None:
 @pytest.mark.parametrize("name", ["arm7 regulation", "arm7 circle 3 cm, 0.5 Hz"])
 def test_the_own_robot_page_holds_what_the_table_measures(name: str) -> None:
     """docs/own-robot.md's table rows (all but the speed column) are what
-    scripts/arm_table.py measures on these versions."""
+    scripts/arm_table.py measures, on the mujoco the page names; on another one (CI's
+    oldest pins differ in the third digit of the dry-friction rows) its targets hold."""
+    import re
+
+    import mujoco
+
     from clfadapt.experiments.arm_table import PAGE, arm_cases, measure, render
     case = next(c for c in arm_cases() if c.name == name)
-    row = render([measure(case)]).splitlines()[2]
-    page = next(ln for ln in PAGE.read_text().splitlines() if ln.startswith(f"| {name} |"))
-    assert row.rsplit("|", 2)[0] == page.rsplit("|", 2)[0]
+    r = measure(case)
+    text = PAGE.read_text()
+    made_with = re.search(r"Measured here.*?\(mujoco ([0-9.]+)", text, re.S).group(1)
+    if mujoco.__version__ == made_with:  # the versions the page says: to the digit
+        row = render([r]).splitlines()[2]
+        page = next(ln for ln in text.splitlines() if ln.startswith(f"| {name} |"))
+        assert row.rsplit("|", 2)[0] == page.rsplit("|", 2)[0]
+    else:  # other versions (the oldest pins): the page's targets still hold
+        assert r["status"] == "completed"
+        if r["tracking"]:
+            assert r["rms_mm"] <= 0.3
+        else:
+            assert r["settle_s"] < 20.0 and r["final_mm"] < 0.1

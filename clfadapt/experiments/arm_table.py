@@ -134,6 +134,8 @@ def measure(row: ArmRow) -> dict[str, Any]:
     from clfadapt.sim.arm_loop import simulate_arm
 
     args = build_parser().parse_args(list(row.argv))
+    if not Path(args.model).is_absolute():  # the rows name the repository's models
+        args.model = str(ROOT / args.model)
     check_arm_args(args)
     q0 = None if args.q0 is None else [float(v) for v in args.q0.split(",")]
     robot = from_mjcf(args.model, ee=args.ee, axes=args.axes, q0=q0)
