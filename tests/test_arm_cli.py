@@ -155,3 +155,17 @@ def test_dt_replaces_the_models_timestep(tmp_path: Path, capsys) -> None:
     t = np.load(npz)["t"]
     assert t.size == 101 and t[1] == pytest.approx(0.001)
     assert "0.001 s / 0.1 s" in out
+
+
+def test_the_memory_estimate_covers_what_a_run_holds() -> None:
+    from clfadapt.robots.mjcf import from_mjcf
+    from clfadapt.run.arm_cli import estimate_bytes
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    res = simulate_arm(robot, ArmSettings(duration=0.2, estimator=True,
+                                          encoder=(2 ** 16, 0.005)))
+    held = sum(getattr(res, k).nbytes for k in ("t", "x", "tau", "c_hat", "V", "W", "a",
+                                                "beta", "saturated"))
+    held += sum(v.nbytes for v in res.extras.values() if isinstance(v, np.ndarray))
+    est = estimate_bytes(robot, 0.2, robot.model.opt.timestep)
+    assert held <= est <= 1.3 * held, (held, est)

@@ -78,6 +78,10 @@ _NOT_ON_ARMS = {
     "rms_window": ("--rms-window", None, "not on arms (the summary uses the second half)"),
     "spawn": ("--spawn", False, "not on arms: open the .rrd with rerun"),
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
+    "log_every": ("--log-every", 1, "an arm's recording keeps every sample (its 3-D view is "
+                  "drawn at 100 Hz)"),
+    "detect_identify": ("--detect-identify", "on", "the detector is not yet generalised to "
+                        "arms"),
 }
 
 
@@ -176,7 +180,9 @@ def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
 
     m, k, n = robot.m, robot.k, len(robot.qpos_adr)
     nb = len(body_ids(robot.model))
-    per = 2 * m + 2 * k + m * m + 6 + m + 3 + n + nb * 7 + 3 + 1
+    # t, x, x_meas, x_est, u, force, Chat, V, W, a, beta, saturated, ee, x_ref, x_ref3,
+    # qpos, cond, the bodies' poses
+    per = 1 + 6 * m + 2 * k + m * m + 5 + 3 + m + 3 + n + 1 + nb * 7
     return 8.0 * per * (duration / dt + 2)
 
 
