@@ -89,7 +89,7 @@ BAD = [
     (["--model", str(ARM7_XML), "--ee", "ee", "--estimator", "kalman", "--noise", "0,0"],
      "nothing to filter"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--estimator", "kalman"], "nothing to filter"),
-    (["--model", str(ARM7_XML), "--ee", "ee", "--fault-mode", "detect"], "none or known"),
+    (["--model", str(ARM7_XML), "--ee", "ee", "--fault-mode", "guess"], "none, known or"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--peer", "pd"], "--peer does not apply"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--plant", "manipulator"], "--plant does not"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--q0", "0,1"], "needs 7 finite joint"),

@@ -105,6 +105,7 @@ class ArmState(NamedTuple):
     Minv: np.ndarray  # (nv, nv) Minv_c, the constrained mechanism's inverse inertia
     B: np.ndarray  # (k, nv) normalised moment diag(r) B: the joint torque of u is B^T u
     bq: np.ndarray  # (nv,) the joint-space bias b_q (gravity, Coriolis, springs, damping)
+    Mq: np.ndarray  # (nv, nv) the joint-space inertia M_q (+ dt D where implicit)
 
 
 @dataclass(frozen=True)
@@ -296,7 +297,7 @@ class MjcfRobot:
         sv = np.linalg.svd(J, compute_uv=False)
         cond = math.inf if sv[-1] <= 0.0 else float(sv[0] / sv[-1])
         return ArmState(self.ee_point(data)[ax], Jx @ qv, Lam, J, bias, Jbar, Jx, cond, Minv_c,
-                        B * self.force_range[:, None], bq)
+                        B * self.force_range[:, None], bq, Mq)
 
     def _other_force(self, data: mujoco.MjData) -> np.ndarray:
         """qfrc of the actuators not driven here, at their current ctrl  # (nv,)."""

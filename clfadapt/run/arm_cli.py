@@ -2,7 +2,7 @@
 
     python sims/paper.py --model ROBOT.xml --ee NAME [--axes xy|xyz] [--q0 Q1,...,Qn]
         [--target-offset DX,DY[,DZ]] [--reference SPEC] [--case C1|C2|all]
-        [--fault motorK:off@T ...] [--fault-mode none|known] [--noise P,V] [--encoder CPR[,TAU]]
+        [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V] [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--duration S] [--dt S]
 
 The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
@@ -80,8 +80,8 @@ _NOT_ON_ARMS = {
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
     "log_every": ("--log-every", 1, "an arm's recording keeps every sample (its 3-D view is "
                   "drawn at 100 Hz)"),
-    "detect_identify": ("--detect-identify", "on", "the detector is not yet generalised to "
-                        "arms"),
+    "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
+                        "residual; it identifies no C"),
 }
 
 
@@ -109,9 +109,9 @@ def check_arm_args(args: argparse.Namespace) -> None:
     if args.plant != "ode":
         raise ConfigurationError("--plant does not apply to a --model arm (the robot is the "
                                  "model)")
-    if args.fault_mode not in ("none", "known"):
-        raise ConfigurationError(f"--fault-mode {args.fault_mode} on an arm: none or known "
-                                 "(the detector is not yet generalised to arms)")
+    if args.fault_mode not in ("none", "known", "detect"):
+        raise ConfigurationError(f"--fault-mode {args.fault_mode} on an arm: none, known or "
+                                 "detect")
     if args.adapt_guard not in ("none", "projection"):
         raise ConfigurationError(f"--adapt-guard {args.adapt_guard} on an arm: none or "
                                  "projection")

@@ -83,6 +83,14 @@ DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 
 P0_22 = 3.0  # the paper's P: [[2, 1], [1, 3]] per axis
 
+DRIFT_SHARE = 0.003
+"""The detector's bound on how much the smooth model mismatch changes over its lag, per
+joint, as a share of the largest torque a motor can put on that joint."""
+
+FRICTION_V_EPS = 0.01
+"""[rad/s] the detector's model of a joint's dry friction, -fl tanh(qd / FRICTION_V_EPS):
+the full frictionloss when the joint moves faster than this."""
+
 
 def arm_c_true(m: int, case: str = "C1") -> np.ndarray:
     """The hidden C on an arm  # (m, m) [N s/m]: the paper's C1 or C2 in (x, y), and on z
@@ -231,6 +239,43 @@ def _make_estimator(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> An
                     settle=KALMAN_SETTLE_CONTROL)
 
 
+def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any:
+    """The detector's fast joint-space filter (d settling in 25 ms, on every joint of the
+    mechanism) and the change test (:mod:`clfadapt.taskspace.fault_detect_nd`); with exact
+    sensing the filter states a nominal noise of 1e-7 rad and 1e-4 rad/s."""
+    from clfadapt.taskspace.estimator import KALMAN_SETTLE
+    from clfadapt.taskspace.estimator_nd import KalmanND
+    from clfadapt.taskspace.fault_detect_nd import ArmDetector
+
+    cpr = int(s.encoder[0])
+    nq, nv = (float(v) for v in s.noise)
+    if cpr or nq > 0.0:
+        sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
+        vel = not cpr and nv > 0.0
+        noise = (sq, nv if vel else 0.0)
+    else:  # exact sensing: a nominal noise (the filter's gain needs one)
+        vel, noise = True, (1e-7, 1e-4)
+    # 25 ms, or 8 samples where the step is coarse (a filter cannot settle in 2 samples)
+    kf = KalmanND(len(robot.dofs), dt, noise, velocity_measured=vel,
+                  settle=max(KALMAN_SETTLE, 8.0 * dt))
+    _, H = _motor_directions(st0, robot)
+    Md = st0.Mq[np.ix_(robot.dofs, robot.dofs)]
+    sig = np.linalg.norm(Md, axis=1) * kf.std()[2]  # per joint: the std of (M_q d^)_i
+    drift = DRIFT_SHARE * np.max(np.abs(H), axis=0)  # a share of the largest motor torque there
+    settle = max(KALMAN_SETTLE, 8.0 * dt)
+    return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle)
+
+
+def _motor_directions(st: Any, robot: MjcfRobot) -> tuple[np.ndarray, np.ndarray]:
+    """(g (k, n), h (k, n)) on the mechanism's dofs: g_j = (Minv_c B_u^T)_j, the joint
+    acceleration of a unit of motor j's normalised command, and h_j = M_q g_j, the joint
+    torque it gives the mechanism (for a serial arm B_j^T itself: one joint each)."""
+    g = (st.Minv @ st.B.T).T  # (k, nv)
+    h = g @ st.Mq  # (k, nv); M_q symmetric
+    d = robot.dofs
+    return g[:, d], h[:, d]
+
+
 def _attach_payload(pm: mujoco.MjModel, robot: MjcfRobot, kg: float) -> None:
     """A point mass ``kg`` at the end-effector point, added to its body in ``pm``: the body's
     mass, centre of mass and (parallel-axis, on the principal diagonal: a conservative
@@ -301,6 +346,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                          chat_bound=s.chat_bound,
                          disturbance=None if kf is None else kf.disturbance)
     a_prev = np.zeros(m)
+    det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
+                   else (None, None))
+    aq_prev = np.zeros(len(dofs))
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
@@ -338,8 +386,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if not 1 <= f.motor <= k:
             raise ConfigurationError(f"fault {f.spec()}: no motor {f.motor} (the arm drives "
                                      f"motors 1..{k}: {', '.join(robot.actuator_names())})")
-    if s.fault_mode not in ("none", "known"):
-        raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none or known")
+    if s.fault_mode not in ("none", "known", "detect"):
+        raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none, known or "
+                                 "detect")
     fi = 0
     kg, t_pay = (float(s.payload[0]), float(s.payload[1]))
     pay_on = False
@@ -417,6 +466,22 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             X1, X2 = kf.step(X1m, X2m, a_prev)
         else:
             X1, X2 = X1m, X2m
+        if det is not None:  # the joint acceleration the model misses, its change test
+            det_kf.step(q, qd, aq_prev)
+            g_dir, h_dir = _motor_directions(st, ctl)
+            Mqd = st.Mq[np.ix_(dofs, dofs)]
+            jd, alpha, note = det.check(Mqd @ det_kf.d, h_dir, eff_bel == 0.0)
+            if jd is not None:
+                eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
+                det_kf.d = det_kf.d - alpha * g_dir[jd]  # now modelled: out of d^
+                since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]
+                after = (f", {1e3 * (t - since[0]):.0f} ms after its fault" if since else
+                         " (no fault was injected on it: a false alarm)")
+                events.append((t, "detected", f"motor{jd + 1} "
+                               f"({robot.actuator_names()[jd]}) isolated, treated as off"
+                               + after))
+            elif note is not None:
+                events.append((t, "not-isolated", note))
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
         fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
@@ -437,6 +502,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if kf is not None:  # the model's error acceleration over the coming step
             Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
             a_prev = np.linalg.solve(st.M, Fc) - ar
+        if det is not None:  # the model's joint acceleration over the coming step
+            # dry friction as the moving joints feel it (a reversal is a step the change
+            # test would otherwise see on that joint's own motor direction)
+            tf = -ctl.fric * np.tanh(cd.qvel / FRICTION_V_EPS)
+            aq_prev = (st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf))[dofs]
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
         u_last = u

@@ -1,0 +1,138 @@
+"""A motor-fault detector for any robot: a change test on the joint-space residual torque.
+
+**The residual.** A fast Kalman filter per joint (:class:`~clfadapt.taskspace.estimator_nd.
+KalmanND`, d settling in 25 ms, or 8 samples where the step is coarse) estimates the joint
+acceleration d that the controller's model did not predict for its command (the model: the
+engine's M_q, bias and moment, the believed health, and the joints' dry friction as
+-fl tanh(qd / v_eps)); r = M_q d^ is the joint torque the model misses. A motor j that goes
+off while commanded u_j takes the torque u_j h_j away, h_j = M_q Minv_c B_j^T (for a serial
+arm B_j^T itself: its own joint), so r jumps by -u_j h_j; a gain fault by -(1 - G) u_j h_j;
+a stuck motor's r moves along h_j as the command leaves the stuck value. Everything else the
+model misses (the hidden C, the model error, a payload, the friction's mismatch) changes
+smoothly with the motion.
+
+**The change test**, in units of a threshold per joint: dr = (r(t) - r(t - L dt)) / thr,
+L dt = max(15 ms, 0.6 x the filter's settling time). Healthy while |dr| <= 1, with
+
+    thr_i = K_SIGMA sqrt(2) sigma_i + DRIFT_SHARE max_j |h_ji|
+
+sigma_i the std of (M_q d^)_i from the filter's posterior std of d (the difference of two
+estimates L apart; K_SIGMA = 6), and the second term a bound on how much the smooth mismatch
+changes over the lag (a share of the largest torque a motor can put on that joint; set by
+the loop, ``arm_loop.DRIFT_SHARE``). After |dr| > 1 for P = 10 ms of samples, and once
+|dr| >= ISOLATE_MARGIN = 2 (near 1 the noise's share is too large to tell directions apart),
+each motor not already out is fitted in the scaled coordinates, alpha_j = (h_j . dr) / |h_j|^2;
+a motor is consistent if |dr - alpha_j h_j| <= FIT_TOL |dr|, and declared if it is the only
+consistent one and fits at least twice as well as the next. Otherwise the change is reported
+once (``not isolated``). After a declaration the filter's d^ loses the fitted jump (it is now
+modelled) and the test holds for the filter's settling time (the allocation's transient).
+
+**When a fault is found (the stated bound).** The filter's response to a step of d is the
+same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
+and |dr| grows to |u_j h_j / thr| within the settling time. A fault is therefore declared
+within L dt + P dt (25 ms at dt = 1-2 ms) of the moment its lost torque exceeds
+ISOLATE_MARGIN thresholds along its joint, if no other motor's direction fits as well. A
+motor whose lost torque stays below that (it carried little of the task) is harmless while
+it stays so and is not seen. Measured on arm7 (``tests/test_fault_detect_nd.py``): motor 5
+or 6 off mid-circle is found in 14-30 ms; motors 1, 3, 7 (roll joints carrying almost no
+torque there) are not, and the tracking is the healthy one's (0.10-0.11 mm); no healthy run
+of the tests isolates a motor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+__all__ = ["DETECT_LAG_S", "DETECT_PERSIST_S", "FIT_TOL", "K_SIGMA", "ArmDetector"]
+
+DETECT_LAG_S = 0.015
+"""[s] between the two residuals of the change test."""
+DETECT_PERSIST_S = 0.01
+"""[s] the test must fail this long before a motor is declared."""
+K_SIGMA = 6.0
+FIT_TOL = 0.15
+"""Relative tolerance of the direction fit (the filter's response is along the jump; the
+rest comes from noise and the smooth mismatch)."""
+ISOLATE_MARGIN = 2.0
+"""A motor is fitted only once |dr| is this many thresholds: near the threshold the noise's
+share of dr is too large to tell directions apart."""
+
+
+class ArmDetector:
+    """The detector of the module docstring.
+
+    Args:
+        dt: sample time [s].
+        sigma_d: the std of the residual r per coordinate (n,) or scalar.
+        drift: the smooth mismatch's largest change over the lag per coordinate (same units).
+        hold_s: after a declaration, test nothing for this long [s].
+        lag_s: the change test's lag [s] (at least DETECT_LAG_S).
+    """
+
+    def __init__(self, dt: float, sigma_d: np.ndarray | float, drift: np.ndarray | float,
+                 hold_s: float = 0.05, lag_s: float = DETECT_LAG_S) -> None:
+        self.dt = float(dt)
+        self.L = max(2, int(round(max(lag_s, DETECT_LAG_S) / dt)))
+        self.P = max(1, int(round(DETECT_PERSIST_S / dt)))
+        if self.P >= self.L:
+            self.P = self.L - 1
+        self.hold = max(0, int(round(hold_s / dt)))
+        # per coordinate: the test and the fit are made in units of the threshold
+        self.thr = K_SIGMA * math.sqrt(2.0) * np.asarray(sigma_d, float) + np.asarray(drift,
+                                                                                      float)
+        self.refused: set[tuple[int, ...]] = set()
+        self._quiet = 0
+        self.restart()
+
+    def restart(self, hold: bool = False) -> None:
+        """Forget the residual history; with ``hold`` also test nothing for the filter's
+        settling time (after an isolation the model changed: its transient is not a fault)."""
+        self._hist: deque[np.ndarray] = deque(maxlen=self.L + 1)
+        self._bad = 0
+        self._quiet = self.hold if hold else 0
+
+    def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray
+              ) -> tuple[int | None, float, str | None]:
+        """One sample: the residual r (n,) and the motors' directions J (k, n); returns (the
+        declared motor (0-based) or None, its fitted alpha (dr = alpha J_j), a one-off note
+        or None)."""
+        if self._quiet > 0:
+            self._quiet -= 1
+            return None, 0.0, None
+        self._hist.append(np.array(r, dtype=float))
+        if len(self._hist) <= self.L:
+            return None, 0.0, None
+        dr = (self._hist[-1] - self._hist[0]) / self.thr
+        n = float(np.linalg.norm(dr))
+        if n <= 1.0:
+            self._bad = 0
+            return None, 0.0, None
+        self._bad += 1
+        if self._bad < self.P or n < ISOLATE_MARGIN:
+            return None, 0.0, None  # above the noise, not yet far enough to tell motors apart
+        rests: list[tuple[float, int, float]] = []
+        for j in range(J.shape[0]):
+            if excluded[j]:
+                continue
+            g = J[j] / self.thr
+            gg = float(g @ g)
+            if gg <= 0.0:
+                continue
+            alpha = float(g @ dr) / gg
+            rests.append((float(np.linalg.norm(dr - alpha * g)), j, alpha))
+        rests.sort()
+        ok = [j for rest, j, _ in rests if rest <= FIT_TOL * n]
+        unique = (len(ok) == 1 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
+        if unique:
+            self.restart(hold=True)
+            return rests[0][1], rests[0][2], None
+        key = tuple(ok)
+        if key in self.refused:
+            return None, 0.0, None
+        self.refused.add(key)
+        why = ("no single motor explains it" if not ok else
+               f"motors {', '.join(str(j + 1) for j in ok)} all explain it")
+        return None, 0.0, f"residual change {n:.3g} thresholds: {why}"

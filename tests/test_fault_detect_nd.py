@@ -1,0 +1,149 @@
+"""The arm's motor-fault detector (:mod:`clfadapt.taskspace.fault_detect_nd`): its change
+test on synthetic residuals with known answers, and its stated bound on arm7."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.faults import parse_faults
+from clfadapt.sim.references import parse_reference
+from clfadapt.taskspace.fault_detect_nd import ArmDetector
+
+H = np.eye(4) * np.array([2.0, 1.0, 3.0, 0.5])  # a serial arm: motor j on joint j
+
+
+def _feed(det: ArmDetector, rs: np.ndarray, excluded=None) -> list[tuple[int, int, float]]:
+    ex = np.zeros(H.shape[0], dtype=bool) if excluded is None else excluded
+    out = []
+    for i, r in enumerate(rs):
+        j, alpha, note = det.check(r, H, ex)
+        if j is not None:
+            out.append((i, j, alpha))
+    return out
+
+
+def test_a_step_along_one_motor_is_declared_within_lag_and_persistence() -> None:
+    dt = 1e-3
+    det = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01))
+    rng = np.random.default_rng(0)
+    rs = rng.normal(0, 1e-3, (400, 4))
+    rs[200:] += -0.3 * H[2]  # motor 3 (0-based 2) loses its command 0.3: r jumps by -u h
+    got = _feed(det, rs)
+    assert len(got) == 1
+    i, j, alpha = got[0]
+    assert j == 2 and alpha == pytest.approx(-0.3, rel=0.05)
+    assert 200 <= i <= 200 + det.P + 2  # the jump is whole in dr at once here
+
+
+def test_noise_alone_is_never_declared() -> None:
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-3), drift=0.0)
+    rs = np.random.default_rng(1).normal(0, 1e-3, (20000, 4))
+    assert _feed(det, rs) == []
+
+
+def test_a_change_no_single_motor_explains_is_reported_once_and_not_declared() -> None:
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    rs = np.zeros((300, 4))
+    rs[100:] += 0.1 * (H[0] + H[1])  # two motors at once
+    notes = []
+    ex = np.zeros(4, dtype=bool)
+    for r in rs:
+        j, _, note = det.check(r, H, ex)
+        assert j is None
+        if note:
+            notes.append(note)
+    assert len(notes) == 1 and "no single motor explains it" in notes[0]
+
+
+def test_an_excluded_motor_is_not_fitted_and_the_hold_after_a_declaration() -> None:
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0, hold_s=0.05)
+    rs = np.zeros((400, 4))
+    rs[100:] += -0.2 * H[1]
+    rs[130:] += -0.2 * H[3]  # inside the hold after the first declaration: not tested
+    got = _feed(det, rs)
+    assert [j for _, j, _ in got] == [1]
+    det2 = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    ex2 = np.array([False, True, False, False])  # motor 2 already out: not a candidate
+    assert _feed(det2, np.where(np.arange(400)[:, None] >= 100, -0.2 * H[1], 0.0), ex2) == []
+
+
+def test_two_motors_on_one_joint_cannot_be_told_apart() -> None:
+    """A second motor on joint 1 (a parallel direction): a step there fits both, so neither
+    is declared."""
+    H2 = np.vstack((H, 0.5 * H[0]))
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    ex = np.zeros(5, dtype=bool)
+    notes = []
+    for i in range(300):
+        r = -0.2 * H[0] if i >= 100 else np.zeros(4)
+        j, _, note = det.check(r, H2, ex)
+        assert j is None
+        notes += [note] if note else []
+    assert notes and "motors 1, 5 all explain it" in notes[0]
+
+
+# ----- on arm7: the stated bound --------------------------------------------------------
+@pytest.fixture(scope="module")
+def arm7():
+    return from_mjcf(ARM7_XML, ee="ee")
+
+
+def _run(arm7, **kw):
+    return simulate_arm(arm7, ArmSettings(duration=kw.pop("duration", 8.0),
+                                          reference=parse_reference("circle:0.03,0.5"),
+                                          fault_mode="detect", **kw))
+
+
+def _detected(res) -> list[tuple[float, str]]:
+    return [(t, txt) for t, kind, txt in res.meta["events"] if kind == "detected"]
+
+
+@pytest.mark.parametrize("sensing", ["exact", "whole robot"])
+def test_no_healthy_run_isolates_a_motor(arm7, sensing: str) -> None:
+    kw = {} if sensing == "exact" else dict(encoder=(2 ** 16, 0.005), model_error=0.2,
+                                            payload=(0.5, 0.0))
+    res = _run(arm7, duration=20.0, **kw)
+    assert res.status == "completed" and _detected(res) == []
+    reg = simulate_arm(arm7, ArmSettings(duration=10.0, fault_mode="detect", **kw))
+    assert _detected(reg) == []
+
+
+@pytest.mark.parametrize(("motor", "within"), [(5, 0.03), (6, 0.05)])
+def test_a_motor_that_matters_is_found_within_the_bound(arm7, motor: int, within: float
+                                                       ) -> None:
+    res = _run(arm7, faults=parse_faults([f"motor{motor}:off@4"], 7))
+    det = _detected(res)
+    assert len(det) == 1 and f"motor{motor} " in det[0][1]
+    assert 4.0 <= det[0][0] <= 4.0 + within
+    not_told = simulate_arm(arm7, ArmSettings(
+        duration=8.0, reference=parse_reference("circle:0.03,0.5"),
+        faults=parse_faults([f"motor{motor}:off@4"], 7), fault_mode="none"))
+    h = res.t >= 5.0
+    e = np.linalg.norm(res.x[h, :3], axis=1)
+    e0 = np.linalg.norm(not_told.x[h, :3], axis=1)
+    assert np.sqrt(np.mean(e ** 2)) < np.sqrt(np.mean(e0 ** 2))  # finding it helps
+
+
+def test_the_whole_robot_finds_motor_5_and_tracks(arm7) -> None:
+    """Encoders 2^16, 20% model error, 0.5 kg payload, motor 5 off mid-circle: found within
+    100 ms, <= 1 mm RMS after (measured: 42 ms, 0.34 mm)."""
+    res = _run(arm7, duration=10.0, encoder=(2 ** 16, 0.005), model_error=0.2,
+               payload=(0.5, 0.0), faults=parse_faults(["motor5:off@5"], 7))
+    det = _detected(res)
+    assert len(det) == 1 and "motor5 " in det[0][1] and det[0][0] - 5.0 <= 0.1
+    e = np.linalg.norm(res.x[res.t >= 5.5, :3], axis=1)
+    assert np.sqrt(np.mean(e ** 2)) <= 1e-3
+
+
+def test_a_harmless_fault_may_stay_unseen(arm7) -> None:
+    """Motor 7 (the flange roll) carries almost nothing on this path: not found, and the
+    tracking is the healthy one's."""
+    res = _run(arm7, faults=parse_faults(["motor7:off@4"], 7))
+    healthy = _run(arm7)
+    h = res.t >= 5.0
+    rms = np.sqrt(np.mean(np.linalg.norm(res.x[h, :3], axis=1) ** 2))
+    rms0 = np.sqrt(np.mean(np.linalg.norm(healthy.x[h, :3], axis=1) ** 2))
+    assert _detected(res) == [] and rms <= 1.2 * rms0
