@@ -85,6 +85,18 @@ def test_two_motors_on_one_joint_cannot_be_told_apart() -> None:
     assert notes and "motors 1, 5 all explain it" in notes[0]
 
 
+def test_two_nearly_parallel_motors_within_the_tolerance_are_not_declared() -> None:
+    """Motor 5 on joint 1 with a small lean towards joint 2: a step along motor 1 fits both
+    within FIT_TOL, so it is ambiguous and not declared, though motor 1 fits better."""
+    H2 = np.vstack((H, H[0] + 0.1 * H[1] / 2.0))
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    ex = np.zeros(5, dtype=bool)
+    for i in range(300):
+        r = -0.2 * H[0] if i >= 100 else np.zeros(4)
+        j, _, _ = det.check(r, H2, ex)
+        assert j is None
+
+
 # ----- on arm7: the stated bound --------------------------------------------------------
 @pytest.fixture(scope="module")
 def arm7():

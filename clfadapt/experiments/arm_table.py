@@ -70,11 +70,17 @@ def arm_cases() -> list[ArmRow]:
                                             "circle:0.03,0.5"), "<= 0.3 mm RMS"),
         ArmRow("arm7 tilted circle (60 deg)", (*base7, "--duration", "20", "--reference",
                                                "circle3:0.03,0.5,60"), "<= 0.3 mm RMS"),
-        ArmRow("arm7 whole robot", (*base7, "--duration", "20", "--reference",
-                                    "circle:0.03,0.5", "--encoder", "65536", "--model-error",
-                                    "20", "--payload", "0.5@0", "--fault", "motor1:off@10",
-                                    "--fault-mode", "known"), "<= 1 mm RMS after the fault",
-               after=10.0),
+        ArmRow("arm7 whole robot, motor 5 dies", (*base7, "--duration", "20", "--reference",
+                                                  "circle:0.03,0.5", "--encoder", "65536",
+                                                  "--model-error", "20", "--payload", "0.5@0",
+                                                  "--fault", "motor5:off@10", "--fault-mode",
+                                                  "detect"),
+               "found within 100 ms, <= 1 mm RMS after", after=10.0),
+        ArmRow("arm7 whole robot through the estimator",
+               (*base7, "--duration", "20", "--reference", "circle:0.03,0.5", "--encoder",
+                "65536", "--model-error", "20", "--payload", "0.5@0", "--fault",
+                "motor5:off@10", "--fault-mode", "detect", "--estimator", "kalman"),
+               "found within 100 ms, <= 1 mm RMS after", after=10.0),
         ArmRow("planar manipulator (generic path)",
                ("--model", "models/planar_pm/scene.xml", "--ee", "ee", "--axes", "xy",
                 "--duration", "20"), "2% settling < 20 s"),
@@ -156,7 +162,10 @@ def measure(row: ArmRow) -> dict[str, Any]:
     settle = (0.0 if out.size == 0 else float(t[out[-1] + 1]) if out[-1] + 1 < n
               else float("nan"))
     dW = np.diff(res.W)
-    return {"name": row.name, "command": "python sims/paper.py " + " ".join(row.argv),
+    found = [t_ for t_, kind, _ in res.meta["events"] if kind == "detected"]
+    faulted = [f.t for f in s.faults]
+    return {"found_ms": (1e3 * (found[0] - faulted[0]) if found and faulted else None),
+            "faulted": bool(faulted),"name": row.name, "command": "python sims/paper.py " + " ".join(row.argv),
             "target": row.target, "status": res.status, "dofs": len(robot.dofs),
             "k": robot.k, "axes": "".join("xyz"[a] for a in robot.axes),
             "dt": float(robot.model.opt.timestep), "tracking": bool(s.reference),
@@ -179,6 +188,9 @@ def render(rows: list[dict[str, Any]]) -> str:
         else:
             st = "not reached" if r["settle_s"] != r["settle_s"] else f"{r['settle_s']:.2f} s"
             what = f"2% settling {st}, final {r['final_mm']:.2g} mm"
+        if r.get("faulted"):
+            what += ("; not found" if r.get("found_ms") is None
+                     else f"; found in {r['found_ms']:.0f} ms")
         if r["status"] != "completed":
             what += f" ({r['status']})"
         wr = ("none" if r["w_rises"] == 0 else

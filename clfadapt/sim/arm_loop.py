@@ -468,12 +468,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             X1, X2 = X1m, X2m
         if det is not None:  # the joint acceleration the model misses, its change test
             det_kf.step(q, qd, aq_prev)
-            g_dir, h_dir = _motor_directions(st, ctl)
+            _, h_dir = _motor_directions(st, ctl)
             Mqd = st.Mq[np.ix_(dofs, dofs)]
-            jd, alpha, note = det.check(Mqd @ det_kf.d, h_dir, eff_bel == 0.0)
+            jd, _, note = det.check(Mqd @ det_kf.d, h_dir, eff_bel == 0.0)
             if jd is not None:
                 eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
-                det_kf.d = det_kf.d - alpha * g_dir[jd]  # now modelled: out of d^
                 since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]
                 after = (f", {1e3 * (t - since[0]):.0f} ms after its fault" if since else
                          " (no fault was injected on it: a false alarm)")

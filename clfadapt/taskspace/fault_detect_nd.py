@@ -24,8 +24,8 @@ the loop, ``arm_loop.DRIFT_SHARE``). After |dr| > 1 for P = 10 ms of samples, an
 each motor not already out is fitted in the scaled coordinates, alpha_j = (h_j . dr) / |h_j|^2;
 a motor is consistent if |dr - alpha_j h_j| <= FIT_TOL |dr|, and declared if it is the only
 consistent one and fits at least twice as well as the next. Otherwise the change is reported
-once (``not isolated``). After a declaration the filter's d^ loses the fitted jump (it is now
-modelled) and the test holds for the filter's settling time (the allocation's transient).
+once (``not isolated``). After a declaration the test holds for the filter's settling time:
+the model changed, and d^ relaxes from the jump it had learnt while the allocation moves.
 
 **When a fault is found (the stated bound).** The filter's response to a step of d is the
 same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
