@@ -261,19 +261,33 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     # motor j's health in the colour of tau_j and chain j; believed merged into one entry
     import rerun as rr
 
-    static = {}
+    static, static_w = {}, {}
     for chunk in rr.chunk.RrdReader(out).stream().collect().stream():
         b = chunk.to_record_batch()
+        if chunk.is_static and "SeriesLines:widths" in b.schema.names:
+            static_w[chunk.entity_path.lstrip("/")] = b.column("SeriesLines:widths").to_pylist(
+            )[-1][0]
         if chunk.is_static:
-            for comp in ("SeriesLines:colors", "SeriesLines:names", "LineStrips2D:colors"):
+            for comp in ("SeriesLines:colors", "SeriesLines:names", "LineStrips2D:colors",
+                         "SeriesPoints:colors", "SeriesPoints:names"):
                 if comp in b.schema.names:
                     static[(chunk.entity_path.lstrip("/"), comp)] = b.column(comp).to_pylist()[-1]
     chains = static[("mechanism/world/chains", "LineStrips2D:colors")]
     for j in (1, 2, 3):
         color = static[(f"health/motor{j}", "SeriesLines:colors")]
         assert color == static[(f"tau/tau{j}", "SeriesLines:colors")] == [chains[j - 1]]
-        assert static[(f"health/believed/motor{j}", "SeriesLines:colors")] == color
-        assert static[(f"health/believed/motor{j}", "SeriesLines:names")] == [f"motor {j}"]
+        # believed: markers over the true line (never hidden under it), same name and colour
+        assert static[(f"health/believed/motor{j}", "SeriesPoints:colors")] == color
+        assert static[(f"health/believed/motor{j}", "SeriesPoints:names")] == [f"motor {j}"]
+        assert (f"health/believed/motor{j}", "SeriesLines:colors") not in static
+    # the true lines nest: motor 1 widest, so equal health shows every motor's colour
+    widths = [static_w[f"health/motor{j}"] for j in (1, 2, 3)]
+    assert widths[0] > widths[1] > widths[2]
+    # the believed health at its markers is what the run believed, and it has its change
+    tb, hb = series["health/believed/motor2"]
+    bel = res.extras["health_believed"][:, 1]
+    np.testing.assert_array_equal(hb.ravel(), bel[np.searchsorted(res.t, tb)])
+    assert 0 < tb.size < res.t.size / 10 and {0.0, 1.0} <= set(hb.ravel().tolist())
 
 
 @pytest.mark.parametrize("mode", ["known", "detect"])

@@ -381,7 +381,7 @@ def test_x1_is_plotted_in_mm_and_stays_in_m(tmp_path: Path) -> None:
         np.testing.assert_allclose(data[f"state/position_mm/{axis}_meas"][1], 1e3 * xm[:, j])
         assert _static_of(path, f"state/position_mm/{axis}", "SeriesLines:names") == [
             f"{axis} [mm]"]
-    assert views["state/position_mm"] == "Position error X1 [mm] (light: as seen)"
+    assert views["state/position_mm"] == "Position error X1 [mm] · light: sensor"
     assert "state/position" not in views
     with pytest.raises(ConfigurationError, match="cannot plot"):
         Recorder(tmp_path / "bad.rrd", recording_name="b", c_true=C_TRUE, n_act=2,

@@ -9,12 +9,19 @@ Entities (timeline ``sim_time``)::
                                             it), flagged WRONG right after it (error)
     health/motorK                           motor K's true health: 1 healthy, G under a gain
                                             fault, 0 off or stuck (its torque no longer follows)
-    health/believed/motorK                  what the controller believes (thin line)
+    health/believed/motorK                  what the controller believes: markers (every
+                                            ``_BELIEVED_EVERY`` of the run and at each
+                                            change), over the true line, never hidden by it
+    tau/commanded/tauK                      what the controller commanded to motor K, where it
+                                            differs from what was delivered (thin, light)
+    tau/limit/{upper,lower}                 the per-motor torque limit +-B (grey)
     mechanism/world/dead_chains             the chain of a failed motor from its fault time on:
                                             grey, thicker, drawn over its normal colour
     mechanism/world/dead_motors             a red mark on the base joint of a failed motor
 
-The time-series grid gets a "Motor health" panel (``Recorder.add_series_panel``).
+The time-series grid gets a "Motor health" panel (``Recorder.add_series_panel``). Its true
+lines are drawn wider for lower motor numbers (motor 1 widest), so that motors of equal
+health (all 1 before a fault) show as nested lines of their colours, not one line.
 """
 
 from __future__ import annotations
@@ -30,6 +37,9 @@ from clfadapt.io.recording import motor_color
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["log_faults"]
+
+_BELIEVED_EVERY = 1 / 80
+"""Believed health: a marker every this fraction of the run (and at each change)."""
 
 _EVENT_LEVEL = {"told": "info", "detected": "warn", "reversed": "warn", "not-isolated": "warn",
                 "cond-warning": "warn", "cond-clear": "info"}
@@ -59,24 +69,33 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
                 rec.log_event(i.t, f"summary: the isolation of motor {i.motor} at {i.t:.3f} s "
                               f"was WRONG (injected: {was}); {fate}", "error")
     t = res.t
+    cmd = res.extras.get("tau_cmd")
+    if cmd is not None and hasattr(rec, "log_commanded_torque"):
+        rec.log_commanded_torque(t, cmd, res.tau)
+    limit = meta.get("torque_limit")
+    if limit is not None and hasattr(rec, "log_torque_limit"):
+        rec.log_torque_limit(t, float(limit))
     health = res.extras.get("health")
     believed = res.extras.get("health_believed")
     if health is not None:
         # legend bottom left: empty until the first fault (every motor healthy at 1 before)
-        rec.add_series_panel("health", "Motor health (1 healthy, 0 dead; thin: believed)",
-                             rrb.Corner2D.LeftBottom)
-        for j in range(health.shape[1]):
+        rec.add_series_panel("health", "Motor health (1 healthy, 0 dead; lines: true, "
+                             "wider for motor 1; markers: believed)", rrb.Corner2D.LeftBottom)
+        k = health.shape[1]
+        for j in range(k):
             color = motor_color(j)  # chain j's and tau_j's colour
             path = f"health/motor{j + 1}"
             rec.log_static(path, rr.SeriesLines(names=f"motor {j + 1}", colors=[color],
-                                                widths=2.5))
+                                                widths=2.0 + 3.0 * (k - 1 - j)))
             rec.send_columns(path, t, rr.Scalars.columns(scalars=health[:, j]))
             if believed is not None:
                 bpath = f"health/believed/motor{j + 1}"
+                keep = _believed_rows(t, believed[:, j])
                 # the same name and colour: one legend entry per motor, not two
-                rec.log_static(bpath, rr.SeriesLines(names=f"motor {j + 1}",
-                                                     colors=[color], widths=1.0))
-                rec.send_columns(bpath, t, rr.Scalars.columns(scalars=believed[:, j]))
+                rec.log_static(bpath, rr.SeriesPoints(names=f"motor {j + 1}", colors=[color],
+                                                      markers=["circle"], marker_sizes=[3.5]))
+                rec.send_columns(bpath, t[keep],
+                                 rr.Scalars.columns(scalars=believed[keep, j]))
     chains = res.extras.get("chains")
     if chains is None or not getattr(rec, "mechanism", False):
         return
@@ -114,3 +133,15 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
             rec.send_columns("mechanism/world/dead_motors", np.array(mt),
                              rr.Points2D.columns(positions=pts).partition(
                                  [m.shape[0] for m in marks]))
+
+
+def _believed_rows(t: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Indices of the believed health's markers: evenly spaced (``_BELIEVED_EVERY`` of the
+    run), the last sample, and each change (the sample before it and the one at it)."""
+    n = t.size
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    step = max(1, int(round(n * _BELIEVED_EVERY)))
+    change = np.flatnonzero(np.diff(b) != 0)
+    rows = np.concatenate([np.arange(0, n, step), [n - 1], change, change + 1])
+    return np.unique(rows)

@@ -153,6 +153,7 @@ __all__ = [
     "RecordingWriteError",
     "bench_recording",
     "motor_color",
+    "motor_color_light",
     "read_component",
     "read_recording",
     "repair_recording",
@@ -201,6 +202,15 @@ def motor_color(i: int) -> tuple[int, int, int]:
     health line all use it."""
     return _color(_TAB, i)
 
+
+def motor_color_light(i: int) -> tuple[int, int, int]:
+    """A lighter motor i colour (halfway to white): its commanded torque."""
+    r, g, b = motor_color(i)
+    return ((r + 255) // 2, (g + 255) // 2, (b + 255) // 2)
+
+
+_LIMIT_COLOR = (170, 170, 170)
+"""The torque limit's lines on the torque panel."""
 
 _PLOT_UNITS = {("m", "mm"): 1e3, ("m", "cm"): 1e2, ("m", "um"): 1e6}
 """(position_unit, plot_position_unit) -> factor of the X1 series the viewer plots."""
@@ -516,6 +526,10 @@ class Recorder:
         self._pos_factor = _PLOT_UNITS.get((position_unit, self.plot_position_unit))
         self._pos_origin = ("state/position" if self._pos_factor is None
                             else f"state/position_{self.plot_position_unit}")
+        self.plot_velocity_unit = (f"{self.plot_position_unit}/s" if self._pos_factor
+                                   is not None else self.velocity_unit)
+        self._vel_origin = ("state/velocity" if self._pos_factor is None
+                            else f"state/velocity_{self.plot_position_unit}")
         self.tracking = bool(tracking)
         self.reference_path = (None if reference_path is None
                                else np.asarray(reference_path, dtype=np.float64))
@@ -547,6 +561,9 @@ class Recorder:
         self._x_meas_styled_plot = False
         self._styled: dict[str, bool] = {}  # x_meas / x_est series styled
         self._span: float | None = None  # the mechanism's size, from its first chains [unit]
+        self._run_text = False  # log_run_text: the command line and the summary
+        self._tau_commanded = False  # log_commanded_torque: commanded beside delivered
+        self._tau_limit = False  # log_torque_limit: the per-motor limit
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._reserve: _Reserve | None = _Reserve(self.path.parent, footer_reserve(1))
@@ -627,9 +644,14 @@ class Recorder:
         """
         events = self._has_events if events is None else bool(events)
         pos_u = _unit_suffix(self.plot_position_unit)
-        vel_u = _unit_suffix(self.velocity_unit)
+        vel_u = _unit_suffix(self.plot_velocity_unit)
         top_right = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
-        seen = " (light: as seen)" if self._x_meas_styled else ""
+        hidden = rrb.PlotLegend(visible=False)  # the title says what each line is
+        # short titles (a narrow panel cuts them): x blue, y orange as everywhere
+        est = ", mid: estimate" if self._styled.get("est") else ""
+        seen = f" · light: sensor{est}" if self._x_meas_styled else ""
+        x1 = "X1 = x − x_d" if self.tracking else "Position error X1"
+        x2 = "X2 = ẋ − ẋ_d" if self.tracking else "Velocity error X2"
         sontag = rrb.Tabs(
             rrb.TimeSeriesView(
                 origin="sontag/symlog",
@@ -645,17 +667,18 @@ class Recorder:
             name="Sontag inputs a, β",
         )
         series = [
-            rrb.TimeSeriesView(origin=self._pos_origin, name=f"Position error X1{pos_u}{seen}",
-                               plot_legend=top_right),
-            rrb.TimeSeriesView(origin="state/velocity", name=f"Velocity X2{vel_u}{seen}",
-                               plot_legend=top_right),
+            rrb.TimeSeriesView(origin=self._pos_origin, name=f"{x1}{pos_u}{seen}",
+                               plot_legend=hidden),
+            rrb.TimeSeriesView(origin=self._vel_origin, name=f"{x2}{vel_u}{seen}",
+                               plot_legend=hidden),
             rrb.TimeSeriesView(
                 origin="c_hat",
                 name=f"C estimate (thin: true C, same colour){_unit_suffix(self.c_unit)}",
                 plot_legend=top_right,
             ),
-            rrb.TimeSeriesView(origin="tau", name=f"Torques τ{_unit_suffix(self.tau_unit)}",
-                               plot_legend=top_right),
+            rrb.TimeSeriesView(origin="tau", name=self._tau_title(),
+                               plot_legend=hidden if self._tau_commanded or self._tau_limit
+                               else top_right),
             rrb.TimeSeriesView(origin="lyapunov", name="Lyapunov functions V, W"),
             sontag,
         ]
@@ -666,13 +689,17 @@ class Recorder:
         # for Y tick labels (the viewer drops them below ~20 px per tick).
         cols = 2 if self.mechanism else 3
         track = (rrb.TimeSeriesView(origin="tracking",
-                                    name="Position x, reference x_d (thin)"
-                                         f"{_unit_suffix(self.position_unit)}")
+                                    name="Position x (x blue, y orange), reference x_d "
+                                         f"(light, wide){_unit_suffix(self.position_unit)}",
+                                    plot_legend=hidden)
                  if self.tracking else None)
         if track is not None and not self.mechanism:
             series.insert(0, track)
         plots = _panels(series, cols)
-        log = rrb.TextLogView(origin="events", name="Events")
+        log: rrb.View | rrb.Container = rrb.TextLogView(origin="events", name="Events")
+        if self._run_text:  # the command line and the summary, one tab away
+            log = rrb.Tabs(log, rrb.TextDocumentView(origin="run", name="Run: command, summary"),
+                           active_tab=0, name="Events, run")
         if self.mechanism:
             trail_range = rrb.VisibleTimeRanges(
                 timeline=TIMELINE,
@@ -685,19 +712,27 @@ class Recorder:
                 overrides={"mechanism/world/ee_trail": trail_range},
             )
             left: rrb.Container | rrb.View = (
-                rrb.Vertical(mech, log, row_shares=[4, 1]) if events else mech
+                rrb.Vertical(mech, log, row_shares=[5, 3]) if events else mech
             )
             if track is not None:
                 left = rrb.Vertical(left, track, row_shares=[2, 1])
             root: rrb.Container = rrb.Horizontal(left, plots, column_shares=[2, 3])
         else:
-            root = rrb.Vertical(plots, log, row_shares=[5, 1]) if events else plots
+            root = rrb.Vertical(plots, log, row_shares=[4, 1]) if events else plots
         return rrb.Blueprint(
             root,
             rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
             rrb.SelectionPanel(state="collapsed"),
             rrb.BlueprintPanel(state="collapsed"),
         )
+
+    def _tau_title(self) -> str:
+        """Title of the torque panel: what its extra lines are, once they are logged."""
+        what = [w for w, on in (("thin: commanded", self._tau_commanded),
+                                ("grey: ±limit", self._tau_limit)) if on]
+        if not what:
+            return f"Torques τ{_unit_suffix(self.tau_unit)}"
+        return f"τ{_unit_suffix(self.tau_unit)} by motor · {', '.join(what)}"
 
     def _sontag_title(self) -> str:
         """Title of the symlog a, β tab: it names the floor s, and for an automatic floor
@@ -718,15 +753,17 @@ class Recorder:
         vel_u = _unit_suffix(self.velocity_unit)
         tau_u = _unit_suffix(self.tau_unit)
 
-        def style(path: str, name: str, color: tuple[int, int, int], width: float = 1.5) -> None:
+        def style(path: str, name: str, color: tuple[int, ...], width: float = 1.5) -> None:
             rec.log(path, rr.SeriesLines(names=name, colors=[color], widths=width), static=True)
 
-        for i, axis in enumerate("xy"):
-            style(f"state/position/{axis}", f"{axis}{pos_u}", _TAB[i])
-            style(f"state/velocity/{axis}", f"v{axis}{vel_u}", _TAB[i])
+        for i, axis in enumerate("xy"):  # wider than the sensor's lines: seen around them
+            style(f"state/position/{axis}", f"{axis}{pos_u}", _TAB[i], 2.5)
+            style(f"state/velocity/{axis}", f"v{axis}{vel_u}", _TAB[i], 2.5)
             if self._pos_factor is not None:
                 style(f"{self._pos_origin}/{axis}",
-                      f"{axis}{_unit_suffix(self.plot_position_unit)}", _TAB[i])
+                      f"{axis}{_unit_suffix(self.plot_position_unit)}", _TAB[i], 2.5)
+                style(f"{self._vel_origin}/{axis}",
+                      f"v{axis}{_unit_suffix(self.plot_velocity_unit)}", _TAB[i], 2.5)
         for i, c in enumerate(_C_ENTRIES):
             style(f"c_hat/{c}", c, _TAB[i], 2.5)
             style(f"c_hat/{c}_true", c, _TAB[i], 1.0)  # same name: one legend entry per entry
@@ -741,7 +778,8 @@ class Recorder:
         if self.tracking:
             for i, axis in enumerate("xy"):
                 style(f"tracking/{axis}", f"{axis}{pos_u}", _TAB[i], 2.0)
-                style(f"tracking/{axis}_d", f"{axis}_d{pos_u}", _TAB_LIGHT[i], 1.0)
+                # wide and half transparent: x_d shows around x, and x through it
+                style(f"tracking/{axis}_d", f"{axis}_d{pos_u}", (*_TAB_LIGHT[i], 150), 5.0)
         if self.mechanism and self.reference_path is not None:
             rec.log(
                 "mechanism/world/reference",
@@ -878,6 +916,65 @@ class Recorder:
         self._extra_panels.append((origin, name, legend_corner))
         self._send_blueprint()
 
+    def log_run_text(self, command: str | None, summary: str) -> None:
+        """The run's command line and its summary as a static Markdown ``rr.TextDocument`` on
+        ``run/summary`` (the "Run" tab beside the Events log); re-sends the layout."""
+        if self._closed:
+            raise ConfigurationError("Recorder.log_run_text called after close()")
+        if self.error is not None:
+            return
+        parts = []
+        if command:
+            parts += ["## Command", "", "```", command, "```", ""]
+        parts += ["## Summary", "", "```", summary.rstrip("\n"), "```", ""]
+        self._rec.log("run/summary", rr.TextDocument("\n".join(parts),
+                                                     media_type=rr.MediaType.MARKDOWN),
+                      static=True)
+        self._run_text = True
+        self._send_blueprint()
+        self._flush_chunk(self._good_t, count=False)
+
+    def log_torque_limit(self, t: np.ndarray, limit: float) -> None:
+        """The per-motor torque limit ±``limit`` as two grey lines (``tau/limit/upper``,
+        ``tau/limit/lower``: one legend entry) over the times ``t`` [s] on the torque panel."""
+        t = np.asarray(t, dtype=np.float64)
+        if t.size == 0 or self.error is not None:
+            return
+        ends = t[[0, -1]]
+        name = f"±limit {limit:g}{_unit_suffix(self.tau_unit)}"
+        for side, sign in (("upper", 1.0), ("lower", -1.0)):
+            path = f"tau/limit/{side}"
+            self._rec.log(path, rr.SeriesLines(names=name, colors=[_LIMIT_COLOR], widths=1.5),
+                          static=True)
+            self.send_columns(path, ends, rr.Scalars.columns(scalars=np.full(2, sign * limit)))
+        self._tau_limit = True
+        self._send_blueprint()
+
+    def log_commanded_torque(self, t: np.ndarray, commanded: np.ndarray,
+                             delivered: np.ndarray) -> list[int]:
+        """What the controller commanded (n, k) beside what the motors delivered (n, k), on
+        ``tau/commanded/tauJ``, thin and light in motor J's colour, for the motors where the
+        two differ (a fault, the limit); returns those motors (1-based)."""
+        t = np.asarray(t, dtype=np.float64)
+        cmd = np.asarray(commanded, dtype=np.float64)
+        tau = np.asarray(delivered, dtype=np.float64)
+        if self.error is not None or cmd.shape != tau.shape or cmd.ndim != 2 or (
+                cmd.shape[0] != t.size):
+            return []
+        differ = [j for j in range(cmd.shape[1])
+                  if not np.array_equal(cmd[:, j], tau[:, j], equal_nan=True)]
+        tau_u = _unit_suffix(self.tau_unit)
+        for j in differ:
+            path = f"tau/commanded/tau{j + 1}"
+            self._rec.log(path, rr.SeriesLines(names=f"τ{j + 1} commanded{tau_u}",
+                                               colors=[motor_color_light(j)], widths=1.0),
+                          static=True)
+            self.send_columns(path, t, rr.Scalars.columns(scalars=cmd[:, j]))
+        if differ:
+            self._tau_commanded = True
+            self._send_blueprint()
+        return [j + 1 for j in differ]
+
     def log_static(self, path: str, archetype: object) -> None:
         """A static archetype (a style, a legend) on ``path``."""
         self._rec.log(path, archetype, static=True)  # type: ignore[arg-type]
@@ -932,7 +1029,10 @@ class Recorder:
         x_ref: (n, 4) x_d, xdot_d relative to the target (tracking runs): logged as
             ``tracking/{x,y}_d`` beside x = X1 + x_d (``tracking/{x,y}``).
         x_meas: (n, 4) what the controller saw (a sensor stage), drawn thin and light beside
-            x in the position and velocity panels; None (no sensor): nothing.
+            x in the position and velocity panels; None (no sensor): nothing. Like ``x_est``
+            (the estimator's output) it is the measured position and velocity relative to the
+            target; with ``x_ref`` (tracking, where x is the error x - x_d) what is logged is
+            its error ``x_meas - x_ref``, the quantity x is, so the panels plot errors only.
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_columns called after close()")
@@ -983,14 +1083,18 @@ class Recorder:
         send("state/position/y", indexes=idx, columns=_scalar_column(x[:, 1]))
         send("state/velocity/x", indexes=idx, columns=_scalar_column(x[:, 2]))
         send("state/velocity/y", indexes=idx, columns=_scalar_column(x[:, 3]))
-        if self._pos_factor is not None:  # what the X1 panel plots, e.g. in mm
+        if self._pos_factor is not None:  # what the X1, X2 panels plot, e.g. in mm, mm/s
             for j, axis in enumerate("xy"):
                 send(f"{self._pos_origin}/{axis}", indexes=idx,
                      columns=_scalar_column(x[:, j] * self._pos_factor))
+                send(f"{self._vel_origin}/{axis}", indexes=idx,
+                     columns=_scalar_column(x[:, 2 + j] * self._pos_factor))
+        # x is the error (x - x_d when tracking); what the sensor and the estimator give is
+        # the position itself: their errors, the same quantity as x, are what is drawn
         if xm is not None:
-            self._log_x_meas(idx, xm)
+            self._log_x_meas(idx, xm if x_ref_a is None else xm - x_ref_a)
         if xe is not None:
-            self._log_x_meas(idx, xe, "est")
+            self._log_x_meas(idx, xe if x_ref_a is None else xe - x_ref_a, "est")
         ends = [_time_column(t[[0, -1]])]
         for k, c in enumerate(_C_ENTRIES):
             i, j = divmod(k, 2)
@@ -1052,11 +1156,16 @@ class Recorder:
                     self._rec.log(f"{self._pos_origin}/{axis}_{tag}", rr.SeriesLines(
                         names=f"{axis}{word}{_unit_suffix(self.plot_position_unit)}",
                         colors=[_TAB_LIGHT[k]], widths=width), static=True)
+                    self._rec.log(f"{self._vel_origin}/{axis}_{tag}", rr.SeriesLines(
+                        names=f"v{axis}{word}{_unit_suffix(self.plot_velocity_unit)}",
+                        colors=[_TAB_LIGHT[k]], widths=width), static=True)
                 self._styled[f"{tag}_plot"] = True
                 self._x_meas_styled_plot = self._x_meas_styled_plot or tag == "meas"
             for k, axis in enumerate("xy"):
                 self._rec.send_columns(f"{self._pos_origin}/{axis}_{tag}", indexes=idx,
                                        columns=_scalar_column(xm[:, k] * f))
+                self._rec.send_columns(f"{self._vel_origin}/{axis}_{tag}", indexes=idx,
+                                       columns=_scalar_column(xm[:, 2 + k] * f))
 
     def _log_mechanism(
         self,

@@ -24,6 +24,7 @@ import argparse
 import contextlib
 import math
 import os
+import shlex
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -316,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_arm(args, list(sys.argv[1:] if argv is None else argv))
     cases = ["C1", "C2"] if args.case == "all" else [args.case]
+    command = shlex.join([PROG, *(sys.argv[1:] if argv is None else argv)])  # for the .rrd
     args.plants = [p.strip() for p in args.plant.split(",")]
     if args.model is not None and all(p == "ode" for p in args.plants):
         sys.stderr.write("paper.py: error: --model is for the MuJoCo plants; the ode plant has "
@@ -366,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
                 break
             try:
                 _, rc = run_case(sc, out, peer=peer, peer_name=args.peer,
-                                 model_path=args.model)
+                                 model_path=args.model, command=command)
             except ClfadaptError as exc:
                 sys.stderr.write(f"paper.py: error: {exc}\n")
                 return EXIT_USAGE

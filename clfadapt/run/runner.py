@@ -125,7 +125,8 @@ def recording_chunk(steps: int, default: int) -> int:
 
 def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | None = None,
              model_path: str | None = None, stdout: TextIO | None = None,
-             stderr: TextIO | None = None) -> tuple[SimulationResult, int]:
+             stderr: TextIO | None = None,
+             command: str | None = None) -> tuple[SimulationResult, int]:
     """Run one scenario, record it, print its summary; returns (result, exit code).
 
     Exit codes: 0 completed, 1 stopped early (divergence, NaN, singular, a write error),
@@ -135,6 +136,9 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
     The recording is written to ``PATH.partial`` and renamed onto ``PATH`` when the run ends,
     however it ends; a run that raises before it starts removes the partial file, so an
     existing ``PATH`` stays as it was. The npz is written atomically.
+
+    ``command`` (the command line, e.g. ``paper.py --case C1 ...``) and the summary go into
+    the recording as a text document (``run/summary``).
     """
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
@@ -197,6 +201,11 @@ def run_case(sc: Scenario, out: Outputs, *, peer: Any = None, peer_name: str | N
             from clfadapt.io.fault_recording import log_faults
 
             log_faults(rec, res)
+        if rec is not None:  # what ran and what it gave, inside the file
+            planned = [("recording", str(out.rrd))]
+            if out.npz is not None:
+                planned.append(("npz", str(out.npz)))
+            rec.log_run_text(command, summary(res, planned))
     finally:
         progress.done()
         if rec is not None:
