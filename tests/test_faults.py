@@ -234,7 +234,7 @@ def test_bounded_law_keeps_every_torque_within_the_limit_and_converges() -> None
 def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) -> None:
     import io
 
-    from clfadapt.io.recording import read_component, read_recording
+    from clfadapt.io.recording import motor_color_light, read_component, read_recording
     from clfadapt.run.runner import Outputs, run_case
 
     sc = Scenario(case="C1", plant="manipulator", duration=1.0, faults=("motor2:off@0.5",),
@@ -276,8 +276,11 @@ def test_recording_has_fault_events_health_and_the_dead_chain(tmp_path: Path) ->
     for j in (1, 2, 3):
         color = static[(f"health/motor{j}", "SeriesLines:colors")]
         assert color == static[(f"tau/tau{j}", "SeriesLines:colors")] == [chains[j - 1]]
-        # believed: markers over the true line (never hidden under it), same name and colour
-        assert static[(f"health/believed/motor{j}", "SeriesPoints:colors")] == color
+        # believed: markers over the true line (never hidden under it), the same name, a
+        # lighter colour of the motor's (seen on its own line)
+        light = [motor_color_light(j - 1)]
+        assert static[(f"health/believed/motor{j}", "SeriesPoints:colors")] == [
+            rr.components.ColorBatch(light).as_arrow_array().to_pylist()[0]]
         assert static[(f"health/believed/motor{j}", "SeriesPoints:names")] == [f"motor {j}"]
         assert (f"health/believed/motor{j}", "SeriesLines:colors") not in static
     # the true lines nest: motor 1 widest, so equal health shows every motor's colour

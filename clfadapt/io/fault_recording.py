@@ -9,8 +9,9 @@ Entities (timeline ``sim_time``)::
                                             it), flagged WRONG right after it (error)
     health/motorK                           motor K's true health: 1 healthy, G under a gain
                                             fault, 0 off or stuck (its torque no longer follows)
-    health/believed/motorK                  what the controller believes: markers (every
-                                            ``_BELIEVED_EVERY`` of the run and at each
+    health/believed/motorK                  what the controller believes: markers in a
+                                            lighter motor colour (every ``_BELIEVED_EVERY``
+                                            of the run, staggered by motor, and at each
                                             change), over the true line, never hidden by it
     tau/commanded/tauK                      what the controller commanded to motor K, where it
                                             differs from what was delivered (thin, light)
@@ -33,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from clfadapt.io.fault_summary import isolations, wrong
-from clfadapt.io.recording import motor_color
+from clfadapt.io.recording import motor_color, motor_color_light
 from clfadapt.io.result import SimulationResult
 
 __all__ = ["log_faults"]
@@ -90,9 +91,11 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
             rec.send_columns(path, t, rr.Scalars.columns(scalars=health[:, j]))
             if believed is not None:
                 bpath = f"health/believed/motor{j + 1}"
-                keep = _believed_rows(t, believed[:, j])
-                # the same name and colour: one legend entry per motor, not two
-                rec.log_static(bpath, rr.SeriesPoints(names=f"motor {j + 1}", colors=[color],
+                keep = _believed_rows(t, believed[:, j], j, k)
+                # the same name: one legend entry per motor, not two; lighter, so that the
+                # markers show on the motor's own true line where the two agree
+                rec.log_static(bpath, rr.SeriesPoints(names=f"motor {j + 1}",
+                                                      colors=[motor_color_light(j)],
                                                       markers=["circle"], marker_sizes=[3.5]))
                 rec.send_columns(bpath, t[keep],
                                  rr.Scalars.columns(scalars=believed[keep, j]))
@@ -135,13 +138,16 @@ def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> No
                                  [m.shape[0] for m in marks]))
 
 
-def _believed_rows(t: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Indices of the believed health's markers: evenly spaced (``_BELIEVED_EVERY`` of the
-    run), the last sample, and each change (the sample before it and the one at it)."""
+def _believed_rows(t: np.ndarray, b: np.ndarray, j: int = 0, k: int = 1) -> np.ndarray:
+    """Indices of motor j's (of k) believed-health markers: evenly spaced (``_BELIEVED_EVERY``
+    of the run, shifted by j / k of that step, so that the markers of motors of equal belief
+    alternate instead of covering each other), the last sample, and each change (the sample
+    before it and the one at it)."""
     n = t.size
     if n == 0:
         return np.zeros(0, dtype=int)
     step = max(1, int(round(n * _BELIEVED_EVERY)))
     change = np.flatnonzero(np.diff(b) != 0)
-    rows = np.concatenate([np.arange(0, n, step), [n - 1], change, change + 1])
+    rows = np.concatenate([np.arange(j * step // max(1, k), n, step), [n - 1], change,
+                           change + 1])
     return np.unique(rows)
