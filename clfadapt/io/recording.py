@@ -6,10 +6,19 @@ Layout of a recording (timeline ``sim_time``, a duration in seconds, stored in i
 
     state/position/x, state/position/y     X1, position error          [position_unit]
     state/velocity/x, state/velocity/y     X2, velocity                [position_unit/s]
-    state/position/x_meas, .../y_meas      X1 as the controller saw it (sensor stage only)
-    state/position_mm/{x,y}[_meas]         the same scaled for the X1 panel, with
-                                           ``plot_position_unit="mm"`` (e.g.)
+    state/position/x_meas, .../y_meas      X1 as the controller saw it (sensor stage only):
+                                           the sensor's position minus x_d when tracking,
+                                           an error like X1 (``_est``: the estimator's)
+    state/position_mm/{x,y}[_meas|_est]    the same scaled for the X1 panel, with
+    state/velocity_mm/{x,y}[_meas|_est]    ``plot_position_unit="mm"`` (e.g.; X2 in mm/s)
     state/velocity/x_meas, .../y_meas      X2 as the controller saw it (sensor stage only)
+    tau/limit/{upper,lower}                +-B, the per-motor limit (:meth:`Recorder.
+                                           log_torque_limit`)
+    tau/commanded/tauK                     the commanded torque where it differs from the
+                                           delivered tau_K (:meth:`Recorder.
+                                           log_commanded_torque`)
+    run/summary                            static rr.TextDocument (Markdown): the command
+                                           line and the summary (:meth:`Recorder.log_run_text`)
     c_hat/c11 .. c_hat/c22                 adaptive estimate of C      [c_unit]
     c_hat/c11_true .. c_hat/c22_true       true C, constant reference  [c_unit]
     tau/tau1 .. tau/tauk                   actuator torques, any k >= 1 [tau_unit]
