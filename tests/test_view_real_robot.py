@@ -144,7 +144,9 @@ def test_legends_are_off_the_error_panels_and_the_events_panel_is_tall(tmp_path:
         views = {str(v.origin): v for v in _views(root)}
         for origin in ("state/position_mm", "state/velocity_mm", "tracking"):
             legend = views[origin].properties["PlotLegend"]
-            assert legend.visible is not None and not legend.visible.as_arrow_array()[0]
+            # to_pylist: rerun 0.41's batch indexes to a pyarrow scalar, which is truthy
+            assert legend.visible is not None
+            assert not legend.visible.as_arrow_array().to_pylist()[0]
         assert "state/velocity" not in views  # the velocity panel plots mm/s
         assert "run" in views and "events" in views
         names = {origin: str(v.name) for origin, v in views.items()}
