@@ -14,7 +14,9 @@ What each row is, the reference and the errors: see :mod:`clfadapt.experiments.b
 extra ``[control]``), and the details. ``--plant manipulator``
 (:mod:`clfadapt.experiments.bench_manipulator`; 40 batched, 6 single cases by default):
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
-``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``.
+``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``, and (issue 25)
+``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
+``mj_step`` of its own model.
 ``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare
 ``mj_step`` instead, compiled and Python side by side
 (:func:`clfadapt.experiments.bench_manipulator.run_tracking`): ``over_bare_step``,

@@ -73,3 +73,15 @@ def test_tracking_bench_slopes_and_report(monkeypatch: pytest.MonkeyPatch) -> No
     assert rep["max_x1_error_m"] == 0.0 and rep["same_bits"] is True
     text = BM.format_tracking(rep)
     assert "| compiled | 8.00 | 1.60x |" in text and "compiled over Python: 5.0x" in text
+
+
+def test_the_whole_robot_and_arm7_ratios() -> None:
+    """Issue 25's keys: each a loop over a bare mj_step of its own model, side by side."""
+    from clfadapt.experiments import bench_manipulator as BM
+
+    w = BM.whole_robot_over_bare(6.5)
+    assert w["whole_robot_over_bare_step"] == pytest.approx(
+        w["whole_robot_step_us"] / w["bare_step_us_same_run"])
+    assert w["whole_robot_over_bare_step"] > 1.0
+    a = BM.arm7_over_bare()
+    assert a["arm7_over_bare_step"] > 1.0

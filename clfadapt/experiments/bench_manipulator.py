@@ -79,6 +79,35 @@ def bare_steps(steps: int) -> float:
     return time.perf_counter() - t0
 
 
+def whole_robot_over_bare(duration: float = 20.0) -> dict[str, float]:
+    """The whole robot (docs/real-robot.md's row: encoders and the Kalman filter, model
+    error, a payload, a limit, a motor that dies and is detected) in the Python loop, over
+    a bare mj_step of the same model for as many steps, in this process: (ratio, the
+    loop's and the bare step's microseconds)."""
+    from clfadapt.experiments.real_robot import WHOLE
+    from clfadapt.run.scenarios import Scenario, prepare_view, run_engine
+
+    sc = Scenario(plant="manipulator", **{**WHOLE, "duration": duration})
+    view = prepare_view(sc)
+    t0 = time.perf_counter()
+    res = run_engine(sc, view=view)
+    wall = time.perf_counter() - t0
+    n = int(res.t.size)
+    bare = bare_steps(n)
+    return {"whole_robot_over_bare_step": wall / bare, "whole_robot_step_us": 1e6 * wall / n,
+            "bare_step_us_same_run": 1e6 * bare / n}
+
+
+def arm7_over_bare() -> dict[str, float]:
+    """arm7 tracking the 3 cm circle for 20 s (scripts/arm_table.py's row), over a bare
+    mj_step of arm7 for as many steps, in this process."""
+    from clfadapt.experiments.arm_table import arm_cases, measure
+
+    case = next(c for c in arm_cases() if c.name.startswith("arm7 circle"))
+    r = measure(case)
+    return {"arm7_over_bare_step": float(r["over_bare"])}
+
+
 def bare_chunk(cfg: sweep.Config, items: list[tuple[int, int]]) -> list[dict[str, Any]]:
     """A sweep task's worth of bare cases (a fresh model each, as a sweep case has; zero
     torque), for the engines of :mod:`clfadapt.experiments.engines`."""
@@ -254,6 +283,7 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
         "paper_command_wall_s": {k: float(np.median(v)) for k, v in walls.items()},
         "paper_command_wall_s_rounds": walls,
         "load_avg_before": load0, "load_avg_after": load1,
+        **whole_robot_over_bare(duration), **arm7_over_bare(),
     }
 
 
@@ -276,6 +306,10 @@ def format_report(rep: dict[str, Any]) -> str:
         f"closed loop over bare mj_step, per step, whole process: "
         f"{rep['closed_loop_over_bare_step']:.2f}x (rounds: "
         + ", ".join(f"{r:.2f}" for r in rep["closed_loop_over_bare_step_rounds"]) + ")",
+        f"whole robot (Python loop) over bare mj_step, in process: "
+        f"{rep['whole_robot_over_bare_step']:.1f}x ({rep['whole_robot_step_us']:.0f} us "
+        f"against {rep['bare_step_us_same_run']:.1f} us); arm7 circle (numpy arm loop) over "
+        f"its bare mj_step: {rep['arm7_over_bare_step']:.1f}x",
         f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
         f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
         f"; batch table vs the Python pool: {rep['batch_table_vs_pool_max_rel_diff']:.1e}",
