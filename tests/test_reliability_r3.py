@@ -221,6 +221,9 @@ def test_a_ctrl_c_before_the_handlers_is_one_line(
         raise KeyboardInterrupt
 
     monkeypatch.setattr(target, "main", interrupted)
+    # with Dask imported (another test module's, in this process) sweep's entry point ends
+    # with os._exit, which would end the test process itself: it is not imported here
+    monkeypatch.delitem(sys.modules, "distributed", raising=False)
     with pytest.raises(SystemExit) as exc:
         mod.run_as_script()
     assert exc.value.code == 130

@@ -320,3 +320,36 @@ def test_bad_places_and_schedulers_exit_2_fast(tmp_path: Path, reference: dict[s
     from clfadapt.experiments.engines import check_scheduler
 
     assert check_scheduler("") == "tcp://127.0.0.1:1"
+
+
+def test_a_full_disk_during_a_sweep_loses_nothing_and_says_so_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+        ) -> None:
+    """Issue 27 item 3: a checkpoint that hits ENOSPC stopped the sweep with a traceback
+    (and could hang the pool's exit); now the sweep goes on, says so once, and a final
+    write that fails too is a one-line table_error with the previous table unchanged."""
+    import errno
+
+    table = tmp_path / "t.parquet"
+    real = ST.write_table
+    calls = {"n": 0}
+
+    def full_after_one(path: Any, records: Any, meta: Any) -> None:
+        calls["n"] += 1
+        if calls["n"] > 1:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        real(path, records, meta)
+
+    monkeypatch.setattr(SS.sweep_table, "write_table", full_after_one)
+    rep = SS.run(CFG, 12, SEED, SS.Plan(workers=1, chunksize=2, parquet=table,
+                                        checkpoint_s=0.0), progress=False)
+    err = capsys.readouterr().err
+    assert err.count("checkpoint of") == 1 and "No space left on device" in err
+    assert "the previous table is unchanged" in rep["table_error"]
+    assert calls["n"] >= 3  # checkpoints kept trying, then the final write
+    _, kept = ST.read_table(table)
+    assert 0 < kept.num_rows < 12  # the one checkpoint that made it
+    monkeypatch.setattr(SS.sweep_table, "write_table", real)
+    done = SS.run(CFG, 12, SEED, SS.Plan(workers=1, chunksize=2, parquet=table, resume=True),
+                  progress=False)
+    assert "table_error" not in done and ST.read_table(table)[1].num_rows == 12

@@ -564,10 +564,8 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "the table's min eig(sym C) is the largest eigenvalue"),
     # == experiments/sweep_scale.py ===========================================================
     ("checkpoint-last-task", _C + "experiments/sweep_scale.py",
-     "                    sweep_table.write_table(plan.parquet, done.values(), meta)\n"
-     "                    last_save",
-     "                    sweep_table.write_table(plan.parquet, recs, meta)\n"
-     "                    last_save", _SWT,
+     "                    err = _save(plan.parquet, done.values(), meta)\n",
+     "                    err = _save(plan.parquet, recs, meta)\n", _SWT,
      "a periodic checkpoint holds the last task's cases only"),
     ("checkpoint-interval", _C + "experiments/sweep_scale.py",
      "and time.perf_counter() - last_save >= plan.checkpoint_s):",

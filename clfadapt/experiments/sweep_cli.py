@@ -338,6 +338,9 @@ def _run(args: argparse.Namespace, cfg: sweep.Config, progress: bool | None) -> 
         sweep.print_summary(rep)
         if args.json is not None:
             sweep.write_json(args.json, rep)
+        if rep.get("table_error"):
+            print(f"sweep.py: error: {rep['table_error']}", file=sys.stderr)
+            return 1
         return 0 if same else 1
     except ConfigurationError as exc:  # found once running: a scheduler, a table
         print(f"sweep.py: error: {' '.join(str(exc).split())}", file=sys.stderr)

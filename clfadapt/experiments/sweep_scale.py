@@ -11,6 +11,8 @@ is only resumed by the same one. Every engine gives the same table for the same 
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -100,6 +102,16 @@ def split_tasks(items: Sequence[tuple[int, int]], plan: Plan,
     return [list(items[i:i + size]) for i in range(0, n, size)], size
 
 
+def _save(path: Any, records: Any, meta: dict[str, Any]) -> OSError | None:
+    """Write the table; the OSError if it could not be (a full disk, a folder in its
+    place): the atomic write leaves the previous table as it was."""
+    try:
+        sweep_table.write_table(path, list(records), meta)
+    except OSError as exc:
+        return exc
+    return None
+
+
 def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
         progress: bool | None = None,
         on_task: Callable[[list[dict[str, Any]], engines.Engine], None] | None = None,
@@ -133,6 +145,7 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
         bar = ProgressBar(n, "sweep", " cases", progress)
         bar.set(len(done))
         last_save = time.perf_counter()
+        failed_once = False
         try:
             interrupted = False
             for recs in engine.run(fn, cfg, tasks):
@@ -148,11 +161,19 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
                     on_task(recs, engine)
                 if (plan.parquet is not None and len(done) < n
                         and time.perf_counter() - last_save >= plan.checkpoint_s):
-                    sweep_table.write_table(plan.parquet, done.values(), meta)
+                    # a failed checkpoint (a full disk) does not stop the sweep: its cases
+                    # are in memory, and the table is tried again at the next checkpoint
+                    # and at the end (raising here, with tasks in the pool, could hang it)
+                    err = _save(plan.parquet, done.values(), meta)
+                    if err is not None and not failed_once:
+                        failed_once = True
+                        print(f"sweep.py: note: checkpoint of {len(done)} cases not written "
+                              f"({err.strerror or err}); the sweep goes on and tries again",
+                              file=sys.stderr)
                     last_save = time.perf_counter()
         except BaseException:
             if plan.parquet is not None and done:
-                sweep_table.write_table(plan.parquet, done.values(), meta)
+                _save(plan.parquet, done.values(), meta)  # best effort: the cause is raised
             raise
         finally:
             bar.close()
@@ -162,8 +183,16 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     if len(done) != n:  # pragma: no cover - every task returns all its cases or raises
         raise RuntimeError(f"{n - len(done)} case(s) of the sweep came back from no task")
     records = [done[i] for i in range(n)]
+    table_error = None
     if plan.parquet is not None:
-        sweep_table.write_table(plan.parquet, records, meta)
+        err = _save(plan.parquet, records, meta)
+        if err is not None:
+            kept = "the previous table is unchanged" if os.path.exists(plan.parquet) else \
+                "no table was written"
+            table_error = (f"the table {plan.parquet} was not written ({err.strerror or err}): "
+                           f"{kept}; free space and run again with --resume")
     rep = sweep.summarize(records, cfg, seed, worst)
+    if table_error is not None:
+        rep["table_error"] = table_error
     rep.update(workers=workers, chunksize=size, wall_s=wall, cpu_s=cpu)
     return rep
