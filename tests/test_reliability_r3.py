@@ -215,7 +215,8 @@ def test_a_ctrl_c_before_the_handlers_is_one_line(
     """After the imports and before the run's handlers (the parsing, the preflight)."""
     mod = {"sweep": sweep_cli, "compare": _load(COMPARE, "compare_r3"),
            "plot": _load(PLOT, "plot_r3")}[script]
-    target = sys.modules["clfadapt.experiments.sweep_cli"] if script == "sweep" else mod
+    target = {"sweep": sys.modules.get("clfadapt.experiments.sweep_cli"),
+              "compare": sys.modules.get("clfadapt.experiments.compare_cli")}.get(script) or mod
 
     def interrupted() -> int:
         raise KeyboardInterrupt
