@@ -8,7 +8,7 @@ Usage::
 
 A benchmark, run by hand (not in CI); run it by module (``--module sim/``) on a busy machine.
 The scores per batch: docs/mutation.md. The mutants, the runner and what "stale" means:
-:mod:`clfadapt.experiments.mutation` (and :mod:`clfadapt.experiments.mutants_modules`).
+tests/mutants/harness.py (and the lists beside it in tests/mutants/).
 The working tree is never modified. Exit status: 0 when every mutant that ran was killed, 1 if
 one survived, timed out, is stale or ambiguous, 2 on bad arguments, 3 when the unmutated tests
 fail (the control run).
@@ -23,9 +23,10 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from clfadapt.experiments import mutation as MU
-
 ROOT = Path(__file__).resolve().parents[1]  # the checkout this script belongs to
+sys.path.insert(0, str(ROOT / "tests"))  # the mutants are test tooling: tests/mutants
+
+from mutants import harness as MU  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from clfadapt.experiments import mutation as MU
+from mutants import harness as MU
 
 ROOT = Path(__file__).resolve().parents[1]
 # names kept for old imports, with no code of their own (the law is taskspace/law.py)

@@ -5,7 +5,7 @@
 ``taskspace/law_compiled.py``), each run against its own fast killers.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` like
-:mod:`clfadapt.experiments.mutants_modules`; a snippet must occur exactly once in its file
+tests/mutants/modules.py; a snippet must occur exactly once in its file
 (``scripts/mutation.py --list`` shows the stale ones).
 """
 

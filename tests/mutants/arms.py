@@ -3,7 +3,7 @@ m-axis law (``taskspace/law_nd.py``), the MJCF reduction (``robots/mjcf.py``), t
 (``sim/arm_loop.py``) and its command line (``run/arm_cli.py``), each against its killers.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` as in
-:mod:`clfadapt.experiments.mutants_modules`; a snippet must occur exactly once in its file.
+tests/mutants/modules.py; a snippet must occur exactly once in its file.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 summary, metrics), each run against its own fast test files (the killer first).
 
 Plain tuples ``(name, file, original, replacement, tests, description)``, turned into
-:class:`~clfadapt.experiments.mutation.Mutant` by :mod:`clfadapt.experiments.mutation` (kept
+the ``Mutant`` by tests/mutants/harness.py (kept
 apart so that this list can grow without the runner's module growing). A snippet must occur
 exactly once in its file; ``scripts/mutation.py --list`` shows the ones that went stale.
 """

@@ -2,7 +2,7 @@
 three one-line bugs in each of ``sim/compiled.py``, ``sim/compiled_abi.py``,
 ``sim/compiled_kernel.py``, ``taskspace/law_compiled.py`` and ``taskspace/kernel.py``.
 
-Rows as :data:`clfadapt.experiments.mutants_modules.MODULE_MUTANTS`. The compiled step's
+Rows as ``MODULE_MUTANTS`` in tests/mutants/modules.py. The compiled step's
 reference is the Python loop (``tests/test_compiled.py`` runs both); a mutant of a kernel
 source (``compiled.KERNEL_SOURCES``) changes the cache key, so its run rebuilds the kernel
 (seconds) before the tests compare. The ABI's slot numbers are read by name on both sides,

@@ -39,10 +39,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from clfadapt.experiments.mutants_arms import ARM_MUTANTS
-from clfadapt.experiments.mutants_compiled import COMPILED_MUTANTS
-from clfadapt.experiments.mutants_modules import LAW_REG_WC, MODULE_MUTANTS
-from clfadapt.experiments.mutants_round3 import ROUND3_MUTANTS
+from .arms import ARM_MUTANTS
+from .compiled import COMPILED_MUTANTS
+from .modules import LAW_REG_WC, MODULE_MUTANTS
+from .round3 import ROUND3_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
