@@ -26,6 +26,7 @@ import math
 import os
 import shlex
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
@@ -59,25 +60,22 @@ def _float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"malformed number {text!r}") from None
 
 
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
+def _int_at_least(lo: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= lo, else the one-line message."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}"
+                                             ) from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {v}")
+        return v
+    return parse
 
 
-def _seed(text: str) -> int:
-    """``--seed``: an integer >= 0 (numpy's seeds; -1 was a ValueError traceback)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
+_count = _int_at_least(1)
+_seed = _int_at_least(0)  # --seed: numpy's seeds (-1 was a ValueError traceback)
 
 
 def build_parser() -> argparse.ArgumentParser:

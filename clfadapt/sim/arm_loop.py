@@ -217,6 +217,20 @@ def _controller_model(robot: MjcfRobot, s: ArmSettings) -> mujoco.MjModel:
     return cm
 
 
+def _joint_noise(s: ArmSettings) -> tuple[tuple[float, float], bool] | None:
+    """The sensors' stated noise per joint, ((sigma_q, sigma_qd), velocity measured), or None
+    for exact sensing: an encoder's rounding (uniform, std = resolution / sqrt 12) plus the
+    position noise; the velocity is measured only by the Gaussian sensor without an encoder
+    (an encoder's velocity is a difference of the same positions)."""
+    cpr = int(s.encoder[0])
+    nq, nv = (float(v) for v in s.noise)
+    if not cpr and nq <= 0.0:
+        return None
+    sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
+    vel = not cpr and nv > 0.0
+    return (sq, nv if vel else 0.0), vel
+
+
 def _make_estimator(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any:
     """The filter for the sensors of ``s``, their joint noise seen in task space at the
     start (:func:`~clfadapt.taskspace.estimator_nd.task_noise`): an encoder's rounding
@@ -225,15 +239,13 @@ def _make_estimator(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> An
     from clfadapt.sim.estimator_stage import KALMAN_SETTLE_CONTROL
     from clfadapt.taskspace.estimator_nd import KalmanND, task_noise
 
-    cpr = int(s.encoder[0])
-    nq, nv = (float(v) for v in s.noise)
-    if not cpr and nq <= 0.0:
+    joint = _joint_noise(s)
+    if joint is None:
         raise ConfigurationError("the estimator needs a sensor with stated noise (noise or "
                                  "encoder): with exact measurements run without it")
-    sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
+    (sq, nv), vel = joint
     Jx = st0.Jx[:, robot.dofs]
     sp = task_noise(Jx, sq)
-    vel = not cpr and nv > 0.0
     sv = task_noise(Jx, nv) if vel else 0.0
     return KalmanND(robot.m, dt, (sp, sv), velocity_measured=vel,
                     settle=KALMAN_SETTLE_CONTROL)
@@ -247,14 +259,9 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     from clfadapt.taskspace.estimator_nd import KalmanND
     from clfadapt.taskspace.fault_detect_nd import ArmDetector
 
-    cpr = int(s.encoder[0])
-    nq, nv = (float(v) for v in s.noise)
-    if cpr or nq > 0.0:
-        sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
-        vel = not cpr and nv > 0.0
-        noise = (sq, nv if vel else 0.0)
-    else:  # exact sensing: a nominal noise (the filter's gain needs one)
-        vel, noise = True, (1e-7, 1e-4)
+    joint = _joint_noise(s)
+    # exact sensing: a nominal noise (the filter's gain needs one)
+    noise, vel = joint if joint is not None else ((1e-7, 1e-4), True)
     # 25 ms, or 8 samples where the step is coarse (a filter cannot settle in 2 samples)
     kf = KalmanND(len(robot.dofs), dt, noise, velocity_measured=vel,
                   settle=max(KALMAN_SETTLE, 8.0 * dt))
