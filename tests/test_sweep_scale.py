@@ -353,3 +353,30 @@ def test_a_full_disk_during_a_sweep_loses_nothing_and_says_so_once(
     done = SS.run(CFG, 12, SEED, SS.Plan(workers=1, chunksize=2, parquet=table, resume=True),
                   progress=False)
     assert "table_error" not in done and ST.read_table(table)[1].num_rows == 12
+
+
+def test_a_table_replaced_by_a_folder_mid_sweep_is_named_as_such(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+        ) -> None:
+    """Issue 27 item 3, its second case: the table replaced by a directory mid-sweep. The
+    final error says what is in its place and does not tell the user to free space."""
+    table = tmp_path / "t.parquet"
+    real = ST.write_table
+    calls = {"n": 0}
+
+    def folder_after_one(path: Any, records: Any, meta: Any) -> None:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            os.remove(path)
+            os.mkdir(path)
+        real(path, records, meta)
+
+    monkeypatch.setattr(SS.sweep_table, "write_table", folder_after_one)
+    rep = SS.run(CFG, 8, SEED, SS.Plan(workers=1, chunksize=2, parquet=table,
+                                       checkpoint_s=0.0), progress=False)
+    err = capsys.readouterr().err
+    assert err.count("checkpoint of") == 1
+    assert "something that is not a table is in its place" in rep["table_error"]
+    assert "make the path writable" in rep["table_error"]
+    assert "free space" not in rep["table_error"]
+    assert table.is_dir()

@@ -10,6 +10,7 @@ is only resumed by the same one. Every engine gives the same table for the same 
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import sys
@@ -187,10 +188,16 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     if plan.parquet is not None:
         err = _save(plan.parquet, records, meta)
         if err is not None:
-            kept = "the previous table is unchanged" if os.path.exists(plan.parquet) else \
-                "no table was written"
+            if os.path.isfile(plan.parquet):
+                kept = "the previous table is unchanged"
+            elif os.path.exists(plan.parquet):
+                kept = "something that is not a table is in its place"
+            else:
+                kept = "no table was written"
+            fix = "free space" if err.errno in (errno.ENOSPC, errno.EDQUOT) else \
+                "make the path writable"
             table_error = (f"the table {plan.parquet} was not written ({err.strerror or err}): "
-                           f"{kept}; free space and run again with --resume")
+                           f"{kept}; {fix} and run again with --resume")
     rep = sweep.summarize(records, cfg, seed, worst)
     if table_error is not None:
         rep["table_error"] = table_error
