@@ -30,6 +30,7 @@ _R3SUP = (_T + "test_r3_supervisor.py",)
 _R3RUN = (_T + "test_r3_run.py",)
 _R3EST = (_T + "test_r3_estimator.py",)
 _ROWS = (_T + "test_summary_rows.py",)
+_R3OUT = (_T + "test_r3_outputs.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -447,4 +448,19 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      '            or "faults" in meta):  # one row, also for the runs with fault rows\n',
      "            ):\n", _ROWS,
      "a run with faults and exact sensing loses its Chat row (it moved from the fault rows)"),
+    # == issue 28: outputs and recordings ===================================================
+    ("r3o-aux-followed", _C + "io/outputs.py",
+     "            st = os.lstat(q)\n", "            st = os.stat(q)\n", _R3OUT,
+     "the preflight follows a link beside the output (a link to a file passes)"),
+    ("r3o-space-not-summed", _C + "io/outputs.py",
+     "per_fs[dev] = ([*labels, label], total + float(size), top)",
+     "per_fs[dev] = ([*labels, label], max(total, float(size)), top)", _R3OUT,
+     "outputs on one file system checked one by one, not added up"),
+    ("r3o-space-first-fs", _C + "io/outputs.py",
+     "        free = free_bytes(top)\n",
+     "        free = free_bytes(next(iter(per_fs.values()))[2])\n", _R3OUT,
+     "every file system's outputs checked against the first one's free space"),
+    ("r3o-reserve-fixed", _C + "io/recording.py",
+     "            footer_reserve(self._chunk_count + 1))", "            footer_reserve(1))",
+     _R3OUT, "the footer's reserve never grows with the chunks of a long recording"),
 )
