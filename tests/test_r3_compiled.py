@@ -207,3 +207,50 @@ def test_a_w_function_of_its_own_runs_python(built) -> None:
     np.testing.assert_array_equal(cc.W, py.W)
     np.testing.assert_allclose(cc.W, 2.0 * cc.V + cc.c_hat[:, 0, 0], rtol=1e-15)
 
+
+
+# -- the cache key against the machine it was built on --------------------------------------
+
+_MACHINE = {  # what each fingerprint field is read from, and another machine's answer
+    "cpu": ("llvmlite.binding", "get_host_cpu_name", lambda: "other-cpu"),
+    "features": ("llvmlite.binding", "get_host_cpu_features", None),
+    "triple": ("llvmlite.binding", "get_process_triple", lambda: "aarch64-unknown-linux-gnu"),
+    "platform": ("platform", "machine", lambda: "aarch64"),
+    "abi": ("sysconfig", "get_config_var", lambda name: "cpython-399-other"),
+}
+
+
+@pytest.mark.parametrize("field", [*_MACHINE, "python", "numba", "llvmlite"])
+def test_the_cache_key_changes_with_each_property_of_the_machine(
+        field: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kernel is bound to the CPU (name and features: an AVX-512 kernel on a machine
+    without it is an illegal instruction), the target, the platform, the Python ABI and
+    the compiler's versions. Each one changed alone gives another key, so a cache copied to
+    another machine (or shared over NFS) is never loaded there, and the .json records it."""
+    import importlib
+    import sys
+    from importlib import metadata
+
+    here = compiled._fingerprint()
+    key = compiled._key()
+    if field in _MACHINE:
+        mod, name, other = _MACHINE[field]
+        if field == "features":
+            class _F:
+                @staticmethod
+                def flatten() -> str:
+                    return "-avx512f,+sse2"
+            other = lambda: _F()  # noqa: E731
+        monkeypatch.setattr(importlib.import_module(mod), name, other)
+    elif field == "python":
+        monkeypatch.setattr(sys, "version", sys.version + " (another build)")
+    else:
+        real = metadata.version
+        monkeypatch.setattr(metadata, "version",
+                            lambda d: "0.0.1" if d == field else real(d))
+    there = compiled._fingerprint()
+    changed = {k for k in here if here[k] != there[k]}
+    assert changed == {field}
+    assert compiled._key() != key
+    monkeypatch.undo()
+    assert compiled._key() == key

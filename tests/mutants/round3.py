@@ -31,6 +31,7 @@ _R3RUN = (_T + "test_r3_run.py",)
 _R3EST = (_T + "test_r3_estimator.py",)
 _ROWS = (_T + "test_summary_rows.py",)
 _R3OUT = (_T + "test_r3_outputs.py",)
+_R3COMP = (_T + "test_r3_compiled.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -463,4 +464,11 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
     ("r3o-reserve-fixed", _C + "io/recording.py",
      "            footer_reserve(self._chunk_count + 1))", "            footer_reserve(1))",
      _R3OUT, "the footer's reserve never grows with the chunks of a long recording"),
+    # == issue 28: the cache key against the machine =====================================
+    ("r3c-key-no-features", _C + "sim/compiled.py",
+     '    fp["features"] = llvm.get_host_cpu_features().flatten()\n', "", _R3COMP,
+     "the key ignores the CPU's features: an AVX-512 kernel loads on a machine without it"),
+    ("r3c-key-no-abi", _C + "sim/compiled.py",
+     "    fp[\"abi\"] = f\"{sys.implementation.cache_tag} {sysconfig.get_config_var('SOABI')}\"\n",
+     "", _R3COMP, "the key ignores the Python ABI"),
 )
