@@ -3,7 +3,7 @@ entry, every page is in the navigation.
 
 Bug seen (issue 17): the README's "What you will see" block looked like program output, but
 nothing printed it. Now such blocks are written by ``scripts/docs_snippets.py``
-(:mod:`clfadapt.io.docs`), and these tests rerun the cheap commands and compare.
+(``scripts/docsgen.py``), and these tests rerun the cheap commands and compare.
 """
 
 from __future__ import annotations
@@ -15,9 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from clfadapt.io import docs
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))  # the docs generator is a tool, not in the wheel
+import docsgen as docs  # noqa: E402
+
 DOCS = ROOT / "docs"
 _BLOCK = re.compile(r"<!-- snippet:([a-z0-9-]+):start -->")
 _PENDING: set[str] = set()  # every nav entry has its page
@@ -68,16 +70,42 @@ def test_every_block_is_a_snippet_and_every_snippet_has_its_block() -> None:
         assert block.rstrip().endswith(f"[exit code {s.rc}]\n```") == (s.rc != 0), s.name
 
 
-@pytest.mark.parametrize("name", ["cli-help", "cli-bad-dt", "fault-bad-motor",
-                                  pytest.param("first-c1-ode", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", [s.name for s in docs.SNIPPETS])
 def test_the_page_shows_what_the_code_prints(name: str) -> None:
-    """The blocks that are cheap to rerun: the page must hold exactly what the command prints
-    today. first-c1-ode is the 'What you will see' block: a whole 20 s ODE run (1.7 s of CPU)."""
+    """Every generated block (about 40 s for all 13): on the versions the block says it was
+    made with (its last line), the page must hold exactly what the command prints today; on
+    other versions (the oldest pins: the converging tails' small numbers differ, e.g. a final
+    |x| of 1.450e-04 against 3.653e-04), the same rows, labels, units, events and statuses
+    with every number masked. A block whose output does not depend on the versions (a help
+    text, a refusal) names none and is always compared exactly."""
     s = _snippet(name)
-    out, rc = docs.run_snippet(s.command, timeout_s=120)
+    out, rc = docs.run_snippet(s.command, timeout_s=300)
     assert rc == s.rc, out
-    assert _page_block(s) == docs.render(s.command, out, rc), (
-        f"{s.page} is stale: run python scripts/docs_snippets.py --only {name}")
+    block = _page_block(s)
+    made = docs.made_with(block)
+    assert (made is not None) == s.versions, f"{s.page}: block {name} must name its versions"
+    now = docs.versions_line() if s.versions else None
+    fresh = docs.render(s.command, out, rc, s.markdown, now)
+    stale = f"{s.page} is stale: run python scripts/docs_snippets.py --only {name}"
+    if made is None or made == now:
+        assert block == fresh, stale
+    else:  # made on other versions: the same text, every number masked
+        assert now is not None
+        assert docs.skeleton(block.replace(made, "")) == docs.skeleton(
+            fresh.replace(now, "")), stale
+
+
+def test_versions_line_and_skeleton() -> None:
+    line = docs.versions_line()
+    assert re.fullmatch(r"Made with Python \d+\.\d+\.\d+, mujoco \S+, numpy \S+, "
+                        r"rerun-sdk \S+\.", line), line
+    body = docs.render("python a.py", "x 1.5e-3 s\n", 0, versions=line)
+    assert docs.made_with(body) == line
+    assert docs.made_with(docs.render("python a.py", "x\n", 0)) is None
+    assert docs.skeleton("final |x|   1.450e-04, t = 5.011 s (motor 1)") == \
+        "final |x| #, t = # s (motor #)"
+    assert docs.skeleton("[[0.965 1.8  ] [2.9 3.8]]") == docs.skeleton("[[0.965 1.805] [2.9 3.8]]")
+    assert docs.skeleton("motor 1 isolated") != docs.skeleton("motor isolated")
 
 
 def test_a_short_run_is_written_as_printed(tmp_path: Path) -> None:
@@ -166,3 +194,44 @@ def test_every_page_is_in_the_nav_and_every_nav_entry_exists() -> None:
     assert cfg["theme"]["name"] == "material"
     assert any("mkdocstrings" in (p if isinstance(p, str) else next(iter(p)))
                for p in cfg["plugins"])
+
+
+def _layout_sections() -> dict[str, set[str]]:
+    """The module names (``name.py``) docs/layout.md's tree names under each package."""
+    text = (DOCS / "layout.md").read_text()
+    tree = text.split("```\nclfadapt/\n", 1)[1].split("```", 1)[0]
+    sections: dict[str, set[str]] = {"": set()}
+    current = ""
+    for line in tree.splitlines():
+        m = re.match(r"^  ([a-z_]+)/ ", line + " ")
+        if m:
+            current = m.group(1)
+            sections.setdefault(current, set())
+            continue
+        if re.match(r"^\S", line):  # models/, sims/, scripts/, tests/: past the package
+            current = None
+            continue
+        if current is None:
+            continue
+        body = line[4:] if line.startswith("    ") else line[2:]
+        if body.startswith(" "):  # a description's continuation line
+            continue
+        column = body.split("  ", 1)[0]  # the names, before the description
+        sections[current].update(re.findall(r"\b([a-z_0-9]+\.py)\b", column))
+    return sections
+
+
+def test_the_layout_page_names_every_module_and_no_other() -> None:
+    """Issue 26: layout.md listed 7 modules of run/ under paper/, and had no compiled step,
+    no estimator and no identification. Its tree is now checked against the package: each
+    package's section names exactly the modules that package has."""
+    sections = _layout_sections()
+    pkg = ROOT / "clfadapt"
+    tree = {"": {p.name for p in pkg.glob("*.py")} - {"__init__.py", "py.typed"}}
+    for d in sorted(p for p in pkg.iterdir() if (p / "__init__.py").is_file()):
+        tree[d.name] = {p.name for p in d.glob("*.py")} - {"__init__.py"}
+    assert set(sections) == set(tree), (set(sections) ^ set(tree))
+    for name, mods in tree.items():
+        named = sections[name] - {"__init__.py"}
+        assert named == mods, (name or "clfadapt", "missing:", sorted(mods - named),
+                               "not there:", sorted(named - mods))
