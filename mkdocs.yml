@@ -66,6 +66,8 @@ plugins:
         python:
           paths: ["."]
           options:
+            extensions:
+              - scripts/griffe_roles.py:SphinxRoles
             docstring_style: numpy
             show_root_heading: true
             show_root_full_path: true
