@@ -161,3 +161,23 @@ def test_legends_are_off_the_error_panels_and_the_events_panel_is_tall(tmp_path:
 def test_the_recording_is_readable_by_the_installed_rerun(whole: Any) -> None:
     out, _, _ = whole
     assert rr.chunk.RrdReader(out).stream().collect() is not None
+
+
+def test_every_event_is_marked_on_the_time_series_panels(whole: Any) -> None:
+    """Issue 26: markers for the fault and every event on the time-series panels. The fault
+    at 0.3 s (an error: a red cross) is on the error, velocity, C, torque, Lyapunov, path
+    and health panels, at y = 0, at the fault's own time; the Sontag panel (symlog, no zero
+    line) has none."""
+    out, res, _ = whole
+    d = read_recording(out)
+    panels = ["state/position_mm", "state/velocity_mm", "c_hat", "tau", "lyapunov",
+              "tracking", "health"]
+    for origin in panels:
+        t, y = d[f"{origin}/event_error"]
+        assert list(t) == [pytest.approx(0.3)] and list(y) == [0.0], origin
+        style = _static(out, f"{origin}/event_error", "SeriesPoints:markers")
+        assert style == [rr.components.MarkerShape.Cross.value], style
+        assert _static(out, f"{origin}/event_error", "SeriesPoints:names") == ["event (error)"]
+    assert not any(k.startswith("sontag") and "event" in k for k in d)
+    told = [k for k in d if k.endswith("/event_info")]
+    assert "tau/event_info" in told  # the controller was told of the fault: an info event

@@ -347,6 +347,14 @@ class RecordingWriteError(OSError):
         return (f"{name} ({self.strerror}) writing {self.filename}; the recording holds {held}")
 
 
+_EVENT_MARKERS = {  # level -> (marker shape, colour, size) of its marker on the time series
+    "CRITICAL": ("cross", (230, 40, 40), 12.0),
+    "ERROR": ("cross", (230, 40, 40), 12.0),  # larger: a detection 10 ms later sits on it
+    "WARN": ("diamond", (240, 200, 40), 6.0),
+    "INFO": ("circle", (190, 190, 190), 4.0),
+}
+
+
 def footer_reserve(chunks: int) -> int:
     """Bytes [B] kept free for the footer of a file of ``chunks`` chunks (measured: 80 kB plus
     0.5-2.5 kB per chunk; twice that)."""
@@ -566,6 +574,8 @@ class Recorder:
         self._pending_bytes = 0  # about the size of the chunk being written
         # (origin, name, legend corner): add_series_panel
         self._extra_panels: list[tuple[str, str, rrb.Corner2D | None]] = []
+        self._event_marks: list[tuple[float, str]] = []  # (t, level): log_event's markers
+        self._event_styled: set[str] = set()  # marker entities whose style is sent
         self._x_meas_styled = False
         self._x_meas_styled_plot = False
         self._styled: dict[str, bool] = {}  # x_meas / x_est series styled
@@ -924,6 +934,10 @@ class Recorder:
         ``legend_corner``, default the viewer's); re-sends the layout."""
         self._extra_panels.append((origin, name, legend_corner))
         self._send_blueprint()
+        for t, lvl in self._event_marks:  # the events logged before the panel existed
+            self._mark_event(origin, t, lvl)
+        if self._event_marks:
+            self._flush_chunk(self._good_t, count=False)
 
     def log_run_text(self, command: str | None, summary: str) -> None:
         """The run's command line and its summary as a static Markdown ``rr.TextDocument`` on
@@ -1278,7 +1292,34 @@ class Recorder:
                 indexes=[_time_column(np.array([t], dtype=np.float64))],
                 columns=rr.TextLog.columns(text=[text], level=[lvl]),
             )
+            if lvl in _EVENT_MARKERS:
+                self._event_marks.append((float(t), lvl))
+                for origin in self._marked_origins():
+                    self._mark_event(origin, float(t), lvl)
             self._flush_chunk(self._good_t)
+
+    def _marked_origins(self) -> list[str]:
+        """The time-series panels that show a marker at each event: every panel whose zero
+        line is in its range (not Sontag's symlog panel)."""
+        origins = [self._pos_origin, self._vel_origin, "c_hat", "tau", "lyapunov"]
+        if self.tracking:
+            origins.append("tracking")
+        return origins + [o for o, _, _ in self._extra_panels]
+
+    def _mark_event(self, origin: str, t: float, lvl: str) -> None:
+        """One marker at (t, 0) on the panel of ``origin``: a red cross for an error (a
+        fault), a yellow diamond for a warning (a detection, a refused isolation), a grey
+        circle for the rest; its legend entry names the level."""
+        path = f"{origin}/event_{lvl.lower()}"
+        if path not in self._event_styled:
+            shape, color, size = _EVENT_MARKERS[lvl]
+            self._rec.log(path, rr.SeriesPoints(colors=[color], markers=[shape],
+                                                marker_sizes=[size],
+                                                names=[f"event ({lvl.lower()})"]),
+                          static=True)
+            self._event_styled.add(path)
+        self._rec.send_columns(path, indexes=[_time_column(np.array([t], dtype=np.float64))],
+                               columns=rr.Scalars.columns(scalars=[0.0]))
 
     def _check_space(self, t: float) -> None:
         """Stop before a chunk that would not fit: less free space than twice the largest
