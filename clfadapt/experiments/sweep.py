@@ -133,7 +133,12 @@ def plants() -> tuple[str, ...]:
 
 
 def default_radius(plant: str) -> float:
-    """The default largest |x0| on ``plant``: 10 on ``ode``, else the robot's ``sweep_radius``."""
+    """The default largest |x0| on ``plant``: 10 on ``ode``, 5 cm on your own robot
+    (``model``), else the robot's ``sweep_radius``."""
+    if plant == "model":
+        from clfadapt.experiments.sweep_arm import ARM_RADIUS
+
+        return ARM_RADIUS
     return ODE_RADIUS if plant == "ode" else float(robots.get(plant).sweep_radius)
 
 
@@ -151,6 +156,9 @@ class Config:
     realism: bool = False  # draw faults, noise, payloads and model errors (manipulator only)
     reference: str = "point"  # x_d(t) every case tracks (x0 is then the error at t = 0)
     remedies: bool = False  # with realism: the estimator, detection, the projection guard
+    model: str | None = None  # your own robot (plant "model"): its MJCF path
+    ee: str | None = None  # its end-effector site or body
+    axes: str = "xyz"  # its task axes
 
 
 def config_dict(cfg: Config) -> dict[str, Any]:
@@ -163,6 +171,9 @@ def config_dict(cfg: Config) -> dict[str, Any]:
         del d["reference"]
     if not cfg.remedies:
         del d["remedies"]
+    if cfg.model is None:
+        for k in ("model", "ee", "axes"):
+            del d[k]
     return d
 
 
@@ -174,7 +185,9 @@ def make_config(plant: str = "ode", *, x0_radius: float | None = None,
     radius = default_radius(plant) if x0_radius is None else x0_radius
     if kwargs.get("remedies") and not kwargs.get("realism"):
         raise ConfigurationError("--remedies answers the drawn imperfections: give --realism")
-    if kwargs.get("realism") and plant != "manipulator":
+    if (kwargs.get("model") is None) != (plant != "model"):
+        raise ConfigurationError("plant 'model' is your own robot: it needs its MJCF path")
+    if kwargs.get("realism") and plant not in ("manipulator", "model"):
         raise ConfigurationError(f"--realism draws motor faults, noise, payloads and model "
                                  f"errors on the manipulator only, not {plant!r}")
     return Config(plant=plant, x0_radius=radius, **kwargs)
@@ -287,7 +300,10 @@ def scenario(params: dict[str, Any], cfg: Config) -> scenarios.Scenario:
 
 
 def adaptation_gain(cfg: Config) -> float:
-    """The Gamma the cases run with."""
+    """The Gamma the cases run with (on your own robot: the rate g of Gamma = g J_u^T J_u,
+    :func:`clfadapt.sim.arm_loop.gamma_rule`, 1 by default)."""
+    if cfg.model is not None:
+        return 1.0 if cfg.gamma is None else float(cfg.gamma)
     return float(scenarios.Scenario(plant=cfg.plant, gamma=cfg.gamma).adaptation_gain())
 
 
@@ -310,6 +326,10 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
     """Run one case; (its record, the SimulationResult or None if it raised). ``sink``
     (e.g. a Recorder) receives the run as it goes; ``compiled``: the engine loop's
     (:func:`clfadapt.sim.engine_loop.simulate_engine`), for an engine plant."""
+    if cfg.model is not None:  # your own robot
+        from clfadapt.experiments.sweep_arm import simulate_arm_case
+
+        return simulate_arm_case(index, seed, cfg)
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
     sc = scenario(params, cfg)
@@ -387,6 +407,9 @@ def preflight(cfg: Config, seeds: Sequence[int], total: int | None = None) -> No
 
     if not seeds:
         return
+    if cfg.model is not None:  # the arm loads (its refusals) and each case's target
+        _preflight_arm(cfg, seeds, total)
+        return
     view: Any = None
     if cfg.plant != "ode":  # the reference path is every case's: checked once
         sc0 = scenario(draw_params(seeds[0], cfg), cfg)
@@ -413,6 +436,15 @@ def preflight(cfg: Config, seeds: Sequence[int], total: int | None = None) -> No
     which = (f"the {len(seeds)} cases" if total in (None, len(seeds))
              else f"the first {len(seeds)} of {total} cases")
     raise ConfigurationError(f"none of {which} can start; case {i} (seed {seed}): {text}")
+
+
+def _preflight_arm(cfg: Config, seeds: Sequence[int], total: int | None) -> None:
+    """The arm's load (one line for each of its refusals) and the first case's settings."""
+    from clfadapt.experiments import sweep_arm
+
+    robot = sweep_arm.load_robot(cfg.model, cfg.ee, cfg.axes)
+    if cfg.realism:
+        sweep_arm.draw_arm_realism(seeds[0], cfg, robot.k)
 
 
 def category(rec: dict[str, Any]) -> str:
@@ -538,7 +570,10 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
 def replay_command(seed: int, cfg: Config) -> str:
     """The command line that reruns the case with this seed."""
     default = Config()
-    flags = [f"--plant {cfg.plant}"]
+    flags = ([f"--model {cfg.model} --ee {cfg.ee}"] if cfg.model is not None
+             else [f"--plant {cfg.plant}"])
+    if cfg.model is not None and cfg.axes != default.axes:
+        flags.append(f"--axes {cfg.axes}")
     if cfg.duration != default.duration:
         flags.append(f"--duration {cfg.duration:g}")
     if cfg.dt != default.dt:
@@ -553,6 +588,8 @@ def replay_command(seed: int, cfg: Config) -> str:
         flags.append(f"--gamma {cfg.gamma:g}")
     if cfg.realism:
         flags.append("--realism")
+    if cfg.remedies:
+        flags.append("--remedies")
     return f"python scripts/sweep.py {' '.join(flags)} --replay {seed}"
 
 
@@ -596,14 +633,20 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
         "n": n,
         "seed": seed,
         "config": config_dict(cfg),
-        "controller": {"law": "prop1", "robust": "worst-case", "gamma": adaptation_gain(cfg),
-                       "c_hat0": 0.0, "torque_bound": None},
+        "controller": ({"law": "feedforward (any robot)", "robust": "worst-case",
+                        "gamma": adaptation_gain(cfg), "c_hat0": 0.0, "torque_bound": "actuators"}
+                       if cfg.model is not None else
+                       {"law": "prop1", "robust": "worst-case", "gamma": adaptation_gain(cfg),
+                        "c_hat0": 0.0, "torque_bound": None}),
         "sampling": {
             "C": f"entries uniform in [-{cfg.c_range:g}, {cfg.c_range:g}]",
-            "delta": _DELTA_TEXT[cfg.delta],
-            "N": [0.5, 1.0],
-            "x0": f"(r cos th, r sin th, 0, 0), th ~ U[0, 2pi), r = R sqrt(u), "
-                  f"u ~ U[0.01, 1], R = {cfg.x0_radius:g}",
+            "delta": "none (the hidden force is C xdot)" if cfg.model is not None
+            else _DELTA_TEXT[cfg.delta],
+            "N": None if cfg.model is not None else [0.5, 1.0],
+            "x0": (f"(start - target, 0): the target at r = R sqrt(u), u ~ U[0.01, 1], "
+                   f"R = {cfg.x0_radius:g}, in a uniform direction" if cfg.model is not None
+                   else f"(r cos th, r sin th, 0, 0), th ~ U[0, 2pi), r = R sqrt(u), "
+                   f"u ~ U[0.01, 1], R = {cfg.x0_radius:g}"),
             "case_seed": "SeedSequence([seed, index]).generate_state(1)[0]",
         },
         "success_rate": counts["settled"] / n,
@@ -624,7 +667,8 @@ def summarize(records: list[dict[str, Any]], cfg: Config, seed: int,
     }
     if cfg.realism:
         rep["realism"] = realism_rates(records)
-    if cfg.realism or cfg.reference != "point":  # the share whose |X1| settles (2 %)
+    if cfg.realism or cfg.reference != "point" or cfg.model is not None:
+        # the share whose |X1| settles (2 %)
         ok = [r for r in records if r.get("settle_x1_2pct_s") is not None]
         rep["settled_x1"] = {"n": n, "settled": len(ok), "share": len(ok) / n if n else None}
     if cfg.reference != "point":
@@ -646,15 +690,19 @@ def _delta_text(d: dict[str, Any]) -> str:
     if d["kind"] == "sin":
         return (f"sin A={np.round(d['amplitude'], 3).tolist()} "
                 f"w={np.round(d['omega'], 3).tolist()}")
-    return "adversarial"
+    return "no delta" if d["kind"] == "none" else "adversarial"
 
 
 def format_summary(rep: dict[str, Any]) -> str:
     """The report for people: the setting, the counts, the percentiles, the worst cases."""
     cfg, c = rep["config"], rep["counts"]
     lines = [
-        f"plant {cfg['plant']}, T = {cfg['duration']:g} s, dt = {cfg['dt']:g} s, "
-        f"delta {cfg['delta']}, |x0| <= {cfg['x0_radius']:g}, |C_ij| <= {cfg['c_range']:g}, "
+        (f"model {cfg['model']} (ee {cfg['ee']}, axes {cfg['axes']}), T = "
+         f"{cfg['duration']:g} s, dt: the model's, no delta, "
+         if cfg.get("model") else
+         f"plant {cfg['plant']}, T = {cfg['duration']:g} s, dt = {cfg['dt']:g} s, "
+         f"delta {cfg['delta']}, ")
+        + f"|x0| <= {cfg['x0_radius']:g}, |C_ij| <= {cfg['c_range']:g}, "
         f"Gamma {rep['controller']['gamma']:g}, seed {rep['seed']}",
         f"n = {rep['n']}: settled within 2% by T: {c['settled']} "
         f"({100 * rep['success_rate']:.1f}%); failed {rep['failed']} "
@@ -732,7 +780,9 @@ def _cpu_s() -> float:
 def preload(cfg: Config) -> None:
     """Import what a case needs once in the parent: forked workers inherit it, and the timings
     leave the imports out."""
-    if scenarios.Scenario(plant=cfg.plant).robot() is not None:
+    if cfg.model is not None:
+        import clfadapt.sim.arm_loop  # noqa: F401
+    elif scenarios.Scenario(plant=cfg.plant).robot() is not None:
         import clfadapt.sim.engine_loop  # noqa: F401
 
 
@@ -798,7 +848,7 @@ def replay(seed: int, cfg: Config,
 def format_replay(seed: int, cfg: Config, rec: dict[str, Any], wall: float) -> str:
     p = rec["params"]
     lines = [
-        f"case seed {seed}: plant {cfg.plant}, T = {cfg.duration:g} s, "
+        f"case seed {seed}: plant {cfg.model or cfg.plant}, T = {cfg.duration:g} s, "
         f"dt = {cfg.dt:g} s, Gamma {adaptation_gain(cfg):g}",
         f"  C = {p['C']}",
         f"  delta = {p['delta']}",

@@ -112,6 +112,13 @@ def build_parser() -> Parser:
     p.add_argument("--chunksize", type=_positive_int, default=None,
                    help="cases per submitted task (default n // (16 workers), >= 1)")
     p.add_argument("--plant", choices=sweep.plants(), default="ode")
+    p.add_argument("--model", default=None, metavar="PATH",
+                   help="your own robot: its MJCF (with --ee); each case draws a hidden C and "
+                   "a target within --x0-radius (default 0.05 m) of the start")
+    p.add_argument("--ee", default=None, metavar="NAME",
+                   help="with --model: the end-effector site or body")
+    p.add_argument("--axes", default="xyz", choices=("xy", "xz", "yz", "xyz"),
+                   help="with --model: the task axes (xyz)")
     p.add_argument("--duration", type=_positive_float, default=20.0, help="horizon T [s] (20)")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="step [s] (1e-3)")
     p.add_argument("--delta", choices=sweep.DELTA_MODES, default="mix",
@@ -209,10 +216,22 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                        "not --replay or --bench-workers")
     if args.resume and args.parquet is None:
         raise ArgError("--resume needs --parquet PATH")
+    if (args.model is None) != (args.ee is None):
+        raise ArgError("--model PATH and --ee NAME go together (your own robot)")
+    if args.model is not None:
+        if "--plant" in (sys.argv[1:] if argv is None else list(argv)):
+            raise ArgError("--model is the plant: leave out --plant")
+        if args.batch:
+            raise ArgError("--batch runs the ode plant (batched loop) or the manipulator "
+                           "(compiled step); --model runs case by case, on the pool or Dask")
+        if args.reference != "point":
+            raise ArgError("--reference on --model: sims/paper.py --model tracks; the arm "
+                           "sweep regulates to drawn targets")
+        args.plant = "model"
     if args.batch and args.plant not in ("ode", "manipulator"):
         raise ArgError(f"--batch runs the ode plant (batched loop) or the manipulator "
                        f"(compiled step), not {args.plant!r}")
-    if args.realism and args.plant != "manipulator":
+    if args.realism and args.plant not in ("manipulator", "model"):
         raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
                        f"manipulator only, not {args.plant!r}")
     if args.realism and args.parquet is not None:
@@ -251,6 +270,8 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
                         ("--parquet", args.parquet)])
     except ClfadaptError as exc:
         raise ArgError(str(exc)) from None
+    if args.model is not None:
+        extra.update(model=str(Path(args.model).resolve()), ee=args.ee, axes=args.axes)
     cfg = sweep.make_config(args.plant, duration=args.duration, dt=args.dt, delta=args.delta,
                             x0_radius=args.x0_radius, c_range=args.c_range, gamma=args.gamma,
                             **extra)

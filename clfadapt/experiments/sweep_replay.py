@@ -27,6 +27,15 @@ def replay_recorded(seed: int, cfg: sweep.Config, out: Path
     from clfadapt.io.outputs import commit_partial, fresh_file, partial_path
     from clfadapt.io.recording import Recorder
 
+    if cfg.model is not None:  # your own robot: its 3-D recording, after the run
+        from clfadapt.experiments.sweep_arm import load_robot
+        from clfadapt.io.arm_recording import write_arm_recording
+
+        record, res, wall = sweep.replay(seed, cfg)
+        if res is not None:
+            write_arm_recording(out, load_robot(cfg.model, cfg.ee, cfg.axes).model, res,
+                                f"sweep case {seed}\n\n" + sweep.replay_command(seed, cfg))
+        return record, res, wall
     params = sweep.draw_params(seed, cfg)
     spec = None if cfg.plant == "ode" else robots.get(cfg.plant)
     partial = fresh_file(partial_path(out))  # never through a link; renamed onto out at the end

@@ -35,6 +35,7 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
 __all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "optional_columns",
+           "params_columns",
            "read_table", "resume_records", "settings", "to_table", "write_table"]
 
 META_KEY = b"clfadapt.sweep"
@@ -62,7 +63,7 @@ def optional_columns(meta: dict[str, Any]) -> tuple[str, ...]:
     cfg = meta.get("config") or {}
     if cfg.get("reference", "point") != "point":
         return OPTIONAL
-    return ("settle_x1_2pct_s",) if cfg.get("realism") else ()
+    return ("settle_x1_2pct_s",) if cfg.get("realism") or cfg.get("model") else ()
 
 
 def check_path(path: Path) -> None:
@@ -81,18 +82,41 @@ def check_path(path: Path) -> None:
             return
 
 
+_AXES = "xyz"
+
+
+def params_columns(m: int = 2) -> tuple[str, ...]:
+    """The case's columns for an m-axis task: :data:`PARAMS` on the plane (m = 2), and on a
+    3-D arm C11 ... C33 and x0_x, x0_y, x0_z, x0_vx, x0_vy, x0_vz."""
+    if m == 2:
+        return PARAMS
+    c = tuple(f"C{i + 1}{j + 1}" for i in range(m) for j in range(m))
+    x0 = tuple(f"x0_{a}" for a in _AXES[:m]) + tuple(f"x0_v{a}" for a in _AXES[:m])
+    return (*c, *PARAMS[4:13], *x0, *PARAMS[17:])
+
+
+def _axes(meta_or_cols: Any) -> int:
+    """m of a table: 3 where it has the column C33."""
+    return 3 if "C33" in meta_or_cols else 2
+
+
 def _row(rec: dict[str, Any]) -> dict[str, Any]:
     p = rec["params"]
-    (c11, c12), (c21, c22) = p["C"]
+    m = len(p["C"])
     d = p["delta"]
-    row: dict[str, Any] = {"index": rec["index"], "seed": rec["seed"], "C11": c11, "C12": c12,
-                           "C21": c21, "C22": c22, "delta_kind": d["kind"]}
+    row: dict[str, Any] = {"index": rec["index"], "seed": rec["seed"]}
+    for i in range(m):
+        for j in range(m):
+            row[f"C{i + 1}{j + 1}"] = p["C"][i][j]
+    row["delta_kind"] = d["kind"]
     const = d["d"] if d["kind"] == "const" else (_NAN, _NAN)
     row["d1"], row["d2"] = const
     sin = d["kind"] == "sin"
     for name in ("amplitude", "omega", "phase"):
         row[f"{name}1"], row[f"{name}2"] = d[name] if sin else (_NAN, _NAN)
-    row["x0_x"], row["x0_y"], row["x0_vx"], row["x0_vy"] = p["x0"]
+    for a, v in zip([f"x0_{a}" for a in _AXES[:m]] + [f"x0_v{a}" for a in _AXES[:m]],
+                    p["x0"], strict=True):
+        row[a] = v
     C = np.array(p["C"])
     row["min_eig_sym_C"] = float(np.linalg.eigvalsh(0.5 * (C + C.T))[0])
     row["x0_norm"] = float(np.linalg.norm(p["x0"]))
@@ -116,7 +140,10 @@ def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
         for k in optional:
             row.setdefault(k, _NAN)
     fields = [pa.field("index", pa.int64()), pa.field("seed", pa.int64())]
-    fields += [pa.field(k, pa.string() if k == "delta_kind" else pa.float64()) for k in PARAMS]
+    cfg = meta.get("config") or {}
+    m = len(cfg.get("axes", "xy")) if cfg.get("model") else 2  # the task's axes
+    fields += [pa.field(k, pa.string() if k == "delta_kind" else pa.float64())
+               for k in params_columns(m)]
     fields += [pa.field("status", pa.string()), pa.field("message", pa.string()),
                pa.field("settled", pa.bool_())]
     fields += [pa.field(k, pa.float64()) for k in METRICS]
@@ -145,8 +172,10 @@ def from_table(table: Any) -> list[dict[str, Any]]:
                      "omega": [c["omega1"], c["omega2"]], "phase": [c["phase1"], c["phase2"]]}
         else:
             delta = {"kind": kind}
-        params = {"C": [[c["C11"], c["C12"]], [c["C21"], c["C22"]]], "delta": delta,
-                  "x0": [c["x0_x"], c["x0_y"], c["x0_vx"], c["x0_vy"]]}
+        m = _axes(c)
+        params = {"C": [[c[f"C{i + 1}{j + 1}"] for j in range(m)] for i in range(m)],
+                  "delta": delta,
+                  "x0": [c[f"x0_{a}"] for a in _AXES[:m]] + [c[f"x0_v{a}"] for a in _AXES[:m]]}
         rec = {"index": int(c["index"]), "seed": int(c["seed"]), "params": params,
                "status": c["status"], "message": c["message"], "settled": bool(c["settled"])}
         rec.update({k: _num(c[k]) for k in METRICS})

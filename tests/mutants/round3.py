@@ -32,6 +32,7 @@ _R3EST = (_T + "test_r3_estimator.py",)
 _ROWS = (_T + "test_summary_rows.py",)
 _R3OUT = (_T + "test_r3_outputs.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
+_SWARM = (_T + "test_sweep_arm.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -471,4 +472,22 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
     ("r3c-key-no-abi", _C + "sim/compiled.py",
      "    fp[\"abi\"] = f\"{sys.implementation.cache_tag} {sysconfig.get_config_var('SOABI')}\"\n",
      "", _R3COMP, "the key ignores the Python ABI"),
+    # == issue 23: sweeps on your own robot =================================================
+    ("swarm-radius-linear", _C + "experiments/sweep_arm.py",
+     "r = cfg.x0_radius * math.sqrt(rng.uniform(0.01, 1.0))",
+     "r = cfg.x0_radius * rng.uniform(0.01, 1.0)", _SWARM,
+     "the target's distance uniform in r, not in the disc's area"),
+    ("swarm-x0-sign", _C + "experiments/sweep_arm.py",
+     "x0 = [*(-offset).tolist(), *([0.0] * m)]", "x0 = [*offset.tolist(), *([0.0] * m)]",
+     _SWARM, "x0 the target minus the start: |x0| right, its direction reversed"),
+    ("swarm-band-5pct", _C + "experiments/sweep_arm.py",
+     'band = 0.02 * float(np.linalg.norm(params["offset"]))',
+     'band = 0.05 * float(np.linalg.norm(params["offset"]))', _SWARM,
+     "the position's settling band at 5%, not 2%"),
+    ("swarm-remedy-no-detect", _C + "experiments/sweep_arm.py",
+     's.fault_mode = "detect" if cfg.remedies else "none"', 's.fault_mode = "none"', _SWARM,
+     "--remedies leaves a drawn fault undetected"),
+    ("swarm-table-2d", _C + "experiments/sweep_table.py",
+     'm = len(cfg.get("axes", "xy")) if cfg.get("model") else 2  # the task\'s axes',
+     "m = 2  # the task's axes", _SWARM, "the table of a 3-D arm written with the plane's columns"),
 )
