@@ -68,7 +68,7 @@ plugins:
           options:
             extensions:
               - scripts/griffe_roles.py:SphinxRoles
-            docstring_style: numpy
+            docstring_style: google
             show_root_heading: true
             show_root_full_path: true
             heading_level: 2

@@ -431,54 +431,43 @@ def _panels(views: list[rrb.View | rrb.Container], cols: int) -> rrb.Container:
 class Recorder:
     """Records one simulation run into a Rerun ``.rrd`` file; use as a context manager.
 
-    Parameters
-    ----------
-    path:
-        Output ``.rrd`` file (overwritten; parent directories are created).
-    recording_name:
-        Name shown in the viewer's recording list.
-    c_true:
-        (2, 2) true damping matrix C, drawn as constant reference lines next to ``c_hat``.
-    n_act:
-        Number of actuators k >= 1: ``tau`` has shape (N, k).
-    position_unit:
-        Unit of positions, e.g. ``"m"``; ``""`` for the dimensionless paper example. Velocities
-        are labelled ``position_unit/s``.
-    mechanism:
-        Also record and lay out the 2-D mechanism view (chains, end-effector, target).
-    spawn:
-        Also stream to a live viewer started with ``rerun`` (in addition to the file). If the
-        viewer cannot be started, a warning is issued and only the file is written.
-    tau_unit, c_unit:
-        Units for the legend; default (None): ``"N·m"`` and ``"N·s/m"`` when ``position_unit`` is
-        ``"m"``, else no unit.
-    mechanism_every:
-        Log the mechanism every this many steps (counted over the whole run, across chunks);
-        1 (default) logs every step, which is cheap enough at 20k steps (see module docstring).
-    port:
-        Port of the spawned viewer's gRPC server (only with ``spawn=True``).
-    n_chains:
-        Number m >= 1 of kinematic chains drawn in the mechanism view (``chains`` has shape
-        (N, m, 3, 2)); default (None): taken from the first ``chains`` logged. Later chunks
-        must keep it.
-    sontag_floor:
-        Linear threshold s > 0 of the symlog10 series of a and β (same unit as a, β); default
-        (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of |a|, |β|,
-        rounded down to a power of ten. See :meth:`blueprint` for why.
-    flush_timeout_s:
-        The longest wait for a chunk to reach the file (and for the footer at close); a
-        writer that takes longer is a write error (see the module docstring).
-    tracking:
-        The run tracks a reference: log x and x_d (``x_ref`` of :meth:`log_columns`) in a
-        "Position x, reference x_d" panel (under the mechanism, or in the grid).
-    reference_path:
-        (n, 2) absolute points of the whole reference path [position_unit], drawn as a static
-        line in the mechanism view (mechanism only).
-    plot_position_unit:
-        Unit the viewer plots X1 in, e.g. ``"mm"`` with ``position_unit="m"``: X1 (and what the
-        sensor saw of it) is then also logged, scaled, as ``state/position_<unit>/{x,y}``, and
-        the X1 panel plots those. ``state/position`` keeps ``position_unit`` (what
-        :func:`read_recording` and the npz give stays SI). None (default): X1 is plotted as is.
+    Args:
+        path: Output ``.rrd`` file (overwritten; parent directories are created).
+        recording_name: Name shown in the viewer's recording list.
+        c_true: (2, 2) true damping matrix C, drawn as constant reference lines next to
+            ``c_hat``.
+        n_act: Number of actuators k >= 1: ``tau`` has shape (N, k).
+        position_unit: Unit of positions, e.g. ``"m"``; ``""`` for the dimensionless paper
+            example. Velocities are labelled ``position_unit/s``.
+        mechanism: Also record and lay out the 2-D mechanism view (chains, end-effector,
+            target).
+        spawn: Also stream to a live viewer started with ``rerun`` (in addition to the file). If
+            the viewer cannot be started, a warning is issued and only the file is written.
+        tau_unit: Unit of the torques in the legend; default (None): ``"N·m"`` when
+            ``position_unit`` is ``"m"``, else no unit.
+        c_unit: Unit of C in the legend; default (None): ``"N·s/m"`` when ``position_unit`` is
+            ``"m"``, else no unit.
+        mechanism_every: Log the mechanism every this many steps (counted over the whole run,
+            across chunks); 1 (default) logs every step, which is cheap enough at 20k steps (see
+            module docstring).
+        port: Port of the spawned viewer's gRPC server (only with ``spawn=True``).
+        n_chains: Number m >= 1 of kinematic chains drawn in the mechanism view (``chains`` has
+            shape (N, m, 3, 2)); default (None): taken from the first ``chains`` logged. Later
+            chunks must keep it.
+        sontag_floor: Linear threshold s > 0 of the symlog10 series of a and β (same unit as a,
+            β); default (None): ``_SYMLOG_DECADES`` (6) decades below the first chunk's peak of
+            |a|, |β|, rounded down to a power of ten. See :meth:`blueprint` for why.
+        flush_timeout_s: The longest wait for a chunk to reach the file (and for the footer at
+            close); a writer that takes longer is a write error (see the module docstring).
+        tracking: The run tracks a reference: log x and x_d (``x_ref`` of :meth:`log_columns`)
+            in a "Position x, reference x_d" panel (under the mechanism, or in the grid).
+        reference_path: (n, 2) absolute points of the whole reference path [position_unit],
+            drawn as a static line in the mechanism view (mechanism only).
+        plot_position_unit: Unit the viewer plots X1 in, e.g. ``"mm"`` with
+            ``position_unit="m"``: X1 (and what the sensor saw of it) is then also logged,
+            scaled, as ``state/position_<unit>/{x,y}``, and the X1 panel plots those.
+            ``state/position`` keeps ``position_unit`` (what :func:`read_recording` and the npz
+            give stays SI). None (default): X1 is plotted as is.
     """
 
     def __init__(
@@ -1036,26 +1025,30 @@ class Recorder:
         An empty chunk (n = 0) is a no-op. Raises :class:`~clfadapt.errors.ShapeError` on a
         shape mismatch (nothing of the chunk is logged then).
 
-        Parameters
-        ----------
-        t: (n,) sim time [s].
-        x: (n, 4) state (X1 x, X1 y [position_unit]; X2 x, X2 y [position_unit/s]).
-        c_hat: (n, 2, 2) estimate of C.
-        tau: (n, k) actuator torques, k = ``n_act``.
-        V, W, a, beta: (n,) CLF, Lyapunov function, Sontag inputs (a and beta are also logged
-            through :func:`symlog10`, as ``sontag/symlog/*``).
-        chains: (n, m, 3, 2) per chain i < m the points A_i, B_i, tip [position_unit] (mechanism
-            only); m = ``n_chains``, fixed by the constructor or by the first chains logged.
-        ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
-        target: (2,) absolute target position [position_unit] (mechanism only; static, re-logged
-            only when it changes).
-        x_ref: (n, 4) x_d, xdot_d relative to the target (tracking runs): logged as
-            ``tracking/{x,y}_d`` beside x = X1 + x_d (``tracking/{x,y}``).
-        x_meas: (n, 4) what the controller saw (a sensor stage), drawn thin and light beside
-            x in the position and velocity panels; None (no sensor): nothing. Like ``x_est``
-            (the estimator's output) it is the measured position and velocity relative to the
-            target; with ``x_ref`` (tracking, where x is the error x - x_d) what is logged is
-            its error ``x_meas - x_ref``, the quantity x is, so the panels plot errors only.
+        Args:
+            t: (n,) sim time [s].
+            x: (n, 4) state (X1 x, X1 y [position_unit]; X2 x, X2 y [position_unit/s]).
+            c_hat: (n, 2, 2) estimate of C.
+            tau: (n, k) actuator torques, k = ``n_act``.
+            V: (n,) the CLF.
+            W: (n,) the Lyapunov function of Theorem 1.
+            a: (n,) Sontag's input a (also logged through :func:`symlog10`, as
+                ``sontag/symlog/a``).
+            beta: (n,) Sontag's input beta (likewise, ``sontag/symlog/beta``).
+            chains: (n, m, 3, 2) per chain i < m the points A_i, B_i, tip [position_unit]
+                (mechanism only); m = ``n_chains``, fixed by the constructor or by the first
+                chains logged.
+            ee: (n, 2) absolute end-effector position [position_unit] (mechanism only).
+            target: (2,) absolute target position [position_unit] (mechanism only; static,
+                re-logged only when it changes).
+            x_ref: (n, 4) x_d, xdot_d relative to the target (tracking runs): logged as
+                ``tracking/{x,y}_d`` beside x = X1 + x_d (``tracking/{x,y}``).
+            x_meas: (n, 4) what the controller saw (a sensor stage), drawn thin and light beside
+                x in the position and velocity panels; None (no sensor): nothing. Like ``x_est``
+                (the estimator's output) it is the measured position and velocity relative to
+                the target; with ``x_ref`` (tracking, where x is the error x - x_d) what is
+                logged is its error ``x_meas - x_ref``, the quantity x is, so the panels plot
+                errors only.
         """
         if self._closed:
             raise ConfigurationError("Recorder.log_columns called after close()")

@@ -22,7 +22,8 @@ def plot_tracking(runs: Mapping[str, SimulationResult], out: Path, *, title: str
     Args:
         runs: label -> a tracking run (``extras["x_ref"]`` (N, 4): x_d, xdot_d); the reference
             is drawn from the first.
-        scale, unit: lengths are multiplied by ``scale`` and labelled ``unit`` (1e3, "mm").
+        scale: lengths are multiplied by it (1e3 with unit "mm").
+        unit: the label of the scaled lengths.
 
     Panels: (a) the path x = X1 + x_d in the plane, x against y, with the reference dashed;
     (b) |X1| against time (log scale); (c) ||Chat - C||_F against time (log scale).

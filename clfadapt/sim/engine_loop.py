@@ -113,8 +113,9 @@ def simulate_engine(
             process compiles it for the next runs); ``"wait"``: compile it now if need be.
             ``meta["loop"]`` then says which ran, and why not compiled. Both give the same
             rows (``tests/test_compiled.py``).
-        keep, log_every: what the result and the sink get (:class:`Buffers`): ``keep=False``
-            streams the run in bounded memory, ``log_every`` N keeps every N-th sample.
+        keep: what the result and the sink get (:class:`Buffers`): False streams the run in
+            bounded memory.
+        log_every: N keeps every N-th sample.
 
     Returns:
         SimulationResult; ``extras["loop_residual"]`` holds the loop-closure residual [m] per

@@ -84,7 +84,8 @@ class TaskSpaceLawND:
         feedforward: the known terms as a least-norm feedforward (default, and what gravity
             needs: the Proposition-1 form leaves it in the drift, which Sontag's formula can
             only dominate, not cancel).
-        effectiveness, stuck: health d (k,) in [0, 1] and stuck torques s (k,); None: healthy.
+        effectiveness: health d (k,) in [0, 1]; None: healthy.
+        stuck: stuck torques s (k,); None: none.
         bound: radius of Lin and Sontag's ball; None: eq. (11).
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
