@@ -380,3 +380,28 @@ def test_the_papers_reduced_plant_through_the_generic_path() -> None:
     np.testing.assert_allclose(st.M, ref.M, atol=1e-15)
     np.testing.assert_allclose(st.bias, ref.bias, atol=1e-15)
     np.testing.assert_allclose(st.x, [5.0, -2.0], atol=1e-15)
+
+
+def test_the_paper_plant_is_an_instance_of_the_generic_path() -> None:
+    """Issue 23: the paper's reduced plant (a point mass on two slides, driven through two
+    tendons) read by from_mjcf is PaperPlantView's M, J and bias to 1e-12 at random states,
+    and its end-effector point is the view's x."""
+    from clfadapt.robots.paper_plant import PAPER_PLANT_XML, PaperPlantView
+
+    robot = from_mjcf(PAPER_PLANT_XML, ee="ee", axes="xy")
+    assert (robot.m, robot.k, robot.loops) == (2, 2, [])
+    m = load_model(PAPER_PLANT_XML)
+    view = PaperPlantView(m, mujoco.MjData(m), cond_max=math.inf)
+    rng = np.random.default_rng(4)
+    for _ in range(6):
+        view.set_task_state(rng.uniform(-0.4, 0.4, 2), rng.normal(0, 1.0, 2))
+        ref = view.state()
+        d = mujoco.MjData(robot.model)
+        d.qpos[:] = view.data.qpos
+        d.qvel[:] = view.data.qvel
+        st = robot.state(d)
+        np.testing.assert_allclose(st.M, ref.M, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(st.J, ref.J, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(st.bias, ref.bias, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(robot.ee_point(d)[:2], view.data.site_xpos[
+            m.site("ee").id, :2], rtol=0, atol=1e-15)
