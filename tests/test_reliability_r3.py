@@ -7,6 +7,8 @@ that does nothing gets a note; an early Ctrl-C is one line and exit status 130.
 
 from __future__ import annotations
 
+import contextlib
+
 import importlib.util
 import math
 import os
@@ -172,6 +174,8 @@ def test_sweep_refuses_a_c_range_numpy_cannot_draw(capsys: pytest.CaptureFixture
 
 # ================================================================== item 11
 # Ctrl-C in the first 0.3 s printed a 16-82 line KeyboardInterrupt traceback (the imports).
+# The signal is sent 0.1-0.3 s after the script's imports start (numpy mapped), not after
+# the process starts: under load the interpreter's own start-up took longer than 0.1 s.
 
 def _big_npz(path: Path) -> Path:
     import numpy as np
@@ -196,6 +200,15 @@ def test_an_early_ctrl_c_is_one_line(tmp_path: Path, script: str, delay: float) 
     p = subprocess.Popen([sys.executable, str(prog), *args], cwd=ROOT, text=True,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    # From the moment the script's own imports run (numpy's extension mapped): a signal
+    # before that, in the interpreter's start-up on a loaded machine, is CPython's own
+    # one-line "KeyboardInterrupt" with exit 1, before any line of the script exists.
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and p.poll() is None:
+        with contextlib.suppress(OSError):
+            if "_multiarray_umath" in Path(f"/proc/{p.pid}/maps").read_text():
+                break
+        time.sleep(0.005)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     try:
