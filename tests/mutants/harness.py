@@ -42,6 +42,7 @@ from typing import Any
 from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
+from .r28_identify import R28_MUTANTS
 from .round3 import ROUND3_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -425,7 +426,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in MODULE_MUTANTS)
                                + tuple(Mutant(*row) for row in ROUND3_MUTANTS)
                                + tuple(Mutant(*row) for row in COMPILED_MUTANTS)
-                               + tuple(Mutant(*row) for row in ARM_MUTANTS))
+                               + tuple(Mutant(*row) for row in ARM_MUTANTS)
+                               + tuple(Mutant(*row) for row in R28_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------

@@ -1,0 +1,129 @@
+"""Issue 28's mutants for identification and the detector, the guards' noise level and the
+sweeps' remedies and tracking columns: one-line bugs of the kinds the hidden round-3 survivors
+describe (an age at a restart, a clamp, a delay, a history out of step, the wrong noise level,
+a remedy given to the wrong cases, a unit), each killed by the new tests named with it.
+
+Plain tuples ``(name, file, original, replacement, tests, description)`` like
+tests/mutants/round3.py; a snippet must occur exactly once in its file.
+"""
+
+from __future__ import annotations
+
+__all__ = ["R28_MUTANTS"]
+
+_C = "clfadapt/"
+_T = "tests/"
+_CI = _C + "taskspace/c_ident.py"
+_FD = _C + "taskspace/fault_detect.py"
+_ID = (_T + "test_r3_identify.py",)
+_GN = (_T + "test_r3_guard_noise.py",)
+_SW = (_T + "test_r3_sweeps.py",)
+_SWF = _C + "experiments/sweep.py"
+
+Row = tuple[str, str, str, str, tuple[str, ...], str]
+
+R28_MUTANTS: tuple[Row, ...] = (
+    # == identification: the polygons' ages ===================================================
+    ("r28-age-restart-one", _CI,
+     "        self._age[k] = 0\n", "        self._age[k] = 1\n", _ID,
+     "a restarted polygon starts at age 1: it clips at once and restarts a sample early"),
+    ("r28-age-stagger", _CI,
+     "self._age = [0, -(self.period // 2)]", "self._age = [0, 1 - self.period // 2]", _ID,
+     "the second polygon starts a sample less than half a period later"),
+    ("r28-age-restart-late", _CI,
+     "            if self._age[k] >= self.period:", "            if self._age[k] > self.period:",
+     _ID, "a polygon restarts a sample late (it holds a period of data, one slab too many)"),
+    ("r28-age-zero-clips", _CI,
+     "                if self._age[k] <= 0:", "                if self._age[k] < 0:", _ID,
+     "a polygon restarted at this push takes this push's slab (an age-0 set holds data)"),
+    ("r28-empty-restarts-both", _CI,
+     "                        self._restart(k)\n                        break\n",
+     "                        self._restart(0)\n                        self._restart(1)\n"
+     "                        break\n", _ID,
+     "an empty polygon restarts its twin as well (the set in use falls back to the box)"),
+    ("r28-use-younger", _CI,
+     "k = 0 if self._age[0] >= self._age[1] else 1", "k = 0 if self._age[0] < self._age[1] else 1",
+     _ID, "the younger polygon is used (the one with less data)"),
+    # == identification: the delay ============================================================
+    ("r28-delay-one-short", _CI,
+     "if len(self._pend) > self.delay:", "if len(self._pend) >= self.delay:", _ID,
+     "a slab enters the set one sample early"),
+    ("r28-delay-lag-only", _FD,
+     "delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay",
+     "delay = self.lag if self.ident_delay is None else self.ident_delay", _ID,
+     "the default delay is the lag alone: a fault's data reach the set before persist ends"),
+    ("r28-delay-ignored", _FD,
+     "delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay",
+     "delay = self.lag + self.persist", _ID, "ident_delay is ignored"),
+    # == the clamp on the identified C ========================================================
+    ("r28-cmax-unclamped", _FD,
+     "cmax.append(min(math.sqrt(big), self.c_bound))", "cmax.append(math.sqrt(big))", _ID,
+     "the per-row |C_a| not clamped at c_bound (the box's corners widen the slabs)"),
+    ("r28-cmax-no-sqrt", _FD,
+     "cmax.append(min(math.sqrt(big), self.c_bound))", "cmax.append(min(big, self.c_bound))",
+     _ID, "the per-row bound is |C_a|^2, not |C_a|"),
+    ("r28-cmax-always-bound", _FD,
+     "cmax.append(min(math.sqrt(big), self.c_bound))", "cmax.append(self.c_bound)", _ID,
+     "the identified set never narrows the velocity margin (c_bound whatever the set)"),
+    ("r28-vmar-unclamped", _FD,
+     "vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)",
+     "vmar = (math.sqrt(cmax[0] ** 2 + cmax[1] ** 2)", _ID,
+     "the velocity margin's |C| not clamped at c_bound (beyond the ball's)"),
+    ("r28-slab-cmax-swapped", _FD,
+     "wx = (sp * (n1 * abs(px) + fx_ + self.floor) + (cmax[0] * _SQRT2 + n1) * ke",
+     "wx = (sp * (n1 * abs(px) + fx_ + self.floor) + (cmax[1] * _SQRT2 + n1) * ke", _ID,
+     "row x's slab width with row y's |C_a|"),
+    # == the alignment of the filtered regressor's history ====================================
+    ("r28-fhist-one-longer", _FD,
+     "self._fhist: deque[list[float]] = deque(maxlen=self.lag)",
+     "self._fhist: deque[list[float]] = deque(maxlen=self.lag + 1)", _ID,
+     "the change test pairs r_{n-lag} with u~, h~ of sample n-lag-1"),
+    ("r28-fhist-newest", _FD,
+     "bf = self._fhist[0]", "bf = self._fhist[-1]", _ID,
+     "the change test's regressor of the previous sample, not of n - lag"),
+    ("r28-ident-u-current", _FD,
+     "fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)",
+     "fl = idn.filtered(x2x, x2y, c11 * x2x + c12 * x2y, c21 * x2x + c22 * x2y)", _ID,
+     "the regressor of the step's end, a sample ahead of the residual"),
+    ("r28-restart-forgets-c", _FD,
+     "        if self._ident is not None:\n            self._fhist.clear()\n",
+     "        if self._ident is not None:\n            self._fhist.clear()\n"
+     "            self._ident.reset()\n", _ID,
+     "a restart of the windows also throws the identified set away"),
+    # == the guards' noise level ==============================================================
+    ("r28-guard-sensor-noise", _C + "run/scenarios.py",
+     "sc, ctrl, sensor if stages is None or stages.estimator is None\n"
+     "                else stages.estimator, sc.dt)",
+     "sc, ctrl, sensor, sc.dt)", _GN,
+     "through the estimator the dead zone is set from the raw sensor's noise"),
+    ("r28-guard-detect-filter", _C + "sim/estimator_stage.py",
+     "        sp, sv, _ = self.kalman.std()\n        return sp, sv\n",
+     "        sp, sv, _ = self.residual_filter().std()\n        return sp, sv\n", _GN,
+     "the dead zone from the detector's fast filter, not the controller's"),
+    ("r28-guard-d-std", _C + "sim/estimator_stage.py",
+     "        sp, sv, _ = self.kalman.std()\n        return sp, sv\n",
+     "        sp, _, sv = self.kalman.std()\n        return sp, sv\n", _GN,
+     "the dead zone from the std of d, not of v"),
+    # == the sweeps ===========================================================================
+    ("r28-remedy-noise-none", _SWF,
+     '            sc.estimator = "kalman"', '            sc.estimator = "none"', _SW,
+     "the noisy cases get no filter"),
+    ("r28-remedy-noise-detect", _SWF,
+     '            sc.estimator = "kalman"', '            sc.fault_mode = "detect"', _SW,
+     "the noisy cases get detection instead of the filter"),
+    ("r28-remedy-guard-noisy-only", _SWF,
+     '    if remedies:\n        sc.adapt_guard = "projection"',
+     '    if remedies and knobs["noise"] is not None:\n        sc.adapt_guard = "projection"',
+     _SW, "only the noisy cases get the projection guard"),
+    ("r28-remedies-dropped", _SWF,
+     'apply_realism(sc, rec["realism"], seed, cfg.remedies)',
+     'apply_realism(sc, rec["realism"], seed)', _SW,
+     "simulate_case runs without the remedies"),
+    ("r28-units-mm-everywhere", _SWF,
+     'scale = 1e3 if cfg.plant == "manipulator" else 1.0',
+     "scale = 1e3", _SW, "the ODE's and the point mass's columns multiplied by 1000"),
+    ("r28-units-not-ode", _SWF,
+     'scale = 1e3 if cfg.plant == "manipulator" else 1.0',
+     'scale = 1e3 if cfg.plant != "ode" else 1.0', _SW,
+     "the point mass (paper units) counted as metres"),
+)
