@@ -6,8 +6,8 @@ sensor, the estimate's steady-state posterior std when a Kalman filter sits betw
 (sim/estimator_stage.py: the controller's filter, settling in KALMAN_SETTLE_CONTROL, not the
 detector's faster one).
 
-References: the sensor's stated stds by hand (--noise P,V) or as the sensor states them
-(encoders); the filter's posterior covariance by a plain-numpy iteration of the Riccati
+References: the sensor's stated stds by hand (--noise P,V; the encoders' rounding through a
+finite-difference Jacobian and a simulated velocity filter); the filter's posterior covariance by a plain-numpy iteration of the Riccati
 recursion of the model in the estimator's docstring (F, H, Q = diag(0, 0, q dt), R from the
 sensor), not scipy's solve_discrete_are that the estimator uses. The guard is read off the
 controller the run builds, through the run layer (scenarios.run), so the wiring is tested
@@ -109,22 +109,44 @@ def test_through_the_estimator_with_detection_the_controllers_filter(
     assert guard.deadzone == pytest.approx(_d0(*slow), rel=1e-6)
 
 
-def test_encoders_with_and_without_the_estimator(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Encoders state (sigma_p, sigma_v) of their rounding; without a filter the guard gets
-    those, through the filter (position only measured) the estimate's posterior std."""
-    from clfadapt.sim.sensors import EncoderSensor
+def _encoder_noise_by_hand(view, cpr: int, tau: float) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """The encoders' stated noise from its definition: a count's rounding is uniform, std
+    dq / sqrt 12 per joint; at the EE the least-squares map of the joint errors has covariance
+    sigma_q^2 (J^T J)^-1, J = d(active angles)/d(EE position) at home (here by central
+    differences of the inverse kinematics), its largest per-direction std; the velocity is
+    that through the dirty derivative, whose output std for white input is the root of the
+    sum of its squared impulse response (here summed by running the filter on an impulse)."""
+    from clfadapt.robots.planar_pm import planar_pm_ik
 
+    bases, l1, l2 = (np.asarray(g, dtype=float) for g in (view.bases, view.l1, view.l2))
+    home = np.asarray(view.home_position(), dtype=float)
+    h = 1e-7
+    J = np.column_stack([(planar_pm_ik(home + h * e, bases, l1, l2, view.branch)[0]
+                          - planar_pm_ik(home - h * e, bases, l1, l2, view.branch)[0]) / (2 * h)
+                         for e in np.eye(2)])
+    sq = 2.0 * math.pi / cpr / math.sqrt(12.0)
+    sp = sq * math.sqrt(float(np.max(np.linalg.eigvalsh(np.linalg.inv(J.T @ J)))))
+    p_prev, v, acc = 0.0, 0.0, 0.0
+    for k in range(20000):
+        p = 1.0 if k == 0 else 0.0
+        v = v + DT / (tau + DT) * ((p - p_prev) / DT - v)
+        p_prev = p
+        acc += v * v
+    return sp, sp * math.sqrt(acc)
+
+
+def test_encoders_with_and_without_the_estimator(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Encoders state (sigma_p, sigma_v) of their rounding (by hand above); without a filter
+    the guard gets those, through the filter (position only measured) the estimate's
+    posterior std."""
     sc = scenarios.Scenario(plant="manipulator", encoder=65536)
     view = scenarios.prepare_view(sc)
-    sp_e, sv_e = EncoderSensor(view, 65536, tau=sc.encoder_tau, dt=DT).noise_level()
-    # the stated rounding: one count 2 pi / 65536 rad, uniform (std / sqrt 12), at the EE
-    # of order l1 times that; the velocity that through the dirty derivative
-    assert 0.2 < sp_e / (2 * math.pi / 65536 / math.sqrt(12.0) * 0.1) < 10.0
+    sp_e, sv_e = _encoder_noise_by_hand(view, 65536, sc.encoder_tau)
     raw, _ = _guard_of(monkeypatch, encoder=65536)
-    assert raw.deadzone == pytest.approx(_d0(sp_e, sv_e), rel=1e-12)
+    assert raw.deadzone == pytest.approx(_d0(sp_e, sv_e), rel=1e-6)
     monkeypatch.undo()
     filt, _ = _guard_of(monkeypatch, encoder=65536, estimator="kalman")
     q = bandwidth_q(DT, (sp_e, sv_e), False, settle=KALMAN_SETTLE_CONTROL)
     sp, sv = _posterior_std((sp_e, 0.0), False, q)
-    assert filt.deadzone == pytest.approx(_d0(sp, sv), rel=1e-6)
+    assert filt.deadzone == pytest.approx(_d0(sp, sv), rel=1e-5)
     assert filt.deadzone != pytest.approx(raw.deadzone, rel=0.05)

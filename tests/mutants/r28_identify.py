@@ -104,6 +104,12 @@ R28_MUTANTS: tuple[Row, ...] = (
      "        sp, sv, _ = self.kalman.std()\n        return sp, sv\n",
      "        sp, _, sv = self.kalman.std()\n        return sp, sv\n", _GN,
      "the dead zone from the std of d, not of v"),
+    ("r28-enc-alpha", _C + "sim/sensors.py",
+     "alpha = self.tau / (self.tau + h)", "alpha = h / (self.tau + h)", _GN,
+     "the encoders' stated velocity noise with the filter's pole misplaced"),
+    ("r28-enc-half-count", _C + "sim/sensors.py",
+     "sq = self.dq / math.sqrt(12.0)", "sq = self.dq / 2.0", _GN,
+     "the encoders' stated noise: the largest rounding error (half a count), not its std"),
     # == the sweeps ===========================================================================
     ("r28-remedy-noise-none", _SWF,
      '            sc.estimator = "kalman"', '            sc.estimator = "none"', _SW,
