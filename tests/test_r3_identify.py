@@ -61,19 +61,26 @@ def _extent(verts: list[tuple[float, float]]) -> tuple[float, float]:
     return min(xs), max(xs)
 
 
-def _push_encoded(idn: CIdentifier, n: int) -> None:
-    idn.push([1.0, 0.0, 0.0, 0.0], 0.0, 0.0, W_X - EPS * n, W_Y + EPS * n)
+def _push_encoded(idn: CIdentifier, n: int, swap: bool = False) -> None:
+    """Slab n: row x shrinking, row y growing with n (``swap``: the other way round)."""
+    shrink, grow = W_X - EPS * n, W_Y + EPS * n
+    idn.push([1.0, 0.0, 0.0, 0.0], 0.0, 0.0, *((grow, shrink) if swap else (shrink, grow)))
 
 
+@pytest.mark.parametrize("swap", [False, True])
 @pytest.mark.parametrize(("P", "D", "every"), [(40, 7, 1), (41, 0, 1), (10, 25, 1), (2, 3, 1),
                                               (30, 5, 3), (7, 1, 2)])
 def test_the_set_in_use_holds_the_slabs_of_its_schedule(A: np.ndarray, P: int, D: int,
-                                                         every: int) -> None:
+                                                         every: int, swap: bool) -> None:
+    """Every push, the newest and the oldest slab of the set in use (each row's restart is
+    seen: with ``swap`` row x tells the oldest)."""
     idn = CIdentifier(A, B, delay=D, period=P, every=every)
     for n in range(1, 8 * P + D + 20):
-        _push_encoded(idn, n)
+        _push_encoded(idn, n, swap)
         held = _held(n, P, D, every)
         rx, ry = idn.current().rows
+        if swap:
+            rx, ry = ry, rx
         if not held:
             assert _extent(rx) == pytest.approx((-B, B)) and _extent(ry) == pytest.approx((-B, B))
             continue

@@ -44,6 +44,12 @@ R28_MUTANTS: tuple[Row, ...] = (
     ("r28-use-younger", _CI,
      "k = 0 if self._age[0] >= self._age[1] else 1", "k = 0 if self._age[0] < self._age[1] else 1",
      _ID, "the younger polygon is used (the one with less data)"),
+    ("r28-restart-keeps-row-x", _CI,
+     "        self._poly[0][k] = Polygon(self.bound)\n", "", _ID,
+     "a restart leaves row x's polygon with its old slabs"),
+    ("r28-restart-keeps-row-y", _CI,
+     "        self._poly[1][k] = Polygon(self.bound)\n", "", _ID,
+     "a restart leaves row y's polygon with its old slabs"),
     # == identification: the delay ============================================================
     ("r28-delay-one-short", _CI,
      "if len(self._pend) > self.delay:", "if len(self._pend) >= self.delay:", _ID,
