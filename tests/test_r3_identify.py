@@ -22,6 +22,10 @@ References (none of them the code's own bookkeeping):
   (G * (Chat X2_{n-1}) and G * X2_{n-1} computed beside the detector, C_c the centre of a
   fixed set) makes both tests' statistics zero, the change test's only if r_{n-lag} is paired
   with u~_{n-lag}, h~_{n-lag}; the same residual one sample late does not.
+- *the identified bounds themselves*: the static and the change test's thresholds of the
+  fault detector's docstring ("Identifying C") in plain numpy for a fixed set and a known
+  regressor (u~ from the filter's first step from rest by hand, or FilteredSignal beside the
+  detector), against the largest ratio the detector reports for a known jump.
 """
 
 from __future__ import annotations
@@ -301,3 +305,91 @@ def test_restart_keeps_the_identified_set_and_fresh_forgets_it(A: np.ndarray) ->
     assert [list(v) for v in det._ident.current().rows] == before  # type: ignore[union-attr]
     new = det.fresh()
     assert [list(v) for v in new._ident.current().rows] == [BOX, BOX]  # type: ignore[union-attr]
+
+
+# -- the identified static bound, by hand at the first sample ----------------------------------
+@pytest.mark.parametrize("offset", [(0.9, 0.0), (0.0, -0.7), (0.5, -0.5), (0.3, 0.8)])
+def test_the_identified_static_bound_by_hand(A: np.ndarray, offset: tuple[float, float]) -> None:
+    """First sample after X2_0 = (0.4, -0.3): u~ = (1 - A_dd) X2_0 (the error recursion's first
+    step from rest), h~ = Chat u~; with the set fixed to FIXED (centre C_c), the residual
+    r = h~ - C_c u~ + offset is tested on strip j against spread (|N X2_0| + floor) + vmar
+    + k d_std |M n_j| + sum_a rad_a |n_j,a|, rad_a = max over the set of |(C_a - C_c,a) . u~|,
+    and on the disc against the same without the strip terms plus k d_std |M|_2 sqrt 2 +
+    |rad| (M = I, no friction)."""
+    det = _detector(A)
+    _stub(det, FIXED)
+    x2 = np.array([0.4, -0.3])
+    ch = np.array(CHAT).reshape(2, 2)
+    det.store(M_I, J3, 0.0, 0.0, *x2, CHAT, [0.0, 0.0, 0.0])
+    u = (1.0 - A[2, 2]) * x2
+    cen = [np.mean(np.array(v), axis=0) for v in FIXED]
+    pred = ch @ u - np.array([cen[0] @ u, cen[1] @ u])
+    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen)])
+    cmax = [max(math.hypot(*p) for p in v) for v in FIXED]
+    ke, ks = NZ.k * NZ.v_std, NZ.k * NZ.d_std
+    vmar = (min(math.hypot(*cmax), B) + max(N_BOX)) * math.sqrt(2.0) * ke
+    rho = NZ.spread * (math.hypot(N_BOX[0] * x2[0], N_BOX[1] * x2[1]) + det.floor) + vmar
+    off = np.array(offset)
+    ratios = []
+    for jx, jy in J3:
+        nj = math.hypot(jx, jy)
+        thr = rho + ks + rad[0] * abs(jy) / nj + rad[1] * abs(jx) / nj
+        ratios.append(abs(off[0] * jy - off[1] * jx) / nj / thr)
+    ratios.append(np.hypot(*off) / (rho + ks * math.sqrt(2.0) + np.hypot(*rad)))
+    r = pred + off
+    det.check_residual(DT, r[0], r[1], 0.1, 0.1, [False] * 3)
+    assert rad[0] != pytest.approx(rad[1], rel=0.1)  # the rows' radii are told apart
+    assert det.max_ratio == pytest.approx(max(ratios), rel=1e-9)
+
+
+def test_the_identified_change_bound_by_hand(A: np.ndarray) -> None:
+    """After 200 samples of a residual that is exactly the prediction, a jump ``off``: the
+    change test reads off against spread (|N X2_n| + |N X2_{n-lag}| + 2 floor) + 2 vmar
+    + k dchange_std |M n_j| + sum_a rad1_a |n_j,a|, rad1_a = max over the set of
+    |(C_a - C_c,a) . (u~_n - u~_{n-lag})| (the static test as above; the larger ratio is
+    reported)."""
+    nz = NZ._replace(dchange_std=0.002, d_std=0.05, v_std=1e-5)
+    nb = (0.05, 0.1)
+    det = ResidualDetector(DT, nb, noise=nz, lag=nz.lag, identify=True,
+                           filter_A=tuple(tuple(float(v) for v in row) for row in A))
+    _stub(det, FIXED)
+    cen = [np.mean(np.array(v), axis=0) for v in FIXED]
+    ch = np.array(CHAT).reshape(2, 2)
+    g = FilteredSignal(A, 2)
+    us, x2s = [], []
+    off = np.array([0.6, -0.25])
+    det.store(M_I, J3, 0.0, 0.0, *_x2(0), CHAT, [0.0, 0.0, 0.0])
+    L = nz.lag
+    n = 200
+    for i in range(1, n + 1):
+        px, py = _x2(i - 1)
+        x2s.append(np.array([px, py]))
+        u = np.array(g.step([px, py]))
+        us.append(u)
+        pred = ch @ u - np.array([cen[0] @ u, cen[1] @ u])  # h~ = G * (Chat X2) = Chat u~
+        r = pred + (off if i == n else 0.0)
+        if i == n:
+            det.max_ratio = 0.0  # this sample's ratios only
+        det.check_residual(i * DT, r[0], r[1], *_x2(i), [False] * 3)
+        det.store(M_I, J3, 0.0, 0.0, *_x2(i), CHAT, [0.0, 0.0, 0.0])
+    u, ub, x2, x2b = us[-1], us[-1 - L], x2s[-1], x2s[-1 - L]
+    du = u - ub
+    cmax = [max(math.hypot(*p) for p in v) for v in FIXED]
+    ke, ks, kc = nz.k * nz.v_std, nz.k * nz.d_std, nz.k * nz.dchange_std
+    vmar = (min(math.hypot(*cmax), B) + max(nb)) * math.sqrt(2.0) * ke
+    nd = math.hypot(nb[0] * x2[0], nb[1] * x2[1])
+    ndb = math.hypot(nb[0] * x2b[0], nb[1] * x2b[1])
+    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen)])
+    rad1 = np.array([np.max(np.abs((np.array(v) - c) @ du)) for v, c in zip(FIXED, cen)])
+    rho = nz.spread * (nd + det.floor) + vmar
+    rho1 = nz.spread * (nd + ndb + 2.0 * det.floor) + 2.0 * vmar
+    ratios = []
+    for jx, jy in J3:
+        nj = math.hypot(jx, jy)
+        cross = abs(off[0] * jy - off[1] * jx) / nj
+        ratios.append(cross / (rho + ks + rad[0] * abs(jy) / nj + rad[1] * abs(jx) / nj))
+        ratios.append(cross / (rho1 + kc + rad1[0] * abs(jy) / nj + rad1[1] * abs(jx) / nj))
+    ratios.append(np.hypot(*off) / (rho + ks * math.sqrt(2.0) + np.hypot(*rad)))
+    change = ratios[1:6:2]
+    assert max(change) > max(ratios[0:6:2] + ratios[6:])  # the change test is the larger
+    assert det.max_ratio == pytest.approx(max(ratios), rel=1e-9)
