@@ -7,11 +7,11 @@ sensor, the estimate's steady-state posterior std when a Kalman filter sits betw
 detector's faster one).
 
 References: the sensor's stated stds by hand (--noise P,V; the encoders' rounding through a
-finite-difference Jacobian and a simulated velocity filter); the filter's posterior covariance by a plain-numpy iteration of the Riccati
-recursion of the model in the estimator's docstring (F, H, Q = diag(0, 0, q dt), R from the
-sensor), not scipy's solve_discrete_are that the estimator uses. The guard is read off the
-controller the run builds, through the run layer (scenarios.run), so the wiring is tested
-with the numbers.
+finite-difference Jacobian and a simulated velocity filter); the filter's posterior covariance
+by a plain-numpy iteration of the Riccati recursion of the model in the estimator's docstring
+(F, H, Q = diag(0, 0, q dt), R from the sensor), not scipy's solve_discrete_are that the
+estimator uses. The guard is read off the controller the run builds, through the run layer
+(scenarios.run), so the wiring is tested with the numbers.
 """
 
 from __future__ import annotations

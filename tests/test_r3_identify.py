@@ -324,7 +324,7 @@ def test_the_identified_static_bound_by_hand(A: np.ndarray, offset: tuple[float,
     u = (1.0 - A[2, 2]) * x2
     cen = [np.mean(np.array(v), axis=0) for v in FIXED]
     pred = ch @ u - np.array([cen[0] @ u, cen[1] @ u])
-    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen)])
+    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen, strict=True)])
     cmax = [max(math.hypot(*p) for p in v) for v in FIXED]
     ke, ks = NZ.k * NZ.v_std, NZ.k * NZ.d_std
     vmar = (min(math.hypot(*cmax), B) + max(N_BOX)) * math.sqrt(2.0) * ke
@@ -379,8 +379,9 @@ def test_the_identified_change_bound_by_hand(A: np.ndarray) -> None:
     vmar = (min(math.hypot(*cmax), B) + max(nb)) * math.sqrt(2.0) * ke
     nd = math.hypot(nb[0] * x2[0], nb[1] * x2[1])
     ndb = math.hypot(nb[0] * x2b[0], nb[1] * x2b[1])
-    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen)])
-    rad1 = np.array([np.max(np.abs((np.array(v) - c) @ du)) for v, c in zip(FIXED, cen)])
+    rad = np.array([np.max(np.abs((np.array(v) - c) @ u)) for v, c in zip(FIXED, cen, strict=True)])
+    rad1 = np.array([np.max(np.abs((np.array(v) - c) @ du))
+                     for v, c in zip(FIXED, cen, strict=True)])
     rho = nz.spread * (nd + det.floor) + vmar
     rho1 = nz.spread * (nd + ndb + 2.0 * det.floor) + 2.0 * vmar
     ratios = []
