@@ -126,3 +126,6 @@ def test_ode_sweep_report_percentiles_are_of_the_single_runs() -> None:
     want = np.percentile(rms, sweep.PERCENTILES)
     got = [rep["rms_x1_mm_percentiles"][str(p)] for p in sweep.PERCENTILES]
     assert got == pytest.approx(list(want), rel=1e-9)
+    text = sweep.format_summary(rep)
+    assert "RMS |X1| over the 2nd half [the plant's length unit]" in text  # not [mm]
+    assert "[mm]" not in text

@@ -719,7 +719,8 @@ def format_summary(rep: dict[str, Any]) -> str:
                      f"({_pct(sx['share'])})")
     rp = rep.get("rms_x1_mm_percentiles")
     if rp:
-        lines.append("RMS |X1| over the 2nd half [mm], percentiles 5/25/50/75/95: "
+        unit = "mm" if cfg.get("plant") == "manipulator" else "the plant's length unit"
+        lines.append(f"RMS |X1| over the 2nd half [{unit}], percentiles 5/25/50/75/95: "
                      + " / ".join(f"{rp[str(p)]:.4g}" for p in PERCENTILES))
     for knob, g in (rep.get("realism") or {}).items():
         w, wo = g["with"], g["without"]
