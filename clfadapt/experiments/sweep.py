@@ -230,16 +230,24 @@ def draw_params(seed: int, cfg: Config) -> dict[str, Any]:
 
 def draw_realism(seed: int, cfg: Config) -> dict[str, Any]:
     """The realism knobs of the case with this seed (module docstring; JSON-ready, None = off)."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed, REALISM_STREAM]))
-    T = cfg.duration
+    return realism_knobs(np.random.SeedSequence([seed, REALISM_STREAM]), cfg.duration, 3,
+                         REALISM_NOISE)
+
+
+def realism_knobs(stream: np.random.SeedSequence, T: float, k: int,
+                  noise: Sequence[float]) -> dict[str, Any]:
+    """The knobs drawn from ``stream`` for a run of ``T`` [s] on ``k`` motors: a fault
+    ``motorK:off@T`` (p 1/2, K uniform in 1..k, T in [min(2, T/2), T/2]), ``noise`` (1/2), a
+    payload [kg, t_on] (1/3), a model error [%] (1/3); None = off."""
+    rng = np.random.default_rng(stream)
     u = rng.uniform(size=4)
-    motor = int(rng.integers(1, 4))
+    motor = int(rng.integers(1, k + 1))
     t_fault = float(rng.uniform(min(2.0, T / 2.0), T / 2.0))
     kg, t_payload = float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, T))
     percent = float(rng.uniform(0.0, 20.0))
     return {
         "fault": f"motor{motor}:off@{t_fault!r}" if u[0] < 1 / 2 else None,
-        "noise": list(REALISM_NOISE) if u[1] < 1 / 2 else None,
+        "noise": list(noise) if u[1] < 1 / 2 else None,
         "payload": [kg, t_payload] if u[2] < 1 / 3 else None,
         "model_error": percent if u[3] < 1 / 3 else None,
     }

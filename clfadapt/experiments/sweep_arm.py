@@ -56,19 +56,10 @@ def draw_arm_realism(seed: int, cfg: Any, k: int) -> dict[str, Any]:
     """The realism knobs of the case (None = off): a fault ``motorK:off@T`` (K among the
     arm's k actuators, T in [min(2, T/2), T/2]), joint noise, a payload [kg, t_on], a model
     error [%]."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed, REALISM_STREAM_ARM]))
-    T = cfg.duration
-    u = rng.uniform(size=4)
-    motor = int(rng.integers(1, k + 1))
-    t_fault = float(rng.uniform(min(2.0, T / 2.0), T / 2.0))
-    kg, t_payload = float(rng.uniform(0.0, 1.0)), float(rng.uniform(0.0, T))
-    percent = float(rng.uniform(0.0, 20.0))
-    return {
-        "fault": f"motor{motor}:off@{t_fault!r}" if u[0] < 1 / 2 else None,
-        "noise": list(REALISM_NOISE_ARM) if u[1] < 1 / 2 else None,
-        "payload": [kg, t_payload] if u[2] < 1 / 3 else None,
-        "model_error": percent if u[3] < 1 / 3 else None,
-    }
+    from clfadapt.experiments.sweep import realism_knobs
+
+    return realism_knobs(np.random.SeedSequence([seed, REALISM_STREAM_ARM]), cfg.duration, k,
+                         REALISM_NOISE_ARM)
 
 
 def settings(params: dict[str, Any], cfg: Any, knobs: dict[str, Any] | None,
