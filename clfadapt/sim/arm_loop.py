@@ -255,6 +255,7 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     """The detector's fast joint-space filter (d settling in 25 ms, on every joint of the
     mechanism) and the change test (:mod:`clfadapt.taskspace.fault_detect_nd`); with exact
     sensing the filter states a nominal noise of 1e-7 rad and 1e-4 rad/s."""
+    from clfadapt.sim.estimator_stage import KALMAN_SETTLE_CONTROL
     from clfadapt.taskspace.estimator import KALMAN_SETTLE
     from clfadapt.taskspace.estimator_nd import KalmanND
     from clfadapt.taskspace.fault_detect_nd import ArmDetector
@@ -270,7 +271,8 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     sig = np.linalg.norm(Md, axis=1) * kf.std()[2]  # per joint: the std of (M_q d^)_i
     drift = DRIFT_SHARE * np.max(np.abs(H), axis=0)  # a share of the largest motor torque there
     settle = max(KALMAN_SETTLE, 8.0 * dt)
-    return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle)
+    return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle,
+                           long_lag_s=KALMAN_SETTLE_CONTROL)
 
 
 def _motor_directions(st: Any, robot: MjcfRobot) -> tuple[np.ndarray, np.ndarray]:

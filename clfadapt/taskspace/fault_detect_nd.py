@@ -73,16 +73,26 @@ class ArmDetector:
     """
 
     def __init__(self, dt: float, sigma_d: np.ndarray | float, drift: np.ndarray | float,
-                 hold_s: float = 0.05, lag_s: float = DETECT_LAG_S) -> None:
+                 hold_s: float = 0.05, lag_s: float = DETECT_LAG_S,
+                 long_lag_s: float | None = None) -> None:
         self.dt = float(dt)
         self.L = max(2, int(round(max(lag_s, DETECT_LAG_S) / dt)))
         self.P = max(1, int(round(DETECT_PERSIST_S / dt)))
         if self.P >= self.L:
             self.P = self.L - 1
         self.hold = max(0, int(round(hold_s / dt)))
-        # per coordinate: the test and the fit are made in units of the threshold
-        self.thr = K_SIGMA * math.sqrt(2.0) * np.asarray(sigma_d, float) + np.asarray(drift,
-                                                                                      float)
+        # the lags tested: L, and a longer one where the lost torque builds up with the
+        # command (module docstring)
+        lags = {self.L}
+        if long_lag_s is not None:
+            lags.add(max(self.L, int(round(long_lag_s / dt))))
+        self.lags = tuple(sorted(lags))
+        # per coordinate and lag: the test and the fit are made in units of the threshold;
+        # the noise term is the same at every lag, the drift bound grows with the lag
+        noise = K_SIGMA * math.sqrt(2.0) * np.asarray(sigma_d, float)
+        dft = np.asarray(drift, float)
+        self.thrs = tuple(noise + dft * (lag / self.L) for lag in self.lags)
+        self.thr = self.thrs[0]  # the threshold at the lag L
         self.refused: set[tuple[int, ...]] = set()
         self._quiet = 0
         self.restart()
@@ -90,7 +100,7 @@ class ArmDetector:
     def restart(self, hold: bool = False) -> None:
         """Forget the residual history; with ``hold`` also test nothing for the filter's
         settling time (after an isolation the model changed: its transient is not a fault)."""
-        self._hist: deque[np.ndarray] = deque(maxlen=self.L + 1)
+        self._hist: deque[np.ndarray] = deque(maxlen=self.lags[-1] + 1)
         self._bad = 0
         self._quiet = self.hold if hold else 0
 
@@ -105,8 +115,15 @@ class ArmDetector:
         self._hist.append(np.array(r, dtype=float))
         if len(self._hist) <= self.L:
             return None, 0.0, None
-        dr = (self._hist[-1] - self._hist[0]) / self.thr
-        n = float(np.linalg.norm(dr))
+        # every lag the history holds; the one with the most thresholds is tested and fitted
+        n, dr, thr = -1.0, self._hist[-1], self.thr
+        for lag, th in zip(self.lags, self.thrs):
+            if len(self._hist) <= lag:
+                break
+            d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            nd = float(np.linalg.norm(d))
+            if nd > n:
+                n, dr, thr = nd, d, th
         if n <= 1.0:
             self._bad = 0
             return None, 0.0, None
@@ -117,7 +134,7 @@ class ArmDetector:
         for j in range(J.shape[0]):
             if excluded[j]:
                 continue
-            g = J[j] / self.thr
+            g = J[j] / thr
             gg = float(g @ g)
             if gg <= 0.0:
                 continue
