@@ -97,6 +97,36 @@ def test_two_nearly_parallel_motors_within_the_tolerance_are_not_declared() -> N
         assert j is None
 
 
+def test_a_lost_torque_that_builds_up_is_seen_by_the_long_lag_only() -> None:
+    """A dead motor whose command ramps up (the controller asking more of it): the lost
+    torque -u(t) h_j changes by 1.5 short-lag thresholds per 15 ms, below the isolation
+    margin, but by 2.2 long-lag thresholds per 50 ms (the drift bound grows with the lag,
+    the noise term does not): found by the long lag about 50 ms after the ramp starts,
+    never by the short one alone."""
+    dt = 1e-3
+    rs = np.random.default_rng(0).normal(0, 1e-3, (600, 4))
+    t = np.arange(600) * dt
+    rs += -np.clip(0.6 * (t - 0.2), 0.0, None)[:, None] * H[2]
+    short = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01))
+    assert short.lags == (15,) and _feed(short, rs) == []
+    det = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01), long_lag_s=0.05)
+    assert det.lags == (15, 50)
+    got = _feed(det, rs)
+    i, j, alpha = got[0]
+    assert j == 2 and 200 + 40 <= i <= 200 + 60
+    assert alpha == pytest.approx(-0.6 * (t[i] - 0.2), rel=0.1)  # the command lost then
+
+
+def test_a_smooth_drift_within_its_rate_bound_is_not_declared_at_the_long_lag() -> None:
+    """The smooth mismatch may change by ``drift`` per short lag: over the long lag that is
+    drift x 50/15, inside the long lag's threshold (which scales its drift term), though
+    three times the short lag's."""
+    rs = np.zeros((2000, 4))
+    rs[:, 2] = 0.9 * 0.01 * np.arange(2000) / 15.0  # 0.9 of the bound per 15 samples
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-5), drift=np.full(4, 0.01), long_lag_s=0.05)
+    assert _feed(det, rs) == []
+
+
 # ----- on arm7: the stated bound --------------------------------------------------------
 @pytest.fixture(scope="module")
 def arm7():
@@ -113,12 +143,17 @@ def _detected(res) -> list[tuple[float, str]]:
     return [(t, txt) for t, kind, txt in res.meta["events"] if kind == "detected"]
 
 
-@pytest.mark.parametrize("sensing", ["exact", "whole robot"])
+WHOLE = dict(encoder=(2 ** 16, 0.005), model_error=0.2, payload=(0.5, 0.0))
+
+
+@pytest.mark.parametrize("sensing", ["exact", "whole robot", "whole robot, estimator"])
 def test_no_healthy_run_isolates_a_motor(arm7, sensing: str) -> None:
-    kw = {} if sensing == "exact" else dict(encoder=(2 ** 16, 0.005), model_error=0.2,
-                                            payload=(0.5, 0.0))
+    kw = ({} if sensing == "exact" else dict(WHOLE, estimator=True) if "estimator" in sensing
+          else WHOLE)
     res = _run(arm7, duration=20.0, **kw)
     assert res.status == "completed" and _detected(res) == []
+    if "estimator" in sensing:  # not even a change that no motor explains, over the 20 s
+        assert [e for e in res.meta["events"] if e[1] != "payload"] == []
     reg = simulate_arm(arm7, ArmSettings(duration=10.0, fault_mode="detect", **kw))
     assert _detected(reg) == []
 
@@ -159,3 +194,47 @@ def test_a_harmless_fault_may_stay_unseen(arm7) -> None:
     rms = np.sqrt(np.mean(np.linalg.norm(res.x[h, :3], axis=1) ** 2))
     rms0 = np.sqrt(np.mean(np.linalg.norm(healthy.x[h, :3], axis=1) ** 2))
     assert _detected(res) == [] and rms <= 1.2 * rms0
+
+
+def test_the_whole_robot_through_the_estimator_finds_motor_5_within_100_ms(arm7) -> None:
+    """The own-robot table's row (20 s, motor 5 off at 10 s, the controller's Kalman filter
+    on): found within 100 ms (measured 48 ms; 284 ms with the short lag alone), the right
+    motor, once, and <= 1 mm RMS after."""
+    res = _run(arm7, duration=20.0, estimator=True, faults=parse_faults(["motor5:off@10"], 7),
+               **WHOLE)
+    det = _detected(res)
+    assert res.status == "completed"
+    assert len(det) == 1 and "motor5 " in det[0][1] and 10.0 <= det[0][0] <= 10.1
+    assert not [e for e in res.meta["events"] if e[1] == "not-found"]
+    e = np.linalg.norm(res.x[res.t >= 10.0, :3], axis=1)
+    assert np.sqrt(np.mean(e ** 2)) <= 1e-3
+
+
+@pytest.mark.parametrize("estimator", [False, True])
+def test_motor_6_at_its_command_crossing_is_found_late_but_found(arm7, estimator: bool
+                                                                ) -> None:
+    """Motor 6 off at 5 s, where its command crosses zero (|u_6| < 0.04 for the first
+    40 ms, through zero within 60 ms): it takes away almost nothing at first, so it cannot be found at once; the long
+    lag finds it once its lost torque has grown (measured 56 ms, and 144 ms through the
+    estimator)."""
+    res = _run(arm7, duration=5.5, estimator=estimator,
+               faults=parse_faults(["motor6:off@5"], 7), **WHOLE)
+    det = _detected(res)
+    assert len(det) == 1 and "motor6 " in det[0][1]
+    assert 5.0 <= det[0][0] <= 5.0 + (0.2 if estimator else 0.1)
+    i = np.searchsorted(res.t, 5.0)
+    u6 = res.tau[i:i + 30, 5]  # its first 60 ms: small, and through zero
+    assert np.abs(u6[:20]).max() < 0.04 and u6.min() < 0.0 < u6.max()
+
+
+def test_a_fault_not_found_says_how_little_it_took_away(arm7) -> None:
+    """Motor 7 (the flange roll) off through the whole robot's sensing and the estimator:
+    not found, and the summary's event says its lost torque stayed far below the isolation
+    margin (measured 0.0048 thresholds)."""
+    res = _run(arm7, duration=6.0, estimator=True, faults=parse_faults(["motor7:off@4"], 7),
+               **WHOLE)
+    nf = [txt for _, kind, txt in res.meta["events"] if kind == "not-found"]
+    assert _detected(res) == [] and len(nf) == 1
+    assert nf[0].startswith("motor7 (motor7) off at 4 s was not found")
+    got = float(nf[0].split("reached at most ")[1].split(" ")[0])
+    assert 0.0 < got < 0.1 and "isolated from 2 on" in nf[0]

@@ -275,6 +275,25 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
                            long_lag_s=KALMAN_SETTLE_CONTROL)
 
 
+def _not_found(events: list[tuple[float, str, str]], faults: list[MotorFault],
+               eff_bel: np.ndarray, lost_max: list[tuple[float, float]], names: list[str],
+               t_end: float) -> None:
+    """An event at the end for every injected fault the detector did not find, with the
+    largest torque it took away (``(u_j - delivered_j) h_j``) in units of the change test's
+    long-lag threshold: below ISOLATE_MARGIN the test cannot have isolated it."""
+    from clfadapt.taskspace.fault_detect_nd import ISOLATE_MARGIN
+
+    for f in faults:
+        j = f.index
+        if eff_bel[j] == 0.0:
+            continue
+        lost, when = lost_max[j]
+        events.append((t_end, "not-found", (
+            f"motor{f.motor} ({names[j]}) {f.kind.value} at {f.t:g} s was not found: the "
+            f"torque it took away reached at most {lost:.2g} thresholds of the change test "
+            f"(at {when:.3f} s; a motor is isolated from {ISOLATE_MARGIN:g} on)")))
+
+
 def _motor_directions(st: Any, robot: MjcfRobot) -> tuple[np.ndarray, np.ndarray]:
     """(g (k, n), h (k, n)) on the mechanism's dofs: g_j = (Minv_c B_u^T)_j, the joint
     acceleration of a unit of motor j's normalised command, and h_j = M_q g_j, the joint
@@ -358,6 +377,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
     aq_prev = np.zeros(len(dofs))
+    lost_max = [(0.0, 0.0)] * k  # per motor: the largest lost torque not found, and when
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
@@ -517,6 +537,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             aq_prev = (st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf))[dofs]
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
+        if det is not None:  # a fault not found yet: its lost torque in the test's units
+            for j in np.nonzero((u_act != u) & (eff_bel > 0.0))[0]:
+                lost = float(np.linalg.norm((u[j] - u_act[j]) * h_dir[j] / det.thrs[-1]))
+                if lost > lost_max[j][0]:
+                    lost_max[j] = (lost, t)
         u_last = u
         pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
         # hidden force -C xdot at the end effector
@@ -561,6 +586,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + 1
+    if det is not None:
+        _not_found(events, faults, eff_bel, lost_max, robot.actuator_names(), float(T[i]))
     wall = time.perf_counter() - t0
     meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee, "m": m, "k": k,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,

@@ -19,7 +19,20 @@ L dt = max(15 ms, 0.6 x the filter's settling time). Healthy while |dr| <= 1, wi
 sigma_i the std of (M_q d^)_i from the filter's posterior std of d (the difference of two
 estimates L apart; K_SIGMA = 6), and the second term a bound on how much the smooth mismatch
 changes over the lag (a share of the largest torque a motor can put on that joint; set by
-the loop, ``arm_loop.DRIFT_SHARE``). After |dr| > 1 for P = 10 ms of samples, and once
+the loop, ``arm_loop.DRIFT_SHARE``).
+
+**A second, longer lag** (``long_lag_s``; the loop uses the controller's filter's settling
+time, 50 ms). A motor that dies while commanded u_j(t) takes away -u_j(t) h_j from then on;
+if u_j was small at the fault, the lost torque grows only as the controller, which is not
+told, asks more of the dead motor, and a change test over L sees only what changed within
+L: through the controller's Kalman filter the command builds up over the filter's settling
+time, and on arm7 the short lag saw motor 5's loss at 1-1.8 thresholds for 280 ms (below
+ISOLATE_MARGIN). The same test over L' = 50 ms sees the whole build-up. Its threshold keeps
+the noise term (two estimates L' apart are no more correlated than L apart: the sqrt(2) bound
+holds) and scales the drift term by L'/L (the drift bound is a rate: so much per L). Each
+sample tests every lag the history holds and fits the one with the most thresholds.
+
+After |dr| > 1 for P = 10 ms of samples, and once
 |dr| >= ISOLATE_MARGIN = 2 (near 1 the noise's share is too large to tell directions apart),
 each motor not already out is fitted in the scaled coordinates, alpha_j = (h_j . dr) / |h_j|^2;
 a motor is consistent if |dr - alpha_j h_j| <= FIT_TOL |dr|, and declared if it is the only
@@ -31,12 +44,18 @@ the model changed, and d^ relaxes from the jump it had learnt while the allocati
 same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
 and |dr| grows to |u_j h_j / thr| within the settling time. A fault is therefore declared
 within L dt + P dt (25 ms at dt = 1-2 ms) of the moment its lost torque exceeds
-ISOLATE_MARGIN thresholds along its joint, if no other motor's direction fits as well. A
-motor whose lost torque stays below that (it carried little of the task) is harmless while
-it stays so and is not seen. Measured on arm7 (``tests/test_fault_detect_nd.py``): motor 5
-or 6 off mid-circle is found in 14-30 ms; motors 1, 3, 7 (roll joints carrying almost no
-torque there) are not, and the tracking is the healthy one's (0.10-0.11 mm); no healthy run
-of the tests isolates a motor.
+ISOLATE_MARGIN thresholds along its joint, or within L' dt + P dt of the moment its change
+over L' exceeds ISOLATE_MARGIN long-lag thresholds, if no other motor's direction fits as
+well. A motor whose lost torque stays below that (it carried little of the task) is harmless
+while it stays so and is not seen; the loop then says, at the end, how large its lost
+torque got in long-lag thresholds (a ``not-found`` event). Measured on arm7
+(``tests/test_fault_detect_nd.py``): motor 5 or 6 off mid-circle is found in 14-30 ms with
+exact sensing; with the whole robot (encoders 2^16, 20% model error, 0.5 kg) motor 5 in
+34 ms, and through the controller's Kalman filter in 48 ms (284 ms with the short lag
+alone); motor 6 off at 5 s, where its command crosses zero (|u_6| < 0.04 at first), in
+56 ms and 144 ms through the filter; motors 1, 3, 7 (roll joints carrying almost no torque
+there) are not, and the tracking is the healthy one's (0.10-0.11 mm); no healthy run of the
+tests isolates a motor.
 """
 
 from __future__ import annotations
@@ -70,6 +89,7 @@ class ArmDetector:
         drift: the smooth mismatch's largest change over the lag per coordinate (same units).
         hold_s: after a declaration, test nothing for this long [s].
         lag_s: the change test's lag [s] (at least DETECT_LAG_S).
+        long_lag_s: a second, longer lag [s] (module docstring); None: the one lag only.
     """
 
     def __init__(self, dt: float, sigma_d: np.ndarray | float, drift: np.ndarray | float,
