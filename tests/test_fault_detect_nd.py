@@ -107,14 +107,52 @@ def test_a_lost_torque_that_builds_up_is_seen_by_the_long_lag_only() -> None:
     rs = np.random.default_rng(0).normal(0, 1e-3, (600, 4))
     t = np.arange(600) * dt
     rs += -np.clip(0.6 * (t - 0.2), 0.0, None)[:, None] * H[2]
-    short = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01))
+    # (no confirmation below the margin here: the lags alone)
+    short = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01), confirm_s=10.0)
     assert short.lags == (15,) and _feed(short, rs) == []
-    det = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01), long_lag_s=0.05)
+    det = ArmDetector(dt, sigma_d=np.full(4, 1e-3), drift=np.full(4, 0.01), long_lag_s=0.05,
+                      confirm_s=10.0)
     assert det.lags == (15, 50)
     got = _feed(det, rs)
     i, j, alpha = got[0]
     assert j == 2 and 200 + 40 <= i <= 200 + 60
     assert alpha == pytest.approx(-0.6 * (t[i] - 0.2), rel=0.1)  # the command lost then
+
+
+def _ramp(det: ArmDetector, dirs: list[int], n: int = 600) -> np.ndarray:
+    """A residual that from sample 100 on ramps by 1.5 short-lag thresholds per lag along the
+    joint of ``dirs[(i - 100) // 30]`` (a lost torque growing with the command)."""
+    rs = np.zeros((n, 4))
+    for i in range(100, n):
+        j = dirs[((i - 100) // 30) % len(dirs)]
+        rs[i] = rs[i - 1]
+        rs[i, j] -= 1.5 * det.thr[j] / det.L
+    return rs
+
+
+def test_below_the_margin_one_motor_alone_for_the_confirmation_time_is_declared() -> None:
+    """A loss growing by 1.5 thresholds per lag along motor 3 (over 1, under
+    ISOLATE_MARGIN, at both lags): declared once it has been the unique fit for confirm_s,
+    not before, and not at all without the confirmation."""
+    dt = 1e-3
+    kw = dict(sigma_d=np.full(4, 1e-4), drift=np.full(4, 0.01), long_lag_s=0.05)
+    det = ArmDetector(dt, hold_s=0.025, **kw)
+    assert det.confirm == 25
+    got = _feed(det, _ramp(det, [2]))
+    i, j, alpha = got[0]
+    # |dr| > 1 from 2/3 of the lag on, then P samples to fail, then confirm in a row
+    assert j == 2 and 100 + det.L * 2 // 3 + det.P + det.confirm - 3 <= i <= 100 + det.L + \
+        det.P + det.confirm
+    never = ArmDetector(dt, hold_s=0.025, confirm_s=10.0, **kw)
+    assert _feed(never, _ramp(never, [2])) == []
+
+
+def test_below_the_margin_a_direction_that_changes_motor_is_not_declared() -> None:
+    """The same loss, its direction moving between motor 1's and motor 2's joints every
+    30 samples: each motor is the unique fit for fewer than confirm_s in a row."""
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=np.full(4, 0.01), hold_s=0.025,
+                      long_lag_s=0.05)
+    assert _feed(det, _ramp(det, [0, 1])) == []
 
 
 def test_a_smooth_drift_within_its_rate_bound_is_not_declared_at_the_long_lag() -> None:
@@ -221,7 +259,7 @@ def test_motor_6_at_its_command_crossing_is_found_late_but_found(arm7, estimator
                faults=parse_faults(["motor6:off@5"], 7), **WHOLE)
     det = _detected(res)
     assert len(det) == 1 and "motor6 " in det[0][1]
-    assert 5.0 <= det[0][0] <= 5.0 + (0.2 if estimator else 0.1)
+    assert 5.0 <= det[0][0] <= 5.0 + (0.12 if estimator else 0.07)
     i = np.searchsorted(res.t, 5.0)
     u6 = res.tau[i:i + 30, 5]  # its first 60 ms: small, and through zero
     assert np.abs(u6[:20]).max() < 0.04 and u6.min() < 0.0 < u6.max()
@@ -230,11 +268,11 @@ def test_motor_6_at_its_command_crossing_is_found_late_but_found(arm7, estimator
 def test_a_fault_not_found_says_how_little_it_took_away(arm7) -> None:
     """Motor 7 (the flange roll) off through the whole robot's sensing and the estimator:
     not found, and the summary's event says its lost torque stayed far below the isolation
-    margin (measured 0.0048 thresholds)."""
+    margin (measured 0.0017 thresholds)."""
     res = _run(arm7, duration=6.0, estimator=True, faults=parse_faults(["motor7:off@4"], 7),
                **WHOLE)
     nf = [txt for _, kind, txt in res.meta["events"] if kind == "not-found"]
     assert _detected(res) == [] and len(nf) == 1
     assert nf[0].startswith("motor7 (motor7) off at 4 s was not found")
-    got = float(nf[0].split("reached at most ")[1].split(" ")[0])
-    assert 0.0 < got < 0.1 and "isolated from 2 on" in nf[0]
+    got = float(nf[0].split("changed by at most ")[1].split(" ")[0])
+    assert 0.0 < got < 0.1 and "the test sees a change above 1" in nf[0]

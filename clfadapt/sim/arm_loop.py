@@ -272,26 +272,40 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     drift = DRIFT_SHARE * np.max(np.abs(H), axis=0)  # a share of the largest motor torque there
     settle = max(KALMAN_SETTLE, 8.0 * dt)
     return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle,
-                           long_lag_s=KALMAN_SETTLE_CONTROL)
+                           long_lag_s=KALMAN_SETTLE_CONTROL, confirm_s=settle)
 
 
 def _not_found(events: list[tuple[float, str, str]], faults: list[MotorFault],
-               eff_bel: np.ndarray, lost_max: list[tuple[float, float]], names: list[str],
-               t_end: float) -> None:
-    """An event at the end for every injected fault the detector did not find, with the
-    largest torque it took away (``(u_j - delivered_j) h_j``) in units of the change test's
-    long-lag threshold: below ISOLATE_MARGIN the test cannot have isolated it."""
+               eff_bel: np.ndarray, lost: dict[int, np.ndarray], det: Any, t: np.ndarray,
+               names: list[str]) -> None:
+    """An event at the end for every injected fault the detector did not find: what the
+    change test could have seen of it. ``lost[j]`` (N, n) is the joint torque motor j took
+    away, ``(u_j - delivered_j) h_j``, per sample (zero before its fault); its largest change
+    over each of the test's lags, in that lag's thresholds, is what the test sees of it with
+    everything else smooth: below 1 no lag can see it (a motor that carried little, or
+    whose loss grows slower than the drift bound's rate)."""
     from clfadapt.taskspace.fault_detect_nd import ISOLATE_MARGIN
 
     for f in faults:
         j = f.index
         if eff_bel[j] == 0.0:
             continue
-        lost, when = lost_max[j]
-        events.append((t_end, "not-found", (
+        S = lost[j][:t.size]
+        seen, when = 0.0, f.t
+        for lag, thr in zip(det.lags, det.thrs):
+            if S.shape[0] <= lag:
+                continue
+            n = np.linalg.norm((S[lag:] - S[:-lag]) / thr, axis=1)
+            a = int(np.argmax(n))
+            if n[a] > seen:
+                seen, when = float(n[a]), float(t[a + lag])
+        level = float(np.max(np.linalg.norm(S / det.thrs[-1], axis=1))) if S.size else 0.0
+        events.append((float(t[-1]), "not-found", (
             f"motor{f.motor} ({names[j]}) {f.kind.value} at {f.t:g} s was not found: the "
-            f"torque it took away reached at most {lost:.2g} thresholds of the change test "
-            f"(at {when:.3f} s; a motor is isolated from {ISOLATE_MARGIN:g} on)")))
+            f"torque it took away changed by at most {seen:.2g} thresholds over a lag of the "
+            f"change test (at {when:.3f} s; the test sees a change above 1, and isolates "
+            f"it at once from {ISOLATE_MARGIN:g}), and reached {level:.2g} long-lag "
+            f"thresholds")))
 
 
 def _motor_directions(st: Any, robot: MjcfRobot) -> tuple[np.ndarray, np.ndarray]:
@@ -377,7 +391,6 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
     aq_prev = np.zeros(len(dofs))
-    lost_max = [(0.0, 0.0)] * k  # per motor: the largest lost torque not found, and when
     lim = robot.limited if s.torque_limit else np.zeros(k, dtype=bool)
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
@@ -418,6 +431,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     if s.fault_mode not in ("none", "known", "detect"):
         raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none, known or "
                                  "detect")
+    # with the detector: per faulted motor, the joint torque it takes away (N, n)
+    lost = ({f.index: np.zeros((N, len(dofs))) for f in faults} if det is not None else {})
     fi = 0
     kg, t_pay = (float(s.payload[0]), float(s.payload[1]))
     pay_on = False
@@ -537,11 +552,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             aq_prev = (st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf))[dofs]
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
-        if det is not None:  # a fault not found yet: its lost torque in the test's units
-            for j in np.nonzero((u_act != u) & (eff_bel > 0.0))[0]:
-                lost = float(np.linalg.norm((u[j] - u_act[j]) * h_dir[j] / det.thrs[-1]))
-                if lost > lost_max[j][0]:
-                    lost_max[j] = (lost, t)
+        for j, L_j in lost.items():  # the joint torque each faulted motor takes away
+            L_j[i] = (u[j] - u_act[j]) * h_dir[j]
         u_last = u
         pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
         # hidden force -C xdot at the end effector
@@ -587,7 +599,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             progress(t)
     n = i + 1
     if det is not None:
-        _not_found(events, faults, eff_bel, lost_max, robot.actuator_names(), float(T[i]))
+        _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     wall = time.perf_counter() - t0
     meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee, "m": m, "k": k,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,

@@ -32,30 +32,39 @@ the noise term (two estimates L' apart are no more correlated than L apart: the 
 holds) and scales the drift term by L'/L (the drift bound is a rate: so much per L). Each
 sample tests every lag the history holds and fits the one with the most thresholds.
 
-After |dr| > 1 for P = 10 ms of samples, and once
-|dr| >= ISOLATE_MARGIN = 2 (near 1 the noise's share is too large to tell directions apart),
-each motor not already out is fitted in the scaled coordinates, alpha_j = (h_j . dr) / |h_j|^2;
-a motor is consistent if |dr - alpha_j h_j| <= FIT_TOL |dr|, and declared if it is the only
-consistent one and fits at least twice as well as the next. Otherwise the change is reported
-once (``not isolated``). After a declaration the test holds for the filter's settling time:
-the model changed, and d^ relaxes from the jump it had learnt while the allocation moves.
+After |dr| > 1 for P = 10 ms of samples, each motor not already out is fitted in the
+scaled coordinates, alpha_j = (h_j . dr) / |h_j|^2; a motor is consistent if
+|dr - alpha_j h_j| <= FIT_TOL |dr|, and the fit is unique if it is the only consistent one
+and fits at least twice as well as the next. Once |dr| >= ISOLATE_MARGIN = 2 a unique fit is
+declared at once; otherwise the change is reported once (``not isolated``). Below the margin
+(near 1 the noise's share of one sample is too large to tell directions apart) a motor is
+declared only once it has been the unique fit on every sample for ``confirm_s`` (the loop:
+the detector's filter's settling time, 25 ms, over which the noise of d^ is correlated: the
+direction has held beyond one look). On arm7 this is what finds a lost torque that grows
+slowly and sits between 1 and 2 thresholds for a long time along its own motor alone
+(motor 6 off at 11 s on the whole robot: 1068 ms without it, 64 ms with it). After a
+declaration the test holds for the filter's settling time: the model changed, and d^
+relaxes from the jump it had learnt while the allocation moves.
 
 **When a fault is found (the stated bound).** The filter's response to a step of d is the
 same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
 and |dr| grows to |u_j h_j / thr| within the settling time. A fault is therefore declared
 within L dt + P dt (25 ms at dt = 1-2 ms) of the moment its lost torque exceeds
 ISOLATE_MARGIN thresholds along its joint, or within L' dt + P dt of the moment its change
-over L' exceeds ISOLATE_MARGIN long-lag thresholds, if no other motor's direction fits as
-well. A motor whose lost torque stays below that (it carried little of the task) is harmless
-while it stays so and is not seen; the loop then says, at the end, how large its lost
-torque got in long-lag thresholds (a ``not-found`` event). Measured on arm7
-(``tests/test_fault_detect_nd.py``): motor 5 or 6 off mid-circle is found in 14-30 ms with
-exact sensing; with the whole robot (encoders 2^16, 20% model error, 0.5 kg) motor 5 in
-34 ms, and through the controller's Kalman filter in 48 ms (284 ms with the short lag
-alone); motor 6 off at 5 s, where its command crosses zero (|u_6| < 0.04 at first), in
-56 ms and 144 ms through the filter; motors 1, 3, 7 (roll joints carrying almost no torque
-there) are not, and the tracking is the healthy one's (0.10-0.11 mm); no healthy run of the
-tests isolates a motor.
+over L' exceeds ISOLATE_MARGIN long-lag thresholds, or confirm_s after its change has
+exceeded one threshold of a lag with its motor alone fitting, if no other motor's direction
+fits as well. A motor whose lost torque changes by less than one threshold over every lag
+(it carried little of the task) cannot be seen by this test, in principle; it is harmless
+while it stays so, and the loop says at the end how far its lost torque got in the test's
+units (a ``not-found`` event). Measured on arm7 (``tests/test_fault_detect_nd.py``): motor 5
+or 6 off at 4 s is found in 14 ms with exact sensing; with the whole robot (encoders 2^16,
+20% model error, 0.5 kg) motor 5 off at 10 s in 34 ms, and through the controller's Kalman
+filter in 48 ms (284 ms with the short lag alone); motor 6 off at 5 s, where its command
+crosses zero (|u_6| < 0.04 at first: its loss stays under one threshold for about 80 ms),
+in 56 ms, and 104 ms through the filter; motors 1, 3, 7 (roll joints carrying almost no
+torque there) are not (their loss changes by at most 0.82, 0.97 and 0.0017 thresholds),
+and the tracking is the healthy one's (0.108-0.115 mm); no healthy run of the tests
+isolates a motor.
 """
 
 from __future__ import annotations
@@ -90,11 +99,13 @@ class ArmDetector:
         hold_s: after a declaration, test nothing for this long [s].
         lag_s: the change test's lag [s] (at least DETECT_LAG_S).
         long_lag_s: a second, longer lag [s] (module docstring); None: the one lag only.
+        confirm_s: below ISOLATE_MARGIN, how long one motor must be the only consistent one
+            before it is declared [s]; None: ``hold_s`` (the filter's settling time).
     """
 
     def __init__(self, dt: float, sigma_d: np.ndarray | float, drift: np.ndarray | float,
                  hold_s: float = 0.05, lag_s: float = DETECT_LAG_S,
-                 long_lag_s: float | None = None) -> None:
+                 long_lag_s: float | None = None, confirm_s: float | None = None) -> None:
         self.dt = float(dt)
         self.L = max(2, int(round(max(lag_s, DETECT_LAG_S) / dt)))
         self.P = max(1, int(round(DETECT_PERSIST_S / dt)))
@@ -107,6 +118,10 @@ class ArmDetector:
         if long_lag_s is not None:
             lags.add(max(self.L, int(round(long_lag_s / dt))))
         self.lags = tuple(sorted(lags))
+        # below ISOLATE_MARGIN a motor must be the only consistent one this many samples in
+        # a row (module docstring)
+        self.confirm = max(self.P, int(round((hold_s if confirm_s is None else confirm_s)
+                                             / dt)))
         # per coordinate and lag: the test and the fit are made in units of the threshold;
         # the noise term is the same at every lag, the drift bound grows with the lag
         noise = K_SIGMA * math.sqrt(2.0) * np.asarray(sigma_d, float)
@@ -123,6 +138,7 @@ class ArmDetector:
         self._hist: deque[np.ndarray] = deque(maxlen=self.lags[-1] + 1)
         self._bad = 0
         self._quiet = self.hold if hold else 0
+        self._run, self._run_j = 0, -1  # below the margin: the same unique motor, in a row
 
     def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray
               ) -> tuple[int | None, float, str | None]:
@@ -146,10 +162,11 @@ class ArmDetector:
                 n, dr, thr = nd, d, th
         if n <= 1.0:
             self._bad = 0
+            self._run = 0
             return None, 0.0, None
         self._bad += 1
-        if self._bad < self.P or n < ISOLATE_MARGIN:
-            return None, 0.0, None  # above the noise, not yet far enough to tell motors apart
+        if self._bad < self.P:
+            return None, 0.0, None  # above the noise, not yet for long enough
         rests: list[tuple[float, int, float]] = []
         for j in range(J.shape[0]):
             if excluded[j]:
@@ -163,6 +180,12 @@ class ArmDetector:
         rests.sort()
         ok = [j for rest, j, _ in rests if rest <= FIT_TOL * n]
         unique = (len(ok) == 1 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
+        if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
+            j = rests[0][1] if unique else -1
+            self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
+            self._run_j = j
+            if self._run < self.confirm:
+                return None, 0.0, None
         if unique:
             self.restart(hold=True)
             return rests[0][1], rests[0][2], None
