@@ -338,7 +338,8 @@ def test_the_estimator_needs_a_sensor(arm7) -> None:
         simulate_arm(arm7, ArmSettings(duration=0.1, estimator=True))
 
 
-@pytest.mark.parametrize("name", ["arm7 regulation", "arm7 circle 3 cm, 0.5 Hz"])
+@pytest.mark.parametrize("name", ["arm7 regulation", "arm7 circle 3 cm, 0.5 Hz",
+                                  "arm7 whole robot through the estimator"])
 def test_the_own_robot_page_holds_what_the_table_measures(name: str) -> None:
     """docs/own-robot.md's table rows (all but the speed column) are what
     scripts/arm_table.py measures, on the mujoco the page names; on another one (CI's
@@ -358,7 +359,10 @@ def test_the_own_robot_page_holds_what_the_table_measures(name: str) -> None:
         assert row.rsplit("|", 2)[0] == page.rsplit("|", 2)[0]
     else:  # other versions (the oldest pins): the page's targets still hold
         assert r["status"] == "completed"
-        if r["tracking"]:
+        if r["faulted"]:  # found within 100 ms, <= 1 mm RMS after
+            assert r["found_ms"] is not None and r["found_ms"] <= 100.0
+            assert r["rms_mm"] <= 1.0
+        elif r["tracking"]:
             assert r["rms_mm"] <= 0.3
         else:
             assert r["settle_s"] < 20.0 and r["final_mm"] < 0.1

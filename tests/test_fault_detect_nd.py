@@ -148,11 +148,20 @@ def test_below_the_margin_one_motor_alone_for_the_confirmation_time_is_declared(
 
 
 def test_below_the_margin_a_direction_that_changes_motor_is_not_declared() -> None:
-    """The same loss, its direction moving between motor 1's and motor 2's joints every
-    30 samples: each motor is the unique fit for fewer than confirm_s in a row."""
-    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=np.full(4, 0.01), hold_s=0.025,
-                      long_lag_s=0.05)
-    assert _feed(det, _ramp(det, [0, 1])) == []
+    """A change of 1.5 thresholds whose direction alternates between motor 1's and motor 2's
+    joints from sample to sample: every sample has a unique fit, never the same motor twice
+    in a row, so nothing is declared (the confirmation is of one motor)."""
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=np.full(4, 0.01), hold_s=0.025)
+    rs = np.zeros((600, 4))
+    for i in range(100, 600):  # r(t) - r(t - L) is exactly 1.5 thresholds along joint i % 2
+        rs[i] = rs[i - det.L]
+        rs[i, i % 2] -= 1.5 * det.thr[i % 2]
+    assert _feed(det, rs) == []
+    for i in range(100, 600):  # the same change, always along joint 1: declared
+        rs[i] = rs[i - det.L]
+        rs[i, 0] -= 1.5 * det.thr[0]
+    again = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=np.full(4, 0.01), hold_s=0.025)
+    assert [j for _, j, _ in _feed(again, rs)][:1] == [0]
 
 
 def test_a_smooth_drift_within_its_rate_bound_is_not_declared_at_the_long_lag() -> None:
@@ -252,9 +261,9 @@ def test_the_whole_robot_through_the_estimator_finds_motor_5_within_100_ms(arm7)
 def test_motor_6_at_its_command_crossing_is_found_late_but_found(arm7, estimator: bool
                                                                 ) -> None:
     """Motor 6 off at 5 s, where its command crosses zero (|u_6| < 0.04 for the first
-    40 ms, through zero within 60 ms): it takes away almost nothing at first, so it cannot be found at once; the long
-    lag finds it once its lost torque has grown (measured 56 ms, and 144 ms through the
-    estimator)."""
+    40 ms, through zero within 60 ms): it takes away almost nothing at first, so it cannot be
+    found at once; it is found once its lost torque has grown (measured 56 ms, and 104 ms
+    through the estimator, where its loss stays under one threshold for about 80 ms)."""
     res = _run(arm7, duration=5.5, estimator=estimator,
                faults=parse_faults(["motor6:off@5"], 7), **WHOLE)
     det = _detected(res)
