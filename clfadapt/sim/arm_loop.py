@@ -255,6 +255,7 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     """The detector's fast joint-space filter (d settling in 25 ms, on every joint of the
     mechanism) and the change test (:mod:`clfadapt.taskspace.fault_detect_nd`); with exact
     sensing the filter states a nominal noise of 1e-7 rad and 1e-4 rad/s."""
+    from clfadapt.sim.estimator_stage import KALMAN_SETTLE_CONTROL
     from clfadapt.taskspace.estimator import KALMAN_SETTLE
     from clfadapt.taskspace.estimator_nd import KalmanND
     from clfadapt.taskspace.fault_detect_nd import ArmDetector
@@ -270,7 +271,41 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     sig = np.linalg.norm(Md, axis=1) * kf.std()[2]  # per joint: the std of (M_q d^)_i
     drift = DRIFT_SHARE * np.max(np.abs(H), axis=0)  # a share of the largest motor torque there
     settle = max(KALMAN_SETTLE, 8.0 * dt)
-    return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle)
+    return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle,
+                           long_lag_s=KALMAN_SETTLE_CONTROL, confirm_s=settle)
+
+
+def _not_found(events: list[tuple[float, str, str]], faults: list[MotorFault],
+               eff_bel: np.ndarray, lost: dict[int, np.ndarray], det: Any, t: np.ndarray,
+               names: list[str]) -> None:
+    """An event at the end for every injected fault the detector did not find: what the
+    change test could have seen of it. ``lost[j]`` (N, n) is the joint torque motor j took
+    away, ``(u_j - delivered_j) h_j``, per sample (zero before its fault); its largest change
+    over each of the test's lags, in that lag's thresholds, is what the test sees of it with
+    everything else smooth: below 1 no lag can see it (a motor that carried little, or
+    whose loss grows slower than the drift bound's rate)."""
+    from clfadapt.taskspace.fault_detect_nd import ISOLATE_MARGIN
+
+    for f in faults:
+        j = f.index
+        if eff_bel[j] == 0.0:
+            continue
+        S = lost[j][:t.size]
+        seen, when = 0.0, f.t
+        for lag, thr in zip(det.lags, det.thrs):
+            if S.shape[0] <= lag:
+                continue
+            n = np.linalg.norm((S[lag:] - S[:-lag]) / thr, axis=1)
+            a = int(np.argmax(n))
+            if n[a] > seen:
+                seen, when = float(n[a]), float(t[a + lag])
+        level = float(np.max(np.linalg.norm(S / det.thrs[-1], axis=1))) if S.size else 0.0
+        events.append((float(t[-1]), "not-found", (
+            f"motor{f.motor} ({names[j]}) {f.kind.value} at {f.t:g} s was not found: the "
+            f"torque it took away changed by at most {seen:.2g} thresholds over a lag of the "
+            f"change test (at {when:.3f} s; the test sees a change above 1, and isolates "
+            f"it at once from {ISOLATE_MARGIN:g}), and reached {level:.2g} long-lag "
+            f"thresholds")))
 
 
 def _motor_directions(st: Any, robot: MjcfRobot) -> tuple[np.ndarray, np.ndarray]:
@@ -396,6 +431,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     if s.fault_mode not in ("none", "known", "detect"):
         raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none, known or "
                                  "detect")
+    # with the detector: per faulted motor, the joint torque it takes away (N, n)
+    lost = ({f.index: np.zeros((N, len(dofs))) for f in faults} if det is not None else {})
     fi = 0
     kg, t_pay = (float(s.payload[0]), float(s.payload[1]))
     pay_on = False
@@ -515,6 +552,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             aq_prev = (st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf))[dofs]
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
+        for j, L_j in lost.items():  # the joint torque each faulted motor takes away
+            L_j[i] = (u[j] - u_act[j]) * h_dir[j]
         u_last = u
         pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
         # hidden force -C xdot at the end effector
@@ -559,6 +598,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + 1
+    if det is not None:
+        _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     wall = time.perf_counter() - t0
     meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee, "m": m, "k": k,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
