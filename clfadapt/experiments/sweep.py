@@ -350,17 +350,7 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
         rec.update(status="error", message=error_message(exc), settled=False,
                    **{k: None for k in METRIC_KEYS[1:]})
         return rec, None
-    m = res.metrics()
-    x0_norm = float(np.linalg.norm(params["x0"]))
-    settled = res.status == "completed" and math.isfinite(m.settle_2pct_s)
-    rec.update(
-        status=res.status, message=res.message, settled=settled,
-        settle_2pct_s=_num(m.settle_2pct_s) if settled else None,
-        t_end_s=_num(float(res.t[-1])) if res.t.size else None,
-        final_norm=_num(m.final_norm), final_ratio=_num(m.final_norm / x0_norm),
-        iae=_num(m.iae), effort=_num(m.effort), peak_tau=_num(m.peak_tau),
-        max_w_rise=_num(m.max_w_rise), saturated_fraction=_num(m.saturated_fraction),
-    )
+    rec.update(result_figures(res, params["x0"]))
     if cfg.realism or cfg.reference != "point":  # the position's own figures (every sample)
         from clfadapt.io.metrics import figures_of
 
@@ -371,6 +361,22 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
             rec["rms_x1_mm"] = _num(scale * f.rms_x1)
             rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
+
+
+def result_figures(res: SimulationResult, x0: Sequence[float]) -> dict[str, Any]:
+    """A completed or stopped run's part of its record: the status and :data:`METRIC_KEYS`
+    (JSON-ready; settled: completed and within the 2% band of |x0| by the end)."""
+    m = res.metrics()
+    x0_norm = float(np.linalg.norm(x0))
+    settled = res.status == "completed" and math.isfinite(m.settle_2pct_s)
+    return dict(
+        status=res.status, message=res.message, settled=settled,
+        settle_2pct_s=_num(m.settle_2pct_s) if settled else None,
+        t_end_s=_num(float(res.t[-1])) if res.t.size else None,
+        final_norm=_num(m.final_norm), final_ratio=_num(m.final_norm / x0_norm),
+        iae=_num(m.iae), effort=_num(m.effort), peak_tau=_num(m.peak_tau),
+        max_w_rise=_num(m.max_w_rise), saturated_fraction=_num(m.saturated_fraction),
+    )
 
 
 CASE_BYTES = 6000.0  # [B] kept per case: its record (measured 3.0-3.7 kB with the realism

@@ -108,18 +108,7 @@ def simulate_arm_case(index: int, seed: int, cfg: Any) -> tuple[dict[str, Any], 
         rec.update(status="error", message=sweep.error_message(exc), settled=False,
                    **{k: None for k in sweep.METRIC_KEYS[1:]})
         return rec, None
-    m = res.metrics()
-    x0_norm = float(np.linalg.norm(params["x0"]))
-    settled = res.status == "completed" and math.isfinite(m.settle_2pct_s)
-    num = sweep._num
-    rec.update(
-        status=res.status, message=res.message, settled=settled,
-        settle_2pct_s=num(m.settle_2pct_s) if settled else None,
-        t_end_s=num(float(res.t[-1])) if res.t.size else None,
-        final_norm=num(m.final_norm), final_ratio=num(m.final_norm / x0_norm),
-        iae=num(m.iae), effort=num(m.effort), peak_tau=num(m.peak_tau),
-        max_w_rise=num(m.max_w_rise), saturated_fraction=num(m.saturated_fraction),
-    )
+    rec.update(sweep.result_figures(res, params["x0"]))
     # the position's own 2% settling, always (on an arm the sampled law's velocity chatter,
     # ~1 mm/s with |C_ij| up to 20, sits at the edge of the full state's 2% band)
     x1 = np.linalg.norm(res.x[:, :robot.m], axis=1)
@@ -127,5 +116,5 @@ def simulate_arm_case(index: int, seed: int, cfg: Any) -> tuple[dict[str, Any], 
     out = np.flatnonzero(x1 > band)
     t_settle = 0.0 if out.size == 0 else (
         float(res.t[out[-1] + 1]) if out[-1] + 1 < res.t.size else math.nan)
-    rec["settle_x1_2pct_s"] = num(t_settle) if res.completed else None
+    rec["settle_x1_2pct_s"] = sweep._num(t_settle) if res.completed else None
     return rec, res

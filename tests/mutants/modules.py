@@ -633,8 +633,8 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "    if knobs[\"fault\"] is not None:", _SWT,
      "the noise and model error of every realism case seeded with 0"),
     ("realism-stream", _C + "experiments/sweep.py",
-     "rng = np.random.default_rng(np.random.SeedSequence([seed, REALISM_STREAM]))",
-     "rng = np.random.default_rng(seed)", _SWT,
+     "return realism_knobs(np.random.SeedSequence([seed, REALISM_STREAM]), cfg.duration, 3,",
+     "return realism_knobs(np.random.SeedSequence(seed), cfg.duration, 3,", _SWT,
      "the realism knobs drawn from the case's own C/delta/x0 stream"),
     # == io/outputs.py ========================================================================
     ("atomic-mode-umask", _C + "io/outputs.py",
