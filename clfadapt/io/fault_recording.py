@@ -6,7 +6,9 @@ Entities (timeline ``sim_time``)::
                                             isolation / a motor taken back / a declaration
                                             refused / cond warnings (warn, info); an isolation
                                             of a motor without an injected fault (or before
-                                            it), flagged WRONG right after it (error)
+                                            it), flagged WRONG right after it (error);
+                                            where the path became infeasible under the
+                                            torque limit (warn)
     health/motorK                           motor K's true health: 1 healthy, G under a gain
                                             fault, 0 off or stuck (its torque no longer follows)
     health/believed/motorK                  what the controller believes: markers in a
@@ -43,7 +45,7 @@ _BELIEVED_EVERY = 1 / 80
 """Believed health: a marker every this fraction of the run (and at each change)."""
 
 _EVENT_LEVEL = {"told": "info", "detected": "warn", "reversed": "warn", "not-isolated": "warn",
-                "cond-warning": "warn", "cond-clear": "info"}
+                "cond-warning": "warn", "cond-clear": "info", "infeasible": "warn"}
 
 
 def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> None:

@@ -11,6 +11,10 @@ Figures (:func:`fault_figures`), from the result alone:
   isolation. A declaration of the detector (refused or not) that names a motor without a
   fault, or comes before its fault, is a false alarm (counted);
 - isolations: every isolation with its time, and its reversal's (a motor taken back);
+- path feasibility (with a torque limit, where some window was infeasible): the spans where
+  the command asked a motor beyond the limit on more than a third of the samples of each 1 s
+  window aligned at the fault (:func:`clfadapt.sim.faults.infeasible_spans`, the threshold's
+  reason there), and the share of the samples beyond it from the fault on;
 - peak |X1| after the fault [m]: the largest position error from T on;
 - re-settle time [s after T]: from when on |X1| stays below 2% of |X1(0)| (the position part
   of the 2% criterion), nan if never;
@@ -170,6 +174,24 @@ def _isolations_row(meta: dict[str, Any]) -> str:
         for i in isolations(meta)) or "none"
 
 
+def _feasibility_row(meta: dict[str, Any]) -> str | None:
+    """Where the path was infeasible under the torque limit (None where no window was: the
+    "torque limit" row has the share of the whole run)."""
+    spans = meta.get("infeasible")
+    if not spans:
+        return None
+    from clfadapt.sim.faults import INFEASIBLE_SHARE, INFEASIBLE_WINDOW
+
+    start, frac = meta.get("over_after", (0.0, math.nan))
+    where = "; ".join(f"from t = {t0:.3f} s" + (" on" if end else f" to {t1:.3f} s")
+                      for t0, t1, _, end in spans)
+    frozen = ("; the adaptation frozen there (anti-windup)" if meta.get("anti_windup")
+              else "")
+    return (f"infeasible under the torque limit {where} (commanded beyond it on more than "
+            f"{100 * INFEASIBLE_SHARE:.0f}% of each {INFEASIBLE_WINDOW:g} s window); beyond "
+            f"it on {100 * frac:.1f}% of the samples from t = {start:g} s{frozen}")
+
+
 def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     """Summary rows for a run with this module's features (empty for any other run)."""
     meta = res.meta
@@ -189,6 +211,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         if frac is not None and frac == frac:
             over = f" (commanded beyond it {100 * frac:.1f}% of samples)"
         rows.append(("torque limit", f"{limit:g} N m per motor, enforced by the plant{over}"))
+        feas = _feasibility_row(meta)
+        if feas is not None:
+            rows.append(("path feasibility", feas))
     if meta.get("law") == "prop1-bounded" and res.t.size:
         rows.append(("bounded law", f"Lin-Sontag, saturated (outside the certified set) "
                      f"{100 * res.metrics().saturated_fraction:.1f}% of samples"))

@@ -82,6 +82,7 @@ _NOT_ON_ARMS = {
                   "drawn at 100 Hz)"),
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
+    "anti_windup": ("--anti-windup", "on", "not on arms"),
 }
 
 

@@ -141,6 +141,29 @@ class TorqueLimitedODE:
         return self.plant.rhs(t, x, np.clip(tau, -self.B, self.B))
 
 
+def _feasibility(meta: dict[str, Any], stage: MotorStage, faults: tuple[MotorFault, ...],
+                 dt: float, limit: float) -> list[tuple[float, str, int, str]]:
+    """The share of the samples after the first fault (from 0 without one) whose command asked
+    a motor beyond the limit, the spans where the path was infeasible under it
+    (:func:`~clfadapt.sim.faults.infeasible_spans`) into ``meta``; returns an event
+    (t, "infeasible", 0, message) where each begins."""
+    from clfadapt.sim.faults import INFEASIBLE_SHARE, INFEASIBLE_WINDOW, infeasible_spans
+
+    over = stage.over_flags()
+    start = min((f.t for f in faults), default=0.0)
+    i0 = int(np.ceil(start / dt - 1e-9))
+    after = over[i0:]
+    meta["over_after"] = (float(start), float(np.mean(after)) if after.size else float("nan"))
+    spans = infeasible_spans(over, dt, start)
+    meta["infeasible"] = [list(s) for s in spans]
+    return [
+        (t0, "infeasible", 0, f"path infeasible under the {limit:g} N m limit from t = "
+         f"{t0:.3f} s" + (" on" if end else f" to {t1:.3f} s") + f": the command asks a "
+         f"motor beyond it on up to {100 * peak:.0f}% of the samples of each "
+         f"{INFEASIBLE_WINDOW:g} s window (threshold {100 * INFEASIBLE_SHARE:.0f}%)")
+        for t0, t1, peak, end in spans]
+
+
 def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl: Any) -> None:
     """Add the commanded torque, the motors' health, the events and the detector's figures."""
     if not active(sc):
@@ -151,15 +174,19 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
     meta["faults"] = [f.spec() for f in faults]
     meta["fault_mode"] = parse_fault_mode(sc.fault_mode).value
     meta["torque_limit"] = sc.torque_limit
+    if sc.torque_limit is not None:
+        meta["anti_windup"] = bool(sc.anti_windup)
+    infeasible: list[tuple[float, str, int, str]] = []  # events: where the path was
     if stage is not None:  # a log of every N-th sample (--log-every) keeps their commands
         res.extras["tau_cmd"] = (stage.commanded(n) if stage.keep_every == 1 else
                                  stage.commanded(at=np.rint(res.t / sc.dt).astype(int)))
         if stage.limit is not None:
             meta["commanded_over_limit"] = stage.over_fraction()
+            infeasible = _feasibility(meta, stage, faults, sc.dt, sc.torque_limit)
     if faults:
         res.extras["health"] = health_series(res.t, faults, stage.k if stage else 3)
     events = list(getattr(ctrl, "events", []) or [])
-    meta["fault_events"] = [tuple(e) for e in events]
+    meta["fault_events"] = sorted([tuple(e) for e in events] + infeasible, key=lambda e: e[0])
     det = getattr(ctrl, "detector", None)
     if det is not None:
         meta["detections"] = [(t, j + 1) for t, j in det.declared]

@@ -129,6 +129,9 @@ class Scenario:
     # (clfadapt.taskspace.c_ident); no effect elsewhere
     detect_identify: bool = True
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
+    # with a torque limit: Chat' = 0 while the command asks a motor beyond it
+    # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
+    anti_windup: bool = True
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -203,6 +206,7 @@ class Scenario:
         common = dict(gamma=self.adaptation_gain(), law="prop1" if bounded else self.law,
                       robust=self.robust, torque_bound=bound,
                       bound=self.torque_limit if bounded else None,
+                      anti_windup=self.torque_limit if self.anti_windup else None,
                       feedforward=self.reference_profile() is not None, **kwargs)
         special = fault_runs.controller(self, common)
         return TaskSpaceLaw(**common) if special is None else special

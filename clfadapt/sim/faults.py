@@ -36,7 +36,10 @@ __all__ = [
     "FaultMode",
     "MotorFault",
     "MotorStage",
+    "INFEASIBLE_SHARE",
+    "INFEASIBLE_WINDOW",
     "health_series",
+    "infeasible_spans",
     "parse_fault",
     "parse_fault_mode",
     "parse_faults",
@@ -190,6 +193,7 @@ class MotorStage(Actuator):
         self._latest: tuple[float, ...] | None = None
         self.n_commands = 0  # commands delivered, and how many asked beyond the limit
         self.n_over = 0
+        self._over = bytearray()  # per command: 1 where it asked some motor beyond the limit
 
     def deliver(self, t: float, tau: list[float]) -> list[float]:
         if self._cmds is not None:
@@ -200,10 +204,13 @@ class MotorStage(Actuator):
         self.n_commands += 1
         lim = self.limit
         if lim is not None:
+            over = 0
             for v in tau:
                 if v > lim or v < -lim:
                     self.n_over += 1
+                    over = 1
                     break
+            self._over.append(over)
         pending = self._pending
         while pending and t >= pending[0].t:
             f = pending.pop(0)
@@ -227,6 +234,11 @@ class MotorStage(Actuator):
             return float("nan")
         return self.n_over / self.n_commands
 
+    def over_flags(self) -> np.ndarray:
+        """Per command so far, whether it asked some motor beyond the limit  # (n,) bool
+        (empty without a limit)."""
+        return np.frombuffer(bytes(self._over), dtype=np.uint8).astype(bool)
+
     def commanded(self, n: int | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """The commanded torques of the first n samples  # (n, k) [N m]; with ``at``, of
         the samples of those indices (a log that keeps every N-th sample)  # (len(at), k)."""
@@ -242,6 +254,50 @@ class MotorStage(Actuator):
         else:
             a = np.array(rows[:n] if n is not None else rows, dtype=float)
         return a.reshape(-1, self.k)
+
+
+INFEASIBLE_WINDOW = 1.0
+"""[s] the windows of :func:`infeasible_spans`."""
+
+INFEASIBLE_SHARE = 1.0 / 3.0
+"""A window whose commands ask some motor beyond the limit on more than this share of its
+samples is infeasible under the limit. Why a third: a path the limited torque can follow is
+clipped in short excursions that the feedback recovers from between them, and a path it
+cannot follow is clipped most of the time. Measured on the circle (``circle:0.03,0.5``, C2,
+the whole robot, motor 2 off at 5 s, aligned at the fault): with a 1 N m limit (0.76 mm RMS
+over 6-20 s) no 1 s window is clipped on more than 15% of its samples; with 0.5 N m (27 mm
+RMS, 48 mm off the path at 20 s) every window from the fault on is clipped on 61-68%. A third
+is about twice the first and half the second."""
+
+
+def infeasible_spans(over: np.ndarray, dt: float, start: float = 0.0,
+                     window: float = INFEASIBLE_WINDOW, share: float = INFEASIBLE_SHARE,
+                     ) -> list[tuple[float, float, float, bool]]:
+    """Where a path was infeasible under the torque limit: the spans of consecutive windows
+    of ``window`` [s], aligned at ``start`` [s] (the first fault), whose samples ``over``
+    (n,) (sample i at t = i dt: the command asked some motor beyond the limit) exceed
+    ``share``. Each span is (t0, t1 [s], its largest window share, whether it runs to the
+    last whole window); a last partial window does not count."""
+    over = np.asarray(over, dtype=bool)
+    per = int(round(window / dt))
+    i0 = int(math.ceil(start / dt - 1e-9))
+    if per < 1 or i0 < 0:
+        raise ConfigurationError(f"bad window {window} s or start {start} s for dt {dt} s")
+    n_win = max(0, (over.size - i0) // per)
+    shares = [float(np.mean(over[i0 + w * per:i0 + (w + 1) * per])) for w in range(n_win)]
+    spans: list[tuple[float, float, float, bool]] = []
+    w = 0
+    while w < n_win:
+        if shares[w] > share:
+            e = w
+            while e + 1 < n_win and shares[e + 1] > share:
+                e += 1
+            spans.append(((i0 + w * per) * dt, (i0 + (e + 1) * per) * dt,
+                          max(shares[w:e + 1]), e == n_win - 1))
+            w = e + 1
+        else:
+            w += 1
+    return spans
 
 
 def health_series(t: np.ndarray, faults: tuple[MotorFault, ...], k: int) -> np.ndarray:

@@ -64,6 +64,20 @@ J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancell
    (the post-fault plant's L_g V differs from the believed one until the health is updated).
    The runs show this: the ``.rrd`` and the summary report the largest rise of W.
 
+**Anti-windup** (``anti_windup``, the motors' limit B; on with ``--torque-limit`` unless
+``--anti-windup off``). Where the command asks some motor beyond B, the plant delivers the
+clamped torque, and the tracking error then grows from the torque that is missing, not from
+Chat - C; the gradient law would still read it as Chat - C and run Chat to the guard's bound
+(the windup). So Chat' = 0 on every such sample (after the guard: zero is inside every
+guard's map). What still holds there: with Chat' = 0, W' = V' + tr(Ctilde^T Gamma^-1 Chat') =
+V', and the cross term w . Ctilde u is no longer cancelled, so (1) is lost on those samples,
+as it already is for the clamped torque itself; but Ctilde is constant there, so
+tr(Ctilde^T Gamma^-1 Ctilde) does not grow while the limit binds, and every Chat' that
+does act is the unsaturated law's, for which (1) holds. W is thus bounded by its value
+before the saturation plus the rise of V during it (the bound on the tracking error that
+the clamped torque allows), instead of the adaptation's state drifting to the guard's bound.
+Samples where the limit does not bind are untouched, bit for bit.
+
 With every feature off (D = I, s = 0, no guard, no bound, no layer) the arithmetic of
 :meth:`track_floats` is that of the former kernels, operation for operation: Proposition 1's
 (``feedforward=False``), the fault-tolerant law's (``effectiveness``/``stuck``/``bound``) and the
@@ -122,6 +136,8 @@ class TaskSpaceLaw:
             (a state estimator's d^); in the feedforward form its force -M d^ joins F_ff (a
             disturbance observer; the Proposition-1 form dominates its known terms instead of
             cancelling them, and ignores it); None = none.
+        anti_windup: the motors' per-motor limit [N m]: while the command asks some motor
+            beyond it, Chat' = 0 (module docstring, "Anti-windup"); None = none.
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -139,6 +155,7 @@ class TaskSpaceLaw:
     bound: float | None = None
     guard: Any = None
     disturbance: Any = None
+    anti_windup: float | None = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -173,6 +190,11 @@ class TaskSpaceLaw:
             self._bl2 = 2.0 * float(self.boundary_layer)
         if self.bound is not None and not (math.isfinite(self.bound) and self.bound > 0.0):
             raise ConfigurationError(f"bound must be positive [N m], got {self.bound}")
+        if self.anti_windup is not None and not (math.isfinite(self.anti_windup)
+                                                 and self.anti_windup > 0.0):
+            raise ConfigurationError(
+                f"anti-windup needs the motors' positive limit [N m], got {self.anti_windup}")
+        self._aw = None if self.anti_windup is None else float(self.anti_windup)
         self.feedforward = bool(self.feedforward)
         # float copies for the hot path
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
@@ -412,6 +434,12 @@ class TaskSpaceLaw:
         if rates is not None:
             d11, d12, d21, d22 = rates(x1x, x1y, x2x, x2y, c11, c12, c21, c22,
                                        d11, d12, d21, d22)
+        aw = self._aw
+        if aw is not None:  # anti-windup: no adaptation while a motor cannot deliver
+            for v in tau:
+                if v > aw or v < -aw:
+                    d11 = d12 = d21 = d22 = 0.0
+                    break
         return (tau, d11, d12, d21, d22, V, a, beta, saturated)
 
     def predicted_force(self, tau: list[float], c11: float, c12: float, c21: float,

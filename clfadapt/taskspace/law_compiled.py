@@ -77,7 +77,8 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     for on, what in ((c._eff is not None or c._stuck is not None, "a health vector"),
                      (c.bound is not None, "the bounded law"),
                      (c._rates is not None, "an adapt guard"),
-                     (c.disturbance is not None, "the disturbance feedforward")):
+                     (c.disturbance is not None, "the disturbance feedforward"),
+                     (c._aw is not None, "the adaptation's anti-windup")):
         if on:
             raise Unsupported(what)
     lp = np.zeros(LP_VEC + 3 * k)
