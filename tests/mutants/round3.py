@@ -30,6 +30,7 @@ _R3SUP = (_T + "test_r3_supervisor.py",)
 _R3RUN = (_T + "test_r3_run.py",)
 _R3EST = (_T + "test_r3_estimator.py",)
 _ROWS = (_T + "test_summary_rows.py",)
+_AW = (_T + "test_anti_windup.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -447,4 +448,33 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      '            or "faults" in meta):  # one row, also for the runs with fault rows\n',
      "            ):\n", _ROWS,
      "a run with faults and exact sensing loses its Chat row (it moved from the fault rows)"),
+    # == issue 24: the adaptation's anti-windup, the path's feasibility ======================
+    ("r24-aw-one-sided", _LAWF,
+     "                if v > aw or v < -aw:\n",
+     "                if v > aw:\n", _AW,
+     "a command beyond the negative limit does not freeze the adaptation"),
+    ("r24-aw-no-freeze", _LAWF,
+     "                    d11 = d12 = d21 = d22 = 0.0\n                    break\n",
+     "                    break\n", _AW,
+     "the adaptation goes on through the clipped torque (the windup)"),
+    ("r24-aw-not-wired", _C + "run/scenarios.py",
+     "anti_windup=self.torque_limit if self.anti_windup else None,",
+     "anti_windup=None,", _AW,
+     "the scenario's limit never reaches the law's anti-windup"),
+    ("r24-feas-partial-window", _C + "sim/faults.py",
+     "    n_win = max(0, (over.size - i0) // per)\n",
+     "    n_win = max(0, -(-(over.size - i0) // per))\n", _AW,
+     "a last partial window counts as a whole one"),
+    ("r24-feas-always-to-end", _C + "sim/faults.py",
+     "max(shares[w:e + 1]), e == n_win - 1))",
+     "max(shares[w:e + 1]), True))", _AW,
+     "every infeasible span is said to run to the end"),
+    ("r24-feas-event-lost", _C + "run/fault_runs.py",
+     "sorted([tuple(e) for e in events] + infeasible, key=lambda e: e[0])",
+     "sorted([tuple(e) for e in events], key=lambda e: e[0])", _AW,
+     "the infeasibility event never reaches the events (summary and .rrd)"),
+    ("r24-feas-aligned-at-zero", _C + "run/fault_runs.py",
+     "    spans = infeasible_spans(over, dt, start)\n",
+     "    spans = infeasible_spans(over, dt)\n", _AW,
+     "the windows aligned at t = 0, not at the fault"),
 )
