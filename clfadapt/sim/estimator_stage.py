@@ -20,11 +20,13 @@ The estimate is logged as ``x_est`` (N, 4) beside ``x_meas``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+from clfadapt.errors import ConfigurationError
 from clfadapt.taskspace.estimator import TaskSpaceKalman, bandwidth_q
 
-__all__ = ["KALMAN_SETTLE_CONTROL", "EstimatorStage", "make_estimator"]
+__all__ = ["KALMAN_RECOVERY", "KALMAN_SETTLE_CONTROL", "EstimatorStage", "make_estimator"]
 
 KALMAN_SETTLE_CONTROL: float = 0.05
 """[s] the bandwidth rule of the controller's filter: its d estimate reaches 90 % of a step in
@@ -43,22 +45,55 @@ KALMAN_SETTLE_DETECT: float = 0.025
 KALMAN_SETTLE`)."""
 
 
+KALMAN_RECOVERY: float = 0.3
+"""With a sensor that measures the velocity too (``--noise``), the controller's filter weighs
+the position as if its noise were this share of the stated sigma_p (its velocity's stays the
+stated one; the bandwidth rule then sets q for the same 50 ms). Issue 24: "the noise row holds
+for one seed".
+
+Why. The filter is the minimum-variance one for its noise, but the closed loop is not: at the
+stated noise (1e-5 m, 1e-3 m/s, C1, 30 s) the arm wanders around the target by 0.01-0.04 mm,
+several times the sensor's own position noise, although the estimate follows it within
+2.8 um (its posterior std) and with exact sensing the same law ends at 0.0011 mm. Each error
+alone is harmless (measured, seeds 1 and 6: the controller fed the true position and the
+estimated velocity ends at 0.0011 mm, the estimated position and the true velocity at
+0.002-0.004 mm); together they are not. Neither the adaptation (Chat ends the same to three
+digits on every seed, and a zero gain or Chat(0) = C keep the wander), the friction (the same
+without it) nor the filter's bandwidth (d settling in 25, 35, 100 or 200 ms: worst |X1| at
+30 s over seeds 0-7 0.061, 0.046, 0.083, 0.29 mm against 0.037 at 50 ms) is the cause.
+Weighing the position more, the classical loop-transfer recovery (Doyle and Stein, 1979:
+letting the observer-based loop approach the state-feedback one by trusting the
+measurement beyond its noise), removes most of it. Measured (|X1| at 30 s, worst / median;
+seeds 0-7, then the fresh seeds 8-19): this share 1 (the stated noise) 0.037 / 0.023, then
+0.049 / 0.021; 0.5: 0.017 / 0.013, 0.019 / 0.009; 0.3: 0.013 / 0.008, 0.012 / 0.009; 0.2:
+0.018 / 0.014; 0.1: 0.020 / 0.013 (more noise passes). The encoders' filter (position only)
+keeps its stated noise: its rows are measured with it."""
+
+
 def make_estimator(dt: float, noise: tuple[float, float], velocity_measured: bool,
-                   limit: float | None = None, detect: bool = False) -> EstimatorStage:
+                   limit: float | None = None, detect: bool = False,
+                   recovery: float = KALMAN_RECOVERY) -> EstimatorStage:
     """The stage for a sensor of stated ``noise`` (sigma_p, sigma_v): the controller's filter
     at :data:`KALMAN_SETTLE_CONTROL`, and with ``detect`` the fast one at
     :data:`KALMAN_SETTLE_DETECT` (25 ms), for the detector's residual and the tracking
     law's disturbance feedforward. Measured on the whole-robot run (tracking, motor 1 off,
     encoders, 20 % model error, 0.5 kg payload; RMS |X1| over 6-20 s): feedforward of the
     50 ms filter's d^ 0.387 mm, of the 25 ms filter's 0.308 mm (15 ms: 0.299, 35 ms:
-    0.336), none 1.53 mm."""
-    q = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_CONTROL)
-    kf = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=q)
+    0.336), none 1.53 mm. With a measured velocity the controller's filter weighs the
+    position at ``recovery`` times its stated noise (:data:`KALMAN_RECOVERY`); the
+    detector's keeps the stated noise (its thresholds are set by it)."""
+    if not (math.isfinite(recovery) and 0.0 < recovery <= 1.0):
+        raise ConfigurationError(f"the recovery share must be in (0, 1], got {recovery}")
+    ctl = (float(noise[0]) * recovery, float(noise[1])) if velocity_measured else noise
+    q = bandwidth_q(dt, ctl, velocity_measured, settle=KALMAN_SETTLE_CONTROL)
+    kf = TaskSpaceKalman(dt, ctl, velocity_measured=velocity_measured, q=q)
     fast = None
     if detect:
         qd = bandwidth_q(dt, noise, velocity_measured, settle=KALMAN_SETTLE_DETECT)
         fast = TaskSpaceKalman(dt, noise, velocity_measured=velocity_measured, q=qd)
-    return EstimatorStage(kf, limit, fast)
+    stage = EstimatorStage(kf, limit, fast)
+    stage.stated = (float(noise[0]), float(noise[1]))
+    return stage
 
 
 class EstimatorStage:
@@ -81,6 +116,7 @@ class EstimatorStage:
         self.M: list[list[float]] = [[1.0, 0.0], [0.0, 1.0]]  # the model's M at the last step
         self._ctrl: Any = None  # the controller whose model predicts, and its predicted_force
         self._pf: Any = None
+        self.stated = kalman.noise  # the sensor's stated noise (the filter may weigh p more)
 
     def reset(self) -> None:
         self.kalman.reset()
@@ -143,10 +179,15 @@ class EstimatorStage:
     def describe(self) -> str:
         sp, sv, _ = self.kalman.std()
         d = self.kalman.noise
-        what = (f"p, v measured ({d[0]:.3g} m, {d[1]:.3g} m/s)" if self.kalman.velocity_measured
-                else f"p measured ({d[0]:.3g} m)")
-        out = (f"kalman on {what}, d settles in {1e3 * KALMAN_SETTLE_CONTROL:g} ms; std of "
-               f"the estimate {sp:.2g} m, {sv:.2g} m/s")
+        st = self.stated
+        what = (f"p, v measured ({st[0]:.3g} m, {st[1]:.3g} m/s)" if self.kalman.velocity_measured
+                else f"p measured ({st[0]:.3g} m)")
+        std = "std of the estimate"
+        if d[0] != st[0]:
+            what += f", p weighed as {d[0]:.3g} m (loop-transfer recovery)"
+            std = "the filter's std for the noise it weighs"
+        out = (f"kalman on {what}, d settles in {1e3 * KALMAN_SETTLE_CONTROL:g} ms; {std} "
+               f"{sp:.2g} m, {sv:.2g} m/s")
         if self.detect_kalman is not None:
             out += f"; detector's filter {1e3 * KALMAN_SETTLE_DETECT:g} ms"
         return out
