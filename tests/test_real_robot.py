@@ -13,7 +13,12 @@ from clfadapt.experiments import real_robot as rr
 
 def test_rows_are_the_issues_scenarios() -> None:
     full, quick = rr.rows(), rr.rows(quick=True)
-    assert [r.label for r in full] == [r.label.replace("0-1,", "0-19,") for r in quick]
+    assert [r.label for r in full] == [r.label.replace("0-1,", "0-19,").replace("0-1:", "0-9:")
+                                       for r in quick]
+    noise = next(r.runs for r in full if r.label.startswith("noise"))
+    assert [kw["seed"] for kw in noise] == list(range(10))  # seeds, not a seed
+    assert all(kw == {"noise": (1e-5, 1e-3), "estimator": "kalman", "seed": kw["seed"],
+                      "duration": 30.0} for kw in noise)
     whole = full[1].runs[0]
     assert whole["encoder"] == 65536 and whole["estimator"] == "kalman"
     assert whole["model_error"] == 20.0 and whole["payload"] == (0.5, 3.0)
@@ -33,6 +38,10 @@ def test_rows_are_the_issues_scenarios() -> None:
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
     liss = [r.runs for r in full if "lissajous" in r.label]
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
+    infeasible = [r.runs for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
+    assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
+                          [{**whole, "case": "C2", "faults": ("motor2:off@5",),
+                            "anti_windup": False}]]
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)
@@ -60,3 +69,16 @@ def test_a_wrong_isolation_is_flagged_in_its_cell() -> None:
         "0.144 mm; motor 2 at +130 ms (WRONG; the faulty motor never isolated); completed")
     assert rr._cell(label, [{**m, "wrong": False, "det_motor": 1}]) == (
         "0.144 mm; motor 1 at +130 ms; completed")
+
+
+def test_the_infeasible_path_and_the_noise_seeds_in_their_cells() -> None:
+    m = {"status": "completed", "rms_mm": 27.48, "infeasible_from": 5.0, "over_after_pct": 64.7,
+         "chat_err_pct": 77.66, "chat_peak": 20.48}
+    assert rr._cell("C2, motor 2 off at 5 s (issue 24)", [m]) == (
+        "infeasible from 5.0 s (65% of the samples clipped after the fault); |Chat - C| 78% of "
+        "|C|, largest |Chat|_F 20.5; 27.5 mm; completed")
+    assert rr._cell("  the same, adapting through", [{**m, "infeasible_from": float("nan")}]
+                    ).startswith("feasible; |Chat - C| 78%")
+    runs = [{"final_mm": v, "settle_s": s} for v, s in ((0.004, 13.7), (0.0126, 13.8),
+                                                       (0.008, 13.6))]
+    assert rr._cell("noise 1e-5,1e-3 + kalman", runs) == "0.0126 / 0.0080 mm; 13.80 s"

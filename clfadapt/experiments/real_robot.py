@@ -19,8 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["BASE_TRACK", "END", "START", "TOLD_C_BOUND", "WHOLE", "Row", "measure", "rows", "table",
-           "write_page"]
+__all__ = ["BASE_TRACK", "END", "INFEASIBLE", "START", "TOLD_C_BOUND", "WHOLE", "Row", "measure",
+           "rows", "table", "write_page"]
 
 START, END = "<!-- real-robot:start -->", "<!-- real-robot:end -->"
 
@@ -30,6 +30,8 @@ BASE_TRACK: dict[str, Any] = {"reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 0
 WHOLE: dict[str, Any] = {**BASE_TRACK, "encoder": 65536, "estimator": "kalman",
                          "model_error": 20.0, "seed": 3, "payload": (0.5, 3.0),
                          "torque_limit": 0.5, "adapt_guard": "projection"}
+INFEASIBLE: dict[str, Any] = {**WHOLE, "case": "C2", "faults": ("motor2:off@5",)}
+"""Issue 24's path the torque cannot follow: the whole robot with C2, motor 2 off at 5 s."""
 PEERS = ("computed-torque", "pd", "slotine-li")
 TOLD_C_BOUND: float = 10.0
 """[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
@@ -60,6 +62,7 @@ def rows(quick: bool = False) -> list[Row]:
         return out
 
     seeds = range(2 if quick else 20)
+    noise_seeds = range(2 if quick else 10)
     return [
         Row("tracking, motor 1 off at 5 s, detect: RMS |X1| 6-20 s", "<= 0.3 mm",
             [d(BASE_TRACK)]),
@@ -76,11 +79,19 @@ def rows(quick: bool = False) -> list[Row]:
         Row("  the same on lissajous:0.02,0.02,0.5,1 (issue 24: a wrong isolation taken back)",
             "the faulty motor isolated in the end",
             [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1"})]),
+        Row("C2, motor 2 off at 5 s (issue 24: a path the 0.5 N m cannot follow): "
+            "feasibility; |Chat - C| at 20 s; RMS |X1| 6-20 s",
+            "said in the summary; Chat away from the guard's bound (50)",
+            [d(INFEASIBLE)]),
+        Row("  the same, adapting through the clipped torque (--anti-windup off)", "-",
+            [d({**INFEASIBLE, "anti_windup": False})]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
-        Row("noise 1e-5,1e-3 + kalman, 30 s: |X1| at the end; 2% settling", "<= 0.02 mm; <= 20 s",
-            [d({"noise": (1e-5, 1e-3), "estimator": "kalman"}, 30.0)]),
+        Row(f"noise 1e-5,1e-3 + kalman, 30 s, seeds 0-{len(noise_seeds) - 1}: |X1| at the end "
+            "(worst / median); 2% settling (worst)", "<= 0.02 mm for the worst; <= 20 s",
+            [d({"noise": (1e-5, 1e-3), "estimator": "kalman", "seed": s}, 30.0)
+             for s in noise_seeds]),
         Row("encoder 65536 + kalman, 30 s: mean |X1| over the last 5 s; torque TV",
             "<= 0.02 mm; <= 200 N m/s",
             [d({"encoder": 65536, "estimator": "kalman", "rms_window": (25.0, 30.0)}, 30.0)]),
@@ -109,7 +120,8 @@ def _x0(seed: int) -> tuple[float, float, float, float]:
 def measure(kw: dict[str, Any]) -> dict[str, float]:
     """One run's figures: rms / max / final / mean-window |X1| [mm], the 2% settling [s], TV,
     the detection (time after the fault [ms], motor; whether it was the wrong motor, and when
-    the faulty one was isolated) and the false alarms."""
+    the faulty one was isolated), the false alarms, |Chat - C| at the end [% of |C|], the
+    largest |Chat|_F, and where the path became infeasible under the torque limit."""
     from clfadapt.io.fault_summary import fault_figures
     from clfadapt.io.metrics import figures_of
     from clfadapt.run.runner import make_peer_for
@@ -128,7 +140,14 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
     win = sc.rms_window or (0.5 * sc.duration, sc.duration)
     e = np.hypot(res.x[:, 0], res.x[:, 1])
     sel = (res.t >= win[0]) & (res.t <= win[1])
+    ch = res.c_hat.reshape(-1, 4)
+    spans = res.meta.get("infeasible") or []
     return {"status": res.status, "rms_mm": 1e3 * f.rms_x1, "max_mm": 1e3 * f.max_x1,
+            "chat_err_pct": 100.0 * float(np.linalg.norm(ch[-1] - res.c_true.reshape(-1))
+                                          / np.linalg.norm(res.c_true)),
+            "chat_peak": float(np.max(np.linalg.norm(ch, axis=1))),
+            "infeasible_from": spans[0][0] if spans else math.nan,
+            "over_after_pct": 100.0 * res.meta.get("over_after", (0.0, math.nan))[1],
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
             "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
             "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
@@ -143,12 +162,20 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
         det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
+    if label.startswith(("C2, motor 2", "  the same, adapting")):
+        feas = ("feasible" if math.isnan(m["infeasible_from"]) else
+                f"infeasible from {m['infeasible_from']:.1f} s ({m['over_after_pct']:.0f}% of "
+                "the samples clipped after the fault)")
+        return (f"{feas}; |Chat - C| {m['chat_err_pct']:.0f}% of |C|, largest |Chat|_F "
+                f"{m['chat_peak']:.1f}; {m['rms_mm']:.1f} mm; {m['status']}")
     if label.startswith(("the whole", "tracking", "  the same")):
         return f"{m['rms_mm']:.3f} mm; {det}; {m['status']}"
     if label.startswith("  peer"):
         return f"{m['rms_mm']:.3f} mm; {m['status']}"
     if label.startswith("noise"):
-        return f"{m['final_mm']:.4f} mm; {m['settle_s']:.2f} s"
+        ends = sorted(x["final_mm"] for x in ms)
+        return (f"{ends[-1]:.4f} / {float(np.median(ends)):.4f} mm; "
+                f"{max(x['settle_s'] for x in ms):.2f} s")
     if label.startswith("encoder 65536"):
         return f"{m['mean_mm']:.4f} mm; {m['tv']:.0f} N m/s"
     if label.startswith("healthy"):
