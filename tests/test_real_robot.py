@@ -73,7 +73,7 @@ def test_a_wrong_isolation_is_flagged_in_its_cell() -> None:
 
 def test_the_infeasible_path_and_the_noise_seeds_in_their_cells() -> None:
     m = {"status": "completed", "rms_mm": 27.48, "infeasible_from": 5.0, "over_after_pct": 64.7,
-         "chat_err_pct": 77.66, "chat_peak": 20.48}
+         "chat_err_pct": 77.66, "chat_peak": 20.48, "det_motor": 2, "det_ms": 27.0}
     assert rr._cell("C2, motor 2 off at 5 s (issue 24)", [m]) == (
         "infeasible from 5.0 s (65% of the samples clipped after the fault); |Chat - C| 78% of "
         "|C|, largest |Chat|_F 20.5; 27.5 mm; completed")
