@@ -79,6 +79,6 @@ def test_the_infeasible_path_and_the_noise_seeds_in_their_cells() -> None:
         "|C|, largest |Chat|_F 20.5; 27.5 mm; completed")
     assert rr._cell("  the same, adapting through", [{**m, "infeasible_from": float("nan")}]
                     ).startswith("feasible; |Chat - C| 78%")
-    runs = [{"final_mm": v, "settle_s": s, "det_motor": None} for v, s in ((0.004, 13.7), (0.0126, 13.8),
-                                                       (0.008, 13.6))]
+    runs = [{"final_mm": v, "settle_s": s, "det_motor": None}
+            for v, s in ((0.004, 13.7), (0.0126, 13.8), (0.008, 13.6))]
     assert rr._cell("noise 1e-5,1e-3 + kalman", runs) == "0.0126 / 0.0080 mm; 13.80 s"

@@ -32,12 +32,12 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.sim.stages import Actuator
 
 __all__ = [
+    "INFEASIBLE_SHARE",
+    "INFEASIBLE_WINDOW",
     "FaultKind",
     "FaultMode",
     "MotorFault",
     "MotorStage",
-    "INFEASIBLE_SHARE",
-    "INFEASIBLE_WINDOW",
     "health_series",
     "infeasible_spans",
     "parse_fault",
@@ -279,8 +279,8 @@ def infeasible_spans(over: np.ndarray, dt: float, start: float = 0.0,
     ``share``. Each span is (t0, t1 [s], its largest window share, whether it runs to the
     last whole window); a last partial window does not count."""
     over = np.asarray(over, dtype=bool)
-    per = int(round(window / dt))
-    i0 = int(math.ceil(start / dt - 1e-9))
+    per = round(window / dt)
+    i0 = math.ceil(start / dt - 1e-9)
     if per < 1 or i0 < 0:
         raise ConfigurationError(f"bad window {window} s or start {start} s for dt {dt} s")
     n_win = max(0, (over.size - i0) // per)
