@@ -11,6 +11,10 @@ Figures (:func:`fault_figures`), from the result alone:
   isolation. A declaration of the detector (refused or not) that names a motor without a
   fault, or comes before its fault, is a false alarm (counted);
 - isolations: every isolation with its time, and its reversal's (a motor taken back);
+- detectability (a detect run, per motor lost or weakened): the jump its loss makes in the
+  residual at the fault against the smallest one the change test isolates along its row,
+  and then the bound (isolated within the change test's lag, plus one sample) and whether it
+  held; below it, "undetectable at the fault" (and "not detected" says so);
 - path feasibility (with a torque limit, where some window was infeasible): the spans where
   the command asked a motor beyond the limit on more than a third of the samples of each 1 s
   window aligned at the fault (:func:`clfadapt.sim.faults.infeasible_spans`, the threshold's
@@ -138,7 +142,9 @@ def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
     the wrong one, what became of it; a right isolation taken back later says so (module
     docstring)."""
     if f.detected_motor is None:
-        return "not detected"
+        hidden = [d for d in res.meta.get("detectability") or [] if not d[2] >= d[3]]
+        return "not detected" + (" (undetectable at the fault: see detectability)"
+                                 if hidden else "")
     from clfadapt.sim.faults import parse_fault
 
     faults = {g.motor: g for g in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
@@ -165,6 +171,29 @@ def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
                 f"the fault{undone}")
     return (f"{f.detection_time:.3f} s (motor {f.detected_motor} isolated: WRONG, {was}; "
             f"{rev}, {then})")
+
+
+def _detectability_rows(meta: dict[str, Any]) -> list[str]:
+    """Per injected motor loss of a detect run: its jump of the residual against what the
+    change test isolates along its row, and the bound it must then meet
+    (:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.needed_jump`)."""
+    out = []
+    iso = isolations(meta)
+    for t, motor, lost, need, n in meta.get("detectability") or []:
+        t, lost, need = float(t), float(lost), float(need)
+        head = f"motor {int(motor)} at {t:.3f} s: a jump of {lost:.3g} N along its row"
+        if not lost >= need:
+            out.append(f"{head}, below the {need:.3g} N the change test isolates: "
+                       "undetectable at the fault (found only if its loss grows past that)")
+            continue
+        by = t + int(n) * float(meta.get("dt", 1e-3))
+        hit = next((i for i in iso if i.motor == int(motor) and t <= i.t), None)
+        got = ("not isolated" if hit is None else f"isolated at {hit.t:.3f} s")
+        ok = hit is not None and hit.t <= by + 1e-9
+        out.append(f"{head} >= the {need:.3g} N the change test isolates: to be isolated "
+                   f"within {int(n)} samples (by {by:.3f} s); {got}"
+                   + ("" if ok else ", NOT within the bound"))
+    return out
 
 
 def _isolations_row(meta: dict[str, Any]) -> str:
@@ -239,6 +268,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
                          else f"{f.resettle_s:.3f} s after the fault (|X1| < 2% of |X1(0)|)"))
     if mode == "detect":
         rows.append(("isolations", _isolations_row(meta)))
+        rows.extend(("detectability", r) for r in _detectability_rows(meta))
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
                      f"declaration: {meta.get('detector_max_ratio', math.nan):.3f})"))
         if "detector_c_bound" in meta:

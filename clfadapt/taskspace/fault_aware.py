@@ -122,6 +122,11 @@ class FaultAwareController(FaultTolerantController):
         self._refused: set[int] = set()
         self._taken_back: dict[int, float] = {}  # motor (0-based): when [s]
         self._kept: float | None = None  # when the belief was frozen [s]
+        # detect: the injected faults it reports the detectability of (it does not act on
+        # them): a motor off or weakened, at its first sample
+        self._watch = [] if self.mode is not FaultMode.DETECT else sorted(
+            (f for f in self.faults if f.kind is not FaultKind.STUCK), key=lambda f: f.t)
+        self.detectability: list[tuple[float, int, float, float, int]] = []
         self.events = []
         self.set_health(None, None)
         if self.detector is not None:
@@ -271,6 +276,8 @@ class FaultAwareController(FaultTolerantController):
                 self.events.append(FaultEvent(t, "cond-clear", 0,
                                               f"healthy Jacobian well conditioned again: "
                                               f"cond(D J) = {c:.3g}"))
+        if self._watch and t >= self._watch[0].t and det is not None:
+            self._detectability(t, tau, J, det)
         if det is not None:
             fx = fy = 0.0  # through the estimator: its residual has F_pred already
             if self.residual_source is None:  # the motors deliver the command clamped
@@ -281,6 +288,23 @@ class FaultAwareController(FaultTolerantController):
             det.store(M, J, fx, fy, ux, uy, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
+
+    def _detectability(self, t: float, tau: list[float], J: list[list[float]],
+                       det: ResidualDetector) -> None:
+        """For each injected fault starting at this sample (reporting only: the supervisor
+        does not know of it): the jump it makes in the residual, (1 - G) |tau_j| |J_j| with
+        this sample's command, against the change test's :meth:`~clfadapt.taskspace.
+        fault_detect.ResidualDetector.needed_jump` along its row."""
+        while self._watch and t >= self._watch[0].t:
+            f = self._watch.pop(0)
+            j = f.index
+            if j >= len(J):
+                continue
+            g = 0.0 if f.kind is FaultKind.OFF else f.gain
+            jx, jy = J[j]
+            lost = (1.0 - g) * abs(tau[j]) * math.sqrt(jx * jx + jy * jy)
+            self.detectability.append((t, f.motor, lost, det.needed_jump(j),
+                                       det.bound_samples))
 
     # -- what it reports -----------------------------------------------------------------
     def detections(self) -> list[tuple[float, int]]:

@@ -315,12 +315,14 @@ def noisy_detector(kf: TaskSpaceKalman, N: tuple[float, float] = (0.5, 1.0),
 
 def _strips(rx: float, ry: float, rho: float, J: list[list[float]],
             gens: list[tuple[float, float, float]],
-            extra: list[float] | None = None) -> tuple[float, int]:
+            extra: list[float] | None = None,
+            thr_out: list[float] | None = None) -> tuple[float, int]:
     """The strip tests of one residual r against the healthy set Z + B(rho), Z the zonotope
     of the friction generators ``gens`` (g_x, g_y, m): returns (the largest
     |n_i . r| / threshold_i over the hypotheses i (> 1: the healthy hypothesis fails),
     the unique consistent hypothesis, or -1 for none, -2 for several). ``extra``: a
-    margin per strip added to its threshold (the noise term)."""
+    margin per strip added to its threshold (the noise term). ``thr_out``: gets each
+    strip's threshold [N]."""
     worst = 0.0
     cand = -1
     for i, (jx, jy) in enumerate(J):
@@ -330,6 +332,8 @@ def _strips(rx: float, ry: float, rho: float, J: list[list[float]],
             if m != 0.0:
                 c = jx * gy - jy * gx
                 thr += (c if c >= 0.0 else -c) / ni * m
+        if thr_out is not None:
+            thr_out.append(thr)
         c = rx * jy - ry * jx
         q = (c if c >= 0.0 else -c) / ni / thr
         if q > worst:
@@ -401,6 +405,8 @@ class ResidualDetector:
         self._count = [0, 0]
         self._inv_dt = 1.0 / self.dt
         self._ident = None
+        self.last_change_thr: list[float] = []  # of the last sample's change test [N]
+        self._last_J: list[list[float]] = []
         if self.identify:
             from clfadapt.taskspace.c_ident import CIdentifier
 
@@ -554,6 +560,9 @@ class ResidualDetector:
         # the change test: r_n - r_{n-lag} against the healthy change
         hist = self._hist
         cand1, ratio1 = -1, 0.0
+        thr1: list[float] = []  # the change test's threshold per strip [N]
+        self.last_change_thr = thr1
+        self._last_J = J
         if len(hist) == self.lag:
             brx, bry, bpx, bpy, bchat, bgens, bnd = hist[0]
             b11, b12, b21, b22 = bchat
@@ -563,7 +572,8 @@ class ResidualDetector:
                     + math.sqrt(e11 * e11 + e12 * e12 + e21 * e21 + e22 * e22)
                     * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
             if nz is None:
-                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens)
+                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens,
+                                        thr_out=thr1)
             elif ident is not None:  # the change of the identified prediction
                 fl, cen, mnorm, unit, vmar, crows = ident
                 bf = self._fhist[0]
@@ -585,11 +595,11 @@ class ResidualDetector:
                     rx - brx - dcx, ry - bry - dcy,
                     nz.spread * (nd + bnd + 2.0 * self.floor) + 2.0 * vmar, J, gens + bgens,
                     [kc * v + rad1[0] * ax + rad1[1] * ay
-                     for v, (ax, ay) in zip(mnorm, unit, strict=True)])
+                     for v, (ax, ay) in zip(mnorm, unit, strict=True)], thr1)
             else:
                 kc = nz.k * nz.dchange_std
                 ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,
-                                        J, gens + bgens, [kc * v for v in mnorm])
+                                        J, gens + bgens, [kc * v for v in mnorm], thr1)
         hist.append((rx, ry, px, py, chat, gens, nd))
         if ident is not None:
             self._fhist.append(ident[0])
@@ -614,6 +624,43 @@ class ResidualDetector:
                 self.declared.append((t, cand))
                 return cand
         return None
+
+    def needed_jump(self, j: int) -> float:
+        """The smallest jump [N] of the residual along motor j's row (0-based; a motor lost
+        with torque tau_j: |tau_j| |J_j|) that the change test isolates at the last sample's
+        thresholds: max over the other rows i of thr_i / (f |sin(J_i, J_j)|), f the share
+        of a jump that r_n - r_{n-lag} holds from the filter's 90 % time on (0.9 through the
+        estimator, 1 for exact measurements; module docstring, "The change test's lag").
+        inf before the change test has ``lag`` samples of history, or where another row is
+        parallel to J_j.
+
+        **The bound.** A jump whose size exceeds this, and stays above the thresholds while
+        the lag runs, is declared within :attr:`bound_samples` samples of it: it is in
+        r_n - r_{n-lag} from the filter's settling on, for at least ``persist`` samples."""
+        thr = self.last_change_thr
+        J = self._last_J
+        if len(thr) != len(J) or not J:
+            return math.inf
+        f = 1.0 if self.noise is None else 0.9
+        jx, jy = J[j]
+        nj = math.sqrt(jx * jx + jy * jy)
+        need = 0.0
+        for i, (ix, iy) in enumerate(J):
+            if i == j:
+                continue
+            sin = abs(ix * jy - iy * jx) / (math.sqrt(ix * ix + iy * iy) * nj)
+            if not sin > 0.0:
+                return math.inf
+            need = max(need, thr[i] / (f * sin))
+        return need
+
+    @property
+    def bound_samples(self) -> int:
+        """The samples within which a jump above :meth:`needed_jump` is declared: the
+        change test's lag (the filter's 90 % time plus ``persist`` through the estimator,
+        ``lag`` >= ``persist`` for exact measurements), plus one (the residual sees the
+        step's torque one sample late)."""
+        return self.lag + 1
 
     @property
     def ident_emptied(self) -> int | None:
