@@ -94,3 +94,12 @@ def test_needed_jump_is_the_largest_row_threshold_over_its_sine() -> None:
     det._last_J = [[1.0, 0.0], [2.0, 0.0], [1.0, 1.0]]
     assert det.needed_jump(0) == math.inf  # a parallel row: never isolated
     assert det.bound_samples == det.lag + 1 == 16
+    from clfadapt.sim.estimator_stage import make_estimator
+    from clfadapt.taskspace.fault_detect import noisy_detector
+
+    nd = noisy_detector(make_estimator(1e-3, (1e-5, 1e-3), True, detect=True)
+                        .residual_filter())
+    nd.last_change_thr = [0.3, 0.2, 0.5]
+    nd._last_J = [[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]]
+    assert nd.needed_jump(0) == pytest.approx(0.5 / s45 / 0.9)  # the filter's 90 %
+    assert nd.bound_samples == nd.lag + 1 == 36
