@@ -77,6 +77,10 @@ def test_a_missed_bound_is_flagged() -> None:
         "within the bound"]
     meta["fault_events"], meta["detections"] = [(5.02, "detected", 1, "x")], [(5.02, 1)]
     assert _detectability_rows(meta)[0].endswith("isolated at 5.020 s")
+    meta["detectability"] = [(5.0, 1, 0.9, 1.0, 36)]  # below: no bound, found anyway
+    assert _detectability_rows(meta) == [
+        "motor 1 at 5.000 s: a jump of 0.9 N along its row, below the 1 N the change test "
+        "isolates: no bound applies; isolated at 5.020 s"]
 
 
 def test_needed_jump_is_the_largest_row_threshold_over_its_sine() -> None:

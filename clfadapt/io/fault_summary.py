@@ -143,6 +143,7 @@ def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
     docstring)."""
     if f.detected_motor is None:
         hidden = [d for d in res.meta.get("detectability") or [] if not d[2] >= d[3]]
+        # (nothing isolated: every loss below its threshold is undetectable at its fault)
         return "not detected" + (" (undetectable at the fault: see detectability)"
                                  if hidden else "")
     from clfadapt.sim.faults import parse_fault
@@ -182,13 +183,14 @@ def _detectability_rows(meta: dict[str, Any]) -> list[str]:
     for t, motor, lost, need, n in meta.get("detectability") or []:
         t, lost, need = float(t), float(lost), float(need)
         head = f"motor {int(motor)} at {t:.3f} s: a jump of {lost:.3g} N along its row"
-        if not lost >= need:
-            out.append(f"{head}, below the {need:.3g} N the change test isolates: "
-                       "undetectable at the fault (found only if its loss grows past that)")
-            continue
-        by = t + int(n) * float(meta.get("dt", 1e-3))
         hit = next((i for i in iso if i.motor == int(motor) and t <= i.t), None)
         got = ("not isolated" if hit is None else f"isolated at {hit.t:.3f} s")
+        if not lost >= need:
+            out.append(f"{head}, below the {need:.3g} N the change test isolates: " + (
+                "undetectable at the fault (found only if its loss grows past that)"
+                if hit is None else f"no bound applies; {got}"))
+            continue
+        by = t + int(n) * float(meta.get("dt", 1e-3))
         ok = hit is not None and hit.t <= by + 1e-9
         out.append(f"{head} >= the {need:.3g} N the change test isolates: to be isolated "
                    f"within {int(n)} samples (by {by:.3f} s); {got}"
