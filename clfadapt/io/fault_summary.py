@@ -11,6 +11,14 @@ Figures (:func:`fault_figures`), from the result alone:
   isolation. A declaration of the detector (refused or not) that names a motor without a
   fault, or comes before its fault, is a false alarm (counted);
 - isolations: every isolation with its time, and its reversal's (a motor taken back);
+- detectability (a detect run, per motor lost or weakened): the jump its loss makes in the
+  residual at the fault against the smallest one the change test isolates along its row,
+  and then the bound (isolated within the change test's lag, plus one sample) and whether it
+  held; below it, "undetectable at the fault" (and "not detected" says so);
+- path feasibility (with a torque limit, where some window was infeasible): the spans where
+  the command asked a motor beyond the limit on more than a third of the samples of each 1 s
+  window aligned at the fault (:func:`clfadapt.sim.faults.infeasible_spans`, the threshold's
+  reason there), and the share of the samples beyond it from the fault on;
 - peak |X1| after the fault [m]: the largest position error from T on;
 - re-settle time [s after T]: from when on |X1| stays below 2% of |X1(0)| (the position part
   of the 2% criterion), nan if never;
@@ -134,7 +142,10 @@ def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
     the wrong one, what became of it; a right isolation taken back later says so (module
     docstring)."""
     if f.detected_motor is None:
-        return "not detected"
+        hidden = [d for d in res.meta.get("detectability") or [] if not d[2] >= d[3]]
+        # (nothing isolated: every loss below its threshold is undetectable at its fault)
+        return "not detected" + (" (undetectable at the fault: see detectability)"
+                                 if hidden else "")
     from clfadapt.sim.faults import parse_fault
 
     faults = {g.motor: g for g in (parse_fault(s, 99) for s in res.meta.get("faults") or [])}
@@ -163,11 +174,53 @@ def _detection_row(res: SimulationResult, f: FaultFigures) -> str:
             f"{rev}, {then})")
 
 
+def _detectability_rows(meta: dict[str, Any]) -> list[str]:
+    """Per injected motor loss of a detect run: its jump of the residual against what the
+    change test isolates along its row, and the bound it must then meet
+    (:meth:`~clfadapt.taskspace.fault_detect.ResidualDetector.needed_jump`)."""
+    out = []
+    iso = isolations(meta)
+    for t, motor, lost, need, n in meta.get("detectability") or []:
+        t, lost, need = float(t), float(lost), float(need)
+        head = f"motor {int(motor)} at {t:.3f} s: a jump of {lost:.3g} N along its row"
+        hit = next((i for i in iso if i.motor == int(motor) and t <= i.t), None)
+        got = ("not isolated" if hit is None else f"isolated at {hit.t:.3f} s")
+        if not lost >= need:
+            out.append(f"{head}, below the {need:.3g} N the change test isolates: " + (
+                "undetectable at the fault (found only if its loss grows past that)"
+                if hit is None else f"no bound applies; {got}"))
+            continue
+        by = t + int(n) * float(meta.get("dt", 1e-3))
+        ok = hit is not None and hit.t <= by + 1e-9
+        out.append(f"{head} >= the {need:.3g} N the change test isolates: to be isolated "
+                   f"within {int(n)} samples (by {by:.3f} s); {got}"
+                   + ("" if ok else ", NOT within the bound"))
+    return out
+
+
 def _isolations_row(meta: dict[str, Any]) -> str:
     """Every isolation and reversal with its time ("none" without one)."""
     return "; ".join(f"motor {i.motor} at {i.t:.3f} s" + (
         "" if i.reversed_at is None else f", reversed at {i.reversed_at:.3f} s")
         for i in isolations(meta)) or "none"
+
+
+def _feasibility_row(meta: dict[str, Any]) -> str | None:
+    """Where the path was infeasible under the torque limit (None where no window was: the
+    "torque limit" row has the share of the whole run)."""
+    spans = meta.get("infeasible")
+    if not spans:
+        return None
+    from clfadapt.sim.faults import INFEASIBLE_SHARE, INFEASIBLE_WINDOW
+
+    start, frac = meta.get("over_after", (0.0, math.nan))
+    where = "; ".join(f"from t = {t0:.3f} s" + (" on" if end else f" to {t1:.3f} s")
+                      for t0, t1, _, end in spans)
+    frozen = ("; the adaptation frozen there (anti-windup)" if meta.get("anti_windup")
+              else "")
+    return (f"infeasible under the torque limit {where} (commanded beyond it on more than "
+            f"{100 * INFEASIBLE_SHARE:.0f}% of each {INFEASIBLE_WINDOW:g} s window); beyond "
+            f"it on {100 * frac:.1f}% of the samples from t = {start:g} s{frozen}")
 
 
 def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
@@ -189,6 +242,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         if frac is not None and frac == frac:
             over = f" (commanded beyond it {100 * frac:.1f}% of samples)"
         rows.append(("torque limit", f"{limit:g} N m per motor, enforced by the plant{over}"))
+        feas = _feasibility_row(meta)
+        if feas is not None:
+            rows.append(("path feasibility", feas))
     if meta.get("law") == "prop1-bounded" and res.t.size:
         rows.append(("bounded law", f"Lin-Sontag, saturated (outside the certified set) "
                      f"{100 * res.metrics().saturated_fraction:.1f}% of samples"))
@@ -214,6 +270,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
                          else f"{f.resettle_s:.3f} s after the fault (|X1| < 2% of |X1(0)|)"))
     if mode == "detect":
         rows.append(("isolations", _isolations_row(meta)))
+        rows.extend(("detectability", r) for r in _detectability_rows(meta))
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
                      f"declaration: {meta.get('detector_max_ratio', math.nan):.3f})"))
         if "detector_c_bound" in meta:
