@@ -21,8 +21,9 @@ at every position the tool finds in the modules of :data:`TARGETS`.
 - **The tests** (:func:`tests_for`): every ``tests/test_*.py`` that imports or names the
   module (``clfadapt.sim.buffers``, ``from clfadapt.sim import buffers``, or the path
   ``clfadapt/sim/buffers.py``); for a module that no test names, the test files of the
-  modules of ``clfadapt/`` that import it. ``tests/test_mutation_list.py`` is left out (it
-  fails on any edit of a curated snippet, which is not a test of behaviour).
+  modules of ``clfadapt/`` that import it. ``tests/test_mutation_list.py`` (it fails on any
+  edit of a curated snippet, which is not a test of behaviour) and
+  ``tests/test_mutation_uncurated.py`` (it names modules as examples) are left out.
 - **The run** (:func:`run_sample`): first a control run of the union of those files on an
   unmutated copy (it must pass; its per-file times come from pytest's junit XML); then each
   mutant with its files fastest first (``pytest -x``) and a timeout of
@@ -54,7 +55,7 @@ DEFAULT_SEED = 28
 DEFAULT_N = 50
 TIMEOUT_FACTOR = 3.0
 TIMEOUT_SLACK_S = 30.0
-EXCLUDED_TESTS = ("tests/test_mutation_list.py",)
+EXCLUDED_TESTS = ("tests/test_mutation_list.py", "tests/test_mutation_uncurated.py")
 TOOL = "cosmic-ray"
 
 
