@@ -39,6 +39,7 @@ import difflib
 import json
 import random
 import re
+import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
@@ -57,6 +58,9 @@ TIMEOUT_FACTOR = 3.0
 TIMEOUT_SLACK_S = 30.0
 EXCLUDED_TESTS = ("tests/test_mutation_list.py", "tests/test_mutation_uncurated.py")
 TOOL = "cosmic-ray"
+# beside harness.COPIED: what the selected tests read besides the package (test_readme.py checks
+# the README's pages against mkdocs.yml's nav; others read the pins and the CI script)
+EXTRA_COPIED = ("mkdocs.yml", "constraints", ".ci")
 
 
 @dataclass(frozen=True)
@@ -243,13 +247,24 @@ def tests_for(file: str, root: Path = ROOT) -> list[str]:
 
 
 # -- running ------------------------------------------------------------------------------------
+def copy_tree(root: Path, dest: Path) -> None:
+    """:func:`harness.copy_tree` and :data:`EXTRA_COPIED`."""
+    MU.copy_tree(root, dest)
+    for name in EXTRA_COPIED:
+        src = root / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, symlinks=True)
+        elif src.is_file():
+            shutil.copy2(src, dest / name)
+
+
 def control_times(files: Sequence[str], root: Path = ROOT, timeout_s: float = 3600.0,
                   ) -> tuple[str, str | None, float, dict[str, float]]:
     """The files once on an unmutated copy: (status, first failure, seconds, seconds per
     file from the junit XML)."""
     with tempfile.TemporaryDirectory(prefix="mutant-uncurated-control-") as tmp:
         copy = Path(tmp)
-        MU.copy_tree(root, copy)
+        copy_tree(root, copy)
         xml = copy / "control.xml"
         status, _, log, secs = MU.run_pytest(copy, files, timeout_s,
                                              pytest_args=("--junitxml", str(xml)))
@@ -280,7 +295,7 @@ def run_one(m: ToolMutant, tests: Sequence[str], timeout_s: float, root: Path = 
         return out
     with tempfile.TemporaryDirectory(prefix="mutant-uncurated-") as tmp:
         copy = Path(tmp)
-        MU.copy_tree(root, copy)
+        copy_tree(root, copy)
         (copy / m.file).write_text(mutated, encoding="utf-8")
         status, rc, log, secs = MU.run_pytest(copy, tests, timeout_s)
     out.seconds = round(secs, 1)

@@ -1,0 +1,139 @@
+"""Tests for the gaps that the uncurated mutation sample found (docs/mutation.md, "Uncurated
+sample"; scripts/mutation_uncurated.py): each against an independent reference (a simulation
+of the filter itself, the docstring's formula, a plain numpy stream, the change test's
+definition), not against the code's own arithmetic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clfadapt.io.memory import release_rows
+from clfadapt.run.scenarios import Scenario, make_view
+from clfadapt.sim.buffers import Buffers
+from clfadapt.sim.controller_model import NominalModel
+from clfadapt.taskspace.estimator import TaskSpaceKalman
+from clfadapt.taskspace.fault_detect import estimator_noise
+from clfadapt.taskspace.fault_detect_nd import ArmDetector
+from clfadapt.taskspace.law import TaskSpaceLaw
+
+DT = 1e-3
+
+
+# -- taskspace/fault_detect.py: the lag-1 correlation of the change r_n - r_{n-L} -----------
+@pytest.mark.parametrize(("noise", "velocity"), [((1e-4, 2e-3), True), ((1e-5, 0.0), False)])
+def test_the_change_tests_noise_is_that_of_the_simulated_filter(noise: tuple[float, float],
+                                                                velocity: bool) -> None:
+    """Run the filter itself on measurement noise alone (the truth at rest, the model exact):
+    its d estimate is then exactly the noise part the detector's terms describe. The std of
+    d, the std of its change over the lag and the lag-1 correlations of both, measured on
+    200,000 samples, are those estimator_noise states."""
+    kf = TaskSpaceKalman(DT, noise, velocity_measured=velocity)
+    dn = estimator_noise(kf)
+    lag = dn.lag
+    rng = np.random.default_rng(28)
+    n = 200_000
+    z = (rng.standard_normal((n, 4)) * np.repeat(noise, 2)).tolist()
+    d = np.empty(n)
+    for i, (z1x, z1y, z2x, z2y) in enumerate(z):
+        kf.step(z1x, z1y, z2x, z2y, 0.0, 0.0)
+        d[i] = kf.disturbance()[0]
+    d = d[2000:]  # past the start-up transient
+    y = d[lag:] - d[:-lag]  # the change test's difference
+    assert np.std(d) == pytest.approx(dn.d_std, rel=0.03)
+    assert np.std(y) == pytest.approx(dn.dchange_std, rel=0.03)
+    assert np.corrcoef(d[1:], d[:-1])[0, 1] == pytest.approx(dn.rho1[0], abs=0.02)
+    assert np.corrcoef(y[1:], y[:-1])[0, 1] == pytest.approx(dn.rho1[1], abs=0.02)
+
+
+# -- taskspace/fault_detect_nd.py: the first change test needs a whole lag of history -------
+@pytest.mark.parametrize("restart", [False, True])
+def test_the_first_change_test_is_a_whole_lag_after_the_start(restart: bool) -> None:
+    """dr = (r(t) - r(t - L dt)) / thr (the module docstring): the first sample that has a
+    residual L samples before it is sample L. A ramp along motor 3 fails the test at every
+    sample from there on, so the declaration (after P failing samples) is at sample
+    L + P - 1, with alpha the ramp's change over L samples in units of the direction."""
+    H = np.eye(4) * np.array([2.0, 1.0, 3.0, 0.5])
+    det = ArmDetector(DT, sigma_d=np.full(4, 1e-4), drift=0.0)
+    if restart:
+        for r in np.random.default_rng(0).normal(0, 1e-5, (50, 4)):
+            det.check(r, H, np.zeros(4, dtype=bool))
+        det.restart()
+    L, P = det.L, det.P
+    slope = -0.02  # per sample, along H[2]
+    found = []
+    for i in range(L + P + 20):
+        j, alpha, _ = det.check(slope * i * H[2], H, np.zeros(4, dtype=bool))
+        if j is not None:
+            found.append((i, j, alpha))
+    assert found[0][:2] == (L + P - 1, 2)
+    assert found[0][2] == pytest.approx(slope * L, rel=1e-9)
+
+
+# -- sim/buffers.py: a streamed run gives its rows back and still ends right ---------------
+def test_a_streamed_buffer_gives_back_the_rows_it_handed_out() -> None:
+    """keep=False: every chunk goes out (here to no sink), its pages are given back (they
+    read as zeros, :func:`clfadapt.io.memory.release_rows`), and the result holds the last
+    sample and the metrics of the whole run, as the same rows kept in full give them."""
+    n, k, chunk = 20_000, 3, 1000
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(n, 14 + k))
+    rows[:, 0] = np.arange(n) * DT
+    rows[:, 13 + k] = (rng.random(n) < 0.2).astype(float)
+    full = Buffers(n, k, np.eye(2), None, chunk)
+    streamed = Buffers(n, k, np.eye(2), None, chunk, keep=False)
+    for b in (full, streamed):
+        pack, mem, size = b.writer()
+        due = b.commit(0)
+        for i in range(n):
+            pack(mem, i * size, *rows[i].tolist())
+            if i == due:
+                due = b.commit(i + 1)
+        b.commit(n)
+        b.flush(final=True)
+    a, s = full.result("completed", "", {}), streamed.result("completed", "", {})
+    assert s.t.tolist() == [rows[-1, 0]] and s.meta["samples"] == n
+    np.testing.assert_array_equal(s.x[-1], rows[-1, 1:5])
+    assert s.metrics() == a.metrics()
+    probe = np.ones((4 * 4096, 1))
+    if release_rows(probe, 0, probe.shape[0]) > 0:  # madvise works on this machine
+        # given back: the whole pages of the rows handed out read as zeros (a page that
+        # straddles a chunk's end stays until the next one)
+        gone = ~streamed.table[: n // 2].any(axis=1)
+        assert gone.mean() > 0.9
+        np.testing.assert_array_equal(full.table, rows)  # the kept table is untouched
+
+
+# -- sim/controller_model.py: the default seed is the run's default seed ---------------------
+def test_the_nominal_copy_without_a_seed_is_the_default_runs_model() -> None:
+    """copy_of(plant, p) draws the documented stream default_rng([seed, 1]) with the seed of a
+    default run (Scenario().seed): one uniform factor in [1 - p, 1 + p] per body for the
+    mass and one for the inertia."""
+    view = make_view("manipulator")
+    mass0, inertia0 = view.model.body_mass.copy(), view.model.body_inertia.copy()
+    nominal = NominalModel.copy_of(view, 10.0)
+    f = np.random.default_rng([Scenario().seed, 1]).uniform(0.9, 1.1, (view.model.nbody - 1, 2))
+    np.testing.assert_allclose(nominal.nominal.model.body_mass[1:], mass0[1:] * f[:, 0],
+                               rtol=1e-12)
+    np.testing.assert_allclose(nominal.nominal.model.body_inertia[1:],
+                               inertia0[1:] * f[:, 1:2], rtol=1e-12)
+    np.testing.assert_array_equal(view.model.body_mass, mass0)  # the plant keeps its own
+
+
+# -- taskspace/law.py: W for every array type that holds Chat ---------------------------------
+class _Tagged(np.ndarray):
+    """An ndarray subclass (e.g. what a caller's own array type gives)."""
+
+
+def test_W_is_eq_13_for_lists_and_array_subclasses() -> None:
+    """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)), by hand with Gamma^-1 from numpy,
+    whatever holds Chat: an ndarray, a list of lists, an ndarray subclass."""
+    gamma = np.array([[2.0, 0.3], [0.3, 1.0]])
+    law = TaskSpaceLaw(gamma=gamma)
+    C = np.array([[1.0, -0.5], [0.25, 2.0]])
+    c_hat = np.array([[0.5, 0.7], [-1.0, 3.0]])
+    E = c_hat - C
+    want = 1.5 + 0.5 * float(np.trace(E.T @ np.linalg.inv(gamma) @ E))
+    for ch in (c_hat, c_hat.tolist(), c_hat.view(_Tagged)):
+        assert law.W(1.5, ch, C) == pytest.approx(want, rel=1e-12)
+    assert law.W(1.5, C.tolist(), C) == pytest.approx(1.5, rel=1e-12)  # no error: W = V
