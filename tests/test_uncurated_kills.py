@@ -13,6 +13,7 @@ from clfadapt.run.scenarios import Scenario, make_view
 from clfadapt.sim.buffers import Buffers
 from clfadapt.sim.controller_model import NominalModel
 from clfadapt.taskspace.estimator import TaskSpaceKalman
+from clfadapt.taskspace.fault_aware import FaultAwareController
 from clfadapt.taskspace.fault_detect import estimator_noise
 from clfadapt.taskspace.fault_detect_nd import ArmDetector
 from clfadapt.taskspace.law import TaskSpaceLaw
@@ -137,3 +138,40 @@ def test_W_is_eq_13_for_lists_and_array_subclasses() -> None:
     for ch in (c_hat, c_hat.tolist(), c_hat.view(_Tagged)):
         assert law.W(1.5, ch, C) == pytest.approx(want, rel=1e-12)
     assert law.W(1.5, C.tolist(), C) == pytest.approx(1.5, rel=1e-12)  # no error: W = V
+
+
+# -- taskspace/fault_aware.py: a refused take-back names the motors (1-based) ----------------
+class _Script:
+    """A detector that declares ``script[n]`` (0-based motor) at its n-th check."""
+
+    def __init__(self, script: dict[int, int]) -> None:
+        self.script, self.n = script, 0
+
+    def fresh(self) -> _Script:
+        return self
+
+    def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
+        self.n += 1
+        return self.script.get(self.n - 1)
+
+    def store(self, *args: object, **kwargs: object) -> None:
+        pass
+
+    def restart(self) -> None:
+        pass
+
+
+def test_a_refused_take_back_names_the_motors_it_would_leave() -> None:
+    """Motors 1 and 3 push along the same line (J rows (1, 0) and (-1, 0)), motor 2 across.
+    Motor 1 declared (three healthy): isolated. Motor 2 declared (two healthy): taking motor 1
+    back would leave motors 1 and 3, parallel rows, so the declaration is refused, and the
+    event says so with the motors' own numbers."""
+    J = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]
+    ctrl = FaultAwareController(mode="detect", detector=_Script({1: 0, 3: 1}), dt=1e-3)
+    for _ in range(6):
+        ctrl.law_floats(0.01, -0.005, 0.02, 0.01, [[1.0, 0.1], [0.1, 1.2]], J, [0.0, 0.0],
+                        0.0, 0.0, 0.0, 0.0)
+    ev = [(e.kind, e.motor) for e in ctrl.events if e.kind != "told"]
+    assert ev == [("detected", 1), ("not-isolated", 2)]
+    msg = ctrl.events[-1].message
+    assert "taking motor 1 back for it would leave motors 1 and 3, whose rows are parallel" in msg
