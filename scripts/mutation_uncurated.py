@@ -12,12 +12,13 @@ benchmark, run by hand (not in CI); the score: docs/mutation.md, "Uncurated samp
 enumeration, the draw, the test selection and the timeouts: tests/mutants/uncurated.py.
 ``--list`` prints the drawn sample (id, file:line, operator, diff, test files) and runs
 nothing. Exit status: 0 when every mutant run was killed, 1 if one survived, 2 on bad
-arguments, 3 when the unmutated tests fail (the control run).
+arguments or without cosmic-ray, 3 when the unmutated tests fail (the control run).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import platform
 import sys
 import time
@@ -57,6 +58,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     files = UC.target_files(ROOT, tuple(args.target) if args.target else UC.TARGETS)
     if not files:
         print("mutation_uncurated.py: error: no Python file in the targets", file=sys.stderr)
+        return 2
+    if importlib.util.find_spec("cosmic_ray") is None:
+        print("mutation_uncurated.py: error: cosmic-ray is not installed: "
+              "pip install -e .[mutation]", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     population = UC.enumerate_mutants(files, ROOT)

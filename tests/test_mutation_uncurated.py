@@ -108,3 +108,44 @@ def test_the_tool_is_pinned_and_its_enumeration_is_deterministic() -> None:
         original, mutated = UC.mutated_source(m, ROOT)
         assert mutated is not None and mutated != original
         assert UC.competence(original, mutated) == "ok"
+
+
+def test_the_scripts_list_is_the_same_sample_twice(capsys) -> None:
+    """``--list`` for one module with a fixed seed: the same mutants, with their diffs and test
+    files, on two calls (and the sample's size); without the tool, the script says what is
+    missing instead of a traceback."""
+    import importlib.util as iu
+
+    spec = iu.spec_from_file_location("mutation_uncurated", ROOT / "scripts" /
+                                      "mutation_uncurated.py")
+    assert spec is not None and spec.loader is not None
+    script = iu.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    args = ["--list", "--target", "clfadapt/sim/buffers.py", "-n", "4", "--seed", "7"]
+    if importlib.util.find_spec("cosmic_ray") is None:
+        assert script.main(args) == 2
+        assert "pip install -e .[mutation]" in capsys.readouterr().err
+        return
+    outs = []
+    for _ in range(2):
+        assert script.main(args) == 0
+        outs.append(capsys.readouterr().out)
+    assert outs[0] == outs[1]
+    rows = outs[0].strip().splitlines()[1:]
+    assert len(rows) == 4
+    assert all(r.startswith("sim/buffers.py#") and "test_hot_path.py" in r for r in rows)
+
+
+def test_without_the_tool_the_script_names_the_extra(capsys, monkeypatch) -> None:
+    import importlib.util as iu
+
+    spec = iu.spec_from_file_location("mutation_uncurated_absent", ROOT / "scripts" /
+                                      "mutation_uncurated.py")
+    assert spec is not None and spec.loader is not None
+    script = iu.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    real = iu.find_spec
+    monkeypatch.setattr(iu, "find_spec",
+                        lambda name, *a, **k: None if name == "cosmic_ray" else real(name, *a, **k))
+    assert script.main(["--list", "--target", "clfadapt/sim/buffers.py"]) == 2
+    assert "pip install -e .[mutation]" in capsys.readouterr().err
