@@ -5,11 +5,14 @@ definition), not against the code's own arithmetic."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from clfadapt.io.memory import release_rows
-from clfadapt.run.scenarios import Scenario, make_view
+from clfadapt.run.scenarios import Scenario, make_view, run
+from clfadapt.sim.batch_ode import simulate_scenarios
 from clfadapt.sim.buffers import Buffers
 from clfadapt.sim.controller_model import NominalModel
 from clfadapt.taskspace.estimator import TaskSpaceKalman
@@ -175,3 +178,22 @@ def test_a_refused_take_back_names_the_motors_it_would_leave() -> None:
     assert ev == [("detected", 1), ("not-isolated", 2)]
     msg = ctrl.events[-1].message
     assert "taking motor 1 back for it would leave motors 1 and 3, whose rows are parallel" in msg
+
+
+# -- sim/batch_ode.py: no settling time when only the final sample is inside the band --------
+def test_a_batched_case_that_enters_the_band_at_its_last_sample_has_not_settled() -> None:
+    """The 2% rule (:func:`clfadapt.io.result.settling_time`): nan when the norm is below the
+    band only at the final sample (nothing shows that it stays). A single run of C1 finds the
+    last sample above the band; a batched run that ends one sample after it has not settled,
+    one that ends two samples after it settles at the time of the sample after it."""
+    dt = 0.05
+    long = run(Scenario(case="C1", duration=15.0, dt=dt))
+    norm = np.linalg.norm(long.x, axis=1)
+    last = int(np.flatnonzero(norm >= 0.02 * norm[0])[-1])
+    assert 0 < last < long.t.size - 3
+    for extra, want in ((1, math.nan), (2, long.t[last + 1]), (3, long.t[last + 1])):
+        sc = Scenario(case="C1", duration=(last + extra) * dt, dt=dt)
+        (out,), _ = simulate_scenarios([sc])
+        assert out.samples == last + extra + 1
+        got = out.metrics.settle_2pct_s
+        assert (math.isnan(got) and math.isnan(want)) or got == pytest.approx(want, abs=1e-12)
