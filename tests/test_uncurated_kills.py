@@ -197,3 +197,34 @@ def test_a_batched_case_that_enters_the_band_at_its_last_sample_has_not_settled(
         assert out.samples == last + extra + 1
         got = out.metrics.settle_2pct_s
         assert (math.isnan(got) and math.isnan(want)) or got == pytest.approx(want, abs=1e-12)
+
+
+# -- taskspace/law_compiled.py: paper-B's margin with a B of the caller's --------------------
+def test_the_compiled_paper_B_margin_is_2_xT_P_B_x_for_any_B(monkeypatch) -> None:
+    """The source the kernel compiles (``law_compiled.law``, run as Python): its a with a
+    margin matrix B minus its a with B = 0 is the margin 2 X^T P B X, by numpy, for random
+    full B (the paper's P B is diagonal, which hides the off-diagonal entries)."""
+    from fractions import Fraction
+
+    from clfadapt.taskspace import law_compiled as LC
+    from clfadapt.taskspace.controller import TaskSpaceController
+
+    monkeypatch.setattr(LC, "_fma", lambda a, b, c: float(Fraction(a) * Fraction(b)
+                                                          + Fraction(c)))
+    rng = np.random.default_rng(29)
+    M = [[1.3, 0.2], [0.2, 0.9]]
+    J = [[1.0, 0.2], [-0.3, 1.0], [-0.8, -0.6]]
+    for _ in range(20):
+        x = rng.normal(size=4)
+        B = rng.normal(size=(4, 4))
+        C = rng.normal(size=4).tolist()
+        a = []
+        for b in (B, np.zeros((4, 4))):
+            ctrl = TaskSpaceController(law="paper-B", B=b, torque_bound=50.0)
+            lp = LC.pack_law(ctrl, 3)
+            out = LC.law(*x.tolist(), 0.0, 0.0, 0.0, 0.0, M[0][0], M[0][1], M[1][1],
+                         [v for row in J for v in row], 0.1, -0.2, *C, lp, [0.0] * 3)
+            assert out[-1] is True
+            a.append(out[5])
+        want = 2.0 * float(x @ ctrl.P @ B @ x)
+        assert a[0] - a[1] == pytest.approx(want, rel=1e-9, abs=1e-9)
