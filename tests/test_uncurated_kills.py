@@ -228,3 +228,23 @@ def test_the_compiled_paper_B_margin_is_2_xT_P_B_x_for_any_B(monkeypatch) -> Non
             a.append(out[5])
         want = 2.0 * float(x @ ctrl.P @ B @ x)
         assert a[0] - a[1] == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+# -- sim/arm_loop.py: the arm's estimator with a sensor that measures velocity ---------------
+def test_the_arms_estimator_with_measured_velocity_says_both_noise_levels() -> None:
+    """A Gaussian joint sensor (position and velocity noise, no encoder) and the estimator:
+    the run completes and its meta names the filter with both task-space noise levels; a std
+    scales with the joint std, so the velocity's is the position's x 20 for joint noise
+    (1e-4 rad, 2e-3 rad/s)."""
+    import re
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+
+    res = simulate_arm(from_mjcf(ARM7_XML, ee="ee"),
+                       ArmSettings(duration=0.05, noise=(1e-4, 2e-3), estimator=True))
+    assert res.status == "completed"
+    m = re.fullmatch(r"kalman \(p, v measured, task noise (\S+), (\S+)\)", res.meta["estimator"])
+    assert m is not None, res.meta["estimator"]
+    sp, sv = float(m.group(1)), float(m.group(2))
+    assert sp > 0.0 and sv / sp == pytest.approx(20.0, rel=0.01)
