@@ -248,3 +248,35 @@ def test_the_arms_estimator_with_measured_velocity_says_both_noise_levels() -> N
     assert m is not None, res.meta["estimator"]
     sp, sv = float(m.group(1)), float(m.group(2))
     assert sp > 0.0 and sv / sp == pytest.approx(20.0, rel=0.01)
+
+
+# -- sim/buffers.py: a thinned log (every > 1) keeps whole rows ------------------------------
+@pytest.mark.parametrize("k", [2, 3])
+def test_a_thinned_buffer_keeps_samples_0_every_2every_and_the_last_whole(k: int) -> None:
+    """keep=True, every=3: the result holds samples 0, 3, 6, ... and the last one, every
+    field of each (t, x, c_hat, tau, V, W, a, beta, saturated) as written, by the column
+    order of the table (t | x | c_hat | tau | V | W | a | beta | saturated)."""
+    n, chunk, every = 1000, 64, 3
+    rng = np.random.default_rng(k)
+    rows = rng.normal(size=(n, 14 + k))
+    rows[:, 0] = np.arange(n) * DT
+    rows[:, 13 + k] = (rng.random(n) < 0.3).astype(float)
+    b = Buffers(n, k, np.eye(2), None, chunk, every=every)
+    pack, mem, size = b.writer()
+    due = b.commit(0)
+    for i in range(n):
+        pack(mem, i * size, *rows[i].tolist())
+        if i == due:
+            due = b.commit(i + 1)
+    b.commit(n)
+    b.flush(final=True)
+    res = b.result("completed", "", {})
+    idx = sorted({*range(0, n, every), n - 1})
+    kept = rows[idx]
+    np.testing.assert_array_equal(res.t, kept[:, 0])
+    np.testing.assert_array_equal(res.x, kept[:, 1:5])
+    np.testing.assert_array_equal(res.c_hat, kept[:, 5:9].reshape(-1, 2, 2))
+    np.testing.assert_array_equal(res.tau, kept[:, 9:9 + k])
+    for j, name in enumerate(("V", "W", "a", "beta")):
+        np.testing.assert_array_equal(getattr(res, name), kept[:, 9 + k + j])
+    np.testing.assert_array_equal(res.saturated, kept[:, 13 + k] != 0.0)
