@@ -451,7 +451,8 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      '            or "faults" in meta):  # one row, also for the runs with fault rows\n',
      "            ):\n", _ROWS,
      "a run with faults and exact sensing loses its Chat row (it moved from the fault rows)"),
-    # == issue 28: outputs and recordings ============================================    ("r3o-aux-followed", _C + "io/outputs.py",
+    # == issue 28: outputs and recordings ===================================================
+    ("r3o-aux-followed", _C + "io/outputs.py",
      "            st = os.lstat(q)\n", "            st = os.stat(q)\n", _R3OUT,
      "the preflight follows a link beside the output (a link to a file passes)"),
     ("r3o-space-not-summed", _C + "io/outputs.py",
@@ -490,7 +491,6 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
     ("swarm-table-2d", _C + "experiments/sweep_table.py",
      'm = len(cfg.get("axes", "xy")) if cfg.get("model") else 2  # the task\'s axes',
      "m = 2  # the task's axes", _SWARM, "the table of a 3-D arm written with the plane's columns"),
-=======
     # == issue 24: the adaptation's anti-windup, the path's feasibility ======================
     ("r24-aw-one-sided", _LAWF,
      "                if v > aw or v < -aw:\n",
