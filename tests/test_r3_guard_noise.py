@@ -2,7 +2,8 @@
 
 The dead zone's radius is d0 = 3 sqrt(2 sigma_p^2 + 2 sigma_v^2) (taskspace/guard.py) for the
 noise of what the controller *sees*: the sensor's stated noise when the controller reads the
-sensor, the estimate's steady-state posterior std when a Kalman filter sits between them
+sensor, the estimate's steady-state error std under that noise when a Kalman filter sits
+between them (its own posterior where it weighs the stated noise)
 (sim/estimator_stage.py: the controller's filter, settling in KALMAN_SETTLE_CONTROL, not the
 detector's faster one).
 
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 
 from clfadapt.run import imperfections, scenarios
-from clfadapt.sim.estimator_stage import KALMAN_SETTLE_CONTROL
+from clfadapt.sim.estimator_stage import KALMAN_RECOVERY, KALMAN_SETTLE_CONTROL
 from clfadapt.taskspace.estimator import bandwidth_q
 
 DT = 1e-3
@@ -60,6 +61,35 @@ def _posterior_std(noise: tuple[float, float], velocity_measured: bool, q: float
     return math.sqrt(Pp[0, 0]), math.sqrt(Pp[1, 1])
 
 
+def _error_std(weighed: tuple[float, float], stated: tuple[float, float], q: float
+               ) -> tuple[float, float]:
+    """(std p, std v) of the error of the filter that weighs ``weighed`` when the sensor's
+    noise is ``stated``: the gain K of the weighed model's steady state (the Riccati
+    iteration above), then e+ = (I - K H)(F e + w) - K n iterated for its covariance."""
+    F = np.array([[1.0, DT, DT * DT], [0.0, 1.0, DT], [0.0, 0.0, 1.0]])
+    H = np.eye(3)[:2]
+    Q = np.diag([0.0, 0.0, q * DT])
+    Pp = np.diag([weighed[0] ** 2, weighed[1] ** 2, 1.0])
+    Rw = np.diag([weighed[0] ** 2, weighed[1] ** 2])
+    for _ in range(200000):  # the weighed model's gain
+        Pm = F @ Pp @ F.T + Q
+        K = Pm @ H.T @ np.linalg.inv(H @ Pm @ H.T + Rw)
+        new = (np.eye(3) - K @ H) @ Pm
+        if np.max(np.abs(new - Pp) / np.maximum(np.abs(new), 1e-300)) < 1e-13:
+            break
+        Pp = 0.5 * (new + new.T)
+    Rs = np.diag([stated[0] ** 2, stated[1] ** 2])
+    IKH = np.eye(3) - K @ H
+    E = np.zeros((3, 3))
+    for _ in range(200000):  # the error's covariance under the stated noise, this gain
+        new = IKH @ (F @ E @ F.T + Q) @ IKH.T + K @ Rs @ K.T
+        if np.max(np.abs(new - E) / np.maximum(np.abs(new), 1e-300)) < 1e-13:
+            E = new
+            break
+        E = new
+    return math.sqrt(E[0, 0]), math.sqrt(E[1, 1])
+
+
 def _guard_of(monkeypatch: pytest.MonkeyPatch, **kw: object):  # type: ignore[no-untyped-def]
     """The guard on the controller that scenarios.run builds for this scenario."""
     seen: list = []
@@ -85,11 +115,17 @@ def test_the_raw_sensors_noise_by_hand(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_through_the_estimator_the_guard_gets_the_estimates_noise(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """With --estimator kalman the controller sees the estimate: d0 from its posterior std
-    (about 3e-6 m, 2e-4 m/s), five times below the raw sensor's."""
+    """With --estimator kalman the controller sees the estimate: d0 from its error's std
+    under the sensor's stated noise (about 3e-6 m, 2e-4 m/s), five times below the raw
+    sensor's. The controller's filter weighs the position at KALMAN_RECOVERY of its stated
+    noise (issue 24): the std is of the error it makes, not of the one it believes (its own
+    posterior, about 1e-6 m, three times smaller)."""
     guard, res = _guard_of(monkeypatch, noise=GAUSS, estimator="kalman")
-    q = bandwidth_q(DT, GAUSS, True, settle=KALMAN_SETTLE_CONTROL)
-    sp, sv = _posterior_std(GAUSS, True, q)
+    weighed = (KALMAN_RECOVERY * GAUSS[0], GAUSS[1])
+    q = bandwidth_q(DT, weighed, True, settle=KALMAN_SETTLE_CONTROL)
+    sp, sv = _error_std(weighed, GAUSS, q)
+    believed = _posterior_std(weighed, True, q)
+    assert believed[0] < sp / 2.0  # the two are told apart
     assert sp < GAUSS[0] and sv < GAUSS[1] / 3.0
     assert guard.deadzone == pytest.approx(_d0(sp, sv), rel=1e-6)
     assert guard.deadzone < _d0(*GAUSS) / 3.0
@@ -102,8 +138,9 @@ def test_through_the_estimator_with_detection_the_controllers_filter(
     """With detection there are two filters; the guard takes the controller's (50 ms), not
     the detector's faster, noisier one (25 ms)."""
     guard, _ = _guard_of(monkeypatch, noise=GAUSS, estimator="kalman", fault_mode="detect")
-    slow = _posterior_std(GAUSS, True, bandwidth_q(DT, GAUSS, True,
-                                                   settle=KALMAN_SETTLE_CONTROL))
+    weighed = (KALMAN_RECOVERY * GAUSS[0], GAUSS[1])
+    slow = _error_std(weighed, GAUSS, bandwidth_q(DT, weighed, True,
+                                                  settle=KALMAN_SETTLE_CONTROL))
     fast = _posterior_std(GAUSS, True, bandwidth_q(DT, GAUSS, True, settle=0.025))
     assert _d0(*fast) > 1.1 * _d0(*slow)  # the two are told apart
     assert guard.deadzone == pytest.approx(_d0(*slow), rel=1e-6)
@@ -150,3 +187,15 @@ def test_encoders_with_and_without_the_estimator(monkeypatch: pytest.MonkeyPatch
     sp, sv = _posterior_std((sp_e, 0.0), False, q)
     assert filt.deadzone == pytest.approx(_d0(sp, sv), rel=1e-5)
     assert filt.deadzone != pytest.approx(raw.deadzone, rel=0.05)
+
+
+def test_the_error_std_under_its_own_noise_is_the_posterior() -> None:
+    """TaskSpaceKalman.std_under for the noise the filter weighs is its own P_post (the
+    Joseph form of the optimal gain), and for a larger true noise it is larger."""
+    from clfadapt.sim.estimator_stage import make_estimator
+
+    own = make_estimator(DT, GAUSS, True, recovery=1.0).kalman
+    assert own.std_under(GAUSS) == pytest.approx(own.std(), rel=1e-8)
+    ltr = make_estimator(DT, GAUSS, True).kalman
+    assert ltr.std_under(GAUSS)[0] > 2.0 * ltr.std()[0]
+    assert ltr.std_under(ltr.noise) == pytest.approx(ltr.std(), rel=1e-8)

@@ -167,9 +167,12 @@ class EstimatorStage:
         return m11 * dx + m12 * dy, m21 * dx + m22 * dy
 
     def noise_level(self) -> tuple[float, float]:
-        """(sigma_p [m], sigma_v [m/s]) of the estimate per axis (its steady-state posterior
-        std): what the controller sees, for the dead-zone rule."""
-        sp, sv, _ = self.kalman.std()
+        """(sigma_p [m], sigma_v [m/s]) of the estimate per axis: its steady-state error std
+        under the sensor's *stated* noise (:meth:`TaskSpaceKalman.std_under`; the filter's
+        own posterior where it weighs the stated noise). What the controller sees, for the
+        dead-zone rule: a filter that weighs the position more (loop-transfer recovery,
+        :data:`KALMAN_RECOVERY`) believes a smaller error than it makes."""
+        sp, sv, _ = self.kalman.std_under(self.stated)
         return sp, sv
 
     def residual_filter(self) -> TaskSpaceKalman:
@@ -177,7 +180,7 @@ class EstimatorStage:
         return self.kalman if self.detect_kalman is None else self.detect_kalman
 
     def describe(self) -> str:
-        sp, sv, _ = self.kalman.std()
+        sp, sv = self.noise_level()
         d = self.kalman.noise
         st = self.stated
         what = (f"p, v measured ({st[0]:.3g} m, {st[1]:.3g} m/s)" if self.kalman.velocity_measured
@@ -185,7 +188,6 @@ class EstimatorStage:
         std = "std of the estimate"
         if d[0] != st[0]:
             what += f", p weighed as {d[0]:.3g} m (loop-transfer recovery)"
-            std = "the filter's std for the noise it weighs"
         out = (f"kalman on {what}, d settles in {1e3 * KALMAN_SETTLE_CONTROL:g} ms; {std} "
                f"{sp:.2g} m, {sv:.2g} m/s")
         if self.detect_kalman is not None:

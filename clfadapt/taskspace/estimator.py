@@ -279,6 +279,19 @@ class TaskSpaceKalman:
         s = np.sqrt(np.diag(self.gain.P_post))
         return float(s[0]), float(s[1]), float(s[2])
 
+    def std_under(self, noise: tuple[float, float]) -> tuple[float, float, float]:
+        """Steady-state std of the estimate's error per axis (p [m], v [m/s], d [m/s^2]) when
+        the sensor's noise is ``noise`` (sigma_p, sigma_v) and not necessarily the one the
+        filter weighs: with this gain K the error obeys e+ = A e + (I - K H) w - K n, so its
+        covariance solves P = A P A^T + (I - K H) Q (I - K H)^T + K R K^T. For the filter's
+        own noise that is :meth:`std`'s P_post (the Joseph form of the optimal gain)."""
+        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)
+        K = self.gain.K
+        IKH = np.eye(3) - K @ H
+        P = sl.solve_discrete_lyapunov(IKH @ F, IKH @ Q @ IKH.T + K @ R @ K.T)
+        s = np.sqrt(np.diag(0.5 * (P + P.T)))
+        return float(s[0]), float(s[1]), float(s[2])
+
     def noise_cov(self) -> np.ndarray:
         """Covariance of the part of the estimate that the *measurement* noise makes  # (3, 3)
 

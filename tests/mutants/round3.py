@@ -34,6 +34,7 @@ _R3OUT = (_T + "test_r3_outputs.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
 _SWARM = (_T + "test_sweep_arm.py",)
 _AW = (_T + "test_anti_windup.py",)
+_GN = (_T + "test_r3_guard_noise.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -549,4 +550,13 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        ok = hit is not None and hit.t <= by + 1e-9\n",
      "        ok = hit is not None\n", (_T + "test_detect_bound.py",),
      "a late isolation is not flagged against the bound"),
+    # == the guards' noise level through a filter that weighs another noise =============
+    ("gn-believed-noise", _C + "taskspace/estimator.py",
+     "        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)\n        K = self.gain.K\n        IKH",
+     "        F, H, Q, R = _matrices(self.dt, self.noise, self.velocity_measured, self.q)\n        K = self.gain.K\n        IKH",
+     _GN, "the dead zone from the noise the filter weighs, not the sensor's"),
+    ("gn-posterior-again", _C + "sim/estimator_stage.py",
+     "        sp, sv, _ = self.kalman.std_under(self.stated)\n        return sp, sv\n",
+     "        sp, sv, _ = self.kalman.std()\n        return sp, sv\n", _GN,
+     "the guard given the filter's belief (three times too small under the recovery)"),
 )
