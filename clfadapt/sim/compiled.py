@@ -59,11 +59,46 @@ from clfadapt.sim.compiled_abi import (
     TAU_BAD,
 )
 
-__all__ = ["ControllerW", "Prepared", "available", "build", "cache_dir", "prepare", "ready",
+__all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache_dir", "prepare",
+           "ready",
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
+
+
+class KernelSpec(NamedTuple):
+    """Another compiled kernel kept by the same cache machinery (the arm's,
+    :mod:`clfadapt.sim.arm_compiled`): its files ``PREFIX-KEY.o`` / ``.json``, its build lock
+    and log in :func:`cache_dir`, the sources its key hashes (relative to this folder), the
+    module whose ``build()`` compiles it, the ``module:function`` of its warm-up, and its own
+    loaded/damage lists. ``spec=None`` in the functions below is the manipulator's kernel."""
+
+    prefix: str
+    sources: tuple[str, ...]
+    builder: str
+    lock: str
+    log: str
+    warm: str
+    loaded: list[Any]
+    damage: list[str]
+
+
+def _sources(spec: KernelSpec | None) -> tuple[str, ...]:
+    return KERNEL_SOURCES if spec is None else spec.sources
+
+
+def _loaded(spec: KernelSpec | None) -> list[Any]:
+    return _LOADED if spec is None else spec.loaded
+
+
+def _damage(spec: KernelSpec | None) -> list[str]:
+    return _DAMAGE if spec is None else spec.damage
+
+
+def _sp(spec: KernelSpec | None) -> tuple[KernelSpec, ...]:
+    """The extra argument of a call that may be patched in the tests (none for spec=None)."""
+    return () if spec is None else (spec,)
 
 
 def cache_dir() -> str:
@@ -79,7 +114,7 @@ def cache_dir() -> str:
 CACHE_FORMAT = 2  # of kernel-KEY.json: 2 records the object's size and sha256 digest
 
 
-def _fingerprint() -> dict[str, str]:
+def _fingerprint(spec: KernelSpec | None = None) -> dict[str, str]:
     """What a built kernel is bound to: its sources' digest, llvmlite's and numba's versions,
     the CPU and its features, the target triple and platform, the Python version and ABI (the
     key hashes it; the .json repeats it, and a load compares each)."""
@@ -90,7 +125,7 @@ def _fingerprint() -> dict[str, str]:
 
     h = hashlib.sha256()
     here = os.path.dirname(os.path.abspath(__file__))
-    for rel in KERNEL_SOURCES:
+    for rel in _sources(spec):
         with open(os.path.normpath(os.path.join(here, rel)), "rb") as fh:
             h.update(fh.read())
     fp = {"sources": h.hexdigest()}
@@ -108,19 +143,20 @@ def _fingerprint() -> dict[str, str]:
     return fp
 
 
-def _key(fp: dict[str, str] | None = None) -> str:
+def _key(fp: dict[str, str] | None = None, spec: KernelSpec | None = None) -> str:
     """The cache key: a digest of :func:`_fingerprint` and the cache's format."""
     import hashlib
     import json
 
-    text = json.dumps({"format": CACHE_FORMAT, **(fp or _fingerprint())}, sort_keys=True)
+    text = json.dumps({"format": CACHE_FORMAT, **(fp or _fingerprint(spec))}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def _paths(key: str | None = None) -> tuple[str, str]:
-    key = key or _key()
+def _paths(key: str | None = None, spec: KernelSpec | None = None) -> tuple[str, str]:
+    key = key or _key(None, spec)
     d = cache_dir()
-    return os.path.join(d, f"kernel-{key}.o"), os.path.join(d, f"kernel-{key}.json")
+    pre = "kernel" if spec is None else spec.prefix
+    return os.path.join(d, f"{pre}-{key}.o"), os.path.join(d, f"{pre}-{key}.json")
 
 
 # symbols the kernel's object code may use: libm's, and those of numba's cfunc wrapper on
@@ -164,24 +200,26 @@ def _write_durably(path: str, data: bytes) -> str:
     return tmp
 
 
-def build(write: bool = True) -> tuple[bytes, str, list[str]]:
+def build(write: bool = True, spec: KernelSpec | None = None) -> tuple[bytes, str, list[str]]:
     """Compile the kernel with numba (seconds) and keep it in :func:`cache_dir`: the object
     code and a .json with its symbols, its size and sha256 digest and what it was built for,
     each written to a temporary file, fsynced, renamed (the .json last) and the folder fsynced."""
     import hashlib
     import json
 
-    from clfadapt.sim import compiled_kernel
+    import importlib
 
-    obj, name, declared = compiled_kernel.build()
+    builder = importlib.import_module("clfadapt.sim.compiled_kernel" if spec is None
+                                      else spec.builder)
+    obj, name, declared = builder.build()
     bad = [s for s in declared
            if s not in _LIBM and s not in _STUBS and not s.startswith(("Py", "_Py"))]
     if bad:
         raise LookupError(f"the kernel needs symbols a loaded kernel lacks: {bad}")
     if write:
-        fp = _fingerprint()
-        key = _key(fp)
-        obj_path, meta_path = _paths(key)
+        fp = _fingerprint(spec)
+        key = _key(fp, spec)
+        obj_path, meta_path = _paths(key, spec)
         folder = os.path.dirname(obj_path)
         os.makedirs(folder, exist_ok=True)
         meta = {"format": CACHE_FORMAT, "key": key, **fp, "name": name, "declared": declared,
@@ -283,14 +321,14 @@ def _checked_meta(raw: bytes, fp: dict[str, str], key: str) -> dict[str, Any]:
     return meta
 
 
-def _verified() -> tuple[dict[str, Any], bytes] | None:
+def _verified(spec: KernelSpec | None = None) -> tuple[dict[str, Any], bytes] | None:
     """The cached kernel's checked .json and object code; None where none is built; else
     _Damaged, with the files it names in ``args[1]``."""
     import hashlib
 
-    fp = _fingerprint()
-    key = _key(fp)
-    obj_path, meta_path = _paths(key)
+    fp = _fingerprint(spec)
+    key = _key(fp, spec)
+    obj_path, meta_path = _paths(key, spec)
     try:
         raw = _read_untrusted(meta_path, _MAX_META, "its .json")
         if raw is None:  # not built (or a build between its two renames): built anew
@@ -363,29 +401,30 @@ def _link(meta: dict[str, Any], obj: bytes) -> tuple[int, Any]:
 _DAMAGE: list[str] = []  # [why the cached kernel was refused, why it stays] after _load()
 
 
-def _load() -> Any:
+def _load(spec: KernelSpec | None = None) -> Any:
     """The built kernel as a ctypes function, from the cache; None where none is built, or
     where the cached one fails a check (:func:`_verified`; it is then removed and ``_DAMAGE``
     says why)."""
-    if _LOADED:
-        return _LOADED[0]
-    _DAMAGE.clear()
+    loaded, damage = _loaded(spec), _damage(spec)
+    if loaded:
+        return loaded[0]
+    damage.clear()
     try:
         try:
-            found = _verified()
+            found = _verified(spec)
         except _Damaged:  # a build may have renamed its .o, not yet its .json: once more
             time.sleep(0.05)
-            found = _verified()
+            found = _verified(spec)
         if found is None:
             return None
         addr, engine = _link(*found)
     except _Damaged as exc:
-        paths = exc.args[1] if len(exc.args) > 1 else _paths()
-        _DAMAGE[:] = [exc.args[0], _discard(paths) or ""]
+        paths = exc.args[1] if len(exc.args) > 1 else _paths(None, spec)
+        damage[:] = [exc.args[0], _discard(paths) or ""]
         return None
     # PYFUNCTYPE keeps the GIL: MuJoCo's warning callback is a Python function
     fn = ctypes.PYFUNCTYPE(ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(addr)
-    _LOADED[:] = [fn, engine]
+    loaded[:] = [fn, engine]
     return fn
 
 
@@ -406,19 +445,23 @@ _ENGINE: tuple[int, int] | None = None
 _EFC_OFFSET: dict[int, int] = {}
 
 
+def c_address(name: str) -> int:
+    """The address of MuJoCo's C function ``name`` in the libmujoco the bindings use."""
+    import mujoco
+
+    folder = os.path.dirname(mujoco.__file__)
+    names = sorted(n for n in os.listdir(folder) if n.startswith("libmujoco.so"))
+    if not names:
+        raise LookupError(f"no libmujoco.so in {folder}")
+    lib = ctypes.CDLL(os.path.join(folder, names[-1]))
+    return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value or 0
+
+
 def _engine() -> tuple[int, int]:
     """(address of mj_step1, of mj_step2) in the libmujoco the bindings use."""
     global _ENGINE
     if _ENGINE is None:
-        import mujoco
-
-        folder = os.path.dirname(mujoco.__file__)
-        names = sorted(n for n in os.listdir(folder) if n.startswith("libmujoco.so"))
-        if not names:
-            raise LookupError(f"no libmujoco.so in {folder}")
-        lib = ctypes.CDLL(os.path.join(folder, names[-1]))
-        _ENGINE = (ctypes.cast(lib.mj_step1, ctypes.c_void_p).value or 0,
-                   ctypes.cast(lib.mj_step2, ctypes.c_void_p).value or 0)
+        _ENGINE = (c_address("mj_step1"), c_address("mj_step2"))
     return _ENGINE
 
 
@@ -639,19 +682,21 @@ def _say(note: str) -> None:
         sys.stderr.flush()
 
 
-def ready(wait: bool) -> str | None:
+def ready(wait: bool, spec: KernelSpec | None = None) -> str | None:
     """None when the built kernel is loaded (from the cache; with ``wait``, built now if
     need be), else why not (the words of ``meta["loop"]``'s note); a warm-up process then
     builds it for the next runs, where one can (:func:`warm_up_in_background`). A damaged
-    cached kernel is removed, and said in one line on stderr too."""
+    cached kernel is removed, and said in one line on stderr too. ``spec``: another kernel
+    (:class:`KernelSpec`; None: the manipulator's)."""
     damage: list[str] = []
+    sp = _sp(spec)
     try:
-        if _load() is not None:
+        if _load(*sp) is not None:
             return None
-        damage = list(_DAMAGE)
+        damage = list(_damage(spec))
         if wait and not (damage and damage[1]):
-            build()
-            if _load() is not None:
+            build(True, *sp)
+            if _load(*sp) is not None:
                 if damage:
                     _say(f"compiled kernel cache damaged ({damage[0]}): removed and rebuilt")
                 return None
@@ -669,10 +714,11 @@ def ready(wait: bool) -> str | None:
         if stays:  # a build could not replace it either: none is started
             note = f"compiled kernel cache damaged ({why}): {stays}; remove it to rebuild"
         else:
-            note = f"compiled kernel cache damaged ({why}): removed; {warm_up_in_background()}"
+            note = (f"compiled kernel cache damaged ({why}): removed; "
+                    f"{warm_up_in_background(*sp)}")
         _say(f"{note}; this run takes the Python loop")
         return note
-    return warm_up_in_background()
+    return warm_up_in_background(*sp)
 
 
 def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -764,11 +810,11 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def build_lock() -> str:
+def build_lock(spec: KernelSpec | None = None) -> str:
     """The background build's lock, one per cache folder: ``PID building`` while process PID
     builds (removed when it is done), ``PID failed`` after it failed (tried again after
     ``WARM_LOCK_S``)."""
-    return os.path.join(cache_dir(), "build.lock")
+    return os.path.join(cache_dir(), "build.lock" if spec is None else spec.lock)
 
 
 def _alive(pid: int) -> bool:
@@ -854,10 +900,14 @@ def _take_lock(lock: str) -> tuple[str, int]:
     return "building", 0  # pragma: no cover - three others took it in between
 
 
-def _open_log() -> int | None:
+def _log_name(spec: KernelSpec | None) -> str:
+    return "build.log" if spec is None else spec.log
+
+
+def _open_log(spec: KernelSpec | None = None) -> int | None:
     """build.log, truncated, for the build's stderr (never through a link, never a FIFO);
     None where it cannot be written."""
-    path = os.path.join(cache_dir(), "build.log")
+    path = os.path.join(cache_dir(), _log_name(spec))
     try:
         st = os.lstat(path)
         if not stat.S_ISREG(st.st_mode):
@@ -872,15 +922,15 @@ def _open_log() -> int | None:
         return None
 
 
-def _log_words() -> str:
-    path = os.path.join(cache_dir(), "build.log")
+def _log_words(spec: KernelSpec | None = None) -> str:
+    path = os.path.join(cache_dir(), _log_name(spec))
     try:
         return f"log {path}" if stat.S_ISREG(os.lstat(path).st_mode) else "no log"
     except OSError:
         return "no log"
 
 
-def warm_up_in_background() -> str:
+def warm_up_in_background(spec: KernelSpec | None = None) -> str:
     """Start :func:`warm_up` in a detached process where no build holds this cache folder's
     :func:`build_lock`, ``$CLFADAPT_NO_BUILD`` is unset and the folder can be written;
     returns what happens, in the words of ``meta["loop"]``'s note: "being built" only where
@@ -889,7 +939,7 @@ def warm_up_in_background() -> str:
         return ("the compiled step is disabled: no kernel is built here and "
                 "CLFADAPT_NO_BUILD is set")
     folder = cache_dir()
-    lock = build_lock()
+    lock = build_lock(spec)
     try:
         os.makedirs(folder, exist_ok=True)
         state, pid = _take_lock(lock)
@@ -898,15 +948,16 @@ def warm_up_in_background() -> str:
                 f"written ({exc.strerror or exc})")
     if state == "building":
         by = f" (by process {pid})" if pid else ""
-        return f"the compiled step is being built for the next runs{by}; {_log_words()}"
+        return f"the compiled step is being built for the next runs{by}; {_log_words(spec)}"
     if state == "failed":
-        return (f"the compiled step's last build failed ({_log_words()}); it is tried again "
+        return (f"the compiled step's last build failed ({_log_words(spec)}); it is tried again "
                 f"{WARM_LOCK_S / 60:.0f} min after")
-    log = _open_log()
+    log = _open_log(spec)
     code = ("import sys; from clfadapt.sim.compiled import _build_in_background; "
-            "sys.exit(_build_in_background(sys.argv[1], int(sys.argv[2])))")
+            "sys.exit(_build_in_background(*sys.argv[1:2], int(sys.argv[2]), *sys.argv[3:]))")
+    extra = [] if spec is None else [spec.warm]
     try:
-        child = _spawn([sys.executable, "-c", code, lock, str(os.getpid())], log)
+        child = _spawn([sys.executable, "-c", code, lock, str(os.getpid()), *extra], log)
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(lock)
@@ -918,7 +969,7 @@ def warm_up_in_background() -> str:
         _write_lock(lock, child.pid, "building", exclusive=False)
     except OSError:  # pragma: no cover - written a moment ago
         pass
-    where = (f"log {os.path.join(folder, 'build.log')}" if log is not None
+    where = (f"log {os.path.join(folder, _log_name(spec))}" if log is not None
              else "its log cannot be written")
     return f"the compiled step is being built for the next runs; {where}"
 
@@ -930,7 +981,7 @@ def _spawn(argv: list[str], log: int | None) -> Any:
                             start_new_session=True, close_fds=True)
 
 
-def _build_in_background(lock: str, parent: int) -> int:
+def _build_in_background(lock: str, parent: int, warm: str = "") -> int:
     """The background build's process: :func:`warm_up`, then its lock removed; where it
     fails, the traceback on stderr (build.log) and the lock marked failed. The lock is only
     touched while it is this build's (this pid, or the parent's before it wrote this one)."""
@@ -944,7 +995,13 @@ def _build_in_background(lock: str, parent: int) -> int:
         return bool(words) and words[0] in (str(os.getpid()).encode(), str(parent).encode())
 
     try:
-        warm_up()
+        if warm:  # another kernel's warm-up, "module:function"
+            import importlib
+
+            mod, fn = warm.split(":")
+            getattr(importlib.import_module(mod), fn)()
+        else:
+            warm_up()
     except BaseException:
         traceback.print_exc()
         if ours():
