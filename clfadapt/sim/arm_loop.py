@@ -300,10 +300,16 @@ def _attach_payload(pm: mujoco.MjModel, robot: MjcfRobot, kg: float) -> None:
 
 
 def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
-                 progress: Callable[[float], None] | None = None) -> SimulationResult:
+                 progress: Callable[[float], None] | None = None,
+                 compiled: bool | str = False) -> SimulationResult:
     """Run the loop of the module docstring; a :class:`SimulationResult` with x (N, 2m),
     tau = u (N, k) (normalised), c_hat (N, m, m) and extras ``ee`` (N, 3), ``x_ref`` (N, m),
-    ``qpos`` (N, n), ``force`` (N, k) [actuator force units], ``cond`` (N,)."""
+    ``qpos`` (N, n), ``force`` (N, k) [actuator force units], ``cond`` (N,).
+
+    ``compiled``: True runs the step compiled (:mod:`clfadapt.sim.arm_compiled`) where it
+    takes the run and its kernel is built (else the Python loop, and a background build);
+    ``"wait"`` builds the kernel now if need be; ``meta["loop"]`` then says which loop ran
+    and why not compiled. False: this Python loop, the readable reference."""
     s = s or ArmSettings()
     m, k = robot.m, robot.k
     pm = copy.copy(robot.model)  # the plant: the file's model (+ the payload at t_on)
@@ -414,7 +420,22 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     qres = (2.0 * math.pi / cpr) if cpr else 0.0
     i = 0
     t0 = time.perf_counter()
-    for i in range(N):
+    loop_note, compiled_ran = None, False  # the compiled step's hook (arm_compiled.py)
+    if compiled:
+        from clfadapt.sim import arm_compiled
+
+        why = arm_compiled.unsupported(robot, s)
+        loop_note = (f"compiled step does not take {why} yet" if why is not None
+                     else arm_compiled.ready(compiled == "wait"))
+        if loop_note is None:
+            rows = {"T": T, "X": X, "XM": XM, "U": U, "F": F, "CH": CH, "V": V, "W": W,
+                    "A": A, "BE": BE, "SAT": SAT, "EE": EE, "XR": XR, "QP": QP, "CO": CO,
+                    "BPOS": BPOS, "BQ": BQ, "XR3": XR3}
+            i, status, message = arm_compiled.run(arm_compiled.ArmRun(
+                robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
+                share, q_post, rows, bids, events, progress))
+            compiled_ran = True
+    for i in range(0 if compiled_ran else N):  # noqa: B020 - i: the compiled run's last
         t = i * dt
         while fi < len(faults) and faults[fi].t <= t + 1e-12:
             f = faults[fi]
@@ -575,7 +596,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
             "joint_names": [robot.joint_name(int(j)) for j in robot.joints],
-            "wall_s": wall}
+            "wall_s": wall,
+            **({} if not compiled else {"loop": "compiled" if loop_note is None
+                                        else f"python ({loop_note})"})}
     cut = slice(0, n)
     return SimulationResult(
         t=T[cut], x=X[cut], tau=U[cut], c_hat=CH[cut], V=V[cut], W=W[cut], a=A[cut],

@@ -1,0 +1,221 @@
+"""The compiled arm kernel's interface (:mod:`clfadapt.sim.arm_kernel`): the codes it returns
+and the slots of its three argument arrays (addresses, integers, floats). Part of the built
+kernel's cache key: a change here rebuilds it (:data:`clfadapt.sim.arm_compiled.SPEC`)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "prm_offsets", "scratch_offsets"]
+
+# codes the kernel returns with: the run's last sample is done; a progress report is due
+# (sample ip[i] - 1 done); sample ip[i] is after mj_step1 and Python steps it (a stop, an
+# event or a case the kernel leaves to the readable loop)
+DONE, PROGRESS, PY_STEP = range(3)
+
+
+class _AP(NamedTuple):  # addresses
+    step1: int
+    step2: int
+    fwdpos: int
+    fwdvel: int
+    fullM: int
+    jac: int
+    jacdot: int
+    pm: int  # the plant's mjModel*, mjData*
+    pd: int
+    cm: int  # the controller's (the plant's own where ip[own] = 0)
+    cd: int
+    p_qpos: int  # the plant's arrays (numpy views of its mjData)
+    p_qvel: int
+    p_ctrl: int
+    p_qfrc: int
+    p_site_xpos: int
+    p_xpos: int
+    p_xmat: int
+    p_xquat: int
+    p_alen: int
+    p_avel: int
+    c_qpos: int  # the controller's
+    c_qvel: int
+    c_bias: int
+    c_passive: int
+    c_moment: int
+    c_rownnz: int
+    c_rowadr: int
+    c_colind: int
+    c_site_xpos: int
+    c_xpos: int
+    c_xmat: int
+    adr: int  # int64: the mechanism's qpos addresses (nadr,)
+    dofs: int  # int64: its dofs (ndof,)
+    acts: int  # int64: the driven actuators (k,)
+    axes: int  # int64: the task axes (m,)
+    bids: int  # int64: the recorded bodies (nb,)
+    jlim: int  # int64: limited joints' qpos address (nj,)
+    jseen: int  # int64: 1 where that joint's limit was met already
+    prm: int  # float64: the run's constants (module arm_compiled: _params)
+    ref: int  # float64: (N, 3m) x_d, xdot_d, xddot_d of every sample
+    sc: int  # float64: scratch (arm_compiled: scratch_size)
+    chat: int  # float64: Chat (m, m), carried
+    T: int  # the result's rows: t (N,)
+    X: int  # (N, 2m) the true error
+    XM: int  # (N, 2m) the measured one
+    U: int  # (N, k)
+    CH: int  # (N, m, m)
+    V: int
+    W: int
+    A: int
+    BE: int
+    SAT: int  # bool (N,)
+    EE: int  # (N, 3)
+    QP: int  # (N, nadr)
+    CO: int  # (N,)
+    BPOS: int  # (N, nb, 3)
+    BQ: int  # (N, nb, 4)
+
+
+class _AI(NamedTuple):  # integers
+    i: int  # the sample to step next (in and out)
+    last: int  # N - 1, the last sample
+    every: int  # progress every this many samples (0: none)
+    nv: int
+    k: int
+    m: int
+    nadr: int
+    ndof: int
+    nb: int
+    nj: int
+    own: int  # 1: the controller reads its own MjData (q, qd copied in, forward run there)
+    site: int  # the EE site (-1: the body's origin plus an offset)
+    body: int  # the EE body
+    damp: int  # 1: M_q + dt D (implicit damping)
+    kv: int  # 1: M_q - dt B^T kv B (implicit actuator velocity gains)
+    robust: int  # 0 none, 1 worst-case, 2 paper
+    fric: int  # 1: the exact friction cover
+    null: int  # 1: the null-space posture (k > m)
+    lim: int  # 1: some actuator has a limit (the radial scaling)
+    has_cb: int  # 1: the projection guard on Chat
+
+
+class _AF(NamedTuple):  # floats
+    dt: int
+    stop_error: int
+    cond_stop: int
+    share: int
+    omega_post: int  # the posture's omega
+    cb: int  # the guard's radius
+
+
+AP = _AP(*range(len(_AP._fields)))
+AI = _AI(*range(len(_AI._fields)))
+AF = _AF(*range(len(_AF._fields)))
+
+
+def prm_offsets(nv: int, k: int, m: int, ndof: int, nj: int) -> tuple[int, ...]:
+    """Where the run's constants sit in ``prm`` (plain integer arithmetic: the kernel jits
+    it): P (2m, 2m), N (m), Gamma (m, m), Gamma^-1, C (m, m), r (k), gain (k), the bias
+    parameters b0, b1, b2 (k each), kv (k), damping (nv), frictionloss (nv), the EE offset
+    (3), the posture q_0 (ndof), the limited joints' low, high and margin (nj each), the
+    limited actuators' mask (k); the last entry is the size."""
+    mm = 2 * m
+    o = 0
+    P = o
+    o += mm * mm
+    N = o
+    o += m
+    G = o
+    o += m * m
+    Gi = o
+    o += m * m
+    C = o
+    o += m * m
+    r = o
+    o += k
+    gain = o
+    o += k
+    b0 = o
+    o += k
+    b1 = o
+    o += k
+    b2 = o
+    o += k
+    kv = o
+    o += k
+    damp = o
+    o += nv
+    fl = o
+    o += nv
+    off = o
+    o += 3
+    qpost = o
+    o += ndof
+    jlo = o
+    o += nj
+    jhi = o
+    o += nj
+    jmg = o
+    o += nj
+    lim = o
+    o += k
+    return (P, N, G, Gi, C, r, gain, b0, b1, b2, kv, damp, fl, off, qpost, jlo, jhi, jmg, lim,
+            o)
+
+
+def scratch_offsets(nv: int, k: int, m: int) -> tuple[int, ...]:
+    """Where the kernel's scratch arrays sit in ``sc`` (the kernel's names, in order); the
+    last entry is the size."""
+    n2, km, m2 = nv * nv, k * m, m * m
+    o0 = 0
+    o1 = o0 + n2
+    o2 = o1 + n2
+    o3 = o2 + n2
+    o4 = o3 + k * nv
+    o5 = o4 + 3 * nv
+    o6 = o5 + 3 * nv
+    o7 = o6 + 3 * nv
+    o8 = o7 + m * nv
+    o9 = o8 + m2
+    o10 = o9 + m2
+    o11 = o10 + nv * m
+    o12 = o11 + km
+    o13 = o12 + nv
+    o14 = o13 + 3
+    o15 = o14 + m
+    o16 = o15 + m
+    o17 = o16 + m
+    o18 = o17 + 3
+    o19 = o18 + 3
+    o20 = o19 + 3 * nv
+    o21 = o20 + m
+    o22 = o21 + 2 * m
+    o23 = o22 + 2 * m
+    o24 = o23 + m
+    o25 = o24 + k
+    o26 = o25 + k
+    o27 = o26 + m2
+    o28 = o27 + m2
+    o29 = o28 + m
+    o30 = o29 + k + m
+    o31 = o30 + m2
+    o32 = o31 + km
+    o33 = o32 + km
+    o34 = o33 + k * k
+    o35 = o34 + n2
+    o36 = o35 + n2
+    o37 = o36 + nv * k
+    o38 = o37 + nv * k
+    o39 = o38 + nv
+    o40 = o39 + k * k
+    o41 = o40 + nv * k
+    o42 = o41 + k * k
+    o43 = o42 + k
+    o44 = o43 + k
+    o45 = o44 + nv
+    o46 = o45 + nv
+    o47 = o46 + 3
+    o48 = o47 + nv + m
+    o49 = o48 + 3
+    return (o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11, o12, o13, o14, o15, o16, o17,
+            o18, o19, o20, o21, o22, o23, o24, o25, o26, o27, o28, o29, o30, o31, o32, o33,
+            o34, o35, o36, o37, o38, o39, o40, o41, o42, o43, o44, o45, o46, o47, o48, o49)

@@ -1,0 +1,362 @@
+"""The arm loop's step, compiled: :func:`clfadapt.sim.arm_loop.simulate_arm` for n dofs, k
+motors and m task axes in one loop of machine code (:mod:`clfadapt.sim.arm_kernel`) that
+calls MuJoCo's ``mj_step1`` and ``mj_step2`` (and ``mj_fullM``, ``mj_jac``, ``mj_jacDot``)
+through their C addresses and does everything between them itself.
+
+It takes the plainest runs (:func:`unsupported` says which): ideal sensing, no faults, no
+payload, no model error, no estimator or detector, regulation or any reference (evaluated in
+Python by the loop's own ``full(t)`` for every sample before the run), the three robust
+terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
+Any other run takes the Python loop, which stays the readable reference, and
+``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
+
+Where a sample needs a decision (a stop: runaway, a singularity, a non-finite command; a
+joint limit met for the first time: an event; a readout the kernel's factorisations refuse),
+the kernel returns right after that sample's ``mj_step1`` and :func:`_py_step` steps it with
+the Python loop's own code (so the statuses, the messages and the events are the loop's),
+then the kernel goes on from the next sample.
+
+Building and loading are the manipulator kernel's (:mod:`clfadapt.sim.compiled`, with
+:data:`SPEC`): object code in the user's cache folder, checked by size and sha256 digest,
+loaded with llvmlite alone; where none is built a run takes the Python loop and starts the
+build in the background; ``compiled="wait"`` builds it in the calling process.
+
+The rows equal the Python loop's to rounding, not bit for bit: the kernel's Cholesky, Jacobi
+and Householder steps order their sums otherwise than numpy's LAPACK
+(``tests/test_arm_compiled.py`` states the tolerance; ``docs/compiled.md`` the speed).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import mujoco
+import numpy as np
+
+from clfadapt.sim import arm_abi
+from clfadapt.sim import compiled as cache
+from clfadapt.sim.arm_abi import AF, AI, AP, DONE, PROGRESS, PY_STEP
+
+__all__ = ["SPEC", "ArmRun", "ready", "run", "unsupported", "warm_up"]
+
+SPEC = cache.KernelSpec(
+    prefix="arm-kernel",
+    sources=("arm_abi.py", "arm_kernel.py", "compiled_kernel.py", "compiled_abi.py",
+             "../taskspace/law_compiled.py"),
+    builder="clfadapt.sim.arm_kernel", lock="build-arm.lock", log="build-arm.log",
+    warm="clfadapt.sim.arm_compiled:warm_up", loaded=[], damage=[])
+"""The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
+
+PROGRESS_EVERY = 1000  # samples between two progress reports (the Python loop's)
+
+
+def unsupported(robot: Any, s: Any) -> str | None:
+    """None when :func:`run` reproduces this run, else what it does not take yet (the
+    words of ``meta["loop"]``'s note)."""
+    why = cache.available()
+    if why is not None:
+        return why
+    checks = (
+        (robot.rk4, "the RK4 integrator"),
+        (bool(robot.loops), "a closed chain (connect equalities)"),
+        (robot._others.size > 0, "actuators the law does not drive"),
+        (bool(s.faults), "motor faults (--fault)"),
+        (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
+        (float(s.payload[0]) > 0.0, "a payload (--payload)"),
+        (s.model_error > 0.0, "a controller model error (--model-error)"),
+        (any(float(v) != 0.0 for v in s.noise), "sensor noise (--noise)"),
+        (int(s.encoder[0]) != 0, "encoders (--encoder)"),
+        (bool(s.estimator), "the estimator (--estimator)"),
+    )
+    for on, what in checks:
+        if on:
+            return what
+    m = robot.model
+    for j in robot.joints:
+        if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE),
+                                      int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            return "a joint that is not a hinge or a slide"  # pragma: no cover - refused at load
+    return None
+
+
+def ready(wait: bool) -> str | None:
+    """None when the arm kernel is loaded (built now with ``wait``), else why not; a
+    background build then starts (:func:`clfadapt.sim.compiled.ready`)."""
+    return cache.ready(wait, SPEC)
+
+
+def warm_up() -> float:
+    """Build the arm kernel into the cache now (the background build's work); its seconds."""
+    import time
+
+    t0 = time.perf_counter()
+    note = cache.ready(True, SPEC)
+    if note is not None:
+        raise RuntimeError(f"the arm kernel was not built: {note}")
+    return time.perf_counter() - t0
+
+
+class ArmRun(NamedTuple):
+    """What :func:`clfadapt.sim.arm_loop.simulate_arm` set up for its loop (its names)."""
+
+    robot: Any
+    s: Any
+    pm: Any
+    pd: Any
+    cm: Any
+    cd: Any
+    ctl: Any
+    law: Any
+    C: np.ndarray  # (m, m) the hidden C
+    ref: Any  # t -> (x_d, xdot_d, xddot_d) (m,) each, or None (regulation)
+    x_start: np.ndarray  # (m,)
+    target: np.ndarray  # (m,)
+    stop_error: float
+    lim: np.ndarray  # (k,) bool: the actuators with a limit
+    share: float
+    q_post: np.ndarray  # (ndof,) the posture
+    rows: dict[str, np.ndarray]  # T, X, XM, U, F, CH, V, W, A, BE, SAT, EE, XR, QP, CO,
+    bids: np.ndarray  # BPOS, BQ, XR3: the loop's arrays
+    events: list[Any]
+    progress: Any
+
+
+def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
+    """(N, 3m): x_d (+ the start), xdot_d, xddot_d of every sample, the floats of the loop's
+    own ``ref(t)``."""
+    m = r.robot.m
+    out = np.zeros((N, 3 * m))
+    if r.ref is None:
+        out[:, :m] = r.target
+        return out
+    for i in range(N):
+        xr, vr, ar = r.ref(i * dt)
+        out[i, :m] = xr + r.x_start
+        out[i, m:2 * m] = vr
+        out[i, 2 * m:] = ar
+    return out
+
+
+def _params(r: ArmRun) -> np.ndarray:
+    """The kernel's constants (:func:`clfadapt.sim.arm_abi.prm_offsets`)."""
+    robot, law, pm = r.robot, r.law, r.pm
+    nv, k, m = pm.nv, robot.k, robot.m
+    jl = _limited_joints(robot)
+    o = arm_abi.prm_offsets(nv, k, m, len(robot.dofs), len(jl))
+    prm = np.zeros(o[-1])
+    acts = robot.actuators
+    bp = pm.actuator_biasprm[acts]
+    parts = (np.asarray(law.P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
+             np.asarray(r.C, dtype=float).ravel(), robot.force_range, robot.gain, bp[:, 0],
+             bp[:, 1], bp[:, 2], robot._kv, robot._damp, robot.fric, robot.ee_offset,
+             r.q_post, pm.jnt_range[jl, 0] if len(jl) else [],
+             pm.jnt_range[jl, 1] if len(jl) else [], pm.jnt_margin[jl] if len(jl) else [],
+             r.lim.astype(float))
+    for at, end, v in zip(o[:-1], o[1:], parts, strict=True):
+        prm[at:end] = np.asarray(v, dtype=float).ravel()
+    return prm
+
+
+def _limited_joints(robot: Any) -> np.ndarray:
+    """The mechanism's joints with a limit (ids)."""
+    m = robot.model
+    return np.array([int(j) for j in robot.joints if m.jnt_limited[j]], dtype=int)
+
+
+def run(r: ArmRun) -> tuple[int, str, str]:
+    """The loop of :func:`~clfadapt.sim.arm_loop.simulate_arm`, compiled, filling its arrays;
+    (the last sample, status, message) as the loop leaves them."""
+    robot, s, pm, pd, cm, cd = r.robot, r.s, r.pm, r.pd, r.cm, r.cd
+    nv, k, m = pm.nv, robot.k, robot.m
+    dt = float(pm.opt.timestep)
+    rows = r.rows
+    N = rows["T"].shape[0]
+    adr = np.ascontiguousarray(robot.qpos_adr, dtype=np.int64)
+    dofs = np.ascontiguousarray(robot.dofs, dtype=np.int64)
+    own = not (pm.nq == len(adr) and nv == len(dofs))
+    dd = cd if own else pd  # the data the controller reads (the plant's own: the same bits)
+    cmm = cm if own else pm
+    jl = _limited_joints(robot)
+    jlim = np.ascontiguousarray(pm.jnt_qposadr[jl] if len(jl) else np.zeros(0), dtype=np.int64)
+    jseen = np.zeros(max(len(jl), 1), dtype=np.int64)
+    ints = {n: np.ascontiguousarray(v, dtype=np.int64) for n, v in (
+        ("acts", robot.actuators), ("axes", robot.axes), ("bids", r.bids))}
+    prm = _params(r)
+    REF = _reference_rows(r, N, dt)
+    sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
+    chat = np.zeros(m * m)
+    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, *ints.values()]
+    pp = np.zeros(len(AP), dtype=np.int64)
+    names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
+             "mj_jac", "mj_jacDot")
+    for slot, name in zip((AP.step1, AP.step2, AP.fwdpos, AP.fwdvel, AP.fullM, AP.jac,
+                           AP.jacdot), names, strict=True):
+        pp[slot] = cache.c_address(name)
+    pp[AP.pm], pp[AP.pd], pp[AP.cm], pp[AP.cd] = pm._address, pd._address, cmm._address, \
+        dd._address
+
+    def addr(a: np.ndarray) -> int:
+        if not a.flags.c_contiguous:  # pragma: no cover - MjData's arrays and the loop's are
+            raise RuntimeError("a non-contiguous array")
+        keep.append(a)
+        return int(a.ctypes.data) if a.size else 0
+
+    for slot, a in ((AP.p_qpos, pd.qpos), (AP.p_qvel, pd.qvel), (AP.p_ctrl, pd.ctrl),
+                    (AP.p_qfrc, pd.qfrc_applied), (AP.p_site_xpos, pd.site_xpos),
+                    (AP.p_xpos, pd.xpos), (AP.p_xmat, pd.xmat), (AP.p_xquat, pd.xquat),
+                    (AP.p_alen, pd.actuator_length), (AP.p_avel, pd.actuator_velocity),
+                    (AP.c_qpos, dd.qpos), (AP.c_qvel, dd.qvel), (AP.c_bias, dd.qfrc_bias),
+                    (AP.c_passive, dd.qfrc_passive), (AP.c_moment, dd.actuator_moment),
+                    (AP.c_rownnz, dd.moment_rownnz), (AP.c_rowadr, dd.moment_rowadr),
+                    (AP.c_colind, dd.moment_colind), (AP.c_site_xpos, dd.site_xpos),
+                    (AP.c_xpos, dd.xpos), (AP.c_xmat, dd.xmat), (AP.adr, adr), (AP.dofs, dofs),
+                    (AP.acts, ints["acts"]), (AP.axes, ints["axes"]), (AP.bids, ints["bids"]),
+                    (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
+                    (AP.sc, sc), (AP.chat, chat)):
+        pp[slot] = addr(a)
+    for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
+                 "BPOS", "BQ"):
+        pp[getattr(AP, name)] = addr(rows[name])
+    for name in ("moment_rownnz", "moment_rowadr", "moment_colind"):
+        if getattr(dd, name).dtype != np.int32:  # pragma: no cover - MuJoCo's int
+            raise RuntimeError(f"{name} is not int32")
+    ip = np.zeros(len(AI), dtype=np.int64)
+    ip[AI.last] = N - 1
+    ip[AI.every] = PROGRESS_EVERY if r.progress is not None else 0
+    ip[AI.nv], ip[AI.k], ip[AI.m] = nv, k, m
+    ip[AI.nadr], ip[AI.ndof], ip[AI.nb], ip[AI.nj] = len(adr), len(dofs), len(r.bids), len(jl)
+    ip[AI.own] = own
+    ip[AI.site], ip[AI.body] = robot.ee_site, robot._ee_body_id()
+    ip[AI.damp] = robot.implicit_damping
+    ip[AI.kv] = robot.implicit and bool(np.any(robot._kv != 0.0))
+    ip[AI.robust] = {"none": 0, "worst-case": 1, "paper": 2}[r.law.robust.value]
+    ip[AI.fric] = bool(s.friction_cover and np.any(robot.fric > 0))
+    ip[AI.null] = s.posture > 0.0 and k > m
+    ip[AI.lim] = bool(np.any(r.lim))
+    ip[AI.has_cb] = r.law.chat_bound is not None
+    fp = np.zeros(len(AF))
+    fp[AF.dt], fp[AF.stop_error], fp[AF.share] = dt, r.stop_error, r.share
+    from clfadapt.robots.mjcf import ARM_COND_MAX
+
+    fp[AF.cond_stop] = 10.0 * ARM_COND_MAX
+    fp[AF.omega_post] = s.posture
+    fp[AF.cb] = r.law.chat_bound if r.law.chat_bound is not None else 0.0
+    kernel = cache._load(SPEC)
+    args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
+    limit_seen: set[int] = set()
+    written = 0
+    status, message = "completed", ""
+    while True:
+        code = kernel(*args)
+        i = int(ip[AI.i])
+        if code == DONE:
+            written = i + 1
+            break
+        if code == PROGRESS:
+            r.progress((i - 1) * dt)
+            continue
+        if code != PY_STEP:  # pragma: no cover
+            raise RuntimeError(f"compiled arm step: unknown code {code}")
+        c_hat = chat.reshape(m, m).copy()
+        stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen)
+        chat[:] = c_hat.ravel()
+        written = i + 1 if wrote else i
+        for j, jid in enumerate(jl):
+            jseen[j] = int(jid) in limit_seen
+        if stop is not None:
+            status, message = stop
+            break
+        if i == N - 1:
+            break
+        ip[AI.i] = i + 1
+        if r.progress is not None and i % PROGRESS_EVERY == 0:
+            r.progress(i * dt)
+    del keep
+    n = written
+    ax = list(robot.axes)
+    rows["XR"][:n] = REF[:n, :m]
+    rows["F"][:n] = robot.force_range * rows["U"][:n]
+    rows["XR3"][:n] = rows["EE"][:n]
+    rows["XR3"][:n, ax] = rows["XR"][:n]
+    return i, status, message
+
+
+def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
+             limit_seen: set[int]) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
+    """Sample i of the Python loop (after its mj_step1; the supported runs' branches only:
+    exact sensing, healthy motors): (the stop (status, message) or None, whether its row was
+    written, Chat after it)."""
+    from clfadapt.errors import SingularConfigurationError
+    from clfadapt.robots.mjcf import ARM_COND_MAX
+    from clfadapt.sim.arm_loop import _null_space
+
+    robot, s, pm, pd, cd, ctl, law = r.robot, r.s, r.pm, r.pd, r.cd, r.ctl, r.law
+    m, k = robot.m, robot.k
+    adr, dofs = robot.qpos_adr, robot.dofs
+    rows = r.rows
+    t = i * dt
+    q = pd.qpos[adr].copy()
+    qd = pd.qvel[dofs].copy()
+    cd.qpos[adr] = q
+    cd.qvel[dofs] = qd
+    try:
+        st = ctl.state(cd)
+    except SingularConfigurationError as exc:
+        return ("diverged", f"stopped at t = {t:.4f} s: {exc}"), False, c_hat
+    x_true = robot.ee_point(pd)
+    xr, vr, ar = ref_row[:m], ref_row[m:2 * m], ref_row[2 * m:]
+    X1, X2 = st.x - xr, st.xd - vr
+    fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
+    out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+    u = out.tau
+    eff = np.ones(k)
+    if s.posture > 0.0 and k > m:
+        u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff)
+    sat = out.saturated
+    lim = r.lim
+    if np.any(lim):
+        ratio = float(np.max(np.abs(u[lim]))) / r.share
+        if ratio > 1.0:
+            u = u / ratio
+            sat = True
+    cw = law.W(out.V, c_hat, r.C)
+    if not np.all(np.isfinite(u)):
+        return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat
+    pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u)
+    jac3 = np.zeros((3, pm.nv))
+    jr = np.zeros((3, pm.nv))
+    mujoco.mj_jac(pm, pd, jac3, jr, x_true, robot._ee_body_id())
+    ax = list(robot.axes)
+    xdot_true = (jac3 @ pd.qvel)[ax]
+    fh = np.zeros(3)
+    fh[ax] = -r.C @ xdot_true
+    pd.qfrc_applied[:] = jac3.T @ fh
+    rows["T"][i], rows["X"][i, :m], rows["X"][i, m:] = t, x_true[ax] - xr, xdot_true - vr
+    rows["XM"][i, :m], rows["XM"][i, m:] = X1, X2
+    rows["U"][i], rows["F"][i], rows["CH"][i] = u, robot.force_range * u, c_hat
+    rows["V"][i], rows["W"][i], rows["A"][i] = out.V, cw, out.a
+    rows["BE"][i], rows["SAT"][i] = out.beta, sat
+    rows["EE"][i], rows["XR"][i], rows["QP"][i] = x_true, xr, pd.qpos[adr]
+    rows["CO"][i] = st.cond
+    rows["BPOS"][i], rows["BQ"][i] = pd.xpos[r.bids], pd.xquat[r.bids]
+    rows["XR3"][i] = x_true
+    rows["XR3"][i, ax] = xr
+    stop = None
+    if not np.all(np.isfinite(u)) or not np.all(np.isfinite(X1)):
+        stop = "diverged", f"NaN in the state or command at t = {t:.4f} s"
+    elif float(np.linalg.norm(X1)) > r.stop_error:
+        stop = ("diverged", f"runaway: |x - x_d| = {np.linalg.norm(X1):.4g} > "
+                f"{r.stop_error:.4g} at t = {t:.4f} s")
+    elif st.cond > 10.0 * ARM_COND_MAX:
+        stop = ("diverged", f"near a singularity: cond(J) = {st.cond:.3g} at t = {t:.4f} s")
+    if stop is not None:
+        return stop, True, c_hat
+    for j in robot.joint_limit_hits(pd):
+        if j not in limit_seen:
+            limit_seen.add(j)
+            r.events.append((t, "joint-limit", f"joint {robot.joint_name(j)} reached its "
+                             f"limit"))
+    if i == rows["T"].shape[0] - 1:
+        return None, True, c_hat
+    mujoco.mj_step2(pm, pd)
+    return None, True, c_hat + dt * out.c_hat_dot

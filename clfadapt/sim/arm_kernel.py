@@ -1,0 +1,734 @@
+"""Builds the compiled arm loop of :mod:`clfadapt.sim.arm_compiled` with numba (imported only
+to build it: a run loads the object code with llvmlite alone, as the manipulator's kernel).
+
+``arm_kernel(pp, ip, fp) -> code``: :func:`clfadapt.sim.arm_loop.simulate_arm`'s step for n
+dofs, k motors and m task axes, in machine code between MuJoCo's ``mj_step1`` and
+``mj_step2`` (called through their C addresses, with ``mj_fullM``, ``mj_jac``, ``mj_jacDot``
+and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVelocity``)::
+
+    mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
+    Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> the law
+    (TaskSpaceLawND, feedforward form) -> the null-space posture -> the actuators' limit
+    -> W -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2 -> Chat += dt Chat'
+
+Where a sample needs a decision the kernel leaves to the readable loop (a stop, a joint
+limit met, a singular readout, a non-finite value), it returns ``PY_STEP`` right after
+``mj_step1`` of that sample and Python steps it (:func:`clfadapt.sim.arm_compiled.run`).
+
+The linear algebra is written out here (no numba runtime, no LAPACK): Cholesky factors for
+the inverses and solves of the SPD matrices (M_q, Jx Minv Jx^T, Lambda, J^T J), Householder
+reflections for the basis of null(J_u^T), one-sided Jacobi for the singular values (cond and
+the posture's least squares) and a power iteration for the posture's cut-off scale. numpy's
+LAPACK orders its sums otherwise, so the rows agree with the Python loop to rounding, not bit
+for bit (``tests/test_arm_compiled.py`` states the tolerance). All matrices are row-major.
+"""
+
+from __future__ import annotations
+
+import math
+import types as pytypes
+from typing import Any
+
+from llvmlite import ir
+from numba import cfunc, njit, types
+from numba.extending import intrinsic
+
+from clfadapt.sim import arm_abi as c
+from clfadapt.sim.compiled_kernel import _JIT, _call2, _f64p, _i64p, _pointer, _py_hypot
+
+__all__ = ["build"]
+
+_i8p = _pointer(types.int8, ir.IntType(8))
+_i32p = _pointer(types.int32, ir.IntType(32))
+
+
+@intrinsic
+def _call3(typingctx: Any, fn: Any, a: Any, b: Any, cc: Any) -> Any:
+    """Call the C function ``void f(void*, void*, void*)`` at address ``fn``."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64 = ir.IntType(64)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64] * 3).as_pointer())
+        builder.call(f, list(args[1:]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _call_jac(typingctx: Any, fn: Any, m: Any, d: Any, jp: Any, jr: Any, pt: Any,
+              body: Any) -> Any:
+    """Call ``void mj_jac(const mjModel*, const mjData*, mjtNum*, mjtNum*, const mjtNum*,
+    int)`` (and mj_jacDot, the same signature) at address ``fn``."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp, types.intp,
+                     types.int32)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(),
+                                                      [i64] * 5 + [i32]).as_pointer())
+        builder.call(f, list(args[1:]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+def _jit(f: Any) -> Any:
+    return njit(**_JIT)(f)
+
+
+_prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offsets"))
+_scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
+
+
+@njit(**_JIT)
+def _at(base: Any, off: int) -> Any:
+    return _f64p(base + 8 * off)
+
+
+@njit(**_JIT)
+def _chol(A: Any, L: Any, n: int) -> bool:
+    """L (n, n) lower with L L^T = A; False where A is not positive definite."""
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i * n + j]
+            for q in range(j):
+                s -= L[i * n + q] * L[j * n + q]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i * n + i] = math.sqrt(s)
+            else:
+                L[i * n + j] = s / L[j * n + j]
+        for j in range(i + 1, n):
+            L[i * n + j] = 0.0
+    return True
+
+
+@njit(**_JIT)
+def _chol_solve(L: Any, n: int, b: Any, x: Any) -> None:
+    """x = A^-1 b from A's factor (x may be b)."""
+    for i in range(n):
+        s = b[i]
+        for q in range(i):
+            s -= L[i * n + q] * x[q]
+        x[i] = s / L[i * n + i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for q in range(i + 1, n):
+            s -= L[q * n + i] * x[q]
+        x[i] = s / L[i * n + i]
+
+
+@njit(**_JIT)
+def _chol_inv(L: Any, n: int, out: Any, col: Any) -> None:
+    """out = A^-1 (n, n) from A's factor; col: scratch (n,)."""
+    for j in range(n):
+        for i in range(n):
+            col[i] = 1.0 if i == j else 0.0
+        _chol_solve(L, n, col, col)
+        for i in range(n):
+            out[i * n + j] = col[i]
+
+
+@njit(**_JIT)
+def _jacobi(A: Any, rows: int, cols: int, Vm: Any, want_v: bool) -> None:
+    """One-sided Jacobi: A (rows, cols) <- U S, its columns orthogonal (their norms are the
+    singular values); with ``want_v`` Vm (cols, cols) <- V, A_in = U S V^T."""
+    if want_v:
+        for i in range(cols):
+            for j in range(cols):
+                Vm[i * cols + j] = 1.0 if i == j else 0.0
+    for _ in range(80):
+        rot = False
+        for p in range(cols - 1):
+            for q in range(p + 1, cols):
+                al = 0.0
+                be = 0.0
+                ga = 0.0
+                for r in range(rows):
+                    x = A[r * cols + p]
+                    y = A[r * cols + q]
+                    al += x * x
+                    be += y * y
+                    ga += x * y
+                if ga == 0.0 or abs(ga) <= 1e-15 * math.sqrt(al * be):
+                    continue
+                rot = True
+                zeta = (be - al) / (2.0 * ga)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                for r in range(rows):
+                    x = A[r * cols + p]
+                    y = A[r * cols + q]
+                    A[r * cols + p] = cs * x - sn * y
+                    A[r * cols + q] = sn * x + cs * y
+                if want_v:
+                    for r in range(cols):
+                        x = Vm[r * cols + p]
+                        y = Vm[r * cols + q]
+                        Vm[r * cols + p] = cs * x - sn * y
+                        Vm[r * cols + q] = sn * x + cs * y
+        if not rot:
+            return
+
+
+@njit(**_JIT)
+def _col_norm(A: Any, rows: int, cols: int, j: int) -> float:
+    s = 0.0
+    for r in range(rows):
+        s += A[r * cols + j] * A[r * cols + j]
+    return math.sqrt(s)
+
+
+@njit(**_JIT)
+def _cond(J: Any, k: int, m: int, W: Any) -> float:
+    """cond(J) (k, m): its largest over its smallest singular value (inf where that is 0)."""
+    for i in range(k * m):
+        W[i] = J[i]
+    _jacobi(W, k, m, W, False)
+    smax = 0.0
+    smin = math.inf
+    for j in range(m):
+        s = _col_norm(W, k, m, j)
+        smax = max(smax, s)
+        smin = min(smin, s)
+    if not smin > 0.0:
+        return math.inf
+    return smax / smin
+
+
+@njit(**_JIT)
+def _null_basis(J: Any, k: int, m: int, H: Any, Hv: Any, Z: Any) -> None:
+    """Z (k, k - m): an orthonormal basis of null(J^T), the last columns of the complete Q of
+    J = Q R (Householder; J of rank m). H (k, m), Hv (k, m): scratch."""
+    r = k - m
+    for i in range(k * m):
+        H[i] = J[i]
+    for j in range(m):
+        nrm = 0.0
+        for i in range(j, k):
+            nrm += H[i * m + j] * H[i * m + j]
+        nrm = math.sqrt(nrm)
+        alpha = -nrm if H[j * m + j] >= 0.0 else nrm
+        vv = 0.0
+        for i in range(k):
+            v = 0.0 if i < j else H[i * m + j]
+            if i == j:
+                v -= alpha
+            Hv[i * m + j] = v
+            vv += v * v
+        if vv == 0.0:
+            continue
+        for col in range(j, m):
+            d = 0.0
+            for i in range(j, k):
+                d += Hv[i * m + j] * H[i * m + col]
+            f = 2.0 * d / vv
+            for i in range(j, k):
+                H[i * m + col] -= f * Hv[i * m + j]
+    for i in range(k):
+        for col in range(r):
+            Z[i * r + col] = 1.0 if i == m + col else 0.0
+    for j in range(m - 1, -1, -1):
+        vv = 0.0
+        for i in range(j, k):
+            vv += Hv[i * m + j] * Hv[i * m + j]
+        if vv == 0.0:
+            continue
+        for col in range(r):
+            d = 0.0
+            for i in range(j, k):
+                d += Hv[i * m + j] * Z[i * r + col]
+            f = 2.0 * d / vv
+            for i in range(j, k):
+                Z[i * r + col] -= f * Hv[i * m + j]
+
+
+@njit(**_JIT)
+def _norm2(MB: Any, rows: int, cols: int, G: Any, v: Any, w: Any) -> float:
+    """||MB||_2 (rows, cols) by a power iteration on MB^T MB (G (cols, cols), v, w (cols,)
+    scratch): the scale of the posture's cut-off, to 1e-9 (a threshold, no more)."""
+    for i in range(cols):
+        for j in range(cols):
+            s = 0.0
+            for r in range(rows):
+                s += MB[r * cols + i] * MB[r * cols + j]
+            G[i * cols + j] = s
+    for i in range(cols):
+        v[i] = 1.0
+    lam = 0.0
+    for _ in range(200):
+        s = 0.0
+        for i in range(cols):
+            t = 0.0
+            for j in range(cols):
+                t += G[i * cols + j] * v[j]
+            w[i] = t
+            s += t * t
+        nrm = math.sqrt(s)
+        if not nrm > 0.0:
+            return 0.0
+        for i in range(cols):
+            v[i] = w[i] / nrm
+        if abs(nrm - lam) <= 1e-12 * nrm:
+            lam = nrm
+            break
+        lam = nrm
+    return math.sqrt(lam)
+
+
+P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
+
+
+@cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
+def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
+    """Steps from sample ``ip[I.i]`` (its mj_step1 not yet done) until the last sample, a
+    progress report or a sample for Python (``PY_STEP``, after its mj_step1); returns the
+    code, the sample in ``ip[I.i]``."""
+    pp = _i64p(pp_addr)
+    ip = _i64p(ip_addr)
+    fp = _f64p(fp_addr)
+    fn1, fn2, fpos, fvel = pp[P.step1], pp[P.step2], pp[P.fwdpos], pp[P.fwdvel]
+    ffull, fjac, fjacd = pp[P.fullM], pp[P.jac], pp[P.jacdot]
+    pm, pd, cm, cd = pp[P.pm], pp[P.pd], pp[P.cm], pp[P.cd]
+    p_qpos, p_qvel, p_ctrl, p_qfrc = (_f64p(pp[P.p_qpos]), _f64p(pp[P.p_qvel]),
+                                      _f64p(pp[P.p_ctrl]), _f64p(pp[P.p_qfrc]))
+    p_site, p_xpos, p_xmat, p_xquat = (_f64p(pp[P.p_site_xpos]), _f64p(pp[P.p_xpos]),
+                                       _f64p(pp[P.p_xmat]), _f64p(pp[P.p_xquat]))
+    p_alen, p_avel = _f64p(pp[P.p_alen]), _f64p(pp[P.p_avel])
+    c_qpos, c_qvel, c_bias, c_pass = (_f64p(pp[P.c_qpos]), _f64p(pp[P.c_qvel]),
+                                      _f64p(pp[P.c_bias]), _f64p(pp[P.c_passive]))
+    c_mom = _f64p(pp[P.c_moment])
+    c_nnz, c_radr, c_col = _i32p(pp[P.c_rownnz]), _i32p(pp[P.c_rowadr]), _i32p(pp[P.c_colind])
+    c_site, c_xpos, c_xmat = _f64p(pp[P.c_site_xpos]), _f64p(pp[P.c_xpos]), _f64p(pp[P.c_xmat])
+    adr, dofs, acts, axes = _i64p(pp[P.adr]), _i64p(pp[P.dofs]), _i64p(pp[P.acts]), _i64p(pp[P.axes])
+    bids, jlim, jseen = _i64p(pp[P.bids]), _i64p(pp[P.jlim]), _i64p(pp[P.jseen])
+    prm, ref, chat = _f64p(pp[P.prm]), _f64p(pp[P.ref]), _f64p(pp[P.chat])
+    T, X, XM, U, CH = (_f64p(pp[P.T]), _f64p(pp[P.X]), _f64p(pp[P.XM]), _f64p(pp[P.U]),
+                       _f64p(pp[P.CH]))
+    Vr, Wr, Ar, BEr, SAT = (_f64p(pp[P.V]), _f64p(pp[P.W]), _f64p(pp[P.A]), _f64p(pp[P.BE]),
+                            _i8p(pp[P.SAT]))
+    EE, QP, CO, BPOS, BQ = (_f64p(pp[P.EE]), _f64p(pp[P.QP]), _f64p(pp[P.CO]),
+                            _f64p(pp[P.BPOS]), _f64p(pp[P.BQ]))
+    i, last, every = ip[I.i], ip[I.last], ip[I.every]
+    nv, k, m, nadr, ndof, nb, nj = ip[I.nv], ip[I.k], ip[I.m], ip[I.nadr], ip[I.ndof], ip[I.nb], ip[I.nj]
+    own, site, body = ip[I.own] != 0, ip[I.site], ip[I.body]
+    damp_on, kv_on, robust, fric_on = ip[I.damp] != 0, ip[I.kv] != 0, ip[I.robust], ip[I.fric] != 0
+    null_on, lim_on, has_cb = ip[I.null] != 0, ip[I.lim] != 0, ip[I.has_cb] != 0
+    dt, stop_error, cond_stop, share = fp[F.dt], fp[F.stop_error], fp[F.cond_stop], fp[F.share]
+    om, cb = fp[F.omega_post], fp[F.cb]
+    (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
+     o_jlo, o_jhi, o_jmg, o_lim, _) = _prm_offsets(nv, k, m, ndof, nj)
+    (sMq, sL, sMinv, sB, sJ3, sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
+     sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, sNn,
+     sAn, sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
+        _scratch_offsets(nv, k, m)
+    base = pp[P.sc]
+    Mq, Lc, Minv, B = _at(base, sMq), _at(base, sL), _at(base, sMinv), _at(base, sB)
+    J3, Jr, J3d, JM = _at(base, sJ3), _at(base, sJr), _at(base, sJ3d), _at(base, sJM)
+    A3, Lam, Jbar, J = _at(base, sA3), _at(base, sLam), _at(base, sJbar), _at(base, sJ)
+    bq, jdq, bias, x, xd = _at(base, sbq), _at(base, sjdq), _at(base, sbias), _at(base, sx), _at(base, sxd)
+    p3, pt, PJ = _at(base, sp3), _at(base, spt), _at(base, sPJ)
+    w, vx, Xv, u, lgv, tau = (_at(base, sw), _at(base, svx), _at(base, sX), _at(base, su),
+                              _at(base, slgv), _at(base, stau))
+    cdot, G, Fv, y, Ws = _at(base, scd), _at(base, sG), _at(base, sFv), _at(base, sy), _at(base, sW)
+    H, Hv, Z, Nn, An = _at(base, sH), _at(base, sHv), _at(base, sZ), _at(base, sNn), _at(base, sAn)
+    ABD, lhs, rhs, Vm, MB = (_at(base, sABD), _at(base, slhs), _at(base, srhs), _at(base, sVm),
+                             _at(base, sMB))
+    gram, pv, pw, e, ap = _at(base, sgram), _at(base, spv), _at(base, spw), _at(base, se), _at(base, sap)
+    fh, col, xt = _at(base, sfh), _at(base, scol), _at(base, sxt)
+    r_null = k - m
+    mm = 2 * m
+    while True:
+        _call2(fn1, pm, pd)
+        # joint limits: a limit met for the first time is Python's (its event)
+        for j in range(nj):
+            if jseen[j] == 0:
+                q = p_qpos[jlim[j]]
+                mg = prm[o_jmg + j]
+                if q - prm[o_jlo + j] < mg + 1e-9 or prm[o_jhi + j] - q < mg + 1e-9:
+                    ip[I.i] = i
+                    return c.PY_STEP
+        if own:  # the sensors (ideal): the joints into the controller's data
+            for j in range(nadr):
+                c_qpos[adr[j]] = p_qpos[adr[j]]
+            for j in range(ndof):
+                c_qvel[dofs[j]] = p_qvel[dofs[j]]
+            _call2(fpos, cm, cd)
+            _call2(fvel, cm, cd)
+        # --- the readout (MjcfRobot.state) ---
+        _call3(ffull, cm, cd, base + 8 * sMq)
+        for a in range(k):  # B (k, nv), dense, of the driven actuators
+            for q in range(nv):
+                B[a * nv + q] = 0.0
+            row = acts[a]
+            ra = c_radr[row]
+            for q in range(c_nnz[row]):
+                B[a * nv + c_col[ra + q]] = c_mom[ra + q]
+        if damp_on:
+            for q in range(nv):
+                Mq[q * nv + q] += dt * prm[o_damp + q]
+        if kv_on:  # Mq -= dt (B^T kv) B
+            for q in range(nv):
+                for s2 in range(nv):
+                    acc = 0.0
+                    for a in range(k):
+                        acc += B[a * nv + q] * prm[o_kv + a] * B[a * nv + s2]
+                    Mq[q * nv + s2] -= dt * acc
+        if site >= 0:
+            for d3 in range(3):
+                p3[d3] = c_site[3 * site + d3]
+        else:
+            for d3 in range(3):
+                p3[d3] = c_xpos[3 * body + d3] + (
+                    c_xmat[9 * body + 3 * d3] * prm[o_off]
+                    + c_xmat[9 * body + 3 * d3 + 1] * prm[o_off + 1]
+                    + c_xmat[9 * body + 3 * d3 + 2] * prm[o_off + 2])
+        _call_jac(fjac, cm, cd, base + 8 * sJ3, base + 8 * sJr, base + 8 * sp3, body)
+        _call_jac(fjacd, cm, cd, base + 8 * sJ3d, base + 8 * sJr, base + 8 * sp3, body)
+        for d3 in range(3):
+            acc = 0.0
+            for q in range(nv):
+                acc += J3d[d3 * nv + q] * c_qvel[q]
+            jdq[d3] = acc
+        for q in range(nv):
+            bq[q] = c_bias[q] - c_pass[q]
+        ok = _chol(Mq, Lc, nv)
+        if ok:
+            _chol_inv(Lc, nv, Minv, col)
+            for a in range(m):  # JM = Jx Minv (m, nv)
+                ra = axes[a] * nv
+                for q in range(nv):
+                    acc = 0.0
+                    for s2 in range(nv):
+                        acc += J3[ra + s2] * Minv[s2 * nv + q]
+                    JM[a * nv + q] = acc
+            for a in range(m):  # A3 = JM Jx^T
+                for b in range(m):
+                    acc = 0.0
+                    rb = axes[b] * nv
+                    for q in range(nv):
+                        acc += JM[a * nv + q] * J3[rb + q]
+                    A3[a * m + b] = acc
+            ok = _chol(A3, Ws, m)
+        if not ok:  # a singular readout: Python raises it (or steps on)
+            ip[I.i] = i
+            return c.PY_STEP
+        _chol_inv(Ws, m, G, col)
+        for a in range(m):
+            for b in range(m):
+                Lam[a * m + b] = 0.5 * (G[a * m + b] + G[b * m + a])
+        for q in range(nv):  # Jbar = JM^T Lam (nv, m)
+            for b in range(m):
+                acc = 0.0
+                for a in range(m):
+                    acc += JM[a * nv + q] * Lam[a * m + b]
+                Jbar[q * m + b] = acc
+        for a in range(k):  # B normalised (diag(r) B) and J = B Jbar (k, m)
+            ra = prm[o_r + a]
+            for q in range(nv):
+                B[a * nv + q] *= ra
+        for a in range(k):
+            for b in range(m):
+                acc = 0.0
+                for q in range(nv):
+                    acc += B[a * nv + q] * Jbar[q * m + b]
+                J[a * m + b] = acc
+        for b in range(m):  # bias = Jbar^T bq - Lam jdq
+            acc = 0.0
+            for q in range(nv):
+                acc += Jbar[q * m + b] * bq[q]
+            acc2 = 0.0
+            for a in range(m):
+                acc2 += Lam[b * m + a] * jdq[axes[a]]
+            bias[b] = acc - acc2
+        cond = _cond(J, k, m, H)
+        if not cond < cond_stop * (1.0 - 1e-9):
+            ip[I.i] = i
+            return c.PY_STEP
+        for a in range(m):
+            ra = axes[a] * nv
+            acc = 0.0
+            for q in range(nv):
+                acc += J3[ra + q] * c_qvel[q]
+            xd[a] = acc
+            x[a] = p3[axes[a]]
+        # --- the error and the law (TaskSpaceLawND, feedforward form, healthy motors) ---
+        rr = 3 * m * i
+        ss = 0.0
+        for a in range(m):
+            Xv[a] = x[a] - ref[rr + a]
+            Xv[m + a] = xd[a] - ref[rr + m + a]
+            ss += Xv[a] * Xv[a]
+        if not (math.isfinite(ss) and math.sqrt(ss) < stop_error * (1.0 - 1e-12)):
+            ip[I.i] = i
+            return c.PY_STEP
+        V = 0.0
+        for a in range(mm):
+            acc = 0.0
+            for b in range(mm):
+                acc += prm[oP + a * mm + b] * Xv[b]
+            vx[a] = 2.0 * acc
+        for a in range(mm):
+            V += vx[a] * Xv[a]
+        V = 0.5 * V
+        _chol(Lam, Ws, m)
+        _chol_solve(Ws, m, _at(base, svx + m), w)
+        for a in range(m):
+            u[a] = Xv[m + a] + ref[rr + m + a]
+        beta = 0.0
+        for a in range(k):
+            acc = 0.0
+            for b in range(m):
+                acc += J[a * m + b] * w[b]
+            lgv[a] = acc
+            beta += acc * acc
+        rob = 0.0
+        if robust == 1:
+            for a in range(m):
+                rob += prm[oN + a] * abs(w[a] * u[a])
+        elif robust == 2:
+            for a in range(m):
+                rob += prm[oN + a] * (w[a] * u[a])
+        if fric_on:
+            fr = 0.0
+            for q in range(nv):
+                acc = 0.0
+                for b in range(m):
+                    acc += Jbar[q * m + b] * w[b]
+                fr += prm[o_fl + q] * abs(acc)
+            rob += fr
+        for a in range(m):  # G = J^T J
+            for b in range(m):
+                acc = 0.0
+                for q in range(k):
+                    acc += J[q * m + a] * J[q * m + b]
+                G[a * m + b] = acc
+        for a in range(m):  # F = M xdd_d + bias + Chat u
+            acc = 0.0
+            for b in range(m):
+                acc += Lam[a * m + b] * ref[rr + 2 * m + b]
+            acc2 = 0.0
+            for b in range(m):
+                acc2 += chat[a * m + b] * u[b]
+            Fv[a] = acc + bias[a] + acc2
+        aa = 0.0
+        for a in range(m):
+            aa += vx[a] * Xv[m + a]
+        aa += rob
+        if _chol(G, Ws, m):
+            _chol_solve(Ws, m, Fv, y)
+        else:  # J^T J singular: the readable loop's except branch
+            ip[I.i] = i
+            return c.PY_STEP
+        if beta <= 0.0:
+            pgain = 0.0
+        else:
+            hr = _py_hypot(aa, beta)
+            pgain = (aa + hr) / beta if aa >= 0.0 else beta / (hr - aa)
+        for a in range(k):
+            acc = 0.0
+            for b in range(m):
+                acc += J[a * m + b] * y[b]
+            tau[a] = -pgain * lgv[a] + acc
+        for a in range(m):  # Chat' = -Gamma w u^T
+            acc = 0.0
+            for b in range(m):
+                acc += prm[oG + a * m + b] * w[b]
+            for b in range(m):
+                cdot[a * m + b] = -(acc * u[b])
+        if has_cb:
+            nrm = 0.0
+            for a in range(m * m):
+                nrm += chat[a] * chat[a]
+            nrm = math.sqrt(nrm)
+            if nrm >= cb:
+                radial = 0.0
+                for a in range(m * m):
+                    radial += chat[a] * cdot[a]
+                if radial > 0.0:
+                    f = radial / (nrm * nrm)
+                    for a in range(m * m):
+                        cdot[a] = cdot[a] - f * chat[a]
+        # --- the null-space posture (arm_loop._null_space, healthy motors) ---
+        if null_on:
+            _null_basis(J, k, m, H, Hv, Z)
+            for q in range(nv):  # Nn = I - Jbar Jx
+                for s2 in range(nv):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Jbar[q * m + b] * J3[axes[b] * nv + s2]
+                    Nn[q * nv + s2] = (1.0 if q == s2 else 0.0) - acc
+            for q in range(nv):  # An = Nn Minv
+                for s2 in range(nv):
+                    acc = 0.0
+                    for l2 in range(nv):
+                        acc += Nn[q * nv + l2] * Minv[l2 * nv + s2]
+                    An[q * nv + s2] = acc
+            for q in range(nv):  # ABD = An B^T, MB = Minv B^T (nv, k)
+                for a in range(k):
+                    acc = 0.0
+                    acc2 = 0.0
+                    for l2 in range(nv):
+                        acc += An[q * nv + l2] * B[a * nv + l2]
+                        acc2 += Minv[q * nv + l2] * B[a * nv + l2]
+                    ABD[q * k + a] = acc
+                    MB[q * k + a] = acc2
+            for q in range(nv):  # lhs = ABD Z (nv, k - m)
+                for b in range(r_null):
+                    acc = 0.0
+                    for a in range(k):
+                        acc += ABD[q * k + a] * Z[a * r_null + b]
+                    lhs[q * r_null + b] = acc
+            for q in range(nv):
+                e[q] = 0.0
+            for j in range(ndof):
+                e[dofs[j]] = prm[o_qpost + j] - c_qpos[adr[j]]
+            for q in range(nv):
+                ap[q] = om * om * e[q] - 2.0 * om * c_qvel[q]
+            for q in range(nv):  # rhs = Nn a_post + An bq - ABD u
+                a1 = 0.0
+                for s2 in range(nv):
+                    a1 += Nn[q * nv + s2] * ap[s2]
+                a2 = 0.0
+                for s2 in range(nv):
+                    a2 += An[q * nv + s2] * bq[s2]
+                a3 = 0.0
+                for a in range(k):
+                    a3 += ABD[q * k + a] * tau[a]
+                rhs[q] = a1 + a2 - a3
+            _jacobi(lhs, nv, r_null, Vm, True)
+            refn = _norm2(MB, nv, k, gram, pv, pw)
+            for b in range(r_null):
+                y[b] = 0.0
+            anykeep = False
+            for j in range(r_null):
+                sj = _col_norm(lhs, nv, r_null, j)
+                if sj > 1e-9 * refn:
+                    anykeep = True
+                    d = 0.0
+                    for q in range(nv):
+                        d += lhs[q * r_null + j] * rhs[q]
+                    d = d / (sj * sj)
+                    for b in range(r_null):
+                        y[b] += Vm[b * r_null + j] * d
+            if anykeep:
+                for a in range(k):
+                    acc = 0.0
+                    for b in range(r_null):
+                        acc += Z[a * r_null + b] * y[b]
+                    tau[a] = tau[a] + acc
+        sat = False
+        if lim_on:
+            mx = 0.0
+            for a in range(k):
+                if prm[o_lim + a] != 0.0:
+                    mx = max(mx, abs(tau[a]))
+            ratio = mx / share
+            if ratio > 1.0:
+                for a in range(k):
+                    tau[a] = tau[a] / ratio
+                sat = True
+        fin = True
+        for a in range(k):
+            if not math.isfinite(tau[a]):
+                fin = False
+        if not fin:
+            ip[I.i] = i
+            return c.PY_STEP
+        E2 = 0.0  # W = V + 1/2 tr(E^T Gamma^-1 E), E = Chat - C
+        for a in range(m):
+            for b in range(m):
+                acc = 0.0
+                for q in range(m):
+                    acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
+                E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
+        Wv = V + 0.5 * E2
+        # --- actuation: ctrl = (r u - f_bias) / gain ---
+        for a in range(k):
+            ac = acts[a]
+            fb = prm[o_b0 + a] + prm[o_b1 + a] * p_alen[ac] + prm[o_b2 + a] * p_avel[ac]
+            p_ctrl[ac] = (prm[o_r + a] * tau[a] - fb) / prm[o_gain + a]
+        # the true end effector and the hidden force -C xdot on it
+        if own:
+            if site >= 0:
+                for d3 in range(3):
+                    pt[d3] = p_site[3 * site + d3]
+            else:
+                for d3 in range(3):
+                    pt[d3] = p_xpos[3 * body + d3] + (
+                        p_xmat[9 * body + 3 * d3] * prm[o_off]
+                        + p_xmat[9 * body + 3 * d3 + 1] * prm[o_off + 1]
+                        + p_xmat[9 * body + 3 * d3 + 2] * prm[o_off + 2])
+            _call_jac(fjac, pm, pd, base + 8 * sPJ, base + 8 * sJr, base + 8 * spt, body)
+            JP = PJ
+        else:
+            for d3 in range(3):
+                pt[d3] = p3[d3]
+            JP = J3
+        for d3 in range(3):
+            acc = 0.0
+            for q in range(nv):
+                acc += JP[d3 * nv + q] * p_qvel[q]
+            xt[d3] = acc
+        for d3 in range(3):
+            fh[d3] = 0.0
+        for a in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += prm[oC + a * m + b] * xt[axes[b]]
+            fh[axes[a]] = -acc
+        for q in range(nv):
+            p_qfrc[q] = JP[q] * fh[0] + JP[nv + q] * fh[1] + JP[2 * nv + q] * fh[2]
+        # --- the sample's row ---
+        T[i] = i * dt
+        for a in range(m):
+            X[i * mm + a] = pt[axes[a]] - ref[rr + a]
+            X[i * mm + m + a] = xt[axes[a]] - ref[rr + m + a]
+            XM[i * mm + a] = Xv[a]
+            XM[i * mm + m + a] = Xv[m + a]
+        for a in range(k):
+            U[i * k + a] = tau[a]
+        for a in range(m * m):
+            CH[i * m * m + a] = chat[a]
+        Vr[i] = V
+        Wr[i] = Wv
+        Ar[i] = aa
+        BEr[i] = beta
+        SAT[i] = 1 if sat else 0
+        for d3 in range(3):
+            EE[3 * i + d3] = pt[d3]
+        for j in range(nadr):
+            QP[i * nadr + j] = p_qpos[adr[j]]
+        CO[i] = cond
+        for j in range(nb):
+            bb = bids[j]
+            for d3 in range(3):
+                BPOS[(i * nb + j) * 3 + d3] = p_xpos[3 * bb + d3]
+            for d3 in range(4):
+                BQ[(i * nb + j) * 4 + d3] = p_xquat[4 * bb + d3]
+        if i == last:
+            ip[I.i] = i
+            return c.DONE
+        _call2(fn2, pm, pd)
+        for a in range(m * m):
+            chat[a] = chat[a] + dt * cdot[a]
+        i += 1
+        if every > 0 and (i - 1) % every == 0:
+            ip[I.i] = i
+            return c.PROGRESS
+
+
+def build() -> tuple[bytes, str, list[str]]:
+    """(the kernel's object code, its symbol, the external symbols it declares)."""
+    lib = arm_kernel._library
+    declared = []
+    for line in lib.get_llvm_str().splitlines():
+        if line.startswith("declare "):
+            name = line.split("@", 1)[1].split("(", 1)[0].strip('"')
+            if not name.startswith("llvm."):
+                declared.append(name)
+    return lib._get_compiled_object(), arm_kernel.native_name, sorted(set(declared))
