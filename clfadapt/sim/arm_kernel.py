@@ -601,13 +601,28 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     a3 += ABD[q * k + a] * tau[a]
                 rhs[q] = a1 + a2 - a3
             _jacobi(lhs, nv, r_null, Vm, True)
-            refn = _norm2(MB, nv, k, gram, pv, pw)
+            # the cut-off scale ||Minv B^T||_2 lies in [fro / sqrt(min(nv, k)), fro]: its
+            # power iteration only where a singular value falls between the two bounds
+            fro = 0.0
+            for q in range(nv * k):
+                fro += MB[q] * MB[q]
+            fro = math.sqrt(fro)
+            low = fro / math.sqrt(float(min(nv, k)))
+            refn = -1.0
             for b in range(r_null):
                 y[b] = 0.0
             anykeep = False
             for j in range(r_null):
                 sj = _col_norm(lhs, nv, r_null, j)
-                if sj > 1e-9 * refn:
+                if sj > 1e-9 * fro:
+                    keepj = True
+                elif sj <= 1e-9 * low:
+                    keepj = False
+                else:
+                    if refn < 0.0:
+                        refn = _norm2(MB, nv, k, gram, pv, pw)
+                    keepj = sj > 1e-9 * refn
+                if keepj:
                     anykeep = True
                     d = 0.0
                     for q in range(nv):
