@@ -60,6 +60,7 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot.rk4, "the RK4 integrator"),
         (bool(robot.loops), "a closed chain (connect equalities)"),
         (robot._others.size > 0, "actuators the law does not drive"),
+        (robot.k > robot.model.nv, "more motors than dofs"),
         (bool(s.faults), "motor faults (--fault)"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (float(s.payload[0]) > 0.0, "a payload (--payload)"),

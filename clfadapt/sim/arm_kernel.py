@@ -280,6 +280,78 @@ def _norm2(MB: Any, rows: int, cols: int, G: Any, v: Any, w: Any) -> float:
     return math.sqrt(lam)
 
 
+@njit(**_JIT)
+def _project(A: Any, rows: int, cols: int, m: int, Jbar: Any, J3: Any, axes: Any,
+             t: Any) -> None:
+    """A (rows = nv, cols) <- Nn A, Nn = I - Jbar Jx (never formed); t: scratch (3,)."""
+    nv = rows
+    for b in range(cols):
+        for a in range(m):
+            acc = 0.0
+            ra = axes[a] * nv
+            for q in range(nv):
+                acc += J3[ra + q] * A[q * cols + b]
+            t[a] = acc
+        for q in range(nv):
+            acc = 0.0
+            for a in range(m):
+                acc += Jbar[q * m + a] * t[a]
+            A[q * cols + b] -= acc
+
+
+@njit(**_JIT)
+def _qr_solve(A: Any, rows: int, cols: int, b: Any, Hs: Any, Ri: Any, y: Any) -> float:
+    """y (cols,) = the least squares of A y = b (A (rows, cols), rows >= cols, Householder
+    QR; A and b are overwritten, Hs (rows, cols) and Ri (cols, cols) scratch); returns a
+    lower bound on A's smallest singular value, 1 / ||R^-1||_F (0 where R is singular)."""
+    for j in range(cols):
+        nrm = 0.0
+        for i in range(j, rows):
+            nrm += A[i * cols + j] * A[i * cols + j]
+        nrm = math.sqrt(nrm)
+        alpha = -nrm if A[j * cols + j] >= 0.0 else nrm
+        vv = 0.0
+        for i in range(rows):
+            v = 0.0 if i < j else A[i * cols + j]
+            if i == j:
+                v -= alpha
+            Hs[i * cols + j] = v
+            vv += v * v
+        if vv == 0.0:
+            continue
+        for c2 in range(j, cols):
+            d = 0.0
+            for i in range(j, rows):
+                d += Hs[i * cols + j] * A[i * cols + c2]
+            f = 2.0 * d / vv
+            for i in range(j, rows):
+                A[i * cols + c2] -= f * Hs[i * cols + j]
+        d = 0.0
+        for i in range(j, rows):
+            d += Hs[i * cols + j] * b[i]
+        f = 2.0 * d / vv
+        for i in range(j, rows):
+            b[i] -= f * Hs[i * cols + j]
+    for j in range(cols):
+        if A[j * cols + j] == 0.0:
+            return 0.0
+    for c2 in range(cols):  # R^-1, column by column (upper triangular)
+        for i in range(cols - 1, -1, -1):
+            s = 1.0 if i == c2 else 0.0
+            for q in range(i + 1, cols):
+                s -= A[i * cols + q] * Ri[q * cols + c2]
+            Ri[i * cols + c2] = s / A[i * cols + i]
+    fr = 0.0
+    for i in range(cols * cols):
+        fr += Ri[i] * Ri[i]
+    for i in range(cols - 1, -1, -1):
+        s = b[i]
+        for q in range(i + 1, cols):
+            s -= A[i * cols + q] * y[q]
+        y[i] = s / A[i * cols + i]
+    return 1.0 / math.sqrt(fr)
+
+
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
@@ -554,88 +626,77 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     for a in range(m * m):
                         cdot[a] = cdot[a] - f * chat[a]
         # --- the null-space posture (arm_loop._null_space, healthy motors) ---
-        if null_on:
+        if null_on:  # u + Z y, y the least squares of (Nn Minv B^T Z) y = rhs
             _null_basis(J, k, m, H, Hv, Z)
-            for q in range(nv):  # Nn = I - Jbar Jx
-                for s2 in range(nv):
-                    acc = 0.0
-                    for b in range(m):
-                        acc += Jbar[q * m + b] * J3[axes[b] * nv + s2]
-                    Nn[q * nv + s2] = (1.0 if q == s2 else 0.0) - acc
-            for q in range(nv):  # An = Nn Minv
-                for s2 in range(nv):
-                    acc = 0.0
-                    for l2 in range(nv):
-                        acc += Nn[q * nv + l2] * Minv[l2 * nv + s2]
-                    An[q * nv + s2] = acc
-            for q in range(nv):  # ABD = An B^T, MB = Minv B^T (nv, k)
+            for q in range(nv):  # MB = Minv B^T (nv, k)
                 for a in range(k):
                     acc = 0.0
-                    acc2 = 0.0
                     for l2 in range(nv):
-                        acc += An[q * nv + l2] * B[a * nv + l2]
-                        acc2 += Minv[q * nv + l2] * B[a * nv + l2]
-                    ABD[q * k + a] = acc
-                    MB[q * k + a] = acc2
-            for q in range(nv):  # lhs = ABD Z (nv, k - m)
+                        acc += Minv[q * nv + l2] * B[a * nv + l2]
+                    MB[q * k + a] = acc
+            for q in range(nv):  # lhs = MB Z, then Nn lhs (Nn = I - Jbar Jx)
                 for b in range(r_null):
                     acc = 0.0
                     for a in range(k):
-                        acc += ABD[q * k + a] * Z[a * r_null + b]
+                        acc += MB[q * k + a] * Z[a * r_null + b]
                     lhs[q * r_null + b] = acc
+            _project(lhs, nv, r_null, m, Jbar, J3, axes, fh)
             for q in range(nv):
                 e[q] = 0.0
             for j in range(ndof):
                 e[dofs[j]] = prm[o_qpost + j] - c_qpos[adr[j]]
-            for q in range(nv):
-                ap[q] = om * om * e[q] - 2.0 * om * c_qvel[q]
-            for q in range(nv):  # rhs = Nn a_post + An bq - ABD u
-                a1 = 0.0
-                for s2 in range(nv):
-                    a1 += Nn[q * nv + s2] * ap[s2]
+            for q in range(nv):  # rhs = Nn (a_post + Minv bq - MB u)
                 a2 = 0.0
                 for s2 in range(nv):
-                    a2 += An[q * nv + s2] * bq[s2]
+                    a2 += Minv[q * nv + s2] * bq[s2]
                 a3 = 0.0
                 for a in range(k):
-                    a3 += ABD[q * k + a] * tau[a]
-                rhs[q] = a1 + a2 - a3
-            _jacobi(lhs, nv, r_null, Vm, True)
-            # the cut-off scale ||Minv B^T||_2 lies in [fro / sqrt(min(nv, k)), fro]: its
-            # power iteration only where a singular value falls between the two bounds
+                    a3 += MB[q * k + a] * tau[a]
+                rhs[q] = (om * om * e[q] - 2.0 * om * c_qvel[q]) + a2 - a3
+            _project(rhs, nv, 1, m, Jbar, J3, axes, fh)
+            # the cut-off scale ||Minv B^T||_2 lies in [fro / sqrt(min(nv, k)), fro]
             fro = 0.0
             for q in range(nv * k):
                 fro += MB[q] * MB[q]
             fro = math.sqrt(fro)
             low = fro / math.sqrt(float(min(nv, k)))
-            refn = -1.0
-            for b in range(r_null):
-                y[b] = 0.0
-            anykeep = False
-            for j in range(r_null):
-                sj = _col_norm(lhs, nv, r_null, j)
-                if sj > 1e-9 * fro:
-                    keepj = True
-                elif sj <= 1e-9 * low:
-                    keepj = False
-                else:
-                    if refn < 0.0:
-                        refn = _norm2(MB, nv, k, gram, pv, pw)
-                    keepj = sj > 1e-9 * refn
-                if keepj:
-                    anykeep = True
-                    d = 0.0
-                    for q in range(nv):
-                        d += lhs[q * r_null + j] * rhs[q]
-                    d = d / (sj * sj)
+            for q in range(nv * r_null):
+                ABD[q] = lhs[q]
+            for q in range(nv):
+                ap[q] = rhs[q]
+            smin = _qr_solve(ABD, nv, r_null, ap, An, gram, y)
+            if not smin > 1e-9 * fro:  # a direction near the cut: the SVD's own decision
+                _jacobi(lhs, nv, r_null, Vm, True)
+                refn = -1.0
+                for b in range(r_null):
+                    y[b] = 0.0
+                anykeep = False
+                for j in range(r_null):
+                    sj = _col_norm(lhs, nv, r_null, j)
+                    if sj > 1e-9 * fro:
+                        keepj = True
+                    elif sj <= 1e-9 * low:
+                        keepj = False
+                    else:
+                        if refn < 0.0:
+                            refn = _norm2(MB, nv, k, gram, pv, pw)
+                        keepj = sj > 1e-9 * refn
+                    if keepj:
+                        anykeep = True
+                        d = 0.0
+                        for q in range(nv):
+                            d += lhs[q * r_null + j] * rhs[q]
+                        d = d / (sj * sj)
+                        for b in range(r_null):
+                            y[b] += Vm[b * r_null + j] * d
+                if not anykeep:
                     for b in range(r_null):
-                        y[b] += Vm[b * r_null + j] * d
-            if anykeep:
-                for a in range(k):
-                    acc = 0.0
-                    for b in range(r_null):
-                        acc += Z[a * r_null + b] * y[b]
-                    tau[a] = tau[a] + acc
+                        y[b] = 0.0
+            for a in range(k):
+                acc = 0.0
+                for b in range(r_null):
+                    acc += Z[a * r_null + b] * y[b]
+                tau[a] = tau[a] + acc
         sat = False
         if lim_on:
             mx = 0.0

@@ -1,0 +1,252 @@
+"""The compiled arm step (:mod:`clfadapt.sim.arm_compiled`) against the Python arm loop, the
+readable reference (:func:`clfadapt.sim.arm_loop.simulate_arm` with ``compiled=False``).
+
+**Why a tolerance, not the same bits.** The kernel factors and solves with its own Cholesky,
+Householder and Jacobi steps; numpy calls LAPACK (an LU inverse, gesv, gesdd, geqrf), which
+orders its sums otherwise and cannot be reproduced cheaply. The two loops therefore differ
+by rounding (1e-16 relative) at each step. Where the engine is smooth that stays at rounding
+over 1 s: the trajectory (joint positions, bodies, end effector) agrees to ``RTOL = 1e-12``
+relative (the largest difference over the largest value), the law's quantities (the error
+X = x - x_d, the command, Chat, V, W, a, beta, cond) to ``RTOL_LAW = 1e-9``: they are
+differences of nearly equal numbers (a 0.1 mm error of a 0.5 m pose: 1e-4 of the pose's
+scale), and the law's solves and Sontag's p amplify rounding by about cond(J_u)^2, so the
+arms compared here have cond(J_u) <= 20 (a random 3-dof arm at cond 100 differs by 1e-10 in
+a). MuJoCo's dry friction (``frictionloss``) is a
+constraint whose solver stops at its tolerance (1e-8 on arm7): at a stick-slip transition it
+turns a rounding difference into one of that size (on arm7 at 0.65 s, from 1e-14 to 1e-7
+rad). The runs that compare to RTOL therefore either have no dry friction (``_frictionless``)
+or stop before the first transition (0.5 s on the shipped arm7).
+
+The kernel is built here (``compiled="wait"``), into the user's cache folder, once.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim import arm_compiled
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.faults import parse_fault
+from clfadapt.sim.references import parse_reference
+from clfadapt.sim.references_3d import parse_reference_nd
+from tests.test_mjcf import random_arm, well_posed
+
+RTOL = 1e-12
+RTOL_LAW = 1e-9
+FIELDS = ("x", "tau", "c_hat", "V", "W", "a", "beta")  # RTOL_LAW
+EXTRAS = ("force", "cond", "x_meas")  # RTOL_LAW
+PATH = ("ee", "x_ref", "qpos", "body_pos", "body_quat", "x_ref3")  # RTOL
+
+
+def _gym(name: str) -> Path:
+    import gymnasium as gym
+
+    return Path(gym.__file__).parent / "envs" / "mujoco" / "assets" / name
+
+
+def _frictionless(robot: Any) -> Any:
+    robot.model.dof_frictionloss[:] = 0.0
+    return robot
+
+
+@pytest.fixture(scope="module")
+def arm7() -> Any:
+    return from_mjcf(ARM7_XML, ee="ee")
+
+
+@pytest.fixture(scope="module")
+def arm7_smooth() -> Any:
+    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    scale = max(float(np.max(np.abs(a))), 1e-300) if a.size else 1.0
+    return float(np.max(np.abs(a - b))) / scale if a.size else 0.0
+
+
+def _both(robot: Any, s: ArmSettings, **kw: Any) -> tuple[Any, Any]:
+    py = simulate_arm(robot, s, **kw)
+    cc = simulate_arm(robot, s, compiled="wait", **kw)
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert "loop" not in py.meta
+    return py, cc
+
+
+def assert_same_run(py: Any, cc: Any) -> None:
+    """The same samples, status, message and events; the trajectory within RTOL, the law's
+    quantities within RTOL_LAW."""
+    assert (py.status, py.message) == (cc.status, cc.message)
+    assert py.t.shape == cc.t.shape
+    assert np.array_equal(py.t, cc.t)
+    assert np.array_equal(py.saturated, cc.saturated)
+    assert py.meta["events"] == cc.meta["events"]
+    for f in FIELDS:
+        assert _rel(getattr(py, f), getattr(cc, f)) <= RTOL_LAW, f
+    for f in EXTRAS:
+        assert _rel(py.extras[f], cc.extras[f]) <= RTOL_LAW, f
+    for f in PATH:
+        assert _rel(py.extras[f], cc.extras[f]) <= RTOL, f
+
+
+def test_arm7_regulation_equals_the_python_loop(arm7_smooth: Any) -> None:
+    """Gravity, the posture, the actuators' limit at half their range (it saturates at the
+    start), no dry friction: 1 s, within RTOL."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, torque_share=0.5))
+    assert py.saturated.any()  # the limit's branch is taken
+    assert_same_run(py, cc)
+
+
+def test_arm7_with_dry_friction_equals_it_before_the_first_stick_slip(arm7: Any) -> None:
+    """The shipped arm7 (frictionloss on every joint, the law's friction cover): 0.5 s."""
+    py, cc = _both(arm7, ArmSettings(duration=0.5))
+    assert_same_run(py, cc)
+
+
+def test_arm7_tracking_a_tilted_circle(arm7_smooth: Any) -> None:
+    ref = parse_reference_nd("circle3:0.03,0.5,60", 3)
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, reference=ref))
+    assert np.ptp(py.extras["x_ref"][:, 2]) > 0.0
+    assert_same_run(py, cc)
+
+
+def test_arm7_tracking_a_planar_circle_paper_robust_term_and_guard(arm7_smooth: Any) -> None:
+    s = ArmSettings(duration=1.0, reference=parse_reference("circle:0.03,0.5"),
+                    robust="paper", chat_bound=0.05, case="C2")
+    py, cc = _both(arm7_smooth, s)
+    assert np.max(np.linalg.norm(py.c_hat.reshape(len(py.t), -1), axis=1)) >= 0.05
+    assert_same_run(py, cc)
+
+
+def test_arm7_without_posture_meets_its_joint_limits_as_events(arm7_smooth: Any) -> None:
+    """No posture: the null space drifts into two joint limits; the kernel hands those
+    samples to Python, which words the events at the same times."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, posture=0.0, robust="none",
+                                            friction_cover=False, torque_limit=False))
+    kinds = [e[1] for e in py.meta["events"]]
+    assert len(kinds) >= 2 and set(kinds) == {"joint-limit"}
+    assert_same_run(py, cc)
+
+
+def test_a_runaway_stops_at_the_same_sample_with_the_same_message(arm7_smooth: Any) -> None:
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, stop_error=0.049))
+    assert py.status == "diverged" and "runaway" in py.message
+    assert_same_run(py, cc)
+
+
+def test_progress_is_reported_at_the_same_times(arm7_smooth: Any) -> None:
+    seen: dict[str, list[float]] = {"py": [], "cc": []}
+    s = ArmSettings(duration=5.0)
+    simulate_arm(arm7_smooth, s, progress=seen["py"].append)
+    simulate_arm(arm7_smooth, s, progress=seen["cc"].append, compiled="wait")
+    assert seen["py"] == seen["cc"] and len(seen["py"]) >= 2
+
+
+@pytest.mark.parametrize(("n", "axes", "seed"), [(3, "xyz", 11), (5, "xyz", 2), (6, "xyz", 5),
+                                                  (4, "xy", 3)])
+def test_random_serial_arms(tmp_path: Path, n: int, axes: str, seed: int) -> None:
+    """Random hinge/slide chains (joint damping: Euler's implicit damping in M_q)."""
+    rng = np.random.default_rng(seed)
+    p = tmp_path / "arm.xml"
+    p.write_text(random_arm(rng, n))
+    robot = well_posed(p, rng, n, axes)
+    py, cc = _both(robot, ArmSettings(duration=1.0))
+    assert py.extras["cond"].max() <= 20.0
+    assert_same_run(py, cc)
+
+
+@pytest.mark.parametrize("seed", [8, 9])
+def test_random_arm_under_implicitfast_with_position_servos(tmp_path: Path, seed: int) -> None:
+    """Position servos (their bias -kp q - kv qd undone in ctrl; kv implicit in M_q); seed 9
+    runs away (the same sample, the same message)."""
+    rng = np.random.default_rng(seed)
+    p = tmp_path / "arm.xml"
+    p.write_text(random_arm(rng, 4, integrator="implicitfast", actuator="position",
+                            act_extra='kp="30" kv="2"', ctrlrange="-3 3"))
+    robot = well_posed(p, rng, 4, "xyz")
+    assert np.any(robot._kv != 0.0)
+    py, cc = _both(robot, ArmSettings(duration=1.0))
+    assert (py.status == "completed") == (seed == 8), py.message
+    assert_same_run(py, cc)
+
+
+def test_gymnasium_reacher_reads_its_own_data(tmp_path: Path) -> None:
+    """reacher.xml (its RK4 falls back: the next test) under Euler: the target's two slide
+    joints are not the mechanism's, so the controller reads its own MjData (the q, qd copied
+    in, its forward run there)."""
+    p = tmp_path / "reacher.xml"
+    p.write_text(_gym("reacher.xml").read_text().replace('integrator="RK4"',
+                                                          'integrator="Euler"'))
+    robot = from_mjcf(p, ee="fingertip", axes="xy", q0=[0.3, 1.5])
+    assert robot.model.nq > len(robot.qpos_adr)
+    py, cc = _both(robot, ArmSettings(duration=1.0,
+                                      reference=parse_reference("circle:0.02,0.25")))
+    assert_same_run(py, cc)
+
+
+def test_shipped_reacher_falls_back_for_its_rk4() -> None:
+    robot = from_mjcf(_gym("reacher.xml"), ee="fingertip", axes="xy", q0=[0.3, 1.5])
+    res = simulate_arm(robot, ArmSettings(duration=0.05), compiled="wait")
+    assert res.meta["loop"] == "python (compiled step does not take the RK4 integrator yet)"
+
+
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("faults", (parse_fault("motor2:off@0.1", 7),), "motor faults (--fault)"),
+    ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
+    ("payload", (0.5, 0.1), "a payload (--payload)"),
+    ("model_error", 0.1, "a controller model error (--model-error)"),
+    ("noise", (1e-4, 0.0), "sensor noise (--noise)"),
+    ("encoder", (4096, None), "encoders (--encoder)"),
+])
+def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
+                                                          words: str) -> None:
+    s = ArmSettings(duration=0.02, **{field: value})
+    res = simulate_arm(arm7, s, compiled="wait")
+    assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
+    ref = simulate_arm(arm7, s)
+    assert np.array_equal(res.x, ref.x)  # it is the Python loop
+
+
+def test_the_estimator_falls_back(arm7: Any) -> None:
+    s = ArmSettings(duration=0.02, noise=(1e-5, 1e-3), estimator=True)
+    res = simulate_arm(arm7, s, compiled=True)
+    assert res.meta["loop"] == "python (compiled step does not take sensor noise (--noise) yet)"
+    assert arm_compiled.unsupported(arm7, ArmSettings(estimator=True)) == \
+        "the estimator (--estimator)"
+
+
+def test_rk4_and_closed_chains_fall_back(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    p = tmp_path / "arm.xml"
+    p.write_text(random_arm(rng, 3, integrator="RK4"))
+    robot = well_posed(p, rng, 3, "xyz")
+    assert arm_compiled.unsupported(robot, ArmSettings()) == "the RK4 integrator"
+    res = simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")
+    assert res.meta["loop"] == "python (compiled step does not take the RK4 integrator yet)"
+
+
+def test_no_built_kernel_takes_the_python_loop_and_says_so(
+        arm7: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fresh cache folder and no build allowed: the Python loop, with the reason."""
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CLFADAPT_NO_BUILD", "1")
+    monkeypatch.setattr(arm_compiled, "SPEC", arm_compiled.SPEC._replace(loaded=[], damage=[]))
+    res = simulate_arm(arm7, ArmSettings(duration=0.02), compiled=True)
+    assert res.meta["loop"].startswith("python (the compiled step is disabled")
+    assert not os.path.exists(tmp_path / "cache" / "build-arm.lock")
+
+
+def test_the_kernel_has_its_own_cache_files(arm7: Any) -> None:
+    simulate_arm(arm7, ArmSettings(duration=0.01), compiled="wait")
+    from clfadapt.sim import compiled as cache
+
+    obj, meta = cache._paths(None, arm_compiled.SPEC)
+    assert os.path.basename(obj).startswith("arm-kernel-") and os.path.isfile(obj)
+    assert os.path.isfile(meta)
+    assert cache._paths(None, arm_compiled.SPEC) != cache._paths()
