@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -268,6 +269,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
         rows.append(("‖Chat - C‖ / ‖C‖ at end", f"{100 * err:.1f}%"))
     for te, kind, txt in meta.get("events", []):
         rows.append((f"event at {te:.3f} s", f"{kind}: {txt}"))
+    if meta.get("loop"):  # the compiled step, or why the Python loop ran instead
+        rows.append(("loop", str(meta["loop"])))
     if meta.get("wall_s") and t.size:
         rows.append(("wall time", f"{meta['wall_s']:.2f} s ({meta['wall_s'] / max(t[-1], 1e-9):.2f}"
                                   f" s per simulated s)"))
@@ -336,7 +339,8 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
     code = 0
     for s, (rrd, npz) in zip(settings, outs, strict=True):
         try:
-            res = simulate_arm(robot, s)
+            # the compiled step where it takes the run (meta["loop"]); CLFADAPT_COMPILED=0: not
+            res = simulate_arm(robot, s, compiled=os.environ.get("CLFADAPT_COMPILED", "1") != "0")
         except ClfadaptError as exc:
             sys.stderr.write(f"{PROG}: error: {exc}\n")
             return 2

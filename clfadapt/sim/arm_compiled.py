@@ -130,6 +130,13 @@ def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
     if r.ref is None:
         out[:, :m] = r.target
         return out
+    traj = r.s.reference
+    if not hasattr(traj, "full_nd"):  # a planar Trajectory: its own floats, packed at once
+        rows = np.array([traj.full(i * dt) for i in range(N)], dtype=float).reshape(N, 6)
+        for a, (p, v, acc) in enumerate(((0, 2, 4), (1, 3, 5))):
+            out[:, a], out[:, m + a], out[:, 2 * m + a] = rows[:, p], rows[:, v], rows[:, acc]
+        out[:, :m] = out[:, :m] + r.x_start
+        return out
     for i in range(N):
         xr, vr, ar = r.ref(i * dt)
         out[i, :m] = xr + r.x_start

@@ -376,7 +376,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     c_mom = _f64p(pp[P.c_moment])
     c_nnz, c_radr, c_col = _i32p(pp[P.c_rownnz]), _i32p(pp[P.c_rowadr]), _i32p(pp[P.c_colind])
     c_site, c_xpos, c_xmat = _f64p(pp[P.c_site_xpos]), _f64p(pp[P.c_xpos]), _f64p(pp[P.c_xmat])
-    adr, dofs, acts, axes = _i64p(pp[P.adr]), _i64p(pp[P.dofs]), _i64p(pp[P.acts]), _i64p(pp[P.axes])
+    adr, dofs = _i64p(pp[P.adr]), _i64p(pp[P.dofs])
+    acts, axes = _i64p(pp[P.acts]), _i64p(pp[P.axes])
     bids, jlim, jseen = _i64p(pp[P.bids]), _i64p(pp[P.jlim]), _i64p(pp[P.jseen])
     prm, ref, chat = _f64p(pp[P.prm]), _f64p(pp[P.ref]), _f64p(pp[P.chat])
     T, X, XM, U, CH = (_f64p(pp[P.T]), _f64p(pp[P.X]), _f64p(pp[P.XM]), _f64p(pp[P.U]),
@@ -386,7 +387,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     EE, QP, CO, BPOS, BQ = (_f64p(pp[P.EE]), _f64p(pp[P.QP]), _f64p(pp[P.CO]),
                             _f64p(pp[P.BPOS]), _f64p(pp[P.BQ]))
     i, last, every = ip[I.i], ip[I.last], ip[I.every]
-    nv, k, m, nadr, ndof, nb, nj = ip[I.nv], ip[I.k], ip[I.m], ip[I.nadr], ip[I.ndof], ip[I.nb], ip[I.nj]
+    nv, k, m = ip[I.nv], ip[I.k], ip[I.m]
+    nadr, ndof, nb, nj = ip[I.nadr], ip[I.ndof], ip[I.nb], ip[I.nj]
     own, site, body = ip[I.own] != 0, ip[I.site], ip[I.body]
     damp_on, kv_on, robust, fric_on = ip[I.damp] != 0, ip[I.kv] != 0, ip[I.robust], ip[I.fric] != 0
     null_on, lim_on, has_cb = ip[I.null] != 0, ip[I.lim] != 0, ip[I.has_cb] != 0
@@ -402,7 +404,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     Mq, Lc, Minv, B = _at(base, sMq), _at(base, sL), _at(base, sMinv), _at(base, sB)
     J3, Jr, J3d, JM = _at(base, sJ3), _at(base, sJr), _at(base, sJ3d), _at(base, sJM)
     A3, Lam, Jbar, J = _at(base, sA3), _at(base, sLam), _at(base, sJbar), _at(base, sJ)
-    bq, jdq, bias, x, xd = _at(base, sbq), _at(base, sjdq), _at(base, sbias), _at(base, sx), _at(base, sxd)
+    bq, jdq, bias = _at(base, sbq), _at(base, sjdq), _at(base, sbias)
+    x, xd = _at(base, sx), _at(base, sxd)
     p3, pt, PJ = _at(base, sp3), _at(base, spt), _at(base, sPJ)
     w, vx, Xv, u, lgv, tau = (_at(base, sw), _at(base, svx), _at(base, sX), _at(base, su),
                               _at(base, slgv), _at(base, stau))
@@ -410,7 +413,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     H, Hv, Z, Nn, An = _at(base, sH), _at(base, sHv), _at(base, sZ), _at(base, sNn), _at(base, sAn)
     ABD, lhs, rhs, Vm, MB = (_at(base, sABD), _at(base, slhs), _at(base, srhs), _at(base, sVm),
                              _at(base, sMB))
-    gram, pv, pw, e, ap = _at(base, sgram), _at(base, spv), _at(base, spw), _at(base, se), _at(base, sap)
+    gram, pv, pw = _at(base, sgram), _at(base, spv), _at(base, spw)
+    e, ap = _at(base, se), _at(base, sap)
     fh, col, xt = _at(base, sfh), _at(base, scol), _at(base, sxt)
     r_null = k - m
     mm = 2 * m
