@@ -16,7 +16,9 @@ extra ``[control]``), and the details. ``--plant manipulator``
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
 ``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``, and (issue 25)
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
-``mj_step`` of its own model.
+``mj_step`` of its own model (arm7: the compiled arm step tracking the 3 cm circle; with
+``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a
+replay of the run's commands, ``arm7_*_over_replay_step``).
 ``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare
 ``mj_step`` instead, compiled and Python side by side
 (:func:`clfadapt.experiments.bench_manipulator.run_tracking`): ``over_bare_step``,

@@ -83,5 +83,10 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     assert w["whole_robot_over_bare_step"] == pytest.approx(
         w["whole_robot_step_us"] / w["bare_step_us_same_run"])
     assert w["whole_robot_over_bare_step"] > 1.0
-    a = BM.arm7_over_bare()
-    assert a["arm7_over_bare_step"] > 1.0
+    a = BM.arm7_over_bare(duration=4.0, rounds=1, short=1.0)
+    assert a["arm7_over_bare_step"] == a["arm7_tracking_over_bare_step"] > 1.0
+    assert a["arm7_regulation_over_bare_step"] == pytest.approx(
+        a["arm7_regulation_step_us"] / a["arm7_bare_step_us"])
+    # the compiled arm step is far from the Python loop's cost, and above the engine's own
+    assert a["arm7_python_tracking_step_us"] > 3.0 * a["arm7_tracking_step_us"]
+    assert a["arm7_tracking_over_replay_step"] > 1.0

@@ -98,14 +98,88 @@ def whole_robot_over_bare(duration: float = 20.0) -> dict[str, float]:
             "bare_step_us_same_run": 1e6 * bare / n}
 
 
-def arm7_over_bare() -> dict[str, float]:
-    """arm7 tracking the 3 cm circle for 20 s (scripts/arm_table.py's row), over a bare
-    mj_step of arm7 for as many steps, in this process."""
-    from clfadapt.experiments.arm_table import arm_cases, measure
+def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
+                   short: float = 2.0) -> dict[str, float]:
+    """arm7 (models/arm7, gravity, the shipped friction) on the compiled arm step
+    (:mod:`clfadapt.sim.arm_compiled`), regulating (the 5 cm offset) and tracking the 3 cm
+    circle at 0.5 Hz, over a bare ``mj_step`` of the same model, in this process, side by side.
 
-    case = next(c for c in arm_cases() if c.name.startswith("arm7 circle"))
-    r = measure(case)
-    return {"arm7_over_bare_step": float(r["over_bare"])}
+    Per step: the slope of this process's CPU time between a ``short`` and a ``duration``
+    run (the set-up cancels); per round the compiled regulating and tracking runs, a bare
+    ``mj_step(nstep=N)`` from the start pose at zero torque (the issue's bare step) and, for
+    the engine's own work along the same motion, a ``mujoco.rollout`` replay of the tracking
+    run's commands (open loop: without the hidden force). Each ratio is the median over the
+    rounds; ``arm7_over_bare_step`` (the bench's key) is tracking over the bare step. The
+    Python loop's tracking run is timed once (the slope between ``short / 2`` and ``short``)."""
+    import copy
+
+    import mujoco
+    from mujoco import rollout
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    from clfadapt.sim.references import parse_reference
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    dt = float(robot.model.opt.timestep)
+    circle = parse_reference("circle:0.03,0.5")
+    cases = {"regulation": {}, "tracking": {"reference": circle}}
+    simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")  # built, loaded
+
+    def cpu() -> float:
+        return time.process_time()
+
+    def run(dur: float, how: Any, **kw: Any) -> tuple[float, Any]:
+        t0 = cpu()
+        res = simulate_arm(robot, ArmSettings(duration=dur, **kw), compiled=how)
+        took = cpu() - t0
+        if how and res.meta.get("loop") != "compiled":
+            raise RuntimeError(f"the arm run did not run compiled: {res.meta.get('loop')}")
+        if res.status != "completed":
+            raise RuntimeError(f"the arm run stopped: {res.message}")
+        return took, res
+
+    for kw in cases.values():  # one-time costs (imports, first calls) out of the rounds
+        run(0.5, True, **kw)
+        run(0.5, False, **kw)
+    n = round((duration - short) / dt)
+    per: dict[str, list[float]] = {"regulation": [], "tracking": [], "bare": [], "replay": []}
+    for _ in range(rounds):
+        for name, kw in cases.items():
+            lo, _ = run(short, True, **kw)
+            hi, res = run(duration, True, **kw)
+            per[name].append((hi - lo) / n)
+        m = copy.copy(robot.model)
+        d = mujoco.MjData(m)
+        robot.set_start(d)
+        t0 = cpu()
+        mujoco.mj_step(m, d, nstep=n)
+        per["bare"].append((cpu() - t0) / n)
+        robot.set_start(d)
+        ctrl = np.zeros((1, n, m.nu))
+        ctrl[0][:, robot.actuators] = res.extras["force"][:n] / robot.gain
+        state = np.zeros((1, mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+        mujoco.mj_getState(m, d, state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        t0 = cpu()
+        rollout.rollout(m, d, state, ctrl)
+        per["replay"].append((cpu() - t0) / n)
+    py_lo, _ = run(0.5 * short, False, reference=circle)
+    py_hi, _ = run(short, False, reference=circle)
+    py = (py_hi - py_lo) / round(0.5 * short / dt)
+    med = {k: float(np.median(v)) for k, v in per.items()}
+    out = {"arm7_over_bare_step": med["tracking"] / med["bare"],
+           "arm7_regulation_over_bare_step": med["regulation"] / med["bare"],
+           "arm7_tracking_over_bare_step": med["tracking"] / med["bare"],
+           "arm7_regulation_over_replay_step": med["regulation"] / med["replay"],
+           "arm7_tracking_over_replay_step": med["tracking"] / med["replay"],
+           "arm7_python_tracking_over_bare_step": py / med["bare"],
+           "arm7_rounds": float(rounds)}
+    out.update({f"arm7_{k}_step_us": 1e6 * v for k, v in med.items()})
+    out["arm7_python_tracking_step_us"] = 1e6 * py
+    out.update({f"arm7_{k}_over_bare_step_rounds": [a / b for a, b in zip(v, per["bare"],
+                                                                          strict=True)]
+                for k, v in per.items() if k in ("regulation", "tracking")})
+    return out
 
 
 def bare_chunk(cfg: sweep.Config, items: list[tuple[int, int]]) -> list[dict[str, Any]]:
@@ -308,8 +382,14 @@ def format_report(rep: dict[str, Any]) -> str:
         + ", ".join(f"{r:.2f}" for r in rep["closed_loop_over_bare_step_rounds"]) + ")",
         f"whole robot (Python loop) over bare mj_step, in process: "
         f"{rep['whole_robot_over_bare_step']:.1f}x ({rep['whole_robot_step_us']:.0f} us "
-        f"against {rep['bare_step_us_same_run']:.1f} us); arm7 circle (numpy arm loop) over "
+        f"against {rep['bare_step_us_same_run']:.1f} us); arm7 circle (compiled arm loop) over "
         f"its bare mj_step: {rep['arm7_over_bare_step']:.1f}x",
+        f"arm7 compiled arm step over its bare mj_step, per step, in process: regulating "
+        f"{rep['arm7_regulation_over_bare_step']:.2f}x, tracking "
+        f"{rep['arm7_tracking_over_bare_step']:.2f}x (bare {rep['arm7_bare_step_us']:.2f} us); "
+        f"over a replay of its commands: {rep['arm7_regulation_over_replay_step']:.2f}x, "
+        f"{rep['arm7_tracking_over_replay_step']:.2f}x; the Python loop tracking: "
+        f"{rep['arm7_python_tracking_over_bare_step']:.1f}x",
         f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
         f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
         f"; batch table vs the Python pool: {rep['batch_table_vs_pool_max_rel_diff']:.1e}",
