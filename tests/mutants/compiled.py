@@ -1,6 +1,9 @@
 """Mutants of the compiled control step and the float-kernel protocols (issue 19): at least
 three one-line bugs in each of ``sim/compiled.py``, ``sim/compiled_abi.py``,
-``sim/compiled_kernel.py``, ``taskspace/law_compiled.py`` and ``taskspace/kernel.py``.
+``sim/compiled_kernel.py``, ``taskspace/law_compiled.py`` and ``taskspace/kernel.py``; and
+(issue 25) of the compiled arm step's ``sim/arm_abi.py``, ``sim/arm_kernel.py`` and
+``sim/arm_compiled.py``, killed by ``tests/test_arm_compiled.py`` (its comparisons with the
+Python arm loop).
 
 Rows as ``MODULE_MUTANTS`` in tests/mutants/modules.py. The compiled step's
 reference is the Python loop (``tests/test_compiled.py`` runs both); a mutant of a kernel
@@ -19,6 +22,7 @@ _COMP = (_T + "test_compiled.py",)
 _CACHE = (_T + "test_kernel_cache.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
+_ARMC = (_T + "test_arm_compiled.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -80,8 +84,9 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      'if state == "building" and _alive(pid) is None:', _CACHE,
      "a killed build's lock holds for 10 minutes: 'being built' while nothing builds"),
     ("comp-lock-shared-folder", _C + "sim/compiled.py",
-     'return os.path.join(cache_dir(), "build.lock")',
-     'return os.path.join(os.path.dirname(cache_dir()), "build.lock")', _CACHE,
+     'return os.path.join(cache_dir(), "build.lock" if spec is None else spec.lock)',
+     'return os.path.join(os.path.dirname(cache_dir()), "build.lock" if spec is None else '
+     'spec.lock)', _CACHE,
      "one lock for every cache folder beside another: a second folder's build is not started"),
     ("comp-no-build-ignored", _C + "sim/compiled.py",
      'if os.environ.get("CLFADAPT_NO_BUILD"):', 'if os.environ.get("CLFADAPT_NO_BUILDS"):',
@@ -199,4 +204,38 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("r3t-lc-takes-guard", _C + "taskspace/law_compiled.py",
      '                     (c._rates is not None, "an adapt guard"),\n', "", _R3COMP,
      "an adapt guard compiled away (the compiled law adapts unguarded)"),
+    # == issue 25: the compiled arm step ====================================================
+    ("arm-abi-progress-is-done", _C + "sim/arm_abi.py",
+     "DONE, PROGRESS, PY_STEP = range(3)", "DONE, PROGRESS, PY_STEP = (0, 0, 2)", _ARMC,
+     "a progress report read as the run's end (the run stops at the first report)"),
+    ("arm-abi-prm-c-overlaps-r", _C + "sim/arm_abi.py",
+     "    C = o\n    o += m * m\n    r = o\n", "    C = o\n    r = o\n", _ARMC,
+     "the hidden C given no room in the constants (r packed over it)"),
+    ("arm-abi-scratch-minv-in-l", _C + "sim/arm_abi.py",
+     "    o2 = o1 + n2", "    o2 = o1 + nv", _ARMC,
+     "the scratch of Minv overlapping M_q's Cholesky factor"),
+    ("arm-kernel-damping-sign", _C + "sim/arm_kernel.py",
+     "Mq[q * nv + q] += dt * prm[o_damp + q]", "Mq[q * nv + q] -= dt * prm[o_damp + q]", _ARMC,
+     "the implicit damping subtracted from M_q"),
+    ("arm-kernel-no-posture", _C + "sim/arm_kernel.py",
+     "                tau[a] = tau[a] + acc", "                tau[a] = tau[a]", _ARMC,
+     "the null-space posture computed but not added to the command"),
+    ("arm-kernel-limit-ignores-share", _C + "sim/arm_kernel.py",
+     "            ratio = mx / share", "            ratio = mx", _ARMC,
+     "the actuators' limit at their full range whatever the torque share"),
+    ("arm-kernel-hidden-force-sign", _C + "sim/arm_kernel.py",
+     "            fh[axes[a]] = -acc", "            fh[axes[a]] = acc", _ARMC,
+     "the hidden force +C xdot (energy in, not out)"),
+    ("arm-comp-takes-rk4", _C + "sim/arm_compiled.py",
+     '        (robot.rk4, "the RK4 integrator"),', '        (False, "the RK4 integrator"),',
+     _ARMC, "an RK4 model taken by the kernel (which steps with step1/step2)"),
+    ("arm-comp-ref-without-start", _C + "sim/arm_compiled.py",
+     "        out[:, :m] = out[:, :m] + r.x_start", "        out[:, :m] = out[:, :m]", _ARMC,
+     "a planar reference's rows not moved to the start (tracked about the origin)"),
+    ("arm-comp-progress-late", _C + "sim/arm_compiled.py",
+     "            r.progress((i - 1) * dt)", "            r.progress(i * dt)", _ARMC,
+     "progress reported one sample late"),
+    ("comp-spec-shares-files", _C + "sim/compiled.py",
+     '    pre = "kernel" if spec is None else spec.prefix', '    pre = "kernel"', _ARMC,
+     "the arm kernel written over the manipulator's cache files"),
 )
