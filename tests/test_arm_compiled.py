@@ -201,24 +201,41 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
     ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
     ("payload", (0.5, 0.1), "a payload (--payload)"),
     ("model_error", 0.1, "a controller model error (--model-error)"),
-    ("noise", (1e-4, 0.0), "sensor noise (--noise)"),
-    ("encoder", (4096, None), "encoders (--encoder)"),
+    ("estimator", True, "the estimator (--estimator)"),
 ])
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
                                                           words: str) -> None:
-    s = ArmSettings(duration=0.02, **{field: value})
+    s = ArmSettings(duration=0.02, **{field: value}, noise=(1e-5, 1e-3) if field == "estimator"
+                    else (0.0, 0.0))
     res = simulate_arm(arm7, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(arm7, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop
 
 
-def test_the_estimator_falls_back(arm7: Any) -> None:
-    s = ArmSettings(duration=0.02, noise=(1e-5, 1e-3), estimator=True)
-    res = simulate_arm(arm7, s, compiled=True)
-    assert res.meta["loop"] == "python (compiled step does not take sensor noise (--noise) yet)"
-    assert arm_compiled.unsupported(arm7, ArmSettings(estimator=True)) == \
-        "the estimator (--estimator)"
+@pytest.mark.parametrize(("noise", "encoder"), [((2e-5, 2e-3), (0, None)),
+                                               ((0.0, 0.0), (65536, 0.005)),
+                                               ((1e-5, 0.0), (4096, None)),
+                                               ((0.0, 1e-3), (0, None))])
+def test_sensor_noise_and_encoders(arm7_smooth: Any, noise: Any, encoder: Any) -> None:
+    """The sensors: Gaussian noise on the positions and/or velocities (the loop's own draws,
+    made before the run), encoders' quantised positions with or without their filtered
+    velocity; the controller then reads its own MjData. A circle, 1 s."""
+    s = ArmSettings(duration=1.0, noise=noise, encoder=encoder, seed=3,
+                    reference=parse_reference("circle:0.03,0.5"))
+    py, cc = _both(arm7_smooth, s)
+    assert not np.array_equal(py.x, py.extras["x_meas"])  # the sensors do something
+    assert_same_run(py, cc)
+
+
+def test_sensor_noise_with_dry_friction_and_a_stop(arm7: Any) -> None:
+    """The shipped arm7 with noisy sensors and encoders, 0.5 s; then a runaway stop."""
+    s = ArmSettings(duration=0.5, noise=(1e-5, 1e-3), encoder=(16384, 0.004), seed=5)
+    assert_same_run(*_both(arm7, s))
+    s = ArmSettings(duration=0.5, noise=(1e-5, 1e-3), seed=5, stop_error=0.0495)
+    py, cc = _both(arm7, s)
+    assert "runaway" in py.message
+    assert_same_run(py, cc)
 
 
 def test_rk4_and_closed_chains_fall_back(tmp_path: Path) -> None:

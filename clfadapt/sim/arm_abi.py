@@ -73,6 +73,10 @@ class _AP(NamedTuple):  # addresses
     CO: int  # (N,)
     BPOS: int  # (N, nb, 3)
     BQ: int  # (N, nb, 4)
+    NQ: int  # (N, nadr) the position noise of each sample (where ip[has_nq])
+    NV: int  # (N, ndof) the velocity noise (where ip[has_nv])
+    sens: int  # the encoders' state: q_prev (nadr), v_filt (nadr), has_prev (1); the sensed
+    # q (nadr), qd (ndof) and the new v_filt (nadr) of the sample being stepped
 
 
 class _AI(NamedTuple):  # integers
@@ -96,6 +100,10 @@ class _AI(NamedTuple):  # integers
     null: int  # 1: the null-space posture (k > m)
     lim: int  # 1: some actuator has a limit (the radial scaling)
     has_cb: int  # 1: the projection guard on Chat
+    enc: int  # 1: encoders (positions quantised)
+    encv: int  # 1: the encoders' filtered velocity
+    has_nq: int  # 1: position noise
+    has_nv: int  # 1: velocity noise
 
 
 class _AF(NamedTuple):  # floats
@@ -105,6 +113,8 @@ class _AF(NamedTuple):  # floats
     share: int
     omega_post: int  # the posture's omega
     cb: int  # the guard's radius
+    qres: int  # the encoders' resolution [rad or m]
+    tau_f: int  # their velocity filter's time constant [s]
 
 
 AP = _AP(*range(len(_AP._fields)))

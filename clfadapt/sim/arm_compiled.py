@@ -3,9 +3,11 @@ motors and m task axes in one loop of machine code (:mod:`clfadapt.sim.arm_kerne
 calls MuJoCo's ``mj_step1`` and ``mj_step2`` (and ``mj_fullM``, ``mj_jac``, ``mj_jacDot``)
 through their C addresses and does everything between them itself.
 
-It takes the plainest runs (:func:`unsupported` says which): ideal sensing, no faults, no
-payload, no model error, no estimator or detector, regulation or any reference (evaluated in
-Python by the loop's own ``full(t)`` for every sample before the run), the three robust
+It takes the plainest runs (:func:`unsupported` says which): exact sensing or the sensors'
+noise and encoders (the noise drawn before the run from the loop's own generator, in its
+order), no faults, no payload, no model error, no estimator or detector, regulation or any
+reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
+run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
@@ -65,8 +67,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (float(s.payload[0]) > 0.0, "a payload (--payload)"),
         (s.model_error > 0.0, "a controller model error (--model-error)"),
-        (any(float(v) != 0.0 for v in s.noise), "sensor noise (--noise)"),
-        (int(s.encoder[0]) != 0, "encoders (--encoder)"),
         (bool(s.estimator), "the estimator (--estimator)"),
     )
     for on, what in checks:
@@ -181,7 +181,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     N = rows["T"].shape[0]
     adr = np.ascontiguousarray(robot.qpos_adr, dtype=np.int64)
     dofs = np.ascontiguousarray(robot.dofs, dtype=np.int64)
-    own = not (pm.nq == len(adr) and nv == len(dofs))
+    qres, tau_f, noise_q, noise_v = _sensors(s)
+    sensing = bool(qres or noise_q or noise_v)
+    own = sensing or not (pm.nq == len(adr) and nv == len(dofs))
     dd = cd if own else pd  # the data the controller reads (the plant's own: the same bits)
     cmm = cm if own else pm
     jl = _limited_joints(robot)
@@ -191,9 +193,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         ("acts", robot.actuators), ("axes", robot.axes), ("bids", r.bids))}
     prm = _params(r)
     REF = _reference_rows(r, N, dt)
+    NQ, NV = _noise_rows(s, N, len(adr), len(dofs))
+    sens = np.zeros(4 * len(adr) + 1 + len(dofs))
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
-    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, *ints.values()]
+    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens,
+                       *ints.values()]
     pp = np.zeros(len(AP), dtype=np.int64)
     names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
              "mj_jac", "mj_jacDot")
@@ -220,7 +225,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.c_xpos, dd.xpos), (AP.c_xmat, dd.xmat), (AP.adr, adr), (AP.dofs, dofs),
                     (AP.acts, ints["acts"]), (AP.axes, ints["axes"]), (AP.bids, ints["bids"]),
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
-                    (AP.sc, sc), (AP.chat, chat)):
+                    (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -242,6 +247,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.null] = s.posture > 0.0 and k > m
     ip[AI.lim] = bool(np.any(r.lim))
     ip[AI.has_cb] = r.law.chat_bound is not None
+    ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
+    ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     fp = np.zeros(len(AF))
     fp[AF.dt], fp[AF.stop_error], fp[AF.share] = dt, r.stop_error, r.share
     from clfadapt.robots.mjcf import ARM_COND_MAX
@@ -249,6 +256,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fp[AF.cond_stop] = 10.0 * ARM_COND_MAX
     fp[AF.omega_post] = s.posture
     fp[AF.cb] = r.law.chat_bound if r.law.chat_bound is not None else 0.0
+    fp[AF.qres] = qres
+    fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
     kernel = cache._load(SPEC)
     args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
     limit_seen: set[int] = set()
@@ -266,7 +275,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         if code != PY_STEP:  # pragma: no cover
             raise RuntimeError(f"compiled arm step: unknown code {code}")
         c_hat = chat.reshape(m, m).copy()
-        stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen)
+        stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
+                                      (NQ[i] if noise_q else None, NV[i] if noise_v else None,
+                                       sens))
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
@@ -289,11 +300,34 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     return i, status, message
 
 
+def _sensors(s: Any) -> tuple[float, float | None, float, float]:
+    """(the encoders' resolution (0: exact), their filter's tau (None: the engine's
+    velocity), the position noise's std, the velocity noise's std), as the loop reads them."""
+    cpr, tau_f = int(s.encoder[0]), s.encoder[1]
+    noise_q, noise_v = (float(v) for v in s.noise)
+    return (2.0 * np.pi / cpr) if cpr else 0.0, tau_f, noise_q, noise_v
+
+
+def _noise_rows(s: Any, N: int, nq: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sensors' noise of every sample, (N, nq) and (N, nv) (empty where off): the loop's
+    draws, ``rng.normal(0, std, n)`` per sample, positions first, from its generator."""
+    _, _, noise_q, noise_v = _sensors(s)
+    per = (nq if noise_q else 0) + (nv if noise_v else 0)
+    if not per:
+        return np.zeros(0), np.zeros(0)
+    z = np.random.default_rng(s.seed).normal(0.0, 1.0, N * per).reshape(N, per)
+    NQ = 0.0 + noise_q * z[:, :nq] if noise_q else np.zeros(0)  # normal(0, std): 0 + std z
+    NV = 0.0 + noise_v * z[:, per - nv:] if noise_v else np.zeros(0)
+    return np.ascontiguousarray(NQ), np.ascontiguousarray(NV)
+
+
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
-             limit_seen: set[int]) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
+             limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray]
+             ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
     """Sample i of the Python loop (after its mj_step1; the supported runs' branches only:
-    exact sensing, healthy motors): (the stop (status, message) or None, whether its row was
-    written, Chat after it)."""
+    healthy motors; ``sensed``: this sample's noise (or None) and the encoders' state, moved
+    on here): (the stop (status, message) or None, whether its row was written, Chat after
+    it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
     from clfadapt.sim.arm_loop import _null_space
@@ -305,6 +339,22 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     t = i * dt
     q = pd.qpos[adr].copy()
     qd = pd.qvel[dofs].copy()
+    qres, tau_f, _, _ = _sensors(s)
+    nq_row, nv_row, sens = sensed
+    n = len(adr)
+    if qres:
+        q = np.round(q / qres) * qres
+        if tau_f is not None:  # the quantised positions' difference, filtered
+            raw = np.zeros_like(q) if not sens[2 * n] else (q - sens[:n]) / dt
+            a_f = dt / (tau_f + dt)
+            sens[n:2 * n] = sens[n:2 * n] + a_f * (raw - sens[n:2 * n])
+            qd = sens[n:2 * n].copy()
+        sens[:n] = q
+        sens[2 * n] = 1.0
+    if nq_row is not None:
+        q = q + nq_row
+    if nv_row is not None:
+        qd = qd + nv_row
     cd.qpos[adr] = q
     cd.qvel[dofs] = qd
     try:

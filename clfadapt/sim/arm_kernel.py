@@ -31,6 +31,7 @@ from typing import Any
 
 from llvmlite import ir
 from numba import cfunc, njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import arm_abi as c
@@ -39,6 +40,20 @@ from clfadapt.sim.compiled_kernel import _JIT, _call2, _f64p, _i64p, _pointer, _
 __all__ = ["build"]
 
 _i8p = _pointer(types.int8, ir.IntType(8))
+
+
+@intrinsic
+def _rint(typingctx: Any, x: Any) -> Any:
+    """x rounded to the nearest integer, ties to even (``llvm.rint``: numpy's np.round)."""
+    sig = types.float64(types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        d = ir.DoubleType()
+        f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d]),
+                                           "llvm.rint.f64")
+        return builder.call(f, args)
+
+    return sig, codegen
 _i32p = _pointer(types.int32, ir.IntType(32))
 
 
@@ -386,6 +401,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             _i8p(pp[P.SAT]))
     EE, QP, CO, BPOS, BQ = (_f64p(pp[P.EE]), _f64p(pp[P.QP]), _f64p(pp[P.CO]),
                             _f64p(pp[P.BPOS]), _f64p(pp[P.BQ]))
+    NQ, NV, sens = _f64p(pp[P.NQ]), _f64p(pp[P.NV]), _f64p(pp[P.sens])
+    enc_on, encv_on = ip[I.enc] != 0, ip[I.encv] != 0
+    has_nq, has_nv = ip[I.has_nq] != 0, ip[I.has_nv] != 0
+    qres, tau_f = fp[F.qres], fp[F.tau_f]
     i, last, every = ip[I.i], ip[I.last], ip[I.every]
     nv, k, m = ip[I.nv], ip[I.k], ip[I.m]
     nadr, ndof, nb, nj = ip[I.nadr], ip[I.ndof], ip[I.nb], ip[I.nj]
@@ -428,11 +447,32 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if q - prm[o_jlo + j] < mg + 1e-9 or prm[o_jhi + j] - q < mg + 1e-9:
                     ip[I.i] = i
                     return c.PY_STEP
-        if own:  # the sensors (ideal): the joints into the controller's data
+        if own:  # the sensors: the joints into the controller's data
+            sq = 2 * nadr + 1  # sens: the sensed q, qd, the new v_filt (committed below)
             for j in range(nadr):
-                c_qpos[adr[j]] = p_qpos[adr[j]]
+                qj = p_qpos[adr[j]]
+                if enc_on:
+                    qj = _rint(qj / qres) * qres
+                sens[sq + j] = qj
             for j in range(ndof):
-                c_qvel[dofs[j]] = p_qvel[dofs[j]]
+                sens[sq + nadr + j] = p_qvel[dofs[j]]
+            if enc_on and encv_on:  # the quantised positions' difference, filtered
+                a_f = dt / (tau_f + dt)
+                for j in range(nadr):
+                    raw = 0.0 if sens[2 * nadr] == 0.0 else (sens[sq + j] - sens[j]) / dt
+                    vf = sens[nadr + j] + a_f * (raw - sens[nadr + j])
+                    sens[sq + nadr + ndof + j] = vf
+                    sens[sq + nadr + j] = vf
+            if has_nq:
+                for j in range(nadr):
+                    sens[sq + j] = sens[sq + j] + NQ[i * nadr + j]
+            if has_nv:
+                for j in range(ndof):
+                    sens[sq + nadr + j] = sens[sq + nadr + j] + NV[i * ndof + j]
+            for j in range(nadr):
+                c_qpos[adr[j]] = sens[sq + j]
+            for j in range(ndof):
+                c_qvel[dofs[j]] = sens[sq + nadr + j]
             _call2(fpos, cm, cd)
             _call2(fvel, cm, cd)
         # --- the readout (MjcfRobot.state) ---
@@ -790,6 +830,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 BPOS[(i * nb + j) * 3 + d3] = p_xpos[3 * bb + d3]
             for d3 in range(4):
                 BQ[(i * nb + j) * 4 + d3] = p_xquat[4 * bb + d3]
+        if enc_on:  # the sample is the kernel's: the encoders' state moves on
+            sq = 2 * nadr + 1
+            for j in range(nadr):
+                if encv_on:
+                    sens[nadr + j] = sens[sq + nadr + ndof + j]
+                qj = p_qpos[adr[j]]  # q_prev: the quantised position, before the noise
+                sens[j] = _rint(qj / qres) * qres
+            sens[2 * nadr] = 1.0
         if i == last:
             ip[I.i] = i
             return c.DONE
