@@ -267,3 +267,21 @@ def test_the_kernel_has_its_own_cache_files(arm7: Any) -> None:
     assert os.path.basename(obj).startswith("arm-kernel-") and os.path.isfile(obj)
     assert os.path.isfile(meta)
     assert cache._paths(None, arm_compiled.SPEC) != cache._paths()
+
+
+def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
+        arm7: Any, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``sims/paper.py --model ...``: the summary's loop row; CLFADAPT_COMPILED=0 (or a run
+    the kernel does not take) is the Python loop and says why."""
+    from clfadapt.run.cli import main
+
+    simulate_arm(arm7, ArmSettings(duration=0.01), compiled="wait")  # built
+    argv = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.05"]
+    assert main(argv) == 0
+    assert "| loop | compiled |" in capsys.readouterr().out
+    assert main([*argv, "--model-error", "5"]) == 0
+    assert ("| loop | python (compiled step does not take a controller model error "
+            "(--model-error) yet) |") in capsys.readouterr().out
+    monkeypatch.setenv("CLFADAPT_COMPILED", "0")
+    assert main(argv) == 0
+    assert "| loop |" not in capsys.readouterr().out
