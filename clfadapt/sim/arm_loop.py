@@ -435,7 +435,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress))
             compiled_ran = True
-    for i in range(0 if compiled_ran else N):  # noqa: B020 - i: the compiled run's last
+    for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
         while fi < len(faults) and faults[fi].t <= t + 1e-12:
             f = faults[fi]
