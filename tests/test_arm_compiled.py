@@ -285,3 +285,26 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out
+
+
+def test_a_first_run_builds_the_kernel_in_the_background(
+        arm7: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No kernel in a fresh cache folder: the run takes the Python loop and starts the build
+    (its lock names it, its log is build-arm.log); once the build is done a run is
+    compiled."""
+    import time
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(cache))
+    monkeypatch.delenv("CLFADAPT_NO_BUILD", raising=False)
+    monkeypatch.setattr(arm_compiled, "SPEC", arm_compiled.SPEC._replace(loaded=[], damage=[]))
+    s = ArmSettings(duration=0.02)
+    res = simulate_arm(arm7, s, compiled=True)
+    assert res.meta["loop"] == ("python (the compiled step is being built for the next runs; "
+                                f"log {cache / 'build-arm.log'})")
+    assert np.array_equal(res.x, simulate_arm(arm7, s).x)
+    t0 = time.monotonic()
+    while (cache / "build-arm.lock").exists() and time.monotonic() - t0 < 600:
+        time.sleep(0.5)
+    assert not (cache / "build-arm.lock").exists(), (cache / "build-arm.log").read_text()
+    assert simulate_arm(arm7, s, compiled=True).meta["loop"] == "compiled"
