@@ -13,8 +13,11 @@ measured side by side in this process.
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from clfadapt.experiments.arm_table import arm_cases, measure, render, write_page
+
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "own-robot.md"
 
 
 def main() -> int:
@@ -36,7 +39,7 @@ def main() -> int:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
     if args.write:
-        write_page(text)
+        write_page(text, PAGE)
     return 0
 
 

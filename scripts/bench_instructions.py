@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from clfadapt.experiments.bench_ir import measure
+from benchlib.bench_ir import measure
 from clfadapt.io.summary import markdown_table
 
 

@@ -4,7 +4,7 @@ Usage::
 
     python scripts/bench_realism.py [--duration 2] [--rounds 5]
 
-See :mod:`clfadapt.experiments.bench_realism`. The run's setup (a nominal model copy, the
+See ``scripts/benchlib/bench_realism.py``. The run's setup (a nominal model copy, the
 sensor) is included in each run's time, as it is in what ``sims/paper.py`` does.
 """
 
@@ -17,7 +17,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
 
-from clfadapt.experiments import bench_realism
+from benchlib import bench_realism
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,7 @@ Usage::
 
 For each plant, ``scenarios.run`` on the seed scenario with a Recorder sink built as
 ``sims/paper.py`` builds it, against the same run without one, interleaved; the overhead is the
-median over repeats of recorded / plain - 1 (see :mod:`clfadapt.experiments.bench_recording`,
+median over repeats of recorded / plain - 1 (see ``scripts/benchlib/bench_recording.py``,
 whose command line this is). The target is <= 15%.
 """
 
@@ -22,7 +22,7 @@ import argparse
 import json
 from pathlib import Path
 
-from clfadapt.experiments import bench_recording as bench
+from benchlib import bench_recording as bench
 from clfadapt.io.outputs import check_cli, write_text
 from clfadapt.run.scenarios import plants
 

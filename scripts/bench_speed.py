@@ -6,7 +6,7 @@ Usage::
                                   [--clock {wall,cpu}] [--json PATH]
 
 The items, how they are interleaved and what the ratios mean: see
-:mod:`clfadapt.experiments.bench` (this is its command line). The key figure,
+``scripts/benchlib/bench.py`` (this is its command line). The key figure,
 ``closed_loop_over_bare_step``, is ``simulate_engine, 20 s run`` / ``mj_step`` on the
 manipulator. ``--clock cpu`` times with ``time.process_time`` (CPU time of this process, all
 threads: excludes the time the OS gives other processes, which a shared machine has plenty of).
@@ -23,7 +23,7 @@ import argparse
 import json
 from pathlib import Path
 
-from clfadapt.experiments import bench
+from benchlib import bench
 from clfadapt.io.outputs import check_cli, write_text
 
 

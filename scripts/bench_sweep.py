@@ -8,11 +8,11 @@ Usage::
     python scripts/bench_sweep.py --plant manipulator --reference circle:0.02,0.5
                                   [--duration 20] [--rounds 3] [--json PATH]
 
-What each row is, the reference and the errors: see :mod:`clfadapt.experiments.bench_sweep`
+What each row is, the reference and the errors: see ``scripts/benchlib/bench_sweep.py``
 (ode: 8192 batched cases, 20 single ones by default). The JSON has ``batched_runs_per_min``,
 ``single_runs_per_min``, ``ratio`` and ``python_control_runs_per_min`` (None without the
 extra ``[control]``), and the details. ``--plant manipulator``
-(:mod:`clfadapt.experiments.bench_manipulator`; 40 batched, 6 single cases by default):
+(``scripts/benchlib/bench_manipulator.py``; 40 batched, 6 single cases by default):
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
 ``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``, and (issue 25)
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
@@ -21,7 +21,7 @@ extra ``[control]``), and the details. ``--plant manipulator``
 replay of the run's commands, ``arm7_*_over_replay_step``).
 ``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare
 ``mj_step`` instead, compiled and Python side by side
-(:func:`clfadapt.experiments.bench_manipulator.run_tracking`): ``over_bare_step``,
+(``benchlib.bench_manipulator.run_tracking``): ``over_bare_step``,
 ``compiled_over_python``, ``max_x1_error_m``.
 """
 
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.reference is not None:
         return _tracking(args)
-    from clfadapt.experiments import bench_sweep
+    from benchlib import bench_sweep
 
     rep = bench_sweep.run_any(args.plant, args.n_batch, args.n_single, args.n_peer, args.seed,
                               args.workers, args.duration, args.dt, out=sys.stdout)
@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _tracking(args: argparse.Namespace) -> int:
     from clfadapt.errors import ClfadaptError
-    from clfadapt.experiments import bench_manipulator
+    from benchlib import bench_manipulator
     from clfadapt.io.outputs import write_text
     from clfadapt.sim.references import parse_reference
 

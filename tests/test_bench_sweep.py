@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import io
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from clfadapt.experiments import bench_sweep as B
-from clfadapt.experiments import sweep as S
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
+from benchlib import bench_sweep as B  # noqa: E402
+from clfadapt.experiments import sweep as S  # noqa: E402
 
 
 def test_the_closed_loop_field_is_the_single_runs() -> None:
@@ -53,7 +56,7 @@ def test_tracking_bench_slopes_and_report(monkeypatch: pytest.MonkeyPatch) -> No
     """The per-step costs are slopes of whole-process CPU (startup cancels): with children
     whose CPU is startup + steps x a known cost, the ratios are those costs' ratios; the two
     loops' runs over check_s are compared sample by sample."""
-    from clfadapt.experiments import bench_manipulator as BM
+    from benchlib import bench_manipulator as BM
 
     cost = {"compiled": 8e-6, "python": 40e-6, "point": 6e-6, "bare": 5e-6}  # [s per step]
 
@@ -77,7 +80,7 @@ def test_tracking_bench_slopes_and_report(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_the_whole_robot_and_arm7_ratios() -> None:
     """Issue 25's keys: each a loop over a bare mj_step of its own model, side by side."""
-    from clfadapt.experiments import bench_manipulator as BM
+    from benchlib import bench_manipulator as BM
 
     w = BM.whole_robot_over_bare(6.5)
     assert w["whole_robot_over_bare_step"] == pytest.approx(

@@ -1,17 +1,20 @@
-"""clfadapt.experiments.bench and .bench_recording: tiny runs give the expected rows and keys
+"""benchlib.bench and .bench_recording: tiny runs give the expected rows and keys
 (no timing assertions), and the tables print hand-made figures as expected."""
 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from clfadapt import robots
-from clfadapt.experiments import bench, bench_recording
 from clfadapt.run.scenarios import Scenario, plants
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
+from benchlib import bench, bench_recording  # noqa: E402
 
 ENGINE_ITEMS = ("mj_step", "mj_step1+mj_step2", "view.state()", "controller()",
                 "controller.law_floats()", "hand-written step", "hand-written step, float core",

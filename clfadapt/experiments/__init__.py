@@ -1,2 +1,3 @@
 """Experiments as importable library code: sweeps, the peer comparison, the paper's claims and
-the benchmarks. The scripts in ``scripts/`` are thin command lines over these."""
+the tables. The scripts in ``scripts/`` are thin command lines over these (the benchmarks'
+logic is in ``scripts/benchlib/``, out of the wheel)."""

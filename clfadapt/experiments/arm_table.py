@@ -24,7 +24,6 @@ from clfadapt.robots.mjcf import ARM7_XML
 __all__ = ["ArmRow", "arm_cases", "measure", "render", "write_page"]
 
 ROOT = Path(__file__).resolve().parents[2]
-PAGE = ROOT / "docs" / "own-robot.md"
 BEGIN, END = "<!-- arm-table:start -->", "<!-- arm-table:end -->"
 
 
@@ -215,8 +214,9 @@ def _portable(cmd: str) -> str:
     return " ".join(out)
 
 
-def write_page(text: str, page: Path = PAGE) -> None:
-    """Put ``text`` between the table's markers in ``page``."""
+def write_page(text: str, page: Path) -> None:
+    """Put ``text`` between the table's markers in ``page`` (scripts/arm_table.py: the
+    repository's docs/own-robot.md)."""
     from clfadapt.io.outputs import write_text
 
     src = page.read_text()

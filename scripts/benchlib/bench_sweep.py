@@ -88,10 +88,10 @@ PLANTS = ("ode", "manipulator")  # --plant: the ODE's batched loop, the robot's 
 def run_any(plant: str, n_batch: int | None, n_single: int | None, n_peer: int, seed: int,
             workers: int | None, duration: float, dt: float,
             out: TextIO | None = None) -> dict[str, Any]:
-    """:func:`run_bench` for ``ode``, :func:`clfadapt.experiments.bench_manipulator.run_bench`
+    """:func:`run_bench` for ``ode``, ``benchlib.bench_manipulator.run_bench``
     for ``manipulator`` (None: each one's default number of cases)."""
     if plant == "manipulator":
-        from clfadapt.experiments import bench_manipulator
+        from benchlib import bench_manipulator
 
         return bench_manipulator.run_bench(n_batch or 40, n_single or 6, seed, workers,
                                            duration, dt, out=out)
@@ -102,7 +102,7 @@ def run_any(plant: str, n_batch: int | None, n_single: int | None, n_peer: int, 
 def format_any(rep: dict[str, Any]) -> str:
     """The table of either report."""
     if rep.get("plant") == "manipulator":
-        from clfadapt.experiments import bench_manipulator
+        from benchlib import bench_manipulator
 
         return bench_manipulator.format_report(rep)
     return format_report(rep)
