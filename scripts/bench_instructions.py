@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from benchlib.bench_ir import measure
+
 from clfadapt.io.summary import markdown_table
 
 

@@ -23,6 +23,7 @@ import json
 from pathlib import Path
 
 from benchlib import bench_recording as bench
+
 from clfadapt.io.outputs import check_cli, write_text
 from clfadapt.run.scenarios import plants
 

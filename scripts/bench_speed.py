@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 
 from benchlib import bench
+
 from clfadapt.io.outputs import check_cli, write_text
 
 

@@ -86,8 +86,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _tracking(args: argparse.Namespace) -> int:
-    from clfadapt.errors import ClfadaptError
     from benchlib import bench_manipulator
+
+    from clfadapt.errors import ClfadaptError
     from clfadapt.io.outputs import write_text
     from clfadapt.sim.references import parse_reference
 

@@ -46,7 +46,7 @@ class SphinxRoles(griffe.Extension):
                 obj = obj.members[part]
             while isinstance(obj, griffe.Alias):
                 obj = obj.final_target
-        except Exception:  # noqa: BLE001 - an alias that does not resolve: no link
+        except Exception:
             return None
         return obj
 

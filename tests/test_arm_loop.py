@@ -350,7 +350,7 @@ def test_the_own_robot_page_holds_what_the_table_measures(name: str) -> None:
 
     from clfadapt.experiments.arm_table import arm_cases, measure, render
 
-    PAGE = Path(__file__).resolve().parents[1] / "docs" / "own-robot.md"  # noqa: N806
+    PAGE = Path(__file__).resolve().parents[1] / "docs" / "own-robot.md"
     case = next(c for c in arm_cases() if c.name == name)
     r = measure(case)
     text = PAGE.read_text()

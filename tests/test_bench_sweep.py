@@ -13,8 +13,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
-from benchlib import bench_sweep as B  # noqa: E402
-from clfadapt.experiments import sweep as S  # noqa: E402
+from benchlib import bench_sweep as B
+
+from clfadapt.experiments import sweep as S
 
 
 def test_the_closed_loop_field_is_the_single_runs() -> None:

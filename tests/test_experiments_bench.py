@@ -14,7 +14,7 @@ from clfadapt import robots
 from clfadapt.run.scenarios import Scenario, plants
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
-from benchlib import bench, bench_recording  # noqa: E402
+from benchlib import bench, bench_recording
 
 ENGINE_ITEMS = ("mj_step", "mj_step1+mj_step2", "view.state()", "controller()",
                 "controller.law_floats()", "hand-written step", "hand-written step, float core",

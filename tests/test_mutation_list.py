@@ -9,7 +9,6 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-
 from mutants import harness as MU
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,7 +8,6 @@ that does nothing gets a note; an early Ctrl-C is one line and exit status 130.
 from __future__ import annotations
 
 import contextlib
-
 import importlib.util
 import math
 import os

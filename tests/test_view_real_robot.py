@@ -168,7 +168,7 @@ def test_every_event_is_marked_on_the_time_series_panels(whole: Any) -> None:
     at 0.3 s (an error: a red cross) is on the error, velocity, C, torque, Lyapunov, path
     and health panels, at y = 0, at the fault's own time; the Sontag panel (symlog, no zero
     line) has none."""
-    out, res, _ = whole
+    out, _, _ = whole
     d = read_recording(out)
     panels = ["state/position_mm", "state/velocity_mm", "c_hat", "tau", "lyapunov",
               "tracking", "health"]

@@ -796,7 +796,7 @@ def preload(cfg: Config) -> None:
     """Import what a case needs once in the parent: forked workers inherit it, and the timings
     leave the imports out."""
     if cfg.model is not None:
-        import clfadapt.sim.arm_loop  # noqa: F401
+        import clfadapt.sim.arm_loop
     elif scenarios.Scenario(plant=cfg.plant).robot() is not None:
         import clfadapt.sim.engine_loop  # noqa: F401
 

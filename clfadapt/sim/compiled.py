@@ -205,9 +205,8 @@ def build(write: bool = True, spec: KernelSpec | None = None) -> tuple[bytes, st
     code and a .json with its symbols, its size and sha256 digest and what it was built for,
     each written to a temporary file, fsynced, renamed (the .json last) and the folder fsynced."""
     import hashlib
-    import json
-
     import importlib
+    import json
 
     builder = importlib.import_module("clfadapt.sim.compiled_kernel" if spec is None
                                       else spec.builder)

@@ -552,8 +552,10 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "a late isolation is not flagged against the bound"),
     # == the guards' noise level through a filter that weighs another noise =============
     ("gn-believed-noise", _C + "taskspace/estimator.py",
-     "        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)\n        K = self.gain.K\n        IKH",
-     "        F, H, Q, R = _matrices(self.dt, self.noise, self.velocity_measured, self.q)\n        K = self.gain.K\n        IKH",
+     "        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)\n"
+     "        K = self.gain.K\n        IKH",
+     "        F, H, Q, R = _matrices(self.dt, self.noise, self.velocity_measured, self.q)\n"
+     "        K = self.gain.K\n        IKH",
      _GN, "the dead zone from the noise the filter weighs, not the sensor's"),
     ("gn-posterior-again", _C + "sim/estimator_stage.py",
      "        sp, sv, _ = self.kalman.std_under(self.stated)\n        return sp, sv\n",
