@@ -197,7 +197,6 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 
 
 @pytest.mark.parametrize(("field", "value", "words"), [
-    ("faults", (parse_fault("motor2:off@0.1", 7),), "motor faults (--fault)"),
     ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
     ("payload", (0.5, 0.1), "a payload (--payload)"),
     ("model_error", 0.1, "a controller model error (--model-error)"),
@@ -206,11 +205,98 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
                                                           words: str) -> None:
     s = ArmSettings(duration=0.02, **{field: value}, noise=(1e-5, 1e-3) if field == "estimator"
-                    else (0.0, 0.0))
+                    else (0.0, 0.0),
+                    faults=(parse_fault("motor2:off@0.01", 7),) if field == "fault_mode" else ())
     res = simulate_arm(arm7, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(arm7, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop
+
+
+def _faults(*specs: str, k: int = 7) -> tuple[Any, ...]:
+    return tuple(parse_fault(f, k) for f in specs)
+
+
+def assert_same_faulted_run(py: Any, cc: Any) -> None:
+    """:func:`assert_same_run` and the faults' meta (their specs, the mode)."""
+    assert_same_run(py, cc)
+    for key in ("faults", "fault_mode"):
+        assert py.meta[key] == cc.meta[key], key
+
+
+@pytest.mark.parametrize(("specs", "mode"), [
+    (("motor2:off@0.3",), "known"),
+    (("motor2:off@0.3",), "none"),
+    (("motor5:stuck@0.3",), "known"),
+    (("motor3:stuck@0.3",), "none"),
+    (("motor4:gain=0.4@0.3",), "known"),
+    (("motor6:gain=0.3@0.2",), "none"),
+    (("motor6:gain=0.5@0.2", "motor5:stuck@0.5", "motor1:off@0.5"), "known"),
+])
+def test_arm7_motor_faults_equal_the_python_loop(arm7_smooth: Any, specs: tuple[str, ...],
+                                                 mode: str) -> None:
+    """Motor faults, the controller not told (``none``: only what the motors give changes)
+    or told at their time (``known``: the law allocates over the healthy motors, a stuck
+    torque cancelled, the posture in the healthy motors' null space): 1 s, within RTOL; the
+    fault events the loop's (a stuck motor's held command in its words)."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, faults=_faults(*specs),
+                                            fault_mode=mode))
+    faults = [e for e in py.meta["events"] if e[1] == "fault"]
+    assert len(faults) == len(specs)
+    for f, e in zip(sorted(_faults(*specs), key=lambda f: (f.t, f.motor)), faults,
+                    strict=True):  # in the loop's order, at their sample
+        assert e[2].startswith(f"motor{f.motor} (") and f.kind.value in e[2], e
+        assert abs(e[0] - f.t) < 1e-9
+    for spec in specs:  # the faulted motor's force is what it gave: 0 for off
+        if ":off@" in spec:
+            j, t_f = int(spec[5:spec.index(":")]) - 1, float(spec.split("@")[1])
+            after = py.t >= t_f - 1e-12
+            assert np.all(py.extras["force"][after, j] == 0.0)
+            assert np.all(cc.extras["force"][after, j] == 0.0)
+            assert np.any(py.tau[after, j] != 0.0) == (mode == "none")
+    assert_same_faulted_run(py, cc)
+
+
+def test_arm7_a_fault_at_the_start_and_one_beyond_the_run(arm7_smooth: Any) -> None:
+    """A stuck motor at t = 0 holds the command before the first (0); a fault past the run's
+    end never comes: no event, the healthy run's rows."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=0.5, faults=_faults("motor3:stuck@0"),
+                                            fault_mode="known"))
+    assert py.meta["events"][0] == (0.0, "fault", "motor3 (motor3) stuck at u = 0")
+    assert_same_faulted_run(py, cc)
+    s = ArmSettings(duration=0.5, faults=_faults("motor2:off@5", "motor4:gain=0.5@0.5001"))
+    py, cc = _both(arm7_smooth, s)
+    assert not [e for e in py.meta["events"] if e[1] == "fault"]
+    assert cc.meta["faults"] == ["motor4:gain=0.5@0.5001", "motor2:off@5"]  # by time
+    assert_same_faulted_run(py, cc)
+    healthy = simulate_arm(arm7_smooth, ArmSettings(duration=0.5), compiled="wait")
+    assert np.array_equal(healthy.extras["qpos"], cc.extras["qpos"])
+
+
+@pytest.mark.parametrize(("n", "axes", "seed", "specs", "mode"), [
+    (4, "xy", 3, ("motor3:off@0.3",), "known"),
+    (4, "xy", 3, ("motor1:off@0.3",), "none"),
+    (4, "xy", 3, ("motor2:stuck@0.3",), "known"),
+    (4, "xy", 3, ("motor4:stuck@0.3",), "none"),
+    (4, "xy", 3, ("motor1:gain=0.4@0.3",), "known"),
+    (4, "xy", 3, ("motor2:gain=0.4@0.3",), "none"),
+    (5, "xyz", 2, ("motor3:stuck@0.3",), "known"),
+    (6, "xyz", 5, ("motor4:gain=0.5@0.3", "motor6:gain=0.7@0.3"), "known"),
+])
+def test_random_serial_arm_motor_faults(tmp_path: Path, n: int, axes: str, seed: int,
+                                        specs: tuple[str, ...], mode: str) -> None:
+    """Random chains, one motor more than the task needs (4 dofs in xy) or more: a fault
+    leaves the task drivable. (A faulted loop can be unstable, its rounding then grows: on
+    the 5-dof arm a motor off and told of runs away; those are not compared here.)"""
+    rng = np.random.default_rng(seed)
+    p = tmp_path / "arm.xml"
+    p.write_text(random_arm(rng, n))
+    robot = well_posed(p, rng, n, axes)
+    py, cc = _both(robot, ArmSettings(duration=1.0, faults=_faults(*specs, k=n),
+                                      fault_mode=mode))
+    assert py.status == "completed" and py.extras["cond"].max() <= 20.0
+    assert len([e for e in py.meta["events"] if e[1] == "fault"]) == len(specs)
+    assert_same_faulted_run(py, cc)
 
 
 @pytest.mark.parametrize(("noise", "encoder"), [((2e-5, 2e-3), (0, None)),

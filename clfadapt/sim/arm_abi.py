@@ -77,6 +77,8 @@ class _AP(NamedTuple):  # addresses
     NV: int  # (N, ndof) the velocity noise (where ip[has_nv])
     sens: int  # the encoders' state: q_prev (nadr), v_filt (nadr), has_prev (1); the sensed
     # q (nadr), qd (ndof) and the new v_filt (nadr) of the sample being stepped
+    hl: int  # float64 (4k): the motors' health: the plant's d and s (what the motors give:
+    # d u + s), the law's d and s (what the controller is told); Python sets them at a fault
 
 
 class _AI(NamedTuple):  # integers
@@ -104,6 +106,8 @@ class _AI(NamedTuple):  # integers
     encv: int  # 1: the encoders' filtered velocity
     has_nq: int  # 1: position noise
     has_nv: int  # 1: velocity noise
+    fault_at: int  # the next fault's sample (Python steps it: the fault, its event); past the
+    # last sample where none is left
 
 
 class _AF(NamedTuple):  # floats

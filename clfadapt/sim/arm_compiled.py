@@ -5,7 +5,10 @@ through their C addresses and does everything between them itself.
 
 It takes the plainest runs (:func:`unsupported` says which): exact sensing or the sensors'
 noise and encoders (the noise drawn before the run from the loop's own generator, in its
-order), no faults, no payload, no model error, no estimator or detector, regulation or any
+order), motor faults (off, stuck, gain) that the controller is not told of (fault_mode
+``none``) or is told of at their time (``known``: the law allocates over the healthy motors,
+a stuck torque cancelled), no payload, no model error, no estimator or detector, regulation
+or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
@@ -16,7 +19,9 @@ Where a sample needs a decision (a stop: runaway, a singularity, a non-finite co
 joint limit met for the first time: an event; a readout the kernel's factorisations refuse),
 the kernel returns right after that sample's ``mj_step1`` and :func:`_py_step` steps it with
 the Python loop's own code (so the statuses, the messages and the events are the loop's),
-then the kernel goes on from the next sample.
+then the kernel goes on from the next sample. A fault's sample is one of those: Python
+sets the motors' health there (the plant's and, ``known``, the law's; ``arm_abi.AP.hl``) and
+words its event with the loop's own :func:`~clfadapt.sim.arm_loop._apply_fault`.
 
 Building and loading are the manipulator kernel's (:mod:`clfadapt.sim.compiled`, with
 :data:`SPEC`): object code in the user's cache folder, checked by size and sha256 digest,
@@ -30,6 +35,7 @@ and Householder steps order their sums otherwise than numpy's LAPACK
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import mujoco
@@ -63,7 +69,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (bool(robot.loops), "a closed chain (connect equalities)"),
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
-        (bool(s.faults), "motor faults (--fault)"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (float(s.payload[0]) > 0.0, "a payload (--payload)"),
         (s.model_error > 0.0, "a controller model error (--model-error)"),
@@ -197,7 +202,15 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     sens = np.zeros(4 * len(adr) + 1 + len(dofs))
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
-    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens,
+    from clfadapt.sim.arm_loop import _apply_fault
+
+    faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
+    at = [_fault_sample(f.t, dt, N) for f in faults]  # each fault's sample (N: none)
+    hl = np.zeros(4 * k)  # the plant's d, s; the law's d, s (arm_abi.AP.hl)
+    hl[:k], hl[2 * k:3 * k] = 1.0, 1.0
+    health = (hl[:k], hl[k:2 * k], hl[2 * k:3 * k], hl[3 * k:])  # views: set in place
+    spans: list[tuple[int, np.ndarray, np.ndarray]] = []  # (from sample, plant's d, s)
+    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl,
                        *ints.values()]
     pp = np.zeros(len(AP), dtype=np.int64)
     names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
@@ -225,7 +238,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.c_xpos, dd.xpos), (AP.c_xmat, dd.xmat), (AP.adr, adr), (AP.dofs, dofs),
                     (AP.acts, ints["acts"]), (AP.axes, ints["axes"]), (AP.bids, ints["bids"]),
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
-                    (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens)):
+                    (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
+                    (AP.hl, hl)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -249,6 +263,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.has_cb] = r.law.chat_bound is not None
     ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
+    fi = 0
+    ip[AI.fault_at] = at[0] if faults else N
     fp = np.zeros(len(AF))
     fp[AF.dt], fp[AF.stop_error], fp[AF.share] = dt, r.stop_error, r.share
     from clfadapt.robots.mjcf import ARM_COND_MAX
@@ -274,10 +290,16 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             continue
         if code != PY_STEP:  # pragma: no cover
             raise RuntimeError(f"compiled arm step: unknown code {code}")
+        while fi < len(faults) and at[fi] <= i:  # the loop's faults of this sample
+            u_last = rows["U"][i - 1] if i > 0 else np.zeros(k)
+            _apply_fault(faults[fi], i * dt, robot, s.fault_mode, u_last, health, r.events)
+            spans.append((i, health[0].copy(), health[1].copy()))
+            fi += 1
+        ip[AI.fault_at] = at[fi] if fi < len(faults) else N
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
-                                       sens))
+                                       sens), health)
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
@@ -295,9 +317,22 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ax = list(robot.axes)
     rows["XR"][:n] = REF[:n, :m]
     rows["F"][:n] = robot.force_range * rows["U"][:n]
+    for at_i, d, st in spans:  # what the motors gave from each fault on: d u + s
+        rows["F"][at_i:n] = robot.force_range * (d * rows["U"][at_i:n] + st)
     rows["XR3"][:n] = rows["EE"][:n]
     rows["XR3"][:n, ax] = rows["XR"][:n]
     return i, status, message
+
+
+def _fault_sample(t_f: float, dt: float, N: int) -> int:
+    """The first sample i whose time i dt the loop's test ``t_f <= i dt + 1e-12`` passes (N:
+    none of the run's N)."""
+    if not t_f <= N * dt:
+        return N
+    i = max(0, math.ceil((t_f - 1e-12) / dt) - 2)
+    while i < N and not t_f <= i * dt + 1e-12:
+        i += 1
+    return i
 
 
 def _sensors(s: Any) -> tuple[float, float | None, float, float]:
@@ -322,12 +357,13 @@ def _noise_rows(s: Any, N: int, nq: int, nv: int) -> tuple[np.ndarray, np.ndarra
 
 
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
-             limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray]
+             limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray],
+             health: tuple[np.ndarray, ...]
              ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
-    """Sample i of the Python loop (after its mj_step1; the supported runs' branches only:
-    healthy motors; ``sensed``: this sample's noise (or None) and the encoders' state, moved
-    on here): (the stop (status, message) or None, whether its row was written, Chat after
-    it)."""
+    """Sample i of the Python loop (after its mj_step1; the supported runs' branches only;
+    ``sensed``: this sample's noise (or None) and the encoders' state, moved on here;
+    ``health``: the plant's d, s and the law's, this sample's faults applied): (the stop
+    (status, message) or None, whether its row was written, Chat after it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
     from clfadapt.sim.arm_loop import _null_space
@@ -365,11 +401,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     xr, vr, ar = ref_row[:m], ref_row[m:2 * m], ref_row[2 * m:]
     X1, X2 = st.x - xr, st.xd - vr
     fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
+    eff_true, stuck_true, eff_bel, stuck_bel = health
+    law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
+                   stuck_bel if np.any(stuck_bel != 0.0) else None)
     out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
     u = out.tau
-    eff = np.ones(k)
     if s.posture > 0.0 and k > m:
-        u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff)
+        u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated
     lim = r.lim
     if np.any(lim):
@@ -380,7 +418,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     cw = law.W(out.V, c_hat, r.C)
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat
-    pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u)
+    u_act = eff_true * u + stuck_true
+    pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
     jac3 = np.zeros((3, pm.nv))
     jr = np.zeros((3, pm.nv))
     mujoco.mj_jac(pm, pd, jac3, jr, x_true, robot._ee_body_id())
@@ -391,7 +430,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     pd.qfrc_applied[:] = jac3.T @ fh
     rows["T"][i], rows["X"][i, :m], rows["X"][i, m:] = t, x_true[ax] - xr, xdot_true - vr
     rows["XM"][i, :m], rows["XM"][i, m:] = X1, X2
-    rows["U"][i], rows["F"][i], rows["CH"][i] = u, robot.force_range * u, c_hat
+    rows["U"][i], rows["F"][i], rows["CH"][i] = u, robot.force_range * u_act, c_hat
     rows["V"][i], rows["W"][i], rows["A"][i] = out.V, cw, out.a
     rows["BE"][i], rows["SAT"][i] = out.beta, sat
     rows["EE"][i], rows["XR"][i], rows["QP"][i] = x_true, xr, pd.qpos[adr]

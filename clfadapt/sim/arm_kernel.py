@@ -402,6 +402,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     EE, QP, CO, BPOS, BQ = (_f64p(pp[P.EE]), _f64p(pp[P.QP]), _f64p(pp[P.CO]),
                             _f64p(pp[P.BPOS]), _f64p(pp[P.BQ]))
     NQ, NV, sens = _f64p(pp[P.NQ]), _f64p(pp[P.NV]), _f64p(pp[P.sens])
+    hl = _f64p(pp[P.hl])  # the health: the plant's d (0), s (k), the law's d (2k), s (3k)
+    fault_at = ip[I.fault_at]
     enc_on, encv_on = ip[I.enc] != 0, ip[I.encv] != 0
     has_nq, has_nv = ip[I.has_nq] != 0, ip[I.has_nv] != 0
     qres, tau_f = fp[F.qres], fp[F.tau_f]
@@ -439,6 +441,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     mm = 2 * m
     while True:
         _call2(fn1, pm, pd)
+        if i >= fault_at:  # a fault: Python sets the health and words its event
+            ip[I.i] = i
+            return c.PY_STEP
         # joint limits: a limit met for the first time is Python's (its event)
         for j in range(nj):
             if jseen[j] == 0:
@@ -565,6 +570,20 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if not cond < cond_stop * (1.0 - 1e-9):
             ip[I.i] = i
             return c.PY_STEP
+        # the health the law is told: the stuck torques' task force J^T s (col), then J <- D J
+        has_s = False
+        for a in range(k):
+            if hl[3 * k + a] != 0.0:
+                has_s = True
+        if has_s:
+            for b in range(m):
+                acc = 0.0
+                for a in range(k):
+                    acc += J[a * m + b] * hl[3 * k + a]
+                col[b] = acc
+        for a in range(k):
+            for b in range(m):
+                J[a * m + b] *= hl[2 * k + a]
         for a in range(m):
             ra = axes[a] * nv
             acc = 0.0
@@ -572,7 +591,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 acc += J3[ra + q] * c_qvel[q]
             xd[a] = acc
             x[a] = p3[axes[a]]
-        # --- the error and the law (TaskSpaceLawND, feedforward form, healthy motors) ---
+        # --- the error and the law (TaskSpaceLawND, feedforward form, J = D J) ---
         rr = 3 * m * i
         ss = 0.0
         for a in range(m):
@@ -631,6 +650,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for b in range(m):
                 acc2 += chat[a * m + b] * u[b]
             Fv[a] = acc + bias[a] + acc2
+            if has_s:  # a stuck torque is cancelled
+                Fv[a] = Fv[a] - col[a]
         aa = 0.0
         for a in range(m):
             aa += vx[a] * Xv[m + a]
@@ -669,7 +690,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     f = radial / (nrm * nrm)
                     for a in range(m * m):
                         cdot[a] = cdot[a] - f * chat[a]
-        # --- the null-space posture (arm_loop._null_space, healthy motors) ---
+        # --- the null-space posture (arm_loop._null_space, the law's health D) ---
         if null_on:  # u + Z y, y the least squares of (Nn Minv B^T Z) y = rhs
             _null_basis(J, k, m, H, Hv, Z)
             for q in range(nv):  # MB = Minv B^T (nv, k)
@@ -677,7 +698,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc = 0.0
                     for l2 in range(nv):
                         acc += Minv[q * nv + l2] * B[a * nv + l2]
-                    MB[q * k + a] = acc
+                    MB[q * k + a] = acc * hl[2 * k + a]  # Minv B^T D
             for q in range(nv):  # lhs = MB Z, then Nn lhs (Nn = I - Jbar Jx)
                 for b in range(r_null):
                     acc = 0.0
@@ -740,7 +761,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 acc = 0.0
                 for b in range(r_null):
                     acc += Z[a * r_null + b] * y[b]
-                tau[a] = tau[a] + acc
+                tau[a] = (tau[a] + acc) * (1.0 if hl[2 * k + a] > 0.0 else 0.0)
         sat = False
         if lim_on:
             mx = 0.0
@@ -767,11 +788,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
                 E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
         Wv = V + 0.5 * E2
-        # --- actuation: ctrl = (r u - f_bias) / gain ---
+        # --- actuation: ctrl = (r (d u + s) - f_bias) / gain, the plant's d and s ---
         for a in range(k):
             ac = acts[a]
             fb = prm[o_b0 + a] + prm[o_b1 + a] * p_alen[ac] + prm[o_b2 + a] * p_avel[ac]
-            p_ctrl[ac] = (prm[o_r + a] * tau[a] - fb) / prm[o_gain + a]
+            ua = hl[a] * tau[a] + hl[k + a]  # what the motor gives: d u + s
+            p_ctrl[ac] = (prm[o_r + a] * ua - fb) / prm[o_gain + a]
         # the true end effector and the hidden force -C xdot on it
         if own:
             if site >= 0:

@@ -475,20 +475,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
         while fi < len(faults) and faults[fi].t <= t + 1e-12:
-            f = faults[fi]
-            j = f.index
-            nm = robot.actuator_names()[j]
-            if f.kind is FaultKind.OFF:
-                eff_true[j], stuck_true[j] = 0.0, 0.0
-            elif f.kind is FaultKind.STUCK:
-                eff_true[j], stuck_true[j] = 0.0, float(u_last[j])
-            else:
-                eff_true[j], stuck_true[j] = f.gain, 0.0
-            events.append((t, "fault", f"motor{f.motor} ({nm}) {f.kind.value}"
-                           + (f" at u = {stuck_true[j]:.4g}" if f.kind is FaultKind.STUCK
-                              else f" G = {f.gain:g}" if f.kind is FaultKind.GAIN else "")))
-            if s.fault_mode == "known":
-                eff_bel[j], stuck_bel[j] = eff_true[j], stuck_true[j]
+            _apply_fault(faults[fi], t, robot, s.fault_mode, u_last,
+                         (eff_true, stuck_true, eff_bel, stuck_bel), events)
             fi += 1
         if kg > 0.0 and not pay_on and t >= t_pay - 1e-12:
             _attach_payload(pm, robot, kg)
@@ -648,6 +636,27 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
                 "body_quat": BQ[cut], "x_ref3": XR3[cut], "x_meas": XM[cut],
                 **({} if XE is None else {"x_est": XE[cut]})}, meta=meta)
+
+
+def _apply_fault(f: MotorFault, t: float, robot: MjcfRobot, mode: str, u_last: np.ndarray,
+                 health: tuple[np.ndarray, ...], events: list[tuple[float, str, str]]) -> None:
+    """Fault f at t: the plant's health (eff_true, stuck_true: off = 0, stuck = the command
+    of the step before, gain = G times) and, with ``known``, the controller's (eff_bel,
+    stuck_bel), all four in ``health`` changed in place; its event."""
+    eff_true, stuck_true, eff_bel, stuck_bel = health
+    j = f.index
+    nm = robot.actuator_names()[j]
+    if f.kind is FaultKind.OFF:
+        eff_true[j], stuck_true[j] = 0.0, 0.0
+    elif f.kind is FaultKind.STUCK:
+        eff_true[j], stuck_true[j] = 0.0, float(u_last[j])
+    else:
+        eff_true[j], stuck_true[j] = f.gain, 0.0
+    events.append((t, "fault", f"motor{f.motor} ({nm}) {f.kind.value}"
+                   + (f" at u = {stuck_true[j]:.4g}" if f.kind is FaultKind.STUCK
+                      else f" G = {f.gain:g}" if f.kind is FaultKind.GAIN else "")))
+    if mode == "known":
+        eff_bel[j], stuck_bel[j] = eff_true[j], stuck_true[j]
 
 
 def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_post: np.ndarray,
