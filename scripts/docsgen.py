@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 __all__ = ["GENERATOR", "SNIPPETS", "VERSIONED", "Snippet", "api_nav", "api_pages", "as_typed",
            "block_of", "made_with", "markers", "render", "replace_block", "run_snippet",
-           "skeleton", "update_pages", "versions_line", "write_api"]
+           "row_labels", "skeleton", "update_pages", "versions_line", "write_api"]
 
 ROOT = Path(__file__).resolve().parents[1]
 NAV_START, NAV_END = "# api:start", "# api:end"
@@ -155,6 +155,19 @@ def skeleton(text: str) -> str:
     numpy pads ``[[0.965 1.8  ]]`` by the digits it prints)."""
     spaced = re.sub(r"[ \t]+", " ", _NUMBER.sub("#", text))
     return re.sub(r" ?([\[\]]) ?", r"\1", spaced)
+
+
+def row_labels(text: str) -> list[str]:
+    """The rows of a summary as a version-independent outline: each line's label (the text
+    before its first run of two or more spaces; the whole line where it has none), numbers
+    masked. What a row says can change with a number (a loss above or below a threshold is
+    worded differently), its label does not."""
+    out = []
+    for line in text.splitlines():
+        body = line.strip()
+        m = re.match(r"^(.*?\S)\s{2,}\S", body)
+        out.append(skeleton(m.group(1) if m else body))
+    return out
 
 
 def block_of(text: str, name: str) -> str | None:
