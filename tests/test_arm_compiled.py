@@ -198,8 +198,6 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 
 @pytest.mark.parametrize(("field", "value", "words"), [
     ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
-    ("payload", (0.5, 0.1), "a payload (--payload)"),
-    ("model_error", 0.1, "a controller model error (--model-error)"),
     ("estimator", True, "the estimator (--estimator)"),
 ])
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
@@ -299,6 +297,84 @@ def test_random_serial_arm_motor_faults(tmp_path: Path, n: int, axes: str, seed:
     assert_same_faulted_run(py, cc)
 
 
+PAYLOAD_EVENT = "0.5 kg attached at the end effector"
+
+
+def assert_same_modelled_run(py: Any, cc: Any) -> None:
+    """:func:`assert_same_faulted_run` and the plant's and the controller's models' meta."""
+    assert_same_faulted_run(py, cc)
+    for key in ("payload", "model_error"):
+        assert py.meta[key] == cc.meta[key], key
+
+
+@pytest.mark.parametrize("seed", [4, 7])
+def test_arm7_controller_model_error_equals_the_python_loop(arm7_smooth: Any,
+                                                            seed: int) -> None:
+    """Every mass and inertia of the controller's own model off by up to 20% (drawn with the
+    seed): the kernel's readout works on that model and its data, the plant on the file's;
+    1 s, within RTOL; the error changes the run."""
+    s = ArmSettings(duration=1.0, model_error=0.2, seed=seed)
+    py, cc = _both(arm7_smooth, s)
+    assert_same_modelled_run(py, cc)
+    exact = simulate_arm(arm7_smooth, ArmSettings(duration=1.0, seed=seed), compiled="wait")
+    assert _rel(exact.tau, cc.tau) > 1e-3  # the controller's model is not the plant's
+
+
+def test_random_serial_arm_controller_model_error(tmp_path: Path) -> None:
+    """A random 4-dof chain in xy (joint damping), 20% model error: 1 s, within RTOL."""
+    rng = np.random.default_rng(3)
+    p = tmp_path / "arm.xml"
+    p.write_text(random_arm(rng, 4))
+    robot = well_posed(p, rng, 4, "xy")
+    py, cc = _both(robot, ArmSettings(duration=1.0, model_error=0.2, seed=1))
+    assert py.status == "completed" and py.extras["cond"].max() <= 20.0
+    assert_same_modelled_run(py, cc)
+
+
+@pytest.mark.parametrize("t_on", [0.3, 0.0])
+def test_arm7_payload_equals_the_python_loop(arm7_smooth: Any, t_on: float) -> None:
+    """0.5 kg at the end effector from t_on on, unknown to the controller: the kernel hands
+    that sample to Python, which attaches it to the plant's model (the loop's own
+    ``_attach_payload``, before the sample's mj_step1) and words its event; 1 s, within
+    RTOL; the run is the payload-free one's before t_on and differs after it."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, payload=(0.5, t_on)))
+    assert py.meta["events"] == [(t_on, "payload", PAYLOAD_EVENT)]
+    assert_same_modelled_run(py, cc)
+    free = simulate_arm(arm7_smooth, ArmSettings(duration=1.0), compiled="wait")
+    before, after = cc.t < t_on - 1e-12, cc.t >= t_on - 1e-12
+    assert _rel(free.extras["qpos"][before], cc.extras["qpos"][before]) <= RTOL
+    assert _rel(free.tau[after], cc.tau[after]) > 1e-3  # the payload is felt
+
+
+def test_arm7_a_payload_beyond_the_run_never_comes(arm7_smooth: Any) -> None:
+    """A payload due after the run's end: no event, the payload-free run's rows."""
+    py, cc = _both(arm7_smooth, ArmSettings(duration=1.0, payload=(0.5, 1.5)))
+    assert py.meta["events"] == []
+    assert_same_modelled_run(py, cc)
+    free = simulate_arm(arm7_smooth, ArmSettings(duration=1.0), compiled="wait")
+    assert np.array_equal(free.extras["qpos"], cc.extras["qpos"])
+
+
+def test_arm7_payload_model_error_and_a_known_fault_together(arm7_smooth: Any) -> None:
+    """A 20% model error, 0.5 kg at 0.3 s and motor2 off at 0.3 s, told (``known``): the
+    fault's event, then the payload's, in the same sample, as the loop words them; then a
+    joint limit; 1 s, within RTOL."""
+    s = ArmSettings(duration=1.0, payload=(0.5, 0.3), model_error=0.2, seed=4,
+                    faults=_faults("motor2:off@0.3"), fault_mode="known")
+    py, cc = _both(arm7_smooth, s)
+    ev = py.meta["events"]
+    assert ev[:2] == [(0.3, "fault", "motor2 (motor2) off"), (0.3, "payload", PAYLOAD_EVENT)]
+    assert_same_modelled_run(py, cc)
+
+
+def test_arm7_payload_with_dry_friction(arm7: Any) -> None:
+    """The shipped arm7 (dry friction), 0.5 kg at 0.2 s and a 10% model error: 0.5 s."""
+    s = ArmSettings(duration=0.5, payload=(0.5, 0.2), model_error=0.1, seed=2)
+    py, cc = _both(arm7, s)
+    assert [e[1] for e in py.meta["events"]] == ["payload"]
+    assert_same_modelled_run(py, cc)
+
+
 @pytest.mark.parametrize(("noise", "encoder"), [((2e-5, 2e-3), (0, None)),
                                                ((0.0, 0.0), (65536, 0.005)),
                                                ((1e-5, 0.0), (4096, None)),
@@ -365,9 +441,11 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     argv = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.05"]
     assert main(argv) == 0
     assert "| loop | compiled |" in capsys.readouterr().out
-    assert main([*argv, "--model-error", "5"]) == 0
-    assert ("| loop | python (compiled step does not take a controller model error "
-            "(--model-error) yet) |") in capsys.readouterr().out
+    assert main([*argv, "--model-error", "5"]) == 0  # a model error is the kernel's
+    assert "| loop | compiled |" in capsys.readouterr().out
+    assert main([*argv, "--fault-mode", "detect"]) == 0
+    assert ("| loop | python (compiled step does not take the fault detector (--fault-mode "
+            "detect) yet) |") in capsys.readouterr().out
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out

@@ -7,8 +7,9 @@ It takes the plainest runs (:func:`unsupported` says which): exact sensing or th
 noise and encoders (the noise drawn before the run from the loop's own generator, in its
 order), motor faults (off, stuck, gain) that the controller is not told of (fault_mode
 ``none``) or is told of at their time (``known``: the law allocates over the healthy motors,
-a stuck torque cancelled), no payload, no model error, no estimator or detector, regulation
-or any
+a stuck torque cancelled), a payload (attached by Python at its sample, below), a controller
+model error (the controller's own MjModel ``cm``, read through its own pointer), no
+estimator or detector, regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
@@ -21,7 +22,10 @@ the kernel returns right after that sample's ``mj_step1`` and :func:`_py_step` s
 the Python loop's own code (so the statuses, the messages and the events are the loop's),
 then the kernel goes on from the next sample. A fault's sample is one of those: Python
 sets the motors' health there (the plant's and, ``known``, the law's; ``arm_abi.AP.hl``) and
-words its event with the loop's own :func:`~clfadapt.sim.arm_loop._apply_fault`.
+words its event with the loop's own :func:`~clfadapt.sim.arm_loop._apply_fault`. So is a
+payload's: Python attaches it to the plant's MjModel in place
+(:func:`~clfadapt.sim.arm_loop._attach_payload`, the kernel's ``pm`` is that model), words
+its event and runs the sample's ``mj_step1`` again (the loop attaches it before that).
 
 Building and loading are the manipulator kernel's (:mod:`clfadapt.sim.compiled`, with
 :data:`SPEC`): object code in the user's cache folder, checked by size and sha256 digest,
@@ -70,8 +74,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
-        (float(s.payload[0]) > 0.0, "a payload (--payload)"),
-        (s.model_error > 0.0, "a controller model error (--model-error)"),
         (bool(s.estimator), "the estimator (--estimator)"),
     )
     for on, what in checks:
@@ -188,7 +190,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     dofs = np.ascontiguousarray(robot.dofs, dtype=np.int64)
     qres, tau_f, noise_q, noise_v = _sensors(s)
     sensing = bool(qres or noise_q or noise_v)
-    own = sensing or not (pm.nq == len(adr) and nv == len(dofs))
+    kg = float(s.payload[0])
+    pay_at = _fault_sample(float(s.payload[1]), dt, N) if kg > 0.0 else N  # (N: none)
+    # the controller's own data wherever its model is not the plant's (a model error; a
+    # payload, from t_on: the plant's model changes, the controller's does not)
+    differs = s.model_error > 0.0 or pay_at < N
+    own = sensing or differs or not (pm.nq == len(adr) and nv == len(dofs))
     dd = cd if own else pd  # the data the controller reads (the plant's own: the same bits)
     cmm = cm if own else pm
     jl = _limited_joints(robot)
@@ -202,7 +209,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     sens = np.zeros(4 * len(adr) + 1 + len(dofs))
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
-    from clfadapt.sim.arm_loop import _apply_fault
+    from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
     at = [_fault_sample(f.t, dt, N) for f in faults]  # each fault's sample (N: none)
@@ -264,7 +271,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     fi = 0
-    ip[AI.fault_at] = at[0] if faults else N
+    pay_on = False
+    ip[AI.fault_at] = min(at[0] if faults else N, pay_at)
     fp = np.zeros(len(AF))
     fp[AF.dt], fp[AF.stop_error], fp[AF.share] = dt, r.stop_error, r.share
     from clfadapt.robots.mjcf import ARM_COND_MAX
@@ -295,7 +303,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             _apply_fault(faults[fi], i * dt, robot, s.fault_mode, u_last, health, r.events)
             spans.append((i, health[0].copy(), health[1].copy()))
             fi += 1
-        ip[AI.fault_at] = at[fi] if fi < len(faults) else N
+        if not pay_on and pay_at <= i:  # the payload: the plant's model changes here
+            _attach_payload(pm, robot, kg)  # in place: the kernel's pm sees it
+            pay_on = True
+            r.events.append((i * dt, "payload", f"{kg:g} kg attached at the end effector"))
+            mujoco.mj_step1(pm, pd)  # the loop attaches it before this sample's mj_step1
+        ip[AI.fault_at] = min(at[fi] if fi < len(faults) else N, N if pay_on else pay_at)
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
