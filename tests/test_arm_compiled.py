@@ -23,6 +23,7 @@ The kernel is built here (``compiled="wait"``), into the user's cache folder, on
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -198,12 +199,13 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 
 @pytest.mark.parametrize(("field", "value", "words"), [
     ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
-    ("estimator", True, "the estimator (--estimator)"),
 ])
+@pytest.mark.parametrize("estimator", [False, True])
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
-                                                          words: str) -> None:
-    s = ArmSettings(duration=0.02, **{field: value}, noise=(1e-5, 1e-3) if field == "estimator"
-                    else (0.0, 0.0),
+                                                          words: str, estimator: bool) -> None:
+    """The detector falls back, with or without the estimator."""
+    s = ArmSettings(duration=0.02, **{field: value}, estimator=estimator,
+                    noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
                     faults=(parse_fault("motor2:off@0.01", 7),) if field == "fault_mode" else ())
     res = simulate_arm(arm7, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
@@ -472,3 +474,55 @@ def test_a_first_run_builds_the_kernel_in_the_background(
         time.sleep(0.5)
     assert not (cache / "build-arm.lock").exists(), (cache / "build-arm.log").read_text()
     assert simulate_arm(arm7, s, compiled=True).meta["loop"] == "compiled"
+
+
+def assert_same_estimated_run(py: Any, cc: Any) -> None:
+    """:func:`assert_same_modelled_run` and the estimate (x_est) within RTOL_LAW; the
+    estimator's meta."""
+    assert_same_modelled_run(py, cc)
+    assert _rel(py.extras["x_est"], cc.extras["x_est"]) <= RTOL_LAW
+    assert py.meta["estimator"] == cc.meta["estimator"]
+    assert not np.array_equal(py.extras["x_est"], py.extras["x_meas"])  # it filters
+
+
+@pytest.mark.parametrize(("noise", "encoder", "measured"), [
+    ((2e-5, 2e-3), (0, None), "p, v measured"),
+    ((0.0, 0.0), (65536, 0.005), "p measured"),
+    ((1e-5, 0.0), (4096, None), "p measured"),
+])
+def test_the_estimator_with_noise_and_encoders(arm7_smooth: Any, noise: Any, encoder: Any,
+                                               measured: str) -> None:
+    """The estimator (KalmanND between the sensed error and the law, the law's feedforward
+    cancelling its d^) in the kernel: Gaussian noise on both (its velocity measured: a
+    2-column gain) or encoders (position only); a circle, 1 s, within the tolerances; the
+    estimator changes the run."""
+    s = ArmSettings(duration=1.0, noise=noise, encoder=encoder, seed=3, estimator=True,
+                    reference=parse_reference("circle:0.03,0.5"))
+    py, cc = _both(arm7_smooth, s)
+    assert f"kalman ({measured}" in py.meta["estimator"]
+    assert_same_estimated_run(py, cc)
+    raw = simulate_arm(arm7_smooth, replace(s, estimator=False), compiled="wait")
+    assert _rel(raw.tau, cc.tau) > 1e-3
+
+
+def test_arm7_whole_robot_through_the_estimator(arm7_smooth: Any) -> None:
+    """arm7's whole-robot row less the detector: encoders 65536, a 20% model error, 0.5 kg
+    from the start, motor5 off at 0.5 s (told: ``known``), the estimator, a circle; 1 s. The
+    payload's and the fault's samples are Python's (the filter's state handed over)."""
+    s = ArmSettings(duration=1.0, encoder=(65536, None), model_error=0.2, payload=(0.5, 0.0),
+                    faults=_faults("motor5:off@0.5"), fault_mode="known", seed=4,
+                    estimator=True, reference=parse_reference("circle:0.03,0.5"))
+    py, cc = _both(arm7_smooth, s)
+    assert py.meta["events"][:2] == [(0.0, "payload", PAYLOAD_EVENT),
+                                     (0.5, "fault", "motor5 (motor5) off")]
+    assert_same_estimated_run(py, cc)
+
+
+def test_the_estimator_with_dry_friction_and_a_fault(arm7: Any) -> None:
+    """The shipped arm7 (dry friction), noise, the estimator, motor2 off at 0.2 s (known):
+    0.5 s."""
+    s = ArmSettings(duration=0.5, noise=(1e-5, 1e-3), seed=5, estimator=True,
+                    faults=_faults("motor2:off@0.2"), fault_mode="known")
+    py, cc = _both(arm7, s)
+    assert [e[1] for e in py.meta["events"]][:1] == ["fault"]
+    assert_same_estimated_run(py, cc)

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "prm_offsets", "scratch_offsets"]
+__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "kf_offsets", "prm_offsets",
+           "scratch_offsets"]
 
 # codes the kernel returns with: the run's last sample is done; a progress report is due
 # (sample ip[i] - 1 done); sample ip[i] is after mj_step1 and Python steps it (a stop, an
@@ -79,6 +80,8 @@ class _AP(NamedTuple):  # addresses
     # q (nadr), qd (ndof) and the new v_filt (nadr) of the sample being stepped
     hl: int  # float64 (4k): the motors' health: the plant's d and s (what the motors give:
     # d u + s), the law's d and s (what the controller is told); Python sets them at a fault
+    kf: int  # float64: the estimator's state, gains and scratch (kf_offsets; where ip[kf])
+    XE: int  # (N, 2m) the estimated error (where ip[kf])
 
 
 class _AI(NamedTuple):  # integers
@@ -108,6 +111,8 @@ class _AI(NamedTuple):  # integers
     has_nv: int  # 1: velocity noise
     fault_at: int  # the next fault's sample (Python steps it: the fault, its event); past the
     # last sample where none is left
+    kf: int  # 1: the estimator (KalmanND) between the sensed error and the law
+    kvel: int  # 1: its velocity is measured (its gain K has 2 columns)
 
 
 class _AF(NamedTuple):  # floats
@@ -233,3 +238,37 @@ def scratch_offsets(nv: int, k: int, m: int) -> tuple[int, ...]:
     return (o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11, o12, o13, o14, o15, o16, o17,
             o18, o19, o20, o21, o22, o23, o24, o25, o26, o27, o28, o29, o30, o31, o32, o33,
             o34, o35, o36, o37, o38, o39, o40, o41, o42, o43, o44, o45, o46, o47, o48, o49)
+
+
+def kf_offsets(m: int) -> tuple[int, ...]:
+    """Where the estimator's numbers sit in ``kf`` (KalmanND per axis): its state p, v, d (m
+    each), started (1), the model's error acceleration a_prev of the step that ends at the
+    next sample (m), its gain K (3, 2) row-major (the second column 0 where the velocity is
+    not measured), then the sample's scratch: the new p, v, d (m each), the measured (X1, X2)
+    (2m), the task force (m) and its acceleration (m); the last entry is the size."""
+    o = 0
+    p = o
+    o += m
+    v = o
+    o += m
+    d = o
+    o += m
+    st = o
+    o += 1
+    a = o
+    o += m
+    K = o
+    o += 6
+    np_ = o
+    o += m
+    nv_ = o
+    o += m
+    nd = o
+    o += m
+    zm = o
+    o += 2 * m
+    fc = o
+    o += m
+    ao = o
+    o += m
+    return (p, v, d, st, a, K, np_, nv_, nd, zm, fc, ao, o)

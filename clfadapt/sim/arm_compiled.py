@@ -8,8 +8,10 @@ noise and encoders (the noise drawn before the run from the loop's own generator
 order), motor faults (off, stuck, gain) that the controller is not told of (fault_mode
 ``none``) or is told of at their time (``known``: the law allocates over the healthy motors,
 a stuck torque cancelled), a payload (attached by Python at its sample, below), a controller
-model error (the controller's own MjModel ``cm``, read through its own pointer), no
-estimator or detector, regulation or any
+model error (the controller's own MjModel ``cm``, read through its own pointer), the
+estimator (the loop's KalmanND: its state, a_prev and gain in the kernel's ``kf`` array,
+:func:`~clfadapt.sim.arm_abi.kf_offsets`; a sample Python steps moves the same state on), no
+detector, regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
@@ -74,7 +76,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
-        (bool(s.estimator), "the estimator (--estimator)"),
     )
     for on, what in checks:
         if on:
@@ -127,6 +128,7 @@ class ArmRun(NamedTuple):
     bids: np.ndarray  # BPOS, BQ, XR3: the loop's arrays
     events: list[Any]
     progress: Any
+    kf: Any = None  # the estimator (KalmanND, the loop's ``_make_estimator``) or None
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -209,6 +211,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     sens = np.zeros(4 * len(adr) + 1 + len(dofs))
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
+    kfa = _kf_array(r.kf, m)
+    XE = rows["XE"] if r.kf is not None else np.zeros(1)
     from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
@@ -246,7 +250,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.acts, ints["acts"]), (AP.axes, ints["axes"]), (AP.bids, ints["bids"]),
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
-                    (AP.hl, hl)):
+                    (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -270,6 +274,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.has_cb] = r.law.chat_bound is not None
     ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
+    ip[AI.kf] = r.kf is not None
+    ip[AI.kvel] = r.kf is not None and r.kf.velocity_measured
     fi = 0
     pay_on = False
     ip[AI.fault_at] = min(at[0] if faults else N, pay_at)
@@ -312,7 +318,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
-                                       sens), health)
+                                       sens), health, kfa)
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
@@ -326,6 +332,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         if r.progress is not None and i % PROGRESS_EVERY == 0:
             r.progress(i * dt)
     del keep
+    if r.kf is not None:  # the filter's state as the loop leaves it
+        _kf_load(r.kf, kfa, m)
     n = written
     ax = list(robot.axes)
     rows["XR"][:n] = REF[:n, :m]
@@ -369,14 +377,49 @@ def _noise_rows(s: Any, N: int, nq: int, nv: int) -> tuple[np.ndarray, np.ndarra
     return np.ascontiguousarray(NQ), np.ascontiguousarray(NV)
 
 
+def _kf_array(kf: Any, m: int) -> np.ndarray:
+    """The kernel's ``kf`` (:func:`clfadapt.sim.arm_abi.kf_offsets`): the filter's state, a
+    zero a_prev (the loop's start) and its gain; zeros without a filter."""
+    o = arm_abi.kf_offsets(m)
+    a = np.zeros(o[-1])
+    if kf is None:
+        return a
+    p, v, d, st, _, K = o[:6]
+    a[p:p + m], a[v:v + m], a[d:d + m] = kf.p, kf.v, kf.d
+    a[st] = float(kf._started)
+    Kx = np.asarray(kf.K, dtype=float)
+    for row in range(3):
+        a[K + 2 * row] = Kx[row, 0]
+        if kf.velocity_measured:
+            a[K + 2 * row + 1] = Kx[row, 1]
+    return a
+
+
+def _kf_load(kf: Any, a: np.ndarray, m: int) -> np.ndarray:
+    """The filter's state from the kernel's ``kf`` into ``kf``; its a_prev (m,)."""
+    p, v, d, st, ap = arm_abi.kf_offsets(m)[:5]
+    kf.p, kf.v, kf.d = a[p:p + m].copy(), a[v:v + m].copy(), a[d:d + m].copy()
+    kf._started = bool(a[st])
+    return a[ap:ap + m].copy()
+
+
+def _kf_store(kf: Any, a: np.ndarray, m: int, a_prev: np.ndarray) -> None:
+    """The filter's state and a_prev into the kernel's ``kf``."""
+    p, v, d, st, ap = arm_abi.kf_offsets(m)[:5]
+    a[p:p + m], a[v:v + m], a[d:d + m] = kf.p, kf.v, kf.d
+    a[st] = float(kf._started)
+    a[ap:ap + m] = a_prev
+
+
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
              limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray],
-             health: tuple[np.ndarray, ...]
+             health: tuple[np.ndarray, ...], kfa: np.ndarray | None = None
              ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
     """Sample i of the Python loop (after its mj_step1; the supported runs' branches only;
     ``sensed``: this sample's noise (or None) and the encoders' state, moved on here;
-    ``health``: the plant's d, s and the law's, this sample's faults applied): (the stop
-    (status, message) or None, whether its row was written, Chat after it)."""
+    ``health``: the plant's d, s and the law's, this sample's faults applied; ``kfa``: the
+    estimator's state in the kernel's array, moved on here): (the stop (status, message) or
+    None, whether its row was written, Chat after it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
     from clfadapt.sim.arm_loop import _null_space
@@ -412,7 +455,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         return ("diverged", f"stopped at t = {t:.4f} s: {exc}"), False, c_hat
     x_true = robot.ee_point(pd)
     xr, vr, ar = ref_row[:m], ref_row[m:2 * m], ref_row[2 * m:]
-    X1, X2 = st.x - xr, st.xd - vr
+    X1m, X2m = st.x - xr, st.xd - vr  # what the sensors say
+    kf = r.kf
+    if kf is not None:
+        a_prev = _kf_load(kf, kfa, m)
+        X1, X2 = kf.step(X1m, X2m, a_prev)
+    else:
+        X1, X2 = X1m, X2m
     fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
     eff_true, stuck_true, eff_bel, stuck_bel = health
     law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
@@ -431,6 +480,9 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     cw = law.W(out.V, c_hat, r.C)
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat
+    if kf is not None:  # the model's error acceleration over the coming step
+        Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+        _kf_store(kf, kfa, m, np.linalg.solve(st.M, Fc) - ar)
     u_act = eff_true * u + stuck_true
     pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
     jac3 = np.zeros((3, pm.nv))
@@ -442,7 +494,9 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     fh[ax] = -r.C @ xdot_true
     pd.qfrc_applied[:] = jac3.T @ fh
     rows["T"][i], rows["X"][i, :m], rows["X"][i, m:] = t, x_true[ax] - xr, xdot_true - vr
-    rows["XM"][i, :m], rows["XM"][i, m:] = X1, X2
+    rows["XM"][i, :m], rows["XM"][i, m:] = X1m, X2m
+    if kf is not None:
+        rows["XE"][i, :m], rows["XE"][i, m:] = X1, X2
     rows["U"][i], rows["F"][i], rows["CH"][i] = u, robot.force_range * u_act, c_hat
     rows["V"][i], rows["W"][i], rows["A"][i] = out.V, cw, out.a
     rows["BE"][i], rows["SAT"][i] = out.beta, sat

@@ -7,9 +7,11 @@ dofs, k motors and m task axes, in machine code between MuJoCo's ``mj_step1`` an
 and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVelocity``)::
 
     mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
-    Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> the law
-    (TaskSpaceLawND, feedforward form) -> the null-space posture -> the actuators' limit
-    -> W -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2 -> Chat += dt Chat'
+    Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> [the
+    estimator: KalmanND.step] -> the law (TaskSpaceLawND, feedforward form, -Lambda d^)
+    -> the null-space posture -> the actuators' limit -> W -> [the estimator's a_prev, its
+    state committed] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2
+    -> Chat += dt Chat'
 
 Where a sample needs a decision the kernel leaves to the readable loop (a stop, a joint
 limit met, a singular readout, a non-finite value), it returns ``PY_STEP`` right after
@@ -95,6 +97,7 @@ def _jit(f: Any) -> Any:
 
 _prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offsets"))
 _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
+_kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
 
 
 @njit(**_JIT)
@@ -403,6 +406,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             _f64p(pp[P.BPOS]), _f64p(pp[P.BQ]))
     NQ, NV, sens = _f64p(pp[P.NQ]), _f64p(pp[P.NV]), _f64p(pp[P.sens])
     hl = _f64p(pp[P.hl])  # the health: the plant's d (0), s (k), the law's d (2k), s (3k)
+    kfa_base = pp[P.kf]
+    kfa, XE = _f64p(kfa_base), _f64p(pp[P.XE])  # the estimator (where kf_on)
+    kf_on, kvel = ip[I.kf] != 0, ip[I.kvel] != 0
     fault_at = ip[I.fault_at]
     enc_on, encv_on = ip[I.enc] != 0, ip[I.encv] != 0
     has_nq, has_nv = ip[I.has_nq] != 0, ip[I.has_nv] != 0
@@ -437,6 +443,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     gram, pv, pw = _at(base, sgram), _at(base, spv), _at(base, spw)
     e, ap = _at(base, se), _at(base, sap)
     fh, col, xt = _at(base, sfh), _at(base, scol), _at(base, sxt)
+    (k_p, k_v, k_d, k_st, k_a, k_K, k_np, k_nv, k_nd, k_zm, k_fc, k_ao, _) = _kf_offsets(m)
+    K00, K01, K10, K11, K20, K21 = (kfa[k_K], kfa[k_K + 1], kfa[k_K + 2], kfa[k_K + 3],
+                                    kfa[k_K + 4], kfa[k_K + 5])
     r_null = k - m
     mm = 2 * m
     while True:
@@ -598,6 +607,34 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             Xv[a] = x[a] - ref[rr + a]
             Xv[m + a] = xd[a] - ref[rr + m + a]
             ss += Xv[a] * Xv[a]
+        if kf_on:  # KalmanND.step: (X1, X2) the estimate, its state committed below
+            for a in range(mm):
+                kfa[k_zm + a] = Xv[a]
+            if kfa[k_st] == 0.0:  # the first sample: p = z1, v = z2 (or 0), d = 0
+                for a in range(m):
+                    kfa[k_np + a] = Xv[a]
+                    kfa[k_nv + a] = Xv[m + a] if kvel else 0.0
+                    kfa[k_nd + a] = 0.0
+            else:
+                for a in range(m):
+                    dold = kfa[k_d + a]
+                    vp = kfa[k_v + a] + dt * (kfa[k_a + a] + dold)
+                    pq = kfa[k_p + a] + dt * vp
+                    ee = Xv[a] - pq
+                    if kvel:
+                        ff = Xv[m + a] - vp
+                        kfa[k_np + a] = pq + K00 * ee + K01 * ff
+                        kfa[k_nv + a] = vp + K10 * ee + K11 * ff
+                        kfa[k_nd + a] = dold + K20 * ee + K21 * ff
+                    else:
+                        kfa[k_np + a] = pq + K00 * ee
+                        kfa[k_nv + a] = vp + K10 * ee
+                        kfa[k_nd + a] = dold + K20 * ee
+            ss = 0.0
+            for a in range(m):
+                Xv[a] = kfa[k_np + a]
+                Xv[m + a] = kfa[k_nv + a]
+                ss += Xv[a] * Xv[a]
         if not (math.isfinite(ss) and math.sqrt(ss) < stop_error * (1.0 - 1e-12)):
             ip[I.i] = i
             return c.PY_STEP
@@ -652,6 +689,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             Fv[a] = acc + bias[a] + acc2
             if has_s:  # a stuck torque is cancelled
                 Fv[a] = Fv[a] - col[a]
+            if kf_on:  # the estimator's d^: - M d^
+                acc3 = 0.0
+                for b in range(m):
+                    acc3 += Lam[a * m + b] * kfa[k_nd + b]
+                Fv[a] = Fv[a] - acc3
         aa = 0.0
         for a in range(m):
             aa += vx[a] * Xv[m + a]
@@ -780,6 +822,25 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if not fin:
             ip[I.i] = i
             return c.PY_STEP
+        if kf_on:  # the model's error acceleration over the coming step; the state moves on
+            for b in range(m):  # J^T (D u + s) - bias - Chat (X2 + xdot_d)
+                acc = 0.0
+                for a in range(k):
+                    acc += J[a * m + b] * tau[a]
+                if has_s:
+                    acc += col[b]
+                acc2 = 0.0
+                for a in range(m):
+                    acc2 += chat[b * m + a] * u[a]
+                kfa[k_fc + b] = acc - bias[b] - acc2
+            _chol(Lam, Ws, m)
+            _chol_solve(Ws, m, _at(kfa_base, k_fc), _at(kfa_base, k_ao))
+            for a in range(m):
+                kfa[k_a + a] = kfa[k_ao + a] - ref[rr + 2 * m + a]
+                kfa[k_p + a] = kfa[k_np + a]
+                kfa[k_v + a] = kfa[k_nv + a]
+                kfa[k_d + a] = kfa[k_nd + a]
+            kfa[k_st] = 1.0
         E2 = 0.0  # W = V + 1/2 tr(E^T Gamma^-1 E), E = Chat - C
         for a in range(m):
             for b in range(m):
@@ -830,8 +891,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(m):
             X[i * mm + a] = pt[axes[a]] - ref[rr + a]
             X[i * mm + m + a] = xt[axes[a]] - ref[rr + m + a]
-            XM[i * mm + a] = Xv[a]
-            XM[i * mm + m + a] = Xv[m + a]
+            if kf_on:  # the measured error; the estimate
+                XM[i * mm + a] = kfa[k_zm + a]
+                XM[i * mm + m + a] = kfa[k_zm + m + a]
+                XE[i * mm + a] = Xv[a]
+                XE[i * mm + m + a] = Xv[m + a]
+            else:
+                XM[i * mm + a] = Xv[a]
+                XM[i * mm + m + a] = Xv[m + a]
         for a in range(k):
             U[i * k + a] = tau[a]
         for a in range(m * m):

@@ -467,10 +467,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         if loop_note is None:
             rows = {"T": T, "X": X, "XM": XM, "U": U, "F": F, "CH": CH, "V": V, "W": W,
                     "A": A, "BE": BE, "SAT": SAT, "EE": EE, "XR": XR, "QP": QP, "CO": CO,
-                    "BPOS": BPOS, "BQ": BQ, "XR3": XR3}
+                    "BPOS": BPOS, "BQ": BQ, "XR3": XR3, **({} if XE is None else {"XE": XE})}
             i, status, message = arm_compiled.run(arm_compiled.ArmRun(
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
-                share, q_post, rows, bids, events, progress))
+                share, q_post, rows, bids, events, progress, kf))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
