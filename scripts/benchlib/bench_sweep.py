@@ -201,7 +201,7 @@ def run_bench(n_batch: int = 8192, n_single: int = 20, n_peer: int = 3, seed: in
                             states=8, name="clf_closed_loop")
             for j, (label, kw) in enumerate(PEER_SETTINGS):
                 t_pc = time.perf_counter()
-                resp = ct.input_output_response(sysm, timepts=grid, initial_state=z0,
+                resp = ct.input_output_response(sysm, grid, 0.0, z0,  # (T, U, X0): 0.10.1 too
                                                 solve_ivp_method="RK45", solve_ivp_kwargs=kw)
                 wall = time.perf_counter() - t_pc
                 peer_wall[j] += wall
