@@ -375,7 +375,7 @@ def test_sigterm_and_sighup_stop_cleanly(tmp_path: Path, sig: int, rc: int) -> N
                              "--duration", "60", "--out", str(rrd), "--npz", str(npz)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "CLFADAPT_COMPILED": "0"})
-    # the Python loop: a compiled 60 s run can end (rc 0) before the signal arrives
+    # a slow writer (the Python loop), as in the second-writer test above
     _wait_for(tmp_path / "s.rrd.partial", 1_000_000, proc)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
