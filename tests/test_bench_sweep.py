@@ -5,15 +5,11 @@ from __future__ import annotations
 
 import io
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
 from benchlib import bench_sweep as B
+from scipy.integrate import solve_ivp
 
 from clfadapt.experiments import sweep as S
 

@@ -13,12 +13,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import docsgen as docs  # scripts/docsgen.py (pytest's pythonpath)
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))  # the docs generator is a tool, not in the wheel
-import docsgen as docs  # noqa: E402
-
 DOCS = ROOT / "docs"
 _BLOCK = re.compile(r"<!-- snippet:([a-z0-9-]+):start -->")
 _PENDING: set[str] = set()  # every nav entry has its page
@@ -75,8 +73,9 @@ def test_the_page_shows_what_the_code_prints(name: str) -> None:
     made with (its last line), the page must hold exactly what the command prints today; on
     other versions (the oldest pins: the converging tails' small numbers differ, e.g. a final
     |x| of 1.450e-04 against 3.653e-04, and a row's wording can follow a number across a
-    threshold) the same rows with the same labels, numbers masked. A block whose output does not depend on the versions (a help
-    text, a refusal) names none and is always compared exactly."""
+    threshold) the same rows with the same labels, numbers masked. A block whose output does
+    not depend on the versions (a help text, a refusal) names none and is always compared
+    exactly."""
     s = _snippet(name)
     out, rc = docs.run_snippet(s.command, timeout_s=300)
     assert rc == s.rc, out

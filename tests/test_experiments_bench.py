@@ -4,17 +4,14 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from benchlib import bench, bench_recording
 
 from clfadapt import robots
 from clfadapt.run.scenarios import Scenario, plants
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))  # benchlib
-from benchlib import bench, bench_recording
 
 ENGINE_ITEMS = ("mj_step", "mj_step1+mj_step2", "view.state()", "controller()",
                 "controller.law_floats()", "hand-written step", "hand-written step, float core",
