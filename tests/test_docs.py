@@ -236,3 +236,34 @@ def test_the_layout_page_names_every_module_and_no_other() -> None:
         named = sections[name] - {"__init__.py"}
         assert named == mods, (name or "clfadapt", "missing:", sorted(mods - named),
                                "not there:", sorted(named - mods))
+
+
+@pytest.mark.parametrize(("doc", "first"), [
+    ("The uncertain system of eq. (3). Then more.", "The uncertain system of eq. (3)."),
+    ("Builds it (imported only to build it. Never at run time). Rest.",
+     "Builds it (imported only to build it. Never at run time)."),
+    ("One line without a full stop", "One line without a full stop"),
+    ("A :class:`~clfadapt.sim.x.Thing` and a | bar, e.g. this. Next.",
+     "A `Thing` and a \\| bar, e.g. this."),
+    ("First paragraph\nwrapped.\n\nSecond paragraph.", "First paragraph wrapped."),
+])
+def test_an_api_summary_is_the_docstrings_first_sentence(tmp_path: Path, doc: str,
+                                                           first: str) -> None:
+    f = tmp_path / "m.py"
+    f.write_text(f'"""{doc}"""\n')
+    assert docs.summary_of(f) == first
+    f.write_text("x = 1\n")
+    assert docs.summary_of(f) == ""
+
+
+def test_the_api_index_reads_without_the_site() -> None:
+    """On GitHub the index shows every module and its first sentence (issue 26: the README's
+    API links showed raw ``:::`` lines only)."""
+    index = (DOCS / "api" / "index.md").read_text()
+    for mod in (ROOT / "clfadapt").rglob("*.py"):
+        if mod.stem in ("__init__", "__main__") or mod.parent.name == "clfadapt":
+            continue
+        name = ".".join(mod.relative_to(ROOT).with_suffix("").parts)
+        row = next(ln for ln in index.splitlines() if ln.startswith(f"| [`{name}`]"))
+        assert len(row.split(" | ")[1]) > 10, row
+    assert not any(ln.startswith(":::") for ln in index.splitlines())

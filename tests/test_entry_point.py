@@ -97,3 +97,40 @@ def test_a_short_run_prints_and_writes_the_same(way: str, tmp_path: Path) -> Non
     for d in ("a", "b"):
         assert (tmp_path / d / "a.npz").is_file()
         assert (tmp_path / d / "runs" / "paper_C2_ode_d0.1-m0.2_dur0.2.rrd").is_file()
+
+
+def test_the_own_robot_table_finds_the_shipped_models_from_any_folder(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """arm_table (in the wheel) names the shipped models as a checkout types them
+    (``models/arm7/scene.xml``) and finds them in the package, not beside the repository or
+    in the working folder; a user's own relative path stays the user's."""
+    from clfadapt.experiments.arm_table import arm_cases, model_path
+    from clfadapt.robots.base import MODELS_DIR
+
+    monkeypatch.chdir(tmp_path)  # no models/ here
+    rows = arm_cases()
+    shipped = [r.argv[r.argv.index("--model") + 1] for r in rows
+               if r.argv[r.argv.index("--model") + 1].startswith("models/")]
+    assert {"models/arm7/scene.xml", "models/planar_pm/scene.xml"} <= set(shipped)
+    for name in shipped:
+        p = model_path(name)
+        assert p.is_file() and p.is_relative_to(MODELS_DIR)
+    assert model_path("mine/arm.xml") == Path("mine/arm.xml")
+    assert model_path("models") == Path("models")  # a file named models, not the folder
+
+
+def test_a_shipped_models_path_from_another_folder_names_the_shipped_file(
+        tmp_path: Path) -> None:
+    """``--model models/arm7/scene.xml`` typed outside a checkout: one line, exit 2, and the
+    message names where the shipped model is (not a guess: only when that file exists)."""
+    from clfadapt.robots.base import MODELS_DIR
+
+    rc, out, err = _paper(["--model", "models/arm7/scene.xml", "--ee", "ee",
+                           "--duration", "0.01"], tmp_path)
+    assert rc == 2 and out == ""
+    assert err.strip().count("\n") == 0, err
+    assert f"the shipped model is {MODELS_DIR / 'arm7' / 'scene.xml'}" in err
+    rc, _, err = _paper(["--model", "models/nope/scene.xml", "--ee", "ee",
+                         "--duration", "0.01"], tmp_path)
+    assert rc == 2 and "MJCF file not found: models/nope/scene.xml" in err
+    assert "shipped" not in err

@@ -143,7 +143,11 @@ def load_model(
     """
     p = Path(path)
     if not p.is_file():
-        raise ModelError(f"MJCF file not found: {p}")
+        shipped = (MODELS_DIR.joinpath(*p.parts[1:]) if not p.is_absolute() and len(p.parts) > 1
+                   and p.parts[0] == "models" else None)
+        hint = (f" (from this folder; the shipped model is {shipped})"
+                if shipped is not None and shipped.is_file() else "")
+        raise ModelError(f"MJCF file not found: {p}{hint}")
     if p.suffix.lower() != ".mjb":
         _check_included_files(p)
     try:
