@@ -26,9 +26,27 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
-__all__ = ["GENERATOR", "SNIPPETS", "VERSIONED", "Snippet", "api_nav", "api_pages", "as_typed",
-           "block_of", "made_with", "markers", "render", "replace_block", "run_snippet",
-           "row_labels", "skeleton", "summary_of", "update_pages", "versions_line", "write_api"]
+__all__ = [
+    "GENERATOR",
+    "SNIPPETS",
+    "VERSIONED",
+    "Snippet",
+    "api_nav",
+    "api_pages",
+    "as_typed",
+    "block_of",
+    "made_with",
+    "markers",
+    "render",
+    "replace_block",
+    "row_labels",
+    "run_snippet",
+    "skeleton",
+    "summary_of",
+    "update_pages",
+    "versions_line",
+    "write_api",
+]
 
 ROOT = Path(__file__).resolve().parents[1]
 NAV_START, NAV_END = "# api:start", "# api:end"

@@ -33,16 +33,22 @@ FACTORS: dict[str, list[str]] = {
     "model_error": ["0", "10"],
     "torque_limit": ["none", "0.5"],
     "law": ["prop1", "paper-B", "prop1-bounded"],
+    "governor": ["off", "on"],
 }
 
 
 def valid(c: dict[str, str]) -> bool:
     """The combinations that are refused for a mathematical reason (README, "Combinations"):
     an estimator needs a sensor (with exact measurements its gain is the identity), fault mode
-    known needs a fault to be told of, the bounded law needs its bound."""
+    known needs a fault to be told of, the bounded law needs its bound, the governor a path
+    to slow (a reference) and a clipping to follow (a torque limit)."""
     if c.get("estimator") == "kalman" and c.get("sensor") == "none":
         return False
     if c.get("fault_mode") == "known" and c.get("fault") == "none":
+        return False
+    if c.get("governor") == "on" and c.get("torque_limit") == "none":
+        return False
+    if c.get("governor") == "on" and c.get("reference") == "point":
         return False
     return not (c.get("law") == "prop1-bounded" and c.get("torque_limit") == "none")
 
@@ -105,6 +111,8 @@ def argv(c: dict[str, str], plant: str = "manipulator") -> list[str]:
     out += ["--model-error", c["model_error"]]
     if c["torque_limit"] != "none":
         out += ["--torque-limit", c["torque_limit"]]
+    if c.get("governor") == "on":
+        out += ["--governor"]
     return out
 
 
@@ -131,6 +139,9 @@ def test_pairwise_manipulator(row: int, tmp_path) -> None:
 
     c = ROWS[row]
     args = [*argv(c), "--npz", str(tmp_path / "r.npz")]
+    unknown = c["fault"] != "none" or c["payload"] != "none"  # to the filter's model, at 0.1 s
+    if c["estimator"] == "kalman" and c["sensor"] == "noise" and unknown:
+        args[args.index("--duration") + 1] = "0.6"  # room for the estimate after it
     rc, out, err = _run(args)
     assert rc == 0, f"{' '.join(args)}\n{err}{out}"
     assert re.search(r"^  status +completed$", out, re.M)
@@ -144,9 +155,19 @@ def test_pairwise_manipulator(row: int, tmp_path) -> None:
     if c["estimator"] == "kalman":
         assert d["x_est"].shape == d["x"].shape
     if c["estimator"] == "kalman" and c["sensor"] == "noise":
-        # the velocity it estimates is closer to the truth than the sensor's (after 0.1 s)
-        err_est = np.abs(d["x_est"][100:, 2:] - d["x"][100:, 2:]).mean()
-        err_meas = np.abs(d["x_meas"][100:, 2:] - d["x"][100:, 2:]).mean()
+        # the velocity it estimates is closer to the truth than the sensor's (after 0.1 s;
+        # where a fault or a payload its model does not know comes at 0.1 s, from 0.15 s
+        # after the model is right again: the fault's time, or its detection's (which
+        # changes the model), plus three settling times of the disturbance state, 50 ms);
+        # both are relative to the target, x to the reference (tracking): one frame
+        ref = d["x_ref"] if "x_ref" in d.files else np.zeros_like(d["x"])
+        i0 = 100
+        if unknown:
+            det = re.search(r"^  detection time +([0-9.]+) s", out, re.M)
+            i0 = round((max(0.1, float(det.group(1)) if det else 0.1) + 0.15) / 1e-3)
+            assert i0 < d["x"].shape[0] - 100
+        err_est = np.abs(d["x_est"][i0:, 2:] - ref[i0:, 2:] - d["x"][i0:, 2:]).mean()
+        err_meas = np.abs(d["x_meas"][i0:, 2:] - ref[i0:, 2:] - d["x"][i0:, 2:]).mean()
         assert err_est < err_meas
     if c["law"] == "prop1-bounded":  # Lin-Sontag's ball |tau| <= B, feedforward included
         assert np.max(np.abs(d["tau"])) <= 0.5 + 1e-9

@@ -42,6 +42,9 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
                             "anti_windup": False}]]
+    governed = [r.runs for r in full if "--governor" in r.label]
+    assert governed == [[{**whole, "case": "C2", "faults": ("motor2:off@5",),
+                          "governor": True}]]
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)
@@ -69,6 +72,14 @@ def test_a_wrong_isolation_is_flagged_in_its_cell() -> None:
         "0.144 mm; motor 2 at +130 ms (WRONG; the faulty motor never isolated); completed")
     assert rr._cell(label, [{**m, "wrong": False, "det_motor": 1}]) == (
         "0.144 mm; motor 1 at +130 ms; completed")
+
+
+def test_the_governed_path_in_its_cell() -> None:
+    m = {"status": "completed", "rms_mm": 0.4374, "max_mm": 0.7629, "lag_s": 5.916,
+         "chat_err_pct": 90.05, "chat_peak": 8.744, "det_motor": 2, "det_ms": 29.0}
+    assert rr._cell("  the same, the path slowed while clipped (--governor)", [m]) == (
+        "max 0.76 mm, RMS 0.44 mm; 5.9 s behind the given timing; |Chat - C| 90% of |C|, "
+        "largest |Chat|_F 8.7; completed")
 
 
 def test_the_infeasible_path_and_the_noise_seeds_in_their_cells() -> None:

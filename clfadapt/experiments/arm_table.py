@@ -21,7 +21,7 @@ import numpy as np
 
 from clfadapt.robots.base import MODELS_DIR
 
-__all__ = ["ArmRow", "arm_cases", "model_path", "measure", "render", "write_page"]
+__all__ = ["ArmRow", "arm_cases", "measure", "model_path", "render", "write_page"]
 
 BEGIN, END = "<!-- arm-table:start -->", "<!-- arm-table:end -->"
 

@@ -85,6 +85,10 @@ def rows(quick: bool = False) -> list[Row]:
             [d(INFEASIBLE)]),
         Row("  the same, adapting through the clipped torque (--anti-windup off)", "-",
             [d({**INFEASIBLE, "anti_windup": False})]),
+        Row("  the same, the path slowed while clipped (--governor): max |X1| 6-20 s from the "
+            "path it is given; lag at 20 s",
+            "<= 2 mm; Chat within 20% of |C|_F",
+            [d({**INFEASIBLE, "governor": True})]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -147,6 +151,7 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
                                           / np.linalg.norm(res.c_true)),
             "chat_peak": float(np.max(np.linalg.norm(ch, axis=1))),
             "infeasible_from": spans[0][0] if spans else math.nan,
+            "lag_s": res.meta.get("governor", {}).get("lag_end_s", math.nan),
             "over_after_pct": 100.0 * res.meta.get("over_after", (0.0, math.nan))[1],
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
             "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
@@ -162,6 +167,10 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
         det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
+    if label.startswith("  the same, the path slowed"):
+        return (f"max {m['max_mm']:.2f} mm, RMS {m['rms_mm']:.2f} mm; {m['lag_s']:.1f} s "
+                f"behind the given timing; |Chat - C| {m['chat_err_pct']:.0f}% of |C|, largest "
+                f"|Chat|_F {m['chat_peak']:.1f}; {m['status']}")
     if label.startswith(("C2, motor 2", "  the same, adapting")):
         feas = ("feasible" if math.isnan(m["infeasible_from"]) else
                 f"infeasible from {m['infeasible_from']:.1f} s ({m['over_after_pct']:.0f}% of "

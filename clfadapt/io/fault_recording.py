@@ -45,7 +45,8 @@ _BELIEVED_EVERY = 1 / 80
 """Believed health: a marker every this fraction of the run (and at each change)."""
 
 _EVENT_LEVEL = {"told": "info", "detected": "warn", "reversed": "warn", "not-isolated": "warn",
-                "cond-warning": "warn", "cond-clear": "info", "infeasible": "warn"}
+                "cond-warning": "warn", "cond-clear": "info", "infeasible": "warn",
+                "governor": "info"}
 
 
 def log_faults(rec: Any, res: SimulationResult, mechanism_every: int = 10) -> None:

@@ -223,6 +223,21 @@ def _feasibility_row(meta: dict[str, Any]) -> str | None:
             f"it on {100 * frac:.1f}% of the samples from t = {start:g} s{frozen}")
 
 
+def _governor_row(meta: dict[str, Any]) -> str | None:
+    """What the governor (``--governor``, :mod:`clfadapt.sim.governor`) did to the path's
+    timing; None without it."""
+    g = meta.get("governor")
+    if g is None:
+        return None
+    if not g.get("slowed"):
+        return "on, never slowed (the path ran on its own timing)"
+    end = ("back on the given timing at the end" if g["lag_end_s"] < 1e-3 else
+           f"{g['lag_end_s']:.2f} s behind the given timing at the end")
+    return (f"the path slowed while clipped: slowest rate {g['r_min']:.2f} of the given speed "
+            f"(at {g['r_min_t']:.3f} s); {end}; the same path, the error measured against "
+            f"where the governed reference is")
+
+
 def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     """Summary rows for a run with this module's features (empty for any other run)."""
     meta = res.meta
@@ -245,6 +260,9 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         feas = _feasibility_row(meta)
         if feas is not None:
             rows.append(("path feasibility", feas))
+        gov = _governor_row(meta)
+        if gov is not None:
+            rows.append(("time scaling", gov))
     if meta.get("law") == "prop1-bounded" and res.t.size:
         rows.append(("bounded law", f"Lin-Sontag, saturated (outside the certified set) "
                      f"{100 * res.metrics().saturated_fraction:.1f}% of samples"))

@@ -84,6 +84,8 @@ _NOT_ON_ARMS = {
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
     "anti_windup": ("--anti-windup", "on", "not on arms"),
+    "governor": ("--governor", False, "not on arms yet (the arm loop's reference is "
+                 "sampled ahead)"),
 }
 
 

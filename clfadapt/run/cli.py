@@ -185,6 +185,9 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --torque-limit: freeze the adaptation while the command asks "
                         "a motor beyond the limit (on), or adapt through it (off) (default "
                         "on)")
+    p.add_argument("--governor", action="store_true",
+                   help="with --reference and --torque-limit: slow the path (the same path, "
+                        "later) while the command is clipped, and catch up after")
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
@@ -203,7 +206,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
-        "anti_windup": args.anti_windup == "on",
+        "anti_windup": args.anti_windup == "on", "governor": bool(args.governor),
     }
     if args.rms_window is not None:
         try:

@@ -143,6 +143,7 @@ _TOKENS: dict[str, Any] = {
     "boundary_layer": lambda v: ["bl" + _num(v)],
     "detect_identify": lambda v: ["noident"],
     "anti_windup": lambda v: ["windup"],
+    "governor": lambda v: ["gov"],
     "estimator": lambda v: ["est" + _word(v)],
     "rms_window": lambda v: ["rms" + _nums(v)],
 }

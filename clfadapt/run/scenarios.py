@@ -132,6 +132,9 @@ class Scenario:
     # with a torque limit: Chat' = 0 while the command asks a motor beyond it
     # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
     anti_windup: bool = True
+    # with a reference and a torque limit: slow the path while the command is clipped and
+    # catch up after (clfadapt.sim.governor); False = the path's own timing
+    governor: bool = False
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -189,6 +192,22 @@ class Scenario:
         fault_runs.validate(self)
         self.reference_profile()
         imperfections.validate(self)
+        if self.governor:
+            self._check_governor()
+
+    def _check_governor(self) -> None:
+        """The governor's refusals: each for want of what it acts on or through."""
+        if self.reference_profile() is None:
+            raise ConfigurationError("--governor needs --reference: a fixed target has no "
+                                     "speed to scale")
+        if self.torque_limit is None:
+            raise ConfigurationError("--governor needs --torque-limit: it slows the path "
+                                     "while the command is clipped, and nothing clips "
+                                     "without a limit")
+        if self.plant == "ode":
+            raise ConfigurationError("--governor needs an engine plant: it follows the "
+                                     "sampled actuator stage's clipping, where the ODE "
+                                     "integrates the continuous law")
 
     def controller(self, **kwargs: Any) -> TaskSpaceLaw:
         """The scenario's configuration of the one law (:mod:`clfadapt.taskspace.law`):
@@ -365,12 +384,20 @@ def run_engine(
         kwargs["stages"] = Stages(plant=HiddenForce(C, sc.delta_profile(), nan_from),
                                   actuator=motors)
     ref = sc.reference_profile()
+    if ref is not None and sc.governor and motors is not None:
+        from clfadapt.sim.governor import TimeScaled
+
+        ref = TimeScaled(ref, motors.last_over, sc.dt)
     if ref is not None:
         _track(sc, view, ctrl, ref, C, meta, kwargs)
     res = simulate_engine(view, ctrl, C, sc.delta_profile(), x0, duration=sc.duration,
                           dt=sc.dt, sink=sink, fault_nan_at=sc.fault_nan_at, meta=meta,
                           **kwargs)
     fault_runs.annotate(res, sc, motors, ctrl)
+    if ref is not None and hasattr(ref, "summary"):  # the governor: its rows and events
+        res.meta["governor"] = ref.summary()
+        res.meta["fault_events"] = sorted([*res.meta.get("fault_events", []), *ref.events],
+                                          key=lambda e: e[0])
     return res
 
 

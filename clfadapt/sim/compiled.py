@@ -513,6 +513,8 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     ref = stages.reference
     if ref is not None and not isinstance(ref, Trajectory):
         return f"the reference {type(ref).__name__} (a Trajectory is taken)"
+    if ref is not None and hasattr(ref, "bind_log"):
+        return "a governed reference (--governor)"  # its rows follow the run
     if ref is not None and tracking_kernel(controller) is None:
         return "a reference without the feedforward form"
     for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),

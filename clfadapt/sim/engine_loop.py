@@ -171,6 +171,9 @@ def simulate_engine(
                   figures=spec_from_meta(meta or {}, duration))
     if track_ref is not None:
         buf.extras["x_ref"][:] = track_ref.sample(np.arange(steps + 1) * dt)[:, :4]
+        bind_log = getattr(track_ref, "bind_log", None)
+        if bind_log is not None:  # a reference whose rows follow the run (the governor)
+            bind_log(buf.extras["x_ref"])
     probe.bind(buf.extras)
     for arr, per in probe.private():
         buf.track(arr, per)

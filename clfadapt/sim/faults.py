@@ -234,6 +234,11 @@ class MotorStage(Actuator):
             return float("nan")
         return self.n_over / self.n_commands
 
+    def last_over(self) -> bool:
+        """Whether the last command asked some motor beyond the limit (False before the
+        first, or without a limit): the governor's signal (:mod:`clfadapt.sim.governor`)."""
+        return bool(self._over) and self._over[-1] == 1
+
     def over_flags(self) -> np.ndarray:
         """Per command so far, whether it asked some motor beyond the limit  # (n,) bool
         (empty without a limit)."""

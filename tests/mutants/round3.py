@@ -35,6 +35,7 @@ _R3COMP = (_T + "test_r3_compiled.py",)
 _SWARM = (_T + "test_sweep_arm.py",)
 _AW = (_T + "test_anti_windup.py",)
 _GN = (_T + "test_r3_guard_noise.py",)
+_GOV = (_T + "test_governor.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -550,6 +551,31 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        ok = hit is not None and hit.t <= by + 1e-9\n",
      "        ok = hit is not None\n", (_T + "test_detect_bound.py",),
      "a late isolation is not flagged against the bound"),
+    # == the governor: the same path, slowed while clipped (sim/governor.py) ============
+    ("gov-euler-s", _C + "sim/governor.py",
+     "            s = self.s + 0.5 * dt * (r0 + r)  # the trapezoid: s' = r to second order\n",
+     "            s = self.s + dt * r0\n", _GOV,
+     "the path time integrated by Euler: the position drifts off the velocity it reports"),
+    ("gov-no-rdot", _C + "sim/governor.py",
+     "            ax, ay = ax * r2 + vx * rd, ay * r2 + vy * rd\n",
+     "            ax, ay = ax * r2, ay * r2\n", _GOV,
+     "the feedforward acceleration without p'(s) r' (the chain rule's second term)"),
+    ("gov-ceiling-on-time", _C + "sim/governor.py",
+     "        ceiling = (1.0 if lag <= 0.0 else\n",
+     "        ceiling = (GOV_R_MAX if lag <= 0.0 else\n", _GOV,
+     "faster than the given speed while on its timing (a run that never clips changes)"),
+    ("gov-sign", _C + "sim/governor.py",
+     "        r = r0 + dt * GOV_GAIN * (GOV_C_TARGET - self.c)\n",
+     "        r = r0 + dt * GOV_GAIN * (self.c - GOV_C_TARGET)\n", _GOV,
+     "the rate speeds up while clipped"),
+    ("gov-log-unbound", _C + "sim/engine_loop.py",
+     "            bind_log(buf.extras[\"x_ref\"])\n",
+     "            pass\n", _GOV,
+     "the logged reference is the given timing's, not the governed one the error is from"),
+    ("gov-compiled-silent", _C + "sim/compiled.py",
+     "    if ref is not None and hasattr(ref, \"bind_log\"):\n",
+     "    if False:\n", _GOV,
+     "the compiled step does not name the governed reference as what it cannot take"),
     # == the guards' noise level through a filter that weighs another noise =============
     ("gn-believed-noise", _C + "taskspace/estimator.py",
      "        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)\n"
