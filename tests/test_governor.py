@@ -167,3 +167,46 @@ def test_the_governor_needs_a_positive_dt() -> None:
     with pytest.raises(ConfigurationError, match="positive dt"):
         TimeScaled(parse_reference("circle:0.03,0.5"), lambda: False, 0.0)
     assert math.isfinite(G.GOV_GAIN)
+
+
+def test_on_an_arm_the_governor_clips_less_and_tracks_no_worse() -> None:
+    """arm7 on a fast 8 cm circle at 22.5% of each actuator's range (the shoulder needs 23.4%
+    at its peak): the governed run clips on fewer samples and tracks at least as well; the
+    compiled arm step hands it to the Python loop, naming it."""
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+    from clfadapt.sim.arm_compiled import unsupported
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    from clfadapt.sim.references_3d import parse_reference_nd
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    ref = parse_reference_nd("circle:0.08,2", robot.m)
+    out = {}
+    for gov in (False, True):
+        s = ArmSettings(duration=4.0, reference=ref, torque_share=0.225, governor=gov)
+        out[gov] = simulate_arm(robot, s, compiled=False)
+        if gov:
+            assert unsupported(robot, s) == "a governed reference (--governor)"
+    off, on = out[False], out[True]
+    assert on.status == off.status == "completed"
+    assert np.mean(on.saturated) < 0.5 * np.mean(off.saturated)
+    rms = {g: float(np.sqrt(np.mean(np.sum(r.x[r.t >= 2.0, :3] ** 2, axis=1))))
+           for g, r in out.items()}
+    assert rms[True] <= rms[False]
+    g = on.meta["governor"]
+    assert g["slowed"] and 0.0 < g["lag_end_s"] < 1.0
+    assert any(kind == "governor" for _, kind, _ in on.meta["events"])
+    assert off.meta["governor"] is None
+
+
+def test_on_an_arm_the_refusals_name_what_is_missing() -> None:
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+    from clfadapt.sim.references_3d import parse_reference_nd
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    with pytest.raises(ConfigurationError, match="needs --reference"):
+        simulate_arm(robot, ArmSettings(duration=0.1, governor=True), compiled=False)
+    ref = parse_reference_nd("circle:0.03,0.5", robot.m)
+    with pytest.raises(ConfigurationError, match="nothing clips"):
+        simulate_arm(robot, ArmSettings(duration=0.1, reference=ref, governor=True,
+                                        torque_limit=False), compiled=False)

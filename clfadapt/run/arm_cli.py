@@ -84,8 +84,6 @@ _NOT_ON_ARMS = {
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
     "anti_windup": ("--anti-windup", "on", "not on arms"),
-    "governor": ("--governor", False, "not on arms yet (the arm loop's reference is "
-                 "sampled ahead)"),
 }
 
 
@@ -147,6 +145,9 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
     if ref is not None and not hasattr(ref, "full_nd") and m == 2 and robot.axes != (0, 1):
         raise ConfigurationError("--reference lies in the horizontal (x, y) plane: use "
                                  "--axes xy or xyz")
+    if getattr(args, "governor", False) and ref is None:
+        raise ConfigurationError("--governor needs --reference: a fixed target has no speed "
+                                 "to scale")
     enc = (0, None)
     if args.encoder is not None:
         cpr, tau = parse_encoder(args.encoder)
@@ -174,7 +175,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         faults=parse_faults(args.fault, robot.k), fault_mode=args.fault_mode,
         payload=payload, model_error=args.model_error / 100.0, seed=args.seed,
         noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
-        estimator=estimator)
+        estimator=estimator, governor=bool(getattr(args, "governor", False)))
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -267,6 +268,10 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
         rows.append(("peak ‖u_j‖ (1 = limit)", f"{u.max():.3f} (motor{j + 1} "
                      f"{meta['actuators'][j]})"))
         rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"))
+    if meta.get("governor") is not None:
+        from clfadapt.io.fault_summary import _governor_row
+
+        rows.append(("time scaling", _governor_row(meta)))
         C = np.asarray(res.c_true)
         err = float(np.linalg.norm(res.c_hat[-1] - C) / max(np.linalg.norm(C), 1e-300))
         rows.append(("‖Chat - C‖ / ‖C‖ at end", f"{100 * err:.1f}%"))

@@ -76,6 +76,7 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
+        (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
     )
     for on, what in checks:
         if on:

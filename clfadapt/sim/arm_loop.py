@@ -190,6 +190,7 @@ class ArmSettings:
     estimator: bool = False
     chat_bound: float | None = None
     stop_error: float | None = None
+    governor: bool = False
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -401,6 +402,19 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
         raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
+    clip = [False]  # the governor's flag: the last command asked an actuator beyond its limit
+    gov = None
+    if s.governor:
+        if ref is None:
+            raise ConfigurationError("--governor needs --reference: a fixed target has no "
+                                     "speed to scale")
+        if not np.any(lim):
+            raise ConfigurationError("--governor needs actuators with a limit (a ctrlrange "
+                                     "or forcerange, and the torque limit on): nothing clips")
+        from clfadapt.sim.governor import TimeScaledND
+
+        gov = TimeScaledND(ref, lambda: clip[0], dt)
+        ref = gov
     n_steps = round(s.duration / dt)
     N = n_steps + 1
     nq = len(adr)
@@ -544,6 +558,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         sat = out.saturated
         if np.any(lim):
             ratio = float(np.max(np.abs(u[lim]))) / share
+            clip[0] = ratio > 1.0
             if ratio > 1.0:
                 u = u / ratio
                 sat = True
@@ -609,6 +624,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     n = i + 1
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
+    if gov is not None:  # where the path slowed and caught up, in time order
+        events = sorted([*events, *((t_, kind, msg) for t_, kind, _, msg in gov.events)],
+                        key=lambda e: e[0])
     wall = time.perf_counter() - t0
     meta = {"plant": "arm", "model": str(robot.path), "ee": robot.ee, "m": m, "k": k,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
@@ -617,6 +635,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
+            "governor": None if gov is None else gov.summary(),
             "payload": list(s.payload), "model_error": s.model_error,
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,

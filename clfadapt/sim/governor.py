@@ -47,7 +47,8 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.sim.references import State6, Trajectory
 
 __all__ = ["GOV_CATCH_DECEL", "GOV_C_TARGET", "GOV_GAIN", "GOV_LAG_EVENT", "GOV_R_MAX",
-           "GOV_R_MIN", "GOV_TAU_C", "TimeScaled"]
+           "GOV_R_MIN", "GOV_TAU_C", "TimeScaled",
+           "TimeScaledND"]
 
 GOV_TAU_C: float = 0.05
 """[s] the time constant of the clipped share c (a twentieth of the 1-s windows of
@@ -82,33 +83,18 @@ a proportional rule, 1 + L / T, would close it only exponentially). From a lag o
 3 s."""
 
 
-class TimeScaled(Trajectory):
-    """The path ``base`` with the timing of the module docstring; ``clipped()`` says whether
-    the command of the previous sample asked some motor beyond the limit.
+class _Timing:
+    """The path time s, its rate r = s' and the clipped share c (module docstring), one step
+    of ``dt`` per sample; ``clipped()`` says whether the previous sample's command asked
+    some actuator beyond its limit. Shared by :class:`TimeScaled` (the planar loops) and
+    :class:`TimeScaledND` (the arm loop)."""
 
-    The loop calls :meth:`full` once per sample, in order, at t = i dt; the state (s, r, c)
-    advances one step of ``dt`` per sample (a call at t = 0 starts a run). ``log`` (n, 4),
-    when bound (:meth:`bind_log`), receives each sample's x_d, xdot_d, and :attr:`history`
-    keeps (s, r) per sample for the summary.
-
-    Attributes:
-        base: the given trajectory p.
-        events: (t [s], kind, 0, message) where the path starts to slow and where it has
-            caught up again.
-    """
-
-    def __init__(self, base: Trajectory, clipped: Callable[[], bool], dt: float) -> None:
+    def __init__(self, clipped: Callable[[], bool], dt: float) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"the governor needs a positive dt, got {dt}")
-        self.base = base
         self._clipped = clipped
         self.dt = float(dt)
-        self._log: np.ndarray | None = None
         self.reset()
-
-    @property
-    def spec(self) -> str:  # type: ignore[override]
-        return self.base.spec
 
     def reset(self) -> None:
         """Back to s = 0, r = 1 (the start of a run)."""
@@ -118,9 +104,14 @@ class TimeScaled(Trajectory):
         self.events: list[tuple[float, str, int, str]] = []
         self.history: list[tuple[float, float]] = [(0.0, 1.0)]
 
-    def bind_log(self, log: np.ndarray | None) -> None:
-        """Write each sample's (x_d, xdot_d) into row i of ``log`` (n, 4)."""
-        self._log = log
+    def _to(self, t: float) -> int:
+        """Advance to the sample of time t (a call at t = 0 starts a run); its index."""
+        i = round(t / self.dt)
+        if i == 0:
+            self.reset()
+        while self._i < i:
+            self._advance()
+        return i
 
     def _advance(self) -> None:
         """One step of dt: the clipped share, the rate's integral law, then r and s."""
@@ -154,12 +145,46 @@ class TimeScaled(Trajectory):
                                 f"(within {100 * GOV_LAG_EVENT:g} ms)"))
         self.history.append((s, r))
 
+    def summary(self) -> dict[str, Any]:
+        """The slowest rate and when, the lag t - s at the end [s] and its largest [s]."""
+        h = np.asarray(self.history)
+        t = np.arange(h.shape[0]) * self.dt
+        lag = t - h[:, 0]
+        j = int(np.argmin(h[:, 1]))
+        return {"r_min": float(h[j, 1]), "r_min_t": float(t[j]), "lag_end_s": float(lag[-1]),
+                "lag_max_s": float(lag.max()), "slowed": bool(self.events)}
+
+
+class TimeScaled(_Timing, Trajectory):
+    """The path ``base`` with the timing of the module docstring; ``clipped()`` says whether
+    the command of the previous sample asked some motor beyond the limit.
+
+    The loop calls :meth:`full` once per sample, in order, at t = i dt; the state (s, r, c)
+    advances one step of ``dt`` per sample (a call at t = 0 starts a run). ``log`` (n, 4),
+    when bound (:meth:`bind_log`), receives each sample's x_d, xdot_d, and :attr:`history`
+    keeps (s, r) per sample for the summary.
+
+    Attributes:
+        base: the given trajectory p.
+        events: (t [s], kind, 0, message) where the path starts to slow and where it has
+            caught up again.
+    """
+
+    def __init__(self, base: Trajectory, clipped: Callable[[], bool], dt: float) -> None:
+        self.base = base
+        self._log: np.ndarray | None = None
+        _Timing.__init__(self, clipped, dt)
+
+    @property
+    def spec(self) -> str:  # type: ignore[override]
+        return self.base.spec
+
+    def bind_log(self, log: np.ndarray | None) -> None:
+        """Write each sample's (x_d, xdot_d) into row i of ``log`` (n, 4)."""
+        self._log = log
+
     def full(self, t: float) -> State6:
-        i = round(t / self.dt)
-        if i == 0:
-            self.reset()
-        while self._i < i:
-            self._advance()
+        i = self._to(t)
         x, y, vx, vy, ax, ay = self.base.full(self.s)
         r, rd = self.r, self.rdot
         if r != 1.0 or rd != 0.0:  # the identity while free: the same floats as the base
@@ -176,11 +201,22 @@ class TimeScaled(Trajectory):
         workspace check (s <= t, so the governed path covers a part of it)."""
         return self.base.sample(t)
 
-    def summary(self) -> dict[str, Any]:
-        """The slowest rate and when, the lag t - s at the end [s] and its largest [s]."""
-        h = np.asarray(self.history)
-        t = np.arange(h.shape[0]) * self.dt
-        lag = t - h[:, 0]
-        j = int(np.argmin(h[:, 1]))
-        return {"r_min": float(h[j, 1]), "r_min_t": float(t[j]), "lag_end_s": float(lag[-1]),
-                "lag_max_s": float(lag.max()), "slowed": bool(self.events)}
+
+class TimeScaledND(_Timing):
+    """The arm loop's form (:mod:`clfadapt.sim.arm_loop`): ``base(t) -> (x_d, xdot_d,
+    xddot_d)`` (m,) each, called once per sample in order, governed like :class:`TimeScaled`
+    (the same numbers for the same flags)."""
+
+    def __init__(self, base: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]],
+                 clipped: Callable[[], bool], dt: float) -> None:
+        self.base = base
+        _Timing.__init__(self, clipped, dt)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self._to(t)
+        x, v, a = self.base(self.s)
+        r, rd = self.r, self.rdot
+        if r != 1.0 or rd != 0.0:
+            a = a * (r * r) + v * rd
+            v = v * r
+        return x, v, a
