@@ -303,3 +303,66 @@ def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> No
     win = e[res.t >= 6.0]
     assert math.sqrt(float(np.mean(win ** 2))) < 0.3e-3  # the row's window, 6-20 s
     assert e[-1] < 1e-3 and f.max_chat_fro < 10.0  # no wind-up to the guard's bound (50)
+
+
+def _conflict(u3: float, r: tuple[float, float], limit: float | None = None
+              ) -> FaultAwareController:
+    """A supervisor in the state of the question: motor 3 isolated at 1 ms, taken back at
+    2 ms for motor 2, and now declared again; its last command to motor 3 ``u3`` and this
+    sample's residual ``r``."""
+    from clfadapt.taskspace.fault_aware import FaultEvent
+
+    ctrl = FaultAwareController(dt=1e-3, mode="detect", residual_source=_Residuals([]))
+    ctrl.limit = limit
+    ctrl.events += [FaultEvent(0.001, "detected", 3, ""), FaultEvent(0.002, "reversed", 3, ""),
+                    FaultEvent(0.002, "detected", 2, "")]
+    ctrl.set_health([1.0, 0.0, 1.0], [0.0, 0.0, 0.0])
+    ctrl._taken_back[2] = 0.002
+    ctrl._last_cmd, ctrl._last_r = [0.0, 0.0, u3], r
+    return ctrl
+
+
+def test_which_belief_the_residual_fits_decides_a_second_declaration() -> None:
+    """r + J_3 u_3 (u_3 clamped to the limit) against r, by hand: motor 3 dead under the held
+    belief leaves r = -J_3 u_3, and the first belief (motor 3 off) fits: it comes back, frozen;
+    a residual that motor 3's command does not explain keeps the held belief, as before."""
+    j3 = J60[2]
+    dead = (-j3[0] * 0.4 + 0.01, -j3[1] * 0.4 - 0.01)  # motor 3 lost its 0.4 N m
+    ctrl = _conflict(0.4, dead)
+    ctrl._decide(0.003, 2, J60, [False, True, False])
+    assert _kinds(ctrl)[-2:] == [(0.003, "reversed", 2), (0.003, "detected", 3)]
+    assert ctrl.effectiveness == (1.0, 1.0, 0.0)
+    assert "kept from now on" in ctrl.events[-2].message
+    ctrl._decide(0.004, 0, J60, [False, False, True])  # frozen: nothing moves any more
+    assert ctrl.effectiveness == (1.0, 1.0, 0.0) and _kinds(ctrl)[-1][1] == "not-isolated"
+    # the same residual, but motor 3 was asked for little: it does not explain it
+    ctrl = _conflict(0.05, dead)
+    ctrl._decide(0.003, 2, J60, [False, True, False])
+    assert ctrl.effectiveness == (1.0, 0.0, 1.0) and _kinds(ctrl)[-1] == (0.003,
+                                                                           "not-isolated", 3)
+    # a command beyond the limit: the model predicted the clamped 0.4 (it fits), not 0.9
+    ctrl = _conflict(0.9, dead, limit=0.4)
+    ctrl._decide(0.003, 2, J60, [False, True, False])
+    assert ctrl.effectiveness == (1.0, 1.0, 0.0)
+    ctrl = _conflict(0.9, dead)  # unclamped, 0.9 overshoots: |r + J u| > |r| / 2
+    ctrl._decide(0.003, 2, J60, [False, True, False])
+    assert ctrl.effectiveness == (1.0, 0.0, 1.0)
+
+
+def test_the_whole_robot_recovers_the_belief_the_data_fit() -> None:
+    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 3 off at 5 s, governed: motor 3
+    isolated, swapped for motor 2 (wrongly), then declared again; the residual fits motor 3
+    off, so it comes back and the arm ends on the two healthy motors (33 mm RMS over 6-20 s
+    when the wrong belief was kept)."""
+    from clfadapt.experiments.real_robot import WHOLE
+    from clfadapt.run.scenarios import Scenario, run
+
+    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "faults": ("motor3:off@5",),
+          "governor": True, "x0": np.zeros(4)}
+    res = run(Scenario(plant="manipulator", **kw))
+    ev = [(e[1], e[2]) for e in res.meta["fault_events"] if e[1] in ("detected", "reversed")]
+    assert ev[:2] == [("detected", 3), ("reversed", 3)]
+    assert ev[-2:] == [("reversed", 2), ("detected", 3)]
+    assert res.extras["health_believed"][-1].tolist() == [1.0, 1.0, 0.0]
+    x1 = np.hypot(res.x[:, 0], res.x[:, 1])
+    assert np.sqrt(np.mean(x1[res.t >= 6.0] ** 2)) < 5e-3

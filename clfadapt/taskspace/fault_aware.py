@@ -34,6 +34,20 @@ declares motor 2 again, refused: 0.144 mm RMS over 6-20 s. Swapping back there r
 one motor: 41 mm RMS.) With more than three motors the one taken back is the most recent
 isolation that may be. A run without a swap is the same, bit for bit, as before this rule.
 
+**Which belief the residual fits** (through the estimator). Where the motor j taken back is
+declared again while motor i (which replaced it) is believed off, the two beliefs differ in
+one term: with j believed healthy the law commands it u_j and the model predicts J_j u_j of
+it (u_j clamped to the motors' known limit, as the filter's prediction), with j off nothing. The residual the held belief leaves is r = M d^; the one the first
+belief would leave, for the same commands, is r + J_j u_j. If j did fail, r is about -J_j u_j
+and r + J_j u_j a healthy excursion; if it did not, r is the excursion and r + J_j u_j about
+J_j u_j. So where |r + J_j u_j| < :data:`SWAP_BACK_FIT` |r|, the first belief comes back (i
+taken back, j isolated), and the belief is frozen from then on either way (at most k swaps).
+Measured: the whole robot on ``lissajous:0.02,0.02,0.5,1``, motor 3 off at 5 s, with
+``--governor``: motor 3 isolated at 6.421 s, swapped for motor 2 at 8.612 s, declared again at
+8.851 s; refused, the arm ran on one healthy motor (33 mm RMS over 6-20 s); with this test
+motor 3 comes back. In the case above (motor 2 declared again at 6.125 s, wrongly) the
+residual with motor 2 off would be larger, and the belief is kept as before.
+
 It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
 n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records
 events (:class:`FaultEvent`): when it is told, when it detects, and when cond(D J) crosses
@@ -56,7 +70,15 @@ from clfadapt.taskspace.fault_tolerant import (
     effective_cond,
 )
 
-__all__ = ["FaultAwareController", "FaultEvent"]
+__all__ = ["SWAP_BACK_FIT", "FaultAwareController", "FaultEvent"]
+
+SWAP_BACK_FIT: float = 0.5
+"""Where a motor taken back is declared again (module docstring, "which belief the residual
+fits"): the first belief comes back when the residual it would have left is under this share
+of the one the belief held leaves. A half: the two differ by J_j u_j, the command of the
+motor in question, so the belief that is wrong leaves a residual of about |J_j u_j| and the
+right one a healthy excursion; measured on the whole robot (encoders, the filter, 20% model
+error, 0.5 kg, 0.5 N m): the right belief left 0.1-0.3 of the other's residual."""
 
 
 class FaultEvent(NamedTuple):
@@ -118,6 +140,7 @@ class FaultAwareController(FaultTolerantController):
             else []
         self._k: int | None = None
         self._last_cmd: list[float] | None = None
+        self._last_r: tuple[float, float] | None = None  # the residual of this sample [N]
         self._warned = False
         self._refused: set[int] = set()
         self._taken_back: dict[int, float] = {}  # motor (0-based): when [s]
@@ -188,6 +211,13 @@ class FaultAwareController(FaultTolerantController):
             return
         if j in self._taken_back:  # cleared by the data once: the data contradict both
             self._kept = t
+            i = self._swapped_back(j, J, excl)
+            if i is not None:  # the first belief fits the residual: it comes back, frozen
+                self._swap(t, i, j, k, f"detector: motor {i + 1} taken back: with it "
+                           f"believed off the data implicate motor {j + 1} again, and the "
+                           f"residual with motor {j + 1} off is under {SWAP_BACK_FIT:g} of "
+                           "the one with it on; the belief is kept from now on")
+                return
             self._refuse(t, j, f"motor {j + 1} was taken back at "
                          f"{self._taken_back[j]:.3f} s, so the data have contradicted every "
                          "belief held; the belief is kept from now on")
@@ -216,16 +246,42 @@ class FaultAwareController(FaultTolerantController):
         since = next(e.t for e in reversed(self.events) if e.kind == "detected"
                      and e.motor == i + 1)
         self._taken_back[i] = t
+        self._swap(t, i, j, k, f"detector: motor {i + 1} taken back (isolated at "
+                   f"{since:.3f} s): with it believed off the data implicate motor {j + 1}, "
+                   "which failed instead")
+
+    def _swap(self, t: float, i: int, j: int, k: int, why: str) -> None:
+        """Motor i (0-based) believed healthy again (a ``reversed`` event), motor j isolated,
+        the detector's windows restarted."""
         eff, st = self._health_lists(k)
         eff[i], st[i] = 1.0, 0.0
         self.set_health(eff, st)
-        self.events.append(FaultEvent(
-            t, "reversed", i + 1, f"detector: motor {i + 1} taken back (isolated at "
-            f"{since:.3f} s): with it believed off the data implicate motor {j + 1}, which "
-            "failed instead"))
+        self.events.append(FaultEvent(t, "reversed", i + 1, why))
         self._isolate(t, j, k)
         if self.detector is not None:
             self.detector.restart()
+
+    def _swapped_back(self, j: int, J: list[list[float]], excl: list[bool]) -> int | None:
+        """When the motor j (0-based) taken back once is declared again: the motor that
+        replaced it, if the residual says j off fits better (module docstring, "which belief
+        the residual fits"); None to keep the belief held. Only through the estimator (its
+        residual M d^ is at hand); the difference-quotient path keeps the belief."""
+        src, cmd, r = self.residual_source, self._last_cmd, self._last_r
+        if src is None or cmd is None or r is None:
+            return None
+        at = self._taken_back[j]
+        repl = [e.motor - 1 for e in self.events if e.kind == "detected" and e.t == at]
+        if len(repl) != 1 or not (0 <= repl[0] < len(excl)) or not excl[repl[0]]:
+            return None
+        rx, ry = r  # this sample's, as the detector saw it
+        jx, jy = J[j]
+        u, lim = cmd[j], self.limit  # what the model predicts it delivers: clamped
+        if lim is not None:
+            u = lim if u > lim else (-lim if u < -lim else u)
+        ax, ay = rx + jx * u, ry + jy * u  # the residual had motor j been off
+        if math.hypot(ax, ay) < SWAP_BACK_FIT * math.hypot(rx, ry):
+            return repl[0]
+        return None
 
     # -- the law --------------------------------------------------------------------------
     def track_floats(
@@ -257,6 +313,7 @@ class FaultAwareController(FaultTolerantController):
                 j = det.check(t, ux, uy, excl)
             else:  # M d^ of the state estimator (clfadapt.sim.estimator_stage)
                 rx, ry = src.residual()
+                self._last_r = (rx, ry)
                 j = det.check_residual(t, rx, ry, ux, uy, excl)
             if j is not None:
                 self._decide(t, j, J, excl)
