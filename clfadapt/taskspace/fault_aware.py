@@ -37,8 +37,9 @@ isolation that may be. A run without a swap is the same, bit for bit, as before 
 **Which belief the residual fits** (through the estimator). Where the motor j taken back is
 declared again while motor i (which replaced it) is believed off, the two beliefs differ in
 one term: with j believed healthy the law commands it u_j and the model predicts J_j u_j of
-it (u_j clamped to the motors' known limit, as the filter's prediction), with j off nothing. The residual the held belief leaves is r = M d^; the one the first
-belief would leave, for the same commands, is r + J_j u_j. If j did fail, r is about -J_j u_j
+it (u_j clamped to the motors' known limit, as the filter's prediction), with j off nothing.
+The residual the held belief leaves is r = M d^; the one the first belief would leave, for
+the same commands, is r + J_j u_j. If j did fail, r is about -J_j u_j
 and r + J_j u_j a healthy excursion; if it did not, r is the excursion and r + J_j u_j about
 J_j u_j. So where |r + J_j u_j| < :data:`SWAP_BACK_FIT` |r|, the first belief comes back (i
 taken back, j isolated), and the belief is frozen from then on either way (at most k swaps).
