@@ -36,13 +36,19 @@ def test_rows_are_the_issues_scenarios() -> None:
     ball = [r.runs for r in full if "ball alone" in r.label]
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
-    liss = [r.runs for r in full if "lissajous" in r.label]
+    liss = [r.runs for r in full if "lissajous" in r.label and not r.label.startswith("every")]
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
     infeasible = [r.runs for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
                             "anti_windup": False}]]
-    governed = [r.runs for r in full if "--governor" in r.label]
+    every = [r.runs[0] for r in full if r.label.startswith("every motor")]
+    assert [(kw["reference"], kw["faults"]) for kw in every] == [
+        (p, (f"motor{k}:off@5",)) for p in rr.EVERY_PATH for k in (1, 2, 3)]
+    assert all(kw == {**whole, "reference": kw["reference"], "faults": kw["faults"],
+                      "governor": True} for kw in every)
+    governed = [r.runs for r in full if "--governor" in r.label
+                and not r.label.startswith("every motor")]
     assert governed == [[{**whole, "case": "C2", "faults": ("motor2:off@5",),
                           "governor": True}]]
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))

@@ -32,6 +32,10 @@ WHOLE: dict[str, Any] = {**BASE_TRACK, "encoder": 65536, "estimator": "kalman",
                          "torque_limit": 0.5, "adapt_guard": "projection"}
 INFEASIBLE: dict[str, Any] = {**WHOLE, "case": "C2", "faults": ("motor2:off@5",)}
 """Issue 24's path the torque cannot follow: the whole robot with C2, motor 2 off at 5 s."""
+EVERY_PATH: tuple[str, ...] = ("circle:0.03,0.5", "lissajous:0.02,0.02,0.5,1",
+                               "minjerk:0.03,0.02,8")
+"""Issue 24's "every motor, every path": the circle, the Lissajous figure and a minimum-jerk
+move of 8 s (the fault at 5 s comes while it moves)."""
 PEERS = ("computed-torque", "pd", "slotine-li")
 TOLD_C_BOUND: float = 10.0
 """[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
@@ -89,6 +93,11 @@ def rows(quick: bool = False) -> list[Row]:
             "path it is given; lag at 20 s",
             "<= 2 mm; Chat within 20% of |C|_F",
             [d({**INFEASIBLE, "governor": True})]),
+        *[Row(f"every motor, every path (--governor): motor {k} off at 5 s on {path}",
+              "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
+              [d({**WHOLE, "reference": path, "faults": (f"motor{k}:off@5",),
+                  "governor": True})])
+          for path in EVERY_PATH for k in (1, 2, 3)],
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -167,6 +176,9 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
         det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
+    if label.startswith("every motor"):
+        lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
+        return f"{m['rms_mm']:.3f} mm; {det}{lag}; {m['status']}"
     if label.startswith("  the same, the path slowed"):
         return (f"max {m['max_mm']:.2f} mm, RMS {m['rms_mm']:.2f} mm; {m['lag_s']:.1f} s "
                 f"behind the given timing; |Chat - C| {m['chat_err_pct']:.0f}% of |C|, largest "
