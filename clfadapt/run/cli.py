@@ -42,6 +42,7 @@ from clfadapt.run import preflight
 from clfadapt.run.names import default_recording
 from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.run.scenarios import Scenario, plants
+from clfadapt.taskspace.law import COMPOSITE_KAPPA
 
 PROG = "paper.py"
 """The program name of the usage line and of every message, whichever way it was started."""
@@ -185,6 +186,12 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --torque-limit: freeze the adaptation while the command asks "
                         "a motor beyond the limit (on), or adapt through it (off) (default "
                         "on)")
+    p.add_argument("--composite", type=_float, nargs="?", const=COMPOSITE_KAPPA, default=None,
+                   metavar="KAPPA",
+                   help="composite adaptation (Slotine and Li): Chat' is driven by the "
+                        "estimator's prediction error M d^ too, with gain KAPPA [s^2/kg^2] "
+                        f"(default {COMPOSITE_KAPPA:g} when given without a value); needs "
+                        "--estimator kalman (default off)")
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
@@ -203,7 +210,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
-        "anti_windup": args.anti_windup == "on",
+        "anti_windup": args.anti_windup == "on", "composite": args.composite,
     }
     if args.rms_window is not None:
         try:
@@ -347,6 +354,9 @@ def main(argv: list[str] | None = None) -> int:
                 if peer is not None and args.adapt_guard != "none":
                     raise ConfigurationError("--adapt-guard guards the CLF law's adaptation, "
                                              "not a peer's")
+                if peer is not None and args.composite is not None:
+                    raise ConfigurationError("--composite is the CLF law's adaptation, not a "
+                                             "peer's")
                 if peer is not None and args.fault_mode == "detect":
                     raise ConfigurationError("--fault-mode detect is the CLF law's "
                                              "supervisor (its residual and its health); a "

@@ -141,6 +141,14 @@ def validate(sc: Any) -> None:
     if est != "none" and sc.noise is not None and min(sc.noise) <= 0.0:
         raise ConfigurationError("--estimator kalman needs both noise stds > 0 (a zero std makes "
                                  "that measurement exact: its covariance is singular)")
+    kappa = getattr(sc, "composite", None)
+    if kappa is not None:
+        if not (isinstance(kappa, (int, float)) and not isinstance(kappa, bool)
+                and math.isfinite(kappa) and kappa > 0.0):
+            raise ConfigurationError(f"--composite KAPPA must be positive, got {kappa!r}")
+        if est != "kalman":
+            raise ConfigurationError("--composite needs --estimator kalman: its prediction "
+                                     "error is the estimator's residual M d^")
     win = getattr(sc, "rms_window", None)
     if win is not None:
         t0, t1 = (float(v) for v in win)
@@ -255,6 +263,8 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -
     if not own or not hasattr(ctrl, "predicted_force"):
         return
     ctrl.keep_mismatch = True
+    if getattr(ctrl, "composite", None) is not None:  # the composite adaptation's error
+        ctrl.residual = stage.residual
     if ctrl.feedforward:  # tracking: cancel the force the model misses (law.py), seen by
         # the fast filter (25 ms): a payload or a dead motor is a step
         ctrl.disturbance = stage.residual_filter().disturbance

@@ -132,6 +132,9 @@ class Scenario:
     # with a torque limit: Chat' = 0 while the command asks a motor beyond it
     # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
     anti_windup: bool = True
+    # kappa of the composite adaptation (clfadapt.taskspace.law, "Composite adaptation"):
+    # Chat' is driven by the estimator's prediction error too; needs estimator kalman
+    composite: float | None = None
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -207,6 +210,7 @@ class Scenario:
                       robust=self.robust, torque_bound=bound,
                       bound=self.torque_limit if bounded else None,
                       anti_windup=self.torque_limit if self.anti_windup else None,
+                      composite=self.composite,
                       feedforward=self.reference_profile() is not None, **kwargs)
         special = fault_runs.controller(self, common)
         return TaskSpaceLaw(**common) if special is None else special

@@ -107,7 +107,11 @@ from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.kernel import TaskSpaceOutput
 from clfadapt.taskspace.state import TaskSpaceState
 
-__all__ = ["TaskSpaceLaw"]
+__all__ = ["COMPOSITE_KAPPA", "TaskSpaceLaw"]
+
+COMPOSITE_KAPPA: float = 0.01
+"""[s^2/kg^2] the default kappa of the composite adaptation (``--composite`` without a value).
+(placeholder: measured below)"""
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
@@ -138,6 +142,9 @@ class TaskSpaceLaw:
             cancelling them, and ignores it); None = none.
         anti_windup: the motors' per-motor limit [N m]: while the command asks some motor
             beyond it, Chat' = 0 (module docstring, "Anti-windup"); None = none.
+        composite: kappa of the composite adaptation (module docstring, "Composite
+            adaptation"): Chat' gains -kappa Gamma e u^T, e the estimator's prediction error
+            read from ``residual``; None = the gradient law alone (bit for bit).
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -156,6 +163,7 @@ class TaskSpaceLaw:
     guard: Any = None
     disturbance: Any = None
     anti_windup: float | None = None
+    composite: float | None = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -195,6 +203,14 @@ class TaskSpaceLaw:
             raise ConfigurationError(
                 f"anti-windup needs the motors' positive limit [N m], got {self.anti_windup}")
         self._aw = None if self.anti_windup is None else float(self.anti_windup)
+        if self.composite is not None and not (math.isfinite(self.composite)
+                                               and self.composite > 0.0):
+            raise ConfigurationError(
+                f"the composite adaptation's kappa must be positive, got {self.composite}")
+        self._kappa = None if self.composite is None else float(self.composite)
+        # the composite term's prediction error: a callable () -> (ex, ey) [N], M d^ of the
+        # estimator (EstimatorStage.residual; set by imperfections.attach_estimator)
+        self.residual: Any = None
         self.feedforward = bool(self.feedforward)
         # float copies for the hot path
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
@@ -430,6 +446,19 @@ class TaskSpaceLaw:
         r1 = -(h11 * w1 + h12 * w2)  # r = -Gamma w; Chat' = r u^T
         r2 = -(h21 * w1 + h22 * w2)
         d11, d12, d21, d22 = r1 * ux, r1 * uy, r2 * ux, r2 * uy
+        kap = self._kappa
+        if kap is not None:  # composite: Chat' -= kappa Gamma e u^T, e = M d^ ~ Ctilde u
+            src = self.residual
+            if src is None:
+                raise ConfigurationError("the composite adaptation needs the estimator's "
+                                         "residual (residual is None)")
+            ex, ey = src()
+            q1 = kap * (h11 * ex + h12 * ey)  # kappa Gamma e
+            q2 = kap * (h21 * ex + h22 * ey)
+            d11 -= q1 * ux
+            d12 -= q1 * uy
+            d21 -= q2 * ux
+            d22 -= q2 * uy
         rates = self._rates
         if rates is not None:
             d11, d12, d21, d22 = rates(x1x, x1y, x2x, x2y, c11, c12, c21, c22,

@@ -78,7 +78,8 @@ def pack_law(controller: object, k: int) -> np.ndarray:
                      (c.bound is not None, "the bounded law"),
                      (c._rates is not None, "an adapt guard"),
                      (c.disturbance is not None, "the disturbance feedforward"),
-                     (c._aw is not None, "the adaptation's anti-windup")):
+                     (c._aw is not None, "the adaptation's anti-windup"),
+                     (c._kappa is not None, "the composite adaptation")):
         if on:
             raise Unsupported(what)
     lp = np.zeros(LP_VEC + 3 * k)
