@@ -6,7 +6,9 @@ Rows (:func:`rows`): tracking with a motor that dies and is detected; the whole 
 same plus encoders, the Kalman filter, model error, a payload, a torque limit and the
 projection guard) with the peers beside it (computed torque with the true C, PD+ and
 Slotine-Li, the same sensors and filter, not told of the fault); noise and encoders with the
-filter; each motor off at 5 s; a stuck motor while tracking; healthy runs over 20 seeds.
+filter; each motor off at 5 s; a stuck motor while tracking; healthy runs over 20 seeds;
+what Chat learns on the circle through the estimator, with the gradient and the composite
+adaptation (``--composite``, :mod:`clfadapt.taskspace.law`).
 Each figure comes from the run's own figures over every sample
 (:mod:`clfadapt.io.metrics`, :mod:`clfadapt.io.fault_summary`).
 """
@@ -19,8 +21,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["BASE_TRACK", "END", "INFEASIBLE", "START", "TOLD_C_BOUND", "WHOLE", "Row", "measure",
-           "rows", "table", "write_page"]
+__all__ = ["BASE_TRACK", "CHAT_CIRCLE", "CHAT_KAPPAS", "END", "INFEASIBLE", "START",
+           "TOLD_C_BOUND", "WHOLE", "Row", "measure", "rows", "table", "write_page"]
 
 START, END = "<!-- real-robot:start -->", "<!-- real-robot:end -->"
 
@@ -32,6 +34,13 @@ WHOLE: dict[str, Any] = {**BASE_TRACK, "encoder": 65536, "estimator": "kalman",
                          "torque_limit": 0.5, "adapt_guard": "projection"}
 INFEASIBLE: dict[str, Any] = {**WHOLE, "case": "C2", "faults": ("motor2:off@5",)}
 """Issue 24's path the torque cannot follow: the whole robot with C2, motor 2 off at 5 s."""
+CHAT_CIRCLE: dict[str, Any] = {"reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 0.0, 0.0),
+                               "duration": 20.0, "rms_window": (10.0, 20.0)}
+"""Issue 24's "Chat learns nothing once the estimator is on": C1 on the 3 cm circle (it excites
+every direction of C), 20 s, healthy; the RMS over the second half."""
+CHAT_KAPPAS = (0.003, 0.03)
+"""The composite adaptation's kappa beside the default (:data:`~clfadapt.taskspace.law.
+COMPOSITE_KAPPA`) in the table: a third of it and three times it."""
 PEERS = ("computed-torque", "pd", "slotine-li")
 TOLD_C_BOUND: float = 10.0
 """[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
@@ -48,6 +57,8 @@ class Row(NamedTuple):
 
 def rows(quick: bool = False) -> list[Row]:
     """The table's rows; ``quick`` divides every duration (and the seeds) for a smoke test."""
+    from clfadapt.taskspace.law import COMPOSITE_KAPPA
+
     f = 0.1 if quick else 1.0
 
     def d(kw: dict[str, Any], T: float | None = None) -> dict[str, Any]:
@@ -85,6 +96,26 @@ def rows(quick: bool = False) -> list[Row]:
             [d(INFEASIBLE)]),
         Row("  the same, adapting through the clipped torque (--anti-windup off)", "-",
             [d({**INFEASIBLE, "anti_windup": False})]),
+        Row("Chat on circle:0.03,0.5, C1, 20 s (issue 24): |Chat - C| at 20 s; RMS |X1| "
+            "10-20 s; W at 20 s; exact sensing, gradient law", "-", [d(CHAT_CIRCLE)]),
+        Row("  Chat, encoder 65536 + kalman, gradient law", "-",
+            [d({**CHAT_CIRCLE, **_ENC})]),
+        Row(f"  Chat, encoder + kalman, --composite (kappa {COMPOSITE_KAPPA:g}, the default)",
+            "|Chat - C| <= 20% of |C|; RMS no worse",
+            [d({**CHAT_CIRCLE, **_ENC, "composite": COMPOSITE_KAPPA})]),
+        *[Row(f"  Chat, encoder + kalman, --composite {k:g}", "-",
+              [d({**CHAT_CIRCLE, **_ENC, "composite": k})]) for k in CHAT_KAPPAS],
+        Row("  Chat, the whole robot (RMS 6-20 s), gradient law; detection", "-", [d(WHOLE)]),
+        Row(f"  Chat, the whole robot, --composite (kappa {COMPOSITE_KAPPA:g}); detection",
+            "|Chat - C| <= 20% of |C|; <= 0.3 mm; motor 1 within 100 ms",
+            [d({**WHOLE, "composite": COMPOSITE_KAPPA})]),
+        Row("  Chat, the same without the payload (the circle cannot tell 0.5 kg from a skew "
+            "C of 1.57 N s/m)", "-",
+            [d({k: v for k, v in {**WHOLE, "composite": COMPOSITE_KAPPA}.items()
+                if k != "payload"})]),
+        Row("  Chat, the whole robot on lissajous:0.02,0.02,0.5,1, --composite", "-",
+            [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1",
+                "composite": COMPOSITE_KAPPA})]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -109,6 +140,9 @@ def rows(quick: bool = False) -> list[Row]:
             + [d({"encoder": 65536, "estimator": "kalman", "fault_mode": "detect", "seed": s,
                   "x0": _x0(s)}, 30.0) for s in seeds]),
     ]
+
+
+_ENC: dict[str, Any] = {"encoder": 65536, "estimator": "kalman"}
 
 
 def _x0(seed: int) -> tuple[float, float, float, float]:
@@ -149,7 +183,7 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
             "infeasible_from": spans[0][0] if spans else math.nan,
             "over_after_pct": 100.0 * res.meta.get("over_after", (0.0, math.nan))[1],
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
-            "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
+            "w_end": float(res.W[-1]), "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
             "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
             "false_alarms": ff.false_alarms, "wrong": ff.wrong_isolation,
             "correct_ms": 1e3 * (ff.correct_time - ff.fault_time)}
@@ -162,6 +196,10 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
         det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
+    if label.startswith(("Chat on", "  Chat")):
+        out = (f"{m['chat_err_pct']:.1f}% of |C|; {m['rms_mm']:.4f} mm; W {m['w_end']:.3g}; "
+               f"{m['status']}")
+        return out if "whole" not in label else out.replace("; W", f"; {det}; W")
     if label.startswith(("C2, motor 2", "  the same, adapting")):
         feas = ("feasible" if math.isnan(m["infeasible_from"]) else
                 f"infeasible from {m['infeasible_from']:.1f} s ({m['over_after_pct']:.0f}% of "

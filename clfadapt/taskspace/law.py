@@ -78,6 +78,47 @@ before the saturation plus the rise of V during it (the bound on the tracking er
 the clamped torque allows), instead of the adaptation's state drifting to the guard's bound.
 Samples where the limit does not bind are untouched, bit for bit.
 
+**Composite adaptation** (``composite`` = kappa, ``--composite``; Slotine and Li 1989, with the
+estimator of :mod:`clfadapt.sim.estimator_stage`). Through the estimator the law's disturbance
+feedforward cancels what the model with Chat misses, (C - Chat) u among it, so the tracking
+error that drives the gradient law is near zero and Chat learns nothing (issue 24: |Chat - C|
+at 20 s 96% of |C| on the circle through encoders). The estimator's prediction error is the
+second source of the classical composite law. The estimator predicts M xdd with
+:meth:`predicted_force`, F_pred = J^T (D tau + s) - bias - J^T f_nom - Chat u, and the plant
+gives M xdd = J^T (D tau + s) - bias - C u + r (r: delta u, the friction mismatch, a model
+error, a payload, a fault not yet known), so the prediction error is::
+
+    e_true = M xdd - F_pred = (Chat - C) u + r = Ctilde u + r                       [N]
+
+and the estimator's residual e = M d^ (``residual``, the detector's filter's
+:meth:`~clfadapt.sim.estimator_stage.EstimatorStage.residual`) is its filtered copy. The
+gradient of |Ctilde u|^2 / 2 in Chat is (Ctilde u) u^T, so the descent is::
+
+    Chat' = -Gamma (w + kappa e) u^T                                                (2)
+
+(then the guard's map and the anti-windup act on the sum, as on the gradient law's: zero while
+a motor is clipped; the dead zone, a bound on abs(X), freezes both terms). What Theorem 1
+keeps: the extra rate adds tr(Ctilde^T Gamma^-1 (-kappa Gamma e u^T)) = -kappa (Ctilde u) . e
+to W', so with e = Ctilde u (no lag, r = 0)::
+
+    W' <= -sqrt(a^2 + beta^2) - kappa abs(Ctilde u)^2                                  (3)
+
+(1) holds as before, and W now also decreases with the prediction error: Chat moves toward C
+along every direction the path excites, even where the feedforward has cancelled the tracking
+error. The estimator adds two things. Its lag: e = G * (Ctilde u + r) + noise, G the filter's
+step response (90 % in 25 ms); by Young's inequality the extra term is <= -(kappa/2)
+abs(Ctilde u)^2 + (kappa/2) abs(e - Ctilde u)^2, so (3) becomes ultimate boundedness with c
+grown by (kappa/2) sup abs(e - Ctilde u)^2, and kappa Gamma abs(u)^2 (the rate at which Chat
+moves the prediction) must stay well below the filter's bandwidth: the loop Chat -> F_pred ->
+d^ -> Chat is then a slow one around the filter (C1's circle: 88 kappa 1/s against about
+90 1/s). And r: Chat converges to the C that best explains e along the path, C + E[r u^T]
+E[u u^T]^-1. On a constant-speed circle an unmodelled mass m gives r = -m xdd = -m omega
+R u (R the rotation by +90 degrees): the path cannot tell it from a skew C, and Chat settles
+at C + m omega R (the whole robot's 0.5 kg at omega = pi: 1.57 N s/m on the off-diagonal,
+41% of abs(C1)_F). A path whose acceleration is uncorrelated with its velocity (a Lissajous
+figure of two frequencies) separates them. Off (``composite=None``) nothing of (2) is computed:
+every run is unchanged bit for bit.
+
 With every feature off (D = I, s = 0, no guard, no bound, no layer) the arithmetic of
 :meth:`track_floats` is that of the former kernels, operation for operation: Proposition 1's
 (``feedforward=False``), the fault-tolerant law's (``effectiveness``/``stuck``/``bound``) and the
@@ -110,8 +151,24 @@ from clfadapt.taskspace.state import TaskSpaceState
 __all__ = ["COMPOSITE_KAPPA", "TaskSpaceLaw"]
 
 COMPOSITE_KAPPA: float = 0.01
-"""[s^2/kg^2] the default kappa of the composite adaptation (``--composite`` without a value).
-(placeholder: measured below)"""
+"""[s^2/kg^2] the default kappa of the composite adaptation (``--composite`` without a value;
+module docstring, "Composite adaptation").
+
+Picked from the measurement: C1 on ``circle:0.03,0.5``, 20 s, |Chat - C| at 20 s in % of
+|C|_F / RMS abs(X1) over 10-20 s. Exact sensing, the gradient law: 5.0% / 0.054 mm. Encoders
+65536 + the Kalman filter: gradient 96% / 0.097 mm; kappa 0.001 42% / 0.051; 0.003 7.9% /
+0.037; 0.01 1.0% / 0.047; 0.03 1.0% / 0.047; 0.1 1.1% / 0.047; 0.3 0.9% / 0.047 (noise
+1e-5, 1e-3 instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through encoders: 88% /
+0.57, 0.01 0.2% / 0.045). The whole robot (motor 1 off at 5 s, found at +44-46 ms for every
+kappa; RMS over 6-20 s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046;
+0.03 44% / 0.050; 0.1 45% / 0.053 (the 40-45% is the payload, which the circle cannot tell
+from a skew C; without it 4.6% at 0.01). On its Lissajous figure: gradient 107% / 0.144 mm
+with a wrong isolation; 0.003 140% / 40.5 mm (a wrong reversal at 6.1 s, the path infeasible
+under the 0.5 N m limit); 0.01 10.3% / 0.108; 0.03 30% / 0.108. So 0.01: the smallest kappa
+that has converged (1%) within the 20 s on the circle through encoders, and the best on the
+whole robot's Lissajous figure; beyond it the error does not fall and the RMS rises slowly.
+At 0.01 kappa Gamma abs(u)^2 = 0.9 1/s on C1's circle, two decades below the detector
+filter's bandwidth."""
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 

@@ -34,6 +34,7 @@ _R3OUT = (_T + "test_r3_outputs.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
 _SWARM = (_T + "test_sweep_arm.py",)
 _AW = (_T + "test_anti_windup.py",)
+_COMP = (_T + "test_composite.py",)
 _GN = (_T + "test_r3_guard_noise.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -521,6 +522,34 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "    spans = infeasible_spans(over, dt, start)\n",
      "    spans = infeasible_spans(over, dt)\n", _AW,
      "the windows aligned at t = 0, not at the fault"),
+    # == issue 24: the composite adaptation (the estimator's prediction error drives Chat) =====
+    ("r24-comp-sign", _LAWF,
+     "            d11 -= q1 * ux\n            d12 -= q1 * uy\n",
+     "            d11 += q1 * ux\n            d12 += q1 * uy\n", _COMP,
+     "the composite term's first row climbs the prediction error instead of descending it"),
+    ("r24-comp-no-gamma", _LAWF,
+     "            q2 = kap * (h21 * ex + h22 * ey)\n",
+     "            q2 = kap * ey\n", _COMP,
+     "the composite term's second row without Gamma (right only for a diagonal unit Gamma)"),
+    ("r24-comp-regressor", _LAWF,
+     "            d21 -= q2 * ux\n            d22 -= q2 * uy\n",
+     "            d21 -= q2 * uy\n            d22 -= q2 * ux\n", _COMP,
+     "the composite term's regressor u taken with its axes swapped"),
+    ("r24-comp-not-wired", _C + "run/scenarios.py",
+     "                      composite=self.composite,\n", "", _COMP,
+     "the scenario's --composite never reaches the law (the gradient law alone)"),
+    ("r24-comp-no-residual", _C + "run/imperfections.py",
+     "        ctrl.residual = stage.residual\n",
+     "        ctrl.residual = lambda: (0.0, 0.0)\n", _COMP,
+     "the composite term reads a zero prediction error (Chat learns nothing again)"),
+    ("r24-comp-no-refusal", _C + "run/imperfections.py",
+     '        if est != "kalman":\n',
+     '        if est == "ukf":\n', _COMP,
+     "--composite accepted without the estimator (the law then has no residual)"),
+    ("r24-comp-compiled", _C + "taskspace/law_compiled.py",
+     '(c._kappa is not None, "the composite adaptation")',
+     '(False, "the composite adaptation")', _COMP,
+     "the compiled law takes the composite option and ignores it"),
     ("r24-recovery-dropped", _C + "sim/estimator_stage.py",
      "    ctl = (float(noise[0]) * recovery, float(noise[1])) if velocity_measured else noise\n",
      "    ctl = noise\n", (_T + "test_noise_seeds.py",),
