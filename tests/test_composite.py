@@ -227,3 +227,15 @@ def test_the_whole_robot_still_finds_the_fault() -> None:
     E = errors[0]
     assert 0.5 * (E[1, 0] - E[0, 1]) == pytest.approx(0.5 * math.pi, rel=0.15)
     assert abs(E[0, 0]) + abs(E[1, 1]) + abs(E[0, 1] + E[1, 0]) < 0.5
+
+
+def test_the_summary_says_so() -> None:
+    from clfadapt.io.summary import _realism_rows
+
+    res = run(Scenario(plant="manipulator", composite=0.02, duration=0.05, **{
+        k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
+    rows = dict(_realism_rows(res))
+    assert rows["adaptation"].startswith("composite, kappa 0.02: Chat' = -Gamma (w + kappa")
+    plain = run(Scenario(plant="manipulator", duration=0.05, **{
+        k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
+    assert "adaptation" not in dict(_realism_rows(plain)) and "adaptation" not in plain.meta

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from clfadapt.experiments import real_robot as rr
+from clfadapt.taskspace.law import COMPOSITE_KAPPA
 
 
 def test_rows_are_the_issues_scenarios() -> None:
@@ -36,8 +37,19 @@ def test_rows_are_the_issues_scenarios() -> None:
     ball = [r.runs for r in full if "ball alone" in r.label]
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
-    liss = [r.runs for r in full if "lissajous" in r.label]
+    liss = [r.runs for r in full if "lissajous" in r.label and "Chat" not in r.label]
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
+    # issue 24's "Chat learns nothing once the estimator is on": gradient and composite
+    chat = [r.runs[0] for r in full if r.label.startswith(("Chat on", "  Chat"))]
+    circle, enc = rr.CHAT_CIRCLE, {"encoder": 65536, "estimator": "kalman"}
+    assert circle["reference"] == "circle:0.03,0.5" and circle["duration"] == 20.0
+    assert chat == [circle, {**circle, **enc}, {**circle, **enc, "composite": COMPOSITE_KAPPA},
+                    *[{**circle, **enc, "composite": k} for k in rr.CHAT_KAPPAS], whole,
+                    {**whole, "composite": COMPOSITE_KAPPA},
+                    {k: v for k, v in {**whole, "composite": COMPOSITE_KAPPA}.items()
+                     if k != "payload"},
+                    {**whole, "reference": "lissajous:0.02,0.02,0.5,1",
+                     "composite": COMPOSITE_KAPPA}]
     infeasible = [r.runs for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
@@ -82,3 +94,12 @@ def test_the_infeasible_path_and_the_noise_seeds_in_their_cells() -> None:
     runs = [{"final_mm": v, "settle_s": s, "det_motor": None}
             for v, s in ((0.004, 13.7), (0.0126, 13.8), (0.008, 13.6))]
     assert rr._cell("noise 1e-5,1e-3 + kalman", runs) == "0.0126 / 0.0080 mm; 13.80 s"
+
+
+def test_the_chat_rows_cells() -> None:
+    m = {"status": "completed", "rms_mm": 0.04631, "chat_err_pct": 44.21, "w_end": 2.93e-4,
+         "det_motor": 1, "det_ms": 46.0, "wrong": False, "correct_ms": 46.0}
+    assert rr._cell("  Chat, encoder + kalman, --composite 0.03", [m]) == (
+        "44.2% of |C|; 0.0463 mm; W 0.000293; completed")
+    assert rr._cell("  Chat, the whole robot, --composite (kappa 0.01); detection", [m]) == (
+        "44.2% of |C|; 0.0463 mm; motor 1 at +46 ms; W 0.000293; completed")

@@ -347,6 +347,9 @@ def run_engine(
         meta["faults"] = [f.spec() for f in fault_runs._faults(sc)]
     if sc.rms_window is not None:
         meta["rms_window"] = tuple(float(v) for v in sc.rms_window)
+    if sc.composite is not None:
+        meta["adaptation"] = (f"composite, kappa {sc.composite:g}: Chat' = -Gamma (w + kappa "
+                              "M d^) xdot^T (the estimator's prediction error)")
     motors = fault_runs.motor_stage(sc, view.k, kwargs.get("log_every", 1))
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(
