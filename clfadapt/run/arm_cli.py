@@ -85,7 +85,7 @@ _NOT_ON_ARMS = {
                         "residual; it identifies no C"),
     "anti_windup": ("--anti-windup", "on", "not on arms"),
     "composite": ("--composite", None, "the arm's law (taskspace/law_nd.py) has only the "
-                  "gradient adaptation"),
+                  "gradient adaptation (tried on arm7: no kappa learned C, docs/real-robot.md)"),
 }
 
 
