@@ -19,7 +19,7 @@ import pytest
 from clfadapt.errors import ConfigurationError
 from clfadapt.run.scenarios import Scenario, run
 from clfadapt.taskspace.guard import AdaptGuard
-from clfadapt.taskspace.law import COMPOSITE_KAPPA, TaskSpaceLaw
+from clfadapt.taskspace.law import COMPOSITE_RATE, TaskSpaceLaw, composite_kappa
 
 CIRCLE = {"reference": "circle:0.03,0.5", "x0": np.zeros(4), "duration": 20.0,
           "rms_window": (10.0, 20.0), "encoder": 65536, "estimator": "kalman"}
@@ -82,7 +82,7 @@ def test_one_step_is_minus_kappa_gamma_e_u_against_numpy(feedforward: bool) -> N
 
 def test_a_zero_residual_leaves_the_gradient_law_bit_for_bit() -> None:
     plain = TaskSpaceLaw(gamma=GAMMA, feedforward=True)
-    comp = TaskSpaceLaw(gamma=GAMMA, feedforward=True, composite=COMPOSITE_KAPPA)
+    comp = TaskSpaceLaw(gamma=GAMMA, feedforward=True, composite=0.01)
     comp.residual = lambda: (0.0, 0.0)
     assert comp.track_floats(*X, *REF_V, *REF_A, M, J, BIAS, *CHAT) \
         == plain.track_floats(*X, *REF_V, *REF_A, M, J, BIAS, *CHAT)
@@ -130,6 +130,39 @@ def test_the_scenario_refuses_it_without_the_estimator() -> None:
                  composite=-0.1).validate()
     Scenario(plant="manipulator", encoder=65536, estimator="kalman",
              composite=0.01).validate()
+    with pytest.raises(ConfigurationError, match="give a moving --reference or --composite KAP"):
+        Scenario(plant="manipulator", encoder=65536, estimator="kalman",
+                 composite="auto").validate()
+
+
+def test_the_default_kappa_is_a_rate() -> None:
+    """kappa = COMPOSITE_RATE / (Gamma v^2), v the path's top speed: 0.0113 on the
+    manipulator's 3 cm circle (Gamma 1e4), the same for a short run (its ramp-in does not make
+    it large), and in the reduced plant's paper units (Gamma 1) 1e4 times larger for the same
+    speed."""
+    sc = Scenario(plant="manipulator", composite="auto", **CIRCLE)
+    v = 0.03 * math.pi  # R omega, reached after the first period's ramp
+    k = sc.composite_kappa()
+    assert k == pytest.approx(COMPOSITE_RATE / (1e4 * v * v), rel=1e-3)
+    assert k == pytest.approx(0.0113, abs=5e-5)
+    short = Scenario(plant="manipulator", composite="auto", **{**CIRCLE, "duration": 0.05})
+    assert short.composite_kappa() == k
+    assert composite_kappa(1.0, v * v) == pytest.approx(1e4 * composite_kappa(1e4, v * v))
+    assert Scenario(plant="manipulator", composite=0.02, **CIRCLE).composite_kappa() == 0.02
+    assert Scenario(plant="manipulator", **CIRCLE).composite_kappa() is None
+    with pytest.raises(ConfigurationError, match="positive Gamma"):
+        composite_kappa(0.0, 1.0)
+
+
+def test_the_rate_rule_serves_the_reduced_plant() -> None:
+    """The reduced plant (paper units, Gamma = 1): a kappa tuned for the manipulator (0.01)
+    learns nothing in 20 s, the rate rule's learns C."""
+    kw = {"noise": (1e-4, 1e-3), "estimator": "kalman", "reference": "circle:0.5,0.2",
+          "x0": np.zeros(4), "duration": 20.0}
+    err = {c: _chat_err(run(Scenario(plant="mujoco", composite=c, **kw)))
+           for c in (None, 0.01, "auto")}
+    assert err[None] > 0.9 and err[0.01] > 0.9
+    assert err["auto"] < 0.05
 
 
 @pytest.mark.parametrize(("args", "match"), [
@@ -137,8 +170,12 @@ def test_the_scenario_refuses_it_without_the_estimator() -> None:
     (["--composite"], "--composite needs --estimator kalman"),
     (["--composite", "-1", "--encoder", "65536", "--estimator", "kalman"],
      "must be positive"),
-    (["--composite", "--encoder", "65536", "--estimator", "kalman", "--peer", "pd"],
+    (["--composite", "0.01", "--encoder", "65536", "--estimator", "kalman", "--peer", "pd"],
      "--composite is the CLF law's adaptation, not a peer's"),
+    (["--composite", "--encoder", "65536", "--estimator", "kalman"],
+     "give a moving --reference or --composite KAPPA"),
+    (["--composite", "x", "--encoder", "65536", "--estimator", "kalman"],
+     "argument --composite: malformed number 'x'"),
 ])
 def test_the_cli_refuses_with_one_line_and_exit_2(
         args: list[str], match: str, tmp_path, capsys, monkeypatch) -> None:
@@ -160,8 +197,9 @@ def test_the_cli_default_kappa_and_the_arm_refusal(capsys) -> None:
 
     p = build_parser()
     assert p.parse_args([]).composite is None
-    assert p.parse_args(["--composite"]).composite == COMPOSITE_KAPPA
+    assert p.parse_args(["--composite"]).composite == "auto"
     assert p.parse_args(["--composite", "0.2"]).composite == 0.2
+    assert p.parse_args(["--composite", "auto"]).composite == "auto"
     rc = main(["--model", str(ARM7_XML), "--ee", "ee", "--composite", "--duration", "0.01",
                "--no-record"])
     err = capsys.readouterr().err
@@ -198,7 +236,7 @@ def test_chat_learns_through_the_estimator_only_with_the_composite_term() -> Non
     absorbed (C - Chat) xdot), within 5% with the composite term; the RMS over 10-20 s no
     worse, and W at 20 s lower."""
     grad = run(Scenario(plant="manipulator", **CIRCLE))
-    comp = run(Scenario(plant="manipulator", composite=COMPOSITE_KAPPA, **CIRCLE))
+    comp = run(Scenario(plant="manipulator", composite="auto", **CIRCLE))
     assert grad.status == comp.status == "completed"
     assert _chat_err(grad) > 0.9
     assert _chat_err(comp) < 0.05
@@ -214,7 +252,7 @@ def test_the_whole_robot_still_finds_the_fault() -> None:
 
     errors = []
     for kw, bound in ((WHOLE, 0.6), ({k: v for k, v in WHOLE.items() if k != "payload"}, 0.2)):
-        res = run(Scenario(plant="manipulator", composite=COMPOSITE_KAPPA, **kw))
+        res = run(Scenario(plant="manipulator", composite="auto", **kw))
         ff = fault_figures(res)
         assert res.status == "completed"
         assert ff.detected_motor == 1 and not ff.wrong_isolation
@@ -236,6 +274,10 @@ def test_the_summary_says_so() -> None:
         k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
     rows = dict(_realism_rows(res))
     assert rows["adaptation"].startswith("composite, kappa 0.02: Chat' = -Gamma (w + kappa")
+    auto = run(Scenario(plant="manipulator", composite="auto", duration=0.05, **{
+        k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
+    assert dict(_realism_rows(auto))["adaptation"].startswith(
+        "composite, kappa 0.0113 (rate rule") and "rate rule" in auto.meta["adaptation"]
     plain = run(Scenario(plant="manipulator", duration=0.05, **{
         k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
     assert "adaptation" not in dict(_realism_rows(plain)) and "adaptation" not in plain.meta

@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 from clfadapt.experiments import real_robot as rr
-from clfadapt.taskspace.law import COMPOSITE_KAPPA
 
 
 def test_rows_are_the_issues_scenarios() -> None:
@@ -43,13 +42,11 @@ def test_rows_are_the_issues_scenarios() -> None:
     chat = [r.runs[0] for r in full if r.label.startswith(("Chat on", "  Chat"))]
     circle, enc = rr.CHAT_CIRCLE, {"encoder": 65536, "estimator": "kalman"}
     assert circle["reference"] == "circle:0.03,0.5" and circle["duration"] == 20.0
-    assert chat == [circle, {**circle, **enc}, {**circle, **enc, "composite": COMPOSITE_KAPPA},
+    assert chat == [circle, {**circle, **enc}, {**circle, **enc, "composite": "auto"},
                     *[{**circle, **enc, "composite": k} for k in rr.CHAT_KAPPAS], whole,
-                    {**whole, "composite": COMPOSITE_KAPPA},
-                    {k: v for k, v in {**whole, "composite": COMPOSITE_KAPPA}.items()
-                     if k != "payload"},
-                    {**whole, "reference": "lissajous:0.02,0.02,0.5,1",
-                     "composite": COMPOSITE_KAPPA}]
+                    {**whole, "composite": "auto"},
+                    {k: v for k, v in {**whole, "composite": "auto"}.items() if k != "payload"},
+                    {**whole, "reference": "lissajous:0.02,0.02,0.5,1", "composite": "auto"}]
     infeasible = [r.runs for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
@@ -101,5 +98,6 @@ def test_the_chat_rows_cells() -> None:
          "det_motor": 1, "det_ms": 46.0, "wrong": False, "correct_ms": 46.0}
     assert rr._cell("  Chat, encoder + kalman, --composite 0.03", [m]) == (
         "44.2% of |C|; 0.0463 mm; W 0.000293; completed")
-    assert rr._cell("  Chat, the whole robot, --composite (kappa 0.01); detection", [m]) == (
-        "44.2% of |C|; 0.0463 mm; motor 1 at +46 ms; W 0.000293; completed")
+    assert rr._cell("  Chat, the whole robot, --composite; detection", [{**m, "kappa": 0.0113}]
+                    ) == ("kappa 0.0113: 44.2% of |C|; 0.0463 mm; motor 1 at +46 ms; W 0.000293; "
+                          "completed")

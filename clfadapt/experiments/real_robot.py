@@ -39,8 +39,9 @@ CHAT_CIRCLE: dict[str, Any] = {"reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 
 """Issue 24's "Chat learns nothing once the estimator is on": C1 on the 3 cm circle (it excites
 every direction of C), 20 s, healthy; the RMS over the second half."""
 CHAT_KAPPAS = (0.003, 0.03)
-"""The composite adaptation's kappa beside the default (:data:`~clfadapt.taskspace.law.
-COMPOSITE_KAPPA`) in the table: a third of it and three times it."""
+"""The composite adaptation's kappa beside the default (the rate rule, :data:`~clfadapt.
+taskspace.law.COMPOSITE_RATE`: kappa 0.0113 on this circle) in the table: about a third of it
+and three times it."""
 PEERS = ("computed-torque", "pd", "slotine-li")
 TOLD_C_BOUND: float = 10.0
 """[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
@@ -57,8 +58,6 @@ class Row(NamedTuple):
 
 def rows(quick: bool = False) -> list[Row]:
     """The table's rows; ``quick`` divides every duration (and the seeds) for a smoke test."""
-    from clfadapt.taskspace.law import COMPOSITE_KAPPA
-
     f = 0.1 if quick else 1.0
 
     def d(kw: dict[str, Any], T: float | None = None) -> dict[str, Any]:
@@ -100,22 +99,21 @@ def rows(quick: bool = False) -> list[Row]:
             "10-20 s; W at 20 s; exact sensing, gradient law", "-", [d(CHAT_CIRCLE)]),
         Row("  Chat, encoder 65536 + kalman, gradient law", "-",
             [d({**CHAT_CIRCLE, **_ENC})]),
-        Row(f"  Chat, encoder + kalman, --composite (kappa {COMPOSITE_KAPPA:g}, the default)",
+        Row("  Chat, encoder + kalman, --composite (the default rate, 1/s)",
             "|Chat - C| <= 20% of |C|; RMS no worse",
-            [d({**CHAT_CIRCLE, **_ENC, "composite": COMPOSITE_KAPPA})]),
+            [d({**CHAT_CIRCLE, **_ENC, "composite": "auto"})]),
         *[Row(f"  Chat, encoder + kalman, --composite {k:g}", "-",
               [d({**CHAT_CIRCLE, **_ENC, "composite": k})]) for k in CHAT_KAPPAS],
         Row("  Chat, the whole robot (RMS 6-20 s), gradient law; detection", "-", [d(WHOLE)]),
-        Row(f"  Chat, the whole robot, --composite (kappa {COMPOSITE_KAPPA:g}); detection",
+        Row("  Chat, the whole robot, --composite; detection",
             "|Chat - C| <= 20% of |C|; <= 0.3 mm; motor 1 within 100 ms",
-            [d({**WHOLE, "composite": COMPOSITE_KAPPA})]),
+            [d({**WHOLE, "composite": "auto"})]),
         Row("  Chat, the same without the payload (the circle cannot tell 0.5 kg from a skew "
             "C of 1.57 N s/m)", "-",
-            [d({k: v for k, v in {**WHOLE, "composite": COMPOSITE_KAPPA}.items()
+            [d({k: v for k, v in {**WHOLE, "composite": "auto"}.items()
                 if k != "payload"})]),
         Row("  Chat, the whole robot on lissajous:0.02,0.02,0.5,1, --composite", "-",
-            [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1",
-                "composite": COMPOSITE_KAPPA})]),
+            [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "composite": "auto"})]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -183,7 +181,7 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
             "infeasible_from": spans[0][0] if spans else math.nan,
             "over_after_pct": 100.0 * res.meta.get("over_after", (0.0, math.nan))[1],
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
-            "w_end": float(res.W[-1]), "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
+            "w_end": float(res.W[-1]), "kappa": sc.composite_kappa(), "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
             "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
             "false_alarms": ff.false_alarms, "wrong": ff.wrong_isolation,
             "correct_ms": 1e3 * (ff.correct_time - ff.fault_time)}
@@ -199,6 +197,8 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if label.startswith(("Chat on", "  Chat")):
         out = (f"{m['chat_err_pct']:.1f}% of |C|; {m['rms_mm']:.4f} mm; W {m['w_end']:.3g}; "
                f"{m['status']}")
+        if m.get("kappa") is not None:
+            out = f"kappa {m['kappa']:.3g}: " + out
         return out if "whole" not in label else out.replace("; W", f"; {det}; W")
     if label.startswith(("C2, motor 2", "  the same, adapting")):
         feas = ("feasible" if math.isnan(m["infeasible_from"]) else

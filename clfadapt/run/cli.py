@@ -42,7 +42,7 @@ from clfadapt.run import preflight
 from clfadapt.run.names import default_recording
 from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.run.scenarios import Scenario, plants
-from clfadapt.taskspace.law import COMPOSITE_KAPPA
+from clfadapt.taskspace.law import COMPOSITE_RATE
 
 PROG = "paper.py"
 """The program name of the usage line and of every message, whichever way it was started."""
@@ -52,6 +52,11 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         sys.stderr.write(f"paper.py: error: {message}\n")
         raise SystemExit(2)
+
+
+def _kappa(text: str) -> float | str:
+    """--composite's value: a number, or ``auto`` (the rate rule, what no value means)."""
+    return "auto" if text == "auto" else _float(text)
 
 
 def _float(text: str) -> float:
@@ -186,12 +191,12 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --torque-limit: freeze the adaptation while the command asks "
                         "a motor beyond the limit (on), or adapt through it (off) (default "
                         "on)")
-    p.add_argument("--composite", type=_float, nargs="?", const=COMPOSITE_KAPPA, default=None,
+    p.add_argument("--composite", type=_kappa, nargs="?", const="auto", default=None,
                    metavar="KAPPA",
                    help="composite adaptation (Slotine and Li): Chat' is driven by the "
-                        "estimator's prediction error M d^ too, with gain KAPPA [s^2/kg^2] "
-                        f"(default {COMPOSITE_KAPPA:g} when given without a value); needs "
-                        "--estimator kalman (default off)")
+                        "estimator's prediction error M d^ too, with gain KAPPA; without a "
+                        f"value, KAPPA = {COMPOSITE_RATE:g}/s / (Gamma mean |xdot_d|^2) (a "
+                        "rate; needs --reference); needs --estimator kalman (default off)")
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")

@@ -143,12 +143,14 @@ def validate(sc: Any) -> None:
                                  "that measurement exact: its covariance is singular)")
     kappa = getattr(sc, "composite", None)
     if kappa is not None:
-        if not (isinstance(kappa, (int, float)) and not isinstance(kappa, bool)
-                and math.isfinite(kappa) and kappa > 0.0):
+        if kappa != "auto" and not (isinstance(kappa, (int, float))
+                                    and not isinstance(kappa, bool)
+                                    and math.isfinite(kappa) and kappa > 0.0):
             raise ConfigurationError(f"--composite KAPPA must be positive, got {kappa!r}")
         if est != "kalman":
             raise ConfigurationError("--composite needs --estimator kalman: its prediction "
                                      "error is the estimator's residual M d^")
+        sc.composite_kappa()  # "auto" needs a moving reference
     win = getattr(sc, "rms_window", None)
     if win is not None:
         t0, t1 = (float(v) for v in win)

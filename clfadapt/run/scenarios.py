@@ -133,8 +133,9 @@ class Scenario:
     # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
     anti_windup: bool = True
     # kappa of the composite adaptation (clfadapt.taskspace.law, "Composite adaptation"):
-    # Chat' is driven by the estimator's prediction error too; needs estimator kalman
-    composite: float | None = None
+    # Chat' is driven by the estimator's prediction error too; needs estimator kalman;
+    # "auto": kappa from the rate rule (law.COMPOSITE_RATE) and the reference's speed
+    composite: float | str | None = None
 
     def adaptation_gain(self) -> float:
         """Gamma: the given one, else 1 (paper units) or 1e4 on the manipulator.
@@ -147,6 +148,25 @@ class Scenario:
             return float(self.gamma)
         spec = self.robot()
         return 1.0 if spec is None else spec.gamma
+
+    def composite_kappa(self) -> float | None:
+        """The composite adaptation's kappa: the given one, or for ``"auto"``
+        :data:`~clfadapt.taskspace.law.COMPOSITE_RATE` / (Gamma v^2), v the reference's top
+        speed over the run or :data:`~clfadapt.taskspace.law.COMPOSITE_HORIZON`, whichever is
+        longer (:func:`~clfadapt.taskspace.law.composite_kappa`; a short run during a path's
+        ramp-in gets the kappa of the whole path); None: off."""
+        from clfadapt.taskspace.law import COMPOSITE_HORIZON, composite_kappa
+
+        if self.composite is None or self.composite != "auto":
+            return None if self.composite is None else float(self.composite)
+        ref = self.reference_profile()
+        v2 = 0.0
+        if ref is not None:
+            horizon = max(float(self.duration), COMPOSITE_HORIZON)
+            t = np.arange(count_steps(horizon, self.dt) + 1) * self.dt
+            v = ref.sample(t)[:, 2:4]
+            v2 = float(np.max(v[:, 0] ** 2 + v[:, 1] ** 2))
+        return composite_kappa(self.adaptation_gain(), v2)
 
     def robot(self) -> robots.RobotSpec | None:
         """The registered robot this scenario runs on; None for the exact ODE."""
@@ -210,7 +230,7 @@ class Scenario:
                       robust=self.robust, torque_bound=bound,
                       bound=self.torque_limit if bounded else None,
                       anti_windup=self.torque_limit if self.anti_windup else None,
-                      composite=self.composite,
+                      composite=self.composite_kappa(),
                       feedforward=self.reference_profile() is not None, **kwargs)
         special = fault_runs.controller(self, common)
         return TaskSpaceLaw(**common) if special is None else special
@@ -348,8 +368,10 @@ def run_engine(
     if sc.rms_window is not None:
         meta["rms_window"] = tuple(float(v) for v in sc.rms_window)
     if sc.composite is not None:
-        meta["adaptation"] = (f"composite, kappa {sc.composite:g}: Chat' = -Gamma (w + kappa "
-                              "M d^) xdot^T (the estimator's prediction error)")
+        how = " (rate rule, law.COMPOSITE_RATE)" if sc.composite == "auto" else ""
+        meta["adaptation"] = (f"composite, kappa {sc.composite_kappa():.3g}{how}: Chat' = "
+                              "-Gamma (w + kappa M d^) xdot^T (the estimator's prediction "
+                              "error)")
     motors = fault_runs.motor_stage(sc, view.k, kwargs.get("log_every", 1))
     if imperfections.active(sc) and "stages" not in kwargs:
         sensor, stages, more = imperfections.engine_stages(

@@ -148,27 +148,58 @@ from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.kernel import TaskSpaceOutput
 from clfadapt.taskspace.state import TaskSpaceState
 
-__all__ = ["COMPOSITE_KAPPA", "TaskSpaceLaw"]
+__all__ = ["COMPOSITE_HORIZON", "COMPOSITE_RATE", "TaskSpaceLaw", "composite_kappa"]
 
-COMPOSITE_KAPPA: float = 0.01
-"""[s^2/kg^2] the default kappa of the composite adaptation (``--composite`` without a value;
-module docstring, "Composite adaptation").
+COMPOSITE_RATE: float = 1.0
+"""[1/s] the composite adaptation's rate by default (``--composite`` without a value): kappa =
+this / (Gamma v^2), v the reference's top speed (:func:`composite_kappa`, :data:`
+COMPOSITE_HORIZON`; module docstring, "Composite adaptation").
 
-Picked from the measurement: C1 on ``circle:0.03,0.5``, 20 s, |Chat - C| at 20 s in % of
-|C|_F / RMS abs(X1) over 10-20 s. Exact sensing, the gradient law: 5.0% / 0.054 mm. Encoders
-65536 + the Kalman filter: gradient 96% / 0.097 mm; kappa 0.001 42% / 0.051; 0.003 7.9% /
-0.037; 0.01 1.0% / 0.047; 0.03 1.0% / 0.047; 0.1 1.1% / 0.047; 0.3 0.9% / 0.047 (noise
-1e-5, 1e-3 instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through encoders: 88% /
-0.57, 0.01 0.2% / 0.045). The whole robot (motor 1 off at 5 s, found at +44-46 ms for every
-kappa; RMS over 6-20 s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046;
-0.03 44% / 0.050; 0.1 45% / 0.053 (the 40-45% is the payload, which the circle cannot tell
-from a skew C; without it 4.6% at 0.01). On its Lissajous figure: gradient 107% / 0.144 mm
-with a wrong isolation; 0.003 140% / 40.5 mm (a wrong reversal at 6.1 s, the path infeasible
-under the 0.5 N m limit); 0.01 10.3% / 0.108; 0.03 30% / 0.108. So 0.01: the smallest kappa
-that has converged (1%) within the 20 s on the circle through encoders, and the best on the
-whole robot's Lissajous figure; beyond it the error does not fall and the RMS rises slowly.
-At 0.01 kappa Gamma abs(u)^2 = 0.9 1/s on C1's circle, two decades below the detector
-filter's bandwidth."""
+Why a rate. On a path with E[u u^T] = (v^2 / 2) I (a circle), (2) with e = Ctilde u averages
+to Ctilde' = -kappa Gamma (v^2 / 2) Ctilde: the prediction error's part of Ctilde decays with
+time constant 2 / (kappa Gamma v^2), whatever the plant's units, so one rate serves the
+manipulator (Gamma = 1e4, SI) and the reduced plant (Gamma = 1, paper units) alike.
+
+Picked from the measurement: C1 on ``circle:0.03,0.5`` on the manipulator, 20 s, encoders
+65536 + the Kalman filter, |Chat - C| at 20 s in % of |C|_F / RMS abs(X1) over 10-20 s
+(kappa Gamma v^2 in brackets): gradient law alone 96% / 0.097 mm (exact sensing:
+5.0% / 0.054 mm); kappa 0.001 [0.09 1/s] 42% / 0.051; 0.003 [0.27] 7.9% / 0.037; 0.01 [0.89]
+1.0% / 0.047; 0.03 [2.7] 1.0% / 0.047; 0.1 [8.9] 1.1% / 0.047; 0.3 [27] 0.9% / 0.047 (0.003
+against the time constant: 2 / 0.27 = 7.5 s after the 2 s ramp-in, e^(-18/7.5) = 9%; 7.9%
+measured). Noise 1e-5, 1e-3 instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through
+encoders: 88% / 0.57, 0.01 0.2% / 0.045. The whole robot (motor 1 off at 5 s, found at +44-46 ms for every kappa; RMS over
+6-20 s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046; 0.03 44% / 0.050;
+0.1 45% / 0.053 (the 40-45% is the payload, which the circle cannot tell from a skew C;
+without it 4.6% at 0.01). On its Lissajous figure: gradient 107% / 0.144 mm with a wrong
+isolation; 0.003 140% / 40.5 mm (a wrong reversal at 6.1 s, the path infeasible under the
+0.5 N m limit); 0.01 10.3% / 0.108; 0.03 30% / 0.108. The reduced plant (``--plant mujoco
+--noise 1e-4,1e-3 --estimator kalman --reference circle:0.5,0.2``, Gamma = 1): gradient 99.98%;
+kappa 0.01 [0.004 1/s] 96.7%; 10 [3.9] 0.04%; 100 [39] 35%. So a rate of 1 1/s: it
+converges within the 20 s (time constant 2 s), is the best measured on the whole robot's
+Lissajous figure, and sits well below the rates where it stops working (39 1/s on the reduced
+plant; 27 still works on the manipulator) and two decades below the detector filter's
+bandwidth (about 90 1/s); beyond it the error does not fall and the RMS rises slowly. On the
+manipulator's circle it gives kappa 0.0113."""
+
+
+COMPOSITE_HORIZON: float = 20.0
+"""[s] the rate rule takes the reference's top speed over the run or this long, whichever is
+longer: the periodic paths ramp in over their first period, so this covers every frequency
+down to 0.05 Hz (a 0.05 s run on the 0.5 Hz circle sees only the start of its ramp: its own
+mean speed gave kappa 3e6 instead of 0.011)."""
+
+
+def composite_kappa(gamma: float, speed2: float, rate: float = COMPOSITE_RATE) -> float:
+    """kappa = ``rate`` / (``gamma`` ``speed2``): the composite term's rate (:data:`
+    COMPOSITE_RATE`) for the scalar gain Gamma and the path's top abs(xdot_d)^2 [(m/s)^2];
+    ConfigurationError for a path that does not move (regulation: give kappa)."""
+    g, v2 = float(gamma), float(speed2)
+    if not (math.isfinite(g) and g > 0.0):
+        raise ConfigurationError(f"the composite rate rule needs a positive Gamma, got {g}")
+    if not (math.isfinite(v2) and v2 > 0.0):
+        raise ConfigurationError("--composite without KAPPA sets kappa from the reference's "
+                                 "speed: give a moving --reference or --composite KAPPA")
+    return float(rate) / (g * v2)
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
