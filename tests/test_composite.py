@@ -281,3 +281,17 @@ def test_the_summary_says_so() -> None:
     plain = run(Scenario(plant="manipulator", duration=0.05, **{
         k: v for k, v in CIRCLE.items() if k not in ("duration", "rms_window")}))
     assert "adaptation" not in dict(_realism_rows(plain)) and "adaptation" not in plain.meta
+
+
+def test_the_whole_robot_on_a_path_that_tells_mass_from_c() -> None:
+    """On the Lissajous figure (acceleration uncorrelated with velocity) the payload no longer
+    looks like C: the whole robot's Chat ends within 20% of C (the issue's target), the right
+    motor isolated first (the gradient law isolates motor 2 first, in error), RMS <= 0.3 mm."""
+    from clfadapt.io.fault_summary import fault_figures
+
+    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1"}
+    res = run(Scenario(plant="manipulator", composite="auto", **kw))
+    ff = fault_figures(res)
+    assert res.status == "completed" and ff.detected_motor == 1 and not ff.wrong_isolation
+    assert _chat_err(res) < 0.2
+    assert _rms(res, 6.0, 20.0) <= 0.3e-3

@@ -175,8 +175,9 @@ isolation; 0.003 140% / 40.5 mm (a wrong reversal at 6.1 s, the path infeasible 
 0.5 N m limit); 0.01 10.3% / 0.108; 0.03 30% / 0.108. The reduced plant (``--plant mujoco
 --noise 1e-4,1e-3 --estimator kalman --reference circle:0.5,0.2``, Gamma = 1): gradient 99.98%;
 kappa 0.01 [0.004 1/s] 96.7%; 10 [3.9] 0.04%; 100 [39] 35%. So a rate of 1 1/s: it
-converges within the 20 s (time constant 2 s), is the best measured on the whole robot's
-Lissajous figure, and sits well below the rates where it stops working (39 1/s on the reduced
+converges within the 20 s (time constant 2 s), on the whole robot's Lissajous figure the
+rule's kappa (0.0051 there) ends 4.4% off with the right motor isolated first (0.106 mm), and
+it sits well below the rates where it stops working (39 1/s on the reduced
 plant; 27 still works on the manipulator) and two decades below the detector filter's
 bandwidth (about 90 1/s); beyond it the error does not fall and the RMS rises slowly. On the
 manipulator's circle it gives kappa 0.0113."""
