@@ -58,7 +58,8 @@ J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancell
    (M, bias wrong: c = O(|M - M^| |xdd| + |bias - bias^|)), which the estimator's disturbance
   d^ cancels in the feedforward form (F_ff - M d^: c then shrinks to the estimation error of
   d, at the price of the exact cross-term cancellation, since d^ also holds part of
-  (C - Chat) u); the boundary layer (c is its
+  (C - Chat) u; the composite adaptation below turns that part back into a term of W',
+  (3)); the boundary layer (c is its
    violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); the sigma and dead-zone
    guards (their own bounds in :mod:`~clfadapt.taskspace.guard`); a fault not yet detected
    (the post-fault plant's L_g V differs from the believed one until the health is updated).
