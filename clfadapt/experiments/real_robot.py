@@ -181,7 +181,8 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
             "infeasible_from": spans[0][0] if spans else math.nan,
             "over_after_pct": 100.0 * res.meta.get("over_after", (0.0, math.nan))[1],
             "mean_mm": 1e3 * float(np.mean(e[sel])) if sel.any() else math.nan,
-            "w_end": float(res.W[-1]), "kappa": sc.composite_kappa(), "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
+            "w_end": float(res.W[-1]), "kappa": sc.composite_kappa(),
+            "final_mm": 1e3 * f.x1_final, "settle_s": f.settle_x1_s, "tv": f.torque_tv,
             "det_ms": 1e3 * (ff.detection_time - ff.fault_time), "det_motor": ff.detected_motor,
             "false_alarms": ff.false_alarms, "wrong": ff.wrong_isolation,
             "correct_ms": 1e3 * (ff.correct_time - ff.fault_time)}

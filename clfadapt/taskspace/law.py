@@ -161,27 +161,26 @@ to Ctilde' = -kappa Gamma (v^2 / 2) Ctilde: the prediction error's part of Ctild
 time constant 2 / (kappa Gamma v^2), whatever the plant's units, so one rate serves the
 manipulator (Gamma = 1e4, SI) and the reduced plant (Gamma = 1, paper units) alike.
 
-Picked from the measurement: C1 on ``circle:0.03,0.5`` on the manipulator, 20 s, encoders
-65536 + the Kalman filter, |Chat - C| at 20 s in % of |C|_F / RMS abs(X1) over 10-20 s
-(kappa Gamma v^2 in brackets): gradient law alone 96% / 0.097 mm (exact sensing:
-5.0% / 0.054 mm); kappa 0.001 [0.09 1/s] 42% / 0.051; 0.003 [0.27] 7.9% / 0.037; 0.01 [0.89]
-1.0% / 0.047; 0.03 [2.7] 1.0% / 0.047; 0.1 [8.9] 1.1% / 0.047; 0.3 [27] 0.9% / 0.047 (0.003
-against the time constant: 2 / 0.27 = 7.5 s after the 2 s ramp-in, e^(-18/7.5) = 9%; 7.9%
-measured). Noise 1e-5, 1e-3 instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through
-encoders: 88% / 0.57, 0.01 0.2% / 0.045. The whole robot (motor 1 off at 5 s, found at +44-46 ms for every kappa; RMS over
-6-20 s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046; 0.03 44% / 0.050;
-0.1 45% / 0.053 (the 40-45% is the payload, which the circle cannot tell from a skew C;
-without it 4.6% at 0.01). On its Lissajous figure: gradient 107% / 0.144 mm with a wrong
-isolation; 0.003 140% / 40.5 mm (a wrong reversal at 6.1 s, the path infeasible under the
-0.5 N m limit); 0.01 10.3% / 0.108; 0.03 30% / 0.108. The reduced plant (``--plant mujoco
---noise 1e-4,1e-3 --estimator kalman --reference circle:0.5,0.2``, Gamma = 1): gradient 99.98%;
-kappa 0.01 [0.004 1/s] 96.7%; 10 [3.9] 0.04%; 100 [39] 35%. So a rate of 1 1/s: it
-converges within the 20 s (time constant 2 s), on the whole robot's Lissajous figure the
-rule's kappa (0.0051 there) ends 4.4% off with the right motor isolated first (0.106 mm), and
-it sits well below the rates where it stops working (39 1/s on the reduced
-plant; 27 still works on the manipulator) and two decades below the detector filter's
-bandwidth (about 90 1/s); beyond it the error does not fall and the RMS rises slowly. On the
-manipulator's circle it gives kappa 0.0113."""
+Picked from the measurement: C1 on ``circle:0.03,0.5`` on the manipulator, 20 s, encoders 65536
++ the Kalman filter, |Chat - C| at 20 s in % of |C|_F / RMS abs(X1) over 10-20 s (kappa Gamma
+v^2 in brackets): gradient law alone 96% / 0.097 mm (exact sensing: 5.0% / 0.054 mm); kappa
+0.001 [0.09 1/s] 42% / 0.051; 0.003 [0.27] 7.9% / 0.037; 0.01 [0.89] 1.0% / 0.047; 0.03 [2.7]
+1.0% / 0.047; 0.1 [8.9] 1.1% / 0.047; 0.3 [27] 0.9% / 0.047 (0.003 against the time constant: 2
+/ 0.27 = 7.5 s after the 2 s ramp-in, e^(-18/7.5) = 9%; 7.9% measured). Noise 1e-5, 1e-3
+instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through encoders: 88% / 0.57, 0.01 0.2% /
+0.045. The whole robot (motor 1 off at 5 s, found at +44-46 ms for every kappa; RMS over 6-20
+s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046; 0.03 44% / 0.050; 0.1 45% /
+0.053 (the 40-45% is the payload, which the circle cannot tell from a skew C; without it 4.6% at
+0.01). On its Lissajous figure: gradient 107% / 0.144 mm with a wrong isolation; 0.003 140% /
+40.5 mm (a wrong reversal at 6.1 s, the path infeasible under the 0.5 N m limit); 0.01 10.3% /
+0.108; 0.03 30% / 0.108. The reduced plant (``--plant mujoco --noise 1e-4,1e-3 --estimator
+kalman --reference circle:0.5,0.2``, Gamma = 1): gradient 99.98%; kappa 0.01 [0.004 1/s] 96.7%;
+10 [3.9] 0.04%; 100 [39] 35%. So a rate of 1 1/s: it converges within the 20 s (time constant 2
+s), on the whole robot's Lissajous figure the rule's kappa (0.0051 there) ends 4.4% off with the
+right motor isolated first (0.106 mm), and it sits well below the rates where it stops working
+(39 1/s on the reduced plant; 27 still works on the manipulator) and two decades below the
+detector filter's bandwidth (about 90 1/s); beyond it the error does not fall and the RMS rises
+slowly. On the manipulator's circle it gives kappa 0.0113."""
 
 
 COMPOSITE_HORIZON: float = 20.0
