@@ -42,6 +42,7 @@ from clfadapt.run import preflight
 from clfadapt.run.names import default_recording
 from clfadapt.run.runner import EXIT_USAGE, Outputs, make_peer_for, parse_x0, run_case
 from clfadapt.run.scenarios import Scenario, plants
+from clfadapt.taskspace.law import COMPOSITE_RATE
 
 PROG = "paper.py"
 """The program name of the usage line and of every message, whichever way it was started."""
@@ -51,6 +52,11 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         sys.stderr.write(f"paper.py: error: {message}\n")
         raise SystemExit(2)
+
+
+def _kappa(text: str) -> float | str:
+    """--composite's value: a number, or ``auto`` (the rate rule, what no value means)."""
+    return "auto" if text == "auto" else _float(text)
 
 
 def _float(text: str) -> float:
@@ -188,6 +194,12 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--governor", action="store_true",
                    help="with --reference and --torque-limit: slow the path (the same path, "
                         "later) while the command is clipped, and catch up after")
+    p.add_argument("--composite", type=_kappa, nargs="?", const="auto", default=None,
+                   metavar="KAPPA",
+                   help="composite adaptation (Slotine and Li): Chat' is driven by the "
+                        "estimator's prediction error M d^ too, with gain KAPPA; without a "
+                        f"value, KAPPA = {COMPOSITE_RATE:g}/s / (Gamma mean |xdot_d|^2) (a "
+                        "rate; needs --reference); needs --estimator kalman (default off)")
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
@@ -207,6 +219,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
         "anti_windup": args.anti_windup == "on", "governor": bool(args.governor),
+        "composite": args.composite,
     }
     if args.rms_window is not None:
         try:
@@ -350,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
                 if peer is not None and args.adapt_guard != "none":
                     raise ConfigurationError("--adapt-guard guards the CLF law's adaptation, "
                                              "not a peer's")
+                if peer is not None and args.composite is not None:
+                    raise ConfigurationError("--composite is the CLF law's adaptation, not a "
+                                             "peer's")
                 if peer is not None and args.fault_mode == "detect":
                     raise ConfigurationError("--fault-mode detect is the CLF law's "
                                              "supervisor (its residual and its health); a "

@@ -58,7 +58,8 @@ J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancell
    (M, bias wrong: c = O(|M - M^| |xdd| + |bias - bias^|)), which the estimator's disturbance
   d^ cancels in the feedforward form (F_ff - M d^: c then shrinks to the estimation error of
   d, at the price of the exact cross-term cancellation, since d^ also holds part of
-  (C - Chat) u); the boundary layer (c is its
+  (C - Chat) u; the composite adaptation below turns that part back into a term of W',
+  (3)); the boundary layer (c is its
    violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); the sigma and dead-zone
    guards (their own bounds in :mod:`~clfadapt.taskspace.guard`); a fault not yet detected
    (the post-fault plant's L_g V differs from the believed one until the health is updated).
@@ -77,6 +78,47 @@ does act is the unsaturated law's, for which (1) holds. W is thus bounded by its
 before the saturation plus the rise of V during it (the bound on the tracking error that
 the clamped torque allows), instead of the adaptation's state drifting to the guard's bound.
 Samples where the limit does not bind are untouched, bit for bit.
+
+**Composite adaptation** (``composite`` = kappa, ``--composite``; Slotine and Li 1989, with the
+estimator of :mod:`clfadapt.sim.estimator_stage`). Through the estimator the law's disturbance
+feedforward cancels what the model with Chat misses, (C - Chat) u among it, so the tracking
+error that drives the gradient law is near zero and Chat learns nothing (issue 24: |Chat - C|
+at 20 s 96% of |C| on the circle through encoders). The estimator's prediction error is the
+second source of the classical composite law. The estimator predicts M xdd with
+:meth:`predicted_force`, F_pred = J^T (D tau + s) - bias - J^T f_nom - Chat u, and the plant
+gives M xdd = J^T (D tau + s) - bias - C u + r (r: delta u, the friction mismatch, a model
+error, a payload, a fault not yet known), so the prediction error is::
+
+    e_true = M xdd - F_pred = (Chat - C) u + r = Ctilde u + r                       [N]
+
+and the estimator's residual e = M d^ (``residual``, the detector's filter's
+:meth:`~clfadapt.sim.estimator_stage.EstimatorStage.residual`) is its filtered copy. The
+gradient of |Ctilde u|^2 / 2 in Chat is (Ctilde u) u^T, so the descent is::
+
+    Chat' = -Gamma (w + kappa e) u^T                                                (2)
+
+(then the guard's map and the anti-windup act on the sum, as on the gradient law's: zero while
+a motor is clipped; the dead zone, a bound on abs(X), freezes both terms). What Theorem 1
+keeps: the extra rate adds tr(Ctilde^T Gamma^-1 (-kappa Gamma e u^T)) = -kappa (Ctilde u) . e
+to W', so with e = Ctilde u (no lag, r = 0)::
+
+    W' <= -sqrt(a^2 + beta^2) - kappa abs(Ctilde u)^2                                  (3)
+
+(1) holds as before, and W now also decreases with the prediction error: Chat moves toward C
+along every direction the path excites, even where the feedforward has cancelled the tracking
+error. The estimator adds two things. Its lag: e = G * (Ctilde u + r) + noise, G the filter's
+step response (90 % in 25 ms); by Young's inequality the extra term is <= -(kappa/2)
+abs(Ctilde u)^2 + (kappa/2) abs(e - Ctilde u)^2, so (3) becomes ultimate boundedness with c
+grown by (kappa/2) sup abs(e - Ctilde u)^2, and kappa Gamma abs(u)^2 (the rate at which Chat
+moves the prediction) must stay well below the filter's bandwidth: the loop Chat -> F_pred ->
+d^ -> Chat is then a slow one around the filter (C1's circle: 88 kappa 1/s against about
+90 1/s). And r: Chat converges to the C that best explains e along the path, C + E[r u^T]
+E[u u^T]^-1. On a constant-speed circle an unmodelled mass m gives r = -m xdd = -m omega
+R u (R the rotation by +90 degrees): the path cannot tell it from a skew C, and Chat settles
+at C + m omega R (the whole robot's 0.5 kg at omega = pi: 1.57 N s/m on the off-diagonal,
+41% of abs(C1)_F). A path whose acceleration is uncorrelated with its velocity (a Lissajous
+figure of two frequencies) separates them. Off (``composite=None``) nothing of (2) is computed:
+every run is unchanged bit for bit.
 
 With every feature off (D = I, s = 0, no guard, no bound, no layer) the arithmetic of
 :meth:`track_floats` is that of the former kernels, operation for operation: Proposition 1's
@@ -107,7 +149,58 @@ from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.kernel import TaskSpaceOutput
 from clfadapt.taskspace.state import TaskSpaceState
 
-__all__ = ["TaskSpaceLaw"]
+__all__ = ["COMPOSITE_HORIZON", "COMPOSITE_RATE", "TaskSpaceLaw", "composite_kappa"]
+
+COMPOSITE_RATE: float = 1.0
+"""[1/s] the composite adaptation's rate by default (``--composite`` without a value): kappa =
+this / (Gamma v^2), v the reference's top speed (:func:`composite_kappa`, :data:`
+COMPOSITE_HORIZON`; module docstring, "Composite adaptation").
+
+Why a rate. On a path with E[u u^T] = (v^2 / 2) I (a circle), (2) with e = Ctilde u averages
+to Ctilde' = -kappa Gamma (v^2 / 2) Ctilde: the prediction error's part of Ctilde decays with
+time constant 2 / (kappa Gamma v^2), whatever the plant's units, so one rate serves the
+manipulator (Gamma = 1e4, SI) and the reduced plant (Gamma = 1, paper units) alike.
+
+Picked from the measurement: C1 on ``circle:0.03,0.5`` on the manipulator, 20 s, encoders 65536
++ the Kalman filter, |Chat - C| at 20 s in % of |C|_F / RMS abs(X1) over 10-20 s (kappa Gamma
+v^2 in brackets): gradient law alone 96% / 0.097 mm (exact sensing: 5.0% / 0.054 mm); kappa
+0.001 [0.09 1/s] 42% / 0.051; 0.003 [0.27] 7.9% / 0.037; 0.01 [0.89] 1.0% / 0.047; 0.03 [2.7]
+1.0% / 0.047; 0.1 [8.9] 1.1% / 0.047; 0.3 [27] 0.9% / 0.047 (0.003 against the time constant: 2
+/ 0.27 = 7.5 s after the 2 s ramp-in, e^(-18/7.5) = 9%; 7.9% measured). Noise 1e-5, 1e-3
+instead: gradient 94% / 0.097, 0.01 0.7% / 0.047; C2 through encoders: 88% / 0.57, 0.01 0.2% /
+0.045. The whole robot (motor 1 off at 5 s, found at +44-46 ms for every kappa; RMS over 6-20
+s): gradient 99.5% / 0.117 mm; 0.003 40% / 0.043; 0.01 44% / 0.046; 0.03 44% / 0.050; 0.1 45% /
+0.053 (the 40-45% is the payload, which the circle cannot tell from a skew C; without it 4.6% at
+0.01). On its Lissajous figure: gradient 107% / 0.144 mm with a wrong isolation; 0.003 140% /
+40.5 mm (a wrong reversal at 6.1 s, the path infeasible under the 0.5 N m limit); 0.01 10.3% /
+0.108; 0.03 30% / 0.108. The reduced plant (``--plant mujoco --noise 1e-4,1e-3 --estimator
+kalman --reference circle:0.5,0.2``, Gamma = 1): gradient 99.98%; kappa 0.01 [0.004 1/s] 96.7%;
+10 [3.9] 0.04%; 100 [39] 35%. So a rate of 1 1/s: it converges within the 20 s (time constant 2
+s), on the whole robot's Lissajous figure the rule's kappa (0.0051 there) ends 4.4% off with the
+right motor isolated first (0.106 mm), and it sits well below the rates where it stops working
+(39 1/s on the reduced plant; 27 still works on the manipulator) and two decades below the
+detector filter's bandwidth (about 90 1/s); beyond it the error does not fall and the RMS rises
+slowly. On the manipulator's circle it gives kappa 0.0113."""
+
+
+COMPOSITE_HORIZON: float = 20.0
+"""[s] the rate rule takes the reference's top speed over the run or this long, whichever is
+longer: the periodic paths ramp in over their first period, so this covers every frequency
+down to 0.05 Hz (a 0.05 s run on the 0.5 Hz circle sees only the start of its ramp: its own
+mean speed gave kappa 3e6 instead of 0.011)."""
+
+
+def composite_kappa(gamma: float, speed2: float, rate: float = COMPOSITE_RATE) -> float:
+    """kappa = ``rate`` / (``gamma`` ``speed2``): the composite term's rate (:data:`
+    COMPOSITE_RATE`) for the scalar gain Gamma and the path's top abs(xdot_d)^2 [(m/s)^2];
+    ConfigurationError for a path that does not move (regulation: give kappa)."""
+    g, v2 = float(gamma), float(speed2)
+    if not (math.isfinite(g) and g > 0.0):
+        raise ConfigurationError(f"the composite rate rule needs a positive Gamma, got {g}")
+    if not (math.isfinite(v2) and v2 > 0.0):
+        raise ConfigurationError("--composite without KAPPA sets kappa from the reference's "
+                                 "speed: give a moving --reference or --composite KAPPA")
+    return float(rate) / (g * v2)
 
 _WORST_CASE, _PAPER = RobustTerm.WORST_CASE, RobustTerm.PAPER
 
@@ -138,6 +231,9 @@ class TaskSpaceLaw:
             cancelling them, and ignores it); None = none.
         anti_windup: the motors' per-motor limit [N m]: while the command asks some motor
             beyond it, Chat' = 0 (module docstring, "Anti-windup"); None = none.
+        composite: kappa of the composite adaptation (module docstring, "Composite
+            adaptation"): Chat' gains -kappa Gamma e u^T, e the estimator's prediction error
+            read from ``residual``; None = the gradient law alone (bit for bit).
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -156,6 +252,7 @@ class TaskSpaceLaw:
     guard: Any = None
     disturbance: Any = None
     anti_windup: float | None = None
+    composite: float | None = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -195,6 +292,14 @@ class TaskSpaceLaw:
             raise ConfigurationError(
                 f"anti-windup needs the motors' positive limit [N m], got {self.anti_windup}")
         self._aw = None if self.anti_windup is None else float(self.anti_windup)
+        if self.composite is not None and not (math.isfinite(self.composite)
+                                               and self.composite > 0.0):
+            raise ConfigurationError(
+                f"the composite adaptation's kappa must be positive, got {self.composite}")
+        self._kappa = None if self.composite is None else float(self.composite)
+        # the composite term's prediction error: a callable () -> (ex, ey) [N], M d^ of the
+        # estimator (EstimatorStage.residual; set by imperfections.attach_estimator)
+        self.residual: Any = None
         self.feedforward = bool(self.feedforward)
         # float copies for the hot path
         self._Pf = tuple(float(v) for v in self.P.reshape(-1))
@@ -430,6 +535,19 @@ class TaskSpaceLaw:
         r1 = -(h11 * w1 + h12 * w2)  # r = -Gamma w; Chat' = r u^T
         r2 = -(h21 * w1 + h22 * w2)
         d11, d12, d21, d22 = r1 * ux, r1 * uy, r2 * ux, r2 * uy
+        kap = self._kappa
+        if kap is not None:  # composite: Chat' -= kappa Gamma e u^T, e = M d^ ~ Ctilde u
+            src = self.residual
+            if src is None:
+                raise ConfigurationError("the composite adaptation needs the estimator's "
+                                         "residual (residual is None)")
+            ex, ey = src()
+            q1 = kap * (h11 * ex + h12 * ey)  # kappa Gamma e
+            q2 = kap * (h21 * ex + h22 * ey)
+            d11 -= q1 * ux
+            d12 -= q1 * uy
+            d21 -= q2 * ux
+            d22 -= q2 * uy
         rates = self._rates
         if rates is not None:
             d11, d12, d21, d22 = rates(x1x, x1y, x2x, x2y, c11, c12, c21, c22,
