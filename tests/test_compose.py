@@ -34,6 +34,7 @@ FACTORS: dict[str, list[str]] = {
     "torque_limit": ["none", "0.5"],
     "law": ["prop1", "paper-B", "prop1-bounded"],
     "governor": ["off", "on"],
+    "composite": ["off", "0.01"],
 }
 
 
@@ -41,13 +42,16 @@ def valid(c: dict[str, str]) -> bool:
     """The combinations that are refused for a mathematical reason (README, "Combinations"):
     an estimator needs a sensor (with exact measurements its gain is the identity), fault mode
     known needs a fault to be told of, the bounded law needs its bound, the governor a path
-    to slow (a reference) and a clipping to follow (a torque limit)."""
+    to slow (a reference) and a clipping to follow (a torque limit), the composite adaptation
+the estimator's prediction error."""
     if c.get("estimator") == "kalman" and c.get("sensor") == "none":
         return False
     if c.get("fault_mode") == "known" and c.get("fault") == "none":
         return False
     if c.get("governor") == "on" and c.get("torque_limit") == "none":
         return False
+    if c.get("composite", "off") != "off" and "none" in (c.get("estimator"), c.get("sensor")):
+        return False  # it needs the estimator, which needs a sensor
     if c.get("governor") == "on" and c.get("reference") == "point":
         return False
     return not (c.get("law") == "prop1-bounded" and c.get("torque_limit") == "none")
@@ -113,6 +117,8 @@ def argv(c: dict[str, str], plant: str = "manipulator") -> list[str]:
         out += ["--torque-limit", c["torque_limit"]]
     if c.get("governor") == "on":
         out += ["--governor"]
+    if c.get("composite", "off") != "off":
+        out += ["--composite", c["composite"]]
     return out
 
 
@@ -173,7 +179,8 @@ def test_pairwise_manipulator(row: int, tmp_path) -> None:
         assert np.max(np.abs(d["tau"])) <= 0.5 + 1e-9
 
 
-PAPER_FACTORS = {k: v for k, v in FACTORS.items() if k not in ("sensor", "estimator")}
+PAPER_FACTORS = {k: v for k, v in FACTORS.items()
+                 if k not in ("sensor", "estimator", "composite")}
 PAPER_FACTORS["reference"] = ["point", "circle:0.5,0.5"]
 PAPER_FACTORS["fault"] = ["none", "motor1:gain=0.5@0.1"]  # two motors: a gain fault keeps both
 PAPER_FACTORS["torque_limit"] = ["none", "60"]
