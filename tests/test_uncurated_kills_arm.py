@@ -1,0 +1,93 @@
+"""Tests for the gaps that the uncurated mutation sample of the generic-robot modules found
+(docs/mutation.md, "Uncurated sample", seed 30; scripts/mutation_uncurated.py with
+``--target`` on the arm's modules): each against an independent reference (the same arm in
+other units, the Python loop beside the compiled one, the run's own event times), not
+against the code's own arithmetic."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import pytest
+
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim import arm_compiled
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.faults import parse_fault, parse_faults
+from clfadapt.sim.references import parse_reference
+from tests.test_arm_compiled import assert_same_faulted_run
+from tests.test_mjcf import _millimetre_model
+
+
+@pytest.fixture(scope="module")
+def arm7_smooth() -> Any:
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    robot.model.dof_frictionloss[:] = 0.0
+    return robot
+
+
+# -- sim/arm_loop.py: a task of zero size takes the robot's scale ------------------------------
+def test_holding_the_start_pose_is_the_same_run_in_millimetres(tmp_path: Path) -> None:
+    """A task of zero size (the start pose held, an unknown 0.5 kg payload pulling it away)
+    has no length of its own: its scale, which sets Gamma and the runaway stop, must come
+    from the robot. The same arm with every length x 1000 (its extent too, as a model
+    written in millimetres compiles to) therefore gives the same run in scaled units, and
+    both complete."""
+    robot_m = from_mjcf(ARM7_XML, ee="ee", axes="xyz")
+    robot_m.model.dof_frictionloss[:] = 0.0
+    robot_m.model.opt.tolerance = 0.0
+    robot_m.model.opt.iterations = 200
+    mm = _millimetre_model(robot_m.model)
+    mm.stat.extent *= 1000.0  # mj_setConst keeps the extent; a compiled mm model has it x 1000
+    p = tmp_path / "arm7_mm.mjb"
+    mujoco.mj_saveModel(mm, str(p))
+    robot_mm = from_mjcf(p, ee="ee", axes="xyz")
+    assert robot_mm.model.stat.extent == pytest.approx(1000.0 * robot_m.model.stat.extent)
+    s = ArmSettings(duration=0.5, target_offset=(0.0, 0.0, 0.0), payload=(0.5, 0.0))
+    a, b = simulate_arm(robot_m, s), simulate_arm(robot_mm, s)
+    assert a.status == b.status == "completed", (a.message, b.message)
+    assert a.t.shape == b.t.shape
+    assert np.abs(a.x[:, :3]).max() > 1e-3  # the payload moves it: Gamma matters
+    err = np.abs(b.x / 1000.0 - a.x) / np.abs(a.x).max(axis=0)
+    assert err.max() <= 1e-9, err.max()
+    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
+
+
+# -- sim/arm_loop.py: how long after its fault a motor was found -------------------------------
+def test_a_detected_motor_says_how_long_after_its_fault_it_was_found(arm7_smooth: Any) -> None:
+    """Motor 5 off at 1 s on the circle, the detector on: the "detected" event's delay in ms
+    is its own time less the "fault" event's time."""
+    res = simulate_arm(arm7_smooth, ArmSettings(
+        duration=1.3, reference=parse_reference("circle:0.03,0.5"),
+        faults=parse_faults(["motor5:off@1"], 7), fault_mode="detect"))
+    ev = res.meta["events"]
+    (t_f,) = [t for t, kind, _ in ev if kind == "fault"]
+    det = [(t, txt) for t, kind, txt in ev if kind == "detected"]
+    assert len(det) == 1 and det[0][1].startswith("motor5 ")
+    t_d, txt = det[0]
+    assert t_f == pytest.approx(1.0) and t_d > t_f
+    got = re.search(r", (\d+) ms after its fault$", txt)
+    assert got is not None, txt
+    assert int(got.group(1)) == round(1e3 * (t_d - t_f))
+
+
+# -- sim/arm_compiled.py: a Python-stepped sample with filtered encoders -----------------------
+def test_a_fault_sample_with_filtered_encoders_equals_the_python_loop(arm7_smooth: Any
+                                                                       ) -> None:
+    """Encoders whose velocity is their positions' difference through a filter, and a
+    fault mid-run (its sample stepped in Python by the compiled loop, the encoders' state
+    handed over): the compiled run equals the Python loop, within the tolerances of
+    tests/test_arm_compiled.py."""
+    s = ArmSettings(duration=0.6, encoder=(65536, 0.005),
+                    faults=(parse_fault("motor2:off@0.3", 7),), fault_mode="known")
+    assert arm_compiled.unsupported(arm7_smooth, s) is None  # a run the kernel takes
+    py = simulate_arm(arm7_smooth, s)
+    cc = simulate_arm(arm7_smooth, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert [e[1] for e in py.meta["events"]] == ["fault"]
+    assert not np.array_equal(py.x, py.extras["x_meas"])  # the encoders do something
+    assert_same_faulted_run(py, cc)
