@@ -14,11 +14,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from clfadapt.errors import ConfigurationError
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_fault, parse_faults
 from clfadapt.sim.references import parse_reference
+from clfadapt.taskspace.law_nd import TaskSpaceLawND
 from tests.test_arm_compiled import assert_same_faulted_run
 from tests.test_mjcf import _millimetre_model
 
@@ -91,3 +93,33 @@ def test_a_fault_sample_with_filtered_encoders_equals_the_python_loop(arm7_smoot
     assert [e[1] for e in py.meta["events"]] == ["fault"]
     assert not np.array_equal(py.x, py.extras["x_meas"])  # the encoders do something
     assert_same_faulted_run(py, cc)
+
+
+# -- taskspace/law_nd.py: N is non-negative, and a zero bound is a bound --------------------
+def test_a_zero_uncertainty_bound_on_an_axis_is_taken_and_covers_nothing() -> None:
+    """N_i = 0 says the axis has no velocity-proportional uncertainty: the law takes it. N = 0
+    then gives the law without a robust term, and the worst-case term is a sum over the
+    axes, so a(N) - a(0) adds up over N's axes taken one at a time. A negative N is
+    refused."""
+    rng = np.random.default_rng(30)
+    m, k = 3, 7
+
+    def law(N: Any, args: tuple[Any, ...], robust: str = "worst-case") -> Any:
+        return TaskSpaceLawND(m=m, N=N, robust=robust, gamma=2.0)(*args)
+
+    for _ in range(20):
+        A = rng.normal(size=(m, m))
+        args = (rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.1, rng.normal(size=m) * 0.1,
+                rng.normal(size=m), A @ A.T + m * np.eye(m), rng.normal(size=(k, m)) * 3.0,
+                rng.normal(size=m), rng.normal(size=(m, m)))
+        n1, n3 = rng.uniform(0.1, 2.0, size=2)
+        none, zero = law(None, args, "none"), law(np.zeros(m), args)
+        np.testing.assert_array_equal(zero.tau, none.tau)
+        assert zero.a == none.a
+        both = law(np.array([n1, 0.0, n3]), args).a - zero.a
+        one = law(np.array([n1, 0.0, 0.0]), args).a - zero.a
+        three = law(np.array([0.0, 0.0, n3]), args).a - zero.a
+        assert one > 0.0 and three > 0.0
+        assert both == pytest.approx(one + three, rel=1e-12)
+    with pytest.raises(ConfigurationError, match="non-negative"):
+        TaskSpaceLawND(m=2, N=np.array([1.0, -0.1]))
