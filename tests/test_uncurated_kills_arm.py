@@ -22,7 +22,7 @@ from clfadapt.sim.faults import parse_fault, parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace.law_nd import TaskSpaceLawND
 from tests.test_arm_compiled import assert_same_faulted_run
-from tests.test_mjcf import _millimetre_model
+from tests.test_mjcf import _millimetre_model, _write
 
 
 @pytest.fixture(scope="module")
@@ -123,3 +123,37 @@ def test_a_zero_uncertainty_bound_on_an_axis_is_taken_and_covers_nothing() -> No
         assert both == pytest.approx(one + three, rel=1e-12)
     with pytest.raises(ConfigurationError, match="non-negative"):
         TaskSpaceLawND(m=2, N=np.array([1.0, -0.1]))
+
+
+# -- robots/mjcf.py: no keyframe asked for is qpos0, whatever keyframes the model has --------
+BENT_ARM = """<mujoco><option timestep="0.002"/><worldbody>
+<body name="b0" pos="0 0 0.1"><joint name="j0" axis="0 0 1" damping="0.1"/>
+ <geom type="capsule" fromto="0 0 0 0 0 0.2" size="0.03" mass="1"/>
+ <body name="b1" pos="0 0 0.2"><joint name="j1" axis="0 1 0" damping="0.1"/>
+  <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="1"/>
+  <body name="b2" pos="0.3 0 0"><joint name="j2" axis="0 1 0" damping="0.1"/>
+   <geom type="capsule" fromto="0 0 0 0 0 0.25" size="0.03" mass="0.5"/>
+   <site name="tip" pos="0 0 0.25"/></body></body></body></worldbody>
+<actuator><motor joint="j0" gear="10" ctrlrange="-1 1"/><motor joint="j1" gear="10"
+ ctrlrange="-1 1"/><motor joint="j2" gear="10" ctrlrange="-1 1"/></actuator>
+<keyframe><key name="first" qpos="0.4 -0.7 1.1"/><key name="second" qpos="-0.3 0.5 0.9"/>
+</keyframe></mujoco>"""
+
+
+@pytest.mark.parametrize(("keyframe", "want"), [(None, "qpos0"), ("", "qpos0"),
+                                                ("second", "second"), ("absent", "qpos0")])
+def test_the_start_pose_is_the_named_keyframe_or_qpos0(tmp_path: Path, keyframe: Any,
+                                                       want: str) -> None:
+    """A 3-dof arm, L-shaped at qpos0 = 0, with two keyframes, neither the default "home":
+    without a name (None or "") and with a name the model lacks, the start is qpos0 (as
+    MuJoCo compiled it, a pose that neither key holds); with a name, that key's qpos as
+    written."""
+    keys = {"first": (0.4, -0.7, 1.1), "second": (-0.3, 0.5, 0.9)}
+    p = _write(tmp_path, BENT_ARM)
+    model = mujoco.MjModel.from_xml_path(str(p))
+    np.testing.assert_array_equal(model.qpos0, np.zeros(3))
+    np.testing.assert_array_equal(model.key_qpos, [keys["first"], keys["second"]])
+    robot = from_mjcf(p, ee="tip", keyframe=keyframe)
+    assert robot.start_source == want
+    np.testing.assert_array_equal(robot.q_start, np.zeros(3) if want == "qpos0"
+                                  else keys[want])
