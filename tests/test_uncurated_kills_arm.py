@@ -157,3 +157,45 @@ def test_the_start_pose_is_the_named_keyframe_or_qpos0(tmp_path: Path, keyframe:
     assert robot.start_source == want
     np.testing.assert_array_equal(robot.q_start, np.zeros(3) if want == "qpos0"
                                   else keys[want])
+
+
+# -- taskspace/law_nd.py: the guard on ||Chat||_F -----------------------------------------------
+def test_the_chat_guard_takes_no_outward_step_on_its_sphere_and_nothing_else() -> None:
+    """Chat on or past the guard's radius with an update that points outward: the guarded
+    update has no component along Chat (the norm cannot grow) and differs from the free
+    update by a multiple of Chat alone; an update that points inward, and any Chat inside
+    the radius, are left as they are. The free update is the law's without a guard."""
+    rng = np.random.default_rng(31)
+    m, k = 3, 7
+    seen = {"out": 0, "in": 0}
+    for _ in range(60):
+        A = rng.normal(size=(m, m))
+        c_hat = rng.normal(size=(m, m))
+        args = (rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.1, rng.normal(size=m) * 0.1,
+                rng.normal(size=m), A @ A.T + m * np.eye(m), rng.normal(size=(k, m)) * 3.0,
+                rng.normal(size=m), c_hat)
+        free = TaskSpaceLawND(m=m, gamma=2.0)(*args).c_hat_dot
+        nrm = float(np.linalg.norm(c_hat))
+        for cb in (0.5 * nrm, nrm):
+            g = TaskSpaceLawND(m=m, gamma=2.0, chat_bound=cb)(*args).c_hat_dot
+            if float(np.sum(free * c_hat)) > 0.0:
+                seen["out"] += 1
+                assert abs(float(np.sum(g * c_hat))) <= 1e-12 * nrm * np.linalg.norm(free)
+                d = (free - g).ravel()
+                along = float(d @ c_hat.ravel()) / nrm ** 2
+                np.testing.assert_allclose(d, along * c_hat.ravel(), rtol=0,
+                                           atol=1e-12 * np.linalg.norm(free))
+                assert along > 0.0
+            else:
+                seen["in"] += 1
+                np.testing.assert_array_equal(g, free)
+        inside = TaskSpaceLawND(m=m, gamma=2.0, chat_bound=2.0 * nrm)(*args).c_hat_dot
+        np.testing.assert_array_equal(inside, free)
+    assert seen["out"] > 10 and seen["in"] > 10
+
+
+@pytest.mark.parametrize("cb", [0.0, -0.5, -1.0, float("nan"), float("inf")])
+def test_a_chat_guard_radius_must_be_positive_and_finite(cb: float) -> None:
+    with pytest.raises(ConfigurationError, match="chat_bound must be positive"):
+        TaskSpaceLawND(m=3, chat_bound=cb)
+    assert TaskSpaceLawND(m=3, chat_bound=1e-300).chat_bound == 1e-300
