@@ -199,3 +199,25 @@ def test_a_chat_guard_radius_must_be_positive_and_finite(cb: float) -> None:
     with pytest.raises(ConfigurationError, match="chat_bound must be positive"):
         TaskSpaceLawND(m=3, chat_bound=cb)
     assert TaskSpaceLawND(m=3, chat_bound=1e-300).chat_bound == 1e-300
+
+
+# -- sim/arm_compiled.py: the law told of faults on every motor at once -----------------------
+def test_every_motor_weakened_at_once_equals_the_python_loop(arm7_smooth: Any) -> None:
+    """All seven motors lose part of their gain at the same sample (told: ``known``), so no
+    motor is whole any more: the compiled run, whose fault sample is stepped in Python,
+    equals the Python loop within the tolerances of tests/test_arm_compiled.py, and the
+    told law allocates otherwise than an untold one from that sample on."""
+    faults = tuple(parse_fault(f"motor{j + 1}:gain={g}@0.3", 7)
+                   for j, g in enumerate((0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)))
+    s = ArmSettings(duration=0.6, faults=faults, fault_mode="known")
+    assert arm_compiled.unsupported(arm7_smooth, s) is None
+    py = simulate_arm(arm7_smooth, s)
+    cc = simulate_arm(arm7_smooth, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert [e[1] for e in py.meta["events"]] == ["fault"] * 7
+    assert_same_faulted_run(py, cc)
+    untold = simulate_arm(arm7_smooth, ArmSettings(duration=0.6, faults=faults,
+                                                   fault_mode="none"))
+    i = int(np.searchsorted(py.t, 0.3 - 1e-12))
+    np.testing.assert_array_equal(py.tau[:i], untold.tau[:i])
+    assert np.max(np.abs(py.tau[i] - untold.tau[i])) > 1e-3 * np.max(np.abs(py.tau[i]))
