@@ -1,7 +1,7 @@
 """The mutant list (scripts/mutation.py) stays applicable: every snippet occurs exactly once in
 its file, every mutant changes its file and names test files that exist, names are unique, and
-each module of taskspace/, sim/, control/, experiments/sweep* and io/ (outputs, signals,
-summary, metrics) has at least three mutants (issue 19)."""
+each module of taskspace/, sim/, control/, experiments/sweep*, io/ (outputs, signals,
+summary, metrics) and robots/mjcf.py has at least three mutants (issue 19)."""
 
 from __future__ import annotations
 
@@ -40,6 +40,7 @@ def _modules() -> list[str]:
                                                       .glob("sweep*.py"))]
     out += [f"io/{n}" for n in ("outputs.py", "signals.py", "summary.py", "result.py",
                                 "tracking_metrics.py")]
+    out += ["robots/mjcf.py"]  # your own robot's reduction (issue 23; checked in issue 28)
     return out
 
 
