@@ -20,6 +20,7 @@ from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_fault, parse_faults
 from clfadapt.sim.references import parse_reference
+from clfadapt.sim.references_3d import parse_reference_nd
 from clfadapt.taskspace.law_nd import TaskSpaceLawND
 from tests.test_arm_compiled import assert_same_faulted_run
 from tests.test_mjcf import _millimetre_model, _write
@@ -221,3 +222,34 @@ def test_every_motor_weakened_at_once_equals_the_python_loop(arm7_smooth: Any) -
     i = int(np.searchsorted(py.t, 0.3 - 1e-12))
     np.testing.assert_array_equal(py.tau[:i], untold.tau[:i])
     assert np.max(np.abs(py.tau[i] - untold.tau[i])) > 1e-3 * np.max(np.abs(py.tau[i]))
+
+
+# -- sim/arm_compiled.py: a Python-stepped last sample is kept ---------------------------------
+@pytest.mark.parametrize("duration", [0.3, 0.302])  # the last sample: 150 and 151 (dt 2 ms)
+def test_a_fault_at_the_last_sample_keeps_every_sample(arm7_smooth: Any, duration: float
+                                                       ) -> None:
+    """A fault at the run's last sample (stepped in Python by the compiled loop): the run has
+    its round(duration / dt) + 1 samples, the last at t = duration, the fault's event there,
+    and equals the Python loop."""
+    dt = float(arm7_smooth.model.opt.timestep)
+    s = ArmSettings(duration=duration, faults=(parse_fault(f"motor2:off@{duration}", 7),),
+                    fault_mode="known")
+    py = simulate_arm(arm7_smooth, s)
+    cc = simulate_arm(arm7_smooth, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    for res in (py, cc):
+        assert res.t.shape == (round(duration / dt) + 1,)
+        assert res.t[-1] == pytest.approx(duration, abs=1e-12)
+        assert res.meta["events"] == [(pytest.approx(duration), "fault", "motor2 (motor2) off")]
+    assert_same_faulted_run(py, cc)
+
+
+# -- sim/references_3d.py: a 3-D spec with a word for a number ---------------------------------
+@pytest.mark.parametrize("spec", ["circle3:0.03,fast,60", "minjerk3:0.1,0,0,x", "circle3:,"])
+def test_a_3d_reference_with_a_word_for_a_number_is_one_configuration_error(spec: str
+                                                                            ) -> None:
+    """The documented refusal (one line, a ConfigurationError naming the form), not a
+    ValueError of float()."""
+    with pytest.raises(ConfigurationError, match=r"expected .* with numbers") as info:
+        parse_reference_nd(spec, 3)
+    assert "\n" not in str(info.value) and info.value.__cause__ is None
