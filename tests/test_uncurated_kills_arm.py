@@ -1,8 +1,9 @@
-"""Tests for the gaps that the uncurated mutation sample of the generic-robot modules found
-(docs/mutation.md, "Uncurated sample", seed 30; scripts/mutation_uncurated.py with
+"""Tests for the gaps that the uncurated mutation samples of the generic-robot modules found
+(docs/mutation.md, "Uncurated sample", seeds 30 and 31; scripts/mutation_uncurated.py with
 ``--target`` on the arm's modules): each against an independent reference (the same arm in
-other units, the Python loop beside the compiled one, the run's own event times), not
-against the code's own arithmetic."""
+other units, the Python loop beside the compiled one, the run's own event times, the law
+without its robust term or its guard, the model as MuJoCo compiles it), not against the
+code's own arithmetic."""
 
 from __future__ import annotations
 
