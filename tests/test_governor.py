@@ -210,3 +210,16 @@ def test_on_an_arm_the_refusals_name_what_is_missing() -> None:
     with pytest.raises(ConfigurationError, match="nothing clips"):
         simulate_arm(robot, ArmSettings(duration=0.1, reference=ref, governor=True,
                                         torque_limit=False), compiled=False)
+
+
+def test_governed_and_composite_the_issue_case_meets_both_targets() -> None:
+    """Issue 24's targets for the path the torque cannot follow: within 2 mm of the path it
+    is given, and Chat within 20% of |C|_F: the governor keeps the command mostly unclipped,
+    and the composite adaptation lets Chat learn through the estimator (with the governor
+    alone Chat stays 90% off; measured 0.35 mm and 5.9% here)."""
+    res = run(Scenario(plant="manipulator", governor=True, composite="auto", **ISSUE))
+    assert res.status == "completed"
+    x1 = np.linalg.norm(res.x[:, :2], axis=1)
+    assert x1[res.t >= 6.0].max() < 2e-3
+    C = parse_case("C2")
+    assert np.linalg.norm(res.c_hat[-1] - C) < 0.2 * np.linalg.norm(C)

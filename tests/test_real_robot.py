@@ -60,7 +60,9 @@ def test_rows_are_the_issues_scenarios() -> None:
     governed = [r.runs for r in full if "--governor" in r.label
                 and not r.label.startswith("every motor")]
     assert governed == [[{**whole, "case": "C2", "faults": ("motor2:off@5",),
-                          "governor": True}]]
+                          "governor": True}],
+                        [{**whole, "case": "C2", "faults": ("motor2:off@5",),
+                          "governor": True, "composite": "auto"}]]
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)

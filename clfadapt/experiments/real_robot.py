@@ -103,6 +103,9 @@ def rows(quick: bool = False) -> list[Row]:
             "path it is given; lag at 20 s",
             "<= 2 mm; Chat within 20% of |C|_F",
             [d({**INFEASIBLE, "governor": True})]),
+        Row("  the same, the path slowed, and Chat through the estimator too (--governor "
+            "--composite)", "<= 2 mm; Chat within 20% of |C|_F",
+            [d({**INFEASIBLE, "governor": True, "composite": "auto"})]),
         *[Row(f"every motor, every path (--governor): motor {k} off at 5 s on {path}",
               "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
               [d({**WHOLE, "reference": path, "faults": (f"motor{k}:off@5",),
