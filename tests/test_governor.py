@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.run.scenarios import Scenario, run
+from clfadapt.run.scenarios import Scenario, parse_case, run
 from clfadapt.sim import governor as G
 from clfadapt.sim.governor import TimeScaled
 from clfadapt.sim.references import parse_reference
