@@ -349,14 +349,24 @@ def test_which_belief_the_residual_fits_decides_a_second_declaration() -> None:
     assert ctrl.effectiveness == (1.0, 0.0, 1.0)
 
 
-def test_the_whole_robot_recovers_the_belief_the_data_fit() -> None:
-    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 3 off at 5 s, governed: motor 3
-    isolated, swapped for motor 2 (wrongly), then declared again; the residual fits motor 3
-    off, so it comes back and the arm ends on the two healthy motors (33 mm RMS over 6-20 s
-    when the wrong belief was kept)."""
+def test_the_whole_robot_recovers_the_belief_the_data_fit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The whole robot on lissajous:0.02,0.02,0.5,1, motor 3 off at 5 s, governed, without the
+    frozen set's test (with it motor 3 is isolated at +202 ms, and nothing is swapped:
+    tests/test_stuck_frozen.py): motor 3 isolated, swapped for motor 2 (wrongly), then
+    declared again; the residual fits motor 3 off, so it comes back and the arm ends on the
+    two healthy motors (33 mm RMS over 6-20 s when the wrong belief was kept)."""
     from clfadapt.experiments.real_robot import WHOLE
     from clfadapt.run.scenarios import Scenario, run
+    from clfadapt.taskspace import fault_detect as fd
 
+    post = fd.ResidualDetector.__post_init__
+
+    def no_iso(self: fd.ResidualDetector) -> None:
+        self.iso_emptied = False
+        post(self)
+
+    monkeypatch.setattr(fd.ResidualDetector, "__post_init__", no_iso)
     kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "faults": ("motor3:off@5",),
           "governor": True, "x0": np.zeros(4)}
     res = run(Scenario(plant="manipulator", **kw))

@@ -137,6 +137,34 @@ runs of 30 s; 125 us per sample against 29 us without. A slow fault whose effect
 periodic motion looks like C X2 can be learnt into the set once the polygons restart after
 it.
 
+**When the set empties** (``iso_emptied``, with ``identify`` only; default on). A slow fault
+(a stuck motor whose lost torque, held - commanded, grows as the path moves on) is learnt
+into the identified set: its centre follows the residual, the tests above stay inside, and
+then the polygons come out empty again and again (measured: 8 times in the 2 s after a stuck
+fault on the circle through encoders, none in the healthy runs). An empty polygon says that no
+constant C fits the data: the healthy model failed. Then the detector freezes the set in use
+as it was ``iso_back`` samples (:data:`DETECT_ISO_BACK`) before the emptying (snapshots every
+``iso_snap`` samples), and for ``iso_hold`` samples after the last emptying runs the static
+strips with C in the frozen set instead of the current one: centre, radius along u~ and |C|
+bound from the frozen polygons, all else as in the static test. "Motor j's torque is off by
+an unknown, arbitrarily varying amount" leaves strip j exactly as healthy: its n_j removes
+J_j eps, so if the fault began after the frozen set's data (the snapshot holds slabs up to
+``iso_back + ident_delay`` samples before the emptying is seen), the true C is in the frozen
+set and strip j holds while the fault's share across the other rows leaves theirs: motor j
+is declared on ``persist`` samples of it as the unique consistent hypothesis with the healthy
+one failed (the static test's rule). The window opens only while nothing is declared and
+closes on a declaration.
+
+*The guarantee stays.* While the assumptions hold the true C is in every polygon, so a
+polygon empties only when a slab misses the true C, one of the two slab noise events per
+sample already counted in the rate; the frozen test runs only after one, so it adds no false
+alarm beyond the stated rate, and a healthy run where no polygon empties is bit for bit the
+run without it. The isolation is right under one more assumption: the fault began within
+``iso_back + ident_delay`` samples of the emptying (else the frozen set may hold the fault's
+data), and the apparent C did not move since the snapshot (a payload picked up since: the
+frozen strips may then fail for the true motor too, and nothing is declared, or, if only
+across other rows, a wrong motor is; the window is short for that reason).
+
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
 its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
@@ -183,6 +211,16 @@ view for this many samples)."""
 
 DETECT_IDENT_PERIOD: int = 2000
 """Samples between restarts of each identified polygon (:mod:`clfadapt.taskspace.c_ident`)."""
+
+DETECT_ISO_BACK: int = 500
+"""Samples the frozen set is older than the sample whose slab emptied the identified set
+(module docstring, "When the set empties")."""
+
+DETECT_ISO_HOLD: int = 1000
+"""Samples the frozen set's test stays on after the last emptying."""
+
+DETECT_ISO_SNAP: int = 25
+"""Samples between the snapshots of the identified set the frozen one is taken from."""
 
 DETECT_FALSE_ALARMS_PER_HOUR: float = 1e-2
 """The stated false-alarm rate [1/h] the noise margin k is set for (at most one false alarm
@@ -367,6 +405,12 @@ class ResidualDetector:
         ident_period: samples between restarts of each polygon.
         ident_delay: samples a slab waits before it clips; None = lag + persist.
         ident_every: clip with one slab in this many.
+        iso_emptied: after the identified set empties (nothing declared yet), run the
+            static strips with C in a set frozen from before (module docstring, "When the
+            set empties"); False = never (bit for bit as before).
+        iso_back: samples the frozen set is older than the emptying.
+        iso_hold: samples the frozen set's test stays on after the last emptying.
+        iso_snap: samples between the snapshots of the set in use.
         max_ratio: largest (residual / its healthy bound) seen before any declaration, over
             both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
@@ -387,6 +431,10 @@ class ResidualDetector:
     ident_period: int = DETECT_IDENT_PERIOD
     ident_delay: int | None = None
     ident_every: int = 1
+    iso_emptied: bool = True
+    iso_back: int = DETECT_ISO_BACK
+    iso_hold: int = DETECT_ISO_HOLD
+    iso_snap: int = DETECT_ISO_SNAP
     max_ratio: float = 0.0
     inconsistent: int = 0
     declared: list[tuple[float, int]] = field(default_factory=list)
@@ -417,6 +465,17 @@ class ResidualDetector:
             self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
                                       self.ident_every)
             self._fhist: deque[list[float]] = deque(maxlen=self.lag)
+            if not (self.iso_snap >= 1 and self.iso_back >= 0 and self.iso_hold >= 1):
+                raise ValueError(f"need iso_snap >= 1, iso_back >= 0, iso_hold >= 1, got "
+                                 f"{self.iso_snap}, {self.iso_back}, {self.iso_hold}")
+            # the frozen set's test (module docstring, "When the set empties")
+            self._snaps: deque[tuple[int, tuple]] = deque(
+                maxlen=self.iso_back // self.iso_snap + 2)
+            self._nid = 0  # samples pushed to the identification
+        self._iso_set: tuple | None = None  # the frozen set in use, or None
+        self._iso_until = -1  # the last sample it is used at
+        self._fcand = -1
+        self._fcount = 0
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
         """The 0-based motor newly isolated at sample time t [s], or None, from the
@@ -477,6 +536,7 @@ class ResidualDetector:
         rho = (self.c_bound + cn) * math.sqrt(px * px + py * py) + nd + self.floor
         gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
         ident = None
+        ratio2, cand2 = 0.0, -1  # the frozen set's test (module docstring)
         if nz is None:
             # the static test: r against the healthy set
             ratio, cand0 = _strips(rx, ry, rho, J, gens)
@@ -487,31 +547,8 @@ class ResidualDetector:
             idn = self._ident
             fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)
             ufx, ufy = fl[0], fl[1]
-            cen, rad, cmax = [], [], []
             crows = idn.current().rows  # the polygons' vertex lists (clip makes new ones)
-            for verts in crows:
-                ccx = ccy = 0.0
-                for vx, vy in verts:
-                    ccx += vx
-                    ccy += vy
-                ccx /= len(verts)
-                ccy /= len(verts)
-                hi = lo = ccx * ufx + ccy * ufy
-                big = 0.0
-                for vx, vy in verts:
-                    q = vx * ufx + vy * ufy
-                    if q > hi:
-                        hi = q
-                    elif q < lo:
-                        lo = q
-                    q = vx * vx + vy * vy
-                    if q > big:
-                        big = q
-                c0 = ccx * ufx + ccy * ufy
-                cen.append((ccx, ccy))
-                rad.append(max(hi - c0, c0 - lo))
-                # the set lies in |C|_F <= c_bound too
-                cmax.append(min(math.sqrt(big), self.c_bound))
+            cen, rad, cmax = self._set_terms(crows, ufx, ufy)
             ke = nz.k * nz.v_std
             vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)
                     + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
@@ -539,7 +576,19 @@ class ResidualDetector:
             rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
                      + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
             qx, qy = rx - cx, ry - cy
+            if self._iso_set is not None:  # the strips with C in the frozen set
+                fcen, frad, fcmax = self._set_terms(self._iso_set, ufx, ufy)
+                fvmar = (min(math.sqrt(fcmax[0] ** 2 + fcmax[1] ** 2), self.c_bound)
+                         + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
+                ratio2, cand2 = _strips(
+                    rx - fl[2] + fcen[0][0] * ufx + fcen[0][1] * ufy,
+                    ry - fl[3] + fcen[1][0] * ufx + fcen[1][1] * ufy,
+                    sp * (nd + self.floor) + fvmar, J, gens,
+                    [ks * v + frad[0] * ax + frad[1] * ay
+                     for v, (ax, ay) in zip(mnorm, unit, strict=True)])
+            e0 = idn.emptied
             idn.push(fl, rx, ry, wx, wy)
+            self._iso_arm(idn.emptied != e0, crows)
             ident = (fl, cen, mnorm, unit, vmar, crows)
         else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
             sp = nz.spread
@@ -608,7 +657,7 @@ class ResidualDetector:
         outside = (ratio > 1.0, ratio1 > 1.0)
         if not (outside[0] or outside[1]):
             self._count[0] = self._count[1] = 0
-            return None
+            return self._iso_decide(t, ratio2, cand2, excluded)
         if not self.declared:
             self.inconsistent += 1
         for test, cand in ((0, cand0), (1, cand1)):
@@ -623,6 +672,80 @@ class ResidualDetector:
                 self._count[0] = self._count[1] = 0
                 self.declared.append((t, cand))
                 return cand
+        return self._iso_decide(t, ratio2, cand2, excluded)
+
+    def _set_terms(self, crows: tuple[list[tuple[float, float]], ...], ufx: float,
+                   ufy: float) -> tuple[list[tuple[float, float]], list[float], list[float]]:
+        """Per row of C, from its polygon's vertices ``crows``: the vertex mean C_c,a, the
+        radius max |(C_a - C_c,a) . u~| over the polygon along the filtered regressor u~, and
+        the largest |C_a| over it (at most ``c_bound``: the set lies in the ball too)."""
+        cen, rad, cmax = [], [], []
+        for verts in crows:
+            ccx = ccy = 0.0
+            for vx, vy in verts:
+                ccx += vx
+                ccy += vy
+            ccx /= len(verts)
+            ccy /= len(verts)
+            hi = lo = ccx * ufx + ccy * ufy
+            big = 0.0
+            for vx, vy in verts:
+                q = vx * ufx + vy * ufy
+                if q > hi:
+                    hi = q
+                elif q < lo:
+                    lo = q
+                q = vx * vx + vy * vy
+                if q > big:
+                    big = q
+            c0 = ccx * ufx + ccy * ufy
+            cen.append((ccx, ccy))
+            rad.append(max(hi - c0, c0 - lo))
+            cmax.append(min(math.sqrt(big), self.c_bound))
+        return cen, rad, cmax
+
+
+    def _iso_arm(self, emptied: bool, crows: tuple) -> None:
+        """After this sample's slab: keep a snapshot of the set in use every ``iso_snap``
+        samples; when the set emptied and nothing is declared, freeze the newest snapshot at
+        least ``iso_back`` samples old (if the window is not open already) and hold the
+        window open ``iso_hold`` samples from here; close it when it runs out."""
+        n = self._nid
+        self._nid = n + 1
+        if n % self.iso_snap == 0:
+            self._snaps.append((n, crows))
+        if emptied and self.iso_emptied and not self.declared:
+            if self._iso_set is None:
+                old = [c for m, c in self._snaps if m <= n - self.iso_back]
+                if old:
+                    self._iso_set = old[-1]
+                    self._fcand, self._fcount = -1, 0
+            if self._iso_set is not None:
+                self._iso_until = n + self.iso_hold
+        elif self._iso_set is not None and n >= self._iso_until:
+            self._iso_set = None
+
+    def _iso_decide(self, t: float, ratio2: float, cand2: int, excluded: list[bool]
+                    ) -> int | None:
+        """The frozen set's test: motor ``cand2`` declared after ``persist`` samples of it
+        as the unique consistent hypothesis with the healthy one failed (ratio2 > 1)."""
+        if self._iso_set is None:
+            return None
+        if self.declared:  # a declaration closes the window
+            self._iso_set = None
+            return None
+        if not (ratio2 > 1.0 and cand2 >= 0):
+            self._fcount = 0
+            return None
+        if cand2 != self._fcand:
+            self._fcand, self._fcount = cand2, 0
+        self._fcount += 1
+        if self._fcount >= self.persist and not excluded[cand2]:
+            self._count[0] = self._count[1] = 0
+            self._fcount = 0
+            self._iso_set = None
+            self.declared.append((t, cand2))
+            return cand2
         return None
 
     def needed_jump(self, j: int) -> float:
@@ -680,6 +803,7 @@ class ResidualDetector:
             self._fhist.clear()
         self._cand = [-1, -1]
         self._count = [0, 0]
+        self._fcand, self._fcount = -1, 0
 
     def fresh(self) -> ResidualDetector:
         """The same detector (every setting, the noise terms included), with no history."""

@@ -37,6 +37,8 @@ _AW = (_T + "test_anti_windup.py",)
 _COMP = (_T + "test_composite.py",)
 _GN = (_T + "test_r3_guard_noise.py",)
 _GOV = (_T + "test_governor.py",)
+_FD = _C + "taskspace/fault_detect.py"
+_STUCK = (_T + "test_stuck_frozen.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -641,4 +643,20 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "        sp, sv, _ = self.kalman.std_under(self.stated)\n        return sp, sv\n",
      "        sp, sv, _ = self.kalman.std()\n        return sp, sv\n", _GN,
      "the guard given the filter's belief (three times too small under the recovery)"),
+    # == the frozen set's test after the identified set empties (issue 24, stuck motors) ==
+    ("iso-never-armed", _FD,
+     "        if emptied and self.iso_emptied and not self.declared:\n",
+     "        if False:\n", _STUCK, "an emptied set taken for nothing: the stuck motor late"),
+    ("iso-not-frozen", _FD,
+     "                    self._iso_set = old[-1]\n",
+     "                    self._iso_set = crows\n", _STUCK,
+     "the set that learnt the fault in use, not the one from before it"),
+    ("iso-centre-sign", _FD,
+     "                    rx - fl[2] + fcen[0][0] * ufx + fcen[0][1] * ufy,\n",
+     "                    rx - fl[2] - fcen[0][0] * ufx - fcen[0][1] * ufy,\n", _STUCK,
+     "the frozen centre's prediction subtracted with the wrong sign"),
+    ("iso-no-persist", _FD,
+     "        if self._fcount >= self.persist and not excluded[cand2]:\n",
+     "        if self._fcount >= 1 and not excluded[cand2]:\n", _STUCK,
+     "the frozen test declares on one sample"),
 )
