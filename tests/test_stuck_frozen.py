@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -22,6 +23,8 @@ from clfadapt.experiments.real_robot import WHOLE
 from clfadapt.run.scenarios import Scenario, run
 
 pytestmark = pytest.mark.filterwarnings("ignore")
+MEASURED_ON = "4.1.0"  # the mujoco the detection times were measured on (the promises hold
+# on the others: the right motor, within the window each test states)
 
 
 def _enc(k: int, T: float = 5.8, **kw: Any) -> Scenario:
@@ -52,7 +55,8 @@ def test_stuck_motor3_on_the_circle_found_within_half_a_second() -> None:
     det = res.meta["detections"]
     assert det and det[0][1] == 3, det
     assert 5.0 < det[0][0] <= 5.5, det
-    assert det[0][0] == pytest.approx(5.139, abs=1e-9)  # measured: persist samples of it
+    if mujoco.__version__ == MEASURED_ON:  # to the sample; 5.224 s on mujoco 4.0.1
+        assert det[0][0] == pytest.approx(5.139, abs=1e-9)
     assert res.meta["detector_ident_emptied"] >= 1
 
 
@@ -66,7 +70,8 @@ def test_stuck_motor1_on_the_circle_found_right() -> None:
     with the set frozen at the fault (the issue's 0.5 s is not reached: +683 ms)."""
     det = run(_enc(1, 6.0)).meta["detections"]
     assert det and det[0][1] == 1 and 5.0 < det[0][0] <= 5.8, det
-    assert det[0][0] == pytest.approx(5.683, abs=1e-9)
+    if mujoco.__version__ == MEASURED_ON:  # to the sample; 5.628 s on mujoco 4.0.1
+        assert det[0][0] == pytest.approx(5.683, abs=1e-9)
 
 
 def test_without_it_the_stuck_motor3_is_late(monkeypatch: pytest.MonkeyPatch) -> None:
