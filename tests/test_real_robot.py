@@ -92,6 +92,19 @@ def test_a_wrong_isolation_is_flagged_in_its_cell() -> None:
         "0.144 mm; motor 1 at +130 ms; completed")
 
 
+def test_the_whole_robot_over_seeds_in_its_cell() -> None:
+    full = rr.rows()
+    seeded = next(r for r in full if r.label.startswith("the whole robot over"))
+    assert [kw["seed"] for kw in seeded.runs] == list(range(10))
+    assert all(kw == {**rr.WHOLE, "seed": kw["seed"]} for kw in seeded.runs)
+    ms = [{"rms_mm": v, "det_motor": 1, "det_ms": d, "wrong": False, "status": "completed"}
+          for v, d in ((0.11, 44.0), (0.13, 48.0), (0.12, 46.0))]
+    ms.append({"rms_mm": 0.2, "det_motor": 2, "det_ms": 30.0, "wrong": True,
+               "status": "completed"})
+    assert rr._cell(seeded.label, ms) == (
+        "0.200 / 0.125 mm; motor 1 first in 3 of 4, +48 / +46 ms; 4 of 4 completed")
+
+
 def test_the_governed_path_in_its_cell() -> None:
     m = {"status": "completed", "rms_mm": 0.4374, "max_mm": 0.7629, "lag_s": 5.916,
          "chat_err_pct": 90.05, "chat_peak": 8.744, "det_motor": 2, "det_ms": 29.0}

@@ -130,6 +130,9 @@ def rows(quick: bool = False) -> list[Row]:
                 if k != "payload"})]),
         Row("  Chat, the whole robot on lissajous:0.02,0.02,0.5,1, --composite", "-",
             [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "composite": "auto"})]),
+        Row(f"the whole robot over model-error seeds 0-{len(noise_seeds) - 1}: RMS |X1| 6-20 s; "
+            "detection (worst / median)", "<= 0.3 mm; motor 1 within 50 ms, for the worst",
+            [d({**WHOLE, "seed": s}) for s in noise_seeds]),
         Row("healthy whole robot (no fault), C identified, model-error seeds",
             "no false alarm",
             [d({**WHOLE, "faults": (), "seed": s}) for s in range(2 if quick else 10)]),
@@ -212,6 +215,14 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     if m.get("wrong"):  # the first isolation named the wrong motor (fault_summary)
         det += (" (WRONG; the faulty motor never isolated)" if math.isnan(m["correct_ms"])
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
+    if label.startswith("the whole robot over"):
+        rms = sorted(x["rms_mm"] for x in ms)
+        right = [x for x in ms if x["det_motor"] == 1 and not x.get("wrong")]
+        dets = sorted(x["det_ms"] for x in right)
+        det_s = (f"motor 1 first in {len(right)} of {len(ms)}" + (
+            f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+        return (f"{rms[-1]:.3f} / {float(np.median(rms)):.3f} mm; {det_s}; "
+                f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
     if label.startswith("every motor"):
         lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
         return f"{m['rms_mm']:.3f} mm; {det}{lag}; {m['status']}"
