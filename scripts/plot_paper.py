@@ -105,9 +105,13 @@ def main(argv: list[str] | None = None) -> int:
 def run_as_script() -> None:
     """The script's entry point: :func:`main`; a Ctrl-C outside the plotting (the parsing,
     matplotlib's import) is one line and exit status 130 too."""
+    from clfadapt.io.cli import from_ctrl_c
+
     try:
         code = main()
-    except KeyboardInterrupt:
+    except BaseException as exc:  # a Ctrl-C, or an error a Ctrl-C caused (io.cli)
+        if not from_ctrl_c(exc):
+            raise
         sys.stderr.write("plot_paper: interrupted\n")
         code = 130
     sys.exit(code)

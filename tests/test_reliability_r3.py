@@ -476,3 +476,42 @@ def test_gains_of_the_wrong_shape_are_retuned_when_read(tmp_path: Path) -> None:
     assert CMP.tuned_gains([], gains, notes=notes) == {}
     assert any("was not one" in n for n in notes)
     assert CMP.cache_problem(_gains_with({})) is None
+
+
+def _set_name_interrupted() -> None:
+    """What CPython 3.11 raises when a Ctrl-C lands in a class's ``__set_name__`` during an
+    import (matplotlib's, seen in CI): a RuntimeError caused by the KeyboardInterrupt."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as ki:
+        raise RuntimeError("Error calling __set_name__") from ki
+
+
+@pytest.mark.parametrize("script", ["paper", "sweep", "compare", "plot"])
+def test_a_ctrl_c_wrapped_by_an_import_is_one_line(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], script: str
+) -> None:
+    """A Ctrl-C that an import turned into a RuntimeError is an interrupt too (one line, 130);
+    any other error still propagates."""
+    from clfadapt.io.cli import from_ctrl_c
+    from clfadapt.run import cli as paper_cli
+
+    mod = {"paper": paper_cli, "sweep": sweep_cli, "compare": _load(COMPARE, "compare_w"),
+           "plot": _load(PLOT, "plot_w")}[script]
+    target = {"sweep": sys.modules.get("clfadapt.experiments.sweep_cli"),
+              "compare": sys.modules.get("clfadapt.experiments.compare_cli")}.get(script) or mod
+    monkeypatch.setattr(target, "main", _set_name_interrupted)
+    monkeypatch.delitem(sys.modules, "distributed", raising=False)
+    with pytest.raises(SystemExit) as exc:
+        mod.run_as_script()
+    assert exc.value.code == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err
+
+    def broken() -> int:
+        raise RuntimeError("not a Ctrl-C")
+
+    monkeypatch.setattr(target, "main", broken)
+    with pytest.raises(RuntimeError, match="not a Ctrl-C"):
+        mod.run_as_script()
+    assert not from_ctrl_c(ValueError()) and from_ctrl_c(KeyboardInterrupt())

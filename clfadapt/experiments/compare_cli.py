@@ -183,9 +183,13 @@ def _tracking(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 def run_as_script() -> None:
     """The script's entry point: :func:`main`; a Ctrl-C before its handlers are up (the
     parsing, the checks, the imports they make) is one line and exit status 130."""
+    from clfadapt.io.cli import from_ctrl_c
+
     try:
         code = main()
-    except KeyboardInterrupt:
+    except BaseException as exc:  # a Ctrl-C, or an error a Ctrl-C caused (io.cli)
+        if not from_ctrl_c(exc):
+            raise
         sys.stderr.write(f"{PROG}: interrupted\n")
         code = 130
     sys.exit(code)

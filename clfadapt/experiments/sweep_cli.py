@@ -312,9 +312,13 @@ def run_as_script() -> NoReturn:
     Dask's exit handlers then took 2-3 s more (closing the gone cluster, joining its
     threads), so the process ends with ``os._exit`` once its output is flushed. A Ctrl-C
     before the handlers are up (the parsing, the preflight's model) is one line, 130."""
+    from clfadapt.io.cli import from_ctrl_c
+
     try:
         code = main()
-    except KeyboardInterrupt:
+    except BaseException as exc:  # a Ctrl-C, or an error a Ctrl-C caused (io.cli)
+        if not from_ctrl_c(exc):
+            raise
         print("sweep.py: interrupted", file=sys.stderr)
         code = 130
     if code in (129, 130, 143) and "distributed" in sys.modules:

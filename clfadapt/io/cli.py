@@ -6,7 +6,7 @@ import argparse
 import re
 from collections.abc import Sequence
 
-__all__ = ["join_negative_values"]
+__all__ = ["from_ctrl_c", "join_negative_values"]
 
 _NEGATIVE = re.compile(r"^-\.?[0-9]")  # -0.5,-1   -1e-3   -.5
 
@@ -35,3 +35,18 @@ def join_negative_values(parser: argparse.ArgumentParser, argv: Sequence[str]) -
         out.append(tok)
         i += 1
     return out
+
+
+def from_ctrl_c(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C, or an exception a Ctrl-C caused: CPython 3.11 wraps an
+    exception raised in a class's ``__set_name__`` (as a KeyboardInterrupt is, when it lands
+    while an import creates such a class: matplotlib's) in a RuntimeError whose cause is the
+    KeyboardInterrupt. The entry points treat both as an interrupt: one line, exit 130."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False

@@ -412,7 +412,11 @@ def run_as_script() -> NoReturn:
     except BrokenPipeError:  # e.g. piped into `head`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         exit_code = 1
-    except KeyboardInterrupt:  # Ctrl-C before the handlers were up (imports, model loading)
+    except BaseException as exc:  # Ctrl-C before the handlers were up (imports, model
+        from clfadapt.io.cli import from_ctrl_c  # loading), or an error a Ctrl-C caused
+
+        if not from_ctrl_c(exc):
+            raise
         sys.stderr.write("paper.py: interrupted\n")
         exit_code = 130
     if "clfadapt.io.recording" in sys.modules and sys.modules["clfadapt.io.recording"].stuck():
