@@ -515,3 +515,30 @@ def test_a_ctrl_c_wrapped_by_an_import_is_one_line(
     with pytest.raises(RuntimeError, match="not a Ctrl-C"):
         mod.run_as_script()
     assert not from_ctrl_c(ValueError()) and from_ctrl_c(KeyboardInterrupt())
+
+
+def test_a_ctrl_c_among_the_submissions_does_not_run_the_rest(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A signal while the pool's tasks are submitted (its workers forking: CI's early Ctrl-C
+    of sweep.py hung 60 s there) cancels what was queued: the sweep raises at once instead of
+    leaving the pool's exit to run every case."""
+    import concurrent.futures as cf
+    import time as _time
+
+    from clfadapt.experiments import sweep as sw
+
+    real = cf.ProcessPoolExecutor.submit
+    calls = {"n": 0}
+
+    def submit(self: object, *a: object, **k: object) -> object:
+        calls["n"] += 1
+        if calls["n"] == 200:  # the last of the 200 chunks: 199 queued before it
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(cf.ProcessPoolExecutor, "submit", submit)
+    cfg = sw.make_config("ode", duration=20.0)
+    t0 = _time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        sw.run_cases(cfg, 400, 0, workers=2, chunksize=2, progress=False)
+    assert _time.perf_counter() - t0 < 10.0  # 400 cases of 20 s would take minutes

@@ -553,10 +553,10 @@ def run_cases(cfg: Config, n: int, seed: int, workers: int, chunksize: int | Non
             stop = ctx.Event()
             with ProcessPoolExecutor(min(workers, n), mp_context=ctx, initializer=_init_worker,
                                      initargs=(stop,)) as ex:
-                pending: set[Future[list[dict[str, Any]]]] = {
-                    ex.submit(run_chunk, cfg, chunk) for chunk in _chunks(items, size)
-                }
-                try:
+                pending: set[Future[list[dict[str, Any]]]] = set()
+                try:  # the submissions too: a signal among them (the workers forking)
+                    for chunk in _chunks(items, size):  # must not leave the pool's exit
+                        pending.add(ex.submit(run_chunk, cfg, chunk))  # to run them all
                     while pending:
                         done, pending = wait(pending, return_when=FIRST_COMPLETED)
                         for fut in done:
