@@ -8,7 +8,6 @@ governor (27.5 mm RMS, 48 mm off the path at 20 s)."""
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -166,7 +165,6 @@ def test_the_command_line_refuses_with_one_line_and_exit_2(argv: list[str],
 def test_the_governor_needs_a_positive_dt() -> None:
     with pytest.raises(ConfigurationError, match="positive dt"):
         TimeScaled(parse_reference("circle:0.03,0.5"), lambda: False, 0.0)
-    assert math.isfinite(G.GOV_GAIN)
 
 
 def test_on_an_arm_the_governor_clips_less_and_tracks_no_worse() -> None:

@@ -17,6 +17,7 @@ import sys
 import time
 import types
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -225,15 +226,31 @@ def test_a_ctrl_c_before_the_handlers_is_one_line(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], script: str
 ) -> None:
     """After the imports and before the run's handlers (the parsing, the preflight)."""
-    mod = {"sweep": sweep_cli, "compare": _load(COMPARE, "compare_r3"),
-           "plot": _load(PLOT, "plot_r3")}[script]
-    target = {"sweep": sys.modules.get("clfadapt.experiments.sweep_cli"),
-              "compare": sys.modules.get("clfadapt.experiments.compare_cli")}.get(script) or mod
 
     def interrupted() -> int:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(target, "main", interrupted)
+    _assert_one_line_130(monkeypatch, capsys, script, interrupted)
+
+
+def _entry(script: str) -> tuple[Any, Any]:
+    """(the module whose run_as_script is the script's entry point, the one whose main it
+    calls)."""
+    from clfadapt.run import cli as paper_cli
+
+    mod = {"paper": paper_cli, "sweep": sweep_cli,
+           "compare": _load(COMPARE, f"compare_{script}"),
+           "plot": _load(PLOT, f"plot_{script}")}[script]
+    target = {"sweep": sys.modules.get("clfadapt.experiments.sweep_cli"),
+              "compare": sys.modules.get("clfadapt.experiments.compare_cli")}.get(script) or mod
+    return mod, target
+
+
+def _assert_one_line_130(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+                         script: str, main: Any) -> None:
+    """``main`` as the script's main: its entry point ends with one line and exit 130."""
+    mod, target = _entry(script)
+    monkeypatch.setattr(target, "main", main)
     # with Dask imported (another test module's, in this process) sweep's entry point ends
     # with os._exit, which would end the test process itself: it is not imported here
     monkeypatch.delitem(sys.modules, "distributed", raising=False)
@@ -494,19 +511,9 @@ def test_a_ctrl_c_wrapped_by_an_import_is_one_line(
     """A Ctrl-C that an import turned into a RuntimeError is an interrupt too (one line, 130);
     any other error still propagates."""
     from clfadapt.io.cli import from_ctrl_c
-    from clfadapt.run import cli as paper_cli
 
-    mod = {"paper": paper_cli, "sweep": sweep_cli, "compare": _load(COMPARE, "compare_w"),
-           "plot": _load(PLOT, "plot_w")}[script]
-    target = {"sweep": sys.modules.get("clfadapt.experiments.sweep_cli"),
-              "compare": sys.modules.get("clfadapt.experiments.compare_cli")}.get(script) or mod
-    monkeypatch.setattr(target, "main", _set_name_interrupted)
-    monkeypatch.delitem(sys.modules, "distributed", raising=False)
-    with pytest.raises(SystemExit) as exc:
-        mod.run_as_script()
-    assert exc.value.code == 130
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "interrupted" in err
+    _assert_one_line_130(monkeypatch, capsys, script, _set_name_interrupted)
+    mod, target = _entry(script)
 
     def broken() -> int:
         raise RuntimeError("not a Ctrl-C")

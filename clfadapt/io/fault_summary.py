@@ -223,7 +223,7 @@ def _feasibility_row(meta: dict[str, Any]) -> str | None:
             f"it on {100 * frac:.1f}% of the samples from t = {start:g} s{frozen}")
 
 
-def _governor_row(meta: dict[str, Any]) -> str | None:
+def governor_row(meta: dict[str, Any]) -> str | None:
     """What the governor (``--governor``, :mod:`clfadapt.sim.governor`) did to the path's
     timing; None without it."""
     g = meta.get("governor")
@@ -260,7 +260,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
         feas = _feasibility_row(meta)
         if feas is not None:
             rows.append(("path feasibility", feas))
-        gov = _governor_row(meta)
+        gov = governor_row(meta)
         if gov is not None:
             rows.append(("time scaling", gov))
     if meta.get("law") == "prop1-bounded" and res.t.size:

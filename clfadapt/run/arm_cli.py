@@ -271,9 +271,9 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                      f"{meta['actuators'][j]})"))
         rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"))
     if meta.get("governor") is not None:
-        from clfadapt.io.fault_summary import _governor_row
+        from clfadapt.io.fault_summary import governor_row
 
-        rows.append(("time scaling", _governor_row(meta)))
+        rows.append(("time scaling", governor_row(meta)))
         C = np.asarray(res.c_true)
         err = float(np.linalg.norm(res.c_hat[-1] - C) / max(np.linalg.norm(C), 1e-300))
         rows.append(("‖Chat - C‖ / ‖C‖ at end", f"{100 * err:.1f}%"))

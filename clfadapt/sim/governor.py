@@ -53,8 +53,8 @@ __all__ = ["GOV_CATCH_DECEL", "GOV_C_TARGET", "GOV_GAIN", "GOV_LAG_EVENT", "GOV_
 GOV_TAU_C: float = 0.05
 """[s] the time constant of the clipped share c (a twentieth of the 1-s windows of
 :func:`~clfadapt.sim.faults.infeasible_spans`: the governor acts long before a window is
-lost). Measured with the gain and the target share below (the issue case, see
-:data:`GOV_GAIN`): 0.2 s 0.80 mm, 0.1 s 0.63 mm, 0.05 s 0.44 mm RMS."""
+lost). Measured with the gain below and a target share of 0.1 (the issue case, see
+:data:`GOV_GAIN`; RMS |X1| over 6-20 s): 0.2 s 0.80 mm, 0.1 s 0.63 mm, 0.05 s 0.52 mm."""
 GOV_C_TARGET: float = 0.05
 """The clipped share the rate settles at (a sixth of the infeasibility threshold
 :data:`~clfadapt.sim.faults.INFEASIBLE_SHARE`). Measured (the issue case, gain 6, tau_c
