@@ -93,6 +93,9 @@ def rows(quick: bool = False) -> list[Row]:
         Row("  the same on lissajous:0.02,0.02,0.5,1 (issue 24: a wrong isolation taken back)",
             "the faulty motor isolated in the end",
             [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1"})]),
+        Row("  the same, the detector told of a rated payload of 1 kg (--detect-payload 1)",
+            "the right motor first, no false alarm",
+            [d({**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "detect_payload": 1.0})]),
         Row("C2, motor 2 off at 5 s (issue 24: a path the 0.5 N m cannot follow): "
             "feasibility; |Chat - C| at 20 s; RMS |X1| 6-20 s",
             "said in the summary; Chat away from the guard's bound (50)",

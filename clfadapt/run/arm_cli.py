@@ -84,6 +84,9 @@ _NOT_ON_ARMS = {
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
     "anti_windup": ("--anti-windup", "on", "not on arms"),
+    "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
+                       "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
+                       "drift bound, and there is no static set for it to leave"),
     "composite": ("--composite", None, "the arm's law (taskspace/law_nd.py) has only the "
                   "gradient adaptation (tried on arm7: no kappa learned C, docs/real-robot.md)"),
 }

@@ -187,6 +187,10 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --estimator kalman and --fault-mode detect: the detector "
                         "identifies C by set membership (on) or assumes only ||C||_F <= B "
                         "(off) (default on)")
+    p.add_argument("--detect-payload", type=_float, default=0.0, metavar="KG",
+                   help="with --fault-mode detect: the detector's bound on a payload at the "
+                        "end effector that the model lacks (the robot's rated payload) "
+                        "[kg] (default 0: none)")
     p.add_argument("--anti-windup", default="on", choices=["on", "off"],
                    help="with --torque-limit: freeze the adaptation while the command asks "
                         "a motor beyond the limit (on), or adapt through it (off) (default "
@@ -218,6 +222,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
+        "detect_payload": args.detect_payload,
         "anti_windup": args.anti_windup == "on", "governor": bool(args.governor),
         "composite": args.composite,
     }

@@ -103,7 +103,8 @@ def controller(sc: Scenario, common: dict[str, Any]) -> Any:
     from clfadapt.taskspace.fault_aware import FaultAwareController
 
     return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc), limit=sc.torque_limit,
-                                c_bound=sc.chat_bound, **common)
+                                c_bound=sc.chat_bound, payload_bound=sc.detect_payload,
+                                **common)
 
 
 def motor_stage(sc: Scenario, k: int, log_every: int = 1) -> MotorStage | None:

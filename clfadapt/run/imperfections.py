@@ -273,5 +273,6 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -
     det = getattr(ctrl, "detector", None)
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,
-                                       c_bound=det.c_bound, identify=identify)
+                                       c_bound=det.c_bound, identify=identify,
+                                       payload_bound=det.payload_bound)
         ctrl.residual_source = stage

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -128,6 +129,9 @@ class Scenario:
     # detect): identify C by set membership instead of the ball |C|_F <= chat_bound
     # (clfadapt.taskspace.c_ident); no effect elsewhere
     detect_identify: bool = True
+    # [kg] the detector's bound on a payload at the task point that the model lacks (the
+    # robot's rated payload; clfadapt.taskspace.fault_detect, "A payload"); 0 = none
+    detect_payload: float = 0.0
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
     # with a torque limit: Chat' = 0 while the command asks a motor beyond it
     # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
@@ -215,6 +219,13 @@ class Scenario:
         fault_runs.validate(self)
         self.reference_profile()
         imperfections.validate(self)
+        pb = self.detect_payload
+        if not (math.isfinite(pb) and pb >= 0.0):
+            raise ConfigurationError(f"--detect-payload must be a non-negative mass [kg], "
+                                     f"got {pb!r}")
+        if pb > 0.0 and self.fault_mode != "detect":
+            raise ConfigurationError("--detect-payload needs --fault-mode detect: it is the "
+                                     "detector's assumption on what the model lacks")
         if self.governor:
             self._check_governor()
 

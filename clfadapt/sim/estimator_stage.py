@@ -166,6 +166,12 @@ class EstimatorStage:
         (m11, m12), (m21, m22) = self.M
         return m11 * dx + m12 * dy, m21 * dx + m22 * dy
 
+    def acceleration(self) -> tuple[float, float]:
+        """The task acceleration over the last step as the (detector's) filter sees it
+        [m/s^2]: the model's prediction plus d^ (the detector's payload generator)."""
+        dx, dy = self.residual_filter().disturbance()
+        return self.ax + dx, self.ay + dy
+
     def noise_level(self) -> tuple[float, float]:
         """(sigma_p [m], sigma_v [m/s]) of the estimate per axis: its steady-state error std
         under the sensor's *stated* noise (:meth:`TaskSpaceKalman.std_under`; the filter's

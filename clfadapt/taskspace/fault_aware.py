@@ -107,6 +107,8 @@ class FaultAwareController(FaultTolerantController):
         c_bound: the detector's assumed bound on |C|_F [N s/m] (its default detector's
             thresholds; the run layer passes the scenario's ``chat_bound``, the same
             assumption the projection guard makes).
+        payload_bound: the detector's bound on a payload the model lacks [kg]
+            (:class:`~clfadapt.taskspace.fault_detect.ResidualDetector`); 0 = none.
     """
 
     dt: float = 1e-3
@@ -116,6 +118,7 @@ class FaultAwareController(FaultTolerantController):
     cond_warn: float = HEALTHY_COND_WARN
     detector: ResidualDetector | None = None
     c_bound: float = DETECT_C_BOUND
+    payload_bound: float = 0.0
     residual_source: Any = None
     events: list[FaultEvent] = field(default_factory=list)
 
@@ -131,8 +134,12 @@ class FaultAwareController(FaultTolerantController):
             if not (math.isfinite(self.c_bound) and self.c_bound > 0.0):
                 raise ConfigurationError(
                     f"the detector's bound on |C|_F must be positive, got {self.c_bound:g}")
+            if not (math.isfinite(self.payload_bound) and self.payload_bound >= 0.0):
+                raise ConfigurationError(f"the detector's payload bound must be a "
+                                         f"non-negative mass, got {self.payload_bound:g}")
             self.detector = ResidualDetector(self.dt, (self._N1, self._N2), coulomb=fc,
-                                             c_bound=float(self.c_bound))
+                                             c_bound=float(self.c_bound),
+                                             payload_bound=float(self.payload_bound))
         self.reset()
 
     def reset(self) -> None:
@@ -316,7 +323,8 @@ class FaultAwareController(FaultTolerantController):
             else:  # M d^ of the state estimator (clfadapt.sim.estimator_stage)
                 rx, ry = src.residual()
                 self._last_r = (rx, ry)
-                j = det.check_residual(t, rx, ry, ux, uy, excl)
+                j = det.check_residual(t, rx, ry, ux, uy, excl,
+                                       src.acceleration() if det.payload_bound > 0.0 else None)
             if j is not None:
                 self._decide(t, j, J, excl)
         out = super().track_floats(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, M, J, bias,

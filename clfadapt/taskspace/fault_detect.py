@@ -165,6 +165,33 @@ data), and the apparent C did not move since the snapshot (a payload picked up s
 frozen strips may then fail for the true motor too, and nothing is declared, or, if only
 across other rows, a wrong motor is; the window is short for that reason).
 
+**A payload** (``payload_bound`` = pbar [kg], ``--detect-payload``; 0 keeps everything above,
+bit for bit). A point mass m at the task point that the model lacks adds -m a to the healthy
+residual (a the task acceleration). On a circle a = omega R(90 deg) xdot is a fixed linear map
+of the velocity, so -m a looks like a skew C xdot and the identified set absorbs it; on a path
+of two frequencies it cannot (measured, the healthy whole robot on lissajous:0.02,0.02,0.5,1
+with its 0.5 kg: the static residual at 1.11 of its bound at 5.16 s, 0.15 without the payload,
+0.21 with the 20 % model error alone), and then the fault's share plus the payload's can land
+in another motor's strip: motor 1's loss was isolated as motor 2. With pbar the healthy set
+holds -m a for every m in [0, pbar]: the residual is centred, r + pbar a / 2, and a zonotope
+generator (a, pbar / 2) joins the friction's, so every strip grows by
+pbar / 2 |n_j x a| and the slabs of the identification by pbar / 2 |a_axis|; the change test
+takes the generator (a_n - a_{n-lag}, pbar / 2) (m is constant across the lag). The
+acceleration is the one the residual sees: exactly the step's difference quotient with
+exact measurements; through the estimator with the identification, a~ = (u~_n - u~_{n-1}) / dt,
+the filtered regressor differenced (G * du/dt = d(G * u)/dt for the filter's linear response
+G: the payload's part of M d_hat is exactly -m a~, up to the velocity estimate's noise);
+through the estimator without it, the model's acceleration plus d_hat, with margins for the
+filter's memory (pbar |G|_1 times a's spread over the settling time) and for d_hat's noise
+(pbar k d_std sqrt(2)). *Assumption* (with the identification): pbar times the noise of a~
+stays within the floor's share (measured through encoders: |a~| at rest at most 0.016 m/s^2,
+the high-pass part while tracking at most 0.0045 m/s^2: 0.016 N at 1 kg, under the 0.024 N of
+the floor through the filter). Measured on the whole robot, every motor on every path
+(--governor, pbar = 1 kg): no wrong isolation (motor 1 on the Lissajous path at +190 ms, where
+motor 2 was isolated at +130 ms without it), no false alarm on the healthy paths; the price
+is the bigger threshold: motor 2 on the Lissajous path +85 -> +199 ms, motor 2 on the
+minimum-jerk move no longer found (its loss stays inside the payload's share).
+
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
 its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
@@ -411,6 +438,9 @@ class ResidualDetector:
         iso_back: samples the frozen set is older than the emptying.
         iso_hold: samples the frozen set's test stays on after the last emptying.
         iso_snap: samples between the snapshots of the set in use.
+        payload_bound: the largest point mass the model may lack at the task point [kg]
+            (a payload the robot picks up: its rated payload); 0 = none (bit for bit as
+            before). Module docstring, "A payload".
         max_ratio: largest (residual / its healthy bound) seen before any declaration, over
             both tests (below 1: the bound held at every sample).
         inconsistent: samples where the healthy hypothesis failed (before any declaration).
@@ -435,6 +465,7 @@ class ResidualDetector:
     iso_back: int = DETECT_ISO_BACK
     iso_hold: int = DETECT_ISO_HOLD
     iso_snap: int = DETECT_ISO_SNAP
+    payload_bound: float = 0.0
     max_ratio: float = 0.0
     inconsistent: int = 0
     declared: list[tuple[float, int]] = field(default_factory=list)
@@ -476,6 +507,12 @@ class ResidualDetector:
         self._iso_until = -1  # the last sample it is used at
         self._fcand = -1
         self._fcount = 0
+        pb = self.payload_bound
+        if not (math.isfinite(pb) and pb >= 0.0):
+            raise ValueError(f"payload_bound must be a non-negative mass, got {pb}")
+        # the task acceleration of the last samples (the payload generator's direction)
+        self._ahist: deque[tuple[float, float]] = deque(maxlen=2 * self.lag + 1)
+        self._last_uf: tuple[float, float] | None = None
 
     def check(self, t: float, x2x: float, x2y: float, excluded: list[bool]) -> int | None:
         """The 0-based motor newly isolated at sample time t [s], or None, from the
@@ -492,24 +529,37 @@ class ResidualDetector:
         ay = (x2y - prev[6]) * self._inv_dt
         rx = m00 * ax + m01 * ay - fpx
         ry = m01 * ax + m11 * ay - fpy
-        return self._test(t, rx, ry, x2x, x2y, excluded, prev)
+        return self._test(t, rx, ry, x2x, x2y, excluded, prev, (ax, ay))
 
     def check_residual(self, t: float, rx: float, ry: float, x2x: float, x2y: float,
-                       excluded: list[bool]) -> int | None:
+                       excluded: list[bool], acc: tuple[float, float] | None = None,
+                       ) -> int | None:
         """As :meth:`check`, for a residual r = (rx, ry) [N] given directly: with a state
         estimator, r = M d_hat (the model's M of the previous sample times the estimate of
         the unmodelled acceleration at this one) and X2 its estimate [m/s]. The prediction
         of :meth:`store` still supplies M, J, Chat, X2 and the friction bounds of the
-        previous sample (its F_pred is not used: the estimator has it already)."""
+        previous sample (its F_pred is not used: the estimator has it already).
+        ``acc``: the estimate of the task acceleration over the step [m/s^2] (the model's
+        prediction plus d_hat), needed with a ``payload_bound``."""
         prev = self._prev
         if prev is None:
             return None
-        return self._test(t, rx, ry, x2x, x2y, excluded, prev)
+        if self.payload_bound > 0.0 and acc is None:
+            raise ValueError("a payload bound needs the acceleration estimate (acc)")
+        return self._test(t, rx, ry, x2x, x2y, excluded, prev, acc)
 
     def _test(self, t: float, rx: float, ry: float, x2x: float, x2y: float,
-              excluded: list[bool], prev: tuple) -> int | None:
+              excluded: list[bool], prev: tuple,
+              acc: tuple[float, float] | None = None) -> int | None:
         m00, m01, m11, _, _, px, py, chat, J, mism0 = prev
         nz = self.noise
+        pb = self.payload_bound
+        pg = pgc = None  # the payload's generators: static (a_n), change (a_n - a_{n-lag})
+        pmar = pmar1 = 0.0  # and their margins [N]: the filter's memory and noise
+        if pb > 0.0 and acc is not None and self._ident is None:
+            pg, pgc, pmar, pmar1 = self._payload(acc)
+            rx += 0.5 * pb * acc[0]  # centred: the payload's -m a with m in [0, pbar]
+            ry += 0.5 * pb * acc[1]
         # friction mismatch per joint over the step: fc (1 - |tanh|) while the joint keeps
         # its direction, fc (1 + |tanh|) where it reverses or creeps (module docstring)
         mism = list(mism0)
@@ -539,20 +589,29 @@ class ResidualDetector:
         ratio2, cand2 = 0.0, -1  # the frozen set's test (module docstring)
         if nz is None:
             # the static test: r against the healthy set
-            ratio, cand0 = _strips(rx, ry, rho, J, gens)
+            sg = gens if pg is None else gens + [pg]
+            ratio, cand0 = _strips(rx, ry, rho, J, sg)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
-            rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+            rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
         elif self._ident is not None:  # noise, and C from the identified set (c_ident)
             sp = nz.spread
             idn = self._ident
             fl = idn.filtered(px, py, c11 * px + c12 * py, c21 * px + c22 * py)
             ufx, ufy = fl[0], fl[1]
+            if pb > 0.0:  # the payload's acceleration as the filter filters it
+                lu = self._last_uf
+                af = ((0.0, 0.0) if lu is None else
+                      ((ufx - lu[0]) * self._inv_dt, (ufy - lu[1]) * self._inv_dt))
+                self._last_uf = (ufx, ufy)
+                pg, pgc, pmar, pmar1 = self._payload(af, filtered=True)
+                rx += 0.5 * pb * af[0]
+                ry += 0.5 * pb * af[1]
             crows = idn.current().rows  # the polygons' vertex lists (clip makes new ones)
             cen, rad, cmax = self._set_terms(crows, ufx, ufy)
             ke = nz.k * nz.v_std
             vmar = (min(math.sqrt(cmax[0] ** 2 + cmax[1] ** 2), self.c_bound)
                     + (n1 if n1 >= n2 else n2)) * _SQRT2 * ke
-            rho = sp * (nd + self.floor) + vmar
+            rho = sp * (nd + self.floor) + vmar + pmar
             mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
                      / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
             ks = nz.k * nz.d_std
@@ -561,19 +620,23 @@ class ResidualDetector:
             # the slabs of this sample (clip later): w_a covers e_a (module c_ident)
             fx_ = sum((gx if gx >= 0.0 else -gx) * m for gx, gy, m in gens)
             fy_ = sum((gy if gy >= 0.0 else -gy) * m for gx, gy, m in gens)
+            if pg is not None:  # the slabs hold the payload's force too
+                fx_ += abs(pg[0]) * pg[2] + pmar / sp
+                fy_ += abs(pg[1]) * pg[2] + pmar / sp
             wx = (sp * (n1 * abs(px) + fx_ + self.floor) + (cmax[0] * _SQRT2 + n1) * ke
                   + ks * math.sqrt(m00 * m00 + m01 * m01))
             wy = (sp * (n2 * abs(py) + fy_ + self.floor) + (cmax[1] * _SQRT2 + n2) * ke
                   + ks * math.sqrt(m01 * m01 + m11 * m11))
             gens = [(gx, gy, sp * m) for gx, gy, m in gens]
+            sg = gens if pg is None else gens + [(pg[0], pg[1], sp * pg[2])]
             cx = fl[2] - cen[0][0] * ufx - cen[0][1] * ufy
             cy = fl[3] - cen[1][0] * ufx - cen[1][1] * ufy
-            ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, gens,
+            ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, sg,
                                    [ks * v + rad[0] * ax + rad[1] * ay
                                     for v, (ax, ay) in zip(mnorm, unit, strict=True)])
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
-            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
                      + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
             qx, qy = rx - cx, ry - cy
             if self._iso_set is not None:  # the strips with C in the frozen set
@@ -583,7 +646,7 @@ class ResidualDetector:
                 ratio2, cand2 = _strips(
                     rx - fl[2] + fcen[0][0] * ufx + fcen[0][1] * ufy,
                     ry - fl[3] + fcen[1][0] * ufx + fcen[1][1] * ufy,
-                    sp * (nd + self.floor) + fvmar, J, gens,
+                    sp * (nd + self.floor) + fvmar + pmar, J, sg,
                     [ks * v + frad[0] * ax + frad[1] * ay
                      for v, (ax, ay) in zip(mnorm, unit, strict=True)])
             e0 = idn.emptied
@@ -593,15 +656,16 @@ class ResidualDetector:
         else:  # the healthy set grown by the filter's l1 gain, plus the noise margins
             sp = nz.spread
             vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
-            rho = sp * rho + vmar
+            rho = sp * rho + vmar + pmar
             gens = [(gx, gy, sp * m) for gx, gy, m in gens]
+            sg = gens if pg is None else gens + [(pg[0], pg[1], sp * pg[2])]
             mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
                      / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
             ks = nz.k * nz.d_std
-            ratio, cand0 = _strips(rx, ry, rho, J, gens, [ks * v for v in mnorm])
+            ratio, cand0 = _strips(rx, ry, rho, J, sg, [ks * v for v in mnorm])
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
-            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in gens)
+            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
                      + ks * m2 * _SQRT2)
         if ident is None:
             qx, qy = rx, ry
@@ -614,6 +678,8 @@ class ResidualDetector:
         self._last_J = J
         if len(hist) == self.lag:
             brx, bry, bpx, bpy, bchat, bgens, bnd = hist[0]
+            if pgc is not None:  # the payload's force changes along a_n - a_{n-lag}
+                bgens = bgens + [pgc]
             b11, b12, b21, b22 = bchat
             e11, e12, e21, e22 = c11 - b11, c12 - b12, c21 - b21, c22 - b22
             dvx, dvy = px - bpx, py - bpy
@@ -621,7 +687,7 @@ class ResidualDetector:
                     + math.sqrt(e11 * e11 + e12 * e12 + e21 * e21 + e22 * e22)
                     * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * self.floor)
             if nz is None:
-                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1, J, gens + bgens,
+                ratio1, cand1 = _strips(rx - brx, ry - bry, rho1 + pmar1, J, gens + bgens,
                                         thr_out=thr1)
             elif ident is not None:  # the change of the identified prediction
                 fl, cen, mnorm, unit, vmar, crows = ident
@@ -642,12 +708,14 @@ class ResidualDetector:
                 kc = nz.k * nz.dchange_std
                 ratio1, cand1 = _strips(
                     rx - brx - dcx, ry - bry - dcy,
-                    nz.spread * (nd + bnd + 2.0 * self.floor) + 2.0 * vmar, J, gens + bgens,
+                    nz.spread * (nd + bnd + 2.0 * self.floor) + 2.0 * vmar + pmar1, J,
+                    gens + bgens,
                     [kc * v + rad1[0] * ax + rad1[1] * ay
                      for v, (ax, ay) in zip(mnorm, unit, strict=True)], thr1)
             else:
                 kc = nz.k * nz.dchange_std
-                ratio1, cand1 = _strips(rx - brx, ry - bry, nz.spread * rho1 + 2.0 * vmar,
+                ratio1, cand1 = _strips(rx - brx, ry - bry,
+                                        nz.spread * rho1 + 2.0 * vmar + pmar1,
                                         J, gens + bgens, [kc * v for v in mnorm], thr1)
         hist.append((rx, ry, px, py, chat, gens, nd))
         if ident is not None:
@@ -673,6 +741,43 @@ class ResidualDetector:
                 self.declared.append((t, cand))
                 return cand
         return self._iso_decide(t, ratio2, cand2, excluded)
+
+    def _payload(self, acc: tuple[float, float], filtered: bool = False) -> tuple[tuple[float, float, float], tuple[float, float, float],
+                            float, float]:
+        """The payload's part of the healthy set at this sample (module docstring, "A
+        payload"): the generators (a_x, a_y, pbar / 2) of the static test and
+        (a_x - a'_x, a_y - a'_y, pbar / 2) of the change test (about the centre the caller
+        adds, pbar a / 2) (a' the acceleration ``lag``
+        samples back), and their margins [N]: through a filter, the spread of a over the
+        filter's memory (``lag - persist`` samples: its settling) times pbar, and the noise
+        of the acceleration estimate, pbar k d_std sqrt(2) (d_hat's, per sample)."""
+        ah = self._ahist
+        ah.append(acc)
+        pb = self.payload_bound
+        ax, ay = acc
+        n = len(ah)
+        bx, by = ah[max(0, n - 1 - self.lag)]
+        pg = (ax, ay, 0.5 * pb)
+        pgc = (ax - bx, ay - by, 0.5 * pb)
+        nz = self.noise
+        if nz is None or filtered:  # exact: r holds -m a over the step itself
+            return pg, pgc, 0.0, 0.0
+        s = self.lag - self.persist  # the filter's settling [samples]
+
+        def spread(i: int) -> float:  # max |a_i - a_{i-j}| over j <= s
+            cx, cy = ah[i]
+            big = 0.0
+            for j in range(max(0, i - s), i):
+                qx, qy = ah[j]
+                q = (cx - qx) * (cx - qx) + (cy - qy) * (cy - qy)
+                if q > big:
+                    big = q
+            return math.sqrt(big)
+
+        noise = pb * nz.k * nz.d_std * _SQRT2
+        pmar = nz.spread * pb * spread(n - 1) + noise
+        pmar1 = pmar + nz.spread * pb * spread(max(0, n - 1 - self.lag)) + noise
+        return pg, pgc, pmar, pmar1
 
     def _set_terms(self, crows: tuple[list[tuple[float, float]], ...], ufx: float,
                    ufy: float) -> tuple[list[tuple[float, float]], list[float], list[float]]:
