@@ -33,10 +33,10 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert [p["peer"] for p in peers] == list(rr.PEERS)
     assert all(p["fault_mode"] == "none" and p["adapt_guard"] == "none" for p in peers)
     assert len(full[-1].runs) == 40  # 20 seeds x 2 sensors
-    ball = [r.runs for r in full if "ball alone" in r.label]
+    ball = [r.runs[:1] for r in full if "ball alone" in r.label]
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
-    liss = [r.runs for r in full if "lissajous" in r.label and "Chat" not in r.label
+    liss = [r.runs[:1] for r in full if "lissajous" in r.label and "Chat" not in r.label
             and not r.label.startswith("every")]
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
     # issue 24's "Chat learns nothing once the estimator is on": gradient and composite
@@ -48,7 +48,7 @@ def test_rows_are_the_issues_scenarios() -> None:
                     {**whole, "composite": "auto"},
                     {k: v for k, v in {**whole, "composite": "auto"}.items() if k != "payload"},
                     {**whole, "reference": "lissajous:0.02,0.02,0.5,1", "composite": "auto"}]
-    infeasible = [r.runs for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
+    infeasible = [r.runs[:1] for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
                             "anti_windup": False}]]
@@ -57,7 +57,7 @@ def test_rows_are_the_issues_scenarios() -> None:
         (p, (f"motor{k}:off@5",)) for p in rr.EVERY_PATH for k in (1, 2, 3)]
     assert all(kw == {**whole, "reference": kw["reference"], "faults": kw["faults"],
                       "governor": True} for kw in every)
-    governed = [r.runs for r in full if "--governor" in r.label
+    governed = [r.runs[:1] for r in full if "--governor" in r.label
                 and not r.label.startswith("every motor")]
     assert governed == [[{**whole, "case": "C2", "faults": ("motor2:off@5",),
                           "governor": True}],
@@ -66,6 +66,42 @@ def test_rows_are_the_issues_scenarios() -> None:
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)
+
+
+def test_every_row_with_a_random_input_is_measured_over_ten_seeds() -> None:
+    """Issue 24's "seeds, not a seed": a one-run row whose outcome depends on the seed (noise,
+    a drawn model error) runs over seeds 0-9, its own run first; the others are one run."""
+    for r in rr.rows():
+        if r.seeded:
+            own = r.runs[0]
+            assert rr.random_input(own) and len(r.runs) == len(rr.SEEDS)
+            assert sorted(kw.get("seed", 0) for kw in r.runs) == list(rr.SEEDS)
+            assert all({**kw, "seed": own.get("seed", 0)} == own for kw in r.runs)
+        elif len(r.runs) == 1:
+            assert not rr.random_input(r.runs[0]), r.label
+    assert sum(r.seeded for r in rr.rows()) >= 25
+
+
+def test_a_row_without_a_random_input_is_the_same_run_on_every_seed() -> None:
+    """Encoders (a deterministic quantization), a payload and a fault: seeds 0 and 7 give
+    the same figures, to the digit (so one run is every seed's)."""
+    kw = {"encoder": 65536, "estimator": "kalman", "faults": ("motor1:off@0.3",),
+          "fault_mode": "detect", "payload": (0.5, 0.1), "duration": 0.5}
+    assert not rr.random_input(kw)
+    a, b = rr.measure({**kw, "seed": 0}), rr.measure({**kw, "seed": 7})
+    same = [k for k in a if k != "seed" and (a[k] == b[k] or a[k] != a[k] and b[k] != b[k])]
+    assert sorted(same) == sorted(k for k in a if k != "seed")  # NaN == NaN here
+    assert rr.random_input({**kw, "model_error": 20.0}) and rr.random_input(
+        {"noise": (1e-5, 1e-3)})
+
+
+def test_a_seeded_cell_states_the_worst_and_the_median() -> None:
+    ms = [{"seed": s, "rms_mm": r, "status": "completed", "faulty": 1, "detect": True,
+           "det_motor": m, "wrong": m != 1, "det_ms": d, "chat_err_pct": 5.0}
+          for s, r, m, d in [(3, 0.1, 1, 40.0), (0, 0.3, 1, 60.0), (1, 0.2, 2, 10.0)]]
+    cell = rr._over_seeds("the whole robot: RMS", ms)
+    assert "seeds 0-3" in cell and "RMS 0.300 / 0.200 mm" in cell
+    assert "the faulty motor first in 2 of 3, +60 / +50 ms" in cell and "3 of 3 completed" in cell
 
 
 def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:

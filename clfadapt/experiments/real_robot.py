@@ -58,6 +58,28 @@ class Row(NamedTuple):
     label: str
     target: str
     runs: list[dict[str, Any]]  # Scenario keyword arguments (+ "peer")
+    seeded: bool = False  # runs[0] is the row's own run, the rest the same over other seeds
+
+
+SEEDS = range(10)
+"""The seeds every row with a random input is measured over (issue 24: "seeds, not a seed")."""
+
+
+def random_input(kw: dict[str, Any]) -> bool:
+    """Whether a run's outcome depends on its seed: measurement noise or a drawn model error.
+    Exact sensing, encoders (a deterministic quantization), payloads, faults and references
+    are not random: every seed gives the same run (``tests/test_real_robot.py`` checks one)."""
+    return kw.get("noise") is not None or float(kw.get("model_error", 0.0)) > 0.0
+
+
+def seeded(r: Row, seeds: Any = SEEDS) -> Row:
+    """A one-run row with a random input, measured over ``seeds`` too (its own seed first,
+    kept: the row's figures stay the ones of its own run); any other row as it is."""
+    if len(r.runs) != 1 or not random_input(r.runs[0]):
+        return r
+    kw = r.runs[0]
+    own = kw.get("seed", 0)
+    return Row(r.label, r.target, [kw] + [{**kw, "seed": s} for s in seeds if s != own], True)
 
 
 def rows(quick: bool = False) -> list[Row]:
@@ -77,7 +99,7 @@ def rows(quick: bool = False) -> list[Row]:
 
     seeds = range(2 if quick else 20)
     noise_seeds = range(2 if quick else 10)
-    return [
+    return [seeded(r, range(2) if quick else SEEDS) for r in [
         Row("tracking, motor 1 off at 5 s, detect: RMS |X1| 6-20 s", "<= 0.3 mm",
             [d(BASE_TRACK)]),
         Row("the whole robot: RMS |X1| 6-20 s; detection", "<= 0.3 mm; motor 1 within 50 ms",
@@ -159,7 +181,7 @@ def rows(quick: bool = False) -> list[Row]:
                 "seed": s}, 30.0) for s in seeds]
             + [d({"encoder": 65536, "estimator": "kalman", "fault_mode": "detect", "seed": s,
                   "x0": _x0(s)}, 30.0) for s in seeds]),
-    ]
+    ]]
 
 
 _ENC: dict[str, Any] = {"encoder": 65536, "estimator": "kalman"}
@@ -196,7 +218,10 @@ def measure(kw: dict[str, Any]) -> dict[str, float]:
     sel = (res.t >= win[0]) & (res.t <= win[1])
     ch = res.c_hat.reshape(-1, 4)
     spans = res.meta.get("infeasible") or []
+    faults = list(kw.get("faults") or ())
     return {"status": res.status, "rms_mm": 1e3 * f.rms_x1, "max_mm": 1e3 * f.max_x1,
+            "seed": sc.seed, "detect": sc.fault_mode == "detect",
+            "faulty": int(faults[0].split(":")[0][5:]) if faults else None,
             "chat_err_pct": 100.0 * float(np.linalg.norm(ch[-1] - res.c_true.reshape(-1))
                                           / np.linalg.norm(res.c_true)),
             "chat_peak": float(np.max(np.linalg.norm(ch, axis=1))),
@@ -261,18 +286,45 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     return det
 
 
+def _over_seeds(label: str, ms: list[dict[str, Any]]) -> str:
+    """A seeded row's figures over its seeds: worst / median of the RMS (the max for the
+    governed rows, |Chat - C| for the Chat rows), the detection, and how many completed."""
+    lo, hi = min(x["seed"] for x in ms), max(x["seed"] for x in ms)
+    key, what, fmt = (("max_mm", "max", ".2f") if label.startswith("  the same, the path slowed")
+                      else ("rms_mm", "RMS", ".3f"))
+    vals = sorted(x[key] for x in ms)
+    parts = [f"{what} {vals[-1]:{fmt}} / {float(np.median(vals)):{fmt}} mm"]
+    if label.startswith(("Chat on", "  Chat")):
+        ch = sorted(x["chat_err_pct"] for x in ms)
+        parts.append(f"|Chat - C| {ch[-1]:.1f} / {float(np.median(ch)):.1f}%")
+    if ms[0].get("faulty") is not None and ms[0].get("detect"):
+        right = [x for x in ms if x["det_motor"] == x["faulty"] and not x.get("wrong")]
+        dets = sorted(x["det_ms"] for x in right)
+        parts.append(f"the faulty motor first in {len(right)} of {len(ms)}" + (
+            f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+    done = sum(x["status"] == "completed" for x in ms)
+    return (f" [seeds {lo}-{hi}, worst / median: {'; '.join(parts)}; {done} of {len(ms)} "
+            "completed]")
+
+
 def table(quick: bool = False, workers: int = 2) -> str:
     """The markdown table: row, target, measured."""
     rs = rows(quick)
     jobs = [kw for r in rs for kw in r.runs]
+    keys = [repr(sorted(kw.items())) for kw in jobs]  # a run two rows share is made once
+    unique = {k: kw for k, kw in zip(keys, jobs, strict=True)}
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        got = list(pool.map(measure, jobs))
+        done = dict(zip(unique, pool.map(measure, unique.values()), strict=True))
+    got = [done[k] for k in keys]
     lines = ["| scenario | target | measured |", "|---|---|---|"]
     i = 0
     for r in rs:
         ms = got[i:i + len(r.runs)]
         i += len(r.runs)
-        lines.append(f"| {r.label} | {r.target} | {_cell(r.label, ms)} |")
+        cell = _cell(r.label, ms[:1] if r.seeded else ms)
+        if r.seeded:
+            cell += _over_seeds(r.label, ms)
+        lines.append(f"| {r.label} | {r.target} | {cell} |")
     return "\n".join(lines)
 
 
