@@ -131,8 +131,11 @@ def test_realism_draws_a_fault_among_the_arms_actuators() -> None:
 @pytest.mark.parametrize(("args", "match"), [
     (["--model", ARM7], "--model PATH and --ee NAME go together"),
     (["--model", ARM7, "--ee", "ee", "--plant", "ode"], "leave out --plant"),
-    (["--model", ARM7, "--ee", "ee", "--batch"], "--model runs case by case"),
-    (["--model", ARM7, "--ee", "ee", "--reference", "circle:0.03,0.5"], "regulates"),
+    (["--model", ARM7, "--ee", "ee", "--axes", "xz", "--reference", "circle:0.03,0.5"],
+     "horizontal (x, y) plane"),
+    (["--model", ARM7, "--ee", "ee", "--axes", "xy", "--reference", "circle3:0.03,0.5,30"],
+     "needs --axes xyz"),
+    (["--model", ARM7, "--ee", "ee", "--reference", "circle:-1,0.5"], "circle"),
     (["--model", ARM7, "--ee", "nosuch"], "nosuch"),
     (["--model", str(ROOT / "README.md"), "--ee", "ee"], "README.md"),
 ])
@@ -155,3 +158,70 @@ def test_the_replay_records_the_case(tmp_path: Path) -> None:
     v = subprocess.run([str(cli), "rrd", "verify", str(out)], capture_output=True, text=True,
                        timeout=120)
     assert v.returncode == 0, v.stderr
+
+
+def test_a_tracking_case_follows_the_path_moved_by_its_offset() -> None:
+    """--reference on an arm: the case's settings track start + offset + p(t) (p the spec's
+    path, here a tilted 3-D circle), so X1(0) = -offset as in regulation; its record is
+    simulate_arm on that, with the planar sweep's tracking figures over the second half."""
+    cfg = S.make_config("model", model=ARM7, ee="ee", axes="xyz", duration=1.0,
+                        reference="circle3:0.03,0.5,30")
+    seed = S.case_seed(SEED, 1)
+    rec, res = SA.simulate_arm_case(1, seed, cfg)
+    robot = SA.load_robot(ARM7, "ee", "xyz")
+    p = SA.draw_arm_params(seed, cfg, robot.m)
+    off = np.array(p["offset"])
+    s = SA.settings(p, cfg, None, seed, robot.k)
+    from clfadapt.sim.references_3d import Circle3
+
+    path = Circle3(0.03, 0.5, 30.0)
+    for t in (0.0, 0.37, 1.0):
+        x, v, a = s.reference.full_nd(t)
+        x0, v0, a0 = path.full_nd(t)
+        np.testing.assert_allclose(x, x0 + off, rtol=0, atol=1e-15)
+        assert np.array_equal(v, v0) and np.array_equal(a, a0)
+    assert res is not None and rec["status"] == res.status == "completed"
+    np.testing.assert_allclose(res.x[0, :3], -off, atol=1e-12)
+    direct = simulate_arm(robot, s)
+    assert np.array_equal(direct.x, res.x)
+    e = np.linalg.norm(res.x[res.t >= 0.5 * res.t[-1], :3], axis=1)
+    assert rec["rms_x1_mm"] == pytest.approx(1e3 * float(np.sqrt(np.mean(e * e))), rel=1e-12)
+    assert rec["max_x1_mm"] == pytest.approx(1e3 * float(e.max()), rel=1e-12)
+
+
+def test_a_tracking_sweep_reports_its_rms(tmp_path: Path) -> None:
+    out = tmp_path / "r.json"
+    p = _sweep("--model", ARM7, "--ee", "ee", "--reference", "circle:0.03,0.5", "--n", "2",
+               "--duration", "1", "--no-progress", "--json", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "RMS |X1| over the 2nd half [mm of a model in metres" in p.stdout
+    import json
+
+    rep = json.loads(out.read_text())
+    assert rep["config"]["reference"] == "circle:0.03,0.5"
+    assert all(r["rms_x1_mm"] is not None and r["rms_x1_mm"] > 0 for r in rep["cases"])
+
+
+def test_batch_runs_the_cases_on_the_compiled_arm_step(tmp_path: Path) -> None:
+    """--batch on an arm: every case on the compiled arm step, the records those of the
+    Python loop to rounding (0.4 s: before arm7's first stick-slip at 0.65 s, where MuJoCo's
+    dry-friction solve amplifies rounding; docs/compiled.md)."""
+    from clfadapt.sim import arm_compiled
+
+    out = tmp_path / "b.json"
+    p = _sweep("--model", ARM7, "--ee", "ee", "--batch", "--n", "3", "--duration", "0.4",
+               "--no-progress", "--json", str(out), "--seed", str(SEED))
+    assert p.returncode == 0, p.stderr
+    import json
+
+    got = json.loads(out.read_text())["cases"]
+    cfg = S.make_config("model", model=ARM7, ee="ee", axes="xyz", duration=0.4)
+    ref = S.run_sweep(cfg, 3, SEED, workers=1, progress=False)["cases"]
+    for a, b in zip(got, ref, strict=True):  # the kernel's sums round differently (1e-15)
+        assert (a["seed"], a["status"], a["settle_x1_2pct_s"]) == (
+            b["seed"], b["status"], b["settle_x1_2pct_s"])
+        for k in ("final_norm", "iae", "effort", "peak_tau", "max_w_rise"):
+            assert a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-15), k
+    rec, res = SA.simulate_arm_case(0, got[0]["seed"], cfg, compiled="wait")
+    if arm_compiled.ready(False) is None:  # the kernel is built: it ran the case
+        assert res.meta["loop"].startswith("compiled"), res.meta["loop"]

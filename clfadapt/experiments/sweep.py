@@ -337,7 +337,7 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
     if cfg.model is not None:  # your own robot
         from clfadapt.experiments.sweep_arm import simulate_arm_case
 
-        return simulate_arm_case(index, seed, cfg)
+        return simulate_arm_case(index, seed, cfg, compiled=compiled)
     params = draw_params(seed, cfg)
     rec: dict[str, Any] = {"index": index, "seed": seed, "params": params}
     sc = scenario(params, cfg)
@@ -733,7 +733,8 @@ def format_summary(rep: dict[str, Any]) -> str:
                      f"({_pct(sx['share'])})")
     rp = rep.get("rms_x1_mm_percentiles")
     if rp:
-        unit = "mm" if cfg.get("plant") == "manipulator" else "the plant's length unit"
+        unit = {"manipulator": "mm", "model": "mm of a model in metres: 1e-3 of its length "
+                "unit"}.get(cfg.get("plant"), "the plant's length unit")
         lines.append(f"RMS |X1| over the 2nd half [{unit}], percentiles 5/25/50/75/95: "
                      + " / ".join(f"{rp[str(p)]:.4g}" for p in PERCENTILES))
     for knob, g in (rep.get("realism") or {}).items():

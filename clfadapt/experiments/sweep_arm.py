@@ -6,7 +6,13 @@ draws): C  # (m, m) [N s/m] with entries uniform in [-c, c]; a target at distanc
 r = R sqrt(u), u ~ U[0.01, 1], from the start, in a direction uniform on the circle (m = 2,
 in the plane of ``--axes``) or the sphere (m = 3); the arm starts at rest at its start pose
 (``home``), so x0 = (start - target, 0) is the error at t = 0. There is no delta on an arm
-(the hidden force is C xdot alone). With ``--realism`` each case also draws, from its seed,
+(the hidden force is C xdot alone). With ``--reference SPEC`` every case tracks the same path
+(:mod:`clfadapt.sim.references_3d`; a 2-D spec in the horizontal plane through the start),
+moved by the case's offset: x_d(t) = start + offset + p(t), so the arm starts on the path's
+start less the offset, at rest (x0 is the same error at t = 0 as in regulation), and the
+record has the tracking figures of the
+planar sweep (``rms_x1_mm``, ``max_x1_mm``: |X1| over the second half, in mm of a model in
+metres). With ``--realism`` each case also draws, from its seed,
 a motor fault among the arm's actuators (p 1/2), joint noise (1/2), a payload at the end
 effector (1/3) and a model error (1/3), as on the manipulator; ``--remedies`` adds the
 Kalman filter for the noise, detection for the fault and the projection guard.
@@ -20,11 +26,12 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ARM_RADIUS", "REALISM_NOISE_ARM", "draw_arm_params", "draw_arm_realism",
+__all__ = ["ARM_RADIUS", "REALISM_NOISE_ARM", "Shifted", "draw_arm_params", "draw_arm_realism",
            "load_robot", "settings", "simulate_arm_case"]
 
 ARM_RADIUS = 0.05  # [m] the default largest distance of the target from the start
@@ -38,6 +45,27 @@ def load_robot(model: str, ee: str, axes: str) -> Any:
     from clfadapt.robots.mjcf import from_mjcf
 
     return from_mjcf(model, ee=ee, axes=axes)
+
+
+@dataclass(frozen=True)
+class Shifted:
+    """A reference path moved by ``offset`` (m,) [model length unit]: ``full_nd(t)`` is the
+    path's (x_d + offset, xdot_d, xddot_d), relative to the start."""
+
+    ref: Any  # a 2-D Trajectory or an m-D reference with full_nd
+    offset: tuple[float, ...]
+
+    @property
+    def spec(self) -> str:
+        return f"{self.ref.spec} + offset ({', '.join(f'{v:.4g}' for v in self.offset)})"
+
+    def full_nd(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        from clfadapt.sim.arm_loop import _reference_nd
+
+        full = _reference_nd(self.ref, len(self.offset))
+        assert full is not None
+        x, v, a = full(t)
+        return x + np.asarray(self.offset), v, a
 
 
 def draw_arm_params(seed: int, cfg: Any, m: int) -> dict[str, Any]:
@@ -70,6 +98,12 @@ def settings(params: dict[str, Any], cfg: Any, knobs: dict[str, Any] | None,
 
     s = ArmSettings(duration=cfg.duration, c_true=np.array(params["C"]),
                     target_offset=np.array(params["offset"]), seed=seed)
+    if getattr(cfg, "reference", "point") != "point":
+        from clfadapt.sim.references_3d import parse_reference_nd
+
+        m = len(params["offset"])
+        s.reference = Shifted(parse_reference_nd(cfg.reference, m),
+                              tuple(float(v) for v in params["offset"]))
     if cfg.gamma is not None:
         s.gamma_rate = float(cfg.gamma)
     if knobs is None:
@@ -89,9 +123,11 @@ def settings(params: dict[str, Any], cfg: Any, knobs: dict[str, Any] | None,
     return s
 
 
-def simulate_arm_case(index: int, seed: int, cfg: Any) -> tuple[dict[str, Any], Any]:
+def simulate_arm_case(index: int, seed: int, cfg: Any, compiled: bool | str = False,
+                      ) -> tuple[dict[str, Any], Any]:
     """One case on the arm of ``cfg.model``; (its record, the result or None if it raised),
-    as :func:`clfadapt.experiments.sweep.simulate_case`."""
+    as :func:`clfadapt.experiments.sweep.simulate_case`; ``compiled``: simulate_arm's (the
+    compiled arm step where it takes the case: ``--batch``)."""
     from clfadapt.experiments import sweep
     from clfadapt.sim.arm_loop import simulate_arm
 
@@ -103,7 +139,8 @@ def simulate_arm_case(index: int, seed: int, cfg: Any) -> tuple[dict[str, Any], 
     if cfg.realism:
         knobs = rec["realism"] = draw_arm_realism(seed, cfg, robot.k)
     try:
-        res = simulate_arm(robot, settings(params, cfg, knobs, seed, robot.k))
+        res = simulate_arm(robot, settings(params, cfg, knobs, seed, robot.k),
+                           compiled=compiled)
     except Exception as exc:  # one bad case must not end the sweep
         rec.update(status="error", message=sweep.error_message(exc), settled=False,
                    **{k: None for k in sweep.METRIC_KEYS[1:]})
@@ -117,4 +154,9 @@ def simulate_arm_case(index: int, seed: int, cfg: Any) -> tuple[dict[str, Any], 
     t_settle = 0.0 if out.size == 0 else (
         float(res.t[out[-1] + 1]) if out[-1] + 1 < res.t.size else math.nan)
     rec["settle_x1_2pct_s"] = sweep._num(t_settle) if res.completed else None
+    if getattr(cfg, "reference", "point") != "point":  # the tracking figures, second half
+        half = res.t >= 0.5 * float(res.t[-1]) if res.t.size else res.t > 0
+        e = x1[half]
+        rec["rms_x1_mm"] = sweep._num(1e3 * float(np.sqrt(np.mean(e * e)))) if e.size else None
+        rec["max_x1_mm"] = sweep._num(1e3 * float(np.max(e))) if e.size else None
     return rec, res

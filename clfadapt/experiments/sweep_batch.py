@@ -2,7 +2,10 @@
 as :func:`clfadapt.experiments.sweep.simulate_case`, many cases per numpy operation. On the
 manipulator, ``--batch`` runs the cases one by one on the compiled step
 (:mod:`clfadapt.sim.compiled`) on the same process pool: faster there than MuJoCo's own
-batch (``docs/compiled.md``), and the same records as the Python loop, case by case.
+batch (``docs/compiled.md``), and the same records as the Python loop, case by case. On your
+own robot (``--model``) likewise, on the compiled arm step (:mod:`clfadapt.sim.arm_compiled`;
+the records are the Python arm loop's where that step is bit for bit with it, and agree to
+the rounding MuJoCo's dry friction amplifies otherwise: ``docs/compiled.md``).
 
 A case here is the Scenario that :func:`clfadapt.experiments.sweep.scenario` builds (law
 ``prop1``, robust term ``worst-case``, no torque bound, the plant's Gamma), handed to the batch
@@ -28,24 +31,28 @@ __all__ = ["DEFAULT_BATCH", "batch_case", "check_plant", "record_of", "run_batch
 DEFAULT_BATCH = 4096  # cases per batch: numpy's per-call cost is amortised, arrays stay in cache
 
 
-BATCH_PLANTS = ("ode", "manipulator")
+BATCH_PLANTS = ("ode", "manipulator", "model")
 
 
 def check_plant(cfg: sweep.Config) -> None:
     """ConfigurationError unless the batched loop can run this sweep (``BATCH_PLANTS``)."""
     if cfg.plant not in BATCH_PLANTS:
         raise ConfigurationError(
-            f"--batch runs the ode plant (the batched loop) or the manipulator (the compiled "
-            f"step), not {cfg.plant!r}")
+            f"--batch runs the ode plant (the batched loop), the manipulator or a --model arm "
+            f"(the compiled step), not {cfg.plant!r}")
 
 
 def prepare(cfg: sweep.Config) -> None:
-    """Before the workers start: build the compiled step once, for the manipulator (the
-    workers then load it)."""
+    """Before the workers start: build the compiled step once, for the manipulator or an arm
+    (the workers then load it)."""
     if cfg.plant == "manipulator":
         from clfadapt.sim import compiled
 
         compiled.ready(wait=True)
+    elif cfg.plant == "model":
+        from clfadapt.sim import arm_compiled
+
+        arm_compiled.ready(wait=True)
 
 
 def batch_case(params: dict[str, Any], cfg: sweep.Config, gamma: float) -> BatchCase:
@@ -76,7 +83,7 @@ def run_batch_chunk(cfg: sweep.Config, items: Sequence[tuple[int, int]]) -> list
     """Worker entry (like :func:`sweep.run_chunk`): the records of the (index, seed) cases in
     ``items``, in order, run as one batch."""
     check_plant(cfg)
-    if cfg.plant == "manipulator":  # compiled single runs
+    if cfg.plant in ("manipulator", "model"):  # compiled single runs
         return [sweep.simulate_case(i, s, cfg, compiled="wait")[0] for i, s in items]
     gamma = sweep.adaptation_gain(cfg)
     params = [sweep.draw_params(seed, cfg) for _, seed in items]

@@ -156,7 +156,7 @@ def build_parser() -> Parser:
     g = p.add_argument_group("at scale")
     g.add_argument("--batch", action="store_true",
                    help="run the cases on the batched ODE loop (--plant ode) or on the "
-                   "compiled step (--plant manipulator)")
+                   "compiled step (--plant manipulator, --model)")
     g.add_argument("--scheduler", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run on Dask: 'local' (a LocalCluster of --workers processes), "
                    "tcp://HOST:PORT, or nothing for $DASK_SCHEDULER_ADDRESS")
@@ -221,16 +221,10 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if args.model is not None:
         if "--plant" in (sys.argv[1:] if argv is None else list(argv)):
             raise ArgError("--model is the plant: leave out --plant")
-        if args.batch:
-            raise ArgError("--batch runs the ode plant (batched loop) or the manipulator "
-                           "(compiled step); --model runs case by case, on the pool or Dask")
-        if args.reference != "point":
-            raise ArgError("--reference on --model: sims/paper.py --model tracks; the arm "
-                           "sweep regulates to drawn targets")
         args.plant = "model"
-    if args.batch and args.plant not in ("ode", "manipulator"):
-        raise ArgError(f"--batch runs the ode plant (batched loop) or the manipulator "
-                       f"(compiled step), not {args.plant!r}")
+    if args.batch and args.plant not in ("ode", "manipulator", "model"):
+        raise ArgError(f"--batch runs the ode plant (batched loop), the manipulator or a "
+                       f"--model arm (compiled step), not {args.plant!r}")
     if args.realism and args.plant not in ("manipulator", "model"):
         raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
                        f"manipulator only, not {args.plant!r}")
@@ -244,9 +238,16 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
         extra["remedies"] = True
     if args.reference != "point":
         from clfadapt.sim.references import parse_reference
+        from clfadapt.sim.references_3d import parse_reference_nd
 
         try:
-            parse_reference(args.reference)
+            if args.model is not None:  # 2-D specs in the plane through the start, or 3-D
+                ref = parse_reference_nd(args.reference, len(args.axes))
+                if not hasattr(ref, "full_nd") and args.axes not in ("xy", "xyz"):
+                    raise ArgError("--reference lies in the horizontal (x, y) plane: use "
+                                   "--axes xy or xyz")
+            else:
+                parse_reference(args.reference)
         except ClfadaptError as exc:
             raise ArgError(str(exc)) from None
         if args.batch and args.plant == "ode":

@@ -490,6 +490,18 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      'band = 0.02 * float(np.linalg.norm(params["offset"]))',
      'band = 0.05 * float(np.linalg.norm(params["offset"]))', _SWARM,
      "the position's settling band at 5%, not 2%"),
+    ("swarm-path-unshifted", _C + "experiments/sweep_arm.py",
+     "        return x + np.asarray(self.offset), v, a\n", "        return x, v, a\n", _SWARM,
+     "a tracking case's path not moved by its offset (it starts on the path)"),
+    ("swarm-rms-whole-run", _C + "experiments/sweep_arm.py",
+     "        half = res.t >= 0.5 * float(res.t[-1]) if res.t.size else res.t > 0\n",
+     "        half = res.t >= 0.0\n", _SWARM, "the tracking RMS over the whole run"),
+    ("swarm-batch-python", _C + "experiments/sweep_arm.py",
+     "        res = simulate_arm(robot, settings(params, cfg, knobs, seed, robot.k),\n"
+     "                           compiled=compiled)",
+     "        res = simulate_arm(robot, settings(params, cfg, knobs, seed, robot.k),\n"
+     "                           compiled=False)", _SWARM,
+     "--batch runs the arm's cases on the Python loop"),
     ("swarm-remedy-no-detect", _C + "experiments/sweep_arm.py",
      's.fault_mode = "detect" if cfg.remedies else "none"', 's.fault_mode = "none"', _SWARM,
      "--remedies leaves a drawn fault undetected"),
