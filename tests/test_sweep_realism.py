@@ -80,8 +80,7 @@ def test_realism_is_manipulator_only() -> None:
 
 
 @pytest.mark.parametrize("args", [["--plant", "ode", "--realism"],
-                                  ["--plant", "mujoco", "--realism"],
-                                  ["--plant", "manipulator", "--realism", "--parquet", "x.pq"]])
+                                  ["--plant", "mujoco", "--realism"]])
 def test_cli_refuses_with_one_line(args: list[str], tmp_path: Path) -> None:
     p = subprocess.run([sys.executable, str(SWEEP), "--n", "2", *args], capture_output=True,
                        text=True, timeout=120, cwd=tmp_path)
@@ -131,3 +130,41 @@ def test_sweep_reference_and_remedies_records() -> None:
     assert isinstance(sc, scenarios.Scenario)
     with pytest.raises(Exception, match="give --realism"):
         sweep.make_config("manipulator", remedies=True)
+
+
+def test_the_table_holds_the_drawn_knobs_and_gives_them_back(four: tuple[dict, dict]) -> None:
+    """--realism --parquet: one column per knob (NaN: off), read back into the same records,
+    key for key (the fault's time to the last bit: its repr is the record's)."""
+    from clfadapt.experiments import sweep_table as ST
+
+    rep = four[0]
+    cfg = sweep.Config(**rep["config"])
+    meta = ST.settings(cfg, 4, 3, "single")
+    table = ST.to_table(rep["cases"], meta)
+    assert set(ST.REALISM) <= set(table.column_names)
+    cols = table.to_pydict()
+    for i, c in enumerate(rep["cases"]):
+        k = c["realism"]
+        assert (cols["fault_motor"][i] == int(k["fault"][5])) if k["fault"] else (
+            cols["fault_motor"][i] != cols["fault_motor"][i])
+        assert (cols["model_error_pct"][i] == k["model_error"]) if k["model_error"] else (
+            cols["model_error_pct"][i] != cols["model_error_pct"][i])
+    back = ST.from_table(table)
+    for a, b in zip(back, rep["cases"], strict=True):
+        assert a["realism"] == b["realism"]
+        assert {k: a[k] for k in a} == {k: b[k] for k in a}
+
+
+def test_a_realism_sweep_resumes_from_its_table(tmp_path: Path) -> None:
+    pq = tmp_path / "r.pq"
+    base = [sys.executable, str(SWEEP), "--plant", "manipulator", "--realism", "--n", "3",
+            "--duration", "0.5", "--no-progress", "--parquet", str(pq)]
+    p = subprocess.run([*base, "--json", str(tmp_path / "a.json")], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    q = subprocess.run([*base, "--resume", "--json", str(tmp_path / "b.json")],
+                       capture_output=True, text=True, timeout=300)
+    assert q.returncode == 0, q.stderr
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
+    assert [c["realism"] for c in a["cases"]] == [c["realism"] for c in b["cases"]]
+    assert a["realism"] == b["realism"]

@@ -228,9 +228,6 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
     if args.realism and args.plant not in ("manipulator", "model"):
         raise ArgError(f"--realism draws motor faults, noise, payloads and model errors on the "
                        f"manipulator only, not {args.plant!r}")
-    if args.realism and args.parquet is not None:
-        raise ArgError("--realism does not go with --parquet yet (the table has no realism "
-                       "columns)")
     if args.remedies and not args.realism:
         raise ArgError("--remedies answers the drawn imperfections: give --realism")
     extra: dict[str, Any] = {"realism": True} if args.realism else {}

@@ -11,7 +11,10 @@ Columns (NaN where a value does not apply or does not exist):
 - how it ended: ``status``, ``message``, ``settled`` (bool);
 - its figures: ``settle_2pct_s`` (NaN if it never settled within 2%), ``t_end_s``,
   ``final_norm`` (|x| at the end), ``final_ratio``, ``iae``, ``effort``, ``peak_tau``,
-  ``max_w_rise`` (the largest one-step rise of W), ``saturated_fraction``.
+  ``max_w_rise`` (the largest one-step rise of W), ``saturated_fraction``;
+- with ``--realism``, the knobs the case drew (NaN: that knob off): ``fault_motor`` (1-based)
+  and ``fault_t_s`` (``motorK:off@T``), ``noise_p`` and ``noise_v``, ``payload_kg`` and
+  ``payload_t_s``, ``model_error_pct``; the records read back hold the same ``realism`` dict.
 
 The schema's metadata key ``clfadapt.sweep`` holds the settings (JSON): the sweep's Config,
 master seed, n and loop (``single`` or ``batch``). A table is only resumed with the same
@@ -34,12 +37,14 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
-__all__ = ["META_KEY", "METRICS", "PARAMS", "check_path", "from_table", "optional_columns",
+__all__ = ["META_KEY", "METRICS", "PARAMS", "REALISM", "check_path", "from_table", "optional_columns",
            "params_columns",
            "read_table", "resume_records", "settings", "to_table", "write_table"]
 
 META_KEY = b"clfadapt.sweep"
 OPTIONAL = ("settle_x1_2pct_s", "rms_x1_mm", "max_x1_mm")  # realism / --reference sweeps
+REALISM = ("fault_motor", "fault_t_s", "noise_p", "noise_v", "payload_kg", "payload_t_s",
+           "model_error_pct")  # a --realism sweep's knobs
 FORMAT = 1
 PARAMS = ("C11", "C12", "C21", "C22", "delta_kind", "d1", "d2", "amplitude1", "amplitude2",
           "omega1", "omega2", "phase1", "phase2", "x0_x", "x0_y", "x0_vx", "x0_vy",
@@ -127,7 +132,37 @@ def _row(rec: dict[str, Any]) -> dict[str, Any]:
     for k in OPTIONAL:
         if k in rec:
             row[k] = _NAN if rec[k] is None else float(rec[k])
+    if "realism" in rec:
+        row.update(_knob_columns(rec["realism"]))
     return row
+
+
+def _knob_columns(knobs: dict[str, Any]) -> dict[str, float]:
+    """The :data:`REALISM` columns of a case's drawn knobs (NaN for a knob that is off)."""
+    out = dict.fromkeys(REALISM, _NAN)
+    fault = knobs.get("fault")
+    if fault is not None:  # motorK:off@T
+        name, _, t = fault.partition(":off@")
+        out["fault_motor"], out["fault_t_s"] = float(int(name[5:])), float(t)
+    for key, cols in (("noise", ("noise_p", "noise_v")),
+                      ("payload", ("payload_kg", "payload_t_s"))):
+        if knobs.get(key) is not None:
+            out[cols[0]], out[cols[1]] = (float(v) for v in knobs[key])
+    if knobs.get("model_error") is not None:
+        out["model_error_pct"] = float(knobs["model_error"])
+    return out
+
+
+def _knobs(c: dict[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`_knob_columns`: the knobs dict the sweep drew."""
+    def on(k: str) -> bool:
+        return not math.isnan(c[k])
+
+    return {"fault": (f"motor{int(c['fault_motor'])}:off@{float(c['fault_t_s'])!r}"
+                      if on("fault_motor") else None),
+            "noise": [c["noise_p"], c["noise_v"]] if on("noise_p") else None,
+            "payload": [c["payload_kg"], c["payload_t_s"]] if on("payload_kg") else None,
+            "model_error": c["model_error_pct"] if on("model_error_pct") else None}
 
 
 def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
@@ -148,6 +183,11 @@ def to_table(records: Iterable[dict[str, Any]], meta: dict[str, Any]) -> Any:
                pa.field("settled", pa.bool_())]
     fields += [pa.field(k, pa.float64()) for k in METRICS]
     fields += [pa.field(k, pa.float64()) for k in optional]
+    if cfg.get("realism"):
+        for row in rows:  # a case always has its knobs (drawn before it runs)
+            for k in REALISM:
+                row.setdefault(k, _NAN)
+        fields += [pa.field(k, pa.float64()) for k in REALISM]
     schema = pa.schema(fields, metadata={META_KEY: json.dumps(meta, sort_keys=True)})
     cols = {f.name: [r[f.name] for r in rows] for f in fields}
     return pa.Table.from_pydict(cols, schema=schema)
@@ -180,6 +220,8 @@ def from_table(table: Any) -> list[dict[str, Any]]:
                "status": c["status"], "message": c["message"], "settled": bool(c["settled"])}
         rec.update({k: _num(c[k]) for k in METRICS})
         rec.update({k: _num(c[k]) for k in OPTIONAL if k in c})
+        if "fault_motor" in c:
+            rec["realism"] = _knobs(c)
         out.append(rec)
     return out
 
