@@ -48,7 +48,8 @@ def test_rows_are_the_issues_scenarios() -> None:
                     {**whole, "composite": "auto"},
                     {k: v for k, v in {**whole, "composite": "auto"}.items() if k != "payload"},
                     {**whole, "reference": "lissajous:0.02,0.02,0.5,1", "composite": "auto"}]
-    infeasible = [r.runs[:1] for r in full if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
+    infeasible = [r.runs[:1] for r in full
+                  if r.label.startswith(("C2, motor 2", "  the same, adapt"))]
     assert infeasible == [[{**whole, "case": "C2", "faults": ("motor2:off@5",)}],
                           [{**whole, "case": "C2", "faults": ("motor2:off@5",),
                             "anti_windup": False}]]
@@ -89,7 +90,7 @@ def test_a_row_without_a_random_input_is_the_same_run_on_every_seed() -> None:
           "fault_mode": "detect", "payload": (0.5, 0.1), "duration": 0.5}
     assert not rr.random_input(kw)
     a, b = rr.measure({**kw, "seed": 0}), rr.measure({**kw, "seed": 7})
-    same = [k for k in a if k != "seed" and (a[k] == b[k] or a[k] != a[k] and b[k] != b[k])]
+    same = [k for k in a if k != "seed" and (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]))]
     assert sorted(same) == sorted(k for k in a if k != "seed")  # NaN == NaN here
     assert rr.random_input({**kw, "model_error": 20.0}) and rr.random_input(
         {"noise": (1e-5, 1e-3)})

@@ -222,6 +222,6 @@ def test_batch_runs_the_cases_on_the_compiled_arm_step(tmp_path: Path) -> None:
             b["seed"], b["status"], b["settle_x1_2pct_s"])
         for k in ("final_norm", "iae", "effort", "peak_tau", "max_w_rise"):
             assert a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-15), k
-    rec, res = SA.simulate_arm_case(0, got[0]["seed"], cfg, compiled="wait")
+    _, res = SA.simulate_arm_case(0, got[0]["seed"], cfg, compiled="wait")
     if arm_compiled.ready(False) is None:  # the kernel is built: it ran the case
         assert res.meta["loop"].startswith("compiled"), res.meta["loop"]

@@ -37,7 +37,8 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import sweep
 
-__all__ = ["META_KEY", "METRICS", "PARAMS", "REALISM", "check_path", "from_table", "optional_columns",
+__all__ = ["META_KEY", "METRICS", "PARAMS", "REALISM", "check_path", "from_table",
+           "optional_columns",
            "params_columns",
            "read_table", "resume_records", "settings", "to_table", "write_table"]
 

@@ -589,7 +589,7 @@ class ResidualDetector:
         ratio2, cand2 = 0.0, -1  # the frozen set's test (module docstring)
         if nz is None:
             # the static test: r against the healthy set
-            sg = gens if pg is None else gens + [pg]
+            sg = gens if pg is None else [*gens, pg]
             ratio, cand0 = _strips(rx, ry, rho, J, sg)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
             rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
@@ -628,7 +628,7 @@ class ResidualDetector:
             wy = (sp * (n2 * abs(py) + fy_ + self.floor) + (cmax[1] * _SQRT2 + n2) * ke
                   + ks * math.sqrt(m01 * m01 + m11 * m11))
             gens = [(gx, gy, sp * m) for gx, gy, m in gens]
-            sg = gens if pg is None else gens + [(pg[0], pg[1], sp * pg[2])]
+            sg = gens if pg is None else [*gens, (pg[0], pg[1], sp * pg[2])]
             cx = fl[2] - cen[0][0] * ufx - cen[0][1] * ufy
             cy = fl[3] - cen[1][0] * ufx - cen[1][1] * ufy
             ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, sg,
@@ -658,7 +658,7 @@ class ResidualDetector:
             vmar = (self.c_bound + (n1 if n1 >= n2 else n2)) * _SQRT2 * nz.k * nz.v_std
             rho = sp * rho + vmar + pmar
             gens = [(gx, gy, sp * m) for gx, gy, m in gens]
-            sg = gens if pg is None else gens + [(pg[0], pg[1], sp * pg[2])]
+            sg = gens if pg is None else [*gens, (pg[0], pg[1], sp * pg[2])]
             mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
                      / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
             ks = nz.k * nz.d_std
@@ -679,7 +679,7 @@ class ResidualDetector:
         if len(hist) == self.lag:
             brx, bry, bpx, bpy, bchat, bgens, bnd = hist[0]
             if pgc is not None:  # the payload's force changes along a_n - a_{n-lag}
-                bgens = bgens + [pgc]
+                bgens = [*bgens, pgc]
             b11, b12, b21, b22 = bchat
             e11, e12, e21, e22 = c11 - b11, c12 - b12, c21 - b21, c22 - b22
             dvx, dvy = px - bpx, py - bpy
@@ -742,7 +742,8 @@ class ResidualDetector:
                 return cand
         return self._iso_decide(t, ratio2, cand2, excluded)
 
-    def _payload(self, acc: tuple[float, float], filtered: bool = False) -> tuple[tuple[float, float, float], tuple[float, float, float],
+    def _payload(self, acc: tuple[float, float], filtered: bool = False,
+                 ) -> tuple[tuple[float, float, float], tuple[float, float, float],
                             float, float]:
         """The payload's part of the healthy set at this sample (module docstring, "A
         payload"): the generators (a_x, a_y, pbar / 2) of the static test and
