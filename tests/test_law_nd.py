@@ -133,3 +133,39 @@ def test_time_scaled_P_is_the_papers_P_of_omega_X1() -> None:
             assert X @ paper_P(m, w) @ X == pytest.approx(Y @ P0 @ Y, rel=1e-12)
     with pytest.raises(ConfigurationError, match="omega must be positive"):
         paper_P(3, 0.0)
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_anti_windup_holds_chat_exactly_where_a_motor_is_asked_too_much(m: int) -> None:
+    """Stage 8: Chat' = 0 on an input whose command asks some |tau_j| > B_j, the law's own
+    Chat' (bit for bit) elsewhere; on 2-D inputs the decision is the planar law's."""
+    rng = np.random.default_rng(23 + m)
+    base = np.array([1.0, np.inf, 1.2, 0.9])[: m + 1]
+    held = kept = 0
+    for i in range(60):
+        c = _case(rng, m, m + 1)
+        args = (c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"],
+                c["c_hat"])
+        gamma = _spd(rng, m)
+        o0 = TaskSpaceLawND(m=m, gamma=gamma)(*args)
+        limit = base * float(np.max(np.abs(o0.tau))) * (0.8 if i % 2 else 1.3)
+        o = TaskSpaceLawND(m=m, gamma=gamma, anti_windup=limit)(*args)
+        assert np.array_equal(o.tau, o0.tau) and o.V == o0.V and o.a == o0.a
+        if np.any(np.abs(o.tau) > limit):
+            held += 1
+            assert np.array_equal(o.c_hat_dot, np.zeros((m, m)))
+            assert np.any(o0.c_hat_dot != 0.0)
+        else:
+            kept += 1
+            assert np.array_equal(o.c_hat_dot, o0.c_hat_dot)
+        if m == 2:  # the planar law's rule on the same input (a scalar limit)
+            ref = TaskSpaceLaw(gamma=gamma, feedforward=True, anti_windup=1.0)
+            nd = TaskSpaceLawND(m=2, P=PAPER_P, gamma=gamma, anti_windup=1.0)
+            st = TaskSpaceState(c["X1"], c["X2"], c["M"], c["J"], c["bias"])
+            o1 = ref(st, c["c_hat"], c["xdot_d"], c["xdd_d"])
+            o2 = nd(c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"],
+                    c["c_hat"])
+            assert (not np.any(o1.c_hat_dot)) == (not np.any(o2.c_hat_dot))
+    assert held >= 5 and kept >= 5, (held, kept)
+    with pytest.raises(ConfigurationError, match="anti-windup"):
+        TaskSpaceLawND(m=m, anti_windup=0.0)

@@ -105,6 +105,7 @@ class _AI(NamedTuple):  # integers
     null: int  # 1: the null-space posture (k > m)
     lim: int  # 1: some actuator has a limit (the radial scaling)
     has_cb: int  # 1: the projection guard on Chat
+    aw: int  # 1: the anti-windup (Chat' = 0 on a sample the actuators' limit scales)
     enc: int  # 1: encoders (positions quantised)
     encv: int  # 1: the encoders' filtered velocity
     has_nq: int  # 1: position noise

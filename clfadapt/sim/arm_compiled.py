@@ -14,7 +14,8 @@ estimator (the loop's KalmanND: its state, a_prev and gain in the kernel's ``kf`
 detector, regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
-terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
+terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard,
+the anti-windup (Chat held on a sample the limit scales).
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
 
@@ -273,6 +274,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.null] = s.posture > 0.0 and k > m
     ip[AI.lim] = bool(np.any(r.lim))
     ip[AI.has_cb] = r.law.chat_bound is not None
+    ip[AI.aw] = bool(s.anti_windup) and bool(np.any(r.lim))
     ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     ip[AI.kf] = r.kf is not None
@@ -473,8 +475,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated
     lim = r.lim
+    clipped = False
     if np.any(lim):
         ratio = float(np.max(np.abs(u[lim]))) / r.share
+        clipped = ratio > 1.0
         if ratio > 1.0:
             u = u / ratio
             sat = True
@@ -524,4 +528,6 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if i == rows["T"].shape[0] - 1:
         return None, True, c_hat
     mujoco.mj_step2(pm, pd)
+    if s.anti_windup and clipped:  # the loop's anti-windup: Chat held
+        return None, True, c_hat
     return None, True, c_hat + dt * out.c_hat_dot

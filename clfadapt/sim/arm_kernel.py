@@ -419,6 +419,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     own, site, body = ip[I.own] != 0, ip[I.site], ip[I.body]
     damp_on, kv_on, robust, fric_on = ip[I.damp] != 0, ip[I.kv] != 0, ip[I.robust], ip[I.fric] != 0
     null_on, lim_on, has_cb = ip[I.null] != 0, ip[I.lim] != 0, ip[I.has_cb] != 0
+    aw_on = ip[I.aw] != 0
     dt, stop_error, cond_stop, share = fp[F.dt], fp[F.stop_error], fp[F.cond_stop], fp[F.share]
     om, cb = fp[F.omega_post], fp[F.cb]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
@@ -815,6 +816,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(k):
                     tau[a] = tau[a] / ratio
                 sat = True
+                if aw_on:  # the anti-windup: Chat held on this sample
+                    for a in range(m * m):
+                        cdot[a] = 0.0
         fin = True
         for a in range(k):
             if not math.isfinite(tau[a]):

@@ -12,7 +12,7 @@ Each step of the engine (dt = the model's timestep):
    |u_j| <= share scales u radially;
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
-4. Chat is integrated (Euler); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -161,6 +161,11 @@ class ArmSettings:
             between the sensed task state and the law, whose disturbance estimate d^ the
             law's feedforward cancels (-Lambda d^); needs noise or an encoder.
         chat_bound: projection guard radius on ||Chat||_F.
+        anti_windup: Chat' = 0 on every sample whose command (after the null-space step)
+            asks a limited actuator beyond ``torque_share`` (the samples the limit scales, the
+            ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
+            "Anti-windup"): the error those samples add comes from the missing torque, not
+            from Chat - C. False: Chat adapts through the clipping (every earlier number).
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
     """
@@ -191,6 +196,7 @@ class ArmSettings:
     chat_bound: float | None = None
     stop_error: float | None = None
     governor: bool = False
+    anti_windup: bool = False
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -562,6 +568,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             if ratio > 1.0:
                 u = u / ratio
                 sat = True
+        frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
         cw = law.W(out.V, c_hat, C)
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
@@ -618,7 +625,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_step(pm, pd)
         else:
             mujoco.mj_step2(pm, pd)
-        c_hat = c_hat + dt * out.c_hat_dot
+        if not frozen:  # the anti-windup: Chat held on a clipped sample
+            c_hat = c_hat + dt * out.c_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + 1
@@ -640,6 +648,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
+            "anti_windup": bool(s.anti_windup),
             "estimator": None if kf is None else
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",

@@ -16,7 +16,14 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
    ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
 6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the projection guard;
-7. **torque bound**: the command scaled radially so that every ``|tau_j| <= torque_bound_j``.
+7. **torque bound**: the command scaled radially so that every ``|tau_j| <= torque_bound_j``;
+8. **anti-windup** (``anti_windup`` B_j, the planar law's): on a sample whose command asks some
+   motor beyond its limit, ``|tau_j| > B_j``, Chat' = 0 (after the guard: zero is inside its
+   map). The plant then delivers a clamped torque, and the error grows from the torque that
+   is missing, not from Chat - C; W' = V' there (Ctilde is constant, so its share of W does
+   not grow while the limit binds), every other sample keeps its Chat' bit for bit
+   (:mod:`clfadapt.taskspace.law`, "Anti-windup"). An arm's loop applies the rule to its final
+   command, after the null-space step (:func:`clfadapt.sim.arm_loop.simulate_arm`).
 
 Shapes (m axes, k motors): X1, X2, xdot_d, xdd_d (m,); M (m, m) SPD; J (k, m) with
 ``qdot_active = J xdot`` (for an arm with normalised inputs: ``J^T u`` is the task force of the
@@ -90,6 +97,8 @@ class TaskSpaceLawND:
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
         disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
+        anti_windup: the motors' limit B (scalar or (k,), inf: none) [the input's units]:
+            Chat' = 0 where the command asks some |tau_j| > B_j (stage 8); None: off.
     """
 
     m: int = 3
@@ -106,6 +115,7 @@ class TaskSpaceLawND:
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
     disturbance: Any = None
+    anti_windup: float | np.ndarray | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -137,7 +147,19 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        if self.anti_windup is not None:
+            aw = np.asarray(self.anti_windup, dtype=float)
+            if aw.ndim > 1 or np.any(np.isnan(aw)) or not np.all(aw > 0.0):
+                raise ConfigurationError(f"anti-windup needs the motors' positive limits, got "
+                                         f"{self.anti_windup}")
+            self.anti_windup = aw
         self.set_health(self.effectiveness, self.stuck)
+
+    def winds_up(self, tau: np.ndarray) -> bool:
+        """Whether the command ``tau`` (k,) asks some motor beyond its anti-windup limit,
+        ``|tau_j| > B_j`` (False with the anti-windup off)."""
+        aw = self.anti_windup
+        return aw is not None and bool(np.any(np.abs(tau) > aw))
 
     def set_health(self, effectiveness: Any, stuck: Any) -> None:
         """New d (k,) in [0, 1] and s (k,); None = healthy / no stuck torque."""
@@ -234,6 +256,8 @@ class TaskSpaceLawND:
                 radial = float(np.sum(c_hat * c_dot))
                 if radial > 0.0:
                     c_dot = c_dot - radial / (nrm * nrm) * c_hat
+        if self.winds_up(tau):  # no adaptation while a motor cannot deliver
+            c_dot = np.zeros_like(c_dot)
         return LawOutputND(tau, c_dot, V, a, beta, saturated)
 
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
