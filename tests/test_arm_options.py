@@ -78,3 +78,110 @@ def test_the_compiled_step_takes_the_anti_windup(arm7_smooth: Any) -> None:
     assert not np.any(ch[1:] != ch[:-1], axis=1)[cc.saturated[:-1]].any()
     off = simulate_arm(arm7_smooth, _circle(0.225), compiled="wait")
     assert float(np.max(np.abs(off.c_hat - cc.c_hat))) > 1e-6  # the kernel's flag acts
+
+
+# --- the command line ------------------------------------------------------------------
+
+ARM = ["--model", str(ARM7_XML), "--ee", "ee", "--no-record"]
+CIRCLE = [*ARM, "--duration", "1", "--no-friction", "--reference", "circle:0.08,2"]
+
+
+def _cli(argv: list[str], capsys: Any) -> tuple[int, str, str]:
+    from clfadapt.run.cli import main
+
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _npz(argv: list[str], path: Path, capsys: Any) -> tuple[Any, str]:
+    code, out, err = _cli([*argv, "--npz", str(path)], capsys)
+    assert code == 0, err
+    return np.load(path), out
+
+
+def test_cli_anti_windup_acts_with_a_torque_limit(tmp_path: Path, capsys: Any) -> None:
+    """As on the planar manipulator: on (the default) with --torque-limit, off without it
+    (every earlier arm run) and with --anti-windup off."""
+    on, text = _npz([*CIRCLE, "--torque-limit", "0.225"], tmp_path / "on.npz", capsys)
+    off, _ = _npz([*CIRCLE, "--torque-limit", "0.225", "--anti-windup", "off"],
+                  tmp_path / "off.npz", capsys)
+    plain, _ = _npz(CIRCLE, tmp_path / "plain.npz", capsys)  # the actuators' own range
+    assert "Chat held there (anti-windup)" in text
+    sat = np.abs(on["u"]).max(axis=1) >= 0.225 * (1 - 1e-12)
+    assert sat.sum() >= 20
+    ch = on["c_hat"].reshape(len(on["t"]), -1)
+    assert not np.any(ch[1:] != ch[:-1], axis=1)[sat[:-1]].any()
+    assert np.max(np.abs(on["c_hat"] - off["c_hat"])) > 1e-6
+    ref = simulate_arm(_smooth(), _circle(0.225))  # the off run is the earlier one
+    np.testing.assert_allclose(off["c_hat"], ref.c_hat, rtol=0, atol=1e-9 * np.abs(
+        ref.c_hat).max())
+    assert np.abs(plain["u"]).max() < 1.0  # no clipping at the full range: nothing held
+
+
+def _smooth() -> Any:
+    r = from_mjcf(ARM7_XML, ee="ee")
+    r.model.dof_frictionloss[:] = 0.0
+    return r
+
+
+def test_cli_rms_window_and_log_every(tmp_path: Path, capsys: Any) -> None:
+    full, _ = _npz(CIRCLE, tmp_path / "full.npz", capsys)
+    cut, text = _npz([*CIRCLE, "--rms-window", "0.3,0.6", "--log-every", "7"],
+                     tmp_path / "cut.npz", capsys)
+    t = full["t"]
+    keep = np.unique(np.append(np.arange(0, t.size, 7), t.size - 1))
+    assert np.array_equal(cut["t"], t[keep]) and cut["t"][-1] == t[-1]
+    for k in ("x", "u", "c_hat", "W", "ee", "qpos", "force"):
+        assert np.array_equal(cut[k], full[k][keep]), k
+    e = np.linalg.norm(full["x"][:, :3], axis=1)
+    win = (t >= 0.3) & (t <= 0.6)
+    rms = 1e3 * float(np.sqrt(np.mean(e[win] ** 2)))  # over every sample, not the kept ones
+    assert f"| RMS ‖X1‖, 0.3-0.6 s | {rms:.4g} mm |" in text
+    assert f"| max ‖X1‖, 0.3-0.6 s | {1e3 * float(e[win].max()):.4g} mm |" in text
+
+
+def test_cli_fault_nan_at_stops_cleanly_with_its_time(tmp_path: Path, capsys: Any) -> None:
+    rrd, npz = tmp_path / "n.rrd", tmp_path / "n.npz"
+    argv = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "1",
+            "--fault-nan-at", "0.3", "--out", str(rrd), "--npz", str(npz)]
+    code, out, err = _cli(argv, capsys)
+    assert code == 1 and rrd.exists()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "bad state" in lines[0] and "t = 0.3000 s" in lines[0], err
+    z = np.load(npz)
+    assert z["t"][-1] == pytest.approx(0.3) and np.all(np.isfinite(z["x"]))
+    ref = simulate_arm(from_mjcf(ARM7_XML, ee="ee"), ArmSettings(duration=1.0))
+    n = z["t"].size
+    np.testing.assert_allclose(z["x"], ref.x[:n], rtol=0, atol=1e-12)  # the run until then
+
+
+def test_a_nan_fault_at_the_first_sample_stops_there(capsys: Any) -> None:
+    res = simulate_arm(from_mjcf(ARM7_XML, ee="ee"), ArmSettings(duration=0.1,
+                                                                 fault_nan_at=0.0))
+    assert res.status == "diverged" and "t = 0.0000 s" in res.message and res.t.size == 1
+
+
+REFUSED = [
+    (["--deadzone", "1e-4"], "--adapt-guard deadzone"),
+    (["--spawn"], "written after the run"),
+    (["--detect-identify", "off"], "identifies no C"),
+    (["--composite", "0.01"], "gradient adaptation"),
+    (["--no-compensation"], "no nominal friction model"),
+    (["--rms-window", "0.5"], "malformed --rms-window"),
+    (["--rms-window", "0.5,0.2"], "0 <= T0 < T1"),
+    (["--rms-window", "3,4"], "after the run's end"),
+    (["--fault-nan-at", "inf"], "finite time"),
+]
+
+
+@pytest.mark.parametrize(("extra", "needle"), REFUSED, ids=[r[1][:20] for r in REFUSED])
+def test_what_stays_refused_says_why(extra: list[str], needle: str, tmp_path: Path,
+                                     capsys: Any) -> None:
+    out_path = tmp_path / "never.rrd"
+    code, out, err = _cli(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "1", *extra,
+                           "--out", str(out_path)], capsys)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], err
+    assert not out_path.exists()

@@ -73,17 +73,13 @@ _NOT_ON_ARMS = {
     "x0": ("--x0", None, "an arm starts at --q0 or its keyframe; use --target-offset"),
     "torque_bound": ("--torque-bound", None, "an arm's bound is --torque-limit SHARE of each "
                      "actuator's range"),
-    "fault_nan_at": ("--fault-nan-at", None, "not on arms"),
-    "deadzone": ("--deadzone", None, "not on arms"),
-    "boundary_layer": ("--boundary-layer", None, "not on arms"),
-    "rms_window": ("--rms-window", None, "not on arms (the summary uses the second half)"),
-    "spawn": ("--spawn", False, "not on arms: open the .rrd with rerun"),
+    "deadzone": ("--deadzone", None, "it is the width of --adapt-guard deadzone, and an arm "
+                 "takes only the projection guard"),
+    "spawn": ("--spawn", False, "an arm's recording is written after the run, not streamed: "
+              "open the .rrd with rerun"),
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
-    "log_every": ("--log-every", 1, "an arm's recording keeps every sample (its 3-D view is "
-                  "drawn at 100 Hz)"),
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
-    "anti_windup": ("--anti-windup", "on", "not on arms"),
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
@@ -132,6 +128,31 @@ def check_arm_args(args: argparse.Namespace) -> None:
         raise ConfigurationError(f"--clf-kappa must be in (0, 1), got {args.clf_kappa}")
     if not (math.isfinite(args.posture) and args.posture >= 0.0):
         raise ConfigurationError(f"--posture must be >= 0, got {args.posture}")
+    if args.fault_nan_at is not None and not math.isfinite(args.fault_nan_at):
+        raise ConfigurationError(f"--fault-nan-at must be a finite time [s], got "
+                                 f"{args.fault_nan_at}")
+    rms_window(args, 0.0)
+
+
+def rms_window(args: argparse.Namespace, dt: float) -> tuple[float, float] | None:
+    """``--rms-window T0,T1`` [s] (None: the second half), checked against the run (dt > 0:
+    it must hold a sample)."""
+    if args.rms_window is None:
+        return None
+    try:
+        t0, t1 = (float(v) for v in str(args.rms_window).split(","))
+    except ValueError:
+        raise ConfigurationError(f"malformed --rms-window {args.rms_window!r}: expected T0,T1 "
+                                 "in s") from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0.0 <= t0 < t1):
+        raise ConfigurationError(f"--rms-window T0,T1 needs 0 <= T0 < T1, got {t0:g},{t1:g}")
+    if t0 >= args.duration:
+        raise ConfigurationError(f"--rms-window starts at {t0:g} s, after the run's end "
+                                 f"({args.duration:g} s): it would hold no sample")
+    if dt > 0.0 and math.ceil(t0 / dt - 1e-9) * dt > min(t1, args.duration) + 1e-9 * dt:
+        raise ConfigurationError(f"--rms-window {t0:g},{t1:g} holds no sample of the run (one "
+                                 f"every dt = {dt:g} s): its RMS would be nan")
+    return t0, t1
 
 
 def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
@@ -180,7 +201,9 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         faults=parse_faults(args.fault, robot.k), fault_mode=args.fault_mode,
         payload=payload, model_error=args.model_error / 100.0, seed=args.seed,
         noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
-        estimator=estimator, governor=bool(getattr(args, "governor", False)))
+        estimator=estimator, governor=bool(getattr(args, "governor", False)),
+        anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
+        fault_nan_at=args.fault_nan_at)
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -244,8 +267,10 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
     ]
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
+    win = meta.get("rms_window")
     if t.size:
-        half = t >= 0.5 * t[-1]
+        half = (t >= 0.5 * t[-1]) if win is None else (t >= win[0]) & (t <= win[1])
+        over = "second half" if win is None else f"{win[0]:g}-{win[1]:g} s"
         if not tracking:
             band = 0.02 * e[0] if e[0] > 0 else 0.0
             out = np.nonzero(e > band)[0]
@@ -258,9 +283,13 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
             rows.append(("2% settling time", settle))
         rows += [
             ("final ‖X1‖", _fmt_mm(float(e[-1]), unit)),
-            ("RMS ‖X1‖, second half", _fmt_mm(float(np.sqrt(np.mean(e[half] ** 2))), unit)),
-            ("max ‖X1‖, second half", _fmt_mm(float(e[half].max()), unit)),
         ]
+        if half.any():
+            rows += [
+                (f"RMS ‖X1‖, {over}", _fmt_mm(float(np.sqrt(np.mean(e[half] ** 2))), unit)),
+                (f"max ‖X1‖, {over}", _fmt_mm(float(e[half].max()), unit))]
+        else:  # a run that stopped before its window
+            rows.append((f"RMS ‖X1‖, {over}", f"no sample (the run ended at {t[-1]:.3f} s)"))
         W = np.asarray(res.W)
         dW = np.diff(W)
         if dW.size:
@@ -272,7 +301,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
         j = int(np.argmax(u.max(axis=0)))
         rows.append(("peak ‖u_j‖ (1 = limit)", f"{u.max():.3f} (motor{j + 1} "
                      f"{meta['actuators'][j]})"))
-        rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"))
+        rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"
+                     + ("; Chat held there (anti-windup)" if meta.get("anti_windup") else "")))
     if meta.get("governor") is not None:
         from clfadapt.io.fault_summary import governor_row
 
@@ -314,6 +344,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         if args.no_friction:
             robot.model.dof_frictionloss[:] = 0.0
         dt = float(robot.model.opt.timestep)
+        win = rms_window(args, dt)
         settings = [arm_settings(args, robot, c) for c in cases]
         need = estimate_bytes(robot, args.duration, dt)
         avail = memory.available_bytes()
@@ -357,18 +388,37 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         except ClfadaptError as exc:
             sys.stderr.write(f"{PROG}: error: {exc}\n")
             return 2
-        text = arm_summary(res, argv)
+        if win is not None:
+            res.meta["rms_window"] = list(win)
+        text = arm_summary(res, argv)  # over every sample
         print(text)
+        kept = every_nth(res, args.log_every)  # what the .rrd and the .npz keep
         if rrd is not None:
-            write_arm_recording(rrd, robot.model, res, text)
+            write_arm_recording(rrd, robot.model, kept, text)
             print(f"\nrecording: {rrd}  (view: {view_command(rrd)})")
         if npz is not None:
-            _write_npz(npz, res)
+            _write_npz(npz, kept)
             print(f"arrays: {npz}")
         if res.status != "completed":
             sys.stderr.write(f"{PROG}: {s.case}: {res.message}\n")
             code = 1
     return code
+
+
+def every_nth(res: Any, n: int) -> Any:
+    """``res`` with every n-th sample and the last one (``--log-every N``; n = 1: ``res``
+    itself): the per-sample arrays and extras cut alike, the rest shared."""
+    import dataclasses
+
+    N = int(np.asarray(res.t).size)
+    if n <= 1 or N == 0:
+        return res
+    keep = np.unique(np.append(np.arange(0, N, n), N - 1))
+    extras = {k: (v[keep] if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == N
+                  and k != "body_ids" else v) for k, v in res.extras.items()}
+    cut = {f: getattr(res, f)[keep] for f in ("t", "x", "tau", "c_hat", "V", "W", "a",
+                                               "beta", "saturated")}
+    return dataclasses.replace(res, **cut, extras=extras)
 
 
 def _write_npz(path: Path, res: Any) -> None:

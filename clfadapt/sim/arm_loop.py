@@ -50,10 +50,11 @@ soft dry friction and tracking (a reference that moves within a held sample) add
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,6 +91,34 @@ joint, as a share of the largest torque a motor can put on that joint."""
 FRICTION_V_EPS = 0.01
 """[rad/s] the detector's model of a joint's dry friction, -fl tanh(qd / FRICTION_V_EPS):
 the full frictionloss when the joint moves faster than this."""
+
+
+_STEP1_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
+_BAD = (*_STEP1_BAD, int(mujoco.mjtWarning.mjWARN_BADQACC))
+"""MuJoCo's warnings of a bad state, which it answers by resetting the data (mj_step1 checks
+qpos and qvel, mj_step2 qacc; a NaN applied force reaches qvel under MuJoCo 4.1)."""
+
+
+def _bad_state(pd: mujoco.MjData, ids: tuple[int, ...]) -> int:
+    """How often MuJoCo has warned of a bad state of ``ids`` in ``pd`` so far."""
+    num = pd.warning.number
+    return int(sum(int(num[w]) for w in ids))
+
+
+def _reset_message(t: float, said: list[str]) -> str:
+    return (f"MuJoCo found a bad state (NaN/Inf or huge qpos, qvel or qacc) in the step from "
+            f"t = {t:.4f} s and reset it; stopped there" + (f" ({said[-1]})" if said else ""))
+
+
+@contextlib.contextmanager
+def _engine_warnings(said: list[str]) -> Iterator[None]:
+    """MuJoCo's warnings go to ``said`` (the planar loop's way), not to the terminal."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(said.append)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def arm_c_true(m: int, case: str = "C1") -> np.ndarray:
@@ -166,6 +195,9 @@ class ArmSettings:
             ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
             "Anti-windup"): the error those samples add comes from the missing torque, not
             from Chat - C. False: Chat adapts through the clipping (every earlier number).
+        fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
+            that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
+            its time, the samples before kept); None: none.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
     """
@@ -197,6 +229,7 @@ class ArmSettings:
     stop_error: float | None = None
     governor: bool = False
     anti_windup: bool = False
+    fault_nan_at: float | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -351,8 +384,16 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     ``compiled``: True runs the step compiled (:mod:`clfadapt.sim.arm_compiled`) where it
     takes the run and its kernel is built (else the Python loop, and a background build);
     ``"wait"`` builds the kernel now if need be; ``meta["loop"]`` then says which loop ran
-    and why not compiled. False: this Python loop, the readable reference."""
-    s = s or ArmSettings()
+    and why not compiled. False: this Python loop, the readable reference. MuJoCo's warnings
+    are not printed: the one of a reset state ends the run's message."""
+    said: list[str] = []
+    with _engine_warnings(said):
+        return _simulate_arm(robot, s or ArmSettings(), progress, compiled, said)
+
+
+def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], None] | None,
+                  compiled: bool | str, said: list[str]) -> SimulationResult:
+    """:func:`simulate_arm`; ``said`` gathers MuJoCo's warnings."""
     m, k = robot.m, robot.k
     pm = copy.copy(robot.model)  # the plant: the file's model (+ the payload at t_on)
     cm = _controller_model(robot, s)
@@ -476,6 +517,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     status, message = "completed", ""
     qres = (2.0 * math.pi / cpr) if cpr else 0.0
     i = 0
+    nan_from = math.inf if s.fault_nan_at is None else float(s.fault_nan_at)
+    bad, bad1, unwritten = _bad_state(pd, _BAD), _bad_state(pd, _STEP1_BAD), False
     t0 = time.perf_counter()
     loop_note, compiled_ran = None, False  # the compiled step's hook (arm_compiled.py)
     if compiled:
@@ -506,6 +549,10 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_forward(pm, pd)
         else:
             mujoco.mj_step1(pm, pd)
+            if _bad_state(pd, _STEP1_BAD) != bad1:  # the previous step made it: this
+                status, message = "diverged", _reset_message(max(i - 1, 0) * dt, said)  # sample is
+                unwritten = True  # MuJoCo's reset state, not the run's
+                break
         # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
         qd = pd.qvel[dofs].copy()
@@ -592,6 +639,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         xdot_true = (jac3 @ pd.qvel)[ax]
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
+        if t >= nan_from:  # the fault injection: the hidden force is NaN from then on
+            fh[:] = math.nan
         pd.qfrc_applied[:] = jac3.T @ fh
         T[i], X[i, :m], X[i, m:] = t, x_true[ax] - xr, xdot_true - vr  # the true error
         XM[i, :m], XM[i, m:] = X1m, X2m
@@ -625,11 +674,15 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_step(pm, pd)
         else:
             mujoco.mj_step2(pm, pd)
+        if _bad_state(pd, _BAD) != bad:  # MuJoCo reset the state in this step
+            status, message = "diverged", _reset_message(t, said)
+            break
+        bad1 = _bad_state(pd, _STEP1_BAD)
         if not frozen:  # the anti-windup: Chat held on a clipped sample
             c_hat = c_hat + dt * out.c_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
-    n = i + 1
+    n = i + (0 if unwritten else 1)
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     if gov is not None:  # where the path slowed and caught up, in time order
