@@ -172,6 +172,7 @@ REFUSED = [
     (["--rms-window", "0.5,0.2"], "0 <= T0 < T1"),
     (["--rms-window", "3,4"], "after the run's end"),
     (["--fault-nan-at", "inf"], "finite time"),
+    (["--boundary-layer", "0"], "positive width"),
 ]
 
 
@@ -185,3 +186,26 @@ def test_what_stays_refused_says_why(extra: list[str], needle: str, tmp_path: Pa
     lines = err.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], err
     assert not out_path.exists()
+
+
+def test_boundary_layer_ends_the_chatter_at_rest_on_arm7() -> None:
+    """arm7 with its dry friction, regulation, 4 s: the exact cover's switching command
+    (measured: mean |u(t + dt) - u(t)| 0.074 per step over the second half) is gone with a
+    0.1 mm layer (3.4e-6), at the price of a larger rest error (0.046 -> 0.070 mm); the
+    compiled step hands the run to the Python loop and says so."""
+    robot = from_mjcf(ARM7_XML, ee="ee")
+
+    def chatter(res: Any) -> float:
+        late = res.t >= 2.0
+        return float(np.abs(np.diff(res.tau[late], axis=0)).sum(axis=1).mean())
+
+    exact = simulate_arm(robot, ArmSettings(duration=4.0))
+    layer = simulate_arm(robot, ArmSettings(duration=4.0, boundary_layer=1e-4),
+                         compiled="wait")
+    assert layer.meta["loop"] == ("python (compiled step does not take the boundary layer "
+                                  "(--boundary-layer) yet)")
+    assert exact.status == layer.status == "completed"
+    assert chatter(layer) < 1e-3 * chatter(exact)
+    e = np.linalg.norm(layer.x[-1, :3])
+    assert np.linalg.norm(exact.x[-1, :3]) < e < 2e-4  # within about the layer's width
+    assert int((np.diff(layer.W) > 0).sum()) < int((np.diff(exact.W) > 0).sum())

@@ -169,3 +169,42 @@ def test_anti_windup_holds_chat_exactly_where_a_motor_is_asked_too_much(m: int) 
     assert held >= 5 and kept >= 5, (held, kept)
     with pytest.raises(ConfigurationError, match="anti-windup"):
         TaskSpaceLawND(m=m, anti_windup=0.0)
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_boundary_layer_is_within_its_bound_of_the_exact_cover(m: int) -> None:
+    """The smooth friction cover lies below the exact one by at most ``layer_bound``
+    (|x| - x tanh(x / e) in [0, KAPPA e]), and tends to it as eps -> 0; the bound is nearly
+    reached (it is not loose); a layer changes only the friction term."""
+    from clfadapt.taskspace.boundary_layer import KAPPA
+
+    rng = np.random.default_rng(40 + m)
+    worst = 0.0
+    for _ in range(40):
+        c = _case(rng, m, m + 2)
+        nf = 2 * m + 1
+        F, fl = rng.normal(size=(nf, m)), rng.uniform(0.1, 1.0, nf)
+        args = (c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"],
+                c["c_hat"])
+        scale = rng.uniform(0.1, 10.0)
+        exact = TaskSpaceLawND(m=m, scale=scale, omega=2.0)
+        layer = TaskSpaceLawND(m=m, scale=scale, omega=2.0, boundary_layer=1e-2)
+        tiny = TaskSpaceLawND(m=m, scale=scale, omega=2.0, boundary_layer=1e-9)
+        a0 = exact(*args, friction=(F, fl)).a
+        a1 = layer(*args, friction=(F, fl)).a
+        bound = layer.layer_bound(F, fl, c["M"])
+        assert 0.0 <= a0 - a1 <= bound * (1 + 1e-12)
+        assert tiny(*args, friction=(F, fl)).a == pytest.approx(a0, rel=1e-6)
+        assert layer(*args).a == exact(*args).a  # no friction: no layer
+        # near the target the layer's rows: |g_i| ~ e_i, where the bound is reached
+        s_dir = rng.normal(size=m)
+        X1 = 1e-2 * s_dir / np.linalg.norm(s_dir) * 0.64
+        near = (X1, np.zeros(m), *args[2:])
+        gap = exact(*near, friction=(F, fl)).a - layer(*near, friction=(F, fl)).a
+        worst = max(worst, gap / layer.layer_bound(F, fl, c["M"]))
+        assert layer.layer_bound(F, fl, c["M"]) == pytest.approx(
+            KAPPA * float(fl @ (2 * scale * 2.0 * 1e-2 * np.linalg.norm(
+                F @ np.linalg.inv(c["M"]), axis=1))))
+    assert worst > 0.5, worst
+    with pytest.raises(ConfigurationError, match="boundary layer"):
+        TaskSpaceLawND(m=m, boundary_layer=-1.0)

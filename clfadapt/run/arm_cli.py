@@ -131,6 +131,10 @@ def check_arm_args(args: argparse.Namespace) -> None:
     if args.fault_nan_at is not None and not math.isfinite(args.fault_nan_at):
         raise ConfigurationError(f"--fault-nan-at must be a finite time [s], got "
                                  f"{args.fault_nan_at}")
+    if args.boundary_layer is not None and not (math.isfinite(args.boundary_layer)
+                                                and args.boundary_layer > 0.0):
+        raise ConfigurationError(f"--boundary-layer must be a positive width [m], got "
+                                 f"{args.boundary_layer}")
     rms_window(args, 0.0)
 
 
@@ -203,7 +207,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
-        fault_nan_at=args.fault_nan_at)
+        fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer)
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:

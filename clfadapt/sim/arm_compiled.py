@@ -78,6 +78,8 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
+        (getattr(s, "boundary_layer", None) is not None,
+         "the boundary layer (--boundary-layer)"),
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
     )

@@ -195,6 +195,9 @@ class ArmSettings:
             ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
             "Anti-windup"): the error those samples add comes from the missing torque, not
             from Chat - C. False: Chat adapts through the clipping (every earlier number).
+        boundary_layer: width eps [model length] of the smooth friction cover on the sliding
+            variable s = X1 + (3 / omega) X2 (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`);
+            None: the exact cover.
         fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
             that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
             its time, the samples before kept); None: none.
@@ -230,6 +233,7 @@ class ArmSettings:
     governor: bool = False
     anti_windup: bool = False
     fault_nan_at: float | None = None
+    boundary_layer: float | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -439,7 +443,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound,
+                         chat_bound=s.chat_bound, boundary_layer=s.boundary_layer,
                          disturbance=None if kf is None else kf.disturbance)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"

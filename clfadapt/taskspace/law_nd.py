@@ -12,6 +12,8 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
    ``a = v1 . X2 + w . (-bias) - w . (Chat u)`` and a stuck torque is cancelled;
 2. **health**: ``L_g V = (D J w)^T`` with ``w = M^-1 v2``, ``V_x = 2 P X = (v1, v2)``;
 3. **robust term** (eq. (17)): ``sum_i N_i |w_i u_i|`` (worst case), ``N_i w_i u_i`` (paper);
+   plus the dry-friction cover ``sum_i fl_i |(F w)_i|``, or with ``boundary_layer`` its
+   smooth form against the chatter at rest (the planar law's);
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
    ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
@@ -97,6 +99,13 @@ class TaskSpaceLawND:
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
         disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
+        boundary_layer: width eps [model length] of the smooth friction cover (the planar
+            law's, :mod:`clfadapt.taskspace.boundary_layer`): ``fl_i |g_i|`` becomes
+            ``fl_i g_i tanh(g_i / e_i)``, g = F w, ``e_i = 2 |P21|_2 eps |row_i(F M^-1)|`` (the
+            value of |g_i| where the sliding variable ``s = X1 + P21^-1 P22 X2`` has length
+            eps, in its worst direction; the planar P: s = X1 + 3 X2, e_i = 2 eps |r_i|).
+            Theorem 1 then holds up to ``KAPPA sum_i fl_i e_i`` (:meth:`layer_bound`); None:
+            the exact cover.
         anti_windup: the motors' limit B (scalar or (k,), inf: none) [the input's units]:
             Chat' = 0 where the command asks some |tau_j| > B_j (stage 8); None: off.
     """
@@ -116,6 +125,7 @@ class TaskSpaceLawND:
     chat_bound: float | None = None
     disturbance: Any = None
     anti_windup: float | np.ndarray | None = None
+    boundary_layer: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -147,6 +157,17 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        self._bl2 = None  # 2 |P21|_2 eps
+        if self.boundary_layer is not None:
+            eps = self.boundary_layer
+            if not (math.isfinite(eps) and eps > 0.0):
+                raise ConfigurationError(f"the boundary layer must be a positive width, got "
+                                         f"{eps}")
+            p21 = float(np.linalg.norm(self.P[m:, :m], 2))
+            if not p21 > 0.0:
+                raise ConfigurationError("the boundary layer needs P's off-diagonal block "
+                                         "(the sliding variable s = X1 + P21^-1 P22 X2)")
+            self._bl2 = 2.0 * p21 * float(eps)
         if self.anti_windup is not None:
             aw = np.asarray(self.anti_windup, dtype=float)
             if aw.ndim > 1 or np.any(np.isnan(aw)) or not np.all(aw > 0.0):
@@ -206,7 +227,13 @@ class TaskSpaceLawND:
             rob = 0.0
         if friction is not None:
             F, fl = friction
-            rob += float(fl @ np.abs(F @ w))
+            g = F @ w
+            if self._bl2 is None:
+                rob += float(fl @ np.abs(g))
+            else:  # the smooth cover: g tanh(g / e), zero where e = 0 (g is 0 there too)
+                e = self._layer_widths(F, M)
+                safe = np.where(e > 0.0, e, 1.0)
+                rob += float(fl @ np.where(e > 0.0, g * np.tanh(g / safe), 0.0))
         tau_ff = None
         G = DJ.T @ DJ  # J^T D^2 J (m, m)
         if self.feedforward:
@@ -259,6 +286,22 @@ class TaskSpaceLawND:
         if self.winds_up(tau):  # no adaptation while a motor cannot deliver
             c_dot = np.zeros_like(c_dot)
         return LawOutputND(tau, c_dot, V, a, beta, saturated)
+
+    def _layer_widths(self, F: np.ndarray, M: np.ndarray) -> np.ndarray:
+        """e_i = 2 |P21|_2 eps |row_i(F M^-1)|  # (nf,)"""
+        assert self._bl2 is not None
+        return self._bl2 * np.linalg.norm(np.linalg.solve(M, F.T), axis=0)
+
+    def layer_bound(self, F: np.ndarray, fl: np.ndarray, M: np.ndarray) -> float:
+        """The boundary layer's violation bound ``KAPPA sum_i fl_i e_i`` [W's units per s]:
+        the exact cover's rho minus the smooth one's lies in [0, this] (|x| - x tanh(x / e)
+        <= KAPPA e), so W' <= -sqrt(a^2 + beta^2) + this along the plant (0 without a
+        layer)."""
+        if self._bl2 is None:
+            return 0.0
+        from clfadapt.taskspace.boundary_layer import KAPPA
+
+        return KAPPA * float(np.asarray(fl, dtype=float) @ self._layer_widths(F, M))
 
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
         """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13))."""
