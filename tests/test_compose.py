@@ -194,3 +194,96 @@ def test_pairwise_reduced_plant(row: int) -> None:
     rc, out, err = _run(args)
     assert rc == 0, f"{' '.join(args)}\n{err}{out}"
     assert "completed" in out
+
+
+# --- the same on a --model arm (arm7, its dry friction on): every option that takes part there
+
+ARM_FACTORS: dict[str, list[str]] = {
+    "reference": ["point", "circle:0.03,0.5", "circle3:0.03,0.5,60"],
+    "fault": ["none", "motor1:off@0.1", "motor5:stuck@0.1"],
+    "fault_mode": ["none", "known", "detect"],
+    "adapt_guard": ["none", "projection"],
+    "boundary_layer": ["none", "1e-4"],
+    "sensor": ["none", "noise", "encoder"],
+    "estimator": ["none", "kalman"],
+    "payload": ["none", "0.2@0.1"],
+    "model_error": ["0", "10"],
+    "torque_limit": ["none", "0.3"],
+    "anti_windup": ["on", "off"],
+    "governor": ["off", "on"],
+    "log_every": ["1", "5"],
+    "rms_window": ["none", "0.1,0.3"],
+}
+
+
+def arm_argv(c: dict[str, str]) -> list[str]:
+    from clfadapt.robots.mjcf import ARM7_XML
+
+    out = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.3", "--no-record"]
+    if c["reference"] != "point":
+        out += ["--reference", c["reference"]]
+    if c["fault"] != "none":
+        out += ["--fault", c["fault"]]
+    out += ["--fault-mode", c["fault_mode"], "--adapt-guard", c["adapt_guard"]]
+    if c["boundary_layer"] != "none":
+        out += ["--boundary-layer", c["boundary_layer"]]
+    if c["sensor"] == "noise":
+        out += ["--noise", "1e-5,1e-3"]
+    elif c["sensor"] == "encoder":
+        out += ["--encoder", "65536"]
+    out += ["--estimator", c["estimator"], "--model-error", c["model_error"],
+            "--anti-windup", c["anti_windup"], "--log-every", c["log_every"]]
+    if c["payload"] != "none":
+        out += ["--payload", c["payload"]]
+    if c["torque_limit"] != "none":
+        out += ["--torque-limit", c["torque_limit"]]
+    if c["governor"] == "on":
+        out += ["--governor"]
+    if c["rms_window"] != "none":
+        out += ["--rms-window", c["rms_window"]]
+    return out
+
+
+# and one row where the anti-windup acts on every kept sample: regulation from the 5 cm
+# offset asks beyond a 0.3 share at the start (4 samples), which no covering row need hold
+HELD = {**{k: v[0] for k, v in ARM_FACTORS.items()}, "torque_limit": "0.3"}
+ARM_ROWS = [*covering(ARM_FACTORS, seed=11), HELD]
+
+
+def test_the_arm_covering_covers_every_feasible_pair() -> None:
+    covered = set().union(*(_pairs_of(r) for r in ARM_ROWS))
+    assert _feasible_pairs(ARM_FACTORS) <= covered
+    assert all(valid(r) for r in ARM_ROWS)
+    assert len(ARM_ROWS) < 40
+
+
+@pytest.mark.parametrize("row", range(len(ARM_ROWS)))
+def test_pairwise_arm(row: int, tmp_path) -> None:
+    """Each row completes with a finite summary; the limit holds (|u_j| <= the share); with
+    the anti-windup on and every sample kept, Chat is held on every clipped sample."""
+    import numpy as np
+
+    c = ARM_ROWS[row]
+    args = [*arm_argv(c), "--npz", str(tmp_path / "r.npz")]
+    rc, out, err = _run(args)
+    assert rc == 0, f"{' '.join(args)}\n{err}{out}"
+    assert re.search(r"^\| status \| completed \|$", out, re.M), out
+    for line in out.splitlines():
+        if "nan" in line.replace("|", " ").split():
+            raise AssertionError(f"nan in the summary of {' '.join(args)}: {line}")
+    d = np.load(tmp_path / "r.npz")
+    n = round(0.3 / 0.002) + 1
+    every = int(c["log_every"])
+    assert d["t"].size == len(range(0, n, every)) + (0 if (n - 1) % every == 0 else 1)
+    assert np.all(np.isfinite(d["x"])) and np.all(np.isfinite(d["u"]))
+    share = 1.0 if c["torque_limit"] == "none" else float(c["torque_limit"])
+    assert np.max(np.abs(d["u"])) <= share * (1 + 1e-12)
+    if c["rms_window"] != "none":
+        assert "RMS ‖X1‖, 0.1-0.3 s" in out
+    held = c["anti_windup"] == "on" and c["torque_limit"] != "none"
+    assert ("Chat held there (anti-windup)" in out) == held
+    if held and every == 1:
+        clipped = np.abs(d["u"]).max(axis=1) >= share * (1 - 1e-12)
+        assert clipped.any() or c is not HELD
+        ch = d["c_hat"].reshape(d["t"].size, -1)
+        assert not np.any(ch[1:] != ch[:-1], axis=1)[clipped[:-1]].any()
