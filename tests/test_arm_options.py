@@ -106,8 +106,9 @@ def test_cli_anti_windup_acts_with_a_torque_limit(tmp_path: Path, capsys: Any) -
     on, text = _npz([*CIRCLE, "--torque-limit", "0.225"], tmp_path / "on.npz", capsys)
     off, _ = _npz([*CIRCLE, "--torque-limit", "0.225", "--anti-windup", "off"],
                   tmp_path / "off.npz", capsys)
-    plain, _ = _npz(CIRCLE, tmp_path / "plain.npz", capsys)  # the actuators' own range
+    plain, ptext = _npz(CIRCLE, tmp_path / "plain.npz", capsys)  # the actuators' own range
     assert "Chat held there (anti-windup)" in text
+    assert "anti-windup" not in ptext  # without --torque-limit: off, as before
     sat = np.abs(on["u"]).max(axis=1) >= 0.225 * (1 - 1e-12)
     assert sat.sum() >= 20
     ch = on["c_hat"].reshape(len(on["t"]), -1)
@@ -209,3 +210,15 @@ def test_boundary_layer_ends_the_chatter_at_rest_on_arm7() -> None:
     e = np.linalg.norm(layer.x[-1, :3])
     assert np.linalg.norm(exact.x[-1, :3]) < e < 2e-4  # within about the layer's width
     assert int((np.diff(layer.W) > 0).sum()) < int((np.diff(exact.W) > 0).sum())
+
+
+def test_a_nan_fault_under_rk4_stops_in_the_same_step() -> None:
+    """gymnasium's reacher (RK4: one mj_step, which checks and resets in the same call): the
+    run stops at the sample whose step took the NaN, with its time."""
+    gym = pytest.importorskip("gymnasium")
+    xml = Path(gym.__file__).parent / "envs" / "mujoco" / "assets" / "reacher.xml"
+    robot = from_mjcf(xml, ee="fingertip", axes="xy", q0=np.array([0.3, 1.5]))
+    res = simulate_arm(robot, ArmSettings(duration=0.5, fault_nan_at=0.2))
+    assert res.status == "diverged", res.message
+    assert "bad state" in res.message and "t = 0.2000 s" in res.message
+    assert res.t[-1] == pytest.approx(0.2) and np.all(np.isfinite(res.x))

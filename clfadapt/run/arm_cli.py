@@ -3,7 +3,9 @@
     python sims/paper.py --model ROBOT.xml --ee NAME [--axes xy|xyz] [--q0 Q1,...,Qn]
         [--target-offset DX,DY[,DZ]] [--reference SPEC] [--case C1|C2|all]
         [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V] [--encoder CPR[,TAU]]
-        [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--duration S] [--dt S]
+        [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
+        [--boundary-layer EPS] [--rms-window T0,T1] [--log-every N] [--fault-nan-at S]
+        [--duration S] [--dt S]
 
 The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
 :func:`clfadapt.sim.arm_loop.simulate_arm`. The start is ``--q0`` (the chain's joint
@@ -15,6 +17,12 @@ On an arm, the units follow the robot: ``--noise P,V`` is per joint [rad, rad/s]
 ``--encoder`` quantises every joint, ``--torque-limit S`` is a share in (0, 1] of each
 actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the adaptation rate
 [1/s] of the scale-free gain rule. ``--dt`` replaces the model's timestep when given.
+``--anti-windup`` (on) holds Chat on the samples the limit scales, with ``--torque-limit`` as
+on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
+smooths the friction cover on s = X1 + (3 / omega) X2; ``--rms-window`` and ``--log-every``
+are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
+force NaN from S on (the run stops where MuJoCo resets the state). What stays refused
+(``_NOT_ON_ARMS``) says why.
 
 Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
 joint on the chain, undriven dofs, activation dynamics, an equality other than connect, a

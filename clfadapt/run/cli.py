@@ -208,8 +208,9 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
     p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
-                   help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2, "
-                        "against the chatter at rest (default: the exact term)")
+                   help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "
+                        "--model arm: X1 + 3/omega X2), against the chatter at rest (default: "
+                        "the exact term)")
 
 
 def _realism(args: argparse.Namespace) -> dict[str, object]:

@@ -16,10 +16,37 @@ _LAW = (_T + "test_law_nd.py",)
 _MJ = (_T + "test_mjcf.py",)
 _LOOP = (_T + "test_arm_loop.py",)
 _CLI = (_T + "test_arm_cli.py",)
+_OPT = (_T + "test_arm_options.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    ("nd-no-anti-windup", _C + "taskspace/law_nd.py",
+     "        if self.winds_up(tau):", "        if False:", _LAW,
+     "the anti-windup never holds Chat: it adapts through a clipped command"),
+    ("nd-layer-exact", _C + "taskspace/law_nd.py",
+     "rob += float(fl @ np.where(e > 0.0, g * np.tanh(g / safe), 0.0))",
+     "rob += float(fl @ np.abs(g))", _LAW + _OPT,
+     "the boundary layer ignored: the exact (switching) friction cover"),
+    ("nd-layer-width-no-p21", _C + "taskspace/law_nd.py",
+     "self._bl2 = 2.0 * p21 * float(eps)", "self._bl2 = 2.0 * float(eps)", _LAW,
+     "the layer's width not scaled by P's off-diagonal block (the sliding variable's)"),
+    ("arm-no-anti-windup", _C + "sim/arm_loop.py",
+     "frozen = s.anti_windup and clip[0]", "frozen = False", _OPT,
+     "ArmSettings.anti_windup does nothing in the Python arm loop"),
+    ("arm-nan-never", _C + "sim/arm_loop.py",
+     "            fh[:] = math.nan\n", "            fh[:] = fh\n", _OPT,
+     "--fault-nan-at injects nothing"),
+    ("arm-reset-unseen", _C + "sim/arm_loop.py",
+     "        if _bad_state(pd, _BAD) != bad:", "        if False:", _OPT,
+     "a state MuJoCo reset in mj_step2 is run on as if it were the run's"),
+    ("cli-arm-aw-always", _C + "run/arm_cli.py",
+     'anti_windup=args.anti_windup == "on" and args.torque_limit is not None,',
+     'anti_windup=args.anti_windup == "on",', _OPT,
+     "the anti-windup on without --torque-limit: every earlier arm run that clips changes"),
+    ("cli-arm-every-sample-kept", _C + "run/arm_cli.py",
+     "    if n <= 1 or N == 0:", "    if True:", _OPT,
+     "--log-every ignored: the .npz and the .rrd keep every sample"),
     ("nd-friction-signed", _C + "taskspace/law_nd.py",
-     "rob += float(fl @ np.abs(F @ w))", "rob += float(fl @ (F @ w))", _LAW,
+     "rob += float(fl @ np.abs(g))", "rob += float(fl @ g)", _LAW,
      "the friction cover signed: a dry friction against the descent is not covered"),
     ("nd-prop1-stuck-twice", _C + "taskspace/law_nd.py",
      "known = -bias if (Fs is None or tau_ff is not None) else -bias + Fs",
