@@ -166,8 +166,8 @@ def test_a_nan_fault_at_the_first_sample_stops_there(capsys: Any) -> None:
 REFUSED = [
     (["--deadzone", "1e-4"], "--adapt-guard deadzone"),
     (["--spawn"], "written after the run"),
-    (["--detect-identify", "off"], "identifies no C"),
-    (["--composite", "0.01"], "gradient adaptation"),
+    (["--detect-identify", "off"], "no C to identify"),
+    (["--composite", "0.01"], "holds more than (Chat - C) u"),
     (["--no-compensation"], "no nominal friction model"),
     (["--rms-window", "0.5"], "malformed --rms-window"),
     (["--rms-window", "0.5,0.2"], "0 <= T0 < T1"),

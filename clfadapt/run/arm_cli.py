@@ -87,12 +87,14 @@ _NOT_ON_ARMS = {
               "open the .rrd with rerun"),
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
-                        "residual; it identifies no C"),
+                        "joint-space residual, which needs no bound on C: there is no C to "
+                        "identify"),
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
-    "composite": ("--composite", None, "the arm's law (taskspace/law_nd.py) has only the "
-                  "gradient adaptation (tried on arm7: no kappa learned C, docs/real-robot.md)"),
+    "composite": ("--composite", None, "the arm's residual Lambda d^ holds more than (Chat - C) "
+                  "u, and no kappa fits its scale-free Gamma (arm7's circle: Chat at best 44% "
+                  "off C, docs/real-robot.md); the arm's law has the gradient adaptation only"),
 }
 
 
