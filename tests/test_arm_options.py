@@ -146,7 +146,7 @@ def test_cli_fault_nan_at_stops_cleanly_with_its_time(tmp_path: Path, capsys: An
     rrd, npz = tmp_path / "n.rrd", tmp_path / "n.npz"
     argv = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "1",
             "--fault-nan-at", "0.3", "--out", str(rrd), "--npz", str(npz)]
-    code, out, err = _cli(argv, capsys)
+    code, _, err = _cli(argv, capsys)
     assert code == 1 and rrd.exists()
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "bad state" in lines[0] and "t = 0.3000 s" in lines[0], err
@@ -181,8 +181,8 @@ REFUSED = [
 def test_what_stays_refused_says_why(extra: list[str], needle: str, tmp_path: Path,
                                      capsys: Any) -> None:
     out_path = tmp_path / "never.rrd"
-    code, out, err = _cli(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "1", *extra,
-                           "--out", str(out_path)], capsys)
+    code, _, err = _cli(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "1", *extra,
+                         "--out", str(out_path)], capsys)
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], err

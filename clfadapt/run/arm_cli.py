@@ -2,7 +2,8 @@
 
     python sims/paper.py --model ROBOT.xml --ee NAME [--axes xy|xyz] [--q0 Q1,...,Qn]
         [--target-offset DX,DY[,DZ]] [--reference SPEC] [--case C1|C2|all]
-        [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V] [--encoder CPR[,TAU]]
+        [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V]
+        [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
         [--boundary-layer EPS] [--rms-window T0,T1] [--log-every N] [--fault-nan-at S]
         [--duration S] [--dt S]

@@ -12,7 +12,8 @@ Each step of the engine (dt = the model's timestep):
    |u_j| <= share scales u radially;
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
-4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled);
+   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -554,8 +555,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         else:
             mujoco.mj_step1(pm, pd)
             if _bad_state(pd, _STEP1_BAD) != bad1:  # the previous step made it: this
-                status, message = "diverged", _reset_message(max(i - 1, 0) * dt, said)  # sample is
-                unwritten = True  # MuJoCo's reset state, not the run's
+                # sample is MuJoCo's reset state, not the run's
+                status, message = "diverged", _reset_message(max(i - 1, 0) * dt, said)
+                unwritten = True
                 break
         # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
