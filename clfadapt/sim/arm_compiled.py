@@ -14,7 +14,8 @@ estimator (the loop's KalmanND: its state, a_prev and gain in the kernel's ``kf`
 detector, regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
-terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard.
+terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard,
+the anti-windup (Chat held on a sample the limit scales).
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
 
@@ -77,6 +78,10 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
+        (getattr(s, "boundary_layer", None) is not None,
+         "the boundary layer (--boundary-layer)"),
+        (getattr(s, "fault_nan_at", None) is not None,
+         "a NaN injected into the plant (--fault-nan-at)"),
     )
     for on, what in checks:
         if on:
@@ -273,6 +278,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.null] = s.posture > 0.0 and k > m
     ip[AI.lim] = bool(np.any(r.lim))
     ip[AI.has_cb] = r.law.chat_bound is not None
+    ip[AI.aw] = bool(s.anti_windup) and bool(np.any(r.lim))
     ip[AI.enc], ip[AI.encv] = bool(qres), bool(qres) and tau_f is not None
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     ip[AI.kf] = r.kf is not None
@@ -473,8 +479,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated
     lim = r.lim
+    clipped = False
     if np.any(lim):
         ratio = float(np.max(np.abs(u[lim]))) / r.share
+        clipped = ratio > 1.0
         if ratio > 1.0:
             u = u / ratio
             sat = True
@@ -524,4 +532,6 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if i == rows["T"].shape[0] - 1:
         return None, True, c_hat
     mujoco.mj_step2(pm, pd)
+    if s.anti_windup and clipped:  # the loop's anti-windup: Chat held
+        return None, True, c_hat
     return None, True, c_hat + dt * out.c_hat_dot

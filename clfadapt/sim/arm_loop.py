@@ -12,7 +12,8 @@ Each step of the engine (dt = the model's timestep):
    |u_j| <= share scales u radially;
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
-4. Chat is integrated (Euler); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled);
+   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -50,10 +51,11 @@ soft dry friction and tracking (a reference that moves within a held sample) add
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,6 +92,34 @@ joint, as a share of the largest torque a motor can put on that joint."""
 FRICTION_V_EPS = 0.01
 """[rad/s] the detector's model of a joint's dry friction, -fl tanh(qd / FRICTION_V_EPS):
 the full frictionloss when the joint moves faster than this."""
+
+
+_STEP1_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
+_BAD = (*_STEP1_BAD, int(mujoco.mjtWarning.mjWARN_BADQACC))
+"""MuJoCo's warnings of a bad state, which it answers by resetting the data (mj_step1 checks
+qpos and qvel, mj_step2 qacc; a NaN applied force reaches qvel under MuJoCo 4.1)."""
+
+
+def _bad_state(pd: mujoco.MjData, ids: tuple[int, ...]) -> int:
+    """How often MuJoCo has warned of a bad state of ``ids`` in ``pd`` so far."""
+    num = pd.warning.number
+    return int(sum(int(num[w]) for w in ids))
+
+
+def _reset_message(t: float, said: list[str]) -> str:
+    return (f"MuJoCo found a bad state (NaN/Inf or huge qpos, qvel or qacc) in the step from "
+            f"t = {t:.4f} s and reset it; stopped there" + (f" ({said[-1]})" if said else ""))
+
+
+@contextlib.contextmanager
+def _engine_warnings(said: list[str]) -> Iterator[None]:
+    """MuJoCo's warnings go to ``said`` (the planar loop's way), not to the terminal."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(said.append)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def arm_c_true(m: int, case: str = "C1") -> np.ndarray:
@@ -161,6 +191,17 @@ class ArmSettings:
             between the sensed task state and the law, whose disturbance estimate d^ the
             law's feedforward cancels (-Lambda d^); needs noise or an encoder.
         chat_bound: projection guard radius on ||Chat||_F.
+        anti_windup: Chat' = 0 on every sample whose command (after the null-space step)
+            asks a limited actuator beyond ``torque_share`` (the samples the limit scales, the
+            ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
+            "Anti-windup"): the error those samples add comes from the missing torque, not
+            from Chat - C. False: Chat adapts through the clipping (every earlier number).
+        boundary_layer: width eps [model length] of the smooth friction cover on the sliding
+            variable s = X1 + (3 / omega) X2 (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`);
+            None: the exact cover.
+        fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
+            that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
+            its time, the samples before kept); None: none.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
     """
@@ -191,6 +232,9 @@ class ArmSettings:
     chat_bound: float | None = None
     stop_error: float | None = None
     governor: bool = False
+    anti_windup: bool = False
+    fault_nan_at: float | None = None
+    boundary_layer: float | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -345,8 +389,16 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     ``compiled``: True runs the step compiled (:mod:`clfadapt.sim.arm_compiled`) where it
     takes the run and its kernel is built (else the Python loop, and a background build);
     ``"wait"`` builds the kernel now if need be; ``meta["loop"]`` then says which loop ran
-    and why not compiled. False: this Python loop, the readable reference."""
-    s = s or ArmSettings()
+    and why not compiled. False: this Python loop, the readable reference. MuJoCo's warnings
+    are not printed: the one of a reset state ends the run's message."""
+    said: list[str] = []
+    with _engine_warnings(said):
+        return _simulate_arm(robot, s or ArmSettings(), progress, compiled, said)
+
+
+def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], None] | None,
+                  compiled: bool | str, said: list[str]) -> SimulationResult:
+    """:func:`simulate_arm`; ``said`` gathers MuJoCo's warnings."""
     m, k = robot.m, robot.k
     pm = copy.copy(robot.model)  # the plant: the file's model (+ the payload at t_on)
     cm = _controller_model(robot, s)
@@ -392,7 +444,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound,
+                         chat_bound=s.chat_bound, boundary_layer=s.boundary_layer,
                          disturbance=None if kf is None else kf.disturbance)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
@@ -470,6 +522,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     status, message = "completed", ""
     qres = (2.0 * math.pi / cpr) if cpr else 0.0
     i = 0
+    nan_from = math.inf if s.fault_nan_at is None else float(s.fault_nan_at)
+    bad, bad1, unwritten = _bad_state(pd, _BAD), _bad_state(pd, _STEP1_BAD), False
     t0 = time.perf_counter()
     loop_note, compiled_ran = None, False  # the compiled step's hook (arm_compiled.py)
     if compiled:
@@ -500,6 +554,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_forward(pm, pd)
         else:
             mujoco.mj_step1(pm, pd)
+            if _bad_state(pd, _STEP1_BAD) != bad1:  # the previous step made it: this
+                # sample is MuJoCo's reset state, not the run's
+                status, message = "diverged", _reset_message(max(i - 1, 0) * dt, said)
+                unwritten = True
+                break
         # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
         qd = pd.qvel[dofs].copy()
@@ -562,6 +621,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             if ratio > 1.0:
                 u = u / ratio
                 sat = True
+        frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
         cw = law.W(out.V, c_hat, C)
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
@@ -585,6 +645,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         xdot_true = (jac3 @ pd.qvel)[ax]
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
+        if t >= nan_from:  # the fault injection: the hidden force is NaN from then on
+            fh[:] = math.nan
         pd.qfrc_applied[:] = jac3.T @ fh
         T[i], X[i, :m], X[i, m:] = t, x_true[ax] - xr, xdot_true - vr  # the true error
         XM[i, :m], XM[i, m:] = X1m, X2m
@@ -618,10 +680,15 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_step(pm, pd)
         else:
             mujoco.mj_step2(pm, pd)
-        c_hat = c_hat + dt * out.c_hat_dot
+        if _bad_state(pd, _BAD) != bad:  # MuJoCo reset the state in this step
+            status, message = "diverged", _reset_message(t, said)
+            break
+        bad1 = _bad_state(pd, _STEP1_BAD)
+        if not frozen:  # the anti-windup: Chat held on a clipped sample
+            c_hat = c_hat + dt * out.c_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
-    n = i + 1
+    n = i + (0 if unwritten else 1)
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     if gov is not None:  # where the path slowed and caught up, in time order
@@ -640,6 +707,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
+            "anti_windup": bool(s.anti_windup),
             "estimator": None if kf is None else
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
