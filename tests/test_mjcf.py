@@ -150,19 +150,33 @@ def test_implicit_integrator_velocity_step_is_predicted(tmp_path: Path, integrat
     np.testing.assert_allclose(dv_pred, dv, rtol=0, atol=1e-10 * max(1.0, np.abs(dv).max()))
 
 
-def test_closed_chain_equals_the_planar_manipulators_view() -> None:
+@pytest.mark.parametrize("friction", ["engine", "model"])
+def test_closed_chain_equals_the_planar_manipulators_view(friction: str) -> None:
     """The generic reduction of the planar manipulator's connect loops is ManipulatorView's
-    S^T M S, S[active] and bias (friction and damping off, as that view leaves them to its
-    friction model)."""
-    robot = from_mjcf(ROOT / "models" / "planar_pm" / "scene.xml", ee="ee", axes="xy")
-    assert robot.k == 3 and len(robot.loops) == 3
-    robot.model.dof_damping[:] = 0.0
-    robot.model.dof_frictionloss[:] = 0.0
+    S^T M S, S[active] and bias to 1e-12 (norm-wise, relative): with ``friction="engine"``
+    on the model without damping (the view leaves damping to its friction model), with
+    ``"model"`` on the shipped model, damping and friction on. Both are exact reductions of
+    the same loops (Jbar = S, Lambda = S^T M S when the loops leave m freedoms; the
+    centripetal term of any particular solution of J_c qdd = -Jdot_c qd gives the same task
+    bias), so they differ by rounding only: measured <= 8e-15 at these poses, whose
+    cond(M) and cond(J) are <= 1.7 (the 1e-10 and 1e-8 this test had were loose constants,
+    not a property of the formulas)."""
+    robot = from_mjcf(ROOT / "models" / "planar_pm" / "scene.xml", ee="ee", axes="xy",
+                      friction=friction)
+    assert robot.k == 3 and len(robot.loops) == 3 and robot.friction == friction
     m = load_model(PLANAR_PM_XML)
-    m.dof_damping[:] = 0.0
-    m.dof_frictionloss[:] = 0.0
+    if friction == "engine":
+        for mm in (robot.model, m):
+            mm.dof_damping[:] = 0.0
+            mm.dof_frictionloss[:] = 0.0
+    else:
+        assert np.all(robot.model.dof_damping[robot.friction_dofs()] > 0.0)
     view = PPM.ManipulatorView(m, mujoco.MjData(m), cond_max=math.inf)
     rng = np.random.default_rng(2)
+
+    def rel(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
     for pos in [(0.0, 0.0), (0.05, -0.02), (0.10, 0.05), (-0.08, -0.10)]:
         view.set_task_state(pos, rng.normal(0, 0.3, 2))
         ref = view.state()
@@ -170,10 +184,37 @@ def test_closed_chain_equals_the_planar_manipulators_view() -> None:
         d.qpos[:] = view.data.qpos
         d.qvel[:] = view.data.qvel
         st = robot.state(d)
-        np.testing.assert_allclose(st.M, ref.M, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(st.J, ref.J, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(st.bias, ref.bias, rtol=1e-8, atol=1e-12)
+        assert rel(st.M, ref.M) <= 1e-12
+        assert rel(st.J, ref.J) <= 1e-12
+        assert rel(st.bias, ref.bias) <= 1e-12
         np.testing.assert_allclose(st.x - robot.ee_point(d)[:2], 0.0, atol=0)
+
+
+def test_friction_model_of_the_planar_manipulator() -> None:
+    """``friction="model"``: the friction dofs are the three motors' joints, their
+    coefficients the dedicated view's FrictionParams, and the readout leaves damping out of
+    the bias and of M (the engine's own readout keeps both)."""
+    path = ROOT / "models" / "planar_pm" / "scene.xml"
+    mod, eng = (from_mjcf(path, ee="ee", axes="xy", friction=f) for f in ("model", "engine"))
+    m = load_model(PLANAR_PM_XML)
+    view = PPM.ManipulatorView(m, mujoco.MjData(m))
+    fp = view.friction_params()
+    fm = mod.friction_model(0.01)
+    assert fm is not None and fm.v_eps == 0.01
+    np.testing.assert_array_equal(fm.coulomb, fp.coulomb)
+    np.testing.assert_array_equal(fm.viscous, fp.viscous)
+    assert sorted(mod.friction_dofs().tolist()) == sorted(view.active_dofs)
+    view.set_task_state((0.03, 0.01), (0.2, -0.1))
+    d1, d2 = mujoco.MjData(mod.model), mujoco.MjData(eng.model)
+    for d in (d1, d2):
+        d.qpos[:] = view.data.qpos
+        d.qvel[:] = view.data.qvel
+    s1, s2 = mod.state(d1), eng.state(d2)
+    dq = mod.model.dof_damping * d1.qvel
+    np.testing.assert_allclose(s2.bq - s1.bq, dq, rtol=1e-12, atol=1e-15)
+    assert not np.allclose(s1.M, s2.M, rtol=1e-9)  # the engine's M_q + dt D
+    with pytest.raises(ConfigurationError, match="friction must be one of"):
+        from_mjcf(path, ee="ee", axes="xy", friction="law")
 
 
 def test_gear_and_ctrlrange_do_not_change_the_run(tmp_path: Path) -> None:

@@ -44,6 +44,18 @@ Under RK4 nothing is implicit; the command is held over the step's four stages (
 calls mj_forward, then mj_step: RK4 has no step1/step2 split), so the prediction is
 first order in dt.
 
+**Friction** (``friction``). ``"engine"`` (default): the joints' damping is in b_q (through
+``qfrc_passive``) and, where the engine integrates it implicitly, in M_q + dt D; their dry
+friction is the law's exact cover (``fl |Jbar w|``). ``"model"``: the dedicated planar path's
+treatment (:class:`~clfadapt.robots.planar_pm.ManipulatorView` with
+:class:`~clfadapt.taskspace.friction.FrictionModel`): damping and dry friction are both left
+to the law's nominal model ``fc tanh(qd / v_eps) + b qd`` on the dofs that have them
+(:meth:`MjcfRobot.friction_model`, rows ``Jbar[friction_dofs]``: ``qd = Jbar xdot``), so b_q
+leaves the damper force out (``qfrc_passive - qfrc_damper``) and M_q has no dt D. On the
+planar manipulator this gives the dedicated view's M, J and bias to rounding
+(``tests/test_mjcf.py``) and, with :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`, its
+law's tau and Chat' (``tests/test_generic_oracle.py``).
+
 Refused at load, with one line (:class:`~clfadapt.errors.ModelError`): a free or ball joint
 on the chain, chain dofs that no actuator drives and no loop closes, activation dynamics,
 an equality other than ``connect``, a task with more axes than the mechanism has freedoms, and
@@ -64,11 +76,16 @@ import numpy as np
 
 from clfadapt.errors import ConfigurationError, ModelError, SingularConfigurationError
 from clfadapt.robots.base import MODELS_DIR, load_model
+from clfadapt.taskspace.friction import FrictionModel
 
 ARM7_XML: Path = MODELS_DIR / "arm7" / "scene.xml"
 """The project's 7-DOF arm (models/arm7): ``from_mjcf(ARM7_XML, ee="ee")``."""
 
-__all__ = ["ARM7_XML", "ARM_COND_MAX", "ArmState", "MjcfRobot", "from_mjcf", "parse_axes"]
+__all__ = ["ARM7_XML", "ARM_COND_MAX", "FRICTIONS", "ArmState", "MjcfRobot", "from_mjcf",
+           "parse_axes"]
+
+FRICTIONS = ("engine", "model")
+"""Where the joints' damping and dry friction go (module docstring, "Friction")."""
 
 ARM_COND_MAX = 100.0
 """Largest cond(J_u) [-] of a start pose: beyond it the least-norm command of a small task
@@ -138,6 +155,7 @@ class MjcfRobot:
         force_range: r  # (k,) [actuator force units] (1 where the actuator is unlimited)
         limited: whether each actuator has a force limit  # (k,)
         q_start: the start pose  # (n,)
+        friction: ``"engine"`` or ``"model"`` (module docstring, "Friction").
     """
 
     def __init__(self, path: Path, model: mujoco.MjModel, ee: str, axes: tuple[int, ...],
@@ -154,6 +172,7 @@ class MjcfRobot:
         self.loops = loops
         self.ee_site, self.ee_body, self.ee_offset = ee_site, ee_body, ee_offset
         self.data = mujoco.MjData(model)
+        self.friction = "engine"
         self.implicit = int(model.opt.integrator) in (
             int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
         self.rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
@@ -192,6 +211,21 @@ class MjcfRobot:
     @property
     def _damp(self) -> np.ndarray:
         return self.model.dof_damping
+
+    def friction_dofs(self) -> np.ndarray:
+        """The mechanism's dofs that have damping or dry friction  # (nf,) (dof ids)."""
+        m, d = self.model, self.dofs
+        return d[(m.dof_damping[d] > 0.0) | (m.dof_frictionloss[d] > 0.0)]
+
+    def friction_model(self, v_eps: float = 1e-2) -> FrictionModel | None:
+        """The nominal friction of :meth:`friction_dofs`: Coulomb ``frictionloss`` [N m or N]
+        and viscous ``damping``, smooth sign scale ``v_eps`` [rad/s or m/s]; None where the
+        mechanism has none. The law takes it with the rows ``Jbar[friction_dofs()]``."""
+        f = self.friction_dofs()
+        if f.size == 0:
+            return None
+        return FrictionModel(self.model.dof_frictionloss[f].copy(),
+                             self.model.dof_damping[f].copy(), v_eps)
 
     # -- geometry -------------------------------------------------------------------------
     def ee_point(self, data: mujoco.MjData) -> np.ndarray:
@@ -258,7 +292,8 @@ class MjcfRobot:
         nv = m.nv
         Mq = np.zeros((nv, nv))
         mujoco.mj_fullM(m, data, Mq)
-        if self.implicit_damping:
+        engine_friction = self.friction == "engine"
+        if self.implicit_damping and engine_friction:
             Mq[np.diag_indices(nv)] += m.opt.timestep * self._damp
         B = self.moment(data)  # (k, nv)
         if self.implicit and np.any(self._kv != 0.0):
@@ -266,7 +301,10 @@ class MjcfRobot:
         J3, jdq3 = self.jacobians(data)
         ax = list(self.axes)
         Jx, jdq = J3[ax], jdq3[ax]
-        bq = data.qfrc_bias - data.qfrc_passive
+        if engine_friction:
+            bq = data.qfrc_bias - data.qfrc_passive
+        else:  # damping to the law's friction model (springs, gravcomp, fluid stay)
+            bq = data.qfrc_bias - (data.qfrc_passive - data.qfrc_damper)
         if self._others.size:  # forces of actuators this controller does not command
             bq = bq - self._other_force(data)
         qv = data.qvel
@@ -383,7 +421,8 @@ def _ancestors(model: mujoco.MjModel, body: int) -> list[int]:
 def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...] = "xyz",
               actuators: list[str] | None = None, keyframe: str | None = "home",
               q0: list[float] | np.ndarray | None = None,
-              ee_offset: tuple[float, float, float] | None = None) -> MjcfRobot:
+              ee_offset: tuple[float, float, float] | None = None,
+              friction: str = "engine") -> MjcfRobot:
     """Read a robot from MJCF (module docstring).
 
     Args:
@@ -398,12 +437,16 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
         q0: the start pose: the mechanism's joint positions in the model's joint order
             (n,) [rad or model length unit].
         ee_offset: (3,) offset of the EE point in the EE body's frame.
+        friction: ``"engine"`` (default) or ``"model"`` (module docstring, "Friction").
 
     Raises:
         ModelError: the file, a name or a refused feature (module docstring).
         SingularConfigurationError: a singular start, or one that presses a joint limit.
         ConfigurationError: bad axes or q0.
     """
+    if friction not in FRICTIONS:
+        raise ConfigurationError(f"friction must be one of {', '.join(FRICTIONS)}, got "
+                                 f"{friction!r}")
     p = Path(path)
     model = load_model(p)
     fname = p.name
@@ -491,6 +534,7 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
             raise ModelError(f"{fname}: actuator {nm} has a non-affine bias")
     # every freedom of the mechanism driven: rank(B Nc) = dim null(J_c)
     robot = MjcfRobot(p, model, ee, ax, acts, dofs, loops, site, body if site < 0 else -1, off)
+    robot.friction = friction
     rob_nv_free = _check_driven(robot, data, Bfull[acts], fname)
     if rob_nv_free < len(ax):
         raise ModelError(f"{fname}: the mechanism has {rob_nv_free} freedom(s), fewer than "

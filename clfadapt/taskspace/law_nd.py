@@ -12,6 +12,10 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
    ``a = v1 . X2 + w . (-bias) - w . (Chat u)`` and a stuck torque is cancelled;
 2. **health**: ``L_g V = (D J w)^T`` with ``w = M^-1 v2``, ``V_x = 2 P X = (v1, v2)``;
 3. **robust term** (eq. (17)): ``sum_i N_i |w_i u_i|`` (worst case), ``N_i w_i u_i`` (paper);
+   with ``friction_model`` (the planar law's :class:`~clfadapt.taskspace.friction.FrictionModel`
+   on the rows F of the call's ``friction``, qd = F u): its nominal force
+   ``F^T f_nom(qd)`` joins the known terms (the feedforward, or the drift's ``-bias``) and the
+   cover becomes ``sum_i fc_i (1 - |tanh(qd_i / v_eps)|) |(F w)_i|``, the planar law's;
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
    ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
@@ -39,6 +43,7 @@ from clfadapt.control.robust import RobustTerm
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.paper.constants import PAPER_N
+from clfadapt.taskspace.friction import FrictionModel
 
 __all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P"]
 
@@ -90,6 +95,11 @@ class TaskSpaceLawND:
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
         disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
+        friction_model: the nominal friction (:class:`~clfadapt.taskspace.friction.
+            FrictionModel`, nf coefficients) on the rows F (nf, m) of the call's ``friction``
+            (the robot's ``Jbar[friction_dofs]``, :meth:`~clfadapt.robots.mjcf.MjcfRobot.
+            friction_model`): compensated and its mismatch covered, as the planar law does
+            (module docstring, stage 3); None: the call's ``fl`` is an exact cover only.
     """
 
     m: int = 3
@@ -106,6 +116,7 @@ class TaskSpaceLawND:
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
     disturbance: Any = None
+    friction_model: FrictionModel | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -182,13 +193,26 @@ class TaskSpaceLawND:
             rob = float(self.N @ Nw)
         else:
             rob = 0.0
-        if friction is not None:
+        f_nom = None  # F^T f_nom(F u): the nominal friction force (friction_model)
+        fm = self.friction_model
+        if friction is not None and fm is not None:
+            F = friction[0]
+            if F.shape[0] != fm.coulomb.shape[0]:
+                raise ShapeError(f"the friction rows F have {F.shape[0]} rows, the friction "
+                                 f"model {fm.coulomb.shape[0]} coefficients")
+            qd = F @ u
+            th = np.tanh(qd / fm.v_eps)
+            f_nom = F.T @ (fm.coulomb * th + fm.viscous * qd)
+            rob += float((fm.coulomb * (1.0 - np.abs(th))) @ np.abs(F @ w))
+        elif friction is not None:
             F, fl = friction
             rob += float(fl @ np.abs(F @ w))
         tau_ff = None
         G = DJ.T @ DJ  # J^T D^2 J (m, m)
         if self.feedforward:
             F = M @ xdd_d + bias + ch_u
+            if f_nom is not None:
+                F = F + f_nom
             if Fs is not None:
                 F = F - Fs
             if self.disturbance is not None:
@@ -205,6 +229,8 @@ class TaskSpaceLawND:
                 except np.linalg.LinAlgError:
                     tau_ff = None
             known = -bias if (Fs is None or tau_ff is not None) else -bias + Fs
+            if f_nom is not None:
+                known = known - f_nom
             a = float(v1 @ X2 + w @ known - w @ ch_u) + rob
         saturated = False
         if self.bound is None:
