@@ -10,8 +10,12 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
+from clfadapt.robots.mjcf import from_mjcf
 from clfadapt.robots.oracle import GenericOracle, generic_law, planar_robot
+from clfadapt.robots.planar_pm import PLANAR_PM_XML
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.references import parse_reference
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -64,3 +68,55 @@ def test_generic_law_takes_every_setting_of_the_dedicated_one() -> None:
     robot.model.dof_frictionloss[robot.friction_dofs()[0]] = 0.0
     with pytest.raises(ConfigurationError, match="friction dofs"):
         generic_law(law, robot)
+
+
+def _generic_run(reference: str, duration: float, **kw: object) -> tuple[object, object]:
+    """The dedicated run of C1 from (5, -2, 0, 0) cm and the generic arm loop with the
+    paper's law started at the same pose, regulating to the same target (``target_offset``
+    -x0) or following the same path (``reference_origin`` -x0)."""
+    x0 = np.array([0.05, -0.02, 0.0, 0.0])
+    sc = Scenario(plant="manipulator", case="C1", duration=duration, reference=reference,
+                  x0=x0)
+    res = run_engine(sc)
+    view = prepare_view(sc)
+    view.set_task_state(view.target + x0[:2], x0[2:])
+    probe = planar_robot()
+    robot = from_mjcf(PLANAR_PM_XML, ee="ee", axes="xy", friction="model",
+                      q0=view.data.qpos[probe.qpos_adr].copy())
+    track = reference != "point"
+    s = ArmSettings(duration=duration, clf="paper", gamma=1e4,
+                    target_offset=None if track else -x0[:2],
+                    reference=parse_reference(reference) if track else None,
+                    reference_origin=-x0[:2] if track else None, **kw)
+    return res, simulate_arm(robot, s)
+
+
+@pytest.mark.parametrize("reference", ["point", "circle:0.03,0.5"])
+def test_the_arm_loop_with_the_papers_law_follows_the_dedicated_run(reference: str) -> None:
+    """``ArmSettings(clf="paper")`` on the manipulator read with ``friction="model"`` runs
+    the dedicated run, to rounding: over 2 s measured max |X1 - X1_d| 7e-17 m (regulation)
+    and 8e-17 m (circle), max |tau - tau_d| 2.5e-12 and 3e-13 N m (|tau| <= 0.45). Not bit
+    for bit: the readouts differ by rounding (test above). Not for ever either: MuJoCo's
+    dry friction (frictionloss, a soft constraint solved to a tolerance) amplifies rounding
+    where a joint stops; the dedicated run against itself started 1 ulp away departs the
+    same way (2.9e-7 m, from t = 4.91 s; 1.8e-16 m with friction off)."""
+    res, ra = _generic_run(reference, 2.0)
+    assert ra.status == "completed" and ra.meta["clf"] == "paper"
+    assert ra.t.size == res.t.size
+    np.testing.assert_array_equal(ra.t, res.t)
+    assert float(np.abs(ra.x[:, :2] - res.x[:, :2]).max()) <= 1e-14
+    assert float(np.abs(ra.x[:, 2:] - res.x[:, 2:]).max()) <= 1e-11
+    tau_max = float(np.abs(res.tau).max())
+    assert float(np.abs(ra.tau - res.tau).max()) <= 1e-10 * tau_max
+    assert float(np.abs(ra.c_hat - res.c_hat).max()) <= 1e-10 * float(np.abs(res.c_hat).max())
+
+
+def test_papers_law_refusals() -> None:
+    robot = planar_robot()
+    with pytest.raises(ConfigurationError, match="CLF must be one of"):
+        simulate_arm(robot, ArmSettings(duration=0.01, clf="sontag"))
+    with pytest.raises(ConfigurationError, match="reference origin needs a reference"):
+        simulate_arm(robot, ArmSettings(duration=0.01, reference_origin=(0.0, 0.0)))
+    with pytest.raises(ConfigurationError, match="reference origin needs"):
+        simulate_arm(robot, ArmSettings(duration=0.01, reference=parse_reference(
+            "circle:0.03,0.5"), reference_origin=(0.0, 0.0, 0.0)))

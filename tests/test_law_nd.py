@@ -10,8 +10,8 @@ import pytest
 
 from clfadapt.errors import ConfigurationError, NotPositiveDefiniteError, ShapeError
 from clfadapt.paper.constants import PAPER_P
-from clfadapt.taskspace.law import TaskSpaceLaw
 from clfadapt.taskspace.friction import FrictionModel
+from clfadapt.taskspace.law import TaskSpaceLaw
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 from clfadapt.taskspace.state import TaskSpaceState
 
@@ -134,7 +134,7 @@ def test_friction_model_equals_the_2d_kernel(ff: bool) -> None:
         off = TaskSpaceLawND(m=2, P=PAPER_P, gamma=1e4, feedforward=ff)(
             c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"], c["c_hat"],
             friction=(c["J"], fm.coulomb))
-        kap, cm, A = _conditioning(c, None, None, ff, None)
+        kap, cm, _ = _conditioning(c, None, None, ff, None)
         scale = np.linalg.norm(o1.tau)
         assert np.linalg.norm(o2.tau - o1.tau) <= 64.0 * EPS * kap * cm * scale
         assert np.linalg.norm(off.tau - o1.tau) > 1e-6 * scale  # the model does act

@@ -159,7 +159,7 @@ def test_closed_chain_equals_the_planar_manipulators_view(friction: str) -> None
     the same loops (Jbar = S, Lambda = S^T M S when the loops leave m freedoms; the
     centripetal term of any particular solution of J_c qdd = -Jdot_c qd gives the same task
     bias), so they differ by rounding only: measured <= 8e-15 at these poses, whose
-    cond(M) and cond(J) are <= 1.7 (the 1e-10 and 1e-8 this test had were loose constants,
+    cond(M) and cond(J) are <= 1.8 (the 1e-10 and 1e-8 this test had were loose constants,
     not a property of the formulas)."""
     robot = from_mjcf(ROOT / "models" / "planar_pm" / "scene.xml", ee="ee", axes="xy",
                       friction=friction)

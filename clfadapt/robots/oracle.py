@@ -16,10 +16,11 @@ reference). It keeps both outputs; ``tests/test_generic_oracle.py`` compares the
 and an M-weighted reduction, the EE position as slide qpos + a constant offset against
 ``site_xpos``), so they agree to rounding, not bit for bit. The rounding of the plant (M, J,
 bias: relative 1e-14 along the runs) reaches tau through the law's conditioning, which on the
-manipulator is O(1) (cond(M), cond(J) <= 2 in its workspace; the m-axis law's bound in
-``tests/test_law_nd.py`` is eps cond(J^T J) times a small constant). Measured over 20 s of C1
-from (5, -2) cm and of ``circle:0.03,0.5``, every sample: |tau_g - tau_d| / |tau_d| <= 5.0e-14
-and 9.0e-14, |Chat'_g - Chat'_d| / |Chat'_d| <= 9.7e-15 and 8.4e-15 (the test asserts 1e-12).
+manipulator is O(1) (cond(M), cond(J) <= 1.8 at the poses of ``tests/test_mjcf.py``; the
+m-axis law's bound in ``tests/test_law_nd.py`` is eps cond(J^T J) times a small constant).
+Measured over 20 s of C1 from (5, -2) cm and of ``circle:0.03,0.5``, every sample:
+|tau_g - tau_d| / |tau_d| <= 5.0e-14 and 9.0e-14, |Chat'_g - Chat'_d| / |Chat'_d| <= 9.7e-15
+and 8.4e-15 (the test asserts 1e-12 over 2 s of each).
 """
 
 from __future__ import annotations
@@ -126,7 +127,7 @@ class GenericOracle:
             xd, vdes, ades = self.target, np.zeros(2), np.zeros(2)
         else:
             rx, ry, rvx, rvy, rax, ray = self.reference.full(t)
-            xd = self.target + (rx, ry)
+            xd = self.target + np.array((rx, ry))
             vdes, ades = np.array((rvx, rvy)), np.array((rax, ray))
         c_hat = np.array(args[11:15]).reshape(2, 2)
         fr = (st.Jbar[self.fdofs], self.robot.fric[self.fdofs])

@@ -77,6 +77,9 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot.k > robot.model.nv, "more motors than dofs"),
         (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
+        (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
+        (getattr(robot, "friction", "engine") != "engine",
+         "the law's friction model (friction model)"),
     )
     for on, what in checks:
         if on:

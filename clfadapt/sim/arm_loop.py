@@ -41,6 +41,19 @@ cancels), so ``Gamma = g (J_u^T J_u) / v^2`` learns at the rate g [1/s] at the s
 g = 1 (``gamma_rate``), v the reference's top speed, or in regulation the sliding mode's
 speed omega / 3 |X1(0)|.
 
+**The paper's law** (``clf="paper"``). The dedicated planar path's law instead of the
+scale-free one: the paper's P (:func:`~clfadapt.taskspace.law_nd.paper_P`, omega = 1, no CLF
+scale), the command in the actuators' force units (J = B Jbar, not normalised: the law sees
+the plant the paper writes, and Sontag's gain is the paper's), Proposition 1 in regulation
+(the known terms in the drift) and the feedforward form on a reference, Gamma as given (else
+the rule below). With a robot read with ``friction="model"`` the law compensates the joints'
+damping and dry friction with :class:`~clfadapt.taskspace.friction.FrictionModel` (smooth
+sign scale ``v_eps``) and covers its mismatch, as the planar path does (under either CLF).
+On the planar manipulator, started where the dedicated run starts, this loop follows the
+dedicated run to rounding (``tests/test_generic_oracle.py``); on an arm with gravity the
+Proposition-1 form only dominates gravity, it does not cancel it (the issue's Panda: 114 mm
+at 20 s).
+
 **What Theorem 1 gives here.** Every stage is the planar law's, so W' <= -sqrt(a^2 +
 beta^2) holds along the continuous-time plant with the exact friction cover; sampled, W
 never rises in regulation without dry friction (the tests run three arms for 20 s); MuJoCo's
@@ -66,9 +79,10 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
-from clfadapt.taskspace.law_nd import TaskSpaceLawND
+from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 
 __all__ = [
+    "CLF_FORMS",
     "DEFAULT_OFFSET",
     "ArmSettings",
     "arm_c_true",
@@ -80,6 +94,9 @@ __all__ = [
 
 DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 """The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
+
+CLF_FORMS = ("scale-free", "paper")
+"""The law an arm runs (:class:`ArmSettings` ``clf``; module docstring)."""
 
 P0_22 = 3.0  # the paper's P: [[2, 1], [1, 3]] per axis
 
@@ -163,6 +180,14 @@ class ArmSettings:
         chat_bound: projection guard radius on ||Chat||_F.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
+        reference_origin: (m,) where the reference's path starts, relative to the start
+            [model length unit]; None: at the start (a run that starts off its path, as the
+            planar path's ``x0`` does).
+        clf: ``"scale-free"`` (default: normalised inputs, the CLF scale and omega rules,
+            the feedforward form) or ``"paper"`` (the paper's law in the actuators' units:
+            module docstring, "The paper's law").
+        v_eps: [rad/s or m/s] the smooth sign scale of the friction model (a robot read with
+            ``friction="model"``).
     """
 
     duration: float = 10.0
@@ -191,6 +216,9 @@ class ArmSettings:
     chat_bound: float | None = None
     stop_error: float | None = None
     governor: bool = False
+    clf: str = "scale-free"
+    v_eps: float = 1e-2
+    reference_origin: Any = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -367,6 +395,13 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         raise ConfigurationError(f"the target offset needs {m} numbers, got {off.size}")
     ref = _reference_nd(s.reference, m)
     target = x_start + (0.0 if ref is not None else off)
+    if s.reference_origin is not None:
+        org = np.asarray(s.reference_origin, dtype=float)
+        if ref is None or org.shape != (m,) or not np.all(np.isfinite(org)):
+            raise ConfigurationError(f"the reference origin needs a reference and {m} finite "
+                                     f"numbers, got {s.reference_origin!r}")
+        x_start = x_start + org  # the path's origin (xr = ref + x_start below)
+        target = x_start
     cd.qpos[:] = pd.qpos
     st0 = ctl.state(cd)
     Linv = np.linalg.inv(st0.M)
@@ -391,9 +426,22 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         gamma = s.gamma
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
-    law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound,
-                         disturbance=None if kf is None else kf.disturbance)
+    if s.clf not in CLF_FORMS:
+        raise ConfigurationError(f"the arm's CLF must be one of {', '.join(CLF_FORMS)}, got "
+                                 f"{s.clf!r}")
+    paper = s.clf == "paper"
+    fm = robot.friction_model(s.v_eps) if robot.friction == "model" else None
+    fdofs = robot.friction_dofs()
+    dis = None if kf is None else kf.disturbance
+    if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
+        r_in = robot.force_range[:, None]
+        law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
+                             feedforward=ref is not None, chat_bound=s.chat_bound,
+                             disturbance=dis, friction_model=fm)
+        sigma, omega = 1.0, 1.0
+    else:
+        law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
+                             chat_bound=s.chat_bound, disturbance=dis, friction_model=fm)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -550,9 +598,17 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 events.append((t, "not-isolated", note))
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
-        fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
-        out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
-        u = out.tau
+        if fm is not None:  # the friction model's rows: the friction dofs' qd = Jbar xdot
+            fr = (st.Jbar[fdofs], robot.fric[fdofs])
+        else:
+            fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
+                  else None)
+        if paper:  # the law in force units: tau = r u
+            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr)
+            u = out.tau / robot.force_range
+        else:
+            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+            u = out.tau
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         sat = out.saturated
@@ -632,6 +688,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
             "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa, "omega": omega,
             "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
+            "clf": s.clf, "friction": robot.friction,
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
