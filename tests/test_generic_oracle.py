@@ -1,5 +1,6 @@
-"""The dedicated planar path is an instance of the generic one: along a real run of the
-paper's example on the manipulator (the dedicated view and law drive it), the generic path
+"""The dedicated planar paths are instances of the generic one: along a real run of the
+paper's example on the manipulator or on the paper's reduced plant (the dedicated view and
+law drive it), the generic path
 (:func:`~clfadapt.robots.mjcf.from_mjcf` + :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`
 with the dedicated law's settings, :mod:`clfadapt.robots.oracle`) gives at every sample the
 same plant, tau and Chat' to 1e-12 relative."""
@@ -12,6 +13,7 @@ import pytest
 from clfadapt.errors import ConfigurationError
 from clfadapt.robots.mjcf import from_mjcf
 from clfadapt.robots.oracle import GenericOracle, generic_law, planar_robot
+from clfadapt.robots.paper_plant import PAPER_PLANT_XML
 from clfadapt.robots.planar_pm import PLANAR_PM_XML
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -24,19 +26,27 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return 0.0 if na == 0.0 else na / nb
 
 
-def _oracle_run(reference: str, duration: float) -> tuple[GenericOracle, object]:
-    sc = Scenario(plant="manipulator", case="C1", duration=duration, reference=reference)
+def _oracle_run(reference: str, duration: float,
+                plant: str = "manipulator") -> tuple[GenericOracle, object]:
+    sc = Scenario(plant=plant, case="C1", duration=duration, reference=reference)
     view = prepare_view(sc)
     law = sc.controller(friction=friction_model(sc, view))
-    orc = GenericOracle(law, view, planar_robot(), sc.reference_profile(), sc.dt)
+    robot = (planar_robot() if plant == "manipulator"
+             else from_mjcf(PAPER_PLANT_XML, ee="ee", axes="xy", friction="model"))
+    orc = GenericOracle(law, view, robot, sc.reference_profile(), sc.dt)
     return orc, run_engine(sc, controller=orc, view=view)
 
 
-@pytest.mark.parametrize("reference", ["point", "circle:0.03,0.5"])
-def test_generic_path_equals_the_dedicated_one_along_a_run(reference: str) -> None:
-    """C1 from (5, -2, 0, 0) cm (Proposition 1) and a 3 cm circle at 0.5 Hz (the
-    feedforward form), friction on and compensated: 2 s, every sample."""
-    orc, res = _oracle_run(reference, 2.0)
+@pytest.mark.parametrize(("plant", "reference"), [
+    ("manipulator", "point"), ("manipulator", "circle:0.03,0.5"),
+    ("mujoco", "point"), ("mujoco", "circle:0.5,0.2")])
+def test_generic_path_equals_the_dedicated_one_along_a_run(plant: str, reference: str) -> None:
+    """C1 from the paper's (5, -2, 0, 0) (cm on the manipulator, the paper's units on its
+    reduced plant) under Proposition 1, and a circle under the feedforward form; on the
+    manipulator friction on and compensated: 2 s, every sample. Measured over 20 s on the
+    manipulator: tau <= 5.0e-14 (C1) and 9.0e-14 (circle) relative, Chat' <= 9.7e-15 and
+    8.4e-15; on the reduced plant over 1 s of C1, tau 9.5e-16, M, J, bias and Chat' equal."""
+    orc, res = _oracle_run(reference, 2.0, plant)
     assert res.status == "completed"
     rows = orc.rows
     assert len(rows) == res.t.size == 2001

@@ -217,6 +217,26 @@ def test_friction_model_of_the_planar_manipulator() -> None:
         from_mjcf(path, ee="ee", axes="xy", friction="law")
 
 
+def test_friction_model_refuses_tendon_friction(tmp_path: Path) -> None:
+    """A tendon's damping is in qfrc_damper but not among the dofs' friction: with
+    ``friction="model"`` it would be lost from both; refused (and read with "engine")."""
+    import shutil
+
+    from clfadapt.robots.paper_plant import PAPER_PLANT_XML
+
+    d = tmp_path / "pp"
+    shutil.copytree(PAPER_PLANT_XML.parent, d)
+    f = d / "paper_plant.xml"
+    default = '<tendon frictionloss="0" damping="0"/>'
+    assert default in f.read_text()
+    f.write_text(f.read_text().replace(default, '<tendon frictionloss="0" damping="0.5"/>'))
+    xml = d / PAPER_PLANT_XML.name
+    assert np.all(load_model(xml).tendon_damping == 0.5)
+    with pytest.raises(ModelError, match="tendons have their own"):
+        from_mjcf(xml, ee="ee", axes="xy", friction="model")
+    assert from_mjcf(xml, ee="ee", axes="xy").friction == "engine"
+
+
 def test_gear_and_ctrlrange_do_not_change_the_run(tmp_path: Path) -> None:
     """gear x 8 and ctrlrange / 8 (powers of two: exact): the same normalised plant, bit for
     bit; x 10 / 10: to rounding."""

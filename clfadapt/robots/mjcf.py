@@ -54,7 +54,9 @@ to the law's nominal model ``fc tanh(qd / v_eps) + b qd`` on the dofs that have 
 leaves the damper force out (``qfrc_passive - qfrc_damper``) and M_q has no dt D. On the
 planar manipulator this gives the dedicated view's M, J and bias to rounding
 (``tests/test_mjcf.py``) and, with :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`, its
-law's tau and Chat' (``tests/test_generic_oracle.py``).
+law's tau and Chat' (``tests/test_generic_oracle.py``; the paper's reduced plant too). A
+model whose tendons have damping or dry friction is refused with ``"model"``: that friction
+is in ``qfrc_damper`` but on no dof, so it would drop out of both the bias and the model.
 
 Refused at load, with one line (:class:`~clfadapt.errors.ModelError`): a free or ball joint
 on the chain, chain dofs that no actuator drives and no loop closes, activation dynamics,
@@ -535,6 +537,11 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
     # every freedom of the mechanism driven: rank(B Nc) = dim null(J_c)
     robot = MjcfRobot(p, model, ee, ax, acts, dofs, loops, site, body if site < 0 else -1, off)
     robot.friction = friction
+    if friction == "model" and (np.any(model.tendon_damping > 0.0)
+                                or np.any(model.tendon_frictionloss > 0.0)):
+        raise ModelError(f"{fname}: friction='model' models the dofs' damping and dry "
+                         f"friction; this model's tendons have their own, which would drop "
+                         f"out of both the bias and the model: use friction='engine'")
     rob_nv_free = _check_driven(robot, data, Bfull[acts], fname)
     if rob_nv_free < len(ax):
         raise ModelError(f"{fname}: the mechanism has {rob_nv_free} freedom(s), fewer than "

@@ -1,6 +1,7 @@
-"""The dedicated planar path as an instance of the generic one: a one-step oracle.
+"""The dedicated planar paths as instances of the generic one: a one-step oracle.
 
-The planar manipulator runs on its dedicated path (:class:`~clfadapt.robots.planar_pm.
+The planar manipulator (and the paper's reduced plant, :class:`~clfadapt.robots.paper_plant.
+PaperPlantView`, the same way) runs on its dedicated path (:class:`~clfadapt.robots.planar_pm.
 ManipulatorView` + :class:`~clfadapt.taskspace.law.TaskSpaceLaw`'s float kernel). The generic
 path is :func:`~clfadapt.robots.mjcf.from_mjcf` + :class:`~clfadapt.taskspace.law_nd.
 TaskSpaceLawND`. :class:`GenericOracle` wraps the dedicated law of a real run and, at every
