@@ -18,6 +18,7 @@ from clfadapt.robots.planar_pm import PLANAR_PM_XML
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.references import parse_reference
+from clfadapt.taskspace.law import TaskSpaceLaw
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -78,6 +79,17 @@ def test_generic_law_takes_every_setting_of_the_dedicated_one() -> None:
     robot.model.dof_frictionloss[robot.friction_dofs()[0]] = 0.0
     with pytest.raises(ConfigurationError, match="friction dofs"):
         generic_law(law, robot)
+    for kw, what in (({"boundary_layer": 1e-3}, "boundary layer"),
+                     ({"anti_windup": 0.5}, "anti-windup"),
+                     ({"law": "paper-B", "torque_bound": 1.0}, "paper-B")):
+        with pytest.raises(ConfigurationError, match=what):
+            generic_law(TaskSpaceLaw(**kw), planar_robot())
+    # health and Lin-Sontag's ball carry over
+    g = generic_law(TaskSpaceLaw(effectiveness=[1.0, 0.0, 1.0], stuck=[0.0, 0.2, 0.0],
+                                 bound=0.7), planar_robot())
+    np.testing.assert_array_equal(g.effectiveness, [1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(g.stuck, [0.0, 0.2, 0.0])
+    assert g.bound == 0.7
 
 
 def _generic_run(reference: str, duration: float, **kw: object) -> tuple[object, object]:
@@ -105,7 +117,7 @@ def _generic_run(reference: str, duration: float, **kw: object) -> tuple[object,
 def test_the_arm_loop_with_the_papers_law_follows_the_dedicated_run(reference: str) -> None:
     """``ArmSettings(clf="paper")`` on the manipulator read with ``friction="model"`` runs
     the dedicated run, to rounding: over 2 s measured max |X1 - X1_d| 7e-17 m (regulation)
-    and 8e-17 m (circle), max |tau - tau_d| 2.5e-12 and 3e-13 N m (|tau| <= 0.45). Not bit
+    and 2.0e-16 m (circle), max |tau - tau_d| 2.5e-12 and 7.8e-13 N m (|tau| <= 0.45). Not bit
     for bit: the readouts differ by rounding (test above). Not for ever either: MuJoCo's
     dry friction (frictionloss, a soft constraint solved to a tolerance) amplifies rounding
     where a joint stops; the dedicated run against itself started 1 ulp away departs the

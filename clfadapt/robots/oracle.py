@@ -32,6 +32,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from clfadapt.control.controller import Law
 from clfadapt.errors import ConfigurationError
 from clfadapt.robots.mjcf import MjcfRobot, from_mjcf
 from clfadapt.robots.planar_pm import PLANAR_PM_XML
@@ -49,15 +50,34 @@ def planar_robot(path: Any = PLANAR_PM_XML) -> MjcfRobot:
 
 def generic_law(law: TaskSpaceLaw, robot: MjcfRobot) -> TaskSpaceLawND:
     """The generic law with ``law``'s settings: P, N, Gamma, the robust term, the form
-    (``feedforward``), the torque bound, and the friction model (the dedicated one's
-    coefficients per motor, put on the generic robot's friction dofs: the active joints)."""
+    (``feedforward``), the health (effectiveness, stuck), Lin-Sontag's ball, the torque bound,
+    and the friction model (the dedicated one's coefficients per motor, put on the generic
+    robot's friction dofs: the motors' joints).
+
+    Raises:
+        ConfigurationError: a setting of ``law`` that the generic law does not have (paper-B,
+            the boundary layer, an adaptation guard, anti-windup, the composite adaptation,
+            a disturbance feedforward), or a friction model that does not fit the robot.
+    """
+    missing = [name for name, on in (
+        ("law paper-B", law.law is not Law.PROP1),
+        ("the boundary layer", law.boundary_layer is not None),
+        ("an adaptation guard", law.guard is not None and law.guard.kind != "none"),
+        ("anti-windup", law.anti_windup is not None),
+        ("the composite adaptation", law.composite is not None),
+        ("a disturbance feedforward", law.disturbance is not None)) if on]
+    if missing:
+        raise ConfigurationError(f"the generic law has no counterpart of {missing[0]} (the "
+                                 f"oracle compares the laws the generic path has)")
     fm = law.friction
     if fm is not None and robot.friction_dofs().size != fm.coulomb.size:
-        raise ConfigurationError(f"the dedicated friction model has {fm.coulomb.size} joints, the "
-                         f"generic robot {robot.friction_dofs().size} friction dofs")
+        raise ConfigurationError(f"the dedicated friction model has {fm.coulomb.size} joints, "
+                                 f"the generic robot {robot.friction_dofs().size} friction "
+                                 f"dofs")
     return TaskSpaceLawND(m=2, P=np.array(law.P), N=np.array(law.N),
                           gamma=np.array(law.gamma_matrix), robust=law.robust,
-                          feedforward=law.feedforward, torque_bound=law.torque_bound,
+                          feedforward=law.feedforward, effectiveness=law.effectiveness,
+                          stuck=law.stuck, bound=law.bound, torque_bound=law.torque_bound,
                           friction_model=fm)
 
 
