@@ -82,6 +82,9 @@ def unsupported(robot: Any, s: Any) -> str | None:
          "the boundary layer (--boundary-layer)"),
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
+        (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
+        (getattr(robot, "friction", "engine") != "engine",
+         "the law's friction model (friction model)"),
     )
     for on, what in checks:
         if on:
