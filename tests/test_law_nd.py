@@ -113,10 +113,12 @@ def test_equals_the_2d_kernel(ff: bool, robust: str, health: str, bound: float |
 
 
 @pytest.mark.parametrize("ff", [False, True])
-def test_friction_model_equals_the_2d_kernel(ff: bool) -> None:
+@pytest.mark.parametrize("layer", [None, 1e-3])
+def test_friction_model_equals_the_2d_kernel(ff: bool, layer: float | None) -> None:
     """With the planar law's FrictionModel on the rows F = J (friction on the motors' own
     joints, as on the manipulator) the m-axis law is the 2-D kernel: compensation (in the
-    drift or the feedforward) and the cover fc (1 - |tanh|) |J w|."""
+    drift or the feedforward) and the cover fc (1 - |tanh|) |J w|, or with a boundary layer
+    its smooth form."""
     rng = np.random.default_rng(31 + ff)
     fm = FrictionModel(np.array([0.05, 0.02, 0.08]), np.array([0.02, 0.0, 0.01]), 1e-2)
     for _ in range(50):
@@ -125,13 +127,15 @@ def test_friction_model_equals_the_2d_kernel(ff: bool) -> None:
         if not ff:
             c["xdot_d"] = np.zeros(2)
             c["xdd_d"] = np.zeros(2)
-        ref = TaskSpaceLaw(gamma=1e4, feedforward=ff, friction=fm)
-        nd = TaskSpaceLawND(m=2, P=PAPER_P, gamma=1e4, feedforward=ff, friction_model=fm)
+        ref = TaskSpaceLaw(gamma=1e4, feedforward=ff, friction=fm, boundary_layer=layer)
+        nd = TaskSpaceLawND(m=2, P=PAPER_P, gamma=1e4, feedforward=ff, friction_model=fm,
+                            boundary_layer=layer)
         st = TaskSpaceState(c["X1"], c["X2"], c["M"], c["J"], c["bias"])
         o1 = ref(st, c["c_hat"], c["xdot_d"], c["xdd_d"])
         o2 = nd(c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"],
                 c["c_hat"], friction=(c["J"], fm.coulomb))
-        off = TaskSpaceLawND(m=2, P=PAPER_P, gamma=1e4, feedforward=ff)(
+        off = TaskSpaceLawND(m=2, P=PAPER_P, gamma=1e4, feedforward=ff,
+                             boundary_layer=layer)(
             c["X1"], c["X2"], c["xdot_d"], c["xdd_d"], c["M"], c["J"], c["bias"], c["c_hat"],
             friction=(c["J"], fm.coulomb))
         kap, cm, _ = _conditioning(c, None, None, ff, None)
