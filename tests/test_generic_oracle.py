@@ -27,9 +27,9 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return 0.0 if na == 0.0 else na / nb
 
 
-def _oracle_run(reference: str, duration: float,
-                plant: str = "manipulator") -> tuple[GenericOracle, object]:
-    sc = Scenario(plant=plant, case="C1", duration=duration, reference=reference)
+def _oracle_run(reference: str, duration: float, plant: str = "manipulator",
+                **kw: object) -> tuple[GenericOracle, object]:
+    sc = Scenario(plant=plant, case="C1", duration=duration, reference=reference, **kw)
     view = prepare_view(sc)
     law = sc.controller(friction=friction_model(sc, view))
     robot = (planar_robot() if plant == "manipulator"
@@ -79,11 +79,12 @@ def test_generic_law_takes_every_setting_of_the_dedicated_one() -> None:
     robot.model.dof_frictionloss[robot.friction_dofs()[0]] = 0.0
     with pytest.raises(ConfigurationError, match="friction dofs"):
         generic_law(law, robot)
-    for kw, what in (({"boundary_layer": 1e-3}, "boundary layer"),
-                     ({"anti_windup": 0.5}, "anti-windup"),
-                     ({"law": "paper-B", "torque_bound": 1.0}, "paper-B")):
+    for kw, what in (({"law": "paper-B", "torque_bound": 1.0}, "paper-B"),
+                     ({"composite": 0.01}, "composite")):
         with pytest.raises(ConfigurationError, match=what):
             generic_law(TaskSpaceLaw(**kw), planar_robot())
+    g = generic_law(TaskSpaceLaw(boundary_layer=1e-3, anti_windup=0.5), planar_robot())
+    assert g.boundary_layer == 1e-3 and g.anti_windup == 0.5
     # health and Lin-Sontag's ball carry over
     g = generic_law(TaskSpaceLaw(effectiveness=[1.0, 0.0, 1.0], stuck=[0.0, 0.2, 0.0],
                                  bound=0.7), planar_robot())
@@ -142,3 +143,23 @@ def test_papers_law_refusals() -> None:
     with pytest.raises(ConfigurationError, match="reference origin needs"):
         simulate_arm(robot, ArmSettings(duration=0.01, reference=parse_reference(
             "circle:0.03,0.5"), reference_origin=(0.0, 0.0, 0.0)))
+
+
+@pytest.mark.parametrize(("reference", "kw"), [
+    ("point", {"boundary_layer": 1e-4}),
+    ("circle:0.03,0.5", {"torque_limit": 0.2})])
+def test_the_layer_and_the_anti_windup_are_the_generic_ones_too(reference: str,
+                                                               kw: dict) -> None:
+    """The smooth friction cover (regulation, where it acts at rest) and the anti-windup
+    (a circle under a 0.2 N m limit that the command exceeds): the generic law's tau and
+    Chat' at every sample of the dedicated run, to 1e-12; Chat' held on the same samples."""
+    orc, res = _oracle_run(reference, 2.0, **kw)
+    assert res.status == "completed"
+    held = 0
+    for r in orc.rows:
+        assert _rel(r["tau_g"], r["tau_d"]) <= 1e-12, r["t"]
+        assert _rel(r["cdot_g"], r["cdot_d"]) <= 1e-12, r["t"]
+        assert (not np.any(r["cdot_g"])) == (not np.any(r["cdot_d"]))
+        held += not np.any(r["cdot_d"])
+    if "torque_limit" in kw:
+        assert held > 10  # the anti-windup acted

@@ -51,19 +51,16 @@ def planar_robot(path: Any = PLANAR_PM_XML) -> MjcfRobot:
 def generic_law(law: TaskSpaceLaw, robot: MjcfRobot) -> TaskSpaceLawND:
     """The generic law with ``law``'s settings: P, N, Gamma, the robust term, the form
     (``feedforward``), the health (effectiveness, stuck), Lin-Sontag's ball, the torque bound,
-    and the friction model (the dedicated one's coefficients per motor, put on the generic
+    the boundary layer, the anti-windup, and the friction model (the dedicated one's coefficients per motor, put on the generic
     robot's friction dofs: the motors' joints).
 
     Raises:
         ConfigurationError: a setting of ``law`` that the generic law does not have (paper-B,
-            the boundary layer, an adaptation guard, anti-windup, the composite adaptation,
-            a disturbance feedforward), or a friction model that does not fit the robot.
+            an adaptation guard, the composite adaptation, a disturbance feedforward), or a friction model that does not fit the robot.
     """
     missing = [name for name, on in (
         ("law paper-B", law.law is not Law.PROP1),
-        ("the boundary layer", law.boundary_layer is not None),
         ("an adaptation guard", law.guard is not None and law.guard.kind != "none"),
-        ("anti-windup", law.anti_windup is not None),
         ("the composite adaptation", law.composite is not None),
         ("a disturbance feedforward", law.disturbance is not None)) if on]
     if missing:
@@ -78,7 +75,8 @@ def generic_law(law: TaskSpaceLaw, robot: MjcfRobot) -> TaskSpaceLawND:
                           gamma=np.array(law.gamma_matrix), robust=law.robust,
                           feedforward=law.feedforward, effectiveness=law.effectiveness,
                           stuck=law.stuck, bound=law.bound, torque_bound=law.torque_bound,
-                          friction_model=fm)
+                          friction_model=fm, boundary_layer=law.boundary_layer,
+                          anti_windup=law.anti_windup)
 
 
 @dataclass
