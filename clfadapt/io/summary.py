@@ -57,6 +57,7 @@ def _realism_rows(res: SimulationResult) -> list[tuple[str, str]]:
     rows.append(("torque TV", f"{f.torque_tv:.4g} per s (total variation of tau)"))
     meta = res.meta
     for key, label in (("sensor", "sensor"), ("estimator", "estimator"),
+                       ("quantization", "quantization"),
                        ("adapt_guard", "adapt guard"), ("adaptation", "adaptation"),
                        ("payload", "payload"), ("model_error", "model error")):
         if meta.get(key) not in (None, "none"):

@@ -187,6 +187,11 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --estimator kalman and --fault-mode detect: the detector "
                         "identifies C by set membership (on) or assumes only ||C||_F <= B "
                         "(off) (default on)")
+    p.add_argument("--quantized-friction", default="on", choices=["on", "off"],
+                   help="with --encoder: the friction's sign only where the speed estimate "
+                        "exceeds its quantization-set std, and no friction cover while the "
+                        "counts are the target's (regulation) (on), or the smooth nominal "
+                        "friction and the full cover (off) (default on)")
     p.add_argument("--anti-windup", default="on", choices=["on", "off"],
                    help="with --torque-limit: freeze the adaptation while the command asks "
                         "a motor beyond the limit (on), or adapt through it (off) (default "
@@ -218,6 +223,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
+        "quantized_friction": args.quantized_friction == "on",
         "anti_windup": args.anti_windup == "on", "governor": bool(args.governor),
         "composite": args.composite,
     }
@@ -352,6 +358,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("paper.py: note: --detect-identify off changes nothing here: only "
                          "the detector seen through the estimator identifies C (--estimator "
                          "kalman --fault-mode detect)\n")
+    if args.quantized_friction == "off" and args.encoder is None:
+        sys.stderr.write("paper.py: note: --quantized-friction off changes nothing here: only "
+                         "runs through --encoder use the quantization\n")
     try:
         for plant in args.plants:
             for case in cases:

@@ -254,6 +254,30 @@ def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[
     return sensor, Stages(plant=plant, sensor=sensor, model=model, estimator=estimator), meta
 
 
+def attach_quantization(sc: Any, ctrl: Any, sensor: Any, seen: Any,
+                        meta: dict[str, Any]) -> None:
+    """With ``--encoder``, let the scenario's own law use the quantization
+    (:mod:`clfadapt.taskspace.quantized`): the friction's sign only beyond sigma_v |J_j|,
+    sigma_v the std of the velocity it sees (``seen``: the estimator stage, else the
+    encoder itself, ``noise_level()[1]``), and in regulation no friction cover while the
+    reading is the target's counts (the sensor's ``at_target_cell``). Nothing without an
+    encoder, a friction model or the one law (a peer), so those runs stay bit for bit."""
+    from clfadapt.sim.sensors import EncoderSensor
+    from clfadapt.taskspace.law import TaskSpaceLaw
+
+    if (not isinstance(sensor, EncoderSensor) or not isinstance(ctrl, TaskSpaceLaw)
+            or ctrl.friction is None):
+        return
+    sv = float(seen.noise_level()[1])
+    regulation = getattr(sc, "reference", "point") == "point"
+    ctrl.set_quantization(sv, sensor.at_target_cell if regulation else None)
+    what = f"friction sign beyond {sv:.2g} m/s (the velocity estimate's std) x |J_j|"
+    if regulation:
+        what += (f"; no cover in the target's count cell (|X1| <= "
+                 f"{1e6 * sensor.target_cell_radius():.1f} um there)")
+    meta["quantization"] = what
+
+
 def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -> None:
     """Let the scenario's law feed the estimator its model (``predicted_force``), and let a
     detecting supervisor test the estimator's residual M d^ with thresholds from the

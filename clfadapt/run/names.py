@@ -142,6 +142,7 @@ _TOKENS: dict[str, Any] = {
     "model_error": lambda v: ["me" + _num(v)],
     "boundary_layer": lambda v: ["bl" + _num(v)],
     "detect_identify": lambda v: ["noident"],
+    "quantized_friction": lambda v: ["smoothfric"],
     "anti_windup": lambda v: ["windup"],
     "governor": lambda v: ["gov"],
     "estimator": lambda v: ["est" + _word(v)],

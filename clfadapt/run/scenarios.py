@@ -128,6 +128,10 @@ class Scenario:
     # detect): identify C by set membership instead of the ball |C|_F <= chat_bound
     # (clfadapt.taskspace.c_ident); no effect elsewhere
     detect_identify: bool = True
+    # with --encoder: the law uses the known quantization (clfadapt.taskspace.quantized): the
+    # friction's sign only beyond the speed estimate's std, no cover in the target's count
+    # cell (regulation); no effect without an encoder
+    quantized_friction: bool = True
     rms_window: tuple[float, float] | None = None  # [s] of the RMS / max |X1| (None: 2nd half)
     # with a torque limit: Chat' = 0 while the command asks a motor beyond it
     # (clfadapt.taskspace.law, "Anti-windup"); no effect without a limit
@@ -400,6 +404,10 @@ def run_engine(
         if stages is not None and stages.estimator is not None:
             imperfections.attach_estimator(ctrl, stages.estimator, controller is None,
                                            identify=sc.detect_identify)
+        if controller is None and sc.quantized_friction:
+            imperfections.attach_quantization(
+                sc, ctrl, sensor, sensor if stages is None or stages.estimator is None
+                else stages.estimator, meta)
         if controller is None:
             ctrl = imperfections.guard_controller(
                 sc, ctrl, sensor if stages is None or stages.estimator is None

@@ -129,7 +129,33 @@ class EncoderSensor(Sensor):
         self._target = tuple(float(v) for v in view.target)
         home = view.home_position()
         self._home = (float(home[0]), float(home[1]))
+        qa, _ = view.inverse_kinematics(np.array(self._target))  # the target's joints [rad]
+        self._qt = [float(v) for v in qa]
+        self._nt = [round(v / self.dq) for v in self._qt]  # ... and their counts
+        self._in_cell = False
         self.reset()
+
+    def at_target_cell(self) -> bool:
+        """True while the last reading is the target's own counts: the target lies in the
+        cell the arm is known to be in (:mod:`clfadapt.taskspace.quantized`, part 2)."""
+        return self._in_cell
+
+    def _jacobian_at(self, pos: tuple[float, float]) -> np.ndarray:
+        """J (3, 2) [rad/m] of the active joints at the EE position ``pos``, qdot = J xdot."""
+        from clfadapt.robots.planar_pm import planar_pm_ik
+
+        bases, l1, l2 = (np.array(g) for g in self._geom)
+        th, ph = planar_pm_ik(np.array(pos), bases, l1, l2, self.view.branch)
+        u = np.column_stack((np.cos(th + ph), np.sin(th + ph)))
+        return u / (l1 * np.sin(ph))[:, None]
+
+    def target_cell_radius(self) -> float:
+        """R_cell [m]: how far from the target the arm can be while the reading is the
+        target's counts (:func:`~clfadapt.taskspace.quantized.cell_radius`, first order)."""
+        from clfadapt.taskspace.quantized import cell_radius
+
+        frac = np.array(self._qt) / self.dq - np.array(self._nt)
+        return cell_radius(self._jacobian_at(self._target), frac, self.dq)
 
     def reset(self) -> None:
         """Forget the previous sample (the filter state and the warm start)."""
@@ -138,12 +164,7 @@ class EncoderSensor(Sensor):
         self._v = (0.0, 0.0)
 
     def noise_level(self) -> NoiseLevel:
-        from clfadapt.robots.planar_pm import planar_pm_ik
-
-        bases, l1, l2 = (np.array(g) for g in self._geom)
-        th, ph = planar_pm_ik(np.array(self._home), bases, l1, l2, self.view.branch)
-        u = np.column_stack((np.cos(th + ph), np.sin(th + ph)))
-        J = u / (l1 * np.sin(ph))[:, None]  # qdot_active = J xdot at home
+        J = self._jacobian_at(self._home)  # qdot_active = J xdot at home
         sq = self.dq / math.sqrt(12.0)
         sp = sq * math.sqrt(float(np.max(np.linalg.eigvalsh(np.linalg.inv(J.T @ J)))))
         h = self.dt
@@ -156,6 +177,7 @@ class EncoderSensor(Sensor):
 
         qp = self.view.data.qpos.tolist()
         dq = self.dq
+        self._in_cell = [round(qp[a] / dq) for a in self._qadr] == self._nt
         q = [round(qp[a] / dq) * dq - o for a, o in zip(self._qadr, self._off, strict=True)]
         bases, l1, l2 = self._geom
         guess = self._home if self._p is None else self._p

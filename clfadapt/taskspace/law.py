@@ -147,6 +147,7 @@ from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.paper.constants import PAPER_B, PAPER_N, PAPER_P
 from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.kernel import TaskSpaceOutput
+from clfadapt.taskspace.quantized import check_velocity_std, known_sign
 from clfadapt.taskspace.state import TaskSpaceState
 
 __all__ = ["COMPOSITE_HORIZON", "COMPOSITE_RATE", "TaskSpaceLaw", "composite_kappa"]
@@ -234,6 +235,13 @@ class TaskSpaceLaw:
         composite: kappa of the composite adaptation (module docstring, "Composite
             adaptation"): Chat' gains -kappa Gamma e u^T, e the estimator's prediction error
             read from ``residual``; None = the gradient law alone (bit for bit).
+        velocity_std: sigma_v [m/s], the std per axis of the velocity the law sees (an
+            encoder's quantization through its filter): the nominal friction's sign only
+            where joint j's speed exceeds sigma_v |J_j|
+            (:func:`~clfadapt.taskspace.quantized.known_sign`); None = tanh(qd / v_eps)
+            (bit for bit). The attribute ``cover_gate`` (a callable () -> bool, None by
+            default) drops the friction cover while it returns True (the encoder's "the
+            target lies in the count's cell", :mod:`clfadapt.taskspace.quantized`).
     """
 
     P: np.ndarray = field(default_factory=lambda: PAPER_P.copy())
@@ -253,6 +261,7 @@ class TaskSpaceLaw:
     disturbance: Any = None
     anti_windup: float | None = None
     composite: float | None = None
+    velocity_std: float | None = None
 
     def __post_init__(self) -> None:
         self.P = check_spd(self.P)
@@ -297,6 +306,9 @@ class TaskSpaceLaw:
             raise ConfigurationError(
                 f"the composite adaptation's kappa must be positive, got {self.composite}")
         self._kappa = None if self.composite is None else float(self.composite)
+        self._qsv = (None if self.velocity_std is None
+                     else check_velocity_std(self.velocity_std))
+        self.cover_gate: Any = None  # () -> bool: True drops the friction cover (encoders)
         # the composite term's prediction error: a callable () -> (ex, ey) [N], M d^ of the
         # estimator (EstimatorStage.residual; set by imperfections.attach_estimator)
         self.residual: Any = None
@@ -320,6 +332,15 @@ class TaskSpaceLaw:
         self.last_u = (0.0, 0.0)
         self.last_mismatch: list[float] = []
         self.last_J: list[list[float]] = []
+
+    def set_quantization(self, velocity_std: float | None, cover_gate: Any = None) -> None:
+        """The encoder's treatment (:mod:`clfadapt.taskspace.quantized`): the velocity
+        estimate's std sigma_v [m/s] for the friction's sign (None: tanh(qd / v_eps)) and the
+        cell gate, a callable () -> bool that drops the friction cover while True (None:
+        none)."""
+        self.velocity_std = velocity_std
+        self._qsv = None if velocity_std is None else check_velocity_std(velocity_std)
+        self.cover_gate = cover_gate
 
     def set_guard(self, guard: Any) -> None:
         """Put an :class:`~clfadapt.taskspace.guard.AdaptGuard` on Chat' (None: none)."""
@@ -409,6 +430,9 @@ class TaskSpaceLaw:
         fr = self.friction
         bl2 = self._bl2
         tanh = math.tanh
+        qsv = self._qsv
+        gate = self.cover_gate
+        cover = gate is None or not gate()  # False: the target lies in the count's cell
         for j, (jx, jy) in enumerate(J):
             gj = jx * w1 + jy * w2  # (J w)_j, the full row
             if eff is None:
@@ -431,7 +455,10 @@ class TaskSpaceLaw:
                 continue
             fc, b = fr._coulomb[j], fr._viscous[j]
             qd = jx * ux + jy * uy
-            th = tanh(qd / fr.v_eps)
+            if qsv is None:
+                th = tanh(qd / fr.v_eps)
+            else:  # the sign only beyond the speed estimate's std (taskspace/quantized.py)
+                th = known_sign(qd, qsv * math.hypot(jx, jy))
             t = fc * th + b * qd
             kx -= jx * t
             ky -= jy * t
@@ -439,7 +466,9 @@ class TaskSpaceLaw:
                 fx += jx * t
                 fy += jy * t
             ath = th if th >= 0.0 else -th
-            if bl2 is not None:
+            if not cover:
+                pass
+            elif bl2 is not None:
                 ej = bl2 * math.hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
                 if ej > 0.0:
                     rho_f += gj * tanh(gj / ej) * fc * (1.0 - ath)

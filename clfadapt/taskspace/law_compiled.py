@@ -79,7 +79,9 @@ def pack_law(controller: object, k: int) -> np.ndarray:
                      (c._rates is not None, "an adapt guard"),
                      (c.disturbance is not None, "the disturbance feedforward"),
                      (c._aw is not None, "the adaptation's anti-windup"),
-                     (c._kappa is not None, "the composite adaptation")):
+                     (c._kappa is not None, "the composite adaptation"),
+                     (c._qsv is not None or c.cover_gate is not None,
+                      "the encoder's quantized friction")):
         if on:
             raise Unsupported(what)
     lp = np.zeros(LP_VEC + 3 * k)
