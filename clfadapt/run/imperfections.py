@@ -261,12 +261,23 @@ def attach_quantization(sc: Any, ctrl: Any, sensor: Any, seen: Any,
     sigma_v the std of the velocity it sees (``seen``: the estimator stage, else the
     encoder itself, ``noise_level()[1]``), and in regulation no friction cover while the
     reading is the target's counts (the sensor's ``at_target_cell``). Nothing without an
-    encoder, a friction model or the one law (a peer), so those runs stay bit for bit."""
+    encoder, a friction model or the one law (a peer), so those runs stay bit for bit.
+
+    Nor with ``--fault-mode detect``: the detector holds the residual against the law's
+    friction mismatch bound fc (1 - |th|) plus a velocity-noise margin derived for the smooth
+    sign, whose slope is fc / v_eps; the known sign's slope is fc / sigma_j (17 times steeper
+    at 65536 CPR: v_eps 0.01, sigma_j 6.0e-4 rad/s), and a sign wrong beyond one std puts up
+    to 2 fc |th| into the residual that neither covers (measured: the whole robot on a
+    Lissajous figure then isolated motor 2 before motor 1)."""
     from clfadapt.sim.sensors import EncoderSensor
     from clfadapt.taskspace.law import TaskSpaceLaw
 
     if (not isinstance(sensor, EncoderSensor) or not isinstance(ctrl, TaskSpaceLaw)
             or ctrl.friction is None):
+        return
+    if getattr(sc, "fault_mode", "none") == "detect":
+        meta["quantization"] = ("off: the detector's margins are the smooth friction sign's "
+                                "(--fault-mode detect)")
         return
     sv = float(seen.noise_level()[1])
     regulation = getattr(sc, "reference", "point") == "point"
