@@ -84,8 +84,8 @@ _NOT_ON_ARMS = {
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "residual; it identifies no C"),
     "anti_windup": ("--anti-windup", "on", "not on arms"),
-    "quantized_friction": ("--quantized-friction", "on", "an arm has no encoder model "
-                           "(--encoder is the planar manipulator's)"),
+    "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
+                           "has no nominal friction model to give a sign"),
     "composite": ("--composite", None, "the arm's law (taskspace/law_nd.py) has only the "
                   "gradient adaptation (tried on arm7: no kappa learned C, docs/real-robot.md)"),
 }

@@ -89,6 +89,11 @@ class EncoderSensor(Sensor):
        v_k = v_{k-1} + h / (tau + h) ((p_k - p_{k-1}) / h - v_{k-1}), h = t_k - t_{k-1};
        v_0 = 0 (the runs start at rest). tau = 0 gives the raw difference.
 
+    The reading also says where the arm cannot be: :meth:`at_target_cell` is True while the
+    counts are the target's own, the target then lying in the cell the arm is known to be in
+    (within :meth:`target_cell_radius` of it; the law drops its friction cover there,
+    :mod:`clfadapt.taskspace.quantized`).
+
     Noise level (:meth:`noise_level`), modelling the rounding error as uniform and white
     (true while the joints move by many counts per sample; at rest it is a constant bias of
     up to dq / 2 per joint instead): sigma_q = dq / sqrt(12) per joint,

@@ -60,7 +60,10 @@ J^T D tau_ff = F_ff; the cross term w . Ctilde u = tr(Ctilde^T w u^T) is cancell
   d, at the price of the exact cross-term cancellation, since d^ also holds part of
   (C - Chat) u; the composite adaptation below turns that part back into a term of W',
   (3)); the boundary layer (c is its
-   violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); the sigma and dead-zone
+   violation bound, :mod:`~clfadapt.taskspace.boundary_layer`); an encoder's quantized
+   friction (``velocity_std``: a sign wrong beyond one std; ``cover_gate``: no cover in the
+   target's count cell, where |X1| <= R_cell; :mod:`~clfadapt.taskspace.quantized`); the
+   sigma and dead-zone
    guards (their own bounds in :mod:`~clfadapt.taskspace.guard`); a fault not yet detected
    (the post-fault plant's L_g V differs from the believed one until the health is updated).
    The runs show this: the ``.rrd`` and the summary report the largest rise of W.

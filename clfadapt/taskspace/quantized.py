@@ -42,10 +42,13 @@ cover shrinks to what is left. Both widths are sigma_j: nothing is tuned, CPR an
 set them (65536 CPR + the Kalman filter: sigma_v = 1.3e-4 m/s, |J_j| = 4.63 rad/m at home,
 sigma_j = 6.0e-4 rad/s). th_j is Lipschitz (constant 1 / sigma_j): solutions stay unique, and
 the pointwise inequality below needs no more. What it costs: where the estimate's sign is
-wrong beyond one std (about 16% of the samples at the band's edge, less further out) the
-nominal force errs by up to 2 fc_j m... that the cover no longer holds; an error of the
-estimate, like the estimator's others (law.py, "What Theorem 1 still gives", 2): W is
-ultimately bounded, not decreasing, by a margin that shrinks with sigma_v.
+wrong beyond one std (about 16% of the samples at the band's edge, fewer further out) the
+nominal force errs by up to 2 fc_j |th_j|, which the shrunken cover fc_j (1 - |th_j|) no
+longer holds: an error of the estimate like the estimator's others (law.py, "What Theorem 1
+still gives", 2), so W is ultimately bounded, not decreasing, by a margin that shrinks with
+sigma_v. With exact sensing (sigma_v -> 0) the sign is the true one and (1) holds. This is
+also why the detector (``--fault-mode detect``) keeps the smooth sign: its velocity-noise
+margin is derived for the slope fc / v_eps, and this one is fc / sigma_j (17 times steeper).
 
 **2. No cover where the counts cannot tell the arm from the target** (the encoder's
 :meth:`~clfadapt.sim.sensors.EncoderSensor.at_target_cell`, regulation only). A reading n
@@ -64,15 +67,16 @@ reading does not change (it changes only when the arm leaves the cell, and then 
 back). Tracking keeps the cover: its reference moves through cells the sensor does not name.
 
 **Measured** (C1 at home + (5, -2) cm and the table's encoder starts ``_x0(seed)`` of
-:mod:`clfadapt.experiments.real_robot`, seeds 0-11; 30 s, torque TV over the run / mean |X1|
-over the last 5 s, worst / median; the lead's table regenerates these rows): the old treatment
-TV 277 / 266 N m/s, mean |X1| 0.0144 / 0.0114 mm (seeds 0-5 and home); part 1 alone
-191 / 181 N m/s, 0.0195 / 0.0078 mm (the same 7 starts); parts 1 and 2 (the default with
-encoders) see docs/noise.md. Tried and left out (worse): projecting the Kalman estimate into
-the measured cell (set-membership, with and without the covariance-weighted correction of v
-and d: the arm stalled 0.04-0.09 mm off), a dead zone on the nominal friction without the
+:mod:`clfadapt.experiments.real_robot`, seeds 0-11, 13 starts; 65536 CPR + the Kalman filter,
+30 s; torque TV over the run / mean |X1| over the last 5 s, worst / median): the old
+treatment (``--quantized-friction off``) 295.0 / 263.3 N m/s, 0.0279 / 0.0104 mm; part 1
+alone 200.5 / 183.0, 0.0175 / 0.0108; part 2 alone 255.5 / 200.7, 0.0279 / 0.0091; both (the
+default with encoders) 159.6 / 149.8 N m/s, 0.0195 / 0.0086 mm (home: 260.2 -> 152.5 N m/s,
+0.0105 -> 0.0083 mm). Tried and left out (worse): projecting the Kalman estimate into the
+measured cell (set-membership, with and without the covariance-weighted correction of v and
+d: the arm stalled 0.04-0.09 mm off), a dead zone on the nominal friction without the
 sharper sign (TV 276-307), the gate on "within one count of the target's cell" (TV 194 at
-0.024 mm).
+0.024 mm). docs/noise.md has the table.
 """
 
 from __future__ import annotations
