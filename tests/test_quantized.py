@@ -202,3 +202,20 @@ def test_tv_drops_on_the_encoder_run_and_x1_stays_within_target() -> None:
     assert out[True][0] <= 200.0 and out[True][0] <= (2.0 / 3.0) * out[False][0]
     assert out[True][1] <= 0.02e-3
     assert out[False][0] > 200.0  # the old treatment misses the target (260)
+
+
+@pytest.mark.parametrize("extra, noted", [([], True), (["--encoder", "65536"], False)])
+def test_the_flag_turns_it_off_and_says_where_it_does_nothing(
+        extra: list[str], noted: bool, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--quantized-friction off``: the summary loses its quantization row; without an
+    encoder the flag is a note (it changes nothing there)."""
+    from clfadapt.run.cli import main
+
+    base = ["--plant", "manipulator", "--duration", "0.05", "--no-record", *extra]
+    assert main([*base, "--quantized-friction", "off"]) == 0
+    out, err = capsys.readouterr()
+    assert ("note: --quantized-friction off changes nothing" in err) is noted
+    assert "quantization" not in out
+    assert main(base) == 0
+    out, _ = capsys.readouterr()
+    assert ("friction sign beyond" in out) is not noted
