@@ -96,6 +96,8 @@ _NOT_ON_ARMS = {
     "composite": ("--composite", None, "the arm's residual Lambda d^ holds more than (Chat - C) "
                   "u, and no kappa fits its scale-free Gamma (arm7's circle: Chat at best 44% "
                   "off C, docs/real-robot.md); the arm's law has the gradient adaptation only"),
+    "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
+                           "has no nominal friction model to give a sign"),
 }
 
 
