@@ -81,6 +81,9 @@ def test_every_row_with_a_random_input_is_measured_over_ten_seeds() -> None:
         elif len(r.runs) == 1:
             assert not rr.random_input(r.runs[0]), r.label
     assert sum(r.seeded for r in rr.rows()) >= 25
+    enc = next(r for r in rr.rows() if r.label.startswith("encoder 65536"))
+    assert len(enc.runs) == 11 and "x0" not in enc.runs[0]  # home, then 10 other starts
+    assert len({tuple(kw["x0"]) for kw in enc.runs[1:]}) == 10
 
 
 def test_a_row_without_a_random_input_is_the_same_run_on_every_seed() -> None:

@@ -166,8 +166,10 @@ def rows(quick: bool = False) -> list[Row]:
             [d({"noise": (1e-5, 1e-3), "estimator": "kalman", "seed": s}, 30.0)
              for s in noise_seeds]),
         Row("encoder 65536 + kalman, 30 s: mean |X1| over the last 5 s; torque TV",
-            "<= 0.02 mm; <= 200 N m/s",
-            [d({"encoder": 65536, "estimator": "kalman", "rms_window": (25.0, 30.0)}, 30.0)]),
+            "<= 0.02 mm; <= 200 N m/s, for the worst",
+            [d({"encoder": 65536, "estimator": "kalman", "rms_window": (25.0, 30.0)}, 30.0)]
+            + [d({"encoder": 65536, "estimator": "kalman", "rms_window": (25.0, 30.0),
+                  "x0": _x0(s)}, 30.0) for s in noise_seeds]),
         *[Row(f"encoder + kalman, motor {k} off at 5 s, detect", "motor right, within 50 ms",
               [d({"encoder": 65536, "estimator": "kalman", "faults": (f"motor{k}:off@5",),
                   "fault_mode": "detect"}, 8.0)]) for k in (1, 2, 3)],
@@ -278,8 +280,15 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
         ends = sorted(x["final_mm"] for x in ms)
         return (f"{ends[-1]:.4f} / {float(np.median(ends)):.4f} mm; "
                 f"{max(x['settle_s'] for x in ms):.2f} s")
-    if label.startswith("encoder 65536"):
-        return f"{m['mean_mm']:.4f} mm; {m['tv']:.0f} N m/s"
+    if label.startswith("encoder 65536"):  # home, then starts up to 5 cm away (_x0)
+        out = f"{m['mean_mm']:.4f} mm; {m['tv']:.0f} N m/s"
+        if len(ms) > 1:
+            mm = sorted(x["mean_mm"] for x in ms)
+            tv = sorted(x["tv"] for x in ms)
+            out += (f" [home and {len(ms) - 1} starts within 5 cm, worst / median: "
+                    f"{mm[-1]:.4f} / {float(np.median(mm)):.4f} mm; {tv[-1]:.0f} / "
+                    f"{float(np.median(tv)):.0f} N m/s]")
+        return out
     if label.startswith("healthy"):
         alarms = sum(x["false_alarms"] for x in ms)
         return f"{alarms} false alarms in {len(ms)} runs"
