@@ -107,7 +107,8 @@ def _at(base: Any, off: int) -> Any:
 
 @njit(**_JIT)
 def _chol(A: Any, L: Any, n: int) -> bool:
-    """L (n, n) lower with L L^T = A; False where A is not positive definite."""
+    """L (n, n) lower with L L^T = A, its diagonal holding 1 / L_ii (the solves multiply by
+    it: no division in them); False where A is not positive definite."""
     for i in range(n):
         for j in range(i + 1):
             s = A[i * n + j]
@@ -116,9 +117,9 @@ def _chol(A: Any, L: Any, n: int) -> bool:
             if i == j:
                 if not s > 0.0:
                     return False
-                L[i * n + i] = math.sqrt(s)
+                L[i * n + i] = 1.0 / math.sqrt(s)
             else:
-                L[i * n + j] = s / L[j * n + j]
+                L[i * n + j] = s * L[j * n + j]
         for j in range(i + 1, n):
             L[i * n + j] = 0.0
     return True
@@ -131,23 +132,32 @@ def _chol_solve(L: Any, n: int, b: Any, x: Any) -> None:
         s = b[i]
         for q in range(i):
             s -= L[i * n + q] * x[q]
-        x[i] = s / L[i * n + i]
+        x[i] = s * L[i * n + i]
     for i in range(n - 1, -1, -1):
         s = x[i]
         for q in range(i + 1, n):
             s -= L[q * n + i] * x[q]
-        x[i] = s / L[i * n + i]
+        x[i] = s * L[i * n + i]
 
 
 @njit(**_JIT)
-def _chol_inv(L: Any, n: int, out: Any, col: Any) -> None:
-    """out = A^-1 (n, n) from A's factor; col: scratch (n,)."""
-    for j in range(n):
-        for i in range(n):
-            col[i] = 1.0 if i == j else 0.0
-        _chol_solve(L, n, col, col)
-        for i in range(n):
-            out[i * n + j] = col[i]
+def _chol_inv(L: Any, n: int, out: Any) -> None:
+    """out = A^-1 (n, n) from A's factor, exactly symmetric: L <- T = L^-1 in place (lower
+    triangular, row by row, each row's columns in ascending order), then out = T^T T."""
+    for i in range(n):
+        di = L[i * n + i]
+        for j in range(i):
+            s = 0.0
+            for q in range(j, i):
+                s += L[i * n + q] * L[q * n + j]
+            L[i * n + j] = -s * di
+    for i in range(n):
+        for j in range(i + 1):
+            s = 0.0
+            for q in range(i, n):
+                s += L[q * n + i] * L[q * n + j]
+            out[i * n + j] = s
+            out[j * n + i] = s
 
 
 @njit(**_JIT)
@@ -205,7 +215,7 @@ def _col_norm(A: Any, rows: int, cols: int, j: int) -> float:
 def _cond(J: Any, k: int, m: int, W: Any) -> float:
     """cond(J) (k, m): its largest over its smallest singular value (inf where that is 0)."""
     for i in range(k * m):
-        W[i] = J[i]
+        W[i] = J[i]  # (a no-op where W is J)
     _jacobi(W, k, m, W, False)
     smax = 0.0
     smin = math.inf
@@ -219,10 +229,9 @@ def _cond(J: Any, k: int, m: int, W: Any) -> float:
 
 
 @njit(**_JIT)
-def _null_basis(J: Any, k: int, m: int, H: Any, Hv: Any, Z: Any) -> None:
-    """Z (k, k - m): an orthonormal basis of null(J^T), the last columns of the complete Q of
-    J = Q R (Householder; J of rank m). H (k, m), Hv (k, m): scratch."""
-    r = k - m
+def _householder(J: Any, k: int, m: int, H: Any, Hv: Any) -> None:
+    """J = Q R (k, m; k >= m), Householder: H (k, m) <- R in its top m rows (what lies below
+    is rounding), Hv (k, m) <- the reflectors' vectors (zero above the diagonal)."""
     for i in range(k * m):
         H[i] = J[i]
     for j in range(m):
@@ -240,13 +249,21 @@ def _null_basis(J: Any, k: int, m: int, H: Any, Hv: Any, Z: Any) -> None:
             vv += v * v
         if vv == 0.0:
             continue
+        tv = 2.0 / vv
         for col in range(j, m):
             d = 0.0
             for i in range(j, k):
                 d += Hv[i * m + j] * H[i * m + col]
-            f = 2.0 * d / vv
+            f = d * tv
             for i in range(j, k):
                 H[i * m + col] -= f * Hv[i * m + j]
+
+
+@njit(**_JIT)
+def _null_z(Hv: Any, k: int, m: int, Z: Any) -> None:
+    """Z (k, k - m): an orthonormal basis of null(J^T), the last columns of the complete Q of
+    J = Q R from its reflectors Hv (:func:`_householder`; J of rank m)."""
+    r = k - m
     for i in range(k):
         for col in range(r):
             Z[i * r + col] = 1.0 if i == m + col else 0.0
@@ -256,11 +273,12 @@ def _null_basis(J: Any, k: int, m: int, H: Any, Hv: Any, Z: Any) -> None:
             vv += Hv[i * m + j] * Hv[i * m + j]
         if vv == 0.0:
             continue
+        tv = 2.0 / vv
         for col in range(r):
             d = 0.0
             for i in range(j, k):
                 d += Hv[i * m + j] * Z[i * r + col]
-            f = 2.0 * d / vv
+            f = d * tv
             for i in range(j, k):
                 Z[i * r + col] -= f * Hv[i * m + j]
 
@@ -318,10 +336,23 @@ def _project(A: Any, rows: int, cols: int, m: int, Jbar: Any, J3: Any, axes: Any
 
 
 @njit(**_JIT)
+def _mat_z(MB: Any, Z: Any, nv: int, k: int, r: int, out: Any) -> None:
+    """out (nv, r) = MB (nv, k) Z (k, r) (each entry summed over k in order)."""
+    for q in range(nv):
+        for b in range(r):
+            out[q * r + b] = 0.0
+        for a in range(k):
+            mq = MB[q * k + a]
+            for b in range(r):
+                out[q * r + b] += mq * Z[a * r + b]
+
+
+@njit(**_JIT)
 def _qr_solve(A: Any, rows: int, cols: int, b: Any, Hs: Any, Ri: Any, y: Any) -> float:
     """y (cols,) = the least squares of A y = b (A (rows, cols), rows >= cols, Householder
     QR; A and b are overwritten, Hs (rows, cols) and Ri (cols, cols) scratch); returns a
-    lower bound on A's smallest singular value, 1 / ||R^-1||_F (0 where R is singular)."""
+    lower bound on A's smallest singular value, 1 / ||R^-1||_F (0 where R is singular).
+    y = R^-1 (Q^T b)[:cols], with the R^-1 the bound needs."""
     for j in range(cols):
         nrm = 0.0
         for i in range(j, rows):
@@ -329,45 +360,134 @@ def _qr_solve(A: Any, rows: int, cols: int, b: Any, Hs: Any, Ri: Any, y: Any) ->
         nrm = math.sqrt(nrm)
         alpha = -nrm if A[j * cols + j] >= 0.0 else nrm
         vv = 0.0
-        for i in range(rows):
-            v = 0.0 if i < j else A[i * cols + j]
+        for i in range(j, rows):
+            v = A[i * cols + j]
             if i == j:
                 v -= alpha
             Hs[i * cols + j] = v
             vv += v * v
         if vv == 0.0:
             continue
+        tv = 2.0 / vv
         for c2 in range(j, cols):
             d = 0.0
             for i in range(j, rows):
                 d += Hs[i * cols + j] * A[i * cols + c2]
-            f = 2.0 * d / vv
+            f = d * tv
             for i in range(j, rows):
                 A[i * cols + c2] -= f * Hs[i * cols + j]
         d = 0.0
         for i in range(j, rows):
             d += Hs[i * cols + j] * b[i]
-        f = 2.0 * d / vv
+        f = d * tv
         for i in range(j, rows):
             b[i] -= f * Hs[i * cols + j]
     for j in range(cols):
         if A[j * cols + j] == 0.0:
             return 0.0
-    for c2 in range(cols):  # R^-1, column by column (upper triangular)
-        for i in range(cols - 1, -1, -1):
-            s = 1.0 if i == c2 else 0.0
-            for q in range(i + 1, cols):
-                s -= A[i * cols + q] * Ri[q * cols + c2]
-            Ri[i * cols + c2] = s / A[i * cols + i]
     fr = 0.0
-    for i in range(cols * cols):
-        fr += Ri[i] * Ri[i]
-    for i in range(cols - 1, -1, -1):
-        s = b[i]
-        for q in range(i + 1, cols):
-            s -= A[i * cols + q] * y[q]
-        y[i] = s / A[i * cols + i]
+    for i in range(cols - 1, -1, -1):  # R^-1 row by row, bottom up (upper triangular)
+        di = 1.0 / A[i * cols + i]
+        for c2 in range(i):
+            Ri[i * cols + c2] = 0.0
+        Ri[i * cols + i] = di
+        fr += di * di
+        for c2 in range(i + 1, cols):
+            s = 0.0
+            for q in range(i + 1, c2 + 1):
+                s += A[i * cols + q] * Ri[q * cols + c2]
+            v = -s * di
+            Ri[i * cols + c2] = v
+            fr += v * v
+    for i in range(cols):
+        s = 0.0
+        for q in range(i, cols):
+            s += Ri[i * cols + q] * b[q]
+        y[i] = s
     return 1.0 / math.sqrt(fr)
+
+
+@njit(**_JIT)
+def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, colind: Any,
+                    B: Any, hl: Any, Mq: Any, Minv: Any, bq: Any, tau: Any, e: Any, qv: Any,
+                    om: float, Jbar: Any, J3: Any, axes: Any, Ls: Any, t: Any, g: Any,
+                    w: Any, rhs: Any, zy: Any) -> bool:
+    """The posture's Z y (zy, (k,)) without Z, where B^T D (nv, k) is square and invertible
+    with one motor on each dof (k = nv, each driven actuator's moment one nonzero, on a dof
+    of its own, each motor told healthy or weak, D > 0); False (nothing done) elsewhere, or
+    where the bound below does not clear the loop's cut-off.
+
+    Then lhs = Minv B^T D Z (nv, r) has range ker(Jx): Jx lhs = 0 ((D J_u)^T Z =
+    Lam Jx lhs), its rank is r = nv - m (B^T D Z is injective), so the least squares'
+    lhs y is the orthogonal projection of rhs = Nn (a_post + Minv (b_q - B^T D u)) onto
+    ker(Jx), P rhs with P = I - Jx^T (Jx Jx^T)^-1 Jx, and Z y = (B^T D)^-1 M_q P rhs (a
+    command in null((D J_u)^T): (D J_u)^T of it is Lam Jx P rhs = 0), the loop's y to
+    rounding. The loop keeps every direction where lhs's singular values exceed 1e-9
+    ||Minv B^T D||_2; sigma_min(lhs) >= sigma_min(B^T D) / ||M_q||_2 and ||Minv B^T D||_2 <=
+    ||Minv||_2 sigma_max(B^T D), ||.||_2 <= the trace of an SPD matrix, so
+    tr(M_q) tr(Minv) max|b| / min|b| < 1e8 (b: B^T D's nonzeros) is kept to it.
+
+    Scratch: Ls (m, m), t (3,), g (nv,), w (k >= m,); rhs (nv,) is left holding P rhs."""
+    if k != nv:
+        return False
+    bmax = 0.0
+    bmin = math.inf
+    for a in range(k):
+        row = acts[a]
+        if nnz[row] != 1 or not hl[2 * k + a] > 0.0:
+            return False
+        la = colind[radr[row]]
+        for b in range(a):
+            if colind[radr[acts[b]]] == la:
+                return False
+        ba = abs(B[a * nv + la] * hl[2 * k + a])
+        bmax = max(bmax, ba)
+        bmin = min(bmin, ba)
+    trm = 0.0
+    tri = 0.0
+    for q in range(nv):
+        trm += Mq[q * nv + q]
+        tri += Minv[q * nv + q]
+    if not trm * tri * bmax < 1e8 * bmin:
+        return False
+    for q in range(nv):  # g = b_q - B^T D u
+        g[q] = bq[q]
+    for a in range(k):
+        la = colind[radr[acts[a]]]
+        g[la] -= B[a * nv + la] * hl[2 * k + a] * tau[a]
+    for q in range(nv):  # rhs = a_post + Minv g, then Nn rhs (Nn = I - Jbar Jx)
+        acc = 0.0
+        for s2 in range(nv):
+            acc += Minv[q * nv + s2] * g[s2]
+        rhs[q] = (om * om * e[q] - 2.0 * om * qv[q]) + acc
+    _project(rhs, nv, 1, m, Jbar, J3, axes, t)
+    for a in range(m):  # Jx Jx^T (its lower triangle), Jx rhs
+        ra = axes[a] * nv
+        for b in range(a + 1):
+            rb = axes[b] * nv
+            acc = 0.0
+            for q in range(nv):
+                acc += J3[ra + q] * J3[rb + q]
+            Ls[a * m + b] = acc
+        acc = 0.0
+        for q in range(nv):
+            acc += J3[ra + q] * rhs[q]
+        w[a] = acc
+    if not _chol(Ls, Ls, m):
+        return False
+    _chol_solve(Ls, m, w, w)
+    for q in range(nv):  # P rhs
+        acc = 0.0
+        for a in range(m):
+            acc += J3[axes[a] * nv + q] * w[a]
+        rhs[q] -= acc
+    for a in range(k):  # Z y = (B^T D)^-1 M_q P rhs
+        la = colind[radr[acts[a]]]
+        acc = 0.0
+        for s2 in range(nv):
+            acc += Mq[la * nv + s2] * rhs[s2]
+        zy[a] = acc / (B[a * nv + la] * hl[2 * k + a])
+    return True
 
 
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
@@ -424,12 +544,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
-     sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, sNn,
-     sAn, sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
+     sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, _sNn,
+     sAn, _sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
         _scratch_offsets(nv, k, m)
     base = pp[P.sc]
     Mq, Lc, Minv, B = _at(base, sMq), _at(base, sL), _at(base, sMinv), _at(base, sB)
-    J3, Jr, J3d, JM = _at(base, sJ3), _at(base, sJr), _at(base, sJ3d), _at(base, sJM)
+    J3, J3d, JM = _at(base, sJ3), _at(base, sJ3d), _at(base, sJM)
     A3, Lam, Jbar, J = _at(base, sA3), _at(base, sLam), _at(base, sJbar), _at(base, sJ)
     bq, jdq, bias = _at(base, sbq), _at(base, sjdq), _at(base, sbias)
     x, xd = _at(base, sx), _at(base, sxd)
@@ -437,9 +557,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     w, vx, Xv, u, lgv, tau = (_at(base, sw), _at(base, svx), _at(base, sX), _at(base, su),
                               _at(base, slgv), _at(base, stau))
     cdot, G, Fv, y, Ws = _at(base, scd), _at(base, sG), _at(base, sFv), _at(base, sy), _at(base, sW)
-    H, Hv, Z, Nn, An = _at(base, sH), _at(base, sHv), _at(base, sZ), _at(base, sNn), _at(base, sAn)
-    ABD, lhs, rhs, Vm, MB = (_at(base, sABD), _at(base, slhs), _at(base, srhs), _at(base, sVm),
-                             _at(base, sMB))
+    H, Hv, Z, An = _at(base, sH), _at(base, sHv), _at(base, sZ), _at(base, sAn)
+    lhs, rhs, Vm, MB = _at(base, slhs), _at(base, srhs), _at(base, sVm), _at(base, sMB)
     gram, pv, pw = _at(base, sgram), _at(base, spv), _at(base, spw)
     e, ap = _at(base, se), _at(base, sap)
     fh, col, xt = _at(base, sfh), _at(base, scol), _at(base, sxt)
@@ -528,14 +647,15 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             bq[q] = c_bias[q] - c_pass[q]
         ok = _chol(Mq, Lc, nv)
         if ok:
-            _chol_inv(Lc, nv, Minv, col)
-            for a in range(m):  # JM = Jx Minv (m, nv)
+            _chol_inv(Lc, nv, Minv)
+            for a in range(m):  # JM = Jx Minv (m, nv), each entry summed over s2 in order
                 ra = axes[a] * nv
                 for q in range(nv):
-                    acc = 0.0
-                    for s2 in range(nv):
-                        acc += J3[ra + s2] * Minv[s2 * nv + q]
-                    JM[a * nv + q] = acc
+                    JM[a * nv + q] = 0.0
+                for s2 in range(nv):
+                    js = J3[ra + s2]
+                    for q in range(nv):
+                        JM[a * nv + q] += js * Minv[s2 * nv + q]
             for a in range(m):  # A3 = JM Jx^T
                 for b in range(m):
                     acc = 0.0
@@ -547,10 +667,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if not ok:  # a singular readout: Python raises it (or steps on)
             ip[I.i] = i
             return c.PY_STEP
-        _chol_inv(Ws, m, G, col)
-        for a in range(m):
-            for b in range(m):
-                Lam[a * m + b] = 0.5 * (G[a * m + b] + G[b * m + a])
+        _chol_inv(Ws, m, Lam)  # exactly symmetric (the loop's 0.5 (Lam + Lam^T))
         for q in range(nv):  # Jbar = JM^T Lam (nv, m)
             for b in range(m):
                 acc = 0.0
@@ -561,11 +678,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             ra = prm[o_r + a]
             for q in range(nv):
                 B[a * nv + q] *= ra
-        for a in range(k):
+        for a in range(k):  # over the row's nonzeros (the moment's sparse columns)
+            row = acts[a]
+            ra = c_radr[row]
             for b in range(m):
                 acc = 0.0
-                for q in range(nv):
-                    acc += B[a * nv + q] * Jbar[q * m + b]
+                for q in range(c_nnz[row]):
+                    l2 = c_col[ra + q]
+                    acc += B[a * nv + l2] * Jbar[l2 * m + b]
                 J[a * m + b] = acc
         for b in range(m):  # bias = Jbar^T bq - Lam jdq
             acc = 0.0
@@ -647,8 +767,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(mm):
             V += vx[a] * Xv[a]
         V = 0.5 * V
-        _chol(Lam, Ws, m)
-        _chol_solve(Ws, m, _at(base, svx + m), w)
+        for a in range(m):  # w = Lam^-1 (2 P X)_2 = A3 (...): Lam^-1 is Jx Minv Jx^T
+            acc = 0.0
+            for b in range(m):
+                acc += A3[a * m + b] * vx[m + b]
+            w[a] = acc
         for a in range(m):
             u[a] = Xv[m + a] + ref[rr + m + a]
         beta = 0.0
@@ -673,8 +796,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc += Jbar[q * m + b] * w[b]
                 fr += prm[o_fl + q] * abs(acc)
             rob += fr
-        for a in range(m):  # G = J^T J
-            for b in range(m):
+        for a in range(m):  # G = J^T J, its lower triangle (all _chol reads)
+            for b in range(a + 1):
                 acc = 0.0
                 for q in range(k):
                     acc += J[q * m + a] * J[q * m + b]
@@ -733,77 +856,82 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     for a in range(m * m):
                         cdot[a] = cdot[a] - f * chat[a]
         # --- the null-space posture (arm_loop._null_space, the law's health D) ---
-        if null_on:  # u + Z y, y the least squares of (Nn Minv B^T Z) y = rhs
-            _null_basis(J, k, m, H, Hv, Z)
-            for q in range(nv):  # MB = Minv B^T (nv, k)
-                for a in range(k):
-                    acc = 0.0
-                    for l2 in range(nv):
-                        acc += Minv[q * nv + l2] * B[a * nv + l2]
-                    MB[q * k + a] = acc * hl[2 * k + a]  # Minv B^T D
-            for q in range(nv):  # lhs = MB Z, then Nn lhs (Nn = I - Jbar Jx)
-                for b in range(r_null):
-                    acc = 0.0
-                    for a in range(k):
-                        acc += MB[q * k + a] * Z[a * r_null + b]
-                    lhs[q * r_null + b] = acc
-            _project(lhs, nv, r_null, m, Jbar, J3, axes, fh)
+        if null_on:  # u + Z y, y the least squares of (Nn Minv B^T D Z) y = rhs
             for q in range(nv):
                 e[q] = 0.0
             for j in range(ndof):
                 e[dofs[j]] = prm[o_qpost + j] - c_qpos[adr[j]]
-            for q in range(nv):  # rhs = Nn (a_post + Minv bq - MB u)
-                a2 = 0.0
-                for s2 in range(nv):
-                    a2 += Minv[q * nv + s2] * bq[s2]
-                a3 = 0.0
-                for a in range(k):
-                    a3 += MB[q * k + a] * tau[a]
-                rhs[q] = (om * om * e[q] - 2.0 * om * c_qvel[q]) + a2 - a3
-            _project(rhs, nv, 1, m, Jbar, J3, axes, fh)
-            # the cut-off scale ||Minv B^T||_2 lies in [fro / sqrt(min(nv, k)), fro]
-            fro = 0.0
-            for q in range(nv * k):
-                fro += MB[q] * MB[q]
-            fro = math.sqrt(fro)
-            low = fro / math.sqrt(float(min(nv, k)))
-            for q in range(nv * r_null):
-                ABD[q] = lhs[q]
-            for q in range(nv):
-                ap[q] = rhs[q]
-            smin = _qr_solve(ABD, nv, r_null, ap, An, gram, y)
-            if not smin > 1e-9 * fro:  # a direction near the cut: the SVD's own decision
-                _jacobi(lhs, nv, r_null, Vm, True)
-                refn = -1.0
-                for b in range(r_null):
-                    y[b] = 0.0
-                anykeep = False
-                for j in range(r_null):
-                    sj = _col_norm(lhs, nv, r_null, j)
-                    if sj > 1e-9 * fro:
-                        keepj = True
-                    elif sj <= 1e-9 * low:
-                        keepj = False
-                    else:
-                        if refn < 0.0:
-                            refn = _norm2(MB, nv, k, gram, pv, pw)
-                        keepj = sj > 1e-9 * refn
-                    if keepj:
-                        anykeep = True
-                        d = 0.0
-                        for q in range(nv):
-                            d += lhs[q * r_null + j] * rhs[q]
-                        d = d / (sj * sj)
-                        for b in range(r_null):
-                            y[b] += Vm[b * r_null + j] * d
-                if not anykeep:
+            if not _posture_square(nv, k, m, acts, c_nnz, c_radr, c_col, B, hl, Mq, Minv,
+                                   bq, tau, e, c_qvel, om, Jbar, J3, axes, Ws, fh, ap, pw,
+                                   rhs, pv):
+                _householder(J, k, m, H, Hv)  # Z: null((D J_u)^T), J is D J_u here
+                _null_z(Hv, k, m, Z)
+                for a in range(k):  # MB = Minv B^T D (nv, k), over B's sparse columns
+                    row = acts[a]
+                    ra = c_radr[row]
+                    nz = c_nnz[row]
+                    for q in range(nv):
+                        acc = 0.0
+                        for l3 in range(nz):
+                            l2 = c_col[ra + l3]
+                            acc += Minv[q * nv + l2] * B[a * nv + l2]
+                        MB[q * k + a] = acc * hl[2 * k + a]  # Minv B^T D
+                # lhs = MB Z. Nn lhs = lhs: (D J_u)^T Z = Lam Jx MB Z = 0, so Jx lhs = 0 and the
+                # loop's projection Nn = I - Jbar Jx changes lhs by rounding only (not applied)
+                _mat_z(MB, Z, nv, k, r_null, lhs)
+                for q in range(nv):  # rhs = Nn (a_post + Minv bq - MB u)
+                    a2 = 0.0
+                    for s2 in range(nv):
+                        a2 += Minv[q * nv + s2] * bq[s2]
+                    a3 = 0.0
+                    for a in range(k):
+                        a3 += MB[q * k + a] * tau[a]
+                    rhs[q] = (om * om * e[q] - 2.0 * om * c_qvel[q]) + a2 - a3
+                _project(rhs, nv, 1, m, Jbar, J3, axes, fh)
+                # the cut-off scale ||Minv B^T||_2 lies in [fro / sqrt(min(nv, k)), fro]
+                fro = 0.0
+                for q in range(nv * k):
+                    fro += MB[q] * MB[q]
+                fro = math.sqrt(fro)
+                low = fro / math.sqrt(float(min(nv, k)))
+                for q in range(nv):
+                    ap[q] = rhs[q]
+                smin = _qr_solve(lhs, nv, r_null, ap, An, gram, y)
+                if not smin > 1e-9 * fro:  # a direction near the cut: the SVD's own decision
+                    _mat_z(MB, Z, nv, k, r_null, lhs)  # lhs again (the QR overwrote it)
+                    _jacobi(lhs, nv, r_null, Vm, True)
+                    refn = -1.0
                     for b in range(r_null):
                         y[b] = 0.0
+                    anykeep = False
+                    for j in range(r_null):
+                        sj = _col_norm(lhs, nv, r_null, j)
+                        if sj > 1e-9 * fro:
+                            keepj = True
+                        elif sj <= 1e-9 * low:
+                            keepj = False
+                        else:
+                            if refn < 0.0:
+                                refn = _norm2(MB, nv, k, gram, pv, pw)
+                            keepj = sj > 1e-9 * refn
+                        if keepj:
+                            anykeep = True
+                            d = 0.0
+                            for q in range(nv):
+                                d += lhs[q * r_null + j] * rhs[q]
+                            d = d / (sj * sj)
+                            for b in range(r_null):
+                                y[b] += Vm[b * r_null + j] * d
+                    if not anykeep:
+                        for b in range(r_null):
+                            y[b] = 0.0
+                for a in range(k):  # Z y
+                    acc = 0.0
+                    for b in range(r_null):
+                        acc += Z[a * r_null + b] * y[b]
+                    pv[a] = acc
             for a in range(k):
-                acc = 0.0
-                for b in range(r_null):
-                    acc += Z[a * r_null + b] * y[b]
-                tau[a] = (tau[a] + acc) * (1.0 if hl[2 * k + a] > 0.0 else 0.0)
+                tau[a] = (tau[a] + pv[a]) * (1.0 if hl[2 * k + a] > 0.0 else 0.0)
         sat = False
         if lim_on:
             mx = 0.0
@@ -833,8 +961,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(m):
                     acc2 += chat[b * m + a] * u[a]
                 kfa[k_fc + b] = acc - bias[b] - acc2
-            _chol(Lam, Ws, m)
-            _chol_solve(Ws, m, _at(kfa_base, k_fc), _at(kfa_base, k_ao))
+            for a in range(m):  # Lam^-1 (...) = A3 (...)
+                acc = 0.0
+                for b in range(m):
+                    acc += A3[a * m + b] * kfa[k_fc + b]
+                kfa[k_ao + a] = acc
             for a in range(m):
                 kfa[k_a + a] = kfa[k_ao + a] - ref[rr + 2 * m + a]
                 kfa[k_p + a] = kfa[k_np + a]

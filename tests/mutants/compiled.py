@@ -218,7 +218,7 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "Mq[q * nv + q] += dt * prm[o_damp + q]", "Mq[q * nv + q] -= dt * prm[o_damp + q]", _ARMC,
      "the implicit damping subtracted from M_q"),
     ("arm-kernel-no-posture", _C + "sim/arm_kernel.py",
-     "tau[a] = (tau[a] + acc) * (", "tau[a] = (tau[a]) * (", _ARMC,
+     "tau[a] = (tau[a] + pv[a]) * (", "tau[a] = (tau[a]) * (", _ARMC,
      "the null-space posture computed but not added to the command"),
     ("arm-kernel-limit-ignores-share", _C + "sim/arm_kernel.py",
      "            ratio = mx / share", "            ratio = mx", _ARMC,
