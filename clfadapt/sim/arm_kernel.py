@@ -409,25 +409,26 @@ def _qr_solve(A: Any, rows: int, cols: int, b: Any, Hs: Any, Ri: Any, y: Any) ->
 
 @njit(**_JIT)
 def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, colind: Any,
-                    B: Any, hl: Any, Mq: Any, Minv: Any, bq: Any, tau: Any, e: Any, qv: Any,
-                    om: float, Jbar: Any, J3: Any, axes: Any, Ls: Any, t: Any, g: Any,
-                    w: Any, rhs: Any, zy: Any) -> bool:
+                    B: Any, hl: Any, Mq: Any, Minv: Any, JM: Any, Lam: Any, J3: Any,
+                    axes: Any, bq: Any, tau: Any, e: Any, qv: Any, om: float, h: Any,
+                    cw: Any, zy: Any) -> bool:
     """The posture's Z y (zy, (k,)) without Z, where B^T D (nv, k) is square and invertible
     with one motor on each dof (k = nv, each driven actuator's moment one nonzero, on a dof
-    of its own, each motor told healthy or weak, D > 0); False (nothing done) elsewhere, or
+    of its own, each motor told healthy or weak: D > 0); False (nothing done) elsewhere, or
     where the bound below does not clear the loop's cut-off.
 
-    Then lhs = Minv B^T D Z (nv, r) has range ker(Jx): Jx lhs = 0 ((D J_u)^T Z =
-    Lam Jx lhs), its rank is r = nv - m (B^T D Z is injective), so the least squares'
-    lhs y is the orthogonal projection of rhs = Nn (a_post + Minv (b_q - B^T D u)) onto
-    ker(Jx), P rhs with P = I - Jx^T (Jx Jx^T)^-1 Jx, and Z y = (B^T D)^-1 M_q P rhs (a
-    command in null((D J_u)^T): (D J_u)^T of it is Lam Jx P rhs = 0), the loop's y to
-    rounding. The loop keeps every direction where lhs's singular values exceed 1e-9
-    ||Minv B^T D||_2; sigma_min(lhs) >= sigma_min(B^T D) / ||M_q||_2 and ||Minv B^T D||_2 <=
-    ||Minv||_2 sigma_max(B^T D), ||.||_2 <= the trace of an SPD matrix, so
-    tr(M_q) tr(Minv) max|b| / min|b| < 1e8 (b: B^T D's nonzeros) is kept to it.
+    There lhs = Minv B^T D Z (nv, r) spans ker(Jx): Jx lhs = 0 ((D J_u)^T Z = Lam Jx lhs
+    = 0) and its rank is r = nv - m (B^T D Z is injective). The loop's rhs = Nn rhs0
+    (Nn = I - Jbar Jx, rhs0 = a_post + Minv (b_q - B^T D u)) lies in ker(Jx) too
+    (Jx Nn = 0), so its least squares is exact, lhs y = rhs, and
+    Z y = (B^T D)^-1 M_q Nn rhs0 = (B^T D)^-1 Nn^T h, h = M_q a_post + b_q - B^T D u,
+    Nn^T h = h - Jx^T Lam (JM h): the dynamically consistent null-space torque of the joint
+    PD, the loop's y to rounding. The loop keeps every direction where lhs's singular values
+    exceed 1e-9 ||Minv B^T D||_2; sigma_min(lhs) >= sigma_min(B^T D) / ||M_q||_2 and
+    ||Minv B^T D||_2 <= ||Minv||_2 sigma_max(B^T D), and ||.||_2 <= the trace of an SPD
+    matrix, so tr(M_q) tr(Minv) max|b| < 1e8 min|b| (b: B^T D's nonzeros) is kept to it.
 
-    Scratch: Ls (m, m), t (3,), g (nv,), w (k >= m,); rhs (nv,) is left holding P rhs."""
+    Scratch: h (nv,), cw (2m,); zy is written only where this returns True."""
     if k != nv:
         return False
     bmax = 0.0
@@ -450,43 +451,30 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
         tri += Minv[q * nv + q]
     if not trm * tri * bmax < 1e8 * bmin:
         return False
-    for q in range(nv):  # g = b_q - B^T D u
-        g[q] = bq[q]
+    for q in range(nv):  # h = M_q a_post + b_q - B^T D u
+        acc = 0.0
+        for s2 in range(nv):
+            acc += Mq[q * nv + s2] * (om * om * e[s2] - 2.0 * om * qv[s2])
+        h[q] = acc + bq[q]
     for a in range(k):
         la = colind[radr[acts[a]]]
-        g[la] -= B[a * nv + la] * hl[2 * k + a] * tau[a]
-    for q in range(nv):  # rhs = a_post + Minv g, then Nn rhs (Nn = I - Jbar Jx)
-        acc = 0.0
-        for s2 in range(nv):
-            acc += Minv[q * nv + s2] * g[s2]
-        rhs[q] = (om * om * e[q] - 2.0 * om * qv[q]) + acc
-    _project(rhs, nv, 1, m, Jbar, J3, axes, t)
-    for a in range(m):  # Jx Jx^T (its lower triangle), Jx rhs
-        ra = axes[a] * nv
-        for b in range(a + 1):
-            rb = axes[b] * nv
-            acc = 0.0
-            for q in range(nv):
-                acc += J3[ra + q] * J3[rb + q]
-            Ls[a * m + b] = acc
+        h[la] -= B[a * nv + la] * hl[2 * k + a] * tau[a]
+    for a in range(m):  # JM h, then Lam (JM h)
         acc = 0.0
         for q in range(nv):
-            acc += J3[ra + q] * rhs[q]
-        w[a] = acc
-    if not _chol(Ls, Ls, m):
-        return False
-    _chol_solve(Ls, m, w, w)
-    for q in range(nv):  # P rhs
+            acc += JM[a * nv + q] * h[q]
+        cw[a] = acc
+    for a in range(m):
         acc = 0.0
-        for a in range(m):
-            acc += J3[axes[a] * nv + q] * w[a]
-        rhs[q] -= acc
-    for a in range(k):  # Z y = (B^T D)^-1 M_q P rhs
+        for b in range(m):
+            acc += Lam[a * m + b] * cw[b]
+        cw[m + a] = acc
+    for a in range(k):  # Z y = (B^T D)^-1 (h - Jx^T Lam JM h)
         la = colind[radr[acts[a]]]
         acc = 0.0
-        for s2 in range(nv):
-            acc += Mq[la * nv + s2] * rhs[s2]
-        zy[a] = acc / (B[a * nv + la] * hl[2 * k + a])
+        for b in range(m):
+            acc += J3[axes[b] * nv + la] * cw[m + b]
+        zy[a] = (h[la] - acc) / (B[a * nv + la] * hl[2 * k + a])
     return True
 
 
@@ -862,8 +850,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for j in range(ndof):
                 e[dofs[j]] = prm[o_qpost + j] - c_qpos[adr[j]]
             if not _posture_square(nv, k, m, acts, c_nnz, c_radr, c_col, B, hl, Mq, Minv,
-                                   bq, tau, e, c_qvel, om, Jbar, J3, axes, Ws, fh, ap, pw,
-                                   rhs, pv):
+                                   JM, Lam, J3, axes, bq, tau, e, c_qvel, om, ap, gram, pv):
                 _householder(J, k, m, H, Hv)  # Z: null((D J_u)^T), J is D J_u here
                 _null_z(Hv, k, m, Z)
                 for a in range(k):  # MB = Minv B^T D (nv, k), over B's sparse columns
