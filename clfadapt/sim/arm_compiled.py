@@ -142,7 +142,8 @@ def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
         return out
     traj = r.s.reference
     if not hasattr(traj, "full_nd"):  # a planar Trajectory: its own floats, packed at once
-        rows = np.array([traj.full(i * dt) for i in range(N)], dtype=float).reshape(N, 6)
+        # (its vectorised sample: the same numbers as full(i dt), tests/test_references.py)
+        rows = np.asarray(traj.sample(np.arange(N) * dt), dtype=float).reshape(N, 6)
         for a, (p, v, acc) in enumerate(((0, 2, 4), (1, 3, 5))):
             out[:, a], out[:, m + a], out[:, 2 * m + a] = rows[:, p], rows[:, v], rows[:, acc]
         out[:, :m] = out[:, :m] + r.x_start

@@ -181,11 +181,16 @@ def _jacobi(A: Any, rows: int, cols: int, Vm: Any, want_v: bool) -> None:
                     al += x * x
                     be += y * y
                     ga += x * y
-                if ga == 0.0 or abs(ga) <= 1e-15 * math.sqrt(al * be):
+                if ga == 0.0 or ga * ga <= 1e-30 * (al * be):  # |ga| <= 1e-15 sqrt(al be)
                     continue
                 rot = True
-                zeta = (be - al) / (2.0 * ga)
-                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                # t = sgn(zeta) / (|zeta| + sqrt(1 + zeta^2)), zeta = (be - al) / (2 ga),
+                # times |2 ga| above and below: one square root and one division fewer
+                xz = be - al
+                yz = 2.0 * ga
+                t = yz / (abs(xz) + math.sqrt(xz * xz + yz * yz))
+                if xz < 0.0:
+                    t = -t
                 cs = 1.0 / math.sqrt(1.0 + t * t)
                 sn = cs * t
                 for r in range(rows):
@@ -204,28 +209,59 @@ def _jacobi(A: Any, rows: int, cols: int, Vm: Any, want_v: bool) -> None:
 
 
 @njit(**_JIT)
+def _cond_gram(G: Any, m: int, W: Any) -> float:
+    """cond(J) from its Gram G = J^T J (m, m), symmetric (kept; W (m, m) scratch):
+    sqrt(lambda_max / lambda_min), the eigenvalues by cyclic Jacobi rotations until each
+    off-diagonal entry is below 1e-15 sqrt(W_pp W_qq) (inf where lambda_min <= 0). Forming
+    G costs lambda_min eps lambda_max of rounding: cond to eps cond^2 relative (1e-13 at
+    cond 20, 1e-10 at the stop's 1000)."""
+    for i in range(m * m):
+        W[i] = G[i]
+    for _ in range(60):
+        rot = False
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                g = W[p * m + q]
+                if g == 0.0 or g * g <= 1e-30 * (W[p * m + p] * W[q * m + q]):
+                    continue
+                rot = True
+                xz = W[q * m + q] - W[p * m + p]
+                yz = 2.0 * g
+                t = yz / (abs(xz) + math.sqrt(xz * xz + yz * yz))  # tan of the angle
+                if xz < 0.0:
+                    t = -t
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                W[p * m + p] -= t * g
+                W[q * m + q] += t * g
+                W[p * m + q] = 0.0
+                W[q * m + p] = 0.0
+                for r in range(m):
+                    if r != p and r != q:
+                        x = W[r * m + p]
+                        y = W[r * m + q]
+                        W[r * m + p] = cs * x - sn * y
+                        W[p * m + r] = cs * x - sn * y
+                        W[r * m + q] = sn * x + cs * y
+                        W[q * m + r] = sn * x + cs * y
+        if not rot:
+            break
+    lmax = 0.0
+    lmin = math.inf
+    for j in range(m):
+        lmax = max(lmax, W[j * m + j])
+        lmin = min(lmin, W[j * m + j])
+    if not lmin > 0.0:
+        return math.inf
+    return math.sqrt(lmax / lmin)
+
+
+@njit(**_JIT)
 def _col_norm(A: Any, rows: int, cols: int, j: int) -> float:
     s = 0.0
     for r in range(rows):
         s += A[r * cols + j] * A[r * cols + j]
     return math.sqrt(s)
-
-
-@njit(**_JIT)
-def _cond(J: Any, k: int, m: int, W: Any) -> float:
-    """cond(J) (k, m): its largest over its smallest singular value (inf where that is 0)."""
-    for i in range(k * m):
-        W[i] = J[i]  # (a no-op where W is J)
-    _jacobi(W, k, m, W, False)
-    smax = 0.0
-    smin = math.inf
-    for j in range(m):
-        s = _col_norm(W, k, m, j)
-        smax = max(smax, s)
-        smin = min(smin, s)
-    if not smin > 0.0:
-        return math.inf
-    return smax / smin
 
 
 @njit(**_JIT)
@@ -531,7 +567,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     om, cb = fp[F.omega_post], fp[F.cb]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, _) = _prm_offsets(nv, k, m, ndof, nj)
-    (sMq, sL, sMinv, sB, sJ3, sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
+    (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
      sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, _sNn,
      sAn, _sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
         _scratch_offsets(nv, k, m)
@@ -624,8 +660,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     c_xmat[9 * body + 3 * d3] * prm[o_off]
                     + c_xmat[9 * body + 3 * d3 + 1] * prm[o_off + 1]
                     + c_xmat[9 * body + 3 * d3 + 2] * prm[o_off + 2])
-        _call_jac(fjac, cm, cd, base + 8 * sJ3, base + 8 * sJr, base + 8 * sp3, body)
-        _call_jac(fjacd, cm, cd, base + 8 * sJ3d, base + 8 * sJr, base + 8 * sp3, body)
+        # jacr NULL (MuJoCo's jacp and jacr are computed independently: no rotational rows)
+        _call_jac(fjac, cm, cd, base + 8 * sJ3, 0, base + 8 * sp3, body)
+        _call_jac(fjacd, cm, cd, base + 8 * sJ3d, 0, base + 8 * sp3, body)
         for d3 in range(3):
             acc = 0.0
             for q in range(nv):
@@ -662,10 +699,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(m):
                     acc += JM[a * nv + q] * Lam[a * m + b]
                 Jbar[q * m + b] = acc
-        for a in range(k):  # B normalised (diag(r) B) and J = B Jbar (k, m)
+        for a in range(k):  # B normalised (diag(r) B: its nonzeros) and J = B Jbar (k, m)
             ra = prm[o_r + a]
-            for q in range(nv):
-                B[a * nv + q] *= ra
+            row = acts[a]
+            for q in range(c_radr[row], c_radr[row] + c_nnz[row]):
+                B[a * nv + c_col[q]] *= ra
         for a in range(k):  # over the row's nonzeros (the moment's sparse columns)
             row = acts[a]
             ra = c_radr[row]
@@ -683,8 +721,15 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for a in range(m):
                 acc2 += Lam[b * m + a] * jdq[axes[a]]
             bias[b] = acc - acc2
-        cond = _cond(J, k, m, H)
-        if not cond < cond_stop * (1.0 - 1e-9):
+        for a in range(m):  # G = J^T J (the law's, where it is told no fault), cond(J)
+            for b in range(a + 1):
+                acc = 0.0
+                for q in range(k):
+                    acc += J[q * m + a] * J[q * m + b]
+                G[a * m + b] = acc
+                G[b * m + a] = acc
+        cond = _cond_gram(G, m, Ws)
+        if not cond < cond_stop * (1.0 - 1e-7):  # (cond to 1e-10 there: _cond_gram)
             ip[I.i] = i
             return c.PY_STEP
         # the health the law is told: the stuck torques' task force J^T s (col), then J <- D J
@@ -698,7 +743,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(k):
                     acc += J[a * m + b] * hl[3 * k + a]
                 col[b] = acc
+        d_told = False  # some motor's health told to the law: G is redone on D J
         for a in range(k):
+            if hl[2 * k + a] != 1.0:
+                d_told = True
             for b in range(m):
                 J[a * m + b] *= hl[2 * k + a]
         for a in range(m):
@@ -784,12 +832,13 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc += Jbar[q * m + b] * w[b]
                 fr += prm[o_fl + q] * abs(acc)
             rob += fr
-        for a in range(m):  # G = J^T J, its lower triangle (all _chol reads)
-            for b in range(a + 1):
-                acc = 0.0
-                for q in range(k):
-                    acc += J[q * m + a] * J[q * m + b]
-                G[a * m + b] = acc
+        if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
+            for a in range(m):
+                for b in range(a + 1):
+                    acc = 0.0
+                    for q in range(k):
+                        acc += J[q * m + a] * J[q * m + b]
+                    G[a * m + b] = acc
         for a in range(m):  # F = M xdd_d + bias + Chat u
             acc = 0.0
             for b in range(m):
@@ -984,7 +1033,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         p_xmat[9 * body + 3 * d3] * prm[o_off]
                         + p_xmat[9 * body + 3 * d3 + 1] * prm[o_off + 1]
                         + p_xmat[9 * body + 3 * d3 + 2] * prm[o_off + 2])
-            _call_jac(fjac, pm, pd, base + 8 * sPJ, base + 8 * sJr, base + 8 * spt, body)
+            _call_jac(fjac, pm, pd, base + 8 * sPJ, 0, base + 8 * spt, body)
             JP = PJ
         else:
             for d3 in range(3):
