@@ -526,3 +526,110 @@ def test_the_estimator_with_dry_friction_and_a_fault(arm7: Any) -> None:
     py, cc = _both(arm7, s)
     assert [e[1] for e in py.meta["events"]][:1] == ["fault"]
     assert_same_estimated_run(py, cc)
+
+
+def _square_case(rng: np.random.Generator, nv: int = 7, m: int = 3) -> dict[str, Any]:
+    """A random readout of an arm with one motor per dof (B^T D square: a permutation times
+    gains), for the kernel's square posture: M_q SPD, Jx, B, the law's health D > 0, u."""
+    A = rng.normal(size=(nv, nv))
+    Mq = A @ A.T + nv * np.eye(nv)
+    Jx = rng.normal(size=(m, nv))
+    perm = rng.permutation(nv)  # motor a drives dof perm[a]
+    B = np.zeros((nv, nv))
+    B[np.arange(nv), perm] = rng.choice([-1.0, 1.0], nv) * rng.uniform(0.5, 50.0, nv)
+    d = rng.uniform(0.2, 1.0, nv)
+    Minv = np.linalg.inv(Mq)
+    JM = Jx @ Minv
+    Lam = np.linalg.inv(JM @ Jx.T)
+    return {"nv": nv, "m": m, "Mq": Mq, "Jx": Jx, "B": B, "perm": perm, "d": d,
+            "Minv": Minv, "JM": JM, "Lam": Lam, "Jbar": JM.T @ Lam,
+            "bq": rng.normal(size=nv), "u": rng.normal(size=nv), "e": rng.normal(size=nv),
+            "qd": rng.normal(size=nv), "om": 5.0}
+
+
+def _loop_null_space(c: dict[str, Any]) -> np.ndarray:
+    """Z y of arm_loop._null_space for this readout (numpy: QR, the SVD's least squares)."""
+    nv, B, d = c["nv"], c["B"], c["d"]
+    DJ = d[:, None] * (B @ c["Jbar"])
+    q_full, _ = np.linalg.qr(DJ, mode="complete")
+    Z = q_full[:, np.linalg.matrix_rank(DJ):]
+    Nn = np.eye(nv) - c["Jbar"] @ c["Jx"]
+    BD = B.T * d
+    ABD = Nn @ c["Minv"] @ BD
+    a_post = c["om"] ** 2 * c["e"] - 2.0 * c["om"] * c["qd"]
+    rhs = Nn @ a_post + Nn @ c["Minv"] @ c["bq"] - ABD @ c["u"]
+    y = np.linalg.lstsq(ABD @ Z, rhs, rcond=None)[0]
+    return Z @ y
+
+
+def _square(c: dict[str, Any], B: np.ndarray | None = None, d: np.ndarray | None = None,
+            nnz: np.ndarray | None = None) -> tuple[bool, np.ndarray]:
+    """The kernel's ``_posture_square`` on this readout: (taken, Z y)."""
+    from clfadapt.sim import arm_kernel as ak
+
+    nv, m = c["nv"], c["m"]
+    B = c["B"] if B is None else B
+    d = c["d"] if d is None else d
+    hl = np.concatenate([np.ones(nv), np.zeros(nv), d, np.zeros(nv)])
+    nnz = np.ones(nv, dtype=np.int32) if nnz is None else nnz
+    radr = np.arange(nv, dtype=np.int32)
+    J3 = np.zeros((3, nv))
+    J3[:m] = c["Jx"]
+    zy = np.zeros(nv)
+    ok = ak._posture_square(nv, nv, m, np.arange(nv, dtype=np.int64), nnz, radr,
+                            c["perm"].astype(np.int32), B.ravel().copy(), hl,
+                            c["Mq"].ravel().copy(), c["Minv"].ravel().copy(),
+                            c["JM"].ravel().copy(), c["Lam"].ravel().copy(), J3.ravel().copy(),
+                            np.arange(m, dtype=np.int64), c["bq"].copy(), c["u"].copy(),
+                            c["e"].copy(), c["qd"].copy(), c["om"], np.zeros(nv),
+                            np.zeros(2 * m), zy)
+    return bool(ok), zy
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_square_posture_is_the_loops_least_squares(seed: int) -> None:
+    """Where B^T D is square (one motor per dof, none told dead), the kernel's posture
+    (B^T D)^-1 Nn^T h is the loop's least squares over null((D J_u)^T), to rounding; it is
+    a command the law's task force does not see: (D J_u)^T Z y = 0."""
+    c = _square_case(np.random.default_rng(seed), nv=[7, 4, 6][seed % 3], m=[3, 2, 3][seed % 3])
+    ok, zy = _square(c)
+    ref = _loop_null_space(c)
+    assert ok
+    assert np.max(np.abs(zy - ref)) <= 1e-11 * np.max(np.abs(ref))
+    DJ = c["d"][:, None] * (c["B"] @ c["Jbar"])
+    assert np.max(np.abs(DJ.T @ zy)) <= 1e-11 * np.max(np.abs(DJ)) * np.max(np.abs(zy))
+
+
+def test_the_square_posture_leaves_the_other_cases_to_the_least_squares() -> None:
+    """A motor told dead (D = 0), a moment row of two nonzeros, two motors on one dof, or
+    B^T D too ill-conditioned for the trace bound to clear the loop's cut-off: not taken."""
+    c = _square_case(np.random.default_rng(7))
+    d0 = c["d"].copy()
+    d0[2] = 0.0
+    assert not _square(c, d=d0)[0]
+    nnz = np.ones(c["nv"], dtype=np.int32)
+    nnz[1] = 2
+    assert not _square(c, nnz=nnz)[0]
+    twice = dict(c, perm=c["perm"].copy())
+    twice["perm"][1] = twice["perm"][0]
+    assert not _square(twice)[0]
+    ill = c["B"].copy()
+    ill[3, c["perm"][3]] = 1e-9  # cond(B^T D) 1e10: the loop may cut that direction
+    assert not _square(c, B=ill)[0]
+    assert _square(c)[0]
+
+
+def test_cond_from_the_gram_is_the_svds() -> None:
+    """The kernel's cond(J) from J^T J (3x3 Jacobi rotations) against numpy's SVD: to
+    eps cond^2 (its stated precision), down to 1e-15 for a well-conditioned J."""
+    from clfadapt.sim import arm_kernel as ak
+
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        k, m = int(rng.integers(3, 8)), int(rng.integers(1, 4))
+        J = rng.normal(size=(k, m)) * rng.uniform(0.01, 100.0, size=m)
+        sv = np.linalg.svd(J, compute_uv=False)
+        want = sv[0] / sv[-1]
+        got = ak._cond_gram((J.T @ J).ravel().copy(), m, np.zeros(m * m))
+        assert abs(got - want) <= 1e-15 * want * (1.0 + want * want)
+    assert ak._cond_gram(np.array([1.0, 1.0, 1.0, 1.0]), 2, np.zeros(4)) == np.inf

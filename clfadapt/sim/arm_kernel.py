@@ -17,12 +17,15 @@ Where a sample needs a decision the kernel leaves to the readable loop (a stop, 
 limit met, a singular readout, a non-finite value), it returns ``PY_STEP`` right after
 ``mj_step1`` of that sample and Python steps it (:func:`clfadapt.sim.arm_compiled.run`).
 
-The linear algebra is written out here (no numba runtime, no LAPACK): Cholesky factors for
-the inverses and solves of the SPD matrices (M_q, Jx Minv Jx^T, Lambda, J^T J), Householder
-reflections for the basis of null(J_u^T), one-sided Jacobi for the singular values (cond and
-the posture's least squares) and a power iteration for the posture's cut-off scale. numpy's
-LAPACK orders its sums otherwise, so the rows agree with the Python loop to rounding, not bit
-for bit (``tests/test_arm_compiled.py`` states the tolerance). All matrices are row-major.
+The linear algebra is written out here (no numba runtime, no LAPACK): Cholesky factors
+keeping 1 / L_ii for the solves and inverses of the SPD matrices (M_q, Jx Minv Jx^T,
+J^T J; Minv and Lambda as T^T T, T = L^-1), Jacobi rotations on the Gram J^T J for cond(J);
+the null-space posture as the torque (B^T D)^-1 Nn^T h where B^T D is square
+(:func:`_posture_square`), elsewhere Householder reflections for the basis of
+null((D J_u)^T) and the least squares, one-sided Jacobi for its pseudo-inverse near the
+cut-off and a power iteration for the cut-off's scale. numpy's LAPACK orders its sums
+otherwise, so the rows agree with the Python loop to rounding, not bit for bit
+(``tests/test_arm_compiled.py`` states the tolerance). All matrices are row-major.
 """
 
 from __future__ import annotations

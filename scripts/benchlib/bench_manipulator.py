@@ -108,7 +108,9 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     run (the set-up cancels); per round the compiled regulating and tracking runs, a bare
     ``mj_step(nstep=N)`` from the start pose at zero torque (the issue's bare step) and, for
     the engine's own work along the same motion, a ``mujoco.rollout`` replay of the tracking
-    run's commands (open loop: without the hidden force). Each ratio is the median over the
+    run's commands (open loop: without the hidden force; ``arm7_*_over_replay_step``) and
+    one of the regulation run's (``arm7_replay_regulation_step_us``,
+    ``arm7_regulation_over_its_replay_step``). Each ratio is the median over the
     rounds; ``arm7_over_bare_step`` (the bench's key) is tracking over the bare step. The
     Python loop's tracking run is timed once (the slope between ``short / 2`` and ``short``)."""
     import copy
@@ -143,18 +145,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         run(0.5, True, **kw)
         run(0.5, False, **kw)
     n = round((duration - short) / dt)
-    per: dict[str, list[float]] = {"regulation": [], "tracking": [], "bare": [], "replay": []}
-    for _ in range(rounds):
-        for name, kw in cases.items():
-            lo, _ = run(short, True, **kw)
-            hi, res = run(duration, True, **kw)
-            per[name].append((hi - lo) / n)
+    per: dict[str, list[float]] = {"regulation": [], "tracking": [], "bare": [], "replay": [],
+                                   "replay_regulation": []}
+
+    def replay(res: Any) -> float:
+        """Seconds per step of a ``mujoco.rollout`` of ``res``'s commands from the start."""
         m = copy.copy(robot.model)
         d = mujoco.MjData(m)
-        robot.set_start(d)
-        t0 = cpu()
-        mujoco.mj_step(m, d, nstep=n)
-        per["bare"].append((cpu() - t0) / n)
         robot.set_start(d)
         ctrl = np.zeros((1, n, m.nu))
         ctrl[0][:, robot.actuators] = res.extras["force"][:n] / robot.gain
@@ -162,7 +159,22 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         mujoco.mj_getState(m, d, state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
         t0 = cpu()
         rollout.rollout(m, d, state, ctrl)
-        per["replay"].append((cpu() - t0) / n)
+        return (cpu() - t0) / n
+
+    for _ in range(rounds):
+        runs = {}
+        for name, kw in cases.items():
+            lo, _ = run(short, True, **kw)
+            hi, runs[name] = run(duration, True, **kw)
+            per[name].append((hi - lo) / n)
+        m = copy.copy(robot.model)
+        d = mujoco.MjData(m)
+        robot.set_start(d)
+        t0 = cpu()
+        mujoco.mj_step(m, d, nstep=n)
+        per["bare"].append((cpu() - t0) / n)
+        per["replay"].append(replay(runs["tracking"]))
+        per["replay_regulation"].append(replay(runs["regulation"]))
     py_lo, _ = run(0.5 * short, False, reference=circle)
     py_hi, _ = run(short, False, reference=circle)
     py = (py_hi - py_lo) / round(0.5 * short / dt)
@@ -172,6 +184,7 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
            "arm7_tracking_over_bare_step": med["tracking"] / med["bare"],
            "arm7_regulation_over_replay_step": med["regulation"] / med["replay"],
            "arm7_tracking_over_replay_step": med["tracking"] / med["replay"],
+           "arm7_regulation_over_its_replay_step": med["regulation"] / med["replay_regulation"],
            "arm7_python_tracking_over_bare_step": py / med["bare"],
            "arm7_rounds": float(rounds)}
     out.update({f"arm7_{k}_step_us": 1e6 * v for k, v in med.items()})

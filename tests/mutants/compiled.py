@@ -304,6 +304,17 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-comp-kf-gain-column", _C + "sim/arm_compiled.py",
      "            a[K + 2 * row + 1] = Kx[row, 1]", "            a[K + 2 * row + 1] = Kx[row, 0]",
      _ARMC, "the gain's velocity column packed from its position column"),
+    # == the arm kernel's square posture and its cond from the Gram ==========================
+    ("arm-kernel-square-posture-unprojected", _C + "sim/arm_kernel.py",
+     "zy[a] = (h[la] - acc) / (", "zy[a] = (h[la] - 0.0 * acc) / (", _ARMC,
+     "the square posture's torque keeps its task part (Nn^T dropped: the law's task force "
+     "changes)"),
+    ("arm-kernel-square-bound-ignored", _C + "sim/arm_kernel.py",
+     "    if not trm * tri * bmax < 1e8 * bmin:", "    if False:", _ARMC,
+     "the square posture taken where the loop's cut-off may drop a direction"),
+    ("arm-kernel-cond-of-the-gram", _C + "sim/arm_kernel.py",
+     "    return math.sqrt(lmax / lmin)", "    return lmax / lmin", _ARMC,
+     "cond(J) read as its Gram's condition number (cond^2)"),
     ("comp-spec-shares-files", _C + "sim/compiled.py",
      '    pre = "kernel" if spec is None else spec.prefix', '    pre = "kernel"', _ARMC,
      "the arm kernel written over the manipulator's cache files"),
