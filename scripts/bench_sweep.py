@@ -18,7 +18,8 @@ extra ``[control]``), and the details. ``--plant manipulator``
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
 ``mj_step`` of its own model (arm7: the compiled arm step tracking the 3 cm circle; with
 ``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a
-replay of the run's commands, ``arm7_*_over_replay_step``).
+replay of the tracking run's commands, ``arm7_*_over_replay_step``, and regulation over a
+replay of its own, ``arm7_regulation_over_its_replay_step``).
 ``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare
 ``mj_step`` instead, compiled and Python side by side
 (``benchlib.bench_manipulator.run_tracking``): ``over_bare_step``,
