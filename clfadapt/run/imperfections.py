@@ -254,6 +254,41 @@ def engine_stages(sc: Any, view: Any, plant_stage: Any) -> tuple[Any, Any, dict[
     return sensor, Stages(plant=plant, sensor=sensor, model=model, estimator=estimator), meta
 
 
+def attach_quantization(sc: Any, ctrl: Any, sensor: Any, seen: Any,
+                        meta: dict[str, Any]) -> None:
+    """With ``--encoder``, let the scenario's own law use the quantization
+    (:mod:`clfadapt.taskspace.quantized`): the friction's sign only beyond sigma_v |J_j|,
+    sigma_v the std of the velocity it sees (``seen``: the estimator stage, else the
+    encoder itself, ``noise_level()[1]``), and in regulation no friction cover while the
+    reading is the target's counts (the sensor's ``at_target_cell``). Nothing without an
+    encoder, a friction model or the one law (a peer), so those runs stay bit for bit.
+
+    Nor with ``--fault-mode detect``: the detector holds the residual against the law's
+    friction mismatch bound fc (1 - |th|) plus a velocity-noise margin derived for the smooth
+    sign, whose slope is fc / v_eps; the known sign's slope is fc / sigma_j (17 times steeper
+    at 65536 CPR: v_eps 0.01, sigma_j 6.0e-4 rad/s), and a sign wrong beyond one std puts up
+    to 2 fc |th| into the residual that neither covers (measured: the whole robot on a
+    Lissajous figure then isolated motor 2 before motor 1)."""
+    from clfadapt.sim.sensors import EncoderSensor
+    from clfadapt.taskspace.law import TaskSpaceLaw
+
+    if (not isinstance(sensor, EncoderSensor) or not isinstance(ctrl, TaskSpaceLaw)
+            or ctrl.friction is None):
+        return
+    if getattr(sc, "fault_mode", "none") == "detect":
+        meta["quantization"] = ("off: the detector's margins are the smooth friction sign's "
+                                "(--fault-mode detect)")
+        return
+    sv = float(seen.noise_level()[1])
+    regulation = getattr(sc, "reference", "point") == "point"
+    ctrl.set_quantization(sv, sensor.at_target_cell if regulation else None)
+    what = f"friction sign beyond {sv:.2g} m/s (the velocity estimate's std) x |J_j|"
+    if regulation:
+        what += (f"; no cover in the target's count cell (|X1| <= "
+                 f"{1e6 * sensor.target_cell_radius():.1f} um there)")
+    meta["quantization"] = what
+
+
 def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -> None:
     """Let the scenario's law feed the estimator its model (``predicted_force``), and let a
     detecting supervisor test the estimator's residual M d^ with thresholds from the
@@ -273,5 +308,6 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -
     det = getattr(ctrl, "detector", None)
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,
-                                       c_bound=det.c_bound, identify=identify)
+                                       c_bound=det.c_bound, identify=identify,
+                                       payload_bound=det.payload_bound)
         ctrl.residual_source = stage

@@ -12,7 +12,8 @@ Each step of the engine (dt = the model's timestep):
    |u_j| <= share scales u radially;
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
-4. Chat is integrated (Euler); W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled);
+   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -41,6 +42,19 @@ cancels), so ``Gamma = g (J_u^T J_u) / v^2`` learns at the rate g [1/s] at the s
 g = 1 (``gamma_rate``), v the reference's top speed, or in regulation the sliding mode's
 speed omega / 3 |X1(0)|.
 
+**The paper's law** (``clf="paper"``). The dedicated planar path's law instead of the
+scale-free one: the paper's P (:func:`~clfadapt.taskspace.law_nd.paper_P`, omega = 1, no CLF
+scale), the command in the actuators' force units (J = B Jbar, not normalised: the law sees
+the plant the paper writes, and Sontag's gain is the paper's), Proposition 1 in regulation
+(the known terms in the drift) and the feedforward form on a reference, Gamma as given (else
+the rule below). With a robot read with ``friction="model"`` the law compensates the joints'
+damping and dry friction with :class:`~clfadapt.taskspace.friction.FrictionModel` (smooth
+sign scale ``v_eps``) and covers its mismatch, as the planar path does (under either CLF).
+On the planar manipulator, started where the dedicated run starts, this loop follows the
+dedicated run to rounding (``tests/test_generic_oracle.py``); on an arm with gravity the
+Proposition-1 form only dominates gravity, it does not cancel it (the issue's Panda: 114 mm
+at 20 s).
+
 **What Theorem 1 gives here.** Every stage is the planar law's, so W' <= -sqrt(a^2 +
 beta^2) holds along the continuous-time plant with the exact friction cover; sampled, W
 never rises in regulation without dry friction (the tests run three arms for 20 s); MuJoCo's
@@ -50,10 +64,11 @@ soft dry friction and tracking (a reference that moves within a held sample) add
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -66,9 +81,10 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
-from clfadapt.taskspace.law_nd import TaskSpaceLawND
+from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 
 __all__ = [
+    "CLF_FORMS",
     "DEFAULT_OFFSET",
     "ArmSettings",
     "arm_c_true",
@@ -81,6 +97,9 @@ __all__ = [
 DEFAULT_OFFSET = (0.05, -0.02, 0.0)
 """The target is the start plus this [m] (the paper's (5, -2), in metres/100)."""
 
+CLF_FORMS = ("scale-free", "paper")
+"""The law an arm runs (:class:`ArmSettings` ``clf``; module docstring)."""
+
 P0_22 = 3.0  # the paper's P: [[2, 1], [1, 3]] per axis
 
 DRIFT_SHARE = 0.003
@@ -90,6 +109,34 @@ joint, as a share of the largest torque a motor can put on that joint."""
 FRICTION_V_EPS = 0.01
 """[rad/s] the detector's model of a joint's dry friction, -fl tanh(qd / FRICTION_V_EPS):
 the full frictionloss when the joint moves faster than this."""
+
+
+_STEP1_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL))
+_BAD = (*_STEP1_BAD, int(mujoco.mjtWarning.mjWARN_BADQACC))
+"""MuJoCo's warnings of a bad state, which it answers by resetting the data (mj_step1 checks
+qpos and qvel, mj_step2 qacc; a NaN applied force reaches qvel under MuJoCo 4.1)."""
+
+
+def _bad_state(pd: mujoco.MjData, ids: tuple[int, ...]) -> int:
+    """How often MuJoCo has warned of a bad state of ``ids`` in ``pd`` so far."""
+    num = pd.warning.number
+    return int(sum(int(num[w]) for w in ids))
+
+
+def _reset_message(t: float, said: list[str]) -> str:
+    return (f"MuJoCo found a bad state (NaN/Inf or huge qpos, qvel or qacc) in the step from "
+            f"t = {t:.4f} s and reset it; stopped there" + (f" ({said[-1]})" if said else ""))
+
+
+@contextlib.contextmanager
+def _engine_warnings(said: list[str]) -> Iterator[None]:
+    """MuJoCo's warnings go to ``said`` (the planar loop's way), not to the terminal."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(said.append)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def arm_c_true(m: int, case: str = "C1") -> np.ndarray:
@@ -161,8 +208,27 @@ class ArmSettings:
             between the sensed task state and the law, whose disturbance estimate d^ the
             law's feedforward cancels (-Lambda d^); needs noise or an encoder.
         chat_bound: projection guard radius on ||Chat||_F.
+        anti_windup: Chat' = 0 on every sample whose command (after the null-space step)
+            asks a limited actuator beyond ``torque_share`` (the samples the limit scales, the
+            ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
+            "Anti-windup"): the error those samples add comes from the missing torque, not
+            from Chat - C. False: Chat adapts through the clipping (every earlier number).
+        boundary_layer: width eps [model length] of the smooth friction cover on the sliding
+            variable s = X1 + (3 / omega) X2 (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`);
+            None: the exact cover.
+        fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
+            that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
+            its time, the samples before kept); None: none.
         stop_error: a run whose |X1| exceeds this [model length] stops as diverged; None:
             5 times the task's size (|offset|, or the reference's largest excursion).
+        reference_origin: (m,) where the reference's path starts, relative to the start
+            [model length unit]; None: at the start (a run that starts off its path, as the
+            planar path's ``x0`` does).
+        clf: ``"scale-free"`` (default: normalised inputs, the CLF scale and omega rules,
+            the feedforward form) or ``"paper"`` (the paper's law in the actuators' units:
+            module docstring, "The paper's law").
+        v_eps: [rad/s or m/s] the smooth sign scale of the friction model (a robot read with
+            ``friction="model"``).
     """
 
     duration: float = 10.0
@@ -191,6 +257,12 @@ class ArmSettings:
     chat_bound: float | None = None
     stop_error: float | None = None
     governor: bool = False
+    anti_windup: bool = False
+    fault_nan_at: float | None = None
+    boundary_layer: float | None = None
+    clf: str = "scale-free"
+    v_eps: float = 1e-2
+    reference_origin: Any = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -345,8 +417,16 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     ``compiled``: True runs the step compiled (:mod:`clfadapt.sim.arm_compiled`) where it
     takes the run and its kernel is built (else the Python loop, and a background build);
     ``"wait"`` builds the kernel now if need be; ``meta["loop"]`` then says which loop ran
-    and why not compiled. False: this Python loop, the readable reference."""
-    s = s or ArmSettings()
+    and why not compiled. False: this Python loop, the readable reference. MuJoCo's warnings
+    are not printed: the one of a reset state ends the run's message."""
+    said: list[str] = []
+    with _engine_warnings(said):
+        return _simulate_arm(robot, s or ArmSettings(), progress, compiled, said)
+
+
+def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], None] | None,
+                  compiled: bool | str, said: list[str]) -> SimulationResult:
+    """:func:`simulate_arm`; ``said`` gathers MuJoCo's warnings."""
     m, k = robot.m, robot.k
     pm = copy.copy(robot.model)  # the plant: the file's model (+ the payload at t_on)
     cm = _controller_model(robot, s)
@@ -367,6 +447,13 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         raise ConfigurationError(f"the target offset needs {m} numbers, got {off.size}")
     ref = _reference_nd(s.reference, m)
     target = x_start + (0.0 if ref is not None else off)
+    if s.reference_origin is not None:
+        org = np.asarray(s.reference_origin, dtype=float)
+        if ref is None or org.shape != (m,) or not np.all(np.isfinite(org)):
+            raise ConfigurationError(f"the reference origin needs a reference and {m} finite "
+                                     f"numbers, got {s.reference_origin!r}")
+        x_start = x_start + org  # the path's origin (xr = ref + x_start below)
+        target = x_start
     cd.qpos[:] = pd.qpos
     st0 = ctl.state(cd)
     Linv = np.linalg.inv(st0.M)
@@ -391,9 +478,24 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         gamma = s.gamma
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
-    law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound,
-                         disturbance=None if kf is None else kf.disturbance)
+    if s.clf not in CLF_FORMS:
+        raise ConfigurationError(f"the arm's CLF must be one of {', '.join(CLF_FORMS)}, got "
+                                 f"{s.clf!r}")
+    paper = s.clf == "paper"
+    fm = robot.friction_model(s.v_eps) if robot.friction == "model" else None
+    fdofs = robot.friction_dofs()
+    dis = None if kf is None else kf.disturbance
+    if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
+        r_in = robot.force_range[:, None]
+        law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
+                             feedforward=ref is not None, chat_bound=s.chat_bound,
+                             boundary_layer=s.boundary_layer, disturbance=dis,
+                             friction_model=fm)
+        sigma, omega = 1.0, 1.0
+    else:
+        law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
+                             chat_bound=s.chat_bound, boundary_layer=s.boundary_layer,
+                             disturbance=dis, friction_model=fm)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -470,6 +572,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     status, message = "completed", ""
     qres = (2.0 * math.pi / cpr) if cpr else 0.0
     i = 0
+    nan_from = math.inf if s.fault_nan_at is None else float(s.fault_nan_at)
+    bad, bad1, unwritten = _bad_state(pd, _BAD), _bad_state(pd, _STEP1_BAD), False
     t0 = time.perf_counter()
     loop_note, compiled_ran = None, False  # the compiled step's hook (arm_compiled.py)
     if compiled:
@@ -500,6 +604,11 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_forward(pm, pd)
         else:
             mujoco.mj_step1(pm, pd)
+            if _bad_state(pd, _STEP1_BAD) != bad1:  # the previous step made it: this
+                # sample is MuJoCo's reset state, not the run's
+                status, message = "diverged", _reset_message(max(i - 1, 0) * dt, said)
+                unwritten = True
+                break
         # sensing: joint positions (encoders, noise) and velocities
         q = pd.qpos[adr].copy()
         qd = pd.qvel[dofs].copy()
@@ -550,9 +659,17 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
                 events.append((t, "not-isolated", note))
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
-        fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
-        out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
-        u = out.tau
+        if fm is not None:  # the friction model's rows: the friction dofs' qd = Jbar xdot
+            fr = (st.Jbar[fdofs], robot.fric[fdofs])
+        else:
+            fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
+                  else None)
+        if paper:  # the law in force units: tau = r u
+            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr)
+            u = out.tau / robot.force_range
+        else:
+            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+            u = out.tau
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         sat = out.saturated
@@ -562,6 +679,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             if ratio > 1.0:
                 u = u / ratio
                 sat = True
+        frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
         cw = law.W(out.V, c_hat, C)
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
@@ -585,6 +703,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         xdot_true = (jac3 @ pd.qvel)[ax]
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
+        if t >= nan_from:  # the fault injection: the hidden force is NaN from then on
+            fh[:] = math.nan
         pd.qfrc_applied[:] = jac3.T @ fh
         T[i], X[i, :m], X[i, m:] = t, x_true[ax] - xr, xdot_true - vr  # the true error
         XM[i, :m], XM[i, m:] = X1m, X2m
@@ -618,10 +738,15 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             mujoco.mj_step(pm, pd)
         else:
             mujoco.mj_step2(pm, pd)
-        c_hat = c_hat + dt * out.c_hat_dot
+        if _bad_state(pd, _BAD) != bad:  # MuJoCo reset the state in this step
+            status, message = "diverged", _reset_message(t, said)
+            break
+        bad1 = _bad_state(pd, _STEP1_BAD)
+        if not frozen:  # the anti-windup: Chat held on a clipped sample
+            c_hat = c_hat + dt * out.c_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
-    n = i + 1
+    n = i + (0 if unwritten else 1)
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     if gov is not None:  # where the path slowed and caught up, in time order
@@ -632,6 +757,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "axes": "".join("xyz"[a] for a in robot.axes), "dt": dt, "sigma": sigma,
             "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa, "omega": omega,
             "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
+            "clf": s.clf, "friction": robot.friction,
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
@@ -640,6 +766,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
+            "anti_windup": bool(s.anti_windup),
             "estimator": None if kf is None else
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
