@@ -37,7 +37,11 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
     liss = [r.runs[:1] for r in full if "lissajous" in r.label and "Chat" not in r.label
-            and not r.label.startswith("every")]
+            and not r.label.startswith("every") and "rated payload" not in r.label]
+    told = [r.runs[0] for r in full if r.label.startswith("  the same, the detector told of a 1")]
+    assert [(kw["reference"], kw["faults"]) for kw in told] == [
+        (p, (f"motor{k}:off@5",)) for p in rr.EVERY_PATH for k in (1, 2, 3)]
+    assert all(kw["detect_payload"] == 1.0 and kw["governor"] for kw in told)
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
     # issue 24's "Chat learns nothing once the estimator is on": gradient and composite
     chat = [r.runs[0] for r in full if r.label.startswith(("Chat on", "  Chat"))]

@@ -136,6 +136,12 @@ def rows(quick: bool = False) -> list[Row]:
               [d({**WHOLE, "reference": path, "faults": (f"motor{k}:off@5",),
                   "governor": True})])
           for path in EVERY_PATH for k in (1, 2, 3)],
+        *[Row(f"  the same, the detector told of a 1 kg rated payload (--detect-payload 1): "
+              f"motor {k} on {path}",
+              "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
+              [d({**WHOLE, "reference": path, "faults": (f"motor{k}:off@5",),
+                  "governor": True, "detect_payload": 1.0})])
+          for path in EVERY_PATH for k in (1, 2, 3)],
         Row("Chat on circle:0.03,0.5, C1, 20 s (issue 24): |Chat - C| at 20 s; RMS |X1| "
             "10-20 s; W at 20 s; exact sensing, gradient law", "-", [d(CHAT_CIRCLE)]),
         Row("  Chat, encoder 65536 + kalman, gradient law", "-",
@@ -253,7 +259,7 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
             f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
         return (f"{rms[-1]:.3f} / {float(np.median(rms)):.3f} mm; {det_s}; "
                 f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
-    if label.startswith("every motor"):
+    if label.startswith(("every motor", "  the same, the detector told of a 1 kg")):
         lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
         return f"{m['rms_mm']:.3f} mm; {det}{lag}; {m['status']}"
     if label.startswith("  the same, the path slowed"):
