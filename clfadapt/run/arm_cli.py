@@ -315,6 +315,9 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
             robot.model.dof_frictionloss[:] = 0.0
         dt = float(robot.model.opt.timestep)
         settings = [arm_settings(args, robot, c) for c in cases]
+        from clfadapt.sim.arm_loop import check_run
+
+        check_run(robot, settings[0])
         need = estimate_bytes(robot, args.duration, dt)
         avail = memory.available_bytes()
         if avail is not None and 2.0 * need > avail:

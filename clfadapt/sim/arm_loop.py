@@ -72,6 +72,7 @@ __all__ = [
     "DEFAULT_OFFSET",
     "ArmSettings",
     "arm_c_true",
+    "check_run",
     "clf_scale",
     "gamma_rule",
     "omega_rule",
@@ -118,6 +119,101 @@ def omega_rule(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
     docstring)."""
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     return 0.3 * kappa * float(ev[0] / ev[-1]) / dt
+
+
+SETTLE_LN = math.log(50.0)
+"""ln(1 / 0.02): the sliding mode's 2% settling is SETTLE_LN time constants."""
+
+HORIZON_S = 20.0
+"""[s] the run length a refusal allows at least (the issue's targets: 2% within 20 s)."""
+
+SETTLE_SHARE = 0.02
+"""The share of the task's size within which dry friction may hold the arm (2%)."""
+
+
+def _task_size(robot: MjcfRobot, s: ArmSettings, x_start: np.ndarray) -> float:
+    """|offset|, or the reference's largest excursion from the start [model length]."""
+    ref = _reference_nd(s.reference, robot.m)
+    if ref is None:
+        off = np.asarray(DEFAULT_OFFSET[:robot.m] if s.target_offset is None
+                         else s.target_offset, dtype=float)
+        return float(np.linalg.norm(off))
+    tt = np.linspace(0.0, s.duration, 2001)
+    return max(float(np.max([np.linalg.norm(ref(float(t))[0]) for t in tt])), 1e-12)
+
+
+def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
+    """(t_settle [s], r_stall [model length]) of the sampled law at the start; refuses a
+    run where either defeats it. Both follow from the CLF scale rule (the module docstring)
+    with G = Lambda^-1 J_u^T J_u Lambda^-1 at the start (the task accelerations of a unit
+    command, squared):
+
+    - **Settling.** Every velocity mode i steps by ``1 - kappa g_i / g_max`` per sample
+      (g_i the eigenvalues of G), so the slowest contracts at kappa / (dt cond(G)) [1/s],
+      and :func:`omega_rule` puts the sliding mode X2 = -omega X1 / 3 a decade below it:
+      an error (the offset, or what the hidden C and the model's errors add on a path)
+      falls to 2% after ``t_settle = 3 ln 50 / omega = 78.2 dt cond(G)`` at best (kappa
+      cancels). A light wrist (robosuite's Jaco: cond(G) = 790; Kinova3 403; its UR5e 330;
+      xArm7 746) at dt = 2 ms needs 52-124 s; a faster omega or a larger sigma would break
+      the sampled contraction. Refused when t_settle > max(duration, HORIZON_S).
+    - **Dry friction.** At rest near the target the law's force beyond what it cancels is
+      ``f = -K X1``, ``K = (2 sigma omega / kappa) J_u^T J_u Lambda^-1`` (v2 = 2 sigma omega
+      X1, Sontag's gain p = 1 / kappa: the friction cover's cap, ``law_nd.gain_cap``), while
+      the joints' frictionloss can hold any task force in the zonotope Z = {Jbar^T t :
+      |t_i| <= fl_i}. Where K X1 lies in Z the law cannot be sure to move the arm: that set
+      reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Refused when
+      r_stall > SETTLE_SHARE times the task's size (|offset|, or the reference's largest
+      excursion): arm7 0.37 mm of its 54 mm offset; robosuite's UR5e 59 mm, Jaco 2.3 m.
+
+    Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
+
+    Raises:
+        ConfigurationError: the one-line reason, with the duration that would settle.
+    """
+    if s.omega is not None or s.sigma is not None:
+        return 0.0, 0.0
+    d = robot.data
+    robot.set_start(d)
+    st = robot.state(d)
+    Linv = np.linalg.inv(st.M)
+    G = Linv @ st.J.T @ st.J @ Linv
+    dt = float(robot.model.opt.timestep)
+    omega = omega_rule(G, dt, s.kappa)
+    t_settle = 3.0 * SETTLE_LN / omega
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    name = robot.path.name
+    if t_settle > max(s.duration, HORIZON_S):
+        raise ConfigurationError(
+            f"{name}: the sampled CLF cannot settle in {max(s.duration, HORIZON_S):g} s at dt "
+            f"= {dt:g} s: the task accelerations of a unit command differ by cond(G) = "
+            f"{ev[-1] / ev[0]:.3g} across directions at the start, so its slowest mode gives "
+            f"omega = 0.3 kappa / (dt cond(G)) = {omega:.3g} 1/s and 2% settling 3 ln 50 / "
+            f"omega = {t_settle:.3g} s; give --duration {math.ceil(t_settle)} or more (or a "
+            f"smaller --dt: omega grows as 1 / (dt cond(G)), cond(G) with the implicit "
+            f"damping dt D)")
+    fl = np.asarray(robot.fric, dtype=float)
+    idx = np.nonzero(fl > 0.0)[0]
+    if idx.size == 0 or not s.friction_cover:
+        return t_settle, 0.0
+    sigma = clf_scale(G, dt, s.kappa)
+    K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
+    Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
+    if idx.size <= 16:
+        signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * idx.size))).reshape(idx.size, -1)
+        r_stall = float(np.max(np.linalg.norm(Cz @ signs, axis=0)))
+    else:  # the triangle inequality's bound
+        r_stall = float(np.sum(np.linalg.norm(Cz, axis=0)))
+    x_start = robot.ee_point(d)[list(robot.axes)]
+    size = _task_size(robot, s, x_start)
+    if r_stall > SETTLE_SHARE * size:
+        raise ConfigurationError(
+            f"{name}: the joints' dry friction can hold the arm up to {r_stall:.3g} from the "
+            f"target, more than {100 * SETTLE_SHARE:g}% of the task's size {size:.3g} "
+            f"[model length]: at rest the sampled law's force -K X1, K = (2 sigma omega / "
+            f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
+            f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
+            f"run it with --no-friction, or a larger task")
+    return t_settle, r_stall
 
 
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
@@ -392,7 +488,7 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound,
+                         chat_bound=s.chat_bound, gain_cap=1.0 / s.kappa,
                          disturbance=None if kf is None else kf.disturbance)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"

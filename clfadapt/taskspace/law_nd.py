@@ -90,6 +90,19 @@ class TaskSpaceLawND:
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
         disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
+        gain_cap: the largest Sontag gain p [-] the friction cover may ask for (None: no
+            cap). The cover adds ``sum_i fl_i |(F w)_i|`` to a, a term of first order in
+            |X| while beta is of second order, so p = (a + sqrt(a^2 + beta^2)) / beta grows
+            like 1/|X| at the target: a discontinuous feedback. Held over a sample, the
+            velocity error's fastest mode then steps by ``1 - 2 sigma P0_22 dt p
+            lambda_max(G)`` = 1 - kappa p under the CLF scale rule
+            (:func:`clfadapt.sim.arm_loop.clf_scale`), which stays in [0, 1) only for
+            p <= 1 / kappa: beyond it the mode flips sign every sample and, where a light
+            wrist makes G anisotropic, grows (robosuite's Jaco and xArm7 diverged at 0.8 s
+            and 0.3 s). With the cap, p = max(p_0, min(p, gain_cap)), p_0 the gain without
+            the cover: no run without dry friction changes, and inside the layer where the
+            cap acts the friction is bounded, not dominated (the sampled stick-slip a zero-
+            order hold cannot remove anyway).
     """
 
     m: int = 3
@@ -106,6 +119,7 @@ class TaskSpaceLawND:
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
     disturbance: Any = None
+    gain_cap: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -137,6 +151,9 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        if self.gain_cap is not None and not (math.isfinite(self.gain_cap)
+                                              and self.gain_cap > 0.0):
+            raise ConfigurationError(f"gain_cap must be positive, got {self.gain_cap}")
         self.set_health(self.effectiveness, self.stuck)
 
     def set_health(self, effectiveness: Any, stuck: Any) -> None:
@@ -182,9 +199,11 @@ class TaskSpaceLawND:
             rob = float(self.N @ Nw)
         else:
             rob = 0.0
+        rob_f = 0.0
         if friction is not None:
             F, fl = friction
-            rob += float(fl @ np.abs(F @ w))
+            rob_f = float(fl @ np.abs(F @ w))
+            rob += rob_f
         tau_ff = None
         G = DJ.T @ DJ  # J^T D^2 J (m, m)
         if self.feedforward:
@@ -213,6 +232,11 @@ class TaskSpaceLawND:
             else:
                 rr = math.hypot(a, beta)
                 p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+                cap = self.gain_cap
+                if cap is not None and rob_f > 0.0 and p > cap:
+                    a0 = a - rob_f  # the gain without the friction cover
+                    r0 = math.hypot(a0, beta)
+                    p = max(cap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))
             tau = -p * lgv
         else:
             room = self.bound if tau_ff is None else self.bound - float(np.linalg.norm(tau_ff))
