@@ -177,6 +177,7 @@ class MjcfRobot:
         self._Bfull = np.zeros((model.nu, nv))
         self.q_start = np.zeros(len(self.qpos_adr))
         self.start_source = "qpos0"  # or the keyframe's name, or "q0"
+        self.off_chain_equalities: list[int] = []  # joint/tendon equalities off the chain
 
     # read from the model at each use: a copy with edited values (model error) sees its own
     @property
@@ -425,10 +426,18 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
         if off.shape != (3,) or not np.all(np.isfinite(off)):
             raise ConfigurationError(f"the EE offset must be 3 finite numbers, got {ee_offset}")
         ee_body = body
-    # equalities: connect only (active at the start)
+    # equalities: connect only (active at the start); a joint or tendon equality among dofs
+    # off the chain (a gripper's coupled fingers) is left to the engine
+    chain_dofs = {i for i in range(model.nv)
+                  if int(model.dof_bodyid[i]) in set(_ancestors(model, ee_body))}
     loops: list[_Loop] = []
+    off_chain: list[int] = []
     for e in range(model.neq):
         if not model.eq_active0[e]:
+            continue
+        eq_dofs = _equality_dofs(model, e)
+        if eq_dofs is not None and not (eq_dofs & chain_dofs):
+            off_chain.append(e)
             continue
         if int(model.eq_type[e]) != int(mujoco.mjtEq.mjEQ_CONNECT):
             typ = mujoco.mjtEq(model.eq_type[e]).name.removeprefix("mjEQ_").lower()
@@ -463,8 +472,10 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
         mujoco.mju_sparse2dense(Bfull, data.actuator_moment, data.moment_rownnz,
                                 data.moment_rowadr, data.moment_colind)
     if actuators is None:
+        chain_joints = {int(model.dof_jntid[i]) for i in dofs}
         acts = [a for a in range(model.nu) if np.any(Bfull[a, dofs] != 0.0)
-                or model.actuator_trnid[a, 0] in {int(model.dof_jntid[i]) for i in dofs}]
+                or (int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+                    and int(model.actuator_trnid[a, 0]) in chain_joints)]
     else:
         acts = []
         for nm in actuators:
@@ -491,6 +502,7 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
             raise ModelError(f"{fname}: actuator {nm} has a non-affine bias")
     # every freedom of the mechanism driven: rank(B Nc) = dim null(J_c)
     robot = MjcfRobot(p, model, ee, ax, acts, dofs, loops, site, body if site < 0 else -1, off)
+    robot.off_chain_equalities = off_chain
     rob_nv_free = _check_driven(robot, data, Bfull[acts], fname)
     if rob_nv_free < len(ax):
         raise ModelError(f"{fname}: the mechanism has {rob_nv_free} freedom(s), fewer than "
@@ -514,6 +526,27 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
         robot.start_source = "q0"
     _check_start(robot, fname)
     return robot
+
+
+def _equality_dofs(model: mujoco.MjModel, e: int) -> set[int] | None:
+    """The dofs a joint or fixed-tendon equality constrains; None for the other kinds (their
+    bodies decide: a connect closes a loop, a weld is refused)."""
+    t = int(model.eq_type[e])
+    if t == int(mujoco.mjtEq.mjEQ_JOINT):
+        js = [int(model.eq_obj1id[e]), int(model.eq_obj2id[e])]
+        return {int(model.jnt_dofadr[j]) for j in js if j >= 0}
+    if t == int(mujoco.mjtEq.mjEQ_TENDON):
+        out: set[int] = set()
+        for tid in (int(model.eq_obj1id[e]), int(model.eq_obj2id[e])):
+            if tid < 0:
+                continue
+            adr, num = int(model.tendon_adr[tid]), int(model.tendon_num[tid])
+            for w in range(adr, adr + num):
+                if int(model.wrap_type[w]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
+                    return None  # a spatial tendon: its path may cross the chain
+                out.add(int(model.jnt_dofadr[int(model.wrap_objid[w])]))
+        return out
+    return None
 
 
 def _check_driven(robot: MjcfRobot, data: mujoco.MjData, B: np.ndarray, fname: str) -> int:

@@ -124,7 +124,6 @@ class _AF(NamedTuple):  # floats
     cb: int  # the guard's radius
     qres: int  # the encoders' resolution [rad or m]
     tau_f: int  # their velocity filter's time constant [s]
-    pcap: int  # the friction cover's largest Sontag gain (0: none; law_nd's gain_cap)
 
 
 AP = _AP(*range(len(_AP._fields)))

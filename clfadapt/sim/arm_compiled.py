@@ -289,7 +289,6 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fp[AF.cb] = r.law.chat_bound if r.law.chat_bound is not None else 0.0
     fp[AF.qres] = qres
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
-    fp[AF.pcap] = 0.0 if r.law.gain_cap is None else float(r.law.gain_cap)
     kernel = cache._load(SPEC)
     args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
     limit_seen: set[int] = set()

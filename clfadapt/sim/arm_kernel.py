@@ -421,7 +421,6 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     null_on, lim_on, has_cb = ip[I.null] != 0, ip[I.lim] != 0, ip[I.has_cb] != 0
     dt, stop_error, cond_stop, share = fp[F.dt], fp[F.stop_error], fp[F.cond_stop], fp[F.share]
     om, cb = fp[F.omega_post], fp[F.cb]
-    pcap = fp[F.pcap]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -666,8 +665,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         elif robust == 2:
             for a in range(m):
                 rob += prm[oN + a] * (w[a] * u[a])
-        fr = 0.0
         if fric_on:
+            fr = 0.0
             for q in range(nv):
                 acc = 0.0
                 for b in range(m):
@@ -709,11 +708,6 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         else:
             hr = _py_hypot(aa, beta)
             pgain = (aa + hr) / beta if aa >= 0.0 else beta / (hr - aa)
-            if pcap > 0.0 and fr > 0.0 and pgain > pcap:  # law_nd's gain_cap
-                a0 = aa - fr
-                h0 = _py_hypot(a0, beta)
-                p0 = (a0 + h0) / beta if a0 >= 0.0 else beta / (h0 - a0)
-                pgain = pcap if p0 < pcap else p0
         for a in range(k):
             acc = 0.0
             for b in range(m):

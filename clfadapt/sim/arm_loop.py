@@ -73,6 +73,7 @@ __all__ = [
     "ArmSettings",
     "arm_c_true",
     "check_run",
+    "friction_gain_cap",
     "clf_scale",
     "gamma_rule",
     "omega_rule",
@@ -131,6 +132,33 @@ SETTLE_SHARE = 0.02
 """The share of the task's size within which dry friction may hold the arm (2%)."""
 
 
+COND_G_CAP = 16.0
+"""cond(G) [-] above which the friction cover's Sontag gain is capped
+(:func:`friction_gain_cap`): above every arm this project measured before (gymnasium's
+pusher 13.9, robosuite's Panda 8.6, arm7 2.8), below the light wrists that diverged
+(robosuite's Jaco 790, xArm7 746)."""
+
+
+def friction_gain_cap(G: np.ndarray, kappa: float = 0.5) -> float | None:
+    """1 / kappa where cond(G) > COND_G_CAP, else None: the cap of
+    :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``gain_cap``.
+
+    Near the target the cover makes Sontag's gain p grow like 1/|X|; its command
+    ``-p J_u Lambda^-1 v2`` then has the task acceleration ``-p G S`` of the error, whose
+    direction leaves that of the error by up to the anisotropy of G: a small error along a
+    slow direction of G asks a large step along a fast one. Held over a sample, the fast
+    mode steps by 1 - kappa p (the scale rule), and for p > 1 / kappa it flips sign every
+    sample; on a light wrist (cond(G) of several hundred) that flip grew until the
+    actuators saturated (Jaco at 0.8 s, xArm7 at 0.3 s, measured). Capped there; left
+    alone where G is near isotropic, where the flip stays a bounded chatter (arm7: 0.027 mm
+    at the target, every earlier number unchanged). The threshold is measured, not derived.
+    """
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0]:
+        return 1.0 / kappa
+    return None
+
+
 def _task_size(robot: MjcfRobot, s: ArmSettings, x_start: np.ndarray) -> float:
     """|offset|, or the reference's largest excursion from the start [model length]."""
     ref = _reference_nd(s.reference, robot.m)
@@ -152,18 +180,22 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       (g_i the eigenvalues of G), so the slowest contracts at kappa / (dt cond(G)) [1/s],
       and :func:`omega_rule` puts the sliding mode X2 = -omega X1 / 3 a decade below it:
       an error (the offset, or what the hidden C and the model's errors add on a path)
-      falls to 2% after ``t_settle = 3 ln 50 / omega = 78.2 dt cond(G)`` at best (kappa
-      cancels). A light wrist (robosuite's Jaco: cond(G) = 790; Kinova3 403; its UR5e 330;
+      falls along it to 2% in ``t_settle = 3 ln 50 / omega = 78.2 dt cond(G)`` (kappa
+      cancels; measured: robosuite's Kinova3 settles in 0.998 t_settle, a synthetic light
+      wrist in 0.85, where Sontag's gain exceeds 1 far from the target, a planar arm with
+      passive fingers in about 1.3). A light wrist (robosuite's Jaco: cond(G) = 790; Kinova3 403; its UR5e 330;
       xArm7 746) at dt = 2 ms needs 52-124 s; a faster omega or a larger sigma would break
       the sampled contraction. Refused when t_settle > max(duration, HORIZON_S).
     - **Dry friction.** At rest near the target the law's force beyond what it cancels is
       ``f = -K X1``, ``K = (2 sigma omega / kappa) J_u^T J_u Lambda^-1`` (v2 = 2 sigma omega
-      X1, Sontag's gain p = 1 / kappa: the friction cover's cap, ``law_nd.gain_cap``), while
+      X1, Sontag's gain p = 1 / kappa: the friction cover's cap, :func:`friction_gain_cap`,
+      on an anisotropic G; without the cap p grows without bound there, and the cover
+      dominates the friction: not checked), while
       the joints' frictionloss can hold any task force in the zonotope Z = {Jbar^T t :
       |t_i| <= fl_i}. Where K X1 lies in Z the law cannot be sure to move the arm: that set
       reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Refused when
       r_stall > SETTLE_SHARE times the task's size (|offset|, or the reference's largest
-      excursion): arm7 0.37 mm of its 54 mm offset; robosuite's UR5e 59 mm, Jaco 2.3 m.
+      excursion): robosuite's UR5e 59 mm, Jaco 2.3 m, xArm7 44 m.
 
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
@@ -187,14 +219,15 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
             f"{name}: the sampled CLF cannot settle in {max(s.duration, HORIZON_S):g} s at dt "
             f"= {dt:g} s: the task accelerations of a unit command differ by cond(G) = "
             f"{ev[-1] / ev[0]:.3g} across directions at the start, so its slowest mode gives "
-            f"omega = 0.3 kappa / (dt cond(G)) = {omega:.3g} 1/s and 2% settling 3 ln 50 / "
-            f"omega = {t_settle:.3g} s; give --duration {math.ceil(t_settle)} or more (or a "
+            f"omega = 0.3 kappa / (dt cond(G)) = {omega:.3g} 1/s and its sliding mode X2 = "
+            f"-omega X1 / 3 falls to 2% in 3 ln 50 / omega = {t_settle:.3g} s; give "
+            f"--duration {math.ceil(t_settle)} or more (or a "
             f"smaller --dt: omega grows as 1 / (dt cond(G)), cond(G) with the implicit "
             f"damping dt D)")
     fl = np.asarray(robot.fric, dtype=float)
     idx = np.nonzero(fl > 0.0)[0]
-    if idx.size == 0 or not s.friction_cover:
-        return t_settle, 0.0
+    if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
+        return t_settle, 0.0  # uncapped, the cover dominates the friction at rest
     sigma = clf_scale(G, dt, s.kappa)
     K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
@@ -488,7 +521,9 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     kf = _make_estimator(s, st0, robot, dt) if s.estimator else None
     law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                         chat_bound=s.chat_bound, gain_cap=1.0 / s.kappa,
+                         chat_bound=s.chat_bound, gain_cap=(
+                             friction_gain_cap(G, s.kappa)
+                             if s.friction_cover and np.any(robot.fric > 0) else None),
                          disturbance=None if kf is None else kf.disturbance)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
@@ -572,6 +607,8 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
+        if why is None and law.gain_cap is not None:
+            why = "the friction cover's gain cap (cond(G) > 16)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:

@@ -19,7 +19,7 @@ _CLI = (_T + "test_arm_cli.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-friction-signed", _C + "taskspace/law_nd.py",
-     "rob += float(fl @ np.abs(F @ w))", "rob += float(fl @ (F @ w))", _LAW,
+     "rob_f = float(fl @ np.abs(F @ w))", "rob_f = float(fl @ (F @ w))", _LAW,
      "the friction cover signed: a dry friction against the descent is not covered"),
     ("nd-prop1-stuck-twice", _C + "taskspace/law_nd.py",
      "known = -bias if (Fs is None or tau_ff is not None) else -bias + Fs",
