@@ -202,14 +202,14 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
     Raises:
         ConfigurationError: the one-line reason, with the duration that would settle.
     """
-    if s.omega is not None or s.sigma is not None:
-        return 0.0, 0.0
     d = robot.data
     robot.set_start(d)
     st = robot.state(d)
     Linv = np.linalg.inv(st.M)
-    G = Linv @ st.J.T @ st.J @ Linv
     dt = float(robot.model.opt.timestep)
+    if s.omega is not None or s.sigma is not None:
+        return 0.0, 0.0
+    G = Linv @ st.J.T @ st.J @ Linv
     omega = omega_rule(G, dt, s.kappa)
     t_settle = 3.0 * SETTLE_LN / omega
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))

@@ -16,6 +16,7 @@ _LAW = (_T + "test_law_nd.py",)
 _MJ = (_T + "test_mjcf.py",)
 _LOOP = (_T + "test_arm_loop.py",)
 _CLI = (_T + "test_arm_cli.py",)
+_UNSEEN = (_T + "test_unseen_arms.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-friction-signed", _C + "taskspace/law_nd.py",
@@ -145,4 +146,27 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "            robot.model.opt.timestep = float(args.dt)\n",
      "            pass\n", _CLI,
      "--dt is accepted on an arm and silently ignored"),
+    ("nd-cap-floor-lost", _C + "taskspace/law_nd.py",
+     "p = max(cap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))",
+     "p = (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0)", _UNSEEN,
+     "the capped gain drops to the gain without the cover: the friction is not fought at all"),
+    ("arm-cap-never", _C + "sim/arm_loop.py",
+     "if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0]:",
+     "if ev[0] > 0.0 and ev[-1] > 1e9 * ev[0]:", _UNSEEN,
+     "the friction cover's gain is never capped: the light wrist diverges"),
+    ("arm-settle-one-tau", _C + "sim/arm_loop.py",
+     "t_settle = 3.0 * SETTLE_LN / omega", "t_settle = SETTLE_LN / omega", _UNSEEN,
+     "the settling time of one time constant 1/omega, not of the sliding mode's 3/omega"),
+    ("arm-stall-no-cap", _C + "sim/arm_loop.py",
+     "K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv",
+     "K = (2.0 * sigma * omega) * (st.J.T @ st.J) @ Linv", _UNSEEN,
+     "the stall radius of Sontag's gain 1, not of the cap 1 / kappa"),
+    ("mj-tendon-id-as-joint", _C + "robots/mjcf.py",
+     "or (int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)",
+     "or (True", _UNSEEN,
+     "a tendon actuator taken for the driver of the joint whose id equals its tendon's"),
+    ("mj-off-chain-refused", _C + "robots/mjcf.py",
+     "if eq_dofs is not None and not (eq_dofs & chain_dofs):",
+     "if eq_dofs is not None and False:", _UNSEEN,
+     "a gripper's coupling equality off the chain refuses the arm"),
 )
