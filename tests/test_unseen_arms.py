@@ -210,3 +210,25 @@ def test_a_gripper_off_the_chain_is_left_to_the_engine(tmp_path: Path) -> None:
 
     with pytest.raises(ModelError, match="equality 0 is a joint constraint"):
         from_mjcf(p2, ee="tip", axes="xy", q0=[0.3, 1.2])
+
+
+def test_a_joint_off_the_chain_at_its_limit_is_not_an_event(tmp_path: Path) -> None:
+    """robosuite's Baxter: the other arm, whose motors this law does not drive, hangs onto
+    its limits; only the controlled chain's joints make joint-limit events."""
+    other = ('<body name="other" pos="0 0.5 0"><joint name="hang" axis="1 0 0" limited="true" '
+             'range="-10 10"/><geom type="capsule" fromto="0 0 0 0 0.2 0" size="0.02" '
+             'mass="1"/></body>')
+    xml = GRIPPER.replace('gravity="0 0 0"', 'gravity="0 0 -9.81"').replace(
+        "</worldbody>", other + "</worldbody>")
+    p = tmp_path / "o.xml"
+    p.write_text(xml)
+    robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.2])
+    res = simulate_arm(robot, ArmSettings(duration=0.5))
+    assert res.status == "completed"
+    import mujoco
+
+    d = mujoco.MjData(robot.model)  # the other arm does reach its limit
+    d.qpos[robot.model.jnt_qposadr[robot.model.joint("hang").id]] = -0.2
+    mujoco.mj_forward(robot.model, d)
+    assert d.nefc > 0 and robot.joint_limit_hits(d) == []
+    assert not [e for e in res.meta["events"] if e[1] == "joint-limit"]

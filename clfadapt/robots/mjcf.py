@@ -326,13 +326,17 @@ class MjcfRobot:
         mujoco.mj_forward(self.model, data)
 
     def joint_limit_hits(self, data: mujoco.MjData) -> list[int]:
-        """Joints (ids) whose limit constraint is active (after mj_fwdPosition)."""
+        """The chain's joints (ids) whose limit constraint is active (after mj_fwdPosition);
+        a joint off the chain (robosuite's Baxter: the other arm, whose motors this law does
+        not drive, hangs onto its limits) is not the controlled arm's event."""
         if data.nefc == 0:
             return []
         typ = data.efc_type[:data.nefc]
         idx = data.efc_id[:data.nefc]
+        chain = {int(j) for j in self.joints}
         return sorted({int(j) for t, j in zip(typ, idx, strict=True)
-                       if int(t) == int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)})
+                       if int(t) == int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+                       and int(j) in chain})
 
     def joint_name(self, j: int) -> str:
         return _name(self.model, "joint", j)

@@ -169,4 +169,8 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "if eq_dofs is not None and not (eq_dofs & chain_dofs):",
      "if eq_dofs is not None and False:", _UNSEEN,
      "a gripper's coupling equality off the chain refuses the arm"),
+    ("mj-limits-off-chain", _C + "robots/mjcf.py",
+     "                       and int(j) in chain})",
+     "                       or int(j) in chain})", _UNSEEN,
+     "a joint off the chain at its limit (another arm) reported as the arm's event"),
 )
