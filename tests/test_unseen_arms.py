@@ -232,3 +232,60 @@ def test_a_joint_off_the_chain_at_its_limit_is_not_an_event(tmp_path: Path) -> N
     mujoco.mj_forward(robot.model, d)
     assert d.nefc > 0 and robot.joint_limit_hits(d) == []
     assert not [e for e in res.meta["events"] if e[1] == "joint-limit"]
+
+
+LIGHT_PLANAR = """<mujoco><option timestep="{dt}" gravity="0 0 0"/><worldbody>
+<body name="a"><joint name="shoulder" axis="0 0 1" damping="0.01"/>
+ <geom type="capsule" fromto="0 0 0 0.12 0 0" size="0.01" mass="0.02"/>
+ <body name="b" pos="0.12 0 0"><joint name="wrist" axis="0 0 1" damping="0.01"/>
+  <geom type="capsule" fromto="0 0 0 0.12 0 0" size="0.01" mass="0.02"/>
+  <site name="tip" pos="0.12 0 0"/></body></body></worldbody>
+<actuator><motor joint="shoulder" gear="0.05" ctrlrange="-1 1"/>
+<motor joint="wrist" gear="0.05" ctrlrange="-1 1"/></actuator></mujoco>"""
+
+
+def test_a_hidden_c_that_the_sampled_loop_cannot_hold_is_refused(tmp_path: Path) -> None:
+    """dm_control's reacher: tens of grams of task inertia at dt = 20 ms; the paper's C1
+    (up to 5.5 N s/m), applied explicitly before Chat has learnt it, makes the linearised
+    sampled loop's step grow (spectral radius > 1): refused. At 2 ms it is below 1 and
+    the run settles."""
+    p = tmp_path / "r.xml"
+    p.write_text(LIGHT_PLANAR.format(dt=0.02))
+    robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.5])
+    with pytest.raises(ConfigurationError, match=r"spectral radius 1\.\d+ > 1 at dt = 0\.02 s"):
+        check_run(robot, ArmSettings(duration=20.0))
+    res = simulate_arm(robot, ArmSettings(duration=5.0))  # the refused run does fail
+    e = np.linalg.norm(res.x[:, :2], axis=1)
+    assert res.status != "completed" or e[-1] > 0.2 * e[0]
+    p.write_text(LIGHT_PLANAR.format(dt=0.002))
+    robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.5])
+    check_run(robot, ArmSettings(duration=20.0))
+    res = simulate_arm(robot, ArmSettings(duration=10.0))  # (2% at about 6 s, C learnt)
+    e = np.linalg.norm(res.x[:, :2], axis=1)
+    assert res.status == "completed" and e[-1] < 0.02 * e[0]
+
+
+def test_a_path_beyond_the_actuators_is_refused(tmp_path: Path) -> None:
+    """The law's least-norm feedforward J_u (J_u^T J_u)^-1 (Lambda xdd_d + bias + C xdot_d)
+    along the 3 cm circle at the start pose: computed here from the plant (the oracle), the
+    run is refused where it exceeds the torque share and accepted below."""
+    from clfadapt.sim.arm_loop import arm_c_true
+    from clfadapt.sim.references import parse_reference
+
+    p = tmp_path / "r.xml"
+    p.write_text(LIGHT_PLANAR.format(dt=0.002))
+    robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.5])
+    ref = parse_reference("circle:0.03,0.5")
+    robot.set_start(robot.data)
+    st = robot.state(robot.data)
+    A = st.J @ np.linalg.inv(st.J.T @ st.J)
+    C = arm_c_true(2)
+    need = 0.0
+    for t in np.linspace(0.0, 20.0, 2001):
+        _, _, vx, vy, ax, ay = ref.full(float(t))
+        F = st.M @ np.array([ax, ay]) + st.bias + C @ np.array([vx, vy])
+        need = max(need, float(np.max(np.abs(A @ F))))
+    assert 0.1 < need < 1.0
+    check_run(robot, ArmSettings(duration=20.0, reference=ref))
+    with pytest.raises(ConfigurationError, match=rf"asks \|u\| = {need:.3g} of motor"):
+        check_run(robot, ArmSettings(duration=20.0, reference=ref, torque_share=0.9 * need))

@@ -73,8 +73,8 @@ __all__ = [
     "ArmSettings",
     "arm_c_true",
     "check_run",
-    "friction_gain_cap",
     "clf_scale",
+    "friction_gain_cap",
     "gamma_rule",
     "omega_rule",
     "simulate_arm",
@@ -170,6 +170,27 @@ def _task_size(robot: MjcfRobot, s: ArmSettings, x_start: np.ndarray) -> float:
     return max(float(np.max([np.linalg.norm(ref(float(t))[0]) for t in tt])), 1e-12)
 
 
+def _feedforward_need(robot: MjcfRobot, s: ArmSettings, st: Any,
+                      C: np.ndarray) -> tuple[float, int, float]:
+    """(max |u_j|, j, t): the law's least-norm feedforward J_u (J_u^T J_u)^-1 F, F =
+    Lambda xdd_d + bias + C xdot_d, over the reference (or at rest), at the start pose."""
+    ref = _reference_nd(s.reference, robot.m)
+    tt = np.linspace(0.0, s.duration, 2001) if ref is not None else np.zeros(1)
+    A = st.J @ np.linalg.inv(st.J.T @ st.J)  # (k, m)
+    best, jb, tb = 0.0, 0, 0.0
+    for t in tt:
+        if ref is None:
+            F = st.bias
+        else:
+            _, v, a = ref(float(t))
+            F = st.M @ a + st.bias + C @ v
+        u = np.abs(A @ F)
+        j = int(np.argmax(u))
+        if u[j] > best:
+            best, jb, tb = float(u[j]), j, float(t)
+    return best, jb, tb
+
+
 def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
     """(t_settle [s], r_stall [model length]) of the sampled law at the start; refuses a
     run where either defeats it. Both follow from the CLF scale rule (the module docstring)
@@ -183,7 +204,8 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       falls along it to 2% in ``t_settle = 3 ln 50 / omega = 78.2 dt cond(G)`` (kappa
       cancels; measured: robosuite's Kinova3 settles in 0.998 t_settle, a synthetic light
       wrist in 0.85, where Sontag's gain exceeds 1 far from the target, a planar arm with
-      passive fingers in about 1.3). A light wrist (robosuite's Jaco: cond(G) = 790; Kinova3 403; its UR5e 330;
+      passive fingers in 1.2-1.5). A light wrist (robosuite's Jaco: cond(G) = 790;
+      Kinova3 403; its UR5e 330;
       xArm7 746) at dt = 2 ms needs 52-124 s; a faster omega or a larger sigma would break
       the sampled contraction. Refused when t_settle > max(duration, HORIZON_S).
     - **Dry friction.** At rest near the target the law's force beyond what it cancels is
@@ -196,6 +218,22 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Refused when
       r_stall > SETTLE_SHARE times the task's size (|offset|, or the reference's largest
       excursion): robosuite's UR5e 59 mm, Jaco 2.3 m, xArm7 44 m.
+
+    - **The hidden C.** The engine applies -C xdot explicitly, and until Chat has learnt
+      C the law does not cancel it. Linearised at the start (Chat = 0, p = 1 as in the scale
+      rule, X1+ = X1 + dt X2), the error steps by ``Phi = [[I, dt I], [-2 dt sigma omega G,
+      I - dt (2 P0_22 sigma G + Lambda^-1 C)]]``; a spectral radius above 1 grows the error
+      every sample while the adaptation learns at about 1/s. dm_control's reacher (a task
+      inertia of 24-88 g at its dt = 20 ms): rho = 1.39 with C1, the run saturated on 99% of
+      the samples; 1.0006 at 5 ms (it still settled, in 16 s: refused, conservatively),
+      0.9986 at 2 ms (settles in 6.07 s); C2 1.56 there. Every other arm tried: rho < 1.
+
+    - **The actuators' range.** The law's feedforward ``Lambda xdd_d + bias + C xdot_d``
+      (gravity, the reference's acceleration, the hidden C's force on the reference's
+      velocity once learnt), allocated least-norm, J_u (J_u^T J_u)^-1 F, is evaluated along
+      the reference at the start pose's plant; a command beyond the torque limit means the
+      run would saturate to follow it (dm_control's reacher at 2 ms on the 3 cm circle at
+      0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Refused.
 
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
@@ -224,11 +262,35 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
             f"--duration {math.ceil(t_settle)} or more (or a "
             f"smaller --dt: omega grows as 1 / (dt cond(G)), cond(G) with the implicit "
             f"damping dt D)")
+    m = robot.m
+    sigma = clf_scale(G, dt, s.kappa)
+    C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
+    Phi = np.block([[np.eye(m), dt * np.eye(m)],
+                    [-2.0 * dt * sigma * omega * G,
+                     np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])
+    rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
+    if rho > 1.0:
+        raise ConfigurationError(
+            f"{name}: the hidden C destabilises the sampled loop before the adaptation learns "
+            f"it: linearised at the start (Chat = 0, Sontag's p = 1, the engine's explicit "
+            f"-C xdot), the error's step [[I, dt I], [-2 dt sigma omega G, I - dt (2 P0_22 "
+            f"sigma G + Lambda^-1 C)]] has spectral radius {rho:.6g} > 1 at dt = {dt:g} s "
+            f"(task inertia {np.array2string(np.linalg.eigvalsh(st.M), precision=3)} "
+            f"against C's {np.array2string(np.linalg.svd(C, compute_uv=False), precision=3)} "
+            f"N s/m); give a smaller --dt (dt Lambda^-1 C shrinks with it)")
+    u_need, j_need, t_need = _feedforward_need(robot, s, st, C)
+    if s.torque_limit and robot.limited[j_need] and u_need > s.torque_share:
+        raise ConfigurationError(
+            f"{name}: the actuators cannot give what the task needs: at the start pose the "
+            f"law's feedforward Lambda xdd_d + bias + C xdot_d (the hidden C's force on the "
+            f"reference's velocity) asks |u| = {u_need:.3g} of motor{j_need + 1} "
+            f"({robot.actuator_names()[j_need]}) at t = {t_need:.3g} s, beyond its limit "
+            f"{s.torque_share:g} (the least-norm command J_u (J_u^T J_u)^-1 F): a slower or "
+            f"smaller --reference, or stronger actuators")
     fl = np.asarray(robot.fric, dtype=float)
     idx = np.nonzero(fl > 0.0)[0]
     if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
         return t_settle, 0.0  # uncapped, the cover dominates the friction at rest
-    sigma = clf_scale(G, dt, s.kappa)
     K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
     if idx.size <= 16:

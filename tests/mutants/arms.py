@@ -173,4 +173,11 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "                       and int(j) in chain})",
      "                       or int(j) in chain})", _UNSEEN,
      "a joint off the chain at its limit (another arm) reported as the arm's event"),
+    ("arm-hidden-c-ignored", _C + "sim/arm_loop.py",
+     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])",
+     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G)]])", _UNSEEN,
+     "the loop's linearised step without the hidden C: a reacher it overwhelms is run"),
+    ("arm-need-no-c", _C + "sim/arm_loop.py",
+     "F = st.M @ a + st.bias + C @ v", "F = st.M @ a + st.bias", _UNSEEN,
+     "the actuators' check leaves the hidden C's force on the path out"),
 )
