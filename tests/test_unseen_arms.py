@@ -289,3 +289,22 @@ def test_a_path_beyond_the_actuators_is_refused(tmp_path: Path) -> None:
     check_run(robot, ArmSettings(duration=20.0, reference=ref))
     with pytest.raises(ConfigurationError, match=rf"asks \|u\| = {need:.3g} of motor"):
         check_run(robot, ArmSettings(duration=20.0, reference=ref, torque_share=0.9 * need))
+
+
+def test_a_sweep_on_such_an_arm_is_refused_in_one_line(tmp_path: Path) -> None:
+    """scripts/sweep.py checks the first case's settings as paper.py does."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    xml = light_wrist(wrist_mass=1.0, fl=0.0).replace(
+        "</mujoco>", f'<keyframe><key name="home" qpos="{" ".join(map(str, Q0))}"/>'
+                     "</keyframe></mujoco>")
+    p = tmp_path / "k.xml"
+    p.write_text(xml)
+    r = subprocess.run([sys.executable, str(root / "scripts" / "sweep.py"), "--model", str(p),
+                        "--ee", "tip", "--n", "2", "--duration", "1", "--no-progress"],
+                       capture_output=True, text=True, timeout=300, cwd=root)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot settle" in lines[0] and "Traceback" not in r.stderr

@@ -456,9 +456,14 @@ def _preflight_arm(cfg: Config, seeds: Sequence[int], total: int | None) -> None
     """The arm's load (one line for each of its refusals) and the first case's settings."""
     from clfadapt.experiments import sweep_arm
 
+    from clfadapt.sim.arm_loop import check_run
+
     robot = sweep_arm.load_robot(cfg.model, cfg.ee, cfg.axes)
-    if cfg.realism:
-        sweep_arm.draw_arm_realism(seeds[0], cfg, robot.k)
+    knobs = sweep_arm.draw_arm_realism(seeds[0], cfg, robot.k) if cfg.realism else None
+    # what the sampled law cannot do on this arm (its settling, dry friction, the hidden C,
+    # the actuators' range), on the first case's settings: one line, as on paper.py
+    params = sweep_arm.draw_arm_params(seeds[0], cfg, robot.m)
+    check_run(robot, sweep_arm.settings(params, cfg, knobs, seeds[0], robot.k))
 
 
 def category(rec: dict[str, Any]) -> str:
