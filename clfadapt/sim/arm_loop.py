@@ -88,7 +88,9 @@ __all__ = [
     "DEFAULT_OFFSET",
     "ArmSettings",
     "arm_c_true",
+    "check_run",
     "clf_scale",
+    "friction_gain_cap",
     "gamma_rule",
     "omega_rule",
     "simulate_arm",
@@ -165,6 +167,195 @@ def omega_rule(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
     docstring)."""
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     return 0.3 * kappa * float(ev[0] / ev[-1]) / dt
+
+
+SETTLE_LN = math.log(50.0)
+"""ln(1 / 0.02): the sliding mode's 2% settling is SETTLE_LN time constants."""
+
+HORIZON_S = 20.0
+"""[s] the run length a refusal allows at least (the issue's targets: 2% within 20 s)."""
+
+SETTLE_SHARE = 0.02
+"""The share of the task's size within which dry friction may hold the arm (2%)."""
+
+
+COND_G_CAP = 16.0
+"""cond(G) [-] above which the friction cover's Sontag gain is capped
+(:func:`friction_gain_cap`): above every arm this project measured before (gymnasium's
+pusher 13.9, robosuite's Panda 8.6, arm7 2.8), below the light wrists that diverged
+(robosuite's Jaco 790, xArm7 746)."""
+
+
+def friction_gain_cap(G: np.ndarray, kappa: float = 0.5) -> float | None:
+    """1 / kappa where cond(G) > COND_G_CAP, else None: the cap of
+    :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``gain_cap``.
+
+    Near the target the cover makes Sontag's gain p grow like 1/|X|; its command
+    ``-p J_u Lambda^-1 v2`` then has the task acceleration ``-p G S`` of the error, whose
+    direction leaves that of the error by up to the anisotropy of G: a small error along a
+    slow direction of G asks a large step along a fast one. Held over a sample, the fast
+    mode steps by 1 - kappa p (the scale rule), and for p > 1 / kappa it flips sign every
+    sample; on a light wrist (cond(G) of several hundred) that flip grew until the
+    actuators saturated (Jaco at 0.8 s, xArm7 at 0.3 s, measured). Capped there; left
+    alone where G is near isotropic, where the flip stays a bounded chatter (arm7: 0.027 mm
+    at the target, every earlier number unchanged). The threshold is measured, not derived.
+    """
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0]:
+        return 1.0 / kappa
+    return None
+
+
+def _task_size(robot: MjcfRobot, s: ArmSettings, x_start: np.ndarray) -> float:
+    """|offset|, or the reference's largest excursion from the start [model length]."""
+    ref = _reference_nd(s.reference, robot.m)
+    if ref is None:
+        off = np.asarray(DEFAULT_OFFSET[:robot.m] if s.target_offset is None
+                         else s.target_offset, dtype=float)
+        return float(np.linalg.norm(off))
+    tt = np.linspace(0.0, s.duration, 2001)
+    return max(float(np.max([np.linalg.norm(ref(float(t))[0]) for t in tt])), 1e-12)
+
+
+def _feedforward_need(robot: MjcfRobot, s: ArmSettings, st: Any,
+                      C: np.ndarray) -> tuple[float, int, float]:
+    """(max |u_j|, j, t): the law's least-norm feedforward J_u (J_u^T J_u)^-1 F, F =
+    Lambda xdd_d + bias + C xdot_d, over the reference (or at rest), at the start pose."""
+    ref = _reference_nd(s.reference, robot.m)
+    tt = np.linspace(0.0, s.duration, 2001) if ref is not None else np.zeros(1)
+    A = st.J @ np.linalg.inv(st.J.T @ st.J)  # (k, m)
+    best, jb, tb = 0.0, 0, 0.0
+    for t in tt:
+        if ref is None:
+            F = st.bias
+        else:
+            _, v, a = ref(float(t))
+            F = st.M @ a + st.bias + C @ v
+        u = np.abs(A @ F)
+        j = int(np.argmax(u))
+        if u[j] > best:
+            best, jb, tb = float(u[j]), j, float(t)
+    return best, jb, tb
+
+
+def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
+    """(t_settle [s], r_stall [model length]) of the sampled law at the start; refuses a
+    run where either defeats it. Both follow from the CLF scale rule (the module docstring)
+    with G = Lambda^-1 J_u^T J_u Lambda^-1 at the start (the task accelerations of a unit
+    command, squared):
+
+    - **Settling.** Every velocity mode i steps by ``1 - kappa g_i / g_max`` per sample
+      (g_i the eigenvalues of G), so the slowest contracts at kappa / (dt cond(G)) [1/s],
+      and :func:`omega_rule` puts the sliding mode X2 = -omega X1 / 3 a decade below it:
+      an error (the offset, or what the hidden C and the model's errors add on a path)
+      falls along it to 2% in ``t_settle = 3 ln 50 / omega = 78.2 dt cond(G)`` (kappa
+      cancels; measured: robosuite's Kinova3 settles in 0.998 t_settle, a synthetic light
+      wrist in 0.85, where Sontag's gain exceeds 1 far from the target, a planar arm with
+      passive fingers in 1.2-1.5). A light wrist (robosuite's Jaco: cond(G) = 790;
+      Kinova3 403; its UR5e 330;
+      xArm7 746) at dt = 2 ms needs 52-124 s; a faster omega or a larger sigma would break
+      the sampled contraction. Refused when t_settle > max(duration, HORIZON_S).
+    - **Dry friction.** At rest near the target the law's force beyond what it cancels is
+      ``f = -K X1``, ``K = (2 sigma omega / kappa) J_u^T J_u Lambda^-1`` (v2 = 2 sigma omega
+      X1, Sontag's gain p = 1 / kappa: the friction cover's cap, :func:`friction_gain_cap`,
+      on an anisotropic G; without the cap p grows without bound there, and the cover
+      dominates the friction: not checked), while
+      the joints' frictionloss can hold any task force in the zonotope Z = {Jbar^T t :
+      |t_i| <= fl_i}. Where K X1 lies in Z the law cannot be sure to move the arm: that set
+      reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Refused when
+      r_stall > SETTLE_SHARE times the task's size (|offset|, or the reference's largest
+      excursion): robosuite's UR5e 59 mm, Jaco 2.3 m, xArm7 44 m.
+
+    - **The hidden C.** The engine applies -C xdot explicitly, and until Chat has learnt
+      C the law does not cancel it. Linearised at the start (Chat = 0, p = 1 as in the scale
+      rule, X1+ = X1 + dt X2), the error steps by ``Phi = [[I, dt I], [-2 dt sigma omega G,
+      I - dt (2 P0_22 sigma G + Lambda^-1 C)]]``; a spectral radius above 1 grows the error
+      every sample while the adaptation learns at about 1/s. dm_control's reacher (a task
+      inertia of 24-88 g at its dt = 20 ms): rho = 1.39 with C1, the run saturated on 99% of
+      the samples; 1.0006 at 5 ms (it still settled, in 16 s: refused, conservatively),
+      0.9986 at 2 ms (settles in 6.07 s); C2 1.56 there. Every other arm tried: rho < 1.
+
+    - **The actuators' range.** The law's feedforward ``Lambda xdd_d + bias + C xdot_d``
+      (gravity, the reference's acceleration, the hidden C's force on the reference's
+      velocity once learnt), allocated least-norm, J_u (J_u^T J_u)^-1 F, is evaluated along
+      the reference at the start pose's plant; a command beyond the torque limit means the
+      run would saturate to follow it (dm_control's reacher at 2 ms on the 3 cm circle at
+      0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Refused.
+
+    Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
+
+    Raises:
+        ConfigurationError: the one-line reason, with the duration that would settle.
+    """
+    d = robot.data
+    robot.set_start(d)
+    st = robot.state(d)
+    Linv = np.linalg.inv(st.M)
+    dt = float(robot.model.opt.timestep)
+    if s.omega is not None or s.sigma is not None:
+        return 0.0, 0.0
+    G = Linv @ st.J.T @ st.J @ Linv
+    omega = omega_rule(G, dt, s.kappa)
+    t_settle = 3.0 * SETTLE_LN / omega
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    name = robot.path.name
+    if t_settle > max(s.duration, HORIZON_S):
+        raise ConfigurationError(
+            f"{name}: the sampled CLF cannot settle in {max(s.duration, HORIZON_S):g} s at dt "
+            f"= {dt:g} s: the task accelerations of a unit command differ by cond(G) = "
+            f"{ev[-1] / ev[0]:.3g} across directions at the start, so its slowest mode gives "
+            f"omega = 0.3 kappa / (dt cond(G)) = {omega:.3g} 1/s and its sliding mode X2 = "
+            f"-omega X1 / 3 falls to 2% in 3 ln 50 / omega = {t_settle:.3g} s; give "
+            f"--duration {math.ceil(t_settle)} or more (or a "
+            f"smaller --dt: omega grows as 1 / (dt cond(G)), cond(G) with the implicit "
+            f"damping dt D)")
+    m = robot.m
+    sigma = clf_scale(G, dt, s.kappa)
+    C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
+    Phi = np.block([[np.eye(m), dt * np.eye(m)],
+                    [-2.0 * dt * sigma * omega * G,
+                     np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])
+    rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
+    if rho > 1.0:
+        raise ConfigurationError(
+            f"{name}: the hidden C destabilises the sampled loop before the adaptation learns "
+            f"it: linearised at the start (Chat = 0, Sontag's p = 1, the engine's explicit "
+            f"-C xdot), the error's step [[I, dt I], [-2 dt sigma omega G, I - dt (2 P0_22 "
+            f"sigma G + Lambda^-1 C)]] has spectral radius {rho:.6g} > 1 at dt = {dt:g} s "
+            f"(task inertia {np.array2string(np.linalg.eigvalsh(st.M), precision=3)} "
+            f"against C's {np.array2string(np.linalg.svd(C, compute_uv=False), precision=3)} "
+            f"N s/m); give a smaller --dt (dt Lambda^-1 C shrinks with it)")
+    u_need, j_need, t_need = _feedforward_need(robot, s, st, C)
+    if s.torque_limit and robot.limited[j_need] and u_need > s.torque_share:
+        raise ConfigurationError(
+            f"{name}: the actuators cannot give what the task needs: at the start pose the "
+            f"law's feedforward Lambda xdd_d + bias + C xdot_d (the hidden C's force on the "
+            f"reference's velocity) asks |u| = {u_need:.3g} of motor{j_need + 1} "
+            f"({robot.actuator_names()[j_need]}) at t = {t_need:.3g} s, beyond its limit "
+            f"{s.torque_share:g} (the least-norm command J_u (J_u^T J_u)^-1 F): a slower or "
+            f"smaller --reference, or stronger actuators")
+    fl = np.asarray(robot.fric, dtype=float)
+    idx = np.nonzero(fl > 0.0)[0]
+    if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
+        return t_settle, 0.0  # uncapped, the cover dominates the friction at rest
+    K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
+    Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
+    if idx.size <= 16:
+        signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * idx.size))).reshape(idx.size, -1)
+        r_stall = float(np.max(np.linalg.norm(Cz @ signs, axis=0)))
+    else:  # the triangle inequality's bound
+        r_stall = float(np.sum(np.linalg.norm(Cz, axis=0)))
+    x_start = robot.ee_point(d)[list(robot.axes)]
+    size = _task_size(robot, s, x_start)
+    if r_stall > SETTLE_SHARE * size:
+        raise ConfigurationError(
+            f"{name}: the joints' dry friction can hold the arm up to {r_stall:.3g} from the "
+            f"target, more than {100 * SETTLE_SHARE:g}% of the task's size {size:.3g} "
+            f"[model length]: at rest the sampled law's force -K X1, K = (2 sigma omega / "
+            f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
+            f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
+            f"run it with --no-friction, or a larger task")
+    return t_settle, r_stall
 
 
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
@@ -495,6 +686,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
                              chat_bound=s.chat_bound, boundary_layer=s.boundary_layer,
+                             gain_cap=(friction_gain_cap(G, s.kappa)
+                                       if s.friction_cover and np.any(robot.fric > 0)
+                                       else None),
                              disturbance=dis, friction_model=fm)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
@@ -580,6 +774,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
+        if why is None and law.gain_cap is not None:
+            why = "the friction cover's gain cap (cond(G) > 16)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:

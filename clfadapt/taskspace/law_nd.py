@@ -118,6 +118,19 @@ class TaskSpaceLawND:
             (the robot's ``Jbar[friction_dofs]``, :meth:`~clfadapt.robots.mjcf.MjcfRobot.
             friction_model`): compensated and its mismatch covered, as the planar law does
             (module docstring, stage 3); None: the call's ``fl`` is an exact cover only.
+        gain_cap: the largest Sontag gain p [-] the friction cover may ask for (None: no
+            cap). The cover adds ``sum_i fl_i |(F w)_i|`` to a, a term of first order in
+            |X| while beta is of second order, so p = (a + sqrt(a^2 + beta^2)) / beta grows
+            like 1/|X| at the target: a discontinuous feedback. Held over a sample, the
+            velocity error's fastest mode then steps by ``1 - 2 sigma P0_22 dt p
+            lambda_max(G)`` = 1 - kappa p under the CLF scale rule
+            (:func:`clfadapt.sim.arm_loop.clf_scale`), which stays in [0, 1) only for
+            p <= 1 / kappa: beyond it the mode flips sign every sample and, where a light
+            wrist makes G anisotropic, grows (robosuite's Jaco and xArm7 diverged at 0.8 s
+            and 0.3 s). With the cap, p = max(p_0, min(p, gain_cap)), p_0 the gain without
+            the cover: no run without dry friction changes, and inside the layer where the
+            cap acts the friction is bounded, not dominated (the sampled stick-slip a zero-
+            order hold cannot remove anyway).
     """
 
     m: int = 3
@@ -137,6 +150,7 @@ class TaskSpaceLawND:
     anti_windup: float | np.ndarray | None = None
     boundary_layer: float | None = None
     friction_model: FrictionModel | None = None
+    gain_cap: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -185,6 +199,9 @@ class TaskSpaceLawND:
                 raise ConfigurationError(f"anti-windup needs the motors' positive limits, got "
                                          f"{self.anti_windup}")
             self.anti_windup = aw
+        if self.gain_cap is not None and not (math.isfinite(self.gain_cap)
+                                              and self.gain_cap > 0.0):
+            raise ConfigurationError(f"gain_cap must be positive, got {self.gain_cap}")
         self.set_health(self.effectiveness, self.stuck)
 
     def winds_up(self, tau: np.ndarray) -> bool:
@@ -249,14 +266,16 @@ class TaskSpaceLawND:
             fl = fm.coulomb * (1.0 - np.abs(th))  # the mismatch's bound per row
         elif friction is not None:
             F, fl = friction
+        rob_f = 0.0  # the friction cover's part of a (the gain cap's)
         if friction is not None:
             g = F @ w
             if self._bl2 is None:
-                rob += float(fl @ np.abs(g))
+                rob_f = float(fl @ np.abs(g))
             else:  # the smooth cover: g tanh(g / e), zero where e = 0 (g is 0 there too)
                 e = self._layer_widths(F, M)
                 safe = np.where(e > 0.0, e, 1.0)
-                rob += float(fl @ np.where(e > 0.0, g * np.tanh(g / safe), 0.0))
+                rob_f = float(fl @ np.where(e > 0.0, g * np.tanh(g / safe), 0.0))
+            rob += rob_f
         tau_ff = None
         G = DJ.T @ DJ  # J^T D^2 J (m, m)
         if self.feedforward:
@@ -289,6 +308,11 @@ class TaskSpaceLawND:
             else:
                 rr = math.hypot(a, beta)
                 p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+                cap = self.gain_cap
+                if cap is not None and rob_f > 0.0 and p > cap:
+                    a0 = a - rob_f  # the gain without the friction cover
+                    r0 = math.hypot(a0, beta)
+                    p = max(cap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))
             tau = -p * lgv
         else:
             room = self.bound if tau_ff is None else self.bound - float(np.linalg.norm(tau_ff))
