@@ -122,30 +122,37 @@ def test_the_cap_is_on_only_where_G_is_anisotropic() -> None:
     robot = from_mjcf(ARM7_XML, ee="ee")  # cond(G) = 2.8: arm7's runs are those before
     robot.set_start(robot.data)
     assert friction_gain_cap(_G(robot)) is None
-    t, r = check_run(robot, ArmSettings(duration=20.0))
+    t, r, w = check_run(robot, ArmSettings(duration=20.0))
+    assert w == ()
     assert t == pytest.approx(3.0 * SETTLE_LN / omega_rule(_G(robot), 0.002))
     assert r == 0.0 and t < 0.5
 
 
-def test_a_run_that_cannot_settle_is_refused_with_the_duration_that_would(
+def test_a_run_that_cannot_settle_is_warned_with_the_duration_that_would(
         tmp_path: Path, capsys) -> None:
+    """The prediction is a warning (strict: a refusal): the command line says it in one
+    line on stderr and in the summary, and runs (a short smoke test stays possible)."""
     robot = _robot(tmp_path, wrist_mass=1.0, fl=0.0)
     with pytest.raises(ConfigurationError, match=r"cannot settle in 20 s .* give --duration 23"):
-        check_run(robot, ArmSettings(duration=5.0))
-    t, _ = check_run(robot, ArmSettings(duration=23.0))
-    assert 22.0 < t <= 23.0
+        check_run(robot, ArmSettings(duration=5.0), strict=True)
+    (w,) = check_run(robot, ArmSettings(duration=5.0)).warnings
+    assert "give --duration 23" in w
+    t, _, w = check_run(robot, ArmSettings(duration=23.0))
+    assert 22.0 < t <= 23.0 and w == ()
     code = main(["--model", str(tmp_path / "arm.xml"), "--ee", "tip", "--q0",
-                 ",".join(map(str, Q0)), "--no-record"])
+                 ",".join(map(str, Q0)), "--no-record", "--duration", "0.2"])
     out, err = capsys.readouterr()
-    assert code == 2 and out == ""
-    assert err.count("\n") == 1 and "3 ln 50 / omega" in err and "cond(G) = 1" in err
+    assert code == 0
+    warn = [ln for ln in err.splitlines() if ": warning: " in ln]
+    assert len(warn) == 1 and "3 ln 50 / omega" in warn[0] and "cond(G) = 1" in warn[0]
+    assert "predicted at the start" in out and "cannot settle" in out
 
 
 def test_the_settling_time_is_the_sliding_mode_s(tmp_path: Path) -> None:
     """At dt = 0.5 ms the same arm's bound is 5.9 s: the run settles to 2% just inside it
     (the Sontag gain exceeds 1 away from the target), and W never rises."""
     robot = _robot(tmp_path, wrist_mass=1.0, fl=0.0, dt=0.0005)
-    t_settle, _ = check_run(robot, ArmSettings(duration=20.0))
+    t_settle, _, _ = check_run(robot, ArmSettings(duration=20.0))
     res = simulate_arm(robot, ArmSettings(duration=1.1 * t_settle))
     e = np.linalg.norm(res.x[:, :3], axis=1)
     out = np.nonzero(e > 0.02 * e[0])[0]
@@ -160,10 +167,10 @@ def test_dry_friction_that_can_hold_the_arm_is_refused(tmp_path: Path) -> None:
     than 2% of the 5.4 cm offset: refused; 0.001 N m passes."""
     with pytest.raises(ConfigurationError, match=r"dry friction can hold the arm up to 0\.0017"):
         check_run(_robot(tmp_path, "a.xml", wrist_mass=1.0, fl=0.01, dt=0.0005),
-                  ArmSettings(duration=20.0))
-    _, r1 = check_run(_robot(tmp_path, "b.xml", wrist_mass=1.0, fl=0.001, dt=0.0005),
+                  ArmSettings(duration=20.0), strict=True)
+    _, r1, _ = check_run(_robot(tmp_path, "b.xml", wrist_mass=1.0, fl=0.001, dt=0.0005),
                       ArmSettings(duration=20.0))
-    _, r2 = check_run(_robot(tmp_path, "c.xml", wrist_mass=1.0, fl=0.0005, dt=0.0005),
+    _, r2, _ = check_run(_robot(tmp_path, "c.xml", wrist_mass=1.0, fl=0.0005, dt=0.0005),
                       ArmSettings(duration=20.0))
     assert r1 == pytest.approx(2.0 * r2, rel=1e-9)
     assert 0.0 < r1 < 0.02 * math.hypot(0.05, 0.02)
@@ -198,7 +205,7 @@ def test_a_gripper_off_the_chain_is_left_to_the_engine(tmp_path: Path) -> None:
     robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.2])
     assert robot.actuator_names() == ["m1", "m2"]
     assert robot.off_chain_equalities == [0] and robot.loops == []
-    t_settle, _ = check_run(robot, ArmSettings(duration=20.0))
+    t_settle, _, _ = check_run(robot, ArmSettings(duration=20.0))
     res = simulate_arm(robot, ArmSettings(duration=1.5 * t_settle))
     assert res.status == "completed"
     assert np.linalg.norm(res.x[-1, :2]) < 0.02 * np.linalg.norm(res.x[0, :2])
@@ -253,13 +260,13 @@ def test_a_hidden_c_that_the_sampled_loop_cannot_hold_is_refused(tmp_path: Path)
     p.write_text(LIGHT_PLANAR.format(dt=0.02))
     robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.5])
     with pytest.raises(ConfigurationError, match=r"spectral radius 1\.\d+ > 1 at dt = 0\.02 s"):
-        check_run(robot, ArmSettings(duration=20.0))
-    res = simulate_arm(robot, ArmSettings(duration=5.0))  # the refused run does fail
+        check_run(robot, ArmSettings(duration=20.0), strict=True)
+    res = simulate_arm(robot, ArmSettings(duration=5.0))  # the warned run does fail
     e = np.linalg.norm(res.x[:, :2], axis=1)
     assert res.status != "completed" or e[-1] > 0.2 * e[0]
     p.write_text(LIGHT_PLANAR.format(dt=0.002))
     robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.5])
-    check_run(robot, ArmSettings(duration=20.0))
+    assert check_run(robot, ArmSettings(duration=20.0)).warnings == ()
     res = simulate_arm(robot, ArmSettings(duration=10.0))  # (2% at about 6 s, C learnt)
     e = np.linalg.norm(res.x[:, :2], axis=1)
     assert res.status == "completed" and e[-1] < 0.02 * e[0]
@@ -286,13 +293,14 @@ def test_a_path_beyond_the_actuators_is_refused(tmp_path: Path) -> None:
         F = st.M @ np.array([ax, ay]) + st.bias + C @ np.array([vx, vy])
         need = max(need, float(np.max(np.abs(A @ F))))
     assert 0.1 < need < 1.0
-    check_run(robot, ArmSettings(duration=20.0, reference=ref))
+    assert check_run(robot, ArmSettings(duration=20.0, reference=ref)).warnings == ()
     with pytest.raises(ConfigurationError, match=rf"asks \|u\| = {need:.3g} of motor"):
-        check_run(robot, ArmSettings(duration=20.0, reference=ref, torque_share=0.9 * need))
+        check_run(robot, ArmSettings(duration=20.0, reference=ref, torque_share=0.9 * need),
+                  strict=True)
 
 
-def test_a_sweep_on_such_an_arm_is_refused_in_one_line(tmp_path: Path) -> None:
-    """scripts/sweep.py checks the first case's settings as paper.py does."""
+def test_a_sweep_on_such_an_arm_is_warned_in_one_line(tmp_path: Path) -> None:
+    """scripts/sweep.py checks the first case's settings as paper.py does, warns, runs."""
     import subprocess
     import sys
 
@@ -305,6 +313,8 @@ def test_a_sweep_on_such_an_arm_is_refused_in_one_line(tmp_path: Path) -> None:
     r = subprocess.run([sys.executable, str(root / "scripts" / "sweep.py"), "--model", str(p),
                         "--ee", "tip", "--n", "2", "--duration", "1", "--no-progress"],
                        capture_output=True, text=True, timeout=300, cwd=root)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "cannot settle" in lines[0] and "Traceback" not in r.stderr
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "warning" in ln]
+    assert lines and "cannot settle" in lines[0] and "Traceback" not in r.stderr
+    assert all(ln.startswith("sweep.py: warning: the first case: ") for ln in lines)
+    assert "n = 2" in r.stdout

@@ -461,9 +461,14 @@ def _preflight_arm(cfg: Config, seeds: Sequence[int], total: int | None) -> None
     robot = sweep_arm.load_robot(cfg.model, cfg.ee, cfg.axes)
     knobs = sweep_arm.draw_arm_realism(seeds[0], cfg, robot.k) if cfg.realism else None
     # what the sampled law cannot do on this arm (its settling, dry friction, the hidden C,
-    # the actuators' range), on the first case's settings: one line, as on paper.py
+    # the actuators' range), on the first case's settings: a warning line each, as on
+    # paper.py; the sweep runs
+    import sys
+
     params = sweep_arm.draw_arm_params(seeds[0], cfg, robot.m)
-    check_run(robot, sweep_arm.settings(params, cfg, knobs, seeds[0], robot.k))
+    for w in check_run(robot, sweep_arm.settings(params, cfg, knobs, seeds[0],
+                                                 robot.k)).warnings:
+        sys.stderr.write(f"sweep.py: warning: the first case: {w}\n")
 
 
 def category(rec: dict[str, Any]) -> str:

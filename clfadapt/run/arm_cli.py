@@ -284,6 +284,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
     ]
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
+    for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start
+        rows.insert(-1, ("predicted at the start", w))
     win = meta.get("rms_window")
     if t.size:
         half = (t >= 0.5 * t[-1]) if win is None else (t >= win[0]) & (t <= win[1])
@@ -365,7 +367,9 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         settings = [arm_settings(args, robot, c) for c in cases]
         from clfadapt.sim.arm_loop import check_run
 
-        check_run(robot, settings[0])
+        predicted = check_run(robot, settings[0]).warnings  # warned, the run goes on
+        for w in predicted:
+            sys.stderr.write(f"{PROG}: warning: {w}\n")
         need = estimate_bytes(robot, args.duration, dt)
         avail = memory.available_bytes()
         if avail is not None and 2.0 * need > avail:
@@ -410,6 +414,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
             return 2
         if win is not None:
             res.meta["rms_window"] = list(win)
+        res.meta["predicted"] = list(predicted)
         text = arm_summary(res, argv)  # over every sample
         print(text)
         kept = every_nth(res, args.log_every)  # what the .rrd and the .npz keep

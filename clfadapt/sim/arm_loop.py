@@ -70,7 +70,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -88,6 +88,7 @@ __all__ = [
     "DEFAULT_OFFSET",
     "ArmSettings",
     "arm_c_true",
+    "RunCheck",
     "check_run",
     "clf_scale",
     "friction_gain_cap",
@@ -238,9 +239,20 @@ def _feedforward_need(robot: MjcfRobot, s: ArmSettings, st: Any,
     return best, jb, tb
 
 
-def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
-    """(t_settle [s], r_stall [model length]) of the sampled law at the start; refuses a
-    run where either defeats it. Both follow from the CLF scale rule (the module docstring)
+class RunCheck(NamedTuple):
+    """What :func:`check_run` predicts of a run at its start."""
+
+    t_settle: float  # [s] the sliding mode's 2% time (0: not predicted)
+    r_stall: float  # [model length] how far dry friction can hold the arm (0: not predicted)
+    warnings: tuple[str, ...]  # one line each: what the sampled law cannot do here
+
+
+def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunCheck:
+    """What the sampled law can do on this arm at the start (:class:`RunCheck`): a warning
+    (one line) for each prediction that defeats it; ``strict``: a ConfigurationError with
+    the first instead. The command line and the arm sweep warn and run: each prediction is
+    a bound from a linearisation at the start, and one of them is conservative (the hidden
+    C's, below); the summary says what was predicted. Both follow from the CLF scale rule (the module docstring)
     with G = Lambda^-1 J_u^T J_u Lambda^-1 at the start (the task accelerations of a unit
     command, squared):
 
@@ -254,7 +266,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       passive fingers in 1.2-1.5). A light wrist (robosuite's Jaco: cond(G) = 790;
       Kinova3 403; its UR5e 330;
       xArm7 746) at dt = 2 ms needs 52-124 s; a faster omega or a larger sigma would break
-      the sampled contraction. Refused when t_settle > max(duration, HORIZON_S).
+      the sampled contraction. Warned when t_settle > max(duration, HORIZON_S).
     - **Dry friction.** At rest near the target the law's force beyond what it cancels is
       ``f = -K X1``, ``K = (2 sigma omega / kappa) J_u^T J_u Lambda^-1`` (v2 = 2 sigma omega
       X1, Sontag's gain p = 1 / kappa: the friction cover's cap, :func:`friction_gain_cap`,
@@ -262,7 +274,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       dominates the friction: not checked), while
       the joints' frictionloss can hold any task force in the zonotope Z = {Jbar^T t :
       |t_i| <= fl_i}. Where K X1 lies in Z the law cannot be sure to move the arm: that set
-      reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Refused when
+      reaches r_stall = max over Z's vertices of |K^-1 z| from the target. Warned when
       r_stall > SETTLE_SHARE times the task's size (|offset|, or the reference's largest
       excursion): robosuite's UR5e 59 mm, Jaco 2.3 m, xArm7 44 m.
 
@@ -272,7 +284,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       I - dt (2 P0_22 sigma G + Lambda^-1 C)]]``; a spectral radius above 1 grows the error
       every sample while the adaptation learns at about 1/s. dm_control's reacher (a task
       inertia of 24-88 g at its dt = 20 ms): rho = 1.39 with C1, the run saturated on 99% of
-      the samples; 1.0006 at 5 ms (it still settled, in 16 s: refused, conservatively),
+      the samples; 1.0006 at 5 ms (it still settled, in 16 s: the warning is conservative),
       0.9986 at 2 ms (settles in 6.07 s); C2 1.56 there. Every other arm tried: rho < 1.
 
     - **The actuators' range.** The law's feedforward ``Lambda xdd_d + bias + C xdot_d``
@@ -280,27 +292,34 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
       velocity once learnt), allocated least-norm, J_u (J_u^T J_u)^-1 F, is evaluated along
       the reference at the start pose's plant; a command beyond the torque limit means the
       run would saturate to follow it (dm_control's reacher at 2 ms on the 3 cm circle at
-      0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Refused.
+      0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Warned.
 
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
     Raises:
-        ConfigurationError: the one-line reason, with the duration that would settle.
+        ConfigurationError: with ``strict``, the first warning.
     """
+    warnings: list[str] = []
+
+    def warn(text: str) -> None:
+        if strict:
+            raise ConfigurationError(text)
+        warnings.append(text)
+
     d = robot.data
     robot.set_start(d)
     st = robot.state(d)
     Linv = np.linalg.inv(st.M)
     dt = float(robot.model.opt.timestep)
     if s.omega is not None or s.sigma is not None:
-        return 0.0, 0.0
+        return RunCheck(0.0, 0.0, ())
     G = Linv @ st.J.T @ st.J @ Linv
     omega = omega_rule(G, dt, s.kappa)
     t_settle = 3.0 * SETTLE_LN / omega
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     name = robot.path.name
     if t_settle > max(s.duration, HORIZON_S):
-        raise ConfigurationError(
+        warn(
             f"{name}: the sampled CLF cannot settle in {max(s.duration, HORIZON_S):g} s at dt "
             f"= {dt:g} s: the task accelerations of a unit command differ by cond(G) = "
             f"{ev[-1] / ev[0]:.3g} across directions at the start, so its slowest mode gives "
@@ -317,7 +336,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
                      np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])
     rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
     if rho > 1.0:
-        raise ConfigurationError(
+        warn(
             f"{name}: the hidden C destabilises the sampled loop before the adaptation learns "
             f"it: linearised at the start (Chat = 0, Sontag's p = 1, the engine's explicit "
             f"-C xdot), the error's step [[I, dt I], [-2 dt sigma omega G, I - dt (2 P0_22 "
@@ -327,7 +346,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
             f"N s/m); give a smaller --dt (dt Lambda^-1 C shrinks with it)")
     u_need, j_need, t_need = _feedforward_need(robot, s, st, C)
     if s.torque_limit and robot.limited[j_need] and u_need > s.torque_share:
-        raise ConfigurationError(
+        warn(
             f"{name}: the actuators cannot give what the task needs: at the start pose the "
             f"law's feedforward Lambda xdd_d + bias + C xdot_d (the hidden C's force on the "
             f"reference's velocity) asks |u| = {u_need:.3g} of motor{j_need + 1} "
@@ -337,7 +356,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
     fl = np.asarray(robot.fric, dtype=float)
     idx = np.nonzero(fl > 0.0)[0]
     if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
-        return t_settle, 0.0  # uncapped, the cover dominates the friction at rest
+        return RunCheck(t_settle, 0.0, tuple(warnings))  # uncapped: the cover dominates
     K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
     if idx.size <= 16:
@@ -348,14 +367,14 @@ def check_run(robot: MjcfRobot, s: ArmSettings) -> tuple[float, float]:
     x_start = robot.ee_point(d)[list(robot.axes)]
     size = _task_size(robot, s, x_start)
     if r_stall > SETTLE_SHARE * size:
-        raise ConfigurationError(
+        warn(
             f"{name}: the joints' dry friction can hold the arm up to {r_stall:.3g} from the "
             f"target, more than {100 * SETTLE_SHARE:g}% of the task's size {size:.3g} "
             f"[model length]: at rest the sampled law's force -K X1, K = (2 sigma omega / "
             f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
             f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
             f"run it with --no-friction, or a larger task")
-    return t_settle, r_stall
+    return RunCheck(t_settle, r_stall, tuple(warnings))
 
 
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:

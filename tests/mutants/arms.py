@@ -225,7 +225,7 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "F = st.M @ a + st.bias + C @ v", "F = st.M @ a + st.bias", _UNSEEN,
      "the actuators' check leaves the hidden C's force on the path out"),
     ("sweep-no-preflight-check", _C + "experiments/sweep.py",
-     "    check_run(robot, sweep_arm.settings(params, cfg, knobs, seeds[0], robot.k))\n",
-     "    pass\n", _UNSEEN,
-     "a sweep on an arm the sampled law cannot settle runs every case instead of refusing"),
+     '        sys.stderr.write(f"sweep.py: warning: the first case: {w}\\n")\n',
+     "        pass\n", _UNSEEN,
+     "a sweep on an arm the sampled law cannot settle runs every case without a warning"),
 )
