@@ -211,7 +211,7 @@ def test_what_it_does_not_take_falls_back_with_a_note() -> None:
 
 @pytest.mark.parametrize(("kw", "what"), [
     ({"bound": 0.3}, "the bounded law"),
-    ({"effectiveness": (1.0, 0.0, 1.0)}, "a health vector"),
+    ({"effectiveness": (1.0, 0.0)}, "a health vector of 2 entries for 3 motors"),
     ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
 def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
     from clfadapt.taskspace.law import TaskSpaceLaw
@@ -437,3 +437,264 @@ def test_the_feedforward_form_regulating_alike() -> None:
     _same_bits(py, cc)
     _, prop1 = _pair(sc, controller=TaskSpaceLaw(gamma=gamma))
     assert not np.array_equal(cc.tau, prop1.tau)
+
+
+# == issue 25: the actuator stage (MotorStage: faults, the torque limit) and the anti-windup ==
+
+def _same_stage(py: Any, cc: Any) -> None:
+    """The same bits, and the actuator stage left alike: its commands, the health, the
+    over-limit figures and the events the run layer reads from it."""
+    _same_bits(py, cc)
+    assert set(cc.extras) == set(py.extras)
+    for name in ("tau_cmd", "health", "health_believed"):
+        if name in py.extras:
+            assert np.array_equal(cc.extras[name], py.extras[name]), name
+    for key in ("faults", "torque_limit", "anti_windup", "commanded_over_limit", "over_after",
+                "infeasible", "fault_events"):
+        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key  # exact, nan too
+
+
+def _over(res: Any, B: float) -> np.ndarray:
+    """Per sample, whether the command asked some motor beyond B  # (N,) bool."""
+    return np.any(np.abs(res.extras["tau_cmd"]) > B, axis=1)
+
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+@pytest.mark.parametrize("B", [0.05, 0.2, 0.4])
+def test_the_torque_limit_and_the_anti_windup_alike(B: float, ref: str | None) -> None:
+    """--torque-limit B: the stage clips the command to [-B, B] and the law's anti-windup
+    holds Chat on every sample whose command asks a motor beyond B (law.py, "Anti-windup"):
+    the same bits as the Python loop, and the theory's promises on the compiled run."""
+    sc = Scenario(plant="manipulator", duration=1.0, torque_limit=B, reference=ref,
+                  x0=None if ref is None else np.array([0.004, -0.003, 0.0, 0.0]))
+    py, cc = _pair(sc, chunk=293)
+    _same_stage(py, cc)
+    assert np.max(np.abs(cc.tau)) <= B  # delivered within the limit
+    over = _over(cc, B)
+    assert cc.meta["commanded_over_limit"] == pytest.approx(np.mean(over))
+    dc = np.diff(cc.c_hat.reshape(cc.t.size, 4), axis=0)
+    assert np.all(dc[over[:-1]] == 0.0)  # Chat' = 0 where the limit binds
+    assert np.any(dc[~over[:-1]] != 0.0) or not np.any(~over[:-1])
+    if B < 0.1:
+        assert np.all(over)  # the limit binds throughout: Chat never moves
+
+
+def test_the_anti_windup_and_the_limit_switch_something() -> None:
+    """Where the limit binds on some samples: the anti-windup changes Chat, the limit the
+    torques (so the cases above test each on and off)."""
+    base = Scenario(plant="manipulator", duration=1.0, torque_limit=0.2)
+    py, cc = _pair(base)
+    _same_stage(py, cc)
+    assert 0.0 < cc.meta["commanded_over_limit"] < 1.0
+    off_py, off = _pair(Scenario(**{**base.__dict__, "anti_windup": False}))
+    _same_stage(off_py, off)
+    assert not np.array_equal(off.c_hat, cc.c_hat)
+    free = run_engine(Scenario(**{**base.__dict__, "torque_limit": None}), compiled="wait")
+    assert not np.array_equal(free.tau, cc.tau)
+
+
+def test_the_anti_windup_is_packed() -> None:
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import LP_AW, pack_law
+
+    assert pack_law(TaskSpaceLaw(anti_windup=0.7), 3)[LP_AW] == 0.7
+    assert pack_law(TaskSpaceLaw(), 3)[LP_AW] == 0.0
+
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+@pytest.mark.parametrize("B", [None, 0.3])
+@pytest.mark.parametrize("fault", ["motor1:off@0.2", "motor2:stuck@0.2", "motor3:gain=0.4@0.2"])
+def test_motor_faults_not_told_alike(fault: str, B: float | None, ref: str | None) -> None:
+    """--fault with --fault-mode none (the law not told): the motor delivers 0, its torque of
+    the step before T, or G times the command, from the first sample t_i >= T on."""
+    sc = Scenario(plant="manipulator", duration=0.6, faults=(fault,), torque_limit=B,
+                  reference=ref, x0=None if ref is None else np.array([0.004, -0.003, 0, 0]))
+    py, cc = _pair(sc, chunk=293)
+    _same_stage(py, cc)
+    j, i0 = int(fault[5]) - 1, 200
+    cmd, tau = cc.extras["tau_cmd"], cc.tau
+    assert np.array_equal(tau[:i0], cmd[:i0] if B is None else np.clip(cmd[:i0], -B, B))
+    if "off" in fault:
+        assert np.all(tau[i0:, j] == 0.0)
+    elif "stuck" in fault:
+        assert np.all(tau[i0:, j] == tau[i0 - 1, j]) and tau[i0 - 1, j] != 0.0
+    else:
+        want = 0.4 * cmd[i0:, j]
+        assert np.array_equal(tau[i0:, j], want if B is None else np.clip(want, -B, B))
+    healthy = run_engine(Scenario(**{**sc.__dict__, "faults": ()}), compiled="wait")
+    assert np.array_equal(healthy.tau[:i0], tau[:i0]) and not np.array_equal(healthy.tau, tau)
+
+
+def test_faults_at_the_start_past_the_end_and_several_alike() -> None:
+    for faults in (("motor2:stuck@0",), ("motor1:off@5",),
+                   ("motor3:gain=0.3@0.1", "motor1:stuck@0.25")):
+        py, cc = _pair(Scenario(plant="manipulator", duration=0.4, faults=faults,
+                                torque_limit=0.3))
+        _same_stage(py, cc)
+    assert np.all(cc.tau[100:, 2] == np.clip(0.3 * cc.extras["tau_cmd"][100:, 2], -0.3, 0.3))
+
+
+def test_the_stage_streamed_and_logged_every_nth_alike() -> None:
+    """keep=False and log_every: the stage keeps every N-th command, as in the Python loop."""
+    sc = Scenario(plant="manipulator", duration=0.5, faults=("motor2:stuck@0.2",),
+                  torque_limit=0.2)
+    py, cc = _pair(sc, chunk=97, log_every=7, keep=False)
+    _same_stage(py, cc)
+    py, cc = _pair(sc, chunk=97, log_every=7)
+    _same_stage(py, cc)
+    assert cc.extras["tau_cmd"].shape[0] == cc.t.size > 50
+    assert not np.array_equal(cc.extras["tau_cmd"][1], cc.extras["tau_cmd"][2])
+
+
+def test_stops_with_the_stage_alike() -> None:
+    """A NaN force (MuJoCo's reset) and a divergence under a limit and a fault: the same
+    stop, and the stage holds the commands up to it."""
+    py, cc = _pair(Scenario(plant="manipulator", duration=0.5, fault_nan_at=0.2,
+                            torque_limit=0.3, faults=("motor1:gain=0.5@0.1",)))
+    assert py.status == "diverged" and py.t[-1] < 0.25
+    _same_stage(py, cc)
+    py, cc = _pair(Scenario(plant="manipulator", duration=1.0, torque_limit=0.3,
+                            faults=("motor2:off@0.01",),
+                            x0=np.array([0.05, -0.02, 0.0, 0.0])), limit=0.055)
+    assert py.status == "diverged" and "state diverged" in py.message
+    _same_stage(py, cc)
+
+
+def test_ten_random_cases_with_limits_and_faults() -> None:
+    """The regulation and tracking cases' random features with a random limit (or none), a
+    random fault of each kind at a random time (or none), the anti-windup on or off."""
+    rng = np.random.default_rng(2525)
+    kinds = set()
+    for n in range(10):
+        base = _random_case(rng)
+        B = None if rng.uniform() < 0.25 else float(rng.uniform(0.05, 0.8))
+        kind = ["off", "stuck", "gain=0.5", None][n % 4]
+        faults = () if kind is None else (
+            f"motor{rng.integers(1, 4)}:{kind}@{rng.uniform(0.0, 0.3):.3f}",)
+        change: dict[str, Any] = {"torque_limit": B, "faults": faults,
+                                  "anti_windup": bool(rng.uniform() < 0.8),
+                                  "fault_nan_at": None}
+        if n % 2:
+            change.update(reference=_random_reference(rng), duration=0.5)
+        sc = Scenario(**{**base.__dict__, **change})
+        py, cc = _pair(sc)
+        _same_stage(py, cc)
+        kinds.add(kind)
+    assert kinds == {"off", "stuck", "gain=0.5", None}
+
+
+def test_an_unknown_actuator_stage_and_a_told_law_fall_back() -> None:
+    from clfadapt.sim.stages import Actuator, HiddenForce, Stages
+
+    class Halved(Actuator):
+        def deliver(self, t: float, tau: list[float]) -> list[float]:
+            return [0.5 * v for v in tau]
+
+    sc = Scenario(plant="manipulator", duration=0.02)
+    stages = Stages(plant=HiddenForce(sc.c_true(), sc.delta_profile(), math.inf),
+                    actuator=Halved())
+    res = run_engine(sc, stages=stages, compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the actuator stage "
+                                "Halved yet)")
+
+
+# == issue 25: --fault-mode known, the fault-aware supervisor and its health vector ===========
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+@pytest.mark.parametrize("B", [None, 0.3])
+@pytest.mark.parametrize("fault", ["motor1:off@0.2", "motor2:stuck@0.2", "motor3:gain=0.4@0.2"])
+def test_fault_mode_known_alike(fault: str, B: float | None, ref: str | None) -> None:
+    """The supervisor is told at T (Python's own _told, at the kernel's TOLD stop): the law
+    with its health D and stuck torque s compiled, the same bits, events and beliefs; the law
+    commands a dead or stuck motor nothing from T on (d_j = 0)."""
+    sc = Scenario(plant="manipulator", duration=0.6, faults=(fault,), fault_mode="known",
+                  torque_limit=B, reference=ref,
+                  x0=None if ref is None else np.array([0.004, -0.003, 0, 0]))
+    py, cc = _pair(sc, chunk=293)
+    _same_stage(py, cc)
+    told = [e for e in cc.meta["fault_events"] if e[1] == "told"]
+    assert [(e[0], e[2]) for e in told] == [(0.2, int(fault[5]))]
+    j, i0 = int(fault[5]) - 1, 200
+    cmd = cc.extras["tau_cmd"]
+    if "gain" not in fault:
+        assert np.all(cmd[i0:, j] == 0.0) and np.any(cmd[:i0, j] != 0.0)
+    assert cc.extras["health_believed"][i0, j] == (0.4 if "gain" in fault else 0.0)
+    blind = run_engine(Scenario(**{**sc.__dict__, "fault_mode": "none"}), compiled="wait")
+    assert np.array_equal(blind.tau[:i0], cc.tau[:i0]) and not np.array_equal(blind.tau, cc.tau)
+
+
+def test_fault_mode_known_with_two_faults_and_one_at_the_start_alike() -> None:
+    for faults in (("motor2:stuck@0",), ("motor3:gain=0.3@0.1", "motor1:stuck@0.25"),
+                   ("motor1:off@0.3", "motor3:gain=0.5@0.3")):
+        sc = Scenario(plant="manipulator", duration=0.5, faults=faults, fault_mode="known",
+                      torque_limit=0.3)
+        py, cc = _pair(sc)
+        _same_stage(py, cc)
+        assert len([e for e in cc.meta["fault_events"] if e[1] == "told"]) == len(faults)
+
+
+def _low_warn(sc: Scenario, warn: float) -> Any:
+    from clfadapt.run.scenarios import friction_model
+
+    ctrl = sc.controller(friction=friction_model(sc, prepare_view(sc)))
+    ctrl.cond_warn = warn
+    return ctrl
+
+
+def test_the_cond_warnings_alike_beyond_one_buffer() -> None:
+    """cond(D J) crosses a low warning level (3; it spans 1.3-4.4 along the path) about twice
+    a second along a Lissajous figure with motor 1 off: more events than the kernel's buffer
+    holds (its FLUSH returns), the same events."""
+    from clfadapt.sim.compiled_abi import EV_CAP
+
+    sc = Scenario(plant="manipulator", duration=18.0, faults=("motor1:off@0",),
+                  fault_mode="known", reference="lissajous:0.05,0.03,1,2")
+    py = run_engine(sc, controller=_low_warn(sc, 3.0))
+    cc = run_engine(sc, controller=_low_warn(sc, 3.0), compiled="wait")
+    assert cc.meta["loop"] == "compiled"
+    _same_stage(py, cc)
+    kinds = [e[1] for e in cc.meta["fault_events"]]
+    assert kinds.count("cond-warning") + kinds.count("cond-clear") > EV_CAP
+    assert "cond-warning" not in [e[1] for e in run_engine(sc, compiled="wait")
+                                  .meta["fault_events"]]  # the shipped level: none here
+
+
+def test_a_fixed_health_law_alike() -> None:
+    """The one law with a health vector and a stuck torque set from the start (no
+    supervisor): both forms, the same bits; and the health changes the run."""
+    from clfadapt.taskspace.law import TaskSpaceLaw
+
+    sc = Scenario(plant="manipulator", duration=0.4, x0=np.array([0.03, -0.02, 0.05, 0.0]))
+    gamma = sc.adaptation_gain()
+    runs = []
+    for ff in (False, True):
+        for health in ({}, {"effectiveness": (1.0, 0.0, 0.7)},
+                       {"effectiveness": (0.0, 1.0, 1.0), "stuck": (0.05, 0.0, 0.0)},
+                       {"stuck": (0.0, -0.03, 0.0)}):
+            py, cc = _pair(sc, controller=TaskSpaceLaw(feedforward=ff, gamma=gamma, **health))
+            _same_bits(py, cc)
+            runs.append(cc.tau)
+    assert all(not np.array_equal(runs[0], r) for r in runs[1:4])
+
+
+def test_the_detector_falls_back() -> None:
+    res = run_engine(Scenario(plant="manipulator", duration=0.02, faults=("motor1:off@0.01",),
+                              fault_mode="detect"), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the fault detector "
+                                "(--fault-mode detect) yet)")
+
+
+def test_ten_random_cases_told_of_their_faults() -> None:
+    rng = np.random.default_rng(2526)
+    for n in range(10):
+        base = _random_case(rng)
+        kind = ["off", "stuck", "gain=0.5"][n % 3]
+        change: dict[str, Any] = {
+            "torque_limit": None if rng.uniform() < 0.3 else float(rng.uniform(0.1, 0.8)),
+            "faults": (f"motor{rng.integers(1, 4)}:{kind}@{rng.uniform(0.0, 0.3):.3f}",),
+            "fault_mode": "known", "fault_nan_at": None, "law": "prop1",
+            "torque_bound": None if rng.uniform() < 0.5 else float(rng.uniform(0.2, 2.0))}
+        if n % 2:
+            change.update(reference=_random_reference(rng), duration=0.5)
+        py, cc = _pair(Scenario(**{**base.__dict__, **change}))
+        _same_stage(py, cc)

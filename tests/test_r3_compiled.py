@@ -147,10 +147,8 @@ def test_unequal_per_motor_bound_runs_compiled_within_each_entry(built) -> None:
 _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 0.0]))
 
 FALLBACKS = [
-    ({"torque_limit": 0.03}, "an actuator stage (--fault, --torque-limit)"),
-    ({"faults": ("motor2:off@0.02",)}, "an actuator stage (--fault, --torque-limit)"),
-    ({"faults": ("motor1:stuck@0.03",), "fault_mode": "known"},
-     "an actuator stage (--fault, --torque-limit)"),
+    ({"faults": ("motor1:stuck@0.03",), "fault_mode": "detect"},
+     "the fault detector (--fault-mode detect)"),
     ({"model_error": 30.0}, "a controller model (--model-error, --payload)"),
     ({"payload": (3.0, 0.02)}, "a controller model (--model-error, --payload)"),
     ({"noise": (1e-4, 1e-2)}, "a sensor stage (--noise, --encoder)"),

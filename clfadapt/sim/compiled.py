@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import os
 import platform
 import stat
@@ -51,12 +52,15 @@ from clfadapt.sim.compiled_abi import (
     DIVERGED,
     DONE,
     ENGINE_BAD,
+    EV_CAP,
+    FLUSH,
     FP,
     IP,
     LAW_FAIL,
     PP,
     STATE_FAIL,
     TAU_BAD,
+    TOLD,
 )
 
 __all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache_dir", "prepare",
@@ -498,6 +502,7 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     (the words of ``meta["loop"]``'s note)."""
     from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
+    from clfadapt.sim.faults import MotorStage
     from clfadapt.sim.references import Trajectory
     from clfadapt.sim.stages import HiddenForce
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
@@ -518,10 +523,14 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if ref is not None and tracking_kernel(controller) is None:
         return "a reference without the feedforward form"
     for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),
-                       ("actuator", "an actuator stage (--fault, --torque-limit)"),
                        ("model", "a controller model (--model-error, --payload)")):
         if getattr(stages, name) is not None:
             return what
+    act = stages.actuator
+    if act is not None and type(act) is not MotorStage:
+        return f"the actuator stage {type(act).__name__}"
+    if act is not None and act.k != view.k:
+        return f"an actuator stage of {act.k} motors for {view.k}"
     if type(stages.plant) is not HiddenForce:
         return f"the plant stage {type(stages.plant).__name__}"
     delta = stages.plant.delta
@@ -596,6 +605,14 @@ class Prepared(NamedTuple):
     keep: tuple[Any, ...]  # the arrays the addresses point into
     track: Any  # tracking: the Trajectory, else None
     ref_rows: list[np.ndarray]  # tracking: [the reference's rows the kernel reads now]
+    act: Any  # the actuator stage (a MotorStage), else None
+    sup: Any  # the fault-aware supervisor (a FaultAwareController told of the faults), else None
+    lp: np.ndarray  # the law's parameters (the supervisor's health is packed anew when told)
+    sv: np.ndarray  # the supervisor's state (compiled_abi.PP.sv)
+    ev: np.ndarray  # its cond(D J) events since the last return (EV_CAP, 2)
+    act_st: np.ndarray  # its state: delivered (k), per fault active (nf), held (nf)
+    cmd: np.ndarray  # the commands (steps + 1, k) [N m] it delivered
+    over: np.ndarray  # per command, 1.0 where it asked a motor beyond the limit (steps + 1,)
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
@@ -620,6 +637,10 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     masks = np.zeros((2, wl.size), dtype=np.int64)
     masks[0, list(bad_idx)] = 1
     masks[1, list(step1_bad)] = 1
+    act = stages.actuator
+    ap, act_st, cmd, over = _actuator_params(act, k, steps)
+    sup, sv = _supervisor(controller, k)
+    ev = np.zeros((EV_CAP, 2))
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
@@ -628,7 +649,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "qfrc": d.qfrc_applied, "wl": wl, "masks": masks, "gi": gi, "gf": gf,
               "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
-              "anchor_src": anchor_src}
+              "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
+              "sv": sv, "ev": ev}
     for name, arr in arrays.items():
         want = np.int64 if name in ("wl", "masks", "gi") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
@@ -659,8 +681,110 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ref_rows = [np.zeros((1, 6))]
     pp[PP.ref] = ref_rows[0].ctypes.data
     ip[IP.track] = track is not None
+    ip[IP.has_act] = act is not None
+    ip[IP.sup] = sup is not None
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()), track,
-                    ref_rows)
+                    ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
+                    sv=sv, ev=ev)
+
+
+def _supervisor(controller: Any, k: int) -> tuple[Any, np.ndarray]:
+    """(the FaultAwareController, else None; its state for the kernel: [the time T of the
+    next fault it is told of (inf: none), its dt [s], cond_warn, warned, has a last command,
+    its last command (k) [N m]])."""
+    from clfadapt.taskspace.fault_aware import FaultAwareController
+
+    sv = np.zeros(5 + k)
+    if type(controller) is not FaultAwareController:
+        return None, sv
+    sv[0] = _next_told(controller)
+    sv[1] = float(controller.dt)
+    sv[2] = float(controller.cond_warn)
+    sv[3] = float(controller._warned)
+    return controller, sv
+
+
+def _next_told(sup: Any) -> float:
+    return float(sup._pending[0].t) if sup._pending else math.inf
+
+
+def _flush_events(prep: Prepared) -> None:
+    """The supervisor's cond(D J) events the kernel found, handed to its own
+    ``_cond_event`` (the same words, times and hysteresis)."""
+    n = int(prep.ip[IP.nev])
+    if n == 0 or prep.sup is None:
+        return
+    cdt = float(prep.sv[1])
+    for i, c in prep.ev[:n].tolist():
+        prep.sup._cond_event(int(i) * cdt, c)
+    prep.ip[IP.nev] = 0
+
+
+def _told(prep: Prepared, i: int) -> None:
+    """Sample i, before its law: the supervisor told of its faults by its own ``_told``
+    (its clock and last command set as its own calls would have left them), its new health
+    packed for the kernel."""
+    from clfadapt.taskspace.law_compiled import pack_health
+
+    sup, sv = prep.sup, prep.sv
+    k = sv.size - 5
+    sup._n = i
+    sup._last_cmd = sv[5:5 + k].tolist() if sv[4] != 0.0 else None
+    sup._told(i * float(sv[1]), k)
+    sup._n = i  # its call of this sample is the kernel's
+    pack_health(sup, prep.lp, k)
+    sv[0] = _next_told(sup)
+
+
+def _absorb_supervisor(prep: Prepared) -> None:
+    """The supervisor's clock and last command as its own calls would have left them."""
+    sup = prep.sup
+    if sup is None:
+        return
+    _flush_events(prep)
+    k = prep.sv.size - 5
+    sup._n = int(prep.ip[IP.nlaw])
+    if prep.sv[4] != 0.0:
+        sup._last_cmd = prep.sv[5:5 + k].tolist()
+
+
+_FAULT_CODE = {"off": 0.0, "stuck": 1.0, "gain": 2.0}
+
+
+def _actuator_params(act: Any, k: int, steps: int,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's MotorStage: its parameters [has limit, limit B [N m], nf, then per fault
+    (0-based motor, kind: 0 off, 1 stuck, 2 gain, T [s], G)] in the order of its pending
+    faults; its state [delivered over the last step (k), per fault active (nf), held (nf)];
+    the commands' rows (steps + 1, k) and the over-limit flags (steps + 1,)."""
+    if act is None:
+        return np.zeros(3), np.zeros(1), np.zeros(1), np.zeros(1)
+    pending = list(act._pending)
+    if act._active or act.n_commands:  # a stage that has delivered: its state is Python's
+        raise ValueError("the actuator stage has delivered commands before this run")
+    ap = np.zeros(3 + 4 * len(pending))
+    ap[0] = act.limit is not None
+    ap[1] = 0.0 if act.limit is None else float(act.limit)
+    ap[2] = len(pending)
+    for f, fault in enumerate(pending):
+        ap[3 + 4 * f:7 + 4 * f] = (fault.index, _FAULT_CODE[fault.kind.value], float(fault.t),
+                                   float(fault.gain))
+    act_st = np.zeros(k + 2 * len(pending))
+    act_st[:k] = act._last
+    return ap, act_st, np.zeros((steps + 1, k)), np.zeros(steps + 1)
+
+
+def _absorb_actuator(prep: Prepared) -> None:
+    """Hand the commands the kernel delivered to the Python stage (its commands, flags,
+    last torques and active faults, as its own ``deliver`` calls would have left them)."""
+    act = prep.act
+    if act is None:
+        return
+    n = int(prep.ip[IP.ndel])
+    k, nf = act.k, len(act._pending)
+    st = prep.act_st
+    act.absorb(prep.cmd[:n], prep.over[:n] != 0.0, st[:k].tolist(),
+               [(f, float(st[k + nf + f])) for f in range(nf) if st[k + f] != 0.0])
 
 
 def _fill_reference(prep: Prepared, lo: int, hi: int, dt: float) -> None:
@@ -725,26 +849,47 @@ def ready(wait: bool, spec: KernelSpec | None = None) -> str | None:
 def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
               engine_said: list[str]) -> None:
     """:func:`clfadapt.sim.engine_loop._steps` compiled (for a run :func:`unsupported`
-    accepts and :func:`ready` found ready): the same rows, commits, stops and messages."""
-    from clfadapt.sim.buffers import divergence_message
-
+    accepts and :func:`ready` found ready): the same rows, commits, stops and messages, and
+    an actuator stage left as its own ``deliver`` would have left it."""
     steps, dt, limit = int(prep.ip[IP.steps]), float(prep.fp[FP.dt]), float(prep.fp[FP.limit])
-    warnings = view.data.warning.number
-    st, wl, masks, ip = prep.st, prep.wl, prep.masks, prep.ip
+    ip = prep.ip
     run = _load()
-    pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
     ip[IP.stop_at] = buf.commit(0)
     ip[IP.i] = ip[IP.resume] = 0
+    ip[IP.ndel] = 0
+    try:
+        _run(prep, view, controller, buf, probe, end, engine_said, run, steps, dt, limit)
+    finally:  # however the run ends: the actuator stage holds what it delivered
+        _absorb_actuator(prep)
+        _absorb_supervisor(prep)
+
+
+def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
+         engine_said: list[str], run: Any, steps: int, dt: float, limit: float) -> None:
+    """:func:`run_steps`' loop over the kernel's returns."""
+    from clfadapt.sim.buffers import divergence_message
+
+    warnings = view.data.warning.number
+    st, wl, masks, ip = prep.st, prep.wl, prep.masks, prep.ip
+    pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
     track = prep.track
     while True:
         if track is not None:  # the rows the kernel reads up to its next stop (a commit
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # due at or before a resumed row
-            ahead = stop > i or (stop == i and not ip[IP.resume])  # is none: to the end)
+            ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # is none: to the end)
             _fill_reference(prep, i, min(stop, steps) if ahead else steps, dt)
         code = run(pp_a, ip_a, fp_a)
         i = int(ip[IP.i])
         t = end.t = i * dt
         view.last_cond = float(st[8])
+        _flush_events(prep)
+        if code == TOLD:
+            _told(prep, i)
+            ip[IP.resume] = 2
+            continue
+        if code == FLUSH:
+            ip[IP.resume] = 1
+            continue
         if code == COMMIT:
             end.samples = i + 1
             probe.sync(i + 1)

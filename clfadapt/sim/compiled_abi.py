@@ -6,11 +6,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "FP", "IP", "LAW_FAIL", "PP",
-           "STATE_FAIL", "TAU_BAD"]
+__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "LAW_FAIL",
+           "PP", "STATE_FAIL", "TAU_BAD", "TOLD"]
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
+TOLD = 7  # the fault-aware supervisor is told of a fault at this sample, before its law
+FLUSH = 8  # the supervisor's event buffer is full (after the sample's row)
+EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clear
 
 
 class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
@@ -40,6 +43,13 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     anchor_rows: int
     anchor_src: int
     ref: int  # tracking: the reference's rows (x_d, xdot_d, xddot_d) from sample ip[ref0] on
+    act: int  # the actuator stage (MotorStage): [limit (0: none), nf, (motor, kind, t, G) nf]
+    act_st: int  # its state: delivered over the last step (k), per fault active (nf), held (nf)
+    cmd: int  # the commanded tau of every sample (steps + 1, k), as the stage keeps it
+    over: int  # per sample, 1.0 where the command asked some motor beyond the limit
+    sv: int  # the fault-aware supervisor: [next T told (inf: none), its dt, cond_warn,
+    #          warned, has a last command, the last command (k)]
+    ev: int  # its cond(D J) events since the last return: (sample, cond) EV_CAP times
 
 
 class _IP(NamedTuple):  # its integers
@@ -57,6 +67,11 @@ class _IP(NamedTuple):  # its integers
     anchor_w: int
     track: int  # 1: a reference (the law sees X - x_d and gets xdot_d, xddot_d)
     ref0: int  # the sample of the reference's first row
+    has_act: int  # 1: an actuator stage between the law and the motors
+    ndel: int  # the commands the actuator stage has delivered (written by the kernel)
+    sup: int  # 1: the law is a fault-aware supervisor's (told of the faults)
+    nev: int  # the events in ev (the kernel adds, Python empties)
+    nlaw: int  # the law's calls so far (the supervisor's clock)
 
 
 class _FP(NamedTuple):  # its floats

@@ -210,7 +210,15 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     anchor_rows, anchor_src = _f64p(pp[P.anchor_rows]), _f64p(pp[P.anchor_src])
     ref = _f64p(pp[P.ref])
     track, ref0 = ip[I.track] != 0, ip[I.ref0]
-    i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume] != 0, ip[I.steps]
+    ap, act_st, cmd, overs = _f64p(pp[P.act]), _f64p(pp[P.act_st]), _f64p(pp[P.cmd]), \
+        _f64p(pp[P.over])
+    has_act = ip[I.has_act] != 0
+    sv, ev = _f64p(pp[P.sv]), _f64p(pp[P.ev])
+    sup = ip[I.sup] != 0
+    has_lim = ap[0] != 0.0
+    alim = ap[1]
+    nf = int(ap[2])
+    i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume], ip[I.steps]
     warn0, has_w, every = ip[I.warn0], ip[I.has_w] != 0, ip[I.every]
     nw, wstride, ncols = ip[I.nw], ip[I.wstride], ip[I.ncols]
     snap_w, anchor_w = ip[I.snap_w], ip[I.anchor_w]
@@ -224,8 +232,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
     sinus = hp[0] != 0.0
     while True:
-        if not resume:
-            _call2(fn1, mp, dp)
+        if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
+            if resume == 0:
+                _call2(fn1, mp, dp)
             t = i * dt
             efc = _f64p(_i64p(dp + efc_off)[0])  # efc_J lives in the arena: read it each step
             (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
@@ -251,6 +260,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 x2x -= ref[q + 2]
                 x2y -= ref[q + 3]
                 vdx, vdy, adx, ady = ref[q + 2], ref[q + 3], ref[q + 4], ref[q + 5]
+            if sup and resume == 0 and i * sv[1] >= sv[0]:  # told of a fault: in Python
+                ip[I.i] = i
+                return c.TOLD
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
@@ -263,6 +275,74 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             st[10] = d12
             st[11] = d21
             st[12] = d22
+            if sup:  # FaultAwareController: its last command, its cond(D J) check
+                for j in range(k):
+                    sv[5 + j] = tau[j]
+                sv[4] = 1.0
+                ip[I.nlaw] = i + 1
+                if lp[law_compiled.LP_HEALTH] != 0.0:
+                    e0 = law_compiled.LP_VEC + 3 * k
+                    a00 = 0.0
+                    a01 = 0.0
+                    a11 = 0.0
+                    for j in range(k):
+                        e = lp[e0 + j]
+                        e2 = e * e
+                        jx = J[2 * j]
+                        jy = J[2 * j + 1]
+                        a00 += e2 * jx * jx
+                        a01 += e2 * jx * jy
+                        a11 += e2 * jy * jy
+                    cnd = _cond_2col(a00, a01, a11)
+                    if (sv[3] == 0.0 and cnd > sv[2]) or (sv[3] != 0.0 and cnd < 0.9 * sv[2]):
+                        n = ip[I.nev]
+                        ev[2 * n] = i
+                        ev[2 * n + 1] = cnd
+                        ip[I.nev] = n + 1
+                        sv[3] = 1.0 - sv[3]
+            if has_act:  # MotorStage.deliver: the command kept, faults, then the limit
+                c0 = i * k
+                for j in range(k):
+                    cmd[c0 + j] = tau[j]
+                if has_lim:
+                    over = 0.0
+                    for j in range(k):
+                        v = tau[j]
+                        if v > alim or v < -alim:
+                            over = 1.0
+                            break
+                    overs[i] = over
+                for f in range(nf):  # a fault acts from its first sample t_i >= T on
+                    q = 3 + 4 * f
+                    if act_st[k + f] == 0.0 and t >= ap[q + 2]:
+                        act_st[k + f] = 1.0
+                        j = int(ap[q])
+                        if ap[q + 1] == 1.0:  # stuck: what it delivered over the last step
+                            act_st[k + nf + f] = act_st[j]
+                        else:
+                            act_st[k + nf + f] = ap[q + 3]
+                for f in range(nf):
+                    if act_st[k + f] != 0.0:
+                        q = 3 + 4 * f
+                        j = int(ap[q])
+                        kind = ap[q + 1]
+                        if kind == 1.0:
+                            tau[j] = act_st[k + nf + f]
+                        elif kind == 0.0:
+                            tau[j] = 0.0
+                        else:  # gain: G * command
+                            tau[j] = act_st[k + nf + f] * tau[j]
+                if has_lim:  # min(max(v, -B), B), as Python's (a NaN stays NaN)
+                    for j in range(k):
+                        v = tau[j]
+                        if -alim > v:
+                            v = -alim
+                        if alim < v:
+                            v = alim
+                        tau[j] = v
+                for j in range(k):
+                    act_st[j] = tau[j]
+                ip[I.ndel] = i + 1
             for j in range(snap_w):  # the probe's per-step copy of the sites
                 snap_rows[i * snap_w + j] = snap_src[j]
             if every > 0 and i % every == 0:
@@ -289,7 +369,10 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             if i == stop_at:
                 ip[I.i] = i
                 return c.COMMIT
-        resume = False
+            if sup and ip[I.nev] >= c.EV_CAP:
+                ip[I.i] = i
+                return c.FLUSH
+        resume = 0
         if i == steps:
             ip[I.i] = i
             return c.DONE

@@ -227,6 +227,34 @@ class MotorStage(Actuator):
         self._last = out
         return out
 
+    def absorb(self, cmd: np.ndarray, over: np.ndarray, last: list[float],
+               active: list[tuple[int, float]]) -> None:
+        """What ``len(cmd)`` calls of :meth:`deliver` would have left, from a loop that
+        delivered them itself (the compiled step, :mod:`clfadapt.sim.compiled`): the
+        commands ``cmd`` (n, k) [N m], per command whether it asked a motor beyond the
+        limit ``over`` (n,) bool (ignored without a limit), the torques delivered by the
+        last ``last`` (k,) [N m], and the faults that act by then, (index into the pending
+        faults, what it holds: G, or the stuck torque [N m])."""
+        n = int(cmd.shape[0])
+        if n == 0:
+            return
+        rows = cmd.tolist()
+        if self._cmds is not None:
+            e, n0 = self.keep_every, self.n_commands
+            self._cmds.extend(map(tuple, rows[(-n0) % e::e]))
+            self._latest = tuple(rows[-1])
+        self.n_commands += n
+        if self.limit is not None:
+            flags = np.asarray(over, dtype=bool)
+            self.n_over += int(np.count_nonzero(flags))
+            self._over.extend(flags.astype(np.uint8).tobytes())
+        pending = list(self._pending)
+        for f, held in active:
+            fault = pending[f]
+            self._active.append((fault.index, fault.kind, held))
+            self._pending.remove(fault)
+        self._last = list(last)
+
     def over_fraction(self) -> float:
         """The share of the commands so far with some motor asked beyond the limit (nan
         without a limit or a command): counted at every sample, whatever the log keeps."""

@@ -332,17 +332,7 @@ class FaultAwareController(FaultTolerantController):
         tau = out[0]
         eff = self._eff
         if eff is not None:
-            c = effective_cond(J, eff)
-            if not self._warned and c > self.cond_warn:
-                self._warned = True
-                self.events.append(FaultEvent(
-                    t, "cond-warning", 0, f"healthy Jacobian near singular: cond(D J) = "
-                    f"{c:.3g} > {self.cond_warn:g}; the healthy motors are near their limit"))
-            elif self._warned and c < 0.9 * self.cond_warn:
-                self._warned = False
-                self.events.append(FaultEvent(t, "cond-clear", 0,
-                                              f"healthy Jacobian well conditioned again: "
-                                              f"cond(D J) = {c:.3g}"))
+            self._cond_event(t, effective_cond(J, eff))
         if self._watch and t >= self._watch[0].t and det is not None:
             self._detectability(t, tau, J, det)
         if det is not None:
@@ -355,6 +345,20 @@ class FaultAwareController(FaultTolerantController):
             det.store(M, J, fx, fy, ux, uy, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
+
+    def _cond_event(self, t: float, c: float) -> None:
+        """cond(D J) = c [-] at t [s]: a warning above ``cond_warn``, cleared below 0.9 of
+        it (hysteresis; the compiled step hands it the c it computed, the same bits)."""
+        if not self._warned and c > self.cond_warn:
+            self._warned = True
+            self.events.append(FaultEvent(
+                t, "cond-warning", 0, f"healthy Jacobian near singular: cond(D J) = "
+                f"{c:.3g} > {self.cond_warn:g}; the healthy motors are near their limit"))
+        elif self._warned and c < 0.9 * self.cond_warn:
+            self._warned = False
+            self.events.append(FaultEvent(t, "cond-clear", 0,
+                                          f"healthy Jacobian well conditioned again: "
+                                          f"cond(D J) = {c:.3g}"))
 
     def _detectability(self, t: float, tau: list[float], J: list[list[float]],
                        det: ResidualDetector) -> None:

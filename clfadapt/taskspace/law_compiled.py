@@ -20,7 +20,11 @@ compiled code, any indexable in Python):
 ``LP_VEPS``, ``LP_BL2``  the friction's v_eps [rad/s] and 2 eps [m] of the boundary layer
 ``LP_K``               k, the number of actuators
 ``LP_FF``              1 with the feedforward (tracking) form, 0 Proposition 1's
-``LP_VEC``  3 k        from here on: the bound (k), Coulomb (k), viscous (k)
+``LP_AW``              the anti-windup's limit [N m] (0: none): Chat' = 0 where the command
+                       asks some motor beyond it
+``LP_HEALTH``          1 with a health vector D (the fault-aware law): its d_j at ``LP_VEC + 3 k``
+``LP_STUCK``           1 with a known stuck torque s != 0: its s_j at ``LP_VEC + 4 k``
+``LP_VEC``  5 k        from here on: the bound (k), Coulomb (k), viscous (k), d (k), s (k)
 =====================  =======================================================================
 
 A new feature is a new slot (or flag) here, its packing in :func:`pack_law` and its term in
@@ -44,7 +48,8 @@ import numpy as np
 from clfadapt.control.controller import Law
 from clfadapt.control.robust import RobustTerm
 
-__all__ = ["COMPILED", "Unsupported", "law", "pack_law", "py_hypot", "w_value"]
+__all__ = ["COMPILED", "Unsupported", "law", "pack_health", "pack_law", "py_hypot",
+           "w_value"]
 
 # jitted by clfadapt.sim.compiled_kernel, in this order
 COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
@@ -52,7 +57,9 @@ COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
 LP_FF = 49
-LP_VEC = 50
+LP_AW = 50
+LP_HEALTH, LP_STUCK = 51, 52
+LP_VEC = 53
 
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
@@ -62,27 +69,36 @@ class Unsupported(Exception):
 
 
 def pack_law(controller: object, k: int) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (50 + 3k,).
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (53 + 5k,).
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
             an option the compiled law does not have.
     """
+    from clfadapt.sim.faults import FaultMode
     from clfadapt.taskspace.controller import TaskSpaceController
+    from clfadapt.taskspace.fault_aware import FaultAwareController
+    from clfadapt.taskspace.fault_tolerant import FaultTolerantController
 
-    if type(controller) is not TaskSpaceController:
-        raise Unsupported(f"the controller {type(controller).__name__}")
+    kind = type(controller)
+    if kind not in (TaskSpaceController, FaultTolerantController, FaultAwareController):
+        raise Unsupported(f"the controller {kind.__name__}")
     c = controller
+    if kind is FaultAwareController:  # the supervisor told of the faults: compiled.py's
+        if c.mode is not FaultMode.KNOWN or c.detector is not None:
+            raise Unsupported("the fault detector (--fault-mode detect)")
+        if c.residual_source is not None:
+            raise Unsupported("a fault-aware controller reading an estimator's residual")
+        if c._n != 0 or c.events:
+            raise Unsupported("a fault-aware controller that has run before (reset() it)")
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
-    for on, what in ((c._eff is not None or c._stuck is not None, "a health vector"),
-                     (c.bound is not None, "the bounded law"),
+    for on, what in ((c.bound is not None, "the bounded law"),
                      (c._rates is not None, "an adapt guard"),
                      (c.disturbance is not None, "the disturbance feedforward"),
-                     (c._aw is not None, "the adaptation's anti-windup"),
                      (c._kappa is not None, "the composite adaptation")):
         if on:
             raise Unsupported(what)
-    lp = np.zeros(LP_VEC + 3 * k)
+    lp = np.zeros(LP_VEC + 5 * k)
     lp[LP_P:LP_P + 16] = c._Pf
     if c._PB2f is not None:
         lp[LP_PB:LP_PB + 16] = c._PB2f
@@ -93,6 +109,8 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     lp[LP_ROBUST] = _ROBUST_CODE[c.robust]
     lp[LP_K] = k
     lp[LP_FF] = 1.0 if c.feedforward else 0.0
+    if c._aw is not None:  # a positive limit (the law refuses any other)
+        lp[LP_AW] = c._aw
     bound = c._bound
     if bound is not None:
         if bound.is_scalar:
@@ -114,7 +132,26 @@ def pack_law(controller: object, k: int) -> np.ndarray:
         lp[LP_VEC + 2 * k:LP_VEC + 3 * k] = fr._viscous
     if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
         raise Unsupported(f"law {c.law.value}")
+    pack_health(c, lp, k)
     return lp
+
+
+def pack_health(controller: Any, lp: np.ndarray, k: int) -> None:
+    """The controller's health (d (k,), s (k,) [N m]; ``set_health``) into ``lp``, in place:
+    the kernel reads it from the next sample on (the fault-aware supervisor changes it).
+
+    Raises:
+        Unsupported: a health vector or stuck torques of other than k entries.
+    """
+    eff, stuck = controller._eff, controller._stuck
+    for vec, what in ((eff, "a health vector"), (stuck, "stuck torques")):
+        if vec is not None and len(vec) != k:
+            raise Unsupported(f"{what} of {len(vec)} entries for {k} motors")
+    lp[LP_HEALTH] = eff is not None
+    lp[LP_VEC + 3 * k:LP_VEC + 4 * k] = 1.0 if eff is None else eff
+    has_stuck = stuck is not None and any(sj != 0.0 for sj in stuck)  # as track_floats
+    lp[LP_STUCK] = has_stuck
+    lp[LP_VEC + 4 * k:LP_VEC + 5 * k] = stuck if has_stuck else 0.0
 
 
 # Three primitives the kernel module binds to LLVM instructions; here their Python meaning.
@@ -236,15 +273,26 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     bl2 = lp[LP_BL2]
     fc0 = LP_VEC + k
     vi0 = LP_VEC + 2 * k
-    for j in range(k):  # tau holds L_g V = (J w)^T until the gain
+    health = lp[LP_HEALTH] != 0.0
+    ef0 = LP_VEC + 3 * k
+    for j in range(k):  # tau holds L_g V = (D J w)^T until the gain
         jx = J[2 * j]
         jy = J[2 * j + 1]
-        g = jx * w1 + jy * w2
-        g11 += jx * jx
-        g12 += jx * jy
-        g22 += jy * jy
-        tau[j] = g
-        beta += g * g
+        g = jx * w1 + jy * w2  # (J w)_j, the full row (the friction cover's)
+        if health:
+            e = lp[ef0 + j]
+            ge = e * g
+            e2 = e * e
+            g11 += e2 * jx * jx
+            g12 += e2 * jx * jy
+            g22 += e2 * jy * jy
+        else:
+            ge = g
+            g11 += jx * jx
+            g12 += jx * jy
+            g22 += jy * jy
+        tau[j] = ge
+        beta += ge * ge
         if friction != 0.0:
             fc = lp[fc0 + j]
             qd = jx * ux + jy * uy
@@ -262,11 +310,22 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
                     rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
             else:
                 rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
+    sx = 0.0  # a known stuck torque's task force J^T s
+    sy = 0.0
+    stuck = lp[LP_STUCK] != 0.0
+    if stuck:
+        sk0 = LP_VEC + 4 * k
+        for j in range(k):
+            sx += J[2 * j] * lp[sk0 + j]
+            sy += J[2 * j + 1] * lp[sk0 + j]
     robust = lp[LP_ROBUST]
     has_ff = False
     y1 = 0.0
     y2 = 0.0
     if ff:  # tracking: the known force and Chat u cancelled by a minimum-norm feedforward
+        if stuck:
+            fx -= sx
+            fy -= sy
         gdet = g11 * g22 - g12 * g12
         if gdet > 0.0:
             has_ff = True
@@ -281,6 +340,23 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         elif robust == 2.0:
             a += lp[LP_N] * (w1 * ux) + lp[LP_N + 1] * (w2 * uy)
     else:  # Proposition 1: the known terms in the drift
+        if stuck:  # law._cancel_stuck: -D J (J^T D^2 J)^-1 J^T s, none where singular
+            a00 = 0.0
+            a01 = 0.0
+            a11 = 0.0
+            for j in range(k):
+                jx = J[2 * j]
+                jy = J[2 * j + 1]
+                e = lp[ef0 + j] if health else 1.0
+                e2 = e * e
+                a00 += e2 * jx * jx
+                a01 += e2 * jx * jy
+                a11 += e2 * jy * jy
+            sdet = a00 * a11 - a01 * a01
+            if sdet > 0.0:
+                has_ff = True
+                y1 = -(a11 * sx - a01 * sy) / sdet
+                y2 = -(a00 * sy - a01 * sx) / sdet
         a = v0 * x2x + v1 * x2y + w1 * fx + w2 * fy  # L_f V
         a -= w1 * (c11 * ux + c12 * uy) + w2 * (c21 * ux + c22 * uy)  # L_{Chat} V
         if robust == 1.0:
@@ -306,8 +382,11 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     for j in range(k):
         tau[j] = p * tau[j]  # -p_s L_g V
     if has_ff:
-        for j in range(k):  # tau_ff + tau_fb, tau_ff = J (J^T J)^-1 F_ff
-            tau[j] = (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
+        for j in range(k):  # tau_ff + tau_fb, tau_ff = D J (J^T D^2 J)^-1 F_ff
+            if health:
+                tau[j] = lp[ef0 + j] * (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
+            else:
+                tau[j] = (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
     saturated = False
     bound = lp[LP_BOUND]
     if bound != 0.0:  # TorqueBound.scale: max() keeps the first of equals, as Python's
@@ -326,7 +405,21 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
             saturated = True
     r1 = -(lp[LP_G] * w1 + lp[LP_G + 1] * w2)  # r = -Gamma w; Chat' = r u^T
     r2 = -(lp[LP_G + 2] * w1 + lp[LP_G + 3] * w2)
-    return r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True
+    d11 = r1 * ux
+    d12 = r1 * uy
+    d21 = r2 * ux
+    d22 = r2 * uy
+    aw = lp[LP_AW]
+    if aw > 0.0:  # anti-windup: no adaptation while a motor cannot deliver the command
+        for j in range(k):
+            v = tau[j]
+            if v > aw or v < -aw:
+                d11 = 0.0
+                d12 = 0.0
+                d21 = 0.0
+                d22 = 0.0
+                break
+    return d11, d12, d21, d22, V, a, beta, saturated, True
 
 
 def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: Any,

@@ -38,7 +38,8 @@ import numpy as np
 
 from clfadapt.experiments import sweep, sweep_scale
 
-__all__ = ["bare_steps", "format_report", "format_tracking", "run_bench", "run_tracking"]
+__all__ = ["STAGE_CASES", "bare_steps", "format_report", "format_tracking", "run_bench",
+           "run_tracking", "stages_over_bare"]
 
 _BARE = """
 import sys, mujoco
@@ -64,6 +65,71 @@ res = run_engine(sc, compiled=how == "compiled")
 assert res.meta.get("loop") == ("compiled" if how == "compiled" else None), res.meta.get("loop")
 assert res.status == "completed", res.message
 """
+
+
+_STAGE = """
+import json, sys
+from clfadapt.run.scenarios import Scenario, run_engine
+kw = json.loads(sys.argv[3])
+res = run_engine(Scenario(plant="manipulator", duration=float(sys.argv[1]), **kw),
+                 compiled=sys.argv[2] == "compiled")
+assert res.meta.get("loop") == ("compiled" if sys.argv[2] == "compiled" else None), \\
+    res.meta.get("loop")
+assert res.status == "completed", res.message
+"""
+
+STAGE_CASES: dict[str, dict[str, Any]] = {
+    "plain": {},
+    "torque limit 0.5 N m (anti-windup on)": {"torque_limit": 0.5},
+    "limit 0.2 N m, binding on part of the run": {"torque_limit": 0.2},
+    "limit 0.5, motor2 stuck at 5 s (not told)": {"torque_limit": 0.5,
+                                                  "faults": ["motor2:stuck@5"]},
+    "motor1 off at 5 s (not told), no limit": {"faults": ["motor1:off@5"]},
+    "circle 3 cm 0.5 Hz, limit 0.5, motor3 gain 0.5 at 5 s": {
+        "torque_limit": 0.5, "faults": ["motor3:gain=0.5@5"], "reference": "circle:0.03,0.5"},
+    "limit 0.5, motor2 stuck at 5 s, told (--fault-mode known)": {
+        "torque_limit": 0.5, "faults": ["motor2:stuck@5"], "fault_mode": "known"},
+}
+"""The configurations :func:`stages_over_bare` times (issue 25's actuator stage)."""
+
+
+def stages_over_bare(duration: float = 20.0, long_factor: float = 5.0, rounds: int = 3,
+                     python: bool = True, dt: float = 1e-3,
+                     cases: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Per step, whole processes: each of :data:`STAGE_CASES` compiled (and, with
+    ``python``, in the Python loop) beside a bare ``mj_step`` of the same model, the slope of
+    the process's CPU time between a ``duration`` and a ``long_factor`` times longer run
+    (the start-up cancels), round by round; returns the medians [us] and ratios over the
+    bare step, and every round's."""
+    import json
+
+    cases = STAGE_CASES if cases is None else cases
+    short, long = duration, duration * long_factor
+    n = round(long / dt) - round(short / dt)
+    out: dict[str, Any] = {"duration_s": [short, long], "rounds": rounds,
+                           "load_avg_before": _load(), "cases": {}}
+    per: dict[str, list[float]] = {"bare": []}
+    for _ in range(rounds):
+        per["bare"].append((_cpu_of(_BARE, str(round(long / dt)))
+                            - _cpu_of(_BARE, str(round(short / dt)))) / n)
+        for name, kw in cases.items():
+            for how in ("compiled", "python") if python else ("compiled",):
+                arg = json.dumps(kw)
+                c = (_cpu_of(_STAGE, str(long), how, arg) - _cpu_of(_STAGE, str(short), how, arg))
+                per.setdefault(f"{name}|{how}", []).append(c / n)
+    bare = float(np.median(per["bare"]))
+    out["bare_step_us"] = 1e6 * bare
+    out["bare_step_us_rounds"] = [1e6 * v for v in per["bare"]]
+    for key, vals in per.items():
+        if key == "bare":
+            continue
+        name, how = key.split("|")
+        ratios = [v / b for v, b in zip(vals, per["bare"], strict=True)]
+        out["cases"].setdefault(name, {})[how] = {
+            "step_us": 1e6 * float(np.median(vals)), "over_bare_step": float(np.median(ratios)),
+            "over_bare_step_rounds": ratios}
+    out["load_avg_after"] = _load()
+    return out
 
 
 def bare_steps(steps: int) -> float:

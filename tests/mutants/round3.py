@@ -52,8 +52,8 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "                fx += jx * t\n", "                fx -= jx * t\n", _COMP,
      "the compiled feedforward subtracts the nominal friction in x instead of adding it"),
     ("lc-ff-regressor-x2", _LAWC,
-     "return r1 * ux, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True",
-     "return r1 * x2x, r1 * uy, r2 * ux, r2 * uy, V, a, beta, saturated, True", _COMP,
+     "    d11 = r1 * ux\n",
+     "    d11 = r1 * x2x\n", (_T + "test_compiled.py",),
      "the compiled Chat'_11 with the regression X2 (regulation's) instead of xdot = X2 + xdot_d"),
     # == taskspace/law.py: the disturbance feedforward, the stuck term, the ball, the guard ==
     ("law-dob-sign", _LAWF,
