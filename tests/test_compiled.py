@@ -195,9 +195,10 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, noise=(1e-4, 1e-3)),
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096),
                      compiled="wait")
-    assert res.meta["loop"].startswith("python (compiled step does not take a sensor stage")
+    assert res.meta["loop"] == ("python (compiled step does not take an encoder sensor "
+                                "(--encoder) yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
@@ -337,9 +338,9 @@ def test_ten_random_tracking_cases() -> None:
 
 def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
-                              noise=(1e-4, 1e-3)), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take a sensor stage "
-                                "(--noise, --encoder) yet)")
+                              encoder=4096), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take an encoder sensor "
+                                "(--encoder) yet)")
     assert res.completed
 
 
@@ -446,7 +447,7 @@ def _same_stage(py: Any, cc: Any) -> None:
     over-limit figures and the events the run layer reads from it."""
     _same_bits(py, cc)
     assert set(cc.extras) == set(py.extras)
-    for name in ("tau_cmd", "health", "health_believed"):
+    for name in ("tau_cmd", "health", "health_believed", "x_meas"):
         if name in py.extras:
             assert np.array_equal(cc.extras[name], py.extras[name]), name
     for key in ("faults", "torque_limit", "anti_windup", "commanded_over_limit", "over_after",
@@ -698,3 +699,41 @@ def test_ten_random_cases_told_of_their_faults() -> None:
             change.update(reference=_random_reference(rng), duration=0.5)
         py, cc = _pair(Scenario(**{**base.__dict__, **change}))
         _same_stage(py, cc)
+
+
+# == issue 25: the sensors' Gaussian noise (the Python sensor's own stream) ==================
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+def test_gaussian_noise_alike(ref: str | None) -> None:
+    """--noise P,V: the law sees x + n with the sensor's own rows (drawn in its blocks of
+    4096, here across three of them and chunks of 293), the same bits and x_meas; the noise
+    is what the stage says (x_meas - x is its stream) and changes the run."""
+    from clfadapt.sim.sensors import GaussianNoise
+
+    sc = Scenario(plant="manipulator", duration=10.0 if ref is None else 1.0,
+                  noise=(1e-4, 1e-2), seed=7, reference=ref,
+                  x0=None if ref is None else np.array([0.004, -0.003, 0.0, 0.0]))
+    py, cc = _pair(sc, chunk=293)
+    _same_stage(py, cc)
+    seen = cc.extras["x_meas"]
+    truth = cc.x if ref is None else cc.x + cc.extras["x_ref"]
+    stream = GaussianNoise(1e-4, 1e-2, seed=7)
+    want = np.array([stream.measure(0.0, 0.0, 0.0, 0.0, 0.0) for _ in range(cc.t.size)])
+    np.testing.assert_allclose(seen - truth, want, rtol=0, atol=1e-15)
+    exact = run_engine(Scenario(**{**sc.__dict__, "noise": None}), compiled="wait")
+    assert not np.array_equal(exact.tau, cc.tau)
+
+
+def test_gaussian_noise_with_faults_told_and_a_limit_alike() -> None:
+    for seed, faults in ((1, ("motor2:stuck@0.3",)), (2, ("motor1:off@0.2",))):
+        sc = Scenario(plant="manipulator", duration=0.6, noise=(1e-5, 1e-3), seed=seed,
+                      faults=faults, fault_mode="known", torque_limit=0.3)
+        py, cc = _pair(sc, chunk=101)
+        _same_stage(py, cc)
+
+
+def test_gaussian_noise_stops_alike() -> None:
+    py, cc = _pair(Scenario(plant="manipulator", duration=0.5, noise=(1e-4, 1e-3),
+                            fault_nan_at=0.2))
+    assert py.status == "diverged"
+    _same_stage(py, cc)

@@ -151,8 +151,8 @@ FALLBACKS = [
      "the fault detector (--fault-mode detect)"),
     ({"model_error": 30.0}, "a controller model (--model-error, --payload)"),
     ({"payload": (3.0, 0.02)}, "a controller model (--model-error, --payload)"),
-    ({"noise": (1e-4, 1e-2)}, "a sensor stage (--noise, --encoder)"),
-    ({"encoder": 512}, "a sensor stage (--noise, --encoder)"),
+    ({"noise": (1e-4, 1e-2), "estimator": "kalman"}, "a state estimator (--estimator)"),
+    ({"encoder": 512}, "an encoder sensor (--encoder)"),
     ({"adapt_guard": "projection", "chat_bound": 0.5}, "an adapt guard"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
 ]

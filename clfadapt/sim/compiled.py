@@ -504,6 +504,7 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
     from clfadapt.sim.faults import MotorStage
     from clfadapt.sim.references import Trajectory
+    from clfadapt.sim.sensors import EncoderSensor, GaussianNoise
     from clfadapt.sim.stages import HiddenForce
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
     from clfadapt.taskspace.tracking import tracking_kernel
@@ -522,10 +523,14 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return "a governed reference (--governor)"  # its rows follow the run
     if ref is not None and tracking_kernel(controller) is None:
         return "a reference without the feedforward form"
-    for name, what in (("sensor", "a sensor stage (--noise, --encoder)"),
-                       ("model", "a controller model (--model-error, --payload)")):
-        if getattr(stages, name) is not None:
-            return what
+    sensor = stages.sensor
+    if sensor is not None and type(sensor) is not GaussianNoise:
+        return ("an encoder sensor (--encoder)" if type(sensor) is EncoderSensor
+                else f"the sensor stage {type(sensor).__name__}")
+    if stages.estimator is not None:
+        return "a state estimator (--estimator)"
+    if stages.model is not None:
+        return "a controller model (--model-error, --payload)"
     act = stages.actuator
     if act is not None and type(act) is not MotorStage:
         return f"the actuator stage {type(act).__name__}"
@@ -610,6 +615,8 @@ class Prepared(NamedTuple):
     lp: np.ndarray  # the law's parameters (the supervisor's health is packed anew when told)
     sv: np.ndarray  # the supervisor's state (compiled_abi.PP.sv)
     ev: np.ndarray  # its cond(D J) events since the last return (EV_CAP, 2)
+    sensor: Any  # a GaussianNoise sensor stage, else None
+    nz: list[Any]  # [its noise rows the kernel reads now (n, 4), the last sample drawn]
     act_st: np.ndarray  # its state: delivered (k), per fault active (nf), held (nf)
     cmd: np.ndarray  # the commands (steps + 1, k) [N m] it delivered
     over: np.ndarray  # per command, 1.0 where it asked a motor beyond the limit (steps + 1,)
@@ -641,6 +648,10 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ap, act_st, cmd, over = _actuator_params(act, k, steps)
     sup, sv = _supervisor(controller, k)
     ev = np.zeros((EV_CAP, 2))
+    sensor = stages.sensor
+    xm = buf.extras["x_meas"] if sensor is not None else np.zeros((1, 4))
+    if sensor is not None and xm.shape != (steps + 1, 4):
+        raise ValueError("compiled step: x_meas is not a row per sample")
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
@@ -650,7 +661,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
-              "sv": sv, "ev": ev}
+              "sv": sv, "ev": ev, "xm": xm}
     for name, arr in arrays.items():
         want = np.int64 if name in ("wl", "masks", "gi") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
@@ -683,9 +694,36 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.track] = track is not None
     ip[IP.has_act] = act is not None
     ip[IP.sup] = sup is not None
+    ip[IP.sensed] = sensor is not None
+    nz = [np.zeros((1, 4)), -1]
+    pp[PP.nz] = nz[0].ctypes.data
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
-                    sv=sv, ev=ev)
+                    sv=sv, ev=ev, sensor=sensor, nz=nz)
+
+
+def _fill_noise(prep: Prepared, lo: int, hi: int) -> None:
+    """The sensor's noise rows of samples lo..hi for the kernel: the rows its own
+    ``measure`` would take, drawn from its stream in its blocks (``_refill``), each sample's
+    once, in order; the rows from lo on already drawn are kept."""
+    sen = prep.sensor
+    old, last = prep.nz
+    if hi <= last:
+        return
+    base = last + 1 - old.shape[0]  # the sample of old's first row
+    rows: list[Any] = old[max(lo - base, 0):].tolist() if last >= lo else []
+    need = hi - last
+    while need > 0:
+        if sen._next >= len(sen._rows):
+            sen._refill()
+        take = min(need, len(sen._rows) - sen._next)
+        rows.extend(sen._rows[sen._next:sen._next + take])
+        sen._next += take
+        need -= take
+    arr = np.array(rows, dtype=np.float64).reshape(-1, 4)
+    prep.nz[:] = [arr, hi]
+    prep.pp[PP.nz] = arr.ctypes.data
+    prep.ip[IP.nz0] = hi + 1 - arr.shape[0]
 
 
 def _supervisor(controller: Any, k: int) -> tuple[Any, np.ndarray]:
@@ -878,6 +916,10 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # due at or before a resumed row
             ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # is none: to the end)
             _fill_reference(prep, i, min(stop, steps) if ahead else steps, dt)
+        if prep.sensor is not None:  # likewise its noise (drawn once a sample, in order)
+            i, stop = int(ip[IP.i]), int(ip[IP.stop_at])
+            ahead = stop > i or (stop == i and ip[IP.resume] != 1)
+            _fill_noise(prep, i, min(stop, steps) if ahead else steps)
         code = run(pp_a, ip_a, fp_a)
         i = int(ip[IP.i])
         t = end.t = i * dt

@@ -50,6 +50,8 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     sv: int  # the fault-aware supervisor: [next T told (inf: none), its dt, cond_warn,
     #          warned, has a last command, the last command (k)]
     ev: int  # its cond(D J) events since the last return: (sample, cond) EV_CAP times
+    nz: int  # the sensor's noise rows (4 floats a sample) from sample ip[nz0] on
+    xm: int  # the x_meas table (steps + 1, 4): what the controller saw
 
 
 class _IP(NamedTuple):  # its integers
@@ -72,6 +74,8 @@ class _IP(NamedTuple):  # its integers
     sup: int  # 1: the law is a fault-aware supervisor's (told of the faults)
     nev: int  # the events in ev (the kernel adds, Python empties)
     nlaw: int  # the law's calls so far (the supervisor's clock)
+    sensed: int  # 1: a GaussianNoise sensor stage (the law sees x + n)
+    nz0: int  # the sample of the noise's first row
 
 
 class _FP(NamedTuple):  # its floats

@@ -210,11 +210,14 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     anchor_rows, anchor_src = _f64p(pp[P.anchor_rows]), _f64p(pp[P.anchor_src])
     ref = _f64p(pp[P.ref])
     track, ref0 = ip[I.track] != 0, ip[I.ref0]
+    nz0 = ip[I.nz0]
     ap, act_st, cmd, overs = _f64p(pp[P.act]), _f64p(pp[P.act_st]), _f64p(pp[P.cmd]), \
         _f64p(pp[P.over])
     has_act = ip[I.has_act] != 0
     sv, ev = _f64p(pp[P.sv]), _f64p(pp[P.ev])
     sup = ip[I.sup] != 0
+    nz, xm = _f64p(pp[P.nz]), _f64p(pp[P.xm])
+    sensed = ip[I.sensed] != 0
     has_lim = ap[0] != 0.0
     alim = ap[1]
     nf = int(ap[2])
@@ -252,6 +255,20 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if not math.isfinite(ss) or math.sqrt(ss) > limit:
                     ip[I.i] = i
                     return c.DIVERGED
+            e1x = x1x  # what the controller sees
+            e1y = x1y
+            e2x = x2x
+            e2y = x2y
+            if sensed:  # GaussianNoise.measure: the stream's row of this sample added
+                q = 4 * (i - nz0)
+                e1x = x1x + nz[q]
+                e1y = x1y + nz[q + 1]
+                e2x = x2x + nz[q + 2]
+                e2y = x2y + nz[q + 3]
+                xm[4 * i] = e1x
+                xm[4 * i + 1] = e1y
+                xm[4 * i + 2] = e2x
+                xm[4 * i + 3] = e2y
             vdx = vdy = adx = ady = 0.0
             if track:  # the error state, logged: X = x - x_d (st keeps the true x)
                 q = 6 * (i - ref0)
@@ -259,13 +276,17 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 x1y -= ref[q + 1]
                 x2x -= ref[q + 2]
                 x2y -= ref[q + 3]
+                e1x = e1x - ref[q]
+                e1y = e1y - ref[q + 1]
+                e2x = e2x - ref[q + 2]
+                e2y = e2y - ref[q + 3]
                 vdx, vdy, adx, ady = ref[q + 2], ref[q + 3], ref[q + 4], ref[q + 5]
             if sup and resume == 0 and i * sv[1] >= sv[0]:  # told of a fault: in Python
                 ip[I.i] = i
                 return c.TOLD
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
-                x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau)
             if not ok:
                 ip[I.i] = i

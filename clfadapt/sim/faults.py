@@ -188,7 +188,8 @@ class MotorStage(Actuator):
         self._pending = sorted(self.faults, key=lambda f: f.t)
         self._active: list[tuple[int, FaultKind, float]] = []  # (index, kind, gain or held)
         self._last = [0.0] * k  # delivered over the previous step
-        self._cmds: list[tuple[float, ...]] | None = [] if keep_commands else None
+        # the kept commands: tuples (deliver), or one (n, k) array (absorb on a fresh stage)
+        self._cmds: list[tuple[float, ...]] | np.ndarray | None = [] if keep_commands else None
         self.keep_every = keep_every
         self._latest: tuple[float, ...] | None = None
         self.n_commands = 0  # commands delivered, and how many asked beyond the limit
@@ -199,6 +200,8 @@ class MotorStage(Actuator):
         if self._cmds is not None:
             cmd = tuple(tau)
             if self.n_commands % self.keep_every == 0:
+                if type(self._cmds) is np.ndarray:  # after an absorb: rows again
+                    self._cmds = list(map(tuple, self._cmds.tolist()))
                 self._cmds.append(cmd)
             self._latest = cmd
         self.n_commands += 1
@@ -238,11 +241,16 @@ class MotorStage(Actuator):
         n = int(cmd.shape[0])
         if n == 0:
             return
-        rows = cmd.tolist()
         if self._cmds is not None:
             e, n0 = self.keep_every, self.n_commands
-            self._cmds.extend(map(tuple, rows[(-n0) % e::e]))
-            self._latest = tuple(rows[-1])
+            kept = np.array(cmd[(-n0) % e::e], dtype=np.float64)
+            if type(self._cmds) is not np.ndarray and not self._cmds:
+                self._cmds = kept  # a fresh stage: the rows as one array (no tuples)
+            else:
+                old = self._cmds if type(self._cmds) is not np.ndarray else \
+                    list(map(tuple, self._cmds.tolist()))
+                self._cmds = [*old, *map(tuple, kept.tolist())]
+            self._latest = tuple(cmd[-1].tolist())
         self.n_commands += n
         if self.limit is not None:
             flags = np.asarray(over, dtype=bool)
@@ -275,7 +283,7 @@ class MotorStage(Actuator):
     def commanded(self, n: int | None = None, at: np.ndarray | None = None) -> np.ndarray:
         """The commanded torques of the first n samples  # (n, k) [N m]; with ``at``, of
         the samples of those indices (a log that keeps every N-th sample)  # (len(at), k)."""
-        rows = self._cmds or []
+        rows = self._cmds if self._cmds is not None else []
         if at is not None:
             e, last = self.keep_every, self.n_commands - 1
             a = np.array([rows[i // e] if i % e == 0 and i // e < len(rows) else self._latest

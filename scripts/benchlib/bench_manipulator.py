@@ -89,6 +89,10 @@ STAGE_CASES: dict[str, dict[str, Any]] = {
         "torque_limit": 0.5, "faults": ["motor3:gain=0.5@5"], "reference": "circle:0.03,0.5"},
     "limit 0.5, motor2 stuck at 5 s, told (--fault-mode known)": {
         "torque_limit": 0.5, "faults": ["motor2:stuck@5"], "fault_mode": "known"},
+    "noise 1e-5 m, 1e-3 m/s": {"noise": [1e-5, 1e-3]},
+    "noise, limit 0.5, motor2 stuck at 5 s, told": {
+        "noise": [1e-5, 1e-3], "torque_limit": 0.5, "faults": ["motor2:stuck@5"],
+        "fault_mode": "known"},
 }
 """The configurations :func:`stages_over_bare` times (issue 25's actuator stage)."""
 
