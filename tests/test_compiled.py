@@ -195,10 +195,10 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096),
-                     compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take an encoder sensor "
-                                "(--encoder) yet)")
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096,
+                              estimator="kalman"), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
+                                "(--estimator) yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
@@ -338,9 +338,9 @@ def test_ten_random_tracking_cases() -> None:
 
 def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
-                              encoder=4096), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take an encoder sensor "
-                                "(--encoder) yet)")
+                              noise=(1e-5, 1e-3), estimator="kalman"), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
+                                "(--estimator) yet)")
     assert res.completed
 
 
@@ -737,3 +737,70 @@ def test_gaussian_noise_stops_alike() -> None:
                             fault_nan_at=0.2))
     assert py.status == "diverged"
     _same_stage(py, cc)
+
+
+# == issue 25: the encoders (quantised joints, least-squares kinematics, the filter) ========
+
+@pytest.mark.parametrize(("cpr", "tau"), [(512, 0.05), (4096, 0.05), (65536, 0.02)])
+def test_encoders_alike(cpr: int, tau: float) -> None:
+    """--encoder CPR: the joints rounded to a count (ties to even, as round()), the
+    Gauss-Newton forward kinematics warm-started from the last estimate (cos, sin and
+    CPython's hypot), the dirty derivative: the same bits and x_meas, and the sensor left
+    as its own measure calls leave it."""
+    from clfadapt.run import imperfections
+    from clfadapt.sim.sensors import EncoderSensor
+    from clfadapt.sim.stages import HiddenForce
+
+    sc = Scenario(plant="manipulator", duration=2.0, encoder=cpr, encoder_tau=tau)
+    py, cc = _pair(sc, chunk=293)
+    _same_stage(py, cc)
+    seen = cc.extras["x_meas"]
+    assert not np.array_equal(seen[:, :2], cc.x[:, :2])  # quantised
+    h = sc.dt  # the filter's recursion on the measured positions (the theory, to rounding)
+    v = np.zeros((seen.shape[0], 2))
+    for i in range(1, v.shape[0]):
+        v[i] = v[i - 1] + h / (tau + h) * ((seen[i, :2] - seen[i - 1, :2]) / h - v[i - 1])
+    np.testing.assert_allclose(seen[:, 2:], v, rtol=1e-9, atol=1e-12)
+    left = []
+    for how in (False, "wait"):  # the sensor object after each loop
+        view = prepare_view(sc)
+        sensor, stages, _ = imperfections.engine_stages(
+            sc, view, HiddenForce(sc.c_true(), sc.delta_profile(), math.inf))
+        assert type(sensor) is EncoderSensor
+        res = run_engine(sc, view=view, stages=stages, compiled=how)
+        assert res.meta.get("loop", "python") == ("compiled" if how else "python")
+        left.append((sensor._p, sensor._t, sensor._v))
+    assert left[0] == left[1] and left[0][0] is not None
+
+
+def test_encoders_with_a_reference_faults_told_and_a_limit_alike() -> None:
+    for kw in ({"reference": "circle:0.03,0.5", "torque_limit": 0.4},
+               {"faults": ("motor2:stuck@0.3",), "fault_mode": "known", "torque_limit": 0.3},
+               {"faults": ("motor1:off@0.2",), "reference": "lissajous:0.02,0.015,1,2"}):
+        sc = Scenario(plant="manipulator", duration=0.8, encoder=4096,
+                      x0=np.array([0.004, -0.003, 0.0, 0.0]), **kw)
+        py, cc = _pair(sc, chunk=157)
+        _same_stage(py, cc)
+
+
+def test_encoders_unfiltered_runaway_alike() -> None:
+    """tau = 0 (the raw difference of one-count steps): the run diverges, at the same
+    sample with the same message."""
+    py, cc = _pair(Scenario(plant="manipulator", duration=1.0, encoder=4096, encoder_tau=0.0))
+    assert py.status == "diverged"
+    _same_stage(py, cc)
+
+
+def test_round_half_even_as_python() -> None:
+    """The kernel's rounding (its Python source, run here) against round() on ties and
+    random values."""
+    import types
+
+    from clfadapt.sim import compiled_kernel as ck
+
+    f = types.FunctionType(ck._round_even.py_func.__code__, {"float": float, "int": int})
+    rng = np.random.default_rng(5)
+    xs = [*(k + 0.5 for k in range(-6, 6)), -0.0, 0.0, 0.49999999999999994, -2.5, 1e6 + 0.5,
+          *rng.uniform(-5e4, 5e4, 2000).tolist()]
+    for x in xs:
+        assert f(x) == float(round(x)), x

@@ -152,7 +152,7 @@ FALLBACKS = [
     ({"model_error": 30.0}, "a controller model (--model-error, --payload)"),
     ({"payload": (3.0, 0.02)}, "a controller model (--model-error, --payload)"),
     ({"noise": (1e-4, 1e-2), "estimator": "kalman"}, "a state estimator (--estimator)"),
-    ({"encoder": 512}, "an encoder sensor (--encoder)"),
+    ({"encoder": 512, "estimator": "kalman"}, "a state estimator (--estimator)"),
     ({"adapt_guard": "projection", "chat_bound": 0.5}, "an adapt guard"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
 ]

@@ -58,6 +58,7 @@ from clfadapt.sim.compiled_abi import (
     IP,
     LAW_FAIL,
     PP,
+    SENSE_FAIL,
     STATE_FAIL,
     TAU_BAD,
     TOLD,
@@ -167,7 +168,7 @@ def _paths(key: str | None = None, spec: KernelSpec | None = None) -> tuple[str,
 # its exception path, the CPython API's (resolved) and numba's own (stubbed: no-ops). The
 # path is dead: the kernel raises nothing (no raise, numpy's error model: IEEE division, no
 # bounds checks, no allocation), so its status is always OK.
-_LIBM = ("sin", "tanh", "fma", "sqrt")
+_LIBM = ("sin", "cos", "tanh", "fma", "sqrt")
 _STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
           "numba_runtime_build_excinfo_struct", "NRT_Free")
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
@@ -524,9 +525,10 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if ref is not None and tracking_kernel(controller) is None:
         return "a reference without the feedforward form"
     sensor = stages.sensor
-    if sensor is not None and type(sensor) is not GaussianNoise:
-        return ("an encoder sensor (--encoder)" if type(sensor) is EncoderSensor
-                else f"the sensor stage {type(sensor).__name__}")
+    if sensor is not None and type(sensor) not in (GaussianNoise, EncoderSensor):
+        return f"the sensor stage {type(sensor).__name__}"
+    if type(sensor) is EncoderSensor and sensor.view is not view:
+        return "encoders reading another view's joints"
     if stages.estimator is not None:
         return "a state estimator (--estimator)"
     if stages.model is not None:
@@ -617,6 +619,7 @@ class Prepared(NamedTuple):
     ev: np.ndarray  # its cond(D J) events since the last return (EV_CAP, 2)
     sensor: Any  # a GaussianNoise sensor stage, else None
     nz: list[Any]  # [its noise rows the kernel reads now (n, 4), the last sample drawn]
+    keep_enc_st: Any  # the encoders' state (compiled_abi.PP.enc_st), else None
     act_st: np.ndarray  # its state: delivered (k), per fault active (nf), held (nf)
     cmd: np.ndarray  # the commands (steps + 1, k) [N m] it delivered
     over: np.ndarray  # per command, 1.0 where it asked a motor beyond the limit (steps + 1,)
@@ -650,6 +653,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ev = np.zeros((EV_CAP, 2))
     sensor = stages.sensor
     xm = buf.extras["x_meas"] if sensor is not None else np.zeros((1, 4))
+    enc, enc_st = _encoder_params(sensor)
     if sensor is not None and xm.shape != (steps + 1, 4):
         raise ValueError("compiled step: x_meas is not a row per sample")
     snap_rows, snap_src = probe.snapshot
@@ -661,7 +665,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
-              "sv": sv, "ev": ev, "xm": xm}
+              "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st}
     for name, arr in arrays.items():
         want = np.int64 if name in ("wl", "masks", "gi") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
@@ -694,12 +698,47 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.track] = track is not None
     ip[IP.has_act] = act is not None
     ip[IP.sup] = sup is not None
-    ip[IP.sensed] = sensor is not None
+    ip[IP.sensed] = 0 if sensor is None else (2 if enc.size > 1 else 1)
     nz = [np.zeros((1, 4)), -1]
     pp[PP.nz] = nz[0].ctypes.data
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
-                    sv=sv, ev=ev, sensor=sensor, nz=nz)
+                    sv=sv, ev=ev, sensor=sensor, nz=nz,
+                    keep_enc_st=enc_st if enc.size > 1 else None)
+
+
+def _encoder_params(sensor: Any) -> tuple[np.ndarray, np.ndarray]:
+    """An EncoderSensor for the kernel: [dq [rad], tau [s], target (2), home (2) [m], the
+    active joints' qpos addresses (3), their offsets (3) [rad], the bases (3 x 2), l1 (3),
+    l2 (3) [m]] and its state [has a last estimate, p (2) [m], its t [s], v (2) [m/s]]
+    (zeros(1) for any other sensor)."""
+    from clfadapt.sim.sensors import EncoderSensor
+
+    if type(sensor) is not EncoderSensor:
+        return np.zeros(1), np.zeros(1)
+    bases, l1, l2 = sensor._geom
+    ep = np.array([sensor.dq, sensor.tau, *sensor._target, *sensor._home, *sensor._qadr,
+                   *sensor._off, *(v for b in bases for v in b), *l1, *l2], dtype=np.float64)
+    if ep.size != 24:
+        raise ValueError("compiled step: the encoders are not three chains")
+    return ep, _encoder_state(sensor)
+
+
+def _encoder_state(sensor: Any) -> np.ndarray:
+    p = sensor._p
+    return np.array([p is not None, *(p or (0.0, 0.0)), sensor._t, *sensor._v],
+                    dtype=np.float64)
+
+
+def _sync_encoders(prep: Prepared) -> None:
+    """The kernel's encoder state back into the Python sensor (its warm start and filter)."""
+    es = prep.keep_enc_st
+    if es is None:
+        return
+    sen = prep.sensor
+    sen._p = None if es[0] == 0.0 else (float(es[1]), float(es[2]))
+    sen._t = float(es[3])
+    sen._v = (float(es[4]), float(es[5]))
 
 
 def _fill_noise(prep: Prepared, lo: int, hi: int) -> None:
@@ -900,6 +939,7 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
     finally:  # however the run ends: the actuator stage holds what it delivered
         _absorb_actuator(prep)
         _absorb_supervisor(prep)
+        _sync_encoders(prep)
 
 
 def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -916,7 +956,7 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # due at or before a resumed row
             ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # is none: to the end)
             _fill_reference(prep, i, min(stop, steps) if ahead else steps, dt)
-        if prep.sensor is not None:  # likewise its noise (drawn once a sample, in order)
+        if ip[IP.sensed] == 1:  # likewise the noise (drawn once a sample, in order)
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])
             ahead = stop > i or (stop == i and ip[IP.resume] != 1)
             _fill_noise(prep, i, min(stop, steps) if ahead else steps)
@@ -943,6 +983,11 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
         if code == DONE:
             end.samples = steps + 1
             return
+        if code == SENSE_FAIL:  # the encoders' kinematics raises it, in its own words
+            end.samples = i
+            _sync_encoders(prep)
+            prep.sensor.measure(t, *st[4:8].tolist())
+            raise RuntimeError(f"compiled step: the encoders at t = {t:.4f} s did not fail")
         if code == STATE_FAIL:  # the view raises it itself, in its own words
             end.samples = i
             view.state()

@@ -7,11 +7,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 __all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "LAW_FAIL",
-           "PP", "STATE_FAIL", "TAU_BAD", "TOLD"]
+           "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD", "TOLD"]
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
 TOLD = 7  # the fault-aware supervisor is told of a fault at this sample, before its law
+SENSE_FAIL = 9  # the encoders' forward kinematics is singular (Python's sensor raises it)
 FLUSH = 8  # the supervisor's event buffer is full (after the sample's row)
 EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clear
 
@@ -52,6 +53,9 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     ev: int  # its cond(D J) events since the last return: (sample, cond) EV_CAP times
     nz: int  # the sensor's noise rows (4 floats a sample) from sample ip[nz0] on
     xm: int  # the x_meas table (steps + 1, 4): what the controller saw
+    enc: int  # the encoders: [dq, tau, target (2), home (2), qposadr (3), offsets (3),
+    #           bases (3 x 2), l1 (3), l2 (3)]
+    enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2)]
 
 
 class _IP(NamedTuple):  # its integers
@@ -74,7 +78,7 @@ class _IP(NamedTuple):  # its integers
     sup: int  # 1: the law is a fault-aware supervisor's (told of the faults)
     nev: int  # the events in ev (the kernel adds, Python empties)
     nlaw: int  # the law's calls so far (the supervisor's clock)
-    sensed: int  # 1: a GaussianNoise sensor stage (the law sees x + n)
+    sensed: int  # 1: a GaussianNoise sensor stage (the law sees x + n); 2: encoders
     nz0: int  # the sample of the noise's first row
 
 

@@ -186,6 +186,76 @@ def _pm_state(efc: Any, Mv: Any, qv: Any, qp: Any, qb: Any, gi: Any, gf: Any,
     return (x1x, x1y, qv[dx], qv[dy], m00, m01, m11, bx, by, _cond_2col(a00, a01, a11), True)
 
 
+@njit(**_JIT)
+def _round_even(x: float) -> float:
+    """Python's ``round(x)`` (ties to even) as a float, for |x| < 2^52."""
+    t = float(int(x))  # towards zero
+    f = t - 1.0 if t > x else t  # floor
+    d = x - f  # exact
+    if d > 0.5:
+        return f + 1.0
+    if d < 0.5:
+        return f
+    h = f * 0.5
+    return f if h == float(int(h)) else f + 1.0
+
+
+@njit(**_JIT)
+def _encoders(qp: Any, ep: Any, es: Any) -> tuple:
+    """EncoderSensor.position: (px, py, ok) [m], the quantised joints' least-squares forward
+    kinematics (clfadapt.robots.planar_pm.planar_pm_fk) warm-started from the last estimate;
+    ok False where it raises (a singular normal matrix or an elbow on the EE)."""
+    dq = ep[0]
+    b0x = ep[12] + ep[18] * math.cos(_round_even(qp[int(ep[6])] / dq) * dq - ep[9])
+    b1x = ep[14] + ep[19] * math.cos(_round_even(qp[int(ep[7])] / dq) * dq - ep[10])
+    b2x = ep[16] + ep[20] * math.cos(_round_even(qp[int(ep[8])] / dq) * dq - ep[11])
+    b0y = ep[13] + ep[18] * math.sin(_round_even(qp[int(ep[6])] / dq) * dq - ep[9])
+    b1y = ep[15] + ep[19] * math.sin(_round_even(qp[int(ep[7])] / dq) * dq - ep[10])
+    b2y = ep[17] + ep[20] * math.sin(_round_even(qp[int(ep[8])] / dq) * dq - ep[11])
+    if es[0] != 0.0:
+        cx = es[1]
+        cy = es[2]
+    else:
+        cx = ep[4]
+        cy = ep[5]
+    for _ in range(30):
+        s00 = 0.0
+        s01 = 0.0
+        s11 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        for ch in range(3):
+            if ch == 0:
+                ex, ey = b0x, b0y
+            elif ch == 1:
+                ex, ey = b1x, b1y
+            else:
+                ex, ey = b2x, b2y
+            ux = cx - ex
+            uy = cy - ey
+            d = _py_hypot(ux, uy)
+            if d == 0.0:
+                return 0.0, 0.0, False
+            ux /= d
+            uy /= d
+            r = d - ep[21 + ch]
+            s00 += ux * ux
+            s01 += ux * uy
+            s11 += uy * uy
+            g0 += ux * r
+            g1 += uy * r
+        det = s00 * s11 - s01 * s01
+        if not det > 1e-12:
+            return 0.0, 0.0, False
+        dx = -(s11 * g0 - s01 * g1) / det
+        dy = -(s00 * g1 - s01 * g0) / det
+        cx += dx
+        cy += dy
+        if dx * dx + dy * dy <= 1e-13 * 1e-13:
+            break
+    return cx, cy, True
+
+
 P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 
 
@@ -217,7 +287,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     sv, ev = _f64p(pp[P.sv]), _f64p(pp[P.ev])
     sup = ip[I.sup] != 0
     nz, xm = _f64p(pp[P.nz]), _f64p(pp[P.xm])
-    sensed = ip[I.sensed] != 0
+    ep, es = _f64p(pp[P.enc]), _f64p(pp[P.enc_st])
+    sensed = ip[I.sensed] == 1
+    encoded = ip[I.sensed] == 2
     has_lim = ap[0] != 0.0
     alim = ap[1]
     nf = int(ap[2])
@@ -265,6 +337,36 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 e1y = x1y + nz[q + 1]
                 e2x = x2x + nz[q + 2]
                 e2y = x2y + nz[q + 3]
+                xm[4 * i] = e1x
+                xm[4 * i + 1] = e1y
+                xm[4 * i + 2] = e2x
+                xm[4 * i + 3] = e2y
+            elif encoded:  # EncoderSensor.measure: position, then the filtered difference
+                if resume != 2:  # (a sample run again after TOLD was measured already)
+                    px, py, ok = _encoders(qp, ep, es)
+                    if not ok:
+                        ip[I.i] = i
+                        return c.SENSE_FAIL
+                    if es[0] == 0.0 or t <= es[3]:
+                        vx = 0.0
+                        vy = 0.0
+                    else:
+                        hh = t - es[3]
+                        kk = hh / (ep[1] + hh)
+                        vx = es[4]
+                        vy = es[5]
+                        vx += kk * ((px - es[1]) / hh - vx)
+                        vy += kk * ((py - es[2]) / hh - vy)
+                    es[0] = 1.0
+                    es[1] = px
+                    es[2] = py
+                    es[3] = t
+                    es[4] = vx
+                    es[5] = vy
+                e1x = es[1] - ep[2]
+                e1y = es[2] - ep[3]
+                e2x = es[4]
+                e2y = es[5]
                 xm[4 * i] = e1x
                 xm[4 * i + 1] = e1y
                 xm[4 * i + 2] = e2x

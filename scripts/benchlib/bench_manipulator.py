@@ -93,6 +93,10 @@ STAGE_CASES: dict[str, dict[str, Any]] = {
     "noise, limit 0.5, motor2 stuck at 5 s, told": {
         "noise": [1e-5, 1e-3], "torque_limit": 0.5, "faults": ["motor2:stuck@5"],
         "fault_mode": "known"},
+    "encoders 4096": {"encoder": 4096},
+    "encoders 65536, limit 0.5, motor2 stuck at 5 s, told": {
+        "encoder": 65536, "torque_limit": 0.5, "faults": ["motor2:stuck@5"],
+        "fault_mode": "known"},
 }
 """The configurations :func:`stages_over_bare` times (issue 25's actuator stage)."""
 

@@ -59,8 +59,8 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "            end.samples = i\n            new = warnings", _COMP,
      "MuJoCo's bad state drops the last good sample"),
     ("comp-fallback-stage", _C + "sim/compiled.py",
-     "    if sensor is not None and type(sensor) is not GaussianNoise:",
-     "    if sensor is None or type(sensor) is not GaussianNoise:", _COMP,
+     "    if sensor is not None and type(sensor) not in (GaussianNoise, EncoderSensor):",
+     "    if sensor is None or type(sensor) not in (GaussianNoise, EncoderSensor):", _COMP,
      "the sensor fallback inverted: encoder runs compiled, runs with exact sensing not"),
     ("comp-chat0-transposed", _C + "sim/compiled.py",
      "st[0:4] = c_hat.reshape(-1)", "st[0:4] = c_hat.T.reshape(-1)", _COMP,
@@ -371,7 +371,12 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                e1x = x1x + nz[q]\n", "                e1x = x1x - nz[q]\n", _COMP,
      "the compiled sensor subtracts the noise on X1_x"),
     ("k25-xmeas-true", _C + "sim/compiled_kernel.py",
-     "                xm[4 * i] = e1x\n", "                xm[4 * i] = x1x\n", _COMP,
+     "                xm[4 * i] = e1x\n                xm[4 * i + 1] = e1y\n"
+     "                xm[4 * i + 2] = e2x\n                xm[4 * i + 3] = e2y\n"
+     "            elif encoded:",
+     "                xm[4 * i] = x1x\n                xm[4 * i + 1] = e1y\n"
+     "                xm[4 * i + 2] = e2x\n                xm[4 * i + 3] = e2y\n"
+     "            elif encoded:", _COMP,
      "x_meas logs the true state, not what the controller saw"),
     ("k25-noise-skips", _C + "sim/compiled.py",
      "        sen._next += take\n", "        sen._next += take + 1\n", _COMP,
@@ -379,5 +384,21 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("k25-track-seen-no-ref", _C + "sim/compiled_kernel.py",
      "                e1x = e1x - ref[q]\n", "                e1x = e1x\n", _COMP,
      "tracking: the law sees the absolute X1_x, not the error to x_d"),
+
+    # == issue 25: the encoders ==============================================================
+    ("k25-enc-round-up", _C + "sim/compiled_kernel.py",
+     "    return f if h == float(int(h)) else f + 1.0\n", "    return f + 1.0\n", _COMP,
+     "a tie rounded up, not to even (round() ties to even)"),
+    ("k25-enc-warm-home", _C + "sim/compiled_kernel.py",
+     "    if es[0] != 0.0:\n        cx = es[1]", "    if False:\n        cx = es[1]", _COMP,
+     "the kinematics started from home each sample, not from the last estimate"),
+    ("k25-enc-filter-h", _C + "sim/compiled_kernel.py",
+     "                        kk = hh / (ep[1] + hh)\n",
+     "                        kk = hh / ep[1]\n", _COMP,
+     "the velocity filter's gain h / tau, not h / (tau + h)"),
+    ("k25-enc-remeasured", _C + "sim/compiled_kernel.py",
+     "                if resume != 2:  # (a sample run again after TOLD was measured already)\n",
+     "                if True:\n", _COMP,
+     "a sample run again after TOLD measured twice (its velocity zeroed)"),
 
 )
