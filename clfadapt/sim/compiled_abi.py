@@ -6,11 +6,15 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "FP", "IP", "LAW_FAIL", "PP",
-           "STATE_FAIL", "TAU_BAD"]
+__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "LAW_FAIL",
+           "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD", "TOLD"]
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
+TOLD = 7  # the fault-aware supervisor is told of a fault at this sample, before its law
+SENSE_FAIL = 9  # the encoders' forward kinematics is singular (Python's sensor raises it)
+FLUSH = 8  # the supervisor's event buffer is full (after the sample's row)
+EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clear
 
 
 class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
@@ -40,6 +44,18 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     anchor_rows: int
     anchor_src: int
     ref: int  # tracking: the reference's rows (x_d, xdot_d, xddot_d) from sample ip[ref0] on
+    act: int  # the actuator stage (MotorStage): [limit (0: none), nf, (motor, kind, t, G) nf]
+    act_st: int  # its state: delivered over the last step (k), per fault active (nf), held (nf)
+    cmd: int  # the commanded tau of every sample (steps + 1, k), as the stage keeps it
+    over: int  # per sample, 1.0 where the command asked some motor beyond the limit
+    sv: int  # the fault-aware supervisor: [next T told (inf: none), its dt, cond_warn,
+    #          warned, has a last command, the last command (k)]
+    ev: int  # its cond(D J) events since the last return: (sample, cond) EV_CAP times
+    nz: int  # the sensor's noise rows (4 floats a sample) from sample ip[nz0] on
+    xm: int  # the x_meas table (steps + 1, 4): what the controller saw
+    enc: int  # the encoders: [dq, tau, target (2), home (2), qposadr (3), offsets (3),
+    #           bases (3 x 2), l1 (3), l2 (3)]
+    enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2)]
 
 
 class _IP(NamedTuple):  # its integers
@@ -57,6 +73,13 @@ class _IP(NamedTuple):  # its integers
     anchor_w: int
     track: int  # 1: a reference (the law sees X - x_d and gets xdot_d, xddot_d)
     ref0: int  # the sample of the reference's first row
+    has_act: int  # 1: an actuator stage between the law and the motors
+    ndel: int  # the commands the actuator stage has delivered (written by the kernel)
+    sup: int  # 1: the law is a fault-aware supervisor's (told of the faults)
+    nev: int  # the events in ev (the kernel adds, Python empties)
+    nlaw: int  # the law's calls so far (the supervisor's clock)
+    sensed: int  # 1: a GaussianNoise sensor stage (the law sees x + n); 2: encoders
+    nz0: int  # the sample of the noise's first row
 
 
 class _FP(NamedTuple):  # its floats

@@ -186,6 +186,76 @@ def _pm_state(efc: Any, Mv: Any, qv: Any, qp: Any, qb: Any, gi: Any, gf: Any,
     return (x1x, x1y, qv[dx], qv[dy], m00, m01, m11, bx, by, _cond_2col(a00, a01, a11), True)
 
 
+@njit(**_JIT)
+def _round_even(x: float) -> float:
+    """Python's ``round(x)`` (ties to even) as a float, for |x| < 2^52."""
+    t = float(int(x))  # towards zero
+    f = t - 1.0 if t > x else t  # floor
+    d = x - f  # exact
+    if d > 0.5:
+        return f + 1.0
+    if d < 0.5:
+        return f
+    h = f * 0.5
+    return f if h == float(int(h)) else f + 1.0
+
+
+@njit(**_JIT)
+def _encoders(qp: Any, ep: Any, es: Any) -> tuple:
+    """EncoderSensor.position: (px, py, ok) [m], the quantised joints' least-squares forward
+    kinematics (clfadapt.robots.planar_pm.planar_pm_fk) warm-started from the last estimate;
+    ok False where it raises (a singular normal matrix or an elbow on the EE)."""
+    dq = ep[0]
+    b0x = ep[12] + ep[18] * math.cos(_round_even(qp[int(ep[6])] / dq) * dq - ep[9])
+    b1x = ep[14] + ep[19] * math.cos(_round_even(qp[int(ep[7])] / dq) * dq - ep[10])
+    b2x = ep[16] + ep[20] * math.cos(_round_even(qp[int(ep[8])] / dq) * dq - ep[11])
+    b0y = ep[13] + ep[18] * math.sin(_round_even(qp[int(ep[6])] / dq) * dq - ep[9])
+    b1y = ep[15] + ep[19] * math.sin(_round_even(qp[int(ep[7])] / dq) * dq - ep[10])
+    b2y = ep[17] + ep[20] * math.sin(_round_even(qp[int(ep[8])] / dq) * dq - ep[11])
+    if es[0] != 0.0:
+        cx = es[1]
+        cy = es[2]
+    else:
+        cx = ep[4]
+        cy = ep[5]
+    for _ in range(30):
+        s00 = 0.0
+        s01 = 0.0
+        s11 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        for ch in range(3):
+            if ch == 0:
+                ex, ey = b0x, b0y
+            elif ch == 1:
+                ex, ey = b1x, b1y
+            else:
+                ex, ey = b2x, b2y
+            ux = cx - ex
+            uy = cy - ey
+            d = _py_hypot(ux, uy)
+            if d == 0.0:
+                return 0.0, 0.0, False
+            ux /= d
+            uy /= d
+            r = d - ep[21 + ch]
+            s00 += ux * ux
+            s01 += ux * uy
+            s11 += uy * uy
+            g0 += ux * r
+            g1 += uy * r
+        det = s00 * s11 - s01 * s01
+        if not det > 1e-12:
+            return 0.0, 0.0, False
+        dx = -(s11 * g0 - s01 * g1) / det
+        dy = -(s00 * g1 - s01 * g0) / det
+        cx += dx
+        cy += dy
+        if dx * dx + dy * dy <= 1e-13 * 1e-13:
+            break
+    return cx, cy, True
+
+
 P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 
 
@@ -210,7 +280,20 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     anchor_rows, anchor_src = _f64p(pp[P.anchor_rows]), _f64p(pp[P.anchor_src])
     ref = _f64p(pp[P.ref])
     track, ref0 = ip[I.track] != 0, ip[I.ref0]
-    i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume] != 0, ip[I.steps]
+    nz0 = ip[I.nz0]
+    ap, act_st, cmd, overs = _f64p(pp[P.act]), _f64p(pp[P.act_st]), _f64p(pp[P.cmd]), \
+        _f64p(pp[P.over])
+    has_act = ip[I.has_act] != 0
+    sv, ev = _f64p(pp[P.sv]), _f64p(pp[P.ev])
+    sup = ip[I.sup] != 0
+    nz, xm = _f64p(pp[P.nz]), _f64p(pp[P.xm])
+    ep, es = _f64p(pp[P.enc]), _f64p(pp[P.enc_st])
+    sensed = ip[I.sensed] == 1
+    encoded = ip[I.sensed] == 2
+    has_lim = ap[0] != 0.0
+    alim = ap[1]
+    nf = int(ap[2])
+    i, stop_at, resume, steps = ip[I.i], ip[I.stop_at], ip[I.resume], ip[I.steps]
     warn0, has_w, every = ip[I.warn0], ip[I.has_w] != 0, ip[I.every]
     nw, wstride, ncols = ip[I.nw], ip[I.wstride], ip[I.ncols]
     snap_w, anchor_w = ip[I.snap_w], ip[I.anchor_w]
@@ -224,8 +307,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
     sinus = hp[0] != 0.0
     while True:
-        if not resume:
-            _call2(fn1, mp, dp)
+        if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
+            if resume == 0:
+                _call2(fn1, mp, dp)
             t = i * dt
             efc = _f64p(_i64p(dp + efc_off)[0])  # efc_J lives in the arena: read it each step
             (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
@@ -243,6 +327,50 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if not math.isfinite(ss) or math.sqrt(ss) > limit:
                     ip[I.i] = i
                     return c.DIVERGED
+            e1x = x1x  # what the controller sees
+            e1y = x1y
+            e2x = x2x
+            e2y = x2y
+            if sensed:  # GaussianNoise.measure: the stream's row of this sample added
+                q = 4 * (i - nz0)
+                e1x = x1x + nz[q]
+                e1y = x1y + nz[q + 1]
+                e2x = x2x + nz[q + 2]
+                e2y = x2y + nz[q + 3]
+                xm[4 * i] = e1x
+                xm[4 * i + 1] = e1y
+                xm[4 * i + 2] = e2x
+                xm[4 * i + 3] = e2y
+            elif encoded:  # EncoderSensor.measure: position, then the filtered difference
+                if resume != 2:  # (a sample run again after TOLD was measured already)
+                    px, py, ok = _encoders(qp, ep, es)
+                    if not ok:
+                        ip[I.i] = i
+                        return c.SENSE_FAIL
+                    if es[0] == 0.0 or t <= es[3]:
+                        vx = 0.0
+                        vy = 0.0
+                    else:
+                        hh = t - es[3]
+                        kk = hh / (ep[1] + hh)
+                        vx = es[4]
+                        vy = es[5]
+                        vx += kk * ((px - es[1]) / hh - vx)
+                        vy += kk * ((py - es[2]) / hh - vy)
+                    es[0] = 1.0
+                    es[1] = px
+                    es[2] = py
+                    es[3] = t
+                    es[4] = vx
+                    es[5] = vy
+                e1x = es[1] - ep[2]
+                e1y = es[2] - ep[3]
+                e2x = es[4]
+                e2y = es[5]
+                xm[4 * i] = e1x
+                xm[4 * i + 1] = e1y
+                xm[4 * i + 2] = e2x
+                xm[4 * i + 3] = e2y
             vdx = vdy = adx = ady = 0.0
             if track:  # the error state, logged: X = x - x_d (st keeps the true x)
                 q = 6 * (i - ref0)
@@ -250,10 +378,17 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 x1y -= ref[q + 1]
                 x2x -= ref[q + 2]
                 x2y -= ref[q + 3]
+                e1x = e1x - ref[q]
+                e1y = e1y - ref[q + 1]
+                e2x = e2x - ref[q + 2]
+                e2y = e2y - ref[q + 3]
                 vdx, vdy, adx, ady = ref[q + 2], ref[q + 3], ref[q + 4], ref[q + 5]
+            if sup and resume == 0 and i * sv[1] >= sv[0]:  # told of a fault: in Python
+                ip[I.i] = i
+                return c.TOLD
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
-                x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau)
             if not ok:
                 ip[I.i] = i
@@ -263,6 +398,74 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             st[10] = d12
             st[11] = d21
             st[12] = d22
+            if sup:  # FaultAwareController: its last command, its cond(D J) check
+                for j in range(k):
+                    sv[5 + j] = tau[j]
+                sv[4] = 1.0
+                ip[I.nlaw] = i + 1
+                if lp[law_compiled.LP_HEALTH] != 0.0:
+                    e0 = law_compiled.LP_VEC + 3 * k
+                    a00 = 0.0
+                    a01 = 0.0
+                    a11 = 0.0
+                    for j in range(k):
+                        e = lp[e0 + j]
+                        e2 = e * e
+                        jx = J[2 * j]
+                        jy = J[2 * j + 1]
+                        a00 += e2 * jx * jx
+                        a01 += e2 * jx * jy
+                        a11 += e2 * jy * jy
+                    cnd = _cond_2col(a00, a01, a11)
+                    if (sv[3] == 0.0 and cnd > sv[2]) or (sv[3] != 0.0 and cnd < 0.9 * sv[2]):
+                        n = ip[I.nev]
+                        ev[2 * n] = i
+                        ev[2 * n + 1] = cnd
+                        ip[I.nev] = n + 1
+                        sv[3] = 1.0 - sv[3]
+            if has_act:  # MotorStage.deliver: the command kept, faults, then the limit
+                c0 = i * k
+                for j in range(k):
+                    cmd[c0 + j] = tau[j]
+                if has_lim:
+                    over = 0.0
+                    for j in range(k):
+                        v = tau[j]
+                        if v > alim or v < -alim:
+                            over = 1.0
+                            break
+                    overs[i] = over
+                for f in range(nf):  # a fault acts from its first sample t_i >= T on
+                    q = 3 + 4 * f
+                    if act_st[k + f] == 0.0 and t >= ap[q + 2]:
+                        act_st[k + f] = 1.0
+                        j = int(ap[q])
+                        if ap[q + 1] == 1.0:  # stuck: what it delivered over the last step
+                            act_st[k + nf + f] = act_st[j]
+                        else:
+                            act_st[k + nf + f] = ap[q + 3]
+                for f in range(nf):
+                    if act_st[k + f] != 0.0:
+                        q = 3 + 4 * f
+                        j = int(ap[q])
+                        kind = ap[q + 1]
+                        if kind == 1.0:
+                            tau[j] = act_st[k + nf + f]
+                        elif kind == 0.0:
+                            tau[j] = 0.0
+                        else:  # gain: G * command
+                            tau[j] = act_st[k + nf + f] * tau[j]
+                if has_lim:  # min(max(v, -B), B), as Python's (a NaN stays NaN)
+                    for j in range(k):
+                        v = tau[j]
+                        if -alim > v:
+                            v = -alim
+                        if alim < v:
+                            v = alim
+                        tau[j] = v
+                for j in range(k):
+                    act_st[j] = tau[j]
+                ip[I.ndel] = i + 1
             for j in range(snap_w):  # the probe's per-step copy of the sites
                 snap_rows[i * snap_w + j] = snap_src[j]
             if every > 0 and i % every == 0:
@@ -289,7 +492,10 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             if i == stop_at:
                 ip[I.i] = i
                 return c.COMMIT
-        resume = False
+            if sup and ip[I.nev] >= c.EV_CAP:
+                ip[I.i] = i
+                return c.FLUSH
+        resume = 0
         if i == steps:
             ip[I.i] = i
             return c.DONE
