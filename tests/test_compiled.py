@@ -740,6 +740,9 @@ def test_gaussian_noise_stops_alike() -> None:
 
 
 # == issue 25: the encoders (quantised joints, least-squares kinematics, the filter) ========
+# with the smooth nominal friction (--quantized-friction off): the encoder's quantized
+# friction (clfadapt.taskspace.quantized, on by default with --encoder) is not compiled yet,
+# and such a run falls back by name (the last test of this block)
 
 @pytest.mark.parametrize(("cpr", "tau"), [(512, 0.05), (4096, 0.05), (65536, 0.02)])
 def test_encoders_alike(cpr: int, tau: float) -> None:
@@ -751,7 +754,8 @@ def test_encoders_alike(cpr: int, tau: float) -> None:
     from clfadapt.sim.sensors import EncoderSensor
     from clfadapt.sim.stages import HiddenForce
 
-    sc = Scenario(plant="manipulator", duration=2.0, encoder=cpr, encoder_tau=tau)
+    sc = Scenario(plant="manipulator", duration=2.0, encoder=cpr, encoder_tau=tau,
+                  quantized_friction=False)
     py, cc = _pair(sc, chunk=293)
     _same_stage(py, cc)
     seen = cc.extras["x_meas"]
@@ -778,7 +782,7 @@ def test_encoders_with_a_reference_faults_told_and_a_limit_alike() -> None:
                {"faults": ("motor2:stuck@0.3",), "fault_mode": "known", "torque_limit": 0.3},
                {"faults": ("motor1:off@0.2",), "reference": "lissajous:0.02,0.015,1,2"}):
         sc = Scenario(plant="manipulator", duration=0.8, encoder=4096,
-                      x0=np.array([0.004, -0.003, 0.0, 0.0]), **kw)
+                      x0=np.array([0.004, -0.003, 0.0, 0.0]), quantized_friction=False, **kw)
         py, cc = _pair(sc, chunk=157)
         _same_stage(py, cc)
 
@@ -786,9 +790,17 @@ def test_encoders_with_a_reference_faults_told_and_a_limit_alike() -> None:
 def test_encoders_unfiltered_runaway_alike() -> None:
     """tau = 0 (the raw difference of one-count steps): the run diverges, at the same
     sample with the same message."""
-    py, cc = _pair(Scenario(plant="manipulator", duration=1.0, encoder=4096, encoder_tau=0.0))
+    py, cc = _pair(Scenario(plant="manipulator", duration=1.0, encoder=4096, encoder_tau=0.0,
+                            quantized_friction=False))
     assert py.status == "diverged"
     _same_stage(py, cc)
+
+
+def test_the_encoders_quantized_friction_falls_back_by_name() -> None:
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096),
+                     compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the encoder's quantized "
+                                "friction yet)")
 
 
 def test_round_half_even_as_python() -> None:
