@@ -198,15 +198,14 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 
 
 @pytest.mark.parametrize(("field", "value", "words"), [
-    ("fault_mode", "detect", "the fault detector (--fault-mode detect)"),
+    ("boundary_layer", 1e-3, "the boundary layer (--boundary-layer)"),
 ])
 @pytest.mark.parametrize("estimator", [False, True])
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
                                                           words: str, estimator: bool) -> None:
-    """The detector falls back, with or without the estimator."""
+    """A setting the kernel does not take falls back, with or without the estimator."""
     s = ArmSettings(duration=0.02, **{field: value}, estimator=estimator,
-                    noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
-                    faults=(parse_fault("motor2:off@0.01", 7),) if field == "fault_mode" else ())
+                    noise=(1e-5, 1e-3) if estimator else (0.0, 0.0))
     res = simulate_arm(arm7, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(arm7, s)
@@ -633,3 +632,140 @@ def test_cond_from_the_gram_is_the_svds() -> None:
         got = ak._cond_gram((J.T @ J).ravel().copy(), m, np.zeros(m * m))
         assert abs(got - want) <= 1e-15 * want * (1.0 + want * want)
     assert ak._cond_gram(np.array([1.0, 1.0, 1.0, 1.0]), 2, np.zeros(4)) == np.inf
+
+
+# ----- the fault detector and its supervisor (fault_mode detect) -------------------------
+WHOLE = {"encoder": (2 ** 16, 0.005), "model_error": 0.2, "payload": (0.5, 0.0), "seed": 0}
+CIRCLE = "circle:0.03,0.5"
+
+
+def _detect_run(**kw: Any) -> ArmSettings:
+    return ArmSettings(**{"duration": 1.0, "reference": parse_reference(CIRCLE),
+                          "fault_mode": "detect", **kw})
+
+
+def assert_same_detected_run(py: Any, cc: Any) -> None:
+    """:func:`assert_same_faulted_run` (the events: the declarations, the not-isolated and
+    not-found ones, at the same samples in the same words), the detector's residual M_q d^
+    of every sample within RTOL_LAW, and the estimate where there is one."""
+    assert_same_faulted_run(py, cc)
+    assert py.extras["residual"].shape == cc.extras["residual"].shape
+    assert _rel(py.extras["residual"], cc.extras["residual"]) <= RTOL_LAW
+    assert ("x_est" in py.extras) == ("x_est" in cc.extras)
+    if "x_est" in py.extras:
+        assert _rel(py.extras["x_est"], cc.extras["x_est"]) <= RTOL_LAW
+
+
+def _kinds(res: Any) -> list[str]:
+    return [e[1] for e in res.meta["events"]]
+
+
+@pytest.mark.parametrize(("robot", "kw", "kinds", "at"), [
+    # exact sensing, no dry friction: motor 5 off mid-circle, found 52 ms after
+    ("smooth", {"faults": _faults("motor5:off@0.5")}, ["fault", "detected"], 0.552),
+    # the shipped arm7 (dry friction) before its first stick-slip: motor 2 found in 12 ms,
+    # then a change no single motor explains (the allocation's transient): reported once
+    ("arm7", {"duration": 0.5, "faults": _faults("motor2:off@0.2")},
+     ["fault", "detected", "not-isolated"], 0.212),
+    # noise and the controller's estimator on the shipped arm7
+    ("arm7", {"duration": 0.5, "noise": (1e-5, 1e-3), "seed": 5, "estimator": True,
+              "faults": _faults("motor2:off@0.2")}, ["fault", "detected"], 0.212),
+    # the whole robot's sensing, model error and payload, through the estimator: motor 7
+    # (the flange roll) carries nothing here: not found, said at the end
+    ("smooth", {**WHOLE, "estimator": True, "faults": _faults("motor7:off@0.5")},
+     ["payload", "fault", "not-found"], None),
+])
+def test_the_detector_declares_what_the_python_loop_declares(
+        arm7: Any, arm7_smooth: Any, robot: str, kw: dict[str, Any], kinds: list[str],
+        at: float | None) -> None:
+    """``--fault-mode detect`` runs compiled: the fast filter and the change test's
+    statistic in the kernel, the fit and the supervisor in Python on the samples where the
+    test has failed for its persistence (the detector's state handed over): the same
+    declarations (motor, sample, words), the same trajectory within the tolerances."""
+    py, cc = _both(arm7_smooth if robot == "smooth" else arm7, _detect_run(**kw))
+    assert _kinds(py) == kinds
+    det = [e for e in py.meta["events"] if e[1] == "detected"]
+    if at is not None:
+        assert len(det) == 1 and abs(det[0][0] - at) < 1e-9
+        j = int(det[0][2][5:det[0][2].index(" ")]) - 1
+        after = py.t > at + 1e-9
+        assert np.all(cc.tau[after, j] == 0.0)  # treated as off: the law allocates without it
+        assert np.any(cc.tau[~after, j] != 0.0)
+    else:
+        assert det == [] and "changed by at most" in py.meta["events"][-1][2]
+    assert_same_detected_run(py, cc)
+
+
+def test_a_healthy_detect_run_raises_no_alarm(arm7: Any, arm7_smooth: Any) -> None:
+    """The whole robot through the estimator, healthy: 1 s within the tolerances of the
+    Python loop (the residual included), and 20 s compiled on the shipped arm7 (its dry
+    friction) without an alarm or a not-isolated change."""
+    py, cc = _both(arm7_smooth, _detect_run(**WHOLE, estimator=True))
+    assert _kinds(py) == ["payload"]
+    assert np.max(np.abs(py.extras["residual"])) > 0.0
+    assert_same_detected_run(py, cc)
+    long = simulate_arm(arm7, _detect_run(**WHOLE, estimator=True, duration=20.0),
+                        compiled="wait")
+    assert long.meta["loop"] == "compiled" and long.status == "completed"
+    assert _kinds(long) == ["payload"]
+
+
+def test_the_whole_robot_finds_motor_5_compiled_as_in_python(arm7: Any) -> None:
+    """``docs/own-robot.md``'s whole robot through the estimator (the shipped arm7, encoders
+    2^16, 20% model error, 0.5 kg, motor 5 off at 10 s on a circle; 20 s): the compiled run
+    declares what the Python loop declares, motor 5 at 10.048 s (48 ms); dry friction
+    amplifies rounding after the first stick-slip (the module docstring), so the trajectory
+    is compared by its tracking after the fault (<= 1 mm RMS in both), not sample by
+    sample."""
+    s = _detect_run(**WHOLE, estimator=True, duration=20.0, faults=_faults("motor5:off@10"))
+    py, cc = _both(arm7, s)
+    assert cc.meta["events"] == py.meta["events"]
+    det = [e for e in cc.meta["events"] if e[1] == "detected"]
+    assert len(det) == 1 and det[0][2].startswith("motor5 ") and abs(det[0][0] - 10.048) < 1e-9
+    for r in (py, cc):
+        e = np.linalg.norm(r.x[r.t >= 10.0, :3], axis=1)
+        assert np.sqrt(np.mean(e ** 2)) <= 1e-3
+
+
+def test_the_detectors_state_is_handed_over_both_ways() -> None:
+    """The kernel's ``det`` array and the Python detector (its filter, counters and
+    residual history, a ring the kernel writes with wrap-around) give each other the same
+    state: store, load, and the next checks of both agree."""
+    from clfadapt.sim import arm_abi
+    from clfadapt.taskspace.estimator_nd import KalmanND
+    from clfadapt.taskspace.fault_detect_nd import ArmDetector
+
+    rng = np.random.default_rng(3)
+    n = 4
+    kf = KalmanND(n, 0.002, (1e-7, 1e-4), velocity_measured=True, settle=0.025)
+    det = ArmDetector(0.002, np.full(n, 0.1), np.full(n, 0.01), hold_s=0.025, lag_s=0.015,
+                      long_lag_s=0.05, confirm_s=0.025)
+    J = rng.normal(size=(3, n))
+    for _ in range(det.lags[-1] + 7):  # past a full history
+        kf.step(rng.normal(size=n), rng.normal(size=n), rng.normal(size=n))
+        det.check(rng.normal(size=n) * 0.01, J, np.zeros(3, dtype=bool))
+    det._quiet, det._bad, det._run, det._run_j = 2, 1, 3, 1
+    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, 6)
+    a, o = par["a"], par["o"]
+    assert par["cap"] == det.lags[-1] + 1 and par["nlags"] == 2
+    arm_compiled._det_store(kf, det, a, o, np.arange(n, dtype=float))
+    # the kernel pushes 3 more residuals (slot c % cap for push number c)
+    ring, ctr, cap = o[16], o[6], par["cap"]
+    pushed = [rng.normal(size=n) for _ in range(3)]
+    for r in pushed:
+        c = int(a[ctr + 4])
+        a[ring + (c % cap) * n:ring + (c % cap + 1) * n] = r
+        a[ctr + 4] = c + 1
+    want = [*list(det._hist)[3:], *pushed]
+    kf2 = KalmanND(n, 0.002, (1e-7, 1e-4), velocity_measured=True, settle=0.025)
+    det2 = ArmDetector(0.002, np.full(n, 0.1), np.full(n, 0.01), hold_s=0.025, lag_s=0.015,
+                       long_lag_s=0.05, confirm_s=0.025)
+    aq = arm_compiled._det_load(kf2, det2, a, o)
+    assert np.array_equal(aq, np.arange(n, dtype=float))
+    assert (det2._quiet, det2._bad, det2._run, det2._run_j) == (2, 1, 3, 1)
+    assert len(det2._hist) == cap
+    assert all(np.array_equal(x, y) for x, y in zip(det2._hist, want, strict=True))
+    for f in ("p", "v", "d"):
+        assert np.array_equal(getattr(kf2, f), getattr(kf, f))
+    assert kf2._started and a[o[3]] == 1.0
+    assert o[-1] == arm_abi.det_offsets(n, 6, 0, cap)[-1]

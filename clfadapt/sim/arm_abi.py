@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "kf_offsets", "prm_offsets",
-           "scratch_offsets"]
+__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "det_offsets", "kf_offsets",
+           "prm_offsets", "scratch_offsets"]
 
 # codes the kernel returns with: the run's last sample is done; a progress report is due
 # (sample ip[i] - 1 done); sample ip[i] is after mj_step1 and Python steps it (a stop, an
@@ -82,6 +82,10 @@ class _AP(NamedTuple):  # addresses
     # d u + s), the law's d and s (what the controller is told); Python sets them at a fault
     kf: int  # float64: the estimator's state, gains and scratch (kf_offsets; where ip[kf])
     XE: int  # (N, 2m) the estimated error (where ip[kf])
+    det: int  # float64: the fault detector's filter, change test and history (det_offsets;
+    # where ip[det])
+    LOST: int  # float64 (N, nf, ndof): the joint torque each faulted motor took away
+    RES: int  # (N, ndof) the detector's residual M_q d^ tested (where ip[det])
 
 
 class _AI(NamedTuple):  # integers
@@ -114,6 +118,15 @@ class _AI(NamedTuple):  # integers
     # last sample where none is left
     kf: int  # 1: the estimator (KalmanND) between the sensed error and the law
     kvel: int  # 1: its velocity is measured (its gain K has 2 columns)
+    det: int  # 1: the fault detector (fault_mode detect): its filter and change test
+    dvel: int  # 1: the detector's filter measures the velocity (K has 2 columns)
+    nf: int  # the faulted motors whose lost torque is recorded (LOST)
+    cap: int  # the change test's history: its longest lag + 1 samples
+    dL: int  # the change test's short lag L [samples]
+    dP: int  # the samples |dr| > 1 before the fit (Python's)
+    nlags: int  # the lags tested (1 or 2)
+    lag0: int  # the lags [samples], ascending
+    lag1: int
 
 
 class _AF(NamedTuple):  # floats
@@ -125,6 +138,7 @@ class _AF(NamedTuple):  # floats
     cb: int  # the guard's radius
     qres: int  # the encoders' resolution [rad or m]
     tau_f: int  # their velocity filter's time constant [s]
+    veps: int  # the detector's dry-friction model's velocity scale [rad/s]
 
 
 AP = _AP(*range(len(_AP._fields)))
@@ -273,3 +287,53 @@ def kf_offsets(m: int) -> tuple[int, ...]:
     ao = o
     o += m
     return (p, v, d, st, a, K, np_, nv_, nd, zm, fc, ao, o)
+
+
+def det_offsets(ndof: int, nv: int, nf: int, cap: int) -> tuple[int, ...]:
+    """Where the fault detector's numbers sit in ``det``
+    (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector` and its joint-space KalmanND):
+    the filter's state p, v, d (ndof each), started (1), the model's joint acceleration
+    aq_prev (ndof), its gain K (3, 2) row-major (the second column 0 where the velocity is
+    not measured); the change test's counters quiet, bad, run, run_j, count (the residuals
+    pushed since its restart); its thresholds at the lags (2 ndof: the second lag's where
+    there are two); the faulted motors of LOST (nf, as floats); the sample's scratch: the
+    filter's new p, v, d (ndof each), the residual r (ndof), the counters' new quiet, bad,
+    run and push (4), a joint vector (nv) and a second (nv); the history, a ring of cap
+    residuals (cap, ndof), the one pushed as number c in slot c % cap; the last entry is the
+    size."""
+    o = 0
+    p = o
+    o += ndof
+    v = o
+    o += ndof
+    d = o
+    o += ndof
+    st = o
+    o += 1
+    aq = o
+    o += ndof
+    K = o
+    o += 6
+    ctr = o
+    o += 5
+    thr = o
+    o += 2 * ndof
+    fidx = o
+    o += nf
+    np_ = o
+    o += ndof
+    nv_ = o
+    o += ndof
+    nd = o
+    o += ndof
+    r = o
+    o += ndof
+    nctr = o
+    o += 4
+    w1 = o
+    o += nv
+    w2 = o
+    o += nv
+    ring = o
+    o += cap * ndof
+    return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, o)

@@ -43,6 +43,7 @@ and Householder steps order their sums otherwise than numpy's LAPACK
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any, NamedTuple
 
 import mujoco
@@ -76,7 +77,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (bool(robot.loops), "a closed chain (connect equalities)"),
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
-        (s.fault_mode == "detect", "the fault detector (--fault-mode detect)"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
         (getattr(s, "boundary_layer", None) is not None,
          "the boundary layer (--boundary-layer)"),
@@ -138,6 +138,9 @@ class ArmRun(NamedTuple):
     events: list[Any]
     progress: Any
     kf: Any = None  # the estimator (KalmanND, the loop's ``_make_estimator``) or None
+    det: Any = None  # the detector: (its KalmanND, its ArmDetector, LOST (N, nf, ndof), the
+    # faulted motors of LOST (nf,), the faults in time order), or None
+    bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -222,6 +225,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
     kfa = _kf_array(r.kf, m)
+    dpar = _det_params(r.det, len(dofs), nv)
+    dfa = dpar["a"]
+    LOST = r.det[2] if r.det is not None else np.zeros(1)
+    RES = rows["RES"] if r.det is not None else np.zeros(1)
+    if not LOST.flags.c_contiguous:  # pragma: no cover - the loop's np.zeros
+        raise RuntimeError("LOST is not contiguous")
     XE = rows["XE"] if r.kf is not None else np.zeros(1)
     from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
@@ -260,7 +269,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.acts, ints["acts"]), (AP.axes, ints["axes"]), (AP.bids, ints["bids"]),
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
-                    (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE)):
+                    (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
+                    (AP.RES, RES)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -287,6 +297,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     ip[AI.kf] = r.kf is not None
     ip[AI.kvel] = r.kf is not None and r.kf.velocity_measured
+    for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1"):
+        ip[getattr(AI, name)] = dpar[name]
     fi = 0
     pay_on = False
     ip[AI.fault_at] = min(at[0] if faults else N, pay_at)
@@ -299,6 +311,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fp[AF.cb] = r.law.chat_bound if r.law.chat_bound is not None else 0.0
     fp[AF.qres] = qres
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
+    from clfadapt.sim.arm_loop import FRICTION_V_EPS
+
+    fp[AF.veps] = FRICTION_V_EPS
     kernel = cache._load(SPEC)
     args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
     limit_seen: set[int] = set()
@@ -329,7 +344,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
-                                       sens), health, kfa)
+                                       sens), health, kfa, (dfa, dpar["o"]))
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
@@ -345,6 +360,10 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     del keep
     if r.kf is not None:  # the filter's state as the loop leaves it
         _kf_load(r.kf, kfa, m)
+    if r.det is not None:  # the detector's too; the law's health the loop's
+        _det_load(r.det[0], r.det[1], dfa, dpar["o"])
+    if r.bel is not None:
+        r.bel[0][:], r.bel[1][:] = hl[2 * k:3 * k], hl[3 * k:]
     n = written
     ax = list(robot.axes)
     rows["XR"][:n] = REF[:n, :m]
@@ -422,18 +441,81 @@ def _kf_store(kf: Any, a: np.ndarray, m: int, a_prev: np.ndarray) -> None:
     a[ap:ap + m] = a_prev
 
 
+def _det_params(det: Any, ndof: int, nv: int) -> dict[str, Any]:
+    """The kernel's detector: its ``det`` array (:func:`clfadapt.sim.arm_abi.det_offsets`:
+    the filter's state and gain, the change test's counters, thresholds and history, the
+    faulted motors of LOST), those offsets (``o``) and its integers (``AI``'s det, dvel, nf,
+    cap, dL, dP, nlags, lag0, lag1); zeros without a detector."""
+    names = ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1")
+    if det is None:
+        o0 = arm_abi.det_offsets(ndof, nv, 0, 0)
+        return {**dict.fromkeys(names, 0), "a": np.zeros(o0[-1]), "o": o0}
+    dkf, dt_, _, fidx, _ = det
+    if len(dt_.lags) > 2:  # pragma: no cover - ArmDetector tests one or two lags
+        raise RuntimeError("the kernel's detector tests at most two lags")
+    cap = dt_.lags[-1] + 1
+    o = arm_abi.det_offsets(ndof, nv, len(fidx), cap)
+    a = np.zeros(o[-1])
+    K, thr, fi = o[5], o[7], o[8]
+    Kx = np.asarray(dkf.K, dtype=float)
+    for row in range(3):
+        a[K + 2 * row] = Kx[row, 0]
+        if dkf.velocity_measured:
+            a[K + 2 * row + 1] = Kx[row, 1]
+    for li, th in enumerate(dt_.thrs):
+        a[thr + li * ndof:thr + (li + 1) * ndof] = np.broadcast_to(th, (ndof,))
+    a[fi:fi + len(fidx)] = fidx
+    _det_store(dkf, dt_, a, o, np.zeros(ndof))
+    return {"det": 1, "dvel": int(dkf.velocity_measured), "nf": len(fidx), "cap": cap,
+            "dL": dt_.L, "dP": dt_.P, "nlags": len(dt_.lags), "lag0": dt_.lags[0],
+            "lag1": dt_.lags[-1], "a": a, "o": o}
+
+
+def _det_load(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...]) -> np.ndarray:
+    """The detector's state from the kernel's ``det`` (offsets ``o``) into its filter and
+    change test; its aq_prev (ndof,)."""
+    n, cap = dkf.m, dt_.lags[-1] + 1
+    p, v, d, st, aq, _, ctr = o[:7]
+    ring = o[16]
+    dkf.p, dkf.v, dkf.d = a[p:p + n].copy(), a[v:v + n].copy(), a[d:d + n].copy()
+    dkf._started = bool(a[st])
+    dt_._quiet, dt_._bad, dt_._run, dt_._run_j = (int(a[ctr + j]) for j in range(4))
+    count = int(a[ctr + 4])
+    dt_._hist = deque((a[ring + (c % cap) * n:ring + (c % cap + 1) * n].copy()
+                       for c in range(max(0, count - cap), count)), maxlen=cap)
+    return a[aq:aq + n].copy()
+
+
+def _det_store(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...],
+               aq_prev: np.ndarray) -> None:
+    """The detector's filter, change test (its history in slots 0.. in order) and aq_prev
+    into the kernel's ``det``."""
+    n = dkf.m
+    p, v, d, st, aq, _, ctr = o[:7]
+    ring = o[16]
+    a[p:p + n], a[v:v + n], a[d:d + n] = dkf.p, dkf.v, dkf.d
+    a[st] = float(dkf._started)
+    a[aq:aq + n] = aq_prev
+    a[ctr:ctr + 4] = dt_._quiet, dt_._bad, dt_._run, dt_._run_j
+    a[ctr + 4] = len(dt_._hist)
+    for c, r in enumerate(dt_._hist):
+        a[ring + c * n:ring + (c + 1) * n] = r
+
+
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
              limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray],
-             health: tuple[np.ndarray, ...], kfa: np.ndarray | None = None
+             health: tuple[np.ndarray, ...], kfa: np.ndarray | None = None,
+             dfa: tuple[np.ndarray, tuple[int, ...]] | None = None
              ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
     """Sample i of the Python loop (after its mj_step1; the supported runs' branches only;
     ``sensed``: this sample's noise (or None) and the encoders' state, moved on here;
     ``health``: the plant's d, s and the law's, this sample's faults applied; ``kfa``: the
-    estimator's state in the kernel's array, moved on here): (the stop (status, message) or
-    None, whether its row was written, Chat after it)."""
+    estimator's state in the kernel's array, moved on here; ``dfa``: the detector's, and its
+    offsets, moved on here, a declared motor set off in the law's health): (the stop
+    (status, message) or None, whether its row was written, Chat after it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
-    from clfadapt.sim.arm_loop import _null_space
+    from clfadapt.sim.arm_loop import _detect, _model_qdd, _null_space
 
     robot, s, pm, pd, cd, ctl, law = r.robot, r.s, r.pm, r.pd, r.cd, r.ctl, r.law
     m, k = robot.m, robot.k
@@ -475,6 +557,12 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         X1, X2 = X1m, X2m
     fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
     eff_true, stuck_true, eff_bel, stuck_bel = health
+    det = r.det
+    if det is not None and dfa is not None:  # the loop's detector and supervisor
+        dkf, dtest, LOST, fidx, faults = det
+        aq_prev = _det_load(dkf, dtest, *dfa)
+        h_dir, rows["RES"][i] = _detect(dkf, dtest, q, qd, aq_prev, st, ctl,
+                                        (eff_bel, stuck_bel), faults, t, r.events)
     law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                    stuck_bel if np.any(stuck_bel != 0.0) else None)
     out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
@@ -497,6 +585,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
         _kf_store(kf, kfa, m, np.linalg.solve(st.M, Fc) - ar)
     u_act = eff_true * u + stuck_true
+    if det is not None and dfa is not None:  # the model's joint acceleration; the lost torque
+        _det_store(dkf, dtest, dfa[0], dfa[1], _model_qdd(st, ctl, cd, u, eff_bel, stuck_bel))
+        for a, j in enumerate(fidx):
+            LOST[i, a] = (u[j] - u_act[j]) * h_dir[j]
     pd.ctrl[robot.actuators] = robot.ctrl_for(pd, u_act)
     jac3 = np.zeros((3, pm.nv))
     jr = np.zeros((3, pm.nv))

@@ -101,6 +101,7 @@ def _jit(f: Any) -> Any:
 _prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offsets"))
 _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
 _kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
+_det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offsets"))
 
 
 @njit(**_JIT)
@@ -593,6 +594,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     (k_p, k_v, k_d, k_st, k_a, k_K, k_np, k_nv, k_nd, k_zm, k_fc, k_ao, _) = _kf_offsets(m)
     K00, K01, K10, K11, K20, K21 = (kfa[k_K], kfa[k_K + 1], kfa[k_K + 2], kfa[k_K + 3],
                                     kfa[k_K + 4], kfa[k_K + 5])
+    det_on, dvel = ip[I.det] != 0, ip[I.dvel] != 0  # the fault detector (fault_detect_nd)
+    nf, cap, dL, dP, nlags = ip[I.nf], ip[I.cap], ip[I.dL], ip[I.dP], ip[I.nlags]
+    veps = fp[F.veps]
+    da, LOST, RES = _f64p(pp[P.det]), _f64p(pp[P.LOST]), _f64p(pp[P.RES])
+    (g_p, g_v, g_d, g_st, g_aq, g_K, g_c, g_thr, g_fi, g_np, g_nv, g_nd, g_r, g_nc, g_w1,
+     g_w2, g_ring, _) = _det_offsets(ndof, nv, nf, cap)
+    D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
+                                    da[g_K + 4], da[g_K + 5])
     r_null = k - m
     mm = 2 * m
     while True:
@@ -798,6 +807,62 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if not (math.isfinite(ss) and math.sqrt(ss) < stop_error * (1.0 - 1e-12)):
             ip[I.i] = i
             return c.PY_STEP
+        if det_on:  # the detector: its KalmanND.step on the sensed joints, committed below
+            if da[g_st] == 0.0:  # the first sample: p = q, v = qd (or 0), d = 0
+                for j in range(ndof):
+                    da[g_np + j] = c_qpos[adr[j]]
+                    da[g_nv + j] = c_qvel[dofs[j]] if dvel else 0.0
+                    da[g_nd + j] = 0.0
+            else:
+                for j in range(ndof):
+                    dold = da[g_d + j]
+                    vp = da[g_v + j] + dt * (da[g_aq + j] + dold)
+                    pq = da[g_p + j] + dt * vp
+                    ee = c_qpos[adr[j]] - pq
+                    if dvel:
+                        ff = c_qvel[dofs[j]] - vp
+                        da[g_np + j] = pq + D00 * ee + D01 * ff
+                        da[g_nv + j] = vp + D10 * ee + D11 * ff
+                        da[g_nd + j] = dold + D20 * ee + D21 * ff
+                    else:
+                        da[g_np + j] = pq + D00 * ee
+                        da[g_nv + j] = vp + D10 * ee
+                        da[g_nd + j] = dold + D20 * ee
+            for j in range(ndof):  # the residual r = M_q d^ on the mechanism's dofs
+                acc = 0.0
+                for l2 in range(ndof):
+                    acc += Mq[dofs[j] * nv + dofs[l2]] * da[g_nd + l2]
+                da[g_r + j] = acc
+            # ArmDetector.check up to the fit: quiet, push, the statistic, its persistence
+            dquiet, dbad, drun, dcount = da[g_c], da[g_c + 1], da[g_c + 2], da[g_c + 4]
+            da[g_nc], da[g_nc + 1], da[g_nc + 2], da[g_nc + 3] = 0.0, dbad, drun, 0.0
+            if dquiet > 0.0:  # held after a declaration: nothing pushed
+                da[g_nc] = dquiet - 1.0
+            else:
+                da[g_nc + 3] = 1.0
+                cnt = int(dcount) + 1
+                hlen = min(cnt, cap)
+                if hlen > dL:
+                    nmax = -1.0
+                    for li in range(nlags):
+                        lag = ip[I.lag0] if li == 0 else ip[I.lag1]
+                        if hlen <= lag:
+                            break
+                        slot = ((cnt - 1 - lag) % cap) * ndof
+                        s2 = 0.0
+                        for j in range(ndof):
+                            dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + li * ndof + j]
+                            s2 += dj * dj
+                        nd2 = math.sqrt(s2)
+                        if nd2 > nmax:
+                            nmax = nd2
+                    if nmax <= 1.0:
+                        da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
+                    else:
+                        da[g_nc + 1] = dbad + 1.0
+                        if dbad + 1.0 >= dP:  # the fit and the supervisor: Python's
+                            ip[I.i] = i
+                            return c.PY_STEP
         V = 0.0
         for a in range(mm):
             acc = 0.0
@@ -1015,6 +1080,41 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 kfa[k_v + a] = kfa[k_nv + a]
                 kfa[k_d + a] = kfa[k_nd + a]
             kfa[k_st] = 1.0
+        if det_on:  # the detector's state moves on; the model's joint acceleration
+            for j in range(ndof):
+                da[g_p + j], da[g_v + j], da[g_d + j] = da[g_np + j], da[g_nv + j], da[g_nd + j]
+                RES[i * ndof + j] = da[g_r + j]
+            da[g_st] = 1.0
+            if da[g_nc + 3] != 0.0:  # the residual into the history
+                slot = (int(da[g_c + 4]) % cap) * ndof
+                for j in range(ndof):
+                    da[g_ring + slot + j] = da[g_r + j]
+                da[g_c + 4] = da[g_c + 4] + 1.0
+            da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
+            # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s
+            for q in range(nv):
+                acc = 0.0
+                for a in range(k):
+                    acc += B[a * nv + q] * (hl[2 * k + a] * tau[a] + hl[3 * k + a])
+                da[g_w1 + q] = acc - bq[q] + (-prm[o_fl + q]) * math.tanh(c_qvel[q] / veps)
+            for j in range(ndof):
+                acc = 0.0
+                for q in range(nv):
+                    acc += Minv[dofs[j] * nv + q] * da[g_w1 + q]
+                da[g_aq + j] = acc
+            for f2 in range(nf):  # the joint torque a faulted motor takes away: (u - d u - s) h
+                jm = int(da[g_fi + f2])
+                du = tau[jm] - (hl[jm] * tau[jm] + hl[k + jm])
+                for q in range(nv):  # g = Minv B_j^T, h = g M_q (arm_loop._motor_directions)
+                    acc = 0.0
+                    for q2 in range(nv):
+                        acc += Minv[q * nv + q2] * B[jm * nv + q2]
+                    da[g_w2 + q] = acc
+                for j in range(ndof):
+                    acc = 0.0
+                    for q in range(nv):
+                        acc += da[g_w2 + q] * Mq[q * nv + dofs[j]]
+                    LOST[(i * nf + f2) * ndof + j] = du * acc
         E2 = 0.0  # W = V + 1/2 tr(E^T Gamma^-1 E), E = Chat - C
         for a in range(m):
             for b in range(m):

@@ -348,6 +348,47 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
                            long_lag_s=KALMAN_SETTLE_CONTROL, confirm_s=settle)
 
 
+def _detect(det_kf: Any, det: Any, q: np.ndarray, qd: np.ndarray, aq_prev: np.ndarray,
+            st: Any, ctl: MjcfRobot, bel: tuple[np.ndarray, np.ndarray],
+            faults: list[MotorFault], t: float, events: list[tuple[float, str, str]]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """One sample of the detector and its supervisor: the fast filter on the sensed joints
+    (q, qd) with the model's acceleration ``aq_prev`` (n,), the change test on the residual
+    M_q d^, and a declared motor set off in the law's health ``bel`` (d, s: changed in
+    place) with its ``detected`` event (or a ``not-isolated`` one); (the motors' joint
+    torques h (k, n) of this sample, the residual M_q d^ (n,) tested). The Python loop's and
+    the compiled step's (:func:`clfadapt.sim.arm_compiled._py_step`)."""
+    eff_bel, stuck_bel = bel
+    dofs = ctl.dofs
+    det_kf.step(q, qd, aq_prev)
+    _, h_dir = _motor_directions(st, ctl)
+    Mqd = st.Mq[np.ix_(dofs, dofs)]
+    r = Mqd @ det_kf.d
+    jd, _, note = det.check(r, h_dir, eff_bel == 0.0)
+    if jd is not None:
+        eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
+        since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]
+        after = (f", {1e3 * (t - since[0]):.0f} ms after its fault" if since else
+                 " (no fault was injected on it: a false alarm)")
+        events.append((t, "detected", f"motor{jd + 1} "
+                       f"({ctl.actuator_names()[jd]}) isolated, treated as off" + after))
+    elif note is not None:
+        events.append((t, "not-isolated", note))
+    return h_dir, r
+
+
+def _model_qdd(st: Any, ctl: MjcfRobot, cd: mujoco.MjData, u: np.ndarray,
+               eff_bel: np.ndarray, stuck_bel: np.ndarray) -> np.ndarray:
+    """The detector's model of the joint acceleration over the coming step  # (n,) [rad/s^2]:
+    Minv_c (B^T (D u + s) - b_q + tf) on the mechanism's dofs, D, s the law's health, with
+    dry friction as the moving joints feel it, tf = -fl tanh(qd / FRICTION_V_EPS) (a
+    reversal is a step the change test would otherwise see on that joint's own motor
+    direction)."""
+    tf = -ctl.fric * np.tanh(cd.qvel / FRICTION_V_EPS)
+    qdd: np.ndarray = st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf)
+    return qdd[ctl.dofs]
+
+
 def _not_found(events: list[tuple[float, str, str]], faults: list[MotorFault],
                eff_bel: np.ndarray, lost: dict[int, np.ndarray], det: Any, t: np.ndarray,
                names: list[str]) -> None:
@@ -554,7 +595,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         raise ConfigurationError(f"fault mode {s.fault_mode!r} on an arm: none, known or "
                                  "detect")
     # with the detector: per faulted motor, the joint torque it takes away (N, n)
-    lost = ({f.index: np.zeros((N, len(dofs))) for f in faults} if det is not None else {})
+    # (one array, (N, faulted motors, n), that the compiled step fills as well)
+    fidx = list(dict.fromkeys(f.index for f in faults)) if det is not None else []
+    LOST = np.zeros((N, len(fidx), len(dofs)))
+    lost = {j: LOST[:, a] for a, j in enumerate(fidx)}
+    RES = np.zeros((N, len(dofs) if det is not None else 0))  # the residual M_q d^ tested
     fi = 0
     kg, t_pay = (float(s.payload[0]), float(s.payload[1]))
     pay_on = False
@@ -585,10 +630,13 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if loop_note is None:
             rows = {"T": T, "X": X, "XM": XM, "U": U, "F": F, "CH": CH, "V": V, "W": W,
                     "A": A, "BE": BE, "SAT": SAT, "EE": EE, "XR": XR, "QP": QP, "CO": CO,
-                    "BPOS": BPOS, "BQ": BQ, "XR3": XR3, **({} if XE is None else {"XE": XE})}
+                    "BPOS": BPOS, "BQ": BQ, "XR3": XR3, **({} if XE is None else {"XE": XE}),
+                    **({} if det is None else {"RES": RES})}
             i, status, message = arm_compiled.run(arm_compiled.ArmRun(
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
-                share, q_post, rows, bids, events, progress, kf))
+                share, q_post, rows, bids, events, progress, kf,
+                None if det is None else (det_kf, det, LOST, fidx, faults),
+                (eff_bel, stuck_bel)))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
@@ -643,20 +691,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         else:
             X1, X2 = X1m, X2m
         if det is not None:  # the joint acceleration the model misses, its change test
-            det_kf.step(q, qd, aq_prev)
-            _, h_dir = _motor_directions(st, ctl)
-            Mqd = st.Mq[np.ix_(dofs, dofs)]
-            jd, _, note = det.check(Mqd @ det_kf.d, h_dir, eff_bel == 0.0)
-            if jd is not None:
-                eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
-                since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]
-                after = (f", {1e3 * (t - since[0]):.0f} ms after its fault" if since else
-                         " (no fault was injected on it: a false alarm)")
-                events.append((t, "detected", f"motor{jd + 1} "
-                               f"({robot.actuator_names()[jd]}) isolated, treated as off"
-                               + after))
-            elif note is not None:
-                events.append((t, "not-isolated", note))
+            h_dir, RES[i] = _detect(det_kf, det, q, qd, aq_prev, st, ctl,
+                                    (eff_bel, stuck_bel), faults, t, events)
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
         if fm is not None:  # the friction model's rows: the friction dofs' qd = Jbar xdot
@@ -688,10 +724,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
             a_prev = np.linalg.solve(st.M, Fc) - ar
         if det is not None:  # the model's joint acceleration over the coming step
-            # dry friction as the moving joints feel it (a reversal is a step the change
-            # test would otherwise see on that joint's own motor direction)
-            tf = -ctl.fric * np.tanh(cd.qvel / FRICTION_V_EPS)
-            aq_prev = (st.Minv @ (st.B.T @ (eff_bel * u + stuck_bel) - st.bq + tf))[dofs]
+            aq_prev = _model_qdd(st, ctl, cd, u, eff_bel, stuck_bel)
         # actuation: what the motors really give
         u_act = eff_true * u + stuck_true
         for j, L_j in lost.items():  # the joint torque each faulted motor takes away
@@ -781,7 +814,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         extras={"ee": EE[cut], "x_ref": XR[cut], "qpos": QP[cut], "force": F[cut],
                 "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
                 "body_quat": BQ[cut], "x_ref3": XR3[cut], "x_meas": XM[cut],
-                **({} if XE is None else {"x_est": XE[cut]})}, meta=meta)
+                **({} if XE is None else {"x_est": XE[cut]}),
+                **({} if det is None else {"residual": RES[cut]})}, meta=meta)
 
 
 def _apply_fault(f: MotorFault, t: float, robot: MjcfRobot, mode: str, u_last: np.ndarray,
