@@ -444,12 +444,39 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     assert "| loop | compiled |" in capsys.readouterr().out
     assert main([*argv, "--model-error", "5"]) == 0  # a model error is the kernel's
     assert "| loop | compiled |" in capsys.readouterr().out
-    assert main([*argv, "--fault-mode", "detect"]) == 0
-    assert ("| loop | python (compiled step does not take the fault detector (--fault-mode "
-            "detect) yet) |") in capsys.readouterr().out
+    assert main([*argv, "--fault-mode", "detect"]) == 0  # the detector is the kernel's
+    assert "| loop | compiled |" in capsys.readouterr().out
+    assert main([*argv, "--boundary-layer", "0.001"]) == 0
+    assert ("| loop | python (compiled step does not take the boundary layer "
+            "(--boundary-layer) yet) |") in capsys.readouterr().out
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out
+
+
+def test_a_detect_runs_summary_rows_are_the_python_loops(
+        arm7: Any, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--fault-mode detect`` on the command line (motor 2 off at 0.2 s on a circle, the
+    shipped arm7, 0.5 s: before its first stick-slip): the summary's rows, the events'
+    included, are the Python loop's but for the loop's and the wall time's."""
+    from clfadapt.run.cli import main
+
+    simulate_arm(arm7, ArmSettings(duration=0.01), compiled="wait")  # built
+    argv = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.5", "--reference",
+            CIRCLE, "--fault", "motor2:off@0.2", "--fault-mode", "detect", "--no-record"]
+
+    def rows(loop: str | None) -> list[str]:
+        assert main(argv) == 0
+        out = capsys.readouterr().out
+        assert (f"| loop | {loop} |" in out) if loop else ("| loop |" not in out)
+        return [ln for ln in out.splitlines() if ln.startswith("| ")
+                and not ln.startswith(("| loop |", "| wall time |"))]
+
+    cc = rows("compiled")
+    monkeypatch.setenv("CLFADAPT_COMPILED", "0")
+    py = rows(None)
+    assert cc == py
+    assert any(ln.startswith("| event at 0.212 s | detected: motor2 ") for ln in cc)
 
 
 def test_a_first_run_builds_the_kernel_in_the_background(

@@ -457,11 +457,9 @@ def _det_params(det: Any, ndof: int, nv: int) -> dict[str, Any]:
     o = arm_abi.det_offsets(ndof, nv, len(fidx), cap)
     a = np.zeros(o[-1])
     K, thr, fi = o[5], o[7], o[8]
-    Kx = np.asarray(dkf.K, dtype=float)
-    for row in range(3):
-        a[K + 2 * row] = Kx[row, 0]
-        if dkf.velocity_measured:
-            a[K + 2 * row + 1] = Kx[row, 1]
+    Kd = np.zeros((3, 2))  # the gain, its second column 0 where the velocity is not measured
+    Kd[:, :2 if dkf.velocity_measured else 1] = np.asarray(dkf.K, dtype=float)
+    a[K:K + 6] = Kd.ravel()
     for li, th in enumerate(dt_.thrs):
         a[thr + li * ndof:thr + (li + 1) * ndof] = np.broadcast_to(th, (ndof,))
     a[fi:fi + len(fidx)] = fidx
