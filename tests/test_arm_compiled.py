@@ -701,6 +701,10 @@ def _kinds(res: Any) -> list[str]:
     # (the flange roll) carries nothing here: not found, said at the end
     ("smooth", {**WHOLE, "estimator": True, "faults": _faults("motor7:off@0.5")},
      ["payload", "fault", "not-found"], None),
+    # and motor 5, whose lost torque builds up slowly through the estimator: not found
+    # within the 0.5 s left, said at the end with how far its loss got
+    ("smooth", {**WHOLE, "estimator": True, "faults": _faults("motor5:off@0.5")},
+     ["payload", "fault", "not-found"], None),
 ])
 def test_the_detector_declares_what_the_python_loop_declares(
         arm7: Any, arm7_smooth: Any, robot: str, kw: dict[str, Any], kinds: list[str],
@@ -772,7 +776,8 @@ def test_the_detectors_state_is_handed_over_both_ways() -> None:
         kf.step(rng.normal(size=n), rng.normal(size=n), rng.normal(size=n))
         det.check(rng.normal(size=n) * 0.01, J, np.zeros(3, dtype=bool))
     det._quiet, det._bad, det._run, det._run_j = 2, 1, 3, 1
-    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, 6)
+    det.refused = {(2, 0), (1,), ()}
+    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, 6, 3)
     a, o = par["a"], par["o"]
     assert par["cap"] == det.lags[-1] + 1 and par["nlags"] == 2
     arm_compiled._det_store(kf, det, a, o, np.arange(n, dtype=float))
@@ -795,4 +800,8 @@ def test_the_detectors_state_is_handed_over_both_ways() -> None:
     for f in ("p", "v", "d"):
         assert np.array_equal(getattr(kf2, f), getattr(kf, f))
     assert kf2._started and a[o[3]] == 1.0
-    assert o[-1] == arm_abi.det_offsets(n, 6, 0, cap)[-1]
+    assert o[-1] == arm_abi.det_offsets(n, 6, 0, cap, 3, arm_compiled.REFUSED_KEYS)[-1]
+    keys = o[21]  # the refused keys mirrored, each its length and its motors in order
+    held = [tuple(int(x) for x in a[keys + 2 + c * 4:keys + 2 + c * 4 + int(a[keys + 1 + c * 4])])
+            for c in range(int(a[keys]))]
+    assert sorted(held) == sorted(det.refused)

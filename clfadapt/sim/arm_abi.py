@@ -127,6 +127,8 @@ class _AI(NamedTuple):  # integers
     nlags: int  # the lags tested (1 or 2)
     lag0: int  # the lags [samples], ascending
     lag1: int
+    confirm: int  # below the isolation margin: samples one motor must be the unique fit
+    kc: int  # the refused keys the kernel holds (Python's set, mirrored)
 
 
 class _AF(NamedTuple):  # floats
@@ -139,6 +141,8 @@ class _AF(NamedTuple):  # floats
     qres: int  # the encoders' resolution [rad or m]
     tau_f: int  # their velocity filter's time constant [s]
     veps: int  # the detector's dry-friction model's velocity scale [rad/s]
+    fit_tol: int  # the fit's relative tolerance (fault_detect_nd.FIT_TOL)
+    margin: int  # the isolation margin (fault_detect_nd.ISOLATE_MARGIN)
 
 
 AP = _AP(*range(len(_AP._fields)))
@@ -289,7 +293,8 @@ def kf_offsets(m: int) -> tuple[int, ...]:
     return (p, v, d, st, a, K, np_, nv_, nd, zm, fc, ao, o)
 
 
-def det_offsets(ndof: int, nv: int, nf: int, cap: int) -> tuple[int, ...]:
+def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
+                ) -> tuple[int, ...]:
     """Where the fault detector's numbers sit in ``det``
     (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector` and its joint-space KalmanND):
     the filter's state p, v, d (ndof each), started (1), the model's joint acceleration
@@ -298,9 +303,11 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int) -> tuple[int, ...]:
     pushed since its restart); its thresholds at the lags (2 ndof: the second lag's where
     there are two); the faulted motors of LOST (nf, as floats); the sample's scratch: the
     filter's new p, v, d (ndof each), the residual r (ndof), the counters' new quiet, bad,
-    run and push (4), a joint vector (nv) and a second (nv); the history, a ring of cap
-    residuals (cap, ndof), the one pushed as number c in slot c % cap; the last entry is the
-    size."""
+    run, push and run_j (5), a joint vector (nv) and a second (nv); the history, a ring of cap
+    residuals (cap, ndof), the one pushed as number c in slot c % cap; the fit's scratch: the
+    motor's joint torque over the threshold h_j / thr (ndof), the motors' rests and indices (k each), dr (ndof); the
+    refused keys, their number (1) and kc slots of (k + 1): a key's length, then its motors
+    in the fit's order; the last entry is the size."""
     o = 0
     p = o
     o += ndof
@@ -329,11 +336,22 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int) -> tuple[int, ...]:
     r = o
     o += ndof
     nctr = o
-    o += 4
+    o += 5
     w1 = o
     o += nv
     w2 = o
     o += nv
     ring = o
     o += cap * ndof
-    return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, o)
+    hd = o
+    o += ndof
+    rest = o
+    o += k
+    idx = o
+    o += k
+    dr = o
+    o += ndof
+    keys = o
+    o += 1 + kc * (k + 1)
+    return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, hd, rest,
+            idx, dr, keys, o)

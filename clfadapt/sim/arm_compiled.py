@@ -64,6 +64,7 @@ SPEC = cache.KernelSpec(
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
 
 PROGRESS_EVERY = 1000  # samples between two progress reports (the Python loop's)
+REFUSED_KEYS = 16  # the detector's reported changes the kernel holds (arm_abi.det_offsets)
 
 
 def unsupported(robot: Any, s: Any) -> str | None:
@@ -225,7 +226,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     sc = np.zeros(arm_abi.scratch_offsets(nv, k, m)[-1])
     chat = np.zeros(m * m)
     kfa = _kf_array(r.kf, m)
-    dpar = _det_params(r.det, len(dofs), nv)
+    dpar = _det_params(r.det, len(dofs), nv, k)
     dfa = dpar["a"]
     LOST = r.det[2] if r.det is not None else np.zeros(1)
     RES = rows["RES"] if r.det is not None else np.zeros(1)
@@ -297,7 +298,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     ip[AI.kf] = r.kf is not None
     ip[AI.kvel] = r.kf is not None and r.kf.velocity_measured
-    for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1"):
+    for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
+                 "kc"):
         ip[getattr(AI, name)] = dpar[name]
     fi = 0
     pay_on = False
@@ -314,6 +316,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 
     fp[AF.veps] = FRICTION_V_EPS
+    from clfadapt.taskspace.fault_detect_nd import FIT_TOL, ISOLATE_MARGIN
+
+    fp[AF.fit_tol], fp[AF.margin] = FIT_TOL, ISOLATE_MARGIN
     kernel = cache._load(SPEC)
     args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
     limit_seen: set[int] = set()
@@ -441,12 +446,12 @@ def _kf_store(kf: Any, a: np.ndarray, m: int, a_prev: np.ndarray) -> None:
     a[ap:ap + m] = a_prev
 
 
-def _det_params(det: Any, ndof: int, nv: int) -> dict[str, Any]:
+def _det_params(det: Any, ndof: int, nv: int, k: int) -> dict[str, Any]:
     """The kernel's detector: its ``det`` array (:func:`clfadapt.sim.arm_abi.det_offsets`:
     the filter's state and gain, the change test's counters, thresholds and history, the
     faulted motors of LOST), those offsets (``o``) and its integers (``AI``'s det, dvel, nf,
     cap, dL, dP, nlags, lag0, lag1); zeros without a detector."""
-    names = ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1")
+    names = ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm", "kc")
     if det is None:
         o0 = arm_abi.det_offsets(ndof, nv, 0, 0)
         return {**dict.fromkeys(names, 0), "a": np.zeros(o0[-1]), "o": o0}
@@ -454,7 +459,7 @@ def _det_params(det: Any, ndof: int, nv: int) -> dict[str, Any]:
     if len(dt_.lags) > 2:  # pragma: no cover - ArmDetector tests one or two lags
         raise RuntimeError("the kernel's detector tests at most two lags")
     cap = dt_.lags[-1] + 1
-    o = arm_abi.det_offsets(ndof, nv, len(fidx), cap)
+    o = arm_abi.det_offsets(ndof, nv, len(fidx), cap, k, REFUSED_KEYS)
     a = np.zeros(o[-1])
     K, thr, fi = o[5], o[7], o[8]
     Kd = np.zeros((3, 2))  # the gain, its second column 0 where the velocity is not measured
@@ -466,7 +471,7 @@ def _det_params(det: Any, ndof: int, nv: int) -> dict[str, Any]:
     _det_store(dkf, dt_, a, o, np.zeros(ndof))
     return {"det": 1, "dvel": int(dkf.velocity_measured), "nf": len(fidx), "cap": cap,
             "dL": dt_.L, "dP": dt_.P, "nlags": len(dt_.lags), "lag0": dt_.lags[0],
-            "lag1": dt_.lags[-1], "a": a, "o": o}
+            "lag1": dt_.lags[-1], "confirm": dt_.confirm, "kc": REFUSED_KEYS, "a": a, "o": o}
 
 
 def _det_load(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...]) -> np.ndarray:
@@ -498,6 +503,14 @@ def _det_store(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...],
     a[ctr + 4] = len(dt_._hist)
     for c, r in enumerate(dt_._hist):
         a[ring + c * n:ring + (c + 1) * n] = r
+    if len(o) > 22:  # the refused keys, as many as the kernel holds (the rest: Python's)
+        keys, kk = o[21], (o[22] - o[21] - 1) // REFUSED_KEYS - 1 if REFUSED_KEYS else 0
+        held = sorted(dt_.refused)[:REFUSED_KEYS]
+        a[keys] = len(held)
+        for c, key in enumerate(held):
+            at = keys + 1 + c * (kk + 1)
+            a[at] = len(key)
+            a[at + 1:at + 1 + len(key)] = key
 
 
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,

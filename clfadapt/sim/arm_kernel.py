@@ -518,6 +518,91 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
     return True
 
 
+@njit(**_JIT)
+def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, lsel: int,
+             nmax: float, lag0: int, lag1: int, dofs: Any, Mq: Any, Minv: Any, B: Any,
+             hl: Any, g_thr: int, g_ring: int, g_r: int, g_nc: int, g_c: int, g_w1: int, g_hd: int,
+             g_rest: int, g_idx: int, g_dr: int, g_keys: int, kc: int, confirm: int,
+             fit_tol: float, margin: float) -> bool:
+    """``ArmDetector.check``'s fit on a sample whose test has failed for its persistence:
+    True where the sample ends in a declaration or a change not yet reported (Python's: its
+    event), else the counters' new run and run_j set among the sample's new counters (the
+    sample is the kernel's).
+    dr is the chosen lag's scaled change, the motors' directions h_j = (Minv B_j^T) M_q on
+    the dofs (arm_loop._motor_directions), the motors told dead left out."""
+    lag = lag0 if lsel == 0 else lag1
+    slot = ((cnt - 1 - lag) % cap) * ndof
+    for j in range(ndof):
+        da[g_dr + j] = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + lsel * ndof + j]
+    nr = 0
+    for a in range(k):
+        if hl[2 * k + a] == 0.0:  # excluded: told dead
+            continue
+        for q in range(nv):  # g = Minv B_a^T
+            acc = 0.0
+            for q2 in range(nv):
+                acc += Minv[q * nv + q2] * B[a * nv + q2]
+            da[g_w1 + q] = acc
+        gg = 0.0
+        gd = 0.0
+        for j in range(ndof):  # h_j / thr on the dofs, and its products
+            acc = 0.0
+            for q in range(nv):
+                acc += da[g_w1 + q] * Mq[q * nv + dofs[j]]
+            da[g_hd + j] = acc / da[g_thr + lsel * ndof + j]
+        for j in range(ndof):
+            gj = da[g_hd + j]
+            gg += gj * gj
+            gd += gj * da[g_dr + j]
+        if gg <= 0.0:
+            continue
+        alpha = gd / gg
+        rr = 0.0
+        for j in range(ndof):
+            e = da[g_dr + j] - alpha * da[g_hd + j]
+            rr += e * e
+        rr = math.sqrt(rr)
+        # insertion by (rest, motor), as Python's sort of (rest, j, alpha)
+        p = nr
+        while p > 0 and da[g_rest + p - 1] > rr:
+            da[g_rest + p] = da[g_rest + p - 1]
+            da[g_idx + p] = da[g_idx + p - 1]
+            p -= 1
+        da[g_rest + p] = rr
+        da[g_idx + p] = float(a)
+        nr += 1
+    nok = 0
+    for p in range(nr):
+        if da[g_rest + p] <= fit_tol * nmax:
+            nok += 1
+    # the consistent motors come first in the order (their rests are the smallest)
+    unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
+    run, run_j = da[g_c + 2], da[g_c + 3]
+    if nmax < margin:
+        jj = da[g_idx] if unique else -1.0
+        run = run + 1.0 if (jj >= 0.0 and jj == run_j) else (1.0 if jj >= 0.0 else 0.0)
+        run_j = jj
+        if run < confirm:
+            da[g_nc + 2] = run
+            da[g_nc + 4] = run_j
+            return False
+    if unique:
+        return True
+    for key in range(int(da[g_keys])):  # a change already reported: nothing new
+        at = g_keys + 1 + key * (k + 1)
+        if int(da[at]) != nok:
+            continue
+        same = True
+        for p in range(nok):
+            if da[at + 1 + p] != da[g_idx + p]:
+                same = False
+        if same:
+            da[g_nc + 2] = run
+            da[g_nc + 4] = run_j
+            return False
+    return True
+
+
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
@@ -598,8 +683,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     nf, cap, dL, dP, nlags = ip[I.nf], ip[I.cap], ip[I.dL], ip[I.dP], ip[I.nlags]
     veps = fp[F.veps]
     da, LOST, RES = _f64p(pp[P.det]), _f64p(pp[P.LOST]), _f64p(pp[P.RES])
+    kc, confirm, fit_tol, margin = ip[I.kc], ip[I.confirm], fp[F.fit_tol], fp[F.margin]
     (g_p, g_v, g_d, g_st, g_aq, g_K, g_c, g_thr, g_fi, g_np, g_nv, g_nd, g_r, g_nc, g_w1,
-     g_w2, g_ring, _) = _det_offsets(ndof, nv, nf, cap)
+     g_w2, g_ring, g_hd, g_rest, g_idx, g_dr, g_keys, _) = _det_offsets(ndof, nv, nf, cap, k,
+                                                                        kc)
     D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
                                     da[g_K + 4], da[g_K + 5])
     r_null = k - m
@@ -836,6 +923,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             # ArmDetector.check up to the fit: quiet, push, the statistic, its persistence
             dquiet, dbad, drun, dcount = da[g_c], da[g_c + 1], da[g_c + 2], da[g_c + 4]
             da[g_nc], da[g_nc + 1], da[g_nc + 2], da[g_nc + 3] = 0.0, dbad, drun, 0.0
+            da[g_nc + 4] = da[g_c + 3]
             if dquiet > 0.0:  # held after a declaration: nothing pushed
                 da[g_nc] = dquiet - 1.0
             else:
@@ -844,6 +932,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 hlen = min(cnt, cap)
                 if hlen > dL:
                     nmax = -1.0
+                    lsel = 0
                     for li in range(nlags):
                         lag = ip[I.lag0] if li == 0 else ip[I.lag1]
                         if hlen <= lag:
@@ -856,11 +945,16 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         nd2 = math.sqrt(s2)
                         if nd2 > nmax:
                             nmax = nd2
+                            lsel = li
                     if nmax <= 1.0:
                         da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
                     else:
                         da[g_nc + 1] = dbad + 1.0
-                        if dbad + 1.0 >= dP:  # the fit and the supervisor: Python's
+                        if dbad + 1.0 >= dP and _det_fit(
+                                da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
+                                ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,
+                                g_c, g_w1, g_hd, g_rest, g_idx, g_dr, g_keys, kc, confirm, fit_tol,
+                                margin):  # a declaration or a new note: Python's
                             ip[I.i] = i
                             return c.PY_STEP
         V = 0.0
@@ -1091,6 +1185,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     da[g_ring + slot + j] = da[g_r + j]
                 da[g_c + 4] = da[g_c + 4] + 1.0
             da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
+            da[g_c + 3] = da[g_nc + 4]
             # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s
             for q in range(nv):
                 acc = 0.0
