@@ -23,6 +23,7 @@ The kernel is built here (``compiled="wait"``), into the user's cache folder, on
 from __future__ import annotations
 
 import os
+import types
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_fault
 from clfadapt.sim.references import parse_reference
 from clfadapt.sim.references_3d import parse_reference_nd
+from clfadapt.taskspace.fault_detect_nd import FIT_TOL, ISOLATE_MARGIN, ArmDetector
 from tests.test_mjcf import random_arm, well_posed
 
 RTOL = 1e-12
@@ -805,3 +807,93 @@ def test_the_detectors_state_is_handed_over_both_ways() -> None:
     held = [tuple(int(x) for x in a[keys + 2 + c * 4:keys + 2 + c * 4 + int(a[keys + 1 + c * 4])])
             for c in range(int(a[keys]))]
     assert sorted(held) == sorted(det.refused)
+
+
+def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np.ndarray,
+                Minv: np.ndarray, B: np.ndarray) -> tuple[bool, float, float] | None:
+    """The kernel's ``_det_fit`` on the state ``det`` has before its check of r: None where
+    the kernel would not reach the fit on this sample (held, a short history, |dr| <= 1 or
+    not yet P samples), else (hand to Python, the new run, the new run_j)."""
+    from clfadapt.sim import arm_kernel as ak
+
+    n, k = r.size, h.shape[0]
+    hist = [*det._hist, r][-(det.lags[-1] + 1):]
+    if det._quiet > 0 or len(hist) <= det.L:
+        return None
+    nmax, lsel = -1.0, 0
+    for li, (lag, th) in enumerate(zip(det.lags, det.thrs, strict=True)):
+        if len(hist) <= lag:
+            break
+        nd = float(np.sqrt(np.sum(((hist[-1] - hist[-1 - lag]) / th) ** 2)))
+        if nd > nmax:
+            nmax, lsel = nd, li
+    if nmax <= 1.0 or det._bad + 1 < det.P:
+        return None
+    kf = types.SimpleNamespace(m=n, p=np.zeros(n), v=np.zeros(n), d=np.zeros(n),
+                               _started=True, K=np.zeros((3, 2)), velocity_measured=True)
+    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, n, k)
+    a, o = par["a"], par["o"]
+    cap = par["cap"]
+    cnt = int(a[o[6] + 4]) + 1
+    a[o[12]:o[12] + n] = r
+    a[o[13] + 4] = det._run_j
+    hl = np.concatenate([np.ones(k), np.zeros(k), np.where(excl, 0.0, 1.0), np.zeros(k)])
+    go = ak._det_fit(a, 0, n, k, n, cap, cnt, lsel, nmax, det.lags[0], det.lags[-1],
+                     np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),
+                     B.ravel().copy(), hl, o[7], o[16], o[12], o[13], o[6], o[14], o[17],
+                     o[18], o[19], o[20], o[21], par["kc"], det.confirm, FIT_TOL,
+                     ISOLATE_MARGIN)
+    return bool(go), float(a[o[13] + 2]), float(a[o[13] + 4])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
+    """On sequences of residuals with steps along one motor's direction (above and below
+    the isolation margin), along two at once, and noise, every sample whose change test has
+    failed for its persistence is fitted by the kernel as by ``ArmDetector.check``: handed
+    to Python exactly where the check declares a motor or reports a new change, and
+    otherwise the same confirmation counters (run, run_j); each outcome occurs."""
+    rng = np.random.default_rng(seed)
+    n, k = 5, 4
+    A = rng.normal(size=(n, n))
+    Mq = A @ A.T + n * np.eye(n)
+    Minv = np.linalg.inv(Mq)
+    B = rng.normal(size=(k, n))
+    h = (Minv @ B.T).T @ Mq
+    det = ArmDetector(0.002, rng.uniform(0.005, 0.02, n), 1e-3, hold_s=0.025, lag_s=0.015,
+                      long_lag_s=0.05, confirm_s=0.025)
+    excl = np.zeros(k, dtype=bool)
+    if seed % 2:
+        excl[1] = True
+    base = np.zeros(n)
+    seen = {"declared": 0, "note": 0, "kernel": 0}
+    th = det.thrs[0]
+
+    def unit(j: int) -> np.ndarray:  # motor j's direction, one threshold long
+        return h[j] / np.linalg.norm(h[j] / th)  # type: ignore[no-any-return]
+
+    for t in range(1500):
+        if t % 100 == 30:  # a step: one motor above or below the margin, or two at once
+            kind, j = int(rng.integers(3)), int(rng.integers(k))
+            if kind == 0:
+                base = base + rng.uniform(2.5, 4.0) * unit(j)
+            elif kind == 1:
+                base = base + rng.uniform(1.2, 1.8) * unit(j)
+            else:
+                base = base + 2.5 * (unit(j) + unit((j + 1) % k))
+        r = base + rng.normal(0.0, 0.02, n) * th
+        want = _kernel_fit(det, r, h, excl, Mq, Minv, B)
+        jd, _, note = det.check(r, h, excl)  # (excl kept: a motor may be declared again)
+        if want is None:
+            assert jd is None and note is None
+            continue
+        go, run, run_j = want
+        assert go == (jd is not None or note is not None), t
+        if jd is not None:
+            seen["declared"] += 1
+        elif note is not None:
+            seen["note"] += 1
+        else:
+            seen["kernel"] += 1
+            assert (run, run_j) == (det._run, det._run_j), t
+    assert min(seen.values()) > 0, seen

@@ -304,10 +304,10 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     there are two); the faulted motors of LOST (nf, as floats); the sample's scratch: the
     filter's new p, v, d (ndof each), the residual r (ndof), the counters' new quiet, bad,
     run, push and run_j (5), a joint vector (nv) and a second (nv); the history, a ring of cap
-    residuals (cap, ndof), the one pushed as number c in slot c % cap; the fit's scratch: the
-    motor's joint torque over the threshold h_j / thr (ndof), the motors' rests and indices (k each), dr (ndof); the
-    refused keys, their number (1) and kc slots of (k + 1): a key's length, then its motors
-    in the fit's order; the last entry is the size."""
+    residuals (cap, ndof), the one pushed as number c in slot c % cap; the fit's scratch: a
+    motor's joint torque over the threshold h_j / thr (ndof), the motors' rests and indices
+    (k each), dr (ndof); the refused keys, their number (1) and kc slots of (k + 1): a key's
+    length, then its motors in the fit's order; the last entry is the size."""
     o = 0
     p = o
     o += ndof
