@@ -703,6 +703,8 @@ def _kinds(res: Any) -> list[str]:
     # (the flange roll) carries nothing here: not found, said at the end
     ("smooth", {**WHOLE, "estimator": True, "faults": _faults("motor7:off@0.5")},
      ["payload", "fault", "not-found"], None),
+    # a 10% loss of motor 5's gain: a change of 0.074 thresholds at most, not found
+    ("smooth", {"faults": _faults("motor5:gain=0.9@0.5")}, ["fault", "not-found"], None),
     # and motor 5, whose lost torque builds up slowly through the estimator: not found
     # within the 0.5 s left, said at the end with how far its loss got
     ("smooth", {**WHOLE, "estimator": True, "faults": _faults("motor5:off@0.5")},
@@ -872,15 +874,21 @@ def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
     def unit(j: int) -> np.ndarray:  # motor j's direction, one threshold long
         return h[j] / np.linalg.norm(h[j] / th)  # type: ignore[no-any-return]
 
+    kind, j = 0, 0
     for t in range(1500):
-        if t % 100 == 30:  # a step: one motor above or below the margin, or two at once
-            kind, j = int(rng.integers(3)), int(rng.integers(k))
+        if t % 100 == 30:  # a step: one motor above or below the margin, two at once, or
+            # below the margin along one motor and then another (the confirmation restarts)
+            kind, j = int(rng.integers(4)), int(rng.integers(k))
             if kind == 0:
                 base = base + rng.uniform(2.5, 4.0) * unit(j)
             elif kind == 1:
                 base = base + rng.uniform(1.2, 1.8) * unit(j)
-            else:
+            elif kind == 2:
                 base = base + 2.5 * (unit(j) + unit((j + 1) % k))
+            else:
+                base = base + 1.5 * unit(j)
+        if kind == 3 and t % 100 == 36:
+            base = base + 1.5 * (unit((j + 1) % k) - unit(j))
         r = base + rng.normal(0.0, 0.02, n) * th
         want = _kernel_fit(det, r, h, excl, Mq, Minv, B)
         jd, _, note = det.check(r, h, excl)  # (excl kept: a motor may be declared again)

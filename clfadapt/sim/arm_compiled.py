@@ -10,8 +10,10 @@ order), motor faults (off, stuck, gain) that the controller is not told of (faul
 a stuck torque cancelled), a payload (attached by Python at its sample, below), a controller
 model error (the controller's own MjModel ``cm``, read through its own pointer), the
 estimator (the loop's KalmanND: its state, a_prev and gain in the kernel's ``kf`` array,
-:func:`~clfadapt.sim.arm_abi.kf_offsets`; a sample Python steps moves the same state on), no
-detector, regulation or any
+:func:`~clfadapt.sim.arm_abi.kf_offsets`; a sample Python steps moves the same state on), the
+fault detector and its supervisor (fault_mode ``detect``: the detector's joint filter, change
+test and fit in the kernel's ``det`` array, :func:`~clfadapt.sim.arm_abi.det_offsets`; a
+declaration's sample is Python's, below), regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard,
@@ -26,7 +28,11 @@ the Python loop's own code (so the statuses, the messages and the events are the
 then the kernel goes on from the next sample. A fault's sample is one of those: Python
 sets the motors' health there (the plant's and, ``known``, the law's; ``arm_abi.AP.hl``) and
 words its event with the loop's own :func:`~clfadapt.sim.arm_loop._apply_fault`. So is a
-payload's: Python attaches it to the plant's MjModel in place
+sample where the detector declares a motor or reports a change not yet reported: the
+detector's state (its filter, counters, residual history; the refused changes mirrored
+into the kernel) is handed to the loop's own ``KalmanND`` and ``ArmDetector``, the sample
+stepped with :func:`~clfadapt.sim.arm_loop._detect` (the law's health set in ``hl``, the
+events in the loop's words) and the state handed back. So is a payload's: Python attaches it to the plant's MjModel in place
 (:func:`~clfadapt.sim.arm_loop._attach_payload`, the kernel's ``pm`` is that model), words
 its event and runs the sample's ``mj_step1`` again (the loop attaches it before that).
 

@@ -8,13 +8,17 @@ and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVel
 
     mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
     Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> [the
-    estimator: KalmanND.step] -> the law (TaskSpaceLawND, feedforward form, -Lambda d^)
-    -> the null-space posture -> the actuators' limit -> W -> [the estimator's a_prev, its
-    state committed] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2
+    estimator: KalmanND.step] -> [the detector: its KalmanND on the joints, r = M_q d^,
+    ArmDetector.check's statistic, persistence and fit (_det_fit)] -> the law
+    (TaskSpaceLawND, feedforward form, -Lambda d^) -> the null-space posture -> the
+    actuators' limit -> W -> [the estimator's a_prev, its state committed] -> [the
+    detector's state committed, its model's joint acceleration, the faulted motors' lost
+    torque] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2
     -> Chat += dt Chat'
 
 Where a sample needs a decision the kernel leaves to the readable loop (a stop, a joint
-limit met, a singular readout, a non-finite value), it returns ``PY_STEP`` right after
+limit met, a singular readout, a non-finite value, the detector's declaration or a change it
+has not reported yet), it returns ``PY_STEP`` right after
 ``mj_step1`` of that sample and Python steps it (:func:`clfadapt.sim.arm_compiled.run`).
 
 The linear algebra is written out here (no numba runtime, no LAPACK): Cholesky factors
