@@ -8,13 +8,17 @@ and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVel
 
     mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
     Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> [the
-    estimator: KalmanND.step] -> the law (TaskSpaceLawND, feedforward form, -Lambda d^)
-    -> the null-space posture -> the actuators' limit -> W -> [the estimator's a_prev, its
-    state committed] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2
+    estimator: KalmanND.step] -> [the detector: its KalmanND on the joints, r = M_q d^,
+    ArmDetector.check's statistic, persistence and fit (_det_fit)] -> the law
+    (TaskSpaceLawND, feedforward form, -Lambda d^) -> the null-space posture -> the
+    actuators' limit -> W -> [the estimator's a_prev, its state committed] -> [the
+    detector's state committed, its model's joint acceleration, the faulted motors' lost
+    torque] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2
     -> Chat += dt Chat'
 
 Where a sample needs a decision the kernel leaves to the readable loop (a stop, a joint
-limit met, a singular readout, a non-finite value), it returns ``PY_STEP`` right after
+limit met, a singular readout, a non-finite value, the detector's declaration or a change it
+has not reported yet), it returns ``PY_STEP`` right after
 ``mj_step1`` of that sample and Python steps it (:func:`clfadapt.sim.arm_compiled.run`).
 
 The linear algebra is written out here (no numba runtime, no LAPACK): Cholesky factors
@@ -101,6 +105,7 @@ def _jit(f: Any) -> Any:
 _prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offsets"))
 _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
 _kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
+_det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offsets"))
 
 
 @njit(**_JIT)
@@ -517,6 +522,91 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
     return True
 
 
+@njit(**_JIT)
+def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, lsel: int,
+             nmax: float, lag0: int, lag1: int, dofs: Any, Mq: Any, Minv: Any, B: Any,
+             hl: Any, g_thr: int, g_ring: int, g_r: int, g_nc: int, g_c: int, g_w1: int, g_hd: int,
+             g_rest: int, g_idx: int, g_dr: int, g_keys: int, kc: int, confirm: int,
+             fit_tol: float, margin: float) -> bool:
+    """``ArmDetector.check``'s fit on a sample whose test has failed for its persistence:
+    True where the sample ends in a declaration or a change not yet reported (Python's: its
+    event), else the counters' new run and run_j set among the sample's new counters (the
+    sample is the kernel's).
+    dr is the chosen lag's scaled change, the motors' directions h_j = (Minv B_j^T) M_q on
+    the dofs (arm_loop._motor_directions), the motors told dead left out."""
+    lag = lag0 if lsel == 0 else lag1
+    slot = ((cnt - 1 - lag) % cap) * ndof
+    for j in range(ndof):
+        da[g_dr + j] = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + lsel * ndof + j]
+    nr = 0
+    for a in range(k):
+        if hl[2 * k + a] == 0.0:  # excluded: told dead
+            continue
+        for q in range(nv):  # g = Minv B_a^T
+            acc = 0.0
+            for q2 in range(nv):
+                acc += Minv[q * nv + q2] * B[a * nv + q2]
+            da[g_w1 + q] = acc
+        gg = 0.0
+        gd = 0.0
+        for j in range(ndof):  # h_j / thr on the dofs, and its products
+            acc = 0.0
+            for q in range(nv):
+                acc += da[g_w1 + q] * Mq[q * nv + dofs[j]]
+            da[g_hd + j] = acc / da[g_thr + lsel * ndof + j]
+        for j in range(ndof):
+            gj = da[g_hd + j]
+            gg += gj * gj
+            gd += gj * da[g_dr + j]
+        if gg <= 0.0:
+            continue
+        alpha = gd / gg
+        rr = 0.0
+        for j in range(ndof):
+            e = da[g_dr + j] - alpha * da[g_hd + j]
+            rr += e * e
+        rr = math.sqrt(rr)
+        # insertion by (rest, motor), as Python's sort of (rest, j, alpha)
+        p = nr
+        while p > 0 and da[g_rest + p - 1] > rr:
+            da[g_rest + p] = da[g_rest + p - 1]
+            da[g_idx + p] = da[g_idx + p - 1]
+            p -= 1
+        da[g_rest + p] = rr
+        da[g_idx + p] = float(a)
+        nr += 1
+    nok = 0
+    for p in range(nr):
+        if da[g_rest + p] <= fit_tol * nmax:
+            nok += 1
+    # the consistent motors come first in the order (their rests are the smallest)
+    unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
+    run, run_j = da[g_c + 2], da[g_c + 3]
+    if nmax < margin:
+        jj = da[g_idx] if unique else -1.0
+        run = run + 1.0 if (jj >= 0.0 and jj == run_j) else (1.0 if jj >= 0.0 else 0.0)
+        run_j = jj
+        if run < confirm:
+            da[g_nc + 2] = run
+            da[g_nc + 4] = run_j
+            return False
+    if unique:
+        return True
+    for key in range(int(da[g_keys])):  # a change already reported: nothing new
+        at = g_keys + 1 + key * (k + 1)
+        if int(da[at]) != nok:
+            continue
+        same = True
+        for p in range(nok):
+            if da[at + 1 + p] != da[g_idx + p]:
+                same = False
+        if same:
+            da[g_nc + 2] = run
+            da[g_nc + 4] = run_j
+            return False
+    return True
+
+
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
@@ -593,6 +683,16 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     (k_p, k_v, k_d, k_st, k_a, k_K, k_np, k_nv, k_nd, k_zm, k_fc, k_ao, _) = _kf_offsets(m)
     K00, K01, K10, K11, K20, K21 = (kfa[k_K], kfa[k_K + 1], kfa[k_K + 2], kfa[k_K + 3],
                                     kfa[k_K + 4], kfa[k_K + 5])
+    det_on, dvel = ip[I.det] != 0, ip[I.dvel] != 0  # the fault detector (fault_detect_nd)
+    nf, cap, dL, dP, nlags = ip[I.nf], ip[I.cap], ip[I.dL], ip[I.dP], ip[I.nlags]
+    veps = fp[F.veps]
+    da, LOST, RES = _f64p(pp[P.det]), _f64p(pp[P.LOST]), _f64p(pp[P.RES])
+    kc, confirm, fit_tol, margin = ip[I.kc], ip[I.confirm], fp[F.fit_tol], fp[F.margin]
+    (g_p, g_v, g_d, g_st, g_aq, g_K, g_c, g_thr, g_fi, g_np, g_nv, g_nd, g_r, g_nc, g_w1,
+     g_w2, g_ring, g_hd, g_rest, g_idx, g_dr, g_keys, _) = _det_offsets(ndof, nv, nf, cap, k,
+                                                                        kc)
+    D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
+                                    da[g_K + 4], da[g_K + 5])
     r_null = k - m
     mm = 2 * m
     while True:
@@ -798,6 +898,69 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if not (math.isfinite(ss) and math.sqrt(ss) < stop_error * (1.0 - 1e-12)):
             ip[I.i] = i
             return c.PY_STEP
+        if det_on:  # the detector: its KalmanND.step on the sensed joints, committed below
+            if da[g_st] == 0.0:  # the first sample: p = q, v = qd (or 0), d = 0
+                for j in range(ndof):
+                    da[g_np + j] = c_qpos[adr[j]]
+                    da[g_nv + j] = c_qvel[dofs[j]] if dvel else 0.0
+                    da[g_nd + j] = 0.0
+            else:
+                for j in range(ndof):
+                    dold = da[g_d + j]
+                    vp = da[g_v + j] + dt * (da[g_aq + j] + dold)
+                    pq = da[g_p + j] + dt * vp
+                    ee = c_qpos[adr[j]] - pq
+                    if dvel:
+                        ff = c_qvel[dofs[j]] - vp
+                        da[g_np + j] = pq + D00 * ee + D01 * ff
+                        da[g_nv + j] = vp + D10 * ee + D11 * ff
+                        da[g_nd + j] = dold + D20 * ee + D21 * ff
+                    else:
+                        da[g_np + j] = pq + D00 * ee
+                        da[g_nv + j] = vp + D10 * ee
+                        da[g_nd + j] = dold + D20 * ee
+            for j in range(ndof):  # the residual r = M_q d^ on the mechanism's dofs
+                acc = 0.0
+                for l2 in range(ndof):
+                    acc += Mq[dofs[j] * nv + dofs[l2]] * da[g_nd + l2]
+                da[g_r + j] = acc
+            # ArmDetector.check up to the fit: quiet, push, the statistic, its persistence
+            dquiet, dbad, drun, dcount = da[g_c], da[g_c + 1], da[g_c + 2], da[g_c + 4]
+            da[g_nc], da[g_nc + 1], da[g_nc + 2], da[g_nc + 3] = 0.0, dbad, drun, 0.0
+            da[g_nc + 4] = da[g_c + 3]
+            if dquiet > 0.0:  # held after a declaration: nothing pushed
+                da[g_nc] = dquiet - 1.0
+            else:
+                da[g_nc + 3] = 1.0
+                cnt = int(dcount) + 1
+                hlen = min(cnt, cap)
+                if hlen > dL:
+                    nmax = -1.0
+                    lsel = 0
+                    for li in range(nlags):
+                        lag = ip[I.lag0] if li == 0 else ip[I.lag1]
+                        if hlen <= lag:
+                            break
+                        slot = ((cnt - 1 - lag) % cap) * ndof
+                        s2 = 0.0
+                        for j in range(ndof):
+                            dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + li * ndof + j]
+                            s2 += dj * dj
+                        nd2 = math.sqrt(s2)
+                        if nd2 > nmax:
+                            nmax = nd2
+                            lsel = li
+                    if nmax <= 1.0:
+                        da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
+                    else:
+                        da[g_nc + 1] = dbad + 1.0
+                        if dbad + 1.0 >= dP and _det_fit(
+                                da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
+                                ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,
+                                g_c, g_w1, g_hd, g_rest, g_idx, g_dr, g_keys, kc, confirm, fit_tol,
+                                margin):  # a declaration or a new note: Python's
+                            ip[I.i] = i
+                            return c.PY_STEP
         V = 0.0
         for a in range(mm):
             acc = 0.0
@@ -1015,6 +1178,42 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 kfa[k_v + a] = kfa[k_nv + a]
                 kfa[k_d + a] = kfa[k_nd + a]
             kfa[k_st] = 1.0
+        if det_on:  # the detector's state moves on; the model's joint acceleration
+            for j in range(ndof):
+                da[g_p + j], da[g_v + j], da[g_d + j] = da[g_np + j], da[g_nv + j], da[g_nd + j]
+                RES[i * ndof + j] = da[g_r + j]
+            da[g_st] = 1.0
+            if da[g_nc + 3] != 0.0:  # the residual into the history
+                slot = (int(da[g_c + 4]) % cap) * ndof
+                for j in range(ndof):
+                    da[g_ring + slot + j] = da[g_r + j]
+                da[g_c + 4] = da[g_c + 4] + 1.0
+            da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
+            da[g_c + 3] = da[g_nc + 4]
+            # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s
+            for q in range(nv):
+                acc = 0.0
+                for a in range(k):
+                    acc += B[a * nv + q] * (hl[2 * k + a] * tau[a] + hl[3 * k + a])
+                da[g_w1 + q] = acc - bq[q] + (-prm[o_fl + q]) * math.tanh(c_qvel[q] / veps)
+            for j in range(ndof):
+                acc = 0.0
+                for q in range(nv):
+                    acc += Minv[dofs[j] * nv + q] * da[g_w1 + q]
+                da[g_aq + j] = acc
+            for f2 in range(nf):  # the joint torque a faulted motor takes away: (u - d u - s) h
+                jm = int(da[g_fi + f2])
+                du = tau[jm] - (hl[jm] * tau[jm] + hl[k + jm])
+                for q in range(nv):  # g = Minv B_j^T, h = g M_q (arm_loop._motor_directions)
+                    acc = 0.0
+                    for q2 in range(nv):
+                        acc += Minv[q * nv + q2] * B[jm * nv + q2]
+                    da[g_w2 + q] = acc
+                for j in range(ndof):
+                    acc = 0.0
+                    for q in range(nv):
+                        acc += da[g_w2 + q] * Mq[q * nv + dofs[j]]
+                    LOST[(i * nf + f2) * ndof + j] = du * acc
         E2 = 0.0  # W = V + 1/2 tr(E^T Gamma^-1 E), E = Chat - C
         for a in range(m):
             for b in range(m):
