@@ -4,7 +4,7 @@
 
 Each block (``<!-- snippet:NAME:start -->`` ... ``end``) of a page under ``docs/`` shows a
 command and its real output; the commands and pages are listed in
-``SNIPPETS`` of ``scripts/docsgen.py``. Run it after changing what a command prints;
+``SNIPPETS`` of :mod:`clfadapt.io.docsgen`. Run it after changing what a command prints;
 ``tests/test_docs.py`` fails while a page shows output the code no longer prints. ``--api``
 only rewrites the API reference (``docs/api/``, one page per subpackage, and its nav entries
 in mkdocs.yml) from the package tree: run it after adding, moving or removing a module.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-import docsgen as docs
+from clfadapt.io import docsgen as docs
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,7 @@ entry, every page is in the navigation.
 
 Bug seen (issue 17): the README's "What you will see" block looked like program output, but
 nothing printed it. Now such blocks are written by ``scripts/docs_snippets.py``
-(``scripts/docsgen.py``), and these tests rerun the cheap commands and compare.
+(:mod:`clfadapt.io.docsgen`), and these tests rerun the cheap commands and compare.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import docsgen as docs  # scripts/docsgen.py (pytest's pythonpath)
+from clfadapt.io import docsgen as docs
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]

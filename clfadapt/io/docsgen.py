@@ -48,7 +48,8 @@ __all__ = [
     "write_api",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]  # the checkout (the docs are its pages: an editable
+# install; the scripts and tests pass their own checkout where it matters)
 NAV_START, NAV_END = "# api:start", "# api:end"
 """Comment lines around the API entries of mkdocs.yml's nav (written by :func:`write_api`)."""
 GENERATOR = "python scripts/docs_snippets.py"
