@@ -13,8 +13,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from clfadapt.io import docsgen as docs
 import pytest
+
+from clfadapt.io import docsgen as docs
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

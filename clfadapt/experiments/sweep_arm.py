@@ -55,17 +55,21 @@ class Shifted:
     ref: Any  # a 2-D Trajectory or an m-D reference with full_nd
     offset: tuple[float, ...]
 
+    def __post_init__(self) -> None:  # the path's m-D form and the offset, once
+        from clfadapt.sim.arm_loop import _reference_nd
+
+        full = _reference_nd(self.ref, len(self.offset))
+        assert full is not None
+        object.__setattr__(self, "_full", full)
+        object.__setattr__(self, "_off", np.asarray(self.offset, dtype=float))
+
     @property
     def spec(self) -> str:
         return f"{self.ref.spec} + offset ({', '.join(f'{v:.4g}' for v in self.offset)})"
 
     def full_nd(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        from clfadapt.sim.arm_loop import _reference_nd
-
-        full = _reference_nd(self.ref, len(self.offset))
-        assert full is not None
-        x, v, a = full(t)
-        return x + np.asarray(self.offset), v, a
+        x, v, a = self._full(t)  # type: ignore[attr-defined]
+        return x + self._off, v, a  # type: ignore[attr-defined]
 
 
 def draw_arm_params(seed: int, cfg: Any, m: int) -> dict[str, Any]:
