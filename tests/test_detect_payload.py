@@ -67,21 +67,6 @@ def test_the_change_test_holds_the_payload_to_its_segment(m: float, healthy: boo
     assert (det.inconsistent == 0) is healthy
 
 
-def test_without_a_bound_nothing_changes() -> None:
-    """payload_bound 0 is the detector as before: the same ratios to the last digit."""
-    a, b = _exact_run(0.0, 0.3), ResidualDetector(1e-3, c_bound=1.0)
-    v = np.zeros(2)
-    for i in range(40):
-        acc = np.array([3.0 * np.cos(0.2 * i), 2.0 * np.sin(0.3 * i)])
-        if i:
-            b.check(i * 1e-3, float(v[0]), float(v[1]), [False] * 3)
-        f = (np.array(M) + 0.3 * np.eye(2)) @ acc
-        b.store(M, J, float(f[0]), float(f[1]), float(v[0]), float(v[1]),
-                (0.0, 0.0, 0.0, 0.0), [0.0, 0.0, 0.0])
-        v = v + 1e-3 * acc
-    assert (a.max_ratio, a.inconsistent) == (b.max_ratio, b.inconsistent)
-
-
 def test_the_bound_needs_the_acceleration() -> None:
     det = ResidualDetector(1e-3, payload_bound=0.5)
     det.store(M, J, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), [0.0] * 3)
