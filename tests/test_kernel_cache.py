@@ -421,3 +421,57 @@ def test_the_build_process_clears_its_lock_or_marks_it_failed(
     lock.write_text("7 building\n")  # another build's: left alone
     compiled._build_in_background(str(lock), 1)
     assert lock.read_text() == "7 building\n"
+
+
+_EDITED_AFTER_IMPORT = r"""
+import json, os, sys
+from clfadapt.sim import compiled, compiled_kernel
+kernel = compiled_kernel.__file__
+before = compiled._fingerprint()["sources"]
+with open(kernel, "a") as fh:  # the file edited after this process imported it
+    fh.write("\n# edited\n")
+compiled_kernel.build = lambda: (b"object code", "kernel", [])  # the build this process runs
+compiled.build(write=True)
+(meta,) = [f for f in os.listdir(os.environ["CLFADAPT_CACHE_DIR"]) if f.endswith(".json")]
+with open(os.path.join(os.environ["CLFADAPT_CACHE_DIR"], meta)) as fh:
+    filed = json.load(fh)["sources"]
+print(json.dumps({"before": before, "after": compiled._fingerprint()["sources"],
+                  "filed": filed}))
+"""
+
+
+def test_the_key_is_of_the_code_imported_not_of_the_file_edited_since(tmp_path: Path) -> None:
+    """Round 3's noticed flaw: a process that imported the kernel's sources, whose files were
+    then edited, hashed the edited files and so filed the object code of the old sources under
+    the new sources' key (a later process would load code that is not its own). The key is now
+    of the digests each source module took of itself at import: the process files its build
+    under its own code's key, and a fresh process (which imports the edited file) gets another."""
+    pkg = tmp_path / "src"
+    shutil.copytree(ROOT / "clfadapt", pkg / "clfadapt",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    cache = tmp_path / "cache"
+    env = {**_env(cache), "PYTHONPATH": str(pkg)}
+    p = subprocess.run([sys.executable, "-c", _EDITED_AFTER_IMPORT], capture_output=True,
+                       text=True, timeout=120, cwd=tmp_path, env=env)
+    assert p.returncode == 0, p.stderr
+    seen = json.loads(p.stdout.strip().splitlines()[-1])
+    assert seen["after"] == seen["before"] == seen["filed"]
+    fresh = subprocess.run([sys.executable, "-c", "from clfadapt.sim import compiled; "
+                            "print(compiled._fingerprint()['sources'])"],
+                           capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert fresh.returncode == 0, fresh.stderr
+    assert fresh.stdout.strip() != seen["filed"]  # the edited file is another kernel's key
+    mod = pkg / "clfadapt" / "sim" / "compiled_kernel.py"
+    assert hashlib.sha256(mod.read_bytes()).hexdigest() != hashlib.sha256(
+        (ROOT / "clfadapt" / "sim" / "compiled_kernel.py").read_bytes()).hexdigest()
+
+
+def test_each_kernel_source_module_holds_the_digest_of_its_file() -> None:
+    import importlib
+
+    from clfadapt.sim import arm_compiled, compiled
+
+    for rel in {*compiled.KERNEL_SOURCES, *arm_compiled.SPEC.sources}:
+        mod = importlib.import_module(compiled._module_of(rel))
+        assert mod.SOURCE_SHA256 == hashlib.sha256(Path(mod.__file__).read_bytes()).hexdigest()
+        assert compiled._source_sha256(rel) == mod.SOURCE_SHA256

@@ -6,8 +6,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from clfadapt.sim.compiled_abi import source_digest
+
 __all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "det_offsets", "kf_offsets",
            "prm_offsets", "scratch_offsets"]
+
+SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 # codes the kernel returns with: the run's last sample is done; a progress report is due
 # (sample ip[i] - 1 done); sample ip[i] is after mj_step1 and Python steps it (a stop, an

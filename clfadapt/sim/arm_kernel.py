@@ -44,9 +44,12 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import arm_abi as c
+from clfadapt.sim.compiled_abi import source_digest
 from clfadapt.sim.compiled_kernel import _JIT, _call2, _f64p, _i64p, _pointer, _py_hypot
 
 __all__ = ["build"]
+
+SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 _i8p = _pointer(types.int8, ir.IntType(8))
 

@@ -116,11 +116,34 @@ def cache_dir() -> str:
     return os.path.join(base, "clfadapt")
 
 
-CACHE_FORMAT = 2  # of kernel-KEY.json: 2 records the object's size and sha256 digest
+CACHE_FORMAT = 3  # of kernel-KEY.json: 2 records the object's size and sha256 digest; 3 keys
+# the sources by the digests their modules took at import (:func:`_source_sha256`)
+
+
+def _module_of(rel: str) -> str:
+    """The module name of a kernel source given relative to this folder."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    pkg = os.path.dirname(here)  # clfadapt/
+    path = os.path.relpath(os.path.normpath(os.path.join(here, rel)), pkg)
+    return "clfadapt." + path[:-3].replace(os.sep, ".")
+
+
+def _source_sha256(rel: str) -> str:
+    """A kernel source's digest as this process holds it: the one its module took of its own
+    file at import (``SOURCE_SHA256``) where the module is imported, else the file's now (a
+    build imports it first, so the two agree; see :func:`build`)."""
+    from clfadapt.sim.compiled_abi import source_digest
+
+    mod = sys.modules.get(_module_of(rel))
+    held = getattr(mod, "SOURCE_SHA256", None)
+    if isinstance(held, str):
+        return held
+    here = os.path.dirname(os.path.abspath(__file__))
+    return source_digest(os.path.normpath(os.path.join(here, rel)))
 
 
 def _fingerprint(spec: KernelSpec | None = None) -> dict[str, str]:
-    """What a built kernel is bound to: its sources' digest, llvmlite's and numba's versions,
+    """What a built kernel is bound to: its sources' digest (as imported), llvmlite's and numba's versions,
     the CPU and its features, the target triple and platform, the Python version and ABI (the
     key hashes it; the .json repeats it, and a load compares each)."""
     import hashlib
@@ -129,10 +152,8 @@ def _fingerprint(spec: KernelSpec | None = None) -> dict[str, str]:
     import llvmlite.binding as llvm
 
     h = hashlib.sha256()
-    here = os.path.dirname(os.path.abspath(__file__))
     for rel in _sources(spec):
-        with open(os.path.normpath(os.path.join(here, rel)), "rb") as fh:
-            h.update(fh.read())
+        h.update(_source_sha256(rel).encode())
     fp = {"sources": h.hexdigest()}
     for dist in ("numba", "llvmlite"):
         try:
@@ -215,6 +236,8 @@ def build(write: bool = True, spec: KernelSpec | None = None) -> tuple[bytes, st
 
     builder = importlib.import_module("clfadapt.sim.compiled_kernel" if spec is None
                                       else spec.builder)
+    for rel in _sources(spec):  # every source in memory: the key is then of the code compiled
+        importlib.import_module(_module_of(rel))
     obj, name, declared = builder.build()
     bad = [s for s in declared
            if s not in _LIBM and s not in _STUBS and not s.startswith(("Py", "_Py"))]

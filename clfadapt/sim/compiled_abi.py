@@ -4,10 +4,23 @@ here rebuilds it (:func:`clfadapt.sim.compiled.build`)."""
 
 from __future__ import annotations
 
+import hashlib
 from typing import NamedTuple
 
 __all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "LAW_FAIL",
-           "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD", "TOLD"]
+           "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD", "TOLD", "source_digest"]
+
+
+def source_digest(path: str) -> str:
+    """The sha256 (hex) of a file's bytes. Each module the kernels are built from calls it on
+    its own ``__file__`` as it is imported (``SOURCE_SHA256``), so the cache key describes the
+    code this process holds, not what the file on disk says now (a file edited after the
+    import would otherwise file old code under the new source's key)."""
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
+
+SOURCE_SHA256 = source_digest(__file__)
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)

@@ -26,6 +26,8 @@ from clfadapt.taskspace import law_compiled
 
 __all__ = ["build"]
 
+SOURCE_SHA256 = c.source_digest(__file__)  # the code this process imported (the kernel cache key)
+
 _JIT = {"error_model": "numpy"}
 _F64P = types.CPointer(types.float64)
 _I64P = types.CPointer(types.int64)

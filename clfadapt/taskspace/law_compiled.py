@@ -47,9 +47,12 @@ import numpy as np
 
 from clfadapt.control.controller import Law
 from clfadapt.control.robust import RobustTerm
+from clfadapt.sim.compiled_abi import source_digest
 
 __all__ = ["COMPILED", "Unsupported", "law", "pack_health", "pack_law", "py_hypot",
            "w_value"]
+
+SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 # jitted by clfadapt.sim.compiled_kernel, in this order
 COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
