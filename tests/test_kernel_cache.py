@@ -475,3 +475,33 @@ def test_each_kernel_source_module_holds_the_digest_of_its_file() -> None:
         mod = importlib.import_module(compiled._module_of(rel))
         assert mod.SOURCE_SHA256 == hashlib.sha256(Path(mod.__file__).read_bytes()).hexdigest()
         assert compiled._source_sha256(rel) == mod.SOURCE_SHA256
+
+
+_FROM_A_REMOVED_FOLDER = r"""
+import os, sys, tempfile
+d = tempfile.mkdtemp()
+os.chdir(d)
+from clfadapt.sim import compiled
+print(compiled.warm_up_in_background())
+os.rmdir(d)  # the run's folder is gone before its build ends (a test's temporary folder)
+"""
+
+
+def test_a_build_started_from_a_folder_removed_since_succeeds(tmp_path: Path) -> None:
+    """Found this round: a background build inherited the cwd of the run that started it;
+    docs snippets and tests run from a temporary folder removed at once, and numba's compiler
+    calls os.getcwd() (relpath), so the build failed ("[Errno 2] No such file or directory")
+    and every run said "the compiled step's last build failed" for 10 min. The build runs in
+    the cache folder, with the package it was started from first on its path."""
+    cache = tmp_path / "cache"
+    p = subprocess.run([sys.executable, "-c", _FROM_A_REMOVED_FOLDER], capture_output=True,
+                       text=True, timeout=60, cwd=ROOT, env=_env(cache))
+    assert p.returncode == 0, p.stderr
+    assert "being built" in p.stdout
+    lock = cache / "build.lock"
+    t0 = time.monotonic()
+    while lock.exists() and b"failed" not in lock.read_bytes() and time.monotonic() - t0 < 400:
+        time.sleep(0.5)
+    log = (cache / "build.log").read_text() if (cache / "build.log").exists() else ""
+    assert not lock.exists(), f"{lock.read_text()}: {log[-600:]}"
+    assert log == "" and len(list(cache.glob("kernel-*.o"))) == 1

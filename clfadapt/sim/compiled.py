@@ -1231,10 +1231,19 @@ def warm_up_in_background(spec: KernelSpec | None = None) -> str:
 
 
 def _spawn(argv: list[str], log: int | None) -> Any:
-    """The build's detached process (its stderr into ``log``)."""
+    """The build's detached process (its stderr into ``log``), in the cache folder: it
+    outlives the run that starts it, and that run's folder may be removed before the build
+    ends (a test's temporary folder); numba's compiler calls ``os.getcwd()`` (``relpath``),
+    which then fails, and the build with it."""
+    folder = cache_dir()
+    # the package this process runs, first on the child's path (its cwd no longer supplies it)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.environ.get("PYTHONPATH")
+    env = {**os.environ, "PYTHONPATH": root if not path else root + os.pathsep + path}
     return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL if log is None else log,
-                            start_new_session=True, close_fds=True)
+                            start_new_session=True, close_fds=True, env=env,
+                            cwd=folder if os.path.isdir(folder) else os.sep)
 
 
 def _build_in_background(lock: str, parent: int, warm: str = "") -> int:

@@ -76,6 +76,11 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("comp-cache-key-of-disk", _C + "sim/compiled.py",
      '    if isinstance(held, str):\n        return held\n', "", _CACHE,
      "the key hashes the files on disk now: old code filed under an edited source's key"),
+    ("comp-build-in-callers-cwd", _C + "sim/compiled.py",
+     "                            cwd=folder if os.path.isdir(folder) else os.sep)",
+     "                            cwd=None)", _CACHE,
+     "the build runs in the folder of the run that started it: removed (a snippet's or a "
+     "test's temporary folder), numba's os.getcwd() fails and so does every build"),
     ("comp-cache-json-shape", _C + "sim/compiled.py",
      "    if not isinstance(meta, dict):\n", "    if isinstance(meta, bool):\n", _CACHE,
      "a kernel .json that is a list or a string is read as an object (a traceback)"),
