@@ -165,7 +165,6 @@ def test_a_nan_fault_at_the_first_sample_stops_there(capsys: Any) -> None:
 
 REFUSED = [
     (["--deadzone", "1e-4"], "--adapt-guard deadzone"),
-    (["--spawn"], "written after the run"),
     (["--detect-identify", "off"], "no C to identify"),
     (["--composite", "0.01"], "holds more than (Chat - C) u"),
     (["--no-compensation"], "no nominal friction model"),
@@ -227,3 +226,64 @@ def test_a_nan_fault_under_rk4_stops_in_the_same_step() -> None:
     assert res.status == "diverged", res.message
     assert "bad state" in res.message and "t = 0.2000 s" in res.message
     assert res.t[-1] == pytest.approx(0.2) and np.all(np.isfinite(res.x))
+
+
+def _spawned_run(tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch,
+                 viewer: bool) -> tuple[Path, list[Any], list[str]]:
+    """An arm run with --spawn and the viewer faked: ``rr.spawn`` records its call, and the
+    sinks are recorded and the file sink alone kept (no viewer listens here)."""
+    import rerun as rr
+
+    from clfadapt.io import recording
+
+    calls: list[Any] = []
+    sinks: list[str] = []
+
+    def spawn(**kw: Any) -> None:
+        calls.append(kw)
+        if not viewer:
+            raise RuntimeError("no display")
+
+    real = rr.RecordingStream.set_sinks
+
+    def set_sinks(self: Any, *s: Any) -> None:
+        sinks.extend(type(x).__name__ for x in s)
+        real(self, *[x for x in s if isinstance(x, rr.FileSink)])
+
+    monkeypatch.setattr(recording.rr, "spawn", spawn)
+    monkeypatch.setattr(recording, "_port_open", lambda port, timeout_s=1.0: viewer)
+    monkeypatch.setattr(rr.RecordingStream, "set_sinks", set_sinks)
+    out = tmp_path / "arm.rrd"
+    code, _, err = _cli(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.2",
+                         "--spawn", "--out", str(out)], capsys)
+    assert code == 0, err
+    return out, calls, sinks
+
+
+def test_spawn_sends_the_arms_recording_to_a_viewer_and_the_file(
+        tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--spawn on an arm (refused before): the whole recording goes to a spawned viewer and to
+    the file, and the file holds what a run without --spawn writes."""
+    from clfadapt.io.recording import read_recording
+
+    out, calls, sinks = _spawned_run(tmp_path, capsys, monkeypatch, viewer=True)
+    assert len(calls) == 1 and calls[0]["connect"] is False
+    assert sinks == ["FileSink", "GrpcSink"]
+    plain = tmp_path / "plain.rrd"
+    code, _, err = _cli(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.2",
+                         "--out", str(plain)], capsys)
+    assert code == 0, err
+    a, b = read_recording(out), read_recording(plain)
+    assert a.keys() == b.keys() and "error/norm" in a
+    for k in a:
+        np.testing.assert_array_equal(a[k][1], b[k][1])
+
+
+def test_spawn_without_a_viewer_warns_and_writes_the_file(
+        tmp_path: Path, capsys: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from clfadapt.io.recording import read_recording
+
+    with pytest.warns(RuntimeWarning, match="could not spawn a Rerun viewer"):
+        out, calls, sinks = _spawned_run(tmp_path, capsys, monkeypatch, viewer=False)
+    assert len(calls) == 1 and sinks == []
+    assert read_recording(out)["error/norm"][1].size > 0

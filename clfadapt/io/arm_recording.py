@@ -36,6 +36,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from clfadapt.io.outputs import commit_partial, partial_path
+from clfadapt.io.recording import tee_to_viewer
 
 __all__ = ["DRAW_HZ", "body_ids", "write_arm_recording"]
 
@@ -141,15 +142,21 @@ def blueprint(m: int, events: bool = True) -> rrb.Blueprint:
 
 
 def write_arm_recording(path: str | os.PathLike[str], model: mujoco.MjModel, res: Any,
-                        text: str = "") -> Path:
+                        text: str = "", *, spawn: bool = False, port: int = 9876) -> Path:
     """Write ``res`` (a run of :func:`~clfadapt.sim.arm_loop.simulate_arm`) on ``model``
-    to ``path`` (module docstring); returns the path."""
+    to ``path`` (module docstring); returns the path.
+
+    ``spawn``: also send it to a Rerun viewer started for it (``--spawn``,
+    :func:`clfadapt.io.recording.tee_to_viewer`): the arm's recording is made after the run
+    from its arrays, so the viewer receives the whole run at once, not sample by sample; where
+    no viewer starts, a warning says so and only the file is written."""
     path = Path(path)
     part = partial_path(path)
     m = int(res.meta["m"])
     names = res.meta["actuators"]
     rec = rr.RecordingStream("clfadapt-arm")
-    rec.save(str(part))
+    if not (spawn and tee_to_viewer(rec, part, port)):
+        rec.save(str(part))
     has_events = bool(res.meta.get("events")) or res.status != "completed"
     rec.send_blueprint(blueprint(m, events=has_events))
     t = np.asarray(res.t)

@@ -170,6 +170,7 @@ __all__ = [
     "scalar_entity_paths",
     "scale_bar",
     "stuck",
+    "tee_to_viewer",
 ]
 
 _log = logging.getLogger(__name__)
@@ -304,6 +305,33 @@ def _port_open(port: int, timeout_s: float = 1.0) -> bool:
             return True
     except OSError:
         return False
+
+
+def tee_to_viewer(rec: rr.RecordingStream, path: str | os.PathLike[str], port: int = 9876,
+                  stacklevel: int = 3) -> bool:
+    """Spawn a Rerun viewer (the venv's ``rerun``, even if not on PATH) and send ``rec`` to it
+    *and* to the file ``path`` (``set_sinks``). Where the viewer cannot be started (no
+    display: it exits at once and nothing listens on ``port``), a warning says so and False is
+    returned: the caller then writes the file only."""
+    try:
+        exe = Path(sys.executable).parent / "rerun"
+        rr.spawn(
+            port=port,
+            connect=False,
+            executable_path=str(exe) if exe.is_file() else None,
+            recording=rec,
+        )
+        if not _port_open(port):  # e.g. no display: the viewer exited right away
+            raise RuntimeError(f"no viewer is listening on port {port}")
+        rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    except Exception as exc:  # any failure: fall back to writing the file only
+        warnings.warn(
+            f"Recorder: could not spawn a Rerun viewer ({exc}); writing {path} only",
+            RuntimeWarning,
+            stacklevel=stacklevel,
+        )
+        return False
+    return True
 
 
 FAULT_ENV = "CLFADAPT_FAULT_WRITE"
@@ -600,27 +628,7 @@ class Recorder:
 
     def _start_tee(self, port: int) -> bool:
         """Spawn a viewer and send to it *and* the file (``set_sinks``). False if it failed."""
-        try:
-            exe = Path(sys.executable).parent / "rerun"  # the venv's viewer, even if not on PATH
-            rr.spawn(
-                port=port,
-                connect=False,
-                executable_path=str(exe) if exe.is_file() else None,
-                recording=self._rec,
-            )
-            if not _port_open(port):  # e.g. no display: the viewer exited right away
-                raise RuntimeError(f"no viewer is listening on port {port}")
-            self._rec.set_sinks(
-                rr.FileSink(self.path), rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy")
-            )
-        except Exception as exc:  # any failure: fall back to writing the file only
-            warnings.warn(
-                f"Recorder: could not spawn a Rerun viewer ({exc}); writing {self.path} only",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return False
-        return True
+        return tee_to_viewer(self._rec, self.path, port, stacklevel=4)
 
     def blueprint(self, *, events: bool | None = None) -> rrb.Blueprint:
         """The default layout: 2-D mechanism (if any) left, a grid of time-series panels right.

@@ -84,8 +84,6 @@ _NOT_ON_ARMS = {
                      "actuator's range"),
     "deadzone": ("--deadzone", None, "it is the width of --adapt-guard deadzone, and an arm "
                  "takes only the projection guard"),
-    "spawn": ("--spawn", False, "an arm's recording is written after the run, not streamed: "
-              "open the .rrd with rerun"),
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "joint-space residual, which needs no bound on C: there is no C to "
@@ -419,7 +417,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         print(text)
         kept = every_nth(res, args.log_every)  # what the .rrd and the .npz keep
         if rrd is not None:
-            write_arm_recording(rrd, robot.model, kept, text)
+            write_arm_recording(rrd, robot.model, kept, text, spawn=args.spawn)
             print(f"\nrecording: {rrd}  (view: {view_command(rrd)})")
         if npz is not None:
             _write_npz(npz, kept)
