@@ -110,7 +110,7 @@ BAD = [
 def test_refusals_are_one_line_and_exit_2(argv: list[str], needle: str, tmp_path: Path,
                                           capsys) -> None:
     out_path = tmp_path / "never.rrd"
-    code, out, err = _run([*argv, "--out", str(out_path)], capsys)
+    code, _out, err = _run([*argv, "--out", str(out_path)], capsys)
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], err
@@ -123,8 +123,10 @@ def test_refused_model_features_exit_2(tmp_path: Path, capsys) -> None:
                    "<site name='s'/></body></worldbody></mujoco>")
     code, out, err = _run(["--model", str(bad), "--ee", "s", "--no-record"], capsys)
     assert code == 2 and "free joint" in err and len(err.strip().splitlines()) == 1
+    assert out == ""  # refused before anything is printed
     bad.write_text("<mujoco><worldbody><body")
     code, out, err = _run(["--model", str(bad), "--ee", "s", "--no-record"], capsys)
+    assert out == ""
     assert code == 2 and "cannot load MJCF" in err and len(err.strip().splitlines()) == 1
 
 

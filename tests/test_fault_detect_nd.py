@@ -19,7 +19,7 @@ def _feed(det: ArmDetector, rs: np.ndarray, excluded=None) -> list[tuple[int, in
     ex = np.zeros(H.shape[0], dtype=bool) if excluded is None else excluded
     out = []
     for i, r in enumerate(rs):
-        j, alpha, note = det.check(r, H, ex)
+        j, alpha, _note = det.check(r, H, ex)
         if j is not None:
             out.append((i, j, alpha))
     return out
@@ -139,7 +139,7 @@ def test_below_the_margin_one_motor_alone_for_the_confirmation_time_is_declared(
     det = ArmDetector(dt, hold_s=0.025, **kw)
     assert det.confirm == 25
     got = _feed(det, _ramp(det, [2]))
-    i, j, alpha = got[0]
+    i, j, _alpha = got[0]
     # |dr| > 1 from 2/3 of the lag on, then P samples to fail, then confirm in a row
     assert j == 2 and 100 + det.L * 2 // 3 + det.P + det.confirm - 3 <= i <= 100 + det.L + \
         det.P + det.confirm

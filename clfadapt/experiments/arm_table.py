@@ -171,7 +171,8 @@ def measure(row: ArmRow) -> dict[str, Any]:
     found = [t_ for t_, kind, _ in res.meta["events"] if kind == "detected"]
     faulted = [f.t for f in s.faults]
     return {"found_ms": (1e3 * (found[0] - faulted[0]) if found and faulted else None),
-            "faulted": bool(faulted),"name": row.name, "command": "python sims/paper.py " + " ".join(row.argv),
+            "faulted": bool(faulted), "name": row.name,
+            "command": "python sims/paper.py " + " ".join(row.argv),
             "target": row.target, "status": res.status, "dofs": len(robot.dofs),
             "k": robot.k, "axes": "".join("xyz"[a] for a in robot.axes),
             "dt": float(robot.model.opt.timestep), "tracking": bool(s.reference),

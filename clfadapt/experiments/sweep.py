@@ -455,7 +455,6 @@ def preflight(cfg: Config, seeds: Sequence[int], total: int | None = None) -> No
 def _preflight_arm(cfg: Config, seeds: Sequence[int], total: int | None) -> None:
     """The arm's load (one line for each of its refusals) and the first case's settings."""
     from clfadapt.experiments import sweep_arm
-
     from clfadapt.sim.arm_loop import check_run
 
     robot = sweep_arm.load_robot(cfg.model, cfg.ee, cfg.axes)

@@ -149,7 +149,7 @@ def _believed_rows(t: np.ndarray, b: np.ndarray, j: int = 0, k: int = 1) -> np.n
     n = t.size
     if n == 0:
         return np.zeros(0, dtype=int)
-    step = max(1, int(round(n * _BELIEVED_EVERY)))
+    step = max(1, round(n * _BELIEVED_EVERY))
     change = np.flatnonzero(np.diff(b) != 0)
     rows = np.concatenate([np.arange(j * step // max(1, k), n, step), [n - 1], change,
                            change + 1])

@@ -51,12 +51,13 @@ def planar_robot(path: Any = PLANAR_PM_XML) -> MjcfRobot:
 def generic_law(law: TaskSpaceLaw, robot: MjcfRobot) -> TaskSpaceLawND:
     """The generic law with ``law``'s settings: P, N, Gamma, the robust term, the form
     (``feedforward``), the health (effectiveness, stuck), Lin-Sontag's ball, the torque bound,
-    the boundary layer, the anti-windup, and the friction model (the dedicated one's coefficients per motor, put on the generic
-    robot's friction dofs: the motors' joints).
+    the boundary layer, the anti-windup, and the friction model (the dedicated one's
+    coefficients per motor, put on the generic robot's friction dofs: the motors' joints).
 
     Raises:
         ConfigurationError: a setting of ``law`` that the generic law does not have (paper-B,
-            an adaptation guard, the composite adaptation, a disturbance feedforward), or a friction model that does not fit the robot.
+            an adaptation guard, the composite adaptation, a disturbance feedforward), or a
+            friction model that does not fit the robot.
     """
     missing = [name for name, on in (
         ("law paper-B", law.law is not Law.PROP1),

@@ -143,7 +143,8 @@ def _source_sha256(rel: str) -> str:
 
 
 def _fingerprint(spec: KernelSpec | None = None) -> dict[str, str]:
-    """What a built kernel is bound to: its sources' digest (as imported), llvmlite's and numba's versions,
+    """What a built kernel is bound to: its sources' digest (as imported), llvmlite's and
+    numba's versions,
     the CPU and its features, the target triple and platform, the Python version and ABI (the
     key hashes it; the .json repeats it, and a load compares each)."""
     import hashlib
