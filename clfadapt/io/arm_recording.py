@@ -14,6 +14,7 @@ Entities (time line ``sim_time``):
     velocity/<axis>                 X2 per axis [unit/s]
     u/<actuator>                    the normalised command u_j (1 = the actuator's limit)
     chat/<ij>                       Chat entries; chat_true/<ij> the true C (dashed level)
+    offset/<i>                      b_hat per axis [N] (--adapt-offset); offset/true_<i> a hidden b
     lyapunov/V, lyapunov/W          V and W
     cond                            cond(J_u) along the run
     events                          rr.TextLog: faults, payload, joint limits, the stop
@@ -112,7 +113,7 @@ def _scalars(rec: rr.RecordingStream, path: str, t: rr.TimeColumn, v: np.ndarray
     rec.send_columns(path, indexes=[t], columns=rr.Scalars.columns(scalars=np.asarray(v, float)))
 
 
-def blueprint(m: int, events: bool = True) -> rrb.Blueprint:
+def blueprint(m: int, events: bool = True, offset: bool = False) -> rrb.Blueprint:
     """3-D view and text on the left, the time series on the right (legends in a corner,
     off the curves where the panel has few series)."""
     corner = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
@@ -128,6 +129,8 @@ def blueprint(m: int, events: bool = True) -> rrb.Blueprint:
                            plot_legend=hidden),
         rrb.TimeSeriesView(origin="lyapunov", name="V, W", plot_legend=corner),
         rrb.TimeSeriesView(origin="cond", name="cond(J_u)", plot_legend=hidden),
+        *([rrb.TimeSeriesView(origin="offset", name="Offset b_hat [N] (grey: a hidden b)",
+                              plot_legend=corner)] if offset else []),
         grid_columns=2, name="Time series")
     left: list[Any] = [rrb.Spatial3DView(origin="world", name="Robot")]
     shares = [5]
@@ -151,7 +154,7 @@ def write_arm_recording(path: str | os.PathLike[str], model: mujoco.MjModel, res
     rec = rr.RecordingStream("clfadapt-arm")
     rec.save(str(part))
     has_events = bool(res.meta.get("events")) or res.status != "completed"
-    rec.send_blueprint(blueprint(m, events=has_events))
+    rec.send_blueprint(blueprint(m, events=has_events, offset="b_hat" in res.extras))
     t = np.asarray(res.t)
     tc = _time(t)
     # the robot: static geoms per body, moving body frames
@@ -228,6 +231,18 @@ def write_arm_recording(path: str | os.PathLike[str], model: mujoco.MjModel, res
                 rec.log(q, rr.SeriesLines(names=[f"C {_AXES[i]}{_AXES[j]}"], widths=[0.5],
                                           colors=[[120, 120, 120]]), static=True)
                 _scalars(rec, q, _time(t[[0, -1]]), np.full(2, float(res.c_true[i, j])))
+    bh = res.extras.get("b_hat")
+    if bh is not None:  # the adaptive offset's estimate (--adapt-offset), beside Chat
+        bt = res.meta.get("b_true") or [0.0] * m
+        for i in range(m):
+            p = f"offset/{_AXES[i]}"
+            rec.log(p, rr.SeriesLines(names=[f"b_hat {_AXES[i]}"]), static=True)
+            _scalars(rec, p, tc, np.asarray(bh)[:, i])
+            if t.size and bt[i] != 0.0:
+                q = f"offset/true_{_AXES[i]}"
+                rec.log(q, rr.SeriesLines(names=[f"b {_AXES[i]}"], widths=[0.5],
+                                          colors=[[120, 120, 120]]), static=True)
+                _scalars(rec, q, _time(t[[0, -1]]), np.full(2, float(bt[i])))
     for nm in ("V", "W"):
         _scalars(rec, f"lyapunov/{nm}", tc, getattr(res, nm))
     _scalars(rec, "cond", tc, res.extras["cond"])

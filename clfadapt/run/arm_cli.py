@@ -5,7 +5,8 @@
         [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V]
         [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
-        [--boundary-layer EPS] [--rms-window T0,T1] [--log-every N] [--fault-nan-at S]
+        [--boundary-layer EPS] [--adapt-offset [RATE]] [--rms-window T0,T1] [--log-every N]
+        [--fault-nan-at S]
         [--duration S] [--dt S]
 
 The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
@@ -20,7 +21,9 @@ actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the ada
 [1/s] of the scale-free gain rule. ``--dt`` replaces the model's timestep when given.
 ``--anti-windup`` (on) holds Chat on the samples the limit scales, with ``--torque-limit`` as
 on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
-smooths the friction cover on s = X1 + (3 / omega) X2; ``--rms-window`` and ``--log-every``
+smooths the friction cover on s = X1 + (3 / omega) X2; ``--adapt-offset [RATE]`` adapts a
+constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a value the
+CLF's omega; :func:`clfadapt.sim.arm_loop.offset_gain`); ``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
 force NaN from S on (the run stops where MuJoCo resets the state). What stays refused
 (``_NOT_ON_ARMS``) says why.
@@ -148,6 +151,9 @@ def check_arm_args(args: argparse.Namespace) -> None:
                                                 and args.boundary_layer > 0.0):
         raise ConfigurationError(f"--boundary-layer must be a positive width [m], got "
                                  f"{args.boundary_layer}")
+    ao = getattr(args, "adapt_offset", None)
+    if ao is not None and ao != "auto" and not (math.isfinite(ao) and ao > 0.0):
+        raise ConfigurationError(f"--adapt-offset must be a positive rate [1/s], got {ao}")
     rms_window(args, 0.0)
 
 
@@ -220,7 +226,8 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
-        fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer)
+        fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
+        adapt_offset=getattr(args, "adapt_offset", None))
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -322,6 +329,10 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                      f"{meta['actuators'][j]})"))
         rows.append(("saturated samples", f"{100.0 * float(np.mean(res.saturated)):.1f}%"
                      + ("; Chat held there (anti-windup)" if meta.get("anti_windup") else "")))
+    bh = res.extras.get("b_hat")
+    if bh is not None and t.size:  # the adaptive offset's estimate at the end
+        rows.append(("offset b_hat at end", f"{np.array2string(np.asarray(bh[-1]), precision=4)}"
+                     f" (rate {meta.get('adapt_offset'):g} 1/s)"))
     if meta.get("governor") is not None:
         from clfadapt.io.fault_summary import governor_row
 
@@ -453,5 +464,7 @@ def _write_npz(path: Path, res: Any) -> None:
               "W": res.W, "c_true": res.c_true}
     for k in ("ee", "x_ref", "qpos", "force", "cond"):
         arrays[k] = res.extras[k]
+    if "b_hat" in res.extras:
+        arrays["b_hat"] = res.extras["b_hat"]
     with atomic_write(path) as f:
         np.savez(f, **arrays)

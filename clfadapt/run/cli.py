@@ -59,6 +59,11 @@ def _kappa(text: str) -> float | str:
     return "auto" if text == "auto" else _float(text)
 
 
+def _rate_or_auto(text: str) -> float | str:
+    """--adapt-offset's value: a number, or ``auto`` (omega, what no value means)."""
+    return "auto" if text == "auto" else _float(text)
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -212,6 +217,12 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rms-window", default=None, metavar="T0,T1",
                    help="window [s] of the summary's RMS and max of |X1| (default: the second "
                         "half of the run)")
+    p.add_argument("--adapt-offset", type=_rate_or_auto, nargs="?", const="auto",
+                   default=None, metavar="RATE",
+                   help="a --model arm: adapt a constant task-space force b_hat (a payload's "
+                        "weight) beside Chat, b_hat' = -Gamma_b w, Gamma_b = RATE J_u^T J_u "
+                        "(RATE [1/s]; without a value the CLF's time scale omega; default "
+                        "off)")
     p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "
                         "--model arm: X1 + 3/omega X2), against the chatter at rest (default: "
@@ -356,6 +367,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     if args.model is not None and "ode" in args.plants:
         sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
+    if args.adapt_offset is not None:
+        sys.stderr.write("paper.py: error: --adapt-offset is for a --model arm: the paper's "
+                         "plants have no gravity in their plane and their hidden forces, -C xdot "
+                         "+ delta xdot and a payload's m xdd, vanish at rest, so there is no "
+                         "constant force for b_hat to learn (a constant delta is learnt by "
+                         "Chat)\n")
+        return EXIT_USAGE
     runs = []
     if args.payload is not None:
         _note_late_payload(args)

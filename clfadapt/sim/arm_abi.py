@@ -86,6 +86,8 @@ class _AP(NamedTuple):  # addresses
     # where ip[det])
     LOST: int  # float64 (N, nf, ndof): the joint torque each faulted motor took away
     RES: int  # (N, ndof) the detector's residual M_q d^ tested (where ip[det])
+    off: int  # float64 (2m): the adaptive offset's b_hat (carried) and b_hat' (where ip[off])
+    BH: int  # (N, m) b_hat of every sample (where ip[off])
 
 
 class _AI(NamedTuple):  # integers
@@ -129,6 +131,8 @@ class _AI(NamedTuple):  # integers
     lag1: int
     confirm: int  # below the isolation margin: samples one motor must be the unique fit
     kc: int  # the refused keys the kernel holds (Python's set, mirrored)
+    off: int  # 1: the adaptive offset b_hat (law_nd gamma_b): Gamma_b, Gamma_b^-1 in prm
+    bt: int  # 1: a hidden constant task force b (prm's b): the plant gets -b at the EE
 
 
 class _AF(NamedTuple):  # floats
@@ -155,7 +159,8 @@ def prm_offsets(nv: int, k: int, m: int, ndof: int, nj: int) -> tuple[int, ...]:
     it): P (2m, 2m), N (m), Gamma (m, m), Gamma^-1, C (m, m), r (k), gain (k), the bias
     parameters b0, b1, b2 (k each), kv (k), damping (nv), frictionloss (nv), the EE offset
     (3), the posture q_0 (ndof), the limited joints' low, high and margin (nj each), the
-    limited actuators' mask (k); the last entry is the size."""
+    limited actuators' mask (k), the offset's Gamma_b and Gamma_b^-1 (m, m each) and the
+    hidden offset b (m); the last entry is the size."""
     mm = 2 * m
     o = 0
     P = o
@@ -196,8 +201,14 @@ def prm_offsets(nv: int, k: int, m: int, ndof: int, nj: int) -> tuple[int, ...]:
     o += nj
     lim = o
     o += k
+    Gb = o
+    o += m * m
+    Gbi = o
+    o += m * m
+    bt = o
+    o += m
     return (P, N, G, Gi, C, r, gain, b0, b1, b2, kv, damp, fl, off, qpost, jlo, jhi, jmg, lim,
-            o)
+            Gb, Gbi, bt, o)
 
 
 def scratch_offsets(nv: int, k: int, m: int) -> tuple[int, ...]:

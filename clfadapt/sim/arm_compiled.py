@@ -17,7 +17,9 @@ declaration's sample is Python's, below), regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard,
-the anti-windup (Chat held on a sample the limit scales).
+the anti-windup (Chat held on a sample the limit scales), the adaptive offset
+(``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
+offset (``b_true``).
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
 
@@ -148,6 +150,7 @@ class ArmRun(NamedTuple):
     det: Any = None  # the detector: (its KalmanND, its ArmDetector, LOST (N, nf, ndof), the
     # faulted motors of LOST (nf,), the faults in time order), or None
     bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
+    b_true: Any = None  # (m,) the hidden constant offset b (zeros: none)
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -183,12 +186,15 @@ def _params(r: ArmRun) -> np.ndarray:
     prm = np.zeros(o[-1])
     acts = robot.actuators
     bp = pm.actuator_biasprm[acts]
+    mz = np.zeros(m * m)
+    Gb = mz if law.gamma_b_matrix is None else law.gamma_b_matrix.ravel()
+    Gbi = mz if law.gamma_b_inv is None else law.gamma_b_inv.ravel()
     parts = (np.asarray(law.P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
              np.asarray(r.C, dtype=float).ravel(), robot.force_range, robot.gain, bp[:, 0],
              bp[:, 1], bp[:, 2], robot._kv, robot._damp, robot.fric, robot.ee_offset,
              r.q_post, pm.jnt_range[jl, 0] if len(jl) else [],
              pm.jnt_range[jl, 1] if len(jl) else [], pm.jnt_margin[jl] if len(jl) else [],
-             r.lim.astype(float))
+             r.lim.astype(float), Gb, Gbi, np.zeros(m) if r.b_true is None else r.b_true)
     for at, end, v in zip(o[:-1], o[1:], parts, strict=True):
         prm[at:end] = np.asarray(v, dtype=float).ravel()
     return prm
@@ -239,6 +245,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     if not LOST.flags.c_contiguous:  # pragma: no cover - the loop's np.zeros
         raise RuntimeError("LOST is not contiguous")
     XE = rows["XE"] if r.kf is not None else np.zeros(1)
+    off_on = r.law.gamma_b_matrix is not None
+    offa = np.zeros(2 * m)  # b_hat, b_hat' (arm_abi.AP.off)
+    BH = rows["BH"] if off_on else np.zeros(1)
     from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
@@ -277,7 +286,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
                     (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
-                    (AP.RES, RES)):
+                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -304,6 +313,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.has_nq], ip[AI.has_nv] = bool(noise_q), bool(noise_v)
     ip[AI.kf] = r.kf is not None
     ip[AI.kvel] = r.kf is not None and r.kf.velocity_measured
+    ip[AI.off] = off_on
+    ip[AI.bt] = r.s.b_true is not None
     for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
                  "kc"):
         ip[getattr(AI, name)] = dpar[name]
@@ -355,7 +366,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
-                                       sens), health, kfa, (dfa, dpar["o"]))
+                                       sens), health, kfa, (dfa, dpar["o"]),
+                                      offa if off_on else None)
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
@@ -522,13 +534,15 @@ def _det_store(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...],
 def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarray,
              limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray],
              health: tuple[np.ndarray, ...], kfa: np.ndarray | None = None,
-             dfa: tuple[np.ndarray, tuple[int, ...]] | None = None
+             dfa: tuple[np.ndarray, tuple[int, ...]] | None = None,
+             offa: np.ndarray | None = None
              ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
     """Sample i of the Python loop (after its mj_step1; the supported runs' branches only;
     ``sensed``: this sample's noise (or None) and the encoders' state, moved on here;
     ``health``: the plant's d, s and the law's, this sample's faults applied; ``kfa``: the
     estimator's state in the kernel's array, moved on here; ``dfa``: the detector's, and its
-    offsets, moved on here, a declared motor set off in the law's health): (the stop
+    offsets, moved on here, a declared motor set off in the law's health; ``offa``: the
+    adaptive offset's b_hat (and b_hat'), moved on here): (the stop
     (status, message) or None, whether its row was written, Chat after it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
@@ -582,7 +596,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
                                         (eff_bel, stuck_bel), faults, t, r.events)
     law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                    stuck_bel if np.any(stuck_bel != 0.0) else None)
-    out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+    b_hat = None if offa is None else offa[:m].copy()
+    out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
     u = out.tau
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
@@ -595,11 +610,14 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         if ratio > 1.0:
             u = u / ratio
             sat = True
-    cw = law.W(out.V, c_hat, r.C)
+    cw = law.W(out.V, c_hat, r.C) if b_hat is None else law.W(out.V, c_hat, r.C, b_hat,
+                                                                 r.b_true)
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat
     if kf is not None:  # the model's error acceleration over the coming step
         Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+        if b_hat is not None:
+            Fc = Fc - b_hat
         _kf_store(kf, kfa, m, np.linalg.solve(st.M, Fc) - ar)
     u_act = eff_true * u + stuck_true
     if det is not None and dfa is not None:  # the model's joint acceleration; the lost torque
@@ -614,12 +632,16 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     xdot_true = (jac3 @ pd.qvel)[ax]
     fh = np.zeros(3)
     fh[ax] = -r.C @ xdot_true
+    if s.b_true is not None:  # the hidden constant offset
+        fh[ax] = fh[ax] - r.b_true
     pd.qfrc_applied[:] = jac3.T @ fh
     rows["T"][i], rows["X"][i, :m], rows["X"][i, m:] = t, x_true[ax] - xr, xdot_true - vr
     rows["XM"][i, :m], rows["XM"][i, m:] = X1m, X2m
     if kf is not None:
         rows["XE"][i, :m], rows["XE"][i, m:] = X1, X2
     rows["U"][i], rows["F"][i], rows["CH"][i] = u, robot.force_range * u_act, c_hat
+    if b_hat is not None:
+        rows["BH"][i] = b_hat
     rows["V"][i], rows["W"][i], rows["A"][i] = out.V, cw, out.a
     rows["BE"][i], rows["SAT"][i] = out.beta, sat
     rows["EE"][i], rows["XR"][i], rows["QP"][i] = x_true, xr, pd.qpos[adr]
@@ -645,6 +667,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if i == rows["T"].shape[0] - 1:
         return None, True, c_hat
     mujoco.mj_step2(pm, pd)
-    if s.anti_windup and clipped:  # the loop's anti-windup: Chat held
+    if s.anti_windup and clipped:  # the loop's anti-windup: Chat (and b_hat) held
         return None, True, c_hat
+    if offa is not None:
+        offa[:m] = b_hat + dt * out.b_hat_dot
     return None, True, c_hat + dt * out.c_hat_dot

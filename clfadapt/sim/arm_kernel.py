@@ -657,10 +657,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     damp_on, kv_on, robust, fric_on = ip[I.damp] != 0, ip[I.kv] != 0, ip[I.robust], ip[I.fric] != 0
     null_on, lim_on, has_cb = ip[I.null] != 0, ip[I.lim] != 0, ip[I.has_cb] != 0
     aw_on = ip[I.aw] != 0
+    off_on, bt_on = ip[I.off] != 0, ip[I.bt] != 0  # the adaptive offset; a hidden b
+    offa, BH = _f64p(pp[P.off]), _f64p(pp[P.BH])  # b_hat (m), b_hat' (m); its rows
     dt, stop_error, cond_stop, share = fp[F.dt], fp[F.stop_error], fp[F.cond_stop], fp[F.share]
     om, cb = fp[F.omega_post], fp[F.cb]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
-     o_jlo, o_jhi, o_jmg, o_lim, _) = _prm_offsets(nv, k, m, ndof, nj)
+     o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
      sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, _sNn,
      sAn, _sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
@@ -1013,6 +1015,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             acc2 = 0.0
             for b in range(m):
                 acc2 += chat[a * m + b] * u[b]
+            if off_on:  # the adaptive offset: Chat u + b_hat
+                acc2 = acc2 + offa[a]
             Fv[a] = acc + bias[a] + acc2
             if has_s:  # a stuck torque is cancelled
                 Fv[a] = Fv[a] - col[a]
@@ -1046,6 +1050,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 acc += prm[oG + a * m + b] * w[b]
             for b in range(m):
                 cdot[a * m + b] = -(acc * u[b])
+        if off_on:  # b_hat' = -Gamma_b w (not projected)
+            for a in range(m):
+                acc = 0.0
+                for b in range(m):
+                    acc += prm[oGb + a * m + b] * w[b]
+                offa[m + a] = -acc
         if has_cb:
             nrm = 0.0
             for a in range(m * m):
@@ -1146,9 +1156,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(k):
                     tau[a] = tau[a] / ratio
                 sat = True
-                if aw_on:  # the anti-windup: Chat held on this sample
+                if aw_on:  # the anti-windup: Chat (and b_hat) held on this sample
                     for a in range(m * m):
                         cdot[a] = 0.0
+                    if off_on:
+                        for a in range(m):
+                            offa[m + a] = 0.0
         fin = True
         for a in range(k):
             if not math.isfinite(tau[a]):
@@ -1167,6 +1180,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(m):
                     acc2 += chat[b * m + a] * u[a]
                 kfa[k_fc + b] = acc - bias[b] - acc2
+                if off_on:  # the modelled offset too
+                    kfa[k_fc + b] = kfa[k_fc + b] - offa[b]
             for a in range(m):  # Lam^-1 (...) = A3 (...)
                 acc = 0.0
                 for b in range(m):
@@ -1222,6 +1237,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
                 E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
         Wv = V + 0.5 * E2
+        if off_on:  # + 1/2 (b_hat - b)^T Gamma_b^-1 (b_hat - b)
+            E3 = 0.0
+            for a in range(m):
+                acc = 0.0
+                for b in range(m):
+                    acc += prm[oGbi + a * m + b] * (offa[b] - prm[o_bt + b])
+                E3 += (offa[a] - prm[o_bt + a]) * acc
+            Wv = Wv + 0.5 * E3
         # --- actuation: ctrl = (r (d u + s) - f_bias) / gain, the plant's d and s ---
         for a in range(k):
             ac = acts[a]
@@ -1257,6 +1280,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for b in range(m):
                 acc += prm[oC + a * m + b] * xt[axes[b]]
             fh[axes[a]] = -acc
+            if bt_on:  # the hidden constant offset
+                fh[axes[a]] = fh[axes[a]] - prm[o_bt + a]
         for q in range(nv):
             p_qfrc[q] = JP[q] * fh[0] + JP[nv + q] * fh[1] + JP[2 * nv + q] * fh[2]
         # --- the sample's row ---
@@ -1276,6 +1301,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             U[i * k + a] = tau[a]
         for a in range(m * m):
             CH[i * m * m + a] = chat[a]
+        if off_on:
+            for a in range(m):
+                BH[i * m + a] = offa[a]
         Vr[i] = V
         Wr[i] = Wv
         Ar[i] = aa
@@ -1306,6 +1334,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         _call2(fn2, pm, pd)
         for a in range(m * m):
             chat[a] = chat[a] + dt * cdot[a]
+        if off_on:
+            for a in range(m):
+                offa[a] = offa[a] + dt * offa[m + a]
         i += 1
         if every > 0 and (i - 1) % every == 0:
             ip[I.i] = i

@@ -13,7 +13,19 @@ Each step of the engine (dt = the model's timestep):
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
 4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled);
-   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded; with ``adapt_offset`` the law's
+   constant task-force estimate b_hat is integrated alike (held with Chat) and W gains
+   1/2 btilde^T Gamma_b^-1 btilde, btilde = b_hat - b_true.
+
+**The offset's gain** (``adapt_offset`` = g_b [1/s]). With the first-order feedback below a
+constant force error btilde is held by the feedback, J_u^T J_u w = btilde, so b_hat' =
+-Gamma_b w gives ``btilde' = -Gamma_b (J_u^T J_u)^-1 btilde``: ``Gamma_b = g_b J_u^T J_u``
+(at the start) learns it at the rate g_b, in any units (sigma cancels, as in Gamma's rule).
+That holds while g_b stays below the feedback's own poles: ``"auto"`` takes g_b = omega, three
+times the sliding mode's omega / 3 and 1 / 3.3 of the slowest velocity pole k_v,min = omega /
+0.3 (the omega rule below), so the integral of the offset neither outruns the loop that holds
+it nor waits for the slow sliding mode (measured in ``docs/own-robot.md``: robosuite's Sawyer
+learns its payload's weight too slowly at g_b = 1 < omega / 3 = 0.92).
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -93,6 +105,7 @@ __all__ = [
     "clf_scale",
     "friction_gain_cap",
     "gamma_rule",
+    "offset_gain",
     "omega_rule",
     "simulate_arm",
 ]
@@ -377,6 +390,12 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     return RunCheck(t_settle, r_stall, tuple(warnings))
 
 
+def offset_gain(Ju: np.ndarray, rate: float) -> np.ndarray:
+    """Gamma_b = rate J_u^T J_u  # (m, m) (module docstring, "The offset's gain")."""
+    G = Ju.T @ Ju
+    return rate * 0.5 * (G + G.T)
+
+
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
     """Gamma = rate (J_u^T J_u) / v^2  # (m, m) (module docstring)."""
     G = Ju.T @ Ju
@@ -439,6 +458,13 @@ class ArmSettings:
             module docstring, "The paper's law").
         v_eps: [rad/s or m/s] the smooth sign scale of the friction model (a robot read with
             ``friction="model"``).
+        adapt_offset: the rate g_b [1/s] of the adaptive constant task-space offset b_hat
+            (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``gamma_b`` = g_b J_u^T J_u at
+            the start: :func:`offset_gain`), or ``"auto"``: g_b = omega (module docstring,
+            "The offset's gain"); None: off (every earlier number).
+        b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
+            effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
+            None: none.
     """
 
     duration: float = 10.0
@@ -473,6 +499,8 @@ class ArmSettings:
     clf: str = "scale-free"
     v_eps: float = 1e-2
     reference_origin: Any = None
+    adapt_offset: float | str | None = None
+    b_true: Any = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -735,13 +763,24 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     paper = s.clf == "paper"
     fm = robot.friction_model(s.v_eps) if robot.friction == "model" else None
     fdofs = robot.friction_dofs()
+    gamma_b, g_b = None, None
+    if s.adapt_offset is not None:
+        g_b = omega if s.adapt_offset == "auto" else float(s.adapt_offset)
+        if not (math.isfinite(g_b) and g_b > 0.0):
+            raise ConfigurationError(f"the offset's adaptation rate must be positive [1/s], "
+                                     f"got {s.adapt_offset!r}")
+        gamma_b = offset_gain(st0.J, g_b)
+    b_true = np.zeros(m) if s.b_true is None else np.asarray(s.b_true, dtype=float)
+    if b_true.shape != (m,) or not np.all(np.isfinite(b_true)):
+        raise ConfigurationError(f"the hidden offset b needs {m} finite numbers [N], got "
+                                 f"{s.b_true!r}")
     dis = None if kf is None else kf.disturbance
     if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
         r_in = robot.force_range[:, None]
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
                              boundary_layer=s.boundary_layer, disturbance=dis,
-                             friction_model=fm)
+                             friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
@@ -749,7 +788,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
-                             disturbance=dis, friction_model=fm)
+                             disturbance=dis, friction_model=fm, gamma_b=gamma_b)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -795,6 +834,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     XM = np.zeros((N, 2 * m))  # the measured error (X1, X2)
     XE = np.zeros((N, 2 * m)) if kf is not None else None
     c_hat = np.zeros((m, m))
+    BH = np.zeros((N, m)) if gamma_b is not None else None  # b_hat of every sample
+    b_hat = np.zeros(m) if gamma_b is not None else None
     eff_true, stuck_true = np.ones(k), np.zeros(k)
     eff_bel = np.ones(k)
     stuck_bel = np.zeros(k)
@@ -846,12 +887,13 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             rows = {"T": T, "X": X, "XM": XM, "U": U, "F": F, "CH": CH, "V": V, "W": W,
                     "A": A, "BE": BE, "SAT": SAT, "EE": EE, "XR": XR, "QP": QP, "CO": CO,
                     "BPOS": BPOS, "BQ": BQ, "XR3": XR3, **({} if XE is None else {"XE": XE}),
+                    **({} if BH is None else {"BH": BH}),
                     **({} if det is None else {"RES": RES})}
             i, status, message = arm_compiled.run(arm_compiled.ArmRun(
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
-                (eff_bel, stuck_bel)))
+                (eff_bel, stuck_bel), b_true))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
@@ -916,10 +958,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
                   else None)
         if paper:  # the law in force units: tau = r u
-            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr)
+            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr,
+                      b_hat=b_hat)
             u = out.tau / robot.force_range
         else:
-            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
             u = out.tau
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
@@ -931,12 +974,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 u = u / ratio
                 sat = True
         frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
-        cw = law.W(out.V, c_hat, C)
+        cw = law.W(out.V, c_hat, C) if b_hat is None else law.W(out.V, c_hat, C, b_hat, b_true)
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
             break
         if kf is not None:  # the model's error acceleration over the coming step
             Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+            if b_hat is not None:  # the modelled offset too
+                Fc = Fc - b_hat
             a_prev = np.linalg.solve(st.M, Fc) - ar
         if det is not None:  # the model's joint acceleration over the coming step
             aq_prev = _model_qdd(st, ctl, cd, u, eff_bel, stuck_bel)
@@ -951,6 +996,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         xdot_true = (jac3 @ pd.qvel)[ax]
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
+        if s.b_true is not None:  # the hidden constant offset
+            fh[ax] = fh[ax] - b_true
         if t >= nan_from:  # the fault injection: the hidden force is NaN from then on
             fh[:] = math.nan
         pd.qfrc_applied[:] = jac3.T @ fh
@@ -959,6 +1006,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if XE is not None:
             XE[i, :m], XE[i, m:] = X1, X2
         U[i], F[i], CH[i] = u, robot.force_range * u_act, c_hat
+        if BH is not None:
+            BH[i] = b_hat
         V[i], W[i], A[i], BE[i], SAT[i] = out.V, cw, out.a, out.beta, sat
         EE[i], XR[i], QP[i], CO[i] = x_true, xr, pd.qpos[adr], st.cond
         BPOS[i], BQ[i] = pd.xpos[bids], pd.xquat[bids]
@@ -990,8 +1039,10 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             status, message = "diverged", _reset_message(t, said)
             break
         bad1 = _bad_state(pd, _STEP1_BAD)
-        if not frozen:  # the anti-windup: Chat held on a clipped sample
+        if not frozen:  # the anti-windup: Chat (and b_hat) held on a clipped sample
             c_hat = c_hat + dt * out.c_hat_dot
+            if b_hat is not None:
+                b_hat = b_hat + dt * out.b_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + (0 if unwritten else 1)
@@ -1015,6 +1066,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
+            "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
+            **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
+                                           "b_true": b_true.tolist()}),
             "estimator": None if kf is None else
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
@@ -1030,6 +1084,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
                 "body_quat": BQ[cut], "x_ref3": XR3[cut], "x_meas": XM[cut],
                 **({} if XE is None else {"x_est": XE[cut]}),
+                **({} if BH is None else {"b_hat": BH[cut]}),
                 **({} if det is None else {"residual": RES[cut]})}, meta=meta)
 
 

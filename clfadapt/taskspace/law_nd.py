@@ -21,7 +21,9 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
    ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
-6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the projection guard;
+6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the projection guard; with
+   ``gamma_b`` also the constant offset ``b_hat' = -Gamma_b w`` (below, "The adaptive
+   offset");
 7. **torque bound**: the command scaled radially so that every ``|tau_j| <= torque_bound_j``;
 8. **anti-windup** (``anti_windup`` B_j, the planar law's): on a sample whose command asks some
    motor beyond its limit, ``|tau_j| > B_j``, Chat' = 0 (after the guard: zero is inside its
@@ -36,6 +38,36 @@ Shapes (m axes, k motors): X1, X2, xdot_d, xdd_d (m,); M (m, m) SPD; J (k, m) wi
 normalised command u); bias (m,); Chat (m, m). Theorem 1's W' <= -sqrt(a^2 + beta^2) holds for
 this law exactly as for the 2-D one (the derivation in :mod:`clfadapt.taskspace.law` never
 uses m = 2): W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde).
+
+**The adaptive offset** (``gamma_b``, ``--adapt-offset`` on an arm). A payload's weight at
+the end effector is, in task space, a constant force (m g along the task axes that gravity
+projects on; its m xdd is an error of M, not a constant), which the law without the
+estimator does not model: the feedback has to hold it with a static error (robosuite's
+Sawyer 85 mm, its IIWA 30 mm). The plant's unknown force is then modelled as C xdot + b,
+b (m,) [the force's units] constant::
+
+    M xdd = J^T (D tau + s) - bias - C xdot - b
+
+and b_hat is adapted like Chat with the regressor 1 in place of xdot: the feedforward
+cancels it too (F_ff gains ``+ b_hat``; Proposition 1's drift gains ``- w . b_hat``), and::
+
+    b_hat' = -Gamma_b w,     Gamma_b SPD (m, m)
+
+Theorem 1's W extended by the offset's error btilde = b_hat - b,
+``W_b = W + 1/2 btilde^T Gamma_b^-1 btilde``, keeps W' <= -sqrt(a^2 + beta^2): along the
+plant the error's acceleration gains ``M^-1 btilde`` (the feedforward cancels b_hat where the
+plant has b), so V' gains ``v2 . M^-1 btilde = w . btilde``, and the new term's derivative is
+``btilde^T Gamma_b^-1 b_hat' = -btilde . w`` (b' = 0): the two cancel exactly, as the cross
+term ``w . Ctilde u`` cancels against Chat' (in Proposition 1's form the drift's ``- w .
+b_hat`` and the plant's ``+ w . b`` give the same ``- w . btilde``). Nothing else of (1)
+changes: a, beta, L_g V and the robust term are those of the law without it. The guard's
+projection acts on Chat only (the bound is on ||C||_F; b has none of its own, and b_hat is not
+projected): its term tr(Ctilde^T Gamma^-1 D) <= 0 is unchanged, and b_hat's share
+``-btilde . w`` is cancelled as above. The anti-windup holds b_hat with Chat (b_hat' = 0 on a
+sample that asks a motor beyond its limit): btilde is then constant, its share of W does not
+grow while the limit binds, and the cross term ``w . btilde`` is no longer cancelled on those
+samples (the same loss as Chat's). Off (``gamma_b=None``) nothing of it is computed: every
+number is unchanged bit for bit.
 """
 
 from __future__ import annotations
@@ -81,6 +113,7 @@ class LawOutputND(NamedTuple):
     a: float
     beta: float
     saturated: bool
+    b_hat_dot: np.ndarray | None = None  # (m,) b_hat' (None: the offset is not adapted)
 
 
 @dataclass
@@ -131,6 +164,9 @@ class TaskSpaceLawND:
             the cover: no run without dry friction changes, and inside the layer where the
             cap acts the friction is bounded, not dominated (the sampled stick-slip a zero-
             order hold cannot remove anyway).
+        gamma_b: the adaptive offset's gain Gamma_b, scalar or SPD (m, m) (module docstring,
+            "The adaptive offset"): the call's ``b_hat`` (m,) joins the feedforward and
+            b_hat' = -Gamma_b w is returned (``b_hat_dot``); None: off.
     """
 
     m: int = 3
@@ -151,6 +187,7 @@ class TaskSpaceLawND:
     boundary_layer: float | None = None
     friction_model: FrictionModel | None = None
     gain_cap: float | None = None
+    gamma_b: float | np.ndarray | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -202,6 +239,15 @@ class TaskSpaceLawND:
         if self.gain_cap is not None and not (math.isfinite(self.gain_cap)
                                               and self.gain_cap > 0.0):
             raise ConfigurationError(f"gain_cap must be positive, got {self.gain_cap}")
+        self.gamma_b_matrix: np.ndarray | None = None
+        self.gamma_b_inv: np.ndarray | None = None
+        if self.gamma_b is not None:
+            Gb = np.asarray(self.gamma_b, dtype=float)
+            Gb = Gb * np.eye(m) if Gb.ndim == 0 else Gb
+            if Gb.shape != (m, m):
+                raise ShapeError(f"Gamma_b has shape {Gb.shape}, expected () or ({m}, {m})")
+            self.gamma_b_matrix = check_spd(Gb, "Gamma_b")
+            self.gamma_b_inv = np.linalg.inv(self.gamma_b_matrix)
         self.set_health(self.effectiveness, self.stuck)
 
     def winds_up(self, tau: np.ndarray) -> bool:
@@ -222,8 +268,12 @@ class TaskSpaceLawND:
 
     def __call__(self, X1: np.ndarray, X2: np.ndarray, xdot_d: np.ndarray, xdd_d: np.ndarray,
                  M: np.ndarray, J: np.ndarray, bias: np.ndarray, c_hat: np.ndarray,
-                 friction: tuple[np.ndarray, np.ndarray] | None = None) -> LawOutputND:
+                 friction: tuple[np.ndarray, np.ndarray] | None = None,
+                 b_hat: np.ndarray | None = None) -> LawOutputND:
         """One evaluation (shapes in the module docstring).
+
+        ``b_hat``: the adaptive offset's estimate (m,) [the force's units] (with ``gamma_b``;
+        None there: zero).
 
         ``friction``: (F (nf, m), fl (nf,)): a dry friction force ``F^T tau_f`` with
         |tau_f,i| <= fl_i acts on the task (an arm's joints: F = Jbar); the robust term then
@@ -246,6 +296,12 @@ class TaskSpaceLawND:
         s = self.stuck
         Fs = None if s is None or not np.any(s != 0.0) else J.T @ s  # (m,)
         ch_u = c_hat @ u
+        off = self.gamma_b_matrix is not None
+        if off:  # the adaptive offset: Chat u + b_hat is the modelled unknown force
+            bh = np.zeros(m) if b_hat is None else np.asarray(b_hat, dtype=float)
+            if bh.shape != (m,):
+                raise ShapeError(f"b_hat has shape {bh.shape}, expected ({m},)")
+            ch_u = ch_u + bh
         Nw = w * u
         if self.robust is RobustTerm.WORST_CASE:
             rob = float(self.N @ np.abs(Nw))
@@ -334,9 +390,14 @@ class TaskSpaceLawND:
                 radial = float(np.sum(c_hat * c_dot))
                 if radial > 0.0:
                     c_dot = c_dot - radial / (nrm * nrm) * c_hat
+        b_dot = None
+        if off:  # b_hat' = -Gamma_b w (not projected: the guard's bound is on C)
+            b_dot = -(self.gamma_b_matrix @ w)
         if self.winds_up(tau):  # no adaptation while a motor cannot deliver
             c_dot = np.zeros_like(c_dot)
-        return LawOutputND(tau, c_dot, V, a, beta, saturated)
+            if b_dot is not None:
+                b_dot = np.zeros_like(b_dot)
+        return LawOutputND(tau, c_dot, V, a, beta, saturated, b_dot)
 
     def _layer_widths(self, F: np.ndarray, M: np.ndarray) -> np.ndarray:
         """e_i = 2 |P21|_2 eps |row_i(F M^-1)|  # (nf,)"""
@@ -354,7 +415,15 @@ class TaskSpaceLawND:
 
         return KAPPA * float(np.asarray(fl, dtype=float) @ self._layer_widths(F, M))
 
-    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
-        """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13))."""
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray,
+          b_hat: np.ndarray | None = None, b_true: np.ndarray | None = None) -> float:
+        """W = V + 1/2 tr((Chat - C)^T Gamma^-1 (Chat - C)) (eq. (13)); with ``gamma_b``
+        also + 1/2 (b_hat - b)^T Gamma_b^-1 (b_hat - b) (None: zero) (module docstring)."""
         E = np.asarray(c_hat, dtype=float) - np.asarray(c_true, dtype=float)
-        return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        W = V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
+        if self.gamma_b_inv is not None:
+            e = np.zeros(self.m) if b_hat is None else np.asarray(b_hat, dtype=float)
+            if b_true is not None:
+                e = e - np.asarray(b_true, dtype=float)
+            W = W + 0.5 * float(e @ (self.gamma_b_inv @ e))
+        return W
