@@ -103,6 +103,7 @@ __all__ = [
     "RunCheck",
     "check_run",
     "clf_scale",
+    "gravity_unheld",
     "friction_gain_cap",
     "gamma_rule",
     "offset_gain",
@@ -252,12 +253,96 @@ def _feedforward_need(robot: MjcfRobot, s: ArmSettings, st: Any,
     return best, jb, tb
 
 
+class Fall(NamedTuple):
+    """A declared fault after which the arm cannot hold its start pose (:func:`gravity_unheld`)."""
+
+    fault: MotorFault
+    residual: float  # [N m or N] |r|: the static joint load no healthy actuator can produce
+    joint: str  # the joint that carries most of it
+    torque: float  # r on that joint [N m or N]
+    held: float  # what the joints' dry friction can hold of r at most, sum fl_i |r_i| / |r|
+    limit: tuple[float, float] | None  # that joint's range, where it has one
+    unit: str = "N m"  # that joint's load unit (N on a slide)
+
+    def line(self, robot: MjcfRobot) -> str:
+        """The one-line warning."""
+        f = self.fault
+        stop = (f"onto its limit in [{self.limit[0]:.3g}, {self.limit[1]:.3g}], which may then "
+                f"hold it" if self.limit is not None else "no joint limit stops it")
+        return (f"{robot.path.name}: motor{f.motor} ({robot.actuator_names()[f.index]}) "
+                f"{f.kind.value} at {f.t:g} s leaves {self.residual:.3g} N m of the static "
+                f"load at the start pose (gravity, springs: qfrc_bias at rest) that no "
+                f"remaining actuator can produce (outside the range of their moment arms"
+                f"{' and the loops' if robot.loops else ''}; joint {self.joint}: "
+                f"{self.torque:.3g} {self.unit}), more than the joints' dry friction can hold "
+                f"({self.held:.3g}): the arm will fall after the fault (joint {self.joint} "
+                f"{stop})")
+
+
+def gravity_unheld(robot: MjcfRobot, faults: tuple[MotorFault, ...] | list[MotorFault]
+                   ) -> list[Fall]:
+    """The declared faults after which the arm cannot stay at rest at its start pose.
+
+    At rest (qd = 0) the mechanism needs the joint torque g = qfrc_bias - qfrc_passive
+    (gravity, springs) on its dofs. After motor j's loss (``off``, or ``gain`` 0: with the
+    ``off`` faults declared before it, all lost) the healthy actuators give B_h^T u, and a
+    closed chain's loops add J_c^T lambda; whatever they give, the component r = (I - Pi) g
+    of g outside the range R of [B_h^T, J_c^T] (Pi the orthogonal projector on R) is left.
+    Static dry friction f (|f_i| <= fl_i) could still hold it only if g = B_h^T u + J_c^T
+    lambda + f, so r = (I - Pi) f and ``|r|^2 = r . f <= sum_i fl_i |r_i|``: where
+    ``|r|^2 > sum_i fl_i |r_i|`` (and |r| is above rounding) the pose cannot be held by any
+    command, and the arm falls (a sufficient condition; the healthy actuators' limits are
+    not counted). On a serial arm with one actuator per joint r = g_j e_j: the dead
+    joint's own gravity torque, which nothing else can produce. A stuck motor (its last
+    command, for ever) and a gain G > 0 are not predicted (the motor still gives a torque).
+    """
+    dead_kinds = [f for f in sorted(faults, key=lambda f: (f.t, f.motor))
+                  if f.kind is FaultKind.OFF or (f.kind is FaultKind.GAIN and f.gain == 0.0)]
+    if not dead_kinds:
+        return []
+    d = mujoco.MjData(robot.model)
+    robot.set_start(d)
+    d.qvel[:] = 0.0
+    st = robot.state(d)
+    dofs = np.asarray(robot.dofs)
+    g = st.bq[dofs]
+    fl = np.asarray(robot.fric, dtype=float)[dofs]
+    Jc = robot._loop_rows(d)[0][:, dofs] if robot.loops else np.zeros((0, dofs.size))
+    scale = max(float(np.linalg.norm(g)), 1e-300)
+    out: list[Fall] = []
+    dead: set[int] = set()
+    for f in dead_kinds:
+        dead.add(f.index)
+        healthy = [j for j in range(robot.k) if j not in dead]
+        A = np.vstack([st.B[healthy][:, dofs], Jc]).T  # (n, columns): what can act
+        if A.size:
+            U, S, _ = np.linalg.svd(A, full_matrices=False)
+            Ur = U[:, S > max(A.shape) * np.finfo(float).eps * (S[0] if S.size else 0.0)]
+            r = g - Ur @ (Ur.T @ g)
+        else:
+            r = g.copy()
+        rn = float(np.linalg.norm(r))
+        if rn <= 1e-9 * scale:
+            continue
+        held = float(fl @ np.abs(r)) / rn
+        if rn * rn > float(fl @ np.abs(r)):
+            i = int(np.argmax(np.abs(r)))
+            jid = int(robot.model.dof_jntid[dofs[i]])
+            lim = (tuple(float(v) for v in robot.model.jnt_range[jid])
+                   if robot.model.jnt_limited[jid] else None)
+            slide = int(robot.model.jnt_type[jid]) == int(mujoco.mjtJoint.mjJNT_SLIDE)
+            out.append(Fall(f, rn, robot.joint_name(jid), float(r[i]), held, lim,
+                            "N" if slide else "N m"))
+    return out
+
+
 class RunCheck(NamedTuple):
     """What :func:`check_run` predicts of a run at its start."""
 
     t_settle: float  # [s] the sliding mode's 2% time (0: not predicted)
     r_stall: float  # [model length] how far dry friction can hold the arm (0: not predicted)
     warnings: tuple[str, ...]  # one line each: what the sampled law cannot do here
+    falls: tuple[Fall, ...] = ()  # the declared faults the arm cannot survive at rest
 
 
 def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunCheck:
@@ -307,6 +392,13 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
       run would saturate to follow it (dm_control's reacher at 2 ms on the 3 cm circle at
       0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Warned.
 
+    - **A motor the arm cannot lose.** For each declared ``off`` fault, the static load at
+      the start pose that the remaining actuators cannot produce (:func:`gravity_unheld`:
+      the component of qfrc_bias at rest outside the range of their moment arms, beyond
+      what dry friction can hold): warned, the arm will fall after the fault (motor 2, a
+      shoulder, on most arms; the run then stops as a runaway and its message says so).
+      Checked whatever omega and sigma are.
+
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
     Raises:
@@ -319,13 +411,16 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             raise ConfigurationError(text)
         warnings.append(text)
 
+    falls = tuple(gravity_unheld(robot, s.faults))
+    for fall in falls:
+        warn(fall.line(robot))
     d = robot.data
     robot.set_start(d)
     st = robot.state(d)
     Linv = np.linalg.inv(st.M)
     dt = float(robot.model.opt.timestep)
     if s.omega is not None or s.sigma is not None:
-        return RunCheck(0.0, 0.0, ())
+        return RunCheck(0.0, 0.0, tuple(warnings), falls)
     G = Linv @ st.J.T @ st.J @ Linv
     omega = omega_rule(G, dt, s.kappa)
     t_settle = 3.0 * SETTLE_LN / omega
@@ -369,7 +464,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     fl = np.asarray(robot.fric, dtype=float)
     idx = np.nonzero(fl > 0.0)[0]
     if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
-        return RunCheck(t_settle, 0.0, tuple(warnings))  # uncapped: the cover dominates
+        return RunCheck(t_settle, 0.0, tuple(warnings), falls)  # uncapped: the cover dominates
     K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
     if idx.size <= 16:
@@ -387,7 +482,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
             f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
             f"run it with --no-friction, or a larger task")
-    return RunCheck(t_settle, r_stall, tuple(warnings))
+    return RunCheck(t_settle, r_stall, tuple(warnings), falls)
 
 
 def offset_gain(Ju: np.ndarray, rate: float) -> np.ndarray:
@@ -1046,6 +1141,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + (0 if unwritten else 1)
+    if status == "diverged" and faults:  # a fall the start pose predicted: named
+        fell = [fa for fa in gravity_unheld(robot, faults) if fa.fault.t <= n * dt + 1e-12]
+        if fell:
+            fa = fell[0]
+            message += (f" (predicted at the start: motor{fa.fault.motor} "
+                        f"({robot.actuator_names()[fa.fault.index]}) {fa.fault.kind.value} at "
+                        f"{fa.fault.t:g} s left {fa.torque:.3g} {fa.unit} of gravity on joint "
+                        f"{fa.joint} that no other actuator can produce: the arm fell)")
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     if gov is not None:  # where the path slowed and caught up, in time order
