@@ -159,6 +159,7 @@ class Config:
     model: str | None = None  # your own robot (plant "model"): its MJCF path
     ee: str | None = None  # its end-effector site or body
     axes: str = "xyz"  # its task axes
+    adapt_offset: float | str | None = None  # your own robot: the offset's rate (None: off)
 
 
 def config_dict(cfg: Config) -> dict[str, Any]:
@@ -174,6 +175,8 @@ def config_dict(cfg: Config) -> dict[str, Any]:
     if cfg.model is None:
         for k in ("model", "ee", "axes"):
             del d[k]
+    if cfg.adapt_offset is None:
+        del d["adapt_offset"]
     return d
 
 
@@ -187,6 +190,9 @@ def make_config(plant: str = "ode", *, x0_radius: float | None = None,
         raise ConfigurationError("--remedies answers the drawn imperfections: give --realism")
     if (kwargs.get("model") is None) != (plant != "model"):
         raise ConfigurationError("plant 'model' is your own robot: it needs its MJCF path")
+    if kwargs.get("adapt_offset") is not None and plant != "model":
+        raise ConfigurationError("--adapt-offset is for a --model arm: the paper's plants have "
+                                 "no constant force for it to learn")
     if kwargs.get("realism") and plant not in ("manipulator", "model"):
         raise ConfigurationError(f"--realism draws motor faults, noise, payloads and model "
                                  f"errors on the manipulator only, not {plant!r}")

@@ -110,6 +110,8 @@ def settings(params: dict[str, Any], cfg: Any, knobs: dict[str, Any] | None,
                               tuple(float(v) for v in params["offset"]))
     if cfg.gamma is not None:
         s.gamma_rate = float(cfg.gamma)
+    if getattr(cfg, "adapt_offset", None) is not None:
+        s.adapt_offset = cfg.adapt_offset
     if knobs is None:
         return s
     if knobs["fault"] is not None:

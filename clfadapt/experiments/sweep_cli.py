@@ -97,6 +97,11 @@ _nonneg_int = _number(int, "an integer", lambda v: v >= 0, "must be >= 0")
 _positive_float = _number(float, "a number", lambda v: math.isfinite(v) and v > 0,
                           "must be a positive finite number")
 
+
+def _rate_or_auto(s: str) -> float | str:
+    """--adapt-offset's value: a positive rate [1/s], or ``auto`` (the CLF's omega)."""
+    return "auto" if s == "auto" else _positive_float(s)
+
 # C entries are drawn uniform in [-c, c]: numpy needs the width 2c finite (1e308 overflowed)
 _c_range = _number(float, "a number", lambda v: math.isfinite(2.0 * v) and v > 0,
                    f"must be a positive number of at most {sys.float_info.max / 2:.4g}")
@@ -119,6 +124,9 @@ def build_parser() -> Parser:
                    help="with --model: the end-effector site or body")
     p.add_argument("--axes", default="xyz", choices=("xy", "xz", "yz", "xyz"),
                    help="with --model: the task axes (xyz)")
+    p.add_argument("--adapt-offset", type=_rate_or_auto, nargs="?", const="auto", default=None,
+                   metavar="RATE", help="with --model: every case adapts a constant task "
+                   "force b_hat at RATE [1/s] (no value: the CLF's omega; default off)")
     p.add_argument("--duration", type=_positive_float, default=20.0, help="horizon T [s] (20)")
     p.add_argument("--dt", type=_positive_float, default=1e-3, help="step [s] (1e-3)")
     p.add_argument("--delta", choices=sweep.DELTA_MODES, default="mix",
@@ -270,6 +278,11 @@ def parse_args(argv: Sequence[str] | None) -> tuple[argparse.Namespace, sweep.Co
         raise ArgError(str(exc)) from None
     if args.model is not None:
         extra.update(model=str(Path(args.model).resolve()), ee=args.ee, axes=args.axes)
+    if args.adapt_offset is not None:
+        if args.model is None:
+            raise ArgError("--adapt-offset is for a --model arm: the paper's plants have no "
+                           "constant force for it to learn")
+        extra["adapt_offset"] = args.adapt_offset
     cfg = sweep.make_config(args.plant, duration=args.duration, dt=args.dt, delta=args.delta,
                             x0_radius=args.x0_radius, c_range=args.c_range, gamma=args.gamma,
                             **extra)

@@ -23,6 +23,7 @@ _CACHE = (_T + "test_kernel_cache.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 _ARMC = (_T + "test_arm_compiled.py",)
+_OFFC = (_T + "test_adapt_offset.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -449,4 +450,27 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                if True:\n", _COMP,
      "a sample run again after TOLD measured twice (its velocity zeroed)"),
 
+    # == the adaptive offset in the compiled arm step (bias23) =================================
+    ("arm-kernel-offset-not-in-ff", _C + "sim/arm_kernel.py",
+     "                acc2 = acc2 + offa[a]", "                acc2 = acc2", _OFFC,
+     "the kernel adapts b_hat but never cancels it"),
+    ("arm-kernel-offset-not-integrated", _C + "sim/arm_kernel.py",
+     "                offa[a] = offa[a] + dt * offa[m + a]", "                offa[a] = offa[a]",
+     _OFFC, "the kernel never integrates b_hat"),
+    ("arm-kernel-offset-aw-adapts", _C + "sim/arm_kernel.py",
+     "                            offa[m + a] = 0.0", "                            pass", _OFFC,
+     "the kernel's anti-windup holds Chat, not b_hat"),
+    ("arm-kernel-hidden-b-dropped", _C + "sim/arm_kernel.py",
+     "                fh[axes[a]] = fh[axes[a]] - prm[o_bt + a]",
+     "                fh[axes[a]] = fh[axes[a]]", _OFFC,
+     "the kernel's plant never gets the hidden offset"),
+    ("armc-offset-flag-off", _C + "sim/arm_compiled.py",
+     "    ip[AI.off] = off_on", "    ip[AI.off] = 0", _OFFC,
+     "the compiled step runs with the offset off while the Python loop adapts it"),
+    ("armc-py-step-offset-frozen", _C + "sim/arm_compiled.py",
+     "        offa[:m] = b_hat + dt * out.b_hat_dot", "        offa[:m] = b_hat", _OFFC,
+     "a sample Python steps does not move b_hat on"),
+    ("armc-hidden-b-not-in-prm", _C + "sim/arm_compiled.py",
+     "np.zeros(m) if r.b_true is None else r.b_true)", "np.zeros(m))", _OFFC,
+     "the kernel's constants lack the hidden offset"),
 )
