@@ -215,6 +215,11 @@ def test_a_given_rate_is_the_gain_rule(arm7_smooth: Any) -> None:
     Ju = arm7_smooth.state(d).J
     assert np.allclose(res.meta["gamma_b"], offset_gain(Ju, 2.5), rtol=1e-12)
     assert np.allclose(offset_gain(Ju, 2.5), 2.5 * Ju.T @ Ju, rtol=1e-12)
+    paper = simulate_arm(arm7_smooth, ArmSettings(duration=0.01, adapt_offset="auto",
+                                                  clf="paper"))
+    Jf = Ju / arm7_smooth.force_range[:, None]  # the paper's law: J in force units, omega 1
+    assert paper.meta["adapt_offset"] == 1.0
+    assert np.allclose(paper.meta["gamma_b"], Jf.T @ Jf, rtol=1e-12)
     with pytest.raises(ConfigurationError, match="rate"):
         simulate_arm(arm7_smooth, ArmSettings(duration=0.01, adapt_offset=0.0))
     with pytest.raises(ConfigurationError, match="hidden offset"):
@@ -253,10 +258,14 @@ def _cases() -> list[tuple[str, ArmSettings]]:
             duration=1.0, adapt_offset=5.0, payload=(0.5, 0.2), noise=(1e-5, 1e-3),
             faults=parse_faults(["motor5:off@0.4"], 7), fault_mode="known", model_error=0.1,
             seed=2)),
+        ("the detector on a circle", ArmSettings(
+            duration=1.0, adapt_offset="auto", payload=(0.5, 0.1), robust="none",
+            reference=parse_reference("circle:0.03,0.5"),
+            faults=parse_faults(["motor5:off@0.5"], 7), fault_mode="detect")),
     ]
 
 
-@pytest.mark.parametrize("case", range(4))
+@pytest.mark.parametrize("case", range(5))
 def test_the_compiled_arm_step_equals_the_python_loop_with_the_offset(
         arm7_smooth: Any, case: int) -> None:
     """b_hat in the kernel (its feedforward, rate, anti-windup, W term, the hidden b) against

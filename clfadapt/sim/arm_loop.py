@@ -20,7 +20,8 @@ Each step of the engine (dt = the model's timestep):
 **The offset's gain** (``adapt_offset`` = g_b [1/s]). With the first-order feedback below a
 constant force error btilde is held by the feedback, J_u^T J_u w = btilde, so b_hat' =
 -Gamma_b w gives ``btilde' = -Gamma_b (J_u^T J_u)^-1 btilde``: ``Gamma_b = g_b J_u^T J_u``
-(at the start) learns it at the rate g_b, in any units (sigma cancels, as in Gamma's rule).
+(at the start) learns it at the rate g_b, in any units (sigma cancels, as in Gamma's rule);
+under the paper's law J_u is the law's own J in force units and ``"auto"`` its omega = 1.
 That holds while g_b stays below the feedback's own poles: ``"auto"`` takes g_b = omega, three
 times the sliding mode's omega / 3 and 1 / 3.3 of the slowest velocity pole k_v,min = omega /
 0.3 (the omega rule below), so the integral of the offset neither outruns the loop that holds
@@ -860,11 +861,15 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     fdofs = robot.friction_dofs()
     gamma_b, g_b = None, None
     if s.adapt_offset is not None:
-        g_b = omega if s.adapt_offset == "auto" else float(s.adapt_offset)
+        # auto: the law's own omega (the paper's law: its P, omega = 1)
+        g_b = ((1.0 if s.clf == "paper" else omega) if s.adapt_offset == "auto"
+               else float(s.adapt_offset))
         if not (math.isfinite(g_b) and g_b > 0.0):
             raise ConfigurationError(f"the offset's adaptation rate must be positive [1/s], "
                                      f"got {s.adapt_offset!r}")
-        gamma_b = offset_gain(st0.J, g_b)
+        # the law's own J: normalised, or (the paper's law) in the actuators' force units
+        J_law = st0.J / robot.force_range[:, None] if s.clf == "paper" else st0.J
+        gamma_b = offset_gain(J_law, g_b)
     b_true = np.zeros(m) if s.b_true is None else np.asarray(s.b_true, dtype=float)
     if b_true.shape != (m,) or not np.all(np.isfinite(b_true)):
         raise ConfigurationError(f"the hidden offset b needs {m} finite numbers [N], got "

@@ -249,7 +249,7 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "            fh[ax] = fh[ax] - b_true", "            fh[ax] = fh[ax]", _OFF,
      "ArmSettings.b_true never reaches the plant"),
     ("arm-offset-rate-ignored", _C + "sim/arm_loop.py",
-     "gamma_b = offset_gain(st0.J, g_b)", "gamma_b = offset_gain(st0.J, 1.0)", _OFF,
+     "gamma_b = offset_gain(J_law, g_b)", "gamma_b = offset_gain(J_law, 1.0)", _OFF,
      "--adapt-offset RATE ignored: the gain rule at 1/s whatever the rate"),
     ("arm-fall-friction-ignored", _C + "sim/arm_loop.py",
      "        if rn * rn > float(fl @ np.abs(r)):", "        if rn > 0.0:", _OFF,
