@@ -368,7 +368,7 @@ def test_arm7_shoulder_and_elbow_losses_are_predicted(arm7: Any) -> None:
     assert "\n" not in w[0]
     with pytest.raises(ConfigurationError, match="will fall"):
         check_run(arm7, ArmSettings(faults=parse_faults(["motor4:off@3"], 7)), strict=True)
-    assert not check_run(arm7, ArmSettings(faults=parse_faults(["motor7:off@3"], 7))).falls
+    assert not check_run(arm7, ArmSettings(faults=parse_faults(["motor7:off@3"], 7))).warnings
     for spec in ("motor2:stuck@3", "motor2:gain=0.5@3"):  # the motor still gives a torque
         assert gravity_unheld(arm7, parse_faults([spec], 7)) == []
     assert len(gravity_unheld(arm7, parse_faults(["motor2:gain=0@3"], 7))) == 1

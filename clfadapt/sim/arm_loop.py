@@ -343,7 +343,6 @@ class RunCheck(NamedTuple):
     t_settle: float  # [s] the sliding mode's 2% time (0: not predicted)
     r_stall: float  # [model length] how far dry friction can hold the arm (0: not predicted)
     warnings: tuple[str, ...]  # one line each: what the sampled law cannot do here
-    falls: tuple[Fall, ...] = ()  # the declared faults the arm cannot survive at rest
 
 
 def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunCheck:
@@ -412,8 +411,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             raise ConfigurationError(text)
         warnings.append(text)
 
-    falls = tuple(gravity_unheld(robot, s.faults))
-    for fall in falls:
+    for fall in gravity_unheld(robot, s.faults):  # a motor whose loss the arm cannot survive
         warn(fall.line(robot))
     d = robot.data
     robot.set_start(d)
@@ -421,7 +419,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     Linv = np.linalg.inv(st.M)
     dt = float(robot.model.opt.timestep)
     if s.omega is not None or s.sigma is not None:
-        return RunCheck(0.0, 0.0, tuple(warnings), falls)
+        return RunCheck(0.0, 0.0, tuple(warnings))
     G = Linv @ st.J.T @ st.J @ Linv
     omega = omega_rule(G, dt, s.kappa)
     t_settle = 3.0 * SETTLE_LN / omega
@@ -465,7 +463,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     fl = np.asarray(robot.fric, dtype=float)
     idx = np.nonzero(fl > 0.0)[0]
     if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
-        return RunCheck(t_settle, 0.0, tuple(warnings), falls)  # uncapped: the cover dominates
+        return RunCheck(t_settle, 0.0, tuple(warnings))  # uncapped: the cover dominates
     K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
     if idx.size <= 16:
@@ -483,7 +481,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
             f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
             f"run it with --no-friction, or a larger task")
-    return RunCheck(t_settle, r_stall, tuple(warnings), falls)
+    return RunCheck(t_settle, r_stall, tuple(warnings))
 
 
 def offset_gain(Ju: np.ndarray, rate: float) -> np.ndarray:
