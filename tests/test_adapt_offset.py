@@ -422,3 +422,17 @@ def test_a_closed_chain_with_a_spare_motor_survives() -> None:
         assert gravity_unheld(pm, parse_faults([f"motor{j}:off@1"], pm.k)) == []
     two = gravity_unheld(pm, parse_faults(["motor1:off@1", "motor2:off@2"], pm.k))
     assert [f.fault.motor for f in two] == [2]
+
+
+def test_the_command_line_warns_of_the_fall_and_the_summary_says_so(capsys: Any) -> None:
+    """sims/paper.py with arm7's motor 2 off: one warning line on stderr before the run, the
+    summary's "predicted at the start" row, and the run goes on (exit 0 over 0.2 s)."""
+    from clfadapt.run.cli import main
+
+    rc = main(["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.2", "--fault",
+               "motor2:off@0.1", "--fault-mode", "known", "--no-record"])
+    cap = capsys.readouterr()
+    assert rc == 0
+    lines = [ln for ln in cap.err.splitlines() if "will fall" in ln]
+    assert len(lines) == 1 and lines[0].startswith("paper.py: warning: ")
+    assert "predicted at the start" in cap.out and "motor2" in cap.out
