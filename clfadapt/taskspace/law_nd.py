@@ -58,8 +58,8 @@ Theorem 1's W extended by the offset's error btilde = b_hat - b,
 plant the error's acceleration gains ``M^-1 btilde`` (the feedforward cancels b_hat where the
 plant has b), so V' gains ``v2 . M^-1 btilde = w . btilde``, and the new term's derivative is
 ``btilde^T Gamma_b^-1 b_hat' = -btilde . w`` (b' = 0): the two cancel exactly, as the cross
-term ``w . Ctilde u`` cancels against Chat' (in Proposition 1's form the drift's ``- w .
-b_hat`` and the plant's ``+ w . b`` give the same ``- w . btilde``). Nothing else of (1)
+term ``w . Ctilde u`` cancels against Chat' (in Proposition 1's form the plant's ``- w . b``
+against the drift's ``- w . b_hat`` leaves V' the same ``+ w . btilde``). Nothing else of (1)
 changes: a, beta, L_g V and the robust term are those of the law without it. The guard's
 projection acts on Chat only (the bound is on ||C||_F; b has none of its own, and b_hat is not
 projected): its term tr(Ctilde^T Gamma^-1 D) <= 0 is unchanged, and b_hat's share
