@@ -13,7 +13,20 @@ Each step of the engine (dt = the model's timestep):
 3. the plant gets ``ctrl = (r u - f_bias) / gain`` (a dead motor gives nothing, a stuck one
    its last command), the hidden force -C xdot at the end effector, and steps;
 4. Chat is integrated (Euler; with ``anti_windup`` held on a sample the limit scaled);
-   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded.
+   W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) is recorded; with ``adapt_offset`` the law's
+   constant task-force estimate b_hat is integrated alike (held with Chat) and W gains
+   1/2 btilde^T Gamma_b^-1 btilde, btilde = b_hat - b_true.
+
+**The offset's gain** (``adapt_offset`` = g_b [1/s]). With the first-order feedback below a
+constant force error btilde is held by the feedback, J_u^T J_u w = btilde, so b_hat' =
+-Gamma_b w gives ``btilde' = -Gamma_b (J_u^T J_u)^-1 btilde``: ``Gamma_b = g_b J_u^T J_u``
+(at the start) learns it at the rate g_b, in any units (sigma cancels, as in Gamma's rule);
+under the paper's law J_u is the law's own J in force units and ``"auto"`` its omega = 1.
+That holds while g_b stays below the feedback's own poles: ``"auto"`` takes g_b = omega, three
+times the sliding mode's omega / 3 and 1 / 3.3 of the slowest velocity pole k_v,min = omega /
+0.3 (the omega rule below), so the integral of the offset neither outruns the loop that holds
+it nor waits for the slow sliding mode (measured in ``docs/own-robot.md``: robosuite's Sawyer
+learns its payload's weight too slowly at g_b = 1 < omega / 3 = 0.92).
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -91,8 +104,10 @@ __all__ = [
     "RunCheck",
     "check_run",
     "clf_scale",
+    "gravity_unheld",
     "friction_gain_cap",
     "gamma_rule",
+    "offset_gain",
     "omega_rule",
     "simulate_arm",
 ]
@@ -239,6 +254,89 @@ def _feedforward_need(robot: MjcfRobot, s: ArmSettings, st: Any,
     return best, jb, tb
 
 
+class Fall(NamedTuple):
+    """A declared fault after which the arm cannot hold its start pose (:func:`gravity_unheld`)."""
+
+    fault: MotorFault
+    residual: float  # [N m or N] |r|: the static joint load no healthy actuator can produce
+    joint: str  # the joint that carries most of it
+    torque: float  # r on that joint [N m or N]
+    held: float  # what the joints' dry friction can hold of r at most, sum fl_i |r_i| / |r|
+    limit: tuple[float, float] | None  # that joint's range, where it has one
+    unit: str = "N m"  # that joint's load unit (N on a slide)
+
+    def line(self, robot: MjcfRobot) -> str:
+        """The one-line warning."""
+        f = self.fault
+        stop = (f"onto its limit in [{self.limit[0]:.3g}, {self.limit[1]:.3g}], which may then "
+                f"hold it" if self.limit is not None else "no joint limit stops it")
+        return (f"{robot.path.name}: motor{f.motor} ({robot.actuator_names()[f.index]}) "
+                f"{f.kind.value} at {f.t:g} s leaves {self.residual:.3g} N m of the static "
+                f"load at the start pose (gravity, springs: qfrc_bias at rest) that no "
+                f"remaining actuator can produce (outside the range of their moment arms"
+                f"{' and the loops' if robot.loops else ''}; joint {self.joint}: "
+                f"{self.torque:.3g} {self.unit}), more than the joints' dry friction can hold "
+                f"({self.held:.3g}): the arm will fall after the fault (joint {self.joint} "
+                f"{stop})")
+
+
+def gravity_unheld(robot: MjcfRobot, faults: tuple[MotorFault, ...] | list[MotorFault]
+                   ) -> list[Fall]:
+    """The declared faults after which the arm cannot stay at rest at its start pose.
+
+    At rest (qd = 0) the mechanism needs the joint torque g = qfrc_bias - qfrc_passive
+    (gravity, springs) on its dofs. After motor j's loss (``off``, or ``gain`` 0: with the
+    ``off`` faults declared before it, all lost) the healthy actuators give B_h^T u, and a
+    closed chain's loops add J_c^T lambda; whatever they give, the component r = (I - Pi) g
+    of g outside the range R of [B_h^T, J_c^T] (Pi the orthogonal projector on R) is left.
+    Static dry friction f (|f_i| <= fl_i) could still hold it only if g = B_h^T u + J_c^T
+    lambda + f, so r = (I - Pi) f and ``|r|^2 = r . f <= sum_i fl_i |r_i|``: where
+    ``|r|^2 > sum_i fl_i |r_i|`` (and |r| is above rounding) the pose cannot be held by any
+    command, and the arm falls (a sufficient condition; the healthy actuators' limits are
+    not counted). On a serial arm with one actuator per joint r = g_j e_j: the dead
+    joint's own gravity torque, which nothing else can produce. A stuck motor (its last
+    command, for ever) and a gain G > 0 are not predicted (the motor still gives a torque).
+    """
+    dead_kinds = [f for f in sorted(faults, key=lambda f: (f.t, f.motor))
+                  if f.kind is FaultKind.OFF or (f.kind is FaultKind.GAIN and f.gain == 0.0)]
+    if not dead_kinds:
+        return []
+    d = mujoco.MjData(robot.model)
+    robot.set_start(d)
+    d.qvel[:] = 0.0
+    st = robot.state(d)
+    dofs = np.asarray(robot.dofs)
+    g = st.bq[dofs]
+    fl = np.asarray(robot.fric, dtype=float)[dofs]
+    Jc = robot._loop_rows(d)[0][:, dofs] if robot.loops else np.zeros((0, dofs.size))
+    scale = max(float(np.linalg.norm(g)), 1e-300)
+    out: list[Fall] = []
+    dead: set[int] = set()
+    for f in dead_kinds:
+        dead.add(f.index)
+        healthy = [j for j in range(robot.k) if j not in dead]
+        A = np.vstack([st.B[healthy][:, dofs], Jc]).T  # (n, columns): what can act
+        if A.size:
+            U, S, _ = np.linalg.svd(A, full_matrices=False)
+            Ur = U[:, S > max(A.shape) * np.finfo(float).eps * (S[0] if S.size else 0.0)]
+            r = g - Ur @ (Ur.T @ g)
+        else:
+            r = g.copy()
+        rn = float(np.linalg.norm(r))
+        if rn <= 1e-9 * scale:
+            continue
+        held = float(fl @ np.abs(r)) / rn
+        if rn * rn > float(fl @ np.abs(r)):
+            i = int(np.argmax(np.abs(r)))
+            jid = int(robot.model.dof_jntid[dofs[i]])
+            lim = (tuple(float(v) for v in robot.model.jnt_range[jid])
+                   if robot.model.jnt_limited[jid] else None)
+            slide = int(robot.model.jnt_type[jid]) == int(mujoco.mjtJoint.mjJNT_SLIDE)
+            out.append(Fall(f, rn, robot.joint_name(jid), float(r[i]), held, lim,
+                            "N" if slide else "N m"))
+    return out
+
+
 class RunCheck(NamedTuple):
     """What :func:`check_run` predicts of a run at its start."""
 
@@ -294,6 +392,13 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
       run would saturate to follow it (dm_control's reacher at 2 ms on the 3 cm circle at
       0.5 Hz: saturated on 25.7% of the samples, 4.1 mm RMS). Warned.
 
+    - **A motor the arm cannot lose.** For each declared ``off`` fault, the static load at
+      the start pose that the remaining actuators cannot produce (:func:`gravity_unheld`:
+      the component of qfrc_bias at rest outside the range of their moment arms, beyond
+      what dry friction can hold): warned, the arm will fall after the fault (motor 2, a
+      shoulder, on most arms; the run then stops as a runaway and its message says so).
+      Checked whatever omega and sigma are.
+
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
     Raises:
@@ -306,13 +411,15 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             raise ConfigurationError(text)
         warnings.append(text)
 
+    for fall in gravity_unheld(robot, s.faults):  # a motor whose loss the arm cannot survive
+        warn(fall.line(robot))
     d = robot.data
     robot.set_start(d)
     st = robot.state(d)
     Linv = np.linalg.inv(st.M)
     dt = float(robot.model.opt.timestep)
     if s.omega is not None or s.sigma is not None:
-        return RunCheck(0.0, 0.0, ())
+        return RunCheck(0.0, 0.0, tuple(warnings))
     G = Linv @ st.J.T @ st.J @ Linv
     omega = omega_rule(G, dt, s.kappa)
     t_settle = 3.0 * SETTLE_LN / omega
@@ -377,6 +484,12 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     return RunCheck(t_settle, r_stall, tuple(warnings))
 
 
+def offset_gain(Ju: np.ndarray, rate: float) -> np.ndarray:
+    """Gamma_b = rate J_u^T J_u  # (m, m) (module docstring, "The offset's gain")."""
+    G = Ju.T @ Ju
+    return rate * 0.5 * (G + G.T)
+
+
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
     """Gamma = rate (J_u^T J_u) / v^2  # (m, m) (module docstring)."""
     G = Ju.T @ Ju
@@ -439,6 +552,13 @@ class ArmSettings:
             module docstring, "The paper's law").
         v_eps: [rad/s or m/s] the smooth sign scale of the friction model (a robot read with
             ``friction="model"``).
+        adapt_offset: the rate g_b [1/s] of the adaptive constant task-space offset b_hat
+            (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``gamma_b`` = g_b J_u^T J_u at
+            the start: :func:`offset_gain`), or ``"auto"``: g_b = omega (module docstring,
+            "The offset's gain"); None: off (every earlier number).
+        b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
+            effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
+            None: none.
     """
 
     duration: float = 10.0
@@ -473,6 +593,8 @@ class ArmSettings:
     clf: str = "scale-free"
     v_eps: float = 1e-2
     reference_origin: Any = None
+    adapt_offset: float | str | None = None
+    b_true: Any = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -735,13 +857,28 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     paper = s.clf == "paper"
     fm = robot.friction_model(s.v_eps) if robot.friction == "model" else None
     fdofs = robot.friction_dofs()
+    gamma_b, g_b = None, None
+    if s.adapt_offset is not None:
+        # auto: the law's own omega (the paper's law: its P, omega = 1)
+        g_b = ((1.0 if s.clf == "paper" else omega) if s.adapt_offset == "auto"
+               else float(s.adapt_offset))
+        if not (math.isfinite(g_b) and g_b > 0.0):
+            raise ConfigurationError(f"the offset's adaptation rate must be positive [1/s], "
+                                     f"got {s.adapt_offset!r}")
+        # the law's own J: normalised, or (the paper's law) in the actuators' force units
+        J_law = st0.J / robot.force_range[:, None] if s.clf == "paper" else st0.J
+        gamma_b = offset_gain(J_law, g_b)
+    b_true = np.zeros(m) if s.b_true is None else np.asarray(s.b_true, dtype=float)
+    if b_true.shape != (m,) or not np.all(np.isfinite(b_true)):
+        raise ConfigurationError(f"the hidden offset b needs {m} finite numbers [N], got "
+                                 f"{s.b_true!r}")
     dis = None if kf is None else kf.disturbance
     if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
         r_in = robot.force_range[:, None]
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
                              boundary_layer=s.boundary_layer, disturbance=dis,
-                             friction_model=fm)
+                             friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
@@ -749,7 +886,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
-                             disturbance=dis, friction_model=fm)
+                             disturbance=dis, friction_model=fm, gamma_b=gamma_b)
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -795,6 +932,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     XM = np.zeros((N, 2 * m))  # the measured error (X1, X2)
     XE = np.zeros((N, 2 * m)) if kf is not None else None
     c_hat = np.zeros((m, m))
+    BH = np.zeros((N, m)) if gamma_b is not None else None  # b_hat of every sample
+    b_hat = np.zeros(m) if gamma_b is not None else None
     eff_true, stuck_true = np.ones(k), np.zeros(k)
     eff_bel = np.ones(k)
     stuck_bel = np.zeros(k)
@@ -846,12 +985,13 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             rows = {"T": T, "X": X, "XM": XM, "U": U, "F": F, "CH": CH, "V": V, "W": W,
                     "A": A, "BE": BE, "SAT": SAT, "EE": EE, "XR": XR, "QP": QP, "CO": CO,
                     "BPOS": BPOS, "BQ": BQ, "XR3": XR3, **({} if XE is None else {"XE": XE}),
+                    **({} if BH is None else {"BH": BH}),
                     **({} if det is None else {"RES": RES})}
             i, status, message = arm_compiled.run(arm_compiled.ArmRun(
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
-                (eff_bel, stuck_bel)))
+                (eff_bel, stuck_bel), b_true))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
@@ -916,10 +1056,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
                   else None)
         if paper:  # the law in force units: tau = r u
-            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr)
+            out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr,
+                      b_hat=b_hat)
             u = out.tau / robot.force_range
         else:
-            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr)
+            out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
             u = out.tau
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
@@ -931,12 +1072,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 u = u / ratio
                 sat = True
         frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
-        cw = law.W(out.V, c_hat, C)
+        cw = law.W(out.V, c_hat, C) if b_hat is None else law.W(out.V, c_hat, C, b_hat, b_true)
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
             break
         if kf is not None:  # the model's error acceleration over the coming step
             Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+            if b_hat is not None:  # the modelled offset too
+                Fc = Fc - b_hat
             a_prev = np.linalg.solve(st.M, Fc) - ar
         if det is not None:  # the model's joint acceleration over the coming step
             aq_prev = _model_qdd(st, ctl, cd, u, eff_bel, stuck_bel)
@@ -951,6 +1094,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         xdot_true = (jac3 @ pd.qvel)[ax]
         fh = np.zeros(3)
         fh[ax] = -C @ xdot_true
+        if s.b_true is not None:  # the hidden constant offset
+            fh[ax] = fh[ax] - b_true
         if t >= nan_from:  # the fault injection: the hidden force is NaN from then on
             fh[:] = math.nan
         pd.qfrc_applied[:] = jac3.T @ fh
@@ -959,6 +1104,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if XE is not None:
             XE[i, :m], XE[i, m:] = X1, X2
         U[i], F[i], CH[i] = u, robot.force_range * u_act, c_hat
+        if BH is not None:
+            BH[i] = b_hat
         V[i], W[i], A[i], BE[i], SAT[i] = out.V, cw, out.a, out.beta, sat
         EE[i], XR[i], QP[i], CO[i] = x_true, xr, pd.qpos[adr], st.cond
         BPOS[i], BQ[i] = pd.xpos[bids], pd.xquat[bids]
@@ -990,11 +1137,21 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             status, message = "diverged", _reset_message(t, said)
             break
         bad1 = _bad_state(pd, _STEP1_BAD)
-        if not frozen:  # the anti-windup: Chat held on a clipped sample
+        if not frozen:  # the anti-windup: Chat (and b_hat) held on a clipped sample
             c_hat = c_hat + dt * out.c_hat_dot
+            if b_hat is not None:
+                b_hat = b_hat + dt * out.b_hat_dot
         if progress is not None and i % 1000 == 0:
             progress(t)
     n = i + (0 if unwritten else 1)
+    if status == "diverged" and faults:  # a fall the start pose predicted: named
+        fell = [fa for fa in gravity_unheld(robot, faults) if fa.fault.t <= n * dt + 1e-12]
+        if fell:
+            fa = fell[0]
+            message += (f" (predicted at the start: motor{fa.fault.motor} "
+                        f"({robot.actuator_names()[fa.fault.index]}) {fa.fault.kind.value} at "
+                        f"{fa.fault.t:g} s left {fa.torque:.3g} {fa.unit} of gravity on joint "
+                        f"{fa.joint} that no other actuator can produce: the arm fell)")
     if det is not None:
         _not_found(events, faults, eff_bel, lost, det, T[:n], robot.actuator_names())
     if gov is not None:  # where the path slowed and caught up, in time order
@@ -1015,6 +1172,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
+            "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
+            **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
+                                           "b_true": b_true.tolist()}),
             "estimator": None if kf is None else
             f"kalman (p{', v' if kf.velocity_measured else ''} measured, task noise "
             f"{kf.noise[0]:.3g}{f', {kf.noise[1]:.3g}' if kf.velocity_measured else ''})",
@@ -1030,6 +1190,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 "cond": CO[cut], "body_ids": bids, "body_pos": BPOS[cut],
                 "body_quat": BQ[cut], "x_ref3": XR3[cut], "x_meas": XM[cut],
                 **({} if XE is None else {"x_est": XE[cut]}),
+                **({} if BH is None else {"b_hat": BH[cut]}),
                 **({} if det is None else {"residual": RES[cut]})}, meta=meta)
 
 
