@@ -22,8 +22,7 @@ import pytest
 
 from clfadapt.errors import ConfigurationError, NotPositiveDefiniteError, ShapeError
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
-from clfadapt.sim.arm_loop import (ArmSettings, check_run, gravity_unheld, offset_gain,
-                                   simulate_arm)
+from clfadapt.sim.arm_loop import ArmSettings, check_run, gravity_unheld, offset_gain, simulate_arm
 from clfadapt.sim.faults import parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace.law_nd import TaskSpaceLawND

@@ -100,13 +100,13 @@ __all__ = [
     "CLF_FORMS",
     "DEFAULT_OFFSET",
     "ArmSettings",
-    "arm_c_true",
     "RunCheck",
+    "arm_c_true",
     "check_run",
     "clf_scale",
-    "gravity_unheld",
     "friction_gain_cap",
     "gamma_rule",
+    "gravity_unheld",
     "offset_gain",
     "omega_rule",
     "simulate_arm",
@@ -350,9 +350,9 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     (one line) for each prediction that defeats it; ``strict``: a ConfigurationError with
     the first instead. The command line and the arm sweep warn and run: each prediction is
     a bound from a linearisation at the start, and one of them is conservative (the hidden
-    C's, below); the summary says what was predicted. Both follow from the CLF scale rule (the module docstring)
-    with G = Lambda^-1 J_u^T J_u Lambda^-1 at the start (the task accelerations of a unit
-    command, squared):
+    C's, below); the summary says what was predicted. Both follow from the CLF scale rule
+    (the module docstring) with G = Lambda^-1 J_u^T J_u Lambda^-1 at the start (the task
+    accelerations of a unit command, squared):
 
     - **Settling.** Every velocity mode i steps by ``1 - kappa g_i / g_max`` per sample
       (g_i the eigenvalues of G), so the slowest contracts at kappa / (dt cond(G)) [1/s],
