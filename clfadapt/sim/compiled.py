@@ -56,7 +56,14 @@ from clfadapt.sim.compiled_abi import (
     FLUSH,
     FP,
     IP,
+    KF_FAST,
+    KF_MAIN,
+    KF_N,
+    KF_W,
+    KP,
     LAW_FAIL,
+    MODEL_FAIL,
+    PAYLOAD,
     PP,
     SENSE_FAIL,
     STATE_FAIL,
@@ -504,6 +511,7 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
     from clfadapt.sim.faults import MotorStage
+    from clfadapt.sim.payload import Payload
     from clfadapt.sim.references import Trajectory
     from clfadapt.sim.sensors import EncoderSensor, GaussianNoise
     from clfadapt.sim.stages import HiddenForce
@@ -529,18 +537,30 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return f"the sensor stage {type(sensor).__name__}"
     if type(sensor) is EncoderSensor and sensor.view is not view:
         return "encoders reading another view's joints"
-    if stages.estimator is not None:
-        return "a state estimator (--estimator)"
-    if stages.model is not None:
-        return "a controller model (--model-error, --payload)"
+    est = stages.estimator
+    if est is not None:
+        why = _estimator_unsupported(est, sensor)
+        if why is not None:
+            return why
+    model = stages.model
+    if model is not None:
+        why = _model_unsupported(model, view)
+        if why is not None:
+            return why
     act = stages.actuator
     if act is not None and type(act) is not MotorStage:
         return f"the actuator stage {type(act).__name__}"
     if act is not None and act.k != view.k:
         return f"an actuator stage of {act.k} motors for {view.k}"
-    if type(stages.plant) is not HiddenForce:
-        return f"the plant stage {type(stages.plant).__name__}"
-    delta = stages.plant.delta
+    plant = stages.plant
+    if type(plant) is Payload:
+        if plant.model is not view.model or plant.body != int(
+                view.model.dof_bodyid[view.ee_dofs[0]]):
+            return "a payload on another model or body than the end effector's"
+        plant = plant.inner
+    if type(plant) is not HiddenForce:
+        return f"the plant stage {type(plant).__name__}"
+    delta = plant.delta
     if type(delta) not in (ConstantDelta, SinusoidDelta) or delta.time_only() is None:
         return f"the delta profile {type(delta).__name__}"
     if c_hat.shape != (2, 2):
@@ -548,9 +568,41 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
     try:
-        pack_law(controller, view.k)
+        pack_law(controller, view.k, None if est is None else est.residual_filter().disturbance)
     except Unsupported as exc:
         return str(exc)
+    return None
+
+
+def _estimator_unsupported(est: Any, sensor: Any) -> str | None:
+    """None where the kernel runs this estimator stage, else what it does not take."""
+    from clfadapt.sim.estimator_stage import EstimatorStage
+    from clfadapt.taskspace.estimator import TaskSpaceKalman
+
+    if type(est) is not EstimatorStage:
+        return f"the estimator stage {type(est).__name__}"
+    if sensor is None:  # pragma: no cover - simulate_engine refuses it first
+        return "an estimator without a sensor"
+    for kf in (est.kalman, est.detect_kalman):
+        if kf is not None and type(kf) is not TaskSpaceKalman:
+            return f"the filter {type(kf).__name__}"
+    return None
+
+
+def _model_unsupported(model: Any, view: Any) -> str | None:
+    """None where the kernel runs this controller model, else what it does not take."""
+    from clfadapt.robots.planar_pm import ManipulatorView
+    from clfadapt.sim.controller_model import NominalModel
+
+    if type(model) is not NominalModel:
+        return f"the controller model {type(model).__name__}"
+    if model.plant is not view:
+        return "a controller model of another view"
+    if type(model.nominal) is not ManipulatorView:
+        return f"a controller model on the {type(model.nominal).__name__} view"
+    pm, nm = view.model, model.nominal.model
+    if (pm.nq, pm.nv) != (nm.nq, nm.nv) or model.nominal.k != view.k:
+        return "a controller model of another structure"  # pragma: no cover - refused
     return None
 
 
@@ -570,6 +622,10 @@ def _hidden_params(plant: Any) -> np.ndarray:
     """[kind (0 constant, 1 sinusoid), C (4), a (2), omega (2), phase (2), nan_from]."""
     from clfadapt.paper.deltas import ConstantDelta
 
+    from clfadapt.sim.payload import Payload
+
+    if type(plant) is Payload:
+        plant = plant.inner
     hp = np.zeros(12)
     hp[1:5] = plant._k
     delta = plant.delta
@@ -623,18 +679,24 @@ class Prepared(NamedTuple):
     act_st: np.ndarray  # its state: delivered (k), per fault active (nf), held (nf)
     cmd: np.ndarray  # the commands (steps + 1, k) [N m] it delivered
     over: np.ndarray  # per command, 1.0 where it asked a motor beyond the limit (steps + 1,)
+    est: Any = None  # the estimator stage (an EstimatorStage), else None
+    kf: Any = None  # its floats (compiled_abi.KF_N: the stage's, then each filter's)
+    model: Any = None  # the controller's own model (a NominalModel), else None
+    payload: Any = None  # the payload plant stage (a Payload), else None
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
             dt: float, limit: float, c_hat0: np.ndarray | None, W_fn: Any,
             bad_idx: tuple[int, ...], step1_bad: tuple[int, ...]) -> Prepared:
     """The kernel's arguments for a run :func:`unsupported` accepts (before its loop)."""
+    from clfadapt.sim.payload import Payload
     from clfadapt.taskspace.law_compiled import pack_law
 
     m, d = view.model, view.data
     c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
     k = view.k
-    lp = pack_law(controller, k)
+    est = stages.estimator
+    lp = pack_law(controller, k, None if est is None else est.residual_filter().disturbance)
     has_w = W_fn is not None
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
@@ -656,6 +718,17 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     enc, enc_st = _encoder_params(sensor)
     if sensor is not None and xm.shape != (steps + 1, 4):
         raise ValueError("compiled step: x_meas is not a row per sample")
+    kf, pf = _estimator_params(est, controller)
+    xe = buf.extras["x_est"] if est is not None else np.zeros((1, 4))
+    if est is not None and xe.shape != (steps + 1, 4):
+        raise ValueError("compiled step: x_est is not a row per sample")
+    model = stages.model
+    nview = model.nominal if model is not None else None
+    ngi, ngf = _geometry(nview) if nview is not None else (np.zeros(1, dtype=np.int64),
+                                                            np.zeros(1))
+    jt = np.zeros(2 * k)
+    xo = np.zeros(4)
+    payload = stages.plant if type(stages.plant) is Payload else None
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
@@ -665,9 +738,13 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "lp": lp, "hp": hp, "Cw": Cw, "table": buf.table, "st": st,
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
-              "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st}
+              "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st, "kf": kf, "xe": xe,
+              "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf}
+    if nview is not None:
+        nd = nview.data
+        arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
     for name, arr in arrays.items():
-        want = np.int64 if name in ("wl", "masks", "gi") else np.float64
+        want = np.int64 if name in ("wl", "masks", "gi", "ngi") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
             raise ValueError(f"compiled step: {name} is not a writable C {want.__name__} array")
     if warnings.dtype != np.int32 or warnings.strides[0] % 4:
@@ -675,6 +752,11 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     pp = np.zeros(len(PP), dtype=np.int64)
     pp[PP.step1], pp[PP.step2], pp[PP.model], pp[PP.data] = fn1, fn2, m._address, d._address
     pp[PP.efc] = _efc_offset(d)
+    if nview is not None:
+        if _efc_offset(nview.data) != pp[PP.efc]:  # pragma: no cover - one mjData type
+            raise ValueError("compiled step: the model's mjData is laid out otherwise")
+        pp[PP.nstep1], pp[PP.nmodel], pp[PP.ndata] = fn1, nview.model._address, \
+            nview.data._address
     pp[PP.warn] = warnings.ctypes.data
     for name, arr in arrays.items():
         pp[getattr(PP, name)] = arr.ctypes.data
@@ -691,7 +773,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     if snap_rows.shape[1:] != (snap_src.size,) or (draw and anchor_rows.shape[1:] != (
             anchor_src.size,)):
         raise ValueError("compiled step: the probe's rows do not match its sources")
-    fp = np.array([dt, limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0, float(limit)])
+    fp = np.array([dt, limit * limit * (1.0 - 1e-9) if limit > 0.0 else -1.0, float(limit),
+                   math.inf if payload is None else float(payload.t_on)])
     track = stages.reference
     ref_rows = [np.zeros((1, 6))]
     pp[PP.ref] = ref_rows[0].ctypes.data
@@ -701,10 +784,74 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.sensed] = 0 if sensor is None else (2 if enc.size > 1 else 1)
     nz = [np.zeros((1, 4)), -1]
     pp[PP.nz] = nz[0].ctypes.data
-    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values()), track,
+    ip[IP.est] = 0 if est is None else (2 if est.detect_kalman is not None else 1)
+    ip[IP.pf] = pf
+    ip[IP.dob] = est is not None and est.detect_kalman is not None
+    ip[IP.model] = model is not None
+    ip[IP.nq], ip[IP.nv] = m.nq, m.nv
+    ip[IP.payload] = payload is not None  # its hot() closure starts with the pick-up due
+    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
-                    keep_enc_st=enc_st if enc.size > 1 else None)
+                    keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
+                    model=model, payload=payload)
+
+
+def _pick_up(prep: Prepared) -> None:
+    """The payload's pick-up, as :meth:`clfadapt.sim.payload.Payload.hot` does it: the EE
+    body's mass and ``mj_setConst`` on a scratch MjData."""
+    import mujoco
+
+    pay = prep.payload
+    model = pay.model
+    model.body_mass[pay.body] = pay._m0 + pay.mass
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    prep.ip[IP.payload] = 0
+
+
+def _filter_block(kf: np.ndarray, b: int, kal: Any) -> None:
+    """A TaskSpaceKalman's gains and state into ``kf[b:b + KF_W]``."""
+    kf[b:b + KF_W] = (kal.dt, kal.velocity_measured, kal._k00, kal._k01, kal._k10, kal._k11,
+                      kal._k20, kal._k21, kal._started, kal._px, kal._py, kal._vx, kal._vy,
+                      kal._dx, kal._dy)
+
+
+def _estimator_params(est: Any, controller: Any) -> tuple[np.ndarray, bool]:
+    """The estimator stage's floats for the kernel (compiled_abi.KF_N) and whether it predicts
+    with the law's ``predicted_force`` (resolved as its ``predict`` resolves it, and kept in
+    the stage as that would leave it); zeros and False without one."""
+    kf = np.zeros(KF_N)
+    if est is None:
+        return kf, False
+    pf = getattr(controller, "predicted_force", None)
+    pf = pf if pf is not None and getattr(controller, "keep_mismatch", False) else None
+    est._ctrl, est._pf = controller, pf
+    kf[KP.dt] = est.kalman.dt
+    kf[KP.has_lim] = est.limit is not None
+    kf[KP.lim] = 0.0 if est.limit is None else est.limit
+    kf[KP.ax], kf[KP.ay] = est.ax, est.ay
+    (m11, m12), (m21, m22) = est.M
+    kf[KP.M:KP.M + 4] = (m11, m12, m21, m22)
+    _filter_block(kf, KF_MAIN, est.kalman)
+    if est.detect_kalman is not None:
+        _filter_block(kf, KF_FAST, est.detect_kalman)
+    return kf, pf is not None
+
+
+def _sync_estimator(prep: Prepared) -> None:
+    """The kernel's filter states back into the Python stage (as its own calls leave them)."""
+    est, kf = prep.est, prep.kf
+    if est is None:
+        return
+    est.ax, est.ay = float(kf[KP.ax]), float(kf[KP.ay])
+    m11, m12, m21, m22 = kf[KP.M:KP.M + 4].tolist()
+    est.M = [[m11, m12], [m21, m22]]
+    for b, kal in ((KF_MAIN, est.kalman), (KF_FAST, est.detect_kalman)):
+        if kal is None:
+            continue
+        row = kf[b:b + KF_W].tolist()
+        kal._started = row[8] != 0.0
+        kal._px, kal._py, kal._vx, kal._vy, kal._dx, kal._dy = row[9:15]
 
 
 def _encoder_params(sensor: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -940,6 +1087,7 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
         _absorb_actuator(prep)
         _absorb_supervisor(prep)
         _sync_encoders(prep)
+        _sync_estimator(prep)
 
 
 def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -972,6 +1120,10 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
         if code == FLUSH:
             ip[IP.resume] = 1
             continue
+        if code == PAYLOAD:  # after the sample's row, before its hidden force
+            _pick_up(prep)
+            ip[IP.resume] = 1
+            continue
         if code == COMMIT:
             end.samples = i + 1
             probe.sync(i + 1)
@@ -992,6 +1144,12 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             end.samples = i
             view.state()
             raise RuntimeError(f"compiled step: state() at t = {t:.4f} s did not fail")
+        if code == MODEL_FAIL:  # the controller model's view raises it, in its own words
+            end.samples = i
+            _sync_encoders(prep)
+            _sync_estimator(prep)
+            prep.model.nominal.state()
+            raise RuntimeError(f"compiled step: the model at t = {t:.4f} s did not fail")
         x = st[4:8].copy()
         if code == DIVERGED:
             end.samples = i
@@ -1002,7 +1160,9 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             return
         if code == LAW_FAIL:  # the reference raises it (det M = 0)
             end.samples = i
-            s = view.state()
+            _sync_encoders(prep)
+            _sync_estimator(prep)
+            s = view.state() if prep.model is None else prep.model.nominal.state()
             r = (0.0,) * 6 if track is None else track.full(t)
             controller.track_floats(x[0] - r[0], x[1] - r[1], x[2] - r[2], x[3] - r[3],
                                     *r[2:], s.M.tolist(), s.J.tolist(), s.bias.tolist(),

@@ -6,8 +6,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "LAW_FAIL",
-           "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD", "TOLD"]
+__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "KP",
+           "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD",
+           "TOLD"]
 
 # codes the kernel returns with
 DONE, COMMIT, STATE_FAIL, DIVERGED, LAW_FAIL, TAU_BAD, ENGINE_BAD = range(7)
@@ -15,6 +16,17 @@ TOLD = 7  # the fault-aware supervisor is told of a fault at this sample, before
 SENSE_FAIL = 9  # the encoders' forward kinematics is singular (Python's sensor raises it)
 FLUSH = 8  # the supervisor's event buffer is full (after the sample's row)
 EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clear
+MODEL_FAIL = 10  # the controller's own model is singular (its view's state() raises it)
+PAYLOAD = 11  # the payload is picked up in this step (Python sets the mass, mj_setConst)
+
+# the estimator's floats (PP.kf): the stage's [dt, has a limit, limit, ax, ay, M (4)], then
+# each filter's block of KF_W floats [dt, velocity measured, k00, k01, k10, k11, k20, k21,
+# started, px, py, vx, vy, dx, dy] (the controller's at KF_MAIN, the detector's fast one at
+# KF_FAST)
+KF_W = 15
+KF_MAIN = 10
+KF_FAST = KF_MAIN + KF_W
+KF_N = KF_FAST + KF_W
 
 
 class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
@@ -56,6 +68,19 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     enc: int  # the encoders: [dq, tau, target (2), home (2), qposadr (3), offsets (3),
     #           bases (3 x 2), l1 (3), l2 (3)]
     enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2)]
+    kf: int  # the estimator stage (KF_N floats, above)
+    xe: int  # the x_est table (steps + 1, 4): the estimate the controller saw
+    xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out]
+    jt: int  # the plant's J (2 k) where the controller's model gives the law its own
+    nstep1: int  # the controller's model: mj_step1's address (as step1)
+    nmodel: int  # its mjModel, its mjData
+    ndata: int
+    nM: int  # its qM, qvel, qpos, qfrc_bias
+    nqvel: int
+    nqpos: int
+    nbias: int
+    ngi: int  # its view's indices and constants (as gi, gf)
+    ngf: int
 
 
 class _IP(NamedTuple):  # its integers
@@ -80,12 +105,30 @@ class _IP(NamedTuple):  # its integers
     nlaw: int  # the law's calls so far (the supervisor's clock)
     sensed: int  # 1: a GaussianNoise sensor stage (the law sees x + n); 2: encoders
     nz0: int  # the sample of the noise's first row
+    est: int  # 0: no estimator; 1: the controller's filter; 2: and the detector's fast one
+    pf: int  # 1: the estimator predicts with the law's predicted_force (else J^T tau - bias)
+    dob: int  # 1: the law's disturbance feedforward reads the fast filter's d^ (else main's)
+    model: int  # 1: the controller's own model (NominalModel) gives the law M, J, bias
+    nq: int  # the plant's nq and nv (copied into the model each step)
+    nv: int
+    payload: int  # 1: a payload is still to be picked up (at fp[FP.t_pay])
 
 
 class _FP(NamedTuple):  # its floats
     dt: int
     lim2: int
     limit: int
+    t_pay: int  # [s] the payload's pick-up time
 
 
-PP, IP, FP = _PP(*range(len(_PP._fields))), _IP(*range(len(_IP._fields))), _FP(0, 1, 2)
+class _KP(NamedTuple):  # the estimator stage's slots in PP.kf
+    dt: int
+    has_lim: int
+    lim: int
+    ax: int
+    ay: int
+    M: int
+
+
+PP, IP, FP = _PP(*range(len(_PP._fields))), _IP(*range(len(_IP._fields))), _FP(0, 1, 2, 3)
+KP = _KP(0, 1, 2, 3, 4, 5)

@@ -256,7 +256,67 @@ def _encoders(qp: Any, ep: Any, es: Any) -> tuple:
     return cx, cy, True
 
 
+@njit(**_JIT)
+def _kf_step(kf: Any, b: int, z1x: float, z1y: float, z2x: float, z2y: float, ax: float,
+             ay: float) -> tuple:
+    """TaskSpaceKalman.step on the filter block at ``kf[b]`` (compiled_abi.KF_W floats), in
+    its order of operations: (px, py, vx, vy)."""
+    vm = kf[b + 1] != 0.0
+    if kf[b + 8] == 0.0:  # the first call: p = z1, v = z2 (or 0), d = 0
+        kf[b + 8] = 1.0
+        kf[b + 9] = z1x
+        kf[b + 10] = z1y
+        if vm:
+            kf[b + 11] = z2x
+            kf[b + 12] = z2y
+        else:
+            kf[b + 11] = 0.0
+            kf[b + 12] = 0.0
+        kf[b + 13] = 0.0
+        kf[b + 14] = 0.0
+        return kf[b + 9], kf[b + 10], kf[b + 11], kf[b + 12]
+    dt = kf[b]
+    k00 = kf[b + 2]
+    k10 = kf[b + 4]
+    k20 = kf[b + 6]
+    dx = kf[b + 13]
+    dy = kf[b + 14]
+    vx = kf[b + 11] + dt * (ax + dx)
+    vy = kf[b + 12] + dt * (ay + dy)
+    px = kf[b + 9] + dt * vx
+    py = kf[b + 10] + dt * vy
+    ex = z1x - px
+    ey = z1y - py
+    if vm:
+        k01 = kf[b + 3]
+        k11 = kf[b + 5]
+        k21 = kf[b + 7]
+        fx = z2x - vx
+        fy = z2y - vy
+        px += k00 * ex + k01 * fx
+        py += k00 * ey + k01 * fy
+        vx += k10 * ex + k11 * fx
+        vy += k10 * ey + k11 * fy
+        dx += k20 * ex + k21 * fx
+        dy += k20 * ey + k21 * fy
+    else:
+        px += k00 * ex
+        py += k00 * ey
+        vx += k10 * ex
+        vy += k10 * ey
+        dx += k20 * ex
+        dy += k20 * ey
+    kf[b + 9] = px
+    kf[b + 10] = py
+    kf[b + 11] = vx
+    kf[b + 12] = vy
+    kf[b + 13] = dx
+    kf[b + 14] = dy
+    return px, py, vx, vy
+
+
 P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
+KP = c.KP
 
 
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
@@ -290,6 +350,15 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     ep, es = _f64p(pp[P.enc]), _f64p(pp[P.enc_st])
     sensed = ip[I.sensed] == 1
     encoded = ip[I.sensed] == 2
+    kf, xe, xo = _f64p(pp[P.kf]), _f64p(pp[P.xe]), _f64p(pp[P.xo])
+    est = ip[I.est]
+    pf, dob = ip[I.pf] != 0, ip[I.dob] != 0
+    has_model = ip[I.model] != 0
+    nq, nv = ip[I.nq], ip[I.nv]
+    nfn1, nmp, ndp = pp[P.nstep1], pp[P.nmodel], pp[P.ndata]
+    nMv, nqv, nqp, nqb = _f64p(pp[P.nM]), _f64p(pp[P.nqvel]), _f64p(pp[P.nqpos]), \
+        _f64p(pp[P.nbias])
+    ngi, ngf = _i64p(pp[P.ngi]), _f64p(pp[P.ngf])
     has_lim = ap[0] != 0.0
     alim = ap[1]
     nf = int(ap[2])
@@ -301,6 +370,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     k = int(lp[law_compiled.LP_K])
     tau_at = 13
     J = _f64p(pp[P.st] + 8 * (13 + k))
+    Jp = _f64p(pp[P.jt]) if has_model else J  # the plant's J (the law's is the model's)
     tau = _f64p(pp[P.st] + 8 * tau_at)
     cond_max = gf[7]
     nan_from = hp[11]
@@ -313,7 +383,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             t = i * dt
             efc = _f64p(_i64p(dp + efc_off)[0])  # efc_J lives in the arena: read it each step
             (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
-                efc, Mv, qv, qp, qb, gi, gf, J)
+                efc, Mv, qv, qp, qb, gi, gf, Jp)
             st[8] = cond
             if not ok or cond > cond_max:
                 ip[I.i] = i
@@ -371,6 +441,35 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 xm[4 * i + 1] = e1y
                 xm[4 * i + 2] = e2x
                 xm[4 * i + 3] = e2y
+            if est != 0:  # EstimatorStage.estimate: the fast filter first, then the law's
+                if resume != 2:  # (a sample run again after TOLD was estimated already)
+                    ax = kf[KP.ax]
+                    ay = kf[KP.ay]
+                    if est == 2:
+                        _kf_step(kf, c.KF_FAST, e1x, e1y, e2x, e2y, ax, ay)
+                    e1x, e1y, e2x, e2y = _kf_step(kf, c.KF_MAIN, e1x, e1y, e2x, e2y, ax, ay)
+                    xe[4 * i] = e1x
+                    xe[4 * i + 1] = e1y
+                    xe[4 * i + 2] = e2x
+                    xe[4 * i + 3] = e2y
+                else:
+                    e1x = xe[4 * i]
+                    e1y = xe[4 * i + 1]
+                    e2x = xe[4 * i + 2]
+                    e2y = xe[4 * i + 3]
+            if has_model:  # NominalModel: the plant's joints in the model, its mj_step1
+                if resume == 0:
+                    for j in range(nq):
+                        nqp[j] = qp[j]
+                    for j in range(nv):
+                        nqv[j] = qv[j]
+                    _call2(nfn1, nmp, ndp)
+                nefc = _f64p(_i64p(ndp + efc_off)[0])
+                (_a, _b, _c, _d, m00, m01, m11, bx, by, ncond, ok) = _pm_state(
+                    nefc, nMv, nqv, nqp, nqb, ngi, ngf, J)
+                if not ok or ncond > ngf[7]:
+                    ip[I.i] = i
+                    return c.MODEL_FAIL
             vdx = vdy = adx = ady = 0.0
             if track:  # the error state, logged: X = x - x_d (st keeps the true x)
                 q = 6 * (i - ref0)
@@ -387,9 +486,15 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 ip[I.i] = i
                 return c.TOLD
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
+            if dob:  # the law's d^: the detector's fast filter, else the controller's
+                xo[0] = kf[c.KF_FAST + 13]
+                xo[1] = kf[c.KF_FAST + 14]
+            else:
+                xo[0] = kf[c.KF_MAIN + 13]
+                xo[1] = kf[c.KF_MAIN + 14]
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
-                h11, h12, h21, h22, lp, tau)
+                h11, h12, h21, h22, lp, tau, xo)
             if not ok:
                 ip[I.i] = i
                 return c.LAW_FAIL
@@ -423,6 +528,41 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         ev[2 * n + 1] = cnd
                         ip[I.nev] = n + 1
                         sv[3] = 1.0 - sv[3]
+            if est != 0:  # EstimatorStage.predict: the model's acceleration over the step
+                elim = kf[KP.lim]
+                has_elim = kf[KP.has_lim] != 0.0
+                if pf:  # the law's predicted_force: its known force, J^T D tau, - Chat u
+                    fx = xo[2]
+                    fy = xo[3]
+                    health = lp[law_compiled.LP_HEALTH] != 0.0
+                    e0 = law_compiled.LP_VEC + 3 * k
+                    for j in range(k):
+                        u = tau[j]
+                        if has_elim:
+                            u = elim if u > elim else (-elim if u < -elim else u)
+                        dj = lp[e0 + j] * u if health else u
+                        fx += J[2 * j] * dj
+                        fy += J[2 * j + 1] * dj
+                    ux = e2x + vdx
+                    uy = e2y + vdy
+                    fx -= h11 * ux + h12 * uy
+                    fy -= h21 * ux + h22 * uy
+                else:  # the rigid body's J^T tau - bias
+                    fx = -bx
+                    fy = -by
+                    for j in range(k):
+                        u = tau[j]
+                        if has_elim:
+                            u = elim if u > elim else (-elim if u < -elim else u)
+                        fx += J[2 * j] * u
+                        fy += J[2 * j + 1] * u
+                det = m00 * m11 - m01 * m01
+                kf[KP.ax] = (m11 * fx - m01 * fy) / det
+                kf[KP.ay] = (m00 * fy - m01 * fx) / det
+                kf[KP.M] = m00
+                kf[KP.M + 1] = m01
+                kf[KP.M + 2] = m01
+                kf[KP.M + 3] = m11
             if has_act:  # MotorStage.deliver: the command kept, faults, then the limit
                 c0 = i * k
                 for j in range(k):
@@ -505,6 +645,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 ip[I.i] = i
                 return c.TAU_BAD
         t = i * dt
+        if ip[I.payload] != 0 and t >= fp[F.t_pay]:  # Payload: picked up in Python
+            ip[I.i] = i
+            return c.PAYLOAD
         x2x = st[6]
         x2y = st[7]
         if t >= nan_from:  # the hidden force: -C X2 + diag(d(t)) X2

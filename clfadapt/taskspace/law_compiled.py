@@ -24,6 +24,8 @@ compiled code, any indexable in Python):
                        asks some motor beyond it
 ``LP_HEALTH``          1 with a health vector D (the fault-aware law): its d_j at ``LP_VEC + 3 k``
 ``LP_STUCK``           1 with a known stuck torque s != 0: its s_j at ``LP_VEC + 4 k``
+``LP_DOB``             1 with the disturbance feedforward (the estimator's d^, read from
+                       ``xo[0:2]``): F_ff - M d^ in the feedforward form
 ``LP_VEC``  5 k        from here on: the bound (k), Coulomb (k), viscous (k), d (k), s (k)
 =====================  =======================================================================
 
@@ -59,7 +61,8 @@ LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 
 LP_FF = 49
 LP_AW = 50
 LP_HEALTH, LP_STUCK = 51, 52
-LP_VEC = 53
+LP_DOB = 53
+LP_VEC = 54
 
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
@@ -68,8 +71,11 @@ class Unsupported(Exception):
     """The compiled step cannot reproduce this run; ``str()`` says what it lacks."""
 
 
-def pack_law(controller: object, k: int) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (53 + 5k,).
+def pack_law(controller: object, k: int, disturbance: Any = None) -> np.ndarray:
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (54 + 5k,).
+
+    ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
+    method of the filter it runs); the law's own ``disturbance`` must be that one.
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -94,7 +100,9 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
     for on, what in ((c.bound is not None, "the bounded law"),
                      (c._rates is not None, "an adapt guard"),
-                     (c.disturbance is not None, "the disturbance feedforward"),
+                     (c.disturbance is not None and (disturbance is None
+                                                     or c.disturbance != disturbance),
+                      "the disturbance feedforward"),
                      (c._kappa is not None, "the composite adaptation"),
                      (c._qsv is not None or c.cover_gate is not None,
                       "the encoder's quantized friction")):
@@ -134,6 +142,7 @@ def pack_law(controller: object, k: int) -> np.ndarray:
         lp[LP_VEC + 2 * k:LP_VEC + 3 * k] = fr._viscous
     if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
         raise Unsupported(f"law {c.law.value}")
+    lp[LP_DOB] = 1.0 if c.disturbance is not None and c.feedforward else 0.0
     pack_health(c, lp, k)
     return lp
 
@@ -239,8 +248,10 @@ def py_hypot(a: float, b: float) -> float:
 
 def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, adx: float,
         ady: float, m11: float, m12: float, m22: float, J: Any, bx: float, by: float,
-        c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any) -> tuple:
-    """``track_floats`` compiled: writes tau (k,) [N m] and returns
+        c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any, xo: Any) -> tuple:
+    """``track_floats`` compiled: writes tau (k,) [N m] and the known force ``last_known``
+    (-bias - J^T f_nom [+ J^T s]) [N] into ``xo[2:4]`` (with ``LP_DOB`` it reads the
+    estimator's d^ [m/s^2] from ``xo[0:2]``), and returns
     (d11, d12, d21, d22, V, a, beta, saturated, ok) at the error state X for the reference
     velocity (vdx, vdy) [m/s] and acceleration (adx, ady) [m/s^2] (zero: regulation);
     M = [[m11, m12], [m12, m22]] (kg), J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is
@@ -265,6 +276,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     else:  # the known force -bias - J^T f_nom
         fx = -bx
         fy = -by
+    kx = -bx  # the known force, for the estimator's prediction (last_known)
+    ky = -by
     beta = 0.0
     rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
     g11 = 0.0  # J^T J (the feedforward's allocation)
@@ -300,6 +313,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
             qd = jx * ux + jy * uy
             th = math.tanh(qd / v_eps)
             t = fc * th + lp[vi0 + j] * qd
+            kx -= jx * t
+            ky -= jy * t
             if ff:
                 fx += jx * t
                 fy += jy * t
@@ -320,6 +335,12 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         for j in range(k):
             sx += J[2 * j] * lp[sk0 + j]
             sy += J[2 * j + 1] * lp[sk0 + j]
+    if ff or stuck:  # track_floats' last_known
+        xo[2] = kx + sx
+        xo[3] = ky + sy
+    else:
+        xo[2] = kx
+        xo[3] = ky
     robust = lp[LP_ROBUST]
     has_ff = False
     y1 = 0.0
@@ -328,6 +349,11 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         if stuck:
             fx -= sx
             fy -= sy
+        if lp[LP_DOB] != 0.0:  # the estimated unmodelled force cancelled: F_d = -M d^
+            dhx = xo[0]
+            dhy = xo[1]
+            fx += -(m11 * dhx + m12 * dhy)
+            fy += -(m12 * dhx + m22 * dhy)
         gdet = g11 * g22 - g12 * g12
         if gdet > 0.0:
             has_ff = True
