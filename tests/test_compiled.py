@@ -196,9 +196,10 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096,
-                              estimator="kalman"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
-                                "(--estimator) yet)")
+                              estimator="kalman", reference="circle:0.03,0.5",
+                              x0=np.zeros(4), composite=0.01), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the composite "
+                                "adaptation yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
@@ -338,9 +339,10 @@ def test_ten_random_tracking_cases() -> None:
 
 def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
-                              noise=(1e-5, 1e-3), estimator="kalman"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
-                                "(--estimator) yet)")
+                              noise=(1e-5, 1e-3), estimator="kalman", composite=0.01),
+                     compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the composite "
+                                "adaptation yet)")
     assert res.completed
 
 

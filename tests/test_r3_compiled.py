@@ -16,7 +16,6 @@ References:
 
 from __future__ import annotations
 
-import math
 from fractions import Fraction
 
 import numpy as np
@@ -93,7 +92,8 @@ def test_compiled_law_applies_each_motors_own_bound(python_fma, case) -> None:
     want, want_sat = _bounded_by_hand(tau0, b)
     lp = LC.pack_law(TaskSpaceController(feedforward=ff, torque_bound=np.array(b)), 3)
     tau = [0.0, 0.0, 0.0]
-    out = LC.law(*x, *ref, m11, m12, m22, [v for row in J for v in row], *bias, *C, lp, tau)
+    out = LC.law(*x, *ref, m11, m12, m22, [v for row in J for v in row], *bias, *C, lp, tau,
+                 [0.0] * 4)
     assert out[-1] is True
     assert bool(out[-2]) is want_sat
     np.testing.assert_allclose(tau, want, rtol=1e-12, atol=1e-300)
@@ -149,10 +149,8 @@ _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 
 FALLBACKS = [
     ({"faults": ("motor1:stuck@0.03",), "fault_mode": "detect"},
      "the fault detector (--fault-mode detect)"),
-    ({"model_error": 30.0}, "a controller model (--model-error, --payload)"),
-    ({"payload": (3.0, 0.02)}, "a controller model (--model-error, --payload)"),
-    ({"noise": (1e-4, 1e-2), "estimator": "kalman"}, "a state estimator (--estimator)"),
-    ({"encoder": 512, "estimator": "kalman"}, "a state estimator (--estimator)"),
+    ({"noise": (1e-4, 1e-2), "estimator": "kalman", "reference": "circle:0.03,0.5",
+      "composite": 0.01}, "the composite adaptation"),
     ({"adapt_guard": "projection", "chat_bound": 0.5}, "an adapt guard"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
 ]
@@ -174,26 +172,6 @@ def test_a_stage_it_does_not_take_runs_python_with_the_python_numbers(
     assert plain.meta["loop"] == "compiled"
     n = min(plain.t.size, py.t.size)
     assert not np.array_equal(plain.tau[:n], py.tau[:n])
-
-
-def test_a_plant_stage_other_than_the_hidden_force_runs_python(built) -> None:
-    """A payload plant stage handed in directly (no controller model): Python, its numbers."""
-    from clfadapt.sim.payload import Payload
-    from clfadapt.sim.stages import HiddenForce, Stages
-
-    sc = Scenario(**_BASE)
-    runs = []
-    for how in (False, "wait"):
-        view = prepare_view(sc)
-        body = int(view.model.dof_bodyid[view.ee_dofs[0]])
-        plant = Payload(HiddenForce(sc.c_true(), sc.delta_profile(), math.inf), view.model,
-                        body, 3.0, 0.02)
-        runs.append(run_engine(sc, view=view, stages=Stages(plant=plant), compiled=how))
-    py, cc = runs
-    assert cc.meta["loop"] == "python (compiled step does not take the plant stage Payload yet)"
-    np.testing.assert_array_equal(cc.x, py.x)
-    plain = run_engine(sc)
-    assert not np.array_equal(plain.x, py.x)
 
 
 def test_a_w_function_of_its_own_runs_python(built) -> None:

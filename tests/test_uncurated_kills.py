@@ -223,7 +223,8 @@ def test_the_compiled_paper_B_margin_is_2_xT_P_B_x_for_any_B(monkeypatch) -> Non
             ctrl = TaskSpaceController(law="paper-B", B=b, torque_bound=50.0)
             lp = LC.pack_law(ctrl, 3)
             out = LC.law(*x.tolist(), 0.0, 0.0, 0.0, 0.0, M[0][0], M[0][1], M[1][1],
-                         [v for row in J for v in row], 0.1, -0.2, *C, lp, [0.0] * 3)
+                         [v for row in J for v in row], 0.1, -0.2, *C, lp, [0.0] * 3,
+                         [0.0] * 4)
             assert out[-1] is True
             a.append(out[5])
         want = 2.0 * float(x @ ctrl.P @ B @ x)

@@ -621,7 +621,6 @@ class ControllerW:
 def _hidden_params(plant: Any) -> np.ndarray:
     """[kind (0 constant, 1 sinusoid), C (4), a (2), omega (2), phase (2), nan_from]."""
     from clfadapt.paper.deltas import ConstantDelta
-
     from clfadapt.sim.payload import Payload
 
     if type(plant) is Payload:

@@ -1,0 +1,361 @@
+"""Issue 25, the compiled step (clfadapt.sim.compiled) with the state estimator (--estimator
+kalman: the controller's filter, the detector's fast one, the disturbance feedforward -M d^,
+the prediction with the law's predicted_force or the rigid body's J^T tau - bias), the
+controller's own model (NominalModel: --model-error, --payload) and the payload's pick-up,
+against the Python loop, its reference: np.array_equal on every logged row and extra
+(x_meas, x_est, tau_cmd, the health), the same statuses, messages and events, and the
+stages' Python objects left as their own calls leave them (the filters' states, the model's
+joints, the plant's mass).
+
+The configurations: a pairwise covering of sensor x estimator x reference x model error x
+payload x torque limit x told fault (every pair of values of any two factors in some run,
+the covering built greedily with a fixed seed and checked complete), the whole robot told of
+its fault (docs/real-robot.md's command with --fault-mode known), the stops (a NaN fault, the
+model's own singular configuration), streaming, and what still falls back by name.
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import math
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.run import imperfections
+from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
+from clfadapt.sim import compiled
+from clfadapt.sim.stages import HiddenForce
+
+
+@pytest.fixture(scope="module", autouse=True)
+def built() -> None:
+    """The kernel, built once into the user's cache (seconds, the first time only)."""
+    why = compiled.available() or compiled.ready(wait=True)
+    if why is not None:
+        pytest.skip(f"no compiled step here: {why}")
+
+
+def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:
+    py = run_engine(sc, **kw)
+    cc = run_engine(sc, compiled="wait", **kw)
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert py.meta.get("loop", "python") != "compiled"
+    return py, cc
+
+
+def _same(py: Any, cc: Any) -> None:
+    """The same bits: every row, every extra, the status, message and the run's figures."""
+    assert (cc.status, cc.message) == (py.status, py.message)
+    for name in ("t", "x", "c_hat", "tau", "V", "a", "beta", "saturated"):
+        assert np.array_equal(getattr(cc, name), getattr(py, name)), name
+    assert np.array_equal(cc.W, py.W, equal_nan=True)
+    assert set(cc.extras) == set(py.extras)
+    for name, arr in py.extras.items():
+        assert np.array_equal(cc.extras[name], arr, equal_nan=True), name
+    for key in ("faults", "torque_limit", "anti_windup", "commanded_over_limit", "over_after",
+                "infeasible", "fault_events", "estimator", "payload", "model_error"):
+        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key
+
+
+# == a pairwise covering of the stages it now takes ==========================================
+
+FACTORS: dict[str, list[str]] = {
+    "sensor": ["none", "noise", "encoder"],
+    "estimator": ["none", "kalman"],
+    "reference": ["point", "circle:0.03,0.5", "lissajous:0.02,0.015,1,2"],
+    "model_error": ["0", "20"],
+    "payload": ["none", "0.5@0.15"],
+    "torque_limit": ["none", "0.3"],
+    "fault": ["none", "motor1:off@0.2", "motor2:stuck@0.25"],
+}
+
+
+def _valid(c: dict[str, str]) -> bool:
+    """An estimator needs a sensor (with exact measurements its gain is the identity)."""
+    return not (c["estimator"] == "kalman" and c["sensor"] == "none")
+
+
+def _pairs(c: dict[str, str]) -> set[tuple[str, str, str, str]]:
+    return {(a, c[a], b, c[b]) for a, b in itertools.combinations(sorted(c), 2)}
+
+
+def _feasible() -> set[tuple[str, str, str, str]]:
+    out: set[tuple[str, str, str, str]] = set()
+    for vals in itertools.product(*FACTORS.values()):
+        c = dict(zip(FACTORS, vals, strict=True))
+        if _valid(c):
+            out |= _pairs(c)
+    return out
+
+
+def covering(seed: int = 25, tries: int = 40) -> list[dict[str, str]]:
+    """Rows that hold every feasible pair (greedy, AETG style, a fixed seed)."""
+    rng = random.Random(seed)
+    todo = _feasible()
+    rows: list[dict[str, str]] = []
+    while todo:
+        best, gain = None, -1
+        for _ in range(tries):
+            a, va, b, vb = rng.choice(sorted(todo))
+            c = {k: rng.choice(v) for k, v in FACTORS.items()}
+            c[a], c[b] = va, vb
+            if not _valid(c):
+                continue
+            g = len(_pairs(c) & todo)
+            if g > gain:
+                best, gain = c, g
+        assert best is not None
+        rows.append(best)
+        todo -= _pairs(best)
+    return rows
+
+
+ROWS = covering()
+
+
+def scenario(c: dict[str, str], duration: float = 0.4) -> Scenario:
+    kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 4}
+    if c["sensor"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensor"] == "encoder":
+        kw.update(encoder=65536, quantized_friction=False)
+    if c["estimator"] == "kalman":
+        kw["estimator"] = "kalman"
+    if c["reference"] != "point":
+        kw.update(reference=c["reference"], x0=np.zeros(4))
+    else:
+        kw["x0"] = np.array([0.004, -0.003, 0.0, 0.0])
+    if c["model_error"] != "0":
+        kw["model_error"] = float(c["model_error"])
+    if c["payload"] != "none":
+        kg, t = c["payload"].split("@")
+        kw["payload"] = (float(kg), float(t))
+    if c["torque_limit"] != "none":
+        kw["torque_limit"] = float(c["torque_limit"])
+    if c["fault"] != "none":
+        kw.update(faults=(c["fault"],), fault_mode="known")
+    return Scenario(**kw)
+
+
+def test_the_covering_holds_every_pair() -> None:
+    covered = set().union(*(_pairs(c) for c in ROWS))
+    assert covered == _feasible() and all(_valid(c) for c in ROWS)
+    assert len(ROWS) < 20
+
+
+@pytest.mark.parametrize("row", ROWS, ids=lambda c: ",".join(
+    f"{k}={v}" for k, v in c.items() if v not in ("none", "point", "0")) or "plain")
+def test_the_covering_runs_alike(row: dict[str, str]) -> None:
+    py, cc = _pair(scenario(row), chunk=97)
+    _same(py, cc)
+    assert py.status == "completed"
+
+
+def test_each_stage_changes_the_run() -> None:
+    """The estimator, the model error and the payload each change the run (so the covering's
+    comparisons would see a kernel that ignored one), and the x_est the kernel wrote is not
+    what the sensor measured."""
+    base = {"sensor": "noise", "estimator": "kalman", "reference": "circle:0.03,0.5",
+            "model_error": "20", "payload": "0.5@0.15", "torque_limit": "none",
+            "fault": "none"}
+    ref = run_engine(scenario(base), compiled="wait")
+    assert ref.meta["loop"] == "compiled"
+    assert not np.array_equal(ref.extras["x_est"], ref.extras["x_meas"])
+    for change in ({"estimator": "none"}, {"model_error": "0"}, {"payload": "none"}):
+        py, cc = _pair(scenario({**base, **change}))
+        _same(py, cc)
+        assert not np.array_equal(cc.tau, ref.tau), change
+    i = 150  # the payload changes nothing before its pick-up
+    other = run_engine(scenario({**base, "payload": "none"}), compiled="wait")
+    assert np.array_equal(other.tau[:i + 1], ref.tau[:i + 1])
+
+
+def test_the_whole_robot_told_of_its_fault_runs_compiled_alike() -> None:
+    """docs/real-robot.md's whole robot (encoders, the Kalman filter, 20 % model error, the
+    0.5 kg payload at 3 s, the 0.5 N m limit, motor 1 off at 5 s on the circle) with the
+    fault told (--fault-mode known) and the smooth friction sign: the same bits to 6 s."""
+    from clfadapt.experiments.real_robot import WHOLE
+
+    kw = {**WHOLE, "plant": "manipulator", "fault_mode": "known", "adapt_guard": "none",
+          "quantized_friction": False, "duration": 6.0, "rms_window": (5.0, 6.0)}
+    py, cc = _pair(Scenario(**kw), chunk=2048)
+    _same(py, cc)
+    assert py.status == "completed"
+    told = [e for e in cc.meta["fault_events"] if e[1] == "told"]
+    assert [(e[0], e[2]) for e in told] == [(5.0, 1)]
+
+
+def test_the_whole_robot_command_says_compiled() -> None:
+    from clfadapt.run.runner import Outputs, run_case
+
+    sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "20", "payload": "0.5@0.1", "torque_limit": "0.5",
+                   "fault": "motor1:off@0.2"}, duration=0.3)
+    out = io.StringIO()
+    res, code = run_case(sc, Outputs(), stdout=out, stderr=io.StringIO())
+    assert code == 0 and res.meta["loop"] == "compiled"
+    assert any(line.split()[:2] == ["loop", "compiled"] for line in out.getvalue().splitlines())
+
+
+# == the stages' Python objects after the run ================================================
+
+def _stages(sc: Scenario, view: Any) -> Any:
+    _, stages, _ = imperfections.engine_stages(
+        sc, view, HiddenForce(sc.c_true(), sc.delta_profile(), math.inf))
+    return stages
+
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+def test_the_filters_the_model_and_the_mass_are_left_alike(ref: str | None) -> None:
+    """After the run: both filters' states (p, v, d and started), the stage's last
+    acceleration and M, the model's joints and the plant's mass (the payload picked up) as
+    the Python loop leaves them."""
+    sc = scenario({"sensor": "noise", "estimator": "kalman",
+                   "reference": ref or "point", "model_error": "20", "payload": "0.5@0.1",
+                   "torque_limit": "0.3", "fault": "none"}, duration=0.3)
+    left = []
+    for how in (False, "wait"):
+        view = prepare_view(sc)
+        stages = _stages(sc, view)
+        ctrl = sc.controller(friction=friction_model(sc, view))
+        imperfections.attach_estimator(ctrl, stages.estimator, True)
+        res = run_engine(sc, view=view, stages=stages, controller=ctrl, compiled=how)
+        assert res.meta.get("loop", "python") == ("compiled" if how else "python")
+        est = stages.estimator
+        filters = [est.kalman] + ([] if est.detect_kalman is None else [est.detect_kalman])
+        assert len(filters) == (1 if ref is None else 2)
+        left.append(([(f._started, f._px, f._py, f._vx, f._vy, f._dx, f._dy) for f in filters],
+                     (est.ax, est.ay, est.M), stages.model.nominal.data.qpos.tolist(),
+                     view.model.body_mass.tolist(), res.tau))
+    (fa, sa, qa, ma, ta), (fb, sb, qb, mb, tb) = left
+    assert fa == fb and fa[0][0] is True and sa == sb and qa == qb and ma == mb
+    assert np.array_equal(ta, tb)
+    assert ma != prepare_view(sc).model.body_mass.tolist()  # picked up
+
+
+def test_the_rigid_body_prediction_alike() -> None:
+    """A law the scenario did not build (no attach_estimator: no keep_mismatch, no
+    feedforward of d^): the stage predicts J^T tau - bias; the same bits, and not the run
+    with the law's own prediction."""
+    for ref in ("point", "circle:0.03,0.5"):
+        sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": ref,
+                       "model_error": "20", "payload": "none", "torque_limit": "0.3",
+                       "fault": "none"})
+        ctrl = sc.controller(friction=friction_model(sc, prepare_view(sc)))
+        assert not ctrl.keep_mismatch and ctrl.disturbance is None
+        py, cc = _pair(sc, controller=ctrl)
+        _same(py, cc)
+        own = run_engine(sc, compiled="wait")
+        assert not np.array_equal(own.tau, cc.tau)
+
+
+def test_a_payload_stage_alone_alike() -> None:
+    """A payload plant stage handed in directly (no controller model: the law reads the
+    plant, and feels the payload): the pick-up in Python at the kernel's stop, the same bits;
+    at t = 0 and past the end too."""
+    from clfadapt.sim.payload import Payload
+    from clfadapt.sim.stages import Stages
+
+    sc = Scenario(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 0.0]))
+    plain = run_engine(sc, compiled="wait")
+    for t_on in (0.0, 0.02, 1.0):
+        runs = []
+        for how in (False, "wait"):
+            view = prepare_view(sc)
+            body = int(view.model.dof_bodyid[view.ee_dofs[0]])
+            plant = Payload(HiddenForce(sc.c_true(), sc.delta_profile(), math.inf),
+                            view.model, body, 3.0, t_on)
+            runs.append(run_engine(sc, view=view, stages=Stages(plant=plant), compiled=how))
+        py, cc = runs
+        assert cc.meta["loop"] == "compiled"
+        _same(py, cc)
+        assert np.array_equal(plain.x, py.x) == (t_on >= 1.0)
+
+
+# == stops ===================================================================================
+
+def test_a_nan_fault_with_every_stage_stops_alike() -> None:
+    sc = Scenario(**{**scenario({"sensor": "encoder", "estimator": "kalman",
+                                 "reference": "circle:0.03,0.5", "model_error": "20",
+                                 "payload": "0.5@0.1", "torque_limit": "0.3",
+                                 "fault": "motor1:off@0.1"}, duration=0.5).__dict__,
+                     "fault_nan_at": 0.2})
+    py, cc = _pair(sc)
+    assert py.status == "diverged"
+    _same(py, cc)
+
+
+def test_the_models_singular_configuration_stops_alike() -> None:
+    """The controller's model past its own cond_max (the plant's is the default): the
+    model's view raises, in its words, at the same sample; the rows before it the same."""
+    sc = scenario({"sensor": "noise", "estimator": "kalman", "reference": "point",
+                   "model_error": "20", "payload": "none", "torque_limit": "none",
+                   "fault": "none"}, duration=1.0)
+    sc = Scenario(**{**sc.__dict__, "x0": np.array([0.0, 0.0, 0.2, 0.1])})
+    runs = []
+    for how in (False, "wait"):
+        view = prepare_view(sc)
+        stages = _stages(sc, view)
+        stages.model.nominal.cond_max = 1.002
+        ctrl = sc.controller(friction=friction_model(sc, view))
+        imperfections.attach_estimator(ctrl, stages.estimator, True)
+        runs.append(run_engine(sc, view=view, stages=stages, controller=ctrl, compiled=how))
+    py, cc = runs
+    assert cc.meta["loop"] == "compiled"
+    assert py.status == "error" and "cond(J)" in py.message, py.message
+    assert 0 < py.t.size < 1001
+    _same(py, cc)
+
+
+def test_streamed_and_every_nth_alike() -> None:
+    sc = scenario({"sensor": "noise", "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "20", "payload": "0.5@0.1", "torque_limit": "0.3",
+                   "fault": "motor2:stuck@0.2"})
+    py = run_engine(sc, keep=False, log_every=7)
+    cc = run_engine(sc, keep=False, log_every=7, compiled="wait")
+    assert (cc.status, cc.message) == (py.status, py.message)
+    assert cc.meta["samples"] == py.meta["samples"]
+    np.testing.assert_equal(tuple(cc.metrics()), tuple(py.metrics()))
+
+
+# == what still falls back, by name ==========================================================
+
+@pytest.mark.parametrize(("change", "what"), [
+    ({"faults": ("motor1:off@0.05",), "fault_mode": "detect"},
+     "the fault detector (--fault-mode detect)"),
+    ({"composite": 0.01}, "the composite adaptation"),
+    ({"adapt_guard": "projection"}, "an adapt guard"),
+    ({"quantized_friction": True}, "the encoder's quantized friction")])
+def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
+    sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",
+                   "fault": "none"}, duration=0.1)
+    sc = Scenario(**{**sc.__dict__, **change})
+    py = run_engine(sc)
+    cc = run_engine(sc, compiled="wait")
+    assert cc.meta["loop"] == f"python (compiled step does not take {what} yet)"
+    assert np.array_equal(cc.x, py.x) and np.array_equal(cc.tau, py.tau)
+
+
+def test_a_disturbance_of_its_own_is_not_compiled() -> None:
+    """The law's d^ must be the estimator's fast filter the kernel runs: another callable (or
+    the controller's slow filter where a fast one exists) is refused by name."""
+    from clfadapt.taskspace.law_compiled import Unsupported, pack_law
+
+    sc = scenario({"sensor": "noise", "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "0", "payload": "none", "torque_limit": "none",
+                   "fault": "none"})
+    view = prepare_view(sc)
+    stages = _stages(sc, view)
+    ctrl = sc.controller(friction=friction_model(sc, view))
+    imperfections.attach_estimator(ctrl, stages.estimator, True)
+    fast = stages.estimator.residual_filter()
+    assert fast is stages.estimator.detect_kalman is not None
+    assert pack_law(ctrl, 3, fast.disturbance)[53] == 1.0
+    for other in (None, stages.estimator.kalman.disturbance, lambda: (0.0, 0.0)):
+        with pytest.raises(Unsupported, match="the disturbance feedforward"):
+            pack_law(ctrl, 3, other)
