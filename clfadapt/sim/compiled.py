@@ -568,10 +568,18 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
     try:
-        pack_law(controller, view.k, None if est is None else est.residual_filter().disturbance)
+        pack_law(controller, view.k, *_estimates(est))
     except Unsupported as exc:
         return str(exc)
     return None
+
+
+def _estimates(est: Any) -> tuple[Any, Any]:
+    """What the law may read of the estimator stage the kernel runs: the residual filter's
+    d^ (the disturbance feedforward) and the stage's M d^ (the composite adaptation)."""
+    if est is None:
+        return None, None
+    return est.residual_filter().disturbance, est.residual
 
 
 def _estimator_unsupported(est: Any, sensor: Any) -> str | None:
@@ -695,7 +703,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
     k = view.k
     est = stages.estimator
-    lp = pack_law(controller, k, None if est is None else est.residual_filter().disturbance)
+    lp = pack_law(controller, k, *_estimates(est))
     has_w = W_fn is not None
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
@@ -726,7 +734,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ngi, ngf = _geometry(nview) if nview is not None else (np.zeros(1, dtype=np.int64),
                                                             np.zeros(1))
     jt = np.zeros(2 * k)
-    xo = np.zeros(4)
+    xo = np.zeros(6)
     payload = stages.plant if type(stages.plant) is Payload else None
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None

@@ -70,7 +70,7 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2)]
     kf: int  # the estimator stage (KF_N floats, above)
     xe: int  # the x_est table (steps + 1, 4): the estimate the controller saw
-    xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out]
+    xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out, M d^ (2) in]
     jt: int  # the plant's J (2 k) where the controller's model gives the law its own
     nstep1: int  # the controller's model: mj_step1's address (as step1)
     nmodel: int  # its mjModel, its mjData

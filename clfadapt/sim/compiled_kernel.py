@@ -486,12 +486,13 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 ip[I.i] = i
                 return c.TOLD
             h11, h12, h21, h22 = st[0], st[1], st[2], st[3]
-            if dob:  # the law's d^: the detector's fast filter, else the controller's
-                xo[0] = kf[c.KF_FAST + 13]
-                xo[1] = kf[c.KF_FAST + 14]
-            else:
-                xo[0] = kf[c.KF_MAIN + 13]
-                xo[1] = kf[c.KF_MAIN + 14]
+            rb = c.KF_FAST if dob else c.KF_MAIN  # the residual filter: the detector's
+            dhx = kf[rb + 13]  # fast one, else the controller's: its d^, and M d^ with
+            dhy = kf[rb + 14]  # the M of the last prediction (EstimatorStage.residual)
+            xo[0] = dhx
+            xo[1] = dhy
+            xo[4] = kf[KP.M] * dhx + kf[KP.M + 1] * dhy
+            xo[5] = kf[KP.M + 2] * dhx + kf[KP.M + 3] * dhy
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau, xo)

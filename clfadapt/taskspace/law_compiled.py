@@ -26,6 +26,11 @@ compiled code, any indexable in Python):
 ``LP_STUCK``           1 with a known stuck torque s != 0: its s_j at ``LP_VEC + 4 k``
 ``LP_DOB``             1 with the disturbance feedforward (the estimator's d^, read from
                        ``xo[0:2]``): F_ff - M d^ in the feedforward form
+``LP_KAPPA``           kappa of the composite adaptation (0: none): Chat' -= kappa Gamma e u^T,
+                       e = M d^ read from ``xo[4:6]``
+``LP_GUARD``  9        the adapt guard (taskspace.guard.AdaptGuard.rates): its kind (0 none,
+                       1 projection, 2 sigma, 3 dead zone), bound, sigma, dead zone, dt (0:
+                       None), its Gamma (4, row-major)
 ``LP_VEC``  5 k        from here on: the bound (k), Coulomb (k), viscous (k), d (k), s (k)
 =====================  =======================================================================
 
@@ -54,7 +59,7 @@ __all__ = ["COMPILED", "Unsupported", "law", "pack_health", "pack_law", "py_hypo
            "w_value"]
 
 # jitted by clfadapt.sim.compiled_kernel, in this order
-COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
+COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "_guard", "law", "w_value")
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
@@ -62,7 +67,11 @@ LP_FF = 49
 LP_AW = 50
 LP_HEALTH, LP_STUCK = 51, 52
 LP_DOB = 53
-LP_VEC = 54
+LP_KAPPA = 54
+LP_GUARD = 55  # kind, bound, sigma, deadzone, dt, Gamma (4)
+LP_VEC = 64
+
+_GUARD_CODE = {"none": 0.0, "projection": 1.0, "sigma": 2.0, "deadzone": 3.0}
 
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
@@ -71,11 +80,14 @@ class Unsupported(Exception):
     """The compiled step cannot reproduce this run; ``str()`` says what it lacks."""
 
 
-def pack_law(controller: object, k: int, disturbance: Any = None) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (54 + 5k,).
+def pack_law(controller: object, k: int, disturbance: Any = None,
+             residual: Any = None) -> np.ndarray:
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (64 + 5k,).
 
     ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
     method of the filter it runs); the law's own ``disturbance`` must be that one.
+    ``residual``: likewise the estimator's M d^ (its bound ``residual``) for the composite
+    adaptation's prediction error.
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -85,6 +97,7 @@ def pack_law(controller: object, k: int, disturbance: Any = None) -> np.ndarray:
     from clfadapt.taskspace.controller import TaskSpaceController
     from clfadapt.taskspace.fault_aware import FaultAwareController
     from clfadapt.taskspace.fault_tolerant import FaultTolerantController
+    from clfadapt.taskspace.guard import AdaptGuard
 
     kind = type(controller)
     if kind not in (TaskSpaceController, FaultTolerantController, FaultAwareController):
@@ -99,11 +112,15 @@ def pack_law(controller: object, k: int, disturbance: Any = None) -> np.ndarray:
             raise Unsupported("a fault-aware controller that has run before (reset() it)")
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
     for on, what in ((c.bound is not None, "the bounded law"),
-                     (c._rates is not None, "an adapt guard"),
+                     (c._rates is not None and (type(c.guard) is not AdaptGuard
+                                                or c._rates != c.guard.rates),
+                      "an adapt guard"),
                      (c.disturbance is not None and (disturbance is None
                                                      or c.disturbance != disturbance),
                       "the disturbance feedforward"),
-                     (c._kappa is not None, "the composite adaptation"),
+                     (c._kappa is not None and (residual is None
+                                                or c.residual != residual),
+                      "the composite adaptation"),
                      (c._qsv is not None or c.cover_gate is not None,
                       "the encoder's quantized friction")):
         if on:
@@ -143,6 +160,13 @@ def pack_law(controller: object, k: int, disturbance: Any = None) -> np.ndarray:
     if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
         raise Unsupported(f"law {c.law.value}")
     lp[LP_DOB] = 1.0 if c.disturbance is not None and c.feedforward else 0.0
+    if c._kappa is not None:
+        lp[LP_KAPPA] = c._kappa
+    if c._rates is not None:
+        g = c.guard
+        lp[LP_GUARD:LP_GUARD + 5] = (_GUARD_CODE[g.kind], g.bound, g.sigma, g.deadzone,
+                                     0.0 if g.dt is None else g.dt)
+        lp[LP_GUARD + 5:LP_GUARD + 9] = g._g
     pack_health(c, lp, k)
     return lp
 
@@ -437,6 +461,20 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     d12 = r1 * uy
     d21 = r2 * ux
     d22 = r2 * uy
+    kap = lp[LP_KAPPA]
+    if kap != 0.0:  # composite: Chat' -= kappa Gamma e u^T, e = M d^ ~ Ctilde u
+        ex = xo[4]
+        ey = xo[5]
+        q1 = kap * (lp[LP_G] * ex + lp[LP_G + 1] * ey)  # kappa Gamma e
+        q2 = kap * (lp[LP_G + 2] * ex + lp[LP_G + 3] * ey)
+        d11 -= q1 * ux
+        d12 -= q1 * uy
+        d21 -= q2 * ux
+        d22 -= q2 * uy
+    gk = lp[LP_GUARD]
+    if gk != 0.0:
+        d11, d12, d21, d22 = _guard(x1x, x1y, x2x, x2y, c11, c12, c21, c22, d11, d12, d21,
+                                    d22, lp)
     aw = lp[LP_AW]
     if aw > 0.0:  # anti-windup: no adaptation while a motor cannot deliver the command
         for j in range(k):
@@ -448,6 +486,54 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
                 d22 = 0.0
                 break
     return d11, d12, d21, d22, V, a, beta, saturated, True
+
+
+def _guard(x1x: float, x1y: float, x2x: float, x2y: float, c11: float, c12: float,
+           c21: float, c22: float, d11: float, d12: float, d21: float, d22: float,
+           lp: Any) -> tuple:
+    """``AdaptGuard.rates`` compiled: the guarded Chat' (4 floats, row-major)."""
+    g = LP_GUARD
+    kind = lp[g]
+    if kind == 3.0:  # dead zone
+        if math.sqrt(x1x * x1x + x1y * x1y + x2x * x2x + x2y * x2y) < lp[g + 3]:
+            return 0.0, 0.0, 0.0, 0.0
+        return d11, d12, d21, d22
+    if kind == 2.0:  # sigma
+        s = lp[g + 2]
+        return d11 - s * c11, d12 - s * c12, d21 - s * c21, d22 - s * c22
+    if kind != 1.0:
+        return d11, d12, d21, d22
+    B = lp[g + 1]
+    n2 = c11 * c11 + c12 * c12 + c21 * c21 + c22 * c22
+    cr = c11 * d11 + c12 * d12 + c21 * d21 + c22 * d22  # <Chat, R>
+    if n2 >= B * B and cr > 0.0:
+        g11 = lp[g + 5]
+        g12 = lp[g + 6]
+        g21 = lp[g + 7]
+        g22 = lp[g + 8]
+        q11 = g11 * c11 + g12 * c21  # Gamma Chat
+        q12 = g11 * c12 + g12 * c22
+        q21 = g21 * c11 + g22 * c21
+        q22 = g21 * c12 + g22 * c22
+        lam = cr / (c11 * q11 + c12 * q12 + c21 * q21 + c22 * q22)
+        d11 -= lam * q11
+        d12 -= lam * q12
+        d21 -= lam * q21
+        d22 -= lam * q22
+    h = lp[g + 4]
+    if h != 0.0:  # keep the explicit-Euler step in the ball
+        n11 = c11 + h * d11
+        n12 = c12 + h * d12
+        n21 = c21 + h * d21
+        n22 = c22 + h * d22
+        nn = math.sqrt(n11 * n11 + n12 * n12 + n21 * n21 + n22 * n22)
+        if nn > B:
+            kk = B / nn
+            d11 = (kk * n11 - c11) / h
+            d12 = (kk * n12 - c12) / h
+            d21 = (kk * n21 - c21) / h
+            d22 = (kk * n22 - c22) / h
+    return d11, d12, d21, d22
 
 
 def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: Any,
