@@ -196,17 +196,13 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096,
-                              estimator="kalman", reference="circle:0.03,0.5",
-                              x0=np.zeros(4), composite=0.01), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the composite "
-                                "adaptation yet)")
+                              estimator="kalman"), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the encoder's quantized "
+                                "friction yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
                                 "AdversarialDelta yet)")
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, adapt_guard="sigma"),
-                     compiled="wait")
-    assert res.meta["loop"] == "python (compiled step does not take an adapt guard yet)"
     res = run_engine(Scenario(plant="manipulator", duration=0.05))
     assert "loop" not in res.meta  # not asked
 
@@ -339,10 +335,9 @@ def test_ten_random_tracking_cases() -> None:
 
 def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
-                              noise=(1e-5, 1e-3), estimator="kalman", composite=0.01),
-                     compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the composite "
-                                "adaptation yet)")
+                              torque_limit=0.3, governor=True), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take a governed reference "
+                                "(--governor) yet)")
     assert res.completed
 
 

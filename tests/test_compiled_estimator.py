@@ -177,16 +177,19 @@ def test_each_stage_changes_the_run() -> None:
 def test_the_whole_robot_told_of_its_fault_runs_compiled_alike() -> None:
     """docs/real-robot.md's whole robot (encoders, the Kalman filter, 20 % model error, the
     0.5 kg payload at 3 s, the 0.5 N m limit, motor 1 off at 5 s on the circle) with the
-    fault told (--fault-mode known) and the smooth friction sign: the same bits to 6 s."""
+    fault told (--fault-mode known), its projection guard and the smooth friction sign: the
+    same bits to 6 s, and with the composite adaptation."""
     from clfadapt.experiments.real_robot import WHOLE
 
-    kw = {**WHOLE, "plant": "manipulator", "fault_mode": "known", "adapt_guard": "none",
-          "quantized_friction": False, "duration": 6.0, "rms_window": (5.0, 6.0)}
+    kw = {**WHOLE, "plant": "manipulator", "fault_mode": "known", "quantized_friction": False,
+          "duration": 6.0, "rms_window": (5.0, 6.0)}
     py, cc = _pair(Scenario(**kw), chunk=2048)
     _same(py, cc)
     assert py.status == "completed"
     told = [e for e in cc.meta["fault_events"] if e[1] == "told"]
     assert [(e[0], e[2]) for e in told] == [(5.0, 1)]
+    py, cc = _pair(Scenario(**{**kw, "composite": "auto"}), chunk=2048)
+    _same(py, cc)
 
 
 def test_the_whole_robot_command_says_compiled() -> None:
@@ -322,19 +325,80 @@ def test_streamed_and_every_nth_alike() -> None:
     np.testing.assert_equal(tuple(cc.metrics()), tuple(py.metrics()))
 
 
+# == the adapt guards and the composite adaptation ============================================
+
+GUARDED = [({"adapt_guard": "projection", "chat_bound": 0.002}, "point"),
+           ({"adapt_guard": "projection", "chat_bound": 0.002}, "circle:0.03,0.5"),
+           ({"adapt_guard": "sigma", "sigma": 50.0}, "point"),
+           ({"adapt_guard": "deadzone", "deadzone": 6e-3}, "point"),
+           ({"adapt_guard": "deadzone", "deadzone": 2e-3}, "circle:0.03,0.5")]
+
+
+@pytest.mark.parametrize(("guard", "ref"), GUARDED, ids=lambda v: str(v))
+def test_the_adapt_guards_alike(guard: dict, ref: str) -> None:
+    """Each guard through the noise and the estimator, with the model error and a limit: the
+    same bits, and the guard acts (the run differs from the unguarded one); the projection
+    keeps |Chat|_F within its bound."""
+    sc = scenario({"sensor": "noise", "estimator": "kalman", "reference": ref,
+                   "model_error": "20", "payload": "none", "torque_limit": "0.5",
+                   "fault": "none"}, duration=0.6)
+    py, cc = _pair(Scenario(**{**sc.__dict__, **guard}))
+    _same(py, cc)
+    free = run_engine(sc, compiled="wait")
+    assert not np.array_equal(free.c_hat, cc.c_hat)
+    if guard["adapt_guard"] == "projection":
+        n = np.sqrt(np.sum(cc.c_hat.reshape(-1, 4) ** 2, axis=1))
+        B = guard["chat_bound"]
+        assert n.max() <= B * (1 + 1e-12) < np.sqrt(np.sum(free.c_hat[-1] ** 2))
+
+
+@pytest.mark.parametrize("sensor", ["noise", "encoder"])
+def test_the_composite_adaptation_alike(sensor: str) -> None:
+    """--composite (the rate rule's kappa and a given one), with the guard, the model error,
+    the payload and a told fault: the same bits; its e = M d^ changes Chat."""
+    sc = scenario({"sensor": sensor, "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "20", "payload": "0.5@0.15", "torque_limit": "0.5",
+                   "fault": "motor1:off@0.3"}, duration=0.5)
+    gradient = run_engine(sc, compiled="wait")
+    for kw in ({"composite": "auto"}, {"composite": 0.03, "adapt_guard": "projection"}):
+        py, cc = _pair(Scenario(**{**sc.__dict__, **kw}))
+        _same(py, cc)
+        assert not np.array_equal(gradient.c_hat, cc.c_hat)
+
+
+def test_a_guard_or_residual_of_its_own_is_not_compiled() -> None:
+    """A guard that is not an AdaptGuard's own rates, or a composite law whose residual is
+    not the estimator stage's M d^, is refused by name."""
+    from clfadapt.taskspace.guard import AdaptGuard
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import LP_GUARD, LP_KAPPA, Unsupported, pack_law
+
+    law = TaskSpaceLaw(guard=AdaptGuard("projection", bound=2.0, dt=1e-3))
+    lp = pack_law(law, 3)
+    assert lp[LP_GUARD] == 1.0 and lp[LP_GUARD + 1] == 2.0 and lp[LP_GUARD + 4] == 1e-3
+    law._rates = lambda *a: a[-4:]
+    with pytest.raises(Unsupported, match="an adapt guard"):
+        pack_law(law, 3)
+    comp = TaskSpaceLaw(feedforward=True, composite=0.01)
+    mine = lambda: (0.0, 0.0)  # noqa: E731
+    comp.residual = mine
+    assert pack_law(comp, 3, None, mine)[LP_KAPPA] == 0.01
+    for other in (None, lambda: (0.0, 0.0)):
+        with pytest.raises(Unsupported, match="the composite adaptation"):
+            pack_law(comp, 3, None, other)
+
+
 # == what still falls back, by name ==========================================================
 
 @pytest.mark.parametrize(("change", "what"), [
     ({"faults": ("motor1:off@0.05",), "fault_mode": "detect"},
      "the fault detector (--fault-mode detect)"),
-    ({"composite": 0.01}, "the composite adaptation"),
-    ({"adapt_guard": "projection"}, "an adapt guard"),
     ({"quantized_friction": True}, "the encoder's quantized friction")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
                    "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",
                    "fault": "none"}, duration=0.1)
-    sc = Scenario(**{**sc.__dict__, **change})
+    sc = Scenario(**{**sc.__dict__, "adapt_guard": "projection", "composite": 0.01, **change})
     py = run_engine(sc)
     cc = run_engine(sc, compiled="wait")
     assert cc.meta["loop"] == f"python (compiled step does not take {what} yet)"

@@ -149,9 +149,7 @@ _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 
 FALLBACKS = [
     ({"faults": ("motor1:stuck@0.03",), "fault_mode": "detect"},
      "the fault detector (--fault-mode detect)"),
-    ({"noise": (1e-4, 1e-2), "estimator": "kalman", "reference": "circle:0.03,0.5",
-      "composite": 0.01}, "the composite adaptation"),
-    ({"adapt_guard": "projection", "chat_bound": 0.5}, "an adapt guard"),
+    ({"encoder": 512, "estimator": "kalman"}, "the encoder's quantized friction"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
 ]
 
