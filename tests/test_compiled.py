@@ -208,7 +208,7 @@ def test_what_it_does_not_take_falls_back_with_a_note() -> None:
 
 
 @pytest.mark.parametrize(("kw", "what"), [
-    ({"bound": 0.3}, "the bounded law"),
+    ({"velocity_std": 1e-4}, "the encoder's quantized friction"),
     ({"effectiveness": (1.0, 0.0)}, "a health vector of 2 entries for 3 motors"),
     ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
 def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:

@@ -20,6 +20,7 @@ import io
 import itertools
 import math
 import random
+import sys
 from typing import Any
 
 import numpy as np
@@ -386,6 +387,41 @@ def test_a_guard_or_residual_of_its_own_is_not_compiled() -> None:
     for other in (None, lambda: (0.0, 0.0)):
         with pytest.raises(Unsupported, match="the composite adaptation"):
             pack_law(comp, 3, None, other)
+
+
+# == the bounded law (Lin and Sontag's ball, the feedforward's share first) ====================
+
+@pytest.mark.parametrize(("B", "ref", "more"), [
+    (0.05, "point", {}), (0.1, "point", {"faults": ("motor2:stuck@0.1",), "fault_mode": "known"}),
+    (0.05, "circle:0.03,1", {}), (0.02, "circle:0.03,1", {}),
+    (0.2, "circle:0.03,0.5", {"encoder": 65536, "estimator": "kalman",
+                              "quantized_friction": False, "model_error": 20.0,
+                              "payload": (0.5, 0.1), "faults": ("motor1:off@0.2",),
+                              "fault_mode": "known", "adapt_guard": "projection"})])
+def test_the_bounded_law_alike(B: float, ref: str, more: dict) -> None:
+    """--law prop1-bounded (the ball of the torque limit B): regulation (a stuck motor's
+    cancellation as its feedforward), tracking with the feedforward's share taken first (at
+    0.02 N m the feedforward leaves no room: tau_fb = 0), the whole robot; the same bits, and
+    the ball binds on part of the run."""
+    kw: dict[str, Any] = {"plant": "manipulator", "duration": 0.4, "law": "prop1-bounded",
+                          "torque_limit": B, **more}
+    kw.update({"reference": ref, "x0": np.zeros(4)} if ref != "point"
+              else {"x0": np.array([0.05, -0.02, 0.1, 0.0])})
+    py, cc = _pair(Scenario(**kw))
+    _same(py, cc)
+    assert 0.0 < float(np.mean(cc.saturated)) and py.status == "completed"
+
+
+def test_the_bounded_law_is_packed() -> None:
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import LP_BALL, Unsupported, pack_law
+
+    assert pack_law(TaskSpaceLaw(), 3)[LP_BALL] == 0.0
+    if sys.version_info >= (3, 12):
+        with pytest.raises(Unsupported, match="the bounded law on Python >= 3.12"):
+            pack_law(TaskSpaceLaw(bound=0.3), 3)
+    else:
+        assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
 
 
 # == what still falls back, by name ==========================================================

@@ -28,6 +28,7 @@ compiled code, any indexable in Python):
                        ``xo[0:2]``): F_ff - M d^ in the feedforward form
 ``LP_KAPPA``           kappa of the composite adaptation (0: none): Chat' -= kappa Gamma e u^T,
                        e = M d^ read from ``xo[4:6]``
+``LP_BALL``            the bounded law's ball radius B [N m] (Lin and Sontag; 0: none)
 ``LP_GUARD``  9        the adapt guard (taskspace.guard.AdaptGuard.rates): its kind (0 none,
                        1 projection, 2 sigma, 3 dead zone), bound, sigma, dead zone, dt (0:
                        None), its Gamma (4, row-major)
@@ -48,6 +49,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 from typing import Any
 
 import numpy as np
@@ -69,7 +71,8 @@ LP_HEALTH, LP_STUCK = 51, 52
 LP_DOB = 53
 LP_KAPPA = 54
 LP_GUARD = 55  # kind, bound, sigma, deadzone, dt, Gamma (4)
-LP_VEC = 64
+LP_BALL = 64
+LP_VEC = 65
 
 _GUARD_CODE = {"none": 0.0, "projection": 1.0, "sigma": 2.0, "deadzone": 3.0}
 
@@ -82,7 +85,7 @@ class Unsupported(Exception):
 
 def pack_law(controller: object, k: int, disturbance: Any = None,
              residual: Any = None) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (64 + 5k,).
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (65 + 5k,).
 
     ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
     method of the filter it runs); the law's own ``disturbance`` must be that one.
@@ -111,7 +114,9 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
         if c._n != 0 or c.events:
             raise Unsupported("a fault-aware controller that has run before (reset() it)")
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
-    for on, what in ((c.bound is not None, "the bounded law"),
+    for on, what in ((c.bound is not None and sys.version_info >= (3, 12),
+                      "the bounded law on Python >= 3.12 (its sum() of squares compensates "
+                      "there)"),
                      (c._rates is not None and (type(c.guard) is not AdaptGuard
                                                 or c._rates != c.guard.rates),
                       "an adapt guard"),
@@ -159,6 +164,8 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
         lp[LP_VEC + 2 * k:LP_VEC + 3 * k] = fr._viscous
     if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
         raise Unsupported(f"law {c.law.value}")
+    if c.bound is not None:
+        lp[LP_BALL] = c.bound
     lp[LP_DOB] = 1.0 if c.disturbance is not None and c.feedforward else 0.0
     if c._kappa is not None:
         lp[LP_KAPPA] = c._kappa
@@ -425,21 +432,60 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         s2 = lp[q + 8] * x1x + lp[q + 9] * x1y + lp[q + 10] * x2x + lp[q + 11] * x2y
         s3 = lp[q + 12] * x1x + lp[q + 13] * x1y + lp[q + 14] * x2x + lp[q + 15] * x2y
         a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
-    if beta <= 0.0:  # Sontag's gain
-        p = 0.0
-    else:
-        rr = py_hypot(a, beta)
-        p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
-    p = -p
-    for j in range(k):
-        tau[j] = p * tau[j]  # -p_s L_g V
+    saturated = False
+    ball = lp[LP_BALL]
+    if ball == 0.0:
+        if beta <= 0.0:  # Sontag's gain
+            p = 0.0
+        else:
+            rr = py_hypot(a, beta)
+            p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+        p = -p
+        for j in range(k):
+            tau[j] = p * tau[j]  # -p_s L_g V
+    else:  # Lin and Sontag's ball (control.bounded.lin_sontag_ball), of radius B - |tau_ff|
+        R = ball
+        if has_ff:  # the feedforward takes its share of the ball first
+            n2 = 0.0  # sum(v * v for v in tau_ff), left to right (Python 3.11's sum)
+            for j in range(k):
+                v = J[2 * j] * y1 + J[2 * j + 1] * y2
+                if health:
+                    v = lp[ef0 + j] * v
+                n2 += v * v
+            R = ball - math.sqrt(n2)
+        if R > 0.0:
+            b2 = 0.0
+            for j in range(k):
+                b2 += tau[j] * tau[j]
+            if b2 <= 0.0:  # lin_sontag_gain
+                pg = 0.0
+            else:
+                kap = 1.0 / (R * R)
+                q = kap * R * R * b2
+                r = py_hypot(a, q)
+                kk = 1.0 + math.sqrt(1.0 + kap * q)
+                pg = (a + r) / (b2 * kk) if a >= 0.0 else q * q / ((r - a) * b2 * kk)
+            p = -pg
+            n2 = 0.0
+            for j in range(k):
+                tau[j] = p * tau[j]
+                n2 += tau[j] * tau[j]
+            n = math.sqrt(n2)
+            if n >= R:  # the margin keeps every |tau_j| <= B after rounding
+                sc = R * (1.0 - 1e-12) / n
+                for j in range(k):
+                    tau[j] = tau[j] * sc
+                saturated = True
+        else:
+            for j in range(k):
+                tau[j] = 0.0
+            saturated = True
     if has_ff:
         for j in range(k):  # tau_ff + tau_fb, tau_ff = D J (J^T D^2 J)^-1 F_ff
             if health:
                 tau[j] = lp[ef0 + j] * (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
             else:
                 tau[j] = (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
-    saturated = False
     bound = lp[LP_BOUND]
     if bound != 0.0:  # TorqueBound.scale: max() keeps the first of equals, as Python's
         ratio = 0.0

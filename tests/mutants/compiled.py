@@ -517,4 +517,13 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("k25e-residual-without-m", _C + "sim/compiled_kernel.py",
      "            xo[4] = kf[KP.M] * dhx + kf[KP.M + 1] * dhy\n", "            xo[4] = dhx\n",
      _COMPEST, "the composite's prediction error d^ instead of M d^ (x)"),
+    ("k25e-ball-not-packed", _C + "taskspace/law_compiled.py",
+     "        lp[LP_BALL] = c.bound\n", "        lp[LP_BALL] = 0.0\n", _COMPEST,
+     "the bounded law compiled as the unbounded one (Sontag's formula, no ball)"),
+    ("k25e-ball-no-ff-share", _C + "taskspace/law_compiled.py",
+     "            R = ball - math.sqrt(n2)\n", "            R = ball\n", _COMPEST,
+     "the feedback gets the whole ball, the feedforward's share not taken first"),
+    ("k25e-ball-no-margin", _C + "taskspace/law_compiled.py",
+     "                sc = R * (1.0 - 1e-12) / n\n", "                sc = R / n\n", _COMPEST,
+     "a saturated command scaled to the ball's radius without the rounding margin"),
 )
