@@ -418,7 +418,7 @@ def test_the_bounded_law_is_packed() -> None:
 
     assert pack_law(TaskSpaceLaw(), 3)[LP_BALL] == 0.0
     if sys.version_info >= (3, 12):
-        with pytest.raises(Unsupported, match="the bounded law on Python >= 3.12"):
+        with pytest.raises(Unsupported, match=r"the bounded law on Python >= 3\.12"):
             pack_law(TaskSpaceLaw(bound=0.3), 3)
     else:
         assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
