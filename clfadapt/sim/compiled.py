@@ -5,11 +5,14 @@ It is :func:`clfadapt.sim.engine_loop._steps` for the runs it supports (:func:`u
 says which), step for step and in the same order::
 
     mj_step1 -> the manipulator's task-space state (ManipulatorView._update's arithmetic)
-    -> cond(J) and divergence checks -> [tracking: X = x - x_d] -> the law
-    (clfadapt.taskspace.law_compiled; xdot_d, xddot_d when tracking) -> W
-    -> the geometry probe's rows -> one row of the Buffers table -> [chunk: back to Python]
-    -> non-finite tau check -> the hidden force (C, delta(t), NaN fault) -> ctrl,
-    qfrc_applied -> mj_step2 -> MuJoCo's warning counters -> Chat += dt Chat'
+    -> cond(J) and divergence checks -> [the sensor: noise, encoders] -> [the estimator:
+    the fast filter, the controller's] -> [the controller's model: its mj_step1, its state]
+    -> [tracking: X = x - x_d] -> the law (clfadapt.taskspace.law_compiled; xdot_d, xddot_d
+    when tracking; d^, M d^ from the estimator) -> W -> [the estimator's prediction]
+    -> [the actuator stage] -> the geometry probe's rows -> one row of the Buffers table
+    -> [chunk: back to Python] -> non-finite tau check -> [the payload's pick-up: back to
+    Python] -> the hidden force (C, delta(t), NaN fault) -> ctrl, qfrc_applied -> mj_step2
+    -> MuJoCo's warning counters -> Chat += dt Chat'
 
 It returns to Python at every chunk boundary of the table (where the Python loop commits:
 the probe's loop-closure check, the sink, the signals; a reference's rows for the next chunk,
