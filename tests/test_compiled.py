@@ -195,10 +195,6 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096,
-                              estimator="kalman"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the encoder's quantized "
-                                "friction yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
@@ -208,7 +204,7 @@ def test_what_it_does_not_take_falls_back_with_a_note() -> None:
 
 
 @pytest.mark.parametrize(("kw", "what"), [
-    ({"velocity_std": 1e-4}, "the encoder's quantized friction"),
+    ({"composite": 0.01}, "the composite adaptation"),
     ({"effectiveness": (1.0, 0.0)}, "a health vector of 2 entries for 3 motors"),
     ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
 def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
@@ -793,11 +789,10 @@ def test_encoders_unfiltered_runaway_alike() -> None:
     _same_stage(py, cc)
 
 
-def test_the_encoders_quantized_friction_falls_back_by_name() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096),
-                     compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the encoder's quantized "
-                                "friction yet)")
+def test_the_encoders_quantized_friction_runs_compiled() -> None:
+    """On by default with --encoder (tests/test_compiled_estimator.py compares it)."""
+    py, cc = _pair(Scenario(plant="manipulator", duration=0.3, encoder=4096))
+    _same_bits(py, cc)
 
 
 def test_round_half_even_as_python() -> None:

@@ -424,12 +424,71 @@ def test_the_bounded_law_is_packed() -> None:
         assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
 
 
+# == the encoder's quantized friction (on by default with --encoder) ==========================
+
+@pytest.mark.parametrize(("ref", "est", "more"), [
+    ("point", False, {}), ("point", True, {}), ("circle:0.03,0.5", False, {}),
+    ("circle:0.03,0.5", True, {"model_error": 20.0, "payload": (0.5, 0.2),
+                               "torque_limit": 0.5, "faults": ("motor1:off@0.3",),
+                               "fault_mode": "known"})])
+def test_the_quantized_friction_alike(ref: str, est: bool, more: dict) -> None:
+    """The friction's sign only beyond sigma_v |J_j| (known_sign, CPython's hypot), and in
+    regulation no friction cover while the encoders read the target's counts (the gate, the
+    kernel's at_target_cell): the same bits as the Python loop, not those of the smooth sign;
+    the gate fires in regulation (on 98 % of the samples from 0.2 mm at 4096 CPR) and the
+    sensor's reading is handed back."""
+    kw: dict[str, Any] = {"plant": "manipulator", "duration": 1.0,
+                          "estimator": "kalman" if est else "none", **more}
+    kw.update({"reference": ref, "x0": np.zeros(4), "encoder": 65536} if ref != "point"
+              else {"x0": np.array([2e-4, 0.0, 0.0, 0.0]), "encoder": 4096})
+    sc = Scenario(**kw)
+    assert sc.quantized_friction
+    left = []
+    for how in (False, "wait"):
+        view = prepare_view(sc)
+        sensor, stages, _ = imperfections.engine_stages(
+            sc, view, HiddenForce(sc.c_true(), sc.delta_profile(), math.inf))
+        ctrl = sc.controller(friction=friction_model(sc, view))
+        if stages.estimator is not None:
+            imperfections.attach_estimator(ctrl, stages.estimator, True)
+        imperfections.attach_quantization(sc, ctrl, sensor, stages.estimator or sensor, {})
+        assert ctrl._qsv is not None and (ctrl.cover_gate is not None) == (ref == "point")
+        gate: list[bool] = []
+        if ref == "point" and not how:  # the gate's value at each law call (Python's loop)
+            inner = ctrl.cover_gate
+            ctrl.cover_gate = lambda g=gate, f=inner: g.append(f()) or g[-1]
+        res = run_engine(sc, view=view, stages=stages, controller=ctrl, compiled=how)
+        assert res.meta.get("loop", "python") == ("compiled" if how else "python")
+        left.append((res, sensor._in_cell, gate))
+    (py, cell_py, gate), (cc, cell_cc, _) = left
+    _same(py, cc)
+    assert cell_py == cell_cc
+    if ref == "point" and not est:
+        assert any(gate) and not all(gate)  # the cover dropped on part of the run
+    smooth = run_engine(Scenario(**{**kw, "quantized_friction": False}), compiled="wait")
+    assert not np.array_equal(smooth.tau, cc.tau)
+
+
+def test_the_whole_robot_command_with_its_defaults_runs_compiled() -> None:
+    """docs/real-robot.md's whole robot told of its fault, the encoder's quantized friction on
+    (the default), from the command line: the loop row says compiled; its npz rows are the
+    Python loop's."""
+    from clfadapt.experiments.real_robot import WHOLE
+
+    kw = {**WHOLE, "plant": "manipulator", "fault_mode": "known", "duration": 5.5,
+          "rms_window": (5.0, 5.5)}
+    py, cc = _pair(Scenario(**kw), chunk=4096)
+    _same(py, cc)
+
+
 # == what still falls back, by name ==========================================================
 
 @pytest.mark.parametrize(("change", "what"), [
     ({"faults": ("motor1:off@0.05",), "fault_mode": "detect"},
      "the fault detector (--fault-mode detect)"),
-    ({"quantized_friction": True}, "the encoder's quantized friction")])
+    ({"faults": ("motor1:off@0.05",), "fault_mode": "detect", "detect_identify": False},
+     "the fault detector (--fault-mode detect)"),
+    ({"governor": True}, "a governed reference (--governor)")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
                    "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",

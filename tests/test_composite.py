@@ -208,16 +208,21 @@ def test_the_cli_default_kappa_and_the_arm_refusal(capsys) -> None:
 
 def test_the_compiled_step_names_it() -> None:
     """A run with the option never takes the compiled step with it ignored: the compiled law
-    refuses it by name (and its estimator's sensor sends the run to the Python loop first)."""
+    refuses it by name without the estimator stage's residual, and with it the compiled run
+    is the Python loop's, bit for bit."""
     from clfadapt.run.scenarios import run_engine
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
 
     with pytest.raises(Unsupported, match="the composite adaptation"):
         pack_law(TaskSpaceLaw(feedforward=True, composite=0.01), 3)
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=65536,
-                              estimator="kalman", composite=0.01, reference="circle:0.03,0.5",
-                              x0=np.zeros(4)), compiled="wait")
-    assert res.meta["loop"].startswith("python (compiled step does not take ")
+    sc = Scenario(plant="manipulator", duration=0.05, encoder=65536, estimator="kalman",
+                  composite=0.01, reference="circle:0.03,0.5", x0=np.zeros(4))
+    res = run_engine(sc, compiled="wait")
+    if res.meta["loop"] == "compiled":  # the compiled step is built here
+        py = run_engine(sc)
+        assert np.array_equal(res.c_hat, py.c_hat) and np.array_equal(res.tau, py.tau)
+    else:
+        assert res.meta["loop"].startswith("python (")
 
 
 def _chat_err(res) -> float:

@@ -95,6 +95,8 @@ def test_off_without_the_option_and_refused_by_the_compiled_law() -> None:
     c = TaskSpaceController(gamma=1.0)
     pack_law(c, 3)  # packs
     c.set_quantization(1e-4)
+    pack_law(c, 3)  # the known sign alone is compiled (tests/test_compiled_estimator.py)
+    c.set_quantization(1e-4, lambda: False)  # a gate that is not the kernel's encoders'
     with pytest.raises(Unsupported, match="quantized friction"):
         pack_law(c, 3)
 

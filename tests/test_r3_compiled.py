@@ -149,7 +149,8 @@ _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 
 FALLBACKS = [
     ({"faults": ("motor1:stuck@0.03",), "fault_mode": "detect"},
      "the fault detector (--fault-mode detect)"),
-    ({"encoder": 512, "estimator": "kalman"}, "the encoder's quantized friction"),
+    ({"reference": "circle:0.03,0.5", "torque_limit": 0.2, "governor": True},
+     "a governed reference (--governor)"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
 ]
 

@@ -571,7 +571,7 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
     try:
-        pack_law(controller, view.k, *_estimates(est))
+        pack_law(controller, view.k, *_estimates(est), _cover_gate(sensor))
     except Unsupported as exc:
         return str(exc)
     return None
@@ -583,6 +583,14 @@ def _estimates(est: Any) -> tuple[Any, Any]:
     if est is None:
         return None, None
     return est.residual_filter().disturbance, est.residual
+
+
+def _cover_gate(sensor: Any) -> Any:
+    """The encoders' ``at_target_cell`` the kernel computes (the quantized friction's gate),
+    else None."""
+    from clfadapt.sim.sensors import EncoderSensor
+
+    return sensor.at_target_cell if type(sensor) is EncoderSensor else None
 
 
 def _estimator_unsupported(est: Any, sensor: Any) -> str | None:
@@ -706,7 +714,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
     k = view.k
     est = stages.estimator
-    lp = pack_law(controller, k, *_estimates(est))
+    lp = pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor))
     has_w = W_fn is not None
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
@@ -737,7 +745,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ngi, ngf = _geometry(nview) if nview is not None else (np.zeros(1, dtype=np.int64),
                                                             np.zeros(1))
     jt = np.zeros(2 * k)
-    xo = np.zeros(6)
+    xo = np.zeros(7)
     payload = stages.plant if type(stages.plant) is Payload else None
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
@@ -875,16 +883,17 @@ def _encoder_params(sensor: Any) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(1), np.zeros(1)
     bases, l1, l2 = sensor._geom
     ep = np.array([sensor.dq, sensor.tau, *sensor._target, *sensor._home, *sensor._qadr,
-                   *sensor._off, *(v for b in bases for v in b), *l1, *l2], dtype=np.float64)
-    if ep.size != 24:
+                   *sensor._off, *(v for b in bases for v in b), *l1, *l2, *sensor._nt],
+                  dtype=np.float64)
+    if ep.size != 27:
         raise ValueError("compiled step: the encoders are not three chains")
     return ep, _encoder_state(sensor)
 
 
 def _encoder_state(sensor: Any) -> np.ndarray:
     p = sensor._p
-    return np.array([p is not None, *(p or (0.0, 0.0)), sensor._t, *sensor._v],
-                    dtype=np.float64)
+    return np.array([p is not None, *(p or (0.0, 0.0)), sensor._t, *sensor._v,
+                     sensor._in_cell], dtype=np.float64)
 
 
 def _sync_encoders(prep: Prepared) -> None:
@@ -896,6 +905,7 @@ def _sync_encoders(prep: Prepared) -> None:
     sen._p = None if es[0] == 0.0 else (float(es[1]), float(es[2]))
     sen._t = float(es[3])
     sen._v = (float(es[4]), float(es[5]))
+    sen._in_cell = es[6] != 0.0
 
 
 def _fill_noise(prep: Prepared, lo: int, hi: int) -> None:

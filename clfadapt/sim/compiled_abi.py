@@ -66,11 +66,13 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     nz: int  # the sensor's noise rows (4 floats a sample) from sample ip[nz0] on
     xm: int  # the x_meas table (steps + 1, 4): what the controller saw
     enc: int  # the encoders: [dq, tau, target (2), home (2), qposadr (3), offsets (3),
-    #           bases (3 x 2), l1 (3), l2 (3)]
-    enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2)]
+    #           bases (3 x 2), l1 (3), l2 (3), the target's counts (3)]
+    enc_st: int  # their state: [has a last estimate, p (2), its t, the filtered v (2),
+    #              the reading is the target's counts]
     kf: int  # the estimator stage (KF_N floats, above)
     xe: int  # the x_est table (steps + 1, 4): the estimate the controller saw
-    xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out, M d^ (2) in]
+    xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out, M d^ (2) in,
+    #          the encoders' reading in the target's cell (1.0) in]
     jt: int  # the plant's J (2 k) where the controller's model gives the law its own
     nstep1: int  # the controller's model: mj_step1's address (as step1)
     nmodel: int  # its mjModel, its mjData

@@ -212,6 +212,9 @@ def _encoders(qp: Any, ep: Any, es: Any) -> tuple:
     b0y = ep[13] + ep[18] * math.sin(_round_even(qp[int(ep[6])] / dq) * dq - ep[9])
     b1y = ep[15] + ep[19] * math.sin(_round_even(qp[int(ep[7])] / dq) * dq - ep[10])
     b2y = ep[17] + ep[20] * math.sin(_round_even(qp[int(ep[8])] / dq) * dq - ep[11])
+    es[6] = 1.0 if (_round_even(qp[int(ep[6])] / dq) == ep[24]  # at_target_cell: the
+                    and _round_even(qp[int(ep[7])] / dq) == ep[25]  # target's own counts
+                    and _round_even(qp[int(ep[8])] / dq) == ep[26]) else 0.0
     if es[0] != 0.0:
         cx = es[1]
         cy = es[2]
@@ -493,6 +496,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             xo[1] = dhy
             xo[4] = kf[KP.M] * dhx + kf[KP.M + 1] * dhy
             xo[5] = kf[KP.M + 2] * dhx + kf[KP.M + 3] * dhy
+            xo[6] = es[6] if encoded else 0.0  # the reading is the target's counts
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau, xo)

@@ -29,6 +29,10 @@ compiled code, any indexable in Python):
 ``LP_KAPPA``           kappa of the composite adaptation (0: none): Chat' -= kappa Gamma e u^T,
                        e = M d^ read from ``xo[4:6]``
 ``LP_BALL``            the bounded law's ball radius B [N m] (Lin and Sontag; 0: none)
+``LP_QSV``             the quantized friction's sigma_v [m/s] (taskspace.quantized.known_sign
+                       beyond sigma_v |J_j|; 0: tanh(qd / v_eps))
+``LP_GATE``            1: no friction cover while the encoders read the target's counts
+                       (``xo[6]`` != 0, the sensor's ``at_target_cell``)
 ``LP_GUARD``  9        the adapt guard (taskspace.guard.AdaptGuard.rates): its kind (0 none,
                        1 projection, 2 sigma, 3 dead zone), bound, sigma, dead zone, dt (0:
                        None), its Gamma (4, row-major)
@@ -61,7 +65,7 @@ __all__ = ["COMPILED", "Unsupported", "law", "pack_health", "pack_law", "py_hypo
            "w_value"]
 
 # jitted by clfadapt.sim.compiled_kernel, in this order
-COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "_guard", "law", "w_value")
+COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "_known_sign", "_guard", "law", "w_value")
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
@@ -72,7 +76,8 @@ LP_DOB = 53
 LP_KAPPA = 54
 LP_GUARD = 55  # kind, bound, sigma, deadzone, dt, Gamma (4)
 LP_BALL = 64
-LP_VEC = 65
+LP_QSV, LP_GATE = 65, 66
+LP_VEC = 67
 
 _GUARD_CODE = {"none": 0.0, "projection": 1.0, "sigma": 2.0, "deadzone": 3.0}
 
@@ -84,13 +89,14 @@ class Unsupported(Exception):
 
 
 def pack_law(controller: object, k: int, disturbance: Any = None,
-             residual: Any = None) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (65 + 5k,).
+             residual: Any = None, cover_gate: Any = None) -> np.ndarray:
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (67 + 5k,).
 
     ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
     method of the filter it runs); the law's own ``disturbance`` must be that one.
     ``residual``: likewise the estimator's M d^ (its bound ``residual``) for the composite
-    adaptation's prediction error.
+    adaptation's prediction error; ``cover_gate`` the encoders' ``at_target_cell`` for the
+    quantized friction's gate.
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -126,7 +132,8 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
                      (c._kappa is not None and (residual is None
                                                 or c.residual != residual),
                       "the composite adaptation"),
-                     (c._qsv is not None or c.cover_gate is not None,
+                     (c.cover_gate is not None and (cover_gate is None
+                                                    or c.cover_gate != cover_gate),
                       "the encoder's quantized friction")):
         if on:
             raise Unsupported(what)
@@ -166,6 +173,9 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
         raise Unsupported(f"law {c.law.value}")
     if c.bound is not None:
         lp[LP_BALL] = c.bound
+    if c._qsv is not None:
+        lp[LP_QSV] = c._qsv
+    lp[LP_GATE] = c.cover_gate is not None
     lp[LP_DOB] = 1.0 if c.disturbance is not None and c.feedforward else 0.0
     if c._kappa is not None:
         lp[LP_KAPPA] = c._kappa
@@ -321,6 +331,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     vi0 = LP_VEC + 2 * k
     health = lp[LP_HEALTH] != 0.0
     ef0 = LP_VEC + 3 * k
+    qsv = lp[LP_QSV]
+    cover = not (lp[LP_GATE] != 0.0 and xo[6] != 0.0)
     for j in range(k):  # tau holds L_g V = (D J w)^T until the gain
         jx = J[2 * j]
         jy = J[2 * j + 1]
@@ -342,7 +354,10 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         if friction != 0.0:
             fc = lp[fc0 + j]
             qd = jx * ux + jy * uy
-            th = math.tanh(qd / v_eps)
+            if qsv == 0.0:
+                th = math.tanh(qd / v_eps)
+            else:  # the sign only beyond the speed estimate's std (taskspace.quantized)
+                th = _known_sign(qd, qsv * py_hypot(jx, jy))
             t = fc * th + lp[vi0 + j] * qd
             kx -= jx * t
             ky -= jy * t
@@ -352,7 +367,9 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
             else:
                 fx -= jx * t
                 fy -= jy * t
-            if friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
+            if not cover:  # the target lies in the count's cell: no cover
+                pass
+            elif friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
                 e = bl2 * py_hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
                 if e > 0.0:
                     rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
@@ -532,6 +549,15 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
                 d22 = 0.0
                 break
     return d11, d12, d21, d22, V, a, beta, saturated, True
+
+
+def _known_sign(qd: float, width: float) -> float:
+    """taskspace.quantized.known_sign: sgn(qd) tanh((|qd| - width) / width) beyond width."""
+    a = (qd if qd >= 0.0 else -qd) - width
+    if a <= 0.0:
+        return 0.0
+    th = math.tanh(a / width)
+    return th if qd > 0.0 else -th
 
 
 def _guard(x1x: float, x1y: float, x2x: float, x2y: float, c11: float, c12: float,
