@@ -97,8 +97,17 @@ STAGE_CASES: dict[str, dict[str, Any]] = {
     "encoders 65536, limit 0.5, motor2 stuck at 5 s, told": {
         "encoder": 65536, "torque_limit": 0.5, "faults": ["motor2:stuck@5"],
         "fault_mode": "known"},
+    "noise + the Kalman filter": {"noise": [1e-5, 1e-3], "estimator": "kalman"},
+    "model error 20 %, payload 0.5 kg at 3 s": {"model_error": 20.0, "seed": 3,
+                                                "payload": [0.5, 3.0]},
+    "the whole robot told of its fault (known), its projection guard": {
+        "encoder": 65536, "estimator": "kalman", "model_error": 20.0, "seed": 3,
+        "payload": [0.5, 3.0], "torque_limit": 0.5, "faults": ["motor1:off@5"],
+        "fault_mode": "known", "reference": "circle:0.03,0.5", "x0": [0.0, 0.0, 0.0, 0.0],
+        "adapt_guard": "projection"},
 }
-"""The configurations :func:`stages_over_bare` times (issue 25's actuator stage)."""
+"""The configurations :func:`stages_over_bare` times (issue 25's stages: the actuator stage,
+the sensors, the estimator, the controller's model and payload, the whole robot told)."""
 
 
 def stages_over_bare(duration: float = 20.0, long_factor: float = 5.0, rounds: int = 3,
