@@ -543,9 +543,10 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "    cover = not (lp[LP_GATE] != 0.0 and xo[6] != 0.0)\n", "    cover = True\n",
      _COMPEST, "the friction cover kept in the target's count cell"),
     ("k25e-cell-one-joint", _C + "sim/compiled_kernel.py",
-     "                    and _round_even(qp[int(ep[8])] / dq) == ep[26]) else 0.0\n",
-     "                    and True) else 0.0\n", _COMPEST,
-     "the target's cell read from two of the three joints' counts"),
+     "    es[6] = 1.0 if (_round_even(qp[int(ep[6])] / dq) == ep[24]",
+     "    es[6] = 1.0 if (_round_even(qp[int(ep[6])] / dq) == ep[25]", _COMPEST,
+     "joint 1's count compared with joint 2's count at the target (the gate never fires; "
+     "two joints' counts alone were an equivalent mutant: the third follows from them)"),
     ("k25e-cell-not-handed", _C + "sim/compiled_kernel.py",
      "            xo[6] = es[6] if encoded else 0.0  # the reading is the target's counts\n",
      "            xo[6] = 0.0\n", _COMPEST,
