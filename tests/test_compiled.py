@@ -378,35 +378,27 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
     assert cc is not None and cc.meta["loop"] == "compiled" and "reference" in cc.meta
 
 
-def test_the_cache_key_follows_every_kernel_source(tmp_path: Any,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the kernel, the ABI), and those are all of them."""
+    is compiled from (the law, the kernel, the ABI), and those are all of them; since the
+    key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
+    a change of any one module's digest changes it."""
+    import importlib
     import importlib.util
     import os
-    import shutil
 
     here = os.path.dirname(compiled.__file__)
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
-    mods = {importlib.util.find_spec(f"clfadapt.{m}").origin
-            for m in ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")}
+    names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")
+    mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
-    (tmp_path / "sim").mkdir()
-    (tmp_path / "taskspace").mkdir()
-    for rel in compiled.KERNEL_SOURCES:
-        shutil.copy(os.path.join(here, rel), os.path.normpath(tmp_path / "sim" / rel))
-    real = compiled._key()
-    monkeypatch.setattr(compiled, "__file__", str(tmp_path / "sim" / "compiled.py"))
     key = compiled._key()
-    assert key == real  # the copies are read, and hash as the package's own files
-    for rel in compiled.KERNEL_SOURCES:
-        path = os.path.normpath(tmp_path / "sim" / rel)
-        body = open(path).read()
-        with open(path, "w") as fh:
-            fh.write(body + "#\n")  # one byte more
-        assert compiled._key() != key, rel
-        with open(path, "w") as fh:
-            fh.write(body)
+    for name in names:
+        mod = importlib.import_module(f"clfadapt.{name}")
+        digest = mod.SOURCE_SHA256
+        monkeypatch.setattr(mod, "SOURCE_SHA256", digest[::-1])  # another source
+        assert compiled._key() != key, name
+        monkeypatch.setattr(mod, "SOURCE_SHA256", digest)
         assert compiled._key() == key
 
 
