@@ -481,6 +481,27 @@ def test_the_whole_robot_command_with_its_defaults_runs_compiled() -> None:
     _same(py, cc)
 
 
+# == the realism sweep, batched =================================================================
+
+@pytest.mark.parametrize("remedies", [False, True])
+def test_the_realism_sweep_batched_equals_the_pool(remedies: bool) -> None:
+    """--realism (faults not told, noise, payloads, model errors drawn per case) and with
+    --remedies (the Kalman filter, detection, the projection guard): --batch's records are
+    the pool's (the Python loop's), and its cases run compiled but for the detecting one."""
+    from clfadapt.experiments import sweep, sweep_batch
+
+    cfg = sweep.make_config("manipulator", duration=0.3, realism=True, remedies=remedies)
+    items = list(enumerate(sweep.case_seeds(11, 6)))
+    ref = sweep.run_chunk(cfg, items)
+    assert sweep_batch.run_batch_chunk(cfg, items) == ref
+    drawn = [{k for k, v in r["realism"].items() if v} for r in ref]
+    assert {"noise", "payload", "model_error", "fault"} <= set().union(*drawn)
+    loops = [sweep.simulate_case(i, s, cfg, compiled="wait")[1].meta["loop"] for i, s in items]
+    for knobs, loop in zip(drawn, loops, strict=True):
+        detecting = remedies and "fault" in knobs
+        assert (loop == "compiled") != detecting, (knobs, loop)
+
+
 # == what still falls back, by name ==========================================================
 
 @pytest.mark.parametrize(("change", "what"), [
