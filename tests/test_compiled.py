@@ -195,23 +195,16 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096,
-                              estimator="kalman"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
-                                "(--estimator) yet)")
     res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
                      compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
                                 "AdversarialDelta yet)")
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, adapt_guard="sigma"),
-                     compiled="wait")
-    assert res.meta["loop"] == "python (compiled step does not take an adapt guard yet)"
     res = run_engine(Scenario(plant="manipulator", duration=0.05))
     assert "loop" not in res.meta  # not asked
 
 
 @pytest.mark.parametrize(("kw", "what"), [
-    ({"bound": 0.3}, "the bounded law"),
+    ({"composite": 0.01}, "the composite adaptation"),
     ({"effectiveness": (1.0, 0.0)}, "a health vector of 2 entries for 3 motors"),
     ({"disturbance": lambda: (0.0, 0.0)}, "the disturbance feedforward")])
 def test_the_one_laws_other_terms_are_not_compiled(kw: dict, what: str) -> None:
@@ -338,9 +331,9 @@ def test_ten_random_tracking_cases() -> None:
 
 def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
-                              noise=(1e-5, 1e-3), estimator="kalman"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take a state estimator "
-                                "(--estimator) yet)")
+                              torque_limit=0.3, governor=True), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take a governed reference "
+                                "(--governor) yet)")
     assert res.completed
 
 
@@ -385,35 +378,27 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
     assert cc is not None and cc.meta["loop"] == "compiled" and "reference" in cc.meta
 
 
-def test_the_cache_key_follows_every_kernel_source(tmp_path: Any,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the kernel, the ABI), and those are all of them."""
+    is compiled from (the law, the kernel, the ABI), and those are all of them; since the
+    key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
+    a change of any one module's digest changes it."""
+    import importlib
     import importlib.util
     import os
-    import shutil
 
     here = os.path.dirname(compiled.__file__)
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
-    mods = {importlib.util.find_spec(f"clfadapt.{m}").origin
-            for m in ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")}
+    names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")
+    mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
-    (tmp_path / "sim").mkdir()
-    (tmp_path / "taskspace").mkdir()
-    for rel in compiled.KERNEL_SOURCES:
-        shutil.copy(os.path.join(here, rel), os.path.normpath(tmp_path / "sim" / rel))
-    real = compiled._key()
-    monkeypatch.setattr(compiled, "__file__", str(tmp_path / "sim" / "compiled.py"))
     key = compiled._key()
-    assert key == real  # the copies are read, and hash as the package's own files
-    for rel in compiled.KERNEL_SOURCES:
-        path = os.path.normpath(tmp_path / "sim" / rel)
-        body = open(path).read()
-        with open(path, "w") as fh:
-            fh.write(body + "#\n")  # one byte more
-        assert compiled._key() != key, rel
-        with open(path, "w") as fh:
-            fh.write(body)
+    for name in names:
+        mod = importlib.import_module(f"clfadapt.{name}")
+        digest = mod.SOURCE_SHA256
+        monkeypatch.setattr(mod, "SOURCE_SHA256", digest[::-1])  # another source
+        assert compiled._key() != key, name
+        monkeypatch.setattr(mod, "SOURCE_SHA256", digest)
         assert compiled._key() == key
 
 
@@ -796,11 +781,10 @@ def test_encoders_unfiltered_runaway_alike() -> None:
     _same_stage(py, cc)
 
 
-def test_the_encoders_quantized_friction_falls_back_by_name() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=4096),
-                     compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the encoder's quantized "
-                                "friction yet)")
+def test_the_encoders_quantized_friction_runs_compiled() -> None:
+    """On by default with --encoder (tests/test_compiled_estimator.py compares it)."""
+    py, cc = _pair(Scenario(plant="manipulator", duration=0.3, encoder=4096))
+    _same_bits(py, cc)
 
 
 def test_round_half_even_as_python() -> None:

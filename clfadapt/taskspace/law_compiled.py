@@ -24,6 +24,18 @@ compiled code, any indexable in Python):
                        asks some motor beyond it
 ``LP_HEALTH``          1 with a health vector D (the fault-aware law): its d_j at ``LP_VEC + 3 k``
 ``LP_STUCK``           1 with a known stuck torque s != 0: its s_j at ``LP_VEC + 4 k``
+``LP_DOB``             1 with the disturbance feedforward (the estimator's d^, read from
+                       ``xo[0:2]``): F_ff - M d^ in the feedforward form
+``LP_KAPPA``           kappa of the composite adaptation (0: none): Chat' -= kappa Gamma e u^T,
+                       e = M d^ read from ``xo[4:6]``
+``LP_BALL``            the bounded law's ball radius B [N m] (Lin and Sontag; 0: none)
+``LP_QSV``             the quantized friction's sigma_v [m/s] (taskspace.quantized.known_sign
+                       beyond sigma_v |J_j|; 0: tanh(qd / v_eps))
+``LP_GATE``            1: no friction cover while the encoders read the target's counts
+                       (``xo[6]`` != 0, the sensor's ``at_target_cell``)
+``LP_GUARD``  9        the adapt guard (taskspace.guard.AdaptGuard.rates): its kind (0 none,
+                       1 projection, 2 sigma, 3 dead zone), bound, sigma, dead zone, dt (0:
+                       None), its Gamma (4, row-major)
 ``LP_VEC``  5 k        from here on: the bound (k), Coulomb (k), viscous (k), d (k), s (k)
 =====================  =======================================================================
 
@@ -41,6 +53,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 from typing import Any
 
 import numpy as np
@@ -55,14 +68,21 @@ __all__ = ["COMPILED", "Unsupported", "law", "pack_health", "pack_law", "py_hypo
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 # jitted by clfadapt.sim.compiled_kernel, in this order
-COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "law", "w_value")
+COMPILED = ("_frexp_exp", "_pow2", "py_hypot", "_known_sign", "_guard", "law", "w_value")
 
 LP_P, LP_PB, LP_N, LP_G, LP_GI = 0, 16, 32, 34, 38
 LP_ROBUST, LP_HAS_B, LP_BOUND, LP_FRICTION, LP_VEPS, LP_BL2, LP_K = 42, 43, 44, 45, 46, 47, 48
 LP_FF = 49
 LP_AW = 50
 LP_HEALTH, LP_STUCK = 51, 52
-LP_VEC = 53
+LP_DOB = 53
+LP_KAPPA = 54
+LP_GUARD = 55  # kind, bound, sigma, deadzone, dt, Gamma (4)
+LP_BALL = 64
+LP_QSV, LP_GATE = 65, 66
+LP_VEC = 67
+
+_GUARD_CODE = {"none": 0.0, "projection": 1.0, "sigma": 2.0, "deadzone": 3.0}
 
 _ROBUST_CODE = {RobustTerm.NONE: 0, RobustTerm.WORST_CASE: 1, RobustTerm.PAPER: 2}
 
@@ -71,8 +91,15 @@ class Unsupported(Exception):
     """The compiled step cannot reproduce this run; ``str()`` says what it lacks."""
 
 
-def pack_law(controller: object, k: int) -> np.ndarray:
-    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (53 + 5k,).
+def pack_law(controller: object, k: int, disturbance: Any = None,
+             residual: Any = None, cover_gate: Any = None) -> np.ndarray:
+    """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (67 + 5k,).
+
+    ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
+    method of the filter it runs); the law's own ``disturbance`` must be that one.
+    ``residual``: likewise the estimator's M d^ (its bound ``residual``) for the composite
+    adaptation's prediction error; ``cover_gate`` the encoders' ``at_target_cell`` for the
+    quantized friction's gate.
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -82,6 +109,7 @@ def pack_law(controller: object, k: int) -> np.ndarray:
     from clfadapt.taskspace.controller import TaskSpaceController
     from clfadapt.taskspace.fault_aware import FaultAwareController
     from clfadapt.taskspace.fault_tolerant import FaultTolerantController
+    from clfadapt.taskspace.guard import AdaptGuard
 
     kind = type(controller)
     if kind not in (TaskSpaceController, FaultTolerantController, FaultAwareController):
@@ -95,11 +123,20 @@ def pack_law(controller: object, k: int) -> np.ndarray:
         if c._n != 0 or c.events:
             raise Unsupported("a fault-aware controller that has run before (reset() it)")
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
-    for on, what in ((c.bound is not None, "the bounded law"),
-                     (c._rates is not None, "an adapt guard"),
-                     (c.disturbance is not None, "the disturbance feedforward"),
-                     (c._kappa is not None, "the composite adaptation"),
-                     (c._qsv is not None or c.cover_gate is not None,
+    for on, what in ((c.bound is not None and sys.version_info >= (3, 12),
+                      "the bounded law on Python >= 3.12 (its sum() of squares compensates "
+                      "there)"),
+                     (c._rates is not None and (type(c.guard) is not AdaptGuard
+                                                or c._rates != c.guard.rates),
+                      "an adapt guard"),
+                     (c.disturbance is not None and (disturbance is None
+                                                     or c.disturbance != disturbance),
+                      "the disturbance feedforward"),
+                     (c._kappa is not None and (residual is None
+                                                or c.residual != residual),
+                      "the composite adaptation"),
+                     (c.cover_gate is not None and (cover_gate is None
+                                                    or c.cover_gate != cover_gate),
                       "the encoder's quantized friction")):
         if on:
             raise Unsupported(what)
@@ -137,6 +174,19 @@ def pack_law(controller: object, k: int) -> np.ndarray:
         lp[LP_VEC + 2 * k:LP_VEC + 3 * k] = fr._viscous
     if c.law is not Law.PROP1 and c.law is not Law.PAPER_B:  # pragma: no cover - new laws
         raise Unsupported(f"law {c.law.value}")
+    if c.bound is not None:
+        lp[LP_BALL] = c.bound
+    if c._qsv is not None:
+        lp[LP_QSV] = c._qsv
+    lp[LP_GATE] = c.cover_gate is not None
+    lp[LP_DOB] = 1.0 if c.disturbance is not None and c.feedforward else 0.0
+    if c._kappa is not None:
+        lp[LP_KAPPA] = c._kappa
+    if c._rates is not None:
+        g = c.guard
+        lp[LP_GUARD:LP_GUARD + 5] = (_GUARD_CODE[g.kind], g.bound, g.sigma, g.deadzone,
+                                     0.0 if g.dt is None else g.dt)
+        lp[LP_GUARD + 5:LP_GUARD + 9] = g._g
     pack_health(c, lp, k)
     return lp
 
@@ -242,8 +292,10 @@ def py_hypot(a: float, b: float) -> float:
 
 def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, adx: float,
         ady: float, m11: float, m12: float, m22: float, J: Any, bx: float, by: float,
-        c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any) -> tuple:
-    """``track_floats`` compiled: writes tau (k,) [N m] and returns
+        c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any, xo: Any) -> tuple:
+    """``track_floats`` compiled: writes tau (k,) [N m] and the known force ``last_known``
+    (-bias - J^T f_nom [+ J^T s]) [N] into ``xo[2:4]`` (with ``LP_DOB`` it reads the
+    estimator's d^ [m/s^2] from ``xo[0:2]``), and returns
     (d11, d12, d21, d22, V, a, beta, saturated, ok) at the error state X for the reference
     velocity (vdx, vdy) [m/s] and acceleration (adx, ady) [m/s^2] (zero: regulation);
     M = [[m11, m12], [m12, m22]] (kg), J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is
@@ -268,6 +320,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     else:  # the known force -bias - J^T f_nom
         fx = -bx
         fy = -by
+    kx = -bx  # the known force, for the estimator's prediction (last_known)
+    ky = -by
     beta = 0.0
     rho_f = 0.0  # robust bound on the friction mismatch, matched through L_g V
     g11 = 0.0  # J^T J (the feedforward's allocation)
@@ -280,6 +334,8 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     vi0 = LP_VEC + 2 * k
     health = lp[LP_HEALTH] != 0.0
     ef0 = LP_VEC + 3 * k
+    qsv = lp[LP_QSV]
+    cover = not (lp[LP_GATE] != 0.0 and xo[6] != 0.0)
     for j in range(k):  # tau holds L_g V = (D J w)^T until the gain
         jx = J[2 * j]
         jy = J[2 * j + 1]
@@ -301,15 +357,22 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         if friction != 0.0:
             fc = lp[fc0 + j]
             qd = jx * ux + jy * uy
-            th = math.tanh(qd / v_eps)
+            if qsv == 0.0:
+                th = math.tanh(qd / v_eps)
+            else:  # the sign only beyond the speed estimate's std (taskspace.quantized)
+                th = _known_sign(qd, qsv * py_hypot(jx, jy))
             t = fc * th + lp[vi0 + j] * qd
+            kx -= jx * t
+            ky -= jy * t
             if ff:
                 fx += jx * t
                 fy += jy * t
             else:
                 fx -= jx * t
                 fy -= jy * t
-            if friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
+            if not cover:  # the target lies in the count's cell: no cover
+                pass
+            elif friction == 2.0:  # the smooth robust term (taskspace.boundary_layer)
                 e = bl2 * py_hypot((jx * m22 - jy * m12) / det, (jy * m11 - jx * m12) / det)
                 if e > 0.0:
                     rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
@@ -323,6 +386,12 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         for j in range(k):
             sx += J[2 * j] * lp[sk0 + j]
             sy += J[2 * j + 1] * lp[sk0 + j]
+    if ff or stuck:  # track_floats' last_known
+        xo[2] = kx + sx
+        xo[3] = ky + sy
+    else:
+        xo[2] = kx
+        xo[3] = ky
     robust = lp[LP_ROBUST]
     has_ff = False
     y1 = 0.0
@@ -331,6 +400,11 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         if stuck:
             fx -= sx
             fy -= sy
+        if lp[LP_DOB] != 0.0:  # the estimated unmodelled force cancelled: F_d = -M d^
+            dhx = xo[0]
+            dhy = xo[1]
+            fx += -(m11 * dhx + m12 * dhy)
+            fy += -(m12 * dhx + m22 * dhy)
         gdet = g11 * g22 - g12 * g12
         if gdet > 0.0:
             has_ff = True
@@ -378,21 +452,60 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         s2 = lp[q + 8] * x1x + lp[q + 9] * x1y + lp[q + 10] * x2x + lp[q + 11] * x2y
         s3 = lp[q + 12] * x1x + lp[q + 13] * x1y + lp[q + 14] * x2x + lp[q + 15] * x2y
         a += 2.0 * (x1x * s0 + x1y * s1 + x2x * s2 + x2y * s3)
-    if beta <= 0.0:  # Sontag's gain
-        p = 0.0
-    else:
-        rr = py_hypot(a, beta)
-        p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
-    p = -p
-    for j in range(k):
-        tau[j] = p * tau[j]  # -p_s L_g V
+    saturated = False
+    ball = lp[LP_BALL]
+    if ball == 0.0:
+        if beta <= 0.0:  # Sontag's gain
+            p = 0.0
+        else:
+            rr = py_hypot(a, beta)
+            p = (a + rr) / beta if a >= 0.0 else beta / (rr - a)
+        p = -p
+        for j in range(k):
+            tau[j] = p * tau[j]  # -p_s L_g V
+    else:  # Lin and Sontag's ball (control.bounded.lin_sontag_ball), of radius B - |tau_ff|
+        R = ball
+        if has_ff:  # the feedforward takes its share of the ball first
+            n2 = 0.0  # sum(v * v for v in tau_ff), left to right (Python 3.11's sum)
+            for j in range(k):
+                v = J[2 * j] * y1 + J[2 * j + 1] * y2
+                if health:
+                    v = lp[ef0 + j] * v
+                n2 += v * v
+            R = ball - math.sqrt(n2)
+        if R > 0.0:
+            b2 = 0.0
+            for j in range(k):
+                b2 += tau[j] * tau[j]
+            if b2 <= 0.0:  # lin_sontag_gain
+                pg = 0.0
+            else:
+                kap = 1.0 / (R * R)
+                q = kap * R * R * b2
+                r = py_hypot(a, q)
+                kk = 1.0 + math.sqrt(1.0 + kap * q)
+                pg = (a + r) / (b2 * kk) if a >= 0.0 else q * q / ((r - a) * b2 * kk)
+            p = -pg
+            n2 = 0.0
+            for j in range(k):
+                tau[j] = p * tau[j]
+                n2 += tau[j] * tau[j]
+            n = math.sqrt(n2)
+            if n >= R:  # the margin keeps every |tau_j| <= B after rounding
+                sc = R * (1.0 - 1e-12) / n
+                for j in range(k):
+                    tau[j] = tau[j] * sc
+                saturated = True
+        else:
+            for j in range(k):
+                tau[j] = 0.0
+            saturated = True
     if has_ff:
         for j in range(k):  # tau_ff + tau_fb, tau_ff = D J (J^T D^2 J)^-1 F_ff
             if health:
                 tau[j] = lp[ef0 + j] * (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
             else:
                 tau[j] = (J[2 * j] * y1 + J[2 * j + 1] * y2) + tau[j]
-    saturated = False
     bound = lp[LP_BOUND]
     if bound != 0.0:  # TorqueBound.scale: max() keeps the first of equals, as Python's
         ratio = 0.0
@@ -414,6 +527,20 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     d12 = r1 * uy
     d21 = r2 * ux
     d22 = r2 * uy
+    kap = lp[LP_KAPPA]
+    if kap != 0.0:  # composite: Chat' -= kappa Gamma e u^T, e = M d^ ~ Ctilde u
+        ex = xo[4]
+        ey = xo[5]
+        q1 = kap * (lp[LP_G] * ex + lp[LP_G + 1] * ey)  # kappa Gamma e
+        q2 = kap * (lp[LP_G + 2] * ex + lp[LP_G + 3] * ey)
+        d11 -= q1 * ux
+        d12 -= q1 * uy
+        d21 -= q2 * ux
+        d22 -= q2 * uy
+    gk = lp[LP_GUARD]
+    if gk != 0.0:
+        d11, d12, d21, d22 = _guard(x1x, x1y, x2x, x2y, c11, c12, c21, c22, d11, d12, d21,
+                                    d22, lp)
     aw = lp[LP_AW]
     if aw > 0.0:  # anti-windup: no adaptation while a motor cannot deliver the command
         for j in range(k):
@@ -425,6 +552,63 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
                 d22 = 0.0
                 break
     return d11, d12, d21, d22, V, a, beta, saturated, True
+
+
+def _known_sign(qd: float, width: float) -> float:
+    """taskspace.quantized.known_sign: sgn(qd) tanh((|qd| - width) / width) beyond width."""
+    a = (qd if qd >= 0.0 else -qd) - width
+    if a <= 0.0:
+        return 0.0
+    th = math.tanh(a / width)
+    return th if qd > 0.0 else -th
+
+
+def _guard(x1x: float, x1y: float, x2x: float, x2y: float, c11: float, c12: float,
+           c21: float, c22: float, d11: float, d12: float, d21: float, d22: float,
+           lp: Any) -> tuple:
+    """``AdaptGuard.rates`` compiled: the guarded Chat' (4 floats, row-major)."""
+    g = LP_GUARD
+    kind = lp[g]
+    if kind == 3.0:  # dead zone
+        if math.sqrt(x1x * x1x + x1y * x1y + x2x * x2x + x2y * x2y) < lp[g + 3]:
+            return 0.0, 0.0, 0.0, 0.0
+        return d11, d12, d21, d22
+    if kind == 2.0:  # sigma
+        s = lp[g + 2]
+        return d11 - s * c11, d12 - s * c12, d21 - s * c21, d22 - s * c22
+    if kind != 1.0:
+        return d11, d12, d21, d22
+    B = lp[g + 1]
+    n2 = c11 * c11 + c12 * c12 + c21 * c21 + c22 * c22
+    cr = c11 * d11 + c12 * d12 + c21 * d21 + c22 * d22  # <Chat, R>
+    if n2 >= B * B and cr > 0.0:
+        g11 = lp[g + 5]
+        g12 = lp[g + 6]
+        g21 = lp[g + 7]
+        g22 = lp[g + 8]
+        q11 = g11 * c11 + g12 * c21  # Gamma Chat
+        q12 = g11 * c12 + g12 * c22
+        q21 = g21 * c11 + g22 * c21
+        q22 = g21 * c12 + g22 * c22
+        lam = cr / (c11 * q11 + c12 * q12 + c21 * q21 + c22 * q22)
+        d11 -= lam * q11
+        d12 -= lam * q12
+        d21 -= lam * q21
+        d22 -= lam * q22
+    h = lp[g + 4]
+    if h != 0.0:  # keep the explicit-Euler step in the ball
+        n11 = c11 + h * d11
+        n12 = c12 + h * d12
+        n21 = c21 + h * d21
+        n22 = c22 + h * d22
+        nn = math.sqrt(n11 * n11 + n12 * n12 + n21 * n21 + n22 * n22)
+        if nn > B:
+            kk = B / nn
+            d11 = (kk * n11 - c11) / h
+            d12 = (kk * n12 - c12) / h
+            d21 = (kk * n21 - c21) / h
+            d22 = (kk * n22 - c22) / h
+    return d11, d12, d21, d22
 
 
 def w_value(V: float, h11: float, h12: float, h21: float, h22: float, C: Any,
