@@ -462,7 +462,6 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                if True:\n", _COMP,
      "a sample run again after TOLD measured twice (its velocity zeroed)"),
 
-<<<<<<< HEAD
     # == the adaptive offset in the compiled arm step (bias23) =================================
     ("arm-kernel-offset-not-in-ff", _C + "sim/arm_kernel.py",
      "                acc2 = acc2 + offa[a]", "                acc2 = acc2", _OFFC,
@@ -486,7 +485,6 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("armc-hidden-b-not-in-prm", _C + "sim/arm_compiled.py",
      "np.zeros(m) if r.b_true is None else r.b_true)", "np.zeros(m))", _OFFC,
      "the kernel's constants lack the hidden offset"),
-=======
     # == issue 25: the estimator, the controller's model and the payload (kest25) ============
     ("k25e-fast-filter-skipped", _C + "sim/compiled_kernel.py",
      "                        _kf_step(kf, c.KF_FAST, e1x, e1y, e2x, e2y, ax, ay)\n",
@@ -580,5 +578,4 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("k25e-cell-not-synced", _C + "sim/compiled.py",
      "    sen._in_cell = es[6] != 0.0\n", "    sen._in_cell = False\n", _COMPEST,
      "the sensor handed back as outside the target's cell"),
->>>>>>> kest25
 )
