@@ -109,7 +109,25 @@ def test_a_seeded_cell_states_the_worst_and_the_median() -> None:
           for s, r, m, d in [(3, 0.1, 1, 40.0), (0, 0.3, 1, 60.0), (1, 0.2, 2, 10.0)]]
     cell = rr._over_seeds("the whole robot: RMS", ms)
     assert "seeds 0-3" in cell and "RMS 0.300 / 0.200 mm" in cell
-    assert "the faulty motor first in 2 of 3, +60 / +50 ms" in cell and "3 of 3 completed" in cell
+    assert ("the faulty motor first in 2, wrong first in 1, none in 0 of 3, +60 / +50 ms"
+            in cell and "3 of 3 completed" in cell)
+
+
+def test_a_wrong_first_isolation_is_told_apart_from_none() -> None:
+    """Issue 24: "the faulty motor first in N of 10" hid what the other runs did. Hand-made
+    runs of motor 3 off: right (twice), the wrong motor first (motor 2; and motor 3 flagged
+    wrong: isolated before its fault), none; the times are those of the right ones only."""
+    def m(seed: int, motor: int | None, ms: float, wrong: bool) -> dict:
+        return {"seed": seed, "rms_mm": 0.1, "status": "completed", "faulty": 3,
+                "detect": True, "det_motor": motor, "det_ms": ms, "wrong": wrong}
+
+    ms = [m(0, 3, 72.0, False), m(1, 2, 10.0, True), m(2, None, float("nan"), False),
+          m(3, 3, 90.0, False), m(4, 3, 5.0, True)]
+    cell = rr._over_seeds("every motor, every path (--governor): motor 3", ms)
+    assert "the faulty motor first in 2, wrong first in 2, none in 1 of 5, +90 / +81 ms" in cell
+    assert rr._first_isolations(ms[2:3], "motor 3") == (
+        "motor 3 first in 0, wrong first in 0, none in 1 of 1")  # no time without a right one
+    assert rr._first_isolations(ms[1:2], "x") == "x first in 0, wrong first in 1, none in 0 of 1"
 
 
 def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:
@@ -146,7 +164,8 @@ def test_the_whole_robot_over_seeds_in_its_cell() -> None:
     ms.append({"rms_mm": 0.2, "det_motor": 2, "det_ms": 30.0, "wrong": True,
                "status": "completed"})
     assert rr._cell(seeded.label, ms) == (
-        "0.200 / 0.125 mm; motor 1 first in 3 of 4, +48 / +46 ms; 4 of 4 completed")
+        "0.200 / 0.125 mm; motor 1 first in 3, wrong first in 1, none in 0 of 4, +48 / +46 ms; "
+        "4 of 4 completed")
 
 
 def test_the_governed_path_in_its_cell() -> None:

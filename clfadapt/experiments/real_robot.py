@@ -253,10 +253,7 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
                 else f" (WRONG; the faulty motor at +{m['correct_ms']:.0f} ms)")
     if label.startswith("the whole robot over"):
         rms = sorted(x["rms_mm"] for x in ms)
-        right = [x for x in ms if x["det_motor"] == 1 and not x.get("wrong")]
-        dets = sorted(x["det_ms"] for x in right)
-        det_s = (f"motor 1 first in {len(right)} of {len(ms)}" + (
-            f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+        det_s = _first_isolations([{**x, "faulty": 1} for x in ms], "motor 1")
         return (f"{rms[-1]:.3f} / {float(np.median(rms)):.3f} mm; {det_s}; "
                 f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
     if label.startswith(("every motor", "  the same, the detector told of a 1 kg")):
@@ -301,6 +298,18 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
     return det
 
 
+def _first_isolations(ms: list[dict[str, Any]], who: str) -> str:
+    """How the runs' first isolations (at or after the fault) went: the faulty motor (N), a
+    wrong one (W: a motor without a fault, or the wrong-isolation flag), none (Z), N + W + Z
+    = the runs; then the worst / median detection time of the N right ones [ms]."""
+    right = [x for x in ms if x["det_motor"] == x["faulty"] and not x.get("wrong")]
+    none = [x for x in ms if x["det_motor"] is None]
+    dets = sorted(x["det_ms"] for x in right)
+    return (f"{who} first in {len(right)}, wrong first in {len(ms) - len(right) - len(none)}, "
+            f"none in {len(none)} of {len(ms)}" + (
+                f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+
+
 def _over_seeds(label: str, ms: list[dict[str, Any]]) -> str:
     """A seeded row's figures over its seeds: worst / median of the RMS (the max for the
     governed rows, |Chat - C| for the Chat rows), the detection, and how many completed."""
@@ -313,10 +322,7 @@ def _over_seeds(label: str, ms: list[dict[str, Any]]) -> str:
         ch = sorted(x["chat_err_pct"] for x in ms)
         parts.append(f"|Chat - C| {ch[-1]:.1f} / {float(np.median(ch)):.1f}%")
     if ms[0].get("faulty") is not None and ms[0].get("detect"):
-        right = [x for x in ms if x["det_motor"] == x["faulty"] and not x.get("wrong")]
-        dets = sorted(x["det_ms"] for x in right)
-        parts.append(f"the faulty motor first in {len(right)} of {len(ms)}" + (
-            f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+        parts.append(_first_isolations(ms, "the faulty motor"))
     done = sum(x["status"] == "completed" for x in ms)
     return (f" [seeds {lo}-{hi}, worst / median: {'; '.join(parts)}; {done} of {len(ms)} "
             "completed]")
