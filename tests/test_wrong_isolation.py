@@ -283,9 +283,22 @@ def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> No
     from clfadapt.experiments.real_robot import WHOLE
     from clfadapt.run.scenarios import Scenario, run
 
+    from clfadapt.taskspace import fault_detect as fd
+
+    post = fd.ResidualDetector.__post_init__
+
+    def before(self: fd.ResidualDetector) -> None:  # the detector as the issue found it:
+        self.ident_delay, self.ident_quarantine = self.lag + self.persist, False  # the rules
+        post(self)  # for a growing loss isolate motor 1 at +38 ms here, motor 2 not first
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(fd.ResidualDetector, "__post_init__", before)
     kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "duration": 20.0,
           "rms_window": (6.0, 20.0)}
-    res = run(Scenario(plant="manipulator", **kw))
+    try:
+        res = run(Scenario(plant="manipulator", **kw))
+    finally:
+        mp.undo()
     iso = isolations(res.meta)
     assert [i.motor for i in iso] == [2, 1] and iso[0].reversed_at == iso[1].t
     assert iso[-1].reversed_at is None  # motor 1, in force at the end
@@ -362,8 +375,9 @@ def test_the_whole_robot_recovers_the_belief_the_data_fit(
 
     post = fd.ResidualDetector.__post_init__
 
-    def no_iso(self: fd.ResidualDetector) -> None:
-        self.iso_emptied = False
+    def no_iso(self: fd.ResidualDetector) -> None:  # and as before the rules for a loss
+        self.iso_emptied = False  # that grows (fault_detect, "A loss that grows")
+        self.ident_delay, self.ident_quarantine = self.lag + self.persist, False
         post(self)
 
     monkeypatch.setattr(fd.ResidualDetector, "__post_init__", no_iso)

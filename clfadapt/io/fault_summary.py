@@ -15,6 +15,9 @@ Figures (:func:`fault_figures`), from the result alone:
   residual at the fault against the smallest one the change test isolates along its row,
   and then the bound (isolated within the change test's lag, plus one sample) and whether it
   held; below it, "undetectable at the fault" (and "not detected" says so);
+- loss crossing (the same faults): when the force the loss takes from the task first left
+  the static thresholds of every other row (a loss that grows after the fault), and the
+  bound from then (isolated within the change test's lag plus one sample) and whether it held;
 - path feasibility (with a torque limit, where some window was infeasible): the spans where
   the command asked a motor beyond the limit on more than a third of the samples of each 1 s
   window aligned at the fault (:func:`clfadapt.sim.faults.infeasible_spans`, the threshold's
@@ -198,6 +201,32 @@ def _detectability_rows(meta: dict[str, Any]) -> list[str]:
     return out
 
 
+def _crossing_rows(meta: dict[str, Any]) -> list[str]:
+    """Per injected motor loss of a detect run: when the force it takes from the task first
+    left the static thresholds of every other row (a loss that grows after the fault,
+    :mod:`clfadapt.taskspace.fault_detect`, "A loss that grows"), and the bound it must then
+    meet (isolated within the change test's lag plus one sample of that crossing)."""
+    out = []
+    iso = isolations(meta)
+    dt = float(meta.get("dt", 1e-3))
+    for tf, motor, tc, n in meta.get("loss_crossing") or []:
+        tf, tc = float(tf), float(tc)
+        head = f"motor {int(motor)} lost at {tf:.3f} s: its lost force"
+        hit = next((i for i in iso if i.motor == int(motor) and tf <= i.t), None)
+        got = "not isolated" if hit is None else f"isolated at {hit.t:.3f} s"
+        if math.isnan(tc):
+            out.append(f"{head} stayed inside the other rows' static thresholds" + (
+                " throughout: no bound applies; not isolated" if hit is None else
+                f" until then: no bound applies; {got}"))
+            continue
+        by = tc + int(n) * dt
+        ok = hit is not None and hit.t <= by + 1e-9
+        out.append(f"{head} left the other rows' static thresholds at {tc:.3f} s "
+                   f"(+{1e3 * (tc - tf):.0f} ms): to be isolated within {int(n)} samples "
+                   f"(by {by:.3f} s); {got}" + ("" if ok else ", NOT within the bound"))
+    return out
+
+
 def _isolations_row(meta: dict[str, Any]) -> str:
     """Every isolation and reversal with its time ("none" without one)."""
     return "; ".join(f"motor {i.motor} at {i.t:.3f} s" + (
@@ -289,6 +318,7 @@ def fault_rows(res: SimulationResult) -> list[tuple[str, str]]:
     if mode == "detect":
         rows.append(("isolations", _isolations_row(meta)))
         rows.extend(("detectability", r) for r in _detectability_rows(meta))
+        rows.extend(("loss crossing", r) for r in _crossing_rows(meta))
         rows.append(("false alarms", f"{f.false_alarms} (largest |r| / bound before any "
                      f"declaration: {meta.get('detector_max_ratio', math.nan):.3f})"))
         if "detector_c_bound" in meta:

@@ -192,6 +192,7 @@ def annotate(res: SimulationResult, sc: Scenario, stage: MotorStage | None, ctrl
     if det is not None:
         meta["detections"] = [(t, j + 1) for t, j in det.declared]
         meta["detectability"] = [tuple(d) for d in getattr(ctrl, "detectability", [])]
+        meta["loss_crossing"] = [tuple(c) for c in getattr(ctrl, "loss_crossing", [])]
         meta["detector_max_ratio"] = det.max_ratio
         meta["detector_inconsistent"] = det.inconsistent
         meta["detector_c_bound"] = det.c_bound

@@ -165,6 +165,7 @@ class CIdentifier:
         self._age = [0, -(self.period // 2)]  # the second starts half a period later
         self._n = 0
         self.emptied = 0  # polygons found empty (the healthy model failed)
+        self.dropped = 0  # slabs discarded before they clipped (drop_pending)
 
     def filtered(self, ux: float, uy: float, hx: float, hy: float) -> list[float]:
         """(u~x, u~y, h~x, h~y) at this sample from the step's u [m/s] and h = Chat u [N]."""
@@ -193,6 +194,15 @@ class CIdentifier:
                         self.emptied += 1
                         self._restart(k)
                         break
+
+    def drop_pending(self) -> int:
+        """Discard the slabs still waiting their ``delay`` (they never clip); returns how
+        many. The filtered signals and the polygons are kept: the set stays what the older
+        data made it, an outer bound (fewer slabs only leave it larger)."""
+        n = len(self._pend)
+        self._pend.clear()
+        self.dropped += n
+        return n
 
     def _restart(self, k: int) -> None:
         self._poly[0][k] = Polygon(self.bound)

@@ -159,6 +159,10 @@ class FaultAwareController(FaultTolerantController):
         self._watch = [] if self.mode is not FaultMode.DETECT else sorted(
             (f for f in self.faults if f.kind is not FaultKind.STUCK), key=lambda f: f.t)
         self.detectability: list[tuple[float, int, float, float, int]] = []
+        # the same faults, until their lost force first leaves the other rows' static
+        # thresholds (or the motor is isolated): (fault, [t_fault, motor, t_cross, n])
+        self._cross = [(f, [f.t, f.motor, math.nan, 0], [math.nan, 0]) for f in self._watch]
+        self.loss_crossing: list[list[float]] = [c for _, c, _ in self._cross]
         self.events = []
         self.set_health(None, None)
         if self.detector is not None:
@@ -325,6 +329,8 @@ class FaultAwareController(FaultTolerantController):
                 self._last_r = (rx, ry)
                 j = det.check_residual(t, rx, ry, ux, uy, excl,
                                        src.acceleration() if det.payload_bound > 0.0 else None)
+            if self._cross:
+                self._crossing(t, det, excl)
             if j is not None:
                 self._decide(t, j, J, excl)
         out = super().track_floats(x1x, x1y, x2x, x2y, vdx, vdy, adx, ady, M, J, bias,
@@ -376,6 +382,44 @@ class FaultAwareController(FaultTolerantController):
             lost = (1.0 - g) * abs(tau[j]) * math.sqrt(jx * jx + jy * jy)
             self.detectability.append((t, f.motor, lost, det.needed_jump(j),
                                        det.bound_samples))
+
+    def _crossing(self, t: float, det: ResidualDetector, excl: list[bool]) -> None:
+        """For each injected loss still watched (reporting only): whether the force it takes
+        from the task at the step this residual covers, (1 - g) u_j J_j (u_j the previous
+        sample's command, clamped to the known limit), has, across every other row i, a
+        component above that row's static threshold at this sample
+        (:attr:`~clfadapt.taskspace.fault_detect.ResidualDetector.last_static_thr`). Its
+        crossing is the first sample of the first ``persist`` consecutive such samples
+        (module docstring of :mod:`~clfadapt.taskspace.fault_detect`, "A loss that
+        grows"); a motor isolated first is watched no more."""
+        cmd, thr, J = self._last_cmd, det.last_static_thr, det._last_J
+        if cmd is None or len(thr) != len(J) or not J:
+            return
+        keep = []
+        for f, c, run in self._cross:
+            j = f.index
+            if t - self.dt < f.t - 1e-9 or j >= len(J):  # the step still before the fault
+                keep.append((f, c, run))
+                continue
+            if excl[j]:
+                continue
+            u, lim = cmd[j], self.limit
+            if lim is not None:
+                u = lim if u > lim else (-lim if u < -lim else u)
+            g = 0.0 if f.kind is FaultKind.OFF else f.gain
+            lx, ly = (1.0 - g) * u * J[j][0], (1.0 - g) * u * J[j][1]
+            if all(abs(lx * iy - ly * ix) / math.hypot(ix, iy) > thr[i]
+                   for i, (ix, iy) in enumerate(J) if i != j):
+                if run[1] == 0:
+                    run[0] = t
+                run[1] += 1
+                if run[1] >= det.persist:
+                    c[2], c[3] = run[0], det.bound_samples
+                    continue
+            else:
+                run[1] = 0
+            keep.append((f, c, run))
+        self._cross = keep
 
     # -- what it reports -----------------------------------------------------------------
     def detections(self) -> list[tuple[float, int]]:

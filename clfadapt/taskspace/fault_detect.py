@@ -192,6 +192,56 @@ motor 2 was isolated at +130 ms without it), no false alarm on the healthy paths
 is the bigger threshold: motor 2 on the Lissajous path +85 -> +199 ms, motor 2 on the
 minimum-jerk move no longer found (its loss stays inside the payload's share).
 
+**A loss that grows** (issue 24, every motor on every path). :meth:`~ResidualDetector.
+needed_jump` bounds a jump: a motor that dies while its command is small takes little from
+the task at the fault, and more as the law, not told, commands it more. Its lost force at the
+step the residual at sample n covers is L_n = (1 - g) u_j J_j (u_j the previous sample's
+command clamped to the known limit, g the gain left: 0 for a motor off), and r_n = (G * L)_n
++ h_n: the filter passes 90 % of a step within its settling time, h is the healthy part. The
+*crossing* is the first sample of the first ``persist`` consecutive samples at which L's
+component across every other row exceeds that row's static threshold (|n_i . L_n| > thr_i,
+i != j); a loss that never crosses need not be found (it stays within what the healthy set
+holds). **The bound: a loss is declared within** :attr:`~ResidualDetector.bound_samples`
+**samples of its crossing** (36 through the estimator: the settling time plus ``persist``,
+plus one). It is a measured bound, not a proof: with the healthy part anywhere in its set the
+guarantee needs 2 / 0.9 times the threshold (h may sit a threshold the other way, G passes
+0.9 of a step), and no every-path loss reaches that before it is found. Measured on the whole
+robot (``--governor``, seed 3, motor j off at 5 s on the circle, the Lissajous figure and the
+minimum-jerk move, without and with ``--detect-payload 1``: 18 cases): every loss that
+crossed was declared 11-32 ms after its crossing; the late ones cross late (the circle's motor
+3 at +206 ms and +232 ms, the Lissajous figure's motor 1 at +170 ms with the payload bound,
+motor 3 at +193 ms, the minimum-jerk move's motor 1 at +109 / +111 ms), so what delays them
+is the size of the loss, not the detector; the Lissajous figure's motor 2 with the payload
+bound never crossed the static thresholds and was found by the change test (+146 ms), the
+minimum-jerk move's motor 2 hovers at its row-3 threshold (0.94-1.00 of it) and is found
+without the bound (+146 ms) and not with it. The summary's "loss crossing" row states the
+bound per run and whether it held (``tests/test_detect_crossing.py``).
+
+Two rules keep the identified set from learning a loss before it crosses. Without them the
+bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
+residual was 0.75 of the loss on the minimum-jerk move's motor 2, then empties, and the
+thresholds grow 2-20 fold): the Lissajous figure's motor 2 declared 130 ms after its
+crossing with the payload bound, 53 ms without, its motor 3 168 ms, the minimum-jerk move's
+motor 2 57 ms (and never, with the bound), and motor 1 on the Lissajous figure without the
+payload bound isolated as motor 2 first.
+
+- *The slabs wait longer*: :data:`DETECT_IDENT_DELAY` = 100 samples (was lag + persist = 45),
+  the time a growing loss is given to leave a strip before its data may clip the set (the
+  minimum-jerk move's motor 2 left its first strip 88 ms after the fault). The price: the set
+  follows a change of the apparent C (a payload picked up, model error the path excites
+  differently) 55 samples later.
+- *Quarantine* (``ident_quarantine``): at every sample where the healthy hypothesis fails
+  before a declaration, and at each declaration, the slabs still waiting are dropped
+  (:meth:`~clfadapt.taskspace.c_ident.CIdentifier.drop_pending`): the data since the fault
+  may be in them. Fewer slabs leave the set larger, so every healthy bound still holds (the
+  stated false-alarm rate is unchanged); a run where the healthy hypothesis never fails keeps
+  every slab.
+
+Healthy runs (the whole robot, 20 s, model-error seeds 0-9, ``--governor``): no isolation on
+the circle and the minimum-jerk move, without or with the payload bound, nor on the Lissajous
+figure with it. Without the payload bound the Lissajous figure's healthy set does not hold
+(see "A payload"): motor 2 was isolated in 9 of 10 healthy runs before these rules too.
+
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
 its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N within the lag
@@ -210,8 +260,8 @@ from clfadapt.errors import ConfigurationError
 if TYPE_CHECKING:
     from clfadapt.taskspace.estimator import TaskSpaceKalman
 
-__all__ = ["DETECT_C_BOUND", "DETECT_FALSE_ALARMS_PER_HOUR", "DETECT_FLOOR", "DETECT_LAG",
-           "DETECT_PERSIST", "DETECT_V_CREEP", "DetectorNoise", "ResidualDetector",
+__all__ = ["DETECT_C_BOUND", "DETECT_FALSE_ALARMS_PER_HOUR", "DETECT_FLOOR", "DETECT_IDENT_DELAY",
+           "DETECT_LAG", "DETECT_PERSIST", "DETECT_V_CREEP", "DetectorNoise", "ResidualDetector",
            "estimator_noise", "false_alarm_rate", "noise_k", "noisy_detector"]
 
 _SQRT2 = math.sqrt(2.0)
@@ -238,6 +288,13 @@ view for this many samples)."""
 
 DETECT_IDENT_PERIOD: int = 2000
 """Samples between restarts of each identified polygon (:mod:`clfadapt.taskspace.c_ident`)."""
+
+DETECT_IDENT_DELAY: int = 100
+"""Samples a slab of the identification waits at least before it clips (the default
+``ident_delay`` is the larger of this and lag + persist): the time a loss that grows after
+the fault is given to leave a strip before its data may enter the set (module docstring, "A
+loss that grows"; measured on the whole robot's every-path cases: with 45, the set learnt the
+minimum-jerk move's motor-2 loss, which left its first strip 88 ms after the fault)."""
 
 DETECT_ISO_BACK: int = 500
 """Samples the frozen set is older than the sample whose slab emptied the identified set
@@ -430,7 +487,8 @@ class ResidualDetector:
         filter_A: the residual filter's error dynamics (3, 3) (``kf.gain.A``;
             :func:`noisy_detector` fills it in).
         ident_period: samples between restarts of each polygon.
-        ident_delay: samples a slab waits before it clips; None = lag + persist.
+        ident_delay: samples a slab waits before it clips; None = the larger of lag +
+            persist and :data:`DETECT_IDENT_DELAY`.
         ident_every: clip with one slab in this many.
         iso_emptied: after the identified set empties (nothing declared yet), run the
             static strips with C in a set frozen from before (module docstring, "When the
@@ -438,6 +496,9 @@ class ResidualDetector:
         iso_back: samples the frozen set is older than the emptying.
         iso_hold: samples the frozen set's test stays on after the last emptying.
         iso_snap: samples between the snapshots of the set in use.
+        ident_quarantine: drop the identification's waiting slabs at every sample where the
+            healthy hypothesis fails before a declaration, and at each declaration (module
+            docstring, "A loss that grows"); False = keep them (as before).
         payload_bound: the largest point mass the model may lack at the task point [kg]
             (a payload the robot picks up: its rated payload); 0 = none (bit for bit as
             before). Module docstring, "A payload".
@@ -465,6 +526,7 @@ class ResidualDetector:
     iso_back: int = DETECT_ISO_BACK
     iso_hold: int = DETECT_ISO_HOLD
     iso_snap: int = DETECT_ISO_SNAP
+    ident_quarantine: bool = True
     payload_bound: float = 0.0
     max_ratio: float = 0.0
     inconsistent: int = 0
@@ -485,6 +547,7 @@ class ResidualDetector:
         self._inv_dt = 1.0 / self.dt
         self._ident = None
         self.last_change_thr: list[float] = []  # of the last sample's change test [N]
+        self.last_static_thr: list[float] = []  # of the last sample's static test [N]
         self._last_J: list[list[float]] = []
         if self.identify:
             from clfadapt.taskspace.c_ident import CIdentifier
@@ -492,7 +555,8 @@ class ResidualDetector:
             if self.noise is None or self.filter_A is None:
                 raise ValueError("identify needs the noise terms and the filter's A "
                                  "(noisy_detector(..., identify=True))")
-            delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay
+            delay = (max(self.lag + self.persist, DETECT_IDENT_DELAY) if self.ident_delay is None
+                     else self.ident_delay)
             self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
                                       self.ident_every)
             self._fhist: deque[list[float]] = deque(maxlen=self.lag)
@@ -587,10 +651,12 @@ class ResidualDetector:
         gens = [(jx, jy, m) for (jx, jy), m in zip(J, mism, strict=True)]
         ident = None
         ratio2, cand2 = 0.0, -1  # the frozen set's test (module docstring)
+        thr0: list[float] = []  # the static test's threshold per strip [N]
+        self.last_static_thr = thr0
         if nz is None:
             # the static test: r against the healthy set
             sg = gens if pg is None else [*gens, pg]
-            ratio, cand0 = _strips(rx, ry, rho, J, sg)
+            ratio, cand0 = _strips(rx, ry, rho, J, sg, thr_out=thr0)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
             rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
         elif self._ident is not None:  # noise, and C from the identified set (c_ident)
@@ -633,7 +699,7 @@ class ResidualDetector:
             cy = fl[3] - cen[1][0] * ufx - cen[1][1] * ufy
             ratio, cand0 = _strips(rx - cx, ry - cy, rho, J, sg,
                                    [ks * v + rad[0] * ax + rad[1] * ay
-                                    for v, (ax, ay) in zip(mnorm, unit, strict=True)])
+                                    for v, (ax, ay) in zip(mnorm, unit, strict=True)], thr0)
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
             rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
@@ -662,7 +728,7 @@ class ResidualDetector:
             mnorm = [math.sqrt((m00 * jy - m01 * jx) ** 2 + (m01 * jy - m11 * jx) ** 2)
                      / math.sqrt(jx * jx + jy * jy) for jx, jy in J]  # |M n_j|
             ks = nz.k * nz.d_std
-            ratio, cand0 = _strips(rx, ry, rho, J, sg, [ks * v for v in mnorm])
+            ratio, cand0 = _strips(rx, ry, rho, J, sg, [ks * v for v in mnorm], thr0)
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
             rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
@@ -728,6 +794,7 @@ class ResidualDetector:
             return self._iso_decide(t, ratio2, cand2, excluded)
         if not self.declared:
             self.inconsistent += 1
+            self._quarantine()
         for test, cand in ((0, cand0), (1, cand1)):
             if not outside[test] or cand < 0:
                 self._count[test] = 0
@@ -739,8 +806,17 @@ class ResidualDetector:
             if self._count[test] >= self.persist and not excluded[cand]:
                 self._count[0] = self._count[1] = 0
                 self.declared.append((t, cand))
+                self._quarantine()
                 return cand
         return self._iso_decide(t, ratio2, cand2, excluded)
+
+    def _quarantine(self) -> None:
+        """With ``ident_quarantine``: drop the identification's slabs not yet clipped (this
+        sample's included): the healthy hypothesis failed, or a motor was declared, so the
+        data since the slabs last clipped may hold a fault (module docstring, "A slow
+        loss")."""
+        if self.ident_quarantine and self._ident is not None:
+            self._ident.drop_pending()
 
     def _payload(self, acc: tuple[float, float], filtered: bool = False,
                  ) -> tuple[tuple[float, float, float], tuple[float, float, float],
@@ -851,6 +927,7 @@ class ResidualDetector:
             self._fcount = 0
             self._iso_set = None
             self.declared.append((t, cand2))
+            self._quarantine()
             return cand2
         return None
 
