@@ -145,3 +145,21 @@ def test_the_crossing_row_on_hand_made_meta() -> None:
         "thresholds until then: no bound applies; isolated at 5.230 s"]
     meta["fault_events"] = []
     assert _crossing_rows(meta)[0].endswith("throughout: no bound applies; not isolated")
+
+
+@pytest.mark.parametrize("drop", [False, True])
+def test_dropped_slabs_never_clip(drop: bool) -> None:
+    """CIdentifier.drop_pending: the slabs still waiting their delay are discarded (counted),
+    the set stays what the older data made it; without the drop the first one clips."""
+    from clfadapt.taskspace.c_ident import CIdentifier
+
+    idn = CIdentifier(np.zeros((3, 3)), 50.0, delay=3, period=10**6)
+    box = [list(v) for v in idn.current().rows]
+    for _ in range(3):  # C_a . (1, 0) in [-1, 1]: a slab per row, waiting
+        idn.push([1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 1.0, 1.0)
+    assert [list(v) for v in idn.current().rows] == box
+    if drop:
+        assert idn.drop_pending() == 3 and idn.dropped == 3
+    idn.push([1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 1.0, 1.0)
+    xs = sorted({round(v[0], 9) for v in idn.current().rows[0]})
+    assert xs == ([-50.0, 50.0] if drop else [-1.0, 1.0])

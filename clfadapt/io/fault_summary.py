@@ -220,10 +220,10 @@ def _crossing_rows(meta: dict[str, Any]) -> list[str]:
                 f" until then: no bound applies; {got}"))
             continue
         by = tc + int(n) * dt
-        ok = hit is not None and hit.t <= by + 1e-9
+        held = hit is not None and hit.t <= by + 1e-9
         out.append(f"{head} left the other rows' static thresholds at {tc:.3f} s "
                    f"(+{1e3 * (tc - tf):.0f} ms): to be isolated within {int(n)} samples "
-                   f"(by {by:.3f} s); {got}" + ("" if ok else ", NOT within the bound"))
+                   f"(by {by:.3f} s); {got}" + ("" if held else ", NOT within the bound"))
     return out
 
 

@@ -404,8 +404,8 @@ class FaultAwareController(FaultTolerantController):
             if excl[j]:
                 continue
             u, lim = cmd[j], self.limit
-            if lim is not None:
-                u = lim if u > lim else (-lim if u < -lim else u)
+            if lim is not None:  # what the model predicts it delivers: clamped
+                u = max(-lim, min(lim, u))
             g = 0.0 if f.kind is FaultKind.OFF else f.gain
             lx, ly = (1.0 - g) * u * J[j][0], (1.0 - g) * u * J[j][1]
             if all(abs(lx * iy - ly * ix) / math.hypot(ix, iy) > thr[i]

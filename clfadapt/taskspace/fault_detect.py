@@ -555,8 +555,9 @@ class ResidualDetector:
             if self.noise is None or self.filter_A is None:
                 raise ValueError("identify needs the noise terms and the filter's A "
                                  "(noisy_detector(..., identify=True))")
-            delay = (max(self.lag + self.persist, DETECT_IDENT_DELAY) if self.ident_delay is None
-                     else self.ident_delay)
+            delay = self.ident_delay
+            if delay is None:
+                delay = max(self.lag + self.persist, DETECT_IDENT_DELAY)
             self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
                                       self.ident_every)
             self._fhist: deque[list[float]] = deque(maxlen=self.lag)

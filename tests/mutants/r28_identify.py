@@ -16,6 +16,7 @@ _T = "tests/"
 _CI = _C + "taskspace/c_ident.py"
 _FD = _C + "taskspace/fault_detect.py"
 _ID = (_T + "test_r3_identify.py",)
+_LG = (_T + "test_detect_crossing.py",)
 _GN = (_T + "test_r3_guard_noise.py",)
 _SW = (_T + "test_r3_sweeps.py",)
 _SWF = _C + "experiments/sweep.py"
@@ -55,12 +56,35 @@ R28_MUTANTS: tuple[Row, ...] = (
      "if len(self._pend) > self.delay:", "if len(self._pend) >= self.delay:", _ID,
      "a slab enters the set one sample early"),
     ("r28-delay-lag-only", _FD,
-     "delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay",
-     "delay = self.lag if self.ident_delay is None else self.ident_delay", _ID,
-     "the default delay is the lag alone: a fault's data reach the set before persist ends"),
+     "delay = max(self.lag + self.persist, DETECT_IDENT_DELAY)",
+     "delay = max(self.lag, DETECT_IDENT_DELAY)", _ID,
+     "the default delay is the lag alone: a fault's data reach the set before persist ends "
+     "(lag + persist above DETECT_IDENT_DELAY)"),
     ("r28-delay-ignored", _FD,
-     "delay = self.lag + self.persist if self.ident_delay is None else self.ident_delay",
-     "delay = self.lag + self.persist", _ID, "ident_delay is ignored"),
+     "            delay = self.ident_delay\n", "            delay = None\n", _ID,
+     "ident_delay is ignored"),
+    # == issue 24: a loss that grows (fault_detect "A loss that grows") =======================
+    ("lg-delay-old", _FD,
+     "delay = max(self.lag + self.persist, DETECT_IDENT_DELAY)",
+     "delay = self.lag + self.persist", _ID + _LG,
+     "the slabs wait lag + persist (45) as before: the set learns a growing loss"),
+    ("lg-no-quarantine", _FD,
+     "            self._ident.drop_pending()\n", "            pass\n", _LG,
+     "the waiting slabs are kept while the healthy hypothesis fails"),
+    ("lg-drop-keeps", _CI,
+     "        self._pend.clear()\n        self.dropped += n\n",
+     "        self.dropped += n\n", _LG, "drop_pending counts the slabs and keeps them"),
+    ("lg-crossing-one-sample", _C + "taskspace/fault_aware.py",
+     "                if run[1] >= det.persist:\n", "                if run[1] >= 1:\n", _LG,
+     "a loss's crossing is its first sample above the thresholds, not persist in a row"),
+    ("lg-crossing-any-row", _C + "taskspace/fault_aware.py",
+     "            if all(abs(lx * iy - ly * ix) / math.hypot(ix, iy) > thr[i]",
+     "            if any(abs(lx * iy - ly * ix) / math.hypot(ix, iy) > thr[i]", _LG,
+     "a loss crosses when it leaves one other row's strip, not every one"),
+    ("lg-bound-not-checked", _C + "io/fault_summary.py",
+     "        held = hit is not None and hit.t <= by + 1e-9\n",
+     "        held = hit is not None\n", _LG,
+     "a late isolation is not flagged against the crossing's bound"),
     # == the clamp on the identified C ========================================================
     ("r28-cmax-unclamped", _FD,
      "cmax.append(min(math.sqrt(big), self.c_bound))", "cmax.append(math.sqrt(big))", _ID,
