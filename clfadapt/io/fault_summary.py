@@ -202,7 +202,8 @@ def _detectability_rows(meta: dict[str, Any]) -> list[str]:
 
 
 def _crossing_rows(meta: dict[str, Any]) -> list[str]:
-    """Per injected motor loss of a detect run: when the force it takes from the task first
+    """Per injected motor fault of a detect run: when the force it takes from the task (for
+    a stuck motor: the command less the torque it holds) first
     left the static thresholds of every other row (a loss that grows after the fault,
     :mod:`clfadapt.taskspace.fault_detect`, "A loss that grows"), and the bound it must then
     meet (isolated within the change test's lag plus one sample of that crossing)."""
@@ -211,7 +212,10 @@ def _crossing_rows(meta: dict[str, Any]) -> list[str]:
     dt = float(meta.get("dt", 1e-3))
     for tf, motor, tc, n in meta.get("loss_crossing") or []:
         tf, tc = float(tf), float(tc)
-        head = f"motor {int(motor)} lost at {tf:.3f} s: its lost force"
+        stuck = any(str(sp).startswith(f"motor{int(motor)}:stuck@")
+                    for sp in meta.get("faults") or [])
+        head = (f"motor {int(motor)} {'stuck' if stuck else 'lost'} at {tf:.3f} s: its lost "
+                "force")
         hit = next((i for i in iso if i.motor == int(motor) and tf <= i.t), None)
         got = "not isolated" if hit is None else f"isolated at {hit.t:.3f} s"
         if math.isnan(tc):

@@ -161,7 +161,10 @@ class FaultAwareController(FaultTolerantController):
         self.detectability: list[tuple[float, int, float, float, int]] = []
         # the same faults, until their lost force first leaves the other rows' static
         # thresholds (or the motor is isolated): (fault, [t_fault, motor, t_cross, n])
-        self._cross = [(f, [f.t, f.motor, math.nan, 0], [math.nan, 0]) for f in self._watch]
+        # (a stuck motor too: its loss is the command less the torque it holds, run[2])
+        self._cross = [(f, [f.t, f.motor, math.nan, 0], [math.nan, 0, math.nan])
+                       for f in (sorted(self.faults, key=lambda f: f.t)
+                                 if self.mode is FaultMode.DETECT else [])]
         self.loss_crossing: list[list[float]] = [c for _, c, _ in self._cross]
         self.events = []
         self.set_health(None, None)
@@ -384,9 +387,11 @@ class FaultAwareController(FaultTolerantController):
                                        det.bound_samples))
 
     def _crossing(self, t: float, det: ResidualDetector, excl: list[bool]) -> None:
-        """For each injected loss still watched (reporting only): whether the force it takes
+        """For each injected fault still watched (reporting only): whether the force it takes
         from the task at the step this residual covers, (1 - g) u_j J_j (u_j the previous
-        sample's command, clamped to the known limit), has, across every other row i, a
+        sample's command, clamped to the known limit; for a stuck motor (u_j - s_j) J_j, s_j
+        the torque it holds: its command of the last step before T, clamped), has, across
+        every other row i, a
         component above that row's static threshold at this sample
         (:attr:`~clfadapt.taskspace.fault_detect.ResidualDetector.last_static_thr`). Its
         crossing is the first sample of the first ``persist`` consecutive such samples
@@ -399,6 +404,9 @@ class FaultAwareController(FaultTolerantController):
         for f, c, run in self._cross:
             j = f.index
             if t - self.dt < f.t - 1e-9 or j >= len(J):  # the step still before the fault
+                if f.kind is FaultKind.STUCK and t >= f.t - 1e-9 and j < len(J):
+                    u, lim = cmd[j], self.limit  # the last step before T: what it holds
+                    run[2] = u if lim is None else max(-lim, min(lim, u))
                 keep.append((f, c, run))
                 continue
             if excl[j]:
@@ -406,7 +414,11 @@ class FaultAwareController(FaultTolerantController):
             u, lim = cmd[j], self.limit
             if lim is not None:  # what the model predicts it delivers: clamped
                 u = max(-lim, min(lim, u))
-            g = 0.0 if f.kind is FaultKind.OFF else f.gain
+            if f.kind is FaultKind.STUCK:  # the command less what it holds
+                u -= 0.0 if math.isnan(run[2]) else run[2]
+                g = 0.0
+            else:
+                g = 0.0 if f.kind is FaultKind.OFF else f.gain
             lx, ly = (1.0 - g) * u * J[j][0], (1.0 - g) * u * J[j][1]
             if all(abs(lx * iy - ly * ix) / math.hypot(ix, iy) > thr[i]
                    for i, (ix, iy) in enumerate(J) if i != j):

@@ -208,7 +208,8 @@ guarantee needs 2 / 0.9 times the threshold (h may sit a threshold the other way
 0.9 of a step), and no every-path loss reaches that before it is found. Measured on the whole
 robot (``--governor``, seed 3, motor j off at 5 s on the circle, the Lissajous figure and the
 minimum-jerk move, without and with ``--detect-payload 1``: 18 cases): every loss that
-crossed was declared 11-32 ms after its crossing; the late ones cross late (the circle's motor
+crossed was declared 11-32 ms after its crossing (on the Lissajous figure without the payload
+bound after a false isolation of motor 2 at 4.03 s: see below); the late ones cross late (the circle's motor
 3 at +206 ms and +232 ms, the Lissajous figure's motor 1 at +170 ms with the payload bound,
 motor 3 at +193 ms, the minimum-jerk move's motor 1 at +109 / +111 ms), so what delays them
 is the size of the loss, not the detector; the Lissajous figure's motor 2 with the payload
@@ -221,9 +222,9 @@ Two rules keep the identified set from learning a loss before it crosses. Withou
 bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
 residual was 0.75 of the loss on the minimum-jerk move's motor 2, then empties, and the
 thresholds grow 2-20 fold): the Lissajous figure's motor 2 declared 130 ms after its
-crossing with the payload bound, 53 ms without, its motor 3 168 ms, the minimum-jerk move's
-motor 2 57 ms (and never, with the bound), and motor 1 on the Lissajous figure without the
-payload bound isolated as motor 2 first.
+crossing with the payload bound and 53 ms after it without, its motor 3 168 ms after it
+without, the minimum-jerk move's motor 2 57 ms after it without the bound and never with it,
+and motor 1 on the Lissajous figure without the payload bound isolated as motor 2 first.
 
 - *The slabs wait longer*: :data:`DETECT_IDENT_DELAY` = 100 samples (was lag + persist = 45),
   the time a growing loss is given to leave a strip before its data may clip the set (the
@@ -237,10 +238,25 @@ payload bound isolated as motor 2 first.
   stated false-alarm rate is unchanged); a run where the healthy hypothesis never fails keeps
   every slab.
 
+*A stuck motor* is watched the same way, its loss the command less the torque it holds:
+(u_j - s_j) J_j. Measured (encoders and the filter, circle:0.03,0.5, stuck at 5 s): motor 2
+crosses at +109 ms and is declared at +126 ms; motor 3 crosses at +92 ms and is declared at
++130 ms, two samples beyond the bound (the summary says NOT); motor 1's loss never leaves the
+other rows' thresholds before the frozen set's test finds it at +646 ms (+683 ms before the
+rules above): the issue's 0.5 s is not reached, because its loss stays small across them.
+
 Healthy runs (the whole robot, 20 s, model-error seeds 0-9, ``--governor``): no isolation on
 the circle and the minimum-jerk move, without or with the payload bound, nor on the Lissajous
-figure with it. Without the payload bound the Lissajous figure's healthy set does not hold
-(see "A payload"): motor 2 was isolated in 9 of 10 healthy runs before these rules too.
+figure with it (50 runs). Without the payload bound the Lissajous figure's healthy set does not
+hold (see "A payload"): motor 2 was isolated in 9 of 10 healthy runs before these rules (at
+3.3-14.7 s), and in 10 of 10 with them (at 4.0-4.7 s, about a second after the payload is
+picked up: where the healthy hypothesis fails because the model is wrong, the quarantine stops
+the set from following the apparent C, and the longer delay slows it too). The every-path rows
+there without the bound were luck before and are false alarms now: motor 2 off is "not
+detected" in 10 of 10 seeds (motor 2 is already believed off), motors 1 and 3 are isolated
+first in 9 and 10 of 10 at +32-44 ms, but every run has false declarations and the worst
+ends 31 mm RMS (motor 1 seed 2, motor 3 seed 8; 3.05 and 2.20 mm before). Use the payload
+bound there.
 
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
