@@ -163,3 +163,18 @@ def test_dropped_slabs_never_clip(drop: bool) -> None:
     idn.push([1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 1.0, 1.0)
     xs = sorted({round(v[0], 9) for v in idn.current().rows[0]})
     assert xs == ([-50.0, 50.0] if drop else [-1.0, 1.0])
+
+
+def test_a_stuck_motor_is_watched_by_the_command_less_what_it_holds() -> None:
+    """Stuck motor 2 on the circle through encoders and the filter: its loss (u_2 - s_2) J_2
+    crosses at +109 ms and it is declared at +126 ms, within the bound; the row names it
+    stuck."""
+    res = run(Scenario(plant="manipulator", encoder=65536, estimator="kalman",
+                       reference="circle:0.03,0.5", x0=np.zeros(4), faults=("motor2:stuck@5",),
+                       fault_mode="detect", duration=5.2))
+    cross, det, n = _crossing_and_detection(res, 2)
+    assert cross is not None and det is not None and det <= cross + n == cross + 36
+    row = dict(fault_rows(res))["loss crossing"]
+    assert row.startswith("motor 2 stuck at 5.000 s: its lost force left") and "NOT" not in row
+    if mujoco.__version__ == MEASURED_ON:
+        assert (cross, det) == (109, 126)
