@@ -144,7 +144,9 @@ class CIdentifier:
     Args:
         A: the detector's filter's error dynamics (3, 3).
         bound: the start box |C_ai| <= bound [N s/m] (the detector's c_bound).
-        delay: samples a slab waits before it clips (>= the change test's lag + persist).
+        delay: samples a slab waits before it clips (>= the change test's lag + persist;
+            the detector's default: :data:`~clfadapt.taskspace.fault_detect.
+            DETECT_IDENT_DELAY`, 100).
         period: samples between restarts of each polygon (the two are half apart).
         every: clip with one slab in ``every`` (the rest are dropped: cost).
     """

@@ -116,8 +116,9 @@ sample, see :mod:`clfadapt.sim.sensors`).
 scenarios turn it on by default on the estimator path: ``Scenario.detect_identify``). While
 the mechanism moves, (c_bound + |Chat|_F) |X2| dominates both tests. With ``identify`` the
 detector identifies C by set membership from the same residual (per row of C a polygon,
-clipped by one slab per sample, ``ident_delay`` samples late, default lag + persist, so that
-a fault is in view before its data reach the set) and replaces the ball: the predicted
+clipped by one slab per sample, ``ident_delay`` samples late, default the larger of lag +
+persist and :data:`DETECT_IDENT_DELAY`, so that a fault is in view before its data reach the
+set: "A loss that grows" below) and replaces the ball: the predicted
 healthy residual is h~ - C_c u~ (u~ = G * X2 and h~ = G * (Chat X2) filtered as the filter
 filters, C_c the polygon's vertex mean), the term (Chat - C) X2 becomes the box max over the
 polygon of |(C_a - C_c,a) . u~| per axis (the change test: the same with u~_n - u~_{n-lag},
