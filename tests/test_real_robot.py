@@ -128,6 +128,14 @@ def test_a_wrong_first_isolation_is_told_apart_from_none() -> None:
     assert rr._first_isolations(ms[2:3], "motor 3") == (
         "motor 3 first in 0, wrong first in 0, none in 1 of 1")  # no time without a right one
     assert rr._first_isolations(ms[1:2], "x") == "x first in 0, wrong first in 1, none in 0 of 1"
+    ms[0]["false_alarms"], ms[3]["false_alarms"] = 188, 0  # an isolation before the fault
+    assert rr._first_isolations(ms, "m").endswith("+90 / +81 ms (false alarms in 1)")
+    one = {"status": "completed", "rms_mm": 0.1411, "det_motor": 1, "det_ms": 41.0,
+           "wrong": False, "lag_s": 0.0}
+    label = "every motor, every path (--governor): motor 1 off at 5 s on lissajous"
+    assert rr._cell(label, [{**one, "false_alarms": 188}]) == (
+        "0.141 mm; motor 1 at +41 ms; 188 false alarms; completed")
+    assert rr._cell(label, [{**one, "false_alarms": 0}]) == "0.141 mm; motor 1 at +41 ms; completed"
 
 
 def test_write_page_replaces_its_block_only(tmp_path: Path) -> None:

@@ -282,7 +282,6 @@ def test_whole_robot_on_the_lissajous_path_recovers_from_the_wrong_motor() -> No
     arm on one motor again, 41 mm RMS), and the arm tracks: 0.144 mm RMS over 6-20 s."""
     from clfadapt.experiments.real_robot import WHOLE
     from clfadapt.run.scenarios import Scenario, run
-
     from clfadapt.taskspace import fault_detect as fd
 
     post = fd.ResidualDetector.__post_init__

@@ -258,7 +258,9 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
                 f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
     if label.startswith(("every motor", "  the same, the detector told of a 1 kg")):
         lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
-        return f"{m['rms_mm']:.3f} mm; {det}{lag}; {m['status']}"
+        fa = m.get("false_alarms", 0)  # declarations of a motor without a fault, or before it
+        fa_s = "" if not fa else f"; {fa} false alarm{'s' if fa > 1 else ''}"
+        return f"{m['rms_mm']:.3f} mm; {det}{lag}{fa_s}; {m['status']}"
     if label.startswith("  the same, the path slowed"):
         return (f"max {m['max_mm']:.2f} mm, RMS {m['rms_mm']:.2f} mm; {m['lag_s']:.1f} s "
                 f"behind the given timing; |Chat - C| {m['chat_err_pct']:.0f}% of |C|, largest "
@@ -301,13 +303,17 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
 def _first_isolations(ms: list[dict[str, Any]], who: str) -> str:
     """How the runs' first isolations (at or after the fault) went: the faulty motor (N), a
     wrong one (W: a motor without a fault, or the wrong-isolation flag), none (Z), N + W + Z
-    = the runs; then the worst / median detection time of the N right ones [ms]."""
+    = the runs; then the worst / median detection time of the N right ones [ms], and how many
+    runs had a false alarm (a declaration of a motor without a fault, or before its fault:
+    e.g. an isolation before the fault, which the first isolation at or after it hides)."""
     right = [x for x in ms if x["det_motor"] == x["faulty"] and not x.get("wrong")]
     none = [x for x in ms if x["det_motor"] is None]
     dets = sorted(x["det_ms"] for x in right)
+    alarmed = sum(1 for x in ms if x.get("false_alarms", 0))
     return (f"{who} first in {len(right)}, wrong first in {len(ms) - len(right) - len(none)}, "
             f"none in {len(none)} of {len(ms)}" + (
-                f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else ""))
+                f", +{dets[-1]:.0f} / +{float(np.median(dets)):.0f} ms" if dets else "")
+            + (f" (false alarms in {alarmed})" if alarmed else ""))
 
 
 def _over_seeds(label: str, ms: list[dict[str, Any]]) -> str:
