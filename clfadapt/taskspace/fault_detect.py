@@ -215,9 +215,9 @@ circle's motor 3 at +206 ms and +232 ms, the Lissajous figure's motor 1 at +170 
 payload bound, motor 3 at +193 ms, the minimum-jerk move's motor 1 at +109 / +111 ms), so
 what delays them is the size of the loss, not the detector; the Lissajous figure's motor 2
 with the payload bound never crossed the static thresholds and was found by the change test
-(+146 ms), the minimum-jerk move's motor 2 hovers at its row-3 threshold (0.94-1.00 of it) and is found
-without the bound (+146 ms) and not with it. The summary's "loss crossing" row states the
-bound per run and whether it held (``tests/test_detect_crossing.py``).
+(+146 ms), the minimum-jerk move's motor 2 hovers at its row-3 threshold (0.94-1.00 of it)
+and is found without the bound (+146 ms) and not with it. The summary's "loss crossing" row
+states the bound per run and whether it held (``tests/test_detect_crossing.py``).
 
 Two rules keep the identified set from learning a loss before it crosses. Without them the
 bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
