@@ -243,8 +243,11 @@ and motor 1 on the Lissajous figure without the payload bound isolated as motor 
 (u_j - s_j) J_j. Measured (encoders and the filter, circle:0.03,0.5, stuck at 5 s): motor 2
 crosses at +109 ms and is declared at +126 ms; motor 3 crosses at +92 ms and is declared at
 +130 ms, two samples beyond the bound (the summary says NOT); motor 1's loss never leaves the
-other rows' thresholds before the frozen set's test finds it at +646 ms (+683 ms before the
-rules above): the issue's 0.5 s is not reached, because its loss stays small across them.
+other rows' thresholds for ``persist`` samples before the frozen set's test finds it at
++646 ms (+683 ms before the rules above): the law commands it within 0.07 N m of what it holds
+until +600 ms (its share across the other two rows at most 0.73 and 0.47 of their
+thresholds), and both are first exceeded at +644 ms. The issue's 0.5 s is not reached,
+because its loss stays small across them.
 
 Healthy runs (the whole robot, 20 s, model-error seeds 0-9, ``--governor``): no isolation on
 the circle and the minimum-jerk move, without or with the payload bound, nor on the Lissajous
