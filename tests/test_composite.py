@@ -208,16 +208,21 @@ def test_the_cli_default_kappa_and_the_arm_refusal(capsys) -> None:
 
 def test_the_compiled_step_names_it() -> None:
     """A run with the option never takes the compiled step with it ignored: the compiled law
-    refuses it by name (and its estimator's sensor sends the run to the Python loop first)."""
+    refuses it by name without the estimator stage's residual, and with it the compiled run
+    is the Python loop's, bit for bit."""
     from clfadapt.run.scenarios import run_engine
     from clfadapt.taskspace.law_compiled import Unsupported, pack_law
 
     with pytest.raises(Unsupported, match="the composite adaptation"):
         pack_law(TaskSpaceLaw(feedforward=True, composite=0.01), 3)
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, encoder=65536,
-                              estimator="kalman", composite=0.01, reference="circle:0.03,0.5",
-                              x0=np.zeros(4)), compiled="wait")
-    assert res.meta["loop"].startswith("python (compiled step does not take ")
+    sc = Scenario(plant="manipulator", duration=0.05, encoder=65536, estimator="kalman",
+                  composite=0.01, reference="circle:0.03,0.5", x0=np.zeros(4))
+    res = run_engine(sc, compiled="wait")
+    if res.meta["loop"] == "compiled":  # the compiled step is built here
+        py = run_engine(sc)
+        assert np.array_equal(res.c_hat, py.c_hat) and np.array_equal(res.tau, py.tau)
+    else:
+        assert res.meta["loop"].startswith("python (")
 
 
 def _chat_err(res) -> float:
@@ -286,17 +291,14 @@ def test_the_summary_says_so() -> None:
 def test_the_whole_robot_on_a_path_that_tells_mass_from_c() -> None:
     """On the Lissajous figure (acceleration uncorrelated with velocity) the payload no longer
     looks like C: the whole robot's Chat ends within 20% of C (the issue's target), the
-    faulty motor believed off at the end, RMS <= 0.3 mm. The detector is told of the payload
-    (--detect-payload 1): without it the healthy set fails on this path (fault_detect, "A
-    payload"), and since issue 24's rules for a growing loss the run isolates motor 3 first
-    there, in error (1.37 mm RMS; before them motor 1 at +152 ms, 0.106 mm). With it, on
-    mujoco 4.1.0 (measured), motor 1 at +187 ms, the right one first, |Chat - C| 4.2 %,
-    0.114 mm."""
+    faulty motor believed off at the end, RMS <= 0.3 mm. On mujoco 4.1.0 (measured) the right
+    motor is isolated first (the gradient law isolates motor 2 first, in error); mujoco 4.0.1
+    (the oldest pin) isolates motor 2 at 5.111 s and swaps it for motor 1 at 5.141 s."""
     import mujoco
 
     from clfadapt.io.fault_summary import fault_figures
 
-    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1", "detect_payload": 1.0}
+    kw = {**WHOLE, "reference": "lissajous:0.02,0.02,0.5,1"}
     res = run(Scenario(plant="manipulator", composite="auto", **kw))
     ff = fault_figures(res)
     assert res.status == "completed"

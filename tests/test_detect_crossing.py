@@ -8,9 +8,9 @@ exceeds that row's static threshold, the motor is declared within ``bound_sample
 (36 through the estimator). The run records the crossing (``meta["loss_crossing"]``) and
 the summary states the bound and whether it held.
 
-The cases are the whole robot's every-path rows (``--governor``, seed 3), where the assumptions
-hold: with the payload bound on every path, without it on the circle and the minimum-jerk move
-(on the Lissajous figure the unbounded payload breaks the healthy set: "A payload"). Each must
+The cases are the whole robot's every-path rows (``--governor``, seed 3) with the payload
+bound, where the rules for a growing loss are on by default (fault_detect, "Where the rules
+apply"; without the bound the detector is the one before them, bit for bit). Each must
 keep the bound; the crossing and the detection are compared to the sample on the mujoco they
 were measured on. Before the rules for a growing loss (slabs 45 samples late, no quarantine)
 the bound failed on three of these: the Lissajous figure's motor 2 (+199 ms, crossing +69), the
@@ -43,8 +43,6 @@ CASES: dict[tuple[str, int, str], tuple[int | None, int | None]] = {
     ("lissajous:0.02,0.02,0.5,1", 3, "pay"): (193, 225),
     ("minjerk:0.03,0.02,8", 1, "pay"): (111, 122),
     ("minjerk:0.03,0.02,8", 2, "pay"): (None, None),  # hovers at its row-3 threshold
-    ("circle:0.03,0.5", 3, "none"): (206, 226),
-    ("minjerk:0.03,0.02,8", 2, "none"): (None, 146),
 }
 
 
@@ -166,9 +164,9 @@ def test_dropped_slabs_never_clip(drop: bool) -> None:
 
 
 def test_a_stuck_motor_is_watched_by_the_command_less_what_it_holds() -> None:
-    """Stuck motor 2 on the circle through encoders and the filter: its loss (u_2 - s_2) J_2
-    crosses at +109 ms and it is declared at +126 ms, within the bound; the row names it
-    stuck."""
+    """Stuck motor 2 on the circle through encoders and the filter (no payload bound: the
+    detector without the rules for a growing loss): its loss (u_2 - s_2) J_2 crosses at
+    +101 ms and it is declared at +124 ms, within the bound; the row names it stuck."""
     res = run(Scenario(plant="manipulator", encoder=65536, estimator="kalman",
                        reference="circle:0.03,0.5", x0=np.zeros(4), faults=("motor2:stuck@5",),
                        fault_mode="detect", duration=5.2))
@@ -177,4 +175,4 @@ def test_a_stuck_motor_is_watched_by_the_command_less_what_it_holds() -> None:
     row = dict(fault_rows(res))["loss crossing"]
     assert row.startswith("motor 2 stuck at 5.000 s: its lost force left") and "NOT" not in row
     if mujoco.__version__ == MEASURED_ON:
-        assert (cross, det) == (109, 126)
+        assert (cross, det) == (101, 124)

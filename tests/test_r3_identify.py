@@ -16,9 +16,8 @@ References (none of them the code's own bookkeeping):
   regressor and the prediction vanish), for given identified sets (a stub in place of the
   identifier's set): the velocity margin (c + max N) sqrt 2 k v_std with c the largest |C|
   over the set clamped to c_bound, and the slabs' half-widths with the per-row |C_a| clamped.
-- *the delay*: the first sample at which the set leaves the start box, the larger of lag +
-  persist and DETECT_IDENT_DELAY samples (the docstring's default) or ``ident_delay`` after
-  the first slab.
+- *the delay*: the first sample at which the set leaves the start box, lag + persist samples
+  (the docstring's default) or ``ident_delay`` after the first slab.
 - *the alignment*: a residual that is exactly the identified prediction h~ - C_c u~
   (G * (Chat X2_{n-1}) and G * X2_{n-1} computed beside the detector, C_c the centre of a
   fixed set) makes both tests' statistics zero, the change test's only if r_{n-lag} is paired
@@ -218,7 +217,7 @@ def test_the_clamp_on_the_identified_c(A: np.ndarray, rows: tuple, c_rows: tuple
 
 
 # -- the delay ---------------------------------------------------------------------------------
-def _first_change(det: ResidualDetector, n: int = 160) -> int:
+def _first_change(det: ResidualDetector, n: int = 80) -> int:
     """The check (1-based) after which the identified set first leaves the start box, for
     X2 = (0.5, 0.2) m/s from the start, Chat = 0 and r = 0 (C = 0: the slabs are centred)."""
     box = [list(v) for v in det._ident.current().rows]  # type: ignore[union-attr]
@@ -232,8 +231,8 @@ def _first_change(det: ResidualDetector, n: int = 160) -> int:
 
 
 @pytest.mark.parametrize(("lag", "persist", "delay", "want"), [
-    (15, 10, None, 100),  # the default: max(lag + persist, DETECT_IDENT_DELAY)
-    (70, 60, None, 130),
+    (15, 10, None, 25),  # the default: lag + persist
+    (20, 7, None, 27),
     (15, 10, 0, 0),
     (15, 10, 3, 3),
 ])
@@ -246,17 +245,13 @@ def test_a_slab_enters_the_set_delay_samples_late(A: np.ndarray, lag: int, persi
     assert _first_change(det) == 1 + want  # the first slab is pushed at check 1
 
 
-def test_the_run_layers_detector_waits_the_ident_delay() -> None:
+def test_the_run_layers_detector_waits_lag_plus_persist() -> None:
     """noisy_detector (the run layer's) with identification: the lag is the filter's 90 %
-    time plus persist (35 samples at 1 ms); the slabs enter DETECT_IDENT_DELAY = 100 samples
-    late (more than lag + persist = 45: a loss that grows is given that long to leave a
-    strip before its data may enter the set)."""
-    from clfadapt.taskspace.fault_detect import DETECT_IDENT_DELAY
-
+    time plus persist (35 samples at 1 ms), the slabs enter 45 samples late."""
     kf = TaskSpaceKalman(DT, (1e-5, 1e-3), velocity_measured=True)
     det = noisy_detector(kf, (0.0, 0.0), identify=True)
-    assert det.lag == 35 and det.persist == 10 and DETECT_IDENT_DELAY == 100
-    assert _first_change(det, 200) == 1 + DETECT_IDENT_DELAY
+    assert det.lag == 35 and det.persist == 10
+    assert _first_change(det, 120) == 1 + 45
 
 
 # -- the alignment of the filtered regressor's history with the residual's --------------------
@@ -399,3 +394,24 @@ def test_the_identified_change_bound_by_hand(A: np.ndarray) -> None:
     change = ratios[1:6:2]
     assert max(change) > max(ratios[0:6:2] + ratios[6:])  # the change test is the larger
     assert det.max_ratio == pytest.approx(max(ratios), rel=1e-9)
+
+
+@pytest.mark.parametrize(("bound", "quarantine", "want_delay", "want_on"), [
+    (0.0, None, 25, False),  # no payload bound: the detector before the rules, bit for bit
+    (1.0, None, 100, True),  # with it: DETECT_IDENT_DELAY and the quarantine
+    (0.0, True, 25, True),  # set explicitly
+    (1.0, False, 100, False),
+])
+def test_the_rules_for_a_growing_loss_apply_with_a_payload_bound(
+        A: np.ndarray, bound: float, quarantine: bool | None, want_delay: int,
+        want_on: bool) -> None:
+    """fault_detect's "Where the rules apply": the longer wait and the quarantine are the
+    default only with a payload bound (the healthy set then holds on every path measured)."""
+    nz = NZ._replace(lag=15, v_std=1e-7, d_std=1e-7)
+    det = ResidualDetector(DT, (0.0, 0.0), noise=nz, lag=15, persist=10, identify=True,
+                           payload_bound=bound, ident_quarantine=quarantine,
+                           filter_A=tuple(tuple(float(v) for v in row) for row in A))
+    assert det._ident is not None and det._ident.delay == want_delay
+    det._ident._pend.append(object())  # a slab waiting
+    det._quarantine()
+    assert (len(det._ident._pend) == 0) == want_on

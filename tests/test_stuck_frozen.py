@@ -8,9 +8,7 @@ others fail. Measured: on circle:0.03,0.5 through encoders and the Kalman filter
 motor 3 at +139 ms (+1.30 s before), motor 1 at +683 ms (never before), motor 2 at +124 ms (the
 change test, as before); the whole robot: motor 3 at +109 ms (+1.41 s), motor 1 at +618 ms
 (+1.84 s). A healthy run never empties the set, so it is the run without the new test, bit for
-bit. With the rules for a loss that grows (slabs 100 samples late, the quarantine: the module
-docstring of fault_detect, "A loss that grows") the stuck motor 3 is found at +130 ms by the
-static test, the frozen set's test or not, and motor 1 at +646 ms."""
+bit."""
 
 from __future__ import annotations
 
@@ -41,16 +39,12 @@ def _whole(T: float, faults: tuple[str, ...], seed: int = 3) -> Scenario:
     return Scenario(plant="manipulator", **kw)
 
 
-def _off(monkeypatch: pytest.MonkeyPatch, iso: bool = False, old: bool = True) -> None:
-    """The detector without the frozen set's test (iso_emptied False; ``iso`` keeps it) and,
-    with ``old``, as it was before issue 24's rules for a loss that grows: slabs lag +
-    persist (45) samples late, no quarantine (module docstring, "A loss that grows")."""
+def _off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The detector without the frozen set's test (iso_emptied False)."""
     post = fd.ResidualDetector.__post_init__
 
     def no_iso(self: fd.ResidualDetector) -> None:
-        self.iso_emptied = iso
-        if old:
-            self.ident_delay, self.ident_quarantine = self.lag + self.persist, False
+        self.iso_emptied = False
         post(self)
 
     monkeypatch.setattr(fd.ResidualDetector, "__post_init__", no_iso)
@@ -61,8 +55,8 @@ def test_stuck_motor3_on_the_circle_found_within_half_a_second() -> None:
     det = res.meta["detections"]
     assert det and det[0][1] == 3, det
     assert 5.0 < det[0][0] <= 5.5, det
-    if mujoco.__version__ == MEASURED_ON:  # to the sample (5.139 s before issue 24's rules for
-        assert det[0][0] == pytest.approx(5.130, abs=1e-9)  # a growing loss; 5.224 s on 4.0.1)
+    if mujoco.__version__ == MEASURED_ON:  # to the sample; 5.224 s on mujoco 4.0.1
+        assert det[0][0] == pytest.approx(5.139, abs=1e-9)
     assert res.meta["detector_ident_emptied"] >= 1
 
 
@@ -73,24 +67,17 @@ def test_stuck_motor3_whole_robot_within_half_a_second() -> None:
 
 def test_stuck_motor1_on_the_circle_found_right() -> None:
     """Motor 1's lost torque across the other rows stays under their strips until ~5.6 s even
-    with the set frozen at the fault (the issue's 0.5 s is not reached: +646 ms, +683 ms
-    before issue 24's rules for a growing loss)."""
+    with the set frozen at the fault (the issue's 0.5 s is not reached: +683 ms)."""
     det = run(_enc(1, 6.0)).meta["detections"]
     assert det and det[0][1] == 1 and 5.0 < det[0][0] <= 5.8, det
-    if mujoco.__version__ == MEASURED_ON:  # to the sample (5.683 s before the rules for a
-        assert det[0][0] == pytest.approx(5.646, abs=1e-9)  # growing loss; 5.628 s on 4.0.1)
+    if mujoco.__version__ == MEASURED_ON:  # to the sample; 5.628 s on mujoco 4.0.1
+        assert det[0][0] == pytest.approx(5.683, abs=1e-9)
 
 
 def test_without_it_the_stuck_motor3_is_late(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Without the frozen set's test and without the rules for a growing loss, late; with the
-    rules alone (the set kept clean of the stuck torque's data) the static test finds it."""
     _off(monkeypatch)
     det = run(_enc(3)).meta["detections"]
     assert not det or det[0][0] > 5.5, det
-    monkeypatch.undo()
-    _off(monkeypatch, old=False)
-    det = run(_enc(3)).meta["detections"]
-    assert det and det[0][1] == 3 and 5.0 < det[0][0] <= 5.5, det
 
 
 def test_healthy_whole_robot_never_empties_and_is_bit_for_bit(
@@ -113,14 +100,9 @@ def test_the_window_needs_an_emptying() -> None:
     assert d._iso_set is None and d._iso_decide(0.0, 5.0, 1, [False] * 3) is None
 
 
-def test_motor3_off_on_the_lissajous_found_without_a_swap(monkeypatch: pytest.MonkeyPatch
-                                                          ) -> None:
+def test_motor3_off_on_the_lissajous_found_without_a_swap() -> None:
     """The every-path row (governed) whose motor 3 was isolated at +1421 ms and then swapped
-    for motor 2: the frozen set finds it at +202 ms, and nothing is swapped. The detector as
-    it was before issue 24's rules for a growing loss: with them, on this path without the
-    payload bound (the healthy set fails there, module docstring "A payload"), motor 2 is
-    isolated before the fault (at 4.034 s), as in 9 of 10 healthy seeds before them."""
-    _off(monkeypatch, iso=True)
+    for motor 2: the frozen set finds it at +202 ms, and nothing is swapped."""
     kw = {k: v for k, v in WHOLE.items() if k != "rms_window"}
     kw.update(reference="lissajous:0.02,0.02,0.5,1", faults=("motor3:off@5",), governor=True,
               x0=np.zeros(4), duration=7.0)

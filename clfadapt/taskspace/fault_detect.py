@@ -116,9 +116,9 @@ sample, see :mod:`clfadapt.sim.sensors`).
 scenarios turn it on by default on the estimator path: ``Scenario.detect_identify``). While
 the mechanism moves, (c_bound + |Chat|_F) |X2| dominates both tests. With ``identify`` the
 detector identifies C by set membership from the same residual (per row of C a polygon,
-clipped by one slab per sample, ``ident_delay`` samples late, default the larger of lag +
-persist and :data:`DETECT_IDENT_DELAY`, so that a fault is in view before its data reach the
-set: "A loss that grows" below) and replaces the ball: the predicted
+clipped by one slab per sample, ``ident_delay`` samples late, default lag + persist (with a
+payload bound the larger of that and :data:`DETECT_IDENT_DELAY`: "A loss that grows" below),
+so that a fault is in view before its data reach the set) and replaces the ball: the predicted
 healthy residual is h~ - C_c u~ (u~ = G * X2 and h~ = G * (Chat X2) filtered as the filter
 filters, C_c the polygon's vertex mean), the term (Chat - C) X2 becomes the box max over the
 polygon of |(C_a - C_c,a) . u~| per axis (the change test: the same with u~_n - u~_{n-lag},
@@ -261,6 +261,13 @@ detected" in 10 of 10 seeds (motor 2 is already believed off), motors 1 and 3 ar
 first in 9 and 10 of 10 at +32-44 ms, but every run has false declarations and the worst
 ends 31 mm RMS (motor 1 seed 2, motor 3 seed 8; 3.05 and 2.20 mm before). Use the payload
 bound there.
+
+*Where the rules apply.* Both rest on the healthy set holding until the fault: the quarantine
+reads a failed healthy test as a fault. So they are on by default only with a payload bound
+(``payload_bound`` > 0, ``--detect-payload``), with which the healthy set held in every
+healthy run above; without it the detector is the one before them, bit for bit, and a
+robot that carries a payload its model lacks keeps its measured rows (``ident_quarantine`` and
+``ident_delay`` set them explicitly).
 
 Thresholds at rest (M = 1.47 I, Gaussian sensor 1e-5 m, 1e-3 m/s): strip noise margin
 k d_std |M| = 0.15 N, velocity margin 0.12 N, against the 0.02 N floor: a fault is seen once
@@ -508,7 +515,8 @@ class ResidualDetector:
             :func:`noisy_detector` fills it in).
         ident_period: samples between restarts of each polygon.
         ident_delay: samples a slab waits before it clips; None = the larger of lag +
-            persist and :data:`DETECT_IDENT_DELAY`.
+            persist and :data:`DETECT_IDENT_DELAY` with a ``payload_bound``, lag + persist
+            without (module docstring, "A loss that grows": where the rules apply).
         ident_every: clip with one slab in this many.
         iso_emptied: after the identified set empties (nothing declared yet), run the
             static strips with C in a set frozen from before (module docstring, "When the
@@ -518,7 +526,8 @@ class ResidualDetector:
         iso_snap: samples between the snapshots of the set in use.
         ident_quarantine: drop the identification's waiting slabs at every sample where the
             healthy hypothesis fails before a declaration, and at each declaration (module
-            docstring, "A loss that grows"); False = keep them (as before).
+            docstring, "A loss that grows"); False = keep them (as before); None (default)
+            = on with a ``payload_bound``, off without.
         payload_bound: the largest point mass the model may lack at the task point [kg]
             (a payload the robot picks up: its rated payload); 0 = none (bit for bit as
             before). Module docstring, "A payload".
@@ -546,7 +555,7 @@ class ResidualDetector:
     iso_back: int = DETECT_ISO_BACK
     iso_hold: int = DETECT_ISO_HOLD
     iso_snap: int = DETECT_ISO_SNAP
-    ident_quarantine: bool = True
+    ident_quarantine: bool | None = None
     payload_bound: float = 0.0
     max_ratio: float = 0.0
     inconsistent: int = 0
@@ -576,8 +585,9 @@ class ResidualDetector:
                 raise ValueError("identify needs the noise terms and the filter's A "
                                  "(noisy_detector(..., identify=True))")
             delay = self.ident_delay
-            if delay is None:
-                delay = max(self.lag + self.persist, DETECT_IDENT_DELAY)
+            if delay is None:  # the longer wait only where the healthy set is complete
+                delay = (max(self.lag + self.persist, DETECT_IDENT_DELAY) if self._complete()
+                         else self.lag + self.persist)
             self._ident = CIdentifier(self.filter_A, self.c_bound, delay, self.ident_period,
                                       self.ident_every)
             self._fhist: deque[list[float]] = deque(maxlen=self.lag)
@@ -836,8 +846,14 @@ class ResidualDetector:
         sample's included): the healthy hypothesis failed, or a motor was declared, so the
         data since the slabs last clipped may hold a fault (module docstring, "A slow
         loss")."""
-        if self.ident_quarantine and self._ident is not None:
+        on = self._complete() if self.ident_quarantine is None else self.ident_quarantine
+        if on and self._ident is not None:
             self._ident.drop_pending()
+
+    def _complete(self) -> bool:
+        """Whether the rules of a loss that grows apply by default: with a payload bound
+        (module docstring, "A loss that grows", where they apply)."""
+        return self.payload_bound > 0.0
 
     def _payload(self, acc: tuple[float, float], filtered: bool = False,
                  ) -> tuple[tuple[float, float, float], tuple[float, float, float],
