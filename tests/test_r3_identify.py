@@ -394,3 +394,24 @@ def test_the_identified_change_bound_by_hand(A: np.ndarray) -> None:
     change = ratios[1:6:2]
     assert max(change) > max(ratios[0:6:2] + ratios[6:])  # the change test is the larger
     assert det.max_ratio == pytest.approx(max(ratios), rel=1e-9)
+
+
+@pytest.mark.parametrize(("bound", "quarantine", "want_delay", "want_on"), [
+    (0.0, None, 25, False),  # no payload bound: the detector before the rules, bit for bit
+    (1.0, None, 100, True),  # with it: DETECT_IDENT_DELAY and the quarantine
+    (0.0, True, 25, True),  # set explicitly
+    (1.0, False, 100, False),
+])
+def test_the_rules_for_a_growing_loss_apply_with_a_payload_bound(
+        A: np.ndarray, bound: float, quarantine: bool | None, want_delay: int,
+        want_on: bool) -> None:
+    """fault_detect's "Where the rules apply": the longer wait and the quarantine are the
+    default only with a payload bound (the healthy set then holds on every path measured)."""
+    nz = NZ._replace(lag=15, v_std=1e-7, d_std=1e-7)
+    det = ResidualDetector(DT, (0.0, 0.0), noise=nz, lag=15, persist=10, identify=True,
+                           payload_bound=bound, ident_quarantine=quarantine,
+                           filter_A=tuple(tuple(float(v) for v in row) for row in A))
+    assert det._ident is not None and det._ident.delay == want_delay
+    det._ident._pend.append(object())  # a slab waiting
+    det._quarantine()
+    assert (len(det._ident._pend) == 0) == want_on

@@ -144,7 +144,9 @@ class CIdentifier:
     Args:
         A: the detector's filter's error dynamics (3, 3).
         bound: the start box |C_ai| <= bound [N s/m] (the detector's c_bound).
-        delay: samples a slab waits before it clips (>= the change test's lag + persist).
+        delay: samples a slab waits before it clips (>= the change test's lag + persist;
+            the detector's default: :data:`~clfadapt.taskspace.fault_detect.
+            DETECT_IDENT_DELAY`, 100).
         period: samples between restarts of each polygon (the two are half apart).
         every: clip with one slab in ``every`` (the rest are dropped: cost).
     """
@@ -165,6 +167,7 @@ class CIdentifier:
         self._age = [0, -(self.period // 2)]  # the second starts half a period later
         self._n = 0
         self.emptied = 0  # polygons found empty (the healthy model failed)
+        self.dropped = 0  # slabs discarded before they clipped (drop_pending)
 
     def filtered(self, ux: float, uy: float, hx: float, hy: float) -> list[float]:
         """(u~x, u~y, h~x, h~y) at this sample from the step's u [m/s] and h = Chat u [N]."""
@@ -193,6 +196,15 @@ class CIdentifier:
                         self.emptied += 1
                         self._restart(k)
                         break
+
+    def drop_pending(self) -> int:
+        """Discard the slabs still waiting their ``delay`` (they never clip); returns how
+        many. The filtered signals and the polygons are kept: the set stays what the older
+        data made it, an outer bound (fewer slabs only leave it larger)."""
+        n = len(self._pend)
+        self._pend.clear()
+        self.dropped += n
+        return n
 
     def _restart(self, k: int) -> None:
         self._poly[0][k] = Polygon(self.bound)
