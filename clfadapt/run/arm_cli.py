@@ -6,7 +6,8 @@
         [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
         [--boundary-layer EPS] [--adapt-offset [RATE]] [--rms-window T0,T1] [--log-every N]
-        [--fault-nan-at S]
+        [--fault-nan-at S] [--adapt-guard projection|sigma|deadzone [--chat-bound B]
+        [--sigma S] [--deadzone D]]
         [--duration S] [--dt S]
 
 The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
@@ -14,6 +15,12 @@ The robot is read by :func:`clfadapt.robots.mjcf.from_mjcf`; the loop is
 positions in the model's joint order), else the keyframe ``home``, else qpos0; the target is
 the start plus ``--target-offset`` (default (0.05, -0.02, 0) m, after the paper's (5, -2));
 references start at the start and lie in the horizontal plane through it.
+
+``--adapt-guard projection|sigma|deadzone`` guards Chat' as on the planar manipulator, in the
+same place of the law (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`, "The guards"):
+``--chat-bound B``, ``--sigma S`` [1/s], and ``--deadzone D`` (the width on |(X1, X2)|;
+without it the rule 3 times the rms of the joints' noise seen in task space at the start,
+:func:`clfadapt.sim.arm_loop.arm_deadzone`).
 
 On an arm, the units follow the robot: ``--noise P,V`` is per joint [rad, rad/s],
 ``--encoder`` quantises every joint, ``--torque-limit S`` is a share in (0, 1] of each
@@ -85,8 +92,6 @@ _NOT_ON_ARMS = {
     "x0": ("--x0", None, "an arm starts at --q0 or its keyframe; use --target-offset"),
     "torque_bound": ("--torque-bound", None, "an arm's bound is --torque-limit SHARE of each "
                      "actuator's range"),
-    "deadzone": ("--deadzone", None, "it is the width of --adapt-guard deadzone, and an arm "
-                 "takes only the projection guard"),
     "no_compensation": ("--no-compensation", False, "the arm has no nominal friction model"),
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "joint-space residual, which needs no bound on C: there is no C to "
@@ -129,9 +134,18 @@ def check_arm_args(args: argparse.Namespace) -> None:
     if args.fault_mode not in ("none", "known", "detect"):
         raise ConfigurationError(f"--fault-mode {args.fault_mode} on an arm: none, known or "
                                  "detect")
-    if args.adapt_guard not in ("none", "projection"):
-        raise ConfigurationError(f"--adapt-guard {args.adapt_guard} on an arm: none or "
-                                 "projection")
+    if args.adapt_guard not in ("none", "projection", "sigma", "deadzone"):
+        raise ConfigurationError(f"--adapt-guard {args.adapt_guard} on an arm: none, "
+                                 "projection, sigma or deadzone")
+    dz = getattr(args, "deadzone", None)
+    if dz is not None and args.adapt_guard != "deadzone":
+        raise ConfigurationError("--deadzone is the width of --adapt-guard deadzone: without "
+                                 "that guard it would change nothing")
+    if dz is not None and not (math.isfinite(dz) and dz > 0.0):
+        raise ConfigurationError(f"--deadzone must be a positive width on |X|, got {dz}")
+    sg = getattr(args, "sigma", None)
+    if args.adapt_guard == "sigma" and not (sg is not None and math.isfinite(sg) and sg > 0.0):
+        raise ConfigurationError(f"--sigma must be a positive leak rate [1/s], got {sg}")
     if args.duration is None or not (math.isfinite(args.duration) and args.duration > 0.0):
         raise ConfigurationError(f"--duration must be positive and finite, got {args.duration}")
     if args.duration > 3600.0:
@@ -210,6 +224,10 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
     if args.gamma is not None and not (math.isfinite(args.gamma) and args.gamma > 0.0):
         raise ConfigurationError(f"--gamma must be a positive rate [1/s], got {args.gamma}")
     chat_bound = args.chat_bound if args.adapt_guard == "projection" else None
+    leak = float(args.sigma) if args.adapt_guard == "sigma" else None
+    deadzone: float | str | None = None
+    if args.adapt_guard == "deadzone":  # the width, or the rule from the sensors' noise
+        deadzone = "auto" if args.deadzone is None else float(args.deadzone)
     estimator = args.estimator == "kalman"
     if estimator and enc[0] == 0 and not noise[0] > 0.0:
         raise ConfigurationError("--estimator kalman needs --noise P,V with P > 0 or "
@@ -222,6 +240,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         faults=parse_faults(args.fault, robot.k), fault_mode=args.fault_mode,
         payload=payload, model_error=args.model_error / 100.0, seed=args.seed,
         noise=noise, encoder=enc, torque_share=share, chat_bound=chat_bound,
+        adapt_leak=leak, deadzone=deadzone,
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
@@ -289,6 +308,8 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
     ]
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
+    if meta.get("adapt_guard", "none") != "none":
+        rows.insert(-1, ("adapt guard", str(meta["adapt_guard"])))
     for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start
         rows.insert(-1, ("predicted at the start", w))
     win = meta.get("rms_window")

@@ -102,6 +102,7 @@ __all__ = [
     "ArmSettings",
     "RunCheck",
     "arm_c_true",
+    "arm_deadzone",
     "check_run",
     "clf_scale",
     "friction_gain_cap",
@@ -531,6 +532,11 @@ class ArmSettings:
             between the sensed task state and the law, whose disturbance estimate d^ the
             law's feedforward cancels (-Lambda d^); needs noise or an encoder.
         chat_bound: projection guard radius on ||Chat||_F.
+        adapt_leak: the sigma-modification guard's rate sigma [1/s]: Chat' gains -sigma Chat
+            (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``leak``); None: none.
+        deadzone: the dead zone guard's radius d0 on |(X1, X2)| [SI, mixed m and m/s]: Chat'
+            = 0 where the law's |X| < d0; ``"auto"``: the rule of :func:`arm_deadzone` (3
+            times the rms of the sensors' noise, seen in task space at the start); None: none.
         anti_windup: Chat' = 0 on every sample whose command (after the null-space step)
             asks a limited actuator beyond ``torque_share`` (the samples the limit scales, the
             ``saturated`` ones); the planar law's rule (:mod:`clfadapt.taskspace.law`,
@@ -585,6 +591,8 @@ class ArmSettings:
     torque_share: float = 1.0
     estimator: bool = False
     chat_bound: float | None = None
+    adapt_leak: float | None = None
+    deadzone: float | str | None = None
     stop_error: float | None = None
     governor: bool = False
     anti_windup: bool = False
@@ -634,6 +642,48 @@ def _joint_noise(s: ArmSettings) -> tuple[tuple[float, float], bool] | None:
     sq = math.hypot((2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0, nq)
     vel = not cpr and nv > 0.0
     return (sq, nv if vel else 0.0), vel
+
+
+def arm_deadzone(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> float:
+    """The dead zone's radius d0 of ``s.deadzone`` [SI, mixed m and m/s]: the number itself,
+    or for ``"auto"`` the rule :func:`~clfadapt.taskspace.guard.deadzone_threshold` in m axes,
+    d0 = 3 sqrt(m sigma_p^2 + m sigma_v^2), with the joints' noise seen in task space at the
+    start through Jx (:func:`~clfadapt.taskspace.estimator_nd.task_noise`: the largest
+    per-axis std, so every axis' noise is at most the one assumed):
+
+    - per joint, sigma_q = hypot(CPR's rounding resolution / sqrt 12, the position noise P);
+    - sigma_qd = hypot(the encoder's filtered difference, the velocity noise V), the
+      difference of the rounded positions through the first-order filter of time constant
+      tau: std (resolution / sqrt 12) sqrt(2 / (1 + alpha)) / (tau + dt), alpha =
+      tau / (tau + dt) (the rounding taken as white, the planar encoder's rule,
+      :meth:`clfadapt.sim.sensors.EncoderSensor.noise_level`).
+
+    The rule uses the sensors' noise, also with the estimator (whose output is smoother: the
+    zone is then wider than it needs to be, never narrower). ConfigurationError with exact
+    sensing (the rule would give d0 = 0, a zone that never freezes anything)."""
+    from clfadapt.taskspace.estimator_nd import task_noise
+    from clfadapt.taskspace.guard import deadzone_threshold
+
+    if s.deadzone != "auto":
+        d0 = float(s.deadzone)  # type: ignore[arg-type]
+        if not (math.isfinite(d0) and d0 > 0.0):
+            raise ConfigurationError(f"the dead zone's radius must be positive, got {d0:g}")
+        return d0
+    cpr, tau = int(s.encoder[0]), s.encoder[1]
+    nq, nv = (float(v) for v in s.noise)
+    enc = (2.0 * math.pi / cpr) / math.sqrt(12.0) if cpr else 0.0
+    sq = math.hypot(enc, nq)
+    sv_enc = 0.0
+    if cpr and tau is not None:
+        alpha = tau / (tau + dt)
+        sv_enc = enc * math.sqrt(2.0 / (1.0 + alpha)) / (tau + dt)
+    sv = math.hypot(sv_enc, nv)
+    if not (sq > 0.0 or sv > 0.0):
+        raise ConfigurationError("the dead zone's rule (3 times the rms of the sensor noise) "
+                                 "gives 0 with exact sensing: give --noise, --encoder or "
+                                 "its width --deadzone D")
+    Jx = st0.Jx[:, robot.dofs]
+    return deadzone_threshold(task_noise(Jx, sq), task_noise(Jx, sv), m=robot.m)
 
 
 def _make_estimator(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any:
@@ -873,16 +923,18 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         raise ConfigurationError(f"the hidden offset b needs {m} finite numbers [N], got "
                                  f"{s.b_true!r}")
     dis = None if kf is None else kf.disturbance
+    d0 = None if s.deadzone is None else arm_deadzone(s, st0, robot, dt)
     if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
         r_in = robot.force_range[:, None]
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
-                             boundary_layer=s.boundary_layer, disturbance=dis,
+                             leak=s.adapt_leak, deadzone=d0, boundary_layer=s.boundary_layer, disturbance=dis,
                              friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                             chat_bound=s.chat_bound, boundary_layer=s.boundary_layer,
+                             chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,
+                             boundary_layer=s.boundary_layer,
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
@@ -1172,6 +1224,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
+            "adapt_guard": _guard_words(law),
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
                                            "b_true": b_true.tolist()}),
@@ -1192,6 +1245,18 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 **({} if XE is None else {"x_est": XE[cut]}),
                 **({} if BH is None else {"b_hat": BH[cut]}),
                 **({} if det is None else {"residual": RES[cut]})}, meta=meta)
+
+
+def _guard_words(law: TaskSpaceLawND) -> str:
+    """The law's adapt guards in words (meta["adapt_guard"], the summary's row)."""
+    words = []
+    if law.chat_bound is not None:
+        words.append(f"projection, ||Chat||_F <= {law.chat_bound:g}")
+    if law.leak is not None:
+        words.append(f"sigma-modification, sigma = {law.leak:g} /s")
+    if law.deadzone is not None:
+        words.append(f"dead zone, |X| < {law.deadzone:.3g}")
+    return "; ".join(words) or "none"
 
 
 def _apply_fault(f: MotorFault, t: float, robot: MjcfRobot, mode: str, u_last: np.ndarray,

@@ -81,10 +81,14 @@ DEFAULT_CHAT_BOUND = 50.0  # ||Chat||_F <= B; contains C1 and C2
 DEFAULT_SIGMA = 0.05  # [1/s] leak time 20 s, longer than the 14 s settling (README)
 
 
-def deadzone_threshold(p_std: float, v_std: float, kappa: float = DEADZONE_KAPPA) -> float:
-    """d0 = kappa sqrt(2 sigma_p^2 + 2 sigma_v^2): the dead zone's radius on |X| for noise of
-    std ``p_std`` [m] on each component of X1 and ``v_std`` [m/s] on each of X2."""
-    return kappa * math.sqrt(2.0 * p_std * p_std + 2.0 * v_std * v_std)
+def deadzone_threshold(p_std: float, v_std: float, kappa: float = DEADZONE_KAPPA,
+                       m: int = 2) -> float:
+    """d0 = kappa sqrt(m sigma_p^2 + m sigma_v^2): the dead zone's radius on |X| for noise of
+    std ``p_std`` [m] on each of the m components of X1 and ``v_std`` [m/s] on each of X2
+    (m = 2: the planar manipulator's; an arm's m = 2 or 3 task axes,
+    :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`)."""
+    c = float(m)
+    return kappa * math.sqrt(c * p_std * p_std + c * v_std * v_std)
 
 
 @dataclass(frozen=True)

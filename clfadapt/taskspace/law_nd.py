@@ -21,8 +21,10 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
    ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
-6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the projection guard; with
-   ``gamma_b`` also the constant offset ``b_hat' = -Gamma_b w`` (below, "The adaptive
+6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the guard (the projection
+   ``chat_bound``, the sigma-modification ``leak`` or the dead zone ``deadzone``: the maps of
+   :mod:`clfadapt.taskspace.guard`, whose derivations never use m = 2; below, "The guards");
+   with ``gamma_b`` also the constant offset ``b_hat' = -Gamma_b w`` (below, "The adaptive
    offset");
 7. **torque bound**: the command scaled radially so that every ``|tau_j| <= torque_bound_j``;
 8. **anti-windup** (``anti_windup`` B_j, the planar law's): on a sample whose command asks some
@@ -68,6 +70,29 @@ sample that asks a motor beyond its limit): btilde is then constant, its share o
 grow while the limit binds, and the cross term ``w . btilde`` is no longer cancelled on those
 samples (the same loss as Chat's). Off (``gamma_b=None``) nothing of it is computed: every
 number is unchanged bit for bit.
+
+**The guards** (:mod:`clfadapt.taskspace.guard`, in m axes). Each replaces the gradient rate
+R by Chat' = R + D, and W' <= -S + tr(E^T Gamma^-1 D), E = Chat - C, S = sqrt(a^2 + beta^2);
+nothing in that derivation or in the bounds below depends on m:
+
+- ``chat_bound`` B (projection): D = -(<Chat, R> / ||Chat||^2) Chat on the boundary
+  ||Chat||_F >= B while <Chat, R> > 0, else D = 0: the radial direction, which is the guard
+  module's Gamma Chat for a scalar Gamma; for a matrix Gamma it keeps the ball invariant,
+  but the sign of its term is then not guaranteed (the guard module's direction would be).
+- ``leak`` sigma [1/s] (sigma-modification): D = -sigma Chat, so tr(E^T Gamma^-1 D) =
+  -sigma (||E||_G^2 + <E, C>_G) <= -sigma ||E||_G (||E||_G - ||C||_G) (Cauchy-Schwarz;
+  ||A||_G^2 = tr(A^T Gamma^-1 A)): the extra term is <= 0 wherever ||E||_G >= ||C||_G, and
+  <= sigma ||C||_G^2 / 2 - sigma ||E||_G^2 / 2 everywhere (Young). W is then ultimately
+  bounded, and Chat decays towards 0 at rate sigma where R = 0 (at rest).
+- ``deadzone`` d0 (dead zone): D = -R while |X| < d0, |X| the Euclidean norm of the
+  2m-vector (X1, X2) the law sees [mixed m and m/s]: Chat is frozen there (W' = V'), and
+  outside it the theorem holds as is. d0's rule from the sensors
+  (:func:`~clfadapt.taskspace.guard.deadzone_threshold` with m): kappa sqrt(m sigma_p^2 +
+  m sigma_v^2), 3 times the rms of the noise vector.
+
+The guards compose in that order, each on the rate the one before left (the CLI gives one);
+b_hat is not guarded (its share of W' cancels exactly, above); the anti-windup comes after
+(zero is inside every guard's map). All off: every number unchanged bit for bit.
 """
 
 from __future__ import annotations
@@ -136,6 +161,10 @@ class TaskSpaceLawND:
         bound: radius of Lin and Sontag's ball; None: eq. (11).
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
+        leak: the sigma-modification's rate sigma [1/s] (Chat' gains -sigma Chat; module
+            docstring, "The guards"); None: none.
+        deadzone: the dead zone's radius d0 on |(X1, X2)| [SI, mixed m and m/s]: Chat' = 0
+            where |X| < d0 (module docstring, "The guards"); None: none.
         disturbance: callable () -> (m,) estimated unmodelled acceleration d^; None: none.
         boundary_layer: width eps [model length] of the smooth friction cover (the planar
             law's, :mod:`clfadapt.taskspace.boundary_layer`): ``fl_i |g_i|`` becomes
@@ -182,6 +211,8 @@ class TaskSpaceLawND:
     bound: float | None = None
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
+    leak: float | None = None
+    deadzone: float | None = None
     disturbance: Any = None
     anti_windup: float | np.ndarray | None = None
     boundary_layer: float | None = None
@@ -219,6 +250,11 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        for name, what in (("leak", "the sigma-modification's rate [1/s]"),
+                           ("deadzone", "the dead zone's radius on |X|")):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0.0):
+                raise ConfigurationError(f"{what} must be positive and finite, got {v}")
         self._bl2 = None  # 2 |P21|_2 eps
         if self.boundary_layer is not None:
             eps = self.boundary_layer
@@ -390,6 +426,11 @@ class TaskSpaceLawND:
                 radial = float(np.sum(c_hat * c_dot))
                 if radial > 0.0:
                     c_dot = c_dot - radial / (nrm * nrm) * c_hat
+        if self.leak is not None:  # sigma-modification: a leak of Chat towards 0
+            c_dot = c_dot - self.leak * c_hat
+        dz = self.deadzone
+        if dz is not None and float(np.sqrt(X @ X)) < dz:  # the dead zone: Chat frozen
+            c_dot = np.zeros_like(c_dot)
         b_dot = None
         if off:  # b_hat' = -Gamma_b w (not projected: the guard's bound is on C)
             b_dot = -(self.gamma_b_matrix @ w)

@@ -192,7 +192,7 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "                d11 = (k * n11 - c11) / h\n", "                d11 = (k * n11 - c11) * h\n",
      _GUARD, "the radial step's rate multiplied by dt instead of divided"),
     ("guard-deadzone-strict", _C + "taskspace/guard.py",
-     "return kappa * math.sqrt(2.0 * p_std * p_std + 2.0 * v_std * v_std)",
+     "return kappa * math.sqrt(c * p_std * p_std + c * v_std * v_std)",
      "return kappa * math.sqrt(p_std * p_std + v_std * v_std)", _GUARD,
      "the dead zone's radius from the per-axis, not the vector, rms"),
     # == taskspace/boundary_layer.py ==========================================================
