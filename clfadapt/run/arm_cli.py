@@ -228,6 +228,11 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
     deadzone: float | str | None = None
     if args.adapt_guard == "deadzone":  # the width, or the rule from the sensors' noise
         deadzone = "auto" if args.deadzone is None else float(args.deadzone)
+        if deadzone == "auto" and enc[0] == 0 and not (noise[0] > 0.0 or noise[1] > 0.0):
+            raise ConfigurationError("--adapt-guard deadzone sets its width from the sensors' "
+                                     "noise, which is 0 with exact sensing (a zone of radius "
+                                     "0 freezes nothing): give --noise, --encoder or "
+                                     "--deadzone D")
     estimator = args.estimator == "kalman"
     if estimator and enc[0] == 0 and not noise[0] > 0.0:
         raise ConfigurationError("--estimator kalman needs --noise P,V with P > 0 or "

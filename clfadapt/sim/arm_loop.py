@@ -1225,6 +1225,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
             "adapt_guard": _guard_words(law),
+            "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
                                            "b_true": b_true.tolist()}),
