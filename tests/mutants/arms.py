@@ -19,6 +19,7 @@ _CLI = (_T + "test_arm_cli.py",)
 _OPT = (_T + "test_arm_options.py",)
 _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
+_GRD = (_T + "test_arm_guards.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-no-anti-windup", _C + "taskspace/law_nd.py",
@@ -300,4 +301,37 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "        if args.model is None:\n            raise ArgError(\"--adapt-offset",
      "        if False:\n            raise ArgError(\"--adapt-offset", _OFF,
      "--adapt-offset without --model reaches make_config (a traceback, not exit 2)"),
+    ("nd-leak-sign", _C + "taskspace/law_nd.py",
+     "c_dot = c_dot - self.leak * c_hat", "c_dot = c_dot + self.leak * c_hat", _GRD,
+     "the sigma-modification pushes Chat away from 0 instead of leaking it towards 0"),
+    ("nd-deadzone-inverted", _C + "taskspace/law_nd.py",
+     "if dz is not None and float(np.sqrt(X @ X)) < dz:",
+     "if dz is not None and float(np.sqrt(X @ X)) > dz:", _GRD,
+     "the dead zone freezes Chat outside |X| < d0 and adapts inside"),
+    ("nd-deadzone-position-only", _C + "taskspace/law_nd.py",
+     "if dz is not None and float(np.sqrt(X @ X)) < dz:",
+     "if dz is not None and float(np.sqrt(X1 @ X1)) < dz:", _GRD,
+     "the dead zone tests |X1| only, not the 2m-vector (X1, X2)"),
+    ("arm-deadzone-rule-m2", _C + "sim/arm_loop.py",
+     "return deadzone_threshold(task_noise(Jx, sq), task_noise(Jx, sv), m=robot.m)",
+     "return deadzone_threshold(task_noise(Jx, sq), task_noise(Jx, sv))", _GRD,
+     "the dead zone's rule counts two task axes on a 3-D task"),
+    ("arm-deadzone-no-encoder-velocity", _C + "sim/arm_loop.py",
+     "    sv = math.hypot(sv_enc, nv)\n", "    sv = nv\n", _GRD,
+     "the rule leaves out the encoder's filtered-difference velocity noise"),
+    ("arm-leak-not-passed", _C + "sim/arm_loop.py",
+     "chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,",
+     "chat_bound=s.chat_bound, deadzone=d0,", _GRD,
+     "ArmSettings.adapt_leak never reaches the scale-free law"),
+    ("arm-compiled-takes-guards", _C + "sim/arm_compiled.py",
+     '(getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),',
+     '(False, "the dead zone guard (--adapt-guard deadzone)"),', _GRD,
+     "the compiled step takes a dead-zone run it does not implement (the zone ignored)"),
+    ("cli-arm-sigma-ignored", _C + "run/arm_cli.py",
+     'leak = float(args.sigma) if args.adapt_guard == "sigma" else None',
+     "leak = None", _GRD,
+     "--adapt-guard sigma accepted on an arm and run without the leak"),
+    ("guard-deadzone-rule-two-axes", _C + "taskspace/guard.py",
+     "    c = float(m)\n", "    c = 2.0\n", _GRD,
+     "deadzone_threshold ignores m: a 3-D task's zone from two axes' noise"),
 )
