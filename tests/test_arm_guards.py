@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -99,7 +99,7 @@ def test_the_law_refuses_a_guard_that_is_not_positive(kw: dict) -> None:
 class _Recording(TaskSpaceLawND):
     """The arm loop's law, recording per call (Chat, guarded Chat', Chat' without the leak)."""
 
-    calls: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    calls: ClassVar[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = []
 
     def __call__(self, *args: Any, **kw: Any) -> Any:
         out = super().__call__(*args, **kw)

@@ -928,7 +928,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         r_in = robot.force_range[:, None]
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
-                             leak=s.adapt_leak, deadzone=d0, boundary_layer=s.boundary_layer, disturbance=dis,
+                             leak=s.adapt_leak, deadzone=d0,
+                             boundary_layer=s.boundary_layer, disturbance=dis,
                              friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
