@@ -100,13 +100,17 @@ def test_before_the_rules_the_bound_failed(monkeypatch: pytest.MonkeyPatch, path
                                            opts: str) -> None:
     """The identification learnt the growing loss into its set (slabs 45 samples late): the
     crossing came, and the declaration not within 36 samples of it (the summary says NOT)."""
-    if mujoco.__version__ != MEASURED_ON:
-        pytest.skip("the cases measured on mujoco 4.1.0")
     _before(monkeypatch)
     res = run(_scenario(path, k, opts))
+    (tf, motor, tc, n), = res.meta["loss_crossing"]
+    ff = fault_figures(res)
+    row = dict(fault_rows(res))["loss crossing"]
+    if mujoco.__version__ != MEASURED_ON:  # measured on 4.1.0; elsewhere the row's verdict
+        late = ff.detected_motor is None or ff.detection_time > tc + (n - 0.5) * 1e-3
+        assert math.isnan(tc) or row.endswith("NOT within the bound") == late, row
+        return  # agrees with its numbers (the late verdict is 4.1.0's measurement)
     cross, det, n = _crossing_and_detection(res, k)
     assert cross is not None and (det is None or det > cross + n), (cross, det)
-    row = dict(fault_rows(res))["loss crossing"]
     assert row.endswith("NOT within the bound")
 
 
