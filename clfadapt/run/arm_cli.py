@@ -85,7 +85,6 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
 
 
 _NOT_ON_ARMS = {
-    "peer": ("--peer", None, "the peer controllers are written for the planar manipulator"),
     "law": ("--law", "prop1", "the arm runs the feedforward form of the law (gravity must be "
             "cancelled, not dominated)"),
     "delta": ("--delta", "0,0", "delta is the paper's (x, y) perturbation"),
@@ -249,7 +248,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
-        adapt_offset=getattr(args, "adapt_offset", None))
+        adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer)
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -311,6 +310,10 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                                     f"(kappa {meta['kappa']:g})"),
         ("status", res.status + (f": {res.message}" if res.message else "")),
     ]
+    if meta.get("peer") is not None:  # the peer instead of the law
+        g = meta["peer_gains"]
+        rows.insert(-1, ("controller", f"peer {meta['peer']} (Kp = {g['kp']:.4g} 1/s^2, Kd = "
+                                       f"{g['kd']:.4g} 1/s; W = X^T P X)"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
     if meta.get("adapt_guard", "none") != "none":
@@ -402,7 +405,13 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         settings = [arm_settings(args, robot, c) for c in cases]
         from clfadapt.sim.arm_loop import check_run
 
-        predicted = check_run(robot, settings[0]).warnings  # warned, the run goes on
+        from clfadapt.sim.arm_loop import check_peer
+
+        if settings[0].peer is not None:  # refused before anything is written
+            check_peer(robot, settings[0])
+        # warned, the run goes on (the law's predictions: none with a peer)
+        predicted = [] if settings[0].peer is not None else check_run(robot,
+                                                                      settings[0]).warnings
         for w in predicted:
             sys.stderr.write(f"{PROG}: warning: {w}\n")
         need = estimate_bytes(robot, args.duration, dt)

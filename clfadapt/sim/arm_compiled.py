@@ -92,6 +92,7 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
         (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
+        (getattr(s, "peer", None) is not None, f"the peer {getattr(s, 'peer', None)} (--peer)"),
         (getattr(s, "adapt_leak", None) is not None,
          "the sigma-modification guard (--adapt-guard sigma)"),
         (getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),

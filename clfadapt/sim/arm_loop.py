@@ -103,6 +103,7 @@ __all__ = [
     "RunCheck",
     "arm_c_true",
     "arm_deadzone",
+    "check_peer",
     "check_run",
     "clf_scale",
     "friction_gain_cap",
@@ -565,6 +566,10 @@ class ArmSettings:
         b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
             effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
             None: none.
+        peer: a peer controller instead of the law (``computed-torque``:
+            :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND` at the gain scale
+            omega, the law's own omega rule; the same null-space posture and actuator limit
+            after it); None: the law.
     """
 
     duration: float = 10.0
@@ -603,6 +608,7 @@ class ArmSettings:
     reference_origin: Any = None
     adapt_offset: float | str | None = None
     b_true: Any = None
+    peer: str | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -940,6 +946,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
                              disturbance=dis, friction_model=fm, gamma_b=gamma_b)
+    ct = _make_peer(robot, s, C, omega) if s.peer is not None else None
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -1108,7 +1115,10 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         else:
             fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
                   else None)
-        if paper:  # the law in force units: tau = r u
+        if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
+            u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
+            out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
+        elif paper:  # the law in force units: tau = r u
             out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr,
                       b_hat=b_hat)
             u = out.tau / robot.force_range
@@ -1125,12 +1135,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 u = u / ratio
                 sat = True
         frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
-        cw = law.W(out.V, c_hat, C) if b_hat is None else law.W(out.V, c_hat, C, b_hat, b_true)
+        cw = (out.V if ct is not None else law.W(out.V, c_hat, C) if b_hat is None
+              else law.W(out.V, c_hat, C, b_hat, b_true))
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
             break
         if kf is not None:  # the model's error acceleration over the coming step
-            Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+            Fc = (st.J.T @ (eff_bel * u + stuck_bel) - st.bias
+                  - (C if ct is not None else c_hat) @ (X2 + vr))  # the oracle knows C
             if b_hat is not None:  # the modelled offset too
                 Fc = Fc - b_hat
             a_prev = np.linalg.solve(st.M, Fc) - ar
@@ -1225,7 +1237,10 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
-            "adapt_guard": _guard_words(law),
+            "adapt_guard": "none" if ct is not None
+            else _guard_words(law),
+            "peer": s.peer,  # None: the law
+            **({} if ct is None else {"peer_gains": {"kp": ct.kp, "kd": ct.kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
@@ -1247,6 +1262,43 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 **({} if XE is None else {"x_est": XE[cut]}),
                 **({} if BH is None else {"b_hat": BH[cut]}),
                 **({} if det is None else {"residual": RES[cut]})}, meta=meta)
+
+
+class _PeerOut(NamedTuple):
+    """What the loop reads of a peer's sample (the law's output's fields)."""
+
+    V: float
+    c_hat_dot: np.ndarray
+    a: float = math.nan
+    beta: float = math.nan
+    saturated: bool = False
+    b_hat_dot: None = None
+
+
+def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
+    """ConfigurationError (one line, why) when ``s.peer`` cannot run on ``robot`` with ``s``
+    (:func:`~clfadapt.taskspace.tracking_peers.arm_peer_refusal`, and what only the law
+    has); the command line calls it before anything is written."""
+    from clfadapt.taskspace.tracking_peers import arm_peer_refusal
+
+    why = arm_peer_refusal(str(s.peer), robot.m, len(robot.dofs))
+    if why is not None:
+        raise ConfigurationError(why)
+    for on, what in ((s.clf != "scale-free", "the paper's CLF"),
+                     (s.adapt_offset is not None, "the adaptive offset"),
+                     (s.chat_bound is not None or s.adapt_leak is not None
+                      or s.deadzone is not None, "an adaptation guard")):
+        if on:
+            raise ConfigurationError(f"--peer {s.peer} replaces the law, and with it "
+                                     f"{what}: the oracle knows C and adapts nothing")
+
+
+def _make_peer(robot: MjcfRobot, s: ArmSettings, C: np.ndarray, omega: float) -> Any:
+    """The peer of ``s.peer`` at gain scale omega (:func:`check_peer` first)."""
+    from clfadapt.taskspace.tracking_peers import ComputedTorqueND
+
+    check_peer(robot, s)
+    return ComputedTorqueND(C, omega)
 
 
 def _guard_words(law: TaskSpaceLawND) -> str:

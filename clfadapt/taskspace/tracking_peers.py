@@ -72,7 +72,8 @@ from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
 from clfadapt.taskspace.tracking import TrackingController
 
-__all__ = ["TRACKING_PEERS", "AugmentedPD", "TrackingComputedTorque", "TrackingSlotineLi",
+__all__ = ["ARM_PEERS", "TRACKING_PEERS", "AugmentedPD", "ComputedTorqueND",
+           "TrackingComputedTorque", "TrackingSlotineLi", "arm_peer_refusal",
            "make_tracking_peer"]
 
 NAN = float("nan")
@@ -296,3 +297,75 @@ def make_tracking_peer(name: str, scale: float | None = None, c_true: np.ndarray
     if c_true is None:
         raise ConfigurationError("computed-torque needs c_true (the known-model oracle)")
     return TrackingComputedTorque(c_true=c_true, kp=k * k, kd=2.0 * k, friction=friction)
+
+
+ARM_PEERS = ("computed-torque",)
+"""The peers an arm (:func:`clfadapt.sim.arm_loop.simulate_arm` ``peer``) runs."""
+
+
+def arm_peer_refusal(name: str, m: int, n: int) -> str | None:
+    """None when peer ``name`` runs on an arm of m task axes and n chain dofs, else why not
+    (the words of the one-line refusal)."""
+    if name in ARM_PEERS:
+        return None
+    if name in ("pd", "slotine-li", "slotine-li-x2"):
+        if n > m:
+            return (f"{name} needs a task-space Coriolis matrix C_cor(x, xdot) with Lambda' - "
+                    f"2 C_cor skew-symmetric (its proof's energy argument); on a redundant arm "
+                    f"(n = {n} dofs > m = {m} axes) the task-space inertia Lambda(q) depends "
+                    f"on the null-space configuration as well as on x, so no such matrix in x "
+                    f"alone exists")
+        return (f"{name} on a non-redundant arm (n = m = {m}) is not written yet (its C_cor "
+                f"needs the m-axis polarization of robots/coriolis.py)")
+    return (f"peer {name!r} has no arm form (an arm runs {', '.join(ARM_PEERS)}, or its own "
+            f"law without --peer)")
+
+
+class ComputedTorqueND:
+    """Computed torque with the TRUE C in m task axes, on any arm (module docstring, 1.):
+
+        F = Lambda (xdd_d - Kp X1 - Kd X2) + bias + C xdot        # (m,) [N]
+        u = D J_u (J_u^T D^2 J_u)^-1 (F - J_u^T s)                # (k,) normalised
+
+    with Lambda (m, m) [kg], bias (m,) [N] (gravity included), J_u (k, m) the task force of a
+    unit command [N], and the believed health D = diag(efficiency), s the stuck commands (the
+    minimum-norm command over the healthy motors; D = I, s = 0 without faults). With the
+    exact model the closed loop is linear, X1'' = -Kp X1 - Kd X2, and W = X^T P X with
+    A^T P + P A = -I, A = [[0, I], [-Kp, -Kd]] (2m, 2m), is a strict Lyapunov function.
+
+    Args:
+        c_true: the hidden C (m, m) [N s/m] (the oracle knows it).
+        omega: the gain scale [1/s]: Kp = omega^2 I, Kd = 2 omega I (critically damped).
+    """
+
+    def __init__(self, c_true: np.ndarray, omega: float) -> None:
+        C = np.asarray(c_true, dtype=float)
+        if C.ndim != 2 or C.shape[0] != C.shape[1] or C.shape[0] not in (2, 3):
+            raise ShapeError(f"c_true must be (m, m) with m = 2 or 3, got {C.shape}")
+        if not (math.isfinite(omega) and omega > 0.0):
+            raise ConfigurationError(f"the computed torque's gain scale omega must be positive "
+                                     f"[1/s], got {omega}")
+        m = C.shape[0]
+        self.m, self.C, self.omega = m, C, float(omega)
+        self.kp, self.kd = self.omega ** 2, 2.0 * self.omega
+        A = np.block([[np.zeros((m, m)), np.eye(m)],
+                      [-self.kp * np.eye(m), -self.kd * np.eye(m)]])
+        self.P = lyapunov_solve(A, np.eye(2 * m))
+
+    def force(self, X1: np.ndarray, X2: np.ndarray, xdot_d: np.ndarray, xdd_d: np.ndarray,
+              M: np.ndarray, bias: np.ndarray) -> np.ndarray:
+        """The task force F (m,) [N] of the class docstring."""
+        return M @ (xdd_d - self.kp * X1 - self.kd * X2) + bias + self.C @ (X2 + xdot_d)
+
+    def command(self, F: np.ndarray, J: np.ndarray, eff: np.ndarray | None = None,
+                stuck: np.ndarray | None = None) -> np.ndarray:
+        """u (k,) with J_u^T (D u + s) = F, of minimum norm (class docstring)."""
+        D = np.ones(J.shape[0]) if eff is None else np.asarray(eff, dtype=float)
+        Fr = F if stuck is None else F - J.T @ stuck
+        DJ = D[:, None] * J
+        return DJ @ np.linalg.solve(DJ.T @ DJ, Fr)
+
+    def W(self, X1: np.ndarray, X2: np.ndarray) -> float:
+        """W = X^T P X (no estimate)."""
+        X = np.concatenate([X1, X2])
+        return float(X @ self.P @ X)
