@@ -53,7 +53,11 @@ def test_computed_torque_regulates_on_the_linear_loop(axes: str) -> None:
     assert err <= 0.01 * scale, (err, scale)
     e = np.linalg.norm(res.x[:, : res.meta["m"]], axis=1)
     assert e[-1] <= 1e-10 * e[0]
-    assert np.max(np.diff(res.W)) <= 1e-12 * res.W[0]
+    m = res.meta["m"]
+    ct = ComputedTorqueND(arm_c_true(m), res.meta["omega"])
+    for i in (0, 100):  # W = X^T P X of the recorded error
+        assert res.W[i] == pytest.approx(ct.W(res.x[i, :m], res.x[i, m:]), rel=1e-9)
+    assert res.W[0] > 0.0 and np.max(np.diff(res.W)) <= 1e-12 * res.W[0]
     assert np.all(res.c_hat == 0.0)  # the oracle adapts nothing
 
 

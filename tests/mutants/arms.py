@@ -20,8 +20,25 @@ _OPT = (_T + "test_arm_options.py",)
 _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
+_PEER = (_T + "test_arm_peers.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    ("peer-nd-no-c", _C + "taskspace/tracking_peers.py",
+     "+ bias + self.C @ (X2 + xdot_d)", "+ bias", _PEER,
+     "the arm's computed torque forgets the hidden C it is the oracle of"),
+    ("peer-nd-no-feedforward", _C + "taskspace/tracking_peers.py",
+     "return M @ (xdd_d - self.kp * X1 - self.kd * X2)",
+     "return M @ (-self.kp * X1 - self.kd * X2)", _PEER,
+     "the arm's computed torque drops the reference's acceleration"),
+    ("peer-nd-stuck-ignored", _C + "taskspace/tracking_peers.py",
+     "Fr = F if stuck is None else F - J.T @ stuck", "Fr = F", _PEER,
+     "the least-norm command counts no stuck motor's torque"),
+    ("peer-arm-pd-allowed", _C + "taskspace/tracking_peers.py",
+     "        if n > m:\n", "        if n < m:\n", _PEER,
+     "PD+ and Slotine-Li on a redundant arm told 'not yet' instead of why not"),
+    ("arm-peer-w-law", _C + "sim/arm_loop.py",
+     "cw = (out.V if ct is not None else", "cw = (0.0 if ct is not None else", _PEER,
+     "a computed-torque run on an arm records no W = X^T P X"),
     ("nd-no-anti-windup", _C + "taskspace/law_nd.py",
      "        if self.winds_up(tau):", "        if False:", _LAW,
      "the anti-windup never holds Chat: it adapts through a clipped command"),
@@ -269,7 +286,8 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "    if False:", _OFF,
      "a run that falls after a predicted motor loss does not say so"),
     ("cli-arm-offset-dropped", _C + "run/arm_cli.py",
-     'adapt_offset=getattr(args, "adapt_offset", None))', "adapt_offset=None)", _OFF,
+     'adapt_offset=getattr(args, "adapt_offset", None), peer=', "adapt_offset=None, peer=",
+     _OFF,
      "--adapt-offset parsed but never reaches the arm's settings"),
     ("cli-arm-offset-row-missing", _C + "run/arm_cli.py",
      "    if bh is not None and t.size:  # the adaptive offset's estimate at the end",
