@@ -90,7 +90,7 @@ BAD = [
      "nothing to filter"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--estimator", "kalman"], "nothing to filter"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--fault-mode", "guess"], "none, known or"),
-    (["--model", str(ARM7_XML), "--ee", "ee", "--peer", "pd"], "--peer does not apply"),
+    (["--model", str(ARM7_XML), "--ee", "ee", "--peer", "pd"], "depends on the null-space configuration"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--plant", "manipulator"], "--plant does not"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--q0", "0,1"], "needs 7 finite joint"),
     (["--model", str(ARM7_XML), "--ee", "ee", "--torque-limit", "2"], "share of each"),

@@ -25,12 +25,14 @@ The live data is never touched.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numpy as np
 
 from clfadapt.robots.base import TaskSpaceView
 
-__all__ = ["CoriolisProbe", "Symbols", "coriolis_matrix"]
+__all__ = ["CoriolisProbe", "Symbols", "christoffel_nd", "coriolis_matrix", "coriolis_nd"]
 
 Symbols = tuple[float, float, float, float, float, float]
 """(c_111, c_112, c_122, c_211, c_212, c_222): the Christoffel symbols of the first kind of
@@ -88,3 +90,49 @@ class CoriolisProbe:
             b.append(self._shadow.state().bias.tolist())
         (c111, c211), (c122, c222), (sx, sy) = b
         return (c111, 0.5 * (sx - c111 - c122), c122, c211, 0.5 * (sy - c211 - c222), c222)
+
+
+def christoffel_nd(robot: Any, data: mujoco.MjData,
+                   shadow: mujoco.MjData | None = None) -> np.ndarray:
+    """The Christoffel symbols c (m, m, m) [kg/m] of a square arm's task-space Lambda(x) at
+    ``data``'s qpos: c[i, j, k] as in the module docstring, symmetric in j, k.
+
+    ``robot`` is a :class:`~clfadapt.robots.mjcf.MjcfRobot` with as many chain dofs as task
+    axes and no loops (qdot = Jx^-1 xdot: the task-space dynamics are then Lagrangian in x,
+    1/2 xdot^T Lambda(x) xdot). The polarization of the module docstring in m axes, with the
+    bias's part linear in the velocity (the joints' damping) removed by evaluating it at +v
+    and -v: Q(v) = (bias(v) + bias(-v)) / 2 - bias(0) = sum_jk c_ijk v_j v_k, then
+    ``c_ijj = Q(e_j)_i`` and ``c_ijk = (Q(e_j + e_k) - Q(e_j) - Q(e_k))_i / 2``: 1 + m (m + 1)
+    readouts of the arm at the current configuration, on ``shadow`` (a private MjData of
+    ``robot.model``; None: a new one). The live data is never touched.
+    """
+    m = int(robot.m)
+    d = mujoco.MjData(robot.model) if shadow is None else shadow
+    d.qpos[:] = data.qpos
+    d.qvel[:] = 0.0
+    dofs = list(robot.dofs)
+    st0 = robot.state(d)
+    b0 = st0.bias
+    Jinv = np.linalg.inv(st0.Jx[:, dofs])  # (m, m): qdot = Jx^-1 xdot
+
+    def quad(v: np.ndarray) -> np.ndarray:
+        out = -2.0 * b0
+        for sgn in (1.0, -1.0):
+            d.qvel[:] = 0.0
+            d.qvel[dofs] = Jinv @ (sgn * v)
+            out = out + robot.state(d).bias
+        return 0.5 * out
+
+    eye = np.eye(m)
+    diag = [quad(eye[j]) for j in range(m)]
+    c = np.zeros((m, m, m))
+    for j in range(m):
+        c[:, j, j] = diag[j]
+        for k in range(j + 1, m):
+            c[:, j, k] = c[:, k, j] = 0.5 * (quad(eye[j] + eye[k]) - diag[j] - diag[k])
+    return c
+
+
+def coriolis_nd(c: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """C_cor(x, v)_ij = sum_k c_ijk v_k  # (m, m) [N s/m], for symbols ``c`` (m, m, m)."""
+    return np.einsum("ijk,k->ij", c, v)

@@ -312,8 +312,13 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
     ]
     if meta.get("peer") is not None:  # the peer instead of the law
         g = meta["peer_gains"]
-        rows.insert(-1, ("controller", f"peer {meta['peer']} (Kp = {g['kp']:.4g} 1/s^2, Kd = "
-                                       f"{g['kd']:.4g} 1/s; W = X^T P X)"))
+        how = {"computed-torque": f"Kp = {g['kp']:.4g} 1/s^2, Kd = {g['kd']:.4g} 1/s; W = X^T "
+                                  "P X",
+               "pd": f"Kp = {g['kp']:.4g} Lambda0 1/s^2, Kd = {g['kd']:.4g} Lambda0 1/s; W = "
+                     "its energy, not signed under the hidden C",
+               "slotine-li": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s; W = 1/2 "
+                             "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)"}
+        rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
     if meta.get("adapt_guard", "none") != "none":

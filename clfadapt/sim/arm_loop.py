@@ -94,7 +94,9 @@ from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
+from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
+from clfadapt.taskspace.tracking_peers import least_norm_command
 
 __all__ = [
     "CLF_FORMS",
@@ -946,7 +948,10 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
                              disturbance=dis, friction_model=fm, gamma_b=gamma_b)
-    ct = _make_peer(robot, s, C, omega) if s.peer is not None else None
+    ct = cp = None  # computed torque; PD+ or Slotine-Li (with C_cor from the engine)
+    if s.peer is not None:
+        ct, cp = _make_peer(robot, s, C, omega, st0, size if ref is None else None, path)
+        shadow = mujoco.MjData(cm)  # christoffel_nd's private data
     a_prev = np.zeros(m)
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
@@ -1118,6 +1123,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
             u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
             out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
+        elif cp is not None:  # PD+ / Slotine-Li: C_cor at the sensed q and xdot
+            Fp, cdot, Vp = cp.step(X1, X2, vr, ar, st.M, st.bias,
+                                   coriolis_nd(christoffel_nd(ctl, cd, shadow), st.xd), c_hat)
+            u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)
+            out = _PeerOut(Vp, cdot)
         elif paper:  # the law in force units: tau = r u
             out = law(X1, X2, vr, ar, st.M, st.J / r_in, st.bias, c_hat, friction=fr,
                       b_hat=b_hat)
@@ -1135,7 +1145,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 u = u / ratio
                 sat = True
         frozen = s.anti_windup and clip[0]  # the command asked a motor beyond its limit
-        cw = (out.V if ct is not None else law.W(out.V, c_hat, C) if b_hat is None
+        cw = (out.V if ct is not None else cp.W(out.V, c_hat, C) if cp is not None
+              else law.W(out.V, c_hat, C) if b_hat is None
               else law.W(out.V, c_hat, C, b_hat, b_true))
         if not np.all(np.isfinite(u)):  # before the engine sees it (it would reset itself)
             status, message = "diverged", f"NaN or Inf in the command at t = {t:.4f} s"
@@ -1237,10 +1248,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
             "anti_windup": bool(s.anti_windup),
-            "adapt_guard": "none" if ct is not None
+            "adapt_guard": "none" if s.peer is not None
             else _guard_words(law),
             "peer": s.peer,  # None: the law
-            **({} if ct is None else {"peer_gains": {"kp": ct.kp, "kd": ct.kd}}),
+            **({} if s.peer is None else {"peer_gains": {"kp": (ct or cp).kp,
+                                                         "kd": (ct or cp).kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
@@ -1281,7 +1293,7 @@ def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
     has); the command line calls it before anything is written."""
     from clfadapt.taskspace.tracking_peers import arm_peer_refusal
 
-    why = arm_peer_refusal(str(s.peer), robot.m, len(robot.dofs))
+    why = arm_peer_refusal(str(s.peer), robot.m, len(robot.dofs), bool(robot.loops))
     if why is not None:
         raise ConfigurationError(why)
     for on, what in ((s.clf != "scale-free", "the paper's CLF"),
@@ -1293,12 +1305,29 @@ def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
                                      f"{what}: the oracle knows C and adapts nothing")
 
 
-def _make_peer(robot: MjcfRobot, s: ArmSettings, C: np.ndarray, omega: float) -> Any:
-    """The peer of ``s.peer`` at gain scale omega (:func:`check_peer` first)."""
-    from clfadapt.taskspace.tracking_peers import ComputedTorqueND
+def _make_peer(robot: MjcfRobot, s: ArmSettings, C: np.ndarray, omega: float, st0: Any,
+               size: float | None, path: list[Any]) -> tuple[Any, Any]:
+    """(computed torque, None) or (None, PD+ or Slotine-Li) for ``s.peer`` at gain scale
+    omega (:func:`check_peer` first). Slotine-Li's Gamma (``s.gamma`` when given) is
+    ``g omega Lambda0 / v^2``: with Lambda s' ~ -K_D s + Ctilde r, K_D = omega Lambda0, s
+    follows K_D^-1 Ctilde r and Ctilde' = -Gamma s r^T = -g Ctilde r r^T / v^2, the rate g =
+    ``gamma_rate`` [1/s] at the speed v (the reference's top speed; in regulation omega
+    ``size``)."""
+    from clfadapt.taskspace.tracking_peers import ComputedTorqueND, PDPlusND, SlotineLiND
 
     check_peer(robot, s)
-    return ComputedTorqueND(C, omega)
+    if s.peer == "computed-torque":
+        return ComputedTorqueND(C, omega), None
+    if s.peer == "pd":
+        return None, PDPlusND(st0.M, omega)
+    if s.gamma is not None:
+        g = np.asarray(s.gamma, dtype=float)
+        gam = g * np.eye(robot.m) if g.ndim == 0 else g
+    else:
+        v = (max(float(np.max([np.linalg.norm(p[1]) for p in path])), 1e-9) if size is None
+             else omega * size)
+        gam = s.gamma_rate * omega * st0.M / max(v, 1e-6) ** 2
+    return None, SlotineLiND(st0.M, omega, gam)
 
 
 def _guard_words(law: TaskSpaceLawND) -> str:

@@ -72,8 +72,9 @@ from clfadapt.taskspace.friction import FrictionModel
 from clfadapt.taskspace.state import TaskSpaceState
 from clfadapt.taskspace.tracking import TrackingController
 
-__all__ = ["ARM_PEERS", "TRACKING_PEERS", "AugmentedPD", "ComputedTorqueND",
-           "TrackingComputedTorque", "TrackingSlotineLi", "arm_peer_refusal",
+__all__ = ["ARM_PEERS", "TRACKING_PEERS", "AugmentedPD", "ComputedTorqueND", "PDPlusND",
+           "SlotineLiND", "TrackingComputedTorque", "TrackingSlotineLi", "arm_peer_refusal",
+           "least_norm_command",
            "make_tracking_peer"]
 
 NAN = float("nan")
@@ -299,26 +300,42 @@ def make_tracking_peer(name: str, scale: float | None = None, c_true: np.ndarray
     return TrackingComputedTorque(c_true=c_true, kp=k * k, kd=2.0 * k, friction=friction)
 
 
-ARM_PEERS = ("computed-torque",)
-"""The peers an arm (:func:`clfadapt.sim.arm_loop.simulate_arm` ``peer``) runs."""
+ARM_PEERS = ("computed-torque", "pd", "slotine-li")
+"""The peers an arm (:func:`clfadapt.sim.arm_loop.simulate_arm` ``peer``) runs (``pd`` and
+``slotine-li`` on square arms only: :func:`arm_peer_refusal`)."""
+
+_CORIOLIS_PEERS = ("pd", "slotine-li")
 
 
-def arm_peer_refusal(name: str, m: int, n: int) -> str | None:
-    """None when peer ``name`` runs on an arm of m task axes and n chain dofs, else why not
-    (the words of the one-line refusal)."""
-    if name in ARM_PEERS:
+def arm_peer_refusal(name: str, m: int, n: int, loops: bool = False) -> str | None:
+    """None when peer ``name`` runs on an arm of m task axes and n chain dofs (``loops``: a
+    closed chain), else why not (the words of the one-line refusal)."""
+    if name in ARM_PEERS and (name not in _CORIOLIS_PEERS or (n == m and not loops)):
         return None
     if name in ("pd", "slotine-li", "slotine-li-x2"):
+        if loops:
+            return (f"{name} on a closed chain is not written yet (its C_cor needs the "
+                    f"velocity map of the loops' independent coordinates)")
         if n > m:
             return (f"{name} needs a task-space Coriolis matrix C_cor(x, xdot) with Lambda' - "
                     f"2 C_cor skew-symmetric (its proof's energy argument); on a redundant arm "
                     f"(n = {n} dofs > m = {m} axes) the task-space inertia Lambda(q) depends "
                     f"on the null-space configuration as well as on x, so no such matrix in x "
                     f"alone exists")
-        return (f"{name} on a non-redundant arm (n = m = {m}) is not written yet (its C_cor "
-                f"needs the m-axis polarization of robots/coriolis.py)")
+        return (f"{name} on an arm is written with the canonical regressor only "
+                f"(slotine-li); {name} is not")
     return (f"peer {name!r} has no arm form (an arm runs {', '.join(ARM_PEERS)}, or its own "
             f"law without --peer)")
+
+
+def least_norm_command(F: np.ndarray, J: np.ndarray, eff: np.ndarray | None = None,
+                       stuck: np.ndarray | None = None) -> np.ndarray:
+    """u (k,) with J_u^T (D u + s) = F (m,) [N] and |u| least: u = D J_u (J_u^T D^2 J_u)^-1
+    (F - J_u^T s), J_u (k, m), D = diag(eff) the believed health, s the stuck commands."""
+    D = np.ones(J.shape[0]) if eff is None else np.asarray(eff, dtype=float)
+    Fr = F if stuck is None else F - J.T @ stuck
+    DJ = D[:, None] * J
+    return DJ @ np.linalg.solve(DJ.T @ DJ, Fr)
 
 
 class ComputedTorqueND:
@@ -359,13 +376,87 @@ class ComputedTorqueND:
 
     def command(self, F: np.ndarray, J: np.ndarray, eff: np.ndarray | None = None,
                 stuck: np.ndarray | None = None) -> np.ndarray:
-        """u (k,) with J_u^T (D u + s) = F, of minimum norm (class docstring)."""
-        D = np.ones(J.shape[0]) if eff is None else np.asarray(eff, dtype=float)
-        Fr = F if stuck is None else F - J.T @ stuck
-        DJ = D[:, None] * J
-        return DJ @ np.linalg.solve(DJ.T @ DJ, Fr)
+        """u (k,) with J_u^T (D u + s) = F, of minimum norm (:func:`least_norm_command`)."""
+        return least_norm_command(F, J, eff, stuck)
 
     def W(self, X1: np.ndarray, X2: np.ndarray) -> float:
         """W = X^T P X (no estimate)."""
         X = np.concatenate([X1, X2])
         return float(X @ self.P @ X)
+
+
+class PDPlusND:
+    """PD+ (module docstring, 2.) in m task axes on a square arm:
+
+        F = Lambda xdd_d + (bias - C_cor(x, xdot) X2) - Kp X1 - Kd X2      # (m,) [N]
+
+    with C_cor from :func:`~clfadapt.robots.coriolis.christoffel_nd` (bias - C_cor X2 =
+    C_cor xdot_d + gravity + damping), Kp = omega^2 Lambda0, Kd = 2 omega Lambda0 (Lambda0
+    the task-space inertia at the start, (m, m) [kg]: constant SPD gains, critically damped
+    there). Not adaptive; its W is the energy E = 1/2 X2^T Lambda X2 + 1/2 X1^T Kp X1, whose
+    E' = -X2^T Kd X2 - X2^T C xdot (Lambda' - 2 C_cor skew) is not signed under the hidden C.
+    """
+
+    adapts = False
+
+    def __init__(self, lambda0: np.ndarray, omega: float) -> None:
+        L0 = np.asarray(lambda0, dtype=float)
+        if not (math.isfinite(omega) and omega > 0.0):
+            raise ConfigurationError(f"the PD+ gain scale omega must be positive [1/s], got "
+                                     f"{omega}")
+        self.omega = float(omega)
+        self.Kp, self.Kd = self.omega ** 2 * L0, 2.0 * self.omega * L0
+        self.kp, self.kd = float(self.omega ** 2), float(2.0 * self.omega)
+
+    def step(self, X1: np.ndarray, X2: np.ndarray, xdot_d: np.ndarray, xdd_d: np.ndarray,
+             M: np.ndarray, bias: np.ndarray, Ccor: np.ndarray,
+             c_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """(F (m,) [N], Chat' = 0 (m, m), E [J])."""
+        F = M @ xdd_d + bias - Ccor @ X2 - self.Kp @ X1 - self.Kd @ X2
+        E = 0.5 * float(X2 @ M @ X2) + 0.5 * float(X1 @ self.Kp @ X1)
+        return F, np.zeros_like(c_hat), E
+
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
+        """W = E (no estimate)."""
+        return V
+
+
+class SlotineLiND:
+    """Slotine-Li (module docstring, 3., r = qr') in m task axes on a square arm:
+
+        s = X2 + L X1,   F = Lambda qr'' + (bias - C_cor s) + Chat qr' - K_D s,
+        Chat' = -Gamma s qr'^T
+
+    with L = omega I [1/s], K_D = omega Lambda0 [N s/m] and Gamma (m, m) SPD [1/kg/s]; W = 1/2
+    s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) has W' = -s^T (K_D + C) s (Lambda' - 2
+    C_cor skew), <= 0 while K_D + sym(C) >= 0.
+    """
+
+    adapts = True
+
+    def __init__(self, lambda0: np.ndarray, omega: float, gamma: np.ndarray) -> None:
+        if not (math.isfinite(omega) and omega > 0.0):
+            raise ConfigurationError(f"the Slotine-Li gain scale omega must be positive "
+                                     f"[1/s], got {omega}")
+        G = np.asarray(gamma, dtype=float)
+        if G.ndim != 2 or np.min(np.linalg.eigvalsh(0.5 * (G + G.T))) <= 0.0:
+            raise ConfigurationError("Slotine-Li's Gamma must be a symmetric positive "
+                                     "definite (m, m) matrix")
+        self.omega = float(omega)
+        self.K = self.omega * np.asarray(lambda0, dtype=float)
+        self.gamma_matrix, self.gamma_inv = G, np.linalg.inv(G)
+        self.kp, self.kd = self.omega, self.omega  # L and K_D's scale (the summary's row)
+
+    def step(self, X1: np.ndarray, X2: np.ndarray, xdot_d: np.ndarray, xdd_d: np.ndarray,
+             M: np.ndarray, bias: np.ndarray, Ccor: np.ndarray,
+             c_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """(F (m,) [N], Chat' (m, m), V = 1/2 s^T Lambda s [J])."""
+        w = self.omega
+        qr, ar, sv = xdot_d - w * X1, xdd_d - w * X2, X2 + w * X1
+        F = M @ ar + bias - Ccor @ sv + c_hat @ qr - self.K @ sv
+        return F, -np.outer(self.gamma_matrix @ sv, qr), 0.5 * float(sv @ M @ sv)
+
+    def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
+        """W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)."""
+        E = c_hat - c_true
+        return V + 0.5 * float(np.sum(E * (self.gamma_inv @ E)))
