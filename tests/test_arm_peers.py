@@ -6,16 +6,39 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
 from clfadapt.control.synthesis import lyapunov_solve
 from clfadapt.errors import ConfigurationError
+from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.run.cli import main
 from clfadapt.sim.arm_loop import ArmSettings, arm_c_true, simulate_arm
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace.tracking_peers import ComputedTorqueND, arm_peer_refusal
+
+ARM3 = """<mujoco><option timestep="0.002" gravity="0 0 -9.81"/><worldbody>
+<body name="base" pos="0 0 0.1"><joint name="yaw" type="hinge" axis="0 0 1" damping="0.1"/>
+<geom type="cylinder" size="0.05 0.05" mass="2"/>
+<body name="upper" pos="0 0 0.05"><joint name="shoulder" type="hinge" axis="0 1 0"
+ damping="0.1"/><geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="1.5"/>
+<body name="fore" pos="0.3 0 0"><joint name="elbow" type="hinge" axis="0 1 0" damping="0.1"/>
+<geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.025" mass="0.8"/>
+<site name="tip" pos="0.25 0 0"/></body></body></body></worldbody>
+<actuator><motor name="m_yaw" joint="yaw" gear="1" ctrlrange="-20 20"/>
+<motor name="m_shoulder" joint="shoulder" gear="1" ctrlrange="-30 30"/>
+<motor name="m_elbow" joint="elbow" gear="1" ctrlrange="-20 20"/></actuator></mujoco>"""
+"""A square arm (n = m = 3, axes xyz): yaw, shoulder and elbow, gravity and damping on."""
+Q3 = [0.2, -0.5, 1.2]
+
+
+@pytest.fixture(scope="module")
+def arm3_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("arm3") / "arm3.xml"
+    p.write_text(ARM3)
+    return p
 
 
 def _arm7(axes: str = "xyz") -> object:
@@ -121,7 +144,9 @@ def test_refusals_name_their_reason() -> None:
     for name in ("pd", "slotine-li"):
         why = arm_peer_refusal(name, 3, 7)
         assert "redundant" in why and "null-space" in why and "skew" in why
-        assert "not written yet" in arm_peer_refusal(name, 2, 2)
+        assert arm_peer_refusal(name, 3, 3) is None  # square: C_cor in x exists
+        assert "closed chain" in arm_peer_refusal(name, 2, 2, loops=True)
+    assert "canonical regressor" in arm_peer_refusal("slotine-li-x2", 3, 3)
     assert "no arm form" in arm_peer_refusal("ref10", 3, 7)
     with pytest.raises(ConfigurationError, match="redundant"):
         simulate_arm(_arm7(), ArmSettings(duration=0.01, peer="slotine-li"))
@@ -147,3 +172,90 @@ def test_the_command_line_runs_and_refuses_peers(tmp_path: Path, capsys) -> None
         _, err = capsys.readouterr()
         assert len(err.strip().splitlines()) == 1 and "--model arm" not in err
         assert set(tmp_path.iterdir()) == before
+    sq = tmp_path / "arm3.xml"
+    sq.write_text(ARM3)
+    for name in ("pd", "slotine-li"):  # a square arm takes them
+        assert main(["--model", str(sq), "--ee", "tip", "--q0", ",".join(map(str, Q3)),
+                     "--duration", "0.2", "--no-record", "--peer", name]) == 0
+        out, _ = capsys.readouterr()
+        assert f"peer {name}" in out
+
+
+def _bias_at(robot, qpos: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The arm's task-space bias at qpos with the task velocity v (qdot = Jx^-1 v)."""
+    d = mujoco.MjData(robot.model)
+    d.qpos[:] = qpos
+    Jx = robot.state(d).Jx[:, list(robot.dofs)]
+    d.qvel[list(robot.dofs)] = np.linalg.solve(Jx, v)
+    return robot.state(d).bias
+
+
+@pytest.mark.parametrize("damped", [True, False])
+def test_polarization_gives_the_bias(arm3_path: Path, rng: np.random.Generator,
+                                     damped: bool) -> None:
+    """C_cor(x, v) v is the bias's quadratic part at the same q: bias(v) - bias(0) without
+    damping (gravity removed), (bias(v) + bias(-v)) / 2 - bias(0) with it; c symmetric in
+    (j, k)."""
+    r = from_mjcf(arm3_path, ee="tip", q0=Q3)
+    if not damped:
+        r.model.dof_damping[:] = 0.0
+    for _ in range(3):
+        d = mujoco.MjData(r.model)
+        d.qpos[:] = np.asarray(Q3) + rng.uniform(-0.3, 0.3, 3)
+        c = christoffel_nd(r, d)
+        np.testing.assert_allclose(c, np.swapaxes(c, 1, 2), atol=1e-12)
+        v = rng.normal(0.0, 0.5, 3)
+        b0, bv, bm = (_bias_at(r, d.qpos, w) for w in (np.zeros(3), v, -v))
+        quad = bv - b0 if not damped else 0.5 * (bv + bm) - b0
+        np.testing.assert_allclose(coriolis_nd(c, v) @ v, quad, rtol=1e-9,
+                                   atol=1e-9 * np.abs(bv - b0).max())
+        if damped:  # the damping's linear part is what +-v removes
+            assert np.abs((bv - b0) - quad).max() > 1e-3 * np.abs(quad).max()
+
+
+def test_lambda_dot_minus_2_c_is_skew(arm3_path: Path, rng: np.random.Generator) -> None:
+    """N = Lambda' - 2 C_cor is skew-symmetric, Lambda' by central differences along q + h
+    qdot (damping off: M_q + dt D would shift Lambda by a constant's transform)."""
+    r = from_mjcf(arm3_path, ee="tip", q0=Q3)
+    r.model.dof_damping[:] = 0.0
+
+    def lam(q: np.ndarray) -> np.ndarray:
+        d = mujoco.MjData(r.model)
+        d.qpos[:] = q
+        return r.state(d).M
+
+    for _ in range(3):
+        d = mujoco.MjData(r.model)
+        q = np.asarray(Q3) + rng.uniform(-0.3, 0.3, 3)
+        d.qpos[:] = q
+        v = rng.normal(0.0, 0.5, 3)
+        qd = np.linalg.solve(r.state(d).Jx, v)
+        h = 1e-6
+        Ldot = (lam(q + h * qd) - lam(q - h * qd)) / (2.0 * h)
+        N = Ldot - 2.0 * coriolis_nd(christoffel_nd(r, d), v)
+        assert np.abs(N + N.T).max() <= 1e-6 * np.abs(Ldot).max(), (N + N.T, Ldot)
+        assert np.abs(N).max() > 1e-3 * np.abs(Ldot).max()  # not trivially zero
+
+
+@pytest.mark.parametrize("ref", [None, "circle:0.03,0.5"])
+def test_pd_and_slotine_li_on_a_square_arm(arm3_path: Path, ref: str | None) -> None:
+    """Both converge from 5.4 cm (regulation, 4 s: under 1.5 mm, measured 0.59 and 0.79);
+    Slotine-Li's W = 1/2 s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) never rises beyond
+    1e-9 of its largest value (measured 5e-13 on the circle): K_D + sym(C1) > 0 here."""
+    got = {}
+    for peer in ("pd", "slotine-li"):
+        r = from_mjcf(arm3_path, ee="tip", q0=Q3)
+        res = simulate_arm(r, ArmSettings(duration=4.0, peer=peer, reference=None if ref is None
+                                          else parse_reference(ref)))
+        assert res.status == "completed", res.message
+        assert res.meta["peer"] == peer
+        e = np.linalg.norm(res.x[:, :3], axis=1)
+        got[peer] = (e, res)
+        if ref is None:
+            assert e[-1] <= 1.5e-3 and e[-1] < 0.03 * e[0]
+        else:
+            assert np.sqrt(np.mean(e[res.t >= 2.0] ** 2)) <= 0.02
+    e, res = got["slotine-li"]
+    assert np.max(np.diff(res.W)) <= 1e-9 * np.max(res.W)
+    assert np.any(res.c_hat[-1] != 0.0)  # Slotine-Li adapts
+    assert np.all(got["pd"][1].c_hat == 0.0)
