@@ -259,3 +259,51 @@ def test_pd_and_slotine_li_on_a_square_arm(arm3_path: Path, ref: str | None) -> 
     assert np.max(np.diff(res.W)) <= 1e-9 * np.max(res.W)
     assert np.any(res.c_hat[-1] != 0.0)  # Slotine-Li adapts
     assert np.all(got["pd"][1].c_hat == 0.0)
+
+
+def test_the_peers_energy_identities_on_the_square_arm(arm3_path: Path,
+                                                       rng: np.random.Generator) -> None:
+    """The proofs' identities at random states of the 3-dof arm (the hidden C = 0), with
+    Lambda' by central differences along the motion and C_cor from christoffel_nd:
+    PD+'s E = 1/2 X2^T Lambda X2 + 1/2 X1^T Kp X1 has E' = -X2^T Kd X2, and Slotine-Li's
+    W = 1/2 s^T Lambda s + 1/2 tr(Chat^T Gamma^-1 Chat) has W' = -s^T K_D s, where
+    Lambda X2' = F - bias - Lambda xdd_d (Lambda s' = F - bias - Lambda qr'')."""
+    from clfadapt.taskspace.tracking_peers import PDPlusND, SlotineLiND
+
+    r = from_mjcf(arm3_path, ee="tip", q0=Q3)
+    r.model.dof_damping[:] = 0.0
+    for _ in range(3):
+        d = mujoco.MjData(r.model)
+        q = np.asarray(Q3) + rng.uniform(-0.3, 0.3, 3)
+        X1, X2, vd, ad = (rng.normal(0.0, s, 3) for s in (0.02, 0.3, 0.3, 1.0))
+        v = X2 + vd
+        d.qpos[:] = q
+        st = r.state(d)
+        qd = np.linalg.solve(st.Jx, v)
+        d.qvel[:] = qd
+        st = r.state(d)  # bias at the velocity v
+        h = 1e-6
+
+        def lam(qq: np.ndarray) -> np.ndarray:
+            dd = mujoco.MjData(r.model)
+            dd.qpos[:] = qq
+            return r.state(dd).M
+
+        Ldot = (lam(q + h * qd) - lam(q - h * qd)) / (2.0 * h)
+        Cc = coriolis_nd(christoffel_nd(r, d), v)
+        L0 = st.M
+        pd = PDPlusND(L0, 4.0)
+        F, _, _ = pd.step(X1, X2, vd, ad, st.M, st.bias, Cc, np.zeros((3, 3)))
+        X2dot = np.linalg.solve(st.M, F - st.bias - st.M @ ad)
+        Edot = X2 @ st.M @ X2dot + 0.5 * X2 @ Ldot @ X2 + X1 @ pd.Kp @ X2
+        assert Edot == pytest.approx(-X2 @ pd.Kd @ X2, rel=1e-6)
+        G = np.diag([2.0, 3.0, 4.0])
+        sl = SlotineLiND(L0, 4.0, G)
+        Chat = rng.normal(size=(3, 3))
+        F, Cdot, _ = sl.step(X1, X2, vd, ad, st.M, st.bias, Cc, Chat)
+        w = sl.omega
+        sv, qr, ar = X2 + w * X1, vd - w * X1, ad - w * X2
+        sdot = np.linalg.solve(st.M, F - st.bias - st.M @ ar)
+        Wdot = (sv @ st.M @ sdot + 0.5 * sv @ Ldot @ sv
+                + float(np.sum(Chat * (np.linalg.inv(G) @ Cdot))))
+        assert Wdot == pytest.approx(-sv @ sl.K @ sv, rel=1e-6)
