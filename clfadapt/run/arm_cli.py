@@ -32,7 +32,10 @@ smooths the friction cover on s = X1 + (3 / omega) X2; ``--adapt-offset [RATE]``
 constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a value the
 CLF's omega; :func:`clfadapt.sim.arm_loop.offset_gain`); ``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
-force NaN from S on (the run stops where MuJoCo resets the state). What stays refused
+force NaN from S on (the run stops where MuJoCo resets the state). ``--peer
+computed-torque`` runs the oracle that knows C on any arm, ``--peer pd`` and ``--peer
+slotine-li`` on square serial arms (:func:`clfadapt.sim.arm_loop.check_peer` says why not
+elsewhere), each in the Python arm loop. What stays refused
 (``_NOT_ON_ARMS``) says why.
 
 Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
