@@ -302,7 +302,7 @@ def test_the_peers_energy_identities_on_the_square_arm(arm3_path: Path,
         Chat = rng.normal(size=(3, 3))
         F, Cdot, _ = sl.step(X1, X2, vd, ad, st.M, st.bias, Cc, Chat)
         w = sl.omega
-        sv, qr, ar = X2 + w * X1, vd - w * X1, ad - w * X2
+        sv, ar = X2 + w * X1, ad - w * X2
         sdot = np.linalg.solve(st.M, F - st.bias - st.M @ ar)
         Wdot = (sv @ st.M @ sdot + 0.5 * sv @ Ldot @ sv
                 + float(np.sum(Chat * (np.linalg.inv(G) @ Cdot))))

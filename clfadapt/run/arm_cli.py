@@ -411,9 +411,7 @@ def run_arm(args: argparse.Namespace, argv: list[str]) -> int:
         dt = float(robot.model.opt.timestep)
         win = rms_window(args, dt)
         settings = [arm_settings(args, robot, c) for c in cases]
-        from clfadapt.sim.arm_loop import check_run
-
-        from clfadapt.sim.arm_loop import check_peer
+        from clfadapt.sim.arm_loop import check_peer, check_run
 
         if settings[0].peer is not None:  # refused before anything is written
             check_peer(robot, settings[0])

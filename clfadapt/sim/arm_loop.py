@@ -92,9 +92,9 @@ from clfadapt.errors import ConfigurationError, SingularConfigurationError
 from clfadapt.io.arm_recording import body_ids
 from clfadapt.io.result import SimulationResult
 from clfadapt.paper.constants import PAPER_C
+from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
-from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 from clfadapt.taskspace.tracking_peers import least_norm_command
 
