@@ -307,3 +307,28 @@ def test_the_peers_energy_identities_on_the_square_arm(arm3_path: Path,
         Wdot = (sv @ st.M @ sdot + 0.5 * sv @ Ldot @ sv
                 + float(np.sum(Chat * (np.linalg.inv(G) @ Cdot))))
         assert Wdot == pytest.approx(-sv @ sl.K @ sv, rel=1e-6)
+
+
+def test_a_told_fault_keeps_the_linear_loop() -> None:
+    """Motor 2 at half gain from 0.1 s on arm7: told (fault mode known), the least-norm
+    command over the believed health keeps X2' = -Kp X1 - Kd X2 after the fault (measured
+    0.025 of 4.0 m/s^2) and the error converges (9e-10 m at 1 s); not told, the identity
+    fails (9.8 of 10) and 16 mm remain."""
+    from clfadapt.sim.faults import parse_faults
+
+    late = {}
+    for mode in ("known", "none"):
+        s = ArmSettings(duration=1.0, peer="computed-torque", fault_mode=mode,
+                        faults=parse_faults(["motor2:gain=0.5@0.1"], 7))
+        res = simulate_arm(_arm7(), s)
+        assert res.status == "completed", res.message
+        m, dt, g = 3, res.meta["dt"], res.meta["peer_gains"]
+        acc = (res.x[1:, m:] - res.x[:-1, m:]) / dt
+        pred = -g["kp"] * res.x[:-1, :m] - g["kd"] * res.x[:-1, m:]
+        after = res.t[:-1] >= 0.1
+        late[mode] = (float(np.max(np.abs(acc - pred)[after])),
+                      float(np.max(np.abs(pred)[after])), float(np.linalg.norm(res.x[-1, :m])))
+    err, scale, final = late["known"]
+    assert err <= 0.01 * scale and final <= 1e-8
+    err, scale, final = late["none"]
+    assert err > 0.3 * scale and final > 1e-3

@@ -23,6 +23,10 @@ _GRD = (_T + "test_arm_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
+     "st.J, eff_bel, stuck_bel)\n            out = _PeerOut(ct.W(X1, X2)",
+     "st.J)\n            out = _PeerOut(ct.W(X1, X2)", _PEER,
+     "the arm's computed torque allocates over every motor, told faults or not"),
     ("cor-nd-damping-kept", _C + "robots/coriolis.py",
      "        for sgn in (1.0, -1.0):", "        for sgn in (1.0, 1.0):", _PEER,
      "the m-axis polarization keeps the damping's linear part in the Christoffel symbols"),
