@@ -103,6 +103,7 @@ def test_before_the_rules_the_bound_failed(monkeypatch: pytest.MonkeyPatch, path
     _before(monkeypatch)
     res = run(_scenario(path, k, opts))
     (tf, motor, tc, n), = res.meta["loss_crossing"]
+    assert (tf, motor) == (5.0, k)
     ff = fault_figures(res)
     row = dict(fault_rows(res))["loss crossing"]
     if mujoco.__version__ != MEASURED_ON:  # measured on 4.1.0; elsewhere the row's verdict

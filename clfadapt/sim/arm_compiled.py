@@ -35,7 +35,8 @@ detector's state (its filter, counters, residual history; the refused changes mi
 into the kernel) is handed to the loop's own ``KalmanND`` and ``ArmDetector``, the sample
 stepped with :func:`~clfadapt.sim.arm_loop._detect` (the law's health set in ``hl``, the
 events in the loop's words) and the state handed back. So is a payload's: Python attaches it
-to the plant's MjModel in place (:func:`~clfadapt.sim.arm_loop._attach_payload`, the kernel's ``pm`` is that model), words
+to the plant's MjModel in place (:func:`~clfadapt.sim.arm_loop._attach_payload`, the
+kernel's ``pm`` is that model), words
 its event and runs the sample's ``mj_step1`` again (the loop attaches it before that).
 
 Building and loading are the manipulator kernel's (:mod:`clfadapt.sim.compiled`, with
