@@ -1417,10 +1417,16 @@ def _spawn(argv: list[str], log: int | None) -> Any:
     ends (a test's temporary folder); numba's compiler calls ``os.getcwd()`` (``relpath``),
     which then fails, and the build with it."""
     folder = cache_dir()
-    # the package this process runs, first on the child's path (its cwd no longer supplies it)
+    # the package this process runs, first on the child's path (its cwd no longer supplies
+    # it), unless it is installed in a site folder (on the path anyway, after the stdlib)
+    import site
+
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    path = os.environ.get("PYTHONPATH")
-    env = {**os.environ, "PYTHONPATH": root if not path else root + os.pathsep + path}
+    sites = {os.path.realpath(p) for p in (*site.getsitepackages(), site.getusersitepackages())}
+    env = dict(os.environ)
+    if os.path.realpath(root) not in sites:
+        path = env.get("PYTHONPATH")
+        env["PYTHONPATH"] = root if not path else root + os.pathsep + path
     return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL if log is None else log,
                             start_new_session=True, close_fds=True, env=env,
