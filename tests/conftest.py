@@ -35,3 +35,14 @@ def strict_rerun() -> Iterator[None]:
     rr.set_strict_mode(True)
     yield
     rr.set_strict_mode(old)
+
+
+@pytest.fixture(scope="module")
+def built() -> None:
+    """The planar compiled kernel, built once into the user's cache (seconds, the first
+    time only); skips where the compiled step cannot run here (which CI fails on)."""
+    from clfadapt.sim import compiled
+
+    why = compiled.available() or compiled.ready(wait=True)
+    if why is not None:
+        pytest.skip(f"no compiled step here: {why}")

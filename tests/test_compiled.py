@@ -20,12 +20,7 @@ from clfadapt.sim import compiled
 TOL_X1 = 1e-9  # [m]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def built() -> None:
-    """The kernel, built once into the user's cache (seconds, the first time only)."""
-    why = compiled.available() or compiled.ready(wait=True)
-    if why is not None:
-        pytest.skip(f"no compiled step here: {why}")
+pytestmark = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
 
 
 def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:

@@ -28,16 +28,9 @@ import pytest
 
 from clfadapt.run import imperfections
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
-from clfadapt.sim import compiled
 from clfadapt.sim.stages import HiddenForce
 
-
-@pytest.fixture(scope="module", autouse=True)
-def built() -> None:
-    """The kernel, built once into the user's cache (seconds, the first time only)."""
-    why = compiled.available() or compiled.ready(wait=True)
-    if why is not None:
-        pytest.skip(f"no compiled step here: {why}")
+pytestmark = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
 
 
 def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:

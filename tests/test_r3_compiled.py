@@ -106,13 +106,6 @@ def test_compiled_law_applies_each_motors_own_bound(python_fma, case) -> None:
 
 # -- the compiled kernel itself ------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def built() -> None:
-    why = compiled.available() or compiled.ready(wait=True)
-    if why is not None:
-        pytest.skip(f"no compiled step here: {why}")
-
-
 def _bounded_controller(sc: Scenario, b) -> TaskSpaceController:
     view = prepare_view(sc)
     base = sc.controller(friction=friction_model(sc, view))
