@@ -77,11 +77,12 @@ def _cond(G: np.ndarray) -> float:
 def test_the_light_wrist_diverges_uncapped_and_stays_bounded_capped(tmp_path: Path) -> None:
     """cond(G) in the thousands: the friction cover's Sontag gain, left unbounded, flips the
     fastest mode every sample until the motors saturate (as on Jaco at 0.8 s); capped at
-    1 / kappa the same run stays far from the limits."""
+    1 / kappa the same run stays far from the limits (the input metric, which ``auto``
+    would leave for the acceleration metric on this arm: tests/test_arm_metric.py)."""
     robot = _robot(tmp_path)
     robot.set_start(robot.data)
     assert _cond(_G(robot)) > 100 * COND_G_CAP
-    s = ArmSettings(duration=0.5)
+    s = ArmSettings(duration=0.5, feedback_metric="input")
     capped = simulate_arm(robot, s)
     assert capped.status == "completed", capped.message
     assert np.abs(capped.tau).max() < 0.5
@@ -131,16 +132,23 @@ def test_the_cap_is_on_only_where_G_is_anisotropic() -> None:
 def test_a_run_that_cannot_settle_is_warned_with_the_duration_that_would(
         tmp_path: Path, capsys) -> None:
     """The prediction is a warning (strict: a refusal): the command line says it in one
-    line on stderr and in the summary, and runs (a short smoke test stays possible)."""
+    line on stderr and in the summary, and runs (a short smoke test stays possible). The
+    input metric's prediction (the default; the warning names the acceleration metric with
+    its own 2% time, 78.2 dt, which ``auto`` takes here)."""
     robot = _robot(tmp_path, wrist_mass=1.0, fl=0.0)
+    inp = {"feedback_metric": "input"}
     with pytest.raises(ConfigurationError, match=r"cannot settle in 20 s .* give --duration 23"):
-        check_run(robot, ArmSettings(duration=5.0), strict=True)
-    (w,) = check_run(robot, ArmSettings(duration=5.0)).warnings
+        check_run(robot, ArmSettings(duration=5.0, **inp), strict=True)
+    (w,) = check_run(robot, ArmSettings(duration=5.0, **inp)).warnings
     assert "give --duration 23" in w
-    t, _, w = check_run(robot, ArmSettings(duration=23.0))
+    assert f"--feedback-metric acceleration (every direction at the fastest one's rate: 2% in " \
+           f"78.2 dt = {3.0 * SETTLE_LN / omega_rule(np.eye(3), 0.002):.3g} s)" in w
+    t, _, w = check_run(robot, ArmSettings(duration=23.0, **inp))
     assert 22.0 < t <= 23.0 and w == ()
+    assert check_run(robot, ArmSettings(duration=5.0, feedback_metric="auto")).warnings == ()
     code = main(["--model", str(tmp_path / "arm.xml"), "--ee", "tip", "--q0",
-                 ",".join(map(str, Q0)), "--no-record", "--duration", "0.2"])
+                 ",".join(map(str, Q0)), "--no-record", "--duration", "0.2",
+                 "--feedback-metric", "input"])
     out, err = capsys.readouterr()
     assert code == 0
     warn = [ln for ln in err.splitlines() if ": warning: " in ln]
@@ -152,8 +160,8 @@ def test_the_settling_time_is_the_sliding_mode_s(tmp_path: Path) -> None:
     """At dt = 0.5 ms the same arm's bound is 5.9 s: the run settles to 2% just inside it
     (the Sontag gain exceeds 1 away from the target), and W never rises."""
     robot = _robot(tmp_path, wrist_mass=1.0, fl=0.0, dt=0.0005)
-    t_settle, _, _ = check_run(robot, ArmSettings(duration=20.0))
-    res = simulate_arm(robot, ArmSettings(duration=1.1 * t_settle))
+    t_settle, _, _ = check_run(robot, ArmSettings(duration=20.0, feedback_metric="input"))
+    res = simulate_arm(robot, ArmSettings(duration=1.1 * t_settle, feedback_metric="input"))
     e = np.linalg.norm(res.x[:, :3], axis=1)
     out = np.nonzero(e > 0.02 * e[0])[0]
     settled = res.t[out[-1] + 1]
@@ -164,14 +172,14 @@ def test_the_settling_time_is_the_sliding_mode_s(tmp_path: Path) -> None:
 def test_dry_friction_that_can_hold_the_arm_is_refused(tmp_path: Path) -> None:
     """The stall radius r = max over the friction zonotope's vertices of |K^-1 z| is linear
     in the frictionloss (the oracle); 0.01 N m on every joint holds the arm 1.7 mm away, more
-    than 2% of the 5.4 cm offset: refused; 0.001 N m passes."""
+    than 2% of the 5.4 cm offset: refused; 0.001 N m passes (the input metric's K;
+    the acceleration metric's: tests/test_arm_metric.py)."""
+    inp = ArmSettings(duration=20.0, feedback_metric="input")
     with pytest.raises(ConfigurationError, match=r"dry friction can hold the arm up to 0\.0017"):
-        check_run(_robot(tmp_path, "a.xml", wrist_mass=1.0, fl=0.01, dt=0.0005),
-                  ArmSettings(duration=20.0), strict=True)
-    _, r1, _ = check_run(_robot(tmp_path, "b.xml", wrist_mass=1.0, fl=0.001, dt=0.0005),
-                      ArmSettings(duration=20.0))
-    _, r2, _ = check_run(_robot(tmp_path, "c.xml", wrist_mass=1.0, fl=0.0005, dt=0.0005),
-                      ArmSettings(duration=20.0))
+        check_run(_robot(tmp_path, "a.xml", wrist_mass=1.0, fl=0.01, dt=0.0005), inp,
+                  strict=True)
+    _, r1, _ = check_run(_robot(tmp_path, "b.xml", wrist_mass=1.0, fl=0.001, dt=0.0005), inp)
+    _, r2, _ = check_run(_robot(tmp_path, "c.xml", wrist_mass=1.0, fl=0.0005, dt=0.0005), inp)
     assert r1 == pytest.approx(2.0 * r2, rel=1e-9)
     assert 0.0 < r1 < 0.02 * math.hypot(0.05, 0.02)
 

@@ -85,6 +85,12 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
                    help="null-space posture bandwidth [rad/s] of a redundant arm (default 5)")
     g.add_argument("--clf-kappa", type=float, default=0.5, metavar="K",
                    help="margin of the sampled CLF scale rule, in (0, 1) (default 0.5)")
+    g.add_argument("--feedback-metric", choices=("input", "acceleration", "auto"),
+                   default="input",
+                   help="the Sontag feedback's metric: input (default: -p L_gV), "
+                        "acceleration (the task acceleration -p c v2, the same rate in every "
+                        "direction: a light wrist that cannot settle otherwise) or auto "
+                        "(acceleration where the arm's cond(G) > 16)")
 
 
 _NOT_ON_ARMS = {
@@ -251,7 +257,8 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
-        adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer)
+        adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
+        feedback_metric=getattr(args, "feedback_metric", "input"))
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -322,6 +329,9 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                "slotine-li": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s; W = 1/2 "
                              "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)"}
         rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
+    if meta.get("feedback_metric"):  # the acceleration metric (absent: the input metric)
+        rows.insert(-1, ("feedback metric", f"{meta['feedback_metric']}: tau_fb = -p c D J_u "
+                         f"(J_u^T D^2 J_u)^-1 Lambda v2, c = {meta['acceleration_gain']:.4g}"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
     if meta.get("adapt_guard", "none") != "none":

@@ -367,6 +367,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     if args.model is not None and "ode" in args.plants:
         sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
+    if getattr(args, "feedback_metric", "input") != "input":
+        sys.stderr.write(f"paper.py: error: --feedback-metric {args.feedback_metric} is for a "
+                         "--model arm: "
+                         "its gain c = kappa / (2 P0_22 sigma dt) comes from the arm's sampled "
+                         "CLF scale rule, and the paper's plants run the paper's P (no scale "
+                         "from dt)\n")
+        return EXIT_USAGE
     if args.adapt_offset is not None:
         sys.stderr.write("paper.py: error: --adapt-offset is for a --model arm: the paper's "
                          "plants have no gravity in their plane and their hidden forces, -C xdot "

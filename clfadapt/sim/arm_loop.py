@@ -105,9 +105,14 @@ __all__ = [
     "RunCheck",
     "arm_c_true",
     "arm_deadzone",
+    "authority_kappa",
     "check_peer",
     "check_run",
     "clf_scale",
+    "FEEDBACK_METRICS",
+    "acceleration_gain",
+    "feedback_G",
+    "feedback_metric",
     "friction_gain_cap",
     "gamma_rule",
     "gravity_unheld",
@@ -179,6 +184,104 @@ def clf_scale(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
     if not (lam > 0.0 and math.isfinite(lam)):
         raise SingularConfigurationError("the task cannot be driven at the start (G = 0)")
     return kappa / (2.0 * P0_22 * dt * lam)
+
+
+FEEDBACK_METRICS = ("auto", "input", "acceleration")
+"""The metric of the law's Sontag feedback (:class:`ArmSettings` ``feedback_metric``;
+:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``acceleration_gain``); ``auto``:
+:func:`feedback_metric`."""
+
+
+def feedback_metric(G: np.ndarray, choice: str = "auto") -> str:
+    """``"input"`` or ``"acceleration"``: the choice, or for ``auto`` the acceleration metric
+    where cond(G) > COND_G_CAP at the start (G = Lambda^-1 J_u^T J_u Lambda^-1), else the
+    input metric.
+
+    The input metric's slowest mode relaxes cond(G) times slower than its fastest
+    (:func:`check_run`, "Settling"); the acceleration metric moves every mode at the fastest
+    one's rate (:func:`acceleration_gain`). ``auto`` is a choice, not the default: the
+    random serial arms that the tests pin against the compiled step have cond(G) > 16 too
+    (measured: an automatic rule changed the runs of 16 tests of tests/test_arm_compiled.py
+    and failed 15 of them), so the default stays ``input`` and :func:`check_run`'s settling
+    warning names the metric."""
+    if choice not in FEEDBACK_METRICS:
+        raise ConfigurationError(f"the feedback metric must be one of "
+                                 f"{', '.join(FEEDBACK_METRICS)}, got {choice!r}")
+    if choice != "auto":
+        return choice
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    return "acceleration" if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0] else "input"
+
+
+def acceleration_gain(sigma: float, dt: float, kappa: float = 0.5) -> float:
+    """c = kappa / (2 P0_22 sigma dt): the acceleration metric's gain (the law's
+    ``acceleration_gain``) [(m/s^2) per unit of v2].
+
+    In the acceleration metric the feedback's task acceleration is ``-p c v2`` (law_nd,
+    "The feedback's metric"), ``v2 = 2 sigma (P0_21 X1 + P0_22 X2)`` for P = sigma P0 (P0_21
+    = omega I, P0_22 = 3 I), so held over a sample the velocity error steps by ``X2+ = (1 -
+    2 c sigma P0_22 dt p) X2 + ...`` in every direction alike, where the input metric has
+    ``I - 2 sigma P0_22 dt p G``. The same margin as :func:`clf_scale`'s fastest mode,
+    ``2 c sigma P0_22 dt = kappa``, gives this c: every mode steps by 1 - kappa p (p -> 1 in
+    the feedback regime), i.e. relaxes at kappa / dt, and the input metric's slowest rate
+    kappa / (dt cond(G)) is gone. The metric acts as the input metric with G replaced by
+    c I (:func:`feedback_G`); under the scale rule sigma = kappa / (2 P0_22 dt
+    lambda_max(G)) it is c = lambda_max(G): the fastest mode of G for every direction. c
+    sigma = kappa / (2 P0_22 dt) does not depend on sigma, and a and beta' = c |v2|^2 are
+    both of first order in sigma, so the command does not depend on the CLF scale at all
+    (only V's numbers do). Units: c sigma is 1/s (kappa / dt), so a model in millimetres
+    (sigma / s^2, P0 unchanged) has c s^2 (the acceleration of a length), the same run.
+    """
+    if not (math.isfinite(sigma) and sigma > 0.0 and dt > 0.0):
+        raise ConfigurationError(f"the acceleration metric needs a positive CLF scale and dt, "
+                                 f"got sigma = {sigma!r}, dt = {dt!r}")
+    return kappa / (2.0 * P0_22 * sigma * dt)
+
+
+def feedback_G(G: np.ndarray, metric: str, sigma: float, dt: float,
+               kappa: float = 0.5) -> np.ndarray:
+    """The task accelerations of the sampled feedback per unit of v2, (m, m) (``metric`` as
+    :func:`feedback_metric` resolves it): G itself in the input metric (G = Lambda^-1
+    J_u^T J_u Lambda^-1), ``c I`` in the acceleration metric
+    (:func:`acceleration_gain`). The omega rule, the gain rules and :func:`check_run`'s
+    predictions take this matrix (J_u^T J_u becomes Lambda (c I) Lambda = c Lambda^2)."""
+    if feedback_metric(G, metric) == "input":
+        return G
+    return acceleration_gain(sigma, dt, kappa) * np.eye(G.shape[0])
+
+
+def authority_kappa(st: Any, X1_0: np.ndarray, dt: float, kappa: float, share: float,
+                    lim: np.ndarray) -> float:
+    """The acceleration metric's step margin kappa_e <= kappa [-] at which the first command
+    of a regulation fits the actuators (kappa where none binds).
+
+    With c = kappa_e / (2 P0_22 sigma dt) (:func:`acceleration_gain`) every velocity mode
+    relaxes at k_v = kappa_e / dt, and the omega rule gives omega = 0.3 k_v; both grow as
+    1 / dt. At the start (X2 = 0, Sontag's p = 1) the feedback then asks the task
+    acceleration ``-2 c sigma omega X1(0) = -0.1 k_v^2 X1(0)`` (robosuite's Panda from
+    5.4 cm at kappa_e = kappa: 337 m/s^2 at 2 ms, 5.4e3 m/s^2 at 0.5 ms), beyond what the
+    motors give; clipped radially, the command loses part of its feedforward and W rises
+    (the Panda at 0.5 ms: 5.8% of the samples saturated, W up by 0.33% of its largest
+    value). The least-norm command of that acceleration and of the start's feedforward
+    (gravity), ``u = A (bias + Lambda a)``, A = J_u (J_u^T J_u)^-1, is ``u_ff + k_v^2 h``
+    with ``h = -0.1 A Lambda X1(0)``, so every limited motor j stays within |u_j| <= share
+    for ``k_v^2 <= (share - sign(h_j) u_ff,j) / |h_j|``: kappa_e = min(kappa, dt sqrt(min_j
+    of that)). A smaller kappa_e keeps every sampled step 1 - kappa_e p in (0, 1) (slower,
+    never unstable), and k_v no longer depends on dt where the motors bind. After the start
+    the velocity error reaches the sliding mode within a few samples and the demand falls
+    (p grows above 1 only with the friction cover, which the gain cap bounds). A motor whose
+    feedforward alone exceeds the share is left to :func:`check_run`'s warning.
+    """
+    A = st.J @ np.linalg.inv(st.J.T @ st.J)  # (k, m)
+    u_ff = A @ st.bias
+    h = -0.1 * (A @ (st.M @ np.asarray(X1_0, dtype=float)))
+    best = math.inf
+    for j in np.nonzero(lim)[0]:
+        if abs(h[j]) > 0.0:
+            room = share - math.copysign(1.0, h[j]) * u_ff[j]
+            if room > 0.0:
+                best = min(best, room / abs(h[j]))
+    return min(kappa, dt * math.sqrt(best))
 
 
 def omega_rule(G: np.ndarray, dt: float, kappa: float = 0.5) -> float:
@@ -425,10 +528,22 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     if s.omega is not None or s.sigma is not None:
         return RunCheck(0.0, 0.0, tuple(warnings))
     G = Linv @ st.J.T @ st.J @ Linv
-    omega = omega_rule(G, dt, s.kappa)
+    m = robot.m
+    sigma = clf_scale(G, dt, s.kappa)
+    kappa_e = s.kappa
+    if (feedback_metric(G, s.feedback_metric) == "acceleration" and s.reference is None
+            and s.torque_limit):  # the first command within the actuators
+        off = np.asarray(DEFAULT_OFFSET[:m] if s.target_offset is None else s.target_offset,
+                         dtype=float)
+        kappa_e = authority_kappa(st, -off, dt, s.kappa, float(s.torque_share),
+                                  robot.limited)
+    G_fb = feedback_G(G, s.feedback_metric, sigma, dt, kappa_e)  # G, or c I
+    omega = omega_rule(G_fb, dt, kappa_e)
     t_settle = 3.0 * SETTLE_LN / omega
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     name = robot.path.name
+    accel = feedback_metric(G, s.feedback_metric) == "acceleration"
+    t_acc = 3.0 * SETTLE_LN / omega_rule(np.eye(m), dt, s.kappa)  # 78.2 dt
     if t_settle > max(s.duration, HORIZON_S):
         warn(
             f"{name}: the sampled CLF cannot settle in {max(s.duration, HORIZON_S):g} s at dt "
@@ -438,13 +553,12 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             f"-omega X1 / 3 falls to 2% in 3 ln 50 / omega = {t_settle:.3g} s; give "
             f"--duration {math.ceil(t_settle)} or more (or a "
             f"smaller --dt: omega grows as 1 / (dt cond(G)), cond(G) with the implicit "
-            f"damping dt D)")
-    m = robot.m
-    sigma = clf_scale(G, dt, s.kappa)
+            f"damping dt D), or --feedback-metric acceleration (every direction at the "
+            f"fastest one's rate: 2% in 78.2 dt = {t_acc:.3g} s)")
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
     Phi = np.block([[np.eye(m), dt * np.eye(m)],
-                    [-2.0 * dt * sigma * omega * G,
-                     np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])
+                    [-2.0 * dt * sigma * omega * G_fb,
+                     np.eye(m) - dt * (2.0 * P0_22 * sigma * G_fb + Linv @ C)]])
     rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
     if rho > 1.0:
         warn(
@@ -468,7 +582,8 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
     idx = np.nonzero(fl > 0.0)[0]
     if idx.size == 0 or not s.friction_cover or friction_gain_cap(G, s.kappa) is None:
         return RunCheck(t_settle, 0.0, tuple(warnings))  # uncapped: the cover dominates
-    K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv
+    JtJ = st.J.T @ st.J if not accel else st.M @ G_fb @ st.M  # Lambda G_fb Lambda
+    K = (2.0 * sigma * omega / s.kappa) * JtJ @ Linv
     Cz = np.linalg.solve(K, st.Jbar.T[:, idx] * fl[idx])  # (m, nf): Z's generators under K^-1
     if idx.size <= 16:
         signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * idx.size))).reshape(idx.size, -1)
@@ -482,7 +597,7 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             f"{name}: the joints' dry friction can hold the arm up to {r_stall:.3g} from the "
             f"target, more than {100 * SETTLE_SHARE:g}% of the task's size {size:.3g} "
             f"[model length]: at rest the sampled law's force -K X1, K = (2 sigma omega / "
-            f"kappa) J_u^T J_u Lambda^-1, stays within the frictionloss's task-force zonotope "
+            f"kappa) {'c Lambda' if accel else 'J_u^T J_u Lambda^-1'}, stays within the frictionloss's task-force zonotope "
             f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
             f"run it with --no-friction, or a larger task")
     return RunCheck(t_settle, r_stall, tuple(warnings))
@@ -568,6 +683,12 @@ class ArmSettings:
         b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
             effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
             None: none.
+        feedback_metric: ``"input"`` (default: tau_fb = -p L_g V, every earlier number),
+            ``"auto"`` (:func:`feedback_metric`: the acceleration metric where cond(G) >
+            COND_G_CAP) or ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1 Lambda v2, the same
+            task acceleration in every direction, c from dt (:func:`acceleration_gain`;
+            :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``acceleration_gain``); the
+            omega rule and the gain rules then take c I for G (:func:`feedback_G`).
         peer: a peer controller instead of the law (``computed-torque``:
             :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND` at the gain scale
             omega, the law's own omega rule; the same null-space posture and actuator limit
@@ -611,6 +732,7 @@ class ArmSettings:
     adapt_offset: float | str | None = None
     b_true: Any = None
     peer: str | None = None
+    feedback_metric: str = "input"
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -855,6 +977,25 @@ def simulate_arm(robot: MjcfRobot, s: ArmSettings | None = None,
         return _simulate_arm(robot, s or ArmSettings(), progress, compiled, said)
 
 
+def _metric_gain(s: ArmSettings, G: np.ndarray, sigma: float, dt: float,
+                 kappa: float | None = None) -> float | None:
+    """The acceleration metric's c (:func:`acceleration_gain`), None in the input metric
+    (``auto`` under the paper's law or a peer: the input metric); a ConfigurationError where
+    the acceleration metric is asked for and means nothing."""
+    if s.feedback_metric == "auto" and (s.clf == "paper" or s.peer is not None):
+        return None
+    if feedback_metric(G, s.feedback_metric) == "input":
+        return None
+    if s.clf == "paper":
+        raise ConfigurationError("--feedback-metric acceleration needs the scale-free CLF: its "
+                                 "c = kappa / (2 P0_22 sigma dt) is the sampled step rule, and "
+                                 "the paper's law has no CLF scale from dt (sigma = 1)")
+    if s.peer is not None:
+        raise ConfigurationError("--feedback-metric acceleration is the law's Sontag feedback "
+                                 "metric: a peer controller has no Sontag feedback to take it")
+    return acceleration_gain(sigma, dt, s.kappa if kappa is None else kappa)
+
+
 def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], None] | None,
                   compiled: bool | str, said: list[str]) -> SimulationResult:
     """:func:`simulate_arm`; ``said`` gathers MuJoCo's warnings."""
@@ -890,7 +1031,16 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     Linv = np.linalg.inv(st0.M)
     G = Linv @ st0.J.T @ st0.J @ Linv
     sigma = s.sigma if s.sigma is not None else clf_scale(G, dt, s.kappa)
-    omega = s.omega if s.omega is not None else omega_rule(G, dt, s.kappa)
+    kappa_e = s.kappa  # the acceleration metric's margin (regulation: within the motors)
+    if (s.omega is None and ref is None and s.torque_limit
+            and _metric_gain(s, G, sigma, dt) is not None):
+        kappa_e = authority_kappa(st0, -off, dt, s.kappa, float(s.torque_share),
+                                  robot.limited)
+    c_acc = _metric_gain(s, G, sigma, dt, kappa_e)  # None: the input metric
+    G_fb = G if c_acc is None else c_acc * np.eye(m)  # feedback_G
+    # the gain rules' J_u^T J_u = Lambda G_fb Lambda: J_u itself, or sqrt(c) Lambda
+    J_fb = st0.J if c_acc is None else math.sqrt(c_acc) * st0.M
+    omega = s.omega if s.omega is not None else omega_rule(G_fb, dt, kappa_e)
     tt = np.linspace(0.0, s.duration, 2001)
     path = [ref(float(t)) for t in tt] if ref is not None else []
     size = (max(float(np.max([np.linalg.norm(p[0]) for p in path])), 1e-12) if path
@@ -904,7 +1054,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         else:  # regulation: the sliding mode's speed omega/3 |X1(0)|
             v = omega / 3.0 * size
         v = max(v, 1e-6)
-        gamma: Any = gamma_rule(st0.J, v, s.gamma_rate)
+        gamma: Any = gamma_rule(J_fb, v, s.gamma_rate)
     else:
         gamma = s.gamma
     C = arm_c_true(m, s.case) if s.c_true is None else np.asarray(s.c_true, dtype=float)
@@ -924,7 +1074,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             raise ConfigurationError(f"the offset's adaptation rate must be positive [1/s], "
                                      f"got {s.adapt_offset!r}")
         # the law's own J: normalised, or (the paper's law) in the actuators' force units
-        J_law = st0.J / robot.force_range[:, None] if s.clf == "paper" else st0.J
+        J_law = st0.J / robot.force_range[:, None] if s.clf == "paper" else J_fb
         gamma_b = offset_gain(J_law, g_b)
     b_true = np.zeros(m) if s.b_true is None else np.asarray(s.b_true, dtype=float)
     if b_true.shape != (m,) or not np.all(np.isfinite(b_true)):
@@ -947,7 +1097,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
-                             disturbance=dis, friction_model=fm, gamma_b=gamma_b)
+                             disturbance=dis, friction_model=fm, gamma_b=gamma_b,
+                             acceleration_gain=c_acc)
     ct = cp = None  # computed torque; PD+ or Slotine-Li (with C_cor from the engine)
     if s.peer is not None:
         ct, cp = _make_peer(robot, s, C, omega, st0, size if ref is None else None, path)
@@ -1044,6 +1195,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         why = arm_compiled.unsupported(robot, s)
         if why is None and law.gain_cap is not None:
             why = "the friction cover's gain cap (cond(G) > 16)"
+        if why is None and law.acceleration_gain is not None:
+            why = "the acceleration feedback metric (--feedback-metric acceleration)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
@@ -1239,6 +1392,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "gamma": np.asarray(law.gamma_matrix).tolist(), "kappa": s.kappa, "omega": omega,
             "actuators": robot.actuator_names(), "force_range": robot.force_range.tolist(),
             "clf": s.clf, "friction": robot.friction,
+            **({} if c_acc is None else {"feedback_metric": "acceleration",
+                                         "acceleration_gain": c_acc}),
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,

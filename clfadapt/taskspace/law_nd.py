@@ -19,7 +19,9 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
    ``F^T f_nom(qd)`` joins the known terms (the feedforward, or the drift's ``-bias``) and the
    cover becomes ``sum_i fc_i (1 - |tanh(qd_i / v_eps)|) |(F w)_i|``, the planar law's;
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
-   ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
+   ``bound`` Lin and Sontag's formula for the ball left after the feedforward; with
+   ``acceleration_gain`` c the same formula in the acceleration metric (below, "The
+   feedback's metric");
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
 6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the guard (the projection
    ``chat_bound``, the sigma-modification ``leak`` or the dead zone ``deadzone``: the maps of
@@ -70,6 +72,45 @@ sample that asks a motor beyond its limit): btilde is then constant, its share o
 grow while the limit binds, and the cross term ``w . btilde`` is no longer cancelled on those
 samples (the same loss as Chat's). Off (``gamma_b=None``) nothing of it is computed: every
 number is unchanged bit for bit.
+
+**The feedback's metric** (``acceleration_gain`` c; ``--feedback-metric acceleration`` on
+an arm). Sontag's formula needs only a feedback direction tau_d whose product with L_g V is
+a negative definite quadratic -beta' that vanishes only where L_g V does; the input metric
+takes tau_d = L_g V (beta' = beta). Its task acceleration, ``M^-1 J^T D tau_fb = -p G v2``
+with ``G = M^-1 J^T D^2 J M^-1``, is anisotropic where G is (a light wrist on a heavy
+shoulder: cond(G) of several hundred), and the sampled loop's rule for the fastest mode
+(:func:`clfadapt.sim.arm_loop.clf_scale`) leaves the slowest one slow. The acceleration
+metric allocates the task force ``-p c M v2`` (the task acceleration ``-p c v2``, the same in
+every direction) least-norm over the healthy motors::
+
+    tau_fb = -p c D J (J^T D^2 J)^-1 M v2,     beta' = c |v2|^2,     p = p_s(a, beta')
+
+and then ``L_g V . tau_fb = -p c w^T J^T D^2 J (J^T D^2 J)^-1 M v2 = -p c w^T M v2 = -p c
+|v2|^2 = -p beta'`` (w = M^-1 v2, M symmetric); beta' = 0 iff v2 = 0 iff w = 0 iff L_g V =
+0 (D J of full column rank: the same condition as the feedforward's). Everything else of
+V' is unchanged, so ``W' <= a - p beta' = -sqrt(a^2 + beta'^2)`` along the plant exactly as
+before, with beta' in place of beta:
+
+- the robust term and the friction cover bound ``w . (delta terms)`` and ``w . F^T tau_f``,
+  which depend on w, not on the feedback: a is the same number in either metric;
+- the health d: the plant's task force of tau_fb is ``J^T D tau_fb = -p c M v2`` with the
+  believed d (the input metric has the same dependence on d's belief), and a stuck torque
+  is cancelled by the feedforward, which the metric does not touch;
+- the gain cap: p = max(p_0, min(p, gain_cap)) with beta' in both, and p >= p_0 keeps
+  ``a_0 - p beta' <= -sqrt(a_0^2 + beta'^2)`` for the law without the cover (the cover's
+  share is then bounded, not dominated, as in the input metric);
+- Lin and Sontag's ball (``bound`` B, |tau| <= B): with ``tau = T v'``, ``T = sqrt(c) D J
+  (J^T D^2 J)^-1 M`` (k, m), the new input v' has the row ``L_g V T = sqrt(c) v2^T`` (whose
+  square is beta') and ``|tau| <= ||T||_2 |v'|``: the formula on the ball |v'| <= B' =
+  (B - |tau_ff|) / ||T||_2 keeps the bound and its own guarantee for v'. The ball in v' is
+  an ellipsoid inside the ball in tau, so it saturates sooner (conservative, never unsafe).
+
+Where J^T D^2 J is singular (the healthy motors cannot drive every task axis) the sample
+takes the input metric (either one keeps W' <= -sqrt(a^2 + beta_used^2) on that sample).
+The returned ``beta`` is beta'. How c is chosen from dt (the task acceleration -p c v2 steps
+every velocity mode by 1 - 2 c sigma P0_22 dt p = 1 - kappa p):
+:func:`clfadapt.sim.arm_loop.acceleration_gain`. Off (None) every number is unchanged bit for
+bit.
 
 **The guards** (:mod:`clfadapt.taskspace.guard`, in m axes). Each replaces the gradient rate
 R by Chat' = R + D, and W' <= -S + tr(E^T Gamma^-1 D), E = Chat - C, S = sqrt(a^2 + beta^2);
@@ -196,6 +237,10 @@ class TaskSpaceLawND:
         gamma_b: the adaptive offset's gain Gamma_b, scalar or SPD (m, m) (module docstring,
             "The adaptive offset"): the call's ``b_hat`` (m,) joins the feedforward and
             b_hat' = -Gamma_b w is returned (``b_hat_dot``); None: off.
+        acceleration_gain: c [(m/s^2) per unit of v2] of the acceleration metric (module
+            docstring, "The feedback's metric"): tau_fb = -p c D J (J^T D^2 J)^-1 M v2,
+            beta' = c |v2|^2; None: the input metric tau_fb = -p L_g V (every earlier
+            number).
     """
 
     m: int = 3
@@ -219,6 +264,7 @@ class TaskSpaceLawND:
     friction_model: FrictionModel | None = None
     gain_cap: float | None = None
     gamma_b: float | np.ndarray | None = None
+    acceleration_gain: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -272,6 +318,10 @@ class TaskSpaceLawND:
                 raise ConfigurationError(f"anti-windup needs the motors' positive limits, got "
                                          f"{self.anti_windup}")
             self.anti_windup = aw
+        c = self.acceleration_gain
+        if c is not None and not (math.isfinite(c) and c > 0.0):
+            raise ConfigurationError(f"the acceleration metric's gain c must be positive and "
+                                     f"finite, got {c!r}")
         if self.gain_cap is not None and not (math.isfinite(self.gain_cap)
                                               and self.gain_cap > 0.0):
             raise ConfigurationError(f"gain_cap must be positive, got {self.gain_cap}")
@@ -394,6 +444,20 @@ class TaskSpaceLawND:
                 known = known - f_nom
             a = float(v1 @ X2 + w @ known - w @ ch_u) + rob
         saturated = False
+        fb, T = lgv, None  # the feedback's direction: L_g V (the input metric)
+        c = self.acceleration_gain
+        if c is not None:  # the acceleration metric (module docstring, stage 4)
+            try:
+                T = DJ @ np.linalg.solve(G, M)  # (k, m): J^T D T = M
+            except np.linalg.LinAlgError:
+                T = None  # the healthy motors cannot drive every axis: the input metric
+            if T is not None:
+                rc = math.sqrt(c)
+                T = rc * T
+                fb = rc * (T @ v2)  # c D J (J^T D^2 J)^-1 M v2: L_g V . fb = c |v2|^2
+                beta = c * float(v2 @ v2)
+                if self.bound is not None:
+                    t_norm = float(np.linalg.norm(T, 2))
         if self.bound is None:
             if beta <= 0.0:
                 p = 0.0
@@ -405,10 +469,13 @@ class TaskSpaceLawND:
                     a0 = a - rob_f  # the gain without the friction cover
                     r0 = math.hypot(a0, beta)
                     p = max(cap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))
-            tau = -p * lgv
+            tau = -p * fb
         else:
             room = self.bound if tau_ff is None else self.bound - float(np.linalg.norm(tau_ff))
-            if room > 0.0:
+            if room > 0.0 and T is not None:  # the ball in v', tau = T v' (docstring, stage 4)
+                t, saturated = lin_sontag_ball(a, (rc * v2).tolist(), room / t_norm)
+                tau = T @ np.array(t)
+            elif room > 0.0:
                 t, saturated = lin_sontag_ball(a, lgv.tolist(), room)
                 tau = np.array(t)
             else:
