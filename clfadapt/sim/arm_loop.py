@@ -43,6 +43,16 @@ sliding mode X2 = -omega X1 / 3 relaxes at omega / 3, and the slowest sampled ve
 is k_v,min = kappa lambda_min(G) / (dt lambda_max(G)); ``omega = 0.3 k_v,min`` puts the
 sliding mode a decade below it (the paper's omega = 1 is a 3 s time constant).
 
+**The feedback's metric** (``feedback_metric``). The rule above contracts the fastest mode
+of G at kappa / dt and leaves the slowest at kappa / (dt cond(G)): a light wrist (cond(G)
+of several hundred) cannot settle in 20 s. The acceleration metric
+(:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``acceleration_gain``) gives the task
+acceleration -p c v2 in every direction: with c = kappa_e / (2 P0_22 sigma dt)
+(:func:`acceleration_gain`) every mode steps by 1 - kappa_e p, as if G were c I
+(:func:`feedback_G`: the omega rule, Gamma's and Gamma_b's rules and :func:`check_run` take
+c I, J_u^T J_u becoming c Lambda^2), and in regulation kappa_e <= kappa keeps the first
+command within the motors (:func:`authority_kappa`). Default ``input``: every earlier number.
+
 **Units.** Scale every length by s with the masses kept: Lambda [kg] is unchanged, J_u (the
 task force of a unit command) scales by s, G by s^2, so sigma scales by 1/s^2 and V = sigma
 X^T P0 X (X scales by s) is unchanged; omega depends on a ratio of eigenvalues of G only.
@@ -505,6 +515,12 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
       what dry friction can hold): warned, the arm will fall after the fault (motor 2, a
       shoulder, on most arms; the run then stops as a runaway and its message says so).
       Checked whatever omega and sigma are.
+
+    In the acceleration metric (``feedback_metric``) G is replaced by c I throughout
+    (:func:`feedback_G`): t_settle = 3 ln 50 / omega with omega = 0.3 kappa_e / dt (78.2 dt
+    where the motors do not bind, :func:`authority_kappa`), Phi with c I, and the rest
+    stiffness K = (2 sigma omega / kappa) c Lambda (the task force -p c Lambda v2 at the
+    cap's p = 1 / kappa): robosuite's UR5e 0.092 mm, Jaco 0.088 mm, xArm7 4.7 mm.
 
     Only with the default omega and sigma (the rules); a user's omega or sigma is theirs.
 
