@@ -170,8 +170,8 @@ def test_a_light_wrist_settles_in_the_acceleration_metric_only(tmp_path: Path) -
     """cond(G) = 145 (a 1 kg wrist on a heavy shoulder), no dry friction, dt = 0.5 ms, 1 s:
     the input metric is still at half the offset (its sliding mode: 5.9 s to 2%); the
     acceleration metric settles to 2% within its predicted time, W never rising while V
-    holds more than 1% of it (near rest, by at most 1e-5 of its largest value). The run takes the Python loop, which
-    the summary names."""
+    holds more than 1% of it (near rest, by at most 1e-5 of its largest value). The run
+    takes the Python loop, which the summary names."""
     robot = _wrist(tmp_path, wrist_mass=1.0, fl=0.0, dt=0.0005)
     assert _cond(robot) > 100.0
     s_in = ArmSettings(duration=1.0)

@@ -111,16 +111,16 @@ from clfadapt.taskspace.tracking_peers import least_norm_command
 __all__ = [
     "CLF_FORMS",
     "DEFAULT_OFFSET",
+    "FEEDBACK_METRICS",
     "ArmSettings",
     "RunCheck",
+    "acceleration_gain",
     "arm_c_true",
     "arm_deadzone",
     "authority_kappa",
     "check_peer",
     "check_run",
     "clf_scale",
-    "FEEDBACK_METRICS",
-    "acceleration_gain",
     "feedback_G",
     "feedback_metric",
     "friction_gain_cap",
@@ -613,7 +613,8 @@ def check_run(robot: MjcfRobot, s: ArmSettings, strict: bool = False) -> RunChec
             f"{name}: the joints' dry friction can hold the arm up to {r_stall:.3g} from the "
             f"target, more than {100 * SETTLE_SHARE:g}% of the task's size {size:.3g} "
             f"[model length]: at rest the sampled law's force -K X1, K = (2 sigma omega / "
-            f"kappa) {'c Lambda' if accel else 'J_u^T J_u Lambda^-1'}, stays within the frictionloss's task-force zonotope "
+            f"kappa) {'c Lambda' if accel else 'J_u^T J_u Lambda^-1'}, stays within the "
+            f"frictionloss's task-force zonotope "
             f"Jbar^T [-fl, fl] there (omega = {omega:.3g} 1/s, cond(G) = {ev[-1] / ev[0]:.3g}); "
             f"run it with --no-friction, or a larger task")
     return RunCheck(t_settle, r_stall, tuple(warnings))
@@ -701,10 +702,11 @@ class ArmSettings:
             None: none.
         feedback_metric: ``"input"`` (default: tau_fb = -p L_g V, every earlier number),
             ``"auto"`` (:func:`feedback_metric`: the acceleration metric where cond(G) >
-            COND_G_CAP) or ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1 Lambda v2, the same
-            task acceleration in every direction, c from dt (:func:`acceleration_gain`;
-            :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``acceleration_gain``); the
-            omega rule and the gain rules then take c I for G (:func:`feedback_G`).
+            COND_G_CAP) or ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1
+            Lambda v2, the same task acceleration in every direction, c from dt
+            (:func:`acceleration_gain`; :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`
+            ``acceleration_gain``); the omega rule and the gain rules then take c I for G
+            (:func:`feedback_G`).
         peer: a peer controller instead of the law (``computed-torque``:
             :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND` at the gain scale
             omega, the law's own omega rule; the same null-space posture and actuator limit
