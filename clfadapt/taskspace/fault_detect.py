@@ -191,7 +191,8 @@ the floor through the filter). Measured on the whole robot, every motor on every
 (--governor, pbar = 1 kg): no wrong isolation (motor 1 on the Lissajous path at +190 ms, where
 motor 2 was isolated at +130 ms without it), no false alarm on the healthy paths; the price
 is the bigger threshold: motor 2 on the Lissajous path +85 -> +199 ms, motor 2 on the
-minimum-jerk move no longer found (its loss stays inside the payload's share).
+minimum-jerk move no longer found (not for the payload's share, 0.001 N across its rows at
+the fault there, but for the set's spread: "What holds a loss back" below).
 
 **A loss that grows** (issue 24, every motor on every path). :meth:`~ResidualDetector.
 needed_jump` bounds a jump: a motor that dies while its command is small takes little from
@@ -218,6 +219,23 @@ with the payload bound never crossed the static thresholds and was found by the 
 (+146 ms), the minimum-jerk move's motor 2 hovers at its row-3 threshold (0.94-1.00 of it)
 and is found without the bound (+146 ms) and not with it. The summary's "loss crossing" row
 states the bound per run and whether it held (``tests/test_detect_crossing.py``).
+
+*What holds a loss back* (measured, ``tests/test_detect_limits.py``). The static threshold
+across row i is the residual's noise margin k d_std |M n_i| (0.14-0.17 N), the velocity-noise
+margin, the delta box and the floor through the filter (0.1-0.2 N together), the payload's
+share (up to 0.38 N on the Lissajous figure, 0.001 N on the minimum-jerk move at 5 s) and the
+identified set's spread along u~ (0.15-0.45 N; 0.86 N just after a polygon restarts). Held
+against the same samples' thresholds with C known exactly (the spread removed), the circle's
+motor 3 crosses at +203 ms and the Lissajous figure's motor 1 at +141 ms (the noise margins
+alone: +52 and +108 ms): **no strip test with these noise margins and this delta box finds
+them within 100 ms**, however well C is identified. The minimum-jerk move is a straight line,
+so C's component across it is never excited: the set keeps |C_a| at ``c_bound`` (50 N s/m),
+the velocity-noise margin is 0.117 N, and with C known exactly its losses cross within 35 ms.
+Told the robot's bound (``--chat-bound 10``; C1 has 5.5) its motors 1, 2, 3 are found at
++77, +65 and +42 ms (+122, never, +72 at 50), the right ones, RMS 0.028, 0.033, 0.026 mm over
+6-20 s, and the healthy runs on the three paths isolate nothing; the circle's and the
+Lissajous figure's rows are unchanged (their paths excite C in every direction: the set's
+|C_a| is 4-12 N s/m there already).
 
 Two rules keep the identified set from learning a loss before it crosses. Without them the
 bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
@@ -247,7 +265,10 @@ other rows' thresholds for ``persist`` samples before the frozen set's test find
 +646 ms (+683 ms before the rules above): the law commands it within 0.07 N m of what it holds
 until +600 ms (its share across the other two rows at most 0.73 and 0.47 of their
 thresholds), and both are first exceeded at +644 ms. The issue's 0.5 s is not reached,
-because its loss stays small across them.
+because its loss stays small across them. **It is out of reach for any strip test with these
+noise margins**: against the thresholds with C known exactly its loss crosses at +607 ms (the
+noise margins alone would let it be seen from +238 ms; the rest is the delta box, 0.05-0.09 N,
+and the floor).
 
 Healthy runs (the whole robot, 20 s, model-error seeds 0-9, ``--governor``): no isolation on
 the circle and the minimum-jerk move, without or with the payload bound, nor on the Lissajous
