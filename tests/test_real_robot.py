@@ -42,6 +42,10 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert [(kw["reference"], kw["faults"]) for kw in told] == [
         (p, (f"motor{k}:off@5",)) for p in rr.EVERY_PATH for k in (1, 2, 3)]
     assert all(kw["detect_payload"] == 1.0 and kw["governor"] for kw in told)
+    # the straight path's rows told |C|_F <= 10 too (fault_detect, "What holds a loss back")
+    bound = [r.runs[0] for r in full if r.label.startswith("  the same, and told |C|_F")]
+    assert bound == [{**told[6 + k], "chat_bound": rr.TOLD_C_BOUND} for k in range(3)]
+    assert all(kw["reference"] == rr.STRAIGHT == "minjerk:0.03,0.02,8" for kw in bound)
     assert liss == [[{**whole, "reference": "lissajous:0.02,0.02,0.5,1"}]]
     # issue 24's "Chat learns nothing once the estimator is on": gradient and composite
     chat = [r.runs[0] for r in full if r.label.startswith(("Chat on", "  Chat"))]

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["BASE_TRACK", "CHAT_CIRCLE", "CHAT_KAPPAS", "END", "INFEASIBLE", "START",
+__all__ = ["BASE_TRACK", "CHAT_CIRCLE", "CHAT_KAPPAS", "END", "INFEASIBLE", "START", "STRAIGHT",
            "TOLD_C_BOUND", "WHOLE", "Row", "measure", "rows", "table", "write_page"]
 
 START, END = "<!-- real-robot:start -->", "<!-- real-robot:end -->"
@@ -38,6 +38,10 @@ EVERY_PATH: tuple[str, ...] = ("circle:0.03,0.5", "lissajous:0.02,0.02,0.5,1",
                                "minjerk:0.03,0.02,8")
 """Issue 24's "every motor, every path": the circle, the Lissajous figure and a minimum-jerk
 move of 8 s (the fault at 5 s comes while it moves)."""
+STRAIGHT: str = EVERY_PATH[2]
+"""The minimum-jerk move: a straight line, along which the detector's identification of C
+never sees C's component across it (``taskspace/fault_detect.py``, "What holds a loss
+back"): its every-path rows are measured told the robot's |C|_F bound as well."""
 CHAT_CIRCLE: dict[str, Any] = {"reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 0.0, 0.0),
                                "duration": 20.0, "rms_window": (10.0, 20.0)}
 """Issue 24's "Chat learns nothing once the estimator is on": C1 on the 3 cm circle (it excites
@@ -142,6 +146,13 @@ def rows(quick: bool = False) -> list[Row]:
               [d({**WHOLE, "reference": path, "faults": (f"motor{k}:off@5",),
                   "governor": True, "detect_payload": 1.0})])
           for path in EVERY_PATH for k in (1, 2, 3)],
+        *[Row(f"  the same, and told |C|_F <= {TOLD_C_BOUND:g} N s/m (--chat-bound "
+              f"{TOLD_C_BOUND:g}: the straight path never excites C across it): motor {k} on "
+              f"{STRAIGHT}",
+              "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
+              [d({**WHOLE, "reference": STRAIGHT, "faults": (f"motor{k}:off@5",),
+                  "governor": True, "detect_payload": 1.0, "chat_bound": TOLD_C_BOUND})])
+          for k in (1, 2, 3)],
         Row("Chat on circle:0.03,0.5, C1, 20 s (issue 24): |Chat - C| at 20 s; RMS |X1| "
             "10-20 s; W at 20 s; exact sensing, gradient law", "-", [d(CHAT_CIRCLE)]),
         Row("  Chat, encoder 65536 + kalman, gradient law", "-",
@@ -256,7 +267,8 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
         det_s = _first_isolations([{**x, "faulty": 1} for x in ms], "motor 1")
         return (f"{rms[-1]:.3f} / {float(np.median(rms)):.3f} mm; {det_s}; "
                 f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
-    if label.startswith(("every motor", "  the same, the detector told of a 1 kg")):
+    if label.startswith(("every motor", "  the same, the detector told of a 1 kg",
+                         "  the same, and told |C|_F")):
         lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
         fa = m.get("false_alarms", 0)  # declarations of a motor without a fault, or before it
         fa_s = "" if not fa else f"; {fa} false alarm{'s' if fa > 1 else ''}"

@@ -233,9 +233,10 @@ so C's component across it is never excited: the set keeps |C_a| at ``c_bound`` 
 the velocity-noise margin is 0.117 N, and with C known exactly its losses cross within 35 ms.
 Told the robot's bound (``--chat-bound 10``; C1 has 5.5) its motors 1, 2, 3 are found at
 +77, +65 and +42 ms (+122, never, +72 at 50), the right ones, RMS 0.028, 0.033, 0.026 mm over
-6-20 s, and the healthy runs on the three paths isolate nothing; the circle's and the
-Lissajous figure's rows are unchanged (their paths excite C in every direction: the set's
-|C_a| is 4-12 N s/m there already).
+6-20 s (seeds 0-9: the right motor first in 10 of 10, worst +80, +76, +45 ms), and the
+healthy runs on the three paths isolate nothing (30 runs); the circle's and the Lissajous
+figure's rows are within 1 ms of the default's (their paths excite C in every direction: the
+set's |C_a| is 4-12 N s/m there already).
 
 Two rules keep the identified set from learning a loss before it crosses. Without them the
 bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
