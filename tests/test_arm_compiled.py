@@ -120,10 +120,12 @@ def test_arm7_tracking_a_tilted_circle(arm7_smooth: Any) -> None:
 
 
 def test_arm7_tracking_a_planar_circle_paper_robust_term_and_guard(arm7_smooth: Any) -> None:
+    """The Gamma-weighted projection binds (B = 0.5; with B = 0.05 the sampled map on the
+    sphere amplifies rounding: tests/test_arm_compiled_guards.py's docstring)."""
     s = ArmSettings(duration=1.0, reference=parse_reference("circle:0.03,0.5"),
-                    robust="paper", chat_bound=0.05, case="C2")
+                    robust="paper", chat_bound=0.5, case="C2")
     py, cc = _both(arm7_smooth, s)
-    assert np.max(np.linalg.norm(py.c_hat.reshape(len(py.t), -1), axis=1)) >= 0.05
+    assert np.max(np.linalg.norm(py.c_hat.reshape(len(py.t), -1), axis=1)) >= 0.5 * (1 - 1e-9)
     assert_same_run(py, cc)
 
 

@@ -214,8 +214,9 @@ def test_the_rule_is_three_times_the_task_noise_rms(arm7: Any) -> None:
 @pytest.mark.parametrize("guard", ["sigma", "deadzone"])
 def test_the_guards_compose_with_the_estimator_noise_and_a_fault(arm7: Any, guard: str) -> None:
     """arm7, 1.5 s, noise (1e-4 rad, 1e-3 rad/s), the Kalman filter, motor 2 off at 0.5 s
-    (known): the run completes, the guard changes Chat, the compiled step hands the run to
-    the Python loop by name; with the dead zone Chat is held on every sample whose estimate
+    (known): the run completes, the guard changes Chat, the compiled step takes the run
+    (compiled, or the Python loop while the kernel is being built: never "does not take";
+    tests/test_arm_compiled_guards.py compares the two); with the dead zone Chat is held on every sample whose estimate
     (what the law sees) lies inside the rule's zone."""
     kw = {"adapt_leak": 2.0} if guard == "sigma" else {"deadzone": "auto"}
     base = {"duration": 1.5, "noise": (1e-4, 1e-3), "estimator": True, "seed": 3,
@@ -224,7 +225,7 @@ def test_the_guards_compose_with_the_estimator_noise_and_a_fault(arm7: Any, guar
     assert res.status == "completed", res.message
     assert np.all(np.isfinite(res.c_hat)) and np.all(np.isfinite(res.x))
     words = "sigma-modification" if guard == "sigma" else "dead zone"
-    assert res.meta["loop"].startswith("python (") and words in res.meta["loop"]
+    assert "does not take" not in res.meta["loop"], res.meta["loop"]
     assert res.meta["adapt_guard"].startswith(words)
     plain = simulate_arm(arm7, ArmSettings(**base))
     assert not np.array_equal(res.c_hat[-1], plain.c_hat[-1])
@@ -256,7 +257,7 @@ def test_the_cli_takes_sigma_and_deadzone_on_an_arm(extra: list[str], row: str,
                            "--no-record", "--npz", str(npz), *extra], capsys)
     assert code == 0, err
     assert f"| adapt guard | {row} |" in out
-    assert "| loop | python (compiled step does not take the" in out
+    assert "| loop | " in out and "does not take" not in out  # the compiled step takes it
     assert np.load(npz)["c_hat"].shape[0] == 201
 
 

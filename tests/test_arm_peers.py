@@ -71,7 +71,7 @@ def test_computed_torque_regulates_on_the_linear_loop(axes: str) -> None:
                        compiled=True)
     assert res.status == "completed", res.message
     assert res.meta["peer"] == "computed-torque"
-    assert res.meta["loop"].startswith("python (") and "computed-torque" in res.meta["loop"]
+    assert "does not take" not in res.meta["loop"], res.meta["loop"]  # the kernel takes it
     err, scale = _linear_residual(res)
     assert err <= 0.01 * scale, (err, scale)
     e = np.linalg.norm(res.x[:, : res.meta["m"]], axis=1)

@@ -137,6 +137,10 @@ class _AI(NamedTuple):  # integers
     kc: int  # the refused keys the kernel holds (Python's set, mirrored)
     off: int  # 1: the adaptive offset b_hat (law_nd gamma_b): Gamma_b, Gamma_b^-1 in prm
     bt: int  # 1: a hidden constant task force b (prm's b): the plant gets -b at the EE
+    leak: int  # 1: the sigma-modification guard (Chat' - sigma Chat; AF.leak)
+    dz: int  # 1: the dead zone guard (Chat' = 0 while |(X1, X2)| < AF.dz)
+    peer: int  # 1: the computed torque (tracking_peers.ComputedTorqueND) instead of the law:
+    # prm's P is its Lyapunov P, its gains AF.kp, AF.kd
 
 
 class _AF(NamedTuple):  # floats
@@ -151,6 +155,10 @@ class _AF(NamedTuple):  # floats
     veps: int  # the detector's dry-friction model's velocity scale [rad/s]
     fit_tol: int  # the fit's relative tolerance (fault_detect_nd.FIT_TOL)
     margin: int  # the isolation margin (fault_detect_nd.ISOLATE_MARGIN)
+    leak: int  # the sigma-modification's rate sigma [1/s]
+    dz: int  # the dead zone's radius d0 on |(X1, X2)| [SI, mixed m and m/s]
+    kp: int  # the computed torque's gains Kp = omega^2 [1/s^2], Kd = 2 omega [1/s]
+    kd: int
 
 
 AP = _AP(*range(len(_AP._fields)))

@@ -16,8 +16,12 @@ test and fit in the kernel's ``det`` array, :func:`~clfadapt.sim.arm_abi.det_off
 declaration's sample is Python's, below), regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
-terms, the friction cover, the null-space posture, the actuators' limit, the Chat guard,
-the anti-windup (Chat held on a sample the limit scales), the adaptive offset
+terms, the friction cover, the null-space posture, the actuators' limit, the Chat guards
+(the projection, Gamma-weighted as :func:`~clfadapt.taskspace.law_nd.project_chat`; the
+sigma-modification ``leak``; the dead zone ``deadzone``, in the law's order), the computed
+torque instead of the law (``--peer computed-torque``:
+:class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND`, its P in ``prm``'s P, its
+gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat held on a sample the limit scales), the adaptive offset
 (``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
 offset (``b_true``).
 Any other run takes the Python loop, which stays the readable reference, and
@@ -93,10 +97,8 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
         (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
-        (getattr(s, "peer", None) is not None, f"the peer {getattr(s, 'peer', None)} (--peer)"),
-        (getattr(s, "adapt_leak", None) is not None,
-         "the sigma-modification guard (--adapt-guard sigma)"),
-        (getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),
+        (getattr(s, "peer", None) not in (None, "computed-torque"),
+         f"the peer {getattr(s, 'peer', None)} (--peer)"),
         (getattr(robot, "friction", "engine") != "engine",
          "the law's friction model (friction model)"),
     )
@@ -156,6 +158,7 @@ class ArmRun(NamedTuple):
     # faulted motors of LOST (nf,), the faults in time order), or None
     bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
     b_true: Any = None  # (m,) the hidden constant offset b (zeros: none)
+    ct: Any = None  # the computed torque (tracking_peers.ComputedTorqueND) instead of the law
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -194,7 +197,8 @@ def _params(r: ArmRun) -> np.ndarray:
     mz = np.zeros(m * m)
     Gb = mz if law.gamma_b_matrix is None else law.gamma_b_matrix.ravel()
     Gbi = mz if law.gamma_b_inv is None else law.gamma_b_inv.ravel()
-    parts = (np.asarray(law.P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
+    P = law.P if r.ct is None else r.ct.P  # the peer's W = X^T P X
+    parts = (np.asarray(P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
              np.asarray(r.C, dtype=float).ravel(), robot.force_range, robot.gain, bp[:, 0],
              bp[:, 1], bp[:, 2], robot._kv, robot._damp, robot.fric, robot.ee_offset,
              r.q_post, pm.jnt_range[jl, 0] if len(jl) else [],
@@ -320,6 +324,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.kvel] = r.kf is not None and r.kf.velocity_measured
     ip[AI.off] = off_on
     ip[AI.bt] = r.s.b_true is not None
+    ip[AI.leak] = r.law.leak is not None
+    ip[AI.dz] = r.law.deadzone is not None
+    ip[AI.peer] = r.ct is not None
     for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
                  "kc"):
         ip[getattr(AI, name)] = dpar[name]
@@ -334,6 +341,10 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fp[AF.omega_post] = s.posture
     fp[AF.cb] = r.law.chat_bound if r.law.chat_bound is not None else 0.0
     fp[AF.qres] = qres
+    fp[AF.leak] = 0.0 if r.law.leak is None else r.law.leak
+    fp[AF.dz] = 0.0 if r.law.deadzone is None else r.law.deadzone
+    if r.ct is not None:
+        fp[AF.kp], fp[AF.kd] = r.ct.kp, r.ct.kd
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 
@@ -551,7 +562,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     (status, message) or None, whether its row was written, Chat after it)."""
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
-    from clfadapt.sim.arm_loop import _detect, _model_qdd, _null_space
+    from clfadapt.sim.arm_loop import _detect, _model_qdd, _null_space, _PeerOut
 
     robot, s, pm, pd, cd, ctl, law = r.robot, r.s, r.pm, r.pd, r.cd, r.ctl, r.law
     m, k = robot.m, robot.k
@@ -602,8 +613,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                    stuck_bel if np.any(stuck_bel != 0.0) else None)
     b_hat = None if offa is None else offa[:m].copy()
-    out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
-    u = out.tau
+    ct = r.ct
+    if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
+        u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
+        out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
+    else:
+        out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
+        u = out.tau
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated
@@ -615,12 +631,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         if ratio > 1.0:
             u = u / ratio
             sat = True
-    cw = law.W(out.V, c_hat, r.C) if b_hat is None else law.W(out.V, c_hat, r.C, b_hat,
-                                                                 r.b_true)
+    cw = (out.V if ct is not None else law.W(out.V, c_hat, r.C) if b_hat is None
+          else law.W(out.V, c_hat, r.C, b_hat, r.b_true))
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat
     if kf is not None:  # the model's error acceleration over the coming step
-        Fc = st.J.T @ (eff_bel * u + stuck_bel) - st.bias - c_hat @ (X2 + vr)
+        Fc = (st.J.T @ (eff_bel * u + stuck_bel) - st.bias
+              - (r.C if ct is not None else c_hat) @ (X2 + vr))  # the oracle knows C
         if b_hat is not None:
             Fc = Fc - b_hat
         _kf_store(kf, kfa, m, np.linalg.solve(st.M, Fc) - ar)

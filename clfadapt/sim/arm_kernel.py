@@ -664,10 +664,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     offa, BH = _f64p(pp[P.off]), _f64p(pp[P.BH])  # b_hat (m), b_hat' (m); its rows
     dt, stop_error, cond_stop, share = fp[F.dt], fp[F.stop_error], fp[F.cond_stop], fp[F.share]
     om, cb = fp[F.omega_post], fp[F.cb]
+    leak_on, dz_on, peer_on = ip[I.leak] != 0, ip[I.dz] != 0, ip[I.peer] != 0
+    sig, d0, kp, kd = fp[F.leak], fp[F.dz], fp[F.kp], fp[F.kd]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
-     sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, _sNn,
+     sxd, sp3, spt, sPJ, sw, svx, sX, su, slgv, stau, scd, sG, sFv, sy, sW, sH, sHv, sZ, sNn,
      sAn, _sABD, slhs, srhs, sVm, sMB, sgram, spv, spw, se, sap, sfh, scol, sxt, _) = \
         _scratch_offsets(nv, k, m)
     base = pp[P.sc]
@@ -685,6 +687,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     gram, pv, pw = _at(base, sgram), _at(base, spv), _at(base, spw)
     e, ap = _at(base, se), _at(base, sap)
     fh, col, xt = _at(base, sfh), _at(base, scol), _at(base, sxt)
+    gch = _at(base, sNn)  # the projection's Gamma Chat (m, m) (nv^2 >= m^2 entries)
     (k_p, k_v, k_d, k_st, k_a, k_K, k_np, k_nv, k_nd, k_zm, k_fc, k_ao, _) = _kf_offsets(m)
     K00, K01, K10, K11, K20, K21 = (kfa[k_K], kfa[k_K + 1], kfa[k_K + 2], kfa[k_K + 3],
                                     kfa[k_K + 4], kfa[k_K + 5])
@@ -975,103 +978,164 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(mm):
             V += vx[a] * Xv[a]
         V = 0.5 * V
-        for a in range(m):  # w = Lam^-1 (2 P X)_2 = A3 (...): Lam^-1 is Jx Minv Jx^T
-            acc = 0.0
-            for b in range(m):
-                acc += A3[a * m + b] * vx[m + b]
-            w[a] = acc
-        for a in range(m):
-            u[a] = Xv[m + a] + ref[rr + m + a]
-        beta = 0.0
-        for a in range(k):
-            acc = 0.0
-            for b in range(m):
-                acc += J[a * m + b] * w[b]
-            lgv[a] = acc
-            beta += acc * acc
-        rob = 0.0
-        if robust == 1:
+        if peer_on:  # the computed torque (tracking_peers.ComputedTorqueND), W = X^T P X
             for a in range(m):
-                rob += prm[oN + a] * abs(w[a] * u[a])
-        elif robust == 2:
-            for a in range(m):
-                rob += prm[oN + a] * (w[a] * u[a])
-        if fric_on:
-            fr = 0.0
-            for q in range(nv):
+                u[a] = Xv[m + a] + ref[rr + m + a]
+            if d_told:  # G = (D J)^T (D J), its lower triangle
+                for a in range(m):
+                    for b in range(a + 1):
+                        acc = 0.0
+                        for q in range(k):
+                            acc += J[q * m + a] * J[q * m + b]
+                        G[a * m + b] = acc
+            for a in range(m):  # F = M (xdd_d - Kp X1 - Kd X2) + bias + C xdot [- J^T s]
                 acc = 0.0
                 for b in range(m):
-                    acc += Jbar[q * m + b] * w[b]
-                fr += prm[o_fl + q] * abs(acc)
-            rob += fr
-        if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
-            for a in range(m):
-                for b in range(a + 1):
-                    acc = 0.0
-                    for q in range(k):
-                        acc += J[q * m + a] * J[q * m + b]
-                    G[a * m + b] = acc
-        for a in range(m):  # F = M xdd_d + bias + Chat u
-            acc = 0.0
-            for b in range(m):
-                acc += Lam[a * m + b] * ref[rr + 2 * m + b]
-            acc2 = 0.0
-            for b in range(m):
-                acc2 += chat[a * m + b] * u[b]
-            if off_on:  # the adaptive offset: Chat u + b_hat
-                acc2 = acc2 + offa[a]
-            Fv[a] = acc + bias[a] + acc2
-            if has_s:  # a stuck torque is cancelled
-                Fv[a] = Fv[a] - col[a]
-            if kf_on:  # the estimator's d^: - M d^
-                acc3 = 0.0
+                    acc += Lam[a * m + b] * (ref[rr + 2 * m + b] - kp * Xv[b] - kd * Xv[m + b])
+                acc2 = 0.0
                 for b in range(m):
-                    acc3 += Lam[a * m + b] * kfa[k_nd + b]
-                Fv[a] = Fv[a] - acc3
-        aa = 0.0
-        for a in range(m):
-            aa += vx[a] * Xv[m + a]
-        aa += rob
-        if _chol(G, Ws, m):
-            _chol_solve(Ws, m, Fv, y)
-        else:  # J^T J singular: the readable loop's except branch
-            ip[I.i] = i
-            return c.PY_STEP
-        if beta <= 0.0:
-            pgain = 0.0
-        else:
-            hr = _py_hypot(aa, beta)
-            pgain = (aa + hr) / beta if aa >= 0.0 else beta / (hr - aa)
-        for a in range(k):
-            acc = 0.0
-            for b in range(m):
-                acc += J[a * m + b] * y[b]
-            tau[a] = -pgain * lgv[a] + acc
-        for a in range(m):  # Chat' = -Gamma w u^T
-            acc = 0.0
-            for b in range(m):
-                acc += prm[oG + a * m + b] * w[b]
-            for b in range(m):
-                cdot[a * m + b] = -(acc * u[b])
-        if off_on:  # b_hat' = -Gamma_b w (not projected)
-            for a in range(m):
+                    acc2 += prm[oC + a * m + b] * u[b]
+                Fv[a] = acc + bias[a] + acc2
+                if has_s:
+                    Fv[a] = Fv[a] - col[a]
+            if _chol(G, Ws, m):
+                _chol_solve(Ws, m, Fv, y)
+            else:  # singular: the readable loop's own error
+                ip[I.i] = i
+                return c.PY_STEP
+            for a in range(k):  # u = D J (J^T D^2 J)^-1 F (J is D J here)
                 acc = 0.0
                 for b in range(m):
-                    acc += prm[oGb + a * m + b] * w[b]
-                offa[m + a] = -acc
-        if has_cb:
-            nrm = 0.0
+                    acc += J[a * m + b] * y[b]
+                tau[a] = acc
             for a in range(m * m):
-                nrm += chat[a] * chat[a]
-            nrm = math.sqrt(nrm)
-            if nrm >= cb:
-                radial = 0.0
+                cdot[a] = 0.0
+            aa = math.nan
+            beta = math.nan
+        else:  # the law
+            for a in range(m):  # w = Lam^-1 (2 P X)_2 = A3 (...): Lam^-1 is Jx Minv Jx^T
+                acc = 0.0
+                for b in range(m):
+                    acc += A3[a * m + b] * vx[m + b]
+                w[a] = acc
+            for a in range(m):
+                u[a] = Xv[m + a] + ref[rr + m + a]
+            beta = 0.0
+            for a in range(k):
+                acc = 0.0
+                for b in range(m):
+                    acc += J[a * m + b] * w[b]
+                lgv[a] = acc
+                beta += acc * acc
+            rob = 0.0
+            if robust == 1:
+                for a in range(m):
+                    rob += prm[oN + a] * abs(w[a] * u[a])
+            elif robust == 2:
+                for a in range(m):
+                    rob += prm[oN + a] * (w[a] * u[a])
+            if fric_on:
+                fr = 0.0
+                for q in range(nv):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Jbar[q * m + b] * w[b]
+                    fr += prm[o_fl + q] * abs(acc)
+                rob += fr
+            if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
+                for a in range(m):
+                    for b in range(a + 1):
+                        acc = 0.0
+                        for q in range(k):
+                            acc += J[q * m + a] * J[q * m + b]
+                        G[a * m + b] = acc
+            for a in range(m):  # F = M xdd_d + bias + Chat u
+                acc = 0.0
+                for b in range(m):
+                    acc += Lam[a * m + b] * ref[rr + 2 * m + b]
+                acc2 = 0.0
+                for b in range(m):
+                    acc2 += chat[a * m + b] * u[b]
+                if off_on:  # the adaptive offset: Chat u + b_hat
+                    acc2 = acc2 + offa[a]
+                Fv[a] = acc + bias[a] + acc2
+                if has_s:  # a stuck torque is cancelled
+                    Fv[a] = Fv[a] - col[a]
+                if kf_on:  # the estimator's d^: - M d^
+                    acc3 = 0.0
+                    for b in range(m):
+                        acc3 += Lam[a * m + b] * kfa[k_nd + b]
+                    Fv[a] = Fv[a] - acc3
+            aa = 0.0
+            for a in range(m):
+                aa += vx[a] * Xv[m + a]
+            aa += rob
+            if _chol(G, Ws, m):
+                _chol_solve(Ws, m, Fv, y)
+            else:  # J^T J singular: the readable loop's except branch
+                ip[I.i] = i
+                return c.PY_STEP
+            if beta <= 0.0:
+                pgain = 0.0
+            else:
+                hr = _py_hypot(aa, beta)
+                pgain = (aa + hr) / beta if aa >= 0.0 else beta / (hr - aa)
+            for a in range(k):
+                acc = 0.0
+                for b in range(m):
+                    acc += J[a * m + b] * y[b]
+                tau[a] = -pgain * lgv[a] + acc
+            for a in range(m):  # Chat' = -Gamma w u^T
+                acc = 0.0
+                for b in range(m):
+                    acc += prm[oG + a * m + b] * w[b]
+                for b in range(m):
+                    cdot[a * m + b] = -(acc * u[b])
+            if off_on:  # b_hat' = -Gamma_b w (not projected)
+                for a in range(m):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += prm[oGb + a * m + b] * w[b]
+                    offa[m + a] = -acc
+            if has_cb:  # the projection (law_nd.project_chat): R - lambda Gamma Chat
+                nrm = 0.0
                 for a in range(m * m):
-                    radial += chat[a] * cdot[a]
-                if radial > 0.0:
-                    f = radial / (nrm * nrm)
+                    nrm += chat[a] * chat[a]
+                nrm = math.sqrt(nrm)
+                if nrm >= cb * (1.0 - 1e-12):  # law_nd.ON_BALL: on the boundary, to rounding
+                    radial = 0.0
                     for a in range(m * m):
-                        cdot[a] = cdot[a] - f * chat[a]
+                        radial += chat[a] * cdot[a]
+                    if radial > 0.0:
+                        cgc = 0.0  # <Chat, Gamma Chat>; gch = Gamma Chat (m, m)
+                        for a in range(m):
+                            for b in range(m):
+                                acc = 0.0
+                                for q in range(m):
+                                    acc += prm[oG + a * m + q] * chat[q * m + b]
+                                gch[a * m + b] = acc
+                                cgc += chat[a * m + b] * acc
+                        f = radial / cgc
+                        for a in range(m * m):
+                            cdot[a] = cdot[a] - f * gch[a]
+                nn = 0.0  # the sampled step, radially back onto the ball
+                for a in range(m * m):
+                    gch[a] = chat[a] + dt * cdot[a]
+                    nn += gch[a] * gch[a]
+                nn = math.sqrt(nn)
+                if nn > cb:
+                    for a in range(m * m):
+                        cdot[a] = ((cb / nn) * gch[a] - chat[a]) / dt
+            if leak_on:  # the sigma-modification: Chat' - sigma Chat
+                for a in range(m * m):
+                    cdot[a] = cdot[a] - sig * chat[a]
+            if dz_on:  # the dead zone: Chat frozen while |(X1, X2)| < d0
+                s2 = 0.0
+                for a in range(mm):
+                    s2 += Xv[a] * Xv[a]
+                if math.sqrt(s2) < d0:
+                    for a in range(m * m):
+                        cdot[a] = 0.0
         # --- the null-space posture (arm_loop._null_space, the law's health D) ---
         if null_on:  # u + Z y, y the least squares of (Nn Minv B^T D Z) y = rhs
             for q in range(nv):
@@ -1180,8 +1244,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if has_s:
                     acc += col[b]
                 acc2 = 0.0
-                for a in range(m):
-                    acc2 += chat[b * m + a] * u[a]
+                for a in range(m):  # (the peer's oracle knows C)
+                    acc2 += (prm[oC + b * m + a] if peer_on else chat[b * m + a]) * u[a]
                 kfa[k_fc + b] = acc - bias[b] - acc2
                 if off_on:  # the modelled offset too
                     kfa[k_fc + b] = kfa[k_fc + b] - offa[b]
@@ -1239,7 +1303,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for q in range(m):
                     acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
                 E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
-        Wv = V + 0.5 * E2
+        Wv = V if peer_on else V + 0.5 * E2  # the peer's W = X^T P X (its P in prm)
         if off_on:  # + 1/2 (b_hat - b)^T Gamma_b^-1 (b_hat - b)
             E3 = 0.0
             for a in range(m):

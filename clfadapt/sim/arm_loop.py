@@ -937,12 +937,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
                              leak=s.adapt_leak, deadzone=d0,
+                             chat_step=dt if s.chat_bound is not None else None,
                              boundary_layer=s.boundary_layer, disturbance=dis,
                              friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
                              chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,
+                             chat_step=dt if s.chat_bound is not None else None,
                              boundary_layer=s.boundary_layer,
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
@@ -1042,7 +1044,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
-        if why is None and law.gain_cap is not None:
+        if why is None and law.gain_cap is not None and ct is None:  # (the peer has none)
             why = "the friction cover's gain cap (cond(G) > 16)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
@@ -1056,7 +1058,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
-                (eff_bel, stuck_bel), b_true))
+                (eff_bel, stuck_bel), b_true, ct))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt

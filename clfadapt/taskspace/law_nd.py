@@ -75,10 +75,38 @@ number is unchanged bit for bit.
 R by Chat' = R + D, and W' <= -S + tr(E^T Gamma^-1 D), E = Chat - C, S = sqrt(a^2 + beta^2);
 nothing in that derivation or in the bounds below depends on m:
 
-- ``chat_bound`` B (projection): D = -(<Chat, R> / ||Chat||^2) Chat on the boundary
-  ||Chat||_F >= B while <Chat, R> > 0, else D = 0: the radial direction, which is the guard
-  module's Gamma Chat for a scalar Gamma; for a matrix Gamma it keeps the ball invariant,
-  but the sign of its term is then not guaranteed (the guard module's direction would be).
+- ``chat_bound`` B (projection, :func:`project_chat`): on the boundary ||Chat||_F >= B
+  while <Chat, R> > 0 (<A, B> = tr(A^T B), the Frobenius inner product)::
+
+      D = -lambda Gamma Chat,   lambda = <Chat, R> / <Chat, Gamma Chat> > 0
+
+  else D = 0: the guard module's Gamma-weighted direction, for the arms' matrix Gamma (SPD
+  (m, m), acting on Chat's columns). Both properties hold for every SPD Gamma:
+
+  * the ball is invariant: d/dt ||Chat||_F^2 / 2 = <Chat, R + D> = <Chat, R> - lambda
+    <Chat, Gamma Chat> = 0 on the boundary, and where <Chat, R> <= 0 it does not grow;
+  * the sign: Gamma^-1 D = -lambda Chat, so tr(E^T Gamma^-1 D) = -lambda <E, Chat> =
+    -lambda (||Chat||_F^2 - <C, Chat>) <= -lambda ||Chat||_F (||Chat||_F - ||C||_F) <= 0
+    wherever ||C||_F <= B <= ||Chat||_F (Cauchy-Schwarz): W' <= -S is kept.
+
+  Why this form and not the radial one, D = -(<Chat, R> / ||Chat||_F^2) Chat (the arm law's
+  before): that keeps the ball too, but its term is -mu <E, Gamma^-1 Chat>, whose sign a
+  matrix Gamma does not fix (Gamma^-1 Chat may point away from E; the two agree only for a
+  scalar Gamma, where Gamma Chat is parallel to Chat). And why the ball in the Frobenius
+  norm, not in the Gamma^-1-weighted norm ||Chat||_{Gamma^-1} (whose projection, D =
+  -(<Chat, R>_{Gamma^-1} / ||Chat||^2_{Gamma^-1}) Chat, gives the sign in that norm too): the
+  prior bound on the unknown C is a physical one, ||C||_F <= B [N s/m], while Gamma comes
+  from the arm's own J and the reference's speed (:func:`clfadapt.sim.arm_loop.gamma_rule`),
+  so a bound in the Gamma^-1 norm would mean a different set of C on every arm and path.
+  ``tests/test_arm_compiled_guards.py`` checks both properties on random Chat, R, C and SPD
+  Gamma. The sampled loop steps Chat by explicit Euler, which leaves the ball on the tangent
+  by ``(dt |R + D|_F)^2 / (2 B)``; with a matrix Gamma that step is no longer the smallest
+  tangent one (R + D gains Gamma Chat's tangential part), and on arm7's circle (Gamma's
+  eigenvalues 2e6-2e7, B = 0.05) ||Chat||_F reached 0.096 with the rate projected alone. The
+  arm loop therefore passes its dt (``chat_step``): a step that would leave the ball is
+  taken back radially onto it (guard.py's ``dt``), which is non-expansive in the Frobenius
+  norm, so it does not increase ||Chat - C||_F for any C in the ball; in the Gamma^-1 metric
+  of W it is the continuous claim up to O(dt^2).
 - ``leak`` sigma [1/s] (sigma-modification): D = -sigma Chat, so tr(E^T Gamma^-1 D) =
   -sigma (||E||_G^2 + <E, C>_G) <= -sigma ||E||_G (||E||_G - ||C||_G) (Cauchy-Schwarz;
   ||A||_G^2 = tr(A^T Gamma^-1 A)): the extra term is <= 0 wherever ||E||_G >= ||C||_G, and
@@ -111,7 +139,40 @@ from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.taskspace.friction import FrictionModel
 
-__all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P"]
+__all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P", "project_chat"]
+
+
+ON_BALL = 1.0 - 1e-12  # ||Chat||_F >= bound ON_BALL: on the projection's boundary
+
+
+def project_chat(c_hat: np.ndarray, rate: np.ndarray, gamma: np.ndarray, bound: float,
+                 dt: float | None = None) -> np.ndarray:
+    """The projection guard's Chat' (m, m) from Chat (m, m), the gradient rate R (m, m) and
+    Gamma (m, m) SPD, on the Frobenius ball ||Chat||_F <= ``bound`` (module docstring, "The
+    guards"): ``R - (<Chat, R> / <Chat, Gamma Chat>) Gamma Chat`` where ``||Chat||_F >=
+    bound`` and ``<Chat, R> > 0``, else R (<A, B> = tr(A^T B)). With ``dt`` [s] (the loop's
+    explicit-Euler step Chat + dt Chat') the step is kept in the ball as well: where
+    ``||Chat + dt Chat'||_F > bound`` the rate returned lands on ``bound (Chat + dt Chat') /
+    ||Chat + dt Chat'||_F`` (:class:`~clfadapt.taskspace.guard.AdaptGuard`'s ``dt``).
+
+    The boundary is ``||Chat||_F >= bound ON_BALL`` (ON_BALL = 1 - 1e-12): a retracted step
+    leaves ||Chat||_F = bound to rounding, on either side of it, and the projection is the
+    one discontinuous decision of the map (R + D differs from R there by the Gamma-weighted
+    term), so a rounding difference (numpy's sums against the compiled step's) must not
+    decide it. Where ||Chat||_F is in [bound ON_BALL, bound), the sign claim holds up to
+    1e-12 relative (Cauchy-Schwarz with ||C||_F <= bound)."""
+    nrm = float(np.linalg.norm(c_hat))
+    if nrm >= bound * ON_BALL:  # on the boundary (to rounding: a retracted step lands there)
+        radial = float(np.sum(c_hat * rate))  # <Chat, R>
+        if radial > 0.0:
+            Q = gamma @ c_hat  # Gamma Chat
+            rate = rate - radial / float(np.sum(c_hat * Q)) * Q
+    if dt is not None:  # the sampled step: radially back onto the ball
+        nxt = c_hat + dt * rate
+        nn = float(np.linalg.norm(nxt))
+        if nn > bound:
+            rate = ((bound / nn) * nxt - c_hat) / dt
+    return rate
 
 
 def paper_P(m: int, omega: float = 1.0) -> np.ndarray:
@@ -196,6 +257,9 @@ class TaskSpaceLawND:
         gamma_b: the adaptive offset's gain Gamma_b, scalar or SPD (m, m) (module docstring,
             "The adaptive offset"): the call's ``b_hat`` (m,) joins the feedforward and
             b_hat' = -Gamma_b w is returned (``b_hat_dot``); None: off.
+        chat_step: the loop's step dt [s] (Chat + dt Chat', explicit Euler): the projection
+            then keeps the sampled step in the ball too (:func:`project_chat`); None: the rate
+            only.
     """
 
     m: int = 3
@@ -219,6 +283,7 @@ class TaskSpaceLawND:
     friction_model: FrictionModel | None = None
     gain_cap: float | None = None
     gamma_b: float | np.ndarray | None = None
+    chat_step: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -250,6 +315,10 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        if self.chat_step is not None and not (math.isfinite(self.chat_step)
+                                               and self.chat_step > 0.0):
+            raise ConfigurationError(f"chat_step must be a positive step [s], got "
+                                     f"{self.chat_step}")
         for name, what in (("leak", "the sigma-modification's rate [1/s]"),
                            ("deadzone", "the dead zone's radius on |X|")):
             v = getattr(self, name)
@@ -421,11 +490,7 @@ class TaskSpaceLawND:
         c_dot = -np.outer(self.gamma_matrix @ w, u)  # Chat' = -Gamma w u^T
         cb = self.chat_bound
         if cb is not None:  # projection: no growth of ||Chat||_F past its bound
-            nrm = float(np.linalg.norm(c_hat))
-            if nrm >= cb:
-                radial = float(np.sum(c_hat * c_dot))
-                if radial > 0.0:
-                    c_dot = c_dot - radial / (nrm * nrm) * c_hat
+            c_dot = project_chat(c_hat, c_dot, self.gamma_matrix, cb, self.chat_step)
         if self.leak is not None:  # sigma-modification: a leak of Chat towards 0
             c_dot = c_dot - self.leak * c_hat
         dz = self.deadzone

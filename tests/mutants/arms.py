@@ -21,6 +21,7 @@ _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
+_GRDC = (_T + "test_arm_compiled_guards.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
@@ -364,9 +365,18 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "chat_bound=s.chat_bound, deadzone=d0,", _GRD,
      "ArmSettings.adapt_leak never reaches the scale-free law"),
     ("arm-compiled-takes-guards", _C + "sim/arm_compiled.py",
-     '(getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),',
-     '(False, "the dead zone guard (--adapt-guard deadzone)"),', _GRD,
-     "the compiled step takes a dead-zone run it does not implement (the zone ignored)"),
+     '(getattr(s, "peer", None) not in (None, "computed-torque"),',
+     "(False,", _GRDC,
+     "the compiled step takes PD+ / Slotine-Li runs it does not implement (the law runs)"),
+    ("nd-projection-radial", _C + "taskspace/law_nd.py",
+     "            Q = gamma @ c_hat  # Gamma Chat", "            Q = c_hat  # Gamma Chat", _GRDC,
+     "the arm law's projection is the radial one (its W' sign not kept for a matrix Gamma)"),
+    ("nd-projection-step-leaves", _C + "taskspace/law_nd.py",
+     "        if nn > bound:", "        if False:", _GRDC,
+     "the sampled step Chat + dt Chat' is not kept in the ball"),
+    ("nd-projection-boundary-exact", _C + "taskspace/law_nd.py",
+     "    if nrm >= bound * ON_BALL:", "    if nrm >= bound:", _GRDC,
+     "a Chat on the ball to rounding (a retracted step) is not projected"),
     ("cli-arm-sigma-ignored", _C + "run/arm_cli.py",
      'leak = float(args.sigma) if args.adapt_guard == "sigma" else None',
      "leak = None", _GRD,

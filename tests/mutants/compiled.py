@@ -24,6 +24,7 @@ _R3COMP = (_T + "test_r3_compiled.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 _ARMC = (_T + "test_arm_compiled.py",)
 _OFFC = (_T + "test_adapt_offset.py",)
+_GRDC = (_T + "test_arm_compiled_guards.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -485,6 +486,38 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("armc-hidden-b-not-in-prm", _C + "sim/arm_compiled.py",
      "np.zeros(m) if r.b_true is None else r.b_true)", "np.zeros(m))", _OFFC,
      "the kernel's constants lack the hidden offset"),
+    # == the guards and the computed torque in the compiled arm step (armk25) ==================
+    ("arm-kernel-projection-radial", _C + "sim/arm_kernel.py",
+     "                            cdot[a] = cdot[a] - f * gch[a]",
+     "                            cdot[a] = cdot[a] - f * chat[a]", _GRDC,
+     "the kernel's projection along Chat, not Gamma Chat"),
+    ("arm-kernel-step-leaves", _C + "sim/arm_kernel.py",
+     "                if nn > cb:", "                if False:", _GRDC,
+     "the kernel's sampled step is not kept in the ball"),
+    ("arm-kernel-leak-sign", _C + "sim/arm_kernel.py",
+     "                    cdot[a] = cdot[a] - sig * chat[a]",
+     "                    cdot[a] = cdot[a] + sig * chat[a]", _GRDC,
+     "the kernel's sigma-modification pushes Chat away from 0"),
+    ("arm-kernel-deadzone-inverted", _C + "sim/arm_kernel.py",
+     "                if math.sqrt(s2) < d0:", "                if math.sqrt(s2) > d0:", _GRDC,
+     "the kernel's dead zone freezes Chat outside the zone"),
+    ("arm-kernel-peer-without-c", _C + "sim/arm_kernel.py",
+     "                    acc2 += prm[oC + a * m + b] * u[b]",
+     "                    acc2 += 0.0 * u[b]", _GRDC,
+     "the kernel's computed torque leaves the oracle's C xdot out"),
+    ("arm-kernel-peer-kf-chat", _C + "sim/arm_kernel.py",
+     "(prm[oC + b * m + a] if peer_on else chat[b * m + a])", "chat[b * m + a]", _GRDC,
+     "the estimator's prediction under the computed torque uses Chat (0), not the oracle's C"),
+    ("armc-leak-flag-off", _C + "sim/arm_compiled.py",
+     "    ip[AI.leak] = r.law.leak is not None", "    ip[AI.leak] = 0", _GRDC,
+     "the compiled step runs a sigma-modification run without the leak"),
+    ("armc-peer-p-of-the-law", _C + "sim/arm_compiled.py",
+     "    P = law.P if r.ct is None else r.ct.P", "    P = law.P", _GRDC,
+     "the computed torque's W from the law's P, not its own Lyapunov P"),
+    ("armc-py-step-peer-is-the-law", _C + "sim/arm_compiled.py",
+     "    if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X",
+     "    if False:  # the peer instead of the law: u of minimum norm, W = X^T P X", _GRDC,
+     "a sample Python steps under the computed torque runs the law instead"),
     # == issue 25: the estimator, the controller's model and the payload (kest25) ============
     ("k25e-fast-filter-skipped", _C + "sim/compiled_kernel.py",
      "                        _kf_step(kf, c.KF_FAST, e1x, e1y, e2x, e2y, ax, ay)\n",
