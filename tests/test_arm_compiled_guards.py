@@ -268,7 +268,7 @@ def test_the_projection_keeps_the_ball_and_the_sign_for_any_spd_gamma() -> None:
     rounding), and W's extra term tr(E^T Gamma^-1 D) <= 0 for every C in the ball
     (E = Chat - C); the radial form breaks the sign on some of the same cases."""
     radial_bad = 0
-    for m, G, B, Ch, R, C in _cases():
+    for _m, G, B, Ch, R, C in _cases():
         out = project_chat(Ch, R, G, B)
         D = out - R
         scale = float(np.linalg.norm(Ch) * np.linalg.norm(R))

@@ -216,8 +216,8 @@ def test_the_guards_compose_with_the_estimator_noise_and_a_fault(arm7: Any, guar
     """arm7, 1.5 s, noise (1e-4 rad, 1e-3 rad/s), the Kalman filter, motor 2 off at 0.5 s
     (known): the run completes, the guard changes Chat, the compiled step takes the run
     (compiled, or the Python loop while the kernel is being built: never "does not take";
-    tests/test_arm_compiled_guards.py compares the two); with the dead zone Chat is held on every sample whose estimate
-    (what the law sees) lies inside the rule's zone."""
+    tests/test_arm_compiled_guards.py compares the two); with the dead zone Chat is held on
+    every sample whose estimate (what the law sees) lies inside the rule's zone."""
     kw = {"adapt_leak": 2.0} if guard == "sigma" else {"deadzone": "auto"}
     base = {"duration": 1.5, "noise": (1e-4, 1e-3), "estimator": True, "seed": 3,
             "faults": parse_faults(["motor2:off@0.5"], arm7.k), "fault_mode": "known"}

@@ -21,7 +21,8 @@ terms, the friction cover, the null-space posture, the actuators' limit, the Cha
 sigma-modification ``leak``; the dead zone ``deadzone``, in the law's order), the computed
 torque instead of the law (``--peer computed-torque``:
 :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND`, its P in ``prm``'s P, its
-gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat held on a sample the limit scales), the adaptive offset
+gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat
+held on a sample the limit scales), the adaptive offset
 (``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
 offset (``b_true``).
 Any other run takes the Python loop, which stays the readable reference, and
