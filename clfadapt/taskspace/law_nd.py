@@ -222,6 +222,9 @@ class TaskSpaceLawND:
         bound: radius of Lin and Sontag's ball; None: eq. (11).
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
+        chat_step: the loop's step dt [s] (Chat + dt Chat', explicit Euler): the projection
+            then keeps the sampled step in the ball too (:func:`project_chat`); None: the rate
+            only.
         leak: the sigma-modification's rate sigma [1/s] (Chat' gains -sigma Chat; module
             docstring, "The guards"); None: none.
         deadzone: the dead zone's radius d0 on |(X1, X2)| [SI, mixed m and m/s]: Chat' = 0
@@ -257,9 +260,6 @@ class TaskSpaceLawND:
         gamma_b: the adaptive offset's gain Gamma_b, scalar or SPD (m, m) (module docstring,
             "The adaptive offset"): the call's ``b_hat`` (m,) joins the feedforward and
             b_hat' = -Gamma_b w is returned (``b_hat_dot``); None: off.
-        chat_step: the loop's step dt [s] (Chat + dt Chat', explicit Euler): the projection
-            then keeps the sampled step in the ball too (:func:`project_chat`); None: the rate
-            only.
     """
 
     m: int = 3
@@ -275,6 +275,7 @@ class TaskSpaceLawND:
     bound: float | None = None
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
+    chat_step: float | None = None
     leak: float | None = None
     deadzone: float | None = None
     disturbance: Any = None
@@ -283,7 +284,6 @@ class TaskSpaceLawND:
     friction_model: FrictionModel | None = None
     gain_cap: float | None = None
     gamma_b: float | np.ndarray | None = None
-    chat_step: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)

@@ -20,8 +20,8 @@ _OPT = (_T + "test_arm_options.py",)
 _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
-_PEER = (_T + "test_arm_peers.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
+_PEER = (_T + "test_arm_peers.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
