@@ -1105,12 +1105,14 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
                              feedforward=ref is not None, chat_bound=s.chat_bound,
                              leak=s.adapt_leak, deadzone=d0,
+                             chat_step=dt if s.chat_bound is not None else None,
                              boundary_layer=s.boundary_layer, disturbance=dis,
                              friction_model=fm, gamma_b=gamma_b)
         sigma, omega = 1.0, 1.0
     else:
         law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
                              chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,
+                             chat_step=dt if s.chat_bound is not None else None,
                              boundary_layer=s.boundary_layer,
                              gain_cap=(friction_gain_cap(G, s.kappa)
                                        if s.friction_cover and np.any(robot.fric > 0)
@@ -1227,7 +1229,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
-                (eff_bel, stuck_bel), b_true))
+                (eff_bel, stuck_bel), b_true, ct))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt

@@ -20,6 +20,7 @@ _OPT = (_T + "test_arm_options.py",)
 _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
+_GRDC = (_T + "test_arm_compiled_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
 _MET = (_T + "test_arm_metric.py",)
 
@@ -383,9 +384,26 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "chat_bound=s.chat_bound, deadzone=d0,", _GRD,
      "ArmSettings.adapt_leak never reaches the scale-free law"),
     ("arm-compiled-takes-guards", _C + "sim/arm_compiled.py",
-     '(getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),',
-     '(False, "the dead zone guard (--adapt-guard deadzone)"),', _GRD,
-     "the compiled step takes a dead-zone run it does not implement (the zone ignored)"),
+     '(getattr(s, "peer", None) not in (None, "computed-torque"),',
+     "(False,", _GRDC,
+     "the compiled step takes PD+ / Slotine-Li runs it does not implement (the law runs)"),
+    ("arm-projection-step-not-passed", _C + "sim/arm_loop.py",
+     "chat_step=dt if s.chat_bound is not None else None,\n"
+     "                             boundary_layer=s.boundary_layer,\n",
+     "chat_step=None,\n                             boundary_layer=s.boundary_layer,\n", _GRDC,
+     "the scale-free arm law projects the rate only: its Euler step leaves the ball"),
+    ("arm-peer-not-handed-to-kernel", _C + "sim/arm_loop.py",
+     "(eff_bel, stuck_bel), b_true, ct))", "(eff_bel, stuck_bel), b_true))", _GRDC,
+     "the compiled step runs the law where the Python loop runs the computed torque"),
+    ("nd-projection-radial", _C + "taskspace/law_nd.py",
+     "            Q = gamma @ c_hat  # Gamma Chat", "            Q = c_hat  # Gamma Chat", _GRDC,
+     "the arm law's projection is the radial one (its W' sign not kept for a matrix Gamma)"),
+    ("nd-projection-step-leaves", _C + "taskspace/law_nd.py",
+     "        if nn > bound:", "        if False:", _GRDC,
+     "the sampled step Chat + dt Chat' is not kept in the ball"),
+    ("nd-projection-boundary-exact", _C + "taskspace/law_nd.py",
+     "    if nrm >= bound * ON_BALL:", "    if nrm >= bound:", _GRDC,
+     "a Chat on the ball to rounding (a retracted step) is not projected"),
     ("cli-arm-sigma-ignored", _C + "run/arm_cli.py",
      'leak = float(args.sigma) if args.adapt_guard == "sigma" else None',
      "leak = None", _GRD,
