@@ -52,6 +52,7 @@ import numpy as np
 
 from clfadapt.sim.compiled_abi import (
     COMMIT,
+    DECLARE,
     DIVERGED,
     DONE,
     ENGINE_BAD,
@@ -78,7 +79,8 @@ __all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache
            "ready",
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
-KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py")
+KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
+                  "../taskspace/detect_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -200,7 +202,7 @@ def _paths(key: str | None = None, spec: KernelSpec | None = None) -> tuple[str,
 # its exception path, the CPython API's (resolved) and numba's own (stubbed: no-ops). The
 # path is dead: the kernel raises nothing (no raise, numpy's error model: IEEE division, no
 # bounds checks, no allocation), so its status is always OK.
-_LIBM = ("sin", "cos", "tanh", "fma", "sqrt")
+_LIBM = ("sin", "cos", "tanh", "fma", "sqrt", "pow")
 _STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
           "numba_runtime_build_excinfo_struct", "NRT_Free")
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
@@ -594,10 +596,42 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return f"an estimate of shape {c_hat.shape}"
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
+    detect = _detects(controller)
+    if detect:
+        why = _detector_unsupported(controller, est, view.k)
+        if why is not None:
+            return why
     try:
-        pack_law(controller, view.k, *_estimates(est), _cover_gate(sensor))
+        pack_law(controller, view.k, *_estimates(est), _cover_gate(sensor), detect=detect)
     except Unsupported as exc:
         return str(exc)
+    return None
+
+
+def _detects(controller: Any) -> bool:
+    """Whether the law is a fault-aware supervisor with a residual detector."""
+    from clfadapt.taskspace.fault_aware import FaultAwareController
+
+    return type(controller) is FaultAwareController and controller.detector is not None
+
+
+def _detector_unsupported(sup: Any, est: Any, k: int) -> str | None:
+    """None where the kernel runs this supervisor's detector (:mod:`clfadapt.taskspace.
+    detect_compiled`) and Python its decisions, else what it does not take."""
+    from clfadapt.sim.faults import FaultMode
+    from clfadapt.taskspace import detect_compiled
+
+    if sup.mode is not FaultMode.DETECT:
+        return "a detector beside told faults"
+    why = detect_compiled.unsupported(sup.detector, k)
+    if why is not None:
+        return why
+    src = sup.residual_source
+    if src is not None and (est is None or src is not est):
+        return "a supervisor reading another residual than the estimator's"
+    if (src is None) != (sup.detector.noise is None):  # the pairs the run layer builds
+        return ("a detector whose noise terms are not its residual's (the difference "
+                "quotient's exact bounds, the estimator's noisy ones)")
     return None
 
 
@@ -725,6 +759,8 @@ class Prepared(NamedTuple):
     kf: Any = None  # its floats (compiled_abi.KF_N: the stage's, then each filter's)
     model: Any = None  # the controller's own model (a NominalModel), else None
     payload: Any = None  # the payload plant stage (a Payload), else None
+    ds: Any = None  # the supervisor's detector's state (detect_compiled), else None
+    dl: Any = None  # its log for the reports (steps + 1, ip[IP.dlog]), else None
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
@@ -732,13 +768,15 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
             bad_idx: tuple[int, ...], step1_bad: tuple[int, ...]) -> Prepared:
     """The kernel's arguments for a run :func:`unsupported` accepts (before its loop)."""
     from clfadapt.sim.payload import Payload
+    from clfadapt.taskspace import detect_compiled
     from clfadapt.taskspace.law_compiled import pack_law
 
     m, d = view.model, view.data
     c_hat = np.zeros((2, 2)) if c_hat0 is None else np.array(c_hat0, dtype=float)
     k = view.k
     est = stages.estimator
-    lp = pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor))
+    detect = _detects(controller)
+    lp = pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor), detect=detect)
     has_w = W_fn is not None
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
@@ -769,7 +807,13 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ngi, ngf = _geometry(nview) if nview is not None else (np.zeros(1, dtype=np.int64),
                                                             np.zeros(1))
     jt = np.zeros(2 * k)
-    xo = np.zeros(7)
+    xo = np.zeros(7 + k)
+    dp, ds, dl, dlog = np.zeros(1), np.zeros(1), np.zeros(1), 0
+    if detect:
+        dp, ds = detect_compiled.pack(controller.detector, controller.limit, k)
+        if controller._cross or controller._watch:  # its reports replay the kernel's log
+            dlog = 2 + 8 * k
+            dl = np.zeros((steps + 1) * dlog)
     payload = stages.plant if type(stages.plant) is Payload else None
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
@@ -781,7 +825,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
               "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st, "kf": kf, "xe": xe,
-              "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf}
+              "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf, "dp": dp, "ds": ds, "dl": dl}
     if nview is not None:
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
@@ -832,11 +876,14 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.model] = model is not None
     ip[IP.nq], ip[IP.nv] = m.nq, m.nv
     ip[IP.payload] = payload is not None  # its hot() closure starts with the pick-up due
+    ip[IP.det] = 0 if not detect else (2 if controller.residual_source is not None else 1)
+    ip[IP.dlog] = dlog
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
-                    model=model, payload=payload)
+                    model=model, payload=payload, ds=ds if detect else None,
+                    dl=dl if dlog else None)
 
 
 def _pick_up(prep: Prepared) -> None:
@@ -1005,15 +1052,103 @@ def _told(prep: Prepared, i: int) -> None:
 
 
 def _absorb_supervisor(prep: Prepared) -> None:
-    """The supervisor's clock and last command as its own calls would have left them."""
+    """The supervisor's clock and last command as its own calls would have left them (and
+    its detector's state, its reports replayed from the kernel's log)."""
     sup = prep.sup
     if sup is None:
         return
     _flush_events(prep)
     k = prep.sv.size - 5
     sup._n = int(prep.ip[IP.nlaw])
+    if prep.ds is not None:
+        _absorb_detector(prep, k)
     if prep.sv[4] != 0.0:
         sup._last_cmd = prep.sv[5:5 + k].tolist()
+
+
+def _excluded(sup: Any, k: int) -> list[bool]:
+    eff = sup._eff
+    return [False] * k if eff is None else [e == 0.0 for e in eff]
+
+
+def _declare(prep: Prepared, i: int) -> None:
+    """Sample i, before its law: the kernel's detector declared a motor. The detector's
+    list gets it, and the supervisor decides with its own ``_decide`` (isolate, swap or
+    refuse: its events, words and times), its clock, last command and residual set as its
+    own calls would have left them; a swap restarts the kernel's detector windows as it
+    restarts the Python one's; the new health is packed for the law."""
+    from clfadapt.taskspace import detect_compiled as dc
+    from clfadapt.taskspace.law_compiled import pack_health
+
+    sup, sv, ds = prep.sup, prep.sv, prep.ds
+    k = sv.size - 5
+    t = i * float(sv[1])
+    j = int(ds[dc.DS_DECL])
+    sup.detector.declared.append((t, j))
+    sup._n = i + 1
+    sup._last_cmd = sv[5:5 + k].tolist() if sv[4] != 0.0 else None
+    if sup.residual_source is not None:
+        sup._last_r = (float(ds[dc.DS_RES]), float(ds[dc.DS_RES + 1]))
+    J = prep.st[13 + k:13 + 3 * k].reshape(k, 2).tolist()
+    swaps = sum(1 for e in sup.events if e.kind == "reversed")
+    sup._decide(t, j, J, _excluded(sup, k))
+    if sum(1 for e in sup.events if e.kind == "reversed") != swaps:
+        dc.restart(ds)
+    pack_health(sup, prep.lp, k)
+
+
+def _absorb_detector(prep: Prepared, k: int) -> None:
+    """The kernel's detector into the Python one (:func:`~clfadapt.taskspace.
+    detect_compiled.sync`), and the supervisor's reports (``loss_crossing``,
+    ``detectability``) computed by its own code from the kernel's log of each sample's
+    thresholds, J, beliefs and command, in the order of its calls."""
+    from clfadapt.taskspace import detect_compiled as dc
+
+    sup, ds = prep.sup, prep.ds
+    det = sup.detector
+    dc.sync(det, ds, k)
+    n = int(prep.ip[IP.nlaw])
+    if sup.residual_source is not None and n > 0:
+        sup._last_r = (float(ds[dc.DS_RES]), float(ds[dc.DS_RES + 1]))
+    t0 = dc.DS_J + 3 * k
+    if ds[dc.DS_TESTED] != 0.0 or n > 1:
+        det.last_static_thr = ds[t0:t0 + k].tolist()
+        det.last_change_thr = ds[t0 + k:t0 + 2 * k].tolist() if ds[dc.DS_THR1] else []
+    if prep.dl is None or n == 0:
+        return
+    w = int(prep.ip[IP.dlog])
+    rows = prep.dl.reshape(-1, w)
+    cdt = float(prep.sv[1])
+    first = min(f.t for f in sup.faults)
+    lo = max(0, min(n, int(first / cdt) - 2))  # before it, the reports only wait
+    cmd = None
+    det.last_static_thr, det.last_change_thr, det._last_J = [], [], []
+    if lo > 0:  # as the samples before left them
+        last = rows[lo - 1]
+        det.last_static_thr = last[2:2 + k].tolist()
+        det.last_change_thr = last[2 + k:2 + 2 * k].tolist() if last[1] else []
+        det._last_J = last[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
+        cmd = last[2 + 5 * k:2 + 6 * k].tolist()
+    for i in range(lo, n):
+        if not (sup._cross or sup._watch):
+            break
+        row = rows[i]
+        t = i * cdt
+        if row[0] != 0.0:
+            det.last_static_thr = row[2:2 + k].tolist()
+            det.last_change_thr = row[2 + k:2 + 2 * k].tolist() if row[1] else []
+            det._last_J = row[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
+        if sup._cross:
+            sup._last_cmd = cmd
+            sup._crossing(t, det, (row[2 + 4 * k:2 + 5 * k] != 0.0).tolist())
+        cmd = row[2 + 5 * k:2 + 6 * k].tolist()
+        if sup._watch and t >= sup._watch[0].t:
+            sup._detectability(t, cmd, row[2 + 6 * k:2 + 8 * k].reshape(k, 2).tolist(), det)
+    if n > 0:
+        row = rows[n - 1]
+        det.last_static_thr = row[2:2 + k].tolist()
+        det.last_change_thr = row[2 + k:2 + 2 * k].tolist() if row[1] else []
+        det._last_J = row[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
 
 
 _FAULT_CODE = {"off": 0.0, "stuck": 1.0, "gain": 2.0}
@@ -1159,6 +1294,10 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
         _flush_events(prep)
         if code == TOLD:
             _told(prep, i)
+            ip[IP.resume] = 2
+            continue
+        if code == DECLARE:  # the supervisor's decision, in its own code; then the law
+            _declare(prep, i)
             ip[IP.resume] = 2
             continue
         if code == FLUSH:

@@ -7,8 +7,8 @@ from __future__ import annotations
 import hashlib
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP", "KP",
-           "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD",
+__all__ = ["COMMIT", "DECLARE", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP",
+           "KP", "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD",
            "TOLD", "source_digest"]
 
 
@@ -31,6 +31,7 @@ FLUSH = 8  # the supervisor's event buffer is full (after the sample's row)
 EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clear
 MODEL_FAIL = 10  # the controller's own model is singular (its view's state() raises it)
 PAYLOAD = 11  # the payload is picked up in this step (Python sets the mass, mj_setConst)
+DECLARE = 12  # the supervisor's detector declared a motor at this sample, before its law
 
 # the estimator's floats (PP.kf): the stage's [dt, has a limit, limit, ax, ay, M (4)], then
 # each filter's block of KF_W floats [dt, velocity measured, k00, k01, k10, k11, k20, k21,
@@ -96,6 +97,11 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     nbias: int
     ngi: int  # its view's indices and constants (as gi, gf)
     ngf: int
+    dp: int  # the supervisor's residual detector: its parameters (detect_compiled.pack)
+    ds: int  # its state (detect_compiled: the last prediction, the counts, the history)
+    dl: int  # its log for the reports (ip[dlog] floats a sample): [tested, the change
+    #          thresholds are set, the static thresholds (k), the change thresholds (k),
+    #          the prediction's J (2 k), the motors believed off (k), the command (k), J (2 k)]
 
 
 class _IP(NamedTuple):  # its integers
@@ -127,6 +133,9 @@ class _IP(NamedTuple):  # its integers
     nq: int  # the plant's nq and nv (copied into the model each step)
     nv: int
     payload: int  # 1: a payload is still to be picked up (at fp[FP.t_pay])
+    det: int  # the supervisor's detector: 0 none, 1 the difference quotient (exact), 2 the
+    #           estimator's residual M d^ (noise terms)
+    dlog: int  # the floats of its log a sample (0: no log)
 
 
 class _FP(NamedTuple):  # its floats

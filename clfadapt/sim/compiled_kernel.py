@@ -22,7 +22,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
-from clfadapt.taskspace import law_compiled
+from clfadapt.taskspace import detect_compiled, law_compiled
 
 __all__ = ["build"]
 
@@ -99,19 +99,22 @@ def _bits_f64(typingctx: Any, b: Any) -> Any:
     return sig, codegen
 
 
-def _jit_law() -> dict[str, Any]:
-    """law_compiled's functions jitted, over a copy of its globals in which the primitives
-    are the intrinsics above and each name of ``COMPILED`` is its jitted self."""
-    ns = dict(vars(law_compiled))
+def _jit_law(module: Any = law_compiled) -> dict[str, Any]:
+    """A kernel source's functions jitted (law_compiled's, detect_compiled's), over a copy
+    of its globals in which the primitives are the intrinsics above and each name of
+    ``COMPILED`` is its jitted self."""
+    ns = dict(vars(module))
     ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64)
-    for name in law_compiled.COMPILED:
-        f = vars(law_compiled)[name]
+    for name in module.COMPILED:
+        f = vars(module)[name]
         ns[name] = njit(**_JIT)(pytypes.FunctionType(f.__code__, ns, name, f.__defaults__))
     return ns
 
 
 _LAW = _jit_law()
 _law, _w_value, _py_hypot = _LAW["law"], _LAW["w_value"], _LAW["py_hypot"]
+_DET = _jit_law(detect_compiled)
+_det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
 
 
 @njit(**_JIT)
@@ -364,6 +367,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     nMv, nqv, nqp, nqb = _f64p(pp[P.nM]), _f64p(pp[P.nqvel]), _f64p(pp[P.nqpos]), \
         _f64p(pp[P.nbias])
     ngi, ngf = _i64p(pp[P.ngi]), _f64p(pp[P.ngf])
+    dpv, dsv, dl = _f64p(pp[P.dp]), _f64p(pp[P.ds]), _f64p(pp[P.dl])
+    detm, dlog = ip[I.det], ip[I.dlog]
     has_lim = ap[0] != 0.0
     alim = ap[1]
     nf = int(ap[2])
@@ -499,6 +504,27 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             xo[4] = kf[KP.M] * dhx + kf[KP.M + 1] * dhy
             xo[5] = kf[KP.M + 2] * dhx + kf[KP.M + 3] * dhy
             xo[6] = es[6] if encoded else 0.0  # the reading is the target's counts
+            if detm != 0 and resume != 2:  # ResidualDetector.check(_residual), before the law
+                e0 = law_compiled.LP_VEC + 3 * k
+                health = lp[law_compiled.LP_HEALTH] != 0.0
+                if dlog > 0:  # the prediction's J, before the check (the report's _last_J)
+                    r = i * dlog
+                    for j in range(2 * k):
+                        dl[r + 2 + 2 * k + j] = dsv[detect_compiled.DS_J + j]
+                    for j in range(k):
+                        dl[r + 2 + 4 * k + j] = 1.0 if health and lp[e0 + j] == 0.0 else 0.0
+                cand = _det_check(dpv, dsv, health, lp, e0, k, e2x + vdx, e2y + vdy, xo[4],
+                                  xo[5])
+                if dlog > 0:  # its thresholds, for the supervisor's reports (compiled.py)
+                    r = i * dlog
+                    t0 = detect_compiled.DS_J + 3 * k
+                    dl[r] = dsv[detect_compiled.DS_TESTED]
+                    dl[r + 1] = dsv[detect_compiled.DS_THR1]
+                    for j in range(2 * k):
+                        dl[r + 2 + j] = dsv[t0 + j]
+                if cand >= 0:  # the supervisor decides in Python, the law runs after
+                    ip[I.i] = i
+                    return c.DECLARE
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau, xo)
@@ -570,6 +596,35 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 kf[KP.M + 1] = m01
                 kf[KP.M + 2] = m01
                 kf[KP.M + 3] = m11
+            if detm != 0:  # ResidualDetector.store: what this sample predicts for the next
+                fx = 0.0  # through the estimator: its residual has F_pred already
+                fy = 0.0
+                if detm == 1:  # the law's predicted_force, the command clamped to the limit
+                    fx = xo[2]
+                    fy = xo[3]
+                    health = lp[law_compiled.LP_HEALTH] != 0.0
+                    e0 = law_compiled.LP_VEC + 3 * k
+                    dlim = dpv[detect_compiled.DP_LIM + 1]
+                    has_dlim = dpv[detect_compiled.DP_LIM] != 0.0
+                    for j in range(k):
+                        u = tau[j]
+                        if has_dlim:
+                            u = dlim if u > dlim else (-dlim if u < -dlim else u)
+                        dj = lp[e0 + j] * u if health else u
+                        fx += J[2 * j] * dj
+                        fy += J[2 * j + 1] * dj
+                    ux = e2x + vdx
+                    uy = e2y + vdy
+                    fx -= h11 * ux + h12 * uy
+                    fy -= h21 * ux + h22 * uy
+                _det_store(dpv, dsv, m00, m01, m11, J, k, fx, fy, e2x + vdx, e2y + vdy, h11,
+                           h12, h21, h22, xo, 7)
+                if dlog > 0:  # the command and J (the detectability report's)
+                    r = i * dlog
+                    for j in range(k):
+                        dl[r + 2 + 5 * k + j] = tau[j]
+                    for j in range(2 * k):
+                        dl[r + 2 + 6 * k + j] = J[j]
             if has_act:  # MotorStage.deliver: the command kept, faults, then the limit
                 c0 = i * k
                 for j in range(k):

@@ -92,14 +92,15 @@ class Unsupported(Exception):
 
 
 def pack_law(controller: object, k: int, disturbance: Any = None,
-             residual: Any = None, cover_gate: Any = None) -> np.ndarray:
+             residual: Any = None, cover_gate: Any = None, detect: bool = False) -> np.ndarray:
     """The parameter vector of a :class:`TaskSpaceController` for :func:`law`  # (67 + 5k,).
 
     ``disturbance``: the estimator's d^ the caller hands the kernel (the bound ``disturbance``
     method of the filter it runs); the law's own ``disturbance`` must be that one.
     ``residual``: likewise the estimator's M d^ (its bound ``residual``) for the composite
     adaptation's prediction error; ``cover_gate`` the encoders' ``at_target_cell`` for the
-    quantized friction's gate.
+    quantized friction's gate. ``detect``: the caller runs the supervisor's detector (and its
+    residual source) itself (:mod:`clfadapt.taskspace.detect_compiled`); else refused.
 
     Raises:
         Unsupported: not exactly a TaskSpaceController (a subclass may change the law), or
@@ -116,9 +117,9 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
         raise Unsupported(f"the controller {kind.__name__}")
     c = controller
     if kind is FaultAwareController:  # the supervisor told of the faults: compiled.py's
-        if c.mode is not FaultMode.KNOWN or c.detector is not None:
+        if not detect and (c.mode is not FaultMode.KNOWN or c.detector is not None):
             raise Unsupported("the fault detector (--fault-mode detect)")
-        if c.residual_source is not None:
+        if not detect and c.residual_source is not None:
             raise Unsupported("a fault-aware controller reading an estimator's residual")
         if c._n != 0 or c.events:
             raise Unsupported("a fault-aware controller that has run before (reset() it)")
@@ -294,8 +295,9 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
         ady: float, m11: float, m12: float, m22: float, J: Any, bx: float, by: float,
         c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any, xo: Any) -> tuple:
     """``track_floats`` compiled: writes tau (k,) [N m] and the known force ``last_known``
-    (-bias - J^T f_nom [+ J^T s]) [N] into ``xo[2:4]`` (with ``LP_DOB`` it reads the
-    estimator's d^ [m/s^2] from ``xo[0:2]``), and returns
+    (-bias - J^T f_nom [+ J^T s]) [N] into ``xo[2:4]``, with friction the mismatch bounds
+    ``last_mismatch`` (k,) [N m] into ``xo[7:7 + k]`` (without, the caller's zeros stay; with
+    ``LP_DOB`` it reads the estimator's d^ [m/s^2] from ``xo[0:2]``), and returns
     (d11, d12, d21, d22, V, a, beta, saturated, ok) at the error state X for the reference
     velocity (vdx, vdy) [m/s] and acceleration (adx, ady) [m/s^2] (zero: regulation);
     M = [[m11, m12], [m12, m22]] (kg), J (k, 2) row-major, bias (bx, by) [N]. ``ok`` is
@@ -378,6 +380,7 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
                     rho_f += g * math.tanh(g / e) * fc * (1.0 - (th if th >= 0.0 else -th))
             else:
                 rho_f += (g if g >= 0.0 else -g) * fc * (1.0 - (th if th >= 0.0 else -th))
+            xo[7 + j] = fc * (1.0 - (th if th >= 0.0 else -th))  # last_mismatch
     sx = 0.0  # a known stuck torque's task force J^T s
     sy = 0.0
     stuck = lp[LP_STUCK] != 0.0
