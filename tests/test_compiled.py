@@ -375,7 +375,8 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
 
 def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the kernel, the ABI), and those are all of them; since the
+    is compiled from (the law, the detector, the kernel, the ABI), and those are all of
+    them; since the
     key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
     a change of any one module's digest changes it."""
     import importlib
@@ -384,7 +385,8 @@ def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPat
 
     here = os.path.dirname(compiled.__file__)
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
-    names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled")
+    names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled",
+             "taskspace.detect_compiled")
     mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
     key = compiled._key()
@@ -658,11 +660,18 @@ def test_a_fixed_health_law_alike() -> None:
     assert all(not np.array_equal(runs[0], r) for r in runs[1:4])
 
 
-def test_the_detector_falls_back() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.02, faults=("motor1:off@0.01",),
-                              fault_mode="detect"), compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the fault detector "
-                                "(--fault-mode detect) yet)")
+def test_the_detector_runs_compiled_and_its_payload_bound_falls_back() -> None:
+    """The detector (issue 25: tests/test_compiled_detect.py): compiled, the same bits and
+    the same isolation; with a payload bound, not yet (by name)."""
+    sc = Scenario(plant="manipulator", duration=0.05, faults=("motor1:off@0.02",),
+                  fault_mode="detect")
+    py, cc = run_engine(sc), run_engine(sc, compiled="wait")
+    assert cc.meta["loop"] == "compiled"
+    assert np.array_equal(cc.tau, py.tau) and np.array_equal(cc.x, py.x)
+    assert cc.meta["detections"] == py.meta["detections"] == [(0.031, 1)]
+    res = run_engine(Scenario(**{**sc.__dict__, "detect_payload": 1.0}), compiled="wait")
+    assert res.meta["loop"] == ("python (compiled step does not take the detector's payload "
+                                "bound (--detect-payload) yet)")
 
 
 def test_ten_random_cases_told_of_their_faults() -> None:

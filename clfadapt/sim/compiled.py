@@ -1086,7 +1086,7 @@ def _declare(prep: Prepared, i: int) -> None:
     j = int(ds[dc.DS_DECL])
     sup.detector.declared.append((t, j))
     sup._n = i + 1
-    sup._last_cmd = sv[5:5 + k].tolist() if sv[4] != 0.0 else None
+    sup._last_cmd = None if sv[4] == 0.0 else sv[5:5 + k].tolist()
     if sup.residual_source is not None:
         sup._last_r = (float(ds[dc.DS_RES]), float(ds[dc.DS_RES + 1]))
     J = prep.st[13 + k:13 + 3 * k].reshape(k, 2).tolist()
@@ -1094,7 +1094,7 @@ def _declare(prep: Prepared, i: int) -> None:
     sup._decide(t, j, J, _excluded(sup, k))
     if sum(1 for e in sup.events if e.kind == "reversed") != swaps:
         dc.restart(ds)
-    pack_health(sup, prep.lp, k)
+    pack_health(prep.sup, prep.lp, k)
 
 
 def _absorb_detector(prep: Prepared, k: int) -> None:

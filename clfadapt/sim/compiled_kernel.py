@@ -613,10 +613,10 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         dj = lp[e0 + j] * u if health else u
                         fx += J[2 * j] * dj
                         fy += J[2 * j + 1] * dj
-                    ux = e2x + vdx
-                    uy = e2y + vdy
-                    fx -= h11 * ux + h12 * uy
-                    fy -= h21 * ux + h22 * uy
+                    qx = e2x + vdx  # the regressor u the law saw
+                    qy = e2y + vdy
+                    fx -= h11 * qx + h12 * qy
+                    fy -= h21 * qx + h22 * qy
                 _det_store(dpv, dsv, m00, m01, m11, J, k, fx, fy, e2x + vdx, e2y + vdy, h11,
                            h12, h21, h22, xo, 7)
                 if dlog > 0:  # the command and J (the detectability report's)

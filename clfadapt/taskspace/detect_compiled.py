@@ -391,7 +391,7 @@ def sync(det: Any, ds: np.ndarray, k: int) -> None:
     """The kernel's detector state into the Python one, as its own calls leave it (the
     figures, the last prediction, the history, the counts, the last thresholds)."""
     lag = det.lag
-    mo, t0, t1, _go, _xo, ho, hw, _n = _sizes(k, lag)
+    mo, _t0, _t1, _go, _xo, ho, hw, _n = _sizes(k, lag)
     v = ds.tolist()
     det.max_ratio = v[DS_MAXR]
     det.inconsistent = int(v[DS_INC])
