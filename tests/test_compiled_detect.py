@@ -266,15 +266,20 @@ def test_each_fault_on_each_motor_alike(kind: str, motor: int) -> None:
 
 def test_each_fault_through_the_estimator_alike() -> None:
     """Encoders and the Kalman filter (the noise terms, the residual M d^): each kind on a
-    motor of its own, found."""
-    for spec in ("motor1:off@0.4", "motor2:stuck@0.4", "motor3:gain=0.2@0.4"):
-        sc = Scenario(plant="manipulator", duration=1.0, reference="lissajous:0.02,0.02,0.5,1",
-                      x0=np.zeros(4), faults=(spec,), fault_mode="detect", torque_limit=0.5,
-                      encoder=65536, estimator="kalman", detect_identify=False,
-                      chat_bound=2.0)
-        py, cc = _pair(sc)
-        _same(py, cc)
-        assert [m for _, k, m in _kinds(cc) if k == "detected"][:1] == [int(spec[5])], spec
+    motor of its own, found, on the Lissajous figure and the circle; the loss-crossing rows
+    (the supervisor's _crossing on the kernel's log) with their crossings found."""
+    crossed = 0
+    for ref in ("lissajous:0.02,0.02,0.5,1", "circle:0.03,0.5"):
+        for spec in ("motor1:off@0.4", "motor2:stuck@0.4", "motor3:gain=0.2@0.4"):
+            sc = Scenario(plant="manipulator", duration=1.0, reference=ref, x0=np.zeros(4),
+                          faults=(spec,), fault_mode="detect", torque_limit=0.5,
+                          encoder=65536, estimator="kalman", detect_identify=False,
+                          chat_bound=2.0)
+            py, cc = _pair(sc)
+            _same(py, cc)
+            assert [m for _, k, m in _kinds(cc) if k == "detected"][:1] == [int(spec[5])], spec
+            crossed += sum(not math.isnan(c[2]) for c in cc.meta["loss_crossing"])
+    assert crossed >= 3
 
 
 def test_a_healthy_run_alike() -> None:

@@ -1117,38 +1117,79 @@ def _absorb_detector(prep: Prepared, k: int) -> None:
     if prep.dl is None or n == 0:
         return
     w = int(prep.ip[IP.dlog])
-    rows = prep.dl.reshape(-1, w)
+    arr = prep.dl.reshape(-1, w)[:n]
     cdt = float(prep.sv[1])
-    first = min(f.t for f in sup.faults)
-    lo = max(0, min(n, int(first / cdt) - 2))  # before it, the reports only wait
-    cmd = None
+    need = _report_samples(sup, arr, k, n, cdt)
     det.last_static_thr, det.last_change_thr, det._last_J = [], [], []
-    if lo > 0:  # as the samples before left them
-        last = rows[lo - 1]
-        det.last_static_thr = last[2:2 + k].tolist()
-        det.last_change_thr = last[2 + k:2 + 2 * k].tolist() if last[1] else []
-        det._last_J = last[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
-        cmd = last[2 + 5 * k:2 + 6 * k].tolist()
-    for i in range(lo, n):
-        if not (sup._cross or sup._watch):
+    for i in np.flatnonzero(need).tolist():  # where the reports may change (elsewhere they
+        if not (sup._cross or sup._watch):  # keep what they have)
             break
-        row = rows[i]
+        row = arr[i].tolist()
         t = i * cdt
         if row[0] != 0.0:
-            det.last_static_thr = row[2:2 + k].tolist()
-            det.last_change_thr = row[2 + k:2 + 2 * k].tolist() if row[1] else []
-            det._last_J = row[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
+            det.last_static_thr = row[2:2 + k]
+            det.last_change_thr = row[2 + k:2 + 2 * k] if row[1] else []
+            det._last_J = [row[2 + 2 * k + 2 * j:4 + 2 * k + 2 * j] for j in range(k)]
         if sup._cross:
-            sup._last_cmd = cmd
-            sup._crossing(t, det, (row[2 + 4 * k:2 + 5 * k] != 0.0).tolist())
-        cmd = row[2 + 5 * k:2 + 6 * k].tolist()
+            sup._last_cmd = arr[i - 1, 2 + 5 * k:2 + 6 * k].tolist() if i > 0 else None
+            sup._crossing(t, det, [v != 0.0 for v in row[2 + 4 * k:2 + 5 * k]])
         if sup._watch and t >= sup._watch[0].t:
-            sup._detectability(t, cmd, row[2 + 6 * k:2 + 8 * k].reshape(k, 2).tolist(), det)
-    if n > 0:
-        row = rows[n - 1]
-        det.last_static_thr = row[2:2 + k].tolist()
-        det.last_change_thr = row[2 + k:2 + 2 * k].tolist() if row[1] else []
-        det._last_J = row[2 + 2 * k:2 + 4 * k].reshape(k, 2).tolist()
+            sup._detectability(t, row[2 + 5 * k:2 + 6 * k],
+                               [row[2 + 6 * k + 2 * j:4 + 6 * k + 2 * j] for j in range(k)],
+                               det)
+    row = arr[n - 1].tolist()
+    det.last_static_thr = row[2:2 + k]
+    det.last_change_thr = row[2 + k:2 + 2 * k] if row[1] else []
+    det._last_J = [row[2 + 2 * k + 2 * j:4 + 2 * k + 2 * j] for j in range(k)]
+
+
+def _report_samples(sup: Any, arr: np.ndarray, k: int, n: int, cdt: float) -> np.ndarray:
+    """The samples (n,) at which the supervisor's ``_crossing`` or ``_detectability`` may do
+    more than wait, from the kernel's log ``arr`` (n, dlog): each fault's sample at its time
+    T and the two after it, the first at which its motor is believed off, and every sample
+    at which its loss may exceed every other row's static threshold (within a relative
+    1e-6: the exact test is the supervisor's own) and the one after it (where a run of such
+    samples ends, its count starts again). At any other sample ``_crossing`` keeps what it
+    has and a count already at 0, so calling it there changes nothing."""
+    need = np.zeros(n, dtype=bool)
+    need[0] = True
+    lim = sup.limit
+    tau = arr[:, 2 + 5 * k:2 + 6 * k]
+    thr = arr[:, 2:2 + k]
+    for f in sup.faults:
+        j = f.index
+        ti = max(0, int(f.t / cdt) - 2)  # the first sample with t >= T (its own test)
+        while ti < n and not ti * cdt >= f.t - 1e-9:
+            ti += 1
+        need[ti:ti + 3] = True
+        if ti + 1 >= n:
+            continue
+        if not ti * cdt - cdt < f.t - 1e-9:  # pragma: no cover - not its own pre-step:
+            need[ti:] = True  # every sample in Python
+            continue
+        u = tau[ti:n - 1, j]  # the command of the sample before each of ti + 1 .. n - 1
+        if lim is not None:
+            u = np.clip(u, -lim, lim)
+        if f.kind.value == "stuck":  # less what it holds: its command before T, clamped
+            held = 0.0 if ti == 0 else float(tau[ti - 1, j])
+            u = u - (held if lim is None else max(-lim, min(lim, held)))
+            g = 0.0
+        else:
+            g = 0.0 if f.kind.value == "off" else f.gain
+        jp = arr[ti + 1:n, 2 + 2 * k:2 + 4 * k]
+        lx, ly = (1.0 - g) * u * jp[:, 2 * j], (1.0 - g) * u * jp[:, 2 * j + 1]
+        over = np.ones(n - ti - 1, dtype=bool)
+        for i in range(k):
+            if i != j:
+                ix, iy = jp[:, 2 * i], jp[:, 2 * i + 1]
+                val = np.abs(lx * iy - ly * ix) / np.hypot(ix, iy)
+                over &= val > thr[ti + 1:n, i] * (1.0 - 1e-6)
+        off = np.flatnonzero(arr[ti + 1:n, 2 + 4 * k + j] != 0.0)
+        if off.size:
+            need[ti + 1 + off[0]] = True
+        need[ti + 1:n] |= over
+        need[ti + 2:n] |= over[:-1]
+    return need
 
 
 _FAULT_CODE = {"off": 0.0, "stuck": 1.0, "gain": 2.0}
