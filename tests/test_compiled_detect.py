@@ -10,9 +10,10 @@ The configurations: the detector's source code run as Python against ResidualDet
 random residual sequences (no kernel: the thresholds, counts and declarations at every
 sample); a pairwise covering of sensor x estimator x reference x model error x payload x
 torque limit x fault x the detector's |C|_F bound (a small bound makes the healthy set fail:
-wrong isolations, swaps and refusals), checked complete; each fault kind on each motor; a
+wrong isolations, swaps and refusals) x its payload bound (--detect-payload), checked
+complete; each fault kind on each motor; a
 healthy run; a wrong isolation taken back (exact and through the estimator); and what still
-falls back by name (the identification, the payload bound).
+falls back by name (the identification of C, with or without the payload bound).
 """
 
 from __future__ import annotations
@@ -88,11 +89,13 @@ def _feed(det: Any, seed: int, n: int = 400) -> None:
         if fault:
             rx, ry = rx + 3.0 * J[1][0], ry + 3.0 * J[1][1]
         excl = [e == 0.0 for e in eff]
+        acc = (rng.gauss(0.0, 0.2), rng.gauss(0.0, 0.2))  # the estimate of the acceleration
         if noisy:
-            want = det.check_residual(t, rx, ry, x2x, x2y, excl)
+            want = det.check_residual(t, rx, ry, x2x, x2y, excl,
+                                      acc if det.payload_bound > 0.0 else None)
         else:
             want = det.check(t, x2x, x2y, excl)
-        got = dc.check(dp, ds, True, eff, 0, k, x2x, x2y, rx, ry)
+        got = dc.check(dp, ds, True, eff, 0, k, x2x, x2y, rx, ry, *acc)
         assert got == (-1 if want is None else want), n_
         if ds[dc.DS_TESTED]:
             assert ds[t0:t0 + k].tolist() == det.last_static_thr
@@ -119,19 +122,32 @@ def _feed(det: Any, seed: int, n: int = 400) -> None:
         dc.store(dp, ds, M[0][0], M[0][1], M[1][1], np.array(J).reshape(-1), k, fx, fy, x2x,
                  x2y, *chat, np.array(mis), 0)
     assert declared > 0, (det.max_ratio, det.inconsistent, det._count, det._cand)  # found
+    back = det.fresh()  # the state handed back (sync) as the Python detector holds it
+    dc.sync(back, ds, k)
+    for name in ("max_ratio", "inconsistent", "_cand", "_count", "_prev"):
+        assert repr(getattr(back, name)) == repr(getattr(det, name)), name
+    assert repr(list(back._hist)) == repr(list(det._hist))
+    assert repr(list(back._ahist)) == repr(list(det._ahist))
+    assert len(det._ahist) == (2 * det.lag + 1 if det.payload_bound > 0.0 else 0)
 
 
+@pytest.mark.parametrize("pbar", [0.0, 1.0])
 @pytest.mark.parametrize("seed", range(4))
-def test_the_kernels_detector_is_the_python_one_on_random_sequences(seed: int) -> None:
+def test_the_kernels_detector_is_the_python_one_on_random_sequences(seed: int,
+                                                                    pbar: float) -> None:
+    """Exact (seeds 0, 1) and through the estimator's noise terms (2, 3), without and with
+    a payload bound (--detect-payload: its generators, the noisy margins over the deque of
+    accelerations)."""
     from clfadapt.taskspace.fault_detect import DetectorNoise, ResidualDetector
 
     coulomb = (0.05, 0.04, 0.06)
     if seed < 2:  # exact measurements: the difference quotient
-        det = ResidualDetector(1e-3, (0.5, 1.0), coulomb=coulomb, c_bound=5.0)
+        det = ResidualDetector(1e-3, (0.5, 1.0), coulomb=coulomb, c_bound=5.0,
+                               payload_bound=pbar)
     else:  # the estimator's noise terms (the numbers of the encoders' filter, about)
         nz = DetectorNoise(0.02, 0.025, 1e-4, 6.34, 1.2, lag=35)
         det = ResidualDetector(1e-3, (0.5, 1.0), coulomb=coulomb, c_bound=5.0, lag=35,
-                               noise=nz)
+                               noise=nz, payload_bound=pbar)
     _feed(det, seed)
 
 
@@ -146,6 +162,7 @@ FACTORS: dict[str, list[str]] = {
     "torque_limit": ["none", "0.3"],
     "fault": ["none", "motor1:off@0.2", "motor2:stuck@0.25", "motor3:gain=0.3@0.2"],
     "c_bound": ["50", "0.3"],
+    "detect_payload": ["0", "1"],
 }
 
 
@@ -194,7 +211,8 @@ ROWS = covering()
 
 def scenario(c: dict[str, str], duration: float = 0.6) -> Scenario:
     kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 4,
-                          "fault_mode": "detect", "chat_bound": float(c["c_bound"])}
+                          "fault_mode": "detect", "chat_bound": float(c["c_bound"]),
+                          "detect_payload": float(c["detect_payload"])}
     if c["sensor"] == "noise":
         kw["noise"] = (1e-5, 1e-3)
     elif c["sensor"] == "encoder":
@@ -220,7 +238,7 @@ def scenario(c: dict[str, str], duration: float = 0.6) -> Scenario:
 def test_the_covering_holds_every_pair() -> None:
     covered = set().union(*(_pairs(c) for c in ROWS))
     assert covered == _feasible() and all(_valid(c) for c in ROWS)
-    assert len(ROWS) < 24
+    assert len(ROWS) < 26
 
 
 @pytest.mark.parametrize("row", ROWS, ids=lambda c: ",".join(
@@ -294,6 +312,22 @@ def test_a_healthy_run_alike() -> None:
         assert _kinds(cc) == [] and 0.0 < cc.meta["detector_max_ratio"] < 1.0
 
 
+def test_the_payload_bound_alike_and_it_changes_the_run() -> None:
+    """--detect-payload 1 (the payload's generator, the centred residual, through the
+    estimator its margins): the same bits as the Python loop, exact and through the filter,
+    and a run other than the one without the bound (its thresholds are larger)."""
+    for kw in ({}, {"encoder": 65536, "estimator": "kalman", "detect_identify": False,
+                    "chat_bound": 2.0, "model_error": 20.0, "seed": 3}):
+        base = dict(plant="manipulator", duration=1.2, reference="lissajous:0.02,0.02,0.5,1",
+                    x0=np.zeros(4), faults=("motor1:off@0.6",), fault_mode="detect",
+                    torque_limit=0.5, payload=(0.5, 0.3), **kw)
+        py, cc = _pair(Scenario(**base, detect_payload=1.0))
+        _same(py, cc)
+        none = run_engine(Scenario(**base), compiled="wait")
+        assert none.meta["detector_max_ratio"] != cc.meta["detector_max_ratio"]
+        assert [m for _, k, m in _kinds(cc) if k == "detected"][:1] == [1]
+
+
 @pytest.mark.parametrize("through", ["exact", "kalman"])
 def test_a_wrong_isolation_is_taken_back_alike(through: str) -> None:
     """A |C|_F bound below the true C's (0.2 N s/m against 5.5): the healthy set fails, a
@@ -341,8 +375,7 @@ def test_the_detector_is_left_alike() -> None:
 
 @pytest.mark.parametrize(("change", "what"), [
     ({}, "the detector's identification of C (--detect-identify)"),
-    ({"detect_identify": False, "detect_payload": 1.0},
-     "the detector's payload bound (--detect-payload)")])
+    ({"detect_payload": 1.0}, "the detector's identification of C (--detect-identify)")])
 def test_what_it_does_not_take_falls_back_by_name(change: dict, what: str) -> None:
     sc = Scenario(plant="manipulator", duration=0.1, reference="circle:0.03,0.5",
                   x0=np.zeros(4), faults=("motor1:off@0.05",), fault_mode="detect",

@@ -514,7 +514,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     for j in range(k):
                         dl[r + 2 + 4 * k + j] = 1.0 if health and lp[e0 + j] == 0.0 else 0.0
                 cand = _det_check(dpv, dsv, health, lp, e0, k, e2x + vdx, e2y + vdy, xo[4],
-                                  xo[5])
+                                  xo[5], kf[KP.ax] + dhx, kf[KP.ay] + dhy)
                 if dlog > 0:  # its thresholds, for the supervisor's reports (compiled.py)
                     r = i * dlog
                     t0 = detect_compiled.DS_J + 3 * k

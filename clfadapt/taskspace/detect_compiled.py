@@ -24,16 +24,18 @@ allocation, no Python object: the kernel passes C pointers, Python (the tests) n
 ``DP_TWO``        2.0: Python's ``x ** 2`` is libm's ``pow(x, 2.0)``, which differs from
                   ``x * x`` in the last bit for about 0.08 % of arguments (measured); the
                   kernel calls ``pow`` with this run-time 2.0, so LLVM cannot fold it to x * x
+``DP_PB``         the payload bound pbar [kg] (``--detect-payload``; 0: none)
 ``DP_FC``  k      the detector's Coulomb friction per joint [N m] (0: none)
 ================  ==========================================================================
 
 ``ds``: [has a prediction, M (3), F_pred (2), X2 (2), Chat (4), the static and the change
 test's candidates (2) and counts (2), max_ratio, inconsistent, declarations, the history's
 length and next slot, this sample's residual (2), the change thresholds are set, this sample
-was tested, the motor declared]; from ``DS_J`` on: J (2 k), the mismatch (k), the static
-thresholds (k), the change thresholds (k), scratch (the generators (3 k), a margin per strip
-(k)), then the history: ``lag`` entries of [r (2), X2 (2), Chat (4), |N X2|, the generators
-(3 k)].
+was tested, the motor declared, the accelerations kept and their next slot]; from ``DS_J``
+on: J (2 k), the mismatch (k), the static thresholds (k), the change thresholds (k), scratch
+(the generators (3 k), a margin per strip (k)), the history: ``lag`` entries of [r (2), X2
+(2), Chat (4), |N X2|, the generators (3 k)]; the payload's generators of this sample (static,
+change: 3 each); the task accelerations of the last 2 lag + 1 samples (2 each, a ring).
 
 This module imports no numba; :data:`COMPILED` names the functions the kernel module jits.
 """
@@ -53,19 +55,21 @@ __all__ = ["COMPILED", "DS_CAND", "DS_DECL", "DS_HN", "DS_J", "check", "pack", "
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
-COMPILED = ("_sizes", "_strips", "check", "store", "restart")
+COMPILED = ("_sizes", "_spread", "_strips", "check", "store", "restart")
 
 DP_NOISY, DP_N, DP_CB, DP_FLOOR, DP_PERSIST, DP_LAG, DP_VCREEP = 0, 1, 3, 4, 5, 6, 7
 DP_NK = 8  # k, v_std, d_std, dchange_std, spread
 DP_INVDT = 13
 DP_LIM = 14  # has a limit, the limit
 DP_TWO = 16  # 2.0, read at run time: x ** 2 is libm's pow (not always x * x), unfolded
-DP_FC = 17
+DP_PB = 17  # the payload bound pbar [kg] (0: none)
+DP_FC = 18
 
 DS_PREV, DS_M, DS_F, DS_P, DS_CHAT = 0, 1, 4, 6, 8
 DS_CAND, DS_COUNT, DS_MAXR, DS_INC, DS_NDEC = 12, 14, 16, 17, 18
 DS_HN, DS_HH, DS_RES, DS_THR1, DS_TESTED, DS_DECL = 19, 20, 21, 23, 24, 25
-DS_J = 26
+DS_AN, DS_AH = 26, 27  # the accelerations kept (the payload's deque): how many, next slot
+DS_J = 28
 
 _SQRT2 = math.sqrt(2.0)
 LAG_CAP = 256
@@ -74,7 +78,8 @@ estimator, 15 exact)."""
 
 
 def _sizes(k: int, lag: int) -> tuple[int, int, int, int, int, int, int, int]:
-    """(mismatch, static thr, change thr, generators, margins, history, entry width, size)."""
+    """(mismatch, static thr, change thr, generators, margins, history, entry width, the
+    payload's generators; then the accelerations' ring of 2 lag + 1 pairs, to the end)."""
     mo = DS_J + 2 * k
     t0 = mo + k
     t1 = t0 + k
@@ -85,11 +90,35 @@ def _sizes(k: int, lag: int) -> tuple[int, int, int, int, int, int, int, int]:
     return mo, t0, t1, go, xo, ho, hw, ho + lag * hw
 
 
+def _size(k: int, lag: int) -> int:
+    """The length of ``ds``."""
+    return _sizes(k, lag)[7] + 6 + 2 * (2 * lag + 1)
+
+
+def _spread(ds: Any, ao: int, cap: int, an: int, ah: int, i: int, s: int) -> float:
+    """fault_detect's ``spread(i)``: max |a_i - a_j| over max(0, i - s) <= j < i, over the
+    ring of accelerations at ``ao`` (``an`` kept, the next slot ``ah``, ``cap`` slots)."""
+    b = ao + 2 * ((ah - an + i + cap) % cap)
+    cx = ds[b]
+    cy = ds[b + 1]
+    big = 0.0
+    lo = i - s if i - s > 0 else 0
+    for j in range(lo, i):
+        b = ao + 2 * ((ah - an + j + cap) % cap)
+        qx = ds[b]
+        qy = ds[b + 1]
+        q = (cx - qx) * (cx - qx) + (cy - qy) * (cy - qy)
+        if q > big:
+            big = q
+    return math.sqrt(big)
+
+
 def _strips(ds: Any, rx: float, ry: float, rho: float, k: int, go: int, g2: int, ng2: int,
-            xo: int, extra: bool, to: int) -> tuple:
+            g3: int, ng3: int, xo: int, extra: bool, to: int) -> tuple:
     """fault_detect._strips on the slots of ``ds``: J at ``DS_J``, the generators (gx, gy, m)
-    at ``go`` (k of them) then at ``g2`` (``ng2``), the margins at ``xo`` (with ``extra``),
-    the thresholds written at ``to``: (worst ratio, candidate)."""
+    at ``go`` (k of them), then at ``g2`` (``ng2``), then at ``g3`` (``ng3``), the margins
+    at ``xo`` (with ``extra``), the thresholds written at ``to``: (worst ratio,
+    candidate)."""
     worst = 0.0
     cand = -1
     for i in range(k):
@@ -97,8 +126,13 @@ def _strips(ds: Any, rx: float, ry: float, rho: float, k: int, go: int, g2: int,
         jy = ds[DS_J + 2 * i + 1]
         ni = math.sqrt(jx * jx + jy * jy)
         thr = rho + ds[xo + i] if extra else rho
-        for g in range(k + ng2):
-            b = go + 3 * g if g < k else g2 + 3 * (g - k)
+        for g in range(k + ng2 + ng3):
+            if g < k:
+                b = go + 3 * g
+            elif g < k + ng2:
+                b = g2 + 3 * (g - k)
+            else:
+                b = g3 + 3 * (g - k - ng2)
             gx = ds[b]
             gy = ds[b + 1]
             m = ds[b + 2]
@@ -116,11 +150,12 @@ def _strips(ds: Any, rx: float, ry: float, rho: float, k: int, go: int, g2: int,
 
 
 def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: float,
-          x2y: float, rx: float, ry: float) -> int:
-    """``ResidualDetector.check`` (exact: ``rx``, ``ry`` unused) or ``check_residual`` (noisy:
-    r = (rx, ry) [N], M d^) at this sample, X2 = (x2x, x2y) [m/s] what the controller sees
-    (true coordinates); the motors believed off are those with ``eff[e0 + j] == 0`` (with
-    ``lp_health``). Returns the 0-based motor declared, or -1."""
+          x2y: float, rx: float, ry: float, accx: float, accy: float) -> int:
+    """``ResidualDetector.check`` (exact: ``rx``, ``ry``, ``accx``, ``accy`` unused) or
+    ``check_residual`` (noisy: r = (rx, ry) [N], M d^, and the acceleration estimate (accx,
+    accy) [m/s^2], used with a payload bound) at this sample, X2 = (x2x, x2y) [m/s] what the
+    controller sees (true coordinates); the motors believed off are those with
+    ``eff[e0 + j] == 0`` (with ``lp_health``). Returns the 0-based motor declared, or -1."""
     noisy = dp[DP_NOISY] != 0.0
     two = dp[DP_TWO]
     if not noisy:
@@ -145,6 +180,43 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
         ay = (x2y - py) * dp[DP_INVDT]
         rx = m00 * ax + m01 * ay - ds[DS_F]
         ry = m01 * ax + m11 * ay - ds[DS_F + 1]
+        accx = ax
+        accy = ay
+    pb = dp[DP_PB]
+    po = ho + lag * hw  # the payload's generators (fault_detect's _payload)
+    pmar = 0.0
+    pmar1 = 0.0
+    npg = 0
+    if pb > 0.0:
+        npg = 1
+        cap = 2 * lag + 1
+        ao = po + 6
+        an = int(ds[DS_AN])
+        ah = int(ds[DS_AH])
+        ds[ao + 2 * ah] = accx  # the deque's append
+        ds[ao + 2 * ah + 1] = accy
+        ah = (ah + 1) % cap
+        if an < cap:
+            an += 1
+        ds[DS_AN] = float(an)
+        ds[DS_AH] = float(ah)
+        ib = an - 1 - lag if an - 1 - lag > 0 else 0
+        b = ao + 2 * ((ah - an + ib + cap) % cap)
+        ds[po] = accx
+        ds[po + 1] = accy
+        ds[po + 2] = 0.5 * pb
+        ds[po + 3] = accx - ds[b]
+        ds[po + 4] = accy - ds[b + 1]
+        ds[po + 5] = 0.5 * pb
+        if noisy:  # the filter's memory and the acceleration's noise
+            sw = lag - int(dp[DP_PERSIST])
+            noise = pb * dp[DP_NK] * dp[DP_NK + 2] * _SQRT2
+            pmar = dp[DP_NK + 4] * pb * _spread(ds, ao, cap, an, ah, an - 1, sw) + noise
+            pmar1 = (pmar + dp[DP_NK + 4] * pb * _spread(ds, ao, cap, an, ah, ib, sw)
+                     + noise)
+            ds[po + 2] = dp[DP_NK + 4] * ds[po + 2]  # the static generator, spread
+        rx += 0.5 * pb * accx  # centred: the payload's -m a with m in [0, pbar]
+        ry += 0.5 * pb * accy
     # the friction mismatch over the step (fc (1 -+ |tanh|)), the generators
     vc = dp[DP_VCREEP]
     kv = dp[DP_NK] * dp[DP_NK + 1] if noisy else 0.0
@@ -181,18 +253,20 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
     rho = (cb + cn) * math.sqrt(px * px + py * py) + nd + floor
     vmar = 0.0
     if not noisy:
-        ratio, cand0 = _strips(ds, rx, ry, rho, k, go, go, 0, xo, False, t0)
+        ratio, cand0 = _strips(ds, rx, ry, rho, k, go, po, npg, po, 0, xo, False, t0)
         s = 0.0  # sum() of |J_j| m_j, left to right (Python 3.11's)
         for j in range(k):
             gx = ds[go + 3 * j]
             gy = ds[go + 3 * j + 1]
             s += math.sqrt(gx * gx + gy * gy) * ds[go + 3 * j + 2]
+        if npg:
+            s += math.sqrt(accx * accx + accy * accy) * ds[po + 2]
         rdisc = rho + s
     else:
         sp = dp[DP_NK + 4]
         nmax = n1 if n1 >= n2 else n2
         vmar = (cb + nmax) * _SQRT2 * dp[DP_NK] * dp[DP_NK + 1]
-        rho = sp * rho + vmar + 0.0
+        rho = sp * rho + vmar + pmar
         ks = dp[DP_NK] * dp[DP_NK + 2]
         for j in range(k):
             ds[go + 3 * j + 2] = sp * ds[go + 3 * j + 2]
@@ -202,7 +276,7 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
             b = m01 * jy - m11 * jx
             ds[xo + j] = ks * (math.sqrt(math.pow(a, two) + math.pow(b, two))
                                / math.sqrt(jx * jx + jy * jy))
-        ratio, cand0 = _strips(ds, rx, ry, rho, k, go, go, 0, xo, True, t0)
+        ratio, cand0 = _strips(ds, rx, ry, rho, k, go, po, npg, po, 0, xo, True, t0)
         h = 0.5 * (m00 + m11)
         d = 0.5 * (m00 - m11)
         m2 = h + math.sqrt(math.pow(d, two) + m01 * m01)
@@ -211,6 +285,8 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
             gx = ds[go + 3 * j]
             gy = ds[go + 3 * j + 1]
             s += math.sqrt(gx * gx + gy * gy) * ds[go + 3 * j + 2]
+        if npg:
+            s += math.sqrt(accx * accx + accy * accy) * ds[po + 2]
         rdisc = rho + s + ks * m2 * _SQRT2
     q = math.sqrt(rx * rx + ry * ry) / rdisc
     if q > ratio:
@@ -239,8 +315,8 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
                 * math.sqrt(bpx * bpx + bpy * bpy) + nd + bnd + 2.0 * floor)
         ds[DS_THR1] = 1.0
         if not noisy:
-            ratio1, cand1 = _strips(ds, rx - brx, ry - bry, rho1 + 0.0, k, go, b0 + 9, k, xo,
-                                    False, t1)
+            ratio1, cand1 = _strips(ds, rx - brx, ry - bry, rho1 + pmar1, k, go, b0 + 9, k,
+                                    po + 3, npg, xo, False, t1)
         else:
             kc = dp[DP_NK] * dp[DP_NK + 3]
             ks = dp[DP_NK] * dp[DP_NK + 2]
@@ -252,8 +328,8 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
                 ds[xo + j] = kc * (math.sqrt(math.pow(a, two) + math.pow(b, two))
                                    / math.sqrt(jx * jx + jy * jy))
             ratio1, cand1 = _strips(ds, rx - brx, ry - bry,
-                                    dp[DP_NK + 4] * rho1 + 2.0 * vmar + 0.0, k, go, b0 + 9,
-                                    k, xo, True, t1)
+                                    dp[DP_NK + 4] * rho1 + 2.0 * vmar + pmar1, k, go, b0 + 9,
+                                    k, po + 3, npg, xo, True, t1)
     # the history: this sample's entry at the next slot
     b1 = ho + hh * hw
     ds[b1] = rx
@@ -351,8 +427,6 @@ def unsupported(det: Any, k: int) -> str | None:
         return f"the detector {type(det).__name__}"
     if det.identify:
         return "the detector's identification of C (--detect-identify)"
-    if det.payload_bound != 0.0:
-        return "the detector's payload bound (--detect-payload)"
     if sys.version_info >= (3, 12):
         return ("the detector on Python >= 3.12 (its sum() of floats compensates there; "
                 "the kernel adds left to right as 3.11 does)")
@@ -380,9 +454,10 @@ def pack(det: Any, limit: float | None, k: int) -> tuple[np.ndarray, np.ndarray]
     dp[DP_LIM] = limit is not None
     dp[DP_LIM + 1] = 0.0 if limit is None else float(limit)
     dp[DP_TWO] = 2.0
+    dp[DP_PB] = det.payload_bound
     if det.coulomb:
         dp[DP_FC:DP_FC + k] = det.coulomb
-    ds = np.zeros(_sizes(k, det.lag)[7])
+    ds = np.zeros(_size(k, det.lag))
     restart(ds)
     return dp, ds
 
@@ -413,3 +488,8 @@ def sync(det: Any, ds: np.ndarray, k: int) -> None:
         hist.append((e[0], e[1], e[2], e[3], tuple(e[4:8]),
                      [(e[9 + 3 * j], e[10 + 3 * j], e[11 + 3 * j]) for j in range(k)], e[8]))
     det._hist = hist
+    an, ah = int(v[DS_AN]), int(v[DS_AH])
+    cap, ao = 2 * lag + 1, _sizes(k, lag)[7] + 6
+    det._ahist = deque(((v[ao + 2 * ((ah - an + i + cap) % cap)],
+                         v[ao + 2 * ((ah - an + i + cap) % cap) + 1]) for i in range(an)),
+                       maxlen=cap)
