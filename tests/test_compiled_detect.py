@@ -312,6 +312,20 @@ def test_a_healthy_run_alike() -> None:
         assert _kinds(cc) == [] and 0.0 < cc.meta["detector_max_ratio"] < 1.0
 
 
+def test_the_whole_robot_detecting_with_the_ball_alike() -> None:
+    """The real-robot table's whole robot (encoders, the Kalman filters, 20 % model error,
+    0.5 kg at 3 s, the 0.5 N m limit, the projection guard, motor 1 off at 5 s on the circle)
+    detecting with the ball (--detect-identify off) and the table's told bound |C|_F <= 10:
+    the same bits to 6 s, motor 1 isolated at 5.121 s."""
+    from clfadapt.experiments.real_robot import TOLD_C_BOUND, WHOLE
+
+    kw = {**WHOLE, "plant": "manipulator", "detect_identify": False,
+          "chat_bound": TOLD_C_BOUND, "duration": 6.0, "rms_window": (5.0, 6.0)}
+    py, cc = _pair(Scenario(**kw), chunk=2048)
+    _same(py, cc)
+    assert cc.meta["detections"] == [(5.121, 1)]
+
+
 def test_the_payload_bound_alike_and_it_changes_the_run() -> None:
     """--detect-payload 1 (the payload's generator, the centred residual, through the
     estimator its margins): the same bits as the Python loop, exact and through the filter,
