@@ -17,13 +17,12 @@ model's own singular configuration), streaming, and what still falls back by nam
 from __future__ import annotations
 
 import io
-import itertools
 import math
-import random
 import sys
 from typing import Any
 
 import numpy as np
+import pairwise
 import pytest
 
 from clfadapt.run import imperfections
@@ -73,42 +72,7 @@ def _valid(c: dict[str, str]) -> bool:
     return not (c["estimator"] == "kalman" and c["sensor"] == "none")
 
 
-def _pairs(c: dict[str, str]) -> set[tuple[str, str, str, str]]:
-    return {(a, c[a], b, c[b]) for a, b in itertools.combinations(sorted(c), 2)}
-
-
-def _feasible() -> set[tuple[str, str, str, str]]:
-    out: set[tuple[str, str, str, str]] = set()
-    for vals in itertools.product(*FACTORS.values()):
-        c = dict(zip(FACTORS, vals, strict=True))
-        if _valid(c):
-            out |= _pairs(c)
-    return out
-
-
-def covering(seed: int = 25, tries: int = 40) -> list[dict[str, str]]:
-    """Rows that hold every feasible pair (greedy, AETG style, a fixed seed)."""
-    rng = random.Random(seed)
-    todo = _feasible()
-    rows: list[dict[str, str]] = []
-    while todo:
-        best, gain = None, -1
-        for _ in range(tries):
-            a, va, b, vb = rng.choice(sorted(todo))
-            c = {k: rng.choice(v) for k, v in FACTORS.items()}
-            c[a], c[b] = va, vb
-            if not _valid(c):
-                continue
-            g = len(_pairs(c) & todo)
-            if g > gain:
-                best, gain = c, g
-        assert best is not None
-        rows.append(best)
-        todo -= _pairs(best)
-    return rows
-
-
-ROWS = covering()
+ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=40)
 
 
 def scenario(c: dict[str, str], duration: float = 0.4) -> Scenario:
@@ -136,8 +100,8 @@ def scenario(c: dict[str, str], duration: float = 0.4) -> Scenario:
 
 
 def test_the_covering_holds_every_pair() -> None:
-    covered = set().union(*(_pairs(c) for c in ROWS))
-    assert covered == _feasible() and all(_valid(c) for c in ROWS)
+    covered = set().union(*(pairwise.pairs(c) for c in ROWS))
+    assert covered == pairwise.feasible(FACTORS, _valid) and all(_valid(c) for c in ROWS)
     assert len(ROWS) < 20
 
 
