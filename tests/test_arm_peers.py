@@ -141,12 +141,13 @@ def test_command_is_the_least_norm_one_over_the_healthy_motors(rng: np.random.Ge
 
 def test_refusals_name_their_reason() -> None:
     assert arm_peer_refusal("computed-torque", 3, 7) is None
-    for name in ("pd", "slotine-li"):
+    for name in ("pd", "slotine-li", "slotine-li-x2"):
         why = arm_peer_refusal(name, 3, 7)
         assert "redundant" in why and "null-space" in why and "skew" in why
         assert arm_peer_refusal(name, 3, 3) is None  # square: C_cor in x exists
-        assert "closed chain" in arm_peer_refusal(name, 2, 2, loops=True)
-    assert "canonical regressor" in arm_peer_refusal("slotine-li-x2", 3, 3)
+        assert arm_peer_refusal(name, 2, 2, loops=True) is None  # mobility m: likewise
+        why = arm_peer_refusal(name, 2, 3, loops=True)
+        assert "closed chain of mobility 3" in why and "null-space" in why
     assert "no arm form" in arm_peer_refusal("ref10", 3, 7)
     with pytest.raises(ConfigurationError, match="redundant"):
         simulate_arm(_arm7(), ArmSettings(duration=0.01, peer="slotine-li"))

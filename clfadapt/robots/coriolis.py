@@ -94,14 +94,19 @@ class CoriolisProbe:
 
 def christoffel_nd(robot: Any, data: mujoco.MjData,
                    shadow: mujoco.MjData | None = None) -> np.ndarray:
-    """The Christoffel symbols c (m, m, m) [kg/m] of a square arm's task-space Lambda(x) at
-    ``data``'s qpos: c[i, j, k] as in the module docstring, symmetric in j, k.
+    """The Christoffel symbols c (m, m, m) [kg/m] of the task-space Lambda(x) of a mechanism
+    with m freedoms at ``data``'s qpos: c[i, j, k] as in the module docstring, symmetric in
+    j, k.
 
-    ``robot`` is a :class:`~clfadapt.robots.mjcf.MjcfRobot` with as many chain dofs as task
-    axes and no loops (qdot = Jx^-1 xdot: the task-space dynamics are then Lagrangian in x,
-    1/2 xdot^T Lambda(x) xdot). The polarization of the module docstring in m axes, with the
-    bias's part linear in the velocity (the joints' damping) removed by evaluating it at +v
-    and -v: Q(v) = (bias(v) + bias(-v)) / 2 - bias(0) = sum_jk c_ijk v_j v_k, then
+    ``robot`` is a :class:`~clfadapt.robots.mjcf.MjcfRobot` whose mechanism has as many
+    freedoms as task axes: a serial arm with m chain dofs (qdot = Jx^-1 xdot), or a closed
+    chain of mobility m (qdot = S xdot, S = Nc (Jx Nc)^-1 (nv, m) with Nc an orthonormal
+    basis of null(J_c), the loops' velocity map at this configuration). Either way x is a set
+    of independent coordinates and the task-space dynamics are Lagrangian in x, 1/2 xdot^T
+    Lambda(x) xdot. The polarization of the module docstring in m axes reads the robot's own
+    bias (for a closed chain the constrained one, with the loops' centripetal term), with its
+    part linear in the velocity (the joints' damping) removed by evaluating it at +v and -v:
+    Q(v) = (bias(v) + bias(-v)) / 2 - bias(0) = sum_jk c_ijk v_j v_k, then
     ``c_ijj = Q(e_j)_i`` and ``c_ijk = (Q(e_j + e_k) - Q(e_j) - Q(e_k))_i / 2``: 1 + m (m + 1)
     readouts of the arm at the current configuration, on ``shadow`` (a private MjData of
     ``robot.model``; None: a new one). The live data is never touched.
@@ -113,13 +118,22 @@ def christoffel_nd(robot: Any, data: mujoco.MjData,
     dofs = list(robot.dofs)
     st0 = robot.state(d)
     b0 = st0.bias
-    Jinv = np.linalg.inv(st0.Jx[:, dofs])  # (m, m): qdot = Jx^-1 xdot
+    if robot.loops:  # qdot = S xdot over every dof: the loops' velocity map
+        Jc, _ = robot._loop_rows(d)
+        _, sv, vt = np.linalg.svd(Jc)
+        rank = int(np.sum(sv > max(max(Jc.shape) * np.finfo(float).eps * sv[0], 1e-12)))
+        Nc = vt[rank:].T  # (nv, r), r = m
+        Smap = Nc @ np.linalg.inv(st0.Jx @ Nc)  # (nv, m)
+        cols = slice(None)
+    else:
+        Smap = np.linalg.inv(st0.Jx[:, dofs])  # (m, m): qdot = Jx^-1 xdot
+        cols = dofs
 
     def quad(v: np.ndarray) -> np.ndarray:
         out = -2.0 * b0
         for sgn in (1.0, -1.0):
             d.qvel[:] = 0.0
-            d.qvel[dofs] = Jinv @ (sgn * v)
+            d.qvel[cols] = Smap @ (sgn * v)
             out = out + robot.state(d).bias
         return 0.5 * out
 

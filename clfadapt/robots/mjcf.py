@@ -158,6 +158,8 @@ class MjcfRobot:
         limited: whether each actuator has a force limit  # (k,)
         q_start: the start pose  # (n,)
         friction: ``"engine"`` or ``"model"`` (module docstring, "Friction").
+        mobility: the mechanism's freedoms: n for a serial chain, dim null(J_c) for a closed
+            one (PD+ and Slotine-Li need it equal to m).
     """
 
     def __init__(self, path: Path, model: mujoco.MjModel, ee: str, axes: tuple[int, ...],
@@ -175,6 +177,7 @@ class MjcfRobot:
         self.ee_site, self.ee_body, self.ee_offset = ee_site, ee_body, ee_offset
         self.data = mujoco.MjData(model)
         self.friction = "engine"
+        self.mobility = len(dofs)  # the mechanism's freedoms (from_mjcf: dim null(J_c))
         self.implicit = int(model.opt.integrator) in (
             int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
         self.rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
@@ -559,6 +562,7 @@ def from_mjcf(path: str | os.PathLike[str], ee: str, axes: str | tuple[int, ...]
                          f"out of both the bias and the model: use friction='engine'")
     robot.off_chain_equalities = off_chain
     rob_nv_free = _check_driven(robot, data, Bfull[acts], fname)
+    robot.mobility = rob_nv_free  # the mechanism's freedoms (n, or dim null(J_c))
     if rob_nv_free < len(ax):
         raise ModelError(f"{fname}: the mechanism has {rob_nv_free} freedom(s), fewer than "
                          f"the {len(ax)} task axes {axes!r}")

@@ -33,9 +33,11 @@ constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a
 CLF's omega; :func:`clfadapt.sim.arm_loop.offset_gain`); ``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
 force NaN from S on (the run stops where MuJoCo resets the state). ``--peer
-computed-torque`` runs the oracle that knows C on any arm, ``--peer pd`` and ``--peer
-slotine-li`` on square serial arms (:func:`clfadapt.sim.arm_loop.check_peer` says why not
-elsewhere), each in the Python arm loop. What stays refused
+computed-torque`` runs the oracle that knows C on any arm, ``--peer pd``, ``--peer
+slotine-li`` and ``--peer slotine-li-x2`` (the regressor xdot) where the mechanism has as many
+freedoms as task axes, serial or closed (:func:`clfadapt.sim.arm_loop.check_peer` says why not
+elsewhere), each in the Python arm loop; with ``--estimator`` a peer reads the estimated
+error and no d^. What stays refused
 (``_NOT_ON_ARMS``) says why.
 
 Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
@@ -320,7 +322,10 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                "pd": f"Kp = {g['kp']:.4g} Lambda0 1/s^2, Kd = {g['kd']:.4g} Lambda0 1/s; W = "
                      "its energy, not signed under the hidden C",
                "slotine-li": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s; W = 1/2 "
-                             "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)"}
+                             "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)",
+               "slotine-li-x2": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s, the "
+                                "regressor xdot; W = 1/2 s^T Lambda s + 1/2 tr(Ctilde^T "
+                                "Gamma^-1 Ctilde)"}
         rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))

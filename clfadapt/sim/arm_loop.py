@@ -1293,7 +1293,7 @@ def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
     has); the command line calls it before anything is written."""
     from clfadapt.taskspace.tracking_peers import arm_peer_refusal
 
-    why = arm_peer_refusal(str(s.peer), robot.m, len(robot.dofs), bool(robot.loops))
+    why = arm_peer_refusal(str(s.peer), robot.m, int(robot.mobility), bool(robot.loops))
     if why is not None:
         raise ConfigurationError(why)
     for on, what in ((s.clf != "scale-free", "the paper's CLF"),
@@ -1327,7 +1327,8 @@ def _make_peer(robot: MjcfRobot, s: ArmSettings, C: np.ndarray, omega: float, st
         v = (max(float(np.max([np.linalg.norm(p[1]) for p in path])), 1e-9) if size is None
              else omega * size)
         gam = s.gamma_rate * omega * st0.M / max(v, 1e-6) ** 2
-    return None, SlotineLiND(st0.M, omega, gam)
+    return None, SlotineLiND(st0.M, omega, gam,
+                             regressor="xdot" if s.peer == "slotine-li-x2" else "qr")
 
 
 def _guard_words(law: TaskSpaceLawND) -> str:

@@ -300,32 +300,34 @@ def make_tracking_peer(name: str, scale: float | None = None, c_true: np.ndarray
     return TrackingComputedTorque(c_true=c_true, kp=k * k, kd=2.0 * k, friction=friction)
 
 
-ARM_PEERS = ("computed-torque", "pd", "slotine-li")
-"""The peers an arm (:func:`clfadapt.sim.arm_loop.simulate_arm` ``peer``) runs (``pd`` and
-``slotine-li`` on square arms only: :func:`arm_peer_refusal`)."""
+ARM_PEERS = ("computed-torque", "pd", "slotine-li", "slotine-li-x2")
+"""The peers an arm (:func:`clfadapt.sim.arm_loop.simulate_arm` ``peer``) runs (``pd``,
+``slotine-li`` and ``slotine-li-x2`` where the mechanism has as many freedoms as task axes:
+:func:`arm_peer_refusal`)."""
 
-_CORIOLIS_PEERS = ("pd", "slotine-li")
+_CORIOLIS_PEERS = ("pd", "slotine-li", "slotine-li-x2")
 
 
 def arm_peer_refusal(name: str, m: int, n: int, loops: bool = False) -> str | None:
-    """None when peer ``name`` runs on an arm of m task axes and n chain dofs (``loops``: a
-    closed chain), else why not (the words of the one-line refusal)."""
-    if name in ARM_PEERS and (name not in _CORIOLIS_PEERS or (n == m and not loops)):
-        return None
-    if name in ("pd", "slotine-li", "slotine-li-x2"):
-        if loops:
-            return (f"{name} on a closed chain is not written yet (its C_cor needs the "
-                    f"velocity map of the loops' independent coordinates)")
-        if n > m:
-            return (f"{name} needs a task-space Coriolis matrix C_cor(x, xdot) with Lambda' - "
-                    f"2 C_cor skew-symmetric (its proof's energy argument); on a redundant arm "
-                    f"(n = {n} dofs > m = {m} axes) the task-space inertia Lambda(q) depends "
-                    f"on the null-space configuration as well as on x, so no such matrix in x "
-                    f"alone exists")
-        return (f"{name} on an arm is written with the canonical regressor only "
-                f"(slotine-li); {name} is not")
-    return (f"peer {name!r} has no arm form (an arm runs {', '.join(ARM_PEERS)}, or its own "
-            f"law without --peer)")
+    """None when peer ``name`` runs on an arm of m task axes whose mechanism has n freedoms
+    (a serial chain's dofs; a closed chain's (``loops``) mobility dim null(J_c)), else why
+    not (the words of the one-line refusal).
+
+    PD+ and Slotine-Li need a task-space Coriolis matrix C_cor(x, xdot) with Lambda' - 2 C_cor
+    skew-symmetric. It exists when x is a set of independent coordinates of the mechanism
+    (n = m: qdot = S(q) xdot, the task-space dynamics Lagrangian in x with kinetic energy
+    1/2 xdot^T Lambda(x) xdot), serial or closed alike; with n > m it does not."""
+    if name not in ARM_PEERS:
+        return (f"peer {name!r} has no arm form (an arm runs {', '.join(ARM_PEERS)}, or its "
+                f"own law without --peer)")
+    if name in _CORIOLIS_PEERS and n > m:
+        what = (f"on a closed chain of mobility {n} > m = {m} axes" if loops
+                else f"on a redundant arm (n = {n} dofs > m = {m} axes)")
+        return (f"{name} needs a task-space Coriolis matrix C_cor(x, xdot) with Lambda' - "
+                f"2 C_cor skew-symmetric (its proof's energy argument); {what} the task-space "
+                f"inertia Lambda(q) depends on the null-space configuration as well as on x, "
+                f"so no such matrix in x alone exists")
+    return None
 
 
 def least_norm_command(F: np.ndarray, J: np.ndarray, eff: np.ndarray | None = None,
@@ -386,7 +388,8 @@ class ComputedTorqueND:
 
 
 class PDPlusND:
-    """PD+ (module docstring, 2.) in m task axes on a square arm:
+    """PD+ (module docstring, 2.) in m task axes on a mechanism with m freedoms (a square
+    serial arm, or a closed chain of mobility m):
 
         F = Lambda xdd_d + (bias - C_cor(x, xdot) X2) - Kp X1 - Kd X2      # (m,) [N]
 
@@ -422,27 +425,37 @@ class PDPlusND:
 
 
 class SlotineLiND:
-    """Slotine-Li (module docstring, 3., r = qr') in m task axes on a square arm:
+    """Slotine-Li (module docstring, 3.) in m task axes on a mechanism with m freedoms:
 
-        s = X2 + L X1,   F = Lambda qr'' + (bias - C_cor s) + Chat qr' - K_D s,
-        Chat' = -Gamma s qr'^T
+        s = X2 + L X1,   F = Lambda qr'' + (bias - C_cor s) + Chat r - K_D s,
+        Chat' = -Gamma s r^T
 
-    with L = omega I [1/s], K_D = omega Lambda0 [N s/m] and Gamma (m, m) SPD [1/kg/s]; W = 1/2
-    s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) has W' = -s^T (K_D + C) s (Lambda' - 2
-    C_cor skew), <= 0 while K_D + sym(C) >= 0.
+    with L = omega I [1/s], K_D = omega Lambda0 [N s/m] and Gamma (m, m) SPD [1/kg/s], and
+    the regressor r = qr' (``slotine-li``, canonical) or r = xdot (``slotine-li-x2``). The
+    plant's hidden force is -C xdot, so Lambda s' = -C_cor s - K_D s + Chat r - C xdot, and
+    W = 1/2 s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) (Lambda' - 2 C_cor skew) has
+
+        r = qr':   W' = -s^T (K_D + C) s    (<= 0 while K_D + sym(C) >= 0)
+        r = xdot:  W' = -s^T K_D s           (<= 0 for any C: the regressor is C's own)
+
+    the dedicated :class:`TrackingSlotineLi`'s two identities, in m axes.
     """
 
     adapts = True
 
-    def __init__(self, lambda0: np.ndarray, omega: float, gamma: np.ndarray) -> None:
+    def __init__(self, lambda0: np.ndarray, omega: float, gamma: np.ndarray,
+                 regressor: str = "qr") -> None:
         if not (math.isfinite(omega) and omega > 0.0):
             raise ConfigurationError(f"the Slotine-Li gain scale omega must be positive "
                                      f"[1/s], got {omega}")
+        if regressor not in ("qr", "xdot"):
+            raise ConfigurationError(f"unknown regressor {regressor!r} (qr or xdot)")
         G = np.asarray(gamma, dtype=float)
         if G.ndim != 2 or np.min(np.linalg.eigvalsh(0.5 * (G + G.T))) <= 0.0:
             raise ConfigurationError("Slotine-Li's Gamma must be a symmetric positive "
                                      "definite (m, m) matrix")
         self.omega = float(omega)
+        self.regressor = regressor
         self.K = self.omega * np.asarray(lambda0, dtype=float)
         self.gamma_matrix, self.gamma_inv = G, np.linalg.inv(G)
         self.kp, self.kd = self.omega, self.omega  # L and K_D's scale (the summary's row)
@@ -453,8 +466,9 @@ class SlotineLiND:
         """(F (m,) [N], Chat' (m, m), V = 1/2 s^T Lambda s [J])."""
         w = self.omega
         qr, ar, sv = xdot_d - w * X1, xdd_d - w * X2, X2 + w * X1
-        F = M @ ar + bias - Ccor @ sv + c_hat @ qr - self.K @ sv
-        return F, -np.outer(self.gamma_matrix @ sv, qr), 0.5 * float(sv @ M @ sv)
+        r = qr if self.regressor == "qr" else X2 + xdot_d
+        F = M @ ar + bias - Ccor @ sv + c_hat @ r - self.K @ sv
+        return F, -np.outer(self.gamma_matrix @ sv, r), 0.5 * float(sv @ M @ sv)
 
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:
         """W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)."""

@@ -21,6 +21,7 @@ _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
+_PCL = (_T + "test_arm_peers_closed.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
@@ -34,12 +35,12 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "c[:, j, k] = c[:, k, j] = 0.5 * (", "c[:, j, k] = c[:, k, j] = (", _PEER,
      "the polarization's cross symbols counted twice"),
     ("peer-sl-gamma-sign", _C + "taskspace/tracking_peers.py",
-     "return F, -np.outer(self.gamma_matrix @ sv, qr)",
-     "return F, np.outer(self.gamma_matrix @ sv, qr)", _PEER,
+     "return F, -np.outer(self.gamma_matrix @ sv, r)",
+     "return F, np.outer(self.gamma_matrix @ sv, r)", _PEER,
      "the arm's Slotine-Li adapts up the gradient"),
     ("peer-sl-no-ccor", _C + "taskspace/tracking_peers.py",
-     "F = M @ ar + bias - Ccor @ sv + c_hat @ qr - self.K @ sv",
-     "F = M @ ar + bias + c_hat @ qr - self.K @ sv", _PEER,
+     "F = M @ ar + bias - Ccor @ sv + c_hat @ r - self.K @ sv",
+     "F = M @ ar + bias + c_hat @ r - self.K @ sv", _PEER,
      "the arm's Slotine-Li leaves out C_cor s: Lambda' - 2 C_cor no longer cancels in W'"),
     ("peer-pd-no-ccor", _C + "taskspace/tracking_peers.py",
      "F = M @ xdd_d + bias - Ccor @ X2 - self.Kp @ X1 - self.Kd @ X2",
@@ -56,7 +57,7 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "Fr = F if stuck is None else F - J.T @ stuck", "Fr = F", _PEER,
      "the least-norm command counts no stuck motor's torque"),
     ("peer-arm-pd-allowed", _C + "taskspace/tracking_peers.py",
-     "        if n > m:\n", "        if n < m:\n", _PEER,
+     "if name in _CORIOLIS_PEERS and n > m:", "if name in _CORIOLIS_PEERS and n < m:", _PEER,
      "PD+ and Slotine-Li on a redundant arm told 'not yet' instead of why not"),
     ("arm-peer-w-law", _C + "sim/arm_loop.py",
      "cw = (out.V if ct is not None else", "cw = (0.0 if ct is not None else", _PEER,
@@ -374,4 +375,19 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("guard-deadzone-rule-two-axes", _C + "taskspace/guard.py",
      "    c = float(m)\n", "    c = 2.0\n", _GRD,
      "deadzone_threshold ignores m: a 3-D task's zone from two axes' noise"),
+    ("cor-nd-loops-transpose-map", _C + "robots/coriolis.py",
+     "Smap = Nc @ np.linalg.inv(st0.Jx @ Nc)  # (nv, m)",
+     "Smap = Nc @ (st0.Jx @ Nc).T  # (nv, m)", _PCL,
+     "a closed chain's polarization at qdot = Nc (Jx Nc)^T v: not the task velocity v"),
+    ("peer-sl-x2-canonical", _C + "taskspace/tracking_peers.py",
+     'r = qr if self.regressor == "qr" else X2 + xdot_d', "r = qr", _PCL,
+     "slotine-li-x2 on an arm runs the canonical regressor qr' (W' then has -s^T C s)"),
+    ("arm-peer-mobility-dofs", _C + "sim/arm_loop.py",
+     "robot.m, int(robot.mobility), bool(robot.loops)",
+     "robot.m, len(robot.dofs), bool(robot.loops)", _PCL,
+     "the peers' check counts a closed chain's dofs, not its mobility: the planar "
+     "manipulator refused"),
+    ("mjcf-mobility-dofs", _C + "robots/mjcf.py",
+     "    robot.mobility = rob_nv_free  #", "    robot.mobility = len(dofs)  #", _PCL,
+     "a closed chain's mobility read as its dof count"),
 )
