@@ -571,7 +571,12 @@ class ArmSettings:
         peer: a peer controller instead of the law (``computed-torque``:
             :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND` at the gain scale
             omega, the law's own omega rule; the same null-space posture and actuator limit
-            after it); None: the law.
+            after it; ``pd``, ``slotine-li``, ``slotine-li-x2``: PD+ and Slotine-Li where
+            the mechanism's mobility equals m, :func:`check_peer`); None: the law. With
+            ``estimator`` a peer reads the filter's (X1, X2), as the law does, and not its
+            d^: the peers stay the textbook laws, and d^ (the error acceleration the peer's
+            own model misses, C and Chat included) would cancel the error Slotine-Li learns
+            from.
     """
 
     duration: float = 10.0

@@ -22,6 +22,7 @@ _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
 _PCL = (_T + "test_arm_peers_closed.py",)
+_PEST = (_T + "test_arm_peers_estimator.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
@@ -390,4 +391,14 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("mjcf-mobility-dofs", _C + "robots/mjcf.py",
      "    robot.mobility = rob_nv_free  #", "    robot.mobility = len(dofs)  #", _PCL,
      "a closed chain's mobility read as its dof count"),
+    ("arm-peer-ct-reads-sensed", _C + "sim/arm_loop.py",
+     "u = ct.command(ct.force(X1, X2, vr, ar,", "u = ct.command(ct.force(X1m, X2m, vr, ar,",
+     _PEST, "the arm's computed torque reads the sensed error, not the estimator's"),
+    ("arm-peer-cp-reads-sensed", _C + "sim/arm_loop.py",
+     "Fp, cdot, Vp = cp.step(X1, X2, vr, ar,", "Fp, cdot, Vp = cp.step(X1m, X2m, vr, ar,",
+     _PEST, "the arm's PD+ and Slotine-Li read the sensed error, not the estimator's"),
+    ("arm-peer-cp-dhat-added", _C + "sim/arm_loop.py",
+     "u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)",
+     "u = least_norm_command(Fp if dis is None else Fp + st.M @ dis(), st.J, eff_bel, "
+     "stuck_bel)", _PEST, "the arm's PD+ and Slotine-Li add the estimator's Lambda d^"),
 )
