@@ -71,6 +71,25 @@ grow while the limit binds, and the cross term ``w . btilde`` is no longer cance
 samples (the same loss as Chat's). Off (``gamma_b=None``) nothing of it is computed: every
 number is unchanged bit for bit.
 
+**The offset under the estimator** (``gamma_b`` with ``disturbance``, ``--adapt-offset
+--estimator kalman``). The arm's filter predicts the error's acceleration with the law's own
+model (Chat and b_hat: :func:`clfadapt.sim.arm_loop.simulate_arm`), so its d^ estimates
+d = M^-1 (Ctilde u + btilde), the acceleration that model misses. Stage 5's ``- M d^`` then
+enters the plant as ``M X2' = ... + Ctilde u + btilde - M d^`` and, with W_b as above::
+
+    W_b' <= -sqrt(a^2 + beta^2) - w . M d^,     V' <= -sqrt(a^2 + beta^2) + w . M (d - d^)
+
+Theorem 1's argument does not survive the d^ feedforward as it stands: the adaptation
+cancels ``w . (Ctilde u + btilde)``, which ``- M d^`` has cancelled already, and leaves the
+unsigned ``- w . M d^``; what holds is V's bound up to the filter's error d - d^ (W_b
+decreases only where sqrt(a^2 + beta^2) > |w . M d^|). Once d^ has settled, w -> 0 and
+b_hat' = -Gamma_b w -> 0: b_hat stops where the start's transient left it, and at rest d^
+holds the rest of the constant force exactly, ``b_hat - M d^ = b`` whatever b_hat is (arm7
+and robosuite's Panda, 0.5 kg at 1 s, encoders 2^16, means over 5-10 s: 4.918 N (arm7
+frictionless), 4.943 N (arm7), 4.904 N (Panda) along z for m g = 4.905 N, with b_hat z at
+-1.46, -2.64 and 7.39 N; ``tests/test_offset_estimator.py``). The split is the filter's
+lag against Gamma_b's rate, not a property of b.
+
 **The guards** (:mod:`clfadapt.taskspace.guard`, in m axes). Each replaces the gradient rate
 R by Chat' = R + D, and W' <= -S + tr(E^T Gamma^-1 D), E = Chat - C, S = sqrt(a^2 + beta^2);
 nothing in that derivation or in the bounds below depends on m:

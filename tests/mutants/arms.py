@@ -23,6 +23,7 @@ _GRD = (_T + "test_arm_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
 _PCL = (_T + "test_arm_peers_closed.py",)
 _PEST = (_T + "test_arm_peers_estimator.py",)
+_OEST = (_T + "test_offset_estimator.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
@@ -401,4 +402,9 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)",
      "u = least_norm_command(Fp if dis is None else Fp + st.M @ dis(), st.J, eff_bel, "
      "stuck_bel)", _PEST, "the arm's PD+ and Slotine-Li add the estimator's Lambda d^"),
+    ("arm-kf-model-no-offset", _C + "sim/arm_loop.py",
+     "# the modelled offset too\n                Fc = Fc - b_hat",
+     "# the modelled offset too\n                Fc = Fc", _OEST,
+     "the estimator predicts without b_hat: its d^ then holds -b, not b_hat - b, and with "
+     "the law's - Lambda d^ the offset is cancelled twice"),
 )
