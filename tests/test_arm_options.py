@@ -166,7 +166,8 @@ def test_a_nan_fault_at_the_first_sample_stops_there(capsys: Any) -> None:
 REFUSED = [
     (["--deadzone", "1e-4"], "--adapt-guard deadzone"),
     (["--detect-identify", "off"], "no C to identify"),
-    (["--composite", "0.01"], "holds more than (Chat - C) u"),
+    (["--composite", "0.01"], "it needs --estimator kalman"),
+    (["--composite", "--encoder", "65536", "--estimator", "kalman"], "give a moving --reference"),
     (["--no-compensation"], "no nominal friction model"),
     (["--rms-window", "0.5"], "malformed --rms-window"),
     (["--rms-window", "0.5,0.2"], "0 <= T0 < T1"),

@@ -139,8 +139,8 @@ def test_the_closed_chains_polarization_and_skew(rng: np.random.Generator,
     """At states along the circle: C_cor(x, v) v is the quadratic part of the constrained
     bias at qdot = S v ((bias(v) + bias(-v)) / 2 - bias(0), the loops' centripetal term
     included), the symbols are symmetric in (j, k), and N = Lambda' - 2 C_cor is skew (its
-    symmetric part under 1e-6 of |Lambda'|) with Lambda' by central differences along q +- h S v (damping off for
-    the skew: dt D would shift Lambda)."""
+    symmetric part under 1e-6 of |Lambda'|) with Lambda' by central differences along
+    q +- h S v (damping off for the skew: dt D would shift Lambda)."""
     r = from_mjcf(PLANAR_PM_XML, ee="ee", axes="xy")  # friction "engine": damping in bias
     if not damped:
         r.model.dof_damping[:] = 0.0
@@ -155,7 +155,7 @@ def test_the_closed_chains_polarization_and_skew(rng: np.random.Generator,
         S = _velocity_map(r, d)
         v = rng.normal(0.0, 0.3, 2)
 
-        def bias(w: np.ndarray) -> np.ndarray:
+        def bias(w: np.ndarray, d: mujoco.MjData = d, S: np.ndarray = S) -> np.ndarray:
             dd = mujoco.MjData(r.model)
             dd.qpos[:] = d.qpos
             dd.qvel[:] = S @ w

@@ -37,7 +37,10 @@ computed-torque`` runs the oracle that knows C on any arm, ``--peer pd``, ``--pe
 slotine-li`` and ``--peer slotine-li-x2`` (the regressor xdot) where the mechanism has as many
 freedoms as task axes, serial or closed (:func:`clfadapt.sim.arm_loop.check_peer` says why not
 elsewhere), each in the Python arm loop; with ``--estimator`` a peer reads the estimated
-error and no d^. What stays refused
+error and no d^. ``--composite [RATE]`` (with ``--estimator kalman`` and a
+reference) drives Chat by the filter's prediction error too, the joints' nominal dry friction
+removed from it, at the rate RATE [1/s] (the planar law's rate without a value;
+:func:`clfadapt.sim.arm_loop.composite_gain`), in the Python arm loop. What stays refused
 (``_NOT_ON_ARMS``) says why.
 
 Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
@@ -103,9 +106,6 @@ _NOT_ON_ARMS = {
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
-    "composite": ("--composite", None, "the arm's residual Lambda d^ holds more than (Chat - C) "
-                  "u, and no kappa fits its scale-free Gamma (arm7's circle: Chat at best 44% "
-                  "off C, docs/real-robot.md); the arm's law has the gradient adaptation only"),
     "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
                            "has no nominal friction model to give a sign"),
 }
@@ -253,7 +253,8 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
-        adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer)
+        adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
+        composite=getattr(args, "composite", None))
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -329,6 +330,11 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
         rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
+    if meta.get("composite") is not None:
+        rows.insert(-1, ("adaptation", f"composite, g_c = {meta['composite']:.4g} 1/s, v = "
+                         f"{math.sqrt(meta['composite_v2']):.4g} m/s: Chat' = -Gamma w u^T - "
+                         "g_c / (v^2 + |u|^2) e u^T, e = Lambda d^ less the joints' nominal dry "
+                         "friction"))
     if meta.get("adapt_guard", "none") != "none":
         rows.insert(-1, ("adapt guard", str(meta["adapt_guard"])))
     for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start

@@ -68,6 +68,37 @@ dedicated run to rounding (``tests/test_generic_oracle.py``); on an arm with gra
 Proposition-1 form only dominates gravity, it does not cancel it (the issue's Panda: 114 mm
 at 20 s).
 
+**The composite adaptation** (``composite``, ``--composite [RATE]`` on an arm; Slotine and
+Li's, the planar law's "Composite adaptation" in m axes). The Kalman filter predicts the
+error's acceleration with the law's model, so ``Lambda d^`` holds Ctilde u and what the
+model lacks, which on an arm is first the joints' dry friction ``Jbar^T tau_f`` (the law
+covers it in its robust term, it does not model it): on arm7's circle through encoders and
+the filter a composite term with ``Lambda d^`` as its error ends with Chat 198 % off C (the
+gradient law 146 %). The arm's error removes the friction's nominal force first, at the
+sensed joint velocities qd::
+
+    e = Lambda d^ - Jbar^T tau_nom(qd),   tau_nom = -fl tanh(qd / v_eps)  (joint space)
+    Chat' = -Gamma w u^T - g_c / (v^2 + |u|^2) e u^T
+
+with v the reference's top speed and g_c [1/s] the rate (``"auto"``: the planar law's
+COMPOSITE_RATE): the scale-free form of kappa Gamma, since with e = Ctilde u the term gives
+``Ctilde' = -g_c Ctilde u u^T / (v^2 + |u|^2)``, the rate g_c at the speed v whatever
+Gamma's units, and never faster than g_c however fast the start's transient (the
+normalised gradient: a short run's v, or a transient faster than the path, would otherwise
+make the sampled rate dt g_c |u|^2 / v^2 exceed 2). W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)
+gains ``-k (Ctilde u)^T Gamma^-1 e``, k = g_c / (v^2 + |u|^2) > 0, which is ``-k |Ctilde
+u|^2_(Gamma^-1) <= 0`` where e = Ctilde u and is unsigned by the rest of e (the friction
+model's mismatch, the filter's lag, a payload). Measured
+(arm7, circle 3 cm at 0.5 Hz, encoders 2^16, 20 s; |Chat - C| / |C| on the excited columns,
+x and y: a horizontal path never excites C's z column, 42 % of |C|_F): the gradient law
+145 %, g_c = 1 30.2 % (the xy block 19.7 %), g_c = 3 21.1 % (16.0 %); RMS over 10-20 s
+0.350 -> 0.292 and 0.286 mm; without dry friction 98.8 % -> 5.2 % and 2.7 %, 0.093 -> 0.019
+and 0.018 mm. The issue's 20 % is met on the xy block, not quite on the excited columns:
+what is left is the friction model's mismatch (MuJoCo's soft frictionloss against fl tanh,
+at the encoders' filtered velocity). Needs the estimator and a reference; not with an
+adaptation guard (its map acts inside the law, on the gradient's rate only); the Python
+loop.
+
 **What Theorem 1 gives here.** Every stage is the planar law's, so W' <= -sqrt(a^2 +
 beta^2) holds along the continuous-time plant with the exact friction cover; sampled, W
 never rises in regulation without dry friction (the tests run three arms for 20 s); MuJoCo's
@@ -108,6 +139,8 @@ __all__ = [
     "check_peer",
     "check_run",
     "clf_scale",
+    "composite_error",
+    "composite_gain",
     "friction_gain_cap",
     "gamma_rule",
     "gravity_unheld",
@@ -577,6 +610,9 @@ class ArmSettings:
             d^: the peers stay the textbook laws, and d^ (the error acceleration the peer's
             own model misses, C and Chat included) would cancel the error Slotine-Li learns
             from.
+        composite: the composite adaptation's rate g_c [1/s] (module docstring, "The
+            composite adaptation"), or ``"auto"`` (COMPOSITE_RATE); needs ``estimator`` and
+            a reference; None: off (every earlier number).
     """
 
     duration: float = 10.0
@@ -616,6 +652,7 @@ class ArmSettings:
     adapt_offset: float | str | None = None
     b_true: Any = None
     peer: str | None = None
+    composite: Any = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -953,6 +990,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                        if s.friction_cover and np.any(robot.fric > 0)
                                        else None),
                              disturbance=dis, friction_model=fm, gamma_b=gamma_b)
+    k_comp = composite_gain(s, kf, path) if s.composite is not None else None
     ct = cp = None  # computed torque; PD+ or Slotine-Li (with C_cor from the engine)
     if s.peer is not None:
         ct, cp = _make_peer(robot, s, C, omega, st0, size if ref is None else None, path)
@@ -1049,6 +1087,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         why = arm_compiled.unsupported(robot, s)
         if why is None and law.gain_cap is not None:
             why = "the friction cover's gain cap (cond(G) > 16)"
+        if why is None and s.composite is not None:
+            why = "the composite adaptation (--composite)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
@@ -1140,6 +1180,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         else:
             out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
             u = out.tau
+        if k_comp is not None:  # Chat' -= (g_c / v^2) e u^T (module docstring)
+            e_c = composite_error(st, kf.disturbance(), qd, ctl, s.v_eps)
+            u_c = X2 + vr
+            out = out._replace(c_hat_dot=out.c_hat_dot - k_comp[0] / (k_comp[1] + u_c @ u_c)
+                               * np.outer(e_c, u_c))
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         sat = out.saturated
@@ -1260,6 +1305,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                                          "kd": (ct or cp).kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
+            "composite": None if k_comp is None else k_comp[0],  # g_c [1/s] (None: off)
+            **({} if k_comp is None else {"composite_v2": k_comp[1]}),  # v^2 [m^2/s^2]
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
                                            "b_true": b_true.tolist()}),
             "estimator": None if kf is None else
@@ -1292,6 +1339,44 @@ class _PeerOut(NamedTuple):
     b_hat_dot: None = None
 
 
+def composite_gain(s: ArmSettings, kf: Any, path: list[Any]) -> tuple[float, float]:
+    """(g_c [1/s], v^2 [m^2/s^2]) of the composite adaptation (module docstring, "The
+    composite adaptation"): g_c = ``s.composite`` (``"auto"``: the planar law's
+    COMPOSITE_RATE), v the reference's top speed over ``path``; ConfigurationError (one
+    line, why) where it has no meaning."""
+    from clfadapt.taskspace.law import COMPOSITE_RATE
+
+    if kf is None:
+        raise ConfigurationError("--composite drives Chat by the estimator's prediction "
+                                 "error: it needs --estimator kalman")
+    if not path:
+        raise ConfigurationError("--composite sets its gain from the reference's speed "
+                                 "(g_c / v^2): give a moving --reference")
+    if s.chat_bound is not None or s.adapt_leak is not None or s.deadzone is not None:
+        raise ConfigurationError("--composite on an arm is added after the law's guard, whose "
+                                 "map (projection, leak, dead zone) acts on the gradient's "
+                                 "rate only: its bound on Chat would not hold")
+    g = COMPOSITE_RATE if s.composite == "auto" else float(s.composite)
+    if not (math.isfinite(g) and g > 0.0):
+        raise ConfigurationError(f"the composite adaptation's rate must be positive [1/s], "
+                                 f"got {s.composite!r}")
+    v = max(float(np.max([np.linalg.norm(p[1]) for p in path])), 1e-9)
+    return g, v * v
+
+
+def composite_error(st: Any, d_hat: np.ndarray, qd: np.ndarray, robot: MjcfRobot,
+                    v_eps: float) -> np.ndarray:
+    """e = Lambda d^ - Jbar^T tau_nom(qd)  # (m,) [N]: the filter's prediction error with
+    the joints' nominal friction removed, tau_nom = -(fl tanh(qd / v_eps) [+ b qd where the
+    robot's damping is left to the model]) at the sensed joint velocities ``qd`` (n,)
+    [rad/s or m/s] of the mechanism's dofs; ``d_hat`` (m,) [m/s^2]."""
+    dofs = robot.dofs
+    tau = -robot.fric[dofs] * np.tanh(qd / v_eps)
+    if robot.friction == "model":
+        tau = tau - robot.model.dof_damping[dofs] * qd
+    return st.M @ d_hat - st.Jbar[dofs].T @ tau
+
+
 def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
     """ConfigurationError (one line, why) when ``s.peer`` cannot run on ``robot`` with ``s``
     (:func:`~clfadapt.taskspace.tracking_peers.arm_peer_refusal`, and what only the law
@@ -1304,7 +1389,8 @@ def check_peer(robot: MjcfRobot, s: ArmSettings) -> None:
     for on, what in ((s.clf != "scale-free", "the paper's CLF"),
                      (s.adapt_offset is not None, "the adaptive offset"),
                      (s.chat_bound is not None or s.adapt_leak is not None
-                      or s.deadzone is not None, "an adaptation guard")):
+                      or s.deadzone is not None, "an adaptation guard"),
+                     (s.composite is not None, "the composite adaptation")):
         if on:
             raise ConfigurationError(f"--peer {s.peer} replaces the law, and with it "
                                      f"{what}: the oracle knows C and adapts nothing")

@@ -24,6 +24,7 @@ _PEER = (_T + "test_arm_peers.py",)
 _PCL = (_T + "test_arm_peers_closed.py",)
 _PEST = (_T + "test_arm_peers_estimator.py",)
 _OEST = (_T + "test_offset_estimator.py",)
+_COMP = (_T + "test_arm_composite.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
@@ -407,4 +408,16 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "# the modelled offset too\n                Fc = Fc", _OEST,
      "the estimator predicts without b_hat: its d^ then holds -b, not b_hat - b, and with "
      "the law's - Lambda d^ the offset is cancelled twice"),
+    ("arm-composite-friction-kept", _C + "sim/arm_loop.py",
+     "return st.M @ d_hat - st.Jbar[dofs].T @ tau", "return st.M @ d_hat", _COMP,
+     "the arm's composite error keeps the joints' dry friction (Chat fits it)"),
+    ("arm-composite-ascent", _C + "sim/arm_loop.py",
+     "c_hat_dot=out.c_hat_dot - k_comp[0] / (k_comp[1] + u_c @ u_c)",
+     "c_hat_dot=out.c_hat_dot + k_comp[0] / (k_comp[1] + u_c @ u_c)", _COMP,
+     "the arm's composite term climbs the prediction error's gradient"),
+    ("arm-composite-guard-allowed", _C + "sim/arm_loop.py",
+     "    if s.chat_bound is not None or s.adapt_leak is not None or s.deadzone is not None:\n"
+     "        raise ConfigurationError(\"--composite on an arm",
+     "    if False:\n        raise ConfigurationError(\"--composite on an arm", _COMP,
+     "the composite accepted beside a guard whose bound it would break"),
 )
