@@ -19,7 +19,9 @@ give the same tau, Chat', V, a and beta to rounding, rtol 1e-10, on random 2-D i
    ``F^T f_nom(qd)`` joins the known terms (the feedforward, or the drift's ``-bias``) and the
    cover becomes ``sum_i fc_i (1 - |tanh(qd_i / v_eps)|) |(F w)_i|``, the planar law's;
 4. **Sontag** (eq. (10)-(11)): ``tau_fb = -p_s(a, beta) L_g V``, ``beta = |L_g V|^2``, or with
-   ``bound`` Lin and Sontag's formula for the ball left after the feedforward;
+   ``bound`` Lin and Sontag's formula for the ball left after the feedforward; with
+   ``acceleration_gain`` c the same formula in the acceleration metric (below, "The
+   feedback's metric");
 5. **disturbance feedforward** ``-M d^`` (an estimator's d^; feedforward form only);
 6. **adaptation** ``Chat' = -Gamma w u^T`` (eq. (16)), then the guard (the projection
    ``chat_bound``, the sigma-modification ``leak`` or the dead zone ``deadzone``: the maps of
@@ -90,14 +92,81 @@ frictionless), 4.943 N (arm7), 4.904 N (Panda) along z for m g = 4.905 N, with b
 -1.46, -2.64 and 7.39 N; ``tests/test_offset_estimator.py``). The split is the filter's
 lag against Gamma_b's rate, not a property of b.
 
+**The feedback's metric** (``acceleration_gain`` c; ``--feedback-metric acceleration`` on
+an arm). Sontag's formula needs only a feedback direction tau_d whose product with L_g V is
+a negative definite quadratic -beta' that vanishes only where L_g V does; the input metric
+takes tau_d = L_g V (beta' = beta). Its task acceleration, ``M^-1 J^T D tau_fb = -p G v2``
+with ``G = M^-1 J^T D^2 J M^-1``, is anisotropic where G is (a light wrist on a heavy
+shoulder: cond(G) of several hundred), and the sampled loop's rule for the fastest mode
+(:func:`clfadapt.sim.arm_loop.clf_scale`) leaves the slowest one slow. The acceleration
+metric allocates the task force ``-p c M v2`` (the task acceleration ``-p c v2``, the same in
+every direction) least-norm over the healthy motors::
+
+    tau_fb = -p c D J (J^T D^2 J)^-1 M v2,     beta' = c |v2|^2,     p = p_s(a, beta')
+
+and then ``L_g V . tau_fb = -p c w^T J^T D^2 J (J^T D^2 J)^-1 M v2 = -p c w^T M v2 = -p c
+|v2|^2 = -p beta'`` (w = M^-1 v2, M symmetric); beta' = 0 iff v2 = 0 iff w = 0 iff L_g V =
+0 (D J of full column rank: the same condition as the feedforward's). Everything else of
+V' is unchanged, so ``W' <= a - p beta' = -sqrt(a^2 + beta'^2)`` along the plant exactly as
+before, with beta' in place of beta:
+
+- the robust term and the friction cover bound ``w . (delta terms)`` and ``w . F^T tau_f``,
+  which depend on w, not on the feedback: a is the same number in either metric;
+- the health d: the plant's task force of tau_fb is ``J^T D tau_fb = -p c M v2`` with the
+  believed d (the input metric has the same dependence on d's belief), and a stuck torque
+  is cancelled by the feedforward, which the metric does not touch;
+- the gain cap: p = max(p_0, min(p, gain_cap)) with beta' in both, and p >= p_0 keeps
+  ``a_0 - p beta' <= -sqrt(a_0^2 + beta'^2)`` for the law without the cover (the cover's
+  share is then bounded, not dominated, as in the input metric);
+- Lin and Sontag's ball (``bound`` B, |tau| <= B): with ``tau = T v'``, ``T = sqrt(c) D J
+  (J^T D^2 J)^-1 M`` (k, m), the new input v' has the row ``L_g V T = sqrt(c) v2^T`` (whose
+  square is beta') and ``|tau| <= ||T||_2 |v'|``: the formula on the ball |v'| <= B' =
+  (B - |tau_ff|) / ||T||_2 keeps the bound and its own guarantee for v'. The ball in v' is
+  an ellipsoid inside the ball in tau, so it saturates sooner (conservative, never unsafe).
+
+Where J^T D^2 J is singular (the healthy motors cannot drive every task axis) the sample
+takes the input metric (either one keeps W' <= -sqrt(a^2 + beta_used^2) on that sample).
+The returned ``beta`` is beta'. How c is chosen from dt (the task acceleration -p c v2 steps
+every velocity mode by 1 - 2 c sigma P0_22 dt p = 1 - kappa p):
+:func:`clfadapt.sim.arm_loop.acceleration_gain`. Off (None) every number is unchanged bit for
+bit.
+
 **The guards** (:mod:`clfadapt.taskspace.guard`, in m axes). Each replaces the gradient rate
 R by Chat' = R + D, and W' <= -S + tr(E^T Gamma^-1 D), E = Chat - C, S = sqrt(a^2 + beta^2);
 nothing in that derivation or in the bounds below depends on m:
 
-- ``chat_bound`` B (projection): D = -(<Chat, R> / ||Chat||^2) Chat on the boundary
-  ||Chat||_F >= B while <Chat, R> > 0, else D = 0: the radial direction, which is the guard
-  module's Gamma Chat for a scalar Gamma; for a matrix Gamma it keeps the ball invariant,
-  but the sign of its term is then not guaranteed (the guard module's direction would be).
+- ``chat_bound`` B (projection, :func:`project_chat`): on the boundary ||Chat||_F >= B
+  while <Chat, R> > 0 (<A, B> = tr(A^T B), the Frobenius inner product)::
+
+      D = -lambda Gamma Chat,   lambda = <Chat, R> / <Chat, Gamma Chat> > 0
+
+  else D = 0: the guard module's Gamma-weighted direction, for the arms' matrix Gamma (SPD
+  (m, m), acting on Chat's columns). Both properties hold for every SPD Gamma:
+
+  * the ball is invariant: d/dt ||Chat||_F^2 / 2 = <Chat, R + D> = <Chat, R> - lambda
+    <Chat, Gamma Chat> = 0 on the boundary, and where <Chat, R> <= 0 it does not grow;
+  * the sign: Gamma^-1 D = -lambda Chat, so tr(E^T Gamma^-1 D) = -lambda <E, Chat> =
+    -lambda (||Chat||_F^2 - <C, Chat>) <= -lambda ||Chat||_F (||Chat||_F - ||C||_F) <= 0
+    wherever ||C||_F <= B <= ||Chat||_F (Cauchy-Schwarz): W' <= -S is kept.
+
+  Why this form and not the radial one, D = -(<Chat, R> / ||Chat||_F^2) Chat (the arm law's
+  before): that keeps the ball too, but its term is -mu <E, Gamma^-1 Chat>, whose sign a
+  matrix Gamma does not fix (Gamma^-1 Chat may point away from E; the two agree only for a
+  scalar Gamma, where Gamma Chat is parallel to Chat). And why the ball in the Frobenius
+  norm, not in the Gamma^-1-weighted norm ||Chat||_{Gamma^-1} (whose projection, D =
+  -(<Chat, R>_{Gamma^-1} / ||Chat||^2_{Gamma^-1}) Chat, gives the sign in that norm too): the
+  prior bound on the unknown C is a physical one, ||C||_F <= B [N s/m], while Gamma comes
+  from the arm's own J and the reference's speed (:func:`clfadapt.sim.arm_loop.gamma_rule`),
+  so a bound in the Gamma^-1 norm would mean a different set of C on every arm and path.
+  ``tests/test_arm_compiled_guards.py`` checks both properties on random Chat, R, C and SPD
+  Gamma. The sampled loop steps Chat by explicit Euler, which leaves the ball on the tangent
+  by ``(dt |R + D|_F)^2 / (2 B)``; with a matrix Gamma that step is no longer the smallest
+  tangent one (R + D gains Gamma Chat's tangential part), and on arm7's circle (Gamma's
+  eigenvalues 2e6-2e7, B = 0.05) ||Chat||_F reached 0.096 with the rate projected alone. The
+  arm loop therefore passes its dt (``chat_step``): a step that would leave the ball is
+  taken back radially onto it (guard.py's ``dt``), which is non-expansive in the Frobenius
+  norm, so it does not increase ||Chat - C||_F for any C in the ball; in the Gamma^-1 metric
+  of W it is the continuous claim up to O(dt^2).
 - ``leak`` sigma [1/s] (sigma-modification): D = -sigma Chat, so tr(E^T Gamma^-1 D) =
   -sigma (||E||_G^2 + <E, C>_G) <= -sigma ||E||_G (||E||_G - ||C||_G) (Cauchy-Schwarz;
   ||A||_G^2 = tr(A^T Gamma^-1 A)): the extra term is <= 0 wherever ||E||_G >= ||C||_G, and
@@ -130,7 +199,40 @@ from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.paper.constants import PAPER_N
 from clfadapt.taskspace.friction import FrictionModel
 
-__all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P"]
+__all__ = ["LawOutputND", "TaskSpaceLawND", "paper_P", "project_chat"]
+
+
+ON_BALL = 1.0 - 1e-12  # ||Chat||_F >= bound ON_BALL: on the projection's boundary
+
+
+def project_chat(c_hat: np.ndarray, rate: np.ndarray, gamma: np.ndarray, bound: float,
+                 dt: float | None = None) -> np.ndarray:
+    """The projection guard's Chat' (m, m) from Chat (m, m), the gradient rate R (m, m) and
+    Gamma (m, m) SPD, on the Frobenius ball ||Chat||_F <= ``bound`` (module docstring, "The
+    guards"): ``R - (<Chat, R> / <Chat, Gamma Chat>) Gamma Chat`` where ``||Chat||_F >=
+    bound`` and ``<Chat, R> > 0``, else R (<A, B> = tr(A^T B)). With ``dt`` [s] (the loop's
+    explicit-Euler step Chat + dt Chat') the step is kept in the ball as well: where
+    ``||Chat + dt Chat'||_F > bound`` the rate returned lands on ``bound (Chat + dt Chat') /
+    ||Chat + dt Chat'||_F`` (:class:`~clfadapt.taskspace.guard.AdaptGuard`'s ``dt``).
+
+    The boundary is ``||Chat||_F >= bound ON_BALL`` (ON_BALL = 1 - 1e-12): a retracted step
+    leaves ||Chat||_F = bound to rounding, on either side of it, and the projection is the
+    one discontinuous decision of the map (R + D differs from R there by the Gamma-weighted
+    term), so a rounding difference (numpy's sums against the compiled step's) must not
+    decide it. Where ||Chat||_F is in [bound ON_BALL, bound), the sign claim holds up to
+    1e-12 relative (Cauchy-Schwarz with ||C||_F <= bound)."""
+    nrm = float(np.linalg.norm(c_hat))
+    if nrm >= bound * ON_BALL:  # on the boundary (to rounding: a retracted step lands there)
+        radial = float(np.sum(c_hat * rate))  # <Chat, R>
+        if radial > 0.0:
+            Q = gamma @ c_hat  # Gamma Chat
+            rate = rate - radial / float(np.sum(c_hat * Q)) * Q
+    if dt is not None:  # the sampled step: radially back onto the ball
+        nxt = c_hat + dt * rate
+        nn = float(np.linalg.norm(nxt))
+        if nn > bound:
+            rate = ((bound / nn) * nxt - c_hat) / dt
+    return rate
 
 
 def paper_P(m: int, omega: float = 1.0) -> np.ndarray:
@@ -180,6 +282,9 @@ class TaskSpaceLawND:
         bound: radius of Lin and Sontag's ball; None: eq. (11).
         torque_bound: per-motor bound applied last (scalar or (k,)); None: none.
         chat_bound: radius of the projection guard on ||Chat||_F; None: no guard.
+        chat_step: the loop's step dt [s] (Chat + dt Chat', explicit Euler): the projection
+            then keeps the sampled step in the ball too (:func:`project_chat`); None: the rate
+            only.
         leak: the sigma-modification's rate sigma [1/s] (Chat' gains -sigma Chat; module
             docstring, "The guards"); None: none.
         deadzone: the dead zone's radius d0 on |(X1, X2)| [SI, mixed m and m/s]: Chat' = 0
@@ -215,6 +320,10 @@ class TaskSpaceLawND:
         gamma_b: the adaptive offset's gain Gamma_b, scalar or SPD (m, m) (module docstring,
             "The adaptive offset"): the call's ``b_hat`` (m,) joins the feedforward and
             b_hat' = -Gamma_b w is returned (``b_hat_dot``); None: off.
+        acceleration_gain: c [(m/s^2) per unit of v2] of the acceleration metric (module
+            docstring, "The feedback's metric"): tau_fb = -p c D J (J^T D^2 J)^-1 M v2,
+            beta' = c |v2|^2; None: the input metric tau_fb = -p L_g V (every earlier
+            number).
     """
 
     m: int = 3
@@ -230,6 +339,7 @@ class TaskSpaceLawND:
     bound: float | None = None
     torque_bound: float | np.ndarray | None = None
     chat_bound: float | None = None
+    chat_step: float | None = None
     leak: float | None = None
     deadzone: float | None = None
     disturbance: Any = None
@@ -238,6 +348,7 @@ class TaskSpaceLawND:
     friction_model: FrictionModel | None = None
     gain_cap: float | None = None
     gamma_b: float | np.ndarray | None = None
+    acceleration_gain: float | None = None
 
     def __post_init__(self) -> None:
         m = int(self.m)
@@ -269,6 +380,10 @@ class TaskSpaceLawND:
         if self.chat_bound is not None and not (math.isfinite(self.chat_bound)
                                                 and self.chat_bound > 0.0):
             raise ConfigurationError(f"chat_bound must be positive, got {self.chat_bound}")
+        if self.chat_step is not None and not (math.isfinite(self.chat_step)
+                                               and self.chat_step > 0.0):
+            raise ConfigurationError(f"chat_step must be a positive step [s], got "
+                                     f"{self.chat_step}")
         for name, what in (("leak", "the sigma-modification's rate [1/s]"),
                            ("deadzone", "the dead zone's radius on |X|")):
             v = getattr(self, name)
@@ -291,6 +406,10 @@ class TaskSpaceLawND:
                 raise ConfigurationError(f"anti-windup needs the motors' positive limits, got "
                                          f"{self.anti_windup}")
             self.anti_windup = aw
+        c = self.acceleration_gain
+        if c is not None and not (math.isfinite(c) and c > 0.0):
+            raise ConfigurationError(f"the acceleration metric's gain c must be positive and "
+                                     f"finite, got {c!r}")
         if self.gain_cap is not None and not (math.isfinite(self.gain_cap)
                                               and self.gain_cap > 0.0):
             raise ConfigurationError(f"gain_cap must be positive, got {self.gain_cap}")
@@ -413,6 +532,20 @@ class TaskSpaceLawND:
                 known = known - f_nom
             a = float(v1 @ X2 + w @ known - w @ ch_u) + rob
         saturated = False
+        fb, T = lgv, None  # the feedback's direction: L_g V (the input metric)
+        c = self.acceleration_gain
+        if c is not None:  # the acceleration metric (module docstring, stage 4)
+            try:
+                T = DJ @ np.linalg.solve(G, M)  # (k, m): J^T D T = M
+            except np.linalg.LinAlgError:
+                T = None  # the healthy motors cannot drive every axis: the input metric
+            if T is not None:
+                rc = math.sqrt(c)
+                T = rc * T
+                fb = rc * (T @ v2)  # c D J (J^T D^2 J)^-1 M v2: L_g V . fb = c |v2|^2
+                beta = c * float(v2 @ v2)
+                if self.bound is not None:
+                    t_norm = float(np.linalg.norm(T, 2))
         if self.bound is None:
             if beta <= 0.0:
                 p = 0.0
@@ -424,10 +557,13 @@ class TaskSpaceLawND:
                     a0 = a - rob_f  # the gain without the friction cover
                     r0 = math.hypot(a0, beta)
                     p = max(cap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))
-            tau = -p * lgv
+            tau = -p * fb
         else:
             room = self.bound if tau_ff is None else self.bound - float(np.linalg.norm(tau_ff))
-            if room > 0.0:
+            if room > 0.0 and T is not None:  # the ball in v', tau = T v' (docstring, stage 4)
+                t, saturated = lin_sontag_ball(a, (rc * v2).tolist(), room / t_norm)
+                tau = T @ np.array(t)
+            elif room > 0.0:
                 t, saturated = lin_sontag_ball(a, lgv.tolist(), room)
                 tau = np.array(t)
             else:
@@ -440,11 +576,7 @@ class TaskSpaceLawND:
         c_dot = -np.outer(self.gamma_matrix @ w, u)  # Chat' = -Gamma w u^T
         cb = self.chat_bound
         if cb is not None:  # projection: no growth of ||Chat||_F past its bound
-            nrm = float(np.linalg.norm(c_hat))
-            if nrm >= cb:
-                radial = float(np.sum(c_hat * c_dot))
-                if radial > 0.0:
-                    c_dot = c_dot - radial / (nrm * nrm) * c_hat
+            c_dot = project_chat(c_hat, c_dot, self.gamma_matrix, cb, self.chat_step)
         if self.leak is not None:  # sigma-modification: a leak of Chat towards 0
             c_dot = c_dot - self.leak * c_hat
         dz = self.deadzone

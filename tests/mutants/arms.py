@@ -20,13 +20,33 @@ _OPT = (_T + "test_arm_options.py",)
 _UNSEEN = (_T + "test_unseen_arms.py",)
 _OFF = (_T + "test_adapt_offset.py",)
 _GRD = (_T + "test_arm_guards.py",)
+_GRDC = (_T + "test_arm_compiled_guards.py",)
 _PEER = (_T + "test_arm_peers.py",)
+_MET = (_T + "test_arm_metric.py",)
 _PCL = (_T + "test_arm_peers_closed.py",)
 _PEST = (_T + "test_arm_peers_estimator.py",)
 _OEST = (_T + "test_offset_estimator.py",)
 _COMP = (_T + "test_arm_composite.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    ("nd-accel-beta-input", _C + "taskspace/law_nd.py",
+     "beta = c * float(v2 @ v2)", "beta = float(v2 @ v2)", _MET,
+     "the acceleration metric's Sontag gain is taken with |v2|^2 for beta' = c |v2|^2"),
+    ("nd-accel-no-inertia", _C + "taskspace/law_nd.py",
+     "T = DJ @ np.linalg.solve(G, M)  # (k, m)", "T = DJ @ np.linalg.solve(G, np.eye(m))",
+     _MET, "the acceleration metric allocates the task force -p c v2 instead of -p c M v2"),
+    ("nd-accel-ball-unscaled", _C + "taskspace/law_nd.py",
+     "(rc * v2).tolist(), room / t_norm)", "(rc * v2).tolist(), room)", _MET,
+     "Lin-Sontag's ball in v' is not shrunk by ||T||: |tau| exceeds the bound"),
+    ("arm-accel-gain-no-dt", _C + "sim/arm_loop.py",
+     "return kappa / (2.0 * P0_22 * sigma * dt)", "return kappa / (2.0 * P0_22 * sigma)",
+     _MET, "the acceleration metric's c forgets dt: the sampled step is not 1 - kappa p"),
+    ("arm-accel-authority-ignored", _C + "sim/arm_loop.py",
+     "kappa_e = authority_kappa(st0, -off,", "kappa_e = s.kappa or authority_kappa(st0, -off,",
+     _MET, "the run's kappa_e ignores the motors: the first command saturates"),
+    ("arm-accel-stall-input-K", _C + "sim/arm_loop.py",
+     "JtJ = st.J.T @ st.J if not accel else st.M @ G_fb @ st.M", "JtJ = st.J.T @ st.J", _MET,
+     "the dry-friction stall of the acceleration metric is predicted with the input metric's K"),
     ("arm-peer-health-ignored", _C + "sim/arm_loop.py",
      "st.J, eff_bel, stuck_bel)\n            out = _PeerOut(ct.W(X1, X2)",
      "st.J)\n            out = _PeerOut(ct.W(X1, X2)", _PEER,
@@ -247,8 +267,8 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "t_settle = 3.0 * SETTLE_LN / omega", "t_settle = SETTLE_LN / omega", _UNSEEN,
      "the settling time of one time constant 1/omega, not of the sliding mode's 3/omega"),
     ("arm-stall-no-cap", _C + "sim/arm_loop.py",
-     "K = (2.0 * sigma * omega / s.kappa) * (st.J.T @ st.J) @ Linv",
-     "K = (2.0 * sigma * omega) * (st.J.T @ st.J) @ Linv", _UNSEEN,
+     "K = (2.0 * sigma * omega / s.kappa) * JtJ @ Linv",
+     "K = (2.0 * sigma * omega) * JtJ @ Linv", _UNSEEN,
      "the stall radius of Sontag's gain 1, not of the cap 1 / kappa"),
     ("mj-tendon-id-as-joint", _C + "robots/mjcf.py",
      "or (int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)",
@@ -263,8 +283,8 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "                       or int(j) in chain})", _UNSEEN,
      "a joint off the chain at its limit (another arm) reported as the arm's event"),
     ("arm-hidden-c-ignored", _C + "sim/arm_loop.py",
-     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G + Linv @ C)]])",
-     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G)]])", _UNSEEN,
+     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G_fb + Linv @ C)]])",
+     "np.eye(m) - dt * (2.0 * P0_22 * sigma * G_fb)]])", _UNSEEN,
      "the loop's linearised step without the hidden C: a reacher it overwhelms is run"),
     ("arm-need-no-c", _C + "sim/arm_loop.py",
      "F = st.M @ a + st.bias + C @ v", "F = st.M @ a + st.bias", _UNSEEN,
@@ -368,9 +388,26 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "chat_bound=s.chat_bound, deadzone=d0,", _GRD,
      "ArmSettings.adapt_leak never reaches the scale-free law"),
     ("arm-compiled-takes-guards", _C + "sim/arm_compiled.py",
-     '(getattr(s, "deadzone", None) is not None, "the dead zone guard (--adapt-guard deadzone)"),',
-     '(False, "the dead zone guard (--adapt-guard deadzone)"),', _GRD,
-     "the compiled step takes a dead-zone run it does not implement (the zone ignored)"),
+     '(getattr(s, "peer", None) not in (None, "computed-torque"),',
+     "(False,", _GRDC,
+     "the compiled step takes PD+ / Slotine-Li runs it does not implement (the law runs)"),
+    ("arm-projection-step-not-passed", _C + "sim/arm_loop.py",
+     "chat_step=dt if s.chat_bound is not None else None,\n"
+     "                             boundary_layer=s.boundary_layer,\n",
+     "chat_step=None,\n                             boundary_layer=s.boundary_layer,\n", _GRDC,
+     "the scale-free arm law projects the rate only: its Euler step leaves the ball"),
+    ("arm-peer-not-handed-to-kernel", _C + "sim/arm_loop.py",
+     "(eff_bel, stuck_bel), b_true, ct))", "(eff_bel, stuck_bel), b_true))", _GRDC,
+     "the compiled step runs the law where the Python loop runs the computed torque"),
+    ("nd-projection-radial", _C + "taskspace/law_nd.py",
+     "            Q = gamma @ c_hat  # Gamma Chat", "            Q = c_hat  # Gamma Chat", _GRDC,
+     "the arm law's projection is the radial one (its W' sign not kept for a matrix Gamma)"),
+    ("nd-projection-step-leaves", _C + "taskspace/law_nd.py",
+     "        if nn > bound:", "        if False:", _GRDC,
+     "the sampled step Chat + dt Chat' is not kept in the ball"),
+    ("nd-projection-boundary-exact", _C + "taskspace/law_nd.py",
+     "    if nrm >= bound * ON_BALL:", "    if nrm >= bound:", _GRDC,
+     "a Chat on the ball to rounding (a retracted step) is not projected"),
     ("cli-arm-sigma-ignored", _C + "run/arm_cli.py",
      'leak = float(args.sigma) if args.adapt_guard == "sigma" else None',
      "leak = None", _GRD,
