@@ -191,7 +191,7 @@ def test_the_cli_refuses_with_one_line_and_exit_2(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_the_cli_default_kappa_and_the_arm_refusal(capsys) -> None:
+def test_the_cli_default_kappa_and_the_arm_needs_the_estimator(capsys) -> None:
     from clfadapt.robots.mjcf import ARM7_XML
     from clfadapt.run.cli import build_parser, main
 
@@ -202,8 +202,9 @@ def test_the_cli_default_kappa_and_the_arm_refusal(capsys) -> None:
     assert p.parse_args(["--composite", "auto"]).composite == "auto"
     rc = main(["--model", str(ARM7_XML), "--ee", "ee", "--composite", "--duration", "0.01",
                "--no-record"])
-    err = capsys.readouterr().err
-    assert rc == 2 and "--composite does not apply to a --model arm" in err, err
+    err = capsys.readouterr().err  # an arm takes it (tests/test_arm_composite.py), not alone
+    assert rc == 2 and "it needs --estimator kalman" in err, err
+    assert len(err.strip().splitlines()) == 1, err
 
 
 def test_the_compiled_step_names_it() -> None:
