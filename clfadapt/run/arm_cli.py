@@ -86,11 +86,11 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--clf-kappa", type=float, default=0.5, metavar="K",
                    help="margin of the sampled CLF scale rule, in (0, 1) (default 0.5)")
     g.add_argument("--feedback-metric", choices=("input", "acceleration", "auto"),
-                   default="input",
-                   help="the Sontag feedback's metric: input (default: -p L_gV), "
+                   default="auto",
+                   help="the Sontag feedback's metric: auto (default: acceleration where the "
+                        "arm's cond(G) > 16 at the start, else input), input (-p L_gV) or "
                         "acceleration (the task acceleration -p c v2, the same rate in every "
-                        "direction: a light wrist that cannot settle otherwise) or auto "
-                        "(acceleration where the arm's cond(G) > 16)")
+                        "direction: a light wrist that cannot settle otherwise)")
 
 
 _NOT_ON_ARMS = {
@@ -258,7 +258,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
-        feedback_metric=getattr(args, "feedback_metric", "input"))
+        feedback_metric=getattr(args, "feedback_metric", "auto"))
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -329,9 +329,16 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                "slotine-li": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s; W = 1/2 "
                              "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)"}
         rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
+    auto = meta.get("metric_auto")  # --feedback-metric auto: which one and why
+    why = "" if not auto else (f" (auto: cond(G) = {auto['cond_G']:.4g} "
+                               f"{'>' if auto['chose'] == 'acceleration' else '<='} "
+                               f"{auto['cap']:g} at the start)")
     if meta.get("feedback_metric"):  # the acceleration metric (absent: the input metric)
-        rows.insert(-1, ("feedback metric", f"{meta['feedback_metric']}: tau_fb = -p c D J_u "
-                         f"(J_u^T D^2 J_u)^-1 Lambda v2, c = {meta['acceleration_gain']:.4g}"))
+        rows.insert(-1, ("feedback metric", f"{meta['feedback_metric']}{why}: tau_fb = -p c "
+                         f"D J_u (J_u^T D^2 J_u)^-1 Lambda v2, c = "
+                         f"{meta['acceleration_gain']:.4g}"))
+    elif auto:
+        rows.insert(-1, ("feedback metric", f"input{why}: tau_fb = -p L_g V"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
     if meta.get("adapt_guard", "none") != "none":

@@ -141,6 +141,9 @@ class _AI(NamedTuple):  # integers
     dz: int  # 1: the dead zone guard (Chat' = 0 while |(X1, X2)| < AF.dz)
     peer: int  # 1: the computed torque (tracking_peers.ComputedTorqueND) instead of the law:
     # prm's P is its Lyapunov P, its gains AF.kp, AF.kd
+    acc: int  # 1: the acceleration metric of the Sontag feedback (law_nd acceleration_gain,
+    # its c in AF.cacc): tau_fb = -p c D J (J^T D^2 J)^-1 M v2, beta' = c |v2|^2
+    gcap: int  # 1: the gain cap of the friction cover (law_nd gain_cap, AF.gcap)
 
 
 class _AF(NamedTuple):  # floats
@@ -159,6 +162,8 @@ class _AF(NamedTuple):  # floats
     dz: int  # the dead zone's radius d0 on |(X1, X2)| [SI, mixed m and m/s]
     kp: int  # the computed torque's gains Kp = omega^2 [1/s^2], Kd = 2 omega [1/s]
     kd: int
+    cacc: int  # the acceleration metric's c [(m/s^2) per unit of v2] (where ip[acc])
+    gcap: int  # the Sontag gain's cap p_cap [-] with the friction cover (where ip[gcap])
 
 
 AP = _AP(*range(len(_AP._fields)))

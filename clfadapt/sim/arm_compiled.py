@@ -346,6 +346,10 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fp[AF.dz] = 0.0 if r.law.deadzone is None else r.law.deadzone
     if r.ct is not None:
         fp[AF.kp], fp[AF.kd] = r.ct.kp, r.ct.kd
+    if r.ct is None and r.law.acceleration_gain is not None:  # the acceleration metric
+        ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)
+    if r.ct is None and r.law.gain_cap is not None:
+        ip[AI.gcap], fp[AF.gcap] = 1, float(r.law.gain_cap)
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 

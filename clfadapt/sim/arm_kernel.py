@@ -666,6 +666,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     om, cb = fp[F.omega_post], fp[F.cb]
     leak_on, dz_on, peer_on = ip[I.leak] != 0, ip[I.dz] != 0, ip[I.peer] != 0
     sig, d0, kp, kd = fp[F.leak], fp[F.dz], fp[F.kp], fp[F.kd]
+    acc_on, cacc = ip[I.acc] != 0, fp[F.cacc]  # the acceleration metric and its c
+    gcap_on, gcap = ip[I.gcap] != 0, fp[F.gcap]  # the friction cover's gain cap
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -1028,6 +1030,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 lgv[a] = acc
                 beta += acc * acc
             rob = 0.0
+            fr = 0.0  # the friction cover's part of a (the gain cap's rob_f)
             if robust == 1:
                 for a in range(m):
                     rob += prm[oN + a] * abs(w[a] * u[a])
@@ -1035,7 +1038,6 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for a in range(m):
                     rob += prm[oN + a] * (w[a] * u[a])
             if fric_on:
-                fr = 0.0
                 for q in range(nv):
                     acc = 0.0
                     for b in range(m):
@@ -1072,14 +1074,34 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             aa += rob
             if _chol(G, Ws, m):
                 _chol_solve(Ws, m, Fv, y)
-            else:  # J^T J singular: the readable loop's except branch
+            else:  # J^T J singular: the readable loop's except branch (and its metric's)
                 ip[I.i] = i
                 return c.PY_STEP
+            if acc_on:  # the acceleration metric: lgv <- c D J (J^T D^2 J)^-1 M v2
+                for a in range(m):  # Fv <- M v2 (Fv is free once y is solved)
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Lam[a * m + b] * vx[m + b]
+                    Fv[a] = acc
+                _chol_solve(Ws, m, Fv, Fv)  # (J^T D^2 J)^-1 M v2
+                beta = 0.0
+                for a in range(m):
+                    beta += vx[m + a] * vx[m + a]
+                beta = cacc * beta  # beta' = c |v2|^2 = L_g V . fb
+                for a in range(k):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += J[a * m + b] * Fv[b]
+                    lgv[a] = cacc * acc
             if beta <= 0.0:
                 pgain = 0.0
             else:
                 hr = _py_hypot(aa, beta)
                 pgain = (aa + hr) / beta if aa >= 0.0 else beta / (hr - aa)
+                if gcap_on and fr > 0.0 and pgain > gcap:  # law_nd's gain cap
+                    a0 = aa - fr  # the gain without the friction cover
+                    r0 = _py_hypot(a0, beta)
+                    pgain = max(gcap, (a0 + r0) / beta if a0 >= 0.0 else beta / (r0 - a0))
             for a in range(k):
                 acc = 0.0
                 for b in range(m):

@@ -209,11 +209,10 @@ def feedback_metric(G: np.ndarray, choice: str = "auto") -> str:
 
     The input metric's slowest mode relaxes cond(G) times slower than its fastest
     (:func:`check_run`, "Settling"); the acceleration metric moves every mode at the fastest
-    one's rate (:func:`acceleration_gain`). ``auto`` is a choice, not the default: the
-    random serial arms that the tests pin against the compiled step have cond(G) > 16 too
-    (measured: an automatic rule changed the runs of 16 tests of tests/test_arm_compiled.py
-    and failed 15 of them), so the default stays ``input`` and :func:`check_run`'s settling
-    warning names the metric."""
+    one's rate (:func:`acceleration_gain`). ``auto`` is the default (:class:`ArmSettings`,
+    ``--feedback-metric``): an arm at or below the cap keeps the input metric and its
+    numbers bit for bit; the compiled arm step takes either metric (arm_kernel.py), and the
+    run's summary says which one auto chose and cond(G) at the start."""
     if choice not in FEEDBACK_METRICS:
         raise ConfigurationError(f"the feedback metric must be one of "
                                  f"{', '.join(FEEDBACK_METRICS)}, got {choice!r}")
@@ -221,6 +220,13 @@ def feedback_metric(G: np.ndarray, choice: str = "auto") -> str:
         return choice
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     return "acceleration" if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0] else "input"
+
+
+def _cond_G(G: np.ndarray) -> float:
+    """cond(G) [-] of the symmetric part of G (m, m), as :func:`feedback_metric` reads it
+    (inf where G is not positive definite)."""
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    return float(ev[-1] / ev[0]) if ev[0] > 0.0 else math.inf
 
 
 def acceleration_gain(sigma: float, dt: float, kappa: float = 0.5) -> float:
@@ -700,9 +706,11 @@ class ArmSettings:
         b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
             effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
             None: none.
-        feedback_metric: ``"input"`` (default: tau_fb = -p L_g V, every earlier number),
-            ``"auto"`` (:func:`feedback_metric`: the acceleration metric where cond(G) >
-            COND_G_CAP) or ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1
+        feedback_metric: ``"auto"`` (default; :func:`feedback_metric`: the acceleration
+            metric where cond(G) > COND_G_CAP at the start, else the input metric, so every
+            arm at or below it keeps its earlier numbers bit for bit; the input metric under
+            the paper's law or a peer), ``"input"`` (tau_fb = -p L_g V) or
+            ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1
             Lambda v2, the same task acceleration in every direction, c from dt
             (:func:`acceleration_gain`; :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`
             ``acceleration_gain``); the omega rule and the gain rules then take c I for G
@@ -750,7 +758,7 @@ class ArmSettings:
     adapt_offset: float | str | None = None
     b_true: Any = None
     peer: str | None = None
-    feedback_metric: str = "input"
+    feedback_metric: str = "auto"
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -1215,8 +1223,6 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         why = arm_compiled.unsupported(robot, s)
         if why is None and law.gain_cap is not None:
             why = "the friction cover's gain cap (cond(G) > 16)"
-        if why is None and law.acceleration_gain is not None:
-            why = "the acceleration feedback metric (--feedback-metric acceleration)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
@@ -1414,6 +1420,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "clf": s.clf, "friction": robot.friction,
             **({} if c_acc is None else {"feedback_metric": "acceleration",
                                          "acceleration_gain": c_acc}),
+            **({} if s.feedback_metric != "auto" or s.clf == "paper" or s.peer is not None
+               else {"metric_auto": {"chose": "input" if c_acc is None else "acceleration",
+                                     "cond_G": _cond_G(G), "cap": COND_G_CAP}}),
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
