@@ -153,6 +153,17 @@ def test_progress_is_reported_at_the_same_times(arm7_smooth: Any) -> None:
     assert seen["py"] == seen["cc"] and len(seen["py"]) >= 2
 
 
+def _cond_cap(py: Any) -> float:
+    """The largest cond(J_u) a compared random run may pass: 20, and 80 where the default
+    (``feedback_metric`` auto) took the acceleration metric (cond(G) > 16 at the start: the
+    5-dof seed 2, cond(G) 4274, and the 6-dof seed 5, 480); that metric's path crosses
+    poses up to cond(J_u) 72.1 and 45.6 (measured), its rows still within RTOL / RTOL_LAW
+    of the Python loop's (x within 1.8e-13 there)."""
+    auto = py.meta["metric_auto"]
+    assert (auto["chose"] == "acceleration") == (auto["cond_G"] > auto["cap"])
+    return 80.0 if auto["chose"] == "acceleration" else 20.0
+
+
 @pytest.mark.parametrize(("n", "axes", "seed"), [(3, "xyz", 11), (5, "xyz", 2), (6, "xyz", 5),
                                                   (4, "xy", 3)])
 def test_random_serial_arms(tmp_path: Path, n: int, axes: str, seed: int) -> None:
@@ -162,7 +173,7 @@ def test_random_serial_arms(tmp_path: Path, n: int, axes: str, seed: int) -> Non
     p.write_text(random_arm(rng, n))
     robot = well_posed(p, rng, n, axes)
     py, cc = _both(robot, ArmSettings(duration=1.0))
-    assert py.extras["cond"].max() <= 20.0
+    assert py.extras["cond"].max() <= _cond_cap(py)
     assert_same_run(py, cc)
 
 
@@ -297,7 +308,7 @@ def test_random_serial_arm_motor_faults(tmp_path: Path, n: int, axes: str, seed:
     robot = well_posed(p, rng, n, axes)
     py, cc = _both(robot, ArmSettings(duration=1.0, faults=_faults(*specs, k=n),
                                       fault_mode=mode))
-    assert py.status == "completed" and py.extras["cond"].max() <= 20.0
+    assert py.status == "completed" and py.extras["cond"].max() <= _cond_cap(py)
     assert len([e for e in py.meta["events"] if e[1] == "fault"]) == len(specs)
     assert_same_faulted_run(py, cc)
 
@@ -332,7 +343,7 @@ def test_random_serial_arm_controller_model_error(tmp_path: Path) -> None:
     p.write_text(random_arm(rng, 4))
     robot = well_posed(p, rng, 4, "xy")
     py, cc = _both(robot, ArmSettings(duration=1.0, model_error=0.2, seed=1))
-    assert py.status == "completed" and py.extras["cond"].max() <= 20.0
+    assert py.status == "completed" and py.extras["cond"].max() <= _cond_cap(py)
     assert_same_modelled_run(py, cc)
 
 

@@ -171,12 +171,12 @@ def test_a_light_wrist_settles_in_the_acceleration_metric_only(tmp_path: Path) -
     the input metric is still at half the offset (its sliding mode: 5.9 s to 2%); the
     acceleration metric settles to 2% within its predicted time, W never rising while V
     holds more than 1% of it (near rest, by at most 1e-5 of its largest value). The run
-    takes the Python loop, which the summary names."""
+    takes the compiled step (the arm kernel's acceleration metric)."""
     robot = _wrist(tmp_path, wrist_mass=1.0, fl=0.0, dt=0.0005)
     assert _cond(robot) > 100.0
-    s_in = ArmSettings(duration=1.0)
+    s_in = ArmSettings(duration=1.0, feedback_metric="input")
     s_acc = ArmSettings(duration=1.0, feedback_metric="acceleration")
-    a, b = simulate_arm(robot, s_in), simulate_arm(robot, s_acc, compiled=True)
+    a, b = simulate_arm(robot, s_in), simulate_arm(robot, s_acc, compiled="wait")
     ea, eb = (np.linalg.norm(r.x[:, :3], axis=1) for r in (a, b))
     assert ea[-1] > 0.4 * ea[0]
     t_pred = check_run(robot, s_acc).t_settle
@@ -189,7 +189,7 @@ def test_a_light_wrist_settles_in_the_acceleration_metric_only(tmp_path: Path) -
     # near rest W is the adaptation's share: the sampled cross term w . Ctilde u moves it
     # by steps measured at 2.6e-6 of W's largest value
     assert dW.max() <= 1e-5 * b.W.max()
-    assert "acceleration feedback metric" in b.meta["loop"]
+    assert b.meta["loop"] == "compiled"
     assert b.meta["feedback_metric"] == "acceleration" and "feedback_metric" not in a.meta
 
 
@@ -222,7 +222,7 @@ def test_the_dry_friction_prediction_in_the_acceleration_metric(tmp_path: Path) 
     robot = _wrist(tmp_path, fl=0.01)
     s = ArmSettings(duration=20.0, feedback_metric="acceleration")
     _, r, _ = check_run(robot, s)
-    _, r_in, _ = check_run(robot, ArmSettings(duration=20.0))
+    _, r_in, _ = check_run(robot, ArmSettings(duration=20.0, feedback_metric="input"))
     robot.set_start(robot.data)
     st = robot.state(robot.data)
     Li = np.linalg.inv(st.M)

@@ -308,12 +308,15 @@ def test_a_path_beyond_the_actuators_is_refused(tmp_path: Path) -> None:
 
 
 def test_a_sweep_on_such_an_arm_is_warned_in_one_line(tmp_path: Path) -> None:
-    """scripts/sweep.py checks the first case's settings as paper.py does, warns, runs."""
+    """scripts/sweep.py checks the first case's settings as paper.py does, warns, runs (a
+    1 kg wrist with 0.5 N m of frictionloss: under the default metric, auto, the
+    acceleration metric's stall radius 12.8 mm is warned of; the input metric's settling
+    warning is gone there)."""
     import subprocess
     import sys
 
     root = Path(__file__).resolve().parents[1]
-    xml = light_wrist(wrist_mass=1.0, fl=0.0).replace(
+    xml = light_wrist(wrist_mass=1.0, fl=0.5).replace(
         "</mujoco>", f'<keyframe><key name="home" qpos="{" ".join(map(str, Q0))}"/>'
                      "</keyframe></mujoco>")
     p = tmp_path / "k.xml"
@@ -323,6 +326,7 @@ def test_a_sweep_on_such_an_arm_is_warned_in_one_line(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=300, cwd=root)
     assert r.returncode == 0, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if "warning" in ln]
-    assert lines and "cannot settle" in lines[0] and "Traceback" not in r.stderr
+    assert lines and "dry friction can hold" in lines[0] and "Traceback" not in r.stderr
+    assert not any("cannot settle" in ln for ln in lines)
     assert all(ln.startswith("sweep.py: warning: the first case: ") for ln in lines)
     assert "n = 2" in r.stdout

@@ -86,7 +86,7 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--clf-kappa", type=float, default=0.5, metavar="K",
                    help="margin of the sampled CLF scale rule, in (0, 1) (default 0.5)")
     g.add_argument("--feedback-metric", choices=("input", "acceleration", "auto"),
-                   default="auto",
+                   default=None,
                    help="the Sontag feedback's metric: auto (default: acceleration where the "
                         "arm's cond(G) > 16 at the start, else input), input (-p L_gV) or "
                         "acceleration (the task acceleration -p c v2, the same rate in every "
@@ -258,7 +258,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
-        feedback_metric=getattr(args, "feedback_metric", "auto"))
+        feedback_metric=getattr(args, "feedback_metric", None) or "auto")
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:

@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     if args.model is not None and "ode" in args.plants:
         sys.stderr.write("paper.py: note: --model is not used on the ode plant\n")
-    if getattr(args, "feedback_metric", "input") != "input":
+    if getattr(args, "feedback_metric", None) not in (None, "input"):  # None: not given
         sys.stderr.write(f"paper.py: error: --feedback-metric {args.feedback_metric} is for a "
                          "--model arm: "
                          "its gain c = kappa / (2 P0_22 sigma dt) comes from the arm's sampled "

@@ -1221,8 +1221,6 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
-        if why is None and law.gain_cap is not None:
-            why = "the friction cover's gain cap (cond(G) > 16)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
