@@ -113,3 +113,26 @@ def test_the_gain_cap_in_the_kernel(tmp_path: Path) -> None:
     s = ArmSettings(duration=0.3, feedback_metric="input")
     py, cc = _both(robot, s)
     assert_same(py, cc)
+
+
+@pytest.mark.parametrize("which", ["arm7", "planar", "reacher"])
+def test_auto_keeps_the_input_metric_bit_for_bit_at_or_below_the_cap(which: str) -> None:
+    """The shipped arm7 (cond(G) 2.81 at the start), the planar manipulator through the
+    generic path (1.00) and gymnasium's reacher (8.49): the default (auto) is the input
+    metric, the same bits as ``feedback_metric="input"``, and the meta says why."""
+    from clfadapt.robots.mjcf import ARM7_XML
+    from tests.test_arm_compiled import _gym
+
+    root = Path(__file__).resolve().parents[1]
+    robot = {"arm7": lambda: from_mjcf(ARM7_XML, ee="ee"),
+             "planar": lambda: from_mjcf(root / "models" / "planar_pm" / "scene.xml", ee="ee",
+                                         axes="xy"),
+             "reacher": lambda: from_mjcf(_gym("reacher.xml"), ee="fingertip", axes="xy",
+                                          q0=[0.3, 1.5])}[which]()
+    a = simulate_arm(robot, ArmSettings(duration=0.2))
+    b = simulate_arm(robot, ArmSettings(duration=0.2, feedback_metric="input"))
+    auto = a.meta["metric_auto"]
+    assert auto["chose"] == "input" and 1.0 - 1e-9 <= auto["cond_G"] <= auto["cap"]
+    assert "feedback_metric" not in a.meta and "metric_auto" not in b.meta
+    for f in ("x", "tau", "c_hat", "W", "a", "beta"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f

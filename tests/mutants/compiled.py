@@ -25,6 +25,7 @@ _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 _ARMC = (_T + "test_arm_compiled.py",)
 _OFFC = (_T + "test_adapt_offset.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
+_METC = (_T + "test_arm_compiled_metric.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -509,6 +510,26 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-kernel-peer-kf-chat", _C + "sim/arm_kernel.py",
      "(prm[oC + b * m + a] if peer_on else chat[b * m + a])", "chat[b * m + a]", _GRDC,
      "the estimator's prediction under the computed torque uses Chat (0), not the oracle's C"),
+    # == issue 25: the acceleration metric and the gain cap in the arm kernel (metk25) =====
+    ("arm-kernel-metric-beta-without-c", _C + "sim/arm_kernel.py",
+     "                beta = cacc * beta  # beta' = c |v2|^2",
+     "                beta = beta  # beta' = c |v2|^2", _METC,
+     "the kernel's beta' = |v2|^2, not c |v2|^2 (Sontag's gain off by c)"),
+    ("arm-kernel-metric-no-inertia", _C + "sim/arm_kernel.py",
+     "                    Fv[a] = acc\n                _chol_solve(Ws, m, Fv, Fv)",
+     "                    Fv[a] = vx[m + a]\n                _chol_solve(Ws, m, Fv, Fv)", _METC,
+     "the metric's task force -p c v2 allocated without the task inertia M"),
+    ("arm-kernel-metric-fb-without-c", _C + "sim/arm_kernel.py",
+     "                    lgv[a] = cacc * acc", "                    lgv[a] = acc", _METC,
+     "the metric's feedback direction D J (J^T D^2 J)^-1 M v2 without its gain c"),
+    ("armc-metric-flag-off", _C + "sim/arm_compiled.py",
+     "        ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)",
+     "        ip[AI.acc], fp[AF.cacc] = 0, float(r.law.acceleration_gain)", _METC,
+     "the compiled step runs an acceleration-metric run in the input metric"),
+    ("arm-kernel-gain-cap-ignored", _C + "sim/arm_kernel.py",
+     "                if gcap_on and fr > 0.0 and pgain > gcap:",
+     "                if False and fr > 0.0 and pgain > gcap:", _METC,
+     "the kernel's friction cover asks for any Sontag gain (the cap not applied)"),
     ("armc-leak-flag-off", _C + "sim/arm_compiled.py",
      "    ip[AI.leak] = r.law.leak is not None", "    ip[AI.leak] = 0", _GRDC,
      "the compiled step runs a sigma-modification run without the leak"),
