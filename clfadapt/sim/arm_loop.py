@@ -51,7 +51,9 @@ acceleration -p c v2 in every direction: with c = kappa_e / (2 P0_22 sigma dt)
 (:func:`acceleration_gain`) every mode steps by 1 - kappa_e p, as if G were c I
 (:func:`feedback_G`: the omega rule, Gamma's and Gamma_b's rules and :func:`check_run` take
 c I, J_u^T J_u becoming c Lambda^2), and in regulation kappa_e <= kappa keeps the first
-command within the motors (:func:`authority_kappa`). Default ``input``: every earlier number.
+command within the motors (:func:`authority_kappa`). Default ``auto``
+(:func:`feedback_metric`): the acceleration metric where cond(G) > 16 at the start, the input
+metric (every earlier number, bit for bit) elsewhere.
 
 **Units.** Scale every length by s with the masses kept: Lambda [kg] is unchanged, J_u (the
 task force of a unit command) scales by s, G by s^2, so sigma scales by 1/s^2 and V = sigma
