@@ -51,7 +51,9 @@ acceleration -p c v2 in every direction: with c = kappa_e / (2 P0_22 sigma dt)
 (:func:`acceleration_gain`) every mode steps by 1 - kappa_e p, as if G were c I
 (:func:`feedback_G`: the omega rule, Gamma's and Gamma_b's rules and :func:`check_run` take
 c I, J_u^T J_u becoming c Lambda^2), and in regulation kappa_e <= kappa keeps the first
-command within the motors (:func:`authority_kappa`). Default ``input``: every earlier number.
+command within the motors (:func:`authority_kappa`). Default ``auto``
+(:func:`feedback_metric`): the acceleration metric where cond(G) > 16 at the start, the input
+metric (every earlier number, bit for bit) elsewhere.
 
 **Units.** Scale every length by s with the masses kept: Lambda [kg] is unchanged, J_u (the
 task force of a unit command) scales by s, G by s^2, so sigma scales by 1/s^2 and V = sigma
@@ -242,11 +244,10 @@ def feedback_metric(G: np.ndarray, choice: str = "auto") -> str:
 
     The input metric's slowest mode relaxes cond(G) times slower than its fastest
     (:func:`check_run`, "Settling"); the acceleration metric moves every mode at the fastest
-    one's rate (:func:`acceleration_gain`). ``auto`` is a choice, not the default: the
-    random serial arms that the tests pin against the compiled step have cond(G) > 16 too
-    (measured: an automatic rule changed the runs of 16 tests of tests/test_arm_compiled.py
-    and failed 15 of them), so the default stays ``input`` and :func:`check_run`'s settling
-    warning names the metric."""
+    one's rate (:func:`acceleration_gain`). ``auto`` is the default (:class:`ArmSettings`,
+    ``--feedback-metric``): an arm at or below the cap keeps the input metric and its
+    numbers bit for bit; the compiled arm step takes either metric (arm_kernel.py), and the
+    run's summary says which one auto chose and cond(G) at the start."""
     if choice not in FEEDBACK_METRICS:
         raise ConfigurationError(f"the feedback metric must be one of "
                                  f"{', '.join(FEEDBACK_METRICS)}, got {choice!r}")
@@ -254,6 +255,13 @@ def feedback_metric(G: np.ndarray, choice: str = "auto") -> str:
         return choice
     ev = np.linalg.eigvalsh(0.5 * (G + G.T))
     return "acceleration" if ev[0] > 0.0 and ev[-1] > COND_G_CAP * ev[0] else "input"
+
+
+def _cond_G(G: np.ndarray) -> float:
+    """cond(G) [-] of the symmetric part of G (m, m), as :func:`feedback_metric` reads it
+    (inf where G is not positive definite)."""
+    ev = np.linalg.eigvalsh(0.5 * (G + G.T))
+    return float(ev[-1] / ev[0]) if ev[0] > 0.0 else math.inf
 
 
 def acceleration_gain(sigma: float, dt: float, kappa: float = 0.5) -> float:
@@ -733,9 +741,11 @@ class ArmSettings:
         b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
             effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
             None: none.
-        feedback_metric: ``"input"`` (default: tau_fb = -p L_g V, every earlier number),
-            ``"auto"`` (:func:`feedback_metric`: the acceleration metric where cond(G) >
-            COND_G_CAP) or ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1
+        feedback_metric: ``"auto"`` (default; :func:`feedback_metric`: the acceleration
+            metric where cond(G) > COND_G_CAP at the start, else the input metric, so every
+            arm at or below it keeps its earlier numbers bit for bit; the input metric under
+            the paper's law or a peer), ``"input"`` (tau_fb = -p L_g V) or
+            ``"acceleration"``: tau_fb = -p c D J_u (J_u^T D^2 J_u)^-1
             Lambda v2, the same task acceleration in every direction, c from dt
             (:func:`acceleration_gain`; :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`
             ``acceleration_gain``); the omega rule and the gain rules then take c I for G
@@ -792,7 +802,7 @@ class ArmSettings:
     b_true: Any = None
     peer: str | None = None
     composite: Any = None
-    feedback_metric: str = "input"
+    feedback_metric: str = "auto"
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -1256,12 +1266,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
-        if why is None and law.gain_cap is not None:
-            why = "the friction cover's gain cap (cond(G) > 16)"
         if why is None and s.composite is not None:
             why = "the composite adaptation (--composite)"
-        if why is None and law.acceleration_gain is not None:
-            why = "the acceleration feedback metric (--feedback-metric acceleration)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
@@ -1464,6 +1470,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "clf": s.clf, "friction": robot.friction,
             **({} if c_acc is None else {"feedback_metric": "acceleration",
                                          "acceleration_gain": c_acc}),
+            **({} if s.feedback_metric != "auto" or s.clf == "paper" or s.peer is not None
+               else {"metric_auto": {"chose": "input" if c_acc is None else "acceleration",
+                                     "cond_G": _cond_G(G), "cap": COND_G_CAP}}),
             "start": robot.start_source, "q_start": robot.q_start.tolist(),
             "x_start": x_start.tolist(), "target": target.tolist(),
             "reference": getattr(s.reference, "spec", None), "events": events,
