@@ -80,7 +80,7 @@ __all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
-                  "../taskspace/detect_compiled.py")
+                  "../taskspace/detect_compiled.py", "governor_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -557,8 +557,11 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     ref = stages.reference
     if ref is not None and not isinstance(ref, Trajectory):
         return f"the reference {type(ref).__name__} (a Trajectory is taken)"
-    if ref is not None and hasattr(ref, "bind_log"):
-        return "a governed reference (--governor)"  # its rows follow the run
+    if ref is not None and hasattr(ref, "bind_log"):  # its rows follow the run: the kernel's
+        from clfadapt.sim.governor_compiled import unsupported as governed
+        why = governed(ref, stages.actuator)
+        if why is not None:
+            return why
     if ref is not None and tracking_kernel(controller) is None:
         return "a reference without the feedforward form"
     sensor = stages.sensor
@@ -761,12 +764,14 @@ class Prepared(NamedTuple):
     payload: Any = None  # the payload plant stage (a Payload), else None
     ds: Any = None  # the supervisor's detector's state (detect_compiled), else None
     dl: Any = None  # its log for the reports (steps + 1, ip[IP.dlog]), else None
+    gov: Any = None  # a governed reference: (the TimeScaled, its gs, its gl), else None
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
             dt: float, limit: float, c_hat0: np.ndarray | None, W_fn: Any,
             bad_idx: tuple[int, ...], step1_bad: tuple[int, ...]) -> Prepared:
     """The kernel's arguments for a run :func:`unsupported` accepts (before its loop)."""
+    from clfadapt.sim import governor_compiled
     from clfadapt.sim.payload import Payload
     from clfadapt.taskspace import detect_compiled
     from clfadapt.taskspace.law_compiled import pack_law
@@ -815,6 +820,10 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
             dlog = 2 + 8 * k
             dl = np.zeros((steps + 1) * dlog)
     payload = stages.plant if type(stages.plant) is Payload else None
+    gov = stages.reference if hasattr(stages.reference, "bind_log") else None
+    gx = buf.extras["x_ref"] if gov is not None else np.zeros((1, 4))
+    gp, gs, gl = (governor_compiled.pack(gov, gx, steps) if gov is not None else
+                  (np.zeros(1), np.zeros(1), np.zeros(1)))
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
@@ -825,7 +834,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "snap_rows": snap_rows, "snap_src": snap_src, "anchor_rows": anchor_rows,
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
               "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st, "kf": kf, "xe": xe,
-              "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf, "dp": dp, "ds": ds, "dl": dl}
+              "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf, "dp": dp, "ds": ds, "dl": dl,
+              "gp": gp, "gs": gs, "gl": gl, "gx": gx}
     if nview is not None:
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
@@ -878,12 +888,13 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.payload] = payload is not None  # its hot() closure starts with the pick-up due
     ip[IP.det] = 0 if not detect else (2 if controller.residual_source is not None else 1)
     ip[IP.dlog] = dlog
+    ip[IP.gov] = gov is not None
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
                     model=model, payload=payload, ds=ds if detect else None,
-                    dl=dl if dlog else None)
+                    dl=dl if dlog else None, gov=None if gov is None else (gov, gs, gl))
 
 
 def _pick_up(prep: Prepared) -> None:
@@ -1308,6 +1319,16 @@ def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, 
         _absorb_supervisor(prep)
         _sync_encoders(prep)
         _sync_estimator(prep)
+        _absorb_governor(prep)
+
+
+def _absorb_governor(prep: Prepared) -> None:
+    """The governed reference left as its own calls would have left it (its timing, its
+    history and events: governor_compiled.absorb)."""
+    if prep.gov is not None:
+        from clfadapt.sim.governor_compiled import absorb
+
+        absorb(*prep.gov)
 
 
 def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -1320,9 +1341,10 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
     pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
     track = prep.track
     while True:
-        if track is not None:  # the rows the kernel reads up to its next stop (a commit
-            i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # due at or before a resumed row
-            ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # is none: to the end)
+        if track is not None and prep.gov is None:  # the rows the kernel reads up to its
+            i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # next stop (a commit due at or
+            ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # before a resumed row
+            # is none: to the end; a governed reference's the kernel evaluates itself)
             _fill_reference(prep, i, min(stop, steps) if ahead else steps, dt)
         if ip[IP.sensed] == 1:  # likewise the noise (drawn once a sample, in order)
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])
@@ -1386,6 +1408,7 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             end.samples = i
             _sync_encoders(prep)
             _sync_estimator(prep)
+            _absorb_governor(prep)
             s = view.state() if prep.model is None else prep.model.nominal.state()
             r = (0.0,) * 6 if track is None else track.full(t)
             controller.track_floats(x[0] - r[0], x[1] - r[1], x[2] - r[2], x[3] - r[3],

@@ -102,6 +102,10 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     dl: int  # its log for the reports (ip[dlog] floats a sample): [tested, the change
     #          thresholds are set, the static thresholds (k), the change thresholds (k),
     #          the prediction's J (2 k), the motors believed off (k), the command (k), J (2 k)]
+    gp: int  # the governed reference (governor_compiled): its parameters, its timing's
+    gs: int  # state, its log (s, r, r', c) per sample and the run's x_ref rows (steps + 1, 4)
+    gl: int
+    gx: int
 
 
 class _IP(NamedTuple):  # its integers
@@ -136,6 +140,7 @@ class _IP(NamedTuple):  # its integers
     det: int  # the supervisor's detector: 0 none, 1 the difference quotient (exact), 2 the
     #           estimator's residual M d^ (noise terms)
     dlog: int  # the floats of its log a sample (0: no log)
+    gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows
 
 
 class _FP(NamedTuple):  # its floats

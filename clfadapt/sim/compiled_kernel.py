@@ -22,6 +22,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
+from clfadapt.sim import governor_compiled
 from clfadapt.taskspace import detect_compiled, law_compiled
 
 __all__ = ["build"]
@@ -115,6 +116,7 @@ _LAW = _jit_law()
 _law, _w_value, _py_hypot = _LAW["law"], _LAW["w_value"], _LAW["py_hypot"]
 _DET = _jit_law(detect_compiled)
 _det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
+_gov_row = _jit_law(governor_compiled)["row"]
 
 
 @njit(**_JIT)
@@ -386,6 +388,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     nan_from = hp[11]
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
     sinus = hp[0] != 0.0
+    gov = ip[I.gov] != 0  # a governed reference: its rows follow the run (ref: one row)
+    gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
             if resume == 0:
@@ -482,7 +486,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     return c.MODEL_FAIL
             vdx = vdy = adx = ady = 0.0
             if track:  # the error state, logged: X = x - x_d (st keeps the true x)
-                q = 6 * (i - ref0)
+                if gov:  # the governed reference's row, here (governor_compiled.row)
+                    _gov_row(gpv, gsv, glv, gxv, overs, i, ref)
+                q = 0 if gov else 6 * (i - ref0)
                 x1x -= ref[q]
                 x1y -= ref[q + 1]
                 x2x -= ref[q + 2]
