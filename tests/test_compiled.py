@@ -324,11 +324,17 @@ def test_ten_random_tracking_cases() -> None:
     assert shapes == {"circle", "lissajous", "minjerk"}
 
 
-def test_a_tracking_run_it_does_not_take_falls_back_with_a_note() -> None:
+def test_a_tracking_run_it_does_not_take_falls_back_with_a_note(monkeypatch) -> None:
+    from clfadapt.sim.references import Circle
+
+    class Other(Circle):  # a path kind the kernel's governor does not port
+        pass
+
+    monkeypatch.setattr(Scenario, "reference_profile", lambda self: Other(0.02, 1.0))
     res = run_engine(Scenario(plant="manipulator", duration=0.05, reference="circle:0.02,1",
                               torque_limit=0.3, governor=True), compiled="wait")
     assert res.meta["loop"] == ("python (compiled step does not take a governed reference "
-                                "(--governor) yet)")
+                                "on the path Other (--governor) yet)")
     assert res.completed
 
 
@@ -375,7 +381,7 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
 
 def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the detector, the kernel, the ABI), and those are all of
+    is compiled from (the law, the detector, the governor, the kernel, the ABI), and those are all of
     them; since the
     key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
     a change of any one module's digest changes it."""
@@ -386,7 +392,7 @@ def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPat
     here = os.path.dirname(compiled.__file__)
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
     names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled",
-             "taskspace.detect_compiled")
+             "taskspace.detect_compiled", "sim.governor_compiled")
     mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
     key = compiled._key()

@@ -465,8 +465,7 @@ def test_the_realism_sweep_batched_equals_the_pool(remedies: bool) -> None:
     ({"faults": ("motor1:off@0.05",), "fault_mode": "detect"},
      "the detector's identification of C (--detect-identify)"),
     ({"faults": ("motor1:off@0.05",), "fault_mode": "detect", "detect_payload": 1.0},
-     "the detector's identification of C (--detect-identify)"),
-    ({"governor": True}, "a governed reference (--governor)")])
+     "the detector's identification of C (--detect-identify)")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
                    "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",

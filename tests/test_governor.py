@@ -122,8 +122,8 @@ def test_the_issue_case_stays_within_2_mm_of_the_path_it_is_given() -> None:
     text = summary(res)
     row = next(ln for ln in text.splitlines() if ln.strip().startswith("time scaling"))
     assert "the path slowed while clipped" in row and "behind the given timing" in row
-    assert "governed reference" in next(ln for ln in text.splitlines()
-                                        if ln.strip().startswith("loop"))
+    loop = next(ln for ln in text.splitlines() if ln.strip().startswith("loop"))
+    assert "governed reference" not in loop  # the compiled step takes the governor now
     assert any(e[1] == "governor" for e in res.meta["fault_events"])
     assert np.linalg.norm(res.c_hat, axis=(1, 2)).max() < 0.5 * 50  # far from the bound
 

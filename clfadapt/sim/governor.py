@@ -31,8 +31,9 @@ What still holds of Theorem 1: the governed x_d is a C^1 path with bounded xddot
 tracking law's error system is the same (its feedforward takes xddot_d as it comes), so W'
 <= 0 holds wherever the command is not clipped, exactly as without the governor; the
 governor only changes how often it is clipped. It needs the actuator stage's limit (the
-flag) and the Python loop (its reference rows follow the run: the compiled step, which
-evaluates them a chunk ahead, hands such a run back).
+flag). Its rows follow the run, so the compiled step cannot evaluate them a chunk ahead as
+it does a given path's: its kernel evaluates them itself, the same arithmetic
+(:mod:`clfadapt.sim.governor_compiled`, bit for bit).
 """
 
 from __future__ import annotations

@@ -27,6 +27,7 @@ _OFFC = (_T + "test_adapt_offset.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
+_COMPGOV = (_T + "test_compiled_governor.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -678,4 +679,39 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("d25abi-declare-is-told", _C + "sim/compiled_abi.py",
      "DECLARE = 12", "DECLARE = 7", _COMPDET,
      "a declaration handled as a told fault"),
+    # == issue 25: the governed reference in the planar kernel (gov25) =======================
+    ("g25-share-no-decay", _C + "sim/governor_compiled.py",
+     "        c += (dt / gp[GP_TAU]) * (ov - c)\n", "        c += (dt / gp[GP_TAU]) * ov\n",
+     _COMPGOV, "the clipped share integrates the flag instead of its exponential mean"),
+    ("g25-no-catch-up", _C + "sim/governor_compiled.py",
+     "            ceiling = 1.0 + math.sqrt(2.0 * gp[GP_DECEL] * lag)\n",
+     "            ceiling = 1.0\n", _COMPGOV,
+     "the rate's ceiling stays 1 while behind: the lag is never caught up"),
+    ("g25-no-clamp", _C + "sim/governor_compiled.py",
+     "            if s > t:\n                s = t\n",
+     "            if False:\n                s = t\n", _COMPGOV,
+     "the path time may pass the given timing (no clamp s <= t)"),
+    ("g25-flag-of-this-sample", _C + "sim/governor_compiled.py",
+     "        ov = 1.0 if over[i - 1] == 1.0 else 0.0",
+     "        ov = 1.0 if over[i] == 1.0 else 0.0", _COMPGOV,
+     "the timing reads this sample's flag (not yet delivered), not the last command's"),
+    ("g25-velocity-unscaled", _C + "sim/governor_compiled.py",
+     "        vx, vy = vx * r, vy * r\n", "        vx, vy = vx, vy\n", _COMPGOV,
+     "xdot_d = p'(s), not p'(s) r"),
+    ("g25-lissajous-y-phase", _C + "sim/governor_compiled.py",
+     "        ty, wy, ay = _phase(t, gp[GP_P + 3], two_pi)",
+     "        ty, wy, ay = _phase(t, gp[GP_P + 2], two_pi)", _COMPGOV,
+     "the Lissajous figure's y phase at the x frequency"),
+    ("g25-minjerk-accel", _C + "sim/governor_compiled.py",
+     "    v, a = s1 / T, s2 / (T * T)\n", "    v, a = s1 / T, s2 / T\n", _COMPGOV,
+     "the minimum-jerk acceleration divided by T, not T^2"),
+    ("g25c-not-absorbed", _C + "sim/compiled.py",
+     "        _sync_estimator(prep)\n        _absorb_governor(prep)\n",
+     "        _sync_estimator(prep)\n", _COMPGOV,
+     "the governed reference not handed back (its history, events and summary stay Python's "
+     "start)"),
+    ("g25k-given-rows", _C + "sim/compiled_kernel.py",
+     "                if gov:  # the governed reference's row, here (governor_compiled.row)",
+     "                if False:  # the governed reference's row, here (governor_compiled.row)",
+     _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
 )

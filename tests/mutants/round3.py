@@ -651,9 +651,11 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "            pass\n", _GOV,
      "the logged reference is the given timing's, not the governed one the error is from"),
     ("gov-compiled-silent", _C + "sim/compiled.py",
-     "    if ref is not None and hasattr(ref, \"bind_log\"):\n",
-     "    if False:\n", _GOV,
-     "the compiled step does not name the governed reference as what it cannot take"),
+     "    if ref is not None and hasattr(ref, \"bind_log\"):  # its rows follow the run: the "
+     "kernel's\n",
+     "    if False:\n", _GOV + ("tests/test_compiled_governor.py",),
+     "the compiled step does not name the governed reference it cannot take (a path kind "
+     "it does not port)"),
     # == the guards' noise level through a filter that weighs another noise =============
     ("gn-believed-noise", _C + "taskspace/estimator.py",
      "        F, H, Q, R = _matrices(self.dt, noise, self.velocity_measured, self.q)\n"
