@@ -381,8 +381,8 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
 
 def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the detector, the governor, the kernel, the ABI), and those are all of
-    them; since the
+    is compiled from (the law, the detector, the governor, the kernel, the ABI), and those
+    are all of them; since the
     key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
     a change of any one module's digest changes it."""
     import importlib

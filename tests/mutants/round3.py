@@ -653,7 +653,7 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
     ("gov-compiled-silent", _C + "sim/compiled.py",
      "    if ref is not None and hasattr(ref, \"bind_log\"):  # its rows follow the run: the "
      "kernel's\n",
-     "    if False:\n", _GOV + ("tests/test_compiled_governor.py",),
+     "    if False:\n", (*_GOV, "tests/test_compiled_governor.py"),
      "the compiled step does not name the governed reference it cannot take (a path kind "
      "it does not port)"),
     # == the guards' noise level through a filter that weighs another noise =============
