@@ -58,6 +58,7 @@ from clfadapt.sim.compiled_abi import (
     ENGINE_BAD,
     EV_CAP,
     FLUSH,
+    GROW,
     FP,
     IP,
     KF_FAST,
@@ -759,7 +760,8 @@ class Prepared(NamedTuple):
     kf: Any = None  # its floats (compiled_abi.KF_N: the stage's, then each filter's)
     model: Any = None  # the controller's own model (a NominalModel), else None
     payload: Any = None  # the payload plant stage (a Payload), else None
-    ds: Any = None  # the supervisor's detector's state (detect_compiled), else None
+    ds: Any = None  # [the supervisor's detector's state, its parameters] (detect_compiled:
+    # the state is replaced where it grows), else None
     dl: Any = None  # its log for the reports (steps + 1, ip[IP.dlog]), else None
 
 
@@ -882,7 +884,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
-                    model=model, payload=payload, ds=ds if detect else None,
+                    model=model, payload=payload, ds=[ds, dp] if detect else None,
                     dl=dl if dlog else None)
 
 
@@ -1080,7 +1082,7 @@ def _declare(prep: Prepared, i: int) -> None:
     from clfadapt.taskspace import detect_compiled as dc
     from clfadapt.taskspace.law_compiled import pack_health
 
-    sup, sv, ds = prep.sup, prep.sv, prep.ds
+    sup, sv, ds = prep.sup, prep.sv, prep.ds[0]
     k = sv.size - 5
     t = i * float(sv[1])
     j = int(ds[dc.DS_DECL])
@@ -1097,6 +1099,18 @@ def _declare(prep: Prepared, i: int) -> None:
     pack_health(prep.sup, prep.lp, k)
 
 
+def _grow(prep: Prepared) -> None:
+    """The kernel's detector returned before its check: a polygon of its identified set
+    might outgrow its slot this sample (:func:`~clfadapt.taskspace.detect_compiled.grow`).
+    Its state moves to wider slots, and the kernel reads it there."""
+    from clfadapt.taskspace import detect_compiled as dc
+
+    ds, dp = prep.ds
+    new = dc.grow(dp, ds, prep.sv.size - 5)
+    prep.ds[0] = new
+    prep.pp[PP.ds] = new.ctypes.data
+
+
 def _absorb_detector(prep: Prepared, k: int) -> None:
     """The kernel's detector into the Python one (:func:`~clfadapt.taskspace.
     detect_compiled.sync`), and the supervisor's reports (``loss_crossing``,
@@ -1104,7 +1118,7 @@ def _absorb_detector(prep: Prepared, k: int) -> None:
     thresholds, J, beliefs and command, in the order of its calls."""
     from clfadapt.taskspace import detect_compiled as dc
 
-    sup, ds = prep.sup, prep.ds
+    sup, ds = prep.sup, prep.ds[0]
     det = sup.detector
     dc.sync(det, ds, k)
     n = int(prep.ip[IP.nlaw])
@@ -1340,6 +1354,10 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
         if code == DECLARE:  # the supervisor's decision, in its own code; then the law
             _declare(prep, i)
             ip[IP.resume] = 2
+            continue
+        if code == GROW:  # the detector's polygons in wider slots; its check again
+            _grow(prep)
+            ip[IP.resume] = 3
             continue
         if code == FLUSH:
             ip[IP.resume] = 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 import hashlib
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DECLARE", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "IP",
+__all__ = ["COMMIT", "DECLARE", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "GROW", "IP",
            "KP", "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD",
            "TOLD", "source_digest"]
 
@@ -32,6 +32,7 @@ EV_CAP = 32  # its entries: (sample, cond(D J)) of each cond-warning / cond-clea
 MODEL_FAIL = 10  # the controller's own model is singular (its view's state() raises it)
 PAYLOAD = 11  # the payload is picked up in this step (Python sets the mass, mj_setConst)
 DECLARE = 12  # the supervisor's detector declared a motor at this sample, before its law
+GROW = 13  # its identified set's polygons need wider slots (before its check: grown, again)
 
 # the estimator's floats (PP.kf): the stage's [dt, has a limit, limit, ax, ay, M (4)], then
 # each filter's block of KF_W floats [dt, velocity measured, k00, k01, k10, k11, k20, k21,

@@ -388,6 +388,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     sinus = hp[0] != 0.0
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
+            # (or DECLARE); 3: the same, its detector's check again (after GROW)
             if resume == 0:
                 _call2(fn1, mp, dp)
             t = i * dt
@@ -422,7 +423,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 xm[4 * i + 2] = e2x
                 xm[4 * i + 3] = e2y
             elif encoded:  # EncoderSensor.measure: position, then the filtered difference
-                if resume != 2:  # (a sample run again after TOLD was measured already)
+                if resume < 2:  # (a sample run again after TOLD was measured already)
                     px, py, ok = _encoders(qp, ep, es)
                     if not ok:
                         ip[I.i] = i
@@ -452,7 +453,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 xm[4 * i + 2] = e2x
                 xm[4 * i + 3] = e2y
             if est != 0:  # EstimatorStage.estimate: the fast filter first, then the law's
-                if resume != 2:  # (a sample run again after TOLD was estimated already)
+                if resume < 2:  # (a sample run again after TOLD was estimated already)
                     ax = kf[KP.ax]
                     ay = kf[KP.ay]
                     if est == 2:
@@ -525,6 +526,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if cand >= 0:  # the supervisor decides in Python, the law runs after
                     ip[I.i] = i
                     return c.DECLARE
+                if cand == detect_compiled.GROW:  # nothing changed: wider slots, again
+                    ip[I.i] = i
+                    return c.GROW
             d11, d12, d21, d22, V, a, beta, sat, ok = _law(
                 e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
                 h11, h12, h21, h22, lp, tau, xo)
