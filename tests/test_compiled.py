@@ -660,19 +660,20 @@ def test_a_fixed_health_law_alike() -> None:
     assert all(not np.array_equal(runs[0], r) for r in runs[1:4])
 
 
-def test_the_detector_runs_compiled_and_its_identification_falls_back() -> None:
+def test_the_detector_runs_compiled_with_its_identification() -> None:
     """The detector (issue 25: tests/test_compiled_detect.py): compiled, the same bits and
-    the same isolation; identifying C through the estimator, not yet (by name)."""
+    the same isolation; identifying C through the estimator too."""
     sc = Scenario(plant="manipulator", duration=0.05, faults=("motor1:off@0.02",),
                   fault_mode="detect")
     py, cc = run_engine(sc), run_engine(sc, compiled="wait")
     assert cc.meta["loop"] == "compiled"
     assert np.array_equal(cc.tau, py.tau) and np.array_equal(cc.x, py.x)
     assert cc.meta["detections"] == py.meta["detections"] == [(0.031, 1)]
-    res = run_engine(Scenario(**{**sc.__dict__, "encoder": 65536, "estimator": "kalman"}),
-                     compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the detector's "
-                                "identification of C (--detect-identify) yet)")
+    sc = Scenario(**{**sc.__dict__, "encoder": 65536, "estimator": "kalman"})
+    py, cc = run_engine(sc), run_engine(sc, compiled="wait")
+    assert cc.meta["loop"] == "compiled"
+    assert np.array_equal(cc.tau, py.tau) and np.array_equal(cc.x, py.x)
+    assert cc.meta["detector_ident_emptied"] == py.meta["detector_ident_emptied"]
 
 
 def test_ten_random_cases_told_of_their_faults() -> None:

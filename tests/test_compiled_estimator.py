@@ -480,7 +480,8 @@ def test_the_whole_robot_command_with_its_defaults_runs_compiled() -> None:
 def test_the_realism_sweep_batched_equals_the_pool(remedies: bool) -> None:
     """--realism (faults not told, noise, payloads, model errors drawn per case) and with
     --remedies (the Kalman filter, detection, the projection guard): --batch's records are
-    the pool's (the Python loop's), and its cases run compiled but for the detecting one."""
+    the pool's (the Python loop's), and its cases run compiled, the detecting one too (its
+    identification of C in the kernel since issue 25's ident25)."""
     from clfadapt.experiments import sweep, sweep_batch
 
     cfg = sweep.make_config("manipulator", duration=0.3, realism=True, remedies=remedies)
@@ -491,17 +492,29 @@ def test_the_realism_sweep_batched_equals_the_pool(remedies: bool) -> None:
     assert {"noise", "payload", "model_error", "fault"} <= set().union(*drawn)
     loops = [sweep.simulate_case(i, s, cfg, compiled="wait")[1].meta["loop"] for i, s in items]
     for knobs, loop in zip(drawn, loops, strict=True):
-        detecting = remedies and "fault" in knobs
-        assert (loop == "compiled") != detecting, (knobs, loop)
+        assert loop == "compiled", (knobs, loop)
+    assert not remedies or any("fault" in knobs for knobs in drawn)
+
+
+@pytest.mark.parametrize("change", [{}, {"detect_payload": 1.0}])
+def test_with_the_estimator_the_identifying_detector_runs_compiled(change: dict) -> None:
+    """Detecting with the identification of C (on by default through the estimator), with
+    the projection guard and the composite adaptation: compiled, the same bits (it fell
+    back by name before issue 25's ident25)."""
+    sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
+                   "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",
+                   "fault": "none"}, duration=0.3)
+    sc = Scenario(**{**sc.__dict__, "adapt_guard": "projection", "composite": 0.01,
+                     "faults": ("motor1:off@0.15",), "fault_mode": "detect", **change})
+    py, cc = _pair(sc)
+    _same(py, cc)
+    assert cc.meta["detector_ident_emptied"] == py.meta["detector_ident_emptied"]
+    assert repr(cc.meta["detections"]) == repr(py.meta["detections"])
 
 
 # == what still falls back, by name ==========================================================
 
 @pytest.mark.parametrize(("change", "what"), [
-    ({"faults": ("motor1:off@0.05",), "fault_mode": "detect"},
-     "the detector's identification of C (--detect-identify)"),
-    ({"faults": ("motor1:off@0.05",), "fault_mode": "detect", "detect_payload": 1.0},
-     "the detector's identification of C (--detect-identify)"),
     ({"governor": True}, "a governed reference (--governor)")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",

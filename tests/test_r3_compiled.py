@@ -140,8 +140,6 @@ def test_unequal_per_motor_bound_runs_compiled_within_each_entry(built) -> None:
 _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 0.0]))
 
 FALLBACKS = [
-    ({"faults": ("motor1:stuck@0.03",), "fault_mode": "detect", "encoder": 65536,
-      "estimator": "kalman"}, "the detector's identification of C (--detect-identify)"),
     ({"reference": "circle:0.03,0.5", "torque_limit": 0.2, "governor": True},
      "a governed reference (--governor)"),
     ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),

@@ -915,11 +915,11 @@ def unsupported(det: Any, k: int) -> str | None:
     return None
 
 
-def pack(det: Any, limit: float | None, k: int, vcap: int = VCAP0,
+def pack(det: Any, limit: float | None, k: int, vcap: int | None = None,
          ) -> tuple[np.ndarray, np.ndarray]:
     """(dp, ds) of a fresh detector (:func:`unsupported` None) for k motors; ``limit`` the
     supervisor's known limit [N m] (None: none); ``vcap`` the vertices per polygon slot at
-    the start (with the identification; :func:`grow` doubles it)."""
+    the start (with the identification; None: :data:`VCAP0`; :func:`grow` doubles it)."""
     nz = det.noise
     dp = np.zeros(DP_FC + k)
     dp[DP_NOISY] = nz is not None
@@ -940,6 +940,9 @@ def pack(det: Any, limit: float | None, k: int, vcap: int = VCAP0,
         restart(ds)
         return dp, ds
     idn = det._ident
+    vcap = VCAP0 if vcap is None else int(vcap)
+    if vcap < 4:
+        raise ValueError(f"a polygon slot needs room for the box's 4 vertices, got {vcap}")
     dp[DP_ID] = 1.0
     dp[DP_IDELAY], dp[DP_IPERIOD], dp[DP_IEVERY] = idn.delay, idn.period, idn.every
     dp[DP_ISO], dp[DP_ISOBACK] = det.iso_emptied, det.iso_back
