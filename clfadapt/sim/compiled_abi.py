@@ -7,9 +7,9 @@ from __future__ import annotations
 import hashlib
 from typing import NamedTuple
 
-__all__ = ["COMMIT", "DECLARE", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "GROW", "IP",
-           "KP", "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL", "TAU_BAD",
-           "TOLD", "source_digest"]
+__all__ = ["COMMIT", "DECLARE", "DIVERGED", "DONE", "ENGINE_BAD", "EV_CAP", "FLUSH", "FP", "GROW",
+           "IP", "KP", "LAW_FAIL", "MODEL_FAIL", "PAYLOAD", "PP", "SENSE_FAIL", "STATE_FAIL",
+           "TAU_BAD", "TOLD", "source_digest"]
 
 
 def source_digest(path: str) -> str:

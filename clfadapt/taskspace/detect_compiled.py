@@ -3,11 +3,17 @@
 
 The readable reference is ``ResidualDetector.check`` / ``check_residual`` / ``store``;
 :func:`check` and :func:`store` are the same arithmetic, term by term and in the same order
-(so the same bits), for the detector without identification and without a payload bound (the
-ball |C|_F <= c_bound; exact measurements or the estimator's noise terms). The lists and the
-deque of the Python detector are slots of one flat float vector ``ds`` (its state) and one of
-parameters ``dp``; the change test's history is a ring buffer of ``lag`` entries. No
+(so the same bits): the ball |C|_F <= c_bound (exact measurements or the estimator's noise
+terms), the payload bound, and through the estimator the identification of C
+(:mod:`clfadapt.taskspace.c_ident`: the filtered signals, the polygons, the queue of slabs,
+the restarts, the quarantine, the snapshots and the frozen set's test). The lists and the
+deques of the Python detector are slots of one flat float vector ``ds`` (its state) and one
+of parameters ``dp``; the change test's history is a ring buffer of ``lag`` entries. No
 allocation, no Python object: the kernel passes C pointers, Python (the tests) numpy arrays.
+A polygon lives in a slot of ``DP_VCAP`` vertices; where a sample's clipping might not fit
+(4 m > the slot for a polygon of m vertices: a clip gives at most two vertices for each, a
+slab is two clips) :func:`check` returns :data:`GROW` before it changes anything, and the
+caller moves the state to slots twice as wide (:func:`grow`) and checks again.
 
 ``dp`` (:func:`pack`):
 
@@ -25,6 +31,12 @@ allocation, no Python object: the kernel passes C pointers, Python (the tests) n
                   ``x * x`` in the last bit for about 0.08 % of arguments (measured); the
                   kernel calls ``pow`` with this run-time 2.0, so LLVM cannot fold it to x * x
 ``DP_PB``         the payload bound pbar [kg] (``--detect-payload``; 0: none)
+``DP_ID``         1 with the identification of C (``identify``); then ``DP_IDELAY``,
+                  ``DP_IPERIOD``, ``DP_IEVERY`` (the slabs' delay, the restarts' period, one
+                  slab in every [samples]), ``DP_ISO`` (iso_emptied), ``DP_ISOBACK``,
+                  ``DP_ISOHOLD``, ``DP_ISOSNAP`` [samples], ``DP_QUAR`` (the quarantine on),
+                  ``DP_VCAP`` (vertices per polygon slot), ``DP_NSNAP`` (snapshots kept),
+                  ``DP_A`` 9 (the filter's error dynamics A, row-major)
 ``DP_FC``  k      the detector's Coulomb friction per joint [N m] (0: none)
 ================  ==========================================================================
 
@@ -35,7 +47,14 @@ was tested, the motor declared, the accelerations kept and their next slot]; fro
 on: J (2 k), the mismatch (k), the static thresholds (k), the change thresholds (k), scratch
 (the generators (3 k), a margin per strip (k)), the history: ``lag`` entries of [r (2), X2
 (2), Chat (4), |N X2|, the generators (3 k)]; the payload's generators of this sample (static,
-change: 3 each); the task accelerations of the last 2 lag + 1 samples (2 each, a ring).
+change: 3 each); the task accelerations of the last 2 lag + 1 samples (2 each, a ring);
+with the identification (:func:`_id_sizes`): the filter's errors (4 x 3) and last inputs (4),
+the last filtered regressor, the ages, the slabs pushed, emptied and dropped, the queue's
+length and head, the samples identified, the frozen set's flag and last sample, the
+snapshots' count and next slot, this sample's filtered values (4), the slot width, scratch
+thresholds (k); the filtered values' ring (lag x 4, beside the history), the queue
+((delay + 1) x 6), the polygons (row a, stagger s in slot 2 a + s), a scratch slot, the
+frozen set (2 slots), the snapshots (nsnap x [sample, 2 slots]).
 
 This module imports no numba; :data:`COMPILED` names the functions the kernel module jits.
 """
@@ -50,8 +69,8 @@ import numpy as np
 
 from clfadapt.sim.compiled_abi import source_digest
 
-__all__ = ["COMPILED", "DS_CAND", "DS_DECL", "DS_HN", "DS_J", "check", "pack", "restart",
-           "store", "sync", "unsupported"]
+__all__ = ["COMPILED", "DELAY_CAP", "DS_CAND", "DS_DECL", "DS_HN", "DS_J", "GROW", "SNAP_CAP",
+           "VCAP0", "check", "grow", "pack", "restart", "store", "sync", "unsupported"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
