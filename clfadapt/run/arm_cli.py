@@ -33,9 +33,14 @@ constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a
 CLF's omega; :func:`clfadapt.sim.arm_loop.offset_gain`); ``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
 force NaN from S on (the run stops where MuJoCo resets the state). ``--peer
-computed-torque`` runs the oracle that knows C on any arm, ``--peer pd`` and ``--peer
-slotine-li`` on square serial arms (:func:`clfadapt.sim.arm_loop.check_peer` says why not
-elsewhere), each in the Python arm loop. What stays refused
+computed-torque`` runs the oracle that knows C on any arm, ``--peer pd``, ``--peer
+slotine-li`` and ``--peer slotine-li-x2`` (the regressor xdot) where the mechanism has as many
+freedoms as task axes, serial or closed (:func:`clfadapt.sim.arm_loop.check_peer` says why not
+elsewhere), each in the Python arm loop; with ``--estimator`` a peer reads the estimated
+error and no d^. ``--composite [RATE]`` (with ``--estimator kalman`` and a
+reference) drives Chat by the filter's prediction error too, the joints' nominal dry friction
+removed from it, at the rate RATE [1/s] (the planar law's rate without a value;
+:func:`clfadapt.sim.arm_loop.composite_gain`), in the Python arm loop. What stays refused
 (``_NOT_ON_ARMS``) says why.
 
 Every refusal is one line and exit 2 before anything is written: the model's (a free or ball
@@ -86,11 +91,11 @@ def add_arm_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--clf-kappa", type=float, default=0.5, metavar="K",
                    help="margin of the sampled CLF scale rule, in (0, 1) (default 0.5)")
     g.add_argument("--feedback-metric", choices=("input", "acceleration", "auto"),
-                   default="input",
-                   help="the Sontag feedback's metric: input (default: -p L_gV), "
+                   default=None,
+                   help="the Sontag feedback's metric: auto (default: acceleration where the "
+                        "arm's cond(G) > 16 at the start, else input), input (-p L_gV) or "
                         "acceleration (the task acceleration -p c v2, the same rate in every "
-                        "direction: a light wrist that cannot settle otherwise) or auto "
-                        "(acceleration where the arm's cond(G) > 16)")
+                        "direction: a light wrist that cannot settle otherwise)")
 
 
 _NOT_ON_ARMS = {
@@ -107,9 +112,6 @@ _NOT_ON_ARMS = {
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
-    "composite": ("--composite", None, "the arm's residual Lambda d^ holds more than (Chat - C) "
-                  "u, and no kappa fits its scale-free Gamma (arm7's circle: Chat at best 44% "
-                  "off C, docs/real-robot.md); the arm's law has the gradient adaptation only"),
     "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
                            "has no nominal friction model to give a sign"),
 }
@@ -258,7 +260,8 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
-        feedback_metric=getattr(args, "feedback_metric", "input"))
+        composite=getattr(args, "composite", None),
+        feedback_metric=getattr(args, "feedback_metric", None) or "auto")
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:
@@ -327,13 +330,28 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                "pd": f"Kp = {g['kp']:.4g} Lambda0 1/s^2, Kd = {g['kd']:.4g} Lambda0 1/s; W = "
                      "its energy, not signed under the hidden C",
                "slotine-li": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s; W = 1/2 "
-                             "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)"}
+                             "s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde)",
+               "slotine-li-x2": f"L = {g['kp']:.4g} 1/s, K_D = {g['kd']:.4g} Lambda0 1/s, the "
+                                "regressor xdot; W = 1/2 s^T Lambda s + 1/2 tr(Ctilde^T "
+                                "Gamma^-1 Ctilde)"}
         rows.insert(-1, ("controller", f"peer {meta['peer']} ({how[meta['peer']]})"))
+    auto = meta.get("metric_auto")  # --feedback-metric auto: which one and why
+    why = "" if not auto else (f" (auto: cond(G) = {auto['cond_G']:.4g} "
+                               f"{'>' if auto['chose'] == 'acceleration' else '<='} "
+                               f"{auto['cap']:g} at the start)")
     if meta.get("feedback_metric"):  # the acceleration metric (absent: the input metric)
-        rows.insert(-1, ("feedback metric", f"{meta['feedback_metric']}: tau_fb = -p c D J_u "
-                         f"(J_u^T D^2 J_u)^-1 Lambda v2, c = {meta['acceleration_gain']:.4g}"))
+        rows.insert(-1, ("feedback metric", f"{meta['feedback_metric']}{why}: tau_fb = -p c "
+                         f"D J_u (J_u^T D^2 J_u)^-1 Lambda v2, c = "
+                         f"{meta['acceleration_gain']:.4g}"))
+    elif auto:
+        rows.insert(-1, ("feedback metric", f"input{why}: tau_fb = -p L_g V"))
     if meta.get("estimator"):
         rows.insert(-1, ("estimator", str(meta["estimator"])))
+    if meta.get("composite") is not None:
+        rows.insert(-1, ("adaptation", f"composite, g_c = {meta['composite']:.4g} 1/s, v = "
+                         f"{math.sqrt(meta['composite_v2']):.4g} m/s: Chat' = -Gamma w u^T - "
+                         "g_c / (v^2 + |u|^2) e u^T, e = Lambda d^ less the joints' nominal dry "
+                         "friction"))
     if meta.get("adapt_guard", "none") != "none":
         rows.insert(-1, ("adapt guard", str(meta["adapt_guard"])))
     for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start

@@ -25,8 +25,10 @@ _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 _ARMC = (_T + "test_arm_compiled.py",)
 _OFFC = (_T + "test_adapt_offset.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
+_METC = (_T + "test_arm_compiled_metric.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
+_COMPGOV = (_T + "test_compiled_governor.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -510,6 +512,26 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-kernel-peer-kf-chat", _C + "sim/arm_kernel.py",
      "(prm[oC + b * m + a] if peer_on else chat[b * m + a])", "chat[b * m + a]", _GRDC,
      "the estimator's prediction under the computed torque uses Chat (0), not the oracle's C"),
+    # == issue 25: the acceleration metric and the gain cap in the arm kernel (metk25) =====
+    ("arm-kernel-metric-beta-without-c", _C + "sim/arm_kernel.py",
+     "                beta = cacc * beta  # beta' = c |v2|^2",
+     "                beta = beta  # beta' = c |v2|^2", _METC,
+     "the kernel's beta' = |v2|^2, not c |v2|^2 (Sontag's gain off by c)"),
+    ("arm-kernel-metric-no-inertia", _C + "sim/arm_kernel.py",
+     "                    Fv[a] = acc\n                _chol_solve(Ws, m, Fv, Fv)",
+     "                    Fv[a] = vx[m + a]\n                _chol_solve(Ws, m, Fv, Fv)", _METC,
+     "the metric's task force -p c v2 allocated without the task inertia M"),
+    ("arm-kernel-metric-fb-without-c", _C + "sim/arm_kernel.py",
+     "                    lgv[a] = cacc * acc", "                    lgv[a] = acc", _METC,
+     "the metric's feedback direction D J (J^T D^2 J)^-1 M v2 without its gain c"),
+    ("armc-metric-flag-off", _C + "sim/arm_compiled.py",
+     "        ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)",
+     "        ip[AI.acc], fp[AF.cacc] = 0, float(r.law.acceleration_gain)", _METC,
+     "the compiled step runs an acceleration-metric run in the input metric"),
+    ("arm-kernel-gain-cap-ignored", _C + "sim/arm_kernel.py",
+     "                if gcap_on and fr > 0.0 and pgain > gcap:",
+     "                if False and fr > 0.0 and pgain > gcap:", _METC,
+     "the kernel's friction cover asks for any Sontag gain (the cap not applied)"),
     ("armc-leak-flag-off", _C + "sim/arm_compiled.py",
      "    ip[AI.leak] = r.law.leak is not None", "    ip[AI.leak] = 0", _GRDC,
      "the compiled step runs a sigma-modification run without the leak"),
@@ -708,4 +730,39 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("i25c-grow-skips-check", _C + "sim/compiled.py",
      "            ip[IP.resume] = 3\n", "            ip[IP.resume] = 2\n", _COMPDET,
      "after GROW the sample resumed past its check (it is never tested)"),
+    # == issue 25: the governed reference in the planar kernel (gov25) =======================
+    ("g25-share-no-decay", _C + "sim/governor_compiled.py",
+     "        c += (dt / gp[GP_TAU]) * (ov - c)\n", "        c += (dt / gp[GP_TAU]) * ov\n",
+     _COMPGOV, "the clipped share integrates the flag instead of its exponential mean"),
+    ("g25-no-catch-up", _C + "sim/governor_compiled.py",
+     "            ceiling = 1.0 + math.sqrt(2.0 * gp[GP_DECEL] * lag)\n",
+     "            ceiling = 1.0\n", _COMPGOV,
+     "the rate's ceiling stays 1 while behind: the lag is never caught up"),
+    ("g25-no-clamp", _C + "sim/governor_compiled.py",
+     "            if s > t:\n                s = t\n",
+     "            if False:\n                s = t\n", _COMPGOV,
+     "the path time may pass the given timing (no clamp s <= t)"),
+    ("g25-flag-of-this-sample", _C + "sim/governor_compiled.py",
+     "        ov = 1.0 if over[i - 1] == 1.0 else 0.0",
+     "        ov = 1.0 if over[i] == 1.0 else 0.0", _COMPGOV,
+     "the timing reads this sample's flag (not yet delivered), not the last command's"),
+    ("g25-velocity-unscaled", _C + "sim/governor_compiled.py",
+     "        vx, vy = vx * r, vy * r\n", "        vx, vy = vx, vy\n", _COMPGOV,
+     "xdot_d = p'(s), not p'(s) r"),
+    ("g25-lissajous-y-phase", _C + "sim/governor_compiled.py",
+     "        ty, wy, ay = _phase(t, gp[GP_P + 3], two_pi)",
+     "        ty, wy, ay = _phase(t, gp[GP_P + 2], two_pi)", _COMPGOV,
+     "the Lissajous figure's y phase at the x frequency"),
+    ("g25-minjerk-accel", _C + "sim/governor_compiled.py",
+     "    v, a = s1 / T, s2 / (T * T)\n", "    v, a = s1 / T, s2 / T\n", _COMPGOV,
+     "the minimum-jerk acceleration divided by T, not T^2"),
+    ("g25c-not-absorbed", _C + "sim/compiled.py",
+     "        _sync_estimator(prep)\n        _absorb_governor(prep)\n",
+     "        _sync_estimator(prep)\n", _COMPGOV,
+     "the governed reference not handed back (its history, events and summary stay Python's "
+     "start)"),
+    ("g25k-given-rows", _C + "sim/compiled_kernel.py",
+     "                if gov:  # the governed reference's row, here (governor_compiled.row)",
+     "                if False:  # the governed reference's row, here (governor_compiled.row)",
+     _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
 )
