@@ -433,6 +433,24 @@ def test_the_whole_robot_detecting_with_identification_alike() -> None:
     assert cc.meta["detector_ident_emptied"] == 5
 
 
+def test_the_governed_whole_robot_identifying_alike() -> None:
+    """The real-robot table's every-path rows: governed (--governor, gov25's kernel path),
+    identifying C with --detect-payload 1, on the Lissajous figure (motor 1 at 5.187 s) and
+    on the minimum-jerk move told |C|_F <= 10 (motor 2 off, at 5.065 s): the same bits to
+    6 s."""
+    from clfadapt.experiments.real_robot import TOLD_C_BOUND, WHOLE
+
+    for ref, more, want in (("lissajous:0.02,0.02,0.5,1", {}, [(5.187, 1)]),
+                            ("minjerk:0.03,0.02,8", {"chat_bound": TOLD_C_BOUND,
+                                                     "faults": ("motor2:off@5",)},
+                             [(5.065, 2)])):
+        kw = {**WHOLE, "plant": "manipulator", "duration": 6.0, "rms_window": (5.0, 6.0),
+              "governor": True, "reference": ref, "detect_payload": 1.0, **more}
+        py, cc = _pair(Scenario(**kw), chunk=2048)
+        _same(py, cc)
+        assert cc.meta["detections"] == want
+
+
 def test_the_polygon_slots_grow_in_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
     """Slots of 4 vertices at the start: the kernel returns GROW before its check whenever 4
     times a polygon's vertices exceed its slot, Python doubles the slots and the kernel checks
