@@ -25,6 +25,7 @@ import math
 import random
 from typing import Any
 
+import compiled_compare
 import numpy as np
 import pairwise
 import pytest
@@ -39,26 +40,13 @@ META = ("faults", "torque_limit", "anti_windup", "commanded_over_limit", "over_a
         "payload", "model_error", "detector_ident_emptied")
 
 
-def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:
-    py = run_engine(sc, **kw)
-    cc = run_engine(sc, compiled="wait", **kw)
-    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
-    assert py.meta.get("loop", "python") != "compiled"
-    return py, cc
+_pair = compiled_compare.pair
 
 
 def _same(py: Any, cc: Any) -> None:
     """The same bits: every row, every extra, the status, message, events and figures."""
-    assert (cc.status, cc.message) == (py.status, py.message)
-    for name in ("t", "x", "c_hat", "tau", "V", "a", "beta", "saturated"):
-        assert np.array_equal(getattr(cc, name), getattr(py, name)), name
-    assert np.array_equal(cc.W, py.W, equal_nan=True)
-    assert set(cc.extras) == set(py.extras)
-    for name, arr in py.extras.items():
-        assert np.array_equal(cc.extras[name], arr, equal_nan=True), name
     assert "detector_max_ratio" in py.meta
-    for key in META:
-        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key
+    compiled_compare.same(py, cc, META)
 
 
 def _kinds(res: Any) -> list[tuple[float, str, int]]:

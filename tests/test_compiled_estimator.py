@@ -21,6 +21,7 @@ import math
 import sys
 from typing import Any
 
+import compiled_compare
 import numpy as np
 import pairwise
 import pytest
@@ -32,26 +33,12 @@ from clfadapt.sim.stages import HiddenForce
 pytestmark = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
 
 
-def _pair(sc: Scenario, **kw: Any) -> tuple[Any, Any]:
-    py = run_engine(sc, **kw)
-    cc = run_engine(sc, compiled="wait", **kw)
-    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
-    assert py.meta.get("loop", "python") != "compiled"
-    return py, cc
+_pair = compiled_compare.pair
 
 
 def _same(py: Any, cc: Any) -> None:
     """The same bits: every row, every extra, the status, message and the run's figures."""
-    assert (cc.status, cc.message) == (py.status, py.message)
-    for name in ("t", "x", "c_hat", "tau", "V", "a", "beta", "saturated"):
-        assert np.array_equal(getattr(cc, name), getattr(py, name)), name
-    assert np.array_equal(cc.W, py.W, equal_nan=True)
-    assert set(cc.extras) == set(py.extras)
-    for name, arr in py.extras.items():
-        assert np.array_equal(cc.extras[name], arr, equal_nan=True), name
-    for key in ("faults", "torque_limit", "anti_windup", "commanded_over_limit", "over_after",
-                "infeasible", "fault_events", "estimator", "payload", "model_error"):
-        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key
+    compiled_compare.same(py, cc)
 
 
 # == a pairwise covering of the stages it now takes ==========================================

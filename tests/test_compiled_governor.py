@@ -19,6 +19,7 @@ import random
 import types as pytypes
 from typing import Any
 
+import compiled_compare
 import numpy as np
 import pytest
 
@@ -152,24 +153,11 @@ def test_the_timing_restarts_at_sample_0_and_a_repeated_sample_does_not_advance(
 
 # == whole runs: the kernel against the Python loop ==========================================
 
-def _pair(sc: Scenario) -> tuple[Any, Any]:
-    py = run_engine(sc)
-    cc = run_engine(sc, compiled="wait")
-    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
-    assert py.meta.get("loop", "python") != "compiled"
-    return py, cc
+_pair = compiled_compare.pair
 
 
 def _same(py: Any, cc: Any) -> None:
-    assert (cc.status, cc.message) == (py.status, py.message)
-    for name in ("t", "x", "c_hat", "tau", "V", "a", "beta", "saturated"):
-        assert np.array_equal(getattr(cc, name), getattr(py, name)), name
-    assert np.array_equal(cc.W, py.W, equal_nan=True)
-    assert set(cc.extras) == set(py.extras)
-    for name, arr in py.extras.items():
-        assert np.array_equal(cc.extras[name], arr, equal_nan=True), name
-    for key in META:
-        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key
+    compiled_compare.same(py, cc, META)
 
 
 _BASE = dict(plant="manipulator", x0=np.zeros(4), governor=True)
