@@ -47,11 +47,12 @@ class MapBins(NamedTuple):
 
 
 def _pyplot() -> Any:
+    from clfadapt.io.plots import use_agg
+
     try:
-        import matplotlib
+        use_agg()  # a Ctrl-C during the import stays a KeyboardInterrupt (its docstring)
     except ImportError:
         raise ConfigurationError(MISSING_MPL) from None
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

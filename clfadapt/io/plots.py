@@ -19,7 +19,7 @@ import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -167,11 +167,42 @@ def parse_c_true(text: str) -> np.ndarray:
 
 
 def use_agg() -> None:
-    """Select matplotlib's file-only backend; ImportError if matplotlib is missing."""
-    import matplotlib
+    """Select matplotlib's file-only backend; ImportError if matplotlib is missing.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot
+    A Ctrl-C during the import raises KeyboardInterrupt, not ImportError: numpy's C
+    ``import_array()``, which matplotlib's extensions call as they load, replaces an interrupt
+    raised inside it by ``ImportError("numpy.core.multiarray failed to import")`` (a CI run
+    printed "matplotlib is not installed" for a Ctrl-C 0.3 s into `plot_paper.py`). A SIGINT
+    seen while importing therefore wins over the ImportError it may have become."""
+    import signal
+    import threading
+
+    seen: list[int] = []
+    prev = signal.getsignal(signal.SIGINT)
+
+    def on_int(sig: int, frame: Any) -> None:
+        if prev is signal.SIG_IGN:
+            return
+        seen.append(sig)
+        if callable(prev):
+            prev(sig, frame)  # the default handler raises KeyboardInterrupt
+        raise KeyboardInterrupt
+
+    mine = threading.current_thread() is threading.main_thread() and prev is not None
+    if mine:
+        signal.signal(signal.SIGINT, on_int)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot
+    except ImportError:
+        if seen:
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        if mine:
+            signal.signal(signal.SIGINT, prev)
 
 
 def plot_run(run: Run, out: Path, *, title: str, dpi: int = 150) -> None:
