@@ -394,6 +394,23 @@ def test_a_healthy_run_alike() -> None:
         assert _kinds(cc) == [] and 0.0 < cc.meta["detector_max_ratio"] < 1.0
 
 
+MEASURED_ON = "4.1.0"  # the mujoco the detection times below were measured on (4.0.1: +1 to +10 ms)
+
+
+def _detected(res: Any, want: list[tuple[float, int]]) -> None:
+    """The isolations ``want`` [(t [s], motor)]: exactly on MEASURED_ON; on another mujoco
+    the same motors in the same order, each within 20 ms (its solver's rounding
+    moves a slow crossing by up to ten samples)."""
+    import mujoco
+
+    got = res.meta["detections"]
+    if mujoco.__version__ == MEASURED_ON:
+        assert got == want
+    else:
+        assert [k for _, k in got] == [k for _, k in want], got
+        assert all(abs(t - tw) <= 0.02 for (t, _), (tw, _) in zip(got, want, strict=True)), got
+
+
 def test_the_whole_robot_detecting_with_the_ball_alike() -> None:
     """The real-robot table's whole robot (encoders, the Kalman filters, 20 % model error,
     0.5 kg at 3 s, the 0.5 N m limit, the projection guard, motor 1 off at 5 s on the circle)
@@ -405,7 +422,7 @@ def test_the_whole_robot_detecting_with_the_ball_alike() -> None:
           "chat_bound": TOLD_C_BOUND, "duration": 6.0, "rms_window": (5.0, 6.0)}
     py, cc = _pair(Scenario(**kw), chunk=2048)
     _same(py, cc)
-    assert cc.meta["detections"] == [(5.121, 1)]
+    _detected(cc, [(5.121, 1)])
 
 
 def test_the_whole_robot_detecting_with_identification_alike() -> None:
@@ -417,8 +434,11 @@ def test_the_whole_robot_detecting_with_identification_alike() -> None:
     kw = {**WHOLE, "plant": "manipulator", "duration": 6.0, "rms_window": (5.0, 6.0)}
     py, cc = _pair(Scenario(**kw), chunk=2048)
     _same(py, cc)
-    assert cc.meta["detections"] == [(5.046, 1)]
-    assert cc.meta["detector_ident_emptied"] == 5
+    _detected(cc, [(5.046, 1)])
+    import mujoco
+
+    emptied = cc.meta["detector_ident_emptied"]
+    assert emptied == 5 if mujoco.__version__ == MEASURED_ON else emptied > 0
 
 
 def test_the_governed_whole_robot_identifying_alike() -> None:
@@ -436,7 +456,7 @@ def test_the_governed_whole_robot_identifying_alike() -> None:
               "governor": True, "reference": ref, "detect_payload": 1.0, **more}
         py, cc = _pair(Scenario(**kw), chunk=2048)
         _same(py, cc)
-        assert cc.meta["detections"] == want
+        _detected(cc, want)
 
 
 def test_the_polygon_slots_grow_in_the_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
