@@ -162,6 +162,8 @@ __all__ = [
     "gamma_rule",
     "gravity_unheld",
     "offset_gain",
+    "offset_path_ratio",
+    "offset_rate_bound",
     "omega_rule",
     "simulate_arm",
 ]
@@ -667,6 +669,106 @@ def offset_gain(Ju: np.ndarray, rate: float) -> np.ndarray:
     return rate * 0.5 * (G + G.T)
 
 
+OFFSET_PATH_STEP = 0.01
+"""[s] the longest command hold of :func:`offset_path_ratio`'s ideal closed loop (its task PD
+has omega_t = 0.2 / hold: a stable sampled step)."""
+
+def offset_rate_bound(k: float, A: float, p: float = 1.0) -> float:
+    """Q* [-]: the sampled offset loop of one direction is stable iff ``Q = g_b e dt < Q*``
+    (module docstring, "The offset's gain": the Jury condition of its cubic), for the
+    feedback's velocity step k = k_v dt [-] (0 < k <= 1), A = (omega / 3) dt [-] and
+    Sontag's gain p [-] (1: the feedback regime)::
+
+        u_- = ((A + k B p) - sqrt((A + k B p)^2 - 4 k p A)) / (2 k),  B = 1 + A
+        Q*  = p - u_-   (about p - A / k: 0.9 under the omega rule's A / k = 0.1)
+
+    k = 0.5, A = 0.05, p = 1 (the acceleration metric at kappa = 0.5): Q* = 0.9052."""
+    if not (0.0 < k <= 1.0 and A >= 0.0 and p > 0.0 and math.isfinite(A + p)):
+        raise ConfigurationError(f"the offset loop's bound needs 0 < k <= 1, A >= 0 and p > 0, "
+                                 f"got k = {k!r}, A = {A!r}, p = {p!r}")
+    sm = A + k * (1.0 + A) * p
+    return p - (sm - math.sqrt(sm * sm - 4.0 * k * p * A)) / (2.0 * k)
+
+
+def offset_path_ratio(ctl: MjcfRobot, ref: Callable[[float], tuple[np.ndarray, ...]] | None,
+                      x_start: np.ndarray, target: np.ndarray, omega: float,
+                      J_fb: np.ndarray, c_acc: float | None, posture: float,
+                      duration: float) -> tuple[float, float]:
+    """(e_max [-], t [s]): the largest ratio of the offset loop's gain to the feedback's on
+    the law's path, and when (module docstring, "The offset's gain").
+
+    The ratio at an instant is the largest generalised eigenvalue of
+    ``(G_fb(t), Lambda(t)^-1 J_fb^T J_fb Lambda(t)^-1)``, G_fb(t) = c I (the acceleration
+    metric; J_fb = sqrt(c) Lambda_0, so ``Lambda^-1 Lambda_0^2 Lambda^-1 / 1``) or
+    ``Lambda^-1 J_u^T J_u Lambda^-1`` at t (the input metric; J_fb = J_u at the start): 1
+    at the start in either. The path is the one the law aims at: the reference (or, in
+    regulation, the sliding mode's approach ``target - (target - x_start) exp(-omega t /
+    3)``), followed by the engine on the controller's model (its dry friction, damping,
+    limits and contacts) under an ideal law: the joint torque of ``qdd = Jbar (xdd -
+    Jdot qd) + N a_post`` (N = I - Jbar Jx, a_post the posture's PD of
+    :func:`_null_space`; the least-norm command, no torque limit), xdd the reference's
+    plus a PD on the task error, held over at most OFFSET_PATH_STEP and at most HORIZON_S
+    s. Measured against the run's own path (robosuite, circle 3 cm 0.5 Hz, 4 s): UR5e 70.8
+    predicted, 69.7 along the run; Jaco 21.4 and 20.1 (xArm7, whose 1 N m of frictionloss
+    holds its wrist: 9.6 without the engine's friction, 2.9 along the run). A singular pose
+    on the way ends the path there."""
+    model = ctl.model
+    d = mujoco.MjData(model)
+    ctl.set_start(d)
+    ax = list(ctl.axes)
+    dt = float(model.opt.timestep)
+    horizon = min(float(duration), HORIZON_S)
+    sub = max(1, int(OFFSET_PATH_STEP / dt + 1e-9))  # engine steps per command
+    h = sub * dt
+    n = max(1, math.ceil(horizon / h))
+    w_t = 0.2 / h
+    kp, kd = w_t * w_t, 2.0 * w_t
+    q_post = ctl.q_start.copy()
+    nv = model.nv
+    Jfb2 = J_fb.T @ J_fb
+    lam = omega / 3.0
+    best, t_best = 1.0, 0.0
+    for j in range(n + 1):
+        t = j * h
+        try:
+            st = ctl.state(d)
+        except SingularConfigurationError:
+            break
+        Li = np.linalg.inv(st.M)
+        H = Li @ Jfb2 @ Li
+        if c_acc is None:
+            Gf = Li @ st.J.T @ st.J @ Li
+            e = float(np.max(np.linalg.eigvals(np.linalg.solve(Gf, H)).real))
+        else:
+            e = float(np.max(np.linalg.eigvalsh(0.5 * (H + H.T)))) / c_acc
+        if not math.isfinite(e):
+            break
+        if e > best:
+            best, t_best = e, t
+        if j == n:
+            break
+        if ref is not None:
+            xr, vr, ar = ref(t)
+            xr = x_start + xr
+        else:  # the sliding mode's approach to the target
+            e0 = (target - x_start) * math.exp(-lam * t)
+            xr, vr, ar = target - e0, lam * e0, -lam * lam * e0
+        _, jdq3 = ctl.jacobians(d)
+        acc = ar + kp * (xr - st.x) + kd * (vr - st.xd) - jdq3[ax]
+        err = np.zeros(nv)
+        err[ctl.dofs] = q_post - d.qpos[ctl.qpos_adr]
+        a_post = posture * posture * err - 2.0 * posture * d.qvel
+        Nn = np.eye(nv) - st.Jbar @ st.Jx
+        tau = st.Mq @ (st.Jbar @ acc + Nn @ a_post) + st.bq  # (nv,) joint torque
+        u = np.linalg.lstsq(st.B.T, tau, rcond=None)[0]
+        d.ctrl[ctl.actuators] = ctl.ctrl_for(d, u)
+        for _ in range(sub):
+            mujoco.mj_step(model, d)
+        if not np.all(np.isfinite(d.qpos)):
+            break
+    return best, t_best
+
+
 def gamma_rule(Ju: np.ndarray, v: float, rate: float = 1.0) -> np.ndarray:
     """Gamma = rate (J_u^T J_u) / v^2  # (m, m) (module docstring)."""
     G = Ju.T @ Ju
@@ -1135,11 +1237,21 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     paper = s.clf == "paper"
     fm = robot.friction_model(s.v_eps) if robot.friction == "model" else None
     fdofs = robot.friction_dofs()
-    gamma_b, g_b = None, None
+    gamma_b, g_b, off_bound = None, None, None
     if s.adapt_offset is not None:
-        # auto: the law's own omega (the paper's law: its P, omega = 1)
-        g_b = ((1.0 if s.clf == "paper" else omega) if s.adapt_offset == "auto"
-               else float(s.adapt_offset))
+        # auto: the law's own omega within the sampled loop's bound on the law's path (the
+        # paper's law: its P, omega = 1)
+        if s.adapt_offset == "auto" and s.clf != "paper":
+            e_max, t_e = offset_path_ratio(ctl, ref, x_start, target, omega, J_fb, c_acc,
+                                           float(s.posture), s.duration)
+            ev_fb = np.linalg.eigvalsh(0.5 * (G_fb + G_fb.T))
+            k_min = kappa_e * float(ev_fb[0] / ev_fb[-1])  # the slowest mode's step
+            q_star = offset_rate_bound(k_min, omega * dt / 3.0)
+            off_bound = {"e_max": e_max, "t_e_max": t_e, "q_star": q_star,
+                         "rate_bound": q_star / (dt * e_max)}
+            g_b = min(omega, off_bound["rate_bound"])
+        else:
+            g_b = 1.0 if s.adapt_offset == "auto" else float(s.adapt_offset)
         if not (math.isfinite(g_b) and g_b > 0.0):
             raise ConfigurationError(f"the offset's adaptation rate must be positive [1/s], "
                                      f"got {s.adapt_offset!r}")
@@ -1489,6 +1601,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                                          "kd": (ct or cp).kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
+            # auto: the path's e_max [-], when [s], Q* [-] and the bound Q* / (dt e_max) [1/s]
+            **({} if off_bound is None else {"offset_bound": off_bound}),
             "composite": None if k_comp is None else k_comp[0],  # g_c [1/s] (None: off)
             **({} if k_comp is None else {"composite_v2": k_comp[1]}),  # v^2 [m^2/s^2]
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
