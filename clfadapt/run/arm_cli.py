@@ -30,7 +30,9 @@ actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the ada
 on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
 smooths the friction cover on s = X1 + (3 / omega) X2; ``--adapt-offset [RATE]`` adapts a
 constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a value the
-CLF's omega; :func:`clfadapt.sim.arm_loop.offset_gain`); ``--rms-window`` and ``--log-every``
+CLF's omega within the sampled offset loop's bound on the law's path;
+:func:`clfadapt.sim.arm_loop.offset_gain`, :func:`~clfadapt.sim.arm_loop.offset_rate_bound`);
+``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
 force NaN from S on (the run stops where MuJoCo resets the state). ``--peer
 computed-torque`` runs the oracle that knows C on any arm, ``--peer pd``, ``--peer

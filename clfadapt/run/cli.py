@@ -60,7 +60,8 @@ def _kappa(text: str) -> float | str:
 
 
 def _rate_or_auto(text: str) -> float | str:
-    """--adapt-offset's value: a number, or ``auto`` (omega, what no value means)."""
+    """--adapt-offset's value: a number, or ``auto`` (omega within the sampled loop's bound,
+    what no value means)."""
     return "auto" if text == "auto" else _float(text)
 
 
@@ -221,7 +222,8 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    default=None, metavar="RATE",
                    help="a --model arm: adapt a constant task-space force b_hat (a payload's "
                         "weight) beside Chat, b_hat' = -Gamma_b w, Gamma_b = RATE J_u^T J_u "
-                        "(RATE [1/s]; without a value the CLF's time scale omega; default "
+                        "(RATE [1/s]; without a value the CLF's time scale omega, within the "
+                        "sampled offset loop's bound Q*/(dt e_max) on the law's path; default "
                         "off)")
     p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "

@@ -22,11 +22,51 @@ constant force error btilde is held by the feedback, J_u^T J_u w = btilde, so b_
 -Gamma_b w gives ``btilde' = -Gamma_b (J_u^T J_u)^-1 btilde``: ``Gamma_b = g_b J_u^T J_u``
 (at the start) learns it at the rate g_b, in any units (sigma cancels, as in Gamma's rule);
 under the paper's law J_u is the law's own J in force units and ``"auto"`` its omega = 1.
-That holds while g_b stays below the feedback's own poles: ``"auto"`` takes g_b = omega, three
-times the sliding mode's omega / 3 and 1 / 3.3 of the slowest velocity pole k_v,min = omega /
-0.3 (the omega rule below), so the integral of the offset neither outruns the loop that holds
-it nor waits for the slow sliding mode (measured in ``docs/own-robot.md``: robosuite's Sawyer
-learns its payload's weight too slowly at g_b = 1 < omega / 3 = 0.92).
+``"auto"`` takes g_b = omega, three times the sliding mode's omega / 3, so the integral of
+the offset does not wait for the slow sliding mode (measured in ``docs/own-robot.md``:
+robosuite's Sawyer learns its payload's weight too slowly at g_b = 1 < omega / 3 = 0.92),
+**within the sampled loop's bound on the law's path** (:func:`offset_rate_bound`,
+:func:`offset_path_ratio`), which that quasi-steady rate leaves out:
+
+- *The loop per direction.* Gamma_b is fixed at the start, the plant is not: at an instant
+  the feedback gives the task acceleration ``-p G_fb v2`` (G_fb = c I in the acceleration
+  metric, Lambda^-1 J_u^T J_u Lambda^-1 at t in the input metric) and the offset's error
+  adds ``z = Lambda^-1 btilde`` with ``z' = -Lambda^-1 Gamma_b Lambda^-1 v2``. Along each
+  generalised eigenvector of the pair (G_fb, Lambda^-1 Gamma_b Lambda^-1 / g_b), with
+  eigenvalue e (1 at the start in either metric), the sliding variable s = X2 + (omega /
+  3) X1 and v2 = 6 sigma s give ``X2' = -p k_v s + z``, ``z' = -g_b e k_v s``: the rate
+  g_b e. Sampled as the loop runs it (the command of sample n held to n + 1, the engine's
+  semi-implicit Euler X1+ = X1 + dt X2+, b_hat+ = b_hat + dt b_hat'), with k = k_v dt, A =
+  (omega / 3) dt, Q = g_b e dt and y = dt z::
+
+      X2+ = X2 - k p s + y,   (a X1)+ = a X1 + A X2+,   y+ = y - Q k s
+      (z - 1)^3 + k ((1 + A) z - 1) (p (z - 1) + Q) = 0
+
+  whose Jury conditions hold iff ``Q < Q* = p - u_-`` (:func:`offset_rate_bound`: the
+  condition |a0^2 - 1| > |a0 a2 - a1| binds; about p - A / k, 0.9 under the omega rule,
+  k = 0.5, A = 0.05: 0.9052, g_b e < 452.6 1/s at 2 ms; the continuous loop is stable for
+  every g_b). In regulation on a fixed Lambda that is far above omega.
+- *What moves e.* Lambda(t): a light wrist on a heavy shoulder (cond(Lambda) 36 on
+  robosuite's UR5e) makes a 3 cm circle mostly with the wrist (the dynamically consistent
+  allocation moves the light joints; the posture's null-space PD at 5 rad/s does not hold
+  them at 0.5 Hz: wrist_1 swings 0.67 rad), Lambda's heavy direction turns, and Gamma_b's
+  heavy share (cond(Lambda)^2 of its light one) is seen through Lambda(t)'s light
+  direction: e reaches 70 on the UR5e, 20 on the Jaco, 6.0 on the Kinova3, 2.9 on the
+  xArm7 (whose 1 N m frictionloss holds the wrist). Dry friction, damping, armature and the
+  null space act through Lambda(t) (the law's own, of M_q + dt D) and the path; Sontag's
+  p >= 1 wherever a >= 0 (the robust term and the friction cover keep a > 0 on a path),
+  so p = 1 is the bound's case; the robust term's relay (p of 3-30 near the path) holds
+  larger Q until an oscillation is big enough for p to fall to 1: measured, the UR5e's
+  offset swings by 135 N at g_b = 15 (10 s, circle) and holds at 12, its bound being 6.4;
+  the Jaco runs away at omega = 75 without a payload (bound 23) and holds at 60 (b_hat
+  swung to 124 N with the 0.5 kg payload at 75).
+- *The rule.* ``g_b = min(omega, Q* / (dt e_max))``, Q* at the slowest mode's k (kappa_e;
+  kappa lambda_min / lambda_max of G in the input metric) and p = 1, e_max the largest e
+  on the path the law aims at (:func:`offset_path_ratio`: the engine on the controller's
+  model under an ideal law, predicted UR5e 70.6 / Jaco 19.4 / Kinova3 5.97 against 69.7 /
+  20.1 / 5.99 along the runs). Where e_max < Q* / (omega dt) (6.0 at 2 ms) it is omega, bit
+  for bit (every arm of ``docs/own-robot.md``'s table but robosuite's UR5e 6.39, Jaco 23.2
+  and Sawyer 31.5 1/s on the 3 cm circle, 10 s). A given RATE is taken as given.
 
 **The CLF scale rule.** The paper's P in the robot's own units gives a sampled loop whose
 gain depends on the units and on dt (on the planar example it happens to fit). Near the
@@ -838,8 +878,9 @@ class ArmSettings:
             ``friction="model"``).
         adapt_offset: the rate g_b [1/s] of the adaptive constant task-space offset b_hat
             (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND` ``gamma_b`` = g_b J_u^T J_u at
-            the start: :func:`offset_gain`), or ``"auto"``: g_b = omega (module docstring,
-            "The offset's gain"); None: off (every earlier number).
+            the start: :func:`offset_gain`), or ``"auto"``: g_b = min(omega, Q* / (dt
+            e_max)), the sampled offset loop's bound on the law's path (module docstring,
+            "The offset's gain"; ``meta["offset_bound"]``); None: off (every earlier number).
         b_true: a hidden constant task force b (m,) [N]: the plant gets -b at the end
             effector (the model's M xdd = ... - C xdot - b; a theory oracle for the offset);
             None: none.

@@ -27,6 +27,7 @@ _PCL = (_T + "test_arm_peers_closed.py",)
 _PEST = (_T + "test_arm_peers_estimator.py",)
 _OEST = (_T + "test_offset_estimator.py",)
 _COMP = (_T + "test_arm_composite.py",)
+_OSTAB = (_T + "test_offset_stability.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-accel-beta-input", _C + "taskspace/law_nd.py",
@@ -312,6 +313,21 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("arm-hidden-b-dropped", _C + "sim/arm_loop.py",
      "            fh[ax] = fh[ax] - b_true", "            fh[ax] = fh[ax]", _OFF,
      "ArmSettings.b_true never reaches the plant"),
+    ("arm-offset-auto-unbounded", _C + "sim/arm_loop.py",
+     'g_b = min(omega, off_bound["rate_bound"])', "g_b = omega", _OSTAB,
+     "--adapt-offset auto ignores the sampled loop's bound: the light wrist's b_hat runs away"),
+    ("arm-offset-bound-no-sliding", _C + "sim/arm_loop.py",
+     "    return p - (sm - math.sqrt(sm * sm - 4.0 * k * p * A)) / (2.0 * k)",
+     "    return p", _OSTAB,
+     "the offset loop's bound Q* = p: the sliding mode's A / k correction dropped (unstable "
+     "between 0.905 and 1)"),
+    ("arm-offset-path-min", _C + "sim/arm_loop.py",
+     "        if e > best:", "        if e < best:", _OSTAB,
+     "the path's e_max never leaves the start's 1: the bound never binds"),
+    ("arm-offset-path-ratio-unscaled", _C + "sim/arm_loop.py",
+     "            e = float(np.max(np.linalg.eigvalsh(0.5 * (H + H.T)))) / c_acc",
+     "            e = float(np.max(np.linalg.eigvalsh(0.5 * (H + H.T))))", _OSTAB,
+     "the acceleration metric's ratio not divided by the feedback's c"),
     ("arm-offset-rate-ignored", _C + "sim/arm_loop.py",
      "gamma_b = offset_gain(J_law, g_b)", "gamma_b = offset_gain(J_law, 1.0)", _OFF,
      "--adapt-offset RATE ignored: the gain rule at 1/s whatever the rate"),
