@@ -120,7 +120,7 @@ def auto(wrist: Any) -> Any:
 def test_todays_rule_runs_the_offset_away_on_a_light_wrist(wrist: Any, auto: Any) -> None:
     """g_b = omega (the rule before the bound: 75 1/s) against the bounded auto (17.3 1/s):
     b_hat swings to thousands of N and the circle is lost (measured 3.4e3 N, 8.9 mm RMS),
-    where auto keeps b_hat within 2 N (1.3) and tracks (0.09 mm)."""
+    where auto keeps b_hat within 2 N (1.07) and tracks (0.092 mm)."""
     assert auto.meta["metric_auto"]["chose"] == "acceleration"
     assert 100.0 < auto.meta["metric_auto"]["cond_G"] < 1000.0
     omega = auto.meta["omega"]
@@ -156,7 +156,7 @@ def test_the_predicted_path_is_the_runs(wrist: Any, auto: Any) -> None:
 
 def test_the_stable_range_against_simulation(wrist: Any, auto: Any) -> None:
     """Below the bound the offset stays put (half of it: |b_hat| < 2 N); three times above
-    it it runs away (measured: 52 1/s, 2.6e3 N): the bound is sufficient, the robust term's
+    it it runs away (measured: 51.8 1/s, 2.95e3 N; half: 1.26 N): the bound is sufficient, the robust term's
     relay holds the loop up to about 2.3 times it (40 1/s: swings of 41 N begin)."""
     g = auto.meta["offset_bound"]["rate_bound"]
     half = _run(wrist, 0.5 * g)
