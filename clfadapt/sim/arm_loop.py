@@ -1286,7 +1286,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             e_max, t_e = offset_path_ratio(ctl, ref, x_start, target, omega, J_fb, c_acc,
                                            float(s.posture), s.duration)
             ev_fb = np.linalg.eigvalsh(0.5 * (G_fb + G_fb.T))
-            k_min = kappa_e * float(ev_fb[0] / ev_fb[-1])  # the slowest mode's step
+            # the slowest mode's step (k <= 1: a smaller k gives a smaller, safe Q*)
+            k_min = min(1.0, kappa_e * float(ev_fb[0] / ev_fb[-1]))
             q_star = offset_rate_bound(k_min, omega * dt / 3.0)
             off_bound = {"e_max": e_max, "t_e_max": t_e, "q_star": q_star,
                          "rate_bound": q_star / (dt * e_max)}
