@@ -196,6 +196,11 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                    help="with --fault-mode detect: the detector's bound on a payload at the "
                         "end effector that the model lacks (the robot's rated payload) "
                         "[kg] (default 0: none)")
+    p.add_argument("--detect-probe", default=None, metavar="AMP[,FREQ]",
+                   help="with --fault-mode detect on the manipulator: a square-wave internal "
+                        "preload of AMP [N m] at FREQ [Hz] (default 10) along the null space "
+                        "of the actuation map, which moves nothing while the motors are "
+                        "healthy and shows a dead or stuck one at once (default off)")
     p.add_argument("--quantized-friction", default="on", choices=["on", "off"],
                    help="with --encoder: the friction's sign only where the speed estimate "
                         "exceeds its quantization-set std, and no friction cover while the "
@@ -233,6 +238,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
     """The Scenario fields of the flags above; ConfigurationError for a bad spec."""
     from clfadapt.run.imperfections import parse_encoder, parse_noise
     from clfadapt.sim.payload import parse_payload
+    from clfadapt.taskspace.preload import parse_probe
 
     kw: dict[str, object] = {
         "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
@@ -240,6 +246,8 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
         "boundary_layer": args.boundary_layer, "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
         "detect_payload": args.detect_payload,
+        "detect_probe": (None if args.detect_probe is None
+                         else parse_probe(args.detect_probe)),
         "quantized_friction": args.quantized_friction == "on",
         "anti_windup": args.anti_windup == "on", "governor": bool(args.governor),
         "composite": args.composite,

@@ -104,7 +104,18 @@ def controller(sc: Scenario, common: dict[str, Any]) -> Any:
 
     return FaultAwareController(dt=sc.dt, mode=mode, faults=_faults(sc), limit=sc.torque_limit,
                                 c_bound=sc.chat_bound, payload_bound=sc.detect_payload,
+                                **_probe(sc),
                                 **common)
+
+
+def _probe(sc: Scenario) -> dict[str, float]:
+    """The supervisor's probe arguments of ``--detect-probe`` (none without it)."""
+    if sc.detect_probe is None:
+        return {}
+    from clfadapt.taskspace.preload import parse_probe
+
+    a, f = parse_probe(sc.detect_probe, sc.dt)
+    return {"probe_amp": a, "probe_freq": f}
 
 
 def motor_stage(sc: Scenario, k: int, log_every: int = 1) -> MotorStage | None:

@@ -132,6 +132,10 @@ class Scenario:
     # [kg] the detector's bound on a payload at the task point that the model lacks (the
     # robot's rated payload; clfadapt.taskspace.fault_detect, "A payload"); 0 = none
     detect_payload: float = 0.0
+    # (amplitude [N m], frequency [Hz]) of the detector's probe: a square-wave internal
+    # preload along the null space of the actuation map (clfadapt.taskspace.preload), so that
+    # a dead or stuck motor shows at once; None = none (every number as without it)
+    detect_probe: tuple[float, float] | None = None
     # with --encoder: the law uses the known quantization (clfadapt.taskspace.quantized): the
     # friction's sign only beyond the speed estimate's std, no cover in the target's count
     # cell (regulation); no effect without an encoder
@@ -230,8 +234,27 @@ class Scenario:
         if pb > 0.0 and self.fault_mode != "detect":
             raise ConfigurationError("--detect-payload needs --fault-mode detect: it is the "
                                      "detector's assumption on what the model lacks")
+        if self.detect_probe is not None:
+            self._check_probe()
         if self.governor:
             self._check_governor()
+
+    def _check_probe(self) -> None:
+        """The probe's refusals (--detect-probe), each with its reason."""
+        from clfadapt.taskspace.preload import parse_probe
+
+        a, _ = parse_probe(self.detect_probe, self.dt)
+        if self.fault_mode != "detect":
+            raise ConfigurationError("--detect-probe needs --fault-mode detect: the probe is "
+                                     "the detector's test signal")
+        if self.plant != "manipulator":
+            raise ConfigurationError("--detect-probe needs --plant manipulator: the probe "
+                                     "lives in the null space of the actuation map, which "
+                                     "needs more motors than task axes (3 for 2)")
+        if self.torque_limit is not None and not a < self.torque_limit:
+            raise ConfigurationError(f"--detect-probe: the amplitude {a:g} N m must be below "
+                                     f"the torque limit {self.torque_limit:g} N m (the probe "
+                                     "takes only the headroom the law leaves)")
 
     def _check_governor(self) -> None:
         """The governor's refusals: each for want of what it acts on or through."""

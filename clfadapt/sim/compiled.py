@@ -600,6 +600,8 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return f"an estimate of shape {c_hat.shape}"
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
+    if getattr(controller, "probe_amp", 0.0) > 0.0:
+        return "the detector's probe (--detect-probe)"
     detect = _detects(controller)
     if detect:
         why = _detector_unsupported(controller, est, view.k)

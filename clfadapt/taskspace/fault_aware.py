@@ -71,6 +71,7 @@ from clfadapt.taskspace.fault_tolerant import (
     FaultTolerantController,
     effective_cond,
 )
+from clfadapt.taskspace.preload import PROBE_FREQ, clamp, null_vector, square
 
 __all__ = ["SWAP_BACK_FIT", "FaultAwareController", "FaultEvent"]
 
@@ -109,6 +110,11 @@ class FaultAwareController(FaultTolerantController):
             assumption the projection guard makes).
         payload_bound: the detector's bound on a payload the model lacks [kg]
             (:class:`~clfadapt.taskspace.fault_detect.ResidualDetector`); 0 = none.
+        probe_amp: the internal preload's amplitude a [N m] (:mod:`clfadapt.taskspace.
+            preload`: a square wave +-a along the null vector of J^T D, added to the law's
+            command within the motors' headroom, off below three healthy motors); 0 = none
+            (every number as without it, bit for bit).
+        probe_freq: its frequency [Hz].
     """
 
     dt: float = 1e-3
@@ -120,6 +126,8 @@ class FaultAwareController(FaultTolerantController):
     c_bound: float = DETECT_C_BOUND
     payload_bound: float = 0.0
     residual_source: Any = None
+    probe_amp: float = 0.0
+    probe_freq: float = PROBE_FREQ
     events: list[FaultEvent] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -129,6 +137,10 @@ class FaultAwareController(FaultTolerantController):
             raise ConfigurationError("fault mode none needs no fault-aware controller")
         if not self.dt > 0.0:
             raise ConfigurationError(f"dt must be positive, got {self.dt}")
+        if not (math.isfinite(self.probe_amp) and self.probe_amp >= 0.0):
+            raise ConfigurationError(f"the probe's amplitude must be a non-negative torque "
+                                     f"[N m], got {self.probe_amp:g}")
+        self.probe_level = 0.0  # [N m] the probe's last level (0: off)
         if self.mode is FaultMode.DETECT and self.detector is None:
             fc = () if self.friction is None else tuple(self.friction._coulomb)
             if not (math.isfinite(self.c_bound) and self.c_bound > 0.0):
@@ -340,6 +352,9 @@ class FaultAwareController(FaultTolerantController):
                                    c11, c12, c21, c22)
         tau = out[0]
         eff = self._eff
+        if self.probe_amp > 0.0:  # the internal preload (taskspace/preload.py)
+            tau = self._probe(n, tau, J, eff)
+            out = (tau, *out[1:])
         if eff is not None:
             self._cond_event(t, effective_cond(J, eff))
         if self._watch and t >= self._watch[0].t and det is not None:
@@ -354,6 +369,21 @@ class FaultAwareController(FaultTolerantController):
             det.store(M, J, fx, fy, ux, uy, (c11, c12, c21, c22), self.last_mismatch)
         self._last_cmd = tau
         return out
+
+    def _probe(self, n: int, tau: list[float], J: list[list[float]],
+               eff: list[float] | None) -> list[float]:
+        """The command tau (k,) [N m] plus the probe's level at sample n along the null
+        vector of J^T D, within the motors' headroom (:mod:`clfadapt.taskspace.preload`); tau
+        itself below three healthy motors. The level applied is kept in ``probe_level``."""
+        nv = null_vector(J, eff)
+        if nv is None:
+            self.probe_level = 0.0
+            return tau
+        p = clamp(square(n, self.dt, self.probe_amp, self.probe_freq), tau, nv, self.limit)
+        self.probe_level = p
+        if p == 0.0:
+            return tau
+        return [u + p * v for u, v in zip(tau, nv, strict=True)]
 
     def _cond_event(self, t: float, c: float) -> None:
         """cond(D J) = c [-] at t [s]: a warning above ``cond_warn``, cleared below 0.9 of
