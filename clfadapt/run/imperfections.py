@@ -309,5 +309,5 @@ def attach_estimator(ctrl: Any, stage: Any, own: bool, identify: bool = False) -
     if det is not None:
         ctrl.detector = noisy_detector(stage.residual_filter(), det.N, det.coulomb,
                                        c_bound=det.c_bound, identify=identify,
-                                       payload_bound=det.payload_bound)
+                                       payload_bound=det.payload_bound, floor=det.floor)
         ctrl.residual_source = stage

@@ -60,7 +60,7 @@ clears below 0.9 of it). It runs on floats (the :class:`FloatKernel` protocol).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 from clfadapt.errors import ConfigurationError
@@ -71,7 +71,7 @@ from clfadapt.taskspace.fault_tolerant import (
     FaultTolerantController,
     effective_cond,
 )
-from clfadapt.taskspace.preload import PROBE_FREQ, clamp, null_vector, square
+from clfadapt.taskspace.preload import PROBE_FREQ, PROBE_LEAK, clamp, null_vector, square
 
 __all__ = ["SWAP_BACK_FIT", "FaultAwareController", "FaultEvent"]
 
@@ -152,6 +152,9 @@ class FaultAwareController(FaultTolerantController):
             self.detector = ResidualDetector(self.dt, (self._N1, self._N2), coulomb=fc,
                                              c_bound=float(self.c_bound),
                                              payload_bound=float(self.payload_bound))
+        if self.probe_amp > 0.0 and self.detector is not None:  # its leak, in the floor
+            self.detector = replace(self.detector, floor=self.detector.floor
+                                    + PROBE_LEAK * self.probe_amp)
         self.reset()
 
     def reset(self) -> None:

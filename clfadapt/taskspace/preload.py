@@ -35,8 +35,13 @@ a see a smaller probe), and its leak under model error grows with it.
 **Under model error.** The plant's actuation differs from the model's (here: the loop
 closure's soft constraints and the joint friction, not the kinematics, which ``--model-error``
 leaves exact): the probe then moves the task by |J_true^T n - J^T n| |p|, a matched bounded
-disturbance that the robust term's delta box and the detector's floor must hold. Measured in
-``tests/test_detect_probe.py``.
+disturbance that the robust term's delta box and the detector's floor must hold. Measured on
+the manipulator (200 states within 3 cm of home at up to 0.1 m/s, a command of up to 0.1 N m
+per motor, mj_forward with and without 0.4 n): |M (a_probe - a_0)| at most 1.2e-3 N without
+joint friction (the soft loop closure) and 0.015 N with it (MuJoCo's dry friction is a
+constraint that the preload's joint torques load): 0.038 N per N m. The detector is told
+(:data:`PROBE_LEAK`): its floor grows by PROBE_LEAK a (``tests/test_detect_probe.py``
+re-measures the bound).
 
 **Off** once fewer than three motors are believed healthy (no null space: the remaining two
 rows span the plane), and before the first command (no J yet).
@@ -48,7 +53,12 @@ import math
 
 from clfadapt.errors import ConfigurationError
 
-__all__ = ["PROBE_FREQ", "clamp", "null_vector", "parse_probe", "square"]
+__all__ = ["PROBE_FREQ", "PROBE_LEAK", "clamp", "null_vector", "parse_probe", "square"]
+
+PROBE_LEAK: float = 0.05
+"""[N per N m] the bound on the task force the probe leaks into the plant per unit of its
+amplitude (module docstring, "Under model error": measured 0.038 on the manipulator): the
+detector's floor grows by PROBE_LEAK a."""
 
 PROBE_FREQ: float = 10.0
 """[Hz] the default probe frequency: half a period of 50 ms, so that a stuck motor's missed
@@ -119,10 +129,12 @@ def null_vector(J: list[list[float]], eff: list[float] | None) -> list[float] | 
 
 def clamp(p: float, tau: list[float], n: list[float], limit: float | None) -> float:
     """The probe level p [N m] within the headroom the command ``tau`` (k,) leaves:
-    the p' nearest p with |tau_j + p' n_j| <= limit for every j; 0 where no such p' keeps
-    the sign of p (the command itself beyond the limit on a probed motor). No limit: p."""
+    the p' nearest p with |tau_j + p' n_j| <= limit (1 - 1e-9) for every j (strictly inside,
+    so that rounding never makes a probed command count as clipped); 0 where the command
+    itself is beyond that on a probed motor (no p' of either sign helps). No limit: p."""
     if limit is None:
         return p
+    limit *= 1.0 - 1e-9  # strictly inside: tau_j + p n_j rounds to at most the limit
     lo, hi = -math.inf, math.inf
     for u, v in zip(tau, n, strict=True):
         if v == 0.0:
