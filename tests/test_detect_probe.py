@@ -64,7 +64,7 @@ def test_clamp_keeps_every_probed_command_strictly_inside_the_limit() -> None:
         tau = rng.uniform(-0.5, 0.5, 3)
         p = float(rng.choice([-0.4, 0.4]))
         q = clamp(p, tau.tolist(), n.tolist(), 0.5)
-        assert np.all(np.abs(tau + q * n) <= 0.5), (tau, n, q)
+        assert np.all(np.abs(tau + q * n) < 0.5), (tau, n, q)  # strictly: never "clipped"
         assert abs(q) <= abs(p) and (q == 0.0 or math.copysign(1.0, q) == math.copysign(1.0, p))
         if np.all(np.abs(tau + p * n) < 0.5 * (1 - 1e-9)):
             assert q == p  # headroom enough: the full level

@@ -37,7 +37,7 @@ def test_rows_are_the_issues_scenarios() -> None:
     assert ball == [[{**whole, "detect_identify": False}],
                     [{**whole, "detect_identify": False, "chat_bound": rr.TOLD_C_BOUND}]]
     liss = [r.runs[:1] for r in full if "lissajous" in r.label and "Chat" not in r.label
-            and not r.label.startswith("every") and "rated payload" not in r.label]
+            and not r.label.startswith(("every", "probed")) and "rated payload" not in r.label]
     told = [r.runs[0] for r in full if r.label.startswith("  the same, the detector told of a 1")]
     assert [(kw["reference"], kw["faults"]) for kw in told] == [
         (p, (f"motor{k}:off@5",)) for p in rr.EVERY_PATH for k in (1, 2, 3)]
@@ -72,6 +72,18 @@ def test_rows_are_the_issues_scenarios() -> None:
                           "governor": True}],
                         [{**whole, "case": "C2", "faults": ("motor2:off@5",),
                           "governor": True, "composite": "auto"}]]
+    # the detector's probe (taskspace/preload.py): each the unprobed row's run plus the probe
+    probed = [r.runs[0] for r in full if r.label.startswith("probed (")]
+    assert probed == [{**kw, "detect_probe": rr.PROBE_WHOLE} for kw in every]
+    probed_pb = [r.runs[0] for r in full if r.label.startswith("probed, the detector")]
+    assert probed_pb == [{**kw, "detect_probe": rr.PROBE_WHOLE} for kw in told]
+    rest = [r.runs[0] for r in full if r.label.startswith("probed encoder")]
+    assert [kw["detect_probe"] for kw in rest] == [rr.PROBE_REST] * 3 + [rr.PROBE_STUCK] * 3
+    assert [kw["faults"] for kw in rest] == [(f"motor{k}:{w}@5",) for w in ("off", "stuck")
+                                             for k in (1, 2, 3)]
+    calm = [r.runs for r in full if r.label.startswith("healthy, probed")]
+    assert [len(c) for c in calm] == [40, 40]
+    assert all(kw.get("faults", ()) == () and kw["detect_probe"] for c in calm for kw in c)
     healthy = next(r.runs for r in full if r.label.startswith("healthy whole robot"))
     assert [kw["seed"] for kw in healthy] == list(range(10))
     assert all(kw == {**whole, "faults": (), "seed": kw["seed"]} for kw in healthy)

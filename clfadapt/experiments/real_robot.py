@@ -21,8 +21,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["BASE_TRACK", "CHAT_CIRCLE", "CHAT_KAPPAS", "END", "INFEASIBLE", "START", "STRAIGHT",
-           "TOLD_C_BOUND", "WHOLE", "Row", "measure", "rows", "table", "write_page"]
+__all__ = ["BASE_TRACK", "CHAT_CIRCLE", "CHAT_KAPPAS", "END", "INFEASIBLE", "PROBE_REST",
+           "PROBE_STUCK", "PROBE_WHOLE", "START", "STRAIGHT", "TOLD_C_BOUND", "WHOLE", "Row",
+           "measure", "probe_rows", "rows", "table", "write_page"]
 
 START, END = "<!-- real-robot:start -->", "<!-- real-robot:end -->"
 
@@ -50,6 +51,16 @@ CHAT_KAPPAS = (0.003, 0.03)
 """The composite adaptation's kappa beside the default (the rate rule, :data:`~clfadapt.
 taskspace.law.COMPOSITE_RATE`: kappa 0.0113 on this circle) in the table: about a third of it
 and three times it."""
+PROBE_WHOLE: tuple[float, float] = (0.4, 10.0)
+"""[N m, Hz] the detector's probe on the whole robot (``--detect-probe 0.4``,
+:mod:`clfadapt.taskspace.preload`): the loss a |n_i| |J_i| clears the 0.55-0.65 N thresholds
+of the other rows while tracking, under the 0.5 N m limit (the probe takes only the headroom)."""
+PROBE_REST: tuple[float, float] = (0.5, 10.0)
+"""The probe through encoders in regulation (no torque limit): at rest the friction's vertex
+sets thresholds of 0.6-1.0 N."""
+PROBE_STUCK: tuple[float, float] = (0.2, 10.0)
+"""The probe for a stuck motor through encoders: a stuck motor holds the probe's level of the
+fault's sample too, so the smaller amplitude that finds it costs less after it."""
 PEERS = ("computed-torque", "pd", "slotine-li")
 TOLD_C_BOUND: float = 10.0
 """[N s/m] the |C|_F bound of the extra whole-robot row: C1's 5.5 with a margin of 1.8 (the
@@ -194,6 +205,7 @@ def rows(quick: bool = False) -> list[Row]:
             [d({"encoder": 65536, "estimator": "kalman", "reference": "circle:0.03,0.5",
                 "x0": (0.0, 0.0, 0.0, 0.0), "faults": ("motor1:stuck@5",),
                 "fault_mode": "detect"}, 8.0)]),
+        *probe_rows(d, seeds, noise_seeds),
         Row(f"healthy, noise and encoder, kalman, detect, seeds 0-{len(seeds) - 1}, 30 s",
             "no false alarm",
             [d({"noise": (1e-5, 1e-3), "estimator": "kalman", "fault_mode": "detect",
@@ -204,6 +216,51 @@ def rows(quick: bool = False) -> list[Row]:
 
 
 _ENC: dict[str, Any] = {"encoder": 65536, "estimator": "kalman"}
+
+
+def probe_rows(d: Any, seeds: Any, model_seeds: Any) -> list[Row]:
+    """The rows of the detector's probe (``--detect-probe``, :mod:`clfadapt.taskspace.
+    preload`): every motor on every path on the whole robot (governed; and with the 1 kg
+    payload bound), through encoders at rest and for a stuck motor while tracking, and the
+    healthy runs (no false alarm). ``d``, ``seeds`` and ``model_seeds``: :func:`rows`'
+    duration rule, its sensor seeds and its model-error seeds."""
+    a, f = PROBE_WHOLE
+    spec = f"--detect-probe {a:g},{f:g}"
+    every = {**WHOLE, "governor": True, "detect_probe": PROBE_WHOLE}
+    return [
+        *[Row(f"probed ({spec}, the path governed): motor {k} off at 5 s on {path}",
+              "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
+              [d({**every, "reference": path, "faults": (f"motor{k}:off@5",)})])
+          for path in EVERY_PATH for k in (1, 2, 3)],
+        *[Row(f"probed, the detector told of a 1 kg rated payload (--detect-payload 1): "
+              f"motor {k} on {path}",
+              "the right motor within 100 ms, no wrong isolation; <= 0.5 mm RMS 6-20 s",
+              [d({**every, "reference": path, "faults": (f"motor{k}:off@5",),
+                  "detect_payload": 1.0})])
+          for path in EVERY_PATH for k in (1, 2, 3)],
+        *[Row(f"probed encoder + kalman (--detect-probe {PROBE_REST[0]:g},{PROBE_REST[1]:g}), "
+              f"motor {k} off at 5 s, detect", "motor right, within 50 ms",
+              [d({**_ENC, "faults": (f"motor{k}:off@5",), "fault_mode": "detect",
+                  "detect_probe": PROBE_REST}, 8.0)]) for k in (1, 2, 3)],
+        *[Row(f"probed encoder + kalman (--detect-probe {PROBE_STUCK[0]:g},"
+              f"{PROBE_STUCK[1]:g}), tracking, motor {k} stuck at 5 s, detect", "within 0.5 s",
+              [d({**_ENC, "reference": "circle:0.03,0.5", "x0": (0.0, 0.0, 0.0, 0.0),
+                  "faults": (f"motor{k}:stuck@5",), "fault_mode": "detect",
+                  "detect_probe": PROBE_STUCK}, 8.0)]) for k in (1, 2, 3)],
+        Row(f"healthy, probed ({spec}): the whole robot on each path (governed, the 1 kg "
+            "bound) and at rest, model-error seeds", "no false alarm",
+            [d({**every, "reference": path, "faults": (), "detect_payload": 1.0, "seed": s})
+             for path in EVERY_PATH for s in model_seeds]
+            + [d({**{k: v for k, v in WHOLE.items() if k not in ("reference", "x0")},
+                  "faults": (), "detect_probe": PROBE_WHOLE, "seed": s})
+               for s in model_seeds]),
+        Row(f"healthy, probed (--detect-probe {PROBE_REST[0]:g},{PROBE_REST[1]:g}), noise and "
+            f"encoder, kalman, detect, seeds 0-{len(seeds) - 1}, 30 s", "no false alarm",
+            [d({"noise": (1e-5, 1e-3), "estimator": "kalman", "fault_mode": "detect",
+                "seed": s, "detect_probe": PROBE_REST}, 30.0) for s in seeds]
+            + [d({**_ENC, "fault_mode": "detect", "seed": s, "x0": _x0(s),
+                  "detect_probe": PROBE_REST}, 30.0) for s in seeds]),
+    ]
 
 
 def _x0(seed: int) -> tuple[float, float, float, float]:
@@ -268,7 +325,7 @@ def _cell(label: str, ms: list[dict[str, Any]]) -> str:
         return (f"{rms[-1]:.3f} / {float(np.median(rms)):.3f} mm; {det_s}; "
                 f"{sum(x['status'] == 'completed' for x in ms)} of {len(ms)} completed")
     if label.startswith(("every motor", "  the same, the detector told of a 1 kg",
-                         "  the same, and told |C|_F")):
+                         "  the same, and told |C|_F", "probed (", "probed, ")):
         lag = "" if not m.get("lag_s", 0.0) > 1e-3 else f"; {m['lag_s']:.1f} s behind"
         fa = m.get("false_alarms", 0)  # declarations of a motor without a fault, or before it
         fa_s = "" if not fa else f"; {fa} false alarm{'s' if fa > 1 else ''}"

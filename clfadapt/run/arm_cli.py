@@ -112,6 +112,9 @@ _NOT_ON_ARMS = {
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
+    "detect_probe": ("--detect-probe", None, "the probe is the planar manipulator's "
+                     "(taskspace/preload.py: the null space of its 2x3 actuation map); the "
+                     "arm's detector (taskspace/fault_detect_nd.py) takes none"),
     "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
                            "has no nominal friction model to give a sign"),
 }
