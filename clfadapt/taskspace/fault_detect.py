@@ -238,6 +238,21 @@ healthy runs on the three paths isolate nothing (30 runs); the circle's and the 
 figure's rows are within 1 ms of the default's (their paths excite C in every direction: the
 set's |C_a| is 4-12 N s/m there already).
 
+*An active remedy: the probe* (``--detect-probe AMP[,FREQ]``, :mod:`clfadapt.taskspace.
+preload`). A passive detector cannot see a loss below its thresholds; the actuation
+redundancy lets the supervisor make one. A square wave p n in the null space of J^T D moves
+nothing while the motors are as believed, and a dead or stuck motor i then loses n_i p along
+its own row, whatever the law commands (the hypotheses above hold it: "motor i lost torque"
+is any eps along J_i; the predicted force carries the probe exactly, J^T D n = 0). The
+detector is told of its leak (the floor grows by PROBE_LEAK a). Measured, seed 3, through
+encoders and the filter: the whole robot with 0.4 N m at 10 Hz (the 1 kg bound, the path
+governed) finds the circle's motor 3 at +30 ms (+249 without), the Lissajous figure's motors 1
+and 3 at +35 and +41 ms (+187, +225), every motor on every path within 82 ms; a stuck motor 1
+on the circle at +28 ms with 0.2 N m (+683); in regulation motors 1, 2, 3 at +45, +43, +46 ms
+with 0.5 N m (+202, never, never). The price: torque TV at rest (the probe's switches set
+the friction term chattering: 220-250 N m/s against 136 on the minimum-jerk move's end), and
+a stuck motor holds the probe's level of the fault's sample as well.
+
 Two rules keep the identified set from learning a loss before it crosses. Without them the
 bound failed in 6 of the 18 cases (the set absorbs the growing loss into its centre, e.g. the
 residual was 0.75 of the loss on the minimum-jerk move's motor 2, then empties, and the
