@@ -687,6 +687,37 @@ def _model_unsupported(model: Any, view: Any) -> str | None:
     return None
 
 
+MODEL_STAGES = ("mj_kinematics", "mj_comPos", "mj_makeM", "mj_collision", "mj_makeConstraint",
+                "mj_comVel")
+"""The engine stages the kernel runs on the controller's model each step, then ``mj_rne`` without
+acceleration into qfrc_bias: what its M (``mj_makeM``: the composite rigid bodies and the
+armature), constraint Jacobian (``mj_makeConstraint``, after ``mj_collision`` has reset the
+arena and the contacts) and bias (``mj_comVel``, ``mj_rne``) need of ``mj_step1``, in
+``mj_step1``'s order. ``mj_step1`` runs more that nothing here reads: the position and
+velocity checks (the plant's ``mj_step1`` checked the same qpos and qvel just before), the
+cameras and lights, ``mj_factorM``, the islands, the projection of the constraints and their
+references, the transmission, the passive forces, sensors and energy. The Python loop's
+``NominalModel`` runs ``mj_step1``; the M, efc_J and qfrc_bias are the same bits (tests/
+test_compiled_estimator.py compares the runs, tests/test_compiled_model.py the stages on random
+states), 2.75 -> 1.79 us a step measured (the stages called from Python, each less a call's
+overhead; docs/compiled.md). A model with tendons or flexes (their stages feed M and the bias)
+or sleeping bodies gets ``mj_step1`` itself."""
+
+
+def _model_stages(nview: Any) -> np.ndarray:
+    """The kernel's ``PP.nfwd`` for the controller's model ``nview`` (int64): [n, the n stages'
+    addresses, mj_rne's (0: none)]: :data:`MODEL_STAGES` and mj_rne, or mj_step1 alone for a
+    model they do not cover."""
+    import mujoco
+
+    m = nview.model
+    whole = (m.ntendon > 0 or m.nflex > 0
+             or bool(m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP))
+    names = ("mj_step1",) if whole else MODEL_STAGES
+    rne = [0] if whole else [c_address("mj_rne")]
+    return np.array([len(names), *(c_address(n) for n in names), *rne], dtype=np.int64)
+
+
 class ControllerW:
     """``(V, Chat) -> ctrl.W(V, Chat, C)``: a W the compiled step can compute itself."""
 
@@ -826,6 +857,9 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     gx = buf.extras["x_ref"] if gov is not None else np.zeros((1, 4))
     gp, gs, gl = (governor_compiled.pack(gov, gx, steps) if gov is not None else
                   (np.zeros(1), np.zeros(1), np.zeros(1)))
+    own_path = gov is None and _own_path(stages.reference)
+    if own_path:  # the kernel evaluates the path's full(i dt) itself (no rows from Python)
+        gp = governor_compiled.path_params(stages.reference)
     snap_rows, snap_src = probe.snapshot
     draw = probe.step is not None
     anchor_rows = probe.anchor_rows if draw else np.zeros((1, 1))
@@ -840,9 +874,10 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "gp": gp, "gs": gs, "gl": gl, "gx": gx}
     if nview is not None:
         nd = nview.data
-        arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
+        arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias,
+                      nfwd=_model_stages(nview))
     for name, arr in arrays.items():
-        want = np.int64 if name in ("wl", "masks", "gi", "ngi") else np.float64
+        want = np.int64 if name in ("wl", "masks", "gi", "ngi", "nfwd") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
             raise ValueError(f"compiled step: {name} is not a writable C {want.__name__} array")
     if warnings.dtype != np.int32 or warnings.strides[0] % 4:
@@ -853,8 +888,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     if nview is not None:
         if _efc_offset(nview.data) != pp[PP.efc]:  # pragma: no cover - one mjData type
             raise ValueError("compiled step: the model's mjData is laid out otherwise")
-        pp[PP.nstep1], pp[PP.nmodel], pp[PP.ndata] = fn1, nview.model._address, \
-            nview.data._address
+        pp[PP.nmodel], pp[PP.ndata] = nview.model._address, nview.data._address
     pp[PP.warn] = warnings.ctypes.data
     for name, arr in arrays.items():
         pp[getattr(PP, name)] = arr.ctypes.data
@@ -890,13 +924,23 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.payload] = payload is not None  # its hot() closure starts with the pick-up due
     ip[IP.det] = 0 if not detect else (2 if controller.residual_source is not None else 1)
     ip[IP.dlog] = dlog
-    ip[IP.gov] = gov is not None
+    ip[IP.gov] = 1 if gov is not None else (2 if own_path else 0)
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
                     model=model, payload=payload, ds=[ds, dp] if detect else None,
                     dl=dl if dlog else None, gov=None if gov is None else (gov, gs, gl))
+
+
+def _own_path(ref: Any) -> bool:
+    """Whether the kernel evaluates the (ungoverned) reference ``ref`` itself: a Circle,
+    Lissajous or MinJerk, whose ``full(t)`` is :func:`clfadapt.sim.governor_compiled.path`
+    term by term (the same floats: tests/test_compiled_governor.py); any other Trajectory's
+    rows come from its own ``full`` in Python, a chunk ahead (:func:`_fill_reference`)."""
+    from clfadapt.sim.references import Circle, Lissajous, MinJerk
+
+    return type(ref) in (Circle, Lissajous, MinJerk)
 
 
 def _pick_up(prep: Prepared) -> None:
@@ -1355,7 +1399,7 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
     pp_a, ip_a, fp_a = prep.pp.ctypes.data, ip.ctypes.data, prep.fp.ctypes.data
     track = prep.track
     while True:
-        if track is not None and prep.gov is None:  # the rows the kernel reads up to its
+        if track is not None and ip[IP.gov] == 0:  # the rows the kernel reads up to its
             i, stop = int(ip[IP.i]), int(ip[IP.stop_at])  # next stop (a commit due at or
             ahead = stop > i or (stop == i and ip[IP.resume] != 1)  # before a resumed row
             # is none: to the end; a governed reference's the kernel evaluates itself)

@@ -89,7 +89,8 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     xo: int  # the law's extra in/out: [d^ (2) in, the known force (2) out, M d^ (2) in,
     #          the encoders' reading in the target's cell (1.0) in]
     jt: int  # the plant's J (2 k) where the controller's model gives the law its own
-    nstep1: int  # the controller's model: mj_step1's address (as step1)
+    nfwd: int  # the controller's model: the addresses of the engine stages it runs (int64:
+    #            [n, n stages f(m, d), mj_rne or 0]; compiled.MODEL_STAGES)
     nmodel: int  # its mjModel, its mjData
     ndata: int
     nM: int  # its qM, qvel, qpos, qfrc_bias
@@ -141,7 +142,9 @@ class _IP(NamedTuple):  # its integers
     det: int  # the supervisor's detector: 0 none, 1 the difference quotient (exact), 2 the
     #           estimator's residual M d^ (noise terms)
     dlog: int  # the floats of its log a sample (0: no log)
-    gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows
+    gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows;
+    #           2: an ungoverned Circle / Lissajous / MinJerk, its full(i dt) evaluated
+    #           by the kernel (PP.gp: governor_compiled.path_params); 0: rows in PP.ref
 
 
 class _FP(NamedTuple):  # its floats

@@ -36,6 +36,22 @@ _I32P = types.CPointer(types.int32)
 
 
 @intrinsic
+def _call_rne(typingctx: Any, fn: Any, a: Any, b: Any, out: Any) -> Any:
+    """Call MuJoCo's ``void mj_rne(const mjModel*, mjData*, int flg_acc, mjtNum* result)`` at
+    address ``fn`` with ``(a, b, 0, out)``: the bias without acceleration."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64, i64, i32, i64])
+                             .as_pointer())
+        builder.call(f, [args[1], args[2], ir.Constant(i32, 0), args[3]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
 def _call2(typingctx: Any, fn: Any, a: Any, b: Any) -> Any:
     """Call the C function ``void f(void*, void*)`` at address ``fn`` with ``(a, b)``."""
     sig = types.void(types.intp, types.intp, types.intp)
@@ -116,7 +132,8 @@ _LAW = _jit_law()
 _law, _w_value, _py_hypot = _LAW["law"], _LAW["w_value"], _LAW["py_hypot"]
 _DET = _jit_law(detect_compiled)
 _det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
-_gov_row = _jit_law(governor_compiled)["row"]
+_GOV = _jit_law(governor_compiled)
+_gov_row, _gov_path = _GOV["row"], _GOV["path"]
 
 
 @njit(**_JIT)
@@ -365,7 +382,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     pf, dob = ip[I.pf] != 0, ip[I.dob] != 0
     has_model = ip[I.model] != 0
     nq, nv = ip[I.nq], ip[I.nv]
-    nfn1, nmp, ndp = pp[P.nstep1], pp[P.nmodel], pp[P.ndata]
+    nfw, nmp, ndp = _i64p(pp[P.nfwd]), pp[P.nmodel], pp[P.ndata]
     nMv, nqv, nqp, nqb = _f64p(pp[P.nM]), _f64p(pp[P.nqvel]), _f64p(pp[P.nqpos]), \
         _f64p(pp[P.nbias])
     ngi, ngf = _i64p(pp[P.ngi]), _f64p(pp[P.ngf])
@@ -388,7 +405,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     nan_from = hp[11]
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
     sinus = hp[0] != 0.0
-    gov = ip[I.gov] != 0  # a governed reference: its rows follow the run (ref: one row)
+    gov = ip[I.gov] == 1  # a governed reference: its rows follow the run (ref: one row)
+    own_path = ip[I.gov] == 2  # a path the kernel evaluates at t itself (ref: one row)
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
@@ -472,13 +490,17 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     e1y = xe[4 * i + 1]
                     e2x = xe[4 * i + 2]
                     e2y = xe[4 * i + 3]
-            if has_model:  # NominalModel: the plant's joints in the model, its mj_step1
+            if has_model:  # NominalModel: the plant's joints in the model, its engine stages
                 if resume == 0:
                     for j in range(nq):
                         nqp[j] = qp[j]
                     for j in range(nv):
                         nqv[j] = qv[j]
-                    _call2(nfn1, nmp, ndp)
+                    nst = nfw[0]  # the stages its M, J and bias need (MODEL_STAGES)
+                    for j in range(nst):
+                        _call2(nfw[1 + j], nmp, ndp)
+                    if nfw[1 + nst] != 0:
+                        _call_rne(nfw[1 + nst], nmp, ndp, pp[P.nbias])
                 nefc = _f64p(_i64p(ndp + efc_off)[0])
                 (_a, _b, _c, _d, m00, m01, m11, bx, by, ncond, ok) = _pm_state(
                     nefc, nMv, nqv, nqp, nqb, ngi, ngf, J)
@@ -489,7 +511,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             if track:  # the error state, logged: X = x - x_d (st keeps the true x)
                 if gov:  # the governed reference's row, here (governor_compiled.row)
                     _gov_row(gpv, gsv, glv, gxv, overs, i, ref)
-                q = 0 if gov else 6 * (i - ref0)
+                elif own_path:  # the path's full(t) (governor_compiled.path)
+                    ref[0], ref[1], ref[2], ref[3], ref[4], ref[5] = _gov_path(gpv, t)
+                q = 0 if gov or own_path else 6 * (i - ref0)
                 x1x -= ref[q]
                 x1y -= ref[q + 1]
                 x2x -= ref[q + 2]

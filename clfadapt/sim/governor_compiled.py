@@ -32,7 +32,7 @@ import numpy as np
 
 from clfadapt.sim.compiled_abi import source_digest
 
-__all__ = ["COMPILED", "GP_N", "absorb", "pack", "path", "row", "unsupported"]
+__all__ = ["COMPILED", "GP_N", "absorb", "pack", "path", "path_params", "row", "unsupported"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
@@ -181,23 +181,36 @@ def unsupported(ref: Any, act: Any) -> str | None:
     return None
 
 
-def pack(gov: Any, x_ref: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(gp, gs, gl) for the governed reference ``gov`` (a TimeScaled at the start of its run)
-    whose log is ``x_ref`` (steps + 1, 4)."""
-    from clfadapt.sim import governor as g
+def path_params(b: Any) -> np.ndarray:
+    """``gp`` for :func:`path` alone (GP_N floats; the governor's constants 0): the kind and
+    numbers of the path ``b`` (a Circle, Lissajous or MinJerk) and 2 pi. The kernel evaluates
+    an ungoverned reference of these kinds with it at t = i dt (``IP.gov`` 2), the same floats
+    as the path's own ``full(i dt)``."""
     from clfadapt.sim.references import TWO_PI, Circle, Lissajous
 
-    if gov._i != 0 or gov._log is not x_ref or x_ref.shape != (steps + 1, 4):
-        raise ValueError("compiled step: the governed reference is not at its run's start")
-    b = gov.base
     if isinstance(b, Circle):
         kind, nums = 0.0, (b.R, b.F, 0.0, 0.0)
     elif isinstance(b, Lissajous):
         kind, nums = 1.0, (b.AX, b.AY, b.FX, b.FY)
     else:
         kind, nums = 2.0, (b.DX, b.DY, b.T, 0.0)
-    gp = np.array([kind, *nums, TWO_PI, gov.dt, g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN,
-                   g.GOV_R_MIN, g.GOV_R_MAX, g.GOV_CATCH_DECEL], dtype=np.float64)
+    gp = np.zeros(GP_N)
+    gp[GP_KIND] = kind
+    gp[GP_P:GP_P + 4] = nums
+    gp[GP_TWO_PI] = TWO_PI
+    return gp
+
+
+def pack(gov: Any, x_ref: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(gp, gs, gl) for the governed reference ``gov`` (a TimeScaled at the start of its run)
+    whose log is ``x_ref`` (steps + 1, 4)."""
+    from clfadapt.sim import governor as g
+
+    if gov._i != 0 or gov._log is not x_ref or x_ref.shape != (steps + 1, 4):
+        raise ValueError("compiled step: the governed reference is not at its run's start")
+    gp = path_params(gov.base)
+    gp[GP_DT:GP_N] = (gov.dt, g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN, g.GOV_R_MIN,
+                      g.GOV_R_MAX, g.GOV_CATCH_DECEL)
     gs = np.array([0.0, 0.0, 1.0, 0.0, 0.0])
     gl = np.zeros((steps + 1) * 4)
     gl[1] = 1.0
