@@ -74,7 +74,7 @@ __all__ = ["COMPILED", "DELAY_CAP", "DS_CAND", "DS_DECL", "DS_HN", "DS_J", "GROW
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
-COMPILED = ("_sizes", "_size", "_id_sizes", "_spread", "_strips", "_box", "_clip",
+COMPILED = ("_sizes", "_size", "_id_sizes", "_spread", "_acc_push", "_strips", "_box", "_clip",
             "_row_terms", "_filter", "_push", "_quarantine", "_iso_decide", "check", "store",
             "restart")
 
@@ -387,6 +387,37 @@ def _spread(ds: Any, ao: int, cap: int, an: int, ah: int, i: int, s: int) -> flo
     return math.sqrt(big)
 
 
+def _acc_push(ds: Any, po: int, lag: int, pb: float, ax: float, ay: float,
+              ) -> tuple[int, int, int, int, int]:
+    """fault_detect's payload terms of one sample: the task acceleration (ax, ay) [m/s^2]
+    appended to the deque of the last 2 lag + 1 (the ring at ``po + 6``), and the payload's
+    generators at ``po`` (static: (a, pbar / 2); change: (a - a_{n - lag}, pbar / 2), the
+    oldest kept where fewer than lag + 1 are). Returns the ring after it: (its start, its
+    slots, the accelerations kept, the next slot, the change test's sample back), for
+    :func:`_spread`. The raw acceleration (the ball) and the filtered one (the
+    identification) both go through it."""
+    cap = 2 * lag + 1
+    ao = po + 6
+    an = int(ds[DS_AN])
+    ah = int(ds[DS_AH])
+    ds[ao + 2 * ah] = ax  # the deque's append
+    ds[ao + 2 * ah + 1] = ay
+    ah = (ah + 1) % cap
+    if an < cap:
+        an += 1
+    ds[DS_AN] = float(an)
+    ds[DS_AH] = float(ah)
+    ib = an - 1 - lag if an - 1 - lag > 0 else 0
+    b = ao + 2 * ((ah - an + ib + cap) % cap)
+    ds[po] = ax
+    ds[po + 1] = ay
+    ds[po + 2] = 0.5 * pb
+    ds[po + 3] = ax - ds[b]
+    ds[po + 4] = ay - ds[b + 1]
+    ds[po + 5] = 0.5 * pb
+    return ao, cap, an, ah, ib
+
+
 def _strips(ds: Any, rx: float, ry: float, rho: float, k: int, go: int, g2: int, ng2: int,
             g3: int, ng3: int, xo: int, extra: bool, to: int) -> tuple:
     """fault_detect._strips on the slots of ``ds``: J at ``DS_J``, the generators (gx, gy, m)
@@ -477,25 +508,7 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
     npg = 0
     if pb > 0.0 and not ident:
         npg = 1
-        cap = 2 * lag + 1
-        ao = po + 6
-        an = int(ds[DS_AN])
-        ah = int(ds[DS_AH])
-        ds[ao + 2 * ah] = accx  # the deque's append
-        ds[ao + 2 * ah + 1] = accy
-        ah = (ah + 1) % cap
-        if an < cap:
-            an += 1
-        ds[DS_AN] = float(an)
-        ds[DS_AH] = float(ah)
-        ib = an - 1 - lag if an - 1 - lag > 0 else 0
-        b = ao + 2 * ((ah - an + ib + cap) % cap)
-        ds[po] = accx
-        ds[po + 1] = accy
-        ds[po + 2] = 0.5 * pb
-        ds[po + 3] = accx - ds[b]
-        ds[po + 4] = accy - ds[b + 1]
-        ds[po + 5] = 0.5 * pb
+        ao, cap, an, ah, ib = _acc_push(ds, po, lag, pb, accx, accy)
         if noisy:  # the filter's memory and the acceleration's noise
             sw = lag - int(dp[DP_PERSIST])
             noise = pb * dp[DP_NK] * dp[DP_NK + 2] * _SQRT2
@@ -566,25 +579,7 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
             ds[io + IO_LU + 1] = ufx
             ds[io + IO_LU + 2] = ufy
             npg = 1
-            cap = 2 * lag + 1
-            ao = po + 6
-            an = int(ds[DS_AN])
-            ah = int(ds[DS_AH])
-            ds[ao + 2 * ah] = afx
-            ds[ao + 2 * ah + 1] = afy
-            ah = (ah + 1) % cap
-            if an < cap:
-                an += 1
-            ds[DS_AN] = float(an)
-            ds[DS_AH] = float(ah)
-            ib = an - 1 - lag if an - 1 - lag > 0 else 0
-            b = ao + 2 * ((ah - an + ib + cap) % cap)
-            ds[po] = afx
-            ds[po + 1] = afy
-            ds[po + 2] = 0.5 * pb
-            ds[po + 3] = afx - ds[b]
-            ds[po + 4] = afy - ds[b + 1]
-            ds[po + 5] = 0.5 * pb
+            _acc_push(ds, po, lag, pb, afx, afy)
             rx += 0.5 * pb * afx  # centred, along the filtered acceleration
             ry += 0.5 * pb * afy
         s = 0 if ds[io + IO_AGE] >= ds[io + IO_AGE + 1] else 1  # the older stagger
