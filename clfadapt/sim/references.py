@@ -36,8 +36,8 @@ import numpy as np
 from clfadapt.errors import ConfigurationError
 from clfadapt.sim.stages import Reference
 
-__all__ = ["REFERENCE_COND_MAX", "REFERENCE_SPECS", "Circle", "Lissajous", "MinJerk",
-           "Trajectory", "check_path", "parse_reference"]
+__all__ = ["REFERENCE_COND_MAX", "REFERENCE_SPECS", "SCREEN_MARGIN", "Circle", "Lissajous",
+           "MinJerk", "Trajectory", "check_path", "parse_reference"]
 
 State6 = tuple[float, float, float, float, float, float]
 
@@ -50,6 +50,11 @@ error and the initial error have room before the run would stop. On models/plana
 <= 2 within 11 cm of home and <= 5 on 97.5% of the workspace."""
 
 TWO_PI = 2.0 * math.pi
+
+SCREEN_MARGIN = 1e-6
+"""How far below ``cond_max`` (relative) a screened cond (``cond_screen``) must be for
+:func:`check_path` to take it without the exact ``cond_path``: a million times the screen's
+largest measured disagreement (6e-12 relative)."""
 
 
 def _s(u: float) -> tuple[float, float, float]:
@@ -286,7 +291,11 @@ def check_path(ref: Trajectory | None, duration: float, dt: float, view: Any,
     The path is sampled at every control step (at most 200 001 samples) and cond(J) is
     evaluated at target + x_d with the view's ``cond_path`` (vectorized) or ``cond_at``
     (one point at a time); a view that has neither (the paper's plant, whose J is constant)
-    has no workspace to leave. Nothing for ``ref`` None.
+    has no workspace to leave. Nothing for ``ref`` None. A view with ``cond_screen`` (the
+    same cond to rounding, cheaper) is screened first, and ``cond_path`` evaluated only at
+    the samples the screen puts out of reach, not finite or within :data:`SCREEN_MARGIN`
+    (relative) below ``cond_max`` or above it: the refusal, its sample and its value are
+    ``cond_path``'s.
 
     Raises:
         ConfigurationError: one line, at the first sample where the path is out of reach
@@ -301,7 +310,13 @@ def check_path(ref: Trajectory | None, duration: float, dt: float, view: Any,
     n = int(min(max(2, round(duration / dt) + 1), 200_001))
     t = np.linspace(0.0, duration, n)
     pts = np.asarray(view.target, dtype=float) + ref.sample(t)[:, :2]
-    if cond_path is not None:
+    screen = getattr(view, "cond_screen", None)
+    if cond_path is not None and screen is not None:  # the exact value where it may matter
+        cond = np.asarray(screen(pts), dtype=float)
+        near = np.flatnonzero(~(cond <= cond_max * (1.0 - SCREEN_MARGIN)))
+        if near.size:
+            cond[near] = np.asarray(cond_path(pts[near]), dtype=float)
+    elif cond_path is not None:
         cond = np.asarray(cond_path(pts), dtype=float)
     else:
         cond = np.array([cond_at(p) for p in pts])
