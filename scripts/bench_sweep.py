@@ -16,7 +16,12 @@ extra ``[control]``), and the details. ``--plant manipulator``
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
 ``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``, and (issue 25)
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
-``mj_step`` of its own model (arm7: the compiled arm step tracking the 3 cm circle; with
+``mj_step`` of its own model (the whole robot: the compiled step detecting with the
+identification of C, the CPU-time slope of a 50-s minus a 10-s run, the median of 3 rounds,
+each round's ratio and load in ``whole_robot_over_bare_step_rounds`` and
+``whole_robot_load_avg_rounds``; the earlier figure, one Python-loop run timed with its
+set-up, in ``whole_robot_python_over_bare_step``; arm7: the compiled arm step tracking the
+3 cm circle; with
 ``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a
 replay of the tracking run's commands, ``arm7_*_over_replay_step``, and regulation over a
 replay of its own, ``arm7_regulation_over_its_replay_step``).

@@ -162,23 +162,84 @@ def bare_steps(steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def whole_robot_over_bare(duration: float = 20.0) -> dict[str, float]:
-    """The whole robot (docs/real-robot.md's row: encoders and the Kalman filter, model
-    error, a payload, a limit, a motor that dies and is detected) in the Python loop, over
-    a bare mj_step of the same model for as many steps, in this process: (ratio, the
-    loop's and the bare step's microseconds)."""
+def whole_robot_over_bare(duration: float = 50.0, short: float = 10.0, rounds: int = 3,
+                          python_duration: float = 20.0) -> dict[str, Any]:
+    """Issue 25's figure: the whole robot (docs/real-robot.md's row: encoders and the Kalman
+    filter, 20 % model error, a payload, a 0.5 N m limit, the projection guard, motor 1 off at
+    5 s, detected with the identification of C) on the compiled step, over a bare mj_step of
+    the same model, in this process, side by side.
+
+    Per step: the slope of this process's CPU time between a ``short`` and a ``duration`` run
+    (the set-up cancels), each round beside a bare ``mj_step(nstep=N)`` from home at zero
+    torque for the same two lengths (its slope); ``whole_robot_over_bare_step`` is the median
+    of the rounds' ratios, each round's ratio and the load average (1 min) after it are kept.
+    The earlier figure, one Python-loop run of ``python_duration`` timed on the wall clock
+    with its set-up over a bare mj_step of as many steps, stays as
+    ``whole_robot_python_over_bare_step`` (``python_duration`` 0: not measured)."""
+    import mujoco
+
+    from clfadapt import robots
     from clfadapt.experiments.real_robot import WHOLE
     from clfadapt.run.scenarios import Scenario, prepare_view, run_engine
 
-    sc = Scenario(plant="manipulator", **{**WHOLE, "duration": duration})
-    view = prepare_view(sc)
-    t0 = time.perf_counter()
-    res = run_engine(sc, view=view)
-    wall = time.perf_counter() - t0
-    n = int(res.t.size)
-    bare = bare_steps(n)
-    return {"whole_robot_over_bare_step": wall / bare, "whole_robot_step_us": 1e6 * wall / n,
-            "bare_step_us_same_run": 1e6 * bare / n}
+    def cpu() -> float:
+        return time.process_time()
+
+    def run(dur: float, how: Any = True) -> float:
+        sc = Scenario(plant="manipulator", **{**WHOLE, "duration": dur,
+                                              "rms_window": (0.0, dur)})
+        view = prepare_view(sc)
+        t0 = cpu()
+        res = run_engine(sc, view=view, compiled=how)
+        took = cpu() - t0
+        if res.meta.get("loop") != "compiled":
+            raise RuntimeError(f"the whole robot did not run compiled: {res.meta.get('loop')}")
+        return took
+
+    def bare(n: int) -> float:
+        view = robots.get("manipulator").make_view(None)
+        view.reset("home")
+        t0 = cpu()
+        mujoco.mj_step(view.model, view.data, nstep=n)
+        return cpu() - t0
+
+    run(0.5, "wait")  # built, loaded, the first calls made
+    dt = float(Scenario(plant="manipulator").dt)
+    n_hi, n_lo = round(duration / dt), round(short / dt)
+    n = n_hi - n_lo
+    step: list[float] = []
+    bare_step: list[float] = []
+    loads: list[float] = []
+    for _ in range(rounds):
+        bare_step.append((bare(n_hi) - bare(n_lo)) / n)
+        hi = run(duration)
+        step.append((hi - run(short)) / n)
+        loads.append(os.getloadavg()[0])
+    ratios = [a / b for a, b in zip(step, bare_step, strict=True)]
+    out: dict[str, Any] = {
+        "whole_robot_over_bare_step": float(np.median(ratios)),
+        "whole_robot_over_bare_step_rounds": ratios,
+        "whole_robot_step_us": 1e6 * float(np.median(step)),
+        "bare_step_us_same_run": 1e6 * float(np.median(bare_step)),
+        "whole_robot_step_us_rounds": [1e6 * v for v in step],
+        "whole_robot_bare_step_us_rounds": [1e6 * v for v in bare_step],
+        "whole_robot_rounds": rounds, "whole_robot_load_avg_rounds": loads,
+        "whole_robot_durations_s": [short, duration],
+        "whole_robot_case": "the real-robot table's whole robot (WHOLE), compiled, detecting "
+                            "with the identification of C"}
+    if python_duration > 0:
+        sc = Scenario(plant="manipulator", **{**WHOLE, "duration": python_duration,
+                                              "rms_window": (0.0, python_duration)})
+        view = prepare_view(sc)
+        t0 = time.perf_counter()
+        res = run_engine(sc, view=view, compiled=False)
+        wall = time.perf_counter() - t0
+        steps = int(res.t.size)
+        bare_wall = bare_steps(steps)
+        out.update({"whole_robot_python_over_bare_step": wall / bare_wall,
+                    "whole_robot_python_step_us": 1e6 * wall / steps,
+                    "whole_robot_python_bare_step_us": 1e6 * bare_wall / steps})
+    return out
 
 
 def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
@@ -453,7 +514,7 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
         "paper_command_wall_s": {k: float(np.median(v)) for k, v in walls.items()},
         "paper_command_wall_s_rounds": walls,
         "load_avg_before": load0, "load_avg_after": load1,
-        **whole_robot_over_bare(duration), **arm7_over_bare(),
+        **whole_robot_over_bare(), **arm7_over_bare(),
     }
 
 
@@ -476,10 +537,16 @@ def format_report(rep: dict[str, Any]) -> str:
         f"closed loop over bare mj_step, per step, whole process: "
         f"{rep['closed_loop_over_bare_step']:.2f}x (rounds: "
         + ", ".join(f"{r:.2f}" for r in rep["closed_loop_over_bare_step_rounds"]) + ")",
-        f"whole robot (Python loop) over bare mj_step, in process: "
-        f"{rep['whole_robot_over_bare_step']:.1f}x ({rep['whole_robot_step_us']:.0f} us "
-        f"against {rep['bare_step_us_same_run']:.1f} us); arm7 circle (compiled arm loop) over "
-        f"its bare mj_step: {rep['arm7_over_bare_step']:.1f}x",
+        f"whole robot (compiled, detecting with identification) over bare mj_step, per step, "
+        f"in process: {rep['whole_robot_over_bare_step']:.2f}x "
+        f"({rep['whole_robot_step_us']:.2f} us against {rep['bare_step_us_same_run']:.2f} us; "
+        "rounds: " + ", ".join(f"{r:.2f}" for r in rep["whole_robot_over_bare_step_rounds"])
+        + "; load " + ", ".join(f"{v:.1f}" for v in rep["whole_robot_load_avg_rounds"])
+        + ")" + (f"; the Python loop, one run with its set-up: "
+                 f"{rep['whole_robot_python_over_bare_step']:.1f}x"
+                 if "whole_robot_python_over_bare_step" in rep else "")
+        + f"; arm7 circle (compiled arm loop) over its bare mj_step: "
+        f"{rep['arm7_over_bare_step']:.1f}x",
         f"arm7 compiled arm step over its bare mj_step, per step, in process: regulating "
         f"{rep['arm7_regulation_over_bare_step']:.2f}x, tracking "
         f"{rep['arm7_tracking_over_bare_step']:.2f}x (bare {rep['arm7_bare_step_us']:.2f} us); "
