@@ -29,6 +29,7 @@ _METC = (_T + "test_arm_compiled_metric.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
 _COMPGOV = (_T + "test_compiled_governor.py",)
+_MODEL = (_T + "test_compiled_model.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -765,4 +766,33 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                if gov:  # the governed reference's row, here (governor_compiled.row)",
      "                if False:  # the governed reference's row, here (governor_compiled.row)",
      _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
+    # == issue 25, the whole robot's speed (helper wr25): tests/test_compiled_model.py ==========
+    ("wr25-model-no-comvel", _C + "sim/compiled.py",
+     '"mj_makeConstraint",\n                "mj_comVel")', '"mj_makeConstraint",\n                )',
+     _MODEL, "the controller model's stages without mj_comVel (its bias from stale cvel)"),
+    ("wr25-model-step1-stays", _C + "sim/compiled.py",
+     "    names = (\"mj_step1\",) if whole else MODEL_STAGES",
+     "    names = MODEL_STAGES", _MODEL,
+     "a model with tendons also gets the stages (their tendon terms left out)"),
+    ("wr25-path-minjerk-rows", _C + "sim/compiled.py",
+     "    return type(ref) in (Circle, Lissajous, MinJerk)",
+     "    return type(ref) in (Circle, Lissajous)", _MODEL,
+     "the minimum-jerk move's rows from Python (the same bits: only the kind tells)"),
+    ("wr25k-path-a-step-late", _C + "sim/compiled_kernel.py",
+     "= _gov_path(gpv, t)", "= _gov_path(gpv, t + dt)", _MODEL,
+     "the kernel's own path evaluated a step ahead of the sample"),
+    ("wr25k-rne-skipped", _C + "sim/compiled_kernel.py",
+     "                    if nfw[1 + nst] != 0:\n",
+     "                    if nfw[1 + nst] == 0:\n", _MODEL,
+     "the controller model's bias never computed (mj_rne's address read as none)"),
+    ("wr25-screen-no-margin", _C + "sim/references.py",
+     "~(cond <= cond_max * (1.0 - SCREEN_MARGIN))", "~(cond <= cond_max)", _MODEL,
+     "the screen's value taken up to cond_max itself (no exact check near it)"),
+    ("wr25-screen-branch", _C + "robots/planar_pm.py",
+     "                ct = ux * ca - uy * sa  # (cos th, sin th)",
+     "                ct = ux * ca + uy * sa  # (cos th, sin th)", _MODEL,
+     "the screen turns cos th the other way (the elbow's branch)"),
+    ("wr25d-payload-change-from-now", _C + "taskspace/detect_compiled.py",
+     "    ds[po + 3] = ax - ds[b]\n", "    ds[po + 3] = ax\n", _COMPDET,
+     "the payload's change generator without the acceleration lag samples back"),
 )
