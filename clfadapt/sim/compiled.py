@@ -699,9 +699,9 @@ cameras and lights, ``mj_factorM``, the islands, the projection of the constrain
 references, the transmission, the passive forces, sensors and energy. The Python loop's
 ``NominalModel`` runs ``mj_step1``; the M, efc_J and qfrc_bias are the same bits (tests/
 test_compiled_estimator.py compares the runs, tests/test_compiled_model.py the stages on random
-states), 2.75 -> 1.79 us a step measured (the stages called from Python, each less a call's
-overhead; docs/compiled.md). A model with tendons or flexes (their stages feed M and the bias)
-or sleeping bodies gets ``mj_step1`` itself."""
+states); 2.75 -> 1.74 us a step, measured at a load of 3 (the stages called from Python, each
+less a call's overhead; docs/compiled.md). A model with tendons or flexes (their stages feed
+M and the bias) or sleeping bodies gets ``mj_step1`` itself."""
 
 
 def _model_stages(nview: Any) -> np.ndarray:
