@@ -768,8 +768,9 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
     # == issue 25, the whole robot's speed (helper wr25): tests/test_compiled_model.py ==========
     ("wr25-model-no-comvel", _C + "sim/compiled.py",
-     '"mj_makeConstraint",\n                "mj_comVel")', '"mj_makeConstraint",\n                )',
-     _MODEL, "the controller model's stages without mj_comVel (its bias from stale cvel)"),
+     '"mj_makeConstraint",\n                "mj_comVel")',
+     '"mj_makeConstraint",\n                )', _MODEL,
+     "the controller model's stages without mj_comVel (its bias from stale cvel)"),
     ("wr25-model-step1-stays", _C + "sim/compiled.py",
      "    names = (\"mj_step1\",) if whole else MODEL_STAGES",
      "    names = MODEL_STAGES", _MODEL,
