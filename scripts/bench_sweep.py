@@ -14,7 +14,9 @@ What each row is, the reference and the errors: see ``scripts/benchlib/bench_swe
 extra ``[control]``), and the details. ``--plant manipulator``
 (``scripts/benchlib/bench_manipulator.py``; 40 batched, 6 single cases by default):
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
-``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``, and (issue 25)
+``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``,
+``realism_batched_over_bare`` (the ``--realism --remedies`` sweep batched over the bare
+engine, side by side; ``realism_dask_batched_over_bare`` the same on Dask), and (issue 25)
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
 ``mj_step`` of its own model (arm7: the compiled arm step tracking the 3 cm circle; with
 ``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a

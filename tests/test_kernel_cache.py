@@ -9,9 +9,11 @@ subprocess (a bad load would be a segfault, a FIFO a hang) on a copy of a kernel
 into a temporary ``CLFADAPT_CACHE_DIR``.
 
 The background build's lock (one per cache folder, holding the builder's pid): "being built"
-only where a build runs; not with ``CLFADAPT_NO_BUILD``, not for a lock whose process is gone
-(taken over), not for another folder's build, and no ``build.log`` named where the cache
-cannot be written. These run in-process with the build's process faked.
+only where this run starts the build; "another process is building it" where one runs
+(and, waiting for the kernel, waiting for that build rather than building it twice); not
+with ``CLFADAPT_NO_BUILD``, not for a lock whose process is gone (taken over), not for
+another folder's build, and no ``build.log`` named where the cache cannot be written. These
+run in-process with the build's process faked.
 """
 
 from __future__ import annotations
@@ -196,7 +198,9 @@ def test_waiting_for_the_kernel_replaces_a_damaged_one_at_once(
                         "from clfadapt.sim import compiled; print(compiled.ready(wait=True))"],
                        capture_output=True, text=True, timeout=300, cwd=ROOT, env=_env(cache))
     assert p.returncode == 0 and p.stdout == "None\n", p.stdout + p.stderr
-    assert p.stderr == ("clfadapt: note: compiled kernel cache damaged (digest mismatch): "
+    assert p.stderr == ("clfadapt: note: building the compiled step in this process (once for "
+                        "this version of its code: about a minute)\n"
+                        "clfadapt: note: compiled kernel cache damaged (digest mismatch): "
                         "removed and rebuilt\n")
     # rebuilt: a valid kernel again (numba's objects need not be byte-identical from one
     # build to the next: numba 0.60 embeds a build-specific name), recorded with its digest
@@ -316,8 +320,10 @@ def test_a_build_starts_and_its_lock_names_it(spawned: list[list[str]]) -> None:
     assert _lock_words() == [str(os.getppid()), "building"]  # the build's pid, not ours
     assert os.path.dirname(compiled.build_lock()) == compiled.cache_dir()
     again = compiled.ready(wait=False)  # that build still runs: none is started twice
-    assert again is not None and again.startswith(
-        f"the compiled step is being built for the next runs (by process {os.getppid()})")
+    assert again is not None and again.startswith(  # another process builds it: not "being
+        f"another process ({os.getppid()}) is building the compiled step for the next runs; "
+        "this run takes the Python loop; log "), again  # built" by this one (issue 25)
+    assert "being built" not in again
     assert len(spawned) == 1
 
 
@@ -329,6 +335,82 @@ def test_a_killed_builds_lock_is_taken_over(spawned: list[list[str]]) -> None:
     note = compiled.ready(wait=False)
     assert note is not None and note.startswith("the compiled step is being built"), note
     assert len(spawned) == 1 and _lock_words() == [str(os.getppid()), "building"]
+
+
+def test_waiting_for_the_kernel_waits_for_another_processs_build(
+        spawned: list[list[str]], monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25: a run that waits for the kernel (a sweep's --batch) while another process
+    builds it says so and waits for that build, then loads its kernel: it neither builds it a
+    second time nor says "being built" (bug: it built it again, saying nothing)."""
+    import threading
+
+    from clfadapt.sim import compiled
+
+    os.makedirs(compiled.cache_dir())
+    lock = Path(compiled.build_lock())
+    lock.write_text(f"{os.getppid()} building\n")  # a live process's build
+    kernel = object()
+    built: list[int] = []
+    monkeypatch.setattr(compiled, "_load", lambda *a: None if lock.exists() else kernel)
+    monkeypatch.setattr(compiled, "build", lambda *a, **k: built.append(1))
+    monkeypatch.setattr(compiled, "AWAIT_POLL_S", 0.02)
+    t = threading.Timer(0.3, lock.unlink)  # that build ends
+    t.start()
+    t0 = time.monotonic()
+    try:
+        assert compiled.ready(wait=True) is None
+    finally:
+        t.join()
+    assert time.monotonic() - t0 >= 0.25 and built == [] and spawned == []
+    err = capsys.readouterr().err
+    assert err == (f"clfadapt: note: another process ({os.getppid()}) is building the compiled "
+                   f"step; waiting (log {os.path.join(compiled.cache_dir(), 'build.log')})\n")
+
+
+def test_waiting_with_no_build_running_builds_here_and_says_so(
+        spawned: list[list[str]], monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 25: with nothing built and no build running, a run that waits builds the kernel
+    in its own process, says so on stderr, and holds the build lock meanwhile (another run
+    then says "another process is building it"), removed after."""
+    from clfadapt.sim import compiled
+
+    seen: list[list[str]] = []
+    loaded: list[object] = []
+
+    def build(*a: object, **k: object) -> None:
+        seen.append(_lock_words())
+        loaded.append(object())
+
+    monkeypatch.setattr(compiled, "_load", lambda *a: loaded[0] if loaded else None)
+    monkeypatch.setattr(compiled, "build", build)
+    assert compiled.ready(wait=True) is None
+    assert seen == [[str(os.getpid()), "building"]] and spawned == []
+    assert not os.path.lexists(compiled.build_lock())
+    err = capsys.readouterr().err
+    assert err.startswith("clfadapt: note: building the compiled step in this process"), err
+    assert "another process" not in err
+
+
+def test_a_background_build_does_not_wait_for_its_own_lock(
+        spawned: list[list[str]], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The background build's own warm-up waits for the kernel while its lock (in its
+    parent's name at first) says a build runs: it is that build, and must not wait for
+    itself."""
+    from clfadapt.sim import compiled
+
+    os.makedirs(compiled.cache_dir())
+    Path(compiled.build_lock()).write_text(f"{os.getppid()} building\n")
+    loaded: list[object] = []
+    monkeypatch.setattr(compiled, "_load", lambda *a: loaded[0] if loaded else None)
+    monkeypatch.setattr(compiled, "build", lambda *a, **k: loaded.append(object()))
+    monkeypatch.setattr(compiled, "WARM_LOCK_S", 30.0)
+    monkeypatch.setattr(compiled, "_IN_BACKGROUND_BUILD", True)
+    t0 = time.monotonic()
+    assert compiled.ready(wait=True) is None
+    assert time.monotonic() - t0 < 5.0 and len(loaded) == 1
+    assert _lock_words() == [str(os.getppid()), "building"]  # its lock, left to it
 
 
 @pytest.mark.parametrize("body, young, held", [
@@ -370,7 +452,7 @@ def test_the_lock_is_per_cache_folder(spawned: list[list[str]], tmp_path: Path,
     assert len(spawned) == 1 and (tmp_path / "cache" / "build.lock").is_file()
     assert (other / "build.lock").read_text() == f"{os.getpid()} building\n"
     monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(other))
-    assert "(by process" in (compiled.ready(wait=False) or "")
+    assert f"another process ({os.getpid()}) is building" in (compiled.ready(wait=False) or "")
     assert len(spawned) == 1
 
 

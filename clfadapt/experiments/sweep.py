@@ -97,6 +97,7 @@ __all__ = [
     "format_replay",
     "format_summary",
     "make_config",
+    "parsed_model",
     "plants",
     "preflight",
     "print_summary",
@@ -351,7 +352,10 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
         rec["realism"] = draw_realism(seed, cfg)
         apply_realism(sc, rec["realism"], seed, cfg.remedies)
     try:
-        res = scenarios.run(sc, sink=sink, **({"compiled": compiled} if compiled else {}))
+        kw: dict[str, Any] = {"compiled": compiled} if compiled else {}
+        if cfg.plant != "ode":
+            kw["view"] = scenarios.prepare_view(sc, model=parsed_model(cfg.plant))
+        res = scenarios.run(sc, sink=sink, **kw)
     except Exception as exc:  # one bad case must not end the sweep
         rec.update(status="error", message=error_message(exc), settled=False,
                    **{k: None for k in METRIC_KEYS[1:]})
@@ -367,6 +371,28 @@ def simulate_case(index: int, seed: int, cfg: Config, sink: Any = None,
             rec["rms_x1_mm"] = _num(scale * f.rms_x1)
             rec["max_x1_mm"] = _num(scale * f.max_x1)
     return rec, res
+
+
+_PARSED: dict[tuple[str, int, str, int], Any] = {}  # this process's parsed plant models
+
+
+def parsed_model(plant: str) -> Any:
+    """The registered robot ``plant``'s ``mujoco.MjModel``, parsed once in this process (per
+    spec and MJCF file version), for :func:`clfadapt.run.scenarios.prepare_view` to copy:
+    each case still runs on a fresh model, without parsing the MJCF again (20 ms, a tenth of
+    a 20-s manipulator case; a copy takes 2 ms)."""
+    spec = robots.get(plant)
+    path = str(spec.xml)
+    try:
+        version = os.stat(path).st_mtime_ns
+    except OSError:  # make_view says what is wrong with it
+        version = -1
+    key = (plant, id(spec), path, version)
+    model = _PARSED.get(key)
+    if model is None:
+        _PARSED.clear()  # one model at a time: a sweep runs one plant
+        model = _PARSED[key] = spec.make_view(None).model
+    return model
 
 
 def result_figures(res: SimulationResult, x0: Sequence[float]) -> dict[str, Any]:
@@ -808,13 +834,28 @@ def _cpu_s() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+REALISM_MODULES = (
+    "clfadapt.sim.controller_model", "clfadapt.sim.estimator_stage", "clfadapt.sim.payload",
+    "clfadapt.sim.sensors", "clfadapt.taskspace.c_ident", "clfadapt.taskspace.estimator",
+    "clfadapt.taskspace.fault_aware", "clfadapt.taskspace.fault_detect",
+    "clfadapt.taskspace.fault_tolerant", "clfadapt.taskspace.guard", "scipy.integrate",
+    "scipy.linalg", "scipy.optimize")
+"""What a realism case imports beyond a plain one (0.3 s the first time, in each worker)."""
+
+
 def preload(cfg: Config) -> None:
-    """Import what a case needs once in the parent: forked workers inherit it, and the timings
-    leave the imports out."""
+    """Import what a case needs once in the parent, and parse the plant's model
+    (:func:`parsed_model`): forked workers inherit both, and the timings leave them out."""
     if cfg.model is not None:
         import clfadapt.sim.arm_loop
     elif scenarios.Scenario(plant=cfg.plant).robot() is not None:
+        import importlib
+
         import clfadapt.sim.engine_loop  # noqa: F401
+
+        for name in REALISM_MODULES if cfg.realism else ():
+            importlib.import_module(name)
+        parsed_model(cfg.plant)
 
 
 def run_sweep(cfg: Config, n: int, seed: int = 0, workers: int = 1,

@@ -32,6 +32,8 @@ DEFAULT_BATCH = 4096  # cases per batch: numpy's per-call cost is amortised, arr
 
 
 BATCH_PLANTS = ("ode", "manipulator", "model")
+COMPILED_MODULES = ("clfadapt.sim.governor_compiled", "clfadapt.taskspace.detect_compiled",
+                    "clfadapt.taskspace.law_compiled")
 
 
 def check_plant(cfg: sweep.Config) -> None:
@@ -46,9 +48,13 @@ def prepare(cfg: sweep.Config) -> None:
     """Before the workers start: build the compiled step once, for the manipulator or an arm
     (the workers then load it)."""
     if cfg.plant == "manipulator":
+        import importlib
+
         from clfadapt.sim import compiled
 
         compiled.ready(wait=True)
+        for name in COMPILED_MODULES:  # the kernel's Python side, imported at a case's start
+            importlib.import_module(name)
     elif cfg.plant == "model":
         from clfadapt.sim import arm_compiled
 

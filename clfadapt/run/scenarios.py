@@ -352,10 +352,19 @@ def default_x0(plant: str) -> np.ndarray:
     return PAPER_X0.copy() if plant == "ode" else robots.get(plant).default_x0()
 
 
-def make_view(plant: str, model_path: str | None = None) -> Any:
-    """A fresh model, data and task-space view for a registered robot."""
+def make_view(plant: str, model_path: str | None = None, model: Any = None) -> Any:
+    """A fresh model, data and task-space view for a registered robot; ``model``: a parsed
+    ``mujoco.MjModel`` of it (``make_view(plant).model``, left untouched) whose copy is the
+    fresh model, instead of parsing the MJCF again (a sweep's 20 ms per case)."""
     if plant == "ode":
         raise ConfigurationError("plant 'ode' has no engine model")
+    if model is not None:
+        import copy
+
+        import mujoco
+
+        fresh = copy.copy(model)  # MjModel's copy is deep (mj_copyModel)
+        return robots.get(plant).view(fresh, mujoco.MjData(fresh))
     return robots.get(plant).make_view(model_path)
 
 
@@ -367,9 +376,10 @@ def friction_model(sc: Scenario, view: Any) -> FrictionModel | None:
     return FrictionModel.from_params(view.friction_params(), sc.v_eps)
 
 
-def prepare_view(sc: Scenario, model_path: str | None = None) -> Any:
-    """The scenario's view: the robot's model (or ``model_path``), friction off if asked."""
-    view = make_view(sc.plant, model_path)
+def prepare_view(sc: Scenario, model_path: str | None = None, model: Any = None) -> Any:
+    """The scenario's view: the robot's model (or ``model_path``; or a copy of ``model``, a
+    parsed model of it: :func:`make_view`), friction off if asked."""
+    view = make_view(sc.plant, model_path, model)
     if not sc.friction:
         view.remove_friction()
     if sc.torque_limit is not None:

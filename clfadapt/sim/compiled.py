@@ -1289,7 +1289,9 @@ def ready(wait: bool, spec: KernelSpec | None = None) -> str | None:
             return None
         damage = list(_damage(spec))
         if wait and not (damage and damage[1]):
-            build(True, *sp)
+            if _await_build(spec) and _load(*sp) is not None:  # another process built it
+                return None
+            _build_here(spec)
             if _load(*sp) is not None:
                 if damage:
                     _say(f"compiled kernel cache damaged ({damage[0]}): removed and rebuilt")
@@ -1313,6 +1315,57 @@ def ready(wait: bool, spec: KernelSpec | None = None) -> str | None:
         _say(f"{note}; this run takes the Python loop")
         return note
     return warm_up_in_background(*sp)
+
+
+_IN_BACKGROUND_BUILD = False  # this process is a background build (its lock is its own)
+AWAIT_POLL_S = 0.25  # [s] how often a waiting run looks at another process's build lock
+
+
+def _await_build(spec: KernelSpec | None = None) -> bool:
+    """With ``wait``, where another live process holds this kernel's build lock (it builds
+    it): say so once on stderr, then wait until the lock is gone (done, failed or killed; at
+    most ``WARM_LOCK_S``). True where it waited; False where no other build runs."""
+    if _IN_BACKGROUND_BUILD:
+        return False
+    lock = build_lock(spec)
+    try:
+        state, pid = _lock_state(lock)
+    except OSError:
+        return False
+    if state != "building" or pid == os.getpid():
+        return False
+    who = f"another process ({pid})" if pid else "another process"
+    _say(f"{who} is building the compiled step; waiting ({_log_words(spec)})")
+    deadline = time.monotonic() + WARM_LOCK_S
+    while state == "building" and time.monotonic() < deadline:
+        time.sleep(AWAIT_POLL_S)
+        try:
+            state, _ = _lock_state(lock)
+        except OSError:
+            break
+    return True
+
+
+def _build_here(spec: KernelSpec | None = None) -> None:
+    """With ``wait``: build the kernel in this process, saying so on stderr, holding its build
+    lock meanwhile where it is free (other runs then say "another process is building" and,
+    with ``wait``, wait for this one instead of building it too)."""
+    lock = build_lock(spec)
+    held = False
+    if not _IN_BACKGROUND_BUILD:  # a background build's lock names it already
+        with contextlib.suppress(OSError):
+            os.makedirs(cache_dir(), exist_ok=True)
+            held = _take_lock(lock)[0] == "taken"
+        _say("building the compiled step in this process (once for this version of its "
+             "code: about a minute)")
+    try:
+        build(True, *_sp(spec))
+    finally:
+        if held:
+            with contextlib.suppress(OSError, _Damaged):
+                words = (_read_untrusted(lock, 256, "the build lock") or b"").split()
+                if words[:1] == [str(os.getpid()).encode()]:
+                    os.unlink(lock)
 
 
 def run_steps(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: Any,
@@ -1604,9 +1657,10 @@ def warm_up_in_background(spec: KernelSpec | None = None) -> str:
     except OSError as exc:
         return (f"the compiled step cannot be built: the cache folder {folder} cannot be "
                 f"written ({exc.strerror or exc})")
-    if state == "building":
-        by = f" (by process {pid})" if pid else ""
-        return f"the compiled step is being built for the next runs{by}; {_log_words(spec)}"
+    if state == "building":  # not by this process: "being built" is said by the one that is
+        who = f"another process ({pid})" if pid else "another process"
+        return (f"{who} is building the compiled step for the next runs; this run takes the "
+                f"Python loop; {_log_words(spec)}")
     if state == "failed":
         return (f"the compiled step's last build failed ({_log_words(spec)}); it is tried again "
                 f"{WARM_LOCK_S / 60:.0f} min after")
@@ -1667,6 +1721,8 @@ def _build_in_background(lock: str, parent: int, warm: str = "") -> int:
             return False
         return bool(words) and words[0] in (str(os.getpid()).encode(), str(parent).encode())
 
+    global _IN_BACKGROUND_BUILD
+    _IN_BACKGROUND_BUILD = True
     try:
         if warm:  # another kernel's warm-up, "module:function"
             import importlib

@@ -299,6 +299,7 @@ its force along the motor's row leaves ~0.3 N (static) or changes by ~0.6 N with
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -423,9 +424,11 @@ def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float],
     return 3600.0 / dt * per
 
 
+@functools.lru_cache(maxsize=64)  # a pure function of its numbers; a sweep's cases share them
 def noise_k(dt: float, rho1: tuple[float, float, float],
             per_hour: float = DETECT_FALSE_ALARMS_PER_HOUR, identify: bool = False) -> float:
-    """The margin k [stds] whose :func:`false_alarm_rate` is ``per_hour``."""
+    """The margin k [stds] whose :func:`false_alarm_rate` is ``per_hour`` (16 ms of root
+    finding; remembered for the last 64 arguments)."""
     from scipy import optimize
 
     if not (math.isfinite(per_hour) and per_hour > 0.0):

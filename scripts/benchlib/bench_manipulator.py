@@ -11,8 +11,15 @@ process pool) and the bare engine, on the same cases, in one run.
   them (compiled runs on ``workers`` processes); its records are compared with the Python
   pool's (``scripts/sweep.py --plant manipulator``) on the first ``n_single`` cases.
 - **bare**: the same model and number of steps with zero torque (``mj_step`` in a loop: the
-  engine alone), on the same ``workers`` processes; and for comparison MuJoCo's own
-  ``mujoco.batch.Batch`` on ``workers`` threads.
+  engine alone), on the same ``workers`` processes, each case on a fresh copy of the model
+  parsed once per process as a sweep case has (:func:`bare_chunk`); and for comparison
+  MuJoCo's own ``mujoco.batch.Batch`` on ``workers`` threads.
+- **realism**: the realism sweep with its remedies (``--realism --remedies --batch``: drawn
+  faults detected, noise with the Kalman filter, payloads, model errors, the projection
+  guard) beside the bare engine on the same pool, and on a Dask LocalCluster
+  (:func:`realism_batched`): ``realism_batched_over_bare`` (issue 25's target >= 0.6),
+  ``realism_dask_batched_over_bare``, whether every case ran compiled, and whether both
+  tables are the Python pool's, exactly.
 - **closed loop over bare step**: whole processes, side by side: a compiled run (no recording)
   and a bare ``mj_step`` loop of the same model, each at two durations; the per-step cost is
   the slope of the process CPU time (startup cancels), the ratio is compiled over bare.
@@ -38,8 +45,8 @@ import numpy as np
 
 from clfadapt.experiments import sweep, sweep_scale
 
-__all__ = ["STAGE_CASES", "bare_steps", "format_report", "format_tracking", "run_bench",
-           "run_tracking", "stages_over_bare"]
+__all__ = ["STAGE_CASES", "bare_chunk", "bare_steps", "format_report", "format_tracking",
+           "realism_batched", "run_bench", "run_tracking", "stages_over_bare"]
 
 _BARE = """
 import sys, mujoco
@@ -279,10 +286,118 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
 
 
 def bare_chunk(cfg: sweep.Config, items: list[tuple[int, int]]) -> list[dict[str, Any]]:
-    """A sweep task's worth of bare cases (a fresh model each, as a sweep case has; zero
+    """A sweep task's worth of bare cases (a fresh model each, as a sweep case has: a copy of
+    the model parsed once per process, :func:`clfadapt.experiments.sweep.parsed_model`; zero
     torque), for the engines of :mod:`clfadapt.experiments.engines`."""
+    import mujoco
+
+    from clfadapt.run.scenarios import make_view
+
     steps = round(cfg.duration / cfg.dt)
-    return [{"index": i, "status": "completed", "wall_s": bare_steps(steps)} for i, _ in items]
+    out = []
+    for i, _ in items:
+        t0 = time.perf_counter()
+        view = make_view(cfg.plant, model=sweep.parsed_model(cfg.plant))
+        view.reset("home")
+        mujoco.mj_step(view.model, view.data, nstep=steps)
+        out.append({"index": i, "status": "completed", "wall_s": time.perf_counter() - t0})
+    return out
+
+
+REALISM_KEYS = ("status", "message", "settled", *sweep.METRIC_KEYS[1:], "realism",
+                "settle_x1_2pct_s")
+
+
+def realism_batched(n_batch: int = 40, n_single: int = 6, seed: int = 0,
+                    workers: int | None = None, duration: float = 20.0, dt: float = 1e-3,
+                    rounds: int = 2, dask: bool = True,
+                    out: TextIO | None = None) -> dict[str, Any]:
+    """The realism sweep (``scripts/sweep.py --plant manipulator --realism --remedies
+    --batch``) against the bare engine, side by side (issue 25's target: >= 0.6 of the bare
+    engine's cases a minute): per round, the ``n_batch`` cases batched (compiled, on the
+    process pool of ``workers``) and as many bare cases (:func:`bare_chunk`) on the same
+    pool; with ``dask``, the same on a LocalCluster of ``workers`` (started and warmed before
+    the rounds: its start-up is not a case's). The tables: the Python pool's report
+    (``--realism --remedies`` without ``--batch``) on the first ``n_single`` cases, exactly,
+    against the batched and the Dask-batched sweeps' on those cases; and the loop each of
+    those cases took compiled, at full length (``meta["loop"]``)."""
+    from clfadapt.experiments import engines, sweep_batch
+
+    def say(text: str) -> None:
+        if out is not None:
+            print(text, file=out, flush=True)
+
+    workers = workers or sweep.default_workers()
+    n_single = min(n_single, n_batch)
+    cfg = sweep.make_config("manipulator", duration=duration, dt=dt, realism=True,
+                            remedies=True)
+    load0 = _load()
+    seeds = sweep.case_seeds(seed, n_batch)
+    loops = [(r.meta.get("loop") if r is not None else "error")
+             for r in (sweep.simulate_case(i, s, cfg, compiled="wait")[1]
+                       for i, s in enumerate(seeds[:n_single]))]
+    pool = sweep_scale.run(cfg, n_single, seed, sweep_scale.Plan(workers=workers),
+                           progress=False)
+    batch_walls, bare_walls, loads = [], [], []
+    batched: dict[str, Any] = {}
+    for _ in range(rounds):
+        loads.append(_load())
+        t0 = time.perf_counter()
+        batched = sweep_scale.run(cfg, n_batch, seed,
+                                  sweep_scale.Plan(workers=workers, batch=True), progress=False)
+        batch_walls.append(time.perf_counter() - t0)
+        bare_walls.append(_bare_pool(cfg, n_batch, seed, workers))
+    same = _same_cases(pool["cases"], batched["cases"][:n_single])
+    ratios = [b / w for b, w in zip(bare_walls, batch_walls, strict=True)]
+    rep: dict[str, Any] = {
+        "realism_n_batch": n_batch, "realism_workers": workers,
+        "realism_batched_runs_per_min": n_batch / float(np.median(batch_walls)) * 60.0,
+        "realism_bare_runs_per_min": n_batch / float(np.median(bare_walls)) * 60.0,
+        "realism_batched_over_bare": float(np.median(bare_walls) / np.median(batch_walls)),
+        "realism_batched_over_bare_rounds": ratios,
+        "realism_batched_wall_s_rounds": batch_walls, "realism_bare_wall_s_rounds": bare_walls,
+        "realism_load_avg_rounds": loads,
+        "realism_loops": loops, "realism_all_compiled": all(lp == "compiled" for lp in loops),
+        "realism_batch_table_same": same,
+    }
+    say(f"realism sweep (--realism --remedies), {n_batch} cases on {workers} processes: "
+        f"batched over bare {rep['realism_batched_over_bare']:.2f} (rounds "
+        + ", ".join(f"{r:.2f}" for r in ratios) + f"); the first {n_single} cases' loops: "
+        f"{sorted(set(loops))}; table = the Python pool's: {same}")
+    if dask:
+        items = list(enumerate(seeds))
+        dk: dict[str, list[float]] = {"batch": [], "bare": []}
+        sweep_batch.prepare(cfg)
+        with engines.DaskEngine("local", workers) as eng:
+            tasks, _ = sweep_scale.split_tasks(items, sweep_scale.Plan(workers=workers,
+                                                                       batch=True), eng.workers)
+            for _ in eng.run(sweep_batch.run_batch_chunk, cfg, tasks[:eng.workers]):
+                pass  # each worker's imports, its kernel's load, its parsed model
+            got: list[dict[str, Any]] = []
+            for _ in range(rounds):
+                for key, fn in (("batch", sweep_batch.run_batch_chunk), ("bare", bare_chunk)):
+                    t0 = time.perf_counter()
+                    recs = [r for rs in eng.run(fn, cfg, tasks) for r in rs]
+                    dk[key].append(time.perf_counter() - t0)
+                    if key == "batch":
+                        got = sorted(recs, key=lambda r: r["index"])
+        rep.update({
+            "realism_dask_batched_over_bare": float(np.median(dk["bare"])
+                                                    / np.median(dk["batch"])),
+            "realism_dask_batched_over_bare_rounds": [b / w for b, w in zip(
+                dk["bare"], dk["batch"], strict=True)],
+            "realism_dask_table_same": _same_cases(pool["cases"], got[:n_single]),
+        })
+        say(f"the same on Dask (LocalCluster, {workers} workers, warmed): batched over bare "
+            f"{rep['realism_dask_batched_over_bare']:.2f}; table = the Python pool's: "
+            f"{rep['realism_dask_table_same']}")
+    rep["realism_load_avg_before"], rep["realism_load_avg_after"] = load0, _load()
+    return rep
+
+
+def _same_cases(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> bool:
+    """Whether two sweeps' records are the same, case for case, every key of the record."""
+    return len(a) == len(b) and all(x == y for x, y in zip(a, b, strict=True))
 
 
 def _bare_pool(cfg: sweep.Config, n: int, seed: int, workers: int) -> float:
@@ -453,6 +568,7 @@ def run_bench(n_batch: int = 40, n_single: int = 6, seed: int = 0, workers: int 
         "paper_command_wall_s": {k: float(np.median(v)) for k, v in walls.items()},
         "paper_command_wall_s_rounds": walls,
         "load_avg_before": load0, "load_avg_after": load1,
+        **realism_batched(n_batch, n_single, seed, workers, duration, dt, batch_rounds, out=out),
         **whole_robot_over_bare(duration), **arm7_over_bare(),
     }
 
@@ -486,6 +602,16 @@ def format_report(rep: dict[str, Any]) -> str:
         f"over a replay of its commands: {rep['arm7_regulation_over_replay_step']:.2f}x, "
         f"{rep['arm7_tracking_over_replay_step']:.2f}x; the Python loop tracking: "
         f"{rep['arm7_python_tracking_over_bare_step']:.1f}x",
+        f"| realism sweep (--realism --remedies), batch | {rep['realism_n_batch']} | "
+        f"{rep['realism_workers']} | {rep['realism_batched_runs_per_min']:.0f} |",
+        f"| bare engine, beside the realism sweep | {rep['realism_n_batch']} | "
+        f"{rep['realism_workers']} | {rep['realism_bare_runs_per_min']:.0f} |",
+        f"realism batch over bare: {rep['realism_batched_over_bare']:.2f} (rounds "
+        + ", ".join(f"{r:.2f}" for r in rep["realism_batched_over_bare_rounds"])
+        + (f"; on Dask {rep['realism_dask_batched_over_bare']:.2f}"
+           if "realism_dask_batched_over_bare" in rep else "")
+        + f"); every case compiled: {rep['realism_all_compiled']}; its table = the Python "
+        f"pool's: {rep['realism_batch_table_same']}",
         f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
         f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
         f"; batch table vs the Python pool: {rep['batch_table_vs_pool_max_rel_diff']:.1e}",
