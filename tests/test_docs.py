@@ -8,6 +8,7 @@ nothing printed it. Now such blocks are written by ``scripts/docs_snippets.py``
 
 from __future__ import annotations
 
+import functools
 import re
 import subprocess
 import sys
@@ -21,6 +22,15 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 _BLOCK = re.compile(r"<!-- snippet:([a-z0-9-]+):start -->")
 _PENDING: set[str] = set()  # every nav entry has its page
+
+
+_LOOP_COMPILED = re.compile(r"^  loop +compiled$", re.M)
+
+
+@functools.cache
+def _settled() -> str | None:
+    """The compiled step built (or another process's build of it waited for), once."""
+    return docs.settle_kernel()
 
 
 def _snippet(name: str) -> docs.Snippet:
@@ -78,9 +88,11 @@ def test_the_page_shows_what_the_code_prints(name: str) -> None:
     not depend on the versions (a help text, a refusal) names none and is always compared
     exactly."""
     s = _snippet(name)
+    block = _page_block(s)
+    if _LOOP_COMPILED.search(block):  # the kernel built first: a build in progress in the
+        _settled()  # shared cache made the run's loop row its state ("being built")
     out, rc = docs.run_snippet(s.command, timeout_s=300)
     assert rc == s.rc, out
-    block = _page_block(s)
     made = docs.made_with(block)
     assert (made is not None) == s.versions, f"{s.page}: block {name} must name its versions"
     now = docs.versions_line() if s.versions else None

@@ -349,7 +349,8 @@ def test_waiting_for_the_kernel_waits_for_another_processs_build(
 
     os.makedirs(compiled.cache_dir())
     lock = Path(compiled.build_lock())
-    lock.write_text(f"{os.getppid()} building\n")  # a live process's build
+    lock.write_text(f"{os.getppid()} building\n")  # a live process's build, and its log
+    Path(compiled.cache_dir(), "build.log").write_text("")
     kernel = object()
     built: list[int] = []
     monkeypatch.setattr(compiled, "_load", lambda *a: None if lock.exists() else kernel)

@@ -41,6 +41,7 @@ __all__ = [
     "replace_block",
     "row_labels",
     "run_snippet",
+    "settle_kernel",
     "skeleton",
     "summary_of",
     "update_pages",
@@ -114,6 +115,17 @@ SNIPPETS: tuple[Snippet, ...] = (
 def markers(name: str) -> tuple[str, str]:
     """The start and end markers of block ``name``."""
     return f"<!-- snippet:{name}:start -->", f"<!-- snippet:{name}:end -->"
+
+
+def settle_kernel() -> str | None:
+    """Have the manipulator's compiled step built before the snippets run: loaded from the
+    cache, or waited for where another process builds it, or built here (seconds to a
+    minute, once per version of its code); None when it is ready, else why not. A snippet's
+    ``loop`` row then says ``compiled``, as its block does, and not the state of a build
+    that happens to run (the blocks were stale whenever a kernel was being built)."""
+    from clfadapt.sim import compiled
+
+    return compiled.available() or compiled.ready(wait=True)
 
 
 def run_snippet(command: str, *, extra: tuple[str, ...] = (), timeout_s: float = 600.0,
@@ -216,6 +228,8 @@ def update_pages(names: list[str] | None = None, *, root: Path = ROOT,
     if unknown:
         raise KeyError(f"unknown snippet(s): {', '.join(sorted(unknown))}")
     done = []
+    if any(s.versions for s in chosen):  # a simulation's loop row: the kernel, built
+        settle_kernel()
     for s in chosen:
         page = root / s.page
         text = page.read_text()
