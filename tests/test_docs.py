@@ -9,6 +9,7 @@ nothing printed it. Now such blocks are written by ``scripts/docs_snippets.py``
 from __future__ import annotations
 
 import functools
+import os
 import re
 import subprocess
 import sys
@@ -280,3 +281,36 @@ def test_the_api_index_reads_without_the_site() -> None:
         row = next(ln for ln in index.splitlines() if ln.startswith(f"| [`{name}`]"))
         assert len(row.split(" | ")[1]) > 10, row
     assert not any(ln.startswith(":::") for ln in index.splitlines())
+
+
+def test_a_snippet_waits_for_a_kernel_build_in_progress(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Bug seen (issue 25): while a kernel build ran in the shared cache, the snippets'
+    ``loop`` row said "python (the compiled step is being built ...)" and the blocks were
+    stale. The blocks that show a compiled run now have the kernel settled first
+    (:func:`docs.settle_kernel`): where another process builds it, that build is waited
+    for (not a second one started), and the row is compared exactly as before."""
+    import threading
+    import time
+
+    from clfadapt.sim import compiled
+
+    assert any(_LOOP_COMPILED.search(_page_block(s)) for s in docs.SNIPPETS)
+    assert not _LOOP_COMPILED.search(_page_block(_snippet("first-c1-ode")))
+    monkeypatch.setenv("CLFADAPT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(compiled, "_LOADED", [])
+    monkeypatch.setattr(compiled, "AWAIT_POLL_S", 0.02)
+    (tmp_path / "cache").mkdir()
+    lock = Path(compiled.build_lock())
+    lock.write_text(f"{os.getppid()} building\n")  # a live process builds it
+    built: list[int] = []
+    monkeypatch.setattr(compiled, "build", lambda *a, **k: built.append(1))
+    monkeypatch.setattr(compiled, "_load", lambda *a: None if lock.exists() else object())
+    t = threading.Timer(0.3, lock.unlink)
+    t.start()
+    t0 = time.monotonic()
+    try:
+        assert docs.settle_kernel() is None
+    finally:
+        t.join()
+    assert time.monotonic() - t0 >= 0.25 and built == []
