@@ -16,7 +16,9 @@ extra ``[control]``), and the details. ``--plant manipulator``
 ``single_runs_per_min``, ``compiled_runs_per_min``, ``batched_runs_per_min``,
 ``bare_runs_per_min``, ``closed_loop_over_bare_step``, ``max_x1_error_m``,
 ``realism_batched_over_bare`` (the ``--realism --remedies`` sweep batched over the bare
-engine, side by side; ``realism_dask_batched_over_bare`` the same on Dask), and (issue 25)
+engine, side by side; ``realism_batched_over_bare_cpu`` over CPU seconds;
+``realism_dask_batched_over_bare`` the same on Dask; ``--realism-only`` measures only these,
+``--rounds`` times), and (issue 25)
 ``whole_robot_over_bare_step`` and ``arm7_over_bare_step``, each in process beside a bare
 ``mj_step`` of its own model (arm7: the compiled arm step tracking the 3 cm circle; with
 ``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a
@@ -67,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="manipulator: time a tracking run's loop (circle:R,F, ...)")
     p.add_argument("--rounds", type=_positive(int), default=3,
                    help="with --reference: rounds of the side-by-side processes")
+    p.add_argument("--realism-only", action="store_true",
+                   help="manipulator: only the realism sweep's row against the bare engine")
     p.add_argument("--json", type=Path, default=None, metavar="PATH")
     p.add_argument("--force", action="store_true",
                    help="replace an existing --json that is not JSON")
@@ -78,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.reference is not None:
         return _tracking(args)
+    if args.realism_only:
+        return _realism(args)
     from benchlib import bench_sweep
 
     rep = bench_sweep.run_any(args.plant, args.n_batch, args.n_single, args.n_peer, args.seed,
@@ -104,6 +110,27 @@ def _tracking(args: argparse.Namespace) -> int:
     rep = bench_manipulator.run_tracking(args.reference, args.duration, args.dt, args.rounds,
                                          out=sys.stdout)
     print(bench_manipulator.format_tracking(rep))
+    if args.json is not None:
+        write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
+    return 0
+
+
+def _realism(args: argparse.Namespace) -> int:
+    """``--realism-only``: the realism sweep batched over the bare engine, on the pool and on
+    Dask where it is installed (``benchlib.bench_manipulator.realism_batched``)."""
+    import importlib.util
+
+    from benchlib import bench_manipulator
+
+    from clfadapt.io.outputs import write_text
+
+    if args.plant != "manipulator":
+        print("bench_sweep.py: error: --realism-only needs --plant manipulator", file=sys.stderr)
+        return 2
+    rep = bench_manipulator.realism_batched(
+        args.n_batch or 40, args.n_single or 6, args.seed, args.workers, args.duration,
+        args.dt, rounds=args.rounds, dask=importlib.util.find_spec("distributed") is not None,
+        out=sys.stdout)
     if args.json is not None:
         write_text(args.json, json.dumps(rep, indent=1, default=float) + "\n")
     return 0

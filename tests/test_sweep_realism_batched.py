@@ -133,6 +133,8 @@ def test_the_bench_row_of_the_realism_sweep() -> None:
     (bare,), (batch,) = rep["realism_bare_wall_s_rounds"], rep["realism_batched_wall_s_rounds"]
     assert rep["realism_batched_over_bare"] == pytest.approx(bare / batch)
     assert rep["realism_batched_over_bare_rounds"] == [pytest.approx(bare / batch)]
+    assert 0.0 < rep["realism_batched_over_bare_cpu"] < math.inf
+    assert len(rep["realism_batched_over_bare_cpu_rounds"]) == 1
     assert math.isfinite(rep["realism_dask_batched_over_bare"])
     assert rep["realism_dask_batched_over_bare"] > 0.0
     assert rep["realism_batched_runs_per_min"] == pytest.approx(4 / batch * 60.0)

@@ -339,22 +339,30 @@ def realism_batched(n_batch: int = 40, n_single: int = 6, seed: int = 0,
     pool = sweep_scale.run(cfg, n_single, seed, sweep_scale.Plan(workers=workers),
                            progress=False)
     batch_walls, bare_walls, loads = [], [], []
+    cpus: dict[str, list[float]] = {"batch": [], "bare": []}
     batched: dict[str, Any] = {}
     for _ in range(rounds):
         loads.append(_load())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), sweep._cpu_s()
         batched = sweep_scale.run(cfg, n_batch, seed,
                                   sweep_scale.Plan(workers=workers, batch=True), progress=False)
         batch_walls.append(time.perf_counter() - t0)
+        c1 = sweep._cpu_s()  # this process and its reaped workers (the pool is closed)
         bare_walls.append(_bare_pool(cfg, n_batch, seed, workers))
+        cpus["batch"].append(c1 - c0)
+        cpus["bare"].append(sweep._cpu_s() - c1)
     same = _same_cases(pool["cases"], batched["cases"][:n_single])
     ratios = [b / w for b, w in zip(bare_walls, batch_walls, strict=True)]
+    cpu_ratios = [b / w for b, w in zip(cpus["bare"], cpus["batch"], strict=True)]
     rep: dict[str, Any] = {
         "realism_n_batch": n_batch, "realism_workers": workers,
         "realism_batched_runs_per_min": n_batch / float(np.median(batch_walls)) * 60.0,
         "realism_bare_runs_per_min": n_batch / float(np.median(bare_walls)) * 60.0,
         "realism_batched_over_bare": float(np.median(bare_walls) / np.median(batch_walls)),
         "realism_batched_over_bare_rounds": ratios,
+        # the same over CPU seconds (parent and workers): less moved by a loaded machine
+        "realism_batched_over_bare_cpu": float(np.median(cpu_ratios)),
+        "realism_batched_over_bare_cpu_rounds": cpu_ratios,
         "realism_batched_wall_s_rounds": batch_walls, "realism_bare_wall_s_rounds": bare_walls,
         "realism_load_avg_rounds": loads,
         "realism_loops": loops, "realism_all_compiled": all(lp == "compiled" for lp in loops),
@@ -362,7 +370,8 @@ def realism_batched(n_batch: int = 40, n_single: int = 6, seed: int = 0,
     }
     say(f"realism sweep (--realism --remedies), {n_batch} cases on {workers} processes: "
         f"batched over bare {rep['realism_batched_over_bare']:.2f} (rounds "
-        + ", ".join(f"{r:.2f}" for r in ratios) + f"); the first {n_single} cases' loops: "
+        + ", ".join(f"{r:.2f}" for r in ratios) + f"; over CPU time "
+        f"{rep['realism_batched_over_bare_cpu']:.2f}); the first {n_single} cases' loops: "
         f"{sorted(set(loops))}; table = the Python pool's: {same}")
     if dask:
         items = list(enumerate(seeds))
@@ -610,7 +619,8 @@ def format_report(rep: dict[str, Any]) -> str:
         + ", ".join(f"{r:.2f}" for r in rep["realism_batched_over_bare_rounds"])
         + (f"; on Dask {rep['realism_dask_batched_over_bare']:.2f}"
            if "realism_dask_batched_over_bare" in rep else "")
-        + f"); every case compiled: {rep['realism_all_compiled']}; its table = the Python "
+        + f"; over CPU time {rep['realism_batched_over_bare_cpu']:.2f}); every case "
+        f"compiled: {rep['realism_all_compiled']}; its table = the Python "
         f"pool's: {rep['realism_batch_table_same']}",
         f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
         f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
