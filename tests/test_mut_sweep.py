@@ -143,8 +143,9 @@ def test_realism_draws_and_seeds_come_from_the_case_seed(monkeypatch: pytest.Mon
     cfg = S.make_config("manipulator", duration=6.0, realism=True)
     seen: list[Any] = []
 
-    def capture(sc: Any, sink: Any = None) -> Any:
-        seen.append(sc)
+    def capture(sc: Any, sink: Any = None, **kw: Any) -> Any:
+        seen.append(sc)  # the view: a fresh copy of the model parsed once (issue 25)
+        assert kw["view"].model is not S.parsed_model("manipulator")
         raise RuntimeError("not run")
 
     monkeypatch.setattr(S.scenarios, "run", capture)
