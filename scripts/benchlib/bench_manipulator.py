@@ -195,7 +195,17 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     one of the regulation run's (``arm7_replay_regulation_step_us``,
     ``arm7_regulation_over_its_replay_step``). Each ratio is the median over the
     rounds; ``arm7_over_bare_step`` (the bench's key) is tracking over the bare step. The
-    Python loop's tracking run is timed once (the slope between ``short / 2`` and ``short``)."""
+    Python loop's tracking run is timed once (the slope between ``short / 2`` and ``short``).
+
+    The open-loop replays fall off the closed loop's motion (the regulated arm held by its
+    motors and the joints' stuck dry friction), so the engine's own work along that motion is
+    timed by an exact replay too: the Python loop's ``ctrl`` and ``qfrc_applied`` of every
+    step of a ``duration`` run, recorded once, replayed by ``mujoco.rollout`` (the same
+    states, bit for bit: checked), over a rollout of zero inputs from the start pose (the
+    bare motion through the same rollout, its own overhead cancelled):
+    ``arm7_*_exact_replay_over_bare_rollout`` (the engine's extra work along the closed loop)
+    and ``arm7_*_over_exact_replay_step`` (the compiled step over it, both measured the same
+    way less the rollout's overhead, ``arm7_rollout_overhead_step_us``)."""
     import copy
 
     import mujoco
@@ -228,8 +238,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         run(0.5, True, **kw)
         run(0.5, False, **kw)
     n = round((duration - short) / dt)
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    exact = {name: _recorded_inputs(robot, ArmSettings(duration=duration, **kw), n, spec)
+             for name, kw in cases.items()}  # the Python loop's engine inputs, n steps
     per: dict[str, list[float]] = {"regulation": [], "tracking": [], "bare": [], "replay": [],
-                                   "replay_regulation": []}
+                                   "replay_regulation": [], "rollout_bare": [],
+                                   "exact_replay_regulation": [], "exact_replay_tracking": []}
 
     def replay(res: Any) -> float:
         """Seconds per step of a ``mujoco.rollout`` of ``res``'s commands from the start."""
@@ -258,6 +273,16 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         per["bare"].append((cpu() - t0) / n)
         per["replay"].append(replay(runs["tracking"]))
         per["replay_regulation"].append(replay(runs["regulation"]))
+        md = mujoco.MjData(m)
+        robot.set_start(md)
+        s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
+        mujoco.mj_getState(m, md, s0[0], full)
+        for key, inputs in (("rollout_bare", np.zeros_like(exact["regulation"])),
+                            ("exact_replay_regulation", exact["regulation"]),
+                            ("exact_replay_tracking", exact["tracking"])):
+            t0 = cpu()
+            rollout.rollout(m, md, s0, inputs, control_spec=spec)
+            per[key].append((cpu() - t0) / n)
     py_lo, _ = run(0.5 * short, False, reference=circle)
     py_hi, _ = run(short, False, reference=circle)
     py = (py_hi - py_lo) / round(0.5 * short / dt)
@@ -270,12 +295,59 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
            "arm7_regulation_over_its_replay_step": med["regulation"] / med["replay_regulation"],
            "arm7_python_tracking_over_bare_step": py / med["bare"],
            "arm7_rounds": float(rounds)}
+    ro = med["rollout_bare"] - med["bare"]  # the rollout's own cost a step
+    out["arm7_rollout_overhead_step_us"] = 1e6 * ro
+    for name in cases:
+        ex = med[f"exact_replay_{name}"]
+        out[f"arm7_{name}_exact_replay_over_bare_rollout"] = ex / med["rollout_bare"]
+        out[f"arm7_{name}_over_exact_replay_step"] = med[name] / (ex - ro)
     out.update({f"arm7_{k}_step_us": 1e6 * v for k, v in med.items()})
     out["arm7_python_tracking_step_us"] = 1e6 * py
     out.update({f"arm7_{k}_over_bare_step_rounds": [a / b for a, b in zip(v, per["bare"],
                                                                           strict=True)]
                 for k, v in per.items() if k in ("regulation", "tracking")})
     return out
+
+
+def _recorded_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
+    """(1, n, ctrl + qfrc_applied): what the Python arm loop hands MuJoCo in each of its first
+    n ``mj_step2`` calls of a run with settings ``s`` (``mujoco.rollout``'s control rows
+    under ``spec``); a RuntimeError where a rollout of them from the start pose does not
+    reproduce the loop's joint positions bit for bit."""
+    import copy
+
+    import mujoco
+    from mujoco import rollout
+
+    from clfadapt.sim import arm_loop
+
+    rec: list[np.ndarray] = []
+    step2 = mujoco.mj_step2
+
+    def recording(m: Any, d: Any) -> None:
+        rec.append(np.concatenate([d.ctrl, d.qfrc_applied]))
+        step2(m, d)
+
+    arm_loop.mujoco.mj_step2 = recording  # the loop calls mujoco.mj_step2 by its module
+    try:
+        res = arm_loop.simulate_arm(robot, s, compiled=False)
+    finally:
+        arm_loop.mujoco.mj_step2 = step2
+    if len(rec) < n:
+        raise RuntimeError(f"the recorded arm run stopped after {len(rec)} steps: "
+                           f"{res.message}")
+    inputs = np.stack(rec[:n])[None]
+    m = copy.copy(robot.model)
+    d = mujoco.MjData(m)
+    robot.set_start(d)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
+    mujoco.mj_getState(m, d, s0[0], full)
+    states, _ = rollout.rollout(m, d, s0, inputs, control_spec=spec)
+    q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]  # the state after step i: row i + 1's
+    if not np.array_equal(q, res.extras["qpos"][1:n + 1]):
+        raise RuntimeError("the exact replay does not reproduce the arm loop's motion")
+    return inputs
 
 
 def bare_chunk(cfg: sweep.Config, items: list[tuple[int, int]]) -> list[dict[str, Any]]:
@@ -484,7 +556,10 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{rep['arm7_regulation_over_bare_step']:.2f}x, tracking "
         f"{rep['arm7_tracking_over_bare_step']:.2f}x (bare {rep['arm7_bare_step_us']:.2f} us); "
         f"over a replay of its commands: {rep['arm7_regulation_over_replay_step']:.2f}x, "
-        f"{rep['arm7_tracking_over_replay_step']:.2f}x; the Python loop tracking: "
+        f"{rep['arm7_tracking_over_replay_step']:.2f}x; the engine alone along the closed "
+        f"loop's motion (exact replay) over the bare motion: regulating "
+        f"{rep['arm7_regulation_exact_replay_over_bare_rollout']:.2f}x, tracking "
+        f"{rep['arm7_tracking_exact_replay_over_bare_rollout']:.2f}x; the Python loop tracking: "
         f"{rep['arm7_python_tracking_over_bare_step']:.1f}x",
         f"batch over bare: {rep['batched_over_bare']:.2f}; compiled over Python: "
         f"{rep['compiled_over_single']:.1f}x; max |X1| difference {rep['max_x1_error_m']:.1e} m"
