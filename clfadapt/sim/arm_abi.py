@@ -92,6 +92,8 @@ class _AP(NamedTuple):  # addresses
     RES: int  # (N, ndof) the detector's residual M_q d^ tested (where ip[det])
     off: int  # float64 (2m): the adaptive offset's b_hat (carried) and b_hat' (where ip[off])
     BH: int  # (N, m) b_hat of every sample (where ip[off])
+    c_damper: int  # the controller's qfrc_damper (nv,): out of b_q with the law's friction
+    # model (where ip[fmod])
 
 
 class _AI(NamedTuple):  # integers
@@ -144,6 +146,9 @@ class _AI(NamedTuple):  # integers
     acc: int  # 1: the acceleration metric of the Sontag feedback (law_nd acceleration_gain,
     # its c in AF.cacc): tau_fb = -p c D J (J^T D^2 J)^-1 M v2, beta' = c |v2|^2
     gcap: int  # 1: the gain cap of the friction cover (law_nd gain_cap, AF.gcap)
+    fmod: int  # 1: the law's own friction model (a robot read with friction="model"): b_q
+    # without the dofs' damping, the nominal F^T (fl tanh(F u / v_eps) + b F u) in the
+    # feedforward and the cover's fl (1 - |tanh|) on the friction dofs' rows F = Jbar
 
 
 class _AF(NamedTuple):  # floats
@@ -164,6 +169,7 @@ class _AF(NamedTuple):  # floats
     kd: int
     cacc: int  # the acceleration metric's c [(m/s^2) per unit of v2] (where ip[acc])
     gcap: int  # the Sontag gain's cap p_cap [-] with the friction cover (where ip[gcap])
+    veps_m: int  # the law's friction model's smooth sign scale v_eps (where ip[fmod])
 
 
 AP = _AP(*range(len(_AP._fields)))

@@ -95,13 +95,9 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
         (getattr(s, "boundary_layer", None) is not None,
          "the boundary layer (--boundary-layer)"),
-        (getattr(s, "fault_nan_at", None) is not None,
-         "a NaN injected into the plant (--fault-nan-at)"),
         (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
         (getattr(s, "peer", None) not in (None, "computed-torque"),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
-        (getattr(robot, "friction", "engine") != "engine",
-         "the law's friction model (friction model)"),
     )
     for on, what in checks:
         if on:
@@ -160,6 +156,7 @@ class ArmRun(NamedTuple):
     bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
     b_true: Any = None  # (m,) the hidden constant offset b (zeros: none)
     ct: Any = None  # the computed torque (tracking_peers.ComputedTorqueND) instead of the law
+    said: Any = None  # MuJoCo's warnings of the run (list of str; the reset message's words)
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -258,7 +255,14 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     off_on = r.law.gamma_b_matrix is not None
     offa = np.zeros(2 * m)  # b_hat, b_hat' (arm_abi.AP.off)
     BH = rows["BH"] if off_on else np.zeros(1)
-    from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
+    from clfadapt.sim.arm_loop import (
+        _BAD,
+        _STEP1_BAD,
+        _apply_fault,
+        _attach_payload,
+        _bad_state,
+        _reset_message,
+    )
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
     at = [_fault_sample(f.t, dt, N) for f in faults]  # each fault's sample (N: none)
@@ -296,7 +300,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
                     (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
-                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH)):
+                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.c_damper, dd.qfrc_damper)):
         pp[slot] = addr(a)
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
@@ -311,10 +315,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.nadr], ip[AI.ndof], ip[AI.nb], ip[AI.nj] = len(adr), len(dofs), len(r.bids), len(jl)
     ip[AI.own] = own
     ip[AI.site], ip[AI.body] = robot.ee_site, robot._ee_body_id()
-    ip[AI.damp] = robot.implicit_damping
+    fmod = getattr(robot, "friction", "engine") == "model"  # the law's own friction model
+    ip[AI.damp] = robot.implicit_damping and not fmod  # (MjcfRobot.state: the engine's only)
     ip[AI.kv] = robot.implicit and bool(np.any(robot._kv != 0.0))
     ip[AI.robust] = {"none": 0, "worst-case": 1, "paper": 2}[r.law.robust.value]
-    ip[AI.fric] = bool(s.friction_cover and np.any(robot.fric > 0))
+    ip[AI.fric] = bool(s.friction_cover and np.any(robot.fric > 0)) and not fmod
+    ip[AI.fmod] = fmod  # b_q without the damping; the model's force and cover (_fm_cover)
     ip[AI.null] = s.posture > 0.0 and k > m
     ip[AI.lim] = bool(np.any(r.lim))
     ip[AI.has_cb] = r.law.chat_bound is not None
@@ -334,6 +340,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     fi = 0
     pay_on = False
     ip[AI.fault_at] = min(at[0] if faults else N, pay_at)
+    nan_at = _nan_sample(s.fault_nan_at, dt, N)  # from it on each sample is Python's (N: none)
+    ip[AI.fault_at] = min(ip[AI.fault_at], nan_at)
+    bad, bad1 = _bad_state(pd, _BAD), _bad_state(pd, _STEP1_BAD)  # MuJoCo's resets so far
     fp = np.zeros(len(AF))
     fp[AF.dt], fp[AF.stop_error], fp[AF.share] = dt, r.stop_error, r.share
     from clfadapt.robots.mjcf import ARM_COND_MAX
@@ -354,9 +363,11 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 
     fp[AF.veps] = FRICTION_V_EPS
+    fp[AF.veps_m] = s.v_eps
     from clfadapt.taskspace.fault_detect_nd import FIT_TOL, ISOLATE_MARGIN
 
     fp[AF.fit_tol], fp[AF.margin] = FIT_TOL, ISOLATE_MARGIN
+    _populate([*rows.values(), LOST])  # the rows' fresh pages at once, not fault by fault
     kernel = cache._load(SPEC)
     args = (int(pp.ctypes.data), int(ip.ctypes.data), int(fp.ctypes.data))
     limit_seen: set[int] = set()
@@ -384,6 +395,13 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             r.events.append((i * dt, "payload", f"{kg:g} kg attached at the end effector"))
             mujoco.mj_step1(pm, pd)  # the loop attaches it before this sample's mj_step1
         ip[AI.fault_at] = min(at[fi] if fi < len(faults) else N, N if pay_on else pay_at)
+        ip[AI.fault_at] = min(ip[AI.fault_at], nan_at)
+        if i >= nan_at and _bad_state(pd, _STEP1_BAD) != bad1:  # the loop's reset check:
+            # the step before made it, this sample is MuJoCo's reset state (not written)
+            status, message = "diverged", _reset_message(max(i - 1, 0) * dt, r.said or [])
+            written = i
+            i -= 1  # the last written sample (the loop's n = i + 1 after this run)
+            break
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
@@ -398,6 +416,11 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             break
         if i == N - 1:
             break
+        if i >= nan_at:  # its mj_step2 ran in _py_step: MuJoCo's reset, as the loop sees it
+            if _bad_state(pd, _BAD) != bad:
+                status, message = "diverged", _reset_message(i * dt, r.said or [])
+                break
+            bad1 = _bad_state(pd, _STEP1_BAD)
         ip[AI.i] = i + 1
         if r.progress is not None and i % PROGRESS_EVERY == 0:
             r.progress(i * dt)
@@ -417,6 +440,58 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     rows["XR3"][:n] = rows["EE"][:n]
     rows["XR3"][:n, ax] = rows["XR"][:n]
     return i, status, message
+
+
+POPULATE_BYTES = 1 << 20  # arrays from this size on are populated ahead (_populate)
+_MADV_POPULATE_WRITE = 23  # Linux >= 5.14
+_madvise: list[Any] = []  # libc's madvise, once (None: not available)
+
+
+def _populate(arrays: list[np.ndarray]) -> None:
+    """Make the fresh pages of the large ``arrays`` resident and writable in one
+    ``madvise(MADV_POPULATE_WRITE)`` each, before the kernel writes them sample by sample.
+
+    A fresh allocation's pages are the operating system's zero pages until first written;
+    each first write of a page is a fault (with numpy's huge-page advice, a compaction
+    there), which in one process cost 283 ms for the first writes of 90 MB against 7-11 ms
+    populated ahead (a 200-s arm7 run logs 90 MB: 2.8 -> 0.1 us a step); memory that glibc
+    hands out again is resident already and costs nothing here. Where the call is not
+    available (not Linux, an older kernel) nothing is done: the pages fault as before."""
+    if not _madvise:
+        import ctypes
+        import ctypes.util
+        import sys
+
+        fn = None
+        if sys.platform.startswith("linux"):
+            try:
+                fn = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").madvise
+                fn.argtypes = (ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int)
+                fn.restype = ctypes.c_int
+            except (OSError, AttributeError):  # pragma: no cover - no libc here
+                fn = None
+        _madvise.append(fn)
+    fn = _madvise[0]
+    if fn is None:  # pragma: no cover - not Linux
+        return
+    for a in arrays:
+        if a.nbytes < POPULATE_BYTES:
+            continue
+        at = int(a.ctypes.data)
+        lo = at & ~4095  # whole pages (the array's own first and last pages are mapped)
+        if fn(lo, (at + a.nbytes - lo + 4095) & ~4095, _MADV_POPULATE_WRITE) != 0:
+            return  # EINVAL: this kernel does not know it (nothing else to try)
+
+
+def _nan_sample(t_nan: float | None, dt: float, N: int) -> int:
+    """The first sample i whose time i dt the loop's NaN injection ``i dt >= t_nan`` takes
+    (N: none of the run's N, or no injection)."""
+    if t_nan is None or not t_nan <= N * dt:
+        return N
+    i = max(0, math.ceil(t_nan / dt) - 2)
+    while i < N and not i * dt >= t_nan:
+        i += 1
+    return i
 
 
 def _fault_sample(t_f: float, dt: float, N: int) -> int:
@@ -608,6 +683,9 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     else:
         X1, X2 = X1m, X2m
     fr = (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
+    if law.friction_model is not None:  # the law's own model: the friction dofs' rows
+        fd = robot.friction_dofs()
+        fr = (st.Jbar[fd], robot.fric[fd])
     eff_true, stuck_true, eff_bel, stuck_bel = health
     det = r.det
     if det is not None and dfa is not None:  # the loop's detector and supervisor
@@ -661,6 +739,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     fh[ax] = -r.C @ xdot_true
     if s.b_true is not None:  # the hidden constant offset
         fh[ax] = fh[ax] - r.b_true
+    if s.fault_nan_at is not None and t >= s.fault_nan_at:  # the loop's NaN injection
+        fh[:] = math.nan
     pd.qfrc_applied[:] = jac3.T @ fh
     rows["T"][i], rows["X"][i, :m], rows["X"][i, m:] = t, x_true[ax] - xr, xdot_true - vr
     rows["XM"][i, :m], rows["XM"][i, m:] = X1m, X2m

@@ -172,6 +172,36 @@ def _chol_inv(L: Any, n: int, out: Any) -> None:
 
 
 @njit(**_JIT)
+def _fm_cover(ndof: int, dofs: Any, m: int, Jbar: Any, w: Any, u: Any, prm: Any, o_fl: int,
+              o_damp: int, veps: float, fnom: Any) -> float:
+    """The law's own friction model (law_nd ``friction_model``, a robot read with
+    friction="model") on the rows F = Jbar[f] of the friction dofs f (the mechanism's dofs
+    with damping b or dry friction fl): fnom (m,) <- F^T (fl tanh(F u / v_eps) + b F u), the
+    nominal friction force the feedforward adds; returns the cover's part of a,
+    sum_f fl (1 - |tanh(F u / v_eps)|) |F w| (the mismatch's bound per row)."""
+    for b in range(m):
+        fnom[b] = 0.0
+    rf = 0.0
+    for j in range(ndof):
+        q = dofs[j]
+        cj = prm[o_fl + q]
+        vj = prm[o_damp + q]
+        if not (cj > 0.0 or vj > 0.0):
+            continue
+        qd = 0.0
+        g = 0.0
+        for b in range(m):
+            qd += Jbar[q * m + b] * u[b]
+            g += Jbar[q * m + b] * w[b]
+        th = math.tanh(qd / veps)
+        fj = cj * th + vj * qd
+        for b in range(m):
+            fnom[b] += Jbar[q * m + b] * fj
+        rf += cj * (1.0 - abs(th)) * abs(g)
+    return rf
+
+
+@njit(**_JIT)
 def _jacobi(A: Any, rows: int, cols: int, Vm: Any, want_v: bool) -> None:
     """One-sided Jacobi: A (rows, cols) <- U S, its columns orthogonal (their norms are the
     singular values); with ``want_v`` Vm (cols, cols) <- V, A_in = U S V^T."""
@@ -475,7 +505,8 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
     ||Minv B^T D||_2 <= ||Minv||_2 sigma_max(B^T D), and ||.||_2 <= the trace of an SPD
     matrix, so tr(M_q) tr(Minv) max|b| < 1e8 min|b| (b: B^T D's nonzeros) is kept to it.
 
-    Scratch: h (nv,), cw (2m,); zy is written only where this returns True."""
+    Scratch: h (nv,), cw (2m,); zy (k = nv,) is written (a_post, then Z y) only where this
+    returns True."""
     if k != nv:
         return False
     bmax = 0.0
@@ -498,10 +529,12 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
         tri += Minv[q * nv + q]
     if not trm * tri * bmax < 1e8 * bmin:
         return False
+    for s2 in range(nv):  # a_post, once (in zy: written last, from h and cw only)
+        zy[s2] = om * om * e[s2] - 2.0 * om * qv[s2]
     for q in range(nv):  # h = M_q a_post + b_q - B^T D u
         acc = 0.0
         for s2 in range(nv):
-            acc += Mq[q * nv + s2] * (om * om * e[s2] - 2.0 * om * qv[s2])
+            acc += Mq[q * nv + s2] * zy[s2]
         h[q] = acc + bq[q]
     for a in range(k):
         la = colind[radr[acts[a]]]
@@ -668,6 +701,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     sig, d0, kp, kd = fp[F.leak], fp[F.dz], fp[F.kp], fp[F.kd]
     acc_on, cacc = ip[I.acc] != 0, fp[F.cacc]  # the acceleration metric and its c
     gcap_on, gcap = ip[I.gcap] != 0, fp[F.gcap]  # the friction cover's gain cap
+    fmod_on, veps_m = ip[I.fmod] != 0, fp[F.veps_m]  # the law's own friction model
+    c_damp = _f64p(pp[P.c_damper])
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -784,17 +819,19 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             jdq[d3] = acc
         for q in range(nv):
             bq[q] = c_bias[q] - c_pass[q]
+        if fmod_on:  # the law's friction model takes the dofs' damping (the loop's order)
+            for q in range(nv):
+                bq[q] = c_bias[q] - (c_pass[q] - c_damp[q])
         ok = _chol(Mq, Lc, nv)
         if ok:
             _chol_inv(Lc, nv, Minv)
-            for a in range(m):  # JM = Jx Minv (m, nv), each entry summed over s2 in order
-                ra = axes[a] * nv
-                for q in range(nv):
-                    JM[a * nv + q] = 0.0
-                for s2 in range(nv):
-                    js = J3[ra + s2]
-                    for q in range(nv):
-                        JM[a * nv + q] += js * Minv[s2 * nv + q]
+            for a in range(m):  # JM = Jx Minv (m, nv), each entry summed over s2 in order,
+                ra = axes[a] * nv  # in a register (not row by row in memory: the stores and
+                for q in range(nv):  # loads of JM made the kernel's hottest chain)
+                    acc = 0.0
+                    for s2 in range(nv):
+                        acc += J3[ra + s2] * Minv[s2 * nv + q]
+                    JM[a * nv + q] = acc
             for a in range(m):  # A3 = JM Jx^T
                 for b in range(m):
                     acc = 0.0
@@ -1044,6 +1081,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         acc += Jbar[q * m + b] * w[b]
                     fr += prm[o_fl + q] * abs(acc)
                 rob += fr
+            if fmod_on:  # the law's friction model: F^T f_nom into e (free until the posture)
+                fr = _fm_cover(ndof, dofs, m, Jbar, w, u, prm, o_fl, o_damp, veps_m, e)
+                rob += fr
             if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
                 for a in range(m):
                     for b in range(a + 1):
@@ -1061,6 +1101,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if off_on:  # the adaptive offset: Chat u + b_hat
                     acc2 = acc2 + offa[a]
                 Fv[a] = acc + bias[a] + acc2
+                if fmod_on:  # + the friction model's nominal force
+                    Fv[a] = Fv[a] + e[a]
                 if has_s:  # a stuck torque is cancelled
                     Fv[a] = Fv[a] - col[a]
                 if kf_on:  # the estimator's d^: - M d^

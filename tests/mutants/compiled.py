@@ -26,6 +26,7 @@ _ARMC = (_T + "test_arm_compiled.py",)
 _OFFC = (_T + "test_adapt_offset.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
 _METC = (_T + "test_arm_compiled_metric.py",)
+_MOREC = (_T + "test_arm_compiled_more.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
 _COMPGOV = (_T + "test_compiled_governor.py",)
@@ -258,6 +259,47 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-comp-noise-velocity-draws", _C + "sim/arm_compiled.py",
      "NV = 0.0 + noise_v * z[:, per - nv:]", "NV = 0.0 + noise_v * z[:, :nv]", _ARMC,
      "the velocity noise drawn from the positions' numbers (not the loop's order)"),
+    # the NaN injection (arm7s25): its samples Python's, the injection, MuJoCo's reset checks
+    ("arm-comp-nan-sample-in-kernel", _C + "sim/arm_compiled.py",
+     "    ip[AI.fault_at] = min(ip[AI.fault_at], nan_at)\n    bad, bad1",
+     "    bad, bad1", _MOREC,
+     "the NaN's first sample left to the kernel (which injects nothing)"),
+    ("arm-comp-nan-not-injected", _C + "sim/arm_compiled.py",
+     "        fh[:] = math.nan", "        fh[:] = fh", _MOREC,
+     "the Python sample from the NaN's time on injects nothing"),
+    ("arm-comp-nan-reset-unseen", _C + "sim/arm_compiled.py",
+     "            if _bad_state(pd, _BAD) != bad:", "            if False:", _MOREC,
+     "MuJoCo's reset in the NaN's step not seen: the run goes on from the reset state"),
+    ("arm-comp-nan-sample-late", _C + "sim/arm_compiled.py",
+     "    while i < N and not i * dt >= t_nan:", "    while i < N and not i * dt > t_nan:",
+     _MOREC, "the NaN's first sample one late where its time is a sample's"),
+    ("arm-kernel-jm-last-term-only", _C + "sim/arm_kernel.py",
+     "                        acc += J3[ra + s2] * Minv[s2 * nv + q]",
+     "                        acc = J3[ra + s2] * Minv[s2 * nv + q]", _MOREC,
+     "JM = Jx Minv summed in its register with only the last term kept"),
+    ("arm-kernel-fm-no-nominal", _C + "sim/arm_kernel.py",
+     "                    Fv[a] = Fv[a] + e[a]", "                    Fv[a] = Fv[a]", _MOREC,
+     "the law's friction model's nominal force left out of the feedforward"),
+    ("arm-kernel-fm-damper-kept", _C + "sim/arm_kernel.py",
+     "                bq[q] = c_bias[q] - (c_pass[q] - c_damp[q])",
+     "                bq[q] = c_bias[q] - c_pass[q]", _MOREC,
+     "with the friction model the damping stays in b_q too (counted twice)"),
+    ("arm-kernel-fm-cover-whole", _C + "sim/arm_kernel.py",
+     "        rf += cj * (1.0 - abs(th)) * abs(g)", "        rf += cj * abs(g)", _MOREC,
+     "the friction model's cover on the whole fl, not the mismatch's fl (1 - |tanh|)"),
+    ("arm-kernel-fm-viscous-dropped", _C + "sim/arm_kernel.py",
+     "        fj = cj * th + vj * qd", "        fj = cj * th", _MOREC,
+     "the friction model without its viscous part b F u"),
+    ("arm-comp-fm-damping-in-mq", _C + "sim/arm_compiled.py",
+     "    ip[AI.damp] = robot.implicit_damping and not fmod",
+     "    ip[AI.damp] = robot.implicit_damping", _MOREC,
+     "with the friction model M_q keeps dt D (the loop's readout leaves it to the law)"),
+    ("arm-comp-populate-nothing", _C + "sim/arm_compiled.py",
+     "        if a.nbytes < POPULATE_BYTES:", "        if a.nbytes >= 0:", _MOREC,
+     "the rows' pages not populated ahead (each faults at its first write)"),
+    ("arm-kernel-posture-without-damping", _C + "sim/arm_kernel.py",
+     "        zy[s2] = om * om * e[s2] - 2.0 * om * qv[s2]", "        zy[s2] = om * om * e[s2]",
+     _MOREC, "the square posture's joint PD without its damping term"),
     # == issue 25: motor faults in the compiled arm step (none, known) ======================
     ("arm-kernel-plant-healthy", _C + "sim/arm_kernel.py",
      "            ua = hl[a] * tau[a] + hl[k + a]", "            ua = tau[a]", _ARMC,
