@@ -23,8 +23,11 @@ torque instead of the law (``--peer computed-torque``:
 :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND`, its P in ``prm``'s P, its
 gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat
 held on a sample the limit scales), the adaptive offset
-(``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
-offset (``b_true``).
+(``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``), a hidden constant
+offset (``b_true``), the law's own friction model (a robot read with ``friction="model"``:
+b_q without the damping, the nominal force and its mismatch's cover in the kernel's
+``_fm_cover``) and a NaN injected into the plant (``fault_nan_at``: every sample from its
+first one on is Python's, with the loop's checks of MuJoCo's reset).
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
 
