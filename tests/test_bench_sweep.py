@@ -96,3 +96,12 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     assert a["arm7_regulation_over_its_replay_step"] == pytest.approx(
         a["arm7_regulation_step_us"] / a["arm7_replay_regulation_step_us"])
     assert a["arm7_regulation_over_its_replay_step"] > 1.0
+    # the exact replay (the Python loop's ctrl and qfrc_applied, the same states): the held
+    # arm's engine work above the falling bare arm's (1.68-1.78x at 20 s), and the compiled
+    # step's over it with the rollout's own overhead out
+    assert a["arm7_regulation_exact_replay_over_bare_rollout"] == pytest.approx(
+        a["arm7_exact_replay_regulation_step_us"] / a["arm7_rollout_bare_step_us"])
+    assert a["arm7_regulation_exact_replay_over_bare_rollout"] > 1.0
+    assert a["arm7_tracking_over_exact_replay_step"] == pytest.approx(
+        a["arm7_tracking_step_us"] / (a["arm7_exact_replay_tracking_step_us"]
+                                      - a["arm7_rollout_overhead_step_us"]))
