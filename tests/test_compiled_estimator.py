@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import io
 import math
-import sys
 from typing import Any
 
 import compiled_compare
@@ -358,14 +357,10 @@ def test_the_bounded_law_alike(B: float, ref: str, more: dict) -> None:
 
 def test_the_bounded_law_is_packed() -> None:
     from clfadapt.taskspace.law import TaskSpaceLaw
-    from clfadapt.taskspace.law_compiled import LP_BALL, Unsupported, pack_law
+    from clfadapt.taskspace.law_compiled import LP_BALL, pack_law
 
     assert pack_law(TaskSpaceLaw(), 3)[LP_BALL] == 0.0
-    if sys.version_info >= (3, 12):
-        with pytest.raises(Unsupported, match=r"the bounded law on Python >= 3\.12"):
-            pack_law(TaskSpaceLaw(bound=0.3), 3)
-    else:
-        assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
+    assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3  # on any Python (fsum_lr)
 
 
 # == the encoder's quantized friction (on by default with --encoder) ==========================

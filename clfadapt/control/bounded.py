@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import math
 
+from clfadapt.control.floatsum import fsum_lr
+
 __all__ = ["lin_sontag_ball", "lin_sontag_gain"]
 
 
@@ -77,7 +79,7 @@ def lin_sontag_ball(a: float, lgv: list[float], B: float,
         beta += g * g
     p = -lin_sontag_gain(a, beta, B, kappa)
     tau = [p * g for g in lgv]
-    n = math.sqrt(sum(t * t for t in tau))
+    n = math.sqrt(fsum_lr(t * t for t in tau))
     if n >= B:
         s = B * (1.0 - 1e-12) / n  # the margin keeps every |tau_j| <= B after rounding
         return [t * s for t in tau], True

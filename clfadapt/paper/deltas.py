@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.paper.constants import PAPER_P
 
 
@@ -86,8 +87,8 @@ class AdversarialDelta(DeltaProfile):
     def __call__(self, t: float, x: np.ndarray, M_inv: np.ndarray) -> np.ndarray:
         p3, p4 = self.P[2].tolist(), self.P[3].tolist()
         xs = x.tolist()
-        v1 = 2.0 * sum(a * b for a, b in zip(p3, xs, strict=True))
-        v2 = 2.0 * sum(a * b for a, b in zip(p4, xs, strict=True))
+        v1 = 2.0 * fsum_lr(a * b for a, b in zip(p3, xs, strict=True))
+        v2 = 2.0 * fsum_lr(a * b for a, b in zip(p4, xs, strict=True))
         (a11, a12), (a21, a22) = M_inv.tolist()
         w1, w2 = a11 * v1 + a12 * v2, a21 * v1 + a22 * v2
         n1, n2 = self.N.tolist()

@@ -81,7 +81,8 @@ __all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
-                  "../taskspace/detect_compiled.py", "governor_compiled.py")
+                  "../taskspace/detect_compiled.py", "governor_compiled.py",
+                  "hidden_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -538,8 +539,8 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
                 c_hat: np.ndarray) -> str | None:
     """None when :func:`run_steps` reproduces this run, else what it does not take yet
     (the words of ``meta["loop"]``'s note)."""
-    from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
+    from clfadapt.sim import hidden_compiled
     from clfadapt.sim.faults import MotorStage
     from clfadapt.sim.payload import Payload
     from clfadapt.sim.references import Trajectory
@@ -593,9 +594,9 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         plant = plant.inner
     if type(plant) is not HiddenForce:
         return f"the plant stage {type(plant).__name__}"
-    delta = plant.delta
-    if type(delta) not in (ConstantDelta, SinusoidDelta) or delta.time_only() is None:
-        return f"the delta profile {type(delta).__name__}"
+    why = hidden_compiled.unsupported(plant.delta)
+    if why is not None:
+        return why
     if c_hat.shape != (2, 2):
         return f"an estimate of shape {c_hat.shape}"
     if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
@@ -700,22 +701,10 @@ class ControllerW:
 
 
 def _hidden_params(plant: Any) -> np.ndarray:
-    """[kind (0 constant, 1 sinusoid), C (4), a (2), omega (2), phase (2), nan_from]."""
-    from clfadapt.paper.deltas import ConstantDelta
-    from clfadapt.sim.payload import Payload
+    """The hidden force's vector (:func:`clfadapt.sim.hidden_compiled.pack`)."""
+    from clfadapt.sim import hidden_compiled
 
-    if type(plant) is Payload:
-        plant = plant.inner
-    hp = np.zeros(12)
-    hp[1:5] = plant._k
-    delta = plant.delta
-    if type(delta) is ConstantDelta:
-        hp[5:7] = delta.constant()
-    else:
-        hp[0] = 1.0
-        hp[5:7], hp[7:9], hp[9:11] = delta.amplitude, delta.omega, delta.phase
-    hp[11] = plant.nan_from
-    return hp
+    return hidden_compiled.pack(plant)
 
 
 def _geometry(view: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -22,7 +22,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
-from clfadapt.sim import governor_compiled
+from clfadapt.sim import governor_compiled, hidden_compiled
 from clfadapt.taskspace import detect_compiled, law_compiled
 
 __all__ = ["build"]
@@ -117,6 +117,7 @@ _law, _w_value, _py_hypot = _LAW["law"], _LAW["w_value"], _LAW["py_hypot"]
 _DET = _jit_law(detect_compiled)
 _det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
 _gov_row = _jit_law(governor_compiled)["row"]
+_adversarial = _jit_law(hidden_compiled)["adversarial"]
 
 
 @njit(**_JIT)
@@ -387,7 +388,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     cond_max = gf[7]
     nan_from = hp[11]
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
-    sinus = hp[0] != 0.0
+    sinus = hp[0] == 1.0
+    adverse = hp[0] == hidden_compiled.KIND_ADVERSARIAL  # d(t, X): the sample's M kept in hp
     gov = ip[I.gov] != 0  # a governed reference: its rows follow the run (ref: one row)
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
@@ -400,6 +402,10 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
                 efc, Mv, qv, qp, qb, gi, gf, Jp)
             st[8] = cond
+            if adverse:
+                hp[hidden_compiled.HP_M] = m00
+                hp[hidden_compiled.HP_M + 1] = m01
+                hp[hidden_compiled.HP_M + 2] = m11
             if not ok or cond > cond_max:
                 ip[I.i] = i
                 return c.STATE_FAIL
@@ -729,6 +735,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             if sinus:
                 d1 = hp[5] * math.sin(hp[7] * t + hp[9])
                 d2 = hp[6] * math.sin(hp[8] * t + hp[10])
+            elif adverse:  # AdversarialDelta on the true state and the plant's M
+                d1, d2 = _adversarial(hp, st[4], st[5], x2x, x2y)
             else:
                 d1 = hp[5]
                 d2 = hp[6]

@@ -44,6 +44,7 @@ import numpy as np
 
 from clfadapt.control.clf import check_spd
 from clfadapt.control.feedback import sontag_gain
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.control.synthesis import lyapunov_solve
 from clfadapt.errors import ConfigurationError, ShapeError
@@ -274,7 +275,7 @@ class ComputedTorque:
         fx = m11 * ux + m12 * uy + bx + c11 * x2x + c12 * x2y
         fy = m21 * ux + m22 * uy + by + c21 * x2x + c22 * x2y
         X = (x1x, x1y, x2x, x2y)
-        V = sum(X[i] * sum(self._P[i][j] * X[j] for j in range(4)) for i in range(4))
+        V = fsum_lr(X[i] * fsum_lr(self._P[i][j] * X[j] for j in range(4)) for i in range(4))
         return TaskSpaceOutput(np.array(min_norm_torque(J, fx, fy)), ZERO_RATE, V, NAN, NAN,
                                False)
 
@@ -373,7 +374,7 @@ class Ref10:
         w2 = (m11 * v[3] - m12 * v[2]) / det
         J = st.J.tolist()
         lgv = [r[0] * w1 + r[1] * w2 for r in J]
-        beta = sum(g * g for g in lgv)
+        beta = fsum_lr(g * g for g in lgv)
         (a11, a12), (a21, a22) = self._L[0]
         (b11, b12), (b21, b22) = self._L[1]
         (e11, e12), (e21, e22) = self._L[2]

@@ -542,7 +542,7 @@ def check(dp: Any, ds: Any, lp_health: bool, eff: Any, e0: int, k: int, x2x: flo
     vmar = 0.0
     if not noisy:
         ratio, cand0 = _strips(ds, rx, ry, rho, k, go, po, npg, po, 0, xo, False, t0)
-        s = 0.0  # sum() of |J_j| m_j, left to right (Python 3.11's)
+        s = 0.0  # fsum_lr of |J_j| m_j: left to right, on any Python
         for j in range(k):
             gx = ds[go + 3 * j]
             gy = ds[go + 3 * j + 1]
@@ -910,8 +910,6 @@ def restart(ds: Any) -> None:
 def unsupported(det: Any, k: int) -> str | None:
     """None where :func:`check` reproduces this detector, else what it does not take (the
     words of the loop's note)."""
-    import sys
-
     from clfadapt.taskspace.fault_detect import ResidualDetector
 
     if type(det) is not ResidualDetector:
@@ -922,9 +920,6 @@ def unsupported(det: Any, k: int) -> str | None:
     if det.identify and det._snaps.maxlen > SNAP_CAP:
         return (f"{det._snaps.maxlen} snapshots of the identified set (iso_back / iso_snap; "
                 f"the kernel keeps {SNAP_CAP})")
-    if sys.version_info >= (3, 12):
-        return ("the detector on Python >= 3.12 (its sum() of floats compensates there; "
-                "the kernel adds left to right as 3.11 does)")
     if det.coulomb and len(det.coulomb) != k:
         return f"a detector's friction of {len(det.coulomb)} joints for {k} motors"
     if det.lag > LAG_CAP:

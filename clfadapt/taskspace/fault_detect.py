@@ -304,6 +304,7 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, NamedTuple
 
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.errors import ConfigurationError
 
 if TYPE_CHECKING:
@@ -419,7 +420,7 @@ def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float],
     |X| beyond k starts at sample n (module docstring)."""
     tail = _sf(k)
     events = _EVENTS_IDENT if identify else _EVENTS
-    per = sum(n * 2.0 * max(tail - _both_above(k, rho1[i]), 0.0) for n, i in events)
+    per = fsum_lr(n * 2.0 * max(tail - _both_above(k, rho1[i]), 0.0) for n, i in events)
     return 3600.0 / dt * per
 
 
@@ -711,7 +712,7 @@ class ResidualDetector:
             sg = gens if pg is None else [*gens, pg]
             ratio, cand0 = _strips(rx, ry, rho, J, sg, thr_out=thr0)
             # the disc test (a looser outer bound, for the margin): |r| <= rho + sum |J_j| m_j
-            rdisc = rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
+            rdisc = rho + fsum_lr(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
         elif self._ident is not None:  # noise, and C from the identified set (c_ident)
             sp = nz.spread
             idn = self._ident
@@ -737,8 +738,8 @@ class ResidualDetector:
             unit = [(abs(jy) / math.sqrt(jx * jx + jy * jy), abs(jx) / math.sqrt(jx * jx + jy * jy))
                     for jx, jy in J]  # |n_j| per axis, n_j the unit normal of J_j
             # the slabs of this sample (clip later): w_a covers e_a (module c_ident)
-            fx_ = sum((gx if gx >= 0.0 else -gx) * m for gx, gy, m in gens)
-            fy_ = sum((gy if gy >= 0.0 else -gy) * m for gx, gy, m in gens)
+            fx_ = fsum_lr((gx if gx >= 0.0 else -gx) * m for gx, gy, m in gens)
+            fy_ = fsum_lr((gy if gy >= 0.0 else -gy) * m for gx, gy, m in gens)
             if pg is not None:  # the slabs hold the payload's force too
                 fx_ += abs(pg[0]) * pg[2] + pmar / sp
                 fy_ += abs(pg[1]) * pg[2] + pmar / sp
@@ -755,7 +756,7 @@ class ResidualDetector:
                                     for v, (ax, ay) in zip(mnorm, unit, strict=True)], thr0)
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
-            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
+            rdisc = (rho + fsum_lr(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
                      + ks * m2 * _SQRT2 + math.sqrt(rad[0] ** 2 + rad[1] ** 2))
             qx, qy = rx - cx, ry - cy
             if self._iso_set is not None:  # the strips with C in the frozen set
@@ -784,7 +785,7 @@ class ResidualDetector:
             ratio, cand0 = _strips(rx, ry, rho, J, sg, [ks * v for v in mnorm], thr0)
             h = 0.5 * (m00 + m11)
             m2 = h + math.sqrt((0.5 * (m00 - m11)) ** 2 + m01 * m01)  # |M|_2
-            rdisc = (rho + sum(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
+            rdisc = (rho + fsum_lr(math.sqrt(gx * gx + gy * gy) * m for gx, gy, m in sg)
                      + ks * m2 * _SQRT2)
         if ident is None:
             qx, qy = rx, ry

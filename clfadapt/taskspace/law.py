@@ -143,6 +143,7 @@ import numpy as np
 
 from clfadapt.control.bounded import lin_sontag_ball
 from clfadapt.control.clf import check_spd
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.control.controller import Law
 from clfadapt.control.robust import RobustTerm
 from clfadapt.control.saturation import TorqueBound
@@ -553,7 +554,7 @@ class TaskSpaceLaw:
         elif tau_ff is None:
             tau, saturated = lin_sontag_ball(a, lgv, self.bound)
         else:  # the feedforward takes its share of the ball first
-            room = self.bound - math.sqrt(sum(v * v for v in tau_ff))
+            room = self.bound - math.sqrt(fsum_lr(v * v for v in tau_ff))
             if room > 0.0:
                 tau, saturated = lin_sontag_ball(a, lgv, room)
             else:

@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import math
 import struct
-import sys
 from typing import Any
 
 import numpy as np
@@ -124,10 +123,7 @@ def pack_law(controller: object, k: int, disturbance: Any = None,
         if c._n != 0 or c.events:
             raise Unsupported("a fault-aware controller that has run before (reset() it)")
     # the one law's terms this kernel has not compiled yet (clfadapt.taskspace.law)
-    for on, what in ((c.bound is not None and sys.version_info >= (3, 12),
-                      "the bounded law on Python >= 3.12 (its sum() of squares compensates "
-                      "there)"),
-                     (c._rates is not None and (type(c.guard) is not AdaptGuard
+    for on, what in ((c._rates is not None and (type(c.guard) is not AdaptGuard
                                                 or c._rates != c.guard.rates),
                       "an adapt guard"),
                      (c.disturbance is not None and (disturbance is None
@@ -469,7 +465,7 @@ def law(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float, 
     else:  # Lin and Sontag's ball (control.bounded.lin_sontag_ball), of radius B - |tau_ff|
         R = ball
         if has_ff:  # the feedforward takes its share of the ball first
-            n2 = 0.0  # sum(v * v for v in tau_ff), left to right (Python 3.11's sum)
+            n2 = 0.0  # fsum_lr(v * v for v in tau_ff): left to right, on any Python
             for j in range(k):
                 v = J[2 * j] * y1 + J[2 * j + 1] * y2
                 if health:

@@ -63,6 +63,7 @@ from typing import Any
 
 import numpy as np
 
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.control.synthesis import lyapunov_solve
 from clfadapt.errors import ConfigurationError, ShapeError
 from clfadapt.robots.coriolis import CoriolisProbe, Symbols, coriolis_matrix
@@ -178,7 +179,7 @@ class TrackingComputedTorque(_Tracker):
         fx = m11 * ux + m12 * uy + bias[0] + k11 * vx + k12 * vy + ffx
         fy = m21 * ux + m22 * uy + bias[1] + k21 * vx + k22 * vy + ffy
         X = (x1x, x1y, x2x, x2y)
-        V = sum(X[i] * sum(self._P[i][j] * X[j] for j in range(4)) for i in range(4))
+        V = fsum_lr(X[i] * fsum_lr(self._P[i][j] * X[j] for j in range(4)) for i in range(4))
         return (_allocate(J, fx, fy), 0.0, 0.0, 0.0, 0.0, V, NAN, NAN, False)
 
     def W(self, V: float, c_hat: np.ndarray, c_true: np.ndarray) -> float:

@@ -175,7 +175,7 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "                g = e * gj\n", "                g = gj\n", (*_LAWT, *_FAULTS),
      "L_g V without D (a dead motor is still commanded)"),
     ("ft-bound-room", _LAWF,
-     "room = self.bound - math.sqrt(sum(v * v for v in tau_ff))", "room = self.bound",
+     "room = self.bound - math.sqrt(fsum_lr(v * v for v in tau_ff))", "room = self.bound",
      (*_LAWT, *_FAULTS), "the bounded law gives the feedback the whole ball, ignoring the "
      "feedforward's (tau_c's) share"),
     # == taskspace/guard.py ===================================================================

@@ -1,0 +1,254 @@
+"""Issue 25, every configuration at engine speed (helper planar25): what the planar compiled
+step took last.
+
+- The sums of the readable reference no longer depend on the Python version: the Python law,
+  the detector, the delta and the peers add floats with ``fsum_lr`` (left to right, as
+  3.11's ``sum()``), which the kernels mirror; so the bounded law and the detector are no
+  longer refused on Python >= 3.12. The helper against a left-to-right loop and against a
+  compensated (Neumaier, 3.12's) sum on a crafted input; an AST scan that no ``sum()`` of
+  floats is left in the modules the kernels mirror; the refusals gone.
+- The adversarial delta (``AdversarialDelta``: d_i = N_i sign(w_i X2_i), state-dependent) in
+  the kernel (:mod:`clfadapt.sim.hidden_compiled`): its source, run as Python, against
+  ``np.linalg.inv`` and ``AdversarialDelta.__call__`` on random inputs; a pairwise covering of
+  it with the stages (sensing, reference, model error and payload, limit and faults, told or
+  detected), each run compiled and equal to the Python loop bit for bit.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import math
+import pathlib
+import random
+import sys
+from typing import Any
+
+import compiled_compare
+import numpy as np
+import pairwise
+import pytest
+
+from clfadapt.control.floatsum import fsum_lr
+from clfadapt.run.scenarios import Scenario, run_engine
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+# == the left-to-right sum ======================================================================
+
+
+def _loop(xs: list[float]) -> float:
+    s: float = 0
+    for x in xs:
+        s += x
+    return s
+
+
+def _neumaier(xs: list[float]) -> float:
+    """Python 3.12's sum() of floats: Neumaier's compensated sum."""
+    s, comp = 0.0, 0.0
+    for x in xs:
+        t = s + x
+        comp += (s - t) + x if abs(s) >= abs(x) else (x - t) + s
+        s = t
+    return s + comp
+
+
+def test_fsum_lr_adds_left_to_right() -> None:
+    rng = random.Random(25)
+    for n in range(0, 12):
+        for _ in range(300):
+            xs = [rng.uniform(-1, 1) * 10.0 ** rng.randint(-8, 8) for _ in range(n)]
+            assert fsum_lr(xs) == _loop(xs)
+            assert fsum_lr(iter(xs)) == _loop(xs)  # a generator, as the callers pass
+            if sys.version_info < (3, 12):
+                assert fsum_lr(xs) == sum(xs)
+    crafted = [1e16, 1.0, -1e16]  # 1e16 + 1 rounds to 1e16
+    assert fsum_lr(crafted) == 0.0 and _neumaier(crafted) == 1.0 == math.fsum(crafted)
+    assert fsum_lr([]) == 0 and type(fsum_lr([])) is int  # sum()'s start
+    assert math.copysign(1.0, fsum_lr([-0.0])) == 1.0  # 0 + -0.0, as sum() gives
+
+
+# the modules whose float arithmetic a kernel reproduces bit for bit
+MIRRORED = ("clfadapt/taskspace/law.py", "clfadapt/control/bounded.py",
+            "clfadapt/taskspace/fault_detect.py", "clfadapt/taskspace/c_ident.py",
+            "clfadapt/taskspace/fault_aware.py", "clfadapt/taskspace/estimator.py",
+            "clfadapt/taskspace/quantized.py", "clfadapt/taskspace/guard.py",
+            "clfadapt/taskspace/friction.py", "clfadapt/taskspace/baselines.py",
+            "clfadapt/taskspace/tracking_peers.py", "clfadapt/taskspace/fault_tolerant.py",
+            "clfadapt/paper/deltas.py", "clfadapt/sim/governor.py", "clfadapt/sim/sensors.py",
+            "clfadapt/sim/faults.py", "clfadapt/sim/stages.py", "clfadapt/sim/references.py",
+            "clfadapt/sim/estimator_stage.py", "clfadapt/robots/planar_pm.py",
+            "clfadapt/control/saturation.py", "clfadapt/control/feedback.py")
+
+
+def _bare_sums(src: str) -> list[int]:
+    """Lines of ``sum(...)`` calls that may add floats (all but ``sum(<int> for ...)``)."""
+    lines = []
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                and node.func.id == "sum":
+            arg = node.args[0] if node.args else None
+            if (isinstance(arg, ast.GeneratorExp) and isinstance(arg.elt, ast.Constant)
+                    and type(arg.elt.value) is int):
+                continue  # a count
+            lines.append(node.lineno)
+    return lines
+
+
+def test_no_sum_of_floats_is_left_where_a_kernel_mirrors_the_code() -> None:
+    assert _bare_sums("a = sum(x * x for x in v)\nb = sum(1 for e in v if e)\n") == [1]
+    found = {f: _bare_sums((ROOT / f).read_text()) for f in MIRRORED}
+    assert {f: ls for f, ls in found.items() if ls} == {}
+    assert "fsum_lr" in (ROOT / "clfadapt/taskspace/fault_detect.py").read_text()
+
+
+def test_the_bounded_law_and_the_detector_are_taken_on_any_python(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing reads the version any more: as if on 3.12, both are packed."""
+    from clfadapt.taskspace import detect_compiled
+    from clfadapt.taskspace.fault_detect import ResidualDetector
+    from clfadapt.taskspace.law import TaskSpaceLaw
+    from clfadapt.taskspace.law_compiled import LP_BALL, pack_law
+
+    monkeypatch.setattr(sys, "version_info", (3, 12, 0, "final", 0))
+    assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
+    assert detect_compiled.unsupported(ResidualDetector(dt=1e-3), 3) is None
+
+
+# == the adversarial delta's source against numpy and AdversarialDelta ========================
+
+
+def test_inv2_is_numpys_inverse() -> None:
+    from clfadapt.sim.hidden_compiled import inv2
+
+    rng = np.random.default_rng(25)
+    bad = 0
+    for n in range(30_000):
+        A = rng.standard_normal((2, 2))
+        if n % 3 == 0:  # symmetric positive definite, as M
+            A = A @ A.T + 1e-3 * np.eye(2)
+        elif n % 3 == 1:  # the manipulator's scale (kg): small off-diagonal
+            A = np.array([[0.1 + rng.random(), 0.02 * rng.standard_normal()], [0.0, 0.0]])
+            A[1, 0], A[1, 1] = A[0, 1], 0.1 + rng.random()
+        ref = np.linalg.inv(A).reshape(-1).tolist()
+        bad += list(inv2(*A.reshape(-1).tolist())) != ref
+    assert bad == 0
+    swap = np.array([[1e-3, 2.0], [3.0, 0.5]])  # pivots on the second row
+    assert list(inv2(*swap.reshape(-1).tolist())) == np.linalg.inv(swap).reshape(-1).tolist()
+
+
+def test_the_kernels_adversarial_delta_is_the_python_one() -> None:
+    from clfadapt.paper.deltas import AdversarialDelta
+    from clfadapt.sim import hidden_compiled as hc
+    from clfadapt.sim.stages import HiddenForce
+
+    rng = np.random.default_rng(7)
+    signs = set()
+    for n in range(4000):
+        P = rng.standard_normal((4, 4))
+        P = P @ P.T + np.eye(4)
+        delta = AdversarialDelta(np.abs(rng.standard_normal(2)) + 0.1, P)
+        hp = hc.pack(HiddenForce(rng.standard_normal((2, 2)), delta))
+        A = rng.standard_normal((2, 2))
+        M = A @ A.T + 0.05 * np.eye(2)
+        hp[hc.HP_M:hc.HP_M + 3] = M[0, 0], M[0, 1], M[1, 1]
+        x = rng.standard_normal(4)
+        if n % 10 == 0:
+            x[2 + n % 20 // 10] = 0.0  # a zero velocity: d_i = 0
+        if n % 50 == 5:
+            x[2:] = 0.0
+        want = delta(0.0, x, np.linalg.inv(M)).tolist()
+        got = hc.adversarial(hp, *x.tolist())
+        assert list(got) == want
+        signs.add(tuple(np.sign(want)))
+    assert len(signs) == 9  # every sign pattern, zeros included
+
+
+def test_an_adversarial_delta_of_another_kind_falls_back() -> None:
+    from clfadapt.paper.deltas import AdversarialDelta
+    from clfadapt.sim.hidden_compiled import unsupported
+
+    assert unsupported(AdversarialDelta(np.array([1.0, 2.0]))) is None
+    assert "adversarial delta" in unsupported(AdversarialDelta(np.array([1, 2])))
+
+    class Other(AdversarialDelta):
+        pass
+
+    assert unsupported(Other(np.array([1.0, 2.0]))) == "the delta profile Other"
+
+
+# == the adversarial delta in the kernel, against the Python loop ==============================
+
+pytest_built = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
+
+FACTORS: dict[str, list[str]] = {
+    "case": ["C1", "C2"],
+    "sensor": ["none", "noise", "encoder+kalman"],
+    "reference": ["point", "circle:0.03,0.5"],
+    "model": ["none", "error+payload"],
+    "fault": ["none", "limit", "known", "detect"],
+}
+
+
+def _valid(c: dict[str, str]) -> bool:
+    return True
+
+
+ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=40)
+
+
+def adversarial_scenario(c: dict[str, str], duration: float = 0.5) -> Scenario:
+    kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 3,
+                          "case": c["case"], "delta": "adversarial"}
+    if c["sensor"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensor"] == "encoder+kalman":
+        kw.update(encoder=65536, estimator="kalman")
+    if c["reference"] != "point":
+        kw.update(reference=c["reference"], x0=np.zeros(4))
+    else:
+        kw["x0"] = np.array([0.004, -0.003, 0.01, 0.0])
+    if c["model"] != "none":
+        kw.update(model_error=20.0, payload=(0.5, 0.2))
+    if c["fault"] == "limit":
+        kw["torque_limit"] = 0.3
+    elif c["fault"] == "known":
+        kw.update(torque_limit=0.5, faults=("motor2:stuck@0.25",), fault_mode="known")
+    elif c["fault"] == "detect":
+        kw.update(torque_limit=0.5, faults=("motor1:off@0.25",), fault_mode="detect")
+        if c["sensor"] != "encoder+kalman":
+            kw.pop("noise", None)  # the detector's pairs: exact, or through the estimator
+        if c["sensor"] == "encoder+kalman":
+            kw["detect_identify"] = False
+    return Scenario(**kw)
+
+
+DETECT_META = (*compiled_compare.META_BASE, "detections", "detector_max_ratio")
+
+
+def test_the_covering_holds_every_pair() -> None:
+    covered = set().union(*(pairwise.pairs(c) for c in ROWS))
+    assert covered == pairwise.feasible(FACTORS, _valid)
+    assert len(ROWS) < 14
+
+
+@pytest_built
+@pytest.mark.parametrize("row", ROWS, ids=lambda c: ",".join(
+    f"{k}={v}" for k, v in c.items() if v not in ("none", "point")))
+def test_the_adversarial_delta_runs_alike(row: dict[str, str]) -> None:
+    py, cc = compiled_compare.pair(adversarial_scenario(row), chunk=97)
+    compiled_compare.same(py, cc, DETECT_META)
+    assert py.status == "completed"
+
+
+@pytest_built
+def test_the_adversarial_delta_changes_the_run() -> None:
+    """Against a zero delta the run differs (a kernel that dropped d would be seen)."""
+    row = {"case": "C1", "sensor": "none", "reference": "circle:0.03,0.5", "model": "none",
+           "fault": "none"}
+    sc = adversarial_scenario(row)
+    cc = run_engine(sc, compiled="wait")
+    zero = run_engine(dataclasses.replace(sc, delta="0,0"), compiled="wait")
+    assert cc.meta["loop"] == zero.meta["loop"] == "compiled"
+    assert not np.array_equal(cc.x, zero.x)
