@@ -190,10 +190,15 @@ def test_chunks_sink_and_streaming_alike() -> None:
 
 
 def test_what_it_does_not_take_falls_back_with_a_note() -> None:
-    res = run_engine(Scenario(plant="manipulator", duration=0.05, delta="adversarial"),
+    from clfadapt.paper.constants import PAPER_N
+    from clfadapt.paper.deltas import AdversarialDelta
+
+    class Own(AdversarialDelta):  # a subclass may change the profile
+        pass
+
+    res = run_engine(Scenario(plant="manipulator", duration=0.05, delta=Own(PAPER_N.copy())),
                      compiled="wait")
-    assert res.meta["loop"] == ("python (compiled step does not take the delta profile "
-                                "AdversarialDelta yet)")
+    assert res.meta["loop"] == "python (compiled step does not take the delta profile Own yet)"
     res = run_engine(Scenario(plant="manipulator", duration=0.05))
     assert "loop" not in res.meta  # not asked
 
@@ -381,7 +386,8 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
 
 def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
-    is compiled from (the law, the detector, the governor, the kernel, the ABI), and those
+    is compiled from (the law, the detector, the governor, the hidden force, the kernel, the
+    ABI), and those
     are all of them; since the
     key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
     a change of any one module's digest changes it."""
@@ -392,7 +398,7 @@ def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPat
     here = os.path.dirname(compiled.__file__)
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
     names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled",
-             "taskspace.detect_compiled", "sim.governor_compiled")
+             "taskspace.detect_compiled", "sim.governor_compiled", "sim.hidden_compiled")
     mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
     key = compiled._key()

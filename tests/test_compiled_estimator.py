@@ -25,6 +25,8 @@ import numpy as np
 import pairwise
 import pytest
 
+from clfadapt.paper.constants import PAPER_N
+from clfadapt.paper.deltas import AdversarialDelta
 from clfadapt.run import imperfections
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
 from clfadapt.sim.stages import HiddenForce
@@ -460,8 +462,12 @@ def test_with_the_estimator_the_identifying_detector_runs_compiled(change: dict)
 
 # == what still falls back, by name ==========================================================
 
+class _OwnDelta(AdversarialDelta):  # a subclass may change the profile
+    pass
+
+
 @pytest.mark.parametrize(("change", "what"), [
-    ({"delta": "adversarial"}, "the delta profile AdversarialDelta")])
+    ({"delta": _OwnDelta(PAPER_N.copy())}, "the delta profile _OwnDelta")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
                    "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",

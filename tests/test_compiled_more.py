@@ -252,3 +252,20 @@ def test_the_adversarial_delta_changes_the_run() -> None:
     zero = run_engine(dataclasses.replace(sc, delta="0,0"), compiled="wait")
     assert cc.meta["loop"] == zero.meta["loop"] == "compiled"
     assert not np.array_equal(cc.x, zero.x)
+
+
+@pytest_built
+@pytest.mark.parametrize("mode", ["known", "detect"])
+def test_the_whole_robot_against_the_adversarial_delta_alike(mode: str) -> None:
+    """docs/real-robot.md's whole robot (encoders, the Kalman filters, 20 % model error, a
+    payload, a limit, the projection guard; told of its fault, or detecting it with the
+    identification of C) under the adversarial delta, 1 s: the same bits."""
+    kw: dict[str, Any] = {"adapt_guard": "projection"} if mode == "known" else {
+        "detect_identify": True}
+    sc = Scenario(plant="manipulator", duration=1.0, case="C2", delta="adversarial", seed=5,
+                  reference="circle:0.03,0.5", x0=np.zeros(4), encoder=65536,
+                  estimator="kalman", model_error=20.0, payload=(0.5, 0.3), torque_limit=0.5,
+                  faults=("motor1:off@0.5",), fault_mode=mode, **kw)
+    py, cc = compiled_compare.pair(sc, chunk=211)
+    compiled_compare.same(py, cc, DETECT_META)
+    assert py.status == "completed"

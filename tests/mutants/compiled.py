@@ -47,11 +47,11 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "TAU_BAD, ENGINE_BAD = range(7)", "TAU_BAD, ENGINE_BAD = (0, 1, 2, 2, 4, 5, 6)", _COMP,
      "a divergence returns the singular-state code"),
     # == sim/compiled.py (the Python side: packing, fallbacks, stops) =========================
-    ("comp-hidden-omega-phase", _C + "sim/compiled.py",
+    ("comp-hidden-omega-phase", _C + "sim/hidden_compiled.py",
      "hp[5:7], hp[7:9], hp[9:11] = delta.amplitude, delta.omega, delta.phase",
      "hp[5:7], hp[7:9], hp[9:11] = delta.amplitude, delta.phase, delta.omega", _COMP,
      "the sinusoid's omega and phase packed in each other's slots"),
-    ("comp-hidden-kind", _C + "sim/compiled.py",
+    ("comp-hidden-kind", _C + "sim/hidden_compiled.py",
      "        hp[0] = 1.0\n", "        hp[0] = 0.0\n", _COMP,
      "a sinusoidal delta packed as the constant of its amplitudes"),
     ("comp-actuators-reversed", _C + "sim/compiled.py",

@@ -42,6 +42,7 @@ from typing import Any
 from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
+from .planar25 import P25_MUTANTS
 from .r28_identify import R28_MUTANTS
 from .round3 import ROUND3_MUTANTS
 from .tv24_quantized import TV24_MUTANTS
@@ -429,7 +430,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in COMPILED_MUTANTS)
                                + tuple(Mutant(*row) for row in ARM_MUTANTS)
                                + tuple(Mutant(*row) for row in R28_MUTANTS)
-                               + tuple(Mutant(*row) for row in TV24_MUTANTS))
+                               + tuple(Mutant(*row) for row in TV24_MUTANTS)
+                               + tuple(Mutant(*row) for row in P25_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------

@@ -1,0 +1,52 @@
+"""Issue 25's mutants of helper planar25: the version-free left-to-right sum
+(``clfadapt/control/floatsum.py``) and the adversarial delta in the planar kernel
+(``clfadapt/sim/hidden_compiled.py``, ``clfadapt/sim/compiled_kernel.py``), each killed by
+tests/test_compiled_more.py.
+
+Plain tuples ``(name, file, original, replacement, tests, description)`` like
+tests/mutants/round3.py; a snippet must occur exactly once in its file.
+"""
+
+from __future__ import annotations
+
+__all__ = ["P25_MUTANTS"]
+
+_C = "clfadapt/"
+_FS = _C + "control/floatsum.py"
+_HC = _C + "sim/hidden_compiled.py"
+_K = _C + "sim/compiled_kernel.py"
+_T = ("tests/test_compiled_more.py",)
+
+Row = tuple[str, str, str, str, tuple[str, ...], str]
+
+P25_MUTANTS: tuple[Row, ...] = (
+    # == fsum_lr ==============================================================================
+    ("p25-fsum-float-start", _FS, "    s: float = 0\n", "    s: float = 0.0\n", _T,
+     "the sum starts from 0.0, not sum()'s int 0 (an empty sum is a float)"),
+    ("p25-fsum-reversed", _FS, "    for x in xs:\n", "    for x in reversed(list(xs)):\n", _T,
+     "the floats added right to left"),
+    ("p25-fsum-first-kept", _FS, "        s = s + x\n", "        s = s + x if s != 0 else x\n",
+     _T, "the first term taken as it is (-0.0 stays -0.0; sum() gives 0 + -0.0 = 0.0)"),
+    # == the adversarial delta's source ======================================================
+    ("p25-inv2-no-pivot", _HC, "    if abs(c) > abs(a):  # idamax", "    if abs(c) > 1e300:  # idamax",
+     _T, "the inverse without partial pivoting"),
+    ("p25-inv2-divides", _HC, "    x11 = (y11 - q * x21) * rp\n", "    x11 = (y11 - q * x21) / p\n",
+     _T, "a back substitution divides by the pivot instead of multiplying by its reciprocal"),
+    ("p25-adv-sign-of-w", _HC, "    s1 = w1 * x2x\n", "    s1 = w1\n", _T,
+     "d_1 follows the sign of w_1 alone, not of w_1 X2_1"),
+    ("p25-adv-never-zero", _HC,
+     "    d2 = math.copysign(hp[HP_N + 1], s2) if s2 != 0.0 else 0.0\n",
+     "    d2 = math.copysign(hp[HP_N + 1], s2)\n", _T,
+     "d_2 = +-N_2 where w_2 X2_2 is 0 (the profile gives 0 there)"),
+    ("p25-adv-p-row", _HC, "        hp[HP_P:HP_P + 4] = delta.P[2]\n",
+     "        hp[HP_P:HP_P + 4] = delta.P[1]\n", _T, "v1 from the second row of P, not the third"),
+    ("p25-adv-int-n-taken", _HC, "and N.shape == (2,) and N.dtype == np.float64):",
+     "and N.shape == (2,)):", _T, "an adversarial delta with an integer N taken"),
+    # == the kernel ===========================================================================
+    ("p25-kernel-adv-dropped", _K, "            elif adverse:  # AdversarialDelta",
+     "            elif adverse and t < 0.0:  # AdversarialDelta", _T,
+     "the kernel forms the hidden force without the adversarial d"),
+    ("p25-kernel-adv-model-m", _K, "                hp[hidden_compiled.HP_M + 1] = m01\n",
+     "                hp[hidden_compiled.HP_M + 1] = 0.0\n", _T,
+     "the plant's M kept without its off-diagonal entry"),
+)
