@@ -269,3 +269,161 @@ def test_the_whole_robot_against_the_adversarial_delta_alike(mode: str) -> None:
     py, cc = compiled_compare.pair(sc, chunk=211)
     compiled_compare.same(py, cc, DETECT_META)
     assert py.status == "completed"
+
+
+# == the peers: their source against their own code, then in the kernel ======================
+
+REG_PEERS = ("pd", "computed-torque", "slotine-li", "slotine-li-x2", "ref10", "ref10-raw")
+
+
+def _peer(name: str, friction: Any = None, reference: bool = False) -> Any:
+    from clfadapt.paper.constants import PAPER_C
+    from clfadapt.taskspace.baselines import make_peer
+    from clfadapt.taskspace.tracking_peers import make_tracking_peer
+
+    make = make_tracking_peer if reference else make_peer
+    return make(name, c_true=np.asarray(PAPER_C["C2"], dtype=float), friction=friction,
+                gamma=1e4)
+
+
+def test_the_peers_source_is_their_own_code() -> None:
+    """peers_compiled.peer run as Python (math.hypot for CPython's) against each peer's
+    __call__ / track_floats on random states, estimates, M and J: the same bits, and W
+    against the peer's own."""
+    from clfadapt.taskspace import peers_compiled as pc
+    from clfadapt.taskspace.friction import FrictionModel
+    from clfadapt.taskspace.state import TaskSpaceState
+
+    rng = np.random.default_rng(25)
+    fr = FrictionModel(np.array([0.01, 0.02, 0.015]), np.array([1e-3, 2e-3, 5e-4]), 1e-2)
+    ctrls = [(n, _peer(n), False) for n in REG_PEERS] + [
+        ("computed-torque", _peer("computed-torque", fr, True), True)]
+    sats = 0
+    for n in range(600):
+        x = rng.standard_normal(4) * np.array([0.01, 0.01, 0.1, 0.1])
+        A = rng.standard_normal((2, 2))
+        M = A @ A.T + 0.2 * np.eye(2)
+        J = rng.standard_normal((3, 2)) * 20.0
+        bias = rng.standard_normal(2) * 0.1
+        ch = rng.standard_normal((2, 2))
+        ref = rng.standard_normal(4)
+        for name, ctrl, track in ctrls:
+            lp = pc.pack(ctrl, 3)
+            tau = np.zeros(3)
+            got = pc.peer(*x.tolist(), *(ref.tolist() if track else (0.0,) * 4), M[0, 0],
+                          M[0, 1], M[1, 1], J.reshape(-1), *bias.tolist(),
+                          *ch.reshape(-1).tolist(), lp, tau)
+            if track:
+                want_t, *rest = ctrl.track_floats(*x.tolist(), *ref.tolist(), M.tolist(),
+                                                  J.tolist(), bias.tolist(),
+                                                  *ch.reshape(-1).tolist())
+                want = (*rest[:-1], rest[-1], True)
+            else:
+                out = ctrl(TaskSpaceState(x[:2], x[2:], M, J, bias), ch)
+                want_t = out.tau.tolist()
+                want = (*out.c_hat_dot.reshape(-1).tolist(), out.V, out.a, out.beta,
+                        out.saturated, True)
+            assert tau.tolist() == list(want_t), name
+            np.testing.assert_array_equal(np.array(got[:7]), np.array(want[:7]), err_msg=name)
+            assert got[7:] == want[7:], name
+            sats += got[7]
+            if hasattr(ctrl, "W"):
+                C = rng.standard_normal((2, 2))
+                assert pc.peer_w(got[4], *ch.reshape(-1).tolist(), C.reshape(-1), lp) == \
+                    ctrl.W(got[4], ch, C), name
+    assert sats > 0  # ref10's bound binds on some samples
+
+
+def test_what_the_peers_do_not_take() -> None:
+    from clfadapt.taskspace import peers_compiled as pc
+    from clfadapt.taskspace.baselines import SlotineLi
+    from clfadapt.taskspace.friction import FrictionModel
+
+    fr = FrictionModel(np.array([0.01, 0.02, 0.015]), np.array([1e-3, 2e-3, 5e-4]), 1e-2)
+    assert "friction compensation of the peer PDFriction" in pc.unsupported(
+        _peer("pd", fr), 3, False)
+    assert pc.unsupported(_peer("computed-torque", fr, True), 3, True) is None
+    assert "CoriolisProbe" in pc.unsupported(_peer("pd", None, True), 3, False)
+    full = SlotineLi(gamma=np.array([[2.0, 0.5], [0.5, 1.0]]))
+    assert "full Gamma" in pc.unsupported(full, 3, True)
+    assert pc.unsupported(full, 3, False) is None  # no W logged: nothing to round
+
+    class Own(SlotineLi):
+        pass
+
+    assert not pc.is_peer(Own()) and pc.is_peer(SlotineLi())
+
+
+PEER_FACTORS: dict[str, list[str]] = {
+    "peer": [*REG_PEERS, "computed-torque-tracking"],
+    "sensor": ["none", "noise", "encoder+kalman"],
+    "model": ["none", "error+payload"],
+    "actuators": ["none", "limit", "stuck"],
+    "delta": ["0,0", "sin", "adversarial"],
+}
+PEER_ROWS = pairwise.covering(PEER_FACTORS, _valid, seed=25, tries=40)
+
+
+def peer_run(c: dict[str, str], compiled: bool, duration: float = 0.5) -> Any:
+    track = c["peer"] == "computed-torque-tracking"
+    kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 2,
+                          "case": "C2", "delta": c["delta"], "compensate": track}
+    if c["sensor"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensor"] == "encoder+kalman":
+        kw.update(encoder=65536, estimator="kalman")
+    kw.update({"reference": "circle:0.03,0.5", "x0": np.zeros(4)} if track else
+              {"x0": np.array([0.004, -0.003, 0.01, 0.0])})
+    if c["model"] != "none":
+        kw.update(model_error=20.0, payload=(0.5, 0.2))
+    if c["actuators"] == "limit":
+        kw["torque_limit"] = 0.05
+    elif c["actuators"] == "stuck":
+        kw.update(torque_limit=0.5, faults=("motor2:stuck@0.25",))
+    sc = Scenario(**kw)
+    from clfadapt.run.runner import make_peer_for
+
+    name = "computed-torque" if track else c["peer"]
+    return run_engine(sc, controller=make_peer_for(name, sc), compiled="wait" if compiled
+                      else False)
+
+
+def same_nan(py: Any, cc: Any) -> None:
+    """compiled_compare.same, NaN equal to NaN (the peers' V, a, beta where they have none)."""
+    assert (cc.status, cc.message) == (py.status, py.message)
+    for name in ("t", "x", "c_hat", "tau", "V", "a", "beta", "saturated", "W"):
+        assert np.array_equal(getattr(cc, name), getattr(py, name), equal_nan=True), name
+    assert set(cc.extras) == set(py.extras)
+    for name, arr in py.extras.items():
+        assert np.array_equal(cc.extras[name], arr, equal_nan=True), name
+    for key in compiled_compare.META_BASE:
+        assert repr(cc.meta.get(key)) == repr(py.meta.get(key)), key
+
+
+def test_the_peer_covering_holds_every_pair() -> None:
+    covered = set().union(*(pairwise.pairs(c) for c in PEER_ROWS))
+    assert covered == pairwise.feasible(PEER_FACTORS, _valid)
+    assert len(PEER_ROWS) < 30
+
+
+@pytest_built
+@pytest.mark.parametrize("row", PEER_ROWS, ids=lambda c: ",".join(
+    f"{k}={v}" for k, v in c.items() if v not in ("none", "0,0")))
+def test_the_peers_run_alike(row: dict[str, str]) -> None:
+    py, cc = peer_run(row, False), peer_run(row, True)
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    same_nan(py, cc)
+    assert py.status == "completed"
+
+
+@pytest_built
+def test_a_peer_with_friction_compensation_falls_back_alike() -> None:
+    row = {"peer": "slotine-li", "sensor": "none", "model": "none", "actuators": "none",
+           "delta": "0,0"}
+    from clfadapt.run.runner import make_peer_for
+
+    sc = Scenario(plant="manipulator", duration=0.1, case="C2")
+    res = run_engine(sc, controller=make_peer_for("slotine-li", sc), compiled="wait")
+    assert res.meta["loop"].startswith("python (compiled step does not take the friction "
+                                       "compensation of the peer SlotineLi")
+    assert peer_run(row, True).meta["loop"] == "compiled"  # compensate off

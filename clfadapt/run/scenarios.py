@@ -331,11 +331,11 @@ def run_ode(
 def W_function(ctrl: Any, C: np.ndarray) -> Callable[[float, np.ndarray], float]:
     """(V, c_hat) -> W for controllers that have a W, else NaN (a
     :class:`~clfadapt.sim.compiled.ControllerW`: the compiled step computes it itself)."""
-    if hasattr(ctrl, "W"):
-        from clfadapt.sim.compiled import ControllerW
+    from clfadapt.sim.compiled import ControllerW, NoW
 
+    if hasattr(ctrl, "W"):
         return ControllerW(ctrl, C)
-    return lambda V, c: float("nan")
+    return NoW()
 
 
 def run(sc: Scenario, sink: Sink | None = None, controller: Any = None,

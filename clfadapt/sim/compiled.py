@@ -76,13 +76,13 @@ from clfadapt.sim.compiled_abi import (
     TOLD,
 )
 
-__all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache_dir", "prepare",
+__all__ = ["ControllerW", "KernelSpec", "NoW", "Prepared", "available", "build", "cache_dir", "prepare",
            "ready",
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
                   "../taskspace/detect_compiled.py", "governor_compiled.py",
-                  "hidden_compiled.py")
+                  "hidden_compiled.py", "../taskspace/peers_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -599,8 +599,13 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         return why
     if c_hat.shape != (2, 2):
         return f"an estimate of shape {c_hat.shape}"
-    if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
+    if W_fn is not None and not isinstance(W_fn, NoW) and not (
+            isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
+    from clfadapt.taskspace import peers_compiled
+
+    if peers_compiled.is_peer(controller):  # a peer instead of the one law
+        return peers_compiled.unsupported(controller, view.k, isinstance(W_fn, ControllerW))
     detect = _detects(controller)
     if detect:
         why = _detector_unsupported(controller, est, view.k)
@@ -688,6 +693,16 @@ def _model_unsupported(model: Any, view: Any) -> str | None:
     return None
 
 
+class NoW:
+    """``(V, Chat) -> NaN``: the W of a controller that has none (a peer without a Lyapunov
+    function); the compiled step writes NaN itself."""
+
+    __slots__ = ()
+
+    def __call__(self, V: float, c_hat: np.ndarray) -> float:
+        return float("nan")
+
+
 class ControllerW:
     """``(V, Chat) -> ctrl.W(V, Chat, C)``: a W the compiled step can compute itself."""
 
@@ -772,8 +787,12 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     k = view.k
     est = stages.estimator
     detect = _detects(controller)
-    lp = pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor), detect=detect)
-    has_w = W_fn is not None
+    from clfadapt.taskspace import peers_compiled
+
+    peer = peers_compiled.is_peer(controller)
+    lp = (peers_compiled.pack(controller, k) if peer else
+          pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor), detect=detect))
+    has_w = isinstance(W_fn, ControllerW)
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
     gi, gf = _geometry(view)
@@ -880,6 +899,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.det] = 0 if not detect else (2 if controller.residual_source is not None else 1)
     ip[IP.dlog] = dlog
     ip[IP.gov] = gov is not None
+    ip[IP.peer] = peer
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
@@ -1418,6 +1438,8 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             _absorb_governor(prep)
             s = view.state() if prep.model is None else prep.model.nominal.state()
             r = (0.0,) * 6 if track is None else track.full(t)
+            if not hasattr(controller, "track_floats"):  # a regulation peer: its singular
+                controller(s, st[0:4].reshape(2, 2).copy())  # J^T J or M raises alike
             controller.track_floats(x[0] - r[0], x[1] - r[1], x[2] - r[2], x[3] - r[3],
                                     *r[2:], s.M.tolist(), s.J.tolist(), s.bias.tolist(),
                                     *st[0:4].tolist())

@@ -142,6 +142,7 @@ class _IP(NamedTuple):  # its integers
     #           estimator's residual M d^ (noise terms)
     dlog: int  # the floats of its log a sample (0: no log)
     gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows
+    peer: int  # 1: the controller is a peer (taskspace.peers_compiled), not the one law
 
 
 class _FP(NamedTuple):  # its floats

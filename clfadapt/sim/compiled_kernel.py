@@ -23,7 +23,7 @@ from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
 from clfadapt.sim import governor_compiled, hidden_compiled
-from clfadapt.taskspace import detect_compiled, law_compiled
+from clfadapt.taskspace import detect_compiled, law_compiled, peers_compiled
 
 __all__ = ["build"]
 
@@ -100,12 +100,12 @@ def _bits_f64(typingctx: Any, b: Any) -> Any:
     return sig, codegen
 
 
-def _jit_law(module: Any = law_compiled) -> dict[str, Any]:
+def _jit_law(module: Any = law_compiled, **bind: Any) -> dict[str, Any]:
     """A kernel source's functions jitted (law_compiled's, detect_compiled's), over a copy
-    of its globals in which the primitives are the intrinsics above and each name of
-    ``COMPILED`` is its jitted self."""
+    of its globals in which the primitives are the intrinsics above, ``bind``'s names are
+    the given (jitted) functions and each name of ``COMPILED`` is its jitted self."""
     ns = dict(vars(module))
-    ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64)
+    ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64, **bind)
     for name in module.COMPILED:
         f = vars(module)[name]
         ns[name] = njit(**_JIT)(pytypes.FunctionType(f.__code__, ns, name, f.__defaults__))
@@ -118,6 +118,8 @@ _DET = _jit_law(detect_compiled)
 _det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
 _gov_row = _jit_law(governor_compiled)["row"]
 _adversarial = _jit_law(hidden_compiled)["adversarial"]
+_PEER = _jit_law(peers_compiled, _hypot=_py_hypot)  # Sontag's p_s with CPython's hypot
+_peer, _peer_w = _PEER["peer"], _PEER["peer_w"]
 
 
 @njit(**_JIT)
@@ -391,6 +393,7 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     sinus = hp[0] == 1.0
     adverse = hp[0] == hidden_compiled.KIND_ADVERSARIAL  # d(t, X): the sample's M kept in hp
     gov = ip[I.gov] != 0  # a governed reference: its rows follow the run (ref: one row)
+    peer = ip[I.peer] != 0  # a peer controller instead of the one law (peers_compiled)
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
@@ -541,13 +544,23 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if cand == detect_compiled.GROW:  # nothing changed: wider slots, again
                     ip[I.i] = i
                     return c.GROW
-            d11, d12, d21, d22, V, a, beta, sat, ok = _law(
-                e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
-                h11, h12, h21, h22, lp, tau, xo)
+            if peer:
+                d11, d12, d21, d22, V, a, beta, sat, ok = _peer(
+                    e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                    h11, h12, h21, h22, lp, tau)
+            else:
+                d11, d12, d21, d22, V, a, beta, sat, ok = _law(
+                    e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                    h11, h12, h21, h22, lp, tau, xo)
             if not ok:
                 ip[I.i] = i
                 return c.LAW_FAIL
-            W = _w_value(V, h11, h12, h21, h22, Cw, lp) if has_w else math.nan
+            if not has_w:
+                W = math.nan
+            elif peer:
+                W = _peer_w(V, h11, h12, h21, h22, Cw, lp)
+            else:
+                W = _w_value(V, h11, h12, h21, h22, Cw, lp)
             st[9] = d11
             st[10] = d12
             st[11] = d21
