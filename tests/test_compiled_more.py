@@ -296,8 +296,19 @@ def test_the_peers_source_is_their_own_code() -> None:
 
     rng = np.random.default_rng(25)
     fr = FrictionModel(np.array([0.01, 0.02, 0.015]), np.array([1e-3, 2e-3, 5e-4]), 1e-2)
+    class Probe:  # the sample's Christoffel symbols, as the kernel writes them into lp
+        sym: tuple = (0.0,) * 6
+
+        def symbols(self) -> tuple:
+            return self.sym
+
+    probe = Probe()
     ctrls = [(n, _peer(n), False) for n in REG_PEERS] + [
-        ("computed-torque", _peer("computed-torque", fr, True), True)]
+        (n, _peer(n, f, True), True) for n in ("computed-torque", "pd", "slotine-li",
+                                                "slotine-li-x2") for f in (fr, None)]
+    for _, ctrl, track in ctrls:
+        if track and hasattr(ctrl, "bind_engine"):
+            ctrl._probe = probe
     sats = 0
     for n in range(600):
         x = rng.standard_normal(4) * np.array([0.01, 0.01, 0.1, 0.1])
@@ -307,8 +318,10 @@ def test_the_peers_source_is_their_own_code() -> None:
         bias = rng.standard_normal(2) * 0.1
         ch = rng.standard_normal((2, 2))
         ref = rng.standard_normal(4)
+        probe.sym = tuple(rng.standard_normal(6).tolist())
         for name, ctrl, track in ctrls:
             lp = pc.pack(ctrl, 3)
+            lp[pc.lc.LP_VEC + 15 + pc.PV_SYM:pc.lc.LP_VEC + 21 + pc.PV_SYM] = probe.sym
             tau = np.zeros(3)
             got = pc.peer(*x.tolist(), *(ref.tolist() if track else (0.0,) * 4), M[0, 0],
                           M[0, 1], M[1, 1], J.reshape(-1), *bias.tolist(),
@@ -343,7 +356,7 @@ def test_what_the_peers_do_not_take() -> None:
     assert "friction compensation of the peer PDFriction" in pc.unsupported(
         _peer("pd", fr), 3, False)
     assert pc.unsupported(_peer("computed-torque", fr, True), 3, True) is None
-    assert "CoriolisProbe" in pc.unsupported(_peer("pd", None, True), 3, False)
+    assert "without a Coriolis probe" in pc.unsupported(_peer("pd", None, True), 3, False)
     full = SlotineLi(gamma=np.array([[2.0, 0.5], [0.5, 1.0]]))
     assert "full Gamma" in pc.unsupported(full, 3, True)
     assert pc.unsupported(full, 3, False) is None  # no W logged: nothing to round
@@ -355,7 +368,8 @@ def test_what_the_peers_do_not_take() -> None:
 
 
 PEER_FACTORS: dict[str, list[str]] = {
-    "peer": [*REG_PEERS, "computed-torque-tracking"],
+    "peer": [*REG_PEERS, "computed-torque-tracking", "pd-tracking", "slotine-li-tracking",
+             "slotine-li-x2-tracking"],
     "sensor": ["none", "noise", "encoder+kalman"],
     "model": ["none", "error+payload"],
     "actuators": ["none", "limit", "stuck"],
@@ -365,7 +379,7 @@ PEER_ROWS = pairwise.covering(PEER_FACTORS, _valid, seed=25, tries=40)
 
 
 def peer_run(c: dict[str, str], compiled: bool, duration: float = 0.5) -> Any:
-    track = c["peer"] == "computed-torque-tracking"
+    track = c["peer"].endswith("-tracking")
     kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 2,
                           "case": "C2", "delta": c["delta"], "compensate": track}
     if c["sensor"] == "noise":
@@ -383,7 +397,7 @@ def peer_run(c: dict[str, str], compiled: bool, duration: float = 0.5) -> Any:
     sc = Scenario(**kw)
     from clfadapt.run.runner import make_peer_for
 
-    name = "computed-torque" if track else c["peer"]
+    name = c["peer"].removesuffix("-tracking")
     return run_engine(sc, controller=make_peer_for(name, sc), compiled="wait" if compiled
                       else False)
 
@@ -403,7 +417,7 @@ def same_nan(py: Any, cc: Any) -> None:
 def test_the_peer_covering_holds_every_pair() -> None:
     covered = set().union(*(pairwise.pairs(c) for c in PEER_ROWS))
     assert covered == pairwise.feasible(PEER_FACTORS, _valid)
-    assert len(PEER_ROWS) < 30
+    assert len(PEER_ROWS) < 40
 
 
 @pytest_built

@@ -605,7 +605,8 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     from clfadapt.taskspace import peers_compiled
 
     if peers_compiled.is_peer(controller):  # a peer instead of the one law
-        return peers_compiled.unsupported(controller, view.k, isinstance(W_fn, ControllerW))
+        return peers_compiled.unsupported(controller, view.k, isinstance(W_fn, ControllerW),
+                                          view)
     detect = _detects(controller)
     if detect:
         why = _detector_unsupported(controller, est, view.k)
@@ -849,6 +850,11 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     if nview is not None:
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
+    cor = peer and getattr(controller, "_probe", None) is not None  # PD+, Slotine-Li tracking
+    if cor:
+        cd = controller._probe._data
+        arrays.update(cM=cd.M, cqvel=cd.qvel, cqpos=cd.qpos, cbias=cd.qfrc_bias,
+                      cJ=np.zeros(2 * k))
     for name, arr in arrays.items():
         want = np.int64 if name in ("wl", "masks", "gi", "ngi") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
@@ -863,6 +869,11 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
             raise ValueError("compiled step: the model's mjData is laid out otherwise")
         pp[PP.nstep1], pp[PP.nmodel], pp[PP.ndata] = fn1, nview.model._address, \
             nview.data._address
+    if cor:
+        if _efc_offset(cd) != pp[PP.efc]:  # pragma: no cover - one mjData type
+            raise ValueError("compiled step: the probe's mjData is laid out otherwise")
+        pp[PP.cfp], pp[PP.cfv] = c_address("mj_fwdPosition"), c_address("mj_fwdVelocity")
+        pp[PP.cdata] = cd._address
     pp[PP.warn] = warnings.ctypes.data
     for name, arr in arrays.items():
         pp[getattr(PP, name)] = arr.ctypes.data
@@ -900,6 +911,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.dlog] = dlog
     ip[IP.gov] = gov is not None
     ip[IP.peer] = peer
+    ip[IP.cor] = cor
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,

@@ -107,6 +107,14 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     gs: int  # state, its log (s, r, r', c) per sample and the run's x_ref rows (steps + 1, 4)
     gl: int
     gx: int
+    cfp: int  # a tracking peer's Coriolis probe (CoriolisProbe): mj_fwdPosition's and
+    cfv: int  # mj_fwdVelocity's addresses, its private mjData, and that data's qM, qvel,
+    cdata: int  # qpos, qfrc_bias; a scratch J (2 k)
+    cM: int
+    cqvel: int
+    cqpos: int
+    cbias: int
+    cJ: int
 
 
 class _IP(NamedTuple):  # its integers
@@ -143,6 +151,7 @@ class _IP(NamedTuple):  # its integers
     dlog: int  # the floats of its log a sample (0: no log)
     gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows
     peer: int  # 1: the controller is a peer (taskspace.peers_compiled), not the one law
+    cor: int  # 1: the peer reads the task-space Coriolis matrix (its probe, in the kernel)
 
 
 class _FP(NamedTuple):  # its floats

@@ -332,6 +332,76 @@ P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 KP = c.KP
 
 
+@njit(**_JIT)
+def _coriolis(mp: int, cfp: int, cfv: int, cdp: int, efc_off: int, Mv: Any, qv: Any,
+              qp: Any, qb: Any, qplant: Any, nq: int, nv: int, gi: Any, gf: Any, J: Any,
+              lp: Any, k: int) -> bool:
+    """``CoriolisProbe.symbols``: the plant's qpos into the probe's mjData at zero velocity,
+    mj_fwdPosition, the velocity map S from its efc_J (``ManipulatorView.velocity_map``),
+    then for v = (1, 0), (0, 1), (1, 1) qvel = S v, mj_fwdVelocity and the view's bias
+    (``_pm_state``); the six symbols into ``lp`` (``peers_compiled.PV_SYM``). False where the
+    probe's view raises."""
+    for j in range(nq):
+        qp[j] = qplant[j]
+    for j in range(nv):
+        qv[j] = 0.0
+    _call2(cfp, mp, cdp)
+    efc = _f64p(_i64p(cdp + efc_off)[0])
+    dx, dy = gi[40], gi[41]
+    b0x = b0y = b1x = b1y = b2x = b2y = 0.0
+    for case in range(3):
+        for j in range(nv):
+            qv[j] = 0.0
+        e0 = 1.0 if case != 1 else 0.0  # v = (e0, e1)
+        e1 = 1.0 if case != 0 else 0.0
+        qv[dx] = e0
+        qv[dy] = e1
+        for ch in range(3):
+            b = 12 + 6 * ch
+            o, ia, ip_ = gi[b], gi[b + 1], gi[b + 2]
+            sg = gf[ch]
+            ga = sg * efc[gi[o]]
+            gb = sg * efc[gi[o + 1]]
+            gc = sg * efc[gi[o + 2]]
+            gd = sg * efc[gi[o + 3]]
+            det = ga * gd - gb * gc
+            if det == 0.0:
+                return False
+            s00 = gd / det
+            s01 = -gb / det
+            s10 = -gc / det
+            s11 = ga / det
+            if case == 0:
+                qv[ia] = s00
+                qv[ip_] = s10
+            elif case == 1:
+                qv[ia] = s01
+                qv[ip_] = s11
+            else:
+                qv[ia] = s00 + s01
+                qv[ip_] = s10 + s11
+        _call2(cfv, mp, cdp)
+        efc = _f64p(_i64p(cdp + efc_off)[0])
+        (_a, _b, _c, _d, _m0, _m1, _m2, bx, by, cond, ok) = _pm_state(
+            efc, Mv, qv, qp, qb, gi, gf, J)
+        if not ok or cond > gf[7]:
+            return False
+        if case == 0:
+            b0x, b0y = bx, by
+        elif case == 1:
+            b1x, b1y = bx, by
+        else:
+            b2x, b2y = bx, by
+    o = law_compiled.LP_VEC + 5 * k + peers_compiled.PV_SYM
+    lp[o] = b0x  # c111, c112, c122, c211, c212, c222
+    lp[o + 1] = 0.5 * (b2x - b0x - b1x)
+    lp[o + 2] = b1x
+    lp[o + 3] = b0y
+    lp[o + 4] = 0.5 * (b2y - b0y - b1y)
+    lp[o + 5] = b1y
+    return True
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (``ip[I.resume]``: its row is written, go on after the
@@ -394,6 +464,11 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     adverse = hp[0] == hidden_compiled.KIND_ADVERSARIAL  # d(t, X): the sample's M kept in hp
     gov = ip[I.gov] != 0  # a governed reference: its rows follow the run (ref: one row)
     peer = ip[I.peer] != 0  # a peer controller instead of the one law (peers_compiled)
+    cor = ip[I.cor] != 0  # the peer's Coriolis probe: its private mjData
+    cfp, cfv, cdp = pp[P.cfp], pp[P.cfv], pp[P.cdata]
+    cMv, cqv, cqp, cqb = _f64p(pp[P.cM]), _f64p(pp[P.cqvel]), _f64p(pp[P.cqpos]), \
+        _f64p(pp[P.cbias])
+    cJ = _f64p(pp[P.cJ])
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
@@ -544,6 +619,12 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if cand == detect_compiled.GROW:  # nothing changed: wider slots, again
                     ip[I.i] = i
                     return c.GROW
+            if peer and cor:  # CoriolisProbe.symbols at the plant's qpos, into lp
+                ok = _coriolis(mp, cfp, cfv, cdp, efc_off, cMv, cqv, cqp, cqb, qp, nq, nv, gi,
+                               gf, cJ, lp, k)
+                if not ok:
+                    ip[I.i] = i
+                    return c.LAW_FAIL
             if peer:
                 d11, d12, d21, d22, V, a, beta, sat, ok = _peer(
                     e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,

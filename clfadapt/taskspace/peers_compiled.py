@@ -4,7 +4,11 @@ compiles (numba, ``error_model="numpy"``; issue 25).
 
 The readable references are the peers' own ``__call__`` (regulation: :class:`PDFriction`,
 :class:`ComputedTorque`, :class:`SlotineLi` with either regressor, :class:`Ref10` with or
-without its torque bound) and ``track_floats`` (tracking: :class:`TrackingComputedTorque`);
+without its torque bound) and ``track_floats`` (tracking: :class:`TrackingComputedTorque`,
+:class:`AugmentedPD` and :class:`TrackingSlotineLi`, the last two with the engine's Coriolis
+matrix: ``CoriolisProbe.symbols``, which the kernel runs itself, ``compiled_kernel._coriolis``:
+the plant's qpos into the probe's own mjData, mj_fwdPosition, the velocity map S, three
+mj_fwdVelocity with qvel = S v and the view's bias each, through the same C addresses);
 :func:`peer` is the same arithmetic, term by term and in the same order (so the same bits:
 the minimum-norm allocation J (J^T J)^-1 F, computed torque's V = X^T P X added left to right
 as ``fsum_lr``, Sontag's p_s with CPython's hypot (``law_compiled.py_hypot`` in the kernel),
@@ -18,17 +22,18 @@ Not taken (the Python loop runs, by name): a regulation peer with friction compe
 (``_known_force`` evaluates ``friction.torque(J @ X2)`` with numpy's own ``tanh`` and its
 matrix-vector product, which differ from libm's ``tanh`` and a plain sum of products in the
 last bit: measured a third of random ``tanh`` arguments and 56 % of random J X2 on this
-machine), and the tracking peers that read the engine's Coriolis matrix (PD+ and
-Slotine-Li's tracking forms: ``CoriolisProbe``, four engine calls on a private MjData).
+machine), and a tracking peer whose Coriolis probe is not a ``CoriolisProbe`` of the plant's
+own view.
 
 The peer's numbers follow the law's vector (``lp``, :mod:`clfadapt.taskspace.law_compiled`:
 ``LP_K`` and ``LP_GI``, the rest zero) from ``PV0 = LP_VEC + 5 k`` on (:func:`pack`):
 
 =====================  =======================================================================
 ``PV_KIND``            1 PD, 2 computed torque, 3 Slotine-Li (r = qr'), 4 Slotine-Li (r = X2),
-                       5 ref. [10], 6 computed torque tracking
-``PV_A``    4          Kp (PD, computed torque), Lambda (Slotine-Li), Lambda1 (ref. [10])
-``PV_B``    4          Kd (PD, computed torque), K_D (Slotine-Li), Lambda2 (ref. [10])
+                       5 ref. [10], 6 computed torque tracking, 7 PD+ tracking, 8 Slotine-Li
+                       tracking (r = qr'), 9 Slotine-Li tracking (r = xdot)
+``PV_A``    4          Kp (PD, PD+, computed torque), Lambda (Slotine-Li), Lambda1 (ref. [10])
+``PV_B``    4          Kd (PD, PD+, computed torque), K_D (Slotine-Li), Lambda2 (ref. [10])
 ``PV_C``    4          the true C (computed torque), Gamma (Slotine-Li, ref. [10])
 ``PV_L3``   4          Lambda3 (ref. [10])
 ``PV_P``    16         P (computed torque, ref. [10]), row-major
@@ -36,6 +41,8 @@ The peer's numbers follow the law's vector (``lp``, :mod:`clfadapt.taskspace.law
 ``PV_BOUND``           ref. [10]'s torque bound: 0 none, 1 one for all, 2 one each
 ``PV_FR``              1: the tracking peer's friction (its v_eps at ``PV_VEPS``)
 ``PV_VEPS``
+``PV_SYM``  6          the sample's Christoffel symbols (c111, c112, c122, c211, c212, c222),
+                       written by the kernel before the peer (PD+, Slotine-Li tracking)
 ``PV_VEC``  3 k        the bound (k), Coulomb (k), viscous (k)
 =====================  =======================================================================
 
@@ -60,9 +67,11 @@ COMPILED = ("_allocate", "_sontag", "peer", "peer_w")
 
 PV_KIND, PV_A, PV_B, PV_C, PV_L3, PV_P = 0, 1, 5, 9, 13, 17
 PV_W, PV_BOUND, PV_FR, PV_VEPS = 33, 34, 35, 36
-PV_VEC = 37
+PV_SYM = 37  # the six Christoffel symbols of the sample (the kernel writes them)
+PV_VEC = 43
 
 K_PD, K_CT, K_SL, K_SLX2, K_REF10, K_CT_TRACK = 1.0, 2.0, 3.0, 4.0, 5.0, 6.0
+K_PDP, K_SLT, K_SLT_XDOT = 7.0, 8.0, 9.0  # PD+ and Slotine-Li tracking (C_cor)
 
 _hypot = math.hypot  # the kernel binds law_compiled.py_hypot (CPython's hypot, bit for bit)
 
@@ -123,6 +132,55 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
         fy = by - (p21 * x1x + p22 * x1y) - (q21 * x2x + q22 * x2y)
         ok = _allocate(J, k, fx, fy, tau)
         return 0.0, 0.0, 0.0, 0.0, nan, nan, nan, False, ok
+    if kind == K_PDP or kind == K_SLT or kind == K_SLT_XDOT:  # C_cor: the sample's symbols
+        vx = x2x + vdx
+        vy = x2y + vdy
+        y = o + PV_SYM  # coriolis_matrix(symbols, vx, vy)
+        k11 = lp[y] * vx + lp[y + 1] * vy
+        k12 = lp[y + 1] * vx + lp[y + 2] * vy
+        k21 = lp[y + 3] * vx + lp[y + 4] * vy
+        k22 = lp[y + 4] * vx + lp[y + 5] * vy
+        ffx = 0.0
+        ffy = 0.0
+        if lp[o + PV_FR] != 0.0:  # tracking_peers._friction_force
+            v_eps = lp[o + PV_VEPS]
+            for j in range(k):
+                jx = J[2 * j]
+                jy = J[2 * j + 1]
+                qd = jx * vx + jy * vy
+                t = lp[o + PV_VEC + k + j] * math.tanh(qd / v_eps) + lp[
+                    o + PV_VEC + 2 * k + j] * qd
+                ffx += jx * t
+                ffy += jy * t
+        if kind == K_PDP:  # AugmentedPD.track_floats
+            fx = (m11 * adx + m12 * ady + bx - (k11 * x2x + k12 * x2y) + ffx
+                  - (p11 * x1x + p12 * x1y) - (q11 * x2x + q12 * x2y))
+            fy = (m12 * adx + m22 * ady + by - (k21 * x2x + k22 * x2y) + ffy
+                  - (p21 * x1x + p22 * x1y) - (q21 * x2x + q22 * x2y))
+            ok = _allocate(J, k, fx, fy, tau)
+            return 0.0, 0.0, 0.0, 0.0, nan, nan, nan, False, ok
+        # TrackingSlotineLi.track_floats (Lambda in PV_A, K_D in PV_B, Gamma in PV_C)
+        qrx = vdx - (p11 * x1x + p12 * x1y)  # qr'
+        qry = vdy - (p21 * x1x + p22 * x1y)
+        ax = adx - (p11 * x2x + p12 * x2y)  # qr''
+        ay = ady - (p21 * x2x + p22 * x2y)
+        sx = x2x + (p11 * x1x + p12 * x1y)  # s = xdot - qr'
+        sy = x2y + (p21 * x1x + p22 * x1y)
+        rx = qrx if kind == K_SLT else vx
+        ry = qry if kind == K_SLT else vy
+        fx = (m11 * ax + m12 * ay + bx - (k11 * sx + k12 * sy) + ffx
+              + c11 * rx + c12 * ry - (q11 * sx + q12 * sy))
+        fy = (m12 * ax + m22 * ay + by - (k21 * sx + k22 * sy) + ffy
+              + c21 * rx + c22 * ry - (q21 * sx + q22 * sy))
+        h11 = lp[o + PV_C]
+        h12 = lp[o + PV_C + 1]
+        h21 = lp[o + PV_C + 2]
+        h22 = lp[o + PV_C + 3]
+        e1 = -(h11 * sx + h12 * sy)  # -Gamma s
+        e2 = -(h21 * sx + h22 * sy)
+        V = 0.5 * (sx * (m11 * sx + m12 * sy) + sy * (m12 * sx + m22 * sy))
+        ok = _allocate(J, k, fx, fy, tau)
+        return e1 * rx, e1 * ry, e2 * rx, e2 * ry, V, nan, nan, False, ok
     if kind == K_CT or kind == K_CT_TRACK:  # ComputedTorque.__call__ / track_floats
         t11, t12, t21, t22 = lp[o + PV_C], lp[o + PV_C + 1], lp[o + PV_C + 2], lp[o + PV_C + 3]
         if kind == K_CT:  # (-A - B, not 0 - A - B: the sign of a zero)
@@ -251,9 +309,10 @@ def is_peer(controller: Any) -> bool:
                for n in PEER_KINDS)
 
 
-def unsupported(controller: Any, k: int, has_w: bool) -> str | None:
+def unsupported(controller: Any, k: int, has_w: bool, view: Any = None) -> str | None:
     """None where :func:`peer` reproduces this peer (``is_peer``), else what it does not take
-    (the words of the loop's note); ``has_w``: the run logs the peer's W."""
+    (the words of the loop's note); ``has_w``: the run logs the peer's W; ``view``: the
+    plant's (a tracking peer's Coriolis probe must read it)."""
     from clfadapt.control.saturation import TorqueBound
     from clfadapt.taskspace.baselines import Ref10, SlotineLi
     from clfadapt.taskspace.tracking_peers import TrackingComputedTorque
@@ -261,9 +320,19 @@ def unsupported(controller: Any, k: int, has_w: bool) -> str | None:
     c = controller
     name = type(c).__name__
     if name in ("AugmentedPD", "TrackingSlotineLi"):
-        return (f"the peer {name} (its C_cor(x, xdot) is the engine's, read by CoriolisProbe "
-                "in Python)")
-    if type(c) is TrackingComputedTorque:
+        from clfadapt.robots.coriolis import CoriolisProbe
+        from clfadapt.robots.planar_pm import ManipulatorView
+
+        pr = c._probe
+        if type(pr) is not CoriolisProbe or pr.view is not view or type(
+                pr._shadow) is not ManipulatorView:
+            return f"the peer {name} without a Coriolis probe on this view (bind_engine)"
+        if name == "TrackingSlotineLi" and has_w:
+            gi = np.asarray(c.gamma_inv, dtype=float)
+            if gi[0, 1] != 0.0 or gi[1, 0] != 0.0:
+                return (f"the W of the peer {name} with a full Gamma (numpy's 2 x 2 matmul "
+                        "rounds otherwise)")
+    if type(c) is TrackingComputedTorque or name in ("AugmentedPD", "TrackingSlotineLi"):
         fr = c.friction
         if fr is not None and (len(fr._coulomb) != k or len(fr._viscous) != k):
             return f"a friction model of {len(fr._coulomb)} joints for {k} motors"
@@ -301,6 +370,21 @@ def pack(controller: Any, k: int) -> np.ndarray:
         lp[o + PV_KIND] = K_PD
         put(PV_A, c._Kp)
         put(PV_B, c._Kd)
+    elif type(c).__name__ in ("AugmentedPD", "TrackingSlotineLi"):
+        slt = type(c).__name__ == "TrackingSlotineLi"
+        lp[o + PV_KIND] = K_PDP if not slt else (K_SLT if c._qr else K_SLT_XDOT)
+        put(PV_A, c._Kp if not slt else c._L)
+        put(PV_B, c._Kd if not slt else c._K)
+        if slt:
+            put(PV_C, c._G)
+            lp[o + PV_W] = 1.0
+            lp[lc.LP_GI:lc.LP_GI + 4] = np.asarray(c.gamma_inv, dtype=float).reshape(4)
+        fr = c.friction
+        if fr is not None:
+            lp[o + PV_FR] = 1.0
+            lp[o + PV_VEPS] = fr.v_eps
+            lp[o + PV_VEC + k:o + PV_VEC + 2 * k] = fr._coulomb
+            lp[o + PV_VEC + 2 * k:o + PV_VEC + 3 * k] = fr._viscous
     elif type(c) is ComputedTorque or type(c).__name__ == "TrackingComputedTorque":
         lp[o + PV_KIND] = K_CT if type(c) is ComputedTorque else K_CT_TRACK
         put(PV_A, c._Kp)

@@ -214,8 +214,8 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "due\n", "    ip[IP.payload] = False\n", _COMPEST,
      "a payload plant stage compiled without its pick-up (the plant's mass unchanged)"),
     ("r3t-comp-takes-w", _C + "sim/compiled.py",
-     "    if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is "
-     "controller):\n", "    if False:\n", _R3COMP,
+     "    if W_fn is not None and not isinstance(W_fn, NoW) and not (\n", "    if False and (\n",
+     _R3COMP,
      "a W function of the caller's own replaced by the controller's W"),
     ("r3t-lc-takes-guard", _C + "taskspace/law_compiled.py",
      "        lp[LP_GUARD:LP_GUARD + 5] = (_GUARD_CODE[g.kind], g.bound,",

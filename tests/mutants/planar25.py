@@ -1,6 +1,7 @@
 """Issue 25's mutants of helper planar25: the version-free left-to-right sum
 (``clfadapt/control/floatsum.py``) and the adversarial delta in the planar kernel
-(``clfadapt/sim/hidden_compiled.py``, ``clfadapt/sim/compiled_kernel.py``), each killed by
+(``clfadapt/sim/hidden_compiled.py``, ``clfadapt/sim/compiled_kernel.py``) and the peers
+(``clfadapt/taskspace/peers_compiled.py``), each killed by
 tests/test_compiled_more.py.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` like
@@ -15,6 +16,7 @@ _C = "clfadapt/"
 _FS = _C + "control/floatsum.py"
 _HC = _C + "sim/hidden_compiled.py"
 _K = _C + "sim/compiled_kernel.py"
+_PC = _C + "taskspace/peers_compiled.py"
 _T = ("tests/test_compiled_more.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
@@ -49,4 +51,26 @@ P25_MUTANTS: tuple[Row, ...] = (
     ("p25-kernel-adv-model-m", _K, "                hp[hidden_compiled.HP_M + 1] = m01\n",
      "                hp[hidden_compiled.HP_M + 1] = 0.0\n", _T,
      "the plant's M kept without its off-diagonal entry"),
+    ("p25-kernel-peer-not-called", _K,
+     "            if peer:\n                d11, d12, d21, d22, V, a, beta, sat, ok = _peer(",
+     "            if False:\n                d11, d12, d21, d22, V, a, beta, sat, ok = _peer(",
+     _T, "the kernel runs the one law on a peer's vector"),
+    # == the peers ===========================================================================
+    ("p25-peer-alloc-gram", _PC, "        g12 += r0 * r1\n", "        g12 += r0 * r0\n", _T,
+     "the minimum-norm allocation with a wrong J^T J"),
+    ("p25-peer-ct-v", _PC, "            V += xi * s\n", "            V += s * s\n", _T,
+     "computed torque's V = |P X|^2 instead of X^T P X"),
+    ("p25-peer-sl-regressor", _PC, "        rx = qrx if kind == K_SL else x2x\n",
+     "        rx = x2x\n", _T, "Slotine-Li's regressor r = X2 on the x axis for either form"),
+    ("p25-peer-ref10-bound", _PC, "        if ratio > 1.0:\n", "        if ratio > 2.0:\n", _T,
+     "ref. [10]'s torque bound scales only beyond twice the bound"),
+    ("p25-peer-w-plain", _PC, "    if lp[lc.LP_VEC + 5 * k + PV_W] == 0.0:\n", "    if True:\n",
+     _T, "the adaptive peers' W without its estimation term"),
+    ("p25-peer-friction-dropped", _PC,
+     "            if lp[o + PV_FR] != 0.0:  # tracking_peers._friction_force",
+     "            if False:  # tracking_peers._friction_force", _T,
+     "computed torque tracking without its friction compensation"),
+    ("p25-peer-friction-taken", _PC, "    if c.friction is not None:\n        return (f\"the friction",
+     "    if False:\n        return (f\"the friction", _T,
+     "a regulation peer's numpy friction compensation taken by the kernel"),
 )
