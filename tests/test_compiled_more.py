@@ -431,6 +431,31 @@ def test_the_peers_run_alike(row: dict[str, str]) -> None:
 
 
 @pytest_built
+def test_only_the_peers_that_read_c_cor_run_the_probe() -> None:
+    """Every tracking peer is bound to a CoriolisProbe; the kernel runs it (four engine calls
+    a step) for PD+ and Slotine-Li only, as their track_floats call it."""
+    import unittest.mock
+
+    from clfadapt.sim import compiled
+    from clfadapt.sim.compiled_abi import IP
+
+    seen = {}
+    real = compiled.prepare
+
+    def spy(*a: Any, **kw: Any) -> Any:
+        prep = real(*a, **kw)
+        seen[type(a[1]).__name__] = int(prep.ip[IP.cor])
+        return prep
+
+    with unittest.mock.patch.object(compiled, "prepare", spy):
+        for name in ("computed-torque", "pd"):
+            row = {"peer": f"{name}-tracking", "sensor": "none", "model": "none",
+                   "actuators": "none", "delta": "0,0"}
+            peer_run(row, True, duration=0.02)
+    assert seen == {"TrackingComputedTorque": 0, "AugmentedPD": 1}
+
+
+@pytest_built
 def test_a_peer_with_friction_compensation_falls_back_alike() -> None:
     row = {"peer": "slotine-li", "sensor": "none", "model": "none", "actuators": "none",
            "delta": "0,0"}

@@ -850,7 +850,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     if nview is not None:
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias)
-    cor = peer and getattr(controller, "_probe", None) is not None  # PD+, Slotine-Li tracking
+    cor = peer and type(controller).__name__ in ("AugmentedPD", "TrackingSlotineLi")  # C_cor
     if cor:
         cd = controller._probe._data
         arrays.update(cM=cd.M, cqvel=cd.qvel, cqpos=cd.qpos, cbias=cd.qfrc_bias,
