@@ -310,7 +310,7 @@ def test_the_peers_source_is_their_own_code() -> None:
         if track and hasattr(ctrl, "bind_engine"):
             ctrl._probe = probe
     sats = 0
-    for n in range(600):
+    for _ in range(600):
         x = rng.standard_normal(4) * np.array([0.01, 0.01, 0.1, 0.1])
         A = rng.standard_normal((2, 2))
         M = A @ A.T + 0.2 * np.eye(2)

@@ -76,8 +76,8 @@ from clfadapt.sim.compiled_abi import (
     TOLD,
 )
 
-__all__ = ["ControllerW", "KernelSpec", "NoW", "Prepared", "available", "build", "cache_dir", "prepare",
-           "ready",
+__all__ = ["ControllerW", "KernelSpec", "NoW", "Prepared", "available", "build", "cache_dir",
+           "prepare", "ready",
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",

@@ -11,7 +11,7 @@ rows 3 and 4 of P times X added left to right from 0 (``fsum_lr``), doubled; M^-
 :func:`inv2`, which is numpy's ``np.linalg.inv`` of a 2 x 2 matrix bit for bit (LAPACK's
 ``dgesv`` on the identity, as numpy's OpenBLAS computes it: partial pivoting on the first
 column, the multiplier and both back substitutions by the reciprocal of the pivot; equal on
-300,000 random matrices and on the manipulator's M, tested); ``copysign``, and 0 where
+300,000 random matrices, measured, and on 30,000 in the tests); ``copysign``, and 0 where
 w_i X2_i is 0.
 
 The kernel writes the plant's M of each sample into ``hp`` (:data:`HP_M`) after the

@@ -143,8 +143,8 @@ import numpy as np
 
 from clfadapt.control.bounded import lin_sontag_ball
 from clfadapt.control.clf import check_spd
-from clfadapt.control.floatsum import fsum_lr
 from clfadapt.control.controller import Law
+from clfadapt.control.floatsum import fsum_lr
 from clfadapt.control.robust import RobustTerm
 from clfadapt.control.saturation import TorqueBound
 from clfadapt.errors import ConfigurationError, ShapeError

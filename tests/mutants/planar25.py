@@ -30,8 +30,8 @@ P25_MUTANTS: tuple[Row, ...] = (
     ("p25-fsum-first-kept", _FS, "        s = s + x\n", "        s = s + x if s != 0 else x\n",
      _T, "the first term taken as it is (-0.0 stays -0.0; sum() gives 0 + -0.0 = 0.0)"),
     # == the adversarial delta's source ======================================================
-    ("p25-inv2-no-pivot", _HC, "    if abs(c) > abs(a):  # idamax", "    if abs(c) > 1e300:  # idamax",
-     _T, "the inverse without partial pivoting"),
+    ("p25-inv2-no-pivot", _HC, "    if abs(c) > abs(a):  # idamax",
+     "    if abs(c) > 1e300:  # idamax", _T, "the inverse without partial pivoting"),
     ("p25-inv2-divides", _HC, "    x11 = (y11 - q * x21) * rp\n", "    x11 = (y11 - q * x21) / p\n",
      _T, "a back substitution divides by the pivot instead of multiplying by its reciprocal"),
     ("p25-adv-sign-of-w", _HC, "    s1 = w1 * x2x\n", "    s1 = w1\n", _T,
@@ -81,7 +81,8 @@ P25_MUTANTS: tuple[Row, ...] = (
      "C_cor's entry (1, 2) from the second row of symbols"),
     ("p25-peer-slt-regressor", _PC, "        rx = qrx if kind == K_SLT else vx\n",
      "        rx = vx\n", _T, "Slotine-Li tracking's regressor xdot on the x axis for either form"),
-    ("p25-peer-friction-taken", _PC, "    if c.friction is not None:\n        return (f\"the friction",
+    ("p25-peer-friction-taken", _PC,
+     "    if c.friction is not None:\n        return (f\"the friction",
      "    if False:\n        return (f\"the friction", _T,
      "a regulation peer's numpy friction compensation taken by the kernel"),
 )
