@@ -9,15 +9,17 @@ step took last.
   floats is left in the modules the kernels mirror; the refusals gone.
 - The adversarial delta (``AdversarialDelta``: d_i = N_i sign(w_i X2_i), state-dependent) in
   the kernel (:mod:`clfadapt.sim.hidden_compiled`): its source, run as Python, against
-  ``np.linalg.inv`` and ``AdversarialDelta.__call__`` on random inputs; a pairwise covering of
-  it with the stages (sensing, reference, model error and payload, limit and faults, told or
-  detected), each run compiled and equal to the Python loop bit for bit.
+  ``np.linalg.inv`` and ``AdversarialDelta.__call__`` on random inputs (its runs against the
+  Python loop: tests/test_compiled_adversarial.py).
+- The peers (:mod:`clfadapt.taskspace.peers_compiled`): their source, run as Python, against
+  each peer's own code on random states; what they do not take; a pairwise covering of the
+  ten peers with sensing, model, actuators and delta, compiled and equal to the Python loop
+  bit for bit; the Coriolis probe run only for the peers that read it.
 """
 
 from __future__ import annotations
 
 import ast
-import dataclasses
 import math
 import pathlib
 import random
@@ -33,6 +35,11 @@ from clfadapt.control.floatsum import fsum_lr
 from clfadapt.run.scenarios import Scenario, run_engine
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+pytest_built = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
+
+
+def _valid(c: dict[str, str]) -> bool:
+    return True
 
 # == the left-to-right sum ======================================================================
 
@@ -176,99 +183,6 @@ def test_an_adversarial_delta_of_another_kind_falls_back() -> None:
         pass
 
     assert unsupported(Other(np.array([1.0, 2.0]))) == "the delta profile Other"
-
-
-# == the adversarial delta in the kernel, against the Python loop ==============================
-
-pytest_built = pytest.mark.usefixtures("built")  # the kernel (tests/conftest.py)
-
-FACTORS: dict[str, list[str]] = {
-    "case": ["C1", "C2"],
-    "sensor": ["none", "noise", "encoder+kalman"],
-    "reference": ["point", "circle:0.03,0.5"],
-    "model": ["none", "error+payload"],
-    "fault": ["none", "limit", "known", "detect"],
-}
-
-
-def _valid(c: dict[str, str]) -> bool:
-    return True
-
-
-ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=40)
-
-
-def adversarial_scenario(c: dict[str, str], duration: float = 0.5) -> Scenario:
-    kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 3,
-                          "case": c["case"], "delta": "adversarial"}
-    if c["sensor"] == "noise":
-        kw["noise"] = (1e-5, 1e-3)
-    elif c["sensor"] == "encoder+kalman":
-        kw.update(encoder=65536, estimator="kalman")
-    if c["reference"] != "point":
-        kw.update(reference=c["reference"], x0=np.zeros(4))
-    else:
-        kw["x0"] = np.array([0.004, -0.003, 0.01, 0.0])
-    if c["model"] != "none":
-        kw.update(model_error=20.0, payload=(0.5, 0.2))
-    if c["fault"] == "limit":
-        kw["torque_limit"] = 0.3
-    elif c["fault"] == "known":
-        kw.update(torque_limit=0.5, faults=("motor2:stuck@0.25",), fault_mode="known")
-    elif c["fault"] == "detect":
-        kw.update(torque_limit=0.5, faults=("motor1:off@0.25",), fault_mode="detect")
-        if c["sensor"] != "encoder+kalman":
-            kw.pop("noise", None)  # the detector's pairs: exact, or through the estimator
-        if c["sensor"] == "encoder+kalman":
-            kw["detect_identify"] = False
-    return Scenario(**kw)
-
-
-DETECT_META = (*compiled_compare.META_BASE, "detections", "detector_max_ratio")
-
-
-def test_the_covering_holds_every_pair() -> None:
-    covered = set().union(*(pairwise.pairs(c) for c in ROWS))
-    assert covered == pairwise.feasible(FACTORS, _valid)
-    assert len(ROWS) < 14
-
-
-@pytest_built
-@pytest.mark.parametrize("row", ROWS, ids=lambda c: ",".join(
-    f"{k}={v}" for k, v in c.items() if v not in ("none", "point")))
-def test_the_adversarial_delta_runs_alike(row: dict[str, str]) -> None:
-    py, cc = compiled_compare.pair(adversarial_scenario(row), chunk=97)
-    compiled_compare.same(py, cc, DETECT_META)
-    assert py.status == "completed"
-
-
-@pytest_built
-def test_the_adversarial_delta_changes_the_run() -> None:
-    """Against a zero delta the run differs (a kernel that dropped d would be seen)."""
-    row = {"case": "C1", "sensor": "none", "reference": "circle:0.03,0.5", "model": "none",
-           "fault": "none"}
-    sc = adversarial_scenario(row)
-    cc = run_engine(sc, compiled="wait")
-    zero = run_engine(dataclasses.replace(sc, delta="0,0"), compiled="wait")
-    assert cc.meta["loop"] == zero.meta["loop"] == "compiled"
-    assert not np.array_equal(cc.x, zero.x)
-
-
-@pytest_built
-@pytest.mark.parametrize("mode", ["known", "detect"])
-def test_the_whole_robot_against_the_adversarial_delta_alike(mode: str) -> None:
-    """docs/real-robot.md's whole robot (encoders, the Kalman filters, 20 % model error, a
-    payload, a limit, the projection guard; told of its fault, or detecting it with the
-    identification of C) under the adversarial delta, 1 s: the same bits."""
-    kw: dict[str, Any] = {"adapt_guard": "projection"} if mode == "known" else {
-        "detect_identify": True}
-    sc = Scenario(plant="manipulator", duration=1.0, case="C2", delta="adversarial", seed=5,
-                  reference="circle:0.03,0.5", x0=np.zeros(4), encoder=65536,
-                  estimator="kalman", model_error=20.0, payload=(0.5, 0.3), torque_limit=0.5,
-                  faults=("motor1:off@0.5",), fault_mode=mode, **kw)
-    py, cc = compiled_compare.pair(sc, chunk=211)
-    compiled_compare.same(py, cc, DETECT_META)
-    assert py.status == "completed"
 
 
 # == the peers: their source against their own code, then in the kernel ======================

@@ -2,7 +2,7 @@
 (``clfadapt/control/floatsum.py``) and the adversarial delta in the planar kernel
 (``clfadapt/sim/hidden_compiled.py``, ``clfadapt/sim/compiled_kernel.py``) and the peers
 (``clfadapt/taskspace/peers_compiled.py``), each killed by
-tests/test_compiled_more.py.
+tests/test_compiled_more.py (the kernel's adversarial delta: tests/test_compiled_adversarial.py).
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` like
 tests/mutants/round3.py; a snippet must occur exactly once in its file.
@@ -18,6 +18,7 @@ _HC = _C + "sim/hidden_compiled.py"
 _K = _C + "sim/compiled_kernel.py"
 _PC = _C + "taskspace/peers_compiled.py"
 _T = ("tests/test_compiled_more.py",)
+_TA = ("tests/test_compiled_adversarial.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -46,10 +47,10 @@ P25_MUTANTS: tuple[Row, ...] = (
      "and N.shape == (2,)):", _T, "an adversarial delta with an integer N taken"),
     # == the kernel ===========================================================================
     ("p25-kernel-adv-dropped", _K, "            elif adverse:  # AdversarialDelta",
-     "            elif adverse and t < 0.0:  # AdversarialDelta", _T,
+     "            elif adverse and t < 0.0:  # AdversarialDelta", _TA,
      "the kernel forms the hidden force without the adversarial d"),
     ("p25-kernel-adv-model-m", _K, "                hp[hidden_compiled.HP_M + 1] = m01\n",
-     "                hp[hidden_compiled.HP_M + 1] = 0.0\n", _T,
+     "                hp[hidden_compiled.HP_M + 1] = 0.0\n", _TA,
      "the plant's M kept without its off-diagonal entry"),
     ("p25-kernel-peer-not-called", _K,
      "            if peer:\n                d11, d12, d21, d22, V, a, beta, sat, ok = _peer(",
