@@ -23,6 +23,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from clfadapt.paper.constants import PAPER_N
+from clfadapt.paper.deltas import AdversarialDelta
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
 from clfadapt.sim import compiled
 from clfadapt.taskspace import law_compiled as LC
@@ -139,8 +141,12 @@ def test_unequal_per_motor_bound_runs_compiled_within_each_entry(built) -> None:
 
 _BASE = dict(plant="manipulator", duration=0.1, x0=np.array([0.04, -0.02, 0.05, 0.0]))
 
+class _OwnDelta(AdversarialDelta):  # a subclass may change the profile (the adversarial
+    pass  # delta itself runs compiled since planar25: tests/test_compiled_adversarial.py)
+
+
 FALLBACKS = [
-    ({"delta": "adversarial"}, "the delta profile AdversarialDelta"),
+    ({"delta": _OwnDelta(PAPER_N.copy())}, "the delta profile _OwnDelta"),
 ]
 
 
