@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import io
 import math
-import sys
 from typing import Any
 
 import compiled_compare
@@ -26,6 +25,8 @@ import numpy as np
 import pairwise
 import pytest
 
+from clfadapt.paper.constants import PAPER_N
+from clfadapt.paper.deltas import AdversarialDelta
 from clfadapt.run import imperfections
 from clfadapt.run.scenarios import Scenario, friction_model, prepare_view, run_engine
 from clfadapt.sim.stages import HiddenForce
@@ -358,14 +359,10 @@ def test_the_bounded_law_alike(B: float, ref: str, more: dict) -> None:
 
 def test_the_bounded_law_is_packed() -> None:
     from clfadapt.taskspace.law import TaskSpaceLaw
-    from clfadapt.taskspace.law_compiled import LP_BALL, Unsupported, pack_law
+    from clfadapt.taskspace.law_compiled import LP_BALL, pack_law
 
     assert pack_law(TaskSpaceLaw(), 3)[LP_BALL] == 0.0
-    if sys.version_info >= (3, 12):
-        with pytest.raises(Unsupported, match=r"the bounded law on Python >= 3\.12"):
-            pack_law(TaskSpaceLaw(bound=0.3), 3)
-    else:
-        assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3
+    assert pack_law(TaskSpaceLaw(bound=0.3), 3)[LP_BALL] == 0.3  # on any Python (fsum_lr)
 
 
 # == the encoder's quantized friction (on by default with --encoder) ==========================
@@ -465,8 +462,12 @@ def test_with_the_estimator_the_identifying_detector_runs_compiled(change: dict)
 
 # == what still falls back, by name ==========================================================
 
+class _OwnDelta(AdversarialDelta):  # a subclass may change the profile
+    pass
+
+
 @pytest.mark.parametrize(("change", "what"), [
-    ({"delta": "adversarial"}, "the delta profile AdversarialDelta")])
+    ({"delta": _OwnDelta(PAPER_N.copy())}, "the delta profile _OwnDelta")])
 def test_with_the_estimator_what_it_does_not_take_falls_back(change: dict, what: str) -> None:
     sc = scenario({"sensor": "encoder", "estimator": "kalman", "reference": "circle:0.03,0.5",
                    "model_error": "20", "payload": "0.5@0.05", "torque_limit": "0.5",

@@ -76,12 +76,13 @@ from clfadapt.sim.compiled_abi import (
     TOLD,
 )
 
-__all__ = ["ControllerW", "KernelSpec", "Prepared", "available", "build", "cache_dir", "prepare",
-           "ready",
+__all__ = ["ControllerW", "KernelSpec", "NoW", "Prepared", "available", "build", "cache_dir",
+           "prepare", "ready",
            "run_steps", "unsupported", "warm_up", "warm_up_in_background"]
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
-                  "../taskspace/detect_compiled.py", "governor_compiled.py")
+                  "../taskspace/detect_compiled.py", "governor_compiled.py",
+                  "hidden_compiled.py", "../taskspace/peers_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -538,8 +539,8 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
                 c_hat: np.ndarray) -> str | None:
     """None when :func:`run_steps` reproduces this run, else what it does not take yet
     (the words of ``meta["loop"]``'s note)."""
-    from clfadapt.paper.deltas import ConstantDelta, SinusoidDelta
     from clfadapt.robots.planar_pm import ManipulatorView, PlanarPMProbe
+    from clfadapt.sim import hidden_compiled
     from clfadapt.sim.faults import MotorStage
     from clfadapt.sim.payload import Payload
     from clfadapt.sim.references import Trajectory
@@ -593,15 +594,21 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
         plant = plant.inner
     if type(plant) is not HiddenForce:
         return f"the plant stage {type(plant).__name__}"
-    delta = plant.delta
-    if type(delta) not in (ConstantDelta, SinusoidDelta) or delta.time_only() is None:
-        return f"the delta profile {type(delta).__name__}"
+    why = hidden_compiled.unsupported(plant.delta)
+    if why is not None:
+        return why
     if c_hat.shape != (2, 2):
         return f"an estimate of shape {c_hat.shape}"
-    if W_fn is not None and not (isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
+    if W_fn is not None and not isinstance(W_fn, NoW) and not (
+            isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
     if getattr(controller, "probe_amp", 0.0) > 0.0:
         return "the detector's probe (--detect-probe)"
+    from clfadapt.taskspace import peers_compiled
+
+    if peers_compiled.is_peer(controller):  # a peer instead of the one law
+        return peers_compiled.unsupported(controller, view.k, isinstance(W_fn, ControllerW),
+                                          view)
     detect = _detects(controller)
     if detect:
         why = _detector_unsupported(controller, est, view.k)
@@ -720,6 +727,16 @@ def _model_stages(nview: Any) -> np.ndarray:
     return np.array([len(names), *(c_address(n) for n in names), *rne], dtype=np.int64)
 
 
+class NoW:
+    """``(V, Chat) -> NaN``: the W of a controller that has none (a peer without a Lyapunov
+    function); the compiled step writes NaN itself."""
+
+    __slots__ = ()
+
+    def __call__(self, V: float, c_hat: np.ndarray) -> float:
+        return float("nan")
+
+
 class ControllerW:
     """``(V, Chat) -> ctrl.W(V, Chat, C)``: a W the compiled step can compute itself."""
 
@@ -733,22 +750,10 @@ class ControllerW:
 
 
 def _hidden_params(plant: Any) -> np.ndarray:
-    """[kind (0 constant, 1 sinusoid), C (4), a (2), omega (2), phase (2), nan_from]."""
-    from clfadapt.paper.deltas import ConstantDelta
-    from clfadapt.sim.payload import Payload
+    """The hidden force's vector (:func:`clfadapt.sim.hidden_compiled.pack`)."""
+    from clfadapt.sim import hidden_compiled
 
-    if type(plant) is Payload:
-        plant = plant.inner
-    hp = np.zeros(12)
-    hp[1:5] = plant._k
-    delta = plant.delta
-    if type(delta) is ConstantDelta:
-        hp[5:7] = delta.constant()
-    else:
-        hp[0] = 1.0
-        hp[5:7], hp[7:9], hp[9:11] = delta.amplitude, delta.omega, delta.phase
-    hp[11] = plant.nan_from
-    return hp
+    return hidden_compiled.pack(plant)
 
 
 def _geometry(view: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -816,8 +821,12 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     k = view.k
     est = stages.estimator
     detect = _detects(controller)
-    lp = pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor), detect=detect)
-    has_w = W_fn is not None
+    from clfadapt.taskspace import peers_compiled
+
+    peer = peers_compiled.is_peer(controller)
+    lp = (peers_compiled.pack(controller, k) if peer else
+          pack_law(controller, k, *_estimates(est), _cover_gate(stages.sensor), detect=detect))
+    has_w = isinstance(W_fn, ControllerW)
     Cw = (np.asarray(W_fn.C, dtype=float).reshape(4).copy() if has_w else np.zeros(4))
     hp = _hidden_params(stages.plant)
     gi, gf = _geometry(view)
@@ -878,6 +887,11 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias,
                       nfwd=_model_stages(nview))
+    cor = peer and type(controller).__name__ in ("AugmentedPD", "TrackingSlotineLi")  # C_cor
+    if cor:
+        cd = controller._probe._data
+        arrays.update(cM=cd.M, cqvel=cd.qvel, cqpos=cd.qpos, cbias=cd.qfrc_bias,
+                      cJ=np.zeros(2 * k))
     for name, arr in arrays.items():
         want = np.int64 if name in ("wl", "masks", "gi", "ngi", "nfwd") else np.float64
         if arr.dtype != want or not arr.flags.c_contiguous or not arr.flags.writeable:
@@ -891,6 +905,11 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
         if _efc_offset(nview.data) != pp[PP.efc]:  # pragma: no cover - one mjData type
             raise ValueError("compiled step: the model's mjData is laid out otherwise")
         pp[PP.nmodel], pp[PP.ndata] = nview.model._address, nview.data._address
+    if cor:
+        if _efc_offset(cd) != pp[PP.efc]:  # pragma: no cover - one mjData type
+            raise ValueError("compiled step: the probe's mjData is laid out otherwise")
+        pp[PP.cfp], pp[PP.cfv] = c_address("mj_fwdPosition"), c_address("mj_fwdVelocity")
+        pp[PP.cdata] = cd._address
     pp[PP.warn] = warnings.ctypes.data
     for name, arr in arrays.items():
         pp[getattr(PP, name)] = arr.ctypes.data
@@ -927,6 +946,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.det] = 0 if not detect else (2 if controller.residual_source is not None else 1)
     ip[IP.dlog] = dlog
     ip[IP.gov] = 1 if gov is not None else (2 if own_path else 0)
+    ip[IP.peer] = peer
+    ip[IP.cor] = cor
     return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
@@ -1528,6 +1549,8 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             _absorb_governor(prep)
             s = view.state() if prep.model is None else prep.model.nominal.state()
             r = (0.0,) * 6 if track is None else track.full(t)
+            if not hasattr(controller, "track_floats"):  # a regulation peer: its singular
+                controller(s, st[0:4].reshape(2, 2).copy())  # J^T J or M raises alike
             controller.track_floats(x[0] - r[0], x[1] - r[1], x[2] - r[2], x[3] - r[3],
                                     *r[2:], s.M.tolist(), s.J.tolist(), s.bias.tolist(),
                                     *st[0:4].tolist())

@@ -108,6 +108,14 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     gs: int  # state, its log (s, r, r', c) per sample and the run's x_ref rows (steps + 1, 4)
     gl: int
     gx: int
+    cfp: int  # a tracking peer's Coriolis probe (CoriolisProbe): mj_fwdPosition's and
+    cfv: int  # mj_fwdVelocity's addresses, its private mjData, and that data's qM, qvel,
+    cdata: int  # qpos, qfrc_bias; a scratch J (2 k)
+    cM: int
+    cqvel: int
+    cqpos: int
+    cbias: int
+    cJ: int
 
 
 class _IP(NamedTuple):  # its integers
@@ -145,6 +153,8 @@ class _IP(NamedTuple):  # its integers
     gov: int  # 1: the reference is governed (--governor): the kernel evaluates its rows;
     #           2: an ungoverned Circle / Lissajous / MinJerk, its full(i dt) evaluated
     #           by the kernel (PP.gp: governor_compiled.path_params); 0: rows in PP.ref
+    peer: int  # 1: the controller is a peer (taskspace.peers_compiled), not the one law
+    cor: int  # 1: the peer reads the task-space Coriolis matrix (its probe, in the kernel)
 
 
 class _FP(NamedTuple):  # its floats

@@ -22,8 +22,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
-from clfadapt.sim import governor_compiled
-from clfadapt.taskspace import detect_compiled, law_compiled
+from clfadapt.sim import governor_compiled, hidden_compiled
+from clfadapt.taskspace import detect_compiled, law_compiled, peers_compiled
 
 __all__ = ["build"]
 
@@ -116,12 +116,12 @@ def _bits_f64(typingctx: Any, b: Any) -> Any:
     return sig, codegen
 
 
-def _jit_law(module: Any = law_compiled) -> dict[str, Any]:
+def _jit_law(module: Any = law_compiled, **bind: Any) -> dict[str, Any]:
     """A kernel source's functions jitted (law_compiled's, detect_compiled's), over a copy
-    of its globals in which the primitives are the intrinsics above and each name of
-    ``COMPILED`` is its jitted self."""
+    of its globals in which the primitives are the intrinsics above, ``bind``'s names are
+    the given (jitted) functions and each name of ``COMPILED`` is its jitted self."""
     ns = dict(vars(module))
-    ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64)
+    ns.update(_fma=_fma, _f64_bits=_f64_bits, _bits_f64=_bits_f64, **bind)
     for name in module.COMPILED:
         f = vars(module)[name]
         ns[name] = njit(**_JIT)(pytypes.FunctionType(f.__code__, ns, name, f.__defaults__))
@@ -134,6 +134,9 @@ _DET = _jit_law(detect_compiled)
 _det_check, _det_store, _det_restart = _DET["check"], _DET["store"], _DET["restart"]
 _GOV = _jit_law(governor_compiled)
 _gov_row, _gov_path = _GOV["row"], _GOV["path"]
+_adversarial = _jit_law(hidden_compiled)["adversarial"]
+_PEER = _jit_law(peers_compiled, _hypot=_py_hypot)  # Sontag's p_s with CPython's hypot
+_peer, _peer_w = _PEER["peer"], _PEER["peer_w"]
 
 
 @njit(**_JIT)
@@ -346,6 +349,76 @@ P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
 KP = c.KP
 
 
+@njit(**_JIT)
+def _coriolis(mp: int, cfp: int, cfv: int, cdp: int, efc_off: int, Mv: Any, qv: Any,
+              qp: Any, qb: Any, qplant: Any, nq: int, nv: int, gi: Any, gf: Any, J: Any,
+              lp: Any, k: int) -> bool:
+    """``CoriolisProbe.symbols``: the plant's qpos into the probe's mjData at zero velocity,
+    mj_fwdPosition, the velocity map S from its efc_J (``ManipulatorView.velocity_map``),
+    then for v = (1, 0), (0, 1), (1, 1) qvel = S v, mj_fwdVelocity and the view's bias
+    (``_pm_state``); the six symbols into ``lp`` (``peers_compiled.PV_SYM``). False where the
+    probe's view raises."""
+    for j in range(nq):
+        qp[j] = qplant[j]
+    for j in range(nv):
+        qv[j] = 0.0
+    _call2(cfp, mp, cdp)
+    efc = _f64p(_i64p(cdp + efc_off)[0])
+    dx, dy = gi[40], gi[41]
+    b0x = b0y = b1x = b1y = b2x = b2y = 0.0
+    for case in range(3):
+        for j in range(nv):
+            qv[j] = 0.0
+        e0 = 1.0 if case != 1 else 0.0  # v = (e0, e1)
+        e1 = 1.0 if case != 0 else 0.0
+        qv[dx] = e0
+        qv[dy] = e1
+        for ch in range(3):
+            b = 12 + 6 * ch
+            o, ia, ip_ = gi[b], gi[b + 1], gi[b + 2]
+            sg = gf[ch]
+            ga = sg * efc[gi[o]]
+            gb = sg * efc[gi[o + 1]]
+            gc = sg * efc[gi[o + 2]]
+            gd = sg * efc[gi[o + 3]]
+            det = ga * gd - gb * gc
+            if det == 0.0:
+                return False
+            s00 = gd / det
+            s01 = -gb / det
+            s10 = -gc / det
+            s11 = ga / det
+            if case == 0:
+                qv[ia] = s00
+                qv[ip_] = s10
+            elif case == 1:
+                qv[ia] = s01
+                qv[ip_] = s11
+            else:
+                qv[ia] = s00 + s01
+                qv[ip_] = s10 + s11
+        _call2(cfv, mp, cdp)
+        efc = _f64p(_i64p(cdp + efc_off)[0])
+        (_a, _b, _c, _d, _m0, _m1, _m2, bx, by, cond, ok) = _pm_state(
+            efc, Mv, qv, qp, qb, gi, gf, J)
+        if not ok or cond > gf[7]:
+            return False
+        if case == 0:
+            b0x, b0y = bx, by
+        elif case == 1:
+            b1x, b1y = bx, by
+        else:
+            b2x, b2y = bx, by
+    o = law_compiled.LP_VEC + 5 * k + peers_compiled.PV_SYM
+    lp[o] = b0x  # c111, c112, c122, c211, c212, c222
+    lp[o + 1] = 0.5 * (b2x - b0x - b1x)
+    lp[o + 2] = b1x
+    lp[o + 3] = b0y
+    lp[o + 4] = 0.5 * (b2y - b0y - b1y)
+    lp[o + 5] = b1y
+    return True
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (``ip[I.resume]``: its row is written, go on after the
@@ -404,9 +477,16 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     cond_max = gf[7]
     nan_from = hp[11]
     C11, C12, C21, C22 = hp[1], hp[2], hp[3], hp[4]
-    sinus = hp[0] != 0.0
+    sinus = hp[0] == 1.0
+    adverse = hp[0] == hidden_compiled.KIND_ADVERSARIAL  # d(t, X): the sample's M kept in hp
     gov = ip[I.gov] == 1  # a governed reference: its rows follow the run (ref: one row)
     own_path = ip[I.gov] == 2  # a path the kernel evaluates at t itself (ref: one row)
+    peer = ip[I.peer] != 0  # a peer controller instead of the one law (peers_compiled)
+    cor = ip[I.cor] != 0  # the peer's Coriolis probe: its private mjData
+    cfp, cfv, cdp = pp[P.cfp], pp[P.cfv], pp[P.cdata]
+    cMv, cqv, cqp, cqb = _f64p(pp[P.cM]), _f64p(pp[P.cqvel]), _f64p(pp[P.cqpos]), \
+        _f64p(pp[P.cbias])
+    cJ = _f64p(pp[P.cJ])
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
@@ -418,6 +498,10 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             (x1x, x1y, x2x, x2y, m00, m01, m11, bx, by, cond, ok) = _pm_state(
                 efc, Mv, qv, qp, qb, gi, gf, Jp)
             st[8] = cond
+            if adverse:
+                hp[hidden_compiled.HP_M] = m00
+                hp[hidden_compiled.HP_M + 1] = m01
+                hp[hidden_compiled.HP_M + 2] = m11
             if not ok or cond > cond_max:
                 ip[I.i] = i
                 return c.STATE_FAIL
@@ -559,13 +643,29 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if cand == detect_compiled.GROW:  # nothing changed: wider slots, again
                     ip[I.i] = i
                     return c.GROW
-            d11, d12, d21, d22, V, a, beta, sat, ok = _law(
-                e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
-                h11, h12, h21, h22, lp, tau, xo)
+            if peer and cor:  # CoriolisProbe.symbols at the plant's qpos, into lp
+                ok = _coriolis(mp, cfp, cfv, cdp, efc_off, cMv, cqv, cqp, cqb, qp, nq, nv, gi,
+                               gf, cJ, lp, k)
+                if not ok:
+                    ip[I.i] = i
+                    return c.LAW_FAIL
+            if peer:
+                d11, d12, d21, d22, V, a, beta, sat, ok = _peer(
+                    e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                    h11, h12, h21, h22, lp, tau)
+            else:
+                d11, d12, d21, d22, V, a, beta, sat, ok = _law(
+                    e1x, e1y, e2x, e2y, vdx, vdy, adx, ady, m00, m01, m11, J, bx, by,
+                    h11, h12, h21, h22, lp, tau, xo)
             if not ok:
                 ip[I.i] = i
                 return c.LAW_FAIL
-            W = _w_value(V, h11, h12, h21, h22, Cw, lp) if has_w else math.nan
+            if not has_w:
+                W = math.nan
+            elif peer:
+                W = _peer_w(V, h11, h12, h21, h22, Cw, lp)
+            else:
+                W = _w_value(V, h11, h12, h21, h22, Cw, lp)
             st[9] = d11
             st[10] = d12
             st[11] = d21
@@ -753,6 +853,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             if sinus:
                 d1 = hp[5] * math.sin(hp[7] * t + hp[9])
                 d2 = hp[6] * math.sin(hp[8] * t + hp[10])
+            elif adverse:  # AdversarialDelta on the true state and the plant's M
+                d1, d2 = _adversarial(hp, st[4], st[5], x2x, x2y)
             else:
                 d1 = hp[5]
                 d2 = hp[6]
