@@ -9,7 +9,7 @@ from typing import NamedTuple
 from clfadapt.sim.compiled_abi import source_digest
 
 __all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "det_offsets", "kf_offsets",
-           "prm_offsets", "scratch_offsets"]
+           "peer_offsets", "prm_offsets", "scratch_offsets"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
@@ -92,6 +92,13 @@ class _AP(NamedTuple):  # addresses
     RES: int  # (N, ndof) the detector's residual M_q d^ tested (where ip[det])
     off: int  # float64 (2m): the adaptive offset's b_hat (carried) and b_hat' (where ip[off])
     BH: int  # (N, m) b_hat of every sample (where ip[off])
+    sm: int  # the Coriolis peers' shadow: the controller's mjModel*, a private mjData* of it
+    sh: int  # (christoffel_nd's ``shadow``; where ip[cp])
+    s_qpos: int  # the shadow's arrays
+    s_qvel: int
+    s_bias: int
+    s_passive: int
+    pc: int  # float64: the Coriolis peer's gains and scratch (peer_offsets; where ip[cp])
 
 
 class _AI(NamedTuple):  # integers
@@ -144,6 +151,9 @@ class _AI(NamedTuple):  # integers
     acc: int  # 1: the acceleration metric of the Sontag feedback (law_nd acceleration_gain,
     # its c in AF.cacc): tau_fb = -p c D J (J^T D^2 J)^-1 M v2, beta' = c |v2|^2
     gcap: int  # 1: the gain cap of the friction cover (law_nd gain_cap, AF.gcap)
+    cp: int  # the Coriolis peer instead of the law (tracking_peers): 0 none, 1 PD+
+    # (PDPlusND), 2 Slotine-Li (SlotineLiND, r = qr'), 3 Slotine-Li r = xdot (slotine-li-x2)
+    nq: int  # the controller's model's nq (the shadow's qpos, copied whole)
 
 
 class _AF(NamedTuple):  # floats
@@ -383,3 +393,52 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     o += 1 + kc * (k + 1)
     return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, hd, rest,
             idx, dr, keys, o)
+
+
+def peer_offsets(m: int, nv: int) -> tuple[int, ...]:
+    """Where the Coriolis peer's numbers sit in ``pc`` (PD+ and Slotine-Li,
+    :mod:`clfadapt.taskspace.tracking_peers`): its gains Kp, Kd (PD+: omega^2 Lambda0, 2 omega
+    Lambda0) and K (Slotine-Li's omega Lambda0), (m, m) each [N/m, N s/m], omega (1) [1/s],
+    Gamma (m, m) [1/kg/s]; the sample's scratch: the velocity map S = Jx^-1 (m, m), its
+    elimination's copy (m, m), the task bias at zero velocity b0 (m), a readout's bias (m),
+    a polarization's sum (m), Q(e_j) (m, m: column j), the Christoffel symbols c (m, m, m),
+    C_cor (m, m), a readout's Jdot (3, nv), its joint bias (nv), s (m), the regressor r
+    (m), the task force F (m); the last entry is the size."""
+    o = 0
+    Kp = o
+    o += m * m
+    Kd = o
+    o += m * m
+    K = o
+    o += m * m
+    om = o
+    o += 1
+    G = o
+    o += m * m
+    S = o
+    o += m * m
+    Sw = o
+    o += m * m
+    b0 = o
+    o += m
+    bt = o
+    o += m
+    qs = o
+    o += m
+    dg = o
+    o += m * m
+    cs = o
+    o += m * m * m
+    cc = o
+    o += m * m
+    jd = o
+    o += 3 * nv
+    bq = o
+    o += nv
+    sv = o
+    o += m
+    rg = o
+    o += m
+    F = o
+    o += m
+    return (Kp, Kd, K, om, G, S, Sw, b0, bt, qs, dg, cs, cc, jd, bq, sv, rg, F, o)

@@ -78,6 +78,7 @@ SPEC = cache.KernelSpec(
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
 
 PROGRESS_EVERY = 1000  # samples between two progress reports (the Python loop's)
+CORIOLIS_PEERS = {"pd": 1, "slotine-li": 2, "slotine-li-x2": 3}  # arm_abi.AI.cp's codes
 REFUSED_KEYS = 16  # the detector's reported changes the kernel holds (arm_abi.det_offsets)
 
 
@@ -98,7 +99,7 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
         (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
-        (getattr(s, "peer", None) not in (None, "computed-torque"),
+        (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
         (getattr(robot, "friction", "engine") != "engine",
          "the law's friction model (friction model)"),
@@ -160,6 +161,8 @@ class ArmRun(NamedTuple):
     bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
     b_true: Any = None  # (m,) the hidden constant offset b (zeros: none)
     ct: Any = None  # the computed torque (tracking_peers.ComputedTorqueND) instead of the law
+    cp: Any = None  # PD+ or Slotine-Li (tracking_peers.PDPlusND, SlotineLiND) instead of it
+    shadow: Any = None  # christoffel_nd's private MjData of the controller's model (with cp)
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -199,7 +202,9 @@ def _params(r: ArmRun) -> np.ndarray:
     Gb = mz if law.gamma_b_matrix is None else law.gamma_b_matrix.ravel()
     Gbi = mz if law.gamma_b_inv is None else law.gamma_b_inv.ravel()
     P = law.P if r.ct is None else r.ct.P  # the peer's W = X^T P X
-    parts = (np.asarray(P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
+    # Slotine-Li's W reads its own Gamma^-1 (prm's Gamma^-1 slot)
+    Gi = r.cp.gamma_inv if getattr(r.cp, "adapts", False) else law.gamma_inv
+    parts = (np.asarray(P).ravel(), law.N, law.gamma_matrix.ravel(), np.asarray(Gi).ravel(),
              np.asarray(r.C, dtype=float).ravel(), robot.force_range, robot.gain, bp[:, 0],
              bp[:, 1], bp[:, 2], robot._kv, robot._damp, robot.fric, robot.ee_offset,
              r.q_post, pm.jnt_range[jl, 0] if len(jl) else [],
@@ -258,6 +263,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     off_on = r.law.gamma_b_matrix is not None
     offa = np.zeros(2 * m)  # b_hat, b_hat' (arm_abi.AP.off)
     BH = rows["BH"] if off_on else np.zeros(1)
+    pca, sh = _peer_array(r, nv)
     from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
@@ -266,7 +272,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     hl[:k], hl[2 * k:3 * k] = 1.0, 1.0
     health = (hl[:k], hl[k:2 * k], hl[2 * k:3 * k], hl[3 * k:])  # views: set in place
     spans: list[tuple[int, np.ndarray, np.ndarray]] = []  # (from sample, plant's d, s)
-    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl,
+    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl, sh,
                        *ints.values()]
     pp = np.zeros(len(AP), dtype=np.int64)
     names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
@@ -296,8 +302,11 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
                     (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
-                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH)):
+                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.pc, pca),
+                    (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
+                    (AP.s_passive, sh.qfrc_passive)):
         pp[slot] = addr(a)
+    pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
         pp[getattr(AP, name)] = addr(rows[name])
@@ -328,6 +337,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.leak] = r.law.leak is not None
     ip[AI.dz] = r.law.deadzone is not None
     ip[AI.peer] = r.ct is not None
+    ip[AI.cp] = CORIOLIS_PEERS[s.peer] if r.cp is not None else 0
+    ip[AI.nq] = cmm.nq
     for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
                  "kc"):
         ip[getattr(AI, name)] = dpar[name]
@@ -417,6 +428,29 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     rows["XR3"][:n] = rows["EE"][:n]
     rows["XR3"][:n, ax] = rows["XR"][:n]
     return i, status, message
+
+
+def _peer_array(r: ArmRun, nv: int) -> tuple[np.ndarray, Any]:
+    """The kernel's ``pc`` (:func:`clfadapt.sim.arm_abi.peer_offsets`: the Coriolis peer's
+    gains, its scratch zero) and the shadow MjData its readouts run on (the loop's own, else
+    a new one of the controller's model); zeros (and the loop's or a new shadow) without a
+    Coriolis peer."""
+    m = r.robot.m
+    o = arm_abi.peer_offsets(m, nv)
+    a = np.zeros(o[-1])
+    sh = r.shadow if r.shadow is not None else mujoco.MjData(r.cm)
+    cp = r.cp
+    if cp is None:
+        return a, sh
+    if len(r.robot.dofs) != m:  # pragma: no cover - arm_peer_refusal refuses n > m
+        raise RuntimeError("a Coriolis peer needs as many mechanism dofs as task axes")
+    Kp, Kd, K, om, G = o[:5]
+    if hasattr(cp, "Kp"):  # PD+
+        a[Kp:Kp + m * m], a[Kd:Kd + m * m] = np.ravel(cp.Kp), np.ravel(cp.Kd)
+    else:  # Slotine-Li
+        a[K:K + m * m], a[G:G + m * m] = np.ravel(cp.K), np.ravel(cp.gamma_matrix)
+    a[om] = cp.omega
+    return a, sh
 
 
 def _fault_sample(t_f: float, dt: float, N: int) -> int:
@@ -568,6 +602,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
     from clfadapt.sim.arm_loop import _detect, _model_qdd, _null_space, _PeerOut
+    from clfadapt.taskspace.tracking_peers import least_norm_command
 
     robot, s, pm, pd, cd, ctl, law = r.robot, r.s, r.pm, r.pd, r.cd, r.ctl, r.law
     m, k = robot.m, robot.k
@@ -622,6 +657,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
         u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
         out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
+    elif r.cp is not None:  # PD+ / Slotine-Li: C_cor at the sensed q and xdot
+        from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
+
+        Fp, cdot, Vp = r.cp.step(X1, X2, vr, ar, st.M, st.bias,
+                                 coriolis_nd(christoffel_nd(ctl, cd, r.shadow), st.xd), c_hat)
+        u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)
+        out = _PeerOut(Vp, cdot)
     else:
         out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
         u = out.tau
@@ -636,7 +678,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         if ratio > 1.0:
             u = u / ratio
             sat = True
-    cw = (out.V if ct is not None else law.W(out.V, c_hat, r.C) if b_hat is None
+    cw = (out.V if ct is not None else r.cp.W(out.V, c_hat, r.C) if r.cp is not None
+          else law.W(out.V, c_hat, r.C) if b_hat is None
           else law.W(out.V, c_hat, r.C, b_hat, r.b_true))
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat

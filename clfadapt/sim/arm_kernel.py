@@ -109,6 +109,7 @@ _prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offset
 _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
 _kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
 _det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offsets"))
+_peer_offsets = _jit(pytypes.FunctionType(c.peer_offsets.__code__, {}, "peer_offsets"))
 
 
 @njit(**_JIT)
@@ -613,6 +614,216 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
+@njit(**_JIT)
+def _inv_small(A: Any, W: Any, n: int, out: Any) -> bool:
+    """out = A^-1 (n, n) by Gauss-Jordan elimination with partial pivoting on W (a copy of
+    A); False where a pivot is zero (numpy's inv raises there)."""
+    for a in range(n * n):
+        W[a] = A[a]
+        out[a] = 0.0
+    for a in range(n):
+        out[a * n + a] = 1.0
+    for col in range(n):
+        piv, best = col, abs(W[col * n + col])
+        for r in range(col + 1, n):
+            if abs(W[r * n + col]) > best:
+                piv, best = r, abs(W[r * n + col])
+        if not best > 0.0:
+            return False
+        if piv != col:
+            for b in range(n):
+                W[col * n + b], W[piv * n + b] = W[piv * n + b], W[col * n + b]
+                out[col * n + b], out[piv * n + b] = out[piv * n + b], out[col * n + b]
+        dinv = 1.0 / W[col * n + col]
+        for b in range(n):
+            W[col * n + b] *= dinv
+            out[col * n + b] *= dinv
+        for r in range(n):
+            if r != col:
+                f = W[r * n + col]
+                if f != 0.0:
+                    for b in range(n):
+                        W[r * n + b] -= f * W[col * n + b]
+                        out[r * n + b] -= f * out[col * n + b]
+    return True
+
+
+@njit(**_JIT)
+def _peer_bias(pcb: int, o_v: int, sgn: float, o_out: int, fvel: int, fjacd: int, sm: int,
+               sh: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, dofs: Any,
+               axes: Any, Jbar: Any, Lam: Any, p3addr: int, body: int) -> None:
+    """One readout of christoffel_nd on the shadow (its qpos set, mj_fwdPosition run):
+    qvel = S (sgn v) on the mechanism's m dofs (0 elsewhere), mj_fwdVelocity, and the task
+    bias Jbar^T (qfrc_bias - qfrc_passive) - Lambda Jdot qdot (MjcfRobot.state's, at the
+    readout's q: the kernel's Jbar, Lambda) into pc[o_out:o_out + m]; v = pc[o_v:o_v + m]
+    (o_v < 0: v = 0)."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_S, o_jd, o_bq = o[5], o[13], o[14]
+    for q in range(nv):
+        s_qvel[q] = 0.0
+    if o_v >= 0:
+        for j in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += pc[o_S + j * m + b] * (sgn * pc[o_v + b])
+            s_qvel[dofs[j]] = acc
+    _call2(fvel, sm, sh)
+    _call_jac(fjacd, sm, sh, pcb + 8 * o_jd, 0, p3addr, body)
+    for q in range(nv):
+        pc[o_bq + q] = s_bias[q] - s_pass[q]
+    for b in range(m):
+        acc = 0.0
+        for q in range(nv):
+            acc += Jbar[q * m + b] * pc[o_bq + q]
+        acc2 = 0.0
+        for a in range(m):
+            ra = axes[a] * nv
+            jv = 0.0
+            for q in range(nv):
+                jv += pc[o_jd + ra + q] * s_qvel[q]
+            acc2 += Lam[b * m + a] * jv
+        pc[o_out + b] = acc - acc2
+
+
+@njit(**_JIT)
+def _peer_quad(pcb: int, o_v: int, o_out: int, fvel: int, fjacd: int, sm: int, sh: int,
+               s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, dofs: Any, axes: Any,
+               Jbar: Any, Lam: Any, p3addr: int, body: int) -> None:
+    """christoffel_nd's quad(v) = ((-2 b0 + bias(v)) + bias(-v)) / 2 into pc[o_out:]."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_b0, o_bt = o[7], o[8]
+    for b in range(m):
+        pc[o_out + b] = -2.0 * pc[o_b0 + b]
+    for sgn in (1.0, -1.0):
+        _peer_bias(pcb, o_v, sgn, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body)
+        for b in range(m):
+            pc[o_out + b] = pc[o_out + b] + pc[o_bt + b]
+    for b in range(m):
+        pc[o_out + b] = 0.5 * pc[o_out + b]
+
+
+@njit(**_JIT)
+def _peer_coriolis(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int, s_qpos: Any,
+                   c_qpos: Any, nq: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int,
+                   m: int, dofs: Any, axes: Any, J3: Any, Jbar: Any, Lam: Any, xd: Any,
+                   p3addr: int, body: int) -> bool:
+    """C_cor(x, xdot) (m, m) into pc's cc: christoffel_nd (the serial form: S = Jx[:, dofs]^-1,
+    the polarization's 1 + m (m + 1) readouts on the shadow at the controller's qpos) and
+    coriolis_nd at the sensed xdot; False where Jx[:, dofs] is singular."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_S, o_Sw, o_b0, o_qs, o_dg, o_cs, o_cc, o_F = o[5], o[6], o[7], o[9], o[10], o[11], \
+        o[12], o[17]
+    for a in range(m):  # Jx[:, dofs] into the F slot's neighbours: the cc slot holds it
+        for b in range(m):
+            pc[o_cc + a * m + b] = J3[axes[a] * nv + dofs[b]]
+    if not _inv_small(_at(pcb, o_cc), _at(pcb, o_Sw), m, _at(pcb, o_S)):
+        return False
+    for q in range(nq):
+        s_qpos[q] = c_qpos[q]
+    _call2(fpos, sm, sh)
+    _peer_bias(pcb, -1, 1.0, o_b0, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m, dofs,
+               axes, Jbar, Lam, p3addr, body)
+    for j in range(m):  # the diagonal: Q(e_j)
+        for b in range(m):
+            pc[o_F + b] = 1.0 if b == j else 0.0
+        _peer_quad(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m, dofs,
+                   axes, Jbar, Lam, p3addr, body)
+        for a in range(m):
+            pc[o_dg + a * m + j] = pc[o_qs + a]
+            pc[o_cs + (a * m + j) * m + j] = pc[o_qs + a]
+    for j in range(m):
+        for kk in range(j + 1, m):
+            for b in range(m):
+                pc[o_F + b] = 1.0 if (b == j or b == kk) else 0.0
+            _peer_quad(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                       dofs, axes, Jbar, Lam, p3addr, body)
+            for a in range(m):
+                v = 0.5 * (pc[o_qs + a] - pc[o_dg + a * m + j] - pc[o_dg + a * m + kk])
+                pc[o_cs + (a * m + j) * m + kk] = v
+                pc[o_cs + (a * m + kk) * m + j] = v
+    for a in range(m):  # C_cor_ij = sum_k c_ijk xdot_k
+        for j in range(m):
+            acc = 0.0
+            for kk in range(m):
+                acc += pc[o_cs + (a * m + j) * m + kk] * xd[kk]
+            pc[o_cc + a * m + j] = acc
+    return True
+
+
+@njit(**_JIT)
+def _peer_force(pcb: int, cp: int, m: int, nv: int, Xv: Any, ref: Any, rr: int, Lam: Any,
+                bias: Any, chat: Any, cdot: Any) -> float:
+    """The Coriolis peer's task force F (m,) into pc's F, its Chat' into cdot (m, m) and its
+    V (returned), term by term PDPlusND.step (cp 1) and SlotineLiND.step (cp 2: r = qr', cp
+    3: r = xdot), C_cor in pc's cc, X1 = Xv[:m], X2 = Xv[m:]."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_Kp, o_Kd, o_K, o_om, o_G, o_cc, o_sv, o_rg, o_F = o[0], o[1], o[2], o[3], o[4], o[12], \
+        o[15], o[16], o[17]
+    V = 0.0
+    if cp == 1:  # F = M xdd_d + bias - C_cor X2 - Kp X1 - Kd X2, E = X2 M X2 / 2 + X1 Kp X1 / 2
+        for a in range(m):
+            t1 = 0.0
+            t2 = 0.0
+            t3 = 0.0
+            t4 = 0.0
+            for b in range(m):
+                t1 += Lam[a * m + b] * ref[rr + 2 * m + b]
+                t2 += pc[o_cc + a * m + b] * Xv[m + b]
+                t3 += pc[o_Kp + a * m + b] * Xv[b]
+                t4 += pc[o_Kd + a * m + b] * Xv[m + b]
+            pc[o_F + a] = (((t1 + bias[a]) - t2) - t3) - t4
+        e1 = 0.0
+        e2 = 0.0
+        for a in range(m):
+            s1 = 0.0
+            s2 = 0.0
+            for b in range(m):
+                s1 += Lam[a * m + b] * Xv[m + b]
+                s2 += pc[o_Kp + a * m + b] * Xv[b]
+            e1 += Xv[m + a] * s1
+            e2 += Xv[a] * s2
+        V = 0.5 * e1 + 0.5 * e2
+        for a in range(m * m):
+            cdot[a] = 0.0
+        return V
+    w = pc[o_om]  # Slotine-Li: s = X2 + w X1, qr = xdot_d - w X1, ar = xdd_d - w X2
+    for a in range(m):
+        pc[o_sv + a] = Xv[m + a] + w * Xv[a]
+        if cp == 2:
+            pc[o_rg + a] = ref[rr + m + a] - w * Xv[a]
+        else:
+            pc[o_rg + a] = Xv[m + a] + ref[rr + m + a]
+    for a in range(m):  # F = M ar + bias - C_cor s + Chat r - K s
+        t1 = 0.0
+        t2 = 0.0
+        t3 = 0.0
+        t4 = 0.0
+        for b in range(m):
+            t1 += Lam[a * m + b] * (ref[rr + 2 * m + b] - w * Xv[m + b])
+            t2 += pc[o_cc + a * m + b] * pc[o_sv + b]
+            t3 += chat[a * m + b] * pc[o_rg + b]
+            t4 += pc[o_K + a * m + b] * pc[o_sv + b]
+        pc[o_F + a] = (((t1 + bias[a]) - t2) + t3) - t4
+    for a in range(m):  # Chat' = -(Gamma s) r^T
+        acc = 0.0
+        for b in range(m):
+            acc += pc[o_G + a * m + b] * pc[o_sv + b]
+        for b in range(m):
+            cdot[a * m + b] = -(acc * pc[o_rg + b])
+    e1 = 0.0
+    for a in range(m):
+        s1 = 0.0
+        for b in range(m):
+            s1 += Lam[a * m + b] * pc[o_sv + b]
+        e1 += pc[o_sv + a] * s1
+    return 0.5 * e1
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (its mj_step1 not yet done) until the last sample, a
@@ -703,6 +914,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                                                                         kc)
     D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
                                     da[g_K + 4], da[g_K + 5])
+    cp_on = ip[I.cp]  # the Coriolis peer (PD+, Slotine-Li): its shadow, gains and scratch
+    sm, sh, pcb, nqc = pp[P.sm], pp[P.sh], pp[P.pc], ip[I.nq]
+    s_qpos, s_qvel = _f64p(pp[P.s_qpos]), _f64p(pp[P.s_qvel])
+    s_bias, s_pass = _f64p(pp[P.s_bias]), _f64p(pp[P.s_passive])
+    o_pF = _peer_offsets(m, nv)[17]
     r_null = k - m
     mm = 2 * m
     while True:
@@ -980,7 +1196,13 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(mm):
             V += vx[a] * Xv[a]
         V = 0.5 * V
-        if peer_on:  # the computed torque (tracking_peers.ComputedTorqueND), W = X^T P X
+        if cp_on > 0 and not _peer_coriolis(pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos,
+                                            nqc, s_qvel, s_bias, s_pass, nv, m, dofs, axes,
+                                            J3, Jbar, Lam, xd, base + 8 * sp3, body):
+            ip[I.i] = i  # Jx singular: the readable loop's own error
+            return c.PY_STEP
+        if peer_on or cp_on > 0:  # a peer instead of the law: the computed torque
+            # (tracking_peers.ComputedTorqueND, W = X^T P X) or PD+ / Slotine-Li (their W)
             for a in range(m):
                 u[a] = Xv[m + a] + ref[rr + m + a]
             if d_told:  # G = (D J)^T (D J), its lower triangle
@@ -990,14 +1212,20 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         for q in range(k):
                             acc += J[q * m + a] * J[q * m + b]
                         G[a * m + b] = acc
+            if cp_on > 0:  # PD+ / Slotine-Li: F, Chat' and V (tracking_peers' step)
+                V = _peer_force(pcb, cp_on, m, nv, Xv, ref, rr, Lam, bias, chat, cdot)
             for a in range(m):  # F = M (xdd_d - Kp X1 - Kd X2) + bias + C xdot [- J^T s]
-                acc = 0.0
-                for b in range(m):
-                    acc += Lam[a * m + b] * (ref[rr + 2 * m + b] - kp * Xv[b] - kd * Xv[m + b])
-                acc2 = 0.0
-                for b in range(m):
-                    acc2 += prm[oC + a * m + b] * u[b]
-                Fv[a] = acc + bias[a] + acc2
+                if cp_on > 0:
+                    Fv[a] = _f64p(pcb)[o_pF + a]
+                else:
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Lam[a * m + b] * (ref[rr + 2 * m + b] - kp * Xv[b]
+                                                 - kd * Xv[m + b])
+                    acc2 = 0.0
+                    for b in range(m):
+                        acc2 += prm[oC + a * m + b] * u[b]
+                    Fv[a] = acc + bias[a] + acc2
                 if has_s:
                     Fv[a] = Fv[a] - col[a]
             if _chol(G, Ws, m):
@@ -1010,8 +1238,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for b in range(m):
                     acc += J[a * m + b] * y[b]
                 tau[a] = acc
-            for a in range(m * m):
-                cdot[a] = 0.0
+            if cp_on == 0:
+                for a in range(m * m):
+                    cdot[a] = 0.0
             aa = math.nan
             beta = math.nan
         else:  # the law
@@ -1325,7 +1554,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for q in range(m):
                     acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
                 E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
-        Wv = V if peer_on else V + 0.5 * E2  # the peer's W = X^T P X (its P in prm)
+        # the computed torque's W = X^T P X (its P in prm), PD+'s E; Slotine-Li's V + 1/2
+        # tr(E^T Gamma^-1 E) with its own Gamma^-1 in prm
+        Wv = V if (peer_on or cp_on == 1) else V + 0.5 * E2
         if off_on:  # + 1/2 (b_hat - b)^T Gamma_b^-1 (b_hat - b)
             E3 = 0.0
             for a in range(m):
