@@ -1,6 +1,7 @@
 """The compiled arm step (:mod:`clfadapt.sim.arm_compiled`) with the adaptation guards (the
 Gamma-weighted projection, the sigma-modification, the dead zone) and the computed torque
-(``--peer computed-torque``) against the Python arm loop, and the projection's two
+(``--peer computed-torque``; PD+ and Slotine-Li: tests/test_arm_compiled_peers.py) against
+the Python arm loop, and the projection's two
 properties (:func:`clfadapt.taskspace.law_nd.project_chat`).
 
 The arm kernel is compared within tests/test_arm_compiled.py's tolerances (its module
@@ -180,18 +181,23 @@ def test_each_guard_and_the_peer_change_the_compiled_run(arm7_smooth: Any, kw: d
         assert np.any(steps == 0.0) and np.any(steps > 0.0)
 
 
-def test_the_other_peers_still_fall_back_by_name(tmp_path: Any) -> None:
-    """PD+ and Slotine-Li (square arms only) are not in the kernel: the Python loop, said."""
+def test_the_coriolis_peers_are_compiled_on_a_random_arm(tmp_path: Any) -> None:
+    """PD+ and Slotine-Li (square arms only; tests/test_arm_compiled_peers.py covers them)
+    on a random 3-dof serial arm tracking the circle, 0.3 s: compiled, within the tolerances
+    of the Python loop. (Regulating, this arm barely moves, |xdot| <= 4e-7 m/s, and Chat's
+    rows relative to their largest entry differ by 1.7e-7 under slotine-li-x2, whose
+    regressor is that velocity: rounding of x at 1e-13 m seen through a 4e-7 m/s speed.)"""
     from tests.test_mjcf import random_arm, well_posed
 
     rng = np.random.default_rng(3)
     p = tmp_path / "arm.xml"
     p.write_text(random_arm(rng, 3))
     robot = well_posed(p, rng, 3, "xyz")
-    for peer in ("pd", "slotine-li"):
-        res = simulate_arm(robot, ArmSettings(duration=0.02, peer=peer), compiled="wait")
-        assert res.meta["loop"] == (f"python (compiled step does not take the peer {peer} "
-                                    f"(--peer) yet)")
+    for peer in ("pd", "slotine-li", "slotine-li-x2"):
+        py, cc = _both(robot, ArmSettings(duration=0.3, peer=peer,
+                                          reference=parse_reference(CIRCLE)))
+        assert py.status == "completed", py.message
+        assert_same(py, cc)
 
 
 # == the projection's two properties (law_nd.project_chat) ===================================

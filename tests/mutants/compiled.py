@@ -29,6 +29,7 @@ _METC = (_T + "test_arm_compiled_metric.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
 _COMPGOV = (_T + "test_compiled_governor.py",)
+_PEERC = (_T + "test_arm_compiled_peers.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -765,4 +766,28 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                if gov:  # the governed reference's row, here (governor_compiled.row)",
      "                if False:  # the governed reference's row, here (governor_compiled.row)",
      _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
+    # == issue 25: PD+ and Slotine-Li in the arm kernel (armpeer25) ==========================
+    ("arm-kernel-peer-coriolis-dropped", _C + "sim/arm_kernel.py",
+     "                acc += pc[o_cs + (a * m + j) * m + kk] * xd[kk]",
+     "                acc += 0.0 * pc[o_cs + (a * m + j) * m + kk] * xd[kk]", _PEERC,
+     "the Coriolis peers run with C_cor = 0 (the bias's velocity part at xdot_d missing)"),
+    ("arm-kernel-peer-polarization-offdiagonal", _C + "sim/arm_kernel.py",
+     "                v = 0.5 * (pc[o_qs + a] - pc[o_dg + a * m + j] - pc[o_dg + a * m + kk])",
+     "                v = 0.5 * pc[o_qs + a]", _PEERC,
+     "the Christoffel symbols' off-diagonal entries keep Q(e_j) and Q(e_k) in them"),
+    ("arm-kernel-slotine-regressor-xdot-d", _C + "sim/arm_kernel.py",
+     "            pc[o_rg + a] = ref[rr + m + a] - w * Xv[a]",
+     "            pc[o_rg + a] = ref[rr + m + a]", _PEERC,
+     "Slotine-Li's regressor qr' = xdot_d - L X1 read as xdot_d"),
+    ("arm-kernel-pd-energy-without-kp", _C + "sim/arm_kernel.py",
+     "        V = 0.5 * e1 + 0.5 * e2", "        V = 0.5 * e1", _PEERC,
+     "PD+'s E (its W) without the potential 1/2 X1^T Kp X1"),
+    ("armc-slotine-gamma-inv-of-the-law", _C + "sim/arm_compiled.py",
+     '    Gi = r.cp.gamma_inv if getattr(r.cp, "adapts", False) else law.gamma_inv',
+     "    Gi = law.gamma_inv", _PEERC,
+     "Slotine-Li's W in the kernel weighs Ctilde with the law's Gamma^-1, not its own"),
+    ("armc-py-step-coriolis-peer-is-the-law", _C + "sim/arm_compiled.py",
+     "    elif r.cp is not None:  # PD+ / Slotine-Li: C_cor at the sensed q and xdot",
+     "    elif False:  # PD+ / Slotine-Li: C_cor at the sensed q and xdot", _PEERC,
+     "a sample Python steps under PD+ or Slotine-Li (a fault's) runs the law instead"),
 )

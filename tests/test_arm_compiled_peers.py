@@ -1,0 +1,203 @@
+"""The compiled arm step (:mod:`clfadapt.sim.arm_compiled`) with the Coriolis peers, PD+ and
+Slotine-Li (``--peer pd``, ``slotine-li``, ``slotine-li-x2``:
+:class:`~clfadapt.taskspace.tracking_peers.PDPlusND`, :class:`SlotineLiND`), against the
+Python arm loop.
+
+The kernel computes C_cor(x, xdot) as :func:`~clfadapt.robots.coriolis.christoffel_nd` does
+(S = Jx^-1, the polarization's 1 + m (m + 1) readouts of the bias on a private MjData at the
+controller's q) and the peers' force, Chat' and W term by term; its Gauss-Jordan inverse and
+Cholesky solves order their sums otherwise than numpy's LAPACK, so the rows are compared
+within tests/test_arm_compiled.py's tolerances: RTOL = 1e-12 on the trajectory, RTOL_LAW =
+1e-9 on the law's quantities, the same samples, statuses, messages and events.
+
+The configurations are a pairwise covering of controller (PD+, Slotine-Li, slotine-li-x2) x
+sensing (exact, noise, encoders) x estimator x fault (none, motor 2 at half gain told, the
+detector on a healthy arm: on this square arm a motor the detector declares dead leaves two
+motors for three axes, J^T D^2 J singular, and both loops stop there) x reference (regulation, the circle) x limit (off, half the range,
+and with the anti-windup), built greedily with a fixed seed and checked complete, 1 s each
+on tests/test_arm_peers.py's square arm (n = m = 3, gravity and damping, no dry friction).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pairwise
+import pytest
+
+from clfadapt.robots.mjcf import from_mjcf
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.faults import parse_fault
+from clfadapt.sim.references import parse_reference
+from tests.test_arm_compiled import RTOL_LAW, _rel
+from tests.test_arm_compiled_guards import assert_same
+from tests.test_arm_peers import ARM3, Q3
+
+CIRCLE = "circle:0.03,0.5"
+
+
+@pytest.fixture(scope="module")
+def arm3(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    p = tmp_path_factory.mktemp("arm3c") / "arm3.xml"
+    p.write_text(ARM3)
+    return from_mjcf(p, ee="tip", q0=Q3)
+
+
+def _both(robot: Any, s: ArmSettings) -> tuple[Any, Any]:
+    py = simulate_arm(robot, s)
+    cc = simulate_arm(robot, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert "loop" not in py.meta
+    return py, cc
+
+
+FACTORS: dict[str, list[str]] = {
+    "control": ["pd", "slotine-li", "slotine-li-x2"],
+    "sensing": ["exact", "noise", "encoders"],
+    "estimator": ["off", "kalman"],
+    "fault": ["none", "told", "detector"],
+    "reference": ["regulation", "circle"],
+    "limit": ["off", "half", "half+aw"],
+}
+
+
+def _valid(c: dict[str, str]) -> bool:
+    """The estimator needs a sensor."""
+    return not (c["estimator"] == "kalman" and c["sensing"] == "exact")
+
+
+ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=60)
+
+
+def settings(c: dict[str, str], duration: float = 1.0) -> ArmSettings:
+    kw: dict[str, Any] = {"duration": duration, "case": "C2", "seed": 3, "peer": c["control"]}
+    if c["sensing"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensing"] == "encoders":
+        kw["encoder"] = (65536, 0.005)
+    kw["estimator"] = c["estimator"] == "kalman"
+    if c["fault"] == "told":
+        kw["faults"] = (parse_fault("motor2:gain=0.5@0.3", 3),)
+        kw["fault_mode"] = "known"
+    elif c["fault"] == "detector":  # healthy: a motor declared dead leaves k = 2 < m = 3
+        kw["fault_mode"] = "detect"
+    if c["reference"] == "circle":
+        kw["reference"] = parse_reference(CIRCLE)
+    if c["limit"] != "off":
+        kw["torque_share"] = 0.5
+        kw["anti_windup"] = c["limit"] == "half+aw"
+    return ArmSettings(**kw)
+
+
+def test_the_covering_holds_every_pair() -> None:
+    covered = set().union(*(pairwise.pairs(c) for c in ROWS))
+    assert covered == pairwise.feasible(FACTORS, _valid) and all(_valid(c) for c in ROWS)
+    assert len(ROWS) <= 16
+
+
+@pytest.mark.parametrize("c", ROWS, ids=lambda c: "-".join(c.values()))
+def test_the_pairwise_covering_equals_the_python_loop(arm3: Any, c: dict[str, str]) -> None:
+    """Each row of the covering, 1 s on the square arm: compiled (no fallback) and within
+    the tolerances of the Python loop; PD+ adapts nothing, Slotine-Li does."""
+    py, cc = _both(arm3, settings(c))
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    assert py.meta["peer"] == cc.meta["peer"] == c["control"]
+    moved = np.max(np.abs(cc.c_hat))
+    assert moved == 0.0 if c["control"] == "pd" else moved > 0.0
+
+
+@pytest.mark.parametrize("peer", ["pd", "slotine-li", "slotine-li-x2"])
+def test_each_peer_changes_the_compiled_run(arm3: Any, peer: str) -> None:
+    """The peers against each other and against the computed torque, all compiled: the
+    commands differ far beyond the tolerance (the kernel runs the peer it is given)."""
+    base = {"duration": 0.5, "case": "C2", "reference": parse_reference(CIRCLE)}
+    runs = {p: simulate_arm(arm3, ArmSettings(**base, peer=p), compiled="wait")
+            for p in ("computed-torque", "pd", "slotine-li", "slotine-li-x2")}
+    for p, r in runs.items():
+        assert r.meta["loop"] == "compiled", (p, r.meta["loop"])
+        if p != peer:
+            assert _rel(runs[peer].tau, r.tau) > 1e-6, (peer, p)
+
+
+def _with_peer(robot: Any, s: ArmSettings, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, Any]:
+    """(the Python run, the peer object it built: arm_loop._make_peer's second value)."""
+    from clfadapt.sim import arm_loop
+
+    seen: dict[str, Any] = {}
+    real = arm_loop._make_peer
+
+    def spy(*a: Any, **k: Any) -> Any:
+        out = real(*a, **k)
+        seen["cp"] = out[1]
+        return out
+
+    monkeypatch.setattr(arm_loop, "_make_peer", spy)
+    py = simulate_arm(robot, s)
+    monkeypatch.setattr(arm_loop, "_make_peer", real)
+    return py, seen["cp"]
+
+
+@pytest.mark.parametrize("peer", ["slotine-li-x2", "slotine-li"])
+def test_slotine_li_w_falls_along_the_compiled_run(arm3: Any, peer: str,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Slotine-Li's identities (SlotineLiND's docstring): W' = -s^T K_D s for r = xdot
+    (slotine-li-x2, <= 0 for any C) and W' = -s^T (K_D + C) s for r = qr' (positive while
+    K_D + sym(C) is). On the circle under C2, 2 s, the compiled run's W equals the Python
+    loop's within RTOL_LAW, never rises beyond 1e-9 of W(0), and its fall W(0) - W(t) is the
+    dissipation summed over the samples, sum dt s^T K s along the true error, within 5e-3 of
+    its fall over the run at every sample (measured: 1.8e-3 and 2.0e-4 of it: the sampling's
+    O(dt))."""
+    from clfadapt.sim.arm_loop import arm_c_true
+
+    s = ArmSettings(duration=2.0, case="C2", peer=peer, reference=parse_reference(CIRCLE))
+    py, cp = _with_peer(arm3, s, monkeypatch)
+    cc = simulate_arm(arm3, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    assert _rel(py.W, cc.W) <= RTOL_LAW
+    W = np.asarray(cc.W)
+    later_max = np.maximum.accumulate(W[::-1])[::-1]  # the largest W at or after each sample
+    assert float(np.max(later_max - W)) <= 1e-9 * W[0]
+    x = np.asarray(cc.x)
+    sv = x[:, 3:] + cp.omega * x[:, :3]
+    K = cp.K + (arm_c_true(3, "C2") if peer == "slotine-li" else 0.0)
+    diss = np.einsum("ni,ij,nj->n", sv, K, sv)
+    fall = W[0] - W
+    pred = np.concatenate([[0.0], np.cumsum(diss[:-1]) * cc.meta["dt"]])
+    assert fall[-1] > 1e-3 * W[0]
+    assert float(np.max(np.abs(fall - pred))) <= 5e-3 * fall[-1]
+
+
+def test_slotine_li_w_is_its_own_gamma(arm3: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Slotine-Li's W = 1/2 s^T Lambda s + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) with its own
+    Gamma (not the law's): recomputed from the compiled rows and the peer's Gamma^-1."""
+    from clfadapt.sim.arm_loop import arm_c_true
+
+    s = ArmSettings(duration=0.3, case="C2", peer="slotine-li",
+                    reference=parse_reference(CIRCLE))
+    _, cp = _with_peer(arm3, s, monkeypatch)
+    cc = simulate_arm(arm3, s, compiled="wait")
+    assert cc.meta["loop"] == "compiled"
+    E = np.asarray(cc.c_hat) - arm_c_true(3, "C2")
+    tr = 0.5 * np.array([float(np.sum(e * (cp.gamma_inv @ e))) for e in E])
+    assert _rel(np.asarray(cc.W), np.asarray(cc.V) + tr) <= 1e-12
+    assert float(np.max(tr)) > 1e-6 * float(np.max(cc.W))  # the estimate's part is in W
+
+
+def test_the_peers_through_the_cli_say_compiled(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """``sims/paper.py --model ARM3 --peer slotine-li``: the summary's loop row says
+    compiled once the kernel is built."""
+    from clfadapt.run.cli import main
+
+    p = tmp_path / "arm3.xml"
+    p.write_text(ARM3)
+    robot = from_mjcf(p, ee="tip", q0=Q3)
+    simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")  # built
+    argv = ["--model", str(p), "--ee", "tip", "--q0", ",".join(map(str, Q3)), "--duration",
+            "0.05", "--no-record"]
+    for peer in ("pd", "slotine-li", "slotine-li-x2"):
+        assert main([*argv, "--peer", peer]) == 0
+        assert "| loop | compiled |" in capsys.readouterr().out, peer
