@@ -154,6 +154,8 @@ class _AI(NamedTuple):  # integers
     cp: int  # the Coriolis peer instead of the law (tracking_peers): 0 none, 1 PD+
     # (PDPlusND), 2 Slotine-Li (SlotineLiND, r = qr'), 3 Slotine-Li r = xdot (slotine-li-x2)
     nq: int  # the controller's model's nq (the shadow's qpos, copied whole)
+    bl: int  # 1: the friction cover's boundary layer (law_nd boundary_layer; AF.bl2)
+    comp: int  # 1: the composite adaptation (arm_loop composite_error; AF.gc, cv2, cveps)
 
 
 class _AF(NamedTuple):  # floats
@@ -174,6 +176,10 @@ class _AF(NamedTuple):  # floats
     kd: int
     cacc: int  # the acceleration metric's c [(m/s^2) per unit of v2] (where ip[acc])
     gcap: int  # the Sontag gain's cap p_cap [-] with the friction cover (where ip[gcap])
+    bl2: int  # the boundary layer's 2 |P21|_2 eps [model length] (where ip[bl])
+    gc: int  # the composite adaptation's rate g_c [1/s], its v^2 [m^2/s^2] and the nominal
+    cv2: int  # friction's sign scale v_eps [rad/s or m/s] (where ip[comp])
+    cveps: int
 
 
 AP = _AP(*range(len(_AP._fields)))

@@ -94,8 +94,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
-        (getattr(s, "boundary_layer", None) is not None,
-         "the boundary layer (--boundary-layer)"),
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
         (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
@@ -163,6 +161,7 @@ class ArmRun(NamedTuple):
     ct: Any = None  # the computed torque (tracking_peers.ComputedTorqueND) instead of the law
     cp: Any = None  # PD+ or Slotine-Li (tracking_peers.PDPlusND, SlotineLiND) instead of it
     shadow: Any = None  # christoffel_nd's private MjData of the controller's model (with cp)
+    comp: Any = None  # the composite adaptation's (g_c [1/s], v^2 [m^2/s^2]) or None
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -361,6 +360,13 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)
     if r.ct is None and r.law.gain_cap is not None:
         ip[AI.gcap], fp[AF.gcap] = 1, float(r.law.gain_cap)
+    if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
+        ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
+    if r.comp is not None:  # the composite adaptation (its error needs the estimator)
+        if r.kf is None:  # pragma: no cover - composite_gain refuses it
+            raise RuntimeError("the composite adaptation needs the estimator")
+        ip[AI.comp] = 1
+        fp[AF.gc], fp[AF.cv2], fp[AF.cveps] = r.comp[0], r.comp[1], float(s.v_eps)
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 
@@ -667,6 +673,13 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     else:
         out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
         u = out.tau
+    if r.comp is not None:  # the loop's composite term: Chat' -= (g_c / v^2) e u^T
+        from clfadapt.sim.arm_loop import composite_error
+
+        e_c = composite_error(st, kf.disturbance(), qd, ctl, s.v_eps)
+        u_c = X2 + vr
+        out = out._replace(c_hat_dot=out.c_hat_dot - r.comp[0] / (r.comp[1] + u_c @ u_c)
+                           * np.outer(e_c, u_c))
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated

@@ -824,6 +824,31 @@ def _peer_force(pcb: int, cp: int, m: int, nv: int, Xv: Any, ref: Any, rr: int, 
     return 0.5 * e1
 
 
+@njit(**_JIT)
+def _composite(cdot: Any, Lam: Any, Jbar: Any, kfa: Any, k_nd: int, prm: Any, o_fl: int,
+               c_qvel: Any, dofs: Any, u: Any, m: int, ndof: int, gc: float, cv2: float,
+               cveps: float) -> None:
+    """The composite term of arm_loop (its composite_error and the loop's update): e =
+    Lambda d^ - Jbar[dofs]^T tau_nom, tau_nom = -fl tanh(qd / v_eps) at the sensed joint
+    velocities, d^ the filter's new d (kfa[k_nd:]); Chat' -= g_c / (v^2 + |u|^2) e u^T, u =
+    X2 + xdot_d."""
+    uu = 0.0
+    for b in range(m):
+        uu += u[b] * u[b]
+    kc = gc / (cv2 + uu)
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += Lam[a * m + b] * kfa[k_nd + b]
+        acc2 = 0.0
+        for j in range(ndof):
+            q = dofs[j]
+            acc2 += Jbar[q * m + a] * (-prm[o_fl + q] * math.tanh(c_qvel[q] / cveps))
+        ea = acc - acc2
+        for b in range(m):
+            cdot[a * m + b] = cdot[a * m + b] - kc * (ea * u[b])
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (its mj_step1 not yet done) until the last sample, a
@@ -879,6 +904,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     sig, d0, kp, kd = fp[F.leak], fp[F.dz], fp[F.kp], fp[F.kd]
     acc_on, cacc = ip[I.acc] != 0, fp[F.cacc]  # the acceleration metric and its c
     gcap_on, gcap = ip[I.gcap] != 0, fp[F.gcap]  # the friction cover's gain cap
+    bl_on, bl2 = ip[I.bl] != 0, fp[F.bl2]  # the friction cover's boundary layer
+    comp_on, gc, cv2, cveps = ip[I.comp] != 0, fp[F.gc], fp[F.cv2], fp[F.cveps]
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -1271,7 +1298,18 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc = 0.0
                     for b in range(m):
                         acc += Jbar[q * m + b] * w[b]
-                    fr += prm[o_fl + q] * abs(acc)
+                    if bl_on:  # the boundary layer: g tanh(g / e), e = 2 |P21| eps
+                        # |Lam^-1 Jbar_q^T| (law_nd._layer_widths; Lam^-1 = A3); 0 at e = 0
+                        e2 = 0.0
+                        for a in range(m):
+                            acc4 = 0.0
+                            for b in range(m):
+                                acc4 += A3[a * m + b] * Jbar[q * m + b]
+                            e2 += acc4 * acc4
+                        eq = bl2 * math.sqrt(e2)
+                        fr += prm[o_fl + q] * (acc * math.tanh(acc / eq) if eq > 0.0 else 0.0)
+                    else:
+                        fr += prm[o_fl + q] * abs(acc)
                 rob += fr
             if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
                 for a in range(m):
@@ -1387,6 +1425,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if math.sqrt(s2) < d0:
                     for a in range(m * m):
                         cdot[a] = 0.0
+            if comp_on:  # the composite adaptation: Chat' -= g_c / (v^2 + |u|^2) e u^T
+                _composite(cdot, Lam, Jbar, kfa, k_nd, prm, o_fl, c_qvel, dofs, u, m, ndof,
+                           gc, cv2, cveps)
         # --- the null-space posture (arm_loop._null_space, the law's health D) ---
         if null_on:  # u + Z y, y the least squares of (Nn Minv B^T D Z) y = rhs
             for q in range(nv):

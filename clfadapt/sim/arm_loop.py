@@ -1266,8 +1266,6 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         from clfadapt.sim import arm_compiled
 
         why = arm_compiled.unsupported(robot, s)
-        if why is None and s.composite is not None:
-            why = "the composite adaptation (--composite)"
         loop_note = (f"compiled step does not take {why} yet" if why is not None
                      else arm_compiled.ready(compiled == "wait"))
         if loop_note is None:
@@ -1280,7 +1278,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 robot, s, pm, pd, cm, cd, ctl, law, C, ref, x_start, target, stop_error, lim,
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
-                (eff_bel, stuck_bel), b_true, ct, cp, shadow if cp is not None else None))
+                (eff_bel, stuck_bel), b_true, ct, cp, shadow if cp is not None else None,
+                k_comp))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt
