@@ -213,14 +213,15 @@ def test_shipped_reacher_falls_back_for_its_rk4() -> None:
 
 
 @pytest.mark.parametrize(("field", "value", "words"), [
-    ("boundary_layer", 1e-3, "the boundary layer (--boundary-layer)"),
+    ("governor", True, "a governed reference (--governor)"),
 ])
 @pytest.mark.parametrize("estimator", [False, True])
 def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
                                                           words: str, estimator: bool) -> None:
     """A setting the kernel does not take falls back, with or without the estimator."""
     s = ArmSettings(duration=0.02, **{field: value}, estimator=estimator,
-                    noise=(1e-5, 1e-3) if estimator else (0.0, 0.0))
+                    noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
+                    reference=parse_reference("circle:0.03,0.5"))
     res = simulate_arm(arm7, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(arm7, s)
@@ -461,9 +462,11 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     assert "| loop | compiled |" in capsys.readouterr().out
     assert main([*argv, "--fault-mode", "detect"]) == 0  # the detector is the kernel's
     assert "| loop | compiled |" in capsys.readouterr().out
-    assert main([*argv, "--boundary-layer", "0.001"]) == 0
-    assert ("| loop | python (compiled step does not take the boundary layer "
-            "(--boundary-layer) yet) |") in capsys.readouterr().out
+    assert main([*argv, "--boundary-layer", "0.001"]) == 0  # the layer is the kernel's
+    assert "| loop | compiled |" in capsys.readouterr().out
+    assert main([*argv, "--reference", "circle:0.03,0.5", "--governor"]) == 0
+    assert ("| loop | python (compiled step does not take a governed reference "
+            "(--governor) yet) |") in capsys.readouterr().out
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out

@@ -201,3 +201,109 @@ def test_the_peers_through_the_cli_say_compiled(tmp_path: Path,
     for peer in ("pd", "slotine-li", "slotine-li-x2"):
         assert main([*argv, "--peer", peer]) == 0
         assert "| loop | compiled |" in capsys.readouterr().out, peer
+
+
+# == the boundary layer and the composite adaptation (the law's terms) =======================
+
+LAW_FACTORS: dict[str, list[str]] = {
+    "term": ["layer", "composite", "layer+composite"],
+    "sensing": ["exact", "noise", "encoders"],
+    "estimator": ["off", "kalman"],
+    "fault": ["none", "told", "detected"],
+    "reference": ["regulation", "circle"],
+    "limit": ["off", "half", "half+aw"],
+}
+
+
+def _law_valid(c: dict[str, str]) -> bool:
+    """The estimator needs a sensor; the composite adaptation needs the estimator and a
+    moving reference (arm_loop.composite_gain)."""
+    if c["estimator"] == "kalman" and c["sensing"] == "exact":
+        return False
+    return not ("composite" in c["term"]
+                and (c["estimator"] != "kalman" or c["reference"] != "circle"))
+
+
+LAW_ROWS = pairwise.covering(LAW_FACTORS, _law_valid, seed=25, tries=60)
+
+
+def law_settings(c: dict[str, str], duration: float = 0.5) -> ArmSettings:
+    kw: dict[str, Any] = {"duration": duration, "case": "C2", "seed": 3}
+    if "layer" in c["term"]:
+        kw["boundary_layer"] = 1e-3
+    if "composite" in c["term"]:
+        kw["composite"] = "auto"
+    if c["sensing"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensing"] == "encoders":
+        kw["encoder"] = (65536, 0.005)
+    kw["estimator"] = c["estimator"] == "kalman"
+    if c["fault"] != "none":
+        kw["faults"] = (parse_fault("motor5:off@0.2", 7),)
+        kw["fault_mode"] = "known" if c["fault"] == "told" else "detect"
+    if c["reference"] == "circle":
+        kw["reference"] = parse_reference(CIRCLE)
+    if c["limit"] != "off":
+        kw["torque_share"] = 0.5
+        kw["anti_windup"] = c["limit"] == "half+aw"
+    return ArmSettings(**kw)
+
+
+@pytest.fixture(scope="module")
+def arm7() -> Any:
+    from clfadapt.robots.mjcf import ARM7_XML
+
+    return from_mjcf(ARM7_XML, ee="ee")
+
+
+def test_the_law_covering_holds_every_pair() -> None:
+    covered = set().union(*(pairwise.pairs(c) for c in LAW_ROWS))
+    assert covered == pairwise.feasible(LAW_FACTORS, _law_valid)
+    assert all(_law_valid(c) for c in LAW_ROWS) and len(LAW_ROWS) <= 16
+
+
+@pytest.mark.parametrize("c", LAW_ROWS, ids=lambda c: "-".join(c.values()))
+def test_the_law_covering_equals_the_python_loop(arm7: Any, c: dict[str, str]) -> None:
+    """Each row, 0.5 s on the shipped arm7 (its dry friction: the friction cover that the
+    boundary layer smooths and the composite error's nominal friction; before the first
+    stick-slip, tests/test_arm_compiled.py): compiled and within the tolerances of the
+    Python loop."""
+    py, cc = _both(arm7, law_settings(c))
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    assert (py.meta["composite"] is None) == ("composite" not in c["term"])
+
+
+@pytest.mark.parametrize("kw", [{"boundary_layer": 1e-3}, {"composite": "auto"}],
+                         ids=["layer", "composite"])
+def test_the_layer_and_the_composite_term_change_the_compiled_run(arm7: Any,
+                                                                  kw: dict[str, Any]) -> None:
+    """Compiled with and without the term (encoders, the estimator, the circle, 0.5 s): the
+    commands (the layer) or Chat (the composite term) differ far beyond the tolerance, and
+    the run with it equals the Python loop's."""
+    base = {"duration": 0.5, "case": "C2", "encoder": (65536, 0.005), "estimator": True,
+            "reference": parse_reference(CIRCLE)}
+    plain = simulate_arm(arm7, ArmSettings(**base), compiled="wait")
+    py, cc = _both(arm7, ArmSettings(**base, **kw))
+    assert_same(py, cc)
+    field = "tau" if "boundary_layer" in kw else "c_hat"
+    assert _rel(getattr(plain, field), getattr(cc, field)) > 1e-3
+
+
+def test_the_layer_lowers_the_cover_and_smooths_the_command(arm7: Any) -> None:
+    """The boundary layer's cover fl g tanh(g / e) is below the exact fl |g| (law_nd's
+    layer_bound): at the start (the same state in both runs) the compiled run's a with the
+    layer is not above the exact cover's (at rest there |g| >> e: tanh = 1 to 1e-14), and
+    1e-3 m of layer smooths the command: the mean step sum_i |tau_i(n+1) - tau_i(n)| over
+    the last 0.25 s falls."""
+    base = {"duration": 0.5, "case": "C2"}
+    exact = simulate_arm(arm7, ArmSettings(**base), compiled="wait")
+    layer = simulate_arm(arm7, ArmSettings(**base, boundary_layer=1e-3), compiled="wait")
+    assert layer.meta["loop"] == exact.meta["loop"] == "compiled"
+    assert layer.a[0] <= exact.a[0] * (1.0 + 1e-14)
+
+    def chatter(res: Any) -> float:
+        late = res.t >= 0.25
+        return float(np.abs(np.diff(res.tau[late], axis=0)).sum(axis=1).mean())
+
+    assert chatter(layer) < chatter(exact)

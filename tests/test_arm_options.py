@@ -193,7 +193,8 @@ def test_boundary_layer_ends_the_chatter_at_rest_on_arm7() -> None:
     """arm7 with its dry friction, regulation, 4 s: the exact cover's switching command
     (measured: mean |u(t + dt) - u(t)| 0.074 per step over the second half) is gone with a
     0.1 mm layer (3.4e-6), at the price of a larger rest error (0.046 -> 0.070 mm); the
-    compiled step hands the run to the Python loop and says so."""
+    compiled step takes the layer (tests/test_arm_compiled_peers.py compares it with the
+    Python loop)."""
     robot = from_mjcf(ARM7_XML, ee="ee")
 
     def chatter(res: Any) -> float:
@@ -203,8 +204,7 @@ def test_boundary_layer_ends_the_chatter_at_rest_on_arm7() -> None:
     exact = simulate_arm(robot, ArmSettings(duration=4.0))
     layer = simulate_arm(robot, ArmSettings(duration=4.0, boundary_layer=1e-4),
                          compiled="wait")
-    assert layer.meta["loop"] == ("python (compiled step does not take the boundary layer "
-                                  "(--boundary-layer) yet)")
+    assert layer.meta["loop"] == "compiled"
     assert exact.status == layer.status == "completed"
     assert chatter(layer) < 1e-3 * chatter(exact)
     e = np.linalg.norm(layer.x[-1, :3])
