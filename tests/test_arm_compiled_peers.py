@@ -3,10 +3,13 @@ Slotine-Li (``--peer pd``, ``slotine-li``, ``slotine-li-x2``:
 :class:`~clfadapt.taskspace.tracking_peers.PDPlusND`, :class:`SlotineLiND`), against the
 Python arm loop.
 
-The kernel computes C_cor(x, xdot) as :func:`~clfadapt.robots.coriolis.christoffel_nd` does
-(S = Jx^-1, the polarization's 1 + m (m + 1) readouts of the bias on a private MjData at the
-controller's q) and the peers' force, Chat' and W term by term; its Gauss-Jordan inverse and
-Cholesky solves order their sums otherwise than numpy's LAPACK, so the rows are compared
+The kernel needs C_cor(x, xdot) y only (y = X2 for PD+, s for Slotine-Li): with S = Jx^-1
+(qdot = S xdot), on a private MjData at the controller's q, from two readouts of the bias
+without the passive force, (bias(z + xdot) - bias(z - xdot)) / 4 alpha with z = alpha y (the
+symmetric form of the quadratic bias, which :func:`~clfadapt.robots.coriolis.christoffel_nd`
+polarizes into the symbols from 1 + m (m + 1) readouts); with fluid forces christoffel_nd's
+own symbols. Its Gauss-Jordan inverse, the polarization's order and its Cholesky solves
+round otherwise than the Python loop's numpy, so the rows are compared
 within tests/test_arm_compiled.py's tolerances: RTOL = 1e-12 on the trajectory, RTOL_LAW =
 1e-9 on the law's quantities, the same samples, statuses, messages and events.
 
@@ -120,6 +123,24 @@ def test_each_peer_changes_the_compiled_run(arm3: Any, peer: str) -> None:
         assert r.meta["loop"] == "compiled", (p, r.meta["loop"])
         if p != peer:
             assert _rel(runs[peer].tau, r.tau) > 1e-6, (peer, p)
+
+
+@pytest.mark.parametrize("peer", ["pd", "slotine-li"])
+def test_with_fluid_forces_the_peers_take_christoffel_nds_pairs(tmp_path: Path,
+                                                               peer: str) -> None:
+    """The square arm in air (density 1.2, viscosity 2e-5: MuJoCo's fluid forces in the
+    passive force, whose part even in qdot only christoffel_nd's +-v pairs remove): the
+    kernel forms the symbols from the 1 + m (m + 1) readouts as christoffel_nd does, and
+    the circle's 0.5 s equals the Python loop's within the tolerances."""
+    p = tmp_path / "arm3_air.xml"
+    p.write_text(ARM3.replace('<option timestep="0.002"',
+                              '<option timestep="0.002" density="1.2" viscosity="2e-5"'))
+    robot = from_mjcf(p, ee="tip", q0=Q3)
+    assert robot.model.opt.density > 0.0
+    py, cc = _both(robot, ArmSettings(duration=0.5, case="C2", peer=peer,
+                                      reference=parse_reference(CIRCLE)))
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
 
 
 def _with_peer(robot: Any, s: ArmSettings, monkeypatch: pytest.MonkeyPatch) -> tuple[Any, Any]:

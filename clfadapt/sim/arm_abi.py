@@ -154,6 +154,9 @@ class _AI(NamedTuple):  # integers
     cp: int  # the Coriolis peer instead of the law (tracking_peers): 0 none, 1 PD+
     # (PDPlusND), 2 Slotine-Li (SlotineLiND, r = qr'), 3 Slotine-Li r = xdot (slotine-li-x2)
     nq: int  # the controller's model's nq (the shadow's qpos, copied whole)
+    cph: int  # 1: C_cor y from two readouts of the bias without the passive force,
+    # (bias(z + v) - bias(z - v)) / 4 alpha, z = alpha y; 0: christoffel_nd's symbols from
+    # its 1 + m (m + 1) readouts in +-v pairs (fluid forces on)
     bl: int  # 1: the friction cover's boundary layer (law_nd boundary_layer; AF.bl2)
     comp: int  # 1: the composite adaptation (arm_loop composite_error; AF.gc, cv2, cveps)
 
@@ -409,7 +412,8 @@ def peer_offsets(m: int, nv: int) -> tuple[int, ...]:
     elimination's copy (m, m), the task bias at zero velocity b0 (m), a readout's bias (m),
     a polarization's sum (m), Q(e_j) (m, m: column j), the Christoffel symbols c (m, m, m),
     C_cor (m, m), a readout's Jdot (3, nv), its joint bias (nv), s (m), the regressor r
-    (m), the task force F (m); the last entry is the size."""
+    (m), the task force F (m), C_cor y (m: y = X2 for PD+, s for Slotine-Li); the last entry
+    is the size."""
     o = 0
     Kp = o
     o += m * m
@@ -447,4 +451,6 @@ def peer_offsets(m: int, nv: int) -> tuple[int, ...]:
     o += m
     F = o
     o += m
-    return (Kp, Kd, K, om, G, S, Sw, b0, bt, qs, dg, cs, cc, jd, bq, sv, rg, F, o)
+    cy = o
+    o += m
+    return (Kp, Kd, K, om, G, S, Sw, b0, bt, qs, dg, cs, cc, jd, bq, sv, rg, F, cy, o)

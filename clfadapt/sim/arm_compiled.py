@@ -338,6 +338,10 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.peer] = r.ct is not None
     ip[AI.cp] = CORIOLIS_PEERS[s.peer] if r.cp is not None else 0
     ip[AI.nq] = cmm.nq
+    # one readout per direction unless the passive force holds more than damping, springs
+    # and gravity compensation (fluid forces: their part even in qdot is in christoffel_nd's
+    # +-v pairs, so those are kept)
+    ip[AI.cph] = not (float(cm.opt.density) > 0.0 or float(cm.opt.viscosity) > 0.0)
     for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
                  "kc"):
         ip[getattr(AI, name)] = dpar[name]

@@ -651,12 +651,13 @@ def _inv_small(A: Any, W: Any, n: int, out: Any) -> bool:
 @njit(**_JIT)
 def _peer_bias(pcb: int, o_v: int, sgn: float, o_out: int, fvel: int, fjacd: int, sm: int,
                sh: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, dofs: Any,
-               axes: Any, Jbar: Any, Lam: Any, p3addr: int, body: int) -> None:
+               axes: Any, Jbar: Any, Lam: Any, p3addr: int, body: int,
+               passive: bool) -> None:
     """One readout of christoffel_nd on the shadow (its qpos set, mj_fwdPosition run):
     qvel = S (sgn v) on the mechanism's m dofs (0 elsewhere), mj_fwdVelocity, and the task
     bias Jbar^T (qfrc_bias - qfrc_passive) - Lambda Jdot qdot (MjcfRobot.state's, at the
-    readout's q: the kernel's Jbar, Lambda) into pc[o_out:o_out + m]; v = pc[o_v:o_v + m]
-    (o_v < 0: v = 0)."""
+    readout's q: the kernel's Jbar, Lambda; without ``passive`` the passive force left out)
+    into pc[o_out:o_out + m]; v = pc[o_v:o_v + m] (o_v < 0: v = 0)."""
     o = _peer_offsets(m, nv)
     pc = _f64p(pcb)
     o_S, o_jd, o_bq = o[5], o[13], o[14]
@@ -671,7 +672,7 @@ def _peer_bias(pcb: int, o_v: int, sgn: float, o_out: int, fvel: int, fjacd: int
     _call2(fvel, sm, sh)
     _call_jac(fjacd, sm, sh, pcb + 8 * o_jd, 0, p3addr, body)
     for q in range(nv):
-        pc[o_bq + q] = s_bias[q] - s_pass[q]
+        pc[o_bq + q] = s_bias[q] - s_pass[q] if passive else s_bias[q]
     for b in range(m):
         acc = 0.0
         for q in range(nv):
@@ -698,7 +699,7 @@ def _peer_quad(pcb: int, o_v: int, o_out: int, fvel: int, fjacd: int, sm: int, s
         pc[o_out + b] = -2.0 * pc[o_b0 + b]
     for sgn in (1.0, -1.0):
         _peer_bias(pcb, o_v, sgn, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
-                   dofs, axes, Jbar, Lam, p3addr, body)
+                   dofs, axes, Jbar, Lam, p3addr, body, True)
         for b in range(m):
             pc[o_out + b] = pc[o_out + b] + pc[o_bt + b]
     for b in range(m):
@@ -709,15 +710,25 @@ def _peer_quad(pcb: int, o_v: int, o_out: int, fvel: int, fjacd: int, sm: int, s
 def _peer_coriolis(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int, s_qpos: Any,
                    c_qpos: Any, nq: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int,
                    m: int, dofs: Any, axes: Any, J3: Any, Jbar: Any, Lam: Any, xd: Any,
-                   p3addr: int, body: int) -> bool:
-    """C_cor(x, xdot) (m, m) into pc's cc: christoffel_nd (the serial form: S = Jx[:, dofs]^-1,
-    the polarization's 1 + m (m + 1) readouts on the shadow at the controller's qpos) and
-    coriolis_nd at the sensed xdot; False where Jx[:, dofs] is singular."""
+                   p3addr: int, body: int, half: bool, cp: int, Xv: Any) -> bool:
+    """C_cor(x, xdot) y (m,) into pc's cy, y = X2 (PD+, cp 1) or s = X2 + omega X1
+    (Slotine-Li) into pc's sv, xdot the sensed task velocity, at the controller's qpos
+    copied into the shadow; S = Jx[:, dofs]^-1 (qdot = S xdot on a serial arm of m dofs).
+    ``half``: C_cor y = B(y, xdot), B the symmetric form of Q(v) = bias(v) - bias(0), by
+    polarization from two readouts of the bias without the passive force (qfrc_bias and
+    Jdot qdot are exactly quadratic in qdot past gravity): (bias(z + xdot) - bias(z -
+    xdot)) / (4 alpha), z = alpha y, alpha = |xdot| / |y| (C_cor y = 0 where either is 0).
+    Else christoffel_nd's symbols c from its 1 + m (m + 1) readouts in +-v pairs and
+    coriolis_nd's C_cor = c . xdot (pc's cc), then C_cor y. False where Jx[:, dofs] is
+    singular."""
     o = _peer_offsets(m, nv)
     pc = _f64p(pcb)
-    o_S, o_Sw, o_b0, o_qs, o_dg, o_cs, o_cc, o_F = o[5], o[6], o[7], o[9], o[10], o[11], \
-        o[12], o[17]
-    for a in range(m):  # Jx[:, dofs] into the F slot's neighbours: the cc slot holds it
+    o_S, o_Sw, o_b0, o_bt, o_qs, o_dg, o_cs, o_cc, o_sv, o_F, o_cy = o[5], o[6], o[7], o[8], \
+        o[9], o[10], o[11], o[12], o[15], o[17], o[18]
+    w = pc[o[3]]
+    for a in range(m):
+        pc[o_sv + a] = Xv[m + a] if cp == 1 else Xv[m + a] + w * Xv[a]
+    for a in range(m):  # Jx[:, dofs] into the cc slot (free until C_cor is formed)
         for b in range(m):
             pc[o_cc + a * m + b] = J3[axes[a] * nv + dofs[b]]
     if not _inv_small(_at(pcb, o_cc), _at(pcb, o_Sw), m, _at(pcb, o_S)):
@@ -725,8 +736,31 @@ def _peer_coriolis(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int,
     for q in range(nq):
         s_qpos[q] = c_qpos[q]
     _call2(fpos, sm, sh)
+    if half:
+        ny = 0.0
+        nx = 0.0
+        for a in range(m):
+            ny += pc[o_sv + a] * pc[o_sv + a]
+            nx += xd[a] * xd[a]
+        if not (ny > 0.0 and nx > 0.0):
+            for a in range(m):
+                pc[o_cy + a] = 0.0
+            return True
+        al = math.sqrt(nx / ny)
+        for a in range(m):  # z + xdot into F, z - xdot into qs (as directions)
+            pc[o_F + a] = al * pc[o_sv + a] + xd[a]
+            pc[o_qs + a] = al * pc[o_sv + a] - xd[a]
+        _peer_bias(pcb, o_F, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body, False)
+        for a in range(m):
+            pc[o_cy + a] = pc[o_bt + a]
+        _peer_bias(pcb, o_qs, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body, False)
+        for a in range(m):
+            pc[o_cy + a] = (pc[o_cy + a] - pc[o_bt + a]) / (4.0 * al)
+        return True
     _peer_bias(pcb, -1, 1.0, o_b0, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m, dofs,
-               axes, Jbar, Lam, p3addr, body)
+               axes, Jbar, Lam, p3addr, body, True)
     for j in range(m):  # the diagonal: Q(e_j)
         for b in range(m):
             pc[o_F + b] = 1.0 if b == j else 0.0
@@ -751,6 +785,11 @@ def _peer_coriolis(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int,
             for kk in range(m):
                 acc += pc[o_cs + (a * m + j) * m + kk] * xd[kk]
             pc[o_cc + a * m + j] = acc
+    for a in range(m):  # C_cor y
+        acc = 0.0
+        for b in range(m):
+            acc += pc[o_cc + a * m + b] * pc[o_sv + b]
+        pc[o_cy + a] = acc
     return True
 
 
@@ -759,24 +798,22 @@ def _peer_force(pcb: int, cp: int, m: int, nv: int, Xv: Any, ref: Any, rr: int, 
                 bias: Any, chat: Any, cdot: Any) -> float:
     """The Coriolis peer's task force F (m,) into pc's F, its Chat' into cdot (m, m) and its
     V (returned), term by term PDPlusND.step (cp 1) and SlotineLiND.step (cp 2: r = qr', cp
-    3: r = xdot), C_cor in pc's cc, X1 = Xv[:m], X2 = Xv[m:]."""
+    3: r = xdot), C_cor y in pc's cy (_peer_coriolis), X1 = Xv[:m], X2 = Xv[m:]."""
     o = _peer_offsets(m, nv)
     pc = _f64p(pcb)
-    o_Kp, o_Kd, o_K, o_om, o_G, o_cc, o_sv, o_rg, o_F = o[0], o[1], o[2], o[3], o[4], o[12], \
+    o_Kp, o_Kd, o_K, o_om, o_G, o_cy, o_sv, o_rg, o_F = o[0], o[1], o[2], o[3], o[4], o[18], \
         o[15], o[16], o[17]
     V = 0.0
     if cp == 1:  # F = M xdd_d + bias - C_cor X2 - Kp X1 - Kd X2, E = X2 M X2 / 2 + X1 Kp X1 / 2
         for a in range(m):
             t1 = 0.0
-            t2 = 0.0
             t3 = 0.0
             t4 = 0.0
             for b in range(m):
                 t1 += Lam[a * m + b] * ref[rr + 2 * m + b]
-                t2 += pc[o_cc + a * m + b] * Xv[m + b]
                 t3 += pc[o_Kp + a * m + b] * Xv[b]
                 t4 += pc[o_Kd + a * m + b] * Xv[m + b]
-            pc[o_F + a] = (((t1 + bias[a]) - t2) - t3) - t4
+            pc[o_F + a] = (((t1 + bias[a]) - pc[o_cy + a]) - t3) - t4
         e1 = 0.0
         e2 = 0.0
         for a in range(m):
@@ -800,15 +837,13 @@ def _peer_force(pcb: int, cp: int, m: int, nv: int, Xv: Any, ref: Any, rr: int, 
             pc[o_rg + a] = Xv[m + a] + ref[rr + m + a]
     for a in range(m):  # F = M ar + bias - C_cor s + Chat r - K s
         t1 = 0.0
-        t2 = 0.0
         t3 = 0.0
         t4 = 0.0
         for b in range(m):
             t1 += Lam[a * m + b] * (ref[rr + 2 * m + b] - w * Xv[m + b])
-            t2 += pc[o_cc + a * m + b] * pc[o_sv + b]
             t3 += chat[a * m + b] * pc[o_rg + b]
             t4 += pc[o_K + a * m + b] * pc[o_sv + b]
-        pc[o_F + a] = (((t1 + bias[a]) - t2) + t3) - t4
+        pc[o_F + a] = (((t1 + bias[a]) - pc[o_cy + a]) + t3) - t4
     for a in range(m):  # Chat' = -(Gamma s) r^T
         acc = 0.0
         for b in range(m):
@@ -942,6 +977,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
                                     da[g_K + 4], da[g_K + 5])
     cp_on = ip[I.cp]  # the Coriolis peer (PD+, Slotine-Li): its shadow, gains and scratch
+    cp_half = ip[I.cph] != 0  # its polarization from one readout per direction
     sm, sh, pcb, nqc = pp[P.sm], pp[P.sh], pp[P.pc], ip[I.nq]
     s_qpos, s_qvel = _f64p(pp[P.s_qpos]), _f64p(pp[P.s_qvel])
     s_bias, s_pass = _f64p(pp[P.s_bias]), _f64p(pp[P.s_passive])
@@ -1225,7 +1261,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         V = 0.5 * V
         if cp_on > 0 and not _peer_coriolis(pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos,
                                             nqc, s_qvel, s_bias, s_pass, nv, m, dofs, axes,
-                                            J3, Jbar, Lam, xd, base + 8 * sp3, body):
+                                            J3, Jbar, Lam, xd, base + 8 * sp3, body,
+                                            cp_half, cp_on, Xv):
             ip[I.i] = i  # Jx singular: the readable loop's own error
             return c.PY_STEP
         if peer_on or cp_on > 0:  # a peer instead of the law: the computed torque
