@@ -21,7 +21,12 @@ terms, the friction cover, the null-space posture, the actuators' limit, the Cha
 sigma-modification ``leak``; the dead zone ``deadzone``, in the law's order), the computed
 torque instead of the law (``--peer computed-torque``:
 :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND`, its P in ``prm``'s P, its
-gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat
+gains in ``AF.kp``, ``AF.kd``), PD+ and Slotine-Li (``--peer pd``, ``slotine-li``,
+``slotine-li-x2``: :class:`~clfadapt.taskspace.tracking_peers.PDPlusND` and
+:class:`~clfadapt.taskspace.tracking_peers.SlotineLiND`, their gains in the kernel's ``pc``
+array, :func:`~clfadapt.sim.arm_abi.peer_offsets`, C_cor y from readouts of the bias on the
+loop's private MjData ``shadow``), the friction cover's boundary layer, the composite
+adaptation (``composite``: its (g_c, v^2)), the anti-windup (Chat
 held on a sample the limit scales), the adaptive offset
 (``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
 offset (``b_true``).
