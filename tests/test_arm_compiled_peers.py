@@ -328,3 +328,113 @@ def test_the_layer_lowers_the_cover_and_smooths_the_command(arm7: Any) -> None:
         return float(np.abs(np.diff(res.tau[late], axis=0)).sum(axis=1).mean())
 
     assert chatter(layer) < chatter(exact)
+
+
+# == the paper's law (clf paper: J in force units; Proposition 1's form in regulation) ========
+
+PAPER_FACTORS: dict[str, list[str]] = {
+    "reference": ["regulation", "circle"],
+    "sensing": ["exact", "noise", "encoders"],
+    "estimator": ["off", "kalman"],
+    "fault": ["none", "gain-told", "off-detected"],
+    "limit": ["off", "half", "half+aw"],
+    "term": ["plain", "layer", "offset"],
+}
+
+
+def _paper_valid(c: dict[str, str]) -> bool:
+    """The estimator needs a sensor; and not the filter in regulation, nor with the Gaussian
+    sensor's velocity: there Proposition 1's form with the paper's Sontag gain (no CLF scale)
+    on the filter's estimate runs the arm away within 12-14 ms in both loops (the error
+    growing by 1e3 a sample, measured, which amplifies their rounding into different
+    stops), so those runs do not compare. (On the circle too the filter's runs stop at 12
+    ms, the same stop in both loops: compared as such.)"""
+    return _valid(c) and not (c["estimator"] == "kalman"
+                              and (c["sensing"] == "noise" or c["reference"] == "regulation"))
+
+
+PAPER_ROWS = pairwise.covering(PAPER_FACTORS, _paper_valid, seed=25, tries=60)
+
+
+@pytest.fixture(scope="module")
+def arm7_free() -> Any:
+    """arm7 without dry friction and without gravity: the paper's law (Proposition 1 in
+    regulation) dominates gravity, it does not cancel it; with gravity both loops run away
+    within 1 s (measured: 0.59-0.75 s), and the runaway amplifies their rounding (stops 6-12
+    samples apart)."""
+    from clfadapt.robots.mjcf import ARM7_XML
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    robot.model.dof_frictionloss[:] = 0.0
+    robot.model.opt.gravity[:] = 0.0
+    return robot
+
+
+def paper_settings(c: dict[str, str], duration: float = 0.5) -> ArmSettings:
+    kw: dict[str, Any] = {"duration": duration, "case": "C2", "seed": 3, "clf": "paper",
+                          "stop_error": 0.3}  # regulation's 5 |X1(0)|, on the circle too
+    if c["sensing"] == "noise":
+        kw["noise"] = (1e-5, 1e-3)
+    elif c["sensing"] == "encoders":
+        kw["encoder"] = (65536, 0.005)
+    kw["estimator"] = c["estimator"] == "kalman"
+    if c["fault"] == "gain-told":
+        kw["faults"] = (parse_fault("motor5:gain=0.3@0.2", 7),)
+        kw["fault_mode"] = "known"
+    elif c["fault"] == "off-detected":
+        kw["faults"] = (parse_fault("motor5:off@0.2", 7),)
+        kw["fault_mode"] = "detect"
+    if c["reference"] == "circle":
+        kw["reference"] = parse_reference(CIRCLE)
+    if c["limit"] != "off":
+        kw["torque_share"] = 0.5
+        kw["anti_windup"] = c["limit"] == "half+aw"
+    if c["term"] == "layer":
+        kw["boundary_layer"] = 1e-3
+    elif c["term"] == "offset":
+        kw["adapt_offset"] = "auto"
+        kw["b_true"] = (0.0, 0.0, -2.0)
+    return ArmSettings(**kw)
+
+
+def test_the_paper_covering_holds_every_pair() -> None:
+    covered = set().union(*(pairwise.pairs(c) for c in PAPER_ROWS))
+    assert covered == pairwise.feasible(PAPER_FACTORS, _paper_valid)
+    assert all(_paper_valid(c) for c in PAPER_ROWS) and len(PAPER_ROWS) <= 16
+
+
+@pytest.mark.parametrize("c", PAPER_ROWS, ids=lambda c: "-".join(c.values()))
+def test_the_paper_covering_equals_the_python_loop(arm7_free: Any, c: dict[str, str]) -> None:
+    """Each row, 0.5 s on arm7 without friction and gravity: the paper's law (its P, J / r,
+    u = tau / r; Proposition 1's form in regulation, the feedforward form on the circle)
+    compiled and within the tolerances of the Python loop."""
+    py, cc = _both(arm7_free, paper_settings(c))
+    assert_same(py, cc)
+    assert py.meta["clf"] == cc.meta["clf"] == "paper"
+
+
+def test_the_paper_law_changes_the_compiled_run(arm7_free: Any) -> None:
+    """The paper's law and the scale-free one, both compiled, regulating: the commands differ
+    far beyond the tolerance (the kernel runs the form it is given)."""
+    paper = simulate_arm(arm7_free, ArmSettings(duration=0.3, clf="paper"), compiled="wait")
+    free = simulate_arm(arm7_free, ArmSettings(duration=0.3), compiled="wait")
+    assert paper.meta["loop"] == free.meta["loop"] == "compiled"
+    assert _rel(paper.tau, free.tau) > 1e-3
+
+
+@pytest.mark.parametrize("ref", [None, CIRCLE])
+def test_the_paper_law_cancels_a_stuck_torque_as_the_loop_does(arm7_free: Any,
+                                                              ref: str | None) -> None:
+    """Motor 5 stuck at 0.2 s, told: Proposition 1's form (regulation) cancels the stuck
+    torque by -D J (J^T D^2 J)^-1 J^T s, the feedforward form by F - J^T s. The command
+    asks beyond the actuators' limit on every sample after it, and the radial scaling (its
+    largest entry changing motor) amplifies rounding: the rows part by 1e-12 from 0.33 s
+    (regulation) and 0.23 s (the circle), so they are compared up to 0.3 s and 0.22 s."""
+    dur = 0.3 if ref is None else 0.22
+    s = ArmSettings(duration=dur, case="C2", clf="paper", stop_error=0.3,
+                    faults=(parse_fault("motor5:stuck@0.2", 7),), fault_mode="known",
+                    reference=None if ref is None else parse_reference(ref))
+    py, cc = _both(arm7_free, s)
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    assert any(e[1] == "fault" for e in py.meta["events"]) or py.meta["events"]

@@ -99,6 +99,7 @@ class _AP(NamedTuple):  # addresses
     s_bias: int
     s_passive: int
     pc: int  # float64: the Coriolis peer's gains and scratch (peer_offsets; where ip[cp])
+    pl: int  # float64 (2 k m + m): the paper's law's J / r, D J / r and (J / r)^T s
 
 
 class _AI(NamedTuple):  # integers
@@ -159,6 +160,8 @@ class _AI(NamedTuple):  # integers
     # its 1 + m (m + 1) readouts in +-v pairs (fluid forces on)
     bl: int  # 1: the friction cover's boundary layer (law_nd boundary_layer; AF.bl2)
     comp: int  # 1: the composite adaptation (arm_loop composite_error; AF.gc, cv2, cveps)
+    paper: int  # 1: the paper's law (clf paper: J / r, the command u = tau / r)
+    ff: int  # 1: the law's feedforward form; 0: Proposition 1's (the paper's law, regulating)
 
 
 class _AF(NamedTuple):  # floats

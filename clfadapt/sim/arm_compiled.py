@@ -101,7 +101,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
         (getattr(s, "fault_nan_at", None) is not None,
          "a NaN injected into the plant (--fault-nan-at)"),
-        (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
         (getattr(robot, "friction", "engine") != "engine",
@@ -268,6 +267,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     offa = np.zeros(2 * m)  # b_hat, b_hat' (arm_abi.AP.off)
     BH = rows["BH"] if off_on else np.zeros(1)
     pca, sh = _peer_array(r, nv)
+    pla = np.zeros(2 * k * m + m)  # the paper's law's J / r, D J / r, (J / r)^T s
     from clfadapt.sim.arm_loop import _apply_fault, _attach_payload
 
     faults = sorted(s.faults, key=lambda f: (f.t, f.motor))
@@ -306,7 +306,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
                     (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
-                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.pc, pca),
+                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.pc, pca), (AP.pl, pla),
                     (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
                     (AP.s_passive, sh.qfrc_passive)):
         pp[slot] = addr(a)
@@ -369,6 +369,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)
     if r.ct is None and r.law.gain_cap is not None:
         ip[AI.gcap], fp[AF.gcap] = 1, float(r.law.gain_cap)
+    ip[AI.paper] = s.clf == "paper"  # the paper's law: J / r, u = tau / r
+    ip[AI.ff] = bool(r.law.feedforward)  # else Proposition 1's form (the paper's, regulating)
     if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
         ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
     if r.comp is not None:  # the composite adaptation (its error needs the estimator)
@@ -679,6 +681,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
                                  coriolis_nd(christoffel_nd(ctl, cd, r.shadow), st.xd), c_hat)
         u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)
         out = _PeerOut(Vp, cdot)
+    elif s.clf == "paper":  # the law in force units: tau = r u
+        out = law(X1, X2, vr, ar, st.M, st.J / robot.force_range[:, None], st.bias, c_hat,
+                  friction=fr, b_hat=b_hat)
+        u = out.tau / robot.force_range
     else:
         out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
         u = out.tau

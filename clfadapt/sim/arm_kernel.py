@@ -941,6 +941,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     gcap_on, gcap = ip[I.gcap] != 0, fp[F.gcap]  # the friction cover's gain cap
     bl_on, bl2 = ip[I.bl] != 0, fp[F.bl2]  # the friction cover's boundary layer
     comp_on, gc, cv2, cveps = ip[I.comp] != 0, fp[F.gc], fp[F.cv2], fp[F.cveps]
+    paper_on, ff_on = ip[I.paper] != 0, ip[I.ff] != 0  # the paper's law; its form
+    plb = pp[P.pl]  # its scratch: J / r, D J / r (k, m) each, J^T s (m) in force units
+    J0r, JL, colL = _at(plb, 0), _at(plb, k * m), _at(plb, 2 * k * m)
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -1130,12 +1133,20 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(k):
             if hl[3 * k + a] != 0.0:
                 has_s = True
+        if paper_on:  # the paper's law: its J in the actuators' force units, J / r
+            for a in range(k):
+                for b in range(m):
+                    J0r[a * m + b] = J[a * m + b] / prm[o_r + a]
         if has_s:
             for b in range(m):
                 acc = 0.0
+                acc5 = 0.0
                 for a in range(k):
                     acc += J[a * m + b] * hl[3 * k + a]
+                    if paper_on:
+                        acc5 += J0r[a * m + b] * hl[3 * k + a]
                 col[b] = acc
+                colL[b] = acc5
         d_told = False  # some motor's health told to the law: G is redone on D J
         for a in range(k):
             if hl[2 * k + a] != 1.0:
@@ -1315,11 +1326,17 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 w[a] = acc
             for a in range(m):
                 u[a] = Xv[m + a] + ref[rr + m + a]
+            JJ, cJ = J, col  # the law's J (D J) and J^T s
+            if paper_on:  # the paper's law (clf paper): D (J / r), in the actuators' units
+                for a in range(k):
+                    for b in range(m):
+                        JL[a * m + b] = hl[2 * k + a] * J0r[a * m + b]
+                JJ, cJ = JL, colL
             beta = 0.0
             for a in range(k):
                 acc = 0.0
                 for b in range(m):
-                    acc += J[a * m + b] * w[b]
+                    acc += JJ[a * m + b] * w[b]
                 lgv[a] = acc
                 beta += acc * acc
             rob = 0.0
@@ -1348,14 +1365,17 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     else:
                         fr += prm[o_fl + q] * abs(acc)
                 rob += fr
-            if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
+            if d_told or paper_on:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
                 for a in range(m):
                     for b in range(a + 1):
                         acc = 0.0
                         for q in range(k):
-                            acc += J[q * m + a] * J[q * m + b]
+                            acc += JJ[q * m + a] * JJ[q * m + b]
                         G[a * m + b] = acc
             for a in range(m):  # F = M xdd_d + bias + Chat u
+                if not ff_on:  # Proposition 1's form: only a stuck torque's -J^T s
+                    Fv[a] = -cJ[a] if has_s else 0.0
+                    continue
                 acc = 0.0
                 for b in range(m):
                     acc += Lam[a * m + b] * ref[rr + 2 * m + b]
@@ -1366,7 +1386,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc2 = acc2 + offa[a]
                 Fv[a] = acc + bias[a] + acc2
                 if has_s:  # a stuck torque is cancelled
-                    Fv[a] = Fv[a] - col[a]
+                    Fv[a] = Fv[a] - cJ[a]
                 if kf_on:  # the estimator's d^: - M d^
                     acc3 = 0.0
                     for b in range(m):
@@ -1375,8 +1395,23 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             aa = 0.0
             for a in range(m):
                 aa += vx[a] * Xv[m + a]
+            if not ff_on:  # Proposition 1: a = v1 X2 + w (-bias [+ J^T s]) - w (Chat u) + rob
+                a2 = 0.0
+                a3 = 0.0
+                for a in range(m):
+                    chu = 0.0  # (Chat u + b_hat)_a
+                    for b in range(m):
+                        chu += chat[a * m + b] * u[b]
+                    if off_on:
+                        chu = chu + offa[a]
+                    a2 += w[a] * (-bias[a])
+                    a3 += w[a] * chu
+                aa = (aa + a2) - a3
             aa += rob
-            if _chol(G, Ws, m):
+            if not ff_on and not has_s:  # no feedforward: y = 0
+                for a in range(m):
+                    y[a] = 0.0
+            elif _chol(G, Ws, m):
                 _chol_solve(Ws, m, Fv, y)
             else:  # J^T J singular: the readable loop's except branch (and its metric's)
                 ip[I.i] = i
@@ -1409,8 +1444,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for a in range(k):
                 acc = 0.0
                 for b in range(m):
-                    acc += J[a * m + b] * y[b]
+                    acc += JJ[a * m + b] * y[b]
                 tau[a] = -pgain * lgv[a] + acc
+                if paper_on:  # u = tau / r (the paper's law commands forces)
+                    tau[a] = tau[a] / prm[o_r + a]
             for a in range(m):  # Chat' = -Gamma w u^T
                 acc = 0.0
                 for b in range(m):
