@@ -1,7 +1,8 @@
-"""The compiled arm step (:mod:`clfadapt.sim.arm_compiled`) with the Coriolis peers, PD+ and
-Slotine-Li (``--peer pd``, ``slotine-li``, ``slotine-li-x2``:
-:class:`~clfadapt.taskspace.tracking_peers.PDPlusND`, :class:`SlotineLiND`), against the
-Python arm loop.
+"""The compiled arm step (:mod:`clfadapt.sim.arm_compiled`) against the Python arm loop for
+what it took last (issue 25): the Coriolis peers PD+ and Slotine-Li (``--peer pd``,
+``slotine-li``, ``slotine-li-x2``: :class:`~clfadapt.taskspace.tracking_peers.PDPlusND`,
+:class:`SlotineLiND`), the friction cover's boundary layer, the composite adaptation and
+the paper's law (``clf="paper"``).
 
 The kernel needs C_cor(x, xdot) y only (y = X2 for PD+, s for Slotine-Li): with S = Jx^-1
 (qdot = S xdot), on a private MjData at the controller's q, from two readouts of the bias
@@ -9,16 +10,23 @@ without the passive force, (bias(z + xdot) - bias(z - xdot)) / 4 alpha with z = 
 symmetric form of the quadratic bias, which :func:`~clfadapt.robots.coriolis.christoffel_nd`
 polarizes into the symbols from 1 + m (m + 1) readouts); with fluid forces christoffel_nd's
 own symbols. Its Gauss-Jordan inverse, the polarization's order and its Cholesky solves
-round otherwise than the Python loop's numpy, so the rows are compared
-within tests/test_arm_compiled.py's tolerances: RTOL = 1e-12 on the trajectory, RTOL_LAW =
-1e-9 on the law's quantities, the same samples, statuses, messages and events.
+round otherwise than the Python loop's numpy, so the rows are compared within
+tests/test_arm_compiled.py's tolerances: RTOL = 1e-12 on the trajectory, RTOL_LAW = 1e-9 on
+the law's quantities, the same samples, statuses, messages and events.
 
-The configurations are a pairwise covering of controller (PD+, Slotine-Li, slotine-li-x2) x
-sensing (exact, noise, encoders) x estimator x fault (none, motor 2 at half gain told, the
-detector on a healthy arm: on this square arm a motor the detector declares dead leaves two
-motors for three axes, J^T D^2 J singular, and both loops stop there) x reference (regulation, the circle) x limit (off, half the range,
-and with the anti-windup), built greedily with a fixed seed and checked complete, 1 s each
-on tests/test_arm_peers.py's square arm (n = m = 3, gravity and damping, no dry friction).
+Three pairwise coverings (greedy, a fixed seed, checked complete):
+
+- the peers: controller (PD+, Slotine-Li, slotine-li-x2) x sensing (exact, noise, encoders)
+  x estimator x fault (none, motor 2 at half gain told, the detector on a healthy arm: on
+  this square arm a motor the detector declares dead leaves two motors for three axes, J^T
+  D^2 J singular, and both loops stop there) x reference (regulation, the circle) x limit
+  (off, half the range, and with the anti-windup), 1 s each on tests/test_arm_peers.py's
+  square arm (n = m = 3, gravity and damping, no dry friction);
+- the law's terms: (boundary layer, composite, both) x sensing x estimator x fault (motor 5
+  off at 0.2 s, told or detected) x reference x limit, 0.5 s on the shipped arm7 (its dry
+  friction, before the first stick-slip);
+- the paper's law: reference x sensing x estimator x fault x limit x (plain, layer,
+  adaptive offset), 0.5 s on arm7 without friction and gravity.
 """
 
 from __future__ import annotations
