@@ -26,7 +26,8 @@ gains in ``AF.kp``, ``AF.kd``), PD+ and Slotine-Li (``--peer pd``, ``slotine-li`
 :class:`~clfadapt.taskspace.tracking_peers.SlotineLiND`, their gains in the kernel's ``pc``
 array, :func:`~clfadapt.sim.arm_abi.peer_offsets`, C_cor y from readouts of the bias on the
 loop's private MjData ``shadow``), the friction cover's boundary layer, the composite
-adaptation (``composite``: its (g_c, v^2)), the anti-windup (Chat
+adaptation (``composite``: its (g_c, v^2)), the paper's law (``clf="paper"``: J / r, u =
+tau / r, Proposition 1's form in regulation), the anti-windup (Chat
 held on a sample the limit scales), the adaptive offset
 (``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``) and a hidden constant
 offset (``b_true``).
