@@ -43,8 +43,8 @@ def test_the_composite_learns_c_through_the_estimator(friction: bool) -> None:
                                           encoder=(65536, None), estimator=True,
                                           composite=comp), compiled=comp is not None)
         assert res.status == "completed", res.message
-        if comp is not None:  # the compiled step hands it to the Python loop by name
-            assert "the composite adaptation" in res.meta["loop"]
+        if comp is not None:  # the compiled step takes it (tests/test_arm_compiled_peers.py)
+            assert "does not take" not in res.meta["loop"], res.meta["loop"]
         got[comp] = res
     g, c = got[None], got["auto"]
     assert g.meta["composite"] is None and c.meta["composite"] == 1.0  # g_c [1/s]
