@@ -9,7 +9,7 @@ from typing import NamedTuple
 from clfadapt.sim.compiled_abi import source_digest
 
 __all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "det_offsets", "kf_offsets",
-           "prm_offsets", "scratch_offsets"]
+           "peer_offsets", "prm_offsets", "scratch_offsets"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
@@ -94,6 +94,14 @@ class _AP(NamedTuple):  # addresses
     BH: int  # (N, m) b_hat of every sample (where ip[off])
     c_damper: int  # the controller's qfrc_damper (nv,): out of b_q with the law's friction
     # model (where ip[fmod])
+    sm: int  # the Coriolis peers' shadow: the controller's mjModel*, a private mjData* of it
+    sh: int  # (christoffel_nd's ``shadow``; where ip[cp])
+    s_qpos: int  # the shadow's arrays
+    s_qvel: int
+    s_bias: int
+    s_passive: int
+    pc: int  # float64: the Coriolis peer's gains and scratch (peer_offsets; where ip[cp])
+    pl: int  # float64 (2 k m + m): the paper's law's J / r, D J / r and (J / r)^T s
 
 
 class _AI(NamedTuple):  # integers
@@ -149,6 +157,16 @@ class _AI(NamedTuple):  # integers
     fmod: int  # 1: the law's own friction model (a robot read with friction="model"): b_q
     # without the dofs' damping, the nominal F^T (fl tanh(F u / v_eps) + b F u) in the
     # feedforward and the cover's fl (1 - |tanh|) on the friction dofs' rows F = Jbar
+    cp: int  # the Coriolis peer instead of the law (tracking_peers): 0 none, 1 PD+
+    # (PDPlusND), 2 Slotine-Li (SlotineLiND, r = qr'), 3 Slotine-Li r = xdot (slotine-li-x2)
+    nq: int  # the controller's model's nq (the shadow's qpos, copied whole)
+    cph: int  # 1: C_cor y from two readouts of the bias without the passive force,
+    # (bias(z + v) - bias(z - v)) / 4 alpha, z = alpha y; 0: christoffel_nd's symbols from
+    # its 1 + m (m + 1) readouts in +-v pairs (fluid forces on)
+    bl: int  # 1: the friction cover's boundary layer (law_nd boundary_layer; AF.bl2)
+    comp: int  # 1: the composite adaptation (arm_loop composite_error; AF.gc, cv2, cveps)
+    paper: int  # 1: the paper's law (clf paper: J / r, the command u = tau / r)
+    ff: int  # 1: the law's feedforward form; 0: Proposition 1's (the paper's law, regulating)
 
 
 class _AF(NamedTuple):  # floats
@@ -170,6 +188,10 @@ class _AF(NamedTuple):  # floats
     cacc: int  # the acceleration metric's c [(m/s^2) per unit of v2] (where ip[acc])
     gcap: int  # the Sontag gain's cap p_cap [-] with the friction cover (where ip[gcap])
     veps_m: int  # the law's friction model's smooth sign scale v_eps (where ip[fmod])
+    bl2: int  # the boundary layer's 2 |P21|_2 eps [model length] (where ip[bl])
+    gc: int  # the composite adaptation's rate g_c [1/s], its v^2 [m^2/s^2] and the nominal
+    cv2: int  # friction's sign scale v_eps [rad/s or m/s] (where ip[comp])
+    cveps: int
 
 
 AP = _AP(*range(len(_AP._fields)))
@@ -389,3 +411,55 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     o += 1 + kc * (k + 1)
     return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, hd, rest,
             idx, dr, keys, o)
+
+
+def peer_offsets(m: int, nv: int) -> tuple[int, ...]:
+    """Where the Coriolis peer's numbers sit in ``pc`` (PD+ and Slotine-Li,
+    :mod:`clfadapt.taskspace.tracking_peers`): its gains Kp, Kd (PD+: omega^2 Lambda0, 2 omega
+    Lambda0) and K (Slotine-Li's omega Lambda0), (m, m) each [N/m, N s/m], omega (1) [1/s],
+    Gamma (m, m) [1/kg/s]; the sample's scratch: the velocity map S = Jx^-1 (m, m), its
+    elimination's copy (m, m), the task bias at zero velocity b0 (m), a readout's bias (m),
+    a polarization's sum (m), Q(e_j) (m, m: column j), the Christoffel symbols c (m, m, m),
+    C_cor (m, m), a readout's Jdot (3, nv), its joint bias (nv), s (m), the regressor r
+    (m), the task force F (m), C_cor y (m: y = X2 for PD+, s for Slotine-Li); the last entry
+    is the size."""
+    o = 0
+    Kp = o
+    o += m * m
+    Kd = o
+    o += m * m
+    K = o
+    o += m * m
+    om = o
+    o += 1
+    G = o
+    o += m * m
+    S = o
+    o += m * m
+    Sw = o
+    o += m * m
+    b0 = o
+    o += m
+    bt = o
+    o += m
+    qs = o
+    o += m
+    dg = o
+    o += m * m
+    cs = o
+    o += m * m * m
+    cc = o
+    o += m * m
+    jd = o
+    o += 3 * nv
+    bq = o
+    o += nv
+    sv = o
+    o += m
+    rg = o
+    o += m
+    F = o
+    o += m
+    cy = o
+    o += m
+    return (Kp, Kd, K, om, G, S, Sw, b0, bt, qs, dg, cs, cc, jd, bq, sv, rg, F, cy, o)

@@ -21,7 +21,13 @@ terms, the friction cover, the null-space posture, the actuators' limit, the Cha
 sigma-modification ``leak``; the dead zone ``deadzone``, in the law's order), the computed
 torque instead of the law (``--peer computed-torque``:
 :class:`~clfadapt.taskspace.tracking_peers.ComputedTorqueND`, its P in ``prm``'s P, its
-gains in ``AF.kp``, ``AF.kd``; the other peers take the Python loop), the anti-windup (Chat
+gains in ``AF.kp``, ``AF.kd``), PD+ and Slotine-Li (``--peer pd``, ``slotine-li``,
+``slotine-li-x2``: :class:`~clfadapt.taskspace.tracking_peers.PDPlusND` and
+:class:`~clfadapt.taskspace.tracking_peers.SlotineLiND`, their gains in the kernel's ``pc``
+array, :func:`~clfadapt.sim.arm_abi.peer_offsets`, C_cor y from readouts of the bias on the
+loop's private MjData ``shadow``), the friction cover's boundary layer, the composite
+adaptation (``composite``: its (g_c, v^2)), the paper's law (``clf="paper"``: J / r, u =
+tau / r, Proposition 1's form in regulation), the anti-windup (Chat
 held on a sample the limit scales), the adaptive offset
 (``adapt_offset``: b_hat in the kernel's ``off`` array, its rows ``BH``), a hidden constant
 offset (``b_true``), the law's own friction model (a robot read with ``friction="model"``:
@@ -81,6 +87,7 @@ SPEC = cache.KernelSpec(
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
 
 PROGRESS_EVERY = 1000  # samples between two progress reports (the Python loop's)
+CORIOLIS_PEERS = {"pd": 1, "slotine-li": 2, "slotine-li-x2": 3}  # arm_abi.AI.cp's codes
 REFUSED_KEYS = 16  # the detector's reported changes the kernel holds (arm_abi.det_offsets)
 
 
@@ -96,10 +103,7 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (robot._others.size > 0, "actuators the law does not drive"),
         (robot.k > robot.model.nv, "more motors than dofs"),
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
-        (getattr(s, "boundary_layer", None) is not None,
-         "the boundary layer (--boundary-layer)"),
-        (getattr(s, "clf", "scale-free") != "scale-free", "the paper's law (clf paper)"),
-        (getattr(s, "peer", None) not in (None, "computed-torque"),
+        (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
     )
     for on, what in checks:
@@ -159,6 +163,9 @@ class ArmRun(NamedTuple):
     bel: Any = None  # the loop's law health (d, s) (k,) each: set in place at the end
     b_true: Any = None  # (m,) the hidden constant offset b (zeros: none)
     ct: Any = None  # the computed torque (tracking_peers.ComputedTorqueND) instead of the law
+    cp: Any = None  # PD+ or Slotine-Li (tracking_peers.PDPlusND, SlotineLiND) instead of it
+    shadow: Any = None  # christoffel_nd's private MjData of the controller's model (with cp)
+    comp: Any = None  # the composite adaptation's (g_c [1/s], v^2 [m^2/s^2]) or None
     said: Any = None  # MuJoCo's warnings of the run (list of str; the reset message's words)
 
 
@@ -199,7 +206,9 @@ def _params(r: ArmRun) -> np.ndarray:
     Gb = mz if law.gamma_b_matrix is None else law.gamma_b_matrix.ravel()
     Gbi = mz if law.gamma_b_inv is None else law.gamma_b_inv.ravel()
     P = law.P if r.ct is None else r.ct.P  # the peer's W = X^T P X
-    parts = (np.asarray(P).ravel(), law.N, law.gamma_matrix.ravel(), law.gamma_inv.ravel(),
+    # Slotine-Li's W reads its own Gamma^-1 (prm's Gamma^-1 slot)
+    Gi = r.cp.gamma_inv if getattr(r.cp, "adapts", False) else law.gamma_inv
+    parts = (np.asarray(P).ravel(), law.N, law.gamma_matrix.ravel(), np.asarray(Gi).ravel(),
              np.asarray(r.C, dtype=float).ravel(), robot.force_range, robot.gain, bp[:, 0],
              bp[:, 1], bp[:, 2], robot._kv, robot._damp, robot.fric, robot.ee_offset,
              r.q_post, pm.jnt_range[jl, 0] if len(jl) else [],
@@ -258,6 +267,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     off_on = r.law.gamma_b_matrix is not None
     offa = np.zeros(2 * m)  # b_hat, b_hat' (arm_abi.AP.off)
     BH = rows["BH"] if off_on else np.zeros(1)
+    pca, sh = _peer_array(r, nv)
+    pla = np.zeros(2 * k * m + m)  # the paper's law's J / r, D J / r, (J / r)^T s
     from clfadapt.sim.arm_loop import (
         _BAD,
         _STEP1_BAD,
@@ -273,7 +284,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     hl[:k], hl[2 * k:3 * k] = 1.0, 1.0
     health = (hl[:k], hl[k:2 * k], hl[2 * k:3 * k], hl[3 * k:])  # views: set in place
     spans: list[tuple[int, np.ndarray, np.ndarray]] = []  # (from sample, plant's d, s)
-    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl,
+    keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl, sh,
                        *ints.values()]
     pp = np.zeros(len(AP), dtype=np.int64)
     names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
@@ -303,8 +314,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.jlim, jlim), (AP.jseen, jseen), (AP.prm, prm), (AP.ref, REF),
                     (AP.sc, sc), (AP.chat, chat), (AP.NQ, NQ), (AP.NV, NV), (AP.sens, sens),
                     (AP.hl, hl), (AP.kf, kfa), (AP.XE, XE), (AP.det, dfa), (AP.LOST, LOST),
-                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.c_damper, dd.qfrc_damper)):
+                    (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.c_damper, dd.qfrc_damper),
+                    (AP.pc, pca), (AP.pl, pla),
+                    (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
+                    (AP.s_passive, sh.qfrc_passive)):
         pp[slot] = addr(a)
+    pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
                  "BPOS", "BQ"):
         pp[getattr(AP, name)] = addr(rows[name])
@@ -337,6 +352,12 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.leak] = r.law.leak is not None
     ip[AI.dz] = r.law.deadzone is not None
     ip[AI.peer] = r.ct is not None
+    ip[AI.cp] = CORIOLIS_PEERS[s.peer] if r.cp is not None else 0
+    ip[AI.nq] = cmm.nq
+    # one readout per direction unless the passive force holds more than damping, springs
+    # and gravity compensation (fluid forces: their part even in qdot is in christoffel_nd's
+    # +-v pairs, so those are kept)
+    ip[AI.cph] = not (float(cm.opt.density) > 0.0 or float(cm.opt.viscosity) > 0.0)
     for name in ("det", "dvel", "nf", "cap", "dL", "dP", "nlags", "lag0", "lag1", "confirm",
                  "kc"):
         ip[getattr(AI, name)] = dpar[name]
@@ -362,6 +383,15 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         ip[AI.acc], fp[AF.cacc] = 1, float(r.law.acceleration_gain)
     if r.ct is None and r.law.gain_cap is not None:
         ip[AI.gcap], fp[AF.gcap] = 1, float(r.law.gain_cap)
+    ip[AI.paper] = s.clf == "paper"  # the paper's law: J / r, u = tau / r
+    ip[AI.ff] = bool(r.law.feedforward)  # else Proposition 1's form (the paper's, regulating)
+    if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
+        ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
+    if r.comp is not None:  # the composite adaptation (its error needs the estimator)
+        if r.kf is None:  # pragma: no cover - composite_gain refuses it
+            raise RuntimeError("the composite adaptation needs the estimator")
+        ip[AI.comp] = 1
+        fp[AF.gc], fp[AF.cv2], fp[AF.cveps] = r.comp[0], r.comp[1], float(s.v_eps)
     fp[AF.tau_f] = 0.0 if tau_f is None else float(tau_f)
     from clfadapt.sim.arm_loop import FRICTION_V_EPS
 
@@ -495,6 +525,29 @@ def _nan_sample(t_nan: float | None, dt: float, N: int) -> int:
     while i < N and not i * dt >= t_nan:
         i += 1
     return i
+
+
+def _peer_array(r: ArmRun, nv: int) -> tuple[np.ndarray, Any]:
+    """The kernel's ``pc`` (:func:`clfadapt.sim.arm_abi.peer_offsets`: the Coriolis peer's
+    gains, its scratch zero) and the shadow MjData its readouts run on (the loop's own, else
+    a new one of the controller's model); zeros (and the loop's or a new shadow) without a
+    Coriolis peer."""
+    m = r.robot.m
+    o = arm_abi.peer_offsets(m, nv)
+    a = np.zeros(o[-1])
+    sh = r.shadow if r.shadow is not None else mujoco.MjData(r.cm)
+    cp = r.cp
+    if cp is None:
+        return a, sh
+    if len(r.robot.dofs) != m:  # pragma: no cover - arm_peer_refusal refuses n > m
+        raise RuntimeError("a Coriolis peer needs as many mechanism dofs as task axes")
+    Kp, Kd, K, om, G = o[:5]
+    if hasattr(cp, "Kp"):  # PD+
+        a[Kp:Kp + m * m], a[Kd:Kd + m * m] = np.ravel(cp.Kp), np.ravel(cp.Kd)
+    else:  # Slotine-Li
+        a[K:K + m * m], a[G:G + m * m] = np.ravel(cp.K), np.ravel(cp.gamma_matrix)
+    a[om] = cp.omega
+    return a, sh
 
 
 def _fault_sample(t_f: float, dt: float, N: int) -> int:
@@ -646,6 +699,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     from clfadapt.errors import SingularConfigurationError
     from clfadapt.robots.mjcf import ARM_COND_MAX
     from clfadapt.sim.arm_loop import _detect, _model_qdd, _null_space, _PeerOut
+    from clfadapt.taskspace.tracking_peers import least_norm_command
 
     robot, s, pm, pd, cd, ctl, law = r.robot, r.s, r.pm, r.pd, r.cd, r.ctl, r.law
     m, k = robot.m, robot.k
@@ -703,9 +757,27 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
         u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
         out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
+    elif r.cp is not None:  # PD+ / Slotine-Li: C_cor at the sensed q and xdot
+        from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
+
+        Fp, cdot, Vp = r.cp.step(X1, X2, vr, ar, st.M, st.bias,
+                                 coriolis_nd(christoffel_nd(ctl, cd, r.shadow), st.xd), c_hat)
+        u = least_norm_command(Fp, st.J, eff_bel, stuck_bel)
+        out = _PeerOut(Vp, cdot)
+    elif s.clf == "paper":  # the law in force units: tau = r u
+        out = law(X1, X2, vr, ar, st.M, st.J / robot.force_range[:, None], st.bias, c_hat,
+                  friction=fr, b_hat=b_hat)
+        u = out.tau / robot.force_range
     else:
         out = law(X1, X2, vr, ar, st.M, st.J, st.bias, c_hat, friction=fr, b_hat=b_hat)
         u = out.tau
+    if r.comp is not None:  # the loop's composite term: Chat' -= (g_c / v^2) e u^T
+        from clfadapt.sim.arm_loop import composite_error
+
+        e_c = composite_error(st, kf.disturbance(), qd, ctl, s.v_eps)
+        u_c = X2 + vr
+        out = out._replace(c_hat_dot=out.c_hat_dot - r.comp[0] / (r.comp[1] + u_c @ u_c)
+                           * np.outer(e_c, u_c))
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     sat = out.saturated
@@ -717,7 +789,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         if ratio > 1.0:
             u = u / ratio
             sat = True
-    cw = (out.V if ct is not None else law.W(out.V, c_hat, r.C) if b_hat is None
+    cw = (out.V if ct is not None else r.cp.W(out.V, c_hat, r.C) if r.cp is not None
+          else law.W(out.V, c_hat, r.C) if b_hat is None
           else law.W(out.V, c_hat, r.C, b_hat, r.b_true))
     if not np.all(np.isfinite(u)):
         return ("diverged", f"NaN or Inf in the command at t = {t:.4f} s"), False, c_hat

@@ -109,6 +109,7 @@ _prm_offsets = _jit(pytypes.FunctionType(c.prm_offsets.__code__, {}, "prm_offset
 _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "scratch_offsets"))
 _kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
 _det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offsets"))
+_peer_offsets = _jit(pytypes.FunctionType(c.peer_offsets.__code__, {}, "peer_offsets"))
 
 
 @njit(**_JIT)
@@ -646,6 +647,276 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
+@njit(**_JIT)
+def _inv_small(A: Any, W: Any, n: int, out: Any) -> bool:
+    """out = A^-1 (n, n) by Gauss-Jordan elimination with partial pivoting on W (a copy of
+    A); False where a pivot is zero (numpy's inv raises there)."""
+    for a in range(n * n):
+        W[a] = A[a]
+        out[a] = 0.0
+    for a in range(n):
+        out[a * n + a] = 1.0
+    for col in range(n):
+        piv, best = col, abs(W[col * n + col])
+        for r in range(col + 1, n):
+            if abs(W[r * n + col]) > best:
+                piv, best = r, abs(W[r * n + col])
+        if not best > 0.0:
+            return False
+        if piv != col:
+            for b in range(n):
+                W[col * n + b], W[piv * n + b] = W[piv * n + b], W[col * n + b]
+                out[col * n + b], out[piv * n + b] = out[piv * n + b], out[col * n + b]
+        dinv = 1.0 / W[col * n + col]
+        for b in range(n):
+            W[col * n + b] *= dinv
+            out[col * n + b] *= dinv
+        for r in range(n):
+            if r != col:
+                f = W[r * n + col]
+                if f != 0.0:
+                    for b in range(n):
+                        W[r * n + b] -= f * W[col * n + b]
+                        out[r * n + b] -= f * out[col * n + b]
+    return True
+
+
+@njit(**_JIT)
+def _peer_bias(pcb: int, o_v: int, sgn: float, o_out: int, fvel: int, fjacd: int, sm: int,
+               sh: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, dofs: Any,
+               axes: Any, Jbar: Any, Lam: Any, p3addr: int, body: int,
+               passive: bool) -> None:
+    """One readout of christoffel_nd on the shadow (its qpos set, mj_fwdPosition run):
+    qvel = S (sgn v) on the mechanism's m dofs (0 elsewhere), mj_fwdVelocity, and the task
+    bias Jbar^T (qfrc_bias - qfrc_passive) - Lambda Jdot qdot (MjcfRobot.state's, at the
+    readout's q: the kernel's Jbar, Lambda; without ``passive`` the passive force left out)
+    into pc[o_out:o_out + m]; v = pc[o_v:o_v + m] (o_v < 0: v = 0)."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_S, o_jd, o_bq = o[5], o[13], o[14]
+    for q in range(nv):
+        s_qvel[q] = 0.0
+    if o_v >= 0:
+        for j in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += pc[o_S + j * m + b] * (sgn * pc[o_v + b])
+            s_qvel[dofs[j]] = acc
+    _call2(fvel, sm, sh)
+    _call_jac(fjacd, sm, sh, pcb + 8 * o_jd, 0, p3addr, body)
+    for q in range(nv):
+        pc[o_bq + q] = s_bias[q] - s_pass[q] if passive else s_bias[q]
+    for b in range(m):
+        acc = 0.0
+        for q in range(nv):
+            acc += Jbar[q * m + b] * pc[o_bq + q]
+        acc2 = 0.0
+        for a in range(m):
+            ra = axes[a] * nv
+            jv = 0.0
+            for q in range(nv):
+                jv += pc[o_jd + ra + q] * s_qvel[q]
+            acc2 += Lam[b * m + a] * jv
+        pc[o_out + b] = acc - acc2
+
+
+@njit(**_JIT)
+def _peer_quad(pcb: int, o_v: int, o_out: int, fvel: int, fjacd: int, sm: int, sh: int,
+               s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, dofs: Any, axes: Any,
+               Jbar: Any, Lam: Any, p3addr: int, body: int) -> None:
+    """christoffel_nd's quad(v) = ((-2 b0 + bias(v)) + bias(-v)) / 2 into pc[o_out:]."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_b0, o_bt = o[7], o[8]
+    for b in range(m):
+        pc[o_out + b] = -2.0 * pc[o_b0 + b]
+    for sgn in (1.0, -1.0):
+        _peer_bias(pcb, o_v, sgn, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body, True)
+        for b in range(m):
+            pc[o_out + b] = pc[o_out + b] + pc[o_bt + b]
+    for b in range(m):
+        pc[o_out + b] = 0.5 * pc[o_out + b]
+
+
+@njit(**_JIT)
+def _peer_coriolis(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int, s_qpos: Any,
+                   c_qpos: Any, nq: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int,
+                   m: int, dofs: Any, axes: Any, J3: Any, Jbar: Any, Lam: Any, xd: Any,
+                   p3addr: int, body: int, half: bool, cp: int, Xv: Any) -> bool:
+    """C_cor(x, xdot) y (m,) into pc's cy, y = X2 (PD+, cp 1) or s = X2 + omega X1
+    (Slotine-Li) into pc's sv, xdot the sensed task velocity, at the controller's qpos
+    copied into the shadow; S = Jx[:, dofs]^-1 (qdot = S xdot on a serial arm of m dofs).
+    ``half``: C_cor y = B(y, xdot), B the symmetric form of Q(v) = bias(v) - bias(0), by
+    polarization from two readouts of the bias without the passive force (qfrc_bias and
+    Jdot qdot are exactly quadratic in qdot past gravity): (bias(z + xdot) - bias(z -
+    xdot)) / (4 alpha), z = alpha y, alpha = |xdot| / |y| (C_cor y = 0 where either is 0).
+    Else christoffel_nd's symbols c from its 1 + m (m + 1) readouts in +-v pairs and
+    coriolis_nd's C_cor = c . xdot (pc's cc), then C_cor y. False where Jx[:, dofs] is
+    singular."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_S, o_Sw, o_b0, o_bt, o_qs, o_dg, o_cs, o_cc, o_sv, o_F, o_cy = o[5], o[6], o[7], o[8], \
+        o[9], o[10], o[11], o[12], o[15], o[17], o[18]
+    w = pc[o[3]]
+    for a in range(m):
+        pc[o_sv + a] = Xv[m + a] if cp == 1 else Xv[m + a] + w * Xv[a]
+    for a in range(m):  # Jx[:, dofs] into the cc slot (free until C_cor is formed)
+        for b in range(m):
+            pc[o_cc + a * m + b] = J3[axes[a] * nv + dofs[b]]
+    if not _inv_small(_at(pcb, o_cc), _at(pcb, o_Sw), m, _at(pcb, o_S)):
+        return False
+    for q in range(nq):
+        s_qpos[q] = c_qpos[q]
+    _call2(fpos, sm, sh)
+    if half:
+        ny = 0.0
+        nx = 0.0
+        for a in range(m):
+            ny += pc[o_sv + a] * pc[o_sv + a]
+            nx += xd[a] * xd[a]
+        if not (ny > 0.0 and nx > 0.0):
+            for a in range(m):
+                pc[o_cy + a] = 0.0
+            return True
+        al = math.sqrt(nx / ny)
+        for a in range(m):  # z + xdot into F, z - xdot into qs (as directions)
+            pc[o_F + a] = al * pc[o_sv + a] + xd[a]
+            pc[o_qs + a] = al * pc[o_sv + a] - xd[a]
+        _peer_bias(pcb, o_F, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body, False)
+        for a in range(m):
+            pc[o_cy + a] = pc[o_bt + a]
+        _peer_bias(pcb, o_qs, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                   dofs, axes, Jbar, Lam, p3addr, body, False)
+        for a in range(m):
+            pc[o_cy + a] = (pc[o_cy + a] - pc[o_bt + a]) / (4.0 * al)
+        return True
+    _peer_bias(pcb, -1, 1.0, o_b0, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m, dofs,
+               axes, Jbar, Lam, p3addr, body, True)
+    for j in range(m):  # the diagonal: Q(e_j)
+        for b in range(m):
+            pc[o_F + b] = 1.0 if b == j else 0.0
+        _peer_quad(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m, dofs,
+                   axes, Jbar, Lam, p3addr, body)
+        for a in range(m):
+            pc[o_dg + a * m + j] = pc[o_qs + a]
+            pc[o_cs + (a * m + j) * m + j] = pc[o_qs + a]
+    for j in range(m):
+        for kk in range(j + 1, m):
+            for b in range(m):
+                pc[o_F + b] = 1.0 if (b == j or b == kk) else 0.0
+            _peer_quad(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                       dofs, axes, Jbar, Lam, p3addr, body)
+            for a in range(m):
+                v = 0.5 * (pc[o_qs + a] - pc[o_dg + a * m + j] - pc[o_dg + a * m + kk])
+                pc[o_cs + (a * m + j) * m + kk] = v
+                pc[o_cs + (a * m + kk) * m + j] = v
+    for a in range(m):  # C_cor_ij = sum_k c_ijk xdot_k
+        for j in range(m):
+            acc = 0.0
+            for kk in range(m):
+                acc += pc[o_cs + (a * m + j) * m + kk] * xd[kk]
+            pc[o_cc + a * m + j] = acc
+    for a in range(m):  # C_cor y
+        acc = 0.0
+        for b in range(m):
+            acc += pc[o_cc + a * m + b] * pc[o_sv + b]
+        pc[o_cy + a] = acc
+    return True
+
+
+@njit(**_JIT)
+def _peer_force(pcb: int, cp: int, m: int, nv: int, Xv: Any, ref: Any, rr: int, Lam: Any,
+                bias: Any, chat: Any, cdot: Any) -> float:
+    """The Coriolis peer's task force F (m,) into pc's F, its Chat' into cdot (m, m) and its
+    V (returned), term by term PDPlusND.step (cp 1) and SlotineLiND.step (cp 2: r = qr', cp
+    3: r = xdot), C_cor y in pc's cy (_peer_coriolis), X1 = Xv[:m], X2 = Xv[m:]."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_Kp, o_Kd, o_K, o_om, o_G, o_cy, o_sv, o_rg, o_F = o[0], o[1], o[2], o[3], o[4], o[18], \
+        o[15], o[16], o[17]
+    V = 0.0
+    if cp == 1:  # F = M xdd_d + bias - C_cor X2 - Kp X1 - Kd X2, E = X2 M X2 / 2 + X1 Kp X1 / 2
+        for a in range(m):
+            t1 = 0.0
+            t3 = 0.0
+            t4 = 0.0
+            for b in range(m):
+                t1 += Lam[a * m + b] * ref[rr + 2 * m + b]
+                t3 += pc[o_Kp + a * m + b] * Xv[b]
+                t4 += pc[o_Kd + a * m + b] * Xv[m + b]
+            pc[o_F + a] = (((t1 + bias[a]) - pc[o_cy + a]) - t3) - t4
+        e1 = 0.0
+        e2 = 0.0
+        for a in range(m):
+            s1 = 0.0
+            s2 = 0.0
+            for b in range(m):
+                s1 += Lam[a * m + b] * Xv[m + b]
+                s2 += pc[o_Kp + a * m + b] * Xv[b]
+            e1 += Xv[m + a] * s1
+            e2 += Xv[a] * s2
+        V = 0.5 * e1 + 0.5 * e2
+        for a in range(m * m):
+            cdot[a] = 0.0
+        return V
+    w = pc[o_om]  # Slotine-Li: s = X2 + w X1, qr = xdot_d - w X1, ar = xdd_d - w X2
+    for a in range(m):
+        pc[o_sv + a] = Xv[m + a] + w * Xv[a]
+        if cp == 2:
+            pc[o_rg + a] = ref[rr + m + a] - w * Xv[a]
+        else:
+            pc[o_rg + a] = Xv[m + a] + ref[rr + m + a]
+    for a in range(m):  # F = M ar + bias - C_cor s + Chat r - K s
+        t1 = 0.0
+        t3 = 0.0
+        t4 = 0.0
+        for b in range(m):
+            t1 += Lam[a * m + b] * (ref[rr + 2 * m + b] - w * Xv[m + b])
+            t3 += chat[a * m + b] * pc[o_rg + b]
+            t4 += pc[o_K + a * m + b] * pc[o_sv + b]
+        pc[o_F + a] = (((t1 + bias[a]) - pc[o_cy + a]) + t3) - t4
+    for a in range(m):  # Chat' = -(Gamma s) r^T
+        acc = 0.0
+        for b in range(m):
+            acc += pc[o_G + a * m + b] * pc[o_sv + b]
+        for b in range(m):
+            cdot[a * m + b] = -(acc * pc[o_rg + b])
+    e1 = 0.0
+    for a in range(m):
+        s1 = 0.0
+        for b in range(m):
+            s1 += Lam[a * m + b] * pc[o_sv + b]
+        e1 += pc[o_sv + a] * s1
+    return 0.5 * e1
+
+
+@njit(**_JIT)
+def _composite(cdot: Any, Lam: Any, Jbar: Any, kfa: Any, k_nd: int, prm: Any, o_fl: int,
+               c_qvel: Any, dofs: Any, u: Any, m: int, ndof: int, gc: float, cv2: float,
+               cveps: float) -> None:
+    """The composite term of arm_loop (its composite_error and the loop's update): e =
+    Lambda d^ - Jbar[dofs]^T tau_nom, tau_nom = -fl tanh(qd / v_eps) at the sensed joint
+    velocities, d^ the filter's new d (kfa[k_nd:]); Chat' -= g_c / (v^2 + |u|^2) e u^T, u =
+    X2 + xdot_d."""
+    uu = 0.0
+    for b in range(m):
+        uu += u[b] * u[b]
+    kc = gc / (cv2 + uu)
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += Lam[a * m + b] * kfa[k_nd + b]
+        acc2 = 0.0
+        for j in range(ndof):
+            q = dofs[j]
+            acc2 += Jbar[q * m + a] * (-prm[o_fl + q] * math.tanh(c_qvel[q] / cveps))
+        ea = acc - acc2
+        for b in range(m):
+            cdot[a * m + b] = cdot[a * m + b] - kc * (ea * u[b])
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (its mj_step1 not yet done) until the last sample, a
@@ -703,6 +974,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     gcap_on, gcap = ip[I.gcap] != 0, fp[F.gcap]  # the friction cover's gain cap
     fmod_on, veps_m = ip[I.fmod] != 0, fp[F.veps_m]  # the law's own friction model
     c_damp = _f64p(pp[P.c_damper])
+    bl_on, bl2 = ip[I.bl] != 0, fp[F.bl2]  # the friction cover's boundary layer
+    comp_on, gc, cv2, cveps = ip[I.comp] != 0, fp[F.gc], fp[F.cv2], fp[F.cveps]
+    paper_on, ff_on = ip[I.paper] != 0, ip[I.ff] != 0  # the paper's law; its form
+    plb = pp[P.pl]  # its scratch: J / r, D J / r (k, m) each, J^T s (m) in force units
+    J0r, JL, colL = _at(plb, 0), _at(plb, k * m), _at(plb, 2 * k * m)
     (oP, oN, oG, oGi, oC, o_r, o_gain, o_b0, o_b1, o_b2, o_kv, o_damp, o_fl, o_off, o_qpost,
      o_jlo, o_jhi, o_jmg, o_lim, oGb, oGbi, o_bt, _) = _prm_offsets(nv, k, m, ndof, nj)
     (sMq, sL, sMinv, sB, sJ3, _sJr, sJ3d, sJM, sA3, sLam, sJbar, sJ, sbq, sjdq, sbias, sx,
@@ -738,6 +1014,12 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                                                                         kc)
     D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
                                     da[g_K + 4], da[g_K + 5])
+    cp_on = ip[I.cp]  # the Coriolis peer (PD+, Slotine-Li): its shadow, gains and scratch
+    cp_half = ip[I.cph] != 0  # its polarization from one readout per direction
+    sm, sh, pcb, nqc = pp[P.sm], pp[P.sh], pp[P.pc], ip[I.nq]
+    s_qpos, s_qvel = _f64p(pp[P.s_qpos]), _f64p(pp[P.s_qvel])
+    s_bias, s_pass = _f64p(pp[P.s_bias]), _f64p(pp[P.s_passive])
+    o_pF = _peer_offsets(m, nv)[17]
     r_null = k - m
     mm = 2 * m
     while True:
@@ -888,12 +1170,20 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(k):
             if hl[3 * k + a] != 0.0:
                 has_s = True
+        if paper_on:  # the paper's law: its J in the actuators' force units, J / r
+            for a in range(k):
+                for b in range(m):
+                    J0r[a * m + b] = J[a * m + b] / prm[o_r + a]
         if has_s:
             for b in range(m):
                 acc = 0.0
+                acc5 = 0.0
                 for a in range(k):
                     acc += J[a * m + b] * hl[3 * k + a]
+                    if paper_on:
+                        acc5 += J0r[a * m + b] * hl[3 * k + a]
                 col[b] = acc
+                colL[b] = acc5
         d_told = False  # some motor's health told to the law: G is redone on D J
         for a in range(k):
             if hl[2 * k + a] != 1.0:
@@ -1017,7 +1307,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(mm):
             V += vx[a] * Xv[a]
         V = 0.5 * V
-        if peer_on:  # the computed torque (tracking_peers.ComputedTorqueND), W = X^T P X
+        if cp_on > 0 and not _peer_coriolis(pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos,
+                                            nqc, s_qvel, s_bias, s_pass, nv, m, dofs, axes,
+                                            J3, Jbar, Lam, xd, base + 8 * sp3, body,
+                                            cp_half, cp_on, Xv):
+            ip[I.i] = i  # Jx singular: the readable loop's own error
+            return c.PY_STEP
+        if peer_on or cp_on > 0:  # a peer instead of the law: the computed torque
+            # (tracking_peers.ComputedTorqueND, W = X^T P X) or PD+ / Slotine-Li (their W)
             for a in range(m):
                 u[a] = Xv[m + a] + ref[rr + m + a]
             if d_told:  # G = (D J)^T (D J), its lower triangle
@@ -1027,14 +1324,20 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         for q in range(k):
                             acc += J[q * m + a] * J[q * m + b]
                         G[a * m + b] = acc
+            if cp_on > 0:  # PD+ / Slotine-Li: F, Chat' and V (tracking_peers' step)
+                V = _peer_force(pcb, cp_on, m, nv, Xv, ref, rr, Lam, bias, chat, cdot)
             for a in range(m):  # F = M (xdd_d - Kp X1 - Kd X2) + bias + C xdot [- J^T s]
-                acc = 0.0
-                for b in range(m):
-                    acc += Lam[a * m + b] * (ref[rr + 2 * m + b] - kp * Xv[b] - kd * Xv[m + b])
-                acc2 = 0.0
-                for b in range(m):
-                    acc2 += prm[oC + a * m + b] * u[b]
-                Fv[a] = acc + bias[a] + acc2
+                if cp_on > 0:
+                    Fv[a] = _f64p(pcb)[o_pF + a]
+                else:
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Lam[a * m + b] * (ref[rr + 2 * m + b] - kp * Xv[b]
+                                                 - kd * Xv[m + b])
+                    acc2 = 0.0
+                    for b in range(m):
+                        acc2 += prm[oC + a * m + b] * u[b]
+                    Fv[a] = acc + bias[a] + acc2
                 if has_s:
                     Fv[a] = Fv[a] - col[a]
             if _chol(G, Ws, m):
@@ -1047,8 +1350,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for b in range(m):
                     acc += J[a * m + b] * y[b]
                 tau[a] = acc
-            for a in range(m * m):
-                cdot[a] = 0.0
+            if cp_on == 0:
+                for a in range(m * m):
+                    cdot[a] = 0.0
             aa = math.nan
             beta = math.nan
         else:  # the law
@@ -1059,11 +1363,17 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 w[a] = acc
             for a in range(m):
                 u[a] = Xv[m + a] + ref[rr + m + a]
+            JJ, cJ = J, col  # the law's J (D J) and J^T s
+            if paper_on:  # the paper's law (clf paper): D (J / r), in the actuators' units
+                for a in range(k):
+                    for b in range(m):
+                        JL[a * m + b] = hl[2 * k + a] * J0r[a * m + b]
+                JJ, cJ = JL, colL
             beta = 0.0
             for a in range(k):
                 acc = 0.0
                 for b in range(m):
-                    acc += J[a * m + b] * w[b]
+                    acc += JJ[a * m + b] * w[b]
                 lgv[a] = acc
                 beta += acc * acc
             rob = 0.0
@@ -1079,19 +1389,33 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc = 0.0
                     for b in range(m):
                         acc += Jbar[q * m + b] * w[b]
-                    fr += prm[o_fl + q] * abs(acc)
+                    if bl_on:  # the boundary layer: g tanh(g / e), e = 2 |P21| eps
+                        # |Lam^-1 Jbar_q^T| (law_nd._layer_widths; Lam^-1 = A3); 0 at e = 0
+                        e2 = 0.0
+                        for a in range(m):
+                            acc4 = 0.0
+                            for b in range(m):
+                                acc4 += A3[a * m + b] * Jbar[q * m + b]
+                            e2 += acc4 * acc4
+                        eq = bl2 * math.sqrt(e2)
+                        fr += prm[o_fl + q] * (acc * math.tanh(acc / eq) if eq > 0.0 else 0.0)
+                    else:
+                        fr += prm[o_fl + q] * abs(acc)
                 rob += fr
             if fmod_on:  # the law's friction model: F^T f_nom into e (free until the posture)
                 fr = _fm_cover(ndof, dofs, m, Jbar, w, u, prm, o_fl, o_damp, veps_m, e)
                 rob += fr
-            if d_told:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
+            if d_told or paper_on:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
                 for a in range(m):
                     for b in range(a + 1):
                         acc = 0.0
                         for q in range(k):
-                            acc += J[q * m + a] * J[q * m + b]
+                            acc += JJ[q * m + a] * JJ[q * m + b]
                         G[a * m + b] = acc
             for a in range(m):  # F = M xdd_d + bias + Chat u
+                if not ff_on:  # Proposition 1's form: only a stuck torque's -J^T s
+                    Fv[a] = -cJ[a] if has_s else 0.0
+                    continue
                 acc = 0.0
                 for b in range(m):
                     acc += Lam[a * m + b] * ref[rr + 2 * m + b]
@@ -1104,7 +1428,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if fmod_on:  # + the friction model's nominal force
                     Fv[a] = Fv[a] + e[a]
                 if has_s:  # a stuck torque is cancelled
-                    Fv[a] = Fv[a] - col[a]
+                    Fv[a] = Fv[a] - cJ[a]
                 if kf_on:  # the estimator's d^: - M d^
                     acc3 = 0.0
                     for b in range(m):
@@ -1113,8 +1437,23 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             aa = 0.0
             for a in range(m):
                 aa += vx[a] * Xv[m + a]
+            if not ff_on:  # Proposition 1: a = v1 X2 + w (-bias [+ J^T s]) - w (Chat u) + rob
+                a2 = 0.0
+                a3 = 0.0
+                for a in range(m):
+                    chu = 0.0  # (Chat u + b_hat)_a
+                    for b in range(m):
+                        chu += chat[a * m + b] * u[b]
+                    if off_on:
+                        chu = chu + offa[a]
+                    a2 += w[a] * (-bias[a])
+                    a3 += w[a] * chu
+                aa = (aa + a2) - a3
             aa += rob
-            if _chol(G, Ws, m):
+            if not ff_on and not has_s:  # no feedforward: y = 0
+                for a in range(m):
+                    y[a] = 0.0
+            elif _chol(G, Ws, m):
                 _chol_solve(Ws, m, Fv, y)
             else:  # J^T J singular: the readable loop's except branch (and its metric's)
                 ip[I.i] = i
@@ -1147,8 +1486,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             for a in range(k):
                 acc = 0.0
                 for b in range(m):
-                    acc += J[a * m + b] * y[b]
+                    acc += JJ[a * m + b] * y[b]
                 tau[a] = -pgain * lgv[a] + acc
+                if paper_on:  # u = tau / r (the paper's law commands forces)
+                    tau[a] = tau[a] / prm[o_r + a]
             for a in range(m):  # Chat' = -Gamma w u^T
                 acc = 0.0
                 for b in range(m):
@@ -1200,6 +1541,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if math.sqrt(s2) < d0:
                     for a in range(m * m):
                         cdot[a] = 0.0
+            if comp_on:  # the composite adaptation: Chat' -= g_c / (v^2 + |u|^2) e u^T
+                _composite(cdot, Lam, Jbar, kfa, k_nd, prm, o_fl, c_qvel, dofs, u, m, ndof,
+                           gc, cv2, cveps)
         # --- the null-space posture (arm_loop._null_space, the law's health D) ---
         if null_on:  # u + Z y, y the least squares of (Nn Minv B^T D Z) y = rhs
             for q in range(nv):
@@ -1367,7 +1711,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for q in range(m):
                     acc += prm[oGi + a * m + q] * (chat[q * m + b] - prm[oC + q * m + b])
                 E2 += (chat[a * m + b] - prm[oC + a * m + b]) * acc
-        Wv = V if peer_on else V + 0.5 * E2  # the peer's W = X^T P X (its P in prm)
+        # the computed torque's W = X^T P X (its P in prm), PD+'s E; Slotine-Li's V + 1/2
+        # tr(E^T Gamma^-1 E) with its own Gamma^-1 in prm
+        Wv = V if (peer_on or cp_on == 1) else V + 0.5 * E2
         if off_on:  # + 1/2 (b_hat - b)^T Gamma_b^-1 (b_hat - b)
             E3 = 0.0
             for a in range(m):
