@@ -105,6 +105,9 @@ def unsupported(robot: Any, s: Any) -> str | None:
         (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
+        (getattr(s, "boundary_layer", None) is not None
+         and getattr(robot, "friction", "engine") == "model",
+         "the boundary layer over the law's friction model (its mismatch's smooth cover)"),
     )
     for on, what in checks:
         if on:
