@@ -809,7 +809,8 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "                if gov:  # the governed reference's row, here (governor_compiled.row)",
      "                if False:  # the governed reference's row, here (governor_compiled.row)",
      _COMPGOV, "the kernel reads the scratch row, not the governed reference's"),
-    # == issue 25, the whole robot's speed (helper wr25): tests/test_compiled_model.py ===    ("wr25-model-no-comvel", _C + "sim/compiled.py",
+    # == issue 25, the whole robot's speed (helper wr25): tests/test_compiled_model.py ==========
+    ("wr25-model-no-comvel", _C + "sim/compiled.py",
      '"mj_makeConstraint",\n                "mj_comVel")',
      '"mj_makeConstraint",\n                )', _MODEL,
      "the controller model's stages without mj_comVel (its bias from stale cvel)"),
@@ -838,7 +839,6 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("wr25d-payload-change-from-now", _C + "taskspace/detect_compiled.py",
      "    ds[po + 3] = ax - ds[b]\n", "    ds[po + 3] = ax\n", _COMPDET,
      "the payload's change generator without the acceleration lag samples back"),
-=======
     # == issue 25: PD+ and Slotine-Li in the arm kernel (armpeer25) ==========================
     ("arm-kernel-peer-coriolis-dropped", _C + "sim/arm_kernel.py",
      "                acc += pc[o_cs + (a * m + j) * m + kk] * xd[kk]",
