@@ -12,6 +12,7 @@ before it are the kernel's.
 from __future__ import annotations
 
 import math
+import mmap
 from typing import Any
 
 import numpy as np
@@ -179,10 +180,10 @@ def test_the_rows_pages_are_populated_ahead() -> None:
 
     if not sys.platform.startswith("linux"):
         pytest.skip("MADV_POPULATE_WRITE is Linux's")
-    plain = np.zeros(4 << 20)
-    if _faults_writing(plain) < 8:
-        pytest.skip("fresh pages do not fault here (nothing to populate)")
-    a = np.zeros(4 << 20)
+    # fresh anonymous pages (an mmap of its own: np.zeros may reuse memory glibc kept)
+    plain = np.frombuffer(mmap.mmap(-1, 32 << 20), dtype=np.float64)
+    assert _faults_writing(plain) >= 8
+    a = np.frombuffer(mmap.mmap(-1, 32 << 20), dtype=np.float64)
     arm_compiled._populate([a])
     assert arm_compiled._madvise[0] is not None
     n = _faults_writing(a)
