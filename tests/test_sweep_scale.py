@@ -80,6 +80,38 @@ def test_batched_sweep_matches_the_single_runs(reference: dict[str, Any],
                 assert b[k] == v, (a["index"], k)
 
 
+def test_a_small_batched_manipulator_sweep_keeps_every_worker(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The manipulator's (and an arm's) batched loop is one compiled run per case, whose cost
+    grows with every case: a 40-case batched sweep on 2 workers keeps both (issue 25's
+    realism bench ran on one: 0.35 of the bare engine's cases a minute, 0.59 on two); the ODE
+    plant's numpy batch keeps the one-worker floor below MIN_BATCH_PER_WORKER."""
+    assert not SS.vectorized(S.make_config("manipulator"))
+    assert SS.vectorized(S.make_config("ode"))
+    seen: list[int] = []
+    real = SS.engines.make_engine
+
+    def spy(workers: int, *a: Any, **kw: Any) -> Any:
+        seen.append(workers)
+        return real(workers, *a, **kw)
+
+    monkeypatch.setattr(SS.engines, "make_engine", spy)
+    monkeypatch.setattr(SS.sweep_batch, "run_batch_chunk", _records_only)
+    for plant, want in (("manipulator", 2), ("ode", 1)):
+        cfg = S.make_config(plant, duration=0.05)
+        with pytest.raises(_Stop):
+            SS.run(cfg, 40, 0, SS.Plan(workers=2, batch=True), progress=False)
+        assert seen[-1] == want, plant
+
+
+class _Stop(Exception):
+    pass
+
+
+def _records_only(cfg: Any, items: Any) -> list[dict[str, Any]]:
+    raise _Stop  # the engine was made: the worker count is what the test reads
+
+
 def test_batch_splits_into_tasks() -> None:
     items = list(enumerate(range(10_000)))
     tasks, size = SS.split_tasks(items, SS.Plan(batch=True), workers=2)

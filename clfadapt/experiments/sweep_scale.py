@@ -24,7 +24,7 @@ from clfadapt.errors import ConfigurationError
 from clfadapt.experiments import engines, sweep, sweep_batch, sweep_table
 from clfadapt.io.progress import ProgressBar
 
-__all__ = ["Plan", "check", "loop_name", "run", "split_tasks"]
+__all__ = ["Plan", "check", "loop_name", "run", "split_tasks", "vectorized"]
 
 CHECKPOINT_S = 10.0  # [s] the table is rewritten at most this often while the sweep runs
 # A batch's per-step cost hardly grows with its size (numpy's per-call overhead): below about
@@ -39,7 +39,9 @@ class Plan:
 
     Attributes:
         workers: processes (or, on ``scheduler="local"``, LocalCluster workers); a batched
-            sweep on this machine uses one per ``MIN_BATCH_PER_WORKER`` cases at most.
+            sweep of the ODE plant on this machine uses one per ``MIN_BATCH_PER_WORKER``
+            cases at most (the manipulator's and an arm's, compiled case by case, all of them:
+            :func:`vectorized`).
         scheduler: None (this machine: in-process for 1 worker, else a process pool),
             ``"local"``, an address such as ``tcp://host:port``, or ``""`` for the address in
             ``$DASK_SCHEDULER_ADDRESS``.
@@ -84,6 +86,14 @@ def check(cfg: sweep.Config, n: int, plan: Plan) -> None:
         sweep_table.check_path(plan.parquet)
     if plan.scheduler is not None:
         engines.check_scheduler(plan.scheduler)
+
+
+def vectorized(cfg: sweep.Config) -> bool:
+    """Whether ``cfg``'s batched loop steps its cases together (the ODE plant's numpy batch,
+    whose per-step cost hardly grows with the cases: :data:`MIN_BATCH_PER_WORKER`), rather
+    than one compiled run after another (the manipulator and a ``--model`` arm: their cost
+    grows with every case, so every worker the plan asks for is kept)."""
+    return cfg.plant not in ("manipulator", "model")
 
 
 def split_tasks(items: Sequence[tuple[int, int]], plan: Plan,
@@ -137,7 +147,7 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     fn = sweep_batch.run_batch_chunk if plan.batch else sweep.run_chunk
     t0 = time.perf_counter()
     workers = plan.workers
-    if plan.batch and plan.scheduler is None:
+    if plan.batch and plan.scheduler is None and vectorized(cfg):
         workers = max(1, min(workers, -(-len(todo) // MIN_BATCH_PER_WORKER)))
     with engines.make_engine(workers, plan.scheduler,
                              plan.scheduler_timeout_s) as engine:

@@ -52,4 +52,8 @@ SWEEP25_MUTANTS: tuple[Row, ...] = (
      '        return (f"the compiled step is being built for the next runs by {who}; this '
      'run takes the "', _CACHE,
      "another process's build told as 'being built', as if this run built it"),
+    ("s25-manipulator-batch-one-worker", _C + "experiments/sweep_scale.py",
+     "    if plan.batch and plan.scheduler is None and vectorized(cfg):",
+     "    if plan.batch and plan.scheduler is None:", (_T + "test_sweep_scale.py",),
+     "a small batched manipulator sweep runs on one worker (the ODE batch's floor)"),
 )
