@@ -123,7 +123,6 @@ def test_the_bench_row_of_the_realism_sweep() -> None:
     batched realism sweep's, side by side; every case compiled; both tables the Python
     pool's."""
     pytest.importorskip("distributed")
-    sys.path.insert(0, str(ROOT / "scripts"))
     from benchlib import bench_manipulator as BM
 
     rep = BM.realism_batched(n_batch=4, n_single=2, seed=0, workers=2, duration=0.3,
@@ -143,7 +142,6 @@ def test_the_bench_row_of_the_realism_sweep() -> None:
 def test_the_bench_compares_every_key_of_the_records() -> None:
     """The tables' comparison is of whole records: one changed key anywhere is a
     difference."""
-    sys.path.insert(0, str(ROOT / "scripts"))
     from benchlib import bench_manipulator as BM
 
     a = [{"index": 0, "iae": 1.0, "realism": {"fault": None}}, {"index": 1, "iae": 2.0}]
