@@ -117,7 +117,7 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
          c11: float, c12: float, c21: float, c22: float, lp: Any, tau: Any) -> tuple:
     """The peer of ``lp`` at the state the controller sees (X [m, m/s]; tracking: the error,
     with xdot_d (vdx, vdy) [m/s] and xddot_d (adx, ady) [m/s^2]), M = [[m11, m12], [m12,
-    m22]] [kg], J (k, 2) row-major, bias (bx, by) [N], its estimate Chat (c11 ... c22):
+    m22]] in kg, J (k, 2) row-major, bias (bx, by) [N], its estimate Chat (c11 ... c22):
     writes tau (k,) [N m] and returns (d11, d12, d21, d22, V, a, beta, saturated, ok) as the
     loop reads the peer's output (Chat' row-major; NaN where the peer has no such quantity);
     ``ok`` False where the peer raises (a singular J^T J or M)."""
