@@ -490,6 +490,7 @@ def test_the_build_process_clears_its_lock_or_marks_it_failed(
         return 0.0
 
     monkeypatch.setattr(compiled, "warm_up", warm_up)
+    monkeypatch.setattr(compiled, "_IN_BACKGROUND_BUILD", False)
     os.makedirs(compiled.cache_dir())
     lock = Path(compiled.build_lock())
     lock.write_text("1 building\n")  # the parent's (pid 1), before it wrote the build's
@@ -504,6 +505,9 @@ def test_the_build_process_clears_its_lock_or_marks_it_failed(
     lock.write_text("7 building\n")  # another build's: left alone
     compiled._build_in_background(str(lock), 1)
     assert lock.read_text() == "7 building\n"
+    # the process goes on (here, pytest's): its later runs wait for another build again
+    # (left True, the docs' settle-kernel test failed after this one in the same worker)
+    assert compiled._IN_BACKGROUND_BUILD is False
 
 
 _EDITED_AFTER_IMPORT = r"""

@@ -1791,7 +1791,7 @@ def _build_in_background(lock: str, parent: int, warm: str = "") -> int:
         return bool(words) and words[0] in (str(os.getpid()).encode(), str(parent).encode())
 
     global _IN_BACKGROUND_BUILD
-    _IN_BACKGROUND_BUILD = True
+    was, _IN_BACKGROUND_BUILD = _IN_BACKGROUND_BUILD, True
     try:
         if warm:  # another kernel's warm-up, "module:function"
             import importlib
@@ -1806,6 +1806,8 @@ def _build_in_background(lock: str, parent: int, warm: str = "") -> int:
             with contextlib.suppress(OSError):
                 _write_lock(lock, os.getpid(), "failed", exclusive=False)
         return 1
+    finally:  # called in a process that goes on (a test): its later builds wait again
+        _IN_BACKGROUND_BUILD = was
     if ours():
         with contextlib.suppress(OSError):
             os.unlink(lock)
