@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -46,3 +47,44 @@ def built() -> None:
     why = compiled.available() or compiled.ready(wait=True)
     if why is not None:
         pytest.skip(f"no compiled step here: {why}")
+
+
+# Process-wide flags of the package that a test may set by calling a worker's or a background
+# build's entry in-process. One left set leaks into whichever test this worker runs next (the
+# stop-35 CI failure: test_kernel_cache's in-process background build left
+# compiled._IN_BACKGROUND_BUILD True, and test_docs's settle-kernel test, later in the same
+# xdist worker, then never waited). Checked after every test, so the test that leaks is the
+# one that fails, whatever the order.
+_PROCESS_FLAGS = (
+    ("clfadapt.sim.compiled", "_IN_BACKGROUND_BUILD"),
+    ("clfadapt.experiments.sweep", "_IN_CASE"),
+    ("clfadapt.experiments.sweep", "_STOP"),
+    ("clfadapt.experiments.engines", "_IN_TASK"),
+    ("clfadapt.experiments.workers", "_PARENT"),
+    ("clfadapt.experiments.workers", "_BUSY"),
+)
+_MISSING = object()
+
+
+def _flags() -> dict[str, object]:
+    import importlib
+
+    # imported here (once per worker; then a lookup): a flag set by the test that first
+    # imports its module is caught by that test, not by the next one
+    return {f"{mod}.{name}": getattr(importlib.import_module(mod), name, _MISSING)
+            for mod, name in _PROCESS_FLAGS}
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_process_flags() -> Iterator[None]:
+    """Fail the test that leaves one of the package's process-wide flags changed."""
+    before = _flags()
+    yield
+    after = _flags()
+    leaked = sorted(k for k in before if after[k] is not before[k] and after[k] != before[k])
+    for key in leaked:  # put back, so that the next test runs as it would alone
+        mod, name = key.rsplit(".", 1)
+        setattr(sys.modules[mod], name, before[key])
+    if leaked:
+        pytest.fail(f"this test left process-wide state changed: {', '.join(leaked)} "
+                    "(restore it, e.g. with monkeypatch.setattr)", pytrace=False)
