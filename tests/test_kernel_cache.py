@@ -538,14 +538,16 @@ def test_the_key_is_of_the_code_imported_not_of_the_file_edited_since(tmp_path: 
                     ignore=shutil.ignore_patterns("__pycache__"))
     cache = tmp_path / "cache"
     env = {**_env(cache), "PYTHONPATH": str(pkg)}
+    # (a fresh copy of the sources: numba compiles the kernel module's eager functions again
+    # at import, 27 s of CPU; .ci/run's load once took it past a 120-s limit)
     p = subprocess.run([sys.executable, "-c", _EDITED_AFTER_IMPORT], capture_output=True,
-                       text=True, timeout=120, cwd=tmp_path, env=env)
+                       text=True, timeout=900, cwd=tmp_path, env=env)
     assert p.returncode == 0, p.stderr
     seen = json.loads(p.stdout.strip().splitlines()[-1])
     assert seen["after"] == seen["before"] == seen["filed"]
     fresh = subprocess.run([sys.executable, "-c", "from clfadapt.sim import compiled; "
                             "print(compiled._fingerprint()['sources'])"],
-                           capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+                           capture_output=True, text=True, timeout=900, cwd=tmp_path, env=env)
     assert fresh.returncode == 0, fresh.stderr
     assert fresh.stdout.strip() != seen["filed"]  # the edited file is another kernel's key
     mod = pkg / "clfadapt" / "sim" / "compiled_kernel.py"
