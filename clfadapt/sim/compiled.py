@@ -82,7 +82,8 @@ __all__ = ["ControllerW", "KernelSpec", "NoW", "Prepared", "available", "build",
 
 KERNEL_SOURCES = ("compiled_abi.py", "compiled_kernel.py", "../taskspace/law_compiled.py",
                   "../taskspace/detect_compiled.py", "governor_compiled.py",
-                  "hidden_compiled.py", "../taskspace/peers_compiled.py")
+                  "hidden_compiled.py", "../taskspace/peers_compiled.py",
+                  "../taskspace/preload_compiled.py")
 _LOADED: list[Any] = []  # [the ctypes function, the llvmlite engine that holds its code]
 
 
@@ -602,8 +603,6 @@ def unsupported(view: Any, controller: Any, stages: Any, W_fn: Any, probe: Any,
     if W_fn is not None and not isinstance(W_fn, NoW) and not (
             isinstance(W_fn, ControllerW) and W_fn.ctrl is controller):
         return "this W function"
-    if getattr(controller, "probe_amp", 0.0) > 0.0:
-        return "the detector's probe (--detect-probe)"
     from clfadapt.taskspace import peers_compiled
 
     if peers_compiled.is_peer(controller):  # a peer instead of the one law
@@ -805,6 +804,7 @@ class Prepared(NamedTuple):
     # the state is replaced where it grows), else None
     dl: Any = None  # its log for the reports (steps + 1, ip[IP.dlog]), else None
     gov: Any = None  # a governed reference: (the TimeScaled, its gs, its gl), else None
+    pr: Any = None  # the supervisor's probe (preload_compiled.pack), else None
 
 
 def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps: int,
@@ -869,6 +869,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     gp, gs, gl = (governor_compiled.pack(gov, gx, steps) if gov is not None else
                   (np.zeros(1), np.zeros(1), np.zeros(1)))
     own_path = gov is None and _own_path(stages.reference)
+    pr = _probe_params(sup)  # the supervisor's probe (amplitude 0: none)
     if own_path:  # the kernel evaluates the path's full(i dt) itself (no rows from Python)
         gp = governor_compiled.path_params(stages.reference)
     snap_rows, snap_src = probe.snapshot
@@ -882,7 +883,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "anchor_src": anchor_src, "act": ap, "act_st": act_st, "cmd": cmd, "over": over,
               "sv": sv, "ev": ev, "xm": xm, "enc": enc, "enc_st": enc_st, "kf": kf, "xe": xe,
               "xo": xo, "jt": jt, "ngi": ngi, "ngf": ngf, "dp": dp, "ds": ds, "dl": dl,
-              "gp": gp, "gs": gs, "gl": gl, "gx": gx}
+              "gp": gp, "gs": gs, "gl": gl, "gx": gx, "pr": pr}
     if nview is not None:
         nd = nview.data
         arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias,
@@ -953,7 +954,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
                     model=model, payload=payload, ds=[ds, dp] if detect else None,
-                    dl=dl if dlog else None, gov=None if gov is None else (gov, gs, gl))
+                    dl=dl if dlog else None, gov=None if gov is None else (gov, gs, gl),
+                    pr=pr)
 
 
 def _own_path(ref: Any) -> bool:
@@ -1099,6 +1101,14 @@ def _supervisor(controller: Any, k: int) -> tuple[Any, np.ndarray]:
     return controller, sv
 
 
+def _probe_params(sup: Any) -> np.ndarray:
+    """The supervisor's probe for the kernel (:func:`clfadapt.taskspace.preload_compiled.
+    pack`; its amplitude 0 without one)."""
+    from clfadapt.taskspace import preload_compiled
+
+    return preload_compiled.pack(sup)
+
+
 def _next_told(sup: Any) -> float:
     return float(sup._pending[0].t) if sup._pending else math.inf
 
@@ -1140,10 +1150,21 @@ def _absorb_supervisor(prep: Prepared) -> None:
     _flush_events(prep)
     k = prep.sv.size - 5
     sup._n = int(prep.ip[IP.nlaw])
+    _absorb_probe(prep)
     if prep.ds is not None:
         _absorb_detector(prep, k)
     if prep.sv[4] != 0.0:
         sup._last_cmd = prep.sv[5:5 + k].tolist()
+
+
+def _absorb_probe(prep: Prepared) -> None:
+    """The supervisor's ``probe_level`` as its own calls would have left it (the kernel's
+    last level; untouched without a probe)."""
+    from clfadapt.taskspace import preload_compiled as pc
+
+    pr = prep.pr
+    if pr is not None and pr[pc.PR_AMP] > 0.0:
+        prep.sup.probe_level = float(pr[pc.PR_LEVEL])
 
 
 def _excluded(sup: Any, k: int) -> list[bool]:

@@ -116,6 +116,8 @@ class _PP(NamedTuple):  # the kernel's addresses: slots of its first argument
     cqpos: int
     cbias: int
     cJ: int
+    pr: int  # the supervisor's probe (--detect-probe; taskspace.preload_compiled.pack): [its
+    #          amplitude (0: none), frequency, dt, has a limit, the limit, the last level]
 
 
 class _IP(NamedTuple):  # its integers

@@ -23,7 +23,7 @@ from numba.extending import intrinsic
 
 from clfadapt.sim import compiled_abi as c
 from clfadapt.sim import governor_compiled, hidden_compiled
-from clfadapt.taskspace import detect_compiled, law_compiled, peers_compiled
+from clfadapt.taskspace import detect_compiled, law_compiled, peers_compiled, preload_compiled
 
 __all__ = ["build"]
 
@@ -137,6 +137,7 @@ _gov_row, _gov_path = _GOV["row"], _GOV["path"]
 _adversarial = _jit_law(hidden_compiled)["adversarial"]
 _PEER = _jit_law(peers_compiled, _hypot=_py_hypot)  # Sontag's p_s with CPython's hypot
 _peer, _peer_w = _PEER["peer"], _PEER["peer_w"]
+_probe = _jit_law(preload_compiled)["probe"]  # the detector's probe (--detect-probe)
 
 
 @njit(**_JIT)
@@ -488,6 +489,8 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         _f64p(pp[P.cbias])
     cJ = _f64p(pp[P.cJ])
     gpv, gsv, glv, gxv = _f64p(pp[P.gp]), _f64p(pp[P.gs]), _f64p(pp[P.gl]), _f64p(pp[P.gx])
+    prv = _f64p(pp[P.pr])
+    probed = prv[preload_compiled.PR_AMP] > 0.0  # the supervisor's probe (--detect-probe)
     while True:
         if resume != 1:  # 0: a new sample; 2: the sample again from its state, after TOLD
             # (or DECLARE); 3: the same, its detector's check again (after GROW)
@@ -670,6 +673,9 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             st[10] = d12
             st[11] = d21
             st[12] = d22
+            if probed:  # FaultAwareController._probe: + p n along the null space of J^T D
+                _probe(prv, tau, J, lp, law_compiled.LP_VEC + 3 * k,
+                       lp[law_compiled.LP_HEALTH] != 0.0, k, i)
             if sup:  # FaultAwareController: its last command, its cond(D J) check
                 for j in range(k):
                     sv[5 + j] = tau[j]
