@@ -99,14 +99,16 @@ def test_the_command_line_takes_it_and_refuses_bad_ones(capsys: pytest.CaptureFi
     assert len(err) == 1 and "amplitude" in err[0]
 
 
-def test_the_compiled_step_hands_a_probed_run_to_python() -> None:
+def test_the_compiled_step_takes_a_probed_run() -> None:
+    """A probed run is no longer refused by the compiled step (it runs there bit for bit:
+    tests/test_compiled_probe.py); the loop's note, where no kernel is loaded, names no
+    probe."""
     from clfadapt.run.scenarios import run_engine
 
     sc = Scenario(plant="manipulator", duration=0.05, fault_mode="detect",
                   detect_probe=(0.2, 10.0))
     res = run_engine(sc, compiled=True)
-    assert res.meta["loop"] == "python (compiled step does not take the detector's probe " \
-        "(--detect-probe) yet)"
+    assert "probe" not in res.meta["loop"], res.meta["loop"]
 
 
 # -- the engine: the probe moves nothing while healthy ----------------------------------------

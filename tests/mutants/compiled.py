@@ -30,6 +30,7 @@ _MOREC = (_T + "test_arm_compiled_more.py",)
 _COMPEST = (_T + "test_compiled_estimator.py",)
 _COMPDET = (_T + "test_compiled_detect.py",)
 _COMPGOV = (_T + "test_compiled_governor.py",)
+_COMPPRB = (_T + "test_compiled_probe.py",)
 _MODEL = (_T + "test_compiled_model.py",)
 _PEERC = (_T + "test_arm_compiled_peers.py",)
 
@@ -774,6 +775,35 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("i25c-grow-skips-check", _C + "sim/compiled.py",
      "            ip[IP.resume] = 3\n", "            ip[IP.resume] = 2\n", _COMPDET,
      "after GROW the sample resumed past its check (it is never tested)"),
+    # == issue 25: the detector's probe in the planar kernel (probek) =======================
+    ("pk25-null-cross-sign", _C + "taskspace/preload_compiled.py",
+     "    c1 = g2x * g0y - g2y * g0x", "    c1 = g2x * g0y + g2y * g0x", _COMPPRB,
+     "the null vector's second entry with a wrong cross product: the probe moves the task"),
+    ("pk25-null-ignores-health", _C + "taskspace/preload_compiled.py",
+     "        if health and lp[e0 + j] == 0.0:\n            continue",
+     "        if False:\n            continue", _COMPPRB,
+     "the null vector over the first three motors, a motor believed off among them"),
+    ("pk25-two-motors-probe", _C + "taskspace/preload_compiled.py",
+     "    if got < 3:\n", "    if got < 2:\n", _COMPPRB,
+     "the probe kept with two healthy motors left (no null space)"),
+    ("pk25-clamp-on-the-limit", _C + "taskspace/preload_compiled.py",
+     "    limit *= 1.0 - 1e-9  # strictly inside", "    limit *= 1.0  # strictly inside",
+     _COMPPRB, "the headroom up to the limit itself, not 1e-9 inside"),
+    ("pk25-square-half", _C + "taskspace/preload_compiled.py",
+     "    return amp if int(2.0 * freq * n * dt + 1e-9) % 2 == 0 else -amp",
+     "    return amp if int(freq * n * dt + 1e-9) % 2 == 0 else -amp", _COMPPRB,
+     "the square wave at half its frequency"),
+    ("pk25-probe-subtracted", _C + "taskspace/preload_compiled.py",
+     "        tau[j] = tau[j] + p * v", "        tau[j] = tau[j] - p * v", _COMPPRB,
+     "the level applied against the clamped sign (outside the headroom checked)"),
+    ("pk25k-sample-late", _C + "sim/compiled_kernel.py",
+     "                       lp[law_compiled.LP_HEALTH] != 0.0, k, i)",
+     "                       lp[law_compiled.LP_HEALTH] != 0.0, k, i + 1)", _COMPPRB,
+     "the kernel's wave a sample late (its sample count, not the supervisor's clock)"),
+    ("pk25c-level-not-absorbed", _C + "sim/compiled.py",
+     "        prep.sup.probe_level = float(pr[pc.PR_LEVEL])",
+     "        prep.sup.probe_level = 0.0", _COMPPRB,
+     "the supervisor's probe level not handed back from the kernel"),
     # == issue 25: the governed reference in the planar kernel (gov25) =======================
     ("g25-share-no-decay", _C + "sim/governor_compiled.py",
      "        c += (dt / gp[GP_TAU]) * (ov - c)\n", "        c += (dt / gp[GP_TAU]) * ov\n",
