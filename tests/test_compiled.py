@@ -387,7 +387,7 @@ def test_sweep_batch_tracks_on_the_manipulator_as_the_pool() -> None:
 def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kernel built from other sources is never loaded: the key hashes each file the kernel
     is compiled from (the law, the detector, the governor, the hidden force, the peers, the
-    kernel, the ABI), and those
+    detector's probe, the kernel, the ABI), and those
     are all of them; since the
     key is of the code imported (each module's SOURCE_SHA256, tests/test_kernel_cache.py),
     a change of any one module's digest changes it."""
@@ -399,7 +399,7 @@ def test_the_cache_key_follows_every_kernel_source(monkeypatch: pytest.MonkeyPat
     srcs = {os.path.normpath(os.path.join(here, rel)) for rel in compiled.KERNEL_SOURCES}
     names = ("sim.compiled_abi", "sim.compiled_kernel", "taskspace.law_compiled",
              "taskspace.detect_compiled", "sim.governor_compiled", "sim.hidden_compiled",
-             "taskspace.peers_compiled")
+             "taskspace.peers_compiled", "taskspace.preload_compiled")
     mods = {importlib.util.find_spec(f"clfadapt.{m}").origin for m in names}
     assert srcs == {os.path.normpath(m) for m in mods}
     key = compiled._key()

@@ -114,9 +114,6 @@ _NOT_ON_ARMS = {
     "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
                        "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
                        "drift bound, and there is no static set for it to leave"),
-    "detect_probe": ("--detect-probe", None, "the probe is the planar manipulator's "
-                     "(taskspace/preload.py: the null space of its 2x3 actuation map); the "
-                     "arm's detector (taskspace/fault_detect_nd.py) takes none"),
     "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
                            "has no nominal friction model to give a sign"),
 }
@@ -266,7 +263,44 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
         composite=getattr(args, "composite", None),
-        feedback_metric=getattr(args, "feedback_metric", None) or "auto")
+        feedback_metric=getattr(args, "feedback_metric", None) or "auto",
+        detect_probe=_arm_probe_arg(args, robot, share))
+
+
+def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
+                   ) -> tuple[float, float] | None:
+    """``--detect-probe AMP[,FREQ]`` on an arm (taskspace/preload_nd.py): AMP a share of each
+    actuator's range; refused without the detector, with a model error or a payload (a leak),
+    on an arm without more motors than task axes (no null space), or at or above the torque
+    share (no headroom)."""
+    spec = getattr(args, "detect_probe", None)
+    if spec is None:
+        return None
+    from clfadapt.taskspace.preload import parse_probe
+
+    a, f = parse_probe(spec, float(robot.model.opt.timestep))
+    if args.fault_mode != "detect":
+        raise ConfigurationError("--detect-probe needs --fault-mode detect: the probe is the "
+                                 "detector's test signal")
+    if args.model_error > 0.0 or args.payload is not None:
+        raise ConfigurationError("--detect-probe with --model-error or --payload on an arm: "
+                                 "the probe accelerates the arm's self-motion, so a mass the "
+                                 "model has wrong (a relative error e leaks up to e / (1 - "
+                                 "e) of the probe's torque; an unmodelled payload's inertia) "
+                                 "enters the joint residual at every switch, a step of the "
+                                 "same form as a lost motor's that the change test cannot "
+                                 "tell apart (the planar manipulator's preload accelerates "
+                                 "nothing)")
+    if robot.k <= robot.m:
+        raise ConfigurationError(f"--detect-probe needs more motors than task axes: with "
+                                 f"{robot.k} motors for {robot.m} axes the task force leaves "
+                                 "no null space to put the probe in")
+    if not a < share:
+        raise ConfigurationError(f"--detect-probe: on an arm AMP is a share of each "
+                                 f"actuator's range and must be below the torque share "
+                                 f"{share:g} (the probe takes only the headroom the law "
+                                 f"leaves), got {a:g}")
+    return a, f
 
 
 def estimate_bytes(robot: Any, duration: float, dt: float) -> float:

@@ -198,10 +198,13 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                         "end effector that the model lacks (the robot's rated payload) "
                         "[kg] (default 0: none)")
     p.add_argument("--detect-probe", default=None, metavar="AMP[,FREQ]",
-                   help="with --fault-mode detect on the manipulator: a square-wave internal "
-                        "preload of AMP [N m] at FREQ [Hz] (default 10) along the null space "
-                        "of the actuation map, which moves nothing while the motors are "
-                        "healthy and shows a dead or stuck one at once (default off)")
+                   help="with --fault-mode detect: a square wave of AMP [N m; on a --model "
+                        "arm a share of each actuator's range] at FREQ [Hz] (default 10) "
+                        "along the null space of the actuation map (on the manipulator an "
+                        "internal preload that moves nothing while the motors are healthy; "
+                        "on an arm with more motors than task axes its self-motion, not the "
+                        "end effector), which shows a dead or stuck motor at once (default "
+                        "off)")
     p.add_argument("--quantized-friction", default="on", choices=["on", "off"],
                    help="with --encoder: the friction's sign only where the speed estimate "
                         "exceeds its quantization-set std, and no friction cover while the "

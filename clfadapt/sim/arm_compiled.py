@@ -97,6 +97,8 @@ def unsupported(robot: Any, s: Any) -> str | None:
     why = cache.available()
     if why is not None:
         return why
+    if getattr(s, "detect_probe", None) is not None:  # taskspace/preload_nd.py: Python only
+        return "the detector's probe (--detect-probe)"
     checks = (
         (robot.rk4, "the RK4 integrator"),
         (bool(robot.loops), "a closed chain (connect equalities)"),

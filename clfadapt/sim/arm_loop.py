@@ -905,6 +905,12 @@ class ArmSettings:
         composite: the composite adaptation's rate g_c [1/s] (module docstring, "The
             composite adaptation"), or ``"auto"`` (COMPOSITE_RATE); needs ``estimator`` and
             a reference; None: off (every earlier number).
+        detect_probe: the detector's probe (amplitude a [-], a share of each actuator's
+            range; frequency [Hz]): a square wave +-a along the null space of the task force
+            J_u^T D, added after the null-space posture step within the limited actuators'
+            headroom (:mod:`clfadapt.taskspace.preload_nd`: it moves the self-motion, not the
+            end effector); needs ``fault_mode="detect"``, more motors than task axes, and
+            no model error or payload; None: off (every earlier number).
     """
 
     duration: float = 10.0
@@ -946,6 +952,7 @@ class ArmSettings:
     peer: str | None = None
     composite: Any = None
     feedback_metric: str = "auto"
+    detect_probe: tuple[float, float] | None = None
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -1338,6 +1345,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     share = float(s.torque_share)
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
         raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
+    probe = _arm_probe(s, k, m, dt, share if np.any(lim) else None)
     clip = [False]  # the governor's flag: the last command asked an actuator beyond its limit
     gov = None
     if s.governor:
@@ -1519,6 +1527,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                * np.outer(e_c, u_c))
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
+        if probe is not None:  # the detector's probe: +-a along null((D J_u)^T)
+            u = probe.apply(i, u, st.J, eff_bel, lim, share)
         sat = out.saturated
         if np.any(lim):
             ratio = float(np.max(np.abs(u[lim]))) / share
@@ -1645,6 +1655,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             # auto: the path's e_max [-], when [s], Q* [-] and the bound Q* / (dt e_max) [1/s]
             **({} if off_bound is None else {"offset_bound": off_bound}),
             "composite": None if k_comp is None else k_comp[0],  # g_c [1/s] (None: off)
+            **({} if probe is None else {"detect_probe": probe.summary()}),
             **({} if k_comp is None else {"composite_v2": k_comp[1]}),  # v^2 [m^2/s^2]
             **({} if gamma_b is None else {"gamma_b": gamma_b.tolist(),
                                            "b_true": b_true.tolist()}),
@@ -1792,6 +1803,40 @@ def _apply_fault(f: MotorFault, t: float, robot: MjcfRobot, mode: str, u_last: n
                       else f" G = {f.gain:g}" if f.kind is FaultKind.GAIN else "")))
     if mode == "known":
         eff_bel[j], stuck_bel[j] = eff_true[j], stuck_true[j]
+
+
+def _arm_probe(s: ArmSettings, k: int, m: int, dt: float, share: float | None) -> Any:
+    """The detector's probe of ``s.detect_probe`` (:class:`~clfadapt.taskspace.preload_nd.
+    ArmProbe`), or None; ConfigurationError for a probe the run cannot take, with its reason
+    (``share``: the limited actuators' share, None without a limit)."""
+    if s.detect_probe is None:
+        return None
+    from clfadapt.taskspace.preload import parse_probe
+    from clfadapt.taskspace.preload_nd import ArmProbe
+
+    a, f = parse_probe(tuple(s.detect_probe), dt)
+    if s.fault_mode != "detect":
+        raise ConfigurationError("--detect-probe needs --fault-mode detect: the probe is the "
+                                 "detector's test signal")
+    if s.model_error > 0.0 or s.payload[0] > 0.0:
+        raise ConfigurationError("--detect-probe with --model-error or --payload on an arm: "
+                                 "the probe accelerates the arm's self-motion, so a mass the "
+                                 "model has wrong (a relative error e leaks up to e / (1 - "
+                                 "e) of the probe's torque; an unmodelled payload's inertia) "
+                                 "enters the joint residual at every switch, a step of the "
+                                 "same form as a lost motor's that the change test cannot "
+                                 "tell apart (the planar manipulator's preload accelerates "
+                                 "nothing)")
+    if k <= m:
+        raise ConfigurationError(f"--detect-probe needs more motors than task axes: with {k} "
+                                 f"motors for {m} axes the task force J_u^T u leaves no null "
+                                 "space to put the probe in")
+    if not a < (1.0 if share is None else share):
+        raise ConfigurationError(f"--detect-probe: on an arm the amplitude is a share of each "
+                                 f"actuator's range and must be below the torque share "
+                                 f"{1.0 if share is None else share:g} (the probe takes only "
+                                 f"the headroom the law leaves), got {a:g}")
+    return ArmProbe(a, f, dt)
 
 
 def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_post: np.ndarray,
