@@ -65,6 +65,14 @@ in 56 ms, and 104 ms through the filter; motors 1, 3, 7 (roll joints carrying al
 torque there) are not (their loss changes by at most 0.82, 0.97 and 0.0017 thresholds),
 and the tracking is the healthy one's (0.108-0.115 mm); no healthy run of the tests
 isolates a motor.
+
+**An active remedy: the probe** (``--detect-probe``, :mod:`clfadapt.taskspace.preload_nd`).
+A square wave along the null space of the task force makes every motor carry a share of a
+signal whatever the law asks of it, so a dead motor's loss steps at every switch: on arm7's
+circle with exact sensing, ``--detect-probe 0.05`` finds motor 7 off at 4 s at +14 ms and
+motor 3 off at 3 s at +22 ms (neither is found without it), motor 6 at 5 s at +24 ms (+32
+ms without). Its prediction is exact only where the model's masses are (the probe moves the
+self-motion): with a model error or a payload it is refused.
 """
 
 from __future__ import annotations
