@@ -8,7 +8,8 @@ says which), step for step and in the same order::
     -> cond(J) and divergence checks -> [the sensor: noise, encoders] -> [the estimator:
     the fast filter, the controller's] -> [the controller's model: its mj_step1, its state]
     -> [tracking: X = x - x_d] -> the law (clfadapt.taskspace.law_compiled; xdot_d, xddot_d
-    when tracking; d^, M d^ from the estimator) -> W -> [the estimator's prediction]
+    when tracking; d^, M d^ from the estimator) -> W -> [the detector's probe: + p n,
+    clfadapt.taskspace.preload_compiled] -> [the estimator's prediction]
     -> [the actuator stage] -> the geometry probe's rows -> one row of the Buffers table
     -> [chunk: back to Python] -> non-finite tau check -> [the payload's pick-up: back to
     Python] -> the hidden force (C, delta(t), NaN fault) -> ctrl, qfrc_applied -> mj_step2
