@@ -215,7 +215,7 @@ def test_the_covering_runs_alike(row: dict[str, str]) -> None:
 
 
 @pytest.mark.usefixtures("built")
-def test_the_covering_probes_isolates_and_clamps() -> None:
+def test_the_covering_probes_and_isolates() -> None:
     """The covering's runs isolate the faulty motor (exact and through the estimator), and
     their probed commands differ from the unprobed ones' (so the comparisons above see the
     kernel's probe, not its absence)."""
