@@ -119,3 +119,50 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     assert a["arm7_tracking_over_exact_replay_step"] == pytest.approx(
         a["arm7_tracking_step_us"] / (a["arm7_exact_replay_tracking_step_us"]
                                       - a["arm7_rollout_overhead_step_us"]))
+    # the compiled run's own inputs replayed (its motion, not the Python loop's): the step
+    # over it, and what the controller adds in bare steps, from the same medians
+    for name in ("regulation", "tracking"):
+        own = a[f"arm7_own_replay_{name}_step_us"] - a["arm7_rollout_overhead_step_us"]
+        assert a[f"arm7_{name}_over_own_replay_step"] == pytest.approx(
+            a[f"arm7_{name}_step_us"] / own)
+        assert a[f"arm7_{name}_controller_over_bare_step"] == pytest.approx(
+            (a[f"arm7_{name}_step_us"] - own) / a["arm7_bare_step_us"])
+        assert a[f"arm7_{name}_own_replay_over_bare_rollout"] == pytest.approx(
+            a[f"arm7_own_replay_{name}_step_us"] / a["arm7_rollout_bare_step_us"])
+    assert len(a["arm7_load_avg_rounds"]) == 1
+
+
+def test_compiled_inputs_replay_the_compiled_run() -> None:
+    """The compiled arm run's own engine inputs (recorded at the kernel's mj_step2): a
+    rollout of them reproduces its joint positions bit for bit, and a change of one command
+    by 1e-6 of itself moves them (the check can fail)."""
+    import mujoco
+    from benchlib import bench_manipulator as BM
+    from mujoco import rollout
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+    from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+    s = ArmSettings(duration=0.4)
+    n = 150
+    inputs = BM._compiled_inputs(robot, s, n, spec)
+    m = robot.model
+    assert inputs.shape == (1, n, m.nu + m.nv)
+    res = simulate_arm(robot, s, compiled="wait")
+    assert res.meta["loop"] == "compiled"
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+    def replay(x: np.ndarray) -> np.ndarray:
+        d = mujoco.MjData(m)
+        robot.set_start(d)
+        s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
+        mujoco.mj_getState(m, d, s0[0], full)
+        states, _ = rollout.rollout(m, d, s0, x, control_spec=spec)
+        return states[0, :, 1:1 + m.nq][:, robot.qpos_adr]
+
+    assert np.array_equal(replay(inputs), res.extras["qpos"][1:n + 1])
+    bent = inputs.copy()
+    bent[0, 10, robot.actuators[0]] *= 1.0 + 1e-6
+    assert not np.array_equal(replay(bent), res.extras["qpos"][1:n + 1])

@@ -273,7 +273,16 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     bare motion through the same rollout, its own overhead cancelled):
     ``arm7_*_exact_replay_over_bare_rollout`` (the engine's extra work along the closed loop)
     and ``arm7_*_over_exact_replay_step`` (the compiled step over it, both measured the same
-    way less the rollout's overhead, ``arm7_rollout_overhead_step_us``)."""
+    way less the rollout's overhead, ``arm7_rollout_overhead_step_us``).
+
+    With dry friction the compiled run's motion leaves the Python loop's by rounding (1e-4
+    rad after 20 s regulating: stick-slip), so the compiled run's own inputs are replayed too
+    (:func:`_compiled_inputs`, bit for bit its joint positions): ``arm7_*_own_replay_step_us``,
+    ``arm7_*_own_replay_over_bare_rollout`` (the engine alone along the compiled motion),
+    ``arm7_*_over_own_replay_step`` (the compiled step over it) and
+    ``arm7_*_controller_over_bare_step`` (what the controller adds, in bare steps: the
+    compiled step less its own replay, over the bare step). ``arm7_load_avg_rounds``: the
+    1-minute load average after each round."""
     import copy
 
     import mujoco
@@ -310,9 +319,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     full = mujoco.mjtState.mjSTATE_FULLPHYSICS
     exact = {name: _recorded_inputs(robot, ArmSettings(duration=duration, **kw), n, spec)
              for name, kw in cases.items()}  # the Python loop's engine inputs, n steps
+    own = {name: _compiled_inputs(robot, ArmSettings(duration=duration, **kw), n, spec)
+           for name, kw in cases.items()}  # the compiled run's own, n steps
     per: dict[str, list[float]] = {"regulation": [], "tracking": [], "bare": [], "replay": [],
                                    "replay_regulation": [], "rollout_bare": [],
-                                   "exact_replay_regulation": [], "exact_replay_tracking": []}
+                                   "exact_replay_regulation": [], "exact_replay_tracking": [],
+                                   "own_replay_regulation": [], "own_replay_tracking": []}
+    loads: list[float] = []
 
     def replay(res: Any) -> float:
         """Seconds per step of a ``mujoco.rollout`` of ``res``'s commands from the start."""
@@ -347,10 +360,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         mujoco.mj_getState(m, md, s0[0], full)
         for key, inputs in (("rollout_bare", np.zeros_like(exact["regulation"])),
                             ("exact_replay_regulation", exact["regulation"]),
-                            ("exact_replay_tracking", exact["tracking"])):
+                            ("exact_replay_tracking", exact["tracking"]),
+                            ("own_replay_regulation", own["regulation"]),
+                            ("own_replay_tracking", own["tracking"])):
             t0 = cpu()
             rollout.rollout(m, md, s0, inputs, control_spec=spec)
             per[key].append((cpu() - t0) / n)
+        loads.append(float(os.getloadavg()[0]))
     py_lo, _ = run(0.5 * short, False, reference=circle)
     py_hi, _ = run(short, False, reference=circle)
     py = (py_hi - py_lo) / round(0.5 * short / dt)
@@ -369,11 +385,16 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
         ex = med[f"exact_replay_{name}"]
         out[f"arm7_{name}_exact_replay_over_bare_rollout"] = ex / med["rollout_bare"]
         out[f"arm7_{name}_over_exact_replay_step"] = med[name] / (ex - ro)
+        ow = med[f"own_replay_{name}"]
+        out[f"arm7_{name}_own_replay_over_bare_rollout"] = ow / med["rollout_bare"]
+        out[f"arm7_{name}_over_own_replay_step"] = med[name] / (ow - ro)
+        out[f"arm7_{name}_controller_over_bare_step"] = (med[name] - (ow - ro)) / med["bare"]
     out.update({f"arm7_{k}_step_us": 1e6 * v for k, v in med.items()})
     out["arm7_python_tracking_step_us"] = 1e6 * py
     out.update({f"arm7_{k}_over_bare_step_rounds": [a / b for a, b in zip(v, per["bare"],
                                                                           strict=True)]
                 for k, v in per.items() if k in ("regulation", "tracking")})
+    out["arm7_load_avg_rounds"] = loads
     return out
 
 
@@ -415,6 +436,79 @@ def _recorded_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]  # the state after step i: row i + 1's
     if not np.array_equal(q, res.extras["qpos"][1:n + 1]):
         raise RuntimeError("the exact replay does not reproduce the arm loop's motion")
+    return inputs
+
+
+def _compiled_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
+    """(1, n, ctrl + qfrc_applied): what the compiled arm step hands MuJoCo in each of its
+    first n ``mj_step2`` calls of a run with settings ``s`` (``mujoco.rollout``'s control rows
+    under ``spec``); a RuntimeError where the run does not take the compiled step, or where a
+    rollout of them from the start pose does not reproduce its joint positions bit for bit.
+
+    The kernel calls ``mj_step2`` through the C address :func:`clfadapt.sim.compiled.c_address`
+    gives it: for this one run that address is a ctypes callback that records the plant's
+    ``ctrl`` and ``qfrc_applied`` and calls MuJoCo's own ``mj_step2`` (a sample the kernel
+    leaves to Python steps through ``mujoco.mj_step2``, recorded the same way)."""
+    import copy
+    import ctypes
+
+    import mujoco
+    from mujoco import rollout
+
+    from clfadapt.sim import arm_compiled, arm_loop
+    from clfadapt.sim import compiled as cache
+
+    rec: list[np.ndarray] = []
+    held: dict[str, Any] = {}
+    c_step2 = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(
+        cache.c_address("mj_step2"))
+
+    @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+    def hook(m: Any, d: Any) -> None:  # the kernel's mj_step2
+        pd = held["pd"]
+        rec.append(np.concatenate([pd.ctrl, pd.qfrc_applied]))
+        c_step2(m, d)
+
+    step2, run, c_address = mujoco.mj_step2, arm_compiled.run, cache.c_address
+
+    def recording(m: Any, d: Any) -> None:  # Python's mj_step2 of a sample it steps
+        rec.append(np.concatenate([d.ctrl, d.qfrc_applied]))
+        step2(m, d)
+
+    def held_run(r: Any) -> Any:
+        held["pd"] = r.pd
+        return run(r)
+
+    def address(name: str) -> int:
+        if name == "mj_step2":
+            return int(ctypes.cast(hook, ctypes.c_void_p).value or 0)
+        return int(c_address(name))
+
+    arm_loop.mujoco.mj_step2 = recording
+    arm_compiled.run = held_run
+    cache.c_address = address
+    try:
+        res = arm_loop.simulate_arm(robot, s, compiled="wait")
+    finally:
+        arm_loop.mujoco.mj_step2 = step2
+        arm_compiled.run = run
+        cache.c_address = c_address
+    if res.meta.get("loop") != "compiled":
+        raise RuntimeError(f"the arm run did not run compiled: {res.meta.get('loop')}")
+    if len(rec) < n:
+        raise RuntimeError(f"the recorded compiled arm run stopped after {len(rec)} steps: "
+                           f"{res.message}")
+    inputs = np.stack(rec[:n])[None]
+    m = copy.copy(robot.model)
+    d = mujoco.MjData(m)
+    robot.set_start(d)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
+    mujoco.mj_getState(m, d, s0[0], full)
+    states, _ = rollout.rollout(m, d, s0, inputs, control_spec=spec)
+    q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]
+    if not np.array_equal(q, res.extras["qpos"][1:n + 1]):
+        raise RuntimeError("the replay does not reproduce the compiled arm run's motion")
     return inputs
 
 
