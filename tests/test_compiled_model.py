@@ -191,3 +191,135 @@ def test_check_path_refuses_at_the_margin(monkeypatch: pytest.MonkeyPatch) -> No
     screen_far = types.SimpleNamespace(target=view.target, cond_path=exact,
                                        cond_screen=lambda p: np.full(len(p), 1.5))
     check_path(ref, 1.0, 1e-3, screen_far)  # the screen's values stand where they are far
+
+
+# -- the plant's kinematics copied, the connects' rows by mj_jac (helper wr25c) ------------------
+
+def _plan_mismatches(percent: float, n: int = 300, shift: float = 0.0,
+                     payload: float = 0.5) -> tuple[int, int]:
+    """(states at which the copied kinematics differ from the model's own mj_kinematics, states
+    at which M, the connects' rows or the bias of the kernel's plan (the plant's kinematics
+    copied, :data:`compiled.MODEL_STAGES_ON_COPY`, mj_jac twice per connect, mj_rne) differ
+    from mj_step1's), of n random states near home; the nominal model off by ``percent``, the
+    plant carrying ``payload`` kg on its EE, the nominal's first link ``shift`` m longer."""
+    view = _view()
+    pm = view.model
+    ee = pm.body("end_effector").id
+    pm.body_mass[ee] += payload
+    mujoco.mj_setConst(pm, mujoco.MjData(pm))
+    m = copy.copy(pm)
+    m.body_mass[ee] -= payload
+    if percent:
+        perturb_inertia(m, percent, 3)
+    m.body_pos[m.body("chain_1_distal").id, 0] += shift
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    pd, full, part = view.data, mujoco.MjData(m), mujoco.MjData(m)
+    rng = np.random.default_rng(11)
+    kin_bad = bad = 0
+    nv, neq = m.nv, m.neq
+    a, b = np.zeros((3, nv)), np.zeros((3, nv))
+    for _ in range(n):
+        q = view.data.qpos + rng.normal(size=m.nq) * 0.02
+        v = rng.normal(size=m.nv) * 0.3
+        pd.qpos[:], pd.qvel[:] = q, v
+        mujoco.mj_step1(pm, pd)
+        full.qpos[:], full.qvel[:] = q, v
+        mujoco.mj_step1(m, full)
+        part.qpos[:], part.qvel[:] = q, v
+        for name in compiled._KINEMATICS:
+            getattr(part, name)[:] = getattr(pd, name)
+        kin_bad += not all(np.array_equal(getattr(part, k), getattr(full, k))
+                           for k in compiled._KINEMATICS)
+        for name in compiled.MODEL_STAGES_ON_COPY:
+            getattr(mujoco, name)(m, part)
+        rows = np.zeros((3 * neq, nv))
+        for e in range(neq):
+            s1, s2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+            mujoco.mj_jac(m, part, a, None, part.site_xpos[s1], int(m.site_bodyid[s1]))
+            mujoco.mj_jac(m, part, b, None, part.site_xpos[s2], int(m.site_bodyid[s2]))
+            rows[3 * e:3 * e + 3] = a - b
+        mujoco.mj_rne(m, part, 0, part.qfrc_bias)
+        bad += not (np.array_equal(full.M, part.M)
+                    and rows.tobytes() == full.efc_J[:3 * neq * nv].tobytes()
+                    and np.array_equal(full.qfrc_bias, part.qfrc_bias))
+    return kin_bad, bad
+
+
+@pytest.mark.parametrize("percent", [0.0, 20.0])
+def test_the_plants_kinematics_and_the_connects_rows_give_step1s_bits(percent: float) -> None:
+    """Model error and a payload change masses and inertias only: the plant's kinematics of
+    the same qpos are the model's, and its connects' rows by mj_jac are mj_step1's."""
+    assert _plan_mismatches(percent) == (0, 0)
+
+
+def test_another_geometry_is_not_copied() -> None:
+    """The comparison can fail: a model whose link is 1 mm longer has other kinematics (so
+    :func:`compiled._model_plan` copies only where the geometry is the same bytes)."""
+    kin_bad, bad = _plan_mismatches(20.0, n=20, shift=1e-3)
+    assert kin_bad == 20 and bad == 20
+
+
+def _plan(percent: float = 20.0, shift: float = 0.0, inactive: bool = False) -> list[int]:
+    view = _view()
+    m = copy.copy(view.model)
+    perturb_inertia(m, percent, 3)
+    m.body_pos[m.body("chain_1_distal").id, 0] += shift
+    nominal = type(view)(m, mujoco.MjData(m), cond_max=view.cond_max)
+    if inactive:
+        nominal.data.eq_active[0] = 0
+    nominal.data.qpos[:] = view.data.qpos
+    return compiled._model_plan(nominal, view)[0].tolist()
+
+
+def test_the_plan_of_the_manipulators_model() -> None:
+    """Its layout: the three stages and mj_rne, the copies of what mj_kinematics writes (plant
+    -> model, their sizes), the three connects (mj_jac, the buffers, site / body pairs)."""
+    plan = _plan()
+    names = compiled.MODEL_STAGES_ON_COPY
+    assert plan[0] == len(names)
+    assert plan[1:1 + len(names)] == [compiled.c_address(n) for n in names]
+    assert plan[1 + len(names)] == compiled.c_address("mj_rne")
+    b = 2 + len(names)
+    assert plan[b] == len(compiled._KINEMATICS)
+    view = _view()
+    sizes = [getattr(view.data, n).size for n in compiled._KINEMATICS]
+    assert plan[b + 3:b + 3 * plan[b] + 1:3] == sizes
+    j = b + 1 + 3 * plan[b]
+    assert plan[j] == 3 and plan[j + 1] == compiled.c_address("mj_jac")
+    sites = view.model.eq_obj1id.tolist()
+    bodies = [int(view.model.site_bodyid[s]) for s in sites]
+    assert plan[j + 5:j + 4 + 4 * 3:4] == bodies
+    assert len(plan) == j + 4 + 4 * 3
+
+
+def test_the_plan_falls_back_where_it_must() -> None:
+    """Another geometry: the stages with mj_kinematics, no copy, no connects of its own; a
+    connect switched off: the copy, but mj_collision and mj_makeConstraint run (its rows are
+    not in efc_J, and the others move up)."""
+    view = _view()
+    base = compiled._model_stages(view).tolist()
+    assert _plan(shift=1e-3) == [*base, 0, 0]
+    off = _plan(inactive=True)
+    names = tuple(n for n in compiled.MODEL_STAGES if n != "mj_kinematics")
+    assert off[:len(names) + 1] == [len(names), *(compiled.c_address(n) for n in names)]
+    assert off[len(names) + 2] == len(compiled._KINEMATICS) and off[-1] == 0
+
+
+@pytest.mark.usefixtures("built")
+def test_the_whole_robot_detecting_runs_the_plan_bit_for_bit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The real-robot table's row (detecting, with the identification of C) through the plan
+    in the kernel (copies and connects on), against the Python loop: the same rows (6 s)."""
+    seen: list[list[int]] = []
+    orig = compiled._model_plan
+
+    def spy(nview: object, view: object) -> tuple[np.ndarray, tuple[object, ...]]:
+        out = orig(nview, view)
+        seen.append(out[0].tolist())
+        return out
+
+    monkeypatch.setattr(compiled, "_model_plan", spy)
+    sc = Scenario(plant="manipulator", **{**WHOLE, "duration": 6.0, "rms_window": (0.0, 6.0)})
+    py, cc = pair(sc)
+    assert seen and seen[0][0] == len(compiled.MODEL_STAGES_ON_COPY) and seen[0][-16] == 3
+    same(py, cc)

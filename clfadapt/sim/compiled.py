@@ -727,6 +727,107 @@ def _model_stages(nview: Any) -> np.ndarray:
     return np.array([len(names), *(c_address(n) for n in names), *rne], dtype=np.int64)
 
 
+MODEL_STAGES_ON_COPY = ("mj_comPos", "mj_makeM", "mj_comVel")
+"""The stages of :data:`MODEL_STAGES` the kernel runs where :func:`_model_plan` copies the
+plant's kinematics and computes the connects' rows itself (``mj_kinematics``, ``mj_collision``
+and ``mj_makeConstraint`` left out)."""
+
+_KINEMATICS = ("xpos", "xquat", "xmat", "xipos", "ximat", "xanchor", "xaxis", "geom_xpos",
+               "geom_xmat", "site_xpos", "site_xmat")
+"""What ``mj_kinematics`` writes (MuJoCo's engine_core_smooth.c, kinematics1 and 2)."""
+
+_GEOMETRY = ("body_parentid", "body_pos", "body_quat", "body_ipos", "body_iquat", "body_jntadr",
+             "body_jntnum", "body_mocapid", "body_sameframe", "body_weldid", "jnt_type",
+             "jnt_qposadr", "jnt_pos", "jnt_axis", "qpos0", "geom_bodyid", "geom_pos",
+             "geom_quat", "geom_sameframe", "site_bodyid", "site_pos", "site_quat",
+             "site_sameframe")
+"""What ``mj_kinematics`` reads of the model, besides qpos (the same source)."""
+
+
+def _same_bytes(a: Any, b: Any, names: tuple[str, ...]) -> bool:
+    return all(np.asarray(getattr(a, n)).tobytes() == np.asarray(getattr(b, n)).tobytes()
+               for n in names)
+
+
+def _connect_plan(nview: Any) -> tuple[list[int], np.ndarray, np.ndarray] | None:
+    """[count, mj_jac, the rows' buffer, a scratch, then (point 1, body 1, point 2, body 2)
+    per connect] (and the two buffers) where the controller model's constraint rows that its
+    view reads are its connects' alone, dense, each mj_jac(site 1) - mj_jac(site 2) (as
+    ``mj_instantiateEquality`` computes them); None where not (checked against
+    ``mj_step1``'s efc_J on the model's present state)."""
+    import mujoco
+
+    m, d = nview.model, nview.data
+    neq, nv = m.neq, m.nv
+    off = mujoco.mjtDisableBit
+    if (neq == 0 or mujoco.mj_isSparse(m)
+            or m.opt.disableflags & (off.mjDSBL_CONSTRAINT | off.mjDSBL_EQUALITY)
+            or not np.all(m.eq_type == mujoco.mjtEq.mjEQ_CONNECT)
+            or not np.all(m.eq_objtype == mujoco.mjtObj.mjOBJ_SITE)
+            or not np.all(m.eq_active0) or not np.all(d.eq_active)):
+        return None
+    gi = np.asarray(nview._gidx)
+    if gi.size == 0 or gi.min() < 0 or gi.max() >= 3 * neq * nv:
+        return None  # the view reads rows beyond the connects'
+    rows, scr = np.zeros(3 * neq * nv), np.zeros(3 * nv)
+    plan = [neq, c_address("mj_jac"), rows.ctypes.data, scr.ctypes.data]
+    for e in range(neq):
+        s1, s2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+        plan += [d.site_xpos[s1].ctypes.data, int(m.site_bodyid[s1]),
+                 d.site_xpos[s2].ctypes.data, int(m.site_bodyid[s2])]
+    probe = mujoco.MjData(m)  # the check: one state, mj_step1 against the connects' rows
+    probe.qpos[:], probe.qvel[:] = d.qpos, d.qvel
+    mujoco.mj_step1(m, probe)
+    a, b = np.zeros((3, nv)), np.zeros((3, nv))
+    want = np.zeros((3 * neq, nv))
+    for e in range(neq):
+        s1, s2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+        mujoco.mj_jac(m, probe, a, None, probe.site_xpos[s1], int(m.site_bodyid[s1]))
+        mujoco.mj_jac(m, probe, b, None, probe.site_xpos[s2], int(m.site_bodyid[s2]))
+        want[3 * e:3 * e + 3] = a - b
+    if probe.nefc < 3 * neq or want.tobytes() != probe.efc_J[:3 * neq * nv].tobytes():
+        return None
+    return plan, rows, scr
+
+
+def _model_plan(nview: Any, view: Any) -> tuple[np.ndarray, tuple[Any, ...]]:
+    """The kernel's ``PP.nfwd`` for the controller's model ``nview`` of the plant ``view``
+    (int64; and the buffers it points into, to keep): :func:`_model_stages`, then [the copies'
+    count, (dst, src, n doubles) each, then :func:`_connect_plan`'s list or 0].
+
+    Where the model has the plant's geometry (the same bytes of everything ``mj_kinematics``
+    reads: ``--model-error`` and ``--payload`` change masses and inertias only) the kernel
+    copies the plant's kinematics of the same qpos (``_KINEMATICS``, just computed by the
+    plant's ``mj_step1``) instead of running ``mj_kinematics``, and where the model's view
+    reads only its connects' rows it computes them with ``mj_jac`` instead of
+    ``mj_collision`` + ``mj_makeConstraint`` (:data:`MODEL_STAGES_ON_COPY`); the same bits
+    of M, the rows and the bias (tests/test_compiled_model.py). Else the stages of
+    :func:`_model_stages` and no copy."""
+    import mujoco
+
+    m, pm = nview.model, view.model
+    base = _model_stages(nview)
+    if (base[0] == 1 or m.nmocap or pm.nmocap
+            or m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+            or pm.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+            or (m.nbody, m.njnt, m.ngeom, m.nsite) != (pm.nbody, pm.njnt, pm.ngeom, pm.nsite)
+            or not _same_bytes(m, pm, _GEOMETRY)):
+        return np.array([*base, 0, 0], dtype=np.int64), ()
+    nd, pd = nview.data, view.data
+    copies: list[int] = []
+    for name in _KINEMATICS:
+        dst, src = getattr(nd, name), getattr(pd, name)
+        if dst.size:
+            copies += [dst.ctypes.data, src.ctypes.data, dst.size]
+    jac = _connect_plan(nview)
+    names = MODEL_STAGES_ON_COPY if jac is not None else tuple(
+        n for n in MODEL_STAGES if n != "mj_kinematics")
+    stages = [len(names), *(c_address(n) for n in names), c_address("mj_rne")]
+    tail = [0] if jac is None else jac[0]
+    keep = () if jac is None else jac[1:]
+    return np.array([*stages, len(copies) // 3, *copies, *tail], dtype=np.int64), keep
+
+
 class NoW:
     """``(V, Chat) -> NaN``: the W of a controller that has none (a peer without a Lyapunov
     function); the compiled step writes NaN itself."""
@@ -853,6 +954,7 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
         raise ValueError("compiled step: x_est is not a row per sample")
     model = stages.model
     nview = model.nominal if model is not None else None
+    model_keep: tuple[Any, ...] = ()
     ngi, ngf = _geometry(nview) if nview is not None else (np.zeros(1, dtype=np.int64),
                                                             np.zeros(1))
     jt = np.zeros(2 * k)
@@ -885,8 +987,8 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
               "gp": gp, "gs": gs, "gl": gl, "gx": gx}
     if nview is not None:
         nd = nview.data
-        arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias,
-                      nfwd=_model_stages(nview))
+        nfwd, model_keep = _model_plan(nview, view)
+        arrays.update(nM=nd.M, nqvel=nd.qvel, nqpos=nd.qpos, nbias=nd.qfrc_bias, nfwd=nfwd)
     cor = peer and type(controller).__name__ in ("AugmentedPD", "TrackingSlotineLi")  # C_cor
     if cor:
         cd = controller._probe._data
@@ -948,12 +1050,24 @@ def prepare(view: Any, controller: Any, stages: Any, buf: Any, probe: Any, steps
     ip[IP.gov] = 1 if gov is not None else (2 if own_path else 0)
     ip[IP.peer] = peer
     ip[IP.cor] = cor
-    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview), track,
+    return Prepared(pp, ip, fp, st, wl, masks, (d, warnings, *arrays.values(), nview,
+                                                 model_keep), track,
                     ref_rows, act=act, act_st=act_st, cmd=cmd, over=over, sup=sup, lp=lp,
                     sv=sv, ev=ev, sensor=sensor, nz=nz,
                     keep_enc_st=enc_st if enc.size > 1 else None, est=est, kf=kf,
                     model=model, payload=payload, ds=[ds, dp] if detect else None,
                     dl=dl if dlog else None, gov=None if gov is None else (gov, gs, gl))
+
+
+def _model_data(prep: Prepared) -> None:
+    """The controller model's mjData as its ``mj_step1`` leaves it at its present state (the
+    kernel's :func:`_model_plan` may have skipped its kinematics and constraint stages), for
+    its view to raise in its own words."""
+    if prep.model is not None:
+        import mujoco
+
+        nview = prep.model.nominal
+        mujoco.mj_step1(nview.model, nview.data)
 
 
 def _own_path(ref: Any) -> bool:
@@ -1532,6 +1646,7 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             end.samples = i
             _sync_encoders(prep)
             _sync_estimator(prep)
+            _model_data(prep)
             prep.model.nominal.state()
             raise RuntimeError(f"compiled step: the model at t = {t:.4f} s did not fail")
         x = st[4:8].copy()
@@ -1547,6 +1662,7 @@ def _run(prep: Prepared, view: Any, controller: Any, buf: Any, probe: Any, end: 
             _sync_encoders(prep)
             _sync_estimator(prep)
             _absorb_governor(prep)
+            _model_data(prep)
             s = view.state() if prep.model is None else prep.model.nominal.state()
             r = (0.0,) * 6 if track is None else track.full(t)
             if not hasattr(controller, "track_floats"):  # a regulation peer: its singular

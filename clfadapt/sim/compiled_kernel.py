@@ -346,6 +346,75 @@ def _kf_step(kf: Any, b: int, z1x: float, z1y: float, z2x: float, z2y: float, ax
 
 
 P, I, F = c.PP, c.IP, c.FP  # slot numbers, frozen into the code
+
+
+@intrinsic
+def _call_jac(typingctx: Any, fn: Any, m: Any, d: Any, jacp: Any, point: Any, body: Any
+              ) -> Any:
+    """Call MuJoCo's ``void mj_jac(const mjModel*, const mjData*, mjtNum* jacp, mjtNum* jacr,
+    const mjtNum point[3], int body)`` at address ``fn`` with ``(m, d, jacp, NULL, point,
+    body)``: the (3, nv) translational Jacobian of a point on a body."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [i64, i64, i64, i64, i64,
+                                                                      i32]).as_pointer())
+        builder.call(f, [args[1], args[2], args[3], ir.Constant(i64, 0), args[4],
+                         builder.trunc(args[5], i32)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(**_JIT)
+def _model_tail(nfw: Any) -> int:
+    """Where the controller model's plan (compiled._model_plan) goes on after its stages and
+    mj_rne: the index of its copy count."""
+    return nfw[0] + 2
+
+
+@njit(**_JIT)
+def _model_copy(nfw: Any) -> None:
+    """The plan's copies (count, then [dst, src, n doubles] each): the plant's kinematics,
+    which the model's mj_kinematics would compute from the same qpos and geometry."""
+    b = _model_tail(nfw)
+    for c in range(nfw[b]):
+        o = b + 1 + 3 * c
+        dst = _f64p(nfw[o])
+        src = _f64p(nfw[o + 1])
+        for j in range(nfw[o + 2]):
+            dst[j] = src[j]
+
+
+@njit(**_JIT)
+def _model_jac(nfw: Any, nmp: int, ndp: int, nv: int) -> None:
+    """The plan's connects (count, mj_jac, the rows' buffer, a scratch, then [point 1, body 1,
+    point 2, body 2] each): row block e of the buffer = jac(point 1) - jac(point 2), as
+    mj_instantiateEquality's dense rows (mj_jacDifPair: mj_jac twice, mju_sub)."""
+    b = _model_tail(nfw)
+    b += 1 + 3 * nfw[b]
+    w = 3 * nv
+    rows = _f64p(nfw[b + 2])
+    scr = _f64p(nfw[b + 3])
+    for e in range(nfw[b]):
+        o = b + 4 + 4 * e
+        _call_jac(nfw[b + 1], nmp, ndp, nfw[b + 2] + 8 * w * e, nfw[o], nfw[o + 1])
+        _call_jac(nfw[b + 1], nmp, ndp, nfw[b + 3], nfw[o + 2], nfw[o + 3])
+        for j in range(w):
+            rows[w * e + j] = rows[w * e + j] - scr[j]
+
+
+@njit(**_JIT)
+def _model_efc(nfw: Any, ndp: int, efc_off: int) -> Any:
+    """The constraint rows the model's view reads: the plan's buffer where it computes the
+    connects' rows itself, else the model's efc_J (it lives in the arena: read each step)."""
+    b = _model_tail(nfw)
+    b += 1 + 3 * nfw[b]
+    if nfw[b] > 0:
+        return _f64p(nfw[b + 2])
+    return _f64p(_i64p(ndp + efc_off)[0])
+
 KP = c.KP
 
 
@@ -580,12 +649,14 @@ def kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         nqp[j] = qp[j]
                     for j in range(nv):
                         nqv[j] = qv[j]
+                    _model_copy(nfw)  # the plant's kinematics (compiled._model_plan)
                     nst = nfw[0]  # the stages its M, J and bias need (MODEL_STAGES)
                     for j in range(nst):
                         _call2(nfw[1 + j], nmp, ndp)
+                    _model_jac(nfw, nmp, ndp, nv)  # its connects' rows, if not the stages'
                     if nfw[1 + nst] != 0:
                         _call_rne(nfw[1 + nst], nmp, ndp, pp[P.nbias])
-                nefc = _f64p(_i64p(ndp + efc_off)[0])
+                nefc = _model_efc(nfw, ndp, efc_off)
                 (_a, _b, _c, _d, m00, m01, m11, bx, by, ncond, ok) = _pm_state(
                     nefc, nMv, nqv, nqp, nqb, ngi, ngf, J)
                 if not ok or ncond > ngf[7]:
