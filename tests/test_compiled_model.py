@@ -323,3 +323,36 @@ def test_the_whole_robot_detecting_runs_the_plan_bit_for_bit(
     py, cc = pair(sc)
     assert seen and seen[0][0] == len(compiled.MODEL_STAGES_ON_COPY) and seen[0][-16] == 3
     same(py, cc)
+
+
+# -- the detector's slab that leaves a polygon as it is (helper wr25c) ---------------------------
+
+def test_a_slab_that_keeps_every_vertex_skips_its_clips() -> None:
+    """``detect_compiled._inside`` says True exactly where the slab's two clips give the
+    polygon back bit for bit (random polygons, slabs that cut it or not, NaN bounds)."""
+    from clfadapt.taskspace import detect_compiled as dc
+
+    rng = np.random.default_rng(5)
+    w = 1 + 2 * 64
+    seen = {True: 0, False: 0}
+    for _ in range(3000):
+        n = int(rng.integers(3, 12))
+        ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+        r = rng.uniform(0.5, 1.0)
+        ds = np.zeros(3 * w)
+        ds[0] = n
+        ds[1:1 + 2 * n:2] = r * np.cos(ang)
+        ds[2:2 + 2 * n:2] = r * np.sin(ang)
+        th = rng.uniform(0.0, 2.0 * np.pi)
+        ux, uy = float(np.cos(th)), float(np.sin(th))
+        c = float(rng.normal() * 0.3)
+        wd = float(rng.choice([rng.uniform(0.2, 0.8), rng.uniform(1.0, 2.0), np.nan]))
+        hi, nlo = c + wd, -(c - wd)
+        inside = dc._inside(ds, 0, ux, uy, hi, nlo)
+        before = ds[:w].copy()
+        dc._clip(ds, 0, w, ux, uy, hi)
+        dc._clip(ds, w, 0, -ux, -uy, nlo)
+        if inside:
+            assert ds[:w].tobytes() == before.tobytes()
+        seen[inside] += 1
+    assert seen[True] > 300 and seen[False] > 300

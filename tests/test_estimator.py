@@ -183,3 +183,18 @@ def test_describe_and_l1():
     assert "kalman" in text and "25 ms" in text and "\n" not in text
     assert "settles" not in TaskSpaceKalman(DT, GAUSS, velocity_measured=True, q=1.0).describe()
     assert 1.0 <= kf.disturbance_l1() < 1.5
+
+
+def test_the_steady_gain_is_remembered_read_only_and_the_same_bits() -> None:
+    """A second filter of the same numbers reuses the gain (no second DARE solve, which wakes
+    OpenBLAS's threads), its arrays read-only, bit for bit the solver's."""
+    from clfadapt.taskspace import estimator as est
+
+    args = (1e-3, (1e-5, 1e-3), True, 3.0e4)
+    a, b = est.steady_gain(*args), est.steady_gain(*args)
+    assert a is b
+    fresh = est._solve_gain(*args)
+    for x, y in zip(a, fresh, strict=True):
+        assert not x.flags.writeable and x.tobytes() == y.tobytes()
+    other = est.steady_gain(1e-3, (1e-5, 1e-3), False, 3.0e4)
+    assert other is not a and other.K.shape == (3, 1)

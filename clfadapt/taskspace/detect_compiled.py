@@ -75,8 +75,8 @@ __all__ = ["COMPILED", "DELAY_CAP", "DS_CAND", "DS_DECL", "DS_HN", "DS_J", "GROW
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 COMPILED = ("_sizes", "_size", "_id_sizes", "_spread", "_acc_push", "_strips", "_box", "_clip",
-            "_row_terms", "_filter", "_push", "_quarantine", "_iso_decide", "check", "store",
-            "restart")
+            "_inside", "_row_terms", "_filter", "_push", "_quarantine", "_iso_decide", "check",
+            "store", "restart")
 
 DP_NOISY, DP_N, DP_CB, DP_FLOOR, DP_PERSIST, DP_LAG, DP_VCREEP = 0, 1, 3, 4, 5, 6, 7
 DP_NK = 8  # k, v_std, d_std, dchange_std, spread
@@ -208,6 +208,24 @@ def _clip(ds: Any, src: int, dst: int, ax: float, ay: float, b: float) -> None:
     ds[dst] = float(m) if m >= 3 else 0.0
 
 
+def _inside(ds: Any, src: int, ax: float, ay: float, b: float, b2: float) -> bool:
+    """Whether every vertex of the polygon of slot ``src`` passes both of a slab's clips,
+    :func:`_clip` with (a, b), then with (-a, b2), by the same tests (``<= 0``, so a NaN
+    fails): then the two clips give the polygon back as it is (every vertex kept, in its
+    order, no new one) and need not run."""
+    n = int(ds[src])
+    nax = -ax
+    nay = -ay
+    for i in range(n):
+        qx = ds[src + 1 + 2 * i]
+        qy = ds[src + 2 + 2 * i]
+        if not ax * qx + ay * qy - b <= 0.0:
+            return False
+        if not nax * qx + nay * qy - b2 <= 0.0:
+            return False
+    return True
+
+
 def _row_terms(ds: Any, b: int, ufx: float, ufy: float, cb: float,
                ) -> tuple[float, float, float, float]:
     """fault_detect's ``_set_terms`` for one row's polygon (slot ``b``): (the vertex mean
@@ -320,8 +338,11 @@ def _push(dp: Any, ds: Any, io: int, pq: int, pg: int, pw: int, sc: int, rx: flo
                 c = ds[b + 2 + a]
                 w = ds[b + 4 + a]
                 p = pg + (2 * a + s) * pw
-                _clip(ds, p, sc, ux, uy, c + w)  # Polygon.slab: a . x <= hi, then >= lo
-                _clip(ds, sc, p, -ux, -uy, -(c - w))
+                hi = c + w
+                nlo = -(c - w)
+                if not _inside(ds, p, ux, uy, hi, nlo):  # else the slab leaves it as it is
+                    _clip(ds, p, sc, ux, uy, hi)  # Polygon.slab: a . x <= hi, then >= lo
+                    _clip(ds, sc, p, -ux, -uy, nlo)
                 if ds[p] == 0.0:
                     ds[io + IO_EMP] += 1.0
                     _box(ds, pg + s * pw, bound)

@@ -110,7 +110,27 @@ def _matrices(dt: float, noise: tuple[float, float], velocity_measured: bool, q:
 def steady_gain(dt: float, noise: tuple[float, float], velocity_measured: bool,
                 q: float) -> KalmanGain:
     """The steady-state gain and covariances for step dt [s], sensor noise (sigma_p [m],
-    sigma_v [m/s]) and process noise intensity q [m^2/s^5] (module docstring)."""
+    sigma_v [m/s]) and process noise intensity q [m^2/s^5] (module docstring).
+
+    Remembered for the last 64 arguments (a pure function of its numbers; its arrays are
+    read-only, shared by the filters built on them): the Schur-based DARE solver wakes
+    OpenBLAS's threads, which then spin for tens of ms of CPU a run (measured with perf on
+    the whole robot), a cost each run of a sweep or a benchmark paid again."""
+    return _steady_gain(float(dt), (float(noise[0]), float(noise[1])), bool(velocity_measured),
+                        float(q))
+
+
+@functools.lru_cache(maxsize=64)
+def _steady_gain(dt: float, noise: tuple[float, float], velocity_measured: bool,
+                 q: float) -> KalmanGain:
+    gain = _solve_gain(dt, noise, velocity_measured, q)
+    for arr in gain:
+        arr.setflags(write=False)
+    return gain
+
+
+def _solve_gain(dt: float, noise: tuple[float, float], velocity_measured: bool,
+                q: float) -> KalmanGain:
     F, H, Q, R = _matrices(dt, noise, velocity_measured, q)
     P = sl.solve_discrete_are(F.T, H.T, Q, R)
     P = 0.5 * (P + P.T)
