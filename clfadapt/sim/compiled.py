@@ -488,7 +488,18 @@ _EFC_OFFSET: dict[int, int] = {}
 
 
 def c_address(name: str) -> int:
-    """The address of MuJoCo's C function ``name`` in the libmujoco the bindings use."""
+    """The address of MuJoCo's C function ``name`` in the libmujoco the bindings use (looked
+    up once per process)."""
+    if name in _ADDRESS:
+        return _ADDRESS[name]
+    _ADDRESS[name] = _c_address(name)
+    return _ADDRESS[name]
+
+
+_ADDRESS: dict[str, int] = {}
+
+
+def _c_address(name: str) -> int:
     import mujoco
 
     folder = os.path.dirname(mujoco.__file__)
@@ -775,9 +786,8 @@ def _connect_plan(nview: Any) -> tuple[list[int], np.ndarray, np.ndarray] | None
         s1, s2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
         plan += [d.site_xpos[s1].ctypes.data, int(m.site_bodyid[s1]),
                  d.site_xpos[s2].ctypes.data, int(m.site_bodyid[s2])]
-    probe = mujoco.MjData(m)  # the check: one state, mj_step1 against the connects' rows
-    probe.qpos[:], probe.qvel[:] = d.qpos, d.qvel
-    mujoco.mj_step1(m, probe)
+    probe = d  # the check: its present state, mj_step1 against the connects' rows (the
+    mujoco.mj_step1(m, probe)  # kernel's first step rewrites all it reads: harmless)
     a, b = np.zeros((3, nv)), np.zeros((3, nv))
     want = np.zeros((3 * neq, nv))
     for e in range(neq):
