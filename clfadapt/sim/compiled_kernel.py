@@ -379,8 +379,8 @@ def _model_copy(nfw: Any) -> None:
     """The plan's copies (count, then [dst, src, n doubles] each): the plant's kinematics,
     which the model's mj_kinematics would compute from the same qpos and geometry."""
     b = _model_tail(nfw)
-    for c in range(nfw[b]):
-        o = b + 1 + 3 * c
+    for n in range(nfw[b]):
+        o = b + 1 + 3 * n
         dst = _f64p(nfw[o])
         src = _f64p(nfw[o + 1])
         for j in range(nfw[o + 2]):
