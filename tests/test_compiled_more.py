@@ -217,7 +217,7 @@ def test_the_peers_source_is_their_own_code() -> None:
             return self.sym
 
     probe = Probe()
-    ctrls = [(n, _peer(n), False) for n in REG_PEERS] + [
+    ctrls = [(n, _peer(n, f), False) for n in REG_PEERS for f in (fr, None)] + [
         (n, _peer(n, f, True), True) for n in ("computed-torque", "pd", "slotine-li",
                                                 "slotine-li-x2") for f in (fr, None)]
     for _, ctrl, track in ctrls:
@@ -267,8 +267,13 @@ def test_what_the_peers_do_not_take() -> None:
     from clfadapt.taskspace.friction import FrictionModel
 
     fr = FrictionModel(np.array([0.01, 0.02, 0.015]), np.array([1e-3, 2e-3, 5e-4]), 1e-2)
-    assert "friction compensation of the peer PDFriction" in pc.unsupported(
-        _peer("pd", fr), 3, False)
+    two = FrictionModel(np.array([0.01, 0.02]), np.array([1e-3, 2e-3]), 1e-2)
+    for name in REG_PEERS:  # the friction compensation is taken, regulating too (issue 25)
+        assert pc.unsupported(_peer(name, fr), 3, False) is None, name
+        assert pc.unsupported(_peer(name, two), 3, False) == \
+            "a friction model of 2 joints for 3 motors", name
+    assert pc.unsupported(_peer("computed-torque", two, True), 3, False) == \
+        "a friction model of 2 joints for 3 motors"
     assert pc.unsupported(_peer("computed-torque", fr, True), 3, True) is None
     assert "without a Coriolis probe" in pc.unsupported(_peer("pd", None, True), 3, False)
     full = SlotineLi(gamma=np.array([[2.0, 0.5], [0.5, 1.0]]))
@@ -288,6 +293,7 @@ PEER_FACTORS: dict[str, list[str]] = {
     "model": ["none", "error+payload"],
     "actuators": ["none", "limit", "stuck"],
     "delta": ["0,0", "sin", "adversarial"],
+    "friction": ["compensated", "not compensated"],
 }
 PEER_ROWS = pairwise.covering(PEER_FACTORS, _valid, seed=25, tries=40)
 
@@ -295,7 +301,8 @@ PEER_ROWS = pairwise.covering(PEER_FACTORS, _valid, seed=25, tries=40)
 def peer_run(c: dict[str, str], compiled: bool, duration: float = 0.5) -> Any:
     track = c["peer"].endswith("-tracking")
     kw: dict[str, Any] = {"plant": "manipulator", "duration": duration, "seed": 2,
-                          "case": "C2", "delta": c["delta"], "compensate": track}
+                          "case": "C2", "delta": c["delta"],
+                          "compensate": c.get("friction", "compensated") == "compensated"}
     if c["sensor"] == "noise":
         kw["noise"] = (1e-5, 1e-3)
     elif c["sensor"] == "encoder+kalman":
@@ -370,13 +377,44 @@ def test_only_the_peers_that_read_c_cor_run_the_probe() -> None:
 
 
 @pytest_built
-def test_a_peer_with_friction_compensation_falls_back_alike() -> None:
-    row = {"peer": "slotine-li", "sensor": "none", "model": "none", "actuators": "none",
-           "delta": "0,0"}
-    from clfadapt.run.runner import make_peer_for
+@pytest.mark.parametrize("name", REG_PEERS)
+def test_a_regulation_peer_with_friction_compensation_runs_compiled(name: str) -> None:
+    """``--peer NAME`` regulating with its friction compensation (the default): the
+    compiled step, bit for bit with the Python loop (the known force bias + J^T f_nom(J X2)
+    with libm's tanh in both), and the compensation is felt: the run differs from one
+    without it."""
+    row = {"peer": name, "sensor": "none", "model": "none", "actuators": "none",
+           "delta": "0,0", "friction": "compensated"}
+    py, cc = peer_run(row, False, duration=0.3), peer_run(row, True, duration=0.3)
+    assert cc.meta["loop"] == "compiled", cc.meta["loop"]
+    same_nan(py, cc)
+    off = peer_run({**row, "friction": "not compensated"}, True, duration=0.3)
+    assert off.meta["loop"] == "compiled"
+    assert not np.array_equal(off.tau, cc.tau)
 
-    sc = Scenario(plant="manipulator", duration=0.1, case="C2")
-    res = run_engine(sc, controller=make_peer_for("slotine-li", sc), compiled="wait")
-    assert res.meta["loop"].startswith("python (compiled step does not take the friction "
-                                       "compensation of the peer SlotineLi")
-    assert peer_run(row, True).meta["loop"] == "compiled"  # compensate off
+
+def test_the_known_force_is_the_sum_of_products_with_libm_tanh() -> None:
+    """baselines._known_force against its formula written out (qd_j = J_j . X2 as a sum of
+    two products, f_j = fc_j tanh(qd_j / v_eps) + b_j qd_j with math.tanh, added to the
+    bias joint by joint) on random states: the same bits; and against the numpy form it
+    replaced (numpy's tanh, J @ X2) to a few ulps, which on this machine differ on some."""
+    from clfadapt.taskspace.baselines import _known_force
+    from clfadapt.taskspace.friction import FrictionModel
+    from clfadapt.taskspace.state import TaskSpaceState
+
+    rng = np.random.default_rng(7)
+    fr = FrictionModel(np.array([0.01, 0.02, 0.015]), np.array([1e-3, 2e-3, 5e-4]), 1e-2)
+    for _ in range(2000):
+        J = rng.standard_normal((3, 2)) * 20.0
+        st = TaskSpaceState(rng.standard_normal(2) * 0.01, rng.standard_normal(2) * 1e-3,
+                            np.eye(2), J, rng.standard_normal(2))
+        bx, by = st.bias.tolist()
+        x2x, x2y = st.x2.tolist()
+        for (r0, r1), fc, b in zip(J.tolist(), fr._coulomb, fr._viscous, strict=True):
+            qd = r0 * x2x + r1 * x2y
+            t = fc * math.tanh(qd / fr.v_eps) + b * qd
+            bx, by = bx + r0 * t, by + r1 * t
+        got = _known_force(st, J.tolist(), fr)
+        assert got == (bx, by)
+        old = st.bias + J.T @ fr.torque(J @ st.x2)
+        np.testing.assert_allclose(got, old, rtol=1e-12, atol=1e-15)

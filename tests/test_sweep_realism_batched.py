@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -150,3 +151,103 @@ def test_the_bench_compares_every_key_of_the_records() -> None:
     b[1]["iae"] = 2.0 + 1e-15
     assert not BM._same_cases(a, b)
     assert not BM._same_cases(a, a[:1])
+
+
+# == the overhead of a realism case (misc25): the same numbers, less Python ==================
+
+
+def test_the_noise_taken_as_an_array_is_the_measured_one() -> None:
+    """GaussianNoise.take (the compiled step's rows, no list per block) gives the rows its
+    measure calls give, in order, across block edges and mixed with measure calls: the
+    same bits and the stream left where measure would leave it."""
+    from clfadapt.sim.sensors import GaussianNoise
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        a, b = GaussianNoise(1e-5, 1e-3, seed=trial, block=64), \
+            GaussianNoise(1e-5, 1e-3, seed=trial, block=64)
+        want, got = [], []
+        for _ in range(12):
+            n = int(rng.integers(0, 150))
+            if rng.uniform() < 0.5:
+                rows = b.take(n)
+                assert rows.shape == (n, 4) and rows.dtype == np.float64
+                got.extend(rows.tolist())
+            else:
+                got.extend(list(b.measure(0.0, 0.0, 0.0, 0.0, 0.0)) for _ in range(n))
+            want.extend(list(a.measure(0.0, 0.0, 0.0, 0.0, 0.0)) for _ in range(n))
+        assert got == want
+        assert a.measure(0.0, 1.0, 2.0, 3.0, 4.0) == b.measure(0.0, 1.0, 2.0, 3.0, 4.0)
+
+
+def _crossing_of(exact: np.ndarray, calls: list[int], persist: int) -> tuple:
+    """The supervisor's crossing count (fault_aware._crossing, one fault) called at the
+    samples ``calls``: (the first sample of the first ``persist`` true samples in a row, or
+    None; the count left)."""
+    start, run = None, 0
+    for i in calls:
+        if exact[i]:
+            if run == 0:
+                start = i
+            run += 1
+            if run >= persist:
+                return start, run
+        else:
+            run = 0
+    return None, run
+
+
+def test_the_crossing_replay_skips_only_runs_that_cannot_cross() -> None:
+    """compiled._need_runs / _need_resets: the supervisor's loss crossing seen only at the
+    needed samples is the one seen at every sample, on random logs where the exact test is
+    true on a subset of the relaxed one (``over``) and some samples are needed anyway (a
+    fault's own); and short runs are skipped (fewer calls)."""
+    from clfadapt.sim import compiled
+
+    rng = np.random.default_rng(25)
+    skipped = 0
+    for _ in range(3000):
+        n, persist, a0 = int(rng.integers(5, 80)), int(rng.integers(2, 8)), \
+            int(rng.integers(0, 4))
+        over = rng.uniform(size=n - a0) < rng.uniform(0.2, 0.9)
+        exact = np.zeros(n, dtype=bool)
+        exact[a0:] = over & (rng.uniform(size=n - a0) < 0.9)
+        need = np.zeros(n, dtype=bool)
+        need[rng.integers(0, n, size=int(rng.integers(0, 4)))] = True
+        short: list[np.ndarray] = []
+        compiled._need_runs(need, over, a0, persist, short)
+        compiled._need_resets(need, short)
+        calls = np.flatnonzero(need).tolist()
+        every = list(range(n))
+        got, want = _crossing_of(exact, calls, persist), _crossing_of(exact, every, persist)
+        assert got[0] == want[0]
+        if want[0] is None:
+            assert got[1] == want[1]  # the count left at the log's end is the loop's
+        skipped += len(calls) < n
+    assert skipped > 1000
+
+
+def test_an_intermittent_crossing_is_replayed_in_few_calls(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Case 20 of master seed 0 (a motor off at 4.16 s whose loss crosses the other rows'
+    thresholds on and off for 14 s, never 10 samples in a row): the compiled run's loss
+    crossing and record are the Python loop's, replayed in a handful of the supervisor's
+    calls (the Python loop: one a sample, 18,534)."""
+    from clfadapt.taskspace import fault_aware as fa
+
+    cfg = sweep.make_config("manipulator", duration=20.0, realism=True, remedies=True)
+    seed = sweep.case_seeds(0, 21)[20]
+    calls = [0]
+    real = fa.FaultAwareController._crossing
+
+    def count(self: Any, *a: Any) -> None:
+        calls[0] += 1
+        real(self, *a)
+
+    monkeypatch.setattr(fa.FaultAwareController, "_crossing", count)
+    rc, cc = sweep.simulate_case(20, seed, cfg, compiled="wait")
+    n_compiled, calls[0] = calls[0], 0
+    rp, pp = sweep.simulate_case(20, seed, cfg)
+    assert cc.meta["loop"] == "compiled" and rc == rp
+    assert repr(cc.meta["loss_crossing"]) == repr(pp.meta["loss_crossing"])
+    assert calls[0] > 10000 and n_compiled < 50, (calls[0], n_compiled)

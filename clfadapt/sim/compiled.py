@@ -1068,16 +1068,8 @@ def _fill_noise(prep: Prepared, lo: int, hi: int) -> None:
     if hi <= last:
         return
     base = last + 1 - old.shape[0]  # the sample of old's first row
-    rows: list[Any] = old[max(lo - base, 0):].tolist() if last >= lo else []
-    need = hi - last
-    while need > 0:
-        if sen._next >= len(sen._rows):
-            sen._refill()
-        take = min(need, len(sen._rows) - sen._next)
-        rows.extend(sen._rows[sen._next:sen._next + take])
-        sen._next += take
-        need -= take
-    arr = np.array(rows, dtype=np.float64).reshape(-1, 4)
+    new = sen.take(hi - last)
+    arr = np.concatenate((old[max(lo - base, 0):], new)) if last >= lo else new
     prep.nz[:] = [arr, hi]
     prep.pp[PP.nz] = arr.ctypes.data
     prep.ip[IP.nz0] = hi + 1 - arr.shape[0]
@@ -1238,13 +1230,16 @@ def _absorb_detector(prep: Prepared, k: int) -> None:
 def _report_samples(sup: Any, arr: np.ndarray, k: int, n: int, cdt: float) -> np.ndarray:
     """The samples (n,) at which the supervisor's ``_crossing`` or ``_detectability`` may do
     more than wait, from the kernel's log ``arr`` (n, dlog): each fault's sample at its time
-    T and the two after it, the first at which its motor is believed off, and every sample
-    at which its loss may exceed every other row's static threshold (within a relative
-    1e-6: the exact test is the supervisor's own) and the one after it (where a run of such
-    samples ends, its count starts again). At any other sample ``_crossing`` keeps what it
-    has and a count already at 0, so calling it there changes nothing."""
+    T and the two after it, the first at which its motor is believed off, and the runs of
+    samples at which its loss may exceed every other row's static threshold (within a
+    relative 1e-6: the exact test is the supervisor's own) that are long enough to cross
+    or end the log, with the sample after each (where a run ends, its count starts again:
+    :func:`_need_runs`, :func:`_need_resets`). At any other sample ``_crossing`` keeps what
+    it has and a count that is at 0 again by the next sample it sees, so calling it there
+    changes nothing that is read."""
     need = np.zeros(n, dtype=bool)
     need[0] = True
+    short: list[np.ndarray] = []
     lim = sup.limit
     tau = arr[:, 2 + 5 * k:2 + 6 * k]
     thr = arr[:, 2:2 + k]
@@ -1279,9 +1274,40 @@ def _report_samples(sup: Any, arr: np.ndarray, k: int, n: int, cdt: float) -> np
         off = np.flatnonzero(arr[ti + 1:n, 2 + 4 * k + j] != 0.0)
         if off.size:
             need[ti + 1 + off[0]] = True
-        need[ti + 1:n] |= over
-        need[ti + 2:n] |= over[:-1]
+        _need_runs(need, over, ti + 1, int(sup.detector.persist), short)
+    _need_resets(need, short)
     return need
+
+
+def _need_runs(need: np.ndarray, over: np.ndarray, a0: int, persist: int,
+               short: list[np.ndarray]) -> None:
+    """Mark in ``need`` (n,) the samples of the runs of ``over`` (samples a0.. n - 1) that
+    ``_crossing`` must see: a run of at least ``persist`` samples, or the last run (its
+    count is left as its calls leave it), whole and the sample after it. A shorter run
+    adds its (first sample, sample after it) to ``short``: its calls would raise the count
+    short of ``persist`` and the sample after it (``over`` False: that loss below a
+    threshold by a relative 1e-6) set it back to 0, so skipped whole it changes nothing
+    that is read (:func:`_need_resets`)."""
+    n = need.size
+    edge = np.diff(np.concatenate(([False], over, [False])).astype(np.int8))
+    lo, hi = a0 + np.flatnonzero(edge == 1), a0 + np.flatnonzero(edge == -1)
+    whole = (hi - lo >= persist) | (hi >= n)  # run samples lo .. hi - 1
+    for a, b in zip(lo[whole].tolist(), hi[whole].tolist(), strict=True):
+        need[a:b + 1] = True
+    short.append(np.stack((lo[~whole], hi[~whole])))
+
+
+def _need_resets(need: np.ndarray, short: list[np.ndarray]) -> None:
+    """A short run (``short``: :func:`_need_runs`) with a sample ``need`` has anyway (a
+    fault's own samples, another fault's run) is not skipped: the sample after it is
+    needed too, which sets the count that sample raised back to 0."""
+    lo, hi = np.concatenate(short, axis=1) if short else np.zeros((2, 0), dtype=np.int64)
+    while lo.size:
+        cs = np.concatenate(([0], np.cumsum(need)))
+        add = hi[(cs[hi] > cs[lo]) & ~need[hi]]
+        if add.size == 0:
+            return
+        need[add] = True
 
 
 _FAULT_CODE = {"off": 0.0, "stuck": 1.0, "gain": 2.0}

@@ -53,16 +53,43 @@ class GaussianNoise(Sensor):
         self._block = int(block)
         self._rows: list[list[float]] = []
         self._next = 0
+        self._left: np.ndarray | None = None  # the rest of a block :meth:`take` began
 
     def noise_level(self) -> NoiseLevel:
         return self.p_std, self.v_std
 
-    def _refill(self) -> None:
+    def _draw(self) -> np.ndarray:
+        """The stream's next block of rows (block, 4) [m, m, m/s, m/s]."""
         z = self._rng.standard_normal((self._block, 4))
         z[:, :2] *= self.p_std
         z[:, 2:] *= self.v_std
+        return z
+
+    def _refill(self) -> None:
+        z = self._draw() if self._left is None else self._left
+        self._left = None
         self._rows = z.tolist()
         self._next = 0
+
+    def take(self, n: int) -> np.ndarray:
+        """The noise rows (n, 4) [m, m, m/s, m/s] of the next n samples, as an array: the
+        rows n calls of :meth:`measure` would add, in order, and the stream left where they
+        would leave it (the compiled step reads them; no list of each block is made)."""
+        parts: list[np.ndarray] = []
+        if self._next < len(self._rows):  # the rest of a block measure began
+            k = min(n, len(self._rows) - self._next)
+            parts.append(np.array(self._rows[self._next:self._next + k], dtype=np.float64))
+            self._next += k
+            n -= k
+        if n > 0:
+            self._rows, self._next = [], 0
+        while n > 0:
+            z = self._draw() if self._left is None else self._left
+            k = min(n, z.shape[0])
+            parts.append(z[:k])
+            self._left = z[k:] if k < z.shape[0] else None
+            n -= k
+        return np.concatenate(parts) if parts else np.zeros((0, 4))
 
     def measure(self, t: float, x1x: float, x1y: float, x2x: float, x2y: float) -> State4:
         if self._next >= len(self._rows):

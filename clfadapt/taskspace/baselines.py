@@ -96,11 +96,17 @@ def min_norm_torque(J: list[list[float]], fx: float, fy: float) -> list[float]:
 
 def _known_force(st: TaskSpaceState, J: list[list[float]],
                  friction: FrictionModel | None) -> tuple[float, float]:
-    """bias + J^T f_nom(J X2): the known task-space force a compensating law adds."""
+    """bias + J^T f_nom(J X2): the known task-space force a compensating law adds [N], each
+    joint's qd = J_j . X2 [rad/s] and f_nom = fc tanh(qd / v_eps) + b qd [N m] on Python
+    floats (``math.tanh``, libm's, as the compiled step's: numpy's own ``tanh`` and ``J @
+    X2`` round otherwise in the last bit), added to the bias joint by joint."""
     bx, by = st.bias.tolist()
     if friction is not None:
-        tf = friction.torque(st.J @ st.x2).tolist()
-        for (r0, r1), t in zip(J, tf, strict=True):
+        x2x, x2y = st.x2.tolist()
+        tanh, v_eps = math.tanh, friction.v_eps
+        for (r0, r1), fc, b in zip(J, friction._coulomb, friction._viscous, strict=True):
+            qd = r0 * x2x + r1 * x2y
+            t = fc * tanh(qd / v_eps) + b * qd
             bx += r0 * t
             by += r1 * t
     return bx, by

@@ -110,7 +110,17 @@ def _matrices(dt: float, noise: tuple[float, float], velocity_measured: bool, q:
 def steady_gain(dt: float, noise: tuple[float, float], velocity_measured: bool,
                 q: float) -> KalmanGain:
     """The steady-state gain and covariances for step dt [s], sensor noise (sigma_p [m],
-    sigma_v [m/s]) and process noise intensity q [m^2/s^5] (module docstring)."""
+    sigma_v [m/s]) and process noise intensity q [m^2/s^5] (module docstring); a pure
+    function of its numbers, solved once for the last 64 of them (a sweep's cases share
+    them: 3 ms of the DARE each) and handed out as copies."""
+    g = _steady_gain(float(dt), (float(noise[0]), float(noise[1])), bool(velocity_measured),
+                     float(q))
+    return KalmanGain(*(a.copy() for a in g))
+
+
+@functools.lru_cache(maxsize=64)
+def _steady_gain(dt: float, noise: tuple[float, float], velocity_measured: bool,
+                 q: float) -> KalmanGain:
     F, H, Q, R = _matrices(dt, noise, velocity_measured, q)
     P = sl.solve_discrete_are(F.T, H.T, Q, R)
     P = 0.5 * (P + P.T)

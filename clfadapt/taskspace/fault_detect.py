@@ -427,6 +427,7 @@ _EVENTS = ((5, 0), (3, 1), (2, 2), (3, 2))
 _EVENTS_IDENT = ((7, 0), (3, 1), (2, 2), (3, 2))
 
 
+@functools.lru_cache(maxsize=256)  # a pure function of its numbers (5 ms of quadrature)
 def false_alarm_rate(k: float, dt: float, rho1: tuple[float, float, float],
                      identify: bool = False) -> float:
     """The bound on false alarms per hour at margin k [stds], sample time dt [s] and the

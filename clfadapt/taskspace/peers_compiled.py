@@ -18,11 +18,16 @@ torque; V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) for Slotine-Li and ref. [10], whose
 (numpy's 2 x 2 matmul rounds otherwise for a full one: about 2 % of random cases differ, so a
 full Gamma falls back where W is logged); PD+ has none (NaN).
 
-Not taken (the Python loop runs, by name): a regulation peer with friction compensation
-(``_known_force`` evaluates ``friction.torque(J @ X2)`` with numpy's own ``tanh`` and its
-matrix-vector product, which differ from libm's ``tanh`` and a plain sum of products in the
-last bit: measured a third of random ``tanh`` arguments and 56 % of random J X2 on this
-machine), and a tracking peer whose Coriolis probe is not a ``CoriolisProbe`` of the plant's
+The friction compensation, regulating (``baselines._known_force``: the bias plus J^T f_nom
+(J X2)) and tracking (``tracking_peers._friction_force``: J^T f_nom(J xdot) from 0), is one
+helper, :func:`_friction`: each joint's qd = J_j . v as a sum of two products and libm's
+``tanh`` (``math.tanh``), in both the Python peers and the kernel. (The regulating peers
+used numpy's ``tanh`` and ``J @ X2`` until issue 25: they differ from libm's ``tanh`` and a
+sum of products in the last bit on a third of random ``tanh`` arguments and 56 % of random
+J X2 on this AVX-512 machine.)
+
+Not taken (the Python loop runs, by name): a friction model of another number of joints than
+motors, and a tracking peer whose Coriolis probe is not a ``CoriolisProbe`` of the plant's
 own view.
 
 The peer's numbers follow the law's vector (``lp``, :mod:`clfadapt.taskspace.law_compiled`:
@@ -39,7 +44,7 @@ The peer's numbers follow the law's vector (``lp``, :mod:`clfadapt.taskspace.law
 ``PV_P``    16         P (computed torque, ref. [10]), row-major
 ``PV_W``               0: W = V; 1: W = V + 1/2 tr(Ctilde^T Gamma^-1 Ctilde) (``LP_GI``)
 ``PV_BOUND``           ref. [10]'s torque bound: 0 none, 1 one for all, 2 one each
-``PV_FR``              1: the tracking peer's friction (its v_eps at ``PV_VEPS``)
+``PV_FR``              1: the peer's friction compensation (its v_eps at ``PV_VEPS``)
 ``PV_VEPS``
 ``PV_SYM``  6          the sample's Christoffel symbols (c111, c112, c122, c211, c212, c222),
                        written by the kernel before the peer (PD+, Slotine-Li tracking)
@@ -63,7 +68,7 @@ __all__ = ["COMPILED", "PEER_KINDS", "is_peer", "pack", "peer", "peer_w", "unsup
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
-COMPILED = ("_allocate", "_sontag", "peer", "peer_w")
+COMPILED = ("_allocate", "_friction", "_sontag", "peer", "peer_w")
 
 PV_KIND, PV_A, PV_B, PV_C, PV_L3, PV_P = 0, 1, 5, 9, 13, 17
 PV_W, PV_BOUND, PV_FR, PV_VEPS = 33, 34, 35, 36
@@ -102,6 +107,24 @@ def _allocate(J: Any, k: int, fx: float, fy: float, tau: Any) -> bool:
     return True
 
 
+def _friction(J: Any, k: int, vx: float, vy: float, lp: Any, o: int, fx: float,
+              fy: float) -> tuple[float, float]:
+    """(fx, fy) + J^T f_nom(J v) [N], joint by joint: qd = J_j . v [rad/s], f_nom = fc
+    tanh(qd / v_eps) + b qd [N m] (Coulomb fc, viscous b and v_eps at ``PV_VEC + k``,
+    ``PV_VEC + 2 k``, ``PV_VEPS`` of the peer's numbers from ``o``); the sums of
+    ``tracking_peers._friction_force`` (from 0) and of ``baselines._known_force`` (from the
+    bias)."""
+    v_eps = lp[o + PV_VEPS]
+    for j in range(k):
+        jx = J[2 * j]
+        jy = J[2 * j + 1]
+        qd = jx * vx + jy * vy
+        t = lp[o + PV_VEC + k + j] * math.tanh(qd / v_eps) + lp[o + PV_VEC + 2 * k + j] * qd
+        fx += jx * t
+        fy += jy * t
+    return fx, fy
+
+
 def _sontag(a: float, beta: float) -> float:
     """control.feedback.sontag_gain: p_s(a, beta), 0 where beta <= 0."""
     if beta <= 0.0:
@@ -127,7 +150,9 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
     nan = math.nan
     p11, p12, p21, p22 = lp[o + PV_A], lp[o + PV_A + 1], lp[o + PV_A + 2], lp[o + PV_A + 3]
     q11, q12, q21, q22 = lp[o + PV_B], lp[o + PV_B + 1], lp[o + PV_B + 2], lp[o + PV_B + 3]
-    if kind == K_PD:  # PDFriction.__call__ (bias only: no friction model)
+    if kind <= K_REF10 and lp[o + PV_FR] != 0.0:  # a regulation peer's known force:
+        bx, by = _friction(J, k, x2x, x2y, lp, o, bx, by)  # baselines._known_force
+    if kind == K_PD:  # PDFriction.__call__
         fx = bx - (p11 * x1x + p12 * x1y) - (q11 * x2x + q12 * x2y)
         fy = by - (p21 * x1x + p22 * x1y) - (q21 * x2x + q22 * x2y)
         ok = _allocate(J, k, fx, fy, tau)
@@ -143,15 +168,7 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
         ffx = 0.0
         ffy = 0.0
         if lp[o + PV_FR] != 0.0:  # tracking_peers._friction_force
-            v_eps = lp[o + PV_VEPS]
-            for j in range(k):
-                jx = J[2 * j]
-                jy = J[2 * j + 1]
-                qd = jx * vx + jy * vy
-                t = lp[o + PV_VEC + k + j] * math.tanh(qd / v_eps) + lp[
-                    o + PV_VEC + 2 * k + j] * qd
-                ffx += jx * t
-                ffy += jy * t
+            ffx, ffy = _friction(J, k, vx, vy, lp, o, 0.0, 0.0)
         if kind == K_PDP:  # AugmentedPD.track_floats
             fx = (m11 * adx + m12 * ady + bx - (k11 * x2x + k12 * x2y) + ffx
                   - (p11 * x1x + p12 * x1y) - (q11 * x2x + q12 * x2y))
@@ -196,15 +213,7 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
             ffx = 0.0
             ffy = 0.0
             if lp[o + PV_FR] != 0.0:  # tracking_peers._friction_force
-                v_eps = lp[o + PV_VEPS]
-                for j in range(k):
-                    jx = J[2 * j]
-                    jy = J[2 * j + 1]
-                    qd = jx * vx + jy * vy
-                    t = lp[o + PV_VEC + k + j] * math.tanh(qd / v_eps) + lp[
-                        o + PV_VEC + 2 * k + j] * qd
-                    ffx += jx * t
-                    ffy += jy * t
+                ffx, ffy = _friction(J, k, vx, vy, lp, o, 0.0, 0.0)
             fx = m11 * ux + m12 * uy + bx + t11 * vx + t12 * vy + ffx
             fy = m12 * ux + m22 * uy + by + t21 * vx + t22 * vy + ffy
         V = 0.0  # fsum_lr(X_i fsum_lr(P_ij X_j)), left to right from 0
@@ -220,7 +229,7 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
         ok = _allocate(J, k, fx, fy, tau)
         return 0.0, 0.0, 0.0, 0.0, V, nan, nan, False, ok
     g11, g12, g21, g22 = lp[o + PV_C], lp[o + PV_C + 1], lp[o + PV_C + 2], lp[o + PV_C + 3]
-    if kind == K_SL or kind == K_SLX2:  # SlotineLi.__call__ (bias only)
+    if kind == K_SL or kind == K_SLX2:  # SlotineLi.__call__
         qrx = -(p11 * x1x + p12 * x1y)  # qr'
         qry = -(p21 * x1x + p22 * x1y)
         ax = -(p11 * x2x + p12 * x2y)  # qr''
@@ -236,7 +245,7 @@ def peer(x1x: float, x1y: float, x2x: float, x2y: float, vdx: float, vdy: float,
         e2 = -(g21 * sx + g22 * sy)
         V = 0.5 * (sx * (m11 * sx + m12 * sy) + sy * (m12 * sx + m22 * sy))
         return e1 * rx, e1 * ry, e2 * rx, e2 * ry, V, nan, nan, False, ok
-    # Ref10.__call__ (bias only)
+    # Ref10.__call__
     pp = o + PV_P
     v0 = 2.0 * (lp[pp] * x1x + lp[pp + 1] * x1y + lp[pp + 2] * x2x + lp[pp + 3] * x2y)
     v1 = 2.0 * (lp[pp + 4] * x1x + lp[pp + 5] * x1y + lp[pp + 6] * x2x + lp[pp + 7] * x2y)
@@ -332,14 +341,11 @@ def unsupported(controller: Any, k: int, has_w: bool, view: Any = None) -> str |
             if gi[0, 1] != 0.0 or gi[1, 0] != 0.0:
                 return (f"the W of the peer {name} with a full Gamma (numpy's 2 x 2 matmul "
                         "rounds otherwise)")
+    fr = c.friction
+    if fr is not None and (len(fr._coulomb) != k or len(fr._viscous) != k):
+        return f"a friction model of {len(fr._coulomb)} joints for {k} motors"
     if type(c) is TrackingComputedTorque or name in ("AugmentedPD", "TrackingSlotineLi"):
-        fr = c.friction
-        if fr is not None and (len(fr._coulomb) != k or len(fr._viscous) != k):
-            return f"a friction model of {len(fr._coulomb)} joints for {k} motors"
         return None
-    if c.friction is not None:
-        return (f"the friction compensation of the peer {name} (numpy's tanh and J X2 "
-                "round otherwise than libm's tanh and a sum of products)")
     if type(c) in (SlotineLi, Ref10):
         gi = np.asarray(c.gamma_inv, dtype=float)
         if has_w and (gi[0, 1] != 0.0 or gi[1, 0] != 0.0):
@@ -379,24 +385,12 @@ def pack(controller: Any, k: int) -> np.ndarray:
             put(PV_C, c._G)
             lp[o + PV_W] = 1.0
             lp[lc.LP_GI:lc.LP_GI + 4] = np.asarray(c.gamma_inv, dtype=float).reshape(4)
-        fr = c.friction
-        if fr is not None:
-            lp[o + PV_FR] = 1.0
-            lp[o + PV_VEPS] = fr.v_eps
-            lp[o + PV_VEC + k:o + PV_VEC + 2 * k] = fr._coulomb
-            lp[o + PV_VEC + 2 * k:o + PV_VEC + 3 * k] = fr._viscous
     elif type(c) is ComputedTorque or type(c).__name__ == "TrackingComputedTorque":
         lp[o + PV_KIND] = K_CT if type(c) is ComputedTorque else K_CT_TRACK
         put(PV_A, c._Kp)
         put(PV_B, c._Kd)
         put(PV_C, c._C)
         lp[o + PV_P:o + PV_P + 16] = np.asarray(c._P, dtype=float).reshape(16)
-        fr = c.friction
-        if type(c) is not ComputedTorque and fr is not None:
-            lp[o + PV_FR] = 1.0
-            lp[o + PV_VEPS] = fr.v_eps
-            lp[o + PV_VEC + k:o + PV_VEC + 2 * k] = fr._coulomb
-            lp[o + PV_VEC + 2 * k:o + PV_VEC + 3 * k] = fr._viscous
     elif type(c) is SlotineLi:
         lp[o + PV_KIND] = K_SL if c.regressor == "qr" else K_SLX2
         put(PV_A, c._L)
@@ -421,4 +415,15 @@ def pack(controller: Any, k: int) -> np.ndarray:
             else:
                 lp[o + PV_BOUND] = 2.0
                 lp[o + PV_VEC:o + PV_VEC + k] = b.limits
+    _pack_friction(c.friction, lp, o, k)
     return lp
+
+
+def _pack_friction(fr: Any, lp: np.ndarray, o: int, k: int) -> None:
+    """A peer's friction model (regulating: its known force; tracking: its feedforward)
+    into ``lp`` (``PV_FR``, ``PV_VEPS``, the Coulomb and viscous vectors); none: 0."""
+    if fr is not None:
+        lp[o + PV_FR] = 1.0
+        lp[o + PV_VEPS] = fr.v_eps
+        lp[o + PV_VEC + k:o + PV_VEC + 2 * k] = fr._coulomb
+        lp[o + PV_VEC + 2 * k:o + PV_VEC + 3 * k] = fr._viscous

@@ -489,7 +489,7 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "            elif encoded:", _COMP,
      "x_meas logs the true state, not what the controller saw"),
     ("k25-noise-skips", _C + "sim/compiled.py",
-     "        sen._next += take\n", "        sen._next += take + 1\n", _COMP,
+     "    new = sen.take(hi - last)\n", "    new = sen.take(hi - last + 1)\n", _COMP,
      "the noise stream skips a row at each draw (not the sensor's rows)"),
     ("k25-track-seen-no-ref", _C + "sim/compiled_kernel.py",
      "                e1x = e1x - ref[q]\n", "                e1x = e1x\n", _COMP,

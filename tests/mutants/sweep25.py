@@ -56,4 +56,16 @@ SWEEP25_MUTANTS: tuple[Row, ...] = (
      "    if plan.batch and plan.scheduler is None and vectorized(cfg):",
      "    if plan.batch and plan.scheduler is None:", (_T + "test_sweep_scale.py",),
      "a small batched manipulator sweep runs on one worker (the ODE batch's floor)"),
+    # == misc25: a realism case's overhead (sim/compiled.py, sim/sensors.py) ================
+    ("m25-crossing-short-runs-whole", _C + "sim/compiled.py",
+     "    whole = (hi - lo >= persist) | (hi >= n)  # run samples lo .. hi - 1\n",
+     "    whole = hi >= n  # run samples lo .. hi - 1\n", _SRB,
+     "every run of the relaxed test skipped but the last: a crossing of persist samples lost"),
+    ("m25-crossing-no-resets", _C + "sim/compiled.py",
+     "        add = hi[(cs[hi] > cs[lo]) & ~need[hi]]\n", "        add = hi[:0]\n", _SRB,
+     "a short run with a needed sample not reset after it: its count carries into the next"),
+    ("m25-noise-take-left-lost", _C + "sim/sensors.py",
+     "            self._left = z[k:] if k < z.shape[0] else None\n",
+     "            self._left = None\n", _SRB,
+     "the rest of a block the compiled step began dropped: measure draws a new block"),
 )
