@@ -251,3 +251,29 @@ def test_an_intermittent_crossing_is_replayed_in_few_calls(
     assert cc.meta["loop"] == "compiled" and rc == rp
     assert repr(cc.meta["loss_crossing"]) == repr(pp.meta["loss_crossing"])
     assert calls[0] > 10000 and n_compiled < 50, (calls[0], n_compiled)
+
+
+def test_a_case_by_case_batch_is_split_into_small_tasks(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A batched manipulator sweep runs its cases one after another, whose times vary (a
+    realism case 0.13-0.32 s): it is split as the single-run loop, about 16 tasks per
+    worker, so no worker is left with the slow half; the ODE's numpy batch keeps its few
+    large tasks."""
+    items = list(enumerate(range(640)))
+    tasks, size = sweep_scale.split_tasks(items, sweep_scale.Plan(batch=True), 2, False)
+    assert size == 20 and len(tasks) == 32
+    assert [it for t in tasks for it in t] == items
+    tasks, size = sweep_scale.split_tasks(items, sweep_scale.Plan(batch=True), 2)
+    assert size == 320 and len(tasks) == 2
+    seen: list[int] = []
+    real = sweep_scale.split_tasks
+
+    def spy(todo: Any, plan: Any, workers: int, *a: Any) -> Any:
+        out = real(todo, plan, workers, *a)
+        seen.append(len(out[0]))
+        return out
+
+    monkeypatch.setattr(sweep_scale, "split_tasks", spy)
+    cfg = sweep.make_config("manipulator", duration=0.01)
+    sweep_scale.run(cfg, 40, 0, sweep_scale.Plan(workers=1, batch=True), progress=False)
+    assert seen == [20]  # two cases a task (40 // 16), not one task of 40

@@ -46,7 +46,8 @@ class Plan:
             ``"local"``, an address such as ``tcp://host:port``, or ``""`` for the address in
             ``$DASK_SCHEDULER_ADDRESS``.
         batch: run the cases on the batched ODE loop.
-        chunksize: cases per task; default n // (16 workers) single, up to 4096 batched.
+        chunksize: cases per task; default n // (16 workers) single and on a batch run case
+            by case (the manipulator, an arm), up to 4096 on the ODE's batch.
         parquet: write the table here (checkpointed every ``checkpoint_s`` seconds).
         resume: skip the cases already in ``parquet``.
         checkpoint_s: [s] the least time between two checkpoints (0: after every task).
@@ -96,16 +97,19 @@ def vectorized(cfg: sweep.Config) -> bool:
     return cfg.plant not in ("manipulator", "model")
 
 
-def split_tasks(items: Sequence[tuple[int, int]], plan: Plan,
-                workers: int) -> tuple[list[list[tuple[int, int]]], int]:
-    """(the tasks, the cases per task): about 16 tasks per worker on the single-run loop; on the
-    batched one as few as keep every worker busy with at most ``DEFAULT_BATCH`` cases each."""
+def split_tasks(items: Sequence[tuple[int, int]], plan: Plan, workers: int,
+                batched_together: bool = True) -> tuple[list[list[tuple[int, int]]], int]:
+    """(the tasks, the cases per task): about 16 tasks per worker on the single-run loop and
+    on a batched one that runs its cases one after another (``batched_together`` False:
+    :func:`vectorized`; the cases' times vary, so many small tasks keep the tail short); on
+    the ODE's numpy batch as few as keep every worker busy with at most ``DEFAULT_BATCH``
+    cases each."""
     n = len(items)
     if n == 0:
         return [], plan.chunksize or 1
     if plan.chunksize is not None:
         size = plan.chunksize
-    elif plan.batch:
+    elif plan.batch and batched_together:
         per_worker = math.ceil(n / workers)
         size = math.ceil(per_worker / math.ceil(per_worker / sweep_batch.DEFAULT_BATCH))
     else:
@@ -152,7 +156,7 @@ def run(cfg: sweep.Config, n: int, seed: int, plan: Plan, worst: int = 5,
     with engines.make_engine(workers, plan.scheduler,
                              plan.scheduler_timeout_s) as engine:
         c0 = engine.cpu_s()
-        tasks, size = split_tasks(todo, plan, engine.workers)
+        tasks, size = split_tasks(todo, plan, engine.workers, vectorized(cfg))
         bar = ProgressBar(n, "sweep", " cases", progress)
         bar.set(len(done))
         last_save = time.perf_counter()

@@ -511,8 +511,9 @@ def realism_batched(n_batch: int = 40, n_single: int = 6, seed: int = 0,
         dk: dict[str, list[float]] = {"batch": [], "bare": []}
         sweep_batch.prepare(cfg)
         with engines.DaskEngine("local", workers) as eng:
-            tasks, _ = sweep_scale.split_tasks(items, sweep_scale.Plan(workers=workers,
-                                                                       batch=True), eng.workers)
+            tasks, _ = sweep_scale.split_tasks(
+                items, sweep_scale.Plan(workers=workers, batch=True), eng.workers,
+                sweep_scale.vectorized(cfg))
             for _ in eng.run(sweep_batch.run_batch_chunk, cfg, tasks[:eng.workers]):
                 pass  # each worker's imports, its kernel's load, its parsed model
             got: list[dict[str, Any]] = []
@@ -550,7 +551,8 @@ def _bare_pool(cfg: sweep.Config, n: int, seed: int, workers: int) -> float:
     plan = sweep_scale.Plan(workers=workers, batch=True)
     t0 = time.perf_counter()
     with engines.make_engine(workers, None) as engine:
-        tasks, _ = sweep_scale.split_tasks(items, plan, engine.workers)
+        tasks, _ = sweep_scale.split_tasks(items, plan, engine.workers,
+                                           sweep_scale.vectorized(cfg))
         for _ in engine.run(bare_chunk, cfg, tasks):
             pass
     return time.perf_counter() - t0

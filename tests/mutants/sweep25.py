@@ -68,4 +68,8 @@ SWEEP25_MUTANTS: tuple[Row, ...] = (
      "            self._left = z[k:] if k < z.shape[0] else None\n",
      "            self._left = None\n", _SRB,
      "the rest of a block the compiled step began dropped: measure draws a new block"),
+    ("m25-case-by-case-batch-few-tasks", _C + "experiments/sweep_scale.py",
+     "        tasks, size = split_tasks(todo, plan, engine.workers, vectorized(cfg))\n",
+     "        tasks, size = split_tasks(todo, plan, engine.workers)\n", _SRB,
+     "a batched manipulator sweep in one large task per worker: the slow cases' tail"),
 )
