@@ -173,7 +173,8 @@ def test_cell_radius_against_the_exact_counts() -> None:
     best = 0.0
     for gx in g:
         for gy in g:
-            if np.array_equal(np.round(view.inverse_kinematics(tgt + (gx, gy))[0] / dq), nt):
+            q = view.inverse_kinematics(tgt + np.array((gx, gy)))[0]
+            if np.array_equal(np.round(q / dq), nt):
                 best = max(best, math.hypot(gx, gy))
     assert best <= R * (1 + 1e-3) and best >= R - 0.5e-6 * math.sqrt(2)  # grid 0.5 um
     assert 15e-6 < R < 25e-6  # a cell of 20.7 um strips
@@ -184,7 +185,7 @@ def test_cell_radius_against_the_exact_counts() -> None:
     sensor.reset()
     sensor.measure(0.0, 0.0, 0.0, 0.0, 0.0)
     assert sensor.at_target_cell()
-    view.set_task_state(tgt + (3.0 * R, 0.0))
+    view.set_task_state(tgt + np.array((3.0 * R, 0.0)))
     sensor.measure(1e-3, 0.0, 0.0, 0.0, 0.0)
     assert not sensor.at_target_cell()
 

@@ -1131,7 +1131,7 @@ def _not_found(events: list[tuple[float, str, str]], faults: list[MotorFault],
             continue
         S = lost[j][:t.size]
         seen, when = 0.0, f.t
-        for lag, thr in zip(det.lags, det.thrs):
+        for lag, thr in zip(det.lags, det.thrs, strict=True):
             if S.shape[0] <= lag:
                 continue
             n = np.linalg.norm((S[lag:] - S[:-lag]) / thr, axis=1)

@@ -45,10 +45,11 @@ J_j u_j. So where |r + J_j u_j| < :data:`SWAP_BACK_FIT` |r|, the first belief co
 taken back, j isolated), and the belief is frozen from then on either way (at most k swaps).
 Measured: the whole robot on ``lissajous:0.02,0.02,0.5,1``, motor 3 off at 5 s, with
 ``--governor``, without the detector's frozen-set test (``iso_emptied``; with it motor 3 is
-isolated at +202 ms and nothing is swapped): motor 3 isolated at 6.421 s, swapped for motor 2 at 8.612 s, declared again at
-8.851 s; refused, the arm ran on one healthy motor (33 mm RMS over 6-20 s); with this test
-motor 3 comes back. In the case above (motor 2 declared again at 6.125 s, wrongly) the
-residual with motor 2 off would be larger, and the belief is kept as before.
+isolated at +202 ms and nothing is swapped): motor 3 isolated at 6.421 s, swapped for motor 2
+at 8.612 s, declared again at 8.851 s; refused, the arm ran on one healthy motor (33 mm RMS
+over 6-20 s); with this test motor 3 comes back. In the case above (motor 2 declared again
+at 6.125 s, wrongly) the residual with motor 2 off would be larger, and the belief is kept as
+before.
 
 It keeps its own clock: the loops call the law once per control sample at t_n = n dt, so the
 n-th call is at t = n dt (call :meth:`reset` to reuse one for another run). It records

@@ -107,21 +107,20 @@ class ArmDetector:
                  hold_s: float = 0.05, lag_s: float = DETECT_LAG_S,
                  long_lag_s: float | None = None, confirm_s: float | None = None) -> None:
         self.dt = float(dt)
-        self.L = max(2, int(round(max(lag_s, DETECT_LAG_S) / dt)))
-        self.P = max(1, int(round(DETECT_PERSIST_S / dt)))
+        self.L = max(2, round(max(lag_s, DETECT_LAG_S) / dt))
+        self.P = max(1, round(DETECT_PERSIST_S / dt))
         if self.P >= self.L:
             self.P = self.L - 1
-        self.hold = max(0, int(round(hold_s / dt)))
+        self.hold = max(0, round(hold_s / dt))
         # the lags tested: L, and a longer one where the lost torque builds up with the
         # command (module docstring)
         lags = {self.L}
         if long_lag_s is not None:
-            lags.add(max(self.L, int(round(long_lag_s / dt))))
+            lags.add(max(self.L, round(long_lag_s / dt)))
         self.lags = tuple(sorted(lags))
         # below ISOLATE_MARGIN a motor must be the only consistent one this many samples in
         # a row (module docstring)
-        self.confirm = max(self.P, int(round((hold_s if confirm_s is None else confirm_s)
-                                             / dt)))
+        self.confirm = max(self.P, round((hold_s if confirm_s is None else confirm_s) / dt))
         # per coordinate and lag: the test and the fit are made in units of the threshold;
         # the noise term is the same at every lag, the drift bound grows with the lag
         noise = K_SIGMA * math.sqrt(2.0) * np.asarray(sigma_d, float)
@@ -153,7 +152,7 @@ class ArmDetector:
             return None, 0.0, None
         # every lag the history holds; the one with the most thresholds is tested and fitted
         n, dr, thr = -1.0, self._hist[-1], self.thr
-        for lag, th in zip(self.lags, self.thrs):
+        for lag, th in zip(self.lags, self.thrs, strict=True):
             if len(self._hist) <= lag:
                 break
             d = (self._hist[-1] - self._hist[-1 - lag]) / th

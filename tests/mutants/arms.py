@@ -213,7 +213,7 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "noise = np.asarray(sigma_d, float)", (_T + "test_fault_detect_nd.py",),
      "a one-sigma threshold: noise alone is declared"),
     ("det-no-long-lag", _C + "taskspace/fault_detect_nd.py",
-     "lags.add(max(self.L, int(round(long_lag_s / dt))))", "lags.add(self.L)",
+     "lags.add(max(self.L, round(long_lag_s / dt)))", "lags.add(self.L)",
      (_T + "test_fault_detect_nd.py",),
      "the long lag is dropped: a lost torque that builds up with the command is missed"),
     ("det-long-drift-unscaled", _C + "taskspace/fault_detect_nd.py",
