@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from clfadapt.robots.base import MODELS_DIR
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -206,25 +207,27 @@ def test_gymnasium_reacher_reads_its_own_data(tmp_path: Path) -> None:
     assert_same_run(py, cc)
 
 
-def test_shipped_reacher_falls_back_for_its_rk4() -> None:
+def test_shipped_reacher_runs_compiled_under_its_rk4() -> None:
+    """reacher.xml as shipped (RK4: the kernel's engine slots are mj_forward and mj_step, the
+    loop's calls; tests/test_arm_compiled_breadth.py compares RK4 runs)."""
     robot = from_mjcf(_gym("reacher.xml"), ee="fingertip", axes="xy", q0=[0.3, 1.5])
-    res = simulate_arm(robot, ArmSettings(duration=0.05), compiled="wait")
-    assert res.meta["loop"] == "python (compiled step does not take the RK4 integrator yet)"
+    py, cc = _both(robot, ArmSettings(duration=0.3))
+    assert_same_run(py, cc)
 
 
-@pytest.mark.parametrize(("field", "value", "words"), [
-    ("governor", True, "a governed reference (--governor)"),
-])
 @pytest.mark.parametrize("estimator", [False, True])
-def test_each_unsupported_setting_falls_back_and_says_why(arm7: Any, field: str, value: Any,
-                                                          words: str, estimator: bool) -> None:
-    """A setting the kernel does not take falls back, with or without the estimator."""
-    s = ArmSettings(duration=0.02, **{field: value}, estimator=estimator,
+def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool) -> None:
+    """A setting the kernel does not take falls back, with or without the estimator: a
+    Coriolis peer on the planar manipulator's closed chain (its mobility is m = 2, so the
+    peer runs, in the Python loop)."""
+    robot = from_mjcf(MODELS_DIR / "planar_pm" / "scene.xml", ee="ee", axes="xy")
+    s = ArmSettings(duration=0.02, peer="slotine-li", estimator=estimator,
                     noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
-                    reference=parse_reference("circle:0.03,0.5"))
-    res = simulate_arm(arm7, s, compiled="wait")
+                    reference=parse_reference("circle:0.02,0.5"))
+    res = simulate_arm(robot, s, compiled="wait")
+    words = "the Coriolis peers (--peer) on a closed chain"
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
-    ref = simulate_arm(arm7, s)
+    ref = simulate_arm(robot, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop
 
 
@@ -417,14 +420,17 @@ def test_sensor_noise_with_dry_friction_and_a_stop(arm7: Any) -> None:
     assert_same_run(py, cc)
 
 
-def test_rk4_and_closed_chains_fall_back(tmp_path: Path) -> None:
+def test_rk4_and_closed_chains_are_compiled(tmp_path: Path) -> None:
+    """(tests/test_arm_compiled_breadth.py compares them with the Python loop.)"""
     rng = np.random.default_rng(4)
     p = tmp_path / "arm.xml"
     p.write_text(random_arm(rng, 3, integrator="RK4"))
     robot = well_posed(p, rng, 3, "xyz")
-    assert arm_compiled.unsupported(robot, ArmSettings()) == "the RK4 integrator"
+    assert arm_compiled.unsupported(robot, ArmSettings()) is None
     res = simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")
-    assert res.meta["loop"] == "python (compiled step does not take the RK4 integrator yet)"
+    assert res.meta["loop"] == "compiled"
+    pm = from_mjcf(MODELS_DIR / "planar_pm" / "scene.xml", ee="ee", axes="xy")
+    assert pm.loops and arm_compiled.unsupported(pm, ArmSettings()) is None
 
 
 def test_no_built_kernel_takes_the_python_loop_and_says_so(

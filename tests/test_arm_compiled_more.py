@@ -119,18 +119,14 @@ def test_the_friction_model_is_compiled_now(arm7_model: Any) -> None:
     assert arm_compiled.unsupported(arm7_model, ArmSettings()) is None
 
 
-def test_the_boundary_layer_over_the_friction_model_takes_the_python_loop(
-        arm7_model: Any) -> None:
+def test_the_boundary_layer_over_the_friction_model_is_compiled_now(arm7_model: Any) -> None:
     """The smooth cover of the friction model's mismatch (law_nd: fl (1 - |tanh|) g tanh(g /
-    e)) is not in the kernel (its _fm_cover is the |g| cover): the run is the Python loop's,
-    said by name, while the boundary layer on the engine's friction is compiled."""
-    why = arm_compiled.unsupported(arm7_model, ArmSettings(boundary_layer=1e-4))
-    assert why is not None and "boundary layer over the law's friction model" in why
-    assert arm_compiled.unsupported(from_mjcf(ARM7_XML, ee="ee"),
-                                    ArmSettings(boundary_layer=1e-4)) is None
+    e); arm_kernel._fm_layer) is the kernel's now, as the boundary layer on the engine's
+    friction is (tests/test_arm_compiled_breadth.py compares the runs)."""
+    assert arm_compiled.unsupported(arm7_model, ArmSettings(boundary_layer=1e-4)) is None
     run = simulate_arm(arm7_model, ArmSettings(duration=0.05, boundary_layer=1e-4),
                        compiled="wait")
-    assert run.meta["loop"].startswith("python") and "friction model" in run.meta["loop"]
+    assert run.meta["loop"] == "compiled"
 
 
 def test_the_friction_model_regulating_with_dry_friction(arm7_model: Any) -> None:

@@ -170,7 +170,7 @@ def test_the_governor_needs_a_positive_dt() -> None:
 def test_on_an_arm_the_governor_clips_less_and_tracks_no_worse() -> None:
     """arm7 on a fast 8 cm circle at 22.5% of each actuator's range (the shoulder needs 23.4%
     at its peak): the governed run clips on fewer samples and tracks at least as well; the
-    compiled arm step hands it to the Python loop, naming it."""
+    compiled arm step takes it (tests/test_arm_compiled_breadth.py compares the two)."""
     from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
     from clfadapt.sim.arm_compiled import unsupported
     from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -183,7 +183,7 @@ def test_on_an_arm_the_governor_clips_less_and_tracks_no_worse() -> None:
         s = ArmSettings(duration=4.0, reference=ref, torque_share=0.225, governor=gov)
         out[gov] = simulate_arm(robot, s, compiled=False)
         if gov:
-            assert unsupported(robot, s) == "a governed reference (--governor)"
+            assert unsupported(robot, s) is None
     off, on = out[False], out[True]
     assert on.status == off.status == "completed"
     assert np.mean(on.saturated) < 0.5 * np.mean(off.saturated)

@@ -8,8 +8,8 @@ from typing import NamedTuple
 
 from clfadapt.sim.compiled_abi import source_digest
 
-__all__ = ["AF", "AI", "AP", "DONE", "PROGRESS", "PY_STEP", "det_offsets", "kf_offsets",
-           "peer_offsets", "prm_offsets", "scratch_offsets"]
+__all__ = ["AF", "AI", "AP", "DONE", "GOV_ROW", "GV", "PROGRESS", "PY_STEP", "det_offsets",
+           "kf_offsets", "loop_offsets", "peer_offsets", "prm_offsets", "scratch_offsets"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
@@ -17,6 +17,30 @@ SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the k
 # (sample ip[i] - 1 done); sample ip[i] is after mj_step1 and Python steps it (a stop, an
 # event or a case the kernel leaves to the readable loop)
 DONE, PROGRESS, PY_STEP = range(3)
+# sample ip[i] (its mj_step1 not yet done) needs its governed reference row: the timing in
+# ``gov`` left the given one (s != i dt, r != 1 or r' != 0), so Python evaluates the path
+# p(s) there (TimeScaledND's arithmetic) into the sample's row of ``ref`` and sets GV.ready
+GOV_ROW = 3
+
+
+class _GV(NamedTuple):  # the governed reference's numbers in ``gov`` (float64)
+    i: int  # the sample the timing stands at (governor_compiled's gs: i, s, r, r', c)
+    s: int  # the path time s [s]
+    r: int  # its rate r = s' [-]
+    rd: int  # r' [1/s]
+    c: int  # the clipped share c [-]
+    over: int  # 1: the last sample's command asked an actuator beyond its limit
+    ready: int  # the sample whose row Python wrote (GOV_ROW), -1: none
+    tau: int  # governor.GOV_TAU_C [s]
+    target: int  # GOV_C_TARGET [-]
+    gain: int  # GOV_GAIN [1/s]
+    rmin: int  # GOV_R_MIN [-]
+    rmax: int  # GOV_R_MAX [-]
+    decel: int  # GOV_CATCH_DECEL [1/s]
+    n: int  # the array's size
+
+
+GV = _GV(*range(len(_GV._fields)))
 
 
 class _AP(NamedTuple):  # addresses
@@ -102,6 +126,15 @@ class _AP(NamedTuple):  # addresses
     s_passive: int
     pc: int  # float64: the Coriolis peer's gains and scratch (peer_offsets; where ip[cp])
     pl: int  # float64 (2 k m + m): the paper's law's J / r, D J / r and (J / r)^T s
+    gov: int  # float64 (GV.n): the governed reference's timing and constants (where ip[gov])
+    GL: int  # (N, 4) the timing (s, r, r', c) of every sample (where ip[gov])
+    fwdact: int  # mj_fwdActuation (the actuators the law does not drive: their force)
+    c_aforce: int  # the controller's actuator_force (nu,)
+    oth: int  # int64: the actuators the law does not drive (no,)
+    ofs: int  # float64 (nv,): their joint force (scratch)
+    lp: int  # float64: the connect loops, 10 per loop: body1, body2, site1, site2 (ids, -1:
+    # none), the anchors a1, a2 (3 each) in their bodies' frames
+    lsc: int  # float64: the loops' reduction scratch (loop_offsets)
 
 
 class _AI(NamedTuple):  # integers
@@ -167,6 +200,9 @@ class _AI(NamedTuple):  # integers
     comp: int  # 1: the composite adaptation (arm_loop composite_error; AF.gc, cv2, cveps)
     paper: int  # 1: the paper's law (clf paper: J / r, the command u = tau / r)
     ff: int  # 1: the law's feedforward form; 0: Proposition 1's (the paper's law, regulating)
+    gov: int  # 1: a governed reference (governor.TimeScaledND; its timing in ``gov``)
+    no: int  # the actuators the law does not drive (their force leaves b_q: MjcfRobot.state)
+    nl: int  # the connect loops (closed chains: the constraint-projected readout)
 
 
 class _AF(NamedTuple):  # floats
@@ -313,6 +349,49 @@ def scratch_offsets(nv: int, k: int, m: int) -> tuple[int, ...]:
     return (o0, o1, o2, o3, o4, o5, o6, o7, o8, o9, o10, o11, o12, o13, o14, o15, o16, o17,
             o18, o19, o20, o21, o22, o23, o24, o25, o26, o27, o28, o29, o30, o31, o32, o33,
             o34, o35, o36, o37, o38, o39, o40, o41, o42, o43, o44, o45, o46, o47, o48, o49)
+
+
+def loop_offsets(nv: int, nl: int) -> tuple[int, ...]:
+    """Where the loops' reduction sits in ``lsc`` (MjcfRobot.state with loops): J_c (3L, nv),
+    Jdot_c qd (3L), the one-sided Jacobi's A V (3L, nv) and V (nv, nv), the null-space basis
+    Nc (nv, nv: its r columns first), Nc^T M_q Nc (nv, nv: r x r used), its factor (nv, nv),
+    its inverse (nv, nv), M_q Nc (nv, nv), q0 (nv), M_q q0 (nv), a point's Jacobian and its
+    derivative (3, nv each), the point (3), the kept columns' mask (nv); the last entry is
+    the size."""
+    L3 = 3 * nl
+    n2 = nv * nv
+    o = 0
+    Jc = o
+    o += L3 * nv
+    jd = o
+    o += L3
+    AV = o
+    o += L3 * nv
+    V = o
+    o += n2
+    Nc = o
+    o += n2
+    NMN = o
+    o += n2
+    Lr = o
+    o += n2
+    Ri = o
+    o += n2
+    MN = o
+    o += n2
+    q0 = o
+    o += nv
+    Mq0 = o
+    o += nv
+    jp = o
+    o += 3 * nv
+    jpd = o
+    o += 3 * nv
+    pt = o
+    o += 3
+    keep = o
+    o += nv
+    return (Jc, jd, AV, V, Nc, NMN, Lr, Ri, MN, q0, Mq0, jp, jpd, pt, keep, o)
 
 
 def kf_offsets(m: int) -> tuple[int, ...]:

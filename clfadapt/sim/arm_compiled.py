@@ -33,7 +33,14 @@ held on a sample the limit scales), the adaptive offset
 offset (``b_true``), the law's own friction model (a robot read with ``friction="model"``:
 b_q without the damping, the nominal force and its mismatch's cover in the kernel's
 ``_fm_cover``) and a NaN injected into the plant (``fault_nan_at``: every sample from its
-first one on is Python's, with the loop's checks of MuJoCo's reset).
+first one on is Python's, with the loop's checks of MuJoCo's reset), a governed reference
+(``--governor``: the timing of :class:`~clfadapt.sim.governor.TimeScaledND` stepped in the
+kernel, its flag the actuators' limit's; a sample off the given timing returns ``GOV_ROW``
+before its ``mj_step1`` and Python evaluates p(s) into its row, :func:`_gov_row`), actuators
+the law does not drive (their force at the controller's data out of b_q, through
+``mj_fwdActuation``), closed chains (connect loops: Minv_c and the loops' centripetal term,
+``arm_kernel._loop_reduce``), more motors than dofs and the RK4 integrator (``mj_forward``
+and ``mj_step`` in the two engine slots, the loop's calls).
 Any other run takes the Python loop, which stays the readable reference, and
 ``meta["loop"]`` says why (``"python (compiled step does not take ... yet)"``).
 
@@ -74,7 +81,7 @@ import numpy as np
 
 from clfadapt.sim import arm_abi
 from clfadapt.sim import compiled as cache
-from clfadapt.sim.arm_abi import AF, AI, AP, DONE, PROGRESS, PY_STEP
+from clfadapt.sim.arm_abi import AF, AI, AP, DONE, GOV_ROW, GV, PROGRESS, PY_STEP
 
 __all__ = ["SPEC", "ArmRun", "ready", "run", "unsupported", "warm_up"]
 
@@ -97,17 +104,16 @@ def unsupported(robot: Any, s: Any) -> str | None:
     why = cache.available()
     if why is not None:
         return why
+    coriolis = getattr(s, "peer", None) in CORIOLIS_PEERS
     checks = (
-        (robot.rk4, "the RK4 integrator"),
-        (bool(robot.loops), "a closed chain (connect equalities)"),
-        (robot._others.size > 0, "actuators the law does not drive"),
-        (robot.k > robot.model.nv, "more motors than dofs"),
-        (bool(getattr(s, "governor", False)), "a governed reference (--governor)"),
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
-        (getattr(s, "boundary_layer", None) is not None
-         and getattr(robot, "friction", "engine") == "model",
-         "the boundary layer over the law's friction model (its mismatch's smooth cover)"),
+        # the kernel's C_cor readouts are a serial arm's (qdot = Jx[:, dofs]^-1 xdot) and
+        # leave the other actuators' velocity-dependent force out (christoffel_nd's state
+        # holds it)
+        (coriolis and bool(robot.loops), "the Coriolis peers (--peer) on a closed chain"),
+        (coriolis and robot._others.size > 0,
+         "the Coriolis peers (--peer) with actuators the law does not drive"),
     )
     for on, what in checks:
         if on:
@@ -181,6 +187,7 @@ def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
         out[:, :m] = r.target
         return out
     traj = r.s.reference
+    ref = getattr(r.ref, "base", r.ref)  # a governed reference: the given path (its grid)
     if not hasattr(traj, "full_nd"):  # a planar Trajectory: its own floats, packed at once
         # (its vectorised sample: the same numbers as full(i dt), tests/test_references.py)
         rows = np.asarray(traj.sample(np.arange(N) * dt), dtype=float).reshape(N, 6)
@@ -189,7 +196,7 @@ def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
         out[:, :m] = out[:, :m] + r.x_start
         return out
     for i in range(N):
-        xr, vr, ar = r.ref(i * dt)
+        xr, vr, ar = ref(i * dt)
         out[i, :m] = xr + r.x_start
         out[i, m:2 * m] = vr
         out[i, 2 * m:] = ar
@@ -272,6 +279,13 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     BH = rows["BH"] if off_on else np.zeros(1)
     pca, sh = _peer_array(r, nv)
     pla = np.zeros(2 * k * m + m)  # the paper's law's J / r, D J / r, (J / r)^T s
+    gov = _governed(r)  # the governor's TimeScaledND or None
+    gva, GL = _gov_arrays(gov, N)
+    oth = np.ascontiguousarray(robot._others if robot._others.size else np.zeros(1),
+                               dtype=np.int64)
+    ofs = np.zeros(nv)
+    lpa = _loop_array(robot)
+    lsc = np.zeros(arm_abi.loop_offsets(nv, len(robot.loops))[-1])
     from clfadapt.sim.arm_loop import (
         _BAD,
         _STEP1_BAD,
@@ -290,11 +304,14 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     keep: list[Any] = [adr, dofs, jlim, jseen, prm, REF, sc, chat, NQ, NV, sens, hl, sh,
                        *ints.values()]
     pp = np.zeros(len(AP), dtype=np.int64)
-    names = ("mj_step1", "mj_step2", "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM",
-             "mj_jac", "mj_jacDot")
+    # RK4 has no step1 / step2 split: the loop calls mj_forward, then mj_step (the command
+    # held over its four stages), and so does the kernel through the same two slots
+    names = ("mj_forward" if robot.rk4 else "mj_step1", "mj_step" if robot.rk4 else "mj_step2",
+             "mj_fwdPosition", "mj_fwdVelocity", "mj_fullM", "mj_jac", "mj_jacDot")
     for slot, name in zip((AP.step1, AP.step2, AP.fwdpos, AP.fwdvel, AP.fullM, AP.jac,
                            AP.jacdot), names, strict=True):
         pp[slot] = cache.c_address(name)
+    pp[AP.fwdact] = cache.c_address("mj_fwdActuation")
     pp[AP.pm], pp[AP.pd], pp[AP.cm], pp[AP.cd] = pm._address, pd._address, cmm._address, \
         dd._address
 
@@ -320,7 +337,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.RES, RES), (AP.off, offa), (AP.BH, BH), (AP.c_damper, dd.qfrc_damper),
                     (AP.pc, pca), (AP.pl, pla),
                     (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
-                    (AP.s_passive, sh.qfrc_passive)):
+                    (AP.s_passive, sh.qfrc_passive), (AP.gov, gva), (AP.GL, GL),
+                    (AP.c_aforce, dd.actuator_force), (AP.oth, oth), (AP.ofs, ofs),
+                    (AP.lp, lpa), (AP.lsc, lsc)):
         pp[slot] = addr(a)
     pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
@@ -387,6 +406,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     if r.ct is None and r.law.gain_cap is not None:
         ip[AI.gcap], fp[AF.gcap] = 1, float(r.law.gain_cap)
     ip[AI.paper] = s.clf == "paper"  # the paper's law: J / r, u = tau / r
+    ip[AI.gov] = gov is not None
+    ip[AI.no] = robot._others.size  # their force leaves b_q (MjcfRobot.state)
+    ip[AI.nl] = len(robot.loops)  # the constraint-projected readout (_loop_reduce)
     ip[AI.ff] = bool(r.law.feedforward)  # else Proposition 1's form (the paper's, regulating)
     if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
         ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
@@ -418,6 +440,9 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         if code == PROGRESS:
             r.progress((i - 1) * dt)
             continue
+        if code == GOV_ROW:  # the governed path off its given timing: p(s), Python's
+            _gov_row(gov, gva, REF, i, r.x_start, m)
+            continue
         if code != PY_STEP:  # pragma: no cover
             raise RuntimeError(f"compiled arm step: unknown code {code}")
         while fi < len(faults) and at[fi] <= i:  # the loop's faults of this sample
@@ -429,26 +454,32 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             _attach_payload(pm, robot, kg)  # in place: the kernel's pm sees it
             pay_on = True
             r.events.append((i * dt, "payload", f"{kg:g} kg attached at the end effector"))
-            mujoco.mj_step1(pm, pd)  # the loop attaches it before this sample's mj_step1
+            # the loop attaches it before this sample's mj_step1 (RK4: mj_forward)
+            (mujoco.mj_forward if robot.rk4 else mujoco.mj_step1)(pm, pd)
         ip[AI.fault_at] = min(at[fi] if fi < len(faults) else N, N if pay_on else pay_at)
         ip[AI.fault_at] = min(ip[AI.fault_at], nan_at)
-        if i >= nan_at and _bad_state(pd, _STEP1_BAD) != bad1:  # the loop's reset check:
-            # the step before made it, this sample is MuJoCo's reset state (not written)
+        if i >= nan_at and not robot.rk4 and _bad_state(pd, _STEP1_BAD) != bad1:
+            # the loop's reset check (none under RK4, which has no mj_step1): the step
+            # before made it, this sample is MuJoCo's reset state (not written)
             status, message = "diverged", _reset_message(max(i - 1, 0) * dt, r.said or [])
             written = i
+            if gov is not None:  # the loop stops before this sample's ref(t)
+                _gov_back(gva, GL, i)
             i -= 1  # the last written sample (the loop's n = i + 1 after this run)
             break
         c_hat = chat.reshape(m, m).copy()
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
                                        sens), health, kfa, (dfa, dpar["o"]),
-                                      offa if off_on else None)
+                                      offa if off_on else None, gva if gov is not None else None)
         chat[:] = c_hat.ravel()
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
             jseen[j] = int(jid) in limit_seen
         if stop is not None:
             status, message = stop
+            if gov is not None and message.startswith("stopped at"):  # before the loop's
+                _gov_back(gva, GL, i)  # ref(t): its timing one sample behind
             break
         if i == N - 1:
             break
@@ -461,6 +492,10 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         if r.progress is not None and i % PROGRESS_EVERY == 0:
             r.progress(i * dt)
     del keep
+    if gov is not None:  # the timing, its history and events as the loop's calls leave them
+        from clfadapt.sim.governor_compiled import absorb
+
+        absorb(gov, gva[:GV.over], GL)
     if r.kf is not None:  # the filter's state as the loop leaves it
         _kf_load(r.kf, kfa, m)
     if r.det is not None:  # the detector's too; the law's health the loop's
@@ -551,6 +586,67 @@ def _peer_array(r: ArmRun, nv: int) -> tuple[np.ndarray, Any]:
         a[K:K + m * m], a[G:G + m * m] = np.ravel(cp.K), np.ravel(cp.gamma_matrix)
     a[om] = cp.omega
     return a, sh
+
+
+def _governed(r: ArmRun) -> Any:
+    """The run's governed reference (governor.TimeScaledND, the loop's ``ref``) or None."""
+    from clfadapt.sim.governor import TimeScaledND
+
+    return r.ref if isinstance(r.ref, TimeScaledND) else None
+
+
+def _gov_arrays(gov: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's ``gov`` (arm_abi.GV: the timing at sample 0, s = 0, r = 1, no row
+    written, the governor's constants) and GL (N, 4) flat, its row 0 (0, 1, 0, 0); zeros
+    without a governor."""
+    gva = np.zeros(GV.n)
+    GL = np.zeros(4 * N if gov is not None else 1)
+    if gov is None:
+        return gva, GL
+    from clfadapt.sim import governor as g
+
+    if gov._i != 0 or gov.s != 0.0 or gov.r != 1.0:  # pragma: no cover - a fresh run's
+        raise RuntimeError("compiled arm step: the governed reference is not at its start")
+    gva[GV.r] = 1.0
+    gva[GV.ready] = -1.0
+    gva[GV.tau:GV.n] = (g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN, g.GOV_R_MIN, g.GOV_R_MAX,
+                        g.GOV_CATCH_DECEL)
+    GL[1] = 1.0
+    return gva, GL
+
+
+def _gov_row(gov: Any, gva: np.ndarray, REF: np.ndarray, i: int, x_start: np.ndarray,
+             m: int) -> None:
+    """Sample i's governed row (TimeScaledND.__call__ at the kernel's s, r, r': p(s), p'(s)
+    r, p''(s) r^2 + p'(s) r', the same operations) into REF, x_d moved to the start."""
+    x, v, a = gov.base(float(gva[GV.s]))
+    r, rd = float(gva[GV.r]), float(gva[GV.rd])
+    if r != 1.0 or rd != 0.0:
+        a = a * (r * r) + v * rd
+        v = v * r
+    REF[i, :m] = x + x_start
+    REF[i, m:2 * m] = v
+    REF[i, 2 * m:] = a
+    gva[GV.ready] = float(i)
+
+
+def _gov_back(gva: np.ndarray, GL: np.ndarray, i: int) -> None:
+    """The timing back at sample i - 1 (a stop before the loop's ``ref(t)`` of sample i)."""
+    j = max(i - 1, 0)
+    gva[GV.i] = float(j)
+    gva[GV.s], gva[GV.r], gva[GV.rd], gva[GV.c] = GL[4 * j:4 * j + 4]
+
+
+def _loop_array(robot: Any) -> np.ndarray:
+    """The kernel's ``lp`` (arm_abi.AP.lp): per connect loop its bodies, sites (-1: none) and
+    anchors (MjcfRobot._loop_rows' _Loop), as floats; one zero without loops."""
+    lps = robot.loops
+    a = np.zeros(max(10 * len(lps), 1))
+    for n, lp in enumerate(lps):
+        a[10 * n:10 * n + 4] = lp.b1, lp.b2, lp.site1, lp.site2
+        a[10 * n + 4:10 * n + 7] = lp.a1
+        a[10 * n + 7:10 * n + 10] = lp.a2
+    return a
 
 
 def _fault_sample(t_f: float, dt: float, N: int) -> int:
@@ -690,7 +786,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
              limit_seen: set[int], sensed: tuple[Any, Any, np.ndarray],
              health: tuple[np.ndarray, ...], kfa: np.ndarray | None = None,
              dfa: tuple[np.ndarray, tuple[int, ...]] | None = None,
-             offa: np.ndarray | None = None
+             offa: np.ndarray | None = None, gova: np.ndarray | None = None
              ) -> tuple[tuple[str, str] | None, bool, np.ndarray]:
     """Sample i of the Python loop (after its mj_step1; the supported runs' branches only;
     ``sensed``: this sample's noise (or None) and the encoders' state, moved on here;
@@ -789,6 +885,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if np.any(lim):
         ratio = float(np.max(np.abs(u[lim]))) / r.share
         clipped = ratio > 1.0
+        if gova is not None:  # the governor's flag for the next sample's timing
+            gova[GV.over] = 1.0 if clipped else 0.0
         if ratio > 1.0:
             u = u / ratio
             sat = True
@@ -852,7 +950,7 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
                              f"limit"))
     if i == rows["T"].shape[0] - 1:
         return None, True, c_hat
-    mujoco.mj_step2(pm, pd)
+    (mujoco.mj_step if robot.rk4 else mujoco.mj_step2)(pm, pd)
     if s.anti_windup and clipped:  # the loop's anti-windup: Chat (and b_hat) held
         return None, True, c_hat
     if offa is not None:

@@ -110,6 +110,8 @@ _scratch_offsets = _jit(pytypes.FunctionType(c.scratch_offsets.__code__, {}, "sc
 _kf_offsets = _jit(pytypes.FunctionType(c.kf_offsets.__code__, {}, "kf_offsets"))
 _det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offsets"))
 _peer_offsets = _jit(pytypes.FunctionType(c.peer_offsets.__code__, {}, "peer_offsets"))
+_loop_offsets = _jit(pytypes.FunctionType(c.loop_offsets.__code__, {}, "loop_offsets"))
+_GVS = c.GV  # the governed reference's slots in ``gov``, frozen into the code
 
 
 @njit(**_JIT)
@@ -644,6 +646,222 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     return True
 
 
+@njit(**_JIT)
+def _fm_layer(ndof: int, dofs: Any, m: int, Jbar: Any, w: Any, u: Any, prm: Any, o_fl: int,
+              o_damp: int, veps: float, fnom: Any, A3: Any, bl2: float) -> float:
+    """:func:`_fm_cover` under the boundary layer (law_nd: the mismatch's smooth cover): fnom
+    (m,) <- the nominal force F^T (fl tanh(F u / v_eps) + b F u); returns sum_f fl (1 -
+    |tanh(F u / v_eps)|) g tanh(g / e_f), g = F_f w, e_f = 2 |P21| eps |Lam^-1 F_f^T| (law_nd
+    _layer_widths; Lam^-1 = A3), 0 where e_f = 0."""
+    for b in range(m):
+        fnom[b] = 0.0
+    cover = 0.0
+    for j in range(ndof):
+        dof = dofs[j]
+        flj = prm[o_fl + dof]
+        bj = prm[o_damp + dof]
+        if not (flj > 0.0 or bj > 0.0):
+            continue
+        vq = 0.0
+        gq = 0.0
+        for b in range(m):
+            vq += Jbar[dof * m + b] * u[b]
+            gq += Jbar[dof * m + b] * w[b]
+        tq = math.tanh(vq / veps)
+        force = flj * tq + bj * vq
+        for b in range(m):
+            fnom[b] += Jbar[dof * m + b] * force
+        e2 = 0.0
+        for a in range(m):
+            acc = 0.0
+            for b in range(m):
+                acc += A3[a * m + b] * Jbar[dof * m + b]
+            e2 += acc * acc
+        eq = bl2 * math.sqrt(e2)
+        smooth = gq * math.tanh(gq / eq) if eq > 0.0 else 0.0
+        cover += (flj * (1.0 - abs(tq))) * smooth
+    return cover
+
+
+@njit(**_JIT)
+def _gov_advance(gv: Any, GL: Any, dt: float) -> None:
+    """One step of the governed reference's timing (governor._Timing._advance, term by term:
+    the same bits): the clipped share's mean, the rate's integral law and its bounds, the
+    trapezoid s' = r clamped to s <= t; its (s, r, r', c) into GL's row."""
+    n = int(gv[_GVS.i]) + 1
+    t = n * dt
+    over = 1.0 if gv[_GVS.over] != 0.0 else 0.0
+    cs = gv[_GVS.c]
+    cs += (dt / gv[_GVS.tau]) * (over - cs)
+    lag = (n - 1) * dt - gv[_GVS.s]
+    if lag <= 0.0:
+        ceiling = 1.0
+    else:
+        ceiling = 1.0 + math.sqrt(2.0 * gv[_GVS.decel] * lag)
+        rmax = gv[_GVS.rmax]
+        ceiling = ceiling if ceiling < rmax else rmax  # min(GOV_R_MAX, ...)
+    r0 = gv[_GVS.r]
+    r = r0 + dt * gv[_GVS.gain] * (gv[_GVS.target] - cs)
+    rmin = gv[_GVS.rmin]
+    r = rmin if r < rmin else (ceiling if r > ceiling else r)
+    if r == 1.0 and r0 == 1.0 and lag == 0.0:
+        sn = t  # on the given timing: the grid's t itself
+    else:
+        sn = gv[_GVS.s] + 0.5 * dt * (r0 + r)
+        if sn > t:
+            sn = t
+    gv[_GVS.i] = float(n)
+    gv[_GVS.s] = sn
+    gv[_GVS.r] = r
+    gv[_GVS.rd] = (r - r0) / dt
+    gv[_GVS.c] = cs
+    GL[4 * n] = sn
+    GL[4 * n + 1] = r
+    GL[4 * n + 2] = gv[_GVS.rd]
+    GL[4 * n + 3] = cs
+
+
+@njit(**_JIT)
+def _other_force(fact: int, cm: int, cd: int, no: int, oth: Any, nnz: Any, radr: Any,
+                 colind: Any, mom: Any, af: Any, ofs: Any, bq: Any, nv: int) -> None:
+    """b_q -= the joint force of the actuators the law does not drive (MjcfRobot
+    _other_force: mj_fwdActuation on the controller's data, their ctrl as the loop leaves
+    it, B_o^T f_o over their sparse moment rows)."""
+    _call2(fact, cm, cd)
+    for q in range(nv):
+        ofs[q] = 0.0
+    for j in range(no):
+        row = oth[j]
+        ra = radr[row]
+        fo = af[row]
+        for l2 in range(nnz[row]):
+            ofs[colind[ra + l2]] += mom[ra + l2] * fo
+    for q in range(nv):
+        bq[q] = bq[q] - ofs[q]
+
+
+@njit(**_JIT)
+def _loop_reduce(fjac: int, fjacd: int, cm: int, cd: int, lpa: Any, nl: int, lsb: int,
+                 nv: int, Mq: Any, Minv: Any, J3: Any, jdq: Any, qv: Any, site_x: Any,
+                 xpos: Any, xmat: Any) -> bool:
+    """MjcfRobot.state's closed chain (module docstring of robots/mjcf.py): J_c and Jdot_c qd
+    of the connect loops at the controller's data, Nc = null(J_c) from a one-sided Jacobi
+    SVD (numpy's rank rule: singular values above max(max(3L, nv) eps s_max, 1e-12)),
+    Minv <- Minv_c = Nc (Nc^T M_q Nc)^-1 Nc^T and jdq (3,) += Jx qdd_c, qdd_c = (I - Minv_c
+    M_q) q0 with q0 = -J_c^+ Jdot_c qd: the loops' centripetal term, equal to the loop's
+    -Minv J_c^T (J_c Minv J_c^T)^+ Jdot_c qd (both solve J_c qdd = -Jdot_c qd in least
+    squares, M-orthogonally to null(J_c)). False (Python's sample) where a singular value
+    lies near the rank's cut (kept below 1e-4 s_max, cut above a tenth of the cut: the two
+    rank rules could disagree there) or the reduced inertia is not positive definite."""
+    o = _loop_offsets(nv, nl)
+    ls = _f64p(lsb)
+    oJc, ojd, oAV, oV, oNc, oNMN, oLr, oRi, oMN, oq0, oMq0, ojp, ojpd, opt, okeep, _ = o
+    L3 = 3 * nl
+    for a in range(L3 * nv):
+        ls[oJc + a] = 0.0
+    for a in range(L3):
+        ls[ojd + a] = 0.0
+    for lo in range(nl):
+        for side in range(2):
+            b = int(lpa[10 * lo + side])
+            if b == 0:
+                continue
+            st = int(lpa[10 * lo + 2 + side])
+            sgn = 1.0 if side == 0 else -1.0
+            an = 10 * lo + 4 + 3 * side
+            for d3 in range(3):
+                if st >= 0:
+                    ls[opt + d3] = site_x[3 * st + d3]
+                else:
+                    ls[opt + d3] = xpos[3 * b + d3] + (
+                        xmat[9 * b + 3 * d3] * lpa[an] + xmat[9 * b + 3 * d3 + 1] * lpa[an + 1]
+                        + xmat[9 * b + 3 * d3 + 2] * lpa[an + 2])
+            _call_jac(fjac, cm, cd, lsb + 8 * ojp, 0, lsb + 8 * opt, b)
+            _call_jac(fjacd, cm, cd, lsb + 8 * ojpd, 0, lsb + 8 * opt, b)
+            for d3 in range(3):
+                row = (3 * lo + d3) * nv
+                acc = 0.0
+                for q in range(nv):
+                    ls[oJc + row + q] += sgn * ls[ojp + d3 * nv + q]
+                    acc += ls[ojpd + d3 * nv + q] * qv[q]
+                ls[ojd + 3 * lo + d3] += sgn * acc
+    for a in range(L3 * nv):
+        ls[oAV + a] = ls[oJc + a]
+    _jacobi(_at(lsb, oAV), L3, nv, _at(lsb, oV), True)
+    smax = 0.0
+    for j in range(nv):
+        ls[okeep + j] = _col_norm(_at(lsb, oAV), L3, nv, j)
+        smax = max(smax, ls[okeep + j])
+    cut = max(float(max(L3, nv)) * 2.220446049250313e-16 * smax, 1e-12)
+    r = 0
+    for j in range(nv):
+        sj = ls[okeep + j]
+        if sj > cut:
+            if sj < 1e-4 * smax:
+                return False
+        elif sj > 0.1 * cut:
+            return False
+        else:
+            for q in range(nv):  # the null column j of V: Nc's column r
+                ls[oNc + q * nv + r] = ls[oV + q * nv + j]
+            r += 1
+    if r == 0:
+        return False
+    for q in range(nv):  # M_q Nc (nv, r)
+        for b in range(r):
+            acc = 0.0
+            for q2 in range(nv):
+                acc += Mq[q * nv + q2] * ls[oNc + q2 * nv + b]
+            ls[oMN + q * nv + b] = acc
+    for a in range(r):  # Nc^T M_q Nc (r, r), packed r x r
+        for b in range(r):
+            acc = 0.0
+            for q in range(nv):
+                acc += ls[oNc + q * nv + a] * ls[oMN + q * nv + b]
+            ls[oNMN + a * r + b] = acc
+    if not _chol(_at(lsb, oNMN), _at(lsb, oLr), r):
+        return False
+    _chol_inv(_at(lsb, oLr), r, _at(lsb, oRi))
+    for q in range(nv):  # Minv_c = Nc Ri Nc^T
+        for q2 in range(q + 1):
+            acc = 0.0
+            for a in range(r):
+                t2 = 0.0
+                for b in range(r):
+                    t2 += ls[oRi + a * r + b] * ls[oNc + q2 * nv + b]
+                acc += ls[oNc + q * nv + a] * t2
+            Minv[q * nv + q2] = acc
+            Minv[q2 * nv + q] = acc
+    for q in range(nv):  # q0 = -sum over the kept columns of V_j (AV_j . jd) / s_j^2
+        ls[oq0 + q] = 0.0
+    for j in range(nv):
+        sj = ls[okeep + j]
+        if not sj > cut:
+            continue
+        d = 0.0
+        for a in range(L3):
+            d += ls[oAV + a * nv + j] * ls[ojd + a]
+        f = d / (sj * sj)
+        for q in range(nv):
+            ls[oq0 + q] -= ls[oV + q * nv + j] * f
+    for q in range(nv):  # M_q q0
+        acc = 0.0
+        for q2 in range(nv):
+            acc += Mq[q * nv + q2] * ls[oq0 + q2]
+        ls[oMq0 + q] = acc
+    for q in range(nv):  # qdd_c = q0 - Minv_c M_q q0 (into Mq0's slot, row by row after)
+        acc = 0.0
+        for q2 in range(nv):
+            acc += Minv[q * nv + q2] * ls[oMq0 + q2]
+        ls[ojp + q] = ls[oq0 + q] - acc  # (the point Jacobian's slot is free now)
+    for d3 in range(3):  # jdq += Jx qdd_c
+        acc = 0.0
+        for q in range(nv):
+            acc += J3[d3 * nv + q] * ls[ojp + q]
+        jdq[d3] = acc + jdq[d3]
+    return True
+
+
 P, I, F = c.AP, c.AI, c.AF  # slot numbers, frozen into the code
 
 
@@ -1020,9 +1238,22 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     s_qpos, s_qvel = _f64p(pp[P.s_qpos]), _f64p(pp[P.s_qvel])
     s_bias, s_pass = _f64p(pp[P.s_bias]), _f64p(pp[P.s_passive])
     o_pF = _peer_offsets(m, nv)[17]
+    gov_on = ip[I.gov] != 0  # a governed reference: its timing here, its off-grid rows Python's
+    gva, GLr = _f64p(pp[P.gov]), _f64p(pp[P.GL])
+    n_oth, nl = ip[I.no], ip[I.nl]  # the actuators the law does not drive; the loops
+    ffact, c_af = pp[P.fwdact], _f64p(pp[P.c_aforce])
+    othr, ofsa = _i64p(pp[P.oth]), _f64p(pp[P.ofs])
+    lpa, lsb = _f64p(pp[P.lp]), pp[P.lsc]
     r_null = k - m
     mm = 2 * m
     while True:
+        if gov_on:  # the timing to sample i (the previous sample's flag); off the given
+            while gva[_GVS.i] < i:  # timing the row is Python's p(s)
+                _gov_advance(gva, GLr, dt)
+            if gva[_GVS.ready] != i and not (gva[_GVS.s] == i * dt and gva[_GVS.r] == 1.0
+                                             and gva[_GVS.rd] == 0.0):
+                ip[I.i] = i
+                return c.GOV_ROW
         _call2(fn1, pm, pd)
         if i >= fault_at:  # a fault: Python sets the health and words its event
             ip[I.i] = i
@@ -1104,9 +1335,16 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         if fmod_on:  # the law's friction model takes the dofs' damping (the loop's order)
             for q in range(nv):
                 bq[q] = c_bias[q] - (c_pass[q] - c_damp[q])
+        if n_oth > 0:  # the actuators the law does not drive: their force out of b_q
+            _other_force(ffact, cm, cd, n_oth, othr, c_nnz, c_radr, c_col, c_mom, c_af, ofsa,
+                         bq, nv)
         ok = _chol(Mq, Lc, nv)
         if ok:
             _chol_inv(Lc, nv, Minv)
+            if nl > 0 and not _loop_reduce(fjac, fjacd, cm, cd, lpa, nl, lsb, nv, Mq, Minv,
+                                           J3, jdq, c_qvel, c_site, c_xpos, c_xmat):
+                ip[I.i] = i  # near the rank's cut: the readable loop's sample
+                return c.PY_STEP
             for a in range(m):  # JM = Jx Minv (m, nv), each entry summed over s2 in order,
                 ra = axes[a] * nv  # in a register (not row by row in memory: the stores and
                 for q in range(nv):  # loads of JM made the kernel's hottest chain)
@@ -1403,7 +1641,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         fr += prm[o_fl + q] * abs(acc)
                 rob += fr
             if fmod_on:  # the law's friction model: F^T f_nom into e (free until the posture)
-                fr = _fm_cover(ndof, dofs, m, Jbar, w, u, prm, o_fl, o_damp, veps_m, e)
+                fr = (_fm_layer(ndof, dofs, m, Jbar, w, u, prm, o_fl, o_damp, veps_m, e, A3,
+                                bl2) if bl_on else
+                      _fm_cover(ndof, dofs, m, Jbar, w, u, prm, o_fl, o_damp, veps_m, e))
                 rob += fr
             if d_told or paper_on:  # G = (D J)^T (D J), its lower triangle (all _chol reads)
                 for a in range(m):
@@ -1550,8 +1790,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 e[q] = 0.0
             for j in range(ndof):
                 e[dofs[j]] = prm[o_qpost + j] - c_qpos[adr[j]]
-            if not _posture_square(nv, k, m, acts, c_nnz, c_radr, c_col, B, hl, Mq, Minv,
-                                   JM, Lam, J3, axes, bq, tau, e, c_qvel, om, ap, gram, pv):
+            if nl > 0 or not _posture_square(  # (a closed chain: Minv_c, not M_q^-1)
+                    nv, k, m, acts, c_nnz, c_radr, c_col, B, hl, Mq, Minv, JM, Lam, J3, axes,
+                    bq, tau, e, c_qvel, om, ap, gram, pv):
                 _householder(J, k, m, H, Hv)  # Z: null((D J_u)^T), J is D J_u here
                 _null_z(Hv, k, m, Z)
                 for a in range(k):  # MB = Minv B^T D (nv, k), over B's sparse columns
@@ -1584,7 +1825,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 low = fro / math.sqrt(float(min(nv, k)))
                 for q in range(nv):
                     ap[q] = rhs[q]
-                smin = _qr_solve(lhs, nv, r_null, ap, An, gram, y)
+                # (fewer rows than null directions, k - m > nv: more motors than dofs, the
+                # SVD's cut below decides at once)
+                smin = _qr_solve(lhs, nv, r_null, ap, An, gram, y) if nv >= r_null else 0.0
                 if not smin > 1e-9 * fro:  # a direction near the cut: the SVD's own decision
                     _mat_z(MB, Z, nv, k, r_null, lhs)  # lhs again (the QR overwrote it)
                     _jacobi(lhs, nv, r_null, Vm, True)
@@ -1627,6 +1870,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if prm[o_lim + a] != 0.0:
                     mx = max(mx, abs(tau[a]))
             ratio = mx / share
+            if gov_on:  # the governor's flag: the command asked a motor beyond its limit
+                gva[_GVS.over] = 1.0 if ratio > 1.0 else 0.0
             if ratio > 1.0:
                 for a in range(k):
                     tau[a] = tau[a] / ratio

@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .armbreadth import ARMBREADTH_MUTANTS
 from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
@@ -433,7 +434,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in R28_MUTANTS)
                                + tuple(Mutant(*row) for row in TV24_MUTANTS)
                                + tuple(Mutant(*row) for row in SWEEP25_MUTANTS)
-                               + tuple(Mutant(*row) for row in P25_MUTANTS))
+                               + tuple(Mutant(*row) for row in P25_MUTANTS)
+                               + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
