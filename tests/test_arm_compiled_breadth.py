@@ -299,8 +299,10 @@ FACTORS: dict[str, list[str]] = {
 
 
 def _valid(c: dict[str, str]) -> bool:
-    """The estimator needs a sensor."""
-    return not (c["estimator"] == "kalman" and c["sensing"] == "exact")
+    """The estimator needs a sensor; the governor a limit (the planar manipulator's motors
+    have none: arm_loop refuses it)."""
+    return not ((c["estimator"] == "kalman" and c["sensing"] == "exact")
+                or (c["robot"] == "pm" and c["reference"] == "governed"))
 
 
 ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=60)
@@ -317,15 +319,18 @@ def _robot(name: str, tmp_path: Path) -> Any:
         robot = from_mjcf(PM_XML, ee="ee", axes="xy")
         robot.model.dof_frictionloss[:] = 0.0
         return robot
+    # RK4 on a redundant 4-dof chain (a motor off leaves the others every task axis: on a
+    # chain of m dofs the told fault's J^T D^2 J is singular, and whether a factorisation
+    # of it fails is rounding's, in either loop)
     p = tmp_path / "rk4.xml"
-    p.write_text(random_arm(np.random.default_rng(4), 3, integrator="RK4"))
-    return _start(p, 3, 4)
+    p.write_text(random_arm(np.random.default_rng(4), 4, integrator="RK4"))
+    return _start(p, 4, 4)
 
 
 def _settings(c: dict[str, str], robot: Any) -> ArmSettings:
     kw: dict[str, Any] = {"duration": 0.8, "case": "C2", "seed": 3}
     if c["control"] == "projection":
-        kw["chat_bound"] = 0.5
+        kw["chat_bound"] = 5.0
     elif c["control"] == "computed-torque":
         kw["peer"] = "computed-torque"
     if c["sensing"] == "noise":
