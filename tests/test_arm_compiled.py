@@ -471,8 +471,12 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     assert main([*argv, "--boundary-layer", "0.001"]) == 0  # the layer is the kernel's
     assert "| loop | compiled |" in capsys.readouterr().out
     assert main([*argv, "--reference", "circle:0.03,0.5", "--governor"]) == 0
-    assert ("| loop | python (compiled step does not take a governed reference "
-            "(--governor) yet) |") in capsys.readouterr().out
+    assert "| loop | compiled |" in capsys.readouterr().out  # the governor is the kernel's
+    pm = str(MODELS_DIR / "planar_pm" / "scene.xml")  # a Coriolis peer on a closed chain
+    assert main(["--model", pm, "--ee", "ee", "--axes", "xy", "--duration", "0.02",
+                 "--peer", "slotine-li", "--reference", "circle:0.02,0.5"]) == 0
+    assert ("| loop | python (compiled step does not take the Coriolis peers (--peer) on a "
+            "closed chain yet) |") in capsys.readouterr().out
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out

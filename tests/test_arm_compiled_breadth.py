@@ -95,6 +95,26 @@ def test_a_governed_circle_equals_the_python_loop(arm7_smooth: Any) -> None:
     assert _rel(free.extras["x_ref"], cc.extras["x_ref"]) > 1e-3
 
 
+def test_a_planar_governed_path_is_the_kernels_a_3d_one_pythons(
+        arm7_smooth: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The governed circle's rows off the given timing: a planar Circle's are the kernel's
+    (governor_compiled.path at the kernel's s; no GOV_ROW), a tilted 3-D circle's (full_nd)
+    Python's, one call per sample off the given timing."""
+    from clfadapt.sim.references_3d import parse_reference_nd
+
+    calls: list[int] = []
+    row = arm_compiled._gov_row
+    monkeypatch.setattr(arm_compiled, "_gov_row", lambda *a: (calls.append(a[3]), row(*a)))
+    cc = simulate_arm(arm7_smooth, ArmSettings(**GOV), compiled="wait")
+    assert cc.meta["loop"] == "compiled" and cc.meta["governor"]["r_min"] < 0.9
+    assert calls == []
+    s3 = ArmSettings(**{**GOV, "reference": parse_reference_nd("circle3:0.08,2,0", 3)})
+    c3 = simulate_arm(arm7_smooth, s3, compiled="wait")
+    assert len(calls) > 100 and calls == sorted(set(calls))
+    assert c3.meta["governor"] == cc.meta["governor"]  # the same path (tilt 0), the same timing
+    assert _rel(c3.x, cc.x) <= 1e-9
+
+
 def test_a_governor_that_never_clips_is_the_given_timing(arm7_smooth: Any) -> None:
     """Without clipping the governor is the identity: the compiled governed run is the
     ungoverned compiled run bit for bit."""

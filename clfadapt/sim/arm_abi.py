@@ -37,10 +37,16 @@ class _GV(NamedTuple):  # the governed reference's numbers in ``gov`` (float64)
     rmin: int  # GOV_R_MIN [-]
     rmax: int  # GOV_R_MAX [-]
     decel: int  # GOV_CATCH_DECEL [1/s]
-    n: int  # the array's size
+    pk: int  # 1: the kernel evaluates p(s) itself (a planar Circle, Lissajous or MinJerk:
+    # governor_compiled.path with ``gp`` below); 0: GOV_ROW, Python's
+    xs0: int  # x_start (3): the path's origin (x_d = p(s) + x_start)
+    xs1: int
+    xs2: int
+    gp: int  # governor_compiled.path_params's 13 floats (the path's kind and numbers, 2 pi)
+    n: int = 0  # the array's size (gp + governor_compiled.GP_N)
 
 
-GV = _GV(*range(len(_GV._fields)))
+GV = _GV(*range(len(_GV._fields) - 1), len(_GV._fields) - 1 + 13)
 
 
 class _AP(NamedTuple):  # addresses

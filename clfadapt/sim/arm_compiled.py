@@ -88,7 +88,7 @@ __all__ = ["SPEC", "ArmRun", "ready", "run", "unsupported", "warm_up"]
 SPEC = cache.KernelSpec(
     prefix="arm-kernel",
     sources=("arm_abi.py", "arm_kernel.py", "compiled_kernel.py", "compiled_abi.py",
-             "../taskspace/law_compiled.py"),
+             "../taskspace/law_compiled.py", "governor_compiled.py"),
     builder="clfadapt.sim.arm_kernel", lock="build-arm.lock", log="build-arm.log",
     warm="clfadapt.sim.arm_compiled:warm_up", loaded=[], damage=[])
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
@@ -280,7 +280,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     pca, sh = _peer_array(r, nv)
     pla = np.zeros(2 * k * m + m)  # the paper's law's J / r, D J / r, (J / r)^T s
     gov = _governed(r)  # the governor's TimeScaledND or None
-    gva, GL = _gov_arrays(gov, N)
+    gva, GL = _gov_arrays(gov, N, r)
     oth = np.ascontiguousarray(robot._others if robot._others.size else np.zeros(1),
                                dtype=np.int64)
     ofs = np.zeros(nv)
@@ -595,10 +595,11 @@ def _governed(r: ArmRun) -> Any:
     return r.ref if isinstance(r.ref, TimeScaledND) else None
 
 
-def _gov_arrays(gov: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
+def _gov_arrays(gov: Any, N: int, r: ArmRun) -> tuple[np.ndarray, np.ndarray]:
     """The kernel's ``gov`` (arm_abi.GV: the timing at sample 0, s = 0, r = 1, no row
-    written, the governor's constants) and GL (N, 4) flat, its row 0 (0, 1, 0, 0); zeros
-    without a governor."""
+    written, the governor's constants; for a planar Circle, Lissajous or MinJerk the path's
+    numbers, which the kernel evaluates itself, and x_start) and GL (N, 4) flat, its row 0
+    (0, 1, 0, 0); zeros without a governor."""
     gva = np.zeros(GV.n)
     GL = np.zeros(4 * N if gov is not None else 1)
     if gov is None:
@@ -612,6 +613,15 @@ def _gov_arrays(gov: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
     gva[GV.tau:GV.n] = (g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN, g.GOV_R_MIN, g.GOV_R_MAX,
                         g.GOV_CATCH_DECEL)
     GL[1] = 1.0
+    from clfadapt.sim.governor_compiled import GP_N, path_params
+    from clfadapt.sim.references import Circle, Lissajous, MinJerk
+
+    traj = r.s.reference
+    if type(traj) in (Circle, Lissajous, MinJerk) and r.robot.m in (2, 3):
+        # (arm_loop._reference_nd's full: its floats are governor_compiled.path's)
+        gva[GV.pk] = 1.0
+        gva[GV.xs0:GV.xs0 + r.robot.m] = r.x_start
+        gva[GV.gp:GV.gp + GP_N] = path_params(traj)
     return gva, GL
 
 

@@ -45,7 +45,15 @@ from numba.extending import intrinsic
 
 from clfadapt.sim import arm_abi as c
 from clfadapt.sim.compiled_abi import source_digest
-from clfadapt.sim.compiled_kernel import _JIT, _call2, _f64p, _i64p, _pointer, _py_hypot
+from clfadapt.sim.compiled_kernel import (
+    _JIT,
+    _call2,
+    _f64p,
+    _gov_path,
+    _i64p,
+    _pointer,
+    _py_hypot,
+)
 
 __all__ = ["build"]
 
@@ -722,6 +730,35 @@ def _gov_advance(gv: Any, GL: Any, dt: float) -> None:
 
 
 @njit(**_JIT)
+def _gov_own_row(gv: Any, gvb: int, ref: Any, rr: int, m: int) -> None:
+    """The governed row (x_d, xdot_d, xddot_d) of a planar path at the timing's s, r, r'
+    (TimeScaledND.__call__ over arm_loop's planar embedding, (x, y[, 0]), element by element
+    the same operations), x_d moved to x_start, into ref[rr:rr + 3m]."""
+    x, y, vx, vy, ax, ay = _gov_path(_at(gvb, _GVS.gp), gv[_GVS.s])
+    r = gv[_GVS.r]
+    rd = gv[_GVS.rd]
+    az = 0.0
+    vz = 0.0
+    if r != 1.0 or rd != 0.0:
+        ax = ax * (r * r) + vx * rd
+        ay = ay * (r * r) + vy * rd
+        az = az * (r * r) + vz * rd
+        vx = vx * r
+        vy = vy * r
+        vz = vz * r
+    ref[rr] = x + gv[_GVS.xs0]
+    ref[rr + 1] = y + gv[_GVS.xs1]
+    ref[rr + m] = vx
+    ref[rr + m + 1] = vy
+    ref[rr + 2 * m] = ax
+    ref[rr + 2 * m + 1] = ay
+    if m == 3:
+        ref[rr + 2] = 0.0 + gv[_GVS.xs2]
+        ref[rr + m + 2] = vz
+        ref[rr + 2 * m + 2] = az
+
+
+@njit(**_JIT)
 def _other_force(fact: int, cm: int, cd: int, no: int, oth: Any, nnz: Any, radr: Any,
                  colind: Any, mom: Any, af: Any, ofs: Any, bq: Any, nv: int) -> None:
     """b_q -= the joint force of the actuators the law does not drive (MjcfRobot
@@ -1252,8 +1289,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 _gov_advance(gva, GLr, dt)
             if gva[_GVS.ready] != i and not (gva[_GVS.s] == i * dt and gva[_GVS.r] == 1.0
                                              and gva[_GVS.rd] == 0.0):
-                ip[I.i] = i
-                return c.GOV_ROW
+                if gva[_GVS.pk] == 0.0:  # a path the kernel does not evaluate: Python's p(s)
+                    ip[I.i] = i
+                    return c.GOV_ROW
+                _gov_own_row(gva, pp[P.gov], ref, 3 * m * i, m)
         _call2(fn1, pm, pd)
         if i >= fault_at:  # a fault: Python sets the health and words its event
             ip[I.i] = i
