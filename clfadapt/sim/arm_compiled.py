@@ -610,7 +610,7 @@ def _gov_arrays(gov: Any, N: int, r: ArmRun) -> tuple[np.ndarray, np.ndarray]:
         raise RuntimeError("compiled arm step: the governed reference is not at its start")
     gva[GV.r] = 1.0
     gva[GV.ready] = -1.0
-    gva[GV.tau:GV.n] = (g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN, g.GOV_R_MIN, g.GOV_R_MAX,
+    gva[GV.tau:GV.decel + 1] = (g.GOV_TAU_C, g.GOV_C_TARGET, g.GOV_GAIN, g.GOV_R_MIN, g.GOV_R_MAX,
                         g.GOV_CATCH_DECEL)
     GL[1] = 1.0
     from clfadapt.sim.governor_compiled import GP_N, path_params
