@@ -187,7 +187,8 @@ def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
         out[:, :m] = r.target
         return out
     traj = r.s.reference
-    ref = getattr(r.ref, "base", r.ref)  # a governed reference: the given path (its grid)
+    gov = _governed(r)
+    ref = r.ref if gov is None else gov.base  # a governed reference: the given path's grid
     if not hasattr(traj, "full_nd"):  # a planar Trajectory: its own floats, packed at once
         # (its vectorised sample: the same numbers as full(i dt), tests/test_references.py)
         rows = np.asarray(traj.sample(np.arange(N) * dt), dtype=float).reshape(N, 6)
