@@ -1,0 +1,108 @@
+"""The arm kernel's last ports (issue 25) over a bare mj_step of the same model: the bench's
+method (scripts/benchlib/bench_manipulator.arm7_over_bare: this process's CPU slope between
+a SHORT and a LONG compiled run, over mj_step(nstep=N) from the start pose), ROUNDS
+interleaved rounds, the load average beside each; the Python arm loop's step once.
+
+Usage (from the checkout's root, a built arm kernel or time to build it)::
+
+    PYTHONPATH=$PWD:$PWD/tests python scripts/bench_arm_breadth.py SHORT LONG ROUNDS [NAMES]
+
+e.g. ``0.5 3.0 3``; NAMES a comma-separated subset of the cases below. Writes
+/tmp/armbreadth-bench.json (docs/compiled.md has the figures it gave).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+import tests.test_arm_compiled_breadth as B
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.references import parse_reference
+
+
+def main() -> None:
+    short, long_, rounds = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+    d = Path(tempfile.mkdtemp())
+    circle = parse_reference("circle:0.03,0.5")
+    fast = {"reference": parse_reference("circle:0.08,2"), "torque_share": 0.225}
+    cases: dict[str, tuple[Any, dict[str, Any]]] = {
+        "governor_arm7": (lambda: from_mjcf(ARM7_XML, ee="ee"), {**fast, "governor": True}),
+        "ungoverned_arm7_same": (lambda: from_mjcf(ARM7_XML, ee="ee"), fast),
+        "others_servo": (lambda: B._servo_arm(d, False), {"reference": circle}),
+        "others_finger": (lambda: B._servo_arm(d, True), {"reference": circle}),
+        "fmodel_layer_arm7": (lambda: from_mjcf(ARM7_XML, ee="ee", friction="model"),
+                              {"boundary_layer": 1e-4}),
+        "closed_chain_pm": (lambda: B._robot("pm", d),
+                            {"reference": parse_reference("circle:0.02,0.5")}),
+        "six_motors_3dof": (lambda: B._six(d), {"reference": circle}),
+        "rk4_4dof": (lambda: B._robot("rk4", d), {"reference": circle}),
+    }
+    only = sys.argv[4].split(",") if len(sys.argv) > 4 else list(cases)
+    robots = {k: cases[k][0]() for k in only}
+
+    def run(name: str, dur: float, how: Any) -> tuple[float, Any]:
+        t0 = time.process_time()
+        res = simulate_arm(robots[name], ArmSettings(duration=dur, **cases[name][1]),
+                           compiled=how)
+        took = time.process_time() - t0
+        if how and res.meta.get("loop") != "compiled":
+            raise RuntimeError(f"{name}: {res.meta.get('loop')}")
+        return took, res
+
+    def bare(name: str, n: int) -> float:
+        r = robots[name]
+        m = copy.copy(r.model)
+        dd = mujoco.MjData(m)
+        r.set_start(dd)
+        t0 = time.process_time()
+        mujoco.mj_step(m, dd, nstep=n)
+        return (time.process_time() - t0) / n
+
+    for name in only:  # one-time costs out of the rounds
+        run(name, 0.3, "wait")
+        run(name, 0.1, False)
+    out: dict[str, dict[str, Any]] = {k: {"ratio": [], "step_us": [], "bare_us": [], "load": []}
+                                      for k in only}
+    for rd in range(rounds):
+        for name in only:
+            n = round((long_ - short) / float(robots[name].model.opt.timestep))
+            lo, _ = run(name, short, True)
+            hi, res = run(name, long_, True)
+            st = (hi - lo) / n
+            b = bare(name, n)
+            o = out[name]
+            load = os.getloadavg()[0]
+            o["ratio"].append(st / b)
+            o["step_us"].append(1e6 * st)
+            o["bare_us"].append(1e6 * b)
+            o["load"].append(load)
+            o["status"] = res.status
+            if res.meta.get("governor") is not None:
+                o["governor"] = res.meta["governor"]
+            print(rd, name, f"{st / b:.2f}x {1e6 * st:.2f} us, bare {1e6 * b:.2f} us, "
+                  f"load {load:.1f}, {res.status}", flush=True)
+    for name in only:
+        dt = float(robots[name].model.opt.timestep)
+        lo, _ = run(name, 0.05, False)
+        hi, _ = run(name, 0.25, False)
+        out[name]["python_step_us"] = 1e6 * (hi - lo) / round(0.2 / dt)
+        out[name]["median_ratio"] = float(np.median(out[name]["ratio"]))
+        print(name, f"median {out[name]['median_ratio']:.2f}x, the Python loop "
+              f"{out[name]['python_step_us']:.1f} us", flush=True)
+    with open("/tmp/armbreadth-bench.json", "w") as f:
+        json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
