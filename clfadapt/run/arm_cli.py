@@ -277,29 +277,13 @@ def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
     if spec is None:
         return None
     from clfadapt.taskspace.preload import parse_probe
+    from clfadapt.taskspace.preload_nd import probe_refusal
 
     a, f = parse_probe(spec, float(robot.model.opt.timestep))
-    if args.fault_mode != "detect":
-        raise ConfigurationError("--detect-probe needs --fault-mode detect: the probe is the "
-                                 "detector's test signal")
-    if args.model_error > 0.0 or args.payload is not None:
-        raise ConfigurationError("--detect-probe with --model-error or --payload on an arm: "
-                                 "the probe accelerates the arm's self-motion, so a mass the "
-                                 "model has wrong (a relative error e leaks up to e / (1 - "
-                                 "e) of the probe's torque; an unmodelled payload's inertia) "
-                                 "enters the joint residual at every switch, a step of the "
-                                 "same form as a lost motor's that the change test cannot "
-                                 "tell apart (the planar manipulator's preload accelerates "
-                                 "nothing)")
-    if robot.k <= robot.m:
-        raise ConfigurationError(f"--detect-probe needs more motors than task axes: with "
-                                 f"{robot.k} motors for {robot.m} axes the task force leaves "
-                                 "no null space to put the probe in")
-    if not a < share:
-        raise ConfigurationError(f"--detect-probe: on an arm AMP is a share of each "
-                                 f"actuator's range and must be below the torque share "
-                                 f"{share:g} (the probe takes only the headroom the law "
-                                 f"leaves), got {a:g}")
+    why = probe_refusal(args.fault_mode, args.model_error > 0.0 or args.payload is not None,
+                        robot.k, robot.m, a, share)
+    if why is not None:
+        raise ConfigurationError(why)
     return a, f
 
 

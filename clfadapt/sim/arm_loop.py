@@ -1812,30 +1812,13 @@ def _arm_probe(s: ArmSettings, k: int, m: int, dt: float, share: float | None) -
     if s.detect_probe is None:
         return None
     from clfadapt.taskspace.preload import parse_probe
-    from clfadapt.taskspace.preload_nd import ArmProbe
+    from clfadapt.taskspace.preload_nd import ArmProbe, probe_refusal
 
     a, f = parse_probe(tuple(s.detect_probe), dt)
-    if s.fault_mode != "detect":
-        raise ConfigurationError("--detect-probe needs --fault-mode detect: the probe is the "
-                                 "detector's test signal")
-    if s.model_error > 0.0 or s.payload[0] > 0.0:
-        raise ConfigurationError("--detect-probe with --model-error or --payload on an arm: "
-                                 "the probe accelerates the arm's self-motion, so a mass the "
-                                 "model has wrong (a relative error e leaks up to e / (1 - "
-                                 "e) of the probe's torque; an unmodelled payload's inertia) "
-                                 "enters the joint residual at every switch, a step of the "
-                                 "same form as a lost motor's that the change test cannot "
-                                 "tell apart (the planar manipulator's preload accelerates "
-                                 "nothing)")
-    if k <= m:
-        raise ConfigurationError(f"--detect-probe needs more motors than task axes: with {k} "
-                                 f"motors for {m} axes the task force J_u^T u leaves no null "
-                                 "space to put the probe in")
-    if not a < (1.0 if share is None else share):
-        raise ConfigurationError(f"--detect-probe: on an arm the amplitude is a share of each "
-                                 f"actuator's range and must be below the torque share "
-                                 f"{1.0 if share is None else share:g} (the probe takes only "
-                                 f"the headroom the law leaves), got {a:g}")
+    why = probe_refusal(s.fault_mode, s.model_error > 0.0 or s.payload[0] > 0.0, k, m, a,
+                        1.0 if share is None else share)
+    if why is not None:
+        raise ConfigurationError(why)
     return ArmProbe(a, f, dt)
 
 

@@ -50,9 +50,34 @@ import numpy as np
 
 from clfadapt.taskspace.preload import clamp, square
 
-__all__ = ["ArmProbe", "choose_signs", "null_vector_nd"]
+__all__ = ["ArmProbe", "choose_signs", "null_vector_nd", "probe_refusal"]
 
 _SIGN_CAP = 12  # the sign patterns tried: 2^min(k - 1, 12)
+
+
+def probe_refusal(fault_mode: str, mass_error: bool, k: int, m: int, amp: float,
+                  share: float) -> str | None:
+    """Why an arm run cannot take the probe of amplitude ``amp`` (a share of each actuator's
+    range), or None: ``fault_mode`` the run's, ``mass_error`` whether the controller's model
+    has a mass error or the plant a payload, ``k`` motors for ``m`` task axes, ``share`` the
+    torque share (1 without a limit). The one wording of the arm loop and the command line."""
+    if fault_mode != "detect":
+        return "--detect-probe needs --fault-mode detect: the probe is the detector's test signal"
+    if mass_error:
+        return ("--detect-probe with --model-error or --payload on an arm: the probe accelerates "
+                "the arm's self-motion, so a mass the model has wrong (a relative error e leaks "
+                "up to e / (1 - e) of the probe's torque; an unmodelled payload's inertia) "
+                "enters the joint residual at every switch, a step of the same form as a lost "
+                "motor's that the change test cannot tell apart (the planar manipulator's "
+                "preload accelerates nothing)")
+    if k <= m:
+        return (f"--detect-probe needs more motors than task axes: with {k} motors for {m} "
+                "axes the task force J_u^T u leaves no null space to put the probe in")
+    if not amp < share:
+        return (f"--detect-probe: on an arm AMP is a share of each actuator's range and must "
+                f"be below the torque share {share:g} (the probe takes only the headroom the "
+                f"law leaves), got {amp:g}")
+    return None
 
 
 def _basis(J: np.ndarray, eff: np.ndarray) -> np.ndarray | None:

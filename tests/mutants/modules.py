@@ -115,6 +115,10 @@ MODULE_MUTANTS: tuple[Row, ...] = (
      "                                    + 0.0 * self.probe_amp)", (_T + "test_detect_probe.py",),
      "the detector is not told of the probe's leak"),
     # == taskspace/preload_nd.py (the probe on a redundant arm) ==============================
+    ("pn-refusal-square-arm", _C + "taskspace/preload_nd.py",
+     "    if k <= m:\n        return (f\"--detect-probe needs",
+     "    if k < m:\n        return (f\"--detect-probe needs", (_T + "test_arm_probe.py",),
+     "as many motors as axes taken: the probe has no null space to go in"),
     ("pn-not-normalised", _C + "taskspace/preload_nd.py",
      "    out[h] = v / s\n", "    out[h] = v\n", (_T + "test_arm_probe.py",),
      "the arm's null vector not normalised: the amplitude is not a"),
