@@ -281,9 +281,9 @@ def test_the_detector_is_told_of_the_leak_on_both_paths() -> None:
         floors: list[float] = []
         orig = FD.ResidualDetector.check_residual
 
-        def spy(self, *a, **k):  # type: ignore[no-untyped-def]
-            floors.append(self.floor)
-            return orig(self, *a, **k)
+        def spy(self, *a, _floors=floors, _orig=orig, **k):  # type: ignore[no-untyped-def]
+            _floors.append(self.floor)  # (this loop's list and method, bound now: B023)
+            return _orig(self, *a, **k)
 
         FD.ResidualDetector.check_residual = spy  # type: ignore[method-assign]
         try:

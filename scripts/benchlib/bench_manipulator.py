@@ -403,10 +403,8 @@ def _recorded_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     n ``mj_step2`` calls of a run with settings ``s`` (``mujoco.rollout``'s control rows
     under ``spec``); a RuntimeError where a rollout of them from the start pose does not
     reproduce the loop's joint positions bit for bit."""
-    import copy
 
     import mujoco
-    from mujoco import rollout
 
     from clfadapt.sim import arm_loop
 
@@ -425,18 +423,8 @@ def _recorded_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     if len(rec) < n:
         raise RuntimeError(f"the recorded arm run stopped after {len(rec)} steps: "
                            f"{res.message}")
-    inputs = np.stack(rec[:n])[None]
-    m = copy.copy(robot.model)
-    d = mujoco.MjData(m)
-    robot.set_start(d)
-    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
-    mujoco.mj_getState(m, d, s0[0], full)
-    states, _ = rollout.rollout(m, d, s0, inputs, control_spec=spec)
-    q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]  # the state after step i: row i + 1's
-    if not np.array_equal(q, res.extras["qpos"][1:n + 1]):
-        raise RuntimeError("the exact replay does not reproduce the arm loop's motion")
-    return inputs
+    return _checked_replay(robot, np.stack(rec[:n])[None], spec, res.extras["qpos"][1:n + 1],
+                           "the exact replay does not reproduce the arm loop's motion")
 
 
 def _compiled_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
@@ -449,11 +437,9 @@ def _compiled_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     gives it: for this one run that address is a ctypes callback that records the plant's
     ``ctrl`` and ``qfrc_applied`` and calls MuJoCo's own ``mj_step2`` (a sample the kernel
     leaves to Python steps through ``mujoco.mj_step2``, recorded the same way)."""
-    import copy
     import ctypes
 
     import mujoco
-    from mujoco import rollout
 
     from clfadapt.sim import arm_compiled, arm_loop
     from clfadapt.sim import compiled as cache
@@ -498,7 +484,20 @@ def _compiled_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     if len(rec) < n:
         raise RuntimeError(f"the recorded compiled arm run stopped after {len(rec)} steps: "
                            f"{res.message}")
-    inputs = np.stack(rec[:n])[None]
+    return _checked_replay(robot, np.stack(rec[:n])[None], spec, res.extras["qpos"][1:n + 1],
+                           "the replay does not reproduce the compiled arm run's motion")
+
+
+def _checked_replay(robot: Any, inputs: np.ndarray, spec: int, qpos: np.ndarray,
+                    words: str) -> np.ndarray:
+    """``inputs`` (1, n, ctrl + qfrc_applied), once a ``mujoco.rollout`` of them from the start
+    pose has reproduced ``qpos`` (n, the run's joint positions after each step) bit for bit;
+    else a RuntimeError in ``words``."""
+    import copy
+
+    import mujoco
+    from mujoco import rollout
+
     m = copy.copy(robot.model)
     d = mujoco.MjData(m)
     robot.set_start(d)
@@ -506,9 +505,9 @@ def _compiled_inputs(robot: Any, s: Any, n: int, spec: int) -> np.ndarray:
     s0 = np.zeros((1, mujoco.mj_stateSize(m, full)))
     mujoco.mj_getState(m, d, s0[0], full)
     states, _ = rollout.rollout(m, d, s0, inputs, control_spec=spec)
-    q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]
-    if not np.array_equal(q, res.extras["qpos"][1:n + 1]):
-        raise RuntimeError("the replay does not reproduce the compiled arm run's motion")
+    q = states[0, :, 1:1 + m.nq][:, robot.qpos_adr]  # the state after step i: row i + 1's
+    if not np.array_equal(q, qpos):
+        raise RuntimeError(words)
     return inputs
 
 
