@@ -156,8 +156,9 @@ def test_the_predicted_path_is_the_runs(wrist: Any, auto: Any) -> None:
 
 def test_the_stable_range_against_simulation(wrist: Any, auto: Any) -> None:
     """Below the bound the offset stays put (half of it: |b_hat| < 2 N); three times above
-    it it runs away (measured: 51.8 1/s, 2.95e3 N; half: 1.26 N): the bound is sufficient, the robust term's
-    relay holds the loop up to about 2.3 times it (40 1/s: swings of 41 N begin)."""
+    it it runs away (measured: 51.8 1/s, 2.95e3 N; half: 1.26 N): the bound is sufficient,
+    the robust term's relay holds the loop up to about 2.3 times it (40 1/s: swings of 41 N
+    begin)."""
     g = auto.meta["offset_bound"]["rate_bound"]
     half = _run(wrist, 0.5 * g)
     assert half.status == "completed"
