@@ -429,9 +429,10 @@ ROUND3_MUTANTS: tuple[Row, ...] = (
      "            rho = sp * rho + vmar + pmar\n", "            rho = rho + vmar + pmar\n", _R3EST,
      "the static test's rho not grown by the spread"),
     ("r3t-spread-gens-dropped", _C + "taskspace/fault_detect.py",
-     "            rho = sp * rho + vmar + pmar\n            gens = [(gx, gy, sp * m) for gx, gy, m in "
-     "gens]\n",
-     "            rho = sp * rho + vmar + pmar\n            gens = [(gx, gy, m) for gx, gy, m in gens]\n",
+     "            rho = sp * rho + vmar + pmar\n"
+     "            gens = [(gx, gy, sp * m) for gx, gy, m in gens]\n",
+     "            rho = sp * rho + vmar + pmar\n"
+     "            gens = [(gx, gy, m) for gx, gy, m in gens]\n",
      _R3EST, "the friction generators not grown by the spread"),
     ("r3t-spread-change-dropped", _C + "taskspace/fault_detect.py",
      "                                        nz.spread * rho1 + 2.0 * vmar + pmar1,",
