@@ -270,7 +270,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
 def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
                    ) -> tuple[float, float] | None:
     """``--detect-probe AMP[,FREQ]`` on an arm (taskspace/preload_nd.py): AMP a share of each
-    actuator's range; refused without the detector, with a model error or a payload (a leak),
+    actuator's range; refused without the detector, with a payload (an unbounded leak),
     on an arm without more motors than task axes (no null space), or at or above the torque
     share (no headroom)."""
     spec = getattr(args, "detect_probe", None)
@@ -280,7 +280,7 @@ def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
     from clfadapt.taskspace.preload_nd import probe_refusal
 
     a, f = parse_probe(spec, float(robot.model.opt.timestep))
-    why = probe_refusal(args.fault_mode, args.model_error > 0.0 or args.payload is not None,
+    why = probe_refusal(args.fault_mode, args.payload is not None,
                         robot.k, robot.m, a, share)
     if why is not None:
         raise ConfigurationError(why)

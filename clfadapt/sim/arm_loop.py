@@ -910,7 +910,9 @@ class ArmSettings:
             J_u^T D, added after the null-space posture step within the limited actuators'
             headroom (:mod:`clfadapt.taskspace.preload_nd`: it moves the self-motion, not the
             end effector); needs ``fault_mode="detect"``, more motors than task axes, and
-            no model error or payload; None: off (every earlier number).
+            no payload (with a model error the detector widens its test by the probe's leak
+            bound, :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`); None: off (every
+            earlier number).
     """
 
     duration: float = 10.0
@@ -1082,21 +1084,24 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
 
 def _detect(det_kf: Any, det: Any, q: np.ndarray, qd: np.ndarray, aq_prev: np.ndarray,
             st: Any, ctl: MjcfRobot, bel: tuple[np.ndarray, np.ndarray],
-            faults: list[MotorFault], t: float, events: list[tuple[float, str, str]]
-            ) -> tuple[np.ndarray, np.ndarray]:
+            faults: list[MotorFault], t: float, events: list[tuple[float, str, str]],
+            allow: tuple[float, ...] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One sample of the detector and its supervisor: the fast filter on the sensed joints
     (q, qd) with the model's acceleration ``aq_prev`` (n,), the change test on the residual
     M_q d^, and a declared motor set off in the law's health ``bel`` (d, s: changed in
     place) with its ``detected`` event (or a ``not-isolated`` one); (the motors' joint
     torques h (k, n) of this sample, the residual M_q d^ (n,) tested). The Python loop's and
-    the compiled step's (:func:`clfadapt.sim.arm_compiled._py_step`)."""
+    the compiled step's (:func:`clfadapt.sim.arm_compiled._py_step`). ``allow``: the probe's
+    leak allowance per lag (:meth:`~clfadapt.taskspace.preload_nd.ProbeLeak.allowance`), or
+    None."""
     eff_bel, stuck_bel = bel
     dofs = ctl.dofs
     det_kf.step(q, qd, aq_prev)
     _, h_dir = _motor_directions(st, ctl)
     Mqd = st.Mq[np.ix_(dofs, dofs)]
     r = Mqd @ det_kf.d
-    jd, _, note = det.check(r, h_dir, eff_bel == 0.0)
+    jd, _, note = (det.check(r, h_dir, eff_bel == 0.0) if allow is None
+                   else det.check(r, h_dir, eff_bel == 0.0, allow))
     if jd is not None:
         eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
         since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]
@@ -1346,6 +1351,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
         raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
     probe = _arm_probe(s, k, m, dt, share if np.any(lim) else None)
+    leak = _probe_leak(s, probe, det_kf, det, dt, cm.nv)  # its allowance (a model error)
+    allow = None
     clip = [False]  # the governor's flag: the last command asked an actuator beyond its limit
     gov = None
     if s.governor:
@@ -1495,9 +1502,13 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             X1, X2 = kf.step(X1m, X2m, a_prev)
         else:
             X1, X2 = X1m, X2m
+        if leak is not None:  # the probe's leak: the detector's allowance at this sample
+            leak.step()
+            allow = leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det.lags,
+                                   det.thrs, _body_parts(cm, cd))
         if det is not None:  # the joint acceleration the model misses, its change test
             h_dir, RES[i] = _detect(det_kf, det, q, qd, aq_prev, st, ctl,
-                                    (eff_bel, stuck_bel), faults, t, events)
+                                    (eff_bel, stuck_bel), faults, t, events, allow)
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
         if fm is not None:  # the friction model's rows: the friction dofs' qd = Jbar xdot
@@ -1528,7 +1539,10 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if s.posture > 0.0 and k > m:
             u = _null_space(ctl, cd, st, u, q_post, s.posture, eff_bel)
         if probe is not None:  # the detector's probe: +-a along null((D J_u)^T)
+            u_law = u
             u = probe.apply(i, u, st.J, eff_bel, lim, share)
+            if leak is not None:  # its joint torque (the limit below scales no probed u)
+                leak.push(st.B.T @ (eff_bel * (u - u_law)))
         sat = out.saturated
         if np.any(lim):
             ratio = float(np.max(np.abs(u[lim]))) / share
@@ -1815,7 +1829,7 @@ def _arm_probe(s: ArmSettings, k: int, m: int, dt: float, share: float | None) -
     from clfadapt.taskspace.preload_nd import ArmProbe, probe_refusal
 
     a, f = parse_probe(tuple(s.detect_probe), dt)
-    why = probe_refusal(s.fault_mode, s.model_error > 0.0 or s.payload[0] > 0.0, k, m, a,
+    why = probe_refusal(s.fault_mode, s.payload[0] > 0.0, k, m, a,
                         1.0 if share is None else share)
     if why is not None:
         raise ConfigurationError(why)
@@ -1864,3 +1878,24 @@ def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_pos
         return u * np.where(eff > 0.0, 1.0, 0.0)
     y = Vt[keep].T @ ((U[:, keep].T @ rhs) / S[keep])
     return (u + Z @ y) * np.where(eff > 0.0, 1.0, 0.0)
+
+
+def _probe_leak(s: ArmSettings, probe: Any, det_kf: Any, det: Any, dt: float, nv: int
+                ) -> Any:
+    """The detector's allowance for the probe's leak (:class:`~clfadapt.taskspace.
+    preload_nd.ProbeLeak`) where the probe runs beside a model error (``s.model_error`` the
+    detector's bound e on every mass and inertia), or None (no probe, or exact masses: every
+    earlier number)."""
+    if probe is None or det is None or not s.model_error > 0.0:
+        return None
+    from clfadapt.taskspace.preload_nd import ProbeLeak
+
+    return ProbeLeak(s.model_error, det_kf.K, dt, nv, det.lags[-1] + 1)
+
+
+def _body_parts(cm: mujoco.MjModel, cd: mujoco.MjData) -> list[np.ndarray]:
+    """The controller's model's body parts of M_q (:func:`clfadapt.taskspace.preload_nd.
+    body_inertias`) at ``cd``'s state."""
+    from clfadapt.taskspace.preload_nd import body_inertias as parts
+
+    return parts(cm, cd)

@@ -72,13 +72,22 @@ signal whatever the law asks of it, so a dead motor's loss steps at every switch
 circle with exact sensing, ``--detect-probe 0.05`` finds motor 7 off at 4 s at +14 ms and
 motor 3 off at 3 s at +22 ms (neither is found without it), motor 6 at 5 s at +24 ms (+32
 ms without). Its prediction is exact only where the model's masses are (the probe moves the
-self-motion): with a model error or a payload it is refused.
+self-motion): with a payload it is refused.
+
+**The probe's leak** under a model error (``check``'s ``allow``). With masses off by up to e
+the probe's switch leaks into dr a part of at most rho (in thresholds; its derivation:
+:mod:`clfadapt.taskspace.preload_nd`, "The leak of a model error"), computed per lag and
+sample by the loop. The test is |dr| - rho <= 1 (the triangle inequality: the rest of dr is
+then within the healthy test), |dr| - rho in place of |dr| against ISOLATE_MARGIN, and a motor
+is consistent if |dr - alpha_j h_j| <= FIT_TOL (|dr| - rho) + rho (the leak may point
+anywhere). rho = 0 between switches, once the filter has settled.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -147,11 +156,15 @@ class ArmDetector:
         self._quiet = self.hold if hold else 0
         self._run, self._run_j = 0, -1  # below the margin: the same unique motor, in a row
 
-    def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray
-              ) -> tuple[int | None, float, str | None]:
+    def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray,
+              allow: Sequence[float] | None = None) -> tuple[int | None, float, str | None]:
         """One sample: the residual r (n,) and the motors' directions J (k, n); returns (the
         declared motor (0-based) or None, its fitted alpha (dr = alpha J_j), a one-off note
-        or None)."""
+        or None). ``allow`` (one per lag of ``lags``, in that lag's thresholds, >= 0): a
+        known bound on a part of dr that is no fault (the probe's leak under a model error,
+        :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`): the test is then
+        |dr| - allow <= 1, and a motor's fit may leave allow more (module docstring, "The
+        probe's leak"); None: every earlier number."""
         if self._quiet > 0:
             self._quiet -= 1
             return None, 0.0, None
@@ -167,6 +180,9 @@ class ArmDetector:
             nd = float(np.linalg.norm(d))
             if nd > n:
                 n, dr, thr = nd, d, th
+        cut = 0.0  # the allowance of the lag tested (in its thresholds)
+        if allow is not None:  # the lag that exceeds its allowance most
+            n, dr, thr, cut = self._allowed(allow)
         if n <= 1.0:
             self._bad = 0
             self._run = 0
@@ -185,7 +201,7 @@ class ArmDetector:
             alpha = float(g @ dr) / gg
             rests.append((float(np.linalg.norm(dr - alpha * g)), j, alpha))
         rests.sort()
-        ok = [j for rest, j, _ in rests if rest <= FIT_TOL * n]
+        ok = [j for rest, j, _ in rests if rest <= FIT_TOL * n + cut]
         unique = (len(ok) == 1 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
@@ -203,3 +219,17 @@ class ArmDetector:
         why = ("no single motor explains it" if not ok else
                f"motors {', '.join(str(j + 1) for j in ok)} all explain it")
         return None, 0.0, f"residual change {n:.3g} thresholds: {why}"
+
+    def _allowed(self, allow: Sequence[float]) -> tuple[float, np.ndarray, np.ndarray, float]:
+        """(|dr| - allow, dr, the thresholds, allow) of the lag whose |dr| exceeds its
+        allowance most, among the lags the history holds (module docstring, "The probe's
+        leak")."""
+        best, dr, thr, cut = -math.inf, self._hist[-1], self.thr, 0.0
+        for lag, th, a in zip(self.lags, self.thrs, allow, strict=True):
+            if len(self._hist) <= lag:
+                break
+            d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            over = float(np.linalg.norm(d)) - float(a)
+            if over > best:
+                best, dr, thr, cut = over, d, th, float(a)
+        return best, dr, thr, cut

@@ -38,38 +38,98 @@ preload.clamp`), the level takes only the headroom the limited actuators leave,
 |u_j + p n_j| <= share (1 - 1e-9), so it never makes the limit scale a command; it is 0 where
 the command itself is beyond it. It is off where the healthy motors leave no null space
 (k_healthy <= rank(D J_u)).
+
+**The leak of a model error** (``--model-error e``; :class:`ProbeLeak`). The probe changes no
+task acceleration in the controller's model only. The controller's model scales each body's
+mass and rotational inertia by f_b in [1 - e, 1 + e] (``arm_loop._controller_model``), and
+M_q is linear in each body's spatial inertia about its centre of mass, which that scales by
+f_b; what the scaling leaves (the armature, an implicit damping) is the same in both and
+>= 0. So (1 - e) M <= M_hat <= (1 + e) M in the Loewner order, and so for the constrained
+mechanism's reduced inertia Nc^T M Nc. With S = R_hat^-1/2 R R_hat^-1/2 (R = Nc^T M Nc)
+between 1 / (1 + e) and 1 / (1 - e), S^-1 - I lies in [-e, e], and with Q = Minv_hat^1/2 the
+symmetric square root of the model's (constrained) inverse inertia Minv_c:
+
+    Minv - Minv_hat = Q E Q,   E symmetric, |E|_2 <= e          (f(e) = e)
+
+(tight: E = +-e I where every body of the model is 1 +- e times the plant's and there is no
+armature). The probe's command u_p, its joint torque tau_p = B^T D u_p
+(n in null((D J_u)^T) means Jx Minv_hat tau_p = 0), therefore gives in the plant
+
+- the **task acceleration** Jx Minv tau_p = Jx (Minv - Minv_hat) tau_p, with
+  |Jx Minv tau_p| <= e |Jx Q|_2 |Q tau_p| (<= e |Jx Minv_hat^1/2|_2 |Minv_hat|_2^1/2 |tau_p|;
+  the probe moves the end effector by this much per switch, and the law holds it);
+- a **joint acceleration the detector's model misses**, (Minv - Minv_hat) tau_p, which the
+  detector's filter (:class:`~clfadapt.taskspace.estimator_nd.KalmanND`, linear, the same
+  gain on every joint) turns into d^ and its residual r = M_qd d^. At a switch, its change
+  over a lag of the change test, in the test's units (T = diag(thr), the lag's thresholds):
+
+      dr_leak = T^-1 M_qd [Q E Q Delta f]_dofs,   |dr_leak| <= rho = e |T^-1 M_qd Q_dofs|_2 |Q Delta f|
+
+  with Delta f the change over the lag of tau_p passed through the detector's filter
+  (:class:`ProbeLeak` runs the filter's own gain on the probe's torque: at most the switch,
+  and 0 between switches once the filter has settled). E is taken as frozen over the lag:
+  it moves with q, a smooth change the test's drift term holds.
+
+**Body by body** (the bound the detector uses: :func:`leak_bound_bodies`, 1.3-2x tighter on
+arm7). The plant's inertia is M = M_hat + sum_b delta_b M_hat_b, M_hat_b = m_b Jp_b^T Jp_b +
+Jr_b^T R_b I_b R_b^T Jr_b body b's part of the model's M_q (the armature is in no body's),
+delta_b = 1 / f_b - 1 in [-e / (1 + e), e / (1 - e)]. Exactly (no first order),
+Minv - Minv_hat = -Minv (M - M_hat) Minv_hat = -(Minv_hat + Q E Q) sum_b delta_b M_hat_b
+Minv_hat, so with v_b = M_hat_b Minv_hat tau:
+
+    |A (Minv - Minv_hat) tau| <= e / (1 - e) sum_b (|A Minv_hat v_b| + e |A Q|_2 |Q v_b|)
+
+the first term aligned with each body's own direction (no Cauchy-Schwarz over all of E), the
+second of order e^2.
+
+The detector (:meth:`~clfadapt.taskspace.fault_detect_nd.ArmDetector.check`, ``allow``) tests
+|dr| - rho <= 1: by the triangle inequality a healthy switch passes whenever the rest of dr
+passes the unprobed test. A lost motor j is still found where its step 2 a n_j h_j exceeds
+that widened threshold: a motor carrying little of the probe next to a large leak bound is
+found later or not at all (measured on arm7: docs/own-robot.md).
+
+**A payload** is refused: its mass is unknown to the controller and to the detector
+(``--payload`` is the plant's), and an unknown inertia P >= 0 of any size makes
+M_hat (M + P)^-1 - I reach -1 along the payload's directions: the bound is the whole switch,
+never below one motor's share of it, so the probe could find nothing a lost motor does.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from collections import deque
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from clfadapt.taskspace.preload import clamp, square
 
-__all__ = ["ArmProbe", "choose_signs", "null_vector_nd", "probe_refusal"]
+__all__ = ["ArmProbe", "ProbeLeak", "body_inertias", "choose_signs", "leak_bound",
+           "leak_bound_bodies", "leak_split", "null_vector_nd", "probe_refusal"]
 
 _SIGN_CAP = 12  # the sign patterns tried: 2^min(k - 1, 12)
 
 
-def probe_refusal(fault_mode: str, mass_error: bool, k: int, m: int, amp: float,
+def probe_refusal(fault_mode: str, payload: bool, k: int, m: int, amp: float,
                   share: float) -> str | None:
     """Why an arm run cannot take the probe of amplitude ``amp`` (a share of each actuator's
-    range), or None: ``fault_mode`` the run's, ``mass_error`` whether the controller's model
-    has a mass error or the plant a payload, ``k`` motors for ``m`` task axes, ``share`` the
-    torque share (1 without a limit). The one wording of the arm loop and the command line."""
+    range), or None: ``fault_mode`` the run's, ``payload`` whether the plant carries a payload
+    the controller does not know, ``k`` motors for ``m`` task axes, ``share`` the torque share
+    (1 without a limit). The one wording of the arm loop and the command line. A model error
+    is taken: the detector widens its test by the leak's bound (module docstring, "The leak
+    of a model error"); a payload is refused there, with its reason."""
     if fault_mode != "detect":
         return "--detect-probe needs --fault-mode detect: the probe is the detector's test signal"
-    if mass_error:
-        return ("--detect-probe with --model-error or --payload on an arm: the probe accelerates "
-                "the arm's self-motion, so a mass the model has wrong (a relative error e leaks "
-                "up to e / (1 - e) of the probe's torque; an unmodelled payload's inertia) "
-                "enters the joint residual at every switch, a step of the same form as a lost "
-                "motor's that the change test cannot tell apart (the planar manipulator's "
-                "preload accelerates nothing)")
+    if payload:
+        return ("--detect-probe with --payload on an arm: the probe accelerates the arm's "
+                "self-motion, and a payload the model does not know, of any mass, adds an "
+                "inertia P >= 0 with no bound the detector is told, so the plant's "
+                "M_hat (M + P)^-1 - I reaches -1: the probe's leak into the joint residual at a "
+                "switch can be as large as the whole switch, more than any one motor's share "
+                "of it that a lost motor takes away (a model error alone leaks at most e, "
+                "its --model-error level)")
     if k <= m:
         return (f"--detect-probe needs more motors than task axes: with {k} motors for {m} "
                 "axes the task force J_u^T u leaves no null space to put the probe in")
@@ -179,3 +239,125 @@ class ArmProbe:
     def summary(self) -> dict[str, Any]:
         """The probe's settings for the run's meta."""
         return {"amp": self.amp, "freq": self.freq}
+
+
+def leak_split(Minv: np.ndarray) -> np.ndarray:
+    """Q = Minv^1/2 (nv, nv), the symmetric square root of the model's (constrained) inverse
+    inertia ``Minv`` (nv, nv) [1/(kg m^2)], from its eigen-decomposition (rounding's negative
+    eigenvalues, the constrained directions', taken as 0): Q Q = Minv (module docstring, "The
+    leak of a model error")."""
+    w, V = np.linalg.eigh(0.5 * (Minv + Minv.T))
+    out: np.ndarray = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+    return out
+
+
+def leak_bound(A: np.ndarray, Q: np.ndarray, tau: np.ndarray, eps: float) -> float:
+    """The bound e |A Q|_2 |Q tau| on |A (Minv - Minv_hat) tau| for every plant whose masses
+    and inertias are within a relative ``eps`` of the model's (module docstring, "The leak of
+    a model error"): ``A`` (p, nv) any linear read-out of the joint acceleration (Jx: the task
+    acceleration [m/s^2 per rad/s^2]; T^-1 M_qd: the detector's scaled residual), ``Q`` =
+    :func:`leak_split` of the model's Minv, ``tau`` (nv,) a joint torque [N m]."""
+    s = float(np.linalg.norm(Q @ tau))
+    if not s > 0.0:
+        return 0.0
+    return float(eps) * float(np.linalg.norm(A @ Q, 2)) * s
+
+
+def body_inertias(model: mujoco.MjModel, data: mujoco.MjData) -> list[np.ndarray]:
+    """Each massive body's part M_b (nv, nv) [kg m^2] of the joint-space inertia at ``data``'s
+    state (its kinematics computed): m_b Jp_b^T Jp_b + Jr_b^T R_b diag(I_b) R_b^T Jr_b, Jp_b
+    at its centre of mass; their sum is M_q less the armature (module docstring, "Body by
+    body")."""
+    out = []
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    for b in range(1, model.nbody):
+        mass = float(model.body_mass[b])
+        if not mass > 0.0 and not np.any(model.body_inertia[b] > 0.0):
+            continue
+        mujoco.mj_jacBodyCom(model, data, jp, jr, b)
+        R = data.ximat[b].reshape(3, 3)
+        out.append(mass * jp.T @ jp + jr.T @ ((R * model.body_inertia[b]) @ R.T) @ jr)
+    return out
+
+
+def leak_bound_bodies(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
+                      parts: list[np.ndarray], tau: np.ndarray, eps: float) -> float:
+    """The body-by-body bound on |A (Minv - Minv_hat) tau| (module docstring, "Body by
+    body"): e / (1 - e) sum_b (|A Minv_hat v_b| + e |A Q|_2 |Q v_b|), v_b = M_b Minv_hat tau;
+    ``A`` (p, nv) a read-out of the joint acceleration, ``Minv`` (nv, nv) the model's, ``Q``
+    its :func:`leak_split`, ``parts`` its :func:`body_inertias`, ``tau`` (nv,) [N m], ``eps``
+    the bound e in [0, 1)."""
+    w = Minv @ tau
+    if not float(np.max(np.abs(w), initial=0.0)) > 0.0:
+        return 0.0
+    AM, AQ = A @ Minv, float(np.linalg.norm(A @ Q, 2))
+    e = float(eps)
+    total = 0.0
+    for Mb in parts:
+        v = Mb @ w
+        total += float(np.linalg.norm(AM @ v)) + e * AQ * float(np.linalg.norm(Q @ v))
+    return e / (1.0 - e) * total
+
+
+class ProbeLeak:
+    """The detector's allowance rho for the probe's leak under a model error (module
+    docstring, "The leak of a model error"): the probe's joint torque run through the
+    detector's filter (its own steady gain: the filter is linear), its change over each lag,
+    and the bound on what a plant within ``eps`` makes of it.
+
+    Args:
+        eps: the model error's bound e (the run's ``--model-error``) [-], in [0, 1).
+        K: the detector filter's steady gain (3, 1) or (3, 2) (:class:`~clfadapt.taskspace.
+            estimator_nd.KalmanND` ``K``; two columns where the velocity is measured).
+        dt: the sample time [s].
+        nv: the model's dofs.
+        depth: samples of history kept (the detector's longest lag + 1).
+    """
+
+    def __init__(self, eps: float, K: np.ndarray, dt: float, nv: int, depth: int) -> None:
+        self.eps, self.dt = float(eps), float(dt)
+        self.K = np.asarray(K, dtype=float)
+        nv = int(nv)
+        # the filter's error in p and v against a plant driven by tau alone, and its d^
+        self._ep, self._ev, self.f = np.zeros(nv), np.zeros(nv), np.zeros(nv)
+        self._tau = np.zeros(nv)  # the probe's joint torque over the coming step [N m]
+        self._hist: deque[np.ndarray] = deque((np.zeros(nv) for _ in range(int(depth))),
+                                              maxlen=int(depth))
+
+    def push(self, tau: np.ndarray) -> None:
+        """The probe's joint torque B^T D (u - u_law) (nv,) [N m] of the command just sent."""
+        self._tau = np.array(tau, dtype=float)
+
+    def step(self) -> None:
+        """One sample: the filter's d^ (nv,) after the step the last pushed torque drove (as
+        the detector's filter steps on the sensed state with the model's acceleration; the
+        torque stands in for the acceleration: the leak's matrix is applied afterwards)."""
+        dt, K = self.dt, self.K
+        ev = self._ev + dt * (self._tau - self.f)
+        ep = self._ep + dt * ev
+        if K.shape[1] == 2:  # the velocity measured
+            self._ep = ep - (K[0, 0] * ep + K[0, 1] * ev)
+            self._ev = ev - (K[1, 0] * ep + K[1, 1] * ev)
+            self.f = self.f + K[2, 0] * ep + K[2, 1] * ev
+        else:
+            self._ep = ep - K[0, 0] * ep
+            self._ev = ev - K[1, 0] * ep
+            self.f = self.f + K[2, 0] * ep
+        self._hist.append(self.f.copy())
+
+    def allowance(self, Minv: np.ndarray, Mqd: np.ndarray, dofs: np.ndarray,
+                  lags: tuple[int, ...], thrs: tuple[np.ndarray, ...],
+                  parts: list[np.ndarray]) -> tuple[float, ...]:
+        """rho per lag [thresholds] at this sample: :func:`leak_bound_bodies` of
+        A = T^-1 M_qd (the detector's scaled residual) and Delta f, the filtered torque's
+        change over the lag; ``Minv`` (nv, nv) the model's, ``Mqd`` (n, n) its inertia on the
+        mechanism's ``dofs``, ``lags``, ``thrs`` the detector's, ``parts`` the model's
+        :func:`body_inertias`."""
+        if not self.eps > 0.0:
+            return tuple(0.0 for _ in lags)
+        Q = leak_split(Minv)
+        A = np.zeros((Mqd.shape[0], Minv.shape[0]))
+        A[:, dofs] = Mqd  # r = M_qd qdd_dofs
+        return tuple(leak_bound_bodies(A / th[:, None], Minv, Q, parts,
+                                       self._hist[-1] - self._hist[-1 - lag], self.eps)
+                     for lag, th in zip(lags, thrs, strict=True))
