@@ -166,12 +166,13 @@ def test_the_probe_finds_the_flange_roll_that_the_passive_detector_misses(arm7) 
 # -- refusals ----------------------------------------------------------------------------------
 @pytest.mark.parametrize(("kw", "words"), [
     ({"fault_mode": "known"}, "needs --fault-mode detect"),
-    ({"model_error": 0.2}, "leaks up to e / (1 - e)"),
+    ({"payload": (0.5, 0.0)}, "M_hat (M + P)^-1 - I reaches -1"),
     ({"detect_probe": (0.5, 10.0), "torque_share": 0.5}, "below the torque share 0.5"),
     ({"detect_probe": (0.05, 1000.0)}, "the frequency must be in")])
 def test_the_loop_refuses_what_it_cannot_take(arm7, kw: dict, words: str) -> None:
     base = {"duration": 0.01, "fault_mode": "detect", "detect_probe": (0.05, 10.0)}
-    with pytest.raises(ConfigurationError, match=words.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ConfigurationError, match=words.replace("(", r"\(").replace(")", r"\)")
+                       .replace("^", r"\^").replace("+", r"\+")):
         simulate_arm(arm7, ArmSettings(**{**base, **kw}))
 
 
@@ -201,7 +202,7 @@ def test_the_command_line_takes_it_and_refuses_in_one_line(tmp_path: Path, capsy
     assert main([*base, "--fault-mode", "detect", "--detect-probe", "0.05"]) == 0
     capsys.readouterr()
     for extra, words in ((["--fault-mode", "detect", "--detect-probe", "0.05",
-                           "--model-error", "20"], "leaks up to"),
+                           "--payload", "0.5@0"], "reaches -1"),
                          (["--detect-probe", "0.05"], "needs --fault-mode detect"),
                          (["--fault-mode", "detect", "--detect-probe", "0.6",
                            "--torque-limit", "0.5"], "below the torque share"),

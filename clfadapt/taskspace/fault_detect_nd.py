@@ -80,7 +80,9 @@ the probe's switch leaks into dr a part of at most rho (in thresholds; its deriv
 sample by the loop. The test is |dr| - rho <= 1 (the triangle inequality: the rest of dr is
 then within the healthy test), |dr| - rho in place of |dr| against ISOLATE_MARGIN, and a motor
 is consistent if |dr - alpha_j h_j| <= FIT_TOL (|dr| - rho) + rho (the leak may point
-anywhere). rho = 0 between switches, once the filter has settled.
+anywhere). rho follows the switches through the filter: on arm7 at 10 Hz (dt 2 ms) the short
+lag's peaks at 5.3 thresholds 24 ms after a switch at 20% and falls to 0.07 by the next one;
+the 50-ms lag, as long as the half period, always spans a switch (2-2.8 thresholds).
 """
 
 from __future__ import annotations

@@ -66,12 +66,13 @@ armature). The probe's command u_p, its joint torque tau_p = B^T D u_p
       dr_leak = T^-1 M_qd [Q E Q Delta f]_dofs,   |dr_leak| <= rho = e |T^-1 M_qd Q_dofs|_2 |Q Delta f|
 
   with Delta f the change over the lag of tau_p passed through the detector's filter
-  (:class:`ProbeLeak` runs the filter's own gain on the probe's torque: at most the switch,
-  and 0 between switches once the filter has settled). E is taken as frozen over the lag:
+  (:class:`ProbeLeak` runs the filter's own gain on the probe's torque: it follows each
+  switch over the filter's settling time and fades before the next). E is taken as frozen over the lag:
   it moves with q, a smooth change the test's drift term holds.
 
-**Body by body** (the bound the detector uses: :func:`leak_bound_bodies`, 1.3-2x tighter on
-arm7). The plant's inertia is M = M_hat + sum_b delta_b M_hat_b, M_hat_b = m_b Jp_b^T Jp_b +
+**Body by body** (the bound the detector uses: :func:`leak_bound_bodies`; on arm7 within
+1.5-1.9x of the worst plant of the error box, all 256 corners f_b = 1 +- e tried, against
+3.6-5.5x for the bound above). The plant's inertia is M = M_hat + sum_b delta_b M_hat_b, M_hat_b = m_b Jp_b^T Jp_b +
 Jr_b^T R_b I_b R_b^T Jr_b body b's part of the model's M_q (the armature is in no body's),
 delta_b = 1 / f_b - 1 in [-e / (1 + e), e / (1 - e)]. Exactly (no first order),
 Minv - Minv_hat = -Minv (M - M_hat) Minv_hat = -(Minv_hat + Q E Q) sum_b delta_b M_hat_b
