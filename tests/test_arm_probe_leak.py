@@ -100,6 +100,9 @@ def test_the_bound_holds_against_the_plants_true_leak(arm7, eps: float) -> None:
     and into the task acceleration Jx qdd, is within both bounds; and the body-by-body bound
     is no looser than the whole-E one where that matters (median)."""
     rng = np.random.default_rng(7)
+    d0 = mujoco.MjData(arm7.model)
+    arm7.set_start(d0)
+    thr = _thr(arm7, arm7.state(d0))  # the detector's thresholds at the start (a scaling)
     ratios = []
     for trial in range(30):
         s = ArmSettings(model_error=eps, seed=int(rng.integers(1 << 30)))
@@ -110,7 +113,6 @@ def test_the_bound_holds_against_the_plants_true_leak(arm7, eps: float) -> None:
         dc.qpos[:], dc.qvel[:] = d.qpos, d.qvel
         st = ctl.state(dc)
         true_minv = arm7.state(d).Minv  # the plant: the file's masses
-        thr = _thr(ctl, st) if trial == 0 else thr  # noqa: F821 (set on the first trial)
         tau = _probe_torque(st)
         Q, parts = leak_split(st.Minv), body_inertias(cm, dc)
         for A in (st.Mq / thr[:, None], st.Jx):

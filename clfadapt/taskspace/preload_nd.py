@@ -63,20 +63,21 @@ armature). The probe's command u_p, its joint torque tau_p = B^T D u_p
   gain on every joint) turns into d^ and its residual r = M_qd d^. At a switch, its change
   over a lag of the change test, in the test's units (T = diag(thr), the lag's thresholds):
 
-      dr_leak = T^-1 M_qd [Q E Q Delta f]_dofs,   |dr_leak| <= rho = e |T^-1 M_qd Q_dofs|_2 |Q Delta f|
+      dr_leak = T^-1 M_qd [Q E Q Delta f]_dofs,
+      |dr_leak| <= rho = e |T^-1 M_qd Q_dofs|_2 |Q Delta f|
 
   with Delta f the change over the lag of tau_p passed through the detector's filter
   (:class:`ProbeLeak` runs the filter's own gain on the probe's torque: it follows each
-  switch over the filter's settling time and fades before the next). E is taken as frozen over the lag:
-  it moves with q, a smooth change the test's drift term holds.
+  switch over the filter's settling time and fades before the next). E is taken as frozen
+  over the lag: it moves with q, a smooth change the test's drift term holds.
 
 **Body by body** (the bound the detector uses: :func:`leak_bound_bodies`; on arm7 within
 1.5-1.9x of the worst plant of the error box, all 256 corners f_b = 1 +- e tried, against
-3.6-5.5x for the bound above). The plant's inertia is M = M_hat + sum_b delta_b M_hat_b, M_hat_b = m_b Jp_b^T Jp_b +
-Jr_b^T R_b I_b R_b^T Jr_b body b's part of the model's M_q (the armature is in no body's),
-delta_b = 1 / f_b - 1 in [-e / (1 + e), e / (1 - e)]. Exactly (no first order),
-Minv - Minv_hat = -Minv (M - M_hat) Minv_hat = -(Minv_hat + Q E Q) sum_b delta_b M_hat_b
-Minv_hat, so with v_b = M_hat_b Minv_hat tau:
+3.6-5.5x for the bound above). The plant's inertia is M = M_hat + sum_b delta_b M_hat_b,
+M_hat_b = m_b Jp_b^T Jp_b + Jr_b^T R_b I_b R_b^T Jr_b body b's part of the model's M_q (the
+armature is in no body's), delta_b = 1 / f_b - 1 in [-e / (1 + e), e / (1 - e)]. Exactly
+(no first order), Minv - Minv_hat = -Minv (M - M_hat) Minv_hat = -(Minv_hat + Q E Q) sum_b
+delta_b M_hat_b Minv_hat, so with v_b = M_hat_b Minv_hat tau:
 
     |A (Minv - Minv_hat) tau| <= e / (1 - e) sum_b (|A Minv_hat v_b| + e |A Q|_2 |Q v_b|)
 
