@@ -3,7 +3,7 @@ Python arm loop): a square wave along the null space of the task force J_u^T D. 
 change no task force (to rounding), keep the limited actuators inside their share, stop where
 the healthy motors leave no null space, leave a healthy run without an isolation, and find a
 dead motor that the passive detector does not see (arm7's flange roll, motor 7); the arm
-kernel refuses it by name, and the command line takes it with one-line refusals."""
+kernel takes it, and the command line takes it with one-line refusals."""
 
 from __future__ import annotations
 
@@ -182,18 +182,18 @@ def test_no_null_space_is_refused() -> None:
                             3, 3, 2e-3, None)
 
 
-def test_the_arm_kernel_refuses_it_by_name(arm7) -> None:
+def test_the_arm_kernel_takes_it(arm7) -> None:
+    """The arm kernel runs the probe (tests/test_arm_compiled_probe.py compares it with this
+    loop)."""
     from clfadapt.sim import arm_compiled
 
     if arm_compiled.cache.available() is not None:
         pytest.skip(f"no compiled step here: {arm_compiled.cache.available()}")
-    why = arm_compiled.unsupported(arm7, ArmSettings(detect_probe=(0.05, 10.0)))
-    assert why == "the detector's probe (--detect-probe)"
-    assert arm_compiled.unsupported(arm7, ArmSettings()) is None
-    res = simulate_arm(arm7, ArmSettings(duration=0.01, fault_mode="detect",
-                                         detect_probe=(0.05, 10.0)), compiled=True)
-    assert res.meta["loop"] == ("python (compiled step does not take the detector's probe "
-                                "(--detect-probe) yet)")
+    s = ArmSettings(duration=0.01, fault_mode="detect", detect_probe=(0.05, 10.0))
+    assert arm_compiled.unsupported(arm7, s) is None
+    res = simulate_arm(arm7, s, compiled="wait")
+    assert res.meta["loop"] == "compiled" and res.meta["detect_probe"] == {"amp": 0.05,
+                                                                           "freq": 10.0}
 
 
 def test_the_command_line_takes_it_and_refuses_in_one_line(tmp_path: Path, capsys) -> None:

@@ -141,6 +141,8 @@ class _AP(NamedTuple):  # addresses
     lp: int  # float64: the connect loops, 10 per loop: body1, body2, site1, site2 (ids, -1:
     # none), the anchors a1, a2 (3 each) in their bodies' frames
     lsc: int  # float64: the loops' reduction scratch (loop_offsets)
+    pa: int  # float64: the detector's probe on the arm (taskspace.preload_nd_compiled.pack;
+    # where ip[probe])
 
 
 class _AI(NamedTuple):  # integers
@@ -209,6 +211,8 @@ class _AI(NamedTuple):  # integers
     gov: int  # 1: a governed reference (governor.TimeScaledND; its timing in ``gov``)
     no: int  # the actuators the law does not drive (their force leaves b_q: MjcfRobot.state)
     nl: int  # the connect loops (closed chains: the constraint-projected readout)
+    probe: int  # 1: the detector's probe (--detect-probe: preload_nd's square wave along
+    # null((D J_u)^T), in ``pa``; its pattern chosen by Python)
 
 
 class _AF(NamedTuple):  # floats

@@ -88,7 +88,8 @@ __all__ = ["SPEC", "ArmRun", "ready", "run", "unsupported", "warm_up"]
 SPEC = cache.KernelSpec(
     prefix="arm-kernel",
     sources=("arm_abi.py", "arm_kernel.py", "compiled_kernel.py", "compiled_abi.py",
-             "../taskspace/law_compiled.py", "governor_compiled.py"),
+             "../taskspace/law_compiled.py", "governor_compiled.py",
+             "../taskspace/preload_compiled.py", "../taskspace/preload_nd_compiled.py"),
     builder="clfadapt.sim.arm_kernel", lock="build-arm.lock", log="build-arm.log",
     warm="clfadapt.sim.arm_compiled:warm_up", loaded=[], damage=[])
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
@@ -104,8 +105,11 @@ def unsupported(robot: Any, s: Any) -> str | None:
     why = cache.available()
     if why is not None:
         return why
-    if getattr(s, "detect_probe", None) is not None:  # taskspace/preload_nd.py: Python only
-        return "the detector's probe (--detect-probe)"
+    if getattr(s, "detect_probe", None) is not None and (
+            getattr(s, "model_error", 0.0) > 0.0 or getattr(s, "payload", (0.0,))[0] > 0.0):
+        # (preload_nd.probe_refusal refuses it today; a leak allowance in the detector
+        # would be the Python loop's only)
+        return "the detector's probe (--detect-probe) with a model error or a payload"
     coriolis = getattr(s, "peer", None) in CORIOLIS_PEERS
     checks = (
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
@@ -178,6 +182,7 @@ class ArmRun(NamedTuple):
     shadow: Any = None  # christoffel_nd's private MjData of the controller's model (with cp)
     comp: Any = None  # the composite adaptation's (g_c [1/s], v^2 [m^2/s^2]) or None
     said: Any = None  # MuJoCo's warnings of the run (list of str; the reset message's words)
+    probe: Any = None  # the detector's probe (preload_nd.ArmProbe) or None
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -289,6 +294,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ofs = np.zeros(nv)
     lpa = _loop_array(robot)
     lsc = np.zeros(arm_abi.loop_offsets(nv, len(robot.loops))[-1])
+    pra = _probe_array(r, k, m)
     from clfadapt.sim.arm_loop import (
         _BAD,
         _STEP1_BAD,
@@ -342,7 +348,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
                     (AP.s_passive, sh.qfrc_passive), (AP.gov, gva), (AP.GL, GL),
                     (AP.c_aforce, dd.actuator_force), (AP.oth, oth), (AP.ofs, ofs),
-                    (AP.lp, lpa), (AP.lsc, lsc)):
+                    (AP.lp, lpa), (AP.lsc, lsc), (AP.pa, pra)):
         pp[slot] = addr(a)
     pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
@@ -412,6 +418,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.gov] = gov is not None
     ip[AI.no] = robot._others.size  # their force leaves b_q (MjcfRobot.state)
     ip[AI.nl] = len(robot.loops)  # the constraint-projected readout (_loop_reduce)
+    ip[AI.probe] = r.probe is not None  # the detector's probe: its pattern Python's
     ip[AI.ff] = bool(r.law.feedforward)  # else Proposition 1's form (the paper's, regulating)
     if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
         ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
@@ -476,6 +483,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                                        sens), health, kfa, (dfa, dpar["o"]),
                                       offa if off_on else None, gva if gov is not None else None)
         chat[:] = c_hat.ravel()
+        if r.probe is not None:  # the pattern the loop's ArmProbe chose (or kept)
+            _probe_sync(r.probe, pra, k)
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
             jseen[j] = int(jid) in limit_seen
@@ -501,6 +510,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         absorb(gov, gva[:GV.over], GL)
     if r.kf is not None:  # the filter's state as the loop leaves it
         _kf_load(r.kf, kfa, m)
+    if r.probe is not None:  # the probe's last level as the loop leaves it
+        _probe_absorb(r.probe, pra)
     if r.det is not None:  # the detector's too; the law's health the loop's
         _det_load(r.det[0], r.det[1], dfa, dpar["o"])
     if r.bel is not None:
@@ -892,6 +903,8 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
                            * np.outer(e_c, u_c))
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
+    if r.probe is not None:  # the detector's probe: +-a along null((D J_u)^T)
+        u = r.probe.apply(i, u, st.J, eff_bel, r.lim, r.share)
     sat = out.saturated
     lim = r.lim
     clipped = False
@@ -969,3 +982,28 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if offa is not None:
         offa[:m] = b_hat + dt * out.b_hat_dot
     return None, True, c_hat + dt * out.c_hat_dot
+
+
+def _probe_array(r: ArmRun, k: int, m: int) -> np.ndarray:
+    """The detector's probe for the kernel (taskspace.preload_nd_compiled.pack; one unused
+    slot without one)."""
+    if r.probe is None:
+        return np.zeros(1)
+    from clfadapt.taskspace import preload_nd_compiled
+
+    return preload_nd_compiled.pack(r.probe, k, m, r.lim, r.share)
+
+
+def _probe_sync(pr: Any, pra: np.ndarray, k: int) -> None:
+    """After a sample Python stepped: the pattern (and level) its ArmProbe holds, for the
+    kernel."""
+    from clfadapt.taskspace.preload_nd_compiled import sync
+
+    sync(pr, pra, k)
+
+
+def _probe_absorb(pr: Any, pra: np.ndarray) -> None:
+    """After the run: the kernel's last level into the loop's ArmProbe."""
+    from clfadapt.taskspace.preload_nd_compiled import absorb
+
+    absorb(pr, pra)

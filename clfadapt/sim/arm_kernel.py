@@ -51,9 +51,11 @@ from clfadapt.sim.compiled_kernel import (
     _f64p,
     _gov_path,
     _i64p,
+    _jit_law,
     _pointer,
     _py_hypot,
 )
+from clfadapt.taskspace import preload_nd_compiled
 
 __all__ = ["build"]
 
@@ -120,6 +122,8 @@ _det_offsets = _jit(pytypes.FunctionType(c.det_offsets.__code__, {}, "det_offset
 _peer_offsets = _jit(pytypes.FunctionType(c.peer_offsets.__code__, {}, "peer_offsets"))
 _loop_offsets = _jit(pytypes.FunctionType(c.loop_offsets.__code__, {}, "loop_offsets"))
 _GVS = c.GV  # the governed reference's slots in ``gov``, frozen into the code
+_ARMPRB = _jit_law(preload_nd_compiled)  # the detector's probe on the arm (--detect-probe)
+_arm_probe, _arm_probe_stale = _ARMPRB["probe"], _ARMPRB["stale"]
 
 
 @njit(**_JIT)
@@ -1281,6 +1285,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     ffact, c_af = pp[P.fwdact], _f64p(pp[P.c_aforce])
     othr, ofsa = _i64p(pp[P.oth]), _f64p(pp[P.ofs])
     lpa, lsb = _f64p(pp[P.lp]), pp[P.lsc]
+    prb_on, pra = ip[I.probe] != 0, _f64p(pp[P.pa])  # the detector's probe (preload_nd)
     r_null = k - m
     mm = 2 * m
     while True:
@@ -1296,6 +1301,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         _call2(fn1, pm, pd)
         if i >= fault_at:  # a fault: Python sets the health and words its event
             ip[I.i] = i
+            return c.PY_STEP
+        if prb_on and _arm_probe_stale(pra, hl, 2 * k, k):  # the probe's pattern: Python's
+            ip[I.i] = i  # (the first sample; a new healthy set: ArmProbe.choose_signs)
             return c.PY_STEP
         # joint limits: a limit met for the first time is Python's (its event)
         for j in range(nj):
@@ -1902,6 +1910,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     pv[a] = acc
             for a in range(k):
                 tau[a] = (tau[a] + pv[a]) * (1.0 if hl[2 * k + a] > 0.0 else 0.0)
+        if prb_on and _arm_probe(pra, tau, J, hl, 2 * k, k, m, i) == 2:  # +-a along
+            ip[I.i] = i  # null((D J_u)^T) (J is D J_u); near numpy's rank cut: Python's
+            return c.PY_STEP
         sat = False
         if lim_on:
             mx = 0.0
