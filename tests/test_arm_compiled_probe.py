@@ -174,7 +174,7 @@ def test_the_probe_is_compiled_now(arm7: Any) -> None:
 
 def test_a_probed_run_equals_the_loop_and_hands_python_only_the_pattern(
         arm7_smooth: Any, monkeypatch: pytest.MonkeyPatch) -> None:
-    """1 s, a healthy probed circle: within the tolerances, the kernel's own samples but the
+    """0.98 s, a healthy probed circle: within the tolerances, the kernel's own samples but the
     first (the pattern's); the probe changes the compiled run (it is not ignored) and the
     ArmProbe ends at the loop's last level."""
     stepped: list[int] = []
@@ -184,13 +184,22 @@ def test_a_probed_run_equals_the_loop_and_hands_python_only_the_pattern(
         stepped.append(i)
         return real(r, i, *a, **kw)
 
+    made: list[ArmProbe] = []
+    init = ArmProbe.__init__
+
+    def record(self: ArmProbe, *a: Any) -> None:
+        init(self, *a)
+        made.append(self)
+
     monkeypatch.setattr(arm_compiled, "_py_step", spy)
-    s = _settings(1.0)
+    monkeypatch.setattr(ArmProbe, "__init__", record)
+    s = _settings(0.98)  # (its last sample on the wave's second level)
     py, cc = _both(arm7_smooth, s)
     assert stepped == [0]
     assert_same(py, cc)
+    assert len(made) == 2 and made[0].level == made[1].level == -0.05  # the last sample's
     assert _detected(py) == [] and cc.meta["detect_probe"] == {"amp": 0.05, "freq": 10.0}
-    off = simulate_arm(arm7_smooth, _settings(1.0, detect_probe=None), compiled="wait")
+    off = simulate_arm(arm7_smooth, _settings(0.98, detect_probe=None), compiled="wait")
     assert off.meta["loop"] == "compiled" and _rel(cc.tau, off.tau) > 1e-3
 
 

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from .armbreadth import ARMBREADTH_MUTANTS
+from .armprobe import ARMPROBE_MUTANTS
 from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
@@ -435,7 +436,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in TV24_MUTANTS)
                                + tuple(Mutant(*row) for row in SWEEP25_MUTANTS)
                                + tuple(Mutant(*row) for row in P25_MUTANTS)
-                               + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS))
+                               + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS)
+                               + tuple(Mutant(*row) for row in ARMPROBE_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
