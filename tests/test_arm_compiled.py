@@ -216,16 +216,20 @@ def test_shipped_reacher_runs_compiled_under_its_rk4() -> None:
 
 
 @pytest.mark.parametrize("estimator", [False, True])
-def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool) -> None:
+def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool,
+                                                          tmp_path: Path) -> None:
     """A setting the kernel does not take falls back, with or without the estimator: a
-    Coriolis peer on the planar manipulator's closed chain (its mobility is m = 2, so the
-    peer runs, in the Python loop)."""
-    robot = from_mjcf(MODELS_DIR / "planar_pm" / "scene.xml", ee="ee", axes="xy")
+    Coriolis peer beside a force-limited servo the law does not drive (its clamped force is
+    not affine in qdot; tests/test_arm_compiled_breadth2.py), in the Python loop."""
+    from tests.test_arm_compiled_breadth2 import _servo2
+
+    robot = _servo2(tmp_path, extra=' forcerange="-0.5 0.5"')
     s = ArmSettings(duration=0.02, peer="slotine-li", estimator=estimator,
                     noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
                     reference=parse_reference("circle:0.02,0.5"))
     res = simulate_arm(robot, s, compiled="wait")
-    words = "the Coriolis peers (--peer) on a closed chain"
+    words = ("the Coriolis peers (--peer) beside an actuator the law does not drive whose "
+             "force is not affine in the velocity (forcelimited, or a bias other than affine)")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(robot, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop
@@ -475,8 +479,7 @@ def test_the_arm_cli_runs_compiled_and_says_which_loop_ran(
     pm = str(MODELS_DIR / "planar_pm" / "scene.xml")  # a Coriolis peer on a closed chain
     assert main(["--model", pm, "--ee", "ee", "--axes", "xy", "--duration", "0.02",
                  "--peer", "slotine-li", "--reference", "circle:0.02,0.5"]) == 0
-    assert ("| loop | python (compiled step does not take the Coriolis peers (--peer) on a "
-            "closed chain yet) |") in capsys.readouterr().out
+    assert "| loop | compiled |" in capsys.readouterr().out  # the kernel's (armbreadth2)
     monkeypatch.setenv("CLFADAPT_COMPILED", "0")
     assert main(argv) == 0
     assert "| loop |" not in capsys.readouterr().out

@@ -95,11 +95,11 @@ def test_a_governed_circle_equals_the_python_loop(arm7_smooth: Any) -> None:
     assert _rel(free.extras["x_ref"], cc.extras["x_ref"]) > 1e-3
 
 
-def test_a_planar_governed_path_is_the_kernels_a_3d_one_pythons(
+def test_a_planar_governed_path_and_a_3d_one_are_the_kernels(
         arm7_smooth: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     """The governed circle's rows off the given timing: a planar Circle's are the kernel's
-    (governor_compiled.path at the kernel's s; no GOV_ROW), a tilted 3-D circle's (full_nd)
-    Python's, one call per sample off the given timing."""
+    (governor_compiled.path at the kernel's s; no GOV_ROW), and so are the same circle's as
+    a 3-D one (circle3 at tilt 0: arm_kernel._gov_path3; tests/test_arm_compiled_breadth2.py)."""
     from clfadapt.sim.references_3d import parse_reference_nd
 
     calls: list[int] = []
@@ -110,7 +110,7 @@ def test_a_planar_governed_path_is_the_kernels_a_3d_one_pythons(
     assert calls == []
     s3 = ArmSettings(**{**GOV, "reference": parse_reference_nd("circle3:0.08,2,0", 3)})
     c3 = simulate_arm(arm7_smooth, s3, compiled="wait")
-    assert len(calls) > 100 and calls == sorted(set(calls))
+    assert calls == []
     assert c3.meta["governor"] == cc.meta["governor"]  # the same path (tilt 0), the same timing
     assert _rel(c3.x, cc.x) <= 1e-9
 
@@ -181,13 +181,6 @@ def test_actuators_the_law_does_not_drive(tmp_path: Path, off_chain: bool) -> No
     assert _rel(free.tau, cc.tau) > 1e-6
 
 
-def test_the_coriolis_peers_with_other_actuators_take_the_python_loop(tmp_path: Path) -> None:
-    robot = _servo_arm(tmp_path, False)
-    why = arm_compiled.unsupported(robot, ArmSettings(peer="pd"))
-    assert why == "the Coriolis peers (--peer) with actuators the law does not drive"
-    assert arm_compiled.unsupported(robot, ArmSettings(peer="computed-torque")) is None
-
-
 # == the boundary layer over the law's friction model =======================================
 
 @pytest.mark.parametrize(("kw", "duration"), [
@@ -225,11 +218,6 @@ def test_the_planar_manipulator_by_the_generic_path(pm: Any) -> None:
         py, cc = _both(pm, ArmSettings(duration=1.0, **kw))
         assert py.status == "completed", py.message
         assert_same(py, cc)
-
-
-def test_the_coriolis_peers_on_a_closed_chain_take_the_python_loop(pm: Any) -> None:
-    why = arm_compiled.unsupported(pm, ArmSettings(peer="slotine-li"))
-    assert why == "the Coriolis peers (--peer) on a closed chain"
 
 
 _SIX = """<mujoco><option timestep="0.002" gravity="0 0 -9.81"/><worldbody>

@@ -9,7 +9,8 @@ from typing import NamedTuple
 from clfadapt.sim.compiled_abi import source_digest
 
 __all__ = ["AF", "AI", "AP", "DONE", "GOV_ROW", "GV", "PROGRESS", "PY_STEP", "det_offsets",
-           "kf_offsets", "loop_offsets", "peer_offsets", "prm_offsets", "scratch_offsets"]
+           "kf_offsets", "loop_offsets", "peer_loop_offsets", "peer_offsets", "prm_offsets",
+           "scratch_offsets"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
@@ -38,7 +39,8 @@ class _GV(NamedTuple):  # the governed reference's numbers in ``gov`` (float64)
     rmax: int  # GOV_R_MAX [-]
     decel: int  # GOV_CATCH_DECEL [1/s]
     pk: int  # 1: the kernel evaluates p(s) itself (a planar Circle, Lissajous or MinJerk:
-    # governor_compiled.path with ``gp`` below); 0: GOV_ROW, Python's
+    # governor_compiled.path with ``gp`` below); 2: a 3-D Circle3 or MinJerk3 (arm_kernel
+    # _gov_path3, ``gp``'s kind 3 or 4); 0: GOV_ROW, Python's
     xs0: int  # x_start (3): the path's origin (x_d = p(s) + x_start)
     xs1: int
     xs2: int
@@ -548,3 +550,36 @@ def peer_offsets(m: int, nv: int) -> tuple[int, ...]:
     cy = o
     o += m
     return (Kp, Kd, K, om, G, S, Sw, b0, bt, qs, dg, cs, cc, jd, bq, sv, rg, F, cy, o)
+
+
+def peer_loop_offsets(m: int, nv: int, nl: int) -> tuple[int, ...]:
+    """Where the Coriolis peer's closed-chain scratch sits in ``pc``, after
+    :func:`peer_offsets`' (its size is where it starts): christoffel_nd's velocity map
+    S = Nc (Jx Nc)^-1 (nv, m) [m^-1 or rad/m], Jx Nc (m, m), its elimination's copy (m, m)
+    and inverse (m, m), a readout's loop rows Jdot_c qd (3L) [m/s^2], q0 = -J_c^+ Jdot_c qd
+    (nv), M_q q0 (nv), qdd_c (nv), a loop point (3) [m] and its Jacobian's derivative (3, nv);
+    zero size without loops (nl = 0). The last entry is the end (pc's size)."""
+    o = peer_offsets(m, nv)[-1]
+    if nl == 0:
+        return (o, o, o, o, o, o, o, o, o, o, o)
+    Sc = o
+    o += nv * m
+    JN = o
+    o += m * m
+    JNw = o
+    o += m * m
+    JNi = o
+    o += m * m
+    jdc = o
+    o += 3 * nl
+    q0 = o
+    o += nv
+    Mq0 = o
+    o += nv
+    qdd = o
+    o += nv
+    pt = o
+    o += 3
+    jpd = o
+    o += 3 * nv
+    return (Sc, JN, JNw, JNi, jdc, q0, Mq0, qdd, pt, jpd, o)

@@ -110,12 +110,12 @@ def unsupported(robot: Any, s: Any) -> str | None:
     checks = (
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
-        # the kernel's C_cor readouts are a serial arm's (qdot = Jx[:, dofs]^-1 xdot) and
-        # leave the other actuators' velocity-dependent force out (christoffel_nd's state
-        # holds it)
-        (coriolis and bool(robot.loops), "the Coriolis peers (--peer) on a closed chain"),
-        (coriolis and robot._others.size > 0,
-         "the Coriolis peers (--peer) with actuators the law does not drive"),
+        # the kernel's C_cor readouts leave the other actuators' force out: exact where it
+        # is affine in qdot at the shadow's state (ctrl 0, act 0: its bias b0 + b1 l + b2 l',
+        # which christoffel_nd's +-v pairs cancel), not for a clamped, muscle or other bias
+        (coriolis and _others_not_affine(robot),
+         "the Coriolis peers (--peer) beside an actuator the law does not drive whose force "
+         "is not affine in the velocity (forcelimited, or a bias other than affine)"),
     )
     for on, what in checks:
         if on:
@@ -126,6 +126,24 @@ def unsupported(robot: Any, s: Any) -> str | None:
                                       int(mujoco.mjtJoint.mjJNT_SLIDE)):
             return "a joint that is not a hinge or a slide"  # pragma: no cover - refused at load
     return None
+
+
+def _others_not_affine(robot: Any) -> bool:
+    """True where an actuator the law does not drive has a force at the Coriolis readouts'
+    shadow state (ctrl 0, act 0: gain x 0 + its bias) that is not affine in qdot at fixed q:
+    a force limit's clamp, a bias other than none or affine (muscle, DC motor, SO3, user),
+    a damping polynomial or a plugin. An affine one cancels in christoffel_nd's
+    (bias(v) + bias(-v)) / 2 - bias(0) and never enters the kernel's single readouts, so the
+    kernel, which leaves it out, is exact beside it."""
+    m = robot.model
+    affine = (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE))
+    poly = getattr(m, "actuator_dampingpoly", None)
+    for a in np.asarray(robot._others, dtype=int):
+        if (bool(m.actuator_forcelimited[a]) or int(m.actuator_biastype[a]) not in affine
+                or int(m.actuator_plugin[a]) >= 0
+                or (poly is not None and bool(np.any(poly[a] != 0.0)))):
+            return True
+    return False
 
 
 def ready(wait: bool) -> str | None:
@@ -575,12 +593,12 @@ def _peer_array(r: ArmRun, nv: int) -> tuple[np.ndarray, Any]:
     Coriolis peer."""
     m = r.robot.m
     o = arm_abi.peer_offsets(m, nv)
-    a = np.zeros(o[-1])
+    a = np.zeros(arm_abi.peer_loop_offsets(m, nv, len(r.robot.loops))[-1])
     sh = r.shadow if r.shadow is not None else mujoco.MjData(r.cm)
     cp = r.cp
     if cp is None:
         return a, sh
-    if len(r.robot.dofs) != m:  # pragma: no cover - arm_peer_refusal refuses n > m
+    if not r.robot.loops and len(r.robot.dofs) != m:  # pragma: no cover - arm_peer_refusal
         raise RuntimeError("a Coriolis peer needs as many mechanism dofs as task axes")
     Kp, Kd, K, om, G = o[:5]
     if hasattr(cp, "Kp"):  # PD+
@@ -625,7 +643,31 @@ def _gov_arrays(gov: Any, N: int, r: ArmRun) -> tuple[np.ndarray, np.ndarray]:
         gva[GV.pk] = 1.0
         gva[GV.xs0:GV.xs0 + r.robot.m] = r.x_start
         gva[GV.gp:GV.gp + GP_N] = path_params(traj)
+    elif r.robot.m == 3 and _path3_params(traj) is not None:  # arm_kernel._gov_path3
+        gva[GV.pk] = 2.0
+        gva[GV.xs0:GV.xs0 + 3] = r.x_start
+        gva[GV.gp:GV.gp + GP_N] = _path3_params(traj)
     return gva, GL
+
+
+def _path3_params(b: Any) -> np.ndarray | None:
+    """``gp`` (governor_compiled.GP_N floats) for arm_kernel._gov_path3: a Circle3 (kind 3:
+    R, F, cos TILT, sin TILT, the floats of its own full_nd) or a MinJerk3 (kind 4: DX, DY,
+    DZ, T), 2 pi; None for any other reference."""
+    from clfadapt.sim.governor_compiled import GP_N, GP_P, GP_TWO_PI
+    from clfadapt.sim.references import TWO_PI
+    from clfadapt.sim.references_3d import Circle3, MinJerk3
+
+    gp = np.zeros(GP_N)
+    if type(b) is Circle3:
+        a = math.radians(b.TILT)
+        gp[0], gp[GP_P:GP_P + 4] = 3.0, (b.R, b.F, math.cos(a), math.sin(a))
+    elif type(b) is MinJerk3:
+        gp[0], gp[GP_P:GP_P + 4] = 4.0, (b.DX, b.DY, b.DZ, b.T)
+    else:
+        return None
+    gp[GP_TWO_PI] = TWO_PI
+    return gp
 
 
 def _gov_row(gov: Any, gva: np.ndarray, REF: np.ndarray, i: int, x_start: np.ndarray,

@@ -46,6 +46,7 @@ from numba.extending import intrinsic
 from clfadapt.sim import arm_abi as c
 from clfadapt.sim.compiled_abi import source_digest
 from clfadapt.sim.compiled_kernel import (
+    _GOV,
     _JIT,
     _call2,
     _f64p,
@@ -1172,6 +1173,301 @@ def _composite(cdot: Any, Lam: Any, Jbar: Any, kfa: Any, k_nd: int, prm: Any, o_
             cdot[a * m + b] = cdot[a * m + b] - kc * (ea * u[b])
 
 
+_peer_loop_offsets = _jit(pytypes.FunctionType(c.peer_loop_offsets.__code__,
+                                               {"peer_offsets": _peer_offsets},
+                                               "peer_loop_offsets"))
+_gov_phase, _gov_s = _GOV["_phase"], _GOV["_s"]  # governor_compiled's references._phase, _s
+
+
+@njit(**_JIT)
+def _gov_path3(gp: Any, t: float) -> tuple[float, float, float, float, float, float, float,
+                                            float, float]:
+    """A 3-D path's ``full_nd(t)`` (references_3d: x_d (3) [m], xdot_d (3) [m/s], xddot_d (3)
+    [m/s^2]) at its own time t [s], element by element numpy's operations on its arrays
+    (the same bits): gp's kind 3 a Circle3 (its numbers R, F, cos TILT, sin TILT: x_d = R (c -
+    1) ex + R s e, e = (0, cos, sin)), kind 4 a MinJerk3 (DX, DY, DZ, T)."""
+    if gp[0] == 3.0:  # Circle3.full_nd
+        th, w, al = _gov_phase(t, gp[2], gp[5])
+        cc, s = math.cos(th), math.sin(th)
+        R = gp[1]
+        e1, e2 = gp[3], gp[4]
+        w2 = w * w
+        X, Y = R * (cc - 1.0), R * s
+        VX, VY = -R * s * w, R * cc * w
+        AX, AY = -R * (cc * w2 + s * al), R * (cc * al - s * w2)
+        return (X * 1.0 + Y * 0.0, X * 0.0 + Y * e1, X * 0.0 + Y * e2,
+                VX * 1.0 + VY * 0.0, VX * 0.0 + VY * e1, VX * 0.0 + VY * e2,
+                AX * 1.0 + AY * 0.0, AX * 0.0 + AY * e1, AX * 0.0 + AY * e2)
+    T = gp[4]  # MinJerk3.full_nd: D s0, D (s1 / T), D (s2 / (T T))
+    s0, s1, s2 = _gov_s(t / T)
+    v, a = s1 / T, s2 / (T * T)
+    DX, DY, DZ = gp[1], gp[2], gp[3]
+    return DX * s0, DY * s0, DZ * s0, DX * v, DY * v, DZ * v, DX * a, DY * a, DZ * a
+
+
+@njit(**_JIT)
+def _gov_own_row3(gv: Any, gvb: int, ref: Any, rr: int) -> None:
+    """The governed row of a 3-D path at the timing's s, r, r' (TimeScaledND.__call__:
+    p(s), p'(s) r, p''(s) r^2 + p'(s) r', element by element), x_d moved to x_start, into
+    ref[rr:rr + 9]."""
+    p = _gov_path3(_at(gvb, _GVS.gp), gv[_GVS.s])
+    r = gv[_GVS.r]
+    rd = gv[_GVS.rd]
+    scaled = r != 1.0 or rd != 0.0
+    for a in range(3):
+        vv = p[3 + a]
+        aa = p[6 + a]
+        if scaled:
+            aa = aa * (r * r) + vv * rd
+            vv = vv * r
+        ref[rr + a] = p[a] + gv[_GVS.xs0 + a]
+        ref[rr + 3 + a] = vv
+        ref[rr + 6 + a] = aa
+
+
+@njit(**_JIT)
+def _peer_loop_map(pcb: int, lsb: int, nl: int, nv: int, m: int, J3: Any, axes: Any) -> bool:
+    """christoffel_nd's closed-chain velocity map S = Nc (Jx Nc)^-1 (nv, m) into pc's Sc, Nc
+    the null-space basis of J_c that _loop_reduce left in ``lsc`` this sample (its columns
+    at or below the rank's cut; S does not depend on the basis chosen). False where the
+    mobility r differs from m or Jx Nc is singular (Python's sample: the loop's inv raises)."""
+    ol = _loop_offsets(nv, nl)
+    ls = _f64p(lsb)
+    oNc, okeep = ol[4], ol[14]
+    o = _peer_loop_offsets(m, nv, nl)
+    pc = _f64p(pcb)
+    oSc, oJN, oJNw, oJNi = o[0], o[1], o[2], o[3]
+    smax = 0.0
+    for j in range(nv):
+        smax = max(smax, ls[okeep + j])
+    cut = max(float(max(3 * nl, nv)) * 2.220446049250313e-16 * smax, 1e-12)
+    r = 0
+    for j in range(nv):
+        if not ls[okeep + j] > cut:
+            r += 1
+    if r != m:
+        return False
+    for a in range(m):  # Jx Nc (m, m)
+        ra = axes[a] * nv
+        for b in range(m):
+            acc = 0.0
+            for q in range(nv):
+                acc += J3[ra + q] * ls[oNc + q * nv + b]
+            pc[oJN + a * m + b] = acc
+    if not _inv_small(_at(pcb, oJN), _at(pcb, oJNw), m, _at(pcb, oJNi)):
+        return False
+    for q in range(nv):
+        for b in range(m):
+            acc = 0.0
+            for a in range(m):
+                acc += ls[oNc + q * nv + a] * pc[oJNi + a * m + b]
+            pc[oSc + q * m + b] = acc
+    return True
+
+
+@njit(**_JIT)
+def _peer_bias_loop(pcb: int, o_v: int, sgn: float, o_out: int, fvel: int, fjacd: int, sm: int,
+                    sh: int, s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int,
+                    axes: Any, Jbar: Any, Lam: Any, p3addr: int, body: int, passive: bool,
+                    lpa: Any, nl: int, lsb: int, Mq: Any, Minv: Any, J3: Any, site_x: Any,
+                    xpos: Any, xmat: Any) -> None:
+    """_peer_bias on a closed chain (christoffel_nd's readout through MjcfRobot.state with
+    loops): qvel = S (sgn v) over every dof (S = Nc (Jx Nc)^-1, _peer_loop_map), and the task
+    bias Jbar^T b_q - Lambda (Jdot qdot + Jx qdd_c), qdd_c the loops' centripetal term at the
+    readout's velocity: Jdot_c qd from mj_jacDot of the loop points on the shadow, q0 = -J_c^+
+    Jdot_c qd (the kept columns of _loop_reduce's SVD, this sample's), qdd_c = q0 - Minv_c M_q
+    q0 (Minv the kernel's Minv_c)."""
+    o = _peer_offsets(m, nv)
+    o2 = _peer_loop_offsets(m, nv, nl)
+    ol = _loop_offsets(nv, nl)
+    pc = _f64p(pcb)
+    ls = _f64p(lsb)
+    o_jd, o_bq = o[13], o[14]
+    oSc, ojdc, oq0, oMq0, oqdd, opt, ojpd = o2[0], o2[4], o2[5], o2[6], o2[7], o2[8], o2[9]
+    oAV, oV, okeep = ol[2], ol[3], ol[14]
+    for q in range(nv):
+        acc = 0.0
+        if o_v >= 0:
+            for b in range(m):
+                acc += pc[oSc + q * m + b] * (sgn * pc[o_v + b])
+        s_qvel[q] = acc
+    _call2(fvel, sm, sh)
+    _call_jac(fjacd, sm, sh, pcb + 8 * o_jd, 0, p3addr, body)
+    L3 = 3 * nl
+    for a in range(L3):
+        pc[ojdc + a] = 0.0
+    for lo in range(nl):
+        for side in range(2):
+            b = int(lpa[10 * lo + side])
+            if b == 0:
+                continue
+            st = int(lpa[10 * lo + 2 + side])
+            sg = 1.0 if side == 0 else -1.0
+            an = 10 * lo + 4 + 3 * side
+            for d3 in range(3):
+                if st >= 0:
+                    pc[opt + d3] = site_x[3 * st + d3]
+                else:
+                    pc[opt + d3] = xpos[3 * b + d3] + (
+                        xmat[9 * b + 3 * d3] * lpa[an] + xmat[9 * b + 3 * d3 + 1] * lpa[an + 1]
+                        + xmat[9 * b + 3 * d3 + 2] * lpa[an + 2])
+            _call_jac(fjacd, sm, sh, pcb + 8 * ojpd, 0, pcb + 8 * opt, b)
+            for d3 in range(3):
+                acc = 0.0
+                for q in range(nv):
+                    acc += pc[ojpd + d3 * nv + q] * s_qvel[q]
+                pc[ojdc + 3 * lo + d3] += sg * acc
+    smax = 0.0
+    for j in range(nv):
+        smax = max(smax, ls[okeep + j])
+    cut = max(float(max(L3, nv)) * 2.220446049250313e-16 * smax, 1e-12)
+    for q in range(nv):
+        pc[oq0 + q] = 0.0
+    for j in range(nv):
+        sj = ls[okeep + j]
+        if not sj > cut:
+            continue
+        d = 0.0
+        for a in range(L3):
+            d += ls[oAV + a * nv + j] * pc[ojdc + a]
+        f = d / (sj * sj)
+        for q in range(nv):
+            pc[oq0 + q] -= ls[oV + q * nv + j] * f
+    for q in range(nv):
+        acc = 0.0
+        for q2 in range(nv):
+            acc += Mq[q * nv + q2] * pc[oq0 + q2]
+        pc[oMq0 + q] = acc
+    for q in range(nv):
+        acc = 0.0
+        for q2 in range(nv):
+            acc += Minv[q * nv + q2] * pc[oMq0 + q2]
+        pc[oqdd + q] = pc[oq0 + q] - acc
+    for q in range(nv):
+        pc[o_bq + q] = s_bias[q] - s_pass[q] if passive else s_bias[q]
+    for b in range(m):
+        acc = 0.0
+        for q in range(nv):
+            acc += Jbar[q * m + b] * pc[o_bq + q]
+        acc2 = 0.0
+        for a in range(m):
+            ra = axes[a] * nv
+            jv = 0.0
+            jc = 0.0
+            for q in range(nv):
+                jv += pc[o_jd + ra + q] * s_qvel[q]
+                jc += J3[ra + q] * pc[oqdd + q]
+            acc2 += Lam[b * m + a] * (jc + jv)
+        pc[o_out + b] = acc - acc2
+
+
+@njit(**_JIT)
+def _peer_quad_loop(pcb: int, o_v: int, o_out: int, fvel: int, fjacd: int, sm: int, sh: int,
+                    s_qvel: Any, s_bias: Any, s_pass: Any, nv: int, m: int, axes: Any,
+                    Jbar: Any, Lam: Any, p3addr: int, body: int, lpa: Any, nl: int,
+                    lsb: int, Mq: Any, Minv: Any, J3: Any, site_x: Any, xpos: Any,
+                    xmat: Any) -> None:
+    """_peer_quad on a closed chain (its readouts _peer_bias_loop's)."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_b0, o_bt = o[7], o[8]
+    for b in range(m):
+        pc[o_out + b] = -2.0 * pc[o_b0 + b]
+    for sgn in (1.0, -1.0):
+        _peer_bias_loop(pcb, o_v, sgn, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv,
+                        m, axes, Jbar, Lam, p3addr, body, True, lpa, nl, lsb, Mq, Minv, J3,
+                        site_x, xpos, xmat)
+        for b in range(m):
+            pc[o_out + b] = pc[o_out + b] + pc[o_bt + b]
+    for b in range(m):
+        pc[o_out + b] = 0.5 * pc[o_out + b]
+
+
+@njit(**_JIT)
+def _peer_coriolis_loop(pcb: int, fpos: int, fvel: int, fjacd: int, sm: int, sh: int,
+                        s_qpos: Any, c_qpos: Any, nq: int, s_qvel: Any, s_bias: Any,
+                        s_pass: Any, nv: int, m: int, axes: Any, J3: Any, Jbar: Any,
+                        Lam: Any, xd: Any, p3addr: int, body: int, half: bool, cp: int,
+                        Xv: Any, lpa: Any, nl: int, lsb: int, Mq: Any, Minv: Any,
+                        site_x: Any, xpos: Any, xmat: Any) -> bool:
+    """_peer_coriolis on a closed chain (connect loops, mobility m): the same polarizations
+    (``half``: two readouts; else christoffel_nd's 1 + m (m + 1)) over _peer_bias_loop's
+    readouts, qdot = Nc (Jx Nc)^-1 xdot (_peer_loop_map). False (Python's sample) where
+    that map does not exist."""
+    o = _peer_offsets(m, nv)
+    pc = _f64p(pcb)
+    o_b0, o_bt, o_qs, o_dg, o_cs, o_cc, o_sv, o_F, o_cy = o[7], o[8], o[9], o[10], o[11], \
+        o[12], o[15], o[17], o[18]
+    w = pc[o[3]]
+    for a in range(m):
+        pc[o_sv + a] = Xv[m + a] + w * Xv[a] if cp != 1 else Xv[m + a]
+    if not _peer_loop_map(pcb, lsb, nl, nv, m, J3, axes):
+        return False
+    for q in range(nq):
+        s_qpos[q] = c_qpos[q]
+    _call2(fpos, sm, sh)
+    if half:
+        ny = 0.0
+        nx = 0.0
+        for a in range(m):
+            ny += pc[o_sv + a] * pc[o_sv + a]
+            nx += xd[a] * xd[a]
+        if not (ny > 0.0 and nx > 0.0):
+            for a in range(m):
+                pc[o_cy + a] = 0.0
+            return True
+        al = math.sqrt(nx / ny)
+        for a in range(m):
+            pc[o_F + a] = pc[o_sv + a] * al + xd[a]
+            pc[o_qs + a] = al * pc[o_sv + a] - xd[a]
+        _peer_bias_loop(pcb, o_F, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                        axes, Jbar, Lam, p3addr, body, False, lpa, nl, lsb, Mq, Minv, J3,
+                        site_x, xpos, xmat)
+        for a in range(m):
+            pc[o_cy + a] = pc[o_bt + a]
+        _peer_bias_loop(pcb, o_qs, 1.0, o_bt, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv,
+                        m, axes, Jbar, Lam, p3addr, body, False, lpa, nl, lsb, Mq, Minv, J3,
+                        site_x, xpos, xmat)
+        for a in range(m):
+            pc[o_cy + a] = (pc[o_cy + a] - pc[o_bt + a]) / (al * 4.0)
+        return True
+    _peer_bias_loop(pcb, -1, 1.0, o_b0, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                    axes, Jbar, Lam, p3addr, body, True, lpa, nl, lsb, Mq, Minv, J3, site_x,
+                    xpos, xmat)
+    for j in range(m):
+        for b in range(m):
+            pc[o_F + b] = 1.0 if b == j else 0.0
+        _peer_quad_loop(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv, m,
+                        axes, Jbar, Lam, p3addr, body, lpa, nl, lsb, Mq, Minv, J3, site_x,
+                        xpos, xmat)
+        for a in range(m):
+            pc[o_dg + a * m + j] = pc[o_qs + a]
+            pc[o_cs + (a * m + j) * m + j] = pc[o_qs + a]
+    for j in range(m):
+        for kk in range(j + 1, m):
+            for b in range(m):
+                pc[o_F + b] = 1.0 if (b == j or b == kk) else 0.0
+            _peer_quad_loop(pcb, o_F, o_qs, fvel, fjacd, sm, sh, s_qvel, s_bias, s_pass, nv,
+                            m, axes, Jbar, Lam, p3addr, body, lpa, nl, lsb, Mq, Minv, J3,
+                            site_x, xpos, xmat)
+            for a in range(m):
+                v = (pc[o_qs + a] - pc[o_dg + a * m + j] - pc[o_dg + a * m + kk]) * 0.5
+                pc[o_cs + (a * m + j) * m + kk] = v
+                pc[o_cs + (a * m + kk) * m + j] = v
+    for a in range(m):
+        for j in range(m):
+            acc = 0.0
+            for kk in range(m):
+                acc += xd[kk] * pc[o_cs + (a * m + j) * m + kk]
+            pc[o_cc + a * m + j] = acc
+    for a in range(m):
+        acc = 0.0
+        for b in range(m):
+            acc += pc[o_cc + a * m + b] * pc[o_sv + b]
+        pc[o_cy + a] = acc
+    return True
+
+
 @cfunc(types.int64(types.intp, types.intp, types.intp), **_JIT)
 def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     """Steps from sample ``ip[I.i]`` (its mj_step1 not yet done) until the last sample, a
@@ -1292,7 +1588,10 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if gva[_GVS.pk] == 0.0:  # a path the kernel does not evaluate: Python's p(s)
                     ip[I.i] = i
                     return c.GOV_ROW
-                _gov_own_row(gva, pp[P.gov], ref, 3 * m * i, m)
+                if gva[_GVS.pk] == 2.0:  # a 3-D Circle3 or MinJerk3: _gov_path3
+                    _gov_own_row3(gva, pp[P.gov], ref, 9 * i)
+                else:
+                    _gov_own_row(gva, pp[P.gov], ref, 3 * m * i, m)
         _call2(fn1, pm, pd)
         if i >= fault_at:  # a fault: Python sets the health and words its event
             ip[I.i] = i
@@ -1584,10 +1883,15 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
         for a in range(mm):
             V += vx[a] * Xv[a]
         V = 0.5 * V
-        if cp_on > 0 and not _peer_coriolis(pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos,
-                                            nqc, s_qvel, s_bias, s_pass, nv, m, dofs, axes,
-                                            J3, Jbar, Lam, xd, base + 8 * sp3, body,
-                                            cp_half, cp_on, Xv):
+        if cp_on > 0 and nl > 0 and not _peer_coriolis_loop(
+                pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos, nqc, s_qvel, s_bias, s_pass,
+                nv, m, axes, J3, Jbar, Lam, xd, base + 8 * sp3, body, cp_half, cp_on, Xv, lpa,
+                nl, lsb, Mq, Minv, c_site, c_xpos, c_xmat):
+            ip[I.i] = i  # no velocity map (a singular Jx Nc): the readable loop's own error
+            return c.PY_STEP
+        if cp_on > 0 and nl == 0 and not _peer_coriolis(
+                pcb, fpos, fvel, fjacd, sm, sh, s_qpos, c_qpos, nqc, s_qvel, s_bias, s_pass, nv,
+                m, dofs, axes, J3, Jbar, Lam, xd, base + 8 * sp3, body, cp_half, cp_on, Xv):
             ip[I.i] = i  # Jx singular: the readable loop's own error
             return c.PY_STEP
         if peer_on or cp_on > 0:  # a peer instead of the law: the computed torque

@@ -13,6 +13,7 @@ __all__ = ["ARMBREADTH_MUTANTS"]
 
 _C = "clfadapt/"
 _B = ("tests/test_arm_compiled_breadth.py",)
+_B2 = ("tests/test_arm_compiled_breadth2.py",)
 _K = _C + "sim/arm_kernel.py"
 _P = _C + "sim/arm_compiled.py"
 
@@ -93,4 +94,40 @@ ARMBREADTH_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] 
      "    (mujoco.mj_step if robot.rk4 else mujoco.mj_step2)(pm, pd)",
      "    mujoco.mj_step2(pm, pd)", _B,
      "a Python-stepped sample of an RK4 run ends with mj_step2"),
+    # armbreadth2: the Coriolis peers on a closed chain (arm_kernel._peer_coriolis_loop)
+    ("arm-kernel-peer-loop-no-centripetal", _K,
+     "            acc2 += Lam[b * m + a] * (jc + jv)", "            acc2 += Lam[b * m + a] * jv",
+     _B2, "a closed chain's Coriolis readouts without the loops' centripetal term Jx qdd_c"),
+    ("arm-kernel-peer-loop-map-uninverted", _K,
+     "                acc += ls[oNc + q * nv + a] * pc[oJNi + a * m + b]",
+     "                acc += ls[oNc + q * nv + a] * pc[oJN + a * m + b]", _B2,
+     "the closed chain's velocity map Nc (Jx Nc), not Nc (Jx Nc)^-1"),
+    ("arm-kernel-peer-loop-sides-added", _K,
+     "                pc[ojdc + 3 * lo + d3] += sg * acc",
+     "                pc[ojdc + 3 * lo + d3] += acc", _B2,
+     "a readout's loop rows Jdot_c qd with the two points added, not subtracted"),
+    ("arm-kernel-peer-loop-qdd-unprojected", _K,
+     "        pc[oqdd + q] = pc[oq0 + q] - acc", "        pc[oqdd + q] = pc[oq0 + q]", _B2,
+     "a readout's qdd_c as -J_c^+ Jdot_c qd (not M-orthogonal to null(J_c))"),
+    # armbreadth2: the Coriolis peers beside actuators the law does not drive
+    ("arm-comp-others-clamp-ignored", _P,
+     "        if (bool(m.actuator_forcelimited[a])", "        if (False", _B2,
+     "a force-limited servo (not affine in qdot) taken as affine: the peers compiled beside it"),
+    ("arm-comp-others-never-affine", _P,
+     "            return True\n    return False\n",
+     "            return True\n    return True\n", _B2,
+     "every actuator the law does not drive taken as not affine (the peers Python's beside it)"),
+    # armbreadth2: 3-D governed paths (arm_kernel._gov_path3, _gov_own_row3)
+    ("arm-comp-gov3-pk-off", _P,
+     "        gva[GV.pk] = 2.0", "        gva[GV.pk] = 0.0", _B2,
+     "a 3-D governed path's rows left to Python (GOV_ROW on every slowed sample)"),
+    ("arm-kernel-gov3-velocity-unscaled", _K,
+     "            vv = vv * r\n", "", _B2,
+     "the kernel's governed 3-D velocity not scaled by the rate"),
+    ("arm-kernel-gov3-tilt-swapped", _K,
+     "X * 0.0 + Y * e1, X * 0.0 + Y * e2,", "X * 0.0 + Y * e2, X * 0.0 + Y * e1,", _B2,
+     "the tilted circle's y and z swapped (cos and sin of the tilt)"),
+    ("arm-kernel-gov3-minjerk-accel", _K,
+     "    v, a = s1 / T, s2 / (T * T)\n    DX, DY, DZ", "    v, a = s1 / T, s2 / T\n    DX, DY, DZ",
+     _B2, "the 3-D minimum-jerk acceleration divided by T once, not T^2"),
 )

@@ -1,0 +1,209 @@
+"""The arm kernel's last two Coriolis-peer fallbacks and its 3-D governed paths, compiled
+(issue 25), each against the Python arm loop within the tolerances of
+``tests/test_arm_compiled.py`` (RTOL 1e-12 on the trajectory, RTOL_LAW 1e-9 on the law's
+quantities, the same samples, statuses, messages and events):
+
+- **PD+ and Slotine-Li on a closed chain** (the planar manipulator read by the generic path:
+  8 dofs, 3 connect loops, mobility 2 = m): christoffel_nd's readouts at qdot = S xdot with
+  S = Nc (Jx Nc)^-1 over every dof, each readout's task bias with the loops' centripetal
+  term Jx qdd_c at the readout's velocity (``arm_kernel._peer_coriolis_loop``), in both
+  polarizations (one readout per direction; christoffel_nd's 1 + m (m + 1) where the model
+  has a fluid);
+- **PD+ and Slotine-Li beside an actuator the law does not drive** (a position servo on a
+  chain joint): its force at the readouts' shadow state is affine in qdot (ctrl 0: kp's and
+  kv's bias), so it cancels in christoffel_nd's +-v pairs and the kernel, which leaves it
+  out, is exact; a force-limited servo (a clamp: not affine) stays on the Python loop, by
+  name;
+- **3-D governed paths** (``circle3``, ``minjerk3``): p(s) in the kernel
+  (``arm_kernel._gov_path3``, bit for bit with ``full_nd``), so a slowed sample's row is
+  no longer handed to Python (no ``GOV_ROW``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim import arm_compiled
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.references import parse_reference
+from clfadapt.sim.references_3d import Circle3, MinJerk3, parse_reference_nd
+from tests.test_arm_compiled import _both, _frictionless, _rel
+from tests.test_arm_compiled_breadth import GOV, PM_XML
+from tests.test_arm_compiled_guards import assert_same
+
+PEERS = ("pd", "slotine-li", "slotine-li-x2")
+
+
+# == the Coriolis peers on a closed chain ====================================================
+
+@pytest.fixture(scope="module")
+def pm() -> Any:
+    robot = from_mjcf(PM_XML, ee="ee", axes="xy")
+    robot.model.dof_frictionloss[:] = 0.0
+    assert len(robot.loops) == 3 and robot.mobility == robot.m == 2
+    return robot
+
+
+@pytest.mark.parametrize("peer", PEERS)
+def test_the_coriolis_peers_on_a_closed_chain_are_compiled(pm: Any, peer: str) -> None:
+    """0.4 s of a 2 cm circle: the peer's run is the kernel's and equals the loop's; C_cor
+    matters (the same run with the loops' term of the readouts left out is the mutant
+    arm-kernel-peer-loop-no-centripetal, which this test kills)."""
+    s = ArmSettings(duration=0.4, peer=peer, reference=parse_reference("circle:0.02,0.5"))
+    assert arm_compiled.unsupported(pm, s) is None
+    py, cc = _both(pm, s)
+    assert py.status == "completed", py.message
+    assert py.meta["peer"] == cc.meta["peer"] == peer
+    assert_same(py, cc)
+    assert float(np.abs(py.x[:, 2:]).max()) > 1e-3  # it moved
+
+
+def test_the_closed_chains_full_polarization(pm: Any) -> None:
+    """A model with a fluid (viscosity: its passive force is not only damping) takes
+    christoffel_nd's 1 + m (m + 1) readouts in +-v pairs (not the single readouts): compiled,
+    within the tolerances."""
+    old = float(pm.model.opt.viscosity)
+    pm.model.opt.viscosity = 0.02
+    try:
+        s = ArmSettings(duration=0.3, peer="slotine-li",
+                        reference=parse_reference("circle:0.02,0.5"))
+        py, cc = _both(pm, s)
+    finally:
+        pm.model.opt.viscosity = old
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+
+
+# == the Coriolis peers beside actuators the law does not drive =============================
+
+_SERVO2 = """<mujoco><option timestep="0.002" gravity="0 0 -9.81"/><worldbody>
+<body name="l1"><joint name="j0" type="hinge" axis="0 0 1" damping="0.05"/>
+<geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1.0"/>
+<body name="l2" pos="0.3 0 0"><joint name="j1" type="hinge" axis="0 0 1" damping="0.05"/>
+<geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.02" mass="0.6"/>
+<site name="tip" pos="0.25 0 0"/></body></body></worldbody><actuator>
+<motor name="m0" joint="j0" ctrlrange="-8 8"/>
+<motor name="m1" joint="j1" ctrlrange="-6 6"/>
+<position name="servo" joint="j1" kp="3" kv="0.4"{extra}/>
+</actuator></mujoco>"""
+
+
+def _servo2(tmp_path: Path, extra: str = "") -> Any:
+    """A planar 2-link arm (xy task, n = m = 2) with a position servo on its elbow that the
+    law does not drive."""
+    p = tmp_path / "servo2.xml"
+    p.write_text(_SERVO2.format(extra=extra))
+    robot = from_mjcf(p, ee="tip", axes="xy", q0=[0.3, 1.1], actuators=["m0", "m1"])
+    assert robot._others.size == 1 and robot.k == 2
+    return robot
+
+
+@pytest.mark.parametrize("peer", PEERS)
+def test_the_coriolis_peers_beside_a_servo_are_compiled(tmp_path: Path, peer: str) -> None:
+    """The servo's force (-kp q - kv q' at the controller's data) is in b_q, and its part in
+    the Coriolis readouts cancels: compiled, within the tolerances; the servo acts (the run
+    with its gains at 0 differs)."""
+    robot = _servo2(tmp_path)
+    s = ArmSettings(duration=0.5, peer=peer, reference=parse_reference("circle:0.03,0.5"))
+    assert arm_compiled.unsupported(robot, s) is None
+    py, cc = _both(robot, s)
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    robot.model.actuator_gainprm[robot._others[0], 0] = 0.0
+    robot.model.actuator_biasprm[robot._others[0], :3] = 0.0
+    free = simulate_arm(robot, s, compiled="wait")
+    assert _rel(free.tau, cc.tau) > 1e-6
+
+
+def test_a_force_limited_servo_keeps_the_coriolis_peers_on_the_python_loop(
+        tmp_path: Path) -> None:
+    """A clamp makes the servo's force not affine in qdot (its part in the readouts does not
+    cancel): the peers take the Python loop there, by name; the law and the computed
+    torque stay compiled beside it."""
+    robot = _servo2(tmp_path, extra=' forcerange="-0.5 0.5"')
+    why = arm_compiled.unsupported(robot, ArmSettings(peer="pd"))
+    assert why is not None and "not affine in the velocity" in why
+    assert arm_compiled.unsupported(robot, ArmSettings(peer="computed-torque")) is None
+    assert arm_compiled.unsupported(robot, ArmSettings()) is None
+    res = simulate_arm(robot, ArmSettings(duration=0.05, peer="pd"), compiled="wait")
+    assert res.meta["loop"] == f"python (compiled step does not take {why} yet)"
+
+
+# == 3-D governed paths ======================================================================
+
+@pytest.fixture(scope="module")
+def arm7_smooth() -> Any:
+    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
+
+
+@pytest.mark.parametrize("spec", ["circle3:0.08,2,0", "circle3:0.07,1.5,30",
+                                  "circle3:0.05,3,-75", "minjerk3:0.1,-0.05,0.08,0.4"])
+def test_the_kernels_3d_path_is_full_nd_bit_for_bit(spec: str) -> None:
+    """arm_kernel._gov_path3 against the reference's own full_nd at 3,000 times (before the
+    start, the ramp, the steady phase, a minimum-jerk move's end and hold): the same floats."""
+    from clfadapt.sim.arm_kernel import _gov_path3
+
+    ref = parse_reference_nd(spec, 3)
+    gp = arm_compiled._path3_params(ref)
+    assert gp is not None and gp[0] == (3.0 if isinstance(ref, Circle3) else 4.0)
+    ts = np.concatenate([np.random.default_rng(3).uniform(-0.1, 3.0, 2990),
+                         [0.0, 0.4, 1.0 / 3.0, 0.5, 2.0, 1e-9, 0.399999, 0.4000001, 1.0, 3.0]])
+    for t in ts:
+        x, v, a = ref.full_nd(float(t))
+        got = np.array(_gov_path3(gp, float(t)))
+        assert np.array_equal(got, np.concatenate([x, v, a])), (spec, t)
+
+
+def test_only_the_3d_references_get_the_kernels_3d_path() -> None:
+    assert arm_compiled._path3_params(parse_reference("circle:0.03,0.5")) is None
+    assert arm_compiled._path3_params(None) is None
+    c = arm_compiled._path3_params(Circle3(0.1, 2.0, 90.0))
+    assert c is not None and c[3] == math.cos(math.pi / 2) and c[4] == 1.0
+    mj = arm_compiled._path3_params(MinJerk3(0.1, 0.2, 0.3, 0.5))
+    assert mj is not None and list(mj[1:5]) == [0.1, 0.2, 0.3, 0.5]
+
+
+@pytest.mark.parametrize("spec", ["circle3:0.08,2,30", "minjerk3:0.12,-0.08,0.1,0.25"])
+def test_a_governed_3d_path_is_the_kernels(arm7_smooth: Any, spec: str,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """arm7 governed at 22.5 % of each actuator's range on a tilted fast circle and a quick
+    3-D minimum-jerk move: the path slows (rows off the given timing), the kernel evaluates
+    each such row itself (no GOV_ROW: Python's row function is never called, and the kernel
+    returns to Python only for what else it hands back), and the run equals the loop's, its
+    governor's summary and events included."""
+    calls: list[int] = []
+    row = arm_compiled._gov_row
+    monkeypatch.setattr(arm_compiled, "_gov_row", lambda *a: (calls.append(a[3]), row(*a)))
+    s = ArmSettings(**{**GOV, "duration": 1.0, "reference": parse_reference_nd(spec, 3)})
+    py, cc = _both(arm7_smooth, s)
+    assert calls == []
+    assert py.status == "completed", py.message
+    assert py.meta["governor"] == cc.meta["governor"]
+    assert py.meta["governor"]["slowed"] and py.meta["governor"]["r_min"] < 1.0
+    assert_same(py, cc)
+
+
+def test_a_governed_3d_path_with_the_kernels_rows_off_is_the_pythons(
+        arm7_smooth: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same governed tilted circle with the kernel's 3-D path switched off (pk 0: every
+    slowed sample's row GOV_ROW, Python's p(s)) gives the same run: the kernel's rows are the
+    Python rows' floats."""
+    s = ArmSettings(**{**GOV, "duration": 0.8,
+                       "reference": parse_reference_nd("circle3:0.08,2,30", 3)})
+    own = simulate_arm(arm7_smooth, s, compiled="wait")
+    monkeypatch.setattr(arm_compiled, "_path3_params", lambda b: None)
+    calls: list[int] = []
+    row = arm_compiled._gov_row
+    monkeypatch.setattr(arm_compiled, "_gov_row", lambda *a: (calls.append(a[3]), row(*a)))
+    handed = simulate_arm(arm7_smooth, s, compiled="wait")
+    assert len(calls) > 100
+    assert own.meta["loop"] == handed.meta["loop"] == "compiled"
+    for f in ("x", "tau", "c_hat"):
+        assert np.array_equal(getattr(own, f), getattr(handed, f)), f
+    assert np.array_equal(own.extras["x_ref"], handed.extras["x_ref"])
