@@ -26,9 +26,11 @@ import mujoco
 import numpy as np
 
 import tests.test_arm_compiled_breadth as B
+import tests.test_arm_compiled_breadth2 as B2
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.references import parse_reference
+from clfadapt.sim.references_3d import parse_reference_nd
 
 
 def main() -> None:
@@ -47,6 +49,18 @@ def main() -> None:
                             {"reference": parse_reference("circle:0.02,0.5")}),
         "six_motors_3dof": (lambda: B._six(d), {"reference": circle}),
         "rk4_4dof": (lambda: B._robot("rk4", d), {"reference": circle}),
+        # armbreadth2: the Coriolis peers on the closed chain and beside a servo, a governed
+        # 3-D path
+        "closed_chain_pm_pd": (lambda: B._robot("pm", d),
+                               {"reference": parse_reference("circle:0.02,0.5"), "peer": "pd"}),
+        "closed_chain_pm_slotine": (lambda: B._robot("pm", d),
+                                    {"reference": parse_reference("circle:0.02,0.5"),
+                                     "peer": "slotine-li"}),
+        "servo2_law": (lambda: B2._servo2(d), {"reference": circle}),
+        "servo2_slotine": (lambda: B2._servo2(d), {"reference": circle, "peer": "slotine-li"}),
+        "governor_arm7_circle3": (lambda: from_mjcf(ARM7_XML, ee="ee"),
+                                  {**fast, "governor": True,
+                                   "reference": parse_reference_nd("circle3:0.08,2,30", 3)}),
     }
     only = sys.argv[4].split(",") if len(sys.argv) > 4 else list(cases)
     robots = {k: cases[k][0]() for k in only}
@@ -100,7 +114,7 @@ def main() -> None:
         out[name]["median_ratio"] = float(np.median(out[name]["ratio"]))
         print(name, f"median {out[name]['median_ratio']:.2f}x, the Python loop "
               f"{out[name]['python_step_us']:.1f} us", flush=True)
-    with open("/tmp/armbreadth-bench.json", "w") as f:
+    with open(os.environ.get("BENCH_ARM_BREADTH_JSON", "/tmp/armbreadth-bench.json"), "w") as f:
         json.dump(out, f, indent=1)
 
 

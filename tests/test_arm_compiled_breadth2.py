@@ -52,16 +52,15 @@ def pm() -> Any:
 
 @pytest.mark.parametrize("peer", PEERS)
 def test_the_coriolis_peers_on_a_closed_chain_are_compiled(pm: Any, peer: str) -> None:
-    """0.4 s of a 2 cm circle: the peer's run is the kernel's and equals the loop's; C_cor
-    matters (the same run with the loops' term of the readouts left out is the mutant
-    arm-kernel-peer-loop-no-centripetal, which this test kills)."""
-    s = ArmSettings(duration=0.4, peer=peer, reference=parse_reference("circle:0.02,0.5"))
+    """0.6 s of a fast 2 cm circle (2 Hz: the end effector 4 cm across): the peer's run is
+    the kernel's and equals the loop's (measured: x 1.4e-11, tau 2.6e-12 relative for PD+)."""
+    s = ArmSettings(duration=0.6, peer=peer, reference=parse_reference("circle:0.02,2"))
     assert arm_compiled.unsupported(pm, s) is None
     py, cc = _both(pm, s)
     assert py.status == "completed", py.message
     assert py.meta["peer"] == cc.meta["peer"] == peer
     assert_same(py, cc)
-    assert float(np.abs(py.x[:, 2:]).max()) > 1e-3  # it moved
+    assert float(np.ptp(py.extras["ee"], axis=0).max()) > 0.03  # the end effector moved
 
 
 def test_the_closed_chains_full_polarization(pm: Any) -> None:
@@ -71,8 +70,8 @@ def test_the_closed_chains_full_polarization(pm: Any) -> None:
     old = float(pm.model.opt.viscosity)
     pm.model.opt.viscosity = 0.02
     try:
-        s = ArmSettings(duration=0.3, peer="slotine-li",
-                        reference=parse_reference("circle:0.02,0.5"))
+        s = ArmSettings(duration=0.4, peer="slotine-li",
+                        reference=parse_reference("circle:0.02,2"))
         py, cc = _both(pm, s)
     finally:
         pm.model.opt.viscosity = old
