@@ -209,13 +209,21 @@ def pm() -> Any:
     return robot
 
 
-def test_the_planar_manipulator_by_the_generic_path(pm: Any) -> None:
+def test_the_planar_manipulator_by_the_generic_path(pm: Any,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """Its three connect loops, three motors on eight dofs: regulating and on the circle,
-    compiled, within the tolerances."""
+    compiled (no sample handed to Python: a kernel that handed every sample back would
+    equal the loop trivially; the survivor arm-kernel-loop-full-minv), within the
+    tolerances."""
     assert len(pm.loops) == 3 and pm.k == 3 and pm.model.nv == 8
     assert arm_compiled.unsupported(pm, ArmSettings()) is None
+    calls: list[int] = []
+    step = arm_compiled._py_step
+    monkeypatch.setattr(arm_compiled, "_py_step",
+                        lambda r, i, *a, **k: (calls.append(i), step(r, i, *a, **k))[1])
     for kw in ({}, {"reference": parse_reference("circle:0.02,0.5")}):
         py, cc = _both(pm, ArmSettings(duration=1.0, **kw))
+        assert calls == []
         assert py.status == "completed", py.message
         assert_same(py, cc)
 

@@ -50,15 +50,29 @@ def pm() -> Any:
     return robot
 
 
-@pytest.mark.parametrize("peer", PEERS)
-def test_the_coriolis_peers_on_a_closed_chain_are_compiled(pm: Any, peer: str) -> None:
-    """0.6 s of a fast 2 cm circle (2 Hz: the end effector 4 cm across): the peer's run is
-    the kernel's and equals the loop's (measured: x 1.4e-11, tau 2.6e-12 relative for PD+)."""
+def _count_py_steps(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The samples the kernel hands to Python (arm_compiled._py_step), recorded: a run whose
+    every sample Python stepped would equal the loop's trivially."""
+    calls: list[int] = []
+    step = arm_compiled._py_step
+    monkeypatch.setattr(arm_compiled, "_py_step",
+                        lambda r, i, *a, **k: (calls.append(i), step(r, i, *a, **k))[1])
+    return calls
+
+
+@pytest.mark.parametrize("peer", [None, *PEERS])
+def test_the_coriolis_peers_on_a_closed_chain_are_compiled(
+        pm: Any, peer: str | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    """0.6 s of a fast 2 cm circle (2 Hz: the end effector 4 cm across), the law (None) and
+    the peers: the run is the kernel's, no sample handed to Python, and equals the loop's
+    (measured: x 1.4e-11, tau 2.6e-12 relative for PD+)."""
     s = ArmSettings(duration=0.6, peer=peer, reference=parse_reference("circle:0.02,2"))
     assert arm_compiled.unsupported(pm, s) is None
+    calls = _count_py_steps(monkeypatch)
     py, cc = _both(pm, s)
+    assert calls == []
     assert py.status == "completed", py.message
-    assert py.meta["peer"] == cc.meta["peer"] == peer
+    assert py.meta.get("peer") == cc.meta.get("peer") == peer
     assert_same(py, cc)
     assert float(np.ptp(py.extras["ee"], axis=0).max()) > 0.03  # the end effector moved
 
@@ -104,14 +118,17 @@ def _servo2(tmp_path: Path, extra: str = "") -> Any:
 
 
 @pytest.mark.parametrize("peer", PEERS)
-def test_the_coriolis_peers_beside_a_servo_are_compiled(tmp_path: Path, peer: str) -> None:
+def test_the_coriolis_peers_beside_a_servo_are_compiled(tmp_path: Path, peer: str,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     """The servo's force (-kp q - kv q' at the controller's data) is in b_q, and its part in
     the Coriolis readouts cancels: compiled, within the tolerances; the servo acts (the run
     with its gains at 0 differs)."""
     robot = _servo2(tmp_path)
     s = ArmSettings(duration=0.5, peer=peer, reference=parse_reference("circle:0.03,0.5"))
     assert arm_compiled.unsupported(robot, s) is None
+    calls = _count_py_steps(monkeypatch)
     py, cc = _both(robot, s)
+    assert calls == []
     assert py.status == "completed", py.message
     assert_same(py, cc)
     robot.model.actuator_gainprm[robot._others[0], 0] = 0.0

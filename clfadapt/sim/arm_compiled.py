@@ -25,7 +25,10 @@ gains in ``AF.kp``, ``AF.kd``), PD+ and Slotine-Li (``--peer pd``, ``slotine-li`
 ``slotine-li-x2``: :class:`~clfadapt.taskspace.tracking_peers.PDPlusND` and
 :class:`~clfadapt.taskspace.tracking_peers.SlotineLiND`, their gains in the kernel's ``pc``
 array, :func:`~clfadapt.sim.arm_abi.peer_offsets`, C_cor y from readouts of the bias on the
-loop's private MjData ``shadow``), the friction cover's boundary layer, the composite
+loop's private MjData ``shadow``; on a closed chain at qdot = Nc (Jx Nc)^-1 xdot with each
+readout's loops' centripetal term, ``arm_kernel._peer_coriolis_loop``; beside actuators the
+law does not drive whose force is affine in qdot, which cancels in the readouts), the
+friction cover's boundary layer, the composite
 adaptation (``composite``: its (g_c, v^2)), the paper's law (``clf="paper"``: J / r, u =
 tau / r, Proposition 1's form in regulation), the anti-windup (Chat
 held on a sample the limit scales), the adaptive offset
@@ -35,8 +38,10 @@ b_q without the damping, the nominal force and its mismatch's cover in the kerne
 ``_fm_cover``) and a NaN injected into the plant (``fault_nan_at``: every sample from its
 first one on is Python's, with the loop's checks of MuJoCo's reset), a governed reference
 (``--governor``: the timing of :class:`~clfadapt.sim.governor.TimeScaledND` stepped in the
-kernel, its flag the actuators' limit's; a sample off the given timing returns ``GOV_ROW``
-before its ``mj_step1`` and Python evaluates p(s) into its row, :func:`_gov_row`), actuators
+kernel, its flag the actuators' limit's; a sample off the given timing has its row p(s)
+from the kernel for a planar Circle, Lissajous or MinJerk and a 3-D Circle3 or MinJerk3,
+else it returns ``GOV_ROW`` before its ``mj_step1`` and Python evaluates p(s) into its row,
+:func:`_gov_row`), actuators
 the law does not drive (their force at the controller's data out of b_q, through
 ``mj_fwdActuation``), closed chains (connect loops: Minv_c and the loops' centripetal term,
 ``arm_kernel._loop_reduce``), more motors than dofs and the RK4 integrator (``mj_forward``
