@@ -93,6 +93,22 @@ def test_the_closed_chains_full_polarization(pm: Any) -> None:
     assert_same(py, cc)
 
 
+@pytest.mark.parametrize(("peer", "kw"), [
+    ("slotine-li", {"noise": (1e-5, 1e-3), "estimator": True, "seed": 2}),
+    ("pd", {"encoder": (65536, 0.005)}),
+    ("slotine-li-x2", {"encoder": (65536, 0.005), "estimator": True})])
+def test_the_closed_chains_peers_through_the_sensors(pm: Any, peer: str, kw: dict[str, Any],
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """The sensed joint state (noise, encoders) and the estimator's (X1, X2) into the closed
+    chain's readouts: compiled, no sample handed to Python, within the tolerances."""
+    s = ArmSettings(duration=0.4, peer=peer, reference=parse_reference("circle:0.02,2"), **kw)
+    calls = _count_py_steps(monkeypatch)
+    py, cc = _both(pm, s)
+    assert calls == []
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+
+
 # == the Coriolis peers beside actuators the law does not drive =============================
 
 _SERVO2 = """<mujoco><option timestep="0.002" gravity="0 0 -9.81"/><worldbody>
