@@ -229,7 +229,8 @@ def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool,
                     reference=parse_reference("circle:0.02,0.5"))
     res = simulate_arm(robot, s, compiled="wait")
     words = ("the Coriolis peers (--peer) beside an actuator the law does not drive whose "
-             "force is not affine in the velocity (forcelimited, or a bias other than affine)")
+             "force is not affine in the velocity (a force limit, a bias other than affine, a "
+             "damping polynomial or a plugin)")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(robot, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop

@@ -120,7 +120,8 @@ def unsupported(robot: Any, s: Any) -> str | None:
         # which christoffel_nd's +-v pairs cancel), not for a clamped, muscle or other bias
         (coriolis and _others_not_affine(robot),
          "the Coriolis peers (--peer) beside an actuator the law does not drive whose force "
-         "is not affine in the velocity (forcelimited, or a bias other than affine)"),
+         "is not affine in the velocity (a force limit, a bias other than affine, a damping "
+         "polynomial or a plugin)"),
     )
     for on, what in checks:
         if on:
