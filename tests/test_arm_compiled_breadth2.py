@@ -9,6 +9,7 @@ quantities, the same samples, statuses, messages and events):
   term Jx qdd_c at the readout's velocity (``arm_kernel._peer_coriolis_loop``), in both
   polarizations (one readout per direction; christoffel_nd's 1 + m (m + 1) where the model
   has a fluid);
+  A five-bar linkage (both sides of its loop rotating) as well;
 - **PD+ and Slotine-Li beside an actuator the law does not drive** (a position servo on a
   chain joint): its force at the readouts' shadow state is affine in qdot (ctrl 0: kp's and
   kv's bias), so it cancels in christoffel_nd's +-v pairs and the kernel, which leaves it
@@ -107,6 +108,57 @@ def test_the_closed_chains_peers_through_the_sensors(pm: Any, peer: str, kw: dic
     assert calls == []
     assert py.status == "completed", py.message
     assert_same(py, cc)
+
+
+def _five_bar(tmp_path: Path) -> Any:
+    """A planar five-bar linkage (two 2-link arms from (-0.1, 0) and (0.1, 0), their tips
+    joined by a connect at (0, 0.2); the bodies' frames put the assembled pose at qpos0, so
+    q0 = 0): 4 dofs, mobility 2 = m, both sides of the loop rotating (unlike the planar
+    manipulator, whose platform slides: its side's Jdot is exactly 0, so a readout's sign of
+    that side never shows: the mutant arm-kernel-peer-loop-sides-added survived there)."""
+    c2 = (0.05 - 0.045) / 0.045
+    t2 = math.acos(c2)
+    g = math.atan2(0.15 * math.sin(t2), 0.15 + 0.15 * c2)
+    q = (math.atan2(0.2, 0.1) + g, -t2, math.atan2(0.2, -0.1) - g, t2)
+
+    def arm(n: str, x: float, q1: float, q2: float, m2: float, site: str) -> str:
+        return (f'<body name="{n}1" pos="{x} 0 0" euler="0 0 {q1!r}"><joint name="j{n}1" '
+                'type="hinge" axis="0 0 1" damping="0.01"/><geom type="capsule" '
+                'fromto="0 0 0 0.15 0 0" size="0.01" mass="0.3"/>'
+                f'<body name="{n}2" pos="0.15 0 0" euler="0 0 {q2!r}"><joint name="j{n}2" '
+                'type="hinge" axis="0 0 1" damping="0.01"/><geom type="capsule" '
+                f'fromto="0 0 0 0.15 0 0" size="0.01" mass="{m2}"/>'
+                f'<site name="{site}" pos="0.15 0 0"/></body></body>')
+
+    xml = ('<mujoco><compiler angle="radian"/><option timestep="0.002" gravity="0 0 0">'
+           '<flag contact="disable"/></option><worldbody>'
+           + arm("a", -0.1, q[0], q[1], 0.2, "tip") + arm("b", 0.1, q[2], q[3], 0.25, "btip")
+           + '</worldbody><equality><connect site1="tip" site2="btip"/></equality><actuator>'
+           '<motor joint="ja1" ctrlrange="-5 5"/><motor joint="jb1" ctrlrange="-5 5"/>'
+           '</actuator></mujoco>')
+    p = tmp_path / "five_bar.xml"
+    p.write_text(xml)
+    robot = from_mjcf(p, ee="tip", axes="xy")
+    assert len(robot.loops) == 1 and robot.mobility == robot.m == 2 and robot.k == 2
+    return robot
+
+
+@pytest.mark.parametrize("peer", ["pd", "slotine-li"])
+def test_the_coriolis_peers_on_a_five_bar(tmp_path: Path, peer: str,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The five-bar on the fast circle, 0.6 s: compiled, no sample handed to Python, within
+    the tolerances (measured: x 6.9e-14, tau 1.1e-13 relative for PD+). Its loop's two sides
+    both carry a centripetal term: the same readouts with the sides added change
+    christoffel_nd's symbols by 4.2 (of 0.95) at the start."""
+    robot = _five_bar(tmp_path)
+    s = ArmSettings(duration=0.6, peer=peer, reference=parse_reference("circle:0.02,2"))
+    assert arm_compiled.unsupported(robot, s) is None
+    calls = _count_py_steps(monkeypatch)
+    py, cc = _both(robot, s)
+    assert calls == []
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    assert float(np.ptp(py.extras["ee"], axis=0).max()) > 0.03
 
 
 # == the Coriolis peers beside actuators the law does not drive =============================
