@@ -1,7 +1,9 @@
 """Mutants of the arm kernel's last ports (issue 25, helper armbreadth): the governed
 reference, the actuators the law does not drive, the boundary layer over the law's friction
 model, closed chains, more motors than dofs and RK4, in ``sim/arm_kernel.py`` and
-``sim/arm_compiled.py``, each against ``tests/test_arm_compiled_breadth.py``.
+``sim/arm_compiled.py``, each against ``tests/test_arm_compiled_breadth.py``; and helper
+armbreadth2's: the Coriolis peers on closed chains and beside actuators the law does not
+drive, the 3-D governed paths, against ``tests/test_arm_compiled_breadth2.py``.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` as in
 tests/mutants/modules.py; a snippet must occur exactly once in its file.
