@@ -309,6 +309,79 @@ def _cond_gram(G: Any, m: int, W: Any) -> float:
 
 
 @njit(**_JIT)
+def _cond3(G: Any) -> float:
+    """cond(J) from its 3 x 3 Gram G = J^T J (row-major, symmetric) in closed form:
+    sqrt(lambda_max / lambda_min), inf where lambda_min <= 0 (_cond_gram's value, without
+    its 9-12 Jacobi rotations of two square roots and two divisions each).
+
+    The isolated eigenvalue l0 comes from the trigonometric solution of the characteristic
+    cubic (lambda_max where det(G - q I) >= 0, q = tr(G) / 3, else lambda_min: the root away
+    from the pair that acos cannot separate), its eigenvector v from the largest cross
+    product of two rows of G - l0 I, and the other two eigenvalues from G on the plane
+    orthogonal to v (a 2 x 2 symmetric eigenproblem). Each eigenvalue carries an absolute
+    error of a few eps lambda_max (forming G costs as much): cond to a few eps cond^2
+    relative, as _cond_gram (``tests/test_arm_compiled_cond3.py``: against numpy's SVD)."""
+    a00, a11, a22 = G[0], G[4], G[8]
+    a01, a02, a12 = G[1], G[2], G[5]
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22
+          + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+    if not p2 > 0.0:  # G = q I
+        return 1.0 if q > 0.0 else math.inf
+    p = math.sqrt(p2)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p2 * p)  # det((G - q I) / p) / 2, in [-1, 1] but for rounding
+    r = min(1.0, max(-1.0, r))
+    phi = math.acos(r) / 3.0  # in [0, pi / 3]
+    if r >= 0.0:  # lambda_max isolated: q + 2 p cos(phi)
+        l0 = q + 2.0 * p * math.cos(phi)
+    else:  # lambda_min isolated: q + 2 p cos(phi + 2 pi / 3)
+        l0 = q + 2.0 * p * math.cos(phi + 2.0943951023931957)
+    c00, c11, c22 = a00 - l0, a11 - l0, a22 - l0  # the rows of G - l0 I, their cross products
+    x0, x1, x2 = a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01
+    y0, y1, y2 = a01 * c22 - a02 * a12, a02 * a02 - c00 * c22, c00 * a12 - a01 * a02
+    z0, z1, z2 = c11 * c22 - a12 * a12, a12 * a02 - a01 * c22, a01 * a12 - c11 * a02
+    nx, ny, nz = x0 * x0 + x1 * x1 + x2 * x2, y0 * y0 + y1 * y1 + y2 * y2, \
+        z0 * z0 + z1 * z1 + z2 * z2
+    if nx >= ny and nx >= nz:
+        v0, v1, v2, nn = x0, x1, x2, nx
+    elif ny >= nz:
+        v0, v1, v2, nn = y0, y1, y2, ny
+    else:
+        v0, v1, v2, nn = z0, z1, z2, nz
+    if not nn > 0.0:
+        return math.inf
+    s = 1.0 / math.sqrt(nn)
+    v0, v1, v2 = v0 * s, v1 * s, v2 * s
+    if abs(v0) > abs(v1):  # u orthogonal to v, w = v x u
+        s = 1.0 / math.sqrt(v0 * v0 + v2 * v2)
+        u0, u1, u2 = -v2 * s, 0.0, v0 * s
+    else:
+        s = 1.0 / math.sqrt(v1 * v1 + v2 * v2)
+        u0, u1, u2 = 0.0, v2 * s, -v1 * s
+    w0, w1, w2 = v1 * u2 - v2 * u1, v2 * u0 - v0 * u2, v0 * u1 - v1 * u0
+    g0 = a00 * u0 + a01 * u1 + a02 * u2  # G u
+    g1 = a01 * u0 + a11 * u1 + a12 * u2
+    g2 = a02 * u0 + a12 * u1 + a22 * u2
+    h0 = a00 * w0 + a01 * w1 + a02 * w2  # G w
+    h1 = a01 * w0 + a11 * w1 + a12 * w2
+    h2 = a02 * w0 + a12 * w1 + a22 * w2
+    e00 = u0 * g0 + u1 * g1 + u2 * g2
+    e01 = 0.5 * ((u0 * h0 + u1 * h1 + u2 * h2) + (w0 * g0 + w1 * g1 + w2 * g2))
+    e11 = w0 * h0 + w1 * h1 + w2 * h2
+    mean = 0.5 * (e00 + e11)
+    half = 0.5 * (e00 - e11)
+    dd = math.sqrt(half * half + e01 * e01)
+    hi, lo = mean + dd, mean - dd
+    top, bot = max(l0, hi), min(l0, lo)  # lambda_max, lambda_min
+    if not bot > 0.0:
+        return math.inf
+    return math.sqrt(top / bot)
+
+
+@njit(**_JIT)
 def _col_norm(A: Any, rows: int, cols: int, j: int) -> float:
     s = 0.0
     for r in range(rows):
@@ -1438,7 +1511,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     acc += J[q * m + a] * J[q * m + b]
                 G[a * m + b] = acc
                 G[b * m + a] = acc
-        cond = _cond_gram(G, m, Ws)
+        cond = _cond3(G) if m == 3 else _cond_gram(G, m, Ws)  # (Ws: _chol's below)
         if not cond < cond_stop * (1.0 - 1e-7):  # (cond to 1e-10 there: _cond_gram)
             ip[I.i] = i
             return c.PY_STEP

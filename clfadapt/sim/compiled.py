@@ -206,7 +206,7 @@ def _paths(key: str | None = None, spec: KernelSpec | None = None) -> tuple[str,
 # its exception path, the CPython API's (resolved) and numba's own (stubbed: no-ops). The
 # path is dead: the kernel raises nothing (no raise, numpy's error model: IEEE division, no
 # bounds checks, no allocation), so its status is always OK.
-_LIBM = ("sin", "cos", "tanh", "fma", "sqrt", "pow")
+_LIBM = ("sin", "cos", "tanh", "fma", "sqrt", "pow", "acos")  # acos: arm_kernel._cond3
 _STUBS = ("numba_gil_ensure", "numba_gil_release", "numba_do_raise", "numba_unpickle",
           "numba_runtime_build_excinfo_struct", "NRT_Free")
 _O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)

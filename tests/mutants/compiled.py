@@ -23,6 +23,7 @@ _CACHE = (_T + "test_kernel_cache.py",)
 _R3COMP = (_T + "test_r3_compiled.py",)
 _KER = (_T + "test_hot_path.py", _T + "test_controller.py", _T + "test_law.py")
 _ARMC = (_T + "test_arm_compiled.py",)
+_COND3 = (_T + "test_arm_compiled_cond3.py",)
 _OFFC = (_T + "test_adapt_offset.py",)
 _GRDC = (_T + "test_arm_compiled_guards.py",)
 _METC = (_T + "test_arm_compiled_metric.py",)
@@ -412,6 +413,21 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-kernel-cond-of-the-gram", _C + "sim/arm_kernel.py",
      "    return math.sqrt(lmax / lmin)", "    return lmax / lmin", _ARMC,
      "cond(J) read as its Gram's condition number (cond^2)"),
+    # == the closed-form cond(J_u) of a 3-axis task (helper arm7d; test_arm_compiled_cond3) ==
+    ("arm-kernel-cond3-squared", _C + "sim/arm_kernel.py",
+     "    return math.sqrt(top / bot)", "    return top / bot", _COND3,
+     "the closed form's cond(J) read as its Gram's condition number (cond^2)"),
+    ("arm-kernel-cond3-wrong-root", _C + "sim/arm_kernel.py",
+     "        l0 = q + 2.0 * p * math.cos(phi + 2.0943951023931957)",
+     "        l0 = q + 2.0 * p * math.cos(phi + 4.1887902047863905)", _COND3,
+     "the isolated smallest eigenvalue taken from the middle root's branch"),
+    ("arm-kernel-cond3-no-deflation", _C + "sim/arm_kernel.py",
+     "    hi, lo = mean + dd, mean - dd", "    hi, lo = mean + dd, mean + dd", _COND3,
+     "the plane's two eigenvalues both the larger: lambda_min lost where it is not isolated"),
+    ("arm-kernel-cond3-not-used", _C + "sim/arm_kernel.py",
+     "        cond = _cond3(G) if m == 3 else _cond_gram(G, m, Ws)",
+     "        cond = 2.0 * _cond3(G) if m == 3 else _cond_gram(G, m, Ws)", _COND3,
+     "the kernel's logged cond(J_u) on a 3-axis task not the closed form's"),
     ("comp-spec-shares-files", _C + "sim/compiled.py",
      '    pre = "kernel" if spec is None else spec.prefix', '    pre = "kernel"', _ARMC,
      "the arm kernel written over the manipulator's cache files"),
