@@ -13,10 +13,10 @@ e.g. ``0.5 3.0 3``; NAMES a comma-separated subset of the cases below. Writes
 
 from __future__ import annotations
 
+import argparse
 import copy
 import json
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,7 +34,16 @@ from clfadapt.sim.references_3d import parse_reference_nd
 
 
 def main() -> None:
-    short, long_, rounds = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+    ap = argparse.ArgumentParser(description="the arm kernel's ported configurations over a "
+                                 "bare mj_step")
+    ap.add_argument("short", type=float, help="[s] the short run")
+    ap.add_argument("long", type=float, help="[s] the long run")
+    ap.add_argument("rounds", type=int, help="interleaved rounds")
+    ap.add_argument("names", nargs="?", default=None, help="a comma-separated subset of cases")
+    a = ap.parse_args()
+    short, long_, rounds = a.short, a.long, a.rounds
+    if not (0.0 < short < long_) or rounds < 1:
+        ap.error(f"needs 0 < SHORT < LONG and ROUNDS >= 1: {short:g} {long_:g} {rounds}")
     d = Path(tempfile.mkdtemp())
     circle = parse_reference("circle:0.03,0.5")
     fast = {"reference": parse_reference("circle:0.08,2"), "torque_share": 0.225}
@@ -62,7 +71,10 @@ def main() -> None:
                                   {**fast, "governor": True,
                                    "reference": parse_reference_nd("circle3:0.08,2,30", 3)}),
     }
-    only = sys.argv[4].split(",") if len(sys.argv) > 4 else list(cases)
+    only = a.names.split(",") if a.names else list(cases)
+    unknown = [k for k in only if k not in cases]
+    if unknown:
+        ap.error(f"unknown case {', '.join(unknown)}; one of {', '.join(cases)}")
     robots = {k: cases[k][0]() for k in only}
 
     def run(name: str, dur: float, how: Any) -> tuple[float, Any]:

@@ -11,10 +11,10 @@ scripts/bench_arm_gov3.py ROUNDS``
 
 from __future__ import annotations
 
+import argparse
 import copy
 import json
 import os
-import sys
 import time
 from typing import Any
 
@@ -27,7 +27,22 @@ from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.references_3d import parse_reference_nd
 
 
+def _rounds(text: str) -> int:
+    """ROUNDS: a positive integer (argparse's type)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {n}")
+    return n
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description="arm7's governed 3-D circle: the kernel's rows, "
+                                 "Python's rows and no governor, each over a bare mj_step")
+    ap.add_argument("rounds", type=_rounds, help="interleaved rounds")
+    rounds = ap.parse_args().rounds
     robot = from_mjcf(ARM7_XML, ee="ee")
     ref = parse_reference_nd("circle3:0.08,2,30", 3)
     own = arm_compiled._path3_params
@@ -58,7 +73,7 @@ def main() -> None:
         run(name, 0.3)
     out: dict[str, list[tuple[float, float, float, float]]] = {k: [] for k in cases}
     n = round(2.5 / robot.model.opt.timestep)
-    for rd in range(int(sys.argv[1])):
+    for rd in range(rounds):
         for name in cases:
             lo, _ = run(name, 0.5)
             hi, res = run(name, 3.0)
