@@ -13,8 +13,9 @@ quantities, the same samples, statuses, messages and events):
 - **PD+ and Slotine-Li beside an actuator the law does not drive** (a position servo on a
   chain joint): its force at the readouts' shadow state is affine in qdot (ctrl 0: kp's and
   kv's bias), so it cancels in christoffel_nd's +-v pairs and the kernel, which leaves it
-  out, is exact; a force-limited servo (a clamp: not affine) stays on the Python loop, by
-  name;
+  out, is exact; beside a force-limited servo (a clamp: not affine) too, since
+  christoffel_nd's readouts leave the actuators the law does not drive out (the symbols are
+  Lambda(x)'s) and the kernel's match them;
 - **3-D governed paths** (``circle3``, ``minjerk3``): p(s) in the kernel
   (``arm_kernel._gov_path3``, bit for bit with ``full_nd``), so a slowed sample's row is
   no longer handed to Python (no ``GOV_ROW``).
@@ -205,18 +206,55 @@ def test_the_coriolis_peers_beside_a_servo_are_compiled(tmp_path: Path, peer: st
     assert _rel(free.tau, cc.tau) > 1e-6
 
 
-def test_a_force_limited_servo_keeps_the_coriolis_peers_on_the_python_loop(
-        tmp_path: Path) -> None:
-    """A clamp makes the servo's force not affine in qdot (its part in the readouts does not
-    cancel): the peers take the Python loop there, by name; the law and the computed
-    torque stay compiled beside it."""
-    robot = _servo2(tmp_path, extra=' forcerange="-0.5 0.5"')
-    why = arm_compiled.unsupported(robot, ArmSettings(peer="pd"))
-    assert why is not None and "not affine in the velocity" in why
-    assert arm_compiled.unsupported(robot, ArmSettings(peer="computed-torque")) is None
-    assert arm_compiled.unsupported(robot, ArmSettings()) is None
-    res = simulate_arm(robot, ArmSettings(duration=0.05, peer="pd"), compiled="wait")
-    assert res.meta["loop"] == f"python (compiled step does not take {why} yet)"
+# the servo's clamp bound at the live state and straddled at the readouts: ctrl 0 at q1 = 1.1
+# gives -kp q1 = -3.3 N m, clamped to -3.2 along the run (the torque differs by 3% without
+# the limit); a readout's kv qdot (qdot = Jx^-1 e_j: several rad/s) takes it off the clamp one
+# way, not the other
+CLAMP = ' forcerange="-3.2 3.2"'
+
+
+def test_christoffel_nd_leaves_a_clamped_servo_out(tmp_path: Path) -> None:
+    """The symbols are Lambda(x)'s: beside a force-limited servo the law does not drive they
+    equal those of the same arm with the servo's gain and bias at 0 (no force at all), where
+    the clamp's (f(v) + f(-v)) / 2 - f(0) at the shadow's ctrl would not cancel."""
+    import mujoco
+
+    from clfadapt.robots.coriolis import christoffel_nd
+
+    robot = _servo2(tmp_path, extra=CLAMP)
+    bare = _servo2(tmp_path, extra=CLAMP)
+    bare.model.actuator_gainprm[bare._others[0], 0] = 0.0
+    bare.model.actuator_biasprm[bare._others[0], :3] = 0.0
+    d = mujoco.MjData(robot.model)
+    for q in ([0.3, 1.1], [0.2, 1.12], [-0.4, 1.08]):
+        d.qpos[:] = q
+        c, c0 = christoffel_nd(robot, d), christoffel_nd(bare, d)
+        assert np.abs(c - c0).max() <= 1e-12 * np.abs(c0).max()
+        assert np.abs(c0).max() > 0.1
+    # the servo's force is taken where the law needs it: b_q at the live state
+    d.qpos[:], d.qvel[:] = [0.3, 1.1], [0.5, -2.0]
+    st, st0 = robot.state(d), robot.state(d, others=False)
+    assert _rel(st.bias, st0.bias) > 1e-3
+
+
+@pytest.mark.parametrize("peer", PEERS)
+def test_the_coriolis_peers_beside_a_force_limited_servo_are_compiled(
+        tmp_path: Path, peer: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A clamp makes the servo's force not affine in qdot; the Coriolis readouts leave it out
+    in both loops (christoffel_nd's symbols are the mechanism's), so the kernel takes the
+    run: within the tolerances, no sample handed back; the clamp acts (the run without it
+    differs)."""
+    robot = _servo2(tmp_path, extra=CLAMP)
+    s = ArmSettings(duration=0.5, peer=peer, reference=parse_reference("circle:0.03,0.5"))
+    assert arm_compiled.unsupported(robot, s) is None
+    calls = _count_py_steps(monkeypatch)
+    py, cc = _both(robot, s)
+    assert calls == []
+    assert py.status == "completed", py.message
+    assert_same(py, cc)
+    robot.model.actuator_forcelimited[robot._others[0]] = 0
+    free = simulate_arm(robot, s, compiled="wait")
+    assert _rel(free.tau, cc.tau) > 1e-6
 
 
 # == 3-D governed paths ======================================================================

@@ -110,13 +110,20 @@ def christoffel_nd(robot: Any, data: mujoco.MjData,
     ``c_ijj = Q(e_j)_i`` and ``c_ijk = (Q(e_j + e_k) - Q(e_j) - Q(e_k))_i / 2``: 1 + m (m + 1)
     readouts of the arm at the current configuration, on ``shadow`` (a private MjData of
     ``robot.model``; None: a new one). The live data is never touched.
+
+    The readouts leave out the force of the actuators the controller does not drive
+    (``robot.state(..., others=False)``): the symbols are those of Lambda(x), the
+    mechanism's inertia, and an actuator's force is no part of them. The law takes that force
+    at the live state, in b_q. Read at the shadow's ctrl (0) it would cancel in the +-v pairs
+    only where it is affine in qdot; a clamped (force-limited) servo, a muscle or a damping
+    polynomial would leave a spurious (f(v) + f(-v)) / 2 - f(0) in the symbols.
     """
     m = int(robot.m)
     d = mujoco.MjData(robot.model) if shadow is None else shadow
     d.qpos[:] = data.qpos
     d.qvel[:] = 0.0
     dofs = list(robot.dofs)
-    st0 = robot.state(d)
+    st0 = robot.state(d, others=False)
     b0 = st0.bias
     if robot.loops:  # qdot = S xdot over every dof: the loops' velocity map
         Jc, _ = robot._loop_rows(d)
@@ -134,7 +141,7 @@ def christoffel_nd(robot: Any, data: mujoco.MjData,
         for sgn in (1.0, -1.0):
             d.qvel[:] = 0.0
             d.qvel[cols] = Smap @ (sgn * v)
-            out = out + robot.state(d).bias
+            out = out + robot.state(d, others=False).bias
         return 0.5 * out
 
     eye = np.eye(m)

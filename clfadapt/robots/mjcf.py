@@ -285,8 +285,12 @@ class MjcfRobot:
         mujoco.mj_fwdPosition(m, data)
         mujoco.mj_fwdVelocity(m, data)
 
-    def state(self, data: mujoco.MjData, forward: bool = True) -> ArmState:
-        """The task-space plant at ``data``'s state (module docstring).
+    def state(self, data: mujoco.MjData, forward: bool = True,
+              others: bool = True) -> ArmState:
+        """The task-space plant at ``data``'s state (module docstring). ``others``: b_q
+        holds the force of the actuators this controller does not drive (at their ctrl in
+        ``data``); False leaves it out, for readouts of the mechanism's own bias at another
+        velocity (:func:`~clfadapt.robots.coriolis.christoffel_nd`).
 
         Raises:
             SingularConfigurationError: Lambda^-1 is singular (the EE cannot move along a
@@ -311,7 +315,7 @@ class MjcfRobot:
             bq = data.qfrc_bias - data.qfrc_passive
         else:  # damping to the law's friction model (springs, gravcomp, fluid stay)
             bq = data.qfrc_bias - (data.qfrc_passive - data.qfrc_damper)
-        if self._others.size:  # forces of actuators this controller does not command
+        if others and self._others.size:  # actuators this controller does not command
             bq = bq - self._other_force(data)
         qv = data.qvel
         try:

@@ -117,17 +117,11 @@ def unsupported(robot: Any, s: Any) -> str | None:
             # the leak allowance (preload_nd.ProbeLeak: each body's inertia at every
             # sample) is the Python loop's only
             return "the detector's probe's leak allowance (--detect-probe with --model-error)"
-    coriolis = getattr(s, "peer", None) in CORIOLIS_PEERS
+    # (the Coriolis peers' readouts, christoffel_nd's and the kernel's, leave the actuators
+    # the law does not drive out: their force is no part of Lambda(x)'s symbols)
     checks = (
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
          f"the peer {getattr(s, 'peer', None)} (--peer)"),
-        # the kernel's C_cor readouts leave the other actuators' force out: exact where it
-        # is affine in qdot at the shadow's state (ctrl 0, act 0: its bias b0 + b1 l + b2 l',
-        # which christoffel_nd's +-v pairs cancel), not for a clamped, muscle or other bias
-        (coriolis and _others_not_affine(robot),
-         "the Coriolis peers (--peer) beside an actuator the law does not drive whose force "
-         "is not affine in the velocity (a force limit, a bias other than affine, a damping "
-         "polynomial or a plugin)"),
     )
     for on, what in checks:
         if on:
@@ -138,24 +132,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
                                       int(mujoco.mjtJoint.mjJNT_SLIDE)):
             return "a joint that is not a hinge or a slide"  # pragma: no cover - refused at load
     return None
-
-
-def _others_not_affine(robot: Any) -> bool:
-    """True where an actuator the law does not drive has a force at the Coriolis readouts'
-    shadow state (ctrl 0, act 0: gain x 0 + its bias) that is not affine in qdot at fixed q:
-    a force limit's clamp, a bias other than none or affine (muscle, DC motor, SO3, user),
-    a damping polynomial or a plugin. An affine one cancels in christoffel_nd's
-    (bias(v) + bias(-v)) / 2 - bias(0) and never enters the kernel's single readouts, so the
-    kernel, which leaves it out, is exact beside it."""
-    m = robot.model
-    affine = (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE))
-    poly = getattr(m, "actuator_dampingpoly", None)
-    for a in np.asarray(robot._others, dtype=int):
-        if (bool(m.actuator_forcelimited[a]) or int(m.actuator_biastype[a]) not in affine
-                or int(m.actuator_plugin[a]) >= 0
-                or (poly is not None and bool(np.any(poly[a] != 0.0)))):
-            return True
-    return False
 
 
 def ready(wait: bool) -> str | None:

@@ -111,14 +111,18 @@ ARMBREADTH_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] 
     ("arm-kernel-peer-loop-qdd-unprojected", _K,
      "        pc[oqdd + q] = pc[oq0 + q] - acc", "        pc[oqdd + q] = pc[oq0 + q]", _B2,
      "a readout's qdd_c as -J_c^+ Jdot_c qd (not M-orthogonal to null(J_c))"),
-    # armbreadth2: the Coriolis peers beside actuators the law does not drive
-    ("arm-comp-others-clamp-ignored", _P,
-     "        if (bool(m.actuator_forcelimited[a])", "        if (False", _B2,
-     "a force-limited servo (not affine in qdot) taken as affine: the peers compiled beside it"),
-    ("arm-comp-others-never-affine", _P,
-     "            return True\n    return False\n",
-     "            return True\n    return True\n", _B2,
-     "every actuator the law does not drive taken as not affine (the peers Python's beside it)"),
+    # armbreadth2 / round 38: the Coriolis peers beside actuators the law does not drive
+    ("coriolis-readout-others-in", _C + "robots/coriolis.py",
+     "            out = out + robot.state(d, others=False).bias\n",
+     "            out = out + robot.state(d).bias\n", _B2,
+     "christoffel_nd's +-v readouts take the undriven actuators' force (a clamp's spurious "
+     "symbols)"),
+    ("coriolis-readout-others-b0", _C + "robots/coriolis.py",
+     "    st0 = robot.state(d, others=False)\n", "    st0 = robot.state(d)\n", _B2,
+     "christoffel_nd's bias(0) takes the undriven actuators' force, its +-v readouts not"),
+    ("mjcf-state-others-ignored", _C + "robots/mjcf.py",
+     "        if others and self._others.size:", "        if self._others.size:", _B2,
+     "MjcfRobot.state(others=False) still takes the undriven actuators' force"),
     # armbreadth2: 3-D governed paths (arm_kernel._gov_path3, _gov_own_row3)
     ("arm-comp-gov3-pk-off", _P,
      "        gva[GV.pk] = 2.0", "        gva[GV.pk] = 0.0", _B2,
