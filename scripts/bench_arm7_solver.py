@@ -5,9 +5,12 @@ torque's step-to-step change, along the bare fall (zero torque from the start po
 bench's bare step) and along the compiled runs' own motion (their ``ctrl`` and
 ``qfrc_applied`` replayed, ``benchlib.bench_manipulator._compiled_inputs``): regulating and
 tracking the 3 cm circle, with the friction cover exact (the shipped law) and with its
-boundary layer EPS [m]; then the same cases timed as ``arm7_over_bare`` times them (the CPU
-slope between a 2-s and a DURATION-s compiled run, a bare ``mj_step(nstep=N)`` and the own
-replays by ``mujoco.rollout``, ROUNDS interleaved rounds in one process, medians).
+boundary layer EPS [m] (and, as diagnostics only: the solver warm-started from two steps
+back, ``warm2``, and the closed loops on the model with MuJoCo's default friction impedance,
+``soft``; neither is the shipped engine or model); then the same cases timed as
+``arm7_over_bare`` times them (the CPU slope between a 2-s and a DURATION-s compiled run, a
+bare ``mj_step(nstep=N)`` and the own replays by ``mujoco.rollout``, ROUNDS interleaved
+rounds in one process, medians).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD:$PWD/scripts python
 scripts/bench_arm7_solver.py [--rounds 5] [--duration 20] [--eps-reg 1e-4] [--eps-trk 3e-4]``
@@ -50,12 +53,15 @@ def _positive(kind: type) -> Any:
     return parse
 
 
-def _walk(robot: Any, inputs: np.ndarray | None, n: int) -> dict[str, float]:
+def _walk(robot: Any, inputs: np.ndarray | None, n: int, warm2: bool = False
+          ) -> dict[str, float]:
     """Per-step means over n ``mj_step`` s from the start pose with ``inputs`` (1, n, nu +
     nv: ctrl, qfrc_applied) or zero torque (None): Newton iterations, constraint rows, joint
     limit rows, friction rows in the quadratic zone, the share of steps with 5 or more
     iterations, and (with inputs) |ctrl change| a step [ctrl units] and the share of steps
-    where some actuator's change reverses sign."""
+    where some actuator's change reverses sign. ``warm2``: a diagnostic, not the engine's
+    own step: each step's solver warm-started from the qacc of two steps back (where the
+    torque alternates step by step) instead of MuJoCo's, the last step's."""
     fr, lim = mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF, mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
     quad = mujoco.mjtConstraintState.mjCNSTRSTATE_QUADRATIC
     m = copy.copy(robot.model)
@@ -65,11 +71,15 @@ def _walk(robot: Any, inputs: np.ndarray | None, n: int) -> dict[str, float]:
     nefc = np.zeros(n)
     nlim = np.zeros(n)
     stick = np.zeros(n)
+    back = [d.qacc.copy(), d.qacc.copy()]
     for i in range(n):
         if inputs is not None:
             d.ctrl[:] = inputs[0, i, :m.nu]
             d.qfrc_applied[:] = inputs[0, i, m.nu:]
+        if warm2 and i >= 2:
+            d.qacc_warmstart[:] = back[i % 2]
         mujoco.mj_step(m, d)
+        back[i % 2] = d.qacc.copy()
         ne = int(d.nefc)
         t, st = d.efc_type[:ne], d.efc_state[:ne]
         it[i], nefc[i] = d.solver_niter[0], ne
@@ -128,8 +138,21 @@ def main() -> None:
         _, res = run(dur, **kw)
         en = np.linalg.norm(res.extras["ee"] - res.extras["x_ref"], axis=1)[round(short / dt):]
         rows.append((c, own[c], 1e6 * float(np.sqrt(np.mean(en ** 2)))))
+    rows.append(("regulation, warm2", own["regulation"], np.nan))
+    rows.append(("tracking, warm2", own["tracking"], np.nan))
+    soft = from_mjcf(ARM7_XML, ee="ee")  # MuJoCo's default friction impedance: a diagnostic
+    soft.model.dof_solimp[:] = [0.9, 0.95, 0.001, 0.5, 2.0]
+    soft.model.dof_solref[:] = [0.02, 1.0]
+    for c in ("regulation", "tracking"):
+        kw = cases[c]
+        res = simulate_arm(soft, ArmSettings(duration=dur, **kw), compiled=True)
+        en = np.linalg.norm(res.extras["ee"] - res.extras["x_ref"], axis=1)[round(short / dt):]
+        w = _walk(soft, _compiled_inputs(soft, ArmSettings(duration=dur, **kw), n, SPEC), n)
+        print(f"{c + ', soft':18s} {1e6 * float(np.sqrt(np.mean(en ** 2))):10.1f} "
+              f"{w['newton']:7.2f} {w['ge5']:5.2f} {w['nefc']:5.2f} {w['limits']:6.2f} "
+              f"{w['stick']:5.2f} {w['du']:8.2e} {w['flips']:9.2f}")
     for name, inp, err in rows:
-        w = _walk(robot, inp, n)
+        w = _walk(robot, inp, n, warm2=name.endswith("warm2"))
         print(f"{name:18s} {err:10.1f} {w['newton']:7.2f} {w['ge5']:5.2f} {w['nefc']:5.2f} "
               f"{w['limits']:6.2f} {w['stick']:5.2f} {w['du']:8.2e} {w['flips']:9.2f}")
     for kw in cases.values():  # one-time costs out of the rounds
