@@ -13,7 +13,7 @@ bare ``mj_step(nstep=N)`` and the own replays by ``mujoco.rollout``, ROUNDS inte
 rounds in one process, medians).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD:$PWD/scripts python
-scripts/bench_arm7_solver.py [--rounds 5] [--duration 20] [--eps-reg 1e-4] [--eps-trk 3e-4]``
+scripts/bench_arm7_solver.py [--rounds 5] [--duration 20] [--eps-reg 7e-5] [--eps-trk 3e-4]``
 (docs/compiled.md, "Round 38", has the figures).
 """
 
@@ -51,6 +51,32 @@ def _positive(kind: type) -> Any:
             raise argparse.ArgumentTypeError(f"must be positive: {text}")
         return v
     return parse
+
+
+def _widths(text: str) -> list[float]:
+    """--widths: positive numbers, comma-separated (argparse's type)."""
+    return [_positive(float)(w) for w in text.split(",")]
+
+
+def _widths_table(robot: Any, widths: list[float], dur: float, n: int) -> None:
+    """Regulating and tracking at each boundary layer width (and the exact cover): the rms
+    error after 2 s [um], Newton iterations a step along the run's own motion, |du| a step."""
+    circle = parse_reference("circle:0.03,0.5")
+    dt = float(robot.model.opt.timestep)
+    print(f"{'motion':10s} {'layer m':>8s} {'|e| rms um':>10s} {'|e| max um':>10s} "
+          f"{'Newton':>7s} {'|du|':>8s}")
+    for name, ref in (("regulating", None), ("tracking", circle)):
+        for w in (None, *widths):
+            kw: dict[str, Any] = {} if ref is None else {"reference": ref}
+            if w is not None:
+                kw["boundary_layer"] = w
+            res = simulate_arm(robot, ArmSettings(duration=dur, **kw), compiled=True)
+            en = np.linalg.norm(res.extras["ee"] - res.extras["x_ref"], axis=1)[round(2 / dt):]
+            st = _walk(robot, _compiled_inputs(robot, ArmSettings(duration=dur, **kw), n, SPEC),
+                       n)
+            rms = 1e6 * float(np.sqrt(np.mean(en ** 2)))
+            print(f"{name:10s} {w or 'exact'!s:>8s} {rms:10.1f} {1e6 * float(en.max()):10.1f} "
+                  f"{st['newton']:7.2f} {st['du']:8.2e}")
 
 
 def _walk(robot: Any, inputs: np.ndarray | None, n: int, warm2: bool = False
@@ -99,10 +125,12 @@ def main() -> None:
                                  "and the closed loops, and their cost over a bare mj_step")
     ap.add_argument("--rounds", type=_positive(int), default=5, help="interleaved rounds")
     ap.add_argument("--duration", type=_positive(float), default=20.0, help="run [s] (> 2)")
-    ap.add_argument("--eps-reg", type=_positive(float), default=1e-4,
+    ap.add_argument("--eps-reg", type=_positive(float), default=7e-5,
                     help="the boundary layer [m] of the regulating case")
     ap.add_argument("--eps-trk", type=_positive(float), default=3e-4,
                     help="the boundary layer [m] of the tracking case")
+    ap.add_argument("--widths", type=_widths, default=None, metavar="W[,W...]",
+                    help="only the solver table, both motions at each boundary layer W [m]")
     args = ap.parse_args()
     if not args.duration > 2.0:
         ap.error(f"--duration must exceed the 2-s short run: {args.duration}")
@@ -116,6 +144,9 @@ def main() -> None:
     dur, short = args.duration, 2.0
     n = round((dur - short) / dt)
     cpu = time.process_time
+    if args.widths is not None:
+        _widths_table(robot, args.widths, dur, n)
+        return
 
     def run(t: float, **kw: Any) -> tuple[float, Any]:
         t0 = cpu()
