@@ -98,6 +98,10 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     # them), not behaviour: one short round on a loaded machine put tracking at 0.74x in
     # .ci/run (2.07x on a quiet one); the test holds the keys and how they are formed
     assert a["arm7_over_bare_step"] == a["arm7_tracking_over_bare_step"]
+    for name in ("regulation", "tracking"):  # the cover's boundary layer (no chatter)
+        assert a[f"arm7_layer_{name}_over_bare_step"] == pytest.approx(
+            a[f"arm7_layer_{name}_step_us"] / a["arm7_bare_step_us"])
+        assert a[f"arm7_layer_{name}_m"] == BM.LAYER[name] > 0.0
     assert math.isfinite(a["arm7_tracking_over_bare_step"])
     assert a["arm7_tracking_over_bare_step"] > 0.0
     assert a["arm7_regulation_over_bare_step"] == pytest.approx(
