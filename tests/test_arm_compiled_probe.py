@@ -163,15 +163,15 @@ def _detected(res: Any) -> list[tuple[float, str]]:
 
 def test_the_probe_is_compiled_now(arm7: Any) -> None:
     """No fallback for the probe; with a model error its leak allowance (preload_nd.ProbeLeak)
-    is the Python loop's, by name; a payload (refused by preload_nd.probe_refusal in both
-    loops) is not the kernel's either."""
+    is the Python loop's, by name; so is a payload (refused by preload_nd.probe_refusal in
+    both loops without a --detect-payload bound, whose allowance is the Python loop's)."""
     if arm_compiled.cache.available() is not None:
         pytest.skip(f"no compiled step here: {arm_compiled.cache.available()}")
     assert arm_compiled.unsupported(arm7, _settings(0.1)) is None
     why = arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2))
     assert why == "the detector's probe's leak allowance (--detect-probe with --model-error)"
     assert (arm_compiled.unsupported(arm7, _settings(0.1, payload=(0.5, 0.0)))
-            == "the detector's probe (--detect-probe) with a payload")
+            == "the detector's probe's leak allowance (--detect-probe with --detect-payload)")
 
 
 def test_a_probed_run_equals_the_loop_and_hands_python_only_the_pattern(

@@ -111,9 +111,6 @@ _NOT_ON_ARMS = {
     "detect_identify": ("--detect-identify", "on", "the arm's detector tests a change of the "
                         "joint-space residual, which needs no bound on C: there is no C to "
                         "identify"),
-    "detect_payload": ("--detect-payload", 0.0, "the arm's detector is a change test only "
-                       "(taskspace/fault_detect_nd.py): a payload's smooth force is in its "
-                       "drift bound, and there is no static set for it to leave"),
     "quantized_friction": ("--quantized-friction", "on", "the arm's law (taskspace/law_nd.py) "
                            "has no nominal friction model to give a sign"),
 }
@@ -245,6 +242,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
                                      "noise, which is 0 with exact sensing (a zone of radius "
                                      "0 freezes nothing): give --noise, --encoder or "
                                      "--deadzone D")
+    pbound = _arm_payload_bound(args)
     estimator = args.estimator == "kalman"
     if estimator and enc[0] == 0 and not noise[0] > 0.0:
         raise ConfigurationError("--estimator kalman needs --noise P,V with P > 0 or "
@@ -264,13 +262,32 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
         composite=getattr(args, "composite", None),
         feedback_metric=getattr(args, "feedback_metric", None) or "auto",
-        detect_probe=_arm_probe_arg(args, robot, share))
+        detect_probe=_arm_probe_arg(args, robot, share, payload[0], pbound),
+        detect_payload=pbound)
 
 
-def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
-                   ) -> tuple[float, float] | None:
+def _arm_payload_bound(args: argparse.Namespace) -> float:
+    """``--detect-payload KG`` on an arm: the stated bound on the payload's mass that the
+    probe's leak allowance takes (taskspace/preload_nd.py, "A payload under a stated bound");
+    refused negative or not finite, and without --detect-probe (the arm's detector is
+    otherwise a change test only, with a payload's smooth force in its drift bound)."""
+    pb = float(getattr(args, "detect_payload", 0.0))
+    if not (math.isfinite(pb) and pb >= 0.0):
+        raise ConfigurationError(f"--detect-payload must be a non-negative finite mass [kg], "
+                                 f"got {pb:g}")
+    if pb > 0.0 and getattr(args, "detect_probe", None) is None:
+        raise ConfigurationError("--detect-payload on an arm is the bound on the payload's "
+                                 "mass that the probe's leak allowance takes: it needs "
+                                 "--detect-probe (the arm's detector is otherwise a change "
+                                 "test only, with a payload's smooth force in its drift bound)")
+    return pb
+
+
+def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float, payload: float,
+                   bound: float) -> tuple[float, float] | None:
     """``--detect-probe AMP[,FREQ]`` on an arm (taskspace/preload_nd.py): AMP a share of each
-    actuator's range; refused without the detector, with a payload (an unbounded leak),
+    actuator's range; refused without the detector, with a payload (``payload`` [kg]) and no
+    ``--detect-payload`` ``bound`` [kg] at or above it (an unbounded leak, or a false bound),
     on an arm without more motors than task axes (no null space), or at or above the torque
     share (no headroom)."""
     spec = getattr(args, "detect_probe", None)
@@ -280,8 +297,7 @@ def _arm_probe_arg(args: argparse.Namespace, robot: Any, share: float
     from clfadapt.taskspace.preload_nd import probe_refusal
 
     a, f = parse_probe(spec, float(robot.model.opt.timestep))
-    why = probe_refusal(args.fault_mode, args.payload is not None,
-                        robot.k, robot.m, a, share)
+    why = probe_refusal(args.fault_mode, payload, robot.k, robot.m, a, share, bound)
     if why is not None:
         raise ConfigurationError(why)
     return a, f

@@ -196,7 +196,8 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--detect-payload", type=_float, default=0.0, metavar="KG",
                    help="with --fault-mode detect: the detector's bound on a payload at the "
                         "end effector that the model lacks (the robot's rated payload) "
-                        "[kg] (default 0: none)")
+                        "[kg]; on a --model arm the bound the --detect-probe's leak "
+                        "allowance takes, >= the --payload mass (default 0: none)")
     p.add_argument("--detect-probe", default=None, metavar="AMP[,FREQ]",
                    help="with --fault-mode detect: a square wave of AMP [N m; on a --model "
                         "arm a share of each actuator's range] at FREQ [Hz] (default 10) "

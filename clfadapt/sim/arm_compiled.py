@@ -111,8 +111,11 @@ def unsupported(robot: Any, s: Any) -> str | None:
     if why is not None:
         return why
     if getattr(s, "detect_probe", None) is not None:
-        if getattr(s, "payload", (0.0,))[0] > 0.0:  # refused: preload_nd.probe_refusal
-            return "the detector's probe (--detect-probe) with a payload"
+        if (getattr(s, "payload", (0.0,))[0] > 0.0  # refused without a bound
+                or getattr(s, "detect_payload", 0.0) > 0.0):
+            # the payload's leak bound (preload_nd.leak_bound_payload) is the Python loop's
+            return ("the detector's probe's leak allowance (--detect-probe with "
+                    "--detect-payload)")
         if getattr(s, "model_error", 0.0) > 0.0:
             # the leak allowance (preload_nd.ProbeLeak: each body's inertia at every
             # sample) is the Python loop's only

@@ -910,9 +910,14 @@ class ArmSettings:
             J_u^T D, added after the null-space posture step within the limited actuators'
             headroom (:mod:`clfadapt.taskspace.preload_nd`: it moves the self-motion, not the
             end effector); needs ``fault_mode="detect"``, more motors than task axes, and
-            no payload (with a model error the detector widens its test by the probe's leak
-            bound, :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`); None: off (every
-            earlier number).
+            no payload beyond ``detect_payload`` (with a model error or a payload bound the
+            detector widens its test by the probe's leak bound,
+            :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`); None: off (every earlier
+            number).
+        detect_payload: the detector's stated bound m_bar [kg] on a payload at the end
+            effector that the model lacks (``--detect-payload``; 0: none); with
+            ``detect_probe`` only, >= the plant's ``payload`` mass (module docstring of
+            :mod:`clfadapt.taskspace.preload_nd`, "A payload under a stated bound").
     """
 
     duration: float = 10.0
@@ -955,6 +960,7 @@ class ArmSettings:
     composite: Any = None
     feedback_metric: str = "auto"
     detect_probe: tuple[float, float] | None = None
+    detect_payload: float = 0.0
 
 
 def _reference_nd(ref: Any, m: int) -> Callable[[float], tuple[np.ndarray, ...]] | None:
@@ -1351,7 +1357,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
     if not (math.isfinite(share) and 0.0 < share <= 1.0):
         raise ConfigurationError(f"the torque share must be in (0, 1], got {share}")
     probe = _arm_probe(s, k, m, dt, share if np.any(lim) else None)
-    leak = _probe_leak(s, probe, det_kf, det, dt, cm.nv)  # its allowance (a model error)
+    # its allowance (a model error, a payload's bound)
+    leak = _probe_leak(s, probe, det_kf, det, dt, cm, robot)
     allow = None
     clip = [False]  # the governor's flag: the last command asked an actuator beyond its limit
     gov = None
@@ -1505,7 +1512,9 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if leak is not None:  # the probe's leak: the detector's allowance at this sample
             leak.step()
             allow = leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det.lags,
-                                   det.thrs, _body_parts(cm, cd))
+                                   det.thrs, _body_parts(cm, cd) if leak.eps > 0.0 else [],
+                                   _payload_rows(ctl, cd) if leak.payload_bound > 0.0
+                                   else None)
         if det is not None:  # the joint acceleration the model misses, its change test
             h_dir, RES[i] = _detect(det_kf, det, q, qd, aq_prev, st, ctl,
                                     (eff_bel, stuck_bel), faults, t, events, allow)
@@ -1655,6 +1664,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             "reference": getattr(s.reference, "spec", None), "events": events,
             "governor": None if gov is None else gov.summary(),
             "payload": list(s.payload), "model_error": s.model_error,
+            **({} if not s.detect_payload > 0.0 else {"detect_payload": s.detect_payload}),
             "noise": list(s.noise), "encoder": list(s.encoder),
             "faults": [f.spec() for f in faults], "torque_share": share,
             "fault_mode": s.fault_mode, "duration": s.duration, "case": s.case,
@@ -1823,14 +1833,24 @@ def _arm_probe(s: ArmSettings, k: int, m: int, dt: float, share: float | None) -
     """The detector's probe of ``s.detect_probe`` (:class:`~clfadapt.taskspace.preload_nd.
     ArmProbe`), or None; ConfigurationError for a probe the run cannot take, with its reason
     (``share``: the limited actuators' share, None without a limit)."""
+    pb = s.detect_payload
+    if not (isinstance(pb, (int, float)) and math.isfinite(pb) and pb >= 0.0):
+        raise ConfigurationError(f"--detect-payload must be a non-negative finite mass [kg], "
+                                 f"got {pb}")
     if s.detect_probe is None:
+        if pb > 0.0:
+            raise ConfigurationError("--detect-payload on an arm is the bound on the payload's "
+                                     "mass that the probe's leak allowance takes: it needs "
+                                     "--detect-probe (the arm's detector is otherwise a "
+                                     "change test only, with a payload's smooth force in its "
+                                     "drift bound)")
         return None
     from clfadapt.taskspace.preload import parse_probe
     from clfadapt.taskspace.preload_nd import ArmProbe, probe_refusal
 
     a, f = parse_probe(tuple(s.detect_probe), dt)
-    why = probe_refusal(s.fault_mode, s.payload[0] > 0.0, k, m, a,
-                        1.0 if share is None else share)
+    why = probe_refusal(s.fault_mode, float(s.payload[0]), k, m, a,
+                        1.0 if share is None else share, float(s.detect_payload))
     if why is not None:
         raise ConfigurationError(why)
     return ArmProbe(a, f, dt)
@@ -1880,17 +1900,28 @@ def _null_space(ctl: MjcfRobot, cd: mujoco.MjData, st: Any, u: np.ndarray, q_pos
     return (u + Z @ y) * np.where(eff > 0.0, 1.0, 0.0)
 
 
-def _probe_leak(s: ArmSettings, probe: Any, det_kf: Any, det: Any, dt: float, nv: int
-                ) -> Any:
+def _probe_leak(s: ArmSettings, probe: Any, det_kf: Any, det: Any, dt: float,
+                cm: mujoco.MjModel, robot: MjcfRobot) -> Any:
     """The detector's allowance for the probe's leak (:class:`~clfadapt.taskspace.
     preload_nd.ProbeLeak`) where the probe runs beside a model error (``s.model_error`` the
-    detector's bound e on every mass and inertia), or None (no probe, or exact masses: every
-    earlier number)."""
-    if probe is None or det is None or not s.model_error > 0.0:
+    detector's bound e on every mass and inertia) or a stated payload bound
+    (``s.detect_payload`` [kg] at the end effector, on the body of the controller's model
+    ``cm``), or None (no probe, or exact masses and no payload bound: every earlier number)."""
+    if probe is None or det is None or not (s.model_error > 0.0 or s.detect_payload > 0.0):
         return None
     from clfadapt.taskspace.preload_nd import ProbeLeak
 
-    return ProbeLeak(s.model_error, det_kf.K, dt, nv, det.lags[-1] + 1)
+    return ProbeLeak(s.model_error, det_kf.K, dt, cm.nv, det.lags[-1] + 1,
+                     payload_bound=s.detect_payload,
+                     body_mass=float(cm.body_mass[robot._ee_body_id()]))
+
+
+def _payload_rows(ctl: MjcfRobot, cd: mujoco.MjData) -> np.ndarray:
+    """The payload's rows G (4, nv) at the end-effector point of the controller's model
+    (:func:`clfadapt.taskspace.preload_nd.payload_rows`) at ``cd``'s state."""
+    from clfadapt.taskspace.preload_nd import payload_rows
+
+    return payload_rows(ctl.model, cd, ctl._ee_body_id(), ctl.ee_point(cd))
 
 
 def _body_parts(cm: mujoco.MjModel, cd: mujoco.MjData) -> list[np.ndarray]:

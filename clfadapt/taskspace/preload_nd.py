@@ -90,10 +90,48 @@ passes the unprobed test. A lost motor j is still found where its step 2 a n_j h
 that widened threshold: a motor carrying little of the probe next to a large leak bound is
 found later or not at all (measured on arm7: docs/own-robot.md).
 
-**A payload** is refused: its mass is unknown to the controller and to the detector
-(``--payload`` is the plant's), and an unknown inertia P >= 0 of any size makes
-M_hat (M + P)^-1 - I reach -1 along the payload's directions: the bound is the whole switch,
-never below one motor's share of it, so the probe could find nothing a lost motor does.
+**A payload under a stated bound** (``--detect-payload KG``: m_bar, the most the arm may
+carry; ``--payload`` is the plant's and stays unknown). Without it a payload is refused: an
+unknown inertia P >= 0 of any size makes M_hat (M + P)^-1 - I reach -1 along the payload's
+directions, a leak as large as the whole switch, never below one motor's share of it. With
+it: the plant's payload (``arm_loop._attach_payload``) is a point mass m at the end-effector
+point p, added to its body b (mass m_0, centre of mass c_0) with the parallel-axis terms
+taken on the principal diagonal (|d|^2 I for each of the two masses, a conservative
+rotational inertia: |d|^2 I >= |d|^2 I - d d^T). Its joint-space inertia is then exactly
+(pinned in the tests to 1e-15)
+
+    P(m) = m Jp^T Jp + mu(m) (w^T Jr)^T (w^T Jr) = G^T W(m) G,
+    G = [Jp; w^T Jr] (4, nv),  W(m) = diag(m, m, m, mu(m)),  mu(m) = m_0 m / (m_0 + m)
+
+with Jp the Jacobian of the point p, Jr body b's rotational Jacobian and w = p - c_0 (world);
+the first term is the physical point mass, the second (rank one, the reduced mass mu <= m)
+the simulator's conservative extra inertia. W(m) grows with m and with m_0, so every payload
+of mass m <= m_bar on a body of mass m_0 <= m_0_bar = m_0_hat / (1 - e) has
+0 <= W(m) <= W_bar = W(m_bar) at m_0_bar (:func:`payload_weights`, :func:`payload_rows`).
+
+Exactly (Woodbury; no first order), with M the plant's inertia without the payload:
+
+    M^-1 - (M + P)^-1 = M^-1 G^T C G M^-1,   C = (W^-1 + G M^-1 G^T)^-1 (4, 4)
+
+and C grows with W, and shrinks as G M^-1 G^T grows: with M^-1 >= (1 - e) M_hat^-1 (the model
+error's box above), 0 <= C <= K = (W_bar^-1 + (1 - e) G M_hat^-1 G^T)^-1 for every payload
+within the bound (at e = 0 the exact middle factor of the heaviest payload). For a PSD C <= K
+and any X, |X C^1/2|_2 <= |X K^1/2|_2 (X C X^T <= X K X^T), so the payload's leak
+
+    |A (M^-1 - (M + P)^-1) tau| <= |A M^-1 G^T K^1/2|_2 |K^1/2 G M^-1 tau|
+
+which at e = 0 is sqrt(|A D_bar A^T|_2) sqrt(tau^T D_bar tau), D_bar the heaviest payload's
+M_hat^-1 - (M_hat + P_bar)^-1 (every payload's D lies in [0, D_bar]); it holds for any added
+inertia G^T W G with 0 <= W <= W_bar, a rigid payload's coupled rows included. With a model
+error besides, M^-1 = M_hat^-1 + Q E Q (|E|_2 <= e) in both factors:
+|A M^-1 G^T K^1/2|_2 <= |A M_hat^-1 G^T K^1/2|_2 + e |A Q|_2 |Q G^T K^1/2|_2 and
+|K^1/2 G M^-1 tau| <= |K^1/2 G M_hat^-1 tau| + the body-by-body bound of the read-out
+K^1/2 G (:func:`leak_bound_payload`). The plant's whole leak is
+A ((M + P)^-1 - M_hat^-1) tau = A (M^-1 - M_hat^-1) tau - A (M^-1 - (M + P)^-1) tau, so the
+allowance is the sum of the model error's body-by-body bound and the payload's
+(:class:`ProbeLeak`, ``payload_bound``). Measured on arm7 (``tests/test_arm_probe_leak.py``):
+the payload's bound is 2.6-3.0x the heaviest payload's true leak into the residual. A
+stated bound below the simulated payload's mass is refused (the allowance would be false).
 """
 
 from __future__ import annotations
@@ -109,29 +147,37 @@ import numpy as np
 from clfadapt.taskspace.preload import clamp, square
 
 __all__ = ["ArmProbe", "ProbeLeak", "body_inertias", "choose_signs", "leak_bound",
-           "leak_bound_bodies", "leak_split", "null_vector_nd", "probe_refusal"]
+           "leak_bound_bodies", "leak_bound_payload", "leak_split", "null_vector_nd",
+           "payload_rows", "payload_weights", "probe_refusal"]
 
 _SIGN_CAP = 12  # the sign patterns tried: 2^min(k - 1, 12)
 
 
-def probe_refusal(fault_mode: str, payload: bool, k: int, m: int, amp: float,
-                  share: float) -> str | None:
+def probe_refusal(fault_mode: str, payload: float, k: int, m: int, amp: float,
+                  share: float, payload_bound: float = 0.0) -> str | None:
     """Why an arm run cannot take the probe of amplitude ``amp`` (a share of each actuator's
-    range), or None: ``fault_mode`` the run's, ``payload`` whether the plant carries a payload
-    the controller does not know, ``k`` motors for ``m`` task axes, ``share`` the torque share
-    (1 without a limit). The one wording of the arm loop and the command line. A model error
-    is taken: the detector widens its test by the leak's bound (module docstring, "The leak
-    of a model error"); a payload is refused there, with its reason."""
+    range), or None: ``fault_mode`` the run's, ``payload`` the mass [kg] of the plant's payload
+    that the controller does not know (0: none), ``k`` motors for ``m`` task axes, ``share``
+    the torque share (1 without a limit), ``payload_bound`` the detector's stated bound on the
+    payload's mass [kg] (``--detect-payload``; 0: none). The one wording of the arm loop and
+    the command line. A model error is taken, and a payload within a stated bound: the
+    detector widens its test by the leak's bound (module docstring, "The leak of a model
+    error", "A payload under a stated bound"); a payload without a bound, or above it, is
+    refused there, with its reason."""
     if fault_mode != "detect":
         return "--detect-probe needs --fault-mode detect: the probe is the detector's test signal"
-    if payload:
+    if payload > 0.0 and not payload_bound > 0.0:
         return ("--detect-probe with --payload on an arm: the probe accelerates the arm's "
                 "self-motion, and a payload the model does not know, of any mass, adds an "
                 "inertia P >= 0 with no bound the detector is told, so the plant's "
                 "M_hat (M + P)^-1 - I reaches -1: the probe's leak into the joint residual at a "
                 "switch can be as large as the whole switch, more than any one motor's share "
                 "of it that a lost motor takes away (a model error alone leaks at most e, "
-                "its --model-error level)")
+                "its --model-error level); give --detect-payload KG, a bound on the payload's "
+                "mass, and the detector widens its test by the leak's bound")
+    if payload > payload_bound > 0.0:
+        return (f"--detect-payload {payload_bound:g} kg is below the payload's {payload:g} kg "
+                "(--payload): the detector's bound on the probe's leak would be false")
     if k <= m:
         return (f"--detect-probe needs more motors than task axes: with {k} motors for {m} "
                 "axes the task force J_u^T u leaves no null space to put the probe in")
@@ -301,11 +347,70 @@ def leak_bound_bodies(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
     return e / (1.0 - e) * total
 
 
+def payload_rows(model: mujoco.MjModel, data: mujoco.MjData, body: int,
+                 point: np.ndarray) -> np.ndarray:
+    """G (4, nv) of a payload at ``point`` (3,) [world, model length] on ``body`` at
+    ``data``'s state (its kinematics computed): the point's Jacobian Jp (3 rows) and
+    w^T Jr (1 row), w = point - the body's centre of mass, Jr its rotational Jacobian
+    (module docstring, "A payload under a stated bound")."""
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    pt = np.asarray(point, dtype=float)
+    mujoco.mj_jac(model, data, jp, jr, pt, int(body))
+    w = pt - data.xipos[int(body)]
+    out: np.ndarray = np.vstack((jp, (w @ jr)[None]))
+    return out
+
+
+def payload_weights(m_bar: float, m0: float) -> np.ndarray:
+    """W_bar (4,) [kg]: diag(m, m, m, mu), mu = m_0 m / (m_0 + m) the reduced mass, of the
+    heaviest payload ``m_bar`` [kg] on a body of mass at most ``m0`` [kg] (module docstring,
+    "A payload under a stated bound"); zeros where m_bar is 0."""
+    mb, b0 = float(m_bar), float(m0)
+    mu = b0 * mb / (b0 + mb) if b0 + mb > 0.0 else 0.0
+    return np.array((mb, mb, mb, mu))
+
+
+def _sym_sqrt(K: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (K + K.T))
+    out: np.ndarray = (V * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+    return out
+
+
+def leak_bound_payload(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
+                       parts: list[np.ndarray], G: np.ndarray, wts: np.ndarray,
+                       tau: np.ndarray, eps: float) -> float:
+    """The bound on the payload's part |A (M^-1 - (M + P)^-1) tau| of the leak, for every
+    payload G^T W G with 0 <= W <= diag(``wts``) and every plant within ``eps`` of the model
+    (module docstring, "A payload under a stated bound"): (|A Minv G^T K^1/2|_2 + e |A Q|_2
+    |Q G^T K^1/2|_2) (|K^1/2 G Minv tau| + the body-by-body bound of K^1/2 G),
+    K = (W_bar^-1 + (1 - e) G Minv G^T)^-1; ``A`` (p, nv) a read-out, ``Minv`` (nv, nv) the
+    model's, ``Q`` its :func:`leak_split`, ``parts`` its :func:`body_inertias` (used where
+    e > 0), ``G`` (4, nv) :func:`payload_rows`, ``wts`` (4,) :func:`payload_weights` [kg],
+    ``tau`` (nv,) [N m], ``eps`` the bound e in [0, 1)."""
+    keep = np.asarray(wts, dtype=float) > 0.0
+    w = Minv @ tau
+    if not np.any(keep) or not float(np.max(np.abs(w), initial=0.0)) > 0.0:
+        return 0.0
+    Gk = G[keep]
+    e = float(eps)
+    K = np.linalg.inv(np.diag(1.0 / np.asarray(wts, dtype=float)[keep])
+                      + (1.0 - e) * (Gk @ Minv @ Gk.T))
+    Kh = _sym_sqrt(K)
+    KG = Kh @ Gk  # (r, nv)
+    left = float(np.linalg.norm(A @ Minv @ KG.T, 2))
+    right = float(np.linalg.norm(KG @ w))
+    if e > 0.0:
+        left += e * float(np.linalg.norm(A @ Q, 2)) * float(np.linalg.norm(Q @ KG.T, 2))
+        right += leak_bound_bodies(KG, Minv, Q, parts, tau, e)
+    return left * right
+
+
 class ProbeLeak:
-    """The detector's allowance rho for the probe's leak under a model error (module
-    docstring, "The leak of a model error"): the probe's joint torque run through the
-    detector's filter (its own steady gain: the filter is linear), its change over each lag,
-    and the bound on what a plant within ``eps`` makes of it.
+    """The detector's allowance rho for the probe's leak under a model error and a payload
+    within a stated bound (module docstring, "The leak of a model error", "A payload under a
+    stated bound"): the probe's joint torque run through the detector's filter (its own
+    steady gain: the filter is linear), its change over each lag, and the bound on what a
+    plant within ``eps`` carrying a payload of at most ``payload_bound`` makes of it.
 
     Args:
         eps: the model error's bound e (the run's ``--model-error``) [-], in [0, 1).
@@ -314,10 +419,16 @@ class ProbeLeak:
         dt: the sample time [s].
         nv: the model's dofs.
         depth: samples of history kept (the detector's longest lag + 1).
+        payload_bound: the stated bound m_bar on the payload's mass [kg] (0: no payload).
+        body_mass: the model's mass m_0_hat [kg] of the payload's body (its reduced mass's
+            bound takes m_0_hat / (1 - eps)).
     """
 
-    def __init__(self, eps: float, K: np.ndarray, dt: float, nv: int, depth: int) -> None:
+    def __init__(self, eps: float, K: np.ndarray, dt: float, nv: int, depth: int,
+                 payload_bound: float = 0.0, body_mass: float = 0.0) -> None:
         self.eps, self.dt = float(eps), float(dt)
+        self.payload_bound = float(payload_bound)
+        self.wts = payload_weights(self.payload_bound, float(body_mass) / (1.0 - self.eps))
         self.K = np.asarray(K, dtype=float)
         nv = int(nv)
         # the filter's error in p and v against a plant driven by tau alone, and its d^
@@ -349,17 +460,25 @@ class ProbeLeak:
 
     def allowance(self, Minv: np.ndarray, Mqd: np.ndarray, dofs: np.ndarray,
                   lags: tuple[int, ...], thrs: tuple[np.ndarray, ...],
-                  parts: list[np.ndarray]) -> tuple[float, ...]:
-        """rho per lag [thresholds] at this sample: :func:`leak_bound_bodies` of
-        A = T^-1 M_qd (the detector's scaled residual) and Delta f, the filtered torque's
-        change over the lag; ``Minv`` (nv, nv) the model's, ``Mqd`` (n, n) its inertia on the
-        mechanism's ``dofs``, ``lags``, ``thrs`` the detector's, ``parts`` the model's
-        :func:`body_inertias`."""
-        if not self.eps > 0.0:
+                  parts: list[np.ndarray], G: np.ndarray | None = None) -> tuple[float, ...]:
+        """rho per lag [thresholds] at this sample: :func:`leak_bound_bodies` (and, with a
+        ``payload_bound``, :func:`leak_bound_payload`) of A = T^-1 M_qd (the detector's
+        scaled residual) and Delta f, the filtered torque's change over the lag; ``Minv``
+        (nv, nv) the model's, ``Mqd`` (n, n) its inertia on the mechanism's ``dofs``,
+        ``lags``, ``thrs`` the detector's, ``parts`` the model's :func:`body_inertias`, ``G``
+        the payload's :func:`payload_rows` (needed with a ``payload_bound``)."""
+        pay = self.payload_bound > 0.0
+        if not self.eps > 0.0 and not pay:
             return tuple(0.0 for _ in lags)
         Q = leak_split(Minv)
         A = np.zeros((Mqd.shape[0], Minv.shape[0]))
         A[:, dofs] = Mqd  # r = M_qd qdd_dofs
-        return tuple(leak_bound_bodies(A / th[:, None], Minv, Q, parts,
-                                       self._hist[-1] - self._hist[-1 - lag], self.eps)
-                     for lag, th in zip(lags, thrs, strict=True))
+        out = []
+        for lag, th in zip(lags, thrs, strict=True):
+            At, df = A / th[:, None], self._hist[-1] - self._hist[-1 - lag]
+            rho = leak_bound_bodies(At, Minv, Q, parts, df, self.eps) if self.eps > 0.0 else 0.0
+            if pay:
+                assert G is not None
+                rho += leak_bound_payload(At, Minv, Q, parts, G, self.wts, df, self.eps)
+            out.append(rho)
+        return tuple(out)
