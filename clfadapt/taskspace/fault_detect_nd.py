@@ -72,7 +72,8 @@ signal whatever the law asks of it, so a dead motor's loss steps at every switch
 circle with exact sensing, ``--detect-probe 0.05`` finds motor 7 off at 4 s at +14 ms and
 motor 3 off at 3 s at +22 ms (neither is found without it), motor 6 at 5 s at +24 ms (+32
 ms without). Its prediction is exact only where the model's masses are (the probe moves the
-self-motion): with a payload it is refused.
+self-motion): with a payload it is refused unless its mass is bounded
+(``--detect-payload``: the test is then widened by the payload's leak bound, as below).
 
 **The probe's leak** under a model error (``check``'s ``allow``). With masses off by up to e
 the probe's switch leaks into dr a part of at most rho (in thresholds; its derivation:

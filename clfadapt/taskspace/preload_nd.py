@@ -129,9 +129,12 @@ error besides, M^-1 = M_hat^-1 + Q E Q (|E|_2 <= e) in both factors:
 K^1/2 G (:func:`leak_bound_payload`). The plant's whole leak is
 A ((M + P)^-1 - M_hat^-1) tau = A (M^-1 - M_hat^-1) tau - A (M^-1 - (M + P)^-1) tau, so the
 allowance is the sum of the model error's body-by-body bound and the payload's
-(:class:`ProbeLeak`, ``payload_bound``). Measured on arm7 (``tests/test_arm_probe_leak.py``):
-the payload's bound is 2.6-3.0x the heaviest payload's true leak into the residual. A
-stated bound below the simulated payload's mass is refused (the allowance would be false).
+(:class:`ProbeLeak`, ``payload_bound``). A point mass exactly at the task point of a 3-D
+task leaks nothing with exact masses: Jx Minv_hat tau = 0 makes (M + m Jx^T Jx) Minv_hat tau
+= tau; on arm7 the loop's payload leaks through its rotational row alone. Measured on arm7
+(``tests/test_arm_probe_payload.py``, 20 random states): the payload's bound is 2.6-3.0x the
+heaviest payload's true leak into the residual (0.5 and 1 kg). A stated bound below the
+simulated payload's mass is refused (the allowance would be false).
 """
 
 from __future__ import annotations
