@@ -136,7 +136,7 @@ def test_the_bound_holds_for_every_payload_within_it(arm7, m_bar: float) -> None
     """On 20 random states, payloads of mass 0 < m <= m_bar (m_bar itself and a uniform
     draw), both plants (the loop's and the point-mass model), the true leak of a probe switch
     into the detector's scaled residual and into the task is within the bound; the heaviest
-    payload's residual leak within 4x of it (measured 2.6-3.0x). The point mass alone leaks
+    payload's residual leak within 2.5x of it (measured 1.8-2.0x). The point mass alone leaks
     (almost) nothing: at the task point of a 3-D task the probe accelerates it by nothing
     (Jx Minv tau = 0, so (M + m Jx^T Jx) Minv tau = tau); the loop's leak is its rotational
     row's."""
@@ -164,7 +164,7 @@ def test_the_bound_holds_for_every_payload_within_it(arm7, m_bar: float) -> None
                         assert true < 1e-4 * bound, (kg, true, bound)
                     elif kg == m_bar and A is not st.Jx:
                         ratios.append(bound / true)
-    assert max(ratios) < 4.0, ratios
+    assert max(ratios) < 2.5, ratios
 
 
 @pytest.mark.parametrize("eps", [0.1, 0.2])
@@ -172,7 +172,8 @@ def test_the_bound_with_a_model_error_holds_over_the_error_box(arm7, eps: float)
     """A model error and the heaviest payload (the loop's) together: over all 256 corners of
     the error box (every body f = 1 +- e), and the payload at m_bar and m_bar / 2, the plant's
     leak into the residual is within the sum of the two bounds (the model's: the bodies'
-    masses f x the plant's), and the worst within 4x of it."""
+    masses f x the plant's), and the worst within 3x of it (measured 2.2x at 10%, 2.6x at
+    20%)."""
     rng = np.random.default_rng(13)
     m_bar = 0.5
     d = _pose(arm7, rng)
@@ -192,7 +193,7 @@ def test_the_bound_with_a_model_error_holds_over_the_error_box(arm7, eps: float)
                                              - st.Minv) @ tau))
             assert true <= bound, (true, bound)
             worst = max(worst, true)
-    assert bound < 4.0 * worst, (worst, bound)
+    assert bound < 3.0 * worst, (worst, bound)
 
 
 def test_no_payload_bound_no_payload_term(arm7) -> None:
@@ -239,10 +240,10 @@ def test_healthy_runs_with_a_payload_isolate_nothing(
     assert peak > (3.0 if bound == 1.0 else 1.5), peak
 
 
-@pytest.mark.parametrize(("motor", "by_ms"), [(7, 40), (3, 100), (6, 40)])
+@pytest.mark.parametrize(("motor", "by_ms"), [(7, 40), (3, 60), (6, 40)])
 def test_a_dead_motor_is_still_found_with_a_payload(arm7, motor: int, by_ms: float) -> None:
-    """Motor 7 / 3 / 6 off at 1.5 s carrying 0.5 kg under its bound: found (measured +20 /
-    +70 / +18 ms)."""
+    """Motor 7 / 3 / 6 off at 1.5 s carrying 0.5 kg under its bound: found (measured +16 /
+    +20 / +16 ms; without the probe 7 and 3 are not found)."""
     res = _run(arm7, (0.05, 10.0), (f"motor{motor}:off@1.5",), payload=(0.5, 0.0),
                detect_payload=0.5)
     det = _detected(res)

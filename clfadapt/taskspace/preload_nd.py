@@ -116,25 +116,30 @@ Exactly (Woodbury; no first order), with M the plant's inertia without the paylo
 and C grows with W, and shrinks as G M^-1 G^T grows: with M^-1 >= (1 - e) M_hat^-1 (the model
 error's box above), 0 <= C <= K = (W_bar^-1 + (1 - e) G M_hat^-1 G^T)^-1 for every payload
 within the bound (at e = 0 the exact middle factor of the heaviest payload). For a PSD C <= K
-and any X, |X C^1/2|_2 <= |X K^1/2|_2 (X C X^T <= X K X^T), so the payload's leak
+and C = K^1/2 X K^1/2 with 0 <= X <= I. With B = A M^-1 G^T K^1/2 and c = K^1/2 G M^-1 tau
+the payload's leak is B X c, and for a unit z (b = B^T z) the largest z^T B X c = tr(X sym(c
+b^T)) over 0 <= X <= I is the positive eigenvalue of the rank-two sym(c b^T),
+(b.c + |b| |c|) / 2. So, exactly over every such X, then bounding the sup over z:
 
-    |A (M^-1 - (M + P)^-1) tau| <= |A M^-1 G^T K^1/2|_2 |K^1/2 G M^-1 tau|
+    |A (M^-1 - (M + P)^-1) tau| <= (|B c| + |B|_2 |c|) / 2
 
-which at e = 0 is sqrt(|A D_bar A^T|_2) sqrt(tau^T D_bar tau), D_bar the heaviest payload's
-M_hat^-1 - (M_hat + P_bar)^-1 (every payload's D lies in [0, D_bar]); it holds for any added
+the mean of the heaviest payload's own leak |B c| (X = I: at e = 0 exactly its C = K) and the
+Cauchy-Schwarz bound |B|_2 |c| (sqrt(|A D_bar A^T|_2) sqrt(tau^T D_bar tau) at e = 0, D_bar
+= M_hat^-1 - (M_hat + P_bar)^-1, every payload's D in [0, D_bar]). It holds for any added
 inertia G^T W G with 0 <= W <= W_bar, a rigid payload's coupled rows included. With a model
-error besides, M^-1 = M_hat^-1 + Q E Q (|E|_2 <= e) in both factors:
-|A M^-1 G^T K^1/2|_2 <= |A M_hat^-1 G^T K^1/2|_2 + e |A Q|_2 |Q G^T K^1/2|_2 and
-|K^1/2 G M^-1 tau| <= |K^1/2 G M_hat^-1 tau| + the body-by-body bound of the read-out
-K^1/2 G (:func:`leak_bound_payload`). The plant's whole leak is
+error besides, M^-1 = M_hat^-1 + Q E Q (|E|_2 <= e) in B and c: B = B_hat + dB with
+|dB|_2 <= e |A Q|_2 |Q G^T K^1/2|_2, c = c_hat + dc with |dc| <= the body-by-body bound of
+the read-out K^1/2 G, and |B c| <= |B_hat c_hat| + |dB| |c| + |B_hat| |dc|
+(:func:`leak_bound_payload`). The plant's whole leak is
 A ((M + P)^-1 - M_hat^-1) tau = A (M^-1 - M_hat^-1) tau - A (M^-1 - (M + P)^-1) tau, so the
 allowance is the sum of the model error's body-by-body bound and the payload's
 (:class:`ProbeLeak`, ``payload_bound``). A point mass exactly at the task point of a 3-D
 task leaks nothing with exact masses: Jx Minv_hat tau = 0 makes (M + m Jx^T Jx) Minv_hat tau
 = tau; on arm7 the loop's payload leaks through its rotational row alone. Measured on arm7
-(``tests/test_arm_probe_payload.py``, 20 random states): the payload's bound is 2.6-3.0x the
-heaviest payload's true leak into the residual (0.5 and 1 kg). A stated bound below the
-simulated payload's mass is refused (the allowance would be false).
+(``tests/test_arm_probe_payload.py``, 20 random states): the payload's bound is 1.8-2.0x the
+heaviest payload's true leak into the residual (0.5 and 1 kg; 2.6-3.0x with the
+Cauchy-Schwarz bound alone). A stated bound below the simulated payload's mass is refused
+(the allowance would be false).
 """
 
 from __future__ import annotations
@@ -384,9 +389,9 @@ def leak_bound_payload(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
                        tau: np.ndarray, eps: float) -> float:
     """The bound on the payload's part |A (M^-1 - (M + P)^-1) tau| of the leak, for every
     payload G^T W G with 0 <= W <= diag(``wts``) and every plant within ``eps`` of the model
-    (module docstring, "A payload under a stated bound"): (|A Minv G^T K^1/2|_2 + e |A Q|_2
-    |Q G^T K^1/2|_2) (|K^1/2 G Minv tau| + the body-by-body bound of K^1/2 G),
-    K = (W_bar^-1 + (1 - e) G Minv G^T)^-1; ``A`` (p, nv) a read-out, ``Minv`` (nv, nv) the
+    (module docstring, "A payload under a stated bound"): (|B c| + |B|_2 |c|) / 2 with
+    B = A Minv G^T K^1/2, c = K^1/2 G Minv tau, K = (W_bar^-1 + (1 - e) G Minv G^T)^-1, each
+    widened by the model error where e > 0; ``A`` (p, nv) a read-out, ``Minv`` (nv, nv) the
     model's, ``Q`` its :func:`leak_split`, ``parts`` its :func:`body_inertias` (used where
     e > 0), ``G`` (4, nv) :func:`payload_rows`, ``wts`` (4,) :func:`payload_weights` [kg],
     ``tau`` (nv,) [N m], ``eps`` the bound e in [0, 1)."""
@@ -400,12 +405,14 @@ def leak_bound_payload(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
                       + (1.0 - e) * (Gk @ Minv @ Gk.T))
     Kh = _sym_sqrt(K)
     KG = Kh @ Gk  # (r, nv)
-    left = float(np.linalg.norm(A @ Minv @ KG.T, 2))
-    right = float(np.linalg.norm(KG @ w))
+    B, c = A @ Minv @ KG.T, KG @ w  # (p, r), (r,): the model's
+    nB, nc = float(np.linalg.norm(B, 2)), float(np.linalg.norm(c))
+    dB = dc = 0.0  # the model error's widening of B and c
     if e > 0.0:
-        left += e * float(np.linalg.norm(A @ Q, 2)) * float(np.linalg.norm(Q @ KG.T, 2))
-        right += leak_bound_bodies(KG, Minv, Q, parts, tau, e)
-    return left * right
+        dB = e * float(np.linalg.norm(A @ Q, 2)) * float(np.linalg.norm(Q @ KG.T, 2))
+        dc = leak_bound_bodies(KG, Minv, Q, parts, tau, e)
+    own = float(np.linalg.norm(B @ c)) + dB * (nc + dc) + nB * dc  # >= |B c| (X = I)
+    return 0.5 * (own + (nB + dB) * (nc + dc))
 
 
 class ProbeLeak:
