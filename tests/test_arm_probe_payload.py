@@ -31,6 +31,7 @@ from clfadapt.taskspace.preload_nd import (
     leak_bound_payload,
     leak_split,
     null_vector_nd,
+    payload_middle_bound,
     payload_rows,
     payload_weights,
 )
@@ -194,6 +195,63 @@ def test_the_bound_with_a_model_error_holds_over_the_error_box(arm7, eps: float)
             assert true <= bound, (true, bound)
             worst = max(worst, true)
     assert bound < 3.0 * worst, (worst, bound)
+
+
+def _middle_factor(arm7, d, G, kg: float, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The loop's plant's Woodbury middle factor C (4, 4) [kg] of a payload ``kg`` on the
+    bodies over ``f``, read off MuJoCo's own inverse inertias without and with the payload:
+    M^-1 - (M + P)^-1 = L C L^T, L = M^-1 G^T (nv, 4) of full column rank; and the plant's
+    W (4,) (its payload body's mass m_0_hat / f_b)."""
+    bare = _loop_plant(arm7, 0.0, f)
+    Mi = _with_model(arm7, bare).state(_at(bare, d)).Minv
+    pm = _loop_plant(arm7, kg, f)
+    Mp = _with_model(arm7, pm).state(_at(pm, d)).Minv
+    L = np.linalg.pinv(Mi @ G.T)
+    C = L @ (Mi - Mp) @ L.T
+    W = payload_weights(kg, _ee_mass(bare, arm7))
+    Cw = np.linalg.inv(np.diag(1.0 / W) + G @ Mi @ G.T)  # the Woodbury form, a cross-check
+    assert np.abs(C - Cw).max() < 1e-10 * np.abs(Cw).max()
+    return 0.5 * (C + C.T), W
+
+
+@pytest.mark.parametrize("eps", [0.1, 0.2])
+def test_the_middle_factors_bound_dominates_every_corner_of_the_error_box(
+        arm7, eps: float) -> None:
+    """payload_middle_bound's K against the true middle factor C of every plant of the error
+    box (all 256 corners, every body f = 1 +- e, the model f x the plant) carrying m_bar and
+    m_bar / 2, on 2 random states: K - C >= 0 in the Loewner order (its least eigenvalue
+    measured +0.96e-3 to +2.2e-3 |K|_2, the armature's), and not loose: the worst corner (all
+    f = 1 - e, m_bar) reaches 0.998-0.999 of K along its worst direction (the largest
+    eigenvalue of K^-1/2 C K^-1/2). K at the box's other side, (1 + e) in place of (1 - e),
+    is below that corner's C (there 1.07 at 10%, 1.15 at 20%). At e = 0, K is the model's
+    heaviest payload's own C."""
+    rng = np.random.default_rng(17)
+    m_bar = 0.5
+    m0 = _ee_mass(arm7.model, arm7)
+    for _ in range(2):
+        d = _pose(arm7, rng)
+        st = arm7.state(d)
+        G = _rows(arm7, d)
+        C0, W0 = _middle_factor(arm7, d, G, m_bar, np.ones(arm7.model.nbody))
+        K0 = payload_middle_bound(st.Minv, G, W0, 0.0)
+        assert np.abs(K0 - C0).max() < 1e-10 * np.abs(C0).max()
+        K = payload_middle_bound(st.Minv, G, payload_weights(m_bar, m0 / (1.0 - eps)), eps)
+        wk, Vk = np.linalg.eigh(K)
+        assert wk[0] > 0.0
+        Kis = (Vk / np.sqrt(wk)) @ Vk.T  # K^-1/2
+        nK = float(wk[-1])
+        least, reach = np.inf, 0.0
+        for sg in itertools.product((1.0 - eps, 1.0 + eps), repeat=arm7.model.nbody - 1):
+            f = np.array((1.0, *sg))
+            for kg in (m_bar, 0.5 * m_bar):
+                C, W = _middle_factor(arm7, d, G, kg, f)
+                assert np.all(W <= payload_weights(m_bar, m0 / (1.0 - eps)) * (1 + 1e-15))
+                gap = float(np.linalg.eigvalsh(K - C)[0])
+                assert gap >= -1e-12 * nK, (sg, kg, gap / nK)
+                least = min(least, gap / nK)
+                reach = max(reach, float(np.linalg.eigvalsh(Kis @ C @ Kis)[-1]))
+        assert -1e-12 <= least < 5e-3, least
+        assert 0.99 < reach <= 1.0 + 1e-12, reach
 
 
 def test_no_payload_bound_no_payload_term(arm7) -> None:

@@ -156,7 +156,7 @@ from clfadapt.taskspace.preload import clamp, square
 
 __all__ = ["ArmProbe", "ProbeLeak", "body_inertias", "choose_signs", "leak_bound",
            "leak_bound_bodies", "leak_bound_payload", "leak_split", "null_vector_nd",
-           "payload_rows", "payload_weights", "probe_refusal"]
+           "payload_middle_bound", "payload_rows", "payload_weights", "probe_refusal"]
 
 _SIGN_CAP = 12  # the sign patterns tried: 2^min(k - 1, 12)
 
@@ -384,25 +384,43 @@ def _sym_sqrt(K: np.ndarray) -> np.ndarray:
     return out
 
 
+def payload_middle_bound(Minv: np.ndarray, G: np.ndarray, wts: np.ndarray,
+                         eps: float) -> np.ndarray:
+    """K (r, r) [kg] = (W_bar^-1 + (1 - e) G Minv G^T)^-1 on the r rows of ``G`` (4, nv)
+    (:func:`payload_rows`) whose ``wts`` (4,) [kg] (:func:`payload_weights`, W_bar) are
+    positive: the Loewner-order bound on the Woodbury middle factor C = (W^-1 + G M^-1
+    G^T)^-1 of every payload 0 <= W <= W_bar on every plant whose M^-1 >= (1 - ``eps``)
+    ``Minv`` (nv, nv) [1/(kg m^2)], the model's (module docstring, "A payload under a stated
+    bound"); at ``eps`` = 0 the heaviest payload's own C. Empty (0, 0) where no weight is
+    positive."""
+    wv = np.asarray(wts, dtype=float)
+    keep = wv > 0.0
+    Gk = G[keep]
+    e = float(eps)
+    out: np.ndarray = np.linalg.inv(np.diag(1.0 / wv[keep])
+                                    + (1.0 - e) * (Gk @ Minv @ Gk.T))
+    return out
+
+
 def leak_bound_payload(A: np.ndarray, Minv: np.ndarray, Q: np.ndarray,
                        parts: list[np.ndarray], G: np.ndarray, wts: np.ndarray,
                        tau: np.ndarray, eps: float) -> float:
     """The bound on the payload's part |A (M^-1 - (M + P)^-1) tau| of the leak, for every
     payload G^T W G with 0 <= W <= diag(``wts``) and every plant within ``eps`` of the model
     (module docstring, "A payload under a stated bound"): (|B c| + |B|_2 |c|) / 2 with
-    B = A Minv G^T K^1/2, c = K^1/2 G Minv tau, K = (W_bar^-1 + (1 - e) G Minv G^T)^-1, each
-    widened by the model error where e > 0; ``A`` (p, nv) a read-out, ``Minv`` (nv, nv) the
-    model's, ``Q`` its :func:`leak_split`, ``parts`` its :func:`body_inertias` (used where
-    e > 0), ``G`` (4, nv) :func:`payload_rows`, ``wts`` (4,) :func:`payload_weights` [kg],
-    ``tau`` (nv,) [N m], ``eps`` the bound e in [0, 1)."""
+    B = A Minv G^T K^1/2, c = K^1/2 G Minv tau, K = (W_bar^-1 + (1 - e) G Minv G^T)^-1
+    (:func:`payload_middle_bound`), each widened by the model error where e > 0; ``A``
+    (p, nv) a read-out, ``Minv`` (nv, nv) the model's, ``Q`` its :func:`leak_split`,
+    ``parts`` its :func:`body_inertias` (used where e > 0), ``G`` (4, nv)
+    :func:`payload_rows`, ``wts`` (4,) :func:`payload_weights` [kg], ``tau`` (nv,) [N m],
+    ``eps`` the bound e in [0, 1)."""
     keep = np.asarray(wts, dtype=float) > 0.0
     w = Minv @ tau
     if not np.any(keep) or not float(np.max(np.abs(w), initial=0.0)) > 0.0:
         return 0.0
     Gk = G[keep]
     e = float(eps)
-    K = np.linalg.inv(np.diag(1.0 / np.asarray(wts, dtype=float)[keep])
-                      + (1.0 - e) * (Gk @ Minv @ Gk.T))
+    K = payload_middle_bound(Minv, G, wts, e)
     Kh = _sym_sqrt(K)
     KG = Kh @ Gk  # (r, nv)
     B, c = A @ Minv @ KG.T, KG @ w  # (p, r), (r,): the model's
