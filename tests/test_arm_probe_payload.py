@@ -1,7 +1,8 @@
 """The probe's leak allowance with a payload under a stated bound on a redundant ``--model``
 arm (``--detect-payload KG``; clfadapt/taskspace/preload_nd.py ``leak_bound_payload``,
-``payload_rows``, ``payload_weights``, ``ProbeLeak(payload_bound=)``): the payload's inertia
-is G^T W G, the bound must hold against the true plant's leak (the loop's payload, and an
+``payload_rows``, ``payload_weights``, ``payload_middle_bound``, ``ProbeLeak(payload_bound=)``):
+the payload's inertia is G^T W G, its Woodbury middle factor within K at every corner of the
+error box, the bound must hold against the true plant's leak (the loop's payload, and an
 independent MuJoCo model with the payload's body added) for every mass up to the bound, with
 and without a model error, and stay within a small factor of the heaviest payload's; healthy
 runs isolate nothing, dead motors are still found; no bound, a bound below the payload and

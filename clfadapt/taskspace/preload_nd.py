@@ -115,11 +115,12 @@ Exactly (Woodbury; no first order), with M the plant's inertia without the paylo
 
 and C grows with W, and shrinks as G M^-1 G^T grows: with M^-1 >= (1 - e) M_hat^-1 (the model
 error's box above), 0 <= C <= K = (W_bar^-1 + (1 - e) G M_hat^-1 G^T)^-1 for every payload
-within the bound (at e = 0 the exact middle factor of the heaviest payload). For a PSD C <= K
-and C = K^1/2 X K^1/2 with 0 <= X <= I. With B = A M^-1 G^T K^1/2 and c = K^1/2 G M^-1 tau
-the payload's leak is B X c, and for a unit z (b = B^T z) the largest z^T B X c = tr(X sym(c
-b^T)) over 0 <= X <= I is the positive eigenvalue of the rank-two sym(c b^T),
-(b.c + |b| |c|) / 2. So, exactly over every such X, then bounding the sup over z:
+within the bound (:func:`payload_middle_bound`; at e = 0 the exact middle factor of the
+heaviest payload; on arm7 the worst corner of the error box reaches 0.998-0.999 of K).
+For a PSD C <= K and C = K^1/2 X K^1/2 with 0 <= X <= I. With B = A M^-1 G^T K^1/2 and
+c = K^1/2 G M^-1 tau the payload's leak is B X c, and for a unit z (b = B^T z) the largest
+z^T B X c = tr(X sym(c b^T)) over 0 <= X <= I is the positive eigenvalue of the rank-two
+sym(c b^T), (b.c + |b| |c|) / 2. So, exactly over every such X, then bounding the sup over z:
 
     |A (M^-1 - (M + P)^-1) tau| <= (|B c| + |B|_2 |c|) / 2
 
