@@ -443,18 +443,19 @@ def kf_offsets(m: int) -> tuple[int, ...]:
 def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
                 ) -> tuple[int, ...]:
     """Where the fault detector's numbers sit in ``det``
-    (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector` and its joint-space KalmanND):
-    the filter's state p, v, d (ndof each), started (1), the model's joint acceleration
-    aq_prev (ndof), its gain K (3, 2) row-major (the second column 0 where the velocity is
-    not measured); the change test's counters quiet, bad, run, run_j, count (the residuals
-    pushed since its restart); its thresholds at the lags (2 ndof: the second lag's where
-    there are two); the faulted motors of LOST (nf, as floats); the sample's scratch: the
-    filter's new p, v, d (ndof each), the residual r (ndof), the counters' new quiet, bad,
-    run, push and run_j (5), a joint vector (nv) and a second (nv); the history, a ring of cap
-    residuals (cap, ndof), the one pushed as number c in slot c % cap; the fit's scratch: a
-    motor's joint torque over the threshold h_j / thr (ndof), the motors' rests and indices
-    (k each), dr (ndof); the refused keys, their number (1) and kc slots of (k + 1): a key's
-    length, then its motors in the fit's order; the last entry is the size."""
+    (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector` and its joint-space KalmanND): the
+    filter's state p, v, d (ndof each), started (1), the model's joint acceleration aq_prev
+    (ndof), its gain K (3, 2) row-major (the second column 0 where the velocity is not
+    measured); the change test's counters quiet, bad, run, run_j, count (the residuals pushed
+    since its restart), calm (the samples in a row it held up to a failing stretch); its
+    thresholds at the lags (2 ndof: the second lag's where there are two); the faulted motors of
+    LOST (nf, as floats); the sample's scratch: the filter's new p, v, d (ndof each), the
+    residual r (ndof), the counters' new quiet, bad, run, push, run_j and calm (6), a joint
+    vector (nv) and a second (nv); the history, a ring of cap residuals (cap, ndof), the one
+    pushed as number c in slot c % cap; the fit's scratch: a motor's joint torque over the
+    threshold h_j / thr (ndof), the motors' rests and indices (k each), dr (ndof); the refused
+    keys, their number (1) and kc slots of (k + 1): a key's length, then its motors in the fit's
+    order; the last entry is the size."""
     o = 0
     p = o
     o += ndof
@@ -469,7 +470,7 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     K = o
     o += 6
     ctr = o
-    o += 5
+    o += 6
     thr = o
     o += 2 * ndof
     fidx = o
@@ -483,7 +484,7 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     r = o
     o += ndof
     nctr = o
-    o += 5
+    o += 6
     w1 = o
     o += nv
     w2 = o

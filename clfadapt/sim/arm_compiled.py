@@ -826,6 +826,7 @@ def _det_load(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...]) -> np.ndarr
     dkf.p, dkf.v, dkf.d = a[p:p + n].copy(), a[v:v + n].copy(), a[d:d + n].copy()
     dkf._started = bool(a[st])
     dt_._quiet, dt_._bad, dt_._run, dt_._run_j = (int(a[ctr + j]) for j in range(4))
+    dt_._calm = int(a[ctr + 5])
     count = int(a[ctr + 4])
     dt_._hist = deque((a[ring + (c % cap) * n:ring + (c % cap + 1) * n].copy()
                        for c in range(max(0, count - cap), count)), maxlen=cap)
@@ -843,6 +844,7 @@ def _det_store(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...],
     a[st] = float(dkf._started)
     a[aq:aq + n] = aq_prev
     a[ctr:ctr + 4] = dt_._quiet, dt_._bad, dt_._run, dt_._run_j
+    a[ctr + 5] = dt_._calm
     a[ctr + 4] = len(dt_._hist)
     for c, r in enumerate(dt_._hist):
         a[ring + c * n:ring + (c + 1) * n] = r

@@ -658,7 +658,10 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     event), else the counters' new run and run_j set among the sample's new counters (the
     sample is the kernel's).
     dr is the chosen lag's scaled change, the motors' directions h_j = (Minv B_j^T) M_q on
-    the dofs (arm_loop._motor_directions), the motors told dead left out."""
+    the dofs (arm_loop._motor_directions), the motors told dead left out; unique as the
+    check's: the only consistent motor, twice as good as the next, or, where the test held
+    over the long lag before (calm, ``da[g_c + 5]``), the only one within the healthy rest
+    max(FIT_TOL |dr|, 1) (fault_detect_nd, "The healthy rest")."""
     lag = lag0 if lsel == 0 else lag1
     slot = ((cnt - 1 - lag) % cap) * ndof
     for j in range(ndof):
@@ -701,11 +704,17 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
         da[g_idx + p] = float(a)
         nr += 1
     nok = 0
+    nhr = 0  # within the healthy rest (fault_detect_nd.HEALTHY_REST, the test's own 1)
+    hr = max(fit_tol * nmax, 1.0)
     for p in range(nr):
         if da[g_rest + p] <= fit_tol * nmax:
             nok += 1
+        if da[g_rest + p] <= hr:
+            nhr += 1
     # the consistent motors come first in the order (their rests are the smallest)
     unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
+    if da[g_c + 5] >= lag1:  # the test held over the long lag before: the healthy rest
+        unique = unique or nhr == 1
     run, run_j = da[g_c + 2], da[g_c + 3]
     if nmax < margin:
         jj = da[g_idx] if unique else -1.0
@@ -1922,6 +1931,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             dquiet, dbad, drun, dcount = da[g_c], da[g_c + 1], da[g_c + 2], da[g_c + 4]
             da[g_nc], da[g_nc + 1], da[g_nc + 2], da[g_nc + 3] = 0.0, dbad, drun, 0.0
             da[g_nc + 4] = da[g_c + 3]
+            da[g_nc + 5] = da[g_c + 5]  # calm: the test held this many samples in a row
             if dquiet > 0.0:  # held after a declaration: nothing pushed
                 da[g_nc] = dquiet - 1.0
             else:
@@ -1945,6 +1955,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             nmax = nd2
                             lsel = li
                     if nmax <= 1.0:
+                        da[g_nc + 5] = da[g_c + 5] + 1.0 if dbad == 0.0 else 1.0
                         da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
                     else:
                         da[g_nc + 1] = dbad + 1.0
@@ -2351,7 +2362,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     da[g_ring + slot + j] = da[g_r + j]
                 da[g_c + 4] = da[g_c + 4] + 1.0
             da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
-            da[g_c + 3] = da[g_nc + 4]
+            da[g_c + 3], da[g_c + 5] = da[g_nc + 4], da[g_nc + 5]
             # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s
             for q in range(nv):
                 acc = 0.0

@@ -46,6 +46,30 @@ slowly and sits between 1 and 2 thresholds for a long time along its own motor a
 declaration the test holds for the filter's settling time: the model changed, and d^
 relaxes from the jump it had learnt while the allocation moves.
 
+**The healthy rest.** The relative tolerance alone made a real loss's isolation a matter of
+rounding. A lost torque leaves dr = alpha_j g_j + e with e what is no fault, and the rest
+of motor j's fit, |dr - alpha_j g_j| <= |e| (the projection off g_j does not lengthen e),
+is e's size, which does not grow with the loss: on the shipped arm7 (dry friction) with the
+probe, motor 3 off at 3 s made dr 2.0-2.5 thresholds along joint 3 with 0.35-0.6 elsewhere,
+rests of 0.15-0.25 |dr| (every other motor's: 0.99 |dr|). The Python loop's rest came to
+0.15 |dr| at 3.022 s (declared), the compiled step's to 0.16 (its history parted from the
+loop's by rounding at the first stick-slip: "no single motor explains it"), and the kernel
+found it only at 3.064 s. The change test's own premise is that what is no fault keeps
+|dr| <= 1 (HEALTHY_REST); so the hypothesis "motor j, and the rest healthy" holds where j's
+rest is at most 1, and fails for a motor whose rest exceeds both that and FIT_TOL |dr|. A
+motor that is the only one passing either is declared (the rule above, or this one; with
+the probe's leak allowance rho, max(FIT_TOL |dr|, 1) + rho). The premise is observed, not
+given: at a run's start, through the controller's first transient, or after another
+failing stretch, a healthy change can be large along one joint with a rest in proportion
+(the whole robot's regulation, 20 % model error and 0.5 kg: 15 thresholds along joint 6 in
+the first 20 ms, rests 0.26-0.38 |dr| and 0.9-1.2 thresholds as it decays, which this rule
+alone would declare). So the healthy rest applies only where the test held on the long
+lag's samples in a row before the failing stretch began (the history dr is measured
+against passed it); elsewhere the relative tolerance alone decides, as before. Measured
+(arm7's circle, motors 1-7 off at 3 s, both loops): motor 3 probed at +20 ms in both (was
++22 / +64 ms), motor 6 unprobed at +24 / +26 ms (+30 / +28), the whole robot's motor 5 off
+at 5 s at +26 ms (+42); nothing else moved, and no healthy run isolates a motor.
+
 **When a fault is found (the stated bound).** The filter's response to a step of d is the
 same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
 and |dr| grows to |u_j h_j / thr| within the settling time. A fault is therefore declared
@@ -106,6 +130,11 @@ rest comes from noise and the smooth mismatch)."""
 ISOLATE_MARGIN = 2.0
 """A motor is fitted only once |dr| is this many thresholds: near the threshold the noise's
 share of dr is too large to tell directions apart."""
+HEALTHY_REST = 1.0
+"""[thresholds] a fit's rest that the change test itself passes as healthy (|dr| <= 1): a
+motor whose rest is within it, or within FIT_TOL |dr|, explains dr; one that is the only
+such motor is declared where the test held before the change (module docstring, "The
+healthy rest")."""
 
 
 class ArmDetector:
@@ -157,6 +186,9 @@ class ArmDetector:
         self._bad = 0
         self._quiet = self.hold if hold else 0
         self._run, self._run_j = 0, -1  # below the margin: the same unique motor, in a row
+        # samples in a row the test held, up to the current failing stretch (module
+        # docstring, "The healthy rest")
+        self._calm = 0
 
     def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray,
               allow: Sequence[float] | None = None) -> tuple[int | None, float, str | None]:
@@ -186,6 +218,7 @@ class ArmDetector:
         if allow is not None:  # the lag that exceeds its allowance most
             n, dr, thr, cut = self._allowed(allow)
         if n <= 1.0:
+            self._calm = self._calm + 1 if self._bad == 0 else 1
             self._bad = 0
             self._run = 0
             return None, 0.0, None
@@ -205,6 +238,9 @@ class ArmDetector:
         rests.sort()
         ok = [j for rest, j, _ in rests if rest <= FIT_TOL * n + cut]
         unique = (len(ok) == 1 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
+        if self._calm >= self.lags[-1]:  # or the only motor within the healthy rest
+            tol = max(FIT_TOL * n, HEALTHY_REST) + cut
+            unique = unique or sum(rest <= tol for rest, _, _ in rests) == 1
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
             self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
