@@ -884,7 +884,9 @@ def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
     the isolation margin), along two at once, and noise, every sample whose change test has
     failed for its persistence is fitted by the kernel as by ``ArmDetector.check``: handed
     to Python exactly where the check declares a motor or reports a new change, and
-    otherwise the same confirmation counters (run, run_j); each outcome occurs."""
+    otherwise the same confirmation counters (run, run_j); each outcome occurs. The steps
+    along one motor with a healthy part beyond FIT_TOL |dr| (fault_detect_nd, "The healthy
+    rest") are declared by the healthy rest after a calm stretch: at least once per seed."""
     rng = np.random.default_rng(seed)
     n, k = 5, 4
     A = rng.normal(size=(n, n))
@@ -898,19 +900,28 @@ def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
     if seed % 2:
         excl[1] = True
     base = np.zeros(n)
-    seen = {"declared": 0, "note": 0, "kernel": 0}
+    seen = {"declared": 0, "note": 0, "kernel": 0, "healthy rest": 0}
     th = det.thrs[0]
 
     def unit(j: int) -> np.ndarray:  # motor j's direction, one threshold long
         return h[j] / np.linalg.norm(h[j] / th)  # type: ignore[no-any-return]
 
+    def off(j: int) -> np.ndarray:  # a direction off motor j's, one threshold long
+        g = h[j] / th
+        v = rng.normal(size=n)
+        v -= (v @ g) / (g @ g) * g
+        return v / np.linalg.norm(v) * th  # type: ignore[no-any-return]
+
     kind, j = 0, 0
     for t in range(1500):
         if t % 100 == 30:  # a step: one motor above or below the margin, two at once, or
             # below the margin along one motor and then another (the confirmation restarts)
-            kind, j = int(rng.integers(4)), int(rng.integers(k))
+            # (every fifth step the healthy rest's kind 4)
+            kind, j = 4 if t // 100 % 5 == 4 else int(rng.integers(4)), int(rng.integers(k))
             if kind == 0:
                 base = base + rng.uniform(2.5, 4.0) * unit(j)
+            elif kind == 4:  # along one motor with a healthy part beyond FIT_TOL |dr|
+                base = base + rng.uniform(2.5, 3.5) * unit(j) + rng.uniform(0.7, 0.9) * off(j)
             elif kind == 1:
                 base = base + rng.uniform(1.2, 1.8) * unit(j)
             elif kind == 2:
@@ -929,6 +940,8 @@ def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
         assert go == (jd is not None or note is not None), t
         if jd is not None:
             seen["declared"] += 1
+            # (rest 0.7-0.9 of |dr| 2.6-3.6: 0.19-0.35 |dr|, beyond FIT_TOL |dr|)
+            seen["healthy rest"] += kind == 4 and jd == j
         elif note is not None:
             seen["note"] += 1
         else:

@@ -13,7 +13,7 @@ Python arm loop's :class:`~clfadapt.taskspace.preload_nd.ArmProbe`, the readable
 - **Runs** on arm7 within the tolerances of ``tests/test_arm_compiled.py`` (RTOL, RTOL_LAW;
   the same samples, statuses, events), compiled with no fallback: healthy (exact, encoders
   with the Kalman filter, at rest) isolating nothing; the three isolations of
-  ``docs/own-robot.md`` (motor 7 at +14 ms, motor 3 at +22 ms, motor 6 at +24 ms) at the
+  ``docs/own-robot.md`` (motor 7 at +14 ms, motor 3 at +20 ms, motor 6 at +24 ms) at the
   same times; and a pairwise covering of the probe with sensing, the estimator, the
   detected faults, reference / regulation, the governor, the limit and the feedback's metric.
 """
@@ -268,14 +268,16 @@ def test_the_isolations_come_at_the_same_sample(arm7_smooth: Any, motor: int, at
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("motor", "at"), [(7, 4.0), (6, 5.0)])
+@pytest.mark.parametrize(("motor", "at"), [(7, 4.0), (3, 3.0), (6, 5.0)])
 def test_the_shipped_arm_finds_them_in_both_loops(arm7: Any, motor: int, at: float) -> None:
     """The shipped arm7 (dry friction), the documented runs: each loop isolates the motor
-    within 30 ms (measured: both at +14 ms for motor 7 and +24 ms for motor 6). The times are
-    not held equal: after the first stick-slip the two loops' rounding leaves MuJoCo's
-    friction solver on different paths (tau 20 % apart by 4 s, with or without the probe;
-    unprobed, motor 5 off at 3 s is found at +14 ms by the loop and +16 ms by the kernel),
-    and motor 3 off at 3 s, found at +22 ms by the loop, was not isolated by the kernel."""
+    within 30 ms (measured: both at +14 ms for motor 7, +20 ms for motor 3 and +24 ms for
+    motor 6). The times are not held equal: after the first stick-slip the two loops'
+    rounding leaves MuJoCo's friction solver on different paths (tau 20 % apart by 4 s, with
+    or without the probe; unprobed, motor 5 off at 3 s is found at +14 ms by the loop and
+    +16 ms by the kernel). Motor 3 is the detector's healthy rest (fault_detect_nd): its
+    fit's rest was 0.15-0.25 |dr| in both loops, and by the relative tolerance alone the loop
+    found it at +22 ms, the kernel at +64 ms (after this test's 60 ms)."""
     s = _settings(at + 0.06, (f"motor{motor}:off@{at:g}",))
     py, cc = _both(arm7, s)
     for res in (py, cc):

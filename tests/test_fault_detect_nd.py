@@ -174,6 +174,53 @@ def test_a_smooth_drift_within_its_rate_bound_is_not_declared_at_the_long_lag() 
     assert _feed(det, rs) == []
 
 
+def _healthy_rest_change(det: ArmDetector, at: int, n: int = 400) -> np.ndarray:
+    """A residual that at sample ``at`` steps by 2.5 thresholds along motor 3's joint and 0.5
+    along joint 1 (a healthy part that does not grow with the loss): |dr| = 2.55, motor 3's
+    rest 0.5 = 0.196 |dr|, beyond FIT_TOL |dr| but within the healthy rest (1); every other
+    motor's rest 2.5 or more."""
+    rs = np.zeros((n, 4))
+    rs[at:, 2] += 2.5 * det.thr[2]
+    rs[at:, 0] += 0.5 * det.thr[0]
+    return rs
+
+
+def test_a_loss_with_a_healthy_rest_is_declared_after_the_test_held() -> None:
+    """The healthy rest (module docstring): after 200 samples that passed the test the step
+    is declared as motor 3 at the persistence; the same step at the start of the history
+    (16 samples tested, under the lag's 15 + 1 in a row) only reported ("no single motor
+    explains it", the relative tolerance alone); and after a failing stretch (two motors at
+    once) that ended only 10 samples before it, the same."""
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    assert det.lags == (15,)
+    got = _feed(det, _healthy_rest_change(det, 200))
+    assert [(i, j) for i, j, _ in got] == [(200 + det.P - 1, 2)]
+    assert got[0][2] == pytest.approx(2.5 * det.thr[2] / H[2, 2])
+    early = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    notes = []
+    for r in _healthy_rest_change(early, 20):
+        j, _, note = early.check(r, H, np.zeros(4, dtype=bool))
+        assert j is None
+        notes += [note] if note else []
+    assert len(notes) == 1 and "no single motor explains it" in notes[0]
+    late = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    rs = _healthy_rest_change(late, 225)
+    rs[200:, :2] += 3.0 * late.thr[:2]  # motors 1 and 2 at once: failing 200..215
+    got = _feed(late, rs)
+    assert got == []
+
+
+def test_two_motors_within_the_healthy_rest_are_not_declared() -> None:
+    """A change of 0.9 thresholds along joints 1 and 3 each (|dr| = 1.27), held: both rests
+    0.9, within the healthy rest, so neither is the only one, and nothing is declared."""
+    det = ArmDetector(1e-3, sigma_d=np.full(4, 1e-4), drift=0.0)
+    rs = np.zeros((600, 4))
+    for i in range(200, 600):  # r(t) - r(t - L) = 0.9 thresholds on joints 1 and 3
+        rs[i] = rs[i - det.L]
+        rs[i, [0, 2]] += 0.9 * det.thr[[0, 2]]
+    assert _feed(det, rs) == []
+
+
 # ----- on arm7: the stated bound --------------------------------------------------------
 @pytest.fixture(scope="module")
 def arm7():
