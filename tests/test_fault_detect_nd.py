@@ -270,7 +270,7 @@ def test_a_motor_that_matters_is_found_within_the_bound(arm7, motor: int, within
 
 def test_the_whole_robot_finds_motor_5_and_tracks(arm7) -> None:
     """Encoders 2^16, 20% model error, 0.5 kg payload, motor 5 off mid-circle: found within
-    100 ms, <= 1 mm RMS after (measured: 42 ms, 0.34 mm)."""
+    100 ms, <= 1 mm RMS after (measured: 26 ms; 42 ms before the detector's healthy rest)."""
     res = _run(arm7, duration=10.0, encoder=(2 ** 16, 0.005), model_error=0.2,
                payload=(0.5, 0.0), faults=parse_faults(["motor5:off@5"], 7))
     det = _detected(res)

@@ -66,9 +66,10 @@ the first 20 ms, rests 0.26-0.38 |dr| and 0.9-1.2 thresholds as it decays, which
 alone would declare). So the healthy rest applies only where the test held on the long
 lag's samples in a row before the failing stretch began (the history dr is measured
 against passed it); elsewhere the relative tolerance alone decides, as before. Measured
-(arm7's circle, motors 1-7 off at 3 s, both loops): motor 3 probed at +20 ms in both (was
-+22 / +64 ms), motor 6 unprobed at +24 / +26 ms (+30 / +28), the whole robot's motor 5 off
-at 5 s at +26 ms (+42); nothing else moved, and no healthy run isolates a motor.
+on the shipped arm7's circle, motors 1-7 off at 3 s, with and without the probe, the Python
+loop and the compiled step: motor 3 probed at +20 ms in both (was +22 / +64 ms), motor 6
+unprobed at +24 / +26 ms (+30 / +28); the other 12 unchanged; the whole robot's motor 5 off
+at 10 s at +24 ms (+34 ms); no healthy run of the tests isolates a motor.
 
 **When a fault is found (the stated bound).** The filter's response to a step of d is the
 same on every joint, so a lost torque -u_j h_j shows in dr along h_j from its first sample,
@@ -82,19 +83,19 @@ fits as well. A motor whose lost torque changes by less than one threshold over 
 while it stays so, and the loop says at the end how far its lost torque got in the test's
 units (a ``not-found`` event). Measured on arm7 (``tests/test_fault_detect_nd.py``): motor 5
 or 6 off at 4 s is found in 14 ms with exact sensing; with the whole robot (encoders 2^16,
-20% model error, 0.5 kg) motor 5 off at 10 s in 34 ms, and through the controller's Kalman
-filter in 48 ms (284 ms with the short lag alone); motor 6 off at 5 s, where its command
-crosses zero (|u_6| < 0.04 at first: its loss stays under one threshold for about 80 ms),
-in 56 ms, and 104 ms through the filter; motors 1, 3, 7 (roll joints carrying almost no
-torque there) are not (their loss changes by at most 0.82, 0.97 and 0.0017 thresholds),
-and the tracking is the healthy one's (0.108-0.115 mm); no healthy run of the tests
-isolates a motor.
+20% model error, 0.5 kg) motor 5 off at 10 s in 24 ms (34 ms before the healthy rest), and
+through the controller's Kalman filter in 48 ms (284 ms with the short lag alone); motor 6
+off at 5 s, where its command crosses zero (|u_6| < 0.04 at first: its loss stays under one
+threshold for about 80 ms), in 56 ms, and 104 ms through the filter; motors 1, 3, 7 (roll
+joints carrying almost no torque there) are not (their loss changes by at most 0.82, 0.97
+and 0.0017 thresholds), and the tracking is the healthy one's (0.108-0.115 mm); no healthy
+run of the tests isolates a motor.
 
 **An active remedy: the probe** (``--detect-probe``, :mod:`clfadapt.taskspace.preload_nd`).
 A square wave along the null space of the task force makes every motor carry a share of a
 signal whatever the law asks of it, so a dead motor's loss steps at every switch: on arm7's
 circle with exact sensing, ``--detect-probe 0.05`` finds motor 7 off at 4 s at +14 ms and
-motor 3 off at 3 s at +22 ms (neither is found without it), motor 6 at 5 s at +24 ms (+32
+motor 3 off at 3 s at +20 ms (neither is found without it), motor 6 at 5 s at +24 ms (+32
 ms without). Its prediction is exact only where the model's masses are (the probe moves the
 self-motion): with a payload it is refused.
 
