@@ -162,14 +162,13 @@ def _detected(res: Any) -> list[tuple[float, str]]:
 
 
 def test_the_probe_is_compiled_now(arm7: Any) -> None:
-    """No fallback for the probe; with a model error its leak allowance (preload_nd.ProbeLeak)
-    is the Python loop's, by name; a payload (refused by preload_nd.probe_refusal in both
-    loops) is not the kernel's either."""
+    """No fallback for the probe, with a model error too (its leak allowance in the kernel:
+    tests/test_arm_compiled_probe_leak.py); a payload (refused by preload_nd.probe_refusal in
+    both loops) is not the kernel's."""
     if arm_compiled.cache.available() is not None:
         pytest.skip(f"no compiled step here: {arm_compiled.cache.available()}")
     assert arm_compiled.unsupported(arm7, _settings(0.1)) is None
-    why = arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2))
-    assert why == "the detector's probe's leak allowance (--detect-probe with --model-error)"
+    assert arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2)) is None
     assert (arm_compiled.unsupported(arm7, _settings(0.1, payload=(0.5, 0.0)))
             == "the detector's probe (--detect-probe) with a payload")
 

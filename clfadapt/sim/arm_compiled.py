@@ -94,7 +94,8 @@ SPEC = cache.KernelSpec(
     prefix="arm-kernel",
     sources=("arm_abi.py", "arm_kernel.py", "compiled_kernel.py", "compiled_abi.py",
              "../taskspace/law_compiled.py", "governor_compiled.py",
-             "../taskspace/preload_compiled.py", "../taskspace/preload_nd_compiled.py"),
+             "../taskspace/preload_compiled.py", "../taskspace/preload_nd_compiled.py",
+             "../taskspace/probe_leak_compiled.py"),
     builder="clfadapt.sim.arm_kernel", lock="build-arm.lock", log="build-arm.log",
     warm="clfadapt.sim.arm_compiled:warm_up", loaded=[], damage=[])
 """The arm kernel in the cache of :mod:`clfadapt.sim.compiled` (files ``arm-kernel-KEY.*``)."""
@@ -113,10 +114,11 @@ def unsupported(robot: Any, s: Any) -> str | None:
     if getattr(s, "detect_probe", None) is not None:
         if getattr(s, "payload", (0.0,))[0] > 0.0:  # refused: preload_nd.probe_refusal
             return "the detector's probe (--detect-probe) with a payload"
-        if getattr(s, "model_error", 0.0) > 0.0:
-            # the leak allowance (preload_nd.ProbeLeak: each body's inertia at every
-            # sample) is the Python loop's only
-            return "the detector's probe's leak allowance (--detect-probe with --model-error)"
+        if getattr(s, "model_error", 0.0) > 0.0 and len(getattr(robot, "loops", ())) > 0:
+            # the leak allowance's Q = Minv_c^1/2 of a closed chain: the constrained
+            # directions' rounding eigenvalues (probe_leak_compiled) stay the Python loop's
+            return ("the detector's probe's leak allowance on a closed chain (--detect-probe "
+                    "with --model-error and connect loops)")
     coriolis = getattr(s, "peer", None) in CORIOLIS_PEERS
     checks = (
         (getattr(s, "peer", None) not in (None, "computed-torque", *CORIOLIS_PEERS),
@@ -209,6 +211,7 @@ class ArmRun(NamedTuple):
     comp: Any = None  # the composite adaptation's (g_c [1/s], v^2 [m^2/s^2]) or None
     said: Any = None  # MuJoCo's warnings of the run (list of str; the reset message's words)
     probe: Any = None  # the detector's probe (preload_nd.ArmProbe) or None
+    leak: Any = None  # its leak allowance under a model error (preload_nd.ProbeLeak) or None
 
 
 def _reference_rows(r: ArmRun, N: int, dt: float) -> np.ndarray:
@@ -321,6 +324,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     lpa = _loop_array(robot)
     lsc = np.zeros(arm_abi.loop_offsets(nv, len(robot.loops))[-1])
     pra = _probe_array(r, k, m)
+    lka = _leak_array(r, len(dofs), k)
     from clfadapt.sim.arm_loop import (
         _BAD,
         _STEP1_BAD,
@@ -347,6 +351,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                            AP.jacdot), names, strict=True):
         pp[slot] = cache.c_address(name)
     pp[AP.fwdact] = cache.c_address("mj_fwdActuation")
+    pp[AP.jacbc] = cache.c_address("mj_jacBodyCom") if r.leak is not None else 0
     pp[AP.pm], pp[AP.pd], pp[AP.cm], pp[AP.cd] = pm._address, pd._address, cmm._address, \
         dd._address
 
@@ -374,7 +379,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.s_qpos, sh.qpos), (AP.s_qvel, sh.qvel), (AP.s_bias, sh.qfrc_bias),
                     (AP.s_passive, sh.qfrc_passive), (AP.gov, gva), (AP.GL, GL),
                     (AP.c_aforce, dd.actuator_force), (AP.oth, oth), (AP.ofs, ofs),
-                    (AP.lp, lpa), (AP.lsc, lsc), (AP.pa, pra)):
+                    (AP.lp, lpa), (AP.lsc, lsc), (AP.pa, pra), (AP.lk, lka),
+                    (AP.c_ximat, dd.ximat)):
         pp[slot] = addr(a)
     pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
@@ -445,6 +451,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
     ip[AI.no] = robot._others.size  # their force leaves b_q (MjcfRobot.state)
     ip[AI.nl] = len(robot.loops)  # the constraint-projected readout (_loop_reduce)
     ip[AI.probe] = r.probe is not None  # the detector's probe: its pattern Python's
+    ip[AI.pleak] = r.leak is not None  # its leak allowance (a model error)
     ip[AI.ff] = bool(r.law.feedforward)  # else Proposition 1's form (the paper's, regulating)
     if r.law._bl2 is not None:  # the friction cover's boundary layer: 2 |P21|_2 eps
         ip[AI.bl], fp[AF.bl2] = 1, float(r.law._bl2)
@@ -504,6 +511,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
             i -= 1  # the last written sample (the loop's n = i + 1 after this run)
             break
         c_hat = chat.reshape(m, m).copy()
+        if r.leak is not None:  # the kernel's committed leak state for the loop's ProbeLeak
+            _leak_absorb(r.leak, lka, len(dofs), k)
         stop, wrote, c_hat = _py_step(r, i, dt, REF[i], c_hat, limit_seen,
                                       (NQ[i] if noise_q else None, NV[i] if noise_v else None,
                                        sens), health, kfa, (dfa, dpar["o"]),
@@ -511,6 +520,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         chat[:] = c_hat.ravel()
         if r.probe is not None:  # the pattern the loop's ArmProbe chose (or kept)
             _probe_sync(r.probe, pra, k)
+        if r.leak is not None:  # and the state its ProbeLeak moved on
+            _leak_sync(r.leak, lka, len(dofs), k)
         written = i + 1 if wrote else i
         for j, jid in enumerate(jl):
             jseen[j] = int(jid) in limit_seen
@@ -538,6 +549,8 @@ def run(r: ArmRun) -> tuple[int, str, str]:
         _kf_load(r.kf, kfa, m)
     if r.probe is not None:  # the probe's last level as the loop leaves it
         _probe_absorb(r.probe, pra)
+    if r.leak is not None:  # its leak's filter and history too
+        _leak_absorb(r.leak, lka, len(dofs), k)
     if r.det is not None:  # the detector's too; the law's health the loop's
         _det_load(r.det[0], r.det[1], dfa, dpar["o"])
     if r.bel is not None:
@@ -918,11 +931,18 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
         fr = (st.Jbar[fd], robot.fric[fd])
     eff_true, stuck_true, eff_bel, stuck_bel = health
     det = r.det
+    allow = None
+    if r.leak is not None and det is not None:  # the probe's leak: the detector's allowance
+        from clfadapt.sim.arm_loop import _body_parts
+
+        r.leak.step()
+        allow = r.leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det[1].lags,
+                                 det[1].thrs, _body_parts(r.cm, cd))
     if det is not None and dfa is not None:  # the loop's detector and supervisor
         dkf, dtest, LOST, fidx, faults = det
         aq_prev = _det_load(dkf, dtest, *dfa)
         h_dir, rows["RES"][i] = _detect(dkf, dtest, q, qd, aq_prev, st, ctl,
-                                        (eff_bel, stuck_bel), faults, t, r.events)
+                                        (eff_bel, stuck_bel), faults, t, r.events, allow)
     law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                    stuck_bel if np.any(stuck_bel != 0.0) else None)
     b_hat = None if offa is None else offa[:m].copy()
@@ -954,7 +974,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     if s.posture > 0.0 and k > m:
         u = _null_space(ctl, cd, st, u, r.q_post, s.posture, eff_bel)
     if r.probe is not None:  # the detector's probe: +-a along null((D J_u)^T)
+        u_law = u
         u = r.probe.apply(i, u, st.J, eff_bel, r.lim, r.share)
+        if r.leak is not None:  # its joint torque (the limit below scales no probed u)
+            r.leak.push(st.B.T @ (eff_bel * (u - u_law)))
     sat = out.saturated
     lim = r.lim
     clipped = False
@@ -1057,3 +1080,28 @@ def _probe_absorb(pr: Any, pra: np.ndarray) -> None:
     from clfadapt.taskspace.preload_nd_compiled import absorb
 
     absorb(pr, pra)
+
+
+def _leak_array(r: ArmRun, ndof: int, k: int) -> np.ndarray:
+    """The probe's leak allowance for the kernel (taskspace.probe_leak_compiled.pack, the
+    controller's model's bodies; the header alone, zeros, without one)."""
+    from clfadapt.taskspace import probe_leak_compiled
+
+    if r.leak is None:
+        return np.zeros(probe_leak_compiled.LK_N)
+    return probe_leak_compiled.pack(r.leak, r.cm, ndof, k)
+
+
+def _leak_sync(leak: Any, lka: np.ndarray, ndof: int, k: int) -> None:
+    """After a sample Python stepped: its ProbeLeak's state, for the kernel."""
+    from clfadapt.taskspace.probe_leak_compiled import sync
+
+    sync(leak, lka, ndof, k)
+
+
+def _leak_absorb(leak: Any, lka: np.ndarray, ndof: int, k: int) -> None:
+    """The kernel's committed leak state into the loop's ProbeLeak (before a sample Python
+    steps; after the run)."""
+    from clfadapt.taskspace.probe_leak_compiled import absorb
+
+    absorb(leak, lka, ndof, k)

@@ -56,7 +56,7 @@ from clfadapt.sim.compiled_kernel import (
     _pointer,
     _py_hypot,
 )
-from clfadapt.taskspace import preload_nd_compiled
+from clfadapt.taskspace import preload_nd_compiled, probe_leak_compiled
 
 __all__ = ["build"]
 
@@ -112,6 +112,22 @@ def _call_jac(typingctx: Any, fn: Any, m: Any, d: Any, jp: Any, jr: Any, pt: Any
     return sig, codegen
 
 
+@intrinsic
+def _call_jacb(typingctx: Any, fn: Any, m: Any, d: Any, jp: Any, jr: Any, body: Any) -> Any:
+    """Call ``void mj_jacBodyCom(const mjModel*, const mjData*, mjtNum*, mjtNum*, int)`` at
+    address ``fn``."""
+    sig = types.void(types.intp, types.intp, types.intp, types.intp, types.intp, types.int32)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(),
+                                                      [i64] * 4 + [i32]).as_pointer())
+        builder.call(f, list(args[1:]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 def _jit(f: Any) -> Any:
     return njit(**_JIT)(f)
 
@@ -125,6 +141,10 @@ _loop_offsets = _jit(pytypes.FunctionType(c.loop_offsets.__code__, {}, "loop_off
 _GVS = c.GV  # the governed reference's slots in ``gov``, frozen into the code
 _ARMPRB = _jit_law(preload_nd_compiled)  # the detector's probe on the arm (--detect-probe)
 _arm_probe, _arm_probe_stale = _ARMPRB["probe"], _ARMPRB["stale"]
+_LEAK = _jit_law(probe_leak_compiled)  # the probe's leak allowance (--model-error)
+_lk_offsets, _lk_step, _lk_frame = _LEAK["offsets"], _LEAK["step"], _LEAK["body_frame"]
+_lk_allow, _lk_save, _lk_push = _LEAK["allowance"], _LEAK["save"], _LEAK["push"]
+_lk_commit = _LEAK["commit"]
 
 
 @njit(**_JIT)
@@ -652,13 +672,15 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
              nmax: float, lag0: int, lag1: int, dofs: Any, Mq: Any, Minv: Any, B: Any,
              hl: Any, g_thr: int, g_ring: int, g_r: int, g_nc: int, g_c: int, g_w1: int, g_hd: int,
              g_rest: int, g_idx: int, g_dr: int, g_keys: int, kc: int, confirm: int,
-             fit_tol: float, margin: float) -> bool:
+             fit_tol: float, margin: float, cut: float) -> bool:
     """``ArmDetector.check``'s fit on a sample whose test has failed for its persistence:
     True where the sample ends in a declaration or a change not yet reported (Python's: its
     event), else the counters' new run and run_j set among the sample's new counters (the
     sample is the kernel's).
     dr is the chosen lag's scaled change, the motors' directions h_j = (Minv B_j^T) M_q on
-    the dofs (arm_loop._motor_directions), the motors told dead left out."""
+    the dofs (arm_loop._motor_directions), the motors told dead left out; ``cut`` the tested
+    lag's leak allowance (0 without one, ArmDetector.check's ``allow``): a fit may leave that
+    much more, and ``nmax`` is then |dr| - cut."""
     lag = lag0 if lsel == 0 else lag1
     slot = ((cnt - 1 - lag) % cap) * ndof
     for j in range(ndof):
@@ -702,7 +724,7 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
         nr += 1
     nok = 0
     for p in range(nr):
-        if da[g_rest + p] <= fit_tol * nmax:
+        if da[g_rest + p] <= fit_tol * nmax + cut:
             nok += 1
     # the consistent motors come first in the order (their rests are the smallest)
     unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
@@ -1655,6 +1677,11 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     othr, ofsa = _i64p(pp[P.oth]), _f64p(pp[P.ofs])
     lpa, lsb = _f64p(pp[P.lp]), pp[P.lsc]
     prb_on, pra = ip[I.probe] != 0, _f64p(pp[P.pa])  # the detector's probe (preload_nd)
+    pl_on, lkb = ip[I.pleak] != 0, pp[P.lk]  # its leak allowance (probe_leak_compiled)
+    lka, c_ximat, fjbc = _f64p(lkb), _f64p(pp[P.c_ximat]), pp[P.jacbc]
+    nbl = int(lka[probe_leak_compiled.LK_NB])
+    lko = _lk_offsets(nv, ndof, nbl, int(lka[probe_leak_compiled.LK_DEPTH]), k)
+    lko_id, lko_jp, lko_jr, lko_rho = lko[0], lko[12], lko[13], lko[23]
     r_null = k - m
     mm = 2 * m
     while True:
@@ -1893,6 +1920,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             ip[I.i] = i
             return c.PY_STEP
         if det_on:  # the detector: its KalmanND.step on the sensed joints, committed below
+            if pl_on:  # the probe's leak: ProbeLeak.step on the last torque (new slots)
+                _lk_step(lka, nv, ndof, k)
             if da[g_st] == 0.0:  # the first sample: p = q, v = qd (or 0), d = 0
                 for j in range(ndof):
                     da[g_np + j] = c_qpos[adr[j]]
@@ -1931,6 +1960,15 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 if hlen > dL:
                     nmax = -1.0
                     lsel = 0
+                    cut = 0.0  # the allowance of the lag tested (in its thresholds)
+                    if pl_on:  # ProbeLeak.allowance: each body's Jp, Jr, then rho per lag
+                        for b in range(nbl):
+                            _call_jacb(fjbc, cm, cd, lkb + 8 * (lko_jp + 3 * b * nv),
+                                       lkb + 8 * (lko_jr + 3 * b * nv), int(lka[lko_id + b]))
+                        _lk_frame(lka, c_ximat, nv, ndof, k)
+                        _lk_allow(lka, Minv, Mq, dofs, da, g_thr, nv, ndof, k, nlags,
+                                  ip[I.lag0], ip[I.lag1])
+                        nmax = -math.inf
                     for li in range(nlags):
                         lag = ip[I.lag0] if li == 0 else ip[I.lag1]
                         if hlen <= lag:
@@ -1941,7 +1979,13 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + li * ndof + j]
                             s2 += dj * dj
                         nd2 = math.sqrt(s2)
-                        if nd2 > nmax:
+                        if pl_on:  # the lag exceeding its allowance most (ArmDetector._allowed)
+                            over = nd2 - lka[lko_rho + li]
+                            if over > nmax:
+                                nmax = over
+                                lsel = li
+                                cut = lka[lko_rho + li]
+                        elif nd2 > nmax:
                             nmax = nd2
                             lsel = li
                     if nmax <= 1.0:
@@ -1952,7 +1996,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                                 da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
                                 ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,
                                 g_c, g_w1, g_hd, g_rest, g_idx, g_dr, g_keys, kc, confirm, fit_tol,
-                                margin):  # a declaration or a new note: Python's
+                                margin, cut):  # a declaration or a new note: Python's
                             ip[I.i] = i
                             return c.PY_STEP
         V = 0.0
@@ -2287,9 +2331,13 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     pv[a] = acc
             for a in range(k):
                 tau[a] = (tau[a] + pv[a]) * (1.0 if hl[2 * k + a] > 0.0 else 0.0)
+        if pl_on:  # the command before the probe (ProbeLeak's u_law)
+            _lk_save(lka, tau, nv, ndof, k)
         if prb_on and _arm_probe(pra, tau, J, hl, 2 * k, k, m, i) == 2:  # +-a along
             ip[I.i] = i  # null((D J_u)^T) (J is D J_u); near numpy's rank cut: Python's
             return c.PY_STEP
+        if pl_on:  # ProbeLeak.push: the probe's joint torque B^T D (u - u_law)
+            _lk_push(lka, tau, B, hl, 2 * k, nv, ndof, k)
         sat = False
         if lim_on:
             mx = 0.0
@@ -2352,6 +2400,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 da[g_c + 4] = da[g_c + 4] + 1.0
             da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
             da[g_c + 3] = da[g_nc + 4]
+            if pl_on:  # the leak's filter, torque and history move on
+                _lk_commit(lka, nv, ndof, k)
             # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s
             for q in range(nv):
                 acc = 0.0

@@ -1448,7 +1448,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                 share, q_post, rows, bids, events, progress, kf,
                 None if det is None else (det_kf, det, LOST, fidx, faults),
                 (eff_bel, stuck_bel), b_true, ct, cp, shadow if cp is not None else None,
-                k_comp, said=said, probe=probe))
+                k_comp, said=said, probe=probe, leak=leak))
             compiled_ran = True
     for i in range(0 if compiled_ran else N):  # none after a compiled run (i: its last)
         t = i * dt

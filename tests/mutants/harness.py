@@ -45,6 +45,7 @@ from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
 from .planar25 import P25_MUTANTS
+from .probeleak_kernel import PROBELEAK_KERNEL_MUTANTS
 from .r28_identify import R28_MUTANTS
 from .round3 import ROUND3_MUTANTS
 from .sweep25 import SWEEP25_MUTANTS
@@ -437,7 +438,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in SWEEP25_MUTANTS)
                                + tuple(Mutant(*row) for row in P25_MUTANTS)
                                + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS)
-                               + tuple(Mutant(*row) for row in ARMPROBE_MUTANTS))
+                               + tuple(Mutant(*row) for row in ARMPROBE_MUTANTS)
+                               + tuple(Mutant(*row) for row in PROBELEAK_KERNEL_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------

@@ -1,0 +1,390 @@
+"""The probe's leak allowance under a model error (:class:`~clfadapt.taskspace.preload_nd.
+ProbeLeak`, ``--detect-probe`` with ``--model-error``) in the form :mod:`clfadapt.sim.
+arm_kernel` compiles (numba, no LAPACK, no allocation; issue 25).
+
+The readable reference is ``ProbeLeak`` (its module docstring, "The leak of a model error"
+and "Body by body"). What the kernel does per sample, on pointers (numpy arrays here, so the
+functions run as they are in Python too; ``tests/test_arm_compiled_probe_leak.py`` compares
+them with ``ProbeLeak`` on random states):
+
+- :func:`step`: ``ProbeLeak.step``, the detector filter's steady gain run on the probe's
+  joint torque, the same arithmetic in the same order, into the sample's new slots (the
+  kernel commits them with the detector's state, :func:`commit`, so a sample it hands to
+  Python leaves them untouched);
+- :func:`allowance`: ``ProbeLeak.allowance``, rho per lag: for Delta f the filtered torque's
+  change over the lag, w = Minv Delta f, v_b = M_b w and A = T^-1 M_qd,
+  e / (1 - e) sum_b (|A Minv v_b| + e |A Q|_2 |Q v_b|). Where Python builds each body's
+  M_b = m_b Jp_b^T Jp_b + Jr_b^T R_b I_b R_b^T Jr_b and then M_b w, the kernel takes
+  v_b = m_b Jp_b^T (Jp_b w) + Jr_b^T (R_b I_b R_b^T (Jr_b w)) (the same vector, another
+  order of its sums: to rounding); Jp_b, Jr_b are MuJoCo's ``mj_jacBodyCom`` of the
+  controller's model at its data (the kernel calls it by address into ``lk``,
+  :func:`body_frame` then reads the data's ``ximat``). Q = Minv^1/2 is numpy's ``eigh``
+  there (:func:`~clfadapt.taskspace.preload_nd.leak_split`): here one-sided Jacobi
+  rotations on Minv (:func:`jacobi`), V its eigenvectors and lambda_i = v_i^T Minv v_i,
+  Q = V diag(sqrt(max(lambda, 0))) V^T; |A Q|_2 is numpy's SVD there, here the largest
+  column norm after one-sided Jacobi on A Q. Both to rounding on the serial arms the kernel
+  takes (Minv positive definite; a closed chain's constrained Minv_c, whose null directions'
+  rounding eigenvalues numpy and Jacobi take apart at sqrt(eps), stays the Python loop's).
+- :func:`save` / :func:`push`: the command before the probe, then ``ProbeLeak.push``'s
+  B^T D (u - u_law) into the sample's new torque.
+
+``lk`` (:func:`pack`, :func:`offsets`): [e [-], dt [s], depth (samples of history), the
+bodies nb, cnt (the f's appended, the initial zeros counted: the newest at slot
+(cnt - 1) % depth), the filter's velocity measured (1 / 0), its gain K (3, 2) row-major (the
+second column 0 where one)], then the bodies' ids, masses [kg] and principal inertias (3 each)
+[kg m^2] of the controller's model, the filter's error in p, v and its d^ f, the torque [N m]
+(nv each), their new values (4 nv), the history of f (depth, nv), the bodies' Jp, Jr (3, nv
+each) and R I R^T (3, 3), the command before the probe (k), and scratch: Q (nv, nv), the
+Jacobi's matrix (nv, nv) and V (nv, nv), A Q (ndof, nv), w, v, y (nv each), rho (2).
+
+This module imports no numba; :data:`COMPILED` names the functions the kernel module jits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from clfadapt.sim.compiled_abi import source_digest
+
+__all__ = ["COMPILED", "LK_N", "absorb", "allowance", "bodies", "body_frame", "commit",
+           "fill_bodies", "jacobi", "offsets", "pack", "push", "save", "step", "sync"]
+
+SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
+
+COMPILED = ("offsets", "step", "jacobi", "sym_sqrt", "body_frame", "allowance", "save",
+            "push", "commit")
+
+LK_EPS, LK_DT, LK_DEPTH, LK_NB, LK_CNT, LK_VEL, LK_K = 0, 1, 2, 3, 4, 5, 6
+LK_N = 12  # the header's floats (K: 6 of them)
+
+
+def offsets(nv: int, ndof: int, nb: int, depth: int, k: int) -> tuple[int, ...]:
+    """Where the bodies' ids, masses, inertias, ep, ev, f, tau, their new values, the
+    history, Jp, Jr, R I R^T, the command before the probe, Q, the Jacobi's matrix and V,
+    A Q, w, v, y and rho sit in ``lk``; the last entry is the size."""
+    o_id = LK_N
+    o_ms = o_id + nb
+    o_in = o_ms + nb
+    o_ep = o_in + 3 * nb
+    o_ev = o_ep + nv
+    o_f = o_ev + nv
+    o_t = o_f + nv
+    o_nep = o_t + nv
+    o_nev = o_nep + nv
+    o_nf = o_nev + nv
+    o_nt = o_nf + nv
+    o_h = o_nt + nv
+    o_jp = o_h + depth * nv
+    o_jr = o_jp + 3 * nb * nv
+    o_ri = o_jr + 3 * nb * nv
+    o_u0 = o_ri + 9 * nb
+    o_q = o_u0 + k
+    o_a = o_q + nv * nv
+    o_vm = o_a + nv * nv
+    o_aq = o_vm + nv * nv
+    o_w = o_aq + ndof * nv
+    o_v = o_w + nv
+    o_y = o_v + nv
+    o_rho = o_y + nv
+    return (o_id, o_ms, o_in, o_ep, o_ev, o_f, o_t, o_nep, o_nev, o_nf, o_nt, o_h, o_jp, o_jr,
+            o_ri, o_u0, o_q, o_a, o_vm, o_aq, o_w, o_v, o_y, o_rho, o_rho + 2)
+
+
+def step(lk: Any, nv: int, ndof: int, k: int) -> None:
+    """ProbeLeak.step into the new slots: ev = ev + dt (tau - f), ep = ep + dt ev, then the
+    gain's correction (the same arithmetic, in its order)."""
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    o_ep, o_ev, o_f, o_t, o_nep, o_nev, o_nf = o[3], o[4], o[5], o[6], o[7], o[8], o[9]
+    dt = lk[LK_DT]
+    K00, K01, K10, K11, K20, K21 = (lk[LK_K], lk[LK_K + 1], lk[LK_K + 2], lk[LK_K + 3],
+                                    lk[LK_K + 4], lk[LK_K + 5])
+    vel = lk[LK_VEL] != 0.0
+    for q in range(nv):
+        ev = lk[o_ev + q] + dt * (lk[o_t + q] - lk[o_f + q])
+        ep = lk[o_ep + q] + dt * ev
+        if vel:
+            lk[o_nep + q] = ep - (K00 * ep + K01 * ev)
+            lk[o_nev + q] = ev - (K10 * ep + K11 * ev)
+            lk[o_nf + q] = lk[o_f + q] + K20 * ep + K21 * ev
+        else:
+            lk[o_nep + q] = ep - K00 * ep
+            lk[o_nev + q] = ev - K10 * ep
+            lk[o_nf + q] = lk[o_f + q] + K20 * ep
+
+
+def jacobi(lk: Any, o_a: int, rows: int, cols: int, o_v: int, want_v: bool) -> None:
+    """One-sided Jacobi on lk[o_a:] (rows, cols): its columns made orthogonal, A <- A V (their
+    norms the singular values); with ``want_v`` lk[o_v:] (cols, cols) <- V (the arm kernel's
+    ``_jacobi``, on offsets)."""
+    if want_v:
+        for i in range(cols):
+            for j in range(cols):
+                lk[o_v + i * cols + j] = 1.0 if i == j else 0.0
+    for _ in range(80):
+        rot = False
+        for p in range(cols - 1):
+            for q in range(p + 1, cols):
+                al = 0.0
+                be = 0.0
+                ga = 0.0
+                for r in range(rows):
+                    x = lk[o_a + r * cols + p]
+                    y = lk[o_a + r * cols + q]
+                    al += x * x
+                    be += y * y
+                    ga += x * y
+                if ga == 0.0 or ga * ga <= 1e-30 * (al * be):  # |ga| <= 1e-15 sqrt(al be)
+                    continue
+                rot = True
+                xz = be - al
+                yz = 2.0 * ga
+                t = yz / (abs(xz) + math.sqrt(xz * xz + yz * yz))
+                if xz < 0.0:
+                    t = -t
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                for r in range(rows):
+                    x = lk[o_a + r * cols + p]
+                    y = lk[o_a + r * cols + q]
+                    lk[o_a + r * cols + p] = cs * x - sn * y
+                    lk[o_a + r * cols + q] = sn * x + cs * y
+                if want_v:
+                    for r in range(cols):
+                        x = lk[o_v + r * cols + p]
+                        y = lk[o_v + r * cols + q]
+                        lk[o_v + r * cols + p] = cs * x - sn * y
+                        lk[o_v + r * cols + q] = sn * x + cs * y
+        if not rot:
+            return
+
+
+def sym_sqrt(lk: Any, Minv: Any, nv: int, o_q: int, o_a: int, o_v: int) -> None:
+    """Q = Minv^1/2 into lk[o_q:] (leak_split): Jacobi on (Minv + Minv^T) / 2, lambda_i =
+    v_i^T (A v_i) (A v_i the rotated column), Q = V diag(sqrt(max(lambda, 0))) V^T."""
+    for i in range(nv):
+        for j in range(nv):
+            lk[o_a + i * nv + j] = 0.5 * (Minv[i * nv + j] + Minv[j * nv + i])
+    jacobi(lk, o_a, nv, nv, o_v, True)
+    for c in range(nv):  # the square roots, over the Jacobi's matrix's first row
+        lam = 0.0
+        for r in range(nv):
+            lam += lk[o_v + r * nv + c] * lk[o_a + r * nv + c]
+        lk[o_a + c] = math.sqrt(lam) if lam > 0.0 else 0.0
+    for i in range(nv):
+        for j in range(nv):
+            acc = 0.0
+            for c in range(nv):
+                acc += lk[o_v + i * nv + c] * lk[o_a + c] * lk[o_v + j * nv + c]
+            lk[o_q + i * nv + j] = acc
+
+
+def body_frame(lk: Any, ximat: Any, nv: int, ndof: int, k: int) -> None:
+    """Each body's R I R^T (3, 3) from the controller's data's ``ximat`` (nbody, 9) and the
+    model's principal inertia (body_inertias' (R * I) @ R.T, in its order)."""
+    nb = int(lk[LK_NB])
+    o = offsets(nv, ndof, nb, int(lk[LK_DEPTH]), k)
+    o_id, o_in, o_ri = o[0], o[2], o[14]
+    for b in range(nb):
+        r0 = 9 * int(lk[o_id + b])
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += ximat[r0 + 3 * i + c] * lk[o_in + 3 * b + c] * ximat[r0 + 3 * j + c]
+                lk[o_ri + 9 * b + 3 * i + j] = acc
+
+
+def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: int,
+              ndof: int, k: int, nlags: int, lag0: int, lag1: int) -> None:
+    """ProbeLeak.allowance into lk's rho (one per lag, in that lag's thresholds): ``Minv``,
+    ``Mq`` (nv, nv) the model's, ``dofs`` (ndof,) the mechanism's, ``thr[o_thr + li ndof +
+    j]`` lag li's thresholds; the bodies' Jp, Jr and R I R^T in ``lk`` (:func:`body_frame`),
+    the new f of :func:`step`."""
+    nb, depth = int(lk[LK_NB]), int(lk[LK_DEPTH])
+    o = offsets(nv, ndof, nb, depth, k)
+    o_ms, o_nf, o_h, o_jp, o_jr, o_ri = o[1], o[9], o[11], o[12], o[13], o[14]
+    o_q, o_a, o_vm, o_aq, o_w, o_v, o_y, o_rho = (o[16], o[17], o[18], o[19], o[20], o[21],
+                                                  o[22], o[23])
+    e = lk[LK_EPS]
+    cnt = int(lk[LK_CNT])
+    qdone = False
+    for li in range(nlags):
+        lag = lag0 if li == 0 else lag1
+        slot = ((cnt - lag) % depth) * nv  # hist[-1 - lag], the new f being hist[-1]
+        mx = 0.0
+        for a in range(nv):  # w = Minv Delta f
+            acc = 0.0
+            for b in range(nv):
+                acc += Minv[a * nv + b] * (lk[o_nf + b] - lk[o_h + slot + b])
+            lk[o_w + a] = acc
+            if abs(acc) > mx or acc != acc:
+                mx = abs(acc)
+        if not mx > 0.0:  # (NaN too: leak_bound_bodies' max)
+            lk[o_rho + li] = 0.0
+            continue
+        if not qdone:
+            sym_sqrt(lk, Minv, nv, o_q, o_a, o_vm)
+            qdone = True
+        t0 = o_thr + li * ndof
+        for j in range(ndof):  # A Q, A = T^-1 M_qd on the dofs' columns
+            for c in range(nv):
+                acc = 0.0
+                for l2 in range(ndof):
+                    acc += (Mq[dofs[j] * nv + dofs[l2]] / thr[t0 + j]) * lk[o_q + dofs[l2] * nv
+                                                                          + c]
+                lk[o_aq + j * nv + c] = acc
+                lk[o_a + j * nv + c] = acc
+        jacobi(lk, o_a, ndof, nv, o_vm, False)
+        s2 = 0.0
+        for c in range(nv):  # |A Q|_2: the largest column
+            acc = 0.0
+            for r in range(ndof):
+                acc += lk[o_a + r * nv + c] * lk[o_a + r * nv + c]
+            if acc > s2:
+                s2 = acc
+        aq = math.sqrt(s2)
+        total = 0.0
+        for b in range(nb):
+            pj = o_jp + 3 * b * nv
+            rj = o_jr + 3 * b * nv
+            t1, t2, t3 = 0.0, 0.0, 0.0  # Jp w
+            r1, r2, r3 = 0.0, 0.0, 0.0  # Jr w
+            for q in range(nv):
+                wq = lk[o_w + q]
+                t1 += lk[pj + q] * wq
+                t2 += lk[pj + nv + q] * wq
+                t3 += lk[pj + 2 * nv + q] * wq
+                r1 += lk[rj + q] * wq
+                r2 += lk[rj + nv + q] * wq
+                r3 += lk[rj + 2 * nv + q] * wq
+            ri = o_ri + 9 * b
+            s1 = lk[ri] * r1 + lk[ri + 1] * r2 + lk[ri + 2] * r3
+            s2b = lk[ri + 3] * r1 + lk[ri + 4] * r2 + lk[ri + 5] * r3
+            s3 = lk[ri + 6] * r1 + lk[ri + 7] * r2 + lk[ri + 8] * r3
+            mb = lk[o_ms + b]
+            for q in range(nv):  # v = M_b w
+                lk[o_v + q] = (mb * (lk[pj + q] * t1 + lk[pj + nv + q] * t2
+                                     + lk[pj + 2 * nv + q] * t3)
+                               + (lk[rj + q] * s1 + lk[rj + nv + q] * s2b
+                                  + lk[rj + 2 * nv + q] * s3))
+            for q in range(nv):  # y = Minv v
+                acc = 0.0
+                for q2 in range(nv):
+                    acc += Minv[q * nv + q2] * lk[o_v + q2]
+                lk[o_y + q] = acc
+            na = 0.0
+            for j in range(ndof):  # |A Minv v|
+                acc = 0.0
+                for l2 in range(ndof):
+                    acc += (Mq[dofs[j] * nv + dofs[l2]] / thr[t0 + j]) * lk[o_y + dofs[l2]]
+                na += acc * acc
+            nq = 0.0
+            for q in range(nv):  # |Q v|
+                acc = 0.0
+                for q2 in range(nv):
+                    acc += lk[o_q + q * nv + q2] * lk[o_v + q2]
+                nq += acc * acc
+            total += math.sqrt(na) + e * aq * math.sqrt(nq)
+        lk[o_rho + li] = e / (1.0 - e) * total
+
+
+def save(lk: Any, u: Any, nv: int, ndof: int, k: int) -> None:
+    """The command (k,) before the probe (ProbeLeak's u_law)."""
+    o_u0 = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)[15]
+    for a in range(k):
+        lk[o_u0 + a] = u[a]
+
+
+def push(lk: Any, u: Any, B: Any, hl: Any, e0: int, nv: int, ndof: int, k: int) -> None:
+    """ProbeLeak.push into the new torque: B^T (D (u - u_law)) (nv,), ``B`` (k, nv) the
+    normalised moment arms, D the law's d at ``hl[e0:]``, ``u`` (k,) the probed command."""
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    o_nt, o_u0 = o[10], o[15]
+    for q in range(nv):
+        acc = 0.0
+        for a in range(k):
+            acc += B[a * nv + q] * (hl[e0 + a] * (u[a] - lk[o_u0 + a]))
+        lk[o_nt + q] = acc
+
+
+def commit(lk: Any, nv: int, ndof: int, k: int) -> None:
+    """The sample is the kernel's: the new ep, ev, f, tau in place, f into the history."""
+    depth = int(lk[LK_DEPTH])
+    o = offsets(nv, ndof, int(lk[LK_NB]), depth, k)
+    o_ep, o_h = o[3], o[11]
+    cnt = int(lk[LK_CNT])
+    slot = (cnt % depth) * nv
+    for q in range(nv):
+        for s in range(4):  # ep, ev, f, tau <- their new values
+            lk[o_ep + s * nv + q] = lk[o_ep + (4 + s) * nv + q]
+        lk[o_h + slot + q] = lk[o_ep + 6 * nv + q]
+    lk[LK_CNT] = float(cnt + 1)
+
+
+# -- Python's side -----------------------------------------------------------------------------
+def bodies(model: mujoco.MjModel) -> np.ndarray:
+    """The bodies ``body_inertias`` sums (ids, those with a mass or an inertia)."""
+    return np.array([b for b in range(1, model.nbody)
+                     if model.body_mass[b] > 0.0 or np.any(model.body_inertia[b] > 0.0)],
+                    dtype=int)
+
+
+def pack(leak: Any, model: mujoco.MjModel, ndof: int, k: int) -> np.ndarray:
+    """The loop's :class:`~clfadapt.taskspace.preload_nd.ProbeLeak` ``leak`` for the kernel,
+    with the controller's ``model``'s bodies, ``ndof`` the mechanism's dofs, ``k`` motors."""
+    ids = bodies(model)
+    nv, depth = leak.f.size, len(leak._hist)
+    o = offsets(nv, ndof, ids.size, depth, k)
+    lk = np.zeros(o[-1])
+    lk[LK_EPS], lk[LK_DT], lk[LK_DEPTH], lk[LK_NB] = leak.eps, leak.dt, depth, ids.size
+    K = np.zeros((3, 2))
+    K[:, :leak.K.shape[1]] = leak.K
+    lk[LK_VEL] = leak.K.shape[1] == 2
+    lk[LK_K:LK_K + 6] = K.ravel()
+    lk[o[0]:o[0] + ids.size] = ids
+    lk[o[1]:o[1] + ids.size] = model.body_mass[ids]
+    lk[o[2]:o[2] + 3 * ids.size] = model.body_inertia[ids].ravel()
+    sync(leak, lk, ndof, k)
+    return lk
+
+
+def sync(leak: Any, lk: np.ndarray, ndof: int, k: int) -> None:
+    """The state ``leak`` holds (after a sample Python stepped) into ``lk``: its history in
+    slots 0.. in order."""
+    nv, depth = leak.f.size, int(lk[LK_DEPTH])
+    o = offsets(nv, ndof, int(lk[LK_NB]), depth, k)
+    for at, v in zip(o[3:7], (leak._ep, leak._ev, leak.f, leak._tau), strict=True):
+        lk[at:at + nv] = v
+    for c, f in enumerate(leak._hist):
+        lk[o[11] + c * nv:o[11] + (c + 1) * nv] = f
+    lk[LK_CNT] = float(depth)
+
+
+def absorb(leak: Any, lk: np.ndarray, ndof: int, k: int) -> None:
+    """The kernel's committed state into ``leak`` (before a sample Python steps, and at the
+    run's end)."""
+    nv, depth = leak.f.size, int(lk[LK_DEPTH])
+    o = offsets(nv, ndof, int(lk[LK_NB]), depth, k)
+    leak._ep, leak._ev, leak.f, leak._tau = (lk[at:at + nv].copy() for at in o[3:7])
+    cnt = int(lk[LK_CNT])
+    leak._hist = deque((lk[o[11] + (c % depth) * nv:o[11] + (c % depth + 1) * nv].copy()
+                        for c in range(cnt - depth, cnt)), maxlen=depth)
+
+
+def fill_bodies(lk: np.ndarray, model: mujoco.MjModel, data: mujoco.MjData, ndof: int,
+                k: int) -> None:
+    """What the kernel does before :func:`allowance` (its ``mj_jacBodyCom`` calls by address,
+    here through the bindings) and :func:`body_frame`, at ``data``'s state."""
+    nv = model.nv
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    jp, jr = np.zeros((3, nv)), np.zeros((3, nv))
+    for b, bid in enumerate(lk[o[0]:o[0] + int(lk[LK_NB])].astype(int)):
+        mujoco.mj_jacBodyCom(model, data, jp, jr, int(bid))
+        lk[o[12] + 3 * b * nv:o[12] + 3 * (b + 1) * nv] = jp.ravel()
+        lk[o[13] + 3 * b * nv:o[13] + 3 * (b + 1) * nv] = jr.ravel()
+    body_frame(lk, data.ximat.ravel(), nv, ndof, k)

@@ -1,0 +1,57 @@
+"""Mutants of the probe's leak allowance in the arm kernel (issue 25, helper probek):
+``taskspace/probe_leak_compiled.py`` (the kernel's arithmetic, run as Python by the random
+cases) and its use in ``sim/arm_kernel.py`` and ``sim/arm_compiled.py``, each against
+``tests/test_arm_compiled_probe_leak.py``.
+
+Plain tuples ``(name, file, original, replacement, tests, description)`` as in
+tests/mutants/modules.py; a snippet must occur exactly once in its file.
+"""
+
+from __future__ import annotations
+
+__all__ = ["PROBELEAK_KERNEL_MUTANTS"]
+
+_C = "clfadapt/"
+_T = ("tests/test_arm_compiled_probe_leak.py",)
+_L = _C + "taskspace/probe_leak_compiled.py"
+_K = _C + "sim/arm_kernel.py"
+_P = _C + "sim/arm_compiled.py"
+
+PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    # the kernel's arithmetic (probe_leak_compiled)
+    ("plk-first-order-only", _L,
+     "            total += math.sqrt(na) + e * aq * math.sqrt(nq)",
+     "            total += math.sqrt(na)", _T,
+     "the body-by-body bound without its second-order term e |A Q|_2 |Q v_b|"),
+    ("plk-filter-velocity-gain-lost", _L,
+     "            lk[o_nf + q] = lk[o_f + q] + K20 * ep + K21 * ev",
+     "            lk[o_nf + q] = lk[o_f + q] + K20 * ep", _T,
+     "the leak's filter drops d^'s velocity gain (not the detector's filter any more)"),
+    ("plk-lag-one-short", _L,
+     "        slot = ((cnt - lag) % depth) * nv  # hist[-1 - lag]",
+     "        slot = ((cnt - lag + 1) % depth) * nv  # hist[-1 - lag]", _T,
+     "Delta f over lag - 1 samples, not the lag"),
+    ("plk-history-keeps-old-f", _L,
+     "        lk[o_h + slot + q] = lk[o_ep + 6 * nv + q]",
+     "        lk[o_h + slot + q] = lk[o_ep + 2 * nv + q]", _T,
+     "the history takes the sample's old f, not its new one"),
+    ("plk-push-ignores-health", _L,
+     "            acc += B[a * nv + q] * (hl[e0 + a] * (u[a] - lk[o_u0 + a]))",
+     "            acc += B[a * nv + q] * (u[a] - lk[o_u0 + a])", _T,
+     "the probe's torque of a motor told dead counted (B^T (u - u_law), not B^T D (...))"),
+    # the kernel (a rebuild each)
+    ("plkk-allowance-ignored", _K,
+     "                            over = nd2 - lka[lko_rho + li]",
+     "                            over = nd2 - 0.0 * lka[lko_rho + li]", _T,
+     "the kernel's change test without the allowance (|dr| <= 1 while Python widens it)"),
+    ("plkk-leak-not-committed", _K,
+     "            if pl_on:  # the leak's filter, torque and history move on\n"
+     "                _lk_commit(lka, nv, ndof, k)",
+     "            if pl_on:  # the leak's filter, torque and history move on\n"
+     "                pass", _T,
+     "the leak's filter never moves on in the kernel (rho from Python's samples only)"),
+    # the run (arm_compiled)
+    ("plkc-python-sample-not-synced", _P,
+     "            _leak_sync(r.leak, lka, len(dofs), k)", "            pass", _T,
+     "the leak's state a Python sample moved on never handed back to the kernel"),
+)
