@@ -9,8 +9,11 @@ and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVel
     mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
     Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> [the
     estimator: KalmanND.step] -> [the detector: its KalmanND on the joints, r = M_q d^,
-    ArmDetector.check's statistic, persistence and fit (_det_fit)] -> the law
-    (TaskSpaceLawND, feedforward form, -Lambda d^) -> the null-space posture -> the
+    (the probe with a model error: ProbeLeak's step and allowance rho per lag, each body's
+    mj_jacBodyCom; taskspace/probe_leak_compiled.py) ArmDetector.check's statistic
+    (|dr| - rho), persistence and fit (_det_fit)] -> the law
+    (TaskSpaceLawND, feedforward form, -Lambda d^) -> the null-space posture -> [the
+    detector's probe; with a model error its torque B^T D (u - u_law) for the leak] -> the
     actuators' limit -> W -> [the estimator's a_prev, its state committed] -> [the
     detector's state committed, its model's joint acceleration, the faulted motors' lost
     torque] -> ctrl, the hidden force -C xdot -> the sample's row -> mj_step2

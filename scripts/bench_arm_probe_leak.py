@@ -1,0 +1,120 @@
+"""The probe's leak allowance's cost (issue 25, helper probek), paired in one process: arm7's
+3 cm circle with ``--detect-probe 0.05`` and 20 % model error, compiled (the allowance in the
+kernel: taskspace/probe_leak_compiled.py) and in the Python loop, and the same probed circle
+compiled without the model error; each the CPU slope between a SHORT and a LONG run over a
+bare ``mj_step(nstep=N)`` from the start, ROUNDS interleaved rounds, the load beside each,
+and the samples the compiled runs handed to Python. Writes /tmp/bench_arm_probe_leak.json
+(docs/compiled.md has the figures).
+
+Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD python
+scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.sim import arm_compiled
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
+from clfadapt.sim.references import parse_reference
+
+CASES: dict[str, tuple[bool, float]] = {  # name: (compiled, model error)
+    "leak_compiled": (True, 0.2), "leak_python": (False, 0.2), "probe_compiled": (True, 0.0)}
+
+
+def _positive(kind: type) -> Any:
+    def parse(text: str) -> Any:
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a {kind.__name__}: {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"must be positive: {text}")
+        return v
+
+    return parse
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="arm7's probed circle with 20 %% model error: "
+                                 "the kernel's leak allowance against the Python loop's")
+    ap.add_argument("rounds", type=_positive(int), help="interleaved rounds")
+    ap.add_argument("--short", type=_positive(float), default=0.5, help="short run [s]")
+    ap.add_argument("--long", type=_positive(float), default=3.0, help="long run [s]")
+    ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
+    a = ap.parse_args()
+    if not a.short < a.long:
+        ap.error(f"SHORT must be below LONG: {a.short} >= {a.long}")
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    if a.frictionless:
+        robot.model.dof_frictionloss[:] = 0.0
+    stepped: list[int] = []
+    real = arm_compiled._py_step
+
+    def spy(r: Any, i: int, *x: Any, **kw: Any) -> Any:
+        stepped.append(i)
+        return real(r, i, *x, **kw)
+
+    arm_compiled._py_step = spy
+
+    def run(name: str, dur: float) -> tuple[float, int]:
+        comp, eps = CASES[name]
+        s = ArmSettings(duration=dur, reference=parse_reference("circle:0.03,0.5"),
+                        fault_mode="detect", detect_probe=(0.05, 10.0), model_error=eps)
+        stepped.clear()
+        t0 = time.process_time()
+        res = simulate_arm(robot, s, compiled=comp)
+        t = time.process_time() - t0
+        if comp and res.meta["loop"] != "compiled":
+            raise RuntimeError(res.meta["loop"])
+        return t, len(stepped)
+
+    def bare(n: int) -> float:
+        m = copy.copy(robot.model)
+        d = mujoco.MjData(m)
+        robot.set_start(d)
+        t0 = time.process_time()
+        mujoco.mj_step(m, d, nstep=n)
+        return (time.process_time() - t0) / n
+
+    for name in CASES:  # one-time costs out of the rounds
+        run(name, 0.2)
+    out: dict[str, list[tuple[float, float, float, float, int]]] = {k: [] for k in CASES}
+    n = round((a.long - a.short) / robot.model.opt.timestep)
+    for rd in range(a.rounds):
+        for name in CASES:
+            lo, _ = run(name, a.short)
+            hi, py = run(name, a.long)
+            st = (hi - lo) / n
+            b = bare(n)
+            load = os.getloadavg()[0]
+            out[name].append((st / b, 1e6 * st, 1e6 * b, load, py))
+            print(rd, name, f"{st / b:.2f}x bare, {1e6 * st:.2f} us a step (bare "
+                  f"{1e6 * b:.2f} us), load {load:.1f}, Python samples {py}", flush=True)
+    arm_compiled._py_step = real
+    med = {k: float(np.median([o[1] for o in v])) for k, v in out.items()}
+    pairs = {"python / compiled (20 %)": [p[1] / c[1] for p, c in zip(
+        out["leak_python"], out["leak_compiled"], strict=True)],
+        "compiled 20 % / compiled exact": [c[1] / e[1] for c, e in zip(
+            out["leak_compiled"], out["probe_compiled"], strict=True)]}
+    for name in CASES:
+        print(f"{name:15s} median {med[name]:.2f} us a step, "
+              f"{np.median([o[0] for o in out[name]]):.2f}x bare")
+    for what, r in pairs.items():
+        print(f"{what}: median {np.median(r):.2f}x (rounds {min(r):.2f}-{max(r):.2f})")
+    with open("/tmp/bench_arm_probe_leak.json", "w") as f:
+        json.dump({"rounds": out, "pairs": pairs, "short": a.short, "long": a.long,
+                   "frictionless": a.frictionless}, f)
+
+
+if __name__ == "__main__":
+    main()
