@@ -1,6 +1,6 @@
-"""The probe's leak allowance under a model error (:class:`~clfadapt.taskspace.preload_nd.
-ProbeLeak`, ``--detect-probe`` with ``--model-error``) in the form :mod:`clfadapt.sim.
-arm_kernel` compiles (numba, no LAPACK, no allocation; issue 25).
+"""The probe's leak allowance under a model error (``preload_nd.ProbeLeak``, ``--detect-probe``
+with ``--model-error``) in the form ``arm_kernel`` compiles (numba, no LAPACK, no allocation;
+issue 25).
 
 The readable reference is ``ProbeLeak`` (its module docstring, "The leak of a model error"
 and "Body by body"). What the kernel does per sample, on pointers (numpy arrays here, so the
