@@ -874,7 +874,7 @@ def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np
                      np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),
                      B.ravel().copy(), hl, o[7], o[16], o[12], o[13], o[6], o[14], o[17],
                      o[18], o[19], o[20], o[21], par["kc"], det.confirm, FIT_TOL,
-                     ISOLATE_MARGIN)
+                     ISOLATE_MARGIN, 0.0)  # cut: no leak allowance here
     return bool(go), float(a[o[13] + 2]), float(a[o[13] + 4])
 
 
