@@ -284,3 +284,104 @@ def test_the_isolations_come_at_the_same_sample(arm7_smooth: Any, eps: float, mo
     assert 1.5 < det[0][0] <= 1.6, det
     at = round(det[0][0] / dt)
     assert stepped == [0, round(1.5 / dt), at], (stepped, at)
+
+
+# == the kernel's change test with the allowance ===============================================
+
+def _kernel_fit_allowed(det: Any, r: np.ndarray, allow: tuple[float, ...], h: np.ndarray,
+                        excl: np.ndarray, Mq: np.ndarray, Minv: np.ndarray, B: np.ndarray
+                        ) -> tuple[bool, float, float] | None:
+    """The kernel's statistic with the allowance (the lag exceeding its rho most) and its
+    ``_det_fit`` with that rho as ``cut``, on the state ``det`` has before its check of r:
+    None where the kernel would not reach the fit, else (hand to Python, run, run_j)."""
+    from clfadapt.sim import arm_kernel as ak
+    from clfadapt.taskspace.fault_detect_nd import FIT_TOL, ISOLATE_MARGIN
+
+    n, k = r.size, h.shape[0]
+    hist = [*det._hist, r][-(det.lags[-1] + 1):]
+    if det._quiet > 0 or len(hist) <= det.L:
+        return None
+    nmax, lsel, cut = -np.inf, 0, 0.0
+    for li, (lag, th) in enumerate(zip(det.lags, det.thrs, strict=True)):
+        if len(hist) <= lag:
+            break
+        over = float(np.sqrt(np.sum(((hist[-1] - hist[-1 - lag]) / th) ** 2))) - allow[li]
+        if over > nmax:
+            nmax, lsel, cut = over, li, allow[li]
+    if nmax <= 1.0 or det._bad + 1 < det.P:
+        return None
+    kf = SimpleNamespace(m=n, p=np.zeros(n), v=np.zeros(n), d=np.zeros(n), _started=True,
+                         K=np.zeros((3, 2)), velocity_measured=True)
+    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, n, k)
+    a, o = par["a"], par["o"]
+    cnt = int(a[o[6] + 4]) + 1
+    a[o[12]:o[12] + n] = r
+    a[o[13] + 4] = det._run_j
+    hl = np.concatenate([np.ones(k), np.zeros(k), np.where(excl, 0.0, 1.0), np.zeros(k)])
+    go = ak._det_fit(a, 0, n, k, n, par["cap"], cnt, lsel, nmax, det.lags[0], det.lags[-1],
+                     np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),
+                     B.ravel().copy(), hl, o[7], o[16], o[12], o[13], o[6], o[14], o[17],
+                     o[18], o[19], o[20], o[21], par["kc"], det.confirm, FIT_TOL,
+                     ISOLATE_MARGIN, cut)
+    return bool(go), float(a[o[13] + 2]), float(a[o[13] + 4])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_kernels_fit_with_the_allowance_decides_as_the_check(seed: int) -> None:
+    """Residual steps along one motor's direction with a part off it (0.4-0.7 thresholds,
+    which only the allowance's cut makes consistent), above and below the margin, and two
+    motors at once, under an allowance per lag that changes every 50 samples: on every sample
+    whose test failed for its persistence the kernel's fit hands Python the sample exactly
+    where ``ArmDetector.check(allow=)`` declares or reports, else the same counters; each
+    outcome occurs."""
+    from clfadapt.taskspace.fault_detect_nd import ArmDetector
+
+    rng = np.random.default_rng(100 + seed)
+    n, k = 5, 4
+    Am = rng.normal(size=(n, n))
+    Mq = Am @ Am.T + n * np.eye(n)
+    Minv = np.linalg.inv(Mq)
+    B = rng.normal(size=(k, n))
+    h = (Minv @ B.T).T @ Mq
+    det = ArmDetector(0.002, rng.uniform(0.005, 0.02, n), 1e-3, hold_s=0.025, lag_s=0.015,
+                      long_lag_s=0.05, confirm_s=0.025)
+    excl = np.zeros(k, dtype=bool)
+    th = det.thrs[0]
+    seen = {"declared": 0, "note": 0, "kernel": 0}
+
+    def unit(j: int) -> np.ndarray:  # motor j's direction, one threshold long
+        return h[j] / np.linalg.norm(h[j] / th)  # type: ignore[no-any-return]
+
+    def off(j: int) -> np.ndarray:  # a direction off motor j's, one threshold long
+        g = rng.normal(size=n) * th
+        u = unit(j) / th
+        g = g / th - (g / th @ u) / (u @ u) * u
+        return g / np.linalg.norm(g) * th  # type: ignore[no-any-return]
+
+    base = np.zeros(n)
+    allow = (0.0, 0.0)
+    for t in range(1500):
+        if t % 50 == 0:
+            allow = (float(rng.uniform(0.3, 1.5)), float(rng.uniform(0.3, 1.5)))
+        if t % 100 == 30:
+            kind, j = int(rng.integers(3)), int(rng.integers(k))
+            size = (rng.uniform(3.5, 5.0), rng.uniform(2.0, 2.8), 2.5)[kind]
+            base = base + size * unit(j) + rng.uniform(0.4, 0.7) * off(j)
+            if kind == 2:
+                base = base + 2.5 * unit((j + 1) % k)
+        r = base + rng.normal(0.0, 0.02, n) * th
+        want = _kernel_fit_allowed(det, r, allow, h, excl, Mq, Minv, B)
+        jd, _, note = det.check(r, h, excl, allow)
+        if want is None:
+            assert jd is None and note is None, t
+            continue
+        go, run, run_j = want
+        assert go == (jd is not None or note is not None), t
+        if jd is not None:
+            seen["declared"] += 1
+        elif note is not None:
+            seen["note"] += 1
+        else:
+            seen["kernel"] += 1
+            assert (run, run_j) == (det._run, det._run_j), t
+    assert min(seen.values()) > 0, seen

@@ -50,6 +50,10 @@ PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str],
      "            if pl_on:  # the leak's filter, torque and history move on\n"
      "                pass", _T,
      "the leak's filter never moves on in the kernel (rho from Python's samples only)"),
+    ("plkk-fit-cut-dropped", _K,
+     "        if da[g_rest + p] <= fit_tol * nmax + cut:",
+     "        if da[g_rest + p] <= fit_tol * nmax + 0.0 * cut:", _T,
+     "the kernel's fit without the allowance's cut (a motor leaving rho more not consistent)"),
     # the run (arm_compiled)
     ("plkc-python-sample-not-synced", _P,
      "            _leak_sync(r.leak, lka, len(dofs), k)", "            pass", _T,
