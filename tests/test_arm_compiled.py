@@ -218,15 +218,15 @@ def test_shipped_reacher_runs_compiled_under_its_rk4() -> None:
 @pytest.mark.parametrize("estimator", [False, True])
 def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool) -> None:
     """A setting the kernel does not take falls back, with or without the estimator: the
-    detector's probe with a model error (its leak allowance, preload_nd.ProbeLeak), in the
-    Python loop."""
+    detector's probe beside a payload under its stated bound (the payload's leak bound,
+    preload_nd.leak_bound_payload), in the Python loop."""
     robot = _frictionless(from_mjcf(ARM7_XML, ee="ee"))
     s = ArmSettings(duration=0.02, fault_mode="detect", detect_probe=(0.05, 10.0),
-                    model_error=0.1, estimator=estimator,
+                    payload=(0.5, 0.0), detect_payload=0.5, estimator=estimator,
                     noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
                     reference=parse_reference("circle:0.02,0.5"))
     res = simulate_arm(robot, s, compiled="wait")
-    words = "the detector's probe's leak allowance (--detect-probe with --model-error)"
+    words = "the detector's probe's leak allowance (--detect-probe with --detect-payload)"
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(robot, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop

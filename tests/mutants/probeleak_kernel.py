@@ -58,4 +58,9 @@ PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str],
     ("plkc-python-sample-not-synced", _P,
      "            _leak_sync(r.leak, lka, len(dofs), k)", "            pass", _T,
      "the leak's state a Python sample moved on never handed back to the kernel"),
+    # the lead's merge of det3 (the healthy rest) with probek (the allowance's cut)
+    ("plk-healthy-rest-no-cut", _K,
+     "    hr = max(fit_tol * nmax, 1.0) + cut  # (ArmDetector.check's tol)",
+     "    hr = max(fit_tol * nmax, 1.0)", _T,
+     "the kernel's healthy rest without the allowance's cut (ArmDetector.check adds it)"),
 )
