@@ -197,13 +197,14 @@ def _detected(res: Any) -> list[tuple[float, str]]:
 
 
 def test_the_leak_allowance_is_compiled_now(arm7: Any) -> None:
-    """The probe with a model error is the kernel's on a serial arm; a payload stays refused
-    and a closed chain's allowance stays the Python loop's, by name."""
+    """The probe with a model error is the kernel's on a serial arm; a payload (refused
+    without a --detect-payload bound, whose allowance is the Python loop's) and a closed
+    chain's allowance stay the Python loop's, by name."""
     if arm_compiled.cache.available() is not None:
         pytest.fail(f"no compiled step here: {arm_compiled.cache.available()}")
     assert arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2)) is None
     assert (arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2, payload=(0.5, 0.0)))
-            == "the detector's probe (--detect-probe) with a payload")
+            == "the detector's probe's leak allowance (--detect-probe with --detect-payload)")
     chain = SimpleNamespace(loops=[object()])
     assert arm_compiled.unsupported(chain, _settings(0.1, model_error=0.2)) == (
         "the detector's probe's leak allowance on a closed chain (--detect-probe with "
@@ -221,8 +222,8 @@ def _spied(monkeypatch: pytest.MonkeyPatch) -> tuple[list[int], list[ProbeLeak]]
     made: list[ProbeLeak] = []
     init = ProbeLeak.__init__
 
-    def record(self: ProbeLeak, *a: Any) -> None:
-        init(self, *a)
+    def record(self: ProbeLeak, *a: Any, **kw: Any) -> None:
+        init(self, *a, **kw)
         made.append(self)
 
     monkeypatch.setattr(arm_compiled, "_py_step", spy)
@@ -330,7 +331,8 @@ def _kernel_fit_allowed(det: Any, r: np.ndarray, allow: tuple[float, ...], h: np
 def test_the_kernels_fit_with_the_allowance_decides_as_the_check(seed: int) -> None:
     """Residual steps along one motor's direction with a part off it (0.4-0.7 thresholds,
     which only the allowance's cut makes consistent), above and below the margin, and two
-    motors at once, under an allowance per lag that changes every 50 samples: on every sample
+    motors at once (the second 4 thresholds: past the healthy rest), under an allowance per
+    lag that changes every 50 samples: on every sample
     whose test failed for its persistence the kernel's fit hands Python the sample exactly
     where ``ArmDetector.check(allow=)`` declares or reports, else the same counters; each
     outcome occurs."""
@@ -368,7 +370,7 @@ def test_the_kernels_fit_with_the_allowance_decides_as_the_check(seed: int) -> N
             size = (rng.uniform(3.5, 5.0), rng.uniform(2.0, 2.8), 2.5)[kind]
             base = base + size * unit(j) + rng.uniform(0.4, 0.7) * off(j)
             if kind == 2:
-                base = base + 2.5 * unit((j + 1) % k)
+                base = base + 4.0 * unit((j + 1) % k)  # past the healthy rest too
         r = base + rng.normal(0.0, 0.02, n) * th
         want = _kernel_fit_allowed(det, r, allow, h, excl, Mq, Minv, B)
         jd, _, note = det.check(r, h, excl, allow)
