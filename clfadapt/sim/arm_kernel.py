@@ -684,7 +684,8 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     the dofs (arm_loop._motor_directions), the motors told dead left out; unique as the
     check's: the only consistent motor, twice as good as the next, or, where the test held
     over the long lag before (calm, ``da[g_c + 5]``), the only one within the healthy rest
-    max(FIT_TOL |dr|, 1) + cut (fault_detect_nd, "The healthy rest"); ``cut`` the tested
+    max(FIT_TOL |dr|, 1) + cut, twice as good as the next (fault_detect_nd, "The healthy
+    rest"); ``cut`` the tested
     lag's leak allowance (0 without one, ArmDetector.check's ``allow``): a fit may leave that
     much more, and ``nmax`` is then |dr| - cut."""
     lag = lag0 if lsel == 0 else lag1
@@ -739,7 +740,7 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     # the consistent motors come first in the order (their rests are the smallest)
     unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
     if da[g_c + 5] >= lag1:  # the test held over the long lag before: the healthy rest
-        unique = unique or nhr == 1
+        unique = unique or (nhr == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest]))
     run, run_j = da[g_c + 2], da[g_c + 3]
     if nmax < margin:
         jj = da[g_idx] if unique else -1.0

@@ -65,7 +65,12 @@ failing stretch, a healthy change can be large along one joint with a rest in pr
 the first 20 ms, rests 0.26-0.38 |dr| and 0.9-1.2 thresholds as it decays, which this rule
 alone would declare). So the healthy rest applies only where the test held on the long
 lag's samples in a row before the failing stretch began (the history dr is measured
-against passed it); elsewhere the relative tolerance alone decides, as before. Measured
+against passed it); elsewhere the relative tolerance alone decides, as before. And it asks
+the separation the relative rule asks, the next motor's rest above twice its own: near the
+threshold a rest within 1 is weak evidence (the planar manipulator by the generic path,
+computed torque, motor 2 off at 0.4 s: at |dr| = 2.0 motor 3's rest 0.81 and motor 2's 1.18
+declared motor 3, and the later, right declaration of motor 2 left one motor for two task
+axes). Measured
 on the shipped arm7's circle, motors 1-7 off at 3 s, with and without the probe, the Python
 loop and the compiled step: motor 3 probed at +20 ms in both (was +22 / +64 ms), motor 6
 unprobed at +24 / +26 ms (+30 / +28); the other 12 unchanged; the whole robot's motor 5 off
@@ -242,7 +247,8 @@ class ArmDetector:
         unique = (len(ok) == 1 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
         if self._calm >= self.lags[-1]:  # or the only motor within the healthy rest
             tol = max(FIT_TOL * n, HEALTHY_REST) + cut
-            unique = unique or sum(rest <= tol for rest, _, _ in rests) == 1
+            unique = unique or (sum(rest <= tol for rest, _, _ in rests) == 1
+                                and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
             self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
