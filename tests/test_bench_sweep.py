@@ -170,3 +170,34 @@ def test_compiled_inputs_replay_the_compiled_run() -> None:
     bent = inputs.copy()
     bent[0, 10, robot.actuators[0]] *= 1.0 + 1e-6
     assert not np.array_equal(replay(bent), res.extras["qpos"][1:n + 1])
+
+
+def test_the_solver_walk_counts_what_it_says() -> None:
+    """benchlib.bench_solver.solver_walk (scripts/bench_arm7_solver.py's tables) on arm7:
+    a command that alternates every step reverses on every step with the |du| it was given,
+    a constant one never does, zero torque has no command to count; the solver's counts are
+    per-step means within their ranges, with warm2 too."""
+    import types
+
+    from benchlib import bench_solver as BS
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    m = robot.model
+    n = 60
+    inp = np.zeros((1, n, m.nu + m.nv))
+    inp[0, :, :m.nu] = 0.01 * (-1.0) ** np.arange(n)[:, None]  # +-0.01 every step
+    alt = BS.solver_walk(robot, inp, n)
+    assert alt["flips"] == 1.0 and alt["du"] == pytest.approx(0.02)
+    const = inp.copy()
+    const[0, :, :m.nu] = 0.01
+    assert BS.solver_walk(robot, const, n)["flips"] == 0.0
+    bare = BS.solver_walk(robot, None, n)
+    assert math.isnan(bare["du"]) and math.isnan(bare["flips"])
+    for w in (alt, bare, BS.solver_walk(robot, inp, n, warm2=True)):
+        assert 0.0 <= w["ge5"] <= 1.0 and 0.0 <= w["stick"] <= w["nefc"]
+        assert 0.0 <= w["limits"] <= w["nefc"] and w["newton"] >= 0.0
+    ee = np.zeros((5, 3))
+    res = types.SimpleNamespace(extras={"ee": ee, "x_ref": ee + np.array([3e-6, 4e-6, 0.0])})
+    assert BS.error_rms_um(res, 0.004, 0.002) == pytest.approx(5.0)
