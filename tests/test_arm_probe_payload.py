@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
+from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.run.cli import main
 from clfadapt.sim import arm_compiled, arm_loop
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -36,18 +36,12 @@ from clfadapt.taskspace.preload_nd import (
     payload_rows,
     payload_weights,
 )
+from tests.test_arm_probe_leak import _with_model
 
 
 @pytest.fixture(scope="module")
 def arm7():
     return from_mjcf(ARM7_XML, ee="ee")
-
-
-def _with_model(robot: MjcfRobot, model: mujoco.MjModel) -> MjcfRobot:
-    out = MjcfRobot.__new__(MjcfRobot)
-    out.__dict__.update(robot.__dict__)
-    out.model = model
-    return out
 
 
 def _pose(arm7, rng):
