@@ -12,7 +12,9 @@ friction rows sticking, |ctrl change| a step [N m] and the share of steps where 
 change reverses sign (chatter). Table 2, per step, ROUNDS interleaved rounds in one process
 (medians): the compiled run's CPU slope between a SHORT and a DURATION run over the bare
 step, the engine alone along its own motion (its replay by ``mujoco.rollout`` less the
-rollout's own overhead) and the controller (the step less that), in us and in bare steps.
+rollout's own overhead) and the controller (the step less that), in us and in bare steps,
+and the controller's two parts: inside the kernel's calls (less the engine) and Python's (the
+step less the kernel's calls: the run's set-up and end, the chunks' commits, the reports).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD:$PWD/scripts python
 scripts/bench_whole_split.py [--rounds 5] [--duration 30] [--short 10] [--layers 1e-4,1e-3]
@@ -85,13 +87,15 @@ def main() -> None:
     print(f"\n{args.rounds} rounds, load {min(loads):.2f}-{max(loads):.2f}; bare mj_step "
           f"{bare:.2f} us a step")
     print(f"{'case':32s} {'step us':>7s} {'/bare':>5s} {'engine us':>9s} {'/bare':>5s} "
-          f"{'ctrl us':>7s} {'bare steps':>10s} {'RMS mm':>7s}  detected")
+          f"{'ctrl us':>7s} {'bare steps':>10s} {'kernel us':>9s} {'Python us':>9s} "
+          f"{'RMS mm':>7s}  detected")
     for c, r in tab.items():
         o = bw.outcome(recs[c][1])
         det = ", ".join(f"motor {m} at {t:.3f} s" for t, m in o["detections"]) or "none"
         print(f"{c:32s} {r['step']:7.2f} {r['over_bare']:5.2f} {r['engine']:9.2f} "
               f"{r['engine_over_bare']:5.2f} {r['controller']:7.2f} "
-              f"{r['controller_over_bare']:10.2f} {o['rms_x1_mm']:7.4f}  {det}")
+              f"{r['controller_over_bare']:10.2f} {r['in_kernel']:9.2f} {r['python']:9.2f} "
+              f"{o['rms_x1_mm']:7.4f}  {det}")
 
 
 if __name__ == "__main__":

@@ -201,3 +201,68 @@ def test_the_solver_walk_counts_what_it_says() -> None:
     ee = np.zeros((5, 3))
     res = types.SimpleNamespace(extras={"ee": ee, "x_ref": ee + np.array([3e-6, 4e-6, 0.0])})
     assert BS.error_rms_um(res, 0.004, 0.002) == pytest.approx(5.0)
+
+
+def test_the_whole_robot_split_replays_its_own_run() -> None:
+    """benchlib.bench_whole (scripts/bench_whole_split.py): the compiled whole robot's inputs,
+    recorded at the kernel's mj_step2, replay its joint positions bit for bit from its first
+    state with the payload's model from the step the run switched to it (3 s: step 3000), and
+    not with an input bent by 1e-6 or the switch a step late; the walk's counts are per-step
+    means within their ranges; the documented figures come from the run's own result."""
+    from benchlib import bench_whole as BW
+
+    rec = BW.recorded_run(3.05)
+    m0, m1 = rec["models"]
+    n = rec["inputs"].shape[0]
+    assert n == 3050 and rec["inputs"].shape[1] == m0.nu + m0.nv
+    assert rec["qpos"].shape == (n, m0.nq) and rec["states"].shape[0] == n
+    assert rec["switch"] == 3000
+    assert m1.body_mass.sum() == pytest.approx(m0.body_mass.sum() + 0.5)
+    walk = BW.replay_walk(rec, 1000)
+    assert walk["nefc"] == 12.0 and 0.0 <= walk["flips"] <= 1.0 and walk["du"] > 0.0
+    assert 0.0 <= walk["stick"] <= walk["nefc"] and 0.0 <= walk["ge5"] <= 1.0
+    bent = {**rec, "inputs": rec["inputs"].copy()}
+    bent["inputs"][2000, 1] *= 1.0 + 1e-6
+    with pytest.raises(RuntimeError, match="leaves the run's motion at step 2000"):
+        BW.replay_walk(bent)
+    with pytest.raises(RuntimeError, match="leaves the run's motion"):
+        BW.replay_walk({**rec, "switch": 3001})
+    assert BW.bare_walk(50)["nefc"] == 12.0 and math.isnan(BW.bare_walk(5)["flips"])
+    out = BW.outcome(rec)
+    assert out["status"] == "completed" and out["detections"] == []
+    assert out["rms_x1_mm"] == pytest.approx(1e3 * rec["result"].figures.rms_x1)
+    with pytest.raises(ValueError, match="fewer than 4000"):
+        BW.timed_split({"whole robot": ({}, rec)}, 1.0, 4.0, 1)
+    with pytest.raises(ValueError, match="crosses the payload's step 3000"):
+        BW._rollout_own(rec, 2000, 3050)
+
+
+def test_the_whole_robot_split_counts_and_subtracts() -> None:
+    """benchlib.bench_whole's summary and table: a command alternating every step reverses
+    on every step with its |du|, a constant one never; the engine is the own replay less the
+    rollout's overhead (its zero-input rollout less the bare step), the controller the step
+    less the engine, its compiled share the kernel's calls less the engine and Python's the
+    step less the kernel's calls, each ratio over the bare step (or, the engine's, over the
+    zero-input rollout)."""
+    from benchlib import bench_whole as BW
+
+    n = 40
+    it, rows = np.arange(n) % 3, np.full(n, 12)
+    alt = np.zeros((n, 3))
+    alt[:, 1] = 0.01 * (-1.0) ** np.arange(n)
+    s = BW._summary(it, rows, np.zeros(n), alt)
+    assert s["flips"] == 1.0 and s["du"] == pytest.approx(0.02 / 3)
+    assert s["newton"] == pytest.approx(it.mean()) and s["ge5"] == 0.0
+    assert BW._summary(it, rows, np.zeros(n), np.full((n, 3), 0.01))["flips"] == 0.0
+    timed = {"per": {"bare": [4e-6, 5e-6], "rollout_bare": [4.5e-6, 5.5e-6],
+                     "c": {"step": [8e-6, 9e-6], "own": [5e-6, 6e-6],
+                           "kernel": [7e-6, 7.5e-6]}}, "loads": [1.0, 1.0]}
+    row = BW.split_table(timed)["c"]
+    assert row["engine"] == pytest.approx(5.0) and row["controller"] == pytest.approx(3.5)
+    assert row["in_kernel"] == pytest.approx(2.25) and row["python"] == pytest.approx(1.25)
+    assert row["step"] == pytest.approx(8.5) and row["bare"] == pytest.approx(4.5)
+    assert row["over_bare"] == pytest.approx(0.5 * (2.0 + 1.8))
+    assert row["engine_over_bare"] == pytest.approx(0.5 * (5 / 4.5 + 6 / 5.5))
+    assert row["controller_over_bare"] == pytest.approx(0.5 * (3.5 / 4 + 3.5 / 5))
+    with pytest.raises(ValueError, match="no cases"):
+        BW.timed_split({}, 1.0, 2.0, 1)

@@ -177,13 +177,16 @@ def timed_split(cases: dict[str, tuple[dict[str, Any], dict[str, Any]]], short: 
     """Seconds a step, round by round in this process, the cases interleaved in each round:
     for each case (name: (``kw``, its :func:`recorded_run`, at least ``long`` long))
     ``step`` (the compiled run of :func:`scenario` with ``kw``: its CPU slope between a
-    ``short`` and a ``long`` run) and ``own`` (a rollout of the record's inputs over the same
-    steps, from its state there); ``bare`` (``mj_step(nstep)`` from home at zero torque, the
-    same slope) and ``rollout_bare`` (a rollout of zero inputs from home); and the 1-minute
-    load after each round. Returns {"per": {case: {"step": [...], "own": [...]}, "bare":
-    [...], "rollout_bare": [...]}, "loads": [...], "steps": n}."""
+    ``short`` and a ``long`` run), ``kernel`` (the same slope of the CPU time inside its
+    kernel's calls: the rest is Python's) and ``own`` (a rollout of the record's inputs over
+    the same steps, from its state there); ``bare`` (``mj_step(nstep)`` from home at zero
+    torque, the same slope) and ``rollout_bare`` (a rollout of zero inputs from home); and
+    the 1-minute load after each round. Returns {"per": {case: {"step": [...], "kernel":
+    [...], "own": [...]}, "bare": [...], "rollout_bare": [...]}, "loads": [...], "steps":
+    n}. RuntimeError where no kernel is built or a run does not take it."""
     from clfadapt import robots
     from clfadapt.run.scenarios import prepare_view, run_engine
+    from clfadapt.sim import compiled
 
     if not cases:
         raise ValueError("no cases to time")
@@ -197,54 +200,86 @@ def timed_split(cases: dict[str, tuple[dict[str, Any], dict[str, Any]]], short: 
                              f"than {hi}")
     n = hi - lo
     cpu = time.process_time
+    inside = [0.0]
 
-    def run(dur: float, kw: dict[str, Any]) -> float:
+    def run(dur: float, kw: dict[str, Any]) -> tuple[float, float]:
+        """(CPU seconds of the run, of its kernel calls)."""
         sc = scenario(dur, **kw)
         view = prepare_view(sc)
+        inside[0] = 0.0
         t0 = cpu()
         res = run_engine(sc, view=view, compiled=True)
         took = cpu() - t0
         if res.meta.get("loop") != "compiled":
             raise RuntimeError(f"the whole robot did not run compiled: {res.meta.get('loop')}")
-        return took
+        return took, inside[0]
+
+    kernel = compiled._load()
+    if kernel is None:
+        raise RuntimeError("no built kernel to time")
+
+    def timed_kernel(*args: Any) -> Any:  # the kernel's calls, their CPU time summed
+        t0 = cpu()
+        try:
+            return kernel(*args)
+        finally:
+            inside[0] += cpu() - t0
 
     view = robots.get("manipulator").make_view(None)
     view.reset("home")
     m = copy.copy(view.model)
     home = np.zeros((1, mujoco.mj_stateSize(m, _FULL)))
     mujoco.mj_getState(m, view.data, home[0], _FULL)
-    zero = np.zeros((1, n, m.nu + m.nv))
-    for kw, _ in cases.values():
-        run(0.5, kw)
     per: dict[str, Any] = {"bare": [], "rollout_bare": [],
-                           **{c: {"step": [], "own": []} for c in cases}}
+                           **{c: {"step": [], "kernel": [], "own": []} for c in cases}}
     loads: list[float] = []
-    for _ in range(rounds):
-        b = []
-        for steps in (hi, lo):
-            d = mujoco.MjData(m)
-            mujoco.mj_setState(m, d, home[0], _FULL)
-            t0 = cpu()
-            mujoco.mj_step(m, d, nstep=steps)
-            b.append(cpu() - t0)
-        per["bare"].append((b[0] - b[1]) / n)
-        d = mujoco.MjData(m)
-        t0 = cpu()
-        rollout.rollout(m, d, home, zero, control_spec=SPEC)
-        per["rollout_bare"].append((cpu() - t0) / n)
-        for c, (kw, rec) in cases.items():
-            per[c]["step"].append((run(long, kw) - run(short, kw)) / n)
-            per[c]["own"].append(_rollout_own(rec, lo, hi) / n)
-        loads.append(os.getloadavg()[0])
+    compiled._LOADED[0] = timed_kernel
+    try:
+        for kw, _ in cases.values():
+            run(0.5, kw)
+        for _ in range(rounds):
+            _round(per, cases, run, m, home, (short, long, lo, hi))
+            loads.append(os.getloadavg()[0])
+    finally:
+        compiled._LOADED[0] = kernel
     return {"per": per, "loads": loads, "steps": n}
+
+
+def _round(per: dict[str, Any], cases: dict[str, tuple[dict[str, Any], dict[str, Any]]],
+           run: Any, m: Any, home: np.ndarray, spans: tuple[float, float, int, int]) -> None:
+    """One round of :func:`timed_split` into ``per``; ``spans``: (short, long) [s] and their
+    steps (lo, hi)."""
+    cpu = time.process_time
+    short, long, lo, hi = spans
+    n = hi - lo
+    bare = []
+    for steps in (hi, lo):
+        d = mujoco.MjData(m)
+        mujoco.mj_setState(m, d, home[0], _FULL)
+        t0 = cpu()
+        mujoco.mj_step(m, d, nstep=steps)
+        bare.append(cpu() - t0)
+    per["bare"].append((bare[0] - bare[1]) / n)
+    d = mujoco.MjData(m)
+    zero = np.zeros((1, n, m.nu + m.nv))
+    t0 = cpu()
+    rollout.rollout(m, d, home, zero, control_spec=SPEC)
+    per["rollout_bare"].append((cpu() - t0) / n)
+    for c, (kw, rec) in cases.items():
+        (a, ka), (b, kb) = run(long, kw), run(short, kw)
+        per[c]["step"].append((a - b) / n)
+        per[c]["kernel"].append((ka - kb) / n)
+        per[c]["own"].append(_rollout_own(rec, lo, hi) / n)
 
 
 def split_table(timed: dict[str, Any]) -> dict[str, dict[str, float]]:
     """Per case of :func:`timed_split`'s result, medians over the rounds [us a step]:
     ``step``, ``engine`` (its own replay less the rollout's own overhead: the rollout of zero
-    inputs less the bare step), ``controller`` (step less engine); and as ratios
-    ``over_bare`` (step / bare, each round's, median), ``engine_over_bare`` (own replay over
-    the rollout of zero inputs), ``controller_over_bare`` (in bare steps)."""
+    inputs less the bare step), ``controller`` (step less engine), ``in_kernel`` (the
+    kernel's calls less the engine: the controller's compiled share), ``python`` (step less
+    the kernel's calls); and as ratios ``over_bare`` (step / bare, each round's, median),
+    ``engine_over_bare`` (own replay over the rollout of zero inputs), ``controller_over_bare``
+    (in bare steps)."""
     per = timed["per"]
     bare = np.array(per["bare"])
     rb = np.array(per["rollout_bare"])
@@ -252,11 +287,13 @@ def split_table(timed: dict[str, Any]) -> dict[str, dict[str, float]]:
     for c, v in per.items():
         if c in ("bare", "rollout_bare"):
             continue
-        step, own = np.array(v["step"]), np.array(v["own"])
+        step, own, kern = np.array(v["step"]), np.array(v["own"]), np.array(v["kernel"])
         engine = own - (rb - bare)
         out[c] = {"step": 1e6 * float(np.median(step)),
                   "engine": 1e6 * float(np.median(engine)),
                   "controller": 1e6 * float(np.median(step - engine)),
+                  "in_kernel": 1e6 * float(np.median(kern - engine)),
+                  "python": 1e6 * float(np.median(step - kern)),
                   "bare": 1e6 * float(np.median(bare)),
                   "over_bare": float(np.median(step / bare)),
                   "engine_over_bare": float(np.median(own / rb)),

@@ -50,6 +50,7 @@ from .r28_identify import R28_MUTANTS
 from .round3 import ROUND3_MUTANTS
 from .sweep25 import SWEEP25_MUTANTS
 from .tv24_quantized import TV24_MUTANTS
+from .whole39 import WHOLE39_MUTANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("clfadapt", "tests", "sims", "scripts", "models", "pyproject.toml", "README.md",
@@ -439,7 +440,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in P25_MUTANTS)
                                + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS)
                                + tuple(Mutant(*row) for row in ARMPROBE_MUTANTS)
-                               + tuple(Mutant(*row) for row in PROBELEAK_KERNEL_MUTANTS))
+                               + tuple(Mutant(*row) for row in PROBELEAK_KERNEL_MUTANTS)
+                               + tuple(Mutant(*row) for row in WHOLE39_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------
