@@ -266,3 +266,18 @@ def test_the_whole_robot_split_counts_and_subtracts() -> None:
     assert row["controller_over_bare"] == pytest.approx(0.5 * (3.5 / 4 + 3.5 / 5))
     with pytest.raises(ValueError, match="no cases"):
         BW.timed_split({}, 1.0, 2.0, 1)
+
+
+def test_the_whole_robot_split_script_refuses_bad_input() -> None:
+    """scripts/bench_whole_split.py: a long run not past the short one, or a layer that is
+    not a positive number, is refused in one line with a non-zero exit, before any run."""
+    import pathlib
+    import subprocess
+    import sys
+
+    script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "bench_whole_split.py"
+    for args, words in ((["--duration", "5", "--short", "10"], "must exceed --short"),
+                        (["--layers", "1e-4,-1"], "must be positive: -1")):
+        p = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
+                           timeout=120)
+        assert p.returncode == 2 and words in p.stderr.splitlines()[-1]

@@ -28,4 +28,7 @@ WHOLE39_MUTANTS: tuple[Row, ...] = (
     ("w39-span-across-switch", _B,
      "    if lo < sw < hi:\n", "    if lo < sw < lo:\n", _T,
      "a rollout across the payload's step on one model, timed as the run's own motion"),
+    ("w39-script-short-unchecked", "scripts/bench_whole_split.py",
+     "    if not args.duration > args.short:\n", "    if False:\n", _T,
+     "a long run not past the short one recorded and timed before anything refuses it"),
 )
