@@ -5,24 +5,12 @@ summary, metrics) and robots/mjcf.py has at least three mutants (issue 19)."""
 
 from __future__ import annotations
 
+import importlib
 import re
 from collections import Counter
 from pathlib import Path
 
 import pytest
-from mutants import (
-    armbreadth,
-    armprobe,
-    arms,
-    compiled,
-    modules,
-    planar25,
-    probeleak_kernel,
-    r28_identify,
-    round3,
-    sweep25,
-    tv24_quantized,
-)
 from mutants import harness as MU
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,21 +54,22 @@ def test_each_module_has_three_mutants(module: str) -> None:
 
 def test_the_docs_count_of_mutants_is_the_lists() -> None:
     """docs/mutation.md's "Mutants in all" paragraph: its total and each file's figure are the
-    list's (it was left at 561 while the list grew to 986)."""
+    list's, every file of tests/mutants/ with a ``*_MUTANTS`` list named (the total was left at
+    561 while the list grew to 986)."""
     text = (ROOT / "docs" / "mutation.md").read_text()
     para = text[text.index("**Mutants in all**"):]
     para = " ".join(para[:para.index("\n\n")].split())
     total = int(re.search(r"files\): (\d+), of them", para).group(1))
     assert total == len(MU.MUTANTS)
-    files = {"first round": MU.FIRST_ROUND, "`modules.py`": modules.MODULE_MUTANTS,
-             "`round3.py`": round3.ROUND3_MUTANTS, "`arms.py`": arms.ARM_MUTANTS,
-             "`compiled.py`": compiled.COMPILED_MUTANTS,
-             "`r28_identify.py`": r28_identify.R28_MUTANTS,
-             "`armbreadth.py`": armbreadth.ARMBREADTH_MUTANTS,
-             "`armprobe.py`": armprobe.ARMPROBE_MUTANTS, "`planar25.py`": planar25.P25_MUTANTS,
-             "`sweep25.py`": sweep25.SWEEP25_MUTANTS,
-             "`tv24_quantized.py`": tv24_quantized.TV24_MUTANTS,
-             "`probeleak_kernel.py`": probeleak_kernel.PROBELEAK_KERNEL_MUTANTS}
+    files = {"first round": len(MU.FIRST_ROUND)}
+    for path in sorted((ROOT / "tests" / "mutants").glob("*.py")):
+        if path.stem in ("__init__", "harness"):
+            continue
+        mod = importlib.import_module(f"mutants.{path.stem}")
+        rows = [v for k, v in vars(mod).items() if k.endswith("_MUTANTS")
+                and isinstance(v, (list, tuple))]
+        if rows:
+            files[f"`{path.name}`"] = sum(len(v) for v in rows)
     said = {k: int(v) for k, v in re.findall(r"(first round|`\w+\.py`) (\d+)", para)}
-    assert said == {k: len(v) for k, v in files.items()}
+    assert said == files
     assert sum(said.values()) == total
