@@ -5,7 +5,8 @@
         [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V]
         [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
-        [--boundary-layer EPS] [--adapt-offset [RATE]] [--rms-window T0,T1] [--log-every N]
+        [--boundary-layer auto|exact|EPS] [--adapt-offset [RATE]] [--rms-window T0,T1]
+        [--log-every N]
         [--fault-nan-at S] [--adapt-guard projection|sigma|deadzone [--chat-bound B]
         [--sigma S] [--deadzone D]]
         [--duration S] [--dt S]
@@ -28,10 +29,12 @@ actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the ada
 [1/s] of the scale-free gain rule. ``--dt`` replaces the model's timestep when given.
 ``--anti-windup`` (on) holds Chat on the samples the limit scales, with ``--torque-limit`` as
 on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
-smooths the friction cover on s = X1 + (3 / omega) X2; ``--adapt-offset [RATE]`` adapts a
-constant task force b_hat (a payload's weight) at the rate RATE [1/s] (without a value the
-CLF's omega within the sampled offset loop's bound on the law's path;
-:func:`clfadapt.sim.arm_loop.offset_gain`, :func:`~clfadapt.sim.arm_loop.offset_rate_bound`);
+smooths the friction cover on s = X1 + (3 / omega) X2 (default ``auto``: the width rule
+eps = 3/4 K at the start pose, :func:`clfadapt.taskspace.boundary_layer.layer_width`, against
+the exact cover's period-2 chatter; ``exact``: the exact cover, the theorem's law);
+``--adapt-offset [RATE]`` adapts a constant task force b_hat (a payload's weight) at the rate
+RATE [1/s] (without a value the CLF's omega within the sampled offset loop's bound on the law's
+path; :func:`clfadapt.sim.arm_loop.offset_gain`, :func:`~clfadapt.sim.arm_loop.offset_rate_bound`);
 ``--rms-window`` and ``--log-every``
 are the summary's window and the outputs' thinning; ``--fault-nan-at S`` makes the hidden
 force NaN from S on (the run stops where MuJoCo resets the state). ``--peer
@@ -168,14 +171,23 @@ def check_arm_args(args: argparse.Namespace) -> None:
     if args.fault_nan_at is not None and not math.isfinite(args.fault_nan_at):
         raise ConfigurationError(f"--fault-nan-at must be a finite time [s], got "
                                  f"{args.fault_nan_at}")
-    if args.boundary_layer is not None and not (math.isfinite(args.boundary_layer)
-                                                and args.boundary_layer > 0.0):
-        raise ConfigurationError(f"--boundary-layer must be a positive width [m], got "
-                                 f"{args.boundary_layer}")
+    bl = args.boundary_layer
+    if bl not in (None, "auto", "exact") and not (math.isfinite(bl) and bl > 0.0):
+        raise ConfigurationError(f"--boundary-layer must be auto, exact or a positive width "
+                                 f"[m], got {bl}")
     ao = getattr(args, "adapt_offset", None)
     if ao is not None and ao != "auto" and not (math.isfinite(ao) and ao > 0.0):
         raise ConfigurationError(f"--adapt-offset must be a positive rate [1/s], got {ao}")
     rms_window(args, 0.0)
+
+
+def arm_layer(value: float | str | None) -> float | str | None:
+    """An arm's --boundary-layer: ``auto`` (also without the flag: the width rule,
+    :func:`clfadapt.taskspace.boundary_layer.layer_width`), None for ``exact``, else the
+    width [m]."""
+    if value is None:
+        return "auto"
+    return None if value == "exact" else value
 
 
 def rms_window(args: argparse.Namespace, dt: float) -> tuple[float, float] | None:
@@ -258,7 +270,7 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         adapt_leak=leak, deadzone=deadzone,
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
-        fault_nan_at=args.fault_nan_at, boundary_layer=args.boundary_layer,
+        fault_nan_at=args.fault_nan_at, boundary_layer=arm_layer(args.boundary_layer),
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
         composite=getattr(args, "composite", None),
         feedback_metric=getattr(args, "feedback_metric", None) or "auto",
@@ -327,7 +339,9 @@ def arm_recording_name(args: argparse.Namespace, robot: Any, case: str, many: bo
     skip = {"out", "npz", "no_record", "force", "log_every", "case"}
     for key in sorted(vars(args)):
         if key not in skip:
-            h.update(f"{key}={getattr(args, key)!r};".encode())
+            v = getattr(args, key)
+            v = arm_layer(v) if key == "boundary_layer" else v  # no flag: auto
+            h.update(f"{key}={v!r};".encode())
     stem = Path(robot.path).stem
     if stem == "scene":
         stem = Path(robot.path).parent.name or stem
@@ -393,6 +407,12 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
                          "friction"))
     if meta.get("adapt_guard", "none") != "none":
         rows.insert(-1, ("adapt guard", str(meta["adapt_guard"])))
+    if meta.get("boundary_layer") is not None:  # the friction cover's layer (absent: exact)
+        rule = meta.get("boundary_layer_rule")
+        why = "" if not rule else (f" (the rule {rule['c']:g} K, K = {rule['K']:.3g} m; the "
+                                   f"exact cover's step delta_s = {rule['delta_s']:.3g} m)")
+        rows.insert(-1, ("friction cover", f"boundary layer {meta['boundary_layer']:.3g} m on "
+                         f"s = X1 + (3 / omega) X2{why}"))
     for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start
         rows.insert(-1, ("predicted at the start", w))
     win = meta.get("rms_window")

@@ -65,6 +65,12 @@ def _rate_or_auto(text: str) -> float | str:
     return "auto" if text == "auto" else _float(text)
 
 
+def _layer(text: str) -> float | str:
+    """--boundary-layer's value: ``auto`` (an arm's width rule), ``exact`` (the exact
+    cover) or a width [m]."""
+    return text if text in ("auto", "exact") else _float(text)
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -234,10 +240,21 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                         "(RATE [1/s]; without a value the CLF's time scale omega, within the "
                         "sampled offset loop's bound Q*/(dt e_max) on the law's path; default "
                         "off)")
-    p.add_argument("--boundary-layer", type=_float, default=None, metavar="EPS",
+    p.add_argument("--boundary-layer", type=_layer, default=None, metavar="auto|exact|EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "
-                        "--model arm: X1 + 3/omega X2), against the chatter at rest (default: "
-                        "the exact term)")
+                        "--model arm: X1 + 3/omega X2), against the chatter at rest; exact: "
+                        "the exact term (the planar manipulator's default); auto (a --model "
+                        "arm's default): the width rule 3/4 K, K the sampled loop's gain "
+                        "constant at the start pose")
+
+
+def _planar_layer(value: float | str | None) -> float | None:
+    """The planar plants' --boundary-layer: a width, or None for ``exact`` (their default);
+    ConfigurationError for ``auto``, an arm's rule."""
+    if value == "auto":
+        raise ConfigurationError("--boundary-layer auto is a --model arm's width rule; the "
+                                 "paper's plants take a width EPS [m] or exact")
+    return None if value == "exact" else value  # type: ignore[return-value]
 
 
 def _realism(args: argparse.Namespace) -> dict[str, object]:
@@ -249,7 +266,7 @@ def _realism(args: argparse.Namespace) -> dict[str, object]:
     kw: dict[str, object] = {
         "seed": args.seed, "adapt_guard": args.adapt_guard, "chat_bound": args.chat_bound,
         "sigma": args.sigma, "deadzone": args.deadzone, "model_error": args.model_error,
-        "boundary_layer": args.boundary_layer, "estimator": args.estimator,
+        "boundary_layer": _planar_layer(args.boundary_layer), "estimator": args.estimator,
         "detect_identify": args.detect_identify == "on",
         "detect_payload": args.detect_payload,
         "detect_probe": (None if args.detect_probe is None

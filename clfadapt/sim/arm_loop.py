@@ -178,6 +178,7 @@ from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
+from clfadapt.taskspace.boundary_layer import layer_width
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 from clfadapt.taskspace.tracking_peers import least_norm_command
 
@@ -862,7 +863,11 @@ class ArmSettings:
             from Chat - C. False: Chat adapts through the clipping (every earlier number).
         boundary_layer: width eps [model length] of the smooth friction cover on the sliding
             variable s = X1 + (3 / omega) X2 (:class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`);
-            None: the exact cover.
+            ``"auto"``: the width rule eps = LAYER_C K at the start pose
+            (:func:`~clfadapt.taskspace.boundary_layer.layer_width`, the sampled loop's gain
+            K / eps = 4/3; ``meta["boundary_layer"]`` the width, ``meta["boundary_layer_rule"]``
+            its K, delta_s and c; no layer, and ``boundary_layer_rule`` None, where the law
+            covers no friction or a peer runs); None: the exact cover (the theorem's law).
         fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
             that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
             its time, the samples before kept); None: none.
@@ -950,7 +955,7 @@ class ArmSettings:
     governor: bool = False
     anti_windup: bool = False
     fault_nan_at: float | None = None
-    boundary_layer: float | None = None
+    boundary_layer: float | str | None = None
     clf: str = "scale-free"
     v_eps: float = 1e-2
     reference_origin: Any = None
@@ -1227,6 +1232,16 @@ def _metric_gain(s: ArmSettings, G: np.ndarray, sigma: float, dt: float,
     return acceleration_gain(sigma, dt, s.kappa if kappa is None else kappa)
 
 
+def _friction_rows(robot: MjcfRobot, s: ArmSettings, st: Any, fm: Any,
+                   fdofs: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """The law's ``friction`` at the state st: the friction model's rows (the friction dofs'
+    qd = Jbar xdot) and coefficients, else (Jbar, fl) where the cover is on and some joint
+    has a frictionloss, else None."""
+    if fm is not None:
+        return (st.Jbar[fdofs], robot.fric[fdofs])
+    return (st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0)) else None
+
+
 def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], None] | None,
                   compiled: bool | str, said: list[str]) -> SimulationResult:
     """:func:`simulate_arm`; ``said`` gathers MuJoCo's warnings."""
@@ -1324,25 +1339,40 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                  f"{s.b_true!r}")
     dis = None if kf is None else kf.disturbance
     d0 = None if s.deadzone is None else arm_deadzone(s, st0, robot, dt)
-    if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
-        r_in = robot.force_range[:, None]
-        law = TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
-                             feedforward=ref is not None, chat_bound=s.chat_bound,
-                             leak=s.adapt_leak, deadzone=d0,
-                             chat_step=dt if s.chat_bound is not None else None,
-                             boundary_layer=s.boundary_layer, disturbance=dis,
-                             friction_model=fm, gamma_b=gamma_b)
-        sigma, omega = 1.0, 1.0
+    def make_law(bl: float | None) -> TaskSpaceLawND:
+        if paper:  # the dedicated path's law: the paper's P, J in force units, Prop. 1 / ff
+            return TaskSpaceLawND(m=m, P=paper_P(m), gamma=gamma, robust=s.robust,
+                                  feedforward=ref is not None, chat_bound=s.chat_bound,
+                                  leak=s.adapt_leak, deadzone=d0,
+                                  chat_step=dt if s.chat_bound is not None else None,
+                                  boundary_layer=bl, disturbance=dis,
+                                  friction_model=fm, gamma_b=gamma_b)
+        return TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
+                              chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,
+                              chat_step=dt if s.chat_bound is not None else None,
+                              boundary_layer=bl,
+                              gain_cap=(friction_gain_cap(G, s.kappa)
+                                        if s.friction_cover and np.any(robot.fric > 0)
+                                        else None),
+                              disturbance=dis, friction_model=fm, gamma_b=gamma_b,
+                              acceleration_gain=c_acc)
+
+    bl_rule = None  # the width rule's numbers (boundary_layer="auto")
+    if s.boundary_layer == "auto":
+        law = make_law(None)
+        fr0 = _friction_rows(robot, s, st0, fm, fdofs)
+        if fr0 is not None and s.peer is None:
+            J0 = st0.J / robot.force_range[:, None] if paper else st0.J
+            bl_rule = layer_width(law, st0.M, J0, fr0, dt)
+            law = make_law(bl_rule.width)
     else:
-        law = TaskSpaceLawND(m=m, scale=sigma, omega=omega, gamma=gamma, robust=s.robust,
-                             chat_bound=s.chat_bound, leak=s.adapt_leak, deadzone=d0,
-                             chat_step=dt if s.chat_bound is not None else None,
-                             boundary_layer=s.boundary_layer,
-                             gain_cap=(friction_gain_cap(G, s.kappa)
-                                       if s.friction_cover and np.any(robot.fric > 0)
-                                       else None),
-                             disturbance=dis, friction_model=fm, gamma_b=gamma_b,
-                             acceleration_gain=c_acc)
+        if s.boundary_layer is not None and not isinstance(s.boundary_layer, (int, float)):
+            raise ConfigurationError(f"the boundary layer must be a positive width [model "
+                                     f"length], 'auto' or None, got {s.boundary_layer!r}")
+        law = make_law(s.boundary_layer)
+    if paper:
+        r_in = robot.force_range[:, None]
+        sigma, omega = 1.0, 1.0
     k_comp = composite_gain(s, kf, path) if s.composite is not None else None
     ct = cp = None  # computed torque; PD+ or Slotine-Li (with C_cor from the engine)
     if s.peer is not None:
@@ -1520,11 +1550,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                     (eff_bel, stuck_bel), faults, t, events, allow)
         law.set_health(eff_bel if np.any(eff_bel < 1.0) else None,
                        stuck_bel if np.any(stuck_bel != 0.0) else None)
-        if fm is not None:  # the friction model's rows: the friction dofs' qd = Jbar xdot
-            fr = (st.Jbar[fdofs], robot.fric[fdofs])
-        else:
-            fr = ((st.Jbar, robot.fric) if (s.friction_cover and np.any(robot.fric > 0))
-                  else None)
+        fr = _friction_rows(robot, s, st, fm, fdofs)
         if ct is not None:  # the peer instead of the law: u of minimum norm, W = X^T P X
             u = ct.command(ct.force(X1, X2, vr, ar, st.M, st.bias), st.J, eff_bel, stuck_bel)
             out = _PeerOut(ct.W(X1, X2), np.zeros((m, m)))
@@ -1675,6 +1701,12 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             **({} if s.peer is None else {"peer_gains": {"kp": (ct or cp).kp,
                                                          "kd": (ct or cp).kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
+            # the friction cover's boundary layer [model length] (None: the exact cover) and,
+            # from the rule (boundary_layer="auto"), its numbers
+            "boundary_layer": None if law._bl2 is None else law.boundary_layer,
+            **({} if s.boundary_layer != "auto" else {"boundary_layer_rule": None
+                if bl_rule is None else {"K": bl_rule.K, "delta_s": bl_rule.delta_s,
+                                         "c": bl_rule.c}}),
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             # auto: the path's e_max [-], when [s], Q* [-] and the bound Q* / (dt e_max) [1/s]
             **({} if off_bound is None else {"offset_bound": off_bound}),

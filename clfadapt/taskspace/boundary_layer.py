@@ -39,19 +39,69 @@ What it gives up: inside the layer the robust term no longer dominates the worst
 the mechanism may rest where the torque the law spends, about 2 fc |s| / eps per joint, is
 below the break-away torque: a position error of the order of eps. MuJoCo's dry friction is
 soft and creeps, so in simulation it keeps converging, slowly.
+
+**The width rule** (:func:`layer_width`; an arm's ``boundary_layer="auto"``,
+:func:`clfadapt.sim.arm_loop.simulate_arm`). With the exact cover, at rest (X2 = 0, so the
+drift's v1 . X2 vanishes) a = rho_f is of first order in s and beta of second, so Sontag's
+p -> 2 a / beta and the feedback -p L_g V tends to a torque of fixed size along +-d as
+s = |s| d -> 0 from either side: a relay. Its jump tau+ - tau- (k,), held for one step dt,
+moves the task velocity by dt M^-1 J^T (tau+ - tau-) and the sliding variable
+s = X1 + P21^-1 P22 X2 (X1 moves by O(dt^2)) by::
+
+    delta_s(d) = |P21^-1 P22 dt M^-1 J^T (tau+(d) - tau-(d))|     [model length]
+
+and the sampled loop flips s by about delta_s / 2 every step (the period-2 chatter). Inside a
+layer of width eps the cover is second order in g, so the feedback is linear in s with a slope
+proportional to 1 / eps: one step maps s to (I - A(d) / eps) s with
+
+    K = max_d |P21^-1 P22 dt M^-1 J^T d tau_eps / d s . d| eps     [model length]
+
+the law's own derivative (independent of eps where the layer's term dominates). The scalar
+sampled loop s+ = (1 - K / eps) s decays monotonically iff eps >= K (gain K / eps <= 1),
+oscillates and converges for K / 2 < eps < K, and chatters below K / 2. K is smaller than
+delta_s: the relay's torque is reached only at g_i / e_i >> 1, while the layer's slope is
+tanh's at 0 over the cover's |g|; on arm7 K = 0.35 delta_s. Both are computed numerically
+from the law (:func:`layer_width`: the exact law at s = +-h d, h = 1e-9, and the
+layered law at h = 1e-3 eps, over LAYER_DIRECTIONS directions d at the start pose's M, J, F,
+fl, dt; X2 = 0, xdot_d = 0, Chat = 0, no disturbance feedforward).
+
+The rule: eps = LAYER_C K with LAYER_C = 3/4, a discrete gain of 4/3: convergent (the
+oscillating mode shrinks by 1/3 a step) with a margin of 1.5 to the chatter's K / 2, at 3/4
+of the width that monotone decay needs (the rest error grows about linearly with eps,
+below). Measured on arm7 (MuJoCo 4.1.0, round 38's widths table and this round's runs):
+K = 4.07e-4 m, delta_s = 1.16e-3 m (1.25e-3 along the 3 cm circle: the worst-case robust
+term N |w u| is of first order in s too once xdot_d != 0; the layer does not smooth it), so
+the rule gives 3.05e-4 m. Tracking chatters up to 2e-4 m (= 0.49 K, gain 2.04: the
+predicted edge) and not from 3e-4 m on: the rule's linear sampled loop is tracking's. While
+regulating the joints come to rest, and MuJoCo's near-rigid dry friction absorbs every
+torque below break-away: a stick that the sliding loop of the rule does not have, which ends
+the cycle at smaller widths (7e-5 m = 0.17 K measured); the rule does not model it, so it
+is conservative there, and the regulating error, of the order of the width, grows with it.
+
+The rule needs the worst case over the pose: M, J and F change along a path, which is in
+task space (the joint path follows from the null-space posture), so it is evaluated at the
+start pose; the reference's velocity does not enter K (the exact cover's fl is constant;
+with a friction model fl = fc (1 - |tanh(qd / v_eps)|) <= fc, at rest the largest).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from clfadapt.taskspace.controller import TaskSpaceController
 
-__all__ = ["KAPPA", "violation_bound"]
+__all__ = ["KAPPA", "LAYER_C", "LAYER_DIRECTIONS", "LayerRule", "layer_width",
+           "violation_bound"]
 
 KAPPA = 0.27846454276107374  # max_u u (1 - tanh u)
+LAYER_C = 0.75
+"""The width rule's factor: eps = LAYER_C K, a sampled gain K / eps = 4/3 (module docstring)."""
+LAYER_DIRECTIONS = 96
+"""Directions d of s the rule searches (m = 3: a Fibonacci sphere; m = 2: a half circle)."""
 
 
 def _kappa() -> float:
@@ -77,3 +127,66 @@ def violation_bound(ctrl: TaskSpaceController, M: np.ndarray, J: np.ndarray,
     e = 2.0 * eps * np.hypot(R[:, 0], R[:, 1])
     m = 1.0 - np.abs(np.tanh((np.asarray(J) @ np.asarray(x2, dtype=float)) / fr.v_eps))
     return float(KAPPA * np.sum(fr.coulomb * m * e))
+
+
+class LayerRule(NamedTuple):
+    """The width rule's numbers (module docstring, "The width rule"), in model length."""
+
+    width: float  # eps = c K
+    K: float  # the layer's slope constant: the sampled gain is K / eps
+    delta_s: float  # the exact cover's one-step jump of s (worst direction)
+    c: float  # the factor
+
+
+def directions(m: int, n: int = LAYER_DIRECTIONS) -> np.ndarray:
+    """n unit vectors (n, m) spread over the sphere (m = 3) or a half circle (m = 2)."""
+    if m == 2:
+        t = np.pi * (np.arange(n) + 0.5) / n
+        return np.stack([np.cos(t), np.sin(t)], axis=1)
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1.0 - 2.0 * i / n)
+    th = np.pi * (1.0 + math.sqrt(5.0)) * i
+    return np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], axis=1)
+
+
+def _s_step(law: Any, h: float, D: np.ndarray, M: np.ndarray, J: np.ndarray,
+            friction: tuple[np.ndarray, np.ndarray], dt: float) -> float:
+    """max_d |P21^-1 P22 dt M^-1 J^T (tau(h d) - tau(-h d))| of ``law`` at rest."""
+    m = law.m
+    S = np.linalg.solve(law.P[m:, :m], law.P[m:, m:])
+    z, zm = np.zeros(m), np.zeros((m, m))
+    best = 0.0
+    for d in D:
+        tp = law(h * d, z, z, z, M, J, z, zm, friction=friction).tau
+        tn = law(-h * d, z, z, z, M, J, z, zm, friction=friction).tau
+        best = max(best, float(np.linalg.norm(S @ (dt * np.linalg.solve(M, J.T @ (tp - tn))))))
+    return best
+
+
+def layer_width(law: Any, M: np.ndarray, J: np.ndarray,
+                friction: tuple[np.ndarray, np.ndarray], dt: float, c: float = LAYER_C,
+                n_dir: int = LAYER_DIRECTIONS) -> LayerRule:
+    """The boundary layer's width eps = c K for the law ``law`` (a
+    :class:`~clfadapt.taskspace.law_nd.TaskSpaceLawND`, its boundary layer ignored) at the
+    task inertia M (m, m), the law's J (k, m), the friction rows and bounds ``friction``
+    (F (nf, m), fl (nf,)) and the step dt [s] (module docstring, "The width rule").
+    ConfigurationError where the cover exerts nothing (fl = 0) or the numbers are not
+    finite."""
+    from clfadapt.errors import ConfigurationError
+
+    if not (math.isfinite(c) and c > 0.0):
+        raise ConfigurationError(f"the width rule's factor must be positive, got {c!r}")
+    plain = dict(disturbance=None, effectiveness=None, stuck=None, chat_bound=None,
+                 leak=None, deadzone=None, anti_windup=None)
+    exact = dataclasses.replace(law, boundary_layer=None, **plain)
+    D = directions(law.m, n_dir)
+    delta = _s_step(exact, 1e-9, D, M, J, friction, dt)
+    if not (math.isfinite(delta) and delta > 0.0):
+        raise ConfigurationError(f"the boundary layer's rule needs a friction cover that "
+                                 f"switches (delta_s = {delta:g})")
+    eps0 = 1e-3 * delta  # a width where the layer's term dominates the feedback
+    thin = dataclasses.replace(law, boundary_layer=eps0, **plain)
+    K = eps0 * _s_step(thin, 1e-3 * eps0, D, M, J, friction, dt) / (2e-3 * eps0)
+    if not (math.isfinite(K) and K > 0.0):
+        raise ConfigurationError(f"the boundary layer's rule gave K = {K:g}")
+    return LayerRule(c * K, K, delta, c)
