@@ -56,9 +56,10 @@ def _positive(kind: type) -> Any:
     return parse
 
 
-def _widths(text: str) -> list[float]:
-    """--widths: positive numbers, comma-separated (argparse's type)."""
-    return [_positive(float)(w) for w in text.split(",")]
+def _widths(text: str) -> list[float | str]:
+    """--widths: positive numbers or ``auto`` (the width rule), comma-separated (argparse's
+    type)."""
+    return [w if w == "auto" else _positive(float)(w) for w in text.split(",")]
 
 
 def _row(name: str, err: float, w: dict[str, float]) -> str:
@@ -66,12 +67,12 @@ def _row(name: str, err: float, w: dict[str, float]) -> str:
             f"{w['limits']:6.2f} {w['stick']:5.2f} {w['du']:8.2e} {w['flips']:9.2f}")
 
 
-def _widths_table(robot: Any, widths: list[float], dur: float, n: int, dt: float) -> None:
+def _widths_table(robot: Any, widths: list[float | str], dur: float, n: int, dt: float) -> None:
     """Regulating and tracking at each boundary layer width (and the exact cover): the rms
     error after 2 s [um], Newton iterations a step along the run's own motion, |du| a step."""
     circle = parse_reference("circle:0.03,0.5")
     print(f"{'motion':10s} {'layer m':>8s} {'|e| rms um':>10s} {'|e| max um':>10s} "
-          f"{'Newton':>7s} {'|du|':>8s}")
+          f"{'Newton':>7s} {'|du|':>8s} {'reversals':>9s}")
     for name, ref in (("regulating", None), ("tracking", circle)):
         for w in (None, *widths):
             kw: dict[str, Any] = {} if ref is None else {"reference": ref}
@@ -81,8 +82,11 @@ def _widths_table(robot: Any, widths: list[float], dur: float, n: int, dt: float
             en = np.linalg.norm(res.extras["ee"] - res.extras["x_ref"], axis=1)[round(2 / dt):]
             st = solver_walk(robot, _compiled_inputs(robot, ArmSettings(duration=dur, **kw), n,
                                                      SPEC), n)
-            print(f"{name:10s} {w or 'exact'!s:>8s} {error_rms_um(res, 2.0, dt):10.1f} "
-                  f"{1e6 * float(en.max()):10.1f} {st['newton']:7.2f} {st['du']:8.2e}")
+            lab = "exact" if w is None else f"{res.meta['boundary_layer']:.3g}" + (
+                "a" if w == "auto" else "")
+            print(f"{name:10s} {lab:>8s} {error_rms_um(res, 2.0, dt):10.1f} "
+                  f"{1e6 * float(en.max()):10.1f} {st['newton']:7.2f} {st['du']:8.2e} "
+                  f"{st['flips']:9.2f}")
 
 
 def main() -> None:

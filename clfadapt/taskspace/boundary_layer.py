@@ -62,8 +62,9 @@ oscillates and converges for K / 2 < eps < K, and chatters below K / 2. K is sma
 delta_s: the relay's torque is reached only at g_i / e_i >> 1, while the layer's slope is
 tanh's at 0 over the cover's |g|; on arm7 K = 0.35 delta_s. Both are computed numerically
 from the law (:func:`layer_width`: the exact law at s = +-h d, h = 1e-9, and the
-layered law at h = 1e-3 eps, over LAYER_DIRECTIONS directions d at the start pose's M, J, F,
-fl, dt; X2 = 0, xdot_d = 0, Chat = 0, no disturbance feedforward).
+layered law at h = 1e-3 eps, over LAYER_DIRECTIONS directions d and a pattern search around
+the best one, at the start pose's M, J, F, fl, dt; X2 = 0, xdot_d = 0, Chat = 0, no
+disturbance feedforward).
 
 The rule: eps = LAYER_C K with LAYER_C = 3/4, a discrete gain of 4/3: convergent (the
 oscillating mode shrinks by 1/3 a step) with a margin of 1.5 to the chatter's K / 2, at 3/4
@@ -149,18 +150,42 @@ def directions(m: int, n: int = LAYER_DIRECTIONS) -> np.ndarray:
     return np.stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)], axis=1)
 
 
-def _s_step(law: Any, h: float, D: np.ndarray, M: np.ndarray, J: np.ndarray,
-            friction: tuple[np.ndarray, np.ndarray], dt: float) -> float:
-    """max_d |P21^-1 P22 dt M^-1 J^T (tau(h d) - tau(-h d))| of ``law`` at rest."""
+def _s_one(law: Any, h: float, d: np.ndarray, M: np.ndarray, J: np.ndarray,
+           friction: tuple[np.ndarray, np.ndarray], dt: float) -> float:
+    """|P21^-1 P22 dt M^-1 J^T (tau(h d) - tau(-h d))| of ``law`` at rest (d unit, (m,))."""
     m = law.m
     S = np.linalg.solve(law.P[m:, :m], law.P[m:, m:])
     z, zm = np.zeros(m), np.zeros((m, m))
-    best = 0.0
-    for d in D:
-        tp = law(h * d, z, z, z, M, J, z, zm, friction=friction).tau
-        tn = law(-h * d, z, z, z, M, J, z, zm, friction=friction).tau
-        best = max(best, float(np.linalg.norm(S @ (dt * np.linalg.solve(M, J.T @ (tp - tn))))))
-    return best
+    tp = law(h * d, z, z, z, M, J, z, zm, friction=friction).tau
+    tn = law(-h * d, z, z, z, M, J, z, zm, friction=friction).tau
+    return float(np.linalg.norm(S @ (dt * np.linalg.solve(M, J.T @ (tp - tn)))))
+
+
+def _s_step(law: Any, h: float, D: np.ndarray, M: np.ndarray, J: np.ndarray,
+            friction: tuple[np.ndarray, np.ndarray], dt: float) -> tuple[float, np.ndarray]:
+    """(max_d :func:`_s_one`, its d) over the directions D (n, m) and then a pattern search
+    around the best one (the cover's |.| has kinks, where a grid's maximum can lie between
+    its points)."""
+    m = law.m
+
+    def step(d: np.ndarray) -> float:
+        return _s_one(law, h, d / np.linalg.norm(d), M, J, friction, dt)
+
+    vals = [step(d) for d in D]
+    j = int(np.argmax(vals))
+    best, d = vals[j], D[j] / np.linalg.norm(D[j])
+    r = 0.5 * math.sqrt(4.0 * math.pi / len(D)) if m == 3 else math.pi / len(D)
+    while r > 1e-4:  # shrink the pattern where no neighbour is higher
+        moved = False
+        for e in np.eye(m):
+            for sg in (1.0, -1.0):
+                c = d + sg * r * e
+                v = step(c)
+                if v > best:
+                    best, d, moved = v, c / np.linalg.norm(c), True
+        if not moved:
+            r *= 0.5
+    return best, d
 
 
 def layer_width(law: Any, M: np.ndarray, J: np.ndarray,
@@ -180,13 +205,16 @@ def layer_width(law: Any, M: np.ndarray, J: np.ndarray,
                  leak=None, deadzone=None, anti_windup=None)
     exact = dataclasses.replace(law, boundary_layer=None, **plain)
     D = directions(law.m, n_dir)
-    delta = _s_step(exact, 1e-9, D, M, J, friction, dt)
-    if not (math.isfinite(delta) and delta > 0.0):
+    delta, d = _s_step(exact, 1e-9, D, M, J, friction, dt)
+    # a relay's jump does not shrink with h; a cover that exerts nothing leaves Sontag's
+    # linear feedback, whose difference does
+    if not (math.isfinite(delta) and delta > 0.0
+            and _s_one(exact, 1e-11, d, M, J, friction, dt) > 0.5 * delta):
         raise ConfigurationError(f"the boundary layer's rule needs a friction cover that "
                                  f"switches (delta_s = {delta:g})")
     eps0 = 1e-3 * delta  # a width where the layer's term dominates the feedback
     thin = dataclasses.replace(law, boundary_layer=eps0, **plain)
-    K = eps0 * _s_step(thin, 1e-3 * eps0, D, M, J, friction, dt) / (2e-3 * eps0)
+    K = eps0 * _s_step(thin, 1e-3 * eps0, D, M, J, friction, dt)[0] / (2e-3 * eps0)
     if not (math.isfinite(K) and K > 0.0):
         raise ConfigurationError(f"the boundary layer's rule gave K = {K:g}")
     return LayerRule(c * K, K, delta, c)

@@ -249,12 +249,6 @@ def whole_robot_over_bare(duration: float = 50.0, short: float = 10.0, rounds: i
     return out
 
 
-LAYER = {"regulation": 7e-5, "tracking": 3e-4}
-"""arm7's boundary layers [m] (:mod:`clfadapt.taskspace.boundary_layer`) in
-:func:`arm7_over_bare`: the narrowest of ``bench_arm7_solver.py --widths`` that stop the exact
-cover's chatter (regulating 29.9 um rms against 38.0 exact; tracking 92.4 against 100.9)."""
-
-
 def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
                    short: float = 2.0) -> dict[str, float]:
     """arm7 (models/arm7, gravity, the shipped friction) on the compiled arm step
@@ -290,12 +284,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     compiled step less its own replay, over the bare step). ``arm7_load_avg_rounds``: the
     1-minute load average after each round.
 
-    The law's exact friction cover makes the command chatter (its change reverses on 97 %
-    of the regulating steps) and MuJoCo's Newton solver iterate 6.5 times a step against 0.8
-    in the bare fall (``scripts/bench_arm7_solver.py``, docs/compiled.md round 38), so the
-    same two runs with the cover's boundary layer (``--boundary-layer``, :data:`LAYER`, the
-    narrowest widths measured to stop the chatter) are timed too:
-    ``arm7_layer_{regulation,tracking}_over_bare_step``."""
+    The runs are the arm CLI's default, the friction cover's boundary layer at the width rule
+    (``boundary_layer="auto"``, :func:`clfadapt.taskspace.boundary_layer.layer_width`; its
+    width ``arm7_layer_{regulation,tracking}_m``). The law's exact cover (the library's
+    default, the theorem's law) makes the command chatter (its change reverses on 97 % of the
+    regulating steps) and MuJoCo's Newton solver iterate 6.5 times a step against 0.8 in the
+    bare fall (``scripts/bench_arm7_solver.py``, docs/compiled.md round 38); the same two runs
+    with it are timed too: ``arm7_exact_{regulation,tracking}_over_bare_step``."""
     import copy
 
     import mujoco
@@ -308,9 +303,9 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     robot = from_mjcf(ARM7_XML, ee="ee")
     dt = float(robot.model.opt.timestep)
     circle = parse_reference("circle:0.03,0.5")
-    cases = {"regulation": {}, "tracking": {"reference": circle}}
-    layer = {"regulation": {"boundary_layer": LAYER["regulation"]},
-             "tracking": {"reference": circle, "boundary_layer": LAYER["tracking"]}}
+    cases = {"regulation": {"boundary_layer": "auto"},
+             "tracking": {"reference": circle, "boundary_layer": "auto"}}  # the CLI's default
+    exact_cover = {"regulation": {}, "tracking": {"reference": circle}}
     simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")  # built, loaded
 
     def cpu() -> float:
@@ -340,7 +335,7 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
                                    "replay_regulation": [], "rollout_bare": [],
                                    "exact_replay_regulation": [], "exact_replay_tracking": [],
                                    "own_replay_regulation": [], "own_replay_tracking": [],
-                                   "layer_regulation": [], "layer_tracking": []}
+                                   "exact_regulation": [], "exact_tracking": []}
     loads: list[float] = []
 
     def replay(res: Any) -> float:
@@ -362,10 +357,10 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
             lo, _ = run(short, True, **kw)
             hi, runs[name] = run(duration, True, **kw)
             per[name].append((hi - lo) / n)
-        for name, kw in layer.items():  # the cover's boundary layer: no chatter
+        for name, kw in exact_cover.items():  # the exact cover: its chatter
             lo, _ = run(short, True, **kw)
             hi, _ = run(duration, True, **kw)
-            per[f"layer_{name}"].append((hi - lo) / n)
+            per[f"exact_{name}"].append((hi - lo) / n)
         m = copy.copy(robot.model)
         d = mujoco.MjData(m)
         robot.set_start(d)
@@ -387,8 +382,8 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
             rollout.rollout(m, md, s0, inputs, control_spec=spec)
             per[key].append((cpu() - t0) / n)
         loads.append(float(os.getloadavg()[0]))
-    py_lo, _ = run(0.5 * short, False, reference=circle)
-    py_hi, _ = run(short, False, reference=circle)
+    py_lo, _ = run(0.5 * short, False, **cases["tracking"])
+    py_hi, _ = run(short, False, **cases["tracking"])
     py = (py_hi - py_lo) / round(0.5 * short / dt)
     med = {k: float(np.median(v)) for k, v in per.items()}
     out = {"arm7_over_bare_step": med["tracking"] / med["bare"],
@@ -398,10 +393,9 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
            "arm7_tracking_over_replay_step": med["tracking"] / med["replay"],
            "arm7_regulation_over_its_replay_step": med["regulation"] / med["replay_regulation"],
            "arm7_python_tracking_over_bare_step": py / med["bare"],
-           "arm7_layer_regulation_over_bare_step": med["layer_regulation"] / med["bare"],
-           "arm7_layer_tracking_over_bare_step": med["layer_tracking"] / med["bare"],
-           "arm7_layer_regulation_m": LAYER["regulation"],
-           "arm7_layer_tracking_m": LAYER["tracking"],
+           "arm7_exact_regulation_over_bare_step": med["exact_regulation"] / med["bare"],
+           "arm7_exact_tracking_over_bare_step": med["exact_tracking"] / med["bare"],
+           **{f"arm7_layer_{k}_m": float(runs[k].meta["boundary_layer"]) for k in cases},
            "arm7_rounds": float(rounds)}
     ro = med["rollout_bare"] - med["bare"]  # the rollout's own cost a step
     out["arm7_rollout_overhead_step_us"] = 1e6 * ro
@@ -418,7 +412,7 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     out.update({f"arm7_{k}_over_bare_step_rounds": [a / b for a, b in zip(v, per["bare"],
                                                                           strict=True)]
                 for k, v in per.items()
-                if k in ("regulation", "tracking", "layer_regulation", "layer_tracking")})
+                if k in ("regulation", "tracking", "exact_regulation", "exact_tracking")})
     out["arm7_load_avg_rounds"] = loads
     return out
 
@@ -864,7 +858,9 @@ def format_report(rep: dict[str, Any]) -> str:
                  if "whole_robot_python_over_bare_step" in rep else "")
         + f"; arm7 circle (compiled arm loop) over its bare mj_step: "
         f"{rep['arm7_over_bare_step']:.1f}x",
-        f"arm7 compiled arm step over its bare mj_step, per step, in process: regulating "
+        f"arm7 compiled arm step (the default: the friction cover's boundary layer at the "
+        f"width rule, {1e6 * rep['arm7_layer_regulation_m']:.0f} um) over its bare mj_step, "
+        f"per step, in process: regulating "
         f"{rep['arm7_regulation_over_bare_step']:.2f}x, tracking "
         f"{rep['arm7_tracking_over_bare_step']:.2f}x (bare {rep['arm7_bare_step_us']:.2f} us); "
         f"over a replay of its commands: {rep['arm7_regulation_over_replay_step']:.2f}x, "
@@ -873,11 +869,9 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{rep['arm7_regulation_exact_replay_over_bare_rollout']:.2f}x, tracking "
         f"{rep['arm7_tracking_exact_replay_over_bare_rollout']:.2f}x; the Python loop tracking: "
         f"{rep['arm7_python_tracking_over_bare_step']:.1f}x",
-        f"arm7 with the friction cover's boundary layer (no chatter; "
-        f"{1e6 * rep['arm7_layer_regulation_m']:.0f} um regulating, "
-        f"{1e6 * rep['arm7_layer_tracking_m']:.0f} um tracking): regulating "
-        f"{rep['arm7_layer_regulation_over_bare_step']:.2f}x, tracking "
-        f"{rep['arm7_layer_tracking_over_bare_step']:.2f}x",
+        f"arm7 with the exact friction cover (the theorem's law; its period-2 chatter): "
+        f"regulating {rep['arm7_exact_regulation_over_bare_step']:.2f}x, tracking "
+        f"{rep['arm7_exact_tracking_over_bare_step']:.2f}x",
         f"| realism sweep (--realism --remedies), batch | {rep['realism_n_batch']} | "
         f"{rep['realism_workers']} | {rep['realism_batched_runs_per_min']:.0f} |",
         f"| bare engine, beside the realism sweep | {rep['realism_n_batch']} | "
