@@ -43,6 +43,7 @@ from .armbreadth import ARMBREADTH_MUTANTS
 from .armprobe import ARMPROBE_MUTANTS
 from .arms import ARM_MUTANTS
 from .compiled import COMPILED_MUTANTS
+from .layer import LAYER_MUTANTS
 from .modules import LAW_REG_WC, MODULE_MUTANTS
 from .planar25 import P25_MUTANTS
 from .probeleak_kernel import PROBELEAK_KERNEL_MUTANTS
@@ -439,7 +440,8 @@ MUTANTS: tuple[Mutant, ...] = (tuple(_killer_first(m) for m in FIRST_ROUND)
                                + tuple(Mutant(*row) for row in P25_MUTANTS)
                                + tuple(Mutant(*row) for row in ARMBREADTH_MUTANTS)
                                + tuple(Mutant(*row) for row in ARMPROBE_MUTANTS)
-                               + tuple(Mutant(*row) for row in PROBELEAK_KERNEL_MUTANTS))
+                               + tuple(Mutant(*row) for row in PROBELEAK_KERNEL_MUTANTS)
+                               + tuple(Mutant(*row) for row in LAYER_MUTANTS))
 
 
 # -- running ------------------------------------------------------------------------------------

@@ -1,0 +1,63 @@
+"""Mutants of the boundary layer's width rule (issue 25, helper layer): the rule
+(``taskspace/boundary_layer.py`` ``layer_width``), an arm's ``boundary_layer="auto"``
+(``sim/arm_loop.py``) and the CLI's ``--boundary-layer auto|exact|EPS`` (``run/arm_cli.py``,
+``run/cli.py``), each against ``tests/test_layer_rule.py``.
+
+Plain tuples ``(name, file, original, replacement, tests, description)`` as in
+tests/mutants/modules.py; a snippet must occur exactly once in its file.
+"""
+
+from __future__ import annotations
+
+__all__ = ["LAYER_MUTANTS"]
+
+_C = "clfadapt/"
+_T = ("tests/test_layer_rule.py",)
+_R = _C + "taskspace/boundary_layer.py"
+_L = _C + "sim/arm_loop.py"
+_A = _C + "run/arm_cli.py"
+
+LAYER_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    ("layer-rule-c-one", _R, "LAYER_C = 0.75\n", "LAYER_C = 1.0\n", _T,
+     "the rule's factor 1 (monotone) instead of 3/4"),
+    ("layer-rule-no-sliding-map", _R,
+     "    S = np.linalg.solve(law.P[m:, :m], law.P[m:, m:])\n    z, zm",
+     "    S = law.P[m:, m:]\n    z, zm", _T,
+     "the step of X2 taken for that of s (P21^-1 P22 left out)"),
+    ("layer-rule-no-dt", _R,
+     "S @ (dt * np.linalg.solve(M, J.T @ (tp - tn)))",
+     "S @ (np.linalg.solve(M, J.T @ (tp - tn)))", _T,
+     "the jump's step without dt"),
+    ("layer-rule-probe-outside-linear", _R,
+     "_s_step(thin, 1e-3 * eps0, D,", "_s_step(thin, 0.5 * eps0, D,", _T,
+     "the layer's slope probed at half its width (tanh's curvature)"),
+    ("layer-rule-no-relay-check", _R,
+     "            and _s_one(exact, 1e-11, d, M, J, friction, dt) > 0.5 * delta):",
+     "            and _s_one(exact, 1e-11, d, M, J, friction, dt) > -1.0):", _T,
+     "a cover that exerts nothing given a width"),
+    ("layer-rule-no-pattern-search", _R, "    while r > 1e-4:", "    while False:", _T,
+     "the grid's maximum only (the kinks between its points missed)"),
+    ("layer-auto-not-applied", _L, "            law = make_law(bl_rule.width)",
+     "            law = make_law(None)", _T,
+     "auto's width computed but the exact cover run"),
+    ("layer-auto-under-a-peer", _L, "        if fr0 is not None and s.peer is None:",
+     "        if fr0 is not None:", _T,
+     "a peer's run given the law's layer"),
+    ("layer-auto-meta-setting", _L,
+     '            "boundary_layer": None if law._bl2 is None else law.boundary_layer,',
+     '            "boundary_layer": s.boundary_layer,', _T,
+     "the metadata's width the setting ('auto'), not the width"),
+    ("layer-cli-default-exact", _A, '    if value is None:\n        return "auto"',
+     '    if value is None:\n        return None', _T,
+     "the arm CLI's default the exact cover"),
+    ("layer-cli-exact-passed-on", _A,
+     '    return None if value == "exact" else value', "    return value", _T,
+     "--boundary-layer exact handed to the loop as a word"),
+    ("layer-cli-zero-width", _A,
+     '    if bl not in (None, "auto", "exact") and not (math.isfinite(bl) and bl > 0.0):',
+     '    if bl not in (None, "auto", "exact") and not (math.isfinite(bl) and bl >= 0.0):',
+     _T, "--boundary-layer 0 passed to the law"),
+    ("layer-cli-planar-auto", _C + "run/cli.py", '    if value == "auto":\n        raise',
+     '    if False:\n        raise', _T,
+     "--boundary-layer auto taken by the planar plants"),
+)
