@@ -95,7 +95,7 @@ import numpy as np
 
 from clfadapt.taskspace.controller import TaskSpaceController
 
-__all__ = ["KAPPA", "LAYER_C", "LAYER_DIRECTIONS", "LayerRule", "layer_width",
+__all__ = ["KAPPA", "LAYER_C", "LAYER_DIRECTIONS", "LayerRule", "directions", "layer_width",
            "violation_bound"]
 
 KAPPA = 0.27846454276107374  # max_u u (1 - tanh u)
