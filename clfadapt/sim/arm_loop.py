@@ -1366,7 +1366,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             bl_rule = layer_width(law, st0.M, J0, fr0, dt)
             law = make_law(bl_rule.width)
     else:
-        if s.boundary_layer is not None and not isinstance(s.boundary_layer, (int, float)):
+        if s.boundary_layer is not None and not isinstance(s.boundary_layer,
+                                                           (int, float, np.floating)):
             raise ConfigurationError(f"the boundary layer must be a positive width [model "
                                      f"length], 'auto' or None, got {s.boundary_layer!r}")
         law = make_law(s.boundary_layer)
