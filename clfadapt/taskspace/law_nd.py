@@ -296,7 +296,9 @@ class TaskSpaceLawND:
             value of |g_i| where the sliding variable ``s = X1 + P21^-1 P22 X2`` has length
             eps, in its worst direction; the planar P: s = X1 + 3 X2, e_i = 2 eps |r_i|).
             Theorem 1 then holds up to ``KAPPA sum_i fl_i e_i`` (:meth:`layer_bound`); None:
-            the exact cover.
+            the exact cover. A width from the sampled loop: :func:`~clfadapt.taskspace.
+            boundary_layer.layer_width` (eps = 3/4 K, the layered cover's gain K / eps on s
+            per step = 4/3; an arm's ``boundary_layer="auto"``).
         anti_windup: the motors' limit B (scalar or (k,), inf: none) [the input's units]:
             Chat' = 0 where the command asks some |tau_j| > B_j (stage 8); None: off.
         friction_model: the nominal friction (:class:`~clfadapt.taskspace.friction.
