@@ -220,15 +220,26 @@ def _cli(argv: list[str]) -> tuple[int, str, str]:
 ARM = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.05", "--no-record"]
 
 
-def test_the_arm_cli_defaults_to_the_rule_and_takes_exact() -> None:
+def test_the_arm_cli_defaults_to_the_rule_along_a_circle_and_takes_exact() -> None:
     from clfadapt.run.arm_cli import arm_layer
 
-    assert arm_layer(None) == "auto" and arm_layer("auto") == "auto"
-    assert arm_layer("exact") is None and arm_layer(2e-4) == 2e-4
-    rc, out, err = _cli(ARM)
+    assert arm_layer(None) is None and arm_layer(None, "point") is None
+    assert arm_layer(None, "minjerk:0.02,0,1") is None
+    assert arm_layer(None, "minjerk3:0.02,0,0.01,1") is None
+    for ref in ("circle:0.03,0.5", " lissajous:0.02,0.02,0.5,1", "circle3:0.03,0.5,30"):
+        assert arm_layer(None, ref) == "auto"
+    assert arm_layer("auto") == "auto" and arm_layer("auto", "circle:0.03,0.5") == "auto"
+    assert arm_layer("exact", "circle:0.03,0.5") is None and arm_layer(2e-4) == 2e-4
+    rc, out, err = _cli(ARM)  # regulation: the exact cover
+    assert rc == 0, err
+    assert "friction cover" not in out
+    rc, out, err = _cli([*ARM, "--reference", "circle:0.03,0.5"])
     assert rc == 0, err
     assert "| friction cover | boundary layer 0.000301 m" in out
     assert "the rule 0.75 K" in out
+    rc, out, err = _cli([*ARM, "--boundary-layer", "auto"])  # asked for at rest too
+    assert rc == 0, err
+    assert "| friction cover | boundary layer 0.000301 m" in out
     rc, out, err = _cli([*ARM, "--boundary-layer", "exact"])
     assert rc == 0, err
     assert "friction cover" not in out

@@ -29,9 +29,11 @@ actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the ada
 [1/s] of the scale-free gain rule. ``--dt`` replaces the model's timestep when given.
 ``--anti-windup`` (on) holds Chat on the samples the limit scales, with ``--torque-limit`` as
 on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
-smooths the friction cover on s = X1 + (3 / omega) X2 (default ``auto``: the width rule
+smooths the friction cover on s = X1 + (3 / omega) X2 (``auto``: the width rule
 eps = 3/4 K at the start pose, :func:`clfadapt.taskspace.boundary_layer.layer_width`, against
-the exact cover's period-2 chatter; ``exact``: the exact cover, the theorem's law);
+the exact cover's period-2 chatter; ``exact``: the exact cover, the theorem's law; without the
+flag ``auto`` along a circle, a Lissajous figure or circle3, ``exact`` where the arm comes to
+rest: :func:`arm_layer`);
 ``--adapt-offset [RATE]`` adapts a constant task force b_hat (a payload's weight) at the rate
 RATE [1/s] (without a value the CLF's omega within the sampled offset loop's bound on the law's
 path; :func:`clfadapt.sim.arm_loop.offset_gain`, :func:`~clfadapt.sim.arm_loop.offset_rate_bound`);
@@ -181,12 +183,23 @@ def check_arm_args(args: argparse.Namespace) -> None:
     rms_window(args, 0.0)
 
 
-def arm_layer(value: float | str | None) -> float | str | None:
-    """An arm's --boundary-layer: ``auto`` (also without the flag: the width rule,
-    :func:`clfadapt.taskspace.boundary_layer.layer_width`), None for ``exact``, else the
-    width [m]."""
+MOVING_REFERENCES = ("circle", "lissajous", "circle3")
+"""The references along which the arm never comes to rest (periodic): ``--boundary-layer``'s
+default is the width rule there and the exact cover elsewhere (:func:`arm_layer`)."""
+
+
+def arm_layer(value: float | str | None, reference: str = "point") -> float | str | None:
+    """An arm's --boundary-layer: None for ``exact``, ``auto`` (the width rule,
+    :func:`clfadapt.taskspace.boundary_layer.layer_width`), else the width [m]. Without the
+    flag (None): ``auto`` along a reference of :data:`MOVING_REFERENCES`, the exact cover where
+    the arm comes to rest (``point``; ``minjerk`` and ``minjerk3`` after T). The rule is
+    derived for sliding joints; at rest they stick and hold s anywhere inside the layer, an
+    error of the order of eps (boundary_layer's "What it gives up"): arm7 regulating rests at
+    183 um rms with the rule's 3.0e-4 m against 38 um with the exact cover, while tracking a
+    circle is 92 um against 101 um."""
     if value is None:
-        return "auto"
+        shape = str(reference).strip().partition(":")[0]
+        return "auto" if shape in MOVING_REFERENCES else None
     return None if value == "exact" else value
 
 
@@ -270,7 +283,8 @@ def arm_settings(args: argparse.Namespace, robot: Any, case: str) -> Any:
         adapt_leak=leak, deadzone=deadzone,
         estimator=estimator, governor=bool(getattr(args, "governor", False)),
         anti_windup=args.anti_windup == "on" and args.torque_limit is not None,
-        fault_nan_at=args.fault_nan_at, boundary_layer=arm_layer(args.boundary_layer),
+        fault_nan_at=args.fault_nan_at,
+        boundary_layer=arm_layer(args.boundary_layer, args.reference),
         adapt_offset=getattr(args, "adapt_offset", None), peer=args.peer,
         composite=getattr(args, "composite", None),
         feedback_metric=getattr(args, "feedback_metric", None) or "auto",
@@ -340,7 +354,8 @@ def arm_recording_name(args: argparse.Namespace, robot: Any, case: str, many: bo
     for key in sorted(vars(args)):
         if key not in skip:
             v = getattr(args, key)
-            v = arm_layer(v) if key == "boundary_layer" else v  # no flag: auto
+            v = (arm_layer(v, args.reference) if key == "boundary_layer"
+                 else v)  # no flag: the default
             h.update(f"{key}={v!r};".encode())
     stem = Path(robot.path).stem
     if stem == "scene":

@@ -243,9 +243,10 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
     p.add_argument("--boundary-layer", type=_layer, default=None, metavar="auto|exact|EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "
                         "--model arm: X1 + 3/omega X2), against the chatter at rest; exact: "
-                        "the exact term (the planar manipulator's default); auto (a --model "
-                        "arm's default): the width rule 3/4 K, K the sampled loop's gain "
-                        "constant at the start pose")
+                        "the exact term (the planar manipulator's default, and a --model "
+                        "arm's where it comes to rest: point, minjerk); auto (a --model arm's "
+                        "default along circle, lissajous, circle3): the width rule 3/4 K, K "
+                        "the sampled loop's gain constant at the start pose")
 
 
 def _planar_layer(value: float | str | None) -> float | None:
