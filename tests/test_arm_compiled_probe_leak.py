@@ -5,8 +5,9 @@ Python arm loop's :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`, the readabl
 - **The kernel's functions** (run here as plain Python on numpy arrays, MuJoCo's
   ``mj_jacBodyCom`` through the bindings where the kernel calls it by address) against
   ``ProbeLeak`` on random states of arm7 with a random model error: the filtered torque bit
-  for bit, rho per lag to 1e-13 (measured 6e-15: Jacobi's Q and |A Q|_2 for numpy's eigh and
-  SVD, each body's M_b w in factored form), the pushed torque to rounding.
+  for bit, rho per lag to 1e-13 (measured 7.1e-15: v^T Minv v and Jacobi's lambda_max(A Minv
+  A^T) for numpy's |Q v| and |A Q|_2 with Q from eigh, each body's M_b w in factored form),
+  the pushed torque to rounding.
 - **Runs** on the frictionless arm7 (3 cm circle, ``--detect-probe 0.05``) with 10 % and 20 %
   model error within the tolerances of ``tests/test_arm_compiled.py``, compiled with no
   fallback: healthy runs isolate nothing and hand Python only the first sample (the probe's
@@ -129,31 +130,44 @@ def test_the_kernels_allowance_equals_probe_leak_on_random_cases(arm7: Any, eps:
     assert seen > 500  # rho > 0 on nearly every sample
 
 
-def test_the_square_root_is_leak_splits(arm7: Any) -> None:
-    """Q of the kernel's Jacobi squares to Minv and equals numpy's eigh's to 1e-13 on random
-    states of arm7 (Minv positive definite). On a singular matrix (a closed chain's Minv_c)
-    a rounding eigenvalue below 0 is taken as 0 in both, but the null directions' rounding
-    enters Q at sqrt(eps): the two agree to 1e-7 only (measured 1.2e-8), which is why the
-    kernel leaves a closed chain's allowance to the Python loop."""
+def test_the_allowance_needs_no_square_root(arm7: Any) -> None:
+    """The kernel forms neither Q = Minv^1/2 nor A Q: on random states of arm7 its G (ndof,
+    ndof) is A Minv A^T to 1e-13 and the largest column of its Jacobi's matrix is
+    lambda_max(G) = |A Q|_2^2 with Python's Q (leak_split) and numpy's SVD to 1e-13, per lag;
+    |Q v|^2 = v^T Minv v for each body's v_b (the kernel's v, y) to 1e-13."""
     rng = np.random.default_rng(2)
+    kf, det = _detector(arm7)
+    nv, k = arm7.model.nv, arm7.k
+    dofs = np.asarray(arm7.dofs, dtype=np.int64)
+    ndof = dofs.size
+    thr = np.concatenate([np.broadcast_to(t, (ndof,)) for t in det.thrs]).astype(float)
+    pl = ProbeLeak(0.2, kf.K, 2e-3, nv, det.lags[-1] + 1)
+    lk = lc.pack(pl, arm7.model, ndof, k)
+    o = lc.offsets(nv, ndof, int(lk[lc.LK_NB]), int(lk[lc.LK_DEPTH]), k)
+    lk[o[5]:o[5] + nv] = 1.0  # f: Delta f != 0 over both lags (the history is zeros)
     d = mujoco.MjData(arm7.model)
-    nv = arm7.model.nv
-    lk = np.zeros(3 * nv * nv)
     for _ in range(20):
         arm7.set_start(d)
         d.qpos[arm7.qpos_adr] += rng.uniform(-1.0, 1.0, len(arm7.qpos_adr))
-        Minv = arm7.state(d).Minv
-        lc.sym_sqrt(lk, Minv.ravel().copy(), nv, 0, nv * nv, 2 * nv * nv)
-        Q = lk[:nv * nv].reshape(nv, nv)
-        ref = leak_split(Minv)
-        assert np.max(np.abs(Q - ref)) < 1e-13 * np.max(np.abs(ref))
-        assert np.max(np.abs(Q @ Q - Minv)) < 1e-13 * np.max(np.abs(Minv))
-    S = np.diag([2.0, 1.0, 0.0, -1e-18])  # a singular one with rounding's negative eigenvalue
-    V = np.linalg.qr(rng.normal(size=(4, 4)))[0]
-    A = V @ S @ V.T
-    out = np.zeros(48)
-    lc.sym_sqrt(out, A.ravel().copy(), 4, 0, 16, 32)
-    assert np.max(np.abs(out[:16].reshape(4, 4) - leak_split(A))) < 1e-7
+        mujoco.mj_forward(arm7.model, d)
+        st = arm7.state(d)
+        lc.step(lk, nv, ndof, k)
+        lc.fill_bodies(lk, arm7.model, d, ndof, k)
+        Q = leak_split(st.Minv)
+        for li, th in enumerate(det.thrs):  # each lag alone: its G stays in the scratch
+            lc.allowance(lk, st.Minv.ravel().copy(), st.Mq.ravel().copy(), dofs, thr,
+                         li * ndof, nv, ndof, k, 1, det.lags[li], det.lags[li])
+            A = st.Mq[np.ix_(dofs, dofs)] / np.broadcast_to(th, (ndof,))[:, None]
+            G = lk[o[18]:o[18] + ndof * ndof].reshape(ndof, ndof)
+            want = A @ st.Minv[np.ix_(dofs, dofs)] @ A.T
+            assert np.max(np.abs(G - want)) < 1e-13 * np.max(np.abs(want))
+            aq = np.linalg.norm(A @ Q[dofs], 2)
+            lam = np.max(np.linalg.norm(lk[o[17]:o[17] + ndof * ndof].reshape(ndof, ndof),
+                                        axis=0))
+            assert abs(lam - aq * aq) < 1e-13 * aq * aq
+            v, y = lk[o[21]:o[21] + nv], lk[o[22]:o[22] + nv]  # the last body's v_b, Minv v_b
+            assert np.max(np.abs(y - st.Minv @ v)) < 1e-13 * np.max(np.abs(y))
+            assert abs(v @ y - np.sum((Q @ v) ** 2)) < 1e-13 * (v @ y)
 
 
 def test_the_state_goes_to_python_and_back(arm7: Any) -> None:

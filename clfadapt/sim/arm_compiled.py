@@ -98,6 +98,7 @@ __all__ = ["SPEC", "ArmRun", "ready", "run", "unsupported", "warm_up"]
 SPEC = cache.KernelSpec(
     prefix="arm-kernel",
     sources=("arm_abi.py", "arm_kernel.py", "compiled_kernel.py", "compiled_abi.py",
+             "jacobi_compiled.py",
              "../taskspace/law_compiled.py", "governor_compiled.py",
              "../taskspace/preload_compiled.py", "../taskspace/preload_nd_compiled.py",
              "../taskspace/probe_leak_compiled.py"),
@@ -123,8 +124,9 @@ def unsupported(robot: Any, s: Any) -> str | None:
             return ("the detector's probe's leak allowance (--detect-probe with "
                     "--detect-payload)")
         if getattr(s, "model_error", 0.0) > 0.0 and len(getattr(robot, "loops", ())) > 0:
-            # the leak allowance's Q = Minv_c^1/2 of a closed chain: the constrained
-            # directions' rounding eigenvalues (probe_leak_compiled) stay the Python loop's
+            # a closed chain's allowance: the loop's Q = Minv_c^1/2 takes the constrained
+            # directions' rounding eigenvalues in at sqrt(eps), the kernel forms no Q
+            # (probe_leak_compiled); not compared there yet: the Python loop's
             return ("the detector's probe's leak allowance on a closed chain (--detect-probe "
                     "with --model-error and connect loops)")
     # (the Coriolis peers' readouts, christoffel_nd's and the kernel's, leave the actuators

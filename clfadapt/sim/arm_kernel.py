@@ -47,6 +47,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from clfadapt.sim import arm_abi as c
+from clfadapt.sim import jacobi_compiled
 from clfadapt.sim.compiled_abi import source_digest
 from clfadapt.sim.compiled_kernel import (
     _GOV,
@@ -144,7 +145,9 @@ _loop_offsets = _jit(pytypes.FunctionType(c.loop_offsets.__code__, {}, "loop_off
 _GVS = c.GV  # the governed reference's slots in ``gov``, frozen into the code
 _ARMPRB = _jit_law(preload_nd_compiled)  # the detector's probe on the arm (--detect-probe)
 _arm_probe, _arm_probe_stale = _ARMPRB["probe"], _ARMPRB["stale"]
-_LEAK = _jit_law(probe_leak_compiled)  # the probe's leak allowance (--model-error)
+_JAC = _jit_law(jacobi_compiled)  # one-sided Jacobi: the SVDs here and the leak's
+_jacobi = _JAC["jacobi"]
+_LEAK = _jit_law(probe_leak_compiled, jacobi=_jacobi)  # the probe's leak allowance
 _lk_offsets, _lk_step, _lk_frame = _LEAK["offsets"], _LEAK["step"], _LEAK["body_frame"]
 _lk_allow, _lk_save, _lk_push = _LEAK["allowance"], _LEAK["save"], _LEAK["push"]
 _lk_commit = _LEAK["commit"]
@@ -238,54 +241,6 @@ def _fm_cover(ndof: int, dofs: Any, m: int, Jbar: Any, w: Any, u: Any, prm: Any,
             fnom[b] += Jbar[q * m + b] * fj
         rf += cj * (1.0 - abs(th)) * abs(g)
     return rf
-
-
-@njit(**_JIT)
-def _jacobi(A: Any, rows: int, cols: int, Vm: Any, want_v: bool) -> None:
-    """One-sided Jacobi: A (rows, cols) <- U S, its columns orthogonal (their norms are the
-    singular values); with ``want_v`` Vm (cols, cols) <- V, A_in = U S V^T."""
-    if want_v:
-        for i in range(cols):
-            for j in range(cols):
-                Vm[i * cols + j] = 1.0 if i == j else 0.0
-    for _ in range(80):
-        rot = False
-        for p in range(cols - 1):
-            for q in range(p + 1, cols):
-                al = 0.0
-                be = 0.0
-                ga = 0.0
-                for r in range(rows):
-                    x = A[r * cols + p]
-                    y = A[r * cols + q]
-                    al += x * x
-                    be += y * y
-                    ga += x * y
-                if ga == 0.0 or ga * ga <= 1e-30 * (al * be):  # |ga| <= 1e-15 sqrt(al be)
-                    continue
-                rot = True
-                # t = sgn(zeta) / (|zeta| + sqrt(1 + zeta^2)), zeta = (be - al) / (2 ga),
-                # times |2 ga| above and below: one square root and one division fewer
-                xz = be - al
-                yz = 2.0 * ga
-                t = yz / (abs(xz) + math.sqrt(xz * xz + yz * yz))
-                if xz < 0.0:
-                    t = -t
-                cs = 1.0 / math.sqrt(1.0 + t * t)
-                sn = cs * t
-                for r in range(rows):
-                    x = A[r * cols + p]
-                    y = A[r * cols + q]
-                    A[r * cols + p] = cs * x - sn * y
-                    A[r * cols + q] = sn * x + cs * y
-                if want_v:
-                    for r in range(cols):
-                        x = Vm[r * cols + p]
-                        y = Vm[r * cols + q]
-                        Vm[r * cols + p] = cs * x - sn * y
-                        Vm[r * cols + q] = sn * x + cs * y
-        if not rot:
-            return
 
 
 @njit(**_JIT)
@@ -937,7 +892,7 @@ def _loop_reduce(fjac: int, fjacd: int, cm: int, cd: int, lpa: Any, nl: int, lsb
                 ls[ojd + 3 * lo + d3] += sgn * acc
     for a in range(L3 * nv):
         ls[oAV + a] = ls[oJc + a]
-    _jacobi(_at(lsb, oAV), L3, nv, _at(lsb, oV), True)
+    _jacobi(ls, oAV, L3, nv, ls, oV, True)
     smax = 0.0
     for j in range(nv):
         ls[okeep + j] = _col_norm(_at(lsb, oAV), L3, nv, j)
@@ -2313,7 +2268,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 smin = _qr_solve(lhs, nv, r_null, ap, An, gram, y) if nv >= r_null else 0.0
                 if not smin > 1e-9 * fro:  # a direction near the cut: the SVD's own decision
                     _mat_z(MB, Z, nv, k, r_null, lhs)  # lhs again (the QR overwrote it)
-                    _jacobi(lhs, nv, r_null, Vm, True)
+                    _jacobi(lhs, 0, nv, r_null, Vm, 0, True)
                     refn = -1.0
                     for b in range(r_null):
                         y[b] = 0.0

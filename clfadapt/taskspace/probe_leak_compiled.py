@@ -18,13 +18,18 @@ them with ``ProbeLeak`` on random states):
   v_b = m_b Jp_b^T (Jp_b w) + Jr_b^T (R_b I_b R_b^T (Jr_b w)) (the same vector, another
   order of its sums: to rounding); Jp_b, Jr_b are MuJoCo's ``mj_jacBodyCom`` of the
   controller's model at its data (the kernel calls it by address into ``lk``,
-  :func:`body_frame` then reads the data's ``ximat``). Q = Minv^1/2 is numpy's ``eigh``
-  there (:func:`~clfadapt.taskspace.preload_nd.leak_split`): here one-sided Jacobi
-  rotations on Minv (:func:`jacobi`), V its eigenvectors and lambda_i = v_i^T Minv v_i,
-  Q = V diag(sqrt(max(lambda, 0))) V^T; |A Q|_2 is numpy's SVD there, here the largest
-  column norm after one-sided Jacobi on A Q. Both to rounding on the serial arms the kernel
-  takes (Minv positive definite; a closed chain's constrained Minv_c, whose null directions'
-  rounding eigenvalues numpy and Jacobi take apart at sqrt(eps), stays the Python loop's).
+  :func:`body_frame` then reads the data's ``ximat``). Python forms Q = Minv^1/2 (numpy's
+  ``eigh``, :func:`~clfadapt.taskspace.preload_nd.leak_split`) and |A Q|_2 (numpy's SVD);
+  the kernel forms neither, for the same numbers: Q is symmetric with Q Q = Minv, so
+  |Q v_b|^2 = v_b^T Minv v_b (y = Minv v_b is the first term's already) and
+  |A Q|_2^2 = lambda_max(A Q Q A^T) = lambda_max(G), G = A Minv A^T = T^-1 H T^-1 (ndof,
+  ndof), H = M_qd Minv_dd M_qd^T once a sample for both lags; lambda_max(G) is G's largest
+  column norm after one-sided Jacobi (:func:`~clfadapt.sim.jacobi_compiled.jacobi`, the
+  arm kernel's SVDs' routine: G >= 0, so its singular values are its eigenvalues). One
+  Jacobi of the small G per lag instead of Jacobi on Minv for Q, Q itself and Jacobi on
+  A Q; the same to rounding on the serial arms the kernel takes (a closed chain's
+  constrained Minv_c stays the Python loop's: there numpy's Q takes the null directions'
+  rounding eigenvalues in at sqrt(eps), not compared with this form yet).
 - :func:`save` / :func:`push`: the command before the probe, then ``ProbeLeak.push``'s
   B^T D (u - u_law) into the sample's new torque.
 
@@ -34,8 +39,8 @@ bodies nb, cnt (the f's appended, the initial zeros counted: the newest at slot
 second column 0 where one)], then the bodies' ids, masses [kg] and principal inertias (3 each)
 [kg m^2] of the controller's model, the filter's error in p, v and its d^ f, the torque [N m]
 (nv each), their new values (4 nv), the history of f (depth, nv), the bodies' Jp, Jr (3, nv
-each) and R I R^T (3, 3), the command before the probe (k), and scratch: Q (nv, nv), the
-Jacobi's matrix (nv, nv) and V (nv, nv), A Q (ndof, nv), w, v, y (nv each), rho (2).
+each) and R I R^T (3, 3), the command before the probe (k), and scratch: H, the Jacobi's
+matrix, G and A (ndof, ndof each), w, v, y (nv each), rho (2).
 
 This module imports no numba; :data:`COMPILED` names the functions the kernel module jits.
 """
@@ -50,13 +55,14 @@ import mujoco
 import numpy as np
 
 from clfadapt.sim.compiled_abi import source_digest
+from clfadapt.sim.jacobi_compiled import jacobi
 
 __all__ = ["COMPILED", "LK_N", "absorb", "allowance", "bodies", "body_frame", "commit",
-           "fill_bodies", "jacobi", "offsets", "pack", "push", "save", "step", "sync"]
+           "fill_bodies", "offsets", "pack", "push", "save", "step", "sync"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
-COMPILED = ("offsets", "step", "jacobi", "sym_sqrt", "body_frame", "allowance", "save",
+COMPILED = ("offsets", "step", "body_frame", "allowance", "save",
             "push", "commit")
 
 LK_EPS, LK_DT, LK_DEPTH, LK_NB, LK_CNT, LK_VEL, LK_K = 0, 1, 2, 3, 4, 5, 6
@@ -65,8 +71,8 @@ LK_N = 12  # the header's floats (K: 6 of them)
 
 def offsets(nv: int, ndof: int, nb: int, depth: int, k: int) -> tuple[int, ...]:
     """Where the bodies' ids, masses, inertias, ep, ev, f, tau, their new values, the
-    history, Jp, Jr, R I R^T, the command before the probe, Q, the Jacobi's matrix and V,
-    A Q, w, v, y and rho sit in ``lk``; the last entry is the size."""
+    history, Jp, Jr, R I R^T, the command before the probe, H, the Jacobi's matrix, G, A,
+    w, v, y and rho sit in ``lk``; the last entry is the size."""
     o_id = LK_N
     o_ms = o_id + nb
     o_in = o_ms + nb
@@ -83,16 +89,16 @@ def offsets(nv: int, ndof: int, nb: int, depth: int, k: int) -> tuple[int, ...]:
     o_jr = o_jp + 3 * nb * nv
     o_ri = o_jr + 3 * nb * nv
     o_u0 = o_ri + 9 * nb
-    o_q = o_u0 + k
-    o_a = o_q + nv * nv
-    o_vm = o_a + nv * nv
-    o_aq = o_vm + nv * nv
-    o_w = o_aq + ndof * nv
+    o_hm = o_u0 + k
+    o_a = o_hm + ndof * ndof
+    o_g = o_a + ndof * ndof
+    o_at = o_g + ndof * ndof
+    o_w = o_at + ndof * ndof
     o_v = o_w + nv
     o_y = o_v + nv
     o_rho = o_y + nv
     return (o_id, o_ms, o_in, o_ep, o_ev, o_f, o_t, o_nep, o_nev, o_nf, o_nt, o_h, o_jp, o_jr,
-            o_ri, o_u0, o_q, o_a, o_vm, o_aq, o_w, o_v, o_y, o_rho, o_rho + 2)
+            o_ri, o_u0, o_hm, o_a, o_g, o_at, o_w, o_v, o_y, o_rho, o_rho + 2)
 
 
 def step(lk: Any, nv: int, ndof: int, k: int) -> None:
@@ -117,72 +123,6 @@ def step(lk: Any, nv: int, ndof: int, k: int) -> None:
             lk[o_nf + q] = lk[o_f + q] + K20 * ep
 
 
-def jacobi(lk: Any, o_a: int, rows: int, cols: int, o_v: int, want_v: bool) -> None:
-    """One-sided Jacobi on lk[o_a:] (rows, cols): its columns made orthogonal, A <- A V (their
-    norms the singular values); with ``want_v`` lk[o_v:] (cols, cols) <- V (the arm kernel's
-    ``_jacobi``, on offsets)."""
-    if want_v:
-        for i in range(cols):
-            for j in range(cols):
-                lk[o_v + i * cols + j] = 1.0 if i == j else 0.0
-    for _ in range(80):
-        rot = False
-        for p in range(cols - 1):
-            for q in range(p + 1, cols):
-                al = 0.0
-                be = 0.0
-                ga = 0.0
-                for r in range(rows):
-                    x = lk[o_a + r * cols + p]
-                    y = lk[o_a + r * cols + q]
-                    al += x * x
-                    be += y * y
-                    ga += x * y
-                if ga == 0.0 or ga * ga <= 1e-30 * (al * be):  # |ga| <= 1e-15 sqrt(al be)
-                    continue
-                rot = True
-                xz = be - al
-                yz = 2.0 * ga
-                t = yz / (abs(xz) + math.sqrt(xz * xz + yz * yz))
-                if xz < 0.0:
-                    t = -t
-                cs = 1.0 / math.sqrt(1.0 + t * t)
-                sn = cs * t
-                for r in range(rows):
-                    x = lk[o_a + r * cols + p]
-                    y = lk[o_a + r * cols + q]
-                    lk[o_a + r * cols + p] = cs * x - sn * y
-                    lk[o_a + r * cols + q] = sn * x + cs * y
-                if want_v:
-                    for r in range(cols):
-                        x = lk[o_v + r * cols + p]
-                        y = lk[o_v + r * cols + q]
-                        lk[o_v + r * cols + p] = cs * x - sn * y
-                        lk[o_v + r * cols + q] = sn * x + cs * y
-        if not rot:
-            return
-
-
-def sym_sqrt(lk: Any, Minv: Any, nv: int, o_q: int, o_a: int, o_v: int) -> None:
-    """Q = Minv^1/2 into lk[o_q:] (leak_split): Jacobi on (Minv + Minv^T) / 2, lambda_i =
-    v_i^T (A v_i) (A v_i the rotated column), Q = V diag(sqrt(max(lambda, 0))) V^T."""
-    for i in range(nv):
-        for j in range(nv):
-            lk[o_a + i * nv + j] = 0.5 * (Minv[i * nv + j] + Minv[j * nv + i])
-    jacobi(lk, o_a, nv, nv, o_v, True)
-    for c in range(nv):  # the square roots, over the Jacobi's matrix's first row
-        lam = 0.0
-        for r in range(nv):
-            lam += lk[o_v + r * nv + c] * lk[o_a + r * nv + c]
-        lk[o_a + c] = math.sqrt(lam) if lam > 0.0 else 0.0
-    for i in range(nv):
-        for j in range(nv):
-            acc = 0.0
-            for c in range(nv):
-                acc += lk[o_v + i * nv + c] * lk[o_a + c] * lk[o_v + j * nv + c]
-            lk[o_q + i * nv + j] = acc
-
-
 def body_frame(lk: Any, ximat: Any, nv: int, ndof: int, k: int) -> None:
     """Each body's R I R^T (3, 3) from the controller's data's ``ximat`` (nbody, 9) and the
     model's principal inertia (body_inertias' (R * I) @ R.T, in its order)."""
@@ -204,15 +144,16 @@ def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: 
     """ProbeLeak.allowance into lk's rho (one per lag, in that lag's thresholds): ``Minv``,
     ``Mq`` (nv, nv) the model's, ``dofs`` (ndof,) the mechanism's, ``thr[o_thr + li ndof +
     j]`` lag li's thresholds; the bodies' Jp, Jr and R I R^T in ``lk`` (:func:`body_frame`),
-    the new f of :func:`step`."""
+    the new f of :func:`step`. Q = Minv^1/2 is not formed: |Q v_b|^2 = v_b^T Minv v_b and
+    |A Q|_2^2 = lambda_max(A Minv A^T) (module docstring)."""
     nb, depth = int(lk[LK_NB]), int(lk[LK_DEPTH])
     o = offsets(nv, ndof, nb, depth, k)
     o_ms, o_nf, o_h, o_jp, o_jr, o_ri = o[1], o[9], o[11], o[12], o[13], o[14]
-    o_q, o_a, o_vm, o_aq, o_w, o_v, o_y, o_rho = (o[16], o[17], o[18], o[19], o[20], o[21],
+    o_hm, o_a, o_g, o_at, o_w, o_v, o_y, o_rho = (o[16], o[17], o[18], o[19], o[20], o[21],
                                                   o[22], o[23])
     e = lk[LK_EPS]
     cnt = int(lk[LK_CNT])
-    qdone = False
+    hdone = False
     for li in range(nlags):
         lag = lag0 if li == 0 else lag1
         slot = ((cnt - lag) % depth) * nv  # hist[-1 - lag], the new f being hist[-1]
@@ -227,27 +168,38 @@ def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: 
         if not mx > 0.0:  # (NaN too: leak_bound_bodies' max)
             lk[o_rho + li] = 0.0
             continue
-        if not qdone:
-            sym_sqrt(lk, Minv, nv, o_q, o_a, o_vm)
-            qdone = True
+        if not hdone:  # H = M_qd Minv_dd M_qd^T (ndof, ndof), A Minv A^T's middle, once
+            for j in range(ndof):  # M_qd Minv_dd into the Jacobi's matrix meanwhile
+                for c in range(ndof):
+                    acc = 0.0
+                    for l2 in range(ndof):
+                        acc += Mq[dofs[j] * nv + dofs[l2]] * Minv[dofs[l2] * nv + dofs[c]]
+                    lk[o_a + j * ndof + c] = acc
+            for j in range(ndof):
+                for c in range(ndof):
+                    acc = 0.0
+                    for l2 in range(ndof):
+                        acc += lk[o_a + j * ndof + l2] * Mq[dofs[c] * nv + dofs[l2]]
+                    lk[o_hm + j * ndof + c] = acc
+            hdone = True
         t0 = o_thr + li * ndof
-        for j in range(ndof):  # A Q, A = T^-1 M_qd on the dofs' columns
-            for c in range(nv):
-                acc = 0.0
-                for l2 in range(ndof):
-                    acc += (Mq[dofs[j] * nv + dofs[l2]] / thr[t0 + j]) * lk[o_q + dofs[l2] * nv
-                                                                          + c]
-                lk[o_aq + j * nv + c] = acc
-                lk[o_a + j * nv + c] = acc
-        jacobi(lk, o_a, ndof, nv, o_vm, False)
+        for j in range(ndof):  # A = T^-1 M_qd (ndof, ndof) and G = A Minv A^T = T^-1 H T^-1
+            for c in range(ndof):
+                lk[o_at + j * ndof + c] = Mq[dofs[j] * nv + dofs[c]] / thr[t0 + j]
+                lk[o_g + j * ndof + c] = (0.5 * (lk[o_hm + j * ndof + c]
+                                                 + lk[o_hm + c * ndof + j])
+                                          / (thr[t0 + j] * thr[t0 + c]))
+        for a in range(ndof * ndof):
+            lk[o_a + a] = lk[o_g + a]
+        jacobi(lk, o_a, ndof, ndof, lk, o_g, False)  # (no V: o_g unused)
         s2 = 0.0
-        for c in range(nv):  # |A Q|_2: the largest column
+        for c in range(ndof):  # lambda_max(G): G's largest column (G >= 0: |lambda| = sigma)
             acc = 0.0
             for r in range(ndof):
-                acc += lk[o_a + r * nv + c] * lk[o_a + r * nv + c]
+                acc += lk[o_a + r * ndof + c] * lk[o_a + r * ndof + c]
             if acc > s2:
                 s2 = acc
-        aq = math.sqrt(s2)
+        aq = math.sqrt(math.sqrt(s2))  # |A Q|_2 = sqrt(lambda_max(G))
         total = 0.0
         for b in range(nb):
             pj = o_jp + 3 * b * nv
@@ -272,24 +224,20 @@ def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: 
                                      + lk[pj + 2 * nv + q] * t3)
                                + (lk[rj + q] * s1 + lk[rj + nv + q] * s2b
                                   + lk[rj + 2 * nv + q] * s3))
-            for q in range(nv):  # y = Minv v
+            nq = 0.0
+            for q in range(nv):  # y = Minv v and |Q v|^2 = v^T Minv v
                 acc = 0.0
                 for q2 in range(nv):
                     acc += Minv[q * nv + q2] * lk[o_v + q2]
                 lk[o_y + q] = acc
+                nq += lk[o_v + q] * acc
             na = 0.0
             for j in range(ndof):  # |A Minv v|
                 acc = 0.0
                 for l2 in range(ndof):
-                    acc += (Mq[dofs[j] * nv + dofs[l2]] / thr[t0 + j]) * lk[o_y + dofs[l2]]
+                    acc += lk[o_at + j * ndof + l2] * lk[o_y + dofs[l2]]
                 na += acc * acc
-            nq = 0.0
-            for q in range(nv):  # |Q v|
-                acc = 0.0
-                for q2 in range(nv):
-                    acc += lk[o_q + q * nv + q2] * lk[o_v + q2]
-                nq += acc * acc
-            total += math.sqrt(na) + e * aq * math.sqrt(nq)
+            total += math.sqrt(na) + e * aq * math.sqrt(max(nq, 0.0))
         lk[o_rho + li] = e / (1.0 - e) * total
 
 

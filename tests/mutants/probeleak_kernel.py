@@ -16,11 +16,13 @@ _T = ("tests/test_arm_compiled_probe_leak.py",)
 _L = _C + "taskspace/probe_leak_compiled.py"
 _K = _C + "sim/arm_kernel.py"
 _P = _C + "sim/arm_compiled.py"
+_J = _C + "sim/jacobi_compiled.py"
+_TJ = ("tests/test_jacobi_compiled.py", *_T)
 
 PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     # the kernel's arithmetic (probe_leak_compiled)
     ("plk-first-order-only", _L,
-     "            total += math.sqrt(na) + e * aq * math.sqrt(nq)",
+     "            total += math.sqrt(na) + e * aq * math.sqrt(max(nq, 0.0))",
      "            total += math.sqrt(na)", _T,
      "the body-by-body bound without its second-order term e |A Q|_2 |Q v_b|"),
     ("plk-filter-velocity-gain-lost", _L,
@@ -39,6 +41,36 @@ PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str],
      "            acc += B[a * nv + q] * (hl[e0 + a] * (u[a] - lk[o_u0 + a]))",
      "            acc += B[a * nv + q] * (u[a] - lk[o_u0 + a])", _T,
      "the probe's torque of a motor told dead counted (B^T (u - u_law), not B^T D (...))"),
+    # the Q-free form (helper jacobi): |Q v|^2 = v^T Minv v, |A Q|_2^2 = lambda_max(G)
+    ("plk-qv-without-minv", _L,
+     "                nq += lk[o_v + q] * acc",
+     "                nq += lk[o_v + q] * lk[o_v + q]", _T,
+     "|Q v_b| taken as |v_b| (v^T v, not v^T Minv v)"),
+    ("plk-aq-not-rooted", _L,
+     "        aq = math.sqrt(math.sqrt(s2))  # |A Q|_2 = sqrt(lambda_max(G))",
+     "        aq = math.sqrt(s2)  # |A Q|_2 = sqrt(lambda_max(G))", _T,
+     "|A Q|_2 taken as lambda_max(G), not its square root"),
+    ("plk-g-scaled-one-side", _L,
+     "                                          / (thr[t0 + j] * thr[t0 + c]))",
+     "                                          / thr[t0 + j])", _T,
+     "G = T^-1 H, not T^-1 H T^-1 (the columns not in the lag's thresholds)"),
+    ("plk-h-without-minv", _L,
+     "                        acc += Mq[dofs[j] * nv + dofs[l2]] * Minv[dofs[l2] * nv + dofs[c]]",
+     "                        acc += Mq[dofs[j] * nv + dofs[l2]] * (1.0 if l2 == c else 0.0)",
+     _T, "H = M_qd M_qd^T, not M_qd Minv_dd M_qd^T"),
+    # the shared one-sided Jacobi (jacobi_compiled), run as Python by both test files
+    ("jac-stop-loose", _J,
+     "TOL2 = 1e-30  # the stop",
+     "TOL2 = 1e-12  # the stop", _TJ,
+     "Jacobi stops at |a_p . a_q| <= 1e-6 |a_p| |a_q|: the column norms off the singular values"),
+    ("jac-v-rotation-sign", _J,
+     "                        V[ov + r * cols + p] = cs * x - sn * y",
+     "                        V[ov + r * cols + p] = cs * x + sn * y", _TJ,
+     "V's rotation with the wrong sign (A_in != A_out V^T)"),
+    ("jac-one-sweep", _J,
+     "        if not rot:\n            return",
+     "        if not rot or True:\n            return", _TJ,
+     "a single sweep, whether it converged or not"),
     # the kernel (a rebuild each)
     ("plkk-allowance-ignored", _K,
      "                            over = nd2 - lka[lko_rho + li]",
