@@ -3,11 +3,13 @@
 kernel: taskspace/probe_leak_compiled.py) and in the Python loop, and the same probed circle
 compiled without the model error; each the CPU slope between a SHORT and a LONG run over a
 bare ``mj_step(nstep=N)`` from the start, ROUNDS interleaved rounds, the load beside each,
-and the samples the compiled runs handed to Python. Writes /tmp/bench_arm_probe_leak.json
+and the samples the compiled runs handed to Python; with ``--per-sample`` also the allowance
+alone per sample (scripts/benchlib/bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
 (docs/compiled.md has the figures).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD python
-scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]``
+scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]
+[--per-sample]``
 """
 
 from __future__ import annotations
@@ -51,6 +53,8 @@ def main() -> None:
     ap.add_argument("--short", type=_positive(float), default=0.5, help="short run [s]")
     ap.add_argument("--long", type=_positive(float), default=3.0, help="long run [s]")
     ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
+    ap.add_argument("--per-sample", action="store_true",
+                    help="also the allowance alone per sample (best of 5 x ROUNDS)")
     a = ap.parse_args()
     if not a.short < a.long:
         ap.error(f"SHORT must be below LONG: {a.short} >= {a.long}")
@@ -111,9 +115,16 @@ def main() -> None:
               f"{np.median([o[0] for o in out[name]]):.2f}x bare")
     for what, r in pairs.items():
         print(f"{what}: median {np.median(r):.2f}x (rounds {min(r):.2f}-{max(r):.2f})")
+    per = None
+    if a.per_sample:
+        from benchlib.bench_leak import SAMPLES, allowance_us
+
+        per = allowance_us(robot, 5 * a.rounds)
+        print(f"the allowance alone: {per:.2f} us a sample ({SAMPLES} samples of a smooth "
+              f"trajectory, best of {5 * a.rounds}), load {os.getloadavg()[0]:.1f}")
     with open("/tmp/bench_arm_probe_leak.json", "w") as f:
         json.dump({"rounds": out, "pairs": pairs, "short": a.short, "long": a.long,
-                   "frictionless": a.frictionless}, f)
+                   "frictionless": a.frictionless, "allowance_us_per_sample": per}, f)
 
 
 if __name__ == "__main__":

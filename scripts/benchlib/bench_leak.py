@@ -1,0 +1,86 @@
+"""The probe's leak allowance alone, per sample (``scripts/bench_arm_probe_leak.py
+--per-sample``): ``probe_leak_compiled.allowance`` jitted as the arm kernel jits it (its
+one-sided Jacobi bound from ``sim/jacobi_compiled.py``), driven by a jitted loop over
+1000 samples of a smooth arm7 trajectory (q = q0 + 0.3 sin(pi t + phi_j) rad at the run's
+dt) with 20 % model error and a probe torque that switches every 10 samples; the loop with
+the allowance less the loop without it, best of ``reps`` process times."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from clfadapt.robots.mjcf import MjcfRobot
+from clfadapt.sim import arm_loop, jacobi_compiled
+from clfadapt.sim.arm_loop import ArmSettings
+from clfadapt.sim.compiled_kernel import _jit_law
+from clfadapt.taskspace import probe_leak_compiled as lc
+from clfadapt.taskspace.preload_nd import ProbeLeak
+
+__all__ = ["allowance_us"]
+
+SAMPLES = 1000
+
+
+@njit
+def _drive(lks: Any, minv: Any, mq: Any, dofs: Any, thr: Any, nv: int, ndof: int, k: int,
+           lag0: int, lag1: int, work: bool, allow: Any) -> float:
+    lk = lks[0].copy()
+    out = 0.0
+    for i in range(lks.shape[0]):
+        lk[:] = lks[i]
+        if work:
+            allow(lk, minv[i], mq[i], dofs, thr, 0, nv, ndof, k, 2, lag0, lag1)
+        out += lk[-2]  # (rho, so that nothing is optimised away)
+    return out
+
+
+def allowance_us(robot: MjcfRobot, reps: int) -> float:
+    """The allowance's time [us] a sample on ``robot`` (arm7), best of ``reps``."""
+    allow = _jit_law(lc, jacobi=_jit_law(jacobi_compiled)["jacobi"])["allowance"]
+    d = mujoco.MjData(robot.model)
+    robot.set_start(d)
+    dt = float(robot.model.opt.timestep)
+    kf, det = arm_loop._make_detector(ArmSettings(), robot.state(d), robot, dt)
+    nv, k = robot.model.nv, robot.k
+    dofs = np.asarray(robot.dofs, dtype=np.int64)
+    ndof = dofs.size
+    thr = np.concatenate([np.broadcast_to(t, (ndof,)) for t in det.thrs]).astype(float)
+    cm = arm_loop._controller_model(robot, ArmSettings(model_error=0.2, seed=3))
+    ctl = MjcfRobot.__new__(MjcfRobot)
+    ctl.__dict__.update(robot.__dict__)
+    ctl.model = cm
+    cd = mujoco.MjData(cm)
+    lk = lc.pack(ProbeLeak(0.2, kf.K, dt, nv, det.lags[-1] + 1), cm, ndof, k)
+    o = lc.offsets(nv, ndof, int(lk[lc.LK_NB]), int(lk[lc.LK_DEPTH]), k)
+    rng = np.random.default_rng(0)
+    phi = rng.uniform(0.0, 2.0 * np.pi, len(robot.qpos_adr))
+    lks, minv, mq = [], [], []
+    for i in range(SAMPLES):
+        t = i * dt
+        cd.qpos[:] = d.qpos
+        cd.qpos[robot.qpos_adr] += 0.3 * np.sin(np.pi * t + phi)
+        cd.qvel[robot.dofs] = 0.3 * np.pi * np.cos(np.pi * t + phi)
+        st = ctl.state(cd)
+        lc.step(lk, nv, ndof, k)
+        lc.fill_bodies(lk, cm, cd, ndof, k)
+        lks.append(lk.copy())
+        minv.append(st.Minv.ravel().copy())
+        mq.append(st.Mq.ravel().copy())
+        lk[o[10]:o[10] + nv] = rng.normal(0.0, 0.05, nv) * (1.0 if (i // 10) % 2 else -1.0)
+        lc.commit(lk, nv, ndof, k)
+    args = (np.array(lks), np.array(minv), np.array(mq), dofs, thr, nv, ndof, k, det.lags[0],
+            det.lags[-1])
+    best = {True: np.inf, False: np.inf}
+    for w in (True, False):
+        _drive(*args, w, allow)  # compiled before the timing
+    for _ in range(reps):
+        for w in (True, False):
+            t0 = time.process_time()
+            _drive(*args, w, allow)
+            best[w] = min(best[w], time.process_time() - t0)
+    return 1e6 * (best[True] - best[False]) / SAMPLES
