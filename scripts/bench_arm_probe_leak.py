@@ -4,12 +4,13 @@ kernel: taskspace/probe_leak_compiled.py) and in the Python loop, and the same p
 compiled without the model error; each the CPU slope between a SHORT and a LONG run over a
 bare ``mj_step(nstep=N)`` from the start, ROUNDS interleaved rounds, the load beside each,
 and the samples the compiled runs handed to Python; with ``--per-sample`` also the allowance
-alone per sample (scripts/benchlib/bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
+alone per sample, with ``--bounds`` cheaper bounds' looseness (scripts/benchlib/
+bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
 (docs/compiled.md has the figures).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD python
 scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]
-[--per-sample]``
+[--per-sample] [--bounds S]``
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ def main() -> None:
     ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
     ap.add_argument("--per-sample", action="store_true",
                     help="also the allowance alone per sample (best of 5 x ROUNDS)")
+    ap.add_argument("--bounds", type=_positive(float), metavar="S",
+                    help="also cheaper bounds on |A Q|_2 against it, over an S-s Python run")
     a = ap.parse_args()
     if not a.short < a.long:
         ap.error(f"SHORT must be below LONG: {a.short} >= {a.long}")
@@ -122,9 +125,18 @@ def main() -> None:
         per = allowance_us(robot, 5 * a.rounds)
         print(f"the allowance alone: {per:.2f} us a sample ({SAMPLES} samples of a smooth "
               f"trajectory, best of {5 * a.rounds}), load {os.getloadavg()[0]:.1f}")
+    loose = None
+    if a.bounds:
+        from benchlib.bench_leak import bound_looseness
+
+        loose = bound_looseness(robot, a.bounds)
+        for name, (b, r, n) in loose.items():
+            print(f"{name:10s} over the exact |A Q|_2: {b[0]:.4f}-{b[1]:.4f}x, rho "
+                  f"{r[0]:.4f}-{r[1]:.4f}x ({n} lag samples)")
     with open("/tmp/bench_arm_probe_leak.json", "w") as f:
         json.dump({"rounds": out, "pairs": pairs, "short": a.short, "long": a.long,
-                   "frictionless": a.frictionless, "allowance_us_per_sample": per}, f)
+                   "frictionless": a.frictionless, "allowance_us_per_sample": per,
+                   "bounds": loose}, f)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 one-sided Jacobi bound from ``sim/jacobi_compiled.py``), driven by a jitted loop over
 1000 samples of a smooth arm7 trajectory (q = q0 + 0.3 sin(pi t + phi_j) rad at the run's
 dt) with 20 % model error and a probe torque that switches every 10 samples; the loop with
-the allowance less the loop without it, best of ``reps`` process times."""
+the allowance less the loop without it, best of ``reps`` process times. And
+(``--bounds``) cheaper upper bounds on |A Q|_2 against the exact one, and what they make
+of rho, on the Python loop's samples."""
 
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ from clfadapt.sim.compiled_kernel import _jit_law
 from clfadapt.taskspace import probe_leak_compiled as lc
 from clfadapt.taskspace.preload_nd import ProbeLeak
 
-__all__ = ["allowance_us"]
+__all__ = ["allowance_us", "bound_looseness"]
 
 SAMPLES = 1000
 
@@ -84,3 +86,56 @@ def allowance_us(robot: MjcfRobot, reps: int) -> float:
             _drive(*args, w, allow)
             best[w] = min(best[w], time.process_time() - t0)
     return 1e6 * (best[True] - best[False]) / SAMPLES
+
+
+Looseness = tuple[tuple[float, float], tuple[float, float], int]
+
+
+def bound_looseness(robot: MjcfRobot, duration: float) -> dict[str, Looseness]:
+    """Cheaper upper bounds on |A Q|_2 (G = A Minv A^T: Gershgorin sqrt(max_i sum_j
+    |G_ij|), Frobenius sqrt(tr G)) against the exact one on each sample the Python loop's
+    ``ProbeLeak.allowance`` ran in a probed circle (``duration`` [s], 20 % model error):
+    {name: (the bound over |A Q|_2 (min, max), rho with it over the exact rho (min, max),
+    the lag samples)}."""
+    from clfadapt.sim.arm_loop import simulate_arm
+    from clfadapt.sim.references import parse_reference
+    from clfadapt.taskspace import preload_nd
+
+    got: dict[str, list[tuple[float, float]]] = {"gershgorin": [], "frobenius": []}
+    real = preload_nd.ProbeLeak.allowance
+
+    def spy(self: Any, Minv: Any, Mqd: Any, dofs: Any, lags: Any, thrs: Any, parts: Any,
+            G: Any = None) -> Any:
+        Q = preload_nd.leak_split(Minv)
+        A = np.zeros((Mqd.shape[0], Minv.shape[0]))
+        A[:, dofs] = Mqd
+        for lag, th in zip(lags, thrs, strict=True):
+            At = A / np.broadcast_to(th, (Mqd.shape[0],))[:, None]
+            df = self._hist[-1] - self._hist[-1 - lag]
+            w = Minv @ df
+            if not float(np.max(np.abs(w))) > 0.0:
+                continue
+            aq = float(np.linalg.norm(At @ Q, 2))
+            first = sum(float(np.linalg.norm(At @ Minv @ (Mb @ w))) for Mb in parts)
+            second = sum(float(np.linalg.norm(Q @ (Mb @ w))) for Mb in parts)
+            e = self.eps
+            exact = first + e * aq * second
+            Gm = At @ Minv @ At.T
+            for name, b in (("gershgorin", np.sqrt(np.max(np.sum(np.abs(Gm), axis=1)))),
+                            ("frobenius", np.sqrt(np.trace(Gm)))):
+                got[name].append((float(b) / aq, (first + e * float(b) * second) / exact))
+        return real(self, Minv, Mqd, dofs, lags, thrs, parts, G)
+
+    preload_nd.ProbeLeak.allowance = spy  # type: ignore[method-assign]
+    try:
+        s = ArmSettings(duration=duration, reference=parse_reference("circle:0.03,0.5"),
+                        fault_mode="detect", detect_probe=(0.05, 10.0), model_error=0.2)
+        simulate_arm(robot, s, compiled=False)
+    finally:
+        preload_nd.ProbeLeak.allowance = real  # type: ignore[method-assign]
+    out: dict[str, Looseness] = {}
+    for name, v in got.items():
+        a = np.array(v)
+        out[name] = ((float(a[:, 0].min()), float(a[:, 0].max())),
+                     (float(a[:, 1].min()), float(a[:, 1].max())), len(v))
+    return out
