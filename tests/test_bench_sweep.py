@@ -201,3 +201,19 @@ def test_the_solver_walk_counts_what_it_says() -> None:
     ee = np.zeros((5, 3))
     res = types.SimpleNamespace(extras={"ee": ee, "x_ref": ee + np.array([3e-6, 4e-6, 0.0])})
     assert BS.error_rms_um(res, 0.004, 0.002) == pytest.approx(5.0)
+
+
+def test_the_cheaper_leak_bounds_are_upper_bounds() -> None:
+    """benchlib.bench_leak.bound_looseness (scripts/bench_arm_probe_leak.py --bounds) on a
+    0.2-s probed arm7 circle with 20 % model error: Gershgorin's and Frobenius' bounds on
+    |A Q|_2 (G = A Minv A^T) are never below it, nor rho with them below the exact rho; on
+    this arm Frobenius is the looser of the two (measured 1.95x against at most 1.10x)."""
+    from benchlib import bench_leak as BL
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+
+    out = BL.bound_looseness(from_mjcf(ARM7_XML, ee="ee"), 0.2)
+    for name, (b, r, n) in out.items():
+        assert n > 100, name
+        assert b[0] >= 1.0 and r[0] >= 1.0, (name, b, r)
+    assert out["frobenius"][0][0] > out["gershgorin"][0][1]

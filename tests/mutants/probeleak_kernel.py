@@ -71,6 +71,11 @@ PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str],
      "        if not rot:\n            return",
      "        if not rot or True:\n            return", _TJ,
      "a single sweep, whether it converged or not"),
+    # the bench's cheaper bounds (scripts/bench_arm_probe_leak.py --bounds)
+    ("plb-gershgorin-signed", "scripts/benchlib/bench_leak.py",
+     "np.sqrt(np.max(np.sum(np.abs(Gm), axis=1)))",
+     "np.sqrt(np.max(np.sum(Gm, axis=1)))", ("tests/test_bench_sweep.py",),
+     "Gershgorin's row sums without |.|: no upper bound on lambda_max any more"),
     # the kernel (a rebuild each)
     ("plkk-allowance-ignored", _K,
      "                            over = nd2 - lka[lko_rho + li]",
