@@ -286,3 +286,17 @@ def test_the_whole_robot_split_script_refuses_bad_input() -> None:
         p = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
                            timeout=120)
         assert p.returncode == 2 and words in p.stderr.splitlines()[-1]
+def test_the_cheaper_leak_bounds_are_upper_bounds() -> None:
+    """benchlib.bench_leak.bound_looseness (scripts/bench_arm_probe_leak.py --bounds) on a
+    0.2-s probed arm7 circle with 20 % model error: Gershgorin's and Frobenius' bounds on
+    |A Q|_2 (G = A Minv A^T) are never below it, nor rho with them below the exact rho; on
+    this arm Frobenius is the looser of the two (measured 1.95x against at most 1.10x)."""
+    from benchlib import bench_leak as BL
+
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+
+    out = BL.bound_looseness(from_mjcf(ARM7_XML, ee="ee"), 0.2)
+    for name, (b, r, n) in out.items():
+        assert n > 100, name
+        assert b[0] >= 1.0 and r[0] >= 1.0, (name, b, r)
+    assert out["frobenius"][0][0] > out["gershgorin"][0][1]
