@@ -838,25 +838,39 @@ def test_the_detectors_state_is_handed_over_both_ways() -> None:
 
 
 def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np.ndarray,
-                Minv: np.ndarray, B: np.ndarray) -> tuple[bool, float, float] | None:
-    """The kernel's ``_det_fit`` on the state ``det`` has before its check of r: None where
-    the kernel would not reach the fit on this sample (held, a short history, |dr| <= 1 or
-    not yet P samples), else (hand to Python, the new run, the new run_j)."""
+                Minv: np.ndarray, B: np.ndarray, q: np.ndarray | None = None
+                ) -> tuple[bool, float, float] | None:
+    """The kernel's ``_det_fit`` on the state ``det`` has before its check of r (and the
+    sensed joint positions q, read against the detector's limits): None where the kernel
+    would not reach the fit on this sample (held, a short history, |dr| <= 1, not yet P
+    samples, or a stop's torque changing on the rows of joints at their limits: then the
+    run 0), else (hand to Python, the new run, the new run_j)."""
     from clfadapt.sim import arm_kernel as ak
 
     n, k = r.size, h.shape[0]
+    # the kernel's new ages (fault_detect_nd, "A joint at its limit"; none: never at one)
+    age = det._age.copy() if det.limits is not None else np.full(n, det.limit_memory + 1)
+    if det.limits is not None and q is not None:
+        at = (q <= det.limits[0]) | (q >= det.limits[1])
+        age = np.where(at, 0, np.minimum(age + 1, det.limit_memory + 1))
+    held = age <= det.limit_memory if det.limits is not None else np.zeros(n, dtype=bool)
     hist = [*det._hist, r][-(det.lags[-1] + 1):]
     if det._quiet > 0 or len(hist) <= det.L:
         return None
-    nmax, lsel = -1.0, 0
+    nmax, lsel, stop = -1.0, 0, 0.0
     for li, (lag, th) in enumerate(zip(det.lags, det.thrs, strict=True)):
         if len(hist) <= lag:
             break
-        nd = float(np.sqrt(np.sum(((hist[-1] - hist[-1 - lag]) / th) ** 2)))
+        d = (hist[-1] - hist[-1 - lag]) / th
+        stop = max(stop, float(np.sqrt(np.sum(d[held] ** 2))))
+        d[held] = 0.0
+        nd = float(np.sqrt(np.sum(d ** 2)))
         if nd > nmax:
             nmax, lsel = nd, li
     if nmax <= 1.0 or det._bad + 1 < det.P:
         return None
+    if stop > 1.0:
+        return False, 0.0, float(det._run_j)
     kf = types.SimpleNamespace(m=n, p=np.zeros(n), v=np.zeros(n), d=np.zeros(n),
                                _started=True, K=np.zeros((3, 2)), velocity_measured=True)
     par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, n, k)
@@ -865,12 +879,14 @@ def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np
     cnt = int(a[o[6] + 4]) + 1
     a[o[12]:o[12] + n] = r
     a[o[13] + 4] = det._run_j
+    a[o[24]:o[24] + n] = age
     hl = np.concatenate([np.ones(k), np.zeros(k), np.where(excl, 0.0, 1.0), np.zeros(k)])
     go = ak._det_fit(a, 0, n, k, n, cap, cnt, lsel, nmax, det.lags[0], det.lags[-1],
                      np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),
                      B.ravel().copy(), hl, o[7], o[16], o[12], o[13], o[6], o[14], o[17],
                      o[18], o[19], o[20], o[21], par["kc"], det.confirm, FIT_TOL,
-                     ISOLATE_MARGIN, 0.0)  # cut: no leak allowance here
+                     ISOLATE_MARGIN, 0.0,  # cut: no leak allowance here
+                     int(held.sum()), o[24], float(det.limit_memory))
     return bool(go), float(a[o[13] + 2]), float(a[o[13] + 4])
 
 
@@ -944,3 +960,4 @@ def test_the_kernels_fit_decides_as_the_detectors_check(seed: int) -> None:
             seen["kernel"] += 1
             assert (run, run_j) == (det._run, det._run_j), t
     assert min(seen.values()) > 0, seen
+

@@ -461,7 +461,9 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     pushed as number c in slot c % cap; the fit's scratch: a motor's joint torque over the
     threshold h_j / thr (ndof), the motors' rests and indices (k each), dr (ndof); the refused
     keys, their number (1) and kc slots of (k + 1): a key's length, then its motors in the fit's
-    order; the last entry is the size."""
+    order; the joint limits (ArmDetector's ``limits``: lo, hi (ndof each, -inf / inf where
+    none) and its limit_memory (1)); the samples since each joint was seen at its limit (ndof)
+    and the sample's new ones (ndof); the last entry is the size."""
     o = 0
     p = o
     o += ndof
@@ -507,8 +509,14 @@ def det_offsets(ndof: int, nv: int, nf: int, cap: int, k: int = 0, kc: int = 0
     o += ndof
     keys = o
     o += 1 + kc * (k + 1)
+    lim = o
+    o += 2 * ndof + 1
+    age = o
+    o += ndof
+    nage = o
+    o += ndof
     return (p, v, d, st, aq, K, ctr, thr, fidx, np_, nv_, nd, r, nctr, w1, w2, ring, hd, rest,
-            idx, dr, keys, o)
+            idx, dr, keys, lim, age, nage, o)
 
 
 def peer_offsets(m: int, nv: int) -> tuple[int, ...]:

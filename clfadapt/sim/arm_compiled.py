@@ -808,6 +808,12 @@ def _det_params(det: Any, ndof: int, nv: int, k: int) -> dict[str, Any]:
     for li, th in enumerate(dt_.thrs):
         a[thr + li * ndof:thr + (li + 1) * ndof] = np.broadcast_to(th, (ndof,))
     a[fi:fi + len(fidx)] = fidx
+    lim = o[22]  # the joint limits (ArmDetector's limits, -inf / inf: none) and the memory
+    lo, hi = (np.full(ndof, -np.inf), np.full(ndof, np.inf)) if dt_.limits is None \
+        else dt_.limits
+    a[lim:lim + ndof], a[lim + ndof:lim + 2 * ndof] = lo, hi
+    a[lim + 2 * ndof] = dt_.limit_memory
+    a[o[23]:o[23] + ndof] = dt_.limit_memory + 1  # never seen at a limit
     _det_store(dkf, dt_, a, o, np.zeros(ndof))
     return {"det": 1, "dvel": int(dkf.velocity_measured), "nf": len(fidx), "cap": cap,
             "dL": dt_.L, "dP": dt_.P, "nlags": len(dt_.lags), "lag0": dt_.lags[0],
@@ -824,6 +830,8 @@ def _det_load(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...]) -> np.ndarr
     dkf._started = bool(a[st])
     dt_._quiet, dt_._bad, dt_._run, dt_._run_j = (int(a[ctr + j]) for j in range(4))
     dt_._calm = int(a[ctr + 5])
+    if dt_.limits is not None:  # the samples since each joint was seen at its limit
+        dt_._age = a[o[23]:o[23] + n].astype(int)
     count = int(a[ctr + 4])
     dt_._hist = deque((a[ring + (c % cap) * n:ring + (c % cap + 1) * n].copy()
                        for c in range(max(0, count - cap), count)), maxlen=cap)
@@ -842,6 +850,8 @@ def _det_store(dkf: Any, dt_: Any, a: np.ndarray, o: tuple[int, ...],
     a[aq:aq + n] = aq_prev
     a[ctr:ctr + 4] = dt_._quiet, dt_._bad, dt_._run, dt_._run_j
     a[ctr + 5] = dt_._calm
+    if dt_.limits is not None:
+        a[o[23]:o[23] + n] = dt_._age
     a[ctr + 4] = len(dt_._hist)
     for c, r in enumerate(dt_._hist):
         a[ring + c * n:ring + (c + 1) * n] = r

@@ -675,7 +675,8 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
              nmax: float, lag0: int, lag1: int, dofs: Any, Mq: Any, Minv: Any, B: Any,
              hl: Any, g_thr: int, g_ring: int, g_r: int, g_nc: int, g_c: int, g_w1: int, g_hd: int,
              g_rest: int, g_idx: int, g_dr: int, g_keys: int, kc: int, confirm: int,
-             fit_tol: float, margin: float, cut: float) -> bool:
+             fit_tol: float, margin: float, cut: float, nheld: int, g_nage: int,
+             lmem: float) -> bool:
     """``ArmDetector.check``'s fit on a sample whose test has failed for its persistence:
     True where the sample ends in a declaration or a change not yet reported (Python's: its
     event), else the counters' new run and run_j set among the sample's new counters (the
@@ -687,11 +688,16 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     max(FIT_TOL |dr|, 1) + cut, twice as good as the next (fault_detect_nd, "The healthy
     rest"); ``cut`` the tested
     lag's leak allowance (0 without one, ArmDetector.check's ``allow``): a fit may leave that
-    much more, and ``nmax`` is then |dr| - cut."""
+    much more, and ``nmax`` is then |dr| - cut. ``nheld`` rows are held (their joint seen at
+    its limit: ``da[g_nage + j] <= lmem``): dropped from dr and every h_j, and a motor with at
+    most FIT_TOL of its h_j / thr left on the other rows fitted but never declared
+    (fault_detect_nd, "A joint at its limit")."""
     lag = lag0 if lsel == 0 else lag1
     slot = ((cnt - 1 - lag) % cap) * ndof
     for j in range(ndof):
         da[g_dr + j] = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + lsel * ndof + j]
+        if nheld > 0 and da[g_nage + j] <= lmem:
+            da[g_dr + j] = 0.0
     nr = 0
     for a in range(k):
         if hl[2 * k + a] == 0.0:  # excluded: told dead
@@ -708,6 +714,10 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
             for q in range(nv):
                 acc += da[g_w1 + q] * Mq[q * nv + dofs[j]]
             da[g_hd + j] = acc / da[g_thr + lsel * ndof + j]
+        if nheld > 0:  # the held rows dropped
+            for j in range(ndof):
+                if da[g_nage + j] <= lmem:
+                    da[g_hd + j] = 0.0
         for j in range(ndof):
             gj = da[g_hd + j]
             gg += gj * gj
@@ -741,6 +751,25 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     unique = nok == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest])
     if da[g_c + 5] >= lag1:  # the test held over the long lag before: the healthy rest
         unique = unique or (nhr == 1 and (nr == 1 or da[g_rest + 1] > 2.0 * da[g_rest]))
+    if unique and nheld > 0:  # the motor unobservable on the rows left: held, not declared
+        a = int(da[g_idx])
+        for q in range(nv):
+            acc = 0.0
+            for q2 in range(nv):
+                acc += Minv[q * nv + q2] * B[a * nv + q2]
+            da[g_w1 + q] = acc
+        whole = 0.0
+        gg = 0.0
+        for j in range(ndof):
+            acc = 0.0
+            for q in range(nv):
+                acc += da[g_w1 + q] * Mq[q * nv + dofs[j]]
+            gj = acc / da[g_thr + lsel * ndof + j]
+            whole += gj * gj
+            if da[g_nage + j] > lmem:
+                gg += gj * gj
+        if gg <= fit_tol * fit_tol * whole:
+            unique = False
     run, run_j = da[g_c + 2], da[g_c + 3]
     if nmax < margin:
         jj = da[g_idx] if unique else -1.0
@@ -1673,8 +1702,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     da, LOST, RES = _f64p(pp[P.det]), _f64p(pp[P.LOST]), _f64p(pp[P.RES])
     kc, confirm, fit_tol, margin = ip[I.kc], ip[I.confirm], fp[F.fit_tol], fp[F.margin]
     (g_p, g_v, g_d, g_st, g_aq, g_K, g_c, g_thr, g_fi, g_np, g_nv, g_nd, g_r, g_nc, g_w1,
-     g_w2, g_ring, g_hd, g_rest, g_idx, g_dr, g_keys, _) = _det_offsets(ndof, nv, nf, cap, k,
-                                                                        kc)
+     g_w2, g_ring, g_hd, g_rest, g_idx, g_dr, g_keys, g_lim, g_age, g_nage,
+     _) = _det_offsets(ndof, nv, nf, cap, k, kc)
+    lmem = da[g_lim + 2 * ndof] if det_on else 0.0  # ArmDetector.limit_memory
     D00, D01, D10, D11, D20, D21 = (da[g_K], da[g_K + 1], da[g_K + 2], da[g_K + 3],
                                     da[g_K + 4], da[g_K + 5])
     cp_on = ip[I.cp]  # the Coriolis peer (PD+, Slotine-Li): its shadow, gains and scratch
@@ -1960,6 +1990,16 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 for l2 in range(ndof):
                     acc += Mq[dofs[j] * nv + dofs[l2]] * da[g_nd + l2]
                 da[g_r + j] = acc
+            # ArmDetector.check's joint limits: the samples since each was seen at its limit
+            nheld = 0
+            for j in range(ndof):
+                qj = c_qpos[adr[j]]
+                if qj <= da[g_lim + j] or qj >= da[g_lim + ndof + j]:
+                    da[g_nage + j] = 0.0
+                else:
+                    da[g_nage + j] = min(da[g_age + j] + 1.0, lmem + 1.0)
+                if da[g_nage + j] <= lmem:
+                    nheld += 1
             # ArmDetector.check up to the fit: quiet, push, the statistic, its persistence
             dquiet, dbad, drun, dcount = da[g_c], da[g_c + 1], da[g_c + 2], da[g_c + 4]
             da[g_nc], da[g_nc + 1], da[g_nc + 2], da[g_nc + 3] = 0.0, dbad, drun, 0.0
@@ -1975,6 +2015,7 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                     nmax = -1.0
                     lsel = 0
                     cut = 0.0  # the allowance of the lag tested (in its thresholds)
+                    stop = 0.0  # the held rows' largest change over a lag (thresholds)
                     if pl_on:  # ProbeLeak.allowance: each body's Jp, Jr, then rho per lag
                         for b in range(nbl):
                             _call_jacb(fjbc, cm, cd, lkb + 8 * (lko_jp + 3 * b * nv),
@@ -1989,9 +2030,15 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             break
                         slot = ((cnt - 1 - lag) % cap) * ndof
                         s2 = 0.0
+                        sh2 = 0.0
                         for j in range(ndof):
                             dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + li * ndof + j]
+                            if nheld > 0 and da[g_nage + j] <= lmem:  # a held row: dropped
+                                sh2 += dj * dj
+                                dj = 0.0
                             s2 += dj * dj
+                        if nheld > 0:
+                            stop = max(stop, math.sqrt(sh2))
                         nd2 = math.sqrt(s2)
                         if pl_on:  # the lag exceeding its allowance most (ArmDetector._allowed)
                             over = nd2 - lka[lko_rho + li]
@@ -2007,12 +2054,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
                     else:
                         da[g_nc + 1] = dbad + 1.0
-                        if dbad + 1.0 >= dP and _det_fit(
+                        if dbad + 1.0 >= dP and stop > 1.0:  # a stop's torque changing: held
+                            da[g_nc + 2] = 0.0
+                        elif dbad + 1.0 >= dP and _det_fit(
                                 da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
                                 ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,
                                 g_c, g_w1, g_hd, g_rest, g_idx, g_dr, g_keys, kc, confirm, fit_tol,
-                                margin, cut):  # a declaration or a new note: Python's
-                            ip[I.i] = i
+                                margin, cut, nheld, g_nage, lmem):  # a declaration or a new
+                            ip[I.i] = i  # note: Python's
                             return c.PY_STEP
         V = 0.0
         for a in range(mm):
@@ -2415,6 +2464,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                 da[g_c + 4] = da[g_c + 4] + 1.0
             da[g_c], da[g_c + 1], da[g_c + 2] = da[g_nc], da[g_nc + 1], da[g_nc + 2]
             da[g_c + 3], da[g_c + 5] = da[g_nc + 4], da[g_nc + 5]
+            for j in range(ndof):  # the samples since each joint was seen at its limit
+                da[g_age + j] = da[g_nage + j]
             if pl_on:  # the leak's filter, torque and history move on
                 _lk_commit(lka, nv, ndof, k)
             # aq_prev = (Minv (B^T (D u + s) - b_q - fl tanh(qd / v_eps)))[dofs], the law's D, s

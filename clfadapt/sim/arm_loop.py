@@ -1085,7 +1085,29 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
     drift = DRIFT_SHARE * np.max(np.abs(H), axis=0)  # a share of the largest motor torque there
     settle = max(KALMAN_SETTLE, 8.0 * dt)
     return kf, ArmDetector(dt, sig, drift, hold_s=settle, lag_s=0.6 * settle,
-                           long_lag_s=KALMAN_SETTLE_CONTROL, confirm_s=settle)
+                           long_lag_s=KALMAN_SETTLE_CONTROL, confirm_s=settle,
+                           limits=_limit_bands(robot, noise[0]))
+
+
+def _limit_bands(robot: MjcfRobot, sigma_q: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The detector's joint limits (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector`'s
+    ``limits``, its module docstring "A joint at its limit"): per dof of the mechanism, the
+    sensed q at or beyond (lo + mu + b, hi - mu - b) is at its limit, [lo, hi] the joint's
+    range, mu its ``jnt_margin`` (MuJoCo's limit row exists while the distance to an end is
+    below it) and b = K_SIGMA sigma_q the sensing band (sigma_q [rad or m] the joints'
+    stated position noise, an encoder's rounding included); (-inf, inf) where the joint has
+    no limit. None where no joint of the mechanism has one."""
+    from clfadapt.taskspace.fault_detect_nd import K_SIGMA
+
+    mdl = robot.model
+    jid = mdl.dof_jntid[robot.dofs]
+    lim = mdl.jnt_limited[jid].astype(bool)
+    if not lim.any():
+        return None
+    inner = mdl.jnt_margin[jid] + K_SIGMA * float(sigma_q)
+    lo = np.where(lim, mdl.jnt_range[jid, 0] + inner, -np.inf)
+    hi = np.where(lim, mdl.jnt_range[jid, 1] - inner, np.inf)
+    return lo, hi
 
 
 def _detect(det_kf: Any, det: Any, q: np.ndarray, qd: np.ndarray, aq_prev: np.ndarray,
@@ -1106,8 +1128,7 @@ def _detect(det_kf: Any, det: Any, q: np.ndarray, qd: np.ndarray, aq_prev: np.nd
     _, h_dir = _motor_directions(st, ctl)
     Mqd = st.Mq[np.ix_(dofs, dofs)]
     r = Mqd @ det_kf.d
-    jd, _, note = (det.check(r, h_dir, eff_bel == 0.0) if allow is None
-                   else det.check(r, h_dir, eff_bel == 0.0, allow))
+    jd, _, note = det.check(r, h_dir, eff_bel == 0.0, allow, q=q)
     if jd is not None:
         eff_bel[jd], stuck_bel[jd] = 0.0, 0.0
         since = [f.t for f in faults if f.index == jd and f.t <= t + 1e-12]

@@ -96,6 +96,45 @@ joints carrying almost no torque there) are not (their loss changes by at most 0
 and 0.0017 thresholds), and the tracking is the healthy one's (0.108-0.115 mm); no healthy
 run of the tests isolates a motor.
 
+**A joint at its limit.** MuJoCo's limit of a joint with range [lo, hi] and margin mu
+(``jnt_margin``) is a constraint row that exists while dist < mu, dist = q - lo or hi - q
+(its solref / solimp shape the force once it exists, and there is none outside); its force
+acts on that joint's own row of the joint torque, is unmodelled here and not measured (the
+controller may read its joint positions and the model's ranges, not the engine's
+constraint force). While it acts, row i of the residual carries the stop's torque s_i, any
+size: that row says nothing about the motors. So the test and the fit drop it (in the
+scaled coordinates its entry of dr and of every h_j / thr set to zero: the orthogonal
+projection off e_i); |dr|, the lag chosen, the rests and the healthy rest are the other
+rows'. The stop's torque enters the residual with the filter's response and leaves it the
+same way, and dr compares residuals up to the longest lag apart: a row is dropped from the
+sample its joint is seen at the limit until the longest lag plus the filter's settling
+time (``hold_s``) after the last such sample (``limit_memory``). Seen at the limit: the
+sensed q within mu + K_SIGMA sigma_q of the range's end (sigma_q the joints' stated
+position noise, an encoder's rounding included, so the true q is within mu of the end
+wherever the engine's row exists; with exact sensing the filter's nominal 1e-7 rad). The
+torque over the step t - dt -> t is the constraint's at q(t - dt) (MuJoCo's Euler and
+implicit integrators build the constraints once, at the step's start): that sample was
+tested and is held. A motor whose h_j keeps at most FIT_TOL of its length on the rows left
+is unobservable there (the stop may take up its loss: a motor holding its joint against
+the stop dies and nothing moves): it is still fitted, so that it can make a fit ambiguous,
+but never declared ("held" in the note); on a serial arm h_j lies on its own joint alone,
+so a motor whose joint sits at its limit is not fitted at all while it does: its lost
+torque and the stop's act on the same row and cannot be told apart.
+
+The other rows are clean only while the stop's torque is steady. It accelerates every
+joint (Minv e_i s_i), and r = M_q d^ returns it to row i only as far as M_q(t) Minv(t')
+= I over the filter's memory: a changing stop leaks its change into the other rows. So
+while the dropped rows' own change exceeds one threshold over a lag (|dr| on those rows),
+a failing test declares nothing (held: the run's joint-limit event says why); a joint
+resting on its limit leaves the other rows to the test. Measured on the shipped arm7's
+circle, motor 4 off at 3 s (the arm falls; joint 6 reaches its limit at 3.170 s, 0.1 rad
+into it): its row's change peaked at 424 thresholds, and the other rows' at 6.4 (1.5 %);
+motor 4 is declared at +12 ms as before, motor 6 no longer at +180 ms (a false alarm; +182 ms
+with the probe), and with the row dropped alone motor 2 at +242 ms instead (the leak). Motors
+1-7 off at 3 s there, with and without the probe, in the Python loop and the compiled step:
+every other detection at the same time as before (measured; the motor-4 run is a test:
+``tests/test_arm_detect_limits.py``).
+
 **An active remedy: the probe** (``--detect-probe``, :mod:`clfadapt.taskspace.preload_nd`).
 A square wave along the null space of the task force makes every motor carry a share of a
 signal whatever the law asks of it, so a dead motor's loss steps at every switch: on arm7's
@@ -156,11 +195,16 @@ class ArmDetector:
         long_lag_s: a second, longer lag [s] (module docstring); None: the one lag only.
         confirm_s: below ISOLATE_MARGIN, how long one motor must be the only consistent one
             before it is declared [s]; None: ``hold_s`` (the filter's settling time).
+        limits: per coordinate (lo, hi) [rad or m], each (n,): the sensed q at or beyond
+            them is at its joint's limit (the range's ends moved in by the margin and the
+            sensing band, module docstring "A joint at its limit"; -inf / inf where the joint
+            has no limit); None: no joint limit is watched.
     """
 
     def __init__(self, dt: float, sigma_d: np.ndarray | float, drift: np.ndarray | float,
                  hold_s: float = 0.05, lag_s: float = DETECT_LAG_S,
-                 long_lag_s: float | None = None, confirm_s: float | None = None) -> None:
+                 long_lag_s: float | None = None, confirm_s: float | None = None,
+                 limits: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.dt = float(dt)
         self.L = max(2, round(max(lag_s, DETECT_LAG_S) / dt))
         self.P = max(1, round(DETECT_PERSIST_S / dt))
@@ -184,6 +228,14 @@ class ArmDetector:
         self.thr = self.thrs[0]  # the threshold at the lag L
         self.refused: set[tuple[int, ...]] = set()
         self._quiet = 0
+        # the joints seen at their limit: a row is dropped this many samples after the last
+        # such sample (the longest lag and the filter's settling; module docstring)
+        self.limit_memory = self.lags[-1] + self.hold
+        self.limits = (None if limits is None else
+                       (np.asarray(limits[0], float), np.asarray(limits[1], float)))
+        # per coordinate: samples since it was last seen at its limit (at most memory + 1)
+        self._age = np.full(0 if self.limits is None else len(self.limits[0]),
+                            self.limit_memory + 1, dtype=int)
         self.restart()
 
     def restart(self, hold: bool = False) -> None:
@@ -198,32 +250,43 @@ class ArmDetector:
         self._calm = 0
 
     def check(self, r: np.ndarray, J: np.ndarray, excluded: np.ndarray,
-              allow: Sequence[float] | None = None) -> tuple[int | None, float, str | None]:
+              allow: Sequence[float] | None = None, q: np.ndarray | None = None
+              ) -> tuple[int | None, float, str | None]:
         """One sample: the residual r (n,) and the motors' directions J (k, n); returns (the
         declared motor (0-based) or None, its fitted alpha (dr = alpha J_j), a one-off note
         or None). ``allow`` (one per lag of ``lags``, in that lag's thresholds, >= 0): a
         known bound on a part of dr that is no fault (the probe's leak under a model error,
         :class:`~clfadapt.taskspace.preload_nd.ProbeLeak`): the test is then
         |dr| - allow <= 1, and a motor's fit may leave allow more (module docstring, "The
-        probe's leak"); None: every earlier number."""
+        probe's leak"); None: every earlier number. ``q`` (n,): the sensed joint positions
+        [rad or m], read against ``limits`` (module docstring, "A joint at its limit")."""
+        if self.limits is not None and q is not None:  # before the hold: the plant moves on
+            at = (q <= self.limits[0]) | (q >= self.limits[1])
+            self._age = np.where(at, 0, np.minimum(self._age + 1, self.limit_memory + 1))
         if self._quiet > 0:
             self._quiet -= 1
             return None, 0.0, None
         self._hist.append(np.array(r, dtype=float))
         if len(self._hist) <= self.L:
             return None, 0.0, None
+        # the rows of joints at their limit are dropped (None: none is)
+        free = self.free_rows()
         # every lag the history holds; the one with the most thresholds is tested and fitted
         n, dr, thr = -1.0, self._hist[-1], self.thr
+        stop = 0.0  # the held rows' largest change over a lag, in thresholds
         for lag, th in zip(self.lags, self.thrs, strict=True):
             if len(self._hist) <= lag:
                 break
             d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            if free is not None:
+                stop = max(stop, float(np.linalg.norm(np.where(free, 0.0, d))))
+                d = np.where(free, d, 0.0)
             nd = float(np.linalg.norm(d))
             if nd > n:
                 n, dr, thr = nd, d, th
         cut = 0.0  # the allowance of the lag tested (in its thresholds)
         if allow is not None:  # the lag that exceeds its allowance most
-            n, dr, thr, cut = self._allowed(allow)
+            n, dr, thr, cut = self._allowed(allow, free)
         if n <= 1.0:
             self._calm = self._calm + 1 if self._bad == 0 else 1
             self._bad = 0
@@ -232,12 +295,21 @@ class ArmDetector:
         self._bad += 1
         if self._bad < self.P:
             return None, 0.0, None  # above the noise, not yet for long enough
+        if stop > 1.0:  # a stop's torque changing: held (module docstring, "A joint at ...")
+            self._run = 0
+            return None, 0.0, None
         rests: list[tuple[float, int, float]] = []
+        held: list[int] = []  # motors unobservable on the rows left
         for j in range(J.shape[0]):
             if excluded[j]:
                 continue
             g = J[j] / thr
+            if free is not None:
+                whole = float(g @ g)
+                g = np.where(free, g, 0.0)
             gg = float(g @ g)
+            if free is not None and gg <= FIT_TOL * FIT_TOL * whole:
+                held.append(j)  # fitted (it may make the fit ambiguous), never declared
             if gg <= 0.0:
                 continue
             alpha = float(g @ dr) / gg
@@ -249,6 +321,8 @@ class ArmDetector:
             tol = max(FIT_TOL * n, HEALTHY_REST) + cut
             unique = unique or (sum(rest <= tol for rest, _, _ in rests) == 1
                                 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
+        if unique and rests[0][1] in held:  # unobservable on the rows left: held
+            unique = False
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
             self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
@@ -264,17 +338,34 @@ class ArmDetector:
         self.refused.add(key)
         why = ("no single motor explains it" if not ok else
                f"motors {', '.join(str(j + 1) for j in ok)} all explain it")
+        if free is not None:
+            why += (f" (joints {', '.join(str(i + 1) for i in np.flatnonzero(~free))} at their"
+                    " limit: their rows not tested"
+                    + (f"; motors {', '.join(str(j + 1) for j in held)} held, unobservable"
+                       if held else "") + ")")
         return None, 0.0, f"residual change {n:.3g} thresholds: {why}"
 
-    def _allowed(self, allow: Sequence[float]) -> tuple[float, np.ndarray, np.ndarray, float]:
+    def free_rows(self) -> np.ndarray | None:
+        """The rows (n,) bool the test and the fit use now: False for a joint seen at its
+        limit within ``limit_memory`` samples (module docstring, "A joint at its limit");
+        None where every row is used."""
+        if self.limits is None:
+            return None
+        free = self._age > self.limit_memory
+        return None if bool(free.all()) else free
+
+    def _allowed(self, allow: Sequence[float], free: np.ndarray | None
+                 ) -> tuple[float, np.ndarray, np.ndarray, float]:
         """(|dr| - allow, dr, the thresholds, allow) of the lag whose |dr| exceeds its
         allowance most, among the lags the history holds (module docstring, "The probe's
-        leak")."""
+        leak"); ``free``: the rows used (None: all)."""
         best, dr, thr, cut = -math.inf, self._hist[-1], self.thr, 0.0
         for lag, th, a in zip(self.lags, self.thrs, allow, strict=True):
             if len(self._hist) <= lag:
                 break
             d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            if free is not None:
+                d = np.where(free, d, 0.0)
             over = float(np.linalg.norm(d)) - float(a)
             if over > best:
                 best, dr, thr, cut = over, d, th, float(a)

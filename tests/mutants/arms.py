@@ -28,6 +28,7 @@ _PEST = (_T + "test_arm_peers_estimator.py",)
 _OEST = (_T + "test_offset_estimator.py",)
 _COMP = (_T + "test_arm_composite.py",)
 _OSTAB = (_T + "test_offset_stability.py",)
+_LIM = (_T + "test_arm_detect_limits.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-accel-beta-input", _C + "taskspace/law_nd.py",
@@ -201,6 +202,27 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "            a_prev = np.linalg.solve(st.M, Fc) - ar\n",
      "            a_prev = -ar\n", _LOOP,
      "the filter predicts with the reference's acceleration only, not the model's"),
+    ("det-limit-row-kept", _C + "taskspace/fault_detect_nd.py",
+     "free = self._age > self.limit_memory", "free = self._age > self.limit_memory + 1",
+     _LIM, "a joint at its limit keeps its row: its stop's torque is declared as its motor"),
+    ("det-limit-no-memory", _C + "taskspace/fault_detect_nd.py",
+     "self.limit_memory = self.lags[-1] + self.hold", "self.limit_memory = 0", _LIM,
+     "the row is used again as soon as the joint leaves its limit: the stop's release is "
+     "declared"),
+    ("det-limit-stop-not-held", _C + "taskspace/fault_detect_nd.py",
+     "        if stop > 1.0:", "        if stop > 1e300:", _LIM,
+     "a changing stop's torque does not hold the fit: its leak into the other rows is "
+     "declared"),
+    ("det-limit-unobservable-declared", _C + "taskspace/fault_detect_nd.py",
+     "if unique and rests[0][1] in held:", "if False and rests[0][1] in held:", _LIM,
+     "a motor unobservable on the rows left is declared from its sliver"),
+    ("arm-limit-no-sensing-band", _C + "sim/arm_loop.py",
+     "inner = mdl.jnt_margin[jid] + K_SIGMA * float(sigma_q)",
+     "inner = mdl.jnt_margin[jid] + 0.0 * float(sigma_q)", _LIM,
+     "the limit's band leaves the sensing out: a joint the sensor puts just inside is free"),
+    ("arm-limit-no-jnt-margin", _C + "sim/arm_loop.py",
+     "inner = mdl.jnt_margin[jid] + K_SIGMA", "inner = 0.0 * mdl.jnt_margin[jid] + K_SIGMA",
+     _LIM, "the limit's band leaves MuJoCo's jnt_margin out (the row exists within it)"),
     ("det-no-hold", _C + "taskspace/fault_detect_nd.py",
      "        if self._quiet > 0:\n", "        if self._quiet > self.hold:\n",
      (_T + "test_fault_detect_nd.py",),

@@ -34,6 +34,7 @@ _COMPGOV = (_T + "test_compiled_governor.py",)
 _COMPPRB = (_T + "test_compiled_probe.py",)
 _MODEL = (_T + "test_compiled_model.py",)
 _PEERC = (_T + "test_arm_compiled_peers.py",)
+_LIMC = (_T + "test_arm_detect_limits.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -366,6 +367,13 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
      "            a[K + 2 * row + 1] = Kx[row, 1]", "            a[K + 2 * row + 1] = Kx[row, 0]",
      _ARMC, "the gain's velocity column packed from its position column"),
     # == the fault detector in the compiled arm step (fault_mode detect) =====================
+    ("arm-kernel-det-limit-row-kept", _C + "sim/arm_kernel.py",
+     "        if nheld > 0 and da[g_nage + j] <= lmem:\n            da[g_dr + j] = 0.0",
+     "        if nheld < 0 and da[g_nage + j] <= lmem:\n            da[g_dr + j] = 0.0",
+     _LIMC, "the kernel's fit keeps the held rows in dr"),
+    ("arm-kernel-det-limit-unobservable-declared", _C + "sim/arm_kernel.py",
+     "        if gg <= fit_tol * fit_tol * whole:", "        if gg < 0.0:", _LIMC,
+     "the kernel declares a motor unobservable on the rows left"),
     ("arm-kernel-det-predict-without-d", _C + "sim/arm_kernel.py",
      "vp = da[g_v + j] + dt * (da[g_aq + j] + dold)", "vp = da[g_v + j] + dt * da[g_aq + j]",
      _ARMC, "the detector's filter predicts without its own estimate of d"),
