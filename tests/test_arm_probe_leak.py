@@ -215,9 +215,9 @@ def test_healthy_runs_isolate_nothing_and_the_allowance_covers_every_switch(
     seen: list[tuple[float, tuple[float, ...] | None]] = []
     real = ArmDetector.check
 
-    def spy(self, r, J, excluded, allow=None):  # type: ignore[no-untyped-def]
+    def spy(self, r, J, excluded, allow=None, q=None):  # type: ignore[no-untyped-def]
         seen.append((len(seen), allow))
-        return real(self, r, J, excluded, allow)
+        return real(self, r, J, excluded, allow, q=q)
 
     monkeypatch.setattr(ArmDetector, "check", spy)
     on = _run(arm7, (0.05, 10.0), duration=3.0, model_error=eps)

@@ -279,9 +279,9 @@ def test_healthy_runs_with_a_payload_isolate_nothing(
     seen: list[tuple[float, ...] | None] = []
     real = ArmDetector.check
 
-    def spy(self, r, J, excluded, allow=None):  # type: ignore[no-untyped-def]
+    def spy(self, r, J, excluded, allow=None, q=None):  # type: ignore[no-untyped-def]
         seen.append(allow)
-        return real(self, r, J, excluded, allow)
+        return real(self, r, J, excluded, allow, q=q)
 
     monkeypatch.setattr(ArmDetector, "check", spy)
     res = _run(arm7, (0.05, 10.0), duration=3.0, model_error=eps, payload=(0.5, 0.0),
