@@ -21,9 +21,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from clfadapt.sim.compiled_abi import source_digest
+
 __all__ = ["COMPILED", "SWEEPS", "TOL2", "jacobi"]
 
 COMPILED = ("jacobi",)
+SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 TOL2 = 1e-30  # the stop: a pair's ga^2 <= TOL2 al be, |a_p . a_q| <= 1e-15 |a_p| |a_q|
 SWEEPS = 80  # at most (a 7x7 takes 4 that rotate and one that finds nothing to do)
