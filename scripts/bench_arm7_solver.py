@@ -30,6 +30,7 @@ from typing import Any  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from benchlib.args import positive  # noqa: E402
 from benchlib.bench_manipulator import _compiled_inputs  # noqa: E402
 from benchlib.bench_solver import (  # noqa: E402
     SPEC,
@@ -44,22 +45,10 @@ from clfadapt.sim.arm_loop import ArmSettings  # noqa: E402
 from clfadapt.sim.references import parse_reference  # noqa: E402
 
 
-def _positive(kind: type) -> Any:
-    def parse(text: str) -> Any:
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive: {text}")
-        return v
-    return parse
-
-
 def _widths(text: str) -> list[float | str]:
     """--widths: positive numbers or ``auto`` (the width rule), comma-separated (argparse's
     type)."""
-    return [w if w == "auto" else _positive(float)(w) for w in text.split(",")]
+    return [w if w == "auto" else positive(float)(w) for w in text.split(",")]
 
 
 def _row(name: str, err: float, w: dict[str, float]) -> str:
@@ -92,11 +81,11 @@ def _widths_table(robot: Any, widths: list[float | str], dur: float, n: int, dt:
 def main() -> None:
     ap = argparse.ArgumentParser(description="arm7: MuJoCo's solver work along the bare fall "
                                  "and the closed loops, and their cost over a bare mj_step")
-    ap.add_argument("--rounds", type=_positive(int), default=5, help="interleaved rounds")
-    ap.add_argument("--duration", type=_positive(float), default=20.0, help="run [s] (> 2)")
-    ap.add_argument("--eps-reg", type=_positive(float), default=7e-5,
+    ap.add_argument("--rounds", type=positive(int), default=5, help="interleaved rounds")
+    ap.add_argument("--duration", type=positive(float), default=20.0, help="run [s] (> 2)")
+    ap.add_argument("--eps-reg", type=positive(float), default=7e-5,
                     help="the boundary layer [m] of the regulating case")
-    ap.add_argument("--eps-trk", type=_positive(float), default=3e-4,
+    ap.add_argument("--eps-trk", type=positive(float), default=3e-4,
                     help="the boundary layer [m] of the tracking case")
     ap.add_argument("--widths", type=_widths, default=None, metavar="W[,W...]",
                     help="only the solver table, both motions at each boundary layer W [m]")

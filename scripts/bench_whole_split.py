@@ -29,34 +29,22 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-from typing import Any  # noqa: E402
 
 from benchlib import bench_whole as bw  # noqa: E402
-
-
-def _positive(kind: type) -> Any:
-    def parse(text: str) -> Any:
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive: {text}")
-        return v
-    return parse
+from benchlib.args import positive  # noqa: E402
 
 
 def _widths(text: str) -> list[float]:
     """--layers: positive numbers, comma-separated (argparse's type)."""
-    return [_positive(float)(w) for w in text.split(",")]
+    return [positive(float)(w) for w in text.split(",")]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description="the compiled whole robot's step: the engine "
                                  "along its own motion and the controller, over a bare mj_step")
-    ap.add_argument("--rounds", type=_positive(int), default=5, help="interleaved rounds")
-    ap.add_argument("--duration", type=_positive(float), default=30.0, help="long run [s]")
-    ap.add_argument("--short", type=_positive(float), default=10.0, help="short run [s]")
+    ap.add_argument("--rounds", type=positive(int), default=5, help="interleaved rounds")
+    ap.add_argument("--duration", type=positive(float), default=30.0, help="long run [s]")
+    ap.add_argument("--short", type=positive(float), default=10.0, help="short run [s]")
     ap.add_argument("--layers", type=_widths, default=[], metavar="EPS[,EPS...]",
                     help="the whole robot with the cover's boundary layer EPS [m] too")
     ap.add_argument("--no-stages", action="store_true",
