@@ -24,6 +24,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from benchlib.args import positive
 
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
@@ -34,29 +35,16 @@ CASES: dict[str, tuple[bool, float]] = {  # name: (compiled, model error)
     "leak_compiled": (True, 0.2), "leak_python": (False, 0.2), "probe_compiled": (True, 0.0)}
 
 
-def _positive(kind: type) -> Any:
-    def parse(text: str) -> Any:
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a {kind.__name__}: {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive: {text}")
-        return v
-
-    return parse
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description="arm7's probed circle with 20 %% model error: "
                                  "the kernel's leak allowance against the Python loop's")
-    ap.add_argument("rounds", type=_positive(int), help="interleaved rounds")
-    ap.add_argument("--short", type=_positive(float), default=0.5, help="short run [s]")
-    ap.add_argument("--long", type=_positive(float), default=3.0, help="long run [s]")
+    ap.add_argument("rounds", type=positive(int), help="interleaved rounds")
+    ap.add_argument("--short", type=positive(float), default=0.5, help="short run [s]")
+    ap.add_argument("--long", type=positive(float), default=3.0, help="long run [s]")
     ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
     ap.add_argument("--per-sample", action="store_true",
                     help="also the allowance alone per sample (best of 5 x ROUNDS)")
-    ap.add_argument("--bounds", type=_positive(float), metavar="S",
+    ap.add_argument("--bounds", type=positive(float), metavar="S",
                     help="also cheaper bounds on |A Q|_2 against it, over an S-s Python run")
     a = ap.parse_args()
     if not a.short < a.long:

@@ -49,32 +49,22 @@ import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-
-def _positive(kind: type) -> object:
-    def parse(s: str) -> float:
-        try:
-            v = kind(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive, got {s}")
-        return v
-    return parse
+from benchlib.args import positive  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--plant", choices=("ode", "manipulator"), default="ode")
-    p.add_argument("--n-batch", type=_positive(int), default=None)
-    p.add_argument("--n-single", type=_positive(int), default=None)
-    p.add_argument("--n-peer", type=_positive(int), default=3)
+    p.add_argument("--n-batch", type=positive(int), default=None)
+    p.add_argument("--n-single", type=positive(int), default=None)
+    p.add_argument("--n-peer", type=positive(int), default=3)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=_positive(int), default=None)
-    p.add_argument("--duration", type=_positive(float), default=20.0)
-    p.add_argument("--dt", type=_positive(float), default=1e-3)
+    p.add_argument("--workers", type=positive(int), default=None)
+    p.add_argument("--duration", type=positive(float), default=20.0)
+    p.add_argument("--dt", type=positive(float), default=1e-3)
     p.add_argument("--reference", default=None, metavar="SPEC",
                    help="manipulator: time a tracking run's loop (circle:R,F, ...)")
-    p.add_argument("--rounds", type=_positive(int), default=3,
+    p.add_argument("--rounds", type=positive(int), default=3,
                    help="with --reference: rounds of the side-by-side processes")
     p.add_argument("--realism-only", action="store_true",
                    help="manipulator: only the realism sweep's row against the bare engine")

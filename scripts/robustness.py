@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -21,6 +20,8 @@ from typing import NoReturn
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+from benchlib.args import positive  # noqa: E402
 
 from clfadapt.experiments import robustness  # noqa: E402
 from clfadapt.io.outputs import check_cli, write_text  # noqa: E402
@@ -35,24 +36,12 @@ class Parser(argparse.ArgumentParser):
         raise ArgError(message)
 
 
-def _positive(kind: type) -> object:
-    def parse(s: str) -> float:
-        try:
-            v = kind(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"must be positive, got {s}")
-        return v
-    return parse
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(prog="robustness.py", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=_positive(float), default=30.0,
+    ap.add_argument("--duration", type=positive(float), default=30.0,
                     help=f"[s] per run (default 30; the noise rows run "
                          f"{robustness.NOISE_FACTOR:g}x it)")
-    ap.add_argument("--workers", type=_positive(int), default=1)
+    ap.add_argument("--workers", type=positive(int), default=1)
     ap.add_argument("--json", type=Path, default=None, metavar="PATH")
     ap.add_argument("--readme", type=Path, default=None, metavar="PATH",
                     help="write the table between the robustness markers of this file")

@@ -275,17 +275,41 @@ def test_the_whole_robot_split_counts_and_subtracts() -> None:
 
 def test_the_whole_robot_split_script_refuses_bad_input() -> None:
     """scripts/bench_whole_split.py: a long run not past the short one, or a layer that is
-    not a positive number, is refused in one line with a non-zero exit, before any run."""
+    not a positive number, or an infinite run, is refused in one line with a non-zero exit,
+    before any run."""
     import pathlib
     import subprocess
     import sys
 
     script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "bench_whole_split.py"
     for args, words in ((["--duration", "5", "--short", "10"], "must exceed --short"),
-                        (["--layers", "1e-4,-1"], "must be positive: -1")):
+                        (["--layers", "1e-4,-1"], "must be positive and finite: -1"),
+                        (["--duration", "inf"], "must be positive and finite: inf")):
         p = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True,
                            timeout=120)
         assert p.returncode == 2 and words in p.stderr.splitlines()[-1]
+
+
+def test_the_benchmarks_share_one_positive_argument_type() -> None:
+    """scripts/bench_sweep.py, robustness.py and bench_arm_probe_leak.py take their counts and
+    lengths through benchlib.args.positive (no copies with other messages): each refuses 0,
+    inf and a word in the same one line, with exit 2, before any run."""
+    import pathlib
+    import subprocess
+    import sys
+
+    scripts = pathlib.Path(__file__).resolve().parents[1] / "scripts"
+    for script, flag in (("bench_sweep.py", "--duration"), ("robustness.py", "--duration"),
+                         ("bench_arm_probe_leak.py", "--long")):
+        for value, words in (("0", "must be positive and finite: 0"),
+                             ("inf", "must be positive and finite: inf"),
+                             ("x", "not a number: 'x'")):
+            p = subprocess.run([sys.executable, str(scripts / script), f"{flag}={value}"],
+                               capture_output=True, text=True, timeout=120)
+            last = p.stderr.strip().splitlines()[-1]
+            assert p.returncode == 2 and words in last and script in last, (script, value, last)
+
+
 def test_the_cheaper_leak_bounds_are_upper_bounds() -> None:
     """benchlib.bench_leak.bound_looseness (scripts/bench_arm_probe_leak.py --bounds) on a
     0.2-s probed arm7 circle with 20 % model error: Gershgorin's and Frobenius' bounds on

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -11,13 +12,13 @@ __all__ = ["positive"]
 
 def positive(kind: type) -> Callable[[str], Any]:
     """An argparse ``type``: ``kind(text)`` (int or float), refused in one line unless it is a
-    number and > 0."""
+    finite number > 0 (``inf`` and ``nan`` too: a benchmark's length or count)."""
     def parse(text: str) -> Any:
         try:
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive: {text}")
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be positive and finite: {text}")
         return v
     return parse
