@@ -5,7 +5,7 @@
         [--fault motorK:off@T ...] [--fault-mode none|known|detect] [--noise P,V]
         [--encoder CPR[,TAU]]
         [--payload KG@T] [--model-error P] [--torque-limit SHARE] [--anti-windup on|off]
-        [--boundary-layer auto|exact|EPS] [--adapt-offset [RATE]] [--rms-window T0,T1]
+        [--boundary-layer auto|rest|exact|EPS] [--adapt-offset [RATE]] [--rms-window T0,T1]
         [--log-every N]
         [--fault-nan-at S] [--adapt-guard projection|sigma|deadzone [--chat-bound B]
         [--sigma S] [--deadzone D]]
@@ -31,9 +31,11 @@ actuator's own range (its ctrlrange or forcerange), and ``--gamma G`` is the ada
 on the planar manipulator (without it: off, every earlier arm run); ``--boundary-layer EPS``
 smooths the friction cover on s = X1 + (3 / omega) X2 (``auto``: the width rule
 eps = 3/4 K at the start pose, :func:`clfadapt.taskspace.boundary_layer.layer_width`, against
-the exact cover's period-2 chatter; ``exact``: the exact cover, the theorem's law; without the
-flag ``auto`` along a circle, a Lissajous figure or circle3, ``exact`` where the arm comes to
-rest: :func:`arm_layer`);
+the exact cover's period-2 chatter; ``rest``: the rest rule, 1.2 times the widest layer
+whose stick-slip period-2 cycle exists at the start pose,
+:func:`clfadapt.taskspace.boundary_layer.rest_width`; ``exact``: the exact cover, the
+theorem's law; without the flag ``auto`` along a circle, a Lissajous figure or circle3,
+``rest`` at a point, ``exact`` along minjerk and minjerk3: :func:`arm_layer`);
 ``--adapt-offset [RATE]`` adapts a constant task force b_hat (a payload's weight) at the rate
 RATE [1/s] (without a value the CLF's omega within the sampled offset loop's bound on the law's
 path; :func:`clfadapt.sim.arm_loop.offset_gain`, :func:`~clfadapt.sim.arm_loop.offset_rate_bound`);
@@ -174,9 +176,9 @@ def check_arm_args(args: argparse.Namespace) -> None:
         raise ConfigurationError(f"--fault-nan-at must be a finite time [s], got "
                                  f"{args.fault_nan_at}")
     bl = args.boundary_layer
-    if bl not in (None, "auto", "exact") and not (math.isfinite(bl) and bl > 0.0):
-        raise ConfigurationError(f"--boundary-layer must be auto, exact or a positive width "
-                                 f"[m], got {bl}")
+    if bl not in (None, "auto", "rest", "exact") and not (math.isfinite(bl) and bl > 0.0):
+        raise ConfigurationError(f"--boundary-layer must be auto, rest, exact or a positive "
+                                 f"width [m], got {bl}")
     ao = getattr(args, "adapt_offset", None)
     if ao is not None and ao != "auto" and not (math.isfinite(ao) and ao > 0.0):
         raise ConfigurationError(f"--adapt-offset must be a positive rate [1/s], got {ao}")
@@ -185,21 +187,34 @@ def check_arm_args(args: argparse.Namespace) -> None:
 
 MOVING_REFERENCES = ("circle", "lissajous", "circle3")
 """The references along which the arm never comes to rest (periodic): ``--boundary-layer``'s
-default is the width rule there and the exact cover elsewhere (:func:`arm_layer`)."""
+default is the width rule there (:func:`arm_layer`)."""
+
+REST_REFERENCES = ("point",)
+"""The references whose ``--boundary-layer`` default is the rest rule (:func:`arm_layer`):
+regulation to a point; ``minjerk`` and ``minjerk3`` keep the exact cover."""
 
 
 def arm_layer(value: float | str | None, reference: str = "point") -> float | str | None:
     """An arm's --boundary-layer: None for ``exact``, ``auto`` (the width rule,
-    :func:`clfadapt.taskspace.boundary_layer.layer_width`), else the width [m]. Without the
-    flag (None): ``auto`` along a reference of :data:`MOVING_REFERENCES`, the exact cover where
-    the arm comes to rest (``point``; ``minjerk`` and ``minjerk3`` after T). The rule is
-    derived for sliding joints; at rest they stick and hold s anywhere inside the layer, an
-    error of the order of eps (boundary_layer's "What it gives up"): arm7 regulating rests at
-    183 um rms with the rule's 3.0e-4 m against 38 um with the exact cover, while tracking a
-    circle is 92 um against 101 um."""
+    :func:`clfadapt.taskspace.boundary_layer.layer_width`), ``rest`` (the rest rule,
+    :func:`~clfadapt.taskspace.boundary_layer.rest_width`), else the width [m]. Without the
+    flag (None): ``auto`` along a reference of :data:`MOVING_REFERENCES`, ``rest`` at a
+    point (:data:`REST_REFERENCES`), the exact cover along ``minjerk`` and ``minjerk3``.
+
+    The width rule is derived for sliding joints; at rest they stick and hold s where the
+    layer's torque is below break-away, an error of the order of eps (boundary_layer's "What
+    it gives up"): arm7 regulating rests at 183 um rms with its 3.0e-4 m. The rest rule's
+    7.3e-5 m (1.2 times the widest layer with a stick-slip period-2 cycle, 6.1e-5 m) ends
+    the exact cover's chatter (torque reversals 93 % -> 0 % of the steps, MuJoCo's Newton
+    iterations 6.3 -> 1.2 a step) and rests at 38 um rms against the exact cover's 44 um
+    after the default 5.4 cm step (10-s runs, after 2 s); after the 2 cm minimum-jerk moves
+    the exact cover's dither rests at 1 to 6 um and the rest rule's stick at 30 to 39 um,
+    so the minimum-jerk references keep the exact cover (boundary_layer's "The rest
+    rule")."""
     if value is None:
         shape = str(reference).strip().partition(":")[0]
-        return "auto" if shape in MOVING_REFERENCES else None
+        return ("auto" if shape in MOVING_REFERENCES
+                else "rest" if shape in REST_REFERENCES else None)
     return None if value == "exact" else value
 
 
@@ -424,8 +439,14 @@ def arm_summary(res: Any, argv: list[str] | None = None) -> str:
         rows.insert(-1, ("adapt guard", str(meta["adapt_guard"])))
     if meta.get("boundary_layer") is not None:  # the friction cover's layer (absent: exact)
         rule = meta.get("boundary_layer_rule")
-        why = "" if not rule else (f" (the rule {rule['c']:g} K, K = {rule['K']:.3g} m; the "
-                                   f"exact cover's step delta_s = {rule['delta_s']:.3g} m)")
+        if not rule:
+            why = ""
+        elif rule.get("rule") == "rest":
+            why = (f" (the rest rule {rule['c']:g} x {rule['edge']:.3g} m, the widest layer "
+                   f"with a stick-slip cycle; K = {rule['K']:.3g} m)")
+        else:
+            why = (f" (the rule {rule['c']:g} K, K = {rule['K']:.3g} m; the exact cover's step "
+                   f"delta_s = {rule['delta_s']:.3g} m)")
         rows.insert(-1, ("friction cover", f"boundary layer {meta['boundary_layer']:.3g} m on "
                          f"s = X1 + (3 / omega) X2{why}"))
     for w in meta.get("predicted") or ():  # arm_loop.check_run's warnings at the start

@@ -66,9 +66,9 @@ def _rate_or_auto(text: str) -> float | str:
 
 
 def _layer(text: str) -> float | str:
-    """--boundary-layer's value: ``auto`` (an arm's width rule), ``exact`` (the exact
-    cover) or a width [m]."""
-    return text if text in ("auto", "exact") else _float(text)
+    """--boundary-layer's value: ``auto`` (an arm's width rule), ``rest`` (an arm's rest
+    rule), ``exact`` (the exact cover) or a width [m]."""
+    return text if text in ("auto", "rest", "exact") else _float(text)
 
 
 def _float(text: str) -> float:
@@ -240,21 +240,24 @@ def _add_realism(p: argparse.ArgumentParser) -> None:
                         "(RATE [1/s]; without a value the CLF's time scale omega, within the "
                         "sampled offset loop's bound Q*/(dt e_max) on the law's path; default "
                         "off)")
-    p.add_argument("--boundary-layer", type=_layer, default=None, metavar="auto|exact|EPS",
+    p.add_argument("--boundary-layer", type=_layer, default=None,
+                   metavar="auto|rest|exact|EPS",
                    help="smooth friction robust term of width EPS [m] on s = X1 + 3 X2 (a "
                         "--model arm: X1 + 3/omega X2), against the chatter at rest; exact: "
-                        "the exact term (the planar manipulator's default, and a --model "
-                        "arm's where it comes to rest: point, minjerk); auto (a --model arm's "
-                        "default along circle, lissajous, circle3): the width rule 3/4 K, K "
-                        "the sampled loop's gain constant at the start pose")
+                        "the exact term (the planar manipulator's default); auto (a --model "
+                        "arm's default along circle, lissajous, circle3): the width rule 3/4 "
+                        "K, K the sampled loop's gain constant at the start pose; rest (a "
+                        "--model arm's default at a point; exact along minjerk, minjerk3): "
+                        "1.2 times the widest layer with a stick-slip period-2 cycle at the "
+                        "start pose")
 
 
 def _planar_layer(value: float | str | None) -> float | None:
     """The planar plants' --boundary-layer: a width, or None for ``exact`` (their default);
     ConfigurationError for ``auto``, an arm's rule."""
-    if value == "auto":
-        raise ConfigurationError("--boundary-layer auto is a --model arm's width rule; the "
-                                 "paper's plants take a width EPS [m] or exact")
+    if value in ("auto", "rest"):
+        raise ConfigurationError(f"--boundary-layer {value} is a --model arm's width rule; "
+                                 "the paper's plants take a width EPS [m] or exact")
     return None if value == "exact" else value  # type: ignore[return-value]
 
 

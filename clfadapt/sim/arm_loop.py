@@ -178,7 +178,7 @@ from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
-from clfadapt.taskspace.boundary_layer import layer_width
+from clfadapt.taskspace.boundary_layer import layer_width, rest_width
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 from clfadapt.taskspace.tracking_peers import least_norm_command
 
@@ -1378,19 +1378,25 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                               disturbance=dis, friction_model=fm, gamma_b=gamma_b,
                               acceleration_gain=c_acc)
 
-    bl_rule = None  # the width rule's numbers (boundary_layer="auto")
-    if s.boundary_layer == "auto":
+    bl_rule: Any = None  # the rule's numbers (boundary_layer="auto" or "rest")
+    if s.boundary_layer in ("auto", "rest"):
         law = make_law(None)
         fr0 = _friction_rows(robot, s, st0, fm, fdofs)
         if fr0 is not None and s.peer is None:
             J0 = st0.J / robot.force_range[:, None] if paper else st0.J
-            bl_rule = layer_width(law, st0.M, J0, fr0, dt)
-            law = make_law(bl_rule.width)
+            if s.boundary_layer == "auto":
+                bl_rule = layer_width(law, st0.M, J0, fr0, dt)
+            else:  # the friction rows' torque of the command: B^T u on their dofs
+                Bu = st0.B / robot.force_range[:, None] if paper else st0.B
+                rows = slice(None) if fm is None else fdofs
+                bl_rule = rest_width(law, st0.M, J0, fr0, dt, Bu[:, rows].T)
+            law = make_law(bl_rule.width if bl_rule.width > 0.0 else None)
     else:
         if s.boundary_layer is not None and not isinstance(s.boundary_layer,
                                                            (int, float, np.floating)):
             raise ConfigurationError(f"the boundary layer must be a positive width [model "
-                                     f"length], 'auto' or None, got {s.boundary_layer!r}")
+                                     f"length], 'auto', 'rest' or None, got "
+                                     f"{s.boundary_layer!r}")
         law = make_law(s.boundary_layer)
     if paper:
         r_in = robot.force_range[:, None]
@@ -1726,9 +1732,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             # the friction cover's boundary layer [model length] (None: the exact cover) and,
             # from the rule (boundary_layer="auto"), its numbers
             "boundary_layer": None if law._bl2 is None else law.boundary_layer,
-            **({} if s.boundary_layer != "auto" else {"boundary_layer_rule": None
-                if bl_rule is None else {"K": bl_rule.K, "delta_s": bl_rule.delta_s,
-                                         "c": bl_rule.c}}),
+            **({} if s.boundary_layer not in ("auto", "rest") else {"boundary_layer_rule": None
+                if bl_rule is None else {"rule": s.boundary_layer, **bl_rule._asdict()}}),
             "adapt_offset": g_b,  # the offset's rate g_b [1/s] (None: off)
             # auto: the path's e_max [-], when [s], Q* [-] and the bound Q* / (dt e_max) [1/s]
             **({} if off_bound is None else {"offset_bound": off_bound}),

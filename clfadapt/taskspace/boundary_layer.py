@@ -95,7 +95,8 @@ import numpy as np
 
 from clfadapt.taskspace.controller import TaskSpaceController
 
-__all__ = ["KAPPA", "LAYER_C", "LAYER_DIRECTIONS", "LayerRule", "directions", "layer_width",
+__all__ = ["CYCLE_SPAN", "KAPPA", "LAYER_C", "LAYER_DIRECTIONS", "REST_C", "LayerRule",
+           "RestRule", "cycle_gain", "directions", "layer_width", "rest_width",
            "violation_bound"]
 
 KAPPA = 0.27846454276107374  # max_u u (1 - tanh u)
@@ -218,3 +219,115 @@ def layer_width(law: Any, M: np.ndarray, J: np.ndarray,
     if not (math.isfinite(K) and K > 0.0):
         raise ConfigurationError(f"the boundary layer's rule gave K = {K:g}")
     return LayerRule(c * K, K, delta, c)
+
+
+class RestRule(NamedTuple):
+    """The rest rule's numbers (module docstring, "The rest rule"), in model length."""
+
+    width: float  # eps = c edge (0: no stick-slip cycle at any width, the exact cover)
+    edge: float  # the widest layer whose stick-slip period-2 cycle exists (rho(edge) = 1)
+    K: float  # the sliding rule's K (:func:`layer_width`): without friction the edge is K / 2
+    c: float  # the factor
+
+
+def _pattern_max(f: Any, d: np.ndarray, u: float, r: float, best: float
+                 ) -> tuple[float, np.ndarray, float]:
+    """Pattern search of f(d, u) over the unit direction d and log u from (d, u), step r."""
+    m = d.size
+    while r > 1e-4:
+        moved = False
+        for k in range(m + 1):
+            for sg in (1.0, -1.0):
+                if k < m:
+                    c = d + sg * r * np.eye(m)[k]
+                    c, cu = c / np.linalg.norm(c), u
+                else:
+                    c, cu = d, u * math.exp(sg * r)
+                v = f(c, cu)
+                if v > best:
+                    best, d, u, moved = v, c, cu, True
+        if not moved:
+            r *= 0.5
+    return best, d, u
+
+
+CYCLE_SPAN = np.geomspace(0.05, 20.0, 40)
+"""The cycle amplitudes y / eps :func:`cycle_gain` searches (then a pattern search)."""
+
+
+def cycle_gain(law: Any, eps: float, M: np.ndarray, J: np.ndarray,
+               friction: tuple[np.ndarray, np.ndarray], dt: float, moment: np.ndarray,
+               n_dir: int = LAYER_DIRECTIONS, break_away: np.ndarray | None = None
+               ) -> tuple[float, float, np.ndarray]:
+    """(rho, y / eps, d): the stick-slip sampled loop's period-2 gain at the width eps [model
+    length] (module docstring, "The rest rule")::
+
+        rho = max_{d, y} |P21^-1 P22 dt M^-1 (J^T u - F^T a(B u))| / (2 y),  u = tau(y d)
+
+    with a_i(t) = sign(t_i) min(|t_i|, fl_i) the torque the i-th friction row absorbs
+    (break-away fl_i: ``break_away``, None: the cover's bounds; the rows F (nf, m)) and
+    ``moment`` B (nf, k) the friction rows' torque of the law's command u (an arm's joint
+    torque B^T u on those dofs). rho >= 1: a cycle
+    s -> -s of amplitude y exists; rho < 1 at every y: none. The law at rest (X2 = 0,
+    xdot_d = 0, Chat = 0), as :func:`layer_width`."""
+    m = law.m
+    F, fl = (np.asarray(a, dtype=float) for a in friction)
+    B = np.asarray(moment, dtype=float)
+    brk = fl if break_away is None else np.asarray(break_away, dtype=float)
+    S = np.linalg.solve(law.P[m:, :m], law.P[m:, m:])
+    plain = dict(disturbance=None, effectiveness=None, stuck=None, chat_bound=None,
+                 leak=None, deadzone=None, anti_windup=None)
+    lw = dataclasses.replace(law, boundary_layer=float(eps), **plain)
+    z, zm = np.zeros(m), np.zeros((m, m))
+
+    def rho(d: np.ndarray, u: float) -> float:
+        y = u * eps
+        tau = lw(y * d, z, z, z, M, J, z, zm, friction=(F, fl)).tau
+        t = B @ tau
+        a = np.sign(t) * np.minimum(np.abs(t), brk)
+        return float(np.linalg.norm(S @ (dt * np.linalg.solve(M, J.T @ tau - F.T @ a)))
+                     / (2.0 * y))
+
+    best, bd, bu = -1.0, None, None
+    for d in directions(m, n_dir):
+        for u in CYCLE_SPAN:
+            v = rho(d, float(u))
+            if v > best:
+                best, bd, bu = v, d, float(u)
+    r = 0.5 * math.sqrt(4.0 * math.pi / n_dir) if m == 3 else math.pi / n_dir
+    best, bd, bu = _pattern_max(rho, bd / np.linalg.norm(bd), bu, r, best)
+    return best, bu, bd
+
+
+REST_C = 1.2
+"""The rest rule's factor: eps = REST_C edge, the period-2 gain rho <= 1 / 1.2 (module
+docstring, "The rest rule")."""
+
+
+def rest_width(law: Any, M: np.ndarray, J: np.ndarray,
+               friction: tuple[np.ndarray, np.ndarray], dt: float, moment: np.ndarray,
+               c: float = REST_C, n_dir: int = LAYER_DIRECTIONS,
+               break_away: np.ndarray | None = None) -> RestRule:
+    """The boundary layer's width where the joints come to rest: eps = c edge, edge the
+    width where the stick-slip period-2 cycle ceases (:func:`cycle_gain`'s rho = 1), for
+    the law ``law`` at M (m, m), J (k, m), the friction rows and break-away torques
+    ``friction`` (F (nf, m), fl (nf,)), the step dt [s] and the rows' torque of the command
+    ``moment`` (nf, k), the rows' break-away torques ``break_away`` (None: the cover's
+    bounds) (module docstring, "The rest rule"). Width 0 where no width has a
+    cycle (the friction absorbs the exact cover's relay: it rests as it is)."""
+    from clfadapt.errors import ConfigurationError
+
+    if not (math.isfinite(c) and c >= 1.0):
+        raise ConfigurationError(f"the rest rule's factor must be at least 1, got {c!r}")
+    K = layer_width(law, M, J, friction, dt, n_dir=n_dir).K
+    eps = 0.5 * K  # the edge without friction; rho eps is nearly constant in eps
+    for _ in range(40):
+        rho = cycle_gain(law, eps, M, J, friction, dt, moment, n_dir, break_away)[0]
+        if not (math.isfinite(rho) and rho >= 0.0):
+            raise ConfigurationError(f"the rest rule gave rho = {rho:g} at {eps:g}")
+        if rho < 1e-6 * 0.5 * K / eps:  # the friction absorbs the cover's torque
+            return RestRule(0.0, 0.0, K, c)
+        if abs(rho - 1.0) < 1e-3:
+            return RestRule(c * eps, eps, K, c)
+        eps *= rho
+    raise ConfigurationError(f"the rest rule did not settle (rho = {rho:g} at {eps:g})")
