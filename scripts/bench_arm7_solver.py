@@ -14,8 +14,8 @@ bare ``mj_step(nstep=N)`` and the own replays by ``mujoco.rollout``, ROUNDS inte
 rounds in one process, medians).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD:$PWD/scripts python
-scripts/bench_arm7_solver.py [--rounds 5] [--duration 20] [--eps-reg 7e-5] [--eps-trk 3e-4]``
-(docs/compiled.md, "Round 38", has the figures).
+scripts/bench_arm7_solver.py [--rounds 5] [--duration 20] [--eps-reg rest] [--eps-trk auto]``
+(docs/compiled.md, "Round 38" and "Round 40", has the figures).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from typing import Any  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from benchlib.args import positive  # noqa: E402
+from benchlib.args import layer, positive  # noqa: E402
 from benchlib.bench_manipulator import _compiled_inputs  # noqa: E402
 from benchlib.bench_solver import (  # noqa: E402
     SPEC,
@@ -46,9 +46,8 @@ from clfadapt.sim.references import parse_reference  # noqa: E402
 
 
 def _widths(text: str) -> list[float | str]:
-    """--widths: positive numbers or ``auto`` (the width rule), comma-separated (argparse's
-    type)."""
-    return [w if w == "auto" else positive(float)(w) for w in text.split(",")]
+    """--widths: ``benchlib.args.layer`` s, comma-separated (argparse's type)."""
+    return [layer(w) for w in text.split(",")]
 
 
 def _row(name: str, err: float, w: dict[str, float]) -> str:
@@ -72,7 +71,7 @@ def _widths_table(robot: Any, widths: list[float | str], dur: float, n: int, dt:
             st = solver_walk(robot, _compiled_inputs(robot, ArmSettings(duration=dur, **kw), n,
                                                      SPEC), n)
             lab = "exact" if w is None else f"{res.meta['boundary_layer']:.3g}" + (
-                "a" if w == "auto" else "")
+                {"auto": "a", "rest": "r"}.get(str(w), ""))
             print(f"{name:10s} {lab:>8s} {error_rms_um(res, 2.0, dt):10.1f} "
                   f"{1e6 * float(en.max()):10.1f} {st['newton']:7.2f} {st['du']:8.2e} "
                   f"{st['flips']:9.2f}")
@@ -83,10 +82,12 @@ def main() -> None:
                                  "and the closed loops, and their cost over a bare mj_step")
     ap.add_argument("--rounds", type=positive(int), default=5, help="interleaved rounds")
     ap.add_argument("--duration", type=positive(float), default=20.0, help="run [s] (> 2)")
-    ap.add_argument("--eps-reg", type=positive(float), default=7e-5,
-                    help="the boundary layer [m] of the regulating case")
-    ap.add_argument("--eps-trk", type=positive(float), default=3e-4,
-                    help="the boundary layer [m] of the tracking case")
+    ap.add_argument("--eps-reg", type=layer, default="rest",
+                    help="the boundary layer [m], auto or rest of the regulating case "
+                    "(default: rest, the CLI's default at a point)")
+    ap.add_argument("--eps-trk", type=layer, default="auto",
+                    help="the boundary layer [m], auto or rest of the tracking case "
+                    "(default: auto, the CLI's default along the circle)")
     ap.add_argument("--widths", type=_widths, default=None, metavar="W[,W...]",
                     help="only the solver table, both motions at each boundary layer W [m]")
     args = ap.parse_args()

@@ -26,9 +26,9 @@ each round's ratio and load in ``whole_robot_over_bare_step_rounds`` and
 ``whole_robot_load_avg_rounds``; the earlier figure, one Python-loop run timed with its
 set-up, in ``whole_robot_python_over_bare_step``; arm7: the compiled arm step tracking the
 3 cm circle, with the friction cover's boundary layer at the width rule (the arm CLI's default
-along a circle; the exact cover's, its default at rest, in
-``arm7_exact_{regulation,tracking}_over_bare_step``); with
-``arm7_regulation_over_bare_step``, ``arm7_tracking_over_bare_step`` and the same over a
+along a circle; the exact cover's in ``arm7_exact_{regulation,tracking}_over_bare_step``);
+with ``arm7_regulation_over_bare_step`` (regulating at the rest rule, the CLI's default at a
+point), ``arm7_tracking_over_bare_step`` and the same over a
 replay of the tracking run's commands, ``arm7_*_over_replay_step``, and regulation over a
 replay of its own, ``arm7_regulation_over_its_replay_step``).
 ``--plant manipulator --reference SPEC`` measures a tracking run's closed loop over a bare

@@ -98,11 +98,12 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     # them), not behaviour: one short round on a loaded machine put tracking at 0.74x in
     # .ci/run (2.07x on a quiet one); the test holds the keys and how they are formed
     assert a["arm7_over_bare_step"] == a["arm7_tracking_over_bare_step"]
-    for name in ("regulation", "tracking"):  # the default: the width rule's boundary layer
+    for name in ("regulation", "tracking"):  # the defaults: the rest rule, the width rule
         assert a[f"arm7_exact_{name}_over_bare_step"] == pytest.approx(
             a[f"arm7_exact_{name}_step_us"] / a["arm7_bare_step_us"])  # the exact cover's
         assert len(a[f"arm7_exact_{name}_over_bare_step_rounds"]) == 1
-        assert a[f"arm7_layer_{name}_m"] == pytest.approx(LAYER_RULE_ARM7, rel=1e-6)
+    assert a["arm7_layer_tracking_m"] == pytest.approx(LAYER_RULE_ARM7, rel=1e-6)
+    assert a["arm7_layer_regulation_m"] == pytest.approx(REST_RULE_ARM7, rel=1e-6)
     assert math.isfinite(a["arm7_tracking_over_bare_step"])
     assert a["arm7_tracking_over_bare_step"] > 0.0
     assert a["arm7_regulation_over_bare_step"] == pytest.approx(
@@ -138,6 +139,7 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
 
 
 LAYER_RULE_ARM7 = 3.014425043853093e-4
+REST_RULE_ARM7 = 7.315858578274987e-5
 """The width rule's boundary layer on arm7 at home [m] (layer_width: 3/4 K, K = 4.019e-4 m)."""
 
 

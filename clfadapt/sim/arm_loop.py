@@ -178,7 +178,7 @@ from clfadapt.paper.constants import PAPER_C
 from clfadapt.robots.coriolis import christoffel_nd, coriolis_nd
 from clfadapt.robots.mjcf import ARM_COND_MAX, MjcfRobot
 from clfadapt.sim.faults import FaultKind, MotorFault
-from clfadapt.taskspace.boundary_layer import layer_width, rest_width
+from clfadapt.taskspace.boundary_layer import _memo, layer_width, rest_width
 from clfadapt.taskspace.law_nd import TaskSpaceLawND, paper_P
 from clfadapt.taskspace.tracking_peers import least_norm_command
 
@@ -1385,11 +1385,11 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         if fr0 is not None and s.peer is None:
             J0 = st0.J / robot.force_range[:, None] if paper else st0.J
             if s.boundary_layer == "auto":
-                bl_rule = layer_width(law, st0.M, J0, fr0, dt)
+                bl_rule = _memo(layer_width, law, st0.M, J0, fr0, dt)
             else:  # the friction rows' torque of the command: B^T u on their dofs
                 Bu = st0.B / robot.force_range[:, None] if paper else st0.B
                 rows = slice(None) if fm is None else fdofs
-                bl_rule = rest_width(law, st0.M, J0, fr0, dt, Bu[:, rows].T)
+                bl_rule = _memo(rest_width, law, st0.M, J0, fr0, dt, Bu[:, rows].T)
             law = make_law(bl_rule.width if bl_rule.width > 0.0 else None)
     else:
         if s.boundary_layer is not None and not isinstance(s.boundary_layer,

@@ -88,7 +88,10 @@ with a friction model fl = fc (1 - |tanh(qd / v_eps)|) <= fc, at rest the larges
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
+import pickle
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -187,6 +190,25 @@ def _s_step(law: Any, h: float, D: np.ndarray, M: np.ndarray, J: np.ndarray,
         if not moved:
             r *= 0.5
     return best, d
+
+
+_MEMO: dict[bytes, Any] = {}
+_MEMO_SIZE = 64
+
+
+def _memo(fn: Callable[..., Any], *args: Any) -> Any:
+    """fn(*args), kept by the digest of its pickled arguments: a run's set-up computes the
+    same rule every time from the same start (the rules take 0.1-1 s of Python each, a
+    benchmark's noise); uncached where they do not pickle."""
+    try:
+        key = hashlib.sha256(pickle.dumps((fn.__name__, args), protocol=4)).digest()
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return fn(*args)
+    if key not in _MEMO:
+        if len(_MEMO) >= _MEMO_SIZE:
+            _MEMO.pop(next(iter(_MEMO)))
+        _MEMO[key] = fn(*args)
+    return _MEMO[key]
 
 
 def layer_width(law: Any, M: np.ndarray, J: np.ndarray,

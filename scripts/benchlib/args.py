@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["positive"]
+__all__ = ["layer", "positive"]
 
 
 def positive(kind: type) -> Callable[[str], Any]:
@@ -21,3 +21,9 @@ def positive(kind: type) -> Callable[[str], Any]:
             raise argparse.ArgumentTypeError(f"must be positive: {text}")
         return v
     return parse
+
+
+def layer(text: str) -> float | str:
+    """An argparse ``type`` for an arm's boundary layer: ``auto`` (the width rule), ``rest``
+    (the rest rule) or a positive width [m]."""
+    return text if text in ("auto", "rest") else positive(float)(text)

@@ -284,12 +284,13 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     compiled step less its own replay, over the bare step). ``arm7_load_avg_rounds``: the
     1-minute load average after each round.
 
-    The runs take the friction cover's boundary layer at the width rule
-    (``boundary_layer="auto"``, :func:`clfadapt.taskspace.boundary_layer.layer_width`; its
-    width ``arm7_layer_{regulation,tracking}_m``), the arm CLI's default along the circle; at
-    rest the CLI's default is the exact cover (:func:`clfadapt.run.arm_cli.arm_layer`: the
-    rule's width rests at 183 um rms, the exact cover at 38 um), so the regulating default's
-    figure is ``arm7_exact_regulation_over_bare_step``. The law's exact cover (the library's
+    The runs take the arm CLI's defaults (:func:`clfadapt.run.arm_cli.arm_layer`): along
+    the circle the friction cover's boundary layer at the width rule
+    (``boundary_layer="auto"``, :func:`clfadapt.taskspace.boundary_layer.layer_width`),
+    regulating at the rest rule (``boundary_layer="rest"``,
+    :func:`~clfadapt.taskspace.boundary_layer.rest_width`: 7.3e-5 m, no chatter, resting
+    below the exact cover's error); their widths ``arm7_layer_{regulation,tracking}_m``. The
+    law's exact cover (the library's
     default, the theorem's law) makes the command chatter (its change reverses on 97 % of the
     regulating steps) and MuJoCo's Newton solver iterate 6.5 times a step against 0.8 in the
     bare fall (``scripts/bench_arm7_solver.py``, docs/compiled.md round 38); the same two runs
@@ -306,8 +307,8 @@ def arm7_over_bare(duration: float = 20.0, rounds: int = 3,
     robot = from_mjcf(ARM7_XML, ee="ee")
     dt = float(robot.model.opt.timestep)
     circle = parse_reference("circle:0.03,0.5")
-    cases = {"regulation": {"boundary_layer": "auto"},
-             "tracking": {"reference": circle, "boundary_layer": "auto"}}  # the CLI's default
+    cases = {"regulation": {"boundary_layer": "rest"},  # the CLI's defaults
+             "tracking": {"reference": circle, "boundary_layer": "auto"}}
     exact_cover = {"regulation": {}, "tracking": {"reference": circle}}
     simulate_arm(robot, ArmSettings(duration=0.01), compiled="wait")  # built, loaded
 
@@ -861,8 +862,9 @@ def format_report(rep: dict[str, Any]) -> str:
                  if "whole_robot_python_over_bare_step" in rep else "")
         + f"; arm7 circle (compiled arm loop) over its bare mj_step: "
         f"{rep['arm7_over_bare_step']:.1f}x",
-        f"arm7 compiled arm step (the friction cover's boundary layer at the width rule, "
-        f"{1e6 * rep['arm7_layer_regulation_m']:.0f} um: the CLI's default tracking) over its "
+        f"arm7 compiled arm step (the CLI's defaults: the friction cover's boundary layer "
+        f"at the rest rule regulating, {1e6 * rep['arm7_layer_regulation_m']:.0f} um, at the "
+        f"width rule tracking, {1e6 * rep['arm7_layer_tracking_m']:.0f} um) over its "
         f"bare mj_step, "
         f"per step, in process: regulating "
         f"{rep['arm7_regulation_over_bare_step']:.2f}x, tracking "
@@ -873,8 +875,7 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{rep['arm7_regulation_exact_replay_over_bare_rollout']:.2f}x, tracking "
         f"{rep['arm7_tracking_exact_replay_over_bare_rollout']:.2f}x; the Python loop tracking: "
         f"{rep['arm7_python_tracking_over_bare_step']:.1f}x",
-        f"arm7 with the exact friction cover (the theorem's law, the CLI's default at rest; its "
-        f"period-2 chatter): "
+        f"arm7 with the exact friction cover (the theorem's law; its period-2 chatter): "
         f"regulating {rep['arm7_exact_regulation_over_bare_step']:.2f}x, tracking "
         f"{rep['arm7_exact_tracking_over_bare_step']:.2f}x",
         f"| realism sweep (--realism --remedies), batch | {rep['realism_n_batch']} | "

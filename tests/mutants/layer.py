@@ -94,7 +94,7 @@ LAYER_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "    best, bd, bu = _pattern_max(rho, bd / np.linalg.norm(bd), bu, r, best)\n", "", _T,
      "the cycle gain's grid maximum only"),
     ("rest-not-applied", _L,
-     "                bl_rule = rest_width(law, st0.M, J0, fr0, dt, Bu[:, rows].T)",
-     "                bl_rule = layer_width(law, st0.M, J0, fr0, dt)", _T,
+     "                bl_rule = _memo(rest_width, law, st0.M, J0, fr0, dt, Bu[:, rows].T)",
+     "                bl_rule = _memo(layer_width, law, st0.M, J0, fr0, dt)", _T,
      "boundary_layer='rest' given the width rule's width"),
 )
