@@ -77,7 +77,74 @@ predicted edge) and not from 3e-4 m on: the rule's linear sampled loop is tracki
 regulating the joints come to rest, and MuJoCo's near-rigid dry friction absorbs every
 torque below break-away: a stick that the sliding loop of the rule does not have, which ends
 the cycle at smaller widths (7e-5 m = 0.17 K measured); the rule does not model it, so it
-is conservative there, and the regulating error, of the order of the width, grows with it.
+is conservative there, and the regulating error, of the order of the width, grows with it
+(the rest rule, below, models it).
+
+**The rest rule** (:func:`rest_width`; an arm's ``boundary_layer="rest"``, the arm CLI's
+default at a point). Where the joints come to rest the width rule's sliding loop is not the
+one that chatters, and its width rests far off; this rule is derived for the stick.
+
+*What did not hold up: the stuck joints' mobility.* MuJoCo's dry friction rows are soft: in
+their quadratic (stick) zone d qacc / d tau = M^-1 - M^-1 F^T (F M^-1 F^T + R)^-1 F M^-1
+(F the rows, R = efc_R; central differences of mj_forward's qacc with gravity held by
+qfrc_applied agree to 2e-13), on arm7 at home 0.0009 to 0.012 of M^-1 in its eigenvalues
+(R / A ~ (1 - d) / d, solimp's d = 0.999); and the rows' reference -b v with dt b = 2 dt /
+(dmax tc) = 1.0001 (solref tc = 4 ms = 2 dt) takes the velocity out in one step, so the
+stuck loop is s_{k+1} = X1 - (K_stick / eps) s_k, stable iff eps > K_stick. With that
+mobility in place of M^-1 in K, K_stick = 1.46e-6 m = 0.0036 K: a rule near 1.5e-6 m. But
+every width up to 5.8e-5 m chatters (below): there the layer's torque exceeds break-away
+(the exact cover's relay torque is 2.3 to 6.4 times the worst joint's frictionloss, over
+the directions of s), the joints slip, and the stuck loop is not the one that runs.
+
+*What does: the stick-slip cycle.* A period-2 cycle s -> -s of amplitude y reverses the joint
+velocity every step, v -> -v, so M (v+ - v) / dt = t + f with t the command's torque on the
+rows and f opposing the new velocity, up to fl_i per row: the net torque is t - a(t),
+a_i(t) = sign(t_i) min(|t_i|, fl_i), and it must move s by 2 y in one step::
+
+    rho(eps) = max_{d, y} |P21^-1 P22 dt M^-1 (J^T u - F^T a(B u))| / (2 y),  u = tau(y d)
+
+(:func:`cycle_gain`; B the rows' torque of the command, the law at rest as in
+:func:`layer_width`, 96 directions x 40 amplitudes y / eps in [0.05, 20], then a pattern
+search): a cycle exists iff rho >= 1. Without friction (a = 0) rho -> K / (2 eps) as y -> 0,
+the width rule's chatter edge K / 2. With it the layer's linear part, below break-away, is
+absorbed (no cycle there: the joints stick), and rho peaks at y ~ 1.5 eps, where the layer's
+torque has saturated above break-away. The edge is rho(edge) = 1 (the iteration eps <- eps
+rho: rho eps is nearly constant in eps). Below the edge the cycle coexists with rest (a
+toy engine of tests/test_layer_rule.py, at 0.95 edge, chatters from the cycle's amplitude and
+rests from 0.6 of it), so whether a run chatters there depends on how it arrives; above it no
+cycle exists. On arm7 at home: **edge = 6.10e-5 m = 0.152 K**.
+
+The rule: eps = REST_C edge with REST_C = 1.2 (rho <= 0.83): a choice between two measured
+limits, not derived. The stuck joints hold s where the layer's torque is below break-away,
+so the rest error grows about linearly with eps (below: 8e-5 m = 1.31 edge already rests
+worse than the exact cover after the default step), and the prediction came out 2 to 7 %
+below the measured edge (the model's one-step rigid stop; the start pose's numbers while the
+arm rests at the target), which a factor must cover. arm7: **7.32e-5 m** (0.182 K).
+Measured (MuJoCo 4.1.0, compiled 20-s runs regulating to the default 5.4 cm offset, rms of
+|e| from 2 s, MuJoCo's Newton iterations a step from 2 s along the run's own inputs
+replayed, the share of steps from 2 s where some command's change reverses, changes below
+1e-9 left out; the bare fall from the start pose iterates 0.8 a step)::
+
+    width m           / K    rms um  last 2 s  Newton  reversals
+    exact                     38.0    27.4      6.65    1.000
+    5e-5              0.124   17.4     6.6      7.02    1.000
+    5.8e-5            0.144   16.3     3.4      4.38    0.579
+    6.2e-5            0.154   14.2     3.0      1.69    0.159
+    6.5e-5            0.162   25.6    18.6      0.80    0.000
+    7e-5              0.174   29.9    22.1      0.80    0.000
+    7.32e-5 (rest)    0.182   32.9    24.5      0.79    0.000
+    8e-5              0.199   40.7    30.7      0.79    0.000
+    1e-4              0.249   57.3    45.0      0.75    0.000
+    3.01e-4 (auto)    0.750  182.8   161.9      0.73    0.001
+
+The chatter ceases between 6.2e-5 and 6.5e-5 m (predicted 6.10e-5); the chattering widths
+rest closer (their chatter is a dither that breaks the stick), at the exact cover's cost in
+the solver. Over the bare step (``arm7_over_bare``, 5 rounds, load 1.8): the rest rule
+1.43x, the exact cover 2.19x. After a minimum-jerk move the exact cover's dither does better:
+``minjerk:0.02,0,1`` rests at 1.0 um exact against 33.0 um at the rest rule (4.70 against
+0.73 Newton iterations), ``minjerk:0.05,-0.02,1`` at 36.8 against 35.3 um; so the arm CLI
+takes the rest rule at ``point`` and keeps the exact cover along ``minjerk`` and
+``minjerk3`` (:func:`clfadapt.run.arm_cli.arm_layer`).
 
 The rule needs the worst case over the pose: M, J and F change along a path, which is in
 task space (the joint path follows from the null-space posture), so it is evaluated at the
@@ -279,7 +346,8 @@ CYCLE_SPAN = np.geomspace(0.05, 20.0, 40)
 
 def cycle_gain(law: Any, eps: float, M: np.ndarray, J: np.ndarray,
                friction: tuple[np.ndarray, np.ndarray], dt: float, moment: np.ndarray,
-               n_dir: int = LAYER_DIRECTIONS, break_away: np.ndarray | None = None
+               n_dir: int = LAYER_DIRECTIONS, break_away: np.ndarray | None = None,
+               start: tuple[np.ndarray, float] | None = None
                ) -> tuple[float, float, np.ndarray]:
     """(rho, y / eps, d): the stick-slip sampled loop's period-2 gain at the width eps [model
     length] (module docstring, "The rest rule")::
@@ -291,7 +359,8 @@ def cycle_gain(law: Any, eps: float, M: np.ndarray, J: np.ndarray,
     ``moment`` B (nf, k) the friction rows' torque of the law's command u (an arm's joint
     torque B^T u on those dofs). rho >= 1: a cycle
     s -> -s of amplitude y exists; rho < 1 at every y: none. The law at rest (X2 = 0,
-    xdot_d = 0, Chat = 0), as :func:`layer_width`."""
+    xdot_d = 0, Chat = 0), as :func:`layer_width`. ``start`` (d, y / eps): only the pattern
+    search, from there (:func:`rest_width`'s iterations after the first)."""
     m = law.m
     F, fl = (np.asarray(a, dtype=float) for a in friction)
     B = np.asarray(moment, dtype=float)
@@ -310,13 +379,17 @@ def cycle_gain(law: Any, eps: float, M: np.ndarray, J: np.ndarray,
         return float(np.linalg.norm(S @ (dt * np.linalg.solve(M, J.T @ tau - F.T @ a)))
                      / (2.0 * y))
 
-    best, bd, bu = -1.0, None, None
-    for d in directions(m, n_dir):
-        for u in CYCLE_SPAN:
-            v = rho(d, float(u))
-            if v > best:
-                best, bd, bu = v, d, float(u)
     r = 0.5 * math.sqrt(4.0 * math.pi / n_dir) if m == 3 else math.pi / n_dir
+    if start is None:
+        best, bd, bu = -1.0, None, None
+        for d in directions(m, n_dir):
+            for u in CYCLE_SPAN:
+                v = rho(d, float(u))
+                if v > best:
+                    best, bd, bu = v, d, float(u)
+    else:
+        bd, bu = np.asarray(start[0], dtype=float), float(start[1])
+        best, r = rho(bd, bu), 0.25 * r
     best, bd, bu = _pattern_max(rho, bd / np.linalg.norm(bd), bu, r, best)
     return best, bu, bd
 
@@ -343,13 +416,18 @@ def rest_width(law: Any, M: np.ndarray, J: np.ndarray,
         raise ConfigurationError(f"the rest rule's factor must be at least 1, got {c!r}")
     K = layer_width(law, M, J, friction, dt, n_dir=n_dir).K
     eps = 0.5 * K  # the edge without friction; rho eps is nearly constant in eps
+    at: tuple[np.ndarray, float] | None = None  # the last maximiser: a local search from it
     for _ in range(40):
-        rho = cycle_gain(law, eps, M, J, friction, dt, moment, n_dir, break_away)[0]
+        rho, u, d = cycle_gain(law, eps, M, J, friction, dt, moment, n_dir, break_away, at)
         if not (math.isfinite(rho) and rho >= 0.0):
             raise ConfigurationError(f"the rest rule gave rho = {rho:g} at {eps:g}")
         if rho < 1e-6 * 0.5 * K / eps:  # the friction absorbs the cover's torque
             return RestRule(0.0, 0.0, K, c)
         if abs(rho - 1.0) < 1e-3:
-            return RestRule(c * eps, eps, K, c)
+            if at is None:
+                return RestRule(c * eps, eps, K, c)
+            at = None  # the whole grid again, at the edge found: another maximum above?
+            continue
+        at = (d, u)
         eps *= rho
     raise ConfigurationError(f"the rest rule did not settle (rho = {rho:g} at {eps:g})")
