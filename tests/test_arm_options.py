@@ -152,7 +152,8 @@ def test_cli_fault_nan_at_stops_cleanly_with_its_time(tmp_path: Path, capsys: An
     assert len(lines) == 1 and "bad state" in lines[0] and "t = 0.3000 s" in lines[0], err
     z = np.load(npz)
     assert z["t"][-1] == pytest.approx(0.3) and np.all(np.isfinite(z["x"]))
-    ref = simulate_arm(from_mjcf(ARM7_XML, ee="ee"), ArmSettings(duration=1.0))
+    ref = simulate_arm(from_mjcf(ARM7_XML, ee="ee"),  # the CLI's default at a point
+                       ArmSettings(duration=1.0, boundary_layer="rest"))
     n = z["t"].size
     np.testing.assert_allclose(z["x"], ref.x[:n], rtol=0, atol=1e-12)  # the run until then
 

@@ -205,12 +205,12 @@ def arm_layer(value: float | str | None, reference: str = "point") -> float | st
     layer's torque is below break-away, an error of the order of eps (boundary_layer's "What
     it gives up"): arm7 regulating rests at 183 um rms with its 3.0e-4 m. The rest rule's
     7.3e-5 m (1.2 times the widest layer with a stick-slip period-2 cycle, 6.1e-5 m) ends
-    the exact cover's chatter (torque reversals 93 % -> 0 % of the steps, MuJoCo's Newton
-    iterations 6.3 -> 1.2 a step) and rests at 38 um rms against the exact cover's 44 um
-    after the default 5.4 cm step (10-s runs, after 2 s); after the 2 cm minimum-jerk moves
-    the exact cover's dither rests at 1 to 6 um and the rest rule's stick at 30 to 39 um,
-    so the minimum-jerk references keep the exact cover (boundary_layer's "The rest
-    rule")."""
+    the exact cover's chatter (from 2 s of a 20-s run: a command reverses on 100 % -> 0 % of
+    the steps, MuJoCo's Newton iterations 6.65 -> 0.79 a step) and rests at 32.9 um rms
+    against the exact cover's 38.0 um after the default 5.4 cm step; after a 2 cm
+    minimum-jerk move the exact cover's dither rests at 1.0 um and the rest rule's stick at
+    33 um (minjerk3, 10-s runs: 6.4 against 30.3 um), so the minimum-jerk references keep
+    the exact cover (boundary_layer's "The rest rule")."""
     if value is None:
         shape = str(reference).strip().partition(":")[0]
         return ("auto" if shape in MOVING_REFERENCES

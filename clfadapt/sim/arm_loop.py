@@ -866,8 +866,13 @@ class ArmSettings:
             ``"auto"``: the width rule eps = LAYER_C K at the start pose
             (:func:`~clfadapt.taskspace.boundary_layer.layer_width`, the sampled loop's gain
             K / eps = 4/3; ``meta["boundary_layer"]`` the width, ``meta["boundary_layer_rule"]``
-            its K, delta_s and c; no layer, and ``boundary_layer_rule`` None, where the law
-            covers no friction or a peer runs); None: the exact cover (the theorem's law).
+            its width, K, delta_s and c and ``"rule"`` the word; no layer, and ``boundary_layer_rule`` None, where the law
+            covers no friction or a peer runs); ``"rest"``: the rest rule, REST_C times the
+            widest layer whose stick-slip period-2 cycle exists at the start pose
+            (:func:`~clfadapt.taskspace.boundary_layer.rest_width`; ``boundary_layer_rule``
+            its width, edge, K and c, and ``"rule"`` the word; width 0, the exact cover,
+            where the joints' break-away absorbs the cover's relay); None: the exact cover
+            (the theorem's law).
         fault_nan_at: from this sim time [s] on the hidden force is NaN (a fault injection
             that tries the clean stop: MuJoCo resets a bad state, the loop stops there with
             its time, the samples before kept); None: none.
@@ -1730,7 +1735,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
                                                          "kd": (ct or cp).kd}}),
             "deadzone": d0,  # the dead zone's radius on |X| (None: none)
             # the friction cover's boundary layer [model length] (None: the exact cover) and,
-            # from the rule (boundary_layer="auto"), its numbers
+            # from a rule (boundary_layer="auto" or "rest"), its numbers
             "boundary_layer": None if law._bl2 is None else law.boundary_layer,
             **({} if s.boundary_layer not in ("auto", "rest") else {"boundary_layer_rule": None
                 if bl_rule is None else {"rule": s.boundary_layer, **bl_rule._asdict()}}),
