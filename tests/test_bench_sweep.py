@@ -302,3 +302,26 @@ def test_the_cheaper_leak_bounds_are_upper_bounds() -> None:
         assert n > 100, name
         assert b[0] >= 1.0 and r[0] >= 1.0, (name, b, r)
     assert out["frobenius"][0][0] > out["gershgorin"][0][1]
+
+
+def test_the_arm7_solver_script_takes_the_rules_and_refuses_bad_widths() -> None:
+    """benchlib.args.layer (scripts/bench_arm7_solver.py's --eps-reg, --eps-trk, --widths):
+    ``auto``, ``rest`` or a positive width; anything else refused in one line, exit 2, before
+    any run."""
+    import argparse
+    import pathlib
+    import subprocess
+    import sys
+
+    from benchlib.args import layer
+
+    assert layer("auto") == "auto" and layer("rest") == "rest" and layer("7e-5") == 7e-5
+    for bad in ("0", "-1e-4", "exact", "wide"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            layer(bad)
+    script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "bench_arm7_solver.py"
+    for args, words in ((["--eps-reg", "0"], "must be positive: 0"),
+                        (["--widths", "rest,x"], "not a number: 'x'")):
+        p = subprocess.run([sys.executable, str(script), *args], capture_output=True,
+                           text=True, timeout=120)
+        assert p.returncode == 2 and words in p.stderr.splitlines()[-1], p.stderr
