@@ -866,9 +866,10 @@ class ArmSettings:
             ``"auto"``: the width rule eps = LAYER_C K at the start pose
             (:func:`~clfadapt.taskspace.boundary_layer.layer_width`, the sampled loop's gain
             K / eps = 4/3; ``meta["boundary_layer"]`` the width, ``meta["boundary_layer_rule"]``
-            its width, K, delta_s and c and ``"rule"`` the word; no layer, and ``boundary_layer_rule`` None, where the law
-            covers no friction or a peer runs); ``"rest"``: the rest rule, REST_C times the
-            widest layer whose stick-slip period-2 cycle exists at the start pose
+            its width, K, delta_s and c and ``"rule"`` the word; no layer, and
+            ``boundary_layer_rule`` None, where the law covers no friction or a peer runs);
+            ``"rest"``: the rest rule, REST_C times the widest layer whose stick-slip period-2
+            cycle exists at the start pose
             (:func:`~clfadapt.taskspace.boundary_layer.rest_width`; ``boundary_layer_rule``
             its width, edge, K and c, and ``"rule"`` the word; width 0, the exact cover,
             where the joints' break-away absorbs the cover's relay); None: the exact cover

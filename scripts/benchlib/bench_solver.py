@@ -95,8 +95,9 @@ def timed_rounds(robot: Any, cases: dict[str, dict[str, Any]], own: dict[str, np
     inputs (``rollout_bare``) and of each case's own inputs ``own`` (``own_<case>``); and
     the 1-minute load after each round."""
     cpu = time.process_time
-    for kw in cases.values():  # one-time costs out of the rounds
-        compiled_run(robot, 0.5, **kw)
+    for kw in cases.values():  # one-time costs out of the rounds (the boundary layer's
+        compiled_run(robot, short, **kw)  # rules among them: once per law, and the law
+        compiled_run(robot, dur, **kw)  # follows the run's path)
     keys = [*cases, "bare", "rollout_bare", *(f"own_{c}" for c in cases)]
     per: dict[str, list[float]] = {k: [] for k in keys}
     loads: list[float] = []
