@@ -117,7 +117,7 @@ cycle exists. On arm7 at home: **edge = 6.10e-5 m = 0.152 K**.
 The rule: eps = REST_C edge with REST_C = 1.2 (rho <= 0.83): a choice between two measured
 limits, not derived. The stuck joints hold s where the layer's torque is below break-away,
 so the rest error grows about linearly with eps (below: 8e-5 m = 1.31 edge already rests
-worse than the exact cover after the default step), and the prediction came out 2 to 7 %
+worse than the exact cover after the default step), and the prediction came out 2 to 6 %
 below the measured edge (the model's one-step rigid stop; the start pose's numbers while the
 arm rests at the target), which a factor must cover. arm7: **7.32e-5 m** (0.182 K).
 Measured (MuJoCo 4.1.0, compiled 20-s runs regulating to the default 5.4 cm offset, rms of
