@@ -140,9 +140,10 @@ replayed, the share of steps from 2 s where some command's change reverses, chan
 The chatter ceases between 6.2e-5 and 6.5e-5 m (predicted 6.10e-5); the chattering widths
 rest closer (their chatter is a dither that breaks the stick), at the exact cover's cost in
 the solver. Over the bare step (``arm7_over_bare``, two processes of 5 rounds, load 1.8 and
-3): the rest rule 1.43x and 1.46x, the exact cover 2.19x and 2.38x. After a minimum-jerk move the exact cover's dither does better:
-``minjerk:0.02,0,1`` rests at 1.0 um exact against 33.0 um at the rest rule (4.70 against
-0.73 Newton iterations), ``minjerk:0.05,-0.02,1`` at 36.8 against 35.3 um; so the arm CLI
+3): the rest rule 1.43x and 1.46x, the exact cover 2.19x and 2.38x. After a minimum-jerk
+move the exact cover's dither does better: ``minjerk:0.02,0,1`` rests at 1.0 um exact
+against 33.0 um at the rest rule (4.70 against 0.73 Newton iterations),
+``minjerk:0.05,-0.02,1`` at 36.8 against 35.3 um; so the arm CLI
 takes the rest rule at ``point`` and keeps the exact cover along ``minjerk`` and
 ``minjerk3`` (:func:`clfadapt.run.arm_cli.arm_layer`).
 
