@@ -98,11 +98,12 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
     # them), not behaviour: one short round on a loaded machine put tracking at 0.74x in
     # .ci/run (2.07x on a quiet one); the test holds the keys and how they are formed
     assert a["arm7_over_bare_step"] == a["arm7_tracking_over_bare_step"]
-    for name in ("regulation", "tracking"):  # the default: the width rule's boundary layer
+    for name in ("regulation", "tracking"):  # the defaults: the rest rule, the width rule
         assert a[f"arm7_exact_{name}_over_bare_step"] == pytest.approx(
             a[f"arm7_exact_{name}_step_us"] / a["arm7_bare_step_us"])  # the exact cover's
         assert len(a[f"arm7_exact_{name}_over_bare_step_rounds"]) == 1
-        assert a[f"arm7_layer_{name}_m"] == pytest.approx(LAYER_RULE_ARM7, rel=1e-6)
+    assert a["arm7_layer_tracking_m"] == pytest.approx(LAYER_RULE_ARM7, rel=1e-6)
+    assert a["arm7_layer_regulation_m"] == pytest.approx(REST_RULE_ARM7, rel=1e-6)
     assert math.isfinite(a["arm7_tracking_over_bare_step"])
     assert a["arm7_tracking_over_bare_step"] > 0.0
     assert a["arm7_regulation_over_bare_step"] == pytest.approx(
@@ -138,6 +139,7 @@ def test_the_whole_robot_and_arm7_ratios() -> None:
 
 
 LAYER_RULE_ARM7 = 3.014425043853093e-4
+REST_RULE_ARM7 = 7.315858578274987e-5
 """The width rule's boundary layer on arm7 at home [m] (layer_width: 3/4 K, K = 4.019e-4 m)."""
 
 
@@ -324,3 +326,26 @@ def test_the_cheaper_leak_bounds_are_upper_bounds() -> None:
         assert n > 100, name
         assert b[0] >= 1.0 and r[0] >= 1.0, (name, b, r)
     assert out["frobenius"][0][0] > out["gershgorin"][0][1]
+
+
+def test_the_arm7_solver_script_takes_the_rules_and_refuses_bad_widths() -> None:
+    """benchlib.args.layer (scripts/bench_arm7_solver.py's --eps-reg, --eps-trk, --widths):
+    ``auto``, ``rest`` or a positive width; anything else refused in one line, exit 2, before
+    any run."""
+    import argparse
+    import pathlib
+    import subprocess
+    import sys
+
+    from benchlib.args import layer
+
+    assert layer("auto") == "auto" and layer("rest") == "rest" and layer("7e-5") == 7e-5
+    for bad in ("0", "-1e-4", "exact", "wide"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            layer(bad)
+    script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "bench_arm7_solver.py"
+    for args, words in ((["--eps-reg", "0"], "must be positive: 0"),
+                        (["--widths", "rest,x"], "not a number: 'x'")):
+        p = subprocess.run([sys.executable, str(script), *args], capture_output=True,
+                           text=True, timeout=120)
+        assert p.returncode == 2 and words in p.stderr.splitlines()[-1], p.stderr
