@@ -344,7 +344,7 @@ def test_the_arm7_solver_script_takes_the_rules_and_refuses_bad_widths() -> None
         with pytest.raises(argparse.ArgumentTypeError):
             layer(bad)
     script = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "bench_arm7_solver.py"
-    for args, words in ((["--eps-reg", "0"], "must be positive: 0"),
+    for args, words in ((["--eps-reg", "0"], "must be positive and finite: 0"),
                         (["--widths", "rest,x"], "not a number: 'x'")):
         p = subprocess.run([sys.executable, str(script), *args], capture_output=True,
                            text=True, timeout=120)
