@@ -58,15 +58,17 @@ from clfadapt.sim.compiled_abi import source_digest
 from clfadapt.sim.jacobi_compiled import jacobi
 
 __all__ = ["COMPILED", "LK_N", "absorb", "allowance", "bodies", "body_frame", "commit",
-           "fill_bodies", "offsets", "pack", "push", "save", "step", "sync"]
+           "fill_bodies", "fill_payload", "fwd_solve", "offsets", "pack", "pay_bound",
+           "pay_norm", "pay_prep", "pay_rows", "push", "save", "step", "sync"]
 
 SOURCE_SHA256 = source_digest(__file__)  # the code this process imported (the kernel cache key)
 
 COMPILED = ("offsets", "step", "body_frame", "allowance", "save",
-            "push", "commit")
+            "push", "commit", "pay_rows", "pay_prep", "pay_norm", "pay_bound", "fwd_solve")
 
 LK_EPS, LK_DT, LK_DEPTH, LK_NB, LK_CNT, LK_VEL, LK_K = 0, 1, 2, 3, 4, 5, 6
-LK_N = 12  # the header's floats (K: 6 of them)
+LK_PR, LK_PB, LK_W = 12, 13, 14  # the payload: its rows r (0: none), body, W_bar (4)
+LK_N = 18  # the header's floats (K: 6 of them, W_bar 4)
 
 
 def offsets(nv: int, ndof: int, nb: int, depth: int, k: int) -> tuple[int, ...]:
@@ -97,8 +99,21 @@ def offsets(nv: int, ndof: int, nb: int, depth: int, k: int) -> tuple[int, ...]:
     o_v = o_w + nv
     o_y = o_v + nv
     o_rho = o_y + nv
+    o_pjp = o_rho + 2  # the payload's: mj_jac's Jp, Jr at the point (3, nv each)
+    o_pjr = o_pjp + 3 * nv
+    o_gk = o_pjr + 3 * nv  # G's kept rows (r, nv)
+    o_pp = o_gk + 4 * nv  # P = Minv G^T (nv, r)
+    o_pr = o_pp + 4 * nv  # R, K^-1 = R R^T (r, r) lower
+    o_ps = o_pr + 16  # S = G Minv G^T (r, r)
+    o_px = o_ps + 16  # X = R^-1 S R^-T (r, r), Jacobi's matrix
+    o_pf = o_px + 16  # F = M_qd P_dofs (ndof, r)
+    o_pfs = o_pf + 4 * ndof  # F R^-T (ndof, r)
+    o_pe = o_pfs + 4 * ndof  # T^-1 F R^-T (ndof, r), Jacobi's matrix
+    o_pz = o_pe + 4 * ndof  # c = R^-1 G w (r), K G w (r), R^-1 G y_b (r)
+    o_pq = o_pz + 12  # |K^1/2 G Q|_2
     return (o_id, o_ms, o_in, o_ep, o_ev, o_f, o_t, o_nep, o_nev, o_nf, o_nt, o_h, o_jp, o_jr,
-            o_ri, o_u0, o_hm, o_a, o_g, o_at, o_w, o_v, o_y, o_rho, o_rho + 2)
+            o_ri, o_u0, o_hm, o_a, o_g, o_at, o_w, o_v, o_y, o_rho, o_pjp, o_pjr, o_gk, o_pp,
+            o_pr, o_ps, o_px, o_pf, o_pfs, o_pe, o_pz, o_pq, o_pq + 1)
 
 
 def step(lk: Any, nv: int, ndof: int, k: int) -> None:
@@ -140,20 +155,25 @@ def body_frame(lk: Any, ximat: Any, nv: int, ndof: int, k: int) -> None:
 
 
 def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: int,
-              ndof: int, k: int, nlags: int, lag0: int, lag1: int) -> None:
+              ndof: int, k: int, nlags: int, lag0: int, lag1: int) -> bool:
     """ProbeLeak.allowance into lk's rho (one per lag, in that lag's thresholds): ``Minv``,
     ``Mq`` (nv, nv) the model's, ``dofs`` (ndof,) the mechanism's, ``thr[o_thr + li ndof +
-    j]`` lag li's thresholds; the bodies' Jp, Jr and R I R^T in ``lk`` (:func:`body_frame`),
-    the new f of :func:`step`. Q = Minv^1/2 is not formed: |Q v_b|^2 = v_b^T Minv v_b and
-    |A Q|_2^2 = lambda_max(A Minv A^T) (module docstring)."""
+    j]`` lag li's thresholds; the bodies' Jp, Jr and R I R^T in ``lk`` (:func:`body_frame`,
+    where e > 0), the payload's rows (:func:`pay_rows`, where it has a bound), the new f of
+    :func:`step`. Q = Minv^1/2 is not formed: |Q v_b|^2 = v_b^T Minv v_b and
+    |A Q|_2^2 = lambda_max(A Minv A^T) (module docstring). False (rho not written) where the
+    payload's K^-1 has no Cholesky factor: the sample is the Python loop's."""
     nb, depth = int(lk[LK_NB]), int(lk[LK_DEPTH])
     o = offsets(nv, ndof, nb, depth, k)
     o_ms, o_nf, o_h, o_jp, o_jr, o_ri = o[1], o[9], o[11], o[12], o[13], o[14]
     o_hm, o_a, o_g, o_at, o_w, o_v, o_y, o_rho = (o[16], o[17], o[18], o[19], o[20], o[21],
                                                   o[22], o[23])
+    o_gk, o_pr, o_pz, o_pq = o[26], o[28], o[34], o[35]
     e = lk[LK_EPS]
+    r = int(lk[LK_PR])
     cnt = int(lk[LK_CNT])
     hdone = False
+    pdone = False
     for li in range(nlags):
         lag = lag0 if li == 0 else lag1
         slot = ((cnt - lag) % depth) * nv  # hist[-1 - lag], the new f being hist[-1]
@@ -168,77 +188,264 @@ def allowance(lk: Any, Minv: Any, Mq: Any, dofs: Any, thr: Any, o_thr: int, nv: 
         if not mx > 0.0:  # (NaN too: leak_bound_bodies' max)
             lk[o_rho + li] = 0.0
             continue
-        if not hdone:  # H = M_qd Minv_dd M_qd^T (ndof, ndof), A Minv A^T's middle, once
-            for j in range(ndof):  # M_qd Minv_dd into the Jacobi's matrix meanwhile
-                for c in range(ndof):
-                    acc = 0.0
-                    for l2 in range(ndof):
-                        acc += Mq[dofs[j] * nv + dofs[l2]] * Minv[dofs[l2] * nv + dofs[c]]
-                    lk[o_a + j * ndof + c] = acc
-            for j in range(ndof):
-                for c in range(ndof):
-                    acc = 0.0
-                    for l2 in range(ndof):
-                        acc += lk[o_a + j * ndof + l2] * Mq[dofs[c] * nv + dofs[l2]]
-                    lk[o_hm + j * ndof + c] = acc
-            hdone = True
+        if r > 0 and not pdone:  # the payload's K, P, F once a sample (pay_prep)
+            if not pay_prep(lk, Minv, Mq, dofs, nv, ndof, k):
+                return False
+            pdone = True
         t0 = o_thr + li * ndof
-        for j in range(ndof):  # A = T^-1 M_qd (ndof, ndof) and G = A Minv A^T = T^-1 H T^-1
-            for c in range(ndof):
-                lk[o_at + j * ndof + c] = Mq[dofs[j] * nv + dofs[c]] / thr[t0 + j]
-                lk[o_g + j * ndof + c] = (0.5 * (lk[o_hm + j * ndof + c]
-                                                 + lk[o_hm + c * ndof + j])
-                                          / (thr[t0 + j] * thr[t0 + c]))
-        for a in range(ndof * ndof):
-            lk[o_a + a] = lk[o_g + a]
-        jacobi(lk, o_a, ndof, ndof, lk, o_g, False)  # (no V: o_g unused)
-        s2 = 0.0
-        for c in range(ndof):  # lambda_max(G): G's largest column (G >= 0: |lambda| = sigma)
+        rho = 0.0
+        aq = 0.0
+        dcs = 0.0  # the payload's sum_b (|K^1/2 G Minv v_b| + e |K^1/2 G Q|_2 |Q v_b|)
+        if e > 0.0:
+            if not hdone:  # H = M_qd Minv_dd M_qd^T (ndof, ndof), A Minv A^T's middle, once
+                for j in range(ndof):  # M_qd Minv_dd into the Jacobi's matrix meanwhile
+                    for c in range(ndof):
+                        acc = 0.0
+                        for l2 in range(ndof):
+                            acc += Mq[dofs[j] * nv + dofs[l2]] * Minv[dofs[l2] * nv + dofs[c]]
+                        lk[o_a + j * ndof + c] = acc
+                for j in range(ndof):
+                    for c in range(ndof):
+                        acc = 0.0
+                        for l2 in range(ndof):
+                            acc += lk[o_a + j * ndof + l2] * Mq[dofs[c] * nv + dofs[l2]]
+                        lk[o_hm + j * ndof + c] = acc
+                hdone = True
+            for j in range(ndof):  # A = T^-1 M_qd (ndof, ndof) and G = A Minv A^T = T^-1 H T^-1
+                for c in range(ndof):
+                    lk[o_at + j * ndof + c] = Mq[dofs[j] * nv + dofs[c]] / thr[t0 + j]
+                    lk[o_g + j * ndof + c] = (0.5 * (lk[o_hm + j * ndof + c]
+                                                     + lk[o_hm + c * ndof + j])
+                                              / (thr[t0 + j] * thr[t0 + c]))
+            for a in range(ndof * ndof):
+                lk[o_a + a] = lk[o_g + a]
+            jacobi(lk, o_a, ndof, ndof, lk, o_g, False)  # (no V: o_g unused)
+            s2 = 0.0
+            for c in range(ndof):  # lambda_max(G): G's largest column (G >= 0: |lambda| = sigma)
+                acc = 0.0
+                for rr in range(ndof):
+                    acc += lk[o_a + rr * ndof + c] * lk[o_a + rr * ndof + c]
+                if acc > s2:
+                    s2 = acc
+            aq = math.sqrt(math.sqrt(s2))  # |A Q|_2 = sqrt(lambda_max(G))
+            total = 0.0
+            for b in range(nb):
+                pj = o_jp + 3 * b * nv
+                rj = o_jr + 3 * b * nv
+                t1, t2, t3 = 0.0, 0.0, 0.0  # Jp w
+                r1, r2, r3 = 0.0, 0.0, 0.0  # Jr w
+                for q in range(nv):
+                    wq = lk[o_w + q]
+                    t1 += lk[pj + q] * wq
+                    t2 += lk[pj + nv + q] * wq
+                    t3 += lk[pj + 2 * nv + q] * wq
+                    r1 += lk[rj + q] * wq
+                    r2 += lk[rj + nv + q] * wq
+                    r3 += lk[rj + 2 * nv + q] * wq
+                ri = o_ri + 9 * b
+                s1 = lk[ri] * r1 + lk[ri + 1] * r2 + lk[ri + 2] * r3
+                s2b = lk[ri + 3] * r1 + lk[ri + 4] * r2 + lk[ri + 5] * r3
+                s3 = lk[ri + 6] * r1 + lk[ri + 7] * r2 + lk[ri + 8] * r3
+                mb = lk[o_ms + b]
+                for q in range(nv):  # v = M_b w
+                    lk[o_v + q] = (mb * (lk[pj + q] * t1 + lk[pj + nv + q] * t2
+                                         + lk[pj + 2 * nv + q] * t3)
+                                   + (lk[rj + q] * s1 + lk[rj + nv + q] * s2b
+                                      + lk[rj + 2 * nv + q] * s3))
+                nq = 0.0
+                for q in range(nv):  # y = Minv v and |Q v|^2 = v^T Minv v
+                    acc = 0.0
+                    for q2 in range(nv):
+                        acc += Minv[q * nv + q2] * lk[o_v + q2]
+                    lk[o_y + q] = acc
+                    nq += lk[o_v + q] * acc
+                na = 0.0
+                for j in range(ndof):  # |A Minv v|
+                    acc = 0.0
+                    for l2 in range(ndof):
+                        acc += lk[o_at + j * ndof + l2] * lk[o_y + dofs[l2]]
+                    na += acc * acc
+                qv = math.sqrt(max(nq, 0.0))
+                total += math.sqrt(na) + e * aq * qv
+                if r > 0:  # the payload's read-out K^1/2 G of the same v_b
+                    dcs += (pay_norm(lk, o_y, o_gk, o_pr, o_pz + 8, nv, r)
+                            + e * lk[o_pq] * qv)
+            rho = e / (1.0 - e) * total
+        if r > 0:
+            rho += pay_bound(lk, thr, t0, aq, dcs, nv, ndof, k)
+        lk[o_rho + li] = rho
+    return True
+
+
+def fwd_solve(lk: Any, o_r: int, r: int, o_x: int, stride: int) -> None:
+    """x <- R^-1 x in place, R (r, r) lower at ``lk[o_r:]``, x's entries ``stride`` apart."""
+    for c in range(r):
+        acc = lk[o_x + c * stride]
+        for l2 in range(c):
+            acc -= lk[o_r + c * r + l2] * lk[o_x + l2 * stride]
+        lk[o_x + c * stride] = acc / lk[o_r + c * r + c]
+
+
+def pay_rows(lk: Any, xipos: Any, p3: Any, nv: int, ndof: int, k: int) -> None:
+    """The payload's kept rows of G = [Jp; w^T Jr] (payload_rows: w = p - the body's centre
+    of mass, ``xipos`` (nbody, 3) the controller's data's, ``p3`` (3,) the point) from the
+    Jp, Jr that mj_jac wrote into ``lk``."""
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    o_pjp, o_pjr, o_gk = o[24], o[25], o[26]
+    b3 = 3 * int(lk[LK_PB])
+    row = 0
+    for i in range(4):
+        if not lk[LK_W + i] > 0.0:
+            continue
+        if i < 3:
+            for q in range(nv):
+                lk[o_gk + row * nv + q] = lk[o_pjp + i * nv + q]
+        else:
+            w0, w1, w2 = p3[0] - xipos[b3], p3[1] - xipos[b3 + 1], p3[2] - xipos[b3 + 2]
+            for q in range(nv):
+                lk[o_gk + row * nv + q] = (w0 * lk[o_pjr + q] + w1 * lk[o_pjr + nv + q]
+                                           + w2 * lk[o_pjr + 2 * nv + q])
+        row += 1
+
+
+def pay_prep(lk: Any, Minv: Any, Mq: Any, dofs: Any, nv: int, ndof: int, k: int) -> bool:
+    """The payload's per-sample factors (payload_middle_bound without an inverse or a
+    square root): P = Minv G^T, S = G P, K^-1 = W_bar^-1 + (1 - e) S = R R^T (Cholesky,
+    lower), F = M_qd P_dofs and F R^-T; where e > 0 |K^1/2 G Q|_2 = sqrt(lambda_max(R^-1 S
+    R^-T)) (Jacobi; K^1/2 = R^-T U with U orthogonal, so every norm the bound takes is the
+    same with R^-T for K^1/2). False where K^-1 has no Cholesky factor."""
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    o_gk, o_pp, o_pr, o_ps, o_px, o_pf, o_pfs, o_pq = (o[26], o[27], o[28], o[29], o[30],
+                                                       o[31], o[32], o[35])
+    r = int(lk[LK_PR])
+    e = lk[LK_EPS]
+    for q in range(nv):  # P = Minv G^T (nv, r)
+        for c in range(r):
             acc = 0.0
-            for r in range(ndof):
-                acc += lk[o_a + r * ndof + c] * lk[o_a + r * ndof + c]
+            for s in range(nv):
+                acc += Minv[q * nv + s] * lk[o_gk + c * nv + s]
+            lk[o_pp + q * r + c] = acc
+    for i in range(r):  # S = G P (r, r)
+        for j in range(r):
+            acc = 0.0
+            for q in range(nv):
+                acc += lk[o_gk + i * nv + q] * lk[o_pp + q * r + j]
+            lk[o_ps + i * r + j] = acc
+    wi = 0
+    for i in range(r):  # K^-1 = diag(1 / W_bar) + (1 - e) sym(S) = R R^T
+        while not lk[LK_W + wi] > 0.0:
+            wi += 1
+        for j in range(i + 1):
+            acc = (1.0 - e) * (0.5 * (lk[o_ps + i * r + j] + lk[o_ps + j * r + i]))
+            if j == i:
+                acc += 1.0 / lk[LK_W + wi]
+            for l2 in range(j):
+                acc -= lk[o_pr + i * r + l2] * lk[o_pr + j * r + l2]
+            if j == i:
+                if not acc > 0.0:
+                    return False
+                lk[o_pr + i * r + i] = math.sqrt(acc)
+            else:
+                lk[o_pr + i * r + j] = acc / lk[o_pr + j * r + j]
+        for j in range(i + 1, r):
+            lk[o_pr + i * r + j] = 0.0
+        wi += 1
+    for j in range(ndof):  # F = M_qd P_dofs (ndof, r), F R^-T row by row
+        for c in range(r):
+            acc = 0.0
+            for l2 in range(ndof):
+                acc += Mq[dofs[j] * nv + dofs[l2]] * lk[o_pp + dofs[l2] * r + c]
+            lk[o_pf + j * r + c] = acc
+            lk[o_pfs + j * r + c] = acc
+        fwd_solve(lk, o_pr, r, o_pfs + j * r, 1)
+    lk[o_pq] = 0.0
+    if e > 0.0:  # X = R^-1 S R^-T: Y = R^-1 S by columns, then X = R^-1 Y^T by columns
+        for j in range(r):
+            for i in range(r):
+                lk[o_px + i * r + j] = lk[o_ps + i * r + j]
+            fwd_solve(lk, o_pr, r, o_px + j, r)  # column j of Y
+        for i in range(r):  # Y^T in place: X's columns to solve are Y's rows
+            for j in range(i + 1, r):
+                t = lk[o_px + i * r + j]
+                lk[o_px + i * r + j] = lk[o_px + j * r + i]
+                lk[o_px + j * r + i] = t
+        for j in range(r):
+            fwd_solve(lk, o_pr, r, o_px + j, r)
+        for i in range(r):  # sym(X)
+            for j in range(i + 1, r):
+                t = 0.5 * (lk[o_px + i * r + j] + lk[o_px + j * r + i])
+                lk[o_px + i * r + j] = t
+                lk[o_px + j * r + i] = t
+        jacobi(lk, o_px, r, r, lk, o_px, False)
+        s2 = 0.0
+        for c in range(r):  # lambda_max(X): its largest column (X >= 0)
+            acc = 0.0
+            for i in range(r):
+                acc += lk[o_px + i * r + c] * lk[o_px + i * r + c]
             if acc > s2:
                 s2 = acc
-        aq = math.sqrt(math.sqrt(s2))  # |A Q|_2 = sqrt(lambda_max(G))
-        total = 0.0
-        for b in range(nb):
-            pj = o_jp + 3 * b * nv
-            rj = o_jr + 3 * b * nv
-            t1, t2, t3 = 0.0, 0.0, 0.0  # Jp w
-            r1, r2, r3 = 0.0, 0.0, 0.0  # Jr w
-            for q in range(nv):
-                wq = lk[o_w + q]
-                t1 += lk[pj + q] * wq
-                t2 += lk[pj + nv + q] * wq
-                t3 += lk[pj + 2 * nv + q] * wq
-                r1 += lk[rj + q] * wq
-                r2 += lk[rj + nv + q] * wq
-                r3 += lk[rj + 2 * nv + q] * wq
-            ri = o_ri + 9 * b
-            s1 = lk[ri] * r1 + lk[ri + 1] * r2 + lk[ri + 2] * r3
-            s2b = lk[ri + 3] * r1 + lk[ri + 4] * r2 + lk[ri + 5] * r3
-            s3 = lk[ri + 6] * r1 + lk[ri + 7] * r2 + lk[ri + 8] * r3
-            mb = lk[o_ms + b]
-            for q in range(nv):  # v = M_b w
-                lk[o_v + q] = (mb * (lk[pj + q] * t1 + lk[pj + nv + q] * t2
-                                     + lk[pj + 2 * nv + q] * t3)
-                               + (lk[rj + q] * s1 + lk[rj + nv + q] * s2b
-                                  + lk[rj + 2 * nv + q] * s3))
-            nq = 0.0
-            for q in range(nv):  # y = Minv v and |Q v|^2 = v^T Minv v
-                acc = 0.0
-                for q2 in range(nv):
-                    acc += Minv[q * nv + q2] * lk[o_v + q2]
-                lk[o_y + q] = acc
-                nq += lk[o_v + q] * acc
-            na = 0.0
-            for j in range(ndof):  # |A Minv v|
-                acc = 0.0
-                for l2 in range(ndof):
-                    acc += lk[o_at + j * ndof + l2] * lk[o_y + dofs[l2]]
-                na += acc * acc
-            total += math.sqrt(na) + e * aq * math.sqrt(max(nq, 0.0))
-        lk[o_rho + li] = e / (1.0 - e) * total
+        lk[o_pq] = math.sqrt(math.sqrt(s2))
+    return True
+
+
+def pay_norm(lk: Any, o_x: int, o_gk: int, o_pr: int, o_t: int, nv: int, r: int) -> float:
+    """|R^-1 G x| (= |K^1/2 G x|) for x (nv,) at ``lk[o_x:]``, R^-1 G x left at ``lk[o_t:]``."""
+    for c in range(r):
+        acc = 0.0
+        for q in range(nv):
+            acc += lk[o_gk + c * nv + q] * lk[o_x + q]
+        lk[o_t + c] = acc
+    fwd_solve(lk, o_pr, r, o_t, 1)
+    s = 0.0
+    for c in range(r):
+        s += lk[o_t + c] * lk[o_t + c]
+    return math.sqrt(s)
+
+
+def pay_bound(lk: Any, thr: Any, t0: int, aq: float, dcs: float, nv: int, ndof: int,
+              k: int) -> float:
+    """leak_bound_payload at this lag (w = Minv Delta f in ``lk``, ``thr[t0:]`` its
+    thresholds, ``aq`` = |A Q|_2 and ``dcs`` the read-out's body sum where e > 0):
+    (|B c| + |B|_2 |c|) / 2 with B = T^-1 F K^1/2, c = K^1/2 G w, each widened by the model
+    error (dB = e |A Q|_2 |K^1/2 G Q|_2, dc = e / (1 - e) dcs); |B|_2 by one-sided Jacobi on
+    T^-1 F R^-T (ndof, r)."""
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    o_w, o_gk, o_pr, o_pf, o_pfs, o_pe, o_pz, o_pq = (o[20], o[26], o[28], o[31], o[32],
+                                                      o[33], o[34], o[35])
+    r = int(lk[LK_PR])
+    e = lk[LK_EPS]
+    nc = pay_norm(lk, o_w, o_gk, o_pr, o_pz, nv, r)  # c = R^-1 G w (R^-T c = K G w)
+    for c in range(r - 1, -1, -1):  # K G w = R^-T c: back substitution with R^T
+        acc = lk[o_pz + c]
+        for l2 in range(c + 1, r):
+            acc -= lk[o_pr + l2 * r + c] * lk[o_pz + 4 + l2]
+        lk[o_pz + 4 + c] = acc / lk[o_pr + c * r + c]
+    nbc = 0.0
+    for j in range(ndof):  # B c = T^-1 F K G w
+        acc = 0.0
+        for c in range(r):
+            acc += lk[o_pf + j * r + c] * lk[o_pz + 4 + c]
+        acc = acc / thr[t0 + j]
+        nbc += acc * acc
+        for c in range(r):
+            lk[o_pe + j * r + c] = lk[o_pfs + j * r + c] / thr[t0 + j]
+    nbc = math.sqrt(nbc)
+    jacobi(lk, o_pe, ndof, r, lk, o_pe, False)
+    s2 = 0.0
+    for c in range(r):  # |B|_2: the largest column after Jacobi
+        acc = 0.0
+        for j in range(ndof):
+            acc += lk[o_pe + j * r + c] * lk[o_pe + j * r + c]
+        if acc > s2:
+            s2 = acc
+    nb2 = math.sqrt(s2)
+    db = 0.0
+    dc = 0.0
+    if e > 0.0:
+        db = e * aq * lk[o_pq]
+        dc = e / (1.0 - e) * dcs
+    own = nbc + db * (nc + dc) + nb2 * dc  # >= |B c| (X = I)
+    return 0.5 * (own + (nb2 + db) * (nc + dc))
 
 
 def save(lk: Any, u: Any, nv: int, ndof: int, k: int) -> None:
@@ -282,10 +489,12 @@ def bodies(model: mujoco.MjModel) -> np.ndarray:
                     dtype=int)
 
 
-def pack(leak: Any, model: mujoco.MjModel, ndof: int, k: int) -> np.ndarray:
+def pack(leak: Any, model: mujoco.MjModel, ndof: int, k: int, body: int = -1) -> np.ndarray:
     """The loop's :class:`~clfadapt.taskspace.preload_nd.ProbeLeak` ``leak`` for the kernel,
-    with the controller's ``model``'s bodies, ``ndof`` the mechanism's dofs, ``k`` motors."""
-    ids = bodies(model)
+    with the controller's ``model``'s bodies (where its e > 0: ProbeLeak takes them there
+    only), ``ndof`` the mechanism's dofs, ``k`` motors; with a payload bound its W_bar and
+    ``body``, the end effector's (the payload's rows, :func:`pay_rows`)."""
+    ids = bodies(model) if leak.eps > 0.0 else np.zeros(0, dtype=int)
     nv, depth = leak.f.size, len(leak._hist)
     o = offsets(nv, ndof, ids.size, depth, k)
     lk = np.zeros(o[-1])
@@ -294,6 +503,11 @@ def pack(leak: Any, model: mujoco.MjModel, ndof: int, k: int) -> np.ndarray:
     K[:, :leak.K.shape[1]] = leak.K
     lk[LK_VEL] = leak.K.shape[1] == 2
     lk[LK_K:LK_K + 6] = K.ravel()
+    if leak.payload_bound > 0.0:
+        if body < 0:
+            raise ValueError("a payload bound needs the end effector's body")
+        lk[LK_W:LK_W + 4] = np.where(leak.wts > 0.0, leak.wts, 0.0)
+        lk[LK_PR], lk[LK_PB] = int(np.count_nonzero(leak.wts > 0.0)), body
     lk[o[0]:o[0] + ids.size] = ids
     lk[o[1]:o[1] + ids.size] = model.body_mass[ids]
     lk[o[2]:o[2] + 3 * ids.size] = model.body_inertia[ids].ravel()
@@ -336,3 +550,18 @@ def fill_bodies(lk: np.ndarray, model: mujoco.MjModel, data: mujoco.MjData, ndof
         lk[o[12] + 3 * b * nv:o[12] + 3 * (b + 1) * nv] = jp.ravel()
         lk[o[13] + 3 * b * nv:o[13] + 3 * (b + 1) * nv] = jr.ravel()
     body_frame(lk, data.ximat.ravel(), nv, ndof, k)
+
+
+def fill_payload(lk: np.ndarray, model: mujoco.MjModel, data: mujoco.MjData,
+                 point: np.ndarray, ndof: int, k: int) -> None:
+    """What the kernel does before :func:`allowance` with a payload bound: ``mj_jac`` at the
+    end-effector ``point`` (3,) on the payload's body into ``lk`` (by address there, through
+    the bindings here), then :func:`pay_rows`."""
+    nv = model.nv
+    o = offsets(nv, ndof, int(lk[LK_NB]), int(lk[LK_DEPTH]), k)
+    jp, jr = np.zeros((3, nv)), np.zeros((3, nv))
+    pt = np.asarray(point, dtype=float)
+    mujoco.mj_jac(model, data, jp, jr, pt, int(lk[LK_PB]))
+    lk[o[24]:o[24] + 3 * nv] = jp.ravel()
+    lk[o[25]:o[25] + 3 * nv] = jr.ravel()
+    pay_rows(lk, data.xipos.ravel(), pt, nv, ndof, k)
