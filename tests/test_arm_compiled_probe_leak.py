@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from clfadapt.errors import ConfigurationError
 from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
 from clfadapt.sim import arm_compiled, arm_loop
 from clfadapt.sim.arm_loop import ArmSettings
@@ -211,18 +212,16 @@ def _detected(res: Any) -> list[tuple[float, str]]:
 
 
 def test_the_leak_allowance_is_compiled_now(arm7: Any) -> None:
-    """The probe with a model error is the kernel's on a serial arm; a payload (refused
-    without a --detect-payload bound, whose allowance is the Python loop's) and a closed
-    chain's allowance stay the Python loop's, by name."""
+    """The probe with a model error is the kernel's on a serial arm, and so (round 40) with a
+    --detect-payload bound and on a closed chain (tests/test_arm_compiled_probe_payload.py);
+    without a bound a payload is refused before either loop (probe_refusal)."""
     if arm_compiled.cache.available() is not None:
         pytest.fail(f"no compiled step here: {arm_compiled.cache.available()}")
     assert arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2)) is None
-    assert (arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2, payload=(0.5, 0.0)))
-            == "the detector's probe's leak allowance (--detect-probe with --detect-payload)")
-    chain = SimpleNamespace(loops=[object()])
-    assert arm_compiled.unsupported(chain, _settings(0.1, model_error=0.2)) == (
-        "the detector's probe's leak allowance on a closed chain (--detect-probe with "
-        "--model-error and connect loops)")
+    assert arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2, payload=(0.5, 0.0),
+                                                    detect_payload=0.5)) is None
+    with pytest.raises(ConfigurationError, match="--detect-payload KG"):
+        arm_loop.simulate_arm(arm7, _settings(0.1, model_error=0.2, payload=(0.5, 0.0)))
 
 
 def _spied(monkeypatch: pytest.MonkeyPatch) -> tuple[list[int], list[ProbeLeak]]:

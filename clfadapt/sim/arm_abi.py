@@ -145,10 +145,12 @@ class _AP(NamedTuple):  # addresses
     lsc: int  # float64: the loops' reduction scratch (loop_offsets)
     pa: int  # float64: the detector's probe on the arm (taskspace.preload_nd_compiled.pack;
     # where ip[probe])
-    lk: int  # float64: the probe's leak allowance under a model error (taskspace.
-    # probe_leak_compiled.pack; where ip[pleak])
+    lk: int  # float64: the probe's leak allowance under a model error or a payload bound
+    # (taskspace.probe_leak_compiled.pack; where ip[pleak])
     c_ximat: int  # the controller's ximat (nbody, 9): the bodies' inertial frames (ip[pleak])
     jacbc: int  # mj_jacBodyCom (each body's Jp, Jr at its centre of mass; ip[pleak])
+    c_xipos: int  # the controller's xipos (nbody, 3): the payload's body's centre of mass
+    # (its rows w^T Jr; ip[pleak] with a payload bound)
 
 
 class _AI(NamedTuple):  # integers
@@ -219,8 +221,8 @@ class _AI(NamedTuple):  # integers
     nl: int  # the connect loops (closed chains: the constraint-projected readout)
     probe: int  # 1: the detector's probe (--detect-probe: preload_nd's square wave along
     # null((D J_u)^T), in ``pa``; its pattern chosen by Python)
-    pleak: int  # 1: the probe's leak allowance (--detect-probe with --model-error:
-    # preload_nd.ProbeLeak in ``lk``), the detector's test |dr| - rho <= 1
+    pleak: int  # 1: the probe's leak allowance (--detect-probe with --model-error or
+    # --detect-payload: preload_nd.ProbeLeak in ``lk``), the detector's test |dr| - rho <= 1
 
 
 class _AF(NamedTuple):  # floats

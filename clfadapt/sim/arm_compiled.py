@@ -117,18 +117,6 @@ def unsupported(robot: Any, s: Any) -> str | None:
     why = cache.available()
     if why is not None:
         return why
-    if getattr(s, "detect_probe", None) is not None:
-        if (getattr(s, "payload", (0.0,))[0] > 0.0  # refused without a bound
-                or getattr(s, "detect_payload", 0.0) > 0.0):
-            # the payload's leak bound (preload_nd.leak_bound_payload) is the Python loop's
-            return ("the detector's probe's leak allowance (--detect-probe with "
-                    "--detect-payload)")
-        if getattr(s, "model_error", 0.0) > 0.0 and len(getattr(robot, "loops", ())) > 0:
-            # a closed chain's allowance: the loop's Q = Minv_c^1/2 takes the constrained
-            # directions' rounding eigenvalues in at sqrt(eps), the kernel forms no Q
-            # (probe_leak_compiled); not compared there yet: the Python loop's
-            return ("the detector's probe's leak allowance on a closed chain (--detect-probe "
-                    "with --model-error and connect loops)")
     # (the Coriolis peers' readouts, christoffel_nd's and the kernel's, leave the actuators
     # the law does not drive out: their force is no part of Lambda(x)'s symbols)
     checks = (
@@ -366,7 +354,7 @@ def run(r: ArmRun) -> tuple[int, str, str]:
                     (AP.s_passive, sh.qfrc_passive), (AP.gov, gva), (AP.GL, GL),
                     (AP.c_aforce, dd.actuator_force), (AP.oth, oth), (AP.ofs, ofs),
                     (AP.lp, lpa), (AP.lsc, lsc), (AP.pa, pra), (AP.lk, lka),
-                    (AP.c_ximat, dd.ximat)):
+                    (AP.c_ximat, dd.ximat), (AP.c_xipos, dd.xipos)):
         pp[slot] = addr(a)
     pp[AP.sm], pp[AP.sh] = r.cm._address, sh._address
     for name in ("T", "X", "XM", "U", "CH", "V", "W", "A", "BE", "SAT", "EE", "QP", "CO",
@@ -931,11 +919,10 @@ def _py_step(r: ArmRun, i: int, dt: float, ref_row: np.ndarray, c_hat: np.ndarra
     det = r.det
     allow = None
     if r.leak is not None and det is not None:  # the probe's leak: the detector's allowance
-        from clfadapt.sim.arm_loop import _body_parts
+        from clfadapt.sim.arm_loop import _leak_allowance
 
         r.leak.step()
-        allow = r.leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det[1].lags,
-                                 det[1].thrs, _body_parts(r.cm, cd))
+        allow = _leak_allowance(r.leak, st, dofs, det[1], ctl, cd)
     if det is not None and dfa is not None:  # the loop's detector and supervisor
         dkf, dtest, LOST, fidx, faults = det
         aq_prev = _det_load(dkf, dtest, *dfa)
@@ -1087,7 +1074,7 @@ def _leak_array(r: ArmRun, ndof: int, k: int) -> np.ndarray:
 
     if r.leak is None:
         return np.zeros(probe_leak_compiled.LK_N)
-    return probe_leak_compiled.pack(r.leak, r.cm, ndof, k)
+    return probe_leak_compiled.pack(r.leak, r.cm, ndof, k, body=r.ctl._ee_body_id())
 
 
 def _leak_sync(leak: Any, lka: np.ndarray, ndof: int, k: int) -> None:

@@ -9,9 +9,9 @@ and, where the controller reads its own MjData, ``mj_fwdPosition`` / ``mj_fwdVel
     mj_step1 -> [q, qd into the controller's data, its forward] -> M_q (+ dt D), B, Jx,
     Jdot qd, b_q -> Minv, Lambda, Jbar, J_u, bias, cond(J_u) -> X = x - x_d -> [the
     estimator: KalmanND.step] -> [the detector: its KalmanND on the joints, r = M_q d^,
-    (the probe with a model error: ProbeLeak's step and allowance rho per lag, each body's
-    mj_jacBodyCom; taskspace/probe_leak_compiled.py) ArmDetector.check's statistic
-    (|dr| - rho), persistence and fit (_det_fit)] -> the law
+    (the probe with a model error or a payload bound: ProbeLeak's step and allowance rho
+    per lag, each body's mj_jacBodyCom, the payload's mj_jac; taskspace/probe_leak_compiled.py)
+    ArmDetector.check's statistic (|dr| - rho), persistence and fit (_det_fit)] -> the law
     (TaskSpaceLawND, feedforward form, -Lambda d^) -> the null-space posture -> [the
     detector's probe; with a model error its torque B^T D (u - u_law) for the leak] -> the
     actuators' limit -> W -> [the estimator's a_prev, its state committed] -> [the
@@ -150,7 +150,7 @@ _jacobi = _JAC["jacobi"]
 _LEAK = _jit_law(probe_leak_compiled, jacobi=_jacobi)  # the probe's leak allowance
 _lk_offsets, _lk_step, _lk_frame = _LEAK["offsets"], _LEAK["step"], _LEAK["body_frame"]
 _lk_allow, _lk_save, _lk_push = _LEAK["allowance"], _LEAK["save"], _LEAK["push"]
-_lk_commit = _LEAK["commit"]
+_lk_commit, _lk_prows = _LEAK["commit"], _LEAK["pay_rows"]
 
 
 @njit(**_JIT)
@@ -1680,6 +1680,8 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
     nbl = int(lka[probe_leak_compiled.LK_NB])
     lko = _lk_offsets(nv, ndof, nbl, int(lka[probe_leak_compiled.LK_DEPTH]), k)
     lko_id, lko_jp, lko_jr, lko_rho = lko[0], lko[12], lko[13], lko[23]
+    lko_pjp, lko_pjr = lko[24], lko[25]  # the payload's mj_jac (its bound: LK_PR rows)
+    pl_pay, c_xipos = lka[probe_leak_compiled.LK_PR] > 0.0, _f64p(pp[P.c_xipos])
     r_null = k - m
     mm = 2 * m
     while True:
@@ -1976,8 +1978,14 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                             _call_jacb(fjbc, cm, cd, lkb + 8 * (lko_jp + 3 * b * nv),
                                        lkb + 8 * (lko_jr + 3 * b * nv), int(lka[lko_id + b]))
                         _lk_frame(lka, c_ximat, nv, ndof, k)
-                        _lk_allow(lka, Minv, Mq, dofs, da, g_thr, nv, ndof, k, nlags,
-                                  ip[I.lag0], ip[I.lag1])
+                        if pl_pay:  # the payload's rows G = [Jp; w^T Jr] at the EE point
+                            _call_jac(fjac, cm, cd, lkb + 8 * lko_pjp, lkb + 8 * lko_pjr,
+                                      base + 8 * sp3, body)
+                            _lk_prows(lka, c_xipos, p3, nv, ndof, k)
+                        if not _lk_allow(lka, Minv, Mq, dofs, da, g_thr, nv, ndof, k, nlags,
+                                         ip[I.lag0], ip[I.lag1]):
+                            ip[I.i] = i  # the payload's K^-1 not factored: Python's sample
+                            return c.PY_STEP
                         nmax = -math.inf
                     for li in range(nlags):
                         lag = ip[I.lag0] if li == 0 else ip[I.lag1]

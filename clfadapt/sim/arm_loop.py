@@ -1563,10 +1563,7 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
             X1, X2 = X1m, X2m
         if leak is not None:  # the probe's leak: the detector's allowance at this sample
             leak.step()
-            allow = leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det.lags,
-                                   det.thrs, _body_parts(cm, cd) if leak.eps > 0.0 else [],
-                                   _payload_rows(ctl, cd) if leak.payload_bound > 0.0
-                                   else None)
+            allow = _leak_allowance(leak, st, dofs, det, ctl, cd)
         if det is not None:  # the joint acceleration the model misses, its change test
             h_dir, RES[i] = _detect(det_kf, det, q, qd, aq_prev, st, ctl,
                                     (eff_bel, stuck_bel), faults, t, events, allow)
@@ -1968,6 +1965,17 @@ def _probe_leak(s: ArmSettings, probe: Any, det_kf: Any, det: Any, dt: float,
     return ProbeLeak(s.model_error, det_kf.K, dt, cm.nv, det.lags[-1] + 1,
                      payload_bound=s.detect_payload,
                      body_mass=float(cm.body_mass[robot._ee_body_id()]))
+
+
+def _leak_allowance(leak: Any, st: Any, dofs: np.ndarray, det: Any, ctl: MjcfRobot,
+                    cd: mujoco.MjData) -> tuple[float, ...]:
+    """``leak``'s allowance per lag of the detector ``det`` at the readout ``st`` of the
+    controller ``ctl`` (its model's body parts where e > 0, the payload's rows where it has
+    a bound) at ``cd``'s state: the loop's, and the compiled step's on a sample Python
+    steps."""
+    return leak.allowance(st.Minv, st.Mq[np.ix_(dofs, dofs)], dofs, det.lags, det.thrs,
+                          _body_parts(ctl.model, cd) if leak.eps > 0.0 else [],
+                          _payload_rows(ctl, cd) if leak.payload_bound > 0.0 else None)
 
 
 def _payload_rows(ctl: MjcfRobot, cd: mujoco.MjData) -> np.ndarray:
