@@ -3,14 +3,16 @@
 kernel: taskspace/probe_leak_compiled.py) and in the Python loop, and the same probed circle
 compiled without the model error; each the CPU slope between a SHORT and a LONG run over a
 bare ``mj_step(nstep=N)`` from the start, ROUNDS interleaved rounds, the load beside each,
-and the samples the compiled runs handed to Python; with ``--per-sample`` also the allowance
-alone per sample, with ``--bounds`` cheaper bounds' looseness (scripts/benchlib/
-bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
+and the samples the compiled runs handed to Python; with ``--payload KG`` also the three
+carrying KG from 0 s under ``--detect-payload KG`` (round 40), with ``--planar`` the planar
+manipulator's closed chain through the arm path instead of arm7; with ``--per-sample`` also
+the allowance alone per sample, with ``--bounds`` cheaper bounds' looseness
+(scripts/benchlib/bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
 (docs/compiled.md has the figures).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD python
 scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]
-[--per-sample] [--bounds S]``
+[--payload KG] [--planar] [--per-sample] [--bounds S]``
 """
 
 from __future__ import annotations
@@ -24,44 +26,48 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from benchlib.args import positive
 
+from clfadapt.robots.base import MODELS_DIR
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.references import parse_reference
 
-CASES: dict[str, tuple[bool, float]] = {  # name: (compiled, model error)
-    "leak_compiled": (True, 0.2), "leak_python": (False, 0.2), "probe_compiled": (True, 0.0)}
-
-
-def _positive(kind: type) -> Any:
-    def parse(text: str) -> Any:
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a {kind.__name__}: {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be positive: {text}")
-        return v
-
-    return parse
+CASES: dict[str, tuple[bool, float, bool]] = {  # name: (compiled, model error, payload)
+    "leak_compiled": (True, 0.2, False), "leak_python": (False, 0.2, False),
+    "probe_compiled": (True, 0.0, False)}
+PAY_CASES: dict[str, tuple[bool, float, bool]] = {  # with --payload KG (the bound KG too)
+    "pay_compiled": (True, 0.2, True), "pay_python": (False, 0.2, True),
+    "pay_exact_compiled": (True, 0.0, True)}
+PAIRS = (("python / compiled (20 %)", "leak_python", "leak_compiled"),
+         ("compiled 20 % / compiled exact", "leak_compiled", "probe_compiled"),
+         ("payload: python / compiled (20 %)", "pay_python", "pay_compiled"),
+         ("payload 20 % / leak 20 % (compiled)", "pay_compiled", "leak_compiled"),
+         ("payload exact / probe exact (compiled)", "pay_exact_compiled", "probe_compiled"))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description="arm7's probed circle with 20 %% model error: "
                                  "the kernel's leak allowance against the Python loop's")
-    ap.add_argument("rounds", type=_positive(int), help="interleaved rounds")
-    ap.add_argument("--short", type=_positive(float), default=0.5, help="short run [s]")
-    ap.add_argument("--long", type=_positive(float), default=3.0, help="long run [s]")
+    ap.add_argument("rounds", type=positive(int), help="interleaved rounds")
+    ap.add_argument("--short", type=positive(float), default=0.5, help="short run [s]")
+    ap.add_argument("--long", type=positive(float), default=3.0, help="long run [s]")
     ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
+    ap.add_argument("--payload", type=positive(float), metavar="KG",
+                    help="also the runs carrying KG from 0 s with --detect-payload KG")
+    ap.add_argument("--planar", action="store_true", help="the planar manipulator (a closed "
+                    "chain, through the arm path) instead of arm7")
     ap.add_argument("--per-sample", action="store_true",
                     help="also the allowance alone per sample (best of 5 x ROUNDS)")
-    ap.add_argument("--bounds", type=_positive(float), metavar="S",
+    ap.add_argument("--bounds", type=positive(float), metavar="S",
                     help="also cheaper bounds on |A Q|_2 against it, over an S-s Python run")
     a = ap.parse_args()
     if not a.short < a.long:
         ap.error(f"SHORT must be below LONG: {a.short} >= {a.long}")
-    robot = from_mjcf(ARM7_XML, ee="ee")
+    robot = (from_mjcf(MODELS_DIR / "planar_pm" / "scene.xml", ee="ee", axes="xy") if a.planar
+             else from_mjcf(ARM7_XML, ee="ee"))
+    cases = {**CASES, **(PAY_CASES if a.payload else {})}
     if a.frictionless:
         robot.model.dof_frictionloss[:] = 0.0
     stepped: list[int] = []
@@ -74,9 +80,10 @@ def main() -> None:
     arm_compiled._py_step = spy
 
     def run(name: str, dur: float) -> tuple[float, int]:
-        comp, eps = CASES[name]
+        comp, eps, pay = cases[name]
+        kg = {"payload": (a.payload, 0.0), "detect_payload": a.payload} if pay else {}
         s = ArmSettings(duration=dur, reference=parse_reference("circle:0.03,0.5"),
-                        fault_mode="detect", detect_probe=(0.05, 10.0), model_error=eps)
+                        fault_mode="detect", detect_probe=(0.05, 10.0), model_error=eps, **kg)
         stepped.clear()
         t0 = time.process_time()
         res = simulate_arm(robot, s, compiled=comp)
@@ -93,12 +100,12 @@ def main() -> None:
         mujoco.mj_step(m, d, nstep=n)
         return (time.process_time() - t0) / n
 
-    for name in CASES:  # one-time costs out of the rounds
+    for name in cases:  # one-time costs out of the rounds
         run(name, 0.2)
-    out: dict[str, list[tuple[float, float, float, float, int]]] = {k: [] for k in CASES}
+    out: dict[str, list[tuple[float, float, float, float, int]]] = {k: [] for k in cases}
     n = round((a.long - a.short) / robot.model.opt.timestep)
     for rd in range(a.rounds):
-        for name in CASES:
+        for name in cases:
             lo, _ = run(name, a.short)
             hi, py = run(name, a.long)
             st = (hi - lo) / n
@@ -109,12 +116,10 @@ def main() -> None:
                   f"{1e6 * b:.2f} us), load {load:.1f}, Python samples {py}", flush=True)
     arm_compiled._py_step = real
     med = {k: float(np.median([o[1] for o in v])) for k, v in out.items()}
-    pairs = {"python / compiled (20 %)": [p[1] / c[1] for p, c in zip(
-        out["leak_python"], out["leak_compiled"], strict=True)],
-        "compiled 20 % / compiled exact": [c[1] / e[1] for c, e in zip(
-            out["leak_compiled"], out["probe_compiled"], strict=True)]}
-    for name in CASES:
-        print(f"{name:15s} median {med[name]:.2f} us a step, "
+    pairs = {what: [x[1] / y[1] for x, y in zip(out[p], out[q], strict=True)]
+             for what, p, q in PAIRS if p in out and q in out}
+    for name in cases:
+        print(f"{name:18s} median {med[name]:.2f} us a step, "
               f"{np.median([o[0] for o in out[name]]):.2f}x bare")
     for what, r in pairs.items():
         print(f"{what}: median {np.median(r):.2f}x (rounds {min(r):.2f}-{max(r):.2f})")
@@ -135,7 +140,8 @@ def main() -> None:
                   f"{r[0]:.4f}-{r[1]:.4f}x ({n} lag samples)")
     with open("/tmp/bench_arm_probe_leak.json", "w") as f:
         json.dump({"rounds": out, "pairs": pairs, "short": a.short, "long": a.long,
-                   "frictionless": a.frictionless, "allowance_us_per_sample": per,
+                   "frictionless": a.frictionless, "payload": a.payload, "planar": a.planar,
+                   "allowance_us_per_sample": per,
                    "bounds": loose}, f)
 
 

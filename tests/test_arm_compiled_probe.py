@@ -27,6 +27,7 @@ import numpy as np
 import pairwise
 import pytest
 
+from clfadapt.errors import ConfigurationError
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -163,15 +164,17 @@ def _detected(res: Any) -> list[tuple[float, str]]:
 
 def test_the_probe_is_compiled_now(arm7: Any) -> None:
     """No fallback for the probe, with a model error too (its leak allowance in the kernel:
-    tests/test_arm_compiled_probe_leak.py); a payload (refused by preload_nd.probe_refusal in
-    both loops without a --detect-payload bound, whose allowance is the Python loop's) is not
-    the kernel's."""
+    tests/test_arm_compiled_probe_leak.py) and with a --detect-payload bound (round 40:
+    tests/test_arm_compiled_probe_payload.py); a payload without a bound is refused by
+    preload_nd.probe_refusal before either loop."""
     if arm_compiled.cache.available() is not None:
         pytest.skip(f"no compiled step here: {arm_compiled.cache.available()}")
     assert arm_compiled.unsupported(arm7, _settings(0.1)) is None
     assert arm_compiled.unsupported(arm7, _settings(0.1, model_error=0.2)) is None
-    assert (arm_compiled.unsupported(arm7, _settings(0.1, payload=(0.5, 0.0)))
-            == "the detector's probe's leak allowance (--detect-probe with --detect-payload)")
+    assert arm_compiled.unsupported(arm7, _settings(0.1, payload=(0.5, 0.0),
+                                                    detect_payload=0.5)) is None
+    with pytest.raises(ConfigurationError, match="--detect-payload KG"):
+        simulate_arm(arm7, _settings(0.1, payload=(0.5, 0.0)), compiled="wait")
 
 
 def test_a_probed_run_equals_the_loop_and_hands_python_only_the_pattern(

@@ -15,10 +15,11 @@ fault detector and its supervisor (fault_mode ``detect``: the detector's joint f
 test and fit in the kernel's ``det`` array, :func:`~clfadapt.sim.arm_abi.det_offsets`; a
 declaration's sample is Python's, below), the detector's probe (``--detect-probe``:
 :mod:`~clfadapt.taskspace.preload_nd_compiled`, its sign pattern Python's) and, with a model
-error beside it, its leak allowance (:class:`~clfadapt.taskspace.preload_nd.ProbeLeak` in
-the kernel's ``lk`` array, :mod:`~clfadapt.taskspace.probe_leak_compiled`: the filter's state
-handed to the loop's ProbeLeak and back around each sample Python steps; a closed chain's
-stays the Python loop's), regulation or any
+error or a payload bound (``--detect-payload``) beside it, its leak allowance
+(:class:`~clfadapt.taskspace.preload_nd.ProbeLeak` in the kernel's ``lk`` array,
+:mod:`~clfadapt.taskspace.probe_leak_compiled`: the filter's state handed to the loop's
+ProbeLeak and back around each sample Python steps; on serial arms and closed chains alike),
+regulation or any
 reference (evaluated in Python by the loop's own ``full(t)`` for every sample before the
 run), the three robust
 terms, the friction cover, the null-space posture, the actuators' limit, the Chat guards

@@ -1,6 +1,6 @@
-"""The probe's leak allowance under a model error (``preload_nd.ProbeLeak``, ``--detect-probe``
-with ``--model-error``) in the form ``arm_kernel`` compiles (numba, no LAPACK, no allocation;
-issue 25).
+"""The probe's leak allowance under a model error and a payload bound (``preload_nd.ProbeLeak``,
+``--detect-probe`` with ``--model-error`` or ``--detect-payload``) in the form ``arm_kernel``
+compiles (numba, no LAPACK, no allocation; issue 25).
 
 The readable reference is ``ProbeLeak`` (its module docstring, "The leak of a model error"
 and "Body by body"). What the kernel does per sample, on pointers (numpy arrays here, so the
@@ -27,9 +27,23 @@ them with ``ProbeLeak`` on random states):
   column norm after one-sided Jacobi (:func:`~clfadapt.sim.jacobi_compiled.jacobi`, the
   arm kernel's SVDs' routine: G >= 0, so its singular values are its eigenvalues). One
   Jacobi of the small G per lag instead of Jacobi on Minv for Q, Q itself and Jacobi on
-  A Q; the same to rounding on the serial arms the kernel takes (a closed chain's
-  constrained Minv_c stays the Python loop's: there numpy's Q takes the null directions'
-  rounding eigenvalues in at sqrt(eps), not compared with this form yet).
+  A Q; the same to rounding, on a closed chain's constrained Minv_c too (rank 2 of 8 on the
+  planar manipulator: numpy's Q takes the null directions' rounding eigenvalues in at
+  sqrt(eps), but Q Q and A Q Q A^T only at eps; rho within 8.2e-16 of the loop's there,
+  ``tests/test_arm_compiled_probe_payload.py``). Where e = 0 (a payload bound alone) no body
+  is packed and the model error's part is skipped, as ProbeLeak skips it.
+- :func:`pay_rows`, :func:`pay_prep`, :func:`pay_bound` (with a payload bound):
+  ``leak_bound_payload``. G = [Jp; w^T Jr] (``payload_rows``: the kernel calls ``mj_jac`` at
+  the end-effector point by address, w from the data's ``xipos``), its rows kept where
+  W_bar > 0. Python forms K = (W_bar^-1 + (1 - e) G Minv G^T)^-1 (numpy's ``inv``) and
+  K^1/2 (``eigh``); the kernel factors K^-1 = R R^T (Cholesky, r <= 4 rows) and uses R^-T
+  in K^1/2's place: R^-T (R^-T)^T = K = K^1/2 K^1/2, so R^-T = K^1/2 U with U orthogonal and
+  every norm the bound takes is the same: |c| = |R^-1 G w|, B c = T^-1 F K G w (F = M_qd
+  P_dofs, P = Minv G^T, K G w = R^-T R^-1 G w), |B|_2 = |T^-1 F R^-T|_2 (one-sided Jacobi of
+  that (ndof, r) matrix), |Q G^T K^1/2|_2^2 = lambda_max(R^-1 S R^-T) (S = G P; Jacobi of the
+  (r, r) matrix) and the read-out's |K^1/2 G Minv v_b| = |R^-1 G y_b| in the bodies' loop.
+  Where K^-1 has no Cholesky factor (not seen: W_bar^-1 > 0 and S >= 0 to rounding)
+  :func:`allowance` returns False and the sample is the Python loop's.
 - :func:`save` / :func:`push`: the command before the probe, then ``ProbeLeak.push``'s
   B^T D (u - u_law) into the sample's new torque.
 
@@ -40,7 +54,10 @@ second column 0 where one)], then the bodies' ids, masses [kg] and principal ine
 [kg m^2] of the controller's model, the filter's error in p, v and its d^ f, the torque [N m]
 (nv each), their new values (4 nv), the history of f (depth, nv), the bodies' Jp, Jr (3, nv
 each) and R I R^T (3, 3), the command before the probe (k), and scratch: H, the Jacobi's
-matrix, G and A (ndof, ndof each), w, v, y (nv each), rho (2).
+matrix, G and A (ndof, ndof each), w, v, y (nv each), rho (2); then the payload's (header:
+its rows r (0: no bound), body, W_bar (4) [kg]): mj_jac's Jp, Jr (3, nv each), G (r, nv),
+P (nv, r), R, S, X (r, r each), F, F R^-T and the Jacobi's T^-1 F R^-T (ndof, r each), c,
+K G w and a body's R^-1 G y_b (r each), |K^1/2 G Q|_2.
 
 This module imports no numba; :data:`COMPILED` names the functions the kernel module jits.
 """
