@@ -6,13 +6,13 @@ chain in the arm kernel (issue 25, round 40; ``clfadapt/taskspace/probe_leak_com
 - **The kernel's functions** (plain Python on numpy arrays, MuJoCo's ``mj_jac`` and
   ``mj_jacBodyCom`` through the bindings where the kernel calls them by address) against
   ``ProbeLeak(payload_bound=)`` on random states of arm7: rho per lag within 1e-13 (measured
-  9.3e-15) at 0, 10 % and 20 % model error and bounds of 0.5 and 1 kg. The kernel forms
+  6.6e-15) at 0, 10 % and 20 % model error and bounds of 0.5 and 1 kg. The kernel forms
   neither K = (W_bar^-1 + (1 - e) G Minv G^T)^-1 nor K^1/2 (numpy's ``inv`` and ``eigh`` in
   the loop): with K^-1 = R R^T (Cholesky), R^-T = K^1/2 U for an orthogonal U, so every
   norm of the bound is the same with R^-T in K^1/2's place.
 - **A closed chain** (the planar manipulator through the arm path, Minv_c of rank 2 with six
   rounding eigenvalues): rho within 1e-13 of the loop's Q = Minv_c^1/2 form (measured
-  8.2e-16) on states along its motion, and whole runs within the tolerances.
+  9.1e-16) on states along its motion, and whole runs within the tolerances.
 - **Runs** on the frictionless arm7 (3 cm circle, ``--detect-probe 0.05``, 0.5 kg from 0 s)
   with the bound and with and without a model error, compiled with no fallback: healthy
   runs isolate nothing, motors off at 1.5 s are isolated at the same sample in both loops.
@@ -262,14 +262,17 @@ def test_the_isolations_with_a_payload_bound_come_at_the_same_sample(
     assert stepped == [0, *([12] if eps == 0.0 else []), round(1.5 / dt), at], (stepped, at)
 
 
-@pytest.mark.parametrize("faults", [(), ("motor2:off@0.5",)])
+@pytest.mark.parametrize(("faults", "kg"), [((), 0.0), (("motor2:off@0.5",), 0.0), ((), 0.5)])
 def test_a_closed_chain_with_a_model_error_equals_the_loop(
-        pm_smooth: Any, faults: tuple[str, ...], monkeypatch: pytest.MonkeyPatch) -> None:
+        pm_smooth: Any, faults: tuple[str, ...], kg: float,
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The frictionless planar manipulator through the arm path, the 3 cm circle probed at
-    20 % model error: healthy (1 s) nothing isolated; motor 2 off at 0.5 s found at +17 ms in
-    both loops; the whole runs within the tolerances (measured x 5.6e-13 and 6.5e-13)."""
+    20 % model error: healthy (1 s) nothing isolated, also carrying 0.5 kg under a 0.5-kg
+    bound; motor 2 off at 0.5 s found at +17 ms in both loops; the whole runs within the
+    tolerances (measured x 5.6e-13, 6.5e-13, 4.3e-11 with the payload)."""
     stepped, made = _spied(monkeypatch)
-    py, cc = _both(pm_smooth, _settings(1.0, faults, k=3, model_error=0.2))
+    pay = {"payload": (kg, 0.0), "detect_payload": kg} if kg else {}
+    py, cc = _both(pm_smooth, _settings(1.0, faults, k=3, model_error=0.2, **pay))
     assert_same(py, cc)
     _same_leak(made[0], made[1])
     if faults:
@@ -278,4 +281,4 @@ def test_a_closed_chain_with_a_model_error_equals_the_loop(
                                 "fault")], det
         assert stepped == [0, 500, 517], stepped
     else:
-        assert py.meta["events"] == [] and stepped == [0]
+        assert [e for e in py.meta["events"] if e[1] != "payload"] == [] and stepped == [0]
