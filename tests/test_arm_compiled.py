@@ -216,17 +216,24 @@ def test_shipped_reacher_runs_compiled_under_its_rk4() -> None:
 
 
 @pytest.mark.parametrize("estimator", [False, True])
-def test_each_unsupported_setting_falls_back_and_says_why(estimator: bool) -> None:
-    """A setting the kernel does not take falls back, with or without the estimator: the
-    detector's probe beside a payload under its stated bound (the payload's leak bound,
-    preload_nd.leak_bound_payload), in the Python loop."""
+def test_each_unsupported_setting_falls_back_and_says_why(
+        estimator: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A setting the kernel does not take falls back, with or without the estimator, and the
+    loop row says why. Since round 40 (the probe's payload bound and a closed chain's
+    allowance compiled) no setting the arm loop accepts is refused by ``unsupported`` (its
+    checks are a peer outside the loop's list and a joint refused at load), so the refusal
+    is stood in for here: the probe beside a payload under its bound, named as it was."""
     robot = _frictionless(from_mjcf(ARM7_XML, ee="ee"))
     s = ArmSettings(duration=0.02, fault_mode="detect", detect_probe=(0.05, 10.0),
                     payload=(0.5, 0.0), detect_payload=0.5, estimator=estimator,
                     noise=(1e-5, 1e-3) if estimator else (0.0, 0.0),
                     reference=parse_reference("circle:0.02,0.5"))
-    res = simulate_arm(robot, s, compiled="wait")
+    assert arm_compiled.unsupported(robot, s) is None
     words = "the detector's probe's leak allowance (--detect-probe with --detect-payload)"
+    real = arm_compiled.unsupported
+    monkeypatch.setattr(arm_compiled, "unsupported",
+                        lambda r, st: real(r, st) or words)
+    res = simulate_arm(robot, s, compiled="wait")
     assert res.meta["loop"] == f"python (compiled step does not take {words} yet)"
     ref = simulate_arm(robot, s)
     assert np.array_equal(res.x, ref.x)  # it is the Python loop

@@ -344,21 +344,22 @@ def test_the_command_line_refuses_in_one_line(capsys, extra: list[str], want: st
 def test_the_command_line_takes_a_payload_within_its_bound(capsys) -> None:
     base = ["--model", str(ARM7_XML), "--ee", "ee", "--duration", "0.02", "--no-record",
             "--fault-mode", "detect"]
+    assert arm_compiled.ready(True) is None  # built (the loop row below is the kernel's)
     assert main([*base, "--detect-probe", "0.05", "--payload", "0.5@0",
                  "--detect-payload", "0.5"]) == 0
     out = capsys.readouterr().out
-    assert "--detect-probe with --detect-payload" in out  # the Python loop's, by name
+    assert "| loop | compiled |" in out  # the kernel's since round 40
     assert main([*base, "--detect-payload", "0.5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "it needs --detect-probe" in err[0], err
 
 
-def test_the_kernel_hands_it_to_the_python_loop_by_name(
-        arm7, monkeypatch: pytest.MonkeyPatch) -> None:
-    """With or without the built kernel, the probe with a payload bound is named."""
+def test_the_kernel_takes_it_now(arm7, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The probe with a payload bound is the compiled step's since round 40 (with or without
+    a payload, with a model error besides): ``unsupported`` names none of them
+    (tests/test_arm_compiled_probe_payload.py compares the loops)."""
     monkeypatch.setattr(arm_compiled.cache, "available", lambda: None)
-    want = "the detector's probe's leak allowance (--detect-probe with --detect-payload)"
     for kw in ({"payload": (0.5, 0.0), "detect_payload": 0.5}, {"detect_payload": 0.5},
                {"payload": (0.5, 0.0), "detect_payload": 0.5, "model_error": 0.1}):
         s = ArmSettings(duration=1.0, fault_mode="detect", detect_probe=(0.05, 10.0), **kw)
-        assert arm_compiled.unsupported(arm7, s) == want, kw
+        assert arm_compiled.unsupported(arm7, s) is None, kw
