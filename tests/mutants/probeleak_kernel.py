@@ -1,7 +1,8 @@
 """Mutants of the probe's leak allowance in the arm kernel (issue 25, helper probek):
 ``taskspace/probe_leak_compiled.py`` (the kernel's arithmetic, run as Python by the random
 cases) and its use in ``sim/arm_kernel.py`` and ``sim/arm_compiled.py``, each against
-``tests/test_arm_compiled_probe_leak.py``.
+``tests/test_arm_compiled_probe_leak.py``; the payload's bound (round 40, ``pay_*``) against
+``tests/test_arm_compiled_probe_payload.py``.
 
 Plain tuples ``(name, file, original, replacement, tests, description)`` as in
 tests/mutants/modules.py; a snippet must occur exactly once in its file.
@@ -18,6 +19,7 @@ _K = _C + "sim/arm_kernel.py"
 _P = _C + "sim/arm_compiled.py"
 _J = _C + "sim/jacobi_compiled.py"
 _TJ = ("tests/test_jacobi_compiled.py", *_T)
+_TP = ("tests/test_arm_compiled_probe_payload.py",)
 
 PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     # the kernel's arithmetic (probe_leak_compiled)
@@ -94,6 +96,20 @@ PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str],
      "        if da[g_rest + p] <= fit_tol * nmax + cut:",
      "        if da[g_rest + p] <= fit_tol * nmax + 0.0 * cut:", _T,
      "the kernel's fit without the allowance's cut (a motor leaving rho more not consistent)"),
+    # the payload's bound (round 40, helper payleak: pay_*), run as Python by the random cases
+    ("plp-model-error-not-widening-b", _L,
+     "        db = e * aq * lk[o_pq]", "        db = 0.0 * aq * lk[o_pq]", _TP,
+     "the payload's B not widened by the model error (dB = e |A Q|_2 |K^1/2 G Q|_2 dropped)"),
+    ("plp-k-for-its-root", _L,
+     "    fwd_solve(lk, o_pr, r, o_t, 1)\n", "    pass\n", _TP,
+     "|G x| for |K^1/2 G x| = |R^-1 G x| (c and the read-out's body terms without R^-1)"),
+    ("plp-weights-not-inverted", _L,
+     "                acc += 1.0 / lk[LK_W + wi]", "                acc += lk[LK_W + wi]", _TP,
+     "K^-1 = W_bar + (1 - e) S, not W_bar^-1 + (1 - e) S"),
+    ("plp-back-solve-with-r", _L,
+     "            acc -= lk[o_pr + l2 * r + c] * lk[o_pz + 4 + l2]",
+     "            acc -= lk[o_pr + c * r + l2] * lk[o_pz + 4 + l2]", _TP,
+     "K G w back-solved with R (its zero upper part), not R^T: B c off"),
     # the run (arm_compiled)
     ("plkc-python-sample-not-synced", _P,
      "            _leak_sync(r.leak, lka, len(dofs), k)", "            pass", _T,
