@@ -24,8 +24,8 @@ _TP = ("tests/test_arm_compiled_probe_payload.py",)
 PROBELEAK_KERNEL_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     # the kernel's arithmetic (probe_leak_compiled)
     ("plk-first-order-only", _L,
-     "            total += math.sqrt(na) + e * aq * math.sqrt(max(nq, 0.0))",
-     "            total += math.sqrt(na)", _T,
+     "                total += math.sqrt(na) + e * aq * qv",
+     "                total += math.sqrt(na)", _T,
      "the body-by-body bound without its second-order term e |A Q|_2 |Q v_b|"),
     ("plk-filter-velocity-gain-lost", _L,
      "            lk[o_nf + q] = lk[o_f + q] + K20 * ep + K21 * ev",
