@@ -127,9 +127,10 @@ def main() -> None:
     if a.per_sample:
         from benchlib.bench_leak import SAMPLES, allowance_us
 
-        per = allowance_us(robot, 5 * a.rounds)
-        print(f"the allowance alone: {per:.2f} us a sample ({SAMPLES} samples of a smooth "
-              f"trajectory, best of {5 * a.rounds}), load {os.getloadavg()[0]:.1f}")
+        per = {kg: allowance_us(robot, 5 * a.rounds, kg) for kg in sorted({0.0, a.payload or 0.0})}
+        for kg, us in per.items():  # (20 % model error; with --payload its bound as well)
+            print(f"the allowance alone, bound {kg:g} kg: {us:.2f} us a sample ({SAMPLES} "
+                  f"smooth samples, best of {5 * a.rounds}), load {os.getloadavg()[0]:.1f}")
     loose = None
     if a.bounds:
         from benchlib.bench_leak import bound_looseness

@@ -30,19 +30,21 @@ SAMPLES = 1000
 
 @njit
 def _drive(lks: Any, minv: Any, mq: Any, dofs: Any, thr: Any, nv: int, ndof: int, k: int,
-           lag0: int, lag1: int, work: bool, allow: Any) -> float:
+           lag0: int, lag1: int, work: bool, allow: Any, at: int) -> float:
     lk = lks[0].copy()
     out = 0.0
     for i in range(lks.shape[0]):
         lk[:] = lks[i]
         if work:
             allow(lk, minv[i], mq[i], dofs, thr, 0, nv, ndof, k, 2, lag0, lag1)
-        out += lk[-2]  # (rho, so that nothing is optimised away)
+        out += lk[at]  # (rho, so that nothing is optimised away)
     return out
 
 
-def allowance_us(robot: MjcfRobot, reps: int) -> float:
-    """The allowance's time [us] a sample on ``robot`` (arm7), best of ``reps``."""
+def allowance_us(robot: MjcfRobot, reps: int, payload: float = 0.0) -> float:
+    """The allowance's time [us] a sample on ``robot`` (arm7), best of ``reps``; with a
+    ``payload`` bound [kg] (``--detect-payload``) its bound too, G filled per sample as the
+    kernel's ``mj_jac`` does."""
     allow = _jit_law(lc, jacobi=_jit_law(jacobi_compiled)["jacobi"])["allowance"]
     d = mujoco.MjData(robot.model)
     robot.set_start(d)
@@ -57,7 +59,9 @@ def allowance_us(robot: MjcfRobot, reps: int) -> float:
     ctl.__dict__.update(robot.__dict__)
     ctl.model = cm
     cd = mujoco.MjData(cm)
-    lk = lc.pack(ProbeLeak(0.2, kf.K, dt, nv, det.lags[-1] + 1), cm, ndof, k)
+    body = robot._ee_body_id()
+    lk = lc.pack(ProbeLeak(0.2, kf.K, dt, nv, det.lags[-1] + 1, payload_bound=payload,
+                           body_mass=float(cm.body_mass[body])), cm, ndof, k, body)
     o = lc.offsets(nv, ndof, int(lk[lc.LK_NB]), int(lk[lc.LK_DEPTH]), k)
     rng = np.random.default_rng(0)
     phi = rng.uniform(0.0, 2.0 * np.pi, len(robot.qpos_adr))
@@ -70,6 +74,8 @@ def allowance_us(robot: MjcfRobot, reps: int) -> float:
         st = ctl.state(cd)
         lc.step(lk, nv, ndof, k)
         lc.fill_bodies(lk, cm, cd, ndof, k)
+        if payload > 0.0:
+            lc.fill_payload(lk, cm, cd, ctl.ee_point(cd), ndof, k)
         lks.append(lk.copy())
         minv.append(st.Minv.ravel().copy())
         mq.append(st.Mq.ravel().copy())
@@ -77,13 +83,14 @@ def allowance_us(robot: MjcfRobot, reps: int) -> float:
         lc.commit(lk, nv, ndof, k)
     args = (np.array(lks), np.array(minv), np.array(mq), dofs, thr, nv, ndof, k, det.lags[0],
             det.lags[-1])
+    at = o[23]  # rho's first lag
     best = {True: np.inf, False: np.inf}
     for w in (True, False):
-        _drive(*args, w, allow)  # compiled before the timing
+        _drive(*args, w, allow, at)  # compiled before the timing
     for _ in range(reps):
         for w in (True, False):
             t0 = time.process_time()
-            _drive(*args, w, allow)
+            _drive(*args, w, allow, at)
             best[w] = min(best[w], time.process_time() - t0)
     return 1e6 * (best[True] - best[False]) / SAMPLES
 
