@@ -1100,6 +1100,25 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
                            limits=_limit_bands(robot, noise[0]))
 
 
+def _closed_chain_refusal(robot: MjcfRobot) -> str:
+    """Why ``--fault-mode detect`` is refused on a closed chain (``robot.loops``): one line
+    (docs/own-robot.md, "A closed chain"). The change test compares the residual M_q d^ with
+    the motors' joint torques h_j = M_q Minv_c B_j^T. Those lie in the r-dimensional range
+    of M_q Minv_c (r the mobility); the rest of M_q d^ is the loops' constraint acceleration
+    (the centripetal Jdot_c qd term and the soft constraints' compliance), which the rigid
+    model does not predict and which says nothing about a motor; projected off it, the test
+    has r dimensions, which the k >= r motors' directions span, so a healthy mismatch there
+    passes for a motor's loss (measured on the planar manipulator: false isolations either
+    way, with and without the projection)."""
+    return (f"--fault-mode detect on a closed chain ({len(robot.loops)} connect loops): the "
+            f"arm detector's residual M_q d^ holds the loops' constraint acceleration, which "
+            f"its rigid model does not predict, and off it the test has {robot.mobility} "
+            f"dimensions (the mobility), spanned by the {robot.k} motors' directions, so a "
+            f"healthy mismatch passes for a motor's loss; --fault-mode known works, and the "
+            f"planar manipulator's dedicated path (sims/paper.py --fault-mode detect) bounds "
+            f"its mismatch")
+
+
 def _limit_bands(robot: MjcfRobot, sigma_q: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The detector's joint limits (:class:`~clfadapt.taskspace.fault_detect_nd.ArmDetector`'s
     ``limits``, its module docstring "A joint at its limit"): per dof of the mechanism, the
@@ -1413,6 +1432,8 @@ def _simulate_arm(robot: MjcfRobot, s: ArmSettings, progress: Callable[[float], 
         ct, cp = _make_peer(robot, s, C, omega, st0, size if ref is None else None, path)
         shadow = mujoco.MjData(cm)  # christoffel_nd's private data
     a_prev = np.zeros(m)
+    if s.fault_mode == "detect" and robot.loops:  # the residual test is unsound there
+        raise ConfigurationError(_closed_chain_refusal(robot))
     det_kf, det = (_make_detector(s, st0, robot, dt) if s.fault_mode == "detect"
                    else (None, None))
     aq_prev = np.zeros(len(dofs))
