@@ -316,9 +316,11 @@ FACTORS: dict[str, list[str]] = {
 
 def _valid(c: dict[str, str]) -> bool:
     """The estimator needs a sensor; the governor a limit (the planar manipulator's motors
-    have none: arm_loop refuses it)."""
+    have none: arm_loop refuses it); the detector an open chain (arm_loop refuses it on the
+    planar manipulator's loops: tests/test_arm_detect_closed.py)."""
     return not ((c["estimator"] == "kalman" and c["sensing"] == "exact")
-                or (c["robot"] == "pm" and c["reference"] == "governed"))
+                or (c["robot"] == "pm" and c["reference"] == "governed")
+                or (c["robot"] == "pm" and c["fault"] == "detected"))
 
 
 ROWS = pairwise.covering(FACTORS, _valid, seed=25, tries=60)

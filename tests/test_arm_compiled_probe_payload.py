@@ -12,7 +12,8 @@ chain in the arm kernel (issue 25, round 40; ``clfadapt/taskspace/probe_leak_com
   norm of the bound is the same with R^-T in K^1/2's place.
 - **A closed chain** (the planar manipulator through the arm path, Minv_c of rank 2 with six
   rounding eigenvalues): rho within 1e-13 of the loop's Q = Minv_c^1/2 form (measured
-  9.1e-16) on states along its motion, and whole runs within the tolerances.
+  9.1e-16) on states along its motion; whole runs are refused since round 40 (the arm
+  detector on a closed chain: tests/test_arm_detect_closed.py).
 - **Runs** on the frictionless arm7 (3 cm circle, ``--detect-probe 0.05``, 0.5 kg from 0 s)
   with the bound and with and without a model error, compiled with no fallback: healthy
   runs isolate nothing, motors off at 1.5 s are isolated at the same sample in both loops.
@@ -29,7 +30,7 @@ import pytest
 from clfadapt.robots.base import MODELS_DIR
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled, arm_loop
-from clfadapt.sim.arm_loop import ArmSettings
+from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace import probe_leak_compiled as lc
@@ -262,23 +263,19 @@ def test_the_isolations_with_a_payload_bound_come_at_the_same_sample(
     assert stepped == [0, *([12] if eps == 0.0 else []), round(1.5 / dt), at], (stepped, at)
 
 
-@pytest.mark.parametrize(("faults", "kg"), [((), 0.0), (("motor2:off@0.5",), 0.0), ((), 0.5)])
-def test_a_closed_chain_with_a_model_error_equals_the_loop(
-        pm_smooth: Any, faults: tuple[str, ...], kg: float,
-        monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("kg", [0.0, 0.5])
+def test_a_closed_chain_with_a_model_error_is_refused_by_both_loops(pm_smooth: Any,
+                                                                   kg: float) -> None:
     """The frictionless planar manipulator through the arm path, the 3 cm circle probed at
-    20 % model error: healthy (1 s) nothing isolated, also carrying 0.5 kg under a 0.5-kg
-    bound; motor 2 off at 0.5 s found at +17 ms in both loops; the whole runs within the
-    tolerances (measured x 5.6e-13, 6.5e-13, 4.3e-11 with the payload)."""
-    stepped, made = _spied(monkeypatch)
+    20 % model error (with and without a 0.5-kg bound): ``--fault-mode detect`` is refused
+    on a closed chain by arm_loop before either loop runs (tests/test_arm_detect_closed.py;
+    before the refusal these runs isolated nothing in 1 s and motor 2 off at 0.5 s at +17 ms
+    in both loops, but a 3-s healthy run isolated motor 3 at 2.63 s). The kernel's allowance
+    on a closed chain stays tested above (test_a_closed_chains_allowance_equals_probe_leak)."""
+    from clfadapt.errors import ConfigurationError
+
     pay = {"payload": (kg, 0.0), "detect_payload": kg} if kg else {}
-    py, cc = _both(pm_smooth, _settings(1.0, faults, k=3, model_error=0.2, **pay))
-    assert_same(py, cc)
-    _same_leak(made[0], made[1])
-    if faults:
-        det = _detected(cc)
-        assert det == [(0.517, "motor2 (motor_2) isolated, treated as off, 17 ms after its "
-                                "fault")], det
-        assert stepped == [0, 500, 517], stepped
-    else:
-        assert [e for e in py.meta["events"] if e[1] != "payload"] == [] and stepped == [0]
+    for compiled in (False, "wait"):
+        with pytest.raises(ConfigurationError, match=r"^--fault-mode detect on a closed chain"):
+            simulate_arm(pm_smooth, _settings(1.0, k=3, model_error=0.2, **pay),
+                         compiled=compiled)

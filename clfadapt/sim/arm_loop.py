@@ -1101,22 +1101,25 @@ def _make_detector(s: ArmSettings, st0: Any, robot: MjcfRobot, dt: float) -> Any
 
 
 def _closed_chain_refusal(robot: MjcfRobot) -> str:
-    """Why ``--fault-mode detect`` is refused on a closed chain (``robot.loops``): one line
-    (docs/own-robot.md, "A closed chain"). The change test compares the residual M_q d^ with
-    the motors' joint torques h_j = M_q Minv_c B_j^T. Those lie in the r-dimensional range
-    of M_q Minv_c (r the mobility); the rest of M_q d^ is the loops' constraint acceleration
-    (the centripetal Jdot_c qd term and the soft constraints' compliance), which the rigid
-    model does not predict and which says nothing about a motor; projected off it, the test
-    has r dimensions, which the k >= r motors' directions span, so a healthy mismatch there
-    passes for a motor's loss (measured on the planar manipulator: false isolations either
-    way, with and without the projection)."""
+    """Why ``--fault-mode detect`` is refused on a closed chain (``robot.loops``), in one
+    line (docs/own-robot.md, "A closed chain"). The change test fits the residual M_q d^ with
+    the motors' joint torques h_j = M_q Minv_c B_j^T, which lie in the range of M_q Minv_c:
+    r dimensions (the mobility), spanned by the k >= r motors. The residual's other part is
+    the loops' constraint acceleration (the centripetal Jdot_c qd term, the soft
+    constraints' compliance), which the rigid model does not predict and which says nothing
+    of a motor; and within the r dimensions the hidden force's smooth change, which the test
+    bounds by a share of a motor's torque alone, is always some combination of the motors'
+    directions and with r = 2 often within the fit's tolerance of one (measured on the
+    planar manipulator, docs/own-robot.md: the free part of the healthy residual is the
+    hidden force's torque to 1e-13, and its change reaches 2.5 thresholds on the circle)."""
     return (f"--fault-mode detect on a closed chain ({len(robot.loops)} connect loops): the "
-            f"arm detector's residual M_q d^ holds the loops' constraint acceleration, which "
-            f"its rigid model does not predict, and off it the test has {robot.mobility} "
-            f"dimensions (the mobility), spanned by the {robot.k} motors' directions, so a "
-            f"healthy mismatch passes for a motor's loss; --fault-mode known works, and the "
-            f"planar manipulator's dedicated path (sims/paper.py --fault-mode detect) bounds "
-            f"its mismatch")
+            f"arm detector fits its residual M_q d^ with the motors' joint torques, which "
+            f"span only the {robot.mobility}-dimensional free motions (the mobility, "
+            f"{robot.k} motors); the rest is the loops' constraint acceleration, which its "
+            f"rigid model does not predict, and within them the hidden force's change, which "
+            f"no healthy set bounds, passes for a motor's loss; --fault-mode known works, and "
+            f"the planar manipulator's dedicated detector bounds that force (sims/paper.py "
+            f"--plant manipulator --fault-mode detect)")
 
 
 def _limit_bands(robot: MjcfRobot, sigma_q: float) -> tuple[np.ndarray, np.ndarray] | None:
