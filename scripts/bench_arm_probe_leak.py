@@ -4,15 +4,16 @@ kernel: taskspace/probe_leak_compiled.py) and in the Python loop, and the same p
 compiled without the model error; each the CPU slope between a SHORT and a LONG run over a
 bare ``mj_step(nstep=N)`` from the start, ROUNDS interleaved rounds, the load beside each,
 and the samples the compiled runs handed to Python; with ``--payload KG`` also the three
-carrying KG from 0 s under ``--detect-payload KG`` (round 40), with ``--planar`` the planar
-manipulator's closed chain through the arm path instead of arm7; with ``--per-sample`` also
+carrying KG from 0 s under ``--detect-payload KG`` (round 40; the planar manipulator's closed
+chain, once ``--planar``, is refused the detector since: docs/own-robot.md, "A closed
+chain"); with ``--per-sample`` also
 the allowance alone per sample, with ``--bounds`` cheaper bounds' looseness
 (scripts/benchlib/bench_leak.py). Writes /tmp/bench_arm_probe_leak.json
 (docs/compiled.md has the figures).
 
 Usage: ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 PYTHONPATH=$PWD python
 scripts/bench_arm_probe_leak.py ROUNDS [--short S] [--long S] [--frictionless]
-[--payload KG] [--planar] [--per-sample] [--bounds S]``
+[--payload KG] [--per-sample] [--bounds S]``
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ import mujoco
 import numpy as np
 from benchlib.args import positive
 
-from clfadapt.robots.base import MODELS_DIR
 from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
@@ -56,8 +56,6 @@ def main() -> None:
     ap.add_argument("--frictionless", action="store_true", help="arm7 without dry friction")
     ap.add_argument("--payload", type=positive(float), metavar="KG",
                     help="also the runs carrying KG from 0 s with --detect-payload KG")
-    ap.add_argument("--planar", action="store_true", help="the planar manipulator (a closed "
-                    "chain, through the arm path) instead of arm7")
     ap.add_argument("--per-sample", action="store_true",
                     help="also the allowance alone per sample (best of 5 x ROUNDS)")
     ap.add_argument("--bounds", type=positive(float), metavar="S",
@@ -65,8 +63,7 @@ def main() -> None:
     a = ap.parse_args()
     if not a.short < a.long:
         ap.error(f"SHORT must be below LONG: {a.short} >= {a.long}")
-    robot = (from_mjcf(MODELS_DIR / "planar_pm" / "scene.xml", ee="ee", axes="xy") if a.planar
-             else from_mjcf(ARM7_XML, ee="ee"))
+    robot = from_mjcf(ARM7_XML, ee="ee")
     cases = {**CASES, **(PAY_CASES if a.payload else {})}
     if a.frictionless:
         robot.model.dof_frictionloss[:] = 0.0
@@ -141,7 +138,7 @@ def main() -> None:
                   f"{r[0]:.4f}-{r[1]:.4f}x ({n} lag samples)")
     with open("/tmp/bench_arm_probe_leak.json", "w") as f:
         json.dump({"rounds": out, "pairs": pairs, "short": a.short, "long": a.long,
-                   "frictionless": a.frictionless, "payload": a.payload, "planar": a.planar,
+                   "frictionless": a.frictionless, "payload": a.payload,
                    "allowance_us_per_sample": per,
                    "bounds": loose}, f)
 
