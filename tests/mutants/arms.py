@@ -518,4 +518,8 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
      "        raise ConfigurationError(\"--composite on an arm",
      "    if False:\n        raise ConfigurationError(\"--composite on an arm", _COMP,
      "the composite accepted beside a guard whose bound it would break"),
+    ("arm-detect-closed-chain-allowed", _C + "sim/arm_loop.py",
+     'if s.fault_mode == "detect" and robot.loops:', 'if s.fault_mode == "detect" and False:',
+     (_T + "test_arm_detect_closed.py",),
+     "the arm detector run on a closed chain, where its residual test is unsound"),
 )
