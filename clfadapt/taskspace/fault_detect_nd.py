@@ -260,15 +260,21 @@ class ArmDetector:
         |dr| - allow <= 1, and a motor's fit may leave allow more (module docstring, "The
         probe's leak"); None: every earlier number. ``q`` (n,): the sensed joint positions
         [rad or m], read against ``limits`` (module docstring, "A joint at its limit")."""
+        last = None  # rows in the memory's last settling time: they must be settled there
         if self.limits is not None and q is not None:  # before the hold: the plant moves on
             at = (q <= self.limits[0]) | (q >= self.limits[1])
+            last = ~at & (self._age <= self.limit_memory) & (
+                self._age >= self.limit_memory - self.hold)
             self._age = np.where(at, 0, np.minimum(self._age + 1, self.limit_memory + 1))
         if self._quiet > 0:
             self._quiet -= 1
+            self._unsettle(last, None)
             return None, 0.0, None
         self._hist.append(np.array(r, dtype=float))
         if len(self._hist) <= self.L:
+            self._unsettle(last, None)
             return None, 0.0, None
+        self._unsettle(last, self._settled())
         # the rows of joints at their limit are dropped (None: none is)
         free = self.free_rows()
         # every lag the history holds; the one with the most thresholds is tested and fitted
@@ -323,6 +329,10 @@ class ArmDetector:
                                 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
         if unique and rests[0][1] in held:  # unobservable on the rows left: held
             unique = False
+        lags_off = None  # a lag the declared motor does not explain (module docstring)
+        if unique:
+            lags_off = self._step_off(J[rests[0][1]], thr, free, allow)
+            unique = lags_off is None
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
             self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
@@ -337,6 +347,8 @@ class ArmDetector:
             return None, 0.0, None
         self.refused.add(key)
         why = ("no single motor explains it" if not ok else
+               f"motor {rests[0][1] + 1} explains it over {lags_off[0]:g} ms, not over "
+               f"{lags_off[1]:g} ms (no step)" if lags_off is not None else
                f"motors {', '.join(str(j + 1) for j in ok)} all explain it")
         if free is not None:
             why += (f" (joints {', '.join(str(i + 1) for i in np.flatnonzero(~free))} at their"
@@ -344,6 +356,51 @@ class ArmDetector:
                     + (f"; motors {', '.join(str(j + 1) for j in held)} held, unobservable"
                        if held else "") + ")")
         return None, 0.0, f"residual change {n:.3g} thresholds: {why}"
+
+    def _step_off(self, h: np.ndarray, thr: np.ndarray, free: np.ndarray | None,
+                  allow: Sequence[float] | None) -> tuple[float, float] | None:
+        """Whether the motor of direction h (n,), the unique fit of the lag whose thresholds
+        are ``thr``, leaves a step's signature on every other lag the history holds (module
+        docstring, "A loss is a step"): None where it does, else (the tested lag, the other
+        lag) [ms]. A lag whose change exceeds ISOLATE_MARGIN thresholds (less its allowance)
+        must leave a rest within max(FIT_TOL |dr|, HEALTHY_REST) of it (plus the allowance);
+        a smaller change says nothing about a direction."""
+        tested = next(lag for lag, th in zip(self.lags, self.thrs, strict=True) if th is thr)
+        for li, (lag, th) in enumerate(zip(self.lags, self.thrs, strict=True)):
+            if len(self._hist) <= lag:
+                break
+            if th is thr:
+                continue
+            d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            g = h / th
+            if free is not None:
+                d, g = np.where(free, d, 0.0), np.where(free, g, 0.0)
+            a = 0.0 if allow is None else float(allow[li])
+            n = float(np.linalg.norm(d)) - a
+            if n < ISOLATE_MARGIN:
+                continue
+            rest = float(np.linalg.norm(d - (float(g @ d) / float(g @ g)) * g))
+            if rest > max(FIT_TOL * n, HEALTHY_REST) + a:
+                return 1e3 * tested * self.dt, 1e3 * lag * self.dt
+        return None
+
+    def _unsettle(self, last: np.ndarray | None, settled: np.ndarray | None) -> None:
+        """The rows of ``last`` (in the last settling time of their memory) that are not
+        ``settled`` (None: none is, the test did not run) go back to its start (module
+        docstring, "A joint at its limit")."""
+        if last is not None and last.any():
+            back = last if settled is None else last & ~settled
+            self._age[back] = self.limit_memory - self.hold
+
+    def _settled(self) -> np.ndarray:
+        """Per row (n,) bool: its own change over every lag the history holds is within the
+        test (at most one threshold; module docstring, "A joint at its limit")."""
+        ok = np.ones(len(self._hist[-1]), dtype=bool)
+        for lag, th in zip(self.lags, self.thrs, strict=True):
+            if len(self._hist) <= lag:
+                break
+            ok &= np.abs((self._hist[-1] - self._hist[-1 - lag]) / th) <= 1.0
+        return ok
 
     def free_rows(self) -> np.ndarray | None:
         """The rows (n,) bool the test and the fit use now: False for a joint seen at its
