@@ -626,12 +626,43 @@ def _posture_square(nv: int, k: int, m: int, acts: Any, nnz: Any, radr: Any, col
 
 
 @njit(**_JIT)
+def _det_unsettle(da: Any, g_age: int, g_nage: int, g_r: int, g_ring: int, g_thr: int,
+                  ndof: int, cap: int, cnt: int, hlen: int, nlags: int, lag0: int, lag1: int,
+                  lmem: float) -> int:
+    """``ArmDetector._unsettle`` on the new ages ``da[g_nage:]``: a row not at its limit
+    whose last age was in the memory's last settling time [lag1, lmem] goes back to lag1
+    unless its own change over every lag the history holds (``hlen``: 0 where the test does
+    not run) is within one threshold (fault_detect_nd, "A joint at its limit"); returns the
+    rows held now (age <= lmem)."""
+    nheld = 0
+    for j in range(ndof):
+        old = da[g_age + j]
+        if da[g_nage + j] != 0.0 and old >= float(lag1) and old <= lmem:
+            ok = hlen > 0
+            for li in range(nlags):
+                if not ok:
+                    break
+                lag = lag0 if li == 0 else lag1
+                if hlen <= lag:
+                    break
+                slot = ((cnt - 1 - lag) % cap) * ndof
+                dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + li * ndof + j]
+                if not abs(dj) <= 1.0:
+                    ok = False
+            if not ok:
+                da[g_nage + j] = float(lag1)
+        if da[g_nage + j] <= lmem:
+            nheld += 1
+    return nheld
+
+
+@njit(**_JIT)
 def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, lsel: int,
              nmax: float, lag0: int, lag1: int, dofs: Any, Mq: Any, Minv: Any, B: Any,
              hl: Any, g_thr: int, g_ring: int, g_r: int, g_nc: int, g_c: int, g_w1: int, g_hd: int,
              g_rest: int, g_idx: int, g_dr: int, g_keys: int, kc: int, confirm: int,
              fit_tol: float, margin: float, cut: float, nheld: int, g_nage: int,
-             lmem: float) -> bool:
+             lmem: float, cut_o: float = 0.0) -> bool:
     """``ArmDetector.check``'s fit on a sample whose test has failed for its persistence:
     True where the sample ends in a declaration or a change not yet reported (Python's: its
     event), else the counters' new run and run_j set among the sample's new counters (the
@@ -725,6 +756,47 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
                 gg += gj * gj
         if gg <= fit_tol * fit_tol * whole:
             unique = False
+    if unique and lag1 != lag0 and min(cnt, cap) > (lag0 if lsel == 1 else lag1):
+        # ArmDetector._step_off: the other lag's change, if past the margin, fitted by the
+        # same motor within max(FIT_TOL |dr|, 1) + its allowance cut_o (a loss is a step)
+        lo = 1 - lsel
+        lag_o = lag0 if lo == 0 else lag1
+        slot = ((cnt - 1 - lag_o) % cap) * ndof
+        a = int(da[g_idx])
+        for q in range(nv):
+            acc = 0.0
+            for q2 in range(nv):
+                acc += Minv[q * nv + q2] * B[a * nv + q2]
+            da[g_w1 + q] = acc
+        dd = 0.0
+        gg = 0.0
+        gd = 0.0
+        for j in range(ndof):  # d_o in g_dr's place is not needed: h_j / thr_o in g_hd
+            th = da[g_thr + lo * ndof + j]
+            acc = 0.0
+            for q in range(nv):
+                acc += da[g_w1 + q] * Mq[q * nv + dofs[j]]
+            dj = (da[g_r + j] - da[g_ring + slot + j]) / th
+            gj = acc / th
+            if nheld > 0 and da[g_nage + j] <= lmem:
+                dj = 0.0
+                gj = 0.0
+            da[g_hd + j] = gj
+            dd += dj * dj
+            gg += gj * gj
+            gd += gj * dj
+        no = math.sqrt(dd) - cut_o
+        if no >= margin and gg > 0.0:
+            alpha = gd / gg
+            rr = 0.0
+            for j in range(ndof):
+                dj = (da[g_r + j] - da[g_ring + slot + j]) / da[g_thr + lo * ndof + j]
+                if nheld > 0 and da[g_nage + j] <= lmem:
+                    dj = 0.0
+                e = dj - alpha * da[g_hd + j]
+                rr += e * e
+            if math.sqrt(rr) > max(fit_tol * no, 1.0) + cut_o:
+                unique = False
     run, run_j = da[g_c + 2], da[g_c + 3]
     if nmax < margin:
         jj = da[g_idx] if unique else -1.0
@@ -1962,10 +2034,17 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
             da[g_nc + 5] = da[g_c + 5]  # calm: the test held this many samples in a row
             if dquiet > 0.0:  # held after a declaration: nothing pushed
                 da[g_nc] = dquiet - 1.0
+                if lmem > 0.0:  # a row in its memory's last settling time: back to its start
+                    nheld = _det_unsettle(da, g_age, g_nage, g_r, g_ring, g_thr, ndof, cap,
+                                          0, 0, nlags, ip[I.lag0], ip[I.lag1], lmem)
             else:
                 da[g_nc + 3] = 1.0
                 cnt = int(dcount) + 1
                 hlen = min(cnt, cap)
+                if lmem > 0.0:  # ArmDetector._unsettle: settled where the test runs
+                    nheld = _det_unsettle(da, g_age, g_nage, g_r, g_ring, g_thr, ndof, cap,
+                                          cnt, hlen if hlen > dL else 0, nlags, ip[I.lag0],
+                                          ip[I.lag1], lmem)
                 if hlen > dL:
                     nmax = -1.0
                     lsel = 0
@@ -2009,13 +2088,16 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         da[g_nc + 1], da[g_nc + 2] = 0.0, 0.0
                     else:
                         da[g_nc + 1] = dbad + 1.0
+                        cut_o = 0.0  # the other lag's allowance (ArmDetector._step_off)
+                        if pl_on and nlags == 2:
+                            cut_o = lka[lko_rho + 1 - lsel]
                         if dbad + 1.0 >= dP and stop > 1.0:  # a stop's torque changing: held
                             da[g_nc + 2] = 0.0
                         elif dbad + 1.0 >= dP and _det_fit(
                                 da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
                                 ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,
                                 g_c, g_w1, g_hd, g_rest, g_idx, g_dr, g_keys, kc, confirm, fit_tol,
-                                margin, cut, nheld, g_nage, lmem):  # a declaration or a new
+                                margin, cut, nheld, g_nage, lmem, cut_o):  # a declaration or a new
                             ip[I.i] = i  # note: Python's
                             return c.PY_STEP
         V = 0.0
