@@ -2091,8 +2091,9 @@ def arm_kernel(pp_addr: int, ip_addr: int, fp_addr: int) -> int:
                         cut_o = 0.0  # the other lag's allowance (ArmDetector._step_off)
                         if pl_on and nlags == 2:
                             cut_o = lka[lko_rho + 1 - lsel]
-                        if dbad + 1.0 >= dP and stop > 1.0:  # a stop's torque changing: held
-                            da[g_nc + 2] = 0.0
+                        if dbad + 1.0 >= dP and stop > 1.0:  # a stop's torque changing:
+                            ip[I.i] = i  # the test restarts (ArmDetector.check's, Python's)
+                            return c.PY_STEP
                         elif dbad + 1.0 >= dP and _det_fit(
                                 da, i, nv, k, ndof, cap, cnt, lsel, nmax, ip[I.lag0],
                                 ip[I.lag1], dofs, Mq, Minv, B, hl, g_thr, g_ring, g_r, g_nc,

@@ -302,7 +302,7 @@ class ArmDetector:
         if self._bad < self.P:
             return None, 0.0, None  # above the noise, not yet for long enough
         if stop > 1.0:  # a stop's torque changing: held (module docstring, "A joint at ...")
-            self._run = 0
+            self.restart(hold=True)
             return None, 0.0, None
         rests: list[tuple[float, int, float]] = []
         held: list[int] = []  # motors unobservable on the rows left
