@@ -843,20 +843,34 @@ def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np
     """The kernel's ``_det_fit`` on the state ``det`` has before its check of r (and the
     sensed joint positions q, read against the detector's limits): None where the kernel
     would not reach the fit on this sample (held, a short history, |dr| <= 1, not yet P
-    samples, or a stop's torque changing on the rows of joints at their limits: then the
-    run 0), else (hand to Python, the new run, the new run_j)."""
+    samples), else (hand to Python, the new run, the new run_j); a stop's torque changing on
+    the rows of joints at their limits hands the sample to Python (its restart): (True, 0,
+    -1). The rows' new ages are the kernel's ``_det_unsettle``'s (a row at the end of its
+    memory released only once settled)."""
     from clfadapt.sim import arm_kernel as ak
 
     n, k = r.size, h.shape[0]
-    # the kernel's new ages (fault_detect_nd, "A joint at its limit"; none: never at one)
-    age = det._age.copy() if det.limits is not None else np.full(n, det.limit_memory + 1)
-    if det.limits is not None and q is not None:
-        at = (q <= det.limits[0]) | (q >= det.limits[1])
-        age = np.where(at, 0, np.minimum(age + 1, det.limit_memory + 1))
-    held = age <= det.limit_memory if det.limits is not None else np.zeros(n, dtype=bool)
     hist = [*det._hist, r][-(det.lags[-1] + 1):]
     if det._quiet > 0 or len(hist) <= det.L:
         return None
+    kf = types.SimpleNamespace(m=n, p=np.zeros(n), v=np.zeros(n), d=np.zeros(n),
+                               _started=True, K=np.zeros((3, 2)), velocity_measured=True)
+    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, n, k)
+    a, o = par["a"], par["o"]
+    cap = par["cap"]
+    cnt = int(a[o[6] + 4]) + 1
+    a[o[12]:o[12] + n] = r
+    # the kernel's new ages (fault_detect_nd, "A joint at its limit"; none: never at one)
+    age = det._age.copy() if det.limits is not None else np.full(n, det.limit_memory + 1)
+    a[o[23]:o[23] + n] = age
+    if det.limits is not None and q is not None:
+        at = (q <= det.limits[0]) | (q >= det.limits[1])
+        age = np.where(at, 0, np.minimum(age + 1, det.limit_memory + 1))
+    a[o[24]:o[24] + n] = age
+    ak._det_unsettle(a, o[23], o[24], o[12], o[16], o[7], n, cap, cnt, min(cnt, cap),
+                     len(det.lags), det.lags[0], det.lags[-1], float(det.limit_memory))
+    age = a[o[24]:o[24] + n].copy()
+    held = age <= det.limit_memory if det.limits is not None else np.zeros(n, dtype=bool)
     nmax, lsel, stop = -1.0, 0, 0.0
     for li, (lag, th) in enumerate(zip(det.lags, det.thrs, strict=True)):
         if len(hist) <= lag:
@@ -870,16 +884,8 @@ def _kernel_fit(det: Any, r: np.ndarray, h: np.ndarray, excl: np.ndarray, Mq: np
     if nmax <= 1.0 or det._bad + 1 < det.P:
         return None
     if stop > 1.0:
-        return False, 0.0, float(det._run_j)
-    kf = types.SimpleNamespace(m=n, p=np.zeros(n), v=np.zeros(n), d=np.zeros(n),
-                               _started=True, K=np.zeros((3, 2)), velocity_measured=True)
-    par = arm_compiled._det_params((kf, det, np.zeros((1, 0, n)), [], []), n, n, k)
-    a, o = par["a"], par["o"]
-    cap = par["cap"]
-    cnt = int(a[o[6] + 4]) + 1
-    a[o[12]:o[12] + n] = r
+        return True, 0.0, -1.0
     a[o[13] + 4] = det._run_j
-    a[o[24]:o[24] + n] = age
     hl = np.concatenate([np.ones(k), np.zeros(k), np.where(excl, 0.0, 1.0), np.zeros(k)])
     go = ak._det_fit(a, 0, n, k, n, cap, cnt, lsel, nmax, det.lags[0], det.lags[-1],
                      np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),

@@ -337,7 +337,8 @@ def _kernel_fit_allowed(det: Any, r: np.ndarray, allow: tuple[float, ...], h: np
                      np.arange(n, dtype=np.int64), Mq.ravel().copy(), Minv.ravel().copy(),
                      B.ravel().copy(), hl, o[7], o[16], o[12], o[13], o[6], o[14], o[17],
                      o[18], o[19], o[20], o[21], par["kc"], det.confirm, FIT_TOL,
-                     ISOLATE_MARGIN, cut, 0, o[24], float(det.limit_memory))  # no limits
+                     ISOLATE_MARGIN, cut, 0, o[24], float(det.limit_memory),  # no limits
+                     allow[1 - lsel] if len(det.lags) == 2 else 0.0)  # the other lag's
     return bool(go), float(a[o[13] + 2]), float(a[o[13] + 4])
 
 

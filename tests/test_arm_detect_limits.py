@@ -7,8 +7,6 @@ compiled step alike."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 
@@ -187,26 +185,20 @@ def test_the_kernels_fit_with_joints_at_their_limits_decides_as_the_check(seed: 
             assert jd is None and note is None, t
             continue
         go, run, run_j = want
-        assert go == (jd is not None or note is not None), t
+        # a stop's torque changing: the test restarts, as after a declaration
+        restart = jd is None and note is None and det._quiet == det.hold and not det._hist
+        assert go == (jd is not None or note is not None or restart), t
         if jd is not None:
             seen["declared"] += 1
             seen["held row declared"] += bool(np.any(det._age <= det.limit_memory))
         elif note is not None:
             seen["note"] += 1
+        elif restart:
+            seen["stop"] += 1
         else:
-            seen["stop" if run == 0.0 and det._bad >= det.P and _stop(det) else "kernel"] += 1
+            seen["kernel"] += 1
             assert (run, run_j) == (det._run, det._run_j), t
     assert min(seen.values()) > 0, seen
-
-
-def _stop(det: Any) -> bool:
-    """Whether the rows of joints at their limits change by more than a threshold now."""
-    free = det.free_rows()
-    if free is None:
-        return False
-    hist = list(det._hist)
-    return any(float(np.linalg.norm(((hist[-1] - hist[-1 - lag]) / th)[~free])) > 1.0
-               for lag, th in zip(det.lags, det.thrs, strict=True) if len(hist) > lag)
 
 
 @pytest.fixture(scope="module")
