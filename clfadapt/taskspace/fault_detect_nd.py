@@ -302,7 +302,7 @@ class ArmDetector:
         if self._bad < self.P:
             return None, 0.0, None  # above the noise, not yet for long enough
         if stop > 1.0:  # a stop's torque changing: held (module docstring, "A joint at ...")
-            self.restart(hold=True)
+            self._stop_changed()
             return None, 0.0, None
         rests: list[tuple[float, int, float]] = []
         held: list[int] = []  # motors unobservable on the rows left
@@ -383,6 +383,11 @@ class ArmDetector:
             if rest > max(FIT_TOL * n, HEALTHY_REST) + a:
                 return 1e3 * tested * self.dt, 1e3 * lag * self.dt
         return None
+
+    def _stop_changed(self) -> None:
+        """A failing test while the held rows change by more than a threshold: the test
+        restarts as after a declaration (module docstring, "A joint at its limit")."""
+        self.restart(hold=True)
 
     def _unsettle(self, last: np.ndarray | None, settled: np.ndarray | None) -> None:
         """The rows of ``last`` (in the last settling time of their memory) that are not
