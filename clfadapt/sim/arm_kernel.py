@@ -677,7 +677,10 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     much more, and ``nmax`` is then |dr| - cut. ``nheld`` rows are held (their joint seen at
     its limit: ``da[g_nage + j] <= lmem``): dropped from dr and every h_j, and a motor with at
     most FIT_TOL of its h_j / thr left on the other rows fitted but never declared
-    (fault_detect_nd, "A joint at its limit")."""
+    (fault_detect_nd, "A joint at its limit"). A unique motor is declared only where the
+    other lag, if the history holds it and its change exceeds the margin (less its allowance
+    ``cut_o``), is fitted by it within max(FIT_TOL |dr_o|, 1) + cut_o (ArmDetector._step_off,
+    fault_detect_nd "A loss is a step").
     lag = lag0 if lsel == 0 else lag1
     slot = ((cnt - 1 - lag) % cap) * ndof
     for j in range(ndof):

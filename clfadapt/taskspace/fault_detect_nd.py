@@ -135,6 +135,44 @@ with the probe), and with the row dropped alone motor 2 at +242 ms instead (the 
 every other detection at the same time as before (measured; the motor-4 run is a test:
 ``tests/test_arm_detect_limits.py``).
 
+Two more consequences of the same filter. A row's memory lets a stop's torque of a few
+thresholds leave the residual; a large one leaves a tail of its own size times the filter's
+late response: on arm7's circle with motor 2 off at 3 s (the arm falls, joint 6 reaches its
+limit at 3.456 s, its row's change up to 134 thresholds, and leaves it at 3.662 s), the
+row still changed by 2.3 thresholds 88 ms after (its memory: 74 ms), and motor 6 was
+declared at +750 ms. So a row
+returns to the test only after its own change over every lag the history holds has been
+within the test (|dr_i| <= 1) on every sample of the memory's last settling time (``hold``
+samples; where it is not, or the test does not run, the row goes back to the start of that
+stretch). And a changing stop's torque does more than leak through the filter: it jumps the
+velocities, and with them what the model misses that depends on them (the hidden -C xdot at
+the end effector); such a change's effect outlasts the samples on which the stop's own
+change exceeds a threshold (the same run, the arm bouncing on joint 2's limit: the dropped
+row's change dipped below one threshold for a sample while joint 6's row moved by 3.3, and
+motor 6 was declared at +1008 ms, under the boundary-layer cover). So a failing test while the dropped rows change by more
+than a threshold restarts the test as a declaration does (held for the filter's settling
+time, the history forgotten); while a stop keeps changing nothing is declared.
+
+**A loss is a step.** A dead motor takes away -u_j(t) h_j from its fault on, so every lag
+whose span holds the fault sees the same lost torque along h_j (on arm7's circle, every
+declaration of motors 1-7 off at 3 s: the same alpha on both lags, the long lag's rest
+0.01-0.21 of its |dr|). What is no fault but large can change along one motor over one lag
+and not over another: arm7's circle, motor 2 off at 3 s, 356 ms into the fall (the end
+effector at 3 m/s; the hidden -C xdot at the end effector, not in the model, changed by up
+to 16 thresholds over the short lag along joint 6's row, the wrist pitch, where a threshold
+is 0.036 N m): the short lag's change of 9.7 thresholds fitted motor 6 with a rest of 1.17,
+and the long lag's 5.1 left 3.65 after motor 6 (0.71 of it); motor 6 was declared, a false
+alarm. So a motor fitted uniquely on the tested lag is declared only where every other lag
+the history holds whose change exceeds ISOLATE_MARGIN (less its allowance) is fitted by it
+too, within max(FIT_TOL |dr|, HEALTHY_REST) (plus that lag's allowance); otherwise the
+change is reported once ("motor j explains it over 16 ms, not over 50 ms (no step)"). A
+smaller change says nothing about a direction (the margin's reason). Motors 1-7 off at 3 s
+on the circle, with and without the probe, in the Python loop and the compiled step, exact
+and boundary-layer cover: every declaration at the same sample as before; motor 2 off: motor
+2 alone (the fall is now the plant's: a runaway at 8.08 s instead of 3.42 s, the false
+motor 6 having taken a healthy motor away from the law). The tests:
+``tests/test_arm_detect_fall.py``.
+
 **An active remedy: the probe** (``--detect-probe``, :mod:`clfadapt.taskspace.preload_nd`).
 A square wave along the null space of the task force makes every motor carry a share of a
 signal whatever the law asks of it, so a dead motor's loss steps at every switch: on arm7's
