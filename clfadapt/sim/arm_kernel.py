@@ -680,7 +680,7 @@ def _det_fit(da: Any, i: int, nv: int, k: int, ndof: int, cap: int, cnt: int, ls
     (fault_detect_nd, "A joint at its limit"). A unique motor is declared only where the
     other lag, if the history holds it and its change exceeds the margin (less its allowance
     ``cut_o``), is fitted by it within max(FIT_TOL |dr_o|, 1) + cut_o (ArmDetector._step_off,
-    fault_detect_nd "A loss is a step").
+    fault_detect_nd "A loss is a step")."""
     lag = lag0 if lsel == 0 else lag1
     slot = ((cnt - 1 - lag) % cap) * ndof
     for j in range(ndof):
