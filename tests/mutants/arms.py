@@ -29,6 +29,7 @@ _OEST = (_T + "test_offset_estimator.py",)
 _COMP = (_T + "test_arm_composite.py",)
 _OSTAB = (_T + "test_offset_stability.py",)
 _LIM = (_T + "test_arm_detect_limits.py",)
+_FALL = (_T + "test_arm_detect_fall.py",)
 
 ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("nd-accel-beta-input", _C + "taskspace/law_nd.py",
@@ -217,6 +218,16 @@ ARM_MUTANTS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
     ("det-limit-unobservable-declared", _C + "taskspace/fault_detect_nd.py",
      "if unique and rests[0][1] in held:", "if False and rests[0][1] in held:", _LIM,
      "a motor unobservable on the rows left is declared from its sliver"),
+    ("det-step-off-ignored", _C + "taskspace/fault_detect_nd.py",
+     "            unique = lags_off is None\n", "            unique = True\n", _FALL,
+     "a motor fitted on one lag is declared though another lag does not fit it (no step)"),
+    ("det-limit-released-unsettled", _C + "taskspace/fault_detect_nd.py",
+     "        self._unsettle(last, self._settled())\n", "        self._unsettle(None, None)\n",
+     _FALL, "a held row returns at the end of its memory while a stop's tail still moves it"),
+    ("det-limit-stop-no-restart", _C + "taskspace/fault_detect_nd.py",
+     "        self.restart(hold=True)\n\n    def _unsettle",
+     "        self._run = 0\n\n    def _unsettle", _FALL,
+     "a changing stop holds only its own samples: its knock-on is declared in a dip"),
     ("arm-limit-no-sensing-band", _C + "sim/arm_loop.py",
      "inner = mdl.jnt_margin[jid] + K_SIGMA * float(sigma_q)",
      "inner = mdl.jnt_margin[jid] + 0.0 * float(sigma_q)", _LIM,

@@ -35,6 +35,7 @@ _COMPPRB = (_T + "test_compiled_probe.py",)
 _MODEL = (_T + "test_compiled_model.py",)
 _PEERC = (_T + "test_arm_compiled_peers.py",)
 _LIMC = (_T + "test_arm_detect_limits.py",)
+_FALLC = (_T + "test_arm_detect_fall.py",)
 
 Row = tuple[str, str, str, str, tuple[str, ...], str]
 
@@ -374,6 +375,14 @@ COMPILED_MUTANTS: tuple[Row, ...] = (
     ("arm-kernel-det-limit-unobservable-declared", _C + "sim/arm_kernel.py",
      "        if gg <= fit_tol * fit_tol * whole:", "        if gg < 0.0:", _LIMC,
      "the kernel declares a motor unobservable on the rows left"),
+    ("arm-kernel-det-step-off-ignored", _C + "sim/arm_kernel.py",
+     "            if math.sqrt(rr) > max(fit_tol * no, 1.0) + cut_o:",
+     "            if math.sqrt(rr) > 1e300:", _FALLC,
+     "the kernel declares a motor that another lag does not fit (no step)"),
+    ("arm-kernel-det-unsettle-ignored", _C + "sim/arm_kernel.py",
+     "            if not ok:\n                da[g_nage + j] = float(lag1)",
+     "            if False:\n                da[g_nage + j] = float(lag1)", _FALLC,
+     "the kernel releases a held row at the end of its memory, settled or not"),
     ("arm-kernel-det-predict-without-d", _C + "sim/arm_kernel.py",
      "vp = da[g_v + j] + dt * (da[g_aq + j] + dold)", "vp = da[g_v + j] + dt * da[g_aq + j]",
      _ARMC, "the detector's filter predicts without its own estimate of d"),
