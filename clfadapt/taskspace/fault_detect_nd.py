@@ -149,9 +149,10 @@ velocities, and with them what the model misses that depends on them (the hidden
 the end effector); such a change's effect outlasts the samples on which the stop's own
 change exceeds a threshold (the same run, the arm bouncing on joint 2's limit: the dropped
 row's change dipped below one threshold for a sample while joint 6's row moved by 3.3, and
-motor 6 was declared at +1008 ms, under the boundary-layer cover). So a failing test while the dropped rows change by more
-than a threshold restarts the test as a declaration does (held for the filter's settling
-time, the history forgotten); while a stop keeps changing nothing is declared.
+motor 6 was declared at +1008 ms, under the boundary-layer cover). So a failing test while
+the dropped rows change by more than a threshold restarts the test as a declaration does
+(held for the filter's settling time, the history forgotten); while a stop keeps changing
+nothing is declared.
 
 **A loss is a step.** A dead motor takes away -u_j(t) h_j from its fault on, so every lag
 whose span holds the fault sees the same lost torque along h_j (on arm7's circle, every
