@@ -28,13 +28,21 @@ MQ = np.eye(N)  # (the kernel's h_j = (Minv B_j^T) M_q with B = H: H itself)
 def _det(limits: bool = False) -> ArmDetector:
     """lags 8 and 25 samples (16 and 50 ms at 2 ms); the noise term negligible, so each
     lag's threshold is the drift bound scaled with the lag."""
-    return ArmDetector(0.002, np.full(N, 1e-9), 1e-3, hold_s=0.025, lag_s=0.015,
-                       long_lag_s=0.05, confirm_s=0.025,
-                       limits=(np.full(N, -1.0), np.full(N, 1.0)) if limits else None)
+    return ArmDetector(
+        0.002,
+        np.full(N, 1e-9),
+        1e-3,
+        hold_s=0.025,
+        lag_s=0.015,
+        long_lag_s=0.05,
+        confirm_s=0.025,
+        limits=(np.full(N, -1.0), np.full(N, 1.0)) if limits else None,
+    )
 
 
-def _run(det: ArmDetector, rs: np.ndarray, qs: np.ndarray | None = None
-         ) -> tuple[list[tuple[int, int]], list[str]]:
+def _run(
+    det: ArmDetector, rs: np.ndarray, qs: np.ndarray | None = None
+) -> tuple[list[tuple[int, int]], list[str]]:
     """Every sample through ``check`` and, before it, the kernel's fit on the same state:
     handed to Python exactly where the check declares, reports or restarts."""
     ex = np.zeros(N, dtype=bool)
@@ -148,9 +156,13 @@ def test_arm7_motor_2_off_on_the_circle_declares_motor_2_alone(arm7, layer) -> N
     boundary layer, to 4.1 s (before, with the lags' rule alone, motor 6 at +1008 ms as the
     arm bounced on joint 2's stop). The Python loop and the compiled step alike."""
     kw = {} if layer is None else {"boundary_layer": layer}
-    s = ArmSettings(duration=3.5 if layer is None else 4.1,
-                    reference=parse_reference("circle:0.03,0.5"), fault_mode="detect",
-                    faults=parse_faults(["motor2:off@3"], 7), **kw)
+    s = ArmSettings(
+        duration=3.5 if layer is None else 4.1,
+        reference=parse_reference("circle:0.03,0.5"),
+        fault_mode="detect",
+        faults=parse_faults(["motor2:off@3"], 7),
+        **kw,
+    )
     loops = [False] + (["wait"] if arm_compiled.cache.available() is None else [])
     for loop in loops:
         res = simulate_arm(arm7, s, compiled=loop)
@@ -158,5 +170,7 @@ def test_arm7_motor_2_off_on_the_circle_declares_motor_2_alone(arm7, layer) -> N
         det = [(round(t, 3), txt[:7]) for t, kind, txt in ev if kind == "detected"]
         assert det == [(3.012, "motor2 ")], (loop, det)
         if layer is None:
-            assert any(kind == "not-isolated" and round(t, 3) == 3.356 and "no step" in txt
-                       for t, kind, txt in ev), (loop, ev)
+            assert any(
+                kind == "not-isolated" and round(t, 3) == 3.356 and "no step" in txt
+                for t, kind, txt in ev
+            ), (loop, ev)
