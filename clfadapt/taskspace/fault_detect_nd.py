@@ -138,21 +138,20 @@ every other detection at the same time as before (measured; the motor-4 run is a
 Two more consequences of the same filter. A row's memory lets a stop's torque of a few
 thresholds leave the residual; a large one leaves a tail of its own size times the filter's
 late response: on arm7's circle with motor 2 off at 3 s (the arm falls, joint 6 reaches its
-limit at 3.456 s, its row's change up to 134 thresholds, and leaves it at 3.662 s), the
-row still changed by 2.3 thresholds 88 ms after (its memory: 74 ms), and motor 6 was
-declared at +750 ms. So a row
-returns to the test only after its own change over every lag the history holds has been
-within the test (|dr_i| <= 1) on every sample of the memory's last settling time (``hold``
-samples; where it is not, or the test does not run, the row goes back to the start of that
-stretch). And a changing stop's torque does more than leak through the filter: it jumps the
-velocities, and with them what the model misses that depends on them (the hidden -C xdot at
-the end effector); such a change's effect outlasts the samples on which the stop's own
-change exceeds a threshold (the same run, the arm bouncing on joint 2's limit: the dropped
-row's change dipped below one threshold for a sample while joint 6's row moved by 3.3, and
-motor 6 was declared at +1008 ms, under the boundary-layer cover). So a failing test while
-the dropped rows change by more than a threshold restarts the test as a declaration does
-(held for the filter's settling time, the history forgotten); while a stop keeps changing
-nothing is declared.
+limit at 3.456 s, its row's change up to 134 thresholds, and leaves it at 3.662 s), the row
+still changed by 2.3 thresholds 88 ms after (its memory: 74 ms), and motor 6 was declared
+at +750 ms. So a row returns to the test only after its own change over every lag the
+history holds has been within the test (|dr_i| <= 1) on every sample of the memory's last
+settling time (``hold`` samples; where it is not, or the test does not run, the row goes
+back to the start of that stretch). And a changing stop's torque does more than leak
+through the filter: it jumps the velocities, and with them what the model misses that
+depends on them (the hidden -C xdot at the end effector); such a change's effect outlasts
+the samples on which the stop's own change exceeds a threshold (the same run, the arm
+bouncing on joint 2's limit: the dropped row's change dipped below one threshold for a
+sample while joint 6's row moved by 3.3, and motor 6 was declared at +1008 ms, under the
+boundary-layer cover). So a failing test while the dropped rows change by more than a
+threshold restarts the test as a declaration does (held for the filter's settling time, the
+history forgotten); while a stop keeps changing nothing is declared.
 
 **A loss is a step.** A dead motor takes away -u_j(t) h_j from its fault on, so every lag
 whose span holds the fault sees the same lost torque along h_j (on arm7's circle, every
