@@ -135,6 +135,44 @@ with the probe), and with the row dropped alone motor 2 at +242 ms instead (the 
 every other detection at the same time as before (measured; the motor-4 run is a test:
 ``tests/test_arm_detect_limits.py``).
 
+Two more consequences of the same filter. A row's memory lets a stop's torque of a few
+thresholds leave the residual; a large one leaves a tail of its own size times the filter's
+late response: on arm7's circle with motor 2 off at 3 s (the arm falls, joint 6 reaches its
+limit at 3.456 s, its row's change up to 134 thresholds, and leaves it at 3.662 s), the row
+still changed by 2.3 thresholds 88 ms after (its memory: 74 ms), and motor 6 was declared
+at +750 ms. So a row returns to the test only after its own change over every lag the
+history holds has been within the test (|dr_i| <= 1) on every sample of the memory's last
+settling time (``hold`` samples; where it is not, or the test does not run, the row goes
+back to the start of that stretch). And a changing stop's torque does more than leak
+through the filter: it jumps the velocities, and with them what the model misses that
+depends on them (the hidden -C xdot at the end effector); such a change's effect outlasts
+the samples on which the stop's own change exceeds a threshold (the same run, the arm
+bouncing on joint 2's limit: the dropped row's change dipped below one threshold for a
+sample while joint 6's row moved by 3.3, and motor 6 was declared at +1008 ms, under the
+boundary-layer cover). So a failing test while the dropped rows change by more than a
+threshold restarts the test as a declaration does (held for the filter's settling time, the
+history forgotten); while a stop keeps changing nothing is declared.
+
+**A loss is a step.** A dead motor takes away -u_j(t) h_j from its fault on, so every lag
+whose span holds the fault sees the same lost torque along h_j (on arm7's circle, every
+declaration of motors 1-7 off at 3 s: the same alpha on both lags, the long lag's rest
+0.01-0.21 of its |dr|). What is no fault but large can change along one motor over one lag
+and not over another: arm7's circle, motor 2 off at 3 s, 356 ms into the fall (the end
+effector at 3 m/s; the hidden -C xdot at the end effector, not in the model, changed by up
+to 16 thresholds over the short lag along joint 6's row, the wrist pitch, where a threshold
+is 0.036 N m): the short lag's change of 9.7 thresholds fitted motor 6 with a rest of 1.17,
+and the long lag's 5.1 left 3.65 after motor 6 (0.71 of it); motor 6 was declared, a false
+alarm. So a motor fitted uniquely on the tested lag is declared only where every other lag
+the history holds whose change exceeds ISOLATE_MARGIN (less its allowance) is fitted by it
+too, within max(FIT_TOL |dr|, HEALTHY_REST) (plus that lag's allowance); otherwise the
+change is reported once ("motor j explains it over 16 ms, not over 50 ms (no step)"). A
+smaller change says nothing about a direction (the margin's reason). Motors 1-7 off at 3 s
+on the circle, with and without the probe, in the Python loop and the compiled step, exact
+and boundary-layer cover: every declaration at the same sample as before; motor 2 off: motor
+2 alone (the fall is now the plant's: a runaway at 8.08 s instead of 3.42 s, the false
+motor 6 having taken a healthy motor away from the law). The tests:
+``tests/test_arm_detect_fall.py``.
+
 **An active remedy: the probe** (``--detect-probe``, :mod:`clfadapt.taskspace.preload_nd`).
 A square wave along the null space of the task force makes every motor carry a share of a
 signal whatever the law asks of it, so a dead motor's loss steps at every switch: on arm7's
@@ -260,15 +298,21 @@ class ArmDetector:
         |dr| - allow <= 1, and a motor's fit may leave allow more (module docstring, "The
         probe's leak"); None: every earlier number. ``q`` (n,): the sensed joint positions
         [rad or m], read against ``limits`` (module docstring, "A joint at its limit")."""
+        last = None  # rows in the memory's last settling time: they must be settled there
         if self.limits is not None and q is not None:  # before the hold: the plant moves on
             at = (q <= self.limits[0]) | (q >= self.limits[1])
+            last = ~at & (self._age <= self.limit_memory) & (
+                self._age >= self.limit_memory - self.hold)
             self._age = np.where(at, 0, np.minimum(self._age + 1, self.limit_memory + 1))
         if self._quiet > 0:
             self._quiet -= 1
+            self._unsettle(last, None)
             return None, 0.0, None
         self._hist.append(np.array(r, dtype=float))
         if len(self._hist) <= self.L:
+            self._unsettle(last, None)
             return None, 0.0, None
+        self._unsettle(last, self._settled())
         # the rows of joints at their limit are dropped (None: none is)
         free = self.free_rows()
         # every lag the history holds; the one with the most thresholds is tested and fitted
@@ -296,7 +340,7 @@ class ArmDetector:
         if self._bad < self.P:
             return None, 0.0, None  # above the noise, not yet for long enough
         if stop > 1.0:  # a stop's torque changing: held (module docstring, "A joint at ...")
-            self._run = 0
+            self._stop_changed()
             return None, 0.0, None
         rests: list[tuple[float, int, float]] = []
         held: list[int] = []  # motors unobservable on the rows left
@@ -323,6 +367,10 @@ class ArmDetector:
                                 and (len(rests) == 1 or rests[1][0] > 2.0 * rests[0][0]))
         if unique and rests[0][1] in held:  # unobservable on the rows left: held
             unique = False
+        lags_off = None  # a lag the declared motor does not explain (module docstring)
+        if unique:
+            lags_off = self._step_off(J[rests[0][1]], thr, free, allow)
+            unique = lags_off is None
         if n < ISOLATE_MARGIN:  # near the threshold: one sample's fit is not enough
             j = rests[0][1] if unique else -1
             self._run = self._run + 1 if (j >= 0 and j == self._run_j) else int(j >= 0)
@@ -337,6 +385,8 @@ class ArmDetector:
             return None, 0.0, None
         self.refused.add(key)
         why = ("no single motor explains it" if not ok else
+               f"motor {rests[0][1] + 1} explains it over {lags_off[0]:g} ms, not over "
+               f"{lags_off[1]:g} ms (no step)" if lags_off is not None else
                f"motors {', '.join(str(j + 1) for j in ok)} all explain it")
         if free is not None:
             why += (f" (joints {', '.join(str(i + 1) for i in np.flatnonzero(~free))} at their"
@@ -344,6 +394,56 @@ class ArmDetector:
                     + (f"; motors {', '.join(str(j + 1) for j in held)} held, unobservable"
                        if held else "") + ")")
         return None, 0.0, f"residual change {n:.3g} thresholds: {why}"
+
+    def _step_off(self, h: np.ndarray, thr: np.ndarray, free: np.ndarray | None,
+                  allow: Sequence[float] | None) -> tuple[float, float] | None:
+        """Whether the motor of direction h (n,), the unique fit of the lag whose thresholds
+        are ``thr``, leaves a step's signature on every other lag the history holds (module
+        docstring, "A loss is a step"): None where it does, else (the tested lag, the other
+        lag) [ms]. A lag whose change exceeds ISOLATE_MARGIN thresholds (less its allowance)
+        must leave a rest within max(FIT_TOL |dr|, HEALTHY_REST) of it (plus the allowance);
+        a smaller change says nothing about a direction."""
+        tested = next(lag for lag, th in zip(self.lags, self.thrs, strict=True) if th is thr)
+        for li, (lag, th) in enumerate(zip(self.lags, self.thrs, strict=True)):
+            if len(self._hist) <= lag:
+                break
+            if th is thr:
+                continue
+            d = (self._hist[-1] - self._hist[-1 - lag]) / th
+            g = h / th
+            if free is not None:
+                d, g = np.where(free, d, 0.0), np.where(free, g, 0.0)
+            a = 0.0 if allow is None else float(allow[li])
+            n = float(np.linalg.norm(d)) - a
+            if n < ISOLATE_MARGIN:
+                continue
+            rest = float(np.linalg.norm(d - (float(g @ d) / float(g @ g)) * g))
+            if rest > max(FIT_TOL * n, HEALTHY_REST) + a:
+                return 1e3 * tested * self.dt, 1e3 * lag * self.dt
+        return None
+
+    def _stop_changed(self) -> None:
+        """A failing test while the held rows change by more than a threshold: the test
+        restarts as after a declaration (module docstring, "A joint at its limit")."""
+        self.restart(hold=True)
+
+    def _unsettle(self, last: np.ndarray | None, settled: np.ndarray | None) -> None:
+        """The rows of ``last`` (in the last settling time of their memory) that are not
+        ``settled`` (None: none is, the test did not run) go back to its start (module
+        docstring, "A joint at its limit")."""
+        if last is not None and last.any():
+            back = last if settled is None else last & ~settled
+            self._age[back] = self.limit_memory - self.hold
+
+    def _settled(self) -> np.ndarray:
+        """Per row (n,) bool: its own change over every lag the history holds is within the
+        test (at most one threshold; module docstring, "A joint at its limit")."""
+        ok = np.ones(len(self._hist[-1]), dtype=bool)
+        for lag, th in zip(self.lags, self.thrs, strict=True):
+            if len(self._hist) <= lag:
+                break
+            ok &= np.abs((self._hist[-1] - self._hist[-1 - lag]) / th) <= 1.0
+        return ok
 
     def free_rows(self) -> np.ndarray | None:
         """The rows (n,) bool the test and the fit use now: False for a joint seen at its
