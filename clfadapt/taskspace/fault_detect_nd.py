@@ -70,7 +70,8 @@ the separation the relative rule asks, the next motor's rest above twice its own
 threshold a rest within 1 is weak evidence (the planar manipulator by the generic path,
 computed torque, motor 2 off at 0.4 s: at |dr| = 2.0 motor 3's rest 0.81 and motor 2's 1.18
 declared motor 3, and the later, right declaration of motor 2 left one motor for two task
-axes). Measured
+axes; the arm loop refuses this detector on a closed chain since: ``arm_loop``'s
+``_closed_chain_refusal``). Measured
 on the shipped arm7's circle, motors 1-7 off at 3 s, with and without the probe, the Python
 loop and the compiled step: motor 3 probed at +20 ms in both (was +22 / +64 ms), motor 6
 unprobed at +24 / +26 ms (+30 / +28); the other 12 unchanged; the whole robot's motor 5 off
