@@ -22,6 +22,25 @@ if os.environ.get("CLFADAPT_MUTATION") == "1":
     hypothesis_settings.load_profile("mutation")
 
 
+@pytest.fixture(scope="module")
+def arm7() -> object:
+    """The shipped 7-dof arm (gravity, joint friction), ee site ``ee``; one per test module."""
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+
+    return from_mjcf(ARM7_XML, ee="ee")
+
+
+@pytest.fixture(scope="module")
+def arm7_smooth() -> object:
+    """arm7 without its dry friction (``dof_frictionloss`` 0): the runs where the two loops'
+    rounding would part at the first stick-slip; one per test module."""
+    from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+
+    robot = from_mjcf(ARM7_XML, ee="ee")
+    robot.model.dof_frictionloss[:] = 0.0
+    return robot
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)

@@ -31,18 +31,6 @@ from tests.test_mjcf import random_arm, well_posed
 G_EARTH = 9.81  # arm7's gravity [m/s^2]
 
 
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    r = from_mjcf(ARM7_XML, ee="ee")
-    r.model.dof_frictionloss[:] = 0.0
-    return r
-
-
 def _draw(rng: np.random.Generator, m: int = 3, k: int = 5) -> dict[str, Any]:
     A = rng.normal(size=(m, m))
     return {"X1": rng.normal(0, 0.02, m), "X2": rng.normal(0, 0.05, m),

@@ -59,16 +59,6 @@ def _frictionless(robot: Any) -> Any:
     return robot
 
 
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
-
-
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     scale = max(float(np.max(np.abs(a))), 1e-300) if a.size else 1.0

@@ -49,11 +49,6 @@ CIRCLE = "circle:0.03,0.5"
 PM_XML = MODELS_DIR / "planar_pm" / "scene.xml"
 
 
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
-
-
 def _start(path: Path, n: int, seed: int, **kw: Any) -> Any:
     """from_mjcf at the first random start that is not refused (tests/test_mjcf well_posed,
     with from_mjcf's keywords)."""

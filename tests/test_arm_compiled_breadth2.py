@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.robots.mjcf import from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.references import parse_reference
 from clfadapt.sim.references_3d import Circle3, MinJerk3, parse_reference_nd
-from tests.test_arm_compiled import _both, _frictionless, _rel
+from tests.test_arm_compiled import _both, _rel
 from tests.test_arm_compiled_breadth import GOV, PM_XML
 from tests.test_arm_compiled_guards import assert_same
 
@@ -258,10 +258,6 @@ def test_the_coriolis_peers_beside_a_force_limited_servo_are_compiled(
 
 
 # == 3-D governed paths ======================================================================
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
 
 
 @pytest.mark.parametrize("spec", ["circle3:0.08,2,0", "circle3:0.07,1.5,30",

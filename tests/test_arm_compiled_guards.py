@@ -31,7 +31,6 @@ import numpy as np
 import pairwise
 import pytest
 
-from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_fault
 from clfadapt.sim.references import parse_reference
@@ -40,13 +39,6 @@ from tests.test_arm_compiled import RTOL_LAW, _rel, assert_same_run
 
 CIRCLE = "circle:0.03,0.5"
 BOUND = 0.5  # the projection's ||Chat||_F bound in the runs (binds with C2)
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    robot = from_mjcf(ARM7_XML, ee="ee")
-    robot.model.dof_frictionloss[:] = 0.0
-    return robot
 
 
 def _both(robot: Any, s: ArmSettings) -> tuple[Any, Any]:

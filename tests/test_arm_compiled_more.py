@@ -26,16 +26,6 @@ from tests.test_arm_compiled import _both, _frictionless
 from tests.test_arm_compiled_guards import assert_same as assert_same_run
 
 
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
-
-
 def test_a_nan_injection_is_compiled_now(arm7: Any) -> None:
     assert arm_compiled.unsupported(arm7, ArmSettings(fault_nan_at=0.3)) is None
 

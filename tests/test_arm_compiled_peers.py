@@ -278,13 +278,6 @@ def law_settings(c: dict[str, str], duration: float = 0.5) -> ArmSettings:
     return ArmSettings(**kw)
 
 
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    from clfadapt.robots.mjcf import ARM7_XML
-
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
 def test_the_law_covering_holds_every_pair() -> None:
     covered = set().union(*(pairwise.pairs(c) for c in LAW_ROWS))
     assert covered == pairwise.feasible(LAW_FACTORS, _law_valid)

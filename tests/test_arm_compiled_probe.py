@@ -28,28 +28,17 @@ import pairwise
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
 from clfadapt.sim import arm_compiled
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace import preload_nd_compiled as pc
 from clfadapt.taskspace.preload_nd import ArmProbe
-from tests.test_arm_compiled import RTOL, RTOL_LAW, _both, _frictionless, _rel
+from tests.test_arm_compiled import RTOL, RTOL_LAW, _both, _rel
 from tests.test_arm_compiled_guards import assert_same
 
 CIRCLE = "circle:0.03,0.5"
 PROBE = (0.05, 10.0)
-
-
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
 
 
 # == the kernel's functions against preload_nd ================================================

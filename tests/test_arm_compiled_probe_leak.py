@@ -28,28 +28,18 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.robots.mjcf import ARM7_XML, MjcfRobot, from_mjcf
+from clfadapt.robots.mjcf import MjcfRobot
 from clfadapt.sim import arm_compiled, arm_loop
 from clfadapt.sim.arm_loop import ArmSettings
 from clfadapt.sim.faults import parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace import probe_leak_compiled as lc
 from clfadapt.taskspace.preload_nd import ProbeLeak, body_inertias, leak_split
-from tests.test_arm_compiled import RTOL_LAW, _both, _frictionless, _rel
+from tests.test_arm_compiled import RTOL_LAW, _both, _rel
 from tests.test_arm_compiled_guards import assert_same
 
 CIRCLE = "circle:0.03,0.5"
 PROBE = (0.05, 10.0)
-
-
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
 
 
 # == the kernel's functions against ProbeLeak ==================================================
@@ -253,6 +243,21 @@ def _same_leak(a: ProbeLeak, b: ProbeLeak, tol: float = 1e-9) -> None:
         float(np.max(np.abs(a._tau))), 1e-300)
 
 
+def _agree_to_the_fault(py: Any, cc: Any, made: list[Any], motor: int, t_fault: float) -> None:
+    """The two loops' runs agree within the tolerances, and so do their allowances; for motor
+    6, whose loss makes the loops' rounding grow (measured x 7.7e-7 by 1.62 s at 10 %), the
+    events and status, and the rows up to the fault at ``t_fault`` [s]."""
+    if motor == 6:
+        assert py.meta["events"] == cc.meta["events"] and py.status == cc.status
+        n = round(t_fault / cc.meta["dt"])
+        for f in ("x", "tau", "c_hat", "V", "W"):
+            assert _rel(getattr(py, f)[:n], getattr(cc, f)[:n]) <= RTOL_LAW, f
+        _same_leak(made[0], made[1], 1e-4)
+    else:
+        assert_same(py, cc)
+        _same_leak(made[0], made[1])
+
+
 @pytest.mark.parametrize("eps", [0.1, 0.2])
 def test_a_healthy_run_with_model_error_equals_the_loop(
         arm7_smooth: Any, eps: float, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -284,15 +289,7 @@ def test_the_isolations_come_at_the_same_sample(arm7_smooth: Any, eps: float, mo
     stepped, made = _spied(monkeypatch)
     py, cc = _both(arm7_smooth, _settings(1.62, (f"motor{motor}:off@1.5",), model_error=eps))
     dt = cc.meta["dt"]
-    if motor == 6:
-        assert py.meta["events"] == cc.meta["events"] and py.status == cc.status
-        n = round(1.5 / dt)
-        for f in ("x", "tau", "c_hat", "V", "W"):
-            assert _rel(getattr(py, f)[:n], getattr(cc, f)[:n]) <= RTOL_LAW, f
-        _same_leak(made[0], made[1], 1e-4)
-    else:
-        assert_same(py, cc)
-        _same_leak(made[0], made[1])
+    _agree_to_the_fault(py, cc, made, motor, 1.5)
     det = _detected(cc)
     assert len(det) == 1 and det[0][1].startswith(f"motor{motor} "), det
     assert 1.5 < det[0][0] <= 1.6, det

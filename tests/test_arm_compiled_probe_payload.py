@@ -28,30 +28,20 @@ import numpy as np
 import pytest
 
 from clfadapt.robots.base import MODELS_DIR
-from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.robots.mjcf import from_mjcf
 from clfadapt.sim import arm_compiled, arm_loop
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.sim.faults import parse_faults
 from clfadapt.sim.references import parse_reference
 from clfadapt.taskspace import probe_leak_compiled as lc
 from clfadapt.taskspace.preload_nd import ProbeLeak, body_inertias, payload_rows
-from tests.test_arm_compiled import RTOL_LAW, _both, _frictionless, _rel
+from tests.test_arm_compiled import _both, _frictionless
 from tests.test_arm_compiled_guards import assert_same
-from tests.test_arm_compiled_probe_leak import _same_leak, _spied
+from tests.test_arm_compiled_probe_leak import _agree_to_the_fault, _same_leak, _spied
 
 CIRCLE = "circle:0.03,0.5"
 PROBE = (0.05, 10.0)
 PM_XML = MODELS_DIR / "planar_pm" / "scene.xml"
-
-
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
-
-
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    return _frictionless(from_mjcf(ARM7_XML, ee="ee"))
 
 
 @pytest.fixture(scope="module")
@@ -247,15 +237,7 @@ def test_the_isolations_with_a_payload_bound_come_at_the_same_sample(
                   **PAY)
     py, cc = _both(arm7_smooth, s)
     dt = cc.meta["dt"]
-    if motor == 6:
-        assert py.meta["events"] == cc.meta["events"] and py.status == cc.status
-        n = round(1.5 / dt)
-        for f in ("x", "tau", "c_hat", "V", "W"):
-            assert _rel(getattr(py, f)[:n], getattr(cc, f)[:n]) <= RTOL_LAW, f
-        _same_leak(made[0], made[1], 1e-4)
-    else:
-        assert_same(py, cc)
-        _same_leak(made[0], made[1])
+    _agree_to_the_fault(py, cc, made, motor, 1.5)
     det = _detected(cc)
     assert len(det) == 1 and det[0][1].startswith(f"motor{motor} "), det
     assert round((det[0][0] - 1.5) * 1000) == after, det

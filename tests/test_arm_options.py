@@ -18,13 +18,6 @@ from clfadapt.sim.references import parse_reference
 FIELDS = ("x", "tau", "c_hat", "V", "W", "a", "beta", "saturated")
 
 
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    r = from_mjcf(ARM7_XML, ee="ee")
-    r.model.dof_frictionloss[:] = 0.0
-    return r
-
-
 def _circle(share: float, **kw: Any) -> ArmSettings:
     """arm7 on an 8 cm circle at 2 Hz: at a 0.225 share the command asks beyond the limit on
     about 5% of the samples (from 0.63 s on)."""

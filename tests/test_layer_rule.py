@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from clfadapt.errors import ConfigurationError
-from clfadapt.robots.mjcf import ARM7_XML, from_mjcf
+from clfadapt.robots.mjcf import ARM7_XML
 from clfadapt.sim.arm_loop import ArmSettings, simulate_arm
 from clfadapt.taskspace.boundary_layer import (
     CYCLE_SPAN,
@@ -280,10 +280,6 @@ def test_the_rest_rule_against_a_stick_slip_toy() -> None:
 
 
 # == an arm's boundary_layer="auto" ===========================================================
-
-@pytest.fixture(scope="module")
-def arm7() -> Any:
-    return from_mjcf(ARM7_XML, ee="ee")
 
 
 def test_auto_resolves_to_the_rule_at_set_up(arm7: Any) -> None:

@@ -27,13 +27,6 @@ from tests.test_arm_compiled import assert_same_faulted_run
 from tests.test_mjcf import _millimetre_model, _write
 
 
-@pytest.fixture(scope="module")
-def arm7_smooth() -> Any:
-    robot = from_mjcf(ARM7_XML, ee="ee")
-    robot.model.dof_frictionloss[:] = 0.0
-    return robot
-
-
 # -- sim/arm_loop.py: a task of zero size takes the robot's scale ------------------------------
 def test_holding_the_start_pose_is_the_same_run_in_millimetres(tmp_path: Path) -> None:
     """A task of zero size (the start pose held, an unknown 0.5 kg payload pulling it away)
